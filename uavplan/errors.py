@@ -1,0 +1,37 @@
+"""The exception hierarchy.  Messages name the field, the value and the fix.
+
+The CLI maps each class to an exit code (see :mod:`uavplan.cli`): input errors exit 2,
+infeasible plans and failed checks exit 3, vehicle/link errors exit 4.
+"""
+
+from __future__ import annotations
+
+
+class UavplanError(Exception):
+    """Base class of every error uavplan raises on purpose."""
+
+    exit_code = 1
+
+
+class ScenarioError(UavplanError, ValueError):
+    """A scenario file or value is malformed, of the wrong type or out of range."""
+
+    exit_code = 2
+
+
+class InputError(UavplanError, ValueError):
+    """A command-line argument, path or input file is unusable."""
+
+    exit_code = 2
+
+
+class InfeasibleError(UavplanError):
+    """The scenario admits no plan that meets its requirements."""
+
+    exit_code = 3
+
+
+class SolverError(UavplanError):
+    """A convex solver failed and no feasible iterate was available to fall back on."""
+
+    exit_code = 3

@@ -1,0 +1,229 @@
+"""The plan result: :class:`~uavplan.solve.Plan` -> ``result.json`` (schema ``uavplan.result/1``) and back.
+
+``result.json`` is a contract (DESIGN.md §7): other tools (``uavplan export``, ``uavplan
+check``) read it.  It carries the full scenario, so a result file is self-contained.
+
+Top-level keys: ``schema``, ``uavplan_version``, ``method``, ``min_snr_db``,
+``min_rate_bps_hz``, ``min_throughput_mbit_s``, ``iterations``, ``history_min_snr_db``,
+``solve_time_s``, ``baselines_time_s``, ``solver_calls``, ``slot_s``, ``start``, ``starts``,
+``energy_used_j``, ``slots`` (one object per slot: ``index``, ``t_s``, ``uav_m``,
+``uav_velocity_m_s``, ``ship_m``, ``power_w``, ``power_dbm``, ``snr_db``, ``rate_bps_hz``,
+``backhaul_snr_db``, ``interference_dbm``, ``binding``), ``uav_acceleration_m_s2`` (T-1
+rows), ``baselines`` (``flyover``, ``power_only``, ``trajectory_only``: ``min_snr_db``,
+``min_rate_bps_hz``), ``constraints`` (max relative violation per constraint family, the
+tolerance, and ``satisfied``), ``flight`` (informative: the minimum speed between slot
+samples) and ``scenario``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .channel import LinkModel
+from .errors import InputError, ScenarioError
+from .power import combined_cap
+from .rate import ergodic_rate
+from .scenario import Scenario, scenario_from_dict, scenario_to_dict
+from .solve import Plan
+from .starts import Trajectory, kinematic_residuals
+from .units import lin_to_db, w_to_dbm
+
+__all__ = ["SCHEMA", "CONSTRAINT_TOL", "constraint_residuals", "result_dict", "write_result",
+           "PlanData", "read_result", "min_speed_between_slots_m_s"]
+
+SCHEMA = "uavplan.result/1"
+CONSTRAINT_TOL = 1e-6
+"""Largest relative constraint violation a returned plan may have."""
+
+BASELINE_DESCRIPTIONS = {
+    "flyover": "UAV above the ship at z_min, optimal power",
+    "power_only": "initial trajectory, optimal power",
+    "trajectory_only": "constant power min(P_max, E0/(T*dt)) (capped on the initial trajectory), "
+                       "optimised trajectory",
+}
+
+
+def constraint_residuals(model: LinkModel, traj: Trajectory, power_w: np.ndarray) -> dict[str, float]:
+    """Max relative violation of every constraint family of the paper's problem (eq. 22)."""
+    res = kinematic_residuals(model, traj)
+    snr = model.snr(traj.pos_m, power_w)
+    res["power_max"] = float(max(0.0, np.max(power_w) / model.max_power_w - 1.0))
+    res["power_nonnegative"] = float(max(0.0, -np.min(power_w) / model.max_power_w))
+    res["energy"] = float(max(0.0, np.sum(power_w) * model.slot_s / model.energy_budget_j - 1.0))
+    res["backhaul"] = float(max(0.0, np.max(snr / model.backhaul_snr(traj.pos_m)) - 1.0))
+    res["interference"] = float(max(0.0, np.max(model.interference_w(traj.pos_m, power_w))
+                                    / model.interference_limit_w - 1.0))
+    return res
+
+
+def min_speed_between_slots_m_s(traj: Trajectory, slot_s: float) -> float:
+    """Minimum of ||v_t + a_t*tau|| over tau in [0, dt] and all slots [m/s].
+
+    The optimizer constrains the speed at the slot samples; under constant acceleration the
+    speed between samples can dip below both ends.  Reported, not constrained.
+    """
+    v, a = traj.vel_m_s[:-1], traj.acc_m_s2
+    aa = np.sum(a * a, axis=1)
+    tau = np.where(aa > 0, -np.sum(v * a, axis=1) / np.where(aa > 0, aa, 1.0), 0.0)
+    tau = np.clip(tau, 0.0, slot_s)
+    inner = np.linalg.norm(v + a * tau[:, None], axis=1)
+    return float(min(np.min(inner, initial=np.inf), np.min(np.linalg.norm(traj.vel_m_s, axis=1))))
+
+
+def _binding(model: LinkModel, traj: Trajectory, power_w: np.ndarray) -> list[str]:
+    """Which constraint limits each slot's power: a cap name, "energy" or "none"."""
+    cap_w, which = combined_cap(model.power_caps_w(traj.pos_m))
+    return [str(w) if p >= c * (1 - 1e-6) else "energy" for p, c, w in zip(power_w, cap_w, which)]
+
+
+def _r(x: float, digits: int = 6) -> float:
+    return float(round(float(x), digits))
+
+
+def result_dict(scenario: Scenario, model: LinkModel, plan: Plan) -> dict[str, Any]:
+    """The ``uavplan.result/1`` document of a plan."""
+    best = plan.best
+    traj = best.trajectory
+    power_w = best.power_w
+    snr = model.snr(traj.pos_m, power_w)
+    rate = ergodic_rate(snr, model.rician_k)
+    backhaul = model.backhaul_snr(traj.pos_m)
+    interference_w = np.max(model.interference_w(traj.pos_m, power_w), axis=1)
+    binding = _binding(model, traj, power_w)
+    residuals = constraint_residuals(model, traj, power_w)
+    min_snr = float(np.min(snr))
+    slots = []
+    for k in range(model.slots):
+        slots.append({
+            "index": k,
+            "t_s": _r(model.times_s[k]),
+            "uav_m": [_r(x, 4) for x in traj.pos_m[k]],
+            "uav_velocity_m_s": [_r(x, 6) for x in traj.vel_m_s[k]],
+            "ship_m": [_r(x, 4) for x in model.ship_m[k]],
+            "satellite_users_m": [[_r(x, 4) for x in p] for p in model.satellite_m[k]],
+            "power_w": float(power_w[k]),
+            "power_dbm": _r(w_to_dbm(power_w[k])),
+            "snr_db": _r(lin_to_db(snr[k])),
+            "rate_bps_hz": _r(rate[k]),
+            "backhaul_snr_db": _r(lin_to_db(backhaul[k])),
+            "interference_dbm": _r(w_to_dbm(interference_w[k])),
+            "binding": binding[k],
+        })
+    baselines = {}
+    for name, run in plan.baselines.items():
+        baselines[name] = {
+            "min_snr_db": _r(lin_to_db(run.min_snr)),
+            "min_rate_bps_hz": _r(ergodic_rate(run.min_snr, model.rician_k)),
+            "description": BASELINE_DESCRIPTIONS.get(name, name),
+        }
+    worst = max(residuals.values())
+    return {
+        "schema": SCHEMA,
+        "uavplan_version": __version__,
+        "method": plan.method,
+        "min_snr_db": _r(lin_to_db(min_snr)),
+        "min_rate_bps_hz": _r(ergodic_rate(min_snr, model.rician_k)),
+        "min_throughput_mbit_s": _r(ergodic_rate(min_snr, model.rician_k) * scenario.channel.bandwidth_hz / 1e6),
+        "iterations": best.iterations,
+        "history_min_snr_db": [_r(lin_to_db(q)) for q in best.history_min_snr],
+        "solve_time_s": _r(plan.solve_time_s, 4),
+        "baselines_time_s": _r(plan.baselines_time_s, 4),
+        "solver_calls": plan.solver_calls,
+        "slot_s": model.slot_s,
+        "start": best.name,
+        "starts": [{"name": r.name, "min_snr_db": _r(lin_to_db(r.min_snr)), "iterations": r.iterations}
+                   for r in plan.runs],
+        "energy_used_j": _r(np.sum(power_w) * model.slot_s),
+        "slots": slots,
+        "uav_acceleration_m_s2": [[_r(x, 6) for x in row] for row in traj.acc_m_s2],
+        "baselines": baselines,
+        "constraints": {**{k: float(v) for k, v in residuals.items()}, "tolerance": CONSTRAINT_TOL,
+                        "satisfied": bool(worst <= CONSTRAINT_TOL)},
+        "flight": {"speed_min_between_slots_m_s": _r(min_speed_between_slots_m_s(traj, model.slot_s))},
+        "scenario": scenario_to_dict(scenario),
+    }
+
+
+def write_result(path: Path, doc: dict[str, Any]) -> None:
+    """Write ``result.json`` (UTF-8, indented, no NaN)."""
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(doc, fh, indent=1, allow_nan=False)
+        fh.write("\n")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlanData:
+    """A plan read back from ``result.json``.
+
+    scenario : Scenario
+    times_s : (T,) float — slot times [s]
+    pos_m : (T, 3) float — UAV positions [m], local frame
+    vel_m_s : (T, 3) float — UAV velocities [m/s]
+    acc_m_s2 : (T-1, 3) float — accelerations [m/s^2]
+    power_w : (T,) float — transmit power [W]
+    ship_m : (T, 3) float — ship positions [m], local frame
+    min_rate_bps_hz, min_snr_db : float
+    """
+
+    scenario: Scenario
+    times_s: np.ndarray
+    pos_m: np.ndarray
+    vel_m_s: np.ndarray
+    acc_m_s2: np.ndarray
+    power_w: np.ndarray
+    ship_m: np.ndarray
+    min_rate_bps_hz: float
+    min_snr_db: float
+    method: str
+
+    @property
+    def trajectory(self) -> Trajectory:
+        return Trajectory(pos_m=self.pos_m, vel_m_s=self.vel_m_s, acc_m_s2=self.acc_m_s2)
+
+
+def read_result(path: str | Path) -> PlanData:
+    """Read a ``result.json``; errors name the file and the missing or bad key."""
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{p}: result file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{p}: cannot read result file: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{p}:{exc.lineno}:{exc.colno}: not valid JSON: {exc.msg}") from None
+    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
+        raise InputError(f"{p}: not a uavplan result (expected \"schema\": \"{SCHEMA}\"); "
+                         "write one with 'uavplan plan'")
+    try:
+        scenario = scenario_from_dict(doc["scenario"], source=f"{p} [scenario]")
+        slots = doc["slots"]
+        times_s = np.array([s["t_s"] for s in slots], dtype=float)
+        pos_m = np.array([s["uav_m"] for s in slots], dtype=float)
+        vel_m_s = np.array([s["uav_velocity_m_s"] for s in slots], dtype=float)
+        power_w = np.array([s["power_w"] for s in slots], dtype=float)
+        ship_m = np.array([s["ship_m"] for s in slots], dtype=float)
+        acc = np.array(doc["uav_acceleration_m_s2"], dtype=float).reshape(-1, 3)
+        data = PlanData(scenario=scenario, times_s=times_s, pos_m=pos_m, vel_m_s=vel_m_s, acc_m_s2=acc,
+                        power_w=power_w, ship_m=ship_m, min_rate_bps_hz=float(doc["min_rate_bps_hz"]),
+                        min_snr_db=float(doc["min_snr_db"]), method=str(doc["method"]))
+    except KeyError as exc:
+        raise InputError(f"{p}: missing key {exc.args[0]!r} in result file") from None
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        raise InputError(f"{p}: malformed result file: {exc}") from None
+    n = scenario.time.slots
+    if pos_m.shape != (n, 3) or vel_m_s.shape != (n, 3) or acc.shape != (n - 1, 3) or power_w.shape != (n,):
+        raise InputError(f"{p}: slot arrays do not match [time] slots = {n}")
+    if not all(math.isfinite(x) for x in np.concatenate([pos_m.ravel(), vel_m_s.ravel(), power_w])):
+        raise InputError(f"{p}: non-finite number in slots")
+    return data
+

@@ -1,0 +1,36 @@
+"""The one home of unit conversions (dB, dBm, W) and of ``log10`` for decibels.
+
+Every other module calls these functions instead of writing ``10*log10`` itself, so a
+unit mistake can only live in one place.  All functions accept scalars or numpy arrays
+and return the same shape.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["db_to_lin", "lin_to_db", "dbm_to_w", "w_to_dbm", "DB_PER_DECADE"]
+
+DB_PER_DECADE = 10.0
+"""Decibels per decade of a power ratio."""
+
+
+def db_to_lin(value_db):
+    """Power ratio in dB -> linear power ratio (``10**(dB/10)``)."""
+    return np.power(10.0, np.asarray(value_db, dtype=float) / DB_PER_DECADE)
+
+
+def lin_to_db(value_lin):
+    """Linear power ratio -> dB.  Zero maps to ``-inf`` without a warning."""
+    with np.errstate(divide="ignore"):
+        return DB_PER_DECADE * np.log10(np.asarray(value_lin, dtype=float))
+
+
+def dbm_to_w(power_dbm):
+    """Power in dBm -> power in W."""
+    return db_to_lin(np.asarray(power_dbm, dtype=float) - 30.0)
+
+
+def w_to_dbm(power_w):
+    """Power in W -> power in dBm.  Zero maps to ``-inf`` without a warning."""
+    return lin_to_db(power_w) + 30.0
