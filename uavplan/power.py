@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
+from .conic import USABLE, solve_problem
 from .errors import SolverError
 
 __all__ = ["PowerAllocation", "closed_form_power", "PowerLP", "CAP_NAMES"]
@@ -114,10 +115,10 @@ class PowerLP:
         cap_w, _ = combined_cap(caps_w)
         self._gain.value = np.asarray(gain) / scale
         self._cap.value = cap_w
-        self._prob.solve(**self._opts)
+        status = solve_problem(self._prob, self._opts)
         self.solves += 1
-        if self._prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._power.value is None:
-            raise SolverError(f"power LP (eq. 6): solver status {self._prob.status}")
+        if status not in USABLE or self._power.value is None:
+            raise SolverError(f"power LP (eq. 6): solver status {status}")
         # Interior-point output may sit a hair outside the box; clip to the true bounds.
         power_w = np.clip(self._power.value, 0.0, cap_w)
         total_w = power_w.sum()

@@ -176,13 +176,14 @@ def candidate_starts(model: LinkModel, *, initial_blend: float) -> list[tuple[st
 
 def solve_fast(model: LinkModel, *, initial_blend: float = 0.5, max_iterations: int = 50,
                tolerance: float = 1e-3, trajectory_step: str = "joint", starts: int = 2,
-               extra_starts=(), progress=None) -> Plan:
+               single_start: bool = False, extra_starts=(), progress=None) -> Plan:
     """The fast method: closed-form power step, one SOCP per trajectory step, multi-start.
 
     Every candidate start (see :func:`candidate_starts`, plus the trajectory-only baseline's
     result and ``extra_starts``) is evaluated with the closed-form power; the SCA runs from
     the ``starts`` best of them, and the best plan over all candidates and runs is returned
-    — so the result is never worse than any baseline.
+    — so the result is never worse than any baseline.  ``single_start=True`` runs from the
+    initial trajectory alone (for comparisons with the paper's method from the same start).
     """
     tb = time.perf_counter()
     fixed = TrajectoryStep(model, mode="minmax", linearization="norm", solver_opts=SOLVER_OPTS)
@@ -197,8 +198,11 @@ def solve_fast(model: LinkModel, *, initial_blend: float = 0.5, max_iterations: 
         raise ValueError(f"trajectory_step = {trajectory_step!r}: use 'joint' or 'fixed_power'")
     calls_before = fixed.solves
     cands = candidate_starts(model, initial_blend=initial_blend)
-    cands.append(("trajectory-only result", baselines["trajectory_only"].trajectory))
-    cands.extend(extra_starts)
+    if single_start:
+        cands, starts = cands[:1], 1
+    else:
+        cands.append(("trajectory-only result", baselines["trajectory_only"].trajectory))
+        cands.extend(extra_starts)
     scored = []
     for name, traj in cands:
         alloc = evaluate_power(model, traj)

@@ -18,6 +18,7 @@ import cvxpy as cp
 import numpy as np
 
 from .channel import LinkModel
+from .conic import USABLE, solve_problem
 from .errors import SolverError
 
 __all__ = ["Trajectory", "blend_start", "balanced_blend", "kinematic_residuals"]
@@ -115,9 +116,9 @@ def _project(model: LinkModel, traj: Trajectory, *, solver_opts: dict) -> Trajec
         c[:, 2] <= model.altitude_max_m / km,
     ]
     prob = cp.Problem(cp.Minimize(cp.sum_squares(c - ref_pos / km)), cons)
-    prob.solve(**solver_opts)
-    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or c.value is None:
-        raise SolverError(f"could not build a kinematically feasible start trajectory (status {prob.status})")
+    status = solve_problem(prob, solver_opts)
+    if status not in USABLE or c.value is None:
+        raise SolverError(f"could not build a kinematically feasible start trajectory (status {status})")
     return Trajectory(pos_m=c.value * km, vel_m_s=v.value, acc_m_s2=a.value)
 
 

@@ -34,6 +34,7 @@ import cvxpy as cp
 import numpy as np
 
 from .channel import LinkModel
+from .conic import USABLE, solve_problem
 
 __all__ = ["TrajectoryStep", "StepOutcome", "KM"]
 
@@ -41,11 +42,17 @@ KM = 1000.0
 """Metres per kilometre: solver positions are in km."""
 
 DPP_MAX_SLOTS = 120
-"""Above this many slots the problem is re-canonicalised each solve (``ignore_dpp``).
+"""Above this many slots the fixed-power step is re-canonicalised each solve (``ignore_dpp``).
 
 cvxpy's DPP compilation builds a parameter tensor whose restructuring grows roughly with
 (variables x parameter entries); at T = 600 it costs about 3 s once, while a plain
-re-canonicalisation costs about 15 ms per solve — so DPP pays only for small T."""
+re-canonicalisation costs about 15 ms per solve — so DPP pays only for small T (measured:
+T = 100, first solve 53 ms then 20 ms per solve with DPP, 23 ms per solve without)."""
+
+JOINT_DPP_MAX_SLOTS = 50
+"""The same threshold for :class:`JointStep`, whose parameter tensor is larger (measured:
+T = 60, first solve 143 ms then 23 ms with DPP, 36 ms per solve without; T = 20, 30 ms then
+7 ms with DPP, 19 ms without)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -221,16 +228,11 @@ class TrajectoryStep:
                 self._bh_beta.value = beta / s_km ** 2
 
     def _run(self) -> str:
-        try:
-            self._prob.solve(**self._opts)
-        except cp.error.SolverError:
-            return "solver_error"
-        finally:
-            self.solves += 1
-        return self._prob.status
+        self.solves += 1
+        return solve_problem(self._prob, self._opts)
 
     def _outcome(self, status: str, min_snr: float) -> StepOutcome:
-        ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self._c.value is not None
+        ok = status in USABLE and self._c.value is not None
         if not ok:
             return StepOutcome(status=status, ok=False)
         return StepOutcome(status=status, ok=True, pos_m=self._c.value * KM,
@@ -247,7 +249,7 @@ class TrajectoryStep:
         w_ref = float(np.max(w_km))
         self._w.value = w_km / w_ref
         status = self._run()
-        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._r.value is None:
+        if status not in USABLE or self._r.value is None:
             return StepOutcome(status=status, ok=False)
         r_km = max(float(self._r.value), 1e-12)
         return self._outcome(status, (w_ref / r_km) ** self.model.exponent)
@@ -286,7 +288,7 @@ class JointStep:
     def __init__(self, model: LinkModel, *, solver_opts: dict):
         self.model = model
         n = model.slots
-        self._opts = dict(solver_opts, ignore_dpp=n > DPP_MAX_SLOTS)
+        self._opts = dict(solver_opts, ignore_dpp=n > JOINT_DPP_MAX_SLOTS)
         self.solves = 0
         dt = model.slot_s
         self._vel_scale = dt / KM
@@ -372,14 +374,9 @@ class JointStep:
         budget_w = m.energy_budget_j / m.slot_s
         # sum_t Q0 (KM*d)^varsigma / B_t <= budget * s^varsigma   with Q0 = r0^-varsigma
         self._energy_w.value = ref_min_snr * KM ** m.exponent / m.access_coef / budget_w
-        try:
-            self._prob.solve(**self._opts)
-        except cp.error.SolverError:
-            return StepOutcome(status="solver_error", ok=False)
-        finally:
-            self.solves += 1
-        status = self._prob.status
-        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._c.value is None:
+        self.solves += 1
+        status = solve_problem(self._prob, self._opts)
+        if status not in USABLE or self._c.value is None:
             return StepOutcome(status=status, ok=False)
         s_val = max(float(self._s.value), 1e-12)
         return StepOutcome(status=status, ok=True, pos_m=self._c.value * KM,

@@ -1,0 +1,113 @@
+"""The command line as a user meets it: real subprocesses, exit codes, files on disk."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from uavplan.result import read_result
+from uavplan.scenario import PRESETS, parse_scenario
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "uavplan", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plan") / "out"
+    proc = run("plan", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    return out, proc
+
+
+def test_plan_default_scenario_writes_the_contract(planned):
+    out, proc = planned
+    assert {"result.json", "plan.png"} <= {p.name for p in out.iterdir()}
+    doc = json.loads((out / "result.json").read_text())
+    for key in ("min_snr_db", "min_rate_bps_hz", "method", "iterations", "history_min_snr_db", "solve_time_s",
+                "slot_s", "slots", "baselines", "constraints"):
+        assert key in doc
+    assert doc["schema"] == "uavplan.result/1"
+    for key in ("t_s", "uav_m", "uav_velocity_m_s", "ship_m", "power_w", "snr_db", "rate_bps_hz",
+                "backhaul_snr_db", "interference_dbm"):
+        assert key in doc["slots"][0]
+    assert set(doc["baselines"]) == {"flyover", "power_only", "trajectory_only"}
+    assert doc["constraints"]["satisfied"] is True
+    assert (out / "plan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "min SNR" in proc.stdout and "fly-over" in proc.stdout
+    data = read_result(out / "result.json")
+    assert data.scenario == PRESETS["paper"]
+    assert data.pos_m.shape == (10, 3)
+
+
+def test_refuses_non_empty_directory_without_force(planned, tmp_path):
+    out, _ = planned
+    before = (out / "result.json").read_bytes()
+    proc = run("plan", "--out", out)
+    assert proc.returncode == 2
+    assert "--force" in proc.stderr and "Traceback" not in proc.stderr
+    assert (out / "result.json").read_bytes() == before
+
+
+def test_force_replaces_only_its_own_files(tmp_path):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    proc = run("plan", "--out", out, "--force")
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "notes.txt").read_text() == "mine"
+    assert (out / "result.json").exists()
+
+
+@pytest.mark.parametrize("content, needle", [
+    ("[uav\nenergy_budget_j = 1\n", "malformed TOML"),
+    ("[uav]\nenergy_budget_j = \"x\"\n", "[uav] energy_budget_j"),
+    ("[uav]\nenergy_budget_j = -1.0\n", "[uav] energy_budget_j"),
+    ("[uav]\nspeed_min_m_s = 80\n", "[uav] speed_min_m_s"),
+    ("[uav]\nmax_power_dbm = 30\n", "did you mean 'max_tx_power_dbm'"),
+])
+def test_bad_input_exits_2_with_one_line_and_no_output(tmp_path, content, needle):
+    scen = tmp_path / "bad.toml"
+    scen.write_text(content)
+    out = tmp_path / "out"
+    proc = run("plan", scen, "--out", out)
+    assert proc.returncode == 2
+    assert needle in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["bad.toml"]
+
+
+def test_infeasible_scenario_exits_3_with_reason(tmp_path):
+    scen = tmp_path / "s.toml"
+    scen.write_text("[channel]\ninterference_limit_dbm = -150.0\n")
+    out = tmp_path / "out"
+    proc = run("plan", scen, "--out", out)
+    assert proc.returncode == 3, proc.stderr
+    assert "infeasible" in proc.stderr and "interference_limit_dbm" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def test_scenario_command_round_trips(tmp_path):
+    proc = run("scenario", "--preset", "paper")
+    assert proc.returncode == 0
+    assert parse_scenario(proc.stdout) == PRESETS["paper"]
+    assert proc.stdout.count("\n# ") > 40
+
+
+def test_version_lists_dependencies():
+    proc = run("--version")
+    assert proc.returncode == 0
+    assert "uavplan" in proc.stdout and "cvxpy" in proc.stdout and "clarabel" in proc.stdout
+
+
+def test_paper_method_from_cli(tmp_path):
+    proc = run("plan", "--method", "paper", "--out", tmp_path / "p")
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((tmp_path / "p" / "result.json").read_text())
+    assert doc["method"] == "paper" and doc["scenario"]["solver"]["method"] == "paper"
