@@ -83,3 +83,27 @@ def test_satellite_backhaul_caps_the_snr():
     model = link_model(PRESETS["paper"].replace(**{"backhaul.kind": "satellite", "backhaul.satellite_snr_db": 18.5}))
     plan = solve_fast(model, starts=1)
     assert _db(plan.best.min_snr) == pytest.approx(18.5, abs=1e-6)
+
+
+def _sweep_scenarios():
+    from uavplan.paper_figures import all_sweep_points
+
+    return all_sweep_points()
+
+
+@pytest.mark.parametrize("point", _sweep_scenarios(), ids=lambda p: ",".join(f"{k.split('.')[-1]}={v:g}"
+                                                                              for k, v in p.items()))
+def test_every_paper_sweep_point(point):
+    # Bar: on every point of Figs. 3-6, fast >= fly-over and >= paper - 0.05 dB, and no returned
+    # plan violates a constraint by more than 1e-6 relative (checked independently).
+    scenario = PRESETS["paper"].replace(**point)
+    model = link_model(scenario)
+    blend = scenario.solver.initial_blend
+    fast = solve_fast(model, initial_blend=blend)
+    paper = solve_paper(model, initial_blend=blend)
+    assert fast.best.min_snr >= fast.baselines["flyover"].min_snr * (1 - 1e-12)
+    assert _db(fast.best.min_snr) >= _db(paper.best.min_snr) - TOL_DB
+    for plan in (fast, paper):
+        b = plan.best
+        viol = _violations(model, b.trajectory.pos_m, b.trajectory.vel_m_s, b.trajectory.acc_m_s2, b.power_w)
+        assert max(viol.values()) <= TOL_REL, (plan.method, viol)
