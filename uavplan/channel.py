@@ -85,6 +85,8 @@ class LinkModel:
     interference_limit_w, max_power_w, energy_budget_j : float
     rician_k : float
     speed_min_m_s, speed_max_m_s, accel_max_m_s2, altitude_min_m, altitude_max_m : float
+    min_snr : float — the receiver's lowest usable SNR (linear)
+    speed_between_slots : bool — also constrain the speed at slot midpoints
     """
 
     slot_s: float
@@ -107,6 +109,7 @@ class LinkModel:
     altitude_min_m: float
     altitude_max_m: float
     min_snr: float
+    speed_between_slots: bool = True
 
     @property
     def slots(self) -> int:
@@ -197,4 +200,5 @@ def link_model(scenario: Scenario) -> LinkModel:
         altitude_min_m=scenario.uav.altitude_min_m,
         altitude_max_m=scenario.uav.altitude_max_m,
         min_snr=float(db_to_lin(scenario.ship.min_snr_db)),
+        speed_between_slots=scenario.uav.speed_between_slots,
     )

@@ -59,9 +59,58 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=("fast", "paper"), help="override [solver] method")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
 
+    _export_options(p)
+
+    p = sub.add_parser("export", help="write a plan's mission in one format")
+    p.add_argument("result", type=Path, help="result.json written by 'uavplan plan'")
+    p.add_argument("--format", required=True, choices=("plan", "wpl", "geojson", "kml", "csv"))
+    p.add_argument("-o", "--output", required=True, type=Path, help="output file")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    _export_options(p)
+
     p = sub.add_parser("scenario", help="print a complete, commented scenario TOML")
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper")
     return parser
+
+
+def _export_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("mission export")
+    g.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
+                   help="ArduPilot keeps home at seq 0; PX4 has no home item (default: %(default)s)")
+    g.add_argument("--frame", choices=("relative", "amsl"), default="relative",
+                   help="waypoint altitudes relative to home or above mean sea level (default: %(default)s)")
+    g.add_argument("--airspeed-min", type=float, metavar="M_S",
+                   help="vehicle AIRSPEED_MIN [m/s] (default: [uav] speed_min_m_s)")
+    g.add_argument("--airspeed-max", type=float, metavar="M_S",
+                   help="vehicle AIRSPEED_MAX [m/s] (default: [uav] speed_max_m_s)")
+    g.add_argument("--transit-speed", type=float, metavar="M_S",
+                   help="airspeed from takeoff to the first slot (default: middle of the airspeed range)")
+    g.add_argument("--takeoff-alt", type=float, metavar="M", help="NAV_TAKEOFF height above home (default: 100)")
+    g.add_argument("--speed-policy", choices=("refuse", "clamp"), default="refuse",
+                   help="a leg speed outside the airspeed range: refuse the export or clamp it (default: %(default)s)")
+    g.add_argument("--reduce-tolerance-m", type=float, metavar="M",
+                   help="drop slot waypoints while the timed path stays within M metres of the plan")
+
+
+def _export_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    return {
+        "autopilot": args.autopilot, "altitude_mode": args.frame, "speed_policy": args.speed_policy,
+        "reduce_tolerance_m": args.reduce_tolerance_m,
+        "profile_overrides": {"airspeed_min_m_s": args.airspeed_min, "airspeed_max_m_s": args.airspeed_max,
+                              "transit_speed_m_s": args.transit_speed, "takeoff_alt_m": args.takeoff_alt},
+    }
+
+
+def _export_summary(exp) -> list[str]:
+    lines = [f"  mission: {len(exp.mission.wire_items())} items ({exp.mission.autopilot}, altitudes {exp.altitude_mode}); "
+             f"{len(exp.waypoints_geo)} slot waypoints, leg speeds {exp.leg_speeds_m_s.min():.1f}-"
+             f"{exp.leg_speeds_m_s.max():.1f} m/s; launch {exp.launch_lead_s:.0f} s before service "
+             f"({exp.transit_distance_m / 1000:.1f} km transit)"]
+    if exp.reduce_tolerance_m is not None:
+        lines.append(f"  waypoint reduction: tolerance {exp.reduce_tolerance_m:g} m, largest timed-position "
+                     f"error {exp.max_sync_error_m:.2f} m")
+    lines += [f"  warning: {w}" for w in exp.warnings]
+    return lines
 
 
 def _fmt_row(label: str, snr_db: float, rate: float) -> str:
@@ -105,10 +154,12 @@ def _progress(desc: str):
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    from mission_io.export import export_files, make_export
+
     from .output import check_output_dir, staged_output
     from .planner import make_plan
     from .plot import plot_plan
-    from .result import write_result
+    from .result import read_result, write_result
 
     scenario: Scenario = load_scenario(args.scenario) if args.scenario else PRESETS["paper"]
     check_output_dir(args.out, force=args.force)
@@ -120,12 +171,37 @@ def cmd_plan(args: argparse.Namespace) -> int:
     doc = outcome.doc
     with staged_output(args.out, force=args.force) as stage:
         write_result(stage / "result.json", doc)
+        plan_data = read_result(stage / "result.json")  # export exactly what result.json says
+        exp = make_export(plan_data, **_export_kwargs(args))
+        export_files(stage, exp, plan_data, doc)
         baselines = {name: run.trajectory.pos_m for name, run in outcome.plan.baselines.items()
                      if name != "power_only"}
         plot_plan(doc, stage / "plan.png", baselines=baselines)
         written = sorted(p.name for p in stage.iterdir())
     print(format_summary(doc))
+    print("\n".join(_export_summary(exp)))
     print(f"  wrote {', '.join(str(args.out / name) for name in written)}")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    import json
+
+    from mission_io.export import make_export, render
+
+    from .output import write_file_atomically
+    from .result import read_result
+
+    if args.output.exists() and not args.force:
+        from .errors import InputError
+
+        raise InputError(f"{args.output}: file exists; choose another name or add --force to overwrite it")
+    plan_data = read_result(args.result)
+    doc = json.loads(args.result.read_text(encoding="utf-8"))
+    exp = make_export(plan_data, **_export_kwargs(args))
+    write_file_atomically(args.output, render(args.format, exp, plan_data, doc), force=args.force)
+    print("\n".join(_export_summary(exp)))
+    print(f"  wrote {args.output} ({args.format})")
     return 0
 
 
@@ -134,7 +210,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"plan": cmd_plan, "scenario": cmd_scenario}
+COMMANDS = {"plan": cmd_plan, "export": cmd_export, "scenario": cmd_scenario}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

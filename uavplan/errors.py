@@ -35,3 +35,21 @@ class SolverError(UavplanError):
     """A convex solver failed and no feasible iterate was available to fall back on."""
 
     exit_code = 3
+
+
+class MissionFormatError(UavplanError, ValueError):
+    """A mission file is malformed; the message names the file and the line or field."""
+
+    exit_code = 2
+
+
+class MissionValidationError(UavplanError, ValueError):
+    """A mission cannot be flown as planned by the vehicle profile (e.g. a speed out of range)."""
+
+    exit_code = 2
+
+
+class UploadError(UavplanError):
+    """The link or the vehicle failed during a mission transfer."""
+
+    exit_code = 4

@@ -32,7 +32,7 @@ from .power import combined_cap
 from .rate import ergodic_rate
 from .scenario import Scenario, scenario_from_dict, scenario_to_dict
 from .solve import Plan
-from .starts import Trajectory, kinematic_residuals
+from .kinematics import Trajectory, kinematic_residuals
 from .units import lin_to_db, w_to_dbm
 
 __all__ = ["SCHEMA", "CONSTRAINT_TOL", "constraint_residuals", "result_dict", "write_result",

@@ -83,6 +83,10 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
     elif kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(f"{where} = {value!r}: expected an integer, got {type(value).__name__}")
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{where} = {value!r}: expected true or false, got {type(value).__name__}")
+        return value
     elif kind == "str":
         if not isinstance(value, str):
             raise ScenarioError(f"{where} = {value!r}: expected a string, got {type(value).__name__}")
@@ -172,6 +176,10 @@ class Uav(_Section):
         "minimum flight height z_min, local frame [m]", lo=0.0, lo_open=True))
     altitude_max_m: float = field(default=5000.0, metadata=_spec(
         "maximum flight height z_max, local frame [m]", lo=0.0, lo_open=True, hi=30000.0))
+    speed_between_slots: bool = field(default=True, metadata=_spec(
+        "also hold the speed at each slot's midpoint above speed_min_m_s (= the chord speed of the "
+        "leg, so every leg is flyable at a commanded airspeed); false = at the slot samples only, "
+        "as the paper", "bool"))
 
     def _check(self) -> None:
         if self.speed_min_m_s >= self.speed_max_m_s:
@@ -421,7 +429,7 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):  # pragma: no cover - no bool keys today
+    if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'

@@ -31,7 +31,8 @@ import numpy as np
 from .channel import LinkModel
 from .errors import SolverError
 from .power import PowerAllocation, PowerLP, closed_form_power
-from .starts import Trajectory, balanced_blend, blend_start, kinematic_residuals
+from .kinematics import Trajectory, kinematic_residuals
+from .starts import balanced_blend, blend_start
 from .trajectory import JointStep, TrajectoryStep
 
 __all__ = ["SOLVER_OPTS", "Run", "Plan", "solve_fast", "solve_paper", "evaluate_power",
@@ -112,16 +113,16 @@ def _sca_fast(model: LinkModel, step, start: Trajectory, name: str, *,
     run = Run(name=name, trajectory=traj, power_w=power_w, min_snr=q, history_min_snr=[q])
     for _ in range(max_iterations):
         if isinstance(step, JointStep):
-            out = step.solve(traj.pos_m, traj.vel_m_s, q)
+            out = step.solve(traj, q)
         else:
-            out = step.solve_minmax(traj.pos_m, traj.vel_m_s, power_w)
+            out = step.solve_minmax(traj, power_w)
         run.statuses.append(out.status)
         run.iterations += 1
         if progress is not None:
             progress(1)
         if not out.ok:
             break
-        cand = Trajectory(pos_m=out.pos_m, vel_m_s=out.vel_m_s, acc_m_s2=out.acc_m_s2)
+        cand = out.trajectory
         if not _feasible(model, cand):
             break
         cand_power_w, cand_q = power_of(cand)
@@ -228,11 +229,9 @@ def _bisection(model: LinkModel, step: TrajectoryStep, traj: Trajectory, power_w
     best = None
     for _ in range(steps):
         target = 0.5 * (upper + lower)
-        out = step.solve_feasibility(traj.pos_m, traj.vel_m_s, power_w, target)
+        out = step.solve_feasibility(traj, power_w, target)
         statuses.append(out.status)
-        cand = None
-        if out.ok:
-            cand = Trajectory(pos_m=out.pos_m, vel_m_s=out.vel_m_s, acc_m_s2=out.acc_m_s2)
+        cand = out.trajectory if out.ok else None
         if cand is not None and _feasible(model, cand):
             lower, best = target, cand
         else:

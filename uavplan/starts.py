@@ -12,50 +12,15 @@ feasible trajectory (a small SOCP) around a circling reference.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import cvxpy as cp
 import numpy as np
 
 from .channel import LinkModel
 from .conic import USABLE, solve_problem
 from .errors import SolverError
+from .kinematics import Trajectory, kinematic_residuals
 
 __all__ = ["Trajectory", "blend_start", "balanced_blend", "kinematic_residuals"]
-
-
-@dataclass(frozen=True, kw_only=True)
-class Trajectory:
-    """A discretised UAV trajectory.
-
-    pos_m : (T, 3) float — positions [m], local frame
-    vel_m_s : (T, 3) float — velocities [m/s]
-    acc_m_s2 : (T-1, 3) float — accelerations over each slot [m/s^2]
-    """
-
-    pos_m: np.ndarray
-    vel_m_s: np.ndarray
-    acc_m_s2: np.ndarray
-
-
-def kinematic_residuals(model: LinkModel, traj: Trajectory) -> dict[str, float]:
-    """Relative violation of each kinematic constraint family (0 = satisfied)."""
-    dt = model.slot_s
-    c, v, a = traj.pos_m, traj.vel_m_s, traj.acc_m_s2
-    speed = np.linalg.norm(v, axis=1)
-    acc = np.linalg.norm(a, axis=1)
-    z = c[:, 2]
-    pos_err = c[1:] - (c[:-1] + v[:-1] * dt + 0.5 * a * dt * dt)
-    vel_err = v[1:] - (v[:-1] + a * dt)
-    return {
-        "kinematics_position": float(np.max(np.abs(pos_err), initial=0.0) / (model.speed_max_m_s * dt)),
-        "kinematics_velocity": float(np.max(np.abs(vel_err), initial=0.0) / model.speed_max_m_s),
-        "speed_max": float(max(0.0, np.max(speed) / model.speed_max_m_s - 1.0)),
-        "speed_min": float(max(0.0, 1.0 - np.min(speed) / model.speed_min_m_s)),
-        "accel_max": float(max(0.0, np.max(acc, initial=0.0) / model.accel_max_m_s2 - 1.0)),
-        "altitude_min": float(max(0.0, 1.0 - np.min(z) / model.altitude_min_m)),
-        "altitude_max": float(max(0.0, np.max(z) / model.altitude_max_m - 1.0)),
-    }
 
 
 def _ship_velocity_m_s(model: LinkModel) -> np.ndarray:
@@ -115,6 +80,10 @@ def _project(model: LinkModel, traj: Trajectory, *, solver_opts: dict) -> Trajec
         c[:, 2] >= model.altitude_min_m / km,
         c[:, 2] <= model.altitude_max_m / km,
     ]
+    if model.speed_between_slots:
+        mid = ref_vel[:-1] + 0.5 * (ref_vel[1:] - ref_vel[:-1])
+        mid_dir = mid / np.maximum(np.linalg.norm(mid, axis=1), 1e-12)[:, None]
+        cons.append(cp.sum(cp.multiply(mid_dir, v[:-1] + 0.5 * a * dt), axis=1) >= model.speed_min_m_s)
     prob = cp.Problem(cp.Minimize(cp.sum_squares(c - ref_pos / km)), cons)
     status = solve_problem(prob, solver_opts)
     if status not in USABLE or c.value is None:

@@ -6,7 +6,8 @@ Variables (inside the solver, scaled): positions ``c`` (T, 3) in **km**, velocit
 * kinematics, discretised exactly as eqs. 22i/22j with the Taylor residuals of eqs. 19/20
   set to zero: ``v_{t+1} = v_t + a_t*dt``, ``c_{t+1} = c_t + v_t*dt + a_t*dt^2/2``;
 * ``||v_t|| <= v_max`` (22k), ``||a_t|| <= a_max`` (22c), ``z_min <= z_t <= z_max`` (22d);
-* ``||v_t|| >= v_min`` (22b), linearised at the previous iterate (Lemma 1, eq. 14a);
+* ``||v_t|| >= v_min`` (22b), linearised at the previous iterate (Lemma 1, eq. 14a) — also
+  at each slot's midpoint when ``speed_between_slots`` is on (see :mod:`uavplan.kinematics`);
 * backhaul (21a) with ``||c - c_i||`` linearised at the previous iterate (14b);
   a satellite backhaul instead keeps the UAV far enough from the ship (``d_ai >= rho``);
 * interference (21c) with ``||c - c_j||`` linearised (14c): ``d_aj >= rho_j``;
@@ -34,6 +35,7 @@ import cvxpy as cp
 import numpy as np
 
 from .channel import LinkModel
+from .kinematics import Trajectory, midpoint_velocity_m_s
 from .conic import USABLE, solve_problem
 
 __all__ = ["TrajectoryStep", "StepOutcome", "KM"]
@@ -61,18 +63,26 @@ class StepOutcome:
 
     status : str — cvxpy status
     ok : bool — a usable solution (optimal, or accurate-enough inaccurate) was returned
-    pos_m : (T, 3) float or None — positions [m], local frame
-    vel_m_s : (T, 3) float or None — velocities [m/s]
-    acc_m_s2 : (T-1, 3) float or None — accelerations [m/s^2]
-    min_snr : float — the SNR target reached by the step (linear; fast mode) or tested (paper)
+    trajectory : Trajectory or None
+    min_snr : float — the SNR target reached by the step (linear; minmax and joint) or tested (paper)
     """
 
     status: str
     ok: bool
-    pos_m: np.ndarray | None = None
-    vel_m_s: np.ndarray | None = None
-    acc_m_s2: np.ndarray | None = None
+    trajectory: Trajectory | None = None
     min_snr: float = 0.0
+
+    @property
+    def pos_m(self):
+        return self.trajectory.pos_m
+
+    @property
+    def vel_m_s(self):
+        return self.trajectory.vel_m_s
+
+    @property
+    def acc_m_s2(self):
+        return self.trajectory.acc_m_s2
 
 
 def _unit_rows(vec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -80,8 +90,77 @@ def _unit_rows(vec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return vec / np.maximum(norm, 1e-12)[..., None], norm
 
 
-class TrajectoryStep:
-    """The trajectory subproblem, built once as a parametrised (DPP) cvxpy problem.
+class _KinematicProblem:
+    """Variables, kinematic constraints and the v_min linearisation shared by every step.
+
+    Positions are in km; velocity and acceleration in km per slot (per slot^2), so the
+    dynamics have unit coefficients whatever dt is, which keeps the KKT system well
+    conditioned.
+    """
+
+    dpp_max_slots = DPP_MAX_SLOTS
+
+    def __init__(self, model: LinkModel, *, linearization: str, solver_opts: dict):
+        if linearization not in ("norm", "squared"):
+            raise ValueError(linearization)
+        self.model = model
+        self.linearization = linearization
+        n = model.slots
+        self._opts = dict(solver_opts, ignore_dpp=n > self.dpp_max_slots)
+        self.solves = 0
+        dt = model.slot_s
+        self._vel_scale = dt / KM
+        self._acc_scale = dt * dt / KM
+        c = cp.Variable((n, 3), name="pos_km")
+        v = cp.Variable((n, 3), name="vel_km_slot")
+        a = cp.Variable((n - 1, 3), name="acc_km_slot2")
+        self._c, self._v, self._a = c, v, a
+        self.cons = [
+            c[1:] == c[:-1] + v[:-1] + 0.5 * a,
+            v[1:] == v[:-1] + a,
+            cp.SOC(np.full(n, model.speed_max_m_s * self._vel_scale), v, axis=1),
+            cp.SOC(np.full(n - 1, model.accel_max_m_s2 * self._acc_scale), a, axis=1),
+            c[:, 2] >= model.altitude_min_m / KM,
+            c[:, 2] <= model.altitude_max_m / KM,
+        ]
+        # ||v|| >= v_min, linearised: u . v >= rhs, at the samples and (optionally) the midpoints.
+        self._vmin_dir = cp.Parameter((n, 3), name="vmin_dir")
+        self._vmin_rhs = cp.Parameter(n, name="vmin_rhs")
+        self.cons.append(cp.sum(cp.multiply(self._vmin_dir, v), axis=1) >= self._vmin_rhs)
+        self._between = bool(model.speed_between_slots)
+        if self._between:
+            self._vmid_dir = cp.Parameter((n - 1, 3), name="vmid_dir")
+            self._vmid_rhs = cp.Parameter(n - 1, name="vmid_rhs")
+            v_mid = v[:-1] + 0.5 * a
+            self.cons.append(cp.sum(cp.multiply(self._vmid_dir, v_mid), axis=1) >= self._vmid_rhs)
+
+    def _speed_tangent(self, ref_vel_m_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Linear restriction ``u . v >= rhs`` of ``||v|| >= v_min`` at ``ref`` (rhs in km/slot)."""
+        vmin = self.model.speed_min_m_s
+        u, speed = _unit_rows(np.asarray(ref_vel_m_s, dtype=float))
+        if self.linearization == "norm":
+            rhs_m_s = np.full(len(speed), vmin)
+        else:  # eq. 14a divided by 2|v^r|
+            rhs_m_s = (vmin ** 2 + speed ** 2) / (2.0 * np.maximum(speed, 1e-12))
+        return u, rhs_m_s * self._vel_scale
+
+    def _set_kinematic_parameters(self, ref: Trajectory) -> None:
+        self._vmin_dir.value, self._vmin_rhs.value = self._speed_tangent(ref.vel_m_s)
+        if self._between:
+            self._vmid_dir.value, self._vmid_rhs.value = self._speed_tangent(
+                midpoint_velocity_m_s(ref, self.model.slot_s))
+
+    def _run(self, prob: cp.Problem) -> str:
+        self.solves += 1
+        return solve_problem(prob, self._opts)
+
+    def _trajectory(self) -> Trajectory:
+        return Trajectory(pos_m=self._c.value * KM, vel_m_s=self._v.value / self._vel_scale,
+                          acc_m_s2=self._a.value / self._acc_scale)
+
+
+class TrajectoryStep(_KinematicProblem):
+    """The trajectory subproblem for fixed power, built once as a parametrised (DPP) problem.
 
     Parameters
     ----------
@@ -94,44 +173,18 @@ class TrajectoryStep:
     def __init__(self, model: LinkModel, *, mode: str, linearization: str, solver_opts: dict):
         if mode not in ("minmax", "feasibility"):
             raise ValueError(mode)
-        if linearization not in ("norm", "squared"):
-            raise ValueError(linearization)
-        self.model = model
+        super().__init__(model, linearization=linearization, solver_opts=solver_opts)
         self.mode = mode
-        self.linearization = linearization
         n = model.slots
-        self._opts = dict(solver_opts, ignore_dpp=n > DPP_MAX_SLOTS)
-        self.solves = 0
-        dt = model.slot_s
+        c = self._c
         ship_km = model.ship_m / KM
         tbs_km = np.tile(model.tbs_m / KM, (n, 1))  # (T, 3): no broadcasting inside cvxpy
         self._ship_km = ship_km
-
-        # Velocity and acceleration in km per slot (per slot^2): the dynamics then have unit
-        # coefficients whatever dt is, which keeps the KKT system well conditioned.
-        self._vel_scale = dt / KM
-        self._acc_scale = dt * dt / KM
-        c = cp.Variable((n, 3), name="pos_km")
-        v = cp.Variable((n, 3), name="vel_km_slot")
-        a = cp.Variable((n - 1, 3), name="acc_km_slot2")
-        self._c, self._v, self._a = c, v, a
-        cons = [
-            c[1:] == c[:-1] + v[:-1] + 0.5 * a,
-            v[1:] == v[:-1] + a,
-            cp.SOC(np.full(n, model.speed_max_m_s * self._vel_scale), v, axis=1),
-            cp.SOC(np.full(n - 1, model.accel_max_m_s2 * self._acc_scale), a, axis=1),
-            c[:, 2] >= model.altitude_min_m / KM,
-            c[:, 2] <= model.altitude_max_m / KM,
-        ]
-        # ||v_t|| >= v_min, linearised: u_t . v_t >= rhs_t
-        self._vmin_dir = cp.Parameter((n, 3), name="vmin_dir")
-        self._vmin_rhs = cp.Parameter(n, name="vmin_rhs")
-        cons.append(cp.sum(cp.multiply(self._vmin_dir, v), axis=1) >= self._vmin_rhs)
+        cons = self.cons
 
         # Keep-out rows ||c_slot - center|| >= rho, linearised: u . c_slot >= rhs.
         centers, slots = [], []
-        users = model.satellite_m.shape[1]
-        for j in range(users):
+        for j in range(model.satellite_m.shape[1]):
             centers.append(model.satellite_m[:, j, :] / KM)
             slots.append(np.arange(n))
         if model.backhaul_kind == "satellite":
@@ -190,17 +243,10 @@ class TrajectoryStep:
             return u, along + rho_km
         return u, along + (rho_km ** 2 + dist ** 2) / (2.0 * np.maximum(dist, 1e-12))
 
-    def _set_parameters(self, ref_pos_m: np.ndarray, ref_vel_m_s: np.ndarray, power_w: np.ndarray) -> None:
+    def _set_parameters(self, ref: Trajectory, power_w: np.ndarray) -> None:
         m = self.model
-        ref_km = np.asarray(ref_pos_m, dtype=float) / KM
-        # v_min (14a): norm tangent u.v >= v_min, squared tangent u.v >= (v_min^2+|v^r|^2)/(2|v^r|)
-        u, speed = _unit_rows(np.asarray(ref_vel_m_s, dtype=float))
-        self._vmin_dir.value = u
-        if self.linearization == "norm":
-            rhs_m_s = np.full(m.slots, m.speed_min_m_s)
-        else:
-            rhs_m_s = (m.speed_min_m_s ** 2 + speed ** 2) / (2.0 * np.maximum(speed, 1e-12))
-        self._vmin_rhs.value = rhs_m_s * self._vel_scale
+        self._set_kinematic_parameters(ref)
+        ref_km = np.asarray(ref.pos_m, dtype=float) / KM
         # keep-out rows: interference (21c) and, for a satellite backhaul, the SNR cap.
         rho = []
         for j in range(m.satellite_m.shape[1]):
@@ -227,44 +273,38 @@ class TrajectoryStep:
                 self._bh_gamma.value = gamma / (s_km ** 2)[:, None]
                 self._bh_beta.value = beta / s_km ** 2
 
-    def _run(self) -> str:
-        self.solves += 1
-        return solve_problem(self._prob, self._opts)
-
     def _outcome(self, status: str, min_snr: float) -> StepOutcome:
-        ok = status in USABLE and self._c.value is not None
-        if not ok:
+        if status not in USABLE or self._c.value is None:
             return StepOutcome(status=status, ok=False)
-        return StepOutcome(status=status, ok=True, pos_m=self._c.value * KM,
-                           vel_m_s=self._v.value / self._vel_scale,
-                           acc_m_s2=self._a.value / self._acc_scale, min_snr=min_snr)
+        return StepOutcome(status=status, ok=True, trajectory=self._trajectory(), min_snr=min_snr)
 
     # -- public -----------------------------------------------------------------------
-    def solve_minmax(self, ref_pos_m, ref_vel_m_s, power_w) -> StepOutcome:
+    def solve_minmax(self, ref: Trajectory, power_w: np.ndarray) -> StepOutcome:
         """Fast mode: the trajectory maximising min_t P_t*g_t(c) for fixed P (one SOCP)."""
         if self.mode != "minmax":
             raise RuntimeError("built in feasibility mode")
-        self._set_parameters(ref_pos_m, ref_vel_m_s, power_w)
-        w_km = self._unit_snr_distance_km(np.asarray(power_w, dtype=float))
+        power_w = np.asarray(power_w, dtype=float)
+        self._set_parameters(ref, power_w)
+        w_km = self._unit_snr_distance_km(power_w)
         w_ref = float(np.max(w_km))
         self._w.value = w_km / w_ref
-        status = self._run()
+        status = self._run(self._prob)
         if status not in USABLE or self._r.value is None:
             return StepOutcome(status=status, ok=False)
         r_km = max(float(self._r.value), 1e-12)
         return self._outcome(status, (w_ref / r_km) ** self.model.exponent)
 
-    def solve_feasibility(self, ref_pos_m, ref_vel_m_s, power_w, target_snr: float) -> StepOutcome:
+    def solve_feasibility(self, ref: Trajectory, power_w: np.ndarray, target_snr: float) -> StepOutcome:
         """Paper mode: a trajectory meeting ``min_t snr_t >= target_snr`` if one exists (eq. 28)."""
         if self.mode != "feasibility":
             raise RuntimeError("built in minmax mode")
-        self._set_parameters(ref_pos_m, ref_vel_m_s, power_w)
-        self._radius.value = self._unit_snr_distance_km(np.asarray(power_w, dtype=float)) * target_snr ** (
-            -1.0 / self.model.exponent)
-        return self._outcome(self._run(), target_snr)
+        power_w = np.asarray(power_w, dtype=float)
+        self._set_parameters(ref, power_w)
+        self._radius.value = self._unit_snr_distance_km(power_w) * target_snr ** (-1.0 / self.model.exponent)
+        return self._outcome(self._run(self._prob), target_snr)
 
 
-class JointStep:
+class JointStep(_KinematicProblem):
     """Joint trajectory/power SCA step: one convex program over (c, v, a, r), power implicit.
 
     With the *minimal* power that meets a common SNR target Q in every slot,
@@ -285,33 +325,17 @@ class JointStep:
     alternation when interference or energy couple the slots.
     """
 
+    dpp_max_slots = JOINT_DPP_MAX_SLOTS
+
     def __init__(self, model: LinkModel, *, solver_opts: dict):
-        self.model = model
+        super().__init__(model, linearization="norm", solver_opts=solver_opts)
         n = model.slots
-        self._opts = dict(solver_opts, ignore_dpp=n > JOINT_DPP_MAX_SLOTS)
-        self.solves = 0
-        dt = model.slot_s
-        self._vel_scale = dt / KM
-        self._acc_scale = dt * dt / KM
+        c = self._c
         ship_km = model.ship_m / KM
-        self._ship_km = ship_km
         tbs_km = np.tile(model.tbs_m / KM, (n, 1))
-        c = cp.Variable((n, 3), name="pos_km")
-        v = cp.Variable((n, 3), name="vel_km_slot")
-        a = cp.Variable((n - 1, 3), name="acc_km_slot2")
         s = cp.Variable(name="r_over_r0", nonneg=True)
-        self._c, self._v, self._a, self._s = c, v, a, s
-        cons = [
-            c[1:] == c[:-1] + v[:-1] + 0.5 * a,
-            v[1:] == v[:-1] + a,
-            cp.SOC(np.full(n, model.speed_max_m_s * self._vel_scale), v, axis=1),
-            cp.SOC(np.full(n - 1, model.accel_max_m_s2 * self._acc_scale), a, axis=1),
-            c[:, 2] >= model.altitude_min_m / KM,
-            c[:, 2] <= model.altitude_max_m / KM,
-        ]
-        self._vmin_dir = cp.Parameter((n, 3))
-        self._vmin_rhs = cp.Parameter(n)
-        cons.append(cp.sum(cp.multiply(self._vmin_dir, v), axis=1) >= self._vmin_rhs)
+        self._s = s
+        cons = self.cons
         s_vec = s * np.ones(n)
         # P_max and backhaul: distance <= (coefficient) * r0 * s
         self._pmax_r = cp.Parameter(n, nonneg=True)
@@ -324,7 +348,7 @@ class JointStep:
             cons.append(s >= self._sat_s_min)
         # Interference, per user j: d_ai <= m0*(s + n - 1) - m0/4*(s - n)^2, n = u.(c - c_j)/D.
         self._interf = []
-        for j in range(model.satellite_m.shape[1]):
+        for _ in range(model.satellite_m.shape[1]):
             m0 = cp.Parameter(n, nonneg=True)
             m0_dir = cp.Parameter((n, 3))      # m0 * u / D
             m0_off = cp.Parameter(n)           # m0 * u.c_j / D
@@ -344,14 +368,11 @@ class JointStep:
         self._prob = cp.Problem(cp.Minimize(s), cons)
         assert self._prob.is_dcp(dpp=True)
 
-    def solve(self, ref_pos_m: np.ndarray, ref_vel_m_s: np.ndarray, ref_min_snr: float) -> StepOutcome:
+    def solve(self, ref: Trajectory, ref_min_snr: float) -> StepOutcome:
         """One joint step from a feasible plan with trajectory ``ref`` and min SNR ``ref_min_snr``."""
         m = self.model
-        n = m.slots
-        ref_km = np.asarray(ref_pos_m, dtype=float) / KM
-        u, _ = _unit_rows(np.asarray(ref_vel_m_s, dtype=float))
-        self._vmin_dir.value = u
-        self._vmin_rhs.value = np.full(n, m.speed_min_m_s * self._vel_scale)
+        self._set_kinematic_parameters(ref)
+        ref_km = np.asarray(ref.pos_m, dtype=float) / KM
         inv = 1.0 / m.exponent
         r0 = ref_min_snr ** -inv  # r = Q^(-1/varsigma), distances in metres
         self._pmax_r.value = (m.access_coef * m.max_power_w) ** inv * r0 / KM
@@ -374,11 +395,9 @@ class JointStep:
         budget_w = m.energy_budget_j / m.slot_s
         # sum_t Q0 (KM*d)^varsigma / B_t <= budget * s^varsigma   with Q0 = r0^-varsigma
         self._energy_w.value = ref_min_snr * KM ** m.exponent / m.access_coef / budget_w
-        self.solves += 1
-        status = solve_problem(self._prob, self._opts)
-        if status not in USABLE or self._c.value is None:
+        status = self._run(self._prob)
+        if status not in USABLE or self._c.value is None or self._s.value is None:
             return StepOutcome(status=status, ok=False)
         s_val = max(float(self._s.value), 1e-12)
-        return StepOutcome(status=status, ok=True, pos_m=self._c.value * KM,
-                           vel_m_s=self._v.value / self._vel_scale, acc_m_s2=self._a.value / self._acc_scale,
+        return StepOutcome(status=status, ok=True, trajectory=self._trajectory(),
                            min_snr=ref_min_snr * s_val ** -m.exponent)

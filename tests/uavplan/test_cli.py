@@ -25,7 +25,8 @@ def planned(tmp_path_factory):
 
 def test_plan_default_scenario_writes_the_contract(planned):
     out, proc = planned
-    assert {"result.json", "plan.png"} <= {p.name for p in out.iterdir()}
+    assert {p.name for p in out.iterdir()} == {"result.json", "plan.png", "mission.plan", "mission.waypoints",
+                                               "track.geojson", "track.kml", "power_schedule.csv"}
     doc = json.loads((out / "result.json").read_text())
     for key in ("min_snr_db", "min_rate_bps_hz", "method", "iterations", "history_min_snr_db", "solve_time_s",
                 "slot_s", "slots", "baselines", "constraints"):
@@ -111,3 +112,32 @@ def test_paper_method_from_cli(tmp_path):
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((tmp_path / "p" / "result.json").read_text())
     assert doc["method"] == "paper" and doc["scenario"]["solver"]["method"] == "paper"
+
+
+def test_export_each_format(planned, tmp_path):
+    out, _ = planned
+    for fmt, name in (("plan", "m.plan"), ("wpl", "m.waypoints"), ("geojson", "t.geojson"), ("kml", "t.kml"),
+                      ("csv", "p.csv")):
+        proc = run("export", out / "result.json", "--format", fmt, "-o", tmp_path / name)
+        assert proc.returncode == 0, proc.stderr
+        assert (tmp_path / name).stat().st_size > 100
+    # Same bytes as the files written by plan for the same options.
+    assert (tmp_path / "m.plan").read_text() == (out / "mission.plan").read_text()
+
+
+def test_export_never_overwrites_and_leaves_nothing_on_failure(planned, tmp_path):
+    out, _ = planned
+    target = tmp_path / "m.plan"
+    target.write_text("precious")
+    proc = run("export", out / "result.json", "--format", "plan", "-o", target)
+    assert proc.returncode == 2 and "--force" in proc.stderr
+    assert target.read_text() == "precious"
+    bad = tmp_path / "new.plan"
+    proc = run("export", out / "result.json", "--format", "plan", "-o", bad, "--airspeed-min", "25",
+               "--airspeed-max", "30")
+    assert proc.returncode == 2 and "outside the vehicle's [25, 30] m/s" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not bad.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.plan"]
+    proc = run("export", tmp_path / "nothing.json", "--format", "plan", "-o", bad)
+    assert proc.returncode == 2 and "not found" in proc.stderr

@@ -24,7 +24,7 @@ def _bisect(step, traj, power_w, upper, iters=60):
     lo, hi = 0.0, upper
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
-        if step.solve_feasibility(traj.pos_m, traj.vel_m_s, power_w, mid).ok:
+        if step.solve_feasibility(traj, power_w, mid).ok:
             lo = mid
         else:
             hi = mid
@@ -39,7 +39,7 @@ def test_minmax_socp_equals_bisection_over_feasibility(scene, linearization):
     power_w = evaluate_power(model, traj).power_w
     fast = TrajectoryStep(model, mode="minmax", linearization=linearization, solver_opts=SOLVER_OPTS)
     paper = TrajectoryStep(model, mode="feasibility", linearization=linearization, solver_opts=SOLVER_OPTS)
-    q_fast = fast.solve_minmax(traj.pos_m, traj.vel_m_s, power_w).min_snr
+    q_fast = fast.solve_minmax(traj, power_w).min_snr
     upper = float(np.min(power_w * model.access_coef * (model.altitude_min_m - 10.0) ** -model.exponent))
     q_bis = _bisect(paper, traj, power_w, upper)
     assert q_fast == pytest.approx(q_bis, rel=1e-5)
@@ -58,7 +58,10 @@ def _violations(model, pos, vel, acc, power_w):
         backhaul = np.full(model.slots, model.satellite_backhaul_snr)
     interference = power_w[:, None] * model.interference_coef * d_aj ** -model.exponent
     speed = np.linalg.norm(vel, axis=1)
+    # Chord speed of each leg = speed at the slot midpoint under constant acceleration.
+    chord_speed = np.linalg.norm(np.diff(pos, axis=0), axis=1) / dt
     return {
+        "v_chord": (1 - np.min(chord_speed) / model.speed_min_m_s) if model.speed_between_slots else -1.0,
         "backhaul": np.max(snr / backhaul) - 1,
         "interference": np.max(interference / model.interference_limit_w) - 1,
         "v_min": 1 - np.min(speed) / model.speed_min_m_s,
@@ -79,7 +82,7 @@ def test_fixed_power_step_is_a_restriction(scene, linearization):
     traj = blend_start(model, 0.75, solver_opts=SOLVER_OPTS)
     power_w = evaluate_power(model, traj).power_w
     step = TrajectoryStep(model, mode="minmax", linearization=linearization, solver_opts=SOLVER_OPTS)
-    out = step.solve_minmax(traj.pos_m, traj.vel_m_s, power_w)
+    out = step.solve_minmax(traj, power_w)
     assert out.ok
     viol = _violations(model, out.pos_m, out.vel_m_s, out.acc_m_s2, power_w)
     assert max(viol.values()) <= TOL_REL, viol
@@ -93,7 +96,7 @@ def test_joint_step_is_a_restriction_with_minimal_power(scene):
     model = link_model(PRESETS["paper"].replace(**scene))
     traj = blend_start(model, 0.5, solver_opts=SOLVER_OPTS)
     q0 = evaluate_power(model, traj).min_snr
-    out = JointStep(model, solver_opts=SOLVER_OPTS).solve(traj.pos_m, traj.vel_m_s, q0)
+    out = JointStep(model, solver_opts=SOLVER_OPTS).solve(traj, q0)
     assert out.ok
     assert out.min_snr >= q0 * (1 - TOL_REL)
     d_ai = np.linalg.norm(out.pos_m - model.ship_m, axis=1)

@@ -1,0 +1,276 @@
+"""Optimised plan -> flyable mission: waypoints, speed commands, takeoff, transit, RTL.
+
+Item sequence (QGC numbering; ArduPilot adds its home at wire seq 0):
+
+1. ``NAV_TAKEOFF`` at home (param1 = minimum pitch, altitude = takeoff height);
+2. ``DO_CHANGE_SPEED`` to the transit speed, ``NAV_WAYPOINT`` at the first slot position,
+   reached when service starts (t = 0); the UAV launches ``launch_lead_s`` earlier;
+3. per further slot k: ``DO_CHANGE_SPEED`` with the leg's average airspeed — the 3-D chord
+   between the exported waypoints (geodesic on WGS84 plus the height change) divided by the
+   slot time, so each waypoint is reached on time — then ``NAV_WAYPOINT`` at slot k;
+4. ``NAV_RETURN_TO_LAUNCH``.
+
+Speed commands are checked against the vehicle profile: ArduPlane silently ignores a
+``DO_CHANGE_SPEED`` outside [AIRSPEED_MIN, AIRSPEED_MAX], so an out-of-range leg is refused
+(or, with ``speed_policy="clamp"``, clamped and reported with the timing error it causes).
+
+Optional waypoint reduction keeps a slot waypoint only where dropping it would move the
+UAV's *timed* position (constant speed along the simplified legs) more than
+``reduce_tolerance_m`` from the plan at any slot time — a synchronous-distance
+Douglas-Peucker, so both the cross-track and the timing error are bounded by the tolerance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uavplan.errors import MissionValidationError
+from uavplan.result import PlanData
+from uavplan.units import w_to_dbm
+
+from .frames import WGS84, LocalFrame
+from .items import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
+
+__all__ = ["VehicleProfile", "ExportedMission", "ScheduleRow", "build_mission", "reduce_waypoints",
+           "leg_lengths_m", "ALTITUDE_MODES", "MAX_ITEMS_WARN"]
+
+ALTITUDE_MODES = ("relative", "amsl")
+MAX_ITEMS_WARN = 700
+"""Above this many items some autopilots run out of mission storage (ArduPilot on 16 kB boards)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class VehicleProfile:
+    """What the exporter needs to know about the aircraft.
+
+    airspeed_min_m_s, airspeed_max_m_s : float — ArduPlane AIRSPEED_MIN/MAX: commands outside are ignored
+    transit_speed_m_s : float — airspeed from takeoff to the first slot position
+    climb_rate_m_s : float — sustained climb rate (ArduPlane TECS_CLMB_MAX, default 5 m/s)
+    takeoff_alt_m : float — NAV_TAKEOFF height above home [m]
+    takeoff_pitch_deg : float — NAV_TAKEOFF param1, minimum pitch [deg]
+    """
+
+    airspeed_min_m_s: float
+    airspeed_max_m_s: float
+    transit_speed_m_s: float
+    climb_rate_m_s: float = 5.0
+    takeoff_alt_m: float = 100.0
+    takeoff_pitch_deg: float = 15.0
+
+    def __post_init__(self) -> None:
+        for name in ("airspeed_min_m_s", "airspeed_max_m_s", "transit_speed_m_s", "climb_rate_m_s", "takeoff_alt_m"):
+            v = getattr(self, name)
+            if not np.isfinite(v) or v <= 0:
+                raise MissionValidationError(f"vehicle profile: {name} = {v!r} must be a positive number")
+        if self.airspeed_min_m_s >= self.airspeed_max_m_s:
+            raise MissionValidationError(
+                f"vehicle profile: airspeed_min_m_s = {self.airspeed_min_m_s} must be below "
+                f"airspeed_max_m_s = {self.airspeed_max_m_s}")
+        if not self.airspeed_min_m_s <= self.transit_speed_m_s <= self.airspeed_max_m_s:
+            raise MissionValidationError(
+                f"vehicle profile: transit_speed_m_s = {self.transit_speed_m_s} is outside "
+                f"[{self.airspeed_min_m_s}, {self.airspeed_max_m_s}]: ArduPlane would ignore it")
+
+    @classmethod
+    def from_plan(cls, plan: PlanData, **overrides) -> "VehicleProfile":
+        """Profile from the scenario's speed limits; transit at the middle of the range."""
+        uav = plan.scenario.uav
+        overrides = {k: v for k, v in overrides.items() if v is not None}
+        lo = overrides.get("airspeed_min_m_s", uav.speed_min_m_s)
+        hi = overrides.get("airspeed_max_m_s", uav.speed_max_m_s)
+        kw = {"airspeed_min_m_s": lo, "airspeed_max_m_s": hi, "transit_speed_m_s": 0.5 * (lo + hi)}
+        kw.update(overrides)
+        return cls(**kw)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScheduleRow:
+    """One row of ``power_schedule.csv``: from ``t_s`` until the next row, transmit ``power_w``.
+
+    seq is the wire sequence number of the NAV_WAYPOINT whose arrival starts the slot (with
+    waypoint reduction: the last kept waypoint reached at or before ``t_s``).
+    """
+
+    t_s: float
+    seq: int
+    power_w: float
+
+    @property
+    def power_dbm(self) -> float:
+        return float(w_to_dbm(self.power_w))
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExportedMission:
+    """A mission built from a plan, with what the other exports need.
+
+    mission : Mission
+    waypoints_geo : (K, 3) float — [lat_deg, lon_deg, alt_amsl_m] of each kept slot waypoint
+    waypoint_slots : (K,) int — slot index of each kept waypoint
+    waypoint_seqs : (K,) int — wire seq of each kept waypoint
+    leg_speeds_m_s : (K-1,) float — commanded airspeed of each leg
+    leg_times_s : (K-1,) float — planned time of each leg [s]
+    launch_lead_s : float — launch this long before service starts [s]
+    schedule : list of ScheduleRow
+    warnings : list of str
+    """
+
+    mission: Mission
+    waypoints_geo: np.ndarray
+    waypoint_slots: np.ndarray
+    waypoint_seqs: np.ndarray
+    leg_speeds_m_s: np.ndarray
+    leg_times_s: np.ndarray
+    launch_lead_s: float
+    transit_distance_m: float
+    schedule: list[ScheduleRow]
+    home_geo: tuple[float, float, float]
+    takeoff_geo: tuple[float, float, float]
+    altitude_mode: str
+    reduce_tolerance_m: float | None = None
+    max_sync_error_m: float = 0.0
+    warnings: list[str] = field(default_factory=list)
+
+
+def leg_lengths_m(geo: np.ndarray) -> np.ndarray:
+    """(K-1,) 3-D chord lengths between consecutive [lat, lon, alt] points: geodesic + height."""
+    geo = np.asarray(geo, dtype=float)
+    _, _, horizontal = WGS84.inv(geo[:-1, 1], geo[:-1, 0], geo[1:, 1], geo[1:, 0])
+    return np.hypot(np.asarray(horizontal), np.diff(geo[:, 2]))
+
+
+def reduce_waypoints(pos_m: np.ndarray, times_s: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, float]:
+    """Indices of the waypoints to keep so that the timed path stays within ``tolerance_m``.
+
+    The error of a dropped point k between kept i < k < j is the distance between the plan's
+    position at t_k and the position at t_k when flying i -> j at constant speed
+    (synchronous Euclidean distance).  Returns (sorted kept indices, max error [m]).
+    """
+    pos = np.asarray(pos_m, dtype=float)
+    t = np.asarray(times_s, dtype=float)
+    n = len(pos)
+    keep = np.zeros(n, dtype=bool)
+    keep[[0, n - 1]] = True
+    worst = 0.0
+    stack = [(0, n - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j <= i + 1:
+            continue
+        k = np.arange(i + 1, j)
+        frac = ((t[k] - t[i]) / (t[j] - t[i]))[:, None]
+        err = np.linalg.norm(pos[k] - (pos[i] + frac * (pos[j] - pos[i])), axis=1)
+        m = int(np.argmax(err))
+        if err[m] > tolerance_m:
+            keep[k[m]] = True
+            stack += [(i, k[m]), (k[m], j)]
+        else:
+            worst = max(worst, float(err[m]))
+    return np.flatnonzero(keep), worst
+
+
+def _alt_field(alt_amsl_m: float, home_amsl_m: float, mode: str) -> tuple[int, float]:
+    if mode == "relative":
+        return MAV_FRAME["GLOBAL_RELATIVE_ALT"], alt_amsl_m - home_amsl_m
+    return MAV_FRAME["GLOBAL"], alt_amsl_m
+
+
+def _speed_item(speed_m_s: float) -> MissionItem:
+    # param1 0 = airspeed, param2 speed [m/s], param3 -1 = throttle unchanged (as QGC writes).
+    return MissionItem(command=MAV_CMD["DO_CHANGE_SPEED"], frame=MAV_FRAME["MISSION"], param1=0.0,
+                       param2=float(speed_m_s), param3=-1.0, param4=0.0)
+
+
+def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode: str = "relative",
+                  profile: VehicleProfile | None = None, speed_policy: str = "refuse",
+                  reduce_tolerance_m: float | None = None) -> ExportedMission:
+    """Turn a plan into a mission with timed waypoints and speed commands."""
+    if altitude_mode not in ALTITUDE_MODES:
+        raise MissionValidationError(f"--frame {altitude_mode!r}: use relative or amsl")
+    if speed_policy not in ("refuse", "clamp"):
+        raise MissionValidationError(f"speed policy {speed_policy!r}: use refuse or clamp")
+    if reduce_tolerance_m is not None and not reduce_tolerance_m > 0:
+        raise MissionValidationError(f"--reduce-tolerance-m {reduce_tolerance_m!r}: must be > 0 metres")
+    profile = profile or VehicleProfile.from_plan(plan)
+    sc = plan.scenario
+    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    warnings: list[str] = []
+
+    keep = np.arange(len(plan.pos_m))
+    sync_err = 0.0
+    if reduce_tolerance_m is not None:
+        keep, sync_err = reduce_waypoints(plan.pos_m, plan.times_s, reduce_tolerance_m)
+    geo = frame.pos_local_to_geodetic(plan.pos_m[keep])
+    times = plan.times_s[keep]
+    lengths = leg_lengths_m(geo)
+    leg_times = np.diff(times)
+    speeds = lengths / leg_times
+
+    lo, hi = profile.airspeed_min_m_s, profile.airspeed_max_m_s
+    bad = np.flatnonzero((speeds < lo - 1e-9) | (speeds > hi + 1e-9))
+    if bad.size:
+        k = int(bad[0])
+        detail = (f"leg {k} (slot {int(keep[k])} -> {int(keep[k + 1])}) needs {speeds[k]:.2f} m/s, outside the "
+                  f"vehicle's [{lo:g}, {hi:g}] m/s ({bad.size} leg(s) out of range)")
+        if speed_policy == "refuse":
+            raise MissionValidationError(
+                f"{detail}: ArduPlane ignores DO_CHANGE_SPEED outside [AIRSPEED_MIN, AIRSPEED_MAX]; re-plan with "
+                "[uav] speed limits inside the vehicle's, or export with --speed-policy clamp")
+        clamped = np.clip(speeds, lo, hi)
+        timing = np.max(np.abs(lengths / clamped - leg_times))
+        warnings.append(f"{detail}; clamped, so waypoints are reached up to {timing:.1f} s off plan")
+        speeds = clamped
+
+    # Home: the ground below the TBS, at the origin's datum.
+    tbs = np.asarray(sc.tbs.position_m, dtype=float)
+    home_lat, home_lon, home_amsl = (float(v) for v in frame.local_to_geodetic(tbs[0], tbs[1], 0.0))
+    home = home_item(home_lat, home_lon, home_amsl, current=True)
+
+    items: list[MissionItem] = []
+    off = 1 if autopilot == "ardupilot" else 0
+    to_frame, to_alt = _alt_field(home_amsl + profile.takeoff_alt_m, home_amsl, altitude_mode)
+    items.append(MissionItem(command=MAV_CMD["NAV_TAKEOFF"], frame=to_frame, param1=profile.takeoff_pitch_deg,
+                             latitude_deg=home_lat, longitude_deg=home_lon, altitude_m=to_alt))
+    # Transit: from the top of the takeoff climb to the first slot position.
+    takeoff_geo = np.array([[home_lat, home_lon, home_amsl + profile.takeoff_alt_m]])
+    transit_m = float(leg_lengths_m(np.vstack([takeoff_geo, geo[:1]]))[0])
+    climb_s = profile.takeoff_alt_m / profile.climb_rate_m_s
+    transit_s = max(transit_m / profile.transit_speed_m_s,
+                    abs(geo[0, 2] - takeoff_geo[0, 2]) / profile.climb_rate_m_s)
+    launch_lead_s = climb_s + transit_s
+    planned: dict[int, float] = {off: -transit_s}
+    items.append(_speed_item(profile.transit_speed_m_s))
+    seqs = []
+    for k in range(len(keep)):
+        if k > 0:
+            items.append(_speed_item(speeds[k - 1]))
+        wp_frame, wp_alt = _alt_field(float(geo[k, 2]), home_amsl, altitude_mode)
+        items.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=wp_frame, param4=0.0,
+                                 latitude_deg=float(geo[k, 0]), longitude_deg=float(geo[k, 1]), altitude_m=wp_alt))
+        seq = off + len(items) - 1
+        seqs.append(seq)
+        planned[seq] = float(times[k])
+    items.append(MissionItem(command=MAV_CMD["NAV_RETURN_TO_LAUNCH"], frame=MAV_FRAME["MISSION"]))
+    n_wire = len(items) + off
+    if n_wire > MAX_ITEMS_WARN:
+        warnings.append(f"{n_wire} mission items: more than some autopilots store (ArduPilot on 16 kB boards "
+                        f"holds about {MAX_ITEMS_WARN}); use --reduce-tolerance-m to thin the waypoints")
+
+    # Power schedule: slot k's power from t_k, keyed to the waypoint reached at or before t_k.
+    schedule = []
+    for k, (t_s, p_w) in enumerate(zip(plan.times_s, plan.power_w)):
+        j = int(np.searchsorted(keep, k, side="right")) - 1
+        schedule.append(ScheduleRow(t_s=float(t_s), seq=seqs[j], power_w=float(p_w)))
+
+    mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
+                      cruise_speed_m_s=float(profile.transit_speed_m_s), hover_speed_m_s=5.0,
+                      planned_time_s=planned)
+    return ExportedMission(mission=mission, waypoints_geo=geo, waypoint_slots=keep, waypoint_seqs=np.array(seqs),
+                           leg_speeds_m_s=speeds, leg_times_s=leg_times, launch_lead_s=launch_lead_s,
+                           transit_distance_m=transit_m, schedule=schedule,
+                           home_geo=(home_lat, home_lon, home_amsl),
+                           takeoff_geo=(home_lat, home_lon, home_amsl + profile.takeoff_alt_m),
+                           altitude_mode=altitude_mode,
+                           reduce_tolerance_m=reduce_tolerance_m, max_sync_error_m=sync_err, warnings=warnings)

@@ -1,0 +1,55 @@
+"""Write the mission exports of a plan: ``.plan``, ``.waypoints``, GeoJSON, KML, power CSV."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from uavplan.result import PlanData
+
+from .build import ExportedMission, VehicleProfile, build_mission
+from .geojson import write_geojson
+from .kml import write_kml
+from .qgc_plan import write_plan
+from .schedule import write_schedule
+from .wpl import write_wpl
+
+__all__ = ["FORMATS", "DEFAULT_NAMES", "render", "export_files", "make_export"]
+
+FORMATS = ("plan", "wpl", "geojson", "kml", "csv")
+DEFAULT_NAMES = {"plan": "mission.plan", "wpl": "mission.waypoints", "geojson": "track.geojson",
+                 "kml": "track.kml", "csv": "power_schedule.csv"}
+
+
+def make_export(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode: str = "relative",
+                speed_policy: str = "refuse", reduce_tolerance_m: float | None = None,
+                profile_overrides: dict | None = None) -> ExportedMission:
+    profile = VehicleProfile.from_plan(plan, **(profile_overrides or {}))
+    return build_mission(plan, autopilot=autopilot, altitude_mode=altitude_mode, profile=profile,
+                         speed_policy=speed_policy, reduce_tolerance_m=reduce_tolerance_m)
+
+
+def render(fmt: str, exp: ExportedMission, plan: PlanData, doc: dict[str, Any] | None = None) -> str:
+    """The text of one export format."""
+    if fmt == "plan":
+        return write_plan(exp.mission)
+    if fmt == "wpl":
+        return write_wpl(exp.mission)
+    if fmt == "geojson":
+        return write_geojson(exp, plan, doc)
+    if fmt == "kml":
+        return write_kml(exp, plan)
+    if fmt == "csv":
+        return write_schedule(exp.schedule)
+    raise ValueError(f"unknown format {fmt!r}; use one of {', '.join(FORMATS)}")
+
+
+def export_files(directory: Path, exp: ExportedMission, plan: PlanData, doc: dict[str, Any] | None = None) -> list[Path]:
+    """Write every format into ``directory`` under its default name."""
+    out = []
+    for fmt in FORMATS:
+        path = Path(directory) / DEFAULT_NAMES[fmt]
+        with open(path, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(render(fmt, exp, plan, doc))
+        out.append(path)
+    return out

@@ -1,0 +1,64 @@
+"""``power_schedule.csv``: the transmit power per slot, keyed to mission seq and time.
+
+Columns, in order: ``t_s`` (slot start, seconds after service start), ``seq`` (wire seq of
+the NAV_WAYPOINT whose arrival starts the slot), ``power_w``, ``power_dbm``.  The power of
+a row holds until the next row's ``t_s``; the last row holds for one slot.  Power is not a
+MAVLink mission item, so a payload controller applies it from MISSION_ITEM_REACHED/time.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+
+from uavplan.errors import MissionFormatError
+
+from .build import ScheduleRow
+
+__all__ = ["COLUMNS", "write_schedule", "read_schedule"]
+
+COLUMNS = ("t_s", "seq", "power_w", "power_dbm")
+
+
+def write_schedule(rows: list[ScheduleRow]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMNS)
+    for r in rows:
+        w.writerow([f"{r.t_s:.6f}", r.seq, f"{r.power_w:.9g}", f"{r.power_dbm:.6f}"])
+    return buf.getvalue()
+
+
+def read_schedule(path: str | Path) -> list[ScheduleRow]:
+    """Read a power schedule; errors name the file, line and column."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionFormatError(f"{p}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionFormatError(f"{p}: cannot read: {exc}") from None
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    if header is None or tuple(h.strip() for h in header) != COLUMNS:
+        raise MissionFormatError(f"{p}:1: expected the header {','.join(COLUMNS)}")
+    rows = []
+    for line_no, rec in enumerate(reader, start=2):
+        if not rec or not "".join(rec).strip():
+            continue
+        if len(rec) != 4:
+            raise MissionFormatError(f"{p}:{line_no}: expected 4 columns, got {len(rec)}")
+        try:
+            t_s, seq, power_w = float(rec[0]), int(rec[1]), float(rec[2])
+        except ValueError as exc:
+            raise MissionFormatError(f"{p}:{line_no}: {exc}") from None
+        if not (math.isfinite(t_s) and math.isfinite(power_w)) or power_w < 0:
+            raise MissionFormatError(f"{p}:{line_no}: t_s and power_w must be finite, power_w >= 0")
+        if rows and t_s <= rows[-1].t_s:
+            raise MissionFormatError(f"{p}:{line_no}: column t_s must increase")
+        rows.append(ScheduleRow(t_s=t_s, seq=seq, power_w=power_w))
+    if not rows:
+        raise MissionFormatError(f"{p}: no rows")
+    return rows

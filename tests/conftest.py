@@ -1,0 +1,55 @@
+"""Shared fixtures: paths, a planned default result, and real MAVSDK peers on loopback."""
+
+from __future__ import annotations
+
+import json
+import socket
+from pathlib import Path
+
+import pytest
+
+FIXTURES = Path(__file__).parent / "fixtures"
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def default_result(tmp_path_factory):
+    """(path to result.json, its document, PlanData) of the default scenario, planned once."""
+    from uavplan.planner import make_plan
+    from uavplan.result import read_result, write_result
+    from uavplan.scenario import PRESETS
+
+    out = tmp_path_factory.mktemp("default") / "result.json"
+    outcome = make_plan(PRESETS["paper"])
+    write_result(out, outcome.doc)
+    return out, json.loads(out.read_text()), read_result(out)
+
+
+@pytest.fixture(scope="session")
+def mavsdk_mission_raw():
+    """MAVSDK's MissionRaw plugin of a GCS connected over loopback UDP to a MAVSDK autopilot.
+
+    Its ``import_qgroundcontrol_mission`` / ``import_mission_planner_mission`` are the
+    third-party parsers our exports must satisfy.
+    """
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.mission_raw import MissionRaw
+
+    port = free_udp_port()
+    cfg = mavsdk.Configuration.create_with_component_type
+    autopilot = mavsdk.Mavsdk(cfg(mavsdk.ComponentType.AUTOPILOT))
+    autopilot.add_any_connection(f"udpin://127.0.0.1:{port}")
+    gcs = mavsdk.Mavsdk(cfg(mavsdk.ComponentType.GROUND_STATION))
+    gcs.add_any_connection(f"udpout://127.0.0.1:{port}")
+    system = gcs.first_autopilot(10.0)
+    assert system is not None, "MAVSDK GCS did not discover the MAVSDK autopilot on loopback"
+    plugin = MissionRaw(system)
+    yield plugin
+    plugin.destroy()
+    gcs.destroy()
+    autopilot.destroy()

@@ -1,0 +1,120 @@
+"""Plan -> mission: timing implied by the speed commands, flavours, validation, reduction."""
+
+import math
+
+import numpy as np
+import pytest
+from geographiclib.geodesic import Geodesic
+
+from mission_io.build import VehicleProfile, build_mission, reduce_waypoints
+from mission_io.frames import LocalFrame
+from mission_io.items import MAV_CMD
+from uavplan.errors import MissionValidationError
+
+TOL_TIME_REL = 0.01
+
+
+def _implied_leg_times(mission):
+    """Walk the items like an autopilot: each NAV_WAYPOINT is flown at the last commanded speed."""
+    home_alt = mission.home.altitude_m
+    speed, prev, times = None, None, []
+    for it in mission.items:
+        if it.command == MAV_CMD["DO_CHANGE_SPEED"]:
+            speed = it.param2
+        elif it.command == MAV_CMD["NAV_WAYPOINT"]:
+            alt = it.altitude_m + (home_alt if it.frame == 3 else 0.0)
+            if prev is not None:
+                g = Geodesic.WGS84.Inverse(prev[0], prev[1], it.latitude_deg, it.longitude_deg)
+                times.append(math.hypot(g["s12"], alt - prev[2]) / speed)
+            prev = (it.latitude_deg, it.longitude_deg, alt)
+    return np.array(times)
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+@pytest.mark.parametrize("altitude_mode", ["relative", "amsl"])
+def test_speed_commands_reproduce_slot_times(default_result, autopilot, altitude_mode):
+    _, _, plan = default_result
+    exp = build_mission(plan, autopilot=autopilot, altitude_mode=altitude_mode)
+    times = _implied_leg_times(exp.mission)
+    planned = np.diff(plan.times_s)
+    assert times.shape == planned.shape
+    np.testing.assert_allclose(times, planned, rtol=TOL_TIME_REL)
+    assert np.max(np.abs(times / planned - 1)) < 1e-6  # in fact exact up to rounding
+
+
+def test_structure_of_the_mission(default_result):
+    _, _, plan = default_result
+    exp = build_mission(plan)
+    m = exp.mission
+    cmds = [it.command for it in m.items]
+    assert cmds[0] == MAV_CMD["NAV_TAKEOFF"]
+    assert cmds[1] == MAV_CMD["DO_CHANGE_SPEED"] and cmds[2] == MAV_CMD["NAV_WAYPOINT"]
+    assert cmds[-1] == MAV_CMD["NAV_RETURN_TO_LAUNCH"]
+    assert cmds.count(MAV_CMD["NAV_WAYPOINT"]) == plan.pos_m.shape[0]
+    assert cmds.count(MAV_CMD["DO_CHANGE_SPEED"]) == plan.pos_m.shape[0]
+    for it in m.items:
+        if it.command == MAV_CMD["DO_CHANGE_SPEED"]:
+            assert (it.param1, it.param3, it.frame) == (0.0, -1.0, 2)
+    wire = m.wire_items()
+    assert wire[0].command == 16 and wire[0].frame == 0  # ArduPilot home at seq 0
+    assert len(wire) == len(m.items) + 1
+    px4 = build_mission(plan, autopilot="px4").mission
+    assert len(px4.wire_items()) == len(px4.items)
+    # Waypoint positions are the plan's, converted with the scenario's frame.
+    sc = plan.scenario
+    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    wps = [it for it in m.items if it.command == 16]
+    x, y, z = frame.geodetic_to_local(np.array([w.latitude_deg for w in wps]), np.array([w.longitude_deg for w in wps]),
+                                      np.array([w.altitude_m for w in wps]) + m.home.altitude_m)
+    np.testing.assert_allclose(np.column_stack([x, y, z]), plan.pos_m, atol=1e-3)
+    # Planned arrival times keyed by wire seq; schedule keyed to the same seqs.
+    assert [m.planned_time_s[s] for s in exp.waypoint_seqs] == list(plan.times_s)
+    assert [r.seq for r in exp.schedule] == list(exp.waypoint_seqs)
+    assert exp.launch_lead_s > exp.transit_distance_m / exp.mission.cruise_speed_m_s
+
+
+def test_out_of_range_speed_is_refused_or_clamped(default_result):
+    _, _, plan = default_result
+    slow = VehicleProfile(airspeed_min_m_s=22.0, airspeed_max_m_s=30.0, transit_speed_m_s=25.0)
+    with pytest.raises(MissionValidationError, match=r"leg \d+ .* outside the vehicle's \[22, 30\] m/s"):
+        build_mission(plan, profile=slow)
+    exp = build_mission(plan, profile=slow, speed_policy="clamp")
+    assert exp.warnings and "clamped" in exp.warnings[0]
+    assert np.all((exp.leg_speeds_m_s >= 22.0) & (exp.leg_speeds_m_s <= 30.0))
+    with pytest.raises(MissionValidationError, match="transit_speed_m_s"):
+        VehicleProfile(airspeed_min_m_s=10.0, airspeed_max_m_s=30.0, transit_speed_m_s=45.0)
+
+
+def test_reduction_bounds_the_timed_position_error():
+    rng = np.random.default_rng(3)
+    t = np.arange(600.0)
+    pos = np.column_stack([30.0 * t, 500 * np.sin(t / 50.0), 2600 + 0 * t]) + rng.normal(0, 2, (600, 3))
+    for tol in (5.0, 50.0, 200.0):
+        keep, worst = reduce_waypoints(pos, t, tol)
+        assert keep[0] == 0 and keep[-1] == 599 and np.all(np.diff(keep) > 0)
+        # Independent check: position at every planned time when flying the kept legs at constant speed.
+        for i, j in zip(keep[:-1], keep[1:]):
+            k = np.arange(i, j + 1)
+            interp = pos[i] + ((t[k] - t[i]) / (t[j] - t[i]))[:, None] * (pos[j] - pos[i])
+            assert np.max(np.linalg.norm(pos[k] - interp, axis=1)) <= tol + 1e-9
+        assert worst <= tol
+    assert len(reduce_waypoints(pos, t, 200.0)[0]) < len(reduce_waypoints(pos, t, 5.0)[0]) < 600
+
+
+def test_reduced_export_keeps_timing(default_result):
+    _, _, plan = default_result
+    exp = build_mission(plan, reduce_tolerance_m=800.0)
+    assert len(exp.waypoints_geo) < plan.pos_m.shape[0]
+    times = _implied_leg_times(exp.mission)
+    np.testing.assert_allclose(times, np.diff(plan.times_s[exp.waypoint_slots]), rtol=TOL_TIME_REL)
+    # Every slot has a schedule row; rows of dropped slots point at the last kept waypoint.
+    assert len(exp.schedule) == plan.pos_m.shape[0]
+    assert all(r.seq in set(exp.waypoint_seqs) for r in exp.schedule)
+
+
+def test_bad_export_options(default_result):
+    _, _, plan = default_result
+    with pytest.raises(MissionValidationError, match="frame"):
+        build_mission(plan, altitude_mode="agl")
+    with pytest.raises(MissionValidationError, match="reduce-tolerance"):
+        build_mission(plan, reduce_tolerance_m=-1.0)
