@@ -20,7 +20,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from uavplan.errors import MissionFormatError
+from uavplan.errors import MissionFormatError, read_text_file
 
 from .items import Mission, MissionItem, home_item, is_positional
 
@@ -178,11 +178,4 @@ def parse_plan(text: str, *, source: str = "plan") -> Mission:
 
 def read_plan(path: str | Path) -> Mission:
     """Read a ``.plan`` file; errors name the file and the offending key."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissionFormatError(f"{p}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionFormatError(f"{p}: cannot read: {exc}") from None
-    return parse_plan(text, source=str(p))
+    return parse_plan(read_text_file(path, MissionFormatError), source=str(path))

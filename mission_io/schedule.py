@@ -13,7 +13,7 @@ import io
 import math
 from pathlib import Path
 
-from uavplan.errors import MissionFormatError
+from uavplan.errors import MissionFormatError, read_text_file
 
 from .build import ScheduleRow
 
@@ -34,12 +34,7 @@ def write_schedule(rows: list[ScheduleRow]) -> str:
 def read_schedule(path: str | Path) -> list[ScheduleRow]:
     """Read a power schedule; errors name the file, line and column."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissionFormatError(f"{p}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionFormatError(f"{p}: cannot read: {exc}") from None
+    text = read_text_file(p, MissionFormatError, "power schedule")
     reader = csv.reader(io.StringIO(text))
     header = next(reader, None)
     if header is None or tuple(h.strip() for h in header) != COLUMNS:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from uavplan.errors import MissionFormatError
+from uavplan.errors import MissionFormatError, read_text_file
 
 from .items import Mission, MissionItem
 
@@ -109,11 +109,4 @@ def parse_wpl(text: str, *, source: str = "waypoints", autopilot: str = "ardupil
 
 def read_wpl(path: str | Path, *, autopilot: str = "ardupilot") -> Mission:
     """Read a ``QGC WPL 110`` file (LF or CRLF)."""
-    p = Path(path)
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise MissionFormatError(f"{p}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionFormatError(f"{p}: cannot read: {exc}") from None
-    return parse_wpl(text, source=str(p), autopilot=autopilot)
+    return parse_wpl(read_text_file(path, MissionFormatError), source=str(path), autopilot=autopilot)

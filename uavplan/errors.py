@@ -53,3 +53,20 @@ class UploadError(UavplanError):
     """The link or the vehicle failed during a mission transfer."""
 
     exit_code = 4
+
+
+def read_text_file(path, error_cls: type[UavplanError], what: str = "file") -> str:
+    """Read a UTF-8 text file, turning OS and decoding errors into ``error_cls`` naming the file."""
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        return p.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise error_cls(f"{p}: {what} not found") from None
+    except IsADirectoryError:
+        raise error_cls(f"{p}: is a directory, expected a {what}") from None
+    except OSError as exc:
+        raise error_cls(f"{p}: cannot read {what}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise error_cls(f"{p}: {what} is not UTF-8 text") from None

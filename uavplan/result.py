@@ -27,7 +27,7 @@ import numpy as np
 
 from . import __version__
 from .channel import LinkModel
-from .errors import InputError, ScenarioError
+from .errors import InputError, ScenarioError, read_text_file
 from .power import combined_cap
 from .rate import ergodic_rate
 from .scenario import Scenario, scenario_from_dict, scenario_to_dict
@@ -192,11 +192,7 @@ def read_result(path: str | Path) -> PlanData:
     """Read a ``result.json``; errors name the file and the missing or bad key."""
     p = Path(path)
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{p}: result file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{p}: cannot read result file: {exc}") from None
+        doc = json.loads(read_text_file(p, InputError, "result file"))
     except json.JSONDecodeError as exc:
         raise InputError(f"{p}:{exc.lineno}:{exc.colno}: not valid JSON: {exc.msg}") from None
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:

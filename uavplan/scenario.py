@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
-from .errors import ScenarioError
+from .errors import ScenarioError, read_text_file
 
 __all__ = [
     "Origin",
@@ -414,18 +414,7 @@ def parse_scenario(text: str, *, source: str = "scenario") -> Scenario:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario TOML file."""
-    p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise ScenarioError(f"{p}: scenario file not found") from None
-    except OSError as exc:
-        raise ScenarioError(f"{p}: cannot read scenario file: {exc.strerror}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{p}: scenario file is not UTF-8 text") from None
-    return parse_scenario(text, source=str(p))
+    return parse_scenario(read_text_file(path, ScenarioError, "scenario file"), source=str(path))
 
 
 def _toml_value(value: Any) -> str:
