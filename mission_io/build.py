@@ -30,7 +30,7 @@ from uavplan.errors import MissionValidationError
 from uavplan.result import PlanData
 from uavplan.units import w_to_dbm
 
-from .frames import WGS84, LocalFrame
+from .frames import WGS84, LocalFrame, flat_earth_report
 from .items import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 
 __all__ = ["VehicleProfile", "ExportedMission", "ScheduleRow", "build_mission", "reduce_waypoints",
@@ -131,6 +131,7 @@ class ExportedMission:
     altitude_mode: str
     reduce_tolerance_m: float | None = None
     max_sync_error_m: float = 0.0
+    flat_earth: dict[str, dict[str, float]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 
 
@@ -264,6 +265,17 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
         j = int(np.searchsorted(keep, k, side="right")) - 1
         schedule.append(ScheduleRow(t_s=float(t_s), seq=seqs[j], power_w=float(p_w)))
 
+    # What the optimizer's flat-earth distances miss on each link (DESIGN.md §3).
+    exponent = sc.channel.pathloss_exponent
+    links = {"access": plan.ship_m, "backhaul": np.tile(tbs, (len(plan.pos_m), 1))}
+    flat = {}
+    for name, other in links.items():
+        rep = flat_earth_report(frame, plan.pos_m, other)
+        rep["max_pathloss_error_db"] = float(10.0 * exponent * np.log10(1.0 + rep["max_distance_error_rel"]))
+        flat[name] = rep
+    if flat["backhaul"]["min_line_of_sight_clearance_m"] < 0:
+        warnings.append("the TBS-UAV line of sight is blocked by the Earth's curvature in at least one slot")
+
     mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
                       cruise_speed_m_s=float(profile.transit_speed_m_s), hover_speed_m_s=5.0,
                       planned_time_s=planned)
@@ -273,4 +285,5 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
                            home_geo=(home_lat, home_lon, home_amsl),
                            takeoff_geo=(home_lat, home_lon, home_amsl + profile.takeoff_alt_m),
                            altitude_mode=altitude_mode,
-                           reduce_tolerance_m=reduce_tolerance_m, max_sync_error_m=sync_err, warnings=warnings)
+                           reduce_tolerance_m=reduce_tolerance_m, max_sync_error_m=sync_err, flat_earth=flat,
+                           warnings=warnings)

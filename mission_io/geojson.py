@@ -37,7 +37,8 @@ def geojson_document(exp: ExportedMission, plan: PlanData, doc: dict[str, Any] |
         {"type": "Feature", "geometry": {"type": "LineString", "coordinates": track},
          "properties": {"name": "uav track", "altitude_reference": "AMSL", "launch_lead_s": round(exp.launch_lead_s, 3),
                         "transit_distance_m": round(exp.transit_distance_m, 3), "autopilot": exp.mission.autopilot,
-                        "min_rate_bps_hz": plan.min_rate_bps_hz, "min_snr_db": plan.min_snr_db}},
+                        "min_rate_bps_hz": plan.min_rate_bps_hz, "min_snr_db": plan.min_snr_db,
+                        "flat_earth": exp.flat_earth}},
         {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [_coord(*g) for g in ship]},
          "properties": {"name": "ship track", "altitude_reference": "AMSL"}},
     ]

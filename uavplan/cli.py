@@ -109,6 +109,13 @@ def _export_summary(exp) -> list[str]:
     if exp.reduce_tolerance_m is not None:
         lines.append(f"  waypoint reduction: tolerance {exp.reduce_tolerance_m:g} m, largest timed-position "
                      f"error {exp.max_sync_error_m:.2f} m")
+    fe = exp.flat_earth
+    if fe:
+        lines.append(f"  flat-earth error: backhaul distance up to {fe['backhaul']['max_distance_error_m']:.0f} m "
+                     f"({fe['backhaul']['max_pathloss_error_db']:.3f} dB), access "
+                     f"{fe['access']['max_distance_error_m']:.1f} m; Earth bulge under the backhaul up to "
+                     f"{fe['backhaul']['max_bulge_m']:.0f} m, line-of-sight clearance "
+                     f"{fe['backhaul']['min_line_of_sight_clearance_m']:.0f} m")
     lines += [f"  warning: {w}" for w in exp.warnings]
     return lines
 
