@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from . import __version__
-from .errors import UavplanError
+from .errors import InputError, UavplanError
 from .scenario import PRESETS, Scenario, load_scenario, scenario_to_toml
 
 __all__ = ["main", "build_parser", "format_summary"]
@@ -68,9 +68,53 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     _export_options(p)
 
+    p = sub.add_parser("upload", help="upload a mission to an autopilot over MAVLink and verify it by read-back")
+    p.add_argument("mission", type=Path, help="mission.plan or mission.waypoints")
+    _link_options(p)
+
+    p = sub.add_parser("download", help="download an autopilot's mission into a file")
+    p.add_argument("-o", "--output", required=True, type=Path, help="output file (.plan, else QGC WPL 110)")
+    p.add_argument("--format", choices=("plan", "wpl"), help="file format (default: from the file name)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    _link_options(p)
+
     p = sub.add_parser("scenario", help="print a complete, commented scenario TOML")
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper")
     return parser
+
+
+def _link_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("MAVLink link")
+    g.add_argument("--connect", required=True, metavar="URL",
+                   help="udpin:HOST:PORT (the vehicle connects to us, as ArduPilot SITL), udpout:HOST:PORT "
+                        "(the vehicle listens), tcp:HOST:PORT or a serial device")
+    g.add_argument("--target-system", type=int, metavar="ID", help="autopilot system id (default: the first heard)")
+    g.add_argument("--target-component", type=int, metavar="ID", help="autopilot component id")
+    g.add_argument("--timeout", type=float, default=1.5, metavar="S",
+                   help="silence before a resend (default: %(default)s s)")
+    g.add_argument("--retries", type=int, default=5, help="resends in a row before giving up (default: %(default)s)")
+    g.add_argument("--wait", type=float, metavar="S",
+                   help="how long to wait for the autopilot's heartbeat (default: timeout x (retries + 1))")
+    g.add_argument("--signing-key-file", type=Path, metavar="FILE",
+                   help="MAVLink 2 signing key: 32 raw bytes, 64 hex digits or a passphrase (never printed)")
+    g.add_argument("--sign", action="store_true", help="sign outgoing messages (needs --signing-key-file)")
+    g.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+
+
+def _open_link(args: argparse.Namespace):
+    from mission_io.link import MavLink, load_signing_key
+    from mission_io.transfer import TransferSettings
+
+    try:
+        settings = TransferSettings(timeout_s=args.timeout, retries=args.retries)
+    except ValueError as exc:
+        raise InputError(f"--timeout/--retries: {exc}") from None
+    if args.sign and args.signing_key_file is None:
+        raise InputError("--sign needs --signing-key-file FILE")
+    key = load_signing_key(args.signing_key_file) if args.signing_key_file else None
+    wait_s = args.wait if args.wait is not None else args.timeout * (args.retries + 1)
+    link = MavLink(args.connect, signing_key=key, sign=args.sign)
+    return link, settings, wait_s
 
 
 def _export_options(p: argparse.ArgumentParser) -> None:
@@ -200,8 +244,6 @@ def cmd_export(args: argparse.Namespace) -> int:
     from .result import read_result
 
     if args.output.exists() and not args.force:
-        from .errors import InputError
-
         raise InputError(f"{args.output}: file exists; choose another name or add --force to overwrite it")
     plan_data = read_result(args.result)
     doc = json.loads(args.result.read_text(encoding="utf-8"))
@@ -212,12 +254,73 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_upload(args: argparse.Namespace) -> int:
+    import json
+
+    from mission_io.vehicle_io import read_mission_file, upload_and_verify
+
+    mission = read_mission_file(args.mission)
+    link, settings, wait_s = _open_link(args)
+    from tqdm import tqdm
+
+    bar = tqdm(desc="upload", unit=" item", file=sys.stderr, disable=True if args.json else None, leave=False)
+
+    def set_total(n: int) -> None:
+        bar.total = n
+        bar.refresh()
+
+    try:
+        report = upload_and_verify(mission, link, settings=settings, wait_s=wait_s, target_system=args.target_system,
+                                   target_component=args.target_component, progress=bar.update, on_total=set_total)
+    finally:
+        bar.close()
+        link.close()
+    if args.json:
+        print(json.dumps(report))
+    else:
+        t = report["target"]
+        print(f"uploaded {report['items']} items to system {t['system']}/{t['component']} ({t['flavour']}) in "
+              f"{report['upload_s']:.2f} s ({report['items_per_s']} items/s, {report['resends']} resends); "
+              f"acknowledged and verified by read-back (items {report['compared_from_seq']}..{report['items'] - 1})")
+    return 0
+
+
+def cmd_download(args: argparse.Namespace) -> int:
+    import json
+
+    from mission_io.qgc_plan import write_plan
+    from mission_io.vehicle_io import download_to_mission
+    from mission_io.wpl import write_wpl
+
+    from .output import write_file_atomically
+
+    if args.output.exists() and not args.force:
+        raise InputError(f"{args.output}: file exists; choose another name or add --force to overwrite it")
+    fmt = args.format or ("plan" if args.output.suffix.lower() == ".plan" else "wpl")
+    link, settings, wait_s = _open_link(args)
+    try:
+        mission, info = download_to_mission(link, settings=settings, wait_s=wait_s, target_system=args.target_system,
+                                            target_component=args.target_component)
+    finally:
+        link.close()
+    text = write_plan(mission) if fmt == "plan" else write_wpl(mission)
+    write_file_atomically(args.output, text, force=args.force)
+    info["output"] = str(args.output)
+    if args.json:
+        print(json.dumps(info))
+    else:
+        print(f"downloaded {info['items']} items from system {info['target']['system']} ({info['target']['flavour']}) "
+              f"into {args.output} ({fmt})")
+    return 0
+
+
 def cmd_scenario(args: argparse.Namespace) -> int:
     sys.stdout.write(scenario_to_toml(PRESETS[args.preset], title=f"uavplan scenario — preset '{args.preset}'"))
     return 0
 
 
-COMMANDS = {"plan": cmd_plan, "export": cmd_export, "scenario": cmd_scenario}
+COMMANDS = {"plan": cmd_plan, "export": cmd_export, "upload": cmd_upload, "download": cmd_download,
+            "scenario": cmd_scenario}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -228,6 +331,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UavplanError as exc:
         if args.debug:
             raise
+        if getattr(args, "json", False):
+            import json
+
+            print(json.dumps({"status": "error", "error": str(exc), "exit_code": exc.exit_code}))
         print(f"uavplan: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:

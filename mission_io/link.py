@@ -1,0 +1,175 @@
+"""A MAVLink connection for mission transfer: URL handling, heartbeats, autopilot discovery, signing.
+
+URLs are pymavlink's: ``udpout:HOST:PORT`` sends to a listening vehicle, ``udpin:HOST:PORT``
+listens for a vehicle that is the UDP client (ArduPilot SITL's ``--serial0
+udpclient:127.0.0.1:14550`` and most radio bridges); ``tcp:HOST:PORT`` and serial devices
+work too.  MAVSDK-style ``udpin://HOST:PORT`` is accepted and rewritten.
+
+The link sends a GCS heartbeat once a second while it waits (a vehicle on ``udpin`` only
+learns the ground station's address from its first packet) and discovers the autopilot
+from its heartbeats, ignoring ground stations and other non-autopilot components.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from uavplan.errors import InputError, UploadError
+
+__all__ = ["Target", "MavLink", "load_signing_key", "normalise_url", "AUTOPILOT_NAMES"]
+
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
+AUTOPILOT_NAMES = {3: "ardupilot", 12: "px4"}
+
+
+def normalise_url(url: str) -> str:
+    """Accept MAVSDK-style ``udpin://h:p`` as well as pymavlink's ``udpin:h:p``."""
+    m = re.fullmatch(r"(udpin|udpout|udp|tcp|tcpin)://(.+)", url)
+    if m:
+        url = f"{m.group(1)}:{m.group(2)}"
+    if not re.fullmatch(r"(udpin|udpout|udp|tcp|tcpin):[^:]+:\d+|/dev/\S+|COM\d+(,\d+)?|[^:]+,\d+", url):
+        raise InputError(f"--connect {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device")
+    return url
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """A 32-byte MAVLink 2 signing key from a file: 32 raw bytes, 64 hex digits, or a passphrase
+    (hashed with SHA-256, as MAVProxy's ``signing setup`` does).  The key is never printed."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise InputError(f"--signing-key-file {p}: cannot read: {exc.strerror}") from None
+    if len(raw) == 32:
+        return raw
+    text = raw.decode("utf-8", errors="replace").strip()
+    if not text:
+        raise InputError(f"--signing-key-file {p}: file is empty")
+    if re.fullmatch(r"[0-9a-fA-F]{64}", text):
+        return bytes.fromhex(text)
+    return hashlib.sha256(text.encode("utf-8")).digest()
+
+
+@dataclass(frozen=True)
+class Target:
+    """The discovered autopilot: MAVLink ids, MAV_AUTOPILOT and MAV_TYPE."""
+
+    system: int
+    component: int
+    autopilot: int
+    vehicle_type: int
+
+    @property
+    def flavour(self) -> str | None:
+        return AUTOPILOT_NAMES.get(self.autopilot)
+
+
+class MavLink:
+    """A pymavlink connection with the timing the mission protocol needs.
+
+    Parameters
+    ----------
+    url : str — see module docstring
+    source_system, source_component : int — our ids (255/190 = a mission planner GCS)
+    signing_key : bytes or None — enables MAVLink 2 signing checks of incoming messages
+    sign : bool — also sign what we send (needs ``signing_key``)
+    """
+
+    def __init__(self, url: str, *, source_system: int = 255, source_component: int = 190,
+                 signing_key: bytes | None = None, sign: bool = False):
+        os.environ.setdefault("MAVLINK20", "1")
+        from pymavlink import mavutil
+
+        self._mavutil = mavutil
+        self.url = normalise_url(url)
+        if sign and signing_key is None:
+            raise InputError("--sign needs --signing-key-file")
+        try:
+            self.conn = mavutil.mavlink_connection(self.url, source_system=source_system,
+                                                   source_component=source_component, dialect="ardupilotmega",
+                                                   autoreconnect=True)
+        except OSError as exc:
+            raise UploadError(f"{self.url}: cannot open the connection: {exc.strerror or exc}") from None
+        self.mav = self.conn.mav
+        self.mavlink = mavutil.mavlink
+        if signing_key is not None:
+            self.conn.setup_signing(signing_key, sign_outgoing=sign)
+        self._last_heartbeat = 0.0
+        self.sent = 0
+        self.received = 0
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except OSError:
+            pass
+
+    def __enter__(self) -> "MavLink":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def heartbeat(self, *, force: bool = False) -> None:
+        """Send our GCS heartbeat if a second has passed since the last one."""
+        now = time.monotonic()
+        if force or now - self._last_heartbeat >= 1.0:
+            self._last_heartbeat = now
+            try:
+                self.mav.heartbeat_send(self.mavlink.MAV_TYPE_GCS, self.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            except OSError:
+                pass  # udpin before the vehicle's first packet has no peer yet
+
+    def send(self, msg) -> None:
+        try:
+            self.mav.send(msg)
+        except OSError as exc:
+            raise UploadError(f"{self.url}: send failed: {exc.strerror or exc}") from None
+        self.sent += 1
+
+    def recv(self, types: list[str] | None, timeout_s: float):
+        """The next message of ``types`` within ``timeout_s`` (None on silence); heartbeats continue."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self.heartbeat()
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            msg = self.conn.recv_match(type=types, blocking=True, timeout=min(left, 0.2))
+            if msg is not None and msg.get_type() != "BAD_DATA":
+                self.received += 1
+                return msg
+
+    def wait_autopilot(self, *, timeout_s: float = 10.0, target_system: int | None = None,
+                       target_component: int | None = None) -> Target:
+        """Wait for an autopilot heartbeat (ground stations and non-autopilot components ignored)."""
+        heard = []
+        deadline = time.monotonic() + timeout_s
+        self.heartbeat(force=True)
+        while time.monotonic() < deadline:
+            msg = self.recv(["HEARTBEAT"], deadline - time.monotonic())
+            if msg is None:
+                break
+            sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+            if msg.type == MAV_TYPE_GCS or msg.autopilot == MAV_AUTOPILOT_INVALID:
+                heard.append(f"{sysid}/{compid} (not an autopilot)")
+                continue
+            if target_system is not None and sysid != target_system:
+                heard.append(f"{sysid}/{compid}")
+                continue
+            if target_component is not None and compid != target_component:
+                heard.append(f"{sysid}/{compid}")
+                continue
+            return Target(sysid, compid, msg.autopilot, msg.type)
+        want = "" if target_system is None else f" with system id {target_system}"
+        want += "" if target_component is None else f" component {target_component}"
+        others = f"; heard {', '.join(sorted(set(heard)))}" if heard else "; heard nothing"
+        raise UploadError(f"{self.url}: no autopilot heartbeat{want} within {timeout_s:g} s{others}; "
+                          "check the URL (udpin for a vehicle that connects to us, udpout for one that listens), "
+                          "--target-system and signing")

@@ -1,0 +1,304 @@
+"""The MAVLink mission protocol (https://mavlink.io/en/services/mission.html), client side.
+
+pymavlink has the messages but no state machine; this module is that state machine.
+
+Upload: ``MISSION_COUNT`` -> the vehicle requests each item with ``MISSION_REQUEST_INT`` *or*
+the deprecated ``MISSION_REQUEST`` (ArduPilot uses the latter) -> we answer with
+``MISSION_ITEM_INT`` -> ``MISSION_ACK``.  Requests may repeat or come out of order (lost or
+duplicated packets): every request for a valid seq is answered.  On silence for
+``timeout_s`` the last message is sent again, at most ``retries`` times in a row.  Success
+only on ``MAV_MISSION_ACCEPTED`` for mission_type 0 after the last item was sent; every other
+``MAV_MISSION_RESULT`` becomes an :class:`~uavplan.errors.UploadError` with its meaning.
+
+Download: ``MISSION_REQUEST_LIST`` -> ``MISSION_COUNT`` -> ``MISSION_REQUEST_INT`` per seq ->
+``MISSION_ITEM_INT`` (``MISSION_ITEM`` accepted too) -> our ``MISSION_ACK``.
+
+Read-back comparison (:func:`compare_missions`): frames are compared in their non-INT form
+(ArduPilot returns 6 as 3 and 5 as 0) and a DO command's frame is ignored (it has no
+position; ArduPilot returns 2 as 0); latitude/longitude within 1e-7 deg (one MAVLink unit),
+altitude within 0.01 m (ArduPilot stores centimetres), params 1-4 within 1e-4 relative or
+1e-3 absolute, with NaN ("unset") equal to 0 (most ArduPilot commands have no unset value).
+ArduPilot's item 0 is its own home, so for ArduPilot the comparison starts at item 1.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from uavplan.errors import UploadError
+
+from .items import MissionItem, int_frame_of, is_positional, non_int_frame_of
+from .link import MavLink, Target
+
+__all__ = ["MISSION_RESULTS", "TransferSettings", "UploadReport", "upload_mission", "download_mission",
+           "compare_missions", "TOL"]
+
+MISSION_TYPE_MISSION = 0
+MISSION_RESULTS = {
+    0: ("ACCEPTED", "mission accepted"),
+    1: ("ERROR", "generic error / not accepting mission commands at all right now"),
+    2: ("UNSUPPORTED_FRAME", "coordinate frame is not supported"),
+    3: ("UNSUPPORTED", "a command is not supported"),
+    4: ("NO_SPACE", "the mission does not fit in the vehicle's storage; thin it (export --reduce-tolerance-m)"),
+    5: ("INVALID", "one of the parameters has an invalid value"),
+    6: ("INVALID_PARAM1", "param1 has an invalid value"),
+    7: ("INVALID_PARAM2", "param2 has an invalid value"),
+    8: ("INVALID_PARAM3", "param3 has an invalid value"),
+    9: ("INVALID_PARAM4", "param4 has an invalid value"),
+    10: ("INVALID_PARAM5_X", "x / param5 (latitude) has an invalid value"),
+    11: ("INVALID_PARAM6_Y", "y / param6 (longitude) has an invalid value"),
+    12: ("INVALID_PARAM7", "param7 (altitude) has an invalid value"),
+    13: ("INVALID_SEQUENCE", "an item arrived out of sequence"),
+    14: ("DENIED", "the vehicle refuses missions now (e.g. armed in a mission mode)"),
+    15: ("OPERATION_CANCELLED", "the transfer was cancelled"),
+}
+TOL = {"latlon_e7": 1, "alt_m": 0.01, "param_rel": 1e-4, "param_abs": 1e-3}
+
+
+@dataclass(frozen=True)
+class TransferSettings:
+    """How patient a transfer is.
+
+    timeout_s : silence before the last message is sent again [s]
+    retries : resends in a row before giving up
+    restarts : how often an upload that stalls *after progress* (the vehicle gave up, e.g.
+        MAVSDK's server after its own few retries) is started again from MISSION_COUNT;
+        a vehicle that never answered is not retried beyond ``retries``
+    """
+
+    timeout_s: float = 1.5
+    retries: int = 5
+    restarts: int = 3
+
+    def __post_init__(self) -> None:
+        if not (self.timeout_s > 0 and math.isfinite(self.timeout_s)):
+            raise ValueError(f"timeout {self.timeout_s!r}: must be a positive number of seconds")
+        if self.retries < 0 or self.restarts < 0:
+            raise ValueError(f"retries {self.retries!r}, restarts {self.restarts!r}: must be >= 0")
+
+
+@dataclass
+class UploadReport:
+    items: int
+    duration_s: float
+    resends: int = 0
+    restarts: int = 0
+    requests: int = 0
+    duplicate_requests: int = 0
+    request_kinds: set = field(default_factory=set)
+
+
+def _result_error(result: int, link_url: str) -> UploadError:
+    name, meaning = MISSION_RESULTS.get(result, (f"UNKNOWN({result})", "unknown result code"))
+    return UploadError(f"{link_url}: the vehicle rejected the mission: MAV_MISSION_{name} — {meaning}. "
+                       "ArduPilot uploads are not atomic: the vehicle may now hold a mix of old and new items; "
+                       "upload again or clear the mission before flying")
+
+
+def _from_us(link: MavLink, msg, target: Target) -> bool:
+    if msg.get_srcSystem() != target.system or msg.get_srcComponent() != target.component:
+        return False
+    ts = getattr(msg, "target_system", None)
+    if ts not in (None, 0, link.mav.srcSystem):
+        return False
+    return getattr(msg, "mission_type", MISSION_TYPE_MISSION) == MISSION_TYPE_MISSION
+
+
+def _item_msg(link: MavLink, target: Target, seq: int, item: MissionItem):
+    def f(v):
+        return float("nan") if v is None else float(v)
+
+    if item.positional:
+        frame = int_frame_of(item.frame)
+        x = round((item.latitude_deg or 0.0) * 1e7)
+        y = round((item.longitude_deg or 0.0) * 1e7)
+    else:
+        frame = item.frame
+        x = round(item.latitude_deg or 0.0)
+        y = round(item.longitude_deg or 0.0)
+    return link.mav.mission_item_int_encode(
+        target.system, target.component, seq, frame, item.command, 1 if seq == 0 and item.current else 0,
+        1 if item.autocontinue else 0, f(item.param1), f(item.param2), f(item.param3), f(item.param4),
+        x, y, f(item.altitude_m), MISSION_TYPE_MISSION)
+
+
+def upload_mission(link: MavLink, target: Target, items: list[MissionItem], *,
+                   settings: TransferSettings = TransferSettings(),
+                   progress: Callable[[int], None] | None = None) -> UploadReport:
+    """Upload ``items`` (wire order, seq = index); returns when the vehicle ACCEPTED them."""
+    count = len(items)
+    t0 = time.monotonic()
+    report = UploadReport(items=count, duration_s=0.0)
+    count_msg = link.mav.mission_count_encode(target.system, target.component, count, MISSION_TYPE_MISSION)
+    link.send(count_msg)
+    last = count_msg
+    silent = 0
+    answered: set[int] = set()
+    while True:
+        msg = link.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], settings.timeout_s)
+        if msg is None:
+            silent += 1
+            if silent > settings.retries and answered and report.restarts < settings.restarts:
+                # The vehicle went quiet mid-transfer (it abandoned it): start again.
+                report.restarts += 1
+                answered.clear()
+                silent = 0
+                last = count_msg
+                link.send(count_msg)
+                continue
+            if silent > settings.retries:
+                where = "before the first item request" if not answered else \
+                    f"after {len(answered)} of {count} items"
+                raise UploadError(
+                    f"{link.url}: no answer from the vehicle {where} ({settings.retries} resends, "
+                    f"{settings.timeout_s:g} s each, {report.restarts} restarts). "
+                    + ("ArduPilot uploads are not atomic: the vehicle may hold a partial mission"
+                       if answered else "Nothing was changed on the vehicle"))
+            report.resends += 1
+            link.send(last)
+            continue
+        if not _from_us(link, msg, target):
+            continue
+        silent = 0
+        kind = msg.get_type()
+        if kind == "MISSION_ACK":
+            if msg.type != 0:
+                raise _result_error(msg.type, link.url)
+            if count == 0 or (count - 1) in answered:
+                report.duration_s = time.monotonic() - t0
+                return report
+            # An early ACCEPTED (stale ACK of an earlier transfer) is not success.
+            continue
+        seq = msg.seq
+        report.requests += 1
+        report.request_kinds.add(kind)
+        if not 0 <= seq < count:
+            continue  # a request for an item we do not have: let the vehicle time out and ask again
+        if seq in answered:
+            report.duplicate_requests += 1
+        elif progress is not None:
+            progress(1)
+        answered.add(seq)
+        last = _item_msg(link, target, seq, items[seq])
+        link.send(last)
+
+
+def _to_item(msg) -> MissionItem:
+    def p(v):
+        return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
+
+    integer = msg.get_type() == "MISSION_ITEM_INT"
+    positional = is_positional(msg.command) and non_int_frame_of(msg.frame) in (0, 3, 10)
+    if positional and integer:
+        lat, lon = msg.x / 1e7, msg.y / 1e7
+    else:
+        lat, lon = float(msg.x), float(msg.y)
+    return MissionItem(command=msg.command, frame=msg.frame, param1=p(msg.param1), param2=p(msg.param2),
+                       param3=p(msg.param3), param4=p(msg.param4), latitude_deg=lat, longitude_deg=lon,
+                       altitude_m=p(msg.z), autocontinue=bool(msg.autocontinue), current=bool(msg.current),
+                       extras={"x_e7": msg.x if integer else round(msg.x * 1e7),
+                               "y_e7": msg.y if integer else round(msg.y * 1e7)})
+
+
+def _request_count(link: MavLink, target: Target, settings: TransferSettings) -> int:
+    req_list = link.mav.mission_request_list_encode(target.system, target.component, MISSION_TYPE_MISSION)
+    link.send(req_list)
+    silent = 0
+    while True:
+        msg = link.recv(["MISSION_COUNT"], settings.timeout_s)
+        if msg is None:
+            silent += 1
+            if silent > settings.retries:
+                raise UploadError(f"{link.url}: the vehicle did not answer MISSION_REQUEST_LIST "
+                                  f"({settings.retries} resends, {settings.timeout_s:g} s each)")
+            link.send(req_list)
+        elif _from_us(link, msg, target):
+            return msg.count
+
+
+def download_mission(link: MavLink, target: Target, *, settings: TransferSettings = TransferSettings(),
+                     progress: Callable[[int], None] | None = None) -> list[MissionItem]:
+    """Download the vehicle's mission (mission_type 0) in wire order.
+
+    If the vehicle stops answering mid-download (it abandoned the transfer), the download is
+    opened again with MISSION_REQUEST_LIST and starts over from item 0 (vehicles such as
+    MAVSDK's server expect the requests of a transfer in order), up to ``settings.restarts`` times.
+    """
+    count = _request_count(link, target, settings)
+    items: list[MissionItem] = []
+    restarts = 0
+    while len(items) < count:
+        seq = len(items)
+        req = link.mav.mission_request_int_encode(target.system, target.component, seq, MISSION_TYPE_MISSION)
+        link.send(req)
+        silent = 0
+        while True:
+            msg = link.recv(["MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"], settings.timeout_s)
+            if msg is None:
+                silent += 1
+                if silent > settings.retries:
+                    if restarts < settings.restarts:
+                        restarts += 1
+                        if _request_count(link, target, settings) != count:
+                            raise UploadError(f"{link.url}: the vehicle's mission changed during the download")
+                        items.clear()
+                        break
+                    else:
+                        raise UploadError(f"{link.url}: no answer for item {seq} of {count} "
+                                          f"({settings.retries} resends, {settings.timeout_s:g} s each, "
+                                          f"{restarts} restarts)")
+                link.send(req)
+                continue
+            if not _from_us(link, msg, target):
+                continue
+            if msg.get_type() == "MISSION_ACK":
+                if msg.type != 0:
+                    raise _result_error(msg.type, link.url)
+                continue
+            if msg.seq == seq:
+                items.append(_to_item(msg))
+                if progress is not None:
+                    progress(1)
+                break
+    link.send(link.mav.mission_ack_encode(target.system, target.component, 0, MISSION_TYPE_MISSION))
+    return items
+
+
+def _param_equal(a: float | None, b: float | None) -> bool:
+    a = 0.0 if a is None else a
+    b = 0.0 if b is None else b
+    return abs(a - b) <= max(TOL["param_abs"], TOL["param_rel"] * max(abs(a), abs(b)))
+
+
+def compare_missions(sent: list[MissionItem], received: list[MissionItem], *, skip_first: bool) -> list[str]:
+    """Differences between an uploaded and a downloaded mission (empty list = match)."""
+    diffs = []
+    if len(sent) != len(received):
+        diffs.append(f"item count: sent {len(sent)}, read back {len(received)}")
+    start = 1 if skip_first else 0
+    for seq in range(start, min(len(sent), len(received))):
+        a, b = sent[seq], received[seq]
+        where = f"item {seq}"
+        if a.command != b.command:
+            diffs.append(f"{where}: command {a.command} read back as {b.command}")
+            continue
+        if a.positional and non_int_frame_of(a.frame) != non_int_frame_of(b.frame):
+            diffs.append(f"{where}: frame {a.frame} read back as {b.frame}")
+        if bool(a.autocontinue) != bool(b.autocontinue):
+            diffs.append(f"{where}: autocontinue {a.autocontinue} read back as {b.autocontinue}")
+        for k in range(4):
+            if not _param_equal(a.params[k], b.params[k]):
+                diffs.append(f"{where}: param{k + 1} {a.params[k]!r} read back as {b.params[k]!r}")
+        if a.positional:
+            for name, key in (("latitude", "x_e7"), ("longitude", "y_e7")):
+                sent_e7 = round((a.latitude_deg if name == "latitude" else a.longitude_deg) * 1e7)
+                got_e7 = b.extras.get(key, round((b.latitude_deg if name == "latitude" else b.longitude_deg) * 1e7))
+                if abs(sent_e7 - got_e7) > TOL["latlon_e7"]:
+                    diffs.append(f"{where}: {name} {sent_e7 / 1e7:.7f} read back as {got_e7 / 1e7:.7f}")
+            if (a.altitude_m is None) != (b.altitude_m is None) or (
+                    a.altitude_m is not None and abs(a.altitude_m - b.altitude_m) > TOL["alt_m"]):
+                diffs.append(f"{where}: altitude {a.altitude_m!r} read back as {b.altitude_m!r}")
+    return diffs

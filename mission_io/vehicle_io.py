@@ -1,0 +1,95 @@
+"""Put a mission file on a vehicle and prove it arrived; fetch a vehicle's mission into a file.
+
+:func:`upload_and_verify` reads a ``.plan`` or ``.waypoints``, discovers the autopilot,
+adapts the mission to its flavour (ArduPilot: home at seq 0; PX4: none), uploads it, then
+downloads it again and compares item by item (tolerances in :mod:`mission_io.transfer`).
+It returns only when the vehicle ACKed *and* the read-back matched; anything else raises
+:class:`~uavplan.errors.UploadError` (exit code 4).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Callable
+
+from uavplan.errors import InputError, UploadError
+
+from .items import Mission, MissionItem, non_int_frame_of
+from .link import MavLink
+from .qgc_plan import read_plan
+from .transfer import TOL, TransferSettings, compare_missions, download_mission, upload_mission
+from .wpl import read_wpl
+
+__all__ = ["read_mission_file", "upload_and_verify", "download_to_mission"]
+
+
+def read_mission_file(path: Path) -> Mission:
+    """A ``.plan`` (JSON) or ``QGC WPL 110`` file, recognised by its content."""
+    head = path.read_bytes()[:64].lstrip() if path.exists() else b""
+    if not path.exists():
+        raise InputError(f"{path}: mission file not found")
+    if head.startswith(b"{"):
+        return read_plan(path)
+    if head.startswith(b"QGC WPL"):
+        return read_wpl(path)
+    raise InputError(f"{path}: neither a QGroundControl .plan (JSON) nor a 'QGC WPL 110' file")
+
+
+def upload_and_verify(mission: Mission, link: MavLink, *, settings: TransferSettings, wait_s: float,
+                      target_system: int | None = None, target_component: int | None = None,
+                      progress: Callable[[int], None] | None = None, on_total: Callable[[int], None] | None = None,
+                      verify: bool = True) -> dict:
+    """Upload and read back; returns a report dict (see ``uavplan upload --json``)."""
+    target = link.wait_autopilot(timeout_s=wait_s, target_system=target_system, target_component=target_component)
+    flavour = target.flavour or mission.autopilot
+    if flavour != mission.autopilot:
+        mission = replace(mission, autopilot=flavour)
+    items = mission.wire_items()
+    if on_total is not None:
+        on_total(len(items))
+    t0 = time.monotonic()
+    report = upload_mission(link, target, items, settings=settings, progress=progress)
+    out = {
+        "status": "ok", "connect": link.url,
+        "target": {"system": target.system, "component": target.component, "autopilot": target.autopilot,
+                   "flavour": flavour, "vehicle_type": target.vehicle_type},
+        "items": len(items), "upload_s": round(report.duration_s, 4),
+        "items_per_s": round(len(items) / report.duration_s, 1) if report.duration_s > 0 else None,
+        "resends": report.resends, "requests": report.requests, "duplicate_requests": report.duplicate_requests,
+        "request_messages": sorted(report.request_kinds), "acknowledged": True, "verified": False,
+    }
+    if not verify:
+        return out
+    back = download_mission(link, target, settings=settings)
+    skip_first = flavour == "ardupilot"
+    diffs = compare_missions(items, back, skip_first=skip_first)
+    out["readback_s"] = round(time.monotonic() - t0 - report.duration_s, 4)
+    out["tolerances"] = dict(TOL)
+    out["compared_from_seq"] = 1 if skip_first else 0
+    if diffs:
+        shown = "; ".join(diffs[:5]) + (f"; ... {len(diffs) - 5} more" if len(diffs) > 5 else "")
+        raise UploadError(f"{link.url}: the vehicle acknowledged the mission but the read-back differs: {shown}")
+    out["verified"] = True
+    return out
+
+
+def download_to_mission(link: MavLink, *, settings: TransferSettings, wait_s: float,
+                        target_system: int | None = None, target_component: int | None = None,
+                        progress: Callable[[int], None] | None = None) -> tuple[Mission, dict]:
+    """Download the vehicle's mission as a :class:`Mission` (frames in their file form)."""
+    target = link.wait_autopilot(timeout_s=wait_s, target_system=target_system, target_component=target_component)
+    wire = download_mission(link, target, settings=settings, progress=progress)
+    flavour = target.flavour or "px4"
+    files = [replace(it, frame=non_int_frame_of(it.frame), extras={}) for it in wire]
+    if flavour == "ardupilot" and files:
+        home: MissionItem | None = files[0]
+        items = files[1:]
+    else:
+        home, items = None, files
+    mission = Mission(items=tuple(items), home=home, autopilot=flavour)
+    info = {"status": "ok", "connect": link.url, "items": len(wire),
+            "target": {"system": target.system, "component": target.component, "autopilot": target.autopilot,
+                       "flavour": flavour}}
+    return mission, info

@@ -1,0 +1,247 @@
+"""Upload over real UDP sockets on loopback, to MAVSDK's MissionRawServer and to an ArduPilot
+double, directly and through a seeded lossy relay."""
+
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+
+from mission_io.build import build_mission
+from mission_io.items import MissionItem
+from mission_io.link import MavLink, load_signing_key, normalise_url
+from mission_io.transfer import TransferSettings, compare_missions, download_mission, upload_mission
+from mission_io.vehicle_io import upload_and_verify
+from uavplan.errors import InputError, UploadError
+
+from .vehicles import ArduPilotDouble, LossyRelay, MavsdkVehicle, free_udp_port
+
+FAST = TransferSettings(timeout_s=0.3, retries=5)
+# Loopback RTT is ~0.1 ms, so timeouts are scaled down from the 1.5 s default (MAVSDK's own to
+# 0.3 s).  MAVSDK's server abandons a transfer after a few unanswered re-requests — at 20 % loss
+# each way that happens about once per 300 items — and the client then starts again (restarts).
+LOSSY = TransferSettings(timeout_s=0.3, retries=10, restarts=10)  # MAVSDK re-requests at >= 0.3 s
+LOSSY_AP = TransferSettings(timeout_s=0.1, retries=10, restarts=5)  # the double re-requests at 0.1 s
+
+
+@pytest.fixture
+def mavsdk_vehicle():
+    v = MavsdkVehicle(timeout_s=0.3)
+    yield v
+    v.close()
+
+
+def _long_mission(n_items: int) -> list[MissionItem]:
+    items = [MissionItem(command=16, frame=0, latitude_deg=35.25, longitude_deg=-75.52, altitude_m=0.0)]
+    for k in range(1, n_items):
+        if k % 2:
+            items.append(MissionItem(command=178, frame=2, param1=0.0, param2=20.0 + k % 17, param3=-1.0))
+        else:
+            items.append(MissionItem(command=16, frame=3, latitude_deg=35.25 + 1e-4 * k, longitude_deg=-75.52 - 7e-5 * k,
+                                     altitude_m=2600.0 + k * 0.37))
+    return items
+
+
+def _mavsdk_items_equal(received, sent):
+    assert len(received) == len(sent)
+    for seq, (got, it) in enumerate(zip(received, sent)):
+        assert (got.seq, got.command) == (seq, it.command)
+        if it.positional:
+            assert got.x == round(it.latitude_deg * 1e7) and got.y == round(it.longitude_deg * 1e7)
+            assert abs(got.z - it.altitude_m) < 1e-3
+        assert got.param2 == pytest.approx(it.param2 or 0.0)
+
+
+def test_upload_to_mavsdk_server_udpout(default_result, mavsdk_vehicle):
+    _, _, plan = default_result
+    mission = build_mission(plan, autopilot="px4").mission
+    with MavLink(f"udpout:127.0.0.1:{mavsdk_vehicle.port}") as link:
+        report = upload_and_verify(mission, link, settings=FAST, wait_s=10.0)
+    assert report["acknowledged"] and report["verified"]
+    result, received = mavsdk_vehicle.wait_mission()
+    # The mission the server holds equals the exported one (MAVSDK reports its generic autopilot as PX4-like).
+    _mavsdk_items_equal(received, mission.wire_items())
+
+
+def test_upload_300_items_through_20_percent_loss_each_way(mavsdk_vehicle):
+    relay = LossyRelay(mavsdk_vehicle.port, drop=0.2, duplicate=0.1, reorder=0.1, seed=7)
+    relay.start()
+    try:
+        items = _long_mission(300)
+        with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
+            target = link.wait_autopilot(timeout_s=10.0)
+            report = upload_mission(link, target, items, settings=LOSSY)
+            # What the vehicle holds is exactly what we sent.
+            _mavsdk_items_equal(mavsdk_vehicle.wait_mission()[1], items)
+            # Read-back on a clean link (MAVSDK 4.1's server-side download gives up under heavy loss;
+            # lossy read-back is exercised against the ArduPilot double below).
+            counts = dict(relay.counts)
+            relay.drop = relay.duplicate = relay.reorder = 0.0
+            back = download_mission(link, target, settings=FAST)
+        assert compare_missions(items, back, skip_first=False) == []
+        relay.counts = counts
+        assert relay.counts["dropped"] > 50 and relay.counts["duplicated"] > 10 and relay.counts["reordered"] > 10
+        assert report.resends > 0
+    finally:
+        relay.stop()
+
+
+def test_total_loss_fails_within_the_configured_timeout(mavsdk_vehicle):
+    relay = LossyRelay(mavsdk_vehicle.port, seed=1)
+    relay.start()
+    try:
+        with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
+            target = link.wait_autopilot(timeout_s=10.0)
+            relay.set_loss(1.0)
+            settings = TransferSettings(timeout_s=0.25, retries=3)
+            t0 = time.monotonic()
+            with pytest.raises(UploadError, match=r"no answer from the vehicle before the first item request \(3 resends"):
+                upload_mission(link, target, _long_mission(20), settings=settings)
+            elapsed = time.monotonic() - t0
+        assert 0.25 * 4 - 0.05 <= elapsed <= 0.25 * 4 + 0.5
+    finally:
+        relay.stop()
+
+
+@pytest.fixture
+def ardupilot():
+    port = free_udp_port()
+    started = []
+
+    def make(**kw):
+        v = ArduPilotDouble(port, **kw)
+        v.start()
+        started.append(v)
+        return v
+
+    yield port, make
+    for v in started:
+        v.stop()
+
+
+def test_ardupilot_udpin_mission_request_and_renumbered_frames(default_result, ardupilot):
+    port, make = ardupilot
+    _, _, plan = default_result
+    mission = build_mission(plan, autopilot="px4").mission  # adapted to the vehicle's flavour on upload
+    with MavLink(f"udpin:127.0.0.1:{port}") as link:
+        vehicle = make(gcs_heartbeat_first=True)
+        report = upload_and_verify(mission, link, settings=FAST, wait_s=10.0)
+    assert report["target"]["flavour"] == "ardupilot" and report["target"]["system"] == 1  # GCS 250 ignored
+    assert report["request_messages"] == ["MISSION_REQUEST"]
+    assert report["verified"] and report["compared_from_seq"] == 1
+    assert report["items"] == len(mission.items) + 1  # home inserted at seq 0
+    assert vehicle.mission[0][7:10] == (0, 0, 0.0)  # its own home, all zeros before a fix
+    assert {row[2] for row in vehicle.mission[1:] if row[1] == 16} == {3}  # sent as 6, stored as 3
+    assert {row[2] for row in vehicle.mission[1:] if row[1] == 178} == {0}  # DO item: frame 2 read back as 0
+
+
+def test_ardupilot_through_loss(ardupilot):
+    port, make = ardupilot
+    relay = LossyRelay(port, drop=0.2, duplicate=0.1, reorder=0.1, seed=11)
+    relay.start()
+    try:
+        items = _long_mission(120)
+        with MavLink(f"udpin:127.0.0.1:{port}") as link:
+            make_port = relay.port
+            vehicle = ArduPilotDouble(make_port)
+            vehicle.start()
+            try:
+                target = link.wait_autopilot(timeout_s=10.0)
+                upload_mission(link, target, items, settings=LOSSY_AP)
+                back = download_mission(link, target, settings=LOSSY_AP)
+            finally:
+                vehicle.stop()
+        assert compare_missions(items, back, skip_first=True) == []
+    finally:
+        relay.stop()
+
+
+@pytest.mark.parametrize("kw, needle", [({"capacity": 50}, "MAV_MISSION_NO_SPACE"), ({"deny": True}, "MAV_MISSION_DENIED")])
+def test_vehicle_refusal_names_the_reason(ardupilot, kw, needle):
+    port, make = ardupilot
+    with MavLink(f"udpin:127.0.0.1:{port}") as link:
+        make(**kw)
+        target = link.wait_autopilot(timeout_s=10.0)
+        with pytest.raises(UploadError, match=needle) as exc:
+            upload_mission(link, target, _long_mission(80), settings=FAST)
+    assert "not atomic" in str(exc.value)
+
+
+def test_readback_mismatch_is_reported(ardupilot):
+    port, make = ardupilot
+    items = _long_mission(10)
+    with MavLink(f"udpin:127.0.0.1:{port}") as link:
+        vehicle = make()
+        target = link.wait_autopilot(timeout_s=10.0)
+        upload_mission(link, target, items, settings=FAST)
+        row = list(vehicle.mission[4])
+        row[9] += 5.0  # the vehicle changed an altitude
+        vehicle.mission[4] = tuple(row)
+        diffs = compare_missions(items, download_mission(link, target, settings=FAST), skip_first=True)
+    assert len(diffs) == 1 and diffs[0].startswith(f"item 4: altitude {items[4].altitude_m!r} read back as 2606.4")
+
+
+def test_signing(tmp_path, ardupilot):
+    port, make = ardupilot
+    key_file = tmp_path / "key.txt"
+    key_file.write_text("correct horse battery staple\n")
+    key = load_signing_key(key_file)
+    assert len(key) == 32
+    with MavLink(f"udpin:127.0.0.1:{port}", signing_key=key, sign=True) as link:
+        make(signing_key=key)
+        target = link.wait_autopilot(timeout_s=10.0)
+        upload_mission(link, target, _long_mission(12), settings=FAST)
+    # Unsigned: the vehicle drops everything we send.
+    port2 = free_udp_port()
+    with MavLink(f"udpin:127.0.0.1:{port2}") as link:
+        v = ArduPilotDouble(port2, signing_key=key)
+        v.start()
+        try:
+            target = link.wait_autopilot(timeout_s=10.0)
+            with pytest.raises(UploadError, match="no answer"):
+                upload_mission(link, target, _long_mission(12), settings=TransferSettings(timeout_s=0.2, retries=2))
+        finally:
+            v.stop()
+
+
+def test_bad_urls_and_keys(tmp_path):
+    assert normalise_url("udpin://127.0.0.1:14550") == "udpin:127.0.0.1:14550"
+    with pytest.raises(InputError, match="--connect"):
+        normalise_url("http://example.com")
+    empty = tmp_path / "k"
+    empty.write_text("")
+    with pytest.raises(InputError, match="empty"):
+        load_signing_key(empty)
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "uavplan", *map(str, args)], capture_output=True, text=True, timeout=120)
+
+
+def test_cli_upload_json_and_exit_codes(default_result, tmp_path, mavsdk_vehicle):
+    path, doc, plan = default_result
+    mission_file = tmp_path / "m.plan"
+    proc = _cli("export", path, "--format", "plan", "-o", mission_file)
+    assert proc.returncode == 0, proc.stderr
+    proc = _cli("upload", mission_file, "--connect", f"udpout:127.0.0.1:{mavsdk_vehicle.port}", "--json",
+                "--timeout", "0.5")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["status"] == "ok" and out["verified"] is True and out["items"] > 20
+    # Download it back into a file that reads as the same mission.
+    back = tmp_path / "back.waypoints"
+    proc = _cli("download", "--connect", f"udpout:127.0.0.1:{mavsdk_vehicle.port}", "-o", back, "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert back.read_text().startswith("QGC WPL 110")
+    # Nobody listening: exit 4 within the configured timeout, with a clear message.
+    t0 = time.monotonic()
+    proc = _cli("upload", mission_file, "--connect", f"udpout:127.0.0.1:{free_udp_port()}", "--timeout", "0.2",
+                "--retries", "2")
+    assert proc.returncode == 4
+    assert "no autopilot heartbeat" in proc.stderr and "Traceback" not in proc.stderr
+    assert time.monotonic() - t0 < 10
+    proc = _cli("upload", tmp_path / "missing.plan", "--connect", "udpout:127.0.0.1:9")
+    assert proc.returncode == 2 and "not found" in proc.stderr
+    proc = _cli("upload", mission_file, "--connect", "udpout:127.0.0.1:9", "--sign")
+    assert proc.returncode == 2 and "--signing-key-file" in proc.stderr
