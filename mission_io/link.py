@@ -21,6 +21,14 @@ from pathlib import Path
 
 from uavplan.errors import InputError, UploadError
 
+# MAVLink 2 (signing, mission_type).  pymavlink chooses the protocol from this variable when a
+# dialect is loaded, process-wide; setting both together keeps pymavlink's global module and
+# its mavlink20() answer consistent for every other user in the process (e.g. mavwp).
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+mavutil.set_dialect("ardupilotmega")
+
 __all__ = ["Target", "MavLink", "load_signing_key", "normalise_url", "AUTOPILOT_NAMES"]
 
 MAV_TYPE_GCS = 6
@@ -83,10 +91,6 @@ class MavLink:
 
     def __init__(self, url: str, *, source_system: int = 255, source_component: int = 190,
                  signing_key: bytes | None = None, sign: bool = False):
-        os.environ.setdefault("MAVLINK20", "1")
-        from pymavlink import mavutil
-
-        self._mavutil = mavutil
         self.url = normalise_url(url)
         if sign and signing_key is None:
             raise InputError("--sign needs --signing-key-file")

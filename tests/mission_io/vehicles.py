@@ -13,14 +13,13 @@
 
 from __future__ import annotations
 
-import os
 import random
 import select
 import socket
 import threading
 import time
 
-os.environ.setdefault("MAVLINK20", "1")
+import mission_io.link  # noqa: F401,E402  (selects MAVLink 2 consistently, process-wide)
 
 
 def free_udp_port() -> int:
