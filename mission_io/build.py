@@ -22,6 +22,7 @@ Douglas-Peucker, so both the cross-track and the timing error are bounded by the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,9 +35,11 @@ from .frames import WGS84, LocalFrame, flat_earth_report
 from .items import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 
 __all__ = ["VehicleProfile", "ExportedMission", "ScheduleRow", "build_mission", "reduce_waypoints",
-           "leg_lengths_m", "ALTITUDE_MODES", "MAX_ITEMS_WARN"]
+           "leg_lengths_m", "launch_lead_s", "ALTITUDE_MODES", "MAX_ITEMS_WARN"]
 
 ALTITUDE_MODES = ("relative", "amsl")
+SPEED_ROUNDING_M_S = 0.05
+"""Leg speeds this close outside the airspeed range are set to the limit instead of refused."""
 MAX_ITEMS_WARN = 700
 """Above this many items some autopilots run out of mission storage (ArduPilot on 16 kB boards)."""
 
@@ -135,6 +138,13 @@ class ExportedMission:
     warnings: list[str] = field(default_factory=list)
 
 
+def launch_lead_s(*, horizontal_m: float, climb_m: float, transit_speed_m_s: float, climb_rate_m_s: float) -> float:
+    """How long before service starts to launch [s]: the UAV takes off towards the first slot
+    position and flies the straight climbing path there (3-D length) at the transit airspeed;
+    if the climb at ``climb_rate_m_s`` takes longer, the climb sets the time."""
+    return max(math.hypot(horizontal_m, climb_m) / transit_speed_m_s, abs(climb_m) / climb_rate_m_s)
+
+
 def leg_lengths_m(geo: np.ndarray) -> np.ndarray:
     """(K-1,) 3-D chord lengths between consecutive [lat, lon, alt] points: geodesic + height."""
     geo = np.asarray(geo, dtype=float)
@@ -210,7 +220,11 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
     speeds = lengths / leg_times
 
     lo, hi = profile.airspeed_min_m_s, profile.airspeed_max_m_s
-    bad = np.flatnonzero((speeds < lo - 1e-9) | (speeds > hi + 1e-9))
+    # Within SPEED_ROUNDING_M_S of a limit (solver tolerance, the projection's 1e-5 scale error)
+    # the command is set exactly to the limit: ArduPlane would ignore 9.9999 m/s for a 10 m/s minimum.
+    speeds = np.where((speeds < lo) & (speeds >= lo - SPEED_ROUNDING_M_S), lo, speeds)
+    speeds = np.where((speeds > hi) & (speeds <= hi + SPEED_ROUNDING_M_S), hi, speeds)
+    bad = np.flatnonzero((speeds < lo) | (speeds > hi))
     if bad.size:
         k = int(bad[0])
         detail = (f"leg {k} (slot {int(keep[k])} -> {int(keep[k + 1])}) needs {speeds[k]:.2f} m/s, outside the "
@@ -237,11 +251,10 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
     # Transit: from the top of the takeoff climb to the first slot position.
     takeoff_geo = np.array([[home_lat, home_lon, home_amsl + profile.takeoff_alt_m]])
     transit_m = float(leg_lengths_m(np.vstack([takeoff_geo, geo[:1]]))[0])
-    climb_s = profile.takeoff_alt_m / profile.climb_rate_m_s
-    transit_s = max(transit_m / profile.transit_speed_m_s,
-                    abs(geo[0, 2] - takeoff_geo[0, 2]) / profile.climb_rate_m_s)
-    launch_lead_s = climb_s + transit_s
-    planned: dict[int, float] = {off: -transit_s}
+    _, _, horizontal_m = WGS84.inv(home_lon, home_lat, float(geo[0, 1]), float(geo[0, 0]))
+    lead_s = launch_lead_s(horizontal_m=float(horizontal_m), climb_m=float(geo[0, 2] - home_amsl),
+                           transit_speed_m_s=profile.transit_speed_m_s, climb_rate_m_s=profile.climb_rate_m_s)
+    planned: dict[int, float] = {off: -lead_s}
     items.append(_speed_item(profile.transit_speed_m_s))
     seqs = []
     for k in range(len(keep)):
@@ -280,7 +293,7 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
                       cruise_speed_m_s=float(profile.transit_speed_m_s), hover_speed_m_s=5.0,
                       planned_time_s=planned)
     return ExportedMission(mission=mission, waypoints_geo=geo, waypoint_slots=keep, waypoint_seqs=np.array(seqs),
-                           leg_speeds_m_s=speeds, leg_times_s=leg_times, launch_lead_s=launch_lead_s,
+                           leg_speeds_m_s=speeds, leg_times_s=leg_times, launch_lead_s=lead_s,
                            transit_distance_m=transit_m, schedule=schedule,
                            home_geo=(home_lat, home_lon, home_amsl),
                            takeoff_geo=(home_lat, home_lon, home_amsl + profile.takeoff_alt_m),

@@ -58,8 +58,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("uavplan-out"), help="output directory (default: %(default)s)")
     p.add_argument("--method", choices=("fast", "paper"), help="override [solver] method")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
-
+    p.add_argument("--no-check", action="store_true", help="do not fly the exported mission in the simulator")
     _export_options(p)
+    _check_options(p)
+
+    p = sub.add_parser("check", help="fly a mission in the fixed-wing simulator; PASS/FAIL with reasons")
+    p.add_argument("mission", type=Path, help="mission.plan or mission.waypoints")
+    p.add_argument("--scenario", required=True, type=Path,
+                   help="the scenario TOML the mission was planned for (or its result.json)")
+    p.add_argument("--power-schedule", type=Path, metavar="CSV",
+                   help="power_schedule.csv (default: the one beside the mission, if any)")
+    p.add_argument("--out", type=Path, default=Path("uavplan-check"), help="output directory (default: %(default)s)")
+    p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
+    _check_options(p)
 
     p = sub.add_parser("export", help="write a plan's mission in one format")
     p.add_argument("result", type=Path, help="result.json written by 'uavplan plan'")
@@ -81,6 +92,62 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("scenario", help="print a complete, commented scenario TOML")
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper")
     return parser
+
+
+def _check_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("simulator check")
+    g.add_argument("--params", type=Path, metavar="FILE",
+                   help="the vehicle's parameters: ArduPilot .parm (NAME VALUE) or Mission Planner (NAME,VALUE)")
+    g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="override one parameter (ArduPilot name), e.g. --param ROLL_LIMIT_DEG=35; repeatable")
+    g.add_argument("--wind", type=str, metavar="E,N", help="constant wind towards east,north [m/s]")
+    g.add_argument("--rate-tolerance", type=float, default=0.05, metavar="BPS_HZ",
+                   help="allowed shortfall of the flown min rate vs the planned min (default: %(default)s)")
+    g.add_argument("--timing-tolerance", type=float, metavar="S",
+                   help="allowed waypoint arrival error (default: max(5 s, 10%% of a slot))")
+
+
+def _run_check(mission, scenario, args, schedule):
+    from sim.params import load_param_file, parse_param_overrides, params_for
+    from sim.report import CheckOptions, run_check
+
+    file_params = load_param_file(args.params) if args.params else None
+    params = params_for(scenario, file_params=file_params, overrides=parse_param_overrides(args.param))
+    wind = (0.0, 0.0)
+    if args.wind:
+        try:
+            we, wn = (float(x) for x in args.wind.split(","))
+        except ValueError:
+            raise InputError(f"--wind {args.wind!r}: expected E,N in m/s, e.g. --wind 3,-2") from None
+        wind = (we, wn)
+    options = CheckOptions(rate_tolerance_bps_hz=args.rate_tolerance, timing_tolerance_s=args.timing_tolerance,
+                           wind_en_m_s=wind)
+    return run_check(mission, scenario, params, schedule=schedule, options=options)
+
+
+def _write_check(stage: Path, result, scenario) -> None:
+    import json
+
+    from mission_io.frames import LocalFrame
+    from sim.report import plot_check, write_track_csv
+
+    frame = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_amsl_m)
+    with open(stage / "check.json", "w", encoding="utf-8") as fh:
+        json.dump(result.doc, fh, indent=1, allow_nan=False)
+        fh.write("\n")
+    (stage / "track.csv").write_text(write_track_csv(result, frame), encoding="utf-8")
+    plot_check(result, scenario, stage / "check.png")
+
+
+def _check_summary(doc) -> list[str]:
+    lines = [f"  check: {doc['verdict']} — min rate flown {doc['min_rate_flown_bps_hz']} vs planned "
+             f"{doc['min_rate_planned_bps_hz']} bit/s/Hz; bank max {doc['feasibility']['bank_max_deg']:.1f} deg, "
+             f"airspeed {doc['feasibility']['airspeed_min_m_s']:.1f}-{doc['feasibility']['airspeed_max_m_s']:.1f} m/s"]
+    lines += [f"    - {r}" for r in doc["reasons"][:12]]
+    if len(doc["reasons"]) > 12:
+        lines.append(f"    ... {len(doc['reasons']) - 12} more in check.json")
+    lines += [f"    note: {n}" for n in doc.get("notes", [])]
+    return lines
 
 
 def _link_options(p: argparse.ArgumentParser) -> None:
@@ -228,11 +295,46 @@ def cmd_plan(args: argparse.Namespace) -> int:
         baselines = {name: run.trajectory.pos_m for name, run in outcome.plan.baselines.items()
                      if name != "power_only"}
         plot_plan(doc, stage / "plan.png", baselines=baselines)
+        check = None
+        if not args.no_check:
+            check = _run_check(exp.mission, outcome.scenario, args, exp.schedule)
+            _write_check(stage, check, outcome.scenario)
         written = sorted(p.name for p in stage.iterdir())
     print(format_summary(doc))
     print("\n".join(_export_summary(exp)))
+    if check is not None:
+        print("\n".join(_check_summary(check.doc)))
+        if not check.passed:
+            print("  the written mission is NOT flyable as planned (see check.json); "
+                  "'uavplan check' explains, a finer [time] slots helps")
     print(f"  wrote {', '.join(str(args.out / name) for name in written)}")
     return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from mission_io.schedule import read_schedule
+    from mission_io.vehicle_io import read_mission_file
+
+    from .output import check_output_dir, staged_output
+    from .result import read_result
+
+    if args.scenario.suffix.lower() == ".json":
+        scenario = read_result(args.scenario).scenario
+    else:
+        scenario = load_scenario(args.scenario)
+    mission = read_mission_file(args.mission)
+    sched_path = args.power_schedule
+    if sched_path is None and (args.mission.parent / "power_schedule.csv").exists():
+        sched_path = args.mission.parent / "power_schedule.csv"
+    schedule = read_schedule(sched_path) if sched_path else None
+    check_output_dir(args.out, force=args.force)
+    result = _run_check(mission, scenario, args, schedule)
+    with staged_output(args.out, force=args.force) as stage:
+        _write_check(stage, result, scenario)
+    print(f"uavplan check {args.mission}: {result.doc['verdict']}")
+    print("\n".join(_check_summary(result.doc)))
+    print(f"  wrote {args.out / 'check.json'}, {args.out / 'track.csv'}, {args.out / 'check.png'}")
+    return 0 if result.passed else 3
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -319,7 +421,8 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"plan": cmd_plan, "export": cmd_export, "upload": cmd_upload, "download": cmd_download,
+COMMANDS = {"plan": cmd_plan, "check": cmd_check, "export": cmd_export, "upload": cmd_upload,
+            "download": cmd_download,
             "scenario": cmd_scenario}
 
 

@@ -26,7 +26,14 @@ def planned(tmp_path_factory):
 def test_plan_default_scenario_writes_the_contract(planned):
     out, proc = planned
     assert {p.name for p in out.iterdir()} == {"result.json", "plan.png", "mission.plan", "mission.waypoints",
-                                               "track.geojson", "track.kml", "power_schedule.csv"}
+                                               "track.geojson", "track.kml", "power_schedule.csv", "check.json",
+                                               "track.csv", "check.png"}
+    check = json.loads((out / "check.json").read_text())
+    for key in ("verdict", "reasons", "waypoints", "min_rate_flown_bps_hz", "min_rate_planned_bps_hz", "parameters"):
+        assert key in check
+    assert {"seq", "planned_t_s", "reached_t_s", "closest_m"} <= set(check["waypoints"][0])
+    assert (out / "track.csv").read_text().splitlines()[0] == "t_s,lat_deg,lon_deg,alt_amsl_m,airspeed_m_s,bank_deg,seq"
+    assert "check: " in proc.stdout
     doc = json.loads((out / "result.json").read_text())
     for key in ("min_snr_db", "min_rate_bps_hz", "method", "iterations", "history_min_snr_db", "solve_time_s",
                 "slot_s", "slots", "baselines", "constraints"):
@@ -141,3 +148,26 @@ def test_export_never_overwrites_and_leaves_nothing_on_failure(planned, tmp_path
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.plan"]
     proc = run("export", tmp_path / "nothing.json", "--format", "plan", "-o", bad)
     assert proc.returncode == 2 and "not found" in proc.stderr
+
+
+def test_check_command(planned, tmp_path):
+    out, _ = planned
+    proc = run("check", out / "mission.plan", "--scenario", out / "result.json", "--out", tmp_path / "c")
+    # The paper's coarse plan (T = 10, 60 s slots) is not flyable on time by ArduPlane: exit 3 with reasons.
+    assert proc.returncode == 3, proc.stderr
+    assert "FAIL" in proc.stdout and "off plan" in proc.stdout
+    doc = json.loads((tmp_path / "c" / "check.json").read_text())
+    assert doc["verdict"] == "FAIL" and doc["min_rate_flown_bps_hz"] < doc["min_rate_planned_bps_hz"]
+    assert doc["parameters"]["ROLL_LIMIT_DEG"] == 45.0
+    # With the vehicle's own parameters (a file and an override) the parameters used are reported.
+    parm = tmp_path / "plane.parm"
+    parm.write_text("LIM_ROLL_CD 3000\nWP_RADIUS 60\n")
+    proc = run("check", out / "mission.waypoints", "--scenario", out / "result.json", "--out", tmp_path / "d",
+               "--params", parm, "--param", "NAVL1_PERIOD=15", "--wind", "2,-1")
+    assert proc.returncode == 3
+    doc = json.loads((tmp_path / "d" / "check.json").read_text())
+    assert (doc["parameters"]["ROLL_LIMIT_DEG"], doc["parameters"]["WP_RADIUS"], doc["parameters"]["NAVL1_PERIOD"]) == (
+        30.0, 60.0, 15.0)
+    proc = run("check", out / "mission.plan", "--scenario", out / "result.json", "--out", tmp_path / "e",
+               "--param", "ROLL_LIMIT=30")
+    assert proc.returncode == 2 and "did you mean" in proc.stderr and not (tmp_path / "e").exists()

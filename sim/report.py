@@ -1,0 +1,351 @@
+"""``uavplan check``: fly a mission, judge feasibility and the rate along the flown path.
+
+The verdict is FAIL, with one reason per problem, when
+* a DO_CHANGE_SPEED is outside [AIRSPEED_MIN, AIRSPEED_MAX] (ArduPlane ignores it);
+* a waypoint's altitude is outside the scenario's [altitude_min_m, altitude_max_m], or the
+  flown altitude leaves it by more than ``altitude_tolerance_m`` during the service window;
+* the flown airspeed leaves the scenario's [speed_min_m_s, speed_max_m_s];
+* a waypoint is passed farther than WP_RADIUS away (``closest_m``), a leg's cross-track error
+  exceeds ``xtrack_tolerance_m``, or a waypoint is reached more than ``timing_tolerance_s``
+  off its planned time (planned times come from the power schedule);
+* the minimum end-to-end rate along the flown path falls more than ``rate_tolerance_bps_hz``
+  below the planned minimum, or the interference exceeds I0 by more than
+  ``interference_tolerance_db``;
+* the flight does not complete (a waypoint never reached, the time limit hit).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mission_io.build import launch_lead_s, leg_lengths_m
+from mission_io.frames import LocalFrame
+from mission_io.items import MAV_CMD, Mission
+from uavplan.channel import link_model
+from uavplan.rate import ergodic_rate
+from uavplan.scenario import Scenario, scenario_to_dict
+
+from .comms import CommsTrace, comms_along_track, intervals
+from .fly import FlownTrack, fly_mission, mission_points_local
+from .params import GuidanceParams
+
+__all__ = ["CheckOptions", "CheckResult", "run_check", "write_track_csv", "plot_check", "SCHEMA"]
+
+SCHEMA = "uavplan.check/1"
+
+
+@dataclass(frozen=True, kw_only=True)
+class CheckOptions:
+    """Tolerances and simulation settings of a check (None = derived, see each)."""
+
+    rate_tolerance_bps_hz: float = 0.05
+    interference_tolerance_db: float = 0.5
+    timing_tolerance_s: float | None = None     # default max(5 s, 10 % of a slot)
+    xtrack_tolerance_m: float | None = None     # default 2 x WP_RADIUS
+    altitude_tolerance_m: float = 25.0
+    speed_tolerance_m_s: float = 0.5
+    comm_step_s: float = 1.0
+    dt_s: float = 0.02
+    wind_en_m_s: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclass
+class CheckResult:
+    doc: dict[str, Any]
+    track: FlownTrack
+    comms: CommsTrace
+    mission_t_s: np.ndarray
+    planned_local_m: np.ndarray
+    reasons: list[str] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return self.doc["verdict"] == "PASS"
+
+
+def _planned_lead_s(mission: Mission, frame: LocalFrame, params: GuidanceParams) -> float:
+    """The exporter's launch lead (:func:`mission_io.build.launch_lead_s`), recomputed from the
+    mission: home to the first waypoint at the first commanded speed, climbing at TECS_CLMB_MAX."""
+    home, items = mission_points_local(mission, frame)
+    speeds = [it.param2 for _, it, _ in items if it.command == MAV_CMD["DO_CHANGE_SPEED"]]
+    first_wp = next(((it, pos) for _, it, pos in items if it.command == MAV_CMD["NAV_WAYPOINT"]), None)
+    if first_wp is None:
+        return 0.0
+    transit_speed = speeds[0] if speeds and speeds[0] else params.AIRSPEED_CRUISE
+    ends = frame.pos_local_to_geodetic(np.array([[home[0], home[1], 0.0], [first_wp[1][0], first_wp[1][1], 0.0]]))
+    horizontal = float(leg_lengths_m(ends)[0])
+    return launch_lead_s(horizontal_m=horizontal, climb_m=first_wp[1][2] - home[2],
+                         transit_speed_m_s=transit_speed, climb_rate_m_s=params.TECS_CLMB_MAX)
+
+
+def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
+              schedule: list | None = None, options: CheckOptions = CheckOptions()) -> CheckResult:
+    """Fly ``mission`` against ``scenario`` and produce the check document."""
+    sc = scenario
+    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    model = link_model(sc)
+    track = fly_mission(mission, frame, params, wind_en_m_s=options.wind_en_m_s, dt_s=options.dt_s)
+    lead = _planned_lead_s(mission, frame, params)
+    mission_t = track.t_s - lead
+    reasons: list[str] = []
+    notes: list[str] = []
+    slot_s = model.slot_s
+    timing_tol = options.timing_tolerance_s if options.timing_tolerance_s is not None else max(5.0, 0.1 * slot_s)
+    xtrack_tol = options.xtrack_tolerance_m if options.xtrack_tolerance_m is not None else 2.0 * params.WP_RADIUS
+
+    # Planned times and power from the schedule
+    if schedule:
+        sched_t = np.array([r.t_s for r in schedule])
+        sched_p = np.array([r.power_w for r in schedule])
+        planned_of_seq = {}
+        for r in schedule:
+            planned_of_seq.setdefault(r.seq, r.t_s)
+    else:
+        const_w = min(model.max_power_w, model.energy_budget_j / (model.slots * slot_s))
+        sched_t, sched_p, planned_of_seq = np.array([0.0]), np.array([const_w]), {}
+        notes.append(f"no power schedule: a constant {const_w:.3g} W = min(P_max, E0/(T*dt)) is assumed and "
+                     "waypoint times are not checked")
+
+    # Speed commands
+    for seq, speed in track.ignored_speed_commands:
+        reasons.append(f"DO_CHANGE_SPEED seq {seq}: {speed:g} m/s is outside [AIRSPEED_MIN, AIRSPEED_MAX] = "
+                       f"[{params.AIRSPEED_MIN:g}, {params.AIRSPEED_MAX:g}] m/s; ArduPlane ignores it")
+    # Commanded waypoint altitudes
+    home, items = mission_points_local(mission, frame)
+    z_lo, z_hi = sc.uav.altitude_min_m, sc.uav.altitude_max_m
+    planned_local = []
+    for seq, it, pos in items:
+        if it.command != MAV_CMD["NAV_WAYPOINT"]:
+            continue
+        planned_local.append(pos)
+        if pos[2] > z_hi + 1e-6:
+            reasons.append(f"waypoint seq {seq}: altitude {pos[2]:.1f} m is above [uav] altitude_max_m = {z_hi:g} m")
+        elif pos[2] < z_lo - 1e-6:
+            reasons.append(f"waypoint seq {seq}: altitude {pos[2]:.1f} m is below [uav] altitude_min_m = {z_lo:g} m")
+    planned_local = np.array(planned_local, dtype=float).reshape(-1, 3)
+
+    # Waypoints: timing, miss distance, cross-track (one reason per kind, naming the worst)
+    wps = []
+    late, missed, wide = [], [], []
+    for w in track.waypoints:
+        planned = planned_of_seq.get(w.seq)
+        reached = None if w.reached_t_s is None else w.reached_t_s - lead
+        err = None if (planned is None or reached is None) else reached - planned
+        wps.append({"seq": w.seq, "planned_t_s": planned, "reached_t_s": None if reached is None else round(reached, 3),
+                    "error_s": None if err is None else round(err, 3), "closest_m": round(w.closest_m, 3),
+                    "xtrack_max_m": round(w.xtrack_max_m, 3), "xtrack_rms_m": round(w.xtrack_rms_m, 3),
+                    "reached_by": w.how or None})
+        if reached is None:
+            reasons.append(f"waypoint seq {w.seq} was never reached ({track.ended})")
+            continue
+        if w.closest_m > params.WP_RADIUS:
+            missed.append((w.closest_m, w.seq))
+        if w.xtrack_max_m > xtrack_tol:
+            wide.append((w.xtrack_max_m, w.seq))
+        if err is not None and abs(err) > timing_tol:
+            late.append((abs(err), w.seq, err, planned))
+    n_wp = len(track.waypoints)
+    if missed:
+        d, seq = max(missed)
+        reasons.append(f"{len(missed)} of {n_wp} waypoints passed farther than WP_RADIUS {params.WP_RADIUS:g} m "
+                       f"(worst: seq {seq}, {d:.0f} m away): the turn is too tight for the bank limit at this speed")
+    if wide:
+        d, seq = max(wide)
+        reasons.append(f"{len(wide)} legs with cross-track error above {xtrack_tol:g} m (worst: into seq {seq}, "
+                       f"{d:.0f} m)")
+    if late:
+        a, seq, err, planned = max(late)
+        reasons.append(f"{len(late)} of {n_wp} waypoints reached more than {timing_tol:g} s off plan (worst: seq {seq} "
+                       f"{a:.1f} s {'late' if err > 0 else 'early'}, planned t = {planned:g} s)")
+    if track.ended.startswith("time limit"):
+        reasons.append(f"the flight did not finish: {track.ended}")
+
+    # Flown limits
+    st = track.stats
+    v_lo, v_hi = sc.uav.speed_min_m_s, sc.uav.speed_max_m_s
+    if st["v_min"] < v_lo - options.speed_tolerance_m_s or st["v_max"] > v_hi + options.speed_tolerance_m_s:
+        reasons.append(f"flown airspeed {st['v_min']:.1f}-{st['v_max']:.1f} m/s leaves [uav] speed limits "
+                       f"[{v_lo:g}, {v_hi:g}] m/s")
+    service = (mission_t >= 0) & (mission_t <= model.slots * slot_s)
+    if np.any(service):
+        z = track.pos_local_m[service, 2]
+        alt_min, alt_max = float(np.min(z)), float(np.max(z))
+        if alt_max > z_hi + options.altitude_tolerance_m or alt_min < z_lo - options.altitude_tolerance_m:
+            reasons.append(f"flown altitude during service {alt_min:.0f}-{alt_max:.0f} m leaves [uav] altitude limits "
+                           f"[{z_lo:g}, {z_hi:g}] m by more than {options.altitude_tolerance_m:g} m")
+    else:
+        alt_min = alt_max = math.nan
+        reasons.append("the flight never reaches the service window")
+
+    # Communication along the flown path
+    comms = comms_along_track(model, mission_t, track.pos_local_m, sched_t, sched_p, step_s=options.comm_step_s)
+    planned_rate = _planned_min_rate(model, planned_local, planned_of_seq, items, sched_p, schedule)
+    flown_rate = float(np.min(comms.rate_bps_hz)) if comms.t_s.size else math.nan
+    limit_dbm = sc.channel.interference_limit_dbm
+    over = comms.interference_dbm > limit_dbm + options.interference_tolerance_db
+    below = comms.rate_bps_hz < planned_rate - options.rate_tolerance_bps_hz
+    over_iv = intervals(comms.t_s, over, options.comm_step_s)
+    below_iv = intervals(comms.t_s, below, options.comm_step_s)
+    if comms.t_s.size and flown_rate < planned_rate - options.rate_tolerance_bps_hz:
+        k = int(np.argmin(comms.rate_bps_hz))
+        reasons.append(f"min rate along the flown path {flown_rate:.3f} bit/s/Hz (t = {comms.t_s[k]:g} s) is below "
+                       f"the planned minimum {planned_rate:.3f} bit/s/Hz by more than {options.rate_tolerance_bps_hz:g} "
+                       f"({sum(b - a for a, b in below_iv):.0f} s below)")
+    if over_iv:
+        worst = float(np.max(comms.interference_dbm))
+        reasons.append(f"interference at the protected user reaches {worst:.2f} dBm (> I0 = {limit_dbm:g} dBm + "
+                       f"{options.interference_tolerance_db:g} dB) for {sum(b - a for a, b in over_iv):.0f} s")
+
+    feas = {
+        "airspeed_min_m_s": round(st["v_min"], 3), "airspeed_max_m_s": round(st["v_max"], 3),
+        "dvdt_max_m_s2": round(st["dvdt_max"], 4), "bank_max_deg": round(st["bank_max_deg"], 3),
+        "bank_at_limit_s": round(st["bank_saturated_s"], 2), "turn_rate_max_deg_s": round(st["turn_rate_max_deg_s"], 3),
+        "load_factor_max": round(st["load_factor_max"], 4), "climb_max_m_s": round(st["climb_max"], 3),
+        "sink_max_m_s": round(st["sink_max"], 3), "service_altitude_min_m": round(alt_min, 2),
+        "service_altitude_max_m": round(alt_max, 2),
+    }
+    doc = {
+        "schema": SCHEMA,
+        "verdict": "FAIL" if reasons else "PASS",
+        "reasons": reasons,
+        "notes": notes,
+        "waypoints": wps,
+        "min_rate_flown_bps_hz": None if math.isnan(flown_rate) else round(flown_rate, 6),
+        "min_rate_planned_bps_hz": None if math.isnan(planned_rate) else round(planned_rate, 6),
+        "min_snr_flown_db": round(float(np.min(comms.snr_db)), 4) if comms.t_s.size else None,
+        "intervals": {"interference_above_limit_s": over_iv, "rate_below_planned_s": below_iv},
+        "feasibility": feas,
+        "launch_lead_s": round(lead, 3),
+        "flight": {"ended": track.ended, "duration_s": round(float(track.t_s[-1]) if track.t_s.size else 0.0, 3),
+                   "steps": track.steps, "dt_s": track.dt_s},
+        "parameters": params.as_dict(),
+        "tolerances": {"rate_bps_hz": options.rate_tolerance_bps_hz,
+                       "interference_db": options.interference_tolerance_db, "timing_s": timing_tol,
+                       "xtrack_m": xtrack_tol, "altitude_m": options.altitude_tolerance_m,
+                       "speed_m_s": options.speed_tolerance_m_s, "miss_m": params.WP_RADIUS},
+        "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(options).items()},
+        "scenario": scenario_to_dict(sc),
+    }
+    return CheckResult(doc=doc, track=track, comms=comms, mission_t_s=mission_t, planned_local_m=planned_local,
+                       reasons=reasons)
+
+
+def _planned_min_rate(model, planned_local, planned_of_seq, items, sched_p, schedule) -> float:
+    """Min end-to-end rate at the planned waypoint of each slot, with the planned power."""
+    if not schedule:
+        return math.nan
+    pos_of_seq = {seq: pos for seq, it, pos in items if it.command == MAV_CMD["NAV_WAYPOINT"]}
+    rates = []
+    for k, r in enumerate(schedule[: model.slots]):
+        pos = pos_of_seq.get(r.seq)
+        if pos is None:
+            continue
+        pos = np.asarray(pos, dtype=float)
+        slot = min(int(round(r.t_s / model.slot_s)), model.slots - 1)
+        snr = r.power_w * model.access_coef[slot] * np.linalg.norm(pos - model.ship_m[slot]) ** -model.exponent
+        if model.backhaul_kind == "tbs":
+            bh = model.backhaul_coef[slot] * np.linalg.norm(pos - model.tbs_m) ** -model.exponent
+        else:
+            bh = model.satellite_backhaul_snr
+        rates.append(float(min(ergodic_rate(snr, model.rician_k), ergodic_rate(bh, model.rician_k))))
+    return min(rates) if rates else math.nan
+
+
+def write_track_csv(result: CheckResult, frame: LocalFrame, *, every_s: float = 0.5) -> str:
+    """``track.csv``: t_s (mission time), lat_deg, lon_deg, alt_amsl_m, airspeed_m_s, bank_deg, seq."""
+    tr = result.track
+    if tr.t_s.size == 0:
+        return "t_s,lat_deg,lon_deg,alt_amsl_m,airspeed_m_s,bank_deg,seq\n"
+    stride = max(1, int(round(every_s / (tr.t_s[1] - tr.t_s[0]))) if tr.t_s.size > 1 else 1)
+    idx = np.arange(0, tr.t_s.size, stride)
+    geo = frame.pos_local_to_geodetic(tr.pos_local_m[idx])
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["t_s", "lat_deg", "lon_deg", "alt_amsl_m", "airspeed_m_s", "bank_deg", "seq"])
+    mt = result.mission_t_s[idx]
+    for k, i in enumerate(idx):
+        w.writerow([f"{mt[k]:.2f}", f"{geo[k, 0]:.8f}", f"{geo[k, 1]:.8f}", f"{geo[k, 2]:.2f}",
+                    f"{tr.airspeed_m_s[i]:.3f}", f"{tr.bank_deg[i]:.3f}", int(tr.seq[i])])
+    return buf.getvalue()
+
+
+def plot_check(result: CheckResult, scenario: Scenario, path: Path, *, planned_rate_by_slot=None) -> None:
+    """``check.png``: flown vs planned track, altitude, rate and interference over time, speed and bank."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tr, cm, doc = result.track, result.comms, result.doc
+    mt = result.mission_t_s
+    fig, axes = plt.subplots(2, 3, figsize=(17, 9))
+    ax = axes[0, 0]
+    ax.plot(tr.pos_local_m[:, 0] / 1e3, tr.pos_local_m[:, 1] / 1e3, "g-", lw=1, label="flown")
+    if result.planned_local_m.size:
+        ax.plot(result.planned_local_m[:, 0] / 1e3, result.planned_local_m[:, 1] / 1e3, "ko--", ms=3, lw=0.8,
+                label="planned waypoints")
+    ship = np.array([scenario.ship.start_m, scenario.ship.end_m]) / 1e3
+    ax.plot(ship[:, 0], ship[:, 1], "b-", lw=2, label="ship track")
+    ax.plot(tr.home_local_m[0] / 1e3, tr.home_local_m[1] / 1e3, "k^", label="home")
+    ax.set_xlabel("x east [km]")
+    ax.set_ylabel("y north [km]")
+    ax.set_title("track, local frame")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    ax = axes[0, 1]
+    ax.plot(mt, tr.pos_local_m[:, 2], "g-", lw=1, label="flown")
+    ax.axhline(scenario.uav.altitude_min_m, color="gray", ls="--", lw=1, label="z limits")
+    ax.axhline(scenario.uav.altitude_max_m, color="gray", ls="--", lw=1)
+    ax.axvspan(0, scenario.duration_s, color="y", alpha=0.1, label="service")
+    ax.set_xlabel("mission time [s] (0 = service start)")
+    ax.set_ylabel("z up [m]")
+    ax.set_title("altitude")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    ax = axes[0, 2]
+    ax.plot(mt, tr.airspeed_m_s, "g-", lw=1, label="airspeed")
+    ax.axhline(scenario.uav.speed_min_m_s, color="gray", ls="--", lw=1)
+    ax.axhline(scenario.uav.speed_max_m_s, color="gray", ls="--", lw=1)
+    ax.set_xlabel("mission time [s]")
+    ax.set_ylabel("airspeed [m/s]")
+    ax2 = ax.twinx()
+    ax2.plot(mt, tr.bank_deg, "m-", lw=0.6, alpha=0.7, label="bank")
+    ax2.set_ylabel("bank [deg]")
+    ax.set_title("speed and bank")
+    ax.grid(alpha=0.3)
+    ax = axes[1, 0]
+    ax.plot(cm.t_s, cm.rate_bps_hz, "g-", lw=1, label="flown (end-to-end)")
+    if doc["min_rate_planned_bps_hz"] is not None:
+        ax.axhline(doc["min_rate_planned_bps_hz"], color="k", ls="--", lw=1, label="planned minimum")
+    ax.set_xlabel("mission time [s]")
+    ax.set_ylabel("ergodic rate [bit/s/Hz]")
+    ax.set_title(f"rate: flown min {doc['min_rate_flown_bps_hz']} vs planned {doc['min_rate_planned_bps_hz']}")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    ax = axes[1, 1]
+    ax.plot(cm.t_s, cm.interference_dbm, "r-", lw=1, label="interference")
+    ax.axhline(scenario.channel.interference_limit_dbm, color="k", ls="--", lw=1, label="I0")
+    ax.set_xlabel("mission time [s]")
+    ax.set_ylabel("interference [dBm]")
+    ax.set_title("interference at the protected user")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    ax = axes[1, 2]
+    errs = [(w["seq"], w["error_s"]) for w in doc["waypoints"] if w["error_s"] is not None]
+    if errs:
+        ax.bar([str(s) for s, _ in errs], [e for _, e in errs], color="c")
+    ax.set_xlabel("waypoint seq")
+    ax.set_ylabel("arrival - plan [s]")
+    ax.set_title("waypoint timing")
+    ax.grid(alpha=0.3)
+    fig.suptitle(f"uavplan check — {doc['verdict']}" + (f": {doc['reasons'][0][:110]}" if doc["reasons"] else ""))
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,168 @@
+"""The simulator against closed forms, ArduPlane behaviour, and missions infeasible on purpose."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mission_io.build import ScheduleRow
+from mission_io.frames import LocalFrame
+from mission_io.items import Mission, MissionItem, home_item
+from sim import aircraft as ac
+from sim.energy import G_M_S2
+from sim.fly import fly_mission
+from sim.params import GuidanceParams, load_param_file, parse_param_overrides, params_for
+from sim.report import run_check
+from uavplan.errors import InputError
+from uavplan.scenario import PRESETS
+
+TOL_REL = 0.01
+FRAME = LocalFrame(35.2505, -75.5288, 0.0)
+SCENARIO = PRESETS["paper"]
+
+
+def test_steady_coordinated_turn_radius():
+    for v_m_s, bank_deg in ((20.0, 20.0), (30.0, 30.0), (60.0, 45.0)):
+        p = GuidanceParams(AIRSPEED_MIN=10, AIRSPEED_MAX=70, ROLL_LIMIT_DEG=60)
+        s = [0.0, 0.0, 1000.0, v_m_s, 0.0, math.radians(bank_deg), 0.0]
+        pts = []
+        dt = 0.01
+        period = 2 * math.pi * v_m_s / (G_M_S2 * math.tan(math.radians(bank_deg)))
+        for k in range(int(3 * period / dt)):
+            vn, ve = ac.ground_velocity(s, 0.0, 0.0)
+            ac.step(s, p, bank_demand_rad=math.radians(bank_deg), v_demand_m_s=v_m_s, h_demand_m=1000.0,
+                    climb_ff_m_s=0.0, max_climb=False, vn=vn, ve=ve, dt_s=dt, roll_limit_rad=math.radians(60),
+                    roll_rate_rad_s=math.inf)
+            if k * dt > period:  # one full circle after settling
+                pts.append((s[0], s[1]))
+        pts = np.array(pts[: int(period / dt)])
+        center = pts.mean(axis=0)
+        radius = np.mean(np.linalg.norm(pts - center, axis=1))
+        closed = v_m_s ** 2 / (G_M_S2 * math.tan(math.radians(bank_deg)))
+        assert radius == pytest.approx(closed, rel=TOL_REL)
+
+
+def _mission(waypoints_local, speeds, *, alt_frame=3):
+    """Home at the origin, then per waypoint an optional DO_CHANGE_SPEED and a NAV_WAYPOINT."""
+    items = []
+    for (x, y, z), v in zip(waypoints_local, speeds):
+        if v is not None:
+            items.append(MissionItem(command=178, frame=2, param1=0.0, param2=float(v), param3=-1.0))
+        lat, lon, _ = FRAME.local_to_geodetic(x, y, 0.0)
+        items.append(MissionItem(command=16, frame=alt_frame, latitude_deg=float(lat), longitude_deg=float(lon),
+                                 altitude_m=float(z)))
+    return Mission(items=tuple(items), home=home_item(35.2505, -75.5288, 0.0), autopilot="ardupilot")
+
+
+def test_straight_leg_arrives_at_distance_over_speed():
+    d_m, v_m_s = 12_000.0, 25.0
+    p = GuidanceParams(AIRSPEED_CRUISE=v_m_s, AIRSPEED_MIN=10, AIRSPEED_MAX=60, WP_RADIUS=0.0)
+    track = fly_mission(_mission([(d_m, 0.0, 0.0)], [v_m_s]), FRAME, p)
+    wp = track.waypoints[0]
+    assert wp.how == "finish line"
+    assert wp.reached_t_s == pytest.approx(d_m / v_m_s, rel=TOL_REL)
+    assert wp.xtrack_max_m < 1.0
+
+
+def test_speed_changes_respect_the_acceleration_limits():
+    for accel_max in (10.0, 0.2):
+        p = GuidanceParams(AIRSPEED_CRUISE=20.0, AIRSPEED_MIN=10, AIRSPEED_MAX=60, ACCEL_MAX_M_S2=accel_max)
+        track = fly_mission(_mission([(20_000.0, 0.0, 0.0), (40_000.0, 0.0, 0.0)], [45.0, 15.0]), FRAME, p)
+        v = track.airspeed_m_s
+        dv = np.diff(v) / np.diff(track.t_s)
+        # ArduPlane's TECS limits: +0.5 g CLMB_MAX / V and -0.5 g SINK_MIN / V, and the scenario's a_max
+        up = np.minimum(0.5 * G_M_S2 * p.TECS_CLMB_MAX / v[:-1], accel_max)
+        down = np.minimum(0.5 * G_M_S2 * p.TECS_SINK_MIN / v[:-1], accel_max)
+        assert np.all(dv <= up * 1.02 + 1e-9) and np.all(dv >= -down * 1.02 - 1e-9)
+        assert v.max() == pytest.approx(45.0, abs=0.05) and v[-1] < 16.0
+        assert track.stats["dvdt_max"] <= accel_max + 1e-9
+
+
+def test_l1_captures_a_track_from_an_offset():
+    p = GuidanceParams(AIRSPEED_CRUISE=25.0, AIRSPEED_MIN=10, AIRSPEED_MAX=60)
+    # A leg from (0, 3000) to (20000, 3000): the aircraft starts 3 km south of it at home.
+    track = fly_mission(_mission([(0.0, 3000.0, 0.0), (20_000.0, 3000.0, 0.0)], [25.0, None]), FRAME, p)
+    late = track.t_s > track.t_s[-1] * 0.7
+    assert np.max(np.abs(track.pos_local_m[late, 1] - 3000.0)) < 5.0
+    assert np.max(np.abs(track.bank_deg)) <= p.ROLL_LIMIT_DEG + 1e-9
+
+
+def _check(mission, *, params=None, schedule=None, scenario=SCENARIO):
+    return run_check(mission, scenario, params or params_for(scenario), schedule=schedule)
+
+
+def _at_altitude(points, z=3000.0):
+    return [(x, y, z) for x, y in points]
+
+
+def test_tight_turn_at_high_speed_fails():
+    # 150 degree turn at 60 m/s with 500 m legs: turn radius at 45 deg bank is 367 m.
+    pts = [(40_000.0, 0.0), (40_500.0, 0.0)]
+    h = math.radians(90 + 150)
+    pts.append((pts[-1][0] + 500 * math.sin(h), pts[-1][1] + 500 * math.cos(h)))
+    pts.append((pts[-1][0] + 500 * math.sin(h), pts[-1][1] + 500 * math.cos(h)))
+    result = _check(_mission(_at_altitude(pts), [60.0, None, None, None]))
+    assert result.doc["verdict"] == "FAIL"
+    text = " ".join(result.doc["reasons"])
+    assert "passed farther than WP_RADIUS" in text and "turn is too tight" in text
+    assert result.doc["feasibility"]["bank_max_deg"] == pytest.approx(45.0, abs=0.01)
+
+
+def test_speed_command_above_vmax_fails():
+    result = _check(_mission(_at_altitude([(40_000.0, 0.0), (45_000.0, 0.0)]), [30.0, 70.0]))
+    assert result.doc["verdict"] == "FAIL"
+    assert any("DO_CHANGE_SPEED seq 3: 70 m/s is outside [AIRSPEED_MIN, AIRSPEED_MAX] = [10, 60]" in r
+               for r in result.doc["reasons"])
+    assert result.track.ignored_speed_commands == [(3, 70.0)]
+
+
+def test_altitude_above_zmax_fails():
+    result = _check(_mission([(40_000.0, 0.0, 3000.0), (45_000.0, 0.0, 5500.0)], [30.0, None]))
+    assert result.doc["verdict"] == "FAIL"
+    assert any("waypoint seq 3: altitude 5500.0 m is above [uav] altitude_max_m = 5000 m" in r
+               for r in result.doc["reasons"])
+
+
+def test_a_flyable_timed_mission_passes():
+    # Straight, constant-speed legs along the ship's route, with the schedule's times.
+    sc = SCENARIO.replace(**{"uav.speed_min_m_s": 10.0})
+    speed = 30.0
+    xs = [50_000.0 + speed * 60.0 * k for k in range(10)]
+    mission = _mission([(x, 0.0, 3000.0) for x in xs], [speed] + [None] * 9)
+    # the leg into the first slot is the transit; its arrival defines service start via the launch lead
+    sched = [ScheduleRow(t_s=60.0 * k, seq=2 + k, power_w=1.0) for k in range(10)]
+    p = params_for(sc, overrides={"AIRSPEED_CRUISE": speed})
+    result = run_check(mission, sc, p, schedule=sched)
+    assert result.doc["verdict"] == "PASS", result.doc["reasons"]
+    assert result.doc["min_rate_flown_bps_hz"] >= result.doc["min_rate_planned_bps_hz"] - 0.05
+    errors = [abs(w["error_s"]) for w in result.doc["waypoints"]]
+    assert max(errors[:-1]) < 0.1  # on time to the step
+    # the last one has no next leg (turn 90 deg): ArduPlane accepts it WP_RADIUS early
+    assert errors[-1] == pytest.approx(p.WP_RADIUS / speed, abs=0.1)
+
+
+def test_param_files(tmp_path):
+    parm = tmp_path / "plane.parm"
+    parm.write_text("# ArduPilot parameters\nLIM_ROLL_CD 3500\nAIRSPEED_MAX 32\nWP_RADIUS\t70\nSOME_OTHER 1\n")
+    mp = tmp_path / "plane.param"
+    mp.write_text("AIRSPEED_MIN,12\r\nNAVL1_PERIOD,20\r\n")
+    a = load_param_file(parm)
+    assert a == {"ROLL_LIMIT_DEG": 35.0, "AIRSPEED_MAX": 32.0, "WP_RADIUS": 70.0}
+    assert load_param_file(mp) == {"AIRSPEED_MIN": 12.0, "NAVL1_PERIOD": 20.0}
+    p = params_for(SCENARIO, file_params=a, overrides=parse_param_overrides(["ROLL_LIMIT_DEG=30"]))
+    assert (p.ROLL_LIMIT_DEG, p.AIRSPEED_MAX, p.AIRSPEED_MIN) == (30.0, 32.0, 10.0)
+    bad = tmp_path / "bad.parm"
+    bad.write_text("ROLL_LIMIT_DEG\n")
+    with pytest.raises(InputError, match=r"bad.parm:1"):
+        load_param_file(bad)
+    with pytest.raises(InputError, match="did you mean ROLL_LIMIT_DEG"):
+        parse_param_overrides(["ROLL_LIMIT_DG=30"])
+    with pytest.raises(InputError, match="AIRSPEED_MIN"):
+        params_for(SCENARIO, overrides={"AIRSPEED_MIN": 70.0})
+
+
+def test_unsupported_item_is_named():
+    m = Mission(items=(MissionItem(command=18, frame=3, latitude_deg=35.3, longitude_deg=-75.5, altitude_m=100.0),),
+                home=home_item(35.2505, -75.5288, 0.0))
+    with pytest.raises(InputError, match="mission item 1: command 18 is not supported"):
+        fly_mission(m, FRAME, params_for(SCENARIO))
