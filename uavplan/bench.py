@@ -73,3 +73,78 @@ def format_solver_bench(rows: list[SolverRow]) -> str:
         lines.append(f"{r.slots:5d} {r.variant:<32s} {r.time_s:9.3f} {r.min_snr_db:13.3f} {r.iterations:6d} "
                      f"{r.solver_calls:6d} {ratio}")
     return "\n".join(lines)
+
+
+def bench_rate(n_values: int = 2000, *, k: float = 31.3) -> list[tuple[str, float, float]]:
+    """(method, seconds per 1000 evaluations, max |difference| vs the series [bit/s/Hz])."""
+    import numpy as np
+    from scipy import integrate, stats
+
+    from .rate import ergodic_rate, ergodic_rate_mc
+    from .units import db_to_lin
+
+    snr = db_to_lin(np.linspace(-10.0, 45.0, n_values))
+    t0 = time.perf_counter()
+    ergodic_rate(snr, k)
+    t_series = (time.perf_counter() - t0) / n_values * 1000
+    sub = snr[:: max(1, n_values // 40)]
+    scale = 2 * (1 + k)
+
+    def quad(s):
+        f = lambda x: np.log2(1 + s * x) * scale * stats.ncx2.pdf(scale * x, 2, 2 * k)  # noqa: E731
+        return integrate.quad(f, 0, 5, limit=200)[0] + integrate.quad(f, 5, np.inf, limit=200)[0]
+
+    t0 = time.perf_counter()
+    q = np.array([quad(s) for s in sub])
+    t_quad = (time.perf_counter() - t0) / sub.size * 1000
+    t0 = time.perf_counter()
+    mc, _ = ergodic_rate_mc(sub, k, rounds=1000, rng=1)
+    t_mc = (time.perf_counter() - t0) / sub.size * 1000
+    ref = ergodic_rate(sub, k)
+    return [("series (uavplan.rate)", t_series, 0.0),
+            ("adaptive quadrature (scipy)", t_quad, float(np.max(np.abs(q - ref)))),
+            ("Monte Carlo, 1000 rounds (the paper)", t_mc, float(np.max(np.abs(mc - ref))))]
+
+
+def bench_sim() -> list[tuple[str, float, int, float]]:
+    """(flight, simulated seconds, steps, wall seconds) of a 600 s timed mission at 50 Hz."""
+    from mission_io.frames import LocalFrame
+    from mission_io.items import Mission, MissionItem, home_item
+    from sim.fly import fly_mission
+    from sim.params import params_for
+
+    sc = PRESETS["paper"]
+    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    items = [MissionItem(command=178, frame=2, param2=30.0, param3=-1.0)]
+    for k in range(20):
+        lat, lon, _ = frame.local_to_geodetic(900.0 * (k + 1), 150.0 * (k % 2), 0.0)
+        items.append(MissionItem(command=16, frame=3, latitude_deg=float(lat), longitude_deg=float(lon), altitude_m=0.0))
+    mission = Mission(items=tuple(items), home=home_item(sc.origin.lat_deg, sc.origin.lon_deg, 0.0))
+    params = params_for(sc, overrides={"AIRSPEED_CRUISE": 30.0})
+    best = None
+    for _ in range(3):
+        t0 = time.perf_counter()
+        track = fly_mission(mission, frame, params, dt_s=0.02)
+        wall = time.perf_counter() - t0
+        best = wall if best is None else min(best, wall)
+    return [("600 s timed mission, 20 waypoints, 50 Hz", float(track.t_s[-1]), track.steps, best)]
+
+
+def run_all(*, quick: bool = False, progress=print) -> str:
+    """The full benchmark report: solvers, ergodic rate, simulator — ratios side by side."""
+    import os
+    import platform
+
+    lines = [f"uavplan bench — {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}", "",
+             "solvers (paper preset, 600 s service, dt = 600 s / T; times exclude the shared baselines):"]
+    rows = bench_solvers((10, 100) if quick else (10, 100, 600), repeats=1 if quick else 3, progress=progress)
+    lines.append(format_solver_bench(rows))
+    lines += ["", "ergodic rate, K = 31.3, SNR -10..45 dB:",
+              f"{'method':<40s} {'ms / 1000 evaluations':>22s} {'max |diff| vs series':>22s} {'slower than series':>19s}"]
+    rate_rows = bench_rate(500 if quick else 2000)
+    for name, t, err in rate_rows:
+        lines.append(f"{name:<40s} {t * 1e3:22.2f} {err:22.2e} {t / rate_rows[0][1]:18.0f}x")
+    lines += ["", "simulator:", f"{'flight':<42s} {'sim [s]':>8s} {'steps':>7s} {'wall [s]':>9s} {'x real time':>12s}"]
+    for name, sim_s, steps, wall in bench_sim():
+        lines.append(f"{name:<42s} {sim_s:8.1f} {steps:7d} {wall:9.3f} {sim_s / wall:12.0f}")
+    return "\n".join(lines)

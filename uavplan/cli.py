@@ -89,6 +89,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     _link_options(p)
 
+    p = sub.add_parser("sweep", help="run a grid / random-scene sweep of plans (resumable, parallel)")
+    p.add_argument("sweep", type=Path, help="sweep TOML (see 'uavplan.sweep')")
+    p.add_argument("--out", type=Path, required=True, help="output directory; re-running resumes it")
+    p.add_argument("--workers", type=int, help="local worker processes (default: the machine's cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed scheduler (uavplan[dask])")
+
+    p = sub.add_parser("reproduce", help="regenerate the seed paper's Figs. 3-8 (PNG + CSV)")
+    p.add_argument("--out", type=Path, required=True, help="output directory; re-running reuses finished points")
+    p.add_argument("--figures", default=",".join(("fig3", "fig4", "fig5", "fig6", "fig7", "fig8")),
+                   help="comma-separated subset of fig3..fig8 (default: all)")
+    p.add_argument("--quick", action="store_true", help="fewer random scenes for fig8 (10 instead of 100)")
+    p.add_argument("--monte-carlo", type=int, nargs="?", const=1000, default=0, metavar="ROUNDS",
+                   help="also estimate the min rate by Monte Carlo (default 1000 rounds, as the paper)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: the machine's cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed scheduler (uavplan[dask])")
+
+    p = sub.add_parser("bench", help="benchmark solvers, the ergodic-rate evaluator and the simulator")
+    p.add_argument("--quick", action="store_true", help="T = 10 and 100 only, one repeat")
+
     p = sub.add_parser("scenario", help="print a complete, commented scenario TOML")
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper")
     return parser
@@ -416,13 +435,75 @@ def cmd_download(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from .sweep import load_sweep, run_sweep
+
+    spec = load_sweep(args.sweep)
+    bar = tqdm(desc=f"sweep {spec.name}", unit=" plan", file=sys.stderr, disable=None)
+
+    def set_total(n: int) -> None:
+        bar.total = n
+        bar.refresh()
+
+    try:
+        res = run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler, progress=bar.update,
+                        on_total=set_total)
+    finally:
+        bar.close()
+    print(f"sweep {spec.name}: {res['tasks']} plans ({res['computed']} computed, {res['reused']} reused) in "
+          f"{res['wall_s']:.1f} s; wrote {res['results']} and {res['timings']}")
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from .reproduce import FIGURES, reproduce
+
+    figures = [f.strip() for f in args.figures.split(",") if f.strip()]
+    unknown = [f for f in figures if f not in FIGURES]
+    if unknown:
+        raise InputError(f"--figures {','.join(unknown)}: unknown; choose from {','.join(FIGURES)}")
+    bars: dict[str, Any] = {}
+
+    def progress(name: str, done: int, total: int) -> None:
+        if name not in bars:
+            bars[name] = tqdm(total=total, desc=name, unit=" plan", file=sys.stderr, disable=None)
+        bar = bars[name]
+        bar.n = done
+        bar.refresh()
+
+    t0 = __import__("time").perf_counter()
+    try:
+        summary = reproduce(args.out, figures=figures, quick=args.quick, monte_carlo_rounds=args.monte_carlo,
+                            workers=args.workers, scheduler=args.scheduler, progress=progress)
+    finally:
+        for bar in bars.values():
+            bar.close()
+    for name in figures:
+        info = summary.get(name + "_sweep")
+        extra = f" ({info['computed']} plans computed, {info['reused']} reused)" if info else ""
+        print(f"  {name}: {args.out / (name + '.png')}, {args.out / (name + '.csv')}{extra}")
+    print(f"reproduce: {len(figures)} figure(s) in {__import__('time').perf_counter() - t0:.1f} s")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import run_all
+
+    print(run_all(quick=args.quick, progress=lambda s: print(s, file=sys.stderr)))
+    return 0
+
+
 def cmd_scenario(args: argparse.Namespace) -> int:
     sys.stdout.write(scenario_to_toml(PRESETS[args.preset], title=f"uavplan scenario — preset '{args.preset}'"))
     return 0
 
 
 COMMANDS = {"plan": cmd_plan, "check": cmd_check, "export": cmd_export, "upload": cmd_upload,
-            "download": cmd_download,
+            "download": cmd_download, "sweep": cmd_sweep, "reproduce": cmd_reproduce, "bench": cmd_bench,
             "scenario": cmd_scenario}
 
 
