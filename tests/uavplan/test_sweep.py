@@ -50,7 +50,7 @@ def test_interrupted_sweep_recomputes_nothing(sweep_file, tmp_path):
     assert second["computed"] == 5 and second["reused"] == 3
     # nothing already written was recomputed
     assert all((out / "points" / name).stat().st_mtime_ns == t for name, t in stored.items())
-    full = run_sweep(spec, tmp_path / "full", workers=2)
+    run_sweep(spec, tmp_path / "full", workers=2)
     assert (out / "results.csv").read_text() == (tmp_path / "full" / "results.csv").read_text()
     third = run_sweep(spec, out, workers=2)
     assert third["computed"] == 0
