@@ -52,13 +52,16 @@ class MavsdkVehicle:
         self._handle = self.server.subscribe_incoming_mission(self._on_mission)
 
     def _on_mission(self, result, plan, *_):
+        # MAVSDK also reports transfers it abandoned (result != SUCCESS, empty plan).
         self.received.append((result, list(plan.mission_items) if plan is not None else []))
-        self._event.set()
+        if getattr(result, "name", "") == "SUCCESS":
+            self._event.set()
 
     def wait_mission(self, timeout_s: float = 5.0):
+        """The last mission received successfully."""
         if not self._event.wait(timeout_s):
-            raise AssertionError("MissionRawServer received no mission")
-        return self.received[-1]
+            raise AssertionError(f"MissionRawServer received no complete mission (events: {self.received!r})")
+        return next(r for r in reversed(self.received) if getattr(r[0], "name", "") == "SUCCESS")
 
     def close(self):
         self.server.unsubscribe_incoming_mission(self._handle)
