@@ -283,6 +283,8 @@ def plot_check(result: CheckResult, scenario: Scenario, path: Path, *, planned_r
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from uavplan.plot import label_axes
+
     tr, cm, doc = result.track, result.comms, result.doc
     mt = result.mission_t_s
     fig, axes = plt.subplots(2, 3, figsize=(17, 9))
@@ -294,21 +296,13 @@ def plot_check(result: CheckResult, scenario: Scenario, path: Path, *, planned_r
     ship = np.array([scenario.ship.start_m, scenario.ship.end_m]) / 1e3
     ax.plot(ship[:, 0], ship[:, 1], "b-", lw=2, label="ship track")
     ax.plot(tr.home_local_m[0] / 1e3, tr.home_local_m[1] / 1e3, "k^", label="home")
-    ax.set_xlabel("x east [km]")
-    ax.set_ylabel("y north [km]")
-    ax.set_title("track, local frame")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    label_axes(ax, "x east [km]", "y north [km]", "track, local frame")
     ax = axes[0, 1]
     ax.plot(mt, tr.pos_local_m[:, 2], "g-", lw=1, label="flown")
     ax.axhline(scenario.uav.altitude_min_m, color="gray", ls="--", lw=1, label="z limits")
     ax.axhline(scenario.uav.altitude_max_m, color="gray", ls="--", lw=1)
     ax.axvspan(0, scenario.duration_s, color="y", alpha=0.1, label="service")
-    ax.set_xlabel("mission time [s] (0 = service start)")
-    ax.set_ylabel("z up [m]")
-    ax.set_title("altitude")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    label_axes(ax, "mission time [s] (0 = service start)", "z up [m]", "altitude")
     ax = axes[0, 2]
     ax.plot(mt, tr.airspeed_m_s, "g-", lw=1, label="airspeed")
     ax.axhline(scenario.uav.speed_min_m_s, color="gray", ls="--", lw=1)
@@ -324,19 +318,11 @@ def plot_check(result: CheckResult, scenario: Scenario, path: Path, *, planned_r
     ax.plot(cm.t_s, cm.rate_bps_hz, "g-", lw=1, label="flown (end-to-end)")
     if doc["min_rate_planned_bps_hz"] is not None:
         ax.axhline(doc["min_rate_planned_bps_hz"], color="k", ls="--", lw=1, label="planned minimum")
-    ax.set_xlabel("mission time [s]")
-    ax.set_ylabel("ergodic rate [bit/s/Hz]")
-    ax.set_title(f"rate: flown min {doc['min_rate_flown_bps_hz']} vs planned {doc['min_rate_planned_bps_hz']}")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    label_axes(ax, "mission time [s]", "ergodic rate [bit/s/Hz]", f"rate: flown min {doc['min_rate_flown_bps_hz']} vs planned {doc['min_rate_planned_bps_hz']}")
     ax = axes[1, 1]
     ax.plot(cm.t_s, cm.interference_dbm, "r-", lw=1, label="interference")
     ax.axhline(scenario.channel.interference_limit_dbm, color="k", ls="--", lw=1, label="I0")
-    ax.set_xlabel("mission time [s]")
-    ax.set_ylabel("interference [dBm]")
-    ax.set_title("interference at the protected user")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    label_axes(ax, "mission time [s]", "interference [dBm]", "interference at the protected user")
     ax = axes[1, 2]
     errs = [(w["seq"], w["error_s"]) for w in doc["waypoints"] if w["error_s"] is not None]
     if errs:

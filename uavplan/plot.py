@@ -11,7 +11,19 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["plot_plan"]
+__all__ = ["plot_plan", "label_axes"]
+
+
+def label_axes(ax, xlabel: str, ylabel: str, title: str | None = None, *, legend: bool = True,
+               fontsize: int = 8) -> None:
+    """Labels, title, legend and grid: the finishing touches every panel gets."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if title is not None:
+        ax.set_title(title)
+    if legend:
+        ax.legend(fontsize=fontsize)
+    ax.grid(alpha=0.3)
 
 
 def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarray] | None = None) -> None:
@@ -42,22 +54,14 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
     for name, pos in (baselines or {}).items():
         ax.plot(pos[:, 0] / 1000.0, pos[:, 1] / 1000.0, ":", lw=1, label=name)
     ax.plot(uav[:, 0], uav[:, 1], "go-", ms=3, label=f"UAV ({doc['method']})")
-    ax.set_xlabel("x east [km]")
-    ax.set_ylabel("y north [km]")
-    ax.set_title("trajectory, x-y (local frame)")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    label_axes(ax, "x east [km]", "y north [km]", "trajectory, x-y (local frame)")
 
     ax = axes[0, 1]
     ax.plot(uav[:, 0], uav[:, 2], "go-", ms=3, label="UAV")
     ax.plot(ship[:, 0], ship[:, 2], "b.-", label="ship")
     ax.axhline(doc["scenario"]["uav"]["altitude_min_m"] / 1000.0, color="gray", ls="--", lw=1, label="z limits")
     ax.axhline(doc["scenario"]["uav"]["altitude_max_m"] / 1000.0, color="gray", ls="--", lw=1)
-    ax.set_xlabel("x east [km]")
-    ax.set_ylabel("z up [km]")
-    ax.set_title("trajectory, x-z")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    label_axes(ax, "x east [km]", "z up [km]", "trajectory, x-z")
 
     ax = axes[0, 2]
     ax.plot(t_s, snr_db, "go-", ms=3, label="access SNR")
@@ -76,31 +80,19 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
     ax = axes[1, 0]
     ax.step(t_s, power_dbm, where="post", color="g", label="UAV power")
     ax.axhline(pmax_dbm, color="gray", ls="--", lw=1, label="P_max")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("power [dBm]")
-    ax.set_title(f"power per slot (energy used {doc['energy_used_j']:.1f} J)")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    label_axes(ax, "t [s]", "power [dBm]", f"power per slot (energy used {doc['energy_used_j']:.1f} J)")
 
     ax = axes[1, 1]
     ax.plot(t_s, interf_dbm, "r.-", label="interference at protected user")
     ax.axhline(limit_dbm, color="k", ls="--", lw=1, label="I0")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("interference [dBm]")
-    ax.set_title("interference per slot")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    label_axes(ax, "t [s]", "interference [dBm]", "interference per slot")
 
     ax = axes[1, 2]
     hist = doc["history_min_snr_db"]
     ax.plot(range(len(hist)), hist, "go-", ms=3, label=f"{doc['method']} ({doc['start']})")
     for name, b in doc["baselines"].items():
         ax.axhline(b["min_snr_db"], ls=":", lw=1, label=f"{name} {b['min_snr_db']:.2f} dB")
-    ax.set_xlabel("outer iteration")
-    ax.set_ylabel("min SNR [dB]")
-    ax.set_title("convergence")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    label_axes(ax, "outer iteration", "min SNR [dB]", "convergence")
 
     fig.suptitle(f"uavplan plan — {len(slots)} slots x {doc['slot_s']:g} s, method {doc['method']}")
     fig.tight_layout()
