@@ -325,7 +325,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print("\n".join(_check_summary(check.doc)))
         if not check.passed:
             print("  the written mission is NOT flyable as planned (see check.json); "
-                  "'uavplan check' explains, a finer [time] slots helps")
+                  "'uavplan check' explains; finer [time] slots and an "
+                  "[uav] accel_max_m_s2 the airframe can follow help (README, 'Check')")
     print(f"  wrote {', '.join(str(args.out / name) for name in written)}")
     return 0
 

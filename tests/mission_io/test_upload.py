@@ -245,3 +245,16 @@ def test_cli_upload_json_and_exit_codes(default_result, tmp_path, mavsdk_vehicle
     assert proc.returncode == 2 and "not found" in proc.stderr
     proc = _cli("upload", mission_file, "--connect", "udpout:127.0.0.1:9", "--sign")
     assert proc.returncode == 2 and "--signing-key-file" in proc.stderr
+
+
+def test_target_system_selection(ardupilot):
+    port, make = ardupilot
+    with MavLink(f"udpin:127.0.0.1:{port}") as link:
+        vehicle = ArduPilotDouble(port, system_id=7, gcs_heartbeat_first=True)
+        vehicle.start()
+        try:
+            assert link.wait_autopilot(timeout_s=5.0, target_system=7).system == 7
+            with pytest.raises(UploadError, match=r"no autopilot heartbeat with system id 3 .*heard .*7/1"):
+                link.wait_autopilot(timeout_s=1.5, target_system=3)
+        finally:
+            vehicle.stop()

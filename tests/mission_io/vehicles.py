@@ -82,6 +82,7 @@ class ArduPilotDouble(threading.Thread):
                                                source_component=1, dialect="ardupilotmega")
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=lambda *a: False)
+        self.system_id = system_id
         self.capacity = capacity
         self.deny = deny
         self.home = home
@@ -115,7 +116,7 @@ class ArduPilotDouble(threading.Thread):
                     # another ground station on the same link (sysid 250): must be ignored
                     self.conn.mav.srcSystem = 250
                     self.conn.mav.heartbeat_send(self.m.MAV_TYPE_GCS, self.m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                    self.conn.mav.srcSystem = 1
+                    self.conn.mav.srcSystem = self.system_id
                 self.conn.mav.heartbeat_send(self.m.MAV_TYPE_FIXED_WING, self.m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 3)
             if self._incoming is not None and now - self._incoming["t"] > 0.1:
                 self._incoming["t"] = now
@@ -123,7 +124,7 @@ class ArduPilotDouble(threading.Thread):
             msg = self.conn.recv_match(blocking=True, timeout=0.02)
             if msg is None or msg.get_type() == "BAD_DATA":
                 continue
-            if getattr(msg, "target_system", 1) not in (0, 1):
+            if getattr(msg, "target_system", self.system_id) not in (0, self.system_id):
                 continue
             self._gcs = (msg.get_srcSystem(), msg.get_srcComponent())
             self._handle(msg)

@@ -104,3 +104,13 @@ def test_cli_sweep_and_reproduce_quick(sweep_file, tmp_path):
     # the paper's Fig. 3 band, 9.3-9.8 bit/s/Hz, for the paper method
     paper = [float(r["min_rate_bps_hz"]) for r in fig3 if r["method"] == "paper"]
     assert 9.2 < min(paper) and max(paper) < 9.9
+
+
+def test_sweep_with_the_check(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text('[sweep]\ncheck = true\n[sweep.grid]\n"time.slots" = [10]\n')
+    spec = load_sweep(p)
+    run_sweep(spec, tmp_path / "out", workers=1)
+    (row,) = _rows(tmp_path / "out" / "results.csv")
+    assert row["check_verdict"] == "FAIL"  # the paper's coarse plan, see the README
+    assert float(row["min_rate_flown_bps_hz"]) < float(row["min_rate_planned_bps_hz"])
