@@ -53,6 +53,8 @@ class VehicleProfile:
     climb_rate_m_s : float — sustained climb rate (ArduPlane TECS_CLMB_MAX, default 5 m/s)
     takeoff_alt_m : float — NAV_TAKEOFF height above home [m]
     takeoff_pitch_deg : float — NAV_TAKEOFF param1, minimum pitch [deg]
+    speed_lead_s : float — the autopilot's speed-loop time constant to compensate (ArduPlane:
+        about TECS_TIME_CONST, 5 s); 0 = command the leg-average speeds themselves
     """
 
     airspeed_min_m_s: float
@@ -61,8 +63,11 @@ class VehicleProfile:
     climb_rate_m_s: float = 5.0
     takeoff_alt_m: float = 100.0
     takeoff_pitch_deg: float = 15.0
+    speed_lead_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.speed_lead_s) and self.speed_lead_s >= 0):
+            raise MissionValidationError(f"vehicle profile: speed_lead_s = {self.speed_lead_s!r} must be >= 0")
         for name in ("airspeed_min_m_s", "airspeed_max_m_s", "transit_speed_m_s", "climb_rate_m_s", "takeoff_alt_m"):
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
@@ -143,6 +148,15 @@ def launch_lead_s(*, horizontal_m: float, climb_m: float, transit_speed_m_s: flo
     position and flies the straight climbing path there (3-D length) at the transit airspeed;
     if the climb at ``climb_rate_m_s`` takes longer, the climb sets the time."""
     return max(math.hypot(horizontal_m, climb_m) / transit_speed_m_s, abs(climb_m) / climb_rate_m_s)
+
+
+def lead_speeds(speeds_m_s: np.ndarray, times_s: np.ndarray, tau_s: float, lo: float, hi: float) -> np.ndarray:
+    """Leg speed commands ``v + tau * dv/dt`` (centred differences over the leg mid-times), clamped."""
+    v = np.asarray(speeds_m_s, dtype=float)
+    if v.size < 2:
+        return v.copy()
+    mid = 0.5 * (np.asarray(times_s[:-1]) + np.asarray(times_s[1:]))
+    return np.clip(v + tau_s * np.gradient(v, mid), lo, hi)
 
 
 def leg_lengths_m(geo: np.ndarray) -> np.ndarray:
@@ -268,6 +282,14 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
         planned[seq] = float(times[k])
     items.append(MissionItem(command=MAV_CMD["NAV_RETURN_TO_LAUNCH"], frame=MAV_FRAME["MISSION"]))
     n_wire = len(items) + off
+    if profile.speed_lead_s > 0:
+        # Lead the commands by the speed loop's time constant: u = v + tau * dv/dt (centred differences of
+        # the leg speeds), so a first-order speed loop tracks the leg averages instead of lagging them.
+        lead = lead_speeds(speeds, times, profile.speed_lead_s, lo, hi)
+        for item_index, k in zip([i for i, it in enumerate(items) if it.command == MAV_CMD["DO_CHANGE_SPEED"]][1:],
+                                 range(len(lead))):
+            items[item_index] = _speed_item(lead[k])
+        speeds = lead
     if n_wire > MAX_ITEMS_WARN:
         warnings.append(f"{n_wire} mission items: more than some autopilots store (ArduPilot on 16 kB boards "
                         f"holds about {MAX_ITEMS_WARN}); use --reduce-tolerance-m to thin the waypoints")

@@ -220,6 +220,9 @@ def _export_options(p: argparse.ArgumentParser) -> None:
                    help="a leg speed outside the airspeed range: refuse the export or clamp it (default: %(default)s)")
     g.add_argument("--reduce-tolerance-m", type=float, metavar="M",
                    help="drop slot waypoints while the timed path stays within M metres of the plan")
+    g.add_argument("--speed-lead", type=float, metavar="S",
+                   help="lead the speed commands by the autopilot's speed-loop time constant (ArduPlane: about "
+                        "TECS_TIME_CONST, 5 s); default 0 = command the leg-average speeds")
 
 
 def _export_kwargs(args: argparse.Namespace) -> dict[str, Any]:
@@ -227,7 +230,8 @@ def _export_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         "autopilot": args.autopilot, "altitude_mode": args.frame, "speed_policy": args.speed_policy,
         "reduce_tolerance_m": args.reduce_tolerance_m,
         "profile_overrides": {"airspeed_min_m_s": args.airspeed_min, "airspeed_max_m_s": args.airspeed_max,
-                              "transit_speed_m_s": args.transit_speed, "takeoff_alt_m": args.takeoff_alt},
+                              "transit_speed_m_s": args.transit_speed, "takeoff_alt_m": args.takeoff_alt,
+                              "speed_lead_s": args.speed_lead},
     }
 
 

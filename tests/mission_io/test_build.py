@@ -118,3 +118,23 @@ def test_bad_export_options(default_result):
         build_mission(plan, altitude_mode="agl")
     with pytest.raises(MissionValidationError, match="reduce-tolerance"):
         build_mission(plan, reduce_tolerance_m=-1.0)
+
+
+def test_speed_lead_compensates_a_first_order_speed_loop():
+    from mission_io.build import lead_speeds
+
+    t = np.arange(0.0, 101.0, 10.0)
+    v = 20.0 + 0.1 * 0.5 * (t[:-1] + t[1:])  # leg speeds ramping at 0.1 m/s^2
+    u = lead_speeds(v, t, 5.0, 10.0, 60.0)
+    np.testing.assert_allclose(u, v + 5.0 * 0.1)  # u = v + tau dv/dt
+    np.testing.assert_allclose(lead_speeds(v, t, 5.0, 10.0, 21.0), np.minimum(v + 0.5, 21.0))
+
+
+def test_speed_lead_in_the_export(default_result):
+    _, _, plan = default_result
+    plain = build_mission(plan)
+    led = build_mission(plan, profile=VehicleProfile.from_plan(plan, speed_lead_s=5.0))
+    sp = [it.param2 for it in plain.mission.items if it.command == MAV_CMD["DO_CHANGE_SPEED"]]
+    sl = [it.param2 for it in led.mission.items if it.command == MAV_CMD["DO_CHANGE_SPEED"]]
+    assert sp[0] == sl[0]  # the transit speed is not led
+    assert sp[1:] != sl[1:] and all(10.0 <= s <= 60.0 for s in sl)
