@@ -36,7 +36,8 @@ from .comms import CommsTrace, comms_along_track, intervals
 from .fly import FlownTrack, fly_mission, mission_points_local
 from .params import GuidanceParams
 
-__all__ = ["CheckOptions", "CheckResult", "run_check", "write_track_csv", "plot_check", "SCHEMA"]
+__all__ = ["CheckOptions", "CheckResult", "run_check", "write_check_outputs", "write_track_csv", "plot_check",
+           "SCHEMA"]
 
 SCHEMA = "uavplan.check/1"
 
@@ -256,6 +257,18 @@ def _planned_min_rate(model, planned_local, planned_of_seq, items, sched_p, sche
             bh = model.satellite_backhaul_snr
         rates.append(float(min(ergodic_rate(snr, model.rician_k), ergodic_rate(bh, model.rician_k))))
     return min(rates) if rates else math.nan
+
+
+def write_check_outputs(directory: Path, result: CheckResult, scenario: Scenario) -> None:
+    """``check.json``, ``track.csv`` and ``check.png`` into ``directory``."""
+    import json
+
+    frame = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_amsl_m)
+    with open(Path(directory) / "check.json", "w", encoding="utf-8") as fh:
+        json.dump(result.doc, fh, indent=1, allow_nan=False)
+        fh.write("\n")
+    (Path(directory) / "track.csv").write_text(write_track_csv(result, frame), encoding="utf-8")
+    plot_check(result, scenario, Path(directory) / "check.png")
 
 
 def write_track_csv(result: CheckResult, frame: LocalFrame, *, every_s: float = 0.5) -> str:

@@ -144,20 +144,6 @@ def _run_check(mission, scenario, args, schedule):
     return run_check(mission, scenario, params, schedule=schedule, options=options)
 
 
-def _write_check(stage: Path, result, scenario) -> None:
-    import json
-
-    from mission_io.frames import LocalFrame
-    from sim.report import plot_check, write_track_csv
-
-    frame = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_amsl_m)
-    with open(stage / "check.json", "w", encoding="utf-8") as fh:
-        json.dump(result.doc, fh, indent=1, allow_nan=False)
-        fh.write("\n")
-    (stage / "track.csv").write_text(write_track_csv(result, frame), encoding="utf-8")
-    plot_check(result, scenario, stage / "check.png")
-
-
 def _check_summary(doc) -> list[str]:
     lines = [f"  check: {doc['verdict']} — min rate flown {doc['min_rate_flown_bps_hz']} vs planned "
              f"{doc['min_rate_planned_bps_hz']} bit/s/Hz; bank max {doc['feasibility']['bank_max_deg']:.1f} deg, "
@@ -296,6 +282,7 @@ def _progress(desc: str):
 
 def cmd_plan(args: argparse.Namespace) -> int:
     from mission_io.export import export_files, make_export
+    from sim.report import write_check_outputs
 
     from .output import check_output_dir, staged_output
     from .planner import make_plan
@@ -321,7 +308,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         check = None
         if not args.no_check:
             check = _run_check(exp.mission, outcome.scenario, args, exp.schedule)
-            _write_check(stage, check, outcome.scenario)
+            write_check_outputs(stage, check, outcome.scenario)
         written = sorted(p.name for p in stage.iterdir())
     print(format_summary(doc))
     print("\n".join(_export_summary(exp)))
@@ -338,6 +325,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def cmd_check(args: argparse.Namespace) -> int:
     from mission_io.schedule import read_schedule
     from mission_io.vehicle_io import read_mission_file
+    from sim.report import write_check_outputs
 
     from .output import check_output_dir, staged_output
     from .result import read_result
@@ -354,7 +342,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     check_output_dir(args.out, force=args.force)
     result = _run_check(mission, scenario, args, schedule)
     with staged_output(args.out, force=args.force) as stage:
-        _write_check(stage, result, scenario)
+        write_check_outputs(stage, result, scenario)
     print(f"uavplan check {args.mission}: {result.doc['verdict']}")
     print("\n".join(_check_summary(result.doc)))
     print(f"  wrote {args.out / 'check.json'}, {args.out / 'track.csv'}, {args.out / 'check.png'}")
