@@ -19,7 +19,7 @@ WP_LOITER_RAD of home (``NAV_LAND`` ends the flight at its point).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -33,6 +33,9 @@ from .guidance import acceptance_radius_m, l1_lateral_accel, passed_finish_line,
 from .params import GuidanceParams
 
 __all__ = ["WaypointEvent", "FlownTrack", "fly_mission", "mission_points_local"]
+
+MAX_RANGE_M = 1_000_000.0
+"""Mission items farther than this from the scenario origin are refused (a wrong scenario)."""
 
 _SUPPORTED = {MAV_CMD["NAV_TAKEOFF"], MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_RETURN_TO_LAUNCH"],
               MAV_CMD["NAV_LAND"], MAV_CMD["DO_CHANGE_SPEED"]}
@@ -118,7 +121,15 @@ def mission_points_local(mission: Mission, frame: LocalFrame) -> tuple[tuple[flo
                              "(NAV_TAKEOFF, NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, DO_CHANGE_SPEED)")
         pos = None
         if item.command in (MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_LAND"], MAV_CMD["NAV_TAKEOFF"]):
+            if item.command == MAV_CMD["NAV_TAKEOFF"] and not item.latitude_deg and not item.longitude_deg:
+                item = replace(item, latitude_deg=mission.home.latitude_deg if mission.home else 0.0,
+                               longitude_deg=mission.home.longitude_deg if mission.home else 0.0)
             pos = _item_local(item, frame, home_local[2], seq)
+            far = math.hypot(pos[0], pos[1])
+            if far > MAX_RANGE_M:
+                raise InputError(f"mission item {seq} is {far / 1000:.0f} km from the scenario's origin "
+                                 f"({frame.lat_deg:.4f}, {frame.lon_deg:.4f}): is this the scenario the mission "
+                                 "was planned for?")
         out.append((seq, item, pos))
     return home_local, out
 

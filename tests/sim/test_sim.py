@@ -166,3 +166,29 @@ def test_unsupported_item_is_named():
                 home=home_item(35.2505, -75.5288, 0.0))
     with pytest.raises(InputError, match="mission item 1: command 18 is not supported"):
         fly_mission(m, FRAME, params_for(SCENARIO))
+
+
+def test_flies_real_ardupilot_autotest_missions():
+    from mission_io.wpl import read_wpl
+
+    from ..conftest import FIXTURES
+
+    for name in ("ArduPlane_MainFlight_ap1.txt", "ArduPlane_Circuit_ap-circuit.txt", "ArduPlane-Missions_CMAC-toff-land.txt"):
+        mission = read_wpl(FIXTURES / "wpl" / name)
+        frame = LocalFrame(mission.home.latitude_deg, mission.home.longitude_deg, mission.home.altitude_m)
+        params = GuidanceParams(AIRSPEED_CRUISE=22.0, AIRSPEED_MIN=10.0, AIRSPEED_MAX=30.0, ROLL_LIMIT_DEG=65.0,
+                                WP_RADIUS=50.0, NAVL1_PERIOD=15.0)  # ArduPilot's SITL plane
+        track = fly_mission(mission, frame, params)
+        assert track.ended in ("landed", "end of mission", "RTL reached home"), (name, track.ended)
+        assert all(w.reached_t_s is not None for w in track.waypoints), name
+        assert track.stats["bank_max_deg"] <= 65.0 + 1e-9
+
+
+def test_a_mission_far_from_the_scenario_is_refused():
+    from mission_io.wpl import read_wpl
+
+    from ..conftest import FIXTURES
+
+    mission = read_wpl(FIXTURES / "wpl" / "ArduPlane_MainFlight_ap1.txt")  # Canberra; the scenario is Cape Hatteras
+    with pytest.raises(InputError, match="km from the scenario's origin"):
+        fly_mission(mission, FRAME, params_for(SCENARIO))
