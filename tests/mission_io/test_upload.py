@@ -245,6 +245,15 @@ def test_cli_upload_json_and_exit_codes(default_result, tmp_path, mavsdk_vehicle
     assert proc.returncode == 2 and "not found" in proc.stderr
     proc = _cli("upload", mission_file, "--connect", "udpout:127.0.0.1:9", "--sign")
     assert proc.returncode == 2 and "--signing-key-file" in proc.stderr
+    # A signed attempt that fails never shows the key, in any form.
+    key_file = tmp_path / "key"
+    key_file.write_text("a very secret passphrase")
+    key = load_signing_key(key_file)
+    proc = _cli("upload", mission_file, "--connect", f"udpout:127.0.0.1:{free_udp_port()}", "--timeout", "0.2",
+                "--retries", "1", "--signing-key-file", key_file, "--sign", "--json")
+    assert proc.returncode == 4
+    for text in (proc.stdout, proc.stderr):
+        assert "secret" not in text and key.hex() not in text and repr(key) not in text
 
 
 def test_target_system_selection(ardupilot):
