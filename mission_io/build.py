@@ -29,7 +29,7 @@ import numpy as np
 
 from uavplan.errors import MissionValidationError
 from uavplan.result import PlanData
-from uavplan.units import w_to_dbm
+from uavplan.units import lin_to_db, w_to_dbm
 
 from .frames import WGS84, LocalFrame, flat_earth_report
 from .items import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
@@ -306,7 +306,7 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
     flat = {}
     for name, other in links.items():
         rep = flat_earth_report(frame, plan.pos_m, other)
-        rep["max_pathloss_error_db"] = float(10.0 * exponent * np.log10(1.0 + rep["max_distance_error_rel"]))
+        rep["max_pathloss_error_db"] = float(exponent * lin_to_db(1.0 + rep["max_distance_error_rel"]))
         flat[name] = rep
     if flat["backhaul"]["min_line_of_sight_clearance_m"] < 0:
         warnings.append("the TBS-UAV line of sight is blocked by the Earth's curvature in at least one slot")
