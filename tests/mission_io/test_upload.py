@@ -267,3 +267,22 @@ def test_target_system_selection(ardupilot):
                 link.wait_autopilot(timeout_s=1.5, target_system=3)
         finally:
             vehicle.stop()
+
+
+def test_download_from_ardupilot_into_a_plan_file(ardupilot, tmp_path):
+    from mission_io.qgc_plan import read_plan, write_plan
+    from mission_io.vehicle_io import download_to_mission
+
+    port, make = ardupilot
+    items = _long_mission(15)
+    with MavLink(f"udpin:127.0.0.1:{port}") as link:
+        make()
+        target = link.wait_autopilot(timeout_s=10.0)
+        upload_mission(link, target, items, settings=FAST)
+        mission, info = download_to_mission(link, settings=FAST, wait_s=5.0)
+    assert info["target"]["flavour"] == "ardupilot" and mission.autopilot == "ardupilot"
+    assert len(mission.items) == 14  # item 0 is the vehicle's home
+    path = tmp_path / "onboard.plan"
+    write_plan(mission, path)
+    back = read_plan(path)
+    assert compare_missions(items, [back.home] + list(back.items), skip_first=True) == []
