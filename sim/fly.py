@@ -54,6 +54,16 @@ class WaypointEvent:
     xtrack_sq_sum: float = 0.0
     samples: int = 0
     how: str = ""
+    reach_distance_m: float = 0.0
+    reach_groundspeed_m_s: float = 0.0
+
+    @property
+    def arrival_t_s(self) -> float | None:
+        """When the UAV would be at the waypoint: the switch time plus the distance left at the
+        switch over the ground speed (ArduPlane switches up to the acceptance radius early)."""
+        if self.reached_t_s is None:
+            return None
+        return self.reached_t_s + self.reach_distance_m / max(self.reach_groundspeed_m_s, 1.0)
 
     @property
     def xtrack_rms_m(self) -> float:
@@ -314,6 +324,8 @@ def fly_mission(mission: Mission, frame: LocalFrame, params: GuidanceParams, *, 
         if done:
             if wp is not None and mode == "wp":
                 wp.reached_t_s = t
+                wp.reach_distance_m = math.hypot(n - b_n, e - b_e) if wp.how == "radius" else 0.0
+                wp.reach_groundspeed_m_s = math.hypot(vn, ve)
             if mode == "land":
                 ended = "landed"
                 k_item = None

@@ -6,8 +6,10 @@ The verdict is FAIL, with one reason per problem, when
   flown altitude leaves it by more than ``altitude_tolerance_m`` during the service window;
 * the flown airspeed leaves the scenario's [speed_min_m_s, speed_max_m_s];
 * a waypoint is passed farther than WP_RADIUS away (``closest_m``), a leg's cross-track error
-  exceeds ``xtrack_tolerance_m``, or a waypoint is reached more than ``timing_tolerance_s``
-  off its planned time (planned times come from the power schedule);
+  exceeds ``xtrack_tolerance_m``, or a waypoint's arrival is more than ``timing_tolerance_s``
+  off its planned time (planned times come from the power schedule; the arrival is the switch
+  time ``reached_t_s`` plus the distance left at the switch over the ground speed, because
+  ArduPlane switches to the next leg up to the acceptance radius early);
 * the minimum end-to-end rate along the flown path falls more than ``rate_tolerance_bps_hz``
   below the planned minimum, or the interference exceeds I0 by more than
   ``interference_tolerance_db``;
@@ -138,8 +140,10 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
     for w in track.waypoints:
         planned = planned_of_seq.get(w.seq)
         reached = None if w.reached_t_s is None else w.reached_t_s - lead
-        err = None if (planned is None or reached is None) else reached - planned
+        arrival = None if w.arrival_t_s is None else w.arrival_t_s - lead
+        err = None if (planned is None or arrival is None) else arrival - planned
         wps.append({"seq": w.seq, "planned_t_s": planned, "reached_t_s": None if reached is None else round(reached, 3),
+                    "arrival_t_s": None if arrival is None else round(arrival, 3),
                     "error_s": None if err is None else round(err, 3), "closest_m": round(w.closest_m, 3),
                     "xtrack_max_m": round(w.xtrack_max_m, 3), "xtrack_rms_m": round(w.xtrack_rms_m, 3),
                     "reached_by": w.how or None})

@@ -136,9 +136,11 @@ def test_a_flyable_timed_mission_passes():
     assert result.doc["verdict"] == "PASS", result.doc["reasons"]
     assert result.doc["min_rate_flown_bps_hz"] >= result.doc["min_rate_planned_bps_hz"] - 0.05
     errors = [abs(w["error_s"]) for w in result.doc["waypoints"]]
-    assert max(errors[:-1]) < 0.1  # on time to the step
-    # the last one has no next leg (turn 90 deg): ArduPlane accepts it WP_RADIUS early
-    assert errors[-1] == pytest.approx(p.WP_RADIUS / speed, abs=0.1)
+    assert max(errors) < 0.1  # on time to the step
+    # the last one has no next leg (turn 90 deg): ArduPlane switches WP_RADIUS early, and the
+    # arrival estimate adds that distance back
+    last = result.doc["waypoints"][-1]
+    assert last["arrival_t_s"] - last["reached_t_s"] == pytest.approx(p.WP_RADIUS / speed, abs=0.1)
 
 
 def test_param_files(tmp_path):

@@ -114,3 +114,14 @@ def test_sweep_with_the_check(tmp_path):
     (row,) = _rows(tmp_path / "out" / "results.csv")
     assert row["check_verdict"] == "FAIL"  # the paper's coarse plan, see the README
     assert float(row["min_rate_flown_bps_hz"]) < float(row["min_rate_planned_bps_hz"])
+
+
+def test_examples_load():
+    from pathlib import Path
+
+    from uavplan.scenario import load_scenario
+
+    root = Path(__file__).resolve().parents[2] / "examples"
+    assert load_scenario(root / "flyable.toml").time.slots == 600
+    assert len(load_sweep(root / "fig3_sweep.toml").tasks()) == 16
+    assert len(load_sweep(root / "random_scenes.toml").tasks()) == 2 * 2 * 20 * 2
