@@ -13,6 +13,8 @@ The verdict is FAIL, with one reason per problem, when
 * the minimum end-to-end rate along the flown path falls more than ``rate_tolerance_bps_hz``
   below the planned minimum, or the interference exceeds I0 by more than
   ``interference_tolerance_db``;
+* with a wind, a timed leg would need an airspeed outside [AIRSPEED_MIN, AIRSPEED_MAX] to keep
+  its planned ground velocity (no speed command could keep the timing);
 * the flight does not complete (a waypoint never reached, the time limit hit).
 """
 
@@ -171,6 +173,23 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
                        f"{a:.1f} s {'late' if err > 0 else 'early'}, planned t = {planned:g} s)")
     if track.ended.startswith("time limit"):
         reasons.append(f"the flight did not finish: {track.ended}")
+
+    # Wind feasibility: the airspeed each timed leg needs for its planned ground velocity
+    wind = np.array([options.wind_en_m_s[0], options.wind_en_m_s[1], 0.0])
+    timed = sorted((planned_of_seq[seq], np.asarray(pos)) for seq, it, pos in items
+                   if it.command == MAV_CMD["NAV_WAYPOINT"] and seq in planned_of_seq)
+    wind_bad = []
+    if np.any(wind != 0) and len(timed) > 1:
+        for (t0, p0), (t1, p1) in zip(timed[:-1], timed[1:]):
+            if t1 > t0:
+                need = float(np.linalg.norm((p1 - p0) / (t1 - t0) - wind))
+                if not params.AIRSPEED_MIN <= need <= params.AIRSPEED_MAX:
+                    wind_bad.append((need, t1))
+    if wind_bad:
+        need, t1 = max(wind_bad, key=lambda x: abs(x[0] - 0.5 * (params.AIRSPEED_MIN + params.AIRSPEED_MAX)))
+        reasons.append(f"with the wind {options.wind_en_m_s[0]:g},{options.wind_en_m_s[1]:g} m/s, {len(wind_bad)} timed "
+                       f"legs need an airspeed outside [AIRSPEED_MIN, AIRSPEED_MAX] (worst: {need:.1f} m/s on the leg "
+                       f"ending at t = {t1:g} s): no speed command can keep the plan's timing")
 
     # Flown limits
     st = track.stats

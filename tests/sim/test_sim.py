@@ -194,3 +194,20 @@ def test_a_mission_far_from_the_scenario_is_refused():
     mission = read_wpl(FIXTURES / "wpl" / "ArduPlane_MainFlight_ap1.txt")  # Canberra; the scenario is Cape Hatteras
     with pytest.raises(InputError, match="km from the scenario's origin"):
         fly_mission(mission, FRAME, params_for(SCENARIO))
+
+
+def test_wind_that_no_airspeed_can_beat_is_named():
+    from sim.report import CheckOptions
+
+    sc = SCENARIO.replace(**{"uav.speed_min_m_s": 10.0})
+    xs = [50_000.0 + 30.0 * 60.0 * k for k in range(10)]  # 30 m/s ground speed towards the east
+    mission = _mission([(x, 0.0, 3000.0) for x in xs], [30.0] + [None] * 9)
+    sched = [ScheduleRow(t_s=60.0 * k, seq=2 + k, power_w=1.0) for k in range(10)]
+    p = params_for(sc, overrides={"AIRSPEED_CRUISE": 30.0, "AIRSPEED_MAX": 40.0})
+    calm = run_check(mission, sc, p, schedule=sched)
+    assert not any("wind" in r for r in calm.doc["reasons"])
+    # 15 m/s of headwind: 45 m/s of airspeed needed, above AIRSPEED_MAX = 40.
+    windy = run_check(mission, sc, p, schedule=sched, options=CheckOptions(wind_en_m_s=(-15.0, 0.0)))
+    assert windy.doc["verdict"] == "FAIL"
+    assert any("with the wind -15,0 m/s, 9 timed legs need an airspeed outside" in r and "45.0 m/s" in r
+               for r in windy.doc["reasons"])
