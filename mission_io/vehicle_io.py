@@ -14,7 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
-from uavplan.errors import InputError, UploadError
+from uavplan.errors import InputError, UploadError, read_text_file
 
 from .items import Mission, MissionItem, non_int_frame_of
 from .link import MavLink
@@ -27,12 +27,10 @@ __all__ = ["read_mission_file", "upload_and_verify", "download_to_mission"]
 
 def read_mission_file(path: Path) -> Mission:
     """A ``.plan`` (JSON) or ``QGC WPL 110`` file, recognised by its content."""
-    head = path.read_bytes()[:64].lstrip() if path.exists() else b""
-    if not path.exists():
-        raise InputError(f"{path}: mission file not found")
-    if head.startswith(b"{"):
+    head = read_text_file(path, InputError, "mission file")[:64].lstrip()
+    if head.startswith("{"):
         return read_plan(path)
-    if head.startswith(b"QGC WPL"):
+    if head.startswith("QGC WPL"):
         return read_wpl(path)
     raise InputError(f"{path}: neither a QGroundControl .plan (JSON) nor a 'QGC WPL 110' file")
 
