@@ -204,7 +204,3 @@ class Mission:
             home = self.home or home_item(0.0, 0.0, 0.0)
             return [replace(home, current=False)] + list(self.items)
         return list(self.items)
-
-    def nav_waypoint_seqs(self) -> list[int]:
-        off = self.seq_offset
-        return [i + off for i, it in enumerate(self.items) if it.command == MAV_CMD["NAV_WAYPOINT"]]

@@ -155,7 +155,7 @@ def fly_mission(mission: Mission, frame: LocalFrame, params: GuidanceParams, *, 
 
     nav = [(k, it, pos) for k, (seq, it, pos) in enumerate(items) if it.command < 100]
     waypoints: dict[int, WaypointEvent] = {}
-    for _, (seq, it, pos) in enumerate(items):
+    for seq, it, pos in items:
         if it.command == MAV_CMD["NAV_WAYPOINT"]:
             waypoints[seq] = WaypointEvent(seq=seq, target_local_m=pos)
 
@@ -176,7 +176,6 @@ def fly_mission(mission: Mission, frame: LocalFrame, params: GuidanceParams, *, 
     commands: list[tuple[int, float, float]] = []
 
     # Leg state
-    k_item = 0
     mode = "start"
     a_n = a_e = a_h = b_n = b_e = b_h = 0.0
     cur_seq = items[0][0] if items else 0

@@ -312,7 +312,7 @@ def write_track_csv(result: CheckResult, frame: LocalFrame, *, every_s: float = 
     return buf.getvalue()
 
 
-def plot_check(result: CheckResult, scenario: Scenario, path: Path, *, planned_rate_by_slot=None) -> None:
+def plot_check(result: CheckResult, scenario: Scenario, path: Path) -> None:
     """``check.png``: flown vs planned track, altitude, rate and interference over time, speed and bank."""
     import matplotlib
 
