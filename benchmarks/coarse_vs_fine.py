@@ -1,45 +1,35 @@
-"""Study: the paper's coarse plan (T = 10, dt = 60 s) flown by the simulator, against finer plans.
+"""Study: what the ship gets — planned, guaranteed and flown minimum rates on both flight models.
 
-For each (T, a_max): plan (fast), export, fly the mission, and compare the minimum rate along the
-flown path with the planned minimum; the verdict and the worst waypoint timing error show whether
-ArduPlane could fly the plan on time.  Service time 600 s throughout.
+For the paper preset at several time grids (service 600 s) and for the small-UAV example, plan
+on the seed paper's idealised model (``[flight] model = "paper"``, constraints at the slot
+samples) and on the ``autopilot`` model (waypoints as ArduPlane flies them, guarantees along the
+flown path), export each plan, fly it in the simulator and print side by side: the planned
+minimum (the paper model's per-sample value, the autopilot model's guaranteed value; in
+brackets the min SNR at the slot samples), the minimum along the flown path, the gap, the worst waypoint
+timing error, the check's verdict and the planning time.
 
     python benchmarks/coarse_vs_fine.py
 """
 
 import sys
-import tempfile
-import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-from mission_io.export import make_export  # noqa: E402
-from sim.params import params_for  # noqa: E402
-from sim.report import run_check  # noqa: E402
-from uavplan.planner import make_plan  # noqa: E402
-from uavplan.result import read_result, write_result  # noqa: E402
-from uavplan.scenario import PRESETS  # noqa: E402
+from uavplan.bench import plan_and_fly  # noqa: E402
+from uavplan.scenario import PRESETS, load_scenario  # noqa: E402
 
-CASES = [(10, 10.0), (60, 10.0), (120, 10.0), (120, 0.2), (120, 0.1), (600, 0.2), (600, 0.1)]
+CASES = [(f"paper preset, T = {n}", PRESETS["paper"].replace(**{"time.slots": n, "time.slot_s": 600.0 / n}))
+         for n in (10, 20, 60)]
+CASES.append(("small UAV example", load_scenario(ROOT / "examples" / "small_uav.toml")))
 
-print(f"{'T':>4s} {'dt [s]':>6s} {'a_max':>6s} {'planned':>8s} {'flown':>8s} {'gap':>7s} {'worst timing':>13s} "
-      f"{'verdict':>7s}  {'plan [s]':>8s} {'check [s]':>9s}")
-for slots, accel in CASES:
-    sc = PRESETS["paper"].replace(**{"time.slots": slots, "time.slot_s": 600.0 / slots, "uav.accel_max_m_s2": accel})
-    t0 = time.perf_counter()
-    out = make_plan(sc)
-    t_plan = time.perf_counter() - t0
-    path = Path(tempfile.mkdtemp()) / "result.json"
-    write_result(path, out.doc)
-    plan = read_result(path)
-    exp = make_export(plan)
-    t0 = time.perf_counter()
-    check = run_check(exp.mission, sc, params_for(sc), schedule=exp.schedule)
-    t_check = time.perf_counter() - t0
-    d = check.doc
-    errs = [w["error_s"] for w in d["waypoints"] if w["error_s"] is not None]
-    worst = max(errs, key=abs)
-    gap = d["min_rate_flown_bps_hz"] - d["min_rate_planned_bps_hz"]
-    print(f"{slots:4d} {600.0 / slots:6.1f} {accel:6.2f} {d['min_rate_planned_bps_hz']:8.3f} "
-          f"{d['min_rate_flown_bps_hz']:8.3f} {gap:+7.3f} {worst:+12.1f}s {d['verdict']:>7s}  {t_plan:8.2f} {t_check:9.2f}")
+print(f"{'scenario':<24s} {'model':<9s} {'planned':>17s} {'flown':>7s} {'gap':>7s} {'worst timing':>13s} "
+      f"{'verdict':>7s} {'plan [s]':>8s}")
+for name, sc in CASES:
+    for model in ("paper", "autopilot"):
+        r = plan_and_fly(sc.replace(**{"flight.model": model}), name)
+        planned = f"{r.rate_planned_bps_hz:7.3f} ({r.min_snr_samples_db:5.2f} dB)"
+        gap = r.rate_flown_bps_hz - r.rate_planned_bps_hz
+        print(f"{name:<24s} {model:<9s} {planned:>17s} {r.rate_flown_bps_hz:7.3f} {gap:+7.3f} "
+              f"{r.worst_timing_s:+12.1f}s {r.verdict:>7s} {r.plan_s:8.2f}")

@@ -208,16 +208,149 @@ def _speed_item(speed_m_s: float) -> MissionItem:
                        param2=float(speed_m_s), param3=-1.0, param4=0.0)
 
 
+def _flat_earth(frame: LocalFrame, plan: PlanData, pos_m: np.ndarray, warnings: list[str]) -> dict:
+    """What the optimizer's flat-earth distances miss on each link (DESIGN.md §3)."""
+    sc = plan.scenario
+    tbs = np.asarray(sc.tbs.position_m, dtype=float)
+    exponent = sc.channel.pathloss_exponent
+    links = {"access": plan.ship_m, "backhaul": np.tile(tbs, (len(plan.ship_m), 1))}
+    flat = {}
+    for name, other in links.items():
+        rep = flat_earth_report(frame, pos_m[: len(other)], other)
+        rep["max_pathloss_error_db"] = float(exponent * lin_to_db(1.0 + rep["max_distance_error_rel"]))
+        flat[name] = rep
+    if flat["backhaul"]["min_line_of_sight_clearance_m"] < 0:
+        warnings.append("the TBS-UAV line of sight is blocked by the Earth's curvature in at least one slot")
+    return flat
+
+
+def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profile: VehicleProfile,
+                   params, launch_heading_deg: float, speed_policy: str) -> ExportedMission:
+    """The mission of an ``autopilot``-model plan (see the module docstring)."""
+    from dataclasses import replace
+
+    from sim.timing import lead_in_length_m, leg_speed_commands, settled_tas_m_s, time_to_waypoint_s
+    from uavplan.autopilot.tecs import eas2tas
+
+    if (profile.airspeed_min_m_s, profile.airspeed_max_m_s) != (params.AIRSPEED_MIN, params.AIRSPEED_MAX):
+        params = replace(params, AIRSPEED_MIN=profile.airspeed_min_m_s, AIRSPEED_MAX=profile.airspeed_max_m_s)
+
+    sc = plan.scenario
+    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    datum = sc.origin.alt_amsl_m
+    warnings: list[str] = []
+    dt = sc.time.slot_s
+    n = sc.time.slots
+    wp = plan.waypoints_m                                   # (T+1, 3)
+    d_first, d_last = wp[1] - wp[0], wp[-1] - wp[-2]
+    v_first = float(np.linalg.norm(d_first)) / dt
+    v_last = float(np.linalg.norm(d_last)) / dt
+    transit_eas = profile.transit_speed_m_s
+    u_first = v_first / eas2tas(params, datum + wp[0, 2])
+    lead_len = lead_in_length_m(params, v_first, settled_tas_m_s(params, transit_eas, datum + wp[0, 2]), dt)
+    lead_pt = wp[0] - d_first / np.linalg.norm(d_first) * lead_len
+    # long enough to fly the service's last timing margin (max(5 s, 10 % of a slot)) straight, twice
+    out_len = v_last * max(10.0, 0.2 * dt) + params.WP_RADIUS
+    out_pt = wp[-1] + d_last / np.linalg.norm(d_last) * out_len
+    z_lo, z_hi = sc.uav.altitude_min_m, sc.uav.altitude_max_m
+    lead_pt[2] = min(max(lead_pt[2], z_lo), z_hi)
+    out_pt[2] = min(max(out_pt[2], z_lo), z_hi)
+    geo = frame.pos_local_to_geodetic(wp)
+    lead_geo, out_geo = frame.pos_local_to_geodetic(np.vstack([lead_pt, out_pt]))
+    lengths = leg_lengths_m(geo)
+    times = np.full(n, dt)
+    commands, errors = leg_speed_commands(params, lengths, times, geo[:, 2],
+                                          start_tas_m_s=settled_tas_m_s(params, u_first, geo[0, 2]))
+    bad = np.flatnonzero(np.abs(errors) > 0.5)
+    if bad.size:
+        k = int(bad[np.argmax(np.abs(errors[bad]))])
+        detail = (f"leg {k} (slot {k} -> {k + 1}) cannot be flown on time with an airspeed command inside the "
+                  f"vehicle's [{params.AIRSPEED_MIN:g}, {params.AIRSPEED_MAX:g}] m/s: {errors[k]:+.1f} s "
+                  f"({bad.size} leg(s))")
+        if speed_policy == "refuse":
+            raise MissionValidationError(f"{detail}; re-plan with the vehicle's parameters (--params, [flight] params) "
+                                         "or export with --speed-policy clamp")
+        warnings.append(f"{detail}; clamped")
+    lo, hi = params.AIRSPEED_MIN, params.AIRSPEED_MAX
+
+    tbs = np.asarray(sc.tbs.position_m, dtype=float)
+    home_lat, home_lon, home_amsl = (float(v) for v in frame.local_to_geodetic(tbs[0], tbs[1], 0.0))
+    home = home_item(home_lat, home_lon, home_amsl, current=True)
+    items: list[MissionItem] = []
+    off = 1 if autopilot == "ardupilot" else 0
+
+    def waypoint(g) -> MissionItem:
+        f, a = _alt_field(float(g[2]), home_amsl, altitude_mode)
+        return MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=f, param4=0.0, latitude_deg=float(g[0]),
+                           longitude_deg=float(g[1]), altitude_m=a)
+
+    to_frame, to_alt = _alt_field(home_amsl + profile.takeoff_alt_m, home_amsl, altitude_mode)
+    items.append(MissionItem(command=MAV_CMD["NAV_TAKEOFF"], frame=to_frame, param1=profile.takeoff_pitch_deg,
+                             latitude_deg=home_lat, longitude_deg=home_lon, altitude_m=to_alt))
+    items.append(_speed_item(transit_eas))
+    items.append(waypoint(lead_geo))                       # the approach: leg 0's line, settled at its speed
+    items.append(_speed_item(min(max(u_first, lo), hi)))
+    seqs, planned = [], {}
+    for k in range(n + 1):
+        if k > 0:
+            items.append(_speed_item(commands[k - 1]))
+        items.append(waypoint(geo[k]))
+        seqs.append(off + len(items) - 1)
+        planned[seqs[-1]] = k * dt
+    items.append(waypoint(out_geo))                        # straight on after the service's end
+    items.append(MissionItem(command=MAV_CMD["NAV_RETURN_TO_LAUNCH"], frame=MAV_FRAME["MISSION"]))
+    mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
+                      cruise_speed_m_s=float(transit_eas), hover_speed_m_s=5.0, planned_time_s=planned)
+    lead_s = time_to_waypoint_s(mission, frame, params, seqs[0], launch_heading_deg=launch_heading_deg)
+    mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
+                      cruise_speed_m_s=float(transit_eas), hover_speed_m_s=5.0,
+                      planned_time_s={**planned, off: -lead_s})
+    n_wire = len(items) + off
+    if n_wire > MAX_ITEMS_WARN:
+        warnings.append(f"{n_wire} mission items: more than some autopilots store (ArduPilot on 16 kB boards "
+                        f"holds about {MAX_ITEMS_WARN})")
+    schedule = [ScheduleRow(t_s=float(k * dt), seq=seqs[k], power_w=float(plan.power_w[k])) for k in range(n)]
+    schedule.append(ScheduleRow(t_s=float(n * dt), seq=seqs[n], power_w=0.0))   # service ends: transmitter off
+    transit_m = float(leg_lengths_m(np.vstack([[home_lat, home_lon, home_amsl + profile.takeoff_alt_m], lead_geo]))[0])
+    return ExportedMission(mission=mission, waypoints_geo=geo, waypoint_slots=np.arange(n + 1),
+                           waypoint_seqs=np.array(seqs), leg_speeds_m_s=commands, leg_times_s=times,
+                           launch_lead_s=lead_s, transit_distance_m=transit_m + lead_len, schedule=schedule,
+                           home_geo=(home_lat, home_lon, home_amsl),
+                           takeoff_geo=(home_lat, home_lon, home_amsl + profile.takeoff_alt_m),
+                           altitude_mode=altitude_mode, flat_earth=_flat_earth(frame, plan, wp, warnings),
+                           warnings=warnings)
+
+
 def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode: str = "relative",
                   profile: VehicleProfile | None = None, speed_policy: str = "refuse",
-                  reduce_tolerance_m: float | None = None) -> ExportedMission:
-    """Turn a plan into a mission with timed waypoints and speed commands."""
+                  reduce_tolerance_m: float | None = None, params=None,
+                  launch_heading_deg: float | None = None) -> ExportedMission:
+    """Turn a plan into a mission with timed waypoints and speed commands.
+
+    ``params`` (:class:`uavplan.autopilot.params.AutopilotParams`) is the vehicle an
+    ``autopilot``-model plan is flown by (default: the plan's own, else the scenario's).
+    """
     if altitude_mode not in ALTITUDE_MODES:
         raise MissionValidationError(f"--frame {altitude_mode!r}: use relative or amsl")
     if speed_policy not in ("refuse", "clamp"):
         raise MissionValidationError(f"speed policy {speed_policy!r}: use refuse or clamp")
     if reduce_tolerance_m is not None and not reduce_tolerance_m > 0:
         raise MissionValidationError(f"--reduce-tolerance-m {reduce_tolerance_m!r}: must be > 0 metres")
+    if plan.flight_model == "autopilot":
+        if reduce_tolerance_m is not None:
+            raise MissionValidationError(
+                "--reduce-tolerance-m: an autopilot-model plan's guarantee holds for its own waypoints; thinning "
+                "them would void it (plan with longer [time] slot_s instead)")
+        from uavplan.autopilot.params import params_for
+
+        params = params or plan.params or params_for(plan.scenario)
+        if profile is None:
+            profile = VehicleProfile(airspeed_min_m_s=params.AIRSPEED_MIN, airspeed_max_m_s=params.AIRSPEED_MAX,
+                                     transit_speed_m_s=min(max(params.AIRSPEED_CRUISE, params.AIRSPEED_MIN),
+                                                           params.AIRSPEED_MAX))
+        heading = plan.scenario.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg
+        return _build_flyable(plan, autopilot=autopilot, altitude_mode=altitude_mode, profile=profile,
+                              params=params, launch_heading_deg=heading, speed_policy=speed_policy)
     profile = profile or VehicleProfile.from_plan(plan)
     sc = plan.scenario
     frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
@@ -300,16 +433,7 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
         j = int(np.searchsorted(keep, k, side="right")) - 1
         schedule.append(ScheduleRow(t_s=float(t_s), seq=seqs[j], power_w=float(p_w)))
 
-    # What the optimizer's flat-earth distances miss on each link (DESIGN.md §3).
-    exponent = sc.channel.pathloss_exponent
-    links = {"access": plan.ship_m, "backhaul": np.tile(tbs, (len(plan.pos_m), 1))}
-    flat = {}
-    for name, other in links.items():
-        rep = flat_earth_report(frame, plan.pos_m, other)
-        rep["max_pathloss_error_db"] = float(exponent * lin_to_db(1.0 + rep["max_distance_error_rel"]))
-        flat[name] = rep
-    if flat["backhaul"]["min_line_of_sight_clearance_m"] < 0:
-        warnings.append("the TBS-UAV line of sight is blocked by the Earth's curvature in at least one slot")
+    flat = _flat_earth(frame, plan, plan.pos_m, warnings)
 
     mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
                       cruise_speed_m_s=float(profile.transit_speed_m_s), hover_speed_m_s=5.0,

@@ -23,10 +23,25 @@ DEFAULT_NAMES = {"plan": "mission.plan", "wpl": "mission.waypoints", "geojson": 
 
 def make_export(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode: str = "relative",
                 speed_policy: str = "refuse", reduce_tolerance_m: float | None = None,
-                profile_overrides: dict | None = None) -> ExportedMission:
-    profile = VehicleProfile.from_plan(plan, **(profile_overrides or {}))
+                profile_overrides: dict | None = None, params=None,
+                launch_heading_deg: float | None = None) -> ExportedMission:
+    overrides = {k: v for k, v in (profile_overrides or {}).items() if v is not None}
+    if plan.flight_model == "autopilot":
+        from uavplan.autopilot.params import params_for
+
+        params = params or plan.params or params_for(plan.scenario)
+        lo = overrides.get("airspeed_min_m_s", params.AIRSPEED_MIN)
+        hi = overrides.get("airspeed_max_m_s", params.AIRSPEED_MAX)
+        kw = {"airspeed_min_m_s": lo, "airspeed_max_m_s": hi,
+              "transit_speed_m_s": min(max(params.AIRSPEED_CRUISE, lo), hi)}
+        kw.update(overrides)
+        kw.pop("speed_lead_s", None)
+        profile = VehicleProfile(**kw)
+    else:
+        profile = VehicleProfile.from_plan(plan, **overrides)
     return build_mission(plan, autopilot=autopilot, altitude_mode=altitude_mode, profile=profile,
-                         speed_policy=speed_policy, reduce_tolerance_m=reduce_tolerance_m)
+                         speed_policy=speed_policy, reduce_tolerance_m=reduce_tolerance_m, params=params,
+                         launch_heading_deg=launch_heading_deg)
 
 
 def render(fmt: str, exp: ExportedMission, plan: PlanData, doc: dict[str, Any] | None = None) -> str:

@@ -43,8 +43,11 @@ def geojson_document(exp: ExportedMission, plan: PlanData, doc: dict[str, Any] |
          "properties": {"name": "ship track", "altitude_reference": "AMSL"}},
     ]
     for k, (g, slot, seq) in enumerate(zip(exp.waypoints_geo, exp.waypoint_slots, exp.waypoint_seqs)):
-        props = {"name": f"slot {int(slot)}", "seq": int(seq), "slot": int(slot), "t_s": float(plan.times_s[slot]),
-                 "power_w": float(plan.power_w[slot]), "power_dbm": round(float(w_to_dbm(plan.power_w[slot])), 6),
+        end = slot >= len(plan.power_w)  # an autopilot-model plan's last waypoint ends the service
+        props = {"name": "service end" if end else f"slot {int(slot)}", "seq": int(seq), "slot": int(slot),
+                 "t_s": float(slot * sc.time.slot_s),
+                 "power_w": None if end else float(plan.power_w[slot]),
+                 "power_dbm": None if end else round(float(w_to_dbm(plan.power_w[slot])), 6),
                  "speed_m_s": round(float(exp.leg_speeds_m_s[k - 1]), 6) if k > 0 else None,
                  "altitude_reference": "AMSL"}
         if slot < len(slots):

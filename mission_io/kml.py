@@ -30,8 +30,9 @@ def write_kml(exp: ExportedMission, plan: PlanData) -> str:
     marks = []
     for k, (g, slot, seq) in enumerate(zip(exp.waypoints_geo, exp.waypoint_slots, exp.waypoint_seqs)):
         speed = f"{exp.leg_speeds_m_s[k - 1]:.2f} m/s" if k > 0 else "transit"
-        desc = (f"seq {int(seq)}, t = {plan.times_s[slot]:.1f} s, speed {speed}, "
-                f"power {float(w_to_dbm(plan.power_w[slot])):.2f} dBm")
+        power = (f"power {float(w_to_dbm(plan.power_w[slot])):.2f} dBm" if slot < len(plan.power_w)
+                 else "service ends")
+        desc = f"seq {int(seq)}, t = {slot * plan.scenario.time.slot_s:.1f} s, speed {speed}, {power}"
         marks.append(f"""  <Placemark><name>slot {int(slot)}</name><description>{escape(desc)}</description>
    <styleUrl>#wp</styleUrl><Point><altitudeMode>absolute</altitudeMode><coordinates>{_c(*g)}</coordinates></Point>
   </Placemark>""")

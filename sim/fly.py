@@ -1,19 +1,27 @@
-"""Fly a mission: execute its items like ArduPlane and integrate a kinematic fixed-wing model.
+"""Fly a mission: execute its items as ArduPlane does and integrate the aircraft (:mod:`sim.aircraft`).
 
-State: position (north, east, up; local frame, m), airspeed V, heading psi (from north,
-clockwise), bank phi, climb rate; constant wind optional.  Each step (default 0.02 s, 50 Hz):
-L1 lateral guidance -> bank demand ``atan(a_lat/g)`` limited to ROLL_LIMIT_DEG -> first-order
-roll lag RLL2SRV_TCONST (and RLL_RATE_MAX if set) -> coordinated turn ``psi' = g tan(phi)/V``;
-TECS-like speed and height control (:mod:`sim.energy`); explicit Euler integration.
+The runner follows ArduPilot's shape (``ArduPlane/commands_logic.cpp``, ``AP_Mission``): one
+*start*/*verify* pair per navigation command, a vehicle step, and a loop that only
+dispatches.  When a navigation command completes, the DO items between it and the next
+navigation command run (so a ``DO_CHANGE_SPEED`` placed before a waypoint sets the speed of
+the leg *into* that waypoint), then the next navigation command starts.
 
-Mission execution follows ArduPlane: the simulation starts at home, on the ground, at
-AIRSPEED_CRUISE; ``NAV_TAKEOFF`` climbs wings-level towards the first waypoint until its
-altitude; ``DO_CHANGE_SPEED`` takes effect when the NAV item before it completes (AP_Mission
-runs the DO items between two NAV items when the second one starts) and is *ignored* outside
-[AIRSPEED_MIN, AIRSPEED_MAX], as ArduPlane does; ``NAV_WAYPOINT`` is tracked from the previous
-waypoint and reached inside the acceptance radius or past its finish line; altitude slopes
-along each leg; ``NAV_RETURN_TO_LAUNCH`` flies home at RTL_ALTITUDE and the flight ends within
-WP_LOITER_RAD of home (``NAV_LAND`` ends the flight at its point).
+Commands:
+
+* ``NAV_TAKEOFF`` — along the launch heading at full throttle until the item's altitude
+  (:mod:`uavplan.autopilot.takeoff`); the next waypoint is then flown without cross-tracking,
+  straight from where the takeoff ended.
+* ``NAV_WAYPOINT`` — ``set_next_WP``: tracked from the previous waypoint (L1,
+  :mod:`uavplan.autopilot.l1`), the target altitude sloped along the leg
+  (:func:`uavplan.autopilot.tecs.slope_target_m`); reached inside ArduPlane's turn distance
+  ``min(WP_RADIUS, L1) * min(turn, 90)/90`` or past the finish line.
+* ``NAV_RETURN_TO_LAUNCH`` — to home at RTL_ALTITUDE; the flight ends within WP_LOITER_RAD of
+  home.  ``NAV_LAND`` ends the flight at its point.
+* ``DO_CHANGE_SPEED`` — a new airspeed, *ignored* outside [AIRSPEED_MIN, AIRSPEED_MAX]
+  (``Plane::do_change_speed``).
+
+The simulation starts at home, on the ground, at rest, heading ``launch_heading_deg``
+(ArduPilot SITL's default is north).
 """
 
 from __future__ import annotations
@@ -23,22 +31,23 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from mission_io.frames import LocalFrame
+from mission_io.frames import WGS84, LocalFrame
 from mission_io.items import MAV_CMD, Mission, MissionItem
+from uavplan.autopilot.l1 import (acceptance_radius_m, heading_hold_accel, l1_lateral_accel, passed_finish_line,
+                                  turn_angle_deg)
+from uavplan.autopilot.params import AutopilotParams
+from uavplan.autopilot.tecs import G_M_S2, SpeedLoop, slope_target_m
 from uavplan.errors import InputError
 
-from . import aircraft as ac
-from .energy import G_M_S2
-from .guidance import acceptance_radius_m, l1_lateral_accel, passed_finish_line, turn_angle_deg
-from .params import GuidanceParams
+from .aircraft import Aircraft
 
-__all__ = ["WaypointEvent", "FlownTrack", "fly_mission", "mission_points_local"]
+__all__ = ["WaypointEvent", "FlownTrack", "fly_mission", "mission_points_local", "SUPPORTED_COMMANDS"]
 
 MAX_RANGE_M = 1_000_000.0
 """Mission items farther than this from the scenario origin are refused (a wrong scenario)."""
 
-_SUPPORTED = {MAV_CMD["NAV_TAKEOFF"], MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_RETURN_TO_LAUNCH"],
-              MAV_CMD["NAV_LAND"], MAV_CMD["DO_CHANGE_SPEED"]}
+SUPPORTED_COMMANDS = {MAV_CMD["NAV_TAKEOFF"], MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_RETURN_TO_LAUNCH"],
+                      MAV_CMD["NAV_LAND"], MAV_CMD["DO_CHANGE_SPEED"]}
 
 
 @dataclass
@@ -56,6 +65,7 @@ class WaypointEvent:
     how: str = ""
     reach_distance_m: float = 0.0
     reach_groundspeed_m_s: float = 0.0
+    closest_t_s: float | None = None
 
     @property
     def arrival_t_s(self) -> float | None:
@@ -90,6 +100,7 @@ class FlownTrack:
     home_local_m: tuple[float, float, float]
     steps: int = 0
     notes: list[str] = field(default_factory=list)
+    nav_started_t_s: dict[int, float] = field(default_factory=dict)
 
 
 def _item_local(item: MissionItem, frame: LocalFrame, home_z_m: float, seq: int) -> tuple[float, float, float]:
@@ -126,7 +137,7 @@ def mission_points_local(mission: Mission, frame: LocalFrame) -> tuple[tuple[flo
     out = []
     for seq in range(start, len(wire)):
         item = wire[seq]
-        if item.command not in _SUPPORTED:
+        if item.command not in SUPPORTED_COMMANDS:
             raise InputError(f"mission item {seq}: command {item.command} is not supported by the check "
                              "(NAV_TAKEOFF, NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, DO_CHANGE_SPEED)")
         pos = None
@@ -144,204 +155,285 @@ def mission_points_local(mission: Mission, frame: LocalFrame) -> tuple[tuple[flo
     return home_local, out
 
 
-def fly_mission(mission: Mission, frame: LocalFrame, params: GuidanceParams, *, wind_en_m_s=(0.0, 0.0),
-                dt_s: float = 0.02, record_every: int = 5, max_time_s: float = 6 * 3600.0) -> FlownTrack:
-    """Simulate the mission from launch to the end of RTL (or LAND, or the last item)."""
+class _Stats:
+    """Extremes over every step."""
+
+    def __init__(self) -> None:
+        self.v_min = math.inf
+        self.v_max = 0.0
+        self.dvdt_max = 0.0
+        self.bank_max = 0.0
+        self.turn_rate_max = 0.0
+        self.climb_max = 0.0
+        self.sink_max = 0.0
+        self.bank_saturated_s = 0.0
+
+    def update(self, ac: Aircraft, dvdt: float, psidot: float, roll_lim: float, dt_s: float, airborne: bool) -> None:
+        v = ac.speed.airspeed_m_s
+        if airborne:
+            self.v_min = min(self.v_min, v)
+        self.v_max = max(self.v_max, v)
+        self.dvdt_max = max(self.dvdt_max, abs(dvdt))
+        aphi = abs(ac.bank_rad)
+        self.bank_max = max(self.bank_max, aphi)
+        if aphi >= roll_lim * 0.999:
+            self.bank_saturated_s += dt_s
+        self.turn_rate_max = max(self.turn_rate_max, abs(psidot))
+        self.climb_max = max(self.climb_max, ac.climb_m_s)
+        self.sink_max = max(self.sink_max, -ac.climb_m_s)
+
+    def as_dict(self) -> dict[str, float]:
+        bank_deg = math.degrees(self.bank_max)
+        return {"v_min": self.v_min, "v_max": self.v_max, "dvdt_max": self.dvdt_max, "bank_max_deg": bank_deg,
+                "turn_rate_max_deg_s": math.degrees(self.turn_rate_max), "load_factor_max": 1.0 / math.cos(self.bank_max),
+                "climb_max": self.climb_max, "sink_max": self.sink_max, "bank_saturated_s": self.bank_saturated_s}
+
+
+class _Runner:
+    """ArduPlane's AUTO mode over one mission: navigation state and the start/verify pairs."""
+
+    def __init__(self, items, home, params: AutopilotParams, waypoints: dict[int, WaypointEvent],
+                 frame: LocalFrame | None = None):
+        self.items = items
+        self.frame = frame
+        self.home = home
+        self.p = params
+        self.waypoints = waypoints
+        self.airspeed_target_m_s = params.AIRSPEED_CRUISE
+        self.ignored: list[tuple[int, float]] = []
+        self.commands: list[tuple[int, float, float]] = []
+        self.nav_started: dict[int, float] = {}
+        self.index: int | None = None          # index into items of the current NAV command
+        self.mode = "none"
+        self.prev = self.next = (home[1], home[0], home[2])   # (north, east, up)
+        self.crosstrack = False
+        self.next_wp_crosstrack = True
+        self.turn_deg = 90.0
+        self.hold_heading_rad = 0.0
+        self.takeoff_alt_m = 0.0
+        self.wp: WaypointEvent | None = None
+        self.ended = ""
+
+    # -- mission advance (AP_Mission) -------------------------------------------------
+    def advance(self, ac: Aircraft, t_s: float, start: int) -> bool:
+        """Run the DO items from ``start``, then start the next NAV item; False at the end."""
+        j = start
+        while j < len(self.items):
+            seq, it, pos = self.items[j]
+            if it.command < 100:
+                self.index = j
+                self.nav_started[seq] = t_s
+                self._start_nav(ac, seq, it, pos, j)
+                return True
+            if it.command == MAV_CMD["DO_CHANGE_SPEED"]:
+                self._do_change_speed(seq, it, t_s)
+            j += 1
+        self.index = None
+        return False
+
+    def _do_change_speed(self, seq: int, it: MissionItem, t_s: float) -> None:
+        speed = it.param2 or 0.0
+        self.commands.append((seq, speed, t_s))
+        if speed > 0 and (it.param1 or 0.0) in (0.0, 1.0):
+            if self.p.AIRSPEED_MIN <= speed <= self.p.AIRSPEED_MAX:
+                self.airspeed_target_m_s = speed
+            else:
+                self.ignored.append((seq, speed))
+
+    def _next_nav(self, j: int):
+        for k in range(j + 1, len(self.items)):
+            if self.items[k][1].command < 100:
+                return self.items[k]
+        return None
+
+    # -- start -------------------------------------------------------------------------
+    def _start_nav(self, ac: Aircraft, seq: int, it: MissionItem, pos, j: int) -> None:
+        here = (ac.north_m, ac.east_m, ac.up_m)
+        if it.command == MAV_CMD["NAV_TAKEOFF"]:
+            self.mode = "takeoff"
+            self.prev = here
+            self.takeoff_alt_m = pos[2]
+            self.hold_heading_rad = ac.heading_rad
+            self.wp = None
+            ac.start_takeoff()
+        elif it.command in (MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_LAND"]):
+            self.mode = "wp" if it.command == MAV_CMD["NAV_WAYPOINT"] else "land"
+            self._set_next_wp(here, (pos[1], pos[0], pos[2]))
+            self.wp = self.waypoints.get(seq)
+            self.turn_deg = self._turn_angle_deg(self._next_nav(j))
+        else:  # RTL
+            self.mode = "rtl"
+            self.prev = here
+            self.next = (self.home[1], self.home[0], self.home[2] + self.p.RTL_ALTITUDE)
+            self.crosstrack = True
+            self.wp = None
+
+    def _turn_angle_deg(self, nxt) -> float:
+        """``Plane::setup_turn_angle``: the course change from this leg to the course from this
+        waypoint to the next NAV item's location (``AP_Mission::get_next_ground_course_cd``)."""
+        if nxt is None:
+            return 90.0  # ArduPlane assumes 90 degrees when it cannot tell the next course
+        if nxt[2] is not None and nxt[1].command != MAV_CMD["NAV_TAKEOFF"]:
+            return turn_angle_deg(self.prev[0], self.prev[1], self.next[0], self.next[1], nxt[2][1], nxt[2][0])
+        if self.frame is None:
+            return 90.0
+        # an item without a position (RTL) is stored with latitude and longitude 0: ArduPlane takes
+        # the bearing to (0, 0) for the next course
+        lat, lon, _ = self.frame.local_to_geodetic(self.next[1], self.next[0], 0.0)
+        lat_a, lon_a, _ = self.frame.local_to_geodetic(self.prev[1], self.prev[0], 0.0)
+        leg_deg, _, _ = WGS84.inv(float(lon_a), float(lat_a), float(lon), float(lat))
+        next_deg, _, _ = WGS84.inv(float(lon), float(lat), 0.0, 0.0)
+        return abs((next_deg - leg_deg + 180.0) % 360.0 - 180.0)
+
+    def _set_next_wp(self, here, target) -> None:
+        """``Plane::set_next_WP``: cross-track from the previous target unless told not to."""
+        if self.next_wp_crosstrack:
+            self.prev = self.next
+            self.crosstrack = True
+        else:
+            self.prev = here
+            self.next_wp_crosstrack = True
+            self.crosstrack = False
+        self.next = target
+
+    # -- guidance ---------------------------------------------------------------------
+    def guidance(self, ac: Aircraft, vn: float, ve: float) -> tuple[float, float, float]:
+        """(lateral acceleration demand [m/s^2], height target [m], L1 distance [m])."""
+        p = self.p
+        if self.mode == "takeoff":
+            return heading_hold_accel(self.hold_heading_rad, ac.heading_rad, vn, ve, p.NAVL1_PERIOD), ac.up_m, 1.0
+        a = self.prev if self.crosstrack else (ac.north_m, ac.east_m, ac.up_m)
+        b = self.next
+        a_lat, l1 = l1_lateral_accel(ac.north_m, ac.east_m, a[0], a[1], b[0], b[1], vn, ve, p.NAVL1_PERIOD,
+                                     p.NAVL1_DAMPING)
+        if self.mode == "rtl":
+            return a_lat, b[2], l1
+        pa, pb = self.prev, self.next
+        abn, abe = pb[0] - pa[0], pb[1] - pa[1]
+        ab2 = abn * abn + abe * abe
+        frac = ((ac.north_m - pa[0]) * abn + (ac.east_m - pa[1]) * abe) / ab2 if ab2 > 1.0 else 1.0
+        return a_lat, slope_target_m(p, pa[2], pb[2], frac), l1
+
+    # -- verify -----------------------------------------------------------------------
+    def verify(self, ac: Aircraft, t_s: float, l1_m: float, vn: float, ve: float) -> bool:
+        """Whether the current NAV command is complete (ends the flight for RTL and LAND)."""
+        if self.mode == "takeoff":
+            if ac.up_m - self.home[2] > self.takeoff_alt_m - self.home[2]:
+                ac.end_takeoff(self.p)
+                self.prev = self.next = (ac.north_m, ac.east_m, ac.up_m)
+                self.next_wp_crosstrack = False  # "don't cross-track on completion of takeoff"
+                return True
+            return False
+        bn, be = self.next[0], self.next[1]
+        d = math.hypot(ac.north_m - bn, ac.east_m - be)
+        wp = self.wp
+        if wp is not None:
+            if d < wp.closest_m:
+                wp.closest_m, wp.closest_t_s = d, t_s
+        if wp is not None and self.crosstrack:  # a leg flown "direct to" (after a takeoff) has no track to keep
+            pa = self.prev
+            abn, abe = bn - pa[0], be - pa[1]
+            ab = math.hypot(abn, abe)
+            if ab > 1.0:
+                xt = abs(((ac.north_m - pa[0]) * abe - (ac.east_m - pa[1]) * abn) / ab)
+                wp.xtrack_max_m = max(wp.xtrack_max_m, xt)
+                wp.xtrack_sq_sum += xt * xt
+                wp.samples += 1
+        if self.mode == "rtl":
+            if d <= max(self.p.WP_LOITER_RAD, 1.0):
+                self.ended = "RTL reached home"
+            return False
+        how = ""
+        if d <= acceptance_radius_m(self.p.WP_RADIUS, l1_m, self.turn_deg):
+            how = "radius"
+        elif passed_finish_line(ac.north_m, ac.east_m, self.prev[0], self.prev[1], bn, be):
+            how = "finish line"
+        if not how:
+            return False
+        if wp is not None and self.mode == "wp":
+            wp.how = how
+            wp.reached_t_s = t_s
+            wp.reach_distance_m = d if how == "radius" else 0.0
+            wp.reach_groundspeed_m_s = math.hypot(vn, ve)
+        if self.mode == "land":
+            self.ended = "landed"
+        return True
+
+
+def fly_mission(mission: Mission, frame: LocalFrame, params: AutopilotParams, *, wind_en_m_s=(0.0, 0.0),
+                dt_s: float = 0.02, record_every: int = 5, max_time_s: float = 6 * 3600.0,
+                launch_heading_deg: float = 0.0, stop_after_seq: int | None = None) -> FlownTrack:
+    """Simulate the mission from launch to the end of RTL (or LAND, or the last item).
+
+    ``stop_after_seq`` ends the flight once that item is complete (e.g. the first service
+    waypoint, to time a launch).
+    """
     home, items = mission_points_local(mission, frame)
     p = params
     wind_e, wind_n = float(wind_en_m_s[0]), float(wind_en_m_s[1])
     roll_lim = math.radians(p.ROLL_LIMIT_DEG)
-    roll_rate = math.radians(p.RLL_RATE_MAX) if p.RLL_RATE_MAX > 0 else math.inf
-
-    nav = [(k, it, pos) for k, (seq, it, pos) in enumerate(items) if it.command < 100]
-    waypoints: dict[int, WaypointEvent] = {}
-    for seq, it, pos in items:
-        if it.command == MAV_CMD["NAV_WAYPOINT"]:
-            waypoints[seq] = WaypointEvent(seq=seq, target_local_m=pos)
-
-    # State: north, east, up, airspeed, heading, bank, climb
-    e, n, h = home
-    v = p.AIRSPEED_CRUISE
-    v_dem = p.AIRSPEED_CRUISE
-    first_target = next((pos for _, it, pos in nav if pos is not None and it.command != MAV_CMD["NAV_TAKEOFF"]), None)
-    psi = math.atan2(first_target[0] - e, first_target[1] - n) if first_target else 0.0
-    phi = 0.0
-    hdot = 0.0
-    t = 0.0
-
+    roll_rate = math.radians(p.RLL2SRV_RMAX) if p.RLL2SRV_RMAX > 0 else math.inf
+    waypoints = {seq: WaypointEvent(seq=seq, target_local_m=pos) for seq, it, pos in items
+                 if it.command == MAV_CMD["NAV_WAYPOINT"]}
+    runner = _Runner(items, home, p, waypoints, frame)
+    heading_rad = math.radians(launch_heading_deg)
+    first_nav = next(((it, pos) for _, it, pos in items if it.command < 100), None)
+    in_air = first_nav is not None and first_nav[0].command != MAV_CMD["NAV_TAKEOFF"]
+    if in_air and first_nav[1] is not None:
+        # a mission without a takeoff starts in flight at home, at cruise speed, heading for its first point
+        heading_rad = math.atan2(first_nav[1][0] - home[0], first_nav[1][1] - home[1])
+    ac = Aircraft(north_m=home[1], east_m=home[0], up_m=home[2], datum_amsl_m=frame.alt_amsl_m,
+                  speed=SpeedLoop(demand_m_s=0.0, airspeed_m_s=0.0), heading_rad=heading_rad)
+    v0 = p.AIRSPEED_CRUISE * ac.eas2tas(p)
+    ac.speed = SpeedLoop(demand_m_s=v0, airspeed_m_s=v0 if in_air else 0.0)
+    stats = _Stats()
     rec_t, rec_pos, rec_v, rec_phi, rec_psi, rec_hdot, rec_seq = [], [], [], [], [], [], []
-    stats = {"v_min": math.inf, "v_max": 0.0, "dvdt_max": 0.0, "bank_max_deg": 0.0, "turn_rate_max_deg_s": 0.0,
-             "load_factor_max": 1.0, "climb_max": 0.0, "sink_max": 0.0, "bank_saturated_s": 0.0}
-    ignored: list[tuple[int, float]] = []
-    commands: list[tuple[int, float, float]] = []
-
-    # Leg state
-    mode = "start"
-    a_n = a_e = a_h = b_n = b_e = b_h = 0.0
-    cur_seq = items[0][0] if items else 0
-    turn = 90.0
-    wp: WaypointEvent | None = None
-    ended = "end of mission"
+    t = 0.0
     step = 0
-    rtl_alt = home[2] + p.RTL_ALTITUDE
-
-    def next_nav_after(idx: int):
-        for j in range(idx + 1, len(items)):
-            if items[j][1].command < 100:
-                return items[j]
-        return None
-
-    def start_next(idx: int):
-        """Run DO items from idx, then start the NAV item found; returns its index or None."""
-        nonlocal v_dem, mode, a_n, a_e, a_h, b_n, b_e, b_h, cur_seq, turn, wp
-        j = idx
-        while j < len(items):
-            seq, it, pos = items[j]
-            if it.command == MAV_CMD["DO_CHANGE_SPEED"]:
-                speed = it.param2 or 0.0
-                commands.append((seq, speed, t))
-                if speed > 0 and (it.param1 or 0.0) in (0.0, 1.0):
-                    if p.AIRSPEED_MIN <= speed <= p.AIRSPEED_MAX:
-                        v_dem = speed
-                    else:
-                        ignored.append((seq, speed))
-                j += 1
-                continue
-            cur_seq = seq
-            a_n, a_e, a_h = n, e, h
-            if wp is not None and wp.reached_t_s is not None:
-                a_e, a_n, a_h = wp.target_local_m  # ArduPlane tracks from the previous waypoint
-            if it.command == MAV_CMD["NAV_TAKEOFF"]:
-                mode = "takeoff"
-                b_e, b_n, b_h = pos
-            elif it.command in (MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_LAND"]):
-                mode = "wp" if it.command == MAV_CMD["NAV_WAYPOINT"] else "land"
-                b_e, b_n, b_h = pos
-                wp = waypoints.get(seq)
-                nxt = next_nav_after(j)
-                if nxt is not None and nxt[2] is not None and nxt[1].command != MAV_CMD["NAV_TAKEOFF"]:
-                    turn = turn_angle_deg(a_n, a_e, b_n, b_e, nxt[2][1], nxt[2][0])
-                elif nxt is not None and nxt[1].command == MAV_CMD["NAV_RETURN_TO_LAUNCH"]:
-                    turn = turn_angle_deg(a_n, a_e, b_n, b_e, home[1], home[0])
-                else:
-                    turn = 90.0
-            else:  # RTL
-                mode = "rtl"
-                b_e, b_n, b_h = home[0], home[1], rtl_alt
-            return j
-        return None
-
-    k_item = start_next(0)
-    if k_item is None:
+    ended = "end of mission"
+    active = runner.advance(ac, t, 0)
+    if not active:
         ended = "no navigation item"
-    s = [n, e, h, v, psi, phi, hdot]
-    while k_item is not None and t < max_time_s:
-        vn, ve = ac.ground_velocity(s, wind_n, wind_e)
-        if mode == "takeoff":
-            a_lat = 0.0
-            h_dem, ff = b_h, 0.0
-            l1 = 1.0
-        else:
-            a_lat, l1 = l1_lateral_accel(n, e, a_n, a_e, b_n, b_e, vn, ve, p.NAVL1_PERIOD, p.NAVL1_DAMPING)
-            abn, abe = b_n - a_n, b_e - a_e
-            ab2 = abn * abn + abe * abe
-            if ab2 > 1.0:
-                frac = ((n - a_n) * abn + (e - a_e) * abe) / ab2
-                frac = 0.0 if frac < 0.0 else (1.0 if frac > 1.0 else frac)
-                ab = math.sqrt(ab2)
-                h_dem = a_h + frac * (b_h - a_h)
-                ff = (b_h - a_h) / ab * ((vn * abn + ve * abe) / ab) if 0.0 < frac < 1.0 else 0.0
-            else:
-                h_dem, ff = b_h, 0.0
-        dvdt, psidot = ac.step(s, p, bank_demand_rad=math.atan(a_lat / G_M_S2), v_demand_m_s=v_dem,
-                               h_demand_m=h_dem, climb_ff_m_s=ff, max_climb=mode == "takeoff", vn=vn, ve=ve,
-                               dt_s=dt_s, roll_limit_rad=roll_lim, roll_rate_rad_s=roll_rate)
-        n, e, h, v, phi, hdot = s[0], s[1], s[2], s[3], s[5], s[6]
+    while active and t < max_time_s:
+        vn, ve = ac.ground_velocity(wind_n, wind_e)
+        a_lat, h_target, l1 = runner.guidance(ac, vn, ve)
+        dvdt, psidot = ac.step(p, bank_demand_rad=math.atan(a_lat / G_M_S2), airspeed_target_m_s=runner.airspeed_target_m_s,
+                               height_target_m=h_target, ground_vel=(vn, ve), dt_s=dt_s, roll_limit_rad=roll_lim,
+                               roll_rate_rad_s=roll_rate)
         t += dt_s
         step += 1
-
-        # Statistics on every step
-        if v < stats["v_min"]:
-            stats["v_min"] = v
-        if v > stats["v_max"]:
-            stats["v_max"] = v
-        adv = abs(dvdt)
-        if adv > stats["dvdt_max"]:
-            stats["dvdt_max"] = adv
-        aphi = abs(phi)
-        if aphi > stats["bank_max_deg"]:
-            stats["bank_max_deg"] = aphi
-        if aphi >= roll_lim * 0.999:
-            stats["bank_saturated_s"] += dt_s
-        apsi = abs(psidot)
-        if apsi > stats["turn_rate_max_deg_s"]:
-            stats["turn_rate_max_deg_s"] = apsi
-        if hdot > stats["climb_max"]:
-            stats["climb_max"] = hdot
-        if -hdot > stats["sink_max"]:
-            stats["sink_max"] = -hdot
-
+        stats.update(ac, dvdt, psidot, roll_lim, dt_s, ac.takeoff is None or ac.takeoff.airborne)
+        cur_seq = runner.items[runner.index][0]
         if step % record_every == 0:
             rec_t.append(t)
-            rec_pos.append((e, n, h))
-            rec_v.append(v)
-            rec_phi.append(phi)
-            rec_psi.append(s[4])
-            rec_hdot.append(hdot)
+            rec_pos.append((ac.east_m, ac.north_m, ac.up_m))
+            rec_v.append(ac.speed.airspeed_m_s)
+            rec_phi.append(ac.bank_rad)
+            rec_psi.append(ac.heading_rad)
+            rec_hdot.append(ac.climb_m_s)
             rec_seq.append(cur_seq)
-
-        # Item completion
-        done = False
-        if mode == "takeoff":
-            done = h >= b_h
-        else:
-            d = math.hypot(n - b_n, e - b_e)
-            if wp is not None:
-                if d < wp.closest_m:
-                    wp.closest_m = d
-                abn, abe = b_n - a_n, b_e - a_e
-                ab = math.hypot(abn, abe)
-                if ab > 1.0:
-                    xt = abs(((n - a_n) * abe - (e - a_e) * abn) / ab)
-                    if xt > wp.xtrack_max_m:
-                        wp.xtrack_max_m = xt
-                    wp.xtrack_sq_sum += xt * xt
-                    wp.samples += 1
-            if mode == "rtl":
-                if d <= max(p.WP_LOITER_RAD, 1.0):
-                    ended = "RTL reached home"
-                    k_item = None
-                    break
-            elif d <= acceptance_radius_m(p.WP_RADIUS, l1, turn):
-                done = True
-                if wp is not None:
-                    wp.how = "radius"
-            elif passed_finish_line(n, e, a_n, a_e, b_n, b_e):
-                done = True
-                if wp is not None:
-                    wp.how = "finish line"
+        vn, ve = ac.ground_velocity(wind_n, wind_e)
+        done = runner.verify(ac, t, l1, vn, ve)
+        if runner.ended:
+            ended = runner.ended
+            break
         if done:
-            if wp is not None and mode == "wp":
-                wp.reached_t_s = t
-                wp.reach_distance_m = math.hypot(n - b_n, e - b_e) if wp.how == "radius" else 0.0
-                wp.reach_groundspeed_m_s = math.hypot(vn, ve)
-            if mode == "land":
-                ended = "landed"
-                k_item = None
+            if stop_after_seq is not None and cur_seq == stop_after_seq:
+                ended = f"stopped after seq {cur_seq}"
                 break
-            k_item = start_next(k_item + 1)
-            if k_item is None:
-                ended = "end of mission"
+            was_takeoff = runner.mode == "takeoff"
+            active = runner.advance(ac, t, runner.index + 1)
+            if was_takeoff:
+                # TECS held its speed demand at the commanded airspeed through the takeoff; the
+                # DO_CHANGE_SPEED after it is the demand from here, without a ramp
+                ac.speed.demand_m_s = min(max(runner.airspeed_target_m_s, p.AIRSPEED_MIN), p.AIRSPEED_MAX) * ac.eas2tas(p)
     else:
         if t >= max_time_s:
             ended = f"time limit {max_time_s:g} s"
-
-    for key in ("bank_max_deg", "turn_rate_max_deg_s"):
-        stats[key] = math.degrees(stats[key])
-    stats["load_factor_max"] = 1.0 / math.cos(math.radians(stats["bank_max_deg"]))
     pos = np.array(rec_pos, dtype=float).reshape(-1, 3)
     return FlownTrack(t_s=np.array(rec_t), pos_local_m=pos, airspeed_m_s=np.array(rec_v),
                       bank_deg=np.degrees(np.array(rec_phi)), heading_deg=np.degrees(np.array(rec_psi)) % 360.0,
                       climb_m_s=np.array(rec_hdot), seq=np.array(rec_seq, dtype=int),
-                      waypoints=list(waypoints.values()), ignored_speed_commands=ignored, speed_commands=commands,
-                      stats=stats, ended=ended, dt_s=dt_s, home_local_m=home, steps=step)
+                      waypoints=list(waypoints.values()), ignored_speed_commands=runner.ignored,
+                      speed_commands=runner.commands, stats=stats.as_dict(), ended=ended, dt_s=dt_s,
+                      home_local_m=home, steps=step, nav_started_t_s=runner.nav_started)

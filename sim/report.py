@@ -29,16 +29,18 @@ from typing import Any
 
 import numpy as np
 
-from mission_io.build import launch_lead_s, leg_lengths_m
 from mission_io.frames import LocalFrame
 from mission_io.items import MAV_CMD, Mission
 from uavplan.channel import link_model
 from uavplan.rate import ergodic_rate
+from uavplan.units import lin_to_db, w_to_dbm
+from uavplan.errors import MissionValidationError
 from uavplan.scenario import Scenario, scenario_to_dict
 
 from .comms import CommsTrace, comms_along_track, intervals
 from .fly import FlownTrack, fly_mission, mission_points_local
-from .params import GuidanceParams
+from .timing import time_to_waypoint_s
+from uavplan.autopilot.params import GuidanceParams
 
 __all__ = ["CheckOptions", "CheckResult", "run_check", "write_check_outputs", "write_track_csv", "plot_check",
            "SCHEMA"]
@@ -59,6 +61,7 @@ class CheckOptions:
     comm_step_s: float = 1.0
     dt_s: float = 0.02
     wind_en_m_s: tuple[float, float] = (0.0, 0.0)
+    launch_heading_deg: float = 0.0
 
 
 @dataclass
@@ -75,19 +78,30 @@ class CheckResult:
         return self.doc["verdict"] == "PASS"
 
 
-def _planned_lead_s(mission: Mission, frame: LocalFrame, params: GuidanceParams) -> float:
-    """The exporter's launch lead (:func:`mission_io.build.launch_lead_s`), recomputed from the
-    mission: home to the first waypoint at the first commanded speed, climbing at TECS_CLMB_MAX."""
-    home, items = mission_points_local(mission, frame)
-    speeds = [it.param2 for _, it, _ in items if it.command == MAV_CMD["DO_CHANGE_SPEED"]]
-    first_wp = next(((it, pos) for _, it, pos in items if it.command == MAV_CMD["NAV_WAYPOINT"]), None)
-    if first_wp is None:
+def timing_tolerance_s(slot_s: float) -> float:
+    """Default waypoint timing tolerance [s]: max(5 s, 10 % of a slot)."""
+    return max(5.0, 0.1 * slot_s)
+
+
+def _planned_lead_s(mission: Mission, frame: LocalFrame, params: GuidanceParams, planned_of_seq: dict,
+                    track: FlownTrack, options: "CheckOptions") -> float:
+    """Seconds from launch to service start (t = 0) for a launch on time, in calm air."""
+    if planned_of_seq:
+        seq, t_plan = min(planned_of_seq.items(), key=lambda kv: kv[1])
+    else:
+        first = next((w for w in track.waypoints), None)
+        if first is None:
+            return 0.0
+        seq, t_plan = first.seq, 0.0
+    calm = options.wind_en_m_s[0] == 0.0 and options.wind_en_m_s[1] == 0.0
+    event = next((w for w in track.waypoints if w.seq == seq), None)
+    if calm and event is not None and event.arrival_t_s is not None:
+        return event.arrival_t_s - t_plan
+    try:
+        return time_to_waypoint_s(mission, frame, params, seq, launch_heading_deg=options.launch_heading_deg,
+                                  dt_s=options.dt_s) - t_plan
+    except MissionValidationError:
         return 0.0
-    transit_speed = speeds[0] if speeds and speeds[0] else params.AIRSPEED_CRUISE
-    ends = frame.pos_local_to_geodetic(np.array([[home[0], home[1], 0.0], [first_wp[1][0], first_wp[1][1], 0.0]]))
-    horizontal = float(leg_lengths_m(ends)[0])
-    return launch_lead_s(horizontal_m=horizontal, climb_m=first_wp[1][2] - home[2],
-                         transit_speed_m_s=transit_speed, climb_rate_m_s=params.TECS_CLMB_MAX)
 
 
 def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
@@ -96,13 +110,13 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
     sc = scenario
     frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
     model = link_model(sc)
-    track = fly_mission(mission, frame, params, wind_en_m_s=options.wind_en_m_s, dt_s=options.dt_s)
-    lead = _planned_lead_s(mission, frame, params)
-    mission_t = track.t_s - lead
+    heading = options.launch_heading_deg
+    track = fly_mission(mission, frame, params, wind_en_m_s=options.wind_en_m_s, dt_s=options.dt_s,
+                        launch_heading_deg=heading)
     reasons: list[str] = []
     notes: list[str] = []
     slot_s = model.slot_s
-    timing_tol = options.timing_tolerance_s if options.timing_tolerance_s is not None else max(5.0, 0.1 * slot_s)
+    timing_tol = options.timing_tolerance_s if options.timing_tolerance_s is not None else timing_tolerance_s(slot_s)
     xtrack_tol = options.xtrack_tolerance_m if options.xtrack_tolerance_m is not None else 2.0 * params.WP_RADIUS
 
     # Planned times and power from the schedule
@@ -117,6 +131,10 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
         sched_t, sched_p, planned_of_seq = np.array([0.0]), np.array([const_w]), {}
         notes.append(f"no power schedule: a constant {const_w:.3g} W = min(P_max, E0/(T*dt)) is assumed and "
                      "waypoint times are not checked")
+    # The planned launch lead: when the mission, launched on time in calm air, reaches its first timed
+    # waypoint (the exporter's own timing, from the same model).
+    lead = _planned_lead_s(mission, frame, params, planned_of_seq, track, options)
+    mission_t = track.t_s - lead
 
     # Speed commands
     for seq, speed in track.ignored_speed_commands:
@@ -194,10 +212,13 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
     # Flown limits
     st = track.stats
     v_lo, v_hi = sc.uav.speed_min_m_s, sc.uav.speed_max_m_s
-    if st["v_min"] < v_lo - options.speed_tolerance_m_s or st["v_max"] > v_hi + options.speed_tolerance_m_s:
-        reasons.append(f"flown airspeed {st['v_min']:.1f}-{st['v_max']:.1f} m/s leaves [uav] speed limits "
-                       f"[{v_lo:g}, {v_hi:g}] m/s")
     service = (mission_t >= 0) & (mission_t <= model.slots * slot_s)
+    # the scenario's speed limits are the service's (a takeoff climbs out at full throttle)
+    if np.any(service):
+        sv_min, sv_max = float(np.min(track.airspeed_m_s[service])), float(np.max(track.airspeed_m_s[service]))
+        if sv_min < v_lo - options.speed_tolerance_m_s or sv_max > v_hi + options.speed_tolerance_m_s:
+            reasons.append(f"flown airspeed during service {sv_min:.1f}-{sv_max:.1f} m/s leaves [uav] speed limits "
+                           f"[{v_lo:g}, {v_hi:g}] m/s")
     if np.any(service):
         z = track.pos_local_m[service, 2]
         alt_min, alt_max = float(np.min(z)), float(np.max(z))
@@ -210,7 +231,14 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
 
     # Communication along the flown path
     comms = comms_along_track(model, mission_t, track.pos_local_m, sched_t, sched_p, step_s=options.comm_step_s)
-    planned_rate = _planned_min_rate(model, planned_local, planned_of_seq, items, sched_p, schedule)
+    sample_rate = _planned_min_rate(model, planned_local, planned_of_seq, items, sched_p, schedule)
+    guaranteed = _guaranteed_min_rate(sc, model, params, items, schedule, timing_tol)
+    planned_rate = sample_rate if guaranteed is None else guaranteed["min_rate_bps_hz"]
+    if guaranteed is not None:
+        notes.append(f"planned minimum = the rate the plan guarantees along the flown representation (every "
+                     f"instant, arrivals within {timing_tol:g} s, path within {guaranteed['position_margin_m']:.1f} m "
+                     f"of the legs): {planned_rate:.3f} bit/s/Hz; at the slot waypoints "
+                     f"{sample_rate:.3f} bit/s/Hz")
     flown_rate = float(np.min(comms.rate_bps_hz)) if comms.t_s.size else math.nan
     limit_dbm = sc.channel.interference_limit_dbm
     over = comms.interference_dbm > limit_dbm + options.interference_tolerance_db
@@ -243,6 +271,8 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
         "waypoints": wps,
         "min_rate_flown_bps_hz": None if math.isnan(flown_rate) else round(flown_rate, 6),
         "min_rate_planned_bps_hz": None if math.isnan(planned_rate) else round(planned_rate, 6),
+        "min_rate_planned_at_samples_bps_hz": None if math.isnan(sample_rate) else round(sample_rate, 6),
+        "guarantee": guaranteed,
         "min_snr_flown_db": round(float(np.min(comms.snr_db)), 4) if comms.t_s.size else None,
         "intervals": {"interference_above_limit_s": over_iv, "rate_below_planned_s": below_iv},
         "feasibility": feas,
@@ -259,6 +289,38 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
     }
     return CheckResult(doc=doc, track=track, comms=comms, mission_t_s=mission_t, planned_local_m=planned_local,
                        reasons=reasons)
+
+
+def _guaranteed_min_rate(sc: Scenario, model, params: GuidanceParams, items, schedule, timing_tol: float):
+    """The minimum an ``autopilot``-model mission guarantees on its flown representation
+    (:mod:`uavplan.flown`), recomputed from the mission's timed waypoints and the schedule's power;
+    None for other missions (a ``paper``-model scenario, or no T + 1 timed waypoints)."""
+    if sc.flight.model != "autopilot" or not schedule or len(schedule) != model.slots + 1:
+        return None
+    from dataclasses import replace
+
+    from uavplan.flown import FlownRepresentation
+
+    from .envelope import flight_envelope
+
+    pos_of_seq = {seq: pos for seq, it, pos in items if it.command == MAV_CMD["NAV_WAYPOINT"]}
+    rows = sorted(schedule, key=lambda r: r.t_s)
+    if any(r.seq not in pos_of_seq for r in rows):
+        return None
+    waypoints = np.array([pos_of_seq[r.seq] for r in rows], dtype=float)
+    try:
+        envelope = replace(flight_envelope(sc, params), timing_margin_s=timing_tol)
+    except ValueError:
+        return None
+    rep = FlownRepresentation(model, envelope)
+    power = np.array([r.power_w for r in rows[: model.slots]])
+    snr = np.minimum(power * rep.gain(waypoints), rep.backhaul_snr(waypoints))
+    q = float(np.min(snr))
+    interference = rep.worst_interference_w(waypoints, power)
+    return {"min_rate_bps_hz": round(float(ergodic_rate(q, model.rician_k)), 6),
+            "min_snr_db": round(float(lin_to_db(q)), 4),
+            "max_interference_dbm": round(float(w_to_dbm(np.max(interference))), 4),
+            "timing_margin_s": timing_tol, "position_margin_m": round(envelope.position_margin_m, 3)}
 
 
 def _planned_min_rate(model, planned_local, planned_of_seq, items, sched_p, schedule) -> float:

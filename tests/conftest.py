@@ -17,17 +17,31 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="session")
-def default_result(tmp_path_factory):
-    """(path to result.json, its document, PlanData) of the default scenario, planned once."""
+def _planned(tmp_path_factory, scenario, name):
     from uavplan.planner import make_plan
     from uavplan.result import read_result, write_result
-    from uavplan.scenario import PRESETS
 
-    out = tmp_path_factory.mktemp("default") / "result.json"
-    outcome = make_plan(PRESETS["paper"])
+    out = tmp_path_factory.mktemp(name) / "result.json"
+    outcome = make_plan(scenario)
     write_result(out, outcome.doc)
     return out, json.loads(out.read_text()), read_result(out)
+
+
+@pytest.fixture(scope="session")
+def default_result(tmp_path_factory):
+    """(path to result.json, its document, PlanData) of the default scenario on the seed paper's
+    idealised model (``[flight] model = "paper"``), planned once."""
+    from uavplan.scenario import PRESETS
+
+    return _planned(tmp_path_factory, PRESETS["paper"].replace(**{"flight.model": "paper"}), "default")
+
+
+@pytest.fixture(scope="session")
+def flyable_result(tmp_path_factory):
+    """The same for the default scenario as it is (the ``autopilot`` flight model)."""
+    from uavplan.scenario import PRESETS
+
+    return _planned(tmp_path_factory, PRESETS["paper"], "flyable")
 
 
 @pytest.fixture(scope="session")

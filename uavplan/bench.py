@@ -16,7 +16,7 @@ from .scenario import PRESETS
 from .solve import solve_fast, solve_paper
 from .units import lin_to_db
 
-__all__ = ["bench_solvers", "format_solver_bench"]
+__all__ = ["bench_solvers", "format_solver_bench", "bench_flyable", "format_flyable_bench", "plan_and_fly"]
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,7 @@ def bench_sim() -> list[tuple[str, float, int, float]]:
     from mission_io.frames import LocalFrame
     from mission_io.items import Mission, MissionItem, home_item
     from sim.fly import fly_mission
-    from sim.params import params_for
+    from uavplan.autopilot.params import params_for
 
     sc = PRESETS["paper"]
     frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
@@ -147,4 +147,99 @@ def run_all(*, quick: bool = False, progress=print) -> str:
     lines += ["", "simulator:", f"{'flight':<42s} {'sim [s]':>8s} {'steps':>7s} {'wall [s]':>9s} {'x real time':>12s}"]
     for name, sim_s, steps, wall in bench_sim():
         lines.append(f"{name:<42s} {sim_s:8.1f} {steps:7d} {wall:9.3f} {sim_s / wall:12.0f}")
+    lines += ["", "the cost of the guarantee (min SNR: the paper's model at its samples vs the autopilot model's "
+              "guaranteed minimum along the flown path; seeded random scenes):"]
+    lines.append(format_flyable_bench(bench_flyable(2 if quick else 10, progress=progress)))
+    return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class FlyableRow:
+    """One scenario planned on both flight models (and optionally flown by the simulator)."""
+
+    name: str
+    model: str
+    min_snr_samples_db: float
+    min_snr_guaranteed_db: float | None
+    rate_planned_bps_hz: float
+    rate_flown_bps_hz: float | None
+    worst_timing_s: float | None
+    verdict: str | None
+    plan_s: float
+    check_s: float | None
+
+
+def plan_and_fly(scenario, name: str, *, fly: bool = True) -> FlyableRow:
+    """Plan ``scenario`` (its own [flight] model), export it and, with ``fly``, run the check."""
+    import tempfile
+    from pathlib import Path
+
+    from mission_io.export import make_export
+    from sim.report import run_check
+
+    from .autopilot.params import params_for
+    from .planner import make_plan
+    from .result import read_result, write_result
+
+    t0 = time.perf_counter()
+    out = make_plan(scenario)
+    t_plan = time.perf_counter() - t0
+    doc = out.doc
+    flyable = doc["flight"]["model"] == "autopilot"
+    samples = doc["min_snr_at_samples_db"] if flyable else doc["min_snr_db"]
+    row = dict(name=name, model=doc["flight"]["model"], min_snr_samples_db=samples,
+               min_snr_guaranteed_db=doc["min_snr_db"] if flyable else None,
+               rate_planned_bps_hz=doc["min_rate_bps_hz"], rate_flown_bps_hz=None, worst_timing_s=None, verdict=None,
+               plan_s=t_plan, check_s=None)
+    if fly:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "result.json"
+            write_result(path, doc)
+            plan = read_result(path)
+        params = params_for(scenario)
+        exp = make_export(plan, params=params)
+        t0 = time.perf_counter()
+        check = run_check(exp.mission, out.scenario, params, schedule=exp.schedule)
+        d = check.doc
+        errs = [w["error_s"] for w in d["waypoints"] if w["error_s"] is not None]
+        row.update(rate_flown_bps_hz=d["min_rate_flown_bps_hz"], worst_timing_s=max(errs, key=abs) if errs else None,
+                   verdict=d["verdict"], check_s=time.perf_counter() - t0, rate_planned_bps_hz=d["min_rate_planned_bps_hz"])
+    return FlyableRow(**row)
+
+
+def bench_flyable(scenes: int = 10, *, progress=print) -> list[tuple[FlyableRow, FlyableRow]]:
+    """The cost of the guarantee: each scene on the paper's model and on the autopilot model.
+
+    Scenes: the default scenario, then ``scenes`` seeded random scenes of the paper's Fig. 8
+    kind (a protected user 8 km away in a random direction per slot; P_max and I0 drawn).
+    """
+    import numpy as np
+
+    rng = np.random.default_rng(2026)
+    cases = [("default", PRESETS["paper"])]
+    for k in range(scenes):
+        cases.append((f"scene {k + 1}", PRESETS["paper"].replace(**{
+            "satellite_users.pattern": "random", "solver.seed": int(rng.integers(1, 10_000)),
+            "uav.max_tx_power_dbm": float(rng.choice([26.0, 30.0, 34.0, 38.0])),
+            "channel.interference_limit_dbm": float(rng.choice([-60.0, -55.0, -50.0]))})))
+    out = []
+    for name, sc in cases:
+        progress(f"  {name}")
+        paper = plan_and_fly(sc.replace(**{"flight.model": "paper"}), name, fly=False)
+        flyable = plan_and_fly(sc, name, fly=False)
+        out.append((paper, flyable))
+    return out
+
+
+def format_flyable_bench(rows: list[tuple[FlyableRow, FlyableRow]]) -> str:
+    lines = [f"{'scene':<10s} {'paper model [dB]':>16s} {'autopilot, samples':>18s} {'guaranteed [dB]':>15s} "
+             f"{'cost [dB]':>9s} {'plan paper [s]':>14s} {'plan autopilot [s]':>18s} {'ratio':>6s}"]
+    costs = []
+    for paper, fly in rows:
+        cost = paper.min_snr_samples_db - fly.min_snr_guaranteed_db
+        costs.append(cost)
+        lines.append(f"{paper.name:<10s} {paper.min_snr_samples_db:16.3f} {fly.min_snr_samples_db:18.3f} "
+                     f"{fly.min_snr_guaranteed_db:15.3f} {cost:9.3f} {paper.plan_s:14.2f} {fly.plan_s:18.2f} "
+                     f"{fly.plan_s / paper.plan_s:5.1f}x")
+    lines.append(f"{'mean':<10s} {'':16s} {'':18s} {'':15s} {sum(costs) / len(costs):9.3f}")
     return "\n".join(lines)

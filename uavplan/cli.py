@@ -77,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", required=True, choices=("plan", "wpl", "geojson", "kml", "csv"))
     p.add_argument("-o", "--output", required=True, type=Path, help="output file")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    p.add_argument("--launch-heading", type=float, metavar="DEG",
+                   help="heading of the aircraft at arming, for the launch lead (default: [flight] launch_heading_deg)")
     _export_options(p)
 
     p = sub.add_parser("upload", help="upload a mission to an autopilot over MAVLink and verify it by read-back")
@@ -123,15 +125,31 @@ def _check_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--rate-tolerance", type=float, default=0.05, metavar="BPS_HZ",
                    help="allowed shortfall of the flown min rate vs the planned min (default: %(default)s)")
     g.add_argument("--timing-tolerance", type=float, metavar="S",
-                   help="allowed waypoint arrival error (default: max(5 s, 10%% of a slot))")
+                   help="allowed waypoint arrival error (default: the scenario's [flight] timing_margin_s, "
+                        "else max(5 s, 10%% of a slot))")
+    g.add_argument("--launch-heading", type=float, metavar="DEG",
+                   help="heading of the aircraft at arming (default: [flight] launch_heading_deg, 0 = north)")
 
 
-def _run_check(mission, scenario, args, schedule):
-    from sim.params import load_param_file, parse_param_overrides, params_for
-    from sim.report import CheckOptions, run_check
+def _vehicle_params(scenario, args):
+    """The vehicle: ArduPlane defaults, the scenario's [flight] params, --params FILE, --param N=V."""
+    from .autopilot.params import load_param_file, parse_param_overrides, params_for
 
     file_params = load_param_file(args.params) if args.params else None
-    params = params_for(scenario, file_params=file_params, overrides=parse_param_overrides(args.param))
+    return params_for(scenario, file_params=file_params, overrides=parse_param_overrides(args.param))
+
+
+def _launch_heading(scenario, args) -> float:
+    heading = scenario.flight.launch_heading_deg if args.launch_heading is None else args.launch_heading
+    if not -360.0 <= heading <= 360.0:
+        raise InputError(f"--launch-heading {heading!r}: must be within [-360, 360] degrees")
+    return heading
+
+
+def _run_check(mission, scenario, args, schedule, params=None):
+    from sim.report import CheckOptions, run_check
+
+    params = params or _vehicle_params(scenario, args)
     wind = (0.0, 0.0)
     if args.wind:
         try:
@@ -139,8 +157,11 @@ def _run_check(mission, scenario, args, schedule):
         except ValueError:
             raise InputError(f"--wind {args.wind!r}: expected E,N in m/s, e.g. --wind 3,-2") from None
         wind = (we, wn)
-    options = CheckOptions(rate_tolerance_bps_hz=args.rate_tolerance, timing_tolerance_s=args.timing_tolerance,
-                           wind_en_m_s=wind)
+    timing = args.timing_tolerance
+    if timing is None and scenario.flight.timing_margin_s != "auto":
+        timing = float(scenario.flight.timing_margin_s)
+    options = CheckOptions(rate_tolerance_bps_hz=args.rate_tolerance, timing_tolerance_s=timing,
+                           wind_en_m_s=wind, launch_heading_deg=_launch_heading(scenario, args))
     return run_check(mission, scenario, params, schedule=schedule, options=options)
 
 
@@ -291,23 +312,25 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     scenario: Scenario = load_scenario(args.scenario) if args.scenario else PRESETS["paper"]
     check_output_dir(args.out, force=args.force)
+    params = _vehicle_params(scenario, args)
+    heading = _launch_heading(scenario, args)
     bar = _progress("planning")
     try:
-        outcome = make_plan(scenario, method=args.method, progress=bar.update)
+        outcome = make_plan(scenario, method=args.method, progress=bar.update, params=params)
     finally:
         bar.close()
     doc = outcome.doc
     with staged_output(args.out, force=args.force) as stage:
         write_result(stage / "result.json", doc)
         plan_data = read_result(stage / "result.json")  # export exactly what result.json says
-        exp = make_export(plan_data, **_export_kwargs(args))
+        exp = make_export(plan_data, **_export_kwargs(args), params=params, launch_heading_deg=heading)
         export_files(stage, exp, plan_data, doc)
         baselines = {name: run.trajectory.pos_m for name, run in outcome.plan.baselines.items()
                      if name != "power_only"}
         plot_plan(doc, stage / "plan.png", baselines=baselines)
         check = None
         if not args.no_check:
-            check = _run_check(exp.mission, outcome.scenario, args, exp.schedule)
+            check = _run_check(exp.mission, outcome.scenario, args, exp.schedule, params=params)
             write_check_outputs(stage, check, outcome.scenario)
         written = sorted(p.name for p in stage.iterdir())
     print(format_summary(doc))
@@ -315,9 +338,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if check is not None:
         print("\n".join(_check_summary(check.doc)))
         if not check.passed:
-            print("  the written mission is NOT flyable as planned (see check.json); "
-                  "'uavplan check' explains; finer [time] slots and an "
-                  "[uav] accel_max_m_s2 the airframe can follow help (README, 'Check')")
+            hint = ("plan it for the autopilot: [flight] model = \"autopilot\" (README, 'Flyable plans')"
+                    if outcome.scenario.flight.model == "paper" else
+                    "the reasons above name what breaks; plan with the vehicle's own parameters (--params)")
+            print(f"  the written mission is NOT flyable as planned (see check.json): {hint}")
     print(f"  wrote {', '.join(str(args.out / name) for name in written)}")
     return 0
 
@@ -361,7 +385,8 @@ def cmd_export(args: argparse.Namespace) -> int:
         raise InputError(f"{args.output}: file exists; choose another name or add --force to overwrite it")
     plan_data = read_result(args.result)
     doc = json.loads(args.result.read_text(encoding="utf-8"))
-    exp = make_export(plan_data, **_export_kwargs(args))
+    exp = make_export(plan_data, **_export_kwargs(args),
+                      launch_heading_deg=_launch_heading(plan_data.scenario, args))
     write_file_atomically(args.output, render(args.format, exp, plan_data, doc), force=args.force)
     print("\n".join(_export_summary(exp)))
     print(f"  wrote {args.output} ({args.format})")

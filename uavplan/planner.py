@@ -11,6 +11,7 @@ from .channel import LinkModel, link_model
 from .errors import InfeasibleError
 from .result import result_dict
 from .scenario import Scenario
+from .flyable import solve_flyable
 from .solve import Plan, solve_fast, solve_paper
 from .units import lin_to_db
 
@@ -33,24 +34,45 @@ class PlanOutcome:
 
 
 def make_plan(scenario: Scenario, *, method: str | None = None,
-              progress: Callable[[int], None] | None = None) -> PlanOutcome:
+              progress: Callable[[int], None] | None = None, params=None) -> PlanOutcome:
     """Solve a scenario with its ``[solver]`` settings (``method`` overrides the method).
+
+    With ``[flight] model = "autopilot"`` the plan is made for the vehicle's ArduPilot
+    parameters ``params`` (:class:`uavplan.autopilot.params.AutopilotParams`; default: the
+    scenario's, on ArduPlane's defaults).  ``method = "paper"`` runs the seed paper's algorithm,
+    which is defined on its idealised model: the scenario's flight model becomes ``"paper"``.
 
     Raises :class:`InfeasibleError` when the best plan's min SNR is below ``[ship] min_snr_db``.
     """
     method = method or scenario.solver.method
     if method != scenario.solver.method:
         scenario = scenario.replace(**{"solver.method": method})
+    if method == "paper" and scenario.flight.model != "paper":
+        scenario = scenario.replace(**{"flight.model": "paper"})
     model = link_model(scenario)
     sv = scenario.solver
-    if method == "paper":
+    envelope = None
+    if scenario.flight.model == "autopilot":
+        from sim.envelope import flight_envelope
+
+        from .autopilot.params import params_for
+
+        params = params or params_for(scenario)
+        try:
+            envelope = flight_envelope(scenario, params)
+        except ValueError as exc:
+            raise InfeasibleError(f"infeasible: {exc}; widen [uav] speed_min_m_s/speed_max_m_s or the "
+                                  "vehicle's AIRSPEED_MIN/AIRSPEED_MAX") from None
+        plan = solve_flyable(model, envelope, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
+                             tolerance=sv.tolerance, starts=sv.starts, progress=progress)
+    elif method == "paper":
         plan = solve_paper(model, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
                            tolerance=sv.tolerance, bisection_steps=sv.bisection_steps, progress=progress)
     else:
         plan = solve_fast(model, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
                           tolerance=sv.tolerance, trajectory_step=sv.trajectory_step, starts=sv.starts,
                           progress=progress)
-    doc = result_dict(scenario, model, plan)
+    doc = result_dict(scenario, model, plan, params=params, envelope=envelope)
     min_snr = plan.best.min_snr
     if min_snr < model.min_snr:
         worst = int(np.argmin([s["snr_db"] for s in doc["slots"]]))

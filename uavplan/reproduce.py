@@ -38,7 +38,7 @@ BASELINES = (("flyover", "fly-over", ":"), ("power_only", "power only", "-."), (
 
 def figure_spec(name: str, *, quick: bool = False, monte_carlo_rounds: int = 0) -> SweepSpec:
     """The sweep behind one figure."""
-    base = PRESETS["paper"]
+    base = PRESETS["paper-model"]
     if name in ("fig3", "fig4", "fig5", "fig6"):
         points = figure_points(name)
         rounds = monte_carlo_rounds
@@ -128,7 +128,7 @@ def _fig7(out: Path, cache: Path) -> dict[str, Any]:
         if f.exists():
             docs[method] = json.loads(f.read_text(encoding="utf-8"))
         else:
-            docs[method] = make_plan(PRESETS["paper"], method=method).doc
+            docs[method] = make_plan(PRESETS["paper-model"], method=method).doc
             f.write_text(json.dumps(docs[method]), encoding="utf-8")
     fig, ax = plt.subplots(figsize=(8, 5.5))
     d = docs["fast"]

@@ -87,8 +87,100 @@ def _r(x: float, digits: int = 6) -> float:
     return float(round(float(x), digits))
 
 
-def result_dict(scenario: Scenario, model: LinkModel, plan: Plan) -> dict[str, Any]:
+def _baselines_doc(model: LinkModel, plan: Plan) -> dict[str, Any]:
+    out = {}
+    for name, run in plan.baselines.items():
+        out[name] = {
+            "min_snr_db": _r(lin_to_db(run.min_snr)) if run.min_snr > 0 else None,
+            "min_rate_bps_hz": _r(ergodic_rate(run.min_snr, model.rician_k)),
+            "description": BASELINE_DESCRIPTIONS.get(name, name),
+        }
+    return out
+
+
+def _flyable_result(scenario: Scenario, model: LinkModel, plan: Plan, params, envelope) -> dict[str, Any]:
+    """The document of an ``autopilot``-model plan: waypoints, guaranteed and per-sample minima."""
+    from .flown import FlownRepresentation
+    from .waypoints import leg_residuals
+
+    rep: FlownRepresentation = plan.representation
+    best = plan.best
+    wp = best.trajectory.pos_m
+    power_w = best.power_w
+    dt = model.slot_s
+    g = rep.gain(wp)
+    snr = power_w * g                                        # guaranteed, per slot
+    bh = rep.backhaul_snr(wp)
+    end_to_end = np.minimum(snr, bh)
+    rate = ergodic_rate(end_to_end, model.rician_k)
+    sample_snr = power_w * model.access_coef * np.linalg.norm(wp[:-1] - model.ship_m, axis=1) ** -model.exponent
+    sample_bh = (model.backhaul_coef * np.linalg.norm(wp[:-1] - model.tbs_m, axis=1) ** -model.exponent
+                 if model.backhaul_kind == "tbs" else np.full(model.slots, model.satellite_backhaul_snr))
+    sample_e2e = np.minimum(sample_snr, sample_bh)
+    interference_w = rep.worst_interference_w(wp, power_w)
+    cap_w, which = combined_cap(rep.power_caps_w(wp))
+    binding = [str(w) if p >= c * (1 - 1e-6) else "energy" for p, c, w in zip(power_w, cap_w, which)]
+    vel = np.diff(wp, axis=0) / dt
+    acc = np.diff(vel, axis=0) / dt
+    res = leg_residuals(model, envelope, wp)
+    res["power_max"] = float(max(0.0, np.max(power_w) / model.max_power_w - 1.0))
+    res["power_nonnegative"] = float(max(0.0, -np.min(power_w) / model.max_power_w))
+    res["energy"] = float(max(0.0, np.sum(power_w) * dt / model.energy_budget_j - 1.0))
+    res["backhaul"] = float(max(0.0, np.max(snr / bh) - 1.0))
+    res["interference"] = float(max(0.0, np.max(interference_w) / model.interference_limit_w - 1.0))
+    slots = []
+    for k in range(model.slots):
+        slots.append({
+            "index": k, "t_s": _r(k * dt), "uav_m": [_r(x, 4) for x in wp[k]],
+            "uav_velocity_m_s": [_r(x, 6) for x in vel[k]], "ship_m": [_r(x, 4) for x in model.ship_m[k]],
+            "satellite_users_m": [[_r(x, 4) for x in p] for p in model.satellite_m[k]],
+            "power_w": float(power_w[k]), "power_dbm": _r(w_to_dbm(power_w[k])),
+            "snr_db": _r(lin_to_db(snr[k])), "rate_bps_hz": _r(rate[k]),
+            "snr_at_waypoint_db": _r(lin_to_db(sample_snr[k])),
+            "backhaul_snr_db": _r(lin_to_db(bh[k])), "interference_dbm": _r(w_to_dbm(interference_w[k])),
+            "binding": binding[k],
+        })
+    q = float(np.min(end_to_end))
+    q_sample = float(np.min(sample_e2e))
+    worst = max(res.values())
+    return {
+        "schema": SCHEMA, "uavplan_version": __version__, "method": plan.method,
+        "min_snr_db": _r(lin_to_db(q)),
+        "min_rate_bps_hz": _r(ergodic_rate(q, model.rician_k)),
+        "min_snr_at_samples_db": _r(lin_to_db(q_sample)),
+        "min_rate_at_samples_bps_hz": _r(ergodic_rate(q_sample, model.rician_k)),
+        "min_throughput_mbit_s": _r(ergodic_rate(q, model.rician_k) * scenario.channel.bandwidth_hz / 1e6),
+        "iterations": best.iterations,
+        "history_min_snr_db": [_r(lin_to_db(x)) for x in best.history_min_snr],
+        "solve_time_s": _r(plan.solve_time_s, 4), "baselines_time_s": _r(plan.baselines_time_s, 4),
+        "solver_calls": plan.solver_calls, "slot_s": dt, "start": best.name,
+        "starts": [{"name": r.name, "min_snr_db": _r(lin_to_db(r.min_snr)) if r.min_snr > 0 else None,
+                    "iterations": r.iterations} for r in plan.runs],
+        "energy_used_j": _r(np.sum(power_w) * dt),
+        "slots": slots,
+        "end_waypoint_m": [_r(x, 4) for x in wp[-1]],
+        "uav_acceleration_m_s2": [[_r(x, 6) for x in row] for row in acc],
+        "baselines": _baselines_doc(model, plan),
+        "constraints": {**{k: float(v) for k, v in res.items()}, "tolerance": CONSTRAINT_TOL,
+                        "satisfied": bool(worst <= CONSTRAINT_TOL)},
+        "flight": {
+            "model": "autopilot",
+            "guarantee": ("min over every instant of every slot of min(access, backhaul) SNR, for waypoint "
+                          "arrivals up to timing_margin_s off plan and the flown path within position_margin_m "
+                          "of the straight legs"),
+            "envelope": {k: _r(v, 4) for k, v in envelope.as_dict().items()},
+            "ship_speed_m_s": _r(rep.ship_speed_m_s, 4),
+            "window_points": rep.n_points,
+            "parameters": params.as_dict() if params is not None else None,
+        },
+        "scenario": scenario_to_dict(scenario),
+    }
+
+
+def result_dict(scenario: Scenario, model: LinkModel, plan: Plan, *, params=None, envelope=None) -> dict[str, Any]:
     """The ``uavplan.result/1`` document of a plan."""
+    if plan.representation is not None:
+        return _flyable_result(scenario, model, plan, params, envelope)
     best = plan.best
     traj = best.trajectory
     power_w = best.power_w
@@ -116,13 +208,7 @@ def result_dict(scenario: Scenario, model: LinkModel, plan: Plan) -> dict[str, A
             "interference_dbm": _r(w_to_dbm(interference_w[k])),
             "binding": binding[k],
         })
-    baselines = {}
-    for name, run in plan.baselines.items():
-        baselines[name] = {
-            "min_snr_db": _r(lin_to_db(run.min_snr)),
-            "min_rate_bps_hz": _r(ergodic_rate(run.min_snr, model.rician_k)),
-            "description": BASELINE_DESCRIPTIONS.get(name, name),
-        }
+    baselines = _baselines_doc(model, plan)
     worst = max(residuals.values())
     return {
         "schema": SCHEMA,
@@ -146,7 +232,8 @@ def result_dict(scenario: Scenario, model: LinkModel, plan: Plan) -> dict[str, A
         "baselines": baselines,
         "constraints": {**{k: float(v) for k, v in residuals.items()}, "tolerance": CONSTRAINT_TOL,
                         "satisfied": bool(worst <= CONSTRAINT_TOL)},
-        "flight": {"speed_min_between_slots_m_s": _r(min_speed_between_slots_m_s(traj, model.slot_s))},
+        "flight": {"model": "paper",
+                   "speed_min_between_slots_m_s": _r(min_speed_between_slots_m_s(traj, model.slot_s))},
         "scenario": scenario_to_dict(scenario),
     }
 
@@ -182,6 +269,14 @@ class PlanData:
     min_rate_bps_hz: float
     min_snr_db: float
     method: str
+    end_pos_m: np.ndarray | None = None
+    flight_model: str = "paper"
+    params: object | None = None    # the AutopilotParams an autopilot-model plan was made for
+
+    @property
+    def waypoints_m(self) -> np.ndarray:
+        """(T+1, 3) waypoints of an ``autopilot``-model plan, (T, 3) slot positions of a ``paper`` one."""
+        return self.pos_m if self.end_pos_m is None else np.vstack([self.pos_m, self.end_pos_m])
 
     @property
     def trajectory(self) -> Trajectory:
@@ -207,9 +302,18 @@ def read_result(path: str | Path) -> PlanData:
         power_w = np.array([s["power_w"] for s in slots], dtype=float)
         ship_m = np.array([s["ship_m"] for s in slots], dtype=float)
         acc = np.array(doc["uav_acceleration_m_s2"], dtype=float).reshape(-1, 3)
+        end = doc.get("end_waypoint_m")
+        end_pos = None if end is None else np.array(end, dtype=float).reshape(3)
+        model_name = str(doc.get("flight", {}).get("model", "paper"))
+        params = None
+        if doc.get("flight", {}).get("parameters"):
+            from .autopilot.params import AutopilotParams, check_param_table
+
+            params = AutopilotParams(**check_param_table(doc["flight"]["parameters"], f"{p} [flight] parameters"))
         data = PlanData(scenario=scenario, times_s=times_s, pos_m=pos_m, vel_m_s=vel_m_s, acc_m_s2=acc,
                         power_w=power_w, ship_m=ship_m, min_rate_bps_hz=float(doc["min_rate_bps_hz"]),
-                        min_snr_db=float(doc["min_snr_db"]), method=str(doc["method"]))
+                        min_snr_db=float(doc["min_snr_db"]), method=str(doc["method"]), end_pos_m=end_pos,
+                        flight_model=model_name, params=params)
     except KeyError as exc:
         raise InputError(f"{p}: missing key {exc.args[0]!r} in result file") from None
     except (TypeError, ValueError) as exc:

@@ -44,6 +44,7 @@ __all__ = [
     "Channel",
     "TimeGrid",
     "Solver",
+    "Flight",
     "Scenario",
     "PRESETS",
     "load_scenario",
@@ -96,6 +97,23 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
             extra = f' (did you mean "{hint[0]}"?)' if hint else ""
             raise ScenarioError(f"{where} = {value!r}: must be one of {opts}{extra}")
         return value
+    elif kind == "auto_float":
+        if value == "auto":
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ScenarioError(f'{where} = {value!r}: expected "auto" or a finite number')
+        value = float(value)
+    elif kind == "params":
+        if not isinstance(value, dict):
+            raise ScenarioError(f"{where} = {value!r}: expected a table of ArduPilot parameters, "
+                                "e.g. params = {{ ROLL_LIMIT_DEG = 45, TECS_CLMB_MAX = 5 }}")
+        from .autopilot.params import check_param_table
+        from .errors import InputError
+
+        try:
+            return check_param_table(value, where)
+        except InputError as exc:
+            raise ScenarioError(str(exc)) from None
     elif kind == "vec3":
         if not isinstance(value, (list, tuple)) or len(value) != 3:
             raise ScenarioError(f"{where} = {value!r}: expected an array of 3 numbers [x, y, z] in metres")
@@ -296,6 +314,36 @@ class Solver(_Section):
         "(0.5 = the paper's [x_i/2, y_i, z_min]; 1 = fly-over)", lo=0.0, lo_open=True, hi=2.0))
 
 
+@dataclass(frozen=True, kw_only=True)
+class Flight(_Section):
+    section: ClassVar[str] = "flight"
+    model: str = field(default="autopilot", metadata=_spec(
+        'what the plan is made for: "autopilot" = the mission as ArduPlane flies it (waypoints at '
+        'the slot boundaries, straight legs at commanded speeds, the speed, turn and climb limits of '
+        'the vehicle\'s parameters; the minimum rate holds at every instant, for arrivals up to '
+        'timing_margin_s off plan); "paper" = the seed paper\'s idealised double integrator, '
+        'constrained at the slot samples only (uavplan reproduce uses it)', "str",
+        choices=("autopilot", "paper")))
+    params: dict = field(default_factory=dict, metadata=_spec(
+        "the vehicle's ArduPilot parameters the plan and the check use, by ArduPilot name, e.g. "
+        "{ ROLL_LIMIT_DEG = 45, TECS_CLMB_MAX = 5 } (on top of ArduPlane's defaults and params_file)",
+        "params"))
+    params_file: str = field(default="", metadata=_spec(
+        "an ArduPilot .parm (NAME VALUE) or Mission Planner (NAME,VALUE) file, relative to this "
+        "scenario; read when the scenario is loaded (params wins over it)", "str"))
+    launch_heading_deg: float = field(default=0.0, metadata=_spec(
+        "heading of the aircraft when it is armed; NAV_TAKEOFF climbs out along it (ArduPilot "
+        "SITL's default: 0, north) [deg]", lo=-360.0, hi=360.0))
+    timing_margin_s: Any = field(default="auto", metadata=_spec(
+        'tau: the guarantees hold for waypoint arrivals up to this far off plan; "auto" = the '
+        "check's timing tolerance, max(5 s, 10 % of a slot) [s]", "auto_float", lo=0.0))
+    position_margin_m: Any = field(default="auto", metadata=_spec(
+        'eps: how far the flown path may stray from the straight legs; "auto" = measured by flying '
+        "a limit-case mission in the simulator [m]", "auto_float", lo=0.0, hi=10000.0))
+    turn_max_deg: float = field(default=45.0, metadata=_spec(
+        "largest heading change at a waypoint [deg]", lo=1.0, hi=120.0))
+
+
 _SECTIONS: dict[str, type] = {
     "origin": Origin,
     "tbs": Tbs,
@@ -306,6 +354,7 @@ _SECTIONS: dict[str, type] = {
     "channel": Channel,
     "time": TimeGrid,
     "solver": Solver,
+    "flight": Flight,
 }
 
 
@@ -322,6 +371,7 @@ class Scenario:
     channel: Channel = field(default_factory=Channel)
     time: TimeGrid = field(default_factory=TimeGrid)
     solver: Solver = field(default_factory=Solver)
+    flight: Flight = field(default_factory=Flight)
 
     def __post_init__(self) -> None:
         for name, cls in _SECTIONS.items():
@@ -351,7 +401,11 @@ class Scenario:
         return scenario_from_dict(data)
 
 
-PRESETS: dict[str, Scenario] = {"paper": Scenario()}
+PRESETS: dict[str, Scenario] = {
+    "paper": Scenario(),
+    # the seed paper's own idealised model, as `uavplan reproduce` plans it
+    "paper-model": Scenario(flight=Flight(model="paper")),
+}
 
 
 def scenario_to_dict(scenario: Scenario) -> dict[str, dict[str, Any]]:
@@ -359,7 +413,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
     for name in _SECTIONS:
         sec = getattr(scenario, name)
-        out[name] = {f.name: (list(v) if isinstance(v := getattr(sec, f.name), tuple) else v)
+        out[name] = {f.name: (list(v) if isinstance(v := getattr(sec, f.name), tuple) else
+                              dict(v) if isinstance(v, dict) else v)
                      for f in dataclasses.fields(sec)}
     return out
 
@@ -413,8 +468,23 @@ def parse_scenario(text: str, *, source: str = "scenario") -> Scenario:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file."""
-    return parse_scenario(read_text_file(path, ScenarioError, "scenario file"), source=str(path))
+    """Read and validate a scenario TOML file; a ``[flight] params_file`` is read here, relative to
+    the scenario, and merged under ``[flight] params`` (which then carries every value)."""
+    scenario = parse_scenario(read_text_file(path, ScenarioError, "scenario file"), source=str(path))
+    fl = scenario.flight
+    if fl.params_file:
+        from .autopilot.params import load_param_file
+        from .errors import InputError
+
+        file_path = Path(fl.params_file)
+        if not file_path.is_absolute():
+            file_path = Path(path).parent / file_path
+        try:
+            merged = {**load_param_file(file_path), **fl.params}
+        except InputError as exc:
+            raise ScenarioError(f"{path}: [flight] params_file: {exc}") from None
+        scenario = dataclasses.replace(scenario, flight=dataclasses.replace(fl, params=merged, params_file=""))
+    return scenario
 
 
 def _toml_value(value: Any) -> str:
@@ -424,6 +494,8 @@ def _toml_value(value: Any) -> str:
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, (tuple, list)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }" if value else "{}"
     if isinstance(value, float):
         return repr(value)
     return str(value)

@@ -83,6 +83,7 @@ class Plan:
     solve_time_s: float
     baselines_time_s: float
     solver_calls: int
+    representation: object | None = None   # the autopilot model's FlownRepresentation (uavplan.flown)
 
 
 def _improves(new: float, old: float) -> bool:

@@ -197,7 +197,7 @@ def run_point(base_dict: dict, overrides: dict[str, Any], method: str, check: bo
         row.update(min_rate_mc_bps_hz=float(mean[k]), min_rate_mc_se_bps_hz=float(se[k]))
     if check:
         from mission_io.export import make_export
-        from sim.params import params_for
+        from uavplan.autopilot.params import params_for
         from sim.report import run_check
 
         from .result import read_result, write_result

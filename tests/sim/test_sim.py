@@ -8,11 +8,11 @@ import pytest
 from mission_io.build import ScheduleRow
 from mission_io.frames import LocalFrame
 from mission_io.items import Mission, MissionItem, home_item
-from sim import aircraft as ac
-from sim.energy import G_M_S2
+from sim.aircraft import Aircraft
 from sim.fly import fly_mission
-from sim.params import GuidanceParams, load_param_file, parse_param_overrides, params_for
 from sim.report import run_check
+from uavplan.autopilot.params import GuidanceParams, load_param_file, parse_param_overrides, params_for
+from uavplan.autopilot.tecs import G_M_S2, SpeedLoop, eas2tas, speed_rate_limits_m_s2
 from uavplan.errors import InputError
 from uavplan.scenario import PRESETS
 
@@ -21,25 +21,38 @@ FRAME = LocalFrame(35.2505, -75.5288, 0.0)
 SCENARIO = PRESETS["paper"]
 
 
-def test_steady_coordinated_turn_radius():
+def _circle_radius_m(p, v_m_s, bank_deg):
+    """Radius of the circle flown at constant airspeed and bank (fitted over one full turn)."""
+    ac = Aircraft(north_m=0.0, east_m=0.0, up_m=0.0, speed=SpeedLoop(demand_m_s=v_m_s, airspeed_m_s=v_m_s),
+                  heading_rad=0.0, bank_rad=math.radians(bank_deg))
+    dt = 0.01
+    period = 2 * math.pi * v_m_s / (G_M_S2 * math.tan(math.radians(bank_deg)))
+    pts = []
+    for k in range(int(4 * period / dt)):
+        vel = ac.ground_velocity(0.0, 0.0)
+        ac.step(p, bank_demand_rad=math.radians(bank_deg), airspeed_target_m_s=v_m_s, height_target_m=0.0,
+                ground_vel=vel, dt_s=dt, roll_limit_rad=math.radians(60), roll_rate_rad_s=math.inf)
+        if k * dt > 2 * period:  # after settling
+            pts.append((ac.north_m, ac.east_m))
+    pts = np.array(pts)
+    # algebraic least-squares circle: x^2 + y^2 = 2 a x + 2 b y + c
+    a_mat = np.column_stack([2 * pts[:, 0], 2 * pts[:, 1], np.ones(len(pts))])
+    (a, b, c), *_ = np.linalg.lstsq(a_mat, np.sum(pts ** 2, axis=1), rcond=None)
+    return float(math.sqrt(c + a * a + b * b))
+
+
+def test_steady_turn_radius():
     for v_m_s, bank_deg in ((20.0, 20.0), (30.0, 30.0), (60.0, 45.0)):
-        p = GuidanceParams(AIRSPEED_MIN=10, AIRSPEED_MAX=70, ROLL_LIMIT_DEG=60)
-        s = [0.0, 0.0, 1000.0, v_m_s, 0.0, math.radians(bank_deg), 0.0]
-        pts = []
-        dt = 0.01
-        period = 2 * math.pi * v_m_s / (G_M_S2 * math.tan(math.radians(bank_deg)))
-        for k in range(int(3 * period / dt)):
-            vn, ve = ac.ground_velocity(s, 0.0, 0.0)
-            ac.step(s, p, bank_demand_rad=math.radians(bank_deg), v_demand_m_s=v_m_s, h_demand_m=1000.0,
-                    climb_ff_m_s=0.0, max_climb=False, vn=vn, ve=ve, dt_s=dt, roll_limit_rad=math.radians(60),
-                    roll_rate_rad_s=math.inf)
-            if k * dt > period:  # one full circle after settling
-                pts.append((s[0], s[1]))
-        pts = np.array(pts[: int(period / dt)])
-        center = pts.mean(axis=0)
-        radius = np.mean(np.linalg.norm(pts - center, axis=1))
+        # a coordinated turn (load factor 1/cos): radius V^2 / (g tan(bank))
+        p = GuidanceParams(AIRSPEED_MIN=10, AIRSPEED_MAX=70, ROLL_LIMIT_DEG=60, PERF_TURN_LOAD=1.0,
+                           PERF_TAS_RATIO=1.0)
         closed = v_m_s ** 2 / (G_M_S2 * math.tan(math.radians(bank_deg)))
-        assert radius == pytest.approx(closed, rel=TOL_REL)
+        assert _circle_radius_m(p, v_m_s, bank_deg) == pytest.approx(closed, rel=TOL_REL)
+        # lift equal to the weight (ArduPilot SITL's plane): radius V^2 / (g sin(bank))
+        p = GuidanceParams(AIRSPEED_MIN=10, AIRSPEED_MAX=70, ROLL_LIMIT_DEG=60, PERF_TURN_LOAD=0.0,
+                           PERF_TAS_RATIO=1.0)
+        closed = v_m_s ** 2 / (G_M_S2 * math.sin(math.radians(bank_deg)))
+        assert _circle_radius_m(p, v_m_s, bank_deg) == pytest.approx(closed, rel=TOL_REL)
 
 
 def _mission(waypoints_local, speeds, *, alt_frame=3):
@@ -64,18 +77,19 @@ def test_straight_leg_arrives_at_distance_over_speed():
     assert wp.xtrack_max_m < 1.0
 
 
-def test_speed_changes_respect_the_acceleration_limits():
-    for accel_max in (10.0, 0.2):
-        p = GuidanceParams(AIRSPEED_CRUISE=20.0, AIRSPEED_MIN=10, AIRSPEED_MAX=60, ACCEL_MAX_M_S2=accel_max)
-        track = fly_mission(_mission([(20_000.0, 0.0, 0.0), (40_000.0, 0.0, 0.0)], [45.0, 15.0]), FRAME, p)
-        v = track.airspeed_m_s
-        dv = np.diff(v) / np.diff(track.t_s)
-        # ArduPlane's TECS limits: +0.5 g CLMB_MAX / V and -0.5 g SINK_MIN / V, and the scenario's a_max
-        up = np.minimum(0.5 * G_M_S2 * p.TECS_CLMB_MAX / v[:-1], accel_max)
-        down = np.minimum(0.5 * G_M_S2 * p.TECS_SINK_MIN / v[:-1], accel_max)
-        assert np.all(dv <= up * 1.02 + 1e-9) and np.all(dv >= -down * 1.02 - 1e-9)
-        assert v.max() == pytest.approx(45.0, abs=0.05) and v[-1] < 16.0
-        assert track.stats["dvdt_max"] <= accel_max + 1e-9
+def test_speed_changes_respect_the_tecs_limits():
+    p = GuidanceParams(AIRSPEED_CRUISE=20.0, AIRSPEED_MIN=10, AIRSPEED_MAX=60, PERF_TAS_RATIO=1.0)
+    track = fly_mission(_mission([(20_000.0, 0.0, 0.0), (40_000.0, 0.0, 0.0)], [45.0, 15.0]), FRAME, p)
+    v = track.airspeed_m_s
+    dv = np.diff(v) / np.diff(track.t_s)
+    # ArduPlane's TECS limits: +0.5 g CLMB_MAX / V and -0.5 g SINK_MIN / V (AP_TECS::_update_speed_demand)
+    up, down = np.array([speed_rate_limits_m_s2(p, x) for x in v[:-1]]).T
+    assert np.all(dv <= up * 1.02 + 1e-9) and np.all(dv >= -down * 1.02 - 1e-9)
+    assert v.max() == pytest.approx(45.0, abs=0.05) and v[-1] < 16.0
+    # the rate limit is reached: 20 -> 45 m/s at 0.5 g 5 / V takes about 25^2-ish seconds, not 5 s
+    t45 = track.t_s[np.argmax(v > 44.9)]
+    ramp_s = (45.0 ** 2 - 20.0 ** 2) / (2 * 0.5 * G_M_S2 * p.TECS_CLMB_MAX)  # integral of V dV / (g c/2)
+    assert t45 == pytest.approx(ramp_s, rel=0.05)
 
 
 def test_l1_captures_a_track_from_an_offset():
@@ -125,13 +139,15 @@ def test_altitude_above_zmax_fails():
 
 def test_a_flyable_timed_mission_passes():
     # Straight, constant-speed legs along the ship's route, with the schedule's times.
-    sc = SCENARIO.replace(**{"uav.speed_min_m_s": 10.0})
-    speed = 30.0
+    sc = SCENARIO.replace(**{"uav.speed_min_m_s": 10.0, "flight.model": "paper"})
+    speed = 30.0  # true airspeed = ground speed in calm air
     xs = [50_000.0 + speed * 60.0 * k for k in range(10)]
-    mission = _mission([(x, 0.0, 3000.0) for x in xs], [speed] + [None] * 9)
+    p = params_for(sc, overrides={"PERF_TAS_RATIO": 1.0})
+    eas = speed / eas2tas(p, 3000.0)  # ArduPlane's speed commands are equivalent airspeeds
+    mission = _mission([(x, 0.0, 3000.0) for x in xs], [eas] + [None] * 9)
     # the leg into the first slot is the transit; its arrival defines service start via the launch lead
     sched = [ScheduleRow(t_s=60.0 * k, seq=2 + k, power_w=1.0) for k in range(10)]
-    p = params_for(sc, overrides={"AIRSPEED_CRUISE": speed})
+    p = params_for(sc, overrides={"AIRSPEED_CRUISE": eas, "PERF_TAS_RATIO": 1.0})
     result = run_check(mission, sc, p, schedule=sched)
     assert result.doc["verdict"] == "PASS", result.doc["reasons"]
     assert result.doc["min_rate_flown_bps_hz"] >= result.doc["min_rate_planned_bps_hz"] - 0.05

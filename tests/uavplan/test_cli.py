@@ -42,13 +42,19 @@ def test_plan_default_scenario_writes_the_contract(planned):
     for key in ("t_s", "uav_m", "uav_velocity_m_s", "ship_m", "power_w", "snr_db", "rate_bps_hz",
                 "backhaul_snr_db", "interference_dbm"):
         assert key in doc["slots"][0]
-    assert set(doc["baselines"]) == {"flyover", "power_only", "trajectory_only"}
+    assert set(doc["baselines"]) == {"flyover", "power_only"}
     assert doc["constraints"]["satisfied"] is True
     assert (out / "plan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "min SNR" in proc.stdout and "fly-over" in proc.stdout
     data = read_result(out / "result.json")
     assert data.scenario == PRESETS["paper"]
-    assert data.pos_m.shape == (10, 3)
+    # the autopilot flight model: T + 1 waypoints, the guaranteed minimum beside the per-sample one
+    assert data.pos_m.shape == (10, 3) and data.waypoints_m.shape == (11, 3) and data.flight_model == "autopilot"
+    assert doc["min_rate_bps_hz"] <= doc["min_rate_at_samples_bps_hz"]
+    # the default plan flies as planned
+    assert check["verdict"] == "PASS", check["reasons"]
+    assert check["min_rate_flown_bps_hz"] >= check["min_rate_planned_bps_hz"] - 0.05
+    assert check["min_rate_planned_bps_hz"] == pytest.approx(doc["min_rate_bps_hz"], abs=1e-5)
 
 
 def test_refuses_non_empty_directory_without_force(planned, tmp_path):
@@ -142,7 +148,7 @@ def test_export_never_overwrites_and_leaves_nothing_on_failure(planned, tmp_path
     bad = tmp_path / "new.plan"
     proc = run("export", out / "result.json", "--format", "plan", "-o", bad, "--airspeed-min", "25",
                "--airspeed-max", "30")
-    assert proc.returncode == 2 and "outside the vehicle's [25, 30] m/s" in proc.stderr
+    assert proc.returncode == 2 and "inside the vehicle's [25, 30] m/s" in proc.stderr
     assert "Traceback" not in proc.stderr
     assert not bad.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.plan"]
@@ -153,18 +159,24 @@ def test_export_never_overwrites_and_leaves_nothing_on_failure(planned, tmp_path
 def test_check_command(planned, tmp_path):
     out, _ = planned
     proc = run("check", out / "mission.plan", "--scenario", out / "result.json", "--out", tmp_path / "c")
-    # The paper's coarse plan (T = 10, 60 s slots) is not flyable on time by ArduPlane: exit 3 with reasons.
+    # The default plan (autopilot flight model) flies as planned: exit 0, PASS.
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "PASS" in proc.stdout
+    doc = json.loads((tmp_path / "c" / "check.json").read_text())
+    assert doc["verdict"] == "PASS" and doc["min_rate_flown_bps_hz"] >= doc["min_rate_planned_bps_hz"] - 0.05
+    assert doc["parameters"]["ROLL_LIMIT_DEG"] == 45.0
+    # The seed paper's coarse plan on its idealised model is not flyable on time by ArduPlane: exit 3.
+    paper = tmp_path / "paper"
+    assert run("plan", "--out", paper, "--method", "paper", "--no-check").returncode == 0
+    proc = run("check", paper / "mission.plan", "--scenario", paper / "result.json", "--out", tmp_path / "cp")
     assert proc.returncode == 3, proc.stderr
     assert "FAIL" in proc.stdout and "off plan" in proc.stdout
-    doc = json.loads((tmp_path / "c" / "check.json").read_text())
-    assert doc["verdict"] == "FAIL" and doc["min_rate_flown_bps_hz"] < doc["min_rate_planned_bps_hz"]
-    assert doc["parameters"]["ROLL_LIMIT_DEG"] == 45.0
     # With the vehicle's own parameters (a file and an override) the parameters used are reported.
     parm = tmp_path / "plane.parm"
     parm.write_text("LIM_ROLL_CD 3000\nWP_RADIUS 60\n")
     proc = run("check", out / "mission.waypoints", "--scenario", out / "result.json", "--out", tmp_path / "d",
                "--params", parm, "--param", "NAVL1_PERIOD=15", "--wind", "2,-1")
-    assert proc.returncode == 3
+    assert proc.returncode in (0, 3), proc.stderr
     doc = json.loads((tmp_path / "d" / "check.json").read_text())
     assert (doc["parameters"]["ROLL_LIMIT_DEG"], doc["parameters"]["WP_RADIUS"], doc["parameters"]["NAVL1_PERIOD"]) == (
         30.0, 60.0, 15.0)

@@ -112,7 +112,12 @@ def test_sweep_with_the_check(tmp_path):
     spec = load_sweep(p)
     run_sweep(spec, tmp_path / "out", workers=1)
     (row,) = _rows(tmp_path / "out" / "results.csv")
-    assert row["check_verdict"] == "FAIL"  # the paper's coarse plan, see the README
+    assert row["check_verdict"] == "PASS"  # the autopilot flight model: flies as planned
+    assert float(row["min_rate_flown_bps_hz"]) >= float(row["min_rate_planned_bps_hz"]) - 0.05
+    p.write_text('[sweep]\ncheck = true\n[sweep.set]\n"flight.model" = "paper"\n[sweep.grid]\n"time.slots" = [10]\n')
+    run_sweep(load_sweep(p), tmp_path / "paper", workers=1)
+    (row,) = _rows(tmp_path / "paper" / "results.csv")
+    assert row["check_verdict"] == "FAIL"  # the paper's coarse plan on its idealised model, see the README
     assert float(row["min_rate_flown_bps_hz"]) < float(row["min_rate_planned_bps_hz"])
 
 
@@ -122,6 +127,9 @@ def test_examples_load():
     from uavplan.scenario import load_scenario
 
     root = Path(__file__).resolve().parents[2] / "examples"
-    assert load_scenario(root / "flyable.toml").time.slots == 600
+    small = load_scenario(root / "small_uav.toml")
+    # the SITL plane's parameter file, read relative to the scenario and carried by it
+    assert small.flight.params["ROLL_LIMIT_DEG"] == 65.0 and small.flight.params["NAVL1_PERIOD"] == 15.0
+    assert small.flight.params_file == ""
     assert len(load_sweep(root / "fig3_sweep.toml").tasks()) == 16
     assert len(load_sweep(root / "random_scenes.toml").tasks()) == 2 * 2 * 20 * 2

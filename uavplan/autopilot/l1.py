@@ -7,6 +7,8 @@ is positive when b points to the right of a.  A positive lateral acceleration tu
 * Nu: towards A when far behind it (``along/|PA| < -0.7071`` and ``|PA| > L1``), towards B
   when more than 3 s past it, else ``Nu = asin(clamp(xtrack/L1, +-0.7071)) + atan2(xtrack_vel,
   along_vel)`` — the 45 degree capture clamp — and ``|Nu| <= pi/2``.
+* Heading hold (``update_heading_hold``, NAV_TAKEOFF): ``a_lat = 2 sin(Nu) Vg omega`` with
+  ``omega = 2 pi / NAVL1_PERIOD`` and Nu the heading error.
 * A waypoint is reached inside ``min(WP_RADIUS, L1) * min(turn, 90 deg)/90 deg`` or once
   past the line through it perpendicular to the leg.
 """
@@ -15,7 +17,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["l1_lateral_accel", "acceptance_radius_m", "passed_finish_line", "turn_angle_deg"]
+__all__ = ["l1_lateral_accel", "heading_hold_accel", "acceptance_radius_m", "passed_finish_line", "turn_angle_deg"]
 
 _SIN45 = 0.7071067811865476
 
@@ -53,6 +55,12 @@ def l1_lateral_accel(pn: float, pe: float, an: float, ae: float, bn: float, be: 
         nu = nu1 + nu2
     nu = max(-math.pi / 2, min(math.pi / 2, nu))
     return 4.0 * damping * damping * vg * vg / l1 * math.sin(nu), l1
+
+
+def heading_hold_accel(hold_heading_rad: float, heading_rad: float, vn: float, ve: float, period_s: float) -> float:
+    """Lateral acceleration demand [m/s^2] that holds ``hold_heading_rad`` (AP_L1_Control::update_heading_hold)."""
+    nu = (hold_heading_rad - heading_rad + math.pi) % (2 * math.pi) - math.pi
+    return 2.0 * math.sin(nu) * math.hypot(vn, ve) * (2 * math.pi / period_s)
 
 
 def turn_angle_deg(an: float, ae: float, bn: float, be: float, cn: float, ce: float) -> float:
