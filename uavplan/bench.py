@@ -207,11 +207,12 @@ def plan_and_fly(scenario, name: str, *, fly: bool = True) -> FlyableRow:
     return FlyableRow(**row)
 
 
-def bench_flyable(scenes: int = 10, *, progress=print) -> list[tuple[FlyableRow, FlyableRow]]:
+def bench_flyable(scenes: int = 10, *, fly: bool = False, progress=print) -> list[tuple[FlyableRow, FlyableRow]]:
     """The cost of the guarantee: each scene on the paper's model and on the autopilot model.
 
     Scenes: the default scenario, then ``scenes`` seeded random scenes of the paper's Fig. 8
     kind (a protected user 8 km away in a random direction per slot; P_max and I0 drawn).
+    With ``fly`` both plans are exported and flown by the simulator as well.
     """
     import numpy as np
 
@@ -225,21 +226,34 @@ def bench_flyable(scenes: int = 10, *, progress=print) -> list[tuple[FlyableRow,
     out = []
     for name, sc in cases:
         progress(f"  {name}")
-        paper = plan_and_fly(sc.replace(**{"flight.model": "paper"}), name, fly=False)
-        flyable = plan_and_fly(sc, name, fly=False)
+        paper = plan_and_fly(sc.replace(**{"flight.model": "paper"}), name, fly=fly)
+        flyable = plan_and_fly(sc, name, fly=fly)
         out.append((paper, flyable))
     return out
 
 
 def format_flyable_bench(rows: list[tuple[FlyableRow, FlyableRow]]) -> str:
-    lines = [f"{'scene':<10s} {'paper model [dB]':>16s} {'autopilot, samples':>18s} {'guaranteed [dB]':>15s} "
-             f"{'cost [dB]':>9s} {'plan paper [s]':>14s} {'plan autopilot [s]':>18s} {'ratio':>6s}"]
+    flown = rows and rows[0][0].verdict is not None
+    head = (f"{'scene':<10s} {'paper model [dB]':>16s} {'autopilot, samples':>18s} {'guaranteed [dB]':>15s} "
+            f"{'cost [dB]':>9s} {'plan paper [s]':>14s} {'plan autopilot [s]':>18s} {'ratio':>6s}")
+    if flown:
+        head += f"  {'flown - planned [bit/s/Hz], paper / autopilot':>46s}"
+    lines = [head]
     costs = []
     for paper, fly in rows:
         cost = paper.min_snr_samples_db - fly.min_snr_guaranteed_db
         costs.append(cost)
-        lines.append(f"{paper.name:<10s} {paper.min_snr_samples_db:16.3f} {fly.min_snr_samples_db:18.3f} "
-                     f"{fly.min_snr_guaranteed_db:15.3f} {cost:9.3f} {paper.plan_s:14.2f} {fly.plan_s:18.2f} "
-                     f"{fly.plan_s / paper.plan_s:5.1f}x")
+        line = (f"{paper.name:<10s} {paper.min_snr_samples_db:16.3f} {fly.min_snr_samples_db:18.3f} "
+                f"{fly.min_snr_guaranteed_db:15.3f} {cost:9.3f} {paper.plan_s:14.2f} {fly.plan_s:18.2f} "
+                f"{fly.plan_s / paper.plan_s:5.1f}x")
+        if flown:
+            gp = paper.rate_flown_bps_hz - paper.rate_planned_bps_hz
+            gf = fly.rate_flown_bps_hz - fly.rate_planned_bps_hz
+            line += f"  {gp:+10.3f} {paper.verdict:<4s} / {gf:+7.3f} {fly.verdict:<4s}"
+        lines.append(line)
     lines.append(f"{'mean':<10s} {'':16s} {'':18s} {'':15s} {sum(costs) / len(costs):9.3f}")
+    if flown:
+        passes = sum(f.verdict == "PASS" for _, f in rows)
+        lines.append(f"autopilot-model plans passing the check: {passes} of {len(rows)}; paper-model plans: "
+                     f"{sum(p.verdict == 'PASS' for p, _ in rows)} of {len(rows)}")
     return "\n".join(lines)

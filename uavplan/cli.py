@@ -275,7 +275,22 @@ def format_summary(doc: dict[str, Any]) -> str:
              _fmt_row(f"optimised ({doc['method']})", doc["min_snr_db"], doc["min_rate_bps_hz"])]
     labels = {"flyover": "fly-over", "power_only": "power only", "trajectory_only": "trajectory only"}
     for name, b in doc["baselines"].items():
-        lines.append(_fmt_row(labels.get(name, name), b["min_snr_db"], b["min_rate_bps_hz"]))
+        if b["min_snr_db"] is not None:
+            label = labels.get(name, name) + (" (not flyable)" if b.get("flyable") is False else "")
+            lines.append(_fmt_row(label, b["min_snr_db"], b["min_rate_bps_hz"]))
+    fl = doc.get("flight", {})
+    if fl.get("model") == "autopilot":
+        env = fl["envelope"]
+        lines.append(f"  flight model autopilot: the minimum above is guaranteed at every instant along the flown "
+                     f"path (arrivals up to {env['timing_margin_s']:g} s off plan, path within "
+                     f"{env['position_margin_m']:.1f} m of the legs); at the slot waypoints "
+                     f"{doc['min_snr_at_samples_db']:.3f} dB, {doc['min_rate_at_samples_bps_hz']:.4f} bit/s/Hz")
+        lines.append(f"  legs {env['speed_min_m_s']:.1f}-{env['speed_max_m_s']:.1f} m/s (true airspeed), speed change "
+                     f"<= {env['speed_change_m_s']:.2f} m/s and turn <= {env['turn_max_deg']:g} deg per waypoint, "
+                     f"climb <= {env['climb_max_m_s']:g} m/s, sink <= {env['sink_max_m_s']:g} m/s")
+    else:
+        lines.append("  flight model paper: the seed paper's idealised double integrator, constrained at the slot "
+                     "samples only (not what an autopilot flies; see 'uavplan check')")
     bind: dict[str, int] = {}
     for s in doc["slots"]:
         bind[s["binding"]] = bind.get(s["binding"], 0) + 1
@@ -343,6 +358,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
                     "the reasons above name what breaks; plan with the vehicle's own parameters (--params)")
             print(f"  the written mission is NOT flyable as planned (see check.json): {hint}")
     print(f"  wrote {', '.join(str(args.out / name) for name in written)}")
+    # an autopilot-model plan promises that it flies as planned: a failed check is a failed plan (exit 3);
+    # a paper-model plan is not made to be flown, its check only informs
+    if check is not None and not check.passed and outcome.scenario.flight.model == "autopilot":
+        print("uavplan: error: the plan's mission fails its check (reasons above); the files are kept for "
+              "inspection", file=sys.stderr)
+        return 3
     return 0
 
 

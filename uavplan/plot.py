@@ -32,7 +32,8 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
     ``baselines`` optionally maps a name to (T, 3) baseline positions [m] to draw in x-y.
     """
     slots = doc["slots"]
-    uav = np.array([s["uav_m"] for s in slots]) / 1000.0
+    flyable = doc.get("flight", {}).get("model") == "autopilot"
+    uav = np.array([s["uav_m"] for s in slots] + ([doc["end_waypoint_m"]] if flyable else [])) / 1000.0
     ship = np.array([s["ship_m"] for s in slots]) / 1000.0
     sat = np.array([s["satellite_users_m"] for s in slots]) / 1000.0
     tbs = np.array(doc["scenario"]["tbs"]["position_m"]) / 1000.0
@@ -53,7 +54,8 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
         ax.plot(sat[:, j, 0], sat[:, j, 1], "rx", label="satellite users" if j == 0 else None)
     for name, pos in (baselines or {}).items():
         ax.plot(pos[:, 0] / 1000.0, pos[:, 1] / 1000.0, ":", lw=1, label=name)
-    ax.plot(uav[:, 0], uav[:, 1], "go-", ms=3, label=f"UAV ({doc['method']})")
+    ax.plot(uav[:, 0], uav[:, 1], "go-", ms=3,
+            label="UAV waypoints (flown as straight legs)" if flyable else f"UAV ({doc['method']})")
     label_axes(ax, "x east [km]", "y north [km]", "trajectory, x-y (local frame)")
 
     ax = axes[0, 1]
@@ -64,7 +66,12 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
     label_axes(ax, "x east [km]", "z up [km]", "trajectory, x-z")
 
     ax = axes[0, 2]
-    ax.plot(t_s, snr_db, "go-", ms=3, label="access SNR")
+    if flyable:
+        ax.step(np.append(t_s, t_s[-1] + doc["slot_s"]), np.append(snr_db, snr_db[-1]), where="post", color="g",
+                label="access SNR guaranteed (worst of the slot)")
+        ax.plot(t_s, [s["snr_at_waypoint_db"] for s in slots], "g.", ms=5, label="access SNR at the waypoint")
+    else:
+        ax.plot(t_s, snr_db, "go-", ms=3, label="access SNR")
     ax.plot(t_s, backhaul_db, "k--", lw=1, label="backhaul SNR")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("SNR [dB]")
@@ -75,7 +82,9 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
     lines = ax.get_legend_handles_labels()
     lines2 = ax2.get_legend_handles_labels()
     ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=8)
-    ax.set_title(f"per slot: min SNR {doc['min_snr_db']:.2f} dB, min rate {doc['min_rate_bps_hz']:.3f} bit/s/Hz")
+    what = "guaranteed on the flown path" if flyable else "per slot"
+    ax.set_title(f"{what}: min SNR {doc['min_snr_db']:.2f} dB, min rate {doc['min_rate_bps_hz']:.3f} bit/s/Hz",
+                 fontsize=10)
 
     ax = axes[1, 0]
     ax.step(t_s, power_dbm, where="post", color="g", label="UAV power")
@@ -83,7 +92,8 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
     label_axes(ax, "t [s]", "power [dBm]", f"power per slot (energy used {doc['energy_used_j']:.1f} J)")
 
     ax = axes[1, 1]
-    ax.plot(t_s, interf_dbm, "r.-", label="interference at protected user")
+    ax.plot(t_s, interf_dbm, "r.-", label="interference at the protected user" + (" (worst of the slot)" if flyable
+                                                                                   else ""))
     ax.axhline(limit_dbm, color="k", ls="--", lw=1, label="I0")
     label_axes(ax, "t [s]", "interference [dBm]", "interference per slot")
 
@@ -91,10 +101,13 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
     hist = doc["history_min_snr_db"]
     ax.plot(range(len(hist)), hist, "go-", ms=3, label=f"{doc['method']} ({doc['start']})")
     for name, b in doc["baselines"].items():
-        ax.axhline(b["min_snr_db"], ls=":", lw=1, label=f"{name} {b['min_snr_db']:.2f} dB")
+        if b["min_snr_db"] is not None:
+            ax.axhline(b["min_snr_db"], ls=":", lw=1, label=f"{name} {b['min_snr_db']:.2f} dB")
     label_axes(ax, "outer iteration", "min SNR [dB]", "convergence")
 
-    fig.suptitle(f"uavplan plan — {len(slots)} slots x {doc['slot_s']:g} s, method {doc['method']}")
+    model = doc.get("flight", {}).get("model", "paper")
+    fig.suptitle(f"uavplan plan — {len(slots)} slots x {doc['slot_s']:g} s, method {doc['method']}, "
+                 f"flight model {model}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

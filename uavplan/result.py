@@ -160,7 +160,10 @@ def _flyable_result(scenario: Scenario, model: LinkModel, plan: Plan, params, en
         "slots": slots,
         "end_waypoint_m": [_r(x, 4) for x in wp[-1]],
         "uav_acceleration_m_s2": [[_r(x, 6) for x in row] for row in acc],
-        "baselines": _baselines_doc(model, plan),
+        "baselines": {name: {**b, "flyable": bool(max(leg_residuals(model, envelope,
+                                                                       plan.baselines[name].trajectory.pos_m).values())
+                                                   <= CONSTRAINT_TOL)}
+                      for name, b in _baselines_doc(model, plan).items()},
         "constraints": {**{k: float(v) for k, v in res.items()}, "tolerance": CONSTRAINT_TOL,
                         "satisfied": bool(worst <= CONSTRAINT_TOL)},
         "flight": {
