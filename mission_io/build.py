@@ -40,6 +40,8 @@ __all__ = ["VehicleProfile", "ExportedMission", "ScheduleRow", "build_mission", 
 ALTITUDE_MODES = ("relative", "amsl")
 SPEED_ROUNDING_M_S = 0.05
 """Leg speeds this close outside the airspeed range are set to the limit instead of refused."""
+TIMING_TOLERANCE_S = 1.0
+"""An autopilot-model export refuses commands that leave a waypoint this far off plan (the timing model)."""
 MAX_ITEMS_WARN = 700
 """Above this many items some autopilots run out of mission storage (ArduPilot on 16 kB boards)."""
 
@@ -259,14 +261,16 @@ def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profil
     lead_geo, out_geo = frame.pos_local_to_geodetic(np.vstack([lead_pt, out_pt]))
     lengths = leg_lengths_m(geo)
     times = np.full(n, dt)
+    overcommand = (plan.envelope or {}).get("speed_change_m_s")
     commands, errors = leg_speed_commands(params, lengths, times, geo[:, 2],
-                                          start_tas_m_s=settled_tas_m_s(params, u_first, geo[0, 2]))
-    bad = np.flatnonzero(np.abs(errors) > 0.5)
+                                          start_tas_m_s=settled_tas_m_s(params, u_first, geo[0, 2]),
+                                          max_overcommand_m_s=overcommand)
+    bad = np.flatnonzero(np.abs(errors) > TIMING_TOLERANCE_S)
     if bad.size:
         k = int(bad[np.argmax(np.abs(errors[bad]))])
-        detail = (f"leg {k} (slot {k} -> {k + 1}) cannot be flown on time with an airspeed command inside the "
+        detail = (f"waypoint of slot {k + 1} cannot be reached on time with airspeed commands inside the "
                   f"vehicle's [{params.AIRSPEED_MIN:g}, {params.AIRSPEED_MAX:g}] m/s: {errors[k]:+.1f} s "
-                  f"({bad.size} leg(s))")
+                  f"({bad.size} waypoint(s) more than {TIMING_TOLERANCE_S:g} s off)")
         if speed_policy == "refuse":
             raise MissionValidationError(f"{detail}; re-plan with the vehicle's parameters (--params, [flight] params) "
                                          "or export with --speed-policy clamp")

@@ -6,7 +6,9 @@ limits of the ``autopilot`` flight model (:class:`uavplan.flown.FlightEnvelope`)
 * **speeds** — leg speeds are true airspeeds, commands are equivalent airspeeds: a leg at
   altitude z needs ``EAS = TAS / EAS2TAS(z)`` inside [AIRSPEED_MIN * 1.05, AIRSPEED_MAX]
   (5 % above the minimum: TECS raises its floor by ``sqrt(load factor)`` in a bank), for any
-  planned altitude — and inside the scenario's [speed_min_m_s, speed_max_m_s];
+  planned altitude, with the largest speed change to spare at both ends (the exporter
+  over-commands to compensate TECS's ramp) — and inside the scenario's [speed_min_m_s,
+  speed_max_m_s];
 * **speed change** per waypoint — what TECS's demand ramp (the slower of
   ``0.5 g TECS_CLMB_MAX / V`` and ``0.5 g TECS_SINK_MIN / V`` at the top speed) completes in
   SPEED_CHANGE_FRACTION of a slot;
@@ -49,11 +51,11 @@ def _default_timing_margin_s(slot_s: float) -> float:
     return max(5.0, 0.1 * slot_s)
 
 
-def _speeds(scenario: Scenario, p: AutopilotParams) -> tuple[float, float]:
+def _speeds(scenario: Scenario, p: AutopilotParams, headroom_m_s: float) -> tuple[float, float]:
     datum = scenario.origin.alt_amsl_m
     z_lo, z_hi = scenario.uav.altitude_min_m, scenario.uav.altitude_max_m
-    v_lo = max(scenario.uav.speed_min_m_s, EAS_FLOOR_FACTOR * p.AIRSPEED_MIN * eas2tas(p, datum + z_hi))
-    v_hi = min(scenario.uav.speed_max_m_s, p.AIRSPEED_MAX * eas2tas(p, datum + z_lo))
+    v_lo = max(scenario.uav.speed_min_m_s, EAS_FLOOR_FACTOR * p.AIRSPEED_MIN * eas2tas(p, datum + z_hi) + headroom_m_s)
+    v_hi = min(scenario.uav.speed_max_m_s, p.AIRSPEED_MAX * eas2tas(p, datum + z_lo) - headroom_m_s)
     return v_lo, v_hi
 
 
@@ -61,14 +63,23 @@ def flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvelo
     """The autopilot model's limits for this scenario and vehicle (see the module docstring)."""
     fl = scenario.flight
     dt = scenario.time.slot_s
-    v_lo, v_hi = _speeds(scenario, params)
+    v_lo, v_hi = _speeds(scenario, params, 0.0)
+    change = 0.0
+    for _ in range(50):
+        # a speed change is compensated by over-commanding (sim.timing): leave that much headroom
+        # inside the airspeed range (a fixed point: the change allowed grows as the top speed drops)
+        up, down = speed_rate_limits_m_s2(params, max(v_hi, 1.0))
+        new_change = SPEED_CHANGE_FRACTION * dt * min(up, down)
+        v_lo, v_hi = _speeds(scenario, params, new_change)
+        if abs(new_change - change) < 1e-9:
+            break
+        change = new_change
     if not v_lo < v_hi:
         raise ValueError(f"no leg speed fits both the scenario's speed limits and the autopilot's airspeed range "
                          f"(true airspeeds {v_lo:.1f} > {v_hi:.1f} m/s)")
-    up, down = speed_rate_limits_m_s2(params, v_hi)
     tau = _default_timing_margin_s(dt) if fl.timing_margin_s == "auto" else float(fl.timing_margin_s)
     base = FlightEnvelope(speed_min_m_s=v_lo, speed_max_m_s=v_hi,
-                          speed_change_m_s=SPEED_CHANGE_FRACTION * dt * min(up, down),
+                          speed_change_m_s=change,
                           turn_max_deg=fl.turn_max_deg, climb_max_m_s=CLIMB_FRACTION * params.TECS_CLMB_MAX,
                           sink_max_m_s=CLIMB_FRACTION * params.TECS_SINK_MAX, timing_margin_s=min(tau, 10 * dt),
                           position_margin_m=0.0)
@@ -113,7 +124,8 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
     frame = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, datum)
     u0 = speed_m_s / eas2tas(params, datum + z0)
     cmds, _ = leg_speed_commands(params, lengths, times, datum + allpts[:, 2],
-                                 start_tas_m_s=settled_tas_m_s(params, u0, datum + z0))
+                                 start_tas_m_s=settled_tas_m_s(params, u0, datum + z0),
+                                 max_overcommand_m_s=env.speed_change_m_s)
     items = []
     start_geo = frame.local_to_geodetic(*(lead - 2.0 * d0 / np.linalg.norm(d0) * speed_m_s))
     items.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=MAV_FRAME["GLOBAL"],

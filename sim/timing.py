@@ -62,36 +62,47 @@ def leg_time_s(p: AutopilotParams, loop: SpeedLoop, command_eas_m_s: float, leng
 
 
 def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.ndarray, alts_amsl_m: np.ndarray,
-                       *, start_tas_m_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """EAS commands, one per leg, that make each leg take its planned time under TECS's speed loop.
+                       *, start_tas_m_s: float, max_overcommand_m_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """EAS commands, one per leg, that keep the waypoint arrivals on time under TECS's speed loop.
 
     ``lengths_m`` (K,) 3-D leg lengths, ``times_s`` (K,) planned leg times, ``alts_amsl_m`` (K+1,)
-    waypoint altitudes; the aircraft enters the first leg at ``start_tas_m_s``, settled.  Each
-    leg's command is found by bisection on the leg time (monotone in the command), flying the
-    loop on from the previous leg's end state — so a speed change ramps at TECS's rate and the
-    command compensates for it.  Returns (commands [m/s EAS], timing error of each leg [s];
-    non-zero only where no command in [AIRSPEED_MIN, AIRSPEED_MAX] makes the leg on time).
+    waypoint altitudes; the aircraft enters the first leg at ``start_tas_m_s``, settled.  Leg by
+    leg, flying the loop on from the previous leg's end state, the command is found by bisection
+    (the leg time is monotone in it) so that the leg ends on time — catching up the lag a speed
+    change ramping at TECS's rate leaves.  The command stays within ``max_overcommand_m_s``
+    (true airspeed) of the leg's own average speed — catching up greedily over-commands and
+    oscillates — and inside [AIRSPEED_MIN, AIRSPEED_MAX]; what it cannot catch up carries over to
+    the next leg.  Returns (commands [m/s EAS], arrival error at the end of each leg [s]).
     """
     lengths_m = np.asarray(lengths_m, dtype=float)
     loop = SpeedLoop(demand_m_s=start_tas_m_s, airspeed_m_s=start_tas_m_s)
     commands = np.zeros(len(lengths_m))
     errors = np.zeros(len(lengths_m))
+    late_s = 0.0
     for k, (length, t_plan) in enumerate(zip(lengths_m, times_s)):
         a0, a1 = float(alts_amsl_m[k]), float(alts_amsl_m[k + 1])
+        ratio = eas2tas(p, 0.5 * (a0 + a1))
+        target_s = t_plan - late_s
 
         def time_for(u: float) -> float:
             trial = SpeedLoop(demand_m_s=loop.demand_m_s, airspeed_m_s=loop.airspeed_m_s)
             return leg_time_s(p, trial, u, length, a0, a1)
 
         lo, hi = p.AIRSPEED_MIN, p.AIRSPEED_MAX
-        if time_for(hi) > t_plan:
+        if max_overcommand_m_s is not None:
+            v_leg = length / t_plan
+            lo = max(lo, (v_leg - max_overcommand_m_s) / ratio)
+            hi = min(hi, (v_leg + max_overcommand_m_s) / ratio)
+            if lo > hi:
+                lo = hi = min(max(v_leg / ratio, p.AIRSPEED_MIN), p.AIRSPEED_MAX)
+        if time_for(hi) > target_s:
             u = hi
-        elif time_for(lo) < t_plan:
+        elif time_for(lo) < target_s:
             u = lo
         else:
             for _ in range(40):
                 mid = 0.5 * (lo + hi)
-                if time_for(mid) > t_plan:
+                if time_for(mid) > target_s:
                     lo = mid
                 else:
                     hi = mid
@@ -99,7 +110,8 @@ def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.nd
                     break
             u = 0.5 * (lo + hi)
         commands[k] = u
-        errors[k] = leg_time_s(p, loop, u, length, a0, a1) - t_plan
+        late_s += leg_time_s(p, loop, u, length, a0, a1) - t_plan
+        errors[k] = late_s
     return commands, errors
 
 

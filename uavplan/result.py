@@ -275,6 +275,7 @@ class PlanData:
     end_pos_m: np.ndarray | None = None
     flight_model: str = "paper"
     params: object | None = None    # the AutopilotParams an autopilot-model plan was made for
+    envelope: dict | None = None    # its flight envelope (result.json's flight.envelope)
 
     @property
     def waypoints_m(self) -> np.ndarray:
@@ -316,7 +317,8 @@ def read_result(path: str | Path) -> PlanData:
         data = PlanData(scenario=scenario, times_s=times_s, pos_m=pos_m, vel_m_s=vel_m_s, acc_m_s2=acc,
                         power_w=power_w, ship_m=ship_m, min_rate_bps_hz=float(doc["min_rate_bps_hz"]),
                         min_snr_db=float(doc["min_snr_db"]), method=str(doc["method"]), end_pos_m=end_pos,
-                        flight_model=model_name, params=params)
+                        flight_model=model_name, params=params,
+                        envelope=doc.get("flight", {}).get("envelope"))
     except KeyError as exc:
         raise InputError(f"{p}: missing key {exc.args[0]!r} in result file") from None
     except (TypeError, ValueError) as exc:

@@ -82,6 +82,12 @@ def test_force_replaces_only_its_own_files(tmp_path):
     ("[uav]\nenergy_budget_j = -1.0\n", "[uav] energy_budget_j"),
     ("[uav]\nspeed_min_m_s = 80\n", "[uav] speed_min_m_s"),
     ("[uav]\nmax_power_dbm = 30\n", "did you mean 'max_tx_power_dbm'"),
+    ("[flight]\nparams = { ROLL_LIMT_DEG = 30 }\n", "did you mean ROLL_LIMIT_DEG"),
+    ("[flight]\nparams = { ROLL_LIMIT_DEG = \"steep\" }\n", "[flight] params ROLL_LIMIT_DEG"),
+    ("[flight]\ntiming_margin_s = \"soon\"\n", "[flight] timing_margin_s"),
+    ("[flight]\nmodel = \"autopilt\"\n", "did you mean \"autopilot\""),
+    ("[flight]\nparams_file = \"nowhere.parm\"\n", "nowhere.parm"),
+    ("[flight]\nparams = { AIRSPEED_MIN = 40, AIRSPEED_MAX = 30 }\n", "AIRSPEED_MIN"),
 ])
 def test_bad_input_exits_2_with_one_line_and_no_output(tmp_path, content, needle):
     scen = tmp_path / "bad.toml"
@@ -94,6 +100,25 @@ def test_bad_input_exits_2_with_one_line_and_no_output(tmp_path, content, needle
     assert len(proc.stderr.strip().splitlines()) == 1
     assert not out.exists()
     assert [p.name for p in tmp_path.iterdir()] == ["bad.toml"]
+
+
+def test_plan_for_the_vehicle_s_own_parameters(tmp_path):
+    """--params / --param and [flight] params reach the planner, the export and the check alike."""
+    scen = tmp_path / "s.toml"
+    scen.write_text("[flight]\nparams = { NAVL1_PERIOD = 15 }\n")
+    parm = tmp_path / "plane.parm"
+    parm.write_text("LIM_ROLL_CD 4000\nWP_RADIUS 60\n")
+    out = tmp_path / "o"
+    proc = run("plan", scen, "--out", out, "--params", parm, "--param", "TECS_SINK_MIN=1.5")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    doc = json.loads((out / "result.json").read_text())
+    check = json.loads((out / "check.json").read_text())
+    for params in (doc["flight"]["parameters"], check["parameters"]):
+        assert (params["NAVL1_PERIOD"], params["ROLL_LIMIT_DEG"], params["WP_RADIUS"], params["TECS_SINK_MIN"]) == (
+            15.0, 40.0, 60.0, 1.5)
+    # a smaller TECS_SINK_MIN slows the speed loop's deceleration: a smaller speed change per waypoint
+    assert doc["flight"]["envelope"]["speed_change_m_s"] < 4.0
+    assert check["verdict"] == "PASS", check["reasons"]
 
 
 def test_infeasible_scenario_exits_3_with_reason(tmp_path):
