@@ -1,14 +1,20 @@
 """Optimised plan -> flyable mission: waypoints, speed commands, takeoff, transit, RTL.
 
-Item sequence (QGC numbering; ArduPilot adds its home at wire seq 0):
+Item sequence of an ``autopilot``-model plan (QGC numbering; ArduPilot adds its home at wire
+seq 0): ``NAV_TAKEOFF``; ``DO_CHANGE_SPEED`` to the transit speed; a lead-in ``NAV_WAYPOINT`` on
+the first leg's line, far enough back to settle the track and the speed; ``DO_CHANGE_SPEED`` to
+the first leg's speed; the T + 1 timed waypoints ``c_0 .. c_T`` (``c_0`` reached when service
+starts, t = 0), each leg's ``DO_CHANGE_SPEED`` before its end waypoint being the equivalent
+airspeed that keeps the arrivals on time under TECS's speed loop (:func:`sim.timing.leg_speed_commands`);
+a lead-out waypoint on the last leg's line; ``NAV_RETURN_TO_LAUNCH``.
 
-1. ``NAV_TAKEOFF`` at home (param1 = minimum pitch, altitude = takeoff height);
-2. ``DO_CHANGE_SPEED`` to the transit speed, ``NAV_WAYPOINT`` at the first slot position,
-   reached when service starts (t = 0); the UAV launches ``launch_lead_s`` earlier;
-3. per further slot k: ``DO_CHANGE_SPEED`` with the leg's average airspeed — the 3-D chord
-   between the exported waypoints (geodesic on WGS84 plus the height change) divided by the
-   slot time, so each waypoint is reached on time — then ``NAV_WAYPOINT`` at slot k;
-4. ``NAV_RETURN_TO_LAUNCH``.
+Item sequence of a ``paper``-model plan: ``NAV_TAKEOFF``; ``DO_CHANGE_SPEED`` to the transit
+speed, ``NAV_WAYPOINT`` at the first slot position (t = 0); per further slot the leg's average
+airspeed — the 3-D chord between the exported waypoints (geodesic on WGS84 plus the height
+change) over the slot time — then the slot's ``NAV_WAYPOINT``; ``NAV_RETURN_TO_LAUNCH``.
+
+Both launch ``launch_lead_s`` before service starts: the simulator's flight of the mission's
+takeoff and transit (:func:`sim.timing.time_to_waypoint_s`), the same the check reads back.
 
 Speed commands are checked against the vehicle profile: ArduPlane silently ignores a
 ``DO_CHANGE_SPEED`` outside [AIRSPEED_MIN, AIRSPEED_MAX], so an out-of-range leg is refused
@@ -22,7 +28,6 @@ Douglas-Peucker, so both the cross-track and the timing error are bounded by the
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,7 +40,7 @@ from .frames import WGS84, LocalFrame, flat_earth_report
 from .items import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 
 __all__ = ["VehicleProfile", "ExportedMission", "ScheduleRow", "build_mission", "reduce_waypoints",
-           "leg_lengths_m", "launch_lead_s", "ALTITUDE_MODES", "MAX_ITEMS_WARN"]
+           "leg_lengths_m", "ALTITUDE_MODES", "MAX_ITEMS_WARN"]
 
 ALTITUDE_MODES = ("relative", "amsl")
 SPEED_ROUNDING_M_S = 0.05
@@ -52,7 +57,6 @@ class VehicleProfile:
 
     airspeed_min_m_s, airspeed_max_m_s : float — ArduPlane AIRSPEED_MIN/MAX: commands outside are ignored
     transit_speed_m_s : float — airspeed from takeoff to the first slot position
-    climb_rate_m_s : float — sustained climb rate (ArduPlane TECS_CLMB_MAX, default 5 m/s)
     takeoff_alt_m : float — NAV_TAKEOFF height above home [m]
     takeoff_pitch_deg : float — NAV_TAKEOFF param1, minimum pitch [deg]
     speed_lead_s : float — the autopilot's speed-loop time constant to compensate (ArduPlane:
@@ -62,7 +66,6 @@ class VehicleProfile:
     airspeed_min_m_s: float
     airspeed_max_m_s: float
     transit_speed_m_s: float
-    climb_rate_m_s: float = 5.0
     takeoff_alt_m: float = 100.0
     takeoff_pitch_deg: float = 15.0
     speed_lead_s: float = 0.0
@@ -70,7 +73,7 @@ class VehicleProfile:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.speed_lead_s) and self.speed_lead_s >= 0):
             raise MissionValidationError(f"vehicle profile: speed_lead_s = {self.speed_lead_s!r} must be >= 0")
-        for name in ("airspeed_min_m_s", "airspeed_max_m_s", "transit_speed_m_s", "climb_rate_m_s", "takeoff_alt_m"):
+        for name in ("airspeed_min_m_s", "airspeed_max_m_s", "transit_speed_m_s", "takeoff_alt_m"):
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
                 raise MissionValidationError(f"vehicle profile: {name} = {v!r} must be a positive number")
@@ -143,13 +146,6 @@ class ExportedMission:
     max_sync_error_m: float = 0.0
     flat_earth: dict[str, dict[str, float]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
-
-
-def launch_lead_s(*, horizontal_m: float, climb_m: float, transit_speed_m_s: float, climb_rate_m_s: float) -> float:
-    """How long before service starts to launch [s]: the UAV takes off towards the first slot
-    position and flies the straight climbing path there (3-D length) at the transit airspeed;
-    if the climb at ``climb_rate_m_s`` takes longer, the climb sets the time."""
-    return max(math.hypot(horizontal_m, climb_m) / transit_speed_m_s, abs(climb_m) / climb_rate_m_s)
 
 
 def lead_speeds(speeds_m_s: np.ndarray, times_s: np.ndarray, tau_s: float, lo: float, hi: float) -> np.ndarray:
@@ -402,10 +398,7 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
     # Transit: from the top of the takeoff climb to the first slot position.
     takeoff_geo = np.array([[home_lat, home_lon, home_amsl + profile.takeoff_alt_m]])
     transit_m = float(leg_lengths_m(np.vstack([takeoff_geo, geo[:1]]))[0])
-    _, _, horizontal_m = WGS84.inv(home_lon, home_lat, float(geo[0, 1]), float(geo[0, 0]))
-    lead_s = launch_lead_s(horizontal_m=float(horizontal_m), climb_m=float(geo[0, 2] - home_amsl),
-                           transit_speed_m_s=profile.transit_speed_m_s, climb_rate_m_s=profile.climb_rate_m_s)
-    planned: dict[int, float] = {off: -lead_s}
+    planned: dict[int, float] = {}
     items.append(_speed_item(profile.transit_speed_m_s))
     seqs = []
     for k in range(len(keep)):
@@ -439,9 +432,19 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
 
     flat = _flat_earth(frame, plan, plan.pos_m, warnings)
 
+    # the launch lead from the autopilot model's flight of the takeoff and transit (as the check reads it)
+    from sim.timing import time_to_waypoint_s
+    from uavplan.autopilot.params import params_for
+
+    vehicle = params or params_for(sc)
     mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
                       cruise_speed_m_s=float(profile.transit_speed_m_s), hover_speed_m_s=5.0,
                       planned_time_s=planned)
+    lead_s = time_to_waypoint_s(mission, frame, vehicle, seqs[0], launch_heading_deg=(
+        sc.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg))
+    mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
+                      cruise_speed_m_s=float(profile.transit_speed_m_s), hover_speed_m_s=5.0,
+                      planned_time_s={**planned, off: -lead_s})
     return ExportedMission(mission=mission, waypoints_geo=geo, waypoint_slots=keep, waypoint_seqs=np.array(seqs),
                            leg_speeds_m_s=speeds, leg_times_s=leg_times, launch_lead_s=lead_s,
                            transit_distance_m=transit_m, schedule=schedule,

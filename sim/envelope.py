@@ -12,7 +12,9 @@ limits of the ``autopilot`` flight model (:class:`uavplan.flown.FlightEnvelope`)
 * **speed change** per waypoint — what TECS's demand ramp (the slower of
   ``0.5 g TECS_CLMB_MAX / V`` and ``0.5 g TECS_SINK_MIN / V`` at the top speed) completes in
   SPEED_CHANGE_FRACTION of a slot;
-* **turn** per waypoint — ``[flight] turn_max_deg``;
+* **turn** per waypoint — ``[flight] turn_max_deg``, and no more than the bank limit allows in
+  half a slot at the top speed (turn rate ``g n sin(ROLL_LIMIT_DEG) / V``, ``n`` the load factor
+  the airframe pulls, :mod:`sim.aircraft`);
 * **climb / sink** per leg — CLIMB_FRACTION of TECS_CLMB_MAX / TECS_SINK_MAX;
 * **timing margin** tau — ``[flight] timing_margin_s`` (default: the check's waypoint timing
   tolerance, ``max(5 s, 10 % of a slot)``);
@@ -32,7 +34,7 @@ import numpy as np
 from mission_io.frames import LocalFrame
 from mission_io.items import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 from uavplan.autopilot.params import AutopilotParams
-from uavplan.autopilot.tecs import eas2tas, speed_rate_limits_m_s2
+from uavplan.autopilot.tecs import G_M_S2, eas2tas, speed_rate_limits_m_s2
 from uavplan.flown import FlightEnvelope
 from uavplan.scenario import Scenario
 
@@ -78,9 +80,13 @@ def flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvelo
         raise ValueError(f"no leg speed fits both the scenario's speed limits and the autopilot's airspeed range "
                          f"(true airspeeds {v_lo:.1f} > {v_hi:.1f} m/s)")
     tau = _default_timing_margin_s(dt) if fl.timing_margin_s == "auto" else float(fl.timing_margin_s)
+    # the heading change the bank limit allows in half a slot at the top speed (turn rate g n sin(bank)/V)
+    bank = math.radians(params.ROLL_LIMIT_DEG)
+    load = 1.0 + params.PERF_TURN_LOAD * (1.0 / math.cos(bank) - 1.0)
+    turn_deg = min(fl.turn_max_deg, math.degrees(G_M_S2 * load * math.sin(bank) / v_hi * 0.5 * dt))
     base = FlightEnvelope(speed_min_m_s=v_lo, speed_max_m_s=v_hi,
                           speed_change_m_s=change,
-                          turn_max_deg=fl.turn_max_deg, climb_max_m_s=CLIMB_FRACTION * params.TECS_CLMB_MAX,
+                          turn_max_deg=turn_deg, climb_max_m_s=CLIMB_FRACTION * params.TECS_CLMB_MAX,
                           sink_max_m_s=CLIMB_FRACTION * params.TECS_SINK_MAX, timing_margin_s=min(tau, 10 * dt),
                           position_margin_m=0.0)
     if fl.position_margin_m == "auto":
@@ -90,9 +96,12 @@ def flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvelo
     return FlightEnvelope(**{**base.as_dict(), "position_margin_m": eps})
 
 
-def _probe_waypoints(env: FlightEnvelope, speed_m_s: float, slot_s: float, z0_m: float) -> np.ndarray:
+def _probe_waypoints(env: FlightEnvelope, speed_m_s: float, slot_s: float, z0_m: float,
+                     alt_slope_min_m: float = 0.0) -> np.ndarray:
     """A zig-zag at the limits: every waypoint turns by the most allowed, the speed alternates by the
-    largest change, the altitude climbs and sinks at the limits (local east, north, up [m])."""
+    largest change; over the first half the altitude climbs and sinks at the limits, over the second
+    by steps just below ALT_SLOPE_MIN, which ArduPlane does not slope along the leg but climbs at
+    once (local east, north, up [m])."""
     chord = 2.0 * env.speed_min_m_s * slot_s * math.sin(math.radians(env.turn_max_deg) / 2.0)
     pts = [np.array([0.0, 0.0, z0_m])]
     heading = 0.0
@@ -102,7 +111,10 @@ def _probe_waypoints(env: FlightEnvelope, speed_m_s: float, slot_s: float, z0_m:
         v = speeds[k % 2]
         turn = 2.0 * math.asin(min(1.0, chord / (2.0 * v * slot_s)))
         heading += turn if k % 2 else -turn
-        dz = (env.climb_max_m_s if (k // 2) % 2 == 0 else -env.sink_max_m_s) * slot_s
+        up = (k // 2) % 2 == 0
+        dz = (env.climb_max_m_s if up else -env.sink_max_m_s) * slot_s
+        if k >= PROBE_LEGS // 2 and alt_slope_min_m > 0:
+            dz = math.copysign(min(abs(dz), 0.9 * alt_slope_min_m), dz)
         horiz = math.sqrt(max((v * slot_s) ** 2 - dz ** 2, 1.0))
         prev = pts[-1]
         pts.append(prev + np.array([horiz * math.sin(heading), horiz * math.cos(heading), dz]))
@@ -115,7 +127,7 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
     dt = scenario.time.slot_s
     datum = scenario.origin.alt_amsl_m
     z0 = 0.5 * (scenario.uav.altitude_min_m + scenario.uav.altitude_max_m)
-    wps = _probe_waypoints(env, speed_m_s, dt, z0)
+    wps = _probe_waypoints(env, speed_m_s, dt, z0, params.ALT_SLOPE_MIN)
     d0 = wps[1] - wps[0]
     lead = wps[0] - d0 / np.linalg.norm(d0) * max(4.0 * speed_m_s * dt, 3000.0)
     allpts = np.vstack([lead, wps])

@@ -70,7 +70,13 @@ def test_structure_of_the_mission(default_result):
     # Planned arrival times keyed by wire seq; schedule keyed to the same seqs.
     assert [m.planned_time_s[s] for s in exp.waypoint_seqs] == list(plan.times_s)
     assert [r.seq for r in exp.schedule] == list(exp.waypoint_seqs)
-    assert exp.launch_lead_s > exp.transit_distance_m / exp.mission.cruise_speed_m_s
+    # the launch lead is the simulator's flight of takeoff and transit: about the distance over the
+    # transit's true airspeed (the command is an equivalent airspeed; the climb is spread along it)
+    from uavplan.autopilot.params import params_for
+    from uavplan.autopilot.tecs import eas2tas
+
+    v_tas = exp.mission.cruise_speed_m_s * eas2tas(params_for(sc), 0.5 * plan.pos_m[0, 2])
+    assert 0.9 < exp.launch_lead_s * v_tas / exp.transit_distance_m < 1.1
 
 
 def test_out_of_range_speed_is_refused_or_clamped(default_result):

@@ -82,6 +82,11 @@ def test_envelope_from_the_parameters():
     assert env.speed_max_m_s == pytest.approx(40.0 * eas2tas(p, datum + sc.uav.altitude_min_m) - env.speed_change_m_s)
     assert env.timing_margin_s == pytest.approx(max(5.0, 0.1 * sc.time.slot_s))
     assert 1.0 < env.position_margin_m < 100.0
+    # the bank limit caps the turn per waypoint: 10 deg of bank at 60 m/s turns 9.7 deg in half a 20 s slot
+    tight = flight_envelope(sc.replace(**{"time.slots": 30, "time.slot_s": 20.0}),
+                            params_for(sc, overrides={"ROLL_LIMIT_DEG": 10.0, "PERF_TURN_LOAD": 0.0}))
+    assert tight.turn_max_deg == pytest.approx(
+        math.degrees(G_M_S2 * math.sin(math.radians(10.0)) / tight.speed_max_m_s * 10.0))
     # an explicit margin is used as given
     fixed = flight_envelope(sc.replace(**{"flight.timing_margin_s": 2.0, "flight.position_margin_m": 7.5}), p)
     assert (fixed.timing_margin_s, fixed.position_margin_m) == (2.0, 7.5)
