@@ -4,7 +4,7 @@ The verdict is FAIL, with one reason per problem, when
 * a DO_CHANGE_SPEED is outside [AIRSPEED_MIN, AIRSPEED_MAX] (ArduPlane ignores it);
 * a waypoint's altitude is outside the scenario's [altitude_min_m, altitude_max_m], or the
   flown altitude leaves it by more than ``altitude_tolerance_m`` during the service window;
-* the flown airspeed leaves the scenario's [speed_min_m_s, speed_max_m_s];
+* the flown airspeed leaves the scenario's [speed_min_m_s, speed_max_m_s] during service;
 * a waypoint is passed farther than WP_RADIUS away (``closest_m``), a leg's cross-track error
   exceeds ``xtrack_tolerance_m``, or a waypoint's arrival is more than ``timing_tolerance_s``
   off its planned time (planned times come from the power schedule; the arrival is the switch
@@ -12,7 +12,10 @@ The verdict is FAIL, with one reason per problem, when
   ArduPlane switches to the next leg up to the acceptance radius early);
 * the minimum end-to-end rate along the flown path falls more than ``rate_tolerance_bps_hz``
   below the planned minimum, or the interference exceeds I0 by more than
-  ``interference_tolerance_db``;
+  ``interference_tolerance_db``.  The planned minimum of an ``autopilot``-model mission (T + 1
+  timed waypoints) is the one it guarantees along its flown representation, recomputed here
+  from the mission and the schedule (:mod:`uavplan.flown`, with the check's timing tolerance as
+  tau); of any other mission, the rate at each slot's waypoint with the slot's power;
 * with a wind, a timed leg would need an airspeed outside [AIRSPEED_MIN, AIRSPEED_MAX] to keep
   its planned ground velocity (no speed command could keep the timing);
 * the flight does not complete (a waypoint never reached, the time limit hit).
