@@ -284,7 +284,17 @@ def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profil
         return MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=f, param4=0.0, latitude_deg=float(g[0]),
                            longitude_deg=float(g[1]), altitude_m=a)
 
-    to_frame, to_alt = _alt_field(home_amsl + profile.takeoff_alt_m, home_amsl, altitude_mode)
+    # TECS climbs the transit at no more than TECS_CLMB_MAX: when the transit is too short for the climb
+    # (at 80 % of it), the full-throttle takeoff climbs the rest
+    _, _, transit_h_m = WGS84.inv(home_lon, home_lat, float(lead_geo[1]), float(lead_geo[0]))
+    transit_tas = settled_tas_m_s(params, transit_eas, float(lead_geo[2]))
+    climbable_m = 0.8 * params.TECS_CLMB_MAX * float(transit_h_m) / transit_tas
+    takeoff_alt_m = max(profile.takeoff_alt_m, min(float(lead_geo[2]) - home_amsl - climbable_m,
+                                                   float(lead_geo[2]) - home_amsl))
+    if takeoff_alt_m > profile.takeoff_alt_m + 1.0:
+        warnings.append(f"the transit is too short to climb to the service altitude: NAV_TAKEOFF climbs to "
+                        f"{takeoff_alt_m:.0f} m at full throttle")
+    to_frame, to_alt = _alt_field(home_amsl + takeoff_alt_m, home_amsl, altitude_mode)
     items.append(MissionItem(command=MAV_CMD["NAV_TAKEOFF"], frame=to_frame, param1=profile.takeoff_pitch_deg,
                              latitude_deg=home_lat, longitude_deg=home_lon, altitude_m=to_alt))
     items.append(_speed_item(transit_eas))
@@ -311,12 +321,12 @@ def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profil
                         f"holds about {MAX_ITEMS_WARN})")
     schedule = [ScheduleRow(t_s=float(k * dt), seq=seqs[k], power_w=float(plan.power_w[k])) for k in range(n)]
     schedule.append(ScheduleRow(t_s=float(n * dt), seq=seqs[n], power_w=0.0))   # service ends: transmitter off
-    transit_m = float(leg_lengths_m(np.vstack([[home_lat, home_lon, home_amsl + profile.takeoff_alt_m], lead_geo]))[0])
+    transit_m = float(leg_lengths_m(np.vstack([[home_lat, home_lon, home_amsl + takeoff_alt_m], lead_geo]))[0])
     return ExportedMission(mission=mission, waypoints_geo=geo, waypoint_slots=np.arange(n + 1),
                            waypoint_seqs=np.array(seqs), leg_speeds_m_s=commands, leg_times_s=times,
                            launch_lead_s=lead_s, transit_distance_m=transit_m + lead_len, schedule=schedule,
                            home_geo=(home_lat, home_lon, home_amsl),
-                           takeoff_geo=(home_lat, home_lon, home_amsl + profile.takeoff_alt_m),
+                           takeoff_geo=(home_lat, home_lon, home_amsl + takeoff_alt_m),
                            altitude_mode=altitude_mode, flat_earth=_flat_earth(frame, plan, wp, warnings),
                            warnings=warnings)
 
