@@ -317,8 +317,7 @@ def _guaranteed_min_rate(sc: Scenario, model, params: GuidanceParams, items, sch
         return None
     rep = FlownRepresentation(model, envelope)
     power = np.array([r.power_w for r in rows[: model.slots]])
-    snr = np.minimum(power * rep.gain(waypoints), rep.backhaul_snr(waypoints))
-    q = float(np.min(snr))
+    q = float(np.min(rep.guaranteed_snr(waypoints, power)))
     interference = rep.worst_interference_w(waypoints, power)
     return {"min_rate_bps_hz": round(float(ergodic_rate(q, model.rician_k)), 6),
             "min_snr_db": round(float(lin_to_db(q)), 4),

@@ -219,6 +219,10 @@ class FlownRepresentation:
         return {"max": np.full(m.slots, m.max_power_w), "backhaul": self.backhaul_snr(waypoints_m) / g,
                 "interference": interference}
 
+    def guaranteed_snr(self, waypoints_m: np.ndarray, power_w: np.ndarray) -> np.ndarray:
+        """(T,) — the end-to-end SNR ``min(access, backhaul)`` each slot guarantees with ``power_w`` (linear)."""
+        return np.minimum(np.asarray(power_w) * self.gain(waypoints_m), self.backhaul_snr(waypoints_m))
+
     def worst_interference_w(self, waypoints_m: np.ndarray, power_w: np.ndarray) -> np.ndarray:
         """(T,) — the largest interference power [W] a slot's protected users can see."""
         m = self.model

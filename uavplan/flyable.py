@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from .channel import LinkModel
+from .errors import InfeasibleError
 from .flown import FlightEnvelope, FlownRepresentation, ship_position_at
 from .legstep import LegJointStep
 from .power import PowerAllocation, closed_form_power
@@ -92,8 +93,6 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
         fractions[balanced] = f"balanced blend {balanced:.2f}"
     cands = [_run(name, rep, pos) for name, pos in waypoint_starts(model, envelope, fractions)]
     if not cands:
-        from .errors import InfeasibleError
-
         raise InfeasibleError(
             "no flyable start: the airframe's speed range, turn and speed-change limits admit no waypoint pattern "
             f"for {model.slot_s:g} s slots (speed {envelope.speed_min_m_s:.1f}-{envelope.speed_max_m_s:.1f} m/s); "

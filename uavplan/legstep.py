@@ -154,7 +154,7 @@ class LegJointStep:
             l0_km = np.sum(u * pts[self._form_point] / KM, axis=1) - along_km
             l0_km = np.maximum(l0_km, 1e-9)
             kappa = (m.access_coef * m.interference_limit_w / m.interference_coef[:, j]) ** inv
-            m0v = kappa[self._form_slot] * r0 / KM * l0_km * KM   # km (r0 in m^..., l0 in km)
+            m0v = kappa[self._form_slot] * r0 * l0_km          # km: the right side at the reference
             m0.value = m0v
             m0_dir.value = (m0v / l0_km)[:, None] * u
             m0_off.value = m0v / l0_km * along_km

@@ -31,7 +31,9 @@ from .errors import InputError, ScenarioError, read_text_file
 from .power import combined_cap
 from .rate import ergodic_rate
 from .scenario import Scenario, scenario_from_dict, scenario_to_dict
+from .flown import FlownRepresentation
 from .solve import Plan
+from .waypoints import leg_residuals
 from .kinematics import Trajectory, kinematic_residuals
 from .units import lin_to_db, w_to_dbm
 
@@ -100,18 +102,14 @@ def _baselines_doc(model: LinkModel, plan: Plan) -> dict[str, Any]:
 
 def _flyable_result(scenario: Scenario, model: LinkModel, plan: Plan, params, envelope) -> dict[str, Any]:
     """The document of an ``autopilot``-model plan: waypoints, guaranteed and per-sample minima."""
-    from .flown import FlownRepresentation
-    from .waypoints import leg_residuals
-
     rep: FlownRepresentation = plan.representation
     best = plan.best
     wp = best.trajectory.pos_m
     power_w = best.power_w
     dt = model.slot_s
-    g = rep.gain(wp)
-    snr = power_w * g                                        # guaranteed, per slot
+    snr = power_w * rep.gain(wp)                             # guaranteed access SNR, per slot
     bh = rep.backhaul_snr(wp)
-    end_to_end = np.minimum(snr, bh)
+    end_to_end = rep.guaranteed_snr(wp, power_w)
     rate = ergodic_rate(end_to_end, model.rician_k)
     sample_snr = power_w * model.access_coef * np.linalg.norm(wp[:-1] - model.ship_m, axis=1) ** -model.exponent
     sample_bh = (model.backhaul_coef * np.linalg.norm(wp[:-1] - model.tbs_m, axis=1) ** -model.exponent

@@ -57,7 +57,7 @@ def test_plan_satisfies_every_limit_and_the_robust_constraints(small_plan):
     assert np.all(p >= 0) and np.all(p <= model.max_power_w * (1 + TOL))
     assert np.sum(p) * model.slot_s <= model.energy_budget_j * (1 + TOL)
     assert np.max(rep.worst_interference_w(pos, p)) <= model.interference_limit_w * (1 + TOL)
-    snr = np.minimum(p * rep.gain(pos), rep.backhaul_snr(pos))
+    snr = np.minimum(p * model.access_coef * rep.access_distance_m(pos) ** -model.exponent, rep.backhaul_snr(pos))
     assert np.min(snr) == pytest.approx(best.min_snr, rel=1e-9)
     # the guarantee is below the per-sample value: it covers the whole slot, +-tau and eps
     sample = p * model.access_gain(pos[:-1])

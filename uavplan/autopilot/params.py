@@ -194,7 +194,7 @@ def params_for(scenario: "Scenario", *, file_params: dict[str, float] | None = N
     uav = scenario.uav
     base = AutopilotParams(AIRSPEED_MIN=uav.speed_min_m_s, AIRSPEED_MAX=uav.speed_max_m_s,
                            AIRSPEED_CRUISE=0.5 * (uav.speed_min_m_s + uav.speed_max_m_s))
-    merged = dict(getattr(scenario, "flight", None).params if getattr(scenario, "flight", None) else {})
+    merged = dict(scenario.flight.params)
     merged.update(file_params or {})
     merged.update(overrides or {})
     return replace(base, **merged) if merged else base
