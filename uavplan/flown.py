@@ -9,8 +9,9 @@ The ``autopilot`` flight model plans on exactly that representation:
   leg at constant speed; before ``c_0`` and after ``c_T`` it flies the first and the last leg's
   line (the exporter puts a lead-in and a lead-out waypoint there);
 * slot k, ``[t_k, t_{k+1})``, transmits the constant power ``P_k`` (a clock schedule);
-* the ship moves on the straight lines through its slot samples (extrapolated past the
-  last one), a protected user keeps its slot's offset from the ship;
+* the ship moves on the straight lines through its slot samples; before the first and after
+  the last sample it may be taken to go on along the first / last segment or to stop there —
+  the guarantee covers both; a protected user keeps its slot's offset from the ship;
 * **timing robustness**: the autopilot may be up to ``tau`` seconds early or late, i.e. at
   clock time t in slot k the UAV is anywhere the plan puts it in ``[t - tau, t + tau]``;
 * **position margin**: the flown path stays within ``eps`` metres of the representation
@@ -126,24 +127,31 @@ class FlownRepresentation:
         n = model.slots
         dt = model.slot_s
         tau = envelope.timing_margin_s
-        rows, slots, times = [], [], []
+        rows, slots, times, clamped = [], [], [], []
         segments, seg_slot = [], []
+        t_last = (n - 1) * dt  # the last ship sample
         for k in range(n):
             t_lo, t_hi = k * dt - tau, (k + 1) * dt + tau
             inner = [j * dt for j in range(n + 1) if t_lo < j * dt < t_hi]
             pts = [t_lo] + inner + [t_hi]
-            first = len(rows)
-            for t in pts:
-                rows.append(self._affine(t, n, dt))
-                slots.append(k)
-                times.append(t)
-            for i in range(first, len(rows) - 1):
-                segments.append((i, i + 1))
-                seg_slot.append(k)
+            # beyond its samples the ship may be taken to go on or to stop: guarantee both
+            variants = (False, True) if (t_lo < 0 or t_hi > t_last) else (False,)
+            for clamp in variants:
+                first = len(rows)
+                for t in pts:
+                    rows.append(self._affine(t, n, dt))
+                    slots.append(k)
+                    times.append(t)
+                    clamped.append(clamp)
+                for i in range(first, len(rows) - 1):
+                    segments.append((i, i + 1))
+                    seg_slot.append(k)
         self.weights = np.array(rows)
         self.point_slot = np.array(slots, dtype=int)
         self.point_time_s = np.array(times)
-        self.ship_m = ship_position_at(model, self.point_time_s)
+        clamped = np.array(clamped)
+        ship_t = np.where(clamped, np.clip(self.point_time_s, 0.0, t_last), self.point_time_s)
+        self.ship_m = ship_position_at(model, ship_t)
         self.segments = np.array(segments, dtype=int)
         self.segment_slot = np.array(seg_slot, dtype=int)
         ship_vel = np.diff(model.ship_m, axis=0) / dt

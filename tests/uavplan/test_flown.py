@@ -51,9 +51,11 @@ def test_guarantee_holds_at_every_instant_for_every_arrival_error(seed):
     ex = model.exponent
     offsets = model.satellite_m - model.ship_m[:, None, :]
     eps = ENV.position_margin_m
-    for k in range(model.slots):
+    t_last = (model.slots - 1) * dt
+    for k, clamp in ((k, c) for k in range(model.slots) for c in (False, True)):
         t = np.linspace(k * dt, (k + 1) * dt, 241)[:-1]           # clock times in slot k
-        ship = ship_position_at(model, t)
+        # past its last sample the ship goes on along its last segment, or stops there: both covered
+        ship = ship_position_at(model, np.minimum(t, t_last) if clamp else t)
         users = ship[:, None, :] + offsets[k]
         for delta in np.linspace(-ENV.timing_margin_s, ENV.timing_margin_s, 13):
             uav = _plan_position(pos, dt, t + delta)               # the UAV early/late by delta
