@@ -1,48 +1,168 @@
-"""Benchmark: mission upload throughput (items/s) to MAVSDK's MissionRawServer over loopback UDP,
-500 items, on a clean link and through the tests' seeded lossy relay — one run, side by side.
+"""Benchmark: mission uploads through seeded lossy links, to two real-behaviour peers, beside MAVSDK's client.
 
-    python benchmarks/upload.py [--items 500] [--loss 0.2]
+Per run: a 300-item mission, a seeded relay (drop each way, 5 % duplicates, 5 % reordering), one
+upload. Peers: the ArduPilot double (ArduPilot's own MissionItemProtocol, reply by reply, its
+1 s / 8 s timers at 0.3) at 20 % loss each way, and MAVSDK's MissionRawServer at 10 %. Clients:
+uavplan (`upload_and_verify`: ACK or, if the final ACK is lost, a matching read-back; then the
+read-back) and MAVSDK's own `MissionRaw.upload_mission` on the same seeds. Timeouts are scaled
+to loopback: MAVSDK's message timeout 0.1 s on both its sides, ours 0.1 s (to MAVSDK) and
+0.4 s (to the double, which re-requests at 0.3 s).
+
+    python benchmarks/upload.py [--runs 20] [--items 300]
 """
 
 import argparse
+import ctypes
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from mission_io.items import Mission, int_frame_of  # noqa: E402
 from mission_io.link import MavLink  # noqa: E402
-from mission_io.transfer import TransferSettings, download_mission, upload_mission  # noqa: E402
+from mission_io.transfer import TransferSettings  # noqa: E402
+from mission_io.vehicle_io import upload_and_verify  # noqa: E402
 from tests.mission_io.test_upload import _long_mission  # noqa: E402
-from tests.mission_io.vehicles import LossyRelay, MavsdkVehicle  # noqa: E402
+from tests.mission_io.vehicles import ArduPilotDouble, LossyRelay, MavsdkVehicle, free_udp_port  # noqa: E402
+from uavplan.errors import UploadError  # noqa: E402
+
+OURS_MAVSDK = TransferSettings(timeout_s=0.1, retries=10, restarts=10)
+OURS_AP = TransferSettings(timeout_s=0.4, retries=10, restarts=10)
+AP_TIME_SCALE = 0.3  # the double's 1 s re-request and 8 s give-up at 0.3 s / 2.4 s
+
+
+def _mavsdk_client(url: str):
+    import mavsdk
+    from mavsdk.plugins.mission_raw import MissionRaw
+
+    gcs = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
+    fn = gcs._lib.mavsdk_set_timeout_s
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_double]
+    fn(gcs._handle, 0.1)
+    gcs.add_any_connection(url)
+    return gcs, MissionRaw
+
+
+def _mavsdk_items(items):
+    from mavsdk.plugins.mission_raw import MissionItem as RawItem
+
+    out = []
+    for seq, it in enumerate(items):
+        pos = it.positional
+        out.append(RawItem(seq, int_frame_of(it.frame) if pos else it.frame, it.command, 1 if seq == 0 else 0,
+                           1, float(it.param1 or 0.0), float(it.param2 or 0.0), float(it.param3 or 0.0),
+                           float(it.param4 or 0.0), round((it.latitude_deg or 0.0) * 1e7) if pos else 0,
+                           round((it.longitude_deg or 0.0) * 1e7) if pos else 0, float(it.altitude_m or 0.0), 0))
+    return out
+
+
+def run_ours_mavsdk(items, seed, loss):
+    vehicle = MavsdkVehicle(timeout_s=0.1)
+    relay = LossyRelay(vehicle.port, drop=loss, duplicate=0.05, reorder=0.05, seed=seed)
+    relay.start()
+    t0 = time.perf_counter()
+    try:
+        with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
+            r = upload_and_verify(Mission(items=tuple(items), autopilot="px4"), link, settings=OURS_MAVSDK, wait_s=10.0)
+        ok, resends = r["verified"], r["resends"]
+    except UploadError:
+        ok, resends = False, None
+    finally:
+        relay.stop()
+        vehicle.close()
+    return ok, time.perf_counter() - t0, resends
+
+
+def run_theirs_mavsdk(items, seed, loss):
+    vehicle = MavsdkVehicle(timeout_s=0.1)
+    relay = LossyRelay(vehicle.port, drop=loss, duplicate=0.05, reorder=0.05, seed=seed)
+    relay.start()
+    gcs, mission_raw = _mavsdk_client(f"udpout://127.0.0.1:{relay.port}")
+    t0 = time.perf_counter()
+    ok = False
+    try:
+        system = gcs.first_autopilot(10.0)
+        plugin = mission_raw(system)
+        try:
+            plugin.upload_mission(_mavsdk_items(items))
+            got = vehicle.wait_mission(5.0)[1]
+            ok = len(got) == len(items)
+        except Exception as exc:  # MAVSDK raises its own MissionRawError
+            print(f"    MAVSDK: {exc}", file=sys.stderr)
+            ok = False
+        plugin.destroy()
+    finally:
+        gcs.destroy()
+        relay.stop()
+        vehicle.close()
+    return ok, time.perf_counter() - t0, None
+
+
+def run_ours_ardupilot(items, seed, loss):
+    gcs_port = free_udp_port()
+    relay = LossyRelay(gcs_port, drop=loss, duplicate=0.05, reorder=0.05, seed=seed)
+    relay.start()
+    vehicle = ArduPilotDouble(relay.port, time_scale=AP_TIME_SCALE)
+    t0 = time.perf_counter()
+    try:
+        with MavLink(f"udpin:127.0.0.1:{gcs_port}") as link:
+            vehicle.start()
+            r = upload_and_verify(Mission(items=tuple(items[1:]), home=items[0], autopilot="ardupilot"), link,
+                                  settings=OURS_AP, wait_s=10.0)
+        ok, resends = r["verified"], r["resends"]
+    except UploadError:
+        ok, resends = False, None
+    finally:
+        vehicle.stop()
+        relay.stop()
+    return ok, time.perf_counter() - t0, resends
+
+
+def run_theirs_ardupilot(items, seed, loss):
+    gcs_port = free_udp_port()
+    relay = LossyRelay(gcs_port, drop=loss, duplicate=0.05, reorder=0.05, seed=seed)
+    relay.start()
+    gcs, mission_raw = _mavsdk_client(f"udpin://127.0.0.1:{gcs_port}")
+    vehicle = ArduPilotDouble(relay.port, time_scale=AP_TIME_SCALE)
+    vehicle.start()
+    t0 = time.perf_counter()
+    ok = False
+    try:
+        system = gcs.first_autopilot(10.0)
+        plugin = mission_raw(system)
+        try:
+            plugin.upload_mission(_mavsdk_items(items))
+            ok = [row[1] for row in vehicle.mission] == [it.command for it in items]
+        except Exception as exc:
+            print(f"    MAVSDK: {exc}", file=sys.stderr)
+            ok = False
+        plugin.destroy()
+    finally:
+        gcs.destroy()
+        vehicle.stop()
+        relay.stop()
+    return ok, time.perf_counter() - t0, None
+
 
 parser = argparse.ArgumentParser()
-parser.add_argument("--items", type=int, default=500)
-parser.add_argument("--loss", type=float, default=0.2)
+parser.add_argument("--runs", type=int, default=20)
+parser.add_argument("--items", type=int, default=300)
 args = parser.parse_args()
-
-rows = []
-for label, drop, settings in (("clean link", 0.0, TransferSettings(timeout_s=1.5, retries=5)),
-                              (f"{args.loss:.0%} loss each way, 10% dup, 10% reorder", args.loss,
-                               TransferSettings(timeout_s=0.3, retries=10, restarts=10))):
-    vehicle = MavsdkVehicle(timeout_s=0.3)
-    relay = LossyRelay(vehicle.port, drop=drop, duplicate=0.1 if drop else 0.0, reorder=0.1 if drop else 0.0, seed=3)
-    relay.start()
-    items = _long_mission(args.items)
-    with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
-        target = link.wait_autopilot(timeout_s=10.0)
-        t0 = time.perf_counter()
-        report = upload_mission(link, target, items, settings=settings)
-        up_s = time.perf_counter() - t0
-        relay.drop = relay.duplicate = relay.reorder = 0.0
-        t0 = time.perf_counter()
-        download_mission(link, target, settings=TransferSettings(timeout_s=0.5, retries=5))
-        down_s = time.perf_counter() - t0
-    relay.stop()
-    vehicle.close()
-    rows.append((label, up_s, args.items / up_s, report.resends, report.restarts, args.items / down_s))
-
-print(f"{'link':<45s} {'upload [s]':>10s} {'items/s':>9s} {'resends':>8s} {'restarts':>9s} {'read-back items/s':>18s}")
-for r in rows:
-    print(f"{r[0]:<45s} {r[1]:10.2f} {r[2]:9.1f} {r[3]:8d} {r[4]:9d} {r[5]:18.1f}")
-print(f"clean/lossy throughput ratio: {rows[0][2] / rows[1][2]:.1f}x")
+items = _long_mission(args.items)
+cases = [("ArduPilot double, 20 % loss each way", 0.2, run_ours_ardupilot, run_theirs_ardupilot),
+         ("MAVSDK MissionRawServer, 10 % loss each way", 0.1, run_ours_mavsdk, run_theirs_mavsdk)]
+print(f"{args.items}-item uploads, {args.runs} seeded runs per peer")
+print(f"{'peer':<45s} {'client':<9s} {'succeeded':>9s} {'median [s]':>10s} {'max [s]':>8s} {'resends (median)':>17s}")
+for label, loss, ours, theirs in cases:
+    for name, fn in (("uavplan", ours), ("MAVSDK", theirs)):
+        results = []
+        for seed in range(1, args.runs + 1):
+            results.append(fn(items, seed, loss))
+            print(f"  {label} / {name} seed {seed}: {'ok' if results[-1][0] else 'FAILED'} {results[-1][1]:.1f} s",
+                  file=sys.stderr, flush=True)
+        times = sorted(t for ok, t, _ in results if ok)
+        res = sorted(r for ok, _, r in results if ok and r is not None)
+        med = times[len(times) // 2] if times else float("nan")
+        print(f"{label:<45s} {name:<9s} {sum(ok for ok, _, _ in results):>4d}/{args.runs:<4d} {med:10.1f} "
+              f"{(max(times) if times else float('nan')):8.1f} {(res[len(res) // 2] if res else '-'):>17}", flush=True)

@@ -6,9 +6,11 @@ Upload: ``MISSION_COUNT`` -> the vehicle requests each item with ``MISSION_REQUE
 the deprecated ``MISSION_REQUEST`` (ArduPilot uses the latter) -> we answer with
 ``MISSION_ITEM_INT`` -> ``MISSION_ACK``.  Requests may repeat or come out of order (lost or
 duplicated packets): every request for a valid seq is answered.  On silence for
-``timeout_s`` the last message is sent again, at most ``retries`` times in a row.  Success
-only on ``MAV_MISSION_ACCEPTED`` for mission_type 0 after the last item was sent; every other
-``MAV_MISSION_RESULT`` becomes an :class:`~uavplan.errors.UploadError` with its meaning.
+``timeout_s`` the last message is sent again, at most ``retries`` times in a row.  Success on
+``MAV_MISSION_ACCEPTED`` for mission_type 0 after the last item was sent, or — when that ACK
+is lost — on a read-back that matches; the ACKs that only say a transfer is not (or no
+longer) open are handled as ArduPilot and MAVSDK mean them (:func:`upload_mission`); every
+other ``MAV_MISSION_RESULT`` becomes an :class:`~uavplan.errors.UploadError` with its meaning.
 
 Download: ``MISSION_REQUEST_LIST`` -> ``MISSION_COUNT`` -> ``MISSION_REQUEST_INT`` per seq ->
 ``MISSION_ITEM_INT`` (``MISSION_ITEM`` accepted too) -> our ``MISSION_ACK``.
@@ -89,6 +91,10 @@ class UploadReport:
     requests: int = 0
     duplicate_requests: int = 0
     request_kinds: set = field(default_factory=set)
+    invalid_sequence_acks: int = 0     # ArduPilot: an item it did not ask for (not a verdict)
+    transfer_ended_acks: int = 0       # ERROR / OPERATION_CANCELLED: the vehicle's transfer had ended
+    readback_confirmations: int = 0    # read-backs made to settle a missing or ambiguous final ACK
+    final_ack_lost: bool = False       # the vehicle's ACCEPTED never came; the read-back matched
 
 
 def _result_error(result: int, link_url: str) -> UploadError:
@@ -125,10 +131,31 @@ def _item_msg(link: MavLink, target: Target, seq: int, item: MissionItem):
         x, y, f(item.altitude_m), MISSION_TYPE_MISSION)
 
 
+INVALID_SEQUENCE, ERROR, OPERATION_CANCELLED = 13, 1, 15
+
+
 def upload_mission(link: MavLink, target: Target, items: list[MissionItem], *,
                    settings: TransferSettings = TransferSettings(),
-                   progress: Callable[[int], None] | None = None) -> UploadReport:
-    """Upload ``items`` (wire order, seq = index); returns when the vehicle ACCEPTED them."""
+                   progress: Callable[[int], None] | None = None,
+                   confirm: Callable[[], bool] | None = None) -> UploadReport:
+    """Upload ``items`` (wire order, seq = index); returns when the vehicle ACCEPTED them.
+
+    What the vehicle's answers mean (ArduPilot's ``MissionItemProtocol.cpp``, MAVSDK's server):
+
+    * ``INVALID_SEQUENCE`` — an item reached it that it had not asked for (a resend or a
+      duplicate); ArduPilot keeps the transfer open and asks again: not a verdict, ignored;
+    * ``ERROR`` / ``OPERATION_CANCELLED`` — no transfer is open (any more): the vehicle gave up on
+      a transfer gone quiet (ArduPilot after 8 s), or it completed and its ACCEPTED was lost;
+      after every item was sent, the mission is ``confirm``-ed (read back); otherwise, or if the
+      read-back does not match, the upload starts again from ``MISSION_COUNT``;
+    * silence after every item was sent — the final ACK may be lost: ``confirm`` decides;
+    * silence after progress — the vehicle abandoned the transfer (MAVSDK's server after its own
+      retries): start again;
+    * every other result is the vehicle's refusal (:class:`~uavplan.errors.UploadError`).
+
+    ``settings.restarts`` bounds the restarts.  ``confirm`` returns whether the vehicle holds
+    the mission (a read-back that matches); without it a lost final ACK is a failure.
+    """
     count = len(items)
     t0 = time.monotonic()
     report = UploadReport(items=count, duration_s=0.0)
@@ -137,41 +164,71 @@ def upload_mission(link: MavLink, target: Target, items: list[MissionItem], *,
     last = count_msg
     silent = 0
     answered: set[int] = set()
+
+    def done() -> UploadReport:
+        report.duration_s = time.monotonic() - t0
+        return report
+
+    def all_sent() -> bool:
+        return count > 0 and (count - 1) in answered
+
+    def confirmed() -> bool:
+        if confirm is None:
+            return False
+        report.readback_confirmations += 1
+        return confirm()
+
+    def restart(reason: str) -> None:
+        nonlocal last, silent
+        if report.restarts >= settings.restarts:
+            raise UploadError(
+                f"{link.url}: {reason}; gave up after {report.restarts} restarts "
+                f"({settings.retries} resends of {settings.timeout_s:g} s each per attempt). "
+                "ArduPilot uploads are not atomic: the vehicle may hold a partial mission")
+        report.restarts += 1
+        answered.clear()
+        silent = 0
+        last = count_msg
+        link.send(count_msg)
+
     while True:
         msg = link.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], settings.timeout_s)
         if msg is None:
             silent += 1
-            if silent > settings.retries and answered and report.restarts < settings.restarts:
-                # The vehicle went quiet mid-transfer (it abandoned it): start again.
-                report.restarts += 1
-                answered.clear()
-                silent = 0
-                last = count_msg
-                link.send(count_msg)
+            if silent <= settings.retries:
+                report.resends += 1
+                link.send(last)
                 continue
-            if silent > settings.retries:
-                where = "before the first item request" if not answered else \
-                    f"after {len(answered)} of {count} items"
-                raise UploadError(
-                    f"{link.url}: no answer from the vehicle {where} ({settings.retries} resends, "
-                    f"{settings.timeout_s:g} s each, {report.restarts} restarts). "
-                    + ("ArduPilot uploads are not atomic: the vehicle may hold a partial mission"
-                       if answered else "Nothing was changed on the vehicle"))
-            report.resends += 1
-            link.send(last)
-            continue
+            if all_sent() and confirmed():
+                report.final_ack_lost = True
+                return done()
+            if answered:
+                restart(f"no answer from the vehicle after {len(answered)} of {count} items")
+                continue
+            raise UploadError(
+                f"{link.url}: no answer from the vehicle before the first item request ({settings.retries} "
+                f"resends, {settings.timeout_s:g} s each). Nothing was changed on the vehicle")
         if not _from_us(link, msg, target):
             continue
         silent = 0
         kind = msg.get_type()
         if kind == "MISSION_ACK":
-            if msg.type != 0:
-                raise _result_error(msg.type, link.url)
-            if count == 0 or (count - 1) in answered:
-                report.duration_s = time.monotonic() - t0
-                return report
-            # An early ACCEPTED (stale ACK of an earlier transfer) is not success.
-            continue
+            if msg.type == 0:
+                if count == 0 or all_sent():
+                    return done()
+                continue  # an early ACCEPTED (stale ACK of an earlier transfer) is not success
+            if msg.type == INVALID_SEQUENCE:
+                report.invalid_sequence_acks += 1
+                continue
+            if msg.type in (ERROR, OPERATION_CANCELLED):
+                report.transfer_ended_acks += 1
+                if all_sent() and confirmed():
+                    report.final_ack_lost = True
+                    return done()
+                name = MISSION_RESULTS[msg.type][0]
+                restart(f"the vehicle ended the transfer (MAV_MISSION_{name}) after {len(answered)} of {count} items")
+                continue
+            raise _result_error(msg.type, link.url)
         seq = msg.seq
         report.requests += 1
         report.request_kinds.add(kind)

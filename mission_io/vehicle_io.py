@@ -3,7 +3,8 @@
 :func:`upload_and_verify` reads a ``.plan`` or ``.waypoints``, discovers the autopilot,
 adapts the mission to its flavour (ArduPilot: home at seq 0; PX4: none), uploads it, then
 downloads it again and compares item by item (tolerances in :mod:`mission_io.transfer`).
-It returns only when the vehicle ACKed *and* the read-back matched; anything else raises
+It returns only when the vehicle ACKed *and* the read-back matched (or, when the vehicle's
+final ACK was lost, when the read-back matched); anything else raises
 :class:`~uavplan.errors.UploadError` (exit code 4).
 """
 
@@ -47,8 +48,21 @@ def upload_and_verify(mission: Mission, link: MavLink, *, settings: TransferSett
     items = mission.wire_items()
     if on_total is not None:
         on_total(len(items))
+    skip_first = flavour == "ardupilot"
+    readback: dict = {}
+
+    def confirm() -> bool:
+        """Read the mission back (a lost or ambiguous final ACK): does the vehicle hold it?"""
+        try:
+            back = download_mission(link, target, settings=settings)
+        except UploadError:
+            return False
+        readback["diffs"] = compare_missions(items, back, skip_first=skip_first)
+        return not readback["diffs"]
+
     t0 = time.monotonic()
-    report = upload_mission(link, target, items, settings=settings, progress=progress)
+    report = upload_mission(link, target, items, settings=settings, progress=progress,
+                            confirm=confirm if verify else None)
     out = {
         "status": "ok", "connect": link.url,
         "target": {"system": target.system, "component": target.component, "autopilot": target.autopilot,
@@ -56,13 +70,17 @@ def upload_and_verify(mission: Mission, link: MavLink, *, settings: TransferSett
         "items": len(items), "upload_s": round(report.duration_s, 4),
         "items_per_s": round(len(items) / report.duration_s, 1) if report.duration_s > 0 else None,
         "resends": report.resends, "requests": report.requests, "duplicate_requests": report.duplicate_requests,
-        "request_messages": sorted(report.request_kinds), "acknowledged": True, "verified": False,
+        "request_messages": sorted(report.request_kinds), "acknowledged": not report.final_ack_lost,
+        "restarts": report.restarts, "invalid_sequence_acks": report.invalid_sequence_acks,
+        "final_ack_lost": report.final_ack_lost, "verified": False,
     }
     if not verify:
         return out
-    back = download_mission(link, target, settings=settings)
-    skip_first = flavour == "ardupilot"
-    diffs = compare_missions(items, back, skip_first=skip_first)
+    if report.final_ack_lost:
+        diffs = readback["diffs"]  # the read-back that settled the missing ACK
+    else:
+        back = download_mission(link, target, settings=settings)
+        diffs = compare_missions(items, back, skip_first=skip_first)
     out["readback_s"] = round(time.monotonic() - t0 - report.duration_s, 4)
     out["tolerances"] = dict(TOL)
     out["compared_from_seq"] = 1 if skip_first else 0

@@ -440,8 +440,10 @@ def cmd_upload(args: argparse.Namespace) -> int:
     else:
         t = report["target"]
         print(f"uploaded {report['items']} items to system {t['system']}/{t['component']} ({t['flavour']}) in "
-              f"{report['upload_s']:.2f} s ({report['items_per_s']} items/s, {report['resends']} resends); "
-              f"acknowledged and verified by read-back (items {report['compared_from_seq']}..{report['items'] - 1})")
+              f"{report['upload_s']:.2f} s ({report['items_per_s']} items/s, {report['resends']} resends, "
+              f"{report['restarts']} restarts); "
+              + ("the vehicle's final ACK was lost; " if report["final_ack_lost"] else "acknowledged and ")
+              + f"verified by read-back (items {report['compared_from_seq']}..{report['items'] - 1})")
     return 0
 
 

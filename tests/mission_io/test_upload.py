@@ -15,7 +15,7 @@ from mission_io.transfer import TransferSettings, compare_missions, download_mis
 from mission_io.vehicle_io import upload_and_verify
 from uavplan.errors import InputError, UploadError
 
-from .vehicles import ArduPilotDouble, LossyRelay, MavsdkVehicle, free_udp_port
+from .vehicles import ArduPilotDouble, LossyRelay, MavsdkVehicle, first_accepted_ack_dropper, free_udp_port
 
 FAST = TransferSettings(timeout_s=0.3, retries=5)
 # Loopback RTT is ~0.1 ms, so timeouts are scaled down from the 1.5 s default (MAVSDK's own to
@@ -286,3 +286,73 @@ def test_download_from_ardupilot_into_a_plan_file(ardupilot, tmp_path):
     write_plan(mission, path)
     back = read_plan(path)
     assert compare_missions(items, [back.home] + list(back.items), skip_first=True) == []
+
+
+def _upload_through_relay_to_ardupilot(items, *, seed, drop=0.2, drop_if=None, settings=None):
+    """upload_and_verify to the ArduPilot double (the UDP client) through a seeded lossy relay."""
+    from mission_io.items import Mission
+
+    gcs_port = free_udp_port()
+    relay = LossyRelay(gcs_port, drop=drop, duplicate=0.05, reorder=0.05, seed=seed, drop_if=drop_if)
+    relay.start()
+    vehicle = ArduPilotDouble(relay.port)
+    mission = Mission(items=tuple(items[1:]), home=items[0], autopilot="ardupilot")
+    try:
+        with MavLink(f"udpin:127.0.0.1:{gcs_port}") as link:
+            vehicle.start()
+            report = upload_and_verify(mission, link, settings=settings or LOSSY_AP, wait_s=10.0)
+        return report, vehicle, relay
+    finally:
+        vehicle.stop()
+        relay.stop()
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_ardupilot_semantics_survive_20_percent_loss_each_way(seed):
+    """ArduPilot answers a resent or duplicated item with INVALID_SEQUENCE and keeps the transfer open,
+    and an item after it gave up with MAV_MISSION_ERROR: neither is a verdict."""
+    items = _long_mission(65)
+    report, vehicle, relay = _upload_through_relay_to_ardupilot(items, seed=seed)
+    assert report["verified"]
+    assert relay.counts["dropped"] > 10
+    assert [row[1] for row in vehicle.mission] == [it.command for it in items]
+
+
+def test_a_lost_final_ack_is_confirmed_by_read_back():
+    drop_if = first_accepted_ack_dropper("up")  # the double initiated the relay: it sends "up"
+    report, vehicle, relay = _upload_through_relay_to_ardupilot(_long_mission(12), seed=1, drop=0.0,
+                                                                drop_if=drop_if)
+    assert drop_if.state["dropped"]
+    assert report["final_ack_lost"] and report["verified"] and not report["acknowledged"]
+    # the resent last item met a closed transfer: ArduPilot said MAV_MISSION_ERROR, which was not taken as a failure
+    assert 1 in vehicle.acks_sent
+
+
+def test_a_lost_final_ack_from_mavsdk_is_confirmed_by_read_back(mavsdk_vehicle):
+    relay = LossyRelay(mavsdk_vehicle.port, seed=1, drop_if=first_accepted_ack_dropper("down"))
+    relay.start()
+    try:
+        from mission_io.items import Mission
+
+        items = _long_mission(10)
+        with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
+            report = upload_and_verify(Mission(items=tuple(items), autopilot="px4"), link, settings=FAST, wait_s=10.0)
+        assert report["final_ack_lost"] and report["verified"]
+    finally:
+        relay.stop()
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_mavsdk_server_survives_10_percent_loss_each_way(mavsdk_vehicle, seed):
+    from mission_io.items import Mission
+
+    relay = LossyRelay(mavsdk_vehicle.port, drop=0.1, duplicate=0.05, reorder=0.05, seed=seed)
+    relay.start()
+    try:
+        items = _long_mission(83)
+        with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
+            report = upload_and_verify(Mission(items=tuple(items), autopilot="px4"), link, settings=LOSSY, wait_s=10.0)
+        assert report["verified"]
+        _mavsdk_items_equal(mavsdk_vehicle.wait_mission()[1], items)
+    finally:
+        relay.stop()

@@ -2,11 +2,10 @@
 
 * :class:`MavsdkVehicle` — MAVSDK's ``MissionRawServer`` (a real implementation of the
   vehicle side of the mission protocol), listening on a free port.
-* :class:`ArduPilotDouble` — a small vehicle that follows what DESIGN.md §5 recorded from a
-  real ArduPlane 4.7 SITL: it is the UDP *client*, asks for items with the deprecated
-  ``MISSION_REQUEST``, stores item 0 as its own home (all zeros before a position fix),
-  returns frames in their non-INT form (6 -> 3, 5 -> 0) and DO items with frame 0; it can
-  refuse with NO_SPACE / DENIED and require MAVLink 2 signing.
+* :class:`ArduPilotDouble` — ArduPilot's own mission protocol, reply by reply
+  (:mod:`mission_io.ardupilot_protocol`, transcribed from ``MissionItemProtocol.cpp``), behind a
+  UDP client socket like ArduPlane SITL's; it can refuse with NO_SPACE / DENIED and require
+  MAVLink 2 signing.
 * :class:`LossyRelay` — a seeded UDP relay that drops, duplicates and reorders datagrams in
   each direction.
 """
@@ -70,12 +69,20 @@ class MavsdkVehicle:
 
 
 class ArduPilotDouble(threading.Thread):
-    """A vehicle that behaves like ArduPlane's mission protocol (see module docstring)."""
+    """A vehicle that answers the mission protocol as ArduPilot's source does, reply by reply
+    (:class:`mission_io.ardupilot_protocol.ArduPilotMissionProtocol`), over a real UDP socket.
+
+    Like ArduPlane SITL it is the UDP client, sends a fixed-wing ArduPilot heartbeat at 2 Hz and
+    can require MAVLink 2 signing.  ``time_scale`` scales ArduPilot's 1 s re-request and 8 s
+    give-up (tests run at 0.1).
+    """
 
     def __init__(self, gcs_port: int, *, capacity: int = 10_000, deny: bool = False, signing_key: bytes | None = None,
-                 home=(0, 0, 0.0), gcs_heartbeat_first: bool = False, system_id: int = 1):
+                 home=(0, 0, 0.0), gcs_heartbeat_first: bool = False, system_id: int = 1, time_scale: float = 0.1):
         super().__init__(daemon=True)
         from pymavlink import mavutil
+
+        from mission_io.ardupilot_protocol import ArduPilotMissionProtocol
 
         self.m = mavutil.mavlink
         self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{gcs_port}", source_system=system_id,
@@ -83,31 +90,31 @@ class ArduPilotDouble(threading.Thread):
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=lambda *a: False)
         self.system_id = system_id
-        self.capacity = capacity
-        self.deny = deny
-        self.home = home
         self.gcs_heartbeat_first = gcs_heartbeat_first
-        self.mission: list[tuple] = [self._home_row()]
+        self.protocol = ArduPilotMissionProtocol(home=home, max_items=capacity, read_only=deny, time_scale=time_scale)
         self.requests_sent = {"MISSION_REQUEST": 0}
+        self.acks_sent: list[int] = []
         self._halt = threading.Event()
-        self._incoming: dict | None = None
 
-    def _home_row(self):
-        lat, lon, alt = self.home
-        return (0, 16, 0, 0.0, 0.0, 0.0, 0.0, lat, lon, alt, 1)  # seq, cmd, frame, p1-p4, x, y, z, autocontinue
+    @property
+    def mission(self):
+        return self.protocol.mission
 
     def stop(self):
         self._halt.set()
         self.join(2.0)
         self.conn.close()
 
-    def _request(self, seq: int):
-        self.conn.mav.mission_request_send(self._gcs[0], self._gcs[1], seq, 0)  # deprecated msg 40, as ArduPilot
-        self.requests_sent["MISSION_REQUEST"] += 1
+    def _send(self, reply):
+        send = getattr(self.conn.mav, reply.kind.lower() + "_send")
+        send(*reply.target, *reply.fields)
+        if reply.kind == "MISSION_REQUEST":
+            self.requests_sent["MISSION_REQUEST"] += 1
+        elif reply.kind == "MISSION_ACK":
+            self.acks_sent.append(reply.fields[0])
 
     def run(self):
         last_hb = 0.0
-        self._gcs = (255, 190)
         while not self._halt.is_set():
             now = time.monotonic()
             if now - last_hb > 0.5:
@@ -118,58 +125,16 @@ class ArduPilotDouble(threading.Thread):
                     self.conn.mav.heartbeat_send(self.m.MAV_TYPE_GCS, self.m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
                     self.conn.mav.srcSystem = self.system_id
                 self.conn.mav.heartbeat_send(self.m.MAV_TYPE_FIXED_WING, self.m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 3)
-            if self._incoming is not None and now - self._incoming["t"] > 0.1:
-                self._incoming["t"] = now
-                self._request(self._incoming["next"])  # ArduPilot re-requests on silence
+            for reply in self.protocol.update(now):
+                self._send(reply)
             msg = self.conn.recv_match(blocking=True, timeout=0.02)
             if msg is None or msg.get_type() == "BAD_DATA":
                 continue
             if getattr(msg, "target_system", self.system_id) not in (0, self.system_id):
                 continue
-            self._gcs = (msg.get_srcSystem(), msg.get_srcComponent())
-            self._handle(msg)
-
-    def _handle(self, msg):
-        kind = msg.get_type()
-        if kind == "MISSION_COUNT" and msg.mission_type == 0:
-            if self.deny:
-                self.conn.mav.mission_ack_send(*self._gcs, self.m.MAV_MISSION_DENIED, 0)
-            elif msg.count > self.capacity:
-                self.conn.mav.mission_ack_send(*self._gcs, self.m.MAV_MISSION_NO_SPACE, 0)
-            elif msg.count <= 1:
-                self.mission = [self._home_row()]
-                self.conn.mav.mission_ack_send(*self._gcs, self.m.MAV_MISSION_ACCEPTED, 0)
-            else:
-                self._incoming = {"count": msg.count, "next": 0, "rows": [], "t": time.monotonic()}
-                self._request(0)
-        elif kind == "MISSION_ITEM_INT" and self._incoming is not None and msg.mission_type == 0:
-            inc = self._incoming
-            if msg.seq != inc["next"]:
-                return  # duplicates and out-of-order items are ignored; the re-request recovers
-            if msg.seq == 0:
-                row = self._home_row()  # ArduPilot keeps its own home at seq 0
-            else:
-                frame = {6: 3, 5: 0, 11: 10}.get(msg.frame, msg.frame)
-                if msg.command >= 100 and msg.command not in (189, 192, 195, 201):
-                    frame = 0  # DO items come back with frame 0
-                row = (msg.seq, msg.command, frame, msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y,
-                       round(msg.z * 100) / 100.0, msg.autocontinue)  # altitude stored in cm
-            inc["rows"].append(row)
-            inc["next"] += 1
-            inc["t"] = time.monotonic()
-            if inc["next"] == inc["count"]:
-                self.mission = inc["rows"]
-                self._incoming = None
-                self.conn.mav.mission_ack_send(*self._gcs, self.m.MAV_MISSION_ACCEPTED, 0)
-            else:
-                self._request(inc["next"])
-        elif kind == "MISSION_REQUEST_LIST" and msg.mission_type == 0:
-            self.conn.mav.mission_count_send(*self._gcs, len(self.mission), 0)
-        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and msg.mission_type == 0 and self._incoming is None:
-            if 0 <= msg.seq < len(self.mission):
-                r = self.mission[msg.seq]
-                self.conn.mav.mission_item_int_send(*self._gcs, r[0], r[2], r[1], 0, r[10], r[3], r[4], r[5], r[6],
-                                                    r[7], r[8], r[9], 0)
+            for reply in self.protocol.handle(msg.get_type(), (msg.get_srcSystem(), msg.get_srcComponent()), msg,
+                                              time.monotonic()):
+                self._send(reply)
 
 
 class LossyRelay(threading.Thread):
@@ -181,7 +146,7 @@ class LossyRelay(threading.Thread):
     """
 
     def __init__(self, destination_port: int, *, drop: float = 0.0, duplicate: float = 0.0, reorder: float = 0.0,
-                 seed: int = 0):
+                 seed: int = 0, drop_if=None):
         super().__init__(daemon=True)
         self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.front.bind(("127.0.0.1", 0))
@@ -191,6 +156,7 @@ class LossyRelay(threading.Thread):
         self.dest = ("127.0.0.1", destination_port)
         self.initiator = None
         self.drop, self.duplicate, self.reorder = drop, duplicate, reorder
+        self.drop_if = drop_if  # (direction, datagram) -> bool: drop this one on purpose
         self._rng = {"up": random.Random(seed), "down": random.Random(seed + 1)}
         self._held = {"up": None, "down": None}
         self.counts = {"up": 0, "down": 0, "dropped": 0, "duplicated": 0, "reordered": 0}
@@ -204,6 +170,9 @@ class LossyRelay(threading.Thread):
         if addr is None:
             return
         rng = self._rng[direction]
+        if self.drop_if is not None and self.drop_if(direction, data):
+            self.counts["dropped"] += 1
+            return
         if rng.random() < self.drop:
             self.counts["dropped"] += 1
             return
@@ -244,3 +213,29 @@ class LossyRelay(threading.Thread):
         self.join(2.0)
         self.front.close()
         self.back.close()
+
+
+def mavlink2_id(data: bytes) -> int | None:
+    """The message id of a MAVLink 2 datagram (None for anything else)."""
+    if len(data) < 10 or data[0] != 0xFD:
+        return None
+    return data[7] | data[8] << 8 | data[9] << 16
+
+
+def first_accepted_ack_dropper(vehicle_direction: str):
+    """A ``drop_if`` that drops the vehicle's first MISSION_ACK(ACCEPTED) — the lost final ACK.
+    ``vehicle_direction``: the relay direction the vehicle sends in ("up" when it initiated)."""
+    state = {"dropped": False}
+
+    def drop_if(direction: str, data: bytes) -> bool:
+        # MISSION_ACK (47): payload target_system, target_component, type, ... (trailing zeros truncated)
+        if state["dropped"] or direction != vehicle_direction or mavlink2_id(data) != 47:
+            return False
+        payload = data[10:10 + data[1]]
+        if (payload[2] if len(payload) > 2 else 0) == 0:
+            state["dropped"] = True
+            return True
+        return False
+
+    drop_if.state = state
+    return drop_if
