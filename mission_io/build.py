@@ -98,6 +98,14 @@ class VehicleProfile:
         return cls(**kw)
 
 
+def _check_takeoff_alt(profile: VehicleProfile, first_height_m: float) -> None:
+    """A NAV_TAKEOFF above the first service waypoint would climb past it and dive back: refused."""
+    if profile.takeoff_alt_m > first_height_m + 1e-6:
+        raise MissionValidationError(
+            f"--takeoff-alt {profile.takeoff_alt_m:g} m is above the first service waypoint ({first_height_m:.0f} m "
+            f"above home): give a takeoff height up to {first_height_m:.0f} m (default 100 m)")
+
+
 @dataclass(frozen=True, kw_only=True)
 class ScheduleRow:
     """One row of ``power_schedule.csv``: from ``t_s`` until the next row, transmit ``power_w``.
@@ -284,6 +292,7 @@ def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profil
         return MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=f, param4=0.0, latitude_deg=float(g[0]),
                            longitude_deg=float(g[1]), altitude_m=a)
 
+    _check_takeoff_alt(profile, float(lead_geo[2]) - home_amsl)
     # TECS climbs the transit at no more than TECS_CLMB_MAX: when the transit is too short for the climb
     # (at 80 % of it), the full-throttle takeoff climbs the rest
     _, _, transit_h_m = WGS84.inv(home_lon, home_lat, float(lead_geo[1]), float(lead_geo[0]))
@@ -402,6 +411,7 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
 
     items: list[MissionItem] = []
     off = 1 if autopilot == "ardupilot" else 0
+    _check_takeoff_alt(profile, float(geo[0, 2]) - home_amsl)
     to_frame, to_alt = _alt_field(home_amsl + profile.takeoff_alt_m, home_amsl, altitude_mode)
     items.append(MissionItem(command=MAV_CMD["NAV_TAKEOFF"], frame=to_frame, param1=profile.takeoff_pitch_deg,
                              latitude_deg=home_lat, longitude_deg=home_lon, altitude_m=to_alt))

@@ -29,21 +29,85 @@ from pymavlink import mavutil  # noqa: E402
 
 mavutil.set_dialect("ardupilotmega")
 
-__all__ = ["Target", "MavLink", "load_signing_key", "normalise_url", "AUTOPILOT_NAMES"]
+__all__ = ["Target", "MavLink", "LinkUrl", "load_signing_key", "normalise_url", "parse_url", "AUTOPILOT_NAMES"]
 
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
 AUTOPILOT_NAMES = {3: "ardupilot", 12: "px4"}
 
 
-def normalise_url(url: str) -> str:
-    """Accept MAVSDK-style ``udpin://h:p`` as well as pymavlink's ``udpin:h:p``."""
-    m = re.fullmatch(r"(udpin|udpout|udp|tcp|tcpin)://(.+)", url)
+SERIAL_BAUDS = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 921600, 1500000,
+                2000000, 3000000)
+_FORMS = "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device (/dev/ttyUSB0[,BAUD], COM3[,BAUD])"
+
+
+@dataclass(frozen=True)
+class LinkUrl:
+    """A validated ``--connect`` URL: ``kind`` is udpin/udpout/tcp/tcpin/serial."""
+
+    kind: str
+    host: str | None = None
+    port: int | None = None
+    device: str | None = None
+    baud: int = 115200
+
+    @property
+    def pymavlink(self) -> str:
+        if self.kind == "serial":
+            return self.device
+        return f"{self.kind}:{self.host}:{self.port}"
+
+
+def parse_url(url: str, *, resolve: bool = True) -> LinkUrl:
+    """Validate a ``--connect`` URL before anything is opened: the form, the port range (1-65535),
+    the host (resolved, for the kinds that send to it), the serial device (it exists; the baud
+    rate is a standard one).  MAVSDK-style ``udpin://h:p`` is accepted as well as pymavlink's
+    ``udpin:h:p``; ``udp:`` means ``udpin:``.  Raises :class:`InputError` naming the fix."""
+    import socket
+
+    text = url.strip()
+    m = re.fullmatch(r"(udpin|udpout|udp|tcp|tcpin)(?:://|:)(.*)", text)
     if m:
-        url = f"{m.group(1)}:{m.group(2)}"
-    if not re.fullmatch(r"(udpin|udpout|udp|tcp|tcpin):[^:]+:\d+|/dev/\S+|COM\d+(,\d+)?|[^:]+,\d+", url):
-        raise InputError(f"--connect {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device")
-    return url
+        kind = {"udp": "udpin"}.get(m.group(1), m.group(1))
+        if m.group(2).startswith("[") or m.group(2).count(":") > 1:
+            raise InputError(f"--connect {url!r}: IPv6 addresses are not supported (pymavlink links are IPv4); "
+                             "give an IPv4 address or a host name")
+        hp = re.fullmatch(r"([^:]*):([^:]*)", m.group(2))
+        if hp is None or not hp.group(1):
+            raise InputError(f"--connect {url!r}: expected {kind}:HOST:PORT, e.g. {kind}:127.0.0.1:14550")
+        host, port_text = hp.group(1), hp.group(2)
+        if not port_text.isdigit() or not 1 <= int(port_text) <= 65535:
+            raise InputError(f"--connect {url!r}: port {port_text!r} must be an integer in 1-65535")
+        if resolve:
+            try:
+                socket.getaddrinfo(host, int(port_text), socket.AF_INET, socket.SOCK_DGRAM if kind.startswith("udp")
+                                   else socket.SOCK_STREAM)
+            except (socket.gaierror, UnicodeError):
+                raise InputError(f"--connect {url!r}: host {host!r} cannot be resolved; give an IP address or a "
+                                 "name this machine resolves") from None
+        return LinkUrl(kind=kind, host=host, port=int(port_text))
+    if "://" in text or re.fullmatch(r"[a-z]+:.*", text) and not re.fullmatch(r"COM\d+(,\d+)?", text):
+        raise InputError(f"--connect {url!r}: unknown link type; expected {_FORMS}")
+    device, _, baud_text = text.partition(",")
+    if not device:
+        raise InputError(f"--connect {url!r}: expected {_FORMS}")
+    baud = 115200
+    if baud_text:
+        if not baud_text.isdigit() or int(baud_text) not in SERIAL_BAUDS:
+            raise InputError(f"--connect {url!r}: baud rate {baud_text!r} is not one of "
+                             f"{', '.join(map(str, SERIAL_BAUDS))}")
+        baud = int(baud_text)
+    if not re.fullmatch(r"COM\d+", device) and not os.path.exists(device):
+        raise InputError(f"--connect {url!r}: serial device {device} does not exist; expected {_FORMS}")
+    if os.path.isdir(device) or os.path.isfile(device):
+        raise InputError(f"--connect {url!r}: {device} is a {'directory' if os.path.isdir(device) else 'file'}, "
+                         f"not a serial device; expected {_FORMS}")
+    return LinkUrl(kind="serial", device=device, baud=baud)
+
+
+def normalise_url(url: str) -> str:
+    """The pymavlink form of a validated ``--connect`` URL (see :func:`parse_url`)."""
+    return parse_url(url, resolve=False).pymavlink
 
 
 def load_signing_key(path: str | Path) -> bytes:
@@ -91,15 +155,11 @@ class MavLink:
 
     def __init__(self, url: str, *, source_system: int = 255, source_component: int = 190,
                  signing_key: bytes | None = None, sign: bool = False):
-        self.url = normalise_url(url)
+        self.link_url = parse_url(url)
+        self.url = self.link_url.pymavlink
         if sign and signing_key is None:
             raise InputError("--sign needs --signing-key-file")
-        try:
-            self.conn = mavutil.mavlink_connection(self.url, source_system=source_system,
-                                                   source_component=source_component, dialect="ardupilotmega",
-                                                   autoreconnect=True)
-        except OSError as exc:
-            raise UploadError(f"{self.url}: cannot open the connection: {exc.strerror or exc}") from None
+        self.conn = self._open(source_system, source_component)
         self.mav = self.conn.mav
         self.mavlink = mavutil.mavlink
         if signing_key is not None:
@@ -107,6 +167,30 @@ class MavLink:
         self._last_heartbeat = 0.0
         self.sent = 0
         self.received = 0
+
+    def _open(self, source_system: int, source_component: int):
+        """Open the pymavlink connection; pymavlink's own prints (a TCP connect retry's "Connection
+        refused sleeping") go to stderr, so that stdout stays machine-readable."""
+        import contextlib
+        import sys
+
+        kw = {"source_system": source_system, "source_component": source_component, "dialect": "ardupilotmega"}
+        if self.link_url.kind == "serial":
+            kw["baud"] = self.link_url.baud
+        if self.link_url.kind == "tcp":
+            kw.update(retries=3, reconnect_delay=0.5)
+        else:
+            kw["autoreconnect"] = True
+        try:
+            with contextlib.redirect_stdout(sys.stderr):
+                return mavutil.mavlink_connection(self.url, **kw)
+        except ImportError:
+            raise UploadError(f"{self.url}: serial links need pyserial: pip install pyserial") from None
+        except OSError as exc:  # includes serial.SerialException and ConnectionRefusedError
+            reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+            raise UploadError(f"{self.url}: cannot open the connection: {reason}") from None
+        except ValueError as exc:
+            raise UploadError(f"{self.url}: cannot open the connection: {exc}") from None
 
     def close(self) -> None:
         try:

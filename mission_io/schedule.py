@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 
 from uavplan.errors import MissionFormatError, read_text_file
+from uavplan.units import w_to_dbm
 
 from .build import ScheduleRow
 
@@ -45,12 +46,22 @@ def read_schedule(path: str | Path) -> list[ScheduleRow]:
             continue
         if len(rec) != 4:
             raise MissionFormatError(f"{p}:{line_no}: expected 4 columns, got {len(rec)}")
-        try:
-            t_s, seq, power_w = float(rec[0]), int(rec[1]), float(rec[2])
-        except ValueError as exc:
-            raise MissionFormatError(f"{p}:{line_no}: {exc}") from None
+        for col, text in enumerate(rec):
+            kind = int if COLUMNS[col] == "seq" else float
+            try:
+                kind(text)
+            except ValueError:
+                raise MissionFormatError(f"{p}:{line_no}: column {COLUMNS[col]}: {text.strip()!r} is not "
+                                         f"{'an integer' if kind is int else 'a number'}") from None
+        t_s, seq, power_w, power_dbm = float(rec[0]), int(rec[1]), float(rec[2]), float(rec[3])
         if not (math.isfinite(t_s) and math.isfinite(power_w)) or power_w < 0:
             raise MissionFormatError(f"{p}:{line_no}: t_s and power_w must be finite, power_w >= 0")
+        if t_s < 0 or seq < 0:
+            raise MissionFormatError(f"{p}:{line_no}: t_s and seq must be >= 0")
+        expected_dbm = float(w_to_dbm(power_w))
+        if not (power_dbm == expected_dbm or abs(power_dbm - expected_dbm) <= 0.01):
+            raise MissionFormatError(f"{p}:{line_no}: power_dbm {rec[3].strip()} contradicts power_w {rec[2].strip()} "
+                                     f"({expected_dbm:.3f} dBm); fix one of them")
         if rows and t_s <= rows[-1].t_s:
             raise MissionFormatError(f"{p}:{line_no}: column t_s must increase")
         rows.append(ScheduleRow(t_s=t_s, seq=seq, power_w=power_w))

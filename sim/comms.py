@@ -50,7 +50,10 @@ def comms_along_track(model: LinkModel, track_t_s: np.ndarray, track_pos_m: np.n
     if track_t_s.size == 0 or track_t_s[0] > t[0] or track_t_s[-1] < t[-1]:
         # the flight does not cover the service window: evaluate where it does
         t = t[(t >= (track_t_s[0] if track_t_s.size else np.inf)) & (t <= (track_t_s[-1] if track_t_s.size else -np.inf))]
-    uav = np.column_stack([np.interp(t, track_t_s, track_pos_m[:, k]) for k in range(3)])
+    if track_t_s.size == 0:
+        uav = np.zeros((0, 3))
+    else:
+        uav = np.column_stack([np.interp(t, track_t_s, track_pos_m[:, k]) for k in range(3)])
     ship = _ship_at(model, t)
     slot = np.clip((t // model.slot_s).astype(int), 0, model.slots - 1)
     row = np.clip(np.searchsorted(schedule_t_s, t, side="right") - 1, 0, len(schedule_t_s) - 1)

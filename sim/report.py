@@ -45,7 +45,7 @@ from .fly import FlownTrack, fly_mission, mission_points_local
 from .timing import time_to_waypoint_s
 from uavplan.autopilot.params import GuidanceParams
 
-__all__ = ["CheckOptions", "CheckResult", "run_check", "write_check_outputs", "write_track_csv", "plot_check",
+__all__ = ["CheckOptions", "CheckResult", "match_inputs", "run_check", "write_check_outputs", "write_track_csv", "plot_check",
            "SCHEMA"]
 
 SCHEMA = "uavplan.check/1"
@@ -65,6 +65,7 @@ class CheckOptions:
     dt_s: float = 0.02
     wind_en_m_s: tuple[float, float] = (0.0, 0.0)
     launch_heading_deg: float = 0.0
+    max_flight_s: float = 6 * 3600.0            # a flight not finished by then FAILs ("did not finish")
 
 
 @dataclass
@@ -107,17 +108,80 @@ def _planned_lead_s(mission: Mission, frame: LocalFrame, params: GuidanceParams,
         return 0.0
 
 
+HOME_MISMATCH_M = 1000.0
+
+
+def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) -> list[str]:
+    """Check that the mission, the power schedule and the scenario belong together.
+
+    Errors (:class:`MissionValidationError`, exit 2): a schedule row whose seq is no NAV_WAYPOINT
+    of the mission (named: numbered for the other autopilot's seq convention — ArduPilot's home is
+    seq 0, PX4 has none — or for another mission), a row count other than the scenario's T slots
+    (T + 1 with the end row), slot times off the scenario's slot grid, and a home more than
+    1 km from the scenario's (the ground below the TBS) when a schedule claims the mission is a
+    plan of this scenario.  Returns warnings that say what is not checked."""
+    warnings: list[str] = []
+    sc = scenario
+    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    wire = mission.wire_items()
+    waypoint_seqs = {seq for seq, it in enumerate(wire) if it.command == MAV_CMD["NAV_WAYPOINT"]
+                     and seq >= mission.seq_offset}
+    home = mission.home if mission.autopilot == "ardupilot" else None
+    if home is None:
+        home = next((it for it in wire if it.command == MAV_CMD["NAV_TAKEOFF"] and (it.latitude_deg or it.longitude_deg)),
+                    None)
+    home_off_m = None
+    if home is not None and (home.latitude_deg or home.longitude_deg):
+        hx, hy, _ = frame.geodetic_to_local(home.latitude_deg, home.longitude_deg, sc.origin.alt_amsl_m)
+        tbs = sc.tbs.position_m
+        home_off_m = float(math.hypot(hx - tbs[0], hy - tbs[1]))
+    if not schedule:
+        if home_off_m is not None and home_off_m > HOME_MISMATCH_M:
+            warnings.append(f"the mission's home is {home_off_m / 1000:.1f} km from the scenario's TBS; a plan of "
+                            "this scenario starts below it")
+        return warnings
+    seqs = [r.seq for r in schedule]
+    missing = [q for q in seqs if q not in waypoint_seqs]
+    if missing:
+        hint = "another mission"
+        for shift, other in ((-1, "ardupilot"), (1, "px4")):
+            if all(q + shift in waypoint_seqs for q in seqs):
+                hint = (f"a {other}-numbered mission ({'ArduPilot keeps home at seq 0' if other == 'ardupilot' else 'PX4 has no home item'}) "
+                        f"while this mission is {mission.autopilot}-numbered; export the mission and the schedule "
+                        "together with the same --autopilot")
+        raise MissionValidationError(
+            f"power schedule: {len(missing)} of {len(seqs)} rows name a seq that is no NAV_WAYPOINT of the mission "
+            f"(first: seq {missing[0]}): the schedule is for {hint}")
+    slots, slot_s = sc.time.slots, sc.time.slot_s
+    if len(schedule) not in (slots, slots + 1):
+        raise MissionValidationError(
+            f"power schedule: {len(schedule)} rows, but the scenario has T = {slots} slots ({slots} rows, or "
+            f"{slots + 1} with the end row, expected): the schedule is of another scenario")
+    off = max(abs(r.t_s - k * slot_s) for k, r in enumerate(schedule))
+    if off > 1e-3:
+        k = max(range(len(schedule)), key=lambda k: abs(schedule[k].t_s - k * slot_s))
+        raise MissionValidationError(
+            f"power schedule: row {k + 1} starts at t = {schedule[k].t_s:g} s, but the scenario's slot "
+            f"{k + 1} starts at {k * slot_s:g} s (slot_s = {slot_s:g} s): the schedule is of another scenario")
+    if home_off_m is not None and home_off_m > HOME_MISMATCH_M:
+        raise MissionValidationError(
+            f"the mission's home is {home_off_m / 1000:.1f} km from the scenario's TBS, where a plan of this "
+            "scenario starts: the mission and its schedule are of another scenario (check against that one)")
+    return warnings
+
+
 def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
               schedule: list | None = None, options: CheckOptions = CheckOptions()) -> CheckResult:
     """Fly ``mission`` against ``scenario`` and produce the check document."""
     sc = scenario
+    input_warnings = match_inputs(mission, sc, schedule)
     frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
     model = link_model(sc)
     heading = options.launch_heading_deg
     track = fly_mission(mission, frame, params, wind_en_m_s=options.wind_en_m_s, dt_s=options.dt_s,
-                        launch_heading_deg=heading)
+                        launch_heading_deg=heading, max_time_s=options.max_flight_s)
     reasons: list[str] = []
-    notes: list[str] = []
+    notes: list[str] = list(input_warnings)
     slot_s = model.slot_s
     timing_tol = options.timing_tolerance_s if options.timing_tolerance_s is not None else timing_tolerance_s(slot_s)
     xtrack_tol = options.xtrack_tolerance_m if options.xtrack_tolerance_m is not None else 2.0 * params.WP_RADIUS
@@ -129,6 +193,15 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
         planned_of_seq = {}
         for r in schedule:
             planned_of_seq.setdefault(r.seq, r.t_s)
+        served = sched_p[: model.slots]
+        if np.max(served) > model.max_power_w * (1 + 1e-6):
+            k = int(np.argmax(served))
+            reasons.append(f"power schedule slot {k + 1}: {w_to_dbm(served[k]):.2f} dBm is above [uav] "
+                           f"max_tx_power_dbm = {sc.uav.max_tx_power_dbm:g} dBm")
+        energy_j = float(np.sum(served) * slot_s)
+        if energy_j > model.energy_budget_j * (1 + 1e-6):
+            reasons.append(f"power schedule: transmit energy {energy_j:.1f} J is above [uav] energy_budget_j = "
+                           f"{model.energy_budget_j:g} J")
     else:
         const_w = min(model.max_power_w, model.energy_budget_j / (model.slots * slot_s))
         sched_t, sched_p, planned_of_seq = np.array([0.0]), np.array([const_w]), {}
@@ -348,12 +421,10 @@ def _planned_min_rate(model, planned_local, planned_of_seq, items, sched_p, sche
 
 def write_check_outputs(directory: Path, result: CheckResult, scenario: Scenario) -> None:
     """``check.json``, ``track.csv`` and ``check.png`` into ``directory``."""
-    import json
+    from uavplan.output import dump_json
 
     frame = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_amsl_m)
-    with open(Path(directory) / "check.json", "w", encoding="utf-8") as fh:
-        json.dump(result.doc, fh, indent=1, allow_nan=False)
-        fh.write("\n")
+    (Path(directory) / "check.json").write_text(dump_json(result.doc, indent=1) + "\n", encoding="utf-8")
     (Path(directory) / "track.csv").write_text(write_track_csv(result, frame), encoding="utf-8")
     plot_check(result, scenario, Path(directory) / "check.png")
 

@@ -7,6 +7,7 @@ check; 4 vehicle/link error.  Tracebacks only with ``--debug``.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -46,6 +47,36 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+def _number(lo: float | None = None, hi: float | None = None, *, integer: bool = False, lo_open: bool = False,
+            unit: str = ""):
+    """An argparse ``type``: a finite number (an integer with ``integer``) in [lo, hi] ((lo, hi] with
+    ``lo_open``); argparse turns the ValueError into one line naming the option, exit 2."""
+    def parse(text: str):
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if integer else 'a number'}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number")
+        below = lo is not None and (value <= lo if lo_open else value < lo)
+        if below or (hi is not None and value > hi):
+            left = "(" if lo_open else "["
+            f = (lambda v: f"{int(v):d}") if integer else (lambda v: f"{v:g}")
+            span = (f"in {left}{f(lo)}, {f(hi)}]" if lo is not None and hi is not None else
+                    f"{'>' if lo_open else '>='} {f(lo)}" if lo is not None else f"<= {f(hi)}")
+            raise argparse.ArgumentTypeError(f"{text}: must be {span}{(' ' + unit) if unit else ''}")
+        return value
+
+    parse.__name__ = "integer" if integer else "number"
+    return parse
+
+
+MAX_WIND_M_S = 100.0
+SPEED = _number(0.0, 150.0, lo_open=True, unit="m/s")
+HEADING = _number(-360.0, 360.0, unit="degrees")
+WORKERS = _number(1, 1024, integer=True)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="uavplan", description="Communication-aware trajectory and power planning "
                      "for fixed-wing UAVs relaying broadband to ships.")
@@ -77,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", required=True, choices=("plan", "wpl", "geojson", "kml", "csv"))
     p.add_argument("-o", "--output", required=True, type=Path, help="output file")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
-    p.add_argument("--launch-heading", type=float, metavar="DEG",
+    p.add_argument("--launch-heading", type=HEADING, metavar="DEG",
                    help="heading of the aircraft at arming, for the launch lead (default: [flight] launch_heading_deg)")
     _export_options(p)
 
@@ -94,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="run a grid / random-scene sweep of plans (resumable, parallel)")
     p.add_argument("sweep", type=Path, help="sweep TOML (see 'uavplan.sweep')")
     p.add_argument("--out", type=Path, required=True, help="output directory; re-running resumes it")
-    p.add_argument("--workers", type=int, help="local worker processes (default: the machine's cores)")
+    p.add_argument("--workers", type=WORKERS, help="local worker processes (default: the machine's cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed scheduler (uavplan[dask])")
 
     p = sub.add_parser("reproduce", help="regenerate the seed paper's Figs. 3-8 (PNG + CSV)")
@@ -102,9 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--figures", default=",".join(("fig3", "fig4", "fig5", "fig6", "fig7", "fig8")),
                    help="comma-separated subset of fig3..fig8 (default: all)")
     p.add_argument("--quick", action="store_true", help="fewer random scenes for fig8 (10 instead of 100)")
-    p.add_argument("--monte-carlo", type=int, nargs="?", const=1000, default=0, metavar="ROUNDS",
+    p.add_argument("--monte-carlo", type=_number(1, 10_000_000, integer=True), nargs="?", const=1000, default=0, metavar="ROUNDS",
                    help="also estimate the min rate by Monte Carlo (default 1000 rounds, as the paper)")
-    p.add_argument("--workers", type=int, help="local worker processes (default: the machine's cores)")
+    p.add_argument("--workers", type=WORKERS, help="local worker processes (default: the machine's cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed scheduler (uavplan[dask])")
 
     p = sub.add_parser("bench", help="benchmark solvers, the ergodic-rate evaluator and the simulator")
@@ -121,13 +152,13 @@ def _check_options(p: argparse.ArgumentParser) -> None:
                    help="the vehicle's parameters: ArduPilot .parm (NAME VALUE) or Mission Planner (NAME,VALUE)")
     g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override one parameter (ArduPilot name), e.g. --param ROLL_LIMIT_DEG=35; repeatable")
-    g.add_argument("--wind", type=str, metavar="E,N", help="constant wind towards east,north [m/s]")
-    g.add_argument("--rate-tolerance", type=float, default=0.05, metavar="BPS_HZ",
+    g.add_argument("--wind", type=str, metavar="E,N", help="constant wind towards east,north [m/s], e.g. --wind 3,2 (a negative east: --wind=-3,2)")
+    g.add_argument("--rate-tolerance", type=_number(0.0, 100.0, unit="bit/s/Hz"), default=0.05, metavar="BPS_HZ",
                    help="allowed shortfall of the flown min rate vs the planned min (default: %(default)s)")
-    g.add_argument("--timing-tolerance", type=float, metavar="S",
+    g.add_argument("--timing-tolerance", type=_number(0.0, 3600.0, lo_open=True, unit="s"), metavar="S",
                    help="allowed waypoint arrival error (default: the scenario's [flight] timing_margin_s, "
                         "else max(5 s, 10%% of a slot))")
-    g.add_argument("--launch-heading", type=float, metavar="DEG",
+    g.add_argument("--launch-heading", type=HEADING, metavar="DEG",
                    help="heading of the aircraft at arming (default: [flight] launch_heading_deg, 0 = north)")
 
 
@@ -150,19 +181,27 @@ def _run_check(mission, scenario, args, schedule, params=None):
     from sim.report import CheckOptions, run_check
 
     params = params or _vehicle_params(scenario, args)
+    timing = args.timing_tolerance
+    if timing is None and scenario.flight.timing_margin_s != "auto":
+        timing = float(scenario.flight.timing_margin_s)
+    options = CheckOptions(rate_tolerance_bps_hz=args.rate_tolerance, timing_tolerance_s=timing,
+                           wind_en_m_s=_wind(args), launch_heading_deg=_launch_heading(scenario, args))
+    return run_check(mission, scenario, params, schedule=schedule, options=options)
+
+
+def _wind(args) -> tuple[float, float]:
+    """``--wind E,N`` [m/s], validated."""
     wind = (0.0, 0.0)
     if args.wind:
         try:
             we, wn = (float(x) for x in args.wind.split(","))
         except ValueError:
             raise InputError(f"--wind {args.wind!r}: expected E,N in m/s, e.g. --wind 3,-2") from None
+        if not (math.isfinite(we) and math.isfinite(wn)) or math.hypot(we, wn) > MAX_WIND_M_S:
+            raise InputError(f"--wind {args.wind!r}: give finite east,north components of at most "
+                             f"{MAX_WIND_M_S:g} m/s in all (a wind above the airspeed is allowed: the check fails it)")
         wind = (we, wn)
-    timing = args.timing_tolerance
-    if timing is None and scenario.flight.timing_margin_s != "auto":
-        timing = float(scenario.flight.timing_margin_s)
-    options = CheckOptions(rate_tolerance_bps_hz=args.rate_tolerance, timing_tolerance_s=timing,
-                           wind_en_m_s=wind, launch_heading_deg=_launch_heading(scenario, args))
-    return run_check(mission, scenario, params, schedule=schedule, options=options)
+    return wind
 
 
 def _check_summary(doc) -> list[str]:
@@ -181,12 +220,12 @@ def _link_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--connect", required=True, metavar="URL",
                    help="udpin:HOST:PORT (the vehicle connects to us, as ArduPilot SITL), udpout:HOST:PORT "
                         "(the vehicle listens), tcp:HOST:PORT or a serial device")
-    g.add_argument("--target-system", type=int, metavar="ID", help="autopilot system id (default: the first heard)")
-    g.add_argument("--target-component", type=int, metavar="ID", help="autopilot component id")
-    g.add_argument("--timeout", type=float, default=1.5, metavar="S",
+    g.add_argument("--target-system", type=_number(1, 255, integer=True), metavar="ID", help="autopilot system id (default: the first heard)")
+    g.add_argument("--target-component", type=_number(0, 255, integer=True), metavar="ID", help="autopilot component id")
+    g.add_argument("--timeout", type=_number(0.0, 60.0, lo_open=True, unit="s"), default=1.5, metavar="S",
                    help="silence before a resend (default: %(default)s s)")
-    g.add_argument("--retries", type=int, default=5, help="resends in a row before giving up (default: %(default)s)")
-    g.add_argument("--wait", type=float, metavar="S",
+    g.add_argument("--retries", type=_number(0, 1000, integer=True), default=5, help="resends in a row before giving up (default: %(default)s)")
+    g.add_argument("--wait", type=_number(0.0, 3600.0, lo_open=True, unit="s"), metavar="S",
                    help="how long to wait for the autopilot's heartbeat (default: timeout x (retries + 1))")
     g.add_argument("--signing-key-file", type=Path, metavar="FILE",
                    help="MAVLink 2 signing key: 32 raw bytes, 64 hex digits or a passphrase (never printed)")
@@ -216,18 +255,18 @@ def _export_options(p: argparse.ArgumentParser) -> None:
                    help="ArduPilot keeps home at seq 0; PX4 has no home item (default: %(default)s)")
     g.add_argument("--frame", choices=("relative", "amsl"), default="relative",
                    help="waypoint altitudes relative to home or above mean sea level (default: %(default)s)")
-    g.add_argument("--airspeed-min", type=float, metavar="M_S",
+    g.add_argument("--airspeed-min", type=SPEED, metavar="M_S",
                    help="vehicle AIRSPEED_MIN [m/s] (default: [uav] speed_min_m_s)")
-    g.add_argument("--airspeed-max", type=float, metavar="M_S",
+    g.add_argument("--airspeed-max", type=SPEED, metavar="M_S",
                    help="vehicle AIRSPEED_MAX [m/s] (default: [uav] speed_max_m_s)")
-    g.add_argument("--transit-speed", type=float, metavar="M_S",
+    g.add_argument("--transit-speed", type=SPEED, metavar="M_S",
                    help="airspeed from takeoff to the first slot (default: middle of the airspeed range)")
-    g.add_argument("--takeoff-alt", type=float, metavar="M", help="NAV_TAKEOFF height above home (default: 100)")
+    g.add_argument("--takeoff-alt", type=_number(0.0, 10_000.0, lo_open=True, unit="m"), metavar="M", help="NAV_TAKEOFF height above home (default: 100)")
     g.add_argument("--speed-policy", choices=("refuse", "clamp"), default="refuse",
                    help="a leg speed outside the airspeed range: refuse the export or clamp it (default: %(default)s)")
-    g.add_argument("--reduce-tolerance-m", type=float, metavar="M",
+    g.add_argument("--reduce-tolerance-m", type=_number(0.0, 100_000.0, lo_open=True, unit="m"), metavar="M",
                    help="drop slot waypoints while the timed path stays within M metres of the plan")
-    g.add_argument("--speed-lead", type=float, metavar="S",
+    g.add_argument("--speed-lead", type=_number(0.0, 60.0, unit="s"), metavar="S",
                    help="lead the speed commands by the autopilot's speed-loop time constant (ArduPlane: about "
                         "TECS_TIME_CONST, 5 s); default 0 = command the leg-average speeds")
 
@@ -316,6 +355,27 @@ def _progress(desc: str):
     return bar
 
 
+class StageError(UavplanError):
+    """A stage after the solve (export, check) failed; the solved plan was written."""
+
+    exit_code = 5
+
+
+def _run_stage(name: str, stage: Path, fn, debug: bool):
+    """Run one later stage of ``plan``; on failure remove what it wrote and return the error text."""
+    before = {p.name for p in stage.iterdir()}
+    try:
+        return fn(), None
+    except Exception as exc:  # noqa: BLE001 - a failed later stage must not lose the solved plan
+        if debug:
+            raise
+        for p in stage.iterdir():
+            if p.name not in before:
+                p.unlink()
+        what = str(exc) if isinstance(exc, UavplanError) else f"internal error {type(exc).__name__}: {exc}"
+        return None, f"{name} failed: {what}"
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     from mission_io.export import export_files, make_export
     from sim.report import write_check_outputs
@@ -329,27 +389,40 @@ def cmd_plan(args: argparse.Namespace) -> int:
     check_output_dir(args.out, force=args.force)
     params = _vehicle_params(scenario, args)
     heading = _launch_heading(scenario, args)
+    if args.wind:
+        _wind(args)  # a bad --wind is refused before the solve
     bar = _progress("planning")
     try:
         outcome = make_plan(scenario, method=args.method, progress=bar.update, params=params)
     finally:
         bar.close()
     doc = outcome.doc
-    with staged_output(args.out, force=args.force) as stage:
+    failure = exp = check = None
+    inputs = [args.scenario] if args.scenario else []
+    with staged_output(args.out, force=args.force, command="plan", inputs=inputs) as stage:
         write_result(stage / "result.json", doc)
-        plan_data = read_result(stage / "result.json")  # export exactly what result.json says
-        exp = make_export(plan_data, **_export_kwargs(args), params=params, launch_heading_deg=heading)
-        export_files(stage, exp, plan_data, doc)
         baselines = {name: run.trajectory.pos_m for name, run in outcome.plan.baselines.items()
                      if name != "power_only"}
         plot_plan(doc, stage / "plan.png", baselines=baselines)
-        check = None
-        if not args.no_check:
-            check = _run_check(exp.mission, outcome.scenario, args, exp.schedule, params=params)
-            write_check_outputs(stage, check, outcome.scenario)
+
+        def export():
+            plan_data = read_result(stage / "result.json")  # export exactly what result.json says
+            e = make_export(plan_data, **_export_kwargs(args), params=params, launch_heading_deg=heading)
+            export_files(stage, e, plan_data, doc)
+            return e
+
+        exp, failure = _run_stage("export", stage, export, args.debug)
+        if exp is not None and not args.no_check:
+            def run():
+                c = _run_check(exp.mission, outcome.scenario, args, exp.schedule, params=params)
+                write_check_outputs(stage, c, outcome.scenario)
+                return c
+
+            check, failure = _run_stage("check", stage, run, args.debug)
         written = sorted(p.name for p in stage.iterdir())
     print(format_summary(doc))
-    print("\n".join(_export_summary(exp)))
+    if exp is not None:
+        print("\n".join(_export_summary(exp)))
     if check is not None:
         print("\n".join(_check_summary(check.doc)))
         if not check.passed:
@@ -358,6 +431,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
                     "the reasons above name what breaks; plan with the vehicle's own parameters (--params)")
             print(f"  the written mission is NOT flyable as planned (see check.json): {hint}")
     print(f"  wrote {', '.join(str(args.out / name) for name in written)}")
+    if failure is not None:
+        raise StageError(f"the plan is solved and kept in {args.out / 'result.json'}, but the {failure}")
     # an autopilot-model plan promises that it flies as planned: a failed check is a failed plan (exit 3);
     # a paper-model plan is not made to be flown, its check only informs
     if check is not None and not check.passed and outcome.scenario.flight.model == "autopilot":
@@ -386,12 +461,23 @@ def cmd_check(args: argparse.Namespace) -> int:
     schedule = read_schedule(sched_path) if sched_path else None
     check_output_dir(args.out, force=args.force)
     result = _run_check(mission, scenario, args, schedule)
-    with staged_output(args.out, force=args.force) as stage:
+    inputs = [args.mission, args.scenario] + ([sched_path] if sched_path else [])
+    with staged_output(args.out, force=args.force, command="check", inputs=inputs) as stage:
         write_check_outputs(stage, result, scenario)
     print(f"uavplan check {args.mission}: {result.doc['verdict']}")
     print("\n".join(_check_summary(result.doc)))
     print(f"  wrote {args.out / 'check.json'}, {args.out / 'track.csv'}, {args.out / 'check.png'}")
     return 0 if result.passed else 3
+
+
+def _check_output_file(path: Path, force: bool) -> None:
+    """Refuse an output file that cannot be written, before any work (the write re-checks)."""
+    if path.is_dir():
+        raise InputError(f"-o {path}: is a directory; give a file name")
+    if path.exists() and not force:
+        raise InputError(f"-o {path}: file exists; choose another name or add --force to overwrite it")
+    if not path.resolve().parent.is_dir():
+        raise InputError(f"-o {path}: directory {path.resolve().parent} does not exist")
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -402,8 +488,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     from .output import write_file_atomically
     from .result import read_result
 
-    if args.output.exists() and not args.force:
-        raise InputError(f"{args.output}: file exists; choose another name or add --force to overwrite it")
+    _check_output_file(args.output, args.force)
     plan_data = read_result(args.result)
     doc = json.loads(args.result.read_text(encoding="utf-8"))
     exp = make_export(plan_data, **_export_kwargs(args),
@@ -415,9 +500,9 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_upload(args: argparse.Namespace) -> int:
-    import json
-
     from mission_io.vehicle_io import read_mission_file, upload_and_verify
+
+    from .output import dump_json
 
     mission = read_mission_file(args.mission)
     link, settings, wait_s = _open_link(args)
@@ -436,7 +521,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
         bar.close()
         link.close()
     if args.json:
-        print(json.dumps(report))
+        print(dump_json(report), file=args.stdout)
     else:
         t = report["target"]
         print(f"uploaded {report['items']} items to system {t['system']}/{t['component']} ({t['flavour']}) in "
@@ -448,16 +533,13 @@ def cmd_upload(args: argparse.Namespace) -> int:
 
 
 def cmd_download(args: argparse.Namespace) -> int:
-    import json
-
     from mission_io.qgc_plan import write_plan
     from mission_io.vehicle_io import download_to_mission
     from mission_io.wpl import write_wpl
 
-    from .output import write_file_atomically
+    from .output import dump_json, write_file_atomically
 
-    if args.output.exists() and not args.force:
-        raise InputError(f"{args.output}: file exists; choose another name or add --force to overwrite it")
+    _check_output_file(args.output, args.force)
     fmt = args.format or ("plan" if args.output.suffix.lower() == ".plan" else "wpl")
     link, settings, wait_s = _open_link(args)
     try:
@@ -469,7 +551,7 @@ def cmd_download(args: argparse.Namespace) -> int:
     write_file_atomically(args.output, text, force=args.force)
     info["output"] = str(args.output)
     if args.json:
-        print(json.dumps(info))
+        print(dump_json(info), file=args.stdout)
     else:
         print(f"downloaded {info['items']} items from system {info['target']['system']} ({info['target']['flavour']}) "
               f"into {args.output} ({fmt})")
@@ -505,6 +587,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     figures = [f.strip() for f in args.figures.split(",") if f.strip()]
     unknown = [f for f in figures if f not in FIGURES]
+    if not figures:
+        raise InputError(f"--figures {args.figures!r}: name at least one of {','.join(FIGURES)}")
     if unknown:
         raise InputError(f"--figures {','.join(unknown)}: unknown; choose from {','.join(FIGURES)}")
     bars: dict[str, Any] = {}
@@ -549,23 +633,42 @@ COMMANDS = {"plan": cmd_plan, "check": cmd_check, "export": cmd_export, "upload"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI.  Every failure is one line on stderr and an exit code (docs/ERRORS.md); with
+    ``--json``, stdout carries exactly one JSON object (anything else printed goes to stderr)."""
+    import contextlib
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.stdout = sys.stdout
+    quiet = contextlib.redirect_stdout(sys.stderr) if getattr(args, "json", False) else contextlib.nullcontext()
     try:
-        return COMMANDS[args.command](args)
+        with quiet:
+            return COMMANDS[args.command](args)
     except UavplanError as exc:
         if args.debug:
             raise
-        if getattr(args, "json", False):
-            import json
-
-            print(json.dumps({"status": "error", "error": str(exc), "exit_code": exc.exit_code}))
-        print(f"uavplan: error: {exc}", file=sys.stderr)
-        return exc.exit_code
+        return _fail(args, str(exc), exc.exit_code)
     except KeyboardInterrupt:
         print("uavplan: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
         return 0
+    except MemoryError:
+        if args.debug:
+            raise
+        return _fail(args, "out of memory; reduce the problem (fewer slots, points or rounds)", 1)
+    except Exception as exc:  # noqa: BLE001 - a bug: one line, the traceback with --debug
+        if args.debug:
+            raise
+        return _fail(args, f"internal error {type(exc).__name__}: {exc} — a bug in uavplan; rerun with --debug "
+                     "for the traceback and report it", 1)
 
 
+def _fail(args, message: str, code: int) -> int:
+    message = " ".join(message.split()) if "\n" in message else message
+    if getattr(args, "json", False):
+        from .output import dump_json
+
+        print(dump_json({"status": "error", "error": message, "exit_code": code}), file=args.stdout)
+    print(f"uavplan: error: {message}", file=sys.stderr)
+    return code

@@ -1,7 +1,8 @@
 """The exception hierarchy.  Messages name the field, the value and the fix.
 
-The CLI maps each class to an exit code (see :mod:`uavplan.cli`): input errors exit 2,
-infeasible plans and failed checks exit 3, vehicle/link errors exit 4.
+The CLI maps each class to an exit code (see :mod:`uavplan.cli` and docs/ERRORS.md): input
+errors exit 2, infeasible plans and failed checks exit 3, vehicle/link/scheduler errors exit 4,
+a later stage of ``plan`` failing after the solve exits 5.
 """
 
 from __future__ import annotations
@@ -49,10 +50,14 @@ class MissionValidationError(UavplanError, ValueError):
     exit_code = 2
 
 
-class UploadError(UavplanError):
-    """The link or the vehicle failed during a mission transfer."""
+class LinkError(UavplanError):
+    """A link or a remote peer failed: a vehicle, a MAVLink link, a Dask scheduler."""
 
     exit_code = 4
+
+
+class UploadError(LinkError):
+    """The link or the vehicle failed during a mission transfer."""
 
 
 def read_text_file(path, error_cls: type[UavplanError], what: str = "file") -> str:

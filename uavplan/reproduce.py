@@ -26,6 +26,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .errors import InputError
+from .output import dump_json
 from .paper_figures import figure_points
 from .scenario import PRESETS
 from .sweep import SweepSpec, run_sweep
@@ -129,7 +131,7 @@ def _fig7(out: Path, cache: Path) -> dict[str, Any]:
             docs[method] = json.loads(f.read_text(encoding="utf-8"))
         else:
             docs[method] = make_plan(PRESETS["paper-model"], method=method).doc
-            f.write_text(json.dumps(docs[method]), encoding="utf-8")
+            f.write_text(dump_json(docs[method]), encoding="utf-8")
     fig, ax = plt.subplots(figsize=(8, 5.5))
     d = docs["fast"]
     ship = np.array([s["ship_m"] for s in d["slots"]]) / 1e3
@@ -203,7 +205,13 @@ def reproduce(out_dir: str | Path, *, figures=FIGURES, quick: bool = False, mont
               ) -> dict[str, Any]:
     """Regenerate the figures into ``out_dir``; returns a summary per figure."""
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory; give a directory (re-running reuses it)")
+    if not out.resolve().parent.is_dir():
+        raise InputError(f"--out {out}: parent directory {out.resolve().parent} does not exist")
     cache = out / ".sweeps"
+    if cache.exists() and not cache.is_dir():
+        raise InputError(f"--out {out}: {cache} is not a directory; this is not a reproduce directory")
     cache.mkdir(parents=True, exist_ok=True)
     summary: dict[str, Any] = {}
     titles = {

@@ -241,9 +241,9 @@ def result_dict(scenario: Scenario, model: LinkModel, plan: Plan, *, params=None
 
 def write_result(path: Path, doc: dict[str, Any]) -> None:
     """Write ``result.json`` (UTF-8, indented, no NaN)."""
-    with open(path, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh, indent=1, allow_nan=False)
-        fh.write("\n")
+    from .output import dump_json
+
+    Path(path).write_text(dump_json(doc, indent=1) + "\n", encoding="utf-8")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -55,6 +55,9 @@ __all__ = [
 ]
 
 
+MAX_POSITION_M = 2.0e6  # |x|, |y|, |z| of a position in the local frame
+
+
 def _spec(doc: str, kind: str = "float", *, lo=None, hi=None, lo_open=False, hi_open=False,
           choices=None) -> dict:
     """Field metadata: documentation, value kind and range (checked by ``_check_field``)."""
@@ -121,6 +124,9 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
         for v in value:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ScenarioError(f"{where} = {value!r}: every element must be a finite number")
+            if abs(v) > MAX_POSITION_M:
+                raise ScenarioError(f"{where} = {value!r}: every element must be within +-{MAX_POSITION_M:g} m of "
+                                    "the origin (the local frame is a tangent plane; move [origin] instead)")
             out.append(float(v))
         return tuple(out)
     else:  # pragma: no cover - programming error
@@ -183,15 +189,15 @@ class Uav(_Section):
     max_tx_power_dbm: float = field(default=40.0, metadata=_spec(
         "UAV maximum transmit power P_max [dBm]", lo=-30.0, hi=70.0))
     energy_budget_j: float = field(default=4000.0, metadata=_spec(
-        "communication energy budget E0 over the whole service time [J]", lo=0.0, lo_open=True))
+        "communication energy budget E0 over the whole service time [J]", lo=0.0, lo_open=True, hi=1e9))
     speed_min_m_s: float = field(default=10.0, metadata=_spec(
-        "minimum airspeed v_min [m/s]", lo=0.0, lo_open=True))
+        "minimum airspeed v_min [m/s]", lo=0.0, lo_open=True, hi=400.0))
     speed_max_m_s: float = field(default=60.0, metadata=_spec(
         "maximum airspeed v_max [m/s]", lo=0.0, lo_open=True, hi=400.0))
     accel_max_m_s2: float = field(default=10.0, metadata=_spec(
         "maximum acceleration magnitude a_max [m/s^2]", lo=0.0, lo_open=True, hi=100.0))
     altitude_min_m: float = field(default=2600.0, metadata=_spec(
-        "minimum flight height z_min, local frame [m]", lo=0.0, lo_open=True))
+        "minimum flight height z_min, local frame [m]", lo=0.0, lo_open=True, hi=30000.0))
     altitude_max_m: float = field(default=5000.0, metadata=_spec(
         "maximum flight height z_max, local frame [m]", lo=0.0, lo_open=True, hi=30000.0))
     speed_between_slots: bool = field(default=True, metadata=_spec(
@@ -234,7 +240,7 @@ class SatelliteUsers(_Section):
         'distance offset in a seeded uniformly random direction per slot (the paper\'s random scenes)',
         "str", choices=("alternating", "constant", "random")))
     offset_m: float = field(default=8000.0, metadata=_spec(
-        "horizontal distance between the served ship and the protected user [m]", lo=0.0))
+        "horizontal distance between the served ship and the protected user [m]", lo=0.0, hi=1e6))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -255,7 +261,7 @@ class Channel(_Section):
     pathloss_db_at_ref: float = field(default=116.7, metadata=_spec(
         "path loss A0 at the reference distance [dB]", lo=0.0, hi=300.0))
     ref_distance_m: float = field(default=2600.0, metadata=_spec(
-        "reference distance d0 of the path-loss model [m]", lo=0.0, lo_open=True))
+        "reference distance d0 of the path-loss model [m]", lo=0.0, lo_open=True, hi=1e6))
     pathloss_exponent: float = field(default=1.5, metadata=_spec(
         "path-loss exponent varsigma (path loss grows by 10*varsigma dB per decade)", lo=1.0, hi=6.0))
     shadowing_std_db: float = field(default=0.1, metadata=_spec(
@@ -269,9 +275,9 @@ class Channel(_Section):
         "interference power limit I0 at each protected satellite user [dBm]", lo=-250.0, hi=60.0))
     carrier_hz: float = field(default=5.0e9, metadata=_spec(
         "carrier frequency [Hz] (informational: the path-loss model is given by A0 and d0)",
-        lo=0.0, lo_open=True))
+        lo=0.0, lo_open=True, hi=1e12))
     bandwidth_hz: float = field(default=5.0e6, metadata=_spec(
-        "channel bandwidth, converts spectral efficiency to throughput [Hz]", lo=0.0, lo_open=True))
+        "channel bandwidth, converts spectral efficiency to throughput [Hz]", lo=0.0, lo_open=True, hi=1e12))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -293,7 +299,7 @@ class Solver(_Section):
         "str", choices=("fast", "paper")))
     seed: int = field(default=0, metadata=_spec(
         "seed of every random draw of the scenario (shadowing, random satellite users)", "int",
-        lo=0))
+        lo=0, hi=2**32 - 1))
     max_iterations: int = field(default=50, metadata=_spec(
         "maximum outer iterations L0 of the alternation", "int", lo=1, hi=10000))
     tolerance: float = field(default=1.0e-3, metadata=_spec(
@@ -336,7 +342,7 @@ class Flight(_Section):
         "SITL's default: 0, north) [deg]", lo=-360.0, hi=360.0))
     timing_margin_s: Any = field(default="auto", metadata=_spec(
         'tau: the guarantees hold for waypoint arrivals up to this far off plan; "auto" = the '
-        "check's timing tolerance, max(5 s, 10 % of a slot) [s]", "auto_float", lo=0.0))
+        "check's timing tolerance, max(5 s, 10 % of a slot) [s]", "auto_float", lo=0.0, hi=3600.0))
     position_margin_m: Any = field(default="auto", metadata=_spec(
         'eps: how far the flown path may stray from the straight legs; "auto" = measured by flying '
         "a limit-case mission in the simulator [m]", "auto_float", lo=0.0, hi=10000.0))

@@ -47,7 +47,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .errors import InfeasibleError, InputError, ScenarioError, read_text_file
+from .errors import InfeasibleError, InputError, LinkError, ScenarioError, read_text_file
+from .output import dump_json
 from .scenario import PRESETS, Scenario, load_scenario, scenario_from_dict, scenario_to_dict
 
 __all__ = ["SweepSpec", "load_sweep", "expand_points", "run_point", "run_sweep", "RESULT_COLUMNS"]
@@ -82,29 +83,78 @@ def point_id(overrides: dict[str, Any], method: str) -> str:
     return hashlib.sha1(blob.encode("utf-8")).hexdigest()[:16]
 
 
-def expand_points(fixed: dict[str, Any], grid: dict[str, list], random: dict[str, Any] | None) -> list[dict[str, Any]]:
-    """The grid's Cartesian product (times the random scenes), each with the fixed overrides."""
+MAX_POINTS = 100_000  # plans per sweep (points x methods); a larger study is split into sweeps
+RANDOM_KEYS = ("count", "seed", "seed_offset", "uniform", "choice")
+
+
+def _table(value: Any, where: str) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise InputError(f"{where} = {value!r}: expected a table of dotted scenario keys")
+    return value
+
+
+def _count_int(value: Any, where: str, *, lo: int, hi: int | None = None) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < lo or (hi is not None and value > hi):
+        span = f"an integer >= {lo}" if hi is None else f"an integer in [{lo}, {hi}]"
+        raise InputError(f"{where} = {value!r}: must be {span}")
+    return value
+
+
+def _finite(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def expand_points(fixed: dict[str, Any], grid: dict[str, list], random: dict[str, Any] | None, *,
+                  methods: int = 1) -> list[dict[str, Any]]:
+    """The grid's Cartesian product (times the random scenes), each with the fixed overrides.
+
+    Everything is validated before anything is expanded: the tables' types, ``[sweep.random]``'s
+    keys (count, seeds, ``uniform`` bounds finite with low <= high, ``choice`` lists), and the
+    number of plans (points x ``methods``) against :data:`MAX_POINTS`."""
+    fixed = _table(fixed, "[sweep.set]")
+    grid = _table(grid, "[sweep.grid]")
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise InputError(f"[sweep.grid] {key} = {values!r}: expected a non-empty list")
     keys = list(grid)
+    n_combos = math.prod(len(grid[k]) for k in keys) if keys else 1
+    count, uniform, choice = 1, {}, {}
+    if random is not None:
+        if not isinstance(random, dict):
+            raise InputError(f"[sweep.random] = {random!r}: expected a table")
+        for key in random:
+            if key not in RANDOM_KEYS:
+                raise InputError(f"unknown key [sweep.random] {key}; valid: {', '.join(RANDOM_KEYS)}")
+        count = _count_int(random.get("count", 0), "[sweep.random] count", lo=1, hi=MAX_POINTS)
+        seed = _count_int(random.get("seed", 0), "[sweep.random] seed", lo=0)
+        offset = _count_int(random.get("seed_offset", 0), "[sweep.random] seed_offset", lo=0, hi=2**31 - 1 - count)
+        uniform = _table(random.get("uniform"), "[sweep.random.uniform]")
+        choice = _table(random.get("choice"), "[sweep.random.choice]")
+        for key, bounds in uniform.items():
+            if not (isinstance(bounds, list) and len(bounds) == 2 and all(_finite(b) for b in bounds)):
+                raise InputError(f"[sweep.random.uniform] {key} = {bounds!r}: expected [low, high], two finite numbers")
+            if bounds[0] > bounds[1]:
+                raise InputError(f"[sweep.random.uniform] {key} = {bounds!r}: low is above high; "
+                                 f"write [{bounds[1]!r}, {bounds[0]!r}]")
+        for key, options in choice.items():
+            if not (isinstance(options, list) and options):
+                raise InputError(f"[sweep.random.choice] {key} = {options!r}: expected a non-empty list")
+    total = n_combos * count * methods
+    if total > MAX_POINTS:
+        raise InputError(f"the sweep has {total:,} plans ({n_combos:,} grid points x {count:,} random scenes x "
+                         f"{methods} method(s)); the limit is {MAX_POINTS:,}: split it into several sweeps")
     combos = [dict(zip(keys, vals)) for vals in itertools.product(*(grid[k] for k in keys))] if keys else [{}]
     scenes: list[dict[str, Any]] = [{}]
-    if random:
-        count = random.get("count", 0)
-        if not isinstance(count, int) or isinstance(count, bool) or count < 1:
-            raise InputError(f"[sweep.random] count = {count!r}: must be a positive integer")
-        rng = np.random.default_rng(random.get("seed", 0))
-        offset = int(random.get("seed_offset", 0))
-        uniform = random.get("uniform", {}) or {}
-        choice = random.get("choice", {}) or {}
+    if random is not None:
+        rng = np.random.default_rng(seed)
         scenes = []
         for k in range(count):
             scene: dict[str, Any] = {"solver.seed": offset + k}
             for key, bounds in uniform.items():
-                if not (isinstance(bounds, list) and len(bounds) == 2):
-                    raise InputError(f"[sweep.random.uniform] {key} = {bounds!r}: expected [low, high]")
                 scene[key] = float(rng.uniform(bounds[0], bounds[1]))
             for key, options in choice.items():
-                if not (isinstance(options, list) and options):
-                    raise InputError(f"[sweep.random.choice] {key} = {options!r}: expected a non-empty list")
                 scene[key] = options[int(rng.integers(len(options)))]
             scenes.append(scene)
     return [{**fixed, **combo, **scene} for combo in combos for scene in scenes]
@@ -134,19 +184,25 @@ def load_sweep(path: str | Path) -> SweepSpec:
     for key in sw:
         if key not in known:
             raise InputError(f"{p}: unknown key [sweep] {key}; valid: {', '.join(sorted(known))}")
+    if "base" in sw and not (isinstance(sw["base"], str) and sw["base"].strip()):
+        raise InputError(f"{p}: [sweep] base = {sw['base']!r}: expected the path of a scenario TOML")
+    if "name" in sw and not (isinstance(sw["name"], str) and sw["name"].strip()):
+        raise InputError(f"{p}: [sweep] name = {sw['name']!r}: expected a non-empty string")
+    if not isinstance(sw.get("check", False), bool):
+        raise InputError(f"{p}: [sweep] check = {sw['check']!r}: expected true or false")
     base = load_scenario(p.parent / sw["base"]) if "base" in sw else PRESETS["paper"]
     methods = sw.get("methods", ["fast"])
-    if not isinstance(methods, list) or not methods or any(m not in ("fast", "paper") for m in methods):
-        raise InputError(f"{p}: [sweep] methods = {methods!r}: a list of \"fast\" and/or \"paper\"")
-    grid = sw.get("grid", {}) or {}
-    for key, values in grid.items():
-        if not isinstance(values, list) or not values:
-            raise InputError(f"{p}: [sweep.grid] {key} = {values!r}: expected a non-empty list")
-    points = expand_points(sw.get("set", {}) or {}, grid, sw.get("random"))
-    _check_points(base, points, str(p))
+    if not isinstance(methods, list) or not methods or any(m not in ("fast", "paper") for m in methods) \
+            or len(set(methods)) != len(methods):
+        raise InputError(f"{p}: [sweep] methods = {methods!r}: a list of \"fast\" and/or \"paper\", each once")
     rounds = sw.get("monte_carlo_rounds", 0)
-    if not isinstance(rounds, int) or rounds < 0:
-        raise InputError(f"{p}: [sweep] monte_carlo_rounds = {rounds!r}: a non-negative integer")
+    if not isinstance(rounds, int) or isinstance(rounds, bool) or not 0 <= rounds <= 10_000_000:
+        raise InputError(f"{p}: [sweep] monte_carlo_rounds = {rounds!r}: an integer in [0, 10000000]")
+    try:
+        points = expand_points(sw.get("set"), sw.get("grid"), sw.get("random"), methods=len(methods))
+    except InputError as exc:
+        raise InputError(f"{p}: {exc}") from None
+    _check_points(base, points, str(p))
     keys = tuple(sorted({k for pt in points for k in pt}))
     return SweepSpec(name=str(sw.get("name", p.stem)), base=base, points=points, methods=tuple(methods),
                      check=bool(sw.get("check", False)), monte_carlo_rounds=rounds, keys=keys)
@@ -222,7 +278,7 @@ def _store(points_dir: Path, pid: str, overrides: dict, payload: dict) -> None:
     data = {"point_id": pid, "overrides": overrides, **payload}
     fd, tmp = tempfile.mkstemp(prefix=f".{pid}.", dir=points_dir)
     with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        json.dump(data, fh, sort_keys=True)
+        fh.write(dump_json(data, sort_keys=True))
     os.replace(tmp, points_dir / f"{pid}.json")
 
 
@@ -262,6 +318,44 @@ def _write_tables(out_dir: Path, spec: SweepSpec, done: dict[str, dict]) -> tupl
     return rpath, tpath
 
 
+def todo_exists(spec: SweepSpec, out: Path) -> bool:
+    """Whether any task of ``spec`` is not stored in ``out`` yet."""
+    points_dir = out / "points"
+    return any(not (points_dir / f"{pid}.json").exists() for pid, _, _ in spec.tasks())
+
+
+def _dask_client(scheduler):
+    """A Dask client for ``scheduler`` (an address, or a client passed through); an address is
+    validated and must answer within 10 s."""
+    if not isinstance(scheduler, str):
+        return scheduler
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise InputError("--scheduler needs Dask: pip install 'uavplan[dask]'") from None
+    import re
+    import socket
+
+    m = re.fullmatch(r"(?:(tcp|tls)://)?([^:/\s]+):(\d+)", scheduler.strip())
+    if m is None or not 1 <= int(m.group(3)) <= 65535:
+        raise InputError(f"--scheduler {scheduler!r}: expected HOST:PORT or tcp://HOST:PORT with a port in 1-65535, "
+                         "e.g. tcp://127.0.0.1:8786")
+    try:
+        socket.getaddrinfo(m.group(2), int(m.group(3)))
+    except (socket.gaierror, UnicodeError):
+        raise InputError(f"--scheduler {scheduler!r}: host {m.group(2)!r} cannot be resolved") from None
+    address = f"{m.group(1) or 'tcp'}://{m.group(2)}:{m.group(3)}"
+    import logging
+
+    for name in ("distributed", "distributed.client", "distributed.comm", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+    try:
+        return Client(address, timeout="10s")
+    except (OSError, TimeoutError) as exc:
+        raise LinkError(f"--scheduler {scheduler}: no Dask scheduler answers there ({type(exc).__name__}); start one "
+                        "(dask scheduler) or run locally without --scheduler") from None
+
+
 def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = None, scheduler: str | None = None,
               progress: Callable[[int], None] | None = None, on_total: Callable[[int], None] | None = None,
               limit: int | None = None) -> dict[str, Any]:
@@ -272,6 +366,15 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
     after that many new points (used to test resumption).
     """
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory; give a directory (re-running resumes it)")
+    if not out.resolve().parent.is_dir():
+        raise InputError(f"--out {out}: parent directory {out.resolve().parent} does not exist")
+    if out.is_dir() and (out / "points").exists() and not (out / "points").is_dir():
+        raise InputError(f"--out {out}: {out / 'points'} is not a directory; this is not a sweep directory")
+    client = None
+    if scheduler is not None and todo_exists(spec, out):
+        client = _dask_client(scheduler)
     points_dir = out / "points"
     points_dir.mkdir(parents=True, exist_ok=True)
     done = _load_done(points_dir)
@@ -296,12 +399,9 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
     try:
         if not todo:
             pass
-        elif scheduler is not None:
-            try:
-                from dask.distributed import Client, as_completed as dask_completed
-            except ImportError:
-                raise InputError("--scheduler needs Dask: pip install 'uavplan[dask]'") from None
-            client = scheduler if not isinstance(scheduler, str) else Client(scheduler)
+        elif client is not None:
+            from dask.distributed import as_completed as dask_completed
+
             try:
                 futures = {client.submit(run_point, base, ov, m, spec.check, spec.monte_carlo_rounds, pure=False):
                            (pid, ov) for pid, ov, m in todo}
@@ -309,7 +409,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
                     pid, ov = futures[fut]
                     finish(pid, ov, fut.result())
             finally:
-                if isinstance(scheduler, str):
+                if client is not scheduler:
                     client.close()
         elif (workers or os.cpu_count() or 1) <= 1 or len(todo) == 1:
             for pid, ov, m in todo:

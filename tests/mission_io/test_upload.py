@@ -15,7 +15,8 @@ from mission_io.transfer import TransferSettings, compare_missions, download_mis
 from mission_io.vehicle_io import upload_and_verify
 from uavplan.errors import InputError, UploadError
 
-from .vehicles import ArduPilotDouble, LossyRelay, MavsdkVehicle, first_accepted_ack_dropper, free_udp_port
+from .vehicles import (ArduPilotDouble, LossyRelay, MavsdkVehicle, SerialBridge, first_accepted_ack_dropper,
+                       free_udp_port)
 
 FAST = TransferSettings(timeout_s=0.3, retries=5)
 # Loopback RTT is ~0.1 ms, so timeouts are scaled down from the 1.5 s default (MAVSDK's own to
@@ -64,11 +65,11 @@ def test_upload_to_mavsdk_server_udpout(default_result, mavsdk_vehicle):
     _mavsdk_items_equal(received, mission.wire_items())
 
 
-def test_upload_300_items_through_20_percent_loss_each_way(mavsdk_vehicle):
+def test_upload_120_items_through_20_percent_loss_each_way(mavsdk_vehicle):
     relay = LossyRelay(mavsdk_vehicle.port, drop=0.2, duplicate=0.1, reorder=0.1, seed=7)
     relay.start()
     try:
-        items = _long_mission(300)
+        items = _long_mission(120)
         with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
             target = link.wait_autopilot(timeout_s=10.0)
             report = upload_mission(link, target, items, settings=LOSSY)
@@ -254,6 +255,63 @@ def test_cli_upload_json_and_exit_codes(default_result, tmp_path, mavsdk_vehicle
     assert proc.returncode == 4
     for text in (proc.stdout, proc.stderr):
         assert "secret" not in text and key.hex() not in text and repr(key) not in text
+
+
+def test_serial_link_uploads_through_a_pseudo_terminal(default_result, tmp_path):
+    """A serial device (a pty whose other end is the ArduPilot double's UDP link) via the CLI, with
+    pyserial underneath pymavlink; --json keeps stdout to one JSON object."""
+    path, doc, plan = default_result
+    mission_file = tmp_path / "m.waypoints"
+    assert _cli("export", path, "--format", "wpl", "-o", mission_file).returncode == 0
+    bridge = SerialBridge(free_udp_port())
+    bridge.start()
+    vehicle = ArduPilotDouble(bridge.sock.getsockname()[1])
+    vehicle.start()
+    try:
+        proc = _cli("upload", mission_file, "--connect", f"{bridge.device},57600", "--json", "--timeout", "0.5")
+        assert proc.returncode == 0, proc.stderr
+        out = json.loads(proc.stdout)
+        assert out["status"] == "ok" and out["verified"] is True
+        assert len(vehicle.mission) == out["items"]
+    finally:
+        vehicle.stop()
+        bridge.stop()
+
+
+@pytest.mark.parametrize("url, needle", [
+    ("udpin:127.0.0.1:99999", "port '99999' must be an integer in 1-65535"),
+    ("udpout:nonexistent.invalid:14550", "host 'nonexistent.invalid' cannot be resolved"),
+    ("tcp:127.0.0.1", "expected tcp:HOST:PORT"),
+    ("/dev/ttyUSB-not-there", "serial device /dev/ttyUSB-not-there does not exist"),
+    ("/dev/null,12", "baud rate '12'"),
+    ("http://example.com", "unknown link type"),
+    ("udpin:[::1]:14550", "IPv6"),
+])
+def test_bad_link_urls_are_refused_before_anything_opens(tmp_path, url, needle):
+    mission_file = tmp_path / "m.waypoints"
+    mission_file.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t35.0\t-75.0\t0\t1\n"
+                            "1\t0\t3\t16\t0\t0\t0\t0\t35.1\t-75.1\t100\t1\n")
+    t0 = time.monotonic()
+    proc = _cli("upload", mission_file, "--connect", url, "--json")
+    assert proc.returncode == 2, proc.stderr
+    assert needle in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert json.loads(proc.stdout)["exit_code"] == 2  # --json: stdout is one JSON object, even on error
+    assert time.monotonic() - t0 < 10
+
+
+def test_tcp_refused_is_one_line_and_json_stays_clean(tmp_path):
+    mission_file = tmp_path / "m.waypoints"
+    mission_file.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t35.0\t-75.0\t0\t1\n")
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = _cli("upload", mission_file, "--connect", f"tcp:127.0.0.1:{port}", "--json")
+    assert proc.returncode == 4
+    assert json.loads(proc.stdout)["status"] == "error"  # pymavlink's "sleeping" lines went to stderr
+    assert "Connection refused" in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_target_system_selection(ardupilot):

@@ -239,3 +239,48 @@ def first_accepted_ack_dropper(vehicle_direction: str):
 
     drop_if.state = state
     return drop_if
+
+
+class SerialBridge(threading.Thread):
+    """A pseudo-terminal whose other end is a UDP socket on ``gcs_port``: a serial link to a
+    UDP vehicle (e.g. :class:`ArduPilotDouble`).  Open :attr:`device` as a serial port."""
+
+    def __init__(self, gcs_port: int):
+        import os
+        import tty
+
+        super().__init__(daemon=True)
+        self.master, slave = os.openpty()
+        tty.setraw(slave)
+        self.device = os.ttyname(slave)
+        self._slave = slave
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", gcs_port))
+        self.vehicle = None
+        self._halt = threading.Event()
+
+    def run(self):
+        import os
+
+        while not self._halt.is_set():
+            ready, _, _ = select.select([self.master, self.sock], [], [], 0.05)
+            for src in ready:
+                if src is self.sock:
+                    data, self.vehicle = self.sock.recvfrom(65535)
+                    os.write(self.master, data)
+                else:
+                    try:
+                        data = os.read(self.master, 65535)
+                    except OSError:
+                        continue
+                    if self.vehicle is not None:
+                        self.sock.sendto(data, self.vehicle)
+
+    def stop(self):
+        import os
+
+        self._halt.set()
+        self.join(2.0)
+        self.sock.close()
+        os.close(self.master)
+        os.close(self._slave)

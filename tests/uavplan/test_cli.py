@@ -25,9 +25,11 @@ def planned(tmp_path_factory):
 
 def test_plan_default_scenario_writes_the_contract(planned):
     out, proc = planned
-    assert {p.name for p in out.iterdir()} == {"result.json", "plan.png", "mission.plan", "mission.waypoints",
-                                               "track.geojson", "track.kml", "power_schedule.csv", "check.json",
-                                               "track.csv", "check.png"}
+    written = {"result.json", "plan.png", "mission.plan", "mission.waypoints", "track.geojson", "track.kml",
+               "power_schedule.csv", "check.json", "track.csv", "check.png"}
+    assert {p.name for p in out.iterdir()} == written | {".uavplan-run.json"}
+    record = json.loads((out / ".uavplan-run.json").read_text())
+    assert record["command"] == "plan" and set(record["files"]) == written
     check = json.loads((out / "check.json").read_text())
     for key in ("verdict", "reasons", "waypoints", "min_rate_flown_bps_hz", "min_rate_planned_bps_hz", "parameters"):
         assert key in check
@@ -208,3 +210,64 @@ def test_check_command(planned, tmp_path):
     proc = run("check", out / "mission.plan", "--scenario", out / "result.json", "--out", tmp_path / "e",
                "--param", "ROLL_LIMIT=30")
     assert proc.returncode == 2 and "did you mean" in proc.stderr and not (tmp_path / "e").exists()
+
+
+def _copy_run(src, dst):
+    import shutil
+
+    shutil.copytree(src, dst)
+    (dst / "notes.txt").write_text("mine")
+    return dst
+
+
+def test_a_failed_export_keeps_the_solved_plan_and_force_clears_the_earlier_run(planned, tmp_path):
+    """Exit 5: result.json (and plan.png) are written although the export failed; the earlier run's
+    mission files and check.json, which would contradict the new result, are gone; the user's file stays."""
+    out = _copy_run(planned[0], tmp_path / "o")
+    old_result = (out / "result.json").read_text()
+    proc = run("plan", "--out", out, "--force", "--airspeed-max", "20", "--method", "paper")
+    assert proc.returncode == 5, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "the plan is solved and kept in" in lines[0] and "export failed" in lines[0]
+    assert sorted(p.name for p in out.iterdir()) == [".uavplan-run.json", "notes.txt", "plan.png", "result.json"]
+    assert (out / "result.json").read_text() != old_result
+    assert read_result(out / "result.json").min_rate_bps_hz > 0
+
+
+def test_check_into_a_plan_directory_keeps_its_inputs(planned, tmp_path):
+    out = _copy_run(planned[0], tmp_path / "o")
+    proc = run("check", out / "mission.plan", "--scenario", out / "result.json", "--out", out, "--force")
+    assert proc.returncode == 0, proc.stderr
+    # the earlier run's other files go; the check's inputs and the user's file stay
+    assert sorted(p.name for p in out.iterdir()) == [".uavplan-run.json", "check.json", "check.png", "mission.plan",
+                                                     "notes.txt", "power_schedule.csv", "result.json", "track.csv"]
+
+
+def test_mismatched_mission_schedule_and_scenario_are_named(planned, tmp_path):
+    out = planned[0]
+    px4 = tmp_path / "px4.plan"
+    assert run("export", out / "result.json", "--format", "plan", "--autopilot", "px4", "-o", px4).returncode == 0
+    proc = run("check", px4, "--scenario", out / "result.json", "--power-schedule", out / "power_schedule.csv",
+               "--out", tmp_path / "c1")
+    assert proc.returncode == 2, proc.stderr
+    assert "ardupilot-numbered mission" in proc.stderr and "same --autopilot" in proc.stderr
+    other = tmp_path / "twelve.toml"
+    other.write_text("[time]\nslots = 12\n")
+    proc = run("check", out / "mission.plan", "--scenario", other, "--out", tmp_path / "c2")
+    assert proc.returncode == 2 and "T = 12 slots" in proc.stderr, proc.stderr
+    moved = tmp_path / "moved.toml"
+    moved.write_text("[origin]\nlat_deg = 35.35\n")
+    proc = run("check", out / "mission.plan", "--scenario", moved, "--out", tmp_path / "c3")
+    assert proc.returncode == 2 and "km from the scenario's TBS" in proc.stderr, proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["moved.toml", "px4.plan", "twelve.toml"]
+
+
+def test_strong_wind_check_fails_with_strict_json(planned, tmp_path):
+    out = planned[0]
+    proc = run("check", out / "mission.plan", "--scenario", out / "result.json", "--out", tmp_path / "c",
+               "--wind=-45,0")
+    assert proc.returncode == 3, proc.stderr
+    text = (tmp_path / "c" / "check.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    doc = json.loads(text)
+    assert doc["verdict"] == "FAIL" and any("wind" in r for r in doc["reasons"])

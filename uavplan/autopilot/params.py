@@ -30,8 +30,26 @@ from uavplan.errors import InputError, read_text_file
 if TYPE_CHECKING:  # pragma: no cover
     from uavplan.scenario import Scenario
 
-__all__ = ["AutopilotParams", "GuidanceParams", "PARAM_NAMES", "load_param_file", "parse_param_overrides",
+__all__ = ["AutopilotParams", "GuidanceParams", "PARAM_NAMES", "PARAM_RANGES", "load_param_file", "parse_param_overrides",
            "params_for", "canonical_param"]
+
+
+# (low, high, low open) of every parameter: ArduPilot's documented ranges, widened where real
+# airframes go beyond them; values outside make the model meaningless, so they are refused
+PARAM_RANGES = {
+    "AIRSPEED_CRUISE": (0.0, 400.0, True), "AIRSPEED_MIN": (0.0, 400.0, True), "AIRSPEED_MAX": (0.0, 400.0, True),
+    "ROLL_LIMIT_DEG": (0.0, 89.0, True), "RLL2SRV_TCONST": (0.01, 10.0, False), "RLL2SRV_RMAX": (0.0, 1000.0, False),
+    "NAVL1_PERIOD": (1.0, 100.0, False), "NAVL1_DAMPING": (0.1, 2.0, False), "WP_RADIUS": (0.0, 32767.0, False),
+    "WP_LOITER_RAD": (0.0, 32767.0, True), "TECS_CLMB_MAX": (0.0, 100.0, True),
+    "TECS_SINK_MIN": (0.0, 100.0, True), "TECS_SINK_MAX": (0.0, 100.0, True), "TECS_TIME_CONST": (0.5, 60.0, False),
+    "TECS_HDEM_TCONST": (0.1, 60.0, False), "PTCH_LIM_MAX_DEG": (0.0, 90.0, True),
+    "PTCH_LIM_MIN_DEG": (-90.0, 0.0, False), "BARO_GND_TEMP": (-80.0, 80.0, False),
+    "ALT_SLOPE_MIN": (0.0, 10000.0, False), "RTL_ALTITUDE": (0.0, 30000.0, False),
+    "TKOFF_THR_DELAY": (0.0, 127.0, False), "PERF_TKOFF_ACCEL": (0.0, 100.0, True),
+    "PERF_TKOFF_AIRSPEED": (0.0, 400.0, True), "PERF_TKOFF_CLIMB": (0.0, 100.0, True),
+    "PERF_ROTATE_AIRSPEED": (0.0, 400.0, True), "PERF_TURN_LOAD": (0.0, 1.0, False),
+    "PERF_TAS_RATIO": (0.5, 2.0, False),
+}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -72,24 +90,13 @@ class AutopilotParams:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise InputError(f"parameter {f.name} = {v!r}: must be a finite number")
             object.__setattr__(self, f.name, float(v))
-        positive = ("AIRSPEED_CRUISE", "AIRSPEED_MIN", "AIRSPEED_MAX", "ROLL_LIMIT_DEG", "RLL2SRV_TCONST",
-                    "NAVL1_PERIOD", "NAVL1_DAMPING", "TECS_CLMB_MAX", "TECS_SINK_MIN", "TECS_SINK_MAX",
-                    "TECS_TIME_CONST", "TECS_HDEM_TCONST", "PERF_TKOFF_ACCEL",
-                    "PERF_TKOFF_AIRSPEED", "PERF_TKOFF_CLIMB", "PERF_ROTATE_AIRSPEED", "WP_LOITER_RAD",
-                    "PERF_TAS_RATIO")
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise InputError(f"parameter {name} = {getattr(self, name)!r}: must be > 0")
-        for name in ("WP_RADIUS", "RLL2SRV_RMAX", "ALT_SLOPE_MIN", "TKOFF_THR_DELAY", "PERF_TURN_LOAD"):
-            if getattr(self, name) < 0:
-                raise InputError(f"parameter {name} = {getattr(self, name)!r}: must be >= 0")
+        for name, (lo, hi, lo_open) in PARAM_RANGES.items():
+            v = getattr(self, name)
+            if v < lo or (lo_open and v == lo) or v > hi:
+                raise InputError(f"parameter {name} = {v!r}: must be within {'(' if lo_open else '['}{lo:g}, {hi:g}]")
         if not self.AIRSPEED_MIN < self.AIRSPEED_MAX:
             raise InputError(f"parameter AIRSPEED_MIN = {self.AIRSPEED_MIN} must be below "
                              f"AIRSPEED_MAX = {self.AIRSPEED_MAX}")
-        if not 0 < self.ROLL_LIMIT_DEG < 90:
-            raise InputError(f"parameter ROLL_LIMIT_DEG = {self.ROLL_LIMIT_DEG}: must be within (0, 90)")
-        if self.PERF_TURN_LOAD > 1.0:
-            raise InputError(f"parameter PERF_TURN_LOAD = {self.PERF_TURN_LOAD}: must be within [0, 1]")
         if not self.PERF_ROTATE_AIRSPEED < self.PERF_TKOFF_AIRSPEED:
             raise InputError(f"parameter PERF_ROTATE_AIRSPEED = {self.PERF_ROTATE_AIRSPEED} must be below "
                              f"PERF_TKOFF_AIRSPEED = {self.PERF_TKOFF_AIRSPEED}")
