@@ -12,6 +12,7 @@ to loopback: MAVSDK's message timeout 0.1 s on both its sides, ours 0.1 s (to MA
 """
 
 import argparse
+import contextlib
 import ctypes
 import sys
 import time
@@ -57,92 +58,65 @@ def _mavsdk_items(items):
     return out
 
 
-def run_ours_mavsdk(items, seed, loss):
+@contextlib.contextmanager
+def mavsdk_peer(seed, loss):
+    """MAVSDK's MissionRawServer behind a seeded lossy relay: (our URL, MAVSDK's URL, received())."""
     vehicle = MavsdkVehicle(timeout_s=0.1)
     relay = LossyRelay(vehicle.port, drop=loss, duplicate=0.05, reorder=0.05, seed=seed)
     relay.start()
-    t0 = time.perf_counter()
     try:
-        with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
-            r = upload_and_verify(Mission(items=tuple(items), autopilot="px4"), link, settings=OURS_MAVSDK, wait_s=10.0)
-        ok, resends = r["verified"], r["resends"]
-    except UploadError:
-        ok, resends = False, None
+        yield (f"udpout:127.0.0.1:{relay.port}", f"udpout://127.0.0.1:{relay.port}",
+               lambda: len(vehicle.wait_mission(5.0)[1]))
     finally:
         relay.stop()
         vehicle.close()
-    return ok, time.perf_counter() - t0, resends
 
 
-def run_theirs_mavsdk(items, seed, loss):
-    vehicle = MavsdkVehicle(timeout_s=0.1)
-    relay = LossyRelay(vehicle.port, drop=loss, duplicate=0.05, reorder=0.05, seed=seed)
-    relay.start()
-    gcs, mission_raw = _mavsdk_client(f"udpout://127.0.0.1:{relay.port}")
-    t0 = time.perf_counter()
-    ok = False
-    try:
-        system = gcs.first_autopilot(10.0)
-        plugin = mission_raw(system)
-        try:
-            plugin.upload_mission(_mavsdk_items(items))
-            got = vehicle.wait_mission(5.0)[1]
-            ok = len(got) == len(items)
-        except Exception as exc:  # MAVSDK raises its own MissionRawError
-            print(f"    MAVSDK: {exc}", file=sys.stderr)
-            ok = False
-        plugin.destroy()
-    finally:
-        gcs.destroy()
-        relay.stop()
-        vehicle.close()
-    return ok, time.perf_counter() - t0, None
-
-
-def run_ours_ardupilot(items, seed, loss):
+@contextlib.contextmanager
+def ardupilot_peer(seed, loss):
+    """The ArduPilot double (a UDP client, as SITL) behind a seeded lossy relay."""
     gcs_port = free_udp_port()
     relay = LossyRelay(gcs_port, drop=loss, duplicate=0.05, reorder=0.05, seed=seed)
     relay.start()
-    vehicle = ArduPilotDouble(relay.port, time_scale=AP_TIME_SCALE)
-    t0 = time.perf_counter()
-    try:
-        with MavLink(f"udpin:127.0.0.1:{gcs_port}") as link:
-            vehicle.start()
-            r = upload_and_verify(Mission(items=tuple(items[1:]), home=items[0], autopilot="ardupilot"), link,
-                                  settings=OURS_AP, wait_s=10.0)
-        ok, resends = r["verified"], r["resends"]
-    except UploadError:
-        ok, resends = False, None
-    finally:
-        vehicle.stop()
-        relay.stop()
-    return ok, time.perf_counter() - t0, resends
-
-
-def run_theirs_ardupilot(items, seed, loss):
-    gcs_port = free_udp_port()
-    relay = LossyRelay(gcs_port, drop=loss, duplicate=0.05, reorder=0.05, seed=seed)
-    relay.start()
-    gcs, mission_raw = _mavsdk_client(f"udpin://127.0.0.1:{gcs_port}")
     vehicle = ArduPilotDouble(relay.port, time_scale=AP_TIME_SCALE)
     vehicle.start()
-    t0 = time.perf_counter()
-    ok = False
     try:
-        system = gcs.first_autopilot(10.0)
-        plugin = mission_raw(system)
-        try:
-            plugin.upload_mission(_mavsdk_items(items))
-            ok = [row[1] for row in vehicle.mission] == [it.command for it in items]
-        except Exception as exc:
-            print(f"    MAVSDK: {exc}", file=sys.stderr)
-            ok = False
-        plugin.destroy()
+        yield f"udpin:127.0.0.1:{gcs_port}", f"udpin://127.0.0.1:{gcs_port}", lambda: len(vehicle.mission)
     finally:
-        gcs.destroy()
         vehicle.stop()
         relay.stop()
-    return ok, time.perf_counter() - t0, None
+
+
+def run_ours(peer, settings, items, seed, loss):
+    with peer(seed, loss) as (url, _, _received):
+        t0 = time.perf_counter()
+        mission = (Mission(items=tuple(items[1:]), home=items[0], autopilot="ardupilot") if peer is ardupilot_peer
+                   else Mission(items=tuple(items), autopilot="px4"))
+        try:
+            with MavLink(url) as link:
+                r = upload_and_verify(mission, link, settings=settings, wait_s=10.0)
+            return r["verified"], time.perf_counter() - t0, r["resends"]
+        except UploadError as exc:
+            print(f"    uavplan: {exc}", file=sys.stderr)
+            return False, time.perf_counter() - t0, None
+
+
+def run_theirs(peer, items, seed, loss):
+    with peer(seed, loss) as (_, url, received):
+        gcs, mission_raw = _mavsdk_client(url)
+        t0 = time.perf_counter()
+        try:
+            plugin = mission_raw(gcs.first_autopilot(10.0))
+            try:
+                plugin.upload_mission(_mavsdk_items(items))
+                ok = received() == len(items)
+            except Exception as exc:  # noqa: BLE001 - MAVSDK raises its own MissionRawError
+                print(f"    MAVSDK: {str(exc).split(';')[0]}", file=sys.stderr)
+                ok = False
+            plugin.destroy()
+        finally:
+            gcs.destroy()
+        return ok, time.perf_counter() - t0, None
 
 
 parser = argparse.ArgumentParser()
@@ -150,12 +124,14 @@ parser.add_argument("--runs", type=int, default=20)
 parser.add_argument("--items", type=int, default=300)
 args = parser.parse_args()
 items = _long_mission(args.items)
-cases = [("ArduPilot double, 20 % loss each way", 0.2, run_ours_ardupilot, run_theirs_ardupilot),
-         ("MAVSDK MissionRawServer, 10 % loss each way", 0.1, run_ours_mavsdk, run_theirs_mavsdk)]
+cases = [("ArduPilot double, 20 % loss each way", 0.2, ardupilot_peer, OURS_AP),
+         ("MAVSDK MissionRawServer, 10 % loss each way", 0.1, mavsdk_peer, OURS_MAVSDK)]
 print(f"{args.items}-item uploads, {args.runs} seeded runs per peer")
 print(f"{'peer':<45s} {'client':<9s} {'succeeded':>9s} {'median [s]':>10s} {'max [s]':>8s} {'resends (median)':>17s}")
-for label, loss, ours, theirs in cases:
-    for name, fn in (("uavplan", ours), ("MAVSDK", theirs)):
+for label, loss, peer, settings in cases:
+    clients = (("uavplan", lambda it, sd, ls: run_ours(peer, settings, it, sd, ls)),
+               ("MAVSDK", lambda it, sd, ls: run_theirs(peer, it, sd, ls)))
+    for name, fn in clients:
         results = []
         for seed in range(1, args.runs + 1):
             results.append(fn(items, seed, loss))

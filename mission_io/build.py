@@ -215,7 +215,7 @@ def _speed_item(speed_m_s: float) -> MissionItem:
 
 
 def _flat_earth(frame: LocalFrame, plan: PlanData, pos_m: np.ndarray, warnings: list[str]) -> dict:
-    """What the optimizer's flat-earth distances miss on each link (DESIGN.md §3)."""
+    """What the optimizer's flat-earth distances miss on each link (docs/MODEL.md §4)."""
     sc = plan.scenario
     tbs = np.asarray(sc.tbs.position_m, dtype=float)
     exponent = sc.channel.pathloss_exponent

@@ -169,10 +169,11 @@ class MavLink:
         self.received = 0
 
     def _open(self, source_system: int, source_component: int):
-        """Open the pymavlink connection; pymavlink's own prints (a TCP connect retry's "Connection
-        refused sleeping") go to stderr, so that stdout stays machine-readable."""
+        """Open the pymavlink connection.  pymavlink's own prints (each TCP connect retry's
+        "Connection refused sleeping") are swallowed: stdout stays machine-readable and a
+        failure is the one line of the error raised here."""
         import contextlib
-        import sys
+        import io
 
         kw = {"source_system": source_system, "source_component": source_component, "dialect": "ardupilotmega"}
         if self.link_url.kind == "serial":
@@ -182,7 +183,7 @@ class MavLink:
         else:
             kw["autoreconnect"] = True
         try:
-            with contextlib.redirect_stdout(sys.stderr):
+            with contextlib.redirect_stdout(io.StringIO()):
                 return mavutil.mavlink_connection(self.url, **kw)
         except ImportError:
             raise UploadError(f"{self.url}: serial links need pyserial: pip install pyserial") from None

@@ -36,7 +36,11 @@ def read_schedule(path: str | Path) -> list[ScheduleRow]:
     """Read a power schedule; errors name the file, line and column."""
     p = Path(path)
     text = read_text_file(p, MissionFormatError, "power schedule")
-    reader = csv.reader(io.StringIO(text))
+    try:  # one record per line (LF, CRLF or CR); a quote opened on one line is closed at its end
+        records = [next(csv.reader([line]), []) for line in text.splitlines()]
+    except csv.Error as exc:
+        raise MissionFormatError(f"{p}: not a CSV file: {exc}") from None
+    reader = iter(records)
     header = next(reader, None)
     if header is None or tuple(h.strip() for h in header) != COLUMNS:
         raise MissionFormatError(f"{p}:1: expected the header {','.join(COLUMNS)}")

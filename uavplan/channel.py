@@ -14,7 +14,7 @@ Model, per slot t = 1..T (local frame, metres, watts):
   backhaul is the constant ``snr_sat``;
 * interference **power** at protected user j ``P_t * Bint_j,t * d_aj,t^-varsigma`` [W] with
   ``Bint_j,t = G_a*G_j*d0^varsigma*10^(-(A0+X_aj,t)/10)`` — no sigma^2: the paper's eq. 21c
-  divides by sigma^2, which is dimensionally inconsistent with a limit I0 in W (DESIGN.md §1).
+  divides by sigma^2, which is dimensionally inconsistent with a limit I0 in W (docs/MODEL.md §1).
 
 Random draws: ``numpy.random.default_rng(seed)`` gives, in this order, T access-link, T
 backhaul-link and T*M interference-link shadowing values (standard normal times sigma_X);

@@ -4,7 +4,7 @@ For a fixed trajectory the slot SNRs are ``snr_t = g_t * P_t`` with g_t the acce
 watt, and each slot has a power cap ``u_t = min(P_max, backhaul cap, interference cap)``
 (eqs. 22e, 8, 23c).  The energy budget couples the slots: ``sum_t P_t * dt <= E0`` (22h).
 
-Closed form (DESIGN.md §2b).  The max-min SNR is ``Q* = min(min_t g_t*u_t, (E0/dt)/sum_t 1/g_t)``.
+Closed form (docs/MODEL.md §3).  The max-min SNR is ``Q* = min(min_t g_t*u_t, (E0/dt)/sum_t 1/g_t)``.
 The LP's optimum is not unique when a slot is not a bottleneck, so the rule is fixed as
 **progressive filling**: ``snr_t = min(g_t*u_t, lambda)`` with lambda the largest level
 whose energy fits E0 (lambda = inf when even full caps fit).  It is the lexicographic

@@ -2,7 +2,7 @@
 
 With ``h~ = sqrt(K/(1+K)) + sqrt(1/(1+K)) g``, g ~ CN(0, 1), the fading power |h~|^2 is a
 Poisson(K) mixture of Gamma(k+1, 1/(1+K)) variables (``2(1+K)|h~|^2 ~ ncx2(2, 2K)``).  The
-ergodic rate at average SNR ``snr`` is then (Alouini & Goldsmith 1997, DESIGN.md §2d)::
+ergodic rate at average SNR ``snr`` is then (Alouini & Goldsmith 1997, docs/MODEL.md §2)::
 
     R = log2(e) * sum_{j>=1} e^b E_j(b) * P[Poisson(K) >= j-1],   b = (1+K)/snr,
 

@@ -1,6 +1,6 @@
 """The plan result: :class:`~uavplan.solve.Plan` -> ``result.json`` (schema ``uavplan.result/1``) and back.
 
-``result.json`` is a contract (DESIGN.md §7): other tools (``uavplan export``, ``uavplan
+``result.json`` is a contract (docs/MODEL.md §9): other tools (``uavplan export``, ``uavplan
 check``) read it.  It carries the full scenario, so a result file is self-contained.
 
 Top-level keys: ``schema``, ``uavplan_version``, ``method``, ``min_snr_db``,

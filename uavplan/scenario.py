@@ -310,7 +310,7 @@ class Solver(_Section):
     trajectory_step: str = field(default="joint", metadata=_spec(
         'fast method\'s trajectory step: "joint" = one SOCP over trajectory and SNR target with the '
         'power implicit (no stall when interference or energy couple the slots); "fixed_power" = the '
-        'DESIGN.md §2b step, one min-max SOCP for the power of the last power step', "str",
+        'docs/MODEL.md §3 step, one min-max SOCP for the power of the last power step', "str",
         choices=("joint", "fixed_power")))
     starts: int = field(default=2, metadata=_spec(
         "fast method: the SCA runs from this many of its candidate starts (the best by min SNR); "

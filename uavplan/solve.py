@@ -9,10 +9,10 @@ U0 uses the smallest possible UAV-ship distance ``z_min - z_ship`` (the paper wr
 bisection returns its largest *feasible* Q (step 7 would otherwise return an untested
 midpoint).
 
-``fast`` (DESIGN.md §2b): closed-form power step and one convex program per trajectory
+``fast`` (docs/MODEL.md §3): closed-form power step and one convex program per trajectory
 step (no bisection), from several feasible starts; an iterate is accepted only if it
 improves the min SNR (monotone), and the best run wins.  The trajectory step is either the
-DESIGN's fixed-power "minimise r" SOCP (``trajectory_step="fixed_power"``; provably the
+the fixed-power "minimise r" SOCP (``trajectory_step="fixed_power"``; provably the
 same optimum as the paper's bisection for the same power) or, by default, the joint step
 of :class:`~uavplan.trajectory.JointStep`, which lets the power follow the trajectory
 inside the step and so does not stall where the alternation of two blocks does.  The power
@@ -140,7 +140,7 @@ def _sca_fast(model: LinkModel, step, start: Trajectory, name: str, *,
 
 def baseline_runs(model: LinkModel, *, initial_blend: float, max_iterations: int, tolerance: float,
                   step: TrajectoryStep | None = None) -> dict[str, Run]:
-    """The comparison baselines (DESIGN.md §2c).
+    """The comparison baselines (docs/MODEL.md §3).
 
     * ``flyover`` — above the ship at z_min, optimal power;
     * ``power_only`` — the initial trajectory, optimal power;
@@ -165,7 +165,7 @@ def baseline_runs(model: LinkModel, *, initial_blend: float, max_iterations: int
 
 
 def candidate_starts(model: LinkModel, *, initial_blend: float) -> list[tuple[str, Trajectory]]:
-    """The fast method's feasible candidate starts (DESIGN.md §2b): the paper's initial
+    """The fast method's feasible candidate starts (docs/MODEL.md §3): the paper's initial
     trajectory, the fly-over, blends 3/4 and 1/2, and the blend that balances access and
     backhaul SNR."""
     fractions = {initial_blend: f"blend {initial_blend:.2f}", 1.0: "fly-over", 0.75: "blend 0.75",

@@ -326,7 +326,7 @@ def todo_exists(spec: SweepSpec, out: Path) -> bool:
 
 def _dask_client(scheduler):
     """A Dask client for ``scheduler`` (an address, or a client passed through); an address is
-    validated and must answer within 10 s."""
+    validated and must answer within 5 s."""
     if not isinstance(scheduler, str):
         return scheduler
     try:
@@ -350,7 +350,7 @@ def _dask_client(scheduler):
     for name in ("distributed", "distributed.client", "distributed.comm", "tornado"):
         logging.getLogger(name).setLevel(logging.CRITICAL)
     try:
-        return Client(address, timeout="10s")
+        return Client(address, timeout="5s")
     except (OSError, TimeoutError) as exc:
         raise LinkError(f"--scheduler {scheduler}: no Dask scheduler answers there ({type(exc).__name__}); start one "
                         "(dask scheduler) or run locally without --scheduler") from None

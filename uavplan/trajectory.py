@@ -13,7 +13,7 @@ Variables (inside the solver, scaled): positions ``c`` (T, 3) in **km**, velocit
 * interference (21c) with ``||c - c_j||`` linearised (14c): ``d_aj >= rho_j``;
 * the SNR target (21b): ``||c_t - c_i,t|| <= (B_i,t*P_t/Q)^(1/varsigma)``.
 
-Fast mode (DESIGN.md §2b): with ``r = Q^(-1/varsigma)`` the target is
+Fast mode (docs/MODEL.md §3): with ``r = Q^(-1/varsigma)`` the target is
 ``||c_t - c_i,t|| <= (B_i,t*P_t)^(1/varsigma) * r``, linear in r, so the best trajectory for
 fixed P is one SOCP "minimise r" — no bisection.  Paper mode: Q is fixed and the problem is
 the feasibility SOCP of eq. 28, driven by the bisection of Table III.

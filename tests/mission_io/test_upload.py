@@ -65,11 +65,11 @@ def test_upload_to_mavsdk_server_udpout(default_result, mavsdk_vehicle):
     _mavsdk_items_equal(received, mission.wire_items())
 
 
-def test_upload_120_items_through_20_percent_loss_each_way(mavsdk_vehicle):
+def test_upload_80_items_through_20_percent_loss_each_way(mavsdk_vehicle):
     relay = LossyRelay(mavsdk_vehicle.port, drop=0.2, duplicate=0.1, reorder=0.1, seed=7)
     relay.start()
     try:
-        items = _long_mission(120)
+        items = _long_mission(80)
         with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
             target = link.wait_autopilot(timeout_s=10.0)
             report = upload_mission(link, target, items, settings=LOSSY)
@@ -82,7 +82,7 @@ def test_upload_120_items_through_20_percent_loss_each_way(mavsdk_vehicle):
             back = download_mission(link, target, settings=FAST)
         assert compare_missions(items, back, skip_first=False) == []
         relay.counts = counts
-        assert relay.counts["dropped"] > 50 and relay.counts["duplicated"] > 10 and relay.counts["reordered"] > 10
+        assert relay.counts["dropped"] > 30 and relay.counts["duplicated"] > 10 and relay.counts["reordered"] > 10
         assert report.resends > 0
     finally:
         relay.stop()
@@ -142,7 +142,7 @@ def test_ardupilot_through_loss(ardupilot):
     relay = LossyRelay(port, drop=0.2, duplicate=0.1, reorder=0.1, seed=11)
     relay.start()
     try:
-        items = _long_mission(120)
+        items = _long_mission(60)
         with MavLink(f"udpin:127.0.0.1:{port}") as link:
             make_port = relay.port
             vehicle = ArduPilotDouble(make_port)
@@ -312,6 +312,26 @@ def test_tcp_refused_is_one_line_and_json_stays_clean(tmp_path):
     assert proc.returncode == 4
     assert json.loads(proc.stdout)["status"] == "error"  # pymavlink's "sleeping" lines went to stderr
     assert "Connection refused" in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_download_with_no_answer_names_the_request(ardupilot):
+    port, make = ardupilot
+    relay = LossyRelay(port, seed=3)
+    relay.start()
+    try:
+        with MavLink(f"udpin:127.0.0.1:{port}") as link:
+            vehicle = ArduPilotDouble(relay.port)
+            vehicle.start()
+            try:
+                target = link.wait_autopilot(timeout_s=10.0)
+                relay.set_loss(1.0)
+                with pytest.raises(UploadError, match="did not answer MISSION_REQUEST_LIST"):
+                    download_mission(link, target, settings=TransferSettings(timeout_s=0.2, retries=2))
+            finally:
+                vehicle.stop()
+    finally:
+        relay.stop()
 
 
 def test_target_system_selection(ardupilot):

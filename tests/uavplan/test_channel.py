@@ -41,7 +41,7 @@ def test_backhaul_and_interference_match_db_budget():
     interf_w = m.interference_w(pos, power_w)
     for k in range(m.slots):
         d_aj = math.dist(pos[k], m.satellite_m[k, 0])
-        # Interference is a power: P + G_a + G_j - L (no noise term), DESIGN.md §1.
+        # Interference is a power: P + G_a + G_j - L (no noise term), docs/MODEL.md §1.
         expected_dbm = 10 * math.log10(500.0) + 8.0 + 30.0 - (116.7 + 15 * math.log10(d_aj / 2600.0))
         assert 10 * math.log10(interf_w[k, 0] * 1e3) == pytest.approx(expected_dbm, abs=TOL_DB)
 

@@ -262,12 +262,15 @@ def test_mismatched_mission_schedule_and_scenario_are_named(planned, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["moved.toml", "px4.plan", "twelve.toml"]
 
 
-def test_strong_wind_check_fails_with_strict_json(planned, tmp_path):
-    out = planned[0]
-    proc = run("check", out / "mission.plan", "--scenario", out / "result.json", "--out", tmp_path / "c",
-               "--wind=-45,0")
+def test_plan_whose_check_fails_exits_3_and_keeps_its_files(tmp_path):
+    """An autopilot-model plan promises to fly as planned: a wind beyond its margins makes its own
+    check FAIL, which fails the plan (exit 3) while every file stays for inspection."""
+    out = tmp_path / "o"
+    proc = run("plan", "--out", out, "--wind=-45,0")
     assert proc.returncode == 3, proc.stderr
-    text = (tmp_path / "c" / "check.json").read_text()
-    assert "NaN" not in text and "Infinity" not in text
+    assert proc.stderr.strip().splitlines()[-1].startswith("uavplan: error: the plan's mission fails its check")
+    assert (out / "result.json").exists() and (out / "mission.plan").exists()
+    text = (out / "check.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text  # strict JSON
     doc = json.loads(text)
-    assert doc["verdict"] == "FAIL" and any("wind" in r for r in doc["reasons"])
+    assert doc["verdict"] == "FAIL" and any("with the wind -45,0 m/s" in r for r in doc["reasons"])

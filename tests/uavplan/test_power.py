@@ -65,7 +65,7 @@ def test_energy_slack_gives_full_caps():
 
 
 def test_design_formula():
-    # Q* = min(min_t g_t u_t, (E0/dt) / sum_t 1/g_t)   (DESIGN.md §2b)
+    # Q* = min(min_t g_t u_t, (E0/dt) / sum_t 1/g_t)   (docs/MODEL.md §3)
     rng = np.random.default_rng(99)
     for _ in range(50):
         gain, caps = _instance(rng, 12)

@@ -7,7 +7,7 @@ from scipy import integrate, special, stats
 from uavplan.rate import ergodic_rate, ergodic_rate_mc, scaled_expn
 from uavplan.units import db_to_lin
 
-# DESIGN.md §2d reference values (bit/s/Hz).
+# docs/MODEL.md §2 reference values (bit/s/Hz).
 REFERENCE = [
     (31.3, 0.0, 0.9890961515), (31.3, 10.0, 3.4223610457), (31.3, 20.0, 6.6137943380),
     (31.3, 30.0, 9.9219516220), (31.3, 40.0, 13.2424948357),

@@ -85,3 +85,16 @@ def test_dataclasses_are_frozen_and_validate_directly():
         s.uav.energy_budget_j = 1.0  # type: ignore[misc]
     with pytest.raises(ScenarioError):
         dataclasses.replace(s.uav, accel_max_m_s2=0.0)
+
+
+def test_model_md_documents_every_scenario_key():
+    """docs/MODEL.md's key table lists every key the loader accepts, with its range."""
+    import dataclasses
+    from pathlib import Path
+
+    from uavplan.scenario import _SECTIONS
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "MODEL.md").read_text(encoding="utf-8")
+    for name, cls in _SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            assert f"| `{name}.{f.name}` |" in doc, f"{name}.{f.name} missing from docs/MODEL.md"
