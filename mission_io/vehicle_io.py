@@ -15,7 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
-from uavplan.errors import InputError, UploadError, read_text_file
+from uavplan.errors import InputError, MissionValidationError, UploadError, read_text_file
 
 from .items import Mission, MissionItem, non_int_frame_of
 from .link import MavLink
@@ -23,7 +23,12 @@ from .qgc_plan import read_plan
 from .transfer import TOL, TransferSettings, compare_missions, download_mission, upload_mission
 from .wpl import read_wpl
 
-__all__ = ["read_mission_file", "upload_and_verify", "download_to_mission"]
+__all__ = ["read_mission_file", "check_uploadable", "upload_and_verify", "download_to_mission"]
+
+# NAV commands whose target is their latitude/longitude: without one the vehicle flies to 0 deg, 0 deg
+# (NAV_TAKEOFF and NAV_LAND take 0, 0 as "here", so they are not listed)
+NEEDS_POSITION = {16: "NAV_WAYPOINT", 17: "NAV_LOITER_UNLIM", 18: "NAV_LOITER_TURNS", 19: "NAV_LOITER_TIME",
+                  31: "NAV_LOITER_TO_ALT", 82: "NAV_SPLINE_WAYPOINT"}
 
 
 def read_mission_file(path: Path) -> Mission:
@@ -36,11 +41,30 @@ def read_mission_file(path: Path) -> Mission:
     raise InputError(f"{path}: neither a QGroundControl .plan (JSON) nor a 'QGC WPL 110' file")
 
 
+def check_uploadable(mission: Mission, source: str = "mission") -> None:
+    """Refuse, before any link is opened, a mission the vehicle would misfly: a waypoint-like NAV
+    item without latitude/longitude (null/NaN in the file) or altitude."""
+    import math
+
+    for k, item in enumerate(mission.items):
+        name = NEEDS_POSITION.get(item.command)
+        if name is None:
+            continue
+        seq = k + mission.seq_offset
+        for field, value in (("latitude", item.latitude_deg), ("longitude", item.longitude_deg),
+                             ("altitude", item.altitude_m)):
+            if value is None or not math.isfinite(value):
+                raise MissionValidationError(
+                    f"{source}: item {seq} ({name}) has no {field} (null or NaN): the vehicle would fly to "
+                    "0 deg, 0 deg or hold an undefined altitude; give its position")
+
+
 def upload_and_verify(mission: Mission, link: MavLink, *, settings: TransferSettings, wait_s: float,
                       target_system: int | None = None, target_component: int | None = None,
                       progress: Callable[[int], None] | None = None, on_total: Callable[[int], None] | None = None,
                       verify: bool = True) -> dict:
     """Upload and read back; returns a report dict (see ``uavplan upload --json``)."""
+    check_uploadable(mission)
     target = link.wait_autopilot(timeout_s=wait_s, target_system=target_system, target_component=target_component)
     flavour = target.flavour or mission.autopilot
     if flavour != mission.autopilot:

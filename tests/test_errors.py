@@ -62,6 +62,7 @@ CASES = {
              "-o m.plan: file exists; choose another name or add --force"),
     "E227": (["export", "r.json", "--format", "plan", "-o", "d"], {"r.json": "@result", "d": "@dir"}, 2,
              "-o d: is a directory; give a file name"),
+    "E229": (["plan", "--out", ""], {}, 2, "argument --out: an empty path"),
     "E228": (["export", "r.json", "--format", "plan", "-o", "nope/m.plan"], {"r.json": "@result"}, 2,
              "does not exist"),
     # ---- exit 2: scenario files
@@ -112,6 +113,8 @@ CASES = {
              "missing section (QGroundControl requires mission, geoFence and rallyPoints)"),
     "E265": (["check", "m.plan", "--scenario", "s.toml"], {"m.plan": "@mission-bad-param", "s.toml": ""}, 2,
              "expected a number, got \"x\""),
+    "E266": (["upload", "m.plan", *LINK], {"m.plan": "@mission-no-latitude"}, 2,
+             "m.plan: item 5 (NAV_WAYPOINT) has no latitude (null or NaN): the vehicle would fly to 0 deg, 0 deg"),
     # ---- exit 2: power schedules
     "E270": (["check", "m.waypoints", "--scenario", "s.toml", "--power-schedule", "p.csv"],
              {"m.waypoints": PLAN_WPL, "s.toml": "", "p.csv": "t,seq\n"}, 2, "p.csv:1: expected the header"),
@@ -206,6 +209,11 @@ def _materialise(tmp_path: Path, files: dict, artefacts: dict) -> None:
         target.parent.mkdir(parents=True, exist_ok=True)
         if content == "@dir":
             target.mkdir()
+        elif content == "@mission-no-latitude":
+            doc = json.loads(artefacts["@mission"])
+            waypoints = [it for it in doc["mission"]["items"] if it["command"] == 16]
+            waypoints[1]["params"][4] = None
+            target.write_text(json.dumps(doc))
         elif content == "@mission-bad-param":
             doc = json.loads(artefacts["@mission"])
             doc["mission"]["items"][0]["params"][0] = "x"

@@ -71,6 +71,13 @@ def _number(lo: float | None = None, hi: float | None = None, *, integer: bool =
     return parse
 
 
+def _path(text: str) -> Path:
+    """An argparse ``type``: a non-empty path."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path; give a file or directory name")
+    return Path(text)
+
+
 MAX_WIND_M_S = 100.0
 SPEED = _number(0.0, 150.0, lo_open=True, unit="m/s")
 HEADING = _number(-360.0, 360.0, unit="degrees")
@@ -85,8 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("plan", help="optimise trajectory and power for a scenario")
-    p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML (default: the embedded paper preset)")
-    p.add_argument("--out", type=Path, default=Path("uavplan-out"), help="output directory (default: %(default)s)")
+    p.add_argument("scenario", nargs="?", type=_path, help="scenario TOML (default: the embedded paper preset)")
+    p.add_argument("--out", type=_path, default=Path("uavplan-out"), help="output directory (default: %(default)s)")
     p.add_argument("--method", choices=("fast", "paper"), help="override [solver] method")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
     p.add_argument("--no-check", action="store_true", help="do not fly the exported mission in the simulator")
@@ -94,42 +101,42 @@ def build_parser() -> argparse.ArgumentParser:
     _check_options(p)
 
     p = sub.add_parser("check", help="fly a mission in the fixed-wing simulator; PASS/FAIL with reasons")
-    p.add_argument("mission", type=Path, help="mission.plan or mission.waypoints")
-    p.add_argument("--scenario", required=True, type=Path,
+    p.add_argument("mission", type=_path, help="mission.plan or mission.waypoints")
+    p.add_argument("--scenario", required=True, type=_path,
                    help="the scenario TOML the mission was planned for (or its result.json)")
-    p.add_argument("--power-schedule", type=Path, metavar="CSV",
+    p.add_argument("--power-schedule", type=_path, metavar="CSV",
                    help="power_schedule.csv (default: the one beside the mission, if any)")
-    p.add_argument("--out", type=Path, default=Path("uavplan-check"), help="output directory (default: %(default)s)")
+    p.add_argument("--out", type=_path, default=Path("uavplan-check"), help="output directory (default: %(default)s)")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
     _check_options(p)
 
     p = sub.add_parser("export", help="write a plan's mission in one format")
-    p.add_argument("result", type=Path, help="result.json written by 'uavplan plan'")
+    p.add_argument("result", type=_path, help="result.json written by 'uavplan plan'")
     p.add_argument("--format", required=True, choices=("plan", "wpl", "geojson", "kml", "csv"))
-    p.add_argument("-o", "--output", required=True, type=Path, help="output file")
+    p.add_argument("-o", "--output", required=True, type=_path, help="output file")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("--launch-heading", type=HEADING, metavar="DEG",
                    help="heading of the aircraft at arming, for the launch lead (default: [flight] launch_heading_deg)")
     _export_options(p)
 
     p = sub.add_parser("upload", help="upload a mission to an autopilot over MAVLink and verify it by read-back")
-    p.add_argument("mission", type=Path, help="mission.plan or mission.waypoints")
+    p.add_argument("mission", type=_path, help="mission.plan or mission.waypoints")
     _link_options(p)
 
     p = sub.add_parser("download", help="download an autopilot's mission into a file")
-    p.add_argument("-o", "--output", required=True, type=Path, help="output file (.plan, else QGC WPL 110)")
+    p.add_argument("-o", "--output", required=True, type=_path, help="output file (.plan, else QGC WPL 110)")
     p.add_argument("--format", choices=("plan", "wpl"), help="file format (default: from the file name)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     _link_options(p)
 
     p = sub.add_parser("sweep", help="run a grid / random-scene sweep of plans (resumable, parallel)")
-    p.add_argument("sweep", type=Path, help="sweep TOML (see 'uavplan.sweep')")
-    p.add_argument("--out", type=Path, required=True, help="output directory; re-running resumes it")
+    p.add_argument("sweep", type=_path, help="sweep TOML (see 'uavplan.sweep')")
+    p.add_argument("--out", type=_path, required=True, help="output directory; re-running resumes it")
     p.add_argument("--workers", type=WORKERS, help="local worker processes (default: the machine's cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed scheduler (uavplan[dask])")
 
     p = sub.add_parser("reproduce", help="regenerate the seed paper's Figs. 3-8 (PNG + CSV)")
-    p.add_argument("--out", type=Path, required=True, help="output directory; re-running reuses finished points")
+    p.add_argument("--out", type=_path, required=True, help="output directory; re-running reuses finished points")
     p.add_argument("--figures", default=",".join(("fig3", "fig4", "fig5", "fig6", "fig7", "fig8")),
                    help="comma-separated subset of fig3..fig8 (default: all)")
     p.add_argument("--quick", action="store_true", help="fewer random scenes for fig8 (10 instead of 100)")
@@ -148,7 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _check_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("simulator check")
-    g.add_argument("--params", type=Path, metavar="FILE",
+    g.add_argument("--params", type=_path, metavar="FILE",
                    help="the vehicle's parameters: ArduPilot .parm (NAME VALUE) or Mission Planner (NAME,VALUE)")
     g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override one parameter (ArduPilot name), e.g. --param ROLL_LIMIT_DEG=35; repeatable")
@@ -227,7 +234,7 @@ def _link_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--retries", type=_number(0, 1000, integer=True), default=5, help="resends in a row before giving up (default: %(default)s)")
     g.add_argument("--wait", type=_number(0.0, 3600.0, lo_open=True, unit="s"), metavar="S",
                    help="how long to wait for the autopilot's heartbeat (default: timeout x (retries + 1))")
-    g.add_argument("--signing-key-file", type=Path, metavar="FILE",
+    g.add_argument("--signing-key-file", type=_path, metavar="FILE",
                    help="MAVLink 2 signing key: 32 raw bytes, 64 hex digits or a passphrase (never printed)")
     g.add_argument("--sign", action="store_true", help="sign outgoing messages (needs --signing-key-file)")
     g.add_argument("--json", action="store_true", help="print one JSON object instead of text")
@@ -500,11 +507,12 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_upload(args: argparse.Namespace) -> int:
-    from mission_io.vehicle_io import read_mission_file, upload_and_verify
+    from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
 
     from .output import dump_json
 
     mission = read_mission_file(args.mission)
+    check_uploadable(mission, str(args.mission))
     link, settings, wait_s = _open_link(args)
     from tqdm import tqdm
 
