@@ -38,9 +38,10 @@ class CommsTrace:
 
 
 def _ship_at(model: LinkModel, t_s: np.ndarray) -> np.ndarray:
-    span = (model.slots - 1) * model.slot_s
-    start, end = model.ship_m[0], model.ship_m[-1]
-    return start + (end - start) * (t_s / span)[:, None]
+    """The ship piecewise linear through its slot samples (a straight line for a start/end ship)."""
+    from uavplan.flown import ship_position_at
+
+    return ship_position_at(model, t_s) if t_s.size else model.ship_m[:0]
 
 
 def comms_along_track(model: LinkModel, track_t_s: np.ndarray, track_pos_m: np.ndarray,
@@ -65,8 +66,13 @@ def comms_along_track(model: LinkModel, track_t_s: np.ndarray, track_pos_m: np.n
         backhaul = model.backhaul_coef[slot] * np.linalg.norm(uav - model.tbs_m, axis=1) ** -ex
     else:
         backhaul = np.full(t.size, model.satellite_backhaul_snr)
-    offsets = model.satellite_m[slot] - model.ship_m[slot][:, None, :]     # (n, M, 3)
-    users = ship[:, None, :] + offsets
+    if model.users_follow_ship:
+        offsets = model.satellite_m[slot] - model.ship_m[slot][:, None, :]     # (n, M, 3)
+        users = ship[:, None, :] + offsets
+    else:  # each protected vessel on its own track, piecewise linear through its slot samples
+        from uavplan.flown import sampled_position_at
+
+        users = sampled_position_at(model.satellite_m, model.slot_s, t) if t.size else model.satellite_m[:0]
     d_aj = np.linalg.norm(uav[:, None, :] - users, axis=2)
     interf_w = np.max(power[:, None] * model.interference_coef[slot] * d_aj ** -ex, axis=1)
     rate_access = ergodic_rate(snr, model.rician_k)

@@ -30,7 +30,8 @@ import numpy as np
 from .scenario import Scenario
 from .units import db_to_lin, dbm_to_w, lin_to_db
 
-__all__ = ["LinkModel", "link_model", "pathloss_db", "ship_positions_m", "satellite_positions_m"]
+__all__ = ["LinkModel", "link_model", "pathloss_db", "ship_positions_m", "satellite_positions_m",
+           "slot_times_unix_s"]
 
 
 def pathloss_db(distance_m, *, pathloss_db_at_ref: float, ref_distance_m: float,
@@ -40,8 +41,22 @@ def pathloss_db(distance_m, *, pathloss_db_at_ref: float, ref_distance_m: float,
     return pathloss_db_at_ref + exponent * lin_to_db(ratio) + shadowing_db
 
 
+def slot_times_unix_s(scenario: Scenario) -> np.ndarray:
+    """(T,) — the slot start times [UNIX s, UTC] (``[time] start_utc`` + k*dt)."""
+    return scenario.start_unix_s + np.arange(scenario.time.slots) * scenario.time.slot_s
+
+
 def ship_positions_m(scenario: Scenario) -> np.ndarray:
-    """(T, 3) float — served ship positions [m], local frame, T points including both ends."""
+    """(T, 3) float — served ship positions [m], local frame, at the slot start times: on the AIS track
+    (``[ship] track``), else on the line start_m -> end_m, T points including both ends."""
+    if scenario.ship.track:
+        from .voyage import track_local_m
+
+        pos, _ = track_local_m(scenario.ship.track, slot_times_unix_s(scenario), origin=scenario.origin,
+                               height_m=scenario.ship.antenna_height_m,
+                               extrapolate_max_s=scenario.ship.extrapolate_max_s,
+                               what=f"[ship] track (MMSI {scenario.ship.mmsi})")
+        return pos
     frac = np.linspace(0.0, 1.0, scenario.time.slots)[:, None]
     start = np.asarray(scenario.ship.start_m)
     end = np.asarray(scenario.ship.end_m)
@@ -49,9 +64,18 @@ def ship_positions_m(scenario: Scenario) -> np.ndarray:
 
 
 def satellite_positions_m(scenario: Scenario, ship_m: np.ndarray | None = None) -> np.ndarray:
-    """(T, M, 3) float — protected satellite-served users [m], local frame (M = 1)."""
-    ship_m = ship_positions_m(scenario) if ship_m is None else ship_m
+    """(T, M, 3) float — protected satellite-served users [m], local frame: M = 1 placed about the ship
+    by ``pattern``, or one per AIS track (pattern ``"ais"``), each on its own track."""
     users = scenario.satellite_users
+    if users.pattern == "ais":
+        from .voyage import track_local_m
+
+        times = slot_times_unix_s(scenario)
+        return np.stack([track_local_m(tr, times, origin=scenario.origin, height_m=scenario.ship.antenna_height_m,
+                                       extrapolate_max_s=scenario.ship.extrapolate_max_s,
+                                       what=f"[satellite_users] track {k + 1}")[0]
+                         for k, tr in enumerate(users.tracks)], axis=1)
+    ship_m = ship_positions_m(scenario) if ship_m is None else ship_m
     n_slots = ship_m.shape[0]
     offset = np.zeros((n_slots, 3))
     if users.pattern == "alternating":
@@ -87,6 +111,8 @@ class LinkModel:
     speed_min_m_s, speed_max_m_s, accel_max_m_s2, altitude_min_m, altitude_max_m : float
     min_snr : float — the receiver's lowest usable SNR (linear)
     speed_between_slots : bool — also constrain the speed at slot midpoints
+    users_follow_ship : bool — between slot samples a protected user keeps its slot's offset from the
+        ship (the placed patterns); False: each moves on its own track (AIS), piecewise linear
     """
 
     slot_s: float
@@ -110,6 +136,7 @@ class LinkModel:
     altitude_max_m: float
     min_snr: float
     speed_between_slots: bool = True
+    users_follow_ship: bool = True
 
     @property
     def slots(self) -> int:
@@ -201,4 +228,5 @@ def link_model(scenario: Scenario) -> LinkModel:
         altitude_max_m=scenario.uav.altitude_max_m,
         min_snr=float(db_to_lin(scenario.ship.min_snr_db)),
         speed_between_slots=scenario.uav.speed_between_slots,
+        users_follow_ship=scenario.satellite_users.pattern != "ais",
     )

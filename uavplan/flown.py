@@ -83,16 +83,32 @@ class FlightEnvelope:
         return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
 
 
-def ship_position_at(model: LinkModel, t_s) -> np.ndarray:
-    """(N, 3) — served ship [m] at times ``t_s`` [s]: piecewise linear through the slot samples
-    (``ship_m[k]`` at ``k*dt``), extrapolated along the first and last segment."""
+def sampled_position_at(samples_m: np.ndarray, slot_s: float, t_s) -> np.ndarray:
+    """(N, ...) — a position sampled at the slot times (``samples_m[k]`` at ``k*dt``, shape (T, ...)) at
+    times ``t_s`` [s]: piecewise linear through the samples, extrapolated along the first and last segment."""
     t = np.atleast_1d(np.asarray(t_s, dtype=float))
-    ship = model.ship_m
-    n = ship.shape[0]
-    u = t / model.slot_s
+    n = samples_m.shape[0]
+    u = t / slot_s
     k = np.clip(np.floor(u).astype(int), 0, n - 2)
-    frac = (u - k)[:, None]
-    return ship[k] + frac * (ship[k + 1] - ship[k])
+    frac = (u - k).reshape((-1,) + (1,) * (samples_m.ndim - 1))
+    return samples_m[k] + frac * (samples_m[k + 1] - samples_m[k])
+
+
+def ship_position_at(model: LinkModel, t_s) -> np.ndarray:
+    """(N, 3) — served ship [m] at times ``t_s`` [s] (:func:`sampled_position_at` of ``ship_m``)."""
+    return sampled_position_at(model.ship_m, model.slot_s, t_s)
+
+
+def users_position_at(model: LinkModel, t_s, slot_of_t: np.ndarray | None = None) -> np.ndarray:
+    """(N, M, 3) — the protected users [m] at times ``t_s``: each on its own sampled track, or (placed
+    patterns, ``users_follow_ship``) the ship's position plus the slot's offset (``slot_of_t``)."""
+    if not model.users_follow_ship:
+        return sampled_position_at(model.satellite_m, model.slot_s, t_s)
+    t = np.atleast_1d(np.asarray(t_s, dtype=float))
+    if slot_of_t is None:
+        slot_of_t = np.clip((t // model.slot_s).astype(int), 0, model.slots - 1)
+    offsets = model.satellite_m - model.ship_m[:, None, :]            # (T, M, 3)
+    return ship_position_at(model, t)[:, None, :] + offsets[slot_of_t]
 
 
 def segment_distance_m(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -156,13 +172,15 @@ class FlownRepresentation:
         self.segment_slot = np.array(seg_slot, dtype=int)
         ship_vel = np.diff(model.ship_m, axis=0) / dt
         self.ship_speed_m_s = float(np.max(np.linalg.norm(ship_vel, axis=1))) if len(ship_vel) else 0.0
+        user_speed = self.ship_speed_m_s
+        if not model.users_follow_ship and model.satellite_m.shape[0] > 1:
+            user_speed = float(np.max(np.linalg.norm(np.diff(model.satellite_m, axis=0), axis=2))) / dt
         eps = envelope.position_margin_m
         self.access_margin_m = self.ship_speed_m_s * tau + eps
-        self.user_margin_m = self.ship_speed_m_s * tau + eps
+        self.user_margin_m = user_speed * tau + eps
         self.backhaul_margin_m = eps
-        # the protected users: slot offsets from the ship, applied at each point's time
-        offsets = model.satellite_m - model.ship_m[:, None, :]            # (T, M, 3)
-        self.user_m = self.ship_m[:, None, :] + offsets[self.point_slot]  # (N, M, 3)
+        # the protected users at each point's time: the slot's offset from the ship, or their own tracks
+        self.user_m = users_position_at(model, ship_t, self.point_slot)   # (N, M, 3)
 
     @staticmethod
     def _affine(t: float, n: int, dt: float) -> np.ndarray:

@@ -117,6 +117,29 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
             return check_param_table(value, where)
         except InputError as exc:
             raise ScenarioError(str(exc)) from None
+    elif kind == "utc":
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where} = {value!r}: expected an ISO 8601 time string, e.g. \"2024-05-01T12:00:00Z\"")
+        if value:
+            from .ais import parse_utc
+
+            parse_utc(value, where)
+        return value
+    elif kind == "int_list":
+        if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) or not isinstance(v, int) or
+                                                      not 0 <= v <= 999_999_999 for v in value):
+            raise ScenarioError(f"{where} = {value!r}: expected a list of MMSI numbers (integers up to 9 digits)")
+        return tuple(value)
+    elif kind == "track":
+        return _check_track(value, where)
+    elif kind == "tracks":
+        if not isinstance(value, (list, tuple)):
+            raise ScenarioError(f"{where} = {value!r}: expected a list of tracks")
+        return tuple(_check_track(v, f"{where}[{k}]") for k, v in enumerate(value))
+    elif kind == "vec3_opt":
+        if isinstance(value, (list, tuple)) and len(value) == 0:
+            return ()
+        return _check_field(section, dataclasses.replace(f, metadata={**spec, "kind": "vec3"}), value)
     elif kind == "vec3":
         if not isinstance(value, (list, tuple)) or len(value) != 3:
             raise ScenarioError(f"{where} = {value!r}: expected an array of 3 numbers [x, y, z] in metres")
@@ -139,6 +162,26 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
         rel = "<" if spec["hi_open"] else "<="
         raise ScenarioError(f"{where} = {value!r}: must be {rel} {hi}")
     return value
+
+
+def _check_track(value: Any, where: str) -> tuple:
+    """A vessel track: rows (t_unix_s, lat_deg, lon_deg, sog_m_s, cog_deg), strictly increasing in time."""
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where}: expected rows [t_unix_s, lat_deg, lon_deg, sog_m_s, cog_deg]")
+    rows = []
+    for k, row in enumerate(value):
+        if (not isinstance(row, (list, tuple)) or len(row) != 5 or
+                any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in row)):
+            raise ScenarioError(f"{where} row {k + 1} = {row!r}: expected 5 finite numbers "
+                                "[t_unix_s, lat_deg, lon_deg, sog_m_s, cog_deg]")
+        t, lat, lon, sog, cog = (float(v) for v in row)
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180 and 0 <= sog <= 100 and 0 <= cog <= 360):
+            raise ScenarioError(f"{where} row {k + 1} = {row!r}: latitude, longitude, speed (0-100 m/s) or course "
+                                "out of range")
+        if rows and t <= rows[-1][0]:
+            raise ScenarioError(f"{where} row {k + 1}: times must increase")
+        rows.append((t, lat, lon, sog, cog))
+    return tuple(rows)
 
 
 class _Section:
@@ -227,6 +270,22 @@ class Ship(_Section):
     min_snr_db: float = field(default=-5.0, metadata=_spec(
         "lowest average SNR the ship's receiver can use; a plan below it is infeasible (exit 3) [dB]",
         lo=-60.0, hi=80.0))
+    ais: str = field(default="", metadata=_spec(
+        "AIS file (NMEA !AIVDM with tag-block or leading ISO times, or a MMSI,BaseDateTime,LAT,LON,SOG,COG "
+        "CSV), relative to the scenario: the ship's track over time, read at load into track "
+        "(needs mmsi and [time] start_utc); start_m/end_m are then unused", "str"))
+    mmsi: int = field(default=0, metadata=_spec(
+        "the served ship's MMSI in the AIS file", "int", lo=0, hi=999_999_999))
+    track: tuple = field(default=(), metadata=_spec(
+        "the ship's track: rows [t_unix_s, lat_deg, lon_deg, sog_m_s, cog_deg] in time order (from ais; "
+        "empty = the straight line start_m -> end_m); positions at the slot times are interpolated along "
+        "geodesics, dead-reckoned past the last row", "track"))
+    antenna_height_m: float = field(default=10.0, metadata=_spec(
+        "height of the ship's antenna above the origin's datum, for a track [m]", lo=0.0, hi=1000.0))
+    extrapolate_max_s: float = field(default=600.0, metadata=_spec(
+        "longest dead reckoning past the last AIS report a plan may use [s]", lo=0.0, hi=86400.0))
+    track_note: str = field(default="", metadata=_spec(
+        "what reading the AIS file kept and dropped (written at load; informational)", "str"))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -237,10 +296,21 @@ class SatelliteUsers(_Section):
     pattern: str = field(default="alternating", metadata=_spec(
         'placement of the one protected user per slot: "alternating" = ship + (0, (-1)^t*offset, 0) '
         'for t = 1..T (the paper); "constant" = ship + (0, offset, 0); "random" = at horizontal '
-        'distance offset in a seeded uniformly random direction per slot (the paper\'s random scenes)',
-        "str", choices=("alternating", "constant", "random")))
+        'distance offset in a seeded uniformly random direction per slot (the paper\'s random scenes); '
+        '"ais" = each vessel of tracks on its own track (set at load by mmsi / radius_m)',
+        "str", choices=("alternating", "constant", "random", "ais")))
     offset_m: float = field(default=8000.0, metadata=_spec(
         "horizontal distance between the served ship and the protected user [m]", lo=0.0, hi=1e6))
+    ais: str = field(default="", metadata=_spec(
+        "AIS file of the protected vessels, relative to the scenario (default: [ship] ais)", "str"))
+    mmsi: tuple = field(default=(), metadata=_spec(
+        "MMSIs of the protected satellite-served vessels in the AIS file", "int_list"))
+    radius_m: float = field(default=0.0, metadata=_spec(
+        "also protect every other vessel of the AIS file that comes within this distance of the served ship "
+        "at a slot time (0 = only mmsi) [m]", lo=0.0, hi=1e6))
+    tracks: tuple = field(default=(), metadata=_spec(
+        "the protected vessels' tracks (pattern \"ais\"): one list of rows [t_unix_s, lat_deg, lon_deg, sog_m_s, "
+        "cog_deg] per vessel, set at load", "tracks"))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -288,6 +358,9 @@ class TimeGrid(_Section):
         "int", lo=2, hi=20000))
     slot_s: float = field(default=60.0, metadata=_spec(
         "slot length dt; the service lasts T*dt seconds [s]", lo=0.0, lo_open=True, hi=3600.0))
+    start_utc: str = field(default="", metadata=_spec(
+        "service start (slot 1), ISO 8601 with its UTC offset, e.g. \"2024-05-01T12:00:00Z\"; needed by AIS "
+        "tracks; outputs then carry UTC times beside seconds", "utc"))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -318,6 +391,17 @@ class Solver(_Section):
     initial_blend: float = field(default=0.5, metadata=_spec(
         "initial trajectory: fraction of the way from the TBS to the ship, at altitude_min_m "
         "(0.5 = the paper's [x_i/2, y_i, z_min]; 1 = fly-over)", lo=0.0, lo_open=True, hi=2.0))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Launch(_Section):
+    section: ClassVar[str] = "launch"
+    position_m: tuple = field(default=(), metadata=_spec(
+        "launch and recovery site, local frame [m] (or position_geo = { lat_deg, lon_deg, alt_amsl_m }); "
+        "empty = the ground below the TBS", "vec3_opt"))
+    recovery: str = field(default="rtl", metadata=_spec(
+        '"rtl": NAV_RETURN_TO_LAUNCH after the service; "land": a landing sequence at the launch site '
+        "(DO_LAND_START, an approach waypoint, NAV_LAND)", "str", choices=("rtl", "land")))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -360,6 +444,7 @@ _SECTIONS: dict[str, type] = {
     "channel": Channel,
     "time": TimeGrid,
     "solver": Solver,
+    "launch": Launch,
     "flight": Flight,
 }
 
@@ -377,6 +462,7 @@ class Scenario:
     channel: Channel = field(default_factory=Channel)
     time: TimeGrid = field(default_factory=TimeGrid)
     solver: Solver = field(default_factory=Solver)
+    launch: Launch = field(default_factory=Launch)
     flight: Flight = field(default_factory=Flight)
 
     def __post_init__(self) -> None:
@@ -390,6 +476,36 @@ class Scenario:
                 raise ScenarioError(
                     f"[ship] {key} = {list(getattr(self.ship, key))!r}: the ship antenna height "
                     f"{z_ship} m must be below [uav] altitude_min_m = {z_min} m")
+        if self.ship.ais and not self.ship.track:
+            raise ScenarioError(f"[ship] ais = {self.ship.ais!r}: the AIS file is read when a scenario file is loaded "
+                                "(uavplan plan FILE.toml), relative to it")
+        if self.satellite_users.ais and not self.satellite_users.tracks:
+            raise ScenarioError(f"[satellite_users] ais = {self.satellite_users.ais!r}: the AIS file is read when a "
+                                "scenario file is loaded")
+        users = self.satellite_users
+        if (users.pattern == "ais") != bool(users.tracks):
+            raise ScenarioError('[satellite_users] pattern = "ais" and tracks go together: give mmsi or radius_m '
+                                "with an AIS file (the tracks are read at load)")
+        if self.ship.track or users.tracks:
+            if not self.time.start_utc:
+                raise ScenarioError("[time] start_utc: AIS tracks need the service start in UTC, e.g. "
+                                    'start_utc = "2024-05-01T12:00:00Z"')
+            if self.ship.antenna_height_m >= z_min:
+                raise ScenarioError(f"[ship] antenna_height_m = {self.ship.antenna_height_m!r}: must be below [uav] "
+                                    f"altitude_min_m = {z_min} m")
+            from .channel import satellite_positions_m, ship_positions_m
+
+            ship_positions_m(self)      # every slot time has a position on the tracks (else a ScenarioError)
+            satellite_positions_m(self)
+
+    @property
+    def start_unix_s(self) -> float | None:
+        """The service start [UNIX s, UTC], or None without ``[time] start_utc``."""
+        if not self.time.start_utc:
+            return None
+        from .ais import parse_utc
+
+        return parse_utc(self.time.start_utc, "[time] start_utc")
 
     @property
     def duration_s(self) -> float:
@@ -434,6 +550,7 @@ def scenario_from_dict(data: Any, *, source: str = "scenario", base: Scenario | 
     base = base or PRESETS["paper"]
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: expected tables like [uav], got {type(data).__name__}")
+    data = _geodetic_to_local(data, base, source)
     sections: dict[str, Any] = {}
     for name, table in data.items():
         if name not in _SECTIONS:
@@ -455,13 +572,57 @@ def scenario_from_dict(data: Any, *, source: str = "scenario", base: Scenario | 
         raise ScenarioError(f"{source}: {exc}") from None
 
 
+# keys that give a position geodetically, as { lat_deg, lon_deg, alt_amsl_m }, and the local key they set
+GEO_KEYS = {("tbs", "position_geo"): "position_m", ("ship", "start_geo"): "start_m", ("ship", "end_geo"): "end_m",
+            ("launch", "position_geo"): "position_m"}
+
+
+def _geodetic_to_local(data: dict, base: "Scenario", source: str) -> dict:
+    """Convert every ``*_geo`` position of ``data`` into its local-frame key, once, at load
+    (azimuthal-equidistant about [origin]; z = alt_amsl_m - origin altitude)."""
+    if not any(isinstance(data.get(sec), dict) and key in data[sec] for sec, key in GEO_KEYS):
+        return data
+    origin_tab = data.get("origin", {}) if isinstance(data.get("origin"), dict) else {}
+    try:
+        origin = dataclasses.replace(base.origin, **origin_tab)
+    except (TypeError, ScenarioError) as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    from mission_io.frames import LocalFrame
+
+    frame = LocalFrame(origin.lat_deg, origin.lon_deg, origin.alt_amsl_m)
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    for (sec, key), local_key in GEO_KEYS.items():
+        table = out.get(sec)
+        if not isinstance(table, dict) or key not in table:
+            continue
+        where = f"[{sec}] {key}"
+        if local_key in table:
+            raise ScenarioError(f"{source}: {where} and [{sec}] {local_key} both give the position; keep one")
+        geo = table.pop(key)
+        if not isinstance(geo, dict) or set(geo) - {"lat_deg", "lon_deg", "alt_amsl_m"} or \
+                not {"lat_deg", "lon_deg"} <= set(geo):
+            raise ScenarioError(f"{source}: {where} = {geo!r}: expected {{ lat_deg = .., lon_deg = .., "
+                                "alt_amsl_m = .. }}")
+        vals = [geo.get("lat_deg"), geo.get("lon_deg"), geo.get("alt_amsl_m", origin.alt_amsl_m)]
+        if any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in vals):
+            raise ScenarioError(f"{source}: {where} = {geo!r}: every value must be a finite number")
+        lat, lon, alt = (float(v) for v in vals)
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+            raise ScenarioError(f"{source}: {where} = {geo!r}: latitude within [-90, 90], longitude within "
+                                "[-180, 180]")
+        x, y, z = frame.geodetic_to_local(lat, lon, alt)
+        table[local_key] = [float(x), float(y), float(z)]
+    return out
+
+
 def _suggest(word: str, candidates) -> str:
     hint = difflib.get_close_matches(word, sorted(candidates), n=1, cutoff=0.5)
     return f" (did you mean '{hint[0]}'?)" if hint else f"; valid: {', '.join(sorted(candidates))}"
 
 
-def parse_scenario(text: str, *, source: str = "scenario") -> Scenario:
-    """Parse TOML text into a :class:`Scenario` (missing keys take the paper preset's values)."""
+def parse_scenario(text: str, *, source: str = "scenario", base_dir: Path | None = None) -> Scenario:
+    """Parse TOML text into a :class:`Scenario` (missing keys take the paper preset's values).
+    With ``base_dir`` (a scenario file's directory) AIS files are read, relative to it."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -470,13 +631,21 @@ def parse_scenario(text: str, *, source: str = "scenario") -> Scenario:
         where = f"{source}:{m.group(1)}:{m.group(2)}" if m else source
         reason = re.sub(r" *\(at line.*\)", "", msg)
         raise ScenarioError(f"{where}: malformed TOML: {reason}") from None
+    if base_dir is not None:
+        from .voyage import resolve_ais
+
+        try:
+            data = resolve_ais(data, Path(base_dir), PRESETS["paper"])
+        except ScenarioError as exc:
+            raise ScenarioError(f"{source}: {exc}") from None
     return scenario_from_dict(data, source=source)
 
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario TOML file; a ``[flight] params_file`` is read here, relative to
     the scenario, and merged under ``[flight] params`` (which then carries every value)."""
-    scenario = parse_scenario(read_text_file(path, ScenarioError, "scenario file"), source=str(path))
+    scenario = parse_scenario(read_text_file(path, ScenarioError, "scenario file"), source=str(path),
+                              base_dir=Path(path).parent)
     fl = scenario.flight
     if fl.params_file:
         from .autopilot.params import load_param_file

@@ -1,4 +1,4 @@
-"""The one home of unit conversions (dB, dBm, W) and of ``log10`` for decibels.
+"""The one home of unit conversions (dB, dBm, W, knots) and of ``log10`` for decibels.
 
 Every other module calls these functions instead of writing ``10*log10`` itself, so a
 unit mistake can only live in one place.  All functions accept scalars or numpy arrays
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["db_to_lin", "lin_to_db", "dbm_to_w", "w_to_dbm", "DB_PER_DECADE"]
+__all__ = ["db_to_lin", "lin_to_db", "dbm_to_w", "w_to_dbm", "DB_PER_DECADE", "M_S_PER_KNOT", "knots_to_m_s", "m_s_to_knots"]
 
 DB_PER_DECADE = 10.0
 """Decibels per decade of a power ratio."""
@@ -34,3 +34,17 @@ def dbm_to_w(power_dbm):
 def w_to_dbm(power_w):
     """Power in W -> power in dBm.  Zero maps to ``-inf`` without a warning."""
     return lin_to_db(power_w) + 30.0
+
+
+M_S_PER_KNOT = 1852.0 / 3600.0
+"""One knot (international nautical mile per hour) in m/s."""
+
+
+def knots_to_m_s(speed_kn):
+    """Speed in knots -> m/s."""
+    return np.asarray(speed_kn, dtype=float) * M_S_PER_KNOT if np.ndim(speed_kn) else float(speed_kn) * M_S_PER_KNOT
+
+
+def m_s_to_knots(speed_m_s):
+    """Speed in m/s -> knots."""
+    return np.asarray(speed_m_s, dtype=float) / M_S_PER_KNOT if np.ndim(speed_m_s) else float(speed_m_s) / M_S_PER_KNOT
