@@ -55,7 +55,7 @@ def render(fmt: str, exp: ExportedMission, plan: PlanData, doc: dict[str, Any] |
     if fmt == "kml":
         return write_kml(exp, plan)
     if fmt == "csv":
-        return write_schedule(exp.schedule)
+        return write_schedule(exp.schedule, start_unix_s=plan.scenario.start_unix_s)
     raise ValueError(f"unknown format {fmt!r}; use one of {', '.join(FORMATS)}")
 
 

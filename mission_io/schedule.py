@@ -23,12 +23,19 @@ __all__ = ["COLUMNS", "write_schedule", "read_schedule"]
 COLUMNS = ("t_s", "seq", "power_w", "power_dbm")
 
 
-def write_schedule(rows: list[ScheduleRow]) -> str:
+def write_schedule(rows: list[ScheduleRow], *, start_unix_s: float | None = None) -> str:
+    """The CSV; with ``start_unix_s`` (the scenario's ``[time] start_utc``) a fifth column ``utc``
+    gives each row's start as ISO 8601 UTC."""
+    from uavplan.voyage import datetime_text
+
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(COLUMNS)
+    w.writerow(COLUMNS + (("utc",) if start_unix_s is not None else ()))
     for r in rows:
-        w.writerow([f"{r.t_s:.6f}", r.seq, f"{r.power_w:.9g}", f"{r.power_dbm:.6f}"])
+        row = [f"{r.t_s:.6f}", r.seq, f"{r.power_w:.9g}", f"{r.power_dbm:.6f}"]
+        if start_unix_s is not None:
+            row.append(datetime_text(start_unix_s + r.t_s))
+        w.writerow(row)
     return buf.getvalue()
 
 
@@ -42,15 +49,17 @@ def read_schedule(path: str | Path) -> list[ScheduleRow]:
         raise MissionFormatError(f"{p}: not a CSV file: {exc}") from None
     reader = iter(records)
     header = next(reader, None)
-    if header is None or tuple(h.strip() for h in header) != COLUMNS:
-        raise MissionFormatError(f"{p}:1: expected the header {','.join(COLUMNS)}")
+    names = tuple(h.strip() for h in header) if header is not None else ()
+    if names not in (COLUMNS, COLUMNS + ("utc",)):
+        raise MissionFormatError(f"{p}:1: expected the header {','.join(COLUMNS)} (and optionally ,utc)")
+    width = len(names)
     rows = []
     for line_no, rec in enumerate(reader, start=2):
         if not rec or not "".join(rec).strip():
             continue
-        if len(rec) != 4:
-            raise MissionFormatError(f"{p}:{line_no}: expected 4 columns, got {len(rec)}")
-        for col, text in enumerate(rec):
+        if len(rec) != width:
+            raise MissionFormatError(f"{p}:{line_no}: expected {width} columns, got {len(rec)}")
+        for col, text in enumerate(rec[:4]):
             kind = int if COLUMNS[col] == "seq" else float
             try:
                 kind(text)

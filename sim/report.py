@@ -38,6 +38,7 @@ from uavplan.channel import link_model
 from uavplan.rate import ergodic_rate
 from uavplan.units import lin_to_db, w_to_dbm
 from uavplan.errors import MissionValidationError
+from uavplan.result import utc_text
 from uavplan.scenario import Scenario, scenario_to_dict
 
 from .comms import CommsTrace, comms_along_track, intervals
@@ -76,6 +77,7 @@ class CheckResult:
     mission_t_s: np.ndarray
     planned_local_m: np.ndarray
     reasons: list[str] = field(default_factory=list)
+    start_unix_s: float | None = None   # the scenario's [time] start_utc
 
     @property
     def passed(self) -> bool:
@@ -240,6 +242,7 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
         err = None if (planned is None or arrival is None) else arrival - planned
         wps.append({"seq": w.seq, "planned_t_s": planned, "reached_t_s": None if reached is None else round(reached, 3),
                     "arrival_t_s": None if arrival is None else round(arrival, 3),
+                    "planned_utc": utc_text(sc, planned), "arrival_utc": utc_text(sc, arrival),
                     "error_s": None if err is None else round(err, 3), "closest_m": round(w.closest_m, 3),
                     "xtrack_max_m": round(w.xtrack_max_m, 3), "xtrack_rms_m": round(w.xtrack_rms_m, 3),
                     "reached_by": w.how or None})
@@ -353,6 +356,8 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
         "intervals": {"interference_above_limit_s": over_iv, "rate_below_planned_s": below_iv},
         "feasibility": feas,
         "launch_lead_s": round(lead, 3),
+        "start_utc": utc_text(sc, 0.0),
+        "launch_utc": utc_text(sc, -lead),
         "flight": {"ended": track.ended, "duration_s": round(float(track.t_s[-1]) if track.t_s.size else 0.0, 3),
                    "steps": track.steps, "dt_s": track.dt_s},
         "parameters": params.as_dict(),
@@ -364,7 +369,7 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
         "scenario": scenario_to_dict(sc),
     }
     return CheckResult(doc=doc, track=track, comms=comms, mission_t_s=mission_t, planned_local_m=planned_local,
-                       reasons=reasons)
+                       reasons=reasons, start_unix_s=sc.start_unix_s)
 
 
 def _guaranteed_min_rate(sc: Scenario, model, params: GuidanceParams, items, schedule, timing_tol: float):
@@ -430,7 +435,10 @@ def write_check_outputs(directory: Path, result: CheckResult, scenario: Scenario
 
 
 def write_track_csv(result: CheckResult, frame: LocalFrame, *, every_s: float = 0.5) -> str:
-    """``track.csv``: t_s (mission time), lat_deg, lon_deg, alt_amsl_m, airspeed_m_s, bank_deg, seq."""
+    """``track.csv``: t_s (mission time), lat_deg, lon_deg, alt_amsl_m, airspeed_m_s, bank_deg, seq
+    (and utc, with the scenario's ``[time] start_utc``)."""
+    from uavplan.voyage import datetime_text
+
     tr = result.track
     if tr.t_s.size == 0:
         return "t_s,lat_deg,lon_deg,alt_amsl_m,airspeed_m_s,bank_deg,seq\n"
@@ -439,11 +447,14 @@ def write_track_csv(result: CheckResult, frame: LocalFrame, *, every_s: float = 
     geo = frame.pos_local_to_geodetic(tr.pos_local_m[idx])
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["t_s", "lat_deg", "lon_deg", "alt_amsl_m", "airspeed_m_s", "bank_deg", "seq"])
+    start = result.start_unix_s
+    w.writerow(["t_s", "lat_deg", "lon_deg", "alt_amsl_m", "airspeed_m_s", "bank_deg", "seq"]
+               + (["utc"] if start is not None else []))
     mt = result.mission_t_s[idx]
     for k, i in enumerate(idx):
         w.writerow([f"{mt[k]:.2f}", f"{geo[k, 0]:.8f}", f"{geo[k, 1]:.8f}", f"{geo[k, 2]:.2f}",
-                    f"{tr.airspeed_m_s[i]:.3f}", f"{tr.bank_deg[i]:.3f}", int(tr.seq[i])])
+                    f"{tr.airspeed_m_s[i]:.3f}", f"{tr.bank_deg[i]:.3f}", int(tr.seq[i])]
+                   + ([datetime_text(start + mt[k], millis=True)] if start is not None else []))
     return buf.getvalue()
 
 

@@ -288,11 +288,17 @@ def _export_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def _export_summary(exp) -> list[str]:
+def _export_summary(exp, scenario=None) -> list[str]:
     lines = [f"  mission: {len(exp.mission.wire_items())} items ({exp.mission.autopilot}, altitudes {exp.altitude_mode}); "
              f"{len(exp.waypoints_geo)} slot waypoints, leg speeds {exp.leg_speeds_m_s.min():.1f}-"
              f"{exp.leg_speeds_m_s.max():.1f} m/s; launch {exp.launch_lead_s:.0f} s before service "
              f"({exp.transit_distance_m / 1000:.1f} km transit)"]
+    if scenario is not None and scenario.start_unix_s is not None:
+        from .result import utc_text
+
+        lines.append(f"  launch at {utc_text(scenario, -exp.launch_lead_s)} (UTC) for the service starting "
+                     f"{scenario.time.start_utc}; ArduPlane cannot hold for a clock in flight, so launch on time "
+                     f"(arrivals stay within the plan's timing margin for a launch a few seconds off)")
     if exp.reduce_tolerance_m is not None:
         lines.append(f"  waypoint reduction: tolerance {exp.reduce_tolerance_m:g} m, largest timed-position "
                      f"error {exp.max_sync_error_m:.2f} m")
@@ -428,8 +434,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
             check, failure = _run_stage("check", stage, run, args.debug)
         written = sorted(p.name for p in stage.iterdir())
     print(format_summary(doc))
+    if outcome.scenario.ship.track_note:
+        print(f"  ship track: {outcome.scenario.ship.track_note}")
     if exp is not None:
-        print("\n".join(_export_summary(exp)))
+        print("\n".join(_export_summary(exp, outcome.scenario)))
     if check is not None:
         print("\n".join(_check_summary(check.doc)))
         if not check.passed:
@@ -501,7 +509,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     exp = make_export(plan_data, **_export_kwargs(args),
                       launch_heading_deg=_launch_heading(plan_data.scenario, args))
     write_file_atomically(args.output, render(args.format, exp, plan_data, doc), force=args.force)
-    print("\n".join(_export_summary(exp)))
+    print("\n".join(_export_summary(exp, plan_data.scenario)))
     print(f"  wrote {args.output} ({args.format})")
     return 0
 

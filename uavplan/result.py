@@ -178,8 +178,30 @@ def _flyable_result(scenario: Scenario, model: LinkModel, plan: Plan, params, en
     }
 
 
+def utc_text(scenario: Scenario, t_s: float) -> str | None:
+    """ISO 8601 UTC of ``t_s`` seconds after the service start (None without ``[time] start_utc``)."""
+    if scenario.start_unix_s is None or t_s is None:
+        return None
+    from .voyage import datetime_text
+
+    return datetime_text(scenario.start_unix_s + float(t_s))
+
+
+def _with_utc(doc: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
+    """``start_utc``/``end_utc`` and each slot's ``utc`` (null without ``[time] start_utc``)."""
+    doc["start_utc"] = utc_text(scenario, 0.0)
+    doc["end_utc"] = utc_text(scenario, scenario.duration_s)
+    for slot in doc["slots"]:
+        slot["utc"] = utc_text(scenario, slot["t_s"])
+    return doc
+
+
 def result_dict(scenario: Scenario, model: LinkModel, plan: Plan, *, params=None, envelope=None) -> dict[str, Any]:
     """The ``uavplan.result/1`` document of a plan."""
+    return _with_utc(_result_dict(scenario, model, plan, params=params, envelope=envelope), scenario)
+
+
+def _result_dict(scenario: Scenario, model: LinkModel, plan: Plan, *, params=None, envelope=None) -> dict[str, Any]:
     if plan.representation is not None:
         return _flyable_result(scenario, model, plan, params, envelope)
     best = plan.best

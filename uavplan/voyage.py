@@ -271,8 +271,11 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
     return data
 
 
-def datetime_text(t_unix_s: float) -> str:
-    """ISO 8601 UTC text of a UNIX time, to the second."""
+def datetime_text(t_unix_s: float, *, millis: bool = False) -> str:
+    """ISO 8601 UTC text of a UNIX time, to the second (or the millisecond)."""
     from datetime import datetime, timezone
 
+    if millis:
+        t = datetime.fromtimestamp(round(t_unix_s, 3), tz=timezone.utc)
+        return t.isoformat(timespec="milliseconds").replace("+00:00", "Z")
     return datetime.fromtimestamp(round(t_unix_s), tz=timezone.utc).isoformat().replace("+00:00", "Z")
