@@ -98,6 +98,34 @@ class VehicleProfile:
         return cls(**kw)
 
 
+APPROACH_DISTANCE_M = 2000.0
+APPROACH_HEIGHT_M = 100.0
+
+
+def recovery_items(sc, frame: LocalFrame, home_geo, last_geo, altitude_mode: str) -> list[MissionItem]:
+    """After the service: ``NAV_RETURN_TO_LAUNCH`` (``[launch] recovery = "rtl"``), or a landing sequence
+    at the launch site (``"land"``): DO_LAND_START (the marker ArduPlane's RTL / DO_LAND_START jumps
+    to), an approach waypoint 2 km out on the line from the last waypoint at 100 m above home, and
+    NAV_LAND at the site, so the final approach comes straight in from the service area."""
+    if sc.launch.recovery == "rtl":
+        return [MissionItem(command=MAV_CMD["NAV_RETURN_TO_LAUNCH"], frame=MAV_FRAME["MISSION"])]
+    home_lat, home_lon, home_amsl = home_geo
+    hx, hy, hz = frame.geodetic_to_local(home_lat, home_lon, home_amsl)
+    lx, ly, _ = frame.geodetic_to_local(float(last_geo[0]), float(last_geo[1]), float(last_geo[2]))
+    d = np.array([float(lx) - float(hx), float(ly) - float(hy)])
+    u = d / max(float(np.linalg.norm(d)), 1.0)
+    a_lat, a_lon, _ = (float(v) for v in frame.local_to_geodetic(float(hx) + APPROACH_DISTANCE_M * u[0],
+                                                                  float(hy) + APPROACH_DISTANCE_M * u[1], float(hz)))
+    f_app, alt_app = _alt_field(home_amsl + APPROACH_HEIGHT_M, home_amsl, altitude_mode)
+    f_land, alt_land = _alt_field(home_amsl, home_amsl, altitude_mode)
+    return [MissionItem(command=MAV_CMD["DO_LAND_START"], frame=MAV_FRAME["GLOBAL"], latitude_deg=home_lat,
+                        longitude_deg=home_lon, altitude_m=0.0),
+            MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=f_app, param4=0.0, latitude_deg=a_lat,
+                        longitude_deg=a_lon, altitude_m=alt_app),
+            MissionItem(command=MAV_CMD["NAV_LAND"], frame=f_land, latitude_deg=home_lat, longitude_deg=home_lon,
+                        altitude_m=alt_land)]
+
+
 def _check_takeoff_alt(profile: VehicleProfile, first_height_m: float) -> None:
     """A NAV_TAKEOFF above the first service waypoint would climb past it and dive back: refused."""
     if profile.takeoff_alt_m > first_height_m + 1e-6:
@@ -281,8 +309,7 @@ def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profil
         warnings.append(f"{detail}; clamped")
     lo, hi = params.AIRSPEED_MIN, params.AIRSPEED_MAX
 
-    tbs = np.asarray(sc.tbs.position_m, dtype=float)
-    home_lat, home_lon, home_amsl = (float(v) for v in frame.local_to_geodetic(tbs[0], tbs[1], 0.0))
+    home_lat, home_lon, home_amsl = (float(v) for v in frame.local_to_geodetic(*sc.launch_site_m))
     home = home_item(home_lat, home_lon, home_amsl, current=True)
     items: list[MissionItem] = []
     off = 1 if autopilot == "ardupilot" else 0
@@ -317,7 +344,7 @@ def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profil
         seqs.append(off + len(items) - 1)
         planned[seqs[-1]] = k * dt
     items.append(waypoint(out_geo))                        # straight on after the service's end
-    items.append(MissionItem(command=MAV_CMD["NAV_RETURN_TO_LAUNCH"], frame=MAV_FRAME["MISSION"]))
+    items += recovery_items(sc, frame, (home_lat, home_lon, home_amsl), out_geo, altitude_mode)
     mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
                       cruise_speed_m_s=float(transit_eas), hover_speed_m_s=5.0, planned_time_s=planned)
     lead_s = time_to_waypoint_s(mission, frame, params, seqs[0], launch_heading_deg=launch_heading_deg)
@@ -404,9 +431,8 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
         warnings.append(f"{detail}; clamped, so waypoints are reached up to {timing:.1f} s off plan")
         speeds = clamped
 
-    # Home: the ground below the TBS, at the origin's datum.
-    tbs = np.asarray(sc.tbs.position_m, dtype=float)
-    home_lat, home_lon, home_amsl = (float(v) for v in frame.local_to_geodetic(tbs[0], tbs[1], 0.0))
+    # Home: the launch site ([launch] position_m; default the ground below the TBS).
+    home_lat, home_lon, home_amsl = (float(v) for v in frame.local_to_geodetic(*sc.launch_site_m))
     home = home_item(home_lat, home_lon, home_amsl, current=True)
 
     items: list[MissionItem] = []
@@ -430,7 +456,7 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
         seq = off + len(items) - 1
         seqs.append(seq)
         planned[seq] = float(times[k])
-    items.append(MissionItem(command=MAV_CMD["NAV_RETURN_TO_LAUNCH"], frame=MAV_FRAME["MISSION"]))
+    items += recovery_items(sc, frame, (home_lat, home_lon, home_amsl), geo[-1], altitude_mode)
     n_wire = len(items) + off
     if profile.speed_lead_s > 0:
         # Lead the commands by the speed loop's time constant: u = v + tau * dv/dt (centred differences of

@@ -47,7 +47,7 @@ MAX_RANGE_M = 1_000_000.0
 """Mission items farther than this from the scenario origin are refused (a wrong scenario)."""
 
 SUPPORTED_COMMANDS = {MAV_CMD["NAV_TAKEOFF"], MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_RETURN_TO_LAUNCH"],
-                      MAV_CMD["NAV_LAND"], MAV_CMD["DO_CHANGE_SPEED"]}
+                      MAV_CMD["NAV_LAND"], MAV_CMD["DO_CHANGE_SPEED"], MAV_CMD["DO_LAND_START"]}
 
 
 @dataclass
@@ -139,7 +139,7 @@ def mission_points_local(mission: Mission, frame: LocalFrame) -> tuple[tuple[flo
         item = wire[seq]
         if item.command not in SUPPORTED_COMMANDS:
             raise InputError(f"mission item {seq}: command {item.command} is not supported by the check "
-                             "(NAV_TAKEOFF, NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, DO_CHANGE_SPEED)")
+                             "(NAV_TAKEOFF, NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, DO_CHANGE_SPEED, DO_LAND_START)")
         pos = None
         if item.command in (MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_LAND"], MAV_CMD["NAV_TAKEOFF"]):
             if item.command == MAV_CMD["NAV_TAKEOFF"] and not item.latitude_deg and not item.longitude_deg:

@@ -2,7 +2,8 @@
 
 The verdict is FAIL, with one reason per problem, when
 * a DO_CHANGE_SPEED is outside [AIRSPEED_MIN, AIRSPEED_MAX] (ArduPlane ignores it);
-* a waypoint's altitude is outside the scenario's [altitude_min_m, altitude_max_m], or the
+* a waypoint's altitude (before a landing sequence's DO_LAND_START) is outside the scenario's
+  [altitude_min_m, altitude_max_m], or the
   flown altitude leaves it by more than ``altitude_tolerance_m`` during the service window;
 * the flown airspeed leaves the scenario's [speed_min_m_s, speed_max_m_s] during service;
 * a waypoint is passed farther than WP_RADIUS away (``closest_m``), a leg's cross-track error
@@ -135,12 +136,12 @@ def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) ->
     home_off_m = None
     if home is not None and (home.latitude_deg or home.longitude_deg):
         hx, hy, _ = frame.geodetic_to_local(home.latitude_deg, home.longitude_deg, sc.origin.alt_amsl_m)
-        tbs = sc.tbs.position_m
-        home_off_m = float(math.hypot(hx - tbs[0], hy - tbs[1]))
+        site = sc.launch_site_m
+        home_off_m = float(math.hypot(hx - site[0], hy - site[1]))
     if not schedule:
         if home_off_m is not None and home_off_m > HOME_MISMATCH_M:
-            warnings.append(f"the mission's home is {home_off_m / 1000:.1f} km from the scenario's TBS; a plan of "
-                            "this scenario starts below it")
+            warnings.append(f"the mission's home is {home_off_m / 1000:.1f} km from the scenario's launch site; a "
+                            "plan of this scenario starts there")
         return warnings
     seqs = [r.seq for r in schedule]
     missing = [q for q in seqs if q not in waypoint_seqs]
@@ -167,8 +168,9 @@ def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) ->
             f"{k + 1} starts at {k * slot_s:g} s (slot_s = {slot_s:g} s): the schedule is of another scenario")
     if home_off_m is not None and home_off_m > HOME_MISMATCH_M:
         raise MissionValidationError(
-            f"the mission's home is {home_off_m / 1000:.1f} km from the scenario's TBS, where a plan of this "
-            "scenario starts: the mission and its schedule are of another scenario (check against that one)")
+            f"the mission's home is {home_off_m / 1000:.1f} km from the scenario's launch site (the ground below "
+            "the TBS unless [launch] position_m), where a plan of this scenario starts: the mission and its "
+            "schedule are of another scenario (check against that one)")
     return warnings
 
 
@@ -222,8 +224,10 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
     home, items = mission_points_local(mission, frame)
     z_lo, z_hi = sc.uav.altitude_min_m, sc.uav.altitude_max_m
     planned_local = []
+    landing = False   # a landing sequence (from DO_LAND_START on) is recovery, not service: no altitude band
     for seq, it, pos in items:
-        if it.command != MAV_CMD["NAV_WAYPOINT"]:
+        landing = landing or it.command == MAV_CMD["DO_LAND_START"]
+        if it.command != MAV_CMD["NAV_WAYPOINT"] or landing:
             continue
         planned_local.append(pos)
         if pos[2] > z_hi + 1e-6:

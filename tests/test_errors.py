@@ -20,6 +20,9 @@ PLAN_WPL = ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t35.2505\t-75.5288\t0\t1\n"
             "1\t0\t3\t22\t15\t0\t0\t0\t35.2505\t-75.5288\t100\t1\n"
             "2\t0\t3\t16\t0\t0\t0\t0\t35.2605\t-75.5188\t2700\t1\n")
 SCHEDULE = "t_s,seq,power_w,power_dbm\n0.0,2,1.0,30.0\n"
+AIS_CSV = ("MMSI,BaseDateTime,LAT,LON,SOG,COG\n" + "".join(
+    f"367000001,2026-06-01T12:{m:02d}:00,35.30,{-75.0 + 0.002 * m:.4f},10.0,90.0\n" for m in range(0, 21, 5)))
+AIS_TOML = '[time]\nstart_utc = "2026-06-01T12:00:00Z"\nslots = 10\nslot_s = 60.0\n[ship]\nais = "a.csv"\nmmsi = 367000001\n'
 LINK = ["--connect", "udpout:127.0.0.1:9"]
 
 # id: (argv, files {name: text | bytes | "@result" | "@mission" | "@schedule" | "@dir"}, exit code, fragment)
@@ -88,6 +91,21 @@ CASES = {
     "E241": (["plan", "s.toml"], {"s.toml": "[ship]\nend_m = [3e6, 0, 10]\n"}, 2, "within +-2e+06 m of the origin"),
     "E242": (["plan", "s.toml"], {"s.toml": "[flight]\nparams = { AIRSPEED_MIN = 40, AIRSPEED_MAX = 30 }\n"}, 2,
              "parameter AIRSPEED_MIN = 40.0 must be below AIRSPEED_MAX = 30.0"),
+    # ---- exit 2: AIS voyages
+    "E255": (["plan", "s.toml"], {"s.toml": AIS_TOML.replace("mmsi = 367000001\n", ""), "a.csv": AIS_CSV}, 2,
+             "[ship] ais = 'a.csv': give [ship] mmsi, the served ship; the file has 1 vessel(s): 367000001"),
+    "E256": (["plan", "s.toml"], {"s.toml": AIS_TOML.replace("367000001", "367000002"), "a.csv": AIS_CSV}, 2,
+             "[ship] mmsi = 367000002: not in a.csv (1 vessel(s): 367000001 (5 reports))"),
+    "E257": (["plan", "s.toml"], {"s.toml": AIS_TOML.replace('start_utc = "2026-06-01T12:00:00Z"\n', ""),
+                                  "a.csv": AIS_CSV}, 2, "[time] start_utc: AIS tracks need the service start in UTC"),
+    "E258": (["plan", "s.toml"], {"s.toml": AIS_TOML.replace("12:00:00Z", "12:35:00Z"), "a.csv": AIS_CSV}, 2,
+             "beyond the dead-reckoning horizon [ship] extrapolate_max_s = 600 s"),
+    "E259": (["plan", "s.toml"], {"s.toml": AIS_TOML.replace("12:00:00Z", "11:50:00Z"), "a.csv": AIS_CSV}, 2,
+             "before the first report"),
+    "E254": (["plan", "s.toml"], {"s.toml": AIS_TOML.replace("12:00:00Z", "12:00:00"), "a.csv": AIS_CSV}, 2,
+             "[time] start_utc = '2026-06-01T12:00:00': give the UTC offset, e.g. 2026-06-01T12:00:00Z"),
+    "E253": (["plan", "s.toml"], {"s.toml": AIS_TOML, "a.csv": "MMSI,Time,LAT,LON\n"}, 2,
+             "an AIS CSV needs the columns MMSI, BaseDateTime, LAT, LON (SOG, COG optional); missing: BASEDATETIME"),
     # ---- exit 2: vehicle parameter files
     "E245": (["check", "m.waypoints", "--scenario", "s.toml", "--params", "p.parm"],
              {"m.waypoints": PLAN_WPL, "s.toml": "", "p.parm": "WP_RADIUS\n"}, 2,
@@ -147,7 +165,7 @@ CASES = {
              "power schedule: row 2 starts at t = 30 s, but the scenario's slot 2 starts at 60 s"),
     "E285": (["check", "m.waypoints", "--scenario", "s.toml", "--power-schedule", "p.csv"],
              {"m.waypoints": PLAN_WPL, "s.toml": "[time]\nslots = 2\n[tbs]\nposition_m = [5000, 0, 100]\n",
-              "p.csv": SCHEDULE + "60,2,1,30\n"}, 2, "the mission's home is 5.0 km from the scenario's TBS"),
+              "p.csv": SCHEDULE + "60,2,1,30\n"}, 2, "the mission's home is 5.0 km from the scenario's launch site"),
     # ---- exit 2: export
     "E290": (["export", "r.json", "--format", "plan", "-o", "m.plan", "--airspeed-min", "25", "--airspeed-max", "26"],
              {"r.json": "@result"}, 2, "cannot be reached on time with airspeed commands inside"),

@@ -26,88 +26,153 @@ def label_axes(ax, xlabel: str, ylabel: str, title: str | None = None, *, legend
     ax.grid(alpha=0.3)
 
 
+BASELINE_NAMES = {"flyover": "baseline: fly-over (above the ship)",
+                  "power_only": "baseline: power only (initial path)",
+                  "trajectory_only": "baseline: trajectory only (constant power)"}
+BASELINE_STYLES = {"flyover": dict(color="tab:orange", ls=":", marker="s"),
+                   "power_only": dict(color="tab:purple", ls="-.", marker="^"),
+                   "trajectory_only": dict(color="tab:brown", ls="--", marker="v")}
+
+
+def _zoom(ax, points_km: np.ndarray, pad: float = 0.15, min_span_km: float = 2.0) -> None:
+    """Axis limits around ``points_km`` (N, 2) with a margin, equal scale."""
+    lo, hi = points_km.min(axis=0), points_km.max(axis=0)
+    span = max(float(np.max(hi - lo)), min_span_km) * (1 + 2 * pad)
+    mid = (lo + hi) / 2
+    ax.set_xlim(mid[0] - span / 2, mid[0] + span / 2)
+    ax.set_ylim(mid[1] - span / 2, mid[1] + span / 2)
+    ax.set_aspect("equal", adjustable="box")
+
+
 def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarray] | None = None) -> None:
     """Draw the plan of a ``result.json`` document into ``path`` (PNG).
 
-    ``baselines`` optionally maps a name to (T, 3) baseline positions [m] to draw in x-y.
+    Panels: the service area (zoomed: the UAV's legs, the ship's and the protected vessels' tracks,
+    the baselines), the whole route (TBS, launch site, transit), altitude, SNR and rate, power
+    (every slot, the last included), interference, convergence. ``baselines`` optionally maps a
+    name to (T, 3) baseline positions [m] to draw.
     """
     slots = doc["slots"]
+    sc = doc["scenario"]
     flyable = doc.get("flight", {}).get("model") == "autopilot"
+    dt = doc["slot_s"]
     uav = np.array([s["uav_m"] for s in slots] + ([doc["end_waypoint_m"]] if flyable else [])) / 1000.0
+    t_uav = np.arange(len(uav)) * dt
     ship = np.array([s["ship_m"] for s in slots]) / 1000.0
     sat = np.array([s["satellite_users_m"] for s in slots]) / 1000.0
-    tbs = np.array(doc["scenario"]["tbs"]["position_m"]) / 1000.0
+    tbs = np.array(sc["tbs"]["position_m"]) / 1000.0
+    launch = np.array(sc.get("launch", {}).get("position_m") or [tbs[0] * 1000, tbs[1] * 1000, 0.0]) / 1000.0
     t_s = np.array([s["t_s"] for s in slots])
+    t_edges = np.append(t_s, t_s[-1] + dt)
     snr_db = np.array([s["snr_db"] for s in slots])
     rate = np.array([s["rate_bps_hz"] for s in slots])
     power_dbm = np.array([s["power_dbm"] for s in slots])
     backhaul_db = np.array([s["backhaul_snr_db"] for s in slots])
     interf_dbm = np.array([s["interference_dbm"] for s in slots])
-    limit_dbm = doc["scenario"]["channel"]["interference_limit_dbm"]
-    pmax_dbm = doc["scenario"]["uav"]["max_tx_power_dbm"]
+    limit_dbm = sc["channel"]["interference_limit_dbm"]
+    pmax_dbm = sc["uav"]["max_tx_power_dbm"]
+    uav_label = "UAV: planned waypoints, flown as straight legs" if flyable else f"UAV: planned positions ({doc['method']})"
+    users_label = "protected satellite-served ship" + ("s" if sat.shape[1] > 1 else "")
 
-    fig, axes = plt.subplots(2, 3, figsize=(16, 9))
+    def post(values):
+        return np.append(values, values[-1])
+
+    fig, axes = plt.subplots(2, 4, figsize=(21, 9.5))
+    # --- the service area
     ax = axes[0, 0]
-    ax.plot(tbs[0], tbs[1], "k^", ms=10, label="TBS")
-    ax.plot(ship[:, 0], ship[:, 1], "b.-", label="ship")
+    ax.plot(ship[:, 0], ship[:, 1], "b.-", label="served ship (slot starts)")
+    ax.annotate("", xy=ship[-1, :2], xytext=ship[-2, :2], arrowprops=dict(arrowstyle="->", color="b"))
     for j in range(sat.shape[1]):
-        ax.plot(sat[:, j, 0], sat[:, j, 1], "rx", label="satellite users" if j == 0 else None)
+        ax.plot(sat[:, j, 0], sat[:, j, 1], "rx" if sc["satellite_users"]["pattern"] != "ais" else "rx-", ms=5, lw=0.8,
+                label=users_label if j == 0 else None)
     for name, pos in (baselines or {}).items():
-        ax.plot(pos[:, 0] / 1000.0, pos[:, 1] / 1000.0, ":", lw=1, label=name)
-    ax.plot(uav[:, 0], uav[:, 1], "go-", ms=3,
-            label="UAV waypoints (flown as straight legs)" if flyable else f"UAV ({doc['method']})")
-    label_axes(ax, "x east [km]", "y north [km]", "trajectory, x-y (local frame)")
+        style = BASELINE_STYLES.get(name, dict(ls=":"))
+        ax.plot(pos[:, 0] / 1000.0, pos[:, 1] / 1000.0, lw=1, ms=3, label=BASELINE_NAMES.get(name, name), **style)
+    ax.plot(uav[:, 0], uav[:, 1], "go-", ms=4, lw=1.6, label=uav_label)
+    ax.plot(uav[0, 0], uav[0, 1], "g>", ms=9, label="UAV at service start")
+    area = np.vstack([uav[:, :2], ship[:, :2]])
+    _zoom(ax, area)
+    label_axes(ax, "x east [km]", "y north [km]", "service area (local frame)", fontsize=7)
 
+    # --- the whole route
     ax = axes[0, 1]
-    ax.plot(uav[:, 0], uav[:, 2], "go-", ms=3, label="UAV")
-    ax.plot(ship[:, 0], ship[:, 2], "b.-", label="ship")
-    ax.axhline(doc["scenario"]["uav"]["altitude_min_m"] / 1000.0, color="gray", ls="--", lw=1, label="z limits")
-    ax.axhline(doc["scenario"]["uav"]["altitude_max_m"] / 1000.0, color="gray", ls="--", lw=1)
-    label_axes(ax, "x east [km]", "z up [km]", "trajectory, x-z")
+    ax.plot(tbs[0], tbs[1], "k^", ms=10, label="TBS (backhaul)")
+    ax.plot(launch[0], launch[1], "ks", ms=7, mfc="none", label="launch and recovery")
+    ax.plot([launch[0], uav[0, 0]], [launch[1], uav[0, 1]], "g:", lw=1, label="transit (not timed)")
+    ax.plot(uav[:, 0], uav[:, 1], "g-", lw=2, label="service")
+    ax.plot(ship[:, 0], ship[:, 1], "b-", lw=2, label="served ship")
+    for j in range(sat.shape[1]):
+        ax.plot(sat[:, j, 0], sat[:, j, 1], "r.", ms=3, label=users_label if j == 0 else None)
+    everything = np.vstack([area, [tbs[:2], launch[:2]], sat.reshape(-1, 3)[:, :2]])
+    _zoom(ax, everything, pad=0.08)
+    label_axes(ax, "x east [km]", "y north [km]", "whole route", fontsize=7)
 
+    # --- altitude
     ax = axes[0, 2]
+    ax.plot(t_uav, uav[:, 2], "go-", ms=3, label="UAV waypoint altitude")
+    ax.axhline(sc["uav"]["altitude_min_m"] / 1000.0, color="gray", ls="--", lw=1, label="altitude limits")
+    ax.axhline(sc["uav"]["altitude_max_m"] / 1000.0, color="gray", ls="--", lw=1)
+    label_axes(ax, "t [s] after service start", "z up [km]", "altitude")
+
+    # --- SNR and rate
+    ax = axes[0, 3]
     if flyable:
-        ax.step(np.append(t_s, t_s[-1] + doc["slot_s"]), np.append(snr_db, snr_db[-1]), where="post", color="g",
-                label="access SNR guaranteed (worst of the slot)")
+        ax.step(t_edges, post(snr_db), where="post", color="g", label="access SNR guaranteed (worst of the slot)")
         ax.plot(t_s, [s["snr_at_waypoint_db"] for s in slots], "g.", ms=5, label="access SNR at the waypoint")
     else:
         ax.plot(t_s, snr_db, "go-", ms=3, label="access SNR")
     ax.plot(t_s, backhaul_db, "k--", lw=1, label="backhaul SNR")
-    ax.set_xlabel("t [s]")
+    ax.set_xlabel("t [s] after service start")
     ax.set_ylabel("SNR [dB]")
     ax.grid(alpha=0.3)
     ax2 = ax.twinx()
-    ax2.plot(t_s, rate, "m.-", ms=3, label="ergodic rate")
+    ax2.step(t_edges, post(rate), where="post", color="m", lw=1, label="ergodic rate (worst of the slot)")
     ax2.set_ylabel("rate [bit/s/Hz]")
-    lines = ax.get_legend_handles_labels()
-    lines2 = ax2.get_legend_handles_labels()
-    ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=8)
+    lines, lines2 = ax.get_legend_handles_labels(), ax2.get_legend_handles_labels()
+    ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=7)
     what = "guaranteed on the flown path" if flyable else "per slot"
-    ax.set_title(f"{what}: min SNR {doc['min_snr_db']:.2f} dB, min rate {doc['min_rate_bps_hz']:.3f} bit/s/Hz",
-                 fontsize=10)
+    ax.set_title(f"{what}: min {doc['min_snr_db']:.2f} dB, {doc['min_rate_bps_hz']:.3f} bit/s/Hz", fontsize=10)
 
+    # --- power, every slot including the last
     ax = axes[1, 0]
-    ax.step(t_s, power_dbm, where="post", color="g", label="UAV power")
+    ax.step(t_edges, post(power_dbm), where="post", color="g", label="UAV transmit power")
     ax.axhline(pmax_dbm, color="gray", ls="--", lw=1, label="P_max")
-    label_axes(ax, "t [s]", "power [dBm]", f"power per slot (energy used {doc['energy_used_j']:.1f} J)")
+    label_axes(ax, "t [s] after service start", "power [dBm]", f"power per slot (energy {doc['energy_used_j']:.1f} "
+               f"of {sc['uav']['energy_budget_j']:g} J)")
 
+    # --- interference
     ax = axes[1, 1]
-    ax.plot(t_s, interf_dbm, "r.-", label="interference at the protected user" + (" (worst of the slot)" if flyable
-                                                                                   else ""))
-    ax.axhline(limit_dbm, color="k", ls="--", lw=1, label="I0")
-    label_axes(ax, "t [s]", "interference [dBm]", "interference per slot")
+    ax.step(t_edges, post(interf_dbm), where="post", color="r",
+            label="interference at the most exposed protected ship" + (" (worst of the slot)" if flyable else ""))
+    ax.axhline(limit_dbm, color="k", ls="--", lw=1, label="limit I0")
+    label_axes(ax, "t [s] after service start", "interference [dBm]", "interference per slot")
 
+    # --- convergence
     ax = axes[1, 2]
     hist = doc["history_min_snr_db"]
     ax.plot(range(len(hist)), hist, "go-", ms=3, label=f"{doc['method']} ({doc['start']})")
     for name, b in doc["baselines"].items():
         if b["min_snr_db"] is not None:
-            ax.axhline(b["min_snr_db"], ls=":", lw=1, label=f"{name} {b['min_snr_db']:.2f} dB")
-    label_axes(ax, "outer iteration", "min SNR [dB]", "convergence")
+            style = BASELINE_STYLES.get(name, {})
+            ax.axhline(b["min_snr_db"], ls=style.get("ls", ":"), color=style.get("color"), lw=1,
+                       label=f"{BASELINE_NAMES.get(name, name)}: {b['min_snr_db']:.2f} dB")
+    label_axes(ax, "outer iteration", "min SNR [dB]", "convergence", fontsize=7)
 
-    model = doc.get("flight", {}).get("model", "paper")
-    fig.suptitle(f"uavplan plan — {len(slots)} slots x {doc['slot_s']:g} s, method {doc['method']}, "
-                 f"flight model {model}")
+    # --- summary
+    ax = axes[1, 3]
+    ax.axis("off")
+    text = [f"method {doc['method']}, flight model {doc.get('flight', {}).get('model', 'paper')}",
+            f"{len(slots)} slots x {dt:g} s" + (f", from {doc['start_utc']}" if doc.get("start_utc") else ""),
+            f"min rate {doc['min_rate_bps_hz']:.3f} bit/s/Hz ({doc['min_throughput_mbit_s']:.1f} Mbit/s)",
+            f"energy {doc['energy_used_j']:.0f} / {sc['uav']['energy_budget_j']:g} J",
+            f"P_max {pmax_dbm:g} dBm, I0 {limit_dbm:g} dBm, K {sc['channel']['rician_k']:g}"]
+    note = sc.get("ship", {}).get("track_note")
+    if note:
+        text.append("ship track: AIS MMSI " + str(sc["ship"].get("mmsi")))
+    ax.text(0.0, 1.0, "\n".join(text), va="top", fontsize=10, family="monospace", transform=ax.transAxes)
+
+    fig.suptitle(f"uavplan plan — {len(slots)} slots x {dt:g} s, method {doc['method']}, "
+                 f"flight model {doc.get('flight', {}).get('model', 'paper')}")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)

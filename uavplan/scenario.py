@@ -136,11 +136,9 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
         if not isinstance(value, (list, tuple)):
             raise ScenarioError(f"{where} = {value!r}: expected a list of tracks")
         return tuple(_check_track(v, f"{where}[{k}]") for k, v in enumerate(value))
-    elif kind == "vec3_opt":
-        if isinstance(value, (list, tuple)) and len(value) == 0:
+    elif kind in ("vec3", "vec3_opt"):
+        if kind == "vec3_opt" and isinstance(value, (list, tuple)) and len(value) == 0:
             return ()
-        return _check_field(section, dataclasses.replace(f, metadata={**spec, "kind": "vec3"}), value)
-    elif kind == "vec3":
         if not isinstance(value, (list, tuple)) or len(value) != 3:
             raise ScenarioError(f"{where} = {value!r}: expected an array of 3 numbers [x, y, z] in metres")
         out = []
@@ -497,6 +495,13 @@ class Scenario:
 
             ship_positions_m(self)      # every slot time has a position on the tracks (else a ScenarioError)
             satellite_positions_m(self)
+
+    @property
+    def launch_site_m(self) -> tuple[float, float, float]:
+        """Launch and recovery site [m], local frame: ``[launch] position_m``, else the ground below the TBS."""
+        if self.launch.position_m:
+            return tuple(float(v) for v in self.launch.position_m)
+        return (float(self.tbs.position_m[0]), float(self.tbs.position_m[1]), 0.0)
 
     @property
     def start_unix_s(self) -> float | None:

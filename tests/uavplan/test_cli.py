@@ -258,7 +258,7 @@ def test_mismatched_mission_schedule_and_scenario_are_named(planned, tmp_path):
     moved = tmp_path / "moved.toml"
     moved.write_text("[origin]\nlat_deg = 35.35\n")
     proc = run("check", out / "mission.plan", "--scenario", moved, "--out", tmp_path / "c3")
-    assert proc.returncode == 2 and "km from the scenario's TBS" in proc.stderr, proc.stderr
+    assert proc.returncode == 2 and "km from the scenario's launch site" in proc.stderr, proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["moved.toml", "px4.plan", "twelve.toml"]
 
 

@@ -100,16 +100,22 @@ def test_ship_positions_lie_on_the_recorded_track(voyage, plans):
     out, nmea, _ = voyage
     kept, _ = clean_track(read_ais(nmea).reports[SHIP])
     for name, (scenario, doc) in plans.items():
+        own, _ = clean_track(read_ais(out / name).reports[SHIP])
         t0 = scenario.start_unix_s
         assert doc["start_utc"] == "2026-06-01T12:00:00Z"
-        worst = 0.0
+        worst = worst_own = 0.0
         for slot in doc["slots"]:
             lat, lon = _local_to_geodetic(scenario.origin, slot["ship_m"][0], slot["ship_m"][1])
             ref = _reference_position(kept, t0 + slot["t_s"])
             worst = max(worst, GEOD.Inverse(lat, lon, *ref)["s12"])
+            ref = _reference_position(own, t0 + slot["t_s"])
+            worst_own = max(worst_own, GEOD.Inverse(lat, lon, *ref)["s12"])
             assert slot["utc"].startswith("2026-06-01T12:")
         assert worst < 30.0, (name, worst)
-        assert worst < 1.0   # in fact: the same geodesic, to the projection's round-off
+        # in fact: the file's own track on the same geodesic, to result.json's rounding (0.1 mm);
+        # the CSV's decimal degrees differ from NMEA's 1/10000 minute by a few decimetres
+        assert worst_own < 0.01, (name, worst_own)
+        assert worst < 1.0, (name, worst)
 
 
 def test_nmea_and_csv_give_the_same_plan(plans):
