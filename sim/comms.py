@@ -19,7 +19,7 @@ from uavplan.channel import LinkModel
 from uavplan.rate import ergodic_rate
 from uavplan.units import lin_to_db, w_to_dbm
 
-__all__ = ["CommsTrace", "comms_along_track", "intervals"]
+__all__ = ["CommsTrace", "comms_along_track", "comms_at", "intervals"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -55,6 +55,14 @@ def comms_along_track(model: LinkModel, track_t_s: np.ndarray, track_pos_m: np.n
         uav = np.zeros((0, 3))
     else:
         uav = np.column_stack([np.interp(t, track_t_s, track_pos_m[:, k]) for k in range(3)])
+    return comms_at(model, t, uav, schedule_t_s, schedule_power_w)
+
+
+def comms_at(model: LinkModel, t_s, uav_local_m, schedule_t_s, schedule_power_w) -> CommsTrace:
+    """The links with the UAV at ``uav_local_m`` ((N, 3) east, north, up) at mission times ``t_s``
+    (N,) — the check's evaluation, also used live by ``uavplan fly`` for the rate now."""
+    t = np.atleast_1d(np.asarray(t_s, dtype=float))
+    uav = np.asarray(uav_local_m, dtype=float).reshape(-1, 3)
     ship = _ship_at(model, t)
     slot = np.clip((t // model.slot_s).astype(int), 0, model.slots - 1)
     row = np.clip(np.searchsorted(schedule_t_s, t, side="right") - 1, 0, len(schedule_t_s) - 1)

@@ -22,6 +22,12 @@ Commands:
 
 The simulation starts at home, on the ground, at rest, heading ``launch_heading_deg``
 (ArduPilot SITL's default is north).
+
+:class:`Flight` is that loop one step at a time — :func:`fly_mission` runs it to the end for the
+check, and ``uavplan sim-vehicle`` (:mod:`sim.vehicle`) serves it live over MAVLink, where a
+ground station may also change the airspeed (``DO_CHANGE_SPEED``) and the mode: RTL flies home at
+RTL_ALTITUDE and *loiters* there (WP_LOITER_RAD, clockwise; :func:`uavplan.autopilot.l1.loiter_accel`)
+instead of ending the flight, LOITER / GUIDED circle a point, AUTO resumes the current command.
 """
 
 from __future__ import annotations
@@ -33,15 +39,15 @@ import numpy as np
 
 from mission_io.frames import WGS84, LocalFrame
 from mission_io.items import MAV_CMD, Mission, MissionItem
-from uavplan.autopilot.l1 import (acceptance_radius_m, heading_hold_accel, l1_lateral_accel, passed_finish_line,
-                                  turn_angle_deg)
+from uavplan.autopilot.l1 import (acceptance_radius_m, heading_hold_accel, l1_lateral_accel, loiter_accel,
+                                  passed_finish_line, turn_angle_deg)
 from uavplan.autopilot.params import AutopilotParams
 from uavplan.autopilot.tecs import G_M_S2, SpeedLoop, slope_target_m
 from uavplan.errors import InputError
 
 from .aircraft import Aircraft
 
-__all__ = ["WaypointEvent", "FlownTrack", "fly_mission", "mission_points_local", "SUPPORTED_COMMANDS"]
+__all__ = ["WaypointEvent", "FlownTrack", "Flight", "fly_mission", "mission_points_local", "SUPPORTED_COMMANDS"]
 
 MAX_RANGE_M = 1_000_000.0
 """Mission items farther than this from the scenario origin are refused (a wrong scenario)."""
@@ -213,6 +219,8 @@ class _Runner:
         self.takeoff_alt_m = 0.0
         self.wp: WaypointEvent | None = None
         self.ended = ""
+        self.live = False                      # a live vehicle loiters at home after RTL instead of ending
+        self.loiter_center: tuple[float, float, float] | None = None
 
     # -- mission advance (AP_Mission) -------------------------------------------------
     def advance(self, ac: Aircraft, t_s: float, start: int) -> bool:
@@ -232,13 +240,31 @@ class _Runner:
         return False
 
     def _do_change_speed(self, seq: int, it: MissionItem, t_s: float) -> None:
-        speed = it.param2 or 0.0
+        self.change_speed(seq, it.param2 or 0.0, it.param1 or 0.0, t_s)
+
+    def change_speed(self, seq: int, speed: float, speed_type: float, t_s: float) -> bool:
+        """``Plane::do_change_speed`` for an airspeed (type 0 or 1): False when ignored."""
         self.commands.append((seq, speed, t_s))
-        if speed > 0 and (it.param1 or 0.0) in (0.0, 1.0):
+        if speed > 0 and speed_type in (0.0, 1.0):
             if self.p.AIRSPEED_MIN <= speed <= self.p.AIRSPEED_MAX:
                 self.airspeed_target_m_s = speed
-            else:
-                self.ignored.append((seq, speed))
+                return True
+            self.ignored.append((seq, speed))
+        return False
+
+    def loiter_at(self, center: tuple[float, float, float]) -> None:
+        """Circle ``center`` (north, east, up) at WP_LOITER_RAD (RTL's end, LOITER, GUIDED)."""
+        self.mode = "loiter"
+        self.loiter_center = center
+        self.wp = None
+
+    def return_home(self, here: tuple[float, float, float]) -> None:
+        """RTL: to home at RTL_ALTITUDE."""
+        self.mode = "rtl"
+        self.prev = here
+        self.next = (self.home[1], self.home[0], self.home[2] + self.p.RTL_ALTITUDE)
+        self.crosstrack = True
+        self.wp = None
 
     def _next_nav(self, j: int):
         for k in range(j + 1, len(self.items)):
@@ -262,11 +288,7 @@ class _Runner:
             self.wp = self.waypoints.get(seq)
             self.turn_deg = self._turn_angle_deg(self._next_nav(j))
         else:  # RTL
-            self.mode = "rtl"
-            self.prev = here
-            self.next = (self.home[1], self.home[0], self.home[2] + self.p.RTL_ALTITUDE)
-            self.crosstrack = True
-            self.wp = None
+            self.return_home(here)
 
     def _turn_angle_deg(self, nxt) -> float:
         """``Plane::setup_turn_angle``: the course change from this leg to the course from this
@@ -302,6 +324,11 @@ class _Runner:
         p = self.p
         if self.mode == "takeoff":
             return heading_hold_accel(self.hold_heading_rad, ac.heading_rad, vn, ve, p.NAVL1_PERIOD), ac.up_m, 1.0
+        if self.mode == "loiter":
+            c = self.loiter_center
+            radius = max(abs(p.WP_LOITER_RAD), 1.0) * ac.eas2tas(p) ** 2
+            a_lat = loiter_accel(ac.north_m, ac.east_m, c[0], c[1], vn, ve, radius, 1, p.NAVL1_PERIOD, p.NAVL1_DAMPING)
+            return a_lat, c[2], 1.0
         a = self.prev if self.crosstrack else (ac.north_m, ac.east_m, ac.up_m)
         b = self.next
         a_lat, l1 = l1_lateral_accel(ac.north_m, ac.east_m, a[0], a[1], b[0], b[1], vn, ve, p.NAVL1_PERIOD,
@@ -324,6 +351,8 @@ class _Runner:
                 self.next_wp_crosstrack = False  # "don't cross-track on completion of takeoff"
                 return True
             return False
+        if self.mode == "loiter":
+            return False
         bn, be = self.next[0], self.next[1]
         d = math.hypot(ac.north_m - bn, ac.east_m - be)
         wp = self.wp
@@ -341,7 +370,10 @@ class _Runner:
                 wp.samples += 1
         if self.mode == "rtl":
             if d <= max(self.p.WP_LOITER_RAD, 1.0):
-                self.ended = "RTL reached home"
+                if self.live:
+                    self.loiter_at(self.next)
+                else:
+                    self.ended = "RTL reached home"
             return False
         how = ""
         if d <= acceptance_radius_m(self.p.WP_RADIUS, l1_m, self.turn_deg):
@@ -360,6 +392,116 @@ class _Runner:
         return True
 
 
+class Flight:
+    """One flight of a mission, a step of ``dt_s`` at a time (ArduPlane's AUTO from arming on).
+
+    ``step()`` integrates and runs the current command's verify; when it returns True the
+    command is complete and ``complete()`` starts the next one (the caller may stop first).
+    ``t_s`` counts from the launch (arming).
+    """
+
+    def __init__(self, mission: Mission, frame: LocalFrame, params: AutopilotParams, *, wind_en_m_s=(0.0, 0.0),
+                 dt_s: float = 0.02, launch_heading_deg: float = 0.0, live: bool = False):
+        home, items = mission_points_local(mission, frame)
+        p = self.p = params
+        self.frame = frame
+        self.home = home
+        self.items = items
+        self.dt_s = dt_s
+        self.wind_e, self.wind_n = float(wind_en_m_s[0]), float(wind_en_m_s[1])
+        self.roll_lim = math.radians(p.ROLL_LIMIT_DEG)
+        self.roll_rate = math.radians(p.RLL2SRV_RMAX) if p.RLL2SRV_RMAX > 0 else math.inf
+        self.waypoints = {seq: WaypointEvent(seq=seq, target_local_m=pos) for seq, it, pos in items
+                          if it.command == MAV_CMD["NAV_WAYPOINT"]}
+        self.runner = _Runner(items, home, p, self.waypoints, frame)
+        self.runner.live = live
+        heading_rad = math.radians(launch_heading_deg)
+        first_nav = next(((it, pos) for _, it, pos in items if it.command < 100), None)
+        in_air = first_nav is not None and first_nav[0].command != MAV_CMD["NAV_TAKEOFF"]
+        if in_air and first_nav[1] is not None:
+            # a mission without a takeoff starts in flight at home, at cruise speed, heading for its first point
+            heading_rad = math.atan2(first_nav[1][0] - home[0], first_nav[1][1] - home[1])
+        ac = self.ac = Aircraft(north_m=home[1], east_m=home[0], up_m=home[2], datum_amsl_m=frame.alt_amsl_m,
+                                speed=SpeedLoop(demand_m_s=0.0, airspeed_m_s=0.0), heading_rad=heading_rad)
+        v0 = p.AIRSPEED_CRUISE * ac.eas2tas(p)
+        ac.speed = SpeedLoop(demand_m_s=v0, airspeed_m_s=v0 if in_air else 0.0)
+        self.stats = _Stats()
+        self.t_s = 0.0
+        self.steps = 0
+        self.active = self.runner.advance(ac, 0.0, 0)
+        self.ended = "" if self.active else "no navigation item"
+        self._l1 = 1.0
+
+    @property
+    def current_seq(self) -> int | None:
+        """The wire seq of the navigation command in progress (None after the last)."""
+        r = self.runner
+        return None if r.index is None else r.items[r.index][0]
+
+    def ground_velocity(self) -> tuple[float, float]:
+        return self.ac.ground_velocity(self.wind_n, self.wind_e)
+
+    def step(self) -> bool:
+        """Advance by ``dt_s``; True when the current navigation command completed in this step."""
+        ac, p, runner = self.ac, self.p, self.runner
+        vn, ve = ac.ground_velocity(self.wind_n, self.wind_e)
+        a_lat, h_target, self._l1 = runner.guidance(ac, vn, ve)
+        dvdt, psidot = ac.step(p, bank_demand_rad=math.atan(a_lat / G_M_S2), airspeed_target_m_s=runner.airspeed_target_m_s,
+                               height_target_m=h_target, ground_vel=(vn, ve), dt_s=self.dt_s,
+                               roll_limit_rad=self.roll_lim, roll_rate_rad_s=self.roll_rate)
+        self.t_s += self.dt_s
+        self.steps += 1
+        self.stats.update(ac, dvdt, psidot, self.roll_lim, self.dt_s, ac.takeoff is None or ac.takeoff.airborne)
+        vn, ve = ac.ground_velocity(self.wind_n, self.wind_e)
+        done = runner.verify(ac, self.t_s, self._l1, vn, ve)
+        if runner.ended:
+            self.ended = runner.ended
+            self.active = False
+            return False
+        return done
+
+    def complete(self) -> None:
+        """Start the next navigation command (after the DO items before it)."""
+        ac, p, runner = self.ac, self.p, self.runner
+        was_takeoff = runner.mode == "takeoff"
+        self.active = runner.advance(ac, self.t_s, runner.index + 1)
+        if not self.active:
+            self.ended = "end of mission"
+        if was_takeoff:
+            # TECS held its speed demand at the commanded airspeed through the takeoff; the
+            # DO_CHANGE_SPEED after it is the demand from here, without a ramp
+            ac.speed.demand_m_s = min(max(runner.airspeed_target_m_s, p.AIRSPEED_MIN), p.AIRSPEED_MAX) * ac.eas2tas(p)
+
+    # -- a ground station's commands (live vehicle) ---------------------------------------
+    def here(self) -> tuple[float, float, float]:
+        return (self.ac.north_m, self.ac.east_m, self.ac.up_m)
+
+    def change_speed(self, speed_m_s: float, speed_type: float = 0.0) -> bool:
+        return self.runner.change_speed(-1, speed_m_s, speed_type, self.t_s)
+
+    def return_to_launch(self) -> None:
+        self.runner.return_home(self.here())
+        self.active = True
+
+    def loiter(self, center_neu_m: tuple[float, float, float] | None = None) -> None:
+        self.runner.loiter_at(center_neu_m or self.here())
+        self.active = True
+
+    def resume(self, seq: int | None = None) -> bool:
+        """AUTO again: restart the command at ``seq`` (default the current one); False past the end."""
+        r = self.runner
+        if seq is None:
+            j = r.index
+        else:
+            j = next((k for k, (s, _, _) in enumerate(r.items) if s >= seq), None)
+        if j is None:
+            return False
+        r.next_wp_crosstrack = False      # from where the aircraft is, as ArduPlane re-entering AUTO
+        r.next = self.here()
+        self.active = r.advance(self.ac, self.t_s, j)
+        return self.active
+
+
 def fly_mission(mission: Mission, frame: LocalFrame, params: AutopilotParams, *, wind_en_m_s=(0.0, 0.0),
                 dt_s: float = 0.02, record_every: int = 5, max_time_s: float = 6 * 3600.0,
                 launch_heading_deg: float = 0.0, stop_after_seq: int | None = None) -> FlownTrack:
@@ -368,68 +510,33 @@ def fly_mission(mission: Mission, frame: LocalFrame, params: AutopilotParams, *,
     ``stop_after_seq`` ends the flight once that item is complete (e.g. the first service
     waypoint, to time a launch).
     """
-    home, items = mission_points_local(mission, frame)
-    p = params
-    wind_e, wind_n = float(wind_en_m_s[0]), float(wind_en_m_s[1])
-    roll_lim = math.radians(p.ROLL_LIMIT_DEG)
-    roll_rate = math.radians(p.RLL2SRV_RMAX) if p.RLL2SRV_RMAX > 0 else math.inf
-    waypoints = {seq: WaypointEvent(seq=seq, target_local_m=pos) for seq, it, pos in items
-                 if it.command == MAV_CMD["NAV_WAYPOINT"]}
-    runner = _Runner(items, home, p, waypoints, frame)
-    heading_rad = math.radians(launch_heading_deg)
-    first_nav = next(((it, pos) for _, it, pos in items if it.command < 100), None)
-    in_air = first_nav is not None and first_nav[0].command != MAV_CMD["NAV_TAKEOFF"]
-    if in_air and first_nav[1] is not None:
-        # a mission without a takeoff starts in flight at home, at cruise speed, heading for its first point
-        heading_rad = math.atan2(first_nav[1][0] - home[0], first_nav[1][1] - home[1])
-    ac = Aircraft(north_m=home[1], east_m=home[0], up_m=home[2], datum_amsl_m=frame.alt_amsl_m,
-                  speed=SpeedLoop(demand_m_s=0.0, airspeed_m_s=0.0), heading_rad=heading_rad)
-    v0 = p.AIRSPEED_CRUISE * ac.eas2tas(p)
-    ac.speed = SpeedLoop(demand_m_s=v0, airspeed_m_s=v0 if in_air else 0.0)
-    stats = _Stats()
+    flight = Flight(mission, frame, params, wind_en_m_s=wind_en_m_s, dt_s=dt_s, launch_heading_deg=launch_heading_deg)
+    ac, runner = flight.ac, flight.runner
     rec_t, rec_pos, rec_v, rec_phi, rec_psi, rec_hdot, rec_seq = [], [], [], [], [], [], []
-    t = 0.0
-    step = 0
-    ended = "end of mission"
-    active = runner.advance(ac, t, 0)
-    if not active:
-        ended = "no navigation item"
-    while active and t < max_time_s:
-        vn, ve = ac.ground_velocity(wind_n, wind_e)
-        a_lat, h_target, l1 = runner.guidance(ac, vn, ve)
-        dvdt, psidot = ac.step(p, bank_demand_rad=math.atan(a_lat / G_M_S2), airspeed_target_m_s=runner.airspeed_target_m_s,
-                               height_target_m=h_target, ground_vel=(vn, ve), dt_s=dt_s, roll_limit_rad=roll_lim,
-                               roll_rate_rad_s=roll_rate)
-        t += dt_s
-        step += 1
-        stats.update(ac, dvdt, psidot, roll_lim, dt_s, ac.takeoff is None or ac.takeoff.airborne)
-        cur_seq = runner.items[runner.index][0]
-        if step % record_every == 0:
-            rec_t.append(t)
+    ended = flight.ended or "end of mission"
+    while flight.active and flight.t_s < max_time_s:
+        done = flight.step()
+        cur_seq = flight.current_seq
+        if flight.steps % record_every == 0:
+            rec_t.append(flight.t_s)
             rec_pos.append((ac.east_m, ac.north_m, ac.up_m))
             rec_v.append(ac.speed.airspeed_m_s)
             rec_phi.append(ac.bank_rad)
             rec_psi.append(ac.heading_rad)
             rec_hdot.append(ac.climb_m_s)
             rec_seq.append(cur_seq)
-        vn, ve = ac.ground_velocity(wind_n, wind_e)
-        done = runner.verify(ac, t, l1, vn, ve)
-        if runner.ended:
-            ended = runner.ended
+        if flight.ended:
+            ended = flight.ended
             break
         if done:
             if stop_after_seq is not None and cur_seq == stop_after_seq:
                 ended = f"stopped after seq {cur_seq}"
                 break
-            was_takeoff = runner.mode == "takeoff"
-            active = runner.advance(ac, t, runner.index + 1)
-            if was_takeoff:
-                # TECS held its speed demand at the commanded airspeed through the takeoff; the
-                # DO_CHANGE_SPEED after it is the demand from here, without a ramp
-                ac.speed.demand_m_s = min(max(runner.airspeed_target_m_s, p.AIRSPEED_MIN), p.AIRSPEED_MAX) * ac.eas2tas(p)
+            flight.complete()
     else:
-        if t >= max_time_s:
+        if flight.t_s >= max_time_s:
             ended = f"time limit {max_time_s:g} s"
+    home, step, stats, waypoints = flight.home, flight.steps, flight.stats, flight.waypoints
     pos = np.array(rec_pos, dtype=float).reshape(-1, 3)
     return FlownTrack(t_s=np.array(rec_t), pos_local_m=pos, airspeed_m_s=np.array(rec_v),
                       bank_deg=np.degrees(np.array(rec_phi)), heading_deg=np.degrees(np.array(rec_psi)) % 360.0,

@@ -69,8 +69,9 @@ class MavsdkVehicle:
 
 
 class ArduPilotDouble(threading.Thread):
-    """A vehicle that answers the mission protocol as ArduPilot's source does, reply by reply
-    (:class:`mission_io.ardupilot_protocol.ArduPilotMissionProtocol`), over a real UDP socket.
+    """A vehicle that answers the mission protocol as ArduPilot's source does, reply by reply, over a
+    real UDP socket: the package's own vehicle end (:class:`mission_io.vehicle_side.VehicleEndpoint`,
+    which ``uavplan sim-vehicle`` serves too) without the flight.
 
     Like ArduPlane SITL it is the UDP client, sends a fixed-wing ArduPilot heartbeat at 2 Hz and
     can require MAVLink 2 signing.  ``time_scale`` scales ArduPilot's 1 s re-request and 8 s
@@ -83,35 +84,34 @@ class ArduPilotDouble(threading.Thread):
         from pymavlink import mavutil
 
         from mission_io.ardupilot_protocol import ArduPilotMissionProtocol
+        from mission_io.vehicle_side import VehicleEndpoint
 
         self.m = mavutil.mavlink
-        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{gcs_port}", source_system=system_id,
-                                               source_component=1, dialect="ardupilotmega")
-        if signing_key is not None:
-            self.conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=lambda *a: False)
+        protocol = ArduPilotMissionProtocol(home=home, max_items=capacity, read_only=deny, time_scale=time_scale)
+        self.endpoint = VehicleEndpoint(f"udpout:127.0.0.1:{gcs_port}", protocol, system_id=system_id,
+                                        signing_key=signing_key)
+        self.conn = self.endpoint.conn
         self.system_id = system_id
         self.gcs_heartbeat_first = gcs_heartbeat_first
-        self.protocol = ArduPilotMissionProtocol(home=home, max_items=capacity, read_only=deny, time_scale=time_scale)
-        self.requests_sent = {"MISSION_REQUEST": 0}
-        self.acks_sent: list[int] = []
+        self.protocol = protocol
         self._halt = threading.Event()
 
     @property
     def mission(self):
         return self.protocol.mission
 
+    @property
+    def requests_sent(self):
+        return {"MISSION_REQUEST": self.endpoint.requests_sent}
+
+    @property
+    def acks_sent(self):
+        return self.endpoint.acks_sent
+
     def stop(self):
         self._halt.set()
         self.join(2.0)
-        self.conn.close()
-
-    def _send(self, reply):
-        send = getattr(self.conn.mav, reply.kind.lower() + "_send")
-        send(*reply.target, *reply.fields)
-        if reply.kind == "MISSION_REQUEST":
-            self.requests_sent["MISSION_REQUEST"] += 1
-        elif reply.kind == "MISSION_ACK":
-            self.acks_sent.append(reply.fields[0])
+        self.endpoint.close()
 
     def run(self):
         last_hb = 0.0
@@ -125,16 +125,7 @@ class ArduPilotDouble(threading.Thread):
                     self.conn.mav.heartbeat_send(self.m.MAV_TYPE_GCS, self.m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
                     self.conn.mav.srcSystem = self.system_id
                 self.conn.mav.heartbeat_send(self.m.MAV_TYPE_FIXED_WING, self.m.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 3)
-            for reply in self.protocol.update(now):
-                self._send(reply)
-            msg = self.conn.recv_match(blocking=True, timeout=0.02)
-            if msg is None or msg.get_type() == "BAD_DATA":
-                continue
-            if getattr(msg, "target_system", self.system_id) not in (0, self.system_id):
-                continue
-            for reply in self.protocol.handle(msg.get_type(), (msg.get_srcSystem(), msg.get_srcComponent()), msg,
-                                              time.monotonic()):
-                self._send(reply)
+            self.endpoint.poll(time.monotonic, 0.02)
 
 
 class LossyRelay(threading.Thread):

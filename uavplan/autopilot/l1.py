@@ -9,6 +9,9 @@ is positive when b points to the right of a.  A positive lateral acceleration tu
   along_vel)`` — the 45 degree capture clamp — and ``|Nu| <= pi/2``.
 * Heading hold (``update_heading_hold``, NAV_TAKEOFF): ``a_lat = 2 sin(Nu) Vg omega`` with
   ``omega = 2 pi / NAVL1_PERIOD`` and Nu the heading error.
+* Loiter (``update_loiter``, RTL's and GUIDED's circle): capture by L1 towards the centre from
+  outside, else a PD law on the radial error (``Kx = omega^2``, ``Kv = 2 damping omega``) plus
+  the centripetal demand ``V_t^2 / max(R/2, R + err)``; the radius scaled by EAS2TAS^2.
 * A waypoint is reached inside ``min(WP_RADIUS, L1) * min(turn, 90 deg)/90 deg`` or once
   past the line through it perpendicular to the leg.
 """
@@ -17,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["l1_lateral_accel", "heading_hold_accel", "acceptance_radius_m", "passed_finish_line", "turn_angle_deg"]
+__all__ = ["l1_lateral_accel", "heading_hold_accel", "loiter_accel", "acceptance_radius_m", "passed_finish_line", "turn_angle_deg"]
 
 _SIN45 = 0.7071067811865476
 
@@ -61,6 +64,37 @@ def heading_hold_accel(hold_heading_rad: float, heading_rad: float, vn: float, v
     """Lateral acceleration demand [m/s^2] that holds ``hold_heading_rad`` (AP_L1_Control::update_heading_hold)."""
     nu = (hold_heading_rad - heading_rad + math.pi) % (2 * math.pi) - math.pi
     return 2.0 * math.sin(nu) * math.hypot(vn, ve) * (2 * math.pi / period_s)
+
+
+def loiter_accel(pn: float, pe: float, cn: float, ce: float, vn: float, ve: float, radius_m: float,
+                 direction: int, period_s: float, damping: float) -> float:
+    """Lateral acceleration demand [m/s^2] to circle (cn, ce) at ``radius_m``, clockwise for
+    ``direction = 1`` (AP_L1_Control::update_loiter; the caller scales the radius)."""
+    omega = 2.0 * math.pi / period_s
+    kx, kv = omega * omega, 2.0 * damping * omega
+    k_l1 = 4.0 * damping * damping
+    vg = max(math.hypot(vn, ve), 1.0)
+    l1 = damping * period_s * vg / math.pi
+    an, ae = pn - cn, pe - ce                     # centre -> aircraft
+    dist = math.hypot(an, ae)
+    if dist > 0.1:
+        un, ue = an / dist, ae / dist
+    else:
+        un, ue = (vn / vg, ve / vg)
+    xtrack_vel_cap = un * ve - ue * vn            # A_air_unit % groundspeed
+    ltrack_vel_cap = -(vn * un + ve * ue)         # radial inbound speed
+    nu = max(-math.pi / 2, min(math.pi / 2, math.atan2(xtrack_vel_cap, ltrack_vel_cap)))
+    acc_cap = k_l1 * vg * vg / l1 * math.sin(nu)
+    err = dist - radius_m
+    acc_pd = err * kx + (-ltrack_vel_cap) * kv
+    vel_tangent = xtrack_vel_cap * direction
+    if ltrack_vel_cap < 0.0 and vel_tangent < 0.0:
+        acc_pd = max(acc_pd, 0.0)
+    acc_ctr = vel_tangent * vel_tangent / max(0.5 * radius_m, radius_m + err)
+    acc_circ = direction * (acc_pd + acc_ctr)
+    if err > 0.0 and direction * acc_cap < direction * acc_circ:
+        return acc_cap
+    return acc_circ
 
 
 def turn_angle_deg(an: float, ae: float, bn: float, be: float, cn: float, ce: float) -> float:
