@@ -21,18 +21,22 @@ from mission_io.ardupilot_protocol import ArduPilotMissionProtocol, Reply
 from mission_io.link import parse_url
 from uavplan.errors import InputError
 
-__all__ = ["VehicleEndpoint", "MISSION_MESSAGES"]
+__all__ = ["VehicleEndpoint", "MISSION_MESSAGES", "HANDLED"]
 
 MISSION_MESSAGES = frozenset({"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST_LIST",
                               "MISSION_REQUEST", "MISSION_REQUEST_INT"})
+
+
+HANDLED = object()
+"""What :meth:`VehicleEndpoint.poll` returns for a message it answered itself."""
 
 
 class VehicleEndpoint:
     """A MAVLink socket with a vehicle's identity and ArduPilot's mission protocol.
 
     ``poll(clock, timeout_s)`` runs the protocol's timers, receives one message, answers it if it
-    belongs to the mission protocol and returns it otherwise (None on silence, on a mission
-    message and on a message for another system).  ``clock()`` is the protocol's time [s]; the
+    belongs to the mission protocol and returns it otherwise (None on silence, :data:`HANDLED`
+    for a mission message or one addressed to another system).  ``clock()`` is the protocol's time [s]; the
     simulated vehicle passes the host's monotonic clock, so ArduPilot's 1 s re-request and 8 s
     give-up stay wall-clock seconds at any ``--speedup``.
     """
@@ -89,10 +93,10 @@ class VehicleEndpoint:
             msg = self.conn.recv_match(blocking=True, timeout=timeout_s)
         except (OSError, ConnectionError):
             return None
-        if msg is None or msg.get_type() == "BAD_DATA":
+        if msg is None:
             return None
-        if getattr(msg, "target_system", self.system_id) not in (0, self.system_id):
-            return None
+        if msg.get_type() == "BAD_DATA" or getattr(msg, "target_system", self.system_id) not in (0, self.system_id):
+            return HANDLED
         kind = msg.get_type()
         if kind in MISSION_MESSAGES:
             was_receiving = self.protocol.receiving
@@ -100,5 +104,5 @@ class VehicleEndpoint:
                 self.send_reply(reply)
                 if reply.kind == "MISSION_ACK" and reply.fields[0] == 0 and (was_receiving or kind == "MISSION_COUNT"):
                     self.mission_changes += 1
-            return None
+            return HANDLED
         return msg

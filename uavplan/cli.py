@@ -9,11 +9,12 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any, Sequence
 
 from . import __version__
-from .errors import InputError, UavplanError
+from .errors import InputError, UavplanError, UploadError
 from .scenario import PRESETS, Scenario, load_scenario, scenario_to_toml
 
 __all__ = ["main", "build_parser", "format_summary"]
@@ -122,6 +123,58 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("upload", help="upload a mission to an autopilot over MAVLink and verify it by read-back")
     p.add_argument("mission", type=_path, help="mission.plan or mission.waypoints")
     _link_options(p)
+
+    p = sub.add_parser("fly", help="upload a mission (verified), follow the flight on the plan's clock; --on-time "
+                                   "keeps the slot waypoints on time by commanding the airspeed")
+    p.add_argument("mission", type=_path, help="mission.plan or mission.waypoints")
+    p.add_argument("--scenario", required=True, type=_path,
+                   help="the scenario TOML the mission was planned for (or its result.json)")
+    p.add_argument("--power-schedule", type=_path, metavar="CSV",
+                   help="power_schedule.csv: the planned waypoint times and power (default: the one beside the mission)")
+    p.add_argument("--out", type=_path, default=Path("uavplan-fly"), help="output directory for fly.csv, fly.json, "
+                   "fly.png (default: %(default)s)")
+    p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
+    p.add_argument("--arm", action="store_true", help="set AUTO and arm at the planned launch (SITL, tests); "
+                   "without it the pilot arms in AUTO and the launch time is taken from the arming")
+    p.add_argument("--on-time", action="store_true", help="keep the timed waypoints on time with DO_CHANGE_SPEED "
+                   "inside the airframe's range")
+    p.add_argument("--launch-utc", metavar="ISO", help="the planned launch, e.g. 2026-06-01T11:52:30Z (default: the arming)")
+    p.add_argument("--start-utc", metavar="ISO", help="the planned service start instead (launch = start - lead)")
+    p.add_argument("--arm-late-s", type=_number(0.0, 3600.0, unit="s"), default=0.0, metavar="S",
+                   help="with --arm: arm S seconds after the planned launch (rehearse a late launch)")
+    p.add_argument("--no-upload", action="store_true", help="the vehicle has the mission already: read it back and "
+                   "compare instead of uploading")
+    p.add_argument("--link-lost", type=_number(0.5, 600.0, unit="s"), default=5.0, metavar="S",
+                   help="silence reported as a lost link (default: %(default)s s)")
+    p.add_argument("--max-time", type=_number(1.0, 86400.0, unit="s"), default=6 * 3600.0, metavar="S",
+                   help="stop monitoring after S seconds of wall time (default: 6 h)")
+    g = p.add_argument_group("vehicle model")
+    g.add_argument("--params", type=_path, metavar="FILE", help="the vehicle's parameters (.parm or Mission Planner)")
+    g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="override one parameter")
+    g.add_argument("--launch-heading", type=HEADING, metavar="DEG", help="heading at arming (default: [flight])")
+    _link_options(p)
+
+    p = sub.add_parser("sim-vehicle", help="serve the fixed-wing simulator as a MAVLink vehicle (an ArduPlane "
+                                           "SITL stand-in for ground stations, MAVSDK and 'uavplan fly')")
+    p.add_argument("--connect", default="udpout:127.0.0.1:14550", metavar="URL",
+                   help="udpout:HOST:PORT (send to a ground station, SITL's default: %(default)s), udpin:HOST:PORT "
+                        "(listen) or tcp:HOST:PORT (listen, like SITL's tcp:5760)")
+    p.add_argument("--speedup", type=_number(0.01, 1000.0), default=1.0, metavar="N",
+                   help="simulated seconds per wall second (default: %(default)s)")
+    p.add_argument("--scenario", type=_path, help="take the vehicle (speed band, [flight] params) and the home "
+                   "(the launch site) from a scenario TOML or result.json")
+    p.add_argument("--home", metavar="LAT,LON,ALT", help="home: latitude, longitude [deg], altitude AMSL [m] "
+                   "(default: the scenario's launch site, else ArduPilot SITL's -35.363262,149.165237,584)")
+    p.add_argument("--params", type=_path, metavar="FILE", help="the vehicle's parameters (.parm or Mission Planner)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="override one parameter")
+    p.add_argument("--wind", type=str, metavar="E,N", help="constant wind towards east,north [m/s]")
+    p.add_argument("--launch-heading", type=HEADING, metavar="DEG", help="heading on the runway (default: 0, north)")
+    p.add_argument("--system-id", type=_number(1, 255, integer=True), default=1, metavar="ID")
+    p.add_argument("--telemetry-hz", type=_number(0.2, 50.0, unit="Hz"), default=4.0, metavar="HZ",
+                   help="position telemetry rate in simulated time (default: %(default)s)")
+    p.add_argument("--duration", type=_number(0.1, 86400.0, lo_open=True, unit="s"), metavar="S",
+                   help="stop after S seconds of wall time (default: until interrupted)")
+    p.add_argument("--quiet", action="store_true", help="no status lines")
 
     p = sub.add_parser("download", help="download an autopilot's mission into a file")
     p.add_argument("-o", "--output", required=True, type=_path, help="output file (.plan, else QGC WPL 110)")
@@ -548,6 +601,150 @@ def cmd_upload(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scenario_or_result(path: Path):
+    from .result import read_result
+
+    return read_result(path).scenario if path.suffix.lower() == ".json" else load_scenario(path)
+
+
+def _parse_home(text: str) -> tuple[float, float, float]:
+    try:
+        lat, lon, alt = (float(x) for x in text.split(","))
+    except ValueError:
+        raise InputError(f"--home {text!r}: expected LAT,LON,ALT (degrees, degrees, metres AMSL), e.g. "
+                         "--home=-35.363262,149.165237,584") from None
+    if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)) or abs(lat) > 90 or abs(lon) > 180 \
+            or not -500.0 <= alt <= 10_000.0:
+        raise InputError(f"--home {text!r}: latitude within [-90, 90], longitude within [-180, 180], altitude "
+                         "within [-500, 10000] m AMSL")
+    return lat, lon, alt
+
+
+def cmd_sim_vehicle(args: argparse.Namespace) -> int:
+    from mission_io.frames import LocalFrame
+    from sim.vehicle import SITL_HOME, SimVehicle
+
+    from .autopilot.params import AutopilotParams, load_param_file, parse_param_overrides
+
+    file_params = load_param_file(args.params) if args.params else {}
+    overrides = parse_param_overrides(args.param)
+    home = SITL_HOME
+    if args.scenario is not None:
+        sc = _scenario_or_result(args.scenario)
+        params = _vehicle_params(sc, args)
+        frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+        home = tuple(float(v) for v in frame.local_to_geodetic(*sc.launch_site_m))
+    else:
+        from dataclasses import replace
+
+        merged = {**file_params, **overrides}
+        params = replace(AutopilotParams(), **merged) if merged else AutopilotParams()
+    if args.home:
+        home = _parse_home(args.home)
+    heading = args.launch_heading if args.launch_heading is not None else 0.0
+    say = (lambda text: None) if args.quiet else (lambda text: print(f"sim-vehicle: {text}", flush=True))
+    vehicle = SimVehicle(args.connect, params, home=home, speedup=args.speedup, wind_en_m_s=_wind(args),
+                         launch_heading_deg=heading, system_id=args.system_id, telemetry_hz=args.telemetry_hz, log=say)
+    say(f"ArduPlane-like vehicle {args.system_id} on {vehicle.endpoint.url}, home {home[0]:.6f},{home[1]:.6f} "
+        f"{home[2]:.1f} m AMSL, x{args.speedup:g}; Ctrl-C stops")
+    import threading
+
+    if not args.quiet:
+        def status() -> None:
+            while not vehicle._stop:
+                time.sleep(5.0)
+                print(f"sim-vehicle: {vehicle.state_text()}", flush=True)
+
+        threading.Thread(target=status, daemon=True).start()
+    try:
+        vehicle.run(duration_s=args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        vehicle.stop()
+    return 0
+
+
+def _parse_utc_option(name: str, text: str | None) -> float | None:
+    if text is None:
+        return None
+    from .ais import parse_utc
+
+    return parse_utc(text, name)
+
+
+def cmd_fly(args: argparse.Namespace) -> int:
+    from mission_io.schedule import read_schedule
+    from mission_io.transfer import compare_missions, download_mission
+    from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
+    from sim.monitor import FlightMonitor, FlyOptions
+
+    from .output import check_output_dir, dump_json, staged_output
+
+    scenario = _scenario_or_result(args.scenario)
+    mission = read_mission_file(args.mission)
+    check_uploadable(mission, str(args.mission))
+    sched_path = args.power_schedule
+    if sched_path is None and (args.mission.parent / "power_schedule.csv").exists():
+        sched_path = args.mission.parent / "power_schedule.csv"
+    schedule = read_schedule(sched_path) if sched_path else None
+    if args.launch_utc and args.start_utc:
+        raise InputError("--launch-utc and --start-utc: give one of them (the other follows from the plan's lead)")
+    if args.arm_late_s and not args.arm:
+        raise InputError("--arm-late-s needs --arm (without it the pilot chooses the launch)")
+    options = FlyOptions(arm=args.arm, on_time=args.on_time, launch_utc_s=_parse_utc_option("--launch-utc", args.launch_utc),
+                         start_utc_s=_parse_utc_option("--start-utc", args.start_utc), arm_late_s=args.arm_late_s,
+                         link_lost_s=args.link_lost, max_wall_s=args.max_time,
+                         launch_heading_deg=_launch_heading(scenario, args))
+    params = _vehicle_params(scenario, args)
+    check_output_dir(args.out, force=args.force)
+    link, settings, wait_s = _open_link(args)
+    say = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else \
+        (lambda text: print(text, flush=True))
+    try:
+        if args.no_upload:
+            target = link.wait_autopilot(timeout_s=wait_s, target_system=args.target_system,
+                                         target_component=args.target_component)
+            items = mission.wire_items()
+            got = download_mission(link, target, settings=settings)
+            diffs = compare_missions(items, got, skip_first=(target.flavour or mission.autopilot) == "ardupilot")
+            if diffs:
+                raise UploadError(f"{link.url}: the vehicle's mission differs from {args.mission}: {diffs[0]}; "
+                                  "upload it (drop --no-upload)")
+            say(f"the vehicle's mission matches {args.mission} ({len(items)} items, read back)")
+        else:
+            report = upload_and_verify(mission, link, settings=settings, wait_s=wait_s,
+                                       target_system=args.target_system, target_component=args.target_component)
+            t = report["target"]
+            target = link.wait_autopilot(timeout_s=wait_s, target_system=t["system"], target_component=t["component"])
+            say(f"uploaded {report['items']} items to system {t['system']}/{t['component']}, verified by read-back")
+        monitor = FlightMonitor(mission, scenario, params, schedule, link, target, options, say=say)
+        try:
+            doc = monitor.run()
+        except KeyboardInterrupt:
+            doc = monitor.report(0.0 if monitor.t_arm_s is None else monitor.t_arm_s - (monitor.t_launch_s or 0.0))
+            doc["status"] = "interrupted"
+    finally:
+        link.close()
+    inputs = [args.mission, args.scenario] + ([sched_path] if sched_path else [])
+    with staged_output(args.out, force=args.force, command="fly", inputs=inputs) as stage:
+        monitor.write_log(stage)
+        from sim.monitor import plot_fly
+
+        plot_fly(stage / "fly.png", monitor)
+    if args.json:
+        print(dump_json(doc), file=args.stdout)
+    else:
+        worst = doc["max_abs_error_s"]
+        print(f"uavplan fly {args.mission}: {doc['reached']}/{doc['timed_waypoints']} timed waypoints reached; "
+              f"worst arrival error {worst if worst is None else f'{worst:.1f} s'}"
+              + ("" if doc["max_abs_error_from_4th_s"] is None else
+                 f", from the 4th on {doc['max_abs_error_from_4th_s']:.1f} s")
+              + f"; {len(doc['speed_commands'])} airspeed commands")
+        print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}")
+    return 0
+
+
 def cmd_download(args: argparse.Namespace) -> int:
     from mission_io.qgc_plan import write_plan
     from mission_io.vehicle_io import download_to_mission
@@ -643,7 +840,8 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"plan": cmd_plan, "check": cmd_check, "export": cmd_export, "upload": cmd_upload,
+COMMANDS = {"plan": cmd_plan, "check": cmd_check, "export": cmd_export, "upload": cmd_upload, "fly": cmd_fly,
+            "sim-vehicle": cmd_sim_vehicle,
             "download": cmd_download, "sweep": cmd_sweep, "reproduce": cmd_reproduce, "bench": cmd_bench,
             "scenario": cmd_scenario}
 

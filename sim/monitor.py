@@ -1,0 +1,577 @@
+"""``uavplan fly``: follow a flight on the plan's clock, and keep the slot waypoints on time.
+
+ArduPilot missions have no time on target: a waypoint is reached when it is reached.  The
+monitor watches the vehicle's telemetry against the plan and, with ``on_time``, commands the
+airspeed (``MAV_CMD_DO_CHANGE_SPEED``) so that each timed waypoint is reached at its planned
+time — the required-time-of-arrival function of an airliner's flight management system.
+
+Clock.  Vehicle time is ``time_boot_ms`` of its telemetry (simulated time in SITL and
+``uavplan sim-vehicle``, at any speed-up).  The launch the plan assumes is, in order: the given
+``launch_utc``, the given ``start_utc`` minus the plan's launch lead, else the arming itself.
+UTC is mapped to vehicle time with the vehicle's SYSTEM_TIME (its GPS clock), else the host's.
+A timed waypoint's planned arrival is ``launch + lead + t_plan`` with ``t_plan`` from the power
+schedule and ``lead`` = seconds from arming to service start of the same simulator the
+exporter timed the mission with (:func:`sim.timing.time_to_waypoint_s`).
+
+Arrival.  At each MISSION_ITEM_REACHED of a timed waypoint, the last position sample projected
+along the leg: ``t + (along-track distance left) / ground speed`` — the check's definition (the
+switch time plus the distance left over the ground speed).
+
+Required time of arrival (``on_time``).  Every ``control_period_s`` of vehicle time in AUTO after
+the takeoff: the next timed waypoint ``k`` not within 3 s of its planned time (else the one
+after), the path length ``D`` left to it along the mission's legs, the time left ``tau``; the
+ground speed needed ``D / tau``; the wind from ground minus air velocity (TAS = EAS x the model's
+EAS2TAS, low-pass 10 s); the TAS that gives that ground speed along the leg in that wind; its
+EAS, clamped to [AIRSPEED_MIN, AIRSPEED_MAX] (and, in service, to the scenario's speed band).  A
+command is sent when it differs from the last by 0.25 m/s or the mission's own DO_CHANGE_SPEED
+replaced it at a waypoint.  When the clamp binds for 10 s the monitor says how late (or early)
+the waypoint will be and flies the bound.
+
+Faults.  Silence for ``link_lost_s`` (wall) is reported as a lost link; the vehicle keeps
+flying its mission and the monitor resumes when telemetry returns.  A vehicle leaving AUTO is
+reported and gets no speed commands until it is back in AUTO.  The run ends when the service's
+last timed waypoint is passed (``until = "service"``) or the vehicle disarms.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from mission_io.frames import LocalFrame
+from mission_io.items import MAV_CMD, Mission
+from uavplan.autopilot.params import AutopilotParams
+from uavplan.autopilot.tecs import eas2tas
+from uavplan.errors import UploadError
+
+from .fly import fly_mission, mission_points_local
+
+__all__ = ["FlyOptions", "FlightMonitor", "AUTO_MODE", "plot_fly"]
+
+AUTO_MODE = 10
+RTL_MODE = 11
+MAV_RESULT = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED", 5: "IN_PROGRESS"}
+
+
+@dataclass
+class FlyOptions:
+    arm: bool = False                  # set AUTO and arm (SITL, tests); else wait for the pilot
+    on_time: bool = False              # command airspeed to keep the timed waypoints on time
+    launch_utc_s: float | None = None  # the planned launch [UNIX s]
+    start_utc_s: float | None = None   # the planned service start [UNIX s]
+    arm_late_s: float = 0.0            # with arm: arm this long after the planned launch (a late-launch rehearsal)
+    link_lost_s: float = 5.0           # wall seconds of silence reported as a lost link
+    max_wall_s: float = 6 * 3600.0     # give up monitoring after this long
+    control_period_s: float = 1.0      # vehicle seconds between speed decisions
+    launch_heading_deg: float = 0.0
+    until: str = "service"             # "service": end after the last timed waypoint; "disarm"
+
+
+@dataclass
+class _Vehicle:
+    t_s: float | None = None           # vehicle time [s] of the newest message
+    pos_m: np.ndarray | None = None    # local east, north, up
+    pos_t_s: float | None = None
+    vel_ne_m_s: tuple[float, float] = (0.0, 0.0)
+    eas_m_s: float | None = None
+    yaw_rad: float | None = None
+    alt_amsl_m: float | None = None
+    armed: bool = False
+    mode: int | None = None
+    seq: int | None = None
+    utc_offset_s: float | None = None  # UTC - vehicle time, from SYSTEM_TIME
+    wall_last: float = field(default_factory=time.monotonic)
+
+
+class FlightMonitor:
+    """Watch (and with ``on_time`` steer the airspeed of) one flight of ``mission``."""
+
+    def __init__(self, mission: Mission, scenario, params: AutopilotParams, schedule, link, target,
+                 options: FlyOptions, *, say: Callable[[str], None] = print):
+        from sim.comms import comms_at
+        from uavplan.channel import link_model
+
+        self.mission, self.sc, self.p, self.link, self.target, self.opt = mission, scenario, params, link, target, options
+        self.say = say
+        self.comms_at = comms_at
+        sc = scenario
+        self.frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+        self.model = link_model(sc)
+        _, items = mission_points_local(mission, self.frame)
+        self.nav = [(seq, np.asarray(pos, dtype=float)) for seq, it, pos in items
+                    if it.command in (MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_LAND"]) and pos is not None]
+        self.nav_index = {seq: k for k, (seq, _) in enumerate(self.nav)}
+        self.planned: dict[int, float] = {}
+        if schedule:
+            for r in schedule:
+                self.planned.setdefault(r.seq, r.t_s)
+            self.sched_t = np.array([r.t_s for r in schedule])
+            self.sched_p = np.array([r.power_w for r in schedule])
+        else:
+            self.sched_t = self.sched_p = None
+        self.planned = {s: t for s, t in self.planned.items() if s in self.nav_index}
+        if options.on_time and not self.planned:
+            raise UploadError("--on-time needs the plan's waypoint times: give --power-schedule (power_schedule.csv "
+                              "of the plan)")
+        self.timed = sorted(self.planned, key=lambda s: self.planned[s])
+        # the whole mission on the model's clock: seconds after a launch on time, in calm air (the
+        # exporter's own timing); the timed waypoints at the schedule's times after the lead
+        calm = fly_mission(mission, self.frame, params, launch_heading_deg=options.launch_heading_deg, record_every=10)
+        self._calm = calm
+        arrivals = {w.seq: w.arrival_t_s for w in calm.waypoints if w.arrival_t_s is not None}
+        self.lead_s = 0.0
+        if self.timed:
+            first = self.timed[0]
+            if first not in arrivals:
+                raise UploadError(f"mission item {first} is never reached in calm air ({calm.ended}): the mission "
+                                  "cannot be timed")
+            self.lead_s = arrivals[first] - self.planned[first]
+        self.after_launch_s = {seq: arrivals[seq] for seq, _ in self.nav if seq in arrivals}
+        self.after_launch_s.update({seq: self.lead_s + t for seq, t in self.planned.items()})
+        # the airspeed the mission commands on the leg into each navigation item
+        self.leg_eas: dict[int, float] = {}
+        eas = params.AIRSPEED_CRUISE
+        for seq, it, _ in items:
+            if it.command == MAV_CMD["DO_CHANGE_SPEED"] and (it.param2 or 0) > 0 and (it.param1 or 0) in (0.0, 1.0):
+                eas = float(it.param2)
+            elif it.command < 100:
+                self.leg_eas[seq] = eas
+        self.v = _Vehicle()
+        self.t_launch_s: float | None = None    # planned launch, vehicle time
+        self.t_arm_s: float | None = None
+        self.arrivals: dict[int, dict] = {}
+        self.rows: list[dict] = []
+        self.commands: list[dict] = []
+        self.events: list[str] = []
+        self._wind = np.zeros(2)
+        self._last_cmd: float | None = None
+        self._last_control = -math.inf
+        self._bound_since: float | None = None
+        self._bound_said: set[int] = set()
+        self._link_lost = False
+        self._left_auto_said = False
+        self._last_reached: int | None = None
+        self._last_status = -math.inf
+        self.status_every_s = 30.0
+        self.horizon_s = 30.0          # correct the timing over this much flight ahead
+        self.deadband_s = 0.5          # errors below this leave the mission's own speed commands alone
+
+    # -- messages --------------------------------------------------------------------
+    def _from_target(self, msg) -> bool:
+        return msg.get_srcSystem() == self.target.system
+
+    def _note(self, text: str) -> None:
+        self.events.append(text)
+        self.say(text)
+
+    def _receive(self, timeout_s: float):
+        msg = self.link.recv(None, timeout_s)
+        now = time.monotonic()
+        if msg is None:
+            if not self._link_lost and now - self.v.wall_last > self.opt.link_lost_s:
+                self._link_lost = True
+                self._note(f"link lost: no telemetry for {self.opt.link_lost_s:g} s; the vehicle keeps flying its "
+                           "mission as uploaded")
+            return None
+        if not self._from_target(msg):
+            return msg
+        self.v.wall_last = now
+        if self._link_lost:
+            self._link_lost = False
+            self._note("link back")
+        t_boot = getattr(msg, "time_boot_ms", None)
+        if t_boot is not None:
+            self.v.t_s = t_boot / 1000.0 if self.v.t_s is None else max(self.v.t_s, t_boot / 1000.0)
+        kind = msg.get_type()
+        if kind == "HEARTBEAT" and msg.autopilot != 8:
+            self.v.armed = bool(msg.base_mode & 128)
+            self.v.mode = msg.custom_mode
+        elif kind == "SYSTEM_TIME" and msg.time_unix_usec > 0:
+            self.v.utc_offset_s = msg.time_unix_usec / 1e6 - msg.time_boot_ms / 1000.0
+        elif kind == "GLOBAL_POSITION_INT":
+            e, n, u = self.frame.geodetic_to_local(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)
+            self.v.pos_m = np.array([float(e), float(n), float(u)])
+            self.v.pos_t_s = msg.time_boot_ms / 1000.0
+            self.v.vel_ne_m_s = (msg.vx / 100.0, msg.vy / 100.0)
+            self.v.alt_amsl_m = msg.alt / 1000.0
+            self._on_position()
+        elif kind == "VFR_HUD":
+            self.v.eas_m_s = float(msg.airspeed)
+        elif kind == "ATTITUDE":
+            self.v.yaw_rad = float(msg.yaw)
+        elif kind == "COMMAND_ACK" and msg.command == MAV_CMD["DO_CHANGE_SPEED"] and msg.result != 0:
+            self._last_cmd = None
+            self._note(f"the vehicle refused the airspeed command ({MAV_RESULT.get(msg.result, msg.result)})")
+        elif kind == "MISSION_CURRENT":
+            self.v.seq = msg.seq
+        elif kind == "MISSION_ITEM_REACHED":
+            self._on_reached(msg.seq)
+        elif kind == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+            self.say(f"vehicle: {text.rstrip(chr(0))}")
+        return msg
+
+    def _now(self) -> float:
+        return self.v.t_s if self.v.t_s is not None else 0.0
+
+    def _vehicle_time_of_utc(self, utc_s: float) -> float:
+        if self.v.utc_offset_s is not None:
+            return utc_s - self.v.utc_offset_s
+        return utc_s - (time.time() - self._now())
+
+    def _wait(self, until: Callable[[], bool], timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not until():
+            if time.monotonic() > deadline:
+                raise UploadError(f"{self.link.url}: {what}")
+            self._receive(0.2)
+
+    def _command(self, command: int, *params: float, attempts: int = 3) -> int:
+        """COMMAND_LONG, resent (confirmation 1, 2, ...) until its COMMAND_ACK; the result."""
+        p = list(params) + [0.0] * (7 - len(params))
+        for confirmation in range(attempts):
+            self.link.mav.command_long_send(self.target.system, self.target.component, command, confirmation, *p)
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline:
+                msg = self._receive(0.1)
+                if msg is not None and msg.get_type() == "COMMAND_ACK" and msg.command == command \
+                        and self._from_target(msg):
+                    return msg.result
+        raise UploadError(f"{self.link.url}: no COMMAND_ACK for command {command} after {attempts} attempts")
+
+    # -- planned quantities ------------------------------------------------------------
+    def mission_time_s(self, t_vehicle_s: float) -> float | None:
+        """Seconds from the planned service start (mission time of result.json and the check)."""
+        if self.t_launch_s is None:
+            return None
+        return t_vehicle_s - self.t_launch_s - self.lead_s
+
+    def planned_vehicle_time_s(self, seq: int) -> float:
+        return self.t_launch_s + self.lead_s + self.planned[seq]
+
+    def planned_position_m(self, t_mission_s: float) -> np.ndarray:
+        """The flown representation: straight legs between the timed waypoints at their times."""
+        ts = np.array([self.planned[s] for s in self.timed])
+        ps = np.array([self.nav[self.nav_index[s]][1] for s in self.timed])
+        return np.array([np.interp(t_mission_s, ts, ps[:, k]) for k in range(3)])
+
+    def rate_now(self, t_mission_s: float, pos_m: np.ndarray) -> tuple[float, float, float]:
+        """(rate [bit/s/Hz], SNR [dB], interference [dBm]) with the UAV at ``pos_m`` now."""
+        c = self.comms_at(self.model, [t_mission_s], pos_m[None, :], self.sched_t, self.sched_p)
+        return float(c.rate_bps_hz[0]), float(c.snr_db[0]), float(c.interference_dbm[0])
+
+    # -- events --------------------------------------------------------------------------
+    def _on_reached(self, seq: int) -> None:
+        if seq == self._last_reached:
+            return
+        self._last_reached = seq
+        self._last_cmd = None           # the mission's DO_CHANGE_SPEED after this waypoint replaces ours
+        if seq not in self.planned or self.t_launch_s is None or self.v.pos_m is None:
+            return
+        k = self.nav_index[seq]
+        wp = self.nav[k][1]
+        prev = self.nav[k - 1][1] if k > 0 else self.v.pos_m
+        d = wp[:2] - prev[:2]
+        u = d / max(float(np.linalg.norm(d)), 1e-6)
+        left = float(np.dot(wp[:2] - self.v.pos_m[:2], u))
+        gs = max(math.hypot(*self.v.vel_ne_m_s), 1.0)
+        arrival = self.v.pos_t_s + left / gs
+        planned = self.planned_vehicle_time_s(seq)
+        err = arrival - planned
+        t_m = arrival - self.t_launch_s - self.lead_s
+        slot = self.timed.index(seq)
+        line = f"seq {seq} (timed waypoint {slot + 1}/{len(self.timed)}): {abs(err):.1f} s {'late' if err > 0 else 'early'}"
+        entry = {"seq": seq, "index": slot, "planned_t_s": self.planned[seq], "arrival_t_s": round(t_m, 3),
+                 "error_s": round(err, 3)}
+        if self.sched_t is not None and 0.0 <= t_m < self.model.slots * self.model.slot_s:
+            r_now, _, _ = self.rate_now(t_m, self.v.pos_m)
+            r_plan, _, _ = self.rate_now(t_m, self.planned_position_m(t_m))
+            entry.update(rate_now_bps_hz=round(r_now, 4), rate_planned_bps_hz=round(r_plan, 4))
+            line += f"; rate now {r_now:.2f} vs planned {r_plan:.2f} bit/s/Hz"
+        if self._last_cmd is not None or self.commands:
+            line += f"; EAS command {self.commands[-1]['eas_m_s']:.1f} m/s" if self.commands else ""
+        self.arrivals[seq] = entry
+        self.say(line)
+
+    def _on_position(self) -> None:
+        v = self.v
+        t = v.pos_t_s
+        row = {"t_vehicle_s": round(t, 3), "lat_deg": None, "lon_deg": None}
+        lat, lon, alt = self.frame.local_to_geodetic(*v.pos_m)
+        row.update(lat_deg=round(float(lat), 8), lon_deg=round(float(lon), 8), alt_amsl_m=round(float(alt), 2),
+                   east_m=round(float(v.pos_m[0]), 2), north_m=round(float(v.pos_m[1]), 2),
+                   up_m=round(float(v.pos_m[2]), 2), eas_m_s=v.eas_m_s, groundspeed_m_s=round(math.hypot(*v.vel_ne_m_s), 2),
+                   seq=v.seq, mode=v.mode, armed=int(v.armed))
+        t_m = self.mission_time_s(t)
+        row["t_s"] = None if t_m is None else round(t_m, 3)
+        if t_m is not None and self.sched_t is not None and self.timed and 0.0 <= t_m <= self.model.slots * self.model.slot_s:
+            r, snr, interf = self.rate_now(t_m, v.pos_m)
+            r_plan, _, _ = self.rate_now(t_m, self.planned_position_m(t_m))
+            row.update(rate_bps_hz=round(r, 4), rate_planned_bps_hz=round(r_plan, 4), snr_db=round(snr, 3),
+                       interference_dbm=round(interf, 3))
+        self._estimate_wind()
+        if self.opt.on_time and self.t_launch_s is not None:
+            self._control(t)
+        row["eas_command_m_s"] = self._last_cmd
+        self.rows.append(row)
+        if t - self._last_status >= self.status_every_s:
+            self._last_status = t
+            text = f"t {t:8.1f} s  seq {v.seq}  EAS {v.eas_m_s or 0:4.1f}  GS {row['groundspeed_m_s']:4.1f} m/s"
+            if row.get("t_s") is not None:
+                text += f"  mission t {row['t_s']:7.1f} s"
+            if row.get("rate_bps_hz") is not None:
+                text += f"  rate {row['rate_bps_hz']:.2f} (planned {row['rate_planned_bps_hz']:.2f}) bit/s/Hz"
+            self.say(text)
+
+    def _estimate_wind(self) -> None:
+        v = self.v
+        if v.eas_m_s is None or v.alt_amsl_m is None or v.eas_m_s < 3.0:
+            return
+        tas = v.eas_m_s * eas2tas(self.p, v.alt_amsl_m)
+        vn, ve = v.vel_ne_m_s
+        gs = math.hypot(vn, ve)
+        if gs < 1.0:
+            return
+        if v.yaw_rad is not None:
+            air = np.array([math.sin(v.yaw_rad), math.cos(v.yaw_rad)]) * tas
+        else:   # no heading: the course (no crosswind estimate; the along-track wind is right)
+            air = np.array([ve, vn]) / gs * tas
+        w = np.array([ve, vn]) - air
+        self._wind += (w - self._wind) * 0.1
+
+    # -- required time of arrival ---------------------------------------------------------
+    def _path_left_m(self, seq_target: int) -> float:
+        v = self.v
+        cur = v.seq if v.seq in self.nav_index else None
+        if cur is None:
+            # before the first waypoint command (takeoff) or on a DO item: from the first nav point
+            cur = self.nav[0][0]
+        k0, k1 = self.nav_index[cur], self.nav_index[seq_target]
+        if k1 < k0:
+            return 0.0
+        d = float(np.linalg.norm(self.nav[k0][1][:2] - v.pos_m[:2]))
+        for k in range(k0, k1):
+            d += float(np.linalg.norm(self.nav[k + 1][1][:2] - self.nav[k][1][:2]))
+        return d
+
+    def _planned_time_here_s(self, seq: int, dist_to_wp_m: float) -> float | None:
+        """Seconds after launch at which the calm flight, flying command ``seq``, was ``dist_to_wp_m``
+        from its waypoint (interpolated; the nearest end outside the range)."""
+        calm = self._calm
+        mask = calm.seq == seq
+        if not np.any(mask):
+            return None
+        wp = self.nav[self.nav_index[seq]][1]
+        d = np.linalg.norm(calm.pos_local_m[mask, :2] - wp[:2], axis=1)
+        t = calm.t_s[mask]
+        order = np.argsort(d)
+        return float(np.interp(dist_to_wp_m, d[order], t[order]))
+
+    def _eas_for(self, dist_m: float, tau_s: float, u: np.ndarray, ratio: float) -> float:
+        """The EAS that covers ``dist_m`` in ``tau_s`` along ``u`` in the estimated wind."""
+        w_a = float(np.dot(self._wind, u))
+        w_c = float(u[0] * self._wind[1] - u[1] * self._wind[0])
+        gs_req = dist_m / tau_s if tau_s > 0.5 else dist_m / 0.5
+        along_air = gs_req - w_a
+        return (math.hypot(along_air, w_c) if along_air > 0 else 0.0) / ratio
+
+    def _control(self, t: float) -> None:
+        """Required time of arrival: the mission's own leg speed, corrected by the difference between
+        the EAS that reaches a waypoint ``horizon_s`` ahead at its planned time from here, now, and the
+        EAS that would if the aircraft were on time here.  On time, the mission's commands stand."""
+        v = self.v
+        if t - self._last_control < self.opt.control_period_s:
+            return
+        if not v.armed or v.mode != AUTO_MODE or v.pos_m is None or v.eas_m_s is None:
+            return
+        if v.seq is None or v.seq not in self.nav_index or v.seq not in self.after_launch_s:
+            return                                   # takeoff: full throttle, nothing to command
+        self._last_control = t
+        last_timed = self.timed[-1]
+        if self.nav_index[v.seq] > self.nav_index[last_timed]:
+            return                                   # the service is over
+        k_cur = self.nav_index[v.seq]
+        ahead = [s for s, _ in self.nav[k_cur:] if s in self.after_launch_s
+                 and self.nav_index[s] <= self.nav_index[last_timed]]
+        target = next((s for s in ahead if self.t_launch_s + self.after_launch_s[s] - t >= self.horizon_s), ahead[-1])
+        tau = self.t_launch_s + self.after_launch_s[target] - t
+        dist = self._path_left_m(target)
+        # where the plan is now: when the calm flight of the same command was as far from its waypoint
+        wp = self.nav[k_cur][1]
+        t_here = self._planned_time_here_s(v.seq, float(np.linalg.norm(wp[:2] - v.pos_m[:2])))
+        if t_here is None:
+            return
+        late = (t - self.t_launch_s) - t_here
+        tau_plan = self.t_launch_s + self.after_launch_s[target] - (self.t_launch_s + t_here)
+        ratio = eas2tas(self.p, v.alt_amsl_m)
+        d = wp[:2] - v.pos_m[:2]
+        u = d / max(float(np.linalg.norm(d)), 1e-6)
+        plan_eas = self.leg_eas.get(v.seq, self.p.AIRSPEED_CRUISE)
+        eas_req = plan_eas + self._eas_for(dist, tau, u, ratio) - self._eas_for(dist, max(tau_plan, 0.5), u, ratio)
+        lo, hi = self.p.AIRSPEED_MIN, self.p.AIRSPEED_MAX
+        t_m = self.mission_time_s(t)
+        if t_m is not None and 0.0 <= t_m <= self.model.slots * self.model.slot_s:
+            lo2, hi2 = max(lo, self.sc.uav.speed_min_m_s / ratio), min(hi, self.sc.uav.speed_max_m_s / ratio)
+            if lo2 <= hi2:
+                lo, hi = lo2, hi2
+        eas = min(max(eas_req, lo), hi)
+        if abs(late) < self.deadband_s and self._last_cmd is None:
+            return                                   # on time: the mission's own command stands
+        if eas != eas_req and abs(late) >= 2.0:
+            if self._bound_since is None:
+                self._bound_since = t
+            elif t - self._bound_since >= 10.0 and target not in self._bound_said:
+                self._bound_said.add(target)
+                self._note(f"{abs(late):.0f} s {'late' if late > 0 else 'early'}: beyond what the speed range "
+                           f"recovers before seq {target} — needs EAS {eas_req:.1f} m/s, flying {eas:.1f} m/s "
+                           f"({lo:.1f}-{hi:.1f})")
+        else:
+            self._bound_since = None
+        if self._last_cmd is None or abs(eas - self._last_cmd) >= 0.25:
+            result = self._send_speed(eas)
+            self.commands.append({"t_vehicle_s": round(t, 3), "target_seq": target, "late_s": round(late, 3),
+                                  "eas_m_s": round(eas, 3), "plan_eas_m_s": round(plan_eas, 3),
+                                  "required_eas_m_s": round(eas_req, 3), "time_left_s": round(tau, 3),
+                                  "path_left_m": round(dist, 1), "result": MAV_RESULT.get(result, result)})
+            if result == 0:
+                self._last_cmd = eas
+
+    def _send_speed(self, eas: float) -> int:
+        self.link.mav.command_long_send(self.target.system, self.target.component, MAV_CMD["DO_CHANGE_SPEED"], 0,
+                                        0.0, float(eas), -1.0, 0.0, 0.0, 0.0, 0.0)
+        return 0        # the ACK is read with the telemetry; ArduPilot accepts a speed inside its range
+
+    # -- the flight --------------------------------------------------------------------------
+    def run(self) -> dict:
+        opt = self.opt
+        wall0 = time.monotonic()
+        self._wait(lambda: self.v.t_s is not None and self.v.mode is not None, 10.0,
+                   "no telemetry from the vehicle (GLOBAL_POSITION_INT, HEARTBEAT) within 10 s")
+        if opt.arm:
+            res = self._command(176, 1.0, float(AUTO_MODE))
+            if res != 0:
+                raise UploadError(f"{self.link.url}: the vehicle refused AUTO ({MAV_RESULT.get(res, res)})")
+            t_ready = self._now()
+            self.t_launch_s = self._launch_reference(default=t_ready)
+            arm_at = self.t_launch_s + opt.arm_late_s
+            if arm_at > self._now():
+                self.say(f"arming in {arm_at - self._now():.1f} s (vehicle time)")
+            self._wait(lambda: self._now() >= arm_at, opt.max_wall_s, "vehicle time stopped before the launch")
+            res = self._command(400, 1.0)
+            if res != 0:
+                raise UploadError(f"{self.link.url}: the vehicle refused to arm ({MAV_RESULT.get(res, res)}); see its "
+                                  "PreArm message above")
+            self.t_arm_s = self._now()
+            if opt.launch_utc_s is None and opt.start_utc_s is None and opt.arm_late_s == 0.0:
+                self.t_launch_s = self.t_arm_s      # no clock given: the plan's clock starts at the arming
+        else:
+            self.say("waiting for the pilot to arm in AUTO")
+            self._wait(lambda: self.v.armed, opt.max_wall_s, "the vehicle was not armed")
+            self.t_arm_s = self._now()
+            self.t_launch_s = self._launch_reference(default=self.t_arm_s)
+        late = self.t_arm_s - self.t_launch_s
+        self._note(f"launch {abs(late):.1f} s {'late' if late >= 0 else 'early'} on the plan's clock; service starts "
+                   f"{self.lead_s:.1f} s after a launch on time")
+        last = self.timed[-1] if self.timed else None
+        armed_seen = False
+        while time.monotonic() - wall0 < opt.max_wall_s:
+            self._receive(0.2)
+            v = self.v
+            if v.armed and v.mode is not None and v.mode != AUTO_MODE and not self._left_auto_said:
+                self._left_auto_said = True
+                self._note(f"the vehicle left AUTO (mode {v.mode}): no speed commands until it is back in AUTO")
+            elif v.mode == AUTO_MODE and self._left_auto_said:
+                self._left_auto_said = False
+                self._note("the vehicle is back in AUTO")
+            armed_seen = armed_seen or v.armed
+            if armed_seen and not v.armed:
+                self._note("the vehicle disarmed")
+                break
+            if opt.until == "service" and last is not None and last in self.arrivals:
+                break
+        return self.report(late)
+
+    def _launch_reference(self, *, default: float) -> float:
+        if self.opt.launch_utc_s is not None:
+            return self._vehicle_time_of_utc(self.opt.launch_utc_s)
+        if self.opt.start_utc_s is not None:
+            return self._vehicle_time_of_utc(self.opt.start_utc_s) - self.lead_s
+        return default
+
+    def report(self, late_s: float) -> dict:
+        errs = [a["error_s"] for a in sorted(self.arrivals.values(), key=lambda a: a["index"])]
+        from4 = [abs(e) for e in errs[3:]]
+        return {"status": "ok", "launch_late_s": round(late_s, 3), "launch_lead_s": round(self.lead_s, 3),
+                "on_time": self.opt.on_time, "timed_waypoints": len(self.timed), "reached": len(self.arrivals),
+                "max_abs_error_s": round(max(map(abs, errs)), 3) if errs else None,
+                "max_abs_error_from_4th_s": round(max(from4), 3) if from4 else None,
+                "waypoints": sorted(self.arrivals.values(), key=lambda a: a["index"]),
+                "speed_commands": self.commands, "events": self.events}
+
+    def write_log(self, out_dir: Path) -> list[Path]:
+        """``fly.csv`` (one row per position report) and ``fly.json`` (the report) in ``out_dir``."""
+        from uavplan.output import dump_json
+
+        out_dir.mkdir(parents=True, exist_ok=True)
+        cols = ["t_vehicle_s", "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "east_m", "north_m", "up_m", "eas_m_s",
+                "groundspeed_m_s", "seq", "mode", "armed", "rate_bps_hz", "rate_planned_bps_hz", "snr_db",
+                "interference_dbm", "eas_command_m_s"]
+        csv_path, json_path = out_dir / "fly.csv", out_dir / "fly.json"
+        with open(csv_path, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
+            w.writeheader()
+            for r in self.rows:
+                w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
+        json_path.write_text(dump_json(self.report(self.t_arm_s - self.t_launch_s if self.t_arm_s is not None else 0.0))
+                             + "\n")
+        return [csv_path, json_path]
+
+
+def plot_fly(path: Path, monitor: FlightMonitor) -> None:
+    """fly.png: arrival error per timed waypoint; the rate now vs planned; the airspeed commands."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    arr = sorted(monitor.arrivals.values(), key=lambda a: a["index"])
+    ax = axes[0]
+    if arr:
+        ax.bar([a["index"] + 1 for a in arr], [a["error_s"] for a in arr], color="tab:blue")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("timed waypoint")
+    ax.set_ylabel("arrival - planned [s]")
+    ax.set_title("Arrival error (positive = late)")
+    rows = [r for r in monitor.rows if r.get("rate_bps_hz") is not None]
+    ax = axes[1]
+    if rows:
+        t = [r["t_s"] for r in rows]
+        ax.plot(t, [r["rate_bps_hz"] for r in rows], label="flown (telemetry)")
+        ax.plot(t, [r["rate_planned_bps_hz"] for r in rows], "--", label="planned (flown representation)")
+        ax.legend(loc="lower right")
+    ax.set_xlabel("mission time [s] (0 = service start)")
+    ax.set_ylabel("rate to the ship [bit/s/Hz]")
+    ax.set_title("Rate now vs planned")
+    ax = axes[2]
+    rows = [r for r in monitor.rows if r.get("t_s") is not None and r.get("eas_m_s") is not None]
+    if rows:
+        ax.plot([r["t_s"] for r in rows], [r["eas_m_s"] for r in rows], label="EAS flown")
+    if monitor.commands and monitor.t_launch_s is not None:
+        ct = [c["t_vehicle_s"] - monitor.t_launch_s - monitor.lead_s for c in monitor.commands]
+        ax.step(ct, [c["eas_m_s"] for c in monitor.commands], where="post", label="EAS commanded (--on-time)")
+    ax.axhline(monitor.p.AIRSPEED_MIN, color="grey", ls=":", lw=0.8)
+    ax.axhline(monitor.p.AIRSPEED_MAX, color="grey", ls=":", lw=0.8, label="AIRSPEED_MIN/MAX")
+    ax.set_xlabel("mission time [s]")
+    ax.set_ylabel("airspeed [m/s]")
+    ax.set_title("Airspeed")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

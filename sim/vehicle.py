@@ -1,0 +1,449 @@
+"""``uavplan sim-vehicle``: the project's fixed-wing simulator served as a MAVLink vehicle.
+
+It looks to a ground station like ArduPlane: HEARTBEAT as an ArduPilot fixed wing (type 1,
+autopilot 3, ArduPlane's custom mode numbers), ArduPilot's mission protocol reply by reply
+(:class:`mission_io.ardupilot_protocol.ArduPilotMissionProtocol` behind
+:class:`mission_io.vehicle_side.VehicleEndpoint`, the code the upload tests' double runs), the
+parameter protocol over the model's parameters, and the commands a ground station and
+``uavplan fly`` use:
+
+* ``COMPONENT_ARM_DISARM`` (400) — arming is refused, with a ``PreArm:`` STATUSTEXT, when the
+  stored mission cannot be flown by the simulator; disarming in flight needs ArduPilot's force
+  code 21196.
+* ``DO_SET_MODE`` (176) and ``SET_MODE`` — MANUAL, CIRCLE, FBWA, AUTO, RTL, LOITER, GUIDED (and the
+  other ArduPlane numbers: without a pilot they circle where they are).  ``MISSION_START`` (300)
+  sets AUTO.  ``NAV_RETURN_TO_LAUNCH`` (20) sets RTL.
+* ``DO_CHANGE_SPEED`` (178) — a new airspeed, ignored outside [AIRSPEED_MIN, AIRSPEED_MAX] as
+  ArduPlane does (ACK FAILED); the next mission DO_CHANGE_SPEED replaces it.
+* ``DO_SET_MISSION_CURRENT`` (224) and ``MISSION_SET_CURRENT``; ``DO_REPOSITION`` (192, GUIDED
+  to a point); ``SET_MESSAGE_INTERVAL`` (511), ``REQUEST_MESSAGE`` (512),
+  ``REQUEST_AUTOPILOT_CAPABILITIES`` (520), ``GET_HOME_POSITION`` (410); others: UNSUPPORTED.
+
+Telemetry runs on simulated time like SITL's scheduler: GLOBAL_POSITION_INT, VFR_HUD (EAS as
+airspeed, as ArduPilot) and ATTITUDE at ``telemetry_hz`` (but at most 40 a wall second: at a
+high ``--speedup`` the simulated interval grows, so that a ground station keeps up);
+HEARTBEAT, SYS_STATUS, SYSTEM_TIME, GPS_RAW_INT and MISSION_CURRENT at 1 Hz (MISSION_CURRENT
+also on each change); HOME_POSITION every 5 s; MISSION_ITEM_REACHED on each completed command;
+STATUSTEXT on events.  ``time_boot_ms`` is simulated time: at ``--speedup N`` it runs N times
+faster than the wall clock, as in ArduPilot SITL; SYSTEM_TIME's UTC is the host's at boot plus
+simulated time.
+
+The flight is :class:`sim.fly.Flight` — the same model ``uavplan check`` flies — started at
+arming.  Uploading a new mission while armed takes effect at the next disarm (said by
+STATUSTEXT).  After the last command the aircraft circles where it is; RTL circles home at
+RTL_ALTITUDE; NAV_LAND disarms on the ground.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import time
+from dataclasses import fields, replace
+
+from mission_io.ardupilot_protocol import ArduPilotMissionProtocol
+from mission_io.frames import LocalFrame
+from mission_io.items import MAV_CMD, Mission, MissionItem, home_item
+from mission_io.vehicle_side import HANDLED, VehicleEndpoint
+from uavplan.autopilot.params import PARAM_RANGES, AutopilotParams
+from uavplan.errors import InputError
+
+from .fly import SUPPORTED_COMMANDS, Flight
+
+__all__ = ["SimVehicle", "PLANE_MODES", "MODE_NAMES", "SITL_HOME", "mission_from_rows"]
+
+PLANE_MODES = {"MANUAL": 0, "CIRCLE": 1, "STABILIZE": 2, "TRAINING": 3, "ACRO": 4, "FBWA": 5, "FBWB": 6,
+               "CRUISE": 7, "AUTOTUNE": 8, "AUTO": 10, "RTL": 11, "LOITER": 12, "TAKEOFF": 13, "GUIDED": 15}
+"""ArduPlane's custom mode numbers (``ArduPlane/mode.h``)."""
+MODE_NAMES = {v: k for k, v in PLANE_MODES.items()}
+SITL_HOME = (-35.363262, 149.165237, 584.0)
+"""ArduPilot SITL's default home (CMAC): latitude, longitude [deg], altitude AMSL [m]."""
+
+FORCE_DISARM = 21196.0
+MAX_WALL_HZ = 40.0
+ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+_SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x10 | 0x20 | 0x200000   # gyro, accel, mag, baro, airspeed, GPS, AHRS
+
+
+def mission_from_rows(rows: list[tuple], home: tuple[float, float, float]) -> Mission:
+    """The stored mission (the protocol's rows; row 0 is home) as a :class:`Mission`."""
+    items = []
+    for r in rows[1:]:
+        seq, cmd, frame, p1, p2, p3, p4, x, y, z, auto = r
+        positional = cmd < 100 or cmd == MAV_CMD["DO_LAND_START"]
+        lat, lon = (x / 1e7, y / 1e7) if positional else (None, None)
+        items.append(MissionItem(command=int(cmd), frame=int(frame), param1=p1, param2=p2, param3=p3, param4=p4,
+                                 latitude_deg=lat, longitude_deg=lon, altitude_m=float(z) if positional else None,
+                                 autocontinue=bool(auto)))
+    return Mission(items=tuple(items), home=home_item(*home, current=True), autopilot="ardupilot", vehicle_type=1)
+
+
+class SimVehicle:
+    """A simulated ArduPlane on a MAVLink link; ``run()`` serves it until ``stop()`` or ``duration_s``."""
+
+    def __init__(self, url: str, params: AutopilotParams, *, home: tuple[float, float, float] = SITL_HOME,
+                 speedup: float = 1.0, wind_en_m_s=(0.0, 0.0), launch_heading_deg: float = 0.0,
+                 system_id: int = 1, telemetry_hz: float = 4.0, dt_s: float = 0.02, log=None):
+        if not 0.01 <= speedup <= 1000.0:
+            raise InputError(f"--speedup {speedup!r}: must be within [0.01, 1000]")
+        self.params = params
+        self.home = tuple(float(v) for v in home)
+        self.frame = LocalFrame(*self.home)
+        self.protocol = ArduPilotMissionProtocol(home=(round(self.home[0] * 1e7), round(self.home[1] * 1e7),
+                                                       self.home[2]))
+        self.endpoint = VehicleEndpoint(url, self.protocol, system_id=system_id)
+        self.mav = self.endpoint.mav
+        self.speedup = float(speedup)
+        self.wind_en_m_s = (float(wind_en_m_s[0]), float(wind_en_m_s[1]))
+        self.launch_heading_deg = float(launch_heading_deg)
+        # position reports (GLOBAL_POSITION_INT, VFR_HUD, ATTITUDE) every 1/telemetry_hz simulated
+        # seconds, but at most MAX_WALL_HZ per wall second: a ground station parses a few thousand
+        # messages a second, and a flooded UDP socket drops the command acknowledgements
+        self.position_period_s = max(1.0 / telemetry_hz, self.speedup / MAX_WALL_HZ)
+        self.dt_s = dt_s
+        self.log = log or (lambda text: None)
+        self.mode = "MANUAL"
+        self.armed = False
+        self.flight: Flight | None = None
+        self.flight_changes = -1       # endpoint.mission_changes the flight was built from
+        self.sim_t_s = 0.0             # since boot
+        self.arm_t_s: float | None = None
+        self.landed = False
+        self.utc_boot_s = time.time()
+        self._stop = False
+        self._due: dict[str, float] = {}
+        self._last_seq_sent: int | None = None
+
+    # -- the loop ------------------------------------------------------------------------
+    def stop(self) -> None:
+        self._stop = True
+
+    def run(self, duration_s: float | None = None) -> None:
+        wall0 = time.monotonic()
+        try:
+            while not self._stop:
+                now = time.monotonic()
+                if duration_s is not None and now - wall0 >= duration_s:
+                    break
+                target = (now - wall0) * self.speedup
+                n = 0
+                while self.sim_t_s + self.dt_s <= target and n < 2000:
+                    self._step()
+                    self._telemetry(self.sim_t_s)
+                    n += 1
+                if n == 2000:      # cannot keep up: the simulated clock slips rather than starve the link
+                    wall0 += (target - self.sim_t_s) / self.speedup
+                msg = self.endpoint.poll(time.monotonic, 0.002)
+                for _ in range(50):            # what else is waiting, without blocking
+                    if msg is None:
+                        break
+                    if msg is not HANDLED:
+                        self._handle(msg)
+                    msg = self.endpoint.poll(time.monotonic, 0.0)
+        finally:
+            self.endpoint.close()
+
+    def on_ground(self) -> bool:
+        """Before the takeoff roll lifts off, or after landing."""
+        f = self.flight
+        return f is None or self.landed or (f.ac.takeoff is not None and not f.ac.takeoff.airborne)
+
+    def _step(self) -> None:
+        self.sim_t_s += self.dt_s
+        f = self.flight
+        if f is None or not self.armed or not f.active:
+            return
+        if self.mode != "AUTO" and self.on_ground():
+            return                  # on the runway outside AUTO: nothing moves
+        done = f.step()
+        if f.ended == "landed":
+            self.landed = True
+            self.armed = False
+            self._statustext(6, "Landed; disarmed")
+            return
+        if done:
+            seq = f.current_seq
+            self._send(self.mav.mission_item_reached_send, seq)
+            f.complete()
+            if not f.active:
+                f.loiter()
+                self._statustext(6, f"Mission: {seq} complete; loitering")
+            self._send_mission_current()
+
+    # -- state changes ---------------------------------------------------------------------
+    def _build_flight(self) -> str | None:
+        """A new flight from the stored mission; the reason when the simulator cannot fly it."""
+        mission = mission_from_rows(self.protocol.mission, self.home)
+        bad = [i for i, it in enumerate(mission.items, start=1) if it.command not in SUPPORTED_COMMANDS]
+        if bad:
+            return f"mission item {bad[0]}: command {mission.items[bad[0] - 1].command} is not simulated"
+        try:
+            self.flight = Flight(mission, self.frame, self.params, wind_en_m_s=self.wind_en_m_s, dt_s=self.dt_s,
+                                 launch_heading_deg=self.launch_heading_deg, live=True)
+        except InputError as exc:
+            return str(exc)
+        self.flight_changes = self.endpoint.mission_changes
+        self.landed = False
+        return None
+
+    def _arm(self, arm: bool, force: bool) -> int:
+        if arm:
+            if self.armed:
+                return ACCEPTED
+            reason = self._build_flight()
+            if reason is not None:
+                self._statustext(3, f"PreArm: {reason}")
+                return FAILED
+            self.armed = True
+            self.arm_t_s = self.sim_t_s
+            self._statustext(6, "Arming motors")
+            return ACCEPTED
+        if self.armed and not self.on_ground() and not force:
+            self._statustext(3, "Arm: cannot disarm in flight (force with 21196)")
+            return FAILED
+        self.armed = False
+        self._statustext(6, "Disarming motors")
+        return ACCEPTED
+
+    def _set_mode(self, number: int) -> int:
+        name = MODE_NAMES.get(int(number))
+        if name is None:
+            return FAILED
+        f = self.flight
+        airborne = self.armed and not self.on_ground()
+        if name == "AUTO" and f is not None and self.armed and self.mode != "AUTO" and airborne:
+            if not f.resume():
+                f.loiter()
+        elif name == "RTL" and airborne:
+            f.return_to_launch()
+        elif name not in ("AUTO", "RTL") and airborne:
+            f.loiter()
+        self.mode = name
+        self._send_heartbeat()
+        return ACCEPTED
+
+    # -- messages --------------------------------------------------------------------------
+    def _handle(self, msg) -> None:
+        kind = msg.get_type()
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if kind == "COMMAND_LONG":
+            result = self._command(msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
+                                                 msg.param6, msg.param7], None)
+            self._send(self.mav.command_ack_send, msg.command, result, 0, 0, *src)
+        elif kind == "COMMAND_INT":
+            result = self._command(msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z],
+                                   (msg.x / 1e7, msg.y / 1e7, msg.z))
+            self._send(self.mav.command_ack_send, msg.command, result, 0, 0, *src)
+        elif kind == "SET_MODE":
+            self._set_mode(msg.custom_mode)
+        elif kind == "MISSION_SET_CURRENT":
+            self._set_current(msg.seq)
+        elif kind == "PARAM_REQUEST_LIST":
+            for k in range(len(self._param_names())):
+                self._send_param(k)
+        elif kind == "PARAM_REQUEST_READ":
+            names = self._param_names()
+            pid = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id
+            k = msg.param_index if msg.param_index >= 0 else (names.index(pid) if pid in names else -1)
+            if 0 <= k < len(names):
+                self._send_param(k)
+        elif kind == "PARAM_SET":
+            self._param_set(msg.param_id.rstrip("\x00"), float(msg.param_value))
+        elif kind == "REQUEST_DATA_STREAM":
+            pass
+
+    def _command(self, cmd: int, p: list, position) -> int:
+        cmd = int(cmd)
+        if cmd == 400:
+            return self._arm(p[0] >= 0.5, abs(p[1] - FORCE_DISARM) < 0.5)
+        if cmd == 176:
+            return self._set_mode(int(p[1]))
+        if cmd == 300:
+            return self._set_mode(PLANE_MODES["AUTO"])
+        if cmd == 20:
+            return self._set_mode(PLANE_MODES["RTL"])
+        if cmd == 178:
+            if self.flight is None:
+                self._build_flight()
+            if self.flight is None:
+                return FAILED
+            ok = self.flight.change_speed(float(p[1]), float(p[0]))
+            if not ok:
+                self._statustext(4, f"Airspeed {p[1]:g} m/s ignored: outside [AIRSPEED_MIN, AIRSPEED_MAX]")
+            return ACCEPTED if ok else FAILED
+        if cmd == 224:
+            return self._set_current(int(p[0]))
+        if cmd == 192 and position is not None:
+            f = self.flight
+            if f is None or not self.armed or self.landed:
+                return TEMPORARILY_REJECTED
+            e, n, u = self.frame.geodetic_to_local(position[0], position[1], self.home[2] + position[2])
+            self.mode = "GUIDED"
+            f.loiter((float(n), float(e), float(u)))
+            return ACCEPTED
+        if cmd == 410:
+            self._send_home()
+            return ACCEPTED
+        if cmd == 511:
+            return ACCEPTED
+        if cmd == 512:
+            return self._request_message(int(p[0]))
+        if cmd == 520:
+            self._send_version()
+            return ACCEPTED
+        return UNSUPPORTED
+
+    def _request_message(self, msg_id: int) -> int:
+        senders = {148: self._send_version, 242: self._send_home, 0: self._send_heartbeat,
+                   42: self._send_mission_current, 2: self._send_system_time, 1: self._send_sys_status}
+        fn = senders.get(msg_id)
+        if fn is None:
+            return UNSUPPORTED
+        fn()
+        return ACCEPTED
+
+    def _set_current(self, seq: int) -> int:
+        if not 0 <= seq < len(self.protocol.mission):
+            return DENIED
+        if self.flight is not None and self.armed and self.mode == "AUTO":
+            if not self.flight.resume(max(seq, 1)):
+                return FAILED
+        self._send_mission_current()
+        return ACCEPTED
+
+    # -- parameters ------------------------------------------------------------------------
+    def _param_names(self) -> list[str]:
+        return [f.name for f in fields(AutopilotParams) if len(f.name) <= 16]
+
+    def _send_param(self, k: int) -> None:
+        names = self._param_names()
+        name = names[k]
+        self._send(self.mav.param_value_send, name.encode(), float(getattr(self.params, name)), 9, len(names), k)
+
+    def _param_set(self, name: str, value: float) -> None:
+        names = self._param_names()
+        if name not in names:
+            return
+        lo, hi, lo_open = PARAM_RANGES.get(name, (-math.inf, math.inf, False))
+        if math.isfinite(value) and (lo < value or (not lo_open and value == lo)) and value <= hi:
+            try:
+                self.params = replace(self.params, **{name: value})
+            except InputError as exc:
+                self._statustext(4, str(exc)[:50])
+            else:
+                if self.flight is not None:
+                    self.flight.p = self.flight.runner.p = self.params
+        self._send_param(names.index(name))
+
+    # -- telemetry -------------------------------------------------------------------------
+    def _send(self, fn, *args, **kw) -> None:
+        self.endpoint.send(fn, *args, **kw)
+
+    def _statustext(self, severity: int, text: str) -> None:
+        self.log(text)
+        self._send(self.mav.statustext_send, severity, text.encode()[:50])
+
+    def _boot_ms(self) -> int:
+        return int(self.sim_t_s * 1000.0) & 0xFFFFFFFF
+
+    def state_neu(self) -> tuple[float, float, float, float, float, float, float, float]:
+        """(north, east, up [m], vn, ve, climb [m/s], EAS [m/s], heading [rad]) now."""
+        f = self.flight
+        if f is None:
+            return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.radians(self.launch_heading_deg)
+        ac = f.ac
+        vn, ve = f.ground_velocity() if (self.armed or ac.speed.airspeed_m_s > 0) else (0.0, 0.0)
+        return ac.north_m, ac.east_m, ac.up_m, vn, ve, ac.climb_m_s, ac.equivalent_airspeed_m_s, ac.heading_rad
+
+    def position_geo(self) -> tuple[float, float, float]:
+        n, e, u = self.state_neu()[:3]
+        lat, lon, alt = self.frame.local_to_geodetic(e, n, u)
+        return float(lat), float(lon), float(alt)
+
+    def _telemetry(self, now: float) -> None:
+        def due(name: str, period: float) -> bool:
+            if now >= self._due.get(name, 0.0):
+                self._due[name] = now + period
+                return True
+            return False
+
+        if due("hb", 1.0):
+            self._send_heartbeat()
+            self._send_sys_status()
+            self._send_system_time()
+            self._send_mission_current()
+            self._send_gps()
+        if due("pos", self.position_period_s):
+            self._send_position()
+            n, e, u, vn, ve, climb, eas, psi = self.state_neu()
+            bank = self.flight.ac.bank_rad if self.flight else 0.0
+            v = max(math.hypot(vn, ve), 0.1)
+            self._send(self.mav.attitude_send, self._boot_ms(), bank, math.atan2(climb, v), _wrap_pi(psi), 0.0, 0.0, 0.0)
+        if due("home", 5.0):
+            self._send_home()
+
+    def _send_heartbeat(self) -> None:
+        base = 1 | 64                                        # custom mode, manual input enabled
+        if self.armed:
+            base |= 128
+        if self.mode in ("AUTO", "RTL", "LOITER", "GUIDED", "CIRCLE", "TAKEOFF"):
+            base |= 4 | 8 | 16
+        elif self.mode not in ("MANUAL", "ACRO", "TRAINING"):
+            base |= 16
+        self._send(self.mav.heartbeat_send, 1, 3, base, PLANE_MODES[self.mode], 4 if self.armed else 3)
+
+    def _send_position(self) -> None:
+        n, e, u, vn, ve, climb, eas, psi = self.state_neu()
+        lat, lon, alt = self.position_geo()
+        rel = u - (self.flight.home[2] if self.flight else 0.0)
+        t = self._boot_ms()
+        hdg = int(round(math.degrees(psi) % 360.0 * 100)) % 36000
+        self._send(self.mav.global_position_int_send, t, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+                   round(rel * 1000), round(vn * 100), round(ve * 100), round(-climb * 100), hdg)
+        gs = math.hypot(vn, ve)
+        throttle = 0 if not self.armed or self.landed else (100 if self.flight and self.flight.ac.takeoff else 50)
+        self._send(self.mav.vfr_hud_send, eas, gs, int(round(math.degrees(psi))) % 360, throttle, alt, climb)
+
+    def _send_gps(self) -> None:
+        n, e, u, vn, ve, climb, eas, psi = self.state_neu()
+        lat, lon, alt = self.position_geo()
+        gs = math.hypot(vn, ve)
+        cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) % 36000 if gs > 0.1 else 0
+        self._send(self.mav.gps_raw_int_send, int(self.sim_t_s * 1e6), 3, round(lat * 1e7), round(lon * 1e7),
+                   round(alt * 1000), 121, 200, round(gs * 100), cog, 10)
+
+    def _send_mission_current(self) -> None:
+        seq = self.flight.current_seq if self.flight is not None and self.flight.current_seq is not None else 0
+        total = len(self.protocol.mission)
+        self._send(self.mav.mission_current_send, seq, total)
+
+    def _send_sys_status(self) -> None:
+        self._send(self.mav.sys_status_send, _SENSORS, _SENSORS, _SENSORS, 100, 12600, -1, 100, 0, 0, 0, 0, 0, 0)
+
+    def _send_system_time(self) -> None:
+        self._send(self.mav.system_time_send, int((self.utc_boot_s + self.sim_t_s) * 1e6), self._boot_ms())
+
+    def _send_home(self) -> None:
+        lat, lon, alt = self.home
+        self._send(self.mav.home_position_send, round(lat * 1e7), round(lon * 1e7), round(alt * 1000), 0.0, 0.0, 0.0,
+                   [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
+
+    def _send_version(self) -> None:
+        # MISSION_FLOAT | PARAM_FLOAT | MISSION_INT | COMMAND_INT | SET_POSITION_TARGET_GLOBAL_INT | MAVLINK2 |
+        # MISSION_FENCE | MISSION_RALLY
+        caps = 1 | 2 | 4 | 8 | 256 | 8192 | 16384 | 32768
+        version = (4 << 24) | (7 << 16) | (0 << 8) | 255
+        self._send(self.mav.autopilot_version_send, caps, version, 0, 0, 0, list(b"uavplan\0"), [0] * 8, [0] * 8,
+                   0, 0, struct.unpack("<Q", b"uavplsim")[0])
+
+    def state_text(self) -> str:
+        f = self.flight
+        n, e, u, vn, ve, climb, eas, psi = self.state_neu()
+        seq = f.current_seq if f is not None else None
+        return (f"t {self.sim_t_s:7.1f} s  {self.mode:<6} {'armed' if self.armed else 'disarmed':<8} seq {seq}  "
+                f"alt {u:6.1f} m  EAS {eas:4.1f} m/s  GS {math.hypot(vn, ve):4.1f} m/s")
+
+
+def _wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
