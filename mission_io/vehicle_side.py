@@ -65,6 +65,7 @@ class VehicleEndpoint:
         self.requests_sent = 0
         self.acks_sent: list[int] = []
         self.mission_changes = 0      # completed uploads (an ACCEPTED ack after a count)
+        self.mute = False             # a radio gone quiet: nothing sent, everything received dropped
 
     def close(self) -> None:
         with contextlib.suppress(OSError):
@@ -80,6 +81,8 @@ class VehicleEndpoint:
 
     def send(self, fn, *args, **kw) -> bool:
         """Call a pymavlink ``*_send``; False while no peer is known (udpin/tcp before a packet)."""
+        if self.mute:
+            return False
         try:
             fn(*args, **kw)
             return True
@@ -95,7 +98,7 @@ class VehicleEndpoint:
             return None
         if msg is None:
             return None
-        if msg.get_type() == "BAD_DATA" or getattr(msg, "target_system", self.system_id) not in (0, self.system_id):
+        if self.mute or msg.get_type() == "BAD_DATA" or getattr(msg, "target_system", self.system_id) not in (0, self.system_id):
             return HANDLED
         kind = msg.get_type()
         if kind in MISSION_MESSAGES:

@@ -1,0 +1,265 @@
+"""``uavplan sim-vehicle`` and ``uavplan fly`` over real UDP sockets.
+
+* The simulated vehicle takes an upload from ``uavplan upload`` and from MAVSDK's own client
+  (MissionRaw), is armed and started by MAVSDK's Action/MissionRaw, and its telemetry follows
+  the mission: the track it reports matches what ``uavplan check`` flies for the same mission
+  (mean distance at the same instant, bar 30 m).
+* ``uavplan fly --on-time`` keeps the timed waypoints on the plan's clock after a launch 20 s
+  late (from the 4th on within 2 s) and in a head wind (better than without it); lost links
+  and a vehicle leaving AUTO are reported and the monitor carries on.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from mission_io.frames import LocalFrame
+from mission_io.vehicle_io import read_mission_file
+from sim.fly import Flight, fly_mission
+from sim.vehicle import PLANE_MODES, SimVehicle
+from uavplan.autopilot.params import params_for
+from uavplan.cli import main
+from uavplan.scenario import load_scenario
+
+from ..conftest import FIXTURES, free_udp_port
+
+SMALL = FIXTURES / "sitl" / "small_uav"
+SPEEDUP = 40.0
+
+
+def _home(sc):
+    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    return frame, tuple(float(v) for v in frame.local_to_geodetic(*sc.launch_site_m))
+
+
+class Served:
+    """A SimVehicle running in a thread, sending to a ground station on a free UDP port."""
+
+    def __init__(self, scenario, *, speedup=SPEEDUP, wind=(0.0, 0.0)):
+        self.port = free_udp_port()
+        frame, home = _home(scenario)
+        self.vehicle = SimVehicle(f"udpout:127.0.0.1:{self.port}", params_for(scenario), home=home, speedup=speedup,
+                                  wind_en_m_s=wind)
+        self.thread = threading.Thread(target=self.vehicle.run, daemon=True)
+        self.thread.start()
+
+    def stop(self):
+        self.vehicle.stop()
+        self.thread.join(5.0)
+
+
+@pytest.fixture(scope="module")
+def small():
+    sc = load_scenario(SMALL / "scenario.toml")
+    return sc, read_mission_file(SMALL / "mission.plan")
+
+
+@pytest.fixture(scope="module")
+def small_plan(tmp_path_factory):
+    """A fresh plan of examples/small_uav.toml (mission.plan + power_schedule.csv), exported only."""
+    from pathlib import Path
+
+    out = tmp_path_factory.mktemp("small") / "plan"
+    example = Path(__file__).resolve().parents[2] / "examples" / "small_uav.toml"
+    assert main(["plan", str(example), "--out", str(out), "--no-check"]) == 0
+    return example, out
+
+
+def test_live_rtl_loiters_at_home_on_the_commanded_circle(small):
+    """ArduPlane circles home after RTL (AP_L1_Control::update_loiter) instead of ending the
+    flight: a steady circle about home near the loiter radius (WP_LOITER_RAD x EAS2TAS^2; the
+    PD law settles a little wide because the airframe turns with lift = weight, PERF_TURN_LOAD 0)."""
+    sc, mission = small
+    frame, _ = _home(sc)
+    p = params_for(sc)
+    f = Flight(mission, frame, p, live=True)
+    seen_loiter = False
+    radii = []
+    while f.t_s < 2400.0:
+        if f.step():
+            f.complete()
+        if f.runner.mode == "loiter":
+            seen_loiter = True
+        if seen_loiter and f.runner.loiter_center is not None:
+            c = f.runner.loiter_center
+            radii.append(math.hypot(f.ac.north_m - c[0], f.ac.east_m - c[1]))
+        if len(radii) > 6000:     # two minutes on the circle
+            break
+    assert seen_loiter and not f.ended, f.ended
+    settled = np.array(radii[3000:])
+    expected = p.WP_LOITER_RAD * f.ac.eas2tas(p) ** 2
+    assert expected <= float(np.mean(settled)) < 1.2 * expected, (np.mean(settled), expected)
+    assert float(np.ptp(settled)) < 0.05 * expected
+    c = f.runner.loiter_center
+    assert math.hypot(c[0] - f.home[1], c[1] - f.home[0]) < 1e-6
+
+
+def test_uavplan_upload_to_sim_vehicle_and_its_track_matches_the_check(small, tmp_path, capsys):
+    """Upload with the CLI (verified by read-back), arm in AUTO over MAVLink, and compare the
+    reported GLOBAL_POSITION_INT track with the check's flight of the same mission."""
+    from mission_io.link import MavLink
+
+    sc, mission = small
+    served = Served(sc)
+    try:
+        rc = main(["upload", str(SMALL / "mission.plan"), "--connect", f"udpin:127.0.0.1:{served.port}", "--json"])
+        report = json.loads(capsys.readouterr().out)
+        assert rc == 0 and report["status"] == "ok", report
+        assert len(served.vehicle.protocol.mission) == len(mission.wire_items())
+        link = MavLink(f"udpin:127.0.0.1:{served.port}")
+        try:
+            target = link.wait_autopilot(timeout_s=5.0)
+            assert (target.autopilot, target.vehicle_type) == (3, 1)       # ArduPilot, fixed wing
+            link.mav.command_long_send(1, 1, 176, 0, 1, PLANE_MODES["AUTO"], 0, 0, 0, 0, 0)
+            assert link.recv(["COMMAND_ACK"], 3.0).result == 0
+            link.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+            assert link.recv(["COMMAND_ACK"], 3.0).result == 0
+            t_arm = served.vehicle.arm_t_s
+            frame, _ = _home(sc)
+            rows, reached = [], []
+            deadline = time.monotonic() + 400.0 / SPEEDUP
+            while time.monotonic() < deadline:
+                msg = link.recv(["GLOBAL_POSITION_INT", "MISSION_ITEM_REACHED"], 0.5)
+                if msg is None:
+                    continue
+                if msg.get_type() == "MISSION_ITEM_REACHED":
+                    reached.append(msg.seq)
+                    continue
+                e, n, u = frame.geodetic_to_local(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)
+                rows.append((msg.time_boot_ms / 1000.0 - t_arm, float(e), float(n), float(u)))
+        finally:
+            link.close()
+    finally:
+        served.stop()
+    track = fly_mission(mission, frame, params_for(sc), record_every=1)
+    got = np.array([r for r in rows if 0.0 < r[0] < 400.0])
+    assert len(got) > 100
+    ref = np.column_stack([np.interp(got[:, 0], track.t_s, track.pos_local_m[:, k]) for k in range(3)])
+    dist = np.linalg.norm(got[:, 1:] - ref, axis=1)
+    assert float(np.mean(dist)) < 30.0, float(np.mean(dist))
+    assert reached[:3] == [1, 3, 5]          # takeoff, then the waypoints in order (DO items are not reached)
+
+
+def test_mavsdk_client_uploads_arms_starts_and_follows(small):
+    """MAVSDK's Python API as the ground station: MissionRaw upload, Action arm, MissionRaw
+    start (AUTO), mission progress and Telemetry position from the simulated vehicle."""
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.mission_raw import MissionItem as RawItem
+    from mavsdk.plugins.mission_raw import MissionRaw
+    from mavsdk.plugins.telemetry import Telemetry
+
+    sc, mission = small
+    served = Served(sc, speedup=20.0)
+    sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
+    try:
+        sdk.add_any_connection(f"udpin://127.0.0.1:{served.port}")
+        system = sdk.first_autopilot(10.0)
+        assert system is not None and system.is_connected()
+        raw, action, telemetry = MissionRaw(system), Action(system), Telemetry(system)
+        items = []
+        for seq, it in enumerate(mission.wire_items()):
+            items.append(RawItem(seq=seq, frame=it.frame, command=it.command, current=int(seq == 0), autocontinue=1,
+                                 param1=it.param1 or 0.0, param2=it.param2 or 0.0, param3=it.param3 or 0.0,
+                                 param4=it.param4 or 0.0, x=round((it.latitude_deg or 0.0) * 1e7),
+                                 y=round((it.longitude_deg or 0.0) * 1e7), z=it.altitude_m or 0.0, mission_type=0))
+        raw.upload_mission(items)
+        stored = served.vehicle.protocol.mission
+        assert len(stored) == len(items)
+        assert [r[1] for r in stored[1:]] == [it.command for it in items[1:]]
+        progress = []
+        raw.subscribe_mission_progress(lambda p, _ud: progress.append((p.current, p.total)))
+        action.arm()
+        raw.start_mission()
+        assert served.vehicle.armed and served.vehicle.mode == "AUTO"
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and not any(c >= 5 for c, _ in progress):
+            time.sleep(0.2)
+        assert any(c >= 5 for c, _ in progress), progress
+        assert progress[-1][1] == len(items)
+        pos = telemetry.position()
+        lat, lon, _ = served.vehicle.position_geo()
+        assert abs(pos.latitude_deg - lat) < 1e-3 and abs(pos.longitude_deg - lon) < 1e-3
+        assert pos.relative_altitude_m > 50.0     # climbed out of the takeoff
+    finally:
+        sdk.destroy()
+        served.stop()
+
+
+def _fly(plan_dir, example, served, out, *extra):
+    rc = main(["fly", str(plan_dir / "mission.plan"), "--scenario", str(example), "--connect",
+               f"udpin:127.0.0.1:{served.port}", "--arm", "--out", str(out), "--max-time", "120", *extra])
+    assert rc == 0
+    return json.loads((out / "fly.json").read_text())
+
+
+def test_on_time_recovers_a_20_s_late_launch(small_plan, tmp_path):
+    """Bar: launched 20 s late, every timed waypoint from the 4th on within 2 s of plan."""
+    example, plan_dir = small_plan
+    sc = load_scenario(example)
+    served = Served(sc)
+    try:
+        doc = _fly(plan_dir, example, served, tmp_path / "late", "--on-time", "--arm-late-s", "20")
+    finally:
+        served.stop()
+    assert doc["launch_late_s"] >= 19.9
+    assert doc["reached"] == doc["timed_waypoints"] == sc.time.slots + 1
+    assert doc["max_abs_error_from_4th_s"] < 2.0, [w["error_s"] for w in doc["waypoints"]]
+    assert doc["speed_commands"] and all(c["result"] == "ACCEPTED" for c in doc["speed_commands"])
+    rows = (tmp_path / "late" / "fly.csv").read_text().splitlines()
+    assert rows[0].startswith("t_vehicle_s,t_s,lat_deg") and len(rows) > 100
+    assert (tmp_path / "late" / "fly.png").stat().st_size > 10_000
+
+
+def test_on_time_in_a_head_wind_beats_the_open_loop_mission(small_plan, tmp_path):
+    """A 2 m/s wind from the east (against the transit): open loop, the mission arrives late by
+    more than the check's timing tolerance; with --on-time within it, and far better."""
+    example, plan_dir = small_plan
+    sc = load_scenario(example)
+    results = {}
+    for name, extra in (("open", ()), ("on_time", ("--on-time",))):
+        served = Served(sc, wind=(-2.0, 0.0))
+        try:
+            results[name] = _fly(plan_dir, example, served, tmp_path / name, *extra)
+        finally:
+            served.stop()
+    open_loop, closed = results["open"]["max_abs_error_s"], results["on_time"]["max_abs_error_s"]
+    assert open_loop > 10.0, open_loop
+    assert closed < 5.0 and closed < open_loop / 4, (closed, open_loop)
+
+
+def test_lost_link_and_leaving_auto_are_reported(small_plan, tmp_path):
+    example, plan_dir = small_plan
+    sc = load_scenario(example)
+    served = Served(sc)
+    v = served.vehicle
+    events = []
+
+    def saboteur():
+        while v.flight is None or v.flight.current_seq is None or v.flight.current_seq < 9:
+            time.sleep(0.05)
+        v.endpoint.mute = True          # the radio goes quiet; the aircraft flies on
+        time.sleep(1.5)
+        v.endpoint.mute = False
+        time.sleep(0.5)
+        v._set_mode(PLANE_MODES["RTL"])
+        events.append("rtl")
+
+    threading.Thread(target=saboteur, daemon=True).start()
+    try:
+        rc = main(["fly", str(plan_dir / "mission.plan"), "--scenario", str(example), "--connect",
+                   f"udpin:127.0.0.1:{served.port}", "--arm", "--on-time", "--out", str(tmp_path / "f"),
+                   "--link-lost", "1", "--max-time", "12"])
+    finally:
+        served.stop()
+    assert rc == 0 and events == ["rtl"]
+    doc = json.loads((tmp_path / "f" / "fly.json").read_text())
+    text = " | ".join(doc["events"])
+    assert "link lost" in text and "link back" in text, text
+    assert "left AUTO (mode 11)" in text, text
