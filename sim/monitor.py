@@ -18,14 +18,18 @@ along the leg: ``t + (along-track distance left) / ground speed`` — the check'
 switch time plus the distance left over the ground speed).
 
 Required time of arrival (``on_time``).  Every ``control_period_s`` of vehicle time in AUTO after
-the takeoff: the next timed waypoint ``k`` not within 3 s of its planned time (else the one
-after), the path length ``D`` left to it along the mission's legs, the time left ``tau``; the
-ground speed needed ``D / tau``; the wind from ground minus air velocity (TAS = EAS x the model's
-EAS2TAS, low-pass 10 s); the TAS that gives that ground speed along the leg in that wind; its
-EAS, clamped to [AIRSPEED_MIN, AIRSPEED_MAX] (and, in service, to the scenario's speed band).  A
-command is sent when it differs from the last by 0.25 m/s or the mission's own DO_CHANGE_SPEED
-replaced it at a waypoint.  When the clamp binds for 10 s the monitor says how late (or early)
-the waypoint will be and flies the bound.
+the takeoff, until the last timed waypoint: the plan's time *here* — when the calm flight of the
+same mission command (the model's own flight, the exporter's timing) was as far from that
+command's waypoint as the aircraft is now — gives the lateness.  The correction is aimed at the
+first waypoint at least ``horizon_s`` (30 s) ahead, of planned time ``T``, at path length ``D``
+along the mission's legs: the EAS that covers ``D`` by ``T`` from now minus the EAS that would
+from the plan's time here, both in the estimated wind (ground minus air velocity, air = EAS x
+the model's EAS2TAS along the ATTITUDE heading, low-pass 10 s), added to the airspeed the
+mission itself commands on this leg.  On time, the mission's own commands stand (errors below
+``deadband_s`` send nothing).  The command is clamped to [AIRSPEED_MIN, AIRSPEED_MAX] and, in
+service, to the scenario's speed band; it is sent when it differs by 0.25 m/s from the last, or
+after a waypoint (the mission's next DO_CHANGE_SPEED replaced it).  When the clamp binds for
+10 s with 2 s or more to recover, the monitor says so and flies the bound.
 
 Faults.  Silence for ``link_lost_s`` (wall) is reported as a lost link; the vehicle keeps
 flying its mission and the monitor resumes when telemetry returns.  A vehicle leaving AUTO is
@@ -157,6 +161,7 @@ class FlightMonitor:
         self._link_lost = False
         self._left_auto_said = False
         self._last_reached: int | None = None
+        self._pending: list[int] = []   # speed commands awaiting their COMMAND_ACK
         self._last_status = -math.inf
         self.status_every_s = 30.0
         self.horizon_s = 30.0          # correct the timing over this much flight ahead
@@ -205,9 +210,12 @@ class FlightMonitor:
             self.v.eas_m_s = float(msg.airspeed)
         elif kind == "ATTITUDE":
             self.v.yaw_rad = float(msg.yaw)
-        elif kind == "COMMAND_ACK" and msg.command == MAV_CMD["DO_CHANGE_SPEED"] and msg.result != 0:
-            self._last_cmd = None
-            self._note(f"the vehicle refused the airspeed command ({MAV_RESULT.get(msg.result, msg.result)})")
+        elif kind == "COMMAND_ACK" and msg.command == MAV_CMD["DO_CHANGE_SPEED"]:
+            if self._pending:
+                self.commands[self._pending.pop(0)]["result"] = MAV_RESULT.get(msg.result, msg.result)
+            if msg.result != 0:
+                self._last_cmd = None
+                self._note(f"the vehicle refused the airspeed command ({MAV_RESULT.get(msg.result, msg.result)})")
         elif kind == "MISSION_CURRENT":
             self.v.seq = msg.seq
         elif kind == "MISSION_ITEM_REACHED":
@@ -434,18 +442,18 @@ class FlightMonitor:
         else:
             self._bound_since = None
         if self._last_cmd is None or abs(eas - self._last_cmd) >= 0.25:
-            result = self._send_speed(eas)
+            self._send_speed(eas)
+            self._pending.append(len(self.commands))
             self.commands.append({"t_vehicle_s": round(t, 3), "target_seq": target, "late_s": round(late, 3),
                                   "eas_m_s": round(eas, 3), "plan_eas_m_s": round(plan_eas, 3),
                                   "required_eas_m_s": round(eas_req, 3), "time_left_s": round(tau, 3),
-                                  "path_left_m": round(dist, 1), "result": MAV_RESULT.get(result, result)})
-            if result == 0:
-                self._last_cmd = eas
+                                  "path_left_m": round(dist, 1), "result": None})
+            self._last_cmd = eas            # until the vehicle says otherwise (its ACK arrives with the telemetry)
 
-    def _send_speed(self, eas: float) -> int:
+    def _send_speed(self, eas: float) -> None:
+        """DO_CHANGE_SPEED (airspeed, no throttle change); its COMMAND_ACK is read with the telemetry."""
         self.link.mav.command_long_send(self.target.system, self.target.component, MAV_CMD["DO_CHANGE_SPEED"], 0,
                                         0.0, float(eas), -1.0, 0.0, 0.0, 0.0, 0.0)
-        return 0        # the ACK is read with the telemetry; ArduPilot accepts a speed inside its range
 
     # -- the flight --------------------------------------------------------------------------
     def run(self) -> dict:

@@ -692,11 +692,22 @@ def cmd_fly(args: argparse.Namespace) -> int:
         raise InputError("--launch-utc and --start-utc: give one of them (the other follows from the plan's lead)")
     if args.arm_late_s and not args.arm:
         raise InputError("--arm-late-s needs --arm (without it the pilot chooses the launch)")
+    if args.on_time and schedule is None:
+        raise InputError("--on-time needs the plan's waypoint times: give --power-schedule (the plan's "
+                         "power_schedule.csv), or put it beside the mission")
     options = FlyOptions(arm=args.arm, on_time=args.on_time, launch_utc_s=_parse_utc_option("--launch-utc", args.launch_utc),
                          start_utc_s=_parse_utc_option("--start-utc", args.start_utc), arm_late_s=args.arm_late_s,
                          link_lost_s=args.link_lost, max_wall_s=args.max_time,
                          launch_heading_deg=_launch_heading(scenario, args))
     params = _vehicle_params(scenario, args)
+    from mission_io.frames import LocalFrame
+    from sim.fly import mission_points_local
+    from sim.report import match_inputs
+
+    for note in match_inputs(mission, scenario, schedule):      # mismatches raise (exit 2)
+        print(f"note: {note}", file=sys.stderr)
+    mission_points_local(mission, LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg,
+                                             scenario.origin.alt_amsl_m))
     check_output_dir(args.out, force=args.force)
     link, settings, wait_s = _open_link(args)
     say = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else \
