@@ -17,8 +17,9 @@ Commands:
   ``min(WP_RADIUS, L1) * min(turn, 90)/90`` or past the finish line.
 * ``NAV_RETURN_TO_LAUNCH`` — to home at RTL_ALTITUDE; the flight ends within WP_LOITER_RAD of
   home.  ``NAV_LAND`` ends the flight at its point.
-* ``DO_CHANGE_SPEED`` — a new airspeed, *ignored* outside [AIRSPEED_MIN, AIRSPEED_MAX]
-  (``Plane::do_change_speed``).
+* ``DO_CHANGE_SPEED`` — speed type 0: a new airspeed, *ignored* outside [AIRSPEED_MIN,
+  AIRSPEED_MAX], -2 back to AIRSPEED_CRUISE; type 1 is ArduPlane's minimum ground speed, not
+  flown by the model (``Plane::do_change_speed``).
 
 The simulation starts at home, on the ground, at rest, heading ``launch_heading_deg``
 (ArduPilot SITL's default is north).
@@ -206,6 +207,7 @@ class _Runner:
         self.p = params
         self.waypoints = waypoints
         self.airspeed_target_m_s = params.AIRSPEED_CRUISE
+        self.min_groundspeed_m_s = 0.0
         self.ignored: list[tuple[int, float]] = []
         self.commands: list[tuple[int, float, float]] = []
         self.nav_started: dict[int, float] = {}
@@ -243,9 +245,20 @@ class _Runner:
         self.change_speed(seq, it.param2 or 0.0, it.param1 or 0.0, t_s)
 
     def change_speed(self, seq: int, speed: float, speed_type: float, t_s: float) -> bool:
-        """``Plane::do_change_speed`` for an airspeed (type 0 or 1): False when ignored."""
+        """``Plane::do_change_speed``: type 0 (airspeed) sets the target airspeed when inside
+        [AIRSPEED_MIN, AIRSPEED_MAX] (-2 returns to AIRSPEED_CRUISE), else it is ignored; type 1
+        (ground speed) sets ArduPlane's minimum ground speed, which this model does not fly (it
+        only binds in a wind near the airspeed).  False when ArduPlane would refuse it."""
         self.commands.append((seq, speed, t_s))
-        if speed > 0 and speed_type in (0.0, 1.0):
+        if speed_type == 1.0:
+            self.min_groundspeed_m_s = speed
+            return True
+        if speed_type != 0.0:
+            return False
+        if speed == -2.0:
+            self.airspeed_target_m_s = self.p.AIRSPEED_CRUISE
+            return True
+        if speed > 0:
             if self.p.AIRSPEED_MIN <= speed <= self.p.AIRSPEED_MAX:
                 self.airspeed_target_m_s = speed
                 return True

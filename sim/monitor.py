@@ -59,6 +59,9 @@ from .fly import fly_mission, mission_points_local
 __all__ = ["FlyOptions", "FlightMonitor", "AUTO_MODE", "plot_fly"]
 
 AUTO_MODE = 10
+STREAMS = ((33, 5.0), (74, 5.0), (30, 5.0), (42, 1.0), (2, 1.0))
+"""SET_MESSAGE_INTERVAL requests: GLOBAL_POSITION_INT, VFR_HUD, ATTITUDE at 5 Hz, MISSION_CURRENT and
+SYSTEM_TIME at 1 Hz (the shared SITL flights were logged at 5 Hz)."""
 RTL_MODE = 11
 MAV_RESULT = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED", 5: "IN_PROGRESS"}
 
@@ -73,6 +76,7 @@ class FlyOptions:
     link_lost_s: float = 5.0           # wall seconds of silence reported as a lost link
     max_wall_s: float = 6 * 3600.0     # give up monitoring after this long
     control_period_s: float = 1.0      # vehicle seconds between speed decisions
+    arm_timeout_s: float = 120.0       # wall seconds of arming retries while pre-arm checks fail
     launch_heading_deg: float = 0.0
     until: str = "service"             # "service": end after the last timed waypoint; "disarm"
 
@@ -142,7 +146,7 @@ class FlightMonitor:
         self.leg_eas: dict[int, float] = {}
         eas = params.AIRSPEED_CRUISE
         for seq, it, _ in items:
-            if it.command == MAV_CMD["DO_CHANGE_SPEED"] and (it.param2 or 0) > 0 and (it.param1 or 0) in (0.0, 1.0):
+            if it.command == MAV_CMD["DO_CHANGE_SPEED"] and (it.param2 or 0) > 0 and (it.param1 or 0.0) == 0.0:
                 eas = float(it.param2)
             elif it.command < 100:
                 self.leg_eas[seq] = eas
@@ -459,6 +463,10 @@ class FlightMonitor:
     def run(self) -> dict:
         opt = self.opt
         wall0 = time.monotonic()
+        # ArduPilot streams position at 1 Hz by default (MAVn_POSITION): ask for what the monitor needs
+        for msg_id, hz in STREAMS:
+            self.link.mav.command_long_send(self.target.system, self.target.component, 511, 0, float(msg_id),
+                                            1e6 / hz, 0, 0, 0, 0, 0)
         self._wait(lambda: self.v.t_s is not None and self.v.mode is not None, 10.0,
                    "no telemetry from the vehicle (GLOBAL_POSITION_INT, HEARTBEAT) within 10 s")
         if opt.arm:
@@ -472,9 +480,16 @@ class FlightMonitor:
                 self.say(f"arming in {arm_at - self._now():.1f} s (vehicle time)")
             self._wait(lambda: self._now() >= arm_at, opt.max_wall_s, "vehicle time stopped before the launch")
             res = self._command(400, 1.0)
+            give_up = time.monotonic() + opt.arm_timeout_s
+            while res != 0 and time.monotonic() < give_up:
+                # ArduPilot refuses while its pre-arm checks fail (EKF, GPS settling after boot): retry
+                pause = time.monotonic() + 1.0
+                while time.monotonic() < pause:
+                    self._receive(0.1)
+                res = self._command(400, 1.0)
             if res != 0:
-                raise UploadError(f"{self.link.url}: the vehicle refused to arm ({MAV_RESULT.get(res, res)}); see its "
-                                  "PreArm message above")
+                raise UploadError(f"{self.link.url}: the vehicle refused to arm for {opt.arm_timeout_s:g} s "
+                                  f"({MAV_RESULT.get(res, res)}); see its PreArm messages above")
             self.t_arm_s = self._now()
             if opt.launch_utc_s is None and opt.start_utc_s is None and opt.arm_late_s == 0.0:
                 self.t_launch_s = self.t_arm_s      # no clock given: the plan's clock starts at the arming

@@ -18,6 +18,7 @@ parameter protocol over the model's parameters, and the commands a ground statio
 * ``DO_SET_MISSION_CURRENT`` (224) and ``MISSION_SET_CURRENT``; ``DO_REPOSITION`` (192, GUIDED
   to a point); ``SET_MESSAGE_INTERVAL`` (511), ``REQUEST_MESSAGE`` (512),
   ``REQUEST_AUTOPILOT_CAPABILITIES`` (520), ``GET_HOME_POSITION`` (410); others: UNSUPPORTED.
+  ``SET_MESSAGE_INTERVAL`` of GLOBAL_POSITION_INT sets the position telemetry interval.
 
 Telemetry runs on simulated time like SITL's scheduler: GLOBAL_POSITION_INT, VFR_HUD (EAS as
 airspeed, as ArduPilot) and ATTITUDE at ``telemetry_hz`` (but at most 40 a wall second: at a
@@ -285,6 +286,8 @@ class SimVehicle:
             self._send_home()
             return ACCEPTED
         if cmd == 511:
+            if int(p[0]) == 33 and p[1] > 0:     # GLOBAL_POSITION_INT (and VFR_HUD, ATTITUDE with it)
+                self.position_period_s = max(p[1] / 1e6, self.speedup / MAX_WALL_HZ)
             return ACCEPTED
         if cmd == 512:
             return self._request_message(int(p[0]))
