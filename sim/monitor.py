@@ -385,13 +385,41 @@ class FlightMonitor:
         order = np.argsort(d)
         return float(np.interp(dist_to_wp_m, d[order], t[order]))
 
-    def _eas_for(self, dist_m: float, tau_s: float, u: np.ndarray, ratio: float) -> float:
-        """The EAS that covers ``dist_m`` in ``tau_s`` along ``u`` in the estimated wind."""
-        w_a = float(np.dot(self._wind, u))
-        w_c = float(u[0] * self._wind[1] - u[1] * self._wind[0])
-        gs_req = dist_m / tau_s if tau_s > 0.5 else dist_m / 0.5
-        along_air = gs_req - w_a
-        return (math.hypot(along_air, w_c) if along_air > 0 else 0.0) / ratio
+    def _legs_left(self, seq_target: int) -> list[np.ndarray]:
+        """The horizontal legs (east, north vectors) from here to ``seq_target`` along the mission."""
+        v = self.v
+        k0, k1 = self.nav_index[v.seq], self.nav_index[seq_target]
+        legs = [self.nav[k0][1][:2] - v.pos_m[:2]]
+        legs += [self.nav[k + 1][1][:2] - self.nav[k][1][:2] for k in range(k0, k1)]
+        return [leg for leg in legs if float(np.linalg.norm(leg)) > 1e-3]
+
+    def _time_at_eas(self, eas: float, legs: list[np.ndarray], ratio: float) -> float:
+        """Seconds to fly ``legs`` at ``eas`` in the estimated wind (each leg its own head/crosswind)."""
+        tas = eas * ratio
+        total = 0.0
+        for leg in legs:
+            length = float(np.linalg.norm(leg))
+            u = leg / length
+            w_a = float(np.dot(self._wind, u))
+            w_c = float(u[0] * self._wind[1] - u[1] * self._wind[0])
+            gs = math.sqrt(max(tas * tas - w_c * w_c, 0.0)) + w_a
+            total += length / max(gs, 0.1)
+        return total
+
+    def _eas_for(self, legs: list[np.ndarray], tau_s: float, ratio: float) -> float:
+        """The EAS that flies ``legs`` in ``tau_s`` (bisection over 1-150 m/s; the time falls with EAS)."""
+        lo, hi = 1.0, 150.0
+        if self._time_at_eas(hi, legs, ratio) >= tau_s:
+            return hi
+        if self._time_at_eas(lo, legs, ratio) <= tau_s:
+            return lo
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            if self._time_at_eas(mid, legs, ratio) > tau_s:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
 
     def _control(self, t: float) -> None:
         """Required time of arrival: the mission's own leg speed, corrected by the difference between
@@ -422,10 +450,11 @@ class FlightMonitor:
         late = (t - self.t_launch_s) - t_here
         tau_plan = self.t_launch_s + self.after_launch_s[target] - (self.t_launch_s + t_here)
         ratio = eas2tas(self.p, v.alt_amsl_m)
-        d = wp[:2] - v.pos_m[:2]
-        u = d / max(float(np.linalg.norm(d)), 1e-6)
         plan_eas = self.leg_eas.get(v.seq, self.p.AIRSPEED_CRUISE)
-        eas_req = plan_eas + self._eas_for(dist, tau, u, ratio) - self._eas_for(dist, max(tau_plan, 0.5), u, ratio)
+        legs = self._legs_left(target)
+        if not legs:
+            return
+        eas_req = plan_eas + self._eas_for(legs, max(tau, 0.5), ratio) - self._eas_for(legs, max(tau_plan, 0.5), ratio)
         lo, hi = self.p.AIRSPEED_MIN, self.p.AIRSPEED_MAX
         t_m = self.mission_time_s(t)
         if t_m is not None and 0.0 <= t_m <= self.model.slots * self.model.slot_s:

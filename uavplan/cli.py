@@ -144,6 +144,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --arm: arm S seconds after the planned launch (rehearse a late launch)")
     p.add_argument("--no-upload", action="store_true", help="the vehicle has the mission already: read it back and "
                    "compare instead of uploading")
+    p.add_argument("--arm-timeout", type=_number(0.0, 3600.0, unit="s"), default=120.0, metavar="S",
+                   help="with --arm: keep retrying while the vehicle refuses (pre-arm checks) for S seconds "
+                        "(default: %(default)s)")
     p.add_argument("--link-lost", type=_number(0.5, 600.0, unit="s"), default=5.0, metavar="S",
                    help="silence reported as a lost link (default: %(default)s s)")
     p.add_argument("--max-time", type=_number(1.0, 86400.0, unit="s"), default=6 * 3600.0, metavar="S",
@@ -697,7 +700,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
                          "power_schedule.csv), or put it beside the mission")
     options = FlyOptions(arm=args.arm, on_time=args.on_time, launch_utc_s=_parse_utc_option("--launch-utc", args.launch_utc),
                          start_utc_s=_parse_utc_option("--start-utc", args.start_utc), arm_late_s=args.arm_late_s,
-                         link_lost_s=args.link_lost, max_wall_s=args.max_time,
+                         link_lost_s=args.link_lost, max_wall_s=args.max_time, arm_timeout_s=args.arm_timeout,
                          launch_heading_deg=_launch_heading(scenario, args))
     params = _vehicle_params(scenario, args)
     from mission_io.frames import LocalFrame

@@ -264,3 +264,27 @@ def test_lost_link_and_leaving_auto_are_reported(small_plan, tmp_path):
     text = " | ".join(doc["events"])
     assert "link lost" in text and "link back" in text, text
     assert "left AUTO (mode 11)" in text, text
+
+
+@pytest.mark.parametrize("fault, needle", [("arm", "the vehicle refused to arm for 1 s (FAILED)"),
+                                           ("mode", "the vehicle refused AUTO (DENIED)"),
+                                           ("silent", "no COMMAND_ACK for command 176 after 3 attempts")])
+def test_a_vehicle_that_refuses_is_one_line_exit_4(small_plan, tmp_path, capsys, fault, needle):
+    """The mission is uploaded and verified, then the vehicle refuses: one line, exit 4, nothing written."""
+    example, plan_dir = small_plan
+    served = Served(load_scenario(example))
+    if fault == "arm":
+        served.vehicle._arm = lambda arm, force: 4            # its pre-arm checks fail
+    elif fault == "mode":
+        served.vehicle._set_mode = lambda number: 2
+    else:                                                      # commands are never answered
+        handle = served.vehicle._handle
+        served.vehicle._handle = lambda msg: None if msg.get_type() == "COMMAND_LONG" else handle(msg)
+    try:
+        rc = main(["fly", str(plan_dir / "mission.plan"), "--scenario", str(example), "--connect",
+                   f"udpin:127.0.0.1:{served.port}", "--arm", "--arm-timeout", "1", "--out", str(tmp_path / "f")])
+    finally:
+        served.stop()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 4 and len(err) == 1 and needle in err[0], err
+    assert not (tmp_path / "f").exists()
