@@ -166,6 +166,7 @@ class FlightMonitor:
         self._left_auto_said = False
         self._last_reached: int | None = None
         self._pending: list[int] = []   # speed commands awaiting their COMMAND_ACK
+        self._clock: list[tuple[float, float]] = []   # (host monotonic, vehicle time) of recent samples
         self._last_status = -math.inf
         self.status_every_s = 30.0
         self.horizon_s = 30.0          # correct the timing over this much flight ahead
@@ -195,8 +196,11 @@ class FlightMonitor:
             self._link_lost = False
             self._note("link back")
         t_boot = getattr(msg, "time_boot_ms", None)
-        if t_boot is not None:
-            self.v.t_s = t_boot / 1000.0 if self.v.t_s is None else max(self.v.t_s, t_boot / 1000.0)
+        if t_boot is not None and (self.v.t_s is None or t_boot / 1000.0 > self.v.t_s):
+            self.v.t_s = t_boot / 1000.0
+            self._clock.append((now, self.v.t_s))
+            while len(self._clock) > 2 and now - self._clock[0][0] > 10.0:
+                self._clock.pop(0)
         kind = msg.get_type()
         if kind == "HEARTBEAT" and msg.autopilot != 8:
             self.v.armed = bool(msg.base_mode & 128)
@@ -231,6 +235,17 @@ class FlightMonitor:
 
     def _now(self) -> float:
         return self.v.t_s if self.v.t_s is not None else 0.0
+
+    def _now_precise(self) -> float:
+        """Vehicle time now, between telemetry samples: the newest sample advanced at the vehicle
+        clock's rate against the host's over the last 10 s (SITL and sim-vehicle may run faster than
+        real time), at most one sample interval ahead."""
+        if len(self._clock) < 2:
+            return self._now()
+        (w0, t0), (w1, t1) = self._clock[0], self._clock[-1]
+        rate = (t1 - t0) / (w1 - w0) if w1 > w0 else 1.0
+        step = (t1 - self._clock[-2][1]) if len(self._clock) >= 2 else 1.0
+        return t1 + min(max(time.monotonic() - w1, 0.0) * rate, step)
 
     def _vehicle_time_of_utc(self, utc_s: float) -> float:
         if self.v.utc_offset_s is not None:
@@ -502,24 +517,28 @@ class FlightMonitor:
             res = self._command(176, 1.0, float(AUTO_MODE))
             if res != 0:
                 raise UploadError(f"{self.link.url}: the vehicle refused AUTO ({MAV_RESULT.get(res, res)})")
-            t_ready = self._now()
+            t_ready = self._now_precise()
             self.t_launch_s = self._launch_reference(default=t_ready)
             arm_at = self.t_launch_s + opt.arm_late_s
             if arm_at > self._now():
                 self.say(f"arming in {arm_at - self._now():.1f} s (vehicle time)")
-            self._wait(lambda: self._now() >= arm_at, opt.max_wall_s, "vehicle time stopped before the launch")
+            self._wait(lambda: self._now_precise() >= arm_at, opt.max_wall_s, "vehicle time stopped before the launch")
+            t_sent = self._now_precise()
             res = self._command(400, 1.0)
+            t_acked = self._now_precise()
             give_up = time.monotonic() + opt.arm_timeout_s
             while res != 0 and time.monotonic() < give_up:
                 # ArduPilot refuses while its pre-arm checks fail (EKF, GPS settling after boot): retry
                 pause = time.monotonic() + 1.0
                 while time.monotonic() < pause:
                     self._receive(0.1)
+                t_sent = self._now_precise()
                 res = self._command(400, 1.0)
+                t_acked = self._now_precise()
             if res != 0:
                 raise UploadError(f"{self.link.url}: the vehicle refused to arm for {opt.arm_timeout_s:g} s "
                                   f"({MAV_RESULT.get(res, res)}); see its PreArm messages above")
-            self.t_arm_s = self._now()
+            self.t_arm_s = 0.5 * (t_sent + t_acked)      # the vehicle armed between our command and its ACK
             if opt.launch_utc_s is None and opt.start_utc_s is None and opt.arm_late_s == 0.0:
                 self.t_launch_s = self.t_arm_s      # no clock given: the plan's clock starts at the arming
         else:
