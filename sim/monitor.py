@@ -24,7 +24,7 @@ command's waypoint as the aircraft is now — gives the lateness.  The correctio
 first waypoint at least ``horizon_s`` (30 s) ahead, of planned time ``T``, at path length ``D``
 along the mission's legs: the EAS that covers ``D`` by ``T`` from now minus the EAS that would
 from the plan's time here, both in the estimated wind (ground minus air velocity, air = EAS x
-the model's EAS2TAS along the ATTITUDE heading, low-pass 10 s), added to the airspeed the
+the model's EAS2TAS along the ATTITUDE heading, low-pass over 10 samples), added to the airspeed the
 mission itself commands on this leg.  On time, the mission's own commands stand (errors below
 ``deadband_s`` send nothing).  The command is clamped to [AIRSPEED_MIN, AIRSPEED_MAX] and, in
 service, to the scenario's speed band; it is sent when it differs by 0.25 m/s from the last, or
@@ -56,7 +56,13 @@ from uavplan.errors import UploadError
 
 from .fly import fly_mission, mission_points_local
 
-__all__ = ["FlyOptions", "FlightMonitor", "AUTO_MODE", "plot_fly"]
+__all__ = ["FlyOptions", "FlightMonitor", "AUTO_MODE", "plot_fly", "FLY_CSV_COLUMNS", "read_fly_log"]
+
+FLY_CSV_COLUMNS = ["t_vehicle_s", "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "east_m", "north_m", "up_m", "eas_m_s",
+                   "groundspeed_m_s", "heading_deg", "roll_deg", "vz_up_m_s", "seq", "mode", "armed", "rate_bps_hz",
+                   "rate_planned_bps_hz", "snr_db", "interference_dbm", "eas_command_m_s"]
+"""``fly.csv``: one row per GLOBAL_POSITION_INT; ``t_s`` is mission time on the plan's clock (0 =
+planned service start), east/north/up in the scenario's local frame [m]."""
 
 AUTO_MODE = 10
 STREAMS = ((33, 5.0), (74, 5.0), (30, 5.0), (42, 1.0), (2, 1.0))
@@ -89,6 +95,7 @@ class _Vehicle:
     vel_ne_m_s: tuple[float, float] = (0.0, 0.0)
     eas_m_s: float | None = None
     yaw_rad: float | None = None
+    roll_rad: float | None = None
     alt_amsl_m: float | None = None
     armed: bool = False
     mode: int | None = None
@@ -140,7 +147,8 @@ class FlightMonitor:
                 raise UploadError(f"mission item {first} is never reached in calm air ({calm.ended}): the mission "
                                   "cannot be timed")
             self.lead_s = arrivals[first] - self.planned[first]
-        self.after_launch_s = {seq: arrivals[seq] for seq, _ in self.nav if seq in arrivals}
+        self.calm_arrival_s = {seq: arrivals[seq] for seq, _ in self.nav if seq in arrivals}
+        self.after_launch_s = dict(self.calm_arrival_s)
         self.after_launch_s.update({seq: self.lead_s + t for seq, t in self.planned.items()})
         # the airspeed the mission commands on the leg into each navigation item
         self.leg_eas: dict[int, float] = {}
@@ -166,6 +174,8 @@ class FlightMonitor:
         self._left_auto_said = False
         self._last_reached: int | None = None
         self._pending: list[int] = []   # speed commands awaiting their COMMAND_ACK
+        self._climb = 0.0
+        self._service_end: float | None = None
         self._clock: list[tuple[float, float]] = []   # (host monotonic, vehicle time) of recent samples
         self._last_status = -math.inf
         self.status_every_s = 30.0
@@ -212,12 +222,14 @@ class FlightMonitor:
             self.v.pos_m = np.array([float(e), float(n), float(u)])
             self.v.pos_t_s = msg.time_boot_ms / 1000.0
             self.v.vel_ne_m_s = (msg.vx / 100.0, msg.vy / 100.0)
+            self._climb = -msg.vz / 100.0
             self.v.alt_amsl_m = msg.alt / 1000.0
             self._on_position()
         elif kind == "VFR_HUD":
             self.v.eas_m_s = float(msg.airspeed)
         elif kind == "ATTITUDE":
             self.v.yaw_rad = float(msg.yaw)
+            self.v.roll_rad = float(msg.roll)
         elif kind == "COMMAND_ACK" and msg.command == MAV_CMD["DO_CHANGE_SPEED"]:
             if self._pending:
                 self.commands[self._pending.pop(0)]["result"] = MAV_RESULT.get(msg.result, msg.result)
@@ -334,7 +346,10 @@ class FlightMonitor:
         row.update(lat_deg=round(float(lat), 8), lon_deg=round(float(lon), 8), alt_amsl_m=round(float(alt), 2),
                    east_m=round(float(v.pos_m[0]), 2), north_m=round(float(v.pos_m[1]), 2),
                    up_m=round(float(v.pos_m[2]), 2), eas_m_s=v.eas_m_s, groundspeed_m_s=round(math.hypot(*v.vel_ne_m_s), 2),
-                   seq=v.seq, mode=v.mode, armed=int(v.armed))
+                   seq=v.seq, mode=v.mode, armed=int(v.armed),
+                   roll_deg=None if v.roll_rad is None else round(math.degrees(v.roll_rad), 2),
+                   heading_deg=None if v.yaw_rad is None else round(math.degrees(v.yaw_rad) % 360.0, 2),
+                   vz_up_m_s=round(self._climb, 3))
         t_m = self.mission_time_s(t)
         row["t_s"] = None if t_m is None else round(t_m, 3)
         if t_m is not None and self.sched_t is not None and self.timed and 0.0 <= t_m <= self.model.slots * self.model.slot_s:
@@ -462,6 +477,8 @@ class FlightMonitor:
         t_here = self._planned_time_here_s(v.seq, float(np.linalg.norm(wp[:2] - v.pos_m[:2])))
         if t_here is None:
             return
+        # on the schedule's clock: the calm flight's own error at this waypoint is lateness too
+        t_here += self.after_launch_s[v.seq] - self.calm_arrival_s.get(v.seq, self.after_launch_s[v.seq])
         late = (t - self.t_launch_s) - t_here
         tau_plan = self.t_launch_s + self.after_launch_s[target] - (self.t_launch_s + t_here)
         ratio = eas2tas(self.p, v.alt_amsl_m)
@@ -565,7 +582,10 @@ class FlightMonitor:
                 self._note("the vehicle disarmed")
                 break
             if opt.until == "service" and last is not None and last in self.arrivals:
-                break
+                if self._service_end is None:
+                    self._service_end = self._now()
+                elif self._now() - self._service_end > 10.0:   # a little of the lead-out, for the log
+                    break
         return self.report(late)
 
     def _launch_reference(self, *, default: float) -> float:
@@ -590,9 +610,7 @@ class FlightMonitor:
         from uavplan.output import dump_json
 
         out_dir.mkdir(parents=True, exist_ok=True)
-        cols = ["t_vehicle_s", "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "east_m", "north_m", "up_m", "eas_m_s",
-                "groundspeed_m_s", "seq", "mode", "armed", "rate_bps_hz", "rate_planned_bps_hz", "snr_db",
-                "interference_dbm", "eas_command_m_s"]
+        cols = FLY_CSV_COLUMNS
         csv_path, json_path = out_dir / "fly.csv", out_dir / "fly.json"
         with open(csv_path, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
@@ -646,3 +664,93 @@ def plot_fly(path: Path, monitor: FlightMonitor) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: AutopilotParams):
+    """A ``fly.csv`` as the check's :class:`sim.fly.FlownTrack`, times in *mission time* (the
+    caller adds the plan's launch lead): the armed rows; TAS = EAS x EAS2TAS(alt); per
+    NAV_WAYPOINT the closest approach, the cross-track on the leg into it (not after a takeoff,
+    flown "direct to"), and the arrival as ``fly`` measures it (the last row flying to it
+    projected along the leg)."""
+    from uavplan.errors import InputError
+
+    from .fly import FlownTrack, WaypointEvent
+
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            missing = [c for c in ("t_s", "east_m", "north_m", "up_m", "eas_m_s", "seq", "armed")
+                       if c not in (reader.fieldnames or [])]
+            if missing:
+                raise InputError(f"--flown {path}: not a fly.csv of 'uavplan fly' (missing {', '.join(missing)})")
+            raw = [r for r in reader if r["armed"] == "1" and r["t_s"] not in ("", None)]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"--flown {path}: cannot read it ({exc})") from None
+
+    def num(r, k, default=0.0):
+        v = r.get(k)
+        return float(v) if v not in ("", None) else default
+
+    if len(raw) < 2:
+        raise InputError(f"--flown {path}: fewer than 2 armed rows on the plan's clock; nothing to check")
+    t = np.array([num(r, "t_s") for r in raw])
+    pos = np.array([[num(r, "east_m"), num(r, "north_m"), num(r, "up_m")] for r in raw])
+    eas = np.array([num(r, "eas_m_s") for r in raw])
+    tas = np.array([e * eas2tas(params, frame.alt_amsl_m + z) for e, z in zip(eas, pos[:, 2])])
+    bank = np.array([num(r, "roll_deg") for r in raw])
+    heading = np.array([num(r, "heading_deg") for r in raw])
+    climb = np.array([num(r, "vz_up_m_s") for r in raw])
+    gs = np.array([num(r, "groundspeed_m_s") for r in raw])
+    seq = np.array([int(num(r, "seq", -1)) for r in raw])
+    home, items = mission_points_local(mission, frame)
+    nav = [(s, it, p) for s, it, p in items if it.command < 100]
+    events = []
+    for k, (s, it, p) in enumerate(nav):
+        if it.command != MAV_CMD["NAV_WAYPOINT"]:
+            continue
+        w = WaypointEvent(seq=s, target_local_m=p)
+        rows = np.flatnonzero(seq == s)
+        if rows.size:
+            d = np.hypot(pos[rows, 0] - p[0], pos[rows, 1] - p[1])
+            after = rows[-1] + 1
+            if after < len(t):
+                d = np.append(d, math.hypot(pos[after, 0] - p[0], pos[after, 1] - p[1]))
+            w.closest_m = float(np.min(d))
+            prev = nav[k - 1] if k > 0 else None
+            if prev is not None and prev[2] is not None and prev[1].command != MAV_CMD["NAV_TAKEOFF"]:
+                a = np.asarray(prev[2][:2])
+                ab = np.asarray(p[:2]) - a
+                length = float(np.linalg.norm(ab))
+                if length > 1.0:
+                    xt = np.abs((pos[rows, 0] - a[0]) * ab[1] - (pos[rows, 1] - a[1]) * ab[0]) / length
+                    w.xtrack_max_m = float(np.max(xt))
+                    w.xtrack_sq_sum = float(np.sum(xt * xt))
+                    w.samples = int(xt.size)
+                u = ab / max(length, 1e-6)
+            else:
+                u = np.asarray(p[:2]) - pos[rows[-1], :2]
+                u = u / max(float(np.linalg.norm(u)), 1e-6)
+            if rows[-1] + 1 < len(t):                         # the vehicle went on to the next item
+                j = rows[-1]
+                w.reached_t_s = float(t[j])
+                w.reach_distance_m = max(float(np.dot(np.asarray(p[:2]) - pos[j, :2], u)), 0.0)
+                w.reach_groundspeed_m_s = float(gs[j])
+                w.how = "log"
+        events.append(w)
+    dt = np.diff(t)
+    ok = dt > 0
+    dvdt = np.abs(np.diff(tas)[ok] / dt[ok]) if np.any(ok) else np.zeros(1)
+    dpsi = (np.diff(heading) + 180.0) % 360.0 - 180.0
+    turn = np.abs(np.radians(dpsi)[ok] / dt[ok]) if np.any(ok) else np.zeros(1)
+    airborne = pos[:, 2] - home[2] > 5.0
+    roll_lim = params.ROLL_LIMIT_DEG
+    stats = {"v_min": float(np.min(tas[airborne])) if np.any(airborne) else 0.0, "v_max": float(np.max(tas)),
+             "dvdt_max": float(np.max(dvdt)) if dvdt.size else 0.0, "bank_max_deg": float(np.max(np.abs(bank))),
+             "turn_rate_max_deg_s": float(np.degrees(np.max(turn))) if turn.size else 0.0,
+             "load_factor_max": 1.0 / math.cos(math.radians(min(float(np.max(np.abs(bank))), 89.0))),
+             "climb_max": float(np.max(climb)), "sink_max": float(np.max(-climb)),
+             "bank_saturated_s": float(np.sum(np.where(np.abs(bank[1:]) >= 0.999 * roll_lim, np.diff(t), 0.0)))}
+    return FlownTrack(t_s=t, pos_local_m=pos, airspeed_m_s=tas, bank_deg=bank, heading_deg=heading, climb_m_s=climb,
+                      seq=seq, waypoints=events, ignored_speed_commands=[], speed_commands=[], stats=stats,
+                      ended=f"log ends ({len(t)} rows)", dt_s=float(np.median(dt)) if dt.size else 0.0,
+                      home_local_m=home, steps=len(t), notes=[f"flown track from {path}"])

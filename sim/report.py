@@ -174,9 +174,23 @@ def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) ->
     return warnings
 
 
+def _shifted(flown: FlownTrack, lead_s: float) -> FlownTrack:
+    """A recorded track in mission time as seconds from the planned launch."""
+    from dataclasses import replace as _replace
+
+    events = [_replace(w, reached_t_s=None if w.reached_t_s is None else w.reached_t_s + lead_s,
+                       closest_t_s=None if w.closest_t_s is None else w.closest_t_s + lead_s) for w in flown.waypoints]
+    return _replace(flown, t_s=flown.t_s + lead_s, waypoints=events)
+
+
 def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
-              schedule: list | None = None, options: CheckOptions = CheckOptions()) -> CheckResult:
-    """Fly ``mission`` against ``scenario`` and produce the check document."""
+              schedule: list | None = None, options: CheckOptions = CheckOptions(),
+              flown: FlownTrack | None = None) -> CheckResult:
+    """Fly ``mission`` against ``scenario`` and produce the check document.
+
+    ``flown`` (times in mission time, e.g. :func:`sim.monitor.read_fly_log` of a ``fly.csv``)
+    replaces the simulated flight: the check then judges what was really flown, on the plan's clock.
+    """
     sc = scenario
     input_warnings = match_inputs(mission, sc, schedule)
     frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
@@ -214,6 +228,10 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
     # The planned launch lead: when the mission, launched on time in calm air, reaches its first timed
     # waypoint (the exporter's own timing, from the same model).
     lead = _planned_lead_s(mission, frame, params, planned_of_seq, track, options)
+    if flown is not None:
+        track = _shifted(flown, lead)
+        notes.append(f"the flight judged is the recorded one ({flown.notes[0] if flown.notes else 'a log'}), on the "
+                     "plan's clock; feasibility statistics from its samples")
     mission_t = track.t_s - lead
 
     # Speed commands
@@ -251,6 +269,9 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
                     "xtrack_max_m": round(w.xtrack_max_m, 3), "xtrack_rms_m": round(w.xtrack_rms_m, 3),
                     "reached_by": w.how or None})
         if reached is None:
+            if flown is not None and planned is None and track.seq.size and w.seq >= int(np.max(track.seq)):
+                notes.append(f"waypoint seq {w.seq} (untimed) is beyond the recorded flight")
+                continue
             reasons.append(f"waypoint seq {w.seq} was never reached ({track.ended})")
             continue
         if w.closest_m > params.WP_RADIUS:

@@ -122,6 +122,9 @@ CASES = {
     "E222": (["sim-vehicle", "--home", "here", "--duration", "1"], {}, 2, "--home 'here': expected LAT,LON,ALT"),
     "E223": (["sim-vehicle", "--connect", "/dev/null", "--duration", "1"], {}, 2,
              "a simulated vehicle serves UDP or TCP"),
+    "E224": (["check", "m.waypoints", "--scenario", "s.toml", "--flown", "f.csv"],
+             {"m.waypoints": PLAN_WPL, "s.toml": "", "f.csv": "a,b\n1,2\n"}, 2,
+             "--flown f.csv: not a fly.csv of 'uavplan fly' (missing t_s, east_m"),
     # ---- exit 2: vehicle parameter files
     "E245": (["check", "m.waypoints", "--scenario", "s.toml", "--params", "p.parm"],
              {"m.waypoints": PLAN_WPL, "s.toml": "", "p.parm": "WP_RADIUS\n"}, 2,

@@ -107,6 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the scenario TOML the mission was planned for (or its result.json)")
     p.add_argument("--power-schedule", type=_path, metavar="CSV",
                    help="power_schedule.csv (default: the one beside the mission, if any)")
+    p.add_argument("--flown", type=_path, metavar="FLY_CSV",
+                   help="judge a recorded flight instead of simulating one: fly.csv written by 'uavplan fly'")
     p.add_argument("--out", type=_path, default=Path("uavplan-check"), help="output directory (default: %(default)s)")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
     _check_options(p)
@@ -244,12 +246,19 @@ def _run_check(mission, scenario, args, schedule, params=None):
     from sim.report import CheckOptions, run_check
 
     params = params or _vehicle_params(scenario, args)
+    flown = None
+    if getattr(args, "flown", None) is not None:
+        from mission_io.frames import LocalFrame
+        from sim.monitor import read_fly_log
+
+        flown = read_fly_log(args.flown, mission, LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg,
+                                                             scenario.origin.alt_amsl_m), params)
     timing = args.timing_tolerance
     if timing is None and scenario.flight.timing_margin_s != "auto":
         timing = float(scenario.flight.timing_margin_s)
     options = CheckOptions(rate_tolerance_bps_hz=args.rate_tolerance, timing_tolerance_s=timing,
                            wind_en_m_s=_wind(args), launch_heading_deg=_launch_heading(scenario, args))
-    return run_check(mission, scenario, params, schedule=schedule, options=options)
+    return run_check(mission, scenario, params, schedule=schedule, options=options, flown=flown)
 
 
 def _wind(args) -> tuple[float, float]:
@@ -532,7 +541,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     schedule = read_schedule(sched_path) if sched_path else None
     check_output_dir(args.out, force=args.force)
     result = _run_check(mission, scenario, args, schedule)
-    inputs = [args.mission, args.scenario] + ([sched_path] if sched_path else [])
+    inputs = [args.mission, args.scenario] + ([sched_path] if sched_path else []) + ([args.flown] if args.flown else [])
     with staged_output(args.out, force=args.force, command="check", inputs=inputs) as stage:
         write_check_outputs(stage, result, scenario)
     print(f"uavplan check {args.mission}: {result.doc['verdict']}")

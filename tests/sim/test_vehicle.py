@@ -216,6 +216,12 @@ def test_on_time_recovers_a_20_s_late_launch(small_plan, tmp_path):
     rows = (tmp_path / "late" / "fly.csv").read_text().splitlines()
     assert rows[0].startswith("t_vehicle_s,t_s,lat_deg") and len(rows) > 100
     assert (tmp_path / "late" / "fly.png").stat().st_size > 10_000
+    # the check reads the log: the recorded flight, judged on the plan's clock, passes
+    rc = main(["check", str(plan_dir / "mission.plan"), "--scenario", str(example), "--flown",
+               str(tmp_path / "late" / "fly.csv"), "--out", str(tmp_path / "check")])
+    check = json.loads((tmp_path / "check" / "check.json").read_text())
+    assert rc == 0 and check["verdict"] == "PASS", check["reasons"]
+    assert check["min_rate_flown_bps_hz"] >= check["min_rate_planned_bps_hz"]
 
 
 def test_on_time_in_a_head_wind_beats_the_open_loop_mission(small_plan, tmp_path):
@@ -233,6 +239,13 @@ def test_on_time_in_a_head_wind_beats_the_open_loop_mission(small_plan, tmp_path
     open_loop, closed = results["open"]["max_abs_error_s"], results["on_time"]["max_abs_error_s"]
     assert open_loop > 10.0, open_loop
     assert closed < 5.0 and closed < open_loop / 4, (closed, open_loop)
+    # the open-loop flight, checked from its log, fails on its timing and the rate the ship got
+    rc = main(["check", str(plan_dir / "mission.plan"), "--scenario", str(example), "--flown",
+               str(tmp_path / "open" / "fly.csv"), "--out", str(tmp_path / "check")])
+    check = json.loads((tmp_path / "check" / "check.json").read_text())
+    assert rc == 3 and check["verdict"] == "FAIL"
+    assert any("off plan" in r for r in check["reasons"]), check["reasons"]
+    assert check["min_rate_flown_bps_hz"] < check["min_rate_planned_bps_hz"] - 0.05
 
 
 def test_lost_link_and_leaving_auto_are_reported(small_plan, tmp_path):
