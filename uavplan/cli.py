@@ -522,8 +522,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_check(args: argparse.Namespace) -> int:
+def _schedule_of(args: argparse.Namespace):
+    """(path, rows) of ``--power-schedule``, else of the power_schedule.csv beside the mission, else (None, None)."""
     from mission_io.schedule import read_schedule
+
+    path = args.power_schedule
+    if path is None and (args.mission.parent / "power_schedule.csv").exists():
+        path = args.mission.parent / "power_schedule.csv"
+    return path, (read_schedule(path) if path else None)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
     from mission_io.vehicle_io import read_mission_file
     from sim.report import write_check_outputs
 
@@ -535,10 +544,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     else:
         scenario = load_scenario(args.scenario)
     mission = read_mission_file(args.mission)
-    sched_path = args.power_schedule
-    if sched_path is None and (args.mission.parent / "power_schedule.csv").exists():
-        sched_path = args.mission.parent / "power_schedule.csv"
-    schedule = read_schedule(sched_path) if sched_path else None
+    sched_path, schedule = _schedule_of(args)
     check_output_dir(args.out, force=args.force)
     result = _run_check(mission, scenario, args, schedule)
     inputs = [args.mission, args.scenario] + ([sched_path] if sched_path else []) + ([args.flown] if args.flown else [])
@@ -686,7 +692,6 @@ def _parse_utc_option(name: str, text: str | None) -> float | None:
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
-    from mission_io.schedule import read_schedule
     from mission_io.transfer import compare_missions, download_mission
     from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
     from sim.monitor import FlightMonitor, FlyOptions
@@ -696,10 +701,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     scenario = _scenario_or_result(args.scenario)
     mission = read_mission_file(args.mission)
     check_uploadable(mission, str(args.mission))
-    sched_path = args.power_schedule
-    if sched_path is None and (args.mission.parent / "power_schedule.csv").exists():
-        sched_path = args.mission.parent / "power_schedule.csv"
-    schedule = read_schedule(sched_path) if sched_path else None
+    sched_path, schedule = _schedule_of(args)
     if args.launch_utc and args.start_utc:
         raise InputError("--launch-utc and --start-utc: give one of them (the other follows from the plan's lead)")
     if args.arm_late_s and not args.arm:

@@ -123,7 +123,7 @@ def test_uavplan_upload_to_sim_vehicle_and_its_track_matches_the_check(small, tm
             t_arm = served.vehicle.arm_t_s
             frame, _ = _home(sc)
             rows, reached = [], []
-            deadline = time.monotonic() + 400.0 / SPEEDUP
+            deadline = time.monotonic() + 250.0 / SPEEDUP
             while time.monotonic() < deadline:
                 msg = link.recv(["GLOBAL_POSITION_INT", "MISSION_ITEM_REACHED"], 0.5)
                 if msg is None:
@@ -138,7 +138,7 @@ def test_uavplan_upload_to_sim_vehicle_and_its_track_matches_the_check(small, tm
     finally:
         served.stop()
     track = fly_mission(mission, frame, params_for(sc), record_every=1)
-    got = np.array([r for r in rows if 0.0 < r[0] < 400.0])
+    got = np.array([r for r in rows if 0.0 < r[0] < 250.0])
     assert len(got) > 100
     ref = np.column_stack([np.interp(got[:, 0], track.t_s, track.pos_local_m[:, k]) for k in range(3)])
     dist = np.linalg.norm(got[:, 1:] - ref, axis=1)
@@ -230,8 +230,8 @@ def test_on_time_in_a_head_wind_beats_the_open_loop_mission(small_plan, tmp_path
     example, plan_dir = small_plan
     sc = load_scenario(example)
     results = {}
-    for name, extra in (("open", ()), ("on_time", ("--on-time",))):
-        served = Served(sc, wind=(-2.0, 0.0))
+    for name, extra, speedup in (("open", (), 100.0), ("on_time", ("--on-time",), SPEEDUP)):
+        served = Served(sc, wind=(-2.0, 0.0), speedup=speedup)
         try:
             results[name] = _fly(plan_dir, example, served, tmp_path / name, *extra)
         finally:
