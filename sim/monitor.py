@@ -652,9 +652,14 @@ def plot_fly(path: Path, monitor: FlightMonitor) -> None:
     rows = [r for r in monitor.rows if r.get("t_s") is not None and r.get("eas_m_s") is not None]
     if rows:
         ax.plot([r["t_s"] for r in rows], [r["eas_m_s"] for r in rows], label="EAS flown")
+        leg = [(r["t_s"], monitor.leg_eas.get(r["seq"])) for r in rows if r.get("seq") in monitor.leg_eas]
+        if leg:
+            ax.step([a for a, _ in leg], [b for _, b in leg], where="post", ls="--", lw=1.0, color="grey",
+                    label="the mission's own leg commands")
     if monitor.commands and monitor.t_launch_s is not None:
         ct = [c["t_vehicle_s"] - monitor.t_launch_s - monitor.lead_s for c in monitor.commands]
-        ax.step(ct, [c["eas_m_s"] for c in monitor.commands], where="post", label="EAS commanded (--on-time)")
+        ax.plot(ct, [c["eas_m_s"] for c in monitor.commands], "v", color="tab:orange", ms=5,
+                label="DO_CHANGE_SPEED sent (--on-time)")
     ax.axhline(monitor.p.AIRSPEED_MIN, color="grey", ls=":", lw=0.8)
     ax.axhline(monitor.p.AIRSPEED_MAX, color="grey", ls=":", lw=0.8, label="AIRSPEED_MIN/MAX")
     ax.set_xlabel("mission time [s]")
