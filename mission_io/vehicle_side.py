@@ -93,7 +93,9 @@ class VehicleEndpoint:
         for reply in self.protocol.update(clock()):
             self.send_reply(reply)
         try:
-            msg = self.conn.recv_match(blocking=True, timeout=timeout_s)
+            # pymavlink's recv_match checks its timeout before reading: 0 means "what is there now"
+            msg = self.conn.recv_match(blocking=True, timeout=timeout_s) if timeout_s > 0 else \
+                self.conn.recv_match(blocking=False)
         except (OSError, ConnectionError):
             return None
         if msg is None:

@@ -120,11 +120,11 @@ class SimVehicle:
         self._stop = True
 
     def run(self, duration_s: float | None = None) -> None:
-        wall0 = time.monotonic()
+        wall0 = start = time.monotonic()
         try:
             while not self._stop:
                 now = time.monotonic()
-                if duration_s is not None and now - wall0 >= duration_s:
+                if duration_s is not None and now - start >= duration_s:
                     break
                 target = (now - wall0) * self.speedup
                 n = 0
