@@ -135,6 +135,8 @@ class FlightMonitor:
             raise UploadError("--on-time needs the plan's waypoint times: give --power-schedule (power_schedule.csv "
                               "of the plan)")
         self.timed = sorted(self.planned, key=lambda s: self.planned[s])
+        self._timed_t_s = np.array([self.planned[s] for s in self.timed])
+        self._timed_pos_m = np.array([self.nav[self.nav_index[s]][1] for s in self.timed]).reshape(-1, 3)
         # the whole mission on the model's clock: seconds after a launch on time, in calm air (the
         # exporter's own timing); the timed waypoints at the schedule's times after the lead
         calm = fly_mission(mission, self.frame, params, launch_heading_deg=options.launch_heading_deg, record_every=10)
@@ -296,8 +298,7 @@ class FlightMonitor:
 
     def planned_position_m(self, t_mission_s: float) -> np.ndarray:
         """The flown representation: straight legs between the timed waypoints at their times."""
-        ts = np.array([self.planned[s] for s in self.timed])
-        ps = np.array([self.nav[self.nav_index[s]][1] for s in self.timed])
+        ts, ps = self._timed_t_s, self._timed_pos_m
         return np.array([np.interp(t_mission_s, ts, ps[:, k]) for k in range(3)])
 
     def rate_now(self, t_mission_s: float, pos_m: np.ndarray) -> tuple[float, float, float]:
@@ -333,8 +334,8 @@ class FlightMonitor:
             r_plan, _, _ = self.rate_now(t_m, self.planned_position_m(t_m))
             entry.update(rate_now_bps_hz=round(r_now, 4), rate_planned_bps_hz=round(r_plan, 4))
             line += f"; rate now {r_now:.2f} vs planned {r_plan:.2f} bit/s/Hz"
-        if self._last_cmd is not None or self.commands:
-            line += f"; EAS command {self.commands[-1]['eas_m_s']:.1f} m/s" if self.commands else ""
+        if self.commands:
+            line += f"; EAS command {self.commands[-1]['eas_m_s']:.1f} m/s"
         self.arrivals[seq] = entry
         self.say(line)
 
@@ -388,20 +389,6 @@ class FlightMonitor:
         self._wind += (w - self._wind) * 0.1
 
     # -- required time of arrival ---------------------------------------------------------
-    def _path_left_m(self, seq_target: int) -> float:
-        v = self.v
-        cur = v.seq if v.seq in self.nav_index else None
-        if cur is None:
-            # before the first waypoint command (takeoff) or on a DO item: from the first nav point
-            cur = self.nav[0][0]
-        k0, k1 = self.nav_index[cur], self.nav_index[seq_target]
-        if k1 < k0:
-            return 0.0
-        d = float(np.linalg.norm(self.nav[k0][1][:2] - v.pos_m[:2]))
-        for k in range(k0, k1):
-            d += float(np.linalg.norm(self.nav[k + 1][1][:2] - self.nav[k][1][:2]))
-        return d
-
     def _planned_time_here_s(self, seq: int, dist_to_wp_m: float) -> float | None:
         """Seconds after launch at which the calm flight, flying command ``seq``, was ``dist_to_wp_m``
         from its waypoint (interpolated; the nearest end outside the range)."""
@@ -471,7 +458,10 @@ class FlightMonitor:
                  and self.nav_index[s] <= self.nav_index[last_timed]]
         target = next((s for s in ahead if self.t_launch_s + self.after_launch_s[s] - t >= self.horizon_s), ahead[-1])
         tau = self.t_launch_s + self.after_launch_s[target] - t
-        dist = self._path_left_m(target)
+        legs = self._legs_left(target)
+        if not legs:
+            return
+        dist = sum(float(np.linalg.norm(leg)) for leg in legs)
         # where the plan is now: when the calm flight of the same command was as far from its waypoint
         wp = self.nav[k_cur][1]
         t_here = self._planned_time_here_s(v.seq, float(np.linalg.norm(wp[:2] - v.pos_m[:2])))
@@ -480,12 +470,9 @@ class FlightMonitor:
         # on the schedule's clock: the calm flight's own error at this waypoint is lateness too
         t_here += self.after_launch_s[v.seq] - self.calm_arrival_s.get(v.seq, self.after_launch_s[v.seq])
         late = (t - self.t_launch_s) - t_here
-        tau_plan = self.t_launch_s + self.after_launch_s[target] - (self.t_launch_s + t_here)
+        tau_plan = self.after_launch_s[target] - t_here
         ratio = eas2tas(self.p, v.alt_amsl_m)
         plan_eas = self.leg_eas.get(v.seq, self.p.AIRSPEED_CRUISE)
-        legs = self._legs_left(target)
-        if not legs:
-            return
         eas_req = plan_eas + self._eas_for(legs, max(tau, 0.5), ratio) - self._eas_for(legs, max(tau_plan, 0.5), ratio)
         lo, hi = self.p.AIRSPEED_MIN, self.p.AIRSPEED_MAX
         t_m = self.mission_time_s(t)

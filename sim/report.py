@@ -27,7 +27,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -176,11 +176,9 @@ def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) ->
 
 def _shifted(flown: FlownTrack, lead_s: float) -> FlownTrack:
     """A recorded track in mission time as seconds from the planned launch."""
-    from dataclasses import replace as _replace
-
-    events = [_replace(w, reached_t_s=None if w.reached_t_s is None else w.reached_t_s + lead_s,
+    events = [replace(w, reached_t_s=None if w.reached_t_s is None else w.reached_t_s + lead_s,
                        closest_t_s=None if w.closest_t_s is None else w.closest_t_s + lead_s) for w in flown.waypoints]
-    return _replace(flown, t_s=flown.t_s + lead_s, waypoints=events)
+    return replace(flown, t_s=flown.t_s + lead_s, waypoints=events)
 
 
 def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
@@ -403,8 +401,6 @@ def _guaranteed_min_rate(sc: Scenario, model, params: GuidanceParams, items, sch
     None for other missions (a ``paper``-model scenario, or no T + 1 timed waypoints)."""
     if sc.flight.model != "autopilot" or not schedule or len(schedule) != model.slots + 1:
         return None
-    from dataclasses import replace
-
     from uavplan.flown import FlownRepresentation
 
     from .envelope import flight_envelope

@@ -644,8 +644,6 @@ def cmd_sim_vehicle(args: argparse.Namespace) -> int:
 
     from .autopilot.params import AutopilotParams, load_param_file, parse_param_overrides
 
-    file_params = load_param_file(args.params) if args.params else {}
-    overrides = parse_param_overrides(args.param)
     home = SITL_HOME
     if args.scenario is not None:
         sc = _scenario_or_result(args.scenario)
@@ -655,7 +653,7 @@ def cmd_sim_vehicle(args: argparse.Namespace) -> int:
     else:
         from dataclasses import replace
 
-        merged = {**file_params, **overrides}
+        merged = {**(load_param_file(args.params) if args.params else {}), **parse_param_overrides(args.param)}
         params = replace(AutopilotParams(), **merged) if merged else AutopilotParams()
     if args.home:
         home = _parse_home(args.home)
