@@ -17,8 +17,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from uavplan.bench import plan_and_fly  # noqa: E402
-from uavplan.scenario import PRESETS, load_scenario  # noqa: E402
+from uavplan.app.bench import plan_and_fly  # noqa: E402
+from uavplan.model.scenario import PRESETS, load_scenario  # noqa: E402
 
 CASES = [(f"paper preset, T = {n}", PRESETS["paper"].replace(**{"time.slots": n, "time.slot_s": 600.0 / n}))
          for n in (10, 20, 60)]

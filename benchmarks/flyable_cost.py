@@ -12,7 +12,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from uavplan.bench import bench_flyable, format_flyable_bench  # noqa: E402
+from uavplan.app.bench import bench_flyable, format_flyable_bench  # noqa: E402
 
 print(format_flyable_bench(bench_flyable(10, fly="--no-fly" not in sys.argv,
                                         progress=lambda s: print(s, file=sys.stderr))))

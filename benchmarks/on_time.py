@@ -24,10 +24,10 @@ sys.path.insert(0, str(ROOT))
 
 from sim.vehicle import SimVehicle  # noqa: E402
 from tests.conftest import free_udp_port  # noqa: E402
-from uavplan.autopilot.params import params_for  # noqa: E402
-from uavplan.cli import main  # noqa: E402
-from uavplan.scenario import load_scenario  # noqa: E402
-from mission_io.frames import LocalFrame  # noqa: E402
+from uavplan.model.vehicle import params_for  # noqa: E402
+from uavplan.app.cli import main  # noqa: E402
+from uavplan.model.scenario import load_scenario  # noqa: E402
+from uavplan.frames import LocalFrame  # noqa: E402
 
 
 def fly(example: Path, plan: Path, out: Path, late_s: float, wind, on_time: bool) -> dict:

@@ -13,13 +13,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mission_io.export import make_export  # noqa: E402
-from mission_io.frames import LocalFrame  # noqa: E402
-from sim.fly import fly_mission  # noqa: E402
-from uavplan.autopilot.params import params_for  # noqa: E402
-from uavplan.bench import bench_sim  # noqa: E402
-from uavplan.planner import make_plan  # noqa: E402
-from uavplan.result import read_result, write_result  # noqa: E402
-from uavplan.scenario import PRESETS  # noqa: E402
+from uavplan.frames import LocalFrame  # noqa: E402
+from uavplan.arduplane.flight import fly_mission  # noqa: E402
+from uavplan.model.vehicle import params_for  # noqa: E402
+from uavplan.app.bench import bench_sim  # noqa: E402
+from uavplan.optimise.planner import make_plan  # noqa: E402
+from uavplan.optimise.result import read_result, write_result  # noqa: E402
+from uavplan.model.scenario import PRESETS  # noqa: E402
 
 rows = list(bench_sim())
 sc = PRESETS["paper"]

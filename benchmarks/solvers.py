@@ -7,7 +7,7 @@ import argparse
 import os
 import platform
 
-from uavplan.bench import bench_solvers, format_solver_bench
+from uavplan.app.bench import bench_solvers, format_solver_bench
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--slots", type=int, nargs="+", default=[10, 100, 600])

@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mission_io.items import Mission, int_frame_of  # noqa: E402
+from uavplan.arduplane.mission import Mission, int_frame_of  # noqa: E402
 from mission_io.link import MavLink  # noqa: E402
 from mission_io.transfer import TransferSettings  # noqa: E402
 from mission_io.vehicle_io import upload_and_verify  # noqa: E402

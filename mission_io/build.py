@@ -5,7 +5,7 @@ seq 0): ``NAV_TAKEOFF``; ``DO_CHANGE_SPEED`` to the transit speed; a lead-in ``N
 the first leg's line, far enough back to settle the track and the speed; ``DO_CHANGE_SPEED`` to
 the first leg's speed; the T + 1 timed waypoints ``c_0 .. c_T`` (``c_0`` reached when service
 starts, t = 0), each leg's ``DO_CHANGE_SPEED`` before its end waypoint being the equivalent
-airspeed that keeps the arrivals on time under TECS's speed loop (:func:`sim.timing.leg_speed_commands`);
+airspeed that keeps the arrivals on time under TECS's speed loop (:func:`uavplan.arduplane.timing.leg_speed_commands`);
 a lead-out waypoint on the last leg's line; ``NAV_RETURN_TO_LAUNCH``.
 
 Item sequence of a ``paper``-model plan: ``NAV_TAKEOFF``; ``DO_CHANGE_SPEED`` to the transit
@@ -14,7 +14,7 @@ airspeed — the 3-D chord between the exported waypoints (geodesic on WGS84 plu
 change) over the slot time — then the slot's ``NAV_WAYPOINT``; ``NAV_RETURN_TO_LAUNCH``.
 
 Both launch ``launch_lead_s`` before service starts: the simulator's flight of the mission's
-takeoff and transit (:func:`sim.timing.time_to_waypoint_s`), the same the check reads back.
+takeoff and transit (:func:`uavplan.arduplane.timing.time_to_waypoint_s`), the same the check reads back.
 
 Speed commands are checked against the vehicle profile: ArduPlane silently ignores a
 ``DO_CHANGE_SPEED`` outside [AIRSPEED_MIN, AIRSPEED_MAX], so an out-of-range leg is refused
@@ -33,11 +33,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from uavplan.errors import MissionValidationError
-from uavplan.result import PlanData
+from uavplan.optimise.result import PlanData
 from uavplan.units import lin_to_db, w_to_dbm
 
-from .frames import WGS84, LocalFrame, flat_earth_report
-from .items import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
+from uavplan.frames import WGS84, LocalFrame, flat_earth_report
+from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 
 __all__ = ["VehicleProfile", "ExportedMission", "ScheduleRow", "build_mission", "reduce_waypoints",
            "leg_lengths_m", "ALTITUDE_MODES", "MAX_ITEMS_WARN"]
@@ -263,8 +263,8 @@ def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profil
     """The mission of an ``autopilot``-model plan (see the module docstring)."""
     from dataclasses import replace
 
-    from sim.timing import lead_in_length_m, leg_speed_commands, settled_tas_m_s, time_to_waypoint_s
-    from uavplan.autopilot.tecs import eas2tas
+    from uavplan.arduplane.timing import lead_in_length_m, leg_speed_commands, settled_tas_m_s, time_to_waypoint_s
+    from uavplan.arduplane.tecs import eas2tas
 
     if (profile.airspeed_min_m_s, profile.airspeed_max_m_s) != (params.AIRSPEED_MIN, params.AIRSPEED_MAX):
         params = replace(params, AIRSPEED_MIN=profile.airspeed_min_m_s, AIRSPEED_MAX=profile.airspeed_max_m_s)
@@ -373,7 +373,7 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
                   launch_heading_deg: float | None = None) -> ExportedMission:
     """Turn a plan into a mission with timed waypoints and speed commands.
 
-    ``params`` (:class:`uavplan.autopilot.params.AutopilotParams`) is the vehicle an
+    ``params`` (:class:`uavplan.model.vehicle.AutopilotParams`) is the vehicle an
     ``autopilot``-model plan is flown by (default: the plan's own, else the scenario's).
     """
     if altitude_mode not in ALTITUDE_MODES:
@@ -387,7 +387,7 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
             raise MissionValidationError(
                 "--reduce-tolerance-m: an autopilot-model plan's guarantee holds for its own waypoints; thinning "
                 "them would void it (plan with longer [time] slot_s instead)")
-        from uavplan.autopilot.params import params_for
+        from uavplan.model.vehicle import params_for
 
         params = params or plan.params or params_for(plan.scenario)
         if profile is None:
@@ -479,8 +479,8 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
     flat = _flat_earth(frame, plan, plan.pos_m, warnings)
 
     # the launch lead from the autopilot model's flight of the takeoff and transit (as the check reads it)
-    from sim.timing import time_to_waypoint_s
-    from uavplan.autopilot.params import params_for
+    from uavplan.arduplane.timing import time_to_waypoint_s
+    from uavplan.model.vehicle import params_for
 
     vehicle = params or params_for(sc)
     mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,

@@ -14,11 +14,11 @@ import json
 from typing import Any
 
 
-from uavplan.result import PlanData
+from uavplan.optimise.result import PlanData
 from uavplan.units import w_to_dbm
 
-from .build import ExportedMission
-from .frames import LocalFrame
+from mission_io.build import ExportedMission
+from uavplan.frames import LocalFrame
 
 __all__ = ["geojson_document", "write_geojson"]
 

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 from xml.sax.saxutils import escape
 
-from uavplan.result import PlanData
+from uavplan.optimise.result import PlanData
 from uavplan.units import w_to_dbm
 
-from .build import ExportedMission
-from .frames import LocalFrame
+from mission_io.build import ExportedMission
+from uavplan.frames import LocalFrame
 
 __all__ = ["write_kml"]
 

@@ -22,7 +22,7 @@ from typing import Any
 
 from uavplan.errors import MissionFormatError, read_text_file
 
-from .items import Mission, MissionItem, home_item, is_positional
+from uavplan.arduplane.mission import Mission, MissionItem, home_item, is_positional
 
 __all__ = ["plan_document", "write_plan", "read_plan", "parse_plan", "FIRMWARE_TYPES"]
 

@@ -32,8 +32,8 @@ from typing import Callable
 
 from uavplan.errors import UploadError
 
-from .items import MissionItem, int_frame_of, is_positional, non_int_frame_of
-from .link import MavLink, Target
+from uavplan.arduplane.mission import MissionItem, int_frame_of, is_positional, non_int_frame_of
+from mission_io.link import MavLink, Target
 
 __all__ = ["MISSION_RESULTS", "TransferSettings", "UploadReport", "upload_mission", "download_mission",
            "compare_missions", "TOL"]

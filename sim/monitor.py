@@ -11,7 +11,7 @@ Clock.  Vehicle time is ``time_boot_ms`` of its telemetry (simulated time in SIT
 UTC is mapped to vehicle time with the vehicle's SYSTEM_TIME (its GPS clock), else the host's.
 A timed waypoint's planned arrival is ``launch + lead + t_plan`` with ``t_plan`` from the power
 schedule and ``lead`` = seconds from arming to service start of the same simulator the
-exporter timed the mission with (:func:`sim.timing.time_to_waypoint_s`).
+exporter timed the mission with (:func:`uavplan.arduplane.timing.time_to_waypoint_s`).
 
 Arrival.  At each MISSION_ITEM_REACHED of a timed waypoint, the last position sample projected
 along the leg: ``t + (along-track distance left) / ground speed`` — the check's definition (the
@@ -48,13 +48,13 @@ from typing import Callable
 
 import numpy as np
 
-from mission_io.frames import LocalFrame
-from mission_io.items import MAV_CMD, Mission
-from uavplan.autopilot.params import AutopilotParams
-from uavplan.autopilot.tecs import eas2tas
+from uavplan.frames import LocalFrame
+from uavplan.arduplane.mission import MAV_CMD, Mission
+from uavplan.model.vehicle import AutopilotParams
+from uavplan.arduplane.tecs import eas2tas
 from uavplan.errors import UploadError
 
-from .fly import fly_mission, mission_points_local
+from uavplan.arduplane.flight import fly_mission, mission_points_local
 
 __all__ = ["FlyOptions", "FlightMonitor", "AUTO_MODE", "plot_fly", "FLY_CSV_COLUMNS", "read_fly_log"]
 
@@ -110,7 +110,7 @@ class FlightMonitor:
     def __init__(self, mission: Mission, scenario, params: AutopilotParams, schedule, link, target,
                  options: FlyOptions, *, say: Callable[[str], None] = print):
         from sim.comms import comms_at
-        from uavplan.channel import link_model
+        from uavplan.model.channel import link_model
 
         self.mission, self.sc, self.p, self.link, self.target, self.opt = mission, scenario, params, link, target, options
         self.say = say
@@ -659,14 +659,14 @@ def plot_fly(path: Path, monitor: FlightMonitor) -> None:
 
 
 def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: AutopilotParams):
-    """A ``fly.csv`` as the check's :class:`sim.fly.FlownTrack`, times in *mission time* (the
+    """A ``fly.csv`` as the check's :class:`uavplan.arduplane.flight.FlownTrack`, times in *mission time* (the
     caller adds the plan's launch lead): the armed rows; TAS = EAS x EAS2TAS(alt); per
     NAV_WAYPOINT the closest approach, the cross-track on the leg into it (not after a takeoff,
     flown "direct to"), and the arrival as ``fly`` measures it (the last row flying to it
     projected along the leg)."""
     from uavplan.errors import InputError
 
-    from .fly import FlownTrack, WaypointEvent
+    from uavplan.arduplane.flight import FlownTrack, WaypointEvent
 
     try:
         with open(path, newline="", encoding="utf-8") as fh:

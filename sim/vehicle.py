@@ -29,7 +29,7 @@ STATUSTEXT on events.  ``time_boot_ms`` is simulated time: at ``--speedup N`` it
 faster than the wall clock, as in ArduPilot SITL; SYSTEM_TIME's UTC is the host's at boot plus
 simulated time.
 
-The flight is :class:`sim.fly.Flight` — the same model ``uavplan check`` flies — started at
+The flight is :class:`uavplan.arduplane.flight.Flight` — the same model ``uavplan check`` flies — started at
 arming.  Uploading a new mission while armed takes effect at the next disarm (said by
 STATUSTEXT).  After the last command the aircraft circles where it is; RTL circles home at
 RTL_ALTITUDE; NAV_LAND disarms on the ground.
@@ -43,13 +43,13 @@ import time
 from dataclasses import fields, replace
 
 from mission_io.ardupilot_protocol import ArduPilotMissionProtocol
-from mission_io.frames import LocalFrame
-from mission_io.items import MAV_CMD, Mission, MissionItem, home_item
+from uavplan.frames import LocalFrame
+from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, home_item
 from mission_io.vehicle_side import HANDLED, VehicleEndpoint
-from uavplan.autopilot.params import PARAM_RANGES, AutopilotParams
+from uavplan.model.vehicle import PARAM_RANGES, AutopilotParams
 from uavplan.errors import InputError
 
-from .fly import SUPPORTED_COMMANDS, Flight
+from uavplan.arduplane.flight import SUPPORTED_COMMANDS, Flight
 
 __all__ = ["SimVehicle", "PLANE_MODES", "MODE_NAMES", "SITL_HOME", "mission_from_rows"]
 

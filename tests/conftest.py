@@ -18,8 +18,8 @@ def free_udp_port() -> int:
 
 
 def _planned(tmp_path_factory, scenario, name):
-    from uavplan.planner import make_plan
-    from uavplan.result import read_result, write_result
+    from uavplan.optimise.planner import make_plan
+    from uavplan.optimise.result import read_result, write_result
 
     out = tmp_path_factory.mktemp(name) / "result.json"
     outcome = make_plan(scenario)
@@ -31,7 +31,7 @@ def _planned(tmp_path_factory, scenario, name):
 def default_result(tmp_path_factory):
     """(path to result.json, its document, PlanData) of the default scenario on the seed paper's
     idealised model (``[flight] model = "paper"``), planned once."""
-    from uavplan.scenario import PRESETS
+    from uavplan.model.scenario import PRESETS
 
     return _planned(tmp_path_factory, PRESETS["paper"].replace(**{"flight.model": "paper"}), "default")
 
@@ -39,7 +39,7 @@ def default_result(tmp_path_factory):
 @pytest.fixture(scope="session")
 def flyable_result(tmp_path_factory):
     """The same for the default scenario as it is (the ``autopilot`` flight model)."""
-    from uavplan.scenario import PRESETS
+    from uavplan.model.scenario import PRESETS
 
     return _planned(tmp_path_factory, PRESETS["paper"], "flyable")
 

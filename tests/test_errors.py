@@ -1,5 +1,5 @@
 """docs/ERRORS.md, executed: every error it lists with an ID is produced here by the real CLI
-(``uavplan.cli.main``) from the inputs the case names, with the documented exit code, one line on
+(``uavplan.app.cli.main``) from the inputs the case names, with the documented exit code, one line on
 stderr that contains the documented fragment, no traceback, and nothing written.
 
 The IDs in docs/ERRORS.md and the cases below are the same set (checked), so neither can drift.
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from uavplan.cli import main
+from uavplan.app.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 PLAN_WPL = ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t35.2505\t-75.5288\t0\t1\n"
@@ -287,7 +287,7 @@ def test_cli_error(case, tmp_path, monkeypatch, capsys, artefacts):
 
 def test_internal_errors_and_interrupts_are_one_line(tmp_path, monkeypatch, capsys):
     """E101: a bug is one line (exit 1) pointing at --debug; E130: Ctrl-C exits 130."""
-    import uavplan.cli as cli
+    import uavplan.app.cli as cli
 
     monkeypatch.chdir(tmp_path)
 
@@ -312,7 +312,7 @@ def test_internal_errors_and_interrupts_are_one_line(tmp_path, monkeypatch, caps
 def test_solver_failure_is_one_line_exit_3(tmp_path, monkeypatch, capsys):
     """E321: the convex solver reports a failure (as Clarabel does on a numerically broken
     problem) and no feasible iterate exists to fall back on."""
-    import uavplan.power as power
+    import uavplan.optimise.power as power
 
     monkeypatch.setattr(power, "solve_problem", lambda prob, opts: "solver_error")
     monkeypatch.chdir(tmp_path)
@@ -326,13 +326,13 @@ def test_solver_failure_is_one_line_exit_3(tmp_path, monkeypatch, capsys):
 def test_a_check_that_cannot_run_keeps_the_plan_and_its_mission(tmp_path, monkeypatch, capsys):
     """E502: the solve and the export succeeded, the check could not run: exit 5, result.json and
     the mission files kept, no check output."""
-    import sim.report
+    import sim.check
     from uavplan.errors import InputError
 
     def refuse(*args, **kw):
         raise InputError("parameter X: refused by the simulator")
 
-    monkeypatch.setattr(sim.report, "run_check", refuse)
+    monkeypatch.setattr(sim.check, "run_check", refuse)
     monkeypatch.chdir(tmp_path)
     assert main(["plan", "--out", "o"]) == 5
     err = capsys.readouterr().err.strip().splitlines()

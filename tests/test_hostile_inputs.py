@@ -23,12 +23,12 @@ from hypothesis import strategies as st
 from mission_io.qgc_plan import parse_plan, write_plan
 from mission_io.schedule import read_schedule
 from mission_io.wpl import parse_wpl, write_wpl
-from uavplan.autopilot.params import (PARAM_NAMES, AutopilotParams, canonical_param, check_param_table,
+from uavplan.model.vehicle import (PARAM_NAMES, AutopilotParams, canonical_param, check_param_table,
                                       parse_param_overrides)
-from uavplan.cli import build_parser
+from uavplan.app.cli import build_parser
 from uavplan.errors import InputError, MissionFormatError, ScenarioError
-from uavplan.scenario import _SECTIONS, PRESETS, parse_scenario, scenario_from_dict, scenario_to_toml
-from uavplan.sweep import load_sweep
+from uavplan.model.scenario import _SECTIONS, PRESETS, parse_scenario, scenario_from_dict, scenario_to_toml
+from uavplan.app.sweep import load_sweep
 
 FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -330,7 +330,7 @@ def test_bad_options_through_the_cli(tmp_path, argv, needle):
 
 
 def _tiny_mission():
-    from mission_io.items import Mission, MissionItem, home_item
+    from uavplan.arduplane.mission import Mission, MissionItem, home_item
 
     home = home_item(35.25, -75.53, 0.0)
     return Mission(items=(MissionItem(command=16, frame=3, latitude_deg=35.26, longitude_deg=-75.52, altitude_m=100.0),),

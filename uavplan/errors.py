@@ -1,6 +1,6 @@
 """The exception hierarchy.  Messages name the field, the value and the fix.
 
-The CLI maps each class to an exit code (see :mod:`uavplan.cli` and docs/ERRORS.md): input
+The CLI maps each class to an exit code (see :mod:`uavplan.app.cli` and docs/ERRORS.md): input
 errors exit 2, infeasible plans and failed checks exit 3, vehicle/link/scheduler errors exit 4,
 a later stage of ``plan`` failing after the solve exits 5.
 """

@@ -22,7 +22,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
-from .errors import InputError
+from uavplan.errors import InputError
 
 __all__ = ["check_output_dir", "staged_output", "write_file_atomically", "json_safe", "dump_json", "MANIFEST",
            "OUR_FILE_NAMES"]

@@ -7,8 +7,8 @@ import pytest
 from geographiclib.geodesic import Geodesic
 
 from mission_io.build import VehicleProfile, build_mission, reduce_waypoints
-from mission_io.frames import LocalFrame
-from mission_io.items import MAV_CMD
+from uavplan.frames import LocalFrame
+from uavplan.arduplane.mission import MAV_CMD
 from uavplan.errors import MissionValidationError
 
 TOL_TIME_REL = 0.01
@@ -72,8 +72,8 @@ def test_structure_of_the_mission(default_result):
     assert [r.seq for r in exp.schedule] == list(exp.waypoint_seqs)
     # the launch lead is the simulator's flight of takeoff and transit: about the distance over the
     # transit's true airspeed (the command is an equivalent airspeed; the climb is spread along it)
-    from uavplan.autopilot.params import params_for
-    from uavplan.autopilot.tecs import eas2tas
+    from uavplan.model.vehicle import params_for
+    from uavplan.arduplane.tecs import eas2tas
 
     v_tas = exp.mission.cruise_speed_m_s * eas2tas(params_for(sc), 0.5 * plan.pos_m[0, 2])
     assert 0.9 < exp.launch_lead_s * v_tas / exp.transit_distance_m < 1.1

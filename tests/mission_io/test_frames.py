@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from geographiclib.geodesic import Geodesic
 
-from mission_io.frames import EARTH_RADIUS_M, LocalFrame, flat_earth_report
+from uavplan.frames import EARTH_RADIUS_M, LocalFrame, flat_earth_report
 
 TOL_POS_M = 0.01
 ORIGINS = [(35.2505, -75.5288, 0.0), (-35.3632, 149.1652, 584.0), (64.1, -21.9, 12.0), (0.0, 179.9, 0.0)]

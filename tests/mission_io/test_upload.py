@@ -9,7 +9,7 @@ import time
 import pytest
 
 from mission_io.build import build_mission
-from mission_io.items import MissionItem
+from uavplan.arduplane.mission import MissionItem
 from mission_io.link import MavLink, load_signing_key, normalise_url
 from mission_io.transfer import TransferSettings, compare_missions, download_mission, upload_mission
 from mission_io.vehicle_io import upload_and_verify
@@ -368,7 +368,7 @@ def test_download_from_ardupilot_into_a_plan_file(ardupilot, tmp_path):
 
 def _upload_through_relay_to_ardupilot(items, *, seed, drop=0.2, drop_if=None, settings=None):
     """upload_and_verify to the ArduPilot double (the UDP client) through a seeded lossy relay."""
-    from mission_io.items import Mission
+    from uavplan.arduplane.mission import Mission
 
     gcs_port = free_udp_port()
     relay = LossyRelay(gcs_port, drop=drop, duplicate=0.05, reorder=0.05, seed=seed, drop_if=drop_if)
@@ -410,7 +410,7 @@ def test_a_lost_final_ack_from_mavsdk_is_confirmed_by_read_back(mavsdk_vehicle):
     relay = LossyRelay(mavsdk_vehicle.port, seed=1, drop_if=first_accepted_ack_dropper("down"))
     relay.start()
     try:
-        from mission_io.items import Mission
+        from uavplan.arduplane.mission import Mission
 
         items = _long_mission(10)
         with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
@@ -422,7 +422,7 @@ def test_a_lost_final_ack_from_mavsdk_is_confirmed_by_read_back(mavsdk_vehicle):
 
 @pytest.mark.parametrize("seed", [1, 2])
 def test_mavsdk_server_survives_10_percent_loss_each_way(mavsdk_vehicle, seed):
-    from mission_io.items import Mission
+    from uavplan.arduplane.mission import Mission
 
     relay = LossyRelay(mavsdk_vehicle.port, drop=0.1, duplicate=0.05, reorder=0.05, seed=seed)
     relay.start()

@@ -9,12 +9,12 @@ import json
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mission_io.items import MAV_CMD, Mission, MissionItem, home_item
-from sim.report import CheckOptions, run_check, write_check_outputs
-from uavplan.autopilot.params import params_for
+from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, home_item
+from sim.check import CheckOptions, run_check, write_check_outputs
+from uavplan.model.vehicle import params_for
 from uavplan.errors import UavplanError
 from uavplan.output import dump_json
-from uavplan.scenario import PRESETS
+from uavplan.model.scenario import PRESETS
 
 SCENARIO = PRESETS["paper"]
 HOME = (35.2505, -75.5288)  # the ground below the default scenario's TBS (at the origin)

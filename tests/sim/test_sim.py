@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 
 from mission_io.build import ScheduleRow
-from mission_io.frames import LocalFrame
-from mission_io.items import Mission, MissionItem, home_item
-from sim.aircraft import Aircraft
-from sim.fly import fly_mission
-from sim.report import run_check
-from uavplan.autopilot.params import GuidanceParams, load_param_file, parse_param_overrides, params_for
-from uavplan.autopilot.tecs import G_M_S2, SpeedLoop, eas2tas, speed_rate_limits_m_s2
+from uavplan.frames import LocalFrame
+from uavplan.arduplane.mission import Mission, MissionItem, home_item
+from uavplan.arduplane.aircraft import Aircraft
+from uavplan.arduplane.flight import fly_mission
+from sim.check import run_check
+from uavplan.model.vehicle import GuidanceParams, load_param_file, parse_param_overrides, params_for
+from uavplan.arduplane.tecs import G_M_S2, SpeedLoop, eas2tas, speed_rate_limits_m_s2
 from uavplan.errors import InputError
-from uavplan.scenario import PRESETS
+from uavplan.model.scenario import PRESETS
 
 TOL_REL = 0.01
 FRAME = LocalFrame(35.2505, -75.5288, 0.0)
@@ -213,7 +213,7 @@ def test_a_mission_far_from_the_scenario_is_refused():
 
 
 def test_wind_that_no_airspeed_can_beat_is_named():
-    from sim.report import CheckOptions
+    from sim.check import CheckOptions
 
     sc = SCENARIO.replace(**{"uav.speed_min_m_s": 10.0})
     xs = [50_000.0 + 30.0 * 60.0 * k for k in range(10)]  # 30 m/s ground speed towards the east

@@ -13,10 +13,10 @@ import json
 import numpy as np
 import pytest
 
-from mission_io.frames import LocalFrame
+from uavplan.frames import LocalFrame
 from mission_io.vehicle_io import read_mission_file
-from sim.fly import fly_mission
-from uavplan.autopilot.params import AutopilotParams, load_param_file
+from uavplan.arduplane.flight import fly_mission
+from uavplan.model.vehicle import AutopilotParams, load_param_file
 
 from ..conftest import FIXTURES
 
@@ -108,7 +108,7 @@ def test_speed_changes_follow_sitl():
     t = np.array([float(r["t_s"]) - t0 for r in rows if r["airspeed"]])
     eas = np.array([float(r["airspeed"]) for r in rows if r["airspeed"]])
     window = (t >= first) & (t <= last)
-    from uavplan.autopilot.tecs import eas2tas
+    from uavplan.arduplane.tecs import eas2tas
 
     params = AutopilotParams(**load_param_file(SITL / "arduplane_4.7_sitl_plane.parm"))
     ours_tas = np.interp(t[window], track.t_s, track.airspeed_m_s)

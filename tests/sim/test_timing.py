@@ -13,15 +13,15 @@ import numpy as np
 import pytest
 
 from mission_io.export import make_export
-from mission_io.frames import LocalFrame
-from mission_io.items import Mission, MissionItem, home_item
-from sim.envelope import EAS_FLOOR_FACTOR, SPEED_CHANGE_FRACTION, flight_envelope
-from sim.fly import fly_mission
-from sim.timing import leg_speed_commands, settled_tas_m_s, time_to_waypoint_s
-from uavplan.autopilot.params import AutopilotParams, params_for
-from uavplan.autopilot.tecs import G_M_S2, eas2tas
-from uavplan.flown import ship_position_at
-from uavplan.scenario import PRESETS
+from uavplan.frames import LocalFrame
+from uavplan.arduplane.mission import Mission, MissionItem, home_item
+from uavplan.arduplane.envelope import EAS_FLOOR_FACTOR, SPEED_CHANGE_FRACTION, flight_envelope
+from uavplan.arduplane.flight import fly_mission
+from uavplan.arduplane.timing import leg_speed_commands, settled_tas_m_s, time_to_waypoint_s
+from uavplan.model.vehicle import AutopilotParams, params_for
+from uavplan.arduplane.tecs import G_M_S2, eas2tas
+from uavplan.optimise.flown import ship_position_at
+from uavplan.model.scenario import PRESETS
 
 # ICAO standard atmosphere: density ratio sigma at 0, 1000, 3000, 5000 m
 ISA_SIGMA = {0.0: 1.0, 1000.0: 0.9075, 3000.0: 0.7422, 5000.0: 0.6009}
@@ -125,6 +125,6 @@ def test_an_exported_plan_flies_within_the_position_margin(flyable_result):
 
 
 def plan_model(sc):
-    from uavplan.channel import link_model
+    from uavplan.model.channel import link_model
 
     return link_model(sc)

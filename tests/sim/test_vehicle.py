@@ -19,13 +19,13 @@ import time
 import numpy as np
 import pytest
 
-from mission_io.frames import LocalFrame
+from uavplan.frames import LocalFrame
 from mission_io.vehicle_io import read_mission_file
-from sim.fly import Flight, fly_mission
+from uavplan.arduplane.flight import Flight, fly_mission
 from sim.vehicle import PLANE_MODES, SimVehicle
-from uavplan.autopilot.params import params_for
-from uavplan.cli import main
-from uavplan.scenario import load_scenario
+from uavplan.model.vehicle import params_for
+from uavplan.app.cli import main
+from uavplan.model.scenario import load_scenario
 
 from ..conftest import FIXTURES, free_udp_port
 

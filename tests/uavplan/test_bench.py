@@ -1,6 +1,6 @@
 """Smoke test of the benchmark functions (they are run by hand; here only their output shape)."""
 
-from uavplan.bench import bench_rate, bench_sim, bench_solvers, format_solver_bench
+from uavplan.app.bench import bench_rate, bench_sim, bench_solvers, format_solver_bench
 
 
 def test_benchmarks_produce_their_tables():

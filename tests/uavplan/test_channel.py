@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from uavplan.channel import link_model, satellite_positions_m, ship_positions_m
-from uavplan.scenario import PRESETS
+from uavplan.model.channel import link_model, satellite_positions_m, ship_positions_m
+from uavplan.model.scenario import PRESETS
 
 NO_SHADOW = PRESETS["paper"].replace(**{"channel.shadowing_std_db": 0.0})
 TOL_DB = 1e-9

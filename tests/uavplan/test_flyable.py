@@ -11,16 +11,16 @@ import numpy as np
 import pytest
 
 from mission_io.build import build_mission
-from mission_io.items import MAV_CMD
-from sim.envelope import flight_envelope
-from uavplan.autopilot.params import params_for
-from uavplan.channel import link_model
-from uavplan.flown import FlownRepresentation
-from uavplan.flyable import evaluate_flown_power, solve_flyable
-from uavplan.legstep import LegJointStep
-from uavplan.scenario import PRESETS
-from uavplan.solve import SOLVER_OPTS
-from uavplan.waypoints import LEG_TOL, leg_residuals, waypoint_starts
+from uavplan.arduplane.mission import MAV_CMD
+from uavplan.arduplane.envelope import flight_envelope
+from uavplan.model.vehicle import params_for
+from uavplan.model.channel import link_model
+from uavplan.optimise.flown import FlownRepresentation
+from uavplan.optimise.flyable import evaluate_flown_power, solve_flyable
+from uavplan.optimise.legstep import LegJointStep
+from uavplan.model.scenario import PRESETS
+from uavplan.optimise.solve import SOLVER_OPTS
+from uavplan.optimise.waypoints import LEG_TOL, leg_residuals, waypoint_starts
 
 TOL = 1e-6
 
@@ -98,7 +98,7 @@ def test_starts_are_flyable_even_for_a_slow_ship(small_plan):
 
 def test_an_impossible_speed_range_exits_3():
     from uavplan.errors import InfeasibleError
-    from uavplan.planner import make_plan
+    from uavplan.optimise.planner import make_plan
 
     sc = _small(**{"uav.speed_min_m_s": 29.5, "uav.speed_max_m_s": 30.0})  # above AIRSPEED_MAX - headroom
     with pytest.raises(InfeasibleError, match="AIRSPEED"):
@@ -117,7 +117,7 @@ def test_exported_mission_structure(flyable_result):
     assert len(exp.waypoint_seqs) == n + 1
     assert [cmds[s - 1] for s in exp.waypoint_seqs[1:]] == [MAV_CMD["DO_CHANGE_SPEED"]] * n
     # the lead-in lies on the first leg's line, before c_0
-    from mission_io.frames import LocalFrame
+    from uavplan.frames import LocalFrame
 
     sc = plan.scenario
     frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)

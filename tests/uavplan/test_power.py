@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from uavplan.power import PowerLP, closed_form_power
-from uavplan.solve import SOLVER_OPTS
+from uavplan.optimise.power import PowerLP, closed_form_power
+from uavplan.optimise.solve import SOLVER_OPTS
 
 
 def _lp_optimum(gain, cap_w, budget_w):

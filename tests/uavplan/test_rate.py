@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import integrate, special, stats
 
-from uavplan.rate import ergodic_rate, ergodic_rate_mc, scaled_expn
+from uavplan.model.rate import ergodic_rate, ergodic_rate_mc, scaled_expn
 from uavplan.units import db_to_lin
 
 # docs/MODEL.md §2 reference values (bit/s/Hz).

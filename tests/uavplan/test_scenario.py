@@ -3,7 +3,7 @@ import dataclasses
 import pytest
 
 from uavplan.errors import ScenarioError
-from uavplan.scenario import PRESETS, Scenario, load_scenario, parse_scenario, scenario_to_toml
+from uavplan.model.scenario import PRESETS, Scenario, load_scenario, parse_scenario, scenario_to_toml
 
 
 def test_preset_is_the_paper():
@@ -92,7 +92,7 @@ def test_model_md_documents_every_scenario_key():
     import dataclasses
     from pathlib import Path
 
-    from uavplan.scenario import _SECTIONS
+    from uavplan.model.scenario import _SECTIONS
 
     doc = (Path(__file__).resolve().parents[2] / "docs" / "MODEL.md").read_text(encoding="utf-8")
     for name, cls in _SECTIONS.items():

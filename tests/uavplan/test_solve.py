@@ -4,10 +4,10 @@ numbers, and agreement between the two methods."""
 import numpy as np
 import pytest
 
-from uavplan.channel import link_model
-from uavplan.rate import ergodic_rate
-from uavplan.scenario import PRESETS
-from uavplan.solve import solve_fast, solve_paper
+from uavplan.model.channel import link_model
+from uavplan.model.rate import ergodic_rate
+from uavplan.model.scenario import PRESETS
+from uavplan.optimise.solve import solve_fast, solve_paper
 from uavplan.units import lin_to_db
 
 from .test_trajectory import _violations
@@ -86,7 +86,7 @@ def test_satellite_backhaul_caps_the_snr():
 
 
 def _sweep_scenarios():
-    from uavplan.paper_figures import all_sweep_points
+    from uavplan.app.paper_figures import all_sweep_points
 
     return all_sweep_points()
 

@@ -12,7 +12,7 @@ def _rows(path):
         return list(csv.DictReader(fh))
 
 from uavplan.errors import InputError, ScenarioError
-from uavplan.sweep import load_sweep, run_sweep
+from uavplan.app.sweep import load_sweep, run_sweep
 
 SWEEP = """
 [sweep]
@@ -124,7 +124,7 @@ def test_sweep_with_the_check(tmp_path):
 def test_examples_load():
     from pathlib import Path
 
-    from uavplan.scenario import load_scenario
+    from uavplan.model.scenario import load_scenario
 
     root = Path(__file__).resolve().parents[2] / "examples"
     small = load_scenario(root / "small_uav.toml")

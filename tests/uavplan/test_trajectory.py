@@ -4,11 +4,11 @@ convex *restriction* (its solution meets the original non-convex constraints).""
 import numpy as np
 import pytest
 
-from uavplan.channel import link_model
-from uavplan.scenario import PRESETS
-from uavplan.solve import SOLVER_OPTS, evaluate_power
-from uavplan.starts import blend_start
-from uavplan.trajectory import JointStep, TrajectoryStep
+from uavplan.model.channel import link_model
+from uavplan.model.scenario import PRESETS
+from uavplan.optimise.solve import SOLVER_OPTS, evaluate_power
+from uavplan.optimise.starts import blend_start
+from uavplan.optimise.trajectory import JointStep, TrajectoryStep
 
 TOL_REL = 1e-6
 

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from geographiclib.geodesic import Geodesic
 
-from uavplan.ais import clean_track, read_ais
+from uavplan.voyage.ais import clean_track, read_ais
 from uavplan.errors import ScenarioError
-from uavplan.scenario import load_scenario
+from uavplan.model.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIP = 367123450
@@ -84,7 +84,7 @@ def test_nmea_reader_assembles_checks_and_reports(voyage):
 
 @pytest.fixture(scope="module")
 def plans(voyage):
-    from uavplan.planner import make_plan
+    from uavplan.optimise.planner import make_plan
 
     out, _, _ = voyage
     docs = {}

@@ -1,0 +1,540 @@
+"""``uavplan check``: fly a mission, judge feasibility and the rate along the flown path.
+
+The verdict is FAIL, with one reason per problem, when
+* a DO_CHANGE_SPEED is outside [AIRSPEED_MIN, AIRSPEED_MAX] (ArduPlane ignores it);
+* a waypoint's altitude (before a landing sequence's DO_LAND_START) is outside the scenario's
+  [altitude_min_m, altitude_max_m], or the
+  flown altitude leaves it by more than ``altitude_tolerance_m`` during the service window;
+* the flown airspeed leaves the scenario's [speed_min_m_s, speed_max_m_s] during service;
+* a waypoint is passed farther than WP_RADIUS away (``closest_m``), a leg's cross-track error
+  exceeds ``xtrack_tolerance_m``, or a waypoint's arrival is more than ``timing_tolerance_s``
+  off its planned time (planned times come from the power schedule; the arrival is the switch
+  time ``reached_t_s`` plus the distance left at the switch over the ground speed, because
+  ArduPlane switches to the next leg up to the acceptance radius early);
+* the minimum end-to-end rate along the flown path falls more than ``rate_tolerance_bps_hz``
+  below the planned minimum, or the interference exceeds I0 by more than
+  ``interference_tolerance_db``.  The planned minimum of an ``autopilot``-model mission (T + 1
+  timed waypoints) is the one it guarantees along its flown representation, recomputed here
+  from the mission and the schedule (:mod:`uavplan.optimise.flown`, with the check's timing tolerance as
+  tau); of any other mission, the rate at each slot's waypoint with the slot's power;
+* with a wind, a timed leg would need an airspeed outside [AIRSPEED_MIN, AIRSPEED_MAX] to keep
+  its planned ground velocity (no speed command could keep the timing);
+* the flight does not complete (a waypoint never reached, the time limit hit).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uavplan.frames import LocalFrame
+from uavplan.arduplane.mission import MAV_CMD, Mission
+from uavplan.model.channel import link_model
+from uavplan.model.rate import ergodic_rate
+from uavplan.units import lin_to_db, w_to_dbm
+from uavplan.errors import MissionValidationError
+from uavplan.optimise.result import utc_text
+from uavplan.model.scenario import Scenario, scenario_to_dict
+
+from sim.comms import CommsTrace, comms_along_track, intervals
+from uavplan.arduplane.flight import FlownTrack, fly_mission, mission_points_local
+from uavplan.arduplane.timing import time_to_waypoint_s
+from uavplan.model.vehicle import GuidanceParams
+
+__all__ = ["CheckOptions", "CheckResult", "match_inputs", "run_check", "write_check_outputs", "write_track_csv", "plot_check",
+           "SCHEMA"]
+
+SCHEMA = "uavplan.check/1"
+
+
+@dataclass(frozen=True, kw_only=True)
+class CheckOptions:
+    """Tolerances and simulation settings of a check (None = derived, see each)."""
+
+    rate_tolerance_bps_hz: float = 0.05
+    interference_tolerance_db: float = 0.5
+    timing_tolerance_s: float | None = None     # default max(5 s, 10 % of a slot)
+    xtrack_tolerance_m: float | None = None     # default 2 x WP_RADIUS
+    altitude_tolerance_m: float = 25.0
+    speed_tolerance_m_s: float = 0.5
+    comm_step_s: float = 1.0
+    dt_s: float = 0.02
+    wind_en_m_s: tuple[float, float] = (0.0, 0.0)
+    launch_heading_deg: float = 0.0
+    max_flight_s: float = 6 * 3600.0            # a flight not finished by then FAILs ("did not finish")
+
+
+@dataclass
+class CheckResult:
+    doc: dict[str, Any]
+    track: FlownTrack
+    comms: CommsTrace
+    mission_t_s: np.ndarray
+    planned_local_m: np.ndarray
+    reasons: list[str] = field(default_factory=list)
+    start_unix_s: float | None = None   # the scenario's [time] start_utc
+
+    @property
+    def passed(self) -> bool:
+        return self.doc["verdict"] == "PASS"
+
+
+def timing_tolerance_s(slot_s: float) -> float:
+    """Default waypoint timing tolerance [s]: max(5 s, 10 % of a slot)."""
+    return max(5.0, 0.1 * slot_s)
+
+
+def _planned_lead_s(mission: Mission, frame: LocalFrame, params: GuidanceParams, planned_of_seq: dict,
+                    track: FlownTrack, options: "CheckOptions") -> float:
+    """Seconds from launch to service start (t = 0) for a launch on time, in calm air."""
+    if planned_of_seq:
+        seq, t_plan = min(planned_of_seq.items(), key=lambda kv: kv[1])
+    else:
+        first = next((w for w in track.waypoints), None)
+        if first is None:
+            return 0.0
+        seq, t_plan = first.seq, 0.0
+    calm = options.wind_en_m_s[0] == 0.0 and options.wind_en_m_s[1] == 0.0
+    event = next((w for w in track.waypoints if w.seq == seq), None)
+    if calm and event is not None and event.arrival_t_s is not None:
+        return event.arrival_t_s - t_plan
+    try:
+        return time_to_waypoint_s(mission, frame, params, seq, launch_heading_deg=options.launch_heading_deg,
+                                  dt_s=options.dt_s) - t_plan
+    except MissionValidationError:
+        return 0.0
+
+
+HOME_MISMATCH_M = 1000.0
+
+
+def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) -> list[str]:
+    """Check that the mission, the power schedule and the scenario belong together.
+
+    Errors (:class:`MissionValidationError`, exit 2): a schedule row whose seq is no NAV_WAYPOINT
+    of the mission (named: numbered for the other autopilot's seq convention — ArduPilot's home is
+    seq 0, PX4 has none — or for another mission), a row count other than the scenario's T slots
+    (T + 1 with the end row), slot times off the scenario's slot grid, and a home more than
+    1 km from the scenario's (the ground below the TBS) when a schedule claims the mission is a
+    plan of this scenario.  Returns warnings that say what is not checked."""
+    warnings: list[str] = []
+    sc = scenario
+    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    wire = mission.wire_items()
+    waypoint_seqs = {seq for seq, it in enumerate(wire) if it.command == MAV_CMD["NAV_WAYPOINT"]
+                     and seq >= mission.seq_offset}
+    home = mission.home if mission.autopilot == "ardupilot" else None
+    if home is None:
+        home = next((it for it in wire if it.command == MAV_CMD["NAV_TAKEOFF"] and (it.latitude_deg or it.longitude_deg)),
+                    None)
+    home_off_m = None
+    if home is not None and (home.latitude_deg or home.longitude_deg):
+        hx, hy, _ = frame.geodetic_to_local(home.latitude_deg, home.longitude_deg, sc.origin.alt_amsl_m)
+        site = sc.launch_site_m
+        home_off_m = float(math.hypot(hx - site[0], hy - site[1]))
+    if not schedule:
+        if home_off_m is not None and home_off_m > HOME_MISMATCH_M:
+            warnings.append(f"the mission's home is {home_off_m / 1000:.1f} km from the scenario's launch site; a "
+                            "plan of this scenario starts there")
+        return warnings
+    seqs = [r.seq for r in schedule]
+    missing = [q for q in seqs if q not in waypoint_seqs]
+    if missing:
+        hint = "another mission"
+        for shift, other in ((-1, "ardupilot"), (1, "px4")):
+            if all(q + shift in waypoint_seqs for q in seqs):
+                hint = (f"a {other}-numbered mission ({'ArduPilot keeps home at seq 0' if other == 'ardupilot' else 'PX4 has no home item'}) "
+                        f"while this mission is {mission.autopilot}-numbered; export the mission and the schedule "
+                        "together with the same --autopilot")
+        raise MissionValidationError(
+            f"power schedule: {len(missing)} of {len(seqs)} rows name a seq that is no NAV_WAYPOINT of the mission "
+            f"(first: seq {missing[0]}): the schedule is for {hint}")
+    slots, slot_s = sc.time.slots, sc.time.slot_s
+    if len(schedule) not in (slots, slots + 1):
+        raise MissionValidationError(
+            f"power schedule: {len(schedule)} rows, but the scenario has T = {slots} slots ({slots} rows, or "
+            f"{slots + 1} with the end row, expected): the schedule is of another scenario")
+    off = max(abs(r.t_s - k * slot_s) for k, r in enumerate(schedule))
+    if off > 1e-3:
+        k = max(range(len(schedule)), key=lambda k: abs(schedule[k].t_s - k * slot_s))
+        raise MissionValidationError(
+            f"power schedule: row {k + 1} starts at t = {schedule[k].t_s:g} s, but the scenario's slot "
+            f"{k + 1} starts at {k * slot_s:g} s (slot_s = {slot_s:g} s): the schedule is of another scenario")
+    if home_off_m is not None and home_off_m > HOME_MISMATCH_M:
+        raise MissionValidationError(
+            f"the mission's home is {home_off_m / 1000:.1f} km from the scenario's launch site (the ground below "
+            "the TBS unless [launch] position_m), where a plan of this scenario starts: the mission and its "
+            "schedule are of another scenario (check against that one)")
+    return warnings
+
+
+def _shifted(flown: FlownTrack, lead_s: float) -> FlownTrack:
+    """A recorded track in mission time as seconds from the planned launch."""
+    events = [replace(w, reached_t_s=None if w.reached_t_s is None else w.reached_t_s + lead_s,
+                       closest_t_s=None if w.closest_t_s is None else w.closest_t_s + lead_s) for w in flown.waypoints]
+    return replace(flown, t_s=flown.t_s + lead_s, waypoints=events)
+
+
+def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
+              schedule: list | None = None, options: CheckOptions = CheckOptions(),
+              flown: FlownTrack | None = None) -> CheckResult:
+    """Fly ``mission`` against ``scenario`` and produce the check document.
+
+    ``flown`` (times in mission time, e.g. :func:`sim.monitor.read_fly_log` of a ``fly.csv``)
+    replaces the simulated flight: the check then judges what was really flown, on the plan's clock.
+    """
+    sc = scenario
+    input_warnings = match_inputs(mission, sc, schedule)
+    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    model = link_model(sc)
+    heading = options.launch_heading_deg
+    track = fly_mission(mission, frame, params, wind_en_m_s=options.wind_en_m_s, dt_s=options.dt_s,
+                        launch_heading_deg=heading, max_time_s=options.max_flight_s)
+    reasons: list[str] = []
+    notes: list[str] = list(input_warnings)
+    slot_s = model.slot_s
+    timing_tol = options.timing_tolerance_s if options.timing_tolerance_s is not None else timing_tolerance_s(slot_s)
+    xtrack_tol = options.xtrack_tolerance_m if options.xtrack_tolerance_m is not None else 2.0 * params.WP_RADIUS
+
+    # Planned times and power from the schedule
+    if schedule:
+        sched_t = np.array([r.t_s for r in schedule])
+        sched_p = np.array([r.power_w for r in schedule])
+        planned_of_seq = {}
+        for r in schedule:
+            planned_of_seq.setdefault(r.seq, r.t_s)
+        served = sched_p[: model.slots]
+        if np.max(served) > model.max_power_w * (1 + 1e-6):
+            k = int(np.argmax(served))
+            reasons.append(f"power schedule slot {k + 1}: {w_to_dbm(served[k]):.2f} dBm is above [uav] "
+                           f"max_tx_power_dbm = {sc.uav.max_tx_power_dbm:g} dBm")
+        energy_j = float(np.sum(served) * slot_s)
+        if energy_j > model.energy_budget_j * (1 + 1e-6):
+            reasons.append(f"power schedule: transmit energy {energy_j:.1f} J is above [uav] energy_budget_j = "
+                           f"{model.energy_budget_j:g} J")
+    else:
+        const_w = min(model.max_power_w, model.energy_budget_j / (model.slots * slot_s))
+        sched_t, sched_p, planned_of_seq = np.array([0.0]), np.array([const_w]), {}
+        notes.append(f"no power schedule: a constant {const_w:.3g} W = min(P_max, E0/(T*dt)) is assumed and "
+                     "waypoint times are not checked")
+    # The planned launch lead: when the mission, launched on time in calm air, reaches its first timed
+    # waypoint (the exporter's own timing, from the same model).
+    lead = _planned_lead_s(mission, frame, params, planned_of_seq, track, options)
+    if flown is not None:
+        track = _shifted(flown, lead)
+        notes.append(f"the flight judged is the recorded one ({flown.notes[0] if flown.notes else 'a log'}), on the "
+                     "plan's clock; feasibility statistics from its samples")
+    mission_t = track.t_s - lead
+
+    # Speed commands
+    for seq, speed in track.ignored_speed_commands:
+        reasons.append(f"DO_CHANGE_SPEED seq {seq}: {speed:g} m/s is outside [AIRSPEED_MIN, AIRSPEED_MAX] = "
+                       f"[{params.AIRSPEED_MIN:g}, {params.AIRSPEED_MAX:g}] m/s; ArduPlane ignores it")
+    # Commanded waypoint altitudes
+    home, items = mission_points_local(mission, frame)
+    z_lo, z_hi = sc.uav.altitude_min_m, sc.uav.altitude_max_m
+    planned_local = []
+    landing = False   # a landing sequence (from DO_LAND_START on) is recovery, not service: no altitude band
+    for seq, it, pos in items:
+        landing = landing or it.command == MAV_CMD["DO_LAND_START"]
+        if it.command != MAV_CMD["NAV_WAYPOINT"] or landing:
+            continue
+        planned_local.append(pos)
+        if pos[2] > z_hi + 1e-6:
+            reasons.append(f"waypoint seq {seq}: altitude {pos[2]:.1f} m is above [uav] altitude_max_m = {z_hi:g} m")
+        elif pos[2] < z_lo - 1e-6:
+            reasons.append(f"waypoint seq {seq}: altitude {pos[2]:.1f} m is below [uav] altitude_min_m = {z_lo:g} m")
+    planned_local = np.array(planned_local, dtype=float).reshape(-1, 3)
+
+    # Waypoints: timing, miss distance, cross-track (one reason per kind, naming the worst)
+    wps = []
+    late, missed, wide = [], [], []
+    for w in track.waypoints:
+        planned = planned_of_seq.get(w.seq)
+        reached = None if w.reached_t_s is None else w.reached_t_s - lead
+        arrival = None if w.arrival_t_s is None else w.arrival_t_s - lead
+        err = None if (planned is None or arrival is None) else arrival - planned
+        wps.append({"seq": w.seq, "planned_t_s": planned, "reached_t_s": None if reached is None else round(reached, 3),
+                    "arrival_t_s": None if arrival is None else round(arrival, 3),
+                    "planned_utc": utc_text(sc, planned), "arrival_utc": utc_text(sc, arrival),
+                    "error_s": None if err is None else round(err, 3), "closest_m": round(w.closest_m, 3),
+                    "xtrack_max_m": round(w.xtrack_max_m, 3), "xtrack_rms_m": round(w.xtrack_rms_m, 3),
+                    "reached_by": w.how or None})
+        if reached is None:
+            if flown is not None and planned is None and track.seq.size and w.seq >= int(np.max(track.seq)):
+                notes.append(f"waypoint seq {w.seq} (untimed) is beyond the recorded flight")
+                continue
+            reasons.append(f"waypoint seq {w.seq} was never reached ({track.ended})")
+            continue
+        if w.closest_m > params.WP_RADIUS:
+            missed.append((w.closest_m, w.seq))
+        if w.xtrack_max_m > xtrack_tol:
+            wide.append((w.xtrack_max_m, w.seq))
+        if err is not None and abs(err) > timing_tol:
+            late.append((abs(err), w.seq, err, planned))
+    n_wp = len(track.waypoints)
+    if missed:
+        d, seq = max(missed)
+        reasons.append(f"{len(missed)} of {n_wp} waypoints passed farther than WP_RADIUS {params.WP_RADIUS:g} m "
+                       f"(worst: seq {seq}, {d:.0f} m away): the turn is too tight for the bank limit at this speed")
+    if wide:
+        d, seq = max(wide)
+        reasons.append(f"{len(wide)} legs with cross-track error above {xtrack_tol:g} m (worst: into seq {seq}, "
+                       f"{d:.0f} m)")
+    if late:
+        a, seq, err, planned = max(late)
+        reasons.append(f"{len(late)} of {n_wp} waypoints reached more than {timing_tol:g} s off plan (worst: seq {seq} "
+                       f"{a:.1f} s {'late' if err > 0 else 'early'}, planned t = {planned:g} s)")
+    if track.ended.startswith("time limit"):
+        reasons.append(f"the flight did not finish: {track.ended}")
+
+    # Wind feasibility: the airspeed each timed leg needs for its planned ground velocity
+    wind = np.array([options.wind_en_m_s[0], options.wind_en_m_s[1], 0.0])
+    timed = sorted((planned_of_seq[seq], np.asarray(pos)) for seq, it, pos in items
+                   if it.command == MAV_CMD["NAV_WAYPOINT"] and seq in planned_of_seq)
+    wind_bad = []
+    if np.any(wind != 0) and len(timed) > 1:
+        for (t0, p0), (t1, p1) in zip(timed[:-1], timed[1:]):
+            if t1 > t0:
+                need = float(np.linalg.norm((p1 - p0) / (t1 - t0) - wind))
+                if not params.AIRSPEED_MIN <= need <= params.AIRSPEED_MAX:
+                    wind_bad.append((need, t1))
+    if wind_bad:
+        need, t1 = max(wind_bad, key=lambda x: abs(x[0] - 0.5 * (params.AIRSPEED_MIN + params.AIRSPEED_MAX)))
+        reasons.append(f"with the wind {options.wind_en_m_s[0]:g},{options.wind_en_m_s[1]:g} m/s, {len(wind_bad)} timed "
+                       f"legs need an airspeed outside [AIRSPEED_MIN, AIRSPEED_MAX] (worst: {need:.1f} m/s on the leg "
+                       f"ending at t = {t1:g} s): no speed command can keep the plan's timing")
+
+    # Flown limits
+    st = track.stats
+    v_lo, v_hi = sc.uav.speed_min_m_s, sc.uav.speed_max_m_s
+    service = (mission_t >= 0) & (mission_t <= model.slots * slot_s)
+    # the scenario's speed limits are the service's (a takeoff climbs out at full throttle)
+    if np.any(service):
+        sv_min, sv_max = float(np.min(track.airspeed_m_s[service])), float(np.max(track.airspeed_m_s[service]))
+        if sv_min < v_lo - options.speed_tolerance_m_s or sv_max > v_hi + options.speed_tolerance_m_s:
+            reasons.append(f"flown airspeed during service {sv_min:.1f}-{sv_max:.1f} m/s leaves [uav] speed limits "
+                           f"[{v_lo:g}, {v_hi:g}] m/s")
+    if np.any(service):
+        z = track.pos_local_m[service, 2]
+        alt_min, alt_max = float(np.min(z)), float(np.max(z))
+        if alt_max > z_hi + options.altitude_tolerance_m or alt_min < z_lo - options.altitude_tolerance_m:
+            reasons.append(f"flown altitude during service {alt_min:.0f}-{alt_max:.0f} m leaves [uav] altitude limits "
+                           f"[{z_lo:g}, {z_hi:g}] m by more than {options.altitude_tolerance_m:g} m")
+    else:
+        alt_min = alt_max = math.nan
+        reasons.append("the flight never reaches the service window")
+
+    # Communication along the flown path
+    comms = comms_along_track(model, mission_t, track.pos_local_m, sched_t, sched_p, step_s=options.comm_step_s)
+    sample_rate = _planned_min_rate(model, planned_local, planned_of_seq, items, sched_p, schedule)
+    guaranteed = _guaranteed_min_rate(sc, model, params, items, schedule, timing_tol)
+    planned_rate = sample_rate if guaranteed is None else guaranteed["min_rate_bps_hz"]
+    if guaranteed is not None:
+        notes.append(f"planned minimum = the rate the plan guarantees along the flown representation (every "
+                     f"instant, arrivals within {timing_tol:g} s, path within {guaranteed['position_margin_m']:.1f} m "
+                     f"of the legs): {planned_rate:.3f} bit/s/Hz; at the slot waypoints "
+                     f"{sample_rate:.3f} bit/s/Hz")
+    flown_rate = float(np.min(comms.rate_bps_hz)) if comms.t_s.size else math.nan
+    limit_dbm = sc.channel.interference_limit_dbm
+    over = comms.interference_dbm > limit_dbm + options.interference_tolerance_db
+    below = comms.rate_bps_hz < planned_rate - options.rate_tolerance_bps_hz
+    over_iv = intervals(comms.t_s, over, options.comm_step_s)
+    below_iv = intervals(comms.t_s, below, options.comm_step_s)
+    if comms.t_s.size and flown_rate < planned_rate - options.rate_tolerance_bps_hz:
+        k = int(np.argmin(comms.rate_bps_hz))
+        reasons.append(f"min rate along the flown path {flown_rate:.3f} bit/s/Hz (t = {comms.t_s[k]:g} s) is below "
+                       f"the planned minimum {planned_rate:.3f} bit/s/Hz by more than {options.rate_tolerance_bps_hz:g} "
+                       f"({sum(b - a for a, b in below_iv):.0f} s below)")
+    if over_iv:
+        worst = float(np.max(comms.interference_dbm))
+        reasons.append(f"interference at the protected user reaches {worst:.2f} dBm (> I0 = {limit_dbm:g} dBm + "
+                       f"{options.interference_tolerance_db:g} dB) for {sum(b - a for a, b in over_iv):.0f} s")
+
+    feas = {
+        "airspeed_min_m_s": round(st["v_min"], 3), "airspeed_max_m_s": round(st["v_max"], 3),
+        "dvdt_max_m_s2": round(st["dvdt_max"], 4), "bank_max_deg": round(st["bank_max_deg"], 3),
+        "bank_at_limit_s": round(st["bank_saturated_s"], 2), "turn_rate_max_deg_s": round(st["turn_rate_max_deg_s"], 3),
+        "load_factor_max": round(st["load_factor_max"], 4), "climb_max_m_s": round(st["climb_max"], 3),
+        "sink_max_m_s": round(st["sink_max"], 3), "service_altitude_min_m": round(alt_min, 2),
+        "service_altitude_max_m": round(alt_max, 2),
+    }
+    doc = {
+        "schema": SCHEMA,
+        "verdict": "FAIL" if reasons else "PASS",
+        "reasons": reasons,
+        "notes": notes,
+        "waypoints": wps,
+        "min_rate_flown_bps_hz": None if math.isnan(flown_rate) else round(flown_rate, 6),
+        "min_rate_planned_bps_hz": None if math.isnan(planned_rate) else round(planned_rate, 6),
+        "min_rate_planned_at_samples_bps_hz": None if math.isnan(sample_rate) else round(sample_rate, 6),
+        "guarantee": guaranteed,
+        "min_snr_flown_db": round(float(np.min(comms.snr_db)), 4) if comms.t_s.size else None,
+        "intervals": {"interference_above_limit_s": over_iv, "rate_below_planned_s": below_iv},
+        "feasibility": feas,
+        "launch_lead_s": round(lead, 3),
+        "start_utc": utc_text(sc, 0.0),
+        "launch_utc": utc_text(sc, -lead),
+        "flight": {"ended": track.ended, "duration_s": round(float(track.t_s[-1]) if track.t_s.size else 0.0, 3),
+                   "steps": track.steps, "dt_s": track.dt_s},
+        "parameters": params.as_dict(),
+        "tolerances": {"rate_bps_hz": options.rate_tolerance_bps_hz,
+                       "interference_db": options.interference_tolerance_db, "timing_s": timing_tol,
+                       "xtrack_m": xtrack_tol, "altitude_m": options.altitude_tolerance_m,
+                       "speed_m_s": options.speed_tolerance_m_s, "miss_m": params.WP_RADIUS},
+        "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(options).items()},
+        "scenario": scenario_to_dict(sc),
+    }
+    return CheckResult(doc=doc, track=track, comms=comms, mission_t_s=mission_t, planned_local_m=planned_local,
+                       reasons=reasons, start_unix_s=sc.start_unix_s)
+
+
+def _guaranteed_min_rate(sc: Scenario, model, params: GuidanceParams, items, schedule, timing_tol: float):
+    """The minimum an ``autopilot``-model mission guarantees on its flown representation
+    (:mod:`uavplan.optimise.flown`), recomputed from the mission's timed waypoints and the schedule's power;
+    None for other missions (a ``paper``-model scenario, or no T + 1 timed waypoints)."""
+    if sc.flight.model != "autopilot" or not schedule or len(schedule) != model.slots + 1:
+        return None
+    from uavplan.optimise.flown import FlownRepresentation
+
+    from uavplan.arduplane.envelope import flight_envelope
+
+    pos_of_seq = {seq: pos for seq, it, pos in items if it.command == MAV_CMD["NAV_WAYPOINT"]}
+    rows = sorted(schedule, key=lambda r: r.t_s)
+    if any(r.seq not in pos_of_seq for r in rows):
+        return None
+    waypoints = np.array([pos_of_seq[r.seq] for r in rows], dtype=float)
+    try:
+        envelope = replace(flight_envelope(sc, params), timing_margin_s=timing_tol)
+    except ValueError:
+        return None
+    rep = FlownRepresentation(model, envelope)
+    power = np.array([r.power_w for r in rows[: model.slots]])
+    q = float(np.min(rep.guaranteed_snr(waypoints, power)))
+    interference = rep.worst_interference_w(waypoints, power)
+    return {"min_rate_bps_hz": round(float(ergodic_rate(q, model.rician_k)), 6),
+            "min_snr_db": round(float(lin_to_db(q)), 4),
+            "max_interference_dbm": round(float(w_to_dbm(np.max(interference))), 4),
+            "timing_margin_s": timing_tol, "position_margin_m": round(envelope.position_margin_m, 3)}
+
+
+def _planned_min_rate(model, planned_local, planned_of_seq, items, sched_p, schedule) -> float:
+    """Min end-to-end rate at the planned waypoint of each slot, with the planned power."""
+    if not schedule:
+        return math.nan
+    pos_of_seq = {seq: pos for seq, it, pos in items if it.command == MAV_CMD["NAV_WAYPOINT"]}
+    rates = []
+    for k, r in enumerate(schedule[: model.slots]):
+        pos = pos_of_seq.get(r.seq)
+        if pos is None:
+            continue
+        pos = np.asarray(pos, dtype=float)
+        slot = min(int(round(r.t_s / model.slot_s)), model.slots - 1)
+        snr = r.power_w * model.access_coef[slot] * np.linalg.norm(pos - model.ship_m[slot]) ** -model.exponent
+        if model.backhaul_kind == "tbs":
+            bh = model.backhaul_coef[slot] * np.linalg.norm(pos - model.tbs_m) ** -model.exponent
+        else:
+            bh = model.satellite_backhaul_snr
+        rates.append(float(min(ergodic_rate(snr, model.rician_k), ergodic_rate(bh, model.rician_k))))
+    return min(rates) if rates else math.nan
+
+
+def write_check_outputs(directory: Path, result: CheckResult, scenario: Scenario) -> None:
+    """``check.json``, ``track.csv`` and ``check.png`` into ``directory``."""
+    from uavplan.output import dump_json
+
+    frame = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_amsl_m)
+    (Path(directory) / "check.json").write_text(dump_json(result.doc, indent=1) + "\n", encoding="utf-8")
+    (Path(directory) / "track.csv").write_text(write_track_csv(result, frame), encoding="utf-8")
+    plot_check(result, scenario, Path(directory) / "check.png")
+
+
+def write_track_csv(result: CheckResult, frame: LocalFrame, *, every_s: float = 0.5) -> str:
+    """``track.csv``: t_s (mission time), lat_deg, lon_deg, alt_amsl_m, airspeed_m_s, bank_deg, seq
+    (and utc, with the scenario's ``[time] start_utc``)."""
+    from uavplan.voyage.tracks import datetime_text
+
+    tr = result.track
+    if tr.t_s.size == 0:
+        return "t_s,lat_deg,lon_deg,alt_amsl_m,airspeed_m_s,bank_deg,seq\n"
+    stride = max(1, int(round(every_s / (tr.t_s[1] - tr.t_s[0]))) if tr.t_s.size > 1 else 1)
+    idx = np.arange(0, tr.t_s.size, stride)
+    geo = frame.pos_local_to_geodetic(tr.pos_local_m[idx])
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    start = result.start_unix_s
+    w.writerow(["t_s", "lat_deg", "lon_deg", "alt_amsl_m", "airspeed_m_s", "bank_deg", "seq"]
+               + (["utc"] if start is not None else []))
+    mt = result.mission_t_s[idx]
+    for k, i in enumerate(idx):
+        w.writerow([f"{mt[k]:.2f}", f"{geo[k, 0]:.8f}", f"{geo[k, 1]:.8f}", f"{geo[k, 2]:.2f}",
+                    f"{tr.airspeed_m_s[i]:.3f}", f"{tr.bank_deg[i]:.3f}", int(tr.seq[i])]
+                   + ([datetime_text(start + mt[k], millis=True)] if start is not None else []))
+    return buf.getvalue()
+
+
+def plot_check(result: CheckResult, scenario: Scenario, path: Path) -> None:
+    """``check.png``: flown vs planned track, altitude, rate and interference over time, speed and bank."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from uavplan.app.plots import label_axes
+
+    tr, cm, doc = result.track, result.comms, result.doc
+    mt = result.mission_t_s
+    fig, axes = plt.subplots(2, 3, figsize=(17, 9))
+    ax = axes[0, 0]
+    ax.plot(tr.pos_local_m[:, 0] / 1e3, tr.pos_local_m[:, 1] / 1e3, "g-", lw=1, label="flown")
+    if result.planned_local_m.size:
+        ax.plot(result.planned_local_m[:, 0] / 1e3, result.planned_local_m[:, 1] / 1e3, "ko--", ms=3, lw=0.8,
+                label="planned waypoints")
+    ship = np.array([scenario.ship.start_m, scenario.ship.end_m]) / 1e3
+    ax.plot(ship[:, 0], ship[:, 1], "b-", lw=2, label="ship track")
+    ax.plot(tr.home_local_m[0] / 1e3, tr.home_local_m[1] / 1e3, "k^", label="home")
+    label_axes(ax, "x east [km]", "y north [km]", "track, local frame")
+    ax = axes[0, 1]
+    ax.plot(mt, tr.pos_local_m[:, 2], "g-", lw=1, label="flown")
+    ax.axhline(scenario.uav.altitude_min_m, color="gray", ls="--", lw=1, label="z limits")
+    ax.axhline(scenario.uav.altitude_max_m, color="gray", ls="--", lw=1)
+    ax.axvspan(0, scenario.duration_s, color="y", alpha=0.1, label="service")
+    label_axes(ax, "mission time [s] (0 = service start)", "z up [m]", "altitude")
+    ax = axes[0, 2]
+    ax.plot(mt, tr.airspeed_m_s, "g-", lw=1, label="airspeed")
+    ax.axhline(scenario.uav.speed_min_m_s, color="gray", ls="--", lw=1)
+    ax.axhline(scenario.uav.speed_max_m_s, color="gray", ls="--", lw=1)
+    ax.set_xlabel("mission time [s]")
+    ax.set_ylabel("airspeed [m/s]")
+    ax2 = ax.twinx()
+    ax2.plot(mt, tr.bank_deg, "m-", lw=0.6, alpha=0.7, label="bank")
+    ax2.set_ylabel("bank [deg]")
+    ax.set_title("speed and bank")
+    ax.grid(alpha=0.3)
+    ax = axes[1, 0]
+    ax.plot(cm.t_s, cm.rate_bps_hz, "g-", lw=1, label="flown (end-to-end)")
+    if doc["min_rate_planned_bps_hz"] is not None:
+        ax.axhline(doc["min_rate_planned_bps_hz"], color="k", ls="--", lw=1, label="planned minimum")
+    label_axes(ax, "mission time [s]", "ergodic rate [bit/s/Hz]", f"rate: flown min {doc['min_rate_flown_bps_hz']} vs planned {doc['min_rate_planned_bps_hz']}")
+    ax = axes[1, 1]
+    ax.plot(cm.t_s, cm.interference_dbm, "r-", lw=1, label="interference")
+    ax.axhline(scenario.channel.interference_limit_dbm, color="k", ls="--", lw=1, label="I0")
+    label_axes(ax, "mission time [s]", "interference [dBm]", "interference at the protected user")
+    ax = axes[1, 2]
+    errs = [(w["seq"], w["error_s"]) for w in doc["waypoints"] if w["error_s"] is not None]
+    if errs:
+        ax.bar([str(s) for s, _ in errs], [e for _, e in errs], color="c")
+    ax.set_xlabel("waypoint seq")
+    ax.set_ylabel("arrival - plan [s]")
+    ax.set_title("waypoint timing")
+    ax.grid(alpha=0.3)
+    fig.suptitle(f"uavplan check — {doc['verdict']}" + (f": {doc['reasons'][0][:110]}" if doc["reasons"] else ""))
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

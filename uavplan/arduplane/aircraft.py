@@ -1,0 +1,107 @@
+"""Kinematic fixed-wing state and one integration step (explicit Euler), flown with the laws of
+:mod:`uavplan.arduplane` (TECS speed and height, roll response, NAV_TAKEOFF).
+
+Position (north, east, up; local frame, m), true airspeed, heading from north (clockwise), bank
+(positive turns right) and climb rate.  ``heading' = g tan(bank) / V`` (coordinated turn,
+radius ``V^2 / (g tan(bank))``); the ground velocity is the air velocity
+``V cos(gamma) (cos psi, sin psi)`` plus the wind.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from uavplan.model.vehicle import AutopilotParams
+from uavplan.arduplane.takeoff import TakeoffRoll
+from uavplan.arduplane.tecs import G_M_S2, HeightDemand, SpeedLoop, climb_rate_m_s, eas2tas
+
+__all__ = ["Aircraft"]
+
+
+@dataclass
+class Aircraft:
+    """The simulated aircraft."""
+
+    north_m: float
+    east_m: float
+    up_m: float
+    speed: SpeedLoop
+    heading_rad: float
+    bank_rad: float = 0.0
+    climb_m_s: float = 0.0
+    height: HeightDemand | None = None
+    takeoff: TakeoffRoll | None = field(default=None)
+    datum_amsl_m: float = 0.0     # altitude of the local frame's z = 0 above mean sea level
+    _ratio_alt_m: float = field(default=math.inf, repr=False)
+    _ratio: float = field(default=1.0, repr=False)
+
+    def eas2tas(self, p: AutopilotParams) -> float:
+        """TAS/EAS here, recomputed every 2 m of height."""
+        if abs(self.up_m - self._ratio_alt_m) > 2.0:
+            self._ratio_alt_m = self.up_m
+            self._ratio = eas2tas(p, self.datum_amsl_m + self.up_m)
+        return self._ratio
+
+    @property
+    def equivalent_airspeed_m_s(self) -> float:
+        """The airspeed ArduPlane reports and commands refer to [m/s]."""
+        return self.speed.airspeed_m_s / self._ratio
+
+    @property
+    def airspeed_m_s(self) -> float:
+        return self.speed.airspeed_m_s
+
+    def ground_velocity(self, wind_n_m_s: float, wind_e_m_s: float) -> tuple[float, float]:
+        """(north, east) ground velocity [m/s]."""
+        v = self.speed.airspeed_m_s
+        ratio = self.climb_m_s / v if v > 0 else 0.0
+        cos_g = math.sqrt(max(0.0, 1.0 - ratio * ratio))
+        return (v * cos_g * math.cos(self.heading_rad) + wind_n_m_s,
+                v * cos_g * math.sin(self.heading_rad) + wind_e_m_s)
+
+    def start_takeoff(self) -> None:
+        self.takeoff = TakeoffRoll()
+        self.height = None
+
+    def end_takeoff(self, p: AutopilotParams) -> None:
+        """TECS takes over: its height demand starts here, with the post-takeoff offset."""
+        self.takeoff = None
+        self.height = HeightDemand.at(self.up_m, climb_m_s=self.climb_m_s, p=p)
+
+    def step(self, p: AutopilotParams, *, bank_demand_rad: float, airspeed_target_m_s: float,
+             height_target_m: float, ground_vel: tuple[float, float], dt_s: float,
+             roll_limit_rad: float, roll_rate_rad_s: float) -> tuple[float, float]:
+        """Advance by ``dt_s``; returns (dV/dt [m/s^2], heading rate [rad/s])."""
+        phi_dem = max(-roll_limit_rad, min(roll_limit_rad, bank_demand_rad))
+        phidot = (phi_dem - self.bank_rad) / p.RLL2SRV_TCONST
+        phidot = max(-roll_rate_rad_s, min(roll_rate_rad_s, phidot))
+        self.bank_rad += phidot * dt_s
+        psidot = G_M_S2 * _turn_factor(p, self.bank_rad) / max(self.speed.airspeed_m_s, 1.0)
+        if self.takeoff is not None:
+            if not self.takeoff.airborne:
+                psidot, self.bank_rad = 0.0, 0.0  # on the ground: no turning, wings level
+            dvdt, self.climb_m_s = self.takeoff.step(p, self.speed.airspeed_m_s, self.climb_m_s, dt_s)
+            self.speed.airspeed_m_s += dvdt * dt_s
+            # TECS resets TAS_dem_adj to the demand during a takeoff
+            self.speed.demand_m_s = min(max(airspeed_target_m_s, p.AIRSPEED_MIN), p.AIRSPEED_MAX) * self.eas2tas(p)
+        else:
+            dvdt = self.speed.step(p, airspeed_target_m_s, dt_s, self.eas2tas(p))
+            if self.height is None:
+                self.height = HeightDemand.at(self.up_m)
+            demand_m, rate_m_s = self.height.step(p, height_target_m, dt_s)
+            self.climb_m_s = climb_rate_m_s(p, self.up_m, demand_m, rate_m_s, self.speed.airspeed_m_s)
+        self.heading_rad += psidot * dt_s
+        self.up_m += self.climb_m_s * dt_s
+        self.north_m += ground_vel[0] * dt_s
+        self.east_m += ground_vel[1] * dt_s
+        return dvdt, psidot
+
+
+
+def _turn_factor(p: AutopilotParams, bank_rad: float) -> float:
+    """Horizontal acceleration over g in a bank: ``n sin(bank)`` with the load factor
+    ``n = 1 + PERF_TURN_LOAD (1/cos(bank) - 1)`` (1: coordinated, ``tan(bank)``; 0: lift equal to
+    the weight, ``sin(bank)``, as ArduPilot SITL's plane flies)."""
+    load = 1.0 + p.PERF_TURN_LOAD * (1.0 / math.cos(bank_rad) - 1.0)
+    return load * math.sin(bank_rad)

@@ -1,0 +1,181 @@
+"""The planner's flight envelope, from the autopilot model (:mod:`uavplan.arduplane`).
+
+:func:`flight_envelope` turns the vehicle's ArduPilot parameters and the scenario into the
+limits of the ``autopilot`` flight model (:class:`uavplan.optimise.flown.FlightEnvelope`):
+
+* **speeds** — leg speeds are true airspeeds, commands are equivalent airspeeds: a leg at
+  altitude z needs ``EAS = TAS / EAS2TAS(z)`` inside [AIRSPEED_MIN * 1.05, AIRSPEED_MAX]
+  (5 % above the minimum: TECS raises its floor by ``sqrt(load factor)`` in a bank), for any
+  planned altitude, with the largest speed change to spare at both ends (the exporter
+  over-commands to compensate TECS's ramp) — and inside the scenario's [speed_min_m_s,
+  speed_max_m_s];
+* **speed change** per waypoint — what TECS's demand ramp (the slower of
+  ``0.5 g TECS_CLMB_MAX / V`` and ``0.5 g TECS_SINK_MIN / V`` at the top speed) completes in
+  SPEED_CHANGE_FRACTION of a slot;
+* **turn** per waypoint — ``[flight] turn_max_deg``, and no more than the bank limit allows in
+  half a slot at the top speed (turn rate ``g n sin(ROLL_LIMIT_DEG) / V``, ``n`` the load factor
+  the airframe pulls, :mod:`uavplan.arduplane.aircraft`);
+* **climb / sink** per leg — CLIMB_FRACTION of TECS_CLMB_MAX / TECS_SINK_MAX;
+* **timing margin** tau — ``[flight] timing_margin_s`` (default: the check's waypoint timing
+  tolerance, ``max(5 s, 10 % of a slot)``);
+* **position margin** eps — *measured*: the simulator flies a probe mission at the slowest and
+  the fastest leg speed, every waypoint turning by the most the limits allow with the largest
+  speed change and climb, with the exporter's own speed commands, and eps is the largest
+  distance between the flown position and the nearest point the plan puts the UAV at within
+  +-tau (corner cutting, overshoot and altitude lag together), plus 1 m.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from uavplan.frames import LocalFrame
+from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
+from uavplan.model.vehicle import AutopilotParams
+from uavplan.arduplane.tecs import G_M_S2, eas2tas, speed_rate_limits_m_s2
+from uavplan.optimise.flown import FlightEnvelope
+from uavplan.model.scenario import Scenario
+
+from uavplan.arduplane.flight import fly_mission
+from uavplan.arduplane.timing import leg_speed_commands, settled_tas_m_s
+
+__all__ = ["flight_envelope", "probe_deviation_m", "SPEED_CHANGE_FRACTION", "CLIMB_FRACTION", "EAS_FLOOR_FACTOR"]
+
+SPEED_CHANGE_FRACTION = 0.5
+CLIMB_FRACTION = 0.5
+EAS_FLOOR_FACTOR = 1.05
+PROBE_LEGS = 8
+
+
+def _default_timing_margin_s(slot_s: float) -> float:
+    return max(5.0, 0.1 * slot_s)
+
+
+def _speeds(scenario: Scenario, p: AutopilotParams, headroom_m_s: float) -> tuple[float, float]:
+    datum = scenario.origin.alt_amsl_m
+    z_lo, z_hi = scenario.uav.altitude_min_m, scenario.uav.altitude_max_m
+    v_lo = max(scenario.uav.speed_min_m_s, EAS_FLOOR_FACTOR * p.AIRSPEED_MIN * eas2tas(p, datum + z_hi) + headroom_m_s)
+    v_hi = min(scenario.uav.speed_max_m_s, p.AIRSPEED_MAX * eas2tas(p, datum + z_lo) - headroom_m_s)
+    return v_lo, v_hi
+
+
+def flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvelope:
+    """The autopilot model's limits for this scenario and vehicle (see the module docstring)."""
+    fl = scenario.flight
+    dt = scenario.time.slot_s
+    v_lo, v_hi = _speeds(scenario, params, 0.0)
+    change = 0.0
+    for _ in range(50):
+        # a speed change is compensated by over-commanding (uavplan.arduplane.timing): leave that much headroom
+        # inside the airspeed range (a fixed point: the change allowed grows as the top speed drops)
+        up, down = speed_rate_limits_m_s2(params, max(v_hi, 1.0))
+        new_change = SPEED_CHANGE_FRACTION * dt * min(up, down)
+        v_lo, v_hi = _speeds(scenario, params, new_change)
+        if abs(new_change - change) < 1e-9:
+            break
+        change = new_change
+    if not v_lo < v_hi:
+        raise ValueError(f"no leg speed fits both the scenario's speed limits and the autopilot's airspeed range "
+                         f"(true airspeeds {v_lo:.1f} > {v_hi:.1f} m/s)")
+    tau = _default_timing_margin_s(dt) if fl.timing_margin_s == "auto" else float(fl.timing_margin_s)
+    # the heading change the bank limit allows in half a slot at the top speed (turn rate g n sin(bank)/V)
+    bank = math.radians(params.ROLL_LIMIT_DEG)
+    load = 1.0 + params.PERF_TURN_LOAD * (1.0 / math.cos(bank) - 1.0)
+    turn_deg = min(fl.turn_max_deg, math.degrees(G_M_S2 * load * math.sin(bank) / v_hi * 0.5 * dt))
+    base = FlightEnvelope(speed_min_m_s=v_lo, speed_max_m_s=v_hi,
+                          speed_change_m_s=change,
+                          turn_max_deg=turn_deg, climb_max_m_s=CLIMB_FRACTION * params.TECS_CLMB_MAX,
+                          sink_max_m_s=CLIMB_FRACTION * params.TECS_SINK_MAX, timing_margin_s=min(tau, 10 * dt),
+                          position_margin_m=0.0)
+    if fl.position_margin_m == "auto":
+        eps = max(probe_deviation_m(scenario, params, base, v) for v in (v_lo, v_hi)) + 1.0
+    else:
+        eps = float(fl.position_margin_m)
+    return FlightEnvelope(**{**base.as_dict(), "position_margin_m": eps})
+
+
+def _probe_waypoints(env: FlightEnvelope, speed_m_s: float, slot_s: float, z0_m: float,
+                     alt_slope_min_m: float = 0.0) -> np.ndarray:
+    """A zig-zag at the limits: every waypoint turns by the most allowed, the speed alternates by the
+    largest change; over the first half the altitude climbs and sinks at the limits, over the second
+    by steps just below ALT_SLOPE_MIN, which ArduPlane does not slope along the leg but climbs at
+    once (local east, north, up [m])."""
+    chord = 2.0 * env.speed_min_m_s * slot_s * math.sin(math.radians(env.turn_max_deg) / 2.0)
+    pts = [np.array([0.0, 0.0, z0_m])]
+    heading = 0.0
+    speeds = [speed_m_s, max(env.speed_min_m_s, min(env.speed_max_m_s, speed_m_s + env.speed_change_m_s
+                                                    * (1 if speed_m_s < env.speed_max_m_s else -1)))]
+    for k in range(PROBE_LEGS):
+        v = speeds[k % 2]
+        turn = 2.0 * math.asin(min(1.0, chord / (2.0 * v * slot_s)))
+        heading += turn if k % 2 else -turn
+        up = (k // 2) % 2 == 0
+        dz = (env.climb_max_m_s if up else -env.sink_max_m_s) * slot_s
+        if k >= PROBE_LEGS // 2 and alt_slope_min_m > 0:
+            dz = math.copysign(min(abs(dz), 0.9 * alt_slope_min_m), dz)
+        horiz = math.sqrt(max((v * slot_s) ** 2 - dz ** 2, 1.0))
+        prev = pts[-1]
+        pts.append(prev + np.array([horiz * math.sin(heading), horiz * math.cos(heading), dz]))
+    return np.array(pts)
+
+
+def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEnvelope, speed_m_s: float) -> float:
+    """Largest distance [m] between the simulated flight of a limit-case mission and the plan's
+    positions within +-tau of the same instant (see the module docstring)."""
+    dt = scenario.time.slot_s
+    datum = scenario.origin.alt_amsl_m
+    z0 = 0.5 * (scenario.uav.altitude_min_m + scenario.uav.altitude_max_m)
+    wps = _probe_waypoints(env, speed_m_s, dt, z0, params.ALT_SLOPE_MIN)
+    d0 = wps[1] - wps[0]
+    lead = wps[0] - d0 / np.linalg.norm(d0) * max(4.0 * speed_m_s * dt, 3000.0)
+    allpts = np.vstack([lead, wps])
+    lengths = np.linalg.norm(np.diff(allpts, axis=0), axis=1)
+    times = np.concatenate([[lengths[0] / speed_m_s], np.full(PROBE_LEGS, dt)])
+    frame = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, datum)
+    u0 = speed_m_s / eas2tas(params, datum + z0)
+    cmds, _ = leg_speed_commands(params, lengths, times, datum + allpts[:, 2],
+                                 start_tas_m_s=settled_tas_m_s(params, u0, datum + z0),
+                                 max_overcommand_m_s=env.speed_change_m_s)
+    items = []
+    start_geo = frame.local_to_geodetic(*(lead - 2.0 * d0 / np.linalg.norm(d0) * speed_m_s))
+    items.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=MAV_FRAME["GLOBAL"],
+                             latitude_deg=float(start_geo[0]), longitude_deg=float(start_geo[1]),
+                             altitude_m=float(start_geo[2])))
+    for k, pt in enumerate(allpts):
+        if k > 0:
+            items.append(MissionItem(command=MAV_CMD["DO_CHANGE_SPEED"], frame=MAV_FRAME["MISSION"], param1=0.0,
+                                     param2=float(cmds[k - 1]), param3=-1.0))
+        lat, lon, alt = frame.local_to_geodetic(*pt)
+        items.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=MAV_FRAME["GLOBAL"], latitude_deg=float(lat),
+                                 longitude_deg=float(lon), altitude_m=float(alt)))
+    home_lat, home_lon, _ = frame.local_to_geodetic(*(lead - 3.0 * d0 / np.linalg.norm(d0) * speed_m_s))
+    mission = Mission(items=tuple(items), home=home_item(float(home_lat), float(home_lon), datum + z0),
+                      autopilot="px4")
+    p = AutopilotParams(**{**params.as_dict(), "AIRSPEED_CRUISE": min(max(u0, params.AIRSPEED_MIN),
+                                                                     params.AIRSPEED_MAX)})
+    track = fly_mission(mission, frame, p, record_every=1)
+    seq_c0 = 3  # items: start wp (0), lead-in wp (1), speed (2), c_0 (3)
+    ev = {w.seq: w for w in track.waypoints}
+    if seq_c0 not in ev or ev[seq_c0].arrival_t_s is None:
+        return float("inf")
+    t0 = ev[seq_c0].arrival_t_s
+    plan_t = t0 + np.arange(PROBE_LEGS + 1) * dt
+    tau = env.timing_margin_s
+    fine_t = np.arange(t0 - tau, plan_t[-1] + tau, 0.1)
+    fine = np.column_stack([np.interp(fine_t, plan_t, wps[:, i], left=np.nan, right=np.nan) for i in range(3)])
+    # outside [t_0, t_K] the plan continues on the first / last leg's line
+    before, after = fine_t < plan_t[0], fine_t > plan_t[-1]
+    fine[before] = wps[0] + (fine_t[before] - plan_t[0])[:, None] * (wps[1] - wps[0]) / dt
+    fine[after] = wps[-1] + (fine_t[after] - plan_t[-1])[:, None] * (wps[-1] - wps[-2]) / dt
+    sel = (track.t_s >= t0) & (track.t_s <= plan_t[-1])
+    flown = track.pos_local_m[sel]
+    ft = track.t_s[sel]
+    worst = 0.0
+    half = int(round(tau / 0.1))
+    for i in range(0, len(ft), 5):
+        j = int(round((ft[i] - fine_t[0]) / 0.1))
+        window = fine[max(0, j - half): j + half + 1]
+        worst = max(worst, float(np.min(np.linalg.norm(window - flown[i], axis=1))))
+    return worst

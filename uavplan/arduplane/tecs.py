@@ -1,0 +1,140 @@
+"""Longitudinal control like ArduPlane's TECS (``libraries/AP_TECS/AP_TECS.cpp``), reduced to
+what shapes a flown path and its timing.
+
+Speed (``_update_speed_demand``): the commanded airspeed is clamped to [AIRSPEED_MIN,
+AIRSPEED_MAX]; the demand TECS works with, ``TAS_dem_adj``, moves towards it no faster than
+``+0.5*g*TECS_CLMB_MAX/V`` and ``-0.5*g*TECS_SINK_MIN/V`` ("50 % of the maximum energy rate").  TECS feeds the demand's rate forward, so the airspeed follows the
+ramp itself; an error between airspeed and demand (after a takeoff at full throttle, say)
+decays through both energy loops, the throttle's (total energy) and the pitch's (energy
+balance), each with TECS_TIME_CONST, i.e. with ``TECS_TIME_CONST/2``.
+
+Height (``_update_height_demand``): the waypoint's target height (sloped along the leg, see
+:func:`slope_target_m`) is averaged over two samples, rate limited to
+[-TECS_SINK_MAX, TECS_CLMB_MAX], and low-pass filtered with TECS_HDEM_TCONST; the filtered
+demand's rate is fed forward and the height error corrected with TECS_TIME_CONST.  The climb
+rate is limited by TECS_CLMB_MAX / TECS_SINK_MAX and the pitch limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from uavplan.model.vehicle import AutopilotParams
+
+__all__ = ["G_M_S2", "eas2tas", "speed_rate_limits_m_s2", "SpeedLoop", "HeightDemand", "climb_rate_m_s", "slope_target_m"]
+
+SPEED_ERROR_TCONST_FRACTION = 0.25
+"""An airspeed error decays with this fraction of TECS_TIME_CONST (see the module docstring)."""
+
+G_M_S2 = 9.80665
+"""Standard gravity [m/s^2] (ArduPilot's GRAVITY_MSS)."""
+
+
+ISA_LAPSE_K_M = 0.0065
+ISA_GAS_CONSTANT = 287.26
+SSL_AIR_DENSITY = 1.225
+SSL_PRESSURE_PA = 101325.0
+ISA_TEMPERATURE_C = 15.0
+
+
+def eas2tas(p: AutopilotParams, alt_amsl_m: float) -> float:
+    """True over equivalent airspeed at ``alt_amsl_m`` (``AP_Baro::get_EAS2TAS``).
+
+    Airspeed commands, AIRSPEED_MIN/MAX and the airspeed ArduPlane reports are equivalent
+    airspeeds (EAS); the aircraft moves through the air at the true airspeed
+    ``TAS = EAS * sqrt(rho_0 / rho)``: +1.5 % at 1 km, +16 % at 3 km.  Pressure from the ISA
+    standard atmosphere, temperature from BARO_GND_TEMP (15 degC, the ISA, when 0) with the
+    ISA lapse rate; times PERF_TAS_RATIO, the airframe's airspeed-sensor calibration error
+    (ArduPilot SITL's plane flies about 1 % faster than its EAS2TAS model says).
+    """
+    h = max(min(alt_amsl_m, 11000.0), -500.0)
+    pressure = SSL_PRESSURE_PA * (1.0 - ISA_LAPSE_K_M * h / 288.15) ** 5.25588
+    ground_c = p.BARO_GND_TEMP if p.BARO_GND_TEMP != 0.0 else ISA_TEMPERATURE_C
+    temp_k = ground_c + 273.15 - ISA_LAPSE_K_M * h
+    return p.PERF_TAS_RATIO * math.sqrt(SSL_AIR_DENSITY / (pressure / (ISA_GAS_CONSTANT * temp_k)))
+
+
+def speed_rate_limits_m_s2(p: AutopilotParams, airspeed_m_s: float) -> tuple[float, float]:
+    """(acceleration, deceleration) limits [m/s^2] of TECS's speed demand at this airspeed."""
+    v = max(airspeed_m_s, 1.0)
+    return 0.5 * G_M_S2 * p.TECS_CLMB_MAX / v, 0.5 * G_M_S2 * p.TECS_SINK_MIN / v
+
+
+@dataclass
+class SpeedLoop:
+    """TECS's rate-limited speed demand and the airspeed that follows it.
+
+    demand_m_s : float — ``TAS_dem_adj``, true airspeed [m/s]
+    airspeed_m_s : float — the aircraft's true airspeed [m/s]
+    """
+
+    demand_m_s: float
+    airspeed_m_s: float
+
+    def step(self, p: AutopilotParams, target_eas_m_s: float, dt_s: float, eas2tas_ratio: float = 1.0) -> float:
+        """Advance by ``dt_s`` towards the commanded (equivalent) airspeed; returns dV/dt [m/s^2].
+
+        The state is in true airspeed: the command and its limits are converted with ``eas2tas_ratio``.
+        """
+        target = min(max(target_eas_m_s, p.AIRSPEED_MIN), p.AIRSPEED_MAX) * eas2tas_ratio
+        up, down = speed_rate_limits_m_s2(p, self.airspeed_m_s)
+        delta = target - self.demand_m_s
+        rate = max(-down, min(up, delta / dt_s))
+        self.demand_m_s += rate * dt_s
+        dvdt = rate + (self.demand_m_s - self.airspeed_m_s) / (SPEED_ERROR_TCONST_FRACTION * p.TECS_TIME_CONST)
+        self.airspeed_m_s += dvdt * dt_s
+        return dvdt
+
+
+def slope_target_m(p: AutopilotParams, prev_alt_m: float, next_alt_m: float, proportion: float) -> float:
+    """ArduPlane's target altitude along a leg (``setup_alt_slope`` / ``set_target_altitude_proportion``).
+
+    The target moves linearly from the previous waypoint's altitude to the next one's with
+    the fraction of the leg flown, unless the change is smaller than ALT_SLOPE_MIN, in which
+    case the next altitude is the target at once.
+    """
+    offset = next_alt_m - prev_alt_m
+    if p.ALT_SLOPE_MIN <= 0 or abs(offset) < p.ALT_SLOPE_MIN:
+        return next_alt_m
+    frac = min(max(proportion, 0.0), 1.0)
+    return next_alt_m - offset * (1.0 - frac)
+
+
+@dataclass
+class HeightDemand:
+    """TECS's height demand: two-point average, rate limit, first-order filter (TECS_HDEM_TCONST)."""
+
+    input_prev_m: float
+    rate_limited_m: float
+    filtered_m: float
+    post_takeoff_offset_m: float = 0.0
+
+    @classmethod
+    def at(cls, height_m: float, *, climb_m_s: float = 0.0, p: AutopilotParams | None = None) -> "HeightDemand":
+        """A demand starting at ``height_m``; after a takeoff TECS adds ``climb * TECS_HDEM_TCONST``
+        (decaying with the filter) so the aircraft does not push its nose down to level off."""
+        offset = climb_m_s * p.TECS_HDEM_TCONST if p is not None else 0.0
+        return cls(input_prev_m=height_m, rate_limited_m=height_m, filtered_m=height_m,
+                   post_takeoff_offset_m=offset)
+
+    def step(self, p: AutopilotParams, target_m: float, dt_s: float) -> tuple[float, float]:
+        """(height demand [m], its rate [m/s]) after ``dt_s`` with the waypoint target ``target_m``."""
+        avg = 0.5 * (target_m + self.input_prev_m)
+        self.input_prev_m = target_m
+        step_m = avg - self.rate_limited_m
+        self.rate_limited_m += max(-p.TECS_SINK_MAX * dt_s, min(p.TECS_CLMB_MAX * dt_s, step_m))
+        tconst = max(p.TECS_HDEM_TCONST, dt_s)
+        rate = (self.rate_limited_m - self.filtered_m) / tconst
+        coef = min(dt_s / (dt_s + tconst), 1.0)
+        self.filtered_m = self.rate_limited_m * coef + (1.0 - coef) * self.filtered_m
+        self.post_takeoff_offset_m *= 1.0 - coef
+        return self.filtered_m + self.post_takeoff_offset_m, rate
+
+
+def climb_rate_m_s(p: AutopilotParams, height_m: float, demand_m: float, demand_rate_m_s: float,
+                   airspeed_m_s: float) -> float:
+    """dh/dt [m/s]: the demand's rate fed forward plus the height error over TECS_TIME_CONST, limited."""
+    up = min(p.TECS_CLMB_MAX, airspeed_m_s * math.sin(math.radians(p.PTCH_LIM_MAX_DEG)))
+    down = min(p.TECS_SINK_MAX, airspeed_m_s * math.sin(math.radians(-p.PTCH_LIM_MIN_DEG)))
+    return max(-down, min(up, demand_rate_m_s + (demand_m - height_m) / p.TECS_TIME_CONST))

@@ -1,0 +1,131 @@
+"""Mission timing from the autopilot model: when a launched mission reaches its waypoints.
+
+The exporter times its launch with :func:`time_to_waypoint_s` and the check reads the planned
+launch lead back the same way, so both use the simulator's own flight of the mission — takeoff
+at full throttle along the launch heading, the turn onto the transit, the climb spread along
+it — and not a second, simpler formula.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from uavplan.frames import LocalFrame
+from uavplan.arduplane.mission import Mission
+from uavplan.model.vehicle import AutopilotParams
+from uavplan.arduplane.tecs import SpeedLoop, eas2tas
+from uavplan.errors import MissionValidationError
+
+from uavplan.arduplane.flight import fly_mission
+
+__all__ = ["time_to_waypoint_s", "leg_time_s", "leg_speed_commands", "settled_tas_m_s", "lead_in_length_m",
+           "LEG_STEP_S"]
+
+LEG_STEP_S = 0.1
+"""Integration step [s] of the leg timing model."""
+
+
+def time_to_waypoint_s(mission: Mission, frame: LocalFrame, params: AutopilotParams, seq: int, *,
+                       launch_heading_deg: float = 0.0, dt_s: float = 0.02) -> float:
+    """Seconds from launch (arming in AUTO) to the arrival at waypoint ``seq``, in calm air.
+
+    Arrival is the switch time plus the distance left at the switch over the ground speed
+    (:attr:`uavplan.arduplane.flight.WaypointEvent.arrival_t_s`).
+    """
+    track = fly_mission(mission, frame, params, stop_after_seq=seq, launch_heading_deg=launch_heading_deg,
+                        dt_s=dt_s, record_every=50)
+    event = next((w for w in track.waypoints if w.seq == seq), None)
+    if event is None or event.arrival_t_s is None:
+        raise MissionValidationError(f"mission item {seq} is never reached in calm air ({track.ended}): "
+                                     "the mission cannot be timed")
+    return float(event.arrival_t_s)
+
+
+def leg_time_s(p: AutopilotParams, loop: SpeedLoop, command_eas_m_s: float, length_m: float, alt0_amsl_m: float,
+               alt1_amsl_m: float, *, dt_s: float = LEG_STEP_S, max_time_s: float = 3600.0) -> float:
+    """Seconds to fly ``length_m`` along a straight leg with TECS's speed loop ``loop`` (advanced in place)
+    commanded to ``command_eas_m_s``; the altitude (for EAS -> TAS) moves linearly along the leg."""
+    s = 0.0
+    t = 0.0
+    ratio = eas2tas(p, 0.5 * (alt0_amsl_m + alt1_amsl_m))  # over one leg the ratio changes by < 0.1 %
+    while s < length_m and t < max_time_s:
+        v0 = loop.airspeed_m_s
+        loop.step(p, command_eas_m_s, dt_s, ratio)
+        v = 0.5 * (v0 + loop.airspeed_m_s)
+        if s + v * dt_s >= length_m:
+            return t + (length_m - s) / max(v, 1e-6)
+        s += v * dt_s
+        t += dt_s
+    return t
+
+
+def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.ndarray, alts_amsl_m: np.ndarray,
+                       *, start_tas_m_s: float, max_overcommand_m_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """EAS commands, one per leg, that keep the waypoint arrivals on time under TECS's speed loop.
+
+    ``lengths_m`` (K,) 3-D leg lengths, ``times_s`` (K,) planned leg times, ``alts_amsl_m`` (K+1,)
+    waypoint altitudes; the aircraft enters the first leg at ``start_tas_m_s``, settled.  Leg by
+    leg, flying the loop on from the previous leg's end state, the command is found by bisection
+    (the leg time is monotone in it) so that the leg ends on time — catching up the lag a speed
+    change ramping at TECS's rate leaves.  The command stays within ``max_overcommand_m_s``
+    (true airspeed) of the leg's own average speed — catching up greedily over-commands and
+    oscillates — and inside [AIRSPEED_MIN, AIRSPEED_MAX]; what it cannot catch up carries over to
+    the next leg.  Returns (commands [m/s EAS], arrival error at the end of each leg [s]).
+    """
+    lengths_m = np.asarray(lengths_m, dtype=float)
+    loop = SpeedLoop(demand_m_s=start_tas_m_s, airspeed_m_s=start_tas_m_s)
+    commands = np.zeros(len(lengths_m))
+    errors = np.zeros(len(lengths_m))
+    late_s = 0.0
+    for k, (length, t_plan) in enumerate(zip(lengths_m, times_s)):
+        a0, a1 = float(alts_amsl_m[k]), float(alts_amsl_m[k + 1])
+        ratio = eas2tas(p, 0.5 * (a0 + a1))
+        target_s = t_plan - late_s
+
+        def time_for(u: float) -> float:
+            trial = SpeedLoop(demand_m_s=loop.demand_m_s, airspeed_m_s=loop.airspeed_m_s)
+            return leg_time_s(p, trial, u, length, a0, a1)
+
+        lo, hi = p.AIRSPEED_MIN, p.AIRSPEED_MAX
+        if max_overcommand_m_s is not None:
+            v_leg = length / t_plan
+            lo = max(lo, (v_leg - max_overcommand_m_s) / ratio)
+            hi = min(hi, (v_leg + max_overcommand_m_s) / ratio)
+            if lo > hi:
+                lo = hi = min(max(v_leg / ratio, p.AIRSPEED_MIN), p.AIRSPEED_MAX)
+        if time_for(hi) > target_s:
+            u = hi
+        elif time_for(lo) < target_s:
+            u = lo
+        else:
+            for _ in range(40):
+                mid = 0.5 * (lo + hi)
+                if time_for(mid) > target_s:
+                    lo = mid
+                else:
+                    hi = mid
+                if hi - lo < 2e-3:
+                    break
+            u = 0.5 * (lo + hi)
+        commands[k] = u
+        late_s += leg_time_s(p, loop, u, length, a0, a1) - t_plan
+        errors[k] = late_s
+    return commands, errors
+
+
+def settled_tas_m_s(p: AutopilotParams, command_eas_m_s: float, alt_amsl_m: float) -> float:
+    """The true airspeed TECS settles at for a command (clamped to the airspeed range)."""
+    return min(max(command_eas_m_s, p.AIRSPEED_MIN), p.AIRSPEED_MAX) * eas2tas(p, alt_amsl_m)
+
+
+def lead_in_length_m(p: AutopilotParams, speed_m_s: float, from_speed_m_s: float, slot_s: float) -> float:
+    """A straight approach long enough to settle the L1 track and the speed before service starts:
+    at least one slot, three L1 distances, and the speed ramp plus two TECS time constants."""
+    from uavplan.arduplane.tecs import speed_rate_limits_m_s2
+
+    l1_m = p.NAVL1_DAMPING * p.NAVL1_PERIOD * speed_m_s / math.pi
+    up, down = speed_rate_limits_m_s2(p, max(speed_m_s, from_speed_m_s))
+    ramp_s = abs(speed_m_s - from_speed_m_s) / (up if speed_m_s > from_speed_m_s else down)
+    return max(speed_m_s * slot_s, 3.0 * l1_m, speed_m_s * (ramp_s + 2.0 * p.TECS_TIME_CONST))

@@ -1,0 +1,207 @@
+"""Vehicle parameters with ArduPilot's names and defaults, and ArduPilot parameter files.
+
+The profile starts from the scenario (AIRSPEED_MIN/MAX = the scenario's speed limits,
+AIRSPEED_CRUISE = their middle) and ArduPlane's defaults; the scenario's own ``[flight]
+params`` (or ``params_file``), a vehicle's parameter file (``NAME VALUE`` lines as in
+ArduPilot ``.parm`` files, or Mission Planner's ``NAME,VALUE``) and ``--param NAME=VALUE``
+override them, in that order, so a plan is made and checked for *the user's* aircraft.
+Older ArduPilot names are understood (ARSPD_FBW_MIN/MAX, TRIM_ARSPD_CM, LIM_ROLL_CD,
+LIM_PITCH_MAX/MIN, ALT_HOLD_RTL, GLIDE_SLOPE_MIN); other parameters in a file are ignored.
+
+Two kinds of fields:
+
+* ArduPilot parameters, named and scaled as ArduPlane 4.x names them (``TECS_CLMB_MAX`` in m/s);
+* ``PERF_*`` — the airframe's full-throttle performance, which no ArduPilot parameter holds
+  (how fast it accelerates and climbs in a NAV_TAKEOFF); the defaults are those of ArduPilot
+  SITL's ``plane`` model, measured on its flights;
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Mapping
+
+from uavplan.errors import InputError, read_text_file
+
+if TYPE_CHECKING:  # pragma: no cover
+    from uavplan.model.scenario import Scenario
+
+__all__ = ["AutopilotParams", "GuidanceParams", "PARAM_NAMES", "PARAM_RANGES", "load_param_file", "parse_param_overrides",
+           "params_for", "canonical_param"]
+
+
+# (low, high, low open) of every parameter: ArduPilot's documented ranges, widened where real
+# airframes go beyond them; values outside make the model meaningless, so they are refused
+PARAM_RANGES = {
+    "AIRSPEED_CRUISE": (0.0, 400.0, True), "AIRSPEED_MIN": (0.0, 400.0, True), "AIRSPEED_MAX": (0.0, 400.0, True),
+    "ROLL_LIMIT_DEG": (0.0, 89.0, True), "RLL2SRV_TCONST": (0.01, 10.0, False), "RLL2SRV_RMAX": (0.0, 1000.0, False),
+    "NAVL1_PERIOD": (1.0, 100.0, False), "NAVL1_DAMPING": (0.1, 2.0, False), "WP_RADIUS": (0.0, 32767.0, False),
+    "WP_LOITER_RAD": (0.0, 32767.0, True), "TECS_CLMB_MAX": (0.0, 100.0, True),
+    "TECS_SINK_MIN": (0.0, 100.0, True), "TECS_SINK_MAX": (0.0, 100.0, True), "TECS_TIME_CONST": (0.5, 60.0, False),
+    "TECS_HDEM_TCONST": (0.1, 60.0, False), "PTCH_LIM_MAX_DEG": (0.0, 90.0, True),
+    "PTCH_LIM_MIN_DEG": (-90.0, 0.0, False), "BARO_GND_TEMP": (-80.0, 80.0, False),
+    "ALT_SLOPE_MIN": (0.0, 10000.0, False), "RTL_ALTITUDE": (0.0, 30000.0, False),
+    "TKOFF_THR_DELAY": (0.0, 127.0, False), "PERF_TKOFF_ACCEL": (0.0, 100.0, True),
+    "PERF_TKOFF_AIRSPEED": (0.0, 400.0, True), "PERF_TKOFF_CLIMB": (0.0, 100.0, True),
+    "PERF_ROTATE_AIRSPEED": (0.0, 400.0, True), "PERF_TURN_LOAD": (0.0, 1.0, False),
+    "PERF_TAS_RATIO": (0.5, 2.0, False),
+}
+
+
+@dataclass(frozen=True, kw_only=True)
+class AutopilotParams:
+    """ArduPlane parameters the autopilot model uses (ArduPilot names; units as ArduPilot's)."""
+
+    AIRSPEED_CRUISE: float = 22.0     # m/s, target airspeed before any DO_CHANGE_SPEED
+    AIRSPEED_MIN: float = 10.0        # m/s, DO_CHANGE_SPEED below is ignored; speed floor
+    AIRSPEED_MAX: float = 30.0        # m/s, DO_CHANGE_SPEED above is ignored; speed ceiling
+    ROLL_LIMIT_DEG: float = 45.0      # deg, bank limit
+    RLL2SRV_TCONST: float = 0.5       # s, roll response time constant (first-order lag)
+    RLL2SRV_RMAX: float = 0.0         # deg/s, roll rate limit (0 = none, ArduPlane's default)
+    NAVL1_PERIOD: float = 17.0        # s, L1 period
+    NAVL1_DAMPING: float = 0.75       # L1 damping
+    WP_RADIUS: float = 90.0           # m, waypoint acceptance radius
+    WP_LOITER_RAD: float = 60.0       # m, loiter radius; RTL ends when this close to home
+    TECS_CLMB_MAX: float = 5.0        # m/s, max climb rate (also sets the acceleration limit)
+    TECS_SINK_MIN: float = 2.0        # m/s, min sink rate (sets the deceleration limit)
+    TECS_SINK_MAX: float = 5.0        # m/s, max sink rate
+    TECS_TIME_CONST: float = 5.0      # s, energy-loop time constant
+    TECS_HDEM_TCONST: float = 3.0     # s, height-demand filter time constant
+    PTCH_LIM_MAX_DEG: float = 20.0    # deg, climb pitch limit
+    PTCH_LIM_MIN_DEG: float = -25.0   # deg, dive pitch limit
+    BARO_GND_TEMP: float = 0.0        # degC, ground temperature for EAS->TAS (0 = measured; the model uses 15, ISA)
+    ALT_SLOPE_MIN: float = 15.0       # m, altitude changes smaller than this are not sloped along the leg
+    RTL_ALTITUDE: float = 100.0       # m above home for RTL
+    TKOFF_THR_DELAY: float = 2.0      # 1/10 s, delay from the start of the takeoff to full throttle
+    PERF_TKOFF_ACCEL: float = 8.0     # m/s^2, full-throttle acceleration from standstill (airframe)
+    PERF_TKOFF_AIRSPEED: float = 27.6  # m/s, airspeed of the full-throttle takeoff climb (airframe)
+    PERF_TKOFF_CLIMB: float = 9.6     # m/s, climb rate of the full-throttle takeoff climb (airframe)
+    PERF_ROTATE_AIRSPEED: float = 17.5  # m/s, airspeed at which the aircraft leaves the ground (airframe)
+    PERF_TURN_LOAD: float = 0.0       # load factor pulled in a bank: 1 = coordinated 1/cos, 0 = lift = weight
+    PERF_TAS_RATIO: float = 1.005     # true airspeed flown over the EAS2TAS model's (airspeed sensor calibration)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InputError(f"parameter {f.name} = {v!r}: must be a finite number")
+            object.__setattr__(self, f.name, float(v))
+        for name, (lo, hi, lo_open) in PARAM_RANGES.items():
+            v = getattr(self, name)
+            if v < lo or (lo_open and v == lo) or v > hi:
+                raise InputError(f"parameter {name} = {v!r}: must be within {'(' if lo_open else '['}{lo:g}, {hi:g}]")
+        if not self.AIRSPEED_MIN < self.AIRSPEED_MAX:
+            raise InputError(f"parameter AIRSPEED_MIN = {self.AIRSPEED_MIN} must be below "
+                             f"AIRSPEED_MAX = {self.AIRSPEED_MAX}")
+        if not self.PERF_ROTATE_AIRSPEED < self.PERF_TKOFF_AIRSPEED:
+            raise InputError(f"parameter PERF_ROTATE_AIRSPEED = {self.PERF_ROTATE_AIRSPEED} must be below "
+                             f"PERF_TKOFF_AIRSPEED = {self.PERF_TKOFF_AIRSPEED}")
+
+    def as_dict(self) -> dict[str, float]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+GuidanceParams = AutopilotParams
+"""The former name, kept for callers of the simulator."""
+
+# Older ArduPilot names: name -> (new name, scale to the new unit)
+_ALIASES = {
+    "ARSPD_FBW_MIN": ("AIRSPEED_MIN", 1.0), "ARSPD_FBW_MAX": ("AIRSPEED_MAX", 1.0),
+    "TRIM_ARSPD_CM": ("AIRSPEED_CRUISE", 0.01), "LIM_ROLL_CD": ("ROLL_LIMIT_DEG", 0.01),
+    "LIM_PITCH_MAX": ("PTCH_LIM_MAX_DEG", 0.01), "LIM_PITCH_MIN": ("PTCH_LIM_MIN_DEG", 0.01),
+    "ALT_HOLD_RTL": ("RTL_ALTITUDE", 0.01), "GLIDE_SLOPE_MIN": ("ALT_SLOPE_MIN", 1.0),
+}
+PARAM_NAMES = frozenset(f.name for f in fields(AutopilotParams))
+"""Every parameter the model uses, by its current name."""
+
+
+def canonical_param(name: str, value: float) -> tuple[str, float] | None:
+    """(current name, value in the current unit) of a parameter, or None if the model does not use it."""
+    name = name.upper()
+    if name in PARAM_NAMES:
+        return name, value
+    if name in _ALIASES:
+        new, scale = _ALIASES[name]
+        return new, value * scale
+    return None
+
+
+def load_param_file(path: str | Path) -> dict[str, float]:
+    """Parameters from an ArduPilot ``.parm`` (``NAME VALUE``) or Mission Planner (``NAME,VALUE``) file.
+
+    Returns only the parameters the model uses (by their current names); errors name
+    the file and line.
+    """
+    p = Path(path)
+    text = read_text_file(p, InputError, "parameter file")
+    out: dict[str, float] = {}
+    for line_no, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = [t for t in re.split(r"[,\s]+", line) if t]
+        if len(parts) < 2:
+            raise InputError(f"{p}:{line_no}: expected 'NAME VALUE' or 'NAME,VALUE', got {raw.strip()!r}")
+        name = parts[0].upper()
+        try:
+            value = float(parts[1])
+        except ValueError:
+            raise InputError(f"{p}:{line_no}: {name} = {parts[1]!r} is not a number") from None
+        canon = canonical_param(name, value)
+        if canon is not None:
+            out[canon[0]] = canon[1]
+    return out
+
+
+def _unknown(name: str, where: str) -> InputError:
+    hint = difflib.get_close_matches(name, sorted(PARAM_NAMES | set(_ALIASES)), n=1)
+    extra = f" (did you mean {hint[0]}?)" if hint else f"; known: {', '.join(sorted(PARAM_NAMES))}"
+    return InputError(f"{where} {name}: not a parameter the autopilot model uses{extra}")
+
+
+def parse_param_overrides(items: list[str]) -> dict[str, float]:
+    """``["NAME=VALUE", ...]`` from ``--param``; unknown names suggest the closest known one."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip().upper()
+        if not sep or not name:
+            raise InputError(f"--param {item!r}: expected NAME=VALUE, e.g. --param ROLL_LIMIT_DEG=35")
+        try:
+            number = float(value)
+        except ValueError:
+            raise InputError(f"--param {item!r}: {value!r} is not a number") from None
+        canon = canonical_param(name, number)
+        if canon is None:
+            raise _unknown(name, "--param")
+        out[canon[0]] = canon[1]
+    return out
+
+
+def check_param_table(table: Mapping[str, object], where: str) -> dict[str, float]:
+    """Validate a ``{NAME: value}`` table (the scenario's ``[flight] params``); current names out."""
+    out: dict[str, float] = {}
+    for name, value in table.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise InputError(f"{where} {name} = {value!r}: expected a finite number")
+        canon = canonical_param(str(name), float(value))
+        if canon is None:
+            raise _unknown(str(name), where)
+        out[canon[0]] = canon[1]
+    return out
+
+
+def params_for(scenario: "Scenario", *, file_params: dict[str, float] | None = None,
+               overrides: dict[str, float] | None = None) -> AutopilotParams:
+    """Scenario limits, ArduPlane defaults, the scenario's ``[flight] params``, the vehicle's file, ``--param``."""
+    uav = scenario.uav
+    base = AutopilotParams(AIRSPEED_MIN=uav.speed_min_m_s, AIRSPEED_MAX=uav.speed_max_m_s,
+                           AIRSPEED_CRUISE=0.5 * (uav.speed_min_m_s + uav.speed_max_m_s))
+    merged = dict(scenario.flight.params)
+    merged.update(file_params or {})
+    merged.update(overrides or {})
+    return replace(base, **merged) if merged else base

@@ -1,0 +1,110 @@
+"""The ``autopilot`` flight model's solver: flyable waypoints and power with guarantees on the flown path.
+
+Same shape as the ``fast`` method (:mod:`uavplan.optimise.solve`): closed-form power on a fixed
+trajectory, one convex program per trajectory step, several flyable starts, monotone
+acceptance — but on the waypoint representation of :mod:`uavplan.optimise.flown`, whose exact robust
+bounds score every iterate.  The returned minimum SNR is the one *guaranteed* along the
+flown path (every instant, arrivals up to tau off plan, the path within eps of the legs).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from uavplan.model.channel import LinkModel
+from uavplan.errors import InfeasibleError
+from uavplan.optimise.flown import FlightEnvelope, FlownRepresentation, ship_position_at
+from uavplan.optimise.legstep import LegJointStep
+from uavplan.optimise.power import PowerAllocation, closed_form_power
+from uavplan.optimise.solve import SOLVER_OPTS, Plan, Run
+from uavplan.optimise.starts import balanced_blend
+from uavplan.optimise.waypoints import LEG_TOL, Waypoints, leg_residuals, waypoint_starts
+
+__all__ = ["solve_flyable", "evaluate_flown_power"]
+
+
+def evaluate_flown_power(rep: FlownRepresentation, pos_m: np.ndarray) -> PowerAllocation:
+    """Closed-form optimal power on the flown representation of waypoints ``pos_m`` (T+1, 3)."""
+    m = rep.model
+    return closed_form_power(rep.gain(pos_m), rep.power_caps_w(pos_m), energy_budget_j=m.energy_budget_j,
+                             slot_s=m.slot_s)
+
+
+def _run(name: str, rep: FlownRepresentation, pos: np.ndarray) -> Run:
+    alloc = evaluate_flown_power(rep, pos)
+    return Run(name=name, trajectory=Waypoints(pos_m=pos), power_w=alloc.power_w, min_snr=alloc.min_snr,
+               history_min_snr=[alloc.min_snr])
+
+
+def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep, start: Run, *, max_iterations: int,
+         tolerance: float, progress=None) -> Run:
+    run = Run(name=start.name, trajectory=start.trajectory, power_w=start.power_w, min_snr=start.min_snr,
+              history_min_snr=[start.min_snr])
+    pos, q = start.trajectory.pos_m, start.min_snr
+    if q <= 0:
+        return run
+    for _ in range(max_iterations):
+        out = step.solve(pos, q)
+        run.statuses.append(out.status)
+        run.iterations += 1
+        if progress is not None:
+            progress(1)
+        if not out.ok or max(leg_residuals(rep.model, env, out.pos_m).values()) > LEG_TOL:
+            break
+        alloc = evaluate_flown_power(rep, out.pos_m)
+        if not alloc.min_snr > q * (1.0 + 1e-12):
+            break
+        gain = (alloc.min_snr - q) / alloc.min_snr
+        pos, q = out.pos_m, alloc.min_snr
+        run.trajectory, run.power_w, run.min_snr = Waypoints(pos_m=pos), alloc.power_w, q
+        run.history_min_snr.append(q)
+        if gain < tolerance:
+            break
+    return run
+
+
+def _baselines(model: LinkModel, rep: FlownRepresentation, env: FlightEnvelope, first: Run) -> dict[str, Run]:
+    """fly-over (above the ship at z_min, optimal power; not necessarily flyable) and power-only
+    (the first flyable start, optimal power), both scored on the flown representation."""
+    t = np.arange(model.slots + 1) * model.slot_s
+    over = ship_position_at(model, t)
+    over[:, 2] = model.altitude_min_m + env.altitude_margin_m
+    fly = _run("flyover", rep, over)
+    power_only = Run(name="power_only", trajectory=first.trajectory, power_w=first.power_w, min_snr=first.min_snr,
+                     history_min_snr=[first.min_snr])
+    return {"flyover": fly, "power_only": power_only}
+
+
+def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: float = 0.5,
+                  max_iterations: int = 50, tolerance: float = 1e-3, starts: int = 2, progress=None) -> Plan:
+    """Flyable waypoints and power maximising the guaranteed minimum SNR on the flown path.
+
+    The candidate starts (:func:`uavplan.optimise.waypoints.waypoint_starts`: blends, orbits) are
+    scored with the exact robust power; the SCA runs from the ``starts`` best and the best plan
+    over all candidates and runs is returned.
+    """
+    tb = time.perf_counter()
+    rep = FlownRepresentation(model, envelope)
+    fractions = {initial_blend: f"blend {initial_blend:.2f}", 1.0: "fly-over", 0.75: "blend 0.75", 0.5: "blend 0.50"}
+    balanced = balanced_blend(model)
+    if all(abs(balanced - f) > 0.02 for f in fractions):
+        fractions[balanced] = f"balanced blend {balanced:.2f}"
+    cands = [_run(name, rep, pos) for name, pos in waypoint_starts(model, envelope, fractions)]
+    if not cands:
+        raise InfeasibleError(
+            "no flyable start: the airframe's speed range, turn and speed-change limits admit no waypoint pattern "
+            f"for {model.slot_s:g} s slots (speed {envelope.speed_min_m_s:.1f}-{envelope.speed_max_m_s:.1f} m/s); "
+            "widen [uav] speed_min_m_s/speed_max_m_s or the autopilot's AIRSPEED_MIN/MAX")
+    baselines = _baselines(model, rep, envelope, cands[0])
+    t0 = time.perf_counter()
+    step = LegJointStep(model, rep, solver_opts=SOLVER_OPTS)
+    order = sorted(range(len(cands)), key=lambda i: -cands[i].min_snr)
+    runs = list(cands)
+    for i in order[:starts]:
+        runs[i] = _sca(rep, envelope, step, cands[i], max_iterations=max_iterations, tolerance=tolerance,
+                       progress=progress)
+    best = max(runs, key=lambda r: r.min_snr)
+    return Plan(method="fast", best=best, runs=runs, baselines=baselines, solve_time_s=time.perf_counter() - t0,
+                baselines_time_s=t0 - tb, solver_calls=step.solves, representation=rep)

@@ -1,0 +1,86 @@
+"""Library entry point: scenario -> solved plan -> ``result.json`` document."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from uavplan.model.channel import LinkModel, link_model
+from uavplan.errors import InfeasibleError
+from uavplan.optimise.result import result_dict
+from uavplan.model.scenario import Scenario
+from uavplan.optimise.flyable import solve_flyable
+from uavplan.optimise.solve import Plan, solve_fast, solve_paper
+from uavplan.units import lin_to_db
+
+__all__ = ["PlanOutcome", "make_plan"]
+
+_FIX = {
+    "max": "[uav] max_tx_power_dbm",
+    "backhaul": "[tbs] tx_power_dbm (the backhaul)",
+    "interference": "[channel] interference_limit_dbm",
+    "energy": "[uav] energy_budget_j",
+}
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlanOutcome:
+    scenario: Scenario
+    model: LinkModel
+    plan: Plan
+    doc: dict[str, Any]
+
+
+def make_plan(scenario: Scenario, *, method: str | None = None,
+              progress: Callable[[int], None] | None = None, params=None) -> PlanOutcome:
+    """Solve a scenario with its ``[solver]`` settings (``method`` overrides the method).
+
+    With ``[flight] model = "autopilot"`` the plan is made for the vehicle's ArduPilot
+    parameters ``params`` (:class:`uavplan.model.vehicle.AutopilotParams`; default: the
+    scenario's, on ArduPlane's defaults).  ``method = "paper"`` runs the seed paper's algorithm,
+    which is defined on its idealised model: the scenario's flight model becomes ``"paper"``.
+
+    Raises :class:`InfeasibleError` when the best plan's min SNR is below ``[ship] min_snr_db``.
+    """
+    method = method or scenario.solver.method
+    if method != scenario.solver.method:
+        scenario = scenario.replace(**{"solver.method": method})
+    if method == "paper" and scenario.flight.model != "paper":
+        scenario = scenario.replace(**{"flight.model": "paper"})
+    model = link_model(scenario)
+    sv = scenario.solver
+    envelope = None
+    if scenario.flight.model == "autopilot":
+        from uavplan.arduplane.envelope import flight_envelope
+
+        from uavplan.model.vehicle import params_for
+
+        params = params or params_for(scenario)
+        try:
+            envelope = flight_envelope(scenario, params)
+        except ValueError as exc:
+            raise InfeasibleError(f"infeasible: {exc}; widen [uav] speed_min_m_s/speed_max_m_s or the "
+                                  "vehicle's AIRSPEED_MIN/AIRSPEED_MAX") from None
+        plan = solve_flyable(model, envelope, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
+                             tolerance=sv.tolerance, starts=sv.starts, progress=progress)
+    elif method == "paper":
+        plan = solve_paper(model, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
+                           tolerance=sv.tolerance, bisection_steps=sv.bisection_steps, progress=progress)
+    else:
+        plan = solve_fast(model, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
+                          tolerance=sv.tolerance, trajectory_step=sv.trajectory_step, starts=sv.starts,
+                          progress=progress)
+    doc = result_dict(scenario, model, plan, params=params, envelope=envelope)
+    min_snr = plan.best.min_snr
+    if min_snr < model.min_snr:
+        worst = int(np.argmin([s["snr_db"] for s in doc["slots"]]))
+        slot = doc["slots"][worst]
+        limiter = slot["binding"]
+        raise InfeasibleError(
+            f"infeasible: the best plan reaches a min SNR of {float(lin_to_db(min_snr)):.2f} dB at slot "
+            f"{worst} (t = {slot['t_s']:g} s), below [ship] min_snr_db = {scenario.ship.min_snr_db:g} dB; "
+            f"the power there is limited by {limiter}: relax {_FIX.get(limiter, limiter)} "
+            f"or lower [ship] min_snr_db")
+    return PlanOutcome(scenario=scenario, model=model, plan=plan, doc=doc)

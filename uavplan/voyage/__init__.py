@@ -1,0 +1,1 @@
+"""uavplan.voyage.tracks."""

@@ -1,0 +1,281 @@
+"""Vessel tracks over time: from AIS reports to positions at the plan's slot times.
+
+A track is a tuple of rows ``(t_unix_s, lat_deg, lon_deg, sog_m_s, cog_deg)`` in time order
+(what the scenario keys ``[ship] track`` and ``[satellite_users] tracks`` hold). Between two
+reports a position is interpolated along the WGS84 geodesic joining them (pyproj ``Geod``);
+after the last report it is dead-reckoned along the geodesic from the last position with the
+last speed and course over ground, for at most ``extrapolate_max_s``; before the first report
+there is no position. Each report's missing SOG/COG is derived from its neighbours.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uavplan.voyage.ais import AisReport
+from uavplan.errors import ScenarioError
+
+__all__ = ["TrackSample", "track_rows", "sample_track", "track_local_m", "GAP_WARN_S"]
+
+GAP_WARN_S = 600.0   # a slot time between reports further apart than this is reported
+
+
+@dataclass
+class TrackSample:
+    """Positions of one vessel at the requested times, and what had to be assumed for them."""
+
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    extrapolated_s: float = 0.0             # the longest dead reckoning used [s]
+    longest_gap_s: float = 0.0              # the longest report gap a requested time fell into [s]
+    warnings: list[str] = field(default_factory=list)
+
+
+def _geod():
+    from pyproj import Geod
+
+    return Geod(ellps="WGS84")
+
+
+def track_rows(reports: list[AisReport]) -> tuple[tuple[float, float, float, float, float], ...]:
+    """Scenario rows from cleaned reports (time order), SOG/COG filled in where a report lacks them."""
+    if not reports:
+        return ()
+    geod = _geod()
+    rows = []
+    for k, r in enumerate(reports):
+        sog, cog = r.sog_m_s, r.cog_deg
+        if (sog is None or cog is None) and len(reports) > 1:
+            a, b = (reports[k - 1], r) if k > 0 else (r, reports[k + 1])
+            az, _, dist = geod.inv(a.lon_deg, a.lat_deg, b.lon_deg, b.lat_deg)
+            dt = b.t_unix_s - a.t_unix_s
+            sog = dist / dt if sog is None else sog
+            cog = (az % 360.0) if cog is None else cog
+        rows.append((float(r.t_unix_s), float(r.lat_deg), float(r.lon_deg), float(sog or 0.0), float(cog or 0.0)))
+    return tuple(rows)
+
+
+def sample_track(rows, times_unix_s, *, extrapolate_max_s: float, what: str = "the ship") -> TrackSample:
+    """Positions of a track at ``times_unix_s``; errors name the time that has no position."""
+    from datetime import datetime, timezone
+
+    def iso(t):
+        return datetime.fromtimestamp(t, tz=timezone.utc).isoformat().replace("+00:00", "Z")
+
+    if not rows:
+        raise ScenarioError(f"{what}: the track is empty")
+    geod = _geod()
+    t_rep = np.array([r[0] for r in rows])
+    times = np.atleast_1d(np.asarray(times_unix_s, dtype=float))
+    lat = np.empty(times.size)
+    lon = np.empty(times.size)
+    out = TrackSample(lat_deg=lat, lon_deg=lon)
+    for n, t in enumerate(times):
+        if t < t_rep[0] - 1e-6:
+            raise ScenarioError(f"{what}: no AIS position at {iso(t)}, {t_rep[0] - t:.0f} s before the first report "
+                                f"({iso(t_rep[0])}); start the service later or give earlier reports")
+        if t > t_rep[-1] + 1e-6:
+            last = rows[-1]
+            ahead = t - last[0]
+            if ahead > extrapolate_max_s:
+                raise ScenarioError(
+                    f"{what}: the plan needs a position at {iso(t)}, {ahead:.0f} s after the last AIS report "
+                    f"({iso(last[0])}), beyond the dead-reckoning horizon [ship] extrapolate_max_s = "
+                    f"{extrapolate_max_s:g} s; shorten the service or raise the horizon")
+            lo, la, _ = geod.fwd(last[2], last[1], last[4], last[3] * ahead)
+            lon[n], lat[n] = lo, la
+            out.extrapolated_s = max(out.extrapolated_s, ahead)
+            continue
+        k = int(np.clip(np.searchsorted(t_rep, t, side="right") - 1, 0, len(rows) - 1))
+        a = rows[k]
+        if abs(t - a[0]) < 1e-6 or k == len(rows) - 1:
+            lat[n], lon[n] = a[1], a[2]
+            continue
+        b = rows[k + 1]
+        gap = b[0] - a[0]
+        out.longest_gap_s = max(out.longest_gap_s, gap)
+        az, _, dist = geod.inv(a[2], a[1], b[2], b[1])
+        lo, la, _ = geod.fwd(a[2], a[1], az, dist * (t - a[0]) / gap)
+        lon[n], lat[n] = lo, la
+    if out.extrapolated_s > 0:
+        out.warnings.append(f"{what}: dead-reckoned up to {out.extrapolated_s:.0f} s past the last AIS report "
+                            f"(horizon {extrapolate_max_s:g} s)")
+    if out.longest_gap_s > GAP_WARN_S:
+        out.warnings.append(f"{what}: interpolated across a {out.longest_gap_s:.0f} s gap between AIS reports")
+    return out
+
+
+def track_local_m(rows, times_unix_s, *, origin, height_m: float, extrapolate_max_s: float,
+                  what: str = "the ship") -> tuple[np.ndarray, TrackSample]:
+    """(N, 3) local-frame positions [m] of a track at ``times_unix_s``, z = ``height_m``."""
+    from uavplan.frames import LocalFrame
+
+    sample = sample_track(rows, times_unix_s, extrapolate_max_s=extrapolate_max_s, what=what)
+    frame = LocalFrame(origin.lat_deg, origin.lon_deg, origin.alt_amsl_m)
+    x, y, _ = frame.geodetic_to_local(sample.lat_deg, sample.lon_deg, np.full(sample.lat_deg.size, origin.alt_amsl_m))
+    pos = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float),
+                           np.full(sample.lat_deg.size, float(height_m))])
+    if not np.all(np.isfinite(pos)):
+        raise ScenarioError(f"{what}: a track position is not representable in the local frame")
+    return pos, sample
+
+
+def max_speed_m_s(rows) -> float:
+    """The largest speed between consecutive reports or reported (for margins)."""
+    if len(rows) < 2:
+        return float(rows[0][3]) if rows else 0.0
+    geod = _geod()
+    best = max(float(r[3]) for r in rows)
+    for a, b in zip(rows[:-1], rows[1:]):
+        _, _, dist = geod.inv(a[2], a[1], b[2], b[1])
+        best = max(best, dist / (b[0] - a[0]))
+    return best if math.isfinite(best) else 0.0
+
+
+def _vessels(readout) -> str:
+    ids = sorted(readout.reports, key=lambda m: -len(readout.reports[m]))
+    shown = ", ".join(f"{m} ({len(readout.reports[m])} reports)" for m in ids[:8])
+    return f"{len(ids)} vessel(s): {shown}" + (" ..." if len(ids) > 8 else "") if ids else "no position reports"
+
+
+def _dropped_text(dropped) -> str:
+    counts: dict[str, int] = {}
+    for _, reason in dropped:
+        key = reason.split(":")[0]
+        counts[key] = counts.get(key, 0) + 1
+    return ", ".join(f"{n} {k}" for k, n in sorted(counts.items(), key=lambda kv: -kv[1])) or "none"
+
+
+def resolve_ais(data: dict, base_dir, preset) -> dict:
+    """Read the AIS files a scenario's raw tables name (``[ship] ais``, ``[satellite_users] ais / mmsi /
+    radius_m``), relative to ``base_dir``, and put the cleaned tracks into ``[ship] track`` and
+    ``[satellite_users] tracks``; every choice (what was dropped and why, dead reckoning, gaps) is
+    written to ``[ship] track_note``. Errors name the key, the file and the fix."""
+    import dataclasses
+    from pathlib import Path
+
+    from pyproj import Geod
+
+    from uavplan.voyage.ais import clean_track, parse_utc, read_ais
+
+    ship = data.get("ship") if isinstance(data.get("ship"), dict) else {}
+    sat = data.get("satellite_users") if isinstance(data.get("satellite_users"), dict) else {}
+    ship_file = ship.get("ais")
+    wants_users = bool(sat.get("mmsi")) or bool(sat.get("radius_m"))
+    if not ship_file and not wants_users:
+        return data
+    data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    ship = data.setdefault("ship", {})
+    sat = data.setdefault("satellite_users", {}) if wants_users else sat
+    try:
+        grid = dataclasses.replace(preset.time, **(data.get("time") or {}))
+        ship_sec = dataclasses.replace(preset.ship, **{k: v for k, v in ship.items()
+                                                       if k not in ("ais", "track", "track_note")})
+    except TypeError as exc:
+        raise ScenarioError(str(exc)) from None
+    if not grid.start_utc:
+        raise ScenarioError('[time] start_utc: AIS tracks need the service start in UTC, e.g. '
+                            'start_utc = "2024-05-01T12:00:00Z"')
+    times = parse_utc(grid.start_utc, "[time] start_utc") + np.arange(grid.slots) * grid.slot_s
+    horizon = ship_sec.extrapolate_max_s
+    readouts: dict = {}
+
+    def readout_of(name, key):
+        if not isinstance(name, str) or not name.strip():
+            raise ScenarioError(f"{key} = {name!r}: expected the path of an AIS file")
+        path = Path(name) if Path(name).is_absolute() else Path(base_dir) / name
+        if path not in readouts:
+            readouts[path] = read_ais(path)
+        return readouts[path]
+
+    notes = []
+    ship_rows = None
+    if ship_file:
+        ro = readout_of(ship_file, "[ship] ais")
+        mmsi = ship_sec.mmsi
+        if not mmsi:
+            raise ScenarioError(f"[ship] ais = {ship_file!r}: give [ship] mmsi, the served ship; the file has "
+                                f"{_vessels(ro)}")
+        if mmsi not in ro.reports:
+            raise ScenarioError(f"[ship] mmsi = {mmsi}: not in {ship_file} ({_vessels(ro)})")
+        kept, dropped = clean_track(ro.reports[mmsi])
+        if len(kept) < 2:
+            raise ScenarioError(f"[ship] mmsi = {mmsi}: {len(kept)} usable position report(s) in {ship_file}; a track "
+                                "needs at least 2")
+        ship_rows = track_rows(kept)
+        sample = sample_track(ship_rows, times, extrapolate_max_s=horizon, what=f"[ship] MMSI {mmsi}")
+        file_drops = [d for d in ro.dropped]
+        notes.append(f"{Path(ship_file).name}: MMSI {mmsi}: {len(kept)} reports used "
+                     f"({datetime_text(kept[0].t_unix_s)} to {datetime_text(kept[-1].t_unix_s)}), dropped from the "
+                     f"track: {_dropped_text(dropped)}; left out of the file: {_dropped_text(file_drops)}")
+        notes += sample.warnings
+        ship["track"] = [list(r) for r in ship_rows]
+        ship["ais"] = ""
+    if wants_users:
+        name = sat.get("ais") or ship_file
+        if not name:
+            raise ScenarioError("[satellite_users] mmsi / radius_m: give the AIS file, [satellite_users] ais or "
+                                "[ship] ais")
+        ro = readout_of(name, "[satellite_users] ais")
+        ids = sat.get("mmsi", [])
+        if not isinstance(ids, list) or any(isinstance(v, bool) or not isinstance(v, int) for v in ids):
+            raise ScenarioError(f"[satellite_users] mmsi = {ids!r}: expected a list of MMSI numbers")
+        missing = [m for m in ids if m not in ro.reports]
+        if missing:
+            raise ScenarioError(f"[satellite_users] mmsi: {', '.join(map(str, missing))} not in {name} ({_vessels(ro)})")
+        chosen = list(dict.fromkeys(ids))
+        radius = sat.get("radius_m", 0.0)
+        if radius:
+            if ship_rows is None:
+                raise ScenarioError("[satellite_users] radius_m: needs the served ship's AIS track ([ship] ais)")
+            geod = Geod(ellps="WGS84")
+            ship_pos = sample_track(ship_rows, times, extrapolate_max_s=horizon)
+            skipped = 0
+            for other, reports in sorted(ro.reports.items()):
+                if other in chosen or other == ship_sec.mmsi:
+                    continue
+                kept, _ = clean_track(reports)
+                if len(kept) < 2:
+                    continue
+                try:
+                    pos = sample_track(track_rows(kept), times, extrapolate_max_s=horizon)
+                except ScenarioError:
+                    skipped += 1
+                    continue
+                _, _, dist = geod.inv(ship_pos.lon_deg, ship_pos.lat_deg, pos.lon_deg, pos.lat_deg)
+                if float(np.min(dist)) <= radius:
+                    chosen.append(other)
+            if skipped:
+                notes.append(f"{skipped} other vessel(s) not tracked over the whole service window were not "
+                             "considered for radius_m")
+        if not chosen:
+            raise ScenarioError(f"[satellite_users]: no protected vessel (mmsi = {ids}, radius_m = {radius}) in {name}")
+        tracks = []
+        for m in chosen:
+            kept, dropped = clean_track(ro.reports[m])
+            if len(kept) < 2:
+                raise ScenarioError(f"[satellite_users] MMSI {m}: fewer than 2 usable reports in {name}")
+            rows = track_rows(kept)
+            sample = sample_track(rows, times, extrapolate_max_s=horizon, what=f"[satellite_users] MMSI {m}")
+            notes += sample.warnings
+            tracks.append([list(r) for r in rows])
+        notes.append(f"protected vessels: {', '.join(map(str, chosen))}")
+        sat["tracks"] = tracks
+        sat["pattern"] = "ais"
+        sat["ais"] = ""
+        sat["mmsi"] = chosen
+    ship["track_note"] = "; ".join(notes)
+    return data
+
+
+def datetime_text(t_unix_s: float, *, millis: bool = False) -> str:
+    """ISO 8601 UTC text of a UNIX time, to the second (or the millisecond)."""
+    from datetime import datetime, timezone
+
+    if millis:
+        t = datetime.fromtimestamp(round(t_unix_s, 3), tz=timezone.utc)
+        return t.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+    return datetime.fromtimestamp(round(t_unix_s), tz=timezone.utc).isoformat().replace("+00:00", "Z")
