@@ -13,8 +13,8 @@ its check; ``uavplan reproduce --quick`` (left out with ``--quick``).  Every com
 stderr and exit code are kept beside its files.
 
 What is masked before comparing (and nothing else): the package version, wall-clock times
-(``solve_time_s``, ``baselines_time_s``, "solve time 0.121 s", a sweep's ``elapsed_s``...) and the
-absolute paths of the two recordings.  PNGs are compared byte for byte like everything else.
+(``solve_time_s``, ``baselines_time_s``, "solve time 0.121 s", a sweep's ``wall_s``, the run record's
+``written_at``) and the absolute paths of the two recordings.  PNGs are compared byte for byte like everything else.
 """
 
 from __future__ import annotations
@@ -106,13 +106,14 @@ _TEXT_MASKS = [
     (re.compile(r'("uavplan_version"\s*:\s*)"[^"]*"'), r'\1"*"'),
     (re.compile(r'("(?:solve_time_s|baselines_time_s|elapsed_s|wall_s|time_wall_s|plan_time_s|check_time_s)"\s*:\s*)'
                 r'[-0-9.eE+]+'), r'\1*'),
+    (re.compile(r'("written_at"\s*:\s*)"[^"]*"'), r'\1"*"'),
     (re.compile(r"(solve time )[0-9.]+( s)"), r"\1*\2"),
     (re.compile(r"(\+ baselines )[0-9.]+( s)"), r"\1*\2"),
     (re.compile(r"(in )[0-9.]+( s)"), r"\1*\2"),
     (re.compile(r"\b[0-9]+(?:\.[0-9]+)? s elapsed"), "* s elapsed"),
     (re.compile(r"uavplan [0-9][0-9.a-z+]*"), "uavplan *"),
 ]
-_TIME_COLUMNS = {"solve_time_s", "baselines_time_s", "elapsed_s", "plan_time_s", "check_time_s", "time_s_wall"}
+_TIME_COLUMNS = {"solve_time_s", "baselines_time_s", "elapsed_s", "plan_time_s", "check_time_s", "wall_s"}
 
 
 def _mask_csv(text: str) -> str:

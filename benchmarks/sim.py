@@ -6,29 +6,22 @@ real-time factor, one run.
 """
 
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mission_io.export import make_export  # noqa: E402
-from uavplan.frames import LocalFrame  # noqa: E402
-from uavplan.arduplane.flight import fly_mission  # noqa: E402
-from uavplan.model.vehicle import params_for  # noqa: E402
 from uavplan.app.bench import bench_sim  # noqa: E402
-from uavplan.optimise.planner import make_plan  # noqa: E402
-from uavplan.optimise.result import read_result, write_result  # noqa: E402
+from uavplan.app.pipeline import run_pipeline  # noqa: E402
+from uavplan.arduplane.flight import fly_mission  # noqa: E402
 from uavplan.model.scenario import PRESETS  # noqa: E402
+from uavplan.model.vehicle import params_for  # noqa: E402
 
 rows = list(bench_sim())
 sc = PRESETS["paper"]
-frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
-path = Path(tempfile.mkdtemp()) / "result.json"
-write_result(path, make_plan(sc).doc)
-exp = make_export(read_result(path))
+exp = run_pipeline(sc, check=False).export
 t0 = time.perf_counter()
-track = fly_mission(exp.mission, frame, params_for(sc), dt_s=0.02)
+track = fly_mission(exp.mission, sc.frame, params_for(sc), dt_s=0.02)
 rows.append(("default plan, whole flight", float(track.t_s[-1]), track.steps, time.perf_counter() - t0))
 print(f"{'flight':<42s} {'sim time [s]':>12s} {'steps':>8s} {'wall [s]':>9s} {'x real time':>12s} {'us/step':>8s}")
 for label, sim_s, steps, wall in rows:

@@ -32,12 +32,25 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from uavplan.arduplane.mission import (
+    MAV_CMD,
+    MAV_FRAME,
+    Mission,
+    MissionItem,
+    home_item,
+)
+from uavplan.arduplane.tecs import eas2tas
+from uavplan.arduplane.timing import (
+    lead_in_length_m,
+    leg_speed_commands,
+    settled_tas_m_s,
+    time_to_waypoint_s,
+)
 from uavplan.errors import MissionValidationError
+from uavplan.frames import WGS84, LocalFrame, flat_earth_report
+from uavplan.model.vehicle import params_for
 from uavplan.optimise.result import PlanData
 from uavplan.units import lin_to_db, w_to_dbm
-
-from uavplan.frames import WGS84, LocalFrame, flat_earth_report
-from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 
 __all__ = ["VehicleProfile", "ExportedMission", "ScheduleRow", "build_mission", "reduce_waypoints",
            "leg_lengths_m", "ALTITUDE_MODES", "MAX_ITEMS_WARN"]
@@ -263,9 +276,6 @@ def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profil
     """The mission of an ``autopilot``-model plan (see the module docstring)."""
     from dataclasses import replace
 
-    from uavplan.arduplane.timing import lead_in_length_m, leg_speed_commands, settled_tas_m_s, time_to_waypoint_s
-    from uavplan.arduplane.tecs import eas2tas
-
     if (profile.airspeed_min_m_s, profile.airspeed_max_m_s) != (params.AIRSPEED_MIN, params.AIRSPEED_MAX):
         params = replace(params, AIRSPEED_MIN=profile.airspeed_min_m_s, AIRSPEED_MAX=profile.airspeed_max_m_s)
 
@@ -387,7 +397,6 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
             raise MissionValidationError(
                 "--reduce-tolerance-m: an autopilot-model plan's guarantee holds for its own waypoints; thinning "
                 "them would void it (plan with longer [time] slot_s instead)")
-        from uavplan.model.vehicle import params_for
 
         params = params or plan.params or params_for(plan.scenario)
         if profile is None:
@@ -479,8 +488,6 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
     flat = _flat_earth(frame, plan, plan.pos_m, warnings)
 
     # the launch lead from the autopilot model's flight of the takeoff and transit (as the check reads it)
-    from uavplan.arduplane.timing import time_to_waypoint_s
-    from uavplan.model.vehicle import params_for
 
     vehicle = params or params_for(sc)
     mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,

@@ -5,14 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from uavplan.optimise.result import PlanData
-
 from mission_io.build import ExportedMission, VehicleProfile, build_mission
 from mission_io.geojson import write_geojson
 from mission_io.kml import write_kml
 from mission_io.qgc_plan import write_plan
 from mission_io.schedule import write_schedule
 from mission_io.wpl import write_wpl
+from uavplan.model.vehicle import params_for
+from uavplan.optimise.result import PlanData
 
 __all__ = ["FORMATS", "DEFAULT_NAMES", "render", "export_files", "make_export"]
 
@@ -27,7 +27,6 @@ def make_export(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode: 
                 launch_heading_deg: float | None = None) -> ExportedMission:
     overrides = {k: v for k, v in (profile_overrides or {}).items() if v is not None}
     if plan.flight_model == "autopilot":
-        from uavplan.model.vehicle import params_for
 
         params = params or plan.params or params_for(plan.scenario)
         lo = overrides.get("airspeed_min_m_s", params.AIRSPEED_MIN)

@@ -13,10 +13,10 @@ import io
 import math
 from pathlib import Path
 
+from mission_io.build import ScheduleRow
 from uavplan.errors import MissionFormatError, read_text_file
 from uavplan.units import w_to_dbm
-
-from mission_io.build import ScheduleRow
+from uavplan.voyage.tracks import datetime_text
 
 __all__ = ["COLUMNS", "write_schedule", "read_schedule"]
 
@@ -26,7 +26,6 @@ COLUMNS = ("t_s", "seq", "power_w", "power_dbm")
 def write_schedule(rows: list[ScheduleRow], *, start_unix_s: float | None = None) -> str:
     """The CSV; with ``start_unix_s`` (the scenario's ``[time] start_utc``) a fifth column ``utc``
     gives each row's start as ISO 8601 UTC."""
-    from uavplan.voyage.tracks import datetime_text
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

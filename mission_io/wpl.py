@@ -13,9 +13,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from uavplan.arduplane.mission import Mission, MissionItem, home_item
 from uavplan.errors import MissionFormatError, read_text_file
-
-from uavplan.arduplane.mission import Mission, MissionItem
 
 __all__ = ["HEADER", "write_wpl", "read_wpl", "parse_wpl", "FIELDS"]
 
@@ -38,7 +37,6 @@ def _row(index: int, item: MissionItem) -> str:
 
 def write_wpl(mission: Mission, path: str | Path | None = None) -> str:
     """Serialise to ``QGC WPL 110`` text with the home row (and write it if ``path``)."""
-    from uavplan.arduplane.mission import home_item
 
     home = mission.home or home_item(0.0, 0.0, 0.0)
     rows = [HEADER, _row(0, home)] + [_row(i + 1, it) for i, it in enumerate(mission.items)]

@@ -28,26 +28,27 @@ import csv
 import io
 import math
 from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from uavplan.frames import LocalFrame
+from sim.comms import CommsTrace, comms_along_track, intervals
+from uavplan.arduplane.envelope import flight_envelope
+from uavplan.arduplane.flight import FlownTrack, fly_mission, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission
+from uavplan.arduplane.timing import time_to_waypoint_s
+from uavplan.errors import MissionValidationError
+from uavplan.frames import LocalFrame
 from uavplan.model.channel import link_model
 from uavplan.model.rate import ergodic_rate
-from uavplan.units import lin_to_db, w_to_dbm
-from uavplan.errors import MissionValidationError
-from uavplan.optimise.result import utc_text
 from uavplan.model.scenario import Scenario, scenario_to_dict
-
-from sim.comms import CommsTrace, comms_along_track, intervals
-from uavplan.arduplane.flight import FlownTrack, fly_mission, mission_points_local
-from uavplan.arduplane.timing import time_to_waypoint_s
 from uavplan.model.vehicle import GuidanceParams
+from uavplan.optimise.flown import FlownRepresentation
+from uavplan.optimise.result import utc_text
+from uavplan.units import lin_to_db, w_to_dbm
+from uavplan.voyage.tracks import datetime_text
 
-__all__ = ["CheckOptions", "CheckResult", "match_inputs", "run_check", "write_check_outputs", "write_track_csv", "plot_check",
+__all__ = ["CheckOptions", "CheckResult", "match_inputs", "run_check", "write_track_csv",
            "SCHEMA"]
 
 SCHEMA = "uavplan.check/1"
@@ -401,9 +402,6 @@ def _guaranteed_min_rate(sc: Scenario, model, params: GuidanceParams, items, sch
     None for other missions (a ``paper``-model scenario, or no T + 1 timed waypoints)."""
     if sc.flight.model != "autopilot" or not schedule or len(schedule) != model.slots + 1:
         return None
-    from uavplan.optimise.flown import FlownRepresentation
-
-    from uavplan.arduplane.envelope import flight_envelope
 
     pos_of_seq = {seq: pos for seq, it, pos in items if it.command == MAV_CMD["NAV_WAYPOINT"]}
     rows = sorted(schedule, key=lambda r: r.t_s)
@@ -445,20 +443,9 @@ def _planned_min_rate(model, planned_local, planned_of_seq, items, sched_p, sche
     return min(rates) if rates else math.nan
 
 
-def write_check_outputs(directory: Path, result: CheckResult, scenario: Scenario) -> None:
-    """``check.json``, ``track.csv`` and ``check.png`` into ``directory``."""
-    from uavplan.output import dump_json
-
-    frame = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_amsl_m)
-    (Path(directory) / "check.json").write_text(dump_json(result.doc, indent=1) + "\n", encoding="utf-8")
-    (Path(directory) / "track.csv").write_text(write_track_csv(result, frame), encoding="utf-8")
-    plot_check(result, scenario, Path(directory) / "check.png")
-
-
 def write_track_csv(result: CheckResult, frame: LocalFrame, *, every_s: float = 0.5) -> str:
     """``track.csv``: t_s (mission time), lat_deg, lon_deg, alt_amsl_m, airspeed_m_s, bank_deg, seq
     (and utc, with the scenario's ``[time] start_utc``)."""
-    from uavplan.voyage.tracks import datetime_text
 
     tr = result.track
     if tr.t_s.size == 0:
@@ -477,64 +464,3 @@ def write_track_csv(result: CheckResult, frame: LocalFrame, *, every_s: float = 
                     f"{tr.airspeed_m_s[i]:.3f}", f"{tr.bank_deg[i]:.3f}", int(tr.seq[i])]
                    + ([datetime_text(start + mt[k], millis=True)] if start is not None else []))
     return buf.getvalue()
-
-
-def plot_check(result: CheckResult, scenario: Scenario, path: Path) -> None:
-    """``check.png``: flown vs planned track, altitude, rate and interference over time, speed and bank."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from uavplan.app.plots import label_axes
-
-    tr, cm, doc = result.track, result.comms, result.doc
-    mt = result.mission_t_s
-    fig, axes = plt.subplots(2, 3, figsize=(17, 9))
-    ax = axes[0, 0]
-    ax.plot(tr.pos_local_m[:, 0] / 1e3, tr.pos_local_m[:, 1] / 1e3, "g-", lw=1, label="flown")
-    if result.planned_local_m.size:
-        ax.plot(result.planned_local_m[:, 0] / 1e3, result.planned_local_m[:, 1] / 1e3, "ko--", ms=3, lw=0.8,
-                label="planned waypoints")
-    ship = np.array([scenario.ship.start_m, scenario.ship.end_m]) / 1e3
-    ax.plot(ship[:, 0], ship[:, 1], "b-", lw=2, label="ship track")
-    ax.plot(tr.home_local_m[0] / 1e3, tr.home_local_m[1] / 1e3, "k^", label="home")
-    label_axes(ax, "x east [km]", "y north [km]", "track, local frame")
-    ax = axes[0, 1]
-    ax.plot(mt, tr.pos_local_m[:, 2], "g-", lw=1, label="flown")
-    ax.axhline(scenario.uav.altitude_min_m, color="gray", ls="--", lw=1, label="z limits")
-    ax.axhline(scenario.uav.altitude_max_m, color="gray", ls="--", lw=1)
-    ax.axvspan(0, scenario.duration_s, color="y", alpha=0.1, label="service")
-    label_axes(ax, "mission time [s] (0 = service start)", "z up [m]", "altitude")
-    ax = axes[0, 2]
-    ax.plot(mt, tr.airspeed_m_s, "g-", lw=1, label="airspeed")
-    ax.axhline(scenario.uav.speed_min_m_s, color="gray", ls="--", lw=1)
-    ax.axhline(scenario.uav.speed_max_m_s, color="gray", ls="--", lw=1)
-    ax.set_xlabel("mission time [s]")
-    ax.set_ylabel("airspeed [m/s]")
-    ax2 = ax.twinx()
-    ax2.plot(mt, tr.bank_deg, "m-", lw=0.6, alpha=0.7, label="bank")
-    ax2.set_ylabel("bank [deg]")
-    ax.set_title("speed and bank")
-    ax.grid(alpha=0.3)
-    ax = axes[1, 0]
-    ax.plot(cm.t_s, cm.rate_bps_hz, "g-", lw=1, label="flown (end-to-end)")
-    if doc["min_rate_planned_bps_hz"] is not None:
-        ax.axhline(doc["min_rate_planned_bps_hz"], color="k", ls="--", lw=1, label="planned minimum")
-    label_axes(ax, "mission time [s]", "ergodic rate [bit/s/Hz]", f"rate: flown min {doc['min_rate_flown_bps_hz']} vs planned {doc['min_rate_planned_bps_hz']}")
-    ax = axes[1, 1]
-    ax.plot(cm.t_s, cm.interference_dbm, "r-", lw=1, label="interference")
-    ax.axhline(scenario.channel.interference_limit_dbm, color="k", ls="--", lw=1, label="I0")
-    label_axes(ax, "mission time [s]", "interference [dBm]", "interference at the protected user")
-    ax = axes[1, 2]
-    errs = [(w["seq"], w["error_s"]) for w in doc["waypoints"] if w["error_s"] is not None]
-    if errs:
-        ax.bar([str(s) for s, _ in errs], [e for _, e in errs], color="c")
-    ax.set_xlabel("waypoint seq")
-    ax.set_ylabel("arrival - plan [s]")
-    ax.set_title("waypoint timing")
-    ax.grid(alpha=0.3)
-    fig.suptitle(f"uavplan check — {doc['verdict']}" + (f": {doc['reasons'][0][:110]}" if doc["reasons"] else ""))
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)

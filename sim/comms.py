@@ -17,6 +17,7 @@ import numpy as np
 
 from uavplan.model.channel import LinkModel
 from uavplan.model.rate import ergodic_rate
+from uavplan.optimise.flown import sampled_position_at, ship_position_at
 from uavplan.units import lin_to_db, w_to_dbm
 
 __all__ = ["CommsTrace", "comms_along_track", "comms_at", "intervals"]
@@ -39,7 +40,6 @@ class CommsTrace:
 
 def _ship_at(model: LinkModel, t_s: np.ndarray) -> np.ndarray:
     """The ship piecewise linear through its slot samples (a straight line for a start/end ship)."""
-    from uavplan.optimise.flown import ship_position_at
 
     return ship_position_at(model, t_s) if t_s.size else model.ship_m[:0]
 
@@ -78,7 +78,6 @@ def comms_at(model: LinkModel, t_s, uav_local_m, schedule_t_s, schedule_power_w)
         offsets = model.satellite_m[slot] - model.ship_m[slot][:, None, :]     # (n, M, 3)
         users = ship[:, None, :] + offsets
     else:  # each protected vessel on its own track, piecewise linear through its slot samples
-        from uavplan.optimise.flown import sampled_position_at
 
         users = sampled_position_at(model.satellite_m, model.slot_s, t) if t.size else model.satellite_m[:0]
     d_aj = np.linalg.norm(uav[:, None, :] - users, axis=2)

@@ -48,15 +48,17 @@ from typing import Callable
 
 import numpy as np
 
-from uavplan.frames import LocalFrame
+from sim.comms import comms_at
+from uavplan.arduplane.flight import FlownTrack, WaypointEvent, fly_mission, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission
-from uavplan.model.vehicle import AutopilotParams
 from uavplan.arduplane.tecs import eas2tas
-from uavplan.errors import UploadError
+from uavplan.errors import InputError, UploadError
+from uavplan.frames import LocalFrame
+from uavplan.model.channel import link_model
+from uavplan.model.vehicle import AutopilotParams
+from uavplan.output import dump_json
 
-from uavplan.arduplane.flight import fly_mission, mission_points_local
-
-__all__ = ["FlyOptions", "FlightMonitor", "AUTO_MODE", "plot_fly", "FLY_CSV_COLUMNS", "read_fly_log"]
+__all__ = ["FlyOptions", "FlightMonitor", "AUTO_MODE", "FLY_CSV_COLUMNS", "read_fly_log"]
 
 FLY_CSV_COLUMNS = ["t_vehicle_s", "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "east_m", "north_m", "up_m", "eas_m_s",
                    "groundspeed_m_s", "heading_deg", "roll_deg", "vz_up_m_s", "seq", "mode", "armed", "rate_bps_hz",
@@ -109,8 +111,6 @@ class FlightMonitor:
 
     def __init__(self, mission: Mission, scenario, params: AutopilotParams, schedule, link, target,
                  options: FlyOptions, *, say: Callable[[str], None] = print):
-        from sim.comms import comms_at
-        from uavplan.model.channel import link_model
 
         self.mission, self.sc, self.p, self.link, self.target, self.opt = mission, scenario, params, link, target, options
         self.say = say
@@ -594,7 +594,6 @@ class FlightMonitor:
 
     def write_log(self, out_dir: Path) -> list[Path]:
         """``fly.csv`` (one row per position report) and ``fly.json`` (the report) in ``out_dir``."""
-        from uavplan.output import dump_json
 
         out_dir.mkdir(parents=True, exist_ok=True)
         cols = FLY_CSV_COLUMNS
@@ -609,64 +608,12 @@ class FlightMonitor:
         return [csv_path, json_path]
 
 
-def plot_fly(path: Path, monitor: FlightMonitor) -> None:
-    """fly.png: arrival error per timed waypoint; the rate now vs planned; the airspeed commands."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
-    arr = sorted(monitor.arrivals.values(), key=lambda a: a["index"])
-    ax = axes[0]
-    if arr:
-        ax.bar([a["index"] + 1 for a in arr], [a["error_s"] for a in arr], color="tab:blue")
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.set_xlabel("timed waypoint")
-    ax.set_ylabel("arrival - planned [s]")
-    ax.set_title("Arrival error (positive = late)")
-    rows = [r for r in monitor.rows if r.get("rate_bps_hz") is not None]
-    ax = axes[1]
-    if rows:
-        t = [r["t_s"] for r in rows]
-        ax.plot(t, [r["rate_bps_hz"] for r in rows], label="flown (telemetry)")
-        ax.plot(t, [r["rate_planned_bps_hz"] for r in rows], "--", label="planned (flown representation)")
-        ax.legend(loc="lower right")
-    ax.set_xlabel("mission time [s] (0 = service start)")
-    ax.set_ylabel("rate to the ship [bit/s/Hz]")
-    ax.set_title("Rate now vs planned")
-    ax = axes[2]
-    rows = [r for r in monitor.rows if r.get("t_s") is not None and r.get("eas_m_s") is not None]
-    if rows:
-        ax.plot([r["t_s"] for r in rows], [r["eas_m_s"] for r in rows], label="EAS flown")
-        leg = [(r["t_s"], monitor.leg_eas.get(r["seq"])) for r in rows if r.get("seq") in monitor.leg_eas]
-        if leg:
-            ax.step([a for a, _ in leg], [b for _, b in leg], where="post", ls="--", lw=1.0, color="grey",
-                    label="the mission's own leg commands")
-    if monitor.commands and monitor.t_launch_s is not None:
-        ct = [c["t_vehicle_s"] - monitor.t_launch_s - monitor.lead_s for c in monitor.commands]
-        ax.plot(ct, [c["eas_m_s"] for c in monitor.commands], "v", color="tab:orange", ms=5,
-                label="DO_CHANGE_SPEED sent (--on-time)")
-    ax.axhline(monitor.p.AIRSPEED_MIN, color="grey", ls=":", lw=0.8)
-    ax.axhline(monitor.p.AIRSPEED_MAX, color="grey", ls=":", lw=0.8, label="AIRSPEED_MIN/MAX")
-    ax.set_xlabel("mission time [s]")
-    ax.set_ylabel("airspeed [m/s]")
-    ax.set_title("Airspeed")
-    ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: AutopilotParams):
     """A ``fly.csv`` as the check's :class:`uavplan.arduplane.flight.FlownTrack`, times in *mission time* (the
     caller adds the plan's launch lead): the armed rows; TAS = EAS x EAS2TAS(alt); per
     NAV_WAYPOINT the closest approach, the cross-track on the leg into it (not after a takeoff,
     flown "direct to"), and the arrival as ``fly`` measures it (the last row flying to it
     projected along the leg)."""
-    from uavplan.errors import InputError
-
-    from uavplan.arduplane.flight import FlownTrack, WaypointEvent
 
     try:
         with open(path, newline="", encoding="utf-8") as fh:

@@ -43,13 +43,12 @@ import time
 from dataclasses import fields, replace
 
 from mission_io.ardupilot_protocol import ArduPilotMissionProtocol
-from uavplan.frames import LocalFrame
-from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, home_item
 from mission_io.vehicle_side import HANDLED, VehicleEndpoint
-from uavplan.model.vehicle import PARAM_RANGES, AutopilotParams
-from uavplan.errors import InputError
-
 from uavplan.arduplane.flight import SUPPORTED_COMMANDS, Flight
+from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, home_item
+from uavplan.errors import InputError
+from uavplan.frames import LocalFrame
+from uavplan.model.vehicle import PARAM_RANGES, AutopilotParams
 
 __all__ = ["SimVehicle", "PLANE_MODES", "MODE_NAMES", "SITL_HOME", "mission_from_rows"]
 

@@ -326,13 +326,13 @@ def test_solver_failure_is_one_line_exit_3(tmp_path, monkeypatch, capsys):
 def test_a_check_that_cannot_run_keeps_the_plan_and_its_mission(tmp_path, monkeypatch, capsys):
     """E502: the solve and the export succeeded, the check could not run: exit 5, result.json and
     the mission files kept, no check output."""
-    import sim.check
+    import uavplan.app.pipeline as pipeline
     from uavplan.errors import InputError
 
     def refuse(*args, **kw):
         raise InputError("parameter X: refused by the simulator")
 
-    monkeypatch.setattr(sim.check, "run_check", refuse)
+    monkeypatch.setattr(pipeline, "run_check", refuse)
     monkeypatch.chdir(tmp_path)
     assert main(["plan", "--out", "o"]) == 5
     err = capsys.readouterr().err.strip().splitlines()

@@ -9,12 +9,13 @@ import json
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from sim.check import CheckOptions, run_check
+from uavplan.app.pipeline import write_check_outputs
 from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, home_item
-from sim.check import CheckOptions, run_check, write_check_outputs
-from uavplan.model.vehicle import params_for
 from uavplan.errors import UavplanError
-from uavplan.output import dump_json
 from uavplan.model.scenario import PRESETS
+from uavplan.model.vehicle import params_for
+from uavplan.output import dump_json
 
 SCENARIO = PRESETS["paper"]
 HOME = (35.2505, -75.5288)  # the ground below the default scenario's TBS (at the origin)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from uavplan.model.channel import link_model, satellite_positions_m, ship_positions_m
+from uavplan.model.channel import link_model
 from uavplan.model.scenario import PRESETS
 
 NO_SHADOW = PRESETS["paper"].replace(**{"channel.shadowing_std_db": 0.0})
@@ -56,12 +56,12 @@ def test_power_caps_are_where_the_constraints_become_equalities():
 
 def test_geometry_of_the_preset():
     s = PRESETS["paper"]
-    ship = ship_positions_m(s)
+    ship = s.ship_positions_m()
     assert ship.shape == (10, 3)
     np.testing.assert_allclose(ship[0], [50_000, 0, 10])
     np.testing.assert_allclose(ship[-1], [68_000, 0, 10])
     np.testing.assert_allclose(np.diff(ship[:, 0]), 2000.0)
-    sat = satellite_positions_m(s)
+    sat = s.satellite_positions_m()
     # c_j,t = c_i,t + (0, (-1)^t * 8000, 0) for t = 1..T
     for t in range(1, 11):
         np.testing.assert_allclose(sat[t - 1, 0], ship[t - 1] + [0, (-1) ** t * 8000, 0])
@@ -69,8 +69,8 @@ def test_geometry_of_the_preset():
 
 def test_random_users_are_at_the_stated_distance():
     s = PRESETS["paper"].replace(**{"satellite_users.pattern": "random", "solver.seed": 7})
-    sat = satellite_positions_m(s)
-    ship = ship_positions_m(s)
+    sat = s.satellite_positions_m()
+    ship = s.ship_positions_m()
     np.testing.assert_allclose(np.linalg.norm((sat[:, 0] - ship)[:, :2], axis=1), 8000.0)
     assert np.std(sat[:, 0, 1]) > 100  # actually random
 

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from uavplan.model.channel import link_model
-from uavplan.optimise.flown import FlightEnvelope, FlownRepresentation, segment_distance_m, ship_position_at
+from uavplan.arduplane.envelope import FlightEnvelope
+from uavplan.optimise.flown import FlownRepresentation, segment_distance_m, ship_position_at
 from uavplan.optimise.flyable import evaluate_flown_power
 from uavplan.model.scenario import PRESETS
 

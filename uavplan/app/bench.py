@@ -11,10 +11,16 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+from uavplan.app.pipeline import run_pipeline
+from uavplan.arduplane.flight import fly_mission
+from uavplan.arduplane.mission import Mission, MissionItem, home_item
+from uavplan.frames import LocalFrame
 from uavplan.model.channel import link_model
+from uavplan.model.rate import ergodic_rate, ergodic_rate_mc
 from uavplan.model.scenario import PRESETS
+from uavplan.model.vehicle import params_for
 from uavplan.optimise.solve import solve_fast, solve_paper
-from uavplan.units import lin_to_db
+from uavplan.units import db_to_lin, lin_to_db
 
 __all__ = ["bench_solvers", "format_solver_bench", "bench_flyable", "format_flyable_bench", "plan_and_fly"]
 
@@ -80,9 +86,6 @@ def bench_rate(n_values: int = 2000, *, k: float = 31.3) -> list[tuple[str, floa
     import numpy as np
     from scipy import integrate, stats
 
-    from uavplan.model.rate import ergodic_rate, ergodic_rate_mc
-    from uavplan.units import db_to_lin
-
     snr = db_to_lin(np.linspace(-10.0, 45.0, n_values))
     t0 = time.perf_counter()
     ergodic_rate(snr, k)
@@ -108,10 +111,6 @@ def bench_rate(n_values: int = 2000, *, k: float = 31.3) -> list[tuple[str, floa
 
 def bench_sim() -> list[tuple[str, float, int, float]]:
     """(flight, simulated seconds, steps, wall seconds) of a 600 s timed mission at 50 Hz."""
-    from uavplan.frames import LocalFrame
-    from uavplan.arduplane.mission import Mission, MissionItem, home_item
-    from uavplan.arduplane.flight import fly_mission
-    from uavplan.model.vehicle import params_for
 
     sc = PRESETS["paper"]
     frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
@@ -171,39 +170,19 @@ class FlyableRow:
 
 def plan_and_fly(scenario, name: str, *, fly: bool = True) -> FlyableRow:
     """Plan ``scenario`` (its own [flight] model), export it and, with ``fly``, run the check."""
-    import tempfile
-    from pathlib import Path
-
-    from mission_io.export import make_export
-    from sim.check import run_check
-
-    from uavplan.model.vehicle import params_for
-    from uavplan.optimise.planner import make_plan
-    from uavplan.optimise.result import read_result, write_result
-
-    t0 = time.perf_counter()
-    out = make_plan(scenario)
-    t_plan = time.perf_counter() - t0
-    doc = out.doc
+    run = run_pipeline(scenario, params=params_for(scenario), check=fly, export=fly)
+    doc = run.outcome.doc
     flyable = doc["flight"]["model"] == "autopilot"
     samples = doc["min_snr_at_samples_db"] if flyable else doc["min_snr_db"]
     row = dict(name=name, model=doc["flight"]["model"], min_snr_samples_db=samples,
                min_snr_guaranteed_db=doc["min_snr_db"] if flyable else None,
                rate_planned_bps_hz=doc["min_rate_bps_hz"], rate_flown_bps_hz=None, worst_timing_s=None, verdict=None,
-               plan_s=t_plan, check_s=None)
+               plan_s=run.wall_s["plan"], check_s=None)
     if fly:
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "result.json"
-            write_result(path, doc)
-            plan = read_result(path)
-        params = params_for(scenario)
-        exp = make_export(plan, params=params)
-        t0 = time.perf_counter()
-        check = run_check(exp.mission, out.scenario, params, schedule=exp.schedule)
-        d = check.doc
+        d = run.check.doc
         errs = [w["error_s"] for w in d["waypoints"] if w["error_s"] is not None]
         row.update(rate_flown_bps_hz=d["min_rate_flown_bps_hz"], worst_timing_s=max(errs, key=abs) if errs else None,
-                   verdict=d["verdict"], check_s=time.perf_counter() - t0, rate_planned_bps_hz=d["min_rate_planned_bps_hz"])
+                   verdict=d["verdict"], check_s=run.wall_s["check"], rate_planned_bps_hz=d["min_rate_planned_bps_hz"])
     return FlyableRow(**row)
 
 

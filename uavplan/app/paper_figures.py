@@ -7,7 +7,6 @@ share their optimisations.
 
 from __future__ import annotations
 
-
 __all__ = ["FIGURES", "figure_points", "all_sweep_points"]
 
 _P_FIG3 = [22.0, 24.0, 26.0, 28.0, 30.0, 32.0, 34.0, 36.0]

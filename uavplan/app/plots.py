@@ -1,4 +1,5 @@
-"""``plan.png``: trajectory (x-y, x-z), SNR/rate and power per slot, convergence."""
+"""The figures people look at: ``plan.png`` (trajectory, SNR/rate and power per slot, convergence),
+``check.png`` (the simulator's flight against the plan) and ``fly.png`` (a flight followed by ``uavplan fly``)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["plot_plan", "label_axes"]
+from sim.check import CheckResult  # noqa: E402
+from sim.monitor import FlightMonitor  # noqa: E402
+from uavplan.model.scenario import Scenario  # noqa: E402
+
+__all__ = ["plot_plan", "plot_check", "plot_fly", "label_axes"]
 
 
 def label_axes(ax, xlabel: str, ylabel: str, title: str | None = None, *, legend: bool = True,
@@ -175,4 +180,102 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
                  f"flight model {doc.get('flight', {}).get('model', 'paper')}")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_check(result: CheckResult, scenario: Scenario, path: Path) -> None:
+    """``check.png``: flown vs planned track, altitude, rate and interference over time, speed and bank."""
+    tr, cm, doc = result.track, result.comms, result.doc
+    mt = result.mission_t_s
+    fig, axes = plt.subplots(2, 3, figsize=(17, 9))
+    ax = axes[0, 0]
+    ax.plot(tr.pos_local_m[:, 0] / 1e3, tr.pos_local_m[:, 1] / 1e3, "g-", lw=1, label="flown")
+    if result.planned_local_m.size:
+        ax.plot(result.planned_local_m[:, 0] / 1e3, result.planned_local_m[:, 1] / 1e3, "ko--", ms=3, lw=0.8,
+                label="planned waypoints")
+    ship = np.array([scenario.ship.start_m, scenario.ship.end_m]) / 1e3
+    ax.plot(ship[:, 0], ship[:, 1], "b-", lw=2, label="ship track")
+    ax.plot(tr.home_local_m[0] / 1e3, tr.home_local_m[1] / 1e3, "k^", label="home")
+    label_axes(ax, "x east [km]", "y north [km]", "track, local frame")
+    ax = axes[0, 1]
+    ax.plot(mt, tr.pos_local_m[:, 2], "g-", lw=1, label="flown")
+    ax.axhline(scenario.uav.altitude_min_m, color="gray", ls="--", lw=1, label="z limits")
+    ax.axhline(scenario.uav.altitude_max_m, color="gray", ls="--", lw=1)
+    ax.axvspan(0, scenario.duration_s, color="y", alpha=0.1, label="service")
+    label_axes(ax, "mission time [s] (0 = service start)", "z up [m]", "altitude")
+    ax = axes[0, 2]
+    ax.plot(mt, tr.airspeed_m_s, "g-", lw=1, label="airspeed")
+    ax.axhline(scenario.uav.speed_min_m_s, color="gray", ls="--", lw=1)
+    ax.axhline(scenario.uav.speed_max_m_s, color="gray", ls="--", lw=1)
+    ax.set_xlabel("mission time [s]")
+    ax.set_ylabel("airspeed [m/s]")
+    ax2 = ax.twinx()
+    ax2.plot(mt, tr.bank_deg, "m-", lw=0.6, alpha=0.7, label="bank")
+    ax2.set_ylabel("bank [deg]")
+    ax.set_title("speed and bank")
+    ax.grid(alpha=0.3)
+    ax = axes[1, 0]
+    ax.plot(cm.t_s, cm.rate_bps_hz, "g-", lw=1, label="flown (end-to-end)")
+    if doc["min_rate_planned_bps_hz"] is not None:
+        ax.axhline(doc["min_rate_planned_bps_hz"], color="k", ls="--", lw=1, label="planned minimum")
+    label_axes(ax, "mission time [s]", "ergodic rate [bit/s/Hz]", f"rate: flown min {doc['min_rate_flown_bps_hz']} vs planned {doc['min_rate_planned_bps_hz']}")
+    ax = axes[1, 1]
+    ax.plot(cm.t_s, cm.interference_dbm, "r-", lw=1, label="interference")
+    ax.axhline(scenario.channel.interference_limit_dbm, color="k", ls="--", lw=1, label="I0")
+    label_axes(ax, "mission time [s]", "interference [dBm]", "interference at the protected user")
+    ax = axes[1, 2]
+    errs = [(w["seq"], w["error_s"]) for w in doc["waypoints"] if w["error_s"] is not None]
+    if errs:
+        ax.bar([str(s) for s, _ in errs], [e for _, e in errs], color="c")
+    ax.set_xlabel("waypoint seq")
+    ax.set_ylabel("arrival - plan [s]")
+    ax.set_title("waypoint timing")
+    ax.grid(alpha=0.3)
+    fig.suptitle(f"uavplan check — {doc['verdict']}" + (f": {doc['reasons'][0][:110]}" if doc["reasons"] else ""))
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_fly(path: Path, monitor: FlightMonitor) -> None:
+    """fly.png: arrival error per timed waypoint; the rate now vs planned; the airspeed commands."""
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    arr = sorted(monitor.arrivals.values(), key=lambda a: a["index"])
+    ax = axes[0]
+    if arr:
+        ax.bar([a["index"] + 1 for a in arr], [a["error_s"] for a in arr], color="tab:blue")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("timed waypoint")
+    ax.set_ylabel("arrival - planned [s]")
+    ax.set_title("Arrival error (positive = late)")
+    rows = [r for r in monitor.rows if r.get("rate_bps_hz") is not None]
+    ax = axes[1]
+    if rows:
+        t = [r["t_s"] for r in rows]
+        ax.plot(t, [r["rate_bps_hz"] for r in rows], label="flown (telemetry)")
+        ax.plot(t, [r["rate_planned_bps_hz"] for r in rows], "--", label="planned (flown representation)")
+        ax.legend(loc="lower right")
+    ax.set_xlabel("mission time [s] (0 = service start)")
+    ax.set_ylabel("rate to the ship [bit/s/Hz]")
+    ax.set_title("Rate now vs planned")
+    ax = axes[2]
+    rows = [r for r in monitor.rows if r.get("t_s") is not None and r.get("eas_m_s") is not None]
+    if rows:
+        ax.plot([r["t_s"] for r in rows], [r["eas_m_s"] for r in rows], label="EAS flown")
+        leg = [(r["t_s"], monitor.leg_eas.get(r["seq"])) for r in rows if r.get("seq") in monitor.leg_eas]
+        if leg:
+            ax.step([a for a, _ in leg], [b for _, b in leg], where="post", ls="--", lw=1.0, color="grey",
+                    label="the mission's own leg commands")
+    if monitor.commands and monitor.t_launch_s is not None:
+        ct = [c["t_vehicle_s"] - monitor.t_launch_s - monitor.lead_s for c in monitor.commands]
+        ax.plot(ct, [c["eas_m_s"] for c in monitor.commands], "v", color="tab:orange", ms=5,
+                label="DO_CHANGE_SPEED sent (--on-time)")
+    ax.axhline(monitor.p.AIRSPEED_MIN, color="grey", ls=":", lw=0.8)
+    ax.axhline(monitor.p.AIRSPEED_MAX, color="grey", ls=":", lw=0.8, label="AIRSPEED_MIN/MAX")
+    ax.set_xlabel("mission time [s]")
+    ax.set_ylabel("airspeed [m/s]")
+    ax.set_title("Airspeed")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
     plt.close(fig)

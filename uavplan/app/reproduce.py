@@ -26,11 +26,12 @@ from typing import Any, Callable
 
 import numpy as np
 
-from uavplan.errors import InputError
-from uavplan.output import dump_json
 from uavplan.app.paper_figures import figure_points
-from uavplan.model.scenario import PRESETS
 from uavplan.app.sweep import SweepSpec, run_sweep
+from uavplan.errors import InputError
+from uavplan.model.scenario import PRESETS
+from uavplan.optimise.planner import make_plan
+from uavplan.output import dump_json
 
 __all__ = ["FIGURES", "figure_spec", "reproduce"]
 
@@ -121,8 +122,6 @@ def _fig7(out: Path, cache: Path) -> dict[str, Any]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from uavplan.optimise.planner import make_plan
 
     docs = {}
     for method in ("fast", "paper"):

@@ -47,9 +47,12 @@ from typing import Any, Callable
 
 import numpy as np
 
+from uavplan.app.pipeline import run_pipeline
 from uavplan.errors import InfeasibleError, InputError, LinkError, ScenarioError, read_text_file
-from uavplan.output import dump_json
+from uavplan.model.rate import ergodic_rate_mc
 from uavplan.model.scenario import PRESETS, Scenario, load_scenario, scenario_from_dict, scenario_to_dict
+from uavplan.output import dump_json
+from uavplan.units import db_to_lin
 
 __all__ = ["SweepSpec", "load_sweep", "expand_points", "run_point", "run_sweep", "RESULT_COLUMNS"]
 
@@ -221,19 +224,18 @@ def run_point(base_dict: dict, overrides: dict[str, Any], method: str, check: bo
     """One plan (and optionally its check); returns a JSON-able row.  Runs in worker processes."""
     import warnings
 
-    from uavplan.optimise.planner import make_plan
-
     warnings.simplefilter("ignore")
     t0 = time.perf_counter()
     scenario = scenario_from_dict(base_dict).replace(**overrides)
     row: dict[str, Any] = {"method": method, "status": "ok", "message": ""}
     timing: dict[str, Any] = {}
     try:
-        outcome = make_plan(scenario, method=method)
+        run = run_pipeline(scenario, method=method, export=check, export_options={"speed_policy": "clamp"},
+                           check=check, keep_going=True)
     except InfeasibleError as exc:
         row.update(status="infeasible", message=str(exc))
         return {"row": row, "timing": {"wall_s": time.perf_counter() - t0}}
-    doc = outcome.doc
+    doc = run.outcome.doc
     cons = doc["constraints"]
     row.update(min_snr_db=doc["min_snr_db"], min_rate_bps_hz=doc["min_rate_bps_hz"], iterations=doc["iterations"],
                solver_calls=doc["solver_calls"],
@@ -242,33 +244,18 @@ def run_point(base_dict: dict, overrides: dict[str, Any], method: str, check: bo
         row[f"{name}_min_snr_db"] = b["min_snr_db"]
         row[f"{name}_min_rate_bps_hz"] = b["min_rate_bps_hz"]
     if monte_carlo_rounds:
-        from uavplan.model.rate import ergodic_rate_mc
-        from uavplan.units import db_to_lin
-
         snr = np.array([s["snr_db"] for s in doc["slots"]])
         # Seeded per point: the same sweep gives the same estimate anywhere.
         seed = int(hashlib.sha1(json.dumps(overrides, sort_keys=True).encode()).hexdigest()[:8], 16)
         mean, se = ergodic_rate_mc(db_to_lin(snr), scenario.channel.rician_k, rounds=monte_carlo_rounds, rng=seed)
         k = int(np.argmin(mean))
         row.update(min_rate_mc_bps_hz=float(mean[k]), min_rate_mc_se_bps_hz=float(se[k]))
-    if check:
-        from mission_io.export import make_export
-        from uavplan.model.vehicle import params_for
-        from sim.check import run_check
-
-        from uavplan.optimise.result import read_result, write_result
-
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "result.json"
-            write_result(path, doc)
-            plan = read_result(path)
-        try:
-            exp = make_export(plan, speed_policy="clamp")
-            chk = run_check(exp.mission, outcome.scenario, params_for(outcome.scenario), schedule=exp.schedule)
-            row.update(check_verdict=chk.doc["verdict"], min_rate_flown_bps_hz=chk.doc["min_rate_flown_bps_hz"],
-                       min_rate_planned_bps_hz=chk.doc["min_rate_planned_bps_hz"])
-        except Exception as exc:  # noqa: BLE001 - a failed check is a result of the sweep, not a crash
-            row.update(check_verdict="ERROR", message=f"check: {exc}")
+    if run.check is not None:
+        chk = run.check.doc
+        row.update(check_verdict=chk["verdict"], min_rate_flown_bps_hz=chk["min_rate_flown_bps_hz"],
+                   min_rate_planned_bps_hz=chk["min_rate_planned_bps_hz"])
+    elif check and run.failure_exc is not None:   # a failed export or check is a result of the sweep, not a crash
+        row.update(check_verdict="ERROR", message=f"check: {run.failure_exc}")
     timing.update(solve_time_s=doc["solve_time_s"], baselines_time_s=doc["baselines_time_s"],
                   wall_s=time.perf_counter() - t0)
     return {"row": row, "timing": timing}

@@ -1,7 +1,7 @@
 """The planner's flight envelope, from the autopilot model (:mod:`uavplan.arduplane`).
 
 :func:`flight_envelope` turns the vehicle's ArduPilot parameters and the scenario into the
-limits of the ``autopilot`` flight model (:class:`uavplan.optimise.flown.FlightEnvelope`):
+limits of the ``autopilot`` flight model (:class:`FlightEnvelope`):
 
 * **speeds** — leg speeds are true airspeeds, commands are equivalent airspeeds: a leg at
   altitude z needs ``EAS = TAS / EAS2TAS(z)`` inside [AIRSPEED_MIN * 1.05, AIRSPEED_MAX]
@@ -28,25 +28,69 @@ limits of the ``autopilot`` flight model (:class:`uavplan.optimise.flown.FlightE
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from uavplan.frames import LocalFrame
-from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
-from uavplan.model.vehicle import AutopilotParams
-from uavplan.arduplane.tecs import G_M_S2, eas2tas, speed_rate_limits_m_s2
-from uavplan.optimise.flown import FlightEnvelope
-from uavplan.model.scenario import Scenario
-
 from uavplan.arduplane.flight import fly_mission
+from uavplan.arduplane.mission import (
+    MAV_CMD,
+    MAV_FRAME,
+    Mission,
+    MissionItem,
+    home_item,
+)
+from uavplan.arduplane.tecs import G_M_S2, eas2tas, speed_rate_limits_m_s2
 from uavplan.arduplane.timing import leg_speed_commands, settled_tas_m_s
+from uavplan.frames import LocalFrame
+from uavplan.model.scenario import Scenario
+from uavplan.model.vehicle import AutopilotParams
 
-__all__ = ["flight_envelope", "probe_deviation_m", "SPEED_CHANGE_FRACTION", "CLIMB_FRACTION", "EAS_FLOOR_FACTOR"]
+__all__ = ["FlightEnvelope", "flight_envelope", "probe_deviation_m", "SPEED_CHANGE_FRACTION", "CLIMB_FRACTION", "EAS_FLOOR_FACTOR"]
 
 SPEED_CHANGE_FRACTION = 0.5
 CLIMB_FRACTION = 0.5
 EAS_FLOOR_FACTOR = 1.05
 PROBE_LEGS = 8
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlightEnvelope:
+    """What the autopilot flies, as limits on the waypoint representation (true airspeeds).
+
+    speed_min_m_s, speed_max_m_s : float — leg speed range: every commanded airspeed (EAS) stays
+        inside [AIRSPEED_MIN, AIRSPEED_MAX] at any planned altitude
+    speed_change_m_s : float — largest speed change from one leg to the next that the speed loop
+        completes within a fraction of a slot
+    turn_max_deg : float — largest heading change at a waypoint
+    climb_max_m_s, sink_max_m_s : float — per-leg climb and sink rate limits
+    timing_margin_s : float — tau: guarantees hold for arrivals up to tau off plan
+    position_margin_m : float — eps: the flown path stays this close to the representation
+    altitude_margin_m : float — kept from the altitude limits
+    """
+
+    speed_min_m_s: float
+    speed_max_m_s: float
+    speed_change_m_s: float
+    turn_max_deg: float
+    climb_max_m_s: float
+    sink_max_m_s: float
+    timing_margin_s: float
+    position_margin_m: float
+    altitude_margin_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.speed_min_m_s < self.speed_max_m_s:
+            raise ValueError(f"flight envelope: speed range [{self.speed_min_m_s}, {self.speed_max_m_s}] m/s is empty")
+        for name in ("speed_change_m_s", "turn_max_deg", "climb_max_m_s", "sink_max_m_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"flight envelope: {name} = {getattr(self, name)} must be > 0")
+        for name in ("timing_margin_s", "position_margin_m", "altitude_margin_m"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"flight envelope: {name} = {getattr(self, name)} must be >= 0")
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
 
 
 def _default_timing_margin_s(slot_s: float) -> float:

@@ -12,13 +12,12 @@ import math
 
 import numpy as np
 
-from uavplan.frames import LocalFrame
-from uavplan.arduplane.mission import Mission
-from uavplan.model.vehicle import AutopilotParams
-from uavplan.arduplane.tecs import SpeedLoop, eas2tas
-from uavplan.errors import MissionValidationError
-
 from uavplan.arduplane.flight import fly_mission
+from uavplan.arduplane.mission import Mission
+from uavplan.arduplane.tecs import SpeedLoop, eas2tas, speed_rate_limits_m_s2
+from uavplan.errors import MissionValidationError
+from uavplan.frames import LocalFrame
+from uavplan.model.vehicle import AutopilotParams
 
 __all__ = ["time_to_waypoint_s", "leg_time_s", "leg_speed_commands", "settled_tas_m_s", "lead_in_length_m",
            "LEG_STEP_S"]
@@ -123,7 +122,6 @@ def settled_tas_m_s(p: AutopilotParams, command_eas_m_s: float, alt_amsl_m: floa
 def lead_in_length_m(p: AutopilotParams, speed_m_s: float, from_speed_m_s: float, slot_s: float) -> float:
     """A straight approach long enough to settle the L1 track and the speed before service starts:
     at least one slot, three L1 distances, and the speed ramp plus two TECS time constants."""
-    from uavplan.arduplane.tecs import speed_rate_limits_m_s2
 
     l1_m = p.NAVL1_DAMPING * p.NAVL1_PERIOD * speed_m_s / math.pi
     up, down = speed_rate_limits_m_s2(p, max(speed_m_s, from_speed_m_s))

@@ -30,8 +30,7 @@ import numpy as np
 from uavplan.model.scenario import Scenario
 from uavplan.units import db_to_lin, dbm_to_w, lin_to_db
 
-__all__ = ["LinkModel", "link_model", "pathloss_db", "ship_positions_m", "satellite_positions_m",
-           "slot_times_unix_s"]
+__all__ = ["LinkModel", "link_model", "pathloss_db"]
 
 
 def pathloss_db(distance_m, *, pathloss_db_at_ref: float, ref_distance_m: float,
@@ -39,55 +38,6 @@ def pathloss_db(distance_m, *, pathloss_db_at_ref: float, ref_distance_m: float,
     """Path loss ``A0 + 10*varsigma*log10(d/d0) + X`` [dB] (paper eq. 3 / eq. 60)."""
     ratio = np.asarray(distance_m, dtype=float) / ref_distance_m
     return pathloss_db_at_ref + exponent * lin_to_db(ratio) + shadowing_db
-
-
-def slot_times_unix_s(scenario: Scenario) -> np.ndarray:
-    """(T,) — the slot start times [UNIX s, UTC] (``[time] start_utc`` + k*dt)."""
-    return scenario.start_unix_s + np.arange(scenario.time.slots) * scenario.time.slot_s
-
-
-def ship_positions_m(scenario: Scenario) -> np.ndarray:
-    """(T, 3) float — served ship positions [m], local frame, at the slot start times: on the AIS track
-    (``[ship] track``), else on the line start_m -> end_m, T points including both ends."""
-    if scenario.ship.track:
-        from uavplan.voyage.tracks import track_local_m
-
-        pos, _ = track_local_m(scenario.ship.track, slot_times_unix_s(scenario), origin=scenario.origin,
-                               height_m=scenario.ship.antenna_height_m,
-                               extrapolate_max_s=scenario.ship.extrapolate_max_s,
-                               what=f"[ship] track (MMSI {scenario.ship.mmsi})")
-        return pos
-    frac = np.linspace(0.0, 1.0, scenario.time.slots)[:, None]
-    start = np.asarray(scenario.ship.start_m)
-    end = np.asarray(scenario.ship.end_m)
-    return start + frac * (end - start)
-
-
-def satellite_positions_m(scenario: Scenario, ship_m: np.ndarray | None = None) -> np.ndarray:
-    """(T, M, 3) float — protected satellite-served users [m], local frame: M = 1 placed about the ship
-    by ``pattern``, or one per AIS track (pattern ``"ais"``), each on its own track."""
-    users = scenario.satellite_users
-    if users.pattern == "ais":
-        from uavplan.voyage.tracks import track_local_m
-
-        times = slot_times_unix_s(scenario)
-        return np.stack([track_local_m(tr, times, origin=scenario.origin, height_m=scenario.ship.antenna_height_m,
-                                       extrapolate_max_s=scenario.ship.extrapolate_max_s,
-                                       what=f"[satellite_users] track {k + 1}")[0]
-                         for k, tr in enumerate(users.tracks)], axis=1)
-    ship_m = ship_positions_m(scenario) if ship_m is None else ship_m
-    n_slots = ship_m.shape[0]
-    offset = np.zeros((n_slots, 3))
-    if users.pattern == "alternating":
-        t = np.arange(1, n_slots + 1)
-        offset[:, 1] = np.where(t % 2 == 0, 1.0, -1.0) * users.offset_m
-    elif users.pattern == "constant":
-        offset[:, 1] = users.offset_m
-    else:  # "random"
-        bearing_rad = np.random.default_rng([scenario.solver.seed, 1]).uniform(0, 2 * np.pi, n_slots)
-        offset[:, 0] = users.offset_m * np.cos(bearing_rad)
-        offset[:, 1] = users.offset_m * np.sin(bearing_rad)
-    return (ship_m + offset)[:, None, :]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -190,8 +140,8 @@ def link_model(scenario: Scenario) -> LinkModel:
     """Build the :class:`LinkModel` of a scenario (draws the shadowing from ``solver.seed``)."""
     ch = scenario.channel
     n_slots = scenario.time.slots
-    ship_m = ship_positions_m(scenario)
-    sat_m = satellite_positions_m(scenario, ship_m)
+    ship_m = scenario.ship_positions_m()
+    sat_m = scenario.satellite_positions_m(ship_m)
     n_users = sat_m.shape[1]
     rng = np.random.default_rng(scenario.solver.seed)
     x_access_db = ch.shadowing_std_db * rng.standard_normal(n_slots)

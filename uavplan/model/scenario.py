@@ -32,7 +32,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
-from uavplan.errors import ScenarioError, read_text_file
+import numpy as np
+
+from uavplan.errors import InputError, ScenarioError, read_text_file
+from uavplan.frames import LocalFrame
+from uavplan.model.vehicle import check_param_table, load_param_file
+from uavplan.voyage.ais import parse_utc
+from uavplan.voyage.tracks import resolve_ais, track_local_m
 
 __all__ = [
     "Origin",
@@ -110,8 +116,6 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
         if not isinstance(value, dict):
             raise ScenarioError(f"{where} = {value!r}: expected a table of ArduPilot parameters, "
                                 "e.g. params = {{ ROLL_LIMIT_DEG = 45, TECS_CLMB_MAX = 5 }}")
-        from uavplan.model.vehicle import check_param_table
-        from uavplan.errors import InputError
 
         try:
             return check_param_table(value, where)
@@ -121,7 +125,6 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
         if not isinstance(value, str):
             raise ScenarioError(f"{where} = {value!r}: expected an ISO 8601 time string, e.g. \"2024-05-01T12:00:00Z\"")
         if value:
-            from uavplan.voyage.ais import parse_utc
 
             parse_utc(value, where)
         return value
@@ -491,10 +494,8 @@ class Scenario:
             if self.ship.antenna_height_m >= z_min:
                 raise ScenarioError(f"[ship] antenna_height_m = {self.ship.antenna_height_m!r}: must be below [uav] "
                                     f"altitude_min_m = {z_min} m")
-            from uavplan.model.channel import satellite_positions_m, ship_positions_m
-
-            ship_positions_m(self)      # every slot time has a position on the tracks (else a ScenarioError)
-            satellite_positions_m(self)
+            self.ship_positions_m()      # every slot time has a position on the tracks (else a ScenarioError)
+            self.satellite_positions_m()
 
     @property
     def launch_site_m(self) -> tuple[float, float, float]:
@@ -508,7 +509,6 @@ class Scenario:
         """The service start [UNIX s, UTC], or None without ``[time] start_utc``."""
         if not self.time.start_utc:
             return None
-        from uavplan.voyage.ais import parse_utc
 
         return parse_utc(self.time.start_utc, "[time] start_utc")
 
@@ -516,6 +516,53 @@ class Scenario:
     def duration_s(self) -> float:
         """Service time T*dt [s] (the energy budget is spent over it)."""
         return self.time.slots * self.time.slot_s
+
+    @property
+    def frame(self) -> LocalFrame:
+        """The scenario's local frame: x east, y north, z up [m], azimuthal-equidistant about ``[origin]``."""
+        return LocalFrame(self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_amsl_m)
+
+    def slot_times_unix_s(self) -> np.ndarray:
+        """(T,) — the slot start times [UNIX s, UTC] (``[time] start_utc`` + k*dt)."""
+        return self.start_unix_s + np.arange(self.time.slots) * self.time.slot_s
+
+    def ship_positions_m(self) -> np.ndarray:
+        """(T, 3) float — served ship positions [m], local frame, at the slot start times: on the AIS track
+        (``[ship] track``), else on the line start_m -> end_m, T points including both ends."""
+        if self.ship.track:
+            pos, _ = track_local_m(self.ship.track, self.slot_times_unix_s(), origin=self.origin,
+                                   height_m=self.ship.antenna_height_m,
+                                   extrapolate_max_s=self.ship.extrapolate_max_s,
+                                   what=f"[ship] track (MMSI {self.ship.mmsi})")
+            return pos
+        frac = np.linspace(0.0, 1.0, self.time.slots)[:, None]
+        start = np.asarray(self.ship.start_m)
+        end = np.asarray(self.ship.end_m)
+        return start + frac * (end - start)
+
+    def satellite_positions_m(self, ship_m: np.ndarray | None = None) -> np.ndarray:
+        """(T, M, 3) float — protected satellite-served users [m], local frame: M = 1 placed about the ship
+        by ``pattern``, or one per AIS track (pattern ``"ais"``), each on its own track."""
+        users = self.satellite_users
+        if users.pattern == "ais":
+            times = self.slot_times_unix_s()
+            return np.stack([track_local_m(tr, times, origin=self.origin, height_m=self.ship.antenna_height_m,
+                                           extrapolate_max_s=self.ship.extrapolate_max_s,
+                                           what=f"[satellite_users] track {k + 1}")[0]
+                             for k, tr in enumerate(users.tracks)], axis=1)
+        ship_m = self.ship_positions_m() if ship_m is None else ship_m
+        n_slots = ship_m.shape[0]
+        offset = np.zeros((n_slots, 3))
+        if users.pattern == "alternating":
+            t = np.arange(1, n_slots + 1)
+            offset[:, 1] = np.where(t % 2 == 0, 1.0, -1.0) * users.offset_m
+        elif users.pattern == "constant":
+            offset[:, 1] = users.offset_m
+        else:  # "random"
+            bearing_rad = np.random.default_rng([self.solver.seed, 1]).uniform(0, 2 * np.pi, n_slots)
+            offset[:, 0] = users.offset_m * np.cos(bearing_rad)
+            offset[:, 1] = users.offset_m * np.sin(bearing_rad)
+        return (ship_m + offset)[:, None, :]
 
     def replace(self, **changes: Any) -> "Scenario":
         """Copy with dotted-key changes, e.g. ``replace(**{"uav.max_tx_power_dbm": 30})``."""
@@ -592,7 +639,6 @@ def _geodetic_to_local(data: dict, base: "Scenario", source: str) -> dict:
         origin = dataclasses.replace(base.origin, **origin_tab)
     except (TypeError, ScenarioError) as exc:
         raise ScenarioError(f"{source}: {exc}") from None
-    from uavplan.frames import LocalFrame
 
     frame = LocalFrame(origin.lat_deg, origin.lon_deg, origin.alt_amsl_m)
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
@@ -637,7 +683,6 @@ def parse_scenario(text: str, *, source: str = "scenario", base_dir: Path | None
         reason = re.sub(r" *\(at line.*\)", "", msg)
         raise ScenarioError(f"{where}: malformed TOML: {reason}") from None
     if base_dir is not None:
-        from uavplan.voyage.tracks import resolve_ais
 
         try:
             data = resolve_ais(data, Path(base_dir), PRESETS["paper"])
@@ -653,8 +698,6 @@ def load_scenario(path: str | Path) -> Scenario:
                               base_dir=Path(path).parent)
     fl = scenario.flight
     if fl.params_file:
-        from uavplan.model.vehicle import load_param_file
-        from uavplan.errors import InputError
 
         file_path = Path(fl.params_file)
         if not file_path.is_absolute():

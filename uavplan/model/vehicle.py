@@ -23,12 +23,9 @@ import math
 import re
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Mapping
+from typing import Mapping
 
 from uavplan.errors import InputError, read_text_file
-
-if TYPE_CHECKING:  # pragma: no cover
-    from uavplan.model.scenario import Scenario
 
 __all__ = ["AutopilotParams", "GuidanceParams", "PARAM_NAMES", "PARAM_RANGES", "load_param_file", "parse_param_overrides",
            "params_for", "canonical_param"]
@@ -195,9 +192,12 @@ def check_param_table(table: Mapping[str, object], where: str) -> dict[str, floa
     return out
 
 
-def params_for(scenario: "Scenario", *, file_params: dict[str, float] | None = None,
+def params_for(scenario, *, file_params: dict[str, float] | None = None,
                overrides: dict[str, float] | None = None) -> AutopilotParams:
-    """Scenario limits, ArduPlane defaults, the scenario's ``[flight] params``, the vehicle's file, ``--param``."""
+    """Scenario limits, ArduPlane defaults, the scenario's ``[flight] params``, the vehicle's file, ``--param``.
+
+    ``scenario`` is a :class:`uavplan.model.scenario.Scenario` (not imported here: the scenario
+    imports this module to validate its ``[flight] params``)."""
     uav = scenario.uav
     base = AutopilotParams(AIRSPEED_MIN=uav.speed_min_m_s, AIRSPEED_MAX=uav.speed_max_m_s,
                            AIRSPEED_CRUISE=0.5 * (uav.speed_min_m_s + uav.speed_max_m_s))

@@ -35,52 +35,12 @@ happen between the window points that these bounds do not cover.  The end-to-end
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from uavplan.arduplane.envelope import FlightEnvelope
 from uavplan.model.channel import LinkModel
 
 __all__ = ["FlightEnvelope", "FlownRepresentation", "ship_position_at", "segment_distance_m"]
-
-
-@dataclass(frozen=True, kw_only=True)
-class FlightEnvelope:
-    """What the autopilot flies, as limits on the waypoint representation (true airspeeds).
-
-    speed_min_m_s, speed_max_m_s : float — leg speed range: every commanded airspeed (EAS) stays
-        inside [AIRSPEED_MIN, AIRSPEED_MAX] at any planned altitude
-    speed_change_m_s : float — largest speed change from one leg to the next that the speed loop
-        completes within a fraction of a slot
-    turn_max_deg : float — largest heading change at a waypoint
-    climb_max_m_s, sink_max_m_s : float — per-leg climb and sink rate limits
-    timing_margin_s : float — tau: guarantees hold for arrivals up to tau off plan
-    position_margin_m : float — eps: the flown path stays this close to the representation
-    altitude_margin_m : float — kept from the altitude limits
-    """
-
-    speed_min_m_s: float
-    speed_max_m_s: float
-    speed_change_m_s: float
-    turn_max_deg: float
-    climb_max_m_s: float
-    sink_max_m_s: float
-    timing_margin_s: float
-    position_margin_m: float
-    altitude_margin_m: float = 0.0
-
-    def __post_init__(self) -> None:
-        if not 0 < self.speed_min_m_s < self.speed_max_m_s:
-            raise ValueError(f"flight envelope: speed range [{self.speed_min_m_s}, {self.speed_max_m_s}] m/s is empty")
-        for name in ("speed_change_m_s", "turn_max_deg", "climb_max_m_s", "sink_max_m_s"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"flight envelope: {name} = {getattr(self, name)} must be > 0")
-        for name in ("timing_margin_s", "position_margin_m", "altitude_margin_m"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"flight envelope: {name} = {getattr(self, name)} must be >= 0")
-
-    def as_dict(self) -> dict[str, float]:
-        return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
 
 
 def sampled_position_at(samples_m: np.ndarray, slot_s: float, t_s) -> np.ndarray:

@@ -7,11 +7,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from uavplan.model.channel import LinkModel, link_model
+from uavplan.arduplane.envelope import flight_envelope
 from uavplan.errors import InfeasibleError
-from uavplan.optimise.result import result_dict
+from uavplan.model.channel import LinkModel, link_model
 from uavplan.model.scenario import Scenario
+from uavplan.model.vehicle import params_for
 from uavplan.optimise.flyable import solve_flyable
+from uavplan.optimise.result import result_dict
 from uavplan.optimise.solve import Plan, solve_fast, solve_paper
 from uavplan.units import lin_to_db
 
@@ -53,9 +55,6 @@ def make_plan(scenario: Scenario, *, method: str | None = None,
     sv = scenario.solver
     envelope = None
     if scenario.flight.model == "autopilot":
-        from uavplan.arduplane.envelope import flight_envelope
-
-        from uavplan.model.vehicle import params_for
 
         params = params or params_for(scenario)
         try:

@@ -26,16 +26,19 @@ from typing import Any
 import numpy as np
 
 from uavplan import __version__
-from uavplan.model.channel import LinkModel
 from uavplan.errors import InputError, ScenarioError, read_text_file
-from uavplan.optimise.power import combined_cap
+from uavplan.model.channel import LinkModel
+from uavplan.model.kinematics import Trajectory, kinematic_residuals
 from uavplan.model.rate import ergodic_rate
 from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dict
+from uavplan.model.vehicle import AutopilotParams, check_param_table
 from uavplan.optimise.flown import FlownRepresentation
+from uavplan.optimise.power import combined_cap
 from uavplan.optimise.solve import Plan
 from uavplan.optimise.waypoints import leg_residuals
-from uavplan.model.kinematics import Trajectory, kinematic_residuals
+from uavplan.output import dump_json
 from uavplan.units import lin_to_db, w_to_dbm
+from uavplan.voyage.tracks import datetime_text
 
 __all__ = ["SCHEMA", "CONSTRAINT_TOL", "constraint_residuals", "result_dict", "write_result",
            "PlanData", "read_result", "min_speed_between_slots_m_s"]
@@ -182,7 +185,6 @@ def utc_text(scenario: Scenario, t_s: float) -> str | None:
     """ISO 8601 UTC of ``t_s`` seconds after the service start (None without ``[time] start_utc``)."""
     if scenario.start_unix_s is None or t_s is None:
         return None
-    from uavplan.voyage.tracks import datetime_text
 
     return datetime_text(scenario.start_unix_s + float(t_s))
 
@@ -263,8 +265,6 @@ def _result_dict(scenario: Scenario, model: LinkModel, plan: Plan, *, params=Non
 
 def write_result(path: Path, doc: dict[str, Any]) -> None:
     """Write ``result.json`` (UTF-8, indented, no NaN)."""
-    from uavplan.output import dump_json
-
     Path(path).write_text(dump_json(doc, indent=1) + "\n", encoding="utf-8")
 
 
@@ -307,13 +307,19 @@ class PlanData:
         return Trajectory(pos_m=self.pos_m, vel_m_s=self.vel_m_s, acc_m_s2=self.acc_m_s2)
 
 
-def read_result(path: str | Path) -> PlanData:
-    """Read a ``result.json``; errors name the file and the missing or bad key."""
-    p = Path(path)
-    try:
-        doc = json.loads(read_text_file(p, InputError, "result file"))
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{p}:{exc.lineno}:{exc.colno}: not valid JSON: {exc.msg}") from None
+def read_result(source: str | Path | dict[str, Any]) -> PlanData:
+    """Read a ``result.json`` file, or a result document in memory (what :func:`write_result` would
+    write: it is read through its JSON text, so both give the same plan to the bit); errors name the
+    file and the missing or bad key."""
+    if isinstance(source, dict):
+        p = Path("<result document>")
+        doc = json.loads(dump_json(source, indent=1))
+    else:
+        p = Path(source)
+        try:
+            doc = json.loads(read_text_file(p, InputError, "result file"))
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{p}:{exc.lineno}:{exc.colno}: not valid JSON: {exc.msg}") from None
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         raise InputError(f"{p}: not a uavplan result (expected \"schema\": \"{SCHEMA}\"); "
                          "write one with 'uavplan plan'")
@@ -331,8 +337,6 @@ def read_result(path: str | Path) -> PlanData:
         model_name = str(doc.get("flight", {}).get("model", "paper"))
         params = None
         if doc.get("flight", {}).get("parameters"):
-            from uavplan.model.vehicle import AutopilotParams, check_param_table
-
             params = AutopilotParams(**check_param_table(doc["flight"]["parameters"], f"{p} [flight] parameters"))
         data = PlanData(scenario=scenario, times_s=times_s, pos_m=pos_m, vel_m_s=vel_m_s, acc_m_s2=acc,
                         power_w=power_w, ship_m=ship_m, min_rate_bps_hz=float(doc["min_rate_bps_hz"]),

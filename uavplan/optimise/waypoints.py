@@ -2,7 +2,7 @@
 
 A plan is T + 1 waypoints ``c_0 .. c_T`` (local frame, m), one per slot boundary; leg k goes
 from ``c_k`` to ``c_{k+1}`` in one slot.  Its chord velocity ``d_k / dt`` (``d_k = c_{k+1} - c_k``)
-is what the autopilot flies.  The limits of a :class:`~uavplan.optimise.flown.FlightEnvelope`:
+is what the autopilot flies.  The limits of a :class:`~uavplan.arduplane.envelope.FlightEnvelope`:
 
 * leg speed ``|d_k|/dt`` in [speed_min, speed_max];
 * speed change ``| |d_{k+1}| - |d_k| | <= speed_change * dt`` (what TECS's rate limit completes
@@ -21,8 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uavplan.arduplane.envelope import FlightEnvelope
 from uavplan.model.channel import LinkModel
-from uavplan.optimise.flown import FlightEnvelope, ship_position_at
+from uavplan.optimise.flown import ship_position_at
 
 __all__ = ["Waypoints", "leg_residuals", "turn_chord_m", "waypoint_starts", "LEG_TOL"]
 

@@ -15,8 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from uavplan.voyage.ais import AisReport
 from uavplan.errors import ScenarioError
+from uavplan.frames import LocalFrame
+from uavplan.voyage.ais import AisReport, clean_track, parse_utc, read_ais
 
 __all__ = ["TrackSample", "track_rows", "sample_track", "track_local_m", "GAP_WARN_S"]
 
@@ -111,7 +112,6 @@ def sample_track(rows, times_unix_s, *, extrapolate_max_s: float, what: str = "t
 def track_local_m(rows, times_unix_s, *, origin, height_m: float, extrapolate_max_s: float,
                   what: str = "the ship") -> tuple[np.ndarray, TrackSample]:
     """(N, 3) local-frame positions [m] of a track at ``times_unix_s``, z = ``height_m``."""
-    from uavplan.frames import LocalFrame
 
     sample = sample_track(rows, times_unix_s, extrapolate_max_s=extrapolate_max_s, what=what)
     frame = LocalFrame(origin.lat_deg, origin.lon_deg, origin.alt_amsl_m)
@@ -158,8 +158,6 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
     from pathlib import Path
 
     from pyproj import Geod
-
-    from uavplan.voyage.ais import clean_track, parse_utc, read_ais
 
     ship = data.get("ship") if isinstance(data.get("ship"), dict) else {}
     sat = data.get("satellite_users") if isinstance(data.get("satellite_users"), dict) else {}

@@ -1,0 +1,88 @@
+"""``uavplan fly``: upload (verified), follow the flight on the plan's clock, ``--on-time`` airspeed commands."""
+
+from __future__ import annotations
+
+import sys
+
+from mission_io.transfer import compare_missions, download_mission
+from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
+from sim.check import match_inputs
+from sim.monitor import FlightMonitor, FlyOptions
+from uavplan.app.options import (
+    launch_heading,
+    open_link,
+    parse_utc_option,
+    scenario_or_result,
+    schedule_of,
+    vehicle_params,
+)
+from uavplan.app.plots import plot_fly
+from uavplan.arduplane.flight import mission_points_local
+from uavplan.errors import InputError, UploadError
+from uavplan.output import check_output_dir, dump_json, staged_output
+
+
+def run(args) -> int:
+    scenario = scenario_or_result(args.scenario)
+    mission = read_mission_file(args.mission)
+    check_uploadable(mission, str(args.mission))
+    sched_path, schedule = schedule_of(args)
+    if args.launch_utc and args.start_utc:
+        raise InputError("--launch-utc and --start-utc: give one of them (the other follows from the plan's lead)")
+    if args.arm_late_s and not args.arm:
+        raise InputError("--arm-late-s needs --arm (without it the pilot chooses the launch)")
+    if args.on_time and schedule is None:
+        raise InputError("--on-time needs the plan's waypoint times: give --power-schedule (the plan's "
+                         "power_schedule.csv), or put it beside the mission")
+    options = FlyOptions(arm=args.arm, on_time=args.on_time, launch_utc_s=parse_utc_option("--launch-utc", args.launch_utc),
+                         start_utc_s=parse_utc_option("--start-utc", args.start_utc), arm_late_s=args.arm_late_s,
+                         link_lost_s=args.link_lost, max_wall_s=args.max_time, arm_timeout_s=args.arm_timeout,
+                         launch_heading_deg=launch_heading(scenario, args))
+    params = vehicle_params(scenario, args)
+    for note in match_inputs(mission, scenario, schedule):      # mismatches raise (exit 2)
+        print(f"note: {note}", file=sys.stderr)
+    mission_points_local(mission, scenario.frame)
+    check_output_dir(args.out, force=args.force)
+    link, settings, wait_s = open_link(args)
+    say = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else \
+        (lambda text: print(text, flush=True))
+    try:
+        if args.no_upload:
+            target = link.wait_autopilot(timeout_s=wait_s, target_system=args.target_system,
+                                         target_component=args.target_component)
+            items = mission.wire_items()
+            got = download_mission(link, target, settings=settings)
+            diffs = compare_missions(items, got, skip_first=(target.flavour or mission.autopilot) == "ardupilot")
+            if diffs:
+                raise UploadError(f"{link.url}: the vehicle's mission differs from {args.mission}: {diffs[0]}; "
+                                  "upload it (drop --no-upload)")
+            say(f"the vehicle's mission matches {args.mission} ({len(items)} items, read back)")
+        else:
+            report = upload_and_verify(mission, link, settings=settings, wait_s=wait_s,
+                                       target_system=args.target_system, target_component=args.target_component)
+            t = report["target"]
+            target = link.wait_autopilot(timeout_s=wait_s, target_system=t["system"], target_component=t["component"])
+            say(f"uploaded {report['items']} items to system {t['system']}/{t['component']}, verified by read-back")
+        monitor = FlightMonitor(mission, scenario, params, schedule, link, target, options, say=say)
+        try:
+            doc = monitor.run()
+        except KeyboardInterrupt:
+            doc = monitor.report(0.0 if monitor.t_arm_s is None else monitor.t_arm_s - (monitor.t_launch_s or 0.0))
+            doc["status"] = "interrupted"
+    finally:
+        link.close()
+    inputs = [args.mission, args.scenario] + ([sched_path] if sched_path else [])
+    with staged_output(args.out, force=args.force, command="fly", inputs=inputs) as stage:
+        monitor.write_log(stage)
+        plot_fly(stage / "fly.png", monitor)
+    if args.json:
+        print(dump_json(doc), file=args.stdout)
+    else:
+        worst = doc["max_abs_error_s"]
+        print(f"uavplan fly {args.mission}: {doc['reached']}/{doc['timed_waypoints']} timed waypoints reached; "
+              f"worst arrival error {worst if worst is None else f'{worst:.1f} s'}"
+              + ("" if doc["max_abs_error_from_4th_s"] is None else
+                 f", from the 4th on {doc['max_abs_error_from_4th_s']:.1f} s")
+              + f"; {len(doc['speed_commands'])} airspeed commands")
+        print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}")
+    return 0

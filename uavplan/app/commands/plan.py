@@ -1,0 +1,63 @@
+"""``uavplan plan``: solve a scenario, export its mission and fly it in the simulator; the summary."""
+
+from __future__ import annotations
+
+import sys
+
+from uavplan.app.options import check_options, export_options, launch_heading, progress_bar, vehicle_params
+from uavplan.app.pipeline import run_pipeline
+from uavplan.app.summary import check_summary, export_summary, format_summary
+from uavplan.errors import UavplanError
+from uavplan.model.scenario import PRESETS, Scenario, load_scenario
+from uavplan.output import check_output_dir, staged_output
+
+
+class StageError(UavplanError):
+    """A stage after the solve (export, check) failed; the solved plan was written."""
+
+    exit_code = 5
+
+
+def run(args) -> int:
+    scenario: Scenario = load_scenario(args.scenario) if args.scenario else PRESETS["paper"]
+    check_output_dir(args.out, force=args.force)
+    params = vehicle_params(scenario, args)
+    heading = launch_heading(scenario, args)
+    options = check_options(scenario, args)     # a bad --wind is refused before the solve
+    inputs = [args.scenario] if args.scenario else []
+    bar = progress_bar("planning")
+    try:
+        with staged_output(args.out, force=args.force, command="plan", inputs=inputs) as stage:
+            run = run_pipeline(scenario, method=args.method, params=params, export_options=export_options(args),
+                               launch_heading_deg=heading, check=not args.no_check, check_options=options,
+                               progress=bar.update, stage=stage, keep_going=not args.debug, on_solved=bar.close)
+    finally:
+        bar.close()
+    _print_summary(args, run)
+    if run.failure is not None:
+        raise StageError(f"the plan is solved and kept in {args.out / 'result.json'}, but the {run.failure}")
+    # an autopilot-model plan promises that it flies as planned: a failed check is a failed plan (exit 3);
+    # a paper-model plan is not made to be flown, its check only informs
+    check, scenario = run.check, run.outcome.scenario
+    if check is not None and not check.passed and scenario.flight.model == "autopilot":
+        print("uavplan: error: the plan's mission fails its check (reasons above); the files are kept for "
+              "inspection", file=sys.stderr)
+        return 3
+    return 0
+
+
+def _print_summary(args, run) -> None:
+    scenario = run.outcome.scenario
+    print(format_summary(run.outcome.doc))
+    if scenario.ship.track_note:
+        print(f"  ship track: {scenario.ship.track_note}")
+    if run.export is not None:
+        print("\n".join(export_summary(run.export, scenario)))
+    if run.check is not None:
+        print("\n".join(check_summary(run.check.doc)))
+        if not run.check.passed:
+            hint = ("plan it for the autopilot: [flight] model = \"autopilot\" (README, 'Flyable plans')"
+                    if scenario.flight.model == "paper" else
+                    "the reasons above name what breaks; plan with the vehicle's own parameters (--params)")
+            print(f"  the written mission is NOT flyable as planned (see check.json): {hint}")
+    print(f"  wrote {', '.join(str(args.out / name) for name in run.written)}")

@@ -1,0 +1,140 @@
+"""Command-line options -> library objects: the vehicle, the wind, the link, the export and check settings.
+
+Every command shares these; each refuses bad input with an :class:`~uavplan.errors.InputError`
+that names the option and the fix."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from mission_io.link import MavLink, load_signing_key
+from mission_io.schedule import read_schedule
+from mission_io.transfer import TransferSettings
+from sim.check import CheckOptions
+from sim.monitor import read_fly_log
+from uavplan.errors import InputError
+from uavplan.model.scenario import load_scenario
+from uavplan.model.vehicle import load_param_file, params_for, parse_param_overrides
+from uavplan.optimise.result import read_result
+from uavplan.voyage.ais import parse_utc
+
+__all__ = ["vehicle_params", "launch_heading", "check_options", "flown_track", "wind", "open_link", "export_options",
+           "schedule_of", "check_output_file", "scenario_or_result", "parse_home", "parse_utc_option", "progress_bar"]
+
+MAX_WIND_M_S = 100.0
+
+
+def vehicle_params(scenario, args):
+    """The vehicle: ArduPlane defaults, the scenario's [flight] params, --params FILE, --param N=V."""
+    file_params = load_param_file(args.params) if args.params else None
+    return params_for(scenario, file_params=file_params, overrides=parse_param_overrides(args.param))
+
+
+def launch_heading(scenario, args) -> float:
+    heading = scenario.flight.launch_heading_deg if args.launch_heading is None else args.launch_heading
+    if not -360.0 <= heading <= 360.0:
+        raise InputError(f"--launch-heading {heading!r}: must be within [-360, 360] degrees")
+    return heading
+
+
+def check_options(scenario, args) -> CheckOptions:
+    """The check's settings from ``--rate-tolerance``, ``--timing-tolerance`` (default: the scenario's
+    ``[flight] timing_margin_s``), ``--wind`` and ``--launch-heading``."""
+    timing = args.timing_tolerance
+    if timing is None and scenario.flight.timing_margin_s != "auto":
+        timing = float(scenario.flight.timing_margin_s)
+    return CheckOptions(rate_tolerance_bps_hz=args.rate_tolerance, timing_tolerance_s=timing,
+                        wind_en_m_s=wind(args), launch_heading_deg=launch_heading(scenario, args))
+
+
+def flown_track(mission, scenario, args, params):
+    """``--flown FLY_CSV`` as the check's flown track, or None to simulate the flight."""
+    if getattr(args, "flown", None) is None:
+        return None
+    return read_fly_log(args.flown, mission, scenario.frame, params)
+
+
+def wind(args) -> tuple[float, float]:
+    """``--wind E,N`` [m/s], validated."""
+    wind_en_m_s = (0.0, 0.0)
+    if args.wind:
+        try:
+            we, wn = (float(x) for x in args.wind.split(","))
+        except ValueError:
+            raise InputError(f"--wind {args.wind!r}: expected E,N in m/s, e.g. --wind 3,-2") from None
+        if not (math.isfinite(we) and math.isfinite(wn)) or math.hypot(we, wn) > MAX_WIND_M_S:
+            raise InputError(f"--wind {args.wind!r}: give finite east,north components of at most "
+                             f"{MAX_WIND_M_S:g} m/s in all (a wind above the airspeed is allowed: the check fails it)")
+        wind_en_m_s = (we, wn)
+    return wind_en_m_s
+
+
+def open_link(args):
+    try:
+        settings = TransferSettings(timeout_s=args.timeout, retries=args.retries)
+    except ValueError as exc:
+        raise InputError(f"--timeout/--retries: {exc}") from None
+    if args.sign and args.signing_key_file is None:
+        raise InputError("--sign needs --signing-key-file FILE")
+    key = load_signing_key(args.signing_key_file) if args.signing_key_file else None
+    wait_s = args.wait if args.wait is not None else args.timeout * (args.retries + 1)
+    link = MavLink(args.connect, signing_key=key, sign=args.sign)
+    return link, settings, wait_s
+
+
+def export_options(args) -> dict[str, Any]:
+    return {
+        "autopilot": args.autopilot, "altitude_mode": args.frame, "speed_policy": args.speed_policy,
+        "reduce_tolerance_m": args.reduce_tolerance_m,
+        "profile_overrides": {"airspeed_min_m_s": args.airspeed_min, "airspeed_max_m_s": args.airspeed_max,
+                              "transit_speed_m_s": args.transit_speed, "takeoff_alt_m": args.takeoff_alt,
+                              "speed_lead_s": args.speed_lead},
+    }
+
+
+def schedule_of(args):
+    """(path, rows) of ``--power-schedule``, else of the power_schedule.csv beside the mission, else (None, None)."""
+    path = args.power_schedule
+    if path is None and (args.mission.parent / "power_schedule.csv").exists():
+        path = args.mission.parent / "power_schedule.csv"
+    return path, (read_schedule(path) if path else None)
+
+
+def check_output_file(path: Path, force: bool) -> None:
+    """Refuse an output file that cannot be written, before any work (the write re-checks)."""
+    if path.is_dir():
+        raise InputError(f"-o {path}: is a directory; give a file name")
+    if path.exists() and not force:
+        raise InputError(f"-o {path}: file exists; choose another name or add --force to overwrite it")
+    if not path.resolve().parent.is_dir():
+        raise InputError(f"-o {path}: directory {path.resolve().parent} does not exist")
+
+
+def scenario_or_result(path: Path):
+    return read_result(path).scenario if path.suffix.lower() == ".json" else load_scenario(path)
+
+
+def parse_home(text: str) -> tuple[float, float, float]:
+    try:
+        lat, lon, alt = (float(x) for x in text.split(","))
+    except ValueError:
+        raise InputError(f"--home {text!r}: expected LAT,LON,ALT (degrees, degrees, metres AMSL), e.g. "
+                         "--home=-35.363262,149.165237,584") from None
+    if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)) or abs(lat) > 90 or abs(lon) > 180 \
+            or not -500.0 <= alt <= 10_000.0:
+        raise InputError(f"--home {text!r}: latitude within [-90, 90], longitude within [-180, 180], altitude "
+                         "within [-500, 10000] m AMSL")
+    return lat, lon, alt
+
+
+def parse_utc_option(name: str, text: str | None) -> float | None:
+    return None if text is None else parse_utc(text, name)
+
+
+def progress_bar(desc: str):
+    return tqdm(desc=desc, unit=" solve", file=sys.stderr, disable=None, leave=False)

@@ -1,0 +1,125 @@
+"""The pipeline: plan -> export -> check, in memory, with the files each stage writes.
+
+One function, :func:`run_pipeline`, is what ``uavplan plan``, ``uavplan sweep``, ``uavplan bench``
+and the benchmarks run.  The export reads the plan exactly as ``result.json`` says
+(:func:`~uavplan.optimise.result.read_result` of the document, through its JSON text), so a
+plan exported in memory and one exported from its file are the same mission.
+
+With a staging directory (``stage``, from :func:`uavplan.output.staged_output`) every stage
+writes its files there: ``result.json`` and ``plan.png``; the mission files; ``check.json``,
+``track.csv`` and ``check.png``.  With ``keep_going``, a stage after the solve that fails
+removes what it wrote, and the run records why (``failure``) instead of raising: the solved
+plan is never lost to a failed export or check.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from mission_io.build import ExportedMission
+from mission_io.export import export_files, make_export
+from sim.check import CheckOptions, CheckResult, run_check, write_track_csv
+from uavplan.app.plots import plot_check, plot_plan
+from uavplan.errors import UavplanError
+from uavplan.model.scenario import Scenario
+from uavplan.model.vehicle import params_for
+from uavplan.optimise.planner import PlanOutcome, make_plan
+from uavplan.optimise.result import PlanData, read_result, write_result
+from uavplan.output import dump_json
+
+__all__ = ["PipelineRun", "run_pipeline", "write_check_outputs"]
+
+
+@dataclass
+class PipelineRun:
+    """What one run of the pipeline produced (None: the stage did not run, or failed)."""
+
+    outcome: PlanOutcome
+    result: PlanData
+    export: ExportedMission | None = None
+    check: CheckResult | None = None
+    failure: str | None = None                  # "export failed: ..." / "check failed: ..."
+    failure_exc: Exception | None = None
+    written: list[str] = field(default_factory=list)   # file names in the stage, sorted
+    wall_s: dict[str, float] = field(default_factory=dict)   # wall time of "plan", "export", "check" [s]
+
+
+def write_check_outputs(directory: Path, result: CheckResult, scenario: Scenario) -> None:
+    """``check.json``, ``track.csv`` and ``check.png`` into ``directory``."""
+    (Path(directory) / "check.json").write_text(dump_json(result.doc, indent=1) + "\n", encoding="utf-8")
+    (Path(directory) / "track.csv").write_text(write_track_csv(result, scenario.frame), encoding="utf-8")
+    plot_check(result, scenario, Path(directory) / "check.png")
+
+
+def _stage(run: PipelineRun, name: str, fn: Callable[[], Any], stage: Path | None, keep_going: bool):
+    """Run one stage after the solve; with ``keep_going`` a failure removes what the stage wrote and is
+    recorded in ``run`` instead of raised."""
+    before = {p.name for p in stage.iterdir()} if stage is not None else set()
+    t0 = time.perf_counter()
+    try:
+        return fn()
+    except Exception as exc:  # noqa: BLE001 - a failed later stage must not lose the solved plan
+        if not keep_going:
+            raise
+        if stage is not None:
+            for p in stage.iterdir():
+                if p.name not in before:
+                    p.unlink()
+        what = str(exc) if isinstance(exc, UavplanError) else f"internal error {type(exc).__name__}: {exc}"
+        run.failure, run.failure_exc = f"{name} failed: {what}", exc
+        return None
+    finally:
+        run.wall_s[name] = time.perf_counter() - t0
+
+
+def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, export: bool = True,
+                 export_options: dict[str, Any] | None = None, launch_heading_deg: float | None = None,
+                 check: bool = True, check_options: CheckOptions | None = None, flown=None,
+                 progress: Callable[[int], None] | None = None, stage: Path | None = None,
+                 keep_going: bool = False, plot_baselines: bool = True,
+                 on_solved: Callable[[], None] | None = None) -> PipelineRun:
+    """Plan ``scenario``, export the plan's mission (unless not ``export``) and (with ``check``) fly it
+    in the simulator.
+
+    ``params`` — the vehicle (:class:`~uavplan.model.vehicle.AutopilotParams`; default: the
+    scenario's) for the planner, the exporter and the check alike; ``export_options`` — keywords
+    of :func:`mission_io.export.make_export`; ``check_options`` — :class:`sim.check.CheckOptions`.
+    ``on_solved`` is called when the solve is done (e.g. to close a progress bar).  The solve's own
+    errors (bad input, infeasible) always raise.
+    """
+    t0 = time.perf_counter()
+    outcome = make_plan(scenario, method=method, progress=progress, params=params)
+    wall_s = {"plan": time.perf_counter() - t0}
+    if on_solved is not None:
+        on_solved()
+    doc = outcome.doc
+    if stage is not None:
+        write_result(stage / "result.json", doc)
+        baselines = ({name: run.trajectory.pos_m for name, run in outcome.plan.baselines.items()
+                      if name != "power_only"} if plot_baselines else None)
+        plot_plan(doc, stage / "plan.png", baselines=baselines)
+    run = PipelineRun(outcome=outcome, result=read_result(doc), wall_s=wall_s)
+
+    def build() -> ExportedMission:
+        exp = make_export(run.result, **(export_options or {}), params=params, launch_heading_deg=launch_heading_deg)
+        if stage is not None:
+            export_files(stage, exp, run.result, doc)
+        return exp
+
+    if export:
+        run.export = _stage(run, "export", build, stage, keep_going)
+    if run.export is not None and check:
+        def fly() -> CheckResult:
+            result = run_check(run.export.mission, outcome.scenario, params or params_for(outcome.scenario),
+                               schedule=run.export.schedule, options=check_options or CheckOptions(), flown=flown)
+            if stage is not None:
+                write_check_outputs(stage, result, outcome.scenario)
+            return result
+
+        run.check = _stage(run, "check", fly, stage, keep_going)
+    if stage is not None:
+        run.written = sorted(p.name for p in stage.iterdir())
+    return run
