@@ -28,24 +28,14 @@ Douglas-Peucker, so both the cross-track and the timing error are bounded by the
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from uavplan.arduplane.mission import (
-    MAV_CMD,
-    MAV_FRAME,
-    Mission,
-    MissionItem,
-    home_item,
-)
-from uavplan.arduplane.tecs import eas2tas
-from uavplan.arduplane.timing import (
-    lead_in_length_m,
-    leg_speed_commands,
-    settled_tas_m_s,
-    time_to_waypoint_s,
-)
+from uavplan.arduplane.envelope import default_timing_margin_s
+from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
+from uavplan.arduplane.tecs import eas2tas, transit_climb_m
+from uavplan.arduplane.timing import lead_in_length_m, leg_speed_commands, settled_tas_m_s, time_to_waypoint_s
 from uavplan.errors import MissionValidationError
 from uavplan.frames import WGS84, LocalFrame, flat_earth_report
 from uavplan.model.vehicle import params_for
@@ -271,42 +261,82 @@ def _flat_earth(frame: LocalFrame, plan: PlanData, pos_m: np.ndarray, warnings: 
     return flat
 
 
-def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profile: VehicleProfile,
-                   params, launch_heading_deg: float, speed_policy: str) -> ExportedMission:
-    """The mission of an ``autopilot``-model plan (see the module docstring)."""
-    from dataclasses import replace
+def _home(sc, frame: LocalFrame) -> tuple[float, float, float]:
+    """Home: the launch site ([launch] position_m; default the ground below the TBS), [lat, lon, alt AMSL]."""
+    return tuple(float(v) for v in frame.local_to_geodetic(*sc.launch_site_m))
 
-    if (profile.airspeed_min_m_s, profile.airspeed_max_m_s) != (params.AIRSPEED_MIN, params.AIRSPEED_MAX):
-        params = replace(params, AIRSPEED_MIN=profile.airspeed_min_m_s, AIRSPEED_MAX=profile.airspeed_max_m_s)
 
-    sc = plan.scenario
-    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
-    datum = sc.origin.alt_amsl_m
-    warnings: list[str] = []
-    dt = sc.time.slot_s
-    n = sc.time.slots
-    wp = plan.waypoints_m                                   # (T+1, 3)
+def _waypoint_item(g, home_amsl_m: float, altitude_mode: str) -> MissionItem:
+    f, a = _alt_field(float(g[2]), home_amsl_m, altitude_mode)
+    return MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=f, param4=0.0, latitude_deg=float(g[0]),
+                       longitude_deg=float(g[1]), altitude_m=a)
+
+
+def _takeoff_item(home_geo, takeoff_alt_m: float, pitch_deg: float, altitude_mode: str) -> MissionItem:
+    home_lat, home_lon, home_amsl = home_geo
+    f, a = _alt_field(home_amsl + takeoff_alt_m, home_amsl, altitude_mode)
+    return MissionItem(command=MAV_CMD["NAV_TAKEOFF"], frame=f, param1=pitch_deg, latitude_deg=home_lat,
+                       longitude_deg=home_lon, altitude_m=a)
+
+
+def _timed_waypoints(items: list[MissionItem], geo: np.ndarray, commands, times_s, off: int, home_amsl_m: float,
+                     altitude_mode: str) -> tuple[list[int], dict[int, float]]:
+    """Append each timed waypoint, every one after the first preceded by its leg's DO_CHANGE_SPEED;
+    (wire seqs, wire seq -> planned time)."""
+    seqs, planned = [], {}
+    for k in range(len(geo)):
+        if k > 0:
+            items.append(_speed_item(commands[k - 1]))
+        items.append(_waypoint_item(geo[k], home_amsl_m, altitude_mode))
+        seqs.append(off + len(items) - 1)
+        planned[seqs[-1]] = float(times_s[k])
+    return seqs, planned
+
+
+def _timed_mission(items: list[MissionItem], home_geo, autopilot: str, cruise_m_s: float, planned: dict,
+                   frame: LocalFrame, params, first_seq: int, launch_heading_deg: float) -> tuple[Mission, float]:
+    """The mission and its launch lead: the autopilot model's flight from arming to the first timed
+    waypoint, recorded as the planned time (-lead) of the launch (the home's seq, or the first item's)."""
+    home = home_item(*home_geo, current=True)
+    mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
+                      cruise_speed_m_s=float(cruise_m_s), hover_speed_m_s=5.0, planned_time_s=planned)
+    lead_s = time_to_waypoint_s(mission, frame, params, first_seq, launch_heading_deg=launch_heading_deg)
+    off = mission.seq_offset
+    return replace(mission, planned_time_s={**planned, off: -lead_s}), lead_s
+
+
+def _item_count_warning(n_wire: int, warnings: list[str], hint: str = "") -> None:
+    if n_wire > MAX_ITEMS_WARN:
+        warnings.append(f"{n_wire} mission items: more than some autopilots store (ArduPilot on 16 kB boards "
+                        f"holds about {MAX_ITEMS_WARN}){hint}")
+
+
+def _lead_in_and_out(sc, params, wp: np.ndarray, transit_eas_m_s: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """The lead-in point on leg 0's line (long enough to settle track and speed), the lead-out point on the
+    last leg's line, and the lead-in's length [m]."""
+    dt, datum = sc.time.slot_s, sc.origin.alt_amsl_m
     d_first, d_last = wp[1] - wp[0], wp[-1] - wp[-2]
     v_first = float(np.linalg.norm(d_first)) / dt
     v_last = float(np.linalg.norm(d_last)) / dt
-    transit_eas = profile.transit_speed_m_s
-    u_first = v_first / eas2tas(params, datum + wp[0, 2])
-    lead_len = lead_in_length_m(params, v_first, settled_tas_m_s(params, transit_eas, datum + wp[0, 2]), dt)
+    lead_len = lead_in_length_m(params, v_first, settled_tas_m_s(params, transit_eas_m_s, datum + wp[0, 2]), dt)
     lead_pt = wp[0] - d_first / np.linalg.norm(d_first) * lead_len
-    # long enough to fly the service's last timing margin (max(5 s, 10 % of a slot)) straight, twice
-    out_len = v_last * max(10.0, 0.2 * dt) + params.WP_RADIUS
+    # long enough to fly the service's last timing margin straight, twice
+    out_len = v_last * (2.0 * default_timing_margin_s(dt)) + params.WP_RADIUS
     out_pt = wp[-1] + d_last / np.linalg.norm(d_last) * out_len
     z_lo, z_hi = sc.uav.altitude_min_m, sc.uav.altitude_max_m
     lead_pt[2] = min(max(lead_pt[2], z_lo), z_hi)
     out_pt[2] = min(max(out_pt[2], z_lo), z_hi)
-    geo = frame.pos_local_to_geodetic(wp)
-    lead_geo, out_geo = frame.pos_local_to_geodetic(np.vstack([lead_pt, out_pt]))
-    lengths = leg_lengths_m(geo)
-    times = np.full(n, dt)
-    overcommand = (plan.envelope or {}).get("speed_change_m_s")
-    commands, errors = leg_speed_commands(params, lengths, times, geo[:, 2],
-                                          start_tas_m_s=settled_tas_m_s(params, u_first, geo[0, 2]),
-                                          max_overcommand_m_s=overcommand)
+    return lead_pt, out_pt, lead_len
+
+
+def _timed_leg_commands(params, geo: np.ndarray, dt: float, start_eas_m_s: float, overcommand_m_s,
+                        speed_policy: str, warnings: list[str]) -> np.ndarray:
+    """Each leg's EAS command that makes it last one slot (:func:`leg_speed_commands`); a leg that cannot be
+    on time within the vehicle's airspeed range is refused (``speed_policy = "refuse"``) or clamped."""
+    times = np.full(len(geo) - 1, dt)
+    commands, errors = leg_speed_commands(params, leg_lengths_m(geo), times, geo[:, 2],
+                                          start_tas_m_s=settled_tas_m_s(params, start_eas_m_s, geo[0, 2]),
+                                          max_overcommand_m_s=overcommand_m_s)
     bad = np.flatnonzero(np.abs(errors) > TIMING_TOLERANCE_S)
     if bad.size:
         k = int(bad[np.argmax(np.abs(errors[bad]))])
@@ -317,64 +347,135 @@ def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profil
             raise MissionValidationError(f"{detail}; re-plan with the vehicle's parameters (--params, [flight] params) "
                                          "or export with --speed-policy clamp")
         warnings.append(f"{detail}; clamped")
-    lo, hi = params.AIRSPEED_MIN, params.AIRSPEED_MAX
+    return commands
 
-    home_lat, home_lon, home_amsl = (float(v) for v in frame.local_to_geodetic(*sc.launch_site_m))
-    home = home_item(home_lat, home_lon, home_amsl, current=True)
-    items: list[MissionItem] = []
-    off = 1 if autopilot == "ardupilot" else 0
 
-    def waypoint(g) -> MissionItem:
-        f, a = _alt_field(float(g[2]), home_amsl, altitude_mode)
-        return MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=f, param4=0.0, latitude_deg=float(g[0]),
-                           longitude_deg=float(g[1]), altitude_m=a)
-
+def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profile: VehicleProfile,
+                   params, launch_heading_deg: float, speed_policy: str) -> ExportedMission:
+    """The mission of an ``autopilot``-model plan (see the module docstring)."""
+    if (profile.airspeed_min_m_s, profile.airspeed_max_m_s) != (params.AIRSPEED_MIN, params.AIRSPEED_MAX):
+        params = replace(params, AIRSPEED_MIN=profile.airspeed_min_m_s, AIRSPEED_MAX=profile.airspeed_max_m_s)
+    sc = plan.scenario
+    frame = sc.frame
+    warnings: list[str] = []
+    dt, n = sc.time.slot_s, sc.time.slots
+    wp = plan.waypoints_m                                   # (T+1, 3)
+    transit_eas = profile.transit_speed_m_s
+    u_first = float(np.linalg.norm(wp[1] - wp[0])) / dt / eas2tas(params, sc.origin.alt_amsl_m + wp[0, 2])
+    lead_pt, out_pt, lead_len = _lead_in_and_out(sc, params, wp, transit_eas)
+    geo = frame.pos_local_to_geodetic(wp)
+    lead_geo, out_geo = frame.pos_local_to_geodetic(np.vstack([lead_pt, out_pt]))
+    commands = _timed_leg_commands(params, geo, dt, u_first, (plan.envelope or {}).get("speed_change_m_s"),
+                                   speed_policy, warnings)
+    home_geo = _home(sc, frame)
+    home_lat, home_lon, home_amsl = home_geo
     _check_takeoff_alt(profile, float(lead_geo[2]) - home_amsl)
-    # TECS climbs the transit at no more than TECS_CLMB_MAX: when the transit is too short for the climb
-    # (at 80 % of it), the full-throttle takeoff climbs the rest
+    # TECS climbs the transit at no more than TECS_CLMB_MAX: when the transit is too short for the climb,
+    # the full-throttle takeoff climbs the rest
     _, _, transit_h_m = WGS84.inv(home_lon, home_lat, float(lead_geo[1]), float(lead_geo[0]))
-    transit_tas = settled_tas_m_s(params, transit_eas, float(lead_geo[2]))
-    climbable_m = 0.8 * params.TECS_CLMB_MAX * float(transit_h_m) / transit_tas
-    takeoff_alt_m = max(profile.takeoff_alt_m, min(float(lead_geo[2]) - home_amsl - climbable_m,
-                                                   float(lead_geo[2]) - home_amsl))
+    climbable_m = transit_climb_m(params, float(transit_h_m), settled_tas_m_s(params, transit_eas, float(lead_geo[2])))
+    service_h_m = float(lead_geo[2]) - home_amsl
+    takeoff_alt_m = max(profile.takeoff_alt_m, min(service_h_m - climbable_m, service_h_m))
     if takeoff_alt_m > profile.takeoff_alt_m + 1.0:
         warnings.append(f"the transit is too short to climb to the service altitude: NAV_TAKEOFF climbs to "
                         f"{takeoff_alt_m:.0f} m at full throttle")
-    to_frame, to_alt = _alt_field(home_amsl + takeoff_alt_m, home_amsl, altitude_mode)
-    items.append(MissionItem(command=MAV_CMD["NAV_TAKEOFF"], frame=to_frame, param1=profile.takeoff_pitch_deg,
-                             latitude_deg=home_lat, longitude_deg=home_lon, altitude_m=to_alt))
-    items.append(_speed_item(transit_eas))
-    items.append(waypoint(lead_geo))                       # the approach: leg 0's line, settled at its speed
-    items.append(_speed_item(min(max(u_first, lo), hi)))
-    seqs, planned = [], {}
-    for k in range(n + 1):
-        if k > 0:
-            items.append(_speed_item(commands[k - 1]))
-        items.append(waypoint(geo[k]))
-        seqs.append(off + len(items) - 1)
-        planned[seqs[-1]] = k * dt
-    items.append(waypoint(out_geo))                        # straight on after the service's end
-    items += recovery_items(sc, frame, (home_lat, home_lon, home_amsl), out_geo, altitude_mode)
-    mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
-                      cruise_speed_m_s=float(transit_eas), hover_speed_m_s=5.0, planned_time_s=planned)
-    lead_s = time_to_waypoint_s(mission, frame, params, seqs[0], launch_heading_deg=launch_heading_deg)
-    mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
-                      cruise_speed_m_s=float(transit_eas), hover_speed_m_s=5.0,
-                      planned_time_s={**planned, off: -lead_s})
-    n_wire = len(items) + off
-    if n_wire > MAX_ITEMS_WARN:
-        warnings.append(f"{n_wire} mission items: more than some autopilots store (ArduPilot on 16 kB boards "
-                        f"holds about {MAX_ITEMS_WARN})")
+    lo, hi = params.AIRSPEED_MIN, params.AIRSPEED_MAX
+    items = [_takeoff_item(home_geo, takeoff_alt_m, profile.takeoff_pitch_deg, altitude_mode),
+             _speed_item(transit_eas),
+             _waypoint_item(lead_geo, home_amsl, altitude_mode),   # the approach: leg 0's line, settled at its speed
+             _speed_item(min(max(u_first, lo), hi))]
+    off = 1 if autopilot == "ardupilot" else 0
+    seqs, planned = _timed_waypoints(items, geo, commands, np.arange(n + 1) * dt, off, home_amsl, altitude_mode)
+    items.append(_waypoint_item(out_geo, home_amsl, altitude_mode))   # straight on after the service's end
+    items += recovery_items(sc, frame, home_geo, out_geo, altitude_mode)
+    mission, lead_s = _timed_mission(items, home_geo, autopilot, transit_eas, planned, frame, params, seqs[0],
+                                     launch_heading_deg)
+    _item_count_warning(len(items) + off, warnings)
     schedule = [ScheduleRow(t_s=float(k * dt), seq=seqs[k], power_w=float(plan.power_w[k])) for k in range(n)]
     schedule.append(ScheduleRow(t_s=float(n * dt), seq=seqs[n], power_w=0.0))   # service ends: transmitter off
     transit_m = float(leg_lengths_m(np.vstack([[home_lat, home_lon, home_amsl + takeoff_alt_m], lead_geo]))[0])
     return ExportedMission(mission=mission, waypoints_geo=geo, waypoint_slots=np.arange(n + 1),
-                           waypoint_seqs=np.array(seqs), leg_speeds_m_s=commands, leg_times_s=times,
+                           waypoint_seqs=np.array(seqs), leg_speeds_m_s=commands, leg_times_s=np.full(n, dt),
                            launch_lead_s=lead_s, transit_distance_m=transit_m + lead_len, schedule=schedule,
-                           home_geo=(home_lat, home_lon, home_amsl),
-                           takeoff_geo=(home_lat, home_lon, home_amsl + takeoff_alt_m),
+                           home_geo=home_geo, takeoff_geo=(home_lat, home_lon, home_amsl + takeoff_alt_m),
                            altitude_mode=altitude_mode, flat_earth=_flat_earth(frame, plan, wp, warnings),
                            warnings=warnings)
+
+
+def _paper_leg_speeds(lengths_m: np.ndarray, leg_times_s: np.ndarray, keep: np.ndarray, profile: VehicleProfile,
+                      speed_policy: str, warnings: list[str]) -> np.ndarray:
+    """A paper-model plan's leg speeds (chord over leg time) inside the vehicle's airspeed range: within
+    SPEED_ROUNDING_M_S of a limit set to the limit, farther refused or (``clamp``) clamped."""
+    speeds = lengths_m / leg_times_s
+    lo, hi = profile.airspeed_min_m_s, profile.airspeed_max_m_s
+    # Within SPEED_ROUNDING_M_S of a limit (solver tolerance, the projection's 1e-5 scale error)
+    # the command is set exactly to the limit: ArduPlane would ignore 9.9999 m/s for a 10 m/s minimum.
+    speeds = np.where((speeds < lo) & (speeds >= lo - SPEED_ROUNDING_M_S), lo, speeds)
+    speeds = np.where((speeds > hi) & (speeds <= hi + SPEED_ROUNDING_M_S), hi, speeds)
+    bad = np.flatnonzero((speeds < lo) | (speeds > hi))
+    if not bad.size:
+        return speeds
+    k = int(bad[0])
+    detail = (f"leg {k} (slot {int(keep[k])} -> {int(keep[k + 1])}) needs {speeds[k]:.2f} m/s, outside the "
+              f"vehicle's [{lo:g}, {hi:g}] m/s ({bad.size} leg(s) out of range)")
+    if speed_policy == "refuse":
+        raise MissionValidationError(
+            f"{detail}: ArduPlane ignores DO_CHANGE_SPEED outside [AIRSPEED_MIN, AIRSPEED_MAX]; re-plan with "
+            "[uav] speed limits inside the vehicle's, or export with --speed-policy clamp")
+    clamped = np.clip(speeds, lo, hi)
+    timing = np.max(np.abs(lengths_m / clamped - leg_times_s))
+    warnings.append(f"{detail}; clamped, so waypoints are reached up to {timing:.1f} s off plan")
+    return clamped
+
+
+def _build_paper(plan: PlanData, *, autopilot: str, altitude_mode: str, profile: VehicleProfile,
+                 speed_policy: str, reduce_tolerance_m: float | None, params,
+                 launch_heading_deg: float) -> ExportedMission:
+    """The mission of a ``paper``-model plan: takeoff, transit, the slot waypoints with each leg's average
+    speed (optionally thinned, optionally led by the speed loop's time constant), recovery."""
+    sc = plan.scenario
+    frame = sc.frame
+    warnings: list[str] = []
+    keep = np.arange(len(plan.pos_m))
+    sync_err = 0.0
+    if reduce_tolerance_m is not None:
+        keep, sync_err = reduce_waypoints(plan.pos_m, plan.times_s, reduce_tolerance_m)
+    geo = frame.pos_local_to_geodetic(plan.pos_m[keep])
+    times = plan.times_s[keep]
+    lengths = leg_lengths_m(geo)
+    leg_times = np.diff(times)
+    speeds = _paper_leg_speeds(lengths, leg_times, keep, profile, speed_policy, warnings)
+    if profile.speed_lead_s > 0:
+        # Lead the commands by the speed loop's time constant: u = v + tau * dv/dt (centred differences of
+        # the leg speeds), so a first-order speed loop tracks the leg averages instead of lagging them.
+        speeds = lead_speeds(speeds, times, profile.speed_lead_s, profile.airspeed_min_m_s, profile.airspeed_max_m_s)
+    home_geo = _home(sc, frame)
+    home_lat, home_lon, home_amsl = home_geo
+    _check_takeoff_alt(profile, float(geo[0, 2]) - home_amsl)
+    items = [_takeoff_item(home_geo, profile.takeoff_alt_m, profile.takeoff_pitch_deg, altitude_mode),
+             _speed_item(profile.transit_speed_m_s)]
+    # Transit: from the top of the takeoff climb to the first slot position.
+    takeoff_geo = np.array([[home_lat, home_lon, home_amsl + profile.takeoff_alt_m]])
+    transit_m = float(leg_lengths_m(np.vstack([takeoff_geo, geo[:1]]))[0])
+    off = 1 if autopilot == "ardupilot" else 0
+    seqs, planned = _timed_waypoints(items, geo, speeds, times, off, home_amsl, altitude_mode)
+    items += recovery_items(sc, frame, home_geo, geo[-1], altitude_mode)
+    _item_count_warning(len(items) + off, warnings, "; use --reduce-tolerance-m to thin the waypoints")
+    # Power schedule: slot k's power from t_k, keyed to the waypoint reached at or before t_k.
+    schedule = []
+    for k, (t_s, p_w) in enumerate(zip(plan.times_s, plan.power_w)):
+        j = int(np.searchsorted(keep, k, side="right")) - 1
+        schedule.append(ScheduleRow(t_s=float(t_s), seq=seqs[j], power_w=float(p_w)))
+    flat = _flat_earth(frame, plan, plan.pos_m, warnings)
+    # the launch lead from the autopilot model's flight of the takeoff and transit (as the check reads it)
+    mission, lead_s = _timed_mission(items, home_geo, autopilot, profile.transit_speed_m_s, planned, frame,
+                                     params or params_for(sc), seqs[0], launch_heading_deg)
+    return ExportedMission(mission=mission, waypoints_geo=geo, waypoint_slots=keep, waypoint_seqs=np.array(seqs),
+                           leg_speeds_m_s=speeds, leg_times_s=leg_times, launch_lead_s=lead_s,
+                           transit_distance_m=transit_m, schedule=schedule, home_geo=home_geo,
+                           takeoff_geo=(home_lat, home_lon, home_amsl + profile.takeoff_alt_m),
+                           altitude_mode=altitude_mode, reduce_tolerance_m=reduce_tolerance_m,
+                           max_sync_error_m=sync_err, flat_earth=flat, warnings=warnings)
 
 
 def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode: str = "relative",
@@ -392,117 +493,19 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
         raise MissionValidationError(f"speed policy {speed_policy!r}: use refuse or clamp")
     if reduce_tolerance_m is not None and not reduce_tolerance_m > 0:
         raise MissionValidationError(f"--reduce-tolerance-m {reduce_tolerance_m!r}: must be > 0 metres")
-    if plan.flight_model == "autopilot":
-        if reduce_tolerance_m is not None:
-            raise MissionValidationError(
-                "--reduce-tolerance-m: an autopilot-model plan's guarantee holds for its own waypoints; thinning "
-                "them would void it (plan with longer [time] slot_s instead)")
-
-        params = params or plan.params or params_for(plan.scenario)
-        if profile is None:
-            profile = VehicleProfile(airspeed_min_m_s=params.AIRSPEED_MIN, airspeed_max_m_s=params.AIRSPEED_MAX,
-                                     transit_speed_m_s=min(max(params.AIRSPEED_CRUISE, params.AIRSPEED_MIN),
-                                                           params.AIRSPEED_MAX))
-        heading = plan.scenario.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg
-        return _build_flyable(plan, autopilot=autopilot, altitude_mode=altitude_mode, profile=profile,
-                              params=params, launch_heading_deg=heading, speed_policy=speed_policy)
-    profile = profile or VehicleProfile.from_plan(plan)
-    sc = plan.scenario
-    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
-    warnings: list[str] = []
-
-    keep = np.arange(len(plan.pos_m))
-    sync_err = 0.0
+    heading = plan.scenario.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg
+    if plan.flight_model != "autopilot":
+        return _build_paper(plan, autopilot=autopilot, altitude_mode=altitude_mode,
+                            profile=profile or VehicleProfile.from_plan(plan), speed_policy=speed_policy,
+                            reduce_tolerance_m=reduce_tolerance_m, params=params, launch_heading_deg=heading)
     if reduce_tolerance_m is not None:
-        keep, sync_err = reduce_waypoints(plan.pos_m, plan.times_s, reduce_tolerance_m)
-    geo = frame.pos_local_to_geodetic(plan.pos_m[keep])
-    times = plan.times_s[keep]
-    lengths = leg_lengths_m(geo)
-    leg_times = np.diff(times)
-    speeds = lengths / leg_times
-
-    lo, hi = profile.airspeed_min_m_s, profile.airspeed_max_m_s
-    # Within SPEED_ROUNDING_M_S of a limit (solver tolerance, the projection's 1e-5 scale error)
-    # the command is set exactly to the limit: ArduPlane would ignore 9.9999 m/s for a 10 m/s minimum.
-    speeds = np.where((speeds < lo) & (speeds >= lo - SPEED_ROUNDING_M_S), lo, speeds)
-    speeds = np.where((speeds > hi) & (speeds <= hi + SPEED_ROUNDING_M_S), hi, speeds)
-    bad = np.flatnonzero((speeds < lo) | (speeds > hi))
-    if bad.size:
-        k = int(bad[0])
-        detail = (f"leg {k} (slot {int(keep[k])} -> {int(keep[k + 1])}) needs {speeds[k]:.2f} m/s, outside the "
-                  f"vehicle's [{lo:g}, {hi:g}] m/s ({bad.size} leg(s) out of range)")
-        if speed_policy == "refuse":
-            raise MissionValidationError(
-                f"{detail}: ArduPlane ignores DO_CHANGE_SPEED outside [AIRSPEED_MIN, AIRSPEED_MAX]; re-plan with "
-                "[uav] speed limits inside the vehicle's, or export with --speed-policy clamp")
-        clamped = np.clip(speeds, lo, hi)
-        timing = np.max(np.abs(lengths / clamped - leg_times))
-        warnings.append(f"{detail}; clamped, so waypoints are reached up to {timing:.1f} s off plan")
-        speeds = clamped
-
-    # Home: the launch site ([launch] position_m; default the ground below the TBS).
-    home_lat, home_lon, home_amsl = (float(v) for v in frame.local_to_geodetic(*sc.launch_site_m))
-    home = home_item(home_lat, home_lon, home_amsl, current=True)
-
-    items: list[MissionItem] = []
-    off = 1 if autopilot == "ardupilot" else 0
-    _check_takeoff_alt(profile, float(geo[0, 2]) - home_amsl)
-    to_frame, to_alt = _alt_field(home_amsl + profile.takeoff_alt_m, home_amsl, altitude_mode)
-    items.append(MissionItem(command=MAV_CMD["NAV_TAKEOFF"], frame=to_frame, param1=profile.takeoff_pitch_deg,
-                             latitude_deg=home_lat, longitude_deg=home_lon, altitude_m=to_alt))
-    # Transit: from the top of the takeoff climb to the first slot position.
-    takeoff_geo = np.array([[home_lat, home_lon, home_amsl + profile.takeoff_alt_m]])
-    transit_m = float(leg_lengths_m(np.vstack([takeoff_geo, geo[:1]]))[0])
-    planned: dict[int, float] = {}
-    items.append(_speed_item(profile.transit_speed_m_s))
-    seqs = []
-    for k in range(len(keep)):
-        if k > 0:
-            items.append(_speed_item(speeds[k - 1]))
-        wp_frame, wp_alt = _alt_field(float(geo[k, 2]), home_amsl, altitude_mode)
-        items.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=wp_frame, param4=0.0,
-                                 latitude_deg=float(geo[k, 0]), longitude_deg=float(geo[k, 1]), altitude_m=wp_alt))
-        seq = off + len(items) - 1
-        seqs.append(seq)
-        planned[seq] = float(times[k])
-    items += recovery_items(sc, frame, (home_lat, home_lon, home_amsl), geo[-1], altitude_mode)
-    n_wire = len(items) + off
-    if profile.speed_lead_s > 0:
-        # Lead the commands by the speed loop's time constant: u = v + tau * dv/dt (centred differences of
-        # the leg speeds), so a first-order speed loop tracks the leg averages instead of lagging them.
-        lead = lead_speeds(speeds, times, profile.speed_lead_s, lo, hi)
-        for item_index, k in zip([i for i, it in enumerate(items) if it.command == MAV_CMD["DO_CHANGE_SPEED"]][1:],
-                                 range(len(lead))):
-            items[item_index] = _speed_item(lead[k])
-        speeds = lead
-    if n_wire > MAX_ITEMS_WARN:
-        warnings.append(f"{n_wire} mission items: more than some autopilots store (ArduPilot on 16 kB boards "
-                        f"holds about {MAX_ITEMS_WARN}); use --reduce-tolerance-m to thin the waypoints")
-
-    # Power schedule: slot k's power from t_k, keyed to the waypoint reached at or before t_k.
-    schedule = []
-    for k, (t_s, p_w) in enumerate(zip(plan.times_s, plan.power_w)):
-        j = int(np.searchsorted(keep, k, side="right")) - 1
-        schedule.append(ScheduleRow(t_s=float(t_s), seq=seqs[j], power_w=float(p_w)))
-
-    flat = _flat_earth(frame, plan, plan.pos_m, warnings)
-
-    # the launch lead from the autopilot model's flight of the takeoff and transit (as the check reads it)
-
-    vehicle = params or params_for(sc)
-    mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
-                      cruise_speed_m_s=float(profile.transit_speed_m_s), hover_speed_m_s=5.0,
-                      planned_time_s=planned)
-    lead_s = time_to_waypoint_s(mission, frame, vehicle, seqs[0], launch_heading_deg=(
-        sc.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg))
-    mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
-                      cruise_speed_m_s=float(profile.transit_speed_m_s), hover_speed_m_s=5.0,
-                      planned_time_s={**planned, off: -lead_s})
-    return ExportedMission(mission=mission, waypoints_geo=geo, waypoint_slots=keep, waypoint_seqs=np.array(seqs),
-                           leg_speeds_m_s=speeds, leg_times_s=leg_times, launch_lead_s=lead_s,
-                           transit_distance_m=transit_m, schedule=schedule,
-                           home_geo=(home_lat, home_lon, home_amsl),
-                           takeoff_geo=(home_lat, home_lon, home_amsl + profile.takeoff_alt_m),
-                           altitude_mode=altitude_mode,
-                           reduce_tolerance_m=reduce_tolerance_m, max_sync_error_m=sync_err, flat_earth=flat,
-                           warnings=warnings)
+        raise MissionValidationError(
+            "--reduce-tolerance-m: an autopilot-model plan's guarantee holds for its own waypoints; thinning "
+            "them would void it (plan with longer [time] slot_s instead)")
+    params = params or plan.params or params_for(plan.scenario)
+    if profile is None:
+        profile = VehicleProfile(airspeed_min_m_s=params.AIRSPEED_MIN, airspeed_max_m_s=params.AIRSPEED_MAX,
+                                 transit_speed_m_s=min(max(params.AIRSPEED_CRUISE, params.AIRSPEED_MIN),
+                                                       params.AIRSPEED_MAX))
+    return _build_flyable(plan, autopilot=autopilot, altitude_mode=altitude_mode, profile=profile,
+                          params=params, launch_heading_deg=heading, speed_policy=speed_policy)

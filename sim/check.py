@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from sim.comms import CommsTrace, comms_along_track, intervals
-from uavplan.arduplane.envelope import flight_envelope
+from uavplan.arduplane.envelope import default_timing_margin_s, flight_envelope
 from uavplan.arduplane.flight import FlownTrack, fly_mission, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission
 from uavplan.arduplane.timing import time_to_waypoint_s
@@ -42,7 +42,7 @@ from uavplan.frames import LocalFrame
 from uavplan.model.channel import link_model
 from uavplan.model.rate import ergodic_rate
 from uavplan.model.scenario import Scenario, scenario_to_dict
-from uavplan.model.vehicle import GuidanceParams
+from uavplan.model.vehicle import AutopilotParams
 from uavplan.optimise.flown import FlownRepresentation
 from uavplan.optimise.result import utc_text
 from uavplan.units import lin_to_db, w_to_dbm
@@ -86,12 +86,7 @@ class CheckResult:
         return self.doc["verdict"] == "PASS"
 
 
-def timing_tolerance_s(slot_s: float) -> float:
-    """Default waypoint timing tolerance [s]: max(5 s, 10 % of a slot)."""
-    return max(5.0, 0.1 * slot_s)
-
-
-def _planned_lead_s(mission: Mission, frame: LocalFrame, params: GuidanceParams, planned_of_seq: dict,
+def _planned_lead_s(mission: Mission, frame: LocalFrame, params: AutopilotParams, planned_of_seq: dict,
                     track: FlownTrack, options: "CheckOptions") -> float:
     """Seconds from launch to service start (t = 0) for a launch on time, in calm air."""
     if planned_of_seq:
@@ -126,7 +121,7 @@ def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) ->
     plan of this scenario.  Returns warnings that say what is not checked."""
     warnings: list[str] = []
     sc = scenario
-    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    frame = sc.frame
     wire = mission.wire_items()
     waypoint_seqs = {seq for seq, it in enumerate(wire) if it.command == MAV_CMD["NAV_WAYPOINT"]
                      and seq >= mission.seq_offset}
@@ -182,48 +177,62 @@ def _shifted(flown: FlownTrack, lead_s: float) -> FlownTrack:
     return replace(flown, t_s=flown.t_s + lead_s, waypoints=events)
 
 
-def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
-              schedule: list | None = None, options: CheckOptions = CheckOptions(),
-              flown: FlownTrack | None = None) -> CheckResult:
-    """Fly ``mission`` against ``scenario`` and produce the check document.
+@dataclass
+class _Judged:
+    """A mission flown (or recorded) against a scenario: what the check's rules look at, and what they
+    find (``reasons`` fail the check, ``notes`` inform; both in the order the rules run)."""
 
-    ``flown`` (times in mission time, e.g. :func:`sim.monitor.read_fly_log` of a ``fly.csv``)
-    replaces the simulated flight: the check then judges what was really flown, on the plan's clock.
-    """
-    sc = scenario
-    input_warnings = match_inputs(mission, sc, schedule)
-    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
-    model = link_model(sc)
-    heading = options.launch_heading_deg
-    track = fly_mission(mission, frame, params, wind_en_m_s=options.wind_en_m_s, dt_s=options.dt_s,
-                        launch_heading_deg=heading, max_time_s=options.max_flight_s)
-    reasons: list[str] = []
-    notes: list[str] = list(input_warnings)
-    slot_s = model.slot_s
-    timing_tol = options.timing_tolerance_s if options.timing_tolerance_s is not None else timing_tolerance_s(slot_s)
-    xtrack_tol = options.xtrack_tolerance_m if options.xtrack_tolerance_m is not None else 2.0 * params.WP_RADIUS
+    scenario: Scenario
+    model: Any                      # the scenario's LinkModel
+    params: AutopilotParams
+    options: CheckOptions
+    track: FlownTrack               # times from the planned launch
+    lead_s: float                   # planned launch -> service start
+    items: list                     # (seq, item, local position) of the mission's positional items
+    schedule: list | None
+    sched_t_s: np.ndarray
+    sched_p_w: np.ndarray
+    planned_of_seq: dict            # seq -> planned arrival [s, mission time]
+    timing_tol_s: float
+    xtrack_tol_m: float
+    recorded: bool                  # a recorded flight, not a simulated one
+    reasons: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    waypoints: list[dict] = field(default_factory=list)
+    planned_local_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    service_altitude_m: tuple[float, float] = (math.nan, math.nan)
+    comms: CommsTrace | None = None
+    rates: dict[str, Any] = field(default_factory=dict)
 
-    # Planned times and power from the schedule
+    @property
+    def mission_t_s(self) -> np.ndarray:
+        return self.track.t_s - self.lead_s
+
+
+def _planned_schedule(model, schedule: list | None, notes: list[str]):
+    """(times [s], powers [W], seq -> planned time) of the power schedule; without one, a constant power
+    min(P_max, E0/(T dt)) and no timed waypoints (and a note saying so)."""
     if schedule:
-        sched_t = np.array([r.t_s for r in schedule])
-        sched_p = np.array([r.power_w for r in schedule])
-        planned_of_seq = {}
+        planned_of_seq: dict[int, float] = {}
         for r in schedule:
             planned_of_seq.setdefault(r.seq, r.t_s)
-        served = sched_p[: model.slots]
-        if np.max(served) > model.max_power_w * (1 + 1e-6):
-            k = int(np.argmax(served))
-            reasons.append(f"power schedule slot {k + 1}: {w_to_dbm(served[k]):.2f} dBm is above [uav] "
-                           f"max_tx_power_dbm = {sc.uav.max_tx_power_dbm:g} dBm")
-        energy_j = float(np.sum(served) * slot_s)
-        if energy_j > model.energy_budget_j * (1 + 1e-6):
-            reasons.append(f"power schedule: transmit energy {energy_j:.1f} J is above [uav] energy_budget_j = "
-                           f"{model.energy_budget_j:g} J")
-    else:
-        const_w = min(model.max_power_w, model.energy_budget_j / (model.slots * slot_s))
-        sched_t, sched_p, planned_of_seq = np.array([0.0]), np.array([const_w]), {}
-        notes.append(f"no power schedule: a constant {const_w:.3g} W = min(P_max, E0/(T*dt)) is assumed and "
-                     "waypoint times are not checked")
+        return np.array([r.t_s for r in schedule]), np.array([r.power_w for r in schedule]), planned_of_seq
+    const_w = min(model.max_power_w, model.energy_budget_j / (model.slots * model.slot_s))
+    notes.append(f"no power schedule: a constant {const_w:.3g} W = min(P_max, E0/(T*dt)) is assumed and "
+                 "waypoint times are not checked")
+    return np.array([0.0]), np.array([const_w]), {}
+
+
+def _fly(mission: Mission, scenario: Scenario, params: AutopilotParams, schedule: list | None,
+         options: CheckOptions, flown: FlownTrack | None) -> _Judged:
+    """Simulate the flight (or take the recorded one onto the plan's clock) and gather what the rules need."""
+    sc = scenario
+    notes = list(match_inputs(mission, sc, schedule))
+    frame = sc.frame
+    model = link_model(sc)
+    track = fly_mission(mission, frame, params, wind_en_m_s=options.wind_en_m_s, dt_s=options.dt_s,
+                        launch_heading_deg=options.launch_heading_deg, max_time_s=options.max_flight_s)
+    sched_t, sched_p, planned_of_seq = _planned_schedule(model, schedule, notes)
     # The planned launch lead: when the mission, launched on time in calm air, reaches its first timed
     # waypoint (the exporter's own timing, from the same model).
     lead = _planned_lead_s(mission, frame, params, planned_of_seq, track, options)
@@ -231,133 +240,205 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
         track = _shifted(flown, lead)
         notes.append(f"the flight judged is the recorded one ({flown.notes[0] if flown.notes else 'a log'}), on the "
                      "plan's clock; feasibility statistics from its samples")
-    mission_t = track.t_s - lead
+    _, items = mission_points_local(mission, frame)
+    return _Judged(scenario=sc, model=model, params=params, options=options, track=track, lead_s=lead, items=items,
+                   schedule=schedule, sched_t_s=sched_t, sched_p_w=sched_p, planned_of_seq=planned_of_seq,
+                   timing_tol_s=(options.timing_tolerance_s if options.timing_tolerance_s is not None
+                                 else default_timing_margin_s(model.slot_s)),
+                   xtrack_tol_m=(options.xtrack_tolerance_m if options.xtrack_tolerance_m is not None
+                                 else 2.0 * params.WP_RADIUS),
+                   recorded=flown is not None, notes=notes)
 
-    # Speed commands
-    for seq, speed in track.ignored_speed_commands:
-        reasons.append(f"DO_CHANGE_SPEED seq {seq}: {speed:g} m/s is outside [AIRSPEED_MIN, AIRSPEED_MAX] = "
-                       f"[{params.AIRSPEED_MIN:g}, {params.AIRSPEED_MAX:g}] m/s; ArduPlane ignores it")
-    # Commanded waypoint altitudes
-    home, items = mission_points_local(mission, frame)
-    z_lo, z_hi = sc.uav.altitude_min_m, sc.uav.altitude_max_m
-    planned_local = []
+
+def _rule_schedule_power(j: _Judged) -> None:
+    """The schedule's power within [uav] max_tx_power_dbm, its energy within the budget."""
+    if not j.schedule:
+        return
+    model = j.model
+    served = j.sched_p_w[: model.slots]
+    if np.max(served) > model.max_power_w * (1 + 1e-6):
+        k = int(np.argmax(served))
+        j.reasons.append(f"power schedule slot {k + 1}: {w_to_dbm(served[k]):.2f} dBm is above [uav] "
+                         f"max_tx_power_dbm = {j.scenario.uav.max_tx_power_dbm:g} dBm")
+    energy_j = float(np.sum(served) * model.slot_s)
+    if energy_j > model.energy_budget_j * (1 + 1e-6):
+        j.reasons.append(f"power schedule: transmit energy {energy_j:.1f} J is above [uav] energy_budget_j = "
+                         f"{model.energy_budget_j:g} J")
+
+
+def _rule_speed_commands(j: _Judged) -> None:
+    """Every DO_CHANGE_SPEED inside [AIRSPEED_MIN, AIRSPEED_MAX] (ArduPlane ignores the others)."""
+    p = j.params
+    for seq, speed in j.track.ignored_speed_commands:
+        j.reasons.append(f"DO_CHANGE_SPEED seq {seq}: {speed:g} m/s is outside [AIRSPEED_MIN, AIRSPEED_MAX] = "
+                         f"[{p.AIRSPEED_MIN:g}, {p.AIRSPEED_MAX:g}] m/s; ArduPlane ignores it")
+
+
+def _rule_commanded_altitudes(j: _Judged) -> None:
+    """Every waypoint before a landing sequence inside the scenario's altitude band."""
+    z_lo, z_hi = j.scenario.uav.altitude_min_m, j.scenario.uav.altitude_max_m
+    planned = []
     landing = False   # a landing sequence (from DO_LAND_START on) is recovery, not service: no altitude band
-    for seq, it, pos in items:
+    for seq, it, pos in j.items:
         landing = landing or it.command == MAV_CMD["DO_LAND_START"]
         if it.command != MAV_CMD["NAV_WAYPOINT"] or landing:
             continue
-        planned_local.append(pos)
+        planned.append(pos)
         if pos[2] > z_hi + 1e-6:
-            reasons.append(f"waypoint seq {seq}: altitude {pos[2]:.1f} m is above [uav] altitude_max_m = {z_hi:g} m")
+            j.reasons.append(f"waypoint seq {seq}: altitude {pos[2]:.1f} m is above [uav] altitude_max_m = {z_hi:g} m")
         elif pos[2] < z_lo - 1e-6:
-            reasons.append(f"waypoint seq {seq}: altitude {pos[2]:.1f} m is below [uav] altitude_min_m = {z_lo:g} m")
-    planned_local = np.array(planned_local, dtype=float).reshape(-1, 3)
+            j.reasons.append(f"waypoint seq {seq}: altitude {pos[2]:.1f} m is below [uav] altitude_min_m = {z_lo:g} m")
+    j.planned_local_m = np.array(planned, dtype=float).reshape(-1, 3)
 
-    # Waypoints: timing, miss distance, cross-track (one reason per kind, naming the worst)
-    wps = []
+
+def _waypoint_row(j: _Judged, w) -> dict:
+    planned = j.planned_of_seq.get(w.seq)
+    reached = None if w.reached_t_s is None else w.reached_t_s - j.lead_s
+    arrival = None if w.arrival_t_s is None else w.arrival_t_s - j.lead_s
+    err = None if (planned is None or arrival is None) else arrival - planned
+    sc = j.scenario
+    return {"seq": w.seq, "planned_t_s": planned, "reached_t_s": None if reached is None else round(reached, 3),
+            "arrival_t_s": None if arrival is None else round(arrival, 3),
+            "planned_utc": utc_text(sc, planned), "arrival_utc": utc_text(sc, arrival),
+            "error_s": None if err is None else round(err, 3), "closest_m": round(w.closest_m, 3),
+            "xtrack_max_m": round(w.xtrack_max_m, 3), "xtrack_rms_m": round(w.xtrack_rms_m, 3),
+            "reached_by": w.how or None, "_err": err, "_reached": reached}
+
+
+def _rule_waypoints(j: _Judged) -> None:
+    """Every waypoint reached, passed within WP_RADIUS, its leg within the cross-track tolerance and its
+    arrival within the timing tolerance (one reason per kind, naming the worst)."""
     late, missed, wide = [], [], []
+    track, p = j.track, j.params
     for w in track.waypoints:
-        planned = planned_of_seq.get(w.seq)
-        reached = None if w.reached_t_s is None else w.reached_t_s - lead
-        arrival = None if w.arrival_t_s is None else w.arrival_t_s - lead
-        err = None if (planned is None or arrival is None) else arrival - planned
-        wps.append({"seq": w.seq, "planned_t_s": planned, "reached_t_s": None if reached is None else round(reached, 3),
-                    "arrival_t_s": None if arrival is None else round(arrival, 3),
-                    "planned_utc": utc_text(sc, planned), "arrival_utc": utc_text(sc, arrival),
-                    "error_s": None if err is None else round(err, 3), "closest_m": round(w.closest_m, 3),
-                    "xtrack_max_m": round(w.xtrack_max_m, 3), "xtrack_rms_m": round(w.xtrack_rms_m, 3),
-                    "reached_by": w.how or None})
+        row = _waypoint_row(j, w)
+        err, reached = row.pop("_err"), row.pop("_reached")
+        j.waypoints.append(row)
         if reached is None:
-            if flown is not None and planned is None and track.seq.size and w.seq >= int(np.max(track.seq)):
-                notes.append(f"waypoint seq {w.seq} (untimed) is beyond the recorded flight")
+            if j.recorded and row["planned_t_s"] is None and track.seq.size and w.seq >= int(np.max(track.seq)):
+                j.notes.append(f"waypoint seq {w.seq} (untimed) is beyond the recorded flight")
                 continue
-            reasons.append(f"waypoint seq {w.seq} was never reached ({track.ended})")
+            j.reasons.append(f"waypoint seq {w.seq} was never reached ({track.ended})")
             continue
-        if w.closest_m > params.WP_RADIUS:
+        if w.closest_m > p.WP_RADIUS:
             missed.append((w.closest_m, w.seq))
-        if w.xtrack_max_m > xtrack_tol:
+        if w.xtrack_max_m > j.xtrack_tol_m:
             wide.append((w.xtrack_max_m, w.seq))
-        if err is not None and abs(err) > timing_tol:
-            late.append((abs(err), w.seq, err, planned))
+        if err is not None and abs(err) > j.timing_tol_s:
+            late.append((abs(err), w.seq, err, row["planned_t_s"]))
     n_wp = len(track.waypoints)
     if missed:
         d, seq = max(missed)
-        reasons.append(f"{len(missed)} of {n_wp} waypoints passed farther than WP_RADIUS {params.WP_RADIUS:g} m "
-                       f"(worst: seq {seq}, {d:.0f} m away): the turn is too tight for the bank limit at this speed")
+        j.reasons.append(f"{len(missed)} of {n_wp} waypoints passed farther than WP_RADIUS {p.WP_RADIUS:g} m "
+                         f"(worst: seq {seq}, {d:.0f} m away): the turn is too tight for the bank limit at this speed")
     if wide:
         d, seq = max(wide)
-        reasons.append(f"{len(wide)} legs with cross-track error above {xtrack_tol:g} m (worst: into seq {seq}, "
-                       f"{d:.0f} m)")
+        j.reasons.append(f"{len(wide)} legs with cross-track error above {j.xtrack_tol_m:g} m (worst: into seq {seq}, "
+                         f"{d:.0f} m)")
     if late:
         a, seq, err, planned = max(late)
-        reasons.append(f"{len(late)} of {n_wp} waypoints reached more than {timing_tol:g} s off plan (worst: seq {seq} "
-                       f"{a:.1f} s {'late' if err > 0 else 'early'}, planned t = {planned:g} s)")
-    if track.ended.startswith("time limit"):
-        reasons.append(f"the flight did not finish: {track.ended}")
+        j.reasons.append(f"{len(late)} of {n_wp} waypoints reached more than {j.timing_tol_s:g} s off plan (worst: "
+                         f"seq {seq} {a:.1f} s {'late' if err > 0 else 'early'}, planned t = {planned:g} s)")
 
-    # Wind feasibility: the airspeed each timed leg needs for its planned ground velocity
-    wind = np.array([options.wind_en_m_s[0], options.wind_en_m_s[1], 0.0])
-    timed = sorted((planned_of_seq[seq], np.asarray(pos)) for seq, it, pos in items
-                   if it.command == MAV_CMD["NAV_WAYPOINT"] and seq in planned_of_seq)
-    wind_bad = []
+
+def _rule_finished(j: _Judged) -> None:
+    """The flight ends before the check's time limit."""
+    if j.track.ended.startswith("time limit"):
+        j.reasons.append(f"the flight did not finish: {j.track.ended}")
+
+
+def _rule_wind(j: _Judged) -> None:
+    """With a wind, every timed leg's planned ground velocity needs an airspeed inside
+    [AIRSPEED_MIN, AIRSPEED_MAX] (else no speed command can keep the timing)."""
+    we, wn = j.options.wind_en_m_s
+    wind = np.array([we, wn, 0.0])
+    p = j.params
+    timed = sorted((j.planned_of_seq[seq], np.asarray(pos)) for seq, it, pos in j.items
+                   if it.command == MAV_CMD["NAV_WAYPOINT"] and seq in j.planned_of_seq)
+    bad = []
     if np.any(wind != 0) and len(timed) > 1:
         for (t0, p0), (t1, p1) in zip(timed[:-1], timed[1:]):
             if t1 > t0:
                 need = float(np.linalg.norm((p1 - p0) / (t1 - t0) - wind))
-                if not params.AIRSPEED_MIN <= need <= params.AIRSPEED_MAX:
-                    wind_bad.append((need, t1))
-    if wind_bad:
-        need, t1 = max(wind_bad, key=lambda x: abs(x[0] - 0.5 * (params.AIRSPEED_MIN + params.AIRSPEED_MAX)))
-        reasons.append(f"with the wind {options.wind_en_m_s[0]:g},{options.wind_en_m_s[1]:g} m/s, {len(wind_bad)} timed "
-                       f"legs need an airspeed outside [AIRSPEED_MIN, AIRSPEED_MAX] (worst: {need:.1f} m/s on the leg "
-                       f"ending at t = {t1:g} s): no speed command can keep the plan's timing")
+                if not p.AIRSPEED_MIN <= need <= p.AIRSPEED_MAX:
+                    bad.append((need, t1))
+    if bad:
+        need, t1 = max(bad, key=lambda x: abs(x[0] - 0.5 * (p.AIRSPEED_MIN + p.AIRSPEED_MAX)))
+        j.reasons.append(f"with the wind {we:g},{wn:g} m/s, {len(bad)} timed legs need an airspeed outside "
+                         f"[AIRSPEED_MIN, AIRSPEED_MAX] (worst: {need:.1f} m/s on the leg ending at t = {t1:g} s): "
+                         "no speed command can keep the plan's timing")
 
-    # Flown limits
-    st = track.stats
-    v_lo, v_hi = sc.uav.speed_min_m_s, sc.uav.speed_max_m_s
-    service = (mission_t >= 0) & (mission_t <= model.slots * slot_s)
+
+def _rule_service_limits(j: _Judged) -> None:
+    """During service, the flown airspeed inside the scenario's speed limits and the flown altitude inside
+    its altitude limits (within the tolerances); a flight that never reaches the service fails."""
+    sc, opt, track = j.scenario, j.options, j.track
+    mt = j.mission_t_s
+    service = (mt >= 0) & (mt <= j.model.slots * j.model.slot_s)
+    if not np.any(service):
+        j.reasons.append("the flight never reaches the service window")
+        return
     # the scenario's speed limits are the service's (a takeoff climbs out at full throttle)
-    if np.any(service):
-        sv_min, sv_max = float(np.min(track.airspeed_m_s[service])), float(np.max(track.airspeed_m_s[service]))
-        if sv_min < v_lo - options.speed_tolerance_m_s or sv_max > v_hi + options.speed_tolerance_m_s:
-            reasons.append(f"flown airspeed during service {sv_min:.1f}-{sv_max:.1f} m/s leaves [uav] speed limits "
-                           f"[{v_lo:g}, {v_hi:g}] m/s")
-    if np.any(service):
-        z = track.pos_local_m[service, 2]
-        alt_min, alt_max = float(np.min(z)), float(np.max(z))
-        if alt_max > z_hi + options.altitude_tolerance_m or alt_min < z_lo - options.altitude_tolerance_m:
-            reasons.append(f"flown altitude during service {alt_min:.0f}-{alt_max:.0f} m leaves [uav] altitude limits "
-                           f"[{z_lo:g}, {z_hi:g}] m by more than {options.altitude_tolerance_m:g} m")
-    else:
-        alt_min = alt_max = math.nan
-        reasons.append("the flight never reaches the service window")
+    v_lo, v_hi = sc.uav.speed_min_m_s, sc.uav.speed_max_m_s
+    sv_min, sv_max = float(np.min(track.airspeed_m_s[service])), float(np.max(track.airspeed_m_s[service]))
+    if sv_min < v_lo - opt.speed_tolerance_m_s or sv_max > v_hi + opt.speed_tolerance_m_s:
+        j.reasons.append(f"flown airspeed during service {sv_min:.1f}-{sv_max:.1f} m/s leaves [uav] speed limits "
+                         f"[{v_lo:g}, {v_hi:g}] m/s")
+    z_lo, z_hi = sc.uav.altitude_min_m, sc.uav.altitude_max_m
+    z = track.pos_local_m[service, 2]
+    alt_min, alt_max = float(np.min(z)), float(np.max(z))
+    j.service_altitude_m = (alt_min, alt_max)
+    if alt_max > z_hi + opt.altitude_tolerance_m or alt_min < z_lo - opt.altitude_tolerance_m:
+        j.reasons.append(f"flown altitude during service {alt_min:.0f}-{alt_max:.0f} m leaves [uav] altitude limits "
+                         f"[{z_lo:g}, {z_hi:g}] m by more than {opt.altitude_tolerance_m:g} m")
 
-    # Communication along the flown path
-    comms = comms_along_track(model, mission_t, track.pos_local_m, sched_t, sched_p, step_s=options.comm_step_s)
-    sample_rate = _planned_min_rate(model, planned_local, planned_of_seq, items, sched_p, schedule)
-    guaranteed = _guaranteed_min_rate(sc, model, params, items, schedule, timing_tol)
+
+def _rule_communication(j: _Judged) -> None:
+    """Along the flown path, the rate at or above the planned minimum (within the tolerance) and the
+    interference at or below I0 (within the tolerance)."""
+    opt, model = j.options, j.model
+    comms = comms_along_track(model, j.mission_t_s, j.track.pos_local_m, j.sched_t_s, j.sched_p_w,
+                              step_s=opt.comm_step_s)
+    j.comms = comms
+    sample_rate = _planned_min_rate(model, j.items, j.schedule)
+    guaranteed = _guaranteed_min_rate(j.scenario, model, j.params, j.items, j.schedule, j.timing_tol_s)
     planned_rate = sample_rate if guaranteed is None else guaranteed["min_rate_bps_hz"]
     if guaranteed is not None:
-        notes.append(f"planned minimum = the rate the plan guarantees along the flown representation (every "
-                     f"instant, arrivals within {timing_tol:g} s, path within {guaranteed['position_margin_m']:.1f} m "
-                     f"of the legs): {planned_rate:.3f} bit/s/Hz; at the slot waypoints "
-                     f"{sample_rate:.3f} bit/s/Hz")
+        j.notes.append(f"planned minimum = the rate the plan guarantees along the flown representation (every "
+                       f"instant, arrivals within {j.timing_tol_s:g} s, path within "
+                       f"{guaranteed['position_margin_m']:.1f} m of the legs): {planned_rate:.3f} bit/s/Hz; at the "
+                       f"slot waypoints {sample_rate:.3f} bit/s/Hz")
     flown_rate = float(np.min(comms.rate_bps_hz)) if comms.t_s.size else math.nan
-    limit_dbm = sc.channel.interference_limit_dbm
-    over = comms.interference_dbm > limit_dbm + options.interference_tolerance_db
-    below = comms.rate_bps_hz < planned_rate - options.rate_tolerance_bps_hz
-    over_iv = intervals(comms.t_s, over, options.comm_step_s)
-    below_iv = intervals(comms.t_s, below, options.comm_step_s)
-    if comms.t_s.size and flown_rate < planned_rate - options.rate_tolerance_bps_hz:
+    limit_dbm = j.scenario.channel.interference_limit_dbm
+    over_iv = intervals(comms.t_s, comms.interference_dbm > limit_dbm + opt.interference_tolerance_db, opt.comm_step_s)
+    below_iv = intervals(comms.t_s, comms.rate_bps_hz < planned_rate - opt.rate_tolerance_bps_hz, opt.comm_step_s)
+    j.rates = {"flown": flown_rate, "planned": planned_rate, "samples": sample_rate, "guarantee": guaranteed,
+               "over_iv": over_iv, "below_iv": below_iv}
+    if comms.t_s.size and flown_rate < planned_rate - opt.rate_tolerance_bps_hz:
         k = int(np.argmin(comms.rate_bps_hz))
-        reasons.append(f"min rate along the flown path {flown_rate:.3f} bit/s/Hz (t = {comms.t_s[k]:g} s) is below "
-                       f"the planned minimum {planned_rate:.3f} bit/s/Hz by more than {options.rate_tolerance_bps_hz:g} "
-                       f"({sum(b - a for a, b in below_iv):.0f} s below)")
+        j.reasons.append(f"min rate along the flown path {flown_rate:.3f} bit/s/Hz (t = {comms.t_s[k]:g} s) is below "
+                         f"the planned minimum {planned_rate:.3f} bit/s/Hz by more than {opt.rate_tolerance_bps_hz:g} "
+                         f"({sum(b - a for a, b in below_iv):.0f} s below)")
     if over_iv:
         worst = float(np.max(comms.interference_dbm))
-        reasons.append(f"interference at the protected user reaches {worst:.2f} dBm (> I0 = {limit_dbm:g} dBm + "
-                       f"{options.interference_tolerance_db:g} dB) for {sum(b - a for a, b in over_iv):.0f} s")
+        j.reasons.append(f"interference at the protected user reaches {worst:.2f} dBm (> I0 = {limit_dbm:g} dBm + "
+                         f"{opt.interference_tolerance_db:g} dB) for {sum(b - a for a, b in over_iv):.0f} s")
 
+
+# The check's rules, in the order their reasons are reported (ArduPilot's pre-arm checks are the model:
+# one small function per check, a list that runs them, one place that reports).
+RULES = (_rule_schedule_power, _rule_speed_commands, _rule_commanded_altitudes, _rule_waypoints, _rule_finished,
+         _rule_wind, _rule_service_limits, _rule_communication)
+
+
+def _rounded(x: float, digits: int):
+    return None if math.isnan(x) else round(x, digits)
+
+
+def _check_doc(j: _Judged) -> dict[str, Any]:
+    """The ``check.json`` document (schema ``uavplan.check/1``)."""
+    st, track, comms, opt, sc = j.track.stats, j.track, j.comms, j.options, j.scenario
+    alt_min, alt_max = j.service_altitude_m
     feas = {
         "airspeed_min_m_s": round(st["v_min"], 3), "airspeed_max_m_s": round(st["v_max"], 3),
         "dvdt_max_m_s2": round(st["dvdt_max"], 4), "bank_max_deg": round(st["bank_max_deg"], 3),
@@ -366,37 +447,50 @@ def run_check(mission: Mission, scenario: Scenario, params: GuidanceParams, *,
         "sink_max_m_s": round(st["sink_max"], 3), "service_altitude_min_m": round(alt_min, 2),
         "service_altitude_max_m": round(alt_max, 2),
     }
-    doc = {
+    return {
         "schema": SCHEMA,
-        "verdict": "FAIL" if reasons else "PASS",
-        "reasons": reasons,
-        "notes": notes,
-        "waypoints": wps,
-        "min_rate_flown_bps_hz": None if math.isnan(flown_rate) else round(flown_rate, 6),
-        "min_rate_planned_bps_hz": None if math.isnan(planned_rate) else round(planned_rate, 6),
-        "min_rate_planned_at_samples_bps_hz": None if math.isnan(sample_rate) else round(sample_rate, 6),
-        "guarantee": guaranteed,
+        "verdict": "FAIL" if j.reasons else "PASS",
+        "reasons": j.reasons,
+        "notes": j.notes,
+        "waypoints": j.waypoints,
+        "min_rate_flown_bps_hz": _rounded(j.rates["flown"], 6),
+        "min_rate_planned_bps_hz": _rounded(j.rates["planned"], 6),
+        "min_rate_planned_at_samples_bps_hz": _rounded(j.rates["samples"], 6),
+        "guarantee": j.rates["guarantee"],
         "min_snr_flown_db": round(float(np.min(comms.snr_db)), 4) if comms.t_s.size else None,
-        "intervals": {"interference_above_limit_s": over_iv, "rate_below_planned_s": below_iv},
+        "intervals": {"interference_above_limit_s": j.rates["over_iv"], "rate_below_planned_s": j.rates["below_iv"]},
         "feasibility": feas,
-        "launch_lead_s": round(lead, 3),
+        "launch_lead_s": round(j.lead_s, 3),
         "start_utc": utc_text(sc, 0.0),
-        "launch_utc": utc_text(sc, -lead),
+        "launch_utc": utc_text(sc, -j.lead_s),
         "flight": {"ended": track.ended, "duration_s": round(float(track.t_s[-1]) if track.t_s.size else 0.0, 3),
                    "steps": track.steps, "dt_s": track.dt_s},
-        "parameters": params.as_dict(),
-        "tolerances": {"rate_bps_hz": options.rate_tolerance_bps_hz,
-                       "interference_db": options.interference_tolerance_db, "timing_s": timing_tol,
-                       "xtrack_m": xtrack_tol, "altitude_m": options.altitude_tolerance_m,
-                       "speed_m_s": options.speed_tolerance_m_s, "miss_m": params.WP_RADIUS},
-        "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(options).items()},
+        "parameters": j.params.as_dict(),
+        "tolerances": {"rate_bps_hz": opt.rate_tolerance_bps_hz,
+                       "interference_db": opt.interference_tolerance_db, "timing_s": j.timing_tol_s,
+                       "xtrack_m": j.xtrack_tol_m, "altitude_m": opt.altitude_tolerance_m,
+                       "speed_m_s": opt.speed_tolerance_m_s, "miss_m": j.params.WP_RADIUS},
+        "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(opt).items()},
         "scenario": scenario_to_dict(sc),
     }
-    return CheckResult(doc=doc, track=track, comms=comms, mission_t_s=mission_t, planned_local_m=planned_local,
-                       reasons=reasons, start_unix_s=sc.start_unix_s)
 
 
-def _guaranteed_min_rate(sc: Scenario, model, params: GuidanceParams, items, schedule, timing_tol: float):
+def run_check(mission: Mission, scenario: Scenario, params: AutopilotParams, *,
+              schedule: list | None = None, options: CheckOptions = CheckOptions(),
+              flown: FlownTrack | None = None) -> CheckResult:
+    """Fly ``mission`` against ``scenario``, run every rule of :data:`RULES` and produce the check document.
+
+    ``flown`` (times in mission time, e.g. :func:`sim.monitor.read_fly_log` of a ``fly.csv``)
+    replaces the simulated flight: the check then judges what was really flown, on the plan's clock.
+    """
+    j = _fly(mission, scenario, params, schedule, options, flown)
+    for rule in RULES:
+        rule(j)
+    return CheckResult(doc=_check_doc(j), track=j.track, comms=j.comms, mission_t_s=j.mission_t_s,
+                       planned_local_m=j.planned_local_m, reasons=j.reasons, start_unix_s=scenario.start_unix_s)
+
+
+def _guaranteed_min_rate(sc: Scenario, model, params: AutopilotParams, items, schedule, timing_tol: float):
     """The minimum an ``autopilot``-model mission guarantees on its flown representation
     (:mod:`uavplan.optimise.flown`), recomputed from the mission's timed waypoints and the schedule's power;
     None for other missions (a ``paper``-model scenario, or no T + 1 timed waypoints)."""
@@ -422,7 +516,7 @@ def _guaranteed_min_rate(sc: Scenario, model, params: GuidanceParams, items, sch
             "timing_margin_s": timing_tol, "position_margin_m": round(envelope.position_margin_m, 3)}
 
 
-def _planned_min_rate(model, planned_local, planned_of_seq, items, sched_p, schedule) -> float:
+def _planned_min_rate(model, items, schedule) -> float:
     """Min end-to-end rate at the planned waypoint of each slot, with the planned power."""
     if not schedule:
         return math.nan

@@ -46,7 +46,7 @@ from uavplan.frames import LocalFrame
 from uavplan.model.scenario import Scenario
 from uavplan.model.vehicle import AutopilotParams
 
-__all__ = ["FlightEnvelope", "flight_envelope", "probe_deviation_m", "SPEED_CHANGE_FRACTION", "CLIMB_FRACTION", "EAS_FLOOR_FACTOR"]
+__all__ = ["FlightEnvelope", "flight_envelope", "default_timing_margin_s", "probe_deviation_m", "SPEED_CHANGE_FRACTION", "CLIMB_FRACTION", "EAS_FLOOR_FACTOR"]
 
 SPEED_CHANGE_FRACTION = 0.5
 CLIMB_FRACTION = 0.5
@@ -93,7 +93,11 @@ class FlightEnvelope:
         return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
 
 
-def _default_timing_margin_s(slot_s: float) -> float:
+def default_timing_margin_s(slot_s: float) -> float:
+    """tau [s] by default, and the check's waypoint timing tolerance: max(5 s, 10 % of a slot).
+
+    The one owner of this number: the planner's guarantee holds for arrivals this far off plan,
+    the check fails a waypoint farther off, the exporter's lead-out flies twice it straight."""
     return max(5.0, 0.1 * slot_s)
 
 
@@ -123,7 +127,7 @@ def flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvelo
     if not v_lo < v_hi:
         raise ValueError(f"no leg speed fits both the scenario's speed limits and the autopilot's airspeed range "
                          f"(true airspeeds {v_lo:.1f} > {v_hi:.1f} m/s)")
-    tau = _default_timing_margin_s(dt) if fl.timing_margin_s == "auto" else float(fl.timing_margin_s)
+    tau = default_timing_margin_s(dt) if fl.timing_margin_s == "auto" else float(fl.timing_margin_s)
     # the heading change the bank limit allows in half a slot at the top speed (turn rate g n sin(bank)/V)
     bank = math.radians(params.ROLL_LIMIT_DEG)
     load = 1.0 + params.PERF_TURN_LOAD * (1.0 / math.cos(bank) - 1.0)

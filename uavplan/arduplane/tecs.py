@@ -22,7 +22,8 @@ from dataclasses import dataclass
 
 from uavplan.model.vehicle import AutopilotParams
 
-__all__ = ["G_M_S2", "eas2tas", "speed_rate_limits_m_s2", "SpeedLoop", "HeightDemand", "climb_rate_m_s", "slope_target_m"]
+__all__ = ["G_M_S2", "eas2tas", "speed_rate_limits_m_s2", "SpeedLoop", "HeightDemand", "climb_rate_m_s", "slope_target_m",
+           "transit_climb_m"]
 
 SPEED_ERROR_TCONST_FRACTION = 0.25
 """An airspeed error decays with this fraction of TECS_TIME_CONST (see the module docstring)."""
@@ -138,3 +139,14 @@ def climb_rate_m_s(p: AutopilotParams, height_m: float, demand_m: float, demand_
     up = min(p.TECS_CLMB_MAX, airspeed_m_s * math.sin(math.radians(p.PTCH_LIM_MAX_DEG)))
     down = min(p.TECS_SINK_MAX, airspeed_m_s * math.sin(math.radians(-p.PTCH_LIM_MIN_DEG)))
     return max(-down, min(up, demand_rate_m_s + (demand_m - height_m) / p.TECS_TIME_CONST))
+
+
+TRANSIT_CLIMB_FRACTION = 0.8
+
+
+def transit_climb_m(p: AutopilotParams, distance_m: float, tas_m_s: float) -> float:
+    """Height [m] TECS climbs along a transit of ``distance_m`` [m] flown at ``tas_m_s``: its climb rate is
+    at most TECS_CLMB_MAX, of which the exporter counts on TRANSIT_CLIMB_FRACTION (the rest is margin for
+    the turn onto the transit and the speed changes); more height must come from the full-throttle
+    NAV_TAKEOFF."""
+    return TRANSIT_CLIMB_FRACTION * p.TECS_CLMB_MAX * distance_m / tas_m_s
