@@ -156,91 +156,116 @@ def upload_mission(link: MavLink, target: Target, items: list[MissionItem], *,
     ``settings.restarts`` bounds the restarts.  ``confirm`` returns whether the vehicle holds
     the mission (a read-back that matches); without it a lost final ACK is a failure.
     """
-    count = len(items)
-    t0 = time.monotonic()
-    report = UploadReport(items=count, duration_s=0.0)
-    count_msg = link.mav.mission_count_encode(target.system, target.component, count, MISSION_TYPE_MISSION)
-    link.send(count_msg)
-    last = count_msg
-    silent = 0
-    answered: set[int] = set()
+    return _Upload(link, target, items, settings, progress, confirm).run()
 
-    def done() -> UploadReport:
-        report.duration_s = time.monotonic() - t0
-        return report
 
-    def all_sent() -> bool:
-        return count > 0 and (count - 1) in answered
+class _Upload:
+    """One upload's state: what was answered, the last message (to resend), the silence counter."""
 
-    def confirmed() -> bool:
-        if confirm is None:
+    def __init__(self, link: MavLink, target: Target, items: list[MissionItem], settings: TransferSettings,
+                 progress: Callable[[int], None] | None, confirm: Callable[[], bool] | None) -> None:
+        self.link, self.target, self.items, self.settings = link, target, items, settings
+        self.progress, self.confirm = progress, confirm
+        self.count = len(items)
+        self.t0 = time.monotonic()
+        self.report = UploadReport(items=self.count, duration_s=0.0)
+        self.count_msg = link.mav.mission_count_encode(target.system, target.component, self.count,
+                                                        MISSION_TYPE_MISSION)
+        self.last = self.count_msg
+        self.silent = 0
+        self.answered: set[int] = set()
+
+    def run(self) -> UploadReport:
+        self.link.send(self.count_msg)
+        while True:
+            msg = self.link.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], self.settings.timeout_s)
+            if msg is None:
+                finished = self._on_silence()
+            elif not _from_us(self.link, msg, self.target):
+                continue
+            elif msg.get_type() == "MISSION_ACK":
+                self.silent = 0
+                finished = self._on_ack(msg)
+            else:
+                self.silent = 0
+                finished = self._on_request(msg)
+            if finished:
+                self.report.duration_s = time.monotonic() - self.t0
+                return self.report
+
+    def _all_sent(self) -> bool:
+        return self.count > 0 and (self.count - 1) in self.answered
+
+    def _confirmed(self) -> bool:
+        if self.confirm is None:
             return False
-        report.readback_confirmations += 1
-        return confirm()
+        self.report.readback_confirmations += 1
+        return self.confirm()
 
-    def restart(reason: str) -> None:
-        nonlocal last, silent
-        if report.restarts >= settings.restarts:
+    def _restart(self, reason: str) -> None:
+        s, report = self.settings, self.report
+        if report.restarts >= s.restarts:
             raise UploadError(
-                f"{link.url}: {reason}; gave up after {report.restarts} restarts "
-                f"({settings.retries} resends of {settings.timeout_s:g} s each per attempt). "
+                f"{self.link.url}: {reason}; gave up after {report.restarts} restarts "
+                f"({s.retries} resends of {s.timeout_s:g} s each per attempt). "
                 "ArduPilot uploads are not atomic: the vehicle may hold a partial mission")
         report.restarts += 1
-        answered.clear()
-        silent = 0
-        last = count_msg
-        link.send(count_msg)
+        self.answered.clear()
+        self.silent = 0
+        self.last = self.count_msg
+        self.link.send(self.count_msg)
 
-    while True:
-        msg = link.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], settings.timeout_s)
-        if msg is None:
-            silent += 1
-            if silent <= settings.retries:
-                report.resends += 1
-                link.send(last)
-                continue
-            if all_sent() and confirmed():
-                report.final_ack_lost = True
-                return done()
-            if answered:
-                restart(f"no answer from the vehicle after {len(answered)} of {count} items")
-                continue
-            raise UploadError(
-                f"{link.url}: no answer from the vehicle before the first item request ({settings.retries} "
-                f"resends, {settings.timeout_s:g} s each). Nothing was changed on the vehicle")
-        if not _from_us(link, msg, target):
-            continue
-        silent = 0
-        kind = msg.get_type()
-        if kind == "MISSION_ACK":
-            if msg.type == 0:
-                if count == 0 or all_sent():
-                    return done()
-                continue  # an early ACCEPTED (stale ACK of an earlier transfer) is not success
-            if msg.type == INVALID_SEQUENCE:
-                report.invalid_sequence_acks += 1
-                continue
-            if msg.type in (ERROR, OPERATION_CANCELLED):
-                report.transfer_ended_acks += 1
-                if all_sent() and confirmed():
-                    report.final_ack_lost = True
-                    return done()
-                name = MISSION_RESULTS[msg.type][0]
-                restart(f"the vehicle ended the transfer (MAV_MISSION_{name}) after {len(answered)} of {count} items")
-                continue
-            raise _result_error(msg.type, link.url)
+    def _on_silence(self) -> bool:
+        """A timeout: resend, confirm a complete upload whose final ACK was lost, or restart."""
+        self.silent += 1
+        if self.silent <= self.settings.retries:
+            self.report.resends += 1
+            self.link.send(self.last)
+            return False
+        if self._all_sent() and self._confirmed():
+            self.report.final_ack_lost = True
+            return True
+        if self.answered:
+            self._restart(f"no answer from the vehicle after {len(self.answered)} of {self.count} items")
+            return False
+        raise UploadError(
+            f"{self.link.url}: no answer from the vehicle before the first item request ({self.settings.retries} "
+            f"resends, {self.settings.timeout_s:g} s each). Nothing was changed on the vehicle")
+
+    def _on_ack(self, msg) -> bool:
+        """A MISSION_ACK: success, not a verdict (INVALID_SEQUENCE), the transfer ended (confirm or
+        restart), or the vehicle's refusal."""
+        if msg.type == 0:
+            return self.count == 0 or self._all_sent()  # an early ACCEPTED (a stale ACK) is not success
+        if msg.type == INVALID_SEQUENCE:
+            self.report.invalid_sequence_acks += 1
+            return False
+        if msg.type in (ERROR, OPERATION_CANCELLED):
+            self.report.transfer_ended_acks += 1
+            if self._all_sent() and self._confirmed():
+                self.report.final_ack_lost = True
+                return True
+            name = MISSION_RESULTS[msg.type][0]
+            self._restart(f"the vehicle ended the transfer (MAV_MISSION_{name}) after {len(self.answered)} of "
+                          f"{self.count} items")
+            return False
+        raise _result_error(msg.type, self.link.url)
+
+    def _on_request(self, msg) -> bool:
+        """A MISSION_REQUEST(_INT): send the item asked for (duplicates and out-of-order requests included)."""
         seq = msg.seq
-        report.requests += 1
-        report.request_kinds.add(kind)
-        if not 0 <= seq < count:
-            continue  # a request for an item we do not have: let the vehicle time out and ask again
-        if seq in answered:
-            report.duplicate_requests += 1
-        elif progress is not None:
-            progress(1)
-        answered.add(seq)
-        last = _item_msg(link, target, seq, items[seq])
-        link.send(last)
+        self.report.requests += 1
+        self.report.request_kinds.add(msg.get_type())
+        if not 0 <= seq < self.count:
+            return False  # a request for an item we do not have: let the vehicle time out and ask again
+        if seq in self.answered:
+            self.report.duplicate_requests += 1
+        elif self.progress is not None:
+            self.progress(1)
+        self.answered.add(seq)
+        self.last = _item_msg(self.link, self.target, seq, self.items[seq])
+        self.link.send(self.last)
+        return False
 
 
 def _to_item(msg) -> MissionItem:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -49,111 +50,129 @@ def _zoom(ax, points_km: np.ndarray, pad: float = 0.15, min_span_km: float = 2.0
     ax.set_aspect("equal", adjustable="box")
 
 
-def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarray] | None = None) -> None:
-    """Draw the plan of a ``result.json`` document into ``path`` (PNG).
+@dataclass(frozen=True)
+class _PlanSeries:
+    """The series of a ``result.json`` document that plan.png draws (positions in km, local frame)."""
 
-    Panels: the service area (zoomed: the UAV's legs, the ship's and the protected vessels' tracks,
-    the baselines), the whole route (TBS, launch site, transit), altitude, SNR and rate, power
-    (every slot, the last included), interference, convergence. ``baselines`` optionally maps a
-    name to (T, 3) baseline positions [m] to draw.
-    """
-    slots = doc["slots"]
-    sc = doc["scenario"]
-    flyable = doc.get("flight", {}).get("model") == "autopilot"
-    dt = doc["slot_s"]
-    uav = np.array([s["uav_m"] for s in slots] + ([doc["end_waypoint_m"]] if flyable else [])) / 1000.0
-    t_uav = np.arange(len(uav)) * dt
-    ship = np.array([s["ship_m"] for s in slots]) / 1000.0
-    sat = np.array([s["satellite_users_m"] for s in slots]) / 1000.0
-    tbs = np.array(sc["tbs"]["position_m"]) / 1000.0
-    launch = np.array(sc.get("launch", {}).get("position_m") or [tbs[0] * 1000, tbs[1] * 1000, 0.0]) / 1000.0
-    t_s = np.array([s["t_s"] for s in slots])
-    t_edges = np.append(t_s, t_s[-1] + dt)
-    snr_db = np.array([s["snr_db"] for s in slots])
-    rate = np.array([s["rate_bps_hz"] for s in slots])
-    power_dbm = np.array([s["power_dbm"] for s in slots])
-    backhaul_db = np.array([s["backhaul_snr_db"] for s in slots])
-    interf_dbm = np.array([s["interference_dbm"] for s in slots])
-    limit_dbm = sc["channel"]["interference_limit_dbm"]
-    pmax_dbm = sc["uav"]["max_tx_power_dbm"]
-    uav_label = "UAV: planned waypoints, flown as straight legs" if flyable else f"UAV: planned positions ({doc['method']})"
-    users_label = "protected satellite-served ship" + ("s" if sat.shape[1] > 1 else "")
+    doc: dict
+    sc: dict
+    flyable: bool
+    dt_s: float
+    uav_km: np.ndarray            # waypoints (T, or T + 1 with the end waypoint)
+    t_uav_s: np.ndarray
+    ship_km: np.ndarray
+    sat_km: np.ndarray            # (T, M, 3)
+    tbs_km: np.ndarray
+    launch_km: np.ndarray
+    t_s: np.ndarray
+    t_edges_s: np.ndarray
 
-    def post(values):
+    @classmethod
+    def of(cls, doc: dict[str, Any]) -> "_PlanSeries":
+        slots, sc = doc["slots"], doc["scenario"]
+        flyable = doc.get("flight", {}).get("model") == "autopilot"
+        dt = doc["slot_s"]
+        uav = np.array([s["uav_m"] for s in slots] + ([doc["end_waypoint_m"]] if flyable else [])) / 1000.0
+        tbs = np.array(sc["tbs"]["position_m"]) / 1000.0
+        launch = np.array(sc.get("launch", {}).get("position_m") or [tbs[0] * 1000, tbs[1] * 1000, 0.0]) / 1000.0
+        t_s = np.array([s["t_s"] for s in slots])
+        return cls(doc=doc, sc=sc, flyable=flyable, dt_s=dt, uav_km=uav, t_uav_s=np.arange(len(uav)) * dt,
+                   ship_km=np.array([s["ship_m"] for s in slots]) / 1000.0,
+                   sat_km=np.array([s["satellite_users_m"] for s in slots]) / 1000.0, tbs_km=tbs, launch_km=launch,
+                   t_s=t_s, t_edges_s=np.append(t_s, t_s[-1] + dt))
+
+    def slot_values(self, key: str) -> np.ndarray:
+        return np.array([s[key] for s in self.doc["slots"]])
+
+    def post(self, key: str) -> np.ndarray:
+        """A per-slot value held to the end of the last slot (for ``step(where="post")``)."""
+        values = self.slot_values(key)
         return np.append(values, values[-1])
 
-    fig, axes = plt.subplots(2, 4, figsize=(21, 9.5))
-    # --- the service area
-    ax = axes[0, 0]
+    @property
+    def users_label(self) -> str:
+        return "protected satellite-served ship" + ("s" if self.sat_km.shape[1] > 1 else "")
+
+    @property
+    def service_area_km(self) -> np.ndarray:
+        return np.vstack([self.uav_km[:, :2], self.ship_km[:, :2]])
+
+
+def _panel_service_area(ax, d: _PlanSeries, baselines) -> None:
+    ship, sat, uav = d.ship_km, d.sat_km, d.uav_km
+    uav_label = ("UAV: planned waypoints, flown as straight legs" if d.flyable
+                 else f"UAV: planned positions ({d.doc['method']})")
     ax.plot(ship[:, 0], ship[:, 1], "b.-", label="served ship (slot starts)")
     ax.annotate("", xy=ship[-1, :2], xytext=ship[-2, :2], arrowprops=dict(arrowstyle="->", color="b"))
     for j in range(sat.shape[1]):
-        ax.plot(sat[:, j, 0], sat[:, j, 1], "rx" if sc["satellite_users"]["pattern"] != "ais" else "rx-", ms=5, lw=0.8,
-                label=users_label if j == 0 else None)
+        ax.plot(sat[:, j, 0], sat[:, j, 1], "rx" if d.sc["satellite_users"]["pattern"] != "ais" else "rx-", ms=5,
+                lw=0.8, label=d.users_label if j == 0 else None)
     for name, pos in (baselines or {}).items():
         style = BASELINE_STYLES.get(name, dict(ls=":"))
         ax.plot(pos[:, 0] / 1000.0, pos[:, 1] / 1000.0, lw=1, ms=3, label=BASELINE_NAMES.get(name, name), **style)
     ax.plot(uav[:, 0], uav[:, 1], "go-", ms=4, lw=1.6, label=uav_label)
     ax.plot(uav[0, 0], uav[0, 1], "g>", ms=9, label="UAV at service start")
-    area = np.vstack([uav[:, :2], ship[:, :2]])
-    _zoom(ax, area)
+    _zoom(ax, d.service_area_km)
     label_axes(ax, "x east [km]", "y north [km]", "service area (local frame)", fontsize=7)
 
-    # --- the whole route
-    ax = axes[0, 1]
+
+def _panel_route(ax, d: _PlanSeries) -> None:
+    tbs, launch, uav, ship, sat = d.tbs_km, d.launch_km, d.uav_km, d.ship_km, d.sat_km
     ax.plot(tbs[0], tbs[1], "k^", ms=10, label="TBS (backhaul)")
     ax.plot(launch[0], launch[1], "ks", ms=7, mfc="none", label="launch and recovery")
     ax.plot([launch[0], uav[0, 0]], [launch[1], uav[0, 1]], "g:", lw=1, label="transit (not timed)")
     ax.plot(uav[:, 0], uav[:, 1], "g-", lw=2, label="service")
     ax.plot(ship[:, 0], ship[:, 1], "b-", lw=2, label="served ship")
     for j in range(sat.shape[1]):
-        ax.plot(sat[:, j, 0], sat[:, j, 1], "r.", ms=3, label=users_label if j == 0 else None)
-    everything = np.vstack([area, [tbs[:2], launch[:2]], sat.reshape(-1, 3)[:, :2]])
+        ax.plot(sat[:, j, 0], sat[:, j, 1], "r.", ms=3, label=d.users_label if j == 0 else None)
+    everything = np.vstack([d.service_area_km, [tbs[:2], launch[:2]], sat.reshape(-1, 3)[:, :2]])
     _zoom(ax, everything, pad=0.08)
     label_axes(ax, "x east [km]", "y north [km]", "whole route", fontsize=7)
 
-    # --- altitude
-    ax = axes[0, 2]
-    ax.plot(t_uav, uav[:, 2], "go-", ms=3, label="UAV waypoint altitude")
-    ax.axhline(sc["uav"]["altitude_min_m"] / 1000.0, color="gray", ls="--", lw=1, label="altitude limits")
-    ax.axhline(sc["uav"]["altitude_max_m"] / 1000.0, color="gray", ls="--", lw=1)
+
+def _panel_altitude(ax, d: _PlanSeries) -> None:
+    ax.plot(d.t_uav_s, d.uav_km[:, 2], "go-", ms=3, label="UAV waypoint altitude")
+    ax.axhline(d.sc["uav"]["altitude_min_m"] / 1000.0, color="gray", ls="--", lw=1, label="altitude limits")
+    ax.axhline(d.sc["uav"]["altitude_max_m"] / 1000.0, color="gray", ls="--", lw=1)
     label_axes(ax, "t [s] after service start", "z up [km]", "altitude")
 
-    # --- SNR and rate
-    ax = axes[0, 3]
-    if flyable:
-        ax.step(t_edges, post(snr_db), where="post", color="g", label="access SNR guaranteed (worst of the slot)")
-        ax.plot(t_s, [s["snr_at_waypoint_db"] for s in slots], "g.", ms=5, label="access SNR at the waypoint")
+
+def _panel_rate(ax, d: _PlanSeries) -> None:
+    doc = d.doc
+    if d.flyable:
+        ax.step(d.t_edges_s, d.post("snr_db"), where="post", color="g", label="access SNR guaranteed (worst of the slot)")
+        ax.plot(d.t_s, d.slot_values("snr_at_waypoint_db"), "g.", ms=5, label="access SNR at the waypoint")
     else:
-        ax.plot(t_s, snr_db, "go-", ms=3, label="access SNR")
-    ax.plot(t_s, backhaul_db, "k--", lw=1, label="backhaul SNR")
+        ax.plot(d.t_s, d.slot_values("snr_db"), "go-", ms=3, label="access SNR")
+    ax.plot(d.t_s, d.slot_values("backhaul_snr_db"), "k--", lw=1, label="backhaul SNR")
     ax.set_xlabel("t [s] after service start")
     ax.set_ylabel("SNR [dB]")
     ax.grid(alpha=0.3)
     ax2 = ax.twinx()
-    ax2.step(t_edges, post(rate), where="post", color="m", lw=1, label="ergodic rate (worst of the slot)")
+    ax2.step(d.t_edges_s, d.post("rate_bps_hz"), where="post", color="m", lw=1, label="ergodic rate (worst of the slot)")
     ax2.set_ylabel("rate [bit/s/Hz]")
     lines, lines2 = ax.get_legend_handles_labels(), ax2.get_legend_handles_labels()
     ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=7)
-    what = "guaranteed on the flown path" if flyable else "per slot"
+    what = "guaranteed on the flown path" if d.flyable else "per slot"
     ax.set_title(f"{what}: min {doc['min_snr_db']:.2f} dB, {doc['min_rate_bps_hz']:.3f} bit/s/Hz", fontsize=10)
 
-    # --- power, every slot including the last
-    ax = axes[1, 0]
-    ax.step(t_edges, post(power_dbm), where="post", color="g", label="UAV transmit power")
-    ax.axhline(pmax_dbm, color="gray", ls="--", lw=1, label="P_max")
-    label_axes(ax, "t [s] after service start", "power [dBm]", f"power per slot (energy {doc['energy_used_j']:.1f} "
-               f"of {sc['uav']['energy_budget_j']:g} J)")
 
-    # --- interference
-    ax = axes[1, 1]
-    ax.step(t_edges, post(interf_dbm), where="post", color="r",
-            label="interference at the most exposed protected ship" + (" (worst of the slot)" if flyable else ""))
-    ax.axhline(limit_dbm, color="k", ls="--", lw=1, label="limit I0")
+def _panel_power(ax, d: _PlanSeries) -> None:
+    ax.step(d.t_edges_s, d.post("power_dbm"), where="post", color="g", label="UAV transmit power")
+    ax.axhline(d.sc["uav"]["max_tx_power_dbm"], color="gray", ls="--", lw=1, label="P_max")
+    label_axes(ax, "t [s] after service start", "power [dBm]", f"power per slot (energy {d.doc['energy_used_j']:.1f} "
+               f"of {d.sc['uav']['energy_budget_j']:g} J)")
+
+
+def _panel_interference(ax, d: _PlanSeries) -> None:
+    ax.step(d.t_edges_s, d.post("interference_dbm"), where="post", color="r",
+            label="interference at the most exposed protected ship" + (" (worst of the slot)" if d.flyable else ""))
+    ax.axhline(d.sc["channel"]["interference_limit_dbm"], color="k", ls="--", lw=1, label="limit I0")
     label_axes(ax, "t [s] after service start", "interference [dBm]", "interference per slot")
 
-    # --- convergence
-    ax = axes[1, 2]
+
+def _panel_convergence(ax, d: _PlanSeries) -> None:
+    doc = d.doc
     hist = doc["history_min_snr_db"]
     ax.plot(range(len(hist)), hist, "go-", ms=3, label=f"{doc['method']} ({doc['start']})")
     for name, b in doc["baselines"].items():
@@ -163,20 +182,40 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
                        label=f"{BASELINE_NAMES.get(name, name)}: {b['min_snr_db']:.2f} dB")
     label_axes(ax, "outer iteration", "min SNR [dB]", "convergence", fontsize=7)
 
-    # --- summary
-    ax = axes[1, 3]
+
+def _panel_summary(ax, d: _PlanSeries) -> None:
+    doc, sc = d.doc, d.sc
     ax.axis("off")
     text = [f"method {doc['method']}, flight model {doc.get('flight', {}).get('model', 'paper')}",
-            f"{len(slots)} slots x {dt:g} s" + (f", from {doc['start_utc']}" if doc.get("start_utc") else ""),
+            f"{len(doc['slots'])} slots x {d.dt_s:g} s" + (f", from {doc['start_utc']}" if doc.get("start_utc") else ""),
             f"min rate {doc['min_rate_bps_hz']:.3f} bit/s/Hz ({doc['min_throughput_mbit_s']:.1f} Mbit/s)",
             f"energy {doc['energy_used_j']:.0f} / {sc['uav']['energy_budget_j']:g} J",
-            f"P_max {pmax_dbm:g} dBm, I0 {limit_dbm:g} dBm, K {sc['channel']['rician_k']:g}"]
-    note = sc.get("ship", {}).get("track_note")
-    if note:
+            f"P_max {sc['uav']['max_tx_power_dbm']:g} dBm, I0 {sc['channel']['interference_limit_dbm']:g} dBm, "
+            f"K {sc['channel']['rician_k']:g}"]
+    if sc.get("ship", {}).get("track_note"):
         text.append("ship track: AIS MMSI " + str(sc["ship"].get("mmsi")))
     ax.text(0.0, 1.0, "\n".join(text), va="top", fontsize=10, family="monospace", transform=ax.transAxes)
 
-    fig.suptitle(f"uavplan plan — {len(slots)} slots x {dt:g} s, method {doc['method']}, "
+
+def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarray] | None = None) -> None:
+    """Draw the plan of a ``result.json`` document into ``path`` (PNG).
+
+    Panels: the service area (zoomed: the UAV's legs, the ship's and the protected vessels' tracks,
+    the baselines), the whole route (TBS, launch site, transit), altitude, SNR and rate, power
+    (every slot, the last included), interference, convergence. ``baselines`` optionally maps a
+    name to (T, 3) baseline positions [m] to draw.
+    """
+    d = _PlanSeries.of(doc)
+    fig, axes = plt.subplots(2, 4, figsize=(21, 9.5))
+    _panel_service_area(axes[0, 0], d, baselines)
+    _panel_route(axes[0, 1], d)
+    _panel_altitude(axes[0, 2], d)
+    _panel_rate(axes[0, 3], d)
+    _panel_power(axes[1, 0], d)
+    _panel_interference(axes[1, 1], d)
+    _panel_convergence(axes[1, 2], d)
+    _panel_summary(axes[1, 3], d)
+    fig.suptitle(f"uavplan plan — {len(doc['slots'])} slots x {d.dt_s:g} s, method {doc['method']}, "
                  f"flight model {doc.get('flight', {}).get('model', 'paper')}")
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -10,10 +10,13 @@ there is no position. Each report's missing SOG/COG is derived from its neighbou
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+from pyproj import Geod
 
 from uavplan.errors import ScenarioError
 from uavplan.frames import LocalFrame
@@ -149,16 +152,110 @@ def _dropped_text(dropped) -> str:
     return ", ".join(f"{n} {k}" for k, n in sorted(counts.items(), key=lambda kv: -kv[1])) or "none"
 
 
+class _AisFiles:
+    """The AIS files a scenario names, each read once (relative to the scenario's directory)."""
+
+    def __init__(self, base_dir) -> None:
+        self.base_dir = Path(base_dir)
+        self.readouts: dict = {}
+
+    def read(self, name, key: str):
+        if not isinstance(name, str) or not name.strip():
+            raise ScenarioError(f"{key} = {name!r}: expected the path of an AIS file")
+        path = Path(name) if Path(name).is_absolute() else self.base_dir / name
+        if path not in self.readouts:
+            self.readouts[path] = read_ais(path)
+        return self.readouts[path]
+
+
+def _ship_track(files: _AisFiles, ship_file: str, ship_sec, times, notes: list[str]):
+    """The served ship's cleaned track (rows) from ``[ship] ais`` and ``[ship] mmsi``; notes what was used."""
+    ro = files.read(ship_file, "[ship] ais")
+    mmsi = ship_sec.mmsi
+    if not mmsi:
+        raise ScenarioError(f"[ship] ais = {ship_file!r}: give [ship] mmsi, the served ship; the file has "
+                            f"{_vessels(ro)}")
+    if mmsi not in ro.reports:
+        raise ScenarioError(f"[ship] mmsi = {mmsi}: not in {ship_file} ({_vessels(ro)})")
+    kept, dropped = clean_track(ro.reports[mmsi])
+    if len(kept) < 2:
+        raise ScenarioError(f"[ship] mmsi = {mmsi}: {len(kept)} usable position report(s) in {ship_file}; a track "
+                            "needs at least 2")
+    rows = track_rows(kept)
+    sample = sample_track(rows, times, extrapolate_max_s=ship_sec.extrapolate_max_s, what=f"[ship] MMSI {mmsi}")
+    notes.append(f"{Path(ship_file).name}: MMSI {mmsi}: {len(kept)} reports used "
+                 f"({datetime_text(kept[0].t_unix_s)} to {datetime_text(kept[-1].t_unix_s)}), dropped from the "
+                 f"track: {_dropped_text(dropped)}; left out of the file: {_dropped_text(list(ro.dropped))}")
+    notes += sample.warnings
+    return rows
+
+
+def _vessels_within(ro, radius_m: float, ship_rows, times, horizon_s: float, exclude, notes: list[str]) -> list:
+    """MMSIs of the vessels in ``ro`` (other than ``exclude``) that come within ``radius_m`` of the served
+    ship during the service, each tracked over the whole service window."""
+    geod = Geod(ellps="WGS84")
+    ship_pos = sample_track(ship_rows, times, extrapolate_max_s=horizon_s)
+    found, skipped = [], 0
+    for other, reports in sorted(ro.reports.items()):
+        if other in exclude:
+            continue
+        kept, _ = clean_track(reports)
+        if len(kept) < 2:
+            continue
+        try:
+            pos = sample_track(track_rows(kept), times, extrapolate_max_s=horizon_s)
+        except ScenarioError:
+            skipped += 1
+            continue
+        _, _, dist = geod.inv(ship_pos.lon_deg, ship_pos.lat_deg, pos.lon_deg, pos.lat_deg)
+        if float(np.min(dist)) <= radius_m:
+            found.append(other)
+    if skipped:
+        notes.append(f"{skipped} other vessel(s) not tracked over the whole service window were not "
+                     "considered for radius_m")
+    return found
+
+
+def _protected_tracks(files: _AisFiles, sat: dict, ship_file, ship_sec, ship_rows, times,
+                      notes: list[str]) -> tuple[list, list]:
+    """(MMSIs, track rows) of the protected vessels: ``[satellite_users] mmsi`` and those within ``radius_m``."""
+    name = sat.get("ais") or ship_file
+    if not name:
+        raise ScenarioError("[satellite_users] mmsi / radius_m: give the AIS file, [satellite_users] ais or "
+                            "[ship] ais")
+    ro = files.read(name, "[satellite_users] ais")
+    ids = sat.get("mmsi", [])
+    if not isinstance(ids, list) or any(isinstance(v, bool) or not isinstance(v, int) for v in ids):
+        raise ScenarioError(f"[satellite_users] mmsi = {ids!r}: expected a list of MMSI numbers")
+    missing = [m for m in ids if m not in ro.reports]
+    if missing:
+        raise ScenarioError(f"[satellite_users] mmsi: {', '.join(map(str, missing))} not in {name} ({_vessels(ro)})")
+    chosen = list(dict.fromkeys(ids))
+    radius = sat.get("radius_m", 0.0)
+    horizon = ship_sec.extrapolate_max_s
+    if radius:
+        if ship_rows is None:
+            raise ScenarioError("[satellite_users] radius_m: needs the served ship's AIS track ([ship] ais)")
+        chosen += _vessels_within(ro, radius, ship_rows, times, horizon, set(chosen) | {ship_sec.mmsi}, notes)
+    if not chosen:
+        raise ScenarioError(f"[satellite_users]: no protected vessel (mmsi = {ids}, radius_m = {radius}) in {name}")
+    tracks = []
+    for m in chosen:
+        kept, _ = clean_track(ro.reports[m])
+        if len(kept) < 2:
+            raise ScenarioError(f"[satellite_users] MMSI {m}: fewer than 2 usable reports in {name}")
+        rows = track_rows(kept)
+        notes += sample_track(rows, times, extrapolate_max_s=horizon, what=f"[satellite_users] MMSI {m}").warnings
+        tracks.append([list(r) for r in rows])
+    notes.append(f"protected vessels: {', '.join(map(str, chosen))}")
+    return chosen, tracks
+
+
 def resolve_ais(data: dict, base_dir, preset) -> dict:
     """Read the AIS files a scenario's raw tables name (``[ship] ais``, ``[satellite_users] ais / mmsi /
     radius_m``), relative to ``base_dir``, and put the cleaned tracks into ``[ship] track`` and
     ``[satellite_users] tracks``; every choice (what was dropped and why, dead reckoning, gaps) is
     written to ``[ship] track_note``. Errors name the key, the file and the fix."""
-    import dataclasses
-    from pathlib import Path
-
-    from pyproj import Geod
-
     ship = data.get("ship") if isinstance(data.get("ship"), dict) else {}
     sat = data.get("satellite_users") if isinstance(data.get("satellite_users"), dict) else {}
     ship_file = ship.get("ais")
@@ -178,93 +275,16 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
         raise ScenarioError('[time] start_utc: AIS tracks need the service start in UTC, e.g. '
                             'start_utc = "2024-05-01T12:00:00Z"')
     times = parse_utc(grid.start_utc, "[time] start_utc") + np.arange(grid.slots) * grid.slot_s
-    horizon = ship_sec.extrapolate_max_s
-    readouts: dict = {}
-
-    def readout_of(name, key):
-        if not isinstance(name, str) or not name.strip():
-            raise ScenarioError(f"{key} = {name!r}: expected the path of an AIS file")
-        path = Path(name) if Path(name).is_absolute() else Path(base_dir) / name
-        if path not in readouts:
-            readouts[path] = read_ais(path)
-        return readouts[path]
-
-    notes = []
+    files = _AisFiles(base_dir)
+    notes: list[str] = []
     ship_rows = None
     if ship_file:
-        ro = readout_of(ship_file, "[ship] ais")
-        mmsi = ship_sec.mmsi
-        if not mmsi:
-            raise ScenarioError(f"[ship] ais = {ship_file!r}: give [ship] mmsi, the served ship; the file has "
-                                f"{_vessels(ro)}")
-        if mmsi not in ro.reports:
-            raise ScenarioError(f"[ship] mmsi = {mmsi}: not in {ship_file} ({_vessels(ro)})")
-        kept, dropped = clean_track(ro.reports[mmsi])
-        if len(kept) < 2:
-            raise ScenarioError(f"[ship] mmsi = {mmsi}: {len(kept)} usable position report(s) in {ship_file}; a track "
-                                "needs at least 2")
-        ship_rows = track_rows(kept)
-        sample = sample_track(ship_rows, times, extrapolate_max_s=horizon, what=f"[ship] MMSI {mmsi}")
-        file_drops = [d for d in ro.dropped]
-        notes.append(f"{Path(ship_file).name}: MMSI {mmsi}: {len(kept)} reports used "
-                     f"({datetime_text(kept[0].t_unix_s)} to {datetime_text(kept[-1].t_unix_s)}), dropped from the "
-                     f"track: {_dropped_text(dropped)}; left out of the file: {_dropped_text(file_drops)}")
-        notes += sample.warnings
+        ship_rows = _ship_track(files, ship_file, ship_sec, times, notes)
         ship["track"] = [list(r) for r in ship_rows]
         ship["ais"] = ""
     if wants_users:
-        name = sat.get("ais") or ship_file
-        if not name:
-            raise ScenarioError("[satellite_users] mmsi / radius_m: give the AIS file, [satellite_users] ais or "
-                                "[ship] ais")
-        ro = readout_of(name, "[satellite_users] ais")
-        ids = sat.get("mmsi", [])
-        if not isinstance(ids, list) or any(isinstance(v, bool) or not isinstance(v, int) for v in ids):
-            raise ScenarioError(f"[satellite_users] mmsi = {ids!r}: expected a list of MMSI numbers")
-        missing = [m for m in ids if m not in ro.reports]
-        if missing:
-            raise ScenarioError(f"[satellite_users] mmsi: {', '.join(map(str, missing))} not in {name} ({_vessels(ro)})")
-        chosen = list(dict.fromkeys(ids))
-        radius = sat.get("radius_m", 0.0)
-        if radius:
-            if ship_rows is None:
-                raise ScenarioError("[satellite_users] radius_m: needs the served ship's AIS track ([ship] ais)")
-            geod = Geod(ellps="WGS84")
-            ship_pos = sample_track(ship_rows, times, extrapolate_max_s=horizon)
-            skipped = 0
-            for other, reports in sorted(ro.reports.items()):
-                if other in chosen or other == ship_sec.mmsi:
-                    continue
-                kept, _ = clean_track(reports)
-                if len(kept) < 2:
-                    continue
-                try:
-                    pos = sample_track(track_rows(kept), times, extrapolate_max_s=horizon)
-                except ScenarioError:
-                    skipped += 1
-                    continue
-                _, _, dist = geod.inv(ship_pos.lon_deg, ship_pos.lat_deg, pos.lon_deg, pos.lat_deg)
-                if float(np.min(dist)) <= radius:
-                    chosen.append(other)
-            if skipped:
-                notes.append(f"{skipped} other vessel(s) not tracked over the whole service window were not "
-                             "considered for radius_m")
-        if not chosen:
-            raise ScenarioError(f"[satellite_users]: no protected vessel (mmsi = {ids}, radius_m = {radius}) in {name}")
-        tracks = []
-        for m in chosen:
-            kept, dropped = clean_track(ro.reports[m])
-            if len(kept) < 2:
-                raise ScenarioError(f"[satellite_users] MMSI {m}: fewer than 2 usable reports in {name}")
-            rows = track_rows(kept)
-            sample = sample_track(rows, times, extrapolate_max_s=horizon, what=f"[satellite_users] MMSI {m}")
-            notes += sample.warnings
-            tracks.append([list(r) for r in rows])
-        notes.append(f"protected vessels: {', '.join(map(str, chosen))}")
-        sat["tracks"] = tracks
-        sat["pattern"] = "ais"
-        sat["ais"] = ""
-        sat["mmsi"] = chosen
+        chosen, tracks = _protected_tracks(files, sat, ship_file, ship_sec, ship_rows, times, notes)
+        sat.update(tracks=tracks, pattern="ais", ais="", mmsi=chosen)
     ship["track_note"] = "; ".join(notes)
     return data
 
