@@ -24,15 +24,14 @@ sys.path.insert(0, str(ROOT))
 
 from sim.vehicle import SimVehicle  # noqa: E402
 from tests.conftest import free_udp_port  # noqa: E402
-from uavplan.model.vehicle import params_for  # noqa: E402
 from uavplan.app.cli import main  # noqa: E402
 from uavplan.model.scenario import load_scenario  # noqa: E402
-from uavplan.frames import LocalFrame  # noqa: E402
+from uavplan.model.vehicle import params_for  # noqa: E402
 
 
 def fly(example: Path, plan: Path, out: Path, late_s: float, wind, on_time: bool) -> dict:
     sc = load_scenario(example)
-    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    frame = sc.frame
     home = tuple(float(v) for v in frame.local_to_geodetic(*sc.launch_site_m))
     port = free_udp_port()
     vehicle = SimVehicle(f"udpout:127.0.0.1:{port}", params_for(sc), home=home, speedup=40.0, wind_en_m_s=wind)

@@ -20,12 +20,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from uavplan.arduplane.mission import Mission, int_frame_of  # noqa: E402
 from mission_io.link import MavLink  # noqa: E402
 from mission_io.transfer import TransferSettings  # noqa: E402
 from mission_io.vehicle_io import upload_and_verify  # noqa: E402
 from tests.mission_io.test_upload import _long_mission  # noqa: E402
 from tests.mission_io.vehicles import ArduPilotDouble, LossyRelay, MavsdkVehicle, free_udp_port  # noqa: E402
+from uavplan.arduplane.mission import Mission, int_frame_of  # noqa: E402
 from uavplan.errors import UploadError  # noqa: E402
 
 OURS_MAVSDK = TransferSettings(timeout_s=0.1, retries=10, restarts=10)

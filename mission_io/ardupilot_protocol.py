@@ -28,6 +28,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from uavplan.arduplane.mission import is_nav_command
+
 __all__ = ["ArduPilotMissionProtocol", "Reply", "REREQUEST_S", "UPLOAD_TIMEOUT_S"]
 
 REREQUEST_S = 1.0         # wp_recv_timeout_ms (1000 + stream slowdown)
@@ -101,7 +103,7 @@ class ArduPilotMissionProtocol:
             if kind == "MISSION_REQUEST_INT":
                 return [Reply("MISSION_ITEM_INT", src, (r[0], r[2], r[1], 0, r[10], r[3], r[4], r[5], r[6],
                                                         r[7], r[8], r[9], 0))]
-            positional = r[1] < 100 or r[1] in _DO_WITH_POSITION
+            positional = is_nav_command(r[1]) or r[1] in _DO_WITH_POSITION
             x, y = (r[7] / 1e7, r[8] / 1e7) if positional else (float(r[7]), float(r[8]))
             return [Reply("MISSION_ITEM", src, (r[0], r[2], r[1], 0, r[10], r[3], r[4], r[5], r[6], x, y, r[9], 0))]
         return []
@@ -134,7 +136,7 @@ class ArduPilotMissionProtocol:
             row = self._home_row()                        # ArduPilot keeps its own home at seq 0
         else:
             frame = {6: 3, 5: 0, 11: 10}.get(msg.frame, msg.frame)
-            if msg.command >= 100 and msg.command not in _DO_WITH_POSITION:
+            if not is_nav_command(msg.command) and msg.command not in _DO_WITH_POSITION:
                 frame = 0
             x, y = (msg.x, msg.y) if integer else (round(msg.x * 1e7), round(msg.y * 1e7))
             row = (msg.seq, msg.command, frame, msg.param1, msg.param2, msg.param3, msg.param4, x, y,

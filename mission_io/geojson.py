@@ -13,12 +13,9 @@ from __future__ import annotations
 import json
 from typing import Any
 
-
+from mission_io.build import ExportedMission
 from uavplan.optimise.result import PlanData
 from uavplan.units import w_to_dbm
-
-from mission_io.build import ExportedMission
-from uavplan.frames import LocalFrame
 
 __all__ = ["geojson_document", "write_geojson"]
 
@@ -29,7 +26,7 @@ def _coord(lat: float, lon: float, alt: float) -> list[float]:
 
 def geojson_document(exp: ExportedMission, plan: PlanData, doc: dict[str, Any] | None = None) -> dict[str, Any]:
     sc = plan.scenario
-    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    frame = sc.frame
     track = [_coord(*exp.home_geo), _coord(*exp.takeoff_geo)] + [_coord(*g) for g in exp.waypoints_geo]
     ship = frame.pos_local_to_geodetic(plan.ship_m)
     slots = (doc or {}).get("slots", [])

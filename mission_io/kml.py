@@ -8,11 +8,9 @@ from __future__ import annotations
 
 from xml.sax.saxutils import escape
 
+from mission_io.build import ExportedMission
 from uavplan.optimise.result import PlanData
 from uavplan.units import w_to_dbm
-
-from mission_io.build import ExportedMission
-from uavplan.frames import LocalFrame
 
 __all__ = ["write_kml"]
 
@@ -23,7 +21,7 @@ def _c(lat: float, lon: float, alt: float) -> str:
 
 def write_kml(exp: ExportedMission, plan: PlanData) -> str:
     sc = plan.scenario
-    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    frame = sc.frame
     home = exp.home_geo
     track = " ".join([_c(*home)] + [_c(*g) for g in exp.waypoints_geo])
     ship = " ".join(_c(*g) for g in frame.pos_local_to_geodetic(plan.ship_m))

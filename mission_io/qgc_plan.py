@@ -20,9 +20,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from uavplan.errors import MissionFormatError, read_text_file
-
 from uavplan.arduplane.mission import Mission, MissionItem, home_item, is_positional
+from uavplan.errors import MissionFormatError, read_text_file
 
 __all__ = ["plan_document", "write_plan", "read_plan", "parse_plan", "FIRMWARE_TYPES"]
 

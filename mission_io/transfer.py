@@ -30,10 +30,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from uavplan.errors import UploadError
-
-from uavplan.arduplane.mission import MissionItem, int_frame_of, is_positional, non_int_frame_of
 from mission_io.link import MavLink, Target
+from uavplan.arduplane.mission import MissionItem, int_frame_of, is_positional, non_int_frame_of
+from uavplan.errors import UploadError
 
 __all__ = ["MISSION_RESULTS", "TransferSettings", "UploadReport", "upload_mission", "download_mission",
            "compare_missions", "TOL"]

@@ -15,13 +15,12 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
-from uavplan.errors import InputError, MissionValidationError, UploadError, read_text_file
-
-from uavplan.arduplane.mission import Mission, MissionItem, non_int_frame_of
 from mission_io.link import MavLink
 from mission_io.qgc_plan import read_plan
 from mission_io.transfer import TOL, TransferSettings, compare_missions, download_mission, upload_mission
 from mission_io.wpl import read_wpl
+from uavplan.arduplane.mission import Mission, MissionItem, non_int_frame_of
+from uavplan.errors import InputError, MissionValidationError, UploadError, read_text_file
 
 __all__ = ["read_mission_file", "check_uploadable", "upload_and_verify", "download_to_mission"]
 

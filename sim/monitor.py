@@ -50,8 +50,9 @@ import numpy as np
 
 from sim.comms import comms_at
 from uavplan.arduplane.flight import FlownTrack, WaypointEvent, fly_mission, mission_points_local
-from uavplan.arduplane.mission import MAV_CMD, Mission
+from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
 from uavplan.arduplane.tecs import eas2tas
+from uavplan.arduplane.timing import eas_for_time_m_s
 from uavplan.errors import InputError, UploadError
 from uavplan.frames import LocalFrame
 from uavplan.model.channel import link_model
@@ -116,7 +117,7 @@ class FlightMonitor:
         self.say = say
         self.comms_at = comms_at
         sc = scenario
-        self.frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+        self.frame = sc.frame
         self.model = link_model(sc)
         _, items = mission_points_local(mission, self.frame)
         self.nav = [(seq, np.asarray(pos, dtype=float)) for seq, it, pos in items
@@ -158,7 +159,7 @@ class FlightMonitor:
         for seq, it, _ in items:
             if it.command == MAV_CMD["DO_CHANGE_SPEED"] and (it.param2 or 0) > 0 and (it.param1 or 0.0) == 0.0:
                 eas = float(it.param2)
-            elif it.command < 100:
+            elif is_nav_command(it.command):
                 self.leg_eas[seq] = eas
         self.v = _Vehicle()
         self.t_launch_s: float | None = None    # planned launch, vehicle time
@@ -425,18 +426,7 @@ class FlightMonitor:
 
     def _eas_for(self, legs: list[np.ndarray], tau_s: float, ratio: float) -> float:
         """The EAS that flies ``legs`` in ``tau_s`` (bisection over 1-150 m/s; the time falls with EAS)."""
-        lo, hi = 1.0, 150.0
-        if self._time_at_eas(hi, legs, ratio) >= tau_s:
-            return hi
-        if self._time_at_eas(lo, legs, ratio) <= tau_s:
-            return lo
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
-            if self._time_at_eas(mid, legs, ratio) > tau_s:
-                lo = mid
-            else:
-                hi = mid
-        return 0.5 * (lo + hi)
+        return eas_for_time_m_s(lambda eas: self._time_at_eas(eas, legs, ratio), tau_s, 1.0, 150.0)
 
     def _control(self, t: float) -> None:
         """Required time of arrival: the mission's own leg speed, corrected by the difference between
@@ -642,7 +632,7 @@ def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: Autopi
     gs = np.array([num(r, "groundspeed_m_s") for r in raw])
     seq = np.array([int(num(r, "seq", -1)) for r in raw])
     home, items = mission_points_local(mission, frame)
-    nav = [(s, it, p) for s, it, p in items if it.command < 100]
+    nav = [(s, it, p) for s, it, p in items if is_nav_command(it.command)]
     events = []
     for k, (s, it, p) in enumerate(nav):
         if it.command != MAV_CMD["NAV_WAYPOINT"]:

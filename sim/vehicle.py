@@ -45,7 +45,7 @@ from dataclasses import fields, replace
 from mission_io.ardupilot_protocol import ArduPilotMissionProtocol
 from mission_io.vehicle_side import HANDLED, VehicleEndpoint
 from uavplan.arduplane.flight import SUPPORTED_COMMANDS, Flight
-from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, home_item
+from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, home_item, is_nav_command
 from uavplan.errors import InputError
 from uavplan.frames import LocalFrame
 from uavplan.model.vehicle import PARAM_RANGES, AutopilotParams
@@ -70,7 +70,7 @@ def mission_from_rows(rows: list[tuple], home: tuple[float, float, float]) -> Mi
     items = []
     for r in rows[1:]:
         seq, cmd, frame, p1, p2, p3, p4, x, y, z, auto = r
-        positional = cmd < 100 or cmd == MAV_CMD["DO_LAND_START"]
+        positional = is_nav_command(cmd) or cmd == MAV_CMD["DO_LAND_START"]
         lat, lon = (x / 1e7, y / 1e7) if positional else (None, None)
         items.append(MissionItem(command=int(cmd), frame=int(frame), param1=p1, param2=p2, param3=p3, param4=p4,
                                  latitude_deg=lat, longitude_deg=lon, altitude_m=float(z) if positional else None,

@@ -23,12 +23,17 @@ from hypothesis import strategies as st
 from mission_io.qgc_plan import parse_plan, write_plan
 from mission_io.schedule import read_schedule
 from mission_io.wpl import parse_wpl, write_wpl
-from uavplan.model.vehicle import (PARAM_NAMES, AutopilotParams, canonical_param, check_param_table,
-                                      parse_param_overrides)
 from uavplan.app.cli import build_parser
+from uavplan.app.sweep import load_sweep
 from uavplan.errors import InputError, MissionFormatError, ScenarioError
 from uavplan.model.scenario import _SECTIONS, PRESETS, parse_scenario, scenario_from_dict, scenario_to_toml
-from uavplan.app.sweep import load_sweep
+from uavplan.model.vehicle import (
+    PARAM_NAMES,
+    AutopilotParams,
+    canonical_param,
+    check_param_table,
+    parse_param_overrides,
+)
 
 FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -7,7 +7,6 @@ import pytest
 from geographiclib.geodesic import Geodesic
 
 from mission_io.build import VehicleProfile, build_mission, reduce_waypoints
-from uavplan.frames import LocalFrame
 from uavplan.arduplane.mission import MAV_CMD
 from uavplan.errors import MissionValidationError
 
@@ -62,7 +61,7 @@ def test_structure_of_the_mission(default_result):
     assert len(px4.wire_items()) == len(px4.items)
     # Waypoint positions are the plan's, converted with the scenario's frame.
     sc = plan.scenario
-    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    frame = sc.frame
     wps = [it for it in m.items if it.command == 16]
     x, y, z = frame.geodetic_to_local(np.array([w.latitude_deg for w in wps]), np.array([w.longitude_deg for w in wps]),
                                       np.array([w.altitude_m for w in wps]) + m.home.altitude_m)
@@ -72,8 +71,8 @@ def test_structure_of_the_mission(default_result):
     assert [r.seq for r in exp.schedule] == list(exp.waypoint_seqs)
     # the launch lead is the simulator's flight of takeoff and transit: about the distance over the
     # transit's true airspeed (the command is an equivalent airspeed; the climb is spread along it)
-    from uavplan.model.vehicle import params_for
     from uavplan.arduplane.tecs import eas2tas
+    from uavplan.model.vehicle import params_for
 
     v_tas = exp.mission.cruise_speed_m_s * eas2tas(params_for(sc), 0.5 * plan.pos_m[0, 2])
     assert 0.9 < exp.launch_lead_s * v_tas / exp.transit_distance_m < 1.1

@@ -9,10 +9,10 @@ from pymavlink import mavwp
 
 from mission_io.build import build_mission
 from mission_io.export import render
-from uavplan.arduplane.mission import MissionItem
 from mission_io.qgc_plan import parse_plan, read_plan, write_plan
 from mission_io.schedule import read_schedule, write_schedule
 from mission_io.wpl import parse_wpl, read_wpl, write_wpl
+from uavplan.arduplane.mission import MissionItem
 from uavplan.errors import MissionFormatError
 
 from ..conftest import FIXTURES

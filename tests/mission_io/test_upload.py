@@ -9,14 +9,20 @@ import time
 import pytest
 
 from mission_io.build import build_mission
-from uavplan.arduplane.mission import MissionItem
 from mission_io.link import MavLink, load_signing_key, normalise_url
 from mission_io.transfer import TransferSettings, compare_missions, download_mission, upload_mission
 from mission_io.vehicle_io import upload_and_verify
+from uavplan.arduplane.mission import MissionItem
 from uavplan.errors import InputError, UploadError
 
-from .vehicles import (ArduPilotDouble, LossyRelay, MavsdkVehicle, SerialBridge, first_accepted_ack_dropper,
-                       free_udp_port)
+from .vehicles import (
+    ArduPilotDouble,
+    LossyRelay,
+    MavsdkVehicle,
+    SerialBridge,
+    first_accepted_ack_dropper,
+    free_udp_port,
+)
 
 FAST = TransferSettings(timeout_s=0.3, retries=5)
 # Loopback RTT is ~0.1 ms, so timeouts are scaled down from the 1.5 s default (MAVSDK's own to

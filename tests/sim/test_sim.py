@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 
 from mission_io.build import ScheduleRow
-from uavplan.frames import LocalFrame
-from uavplan.arduplane.mission import Mission, MissionItem, home_item
+from sim.check import run_check
 from uavplan.arduplane.aircraft import Aircraft
 from uavplan.arduplane.flight import fly_mission
-from sim.check import run_check
-from uavplan.model.vehicle import GuidanceParams, load_param_file, parse_param_overrides, params_for
+from uavplan.arduplane.mission import Mission, MissionItem, home_item
 from uavplan.arduplane.tecs import G_M_S2, SpeedLoop, eas2tas, speed_rate_limits_m_s2
 from uavplan.errors import InputError
+from uavplan.frames import LocalFrame
 from uavplan.model.scenario import PRESETS
+from uavplan.model.vehicle import AutopilotParams, load_param_file, params_for, parse_param_overrides
 
 TOL_REL = 0.01
 FRAME = LocalFrame(35.2505, -75.5288, 0.0)
@@ -44,12 +44,12 @@ def _circle_radius_m(p, v_m_s, bank_deg):
 def test_steady_turn_radius():
     for v_m_s, bank_deg in ((20.0, 20.0), (30.0, 30.0), (60.0, 45.0)):
         # a coordinated turn (load factor 1/cos): radius V^2 / (g tan(bank))
-        p = GuidanceParams(AIRSPEED_MIN=10, AIRSPEED_MAX=70, ROLL_LIMIT_DEG=60, PERF_TURN_LOAD=1.0,
+        p = AutopilotParams(AIRSPEED_MIN=10, AIRSPEED_MAX=70, ROLL_LIMIT_DEG=60, PERF_TURN_LOAD=1.0,
                            PERF_TAS_RATIO=1.0)
         closed = v_m_s ** 2 / (G_M_S2 * math.tan(math.radians(bank_deg)))
         assert _circle_radius_m(p, v_m_s, bank_deg) == pytest.approx(closed, rel=TOL_REL)
         # lift equal to the weight (ArduPilot SITL's plane): radius V^2 / (g sin(bank))
-        p = GuidanceParams(AIRSPEED_MIN=10, AIRSPEED_MAX=70, ROLL_LIMIT_DEG=60, PERF_TURN_LOAD=0.0,
+        p = AutopilotParams(AIRSPEED_MIN=10, AIRSPEED_MAX=70, ROLL_LIMIT_DEG=60, PERF_TURN_LOAD=0.0,
                            PERF_TAS_RATIO=1.0)
         closed = v_m_s ** 2 / (G_M_S2 * math.sin(math.radians(bank_deg)))
         assert _circle_radius_m(p, v_m_s, bank_deg) == pytest.approx(closed, rel=TOL_REL)
@@ -69,7 +69,7 @@ def _mission(waypoints_local, speeds, *, alt_frame=3):
 
 def test_straight_leg_arrives_at_distance_over_speed():
     d_m, v_m_s = 12_000.0, 25.0
-    p = GuidanceParams(AIRSPEED_CRUISE=v_m_s, AIRSPEED_MIN=10, AIRSPEED_MAX=60, WP_RADIUS=0.0)
+    p = AutopilotParams(AIRSPEED_CRUISE=v_m_s, AIRSPEED_MIN=10, AIRSPEED_MAX=60, WP_RADIUS=0.0)
     track = fly_mission(_mission([(d_m, 0.0, 0.0)], [v_m_s]), FRAME, p)
     wp = track.waypoints[0]
     assert wp.how == "finish line"
@@ -78,7 +78,7 @@ def test_straight_leg_arrives_at_distance_over_speed():
 
 
 def test_speed_changes_respect_the_tecs_limits():
-    p = GuidanceParams(AIRSPEED_CRUISE=20.0, AIRSPEED_MIN=10, AIRSPEED_MAX=60, PERF_TAS_RATIO=1.0)
+    p = AutopilotParams(AIRSPEED_CRUISE=20.0, AIRSPEED_MIN=10, AIRSPEED_MAX=60, PERF_TAS_RATIO=1.0)
     track = fly_mission(_mission([(20_000.0, 0.0, 0.0), (40_000.0, 0.0, 0.0)], [45.0, 15.0]), FRAME, p)
     v = track.airspeed_m_s
     dv = np.diff(v) / np.diff(track.t_s)
@@ -93,7 +93,7 @@ def test_speed_changes_respect_the_tecs_limits():
 
 
 def test_l1_captures_a_track_from_an_offset():
-    p = GuidanceParams(AIRSPEED_CRUISE=25.0, AIRSPEED_MIN=10, AIRSPEED_MAX=60)
+    p = AutopilotParams(AIRSPEED_CRUISE=25.0, AIRSPEED_MIN=10, AIRSPEED_MAX=60)
     # A leg from (0, 3000) to (20000, 3000): the aircraft starts 3 km south of it at home.
     track = fly_mission(_mission([(0.0, 3000.0, 0.0), (20_000.0, 3000.0, 0.0)], [25.0, None]), FRAME, p)
     late = track.t_s > track.t_s[-1] * 0.7
@@ -194,7 +194,7 @@ def test_flies_real_ardupilot_autotest_missions():
     for name in ("ArduPlane_MainFlight_ap1.txt", "ArduPlane_Circuit_ap-circuit.txt", "ArduPlane-Missions_CMAC-toff-land.txt"):
         mission = read_wpl(FIXTURES / "wpl" / name)
         frame = LocalFrame(mission.home.latitude_deg, mission.home.longitude_deg, mission.home.altitude_m)
-        params = GuidanceParams(AIRSPEED_CRUISE=22.0, AIRSPEED_MIN=10.0, AIRSPEED_MAX=30.0, ROLL_LIMIT_DEG=65.0,
+        params = AutopilotParams(AIRSPEED_CRUISE=22.0, AIRSPEED_MIN=10.0, AIRSPEED_MAX=30.0, ROLL_LIMIT_DEG=65.0,
                                 WP_RADIUS=50.0, NAVL1_PERIOD=15.0)  # ArduPilot's SITL plane
         track = fly_mission(mission, frame, params)
         assert track.ended in ("landed", "end of mission", "RTL reached home"), (name, track.ended)

@@ -13,9 +13,9 @@ import json
 import numpy as np
 import pytest
 
-from uavplan.frames import LocalFrame
 from mission_io.vehicle_io import read_mission_file
 from uavplan.arduplane.flight import fly_mission
+from uavplan.frames import LocalFrame
 from uavplan.model.vehicle import AutopilotParams, load_param_file
 
 from ..conftest import FIXTURES

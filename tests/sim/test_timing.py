@@ -13,15 +13,15 @@ import numpy as np
 import pytest
 
 from mission_io.export import make_export
-from uavplan.frames import LocalFrame
-from uavplan.arduplane.mission import Mission, MissionItem, home_item
 from uavplan.arduplane.envelope import EAS_FLOOR_FACTOR, SPEED_CHANGE_FRACTION, flight_envelope
 from uavplan.arduplane.flight import fly_mission
-from uavplan.arduplane.timing import leg_speed_commands, settled_tas_m_s, time_to_waypoint_s
-from uavplan.model.vehicle import AutopilotParams, params_for
+from uavplan.arduplane.mission import Mission, MissionItem, home_item
 from uavplan.arduplane.tecs import G_M_S2, eas2tas
-from uavplan.optimise.flown import ship_position_at
+from uavplan.arduplane.timing import leg_speed_commands, settled_tas_m_s, time_to_waypoint_s
+from uavplan.frames import LocalFrame
 from uavplan.model.scenario import PRESETS
+from uavplan.model.vehicle import AutopilotParams, params_for
+from uavplan.optimise.flown import ship_position_at
 
 # ICAO standard atmosphere: density ratio sigma at 0, 1000, 3000, 5000 m
 ISA_SIGMA = {0.0: 1.0, 1000.0: 0.9075, 3000.0: 0.7422, 5000.0: 0.6009}
@@ -99,7 +99,7 @@ def test_an_exported_plan_flies_within_the_position_margin(flyable_result):
     sc = plan.scenario
     params = plan.params
     exp = make_export(plan, params=params)
-    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    frame = sc.frame
     track = fly_mission(exp.mission, frame, params, record_every=5)
     lead = time_to_waypoint_s(exp.mission, frame, params, int(exp.waypoint_seqs[0]))
     assert lead == pytest.approx(exp.launch_lead_s, abs=1e-9)

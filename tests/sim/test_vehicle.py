@@ -19,13 +19,12 @@ import time
 import numpy as np
 import pytest
 
-from uavplan.frames import LocalFrame
 from mission_io.vehicle_io import read_mission_file
-from uavplan.arduplane.flight import Flight, fly_mission
 from sim.vehicle import PLANE_MODES, SimVehicle
-from uavplan.model.vehicle import params_for
 from uavplan.app.cli import main
+from uavplan.arduplane.flight import Flight, fly_mission
 from uavplan.model.scenario import load_scenario
+from uavplan.model.vehicle import params_for
 
 from ..conftest import FIXTURES, free_udp_port
 
@@ -34,7 +33,7 @@ SPEEDUP = 40.0
 
 
 def _home(sc):
-    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    frame = sc.frame
     return frame, tuple(float(v) for v in frame.local_to_geodetic(*sc.launch_site_m))
 
 

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from uavplan.optimise.result import read_result
 from uavplan.model.scenario import PRESETS, parse_scenario
+from uavplan.optimise.result import read_result
 
 
 def run(*args, cwd=None):

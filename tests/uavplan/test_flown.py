@@ -9,11 +9,11 @@ through the window points the planner uses.
 import numpy as np
 import pytest
 
-from uavplan.model.channel import link_model
 from uavplan.arduplane.envelope import FlightEnvelope
+from uavplan.model.channel import link_model
+from uavplan.model.scenario import PRESETS
 from uavplan.optimise.flown import FlownRepresentation, segment_distance_m, ship_position_at
 from uavplan.optimise.flyable import evaluate_flown_power
-from uavplan.model.scenario import PRESETS
 
 TOL_REL = 1e-9
 ENV = FlightEnvelope(speed_min_m_s=10.0, speed_max_m_s=60.0, speed_change_m_s=5.0, turn_max_deg=45.0,

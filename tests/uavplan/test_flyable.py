@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 
 from mission_io.build import build_mission
-from uavplan.arduplane.mission import MAV_CMD
 from uavplan.arduplane.envelope import flight_envelope
-from uavplan.model.vehicle import params_for
+from uavplan.arduplane.mission import MAV_CMD
 from uavplan.model.channel import link_model
+from uavplan.model.scenario import PRESETS
+from uavplan.model.vehicle import params_for
 from uavplan.optimise.flown import FlownRepresentation
 from uavplan.optimise.flyable import evaluate_flown_power, solve_flyable
 from uavplan.optimise.legstep import LegJointStep
-from uavplan.model.scenario import PRESETS
 from uavplan.optimise.solve import SOLVER_OPTS
 from uavplan.optimise.waypoints import LEG_TOL, leg_residuals, waypoint_starts
 
@@ -117,10 +117,9 @@ def test_exported_mission_structure(flyable_result):
     assert len(exp.waypoint_seqs) == n + 1
     assert [cmds[s - 1] for s in exp.waypoint_seqs[1:]] == [MAV_CMD["DO_CHANGE_SPEED"]] * n
     # the lead-in lies on the first leg's line, before c_0
-    from uavplan.frames import LocalFrame
 
     sc = plan.scenario
-    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    frame = sc.frame
     lead = np.array(frame.geodetic_to_local(items[3].latitude_deg, items[3].longitude_deg, 0.0))[:2]
     c0, c1 = plan.waypoints_m[0, :2], plan.waypoints_m[1, :2]
     u = (c1 - c0) / np.linalg.norm(c1 - c0)

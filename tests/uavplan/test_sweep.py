@@ -11,8 +11,8 @@ def _rows(path):
     with open(path, encoding="utf-8") as fh:
         return list(csv.DictReader(fh))
 
-from uavplan.errors import InputError, ScenarioError
 from uavplan.app.sweep import load_sweep, run_sweep
+from uavplan.errors import InputError, ScenarioError
 
 SWEEP = """
 [sweep]

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from geographiclib.geodesic import Geodesic
 
-from uavplan.voyage.ais import clean_track, read_ais
 from uavplan.errors import ScenarioError
 from uavplan.model.scenario import load_scenario
+from uavplan.voyage.ais import clean_track, read_ais
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIP = 367123450

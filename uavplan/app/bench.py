@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from uavplan.app.pipeline import run_pipeline
 from uavplan.arduplane.flight import fly_mission
 from uavplan.arduplane.mission import Mission, MissionItem, home_item
-from uavplan.frames import LocalFrame
 from uavplan.model.channel import link_model
 from uavplan.model.rate import ergodic_rate, ergodic_rate_mc
 from uavplan.model.scenario import PRESETS
@@ -113,7 +112,7 @@ def bench_sim() -> list[tuple[str, float, int, float]]:
     """(flight, simulated seconds, steps, wall seconds) of a 600 s timed mission at 50 Hz."""
 
     sc = PRESETS["paper"]
-    frame = LocalFrame(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_amsl_m)
+    frame = sc.frame
     items = [MissionItem(command=178, frame=2, param2=30.0, param3=-1.0)]
     for k in range(20):
         lat, lon, _ = frame.local_to_geodetic(900.0 * (k + 1), 150.0 * (k % 2), 0.0)

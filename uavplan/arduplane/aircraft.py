@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from uavplan.model.vehicle import AutopilotParams
 from uavplan.arduplane.takeoff import TakeoffRoll
 from uavplan.arduplane.tecs import G_M_S2, HeightDemand, SpeedLoop, climb_rate_m_s, eas2tas
+from uavplan.model.vehicle import AutopilotParams
 
 __all__ = ["Aircraft"]
 
@@ -84,7 +84,7 @@ class Aircraft:
             dvdt, self.climb_m_s = self.takeoff.step(p, self.speed.airspeed_m_s, self.climb_m_s, dt_s)
             self.speed.airspeed_m_s += dvdt * dt_s
             # TECS resets TAS_dem_adj to the demand during a takeoff
-            self.speed.demand_m_s = min(max(airspeed_target_m_s, p.AIRSPEED_MIN), p.AIRSPEED_MAX) * self.eas2tas(p)
+            self.speed.demand_m_s = p.clamp_airspeed_m_s(airspeed_target_m_s) * self.eas2tas(p)
         else:
             dvdt = self.speed.step(p, airspeed_target_m_s, dt_s, self.eas2tas(p))
             if self.height is None:

@@ -33,16 +33,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavplan.arduplane.flight import fly_mission
-from uavplan.arduplane.mission import (
-    MAV_CMD,
-    MAV_FRAME,
-    Mission,
-    MissionItem,
-    home_item,
-)
+from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 from uavplan.arduplane.tecs import G_M_S2, eas2tas, speed_rate_limits_m_s2
 from uavplan.arduplane.timing import leg_speed_commands, settled_tas_m_s
-from uavplan.frames import LocalFrame
 from uavplan.model.scenario import Scenario
 from uavplan.model.vehicle import AutopilotParams
 
@@ -181,7 +174,7 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
     allpts = np.vstack([lead, wps])
     lengths = np.linalg.norm(np.diff(allpts, axis=0), axis=1)
     times = np.concatenate([[lengths[0] / speed_m_s], np.full(PROBE_LEGS, dt)])
-    frame = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, datum)
+    frame = scenario.frame
     u0 = speed_m_s / eas2tas(params, datum + z0)
     cmds, _ = leg_speed_commands(params, lengths, times, datum + allpts[:, 2],
                                  start_tas_m_s=settled_tas_m_s(params, u0, datum + z0),

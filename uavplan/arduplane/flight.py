@@ -38,15 +38,20 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from uavplan.frames import WGS84, LocalFrame
-from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem
-from uavplan.arduplane.l1 import (acceptance_radius_m, heading_hold_accel, l1_lateral_accel, loiter_accel,
-                                  passed_finish_line, turn_angle_deg)
-from uavplan.model.vehicle import AutopilotParams
+from uavplan.arduplane.aircraft import Aircraft
+from uavplan.arduplane.l1 import (
+    acceptance_radius_m,
+    heading_hold_accel,
+    l1_lateral_accel,
+    loiter_accel,
+    passed_finish_line,
+    turn_angle_deg,
+)
+from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, is_nav_command
 from uavplan.arduplane.tecs import G_M_S2, SpeedLoop, slope_target_m
 from uavplan.errors import InputError
-
-from uavplan.arduplane.aircraft import Aircraft
+from uavplan.frames import WGS84, LocalFrame
+from uavplan.model.vehicle import AutopilotParams
 
 __all__ = ["WaypointEvent", "FlownTrack", "Flight", "fly_mission", "mission_points_local", "SUPPORTED_COMMANDS"]
 
@@ -230,7 +235,7 @@ class _Runner:
         j = start
         while j < len(self.items):
             seq, it, pos = self.items[j]
-            if it.command < 100:
+            if is_nav_command(it.command):
                 self.index = j
                 self.nav_started[seq] = t_s
                 self._start_nav(ac, seq, it, pos, j)
@@ -281,7 +286,7 @@ class _Runner:
 
     def _next_nav(self, j: int):
         for k in range(j + 1, len(self.items)):
-            if self.items[k][1].command < 100:
+            if is_nav_command(self.items[k][1].command):
                 return self.items[k]
         return None
 
@@ -429,7 +434,7 @@ class Flight:
         self.runner = _Runner(items, home, p, self.waypoints, frame)
         self.runner.live = live
         heading_rad = math.radians(launch_heading_deg)
-        first_nav = next(((it, pos) for _, it, pos in items if it.command < 100), None)
+        first_nav = next(((it, pos) for _, it, pos in items if is_nav_command(it.command)), None)
         in_air = first_nav is not None and first_nav[0].command != MAV_CMD["NAV_TAKEOFF"]
         if in_air and first_nav[1] is not None:
             # a mission without a takeoff starts in flight at home, at cruise speed, heading for its first point
@@ -483,7 +488,7 @@ class Flight:
         if was_takeoff:
             # TECS held its speed demand at the commanded airspeed through the takeoff; the
             # DO_CHANGE_SPEED after it is the demand from here, without a ramp
-            ac.speed.demand_m_s = min(max(runner.airspeed_target_m_s, p.AIRSPEED_MIN), p.AIRSPEED_MAX) * ac.eas2tas(p)
+            ac.speed.demand_m_s = p.clamp_airspeed_m_s(runner.airspeed_target_m_s) * ac.eas2tas(p)
 
     # -- a ground station's commands (live vehicle) ---------------------------------------
     def here(self) -> tuple[float, float, float]:

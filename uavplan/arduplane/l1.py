@@ -20,9 +20,14 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["l1_lateral_accel", "heading_hold_accel", "loiter_accel", "acceptance_radius_m", "passed_finish_line", "turn_angle_deg"]
+__all__ = ["l1_distance_m", "l1_lateral_accel", "heading_hold_accel", "loiter_accel", "acceptance_radius_m", "passed_finish_line", "turn_angle_deg"]
 
 _SIN45 = 0.7071067811865476
+
+
+def l1_distance_m(period_s: float, damping: float, groundspeed_m_s: float) -> float:
+    """The L1 distance [m]: ``damping * period * groundspeed / pi`` (``AP_L1_Control``, 0.3183099 = 1/pi)."""
+    return damping * period_s * groundspeed_m_s / math.pi
 
 
 def l1_lateral_accel(pn: float, pe: float, an: float, ae: float, bn: float, be: float, vn: float, ve: float,
@@ -31,7 +36,7 @@ def l1_lateral_accel(pn: float, pe: float, an: float, ae: float, bn: float, be: 
     vg = math.hypot(vn, ve)
     if vg < 0.1:
         return 0.0, 1.0
-    l1 = max(damping * period_s * vg / math.pi, 1.0)
+    l1 = max(l1_distance_m(period_s, damping, vg), 1.0)
     abn, abe = bn - an, be - ae
     ab_len = math.hypot(abn, abe)
     if ab_len < 1e-3:  # degenerate leg: steer straight at B
@@ -74,7 +79,7 @@ def loiter_accel(pn: float, pe: float, cn: float, ce: float, vn: float, ve: floa
     kx, kv = omega * omega, 2.0 * damping * omega
     k_l1 = 4.0 * damping * damping
     vg = max(math.hypot(vn, ve), 1.0)
-    l1 = damping * period_s * vg / math.pi
+    l1 = l1_distance_m(period_s, damping, vg)
     an, ae = pn - cn, pe - ce                     # centre -> aircraft
     dist = math.hypot(an, ae)
     if dist > 0.1:

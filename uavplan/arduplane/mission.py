@@ -18,7 +18,7 @@ from typing import Any, Mapping
 
 __all__ = [
     "MissionItem", "Mission", "MAV_CMD", "MAV_FRAME", "AUTOPILOTS", "home_item",
-    "is_positional", "relative_frame_of", "int_frame_of", "non_int_frame_of",
+    "is_positional", "is_nav_command", "int_frame_of", "non_int_frame_of",
 ]
 
 MAV_CMD = {
@@ -39,9 +39,15 @@ _GLOBAL_FRAMES = {0, 3, 5, 6, 10, 11}
 _POSITIONAL_DO = {189, 192, 195, 201}
 
 
+def is_nav_command(command: int) -> bool:
+    """Whether ``command`` is a NAV command (MAV_CMD_NAV_*, ids below 100): the items ArduPilot's mission
+    flies one at a time (``AP_Mission::is_nav_cmd``); DO and CONDITION commands run beside them."""
+    return command < 100
+
+
 def is_positional(command: int) -> bool:
     """Whether params 5-7 of ``command`` are a position (NAV commands and a few DO commands)."""
-    return command < 100 or command in _POSITIONAL_DO
+    return is_nav_command(command) or command in _POSITIONAL_DO
 
 
 def int_frame_of(frame: int) -> int:
@@ -52,10 +58,6 @@ def int_frame_of(frame: int) -> int:
 def non_int_frame_of(frame: int) -> int:
     """The non-INT form of a global frame (5 -> 0, 6 -> 3, 11 -> 10); others unchanged."""
     return _NON_INT_OF.get(frame, frame)
-
-
-def relative_frame_of(frame: int) -> bool:
-    return frame in (3, 6)
 
 
 def _check_number(name: str, value: Any, *, allow_none: bool = True) -> float | None:

@@ -78,7 +78,7 @@ class SpeedLoop:
 
         The state is in true airspeed: the command and its limits are converted with ``eas2tas_ratio``.
         """
-        target = min(max(target_eas_m_s, p.AIRSPEED_MIN), p.AIRSPEED_MAX) * eas2tas_ratio
+        target = p.clamp_airspeed_m_s(target_eas_m_s) * eas2tas_ratio
         up, down = speed_rate_limits_m_s2(p, self.airspeed_m_s)
         delta = target - self.demand_m_s
         rate = max(-down, min(up, delta / dt_s))

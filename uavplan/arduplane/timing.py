@@ -8,18 +8,19 @@ it — and not a second, simpler formula.
 
 from __future__ import annotations
 
-import math
+from typing import Callable
 
 import numpy as np
 
 from uavplan.arduplane.flight import fly_mission
+from uavplan.arduplane.l1 import l1_distance_m
 from uavplan.arduplane.mission import Mission
 from uavplan.arduplane.tecs import SpeedLoop, eas2tas, speed_rate_limits_m_s2
 from uavplan.errors import MissionValidationError
 from uavplan.frames import LocalFrame
 from uavplan.model.vehicle import AutopilotParams
 
-__all__ = ["time_to_waypoint_s", "leg_time_s", "leg_speed_commands", "settled_tas_m_s", "lead_in_length_m",
+__all__ = ["time_to_waypoint_s", "leg_time_s", "eas_for_time_m_s", "leg_speed_commands", "settled_tas_m_s", "lead_in_length_m",
            "LEG_STEP_S"]
 
 LEG_STEP_S = 0.1
@@ -60,6 +61,27 @@ def leg_time_s(p: AutopilotParams, loop: SpeedLoop, command_eas_m_s: float, leng
     return t
 
 
+def eas_for_time_m_s(time_s_at: Callable[[float], float], target_s: float, lo_m_s: float, hi_m_s: float, *,
+                     tol_m_s: float = 0.0, iterations: int = 40) -> float:
+    """The airspeed command [m/s, EAS] in [lo, hi] that flies a stretch in ``target_s``: bisection on
+    ``time_s_at(EAS)``, which falls as the EAS rises; ``hi`` when even ``hi`` is too slow, ``lo`` when even
+    ``lo`` is too fast.  The one arrive-on-time solver: the exporter's leg commands and ``fly --on-time``."""
+    lo, hi = lo_m_s, hi_m_s
+    if time_s_at(hi) > target_s:
+        return hi
+    if time_s_at(lo) < target_s:
+        return lo
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if time_s_at(mid) > target_s:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < tol_m_s:
+            break
+    return 0.5 * (lo + hi)
+
+
 def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.ndarray, alts_amsl_m: np.ndarray,
                        *, start_tas_m_s: float, max_overcommand_m_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """EAS commands, one per leg, that keep the waypoint arrivals on time under TECS's speed loop.
@@ -93,21 +115,8 @@ def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.nd
             lo = max(lo, (v_leg - max_overcommand_m_s) / ratio)
             hi = min(hi, (v_leg + max_overcommand_m_s) / ratio)
             if lo > hi:
-                lo = hi = min(max(v_leg / ratio, p.AIRSPEED_MIN), p.AIRSPEED_MAX)
-        if time_for(hi) > target_s:
-            u = hi
-        elif time_for(lo) < target_s:
-            u = lo
-        else:
-            for _ in range(40):
-                mid = 0.5 * (lo + hi)
-                if time_for(mid) > target_s:
-                    lo = mid
-                else:
-                    hi = mid
-                if hi - lo < 2e-3:
-                    break
-            u = 0.5 * (lo + hi)
+                lo = hi = p.clamp_airspeed_m_s(v_leg / ratio)
+        u = eas_for_time_m_s(time_for, target_s, lo, hi, tol_m_s=2e-3)
         commands[k] = u
         late_s += leg_time_s(p, loop, u, length, a0, a1) - t_plan
         errors[k] = late_s
@@ -116,14 +125,13 @@ def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.nd
 
 def settled_tas_m_s(p: AutopilotParams, command_eas_m_s: float, alt_amsl_m: float) -> float:
     """The true airspeed TECS settles at for a command (clamped to the airspeed range)."""
-    return min(max(command_eas_m_s, p.AIRSPEED_MIN), p.AIRSPEED_MAX) * eas2tas(p, alt_amsl_m)
+    return p.clamp_airspeed_m_s(command_eas_m_s) * eas2tas(p, alt_amsl_m)
 
 
 def lead_in_length_m(p: AutopilotParams, speed_m_s: float, from_speed_m_s: float, slot_s: float) -> float:
     """A straight approach long enough to settle the L1 track and the speed before service starts:
     at least one slot, three L1 distances, and the speed ramp plus two TECS time constants."""
-
-    l1_m = p.NAVL1_DAMPING * p.NAVL1_PERIOD * speed_m_s / math.pi
+    l1_m = l1_distance_m(p.NAVL1_PERIOD, p.NAVL1_DAMPING, speed_m_s)
     up, down = speed_rate_limits_m_s2(p, max(speed_m_s, from_speed_m_s))
     ramp_s = abs(speed_m_s - from_speed_m_s) / (up if speed_m_s > from_speed_m_s else down)
     return max(speed_m_s * slot_s, 3.0 * l1_m, speed_m_s * (ramp_s + 2.0 * p.TECS_TIME_CONST))

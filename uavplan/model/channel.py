@@ -28,16 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavplan.model.scenario import Scenario
-from uavplan.units import db_to_lin, dbm_to_w, lin_to_db
+from uavplan.units import db_to_lin, dbm_to_w
 
-__all__ = ["LinkModel", "link_model", "pathloss_db"]
-
-
-def pathloss_db(distance_m, *, pathloss_db_at_ref: float, ref_distance_m: float,
-                exponent: float, shadowing_db=0.0):
-    """Path loss ``A0 + 10*varsigma*log10(d/d0) + X`` [dB] (paper eq. 3 / eq. 60)."""
-    ratio = np.asarray(distance_m, dtype=float) / ref_distance_m
-    return pathloss_db_at_ref + exponent * lin_to_db(ratio) + shadowing_db
+__all__ = ["LinkModel", "link_model"]
 
 
 @dataclass(frozen=True, kw_only=True)

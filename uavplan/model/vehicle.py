@@ -27,7 +27,7 @@ from typing import Mapping
 
 from uavplan.errors import InputError, read_text_file
 
-__all__ = ["AutopilotParams", "GuidanceParams", "PARAM_NAMES", "PARAM_RANGES", "load_param_file", "parse_param_overrides",
+__all__ = ["AutopilotParams", "PARAM_NAMES", "PARAM_RANGES", "load_param_file", "parse_param_overrides",
            "params_for", "canonical_param"]
 
 
@@ -101,9 +101,9 @@ class AutopilotParams:
     def as_dict(self) -> dict[str, float]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
-
-GuidanceParams = AutopilotParams
-"""The former name, kept for callers of the simulator."""
+    def clamp_airspeed_m_s(self, eas_m_s: float) -> float:
+        """An airspeed demand [m/s, EAS] held inside [AIRSPEED_MIN, AIRSPEED_MAX], as TECS holds it."""
+        return min(max(eas_m_s, self.AIRSPEED_MIN), self.AIRSPEED_MAX)
 
 # Older ArduPilot names: name -> (new name, scale to the new unit)
 _ALIASES = {

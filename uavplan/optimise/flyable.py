@@ -21,12 +21,7 @@ from uavplan.optimise.legstep import LegJointStep
 from uavplan.optimise.power import PowerAllocation, closed_form_power
 from uavplan.optimise.solve import SOLVER_OPTS, Plan, Run
 from uavplan.optimise.starts import balanced_blend
-from uavplan.optimise.waypoints import (
-    LEG_TOL,
-    Waypoints,
-    leg_residuals,
-    waypoint_starts,
-)
+from uavplan.optimise.waypoints import LEG_TOL, Waypoints, leg_residuals, waypoint_starts
 
 __all__ = ["solve_flyable", "evaluate_flown_power"]
 

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
-from uavplan.optimise.conic import USABLE, solve_problem
 from uavplan.errors import SolverError
+from uavplan.optimise.conic import USABLE, solve_problem
 
 __all__ = ["PowerAllocation", "closed_form_power", "PowerLP", "CAP_NAMES"]
 

@@ -28,10 +28,10 @@ from dataclasses import dataclass, field
 import cvxpy as cp
 import numpy as np
 
-from uavplan.model.channel import LinkModel
 from uavplan.errors import SolverError
-from uavplan.optimise.power import PowerAllocation, PowerLP, closed_form_power
+from uavplan.model.channel import LinkModel
 from uavplan.model.kinematics import Trajectory, kinematic_residuals
+from uavplan.optimise.power import PowerAllocation, PowerLP, closed_form_power
 from uavplan.optimise.starts import balanced_blend, blend_start
 from uavplan.optimise.trajectory import JointStep, TrajectoryStep
 

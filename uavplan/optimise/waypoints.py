@@ -37,11 +37,6 @@ class Waypoints:
 
     pos_m: np.ndarray
 
-    def chord_velocity_m_s(self, slot_s: float) -> np.ndarray:
-        """(T, 3) — leg velocities [m/s]."""
-        return np.diff(self.pos_m, axis=0) / slot_s
-
-
 def turn_chord_m(envelope: FlightEnvelope, slot_s: float) -> float:
     """Largest ``|d_{k+1} - d_k|`` [m] that keeps the heading change within turn_max."""
     return 2.0 * envelope.speed_min_m_s * slot_s * math.sin(math.radians(envelope.turn_max_deg) / 2.0)
