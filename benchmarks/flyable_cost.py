@@ -15,4 +15,4 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from uavplan.app.bench import bench_flyable, format_flyable_bench  # noqa: E402
 
 print(format_flyable_bench(bench_flyable(10, fly="--no-fly" not in sys.argv,
-                                        progress=lambda s: print(s, file=sys.stderr))))
+                                         progress=lambda s: print(s, file=sys.stderr))))

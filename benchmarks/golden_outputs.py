@@ -64,12 +64,12 @@ def _commands(out: Path, quick: bool, repo: Path) -> list[tuple[str, list[str]]]
         for fmt, ext in (("plan", "plan"), ("wpl", "waypoints"), ("geojson", "geojson"), ("kml", "kml"),
                          ("csv", "csv")):
             cmds.append((f"export_{src}_{fmt}", ["export", result, "--format", fmt,
-                                                  "-o", str(exports / f"{src}.{ext}")]))
+                                                 "-o", str(exports / f"{src}.{ext}")]))
         cmds.append((f"export_{src}_px4_amsl", ["export", result, "--format", "wpl", "--autopilot", "px4",
-                                                 "--frame", "amsl", "-o", str(exports / f"{src}_px4_amsl.waypoints")]))
+                                                "--frame", "amsl", "-o", str(exports / f"{src}_px4_amsl.waypoints")]))
     cmds.append(("export_default_paper_reduced", ["export", str(out / "plan_default_paper" / "result.json"),
-                                                   "--format", "plan", "--reduce-tolerance-m", "50",
-                                                   "--speed-lead", "3", "-o", str(exports / "paper_reduced.plan")]))
+                                                  "--format", "plan", "--reduce-tolerance-m", "50",
+                                                  "--speed-lead", "3", "-o", str(exports / "paper_reduced.plan")]))
     cmds.append(("sweep_small", ["sweep", str(out / "golden_sweep.toml"), "--out", str(out / "sweep"),
                                  "--workers", "2"]))
     if not quick:

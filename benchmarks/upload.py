@@ -90,8 +90,8 @@ def ardupilot_peer(seed, loss):
 def run_ours(peer, settings, items, seed, loss):
     with peer(seed, loss) as (url, _, _received):
         t0 = time.perf_counter()
-        mission = (Mission(items=tuple(items[1:]), home=items[0], autopilot="ardupilot") if peer is ardupilot_peer
-                   else Mission(items=tuple(items), autopilot="px4"))
+        mission = (Mission(items=tuple(items[1:]), home=items[0], flavour="ardupilot") if peer is ardupilot_peer
+                   else Mission(items=tuple(items), flavour="px4"))
         try:
             with MavLink(url) as link:
                 r = upload_and_verify(mission, link, settings=settings, wait_s=10.0)

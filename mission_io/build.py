@@ -39,7 +39,7 @@ from uavplan.arduplane.timing import lead_in_length_m, leg_speed_commands, settl
 from uavplan.errors import MissionValidationError
 from uavplan.frames import WGS84, LocalFrame, flat_earth_report
 from uavplan.model.vehicle import params_for
-from uavplan.optimise.result import PlanData
+from uavplan.optimise.result import PlanResult
 from uavplan.units import lin_to_db, w_to_dbm
 
 __all__ = ["VehicleProfile", "ExportedMission", "ScheduleRow", "build_mission", "reduce_waypoints",
@@ -90,7 +90,7 @@ class VehicleProfile:
                 f"[{self.airspeed_min_m_s}, {self.airspeed_max_m_s}]: ArduPlane would ignore it")
 
     @classmethod
-    def from_plan(cls, plan: PlanData, **overrides) -> "VehicleProfile":
+    def from_plan(cls, plan: PlanResult, **overrides) -> "VehicleProfile":
         """Profile from the scenario's speed limits; transit at the middle of the range."""
         uav = plan.scenario.uav
         overrides = {k: v for k, v in overrides.items() if v is not None}
@@ -118,7 +118,7 @@ def recovery_items(sc, frame: LocalFrame, home_geo, last_geo, altitude_mode: str
     d = np.array([float(lx) - float(hx), float(ly) - float(hy)])
     u = d / max(float(np.linalg.norm(d)), 1.0)
     a_lat, a_lon, _ = (float(v) for v in frame.local_to_geodetic(float(hx) + APPROACH_DISTANCE_M * u[0],
-                                                                  float(hy) + APPROACH_DISTANCE_M * u[1], float(hz)))
+                                                                 float(hy) + APPROACH_DISTANCE_M * u[1], float(hz)))
     f_app, alt_app = _alt_field(home_amsl + APPROACH_HEIGHT_M, home_amsl, altitude_mode)
     f_land, alt_land = _alt_field(home_amsl, home_amsl, altitude_mode)
     return [MissionItem(command=MAV_CMD["DO_LAND_START"], frame=MAV_FRAME["GLOBAL"], latitude_deg=home_lat,
@@ -245,7 +245,7 @@ def _speed_item(speed_m_s: float) -> MissionItem:
                        param2=float(speed_m_s), param3=-1.0, param4=0.0)
 
 
-def _flat_earth(frame: LocalFrame, plan: PlanData, pos_m: np.ndarray, warnings: list[str]) -> dict:
+def _flat_earth(frame: LocalFrame, plan: PlanResult, pos_m: np.ndarray, warnings: list[str]) -> dict:
     """What the optimizer's flat-earth distances miss on each link (docs/MODEL.md §4)."""
     sc = plan.scenario
     tbs = np.asarray(sc.tbs.position_m, dtype=float)
@@ -293,12 +293,12 @@ def _timed_waypoints(items: list[MissionItem], geo: np.ndarray, commands, times_
     return seqs, planned
 
 
-def _timed_mission(items: list[MissionItem], home_geo, autopilot: str, cruise_m_s: float, planned: dict,
+def _timed_mission(items: list[MissionItem], home_geo, flavour: str, cruise_m_s: float, planned: dict,
                    frame: LocalFrame, params, first_seq: int, launch_heading_deg: float) -> tuple[Mission, float]:
     """The mission and its launch lead: the autopilot model's flight from arming to the first timed
     waypoint, recorded as the planned time (-lead) of the launch (the home's seq, or the first item's)."""
     home = home_item(*home_geo, current=True)
-    mission = Mission(items=tuple(items), home=home, autopilot=autopilot, vehicle_type=1,
+    mission = Mission(items=tuple(items), home=home, flavour=flavour, vehicle_type=1,
                       cruise_speed_m_s=float(cruise_m_s), hover_speed_m_s=5.0, planned_time_s=planned)
     lead_s = time_to_waypoint_s(mission, frame, params, first_seq, launch_heading_deg=launch_heading_deg)
     off = mission.seq_offset
@@ -350,7 +350,7 @@ def _timed_leg_commands(params, geo: np.ndarray, dt: float, start_eas_m_s: float
     return commands
 
 
-def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profile: VehicleProfile,
+def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profile: VehicleProfile,
                    params, launch_heading_deg: float, speed_policy: str) -> ExportedMission:
     """The mission of an ``autopilot``-model plan (see the module docstring)."""
     if (profile.airspeed_min_m_s, profile.airspeed_max_m_s) != (params.AIRSPEED_MIN, params.AIRSPEED_MAX):
@@ -384,11 +384,11 @@ def _build_flyable(plan: PlanData, *, autopilot: str, altitude_mode: str, profil
              _speed_item(transit_eas),
              _waypoint_item(lead_geo, home_amsl, altitude_mode),   # the approach: leg 0's line, settled at its speed
              _speed_item(min(max(u_first, lo), hi))]
-    off = 1 if autopilot == "ardupilot" else 0
+    off = 1 if flavour == "ardupilot" else 0
     seqs, planned = _timed_waypoints(items, geo, commands, np.arange(n + 1) * dt, off, home_amsl, altitude_mode)
     items.append(_waypoint_item(out_geo, home_amsl, altitude_mode))   # straight on after the service's end
     items += recovery_items(sc, frame, home_geo, out_geo, altitude_mode)
-    mission, lead_s = _timed_mission(items, home_geo, autopilot, transit_eas, planned, frame, params, seqs[0],
+    mission, lead_s = _timed_mission(items, home_geo, flavour, transit_eas, planned, frame, params, seqs[0],
                                      launch_heading_deg)
     _item_count_warning(len(items) + off, warnings)
     schedule = [ScheduleRow(t_s=float(k * dt), seq=seqs[k], power_w=float(plan.power_w[k])) for k in range(n)]
@@ -428,7 +428,7 @@ def _paper_leg_speeds(lengths_m: np.ndarray, leg_times_s: np.ndarray, keep: np.n
     return clamped
 
 
-def _build_paper(plan: PlanData, *, autopilot: str, altitude_mode: str, profile: VehicleProfile,
+def _build_paper(plan: PlanResult, *, flavour: str, altitude_mode: str, profile: VehicleProfile,
                  speed_policy: str, reduce_tolerance_m: float | None, params,
                  launch_heading_deg: float) -> ExportedMission:
     """The mission of a ``paper``-model plan: takeoff, transit, the slot waypoints with each leg's average
@@ -457,7 +457,7 @@ def _build_paper(plan: PlanData, *, autopilot: str, altitude_mode: str, profile:
     # Transit: from the top of the takeoff climb to the first slot position.
     takeoff_geo = np.array([[home_lat, home_lon, home_amsl + profile.takeoff_alt_m]])
     transit_m = float(leg_lengths_m(np.vstack([takeoff_geo, geo[:1]]))[0])
-    off = 1 if autopilot == "ardupilot" else 0
+    off = 1 if flavour == "ardupilot" else 0
     seqs, planned = _timed_waypoints(items, geo, speeds, times, off, home_amsl, altitude_mode)
     items += recovery_items(sc, frame, home_geo, geo[-1], altitude_mode)
     _item_count_warning(len(items) + off, warnings, "; use --reduce-tolerance-m to thin the waypoints")
@@ -468,7 +468,7 @@ def _build_paper(plan: PlanData, *, autopilot: str, altitude_mode: str, profile:
         schedule.append(ScheduleRow(t_s=float(t_s), seq=seqs[j], power_w=float(p_w)))
     flat = _flat_earth(frame, plan, plan.pos_m, warnings)
     # the launch lead from the autopilot model's flight of the takeoff and transit (as the check reads it)
-    mission, lead_s = _timed_mission(items, home_geo, autopilot, profile.transit_speed_m_s, planned, frame,
+    mission, lead_s = _timed_mission(items, home_geo, flavour, profile.transit_speed_m_s, planned, frame,
                                      params or params_for(sc), seqs[0], launch_heading_deg)
     return ExportedMission(mission=mission, waypoints_geo=geo, waypoint_slots=keep, waypoint_seqs=np.array(seqs),
                            leg_speeds_m_s=speeds, leg_times_s=leg_times, launch_lead_s=lead_s,
@@ -478,7 +478,7 @@ def _build_paper(plan: PlanData, *, autopilot: str, altitude_mode: str, profile:
                            max_sync_error_m=sync_err, flat_earth=flat, warnings=warnings)
 
 
-def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode: str = "relative",
+def build_mission(plan: PlanResult, *, flavour: str = "ardupilot", altitude_mode: str = "relative",
                   profile: VehicleProfile | None = None, speed_policy: str = "refuse",
                   reduce_tolerance_m: float | None = None, params=None,
                   launch_heading_deg: float | None = None) -> ExportedMission:
@@ -495,7 +495,7 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
         raise MissionValidationError(f"--reduce-tolerance-m {reduce_tolerance_m!r}: must be > 0 metres")
     heading = plan.scenario.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg
     if plan.flight_model != "autopilot":
-        return _build_paper(plan, autopilot=autopilot, altitude_mode=altitude_mode,
+        return _build_paper(plan, flavour=flavour, altitude_mode=altitude_mode,
                             profile=profile or VehicleProfile.from_plan(plan), speed_policy=speed_policy,
                             reduce_tolerance_m=reduce_tolerance_m, params=params, launch_heading_deg=heading)
     if reduce_tolerance_m is not None:
@@ -507,5 +507,5 @@ def build_mission(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode
         profile = VehicleProfile(airspeed_min_m_s=params.AIRSPEED_MIN, airspeed_max_m_s=params.AIRSPEED_MAX,
                                  transit_speed_m_s=min(max(params.AIRSPEED_CRUISE, params.AIRSPEED_MIN),
                                                        params.AIRSPEED_MAX))
-    return _build_flyable(plan, autopilot=autopilot, altitude_mode=altitude_mode, profile=profile,
+    return _build_flyable(plan, flavour=flavour, altitude_mode=altitude_mode, profile=profile,
                           params=params, launch_heading_deg=heading, speed_policy=speed_policy)

@@ -8,11 +8,11 @@ from typing import Any
 from mission_io.build import ExportedMission, VehicleProfile, build_mission
 from mission_io.geojson import write_geojson
 from mission_io.kml import write_kml
-from mission_io.qgc_plan import write_plan
+from mission_io.qgc_plan import write_qgc_plan
 from mission_io.schedule import write_schedule
 from mission_io.wpl import write_wpl
 from uavplan.model.vehicle import params_for
-from uavplan.optimise.result import PlanData
+from uavplan.optimise.result import PlanResult
 
 __all__ = ["FORMATS", "DEFAULT_NAMES", "render", "export_files", "make_export"]
 
@@ -21,7 +21,7 @@ DEFAULT_NAMES = {"plan": "mission.plan", "wpl": "mission.waypoints", "geojson": 
                  "kml": "track.kml", "csv": "power_schedule.csv"}
 
 
-def make_export(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode: str = "relative",
+def make_export(plan: PlanResult, *, flavour: str = "ardupilot", altitude_mode: str = "relative",
                 speed_policy: str = "refuse", reduce_tolerance_m: float | None = None,
                 profile_overrides: dict | None = None, params=None,
                 launch_heading_deg: float | None = None) -> ExportedMission:
@@ -38,15 +38,15 @@ def make_export(plan: PlanData, *, autopilot: str = "ardupilot", altitude_mode: 
         profile = VehicleProfile(**kw)
     else:
         profile = VehicleProfile.from_plan(plan, **overrides)
-    return build_mission(plan, autopilot=autopilot, altitude_mode=altitude_mode, profile=profile,
+    return build_mission(plan, flavour=flavour, altitude_mode=altitude_mode, profile=profile,
                          speed_policy=speed_policy, reduce_tolerance_m=reduce_tolerance_m, params=params,
                          launch_heading_deg=launch_heading_deg)
 
 
-def render(fmt: str, exp: ExportedMission, plan: PlanData, doc: dict[str, Any] | None = None) -> str:
+def render(fmt: str, exp: ExportedMission, plan: PlanResult, doc: dict[str, Any] | None = None) -> str:
     """The text of one export format."""
     if fmt == "plan":
-        return write_plan(exp.mission)
+        return write_qgc_plan(exp.mission)
     if fmt == "wpl":
         return write_wpl(exp.mission)
     if fmt == "geojson":
@@ -58,7 +58,7 @@ def render(fmt: str, exp: ExportedMission, plan: PlanData, doc: dict[str, Any] |
     raise ValueError(f"unknown format {fmt!r}; use one of {', '.join(FORMATS)}")
 
 
-def export_files(directory: Path, exp: ExportedMission, plan: PlanData, doc: dict[str, Any] | None = None) -> list[Path]:
+def export_files(directory: Path, exp: ExportedMission, plan: PlanResult, doc: dict[str, Any] | None = None) -> list[Path]:
     """Write every format into ``directory`` under its default name."""
     out = []
     for fmt in FORMATS:

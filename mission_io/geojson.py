@@ -14,7 +14,7 @@ import json
 from typing import Any
 
 from mission_io.build import ExportedMission
-from uavplan.optimise.result import PlanData
+from uavplan.optimise.result import PlanResult
 from uavplan.units import w_to_dbm
 
 __all__ = ["geojson_document", "write_geojson"]
@@ -24,7 +24,7 @@ def _coord(lat: float, lon: float, alt: float) -> list[float]:
     return [round(float(lon), 8), round(float(lat), 8), round(float(alt), 3)]
 
 
-def geojson_document(exp: ExportedMission, plan: PlanData, doc: dict[str, Any] | None = None) -> dict[str, Any]:
+def geojson_document(exp: ExportedMission, plan: PlanResult, doc: dict[str, Any] | None = None) -> dict[str, Any]:
     sc = plan.scenario
     frame = sc.frame
     track = [_coord(*exp.home_geo), _coord(*exp.takeoff_geo)] + [_coord(*g) for g in exp.waypoints_geo]
@@ -33,7 +33,7 @@ def geojson_document(exp: ExportedMission, plan: PlanData, doc: dict[str, Any] |
     features = [
         {"type": "Feature", "geometry": {"type": "LineString", "coordinates": track},
          "properties": {"name": "uav track", "altitude_reference": "AMSL", "launch_lead_s": round(exp.launch_lead_s, 3),
-                        "transit_distance_m": round(exp.transit_distance_m, 3), "autopilot": exp.mission.autopilot,
+                        "transit_distance_m": round(exp.transit_distance_m, 3), "autopilot": exp.mission.flavour,
                         "min_rate_bps_hz": plan.min_rate_bps_hz, "min_snr_db": plan.min_snr_db,
                         "flat_earth": exp.flat_earth}},
         {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [_coord(*g) for g in ship]},
@@ -55,7 +55,7 @@ def geojson_document(exp: ExportedMission, plan: PlanData, doc: dict[str, Any] |
     return {"type": "FeatureCollection", "features": features}
 
 
-def write_geojson(exp: ExportedMission, plan: PlanData, doc: dict[str, Any] | None = None) -> str:
+def write_geojson(exp: ExportedMission, plan: PlanResult, doc: dict[str, Any] | None = None) -> str:
     return json.dumps(geojson_document(exp, plan, doc), indent=1, allow_nan=False) + "\n"
 
 

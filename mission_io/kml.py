@@ -9,7 +9,7 @@ from __future__ import annotations
 from xml.sax.saxutils import escape
 
 from mission_io.build import ExportedMission
-from uavplan.optimise.result import PlanData
+from uavplan.optimise.result import PlanResult
 from uavplan.units import w_to_dbm
 
 __all__ = ["write_kml"]
@@ -19,7 +19,7 @@ def _c(lat: float, lon: float, alt: float) -> str:
     return f"{lon:.8f},{lat:.8f},{alt:.3f}"
 
 
-def write_kml(exp: ExportedMission, plan: PlanData) -> str:
+def write_kml(exp: ExportedMission, plan: PlanResult) -> str:
     sc = plan.scenario
     frame = sc.frame
     home = exp.home_geo

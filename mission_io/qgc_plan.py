@@ -23,7 +23,7 @@ from typing import Any
 from uavplan.arduplane.mission import Mission, MissionItem, home_item, is_positional
 from uavplan.errors import MissionFormatError, read_text_file
 
-__all__ = ["plan_document", "write_plan", "read_plan", "parse_plan", "FIRMWARE_TYPES"]
+__all__ = ["qgc_plan_document", "write_qgc_plan", "read_qgc_plan", "parse_qgc_plan", "FIRMWARE_TYPES"]
 
 FIRMWARE_TYPES = {"ardupilot": 3, "px4": 12}
 _AUTOPILOT_OF = {3: "ardupilot", 12: "px4"}
@@ -47,7 +47,7 @@ def _item_json(item: MissionItem, jump_id: int) -> dict[str, Any]:
     return out
 
 
-def plan_document(mission: Mission, *, ground_station: str = "uavplan") -> dict[str, Any]:
+def qgc_plan_document(mission: Mission, *, ground_station: str = "uavplan") -> dict[str, Any]:
     """The ``.plan`` JSON document of a mission."""
     home = mission.home
     planned_home = [home.latitude_deg, home.longitude_deg, home.altitude_m] if home else [0.0, 0.0, 0.0]
@@ -59,7 +59,7 @@ def plan_document(mission: Mission, *, ground_station: str = "uavplan") -> dict[
         "groundStation": ground_station,
         "mission": {
             "cruiseSpeed": mission.cruise_speed_m_s,
-            "firmwareType": FIRMWARE_TYPES[mission.autopilot],
+            "firmwareType": FIRMWARE_TYPES[mission.flavour],
             "globalPlanAltitudeMode": 1 if relative else 2,
             "hoverSpeed": mission.hover_speed_m_s,
             "items": [_item_json(it, i + 1) for i, it in enumerate(mission.items)],
@@ -73,9 +73,9 @@ def plan_document(mission: Mission, *, ground_station: str = "uavplan") -> dict[
     }
 
 
-def write_plan(mission: Mission, path: str | Path | None = None) -> str:
+def write_qgc_plan(mission: Mission, path: str | Path | None = None) -> str:
     """Serialise to ``.plan`` text (and write it to ``path`` if given).  Returns the text."""
-    text = json.dumps(plan_document(mission), indent=4, allow_nan=False) + "\n"
+    text = json.dumps(qgc_plan_document(mission), indent=4, allow_nan=False) + "\n"
     if path is not None:
         with open(path, "w", encoding="utf-8") as fh:
             fh.write(text)
@@ -139,7 +139,7 @@ def _parse_item(source: str, index: int, raw: Any) -> MissionItem:
         raise _fail(source, where, str(exc)) from None
 
 
-def parse_plan(text: str, *, source: str = "plan") -> Mission:
+def parse_qgc_plan(text: str, *, source: str = "plan") -> Mission:
     """Parse ``.plan`` text into a :class:`Mission`."""
     try:
         doc = json.loads(text)
@@ -156,7 +156,7 @@ def parse_plan(text: str, *, source: str = "plan") -> Mission:
     if mission.get("version") not in (2,):
         raise _fail(source, "mission.version", f"unsupported version {json.dumps(mission.get('version'))} (expected 2)")
     firmware = mission.get("firmwareType", 12)
-    autopilot = _AUTOPILOT_OF.get(firmware, "px4")
+    flavour = _AUTOPILOT_OF.get(firmware, "px4")
     items = tuple(_parse_item(source, i, raw) for i, raw in enumerate(mission["items"]))
     home = None
     php = mission.get("plannedHomePosition")
@@ -169,12 +169,12 @@ def parse_plan(text: str, *, source: str = "plan") -> Mission:
             home = home_item(lat, lon, alt)
         except ValueError as exc:
             raise _fail(source, "mission.plannedHomePosition", str(exc)) from None
-    return Mission(items=items, home=home, autopilot=autopilot, vehicle_type=int(mission.get("vehicleType", 1)),
+    return Mission(items=items, home=home, flavour=flavour, vehicle_type=int(mission.get("vehicleType", 1)),
                    cruise_speed_m_s=float(mission.get("cruiseSpeed", 15.0)),
                    hover_speed_m_s=float(mission.get("hoverSpeed", 5.0)),
                    geofence=doc["geoFence"], rally_points=doc["rallyPoints"], source=source)
 
 
-def read_plan(path: str | Path) -> Mission:
+def read_qgc_plan(path: str | Path) -> Mission:
     """Read a ``.plan`` file; errors name the file and the offending key."""
-    return parse_plan(read_text_file(path, MissionFormatError), source=str(path))
+    return parse_qgc_plan(read_text_file(path, MissionFormatError), source=str(path))

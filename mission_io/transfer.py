@@ -169,7 +169,7 @@ class _Upload:
         self.t0 = time.monotonic()
         self.report = UploadReport(items=self.count, duration_s=0.0)
         self.count_msg = link.mav.mission_count_encode(target.system, target.component, self.count,
-                                                        MISSION_TYPE_MISSION)
+                                                       MISSION_TYPE_MISSION)
         self.last = self.count_msg
         self.silent = 0
         self.answered: set[int] = set()

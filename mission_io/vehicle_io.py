@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Callable
 
 from mission_io.link import MavLink
-from mission_io.qgc_plan import read_plan
+from mission_io.qgc_plan import read_qgc_plan
 from mission_io.transfer import TOL, TransferSettings, compare_missions, download_mission, upload_mission
 from mission_io.wpl import read_wpl
 from uavplan.arduplane.mission import Mission, MissionItem, non_int_frame_of
@@ -34,7 +34,7 @@ def read_mission_file(path: Path) -> Mission:
     """A ``.plan`` (JSON) or ``QGC WPL 110`` file, recognised by its content."""
     head = read_text_file(path, InputError, "mission file")[:64].lstrip()
     if head.startswith("{"):
-        return read_plan(path)
+        return read_qgc_plan(path)
     if head.startswith("QGC WPL"):
         return read_wpl(path)
     raise InputError(f"{path}: neither a QGroundControl .plan (JSON) nor a 'QGC WPL 110' file")
@@ -65,9 +65,9 @@ def upload_and_verify(mission: Mission, link: MavLink, *, settings: TransferSett
     """Upload and read back; returns a report dict (see ``uavplan upload --json``)."""
     check_uploadable(mission)
     target = link.wait_autopilot(timeout_s=wait_s, target_system=target_system, target_component=target_component)
-    flavour = target.flavour or mission.autopilot
-    if flavour != mission.autopilot:
-        mission = replace(mission, autopilot=flavour)
+    flavour = target.flavour or mission.flavour
+    if flavour != mission.flavour:
+        mission = replace(mission, flavour=flavour)
     items = mission.wire_items()
     if on_total is not None:
         on_total(len(items))
@@ -127,7 +127,7 @@ def download_to_mission(link: MavLink, *, settings: TransferSettings, wait_s: fl
         items = files[1:]
     else:
         home, items = None, files
-    mission = Mission(items=tuple(items), home=home, autopilot=flavour)
+    mission = Mission(items=tuple(items), home=home, flavour=flavour)
     info = {"status": "ok", "connect": link.url, "items": len(wire),
             "target": {"system": target.system, "component": target.component, "autopilot": target.autopilot,
                        "flavour": flavour}}

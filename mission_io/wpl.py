@@ -69,7 +69,7 @@ def _float_field(source: str, line_no: int, k: int, token: str) -> float:
                                  "expected a number") from None
 
 
-def parse_wpl(text: str, *, source: str = "waypoints", autopilot: str = "ardupilot") -> Mission:
+def parse_wpl(text: str, *, source: str = "waypoints", flavour: str = "ardupilot") -> Mission:
     """Parse ``QGC WPL 110`` text; row 0 becomes the home position."""
     lines = text.splitlines()
     first = next((i for i, ln in enumerate(lines) if ln.strip()), None)
@@ -102,9 +102,9 @@ def parse_wpl(text: str, *, source: str = "waypoints", autopilot: str = "ardupil
             raise MissionFormatError(f"{source}:{line_no}: {exc}") from None
     if not rows:
         raise MissionFormatError(f"{source}: no items (expected at least the home row)")
-    return Mission(items=tuple(rows[1:]), home=rows[0], autopilot=autopilot, source=source)
+    return Mission(items=tuple(rows[1:]), home=rows[0], flavour=flavour, source=source)
 
 
-def read_wpl(path: str | Path, *, autopilot: str = "ardupilot") -> Mission:
+def read_wpl(path: str | Path, *, flavour: str = "ardupilot") -> Mission:
     """Read a ``QGC WPL 110`` file (LF or CRLF)."""
-    return parse_wpl(read_text_file(path, MissionFormatError), source=str(path), autopilot=autopilot)
+    return parse_wpl(read_text_file(path, MissionFormatError), source=str(path), flavour=flavour)

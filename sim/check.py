@@ -125,7 +125,7 @@ def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) ->
     wire = mission.wire_items()
     waypoint_seqs = {seq for seq, it in enumerate(wire) if it.command == MAV_CMD["NAV_WAYPOINT"]
                      and seq >= mission.seq_offset}
-    home = mission.home if mission.autopilot == "ardupilot" else None
+    home = mission.home if mission.flavour == "ardupilot" else None
     if home is None:
         home = next((it for it in wire if it.command == MAV_CMD["NAV_TAKEOFF"] and (it.latitude_deg or it.longitude_deg)),
                     None)
@@ -146,7 +146,7 @@ def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) ->
         for shift, other in ((-1, "ardupilot"), (1, "px4")):
             if all(q + shift in waypoint_seqs for q in seqs):
                 hint = (f"a {other}-numbered mission ({'ArduPilot keeps home at seq 0' if other == 'ardupilot' else 'PX4 has no home item'}) "
-                        f"while this mission is {mission.autopilot}-numbered; export the mission and the schedule "
+                        f"while this mission is {mission.flavour}-numbered; export the mission and the schedule "
                         "together with the same --autopilot")
         raise MissionValidationError(
             f"power schedule: {len(missing)} of {len(seqs)} rows name a seq that is no NAV_WAYPOINT of the mission "
@@ -173,7 +173,7 @@ def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) ->
 def _shifted(flown: FlownTrack, lead_s: float) -> FlownTrack:
     """A recorded track in mission time as seconds from the planned launch."""
     events = [replace(w, reached_t_s=None if w.reached_t_s is None else w.reached_t_s + lead_s,
-                       closest_t_s=None if w.closest_t_s is None else w.closest_t_s + lead_s) for w in flown.waypoints]
+                      closest_t_s=None if w.closest_t_s is None else w.closest_t_s + lead_s) for w in flown.waypoints]
     return replace(flown, t_s=flown.t_s + lead_s, waypoints=events)
 
 

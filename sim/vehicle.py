@@ -75,7 +75,7 @@ def mission_from_rows(rows: list[tuple], home: tuple[float, float, float]) -> Mi
         items.append(MissionItem(command=int(cmd), frame=int(frame), param1=p1, param2=p2, param3=p3, param4=p4,
                                  latitude_deg=lat, longitude_deg=lon, altitude_m=float(z) if positional else None,
                                  autocontinue=bool(auto)))
-    return Mission(items=tuple(items), home=home_item(*home, current=True), autopilot="ardupilot", vehicle_type=1)
+    return Mission(items=tuple(items), home=home_item(*home, current=True), flavour="ardupilot", vehicle_type=1)
 
 
 class SimVehicle:

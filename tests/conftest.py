@@ -18,18 +18,18 @@ def free_udp_port() -> int:
 
 
 def _planned(tmp_path_factory, scenario, name):
-    from uavplan.optimise.planner import make_plan
+    from uavplan.optimise.planner import plan_scenario
     from uavplan.optimise.result import read_result, write_result
 
     out = tmp_path_factory.mktemp(name) / "result.json"
-    outcome = make_plan(scenario)
+    outcome = plan_scenario(scenario)
     write_result(out, outcome.doc)
     return out, json.loads(out.read_text()), read_result(out)
 
 
 @pytest.fixture(scope="session")
 def default_result(tmp_path_factory):
-    """(path to result.json, its document, PlanData) of the default scenario on the seed paper's
+    """(path to result.json, its document, PlanResult) of the default scenario on the seed paper's
     idealised model (``[flight] model = "paper"``), planned once."""
     from uavplan.model.scenario import PRESETS
 
@@ -56,8 +56,8 @@ def mavsdk_mission_raw():
 
     port = free_udp_port()
     cfg = mavsdk.Configuration.create_with_component_type
-    autopilot = mavsdk.Mavsdk(cfg(mavsdk.ComponentType.AUTOPILOT))
-    autopilot.add_any_connection(f"udpin://127.0.0.1:{port}")
+    flavour = mavsdk.Mavsdk(cfg(mavsdk.ComponentType.AUTOPILOT))
+    flavour.add_any_connection(f"udpin://127.0.0.1:{port}")
     gcs = mavsdk.Mavsdk(cfg(mavsdk.ComponentType.GROUND_STATION))
     gcs.add_any_connection(f"udpout://127.0.0.1:{port}")
     system = gcs.first_autopilot(10.0)
@@ -66,4 +66,4 @@ def mavsdk_mission_raw():
     yield plugin
     plugin.destroy()
     gcs.destroy()
-    autopilot.destroy()
+    flavour.destroy()

@@ -232,11 +232,11 @@ CASES = {
 def artefacts(flyable_result, tmp_path_factory):
     """A real result.json and its mission, for the cases that need them."""
     from mission_io.export import make_export
-    from mission_io.qgc_plan import write_plan
+    from mission_io.qgc_plan import write_qgc_plan
 
     path, doc, plan = flyable_result
     exp = make_export(plan)
-    return {"@result": path.read_text(), "@mission": write_plan(exp.mission),
+    return {"@result": path.read_text(), "@mission": write_qgc_plan(exp.mission),
             "@result-no-slots": json.dumps({k: v for k, v in doc.items() if k != "slots"})}
 
 

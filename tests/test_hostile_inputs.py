@@ -20,7 +20,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mission_io.qgc_plan import parse_plan, write_plan
+from mission_io.qgc_plan import parse_qgc_plan, write_qgc_plan
 from mission_io.schedule import read_schedule
 from mission_io.wpl import parse_wpl, write_wpl
 from uavplan.app.cli import build_parser
@@ -176,7 +176,7 @@ def _mission_texts(flyable_result):
     from mission_io.export import make_export
 
     exp = make_export(flyable_result[2])
-    return write_wpl(exp.mission), write_plan(exp.mission)
+    return write_wpl(exp.mission), write_qgc_plan(exp.mission)
 
 
 @pytest.fixture(scope="module")
@@ -234,7 +234,7 @@ def test_mangled_plan_files(mission_texts, data):
     if how == "truncate":
         text = text[: data.draw(st.integers(0, len(text)))]
     try:
-        parse_plan(text, source="m.plan")
+        parse_qgc_plan(text, source="m.plan")
     except MissionFormatError as exc:
         assert _one_line(exc).startswith("m.plan")
 
@@ -325,7 +325,7 @@ def _run(*args, cwd):
 ])
 def test_bad_options_through_the_cli(tmp_path, argv, needle):
     (tmp_path / "s.toml").write_text("")
-    (tmp_path / "m.plan").write_text(write_plan(_tiny_mission()))
+    (tmp_path / "m.plan").write_text(write_qgc_plan(_tiny_mission()))
     before = sorted(p.name for p in tmp_path.iterdir())
     proc = _run(*argv, cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
@@ -339,7 +339,7 @@ def _tiny_mission():
 
     home = home_item(35.25, -75.53, 0.0)
     return Mission(items=(MissionItem(command=16, frame=3, latitude_deg=35.26, longitude_deg=-75.52, altitude_m=100.0),),
-                   home=home, autopilot="ardupilot")
+                   home=home, flavour="ardupilot")
 
 
 def test_sweep_out_that_is_a_file_and_an_unreachable_scheduler(tmp_path):

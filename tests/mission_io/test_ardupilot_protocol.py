@@ -80,7 +80,7 @@ def test_no_space_read_only_and_empty_mission():
     assert _acks(ArduPilotMissionProtocol(max_items=3).handle("MISSION_COUNT", GCS, Msg(count=4, mission_type=0), 0)) \
         == [NO_SPACE]
     assert _acks(ArduPilotMissionProtocol(read_only=True).handle("MISSION_COUNT", GCS, Msg(count=2, mission_type=0),
-                                                                  0)) == [DENIED]
+                                                                 0)) == [DENIED]
     assert _acks(ArduPilotMissionProtocol().handle("MISSION_COUNT", GCS, Msg(count=0, mission_type=0), 0)) == [ACCEPTED]
 
 

@@ -29,11 +29,11 @@ def _implied_leg_times(mission):
     return np.array(times)
 
 
-@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+@pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
 @pytest.mark.parametrize("altitude_mode", ["relative", "amsl"])
-def test_speed_commands_reproduce_slot_times(default_result, autopilot, altitude_mode):
+def test_speed_commands_reproduce_slot_times(default_result, flavour, altitude_mode):
     _, _, plan = default_result
-    exp = build_mission(plan, autopilot=autopilot, altitude_mode=altitude_mode)
+    exp = build_mission(plan, flavour=flavour, altitude_mode=altitude_mode)
     times = _implied_leg_times(exp.mission)
     planned = np.diff(plan.times_s)
     assert times.shape == planned.shape
@@ -57,7 +57,7 @@ def test_structure_of_the_mission(default_result):
     wire = m.wire_items()
     assert wire[0].command == 16 and wire[0].frame == 0  # ArduPilot home at seq 0
     assert len(wire) == len(m.items) + 1
-    px4 = build_mission(plan, autopilot="px4").mission
+    px4 = build_mission(plan, flavour="px4").mission
     assert len(px4.wire_items()) == len(px4.items)
     # Waypoint positions are the plan's, converted with the scenario's frame.
     sc = plan.scenario

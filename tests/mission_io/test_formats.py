@@ -9,7 +9,7 @@ from pymavlink import mavwp
 
 from mission_io.build import build_mission
 from mission_io.export import render
-from mission_io.qgc_plan import parse_plan, read_plan, write_plan
+from mission_io.qgc_plan import parse_qgc_plan, read_qgc_plan, write_qgc_plan
 from mission_io.schedule import read_schedule, write_schedule
 from mission_io.wpl import parse_wpl, read_wpl, write_wpl
 from uavplan.arduplane.mission import MissionItem
@@ -32,29 +32,29 @@ def _assert_same(a: list[MissionItem], b: list[MissionItem]):
 
 @pytest.mark.parametrize("path", PLAN_FIXTURES, ids=lambda p: p.name)
 def test_plan_fixtures_round_trip(path, tmp_path):
-    m = read_plan(path)
+    m = read_qgc_plan(path)
     raw = json.loads(path.read_text())
     assert len(m.items) == len(raw["mission"]["items"])
     out = tmp_path / "out.plan"
-    write_plan(m, out)
-    back = read_plan(out)
+    write_qgc_plan(m, out)
+    back = read_qgc_plan(out)
     _assert_same(list(m.items), list(back.items))
     assert back.home.same_as(m.home) is None
-    assert back.autopilot == m.autopilot
+    assert back.flavour == m.flavour
     doc = json.loads(out.read_text())
     assert doc["geoFence"] == raw["geoFence"] and doc["rallyPoints"] == raw["rallyPoints"]
 
 
 def test_plan_fixture_details():
-    m = read_plan(FIXTURES / "qgc-plan" / "ArduPilotSITL-ArduPlane.plan")
-    assert m.autopilot == "ardupilot"
+    m = read_qgc_plan(FIXTURES / "qgc-plan" / "ArduPilotSITL-ArduPlane.plan")
+    assert m.flavour == "ardupilot"
     cmds = [it.command for it in m.items]
     assert cmds[:2] == [22, 16] and 178 in cmds and cmds[-1] == 21
     speed = m.items[cmds.index(178)]
     assert speed.params[:3] == [1.0, 18.0, -1.0]
     loiter = m.items[cmds.index(18)]
     assert loiter.altitude_m is None and loiter.extras["AltitudeMode"] == 3  # null param kept as unset
-    legacy = read_plan(FIXTURES / "qgc-plan" / "SectionTest.plan")
+    legacy = read_qgc_plan(FIXTURES / "qgc-plan" / "SectionTest.plan")
     assert legacy.items[0].latitude_deg == pytest.approx(47.63311996) and legacy.items[0].altitude_m == 20.0
 
 
@@ -112,19 +112,19 @@ def test_malformed_plan_names_the_key(mutate, needle):
     doc = json.loads((FIXTURES / "qgc-plan" / "ArduPilotSITL-ArduPlane.plan").read_text())
     mutate(doc)
     with pytest.raises(MissionFormatError) as exc:
-        parse_plan(json.dumps(doc), source="m.plan")
+        parse_qgc_plan(json.dumps(doc), source="m.plan")
     assert needle in str(exc.value) and str(exc.value).startswith("m.plan")
 
 
 def test_invalid_json_gives_line():
     with pytest.raises(MissionFormatError, match=r"^m.plan:2:\d+: not valid JSON"):
-        parse_plan('{"fileType": "Plan",\n "mission": ]', source="m.plan")
+        parse_qgc_plan('{"fileType": "Plan",\n "mission": ]', source="m.plan")
 
 
 @pytest.fixture(scope="module", params=["ardupilot", "px4"])
 def exported(request, default_result):
     _, doc, plan = default_result
-    return build_mission(plan, autopilot=request.param), plan, doc
+    return build_mission(plan, flavour=request.param), plan, doc
 
 
 def _check_imported(imported, expected: list[MissionItem]):
@@ -158,7 +158,7 @@ def test_exported_plan_is_read_by_mavsdk(exported, tmp_path, mavsdk_mission_raw)
     assert d["rallyPoints"] == {"points": [], "version": 2}
     assert set(d["mission"]) == {"cruiseSpeed", "firmwareType", "globalPlanAltitudeMode", "hoverSpeed", "items",
                                  "plannedHomePosition", "vehicleType", "version"}
-    assert d["mission"]["firmwareType"] == {"ardupilot": 3, "px4": 12}[exp.mission.autopilot]
+    assert d["mission"]["firmwareType"] == {"ardupilot": 3, "px4": 12}[exp.mission.flavour]
 
 
 def test_exported_wpl_is_read_by_mavsdk_and_pymavlink(exported, tmp_path, mavsdk_mission_raw):
@@ -226,7 +226,7 @@ def _v2_sections(path) -> bool:
 def test_our_plan_reader_agrees_with_mavsdk(path, mavsdk_mission_raw):
     # MAVSDK 4.1 refuses geoFence/rallyPoints version 1 (SectionTest.plan, ce_geofence_rd_134.plan),
     # which QGC and our reader accept.
-    ours = read_plan(path)
+    ours = read_qgc_plan(path)
     theirs = mavsdk_mission_raw.import_qgroundcontrol_mission(str(path)).mission_items
     _check_imported(theirs, list(ours.items))
 

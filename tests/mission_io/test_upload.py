@@ -62,7 +62,7 @@ def _mavsdk_items_equal(received, sent):
 
 def test_upload_to_mavsdk_server_udpout(default_result, mavsdk_vehicle):
     _, _, plan = default_result
-    mission = build_mission(plan, autopilot="px4").mission
+    mission = build_mission(plan, flavour="px4").mission
     with MavLink(f"udpout:127.0.0.1:{mavsdk_vehicle.port}") as link:
         report = upload_and_verify(mission, link, settings=FAST, wait_s=10.0)
     assert report["acknowledged"] and report["verified"]
@@ -130,7 +130,7 @@ def ardupilot():
 def test_ardupilot_udpin_mission_request_and_renumbered_frames(default_result, ardupilot):
     port, make = ardupilot
     _, _, plan = default_result
-    mission = build_mission(plan, autopilot="px4").mission  # adapted to the vehicle's flavour on upload
+    mission = build_mission(plan, flavour="px4").mission  # adapted to the vehicle's flavour on upload
     with MavLink(f"udpin:127.0.0.1:{port}") as link:
         vehicle = make(gcs_heartbeat_first=True)
         report = upload_and_verify(mission, link, settings=FAST, wait_s=10.0)
@@ -354,7 +354,7 @@ def test_target_system_selection(ardupilot):
 
 
 def test_download_from_ardupilot_into_a_plan_file(ardupilot, tmp_path):
-    from mission_io.qgc_plan import read_plan, write_plan
+    from mission_io.qgc_plan import read_qgc_plan, write_qgc_plan
     from mission_io.vehicle_io import download_to_mission
 
     port, make = ardupilot
@@ -364,11 +364,11 @@ def test_download_from_ardupilot_into_a_plan_file(ardupilot, tmp_path):
         target = link.wait_autopilot(timeout_s=10.0)
         upload_mission(link, target, items, settings=FAST)
         mission, info = download_to_mission(link, settings=FAST, wait_s=5.0)
-    assert info["target"]["flavour"] == "ardupilot" and mission.autopilot == "ardupilot"
+    assert info["target"]["flavour"] == "ardupilot" and mission.flavour == "ardupilot"
     assert len(mission.items) == 14  # item 0 is the vehicle's home
     path = tmp_path / "onboard.plan"
-    write_plan(mission, path)
-    back = read_plan(path)
+    write_qgc_plan(mission, path)
+    back = read_qgc_plan(path)
     assert compare_missions(items, [back.home] + list(back.items), skip_first=True) == []
 
 
@@ -380,7 +380,7 @@ def _upload_through_relay_to_ardupilot(items, *, seed, drop=0.2, drop_if=None, s
     relay = LossyRelay(gcs_port, drop=drop, duplicate=0.05, reorder=0.05, seed=seed, drop_if=drop_if)
     relay.start()
     vehicle = ArduPilotDouble(relay.port)
-    mission = Mission(items=tuple(items[1:]), home=items[0], autopilot="ardupilot")
+    mission = Mission(items=tuple(items[1:]), home=items[0], flavour="ardupilot")
     try:
         with MavLink(f"udpin:127.0.0.1:{gcs_port}") as link:
             vehicle.start()
@@ -420,7 +420,7 @@ def test_a_lost_final_ack_from_mavsdk_is_confirmed_by_read_back(mavsdk_vehicle):
 
         items = _long_mission(10)
         with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
-            report = upload_and_verify(Mission(items=tuple(items), autopilot="px4"), link, settings=FAST, wait_s=10.0)
+            report = upload_and_verify(Mission(items=tuple(items), flavour="px4"), link, settings=FAST, wait_s=10.0)
         assert report["final_ack_lost"] and report["verified"]
     finally:
         relay.stop()
@@ -435,7 +435,7 @@ def test_mavsdk_server_survives_10_percent_loss_each_way(mavsdk_vehicle, seed):
     try:
         items = _long_mission(83)
         with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
-            report = upload_and_verify(Mission(items=tuple(items), autopilot="px4"), link, settings=LOSSY, wait_s=10.0)
+            report = upload_and_verify(Mission(items=tuple(items), flavour="px4"), link, settings=LOSSY, wait_s=10.0)
         assert report["verified"]
         _mavsdk_items_equal(mavsdk_vehicle.wait_mission()[1], items)
     finally:

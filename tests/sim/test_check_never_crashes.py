@@ -47,11 +47,11 @@ def _mission(takeoff_alt, items) -> Mission:
             out.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT" if kind == "wp" else "NAV_LAND"], frame=d["frame"],
                                    latitude_deg=HOME[0] + d["dlat"], longitude_deg=HOME[1] + d["dlon"],
                                    altitude_m=d["alt"]))
-    return Mission(items=tuple(out), home=home_item(*HOME, 0.0), autopilot="ardupilot")
+    return Mission(items=tuple(out), home=home_item(*HOME, 0.0), flavour="ardupilot")
 
 
 @settings(max_examples=int(__import__("os").environ.get("UAVPLAN_FUZZ_EXAMPLES", "20")), deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                 HealthCheck.function_scoped_fixture])
+                                                                                                                               HealthCheck.function_scoped_fixture])
 @given(takeoff_alt=st.one_of(st.none(), st.floats(-100.0, 20000.0)), items=st.lists(ITEM, min_size=0, max_size=5),
        wind=st.tuples(st.floats(-70.0, 70.0), st.floats(-70.0, 70.0)), heading=st.floats(-360.0, 360.0))
 def test_any_mission_ends_as_pass_or_fail_with_strict_json(tmp_path_factory, takeoff_alt, items, wind, heading):

@@ -45,12 +45,12 @@ def test_steady_turn_radius():
     for v_m_s, bank_deg in ((20.0, 20.0), (30.0, 30.0), (60.0, 45.0)):
         # a coordinated turn (load factor 1/cos): radius V^2 / (g tan(bank))
         p = AutopilotParams(AIRSPEED_MIN=10, AIRSPEED_MAX=70, ROLL_LIMIT_DEG=60, PERF_TURN_LOAD=1.0,
-                           PERF_TAS_RATIO=1.0)
+                            PERF_TAS_RATIO=1.0)
         closed = v_m_s ** 2 / (G_M_S2 * math.tan(math.radians(bank_deg)))
         assert _circle_radius_m(p, v_m_s, bank_deg) == pytest.approx(closed, rel=TOL_REL)
         # lift equal to the weight (ArduPilot SITL's plane): radius V^2 / (g sin(bank))
         p = AutopilotParams(AIRSPEED_MIN=10, AIRSPEED_MAX=70, ROLL_LIMIT_DEG=60, PERF_TURN_LOAD=0.0,
-                           PERF_TAS_RATIO=1.0)
+                            PERF_TAS_RATIO=1.0)
         closed = v_m_s ** 2 / (G_M_S2 * math.sin(math.radians(bank_deg)))
         assert _circle_radius_m(p, v_m_s, bank_deg) == pytest.approx(closed, rel=TOL_REL)
 
@@ -64,7 +64,7 @@ def _mission(waypoints_local, speeds, *, alt_frame=3):
         lat, lon, _ = FRAME.local_to_geodetic(x, y, 0.0)
         items.append(MissionItem(command=16, frame=alt_frame, latitude_deg=float(lat), longitude_deg=float(lon),
                                  altitude_m=float(z)))
-    return Mission(items=tuple(items), home=home_item(35.2505, -75.5288, 0.0), autopilot="ardupilot")
+    return Mission(items=tuple(items), home=home_item(35.2505, -75.5288, 0.0), flavour="ardupilot")
 
 
 def test_straight_leg_arrives_at_distance_over_speed():
@@ -195,7 +195,7 @@ def test_flies_real_ardupilot_autotest_missions():
         mission = read_wpl(FIXTURES / "wpl" / name)
         frame = LocalFrame(mission.home.latitude_deg, mission.home.longitude_deg, mission.home.altitude_m)
         params = AutopilotParams(AIRSPEED_CRUISE=22.0, AIRSPEED_MIN=10.0, AIRSPEED_MAX=30.0, ROLL_LIMIT_DEG=65.0,
-                                WP_RADIUS=50.0, NAVL1_PERIOD=15.0)  # ArduPilot's SITL plane
+                                 WP_RADIUS=50.0, NAVL1_PERIOD=15.0)  # ArduPilot's SITL plane
         track = fly_mission(mission, frame, params)
         assert track.ended in ("landed", "end of mission", "RTL reached home"), (name, track.ended)
         assert all(w.reached_t_s is not None for w in track.waypoints), name

@@ -58,7 +58,7 @@ def test_speed_commands_make_every_leg_on_time_in_the_simulator():
         lat, lon, _ = frame.local_to_geodetic(xi, 0.0, 0.0)
         items.append(MissionItem(command=16, frame=0, latitude_deg=float(lat), longitude_deg=float(lon), altitude_m=z))
     hl, hn, _ = frame.local_to_geodetic(lead - 2000.0, 0.0, 0.0)
-    mission = Mission(items=tuple(items), home=home_item(float(hl), float(hn), z), autopilot="px4")
+    mission = Mission(items=tuple(items), home=home_item(float(hl), float(hn), z), flavour="px4")
     p_air = AutopilotParams(**{**p.as_dict(), "AIRSPEED_CRUISE": float(speeds[0] / eas2tas(p, z))})
     track = fly_mission(mission, frame, p_air)
     wps = sorted((w for w in track.waypoints if w.seq >= 2), key=lambda w: w.seq)

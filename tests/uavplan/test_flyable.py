@@ -98,16 +98,16 @@ def test_starts_are_flyable_even_for_a_slow_ship(small_plan):
 
 def test_an_impossible_speed_range_exits_3():
     from uavplan.errors import InfeasibleError
-    from uavplan.optimise.planner import make_plan
+    from uavplan.optimise.planner import plan_scenario
 
     sc = _small(**{"uav.speed_min_m_s": 29.5, "uav.speed_max_m_s": 30.0})  # above AIRSPEED_MAX - headroom
     with pytest.raises(InfeasibleError, match="AIRSPEED"):
-        make_plan(sc)
+        plan_scenario(sc)
 
 
 def test_exported_mission_structure(flyable_result):
     _, doc, plan = flyable_result
-    exp = build_mission(plan, autopilot="ardupilot")
+    exp = build_mission(plan, flavour="ardupilot")
     items = exp.mission.wire_items()
     cmds = [it.command for it in items]
     n = plan.scenario.time.slots
@@ -138,12 +138,12 @@ def test_exported_mission_structure(flyable_result):
 def test_exported_flyable_mission_is_read_by_mavsdk_and_pymavlink(flyable_result, tmp_path, mavsdk_mission_raw):
     from pymavlink import mavwp
 
-    from mission_io.qgc_plan import write_plan
+    from mission_io.qgc_plan import write_qgc_plan
     from mission_io.wpl import write_wpl
 
     _, _, plan = flyable_result
-    exp = build_mission(plan, autopilot="ardupilot")
-    (tmp_path / "m.plan").write_text(write_plan(exp.mission))
+    exp = build_mission(plan, flavour="ardupilot")
+    (tmp_path / "m.plan").write_text(write_qgc_plan(exp.mission))
     (tmp_path / "m.waypoints").write_text(write_wpl(exp.mission))
     data = mavsdk_mission_raw.import_qgroundcontrol_mission(str(tmp_path / "m.plan"))
     assert len(data.mission_items) == len(exp.mission.items)  # home is the plan's plannedHomePosition

@@ -92,7 +92,7 @@ def _sweep_scenarios():
 
 
 @pytest.mark.parametrize("point", _sweep_scenarios(), ids=lambda p: ",".join(f"{k.split('.')[-1]}={v:g}"
-                                                                              for k, v in p.items()))
+                                                                             for k, v in p.items()))
 def test_every_paper_sweep_point(point):
     # Bar: on every point of Figs. 3-6, fast >= fly-over and >= paper - 0.05 dB, and no returned
     # plan violates a constraint by more than 1e-6 relative (checked independently).

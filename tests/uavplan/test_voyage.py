@@ -84,13 +84,13 @@ def test_nmea_reader_assembles_checks_and_reports(voyage):
 
 @pytest.fixture(scope="module")
 def plans(voyage):
-    from uavplan.optimise.planner import make_plan
+    from uavplan.optimise.planner import plan_scenario
 
     out, _, _ = voyage
     docs = {}
     for name in ("ais/voyage.nmea", "ais/voyage.csv"):
         scenario = load_scenario(_scenario(out, name, '[satellite_users]\nmmsi = [367555001, 367555002]\n'))
-        docs[name] = (scenario, make_plan(scenario).doc)
+        docs[name] = (scenario, plan_scenario(scenario).doc)
     return docs
 
 

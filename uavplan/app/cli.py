@@ -282,7 +282,7 @@ def _link_options(p: argparse.ArgumentParser) -> None:
 
 def _export_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("mission export")
-    g.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
+    g.add_argument("--autopilot", dest="flavour", choices=("ardupilot", "px4"), default="ardupilot",
                    help="ArduPilot keeps home at seq 0; PX4 has no home item (default: %(default)s)")
     g.add_argument("--frame", choices=("relative", "amsl"), default="relative",
                    help="waypoint altitudes relative to home or above mean sea level (default: %(default)s)")

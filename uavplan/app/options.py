@@ -89,7 +89,7 @@ def open_link(args):
 
 def export_options(args) -> dict[str, Any]:
     return {
-        "autopilot": args.autopilot, "altitude_mode": args.frame, "speed_policy": args.speed_policy,
+        "flavour": args.flavour, "altitude_mode": args.frame, "speed_policy": args.speed_policy,
         "reduce_tolerance_m": args.reduce_tolerance_m,
         "profile_overrides": {"airspeed_min_m_s": args.airspeed_min, "airspeed_max_m_s": args.airspeed_max,
                               "transit_speed_m_s": args.transit_speed, "takeoff_alt_m": args.takeoff_alt,

@@ -26,8 +26,8 @@ from uavplan.app.plots import plot_check, plot_plan
 from uavplan.errors import UavplanError
 from uavplan.model.scenario import Scenario
 from uavplan.model.vehicle import params_for
-from uavplan.optimise.planner import PlanOutcome, make_plan
-from uavplan.optimise.result import PlanData, read_result, write_result
+from uavplan.optimise.planner import PlannerOutput, plan_scenario
+from uavplan.optimise.result import PlanResult, read_result, write_result
 from uavplan.output import dump_json
 
 __all__ = ["PipelineRun", "run_pipeline", "write_check_outputs"]
@@ -37,8 +37,8 @@ __all__ = ["PipelineRun", "run_pipeline", "write_check_outputs"]
 class PipelineRun:
     """What one run of the pipeline produced (None: the stage did not run, or failed)."""
 
-    outcome: PlanOutcome
-    result: PlanData
+    outcome: PlannerOutput
+    result: PlanResult
     export: ExportedMission | None = None
     check: CheckResult | None = None
     failure: str | None = None                  # "export failed: ..." / "check failed: ..."
@@ -91,14 +91,14 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     errors (bad input, infeasible) always raise.
     """
     t0 = time.perf_counter()
-    outcome = make_plan(scenario, method=method, progress=progress, params=params)
+    outcome = plan_scenario(scenario, method=method, progress=progress, params=params)
     wall_s = {"plan": time.perf_counter() - t0}
     if on_solved is not None:
         on_solved()
     doc = outcome.doc
     if stage is not None:
         write_result(stage / "result.json", doc)
-        baselines = ({name: run.trajectory.pos_m for name, run in outcome.plan.baselines.items()
+        baselines = ({name: run.trajectory.pos_m for name, run in outcome.solution.baselines.items()
                       if name != "power_only"} if plot_baselines else None)
         plot_plan(doc, stage / "plan.png", baselines=baselines)
     run = PipelineRun(outcome=outcome, result=read_result(doc), wall_s=wall_s)

@@ -30,7 +30,7 @@ from uavplan.app.paper_figures import figure_points
 from uavplan.app.sweep import SweepSpec, run_sweep
 from uavplan.errors import InputError
 from uavplan.model.scenario import PRESETS
-from uavplan.optimise.planner import make_plan
+from uavplan.optimise.planner import plan_scenario
 from uavplan.output import dump_json
 
 __all__ = ["FIGURES", "figure_spec", "reproduce"]
@@ -69,7 +69,7 @@ def _read_rows(path: Path) -> list[dict[str, Any]]:
         for k, v in list(r.items()):
             try:
                 r[k] = float(v) if v not in ("", None) and k not in ("point_id", "method", "status", "message",
-                                                                       "satellite_users.pattern") else v
+                                                                     "satellite_users.pattern") else v
             except ValueError:
                 pass
     return rows
@@ -129,7 +129,7 @@ def _fig7(out: Path, cache: Path) -> dict[str, Any]:
         if f.exists():
             docs[method] = json.loads(f.read_text(encoding="utf-8"))
         else:
-            docs[method] = make_plan(PRESETS["paper-model"], method=method).doc
+            docs[method] = plan_scenario(PRESETS["paper-model"], method=method).doc
             f.write_text(dump_json(docs[method]), encoding="utf-8")
     fig, ax = plt.subplots(figsize=(8, 5.5))
     d = docs["fast"]

@@ -21,7 +21,7 @@ def check_summary(doc) -> list[str]:
 
 
 def export_summary(exp, scenario=None) -> list[str]:
-    lines = [f"  mission: {len(exp.mission.wire_items())} items ({exp.mission.autopilot}, altitudes {exp.altitude_mode}); "
+    lines = [f"  mission: {len(exp.mission.wire_items())} items ({exp.mission.flavour}, altitudes {exp.altitude_mode}); "
              f"{len(exp.waypoints_geo)} slot waypoints, leg speeds {exp.leg_speeds_m_s.min():.1f}-"
              f"{exp.leg_speeds_m_s.max():.1f} m/s; launch {exp.launch_lead_s:.0f} s before service "
              f"({exp.transit_distance_m / 1000:.1f} km transit)"]

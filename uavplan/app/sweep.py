@@ -22,7 +22,7 @@ A sweep file (TOML)::
     uniform = { "uav.energy_budget_j" = [500.0, 4000.0] }
     choice = { "channel.interference_limit_dbm" = [-55.0, -40.0] }
 
-Every point is a full ``make_plan`` (and optionally a check).  Each finished point is stored
+Every point is a full ``plan_scenario`` (and optionally a check).  Each finished point is stored
 atomically as ``DIR/points/<id>.json`` (the id hashes the overrides and the method), so an
 interrupted sweep restarted with the same DIR recomputes nothing already written.  The results
 go to ``DIR/results.csv`` — deterministic: the same sweep gives the same bytes on a process pool

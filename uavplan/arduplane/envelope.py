@@ -193,9 +193,9 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
                                  longitude_deg=float(lon), altitude_m=float(alt)))
     home_lat, home_lon, _ = frame.local_to_geodetic(*(lead - 3.0 * d0 / np.linalg.norm(d0) * speed_m_s))
     mission = Mission(items=tuple(items), home=home_item(float(home_lat), float(home_lon), datum + z0),
-                      autopilot="px4")
+                      flavour="px4")
     p = AutopilotParams(**{**params.as_dict(), "AIRSPEED_CRUISE": min(max(u0, params.AIRSPEED_MIN),
-                                                                     params.AIRSPEED_MAX)})
+                                                                      params.AIRSPEED_MAX)})
     track = fly_mission(mission, frame, p, record_every=1)
     seq_c0 = 3  # items: start wp (0), lead-in wp (1), speed (2), c_0 (3)
     ev = {w.seq: w for w in track.waypoints}

@@ -133,7 +133,7 @@ def _item_local(item: MissionItem, frame: LocalFrame, home_z_m: float, seq: int)
 def mission_points_local(mission: Mission, frame: LocalFrame) -> tuple[tuple[float, float, float], list]:
     """(home local position, [(seq, item, local position or None), ...]) of a mission's wire items."""
     wire = mission.wire_items()
-    start = 1 if mission.autopilot == "ardupilot" else 0
+    start = 1 if mission.flavour == "ardupilot" else 0
     home = mission.home
     if home is not None and (home.latitude_deg or 0.0) == 0.0 and (home.longitude_deg or 0.0) == 0.0:
         home = None  # ArduPilot's home before a position fix

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
 __all__ = [
-    "MissionItem", "Mission", "MAV_CMD", "MAV_FRAME", "AUTOPILOTS", "home_item",
+    "MissionItem", "Mission", "MAV_CMD", "MAV_FRAME", "FLAVOURS", "home_item",
     "is_positional", "is_nav_command", "int_frame_of", "non_int_frame_of",
 ]
 
@@ -30,7 +30,7 @@ MAV_FRAME = {
     "GLOBAL": 0, "LOCAL_NED": 1, "MISSION": 2, "GLOBAL_RELATIVE_ALT": 3, "LOCAL_ENU": 4,
     "GLOBAL_INT": 5, "GLOBAL_RELATIVE_ALT_INT": 6, "GLOBAL_TERRAIN_ALT": 10, "GLOBAL_TERRAIN_ALT_INT": 11,
 }
-AUTOPILOTS = ("ardupilot", "px4")
+FLAVOURS = ("ardupilot", "px4")
 
 _INT_OF = {0: 5, 3: 6, 10: 11}
 _NON_INT_OF = {v: k for k, v in _INT_OF.items()}
@@ -181,7 +181,7 @@ class Mission:
 
     items: tuple[MissionItem, ...]
     home: MissionItem | None = None
-    autopilot: str = "ardupilot"
+    flavour: str = "ardupilot"
     vehicle_type: int = 1
     cruise_speed_m_s: float = 15.0
     hover_speed_m_s: float = 5.0
@@ -191,18 +191,18 @@ class Mission:
     source: str = ""
 
     def __post_init__(self) -> None:
-        if self.autopilot not in AUTOPILOTS:
-            raise ValueError(f"autopilot = {self.autopilot!r}: use one of {', '.join(AUTOPILOTS)}")
+        if self.flavour not in FLAVOURS:
+            raise ValueError(f"flavour = {self.flavour!r}: use one of {', '.join(FLAVOURS)}")
         object.__setattr__(self, "items", tuple(self.items))
 
     @property
     def seq_offset(self) -> int:
         """Wire seq of ``items[0]``: 1 for ArduPilot (home at 0), else 0."""
-        return 1 if self.autopilot == "ardupilot" else 0
+        return 1 if self.flavour == "ardupilot" else 0
 
     def wire_items(self) -> list[MissionItem]:
         """Items in upload order (seq = index): ArduPilot's home first, then the items."""
-        if self.autopilot == "ardupilot":
+        if self.flavour == "ardupilot":
             home = self.home or home_item(0.0, 0.0, 0.0)
             return [replace(home, current=False)] + list(self.items)
         return list(self.items)

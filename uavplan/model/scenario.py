@@ -130,7 +130,7 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
         return value
     elif kind == "int_list":
         if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) or not isinstance(v, int) or
-                                                      not 0 <= v <= 999_999_999 for v in value):
+                                                       not 0 <= v <= 999_999_999 for v in value):
             raise ScenarioError(f"{where} = {value!r}: expected a list of MMSI numbers (integers up to 9 digits)")
         return tuple(value)
     elif kind == "track":

@@ -19,7 +19,7 @@ from uavplan.model.channel import LinkModel
 from uavplan.optimise.flown import FlownRepresentation, ship_position_at
 from uavplan.optimise.legstep import LegJointStep
 from uavplan.optimise.power import PowerAllocation, closed_form_power
-from uavplan.optimise.solve import SOLVER_OPTS, Plan, Run
+from uavplan.optimise.solve import SOLVER_OPTS, Solution, Run
 from uavplan.optimise.starts import balanced_blend
 from uavplan.optimise.waypoints import LEG_TOL, Waypoints, leg_residuals, waypoint_starts
 
@@ -79,7 +79,7 @@ def _baselines(model: LinkModel, rep: FlownRepresentation, env: FlightEnvelope, 
 
 
 def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: float = 0.5,
-                  max_iterations: int = 50, tolerance: float = 1e-3, starts: int = 2, progress=None) -> Plan:
+                  max_iterations: int = 50, tolerance: float = 1e-3, starts: int = 2, progress=None) -> Solution:
     """Flyable waypoints and power maximising the guaranteed minimum SNR on the flown path.
 
     The candidate starts (:func:`uavplan.optimise.waypoints.waypoint_starts`: blends, orbits) are
@@ -107,5 +107,5 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
         runs[i] = _sca(rep, envelope, step, cands[i], max_iterations=max_iterations, tolerance=tolerance,
                        progress=progress)
     best = max(runs, key=lambda r: r.min_snr)
-    return Plan(method="fast", best=best, runs=runs, baselines=baselines, solve_time_s=time.perf_counter() - t0,
-                baselines_time_s=t0 - tb, solver_calls=step.solves, representation=rep)
+    return Solution(method="fast", best=best, runs=runs, baselines=baselines, solve_time_s=time.perf_counter() - t0,
+                    baselines_time_s=t0 - tb, solver_calls=step.solves, representation=rep)

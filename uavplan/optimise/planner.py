@@ -14,10 +14,10 @@ from uavplan.model.scenario import Scenario
 from uavplan.model.vehicle import params_for
 from uavplan.optimise.flyable import solve_flyable
 from uavplan.optimise.result import result_dict
-from uavplan.optimise.solve import Plan, solve_fast, solve_paper
+from uavplan.optimise.solve import Solution, solve_fast, solve_paper
 from uavplan.units import lin_to_db
 
-__all__ = ["PlanOutcome", "make_plan"]
+__all__ = ["PlannerOutput", "plan_scenario"]
 
 _FIX = {
     "max": "[uav] max_tx_power_dbm",
@@ -28,15 +28,19 @@ _FIX = {
 
 
 @dataclass(frozen=True, kw_only=True)
-class PlanOutcome:
+class PlannerOutput:
+    """What :func:`plan_scenario` returns: the scenario as planned (the method may change its flight model),
+    its link model, the optimiser's :class:`~uavplan.optimise.solve.Solution` and the ``result.json``
+    document (a *plan*, in the project's one meaning of the word: trajectory and power for a scenario)."""
+
     scenario: Scenario
     model: LinkModel
-    plan: Plan
+    solution: Solution
     doc: dict[str, Any]
 
 
-def make_plan(scenario: Scenario, *, method: str | None = None,
-              progress: Callable[[int], None] | None = None, params=None) -> PlanOutcome:
+def plan_scenario(scenario: Scenario, *, method: str | None = None,
+                  progress: Callable[[int], None] | None = None, params=None) -> PlannerOutput:
     """Solve a scenario with its ``[solver]`` settings (``method`` overrides the method).
 
     With ``[flight] model = "autopilot"`` the plan is made for the vehicle's ArduPilot
@@ -82,4 +86,4 @@ def make_plan(scenario: Scenario, *, method: str | None = None,
             f"{worst} (t = {slot['t_s']:g} s), below [ship] min_snr_db = {scenario.ship.min_snr_db:g} dB; "
             f"the power there is limited by {limiter}: relax {_FIX.get(limiter, limiter)} "
             f"or lower [ship] min_snr_db")
-    return PlanOutcome(scenario=scenario, model=model, plan=plan, doc=doc)
+    return PlannerOutput(scenario=scenario, model=model, solution=plan, doc=doc)

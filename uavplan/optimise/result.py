@@ -1,4 +1,4 @@
-"""The plan result: :class:`~uavplan.optimise.solve.Plan` -> ``result.json`` (schema ``uavplan.result/1``) and back.
+"""The plan result: :class:`~uavplan.optimise.solve.Solution` -> ``result.json`` (schema ``uavplan.result/1``) and back.
 
 ``result.json`` is a contract (docs/MODEL.md §9): other tools (``uavplan export``, ``uavplan
 check``) read it.  It carries the full scenario, so a result file is self-contained.
@@ -34,14 +34,14 @@ from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dic
 from uavplan.model.vehicle import AutopilotParams, check_param_table
 from uavplan.optimise.flown import FlownRepresentation
 from uavplan.optimise.power import combined_cap
-from uavplan.optimise.solve import Plan
+from uavplan.optimise.solve import Solution
 from uavplan.optimise.waypoints import leg_residuals
 from uavplan.output import dump_json
 from uavplan.units import lin_to_db, w_to_dbm
 from uavplan.voyage.tracks import datetime_text
 
 __all__ = ["SCHEMA", "CONSTRAINT_TOL", "constraint_residuals", "result_dict", "write_result",
-           "PlanData", "read_result", "min_speed_between_slots_m_s"]
+           "PlanResult", "read_result", "min_speed_between_slots_m_s"]
 
 SCHEMA = "uavplan.result/1"
 CONSTRAINT_TOL = 1e-6
@@ -92,7 +92,7 @@ def _r(x: float, digits: int = 6) -> float:
     return float(round(float(x), digits))
 
 
-def _baselines_doc(model: LinkModel, plan: Plan) -> dict[str, Any]:
+def _baselines_doc(model: LinkModel, plan: Solution) -> dict[str, Any]:
     out = {}
     for name, run in plan.baselines.items():
         out[name] = {
@@ -103,7 +103,7 @@ def _baselines_doc(model: LinkModel, plan: Plan) -> dict[str, Any]:
     return out
 
 
-def _flyable_result(scenario: Scenario, model: LinkModel, plan: Plan, params, envelope) -> dict[str, Any]:
+def _flyable_result(scenario: Scenario, model: LinkModel, plan: Solution, params, envelope) -> dict[str, Any]:
     """The document of an ``autopilot``-model plan: waypoints, guaranteed and per-sample minima."""
     rep: FlownRepresentation = plan.representation
     best = plan.best
@@ -162,8 +162,8 @@ def _flyable_result(scenario: Scenario, model: LinkModel, plan: Plan, params, en
         "end_waypoint_m": [_r(x, 4) for x in wp[-1]],
         "uav_acceleration_m_s2": [[_r(x, 6) for x in row] for row in acc],
         "baselines": {name: {**b, "flyable": bool(max(leg_residuals(model, envelope,
-                                                                       plan.baselines[name].trajectory.pos_m).values())
-                                                   <= CONSTRAINT_TOL)}
+                                                                    plan.baselines[name].trajectory.pos_m).values())
+                                                  <= CONSTRAINT_TOL)}
                       for name, b in _baselines_doc(model, plan).items()},
         "constraints": {**{k: float(v) for k, v in res.items()}, "tolerance": CONSTRAINT_TOL,
                         "satisfied": bool(worst <= CONSTRAINT_TOL)},
@@ -198,12 +198,12 @@ def _with_utc(doc: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
     return doc
 
 
-def result_dict(scenario: Scenario, model: LinkModel, plan: Plan, *, params=None, envelope=None) -> dict[str, Any]:
+def result_dict(scenario: Scenario, model: LinkModel, plan: Solution, *, params=None, envelope=None) -> dict[str, Any]:
     """The ``uavplan.result/1`` document of a plan."""
     return _with_utc(_result_dict(scenario, model, plan, params=params, envelope=envelope), scenario)
 
 
-def _result_dict(scenario: Scenario, model: LinkModel, plan: Plan, *, params=None, envelope=None) -> dict[str, Any]:
+def _result_dict(scenario: Scenario, model: LinkModel, plan: Solution, *, params=None, envelope=None) -> dict[str, Any]:
     if plan.representation is not None:
         return _flyable_result(scenario, model, plan, params, envelope)
     best = plan.best
@@ -269,7 +269,7 @@ def write_result(path: Path, doc: dict[str, Any]) -> None:
 
 
 @dataclass(frozen=True, kw_only=True)
-class PlanData:
+class PlanResult:
     """A plan read back from ``result.json``.
 
     scenario : Scenario
@@ -307,7 +307,7 @@ class PlanData:
         return Trajectory(pos_m=self.pos_m, vel_m_s=self.vel_m_s, acc_m_s2=self.acc_m_s2)
 
 
-def read_result(source: str | Path | dict[str, Any]) -> PlanData:
+def read_result(source: str | Path | dict[str, Any]) -> PlanResult:
     """Read a ``result.json`` file, or a result document in memory (what :func:`write_result` would
     write: it is read through its JSON text, so both give the same plan to the bit); errors name the
     file and the missing or bad key."""
@@ -338,11 +338,11 @@ def read_result(source: str | Path | dict[str, Any]) -> PlanData:
         params = None
         if doc.get("flight", {}).get("parameters"):
             params = AutopilotParams(**check_param_table(doc["flight"]["parameters"], f"{p} [flight] parameters"))
-        data = PlanData(scenario=scenario, times_s=times_s, pos_m=pos_m, vel_m_s=vel_m_s, acc_m_s2=acc,
-                        power_w=power_w, ship_m=ship_m, min_rate_bps_hz=float(doc["min_rate_bps_hz"]),
-                        min_snr_db=float(doc["min_snr_db"]), method=str(doc["method"]), end_pos_m=end_pos,
-                        flight_model=model_name, params=params,
-                        envelope=doc.get("flight", {}).get("envelope"))
+        data = PlanResult(scenario=scenario, times_s=times_s, pos_m=pos_m, vel_m_s=vel_m_s, acc_m_s2=acc,
+                          power_w=power_w, ship_m=ship_m, min_rate_bps_hz=float(doc["min_rate_bps_hz"]),
+                          min_snr_db=float(doc["min_snr_db"]), method=str(doc["method"]), end_pos_m=end_pos,
+                          flight_model=model_name, params=params,
+                          envelope=doc.get("flight", {}).get("envelope"))
     except KeyError as exc:
         raise InputError(f"{p}: missing key {exc.args[0]!r} in result file") from None
     except (TypeError, ValueError) as exc:

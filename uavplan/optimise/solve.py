@@ -1,4 +1,4 @@
-"""The alternation of power and trajectory steps: ``fast`` and ``paper`` methods -> :class:`Plan`.
+"""The alternation of power and trajectory steps: ``fast`` and ``paper`` methods -> :class:`Solution`.
 
 ``paper`` (Tables II and III): for l = 1..L0, the power LP (eq. 6) on the previous
 trajectory, then the trajectory subproblem (eq. 2) by bisection on Q over feasibility SOCPs
@@ -35,7 +35,7 @@ from uavplan.optimise.power import PowerAllocation, PowerLP, closed_form_power
 from uavplan.optimise.starts import balanced_blend, blend_start
 from uavplan.optimise.trajectory import JointStep, TrajectoryStep
 
-__all__ = ["SOLVER_OPTS", "Run", "Plan", "solve_fast", "solve_paper", "evaluate_power",
+__all__ = ["SOLVER_OPTS", "Run", "Solution", "solve_fast", "solve_paper", "evaluate_power",
            "baseline_runs", "KINEMATIC_TOL"]
 
 SOLVER_OPTS = {"solver": cp.CLARABEL}
@@ -73,7 +73,7 @@ class Run:
 
 
 @dataclass(kw_only=True)
-class Plan:
+class Solution:
     """Output of a solve: the winning run plus bookkeeping of the whole solve."""
 
     method: str
@@ -178,7 +178,7 @@ def candidate_starts(model: LinkModel, *, initial_blend: float) -> list[tuple[st
 
 def solve_fast(model: LinkModel, *, initial_blend: float = 0.5, max_iterations: int = 50,
                tolerance: float = 1e-3, trajectory_step: str = "joint", starts: int = 2,
-               single_start: bool = False, extra_starts=(), progress=None) -> Plan:
+               single_start: bool = False, extra_starts=(), progress=None) -> Solution:
     """The fast method: closed-form power step, one SOCP per trajectory step, multi-start.
 
     Every candidate start (see :func:`candidate_starts`, plus the trajectory-only baseline's
@@ -217,8 +217,8 @@ def solve_fast(model: LinkModel, *, initial_blend: float = 0.5, max_iterations: 
                             tolerance=tolerance, progress=progress)
     best = max(runs, key=lambda r: r.min_snr)
     calls = step.solves if step is not fixed else fixed.solves - calls_before
-    return Plan(method="fast", best=best, runs=runs, baselines=baselines,
-                solve_time_s=time.perf_counter() - t0, baselines_time_s=t0 - tb, solver_calls=calls)
+    return Solution(method="fast", best=best, runs=runs, baselines=baselines,
+                    solve_time_s=time.perf_counter() - t0, baselines_time_s=t0 - tb, solver_calls=calls)
 
 
 def _bisection(model: LinkModel, step: TrajectoryStep, traj: Trajectory, power_w: np.ndarray, *,
@@ -243,7 +243,7 @@ def _bisection(model: LinkModel, step: TrajectoryStep, traj: Trajectory, power_w
 
 
 def solve_paper(model: LinkModel, *, initial_blend: float = 0.5, max_iterations: int = 50,
-                tolerance: float = 1e-3, bisection_steps: int = 50, progress=None) -> Plan:
+                tolerance: float = 1e-3, bisection_steps: int = 50, progress=None) -> Solution:
     """The seed paper's algorithm (Tables II and III), with the same solver settings."""
     tb = time.perf_counter()
     baselines = baseline_runs(model, initial_blend=initial_blend, max_iterations=max_iterations,
@@ -273,6 +273,6 @@ def solve_paper(model: LinkModel, *, initial_blend: float = 0.5, max_iterations:
         q_prev = q
     if run.min_snr <= 0:
         raise SolverError("paper method: no feasible iterate was found")
-    return Plan(method="paper", best=run, runs=[run], baselines=baselines,
-                solve_time_s=time.perf_counter() - t0, baselines_time_s=t0 - tb,
-                solver_calls=step.solves + lp.solves)
+    return Solution(method="paper", best=run, runs=[run], baselines=baselines,
+                    solve_time_s=time.perf_counter() - t0, baselines_time_s=t0 - tb,
+                    solver_calls=step.solves + lp.solves)

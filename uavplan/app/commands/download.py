@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mission_io.qgc_plan import write_plan
+from mission_io.qgc_plan import write_qgc_plan
 from mission_io.vehicle_io import download_to_mission
 from mission_io.wpl import write_wpl
 from uavplan.app.options import check_output_file, open_link
@@ -18,7 +18,7 @@ def run(args) -> int:
                                             target_component=args.target_component)
     finally:
         link.close()
-    text = write_plan(mission) if fmt == "plan" else write_wpl(mission)
+    text = write_qgc_plan(mission) if fmt == "plan" else write_wpl(mission)
     write_file_atomically(args.output, text, force=args.force)
     info["output"] = str(args.output)
     if args.json:

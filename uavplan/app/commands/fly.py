@@ -52,7 +52,7 @@ def run(args) -> int:
                                          target_component=args.target_component)
             items = mission.wire_items()
             got = download_mission(link, target, settings=settings)
-            diffs = compare_missions(items, got, skip_first=(target.flavour or mission.autopilot) == "ardupilot")
+            diffs = compare_missions(items, got, skip_first=(target.flavour or mission.flavour) == "ardupilot")
             if diffs:
                 raise UploadError(f"{link.url}: the vehicle's mission differs from {args.mission}: {diffs[0]}; "
                                   "upload it (drop --no-upload)")
