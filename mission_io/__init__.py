@@ -1,4 +1,8 @@
-"""mission_io — everything MAVLink- and file-shaped: frames, mission items, file formats, transfer.
+"""mission_io — everything MAVLink- and file-shaped: the mission builder, file formats, transfer.
+
+Layer: above :mod:`uavplan.optimise` (it exports plans) and :mod:`uavplan.arduplane` (whose
+mission items it writes and whose timing it commands); never imports :mod:`sim`; only
+:mod:`uavplan.app` imports it.
 
 Conventions (stated once, here): the *local frame* is the scenario's (x east, y north,
 z up, metres, azimuthal-equidistant about ``[origin]`` on WGS84); geodetic coordinates are
