@@ -126,7 +126,7 @@ def test_examples_load():
 
     from uavplan.model.scenario import load_scenario
 
-    root = Path(__file__).resolve().parents[2] / "examples"
+    root = Path(__file__).resolve().parents[3] / "examples"
     small = load_scenario(root / "small_uav.toml")
     # the SITL plane's parameter file, read relative to the scenario and carried by it
     assert small.flight.params["ROLL_LIMIT_DEG"] == 65.0 and small.flight.params["NAVL1_PERIOD"] == 15.0

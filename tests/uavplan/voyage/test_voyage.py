@@ -17,7 +17,7 @@ from uavplan.errors import ScenarioError
 from uavplan.model.scenario import load_scenario
 from uavplan.voyage.ais import clean_track, read_ais
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SHIP = 367123450
 GEOD = Geodesic.WGS84
 

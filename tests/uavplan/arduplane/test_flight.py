@@ -189,7 +189,7 @@ def test_unsupported_item_is_named():
 def test_flies_real_ardupilot_autotest_missions():
     from mission_io.wpl import read_wpl
 
-    from ..conftest import FIXTURES
+    from ...conftest import FIXTURES
 
     for name in ("ArduPlane_MainFlight_ap1.txt", "ArduPlane_Circuit_ap-circuit.txt", "ArduPlane-Missions_CMAC-toff-land.txt"):
         mission = read_wpl(FIXTURES / "wpl" / name)
@@ -205,7 +205,7 @@ def test_flies_real_ardupilot_autotest_missions():
 def test_a_mission_far_from_the_scenario_is_refused():
     from mission_io.wpl import read_wpl
 
-    from ..conftest import FIXTURES
+    from ...conftest import FIXTURES
 
     mission = read_wpl(FIXTURES / "wpl" / "ArduPlane_MainFlight_ap1.txt")  # Canberra; the scenario is Cape Hatteras
     with pytest.raises(InputError, match="km from the scenario's origin"):

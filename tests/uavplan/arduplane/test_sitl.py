@@ -18,7 +18,7 @@ from uavplan.arduplane.flight import fly_mission
 from uavplan.frames import LocalFrame
 from uavplan.model.vehicle import AutopilotParams, load_param_file
 
-from ..conftest import FIXTURES
+from ...conftest import FIXTURES
 
 SITL = FIXTURES / "sitl"
 TOL_ARRIVAL_S = 2.0

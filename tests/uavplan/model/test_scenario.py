@@ -94,7 +94,7 @@ def test_model_md_documents_every_scenario_key():
 
     from uavplan.model.scenario import _SECTIONS
 
-    doc = (Path(__file__).resolve().parents[2] / "docs" / "MODEL.md").read_text(encoding="utf-8")
+    doc = (Path(__file__).resolve().parents[3] / "docs" / "MODEL.md").read_text(encoding="utf-8")
     for name, cls in _SECTIONS.items():
         for f in dataclasses.fields(cls):
             assert f"| `{name}.{f.name}` |" in doc, f"{name}.{f.name} missing from docs/MODEL.md"
