@@ -49,6 +49,7 @@ from typing import Callable
 import numpy as np
 
 from sim.comms import comms_at
+from uavplan.arduplane.aircraft import load_factor
 from uavplan.arduplane.flight import FlownTrack, WaypointEvent, fly_mission, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
 from uavplan.arduplane.tecs import eas2tas
@@ -676,7 +677,7 @@ def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: Autopi
     stats = {"v_min": float(np.min(tas[airborne])) if np.any(airborne) else 0.0, "v_max": float(np.max(tas)),
              "dvdt_max": float(np.max(dvdt)) if dvdt.size else 0.0, "bank_max_deg": float(np.max(np.abs(bank))),
              "turn_rate_max_deg_s": float(np.degrees(np.max(turn))) if turn.size else 0.0,
-             "load_factor_max": 1.0 / math.cos(math.radians(min(float(np.max(np.abs(bank))), 89.0))),
+             "load_factor_max": load_factor(params, math.radians(min(float(np.max(np.abs(bank))), 89.0))),
              "climb_max": float(np.max(climb)), "sink_max": float(np.max(-climb)),
              "bank_saturated_s": float(np.sum(np.where(np.abs(bank[1:]) >= 0.999 * roll_lim, np.diff(t), 0.0)))}
     return FlownTrack(t_s=t, pos_local_m=pos, airspeed_m_s=tas, bank_deg=bank, heading_deg=heading, climb_m_s=climb,

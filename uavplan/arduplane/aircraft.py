@@ -16,7 +16,7 @@ from uavplan.arduplane.takeoff import TakeoffRoll
 from uavplan.arduplane.tecs import G_M_S2, HeightDemand, SpeedLoop, climb_rate_m_s, eas2tas
 from uavplan.model.vehicle import AutopilotParams
 
-__all__ = ["Aircraft"]
+__all__ = ["Aircraft", "load_factor"]
 
 
 @dataclass
@@ -99,9 +99,14 @@ class Aircraft:
 
 
 
+def load_factor(p: AutopilotParams, bank_rad: float) -> float:
+    """The load factor the airframe pulls in a bank: ``n = 1 + PERF_TURN_LOAD (1/cos(bank) - 1)``
+    (PERF_TURN_LOAD 1: a coordinated turn, ``1/cos(bank)``; 0: lift equal to the weight, as ArduPilot
+    SITL's plane flies).  The one owner of this number: the turn, the envelope and the reports."""
+    return 1.0 + p.PERF_TURN_LOAD * (1.0 / math.cos(bank_rad) - 1.0)
+
+
 def _turn_factor(p: AutopilotParams, bank_rad: float) -> float:
-    """Horizontal acceleration over g in a bank: ``n sin(bank)`` with the load factor
-    ``n = 1 + PERF_TURN_LOAD (1/cos(bank) - 1)`` (1: coordinated, ``tan(bank)``; 0: lift equal to
-    the weight, ``sin(bank)``, as ArduPilot SITL's plane flies)."""
-    load = 1.0 + p.PERF_TURN_LOAD * (1.0 / math.cos(bank_rad) - 1.0)
-    return load * math.sin(bank_rad)
+    """Horizontal acceleration over g in a bank: ``n sin(bank)`` (``tan(bank)`` coordinated, ``sin(bank)``
+    with lift equal to the weight)."""
+    return load_factor(p, bank_rad) * math.sin(bank_rad)

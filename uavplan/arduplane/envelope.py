@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uavplan.arduplane.aircraft import load_factor
 from uavplan.arduplane.flight import fly_mission
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 from uavplan.arduplane.tecs import G_M_S2, eas2tas, speed_rate_limits_m_s2
@@ -123,7 +124,7 @@ def flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvelo
     tau = default_timing_margin_s(dt) if fl.timing_margin_s == "auto" else float(fl.timing_margin_s)
     # the heading change the bank limit allows in half a slot at the top speed (turn rate g n sin(bank)/V)
     bank = math.radians(params.ROLL_LIMIT_DEG)
-    load = 1.0 + params.PERF_TURN_LOAD * (1.0 / math.cos(bank) - 1.0)
+    load = load_factor(params, bank)
     turn_deg = min(fl.turn_max_deg, math.degrees(G_M_S2 * load * math.sin(bank) / v_hi * 0.5 * dt))
     base = FlightEnvelope(speed_min_m_s=v_lo, speed_max_m_s=v_hi,
                           speed_change_m_s=change,

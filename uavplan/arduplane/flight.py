@@ -38,7 +38,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from uavplan.arduplane.aircraft import Aircraft
+from uavplan.arduplane.aircraft import Aircraft, load_factor
 from uavplan.arduplane.l1 import (
     acceptance_radius_m,
     heading_hold_accel,
@@ -170,7 +170,8 @@ def mission_points_local(mission: Mission, frame: LocalFrame) -> tuple[tuple[flo
 class _Stats:
     """Extremes over every step."""
 
-    def __init__(self) -> None:
+    def __init__(self, p: AutopilotParams) -> None:
+        self.p = p
         self.v_min = math.inf
         self.v_max = 0.0
         self.dvdt_max = 0.0
@@ -197,7 +198,7 @@ class _Stats:
     def as_dict(self) -> dict[str, float]:
         bank_deg = math.degrees(self.bank_max)
         return {"v_min": self.v_min, "v_max": self.v_max, "dvdt_max": self.dvdt_max, "bank_max_deg": bank_deg,
-                "turn_rate_max_deg_s": math.degrees(self.turn_rate_max), "load_factor_max": 1.0 / math.cos(self.bank_max),
+                "turn_rate_max_deg_s": math.degrees(self.turn_rate_max), "load_factor_max": load_factor(self.p, self.bank_max),
                 "climb_max": self.climb_max, "sink_max": self.sink_max, "bank_saturated_s": self.bank_saturated_s}
 
 
@@ -443,7 +444,7 @@ class Flight:
                                 speed=SpeedLoop(demand_m_s=0.0, airspeed_m_s=0.0), heading_rad=heading_rad)
         v0 = p.AIRSPEED_CRUISE * ac.eas2tas(p)
         ac.speed = SpeedLoop(demand_m_s=v0, airspeed_m_s=v0 if in_air else 0.0)
-        self.stats = _Stats()
+        self.stats = _Stats(p)
         self.t_s = 0.0
         self.steps = 0
         self.active = self.runner.advance(ac, 0.0, 0)

@@ -19,7 +19,7 @@ from uavplan.model.channel import LinkModel
 from uavplan.optimise.flown import FlownRepresentation, ship_position_at
 from uavplan.optimise.legstep import LegJointStep
 from uavplan.optimise.power import PowerAllocation, closed_form_power
-from uavplan.optimise.solve import SOLVER_OPTS, Solution, Run
+from uavplan.optimise.solve import SOLVER_OPTS, Run, Solution
 from uavplan.optimise.starts import balanced_blend
 from uavplan.optimise.waypoints import LEG_TOL, Waypoints, leg_residuals, waypoint_starts
 

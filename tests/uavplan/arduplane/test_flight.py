@@ -67,6 +67,24 @@ def _mission(waypoints_local, speeds, *, alt_frame=3):
     return Mission(items=tuple(items), home=home_item(35.2505, -75.5288, 0.0), flavour="ardupilot")
 
 
+def test_reported_load_factor_is_the_one_flown():
+    """check.json's load_factor_max is what the model flew: n = V psi_dot / (g sin(bank)) measured on the
+    flown track at its steepest bank (still air: ground speed = true airspeed), for both airframes."""
+    for turn_load, closed in ((1.0, lambda bank: 1.0 / math.cos(bank)), (0.0, lambda bank: 1.0)):
+        p = AutopilotParams(AIRSPEED_CRUISE=25.0, AIRSPEED_MIN=10, AIRSPEED_MAX=40, ROLL_LIMIT_DEG=45,
+                            PERF_TURN_LOAD=turn_load, PERF_TAS_RATIO=1.0)
+        track = fly_mission(_mission([(3000.0, 0.0, 100.0), (3000.0, 3000.0, 100.0), (0.0, 3000.0, 100.0)],
+                                     [25.0, None, None]), FRAME, p, dt_s=0.02)
+        k = int(np.argmax(np.abs(track.bank_deg)))
+        bank = math.radians(abs(track.bank_deg[k]))
+        dpsi = np.radians((np.diff(track.heading_deg) + 180.0) % 360.0 - 180.0)
+        psidot = abs(float(dpsi[k - 1] + dpsi[k])) / float(track.t_s[k + 1] - track.t_s[k - 1])
+        flown = track.airspeed_m_s[k] * psidot / (G_M_S2 * math.sin(bank))
+        assert track.stats["load_factor_max"] == pytest.approx(flown, rel=TOL_REL)
+        assert track.stats["load_factor_max"] == pytest.approx(closed(math.radians(track.stats["bank_max_deg"])),
+                                                               rel=1e-9)
+
+
 def test_straight_leg_arrives_at_distance_over_speed():
     d_m, v_m_s = 12_000.0, 25.0
     p = AutopilotParams(AIRSPEED_CRUISE=v_m_s, AIRSPEED_MIN=10, AIRSPEED_MAX=60, WP_RADIUS=0.0)
