@@ -4,7 +4,7 @@ A refactor that claims "behaviour unchanged" proves it with this script: record 
 before the first move, record again after the last, compare.
 
     python benchmarks/golden_outputs.py record OUT_DIR [--quick]
-    python benchmarks/golden_outputs.py compare BEFORE_DIR AFTER_DIR
+    python benchmarks/golden_outputs.py compare BEFORE_DIR AFTER_DIR [--ignore-key KEY ...]
 
 What is recorded: ``uavplan plan`` of the default scenario, of every example scenario and with
 ``--method paper``; ``uavplan check`` of the default and the small-UAV missions; ``uavplan export``
@@ -135,7 +135,7 @@ def _mask_csv(text: str) -> str:
     return "".join(out)
 
 
-def _normalised(path: Path, root: Path) -> bytes:
+def _normalised(path: Path, root: Path, ignore_keys=()) -> bytes:
     data = path.read_bytes()
     if path.suffix.lower() == ".png":
         return data
@@ -147,12 +147,14 @@ def _normalised(path: Path, root: Path) -> bytes:
     text = text.replace(recorded, "<OUT>")
     for pattern, repl in _TEXT_MASKS:
         text = pattern.sub(repl, text)
+    for key in ignore_keys:     # a change made on purpose, named on the command line
+        text = re.sub(r'("' + re.escape(key) + r'"\s*:\s*)[^,\n}]+', r'\1*', text)
     if path.suffix.lower() == ".csv":
         text = _mask_csv(text)
     return text.encode("utf-8")
 
 
-def compare(before: Path, after: Path) -> int:
+def compare(before: Path, after: Path, ignore_keys=()) -> int:
     def files(root: Path) -> set[str]:
         return {str(p.relative_to(root)) for p in root.rglob("*") if p.is_file() and p.name != "_recorded_at"}
     a, b = files(before), files(after)
@@ -165,7 +167,7 @@ def compare(before: Path, after: Path) -> int:
         bad += 1
     same = 0
     for name in sorted(a & b):
-        if _normalised(before / name, before) == _normalised(after / name, after):
+        if _normalised(before / name, before, ignore_keys) == _normalised(after / name, after, ignore_keys):
             same += 1
             continue
         bad += 1
@@ -185,10 +187,12 @@ def main(argv=None) -> int:
     c = sub.add_parser("compare")
     c.add_argument("before", type=Path)
     c.add_argument("after", type=Path)
+    c.add_argument("--ignore-key", action="append", default=[], metavar="KEY",
+                   help="mask a JSON key whose change is intended (say why in the commit)")
     args = ap.parse_args(argv)
     if args.cmd == "record":
         return record(args.out.resolve(), args.quick, args.repo.resolve())
-    return compare(args.before, args.after)
+    return compare(args.before, args.after, args.ignore_key)
 
 
 if __name__ == "__main__":
