@@ -35,10 +35,17 @@ import numpy as np
 from uavplan.arduplane.envelope import default_timing_margin_s
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 from uavplan.arduplane.tecs import eas2tas, transit_climb_m
-from uavplan.arduplane.timing import lead_in_length_m, leg_speed_commands, settled_tas_m_s, time_to_waypoint_s
+from uavplan.arduplane.timing import (
+    ground_speed_m_s,
+    lead_in_length_m,
+    leg_speed_commands,
+    settled_tas_m_s,
+    time_to_waypoint_s,
+)
 from uavplan.errors import MissionValidationError
 from uavplan.frames import WGS84, LocalFrame, flat_earth_report
 from uavplan.model.vehicle import params_for
+from uavplan.model.weather import Air
 from uavplan.optimise.result import PlanResult
 from uavplan.units import lin_to_db, w_to_dbm
 
@@ -294,13 +301,14 @@ def _timed_waypoints(items: list[MissionItem], geo: np.ndarray, commands, times_
 
 
 def _timed_mission(items: list[MissionItem], home_geo, flavour: str, cruise_m_s: float, planned: dict,
-                   frame: LocalFrame, params, first_seq: int, launch_heading_deg: float) -> tuple[Mission, float]:
+                   frame: LocalFrame, params, first_seq: int, launch_heading_deg: float,
+                   air: Air | None = None) -> tuple[Mission, float]:
     """The mission and its launch lead: the autopilot model's flight from arming to the first timed
     waypoint, recorded as the planned time (-lead) of the launch (the home's seq, or the first item's)."""
     home = home_item(*home_geo, current=True)
     mission = Mission(items=tuple(items), home=home, flavour=flavour, vehicle_type=1,
                       cruise_speed_m_s=float(cruise_m_s), hover_speed_m_s=5.0, planned_time_s=planned)
-    lead_s = time_to_waypoint_s(mission, frame, params, first_seq, launch_heading_deg=launch_heading_deg)
+    lead_s = time_to_waypoint_s(mission, frame, params, first_seq, launch_heading_deg=launch_heading_deg, air=air)
     off = mission.seq_offset
     return replace(mission, planned_time_s={**planned, off: -lead_s}), lead_s
 
@@ -311,14 +319,15 @@ def _item_count_warning(n_wire: int, warnings: list[str], hint: str = "") -> Non
                         f"holds about {MAX_ITEMS_WARN}){hint}")
 
 
-def _lead_in_and_out(sc, params, wp: np.ndarray, transit_eas_m_s: float) -> tuple[np.ndarray, np.ndarray, float]:
+def _lead_in_and_out(sc, params, wp: np.ndarray, transit_eas_m_s: float,
+                     air: Air | None = None) -> tuple[np.ndarray, np.ndarray, float]:
     """The lead-in point on leg 0's line (long enough to settle track and speed), the lead-out point on the
     last leg's line, and the lead-in's length [m]."""
     dt, datum = sc.time.slot_s, sc.origin.alt_amsl_m
     d_first, d_last = wp[1] - wp[0], wp[-1] - wp[-2]
     v_first = float(np.linalg.norm(d_first)) / dt
     v_last = float(np.linalg.norm(d_last)) / dt
-    lead_len = lead_in_length_m(params, v_first, settled_tas_m_s(params, transit_eas_m_s, datum + wp[0, 2]), dt)
+    lead_len = lead_in_length_m(params, v_first, settled_tas_m_s(params, transit_eas_m_s, datum + wp[0, 2], air), dt)
     lead_pt = wp[0] - d_first / np.linalg.norm(d_first) * lead_len
     # long enough to fly the service's last timing margin straight, twice
     out_len = v_last * (2.0 * default_timing_margin_s(dt)) + params.WP_RADIUS
@@ -329,20 +338,36 @@ def _lead_in_and_out(sc, params, wp: np.ndarray, transit_eas_m_s: float) -> tupl
     return lead_pt, out_pt, lead_len
 
 
+def leg_winds_along_cross_m_s(geo: np.ndarray, air: Air | None) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(K,) wind components along and across each leg between geodetic points ``geo`` (K+1, 3)
+    [lat, lon, alt AMSL], the forecast's at the leg's middle altitude; (None, None) in calm air."""
+    if air is None or air.calm:
+        return None, None
+    geo = np.asarray(geo, dtype=float)
+    az_deg, _, _ = WGS84.inv(geo[:-1, 1], geo[:-1, 0], geo[1:, 1], geo[1:, 0])
+    az = np.radians(np.asarray(az_deg, dtype=float))
+    u_e, u_n = np.sin(az), np.cos(az)
+    wind = np.array([air.wind_en_m_s(float(z)) for z in 0.5 * (geo[:-1, 2] + geo[1:, 2])])
+    return u_e * wind[:, 0] + u_n * wind[:, 1], u_e * wind[:, 1] - u_n * wind[:, 0]
+
+
 def _timed_leg_commands(params, geo: np.ndarray, dt: float, start_eas_m_s: float, overcommand_m_s,
-                        speed_policy: str, warnings: list[str]) -> np.ndarray:
+                        speed_policy: str, warnings: list[str], air: Air | None = None) -> np.ndarray:
     """Each leg's EAS command that makes it last one slot (:func:`leg_speed_commands`); a leg that cannot be
     on time within the vehicle's airspeed range is refused (``speed_policy = "refuse"``) or clamped."""
     times = np.full(len(geo) - 1, dt)
+    w_along, w_cross = leg_winds_along_cross_m_s(geo, air)
     commands, errors = leg_speed_commands(params, leg_lengths_m(geo), times, geo[:, 2],
-                                          start_tas_m_s=settled_tas_m_s(params, start_eas_m_s, geo[0, 2]),
-                                          max_overcommand_m_s=overcommand_m_s)
+                                          start_tas_m_s=settled_tas_m_s(params, start_eas_m_s, geo[0, 2], air),
+                                          max_overcommand_m_s=overcommand_m_s, wind_along_m_s=w_along,
+                                          wind_cross_m_s=w_cross, air=air)
     bad = np.flatnonzero(np.abs(errors) > TIMING_TOLERANCE_S)
     if bad.size:
         k = int(bad[np.argmax(np.abs(errors[bad]))])
         detail = (f"waypoint of slot {k + 1} cannot be reached on time with airspeed commands inside the "
-                  f"vehicle's [{params.AIRSPEED_MIN:g}, {params.AIRSPEED_MAX:g}] m/s: {errors[k]:+.1f} s "
-                  f"({bad.size} waypoint(s) more than {TIMING_TOLERANCE_S:g} s off)")
+                  f"vehicle's [{params.AIRSPEED_MIN:g}, {params.AIRSPEED_MAX:g}] m/s"
+                  + (f" in the forecast wind ({air.describe()})" if air is not None and not air.calm else "")
+                  + f": {errors[k]:+.1f} s ({bad.size} waypoint(s) more than {TIMING_TOLERANCE_S:g} s off)")
         if speed_policy == "refuse":
             raise MissionValidationError(f"{detail}; re-plan with the vehicle's parameters (--params, [flight] params) "
                                          "or export with --speed-policy clamp")
@@ -357,23 +382,33 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
         params = replace(params, AIRSPEED_MIN=profile.airspeed_min_m_s, AIRSPEED_MAX=profile.airspeed_max_m_s)
     sc = plan.scenario
     frame = sc.frame
+    air = sc.weather.air()
     warnings: list[str] = []
     dt, n = sc.time.slot_s, sc.time.slots
     wp = plan.waypoints_m                                   # (T+1, 3)
     transit_eas = profile.transit_speed_m_s
-    u_first = float(np.linalg.norm(wp[1] - wp[0])) / dt / eas2tas(params, sc.origin.alt_amsl_m + wp[0, 2])
-    lead_pt, out_pt, lead_len = _lead_in_and_out(sc, params, wp, transit_eas)
+    leg0 = wp[1] - wp[0]
+    wind0 = np.array([*air.wind_en_m_s(sc.origin.alt_amsl_m + 0.5 * (wp[0, 2] + wp[1, 2])), 0.0])
+    # the first leg's airspeed: its ground velocity minus the wind (the wind triangle)
+    u_first = float(np.linalg.norm(leg0 - wind0 * dt) if not air.calm else np.linalg.norm(leg0)) / dt \
+        / eas2tas(params, sc.origin.alt_amsl_m + wp[0, 2], air)
+    lead_pt, out_pt, lead_len = _lead_in_and_out(sc, params, wp, transit_eas, air)
     geo = frame.pos_local_to_geodetic(wp)
     lead_geo, out_geo = frame.pos_local_to_geodetic(np.vstack([lead_pt, out_pt]))
     commands = _timed_leg_commands(params, geo, dt, u_first, (plan.envelope or {}).get("speed_change_m_s"),
-                                   speed_policy, warnings)
+                                   speed_policy, warnings, air)
     home_geo = _home(sc, frame)
     home_lat, home_lon, home_amsl = home_geo
     _check_takeoff_alt(profile, float(lead_geo[2]) - home_amsl)
     # TECS climbs the transit at no more than TECS_CLMB_MAX: when the transit is too short for the climb,
     # the full-throttle takeoff climbs the rest
     _, _, transit_h_m = WGS84.inv(home_lon, home_lat, float(lead_geo[1]), float(lead_geo[0]))
-    climbable_m = transit_climb_m(params, float(transit_h_m), settled_tas_m_s(params, transit_eas, float(lead_geo[2])))
+    transit_tas = settled_tas_m_s(params, transit_eas, float(lead_geo[2]), air)
+    if not air.calm:   # the climb takes as long as the transit over the ground, in the wind at the service altitude
+        w_along, w_cross = leg_winds_along_cross_m_s(np.array([[home_lat, home_lon, float(lead_geo[2])], lead_geo]),
+                                                     air)
+        transit_tas = max(ground_speed_m_s(transit_tas, float(w_along[0]), float(w_cross[0])), 1.0)
+    climbable_m = transit_climb_m(params, float(transit_h_m), transit_tas)
     service_h_m = float(lead_geo[2]) - home_amsl
     takeoff_alt_m = max(profile.takeoff_alt_m, min(service_h_m - climbable_m, service_h_m))
     if takeoff_alt_m > profile.takeoff_alt_m + 1.0:
@@ -389,7 +424,7 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
     items.append(_waypoint_item(out_geo, home_amsl, altitude_mode))   # straight on after the service's end
     items += recovery_items(sc, frame, home_geo, out_geo, altitude_mode)
     mission, lead_s = _timed_mission(items, home_geo, flavour, transit_eas, planned, frame, params, seqs[0],
-                                     launch_heading_deg)
+                                     launch_heading_deg, air)
     _item_count_warning(len(items) + off, warnings)
     schedule = [ScheduleRow(t_s=float(k * dt), seq=seqs[k], power_w=float(plan.power_w[k])) for k in range(n)]
     schedule.append(ScheduleRow(t_s=float(n * dt), seq=seqs[n], power_w=0.0))   # service ends: transmitter off
@@ -469,7 +504,7 @@ def _build_paper(plan: PlanResult, *, flavour: str, altitude_mode: str, profile:
     flat = _flat_earth(frame, plan, plan.pos_m, warnings)
     # the launch lead from the autopilot model's flight of the takeoff and transit (as the check reads it)
     mission, lead_s = _timed_mission(items, home_geo, flavour, profile.transit_speed_m_s, planned, frame,
-                                     params or params_for(sc), seqs[0], launch_heading_deg)
+                                     params or params_for(sc), seqs[0], launch_heading_deg, sc.weather.air())
     return ExportedMission(mission=mission, waypoints_geo=geo, waypoint_slots=keep, waypoint_seqs=np.array(seqs),
                            leg_speeds_m_s=speeds, leg_times_s=leg_times, launch_lead_s=lead_s,
                            transit_distance_m=transit_m, schedule=schedule, home_geo=home_geo,

@@ -43,6 +43,7 @@ from uavplan.model.channel import link_model
 from uavplan.model.rate import ergodic_rate
 from uavplan.model.scenario import Scenario, scenario_to_dict
 from uavplan.model.vehicle import AutopilotParams
+from uavplan.model.weather import Air
 from uavplan.optimise.flown import FlownRepresentation
 from uavplan.optimise.result import utc_text
 from uavplan.units import lin_to_db, w_to_dbm
@@ -66,7 +67,8 @@ class CheckOptions:
     speed_tolerance_m_s: float = 0.5
     comm_step_s: float = 1.0
     dt_s: float = 0.02
-    wind_en_m_s: tuple[float, float] = (0.0, 0.0)
+    wind_en_m_s: tuple[float, float] | None = None   # a constant true wind instead of the scenario's forecast
+    wind_error_en_m_s: tuple[float, float] = (0.0, 0.0)  # the true wind's difference from the forecast
     launch_heading_deg: float = 0.0
     max_flight_s: float = 6 * 3600.0            # a flight not finished by then FAILs ("did not finish")
 
@@ -86,9 +88,19 @@ class CheckResult:
         return self.doc["verdict"] == "PASS"
 
 
+def flown_air(scenario: Scenario, options: "CheckOptions") -> Air:
+    """The air a check flies in: the scenario's forecast (``[weather]``), or ``options.wind_en_m_s`` as a
+    constant wind with the forecast's temperature, plus ``options.wind_error_en_m_s``."""
+    air = scenario.weather.air()
+    if options.wind_en_m_s is not None:
+        air = air.with_constant_wind(*options.wind_en_m_s, source="--wind")
+    return air.with_wind_error(*options.wind_error_en_m_s)
+
+
 def _planned_lead_s(mission: Mission, frame: LocalFrame, params: AutopilotParams, planned_of_seq: dict,
-                    track: FlownTrack, options: "CheckOptions") -> float:
-    """Seconds from launch to service start (t = 0) for a launch on time, in calm air."""
+                    track: FlownTrack, options: "CheckOptions", forecast: Air, flown: Air) -> float:
+    """Seconds from launch to service start (t = 0) for a launch on time, in the forecast air (the
+    exporter's own timing)."""
     if planned_of_seq:
         seq, t_plan = min(planned_of_seq.items(), key=lambda kv: kv[1])
     else:
@@ -96,13 +108,13 @@ def _planned_lead_s(mission: Mission, frame: LocalFrame, params: AutopilotParams
         if first is None:
             return 0.0
         seq, t_plan = first.seq, 0.0
-    calm = options.wind_en_m_s[0] == 0.0 and options.wind_en_m_s[1] == 0.0
+    as_forecast = flown.layers == forecast.layers
     event = next((w for w in track.waypoints if w.seq == seq), None)
-    if calm and event is not None and event.arrival_t_s is not None:
+    if as_forecast and event is not None and event.arrival_t_s is not None:
         return event.arrival_t_s - t_plan
     try:
         return time_to_waypoint_s(mission, frame, params, seq, launch_heading_deg=options.launch_heading_deg,
-                                  dt_s=options.dt_s) - t_plan
+                                  dt_s=options.dt_s, air=forecast) - t_plan
     except MissionValidationError:
         return 0.0
 
@@ -196,6 +208,8 @@ class _Judged:
     timing_tol_s: float
     xtrack_tol_m: float
     recorded: bool                  # a recorded flight, not a simulated one
+    forecast: Air                   # the scenario's weather: what the plan was made for
+    air: Air                        # the air flown
     reasons: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     waypoints: list[dict] = field(default_factory=list)
@@ -230,12 +244,13 @@ def _fly(mission: Mission, scenario: Scenario, params: AutopilotParams, schedule
     notes = list(match_inputs(mission, sc, schedule))
     frame = sc.frame
     model = link_model(sc)
-    track = fly_mission(mission, frame, params, wind_en_m_s=options.wind_en_m_s, dt_s=options.dt_s,
+    forecast, air = sc.weather.air(), flown_air(sc, options)
+    track = fly_mission(mission, frame, params, air=air, dt_s=options.dt_s,
                         launch_heading_deg=options.launch_heading_deg, max_time_s=options.max_flight_s)
     sched_t, sched_p, planned_of_seq = _planned_schedule(model, schedule, notes)
     # The planned launch lead: when the mission, launched on time in calm air, reaches its first timed
     # waypoint (the exporter's own timing, from the same model).
-    lead = _planned_lead_s(mission, frame, params, planned_of_seq, track, options)
+    lead = _planned_lead_s(mission, frame, params, planned_of_seq, track, options, forecast, air)
     if flown is not None:
         track = _shifted(flown, lead)
         notes.append(f"the flight judged is the recorded one ({flown.notes[0] if flown.notes else 'a log'}), on the "
@@ -247,7 +262,7 @@ def _fly(mission: Mission, scenario: Scenario, params: AutopilotParams, schedule
                                  else default_timing_margin_s(model.slot_s)),
                    xtrack_tol_m=(options.xtrack_tolerance_m if options.xtrack_tolerance_m is not None
                                  else 2.0 * params.WP_RADIUS),
-                   recorded=flown is not None, notes=notes)
+                   recorded=flown is not None, notes=notes, forecast=forecast, air=air)
 
 
 def _rule_schedule_power(j: _Judged) -> None:
@@ -350,21 +365,21 @@ def _rule_finished(j: _Judged) -> None:
 def _rule_wind(j: _Judged) -> None:
     """With a wind, every timed leg's planned ground velocity needs an airspeed inside
     [AIRSPEED_MIN, AIRSPEED_MAX] (else no speed command can keep the timing)."""
-    we, wn = j.options.wind_en_m_s
-    wind = np.array([we, wn, 0.0])
-    p = j.params
+    p, air = j.params, j.air
+    datum = j.scenario.origin.alt_amsl_m
     timed = sorted((j.planned_of_seq[seq], np.asarray(pos)) for seq, it, pos in j.items
                    if it.command == MAV_CMD["NAV_WAYPOINT"] and seq in j.planned_of_seq)
     bad = []
-    if np.any(wind != 0) and len(timed) > 1:
+    if not air.calm and len(timed) > 1:
         for (t0, p0), (t1, p1) in zip(timed[:-1], timed[1:]):
             if t1 > t0:
+                wind = np.array([*air.wind_en_m_s(datum + 0.5 * (p0[2] + p1[2])), 0.0])
                 need = float(np.linalg.norm((p1 - p0) / (t1 - t0) - wind))
                 if not p.AIRSPEED_MIN <= need <= p.AIRSPEED_MAX:
                     bad.append((need, t1))
     if bad:
         need, t1 = max(bad, key=lambda x: abs(x[0] - 0.5 * (p.AIRSPEED_MIN + p.AIRSPEED_MAX)))
-        j.reasons.append(f"with the wind {we:g},{wn:g} m/s, {len(bad)} timed legs need an airspeed outside "
+        j.reasons.append(f"in the wind flown ({air.describe()}), {len(bad)} timed legs need an airspeed outside "
                          f"[AIRSPEED_MIN, AIRSPEED_MAX] (worst: {need:.1f} m/s on the leg ending at t = {t1:g} s): "
                          "no speed command can keep the plan's timing")
 
@@ -471,6 +486,7 @@ def _check_doc(j: _Judged) -> dict[str, Any]:
                        "xtrack_m": j.xtrack_tol_m, "altitude_m": opt.altitude_tolerance_m,
                        "speed_m_s": opt.speed_tolerance_m_s, "miss_m": j.params.WP_RADIUS},
         "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(opt).items()},
+        "weather": {"forecast": j.forecast.as_dict(), "flown": j.air.as_dict()},
         "scenario": scenario_to_dict(sc),
     }
 

@@ -58,6 +58,7 @@ from uavplan.errors import InputError, UploadError
 from uavplan.frames import LocalFrame
 from uavplan.model.channel import link_model
 from uavplan.model.vehicle import AutopilotParams
+from uavplan.model.weather import Air
 from uavplan.output import dump_json
 
 __all__ = ["FlyOptions", "FlightMonitor", "AUTO_MODE", "FLY_CSV_COLUMNS", "read_fly_log"]
@@ -139,9 +140,11 @@ class FlightMonitor:
         self.timed = sorted(self.planned, key=lambda s: self.planned[s])
         self._timed_t_s = np.array([self.planned[s] for s in self.timed])
         self._timed_pos_m = np.array([self.nav[self.nav_index[s]][1] for s in self.timed]).reshape(-1, 3)
-        # the whole mission on the model's clock: seconds after a launch on time, in calm air (the
+        # the whole mission on the model's clock: seconds after a launch on time, in the forecast air (the
         # exporter's own timing); the timed waypoints at the schedule's times after the lead
-        calm = fly_mission(mission, self.frame, params, launch_heading_deg=options.launch_heading_deg, record_every=10)
+        self.air = scenario.weather.air()
+        calm = fly_mission(mission, self.frame, params, launch_heading_deg=options.launch_heading_deg, record_every=10,
+                           air=self.air)
         self._calm = calm
         arrivals = {w.seq: w.arrival_t_s for w in calm.waypoints if w.arrival_t_s is not None}
         self.lead_s = 0.0
@@ -378,7 +381,7 @@ class FlightMonitor:
         v = self.v
         if v.eas_m_s is None or v.alt_amsl_m is None or v.eas_m_s < 3.0:
             return
-        tas = v.eas_m_s * eas2tas(self.p, v.alt_amsl_m)
+        tas = v.eas_m_s * eas2tas(self.p, v.alt_amsl_m, self.air)
         vn, ve = v.vel_ne_m_s
         gs = math.hypot(vn, ve)
         if gs < 1.0:
@@ -462,7 +465,7 @@ class FlightMonitor:
         t_here += self.after_launch_s[v.seq] - self.calm_arrival_s.get(v.seq, self.after_launch_s[v.seq])
         late = (t - self.t_launch_s) - t_here
         tau_plan = self.after_launch_s[target] - t_here
-        ratio = eas2tas(self.p, v.alt_amsl_m)
+        ratio = eas2tas(self.p, v.alt_amsl_m, self.air)
         plan_eas = self.leg_eas.get(v.seq, self.p.AIRSPEED_CRUISE)
         eas_req = plan_eas + self._eas_for(legs, max(tau, 0.5), ratio) - self._eas_for(legs, max(tau_plan, 0.5), ratio)
         lo, hi = self.p.AIRSPEED_MIN, self.p.AIRSPEED_MAX
@@ -599,7 +602,7 @@ class FlightMonitor:
         return [csv_path, json_path]
 
 
-def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: AutopilotParams):
+def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: AutopilotParams, air: Air | None = None):
     """A ``fly.csv`` as the check's :class:`uavplan.arduplane.flight.FlownTrack`, times in *mission time* (the
     caller adds the plan's launch lead): the armed rows; TAS = EAS x EAS2TAS(alt); per
     NAV_WAYPOINT the closest approach, the cross-track on the leg into it (not after a takeoff,
@@ -626,7 +629,7 @@ def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: Autopi
     t = np.array([num(r, "t_s") for r in raw])
     pos = np.array([[num(r, "east_m"), num(r, "north_m"), num(r, "up_m")] for r in raw])
     eas = np.array([num(r, "eas_m_s") for r in raw])
-    tas = np.array([e * eas2tas(params, frame.alt_amsl_m + z) for e, z in zip(eas, pos[:, 2])])
+    tas = np.array([e * eas2tas(params, frame.alt_amsl_m + z, air) for e, z in zip(eas, pos[:, 2])])
     bank = np.array([num(r, "roll_deg") for r in raw])
     heading = np.array([num(r, "heading_deg") for r in raw])
     climb = np.array([num(r, "vz_up_m_s") for r in raw])

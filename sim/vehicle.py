@@ -44,9 +44,10 @@ from dataclasses import fields, replace
 
 from mission_io.ardupilot_protocol import ArduPilotMissionProtocol
 from mission_io.vehicle_side import HANDLED, VehicleEndpoint
-from uavplan.arduplane.flight import SUPPORTED_COMMANDS, Flight
+from uavplan.arduplane.flight import SUPPORTED_COMMANDS, Flight, flight_air
 from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, home_item, is_nav_command
 from uavplan.errors import InputError
+from uavplan.model.weather import Air
 from uavplan.frames import LocalFrame
 from uavplan.model.vehicle import PARAM_RANGES, AutopilotParams
 
@@ -82,7 +83,7 @@ class SimVehicle:
     """A simulated ArduPlane on a MAVLink link; ``run()`` serves it until ``stop()`` or ``duration_s``."""
 
     def __init__(self, url: str, params: AutopilotParams, *, home: tuple[float, float, float] = SITL_HOME,
-                 speedup: float = 1.0, wind_en_m_s=(0.0, 0.0), launch_heading_deg: float = 0.0,
+                 speedup: float = 1.0, wind_en_m_s=None, air: Air | None = None, launch_heading_deg: float = 0.0,
                  system_id: int = 1, telemetry_hz: float = 4.0, dt_s: float = 0.02, log=None):
         if not 0.01 <= speedup <= 1000.0:
             raise InputError(f"--speedup {speedup!r}: must be within [0.01, 1000]")
@@ -94,7 +95,7 @@ class SimVehicle:
         self.endpoint = VehicleEndpoint(url, self.protocol, system_id=system_id)
         self.mav = self.endpoint.mav
         self.speedup = float(speedup)
-        self.wind_en_m_s = (float(wind_en_m_s[0]), float(wind_en_m_s[1]))
+        self.air = flight_air(air, wind_en_m_s)      # the true air: the scenario's weather, or a constant wind
         self.launch_heading_deg = float(launch_heading_deg)
         # position reports (GLOBAL_POSITION_INT, VFR_HUD, ATTITUDE) every 1/telemetry_hz simulated
         # seconds, but at most MAX_WALL_HZ per wall second: a ground station parses a few thousand
@@ -178,7 +179,7 @@ class SimVehicle:
         if bad:
             return f"mission item {bad[0]}: command {mission.items[bad[0] - 1].command} is not simulated"
         try:
-            self.flight = Flight(mission, self.frame, self.params, wind_en_m_s=self.wind_en_m_s, dt_s=self.dt_s,
+            self.flight = Flight(mission, self.frame, self.params, air=self.air, dt_s=self.dt_s,
                                  launch_heading_deg=self.launch_heading_deg, live=True)
         except InputError as exc:
             return str(exc)

@@ -198,7 +198,9 @@ def _add_sim_vehicle(sub) -> None:
                    "(default: the scenario's launch site, else ArduPilot SITL's -35.363262,149.165237,584)")
     p.add_argument("--params", type=_path, metavar="FILE", help="the vehicle's parameters (.parm or Mission Planner)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="override one parameter")
-    p.add_argument("--wind", type=str, metavar="E,N", help="constant wind towards east,north [m/s]")
+    p.add_argument("--wind", type=str, metavar="E,N", help="constant wind towards east,north [m/s] (default: the "
+                   "scenario's [weather], else still air)")
+    p.add_argument("--wind-error", type=str, metavar="E,N", help="the scenario's [weather] plus this wind [m/s]")
     p.add_argument("--launch-heading", type=HEADING, metavar="DEG", help="heading on the runway (default: 0, north)")
     p.add_argument("--system-id", type=_number(1, 255, integer=True), default=1, metavar="ID")
     p.add_argument("--telemetry-hz", type=_number(0.2, 50.0, unit="Hz"), default=4.0, metavar="HZ",
@@ -252,7 +254,10 @@ def _check_options(p: argparse.ArgumentParser) -> None:
                    help="the vehicle's parameters: ArduPilot .parm (NAME VALUE) or Mission Planner (NAME,VALUE)")
     g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override one parameter (ArduPilot name), e.g. --param ROLL_LIMIT_DEG=35; repeatable")
-    g.add_argument("--wind", type=str, metavar="E,N", help="constant wind towards east,north [m/s], e.g. --wind 3,2 (a negative east: --wind=-3,2)")
+    g.add_argument("--wind", type=str, metavar="E,N", help="fly in this constant wind (towards east,north [m/s]) "
+                   "instead of the scenario's [weather], e.g. --wind 3,2 (a negative east: --wind=-3,2)")
+    g.add_argument("--wind-error", type=str, metavar="E,N", help="fly in the scenario's [weather] plus this wind "
+                   "[m/s]: the forecast off by that much")
     g.add_argument("--rate-tolerance", type=_number(0.0, 100.0, unit="bit/s/Hz"), default=0.05, metavar="BPS_HZ",
                    help="allowed shortfall of the flown min rate vs the planned min (default: %(default)s)")
     g.add_argument("--timing-tolerance", type=_number(0.0, 3600.0, lo_open=True, unit="s"), metavar="S",

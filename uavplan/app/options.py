@@ -44,34 +44,37 @@ def launch_heading(scenario, args) -> float:
 
 def check_options(scenario, args) -> CheckOptions:
     """The check's settings from ``--rate-tolerance``, ``--timing-tolerance`` (default: the scenario's
-    ``[flight] timing_margin_s``), ``--wind`` and ``--launch-heading``."""
+    ``[flight] timing_margin_s``), ``--wind`` (instead of the scenario's ``[weather]``), ``--wind-error``
+    (added to it) and ``--launch-heading``."""
     timing = args.timing_tolerance
     if timing is None and scenario.flight.timing_margin_s != "auto":
         timing = float(scenario.flight.timing_margin_s)
     return CheckOptions(rate_tolerance_bps_hz=args.rate_tolerance, timing_tolerance_s=timing,
-                        wind_en_m_s=wind(args), launch_heading_deg=launch_heading(scenario, args))
+                        wind_en_m_s=wind(args), wind_error_en_m_s=wind(args, "wind_error") or (0.0, 0.0),
+                        launch_heading_deg=launch_heading(scenario, args))
 
 
 def flown_track(mission, scenario, args, params):
     """``--flown FLY_CSV`` as the check's flown track, or None to simulate the flight."""
     if getattr(args, "flown", None) is None:
         return None
-    return read_fly_log(args.flown, mission, scenario.frame, params)
+    return read_fly_log(args.flown, mission, scenario.frame, params, scenario.weather.air())
 
 
-def wind(args) -> tuple[float, float]:
-    """``--wind E,N`` [m/s], validated."""
-    wind_en_m_s = (0.0, 0.0)
-    if args.wind:
-        try:
-            we, wn = (float(x) for x in args.wind.split(","))
-        except ValueError:
-            raise InputError(f"--wind {args.wind!r}: expected E,N in m/s, e.g. --wind 3,-2") from None
-        if not (math.isfinite(we) and math.isfinite(wn)) or math.hypot(we, wn) > MAX_WIND_M_S:
-            raise InputError(f"--wind {args.wind!r}: give finite east,north components of at most "
-                             f"{MAX_WIND_M_S:g} m/s in all (a wind above the airspeed is allowed: the check fails it)")
-        wind_en_m_s = (we, wn)
-    return wind_en_m_s
+def wind(args, name: str = "wind") -> tuple[float, float] | None:
+    """``--wind E,N`` (or ``--wind-error``) [m/s], validated; None when not given."""
+    text = getattr(args, name, None)
+    if not text:
+        return None
+    option = "--" + name.replace("_", "-")
+    try:
+        we, wn = (float(x) for x in text.split(","))
+    except ValueError:
+        raise InputError(f"{option} {text!r}: expected E,N in m/s, e.g. {option} 3,-2") from None
+    if not (math.isfinite(we) and math.isfinite(wn)) or math.hypot(we, wn) > MAX_WIND_M_S:
+        raise InputError(f"{option} {text!r}: give finite east,north components of at most "
+                         f"{MAX_WIND_M_S:g} m/s in all (a wind above the airspeed is allowed: the check fails it)")
+    return (we, wn)
 
 
 def open_link(args):

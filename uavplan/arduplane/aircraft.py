@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from uavplan.arduplane.takeoff import TakeoffRoll
 from uavplan.arduplane.tecs import G_M_S2, HeightDemand, SpeedLoop, climb_rate_m_s, eas2tas
 from uavplan.model.vehicle import AutopilotParams
+from uavplan.model.weather import STILL_AIR, Air
 
 __all__ = ["Aircraft", "load_factor"]
 
@@ -33,6 +34,7 @@ class Aircraft:
     height: HeightDemand | None = None
     takeoff: TakeoffRoll | None = field(default=None)
     datum_amsl_m: float = 0.0     # altitude of the local frame's z = 0 above mean sea level
+    air: Air = STILL_AIR          # the wind and the temperature it flies in
     _ratio_alt_m: float = field(default=math.inf, repr=False)
     _ratio: float = field(default=1.0, repr=False)
 
@@ -40,7 +42,7 @@ class Aircraft:
         """TAS/EAS here, recomputed every 2 m of height."""
         if abs(self.up_m - self._ratio_alt_m) > 2.0:
             self._ratio_alt_m = self.up_m
-            self._ratio = eas2tas(p, self.datum_amsl_m + self.up_m)
+            self._ratio = eas2tas(p, self.datum_amsl_m + self.up_m, self.air)
         return self._ratio
 
     @property
@@ -51,6 +53,11 @@ class Aircraft:
     @property
     def airspeed_m_s(self) -> float:
         return self.speed.airspeed_m_s
+
+    def wind_ne_m_s(self) -> tuple[float, float]:
+        """(north, east) wind [m/s] where the aircraft is."""
+        east, north = self.air.wind_en_m_s(self.datum_amsl_m + self.up_m)
+        return north, east
 
     def ground_velocity(self, wind_n_m_s: float, wind_e_m_s: float) -> tuple[float, float]:
         """(north, east) ground velocity [m/s]."""

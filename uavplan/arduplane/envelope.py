@@ -28,7 +28,7 @@ limits of the ``autopilot`` flight model (:class:`FlightEnvelope`):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -39,6 +39,7 @@ from uavplan.arduplane.tecs import G_M_S2, eas2tas, speed_rate_limits_m_s2
 from uavplan.arduplane.timing import leg_speed_commands, settled_tas_m_s
 from uavplan.model.scenario import Scenario
 from uavplan.model.vehicle import AutopilotParams
+from uavplan.model.weather import Air
 
 __all__ = ["FlightEnvelope", "flight_envelope", "default_timing_margin_s", "probe_deviation_m", "SPEED_CHANGE_FRACTION", "CLIMB_FRACTION", "EAS_FLOOR_FACTOR"]
 
@@ -72,6 +73,8 @@ class FlightEnvelope:
     timing_margin_s: float
     position_margin_m: float
     altitude_margin_m: float = 0.0
+    air: Air | None = field(default=None, compare=False)   # the forecast the limits are for (None: still air)
+    datum_amsl_m: float = field(default=0.0, compare=False)  # the local frame's z = 0, for the air's altitudes
 
     def __post_init__(self) -> None:
         if not 0 < self.speed_min_m_s < self.speed_max_m_s:
@@ -84,7 +87,30 @@ class FlightEnvelope:
                 raise ValueError(f"flight envelope: {name} = {getattr(self, name)} must be >= 0")
 
     def as_dict(self) -> dict[str, float]:
-        return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
+        """The limits (the air is recorded with the scenario's weather)."""
+        return {k: float(getattr(self, k)) for k in self.__dataclass_fields__ if k not in ("air", "datum_amsl_m")}
+
+    def wind_en_m_s(self, alt_amsl_m: float) -> tuple[float, float]:
+        """The forecast wind (east, north) [m/s] at an altitude AMSL."""
+        return (0.0, 0.0) if self.air is None else self.air.wind_en_m_s(alt_amsl_m)
+
+    @property
+    def windy(self) -> bool:
+        return self.air is not None and not self.air.calm
+
+    def leg_winds_m(self, pos_m: np.ndarray, slot_s: float) -> np.ndarray:
+        """(K, 3) — how far the air moves over the ground during each leg between waypoints ``pos_m``
+        (K+1, 3) [m, local frame]: the forecast wind at the leg's middle altitude times the slot.  A leg's
+        air displacement — what the airspeed, speed-change and turn limits bound — is the ground
+        displacement minus this."""
+        pos_m = np.asarray(pos_m, dtype=float)
+        out = np.zeros((len(pos_m) - 1, 3))
+        if not self.windy:
+            return out
+        mid_z = 0.5 * (pos_m[1:, 2] + pos_m[:-1, 2]) + self.datum_amsl_m
+        for k, z in enumerate(mid_z):
+            out[k, 0], out[k, 1] = self.air.wind_en_m_s(float(z))
+        return out * slot_s
 
 
 def default_timing_margin_s(slot_s: float) -> float:
@@ -95,32 +121,52 @@ def default_timing_margin_s(slot_s: float) -> float:
     return max(5.0, 0.1 * slot_s)
 
 
-def _speeds(scenario: Scenario, p: AutopilotParams, headroom_m_s: float) -> tuple[float, float]:
+def _speeds(scenario: Scenario, p: AutopilotParams, headroom_m_s: float, air: Air) -> tuple[float, float]:
     datum = scenario.origin.alt_amsl_m
     z_lo, z_hi = scenario.uav.altitude_min_m, scenario.uav.altitude_max_m
-    v_lo = max(scenario.uav.speed_min_m_s, EAS_FLOOR_FACTOR * p.AIRSPEED_MIN * eas2tas(p, datum + z_hi) + headroom_m_s)
-    v_hi = min(scenario.uav.speed_max_m_s, p.AIRSPEED_MAX * eas2tas(p, datum + z_lo) - headroom_m_s)
+    v_lo = max(scenario.uav.speed_min_m_s,
+               EAS_FLOOR_FACTOR * p.AIRSPEED_MIN * eas2tas(p, datum + z_hi, air) + headroom_m_s)
+    v_hi = min(scenario.uav.speed_max_m_s, p.AIRSPEED_MAX * eas2tas(p, datum + z_lo, air) - headroom_m_s)
     return v_lo, v_hi
 
 
+_ENVELOPES: dict[tuple[str, str], FlightEnvelope] = {}
+_ENVELOPES_KEPT = 16
+
+
 def flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvelope:
-    """The autopilot model's limits for this scenario and vehicle (see the module docstring)."""
+    """The autopilot model's limits for this scenario and vehicle (see the module docstring).
+
+    Computed once per (scenario, parameters) in a process — the probe flights are most of the
+    cost, and the planner and the check of the same plan ask for the same envelope."""
+    key = (repr(scenario), repr(params))
+    if key not in _ENVELOPES:
+        if len(_ENVELOPES) >= _ENVELOPES_KEPT:
+            _ENVELOPES.pop(next(iter(_ENVELOPES)))
+        _ENVELOPES[key] = _flight_envelope(scenario, params)
+    return _ENVELOPES[key]
+
+
+def _flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvelope:
     fl = scenario.flight
     dt = scenario.time.slot_s
-    v_lo, v_hi = _speeds(scenario, params, 0.0)
+    air = scenario.weather.air()
+    sigma = air.uncertainty_m_s      # airspeed kept in hand at both ends for fly --on-time
+    v_lo, v_hi = _speeds(scenario, params, sigma, air)
     change = 0.0
     for _ in range(50):
         # a speed change is compensated by over-commanding (uavplan.arduplane.timing): leave that much headroom
         # inside the airspeed range (a fixed point: the change allowed grows as the top speed drops)
         up, down = speed_rate_limits_m_s2(params, max(v_hi, 1.0))
         new_change = SPEED_CHANGE_FRACTION * dt * min(up, down)
-        v_lo, v_hi = _speeds(scenario, params, new_change)
+        v_lo, v_hi = _speeds(scenario, params, new_change + sigma, air)
         if abs(new_change - change) < 1e-9:
             break
         change = new_change
     if not v_lo < v_hi:
+        keep = f", with {sigma:g} m/s kept for the forecast's wind uncertainty" if sigma else ""
         raise ValueError(f"no leg speed fits both the scenario's speed limits and the autopilot's airspeed range "
-                         f"(true airspeeds {v_lo:.1f} > {v_hi:.1f} m/s)")
+                         f"(true airspeeds {v_lo:.1f} > {v_hi:.1f} m/s{keep})")
     tau = default_timing_margin_s(dt) if fl.timing_margin_s == "auto" else float(fl.timing_margin_s)
     # the heading change the bank limit allows in half a slot at the top speed (turn rate g n sin(bank)/V)
     bank = math.radians(params.ROLL_LIMIT_DEG)
@@ -130,12 +176,26 @@ def flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvelo
                           speed_change_m_s=change,
                           turn_max_deg=turn_deg, climb_max_m_s=CLIMB_FRACTION * params.TECS_CLMB_MAX,
                           sink_max_m_s=CLIMB_FRACTION * params.TECS_SINK_MAX, timing_margin_s=min(tau, 10 * dt),
-                          position_margin_m=0.0)
+                          position_margin_m=0.0, air=None if air.still_isa else air,
+                          datum_amsl_m=scenario.origin.alt_amsl_m)
     if fl.position_margin_m == "auto":
-        eps = max(probe_deviation_m(scenario, params, base, v) for v in (v_lo, v_hi)) + 1.0
+        eps = max(probe_deviation_m(scenario, params, base, v, wind) for v in (v_lo, v_hi)
+                  for wind in _probe_winds(scenario, air)) + 1.0
     else:
         eps = float(fl.position_margin_m)
-    return FlightEnvelope(**{**base.as_dict(), "position_margin_m": eps})
+    return replace(base, position_margin_m=eps)
+
+
+def _probe_winds(scenario: Scenario, air: Air) -> list[tuple[float, float]]:
+    """The winds the limit-case probe flies in: calm air; in a forecast wind, the strongest wind of the
+    altitude band plus the uncertainty, from four directions relative to the zig-zag (a downwind turn
+    cuts the corner wider than an upwind one)."""
+    datum = scenario.origin.alt_amsl_m
+    w = air.max_wind_m_s(datum + scenario.uav.altitude_min_m, datum + scenario.uav.altitude_max_m)
+    if w == 0.0 and air.uncertainty_m_s == 0.0:
+        return [(0.0, 0.0)]
+    w += air.uncertainty_m_s
+    return [(w * math.sin(a), w * math.cos(a)) for a in (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)]
 
 
 def _probe_waypoints(env: FlightEnvelope, speed_m_s: float, slot_s: float, z0_m: float,
@@ -163,23 +223,40 @@ def _probe_waypoints(env: FlightEnvelope, speed_m_s: float, slot_s: float, z0_m:
     return np.array(pts)
 
 
-def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEnvelope, speed_m_s: float) -> float:
+def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEnvelope, speed_m_s: float,
+                      wind_en_m_s: tuple[float, float] = (0.0, 0.0)) -> float:
     """Largest distance [m] between the simulated flight of a limit-case mission and the plan's
-    positions within +-tau of the same instant (see the module docstring)."""
+    positions within +-tau of the same instant (see the module docstring), in a constant wind: the
+    zig-zag is laid out in the air mass at ``speed_m_s`` and drifts with the wind over the ground."""
     dt = scenario.time.slot_s
     datum = scenario.origin.alt_amsl_m
     z0 = 0.5 * (scenario.uav.altitude_min_m + scenario.uav.altitude_max_m)
+    air = scenario.weather.air()
     wps = _probe_waypoints(env, speed_m_s, dt, z0, params.ALT_SLOPE_MIN)
     d0 = wps[1] - wps[0]
     lead = wps[0] - d0 / np.linalg.norm(d0) * max(4.0 * speed_m_s * dt, 3000.0)
     allpts = np.vstack([lead, wps])
     lengths = np.linalg.norm(np.diff(allpts, axis=0), axis=1)
     times = np.concatenate([[lengths[0] / speed_m_s], np.full(PROBE_LEGS, dt)])
+    wind = np.array([wind_en_m_s[0], wind_en_m_s[1], 0.0])
+    w_along = w_cross = None
+    if np.any(wind != 0.0):
+        # the same air-mass zig-zag, over the ground: each point moved by the wind until its planned time
+        t_pts = np.concatenate([[0.0], np.cumsum(times)]) - times[0]
+        allpts = allpts + t_pts[:, None] * wind
+        wps = allpts[1:]
+        d0 = wps[1] - wps[0]
+        legs = np.diff(allpts, axis=0)
+        lengths = np.linalg.norm(legs, axis=1)
+        u = legs[:, :2] / np.maximum(np.linalg.norm(legs[:, :2], axis=1), 1e-9)[:, None]
+        w_along = u @ wind[:2]
+        w_cross = u[:, 0] * wind[1] - u[:, 1] * wind[0]
     frame = scenario.frame
-    u0 = speed_m_s / eas2tas(params, datum + z0)
+    u0 = speed_m_s / eas2tas(params, datum + z0, air)
     cmds, _ = leg_speed_commands(params, lengths, times, datum + allpts[:, 2],
-                                 start_tas_m_s=settled_tas_m_s(params, u0, datum + z0),
-                                 max_overcommand_m_s=env.speed_change_m_s)
+                                 start_tas_m_s=settled_tas_m_s(params, u0, datum + z0, air),
+                                 max_overcommand_m_s=env.speed_change_m_s, wind_along_m_s=w_along,
+                                 wind_cross_m_s=w_cross, air=air)
     items = []
     start_geo = frame.local_to_geodetic(*(lead - 2.0 * d0 / np.linalg.norm(d0) * speed_m_s))
     items.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=MAV_FRAME["GLOBAL"],
@@ -197,7 +274,7 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
                       flavour="px4")
     p = AutopilotParams(**{**params.as_dict(), "AIRSPEED_CRUISE": min(max(u0, params.AIRSPEED_MIN),
                                                                       params.AIRSPEED_MAX)})
-    track = fly_mission(mission, frame, p, record_every=1)
+    track = fly_mission(mission, frame, p, record_every=1, air=air.with_constant_wind(*wind_en_m_s))
     seq_c0 = 3  # items: start wp (0), lead-in wp (1), speed (2), c_0 (3)
     ev = {w.seq: w for w in track.waypoints}
     if seq_c0 not in ev or ev[seq_c0].arrival_t_s is None:

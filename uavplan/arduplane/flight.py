@@ -52,6 +52,7 @@ from uavplan.arduplane.tecs import G_M_S2, SpeedLoop, slope_target_m
 from uavplan.errors import InputError
 from uavplan.frames import WGS84, LocalFrame
 from uavplan.model.vehicle import AutopilotParams
+from uavplan.model.weather import STILL_AIR, Air
 
 __all__ = ["WaypointEvent", "FlownTrack", "Flight", "fly_mission", "mission_points_local", "SUPPORTED_COMMANDS"]
 
@@ -419,15 +420,15 @@ class Flight:
     ``t_s`` counts from the launch (arming).
     """
 
-    def __init__(self, mission: Mission, frame: LocalFrame, params: AutopilotParams, *, wind_en_m_s=(0.0, 0.0),
-                 dt_s: float = 0.02, launch_heading_deg: float = 0.0, live: bool = False):
+    def __init__(self, mission: Mission, frame: LocalFrame, params: AutopilotParams, *, wind_en_m_s=None,
+                 air: Air | None = None, dt_s: float = 0.02, launch_heading_deg: float = 0.0, live: bool = False):
         home, items = mission_points_local(mission, frame)
         p = self.p = params
         self.frame = frame
         self.home = home
         self.items = items
         self.dt_s = dt_s
-        self.wind_e, self.wind_n = float(wind_en_m_s[0]), float(wind_en_m_s[1])
+        self.air = flight_air(air, wind_en_m_s)
         self.roll_lim = math.radians(p.ROLL_LIMIT_DEG)
         self.roll_rate = math.radians(p.RLL2SRV_RMAX) if p.RLL2SRV_RMAX > 0 else math.inf
         self.waypoints = {seq: WaypointEvent(seq=seq, target_local_m=pos) for seq, it, pos in items
@@ -441,7 +442,8 @@ class Flight:
             # a mission without a takeoff starts in flight at home, at cruise speed, heading for its first point
             heading_rad = math.atan2(first_nav[1][0] - home[0], first_nav[1][1] - home[1])
         ac = self.ac = Aircraft(north_m=home[1], east_m=home[0], up_m=home[2], datum_amsl_m=frame.alt_amsl_m,
-                                speed=SpeedLoop(demand_m_s=0.0, airspeed_m_s=0.0), heading_rad=heading_rad)
+                                speed=SpeedLoop(demand_m_s=0.0, airspeed_m_s=0.0), heading_rad=heading_rad,
+                                air=self.air)
         v0 = p.AIRSPEED_CRUISE * ac.eas2tas(p)
         ac.speed = SpeedLoop(demand_m_s=v0, airspeed_m_s=v0 if in_air else 0.0)
         self.stats = _Stats(p)
@@ -458,12 +460,12 @@ class Flight:
         return None if r.index is None else r.items[r.index][0]
 
     def ground_velocity(self) -> tuple[float, float]:
-        return self.ac.ground_velocity(self.wind_n, self.wind_e)
+        return self.ac.ground_velocity(*self.ac.wind_ne_m_s())
 
     def step(self) -> bool:
         """Advance by ``dt_s``; True when the current navigation command completed in this step."""
         ac, p, runner = self.ac, self.p, self.runner
-        vn, ve = ac.ground_velocity(self.wind_n, self.wind_e)
+        vn, ve = ac.ground_velocity(*ac.wind_ne_m_s())
         a_lat, h_target, self._l1 = runner.guidance(ac, vn, ve)
         dvdt, psidot = ac.step(p, bank_demand_rad=math.atan(a_lat / G_M_S2), airspeed_target_m_s=runner.airspeed_target_m_s,
                                height_target_m=h_target, ground_vel=(vn, ve), dt_s=self.dt_s,
@@ -471,7 +473,7 @@ class Flight:
         self.t_s += self.dt_s
         self.steps += 1
         self.stats.update(ac, dvdt, psidot, self.roll_lim, self.dt_s, ac.takeoff is None or ac.takeoff.airborne)
-        vn, ve = ac.ground_velocity(self.wind_n, self.wind_e)
+        vn, ve = ac.ground_velocity(*ac.wind_ne_m_s())
         done = runner.verify(ac, self.t_s, self._l1, vn, ve)
         if runner.ended:
             self.ended = runner.ended
@@ -521,15 +523,26 @@ class Flight:
         return self.active
 
 
-def fly_mission(mission: Mission, frame: LocalFrame, params: AutopilotParams, *, wind_en_m_s=(0.0, 0.0),
-                dt_s: float = 0.02, record_every: int = 5, max_time_s: float = 6 * 3600.0,
+def flight_air(air: Air | None, wind_en_m_s=None) -> Air:
+    """The air of a flight: ``air`` (default still air), its wind replaced by a constant ``wind_en_m_s``."""
+    air = STILL_AIR if air is None else air
+    if wind_en_m_s is None:
+        return air
+    return air.with_constant_wind(float(wind_en_m_s[0]), float(wind_en_m_s[1]), source="constant wind")
+
+
+def fly_mission(mission: Mission, frame: LocalFrame, params: AutopilotParams, *, wind_en_m_s=None,
+                air: Air | None = None, dt_s: float = 0.02, record_every: int = 5, max_time_s: float = 6 * 3600.0,
                 launch_heading_deg: float = 0.0, stop_after_seq: int | None = None) -> FlownTrack:
     """Simulate the mission from launch to the end of RTL (or LAND, or the last item).
 
     ``stop_after_seq`` ends the flight once that item is complete (e.g. the first service
-    waypoint, to time a launch).
+    waypoint, to time a launch).  The aircraft flies in ``air`` (the wind by altitude and the
+    temperature; default still air), or in a constant ``wind_en_m_s`` (east, north) [m/s] with
+    ``air``'s temperature.
     """
-    flight = Flight(mission, frame, params, wind_en_m_s=wind_en_m_s, dt_s=dt_s, launch_heading_deg=launch_heading_deg)
+    flight = Flight(mission, frame, params, wind_en_m_s=wind_en_m_s, air=air, dt_s=dt_s,
+                    launch_heading_deg=launch_heading_deg)
     ac, runner = flight.ac, flight.runner
     rec_t, rec_pos, rec_v, rec_phi, rec_psi, rec_hdot, rec_seq = [], [], [], [], [], [], []
     ended = flight.ended or "end of mission"

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 from uavplan.model.vehicle import AutopilotParams
+from uavplan.model.weather import Air
 
 __all__ = ["G_M_S2", "eas2tas", "speed_rate_limits_m_s2", "SpeedLoop", "HeightDemand", "climb_rate_m_s", "slope_target_m",
            "transit_climb_m"]
@@ -39,19 +40,23 @@ SSL_PRESSURE_PA = 101325.0
 ISA_TEMPERATURE_C = 15.0
 
 
-def eas2tas(p: AutopilotParams, alt_amsl_m: float) -> float:
+def eas2tas(p: AutopilotParams, alt_amsl_m: float, air: Air | None = None) -> float:
     """True over equivalent airspeed at ``alt_amsl_m`` (``AP_Baro::get_EAS2TAS``).
 
     Airspeed commands, AIRSPEED_MIN/MAX and the airspeed ArduPlane reports are equivalent
     airspeeds (EAS); the aircraft moves through the air at the true airspeed
     ``TAS = EAS * sqrt(rho_0 / rho)``: +1.5 % at 1 km, +16 % at 3 km.  Pressure from the ISA
     standard atmosphere, temperature from BARO_GND_TEMP (15 degC, the ISA, when 0) with the
-    ISA lapse rate; times PERF_TAS_RATIO, the airframe's airspeed-sensor calibration error
-    (ArduPilot SITL's plane flies about 1 % faster than its EAS2TAS model says).
+    ISA lapse rate — or the ``air``'s own sea-level temperature when it has one (the air the aircraft
+    really flies in: ISA + 20 degC at 3 km is 3.6 % more true airspeed for the same EAS); times
+    PERF_TAS_RATIO, the airframe's airspeed-sensor calibration error (ArduPilot SITL's plane flies
+    about 1 % faster than its EAS2TAS model says).
     """
     h = max(min(alt_amsl_m, 11000.0), -500.0)
     pressure = SSL_PRESSURE_PA * (1.0 - ISA_LAPSE_K_M * h / 288.15) ** 5.25588
     ground_c = p.BARO_GND_TEMP if p.BARO_GND_TEMP != 0.0 else ISA_TEMPERATURE_C
+    if air is not None and air.sea_level_temperature_c is not None:
+        ground_c = air.sea_level_temperature_c
     temp_k = ground_c + 273.15 - ISA_LAPSE_K_M * h
     return p.PERF_TAS_RATIO * math.sqrt(SSL_AIR_DENSITY / (pressure / (ISA_GAS_CONSTANT * temp_k)))
 

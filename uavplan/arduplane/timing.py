@@ -8,6 +8,7 @@ it — and not a second, simpler formula.
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
@@ -17,10 +18,11 @@ from uavplan.arduplane.l1 import l1_distance_m
 from uavplan.arduplane.mission import Mission
 from uavplan.arduplane.tecs import SpeedLoop, eas2tas, speed_rate_limits_m_s2
 from uavplan.errors import MissionValidationError
+from uavplan.model.weather import Air
 from uavplan.frames import LocalFrame
 from uavplan.model.vehicle import AutopilotParams
 
-__all__ = ["time_to_waypoint_s", "leg_time_s", "eas_for_time_m_s", "leg_speed_commands", "settled_tas_m_s", "lead_in_length_m",
+__all__ = ["time_to_waypoint_s", "leg_time_s", "ground_speed_m_s", "air_speed_m_s", "eas_for_time_m_s", "leg_speed_commands", "settled_tas_m_s", "lead_in_length_m",
            "LEG_STEP_S"]
 
 LEG_STEP_S = 0.1
@@ -28,32 +30,50 @@ LEG_STEP_S = 0.1
 
 
 def time_to_waypoint_s(mission: Mission, frame: LocalFrame, params: AutopilotParams, seq: int, *,
-                       launch_heading_deg: float = 0.0, dt_s: float = 0.02) -> float:
-    """Seconds from launch (arming in AUTO) to the arrival at waypoint ``seq``, in calm air.
+                       launch_heading_deg: float = 0.0, dt_s: float = 0.02, air: Air | None = None) -> float:
+    """Seconds from launch (arming in AUTO) to the arrival at waypoint ``seq``, in ``air`` (default calm).
 
     Arrival is the switch time plus the distance left at the switch over the ground speed
     (:attr:`uavplan.arduplane.flight.WaypointEvent.arrival_t_s`).
     """
     track = fly_mission(mission, frame, params, stop_after_seq=seq, launch_heading_deg=launch_heading_deg,
-                        dt_s=dt_s, record_every=50)
+                        dt_s=dt_s, record_every=50, air=air)
     event = next((w for w in track.waypoints if w.seq == seq), None)
     if event is None or event.arrival_t_s is None:
-        raise MissionValidationError(f"mission item {seq} is never reached in calm air ({track.ended}): "
+        where = "calm air" if air is None or air.calm else f"the forecast wind ({air.describe()})"
+        raise MissionValidationError(f"mission item {seq} is never reached in {where} ({track.ended}): "
                                      "the mission cannot be timed")
     return float(event.arrival_t_s)
 
 
+def ground_speed_m_s(tas_m_s: float, wind_along_m_s: float, wind_cross_m_s: float) -> float:
+    """Speed along a track [m/s] flown at ``tas_m_s`` in a wind with these components along and across
+    it (the wind triangle: the crosswind is crabbed into); 0 when the crosswind exceeds the airspeed."""
+    if wind_along_m_s == 0.0 and wind_cross_m_s == 0.0:
+        return tas_m_s
+    return max(wind_along_m_s + math.sqrt(max(tas_m_s * tas_m_s - wind_cross_m_s * wind_cross_m_s, 0.0)), 0.0)
+
+
+def air_speed_m_s(ground_speed_m_s: float, wind_along_m_s: float, wind_cross_m_s: float) -> float:
+    """The true airspeed [m/s] that makes ``ground_speed_m_s`` along a track in that wind."""
+    if wind_along_m_s == 0.0 and wind_cross_m_s == 0.0:
+        return ground_speed_m_s
+    return math.hypot(ground_speed_m_s - wind_along_m_s, wind_cross_m_s)
+
+
 def leg_time_s(p: AutopilotParams, loop: SpeedLoop, command_eas_m_s: float, length_m: float, alt0_amsl_m: float,
-               alt1_amsl_m: float, *, dt_s: float = LEG_STEP_S, max_time_s: float = 3600.0) -> float:
+               alt1_amsl_m: float, *, dt_s: float = LEG_STEP_S, max_time_s: float = 3600.0,
+               wind_along_m_s: float = 0.0, wind_cross_m_s: float = 0.0, air: Air | None = None) -> float:
     """Seconds to fly ``length_m`` along a straight leg with TECS's speed loop ``loop`` (advanced in place)
-    commanded to ``command_eas_m_s``; the altitude (for EAS -> TAS) moves linearly along the leg."""
+    commanded to ``command_eas_m_s``; the altitude (for EAS -> TAS, in ``air``'s temperature) moves
+    linearly along the leg; the wind's components along and across the leg set the ground speed."""
     s = 0.0
     t = 0.0
-    ratio = eas2tas(p, 0.5 * (alt0_amsl_m + alt1_amsl_m))  # over one leg the ratio changes by < 0.1 %
+    ratio = eas2tas(p, 0.5 * (alt0_amsl_m + alt1_amsl_m), air)  # over one leg the ratio changes by < 0.1 %
     while s < length_m and t < max_time_s:
         v0 = loop.airspeed_m_s
         loop.step(p, command_eas_m_s, dt_s, ratio)
-        v = 0.5 * (v0 + loop.airspeed_m_s)
+        v = ground_speed_m_s(0.5 * (v0 + loop.airspeed_m_s), wind_along_m_s, wind_cross_m_s)
         if s + v * dt_s >= length_m:
             return t + (length_m - s) / max(v, 1e-6)
         s += v * dt_s
@@ -83,7 +103,8 @@ def eas_for_time_m_s(time_s_at: Callable[[float], float], target_s: float, lo_m_
 
 
 def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.ndarray, alts_amsl_m: np.ndarray,
-                       *, start_tas_m_s: float, max_overcommand_m_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                       *, start_tas_m_s: float, max_overcommand_m_s: float | None = None,
+                       wind_along_m_s=None, wind_cross_m_s=None, air: Air | None = None) -> tuple[np.ndarray, np.ndarray]:
     """EAS commands, one per leg, that keep the waypoint arrivals on time under TECS's speed loop.
 
     ``lengths_m`` (K,) 3-D leg lengths, ``times_s`` (K,) planned leg times, ``alts_amsl_m`` (K+1,)
@@ -93,39 +114,44 @@ def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.nd
     change ramping at TECS's rate leaves.  The command stays within ``max_overcommand_m_s``
     (true airspeed) of the leg's own average speed — catching up greedily over-commands and
     oscillates — and inside [AIRSPEED_MIN, AIRSPEED_MAX]; what it cannot catch up carries over to
-    the next leg.  Returns (commands [m/s EAS], arrival error at the end of each leg [s]).
+    the next leg.  ``wind_along_m_s`` / ``wind_cross_m_s`` (K,) are each leg's wind components (the
+    forecast's, at the leg's altitude), ``air`` the temperature.  Returns (commands [m/s EAS], arrival
+    error at the end of each leg [s]).
     """
     lengths_m = np.asarray(lengths_m, dtype=float)
+    w_along = np.zeros(len(lengths_m)) if wind_along_m_s is None else np.asarray(wind_along_m_s, dtype=float)
+    w_cross = np.zeros(len(lengths_m)) if wind_cross_m_s is None else np.asarray(wind_cross_m_s, dtype=float)
     loop = SpeedLoop(demand_m_s=start_tas_m_s, airspeed_m_s=start_tas_m_s)
     commands = np.zeros(len(lengths_m))
     errors = np.zeros(len(lengths_m))
     late_s = 0.0
     for k, (length, t_plan) in enumerate(zip(lengths_m, times_s)):
         a0, a1 = float(alts_amsl_m[k]), float(alts_amsl_m[k + 1])
-        ratio = eas2tas(p, 0.5 * (a0 + a1))
+        ratio = eas2tas(p, 0.5 * (a0 + a1), air)
         target_s = t_plan - late_s
+        wind = {"wind_along_m_s": float(w_along[k]), "wind_cross_m_s": float(w_cross[k]), "air": air}
 
         def time_for(u: float) -> float:
             trial = SpeedLoop(demand_m_s=loop.demand_m_s, airspeed_m_s=loop.airspeed_m_s)
-            return leg_time_s(p, trial, u, length, a0, a1)
+            return leg_time_s(p, trial, u, length, a0, a1, **wind)
 
         lo, hi = p.AIRSPEED_MIN, p.AIRSPEED_MAX
         if max_overcommand_m_s is not None:
-            v_leg = length / t_plan
+            v_leg = air_speed_m_s(length / t_plan, wind["wind_along_m_s"], wind["wind_cross_m_s"])
             lo = max(lo, (v_leg - max_overcommand_m_s) / ratio)
             hi = min(hi, (v_leg + max_overcommand_m_s) / ratio)
             if lo > hi:
                 lo = hi = p.clamp_airspeed_m_s(v_leg / ratio)
         u = eas_for_time_m_s(time_for, target_s, lo, hi, tol_m_s=2e-3)
         commands[k] = u
-        late_s += leg_time_s(p, loop, u, length, a0, a1) - t_plan
+        late_s += leg_time_s(p, loop, u, length, a0, a1, **wind) - t_plan
         errors[k] = late_s
     return commands, errors
 
 
-def settled_tas_m_s(p: AutopilotParams, command_eas_m_s: float, alt_amsl_m: float) -> float:
+def settled_tas_m_s(p: AutopilotParams, command_eas_m_s: float, alt_amsl_m: float, air: Air | None = None) -> float:
     """The true airspeed TECS settles at for a command (clamped to the airspeed range)."""
-    return p.clamp_airspeed_m_s(command_eas_m_s) * eas2tas(p, alt_amsl_m)
+    return p.clamp_airspeed_m_s(command_eas_m_s) * eas2tas(p, alt_amsl_m, air)
 
 
 def lead_in_length_m(p: AutopilotParams, speed_m_s: float, from_speed_m_s: float, slot_s: float) -> float:

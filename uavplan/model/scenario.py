@@ -37,6 +37,7 @@ import numpy as np
 from uavplan.errors import InputError, ScenarioError, read_text_file
 from uavplan.frames import LocalFrame
 from uavplan.model.vehicle import check_param_table, load_param_file
+from uavplan.model.weather import ISA_TEMPERATURE_C, Air, wind_from_to_en_m_s
 from uavplan.voyage.ais import parse_utc
 from uavplan.voyage.tracks import resolve_ais, track_local_m
 
@@ -139,6 +140,23 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
         if not isinstance(value, (list, tuple)):
             raise ScenarioError(f"{where} = {value!r}: expected a list of tracks")
         return tuple(_check_track(v, f"{where}[{k}]") for k, v in enumerate(value))
+    elif kind == "isa_float":
+        if value == "isa":
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ScenarioError(f'{where} = {value!r}: expected "isa" or a temperature in degC')
+        value = float(value)
+    elif kind == "vec2_opt":
+        if isinstance(value, (list, tuple)) and len(value) == 0:
+            return ()
+        if not isinstance(value, (list, tuple)) or len(value) != 2 or any(
+                isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value):
+            raise ScenarioError(f"{where} = {value!r}: expected [east, north] in m/s, e.g. [3.0, -2.0]")
+        if math.hypot(*value) > MAX_WIND_M_S:
+            raise ScenarioError(f"{where} = {value!r}: more than {MAX_WIND_M_S:g} m/s")
+        return (float(value[0]), float(value[1]))
+    elif kind == "wind_layers":
+        return _check_wind_layers(value, where)
     elif kind in ("vec3", "vec3_opt"):
         if kind == "vec3_opt" and isinstance(value, (list, tuple)) and len(value) == 0:
             return ()
@@ -163,6 +181,59 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
         rel = "<" if spec["hi_open"] else "<="
         raise ScenarioError(f"{where} = {value!r}: must be {rel} {hi}")
     return value
+
+
+MAX_WIND_M_S = 100.0
+
+
+def _check_wind_layers(value: Any, where: str) -> tuple:
+    """Wind layers: tables ``{ alt_amsl_m, wind_speed_m_s, wind_from_deg }`` or ``{ alt_amsl_m, wind_en_m_s }``,
+    altitudes strictly increasing; normalised to ``(alt_amsl_m, east_m_s, north_m_s)`` rows."""
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where} = {value!r}: expected a list of tables, e.g. [{{ alt_amsl_m = 0, "
+                            "wind_speed_m_s = 5, wind_from_deg = 270 }}, {{ alt_amsl_m = 3000, wind_en_m_s = [12, 3] }}]")
+    rows = []
+    for k, layer in enumerate(value):
+        here = f"{where}[{k}]"
+        if isinstance(layer, (list, tuple)) and len(layer) == 3:   # a normalised row (a result.json)
+            layer = {"alt_amsl_m": layer[0], "wind_en_m_s": list(layer[1:])}
+        if not isinstance(layer, dict):
+            raise ScenarioError(f"{here} = {layer!r}: expected a table {{ alt_amsl_m = .., wind_speed_m_s = .., "
+                                "wind_from_deg = .. }}")
+        extra = set(layer) - {"alt_amsl_m", "wind_speed_m_s", "wind_from_deg", "wind_en_m_s"}
+        if extra:
+            raise ScenarioError(f"{here}: unknown key {sorted(extra)[0]!r}; a layer has alt_amsl_m and "
+                                "wind_speed_m_s + wind_from_deg, or wind_en_m_s")
+        nums = {k2: v for k2, v in layer.items() if k2 != "wind_en_m_s"}
+        if any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in nums.values()):
+            raise ScenarioError(f"{here} = {layer!r}: every value must be a finite number")
+        if "alt_amsl_m" not in layer:
+            raise ScenarioError(f"{here} = {layer!r}: give its altitude, alt_amsl_m")
+        if "wind_en_m_s" in layer:
+            if "wind_speed_m_s" in layer or "wind_from_deg" in layer:
+                raise ScenarioError(f"{here}: give the wind as wind_en_m_s or as wind_speed_m_s + wind_from_deg, "
+                                    "not both")
+            en = layer["wind_en_m_s"]
+            if not isinstance(en, (list, tuple)) or len(en) != 2 or any(
+                    isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in en):
+                raise ScenarioError(f"{here} wind_en_m_s = {en!r}: expected [east, north] in m/s")
+            east, north = float(en[0]), float(en[1])
+        else:
+            speed, frm = float(layer.get("wind_speed_m_s", 0.0)), float(layer.get("wind_from_deg", 0.0))
+            if speed < 0:
+                raise ScenarioError(f"{here} wind_speed_m_s = {speed!r}: must be >= 0 (turn wind_from_deg instead)")
+            east, north = wind_from_to_en_m_s(speed, frm)
+        if math.hypot(east, north) > MAX_WIND_M_S:
+            raise ScenarioError(f"{here}: a wind of {math.hypot(east, north):.1f} m/s is more than "
+                                f"{MAX_WIND_M_S:g} m/s")
+        alt = float(layer["alt_amsl_m"])
+        if not -500.0 <= alt <= 30000.0:
+            raise ScenarioError(f"{here} alt_amsl_m = {alt!r}: must be within [-500, 30000] m")
+        if rows and alt <= rows[-1][0]:
+            raise ScenarioError(f"{here} alt_amsl_m = {alt!r}: the layers' altitudes must increase "
+                                f"(the one before is at {rows[-1][0]:g} m)")
+        rows.append((alt, east, north))
+    return tuple(rows)
 
 
 def _check_track(value: Any, where: str) -> tuple:
@@ -435,6 +506,77 @@ class Flight(_Section):
         "largest heading change at a waypoint [deg]", lo=1.0, hi=120.0))
 
 
+@dataclass(frozen=True, kw_only=True)
+class Weather(_Section):
+    """``[weather]``: the air the plan is made for (default: still air at ISA, as before weather)."""
+
+    section: ClassVar[str] = "weather"
+    wind_speed_m_s: float = field(default=0.0, metadata=_spec(
+        "a wind that is the same at every altitude: its speed [m/s] (with wind_from_deg)", lo=0.0,
+        hi=MAX_WIND_M_S))
+    wind_from_deg: float = field(default=0.0, metadata=_spec(
+        "where that wind blows from, clockwise from true north (meteorological, as SITL's SIM_WIND_DIR: "
+        "270 = a westerly, blowing towards the east) [deg]", lo=-360.0, hi=360.0))
+    wind_en_m_s: tuple = field(default=(), metadata=_spec(
+        "or that wind as a vector [east, north] [m/s] (where it blows to)", "vec2_opt"))
+    layers: tuple = field(default=(), metadata=_spec(
+        "or a wind by altitude: [{ alt_amsl_m = 0, wind_speed_m_s = 5, wind_from_deg = 270 }, "
+        "{ alt_amsl_m = 3000, wind_en_m_s = [12, 3] }, ...], linear between layers, constant beyond",
+        "wind_layers"))
+    sea_level_temperature_c: Any = field(default="isa", metadata=_spec(
+        'the air temperature at sea level (the ISA lapse, 6.5 K/km, above it); "isa": 15 degC, or the '
+        "vehicle's BARO_GND_TEMP when set [degC]", "isa_float", lo=-80.0, hi=60.0))
+    isa_deviation_c: float = field(default=0.0, metadata=_spec(
+        "or the temperature as a deviation from the ISA at every altitude [degC]", lo=-60.0, hi=60.0))
+    wind_uncertainty_m_s: float = field(default=0.0, metadata=_spec(
+        "how far the true wind may be from this forecast (any direction) [m/s]: the plan keeps that much "
+        "airspeed in hand at both ends of its speed band, for 'uavplan fly --on-time' to use", lo=0.0, hi=50.0))
+    grib2: str = field(default="", metadata=_spec(
+        "a GRIB2 forecast (u, v and t on pressure levels, as GFS, ECMWF and ICON publish), relative to this "
+        "scenario: read when the scenario is loaded, sampled at the service's place and time (uavplan[grib])",
+        "str"))
+    source: str = field(default="", metadata=_spec(
+        "where the weather came from (filled in when it is read from a GRIB2 file or a vehicle)", "str"))
+
+    def _check(self) -> None:
+        constant = self.wind_speed_m_s > 0 or bool(self.wind_en_m_s)
+        if self.wind_speed_m_s > 0 and self.wind_en_m_s:
+            self._fail("wind_en_m_s", "give the wind as wind_speed_m_s + wind_from_deg or as wind_en_m_s, not both")
+        if constant and self.layers:
+            self._fail("layers", "give a constant wind (wind_speed_m_s / wind_en_m_s) or layers, not both")
+        if self.sea_level_temperature_c != "isa" and self.isa_deviation_c != 0.0:
+            self._fail("isa_deviation_c", "give sea_level_temperature_c or isa_deviation_c, not both")
+        if self.grib2 and (constant or self.layers):
+            self._fail("grib2", "the GRIB2 forecast gives the wind; drop wind_speed_m_s / wind_en_m_s / layers")
+
+    @property
+    def still_isa(self) -> bool:
+        """The default: still air at ISA (a scenario without [weather] plans as before)."""
+        return self == Weather()
+
+    def air(self) -> Air:
+        """The :class:`~uavplan.model.weather.Air` of this section."""
+        if self.layers:
+            layers = self.layers
+        elif self.wind_en_m_s:
+            layers = ((0.0, *self.wind_en_m_s),)
+        elif self.wind_speed_m_s > 0:
+            layers = ((0.0, *wind_from_to_en_m_s(self.wind_speed_m_s, self.wind_from_deg)),)
+        else:
+            layers = ()
+        if all(e == 0.0 and n == 0.0 for _, e, n in layers):
+            layers = ()
+        if self.sea_level_temperature_c != "isa":
+            t0 = float(self.sea_level_temperature_c)
+        elif self.isa_deviation_c != 0.0:
+            t0 = ISA_TEMPERATURE_C + self.isa_deviation_c
+        else:
+            t0 = None
+        return Air(layers=layers, sea_level_temperature_c=t0, uncertainty_m_s=self.wind_uncertainty_m_s,
+                   source=self.source or ("scenario" if (layers or t0 is not None or self.wind_uncertainty_m_s)
+                                          else ""))
+
+
 _SECTIONS: dict[str, type] = {
     "origin": Origin,
     "tbs": Tbs,
@@ -447,6 +589,7 @@ _SECTIONS: dict[str, type] = {
     "solver": Solver,
     "launch": Launch,
     "flight": Flight,
+    "weather": Weather,
 }
 
 
@@ -465,6 +608,7 @@ class Scenario:
     solver: Solver = field(default_factory=Solver)
     launch: Launch = field(default_factory=Launch)
     flight: Flight = field(default_factory=Flight)
+    weather: Weather = field(default_factory=Weather)
 
     def __post_init__(self) -> None:
         for name, cls in _SECTIONS.items():
@@ -566,7 +710,7 @@ class Scenario:
 
     def replace(self, **changes: Any) -> "Scenario":
         """Copy with dotted-key changes, e.g. ``replace(**{"uav.max_tx_power_dbm": 30})``."""
-        data = scenario_to_dict(self)
+        data = scenario_to_dict(self, all_sections=True)
         for dotted, value in changes.items():
             section, _, key = dotted.partition(".")
             if section not in data or not key:
@@ -582,11 +726,14 @@ PRESETS: dict[str, Scenario] = {
 }
 
 
-def scenario_to_dict(scenario: Scenario) -> dict[str, dict[str, Any]]:
-    """The scenario as plain TOML/JSON-compatible nested dicts (vectors as lists)."""
+def scenario_to_dict(scenario: Scenario, *, all_sections: bool = False) -> dict[str, dict[str, Any]]:
+    """The scenario as plain TOML/JSON-compatible nested dicts (vectors as lists).  A ``[weather]`` of still
+    air at ISA is left out unless ``all_sections`` (a plan without weather records what it recorded before)."""
     out: dict[str, dict[str, Any]] = {}
     for name in _SECTIONS:
         sec = getattr(scenario, name)
+        if name == "weather" and sec.still_isa and not all_sections:
+            continue
         out[name] = {f.name: (list(v) if isinstance(v := getattr(sec, f.name), tuple) else
                               dict(v) if isinstance(v, dict) else v)
                      for f in dataclasses.fields(sec)}

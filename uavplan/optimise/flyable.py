@@ -94,10 +94,12 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
         fractions[balanced] = f"balanced blend {balanced:.2f}"
     cands = [_run(name, rep, pos) for name, pos in waypoint_starts(model, envelope, fractions)]
     if not cands:
+        wind = (f" in the forecast wind ({envelope.air.describe()}: no pattern keeps the airspeed in the band "
+                "while following the ship over the ground)" if envelope.windy else "")
         raise InfeasibleError(
             "no flyable start: the airframe's speed range, turn and speed-change limits admit no waypoint pattern "
-            f"for {model.slot_s:g} s slots (speed {envelope.speed_min_m_s:.1f}-{envelope.speed_max_m_s:.1f} m/s); "
-            "widen [uav] speed_min_m_s/speed_max_m_s or the autopilot's AIRSPEED_MIN/MAX")
+            f"for {model.slot_s:g} s slots (speed {envelope.speed_min_m_s:.1f}-{envelope.speed_max_m_s:.1f} m/s)"
+            f"{wind}; widen [uav] speed_min_m_s/speed_max_m_s or the autopilot's AIRSPEED_MIN/MAX")
     baselines = _baselines(model, rep, envelope, cands[0])
     t0 = time.perf_counter()
     step = LegJointStep(model, rep, solver_opts=SOLVER_OPTS)

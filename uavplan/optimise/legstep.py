@@ -65,7 +65,13 @@ class LegJointStep:
         s = cp.Variable(name="r_over_r0", nonneg=True)
         dist = cp.Variable(n, name="worst_access_km", nonneg=True)
         self._c, self._s, self._dist = c, s, dist
-        d = c[1:] - c[:-1]
+        d_ground = c[1:] - c[:-1]
+        d = d_ground
+        self._wind = self._u_wind = None
+        if env.windy:   # the leg limits bound the air's displacement: the ground's minus the wind's
+            self._wind = cp.Parameter((n, 3), name="wind_km")
+            self._u_wind = cp.Parameter(n, name="leg_dir_dot_wind_km")     # u_k . wind_k, kept DPP
+            d = d_ground - self._wind
         W = rep.weights
         q = W @ c                                            # (N, 3) window points, km
         slot = rep.point_slot
@@ -73,11 +79,14 @@ class LegJointStep:
         # --- leg limits ---
         cons.append(cp.SOC(np.full(n, env.speed_max_m_s * dt / KM), d, axis=1))
         self._u = cp.Parameter((n, 3), name="leg_dir")
-        cons.append(cp.sum(cp.multiply(self._u, d), axis=1) >= env.speed_min_m_s * dt / KM)
+        along = cp.sum(cp.multiply(self._u, d_ground), axis=1)       # u_k . d_k: the tangent of |d_k|
+        if self._u_wind is not None:
+            along = along - self._u_wind
+        cons.append(along >= env.speed_min_m_s * dt / KM)
         ds = env.speed_change_m_s * dt / KM
         if n > 1:
-            cons.append(cp.norm(d[1:], 2, axis=1) <= cp.sum(cp.multiply(self._u[:-1], d[:-1]), axis=1) + ds)
-            cons.append(cp.norm(d[:-1], 2, axis=1) <= cp.sum(cp.multiply(self._u[1:], d[1:]), axis=1) + ds)
+            cons.append(cp.norm(d[1:], 2, axis=1) <= along[:-1] + ds)
+            cons.append(cp.norm(d[:-1], 2, axis=1) <= along[1:] + ds)
             cons.append(cp.SOC(np.full(n - 1, turn_chord_m(env, dt) / KM), d[1:] - d[:-1], axis=1))
         cons += [d[:, 2] <= env.climb_max_m_s * dt / KM, d[:, 2] >= -env.sink_max_m_s * dt / KM,
                  c[:, 2] >= (model.altitude_min_m + env.altitude_margin_m) / KM,
@@ -131,7 +140,14 @@ class LegJointStep:
         m, rep = self.model, self.rep
         inv = 1.0 / m.exponent
         ref_m = np.asarray(ref_m, dtype=float)
-        self._u.value, _ = _unit(np.diff(ref_m, axis=0))
+        legs = np.diff(ref_m, axis=0)
+        if self._wind is not None:
+            winds = self.rep.envelope.leg_winds_m(ref_m, m.slot_s)
+            self._wind.value = winds / KM
+            legs = legs - winds
+        self._u.value, _ = _unit(legs)
+        if self._u_wind is not None:
+            self._u_wind.value = np.sum(self._u.value * self._wind.value, axis=1)
         r0 = ref_min_snr ** -inv
         self._pmax_r.value = (m.access_coef * m.max_power_w) ** inv * r0 / KM
         if m.backhaul_kind == "tbs":

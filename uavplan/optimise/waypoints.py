@@ -46,6 +46,8 @@ def leg_residuals(model: LinkModel, envelope: FlightEnvelope, pos_m: np.ndarray)
     """Relative violation of each leg limit (0 = satisfied)."""
     dt = model.slot_s
     d = np.diff(np.asarray(pos_m, dtype=float), axis=0)
+    if envelope.windy:
+        d = d - envelope.leg_winds_m(pos_m, dt)     # the air's displacement: the limits are in the air
     length = np.linalg.norm(d[:, :], axis=1)
     lo, hi = envelope.speed_min_m_s * dt, envelope.speed_max_m_s * dt
     z = pos_m[:, 2]
@@ -86,7 +88,9 @@ def _orbit(model: LinkModel, envelope: FlightEnvelope, center0_m: np.ndarray, dr
 
     The relative speed is the middle of the speed range; the angle per slot keeps the turn
     at a waypoint within the limit and the drift small enough for the speed-change limit.
-    Returns None when no such circle fits the envelope.
+    In a wind the circle is flown in the air mass: its drift through the air (the wanted drift
+    minus the wind) is what the limits bound, so a centre drifting against a strong wind is
+    followed only as fast as the airspeed allows.  Returns None when no such circle fits the envelope.
     """
     dt = model.slot_s
     v_lo, v_hi = envelope.speed_min_m_s, envelope.speed_max_m_s
@@ -98,11 +102,15 @@ def _orbit(model: LinkModel, envelope: FlightEnvelope, center0_m: np.ndarray, dr
         return None
     drift = np.asarray(drift_m_s, dtype=float).copy()
     drift[2] = 0.0
+    wind = np.zeros(3)
+    wind[:2] = envelope.wind_en_m_s(envelope.datum_amsl_m + z_m)
+    drift = drift - wind                       # the drift through the air
     w = float(np.linalg.norm(drift))
-    # ground speed varies by +-w around v_rel and changes by at most w*phi per waypoint
+    # airspeed varies by +-w around v_rel and changes by at most w*phi per waypoint
     w_max = min(0.95 * 0.5 * (v_hi - v_lo), 0.95 * envelope.speed_change_m_s / max(phi, 1e-9))
     if w > w_max:
         drift *= w_max / w
+    drift = drift + wind                       # over the ground
     chord = 2.0 * math.sin(phi / 2.0)
     radius = v_rel * dt / chord
     k = np.arange(model.slots + 1)

@@ -273,4 +273,4 @@ def test_plan_whose_check_fails_exits_3_and_keeps_its_files(tmp_path):
     text = (out / "check.json").read_text()
     assert "NaN" not in text and "Infinity" not in text  # strict JSON
     doc = json.loads(text)
-    assert doc["verdict"] == "FAIL" and any("with the wind -45,0 m/s" in r for r in doc["reasons"])
+    assert doc["verdict"] == "FAIL" and any("in the wind flown (wind 45.0 m/s from 90 deg" in r for r in doc["reasons"])

@@ -243,5 +243,6 @@ def test_wind_that_no_airspeed_can_beat_is_named():
     # 15 m/s of headwind: 45 m/s of airspeed needed, above AIRSPEED_MAX = 40.
     windy = run_check(mission, sc, p, schedule=sched, options=CheckOptions(wind_en_m_s=(-15.0, 0.0)))
     assert windy.doc["verdict"] == "FAIL"
-    assert any("with the wind -15,0 m/s, 9 timed legs need an airspeed outside" in r and "45.0 m/s" in r
+    assert any("in the wind flown (wind 15.0 m/s from 90 deg" in r and "9 timed legs need an airspeed outside" in r
+               and "45.0 m/s" in r
                for r in windy.doc["reasons"])
