@@ -415,27 +415,30 @@ class FlightMonitor:
         legs += [self.nav[k + 1][1][:2] - self.nav[k][1][:2] for k in range(k0, k1)]
         return [leg for leg in legs if float(np.linalg.norm(leg)) > 1e-3]
 
-    def _time_at_eas(self, eas: float, legs: list[np.ndarray], ratio: float) -> float:
-        """Seconds to fly ``legs`` at ``eas`` in the estimated wind (each leg its own head/crosswind)."""
+    def _time_at_eas(self, eas: float, legs: list[np.ndarray], ratio: float, wind: np.ndarray) -> float:
+        """Seconds to fly ``legs`` at ``eas`` in ``wind`` (east, north) (each leg its own head/crosswind)."""
         tas = eas * ratio
         total = 0.0
         for leg in legs:
             length = float(np.linalg.norm(leg))
             u = leg / length
-            w_a = float(np.dot(self._wind, u))
-            w_c = float(u[0] * self._wind[1] - u[1] * self._wind[0])
+            w_a = float(np.dot(wind, u))
+            w_c = float(u[0] * wind[1] - u[1] * wind[0])
             gs = math.sqrt(max(tas * tas - w_c * w_c, 0.0)) + w_a
             total += length / max(gs, 0.1)
         return total
 
-    def _eas_for(self, legs: list[np.ndarray], tau_s: float, ratio: float) -> float:
-        """The EAS that flies ``legs`` in ``tau_s`` (bisection over 1-150 m/s; the time falls with EAS)."""
-        return eas_for_time_m_s(lambda eas: self._time_at_eas(eas, legs, ratio), tau_s, 1.0, 150.0)
+    def _eas_for(self, legs: list[np.ndarray], tau_s: float, ratio: float, wind: np.ndarray) -> float:
+        """The EAS that flies ``legs`` in ``tau_s`` in ``wind`` (bisection over 1-150 m/s; the time falls with EAS)."""
+        return eas_for_time_m_s(lambda eas: self._time_at_eas(eas, legs, ratio, wind), tau_s, 1.0, 150.0)
 
     def _control(self, t: float) -> None:
         """Required time of arrival: the mission's own leg speed, corrected by the difference between
-        the EAS that reaches a waypoint ``horizon_s`` ahead at its planned time from here, now, and the
-        EAS that would if the aircraft were on time here.  On time, the mission's commands stand."""
+        the EAS that reaches a waypoint ``horizon_s`` ahead at its planned time from here, now, in the
+        wind estimated from the telemetry, and the EAS that would if the aircraft were on time here in
+        the forecast wind the mission's commands were made for.  On time in the forecast wind, the
+        mission's commands stand; a wind off the forecast is compensated directly, not only once it
+        has made the aircraft late."""
         v = self.v
         if t - self._last_control < self.opt.control_period_s:
             return
@@ -467,7 +470,9 @@ class FlightMonitor:
         tau_plan = self.after_launch_s[target] - t_here
         ratio = eas2tas(self.p, v.alt_amsl_m, self.air)
         plan_eas = self.leg_eas.get(v.seq, self.p.AIRSPEED_CRUISE)
-        eas_req = plan_eas + self._eas_for(legs, max(tau, 0.5), ratio) - self._eas_for(legs, max(tau_plan, 0.5), ratio)
+        forecast = np.array(self.air.wind_en_m_s(v.alt_amsl_m))
+        eas_req = (plan_eas + self._eas_for(legs, max(tau, 0.5), ratio, self._wind)
+                   - self._eas_for(legs, max(tau_plan, 0.5), ratio, forecast))
         lo, hi = self.p.AIRSPEED_MIN, self.p.AIRSPEED_MAX
         t_m = self.mission_time_s(t)
         if t_m is not None and 0.0 <= t_m <= self.model.slots * self.model.slot_s:
