@@ -298,7 +298,8 @@ class SimVehicle:
 
     def _request_message(self, msg_id: int) -> int:
         senders = {148: self._send_version, 242: self._send_home, 0: self._send_heartbeat,
-                   42: self._send_mission_current, 2: self._send_system_time, 1: self._send_sys_status}
+                   42: self._send_mission_current, 2: self._send_system_time, 1: self._send_sys_status,
+                   168: self._send_wind}
         fn = senders.get(msg_id)
         if fn is None:
             return UNSUPPORTED
@@ -374,6 +375,7 @@ class SimVehicle:
             self._send_heartbeat()
             self._send_sys_status()
             self._send_system_time()
+            self._send_wind()            # STREAM_EXTRA3, 1 Hz by default (SR*_EXTRA3), with SYSTEM_TIME
             self._send_mission_current()
             self._send_gps()
         if due("pos", self.position_period_s):
@@ -384,6 +386,18 @@ class SimVehicle:
             self._send(self.mav.attitude_send, self._boot_ms(), bank, math.atan2(climb, v), _wrap_pi(psi), 0.0, 0.0, 0.0)
         if due("home", 5.0):
             self._send_home()
+
+    def _send_wind(self) -> None:
+        """WIND (168) as ``GCS_MAVLINK_Plane::send_wind``: direction ``degrees(atan2f(-wind.y, -wind.x))`` of the
+        NED wind (where it blows from, -180..180), speed ``wind.length()``, ``speed_z`` = ``wind.z``.  ArduPlane
+        sends its AHRS estimate, zero until it flies; the simulator sends the true wind at the aircraft
+        (the estimate converged)."""
+        airborne = self.flight is not None and self.armed and not self.landed and (
+            self.flight.ac.takeoff is None or self.flight.ac.takeoff.airborne)
+        east = north = 0.0
+        if airborne:
+            east, north = self.air.wind_en_m_s(self.home[2] + self.state_neu()[2])
+        self._send(self.mav.wind_send, math.degrees(math.atan2(-east, -north)), math.hypot(east, north), 0.0)
 
     def _send_heartbeat(self) -> None:
         base = 1 | 64                                        # custom mode, manual input enabled

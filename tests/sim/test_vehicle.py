@@ -300,3 +300,51 @@ def test_a_vehicle_that_refuses_is_one_line_exit_4(small_plan, tmp_path, capsys,
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 4 and len(err) == 1 and needle in err[0], err
     assert not (tmp_path / "f").exists()
+
+
+def test_wind_message_as_arduplane_sends_it_and_plan_wind_from(small, tmp_path, capsys):
+    """sim-vehicle sends WIND (168) as GCS_MAVLINK_Plane::send_wind: zero before it flies; in flight
+    the direction the wind blows from in ArduPilot's -180..180 convention and the speed.  ``uavplan
+    wind`` reads it, and ``plan --wind-from`` plans for it."""
+    from mission_io.link import MavLink
+
+    sc, mission = small
+    served = Served(sc, wind=(4.0, -3.0), speedup=20.0)       # towards east-south-east: from 306.87 deg
+    url = f"udpin:127.0.0.1:{served.port}"
+    try:
+        assert main(["upload", str(SMALL / "mission.plan"), "--connect", url, "--json"]) == 0
+        capsys.readouterr()
+        assert main(["wind", "--connect", url, "--duration", "2"]) == 4          # on the ground: no estimate
+        assert "estimates the wind only in flight" in capsys.readouterr().err
+        link = MavLink(url)
+        try:
+            link.wait_autopilot(timeout_s=5.0)
+            link.mav.command_long_send(1, 1, 176, 0, 1, PLANE_MODES["AUTO"], 0, 0, 0, 0, 0)
+            assert link.recv(["COMMAND_ACK"], 3.0).result == 0
+            link.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+            assert link.recv(["COMMAND_ACK"], 3.0).result == 0
+            deadline, msg = time.monotonic() + 10.0, None
+            while time.monotonic() < deadline:
+                got = link.recv(["WIND"], 1.0)
+                if got is not None and got.speed > 0:
+                    msg = got
+                    break
+        finally:
+            link.close()
+        assert msg is not None
+        # the meteorological direction, from the vector itself: it blows towards atan2(east, north)
+        towards_deg = math.degrees(math.atan2(4.0, -3.0))
+        assert msg.direction == pytest.approx(towards_deg - 180.0, abs=1e-3)     # -53.13: ArduPilot's -180..180
+        assert msg.speed == pytest.approx(5.0, abs=1e-4)
+        assert main(["wind", "--connect", url, "--duration", "2", "--json"]) == 0
+        wind = json.loads(capsys.readouterr().out)
+        assert wind["wind_en_m_s"] == pytest.approx([4.0, -3.0], abs=1e-3)
+        assert wind["wind_from_deg"] == pytest.approx(towards_deg + 180.0, abs=0.01)
+        out = tmp_path / "plan"
+        assert main(["plan", str(SMALL / "scenario.toml"), "--wind-from", url, "--wind-duration", "2", "--no-check",
+                     "--out", str(out)]) == 0
+    finally:
+        served.stop()
+    weather = json.loads((out / "result.json").read_text())["scenario"]["weather"]
+    assert weather["wind_en_m_s"] == pytest.approx([4.0, -3.0], abs=1e-3)
+    assert weather["source"].startswith("vehicle 1 WIND via udpin:")

@@ -100,6 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_fly(sub)
     _add_sim_vehicle(sub)
     _add_download(sub)
+    _add_wind(sub)
     _add_sweep(sub)
     _add_reproduce(sub)
     _add_bench(sub)
@@ -114,6 +115,10 @@ def _add_plan(sub) -> None:
     p.add_argument("--method", choices=("fast", "paper"), help="override [solver] method")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
     p.add_argument("--no-check", action="store_true", help="do not fly the exported mission in the simulator")
+    p.add_argument("--wind-from", metavar="URL", help="plan for the wind a flying vehicle estimates (its WIND "
+                   "message, e.g. udpin:127.0.0.1:14550): a constant wind instead of the scenario's [weather] wind")
+    p.add_argument("--wind-duration", type=_number(1.0, 600.0, unit="s"), default=10.0, metavar="S",
+                   help="with --wind-from: average the vehicle's estimate over S seconds (default: %(default)s)")
     _export_options(p)
     _check_options(p)
 
@@ -218,6 +223,13 @@ def _add_download(sub) -> None:
     _link_options(p)
 
 
+def _add_wind(sub) -> None:
+    p = sub.add_parser("wind", help="read a vehicle's own wind estimate (ArduPilot's WIND message)")
+    p.add_argument("--duration", type=_number(1.0, 600.0, unit="s"), default=10.0, metavar="S",
+                   help="average the estimate over S seconds (default: %(default)s)")
+    _link_options(p)
+
+
 def _add_sweep(sub) -> None:
     p = sub.add_parser("sweep", help="run a grid / random-scene sweep of plans (resumable, parallel)")
     p.add_argument("sweep", type=_path, help="sweep TOML (see 'uavplan.app.sweep')")
@@ -316,7 +328,7 @@ def _command(module: str):
     return run
 
 
-COMMANDS = {"plan": _command("plan"), "check": _command("check"), "export": _command("export"), "upload": _command("upload"), "fly": _command("fly"), "sim-vehicle": _command("sim_vehicle"), "download": _command("download"), "sweep": _command("sweep"), "reproduce": _command("reproduce"), "bench": _command("bench"), "scenario": _command("scenario")}
+COMMANDS = {"plan": _command("plan"), "check": _command("check"), "export": _command("export"), "upload": _command("upload"), "fly": _command("fly"), "sim-vehicle": _command("sim_vehicle"), "download": _command("download"), "wind": _command("wind"), "sweep": _command("sweep"), "reproduce": _command("reproduce"), "bench": _command("bench"), "scenario": _command("scenario")}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -113,7 +114,27 @@ def _panel_service_area(ax, d: _PlanSeries, baselines) -> None:
     ax.plot(uav[:, 0], uav[:, 1], "go-", ms=4, lw=1.6, label=uav_label)
     ax.plot(uav[0, 0], uav[0, 1], "g>", ms=9, label="UAV at service start")
     _zoom(ax, d.service_area_km)
+    _wind_arrow(ax, d.doc.get("weather"))
     label_axes(ax, "x east [km]", "y north [km]", "service area (local frame)", fontsize=7)
+
+
+def _wind_arrow(ax, weather: dict | None) -> None:
+    """The forecast wind as an arrow (where it blows to) in the panel's upper left corner, with its speed."""
+    if not weather or not weather.get("wind_layers"):
+        return
+    layers = weather["wind_layers"]
+    e, n = (sum(layer["wind_en_m_s"][i] for layer in layers) / len(layers) for i in (0, 1))
+    speed = math.hypot(e, n)
+    if speed == 0.0:
+        return
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    size = 0.12 * min(x1 - x0, y1 - y0)
+    cx, cy = x0 + 0.15 * (x1 - x0), y1 - 0.15 * (y1 - y0)
+    ax.annotate("", xy=(cx + size * e / speed, cy + size * n / speed), xytext=(cx, cy),
+                arrowprops=dict(arrowstyle="-|>", color="tab:cyan", lw=2))
+    what = "wind" if len(layers) == 1 else f"wind (mean of {len(layers)} layers)"
+    ax.text(cx, cy - 0.06 * (y1 - y0), f"{what} {speed:.1f} m/s", color="tab:cyan", fontsize=7, ha="center")
 
 
 def _panel_route(ax, d: _PlanSeries) -> None:
@@ -194,6 +215,8 @@ def _panel_summary(ax, d: _PlanSeries) -> None:
             f"K {sc['channel']['rician_k']:g}"]
     if sc.get("ship", {}).get("track_note"):
         text.append("ship track: AIS MMSI " + str(sc["ship"].get("mmsi")))
+    if doc.get("weather"):
+        text.append("weather: " + doc["weather"]["description"][:60])
     ax.text(0.0, 1.0, "\n".join(text), va="top", fontsize=10, family="monospace", transform=ax.transAxes)
 
 

@@ -61,6 +61,9 @@ def format_summary(doc: dict[str, Any]) -> str:
         if b["min_snr_db"] is not None:
             label = labels.get(name, name) + (" (not flyable)" if b.get("flyable") is False else "")
             lines.append(_fmt_row(label, b["min_snr_db"], b["min_rate_bps_hz"]))
+    if doc.get("weather"):
+        lines.append(f"  weather: {doc['weather']['description']}: planned over the ground in this wind, every limit "
+                     "in the air")
     fl = doc.get("flight", {})
     if fl.get("model") == "autopilot":
         env = fl["envelope"]

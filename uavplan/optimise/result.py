@@ -199,8 +199,13 @@ def _with_utc(doc: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
 
 
 def result_dict(scenario: Scenario, model: LinkModel, plan: Solution, *, params=None, envelope=None) -> dict[str, Any]:
-    """The ``uavplan.result/1`` document of a plan."""
-    return _with_utc(_result_dict(scenario, model, plan, params=params, envelope=envelope), scenario)
+    """The ``uavplan.result/1`` document of a plan; with a ``[weather]`` other than still air at ISA, its
+    ``weather`` records the air the plan was made for (wind layers, temperature, uncertainty, source)."""
+    doc = _with_utc(_result_dict(scenario, model, plan, params=params, envelope=envelope), scenario)
+    if not scenario.weather.still_isa:
+        air = scenario.weather.air()
+        doc["weather"] = {**air.as_dict(), "description": air.describe()}
+    return doc
 
 
 def _result_dict(scenario: Scenario, model: LinkModel, plan: Solution, *, params=None, envelope=None) -> dict[str, Any]:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from mission_io.link import MavLink
+from mission_io.vehicle_wind import describe, read_vehicle_wind
 from uavplan.app.options import check_options, export_options, launch_heading, progress_bar, vehicle_params
 from uavplan.app.pipeline import run_pipeline
 from uavplan.app.summary import check_summary, export_summary, format_summary
@@ -21,6 +23,8 @@ class StageError(UavplanError):
 def run(args) -> int:
     scenario: Scenario = load_scenario(args.scenario) if args.scenario else PRESETS["paper"]
     check_output_dir(args.out, force=args.force)
+    if args.wind_from:
+        scenario = _with_vehicle_wind(scenario, args)
     params = vehicle_params(scenario, args)
     heading = launch_heading(scenario, args)
     options = check_options(scenario, args)     # a bad --wind is refused before the solve
@@ -44,6 +48,20 @@ def run(args) -> int:
               "inspection", file=sys.stderr)
         return 3
     return 0
+
+
+def _with_vehicle_wind(scenario: Scenario, args) -> Scenario:
+    """The scenario with the wind a vehicle estimates (``--wind-from URL``) as its constant wind."""
+    link = MavLink(args.wind_from)
+    try:
+        target = link.wait_autopilot(timeout_s=10.0)
+        wind = read_vehicle_wind(link, target, duration_s=args.wind_duration)
+    finally:
+        link.close()
+    print(f"--wind-from {args.wind_from}: {describe(wind)}")
+    return scenario.replace(**{"weather.layers": [], "weather.wind_speed_m_s": 0.0, "weather.grib2": "",
+                               "weather.wind_en_m_s": wind["wind_en_m_s"],
+                               "weather.source": f"vehicle {target.system} WIND via {args.wind_from}"})
 
 
 def _print_summary(args, run) -> None:
