@@ -69,6 +69,21 @@ CASES = {
     "E228": (["export", "r.json", "--format", "plan", "-o", "nope/m.plan"], {"r.json": "@result"}, 2,
              "does not exist"),
     # ---- exit 2: scenario files
+    "E267": (["plan", "s.toml"], {"s.toml": "[weather]\nwind_speed_m_s = 5\nwind_en_m_s = [3, 1]\n"}, 2,
+             "[weather] wind_en_m_s = (3.0, 1.0): give the wind as wind_speed_m_s + wind_from_deg or as wind_en_m_s, "
+             "not both"),
+    "E268": (["plan", "s.toml"], {"s.toml": "[weather]\nlayers = [{ alt_amsl_m = 500, wind_en_m_s = [1, 0] }, "
+                                            "{ alt_amsl_m = 100, wind_en_m_s = [2, 0] }]\n"}, 2,
+             "[weather] layers[1] alt_amsl_m = 100.0: the layers' altitudes must increase (the one before is at 500 m)"),
+    "E269": (["plan", "s.toml"], {"s.toml": "[weather]\nlayers = [{ wind_speed_m_s = 5 }]\n"}, 2,
+             "[weather] layers[0] = {'wind_speed_m_s': 5}: give its altitude, alt_amsl_m"),
+    "E275": (["plan", "s.toml"], {"s.toml": "[weather]\nsea_level_temperature_c = \"warm\"\n"}, 2,
+             "[weather] sea_level_temperature_c = 'warm': expected \"isa\" or a temperature in degC"),
+    "E276": (["plan", "s.toml"], {"s.toml": "[weather]\ngrib2 = \"f.grib2\"\n"}, 2, "f.grib2': file not found"),
+    "E277": (["plan", "s.toml"], {"s.toml": "[weather]\ngrib2 = \"x.grib2\"\n", "x.grib2": "not a forecast"}, 2,
+             "x.grib2': not a readable GRIB2 forecast on pressure levels"),
+    "E278": (["check", "m.waypoints", "--scenario", "s.toml", "--wind-error", "2"],
+             {"m.waypoints": PLAN_WPL, "s.toml": ""}, 2, "--wind-error '2': expected E,N in m/s"),
     "E230": (["plan", "s.toml"], {"s.toml": "[uav\n"}, 2, "s.toml:1:5: malformed TOML"),
     "E231": (["plan", "s.toml"], {"s.toml": "[uv]\n"}, 2, "unknown table [uv] (did you mean 'uav'?)"),
     "E232": (["plan", "s.toml"], {"s.toml": "[uav]\nmax_power_dbm = 30\n"}, 2,

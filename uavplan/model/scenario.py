@@ -36,6 +36,7 @@ import numpy as np
 
 from uavplan.errors import InputError, ScenarioError, read_text_file
 from uavplan.frames import LocalFrame
+from uavplan.model.forecast import grib2_weather
 from uavplan.model.vehicle import check_param_table, load_param_file
 from uavplan.model.weather import ISA_TEMPERATURE_C, Air, wind_from_to_en_m_s
 from uavplan.voyage.ais import parse_utc
@@ -854,7 +855,27 @@ def load_scenario(path: str | Path) -> Scenario:
         except InputError as exc:
             raise ScenarioError(f"{path}: [flight] params_file: {exc}") from None
         scenario = dataclasses.replace(scenario, flight=dataclasses.replace(fl, params=merged, params_file=""))
+    if scenario.weather.grib2:
+        scenario = _with_grib2_weather(scenario, Path(path).parent)
     return scenario
+
+
+def _with_grib2_weather(scenario: Scenario, base_dir: Path) -> Scenario:
+    """``[weather] grib2`` read (relative to the scenario) at the served ship's mid-service position and
+    time, into wind layers and an ISA deviation (:mod:`uavplan.model.forecast`)."""
+    w = scenario.weather
+    file_path = Path(w.grib2) if Path(w.grib2).is_absolute() else base_dir / w.grib2
+    mid = scenario.time.slots // 2
+    ship = scenario.ship_positions_m()[mid]
+    lat, lon, _ = (float(v) for v in scenario.frame.local_to_geodetic(float(ship[0]), float(ship[1]), 0.0))
+    start = scenario.start_unix_s
+    datum = scenario.origin.alt_amsl_m
+    layers, deviation, note = grib2_weather(
+        file_path, lat_deg=lat, lon_deg=lon, t_unix_s=None if start is None else start + 0.5 * scenario.duration_s,
+        alt_band_m=(datum + scenario.uav.altitude_min_m, datum + scenario.uav.altitude_max_m))
+    temperature = {} if w.sea_level_temperature_c != "isa" else {"isa_deviation_c": deviation}
+    return dataclasses.replace(scenario, weather=dataclasses.replace(
+        w, layers=layers, grib2="", source=note, **temperature))
 
 
 def _toml_value(value: Any) -> str:

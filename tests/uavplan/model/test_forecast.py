@@ -1,0 +1,87 @@
+"""GRIB2 winds aloft, written with ecCodes itself and read back through cfgrib: the levels' altitudes
+against the ISA table, bilinear sampling against the field's closed form, and the same plan as the
+equivalent TOML layers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+eccodes = pytest.importorskip("eccodes")
+pytest.importorskip("cfgrib")
+
+from uavplan.model.forecast import grib2_weather  # noqa: E402
+from uavplan.model.scenario import PRESETS, load_scenario, scenario_to_toml  # noqa: E402
+from uavplan.optimise.planner import plan_scenario  # noqa: E402
+
+# ISA: the altitude of standard pressure levels [m] (U.S. Standard Atmosphere 1976 tables)
+ISA_LEVEL_ALT_M = {850: 1457.0, 700: 3012.0, 500: 5574.0}
+TOL_ALT_M = 3.0
+LAT0, LON0, STEP, N = 33.0, -78.0, 1.0, 6
+
+
+def _u(lon):   # the test field: u grows by 2 m/s per degree of longitude eastwards, v by level only
+    return 4.0 + 2.0 * (lon - LON0)
+
+
+def write_grib2(path, levels, v_m_s, t_dev_k):
+    lons = LON0 + STEP * np.arange(N)
+    lats = LAT0 + STEP * np.arange(N)
+    with open(path, "wb") as fh:
+        for k, p in enumerate(levels):
+            isa_t = 288.15 - 0.0065 * ISA_LEVEL_ALT_M[p]
+            fields = {"u": np.tile(_u(lons), (N, 1)), "v": np.full((N, N), v_m_s[k]),
+                      "t": np.full((N, N), isa_t + t_dev_k)}
+            for name, grid in fields.items():
+                h = eccodes.codes_grib_new_from_samples("regular_ll_pl_grib2")
+                for key, val in (("Ni", N), ("Nj", N), ("latitudeOfFirstGridPointInDegrees", lats[-1]),
+                                 ("latitudeOfLastGridPointInDegrees", lats[0]),
+                                 ("longitudeOfFirstGridPointInDegrees", lons[0] % 360.0),
+                                 ("longitudeOfLastGridPointInDegrees", lons[-1] % 360.0),
+                                 ("iDirectionIncrementInDegrees", STEP), ("jDirectionIncrementInDegrees", STEP),
+                                 ("dataDate", 20260601), ("dataTime", 1200), ("typeOfLevel", "isobaricInhPa"),
+                                 ("level", int(p)), ("shortName", name)):
+                    eccodes.codes_set(h, key, val)
+                eccodes.codes_set_values(h, grid[::-1].reshape(-1))    # north to south, as the grid runs
+                eccodes.codes_write(h, fh)
+                eccodes.codes_release(h)
+
+
+def test_levels_altitudes_sampling_and_temperature(tmp_path):
+    path = tmp_path / "f.grib2"
+    write_grib2(path, [850, 700, 500], [0.0, -2.0, -4.0], 10.0)
+    lon = -75.3
+    layers, deviation, note = grib2_weather(path, lat_deg=35.2, lon_deg=lon, t_unix_s=None,
+                                            alt_band_m=(1000.0, 6000.0))
+    assert [round(a) for a, _, _ in layers] == pytest.approx(sorted(ISA_LEVEL_ALT_M.values()), abs=TOL_ALT_M)
+    for (_, e, n), v in zip(layers, [0.0, -2.0, -4.0]):
+        assert e == pytest.approx(_u(lon), abs=1e-4)       # bilinear in a linear field is exact
+        assert n == pytest.approx(v, abs=1e-5)
+    assert deviation == pytest.approx(10.0, abs=0.05)     # ISA + 10 K at every level
+    assert "3 isobaric levels (500-850 hPa)" in note
+
+
+def test_a_grib2_forecast_plans_as_its_toml_layers(tmp_path):
+    path = tmp_path / "f.grib2"
+    write_grib2(path, [850, 700, 500], [1.0, 3.0, 5.0], -5.0)
+    base = PRESETS["paper"]
+    (tmp_path / "g.toml").write_text(scenario_to_toml(base.replace(**{"weather.grib2": "f.grib2"})))
+    from_grib = load_scenario(tmp_path / "g.toml")
+    layers = from_grib.weather.layers
+    assert len(layers) == 3 and from_grib.weather.isa_deviation_c == pytest.approx(-5.0, abs=0.05)
+    toml = base.replace(**{"weather.layers": [{"alt_amsl_m": a, "wind_en_m_s": [e, n]} for a, e, n in layers],
+                           "weather.isa_deviation_c": from_grib.weather.isa_deviation_c})
+    a, b = plan_scenario(from_grib).doc, plan_scenario(toml).doc
+    assert a["min_rate_bps_hz"] == b["min_rate_bps_hz"]
+    assert [s["uav_m"] for s in a["slots"]] == [s["uav_m"] for s in b["slots"]]
+    assert a["weather"]["wind_layers"] == b["weather"]["wind_layers"]
+    assert a["weather"]["source"].startswith("f.grib2: 3 isobaric levels")
+
+
+def test_a_forecast_that_misses_the_service_is_named(tmp_path):
+    from uavplan.errors import ScenarioError
+
+    path = tmp_path / "f.grib2"
+    write_grib2(path, [850, 700, 500], [0.0, 0.0, 0.0], 0.0)
+    with pytest.raises(ScenarioError, match="outside the forecast's area"):
+        grib2_weather(path, lat_deg=50.0, lon_deg=-75.0, t_unix_s=None, alt_band_m=(0.0, 5000.0))
