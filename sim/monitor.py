@@ -13,9 +13,13 @@ A timed waypoint's planned arrival is ``launch + lead + t_plan`` with ``t_plan``
 schedule and ``lead`` = seconds from arming to service start of the same simulator the
 exporter timed the mission with (:func:`uavplan.arduplane.timing.time_to_waypoint_s`).
 
-Arrival.  At each MISSION_ITEM_REACHED of a timed waypoint, the last position sample projected
-along the leg: ``t + (along-track distance left) / ground speed`` — the check's definition (the
-switch time plus the distance left over the ground speed).
+Arrival.  When MISSION_CURRENT (the NAV command in progress, ``AP_Mission::get_current_nav_index``)
+moves on from a timed waypoint — or, earlier, when MISSION_ITEM_REACHED names it — the last
+position sample projected along the leg: ``t + (along-track distance left) / ground speed``, the
+check's definition (the switch time plus the distance left over the ground speed).
+MISSION_ITEM_REACHED alone cannot be trusted: ArduPilot keeps one reached index per channel and
+defers the message, so the DO_CHANGE_SPEED that completes right after a waypoint overwrites it and
+the ground station hears the DO item's seq; MISSION_CURRENT cannot be overwritten.
 
 Required time of arrival (``on_time``).  Every ``control_period_s`` of vehicle time in AUTO after
 the takeoff, until the last timed waypoint: the plan's time *here* — when the calm flight of the
@@ -70,9 +74,9 @@ FLY_CSV_COLUMNS = ["t_vehicle_s", "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "ea
 planned service start), east/north/up in the scenario's local frame [m]."""
 
 AUTO_MODE = 10
-STREAMS = ((33, 5.0), (74, 5.0), (30, 5.0), (42, 1.0), (2, 1.0))
-"""SET_MESSAGE_INTERVAL requests: GLOBAL_POSITION_INT, VFR_HUD, ATTITUDE at 5 Hz, MISSION_CURRENT and
-SYSTEM_TIME at 1 Hz (the shared SITL flights were logged at 5 Hz)."""
+STREAMS = ((33, 5.0), (74, 5.0), (30, 5.0), (42, 5.0), (2, 1.0))
+"""SET_MESSAGE_INTERVAL requests: GLOBAL_POSITION_INT, VFR_HUD, ATTITUDE and MISSION_CURRENT (whose
+transitions time the arrivals) at 5 Hz, SYSTEM_TIME at 1 Hz (the shared SITL flights were logged at 5 Hz)."""
 RTL_MODE = 11
 MAV_RESULT = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED", 5: "IN_PROGRESS"}
 
@@ -244,9 +248,13 @@ class FlightMonitor:
                 self._last_cmd = None
                 self._note(f"the vehicle refused the airspeed command ({MAV_RESULT.get(msg.result, msg.result)})")
         elif kind == "MISSION_CURRENT":
+            if self.v.seq is not None and msg.seq != self.v.seq and self.v.seq in self.nav_index \
+                    and msg.seq in self.nav_index and self.nav_index[msg.seq] > self.nav_index[self.v.seq]:
+                self._on_reached(self.v.seq)      # the NAV command in progress moved on: its waypoint is reached
             self.v.seq = msg.seq
         elif kind == "MISSION_ITEM_REACHED":
-            self._on_reached(msg.seq)
+            if msg.seq in self.nav_index:         # a hint, when it names a NAV item (not overwritten by a DO)
+                self._on_reached(msg.seq)
         elif kind == "STATUSTEXT":
             text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
             self.say(f"vehicle: {text.rstrip(chr(0))}")
@@ -313,7 +321,7 @@ class FlightMonitor:
 
     # -- events --------------------------------------------------------------------------
     def _on_reached(self, seq: int) -> None:
-        if seq == self._last_reached:
+        if seq == self._last_reached or seq in self.arrivals:
             return
         self._last_reached = seq
         self._last_cmd = None           # the mission's DO_CHANGE_SPEED after this waypoint replaces ours

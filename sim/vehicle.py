@@ -164,12 +164,26 @@ class SimVehicle:
             return
         if done:
             seq = f.current_seq
-            self._send(self.mav.mission_item_reached_send, seq)
+            self._send(self.mav.mission_item_reached_send, self._reached_index(seq))
             f.complete()
             if not f.active:
                 f.loiter()
                 self._statustext(6, f"Mission: {seq} complete; loitering")
             self._send_mission_current()
+
+    def _reached_index(self, nav_seq: int) -> int:
+        """The seq MISSION_ITEM_REACHED carries when NAV item ``nav_seq`` completes, as ArduPilot sends it:
+        ``GCS::send_mission_item_reached_message`` keeps *one* index per channel and defers the message,
+        and ``Plane::verify_command_callback`` calls it for every completed command — so the DO items
+        that run (and complete at once) right after the waypoint overwrite it: the ground station hears
+        the last of them, e.g. the leg's DO_CHANGE_SPEED, not the waypoint."""
+        rows = self.protocol.mission
+        last = nav_seq
+        k = nav_seq + 1
+        while 0 < k < len(rows) and not is_nav_command(int(rows[k][1])):
+            last = k
+            k += 1
+        return last
 
     # -- state changes ---------------------------------------------------------------------
     def _build_flight(self) -> str | None:

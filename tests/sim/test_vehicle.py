@@ -142,7 +142,11 @@ def test_uavplan_upload_to_sim_vehicle_and_its_track_matches_the_check(small, tm
     ref = np.column_stack([np.interp(got[:, 0], track.t_s, track.pos_local_m[:, k]) for k in range(3)])
     dist = np.linalg.norm(got[:, 1:] - ref, axis=1)
     assert float(np.mean(dist)) < 30.0, float(np.mean(dist))
-    assert reached[:3] == [1, 3, 5]          # takeoff, then the waypoints in order (DO items are not reached)
+    # ArduPilot's one reached index per channel, overwritten by the DO_CHANGE_SPEED that completes right
+    # after each NAV item (GCS::send_mission_item_reached_message, Plane::verify_command_callback): the
+    # ground station hears the DO items' seqs 2, 4, 6 for the takeoff (1) and the waypoints 3 and 5
+    kinds = {k: int(it.command) for k, it in enumerate(mission.wire_items())}
+    assert reached[:3] == [2, 4, 6] and all(kinds[s] == 178 for s in reached[:3]), reached
 
 
 def test_mavsdk_client_uploads_arms_starts_and_follows(small):
