@@ -352,3 +352,38 @@ def test_wind_message_as_arduplane_sends_it_and_plan_wind_from(small, tmp_path, 
     weather = json.loads((out / "result.json").read_text())["scenario"]["weather"]
     assert weather["wind_en_m_s"] == pytest.approx([4.0, -3.0], abs=1e-3)
     assert weather["source"].startswith("vehicle 1 WIND via udpin:")
+
+
+def test_upload_and_fly_refuse_a_mission_planned_for_another_vehicle(small_plan, tmp_path, capsys):
+    """sim-vehicle serving another airframe than the plan's (a lower AIRSPEED_MAX, a weaker climb): upload
+    and fly read its parameters first and refuse, naming each difference and the airspeed commands it
+    would refuse; --force goes on."""
+    from uavplan.model.vehicle import AutopilotParams
+
+    example, plan_dir = small_plan
+    sc = load_scenario(example)
+    planned = params_for(sc)
+    other = AutopilotParams(**{**planned.as_dict(), "AIRSPEED_MAX": 20.0, "TECS_CLMB_MAX": 3.0})
+    port = free_udp_port()
+    vehicle = SimVehicle(f"udpout:127.0.0.1:{port}", other, home=_home(sc)[1], speedup=SPEEDUP)
+    thread = threading.Thread(target=vehicle.run, daemon=True)
+    thread.start()
+    url = f"udpin:127.0.0.1:{port}"
+    try:
+        differing = ["AIRSPEED_MAX", "TECS_CLMB_MAX"]
+        assert main(["upload", str(plan_dir / "mission.plan"), "--connect", url]) == 2   # result.json beside it
+        err = capsys.readouterr().err
+        assert "the vehicle will not fly this mission as planned" in err and "--force" in err
+        for name in differing:
+            assert f"{name}: the plan was made for {getattr(planned, name):g}, the vehicle has" in err, (name, err)
+        assert "airspeed commands are outside the vehicle's AIRSPEED_MIN/MAX" in err        # legs up to 23 m/s
+        assert len(vehicle.protocol.mission) <= 1                            # nothing was uploaded
+        assert main(["fly", str(plan_dir / "mission.plan"), "--scenario", str(example), "--connect", url, "--arm",
+                     "--out", str(tmp_path / "f")]) == 2
+        assert "the vehicle will not fly this mission as planned" in capsys.readouterr().err
+        assert main(["upload", str(plan_dir / "mission.plan"), "--connect", url, "--force", "--json"]) == 0
+        report = json.loads(capsys.readouterr().out)
+        assert report["vehicle_check"]["checked"] and report["vehicle_check"]["differences"]
+    finally:
+        vehicle.stop()
+        thread.join(5.0)

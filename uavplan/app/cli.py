@@ -151,6 +151,10 @@ def _add_export(sub) -> None:
 def _add_upload(sub) -> None:
     p = sub.add_parser("upload", help="upload a mission to an autopilot over MAVLink and verify it by read-back")
     p.add_argument("mission", type=_path, help="mission.plan or mission.waypoints")
+    p.add_argument("--scenario", type=_path, help="the scenario or result.json the mission was planned for: its "
+                   "vehicle parameters are checked against the vehicle's (default: a result.json beside the mission)")
+    p.add_argument("--force", action="store_true", help="upload even when the vehicle's parameters differ from the "
+                   "plan's or it would refuse the mission's airspeed commands")
     _link_options(p)
 
 
@@ -164,7 +168,8 @@ def _add_fly(sub) -> None:
                    help="power_schedule.csv: the planned waypoint times and power (default: the one beside the mission)")
     p.add_argument("--out", type=_path, default=Path("uavplan-fly"), help="output directory for fly.csv, fly.json, "
                    "fly.png (default: %(default)s)")
-    p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
+    p.add_argument("--force", action="store_true", help="write into a non-empty output directory, and fly even "
+                   "when the vehicle's parameters differ from the plan's")
     p.add_argument("--arm", action="store_true", help="set AUTO and arm at the planned launch (SITL, tests); "
                    "without it the pilot arms in AUTO and the launch time is taken from the arming")
     p.add_argument("--on-time", action="store_true", help="keep the timed waypoints on time with DO_CHANGE_SPEED "

@@ -15,8 +15,10 @@ from tqdm import tqdm
 from mission_io.link import MavLink, load_signing_key
 from mission_io.schedule import read_schedule
 from mission_io.transfer import TransferSettings
+from mission_io.vehicle_params import check_vehicle_fits
 from sim.check import CheckOptions
 from sim.monitor import read_fly_log
+from uavplan.arduplane.mission import MAV_CMD
 from uavplan.errors import InputError
 from uavplan.model.scenario import load_scenario
 from uavplan.model.vehicle import load_param_file, params_for, parse_param_overrides
@@ -24,7 +26,7 @@ from uavplan.optimise.result import read_result
 from uavplan.voyage.ais import parse_utc
 
 __all__ = ["vehicle_params", "launch_heading", "check_options", "flown_track", "wind", "open_link", "export_options",
-           "schedule_of", "check_output_file", "scenario_or_result", "parse_home", "parse_utc_option", "progress_bar"]
+           "schedule_of", "planned_params", "vehicle_check", "check_output_file", "scenario_or_result", "parse_home", "parse_utc_option", "progress_bar"]
 
 MAX_WIND_M_S = 100.0
 
@@ -106,6 +108,32 @@ def schedule_of(args):
     if path is None and (args.mission.parent / "power_schedule.csv").exists():
         path = args.mission.parent / "power_schedule.csv"
     return path, (read_schedule(path) if path else None)
+
+
+def planned_params(args):
+    """The vehicle parameters the mission was planned for: ``--scenario`` (a TOML or the plan's
+    result.json), else a result.json beside the mission; None when neither says."""
+    source = getattr(args, "scenario", None)
+    if source is None and (args.mission.parent / "result.json").exists():
+        source = args.mission.parent / "result.json"
+    if source is None:
+        return None
+    if Path(source).suffix.lower() == ".json":
+        result = read_result(source)
+        return result.params or params_for(result.scenario)
+    return params_for(load_scenario(source))
+
+
+def vehicle_check(args, link, wait_s: float, mission, planned) -> dict:
+    """The vehicle's parameters against the plan's (:func:`mission_io.vehicle_params.check_vehicle_fits`),
+    before anything is uploaded; skipped for a mission without speed commands and no known plan."""
+    has_speeds = any(it.command == MAV_CMD["DO_CHANGE_SPEED"] for it in mission.items)
+    if planned is None and not has_speeds:
+        return {"checked": False, "differences": []}
+    target = link.wait_autopilot(timeout_s=wait_s, target_system=args.target_system,
+                                 target_component=args.target_component)
+    return check_vehicle_fits(link, target, mission, planned, force=getattr(args, "force", False),
+                              say=lambda text: print(text, file=sys.stderr))
 
 
 def check_output_file(path: Path, force: bool) -> None:

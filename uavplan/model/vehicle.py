@@ -106,7 +106,7 @@ class AutopilotParams:
         return min(max(eas_m_s, self.AIRSPEED_MIN), self.AIRSPEED_MAX)
 
 # Older ArduPilot names: name -> (new name, scale to the new unit)
-_ALIASES = {
+PARAM_ALIASES = {
     "ARSPD_FBW_MIN": ("AIRSPEED_MIN", 1.0), "ARSPD_FBW_MAX": ("AIRSPEED_MAX", 1.0),
     "TRIM_ARSPD_CM": ("AIRSPEED_CRUISE", 0.01), "LIM_ROLL_CD": ("ROLL_LIMIT_DEG", 0.01),
     "LIM_PITCH_MAX": ("PTCH_LIM_MAX_DEG", 0.01), "LIM_PITCH_MIN": ("PTCH_LIM_MIN_DEG", 0.01),
@@ -121,8 +121,8 @@ def canonical_param(name: str, value: float) -> tuple[str, float] | None:
     name = name.upper()
     if name in PARAM_NAMES:
         return name, value
-    if name in _ALIASES:
-        new, scale = _ALIASES[name]
+    if name in PARAM_ALIASES:
+        new, scale = PARAM_ALIASES[name]
         return new, value * scale
     return None
 
@@ -155,7 +155,7 @@ def load_param_file(path: str | Path) -> dict[str, float]:
 
 
 def _unknown(name: str, where: str) -> InputError:
-    hint = difflib.get_close_matches(name, sorted(PARAM_NAMES | set(_ALIASES)), n=1)
+    hint = difflib.get_close_matches(name, sorted(PARAM_NAMES | set(PARAM_ALIASES)), n=1)
     extra = f" (did you mean {hint[0]}?)" if hint else f"; known: {', '.join(sorted(PARAM_NAMES))}"
     return InputError(f"{where} {name}: not a parameter the autopilot model uses{extra}")
 

@@ -14,6 +14,7 @@ from uavplan.app.options import (
     parse_utc_option,
     scenario_or_result,
     schedule_of,
+    vehicle_check,
     vehicle_params,
 )
 from uavplan.app.plots import plot_fly
@@ -44,6 +45,11 @@ def run(args) -> int:
     mission_points_local(mission, scenario.frame)
     check_output_dir(args.out, force=args.force)
     link, settings, wait_s = open_link(args)
+    try:
+        vehicle_check(args, link, wait_s, mission, params)
+    except BaseException:
+        link.close()
+        raise
     say = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else \
         (lambda text: print(text, flush=True))
     try:

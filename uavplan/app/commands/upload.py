@@ -7,7 +7,7 @@ import sys
 from tqdm import tqdm
 
 from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
-from uavplan.app.options import open_link
+from uavplan.app.options import open_link, planned_params, vehicle_check
 from uavplan.output import dump_json
 
 
@@ -22,8 +22,10 @@ def run(args) -> int:
         bar.refresh()
 
     try:
+        fit = vehicle_check(args, link, wait_s, mission, planned_params(args))
         report = upload_and_verify(mission, link, settings=settings, wait_s=wait_s, target_system=args.target_system,
                                    target_component=args.target_component, progress=bar.update, on_total=set_total)
+        report["vehicle_check"] = fit
     finally:
         bar.close()
         link.close()
