@@ -252,7 +252,7 @@ def _fly(mission: Mission, scenario: Scenario, params: AutopilotParams, schedule
     # waypoint (the exporter's own timing, from the same model).
     lead = _planned_lead_s(mission, frame, params, planned_of_seq, track, options, forecast, air)
     if flown is not None:
-        track = _shifted(flown, lead)
+        track = _shifted(flown, lead if flown.clock == "mission" else 0.0)
         notes.append(f"the flight judged is the recorded one ({flown.notes[0] if flown.notes else 'a log'}), on the "
                      "plan's clock; feasibility statistics from its samples")
     _, items = mission_points_local(mission, frame)

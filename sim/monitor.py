@@ -632,6 +632,15 @@ def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: Autopi
             raw = [r for r in reader if r["armed"] == "1" and r["t_s"] not in ("", None)]
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"--flown {path}: cannot read it ({exc})") from None
+    return flown_track_from_rows(raw, mission, frame, params, air, str(path))
+
+
+def flown_track_from_rows(raw: list[dict], mission: Mission, frame: LocalFrame, params: AutopilotParams,
+                          air: Air | None, source: str) -> FlownTrack:
+    """Recorded rows (``t_s``, ``east_m``, ``north_m``, ``up_m``, ``eas_m_s``, ``seq`` — the NAV command in
+    progress — ``roll_deg``, ``heading_deg``, ``vz_up_m_s``, ``groundspeed_m_s``; armed only) as a flown
+    track: the waypoint events the check judges, and the feasibility statistics."""
+    path = source
 
     def num(r, k, default=0.0):
         v = r.get(k)

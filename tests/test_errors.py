@@ -69,6 +69,12 @@ CASES = {
     "E228": (["export", "r.json", "--format", "plan", "-o", "nope/m.plan"], {"r.json": "@result"}, 2,
              "does not exist"),
     # ---- exit 2: scenario files
+    "E286": (["check", "m.waypoints", "--scenario", "s.toml", "--flown", "f.tlog"],
+             {"m.waypoints": PLAN_WPL, "s.toml": "", "f.tlog": b""}, 2,
+             "--flown f.tlog: the log never arms; give --launch-utc or --start-utc"),
+    "E287": (["check", "m.waypoints", "--scenario", "s.toml", "--flown", "f.tlog", "--launch-utc", "2026-06-01T12:00:00Z"],
+             {"m.waypoints": PLAN_WPL, "s.toml": "", "f.tlog": b""}, 2,
+             "--flown f.tlog: the log has no UTC (SYSTEM_TIME / GPS time) to put it on the plan's clock"),
     "E267": (["plan", "s.toml"], {"s.toml": "[weather]\nwind_speed_m_s = 5\nwind_en_m_s = [3, 1]\n"}, 2,
              "[weather] wind_en_m_s = (3.0, 1.0): give the wind as wind_speed_m_s + wind_from_deg or as wind_en_m_s, "
              "not both"),

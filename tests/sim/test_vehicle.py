@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 import threading
 import time
 
 import numpy as np
 import pytest
 
+from mission_io.schedule import read_schedule
 from mission_io.vehicle_io import read_mission_file
 from sim.vehicle import PLANE_MODES, SimVehicle
 from uavplan.app.cli import main
@@ -387,3 +389,52 @@ def test_upload_and_fly_refuse_a_mission_planned_for_another_vehicle(small_plan,
     finally:
         vehicle.stop()
         thread.join(5.0)
+
+
+def test_check_judges_a_telemetry_log_a_ground_station_recorded(small_plan, tmp_path, capsys):
+    """A .tlog recorded by a pymavlink ground station (as MAVProxy records one) while sim-vehicle flies
+    the plan: check --flown judges it on the plan's clock from the arming in the log, every timed
+    waypoint reached on time, the same verdict as the simulated check of the mission."""
+    from mission_io.link import MavLink
+    from mission_io.transfer import TransferSettings
+    from mission_io.vehicle_io import upload_and_verify
+
+    example, plan_dir = small_plan
+    sc = load_scenario(example)
+    mission = read_mission_file(plan_dir / "mission.plan")
+    served = Served(sc, speedup=SPEEDUP)
+    tlog = tmp_path / "flight.tlog"
+    try:
+        link = MavLink(f"udpin:127.0.0.1:{served.port}")
+        fh = open(tlog, "wb")
+        post = link.conn.post_message
+
+        def record(msg):        # a tlog: each message's bytes after an 8-byte big-endian UNIX time [us]
+            fh.write(struct.pack(">Q", int(time.time() * 1e6)) + msg.get_msgbuf())
+            post(msg)
+
+        link.conn.post_message = record
+        try:
+            upload_and_verify(mission, link, settings=TransferSettings(), wait_s=5.0)
+            link.mav.command_long_send(1, 1, 511, 0, 42, 2e5, 0, 0, 0, 0, 0)      # MISSION_CURRENT at 5 Hz
+            link.mav.command_long_send(1, 1, 176, 0, 1, PLANE_MODES["AUTO"], 0, 0, 0, 0, 0)
+            link.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+            last_timed = int(max(r.seq for r in read_schedule(plan_dir / "power_schedule.csv")))
+            deadline = time.monotonic() + 900.0 / SPEEDUP
+            while time.monotonic() < deadline:
+                msg = link.recv(["MISSION_CURRENT"], 0.5)
+                if msg is not None and msg.seq > last_timed + 1:
+                    break
+        finally:
+            fh.close()
+            link.close()
+    finally:
+        served.stop()
+    assert main(["check", str(plan_dir / "mission.plan"), "--scenario", str(example), "--flown", str(tlog),
+                 "--out", str(tmp_path / "chk")]) == 0, capsys.readouterr().err
+    doc = json.loads((tmp_path / "chk" / "check.json").read_text())
+    timed = [w for w in doc["waypoints"] if w["planned_t_s"] is not None]
+    assert len(timed) == sc.time.slots + 1 and all(w["error_s"] is not None for w in timed)
+    assert max(abs(w["error_s"]) for w in timed) < 2.0, [w["error_s"] for w in timed]
+    assert doc["verdict"] == "PASS" and doc["min_rate_flown_bps_hz"] >= doc["min_rate_planned_bps_hz"] - 0.05
+    assert any("flight.tlog" in n for n in doc["notes"])

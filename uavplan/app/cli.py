@@ -130,8 +130,12 @@ def _add_check(sub) -> None:
                    help="the scenario TOML the mission was planned for (or its result.json)")
     p.add_argument("--power-schedule", type=_path, metavar="CSV",
                    help="power_schedule.csv (default: the one beside the mission, if any)")
-    p.add_argument("--flown", type=_path, metavar="FLY_CSV",
-                   help="judge a recorded flight instead of simulating one: fly.csv written by 'uavplan fly'")
+    p.add_argument("--flown", type=_path, metavar="LOG",
+                   help="judge a recorded flight instead of simulating one: fly.csv written by 'uavplan fly', a "
+                   "telemetry log (.tlog, as QGroundControl and MAVProxy record) or a dataflash log (.bin)")
+    p.add_argument("--launch-utc", metavar="ISO", help="with a .tlog/.bin: the planned launch in UTC (default: the "
+                   "arming in the log)")
+    p.add_argument("--start-utc", metavar="ISO", help="with a .tlog/.bin: the planned service start in UTC instead")
     p.add_argument("--out", type=_path, default=Path("uavplan-check"), help="output directory (default: %(default)s)")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
     _check_options(p)

@@ -17,6 +17,7 @@ from mission_io.schedule import read_schedule
 from mission_io.transfer import TransferSettings
 from mission_io.vehicle_params import check_vehicle_fits
 from sim.check import CheckOptions
+from sim.flight_log import LOG_SUFFIXES, read_flight_log
 from sim.monitor import read_fly_log
 from uavplan.arduplane.mission import MAV_CMD
 from uavplan.errors import InputError
@@ -57,9 +58,18 @@ def check_options(scenario, args) -> CheckOptions:
 
 
 def flown_track(mission, scenario, args, params):
-    """``--flown FLY_CSV`` as the check's flown track, or None to simulate the flight."""
+    """``--flown LOG`` as the check's flown track — ``uavplan fly``'s fly.csv (on the plan's clock), a
+    telemetry log (.tlog) or a dataflash log (.bin) put on it by ``--launch-utc`` / ``--start-utc`` (else
+    the log's arming is the launch) — or None to simulate the flight."""
     if getattr(args, "flown", None) is None:
         return None
+    launch = parse_utc_option("--launch-utc", getattr(args, "launch_utc", None))
+    start = parse_utc_option("--start-utc", getattr(args, "start_utc", None))
+    if launch is not None and start is not None:
+        raise InputError("--launch-utc and --start-utc: give one of them (the other follows from the plan's lead)")
+    if Path(args.flown).suffix.lower() in LOG_SUFFIXES:
+        return read_flight_log(args.flown, mission, scenario.frame, params, scenario.weather.air(),
+                               launch_utc_s=launch, start_utc_s=start)
     return read_fly_log(args.flown, mission, scenario.frame, params, scenario.weather.air())
 
 

@@ -114,6 +114,7 @@ class FlownTrack:
     steps: int = 0
     notes: list[str] = field(default_factory=list)
     nav_started_t_s: dict[int, float] = field(default_factory=dict)
+    clock: str = "mission"     # a recorded track's times: "mission" (0 = service start) or "launch" (0 = launch)
 
 
 def _item_local(item: MissionItem, frame: LocalFrame, home_z_m: float, seq: int) -> tuple[float, float, float]:

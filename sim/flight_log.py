@@ -1,0 +1,165 @@
+"""Flight logs a user already has, as the check's flown track: telemetry logs and ArduPilot dataflash logs.
+
+* ``.tlog`` — what QGroundControl and MAVProxy record: every MAVLink message with a timestamp.
+  Read with pymavlink; the clock is the vehicle's (``time_boot_ms``), UTC through its SYSTEM_TIME:
+  GLOBAL_POSITION_INT (position, velocity), VFR_HUD (the airspeed, EAS), ATTITUDE (roll, yaw),
+  MISSION_CURRENT (the NAV command in progress), HEARTBEAT (armed).
+* ``.bin`` — the autopilot's own dataflash log, read with pymavlink's DFReader: POS (position AMSL),
+  GPS (ground speed, course, vertical speed; its week/ms give UTC), ATT (roll, yaw), ARSP or CTUN
+  (the airspeed), CMD (every mission command as it starts: the NAV ones give the command in
+  progress), ARM / EV (armed).
+
+The clock of the plan: the log's times are taken from ``launch_utc_s`` (the planned launch) or
+``start_utc_s`` (the planned service start) when given, else from the arming in the log; the
+check then judges the flight exactly as it judges ``uavplan fly``'s ``fly.csv``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mission_io.link  # noqa: F401  (MAVLink 2 selected before pymavlink loads, process-wide)
+from pymavlink import mavutil
+
+from sim.monitor import flown_track_from_rows
+from uavplan.arduplane.flight import FlownTrack
+from uavplan.arduplane.mission import Mission, is_nav_command
+from uavplan.errors import InputError
+from uavplan.frames import LocalFrame
+from uavplan.model.vehicle import AutopilotParams
+from uavplan.model.weather import Air
+
+__all__ = ["LOG_SUFFIXES", "read_flight_log"]
+
+LOG_SUFFIXES = (".tlog", ".bin")
+GPS_EPOCH_UNIX_S = 315964800.0
+GPS_LEAP_S = 18.0       # GPS - UTC since 2017
+
+
+def _mavlink_log(path: Path):
+    try:
+        return mavutil.mavlink_connection(str(path), robust_parsing=True)
+    except Exception as exc:  # noqa: BLE001 - pymavlink raises many kinds on a damaged file
+        raise InputError(f"--flown {path}: cannot read it as a MAVLink log ({type(exc).__name__}: {exc})") from None
+
+
+def _tlog_rows(path: Path, frame: LocalFrame) -> tuple[list[dict], float | None, float | None]:
+    """(rows on the vehicle clock [s], UTC - vehicle clock [s] or None, the arming time or None)."""
+    log = _mavlink_log(path)
+    try:
+        return _tlog_messages(log, frame)
+    finally:
+        log.close()
+
+
+def _tlog_messages(log, frame: LocalFrame) -> tuple[list[dict], float | None, float | None]:
+    rows, utc_offset, armed_t, last = [], None, None, {}
+    types = ["GLOBAL_POSITION_INT", "VFR_HUD", "ATTITUDE", "MISSION_CURRENT", "HEARTBEAT", "SYSTEM_TIME"]
+    t_now = None
+    while True:
+        msg = log.recv_match(type=types, blocking=False)
+        if msg is None:
+            break
+        kind = msg.get_type()
+        if kind == "SYSTEM_TIME" and msg.time_unix_usec > 0:
+            utc_offset = msg.time_unix_usec / 1e6 - msg.time_boot_ms / 1000.0
+        elif kind == "HEARTBEAT" and msg.autopilot != 8 and msg.type != 6:     # the vehicle, not a GCS
+            armed = bool(msg.base_mode & 128)
+            if armed and armed_t is None and t_now is not None:
+                armed_t = t_now
+            last["armed"] = armed
+        elif kind == "VFR_HUD":
+            last["eas"] = float(msg.airspeed)
+        elif kind == "ATTITUDE":
+            last["roll"], last["yaw"] = math.degrees(msg.roll), math.degrees(msg.yaw) % 360.0
+            t_now = msg.time_boot_ms / 1000.0
+        elif kind == "MISSION_CURRENT":
+            last["seq"] = int(msg.seq)
+        elif kind == "GLOBAL_POSITION_INT":
+            t_now = msg.time_boot_ms / 1000.0
+            e, n, u = frame.geodetic_to_local(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)
+            rows.append({"t": t_now, "east_m": float(e), "north_m": float(n), "up_m": float(u),
+                         "eas_m_s": last.get("eas", 0.0), "seq": last.get("seq", -1),
+                         "armed": last.get("armed", False), "roll_deg": last.get("roll", 0.0),
+                         "heading_deg": last.get("yaw", (msg.hdg / 100.0) if msg.hdg != 65535 else 0.0),
+                         "vz_up_m_s": -msg.vz / 100.0, "groundspeed_m_s": math.hypot(msg.vx, msg.vy) / 100.0})
+    return rows, utc_offset, armed_t
+
+
+def _bin_rows(path: Path, frame: LocalFrame, mission: Mission) -> tuple[list[dict], float | None, float | None]:
+    log = _mavlink_log(path)
+    try:
+        return _bin_messages(log, frame, mission)
+    finally:
+        log.close()
+
+
+def _bin_messages(log, frame: LocalFrame, mission: Mission) -> tuple[list[dict], float | None, float | None]:
+    rows, utc_offset, armed_t, last = [], None, None, {}
+    nav_seqs = {seq for seq, it in enumerate(mission.wire_items()) if is_nav_command(it.command)}
+    while True:
+        msg = log.recv_match(type=["POS", "GPS", "ATT", "ARSP", "CTUN", "CMD", "ARM", "EV"], blocking=False)
+        if msg is None:
+            break
+        kind = msg.get_type()
+        t = msg.TimeUS / 1e6
+        if kind == "GPS":
+            if getattr(msg, "GWk", 0) and utc_offset is None:
+                gps_s = GPS_EPOCH_UNIX_S + msg.GWk * 7 * 86400.0 + msg.GMS / 1000.0 - GPS_LEAP_S
+                utc_offset = gps_s - t
+            last["gs"], last["vz"] = float(msg.Spd), -float(getattr(msg, "VZ", 0.0))
+        elif kind == "ATT":
+            last["roll"], last["yaw"] = float(msg.Roll), float(msg.Yaw) % 360.0
+        elif kind == "ARSP" and getattr(msg, "I", 0) == 0:
+            last["eas"] = float(msg.Airspeed)
+        elif kind == "CTUN" and "eas" not in last and hasattr(msg, "As"):
+            last["eas_ctun"] = float(msg.As)
+        elif kind == "CMD" and int(msg.CNum) in nav_seqs:
+            last["seq"] = int(msg.CNum)
+        elif kind == "ARM":
+            if int(msg.ArmState) and armed_t is None:
+                armed_t = t
+            last["armed"] = bool(int(msg.ArmState))
+        elif kind == "EV":
+            if int(msg.Id) == 10 and armed_t is None:            # ARMED
+                armed_t, last["armed"] = t, True
+            elif int(msg.Id) == 11:                              # DISARMED
+                last["armed"] = False
+        elif kind == "POS":
+            e, n, u = frame.geodetic_to_local(float(msg.Lat), float(msg.Lng), float(msg.Alt))
+            rows.append({"t": t, "east_m": float(e), "north_m": float(n), "up_m": float(u),
+                         "eas_m_s": last.get("eas", last.get("eas_ctun", 0.0)), "seq": last.get("seq", -1),
+                         "armed": last.get("armed", False), "roll_deg": last.get("roll", 0.0),
+                         "heading_deg": last.get("yaw", 0.0), "vz_up_m_s": last.get("vz", 0.0),
+                         "groundspeed_m_s": last.get("gs", 0.0)})
+    return rows, utc_offset, armed_t
+
+
+def read_flight_log(path: Path, mission: Mission, frame: LocalFrame, params: AutopilotParams, air: Air | None, *,
+                    launch_utc_s: float | None = None, start_utc_s: float | None = None) -> FlownTrack:
+    """A ``.tlog`` or ``.bin`` as the check's flown track (see the module docstring)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in LOG_SUFFIXES:
+        raise InputError(f"--flown {path}: expected fly.csv, a telemetry log (.tlog) or a dataflash log (.bin)")
+    if not path.is_file():
+        raise InputError(f"--flown {path}: file not found")
+    rows, utc_offset, armed_t = (_tlog_rows(path, frame) if suffix == ".tlog" else _bin_rows(path, frame, mission))
+    if (launch_utc_s is not None or start_utc_s is not None) and utc_offset is None:
+        raise InputError(f"--flown {path}: the log has no UTC (SYSTEM_TIME / GPS time) to put it on the plan's clock; "
+                         "drop --launch-utc/--start-utc to take the launch from the arming in the log")
+    if start_utc_s is not None:
+        origin, clock = start_utc_s - utc_offset, "mission"
+    elif launch_utc_s is not None:
+        origin, clock = launch_utc_s - utc_offset, "launch"
+    elif armed_t is not None:
+        origin, clock = armed_t, "launch"
+    else:
+        raise InputError(f"--flown {path}: the log never arms; give --launch-utc or --start-utc")
+    for r in rows:
+        r["t_s"] = r["t"] - origin
+        r["armed"] = "1" if r["armed"] else "0"
+    track = flown_track_from_rows([r for r in rows if r["armed"] == "1"], mission, frame, params, air, str(path))
+    track.clock = clock
+    return track
