@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+import struct
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -193,7 +194,24 @@ class MavLink:
         except ValueError as exc:
             raise UploadError(f"{self.url}: cannot open the connection: {exc}") from None
 
+    def record(self, path) -> None:
+        """Record every message received from now on into a telemetry log (``.tlog``, as MAVProxy and
+        QGroundControl write one: each message's bytes after its 8-byte big-endian UNIX time in us)."""
+        self._tlog = open(path, "wb")
+        post = self.conn.post_message
+
+        def record_and_post(msg):
+            if msg.get_type() != "BAD_DATA":
+                self._tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + msg.get_msgbuf())
+            post(msg)
+
+        self.conn.post_message = record_and_post
+
     def close(self) -> None:
+        tlog = getattr(self, "_tlog", None)
+        if tlog is not None:
+            tlog.close()
+            self._tlog = None
         try:
             self.conn.close()
         except OSError:

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import shutil
 import sys
+import tempfile
+from pathlib import Path
 
 from mission_io.transfer import compare_missions, download_mission
 from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
@@ -45,10 +48,13 @@ def run(args) -> int:
     mission_points_local(mission, scenario.frame)
     check_output_dir(args.out, force=args.force)
     link, settings, wait_s = open_link(args)
+    tlog = Path(tempfile.mkstemp(prefix="uavplan-fly-", suffix=".tlog")[1])
+    link.record(tlog)                  # fly.tlog: the telemetry log of the whole session, as MAVProxy keeps one
     try:
         vehicle_check(args, link, wait_s, mission, params)
     except BaseException:
         link.close()
+        tlog.unlink(missing_ok=True)
         raise
     say = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else \
         (lambda text: print(text, flush=True))
@@ -75,12 +81,16 @@ def run(args) -> int:
         except KeyboardInterrupt:
             doc = monitor.report(0.0 if monitor.t_arm_s is None else monitor.t_arm_s - (monitor.t_launch_s or 0.0))
             doc["status"] = "interrupted"
-    finally:
+    except BaseException:
         link.close()
+        tlog.unlink(missing_ok=True)
+        raise
+    link.close()
     inputs = [args.mission, args.scenario] + ([sched_path] if sched_path else [])
     with staged_output(args.out, force=args.force, command="fly", inputs=inputs) as stage:
         monitor.write_log(stage)
         plot_fly(stage / "fly.png", monitor)
+        shutil.move(str(tlog), str(stage / "fly.tlog"))
     if args.json:
         print(dump_json(doc), file=args.stdout)
     else:
@@ -90,5 +100,5 @@ def run(args) -> int:
               + ("" if doc["max_abs_error_from_4th_s"] is None else
                  f", from the 4th on {doc['max_abs_error_from_4th_s']:.1f} s")
               + f"; {len(doc['speed_commands'])} airspeed commands")
-        print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}")
+        print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}, {args.out / 'fly.tlog'}")
     return 0
