@@ -64,6 +64,7 @@ from uavplan.model.channel import link_model
 from uavplan.model.vehicle import AutopilotParams
 from uavplan.model.weather import Air
 from uavplan.output import dump_json
+from uavplan.voyage.tracks import datetime_text
 
 __all__ = ["FlyOptions", "FlightMonitor", "AUTO_MODE", "FLY_CSV_COLUMNS", "read_fly_log"]
 
@@ -592,7 +593,10 @@ class FlightMonitor:
     def report(self, late_s: float) -> dict:
         errs = [a["error_s"] for a in sorted(self.arrivals.values(), key=lambda a: a["index"])]
         from4 = [abs(e) for e in errs[3:]]
+        launch_utc = (None if self.t_launch_s is None or self.v.utc_offset_s is None else
+                      datetime_text(self.t_launch_s + self.v.utc_offset_s, millis=True))
         return {"status": "ok", "launch_late_s": round(late_s, 3), "launch_lead_s": round(self.lead_s, 3),
+                "planned_launch_utc": launch_utc,
                 "on_time": self.opt.on_time, "timed_waypoints": len(self.timed), "reached": len(self.arrivals),
                 "max_abs_error_s": round(max(map(abs, errs)), 3) if errs else None,
                 "max_abs_error_from_4th_s": round(max(from4), 3) if from4 else None,
