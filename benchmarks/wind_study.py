@@ -53,6 +53,9 @@ def plan_point(name: str, speed_m_s: float, from_deg: float, error_m_s: float) -
     except InfeasibleError as exc:
         row.update(status="infeasible", message=str(exc)[:120], plan_s=time.perf_counter() - t0)
         return row
+    except Exception as exc:  # noqa: BLE001 - a study reports a point that breaks, it does not stop
+        row.update(status="error", message=f"{type(exc).__name__}: {exc}"[:160], plan_s=time.perf_counter() - t0)
+        return row
     row["plan_s"] = time.perf_counter() - t0
     doc = run.outcome.doc
     row.update(status="ok", guaranteed_bps_hz=doc["min_rate_bps_hz"])

@@ -25,7 +25,7 @@ Required time of arrival (``on_time``).  Every ``control_period_s`` of vehicle t
 the takeoff, until the last timed waypoint: the plan's time *here* — when the calm flight of the
 same mission command (the model's own flight, the exporter's timing) was as far from that
 command's waypoint as the aircraft is now — gives the lateness.  The correction is aimed at the
-first waypoint at least ``horizon_s`` (30 s) ahead, of planned time ``T``, at path length ``D``
+first waypoint at least ``horizon_s`` (12 s) ahead, of planned time ``T``, at path length ``D``
 along the mission's legs: the EAS that covers ``D`` by ``T`` from now minus the EAS that would
 from the plan's time here, both in the estimated wind (ground minus air velocity, air = EAS x
 the model's EAS2TAS along the ATTITUDE heading, low-pass over 10 samples), added to the airspeed the
@@ -79,6 +79,9 @@ STREAMS = ((33, 5.0), (74, 5.0), (30, 5.0), (42, 5.0), (2, 1.0))
 """SET_MESSAGE_INTERVAL requests: GLOBAL_POSITION_INT, VFR_HUD, ATTITUDE and MISSION_CURRENT (whose
 transitions time the arrivals) at 5 Hz, SYSTEM_TIME at 1 Hz (the shared SITL flights were logged at 5 Hz)."""
 RTL_MODE = 11
+WIND_FILTER = 0.03
+"""The wind estimate's low-pass gain per position report (5 Hz: a 7 s time constant): the wind is steady, the
+estimate from one sample is not (sideslip and heading lag in turns)."""
 MAV_RESULT = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED", 5: "IN_PROGRESS"}
 
 
@@ -191,7 +194,7 @@ class FlightMonitor:
         self._clock: list[tuple[float, float]] = []   # (host monotonic, vehicle time) of recent samples
         self._last_status = -math.inf
         self.status_every_s = 30.0
-        self.horizon_s = 30.0          # correct the timing over this much flight ahead
+        self.horizon_s = 12.0          # correct the timing over this much flight ahead
         self.deadband_s = 0.5          # errors below this leave the mission's own speed commands alone
 
     # -- messages --------------------------------------------------------------------
@@ -400,7 +403,7 @@ class FlightMonitor:
         else:   # no heading: the course (no crosswind estimate; the along-track wind is right)
             air = np.array([ve, vn]) / gs * tas
         w = np.array([ve, vn]) - air
-        self._wind += (w - self._wind) * 0.1
+        self._wind += (w - self._wind) * WIND_FILTER
 
     # -- required time of arrival ---------------------------------------------------------
     def _planned_time_here_s(self, seq: int, dist_to_wp_m: float) -> float | None:

@@ -181,6 +181,11 @@ def _flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvel
     if fl.position_margin_m == "auto":
         eps = max(probe_deviation_m(scenario, params, base, v, wind) for v in (v_lo, v_hi)
                   for wind in _probe_winds(scenario, air)) + 1.0
+        if not math.isfinite(eps):
+            raise ValueError(f"in the forecast wind ({air.describe()}) the autopilot cannot fly the limit-case "
+                             f"pattern at the slowest leg speed, {v_lo:.1f} m/s true airspeed: into a wind that strong "
+                             "(with its uncertainty) it barely moves over the ground; raise the speed floor (the "
+                             "vehicle's AIRSPEED_MIN, [uav] speed_min_m_s) or plan for a lighter wind")
     else:
         eps = float(fl.position_margin_m)
     return replace(base, position_margin_m=eps)

@@ -44,7 +44,7 @@ def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep, star
     run = Run(name=start.name, trajectory=start.trajectory, power_w=start.power_w, min_snr=start.min_snr,
               history_min_snr=[start.min_snr])
     pos, q = start.trajectory.pos_m, start.min_snr
-    if q <= 0:
+    if not q > 0:         # a start that guarantees nothing (or NaN): nothing to improve from
         return run
     for _ in range(max_iterations):
         out = step.solve(pos, q)
