@@ -114,6 +114,22 @@ def main(argv=None) -> int:
               + (f"  ({r['reason']})" if r.get("reason") else ""))
     print(f"PASS in the forecast wind: {passed} of {total} plans "
           f"({len(rows) - total} scenes could not be served in their wind)")
+    print()
+    print(f"{'scene':<10s} {'wind':>5s} {'PASS':>7s} {'guaranteed [bit/s/Hz]':>22s} {'worst arrival [s]':>18s} "
+          f"{'off by ' + format(args.error, 'g') + ' m/s, open loop [s]':>30s}")
+    for name in args.scenes.split(","):
+        for speed in (0.0, *speeds):
+            group = [r for r in rows if r["scene"] == name and r["wind_m_s"] == speed]
+            ok = [r for r in group if r["status"] == "ok"]
+            if not ok:
+                print(f"{name:<10s} {speed:5.0f} {'0/' + str(len(group)):>7s}   cannot be served in this wind (exit 3)")
+                continue
+            g = [r["guaranteed_bps_hz"] for r in ok]
+            worst = max((abs(r["worst_s"]) for r in ok if r.get("worst_s") is not None), default=float("nan"))
+            off = max((abs(r["off_worst_s"]) for r in ok if r.get("off_worst_s") is not None), default=float("nan"))
+            n_pass = sum(r.get("verdict") == "PASS" for r in ok)
+            print(f"{name:<10s} {speed:5.0f} {f'{n_pass}/{len(group)}':>7s} {f'{min(g):.3f}-{max(g):.3f}':>22s} "
+                  f"{worst:18.1f} {off:30.1f}")
     return 0
 
 

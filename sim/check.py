@@ -7,7 +7,8 @@ The verdict is FAIL, with one reason per problem, when
   flown altitude leaves it by more than ``altitude_tolerance_m`` during the service window;
 * the flown airspeed leaves the scenario's [speed_min_m_s, speed_max_m_s] during service;
 * a waypoint is passed farther than WP_RADIUS away (``closest_m``), a leg's cross-track error
-  exceeds ``xtrack_tolerance_m``, or a waypoint's arrival is more than ``timing_tolerance_s``
+  exceeds ``xtrack_tolerance_m`` (not the lead-in into the first timed waypoint: it settles the turn
+  onto the service's line), or a waypoint's arrival is more than ``timing_tolerance_s``
   off its planned time (planned times come from the power schedule; the arrival is the switch
   time ``reached_t_s`` plus the distance left at the switch over the ground speed, because
   ArduPlane switches to the next leg up to the acceptance radius early);
@@ -325,6 +326,10 @@ def _rule_waypoints(j: _Judged) -> None:
     arrival within the timing tolerance (one reason per kind, naming the worst)."""
     late, missed, wide = [], [], []
     track, p = j.track, j.params
+    # the first timed waypoint's leg is the lead-in: the approach that settles the turn onto the service's
+    # line and the speed; its cross-track is the turn itself, not a flown service leg (the arrival at the
+    # first timed waypoint and its timing are judged as every other)
+    first_timed = min(j.planned_of_seq, key=j.planned_of_seq.get) if j.planned_of_seq else None
     for w in track.waypoints:
         row = _waypoint_row(j, w)
         err, reached = row.pop("_err"), row.pop("_reached")
@@ -337,7 +342,7 @@ def _rule_waypoints(j: _Judged) -> None:
             continue
         if w.closest_m > p.WP_RADIUS:
             missed.append((w.closest_m, w.seq))
-        if w.xtrack_max_m > j.xtrack_tol_m:
+        if w.xtrack_max_m > j.xtrack_tol_m and w.seq != first_timed:
             wide.append((w.xtrack_max_m, w.seq))
         if err is not None and abs(err) > j.timing_tol_s:
             late.append((abs(err), w.seq, err, row["planned_t_s"]))
