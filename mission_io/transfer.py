@@ -307,20 +307,28 @@ def download_mission(link: MavLink, target: Target, *, settings: TransferSetting
     If the vehicle stops answering mid-download (it abandoned the transfer), the download is
     opened again with MISSION_REQUEST_LIST and starts over from item 0 (vehicles such as
     MAVSDK's server expect the requests of a transfer in order), up to ``settings.restarts`` times.
+
+    A lost request or answer is resent after a few round trips, not after the upload's timeout:
+    vehicles answer a request in milliseconds (ArduPilot, MAVSDK's server), so the resend interval
+    four times the round trip (a decaying maximum of the answers' delays), within [0.1 s,
+    ``settings.timeout_s``], and the
+    silence tolerated before a restart stays ``(retries + 1) * timeout_s`` — as quick as the upload
+    through loss, and as patient.
     """
     count = _request_count(link, target, settings)
     items: list[MissionItem] = []
     restarts = 0
+    rtt_s = settings.timeout_s / 4.0          # until an answer is seen: the upload's own timeout
     while len(items) < count:
         seq = len(items)
         req = link.mav.mission_request_int_encode(target.system, target.component, seq, MISSION_TYPE_MISSION)
         link.send(req)
-        silent = 0
+        sent_at = first_sent = time.monotonic()
         while True:
-            msg = link.recv(["MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"], settings.timeout_s)
+            resend_s = min(max(4.0 * rtt_s, 0.1), settings.timeout_s)
+            msg = link.recv(["MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"], resend_s)
             if msg is None:
-                silent += 1
-                if silent > settings.retries:
+                if time.monotonic() - first_sent > (settings.retries + 1) * settings.timeout_s:
                     if restarts < settings.restarts:
                         restarts += 1
                         if _request_count(link, target, settings) != count:
@@ -332,6 +340,7 @@ def download_mission(link: MavLink, target: Target, *, settings: TransferSetting
                                           f"({settings.retries} resends, {settings.timeout_s:g} s each, "
                                           f"{restarts} restarts)")
                 link.send(req)
+                sent_at = time.monotonic()
                 continue
             if not _from_us(link, msg, target):
                 continue
@@ -340,6 +349,8 @@ def download_mission(link: MavLink, target: Target, *, settings: TransferSetting
                     raise _result_error(msg.type, link.url)
                 continue
             if msg.seq == seq:
+                sample = time.monotonic() - sent_at
+                rtt_s = sample if not items else max(0.8 * rtt_s, sample)
                 items.append(_to_item(msg))
                 if progress is not None:
                     progress(1)

@@ -102,7 +102,10 @@ def upload_and_verify(mission: Mission, link: MavLink, *, settings: TransferSett
     if report.final_ack_lost:
         diffs = readback["diffs"]  # the read-back that settled the missing ACK
     else:
-        back = download_mission(link, target, settings=settings)
+        try:
+            back = download_mission(link, target, settings=settings)
+        except UploadError as exc:
+            raise UploadError(f"the vehicle acknowledged the upload, but its read-back failed: {exc}") from None
         diffs = compare_missions(items, back, skip_first=skip_first)
     out["readback_s"] = round(time.monotonic() - t0 - report.duration_s, 4)
     out["tolerances"] = dict(TOL)
