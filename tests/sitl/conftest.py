@@ -37,8 +37,9 @@ class Sitl:
 
     def __init__(self, workdir: Path, home: tuple[float, float, float], params: dict[str, float] | None = None,
                  speedup: int = SPEEDUP):
-        self.port = free_udp_port()
+        self.port, self.port2 = free_udp_port(), free_udp_port()
         self.url = f"udpin:127.0.0.1:{self.port}"
+        self.url2 = f"udpin:127.0.0.1:{self.port2}"     # a second ground station (SERIAL1)
         workdir.mkdir(parents=True, exist_ok=True)
         defaults = [str(Path(ARDUPILOT_DIR) / "Tools" / "autotest" / "models" / "plane.parm")]
         if params:
@@ -49,7 +50,7 @@ class Sitl:
         self.proc = subprocess.Popen(
             [str(BINARY), "--model", "plane", "--speedup", str(speedup), "--home",
              f"{home[0]:.7f},{home[1]:.7f},{home[2]:.1f},0", "--defaults", ",".join(defaults), "--wipe", "-I0",
-             "--serial0", f"udpclient:127.0.0.1:{self.port}"],
+             "--serial0", f"udpclient:127.0.0.1:{self.port}", "--serial1", f"udpclient:127.0.0.1:{self.port2}"],
             cwd=workdir, stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True)
         time.sleep(1.0)
 

@@ -5,10 +5,16 @@ telemetry log, and the vehicle-parameter check."""
 from __future__ import annotations
 
 import json
+import math
+import subprocess
+import sys
+import threading
+import time
 from pathlib import Path
 
 from uavplan.app.cli import main
 from uavplan.model.scenario import load_scenario, scenario_to_toml
+from uavplan.model.weather import wind_from_to_en_m_s
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "small_uav.toml"
@@ -66,7 +72,30 @@ def test_on_time_in_a_wind_off_the_forecast(tmp_path, sitl_factory):
     path.write_text(scenario_to_toml(sc))
     plan = _plan(tmp_path, path)
     sitl = sitl_factory(_home(sc), {"SIM_WIND_SPD": 5.5, "SIM_WIND_DIR": 290})
+    readings: dict = {}
+
+    def second_ground_station():      # in flight: read SITL's own wind estimate, and plan for it
+        time.sleep(25.0)
+        run = subprocess.run([sys.executable, "-m", "uavplan", "wind", "--connect", sitl.url2, "--duration", "3",
+                              "--json"], capture_output=True, text=True, timeout=120)
+        readings["wind"] = (run.returncode, run.stdout, run.stderr)
+        run = subprocess.run([sys.executable, "-m", "uavplan", "plan", str(path), "--wind-from", sitl.url2,
+                              "--wind-duration", "3", "--no-check", "--out", str(tmp_path / "replan")],
+                             capture_output=True, text=True, timeout=300)
+        readings["plan"] = (run.returncode, run.stderr)
+
+    reader = threading.Thread(target=second_ground_station)
+    reader.start()
     doc = _fly(plan, path, sitl, tmp_path / "fly", "--on-time")
+    reader.join(300)
+    rc, out, err = readings["wind"]
+    assert rc == 0, err
+    truth = wind_from_to_en_m_s(5.5, 290.0)                 # SIM_WIND_SPD / SIM_WIND_DIR (from)
+    est = json.loads(out)["wind_en_m_s"]
+    assert math.dist(est, truth) < 1.5, (est, truth)         # ArduPlane's own estimate, converged
+    assert readings["plan"][0] == 0, readings["plan"][1]
+    replanned = json.loads((tmp_path / "replan" / "result.json").read_text())["scenario"]["weather"]
+    assert replanned["source"].startswith("vehicle 1 WIND via") and math.dist(replanned["wind_en_m_s"], truth) < 1.5
     assert doc["reached"] == doc["timed_waypoints"]
     assert doc["max_abs_error_from_4th_s"] < 2.0, [w["error_s"] for w in doc["waypoints"]]
     assert main(["check", str(plan / "mission.plan"), "--scenario", str(path), "--flown",
