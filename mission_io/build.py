@@ -28,11 +28,13 @@ Douglas-Peucker, so both the cross-track and the timing error are bounded by the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from uavplan.arduplane.envelope import default_timing_margin_s
+from uavplan.arduplane.flight import fly_mission
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 from uavplan.arduplane.tecs import eas2tas, transit_climb_m
 from uavplan.arduplane.timing import (
@@ -375,6 +377,66 @@ def _timed_leg_commands(params, geo: np.ndarray, dt: float, start_eas_m_s: float
     return commands
 
 
+REFINE_ITERATIONS = 3
+
+
+def _refine_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray, geo: np.ndarray, dt: float,
+                          frame: LocalFrame, params, launch_heading_deg: float, air: Air) -> np.ndarray | None:
+    """Leg commands corrected on the flight model itself, when the straight-leg timing misses.
+
+    The leg commands come from each leg's chord flown under TECS's speed loop; the autopilot cuts
+    the corners, and in a strong tailwind or at a sharp turn that shortens the path enough to
+    arrive early.  When the simulator's flight of the mission (the check's own) puts a timed
+    waypoint more than TIMING_TOLERANCE_S off plan, each leg's command is moved by its overrun over
+    the leg time's slope in the command, ``dt/du = -L ratio (V / sqrt(V^2 - w_c^2)) / v_g^2``, and
+    flown again, up to REFINE_ITERATIONS times; the best set is kept.  Returns None when the
+    first flight is on time (the commands stand, to the bit)."""
+    lengths = leg_lengths_m(geo)
+    w_along, w_cross = leg_winds_along_cross_m_s(geo, air)
+    best, best_err, best_iteration = None, None, 0
+    current = np.asarray(commands, dtype=float)
+    m = mission
+    for iteration in range(REFINE_ITERATIONS + 1):
+        track = fly_mission(m, frame, params, air=air, launch_heading_deg=launch_heading_deg,
+                            stop_after_seq=seqs[-1], record_every=50)
+        arrivals = {w.seq: w.arrival_t_s for w in track.waypoints}
+        if any(arrivals.get(s) is None for s in seqs):
+            break
+        t = np.array([arrivals[s] for s in seqs])
+        errs = t - t[0] - np.arange(len(seqs)) * dt
+        worst = float(np.max(np.abs(errs)))
+        if best_err is None and worst <= TIMING_TOLERANCE_S:
+            return None
+        if best_err is None or worst < best_err:
+            best, best_err, best_iteration = current.copy(), worst, iteration
+        if worst <= TIMING_TOLERANCE_S:
+            break
+        overrun = np.diff(errs)
+        new = current.copy()
+        for k in range(len(new)):
+            ratio = eas2tas(params, 0.5 * (geo[k, 2] + geo[k + 1, 2]), air)
+            tas = new[k] * ratio
+            wa = 0.0 if w_along is None else float(w_along[k])
+            wc = 0.0 if w_cross is None else float(w_cross[k])
+            vg = max(ground_speed_m_s(tas, wa, wc), 1.0)
+            dvg_dtas = tas / max(math.sqrt(max(tas * tas - wc * wc, 1e-6)), 1e-3)
+            dt_du = -lengths[k] * ratio * dvg_dtas / (vg * vg)
+            new[k] = params.clamp_airspeed_m_s(new[k] - overrun[k] / dt_du)
+        current = new
+        m = _with_leg_commands(mission, seqs, current)
+    return best if best_iteration > 0 else None
+
+
+def _with_leg_commands(mission: Mission, seqs: list[int], commands: np.ndarray) -> Mission:
+    """The mission with each timed leg's DO_CHANGE_SPEED (the item before the leg's end waypoint) replaced."""
+    items = list(mission.items)
+    off = mission.seq_offset
+    for k, seq in enumerate(seqs[1:]):
+        i = seq - off - 1
+        items[i] = _speed_item(commands[k])
+    return replace(mission, items=tuple(items))
+
+
 def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profile: VehicleProfile,
                    params, launch_heading_deg: float, speed_policy: str) -> ExportedMission:
     """The mission of an ``autopilot``-model plan (see the module docstring)."""
@@ -415,16 +477,27 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
         warnings.append(f"the transit is too short to climb to the service altitude: NAV_TAKEOFF climbs to "
                         f"{takeoff_alt_m:.0f} m at full throttle")
     lo, hi = params.AIRSPEED_MIN, params.AIRSPEED_MAX
-    items = [_takeoff_item(home_geo, takeoff_alt_m, profile.takeoff_pitch_deg, altitude_mode),
-             _speed_item(transit_eas),
-             _waypoint_item(lead_geo, home_amsl, altitude_mode),   # the approach: leg 0's line, settled at its speed
-             _speed_item(min(max(u_first, lo), hi))]
     off = 1 if flavour == "ardupilot" else 0
-    seqs, planned = _timed_waypoints(items, geo, commands, np.arange(n + 1) * dt, off, home_amsl, altitude_mode)
-    items.append(_waypoint_item(out_geo, home_amsl, altitude_mode))   # straight on after the service's end
-    items += recovery_items(sc, frame, home_geo, out_geo, altitude_mode)
-    mission, lead_s = _timed_mission(items, home_geo, flavour, transit_eas, planned, frame, params, seqs[0],
-                                     launch_heading_deg, air)
+
+    def build(cmds):
+        items = [_takeoff_item(home_geo, takeoff_alt_m, profile.takeoff_pitch_deg, altitude_mode),
+                 _speed_item(transit_eas),
+                 _waypoint_item(lead_geo, home_amsl, altitude_mode),   # the approach: leg 0's line, settled at its speed
+                 _speed_item(min(max(u_first, lo), hi))]
+        seqs, planned = _timed_waypoints(items, geo, cmds, np.arange(n + 1) * dt, off, home_amsl, altitude_mode)
+        items.append(_waypoint_item(out_geo, home_amsl, altitude_mode))   # straight on after the service's end
+        items += recovery_items(sc, frame, home_geo, out_geo, altitude_mode)
+        mission, lead_s = _timed_mission(items, home_geo, flavour, transit_eas, planned, frame, params, seqs[0],
+                                         launch_heading_deg, air)
+        return items, seqs, mission, lead_s
+
+    items, seqs, mission, lead_s = build(commands)
+    # in a wind (only: a still-air plan stays what it was, to the bit) the timing is refined on the flight model
+    refined = (None if air.calm else
+               _refine_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air))
+    if refined is not None:
+        commands = refined
+        items, seqs, mission, lead_s = build(commands)
     _item_count_warning(len(items) + off, warnings)
     schedule = [ScheduleRow(t_s=float(k * dt), seq=seqs[k], power_w=float(plan.power_w[k])) for k in range(n)]
     schedule.append(ScheduleRow(t_s=float(n * dt), seq=seqs[n], power_w=0.0))   # service ends: transmitter off
