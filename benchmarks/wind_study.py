@@ -14,7 +14,6 @@ on, open loop against on time.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import time
@@ -75,6 +74,49 @@ def plan_point(name: str, speed_m_s: float, from_deg: float, error_m_s: float) -
     return row
 
 
+def fly_point(name: str, speed_m_s: float, from_deg: float, error_m_s: float, tmp: Path) -> dict:
+    """Plan for the forecast; fly it on sim-vehicle (x40, real UDP) in the forecast plus ``error_m_s`` across it,
+    open loop and with ``fly --on-time``: worst arrival error from the 4th timed waypoint on."""
+    import contextlib
+    import io
+    import json
+    import threading
+
+    from sim.vehicle import SimVehicle
+    from tests.conftest import free_udp_port
+    from uavplan.app.cli import main as cli
+    from uavplan.model.scenario import scenario_to_toml
+
+    sc = _scene(name).replace(**{"weather.wind_speed_m_s": speed_m_s, "weather.wind_from_deg": from_deg,
+                                 "weather.wind_uncertainty_m_s": error_m_s})
+    work = tmp / f"{name}_{speed_m_s:g}_{from_deg:g}"
+    work.mkdir(parents=True)
+    (work / "s.toml").write_text(scenario_to_toml(sc))
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli(["plan", str(work / "s.toml"), "--out", str(work / "plan"), "--no-check"]) == 0
+    err = wind_from_to_en_m_s(error_m_s, (from_deg + 90.0) % 360.0)
+    home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
+    row = {"scene": name, "wind_m_s": speed_m_s, "from_deg": from_deg}
+    for on in (False, True):
+        port = free_udp_port()
+        vehicle = SimVehicle(f"udpout:127.0.0.1:{port}", params_for(sc), home=home, speedup=40.0,
+                             air=sc.weather.air().with_wind_error(*err))
+        thread = threading.Thread(target=vehicle.run, daemon=True)
+        thread.start()
+        out = work / ("on_time" if on else "open")
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                cli(["fly", str(work / "plan" / "mission.plan"), "--scenario", str(work / "s.toml"), "--connect",
+                     f"udpin:127.0.0.1:{port}", "--arm", "--out", str(out), "--max-time", "300"]
+                    + (["--on-time"] if on else []))
+        finally:
+            vehicle.stop()
+            thread.join(5.0)
+        doc = json.loads((out / "fly.json").read_text())
+        row["on_time" if on else "open"] = (doc["reached"], doc["timed_waypoints"], doc["max_abs_error_from_4th_s"])
+    return row
+
+
 def _fmt(x, spec: str) -> str:
     return "-" if x is None else format(x, spec)
 
@@ -85,6 +127,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--error", type=float, default=2.0, help="the true wind's error against the forecast [m/s]")
     ap.add_argument("--scenes", default="default,small_uav")
+    ap.add_argument("--fly", action="store_true", help="also fly the small-UAV example at 10 m/s from four "
+                    "directions on sim-vehicle, open loop and with fly --on-time, the true wind --error off")
     args = ap.parse_args(argv)
     speeds = (10.0,) if args.quick else (5.0, 10.0, 15.0)
     directions = (0.0, 90.0, 180.0, 270.0) if args.quick else tuple(45.0 * k for k in range(8))
@@ -130,6 +174,19 @@ def main(argv=None) -> int:
             n_pass = sum(r.get("verdict") == "PASS" for r in ok)
             print(f"{name:<10s} {speed:5.0f} {f'{n_pass}/{len(group)}':>7s} {f'{min(g):.3f}-{max(g):.3f}':>22s} "
                   f"{worst:18.1f} {off:30.1f}")
+    if args.fly:
+        import tempfile
+
+        print()
+        print(f"flown on sim-vehicle (x40, real UDP), the true wind {args.error:g} m/s across the forecast; worst "
+              "arrival error from the 4th timed waypoint on [s] (timed waypoints reached)")
+        print(f"{'scene':<10s} {'wind':>5s} {'from':>5s} {'open loop':>16s} {'fly --on-time':>16s}")
+        with tempfile.TemporaryDirectory() as tmp:
+            for d in (0.0, 90.0, 180.0, 270.0):
+                r = fly_point("small_uav", 10.0, d, args.error, Path(tmp))
+                fmt = lambda v: f"{v[2]:6.1f} ({v[0]}/{v[1]})"  # noqa: E731
+                print(f"{r['scene']:<10s} {r['wind_m_s']:5.0f} {r['from_deg']:5.0f} {fmt(r['open']):>16s} "
+                      f"{fmt(r['on_time']):>16s}", flush=True)
     return 0
 
 
