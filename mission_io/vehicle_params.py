@@ -92,11 +92,12 @@ def check_vehicle_fits(link: MavLink, target: Target, mission: Mission, planned:
     """Read the vehicle's parameters and refuse (:class:`~uavplan.errors.InputError`, naming each
     difference) a mission it will not fly as planned, unless ``force``.  A vehicle that does not answer
     PARAM_REQUEST_READ (a mission server without parameters) is noted, not refused."""
-    if _read_one(link, target, "AIRSPEED_MIN", 0.5, 1) is None and _read_one(link, target, "ARSPD_FBW_MIN", 0.5, 0) is None:
+    first = read_vehicle_params(link, target, PLAN_PARAMS[:1], retries=1)     # does it serve parameters at all?
+    if first[PLAN_PARAMS[0]] is None:
         say(f"note: system {target.system} does not answer PARAM_REQUEST_READ: its parameters were not checked "
             "against the plan's")
         return {"checked": False, "differences": []}
-    vehicle = read_vehicle_params(link, target)
+    vehicle = {**first, **read_vehicle_params(link, target, PLAN_PARAMS[1:])}
     diffs = vehicle_differences(mission, vehicle, planned)
     if diffs and not force:
         raise InputError(f"{link.url}: the vehicle will not fly this mission as planned — " + "; ".join(diffs)

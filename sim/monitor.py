@@ -57,7 +57,7 @@ from uavplan.arduplane.aircraft import load_factor
 from uavplan.arduplane.flight import FlownTrack, WaypointEvent, fly_mission, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
 from uavplan.arduplane.tecs import eas2tas
-from uavplan.arduplane.timing import eas_for_time_m_s
+from uavplan.arduplane.timing import eas_for_time_m_s, ground_speed_m_s
 from uavplan.errors import InputError, UploadError
 from uavplan.frames import LocalFrame
 from uavplan.model.channel import link_model
@@ -436,8 +436,7 @@ class FlightMonitor:
             u = leg / length
             w_a = float(np.dot(wind, u))
             w_c = float(u[0] * wind[1] - u[1] * wind[0])
-            gs = math.sqrt(max(tas * tas - w_c * w_c, 0.0)) + w_a
-            total += length / max(gs, 0.1)
+            total += length / max(ground_speed_m_s(tas, w_a, w_c), 0.1)
         return total
 
     def _eas_for(self, legs: list[np.ndarray], tau_s: float, ratio: float, wind: np.ndarray) -> float:

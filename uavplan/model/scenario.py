@@ -150,12 +150,7 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
     elif kind == "vec2_opt":
         if isinstance(value, (list, tuple)) and len(value) == 0:
             return ()
-        if not isinstance(value, (list, tuple)) or len(value) != 2 or any(
-                isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value):
-            raise ScenarioError(f"{where} = {value!r}: expected [east, north] in m/s, e.g. [3.0, -2.0]")
-        if math.hypot(*value) > MAX_WIND_M_S:
-            raise ScenarioError(f"{where} = {value!r}: more than {MAX_WIND_M_S:g} m/s")
-        return (float(value[0]), float(value[1]))
+        return _check_wind_vector(value, where)
     elif kind == "wind_layers":
         return _check_wind_layers(value, where)
     elif kind in ("vec3", "vec3_opt"):
@@ -187,6 +182,16 @@ def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
 MAX_WIND_M_S = 100.0
 
 
+def _check_wind_vector(value: Any, where: str) -> tuple[float, float]:
+    """A wind ``[east, north]`` [m/s]: two finite numbers, at most MAX_WIND_M_S."""
+    if not isinstance(value, (list, tuple)) or len(value) != 2 or any(
+            isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value):
+        raise ScenarioError(f"{where} = {value!r}: expected [east, north] in m/s, e.g. [3.0, -2.0]")
+    if math.hypot(*value) > MAX_WIND_M_S:
+        raise ScenarioError(f"{where} = {value!r}: more than {MAX_WIND_M_S:g} m/s")
+    return (float(value[0]), float(value[1]))
+
+
 def _check_wind_layers(value: Any, where: str) -> tuple:
     """Wind layers: tables ``{ alt_amsl_m, wind_speed_m_s, wind_from_deg }`` or ``{ alt_amsl_m, wind_en_m_s }``,
     altitudes strictly increasing; normalised to ``(alt_amsl_m, east_m_s, north_m_s)`` rows."""
@@ -214,11 +219,7 @@ def _check_wind_layers(value: Any, where: str) -> tuple:
             if "wind_speed_m_s" in layer or "wind_from_deg" in layer:
                 raise ScenarioError(f"{here}: give the wind as wind_en_m_s or as wind_speed_m_s + wind_from_deg, "
                                     "not both")
-            en = layer["wind_en_m_s"]
-            if not isinstance(en, (list, tuple)) or len(en) != 2 or any(
-                    isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in en):
-                raise ScenarioError(f"{here} wind_en_m_s = {en!r}: expected [east, north] in m/s")
-            east, north = float(en[0]), float(en[1])
+            east, north = _check_wind_vector(layer["wind_en_m_s"], f"{here} wind_en_m_s")
         else:
             speed, frm = float(layer.get("wind_speed_m_s", 0.0)), float(layer.get("wind_from_deg", 0.0))
             if speed < 0:
