@@ -23,7 +23,8 @@ __all__ = ["PLAN_PARAMS", "read_vehicle_params", "vehicle_differences", "check_v
 
 PLAN_PARAMS = ("AIRSPEED_MIN", "AIRSPEED_MAX", "AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "WP_RADIUS", "WP_LOITER_RAD",
                "NAVL1_PERIOD", "NAVL1_DAMPING", "TECS_CLMB_MAX", "TECS_SINK_MIN", "TECS_SINK_MAX", "TECS_TIME_CONST",
-               "TECS_HDEM_TCONST", "PTCH_LIM_MAX_DEG", "PTCH_LIM_MIN_DEG", "ALT_SLOPE_MIN", "RTL_ALTITUDE")
+               "TECS_HDEM_TCONST", "PTCH_LIM_MAX_DEG", "PTCH_LIM_MIN_DEG", "ALT_SLOPE_MIN", "RTL_ALTITUDE",
+               "ARSPD_RATIO")
 """The parameters a plan's timing, speeds and turns depend on (AIRSPEED_CRUISE: the transit)."""
 PARAM_REL_TOL = 1e-3
 """PARAM_VALUE carries float32: values this close are the same parameter."""

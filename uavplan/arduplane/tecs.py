@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from uavplan.model.vehicle import AutopilotParams
 from uavplan.model.weather import Air
 
-__all__ = ["G_M_S2", "eas2tas", "speed_rate_limits_m_s2", "SpeedLoop", "HeightDemand", "climb_rate_m_s", "slope_target_m",
+__all__ = ["G_M_S2", "eas2tas", "isa_eas2tas", "speed_rate_limits_m_s2", "SpeedLoop", "HeightDemand", "climb_rate_m_s", "slope_target_m",
            "transit_climb_m"]
 
 SPEED_ERROR_TCONST_FRACTION = 0.25
@@ -40,17 +40,39 @@ SSL_PRESSURE_PA = 101325.0
 ISA_TEMPERATURE_C = 15.0
 
 
-def eas2tas(p: AutopilotParams, alt_amsl_m: float, air: Air | None = None) -> float:
-    """True over equivalent airspeed at ``alt_amsl_m`` (``AP_Baro::get_EAS2TAS``).
+def isa_eas2tas(alt_amsl_m: float) -> float:
+    """True over equivalent airspeed of the ISA (1976) atmosphere at ``alt_amsl_m``.
 
-    Airspeed commands, AIRSPEED_MIN/MAX and the airspeed ArduPlane reports are equivalent
-    airspeeds (EAS); the aircraft moves through the air at the true airspeed
-    ``TAS = EAS * sqrt(rho_0 / rho)``: +1.5 % at 1 km, +16 % at 3 km.  Pressure from the ISA
-    standard atmosphere, temperature from BARO_GND_TEMP (15 degC, the ISA, when 0) with the
-    ISA lapse rate — or the ``air``'s own sea-level temperature when it has one (the air the aircraft
-    really flies in: ISA + 20 degC at 3 km is 3.6 % more true airspeed for the same EAS); times
-    PERF_TAS_RATIO, the airframe's airspeed-sensor calibration error (ArduPilot SITL's plane flies
-    about 1 % faster than its EAS2TAS model says).
+    ``AP_Baro::get_EAS2TAS_for_alt_amsl``: what ArduPilot SITL's physics flies and its pitot divides by.
+    """
+    h = max(min(alt_amsl_m, 11000.0), -500.0)
+    pressure = SSL_PRESSURE_PA * (1.0 - ISA_LAPSE_K_M * h / 288.15) ** 5.25588
+    temp_k = ISA_TEMPERATURE_C + 273.15 - ISA_LAPSE_K_M * h
+    return math.sqrt(SSL_AIR_DENSITY / (pressure / (ISA_GAS_CONSTANT * temp_k)))
+
+
+def eas2tas(p: AutopilotParams, alt_amsl_m: float, air: Air | None = None) -> float:
+    """True airspeed flown over the airspeed ArduPlane holds, at ``alt_amsl_m``.
+
+    Airspeed commands, AIRSPEED_MIN/MAX and the airspeed ArduPlane reports are the airspeed its
+    sensor reads, an equivalent airspeed (EAS); the aircraft moves through the air at the true
+    airspeed ``TAS = EAS * sqrt(rho_0 / rho)`` (``AP_Baro::get_EAS2TAS``): +1.5 % at 1 km, +16 % at
+    3 km.  Pressure from the ISA standard atmosphere, temperature from BARO_GND_TEMP (15 degC, the
+    ISA, when 0) with the ISA lapse rate — or the ``air``'s own sea-level temperature when it has one
+    (the air the aircraft really flies in: ISA + 20 degC at 3 km is 3.6 % more true airspeed for the
+    same EAS).
+
+    The sensor itself: the aircraft holds the airspeed its sensor *reads*, so a sensor that reads
+    low flies the aircraft fast.  ArduPilot reads ``sqrt(ARSPD_RATIO * pressure)`` from a pitot
+    whose true ratio is PERF_ARSPD_RATIO (``AP_Airspeed``): the aircraft flies
+    ``sqrt(PERF_ARSPD_RATIO / ARSPD_RATIO)`` of the commanded EAS (SITL: SIM_ARSPD_RATIO 1.99 against
+    ARSPD_RATIO 2, -0.25 %); and with PERF_ARSPD_EAS2TAS = 1 the sensor reads the equivalent
+    airspeed divided by the ISA EAS2TAS at
+    the aircraft's altitude, as ArduPilot SITL's simulated pitot does (``SITL_State::_update_airspeed``
+    in ``sitl_airspeed.cpp`` takes the EAS of ``SIM_Aircraft::update_eas_airspeed`` for a true
+    airspeed and divides it by ``get_EAS2TAS_for_alt_amsl`` once more): SITL's plane flies
+    EAS2TAS(h) faster than commanded, 0.7 % at 150 m, 2 % at 400 m, 7 % at 1.4 km — the bias the
+    simulator once absorbed in a fitted ratio of 1.005.  A real sensor: 0.
     """
     h = max(min(alt_amsl_m, 11000.0), -500.0)
     pressure = SSL_PRESSURE_PA * (1.0 - ISA_LAPSE_K_M * h / 288.15) ** 5.25588
@@ -58,7 +80,9 @@ def eas2tas(p: AutopilotParams, alt_amsl_m: float, air: Air | None = None) -> fl
     if air is not None and air.sea_level_temperature_c is not None:
         ground_c = air.sea_level_temperature_c
     temp_k = ground_c + 273.15 - ISA_LAPSE_K_M * h
-    return p.PERF_TAS_RATIO * math.sqrt(SSL_AIR_DENSITY / (pressure / (ISA_GAS_CONSTANT * temp_k)))
+    ratio = math.sqrt(SSL_AIR_DENSITY / (pressure / (ISA_GAS_CONSTANT * temp_k)))
+    sensor = isa_eas2tas(h) ** p.PERF_ARSPD_EAS2TAS if p.PERF_ARSPD_EAS2TAS else 1.0
+    return math.sqrt(p.PERF_ARSPD_RATIO / p.ARSPD_RATIO) * ratio * sensor
 
 
 def speed_rate_limits_m_s2(p: AutopilotParams, airspeed_m_s: float) -> tuple[float, float]:

@@ -45,7 +45,8 @@ PARAM_RANGES = {
     "TKOFF_THR_DELAY": (0.0, 127.0, False), "PERF_TKOFF_ACCEL": (0.0, 100.0, True),
     "PERF_TKOFF_AIRSPEED": (0.0, 400.0, True), "PERF_TKOFF_CLIMB": (0.0, 100.0, True),
     "PERF_ROTATE_AIRSPEED": (0.0, 400.0, True), "PERF_TURN_LOAD": (0.0, 1.0, False),
-    "PERF_TAS_RATIO": (0.5, 2.0, False),
+    "ARSPD_RATIO": (0.0, 100.0, True), "PERF_ARSPD_RATIO": (0.0, 100.0, True),
+    "PERF_ARSPD_EAS2TAS": (0.0, 1.0, False),
 }
 
 
@@ -79,7 +80,9 @@ class AutopilotParams:
     PERF_TKOFF_CLIMB: float = 9.6     # m/s, climb rate of the full-throttle takeoff climb (airframe)
     PERF_ROTATE_AIRSPEED: float = 17.5  # m/s, airspeed at which the aircraft leaves the ground (airframe)
     PERF_TURN_LOAD: float = 0.0       # load factor pulled in a bank: 1 = coordinated 1/cos, 0 = lift = weight
-    PERF_TAS_RATIO: float = 1.005     # true airspeed flown over the EAS2TAS model's (airspeed sensor calibration)
+    ARSPD_RATIO: float = 2.0          # ArduPilot's pitot calibration: airspeed^2 = ARSPD_RATIO * differential pressure
+    PERF_ARSPD_RATIO: float = 1.99    # the pitot's true ratio (SITL: SIM_ARSPD_RATIO); ARSPD_RATIO above it reads fast
+    PERF_ARSPD_EAS2TAS: float = 1.0   # 1: the sensor reads EAS / EAS2TAS(altitude), as ArduPilot SITL's pitot; 0: EAS
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -112,6 +115,8 @@ PARAM_ALIASES = {
     "LIM_PITCH_MAX": ("PTCH_LIM_MAX_DEG", 0.01), "LIM_PITCH_MIN": ("PTCH_LIM_MIN_DEG", 0.01),
     "ALT_HOLD_RTL": ("RTL_ALTITUDE", 0.01), "GLIDE_SLOPE_MIN": ("ALT_SLOPE_MIN", 1.0),
 }
+SITL_ALIASES = {"SIM_ARSPD_RATIO": "PERF_ARSPD_RATIO"}
+"""A SITL vehicle's simulation parameters that are the airframe's performance (its true pitot ratio)."""
 PARAM_NAMES = frozenset(f.name for f in fields(AutopilotParams))
 """Every parameter the model uses, by its current name."""
 
@@ -124,6 +129,8 @@ def canonical_param(name: str, value: float) -> tuple[str, float] | None:
     if name in PARAM_ALIASES:
         new, scale = PARAM_ALIASES[name]
         return new, value * scale
+    if name in SITL_ALIASES:
+        return SITL_ALIASES[name], value
     return None
 
 

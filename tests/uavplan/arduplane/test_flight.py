@@ -45,12 +45,12 @@ def test_steady_turn_radius():
     for v_m_s, bank_deg in ((20.0, 20.0), (30.0, 30.0), (60.0, 45.0)):
         # a coordinated turn (load factor 1/cos): radius V^2 / (g tan(bank))
         p = AutopilotParams(AIRSPEED_MIN=10, AIRSPEED_MAX=70, ROLL_LIMIT_DEG=60, PERF_TURN_LOAD=1.0,
-                            PERF_TAS_RATIO=1.0)
+                            PERF_ARSPD_EAS2TAS=0.0, PERF_ARSPD_RATIO=2.0)
         closed = v_m_s ** 2 / (G_M_S2 * math.tan(math.radians(bank_deg)))
         assert _circle_radius_m(p, v_m_s, bank_deg) == pytest.approx(closed, rel=TOL_REL)
         # lift equal to the weight (ArduPilot SITL's plane): radius V^2 / (g sin(bank))
         p = AutopilotParams(AIRSPEED_MIN=10, AIRSPEED_MAX=70, ROLL_LIMIT_DEG=60, PERF_TURN_LOAD=0.0,
-                            PERF_TAS_RATIO=1.0)
+                            PERF_ARSPD_EAS2TAS=0.0, PERF_ARSPD_RATIO=2.0)
         closed = v_m_s ** 2 / (G_M_S2 * math.sin(math.radians(bank_deg)))
         assert _circle_radius_m(p, v_m_s, bank_deg) == pytest.approx(closed, rel=TOL_REL)
 
@@ -72,7 +72,7 @@ def test_reported_load_factor_is_the_one_flown():
     flown track at its steepest bank (still air: ground speed = true airspeed), for both airframes."""
     for turn_load, closed in ((1.0, lambda bank: 1.0 / math.cos(bank)), (0.0, lambda bank: 1.0)):
         p = AutopilotParams(AIRSPEED_CRUISE=25.0, AIRSPEED_MIN=10, AIRSPEED_MAX=40, ROLL_LIMIT_DEG=45,
-                            PERF_TURN_LOAD=turn_load, PERF_TAS_RATIO=1.0)
+                            PERF_TURN_LOAD=turn_load, PERF_ARSPD_EAS2TAS=0.0, PERF_ARSPD_RATIO=2.0)
         track = fly_mission(_mission([(3000.0, 0.0, 100.0), (3000.0, 3000.0, 100.0), (0.0, 3000.0, 100.0)],
                                      [25.0, None, None]), FRAME, p, dt_s=0.02)
         k = int(np.argmax(np.abs(track.bank_deg)))
@@ -96,7 +96,8 @@ def test_straight_leg_arrives_at_distance_over_speed():
 
 
 def test_speed_changes_respect_the_tecs_limits():
-    p = AutopilotParams(AIRSPEED_CRUISE=20.0, AIRSPEED_MIN=10, AIRSPEED_MAX=60, PERF_TAS_RATIO=1.0)
+    p = AutopilotParams(AIRSPEED_CRUISE=20.0, AIRSPEED_MIN=10, AIRSPEED_MAX=60, PERF_ARSPD_EAS2TAS=0.0,
+                        PERF_ARSPD_RATIO=2.0)
     track = fly_mission(_mission([(20_000.0, 0.0, 0.0), (40_000.0, 0.0, 0.0)], [45.0, 15.0]), FRAME, p)
     v = track.airspeed_m_s
     dv = np.diff(v) / np.diff(track.t_s)
@@ -160,12 +161,12 @@ def test_a_flyable_timed_mission_passes():
     sc = SCENARIO.replace(**{"uav.speed_min_m_s": 10.0, "flight.model": "paper"})
     speed = 30.0  # true airspeed = ground speed in calm air
     xs = [50_000.0 + speed * 60.0 * k for k in range(10)]
-    p = params_for(sc, overrides={"PERF_TAS_RATIO": 1.0})
+    p = params_for(sc, overrides={"PERF_ARSPD_EAS2TAS": 0.0, "PERF_ARSPD_RATIO": 2.0})
     eas = speed / eas2tas(p, 3000.0)  # ArduPlane's speed commands are equivalent airspeeds
     mission = _mission([(x, 0.0, 3000.0) for x in xs], [eas] + [None] * 9)
     # the leg into the first slot is the transit; its arrival defines service start via the launch lead
     sched = [ScheduleRow(t_s=60.0 * k, seq=2 + k, power_w=1.0) for k in range(10)]
-    p = params_for(sc, overrides={"AIRSPEED_CRUISE": eas, "PERF_TAS_RATIO": 1.0})
+    p = params_for(sc, overrides={"AIRSPEED_CRUISE": eas, "PERF_ARSPD_EAS2TAS": 0.0, "PERF_ARSPD_RATIO": 2.0})
     result = run_check(mission, sc, p, schedule=sched)
     assert result.doc["verdict"] == "PASS", result.doc["reasons"]
     assert result.doc["min_rate_flown_bps_hz"] >= result.doc["min_rate_planned_bps_hz"] - 0.05

@@ -29,7 +29,7 @@ ISA_SIGMA = {0.0: 1.0, 1000.0: 0.9075, 3000.0: 0.7422, 5000.0: 0.6009}
 
 @pytest.mark.parametrize("alt_m", sorted(ISA_SIGMA))
 def test_eas2tas_is_the_standard_atmosphere(alt_m):
-    p = AutopilotParams(PERF_TAS_RATIO=1.0)
+    p = AutopilotParams(PERF_ARSPD_EAS2TAS=0.0, PERF_ARSPD_RATIO=2.0)
     assert eas2tas(p, alt_m) == pytest.approx(1.0 / math.sqrt(ISA_SIGMA[alt_m]), rel=2e-3)
 
 
