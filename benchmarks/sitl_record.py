@@ -27,6 +27,7 @@ import csv
 import json
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -48,14 +49,16 @@ COLUMNS = ["t_s", "lat", "lon", "rel_alt", "airspeed", "groundspeed", "throttle"
            "wp_dist", "nav_roll", "mission_seq", "mode"]
 STREAMS = {33: 5.0, 74: 5.0, 30: 5.0, 62: 5.0, 42: 5.0, 2: 1.0}
 """SET_MESSAGE_INTERVAL [Hz]: GLOBAL_POSITION_INT, VFR_HUD, ATTITUDE, NAV_CONTROLLER_OUTPUT, MISSION_CURRENT, SYSTEM_TIME."""
-BIN_KEEP = {"FMT", "FMTU", "UNIT", "MULT", "PARM", "MSG", "MODE", "ARM", "EV", "CMD", "POS", "GPS", "ATT", "ARSP",
-            "CTUN", "NTUN", "TECS", "STAT"}
+BIN_KEEP = {"FMT", "FMTU", "UNIT", "MULT", "PARM", "MSG", "MODE", "ARM", "EV", "CMD", "MISE", "POS", "GPS", "ATT",
+            "ARSP", "CTUN"}
 """The dataflash messages kept in ``flight.bin`` (the EKF's, the IMU's and the simulator's are dropped: 27 MB
-of a 500 s flight): every kept message byte for byte as ArduPilot wrote it."""
+of a 500 s flight), every kept message byte for byte as ArduPilot wrote it; of the 25 Hz ones (BIN_THIN)
+one in five."""
+BIN_THIN = {"ATT": 5, "POS": 5, "CTUN": 5}
 
 # name: (altitude band [m], speed range [m/s], ship start and end [m]) — the example's geometry, other bands
 FLIGHTS = {
-    "low_slow": ((60.0, 110.0), (12.0, 18.0), None),
+    "low_slow": ((100.0, 160.0), (12.0, 18.0), None),
     "mid": ((230.0, 400.0), (16.0, 24.0), None),
     "high_fast": ((700.0, 900.0), (20.0, 28.0), ((3000.0, 500.0, 5.0), (6000.0, 2000.0, 5.0))),
 }
@@ -72,7 +75,15 @@ def _scenario(name: str):
 
 def _record(sitl: Sitl, mission_items: int, tlog: Path, csv_path: Path, max_sim_s: float) -> dict:
     conn = mavutil.mavlink_connection(sitl.url, source_system=250, dialect="ardupilotmega")
-    conn.setup_logfile(str(tlog))
+    log = open(tlog, "wb")               # pymavlink's setup_logfile is not written by its UDP links
+    post = conn.post_message
+
+    def record_and_post(msg):
+        if msg.get_type() != "BAD_DATA":
+            log.write(struct.pack(">Q", int(time.time() * 1e6)) + msg.get_msgbuf())
+        post(msg)
+
+    conn.post_message = record_and_post
     conn.wait_heartbeat(timeout=60)
     sysid, compid = conn.target_system, 1
     for msg_id, hz in STREAMS.items():
@@ -120,7 +131,7 @@ def _record(sitl: Sitl, mission_items: int, tlog: Path, csv_path: Path, max_sim_
         rtl_since = rtl_since if not done else (rtl_since or t)
         if (rtl_since is not None and t - rtl_since > 20.0) or t - armed_t > max_sim_s:
             break
-    conn.logfile.close()
+    log.close()
     conn.close()
     if armed_t is None:
         raise SystemExit("SITL did not arm within 10 minutes; see its sitl.out")
@@ -131,10 +142,12 @@ def _record(sitl: Sitl, mission_items: int, tlog: Path, csv_path: Path, max_sim_
     return {"rows": len(rows), "armed_t_s": armed_t, "statustext": statustext}
 
 
-def small_bin(src: Path, dst: Path, keep=BIN_KEEP) -> None:
-    """Copy of a dataflash log with only the ``keep`` message types (FMT records define each type's length)."""
+def small_bin(src: Path, dst: Path, keep=BIN_KEEP, thin=BIN_THIN) -> None:
+    """Copy of a dataflash log with only the ``keep`` message types, one in ``thin[type]`` of those
+    (FMT records define each type's length)."""
     data = src.read_bytes()
     lengths, names, out, i = {128: 89}, {128: "FMT"}, bytearray(), 0
+    seen: dict[str, int] = {}
     while i + 3 <= len(data):
         if data[i] != 0xA3 or data[i + 1] != 0x95:
             i += 1                      # resynchronise on the next header
@@ -146,8 +159,11 @@ def small_bin(src: Path, dst: Path, keep=BIN_KEEP) -> None:
         if kind == 128:
             lengths[data[i + 3]] = data[i + 4]
             names[data[i + 3]] = data[i + 5:i + 9].rstrip(b"\0").decode("ascii", "replace")
-        if names.get(kind) in keep:
-            out += data[i:i + n]
+        name = names.get(kind)
+        if name in keep:
+            seen[name] = seen.get(name, -1) + 1
+            if seen[name] % thin.get(name, 1) == 0:
+                out += data[i:i + n]
         i += n
     dst.write_bytes(bytes(out))
 
@@ -156,7 +172,7 @@ def _deg(rad: float) -> float:
     return rad * 57.29577951308232
 
 
-def record(name: str, out: Path, ardupilot: Path, speedup: int) -> None:
+def record(name: str, out: Path, ardupilot: Path, speedup: int, raw_bin: bool = False) -> None:
     dest = out / name
     if dest.exists():
         raise SystemExit(f"{dest} exists: remove it to record {name} again")
@@ -181,6 +197,9 @@ def record(name: str, out: Path, ardupilot: Path, speedup: int) -> None:
         bins = sorted((tmp / "sitl" / "logs").glob("*.BIN"), key=lambda p: p.stat().st_size)
         if bins:
             small_bin(bins[-1], stage / "flight.bin")
+            if raw_bin:
+                for b in bins:
+                    shutil.copy(b, stage / f"raw_{b.name}")
         for f in ("mission.plan", "power_schedule.csv"):
             shutil.copy(tmp / "plan" / f, stage / f)
         shutil.copy(scen, stage / "scenario.toml")
@@ -201,6 +220,7 @@ def cli() -> None:
     ap.add_argument("--out", type=Path, required=True, help="directory to write one folder per flight into")
     ap.add_argument("--flights", default=",".join(FLIGHTS), help=f"comma-separated, of {', '.join(FLIGHTS)}")
     ap.add_argument("--speedup", type=int, default=10)
+    ap.add_argument("--raw-bin", action="store_true", help="also keep SITL's whole dataflash logs (tens of MB)")
     args = ap.parse_args()
     ardupilot = os.environ.get("ARDUPILOT_DIR")
     if not ardupilot or not (Path(ardupilot) / "build" / "sitl" / "bin" / "arduplane").is_file():
@@ -208,7 +228,7 @@ def cli() -> None:
     for name in args.flights.split(","):
         if name not in FLIGHTS:
             raise SystemExit(f"--flights: unknown flight {name!r}; known: {', '.join(FLIGHTS)}")
-        record(name, args.out, Path(ardupilot), args.speedup)
+        record(name, args.out, Path(ardupilot), args.speedup, args.raw_bin)
 
 
 if __name__ == "__main__":

@@ -354,7 +354,8 @@ def leg_winds_along_cross_m_s(geo: np.ndarray, air: Air | None) -> tuple[np.ndar
 
 
 def _timed_leg_commands(params, geo: np.ndarray, dt: float, start_eas_m_s: float, overcommand_m_s,
-                        speed_policy: str, warnings: list[str], air: Air | None = None) -> np.ndarray:
+                        speed_policy: str, warnings: list[str], air: Air | None = None,
+                        tas_band_m_s: tuple[float, float] | None = None) -> np.ndarray:
     """Each leg's EAS command that makes it last one slot (:func:`leg_speed_commands`); a leg that cannot be
     on time within the vehicle's airspeed range is refused (``speed_policy = "refuse"``) or clamped."""
     times = np.full(len(geo) - 1, dt)
@@ -362,7 +363,7 @@ def _timed_leg_commands(params, geo: np.ndarray, dt: float, start_eas_m_s: float
     commands, errors = leg_speed_commands(params, leg_lengths_m(geo), times, geo[:, 2],
                                           start_tas_m_s=settled_tas_m_s(params, start_eas_m_s, geo[0, 2], air),
                                           max_overcommand_m_s=overcommand_m_s, wind_along_m_s=w_along,
-                                          wind_cross_m_s=w_cross, air=air)
+                                          wind_cross_m_s=w_cross, air=air, tas_band_m_s=tas_band_m_s)
     bad = np.flatnonzero(np.abs(errors) > TIMING_TOLERANCE_S)
     if bad.size:
         k = int(bad[np.argmax(np.abs(errors[bad]))])
@@ -381,7 +382,8 @@ REFINE_ITERATIONS = 3
 
 
 def _refine_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray, geo: np.ndarray, dt: float,
-                          frame: LocalFrame, params, launch_heading_deg: float, air: Air) -> np.ndarray | None:
+                          frame: LocalFrame, params, launch_heading_deg: float, air: Air,
+                          tas_band_m_s: tuple[float, float]) -> np.ndarray | None:
     """Leg commands corrected on the flight model itself, when the straight-leg timing misses.
 
     The leg commands come from each leg's chord flown under TECS's speed loop; the autopilot cuts
@@ -421,7 +423,8 @@ def _refine_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarra
             vg = max(ground_speed_m_s(tas, wa, wc), 1.0)
             dvg_dtas = tas / max(math.sqrt(max(tas * tas - wc * wc, 1e-6)), 1e-3)
             dt_du = -lengths[k] * ratio * dvg_dtas / (vg * vg)
-            new[k] = params.clamp_airspeed_m_s(new[k] - overrun[k] / dt_du)
+            u = params.clamp_airspeed_m_s(new[k] - overrun[k] / dt_du)
+            new[k] = min(max(u, tas_band_m_s[0] / ratio), tas_band_m_s[1] / ratio)
         current = new
         m = _with_leg_commands(mission, seqs, current)
     return best if best_iteration > 0 else None
@@ -457,8 +460,9 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
     lead_pt, out_pt, lead_len = _lead_in_and_out(sc, params, wp, transit_eas, air)
     geo = frame.pos_local_to_geodetic(wp)
     lead_geo, out_geo = frame.pos_local_to_geodetic(np.vstack([lead_pt, out_pt]))
+    band = (sc.uav.speed_min_m_s, sc.uav.speed_max_m_s)
     commands = _timed_leg_commands(params, geo, dt, u_first, (plan.envelope or {}).get("speed_change_m_s"),
-                                   speed_policy, warnings, air)
+                                   speed_policy, warnings, air, band)
     home_geo = _home(sc, frame)
     home_lat, home_lon, home_amsl = home_geo
     _check_takeoff_alt(profile, float(lead_geo[2]) - home_amsl)
@@ -494,7 +498,7 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
     items, seqs, mission, lead_s = build(commands)
     # in a wind (only: a still-air plan stays what it was, to the bit) the timing is refined on the flight model
     refined = (None if air.calm else
-               _refine_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air))
+               _refine_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air, band))
     if refined is not None:
         commands = refined
         items, seqs, mission, lead_s = build(commands)

@@ -66,6 +66,8 @@ class CheckOptions:
     xtrack_tolerance_m: float | None = None     # default 2 x WP_RADIUS
     altitude_tolerance_m: float = 25.0
     speed_tolerance_m_s: float = 0.5
+    recorded_speed_tolerance_m_s: float = 1.0   # a recorded flight: TECS's own transients (see _rule_service_limits)
+    recorded_position_tolerance_m: float = 2.0  # a recorded flight: its logged positions against its navigation's
     comm_step_s: float = 1.0
     dt_s: float = 0.02
     wind_en_m_s: tuple[float, float] | None = None   # a constant true wind instead of the scenario's forecast
@@ -325,7 +327,7 @@ def _rule_waypoints(j: _Judged) -> None:
     """Every waypoint reached, passed within WP_RADIUS, its leg within the cross-track tolerance and its
     arrival within the timing tolerance (one reason per kind, naming the worst)."""
     late, missed, wide = [], [], []
-    track, p = j.track, j.params
+    track, p, opt = j.track, j.params, j.options
     # the first timed waypoint's leg is the lead-in: the approach that settles the turn onto the service's
     # line and the speed; its cross-track is the turn itself, not a flown service leg (the arrival at the
     # first timed waypoint and its timing are judged as every other)
@@ -340,7 +342,10 @@ def _rule_waypoints(j: _Judged) -> None:
                 continue
             j.reasons.append(f"waypoint seq {w.seq} was never reached ({track.ended})")
             continue
-        if w.closest_m > p.WP_RADIUS:
+        # a recorded position is the autopilot's estimate logged at its own instants: in ArduPlane SITL's logs
+        # up to 1 m farther than the distance its navigation switched the waypoint at ("Reached waypoint #3
+        # dist 49m", 50.7 m from the logged track)
+        if w.closest_m > p.WP_RADIUS + (opt.recorded_position_tolerance_m if j.recorded else 0.0):
             missed.append((w.closest_m, w.seq))
         if w.xtrack_max_m > j.xtrack_tol_m and w.seq != first_timed:
             wide.append((w.xtrack_max_m, w.seq))
@@ -399,11 +404,19 @@ def _rule_service_limits(j: _Judged) -> None:
         j.reasons.append("the flight never reaches the service window")
         return
     # the scenario's speed limits are the service's (a takeoff climbs out at full throttle)
+    # A recorded airspeed is the sensor's, and real TECS overshoots a speed step (ArduPlane SITL, the
+    # flights in tests/fixtures/sitl: up to 0.6 m/s past a leg speed at the band's edge, for 2-3 s), which
+    # the simulator's speed loop does not: a recorded flight is judged with recorded_speed_tolerance_m_s.
     v_lo, v_hi = sc.uav.speed_min_m_s, sc.uav.speed_max_m_s
+    tol = opt.recorded_speed_tolerance_m_s if j.recorded else opt.speed_tolerance_m_s
     sv_min, sv_max = float(np.min(track.airspeed_m_s[service])), float(np.max(track.airspeed_m_s[service]))
-    if sv_min < v_lo - opt.speed_tolerance_m_s or sv_max > v_hi + opt.speed_tolerance_m_s:
+    if sv_min < v_lo - tol or sv_max > v_hi + tol:
         j.reasons.append(f"flown airspeed during service {sv_min:.1f}-{sv_max:.1f} m/s leaves [uav] speed limits "
-                         f"[{v_lo:g}, {v_hi:g}] m/s")
+                         f"[{v_lo:g}, {v_hi:g}] m/s by more than {tol:g} m/s")
+    elif sv_min < v_lo - opt.speed_tolerance_m_s or sv_max > v_hi + opt.speed_tolerance_m_s:
+        j.notes.append(f"flown airspeed during service {sv_min:.1f}-{sv_max:.1f} m/s: past [uav] speed limits "
+                       f"[{v_lo:g}, {v_hi:g}] m/s by up to {max(v_lo - sv_min, sv_max - v_hi):.1f} m/s, within the "
+                       f"{tol:g} m/s allowed a recorded flight (the speed loop's transients)")
     z_lo, z_hi = sc.uav.altitude_min_m, sc.uav.altitude_max_m
     z = track.pos_local_m[service, 2]
     alt_min, alt_max = float(np.min(z)), float(np.max(z))

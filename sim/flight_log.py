@@ -3,11 +3,12 @@
 * ``.tlog`` — what QGroundControl and MAVProxy record: every MAVLink message with a timestamp.
   Read with pymavlink; the clock is the vehicle's (``time_boot_ms``), UTC through its SYSTEM_TIME:
   GLOBAL_POSITION_INT (position, velocity), VFR_HUD (the airspeed, EAS), ATTITUDE (roll, yaw),
-  MISSION_CURRENT (the NAV command in progress), HEARTBEAT (armed).
+  MISSION_CURRENT (the NAV command in progress), HEARTBEAT and the STATUSTEXT "Throttle armed"
+  (armed: the text the moment it arms, the 1 Hz HEARTBEAT up to a second later).
 * ``.bin`` — the autopilot's own dataflash log, read with pymavlink's DFReader: POS (position AMSL),
   GPS (ground speed, course, vertical speed; its week/ms give UTC), ATT (roll, yaw), ARSP or CTUN
-  (the airspeed), CMD (every mission command as it starts: the NAV ones give the command in
-  progress), ARM / EV (armed).
+  (the airspeed), MISE (every mission command as it starts: the NAV ones give the command in
+  progress; CMD in logs of ArduPilot before 4.1), ARM / EV, else the MSG "Throttle armed" (armed).
 
 The clock of the plan: the log's times are taken from ``launch_utc_s`` (the planned launch) or
 ``start_utc_s`` (the planned service start) when given, else from the arming in the log; the
@@ -33,6 +34,8 @@ from uavplan.model.weather import Air
 __all__ = ["LOG_SUFFIXES", "read_flight_log"]
 
 LOG_SUFFIXES = (".tlog", ".bin")
+ARMED_TEXTS = ("Throttle armed", "Arming motors")
+"""The arming, said in the log's MSG (ArduPlane, ArduCopter), where it holds no ARM or EV record."""
 GPS_EPOCH_UNIX_S = 315964800.0
 GPS_LEAP_S = 18.0       # GPS - UTC since 2017
 
@@ -55,7 +58,7 @@ def _tlog_rows(path: Path, frame: LocalFrame) -> tuple[list[dict], float | None,
 
 def _tlog_messages(log, frame: LocalFrame) -> tuple[list[dict], float | None, float | None]:
     rows, utc_offset, armed_t, last = [], None, None, {}
-    types = ["GLOBAL_POSITION_INT", "VFR_HUD", "ATTITUDE", "MISSION_CURRENT", "HEARTBEAT", "SYSTEM_TIME"]
+    types = ["GLOBAL_POSITION_INT", "VFR_HUD", "ATTITUDE", "MISSION_CURRENT", "HEARTBEAT", "SYSTEM_TIME", "STATUSTEXT"]
     t_now = None
     while True:
         msg = log.recv_match(type=types, blocking=False)
@@ -69,6 +72,10 @@ def _tlog_messages(log, frame: LocalFrame) -> tuple[list[dict], float | None, fl
             if armed and armed_t is None and t_now is not None:
                 armed_t = t_now
             last["armed"] = armed
+        elif kind == "STATUSTEXT" and armed_t is None and t_now is not None and \
+                str(msg.text).startswith(ARMED_TEXTS):
+            # said the moment it arms; the HEARTBEAT (1 Hz) shows it up to a second later
+            armed_t, last["armed"] = t_now, True
         elif kind == "VFR_HUD":
             last["eas"] = float(msg.airspeed)
         elif kind == "ATTITUDE":
@@ -99,7 +106,8 @@ def _bin_messages(log, frame: LocalFrame, mission: Mission) -> tuple[list[dict],
     rows, utc_offset, armed_t, last = [], None, None, {}
     nav_seqs = {seq for seq, it in enumerate(mission.wire_items()) if is_nav_command(it.command)}
     while True:
-        msg = log.recv_match(type=["POS", "GPS", "ATT", "ARSP", "CTUN", "CMD", "ARM", "EV"], blocking=False)
+        msg = log.recv_match(type=["POS", "GPS", "ATT", "ARSP", "CTUN", "CMD", "MISE", "ARM", "EV", "MSG"],
+                             blocking=False)
         if msg is None:
             break
         kind = msg.get_type()
@@ -115,8 +123,12 @@ def _bin_messages(log, frame: LocalFrame, mission: Mission) -> tuple[list[dict],
             last["eas"] = float(msg.Airspeed)
         elif kind == "CTUN" and "eas" not in last and hasattr(msg, "As"):
             last["eas_ctun"] = float(msg.As)
+        elif kind == "MISE" and int(msg.CNum) in nav_seqs:
+            last["seq_mise"] = int(msg.CNum)
         elif kind == "CMD" and int(msg.CNum) in nav_seqs:
-            last["seq"] = int(msg.CNum)
+            last["seq_cmd"] = int(msg.CNum)
+        elif kind == "MSG" and armed_t is None and str(msg.Message).startswith(ARMED_TEXTS):
+            armed_t, last["armed"] = t, True
         elif kind == "ARM":
             if int(msg.ArmState) and armed_t is None:
                 armed_t = t
@@ -129,10 +141,17 @@ def _bin_messages(log, frame: LocalFrame, mission: Mission) -> tuple[list[dict],
         elif kind == "POS":
             e, n, u = frame.geodetic_to_local(float(msg.Lat), float(msg.Lng), float(msg.Alt))
             rows.append({"t": t, "east_m": float(e), "north_m": float(n), "up_m": float(u),
-                         "eas_m_s": last.get("eas", last.get("eas_ctun", 0.0)), "seq": last.get("seq", -1),
+                         "eas_m_s": last.get("eas", last.get("eas_ctun", 0.0)),
+                         "seq_mise": last.get("seq_mise", -1), "seq_cmd": last.get("seq_cmd", -1),
                          "armed": last.get("armed", False), "roll_deg": last.get("roll", 0.0),
                          "heading_deg": last.get("yaw", 0.0), "vz_up_m_s": last.get("vz", 0.0),
                          "groundspeed_m_s": last.get("gs", 0.0)})
+    # MISE: a command as it starts (ArduPilot 4.1 on); CMD: every command as the log opens or a mission
+    # arrives — before 4.1 also as it started
+    key = "seq_mise" if any(r["seq_mise"] >= 0 for r in rows) else "seq_cmd"
+    for r in rows:
+        r["seq"] = r.pop(key)
+        r.pop("seq_cmd" if key == "seq_mise" else "seq_mise")
     return rows, utc_offset, armed_t
 
 

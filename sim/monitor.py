@@ -621,6 +621,20 @@ class FlightMonitor:
         return [csv_path, json_path]
 
 
+def _closest_to_samples_m(xy: np.ndarray, target: np.ndarray) -> float:
+    """Closest horizontal distance [m] of ``target`` to the path through the samples ``xy`` (N, 2): on the
+    segments between consecutive samples, not only at them — a recording at 5 Hz and 25 m/s has 5 m
+    between samples, and ArduPlane switches a waypoint the moment it is inside the acceptance radius."""
+    if len(xy) == 1:
+        return float(np.hypot(*(xy[0] - target)))
+    a, b = xy[:-1], xy[1:]
+    ab = b - a
+    length_sq = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
+    u = np.clip(np.sum((target - a) * ab, axis=1) / length_sq, 0.0, 1.0)
+    nearest = a + u[:, None] * ab
+    return float(np.min(np.hypot(nearest[:, 0] - target[0], nearest[:, 1] - target[1])))
+
+
 def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: AutopilotParams, air: Air | None = None):
     """A ``fly.csv`` as the check's :class:`uavplan.arduplane.flight.FlownTrack`, times in *mission time* (the
     caller adds the plan's launch lead): the armed rows; TAS = EAS x EAS2TAS(alt); per
@@ -672,11 +686,9 @@ def flown_track_from_rows(raw: list[dict], mission: Mission, frame: LocalFrame, 
         w = WaypointEvent(seq=s, target_local_m=p)
         rows = np.flatnonzero(seq == s)
         if rows.size:
-            d = np.hypot(pos[rows, 0] - p[0], pos[rows, 1] - p[1])
             after = rows[-1] + 1
-            if after < len(t):
-                d = np.append(d, math.hypot(pos[after, 0] - p[0], pos[after, 1] - p[1]))
-            w.closest_m = float(np.min(d))
+            idx = np.append(rows, after) if after < len(t) else rows
+            w.closest_m = _closest_to_samples_m(pos[idx, :2], np.asarray(p[:2], dtype=float))
             prev = nav[k - 1] if k > 0 else None
             if prev is not None and prev[2] is not None and prev[1].command != MAV_CMD["NAV_TAKEOFF"]:
                 a = np.asarray(prev[2][:2])

@@ -62,6 +62,18 @@ SITL_HOME = (-35.363262, 149.165237, 584.0)
 
 FORCE_DISARM = 21196.0
 MAX_WALL_HZ = 40.0
+STREAMS = {2: (1, 42, 24, 62), 6: (33, 32), 10: (30,), 11: (74,), 12: (168, 2)}
+"""ArduPlane's telemetry streams (``GCS_MAVLink_Parameters.cpp``), by MAV_DATA_STREAM id, with the messages
+of each the simulator produces: EXTENDED_STATUS (SYS_STATUS, MISSION_CURRENT, GPS_RAW_INT,
+NAV_CONTROLLER_OUTPUT), POSITION (GLOBAL_POSITION_INT, LOCAL_POSITION_NED), EXTRA1 (ATTITUDE), EXTRA2
+(VFR_HUD), EXTRA3 (WIND, SYSTEM_TIME)."""
+DEFAULT_STREAM_HZ = 1.0
+"""ArduPlane's default rate of every stream above (SRn_* / MAVn_*): 1 Hz until a ground station asks."""
+HOME_PERIOD_DISARMED_S = 6.0
+"""``Plane::update_home``: while disarmed, home follows the GPS at most every 5 s from the 1 Hz loop — a
+HOME_POSITION (and GPS_GLOBAL_ORIGIN) every 6 s; once more at arming; none in flight unless asked."""
+COMMAND_NAMES = {16: "WP", 20: "RTL", 21: "Land", 22: "Takeoff", 178: "ChangeSpeed", 189: "LandStart"}
+"""``AP_Mission::Mission_Command::type()`` of the commands simulated: the "Mission: N WP" STATUSTEXT."""
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 _SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x10 | 0x20 | 0x200000   # gyro, accel, mag, baro, airspeed, GPS, AHRS
 
@@ -84,7 +96,7 @@ class SimVehicle:
 
     def __init__(self, url: str, params: AutopilotParams, *, home: tuple[float, float, float] = SITL_HOME,
                  speedup: float = 1.0, wind_en_m_s=None, air: Air | None = None, launch_heading_deg: float = 0.0,
-                 system_id: int = 1, telemetry_hz: float = 4.0, dt_s: float = 0.02, log=None):
+                 system_id: int = 1, telemetry_hz: float = DEFAULT_STREAM_HZ, dt_s: float = 0.02, log=None):
         if not 0.01 <= speedup <= 1000.0:
             raise InputError(f"--speedup {speedup!r}: must be within [0.01, 1000]")
         self.params = params
@@ -97,10 +109,11 @@ class SimVehicle:
         self.speedup = float(speedup)
         self.air = flight_air(air, wind_en_m_s)      # the true air: the scenario's weather, or a constant wind
         self.launch_heading_deg = float(launch_heading_deg)
-        # position reports (GLOBAL_POSITION_INT, VFR_HUD, ATTITUDE) every 1/telemetry_hz simulated
-        # seconds, but at most MAX_WALL_HZ per wall second: a ground station parses a few thousand
-        # messages a second, and a flooded UDP socket drops the command acknowledgements
-        self.position_period_s = max(1.0 / telemetry_hz, self.speedup / MAX_WALL_HZ)
+        # every stream at telemetry_hz simulated (ArduPlane: 1 Hz) until a ground station asks for another
+        # rate, but no message more than MAX_WALL_HZ per wall second: a ground station parses a few
+        # thousand messages a second, and a flooded UDP socket drops the command acknowledgements
+        self.interval_s: dict[int, float] = {m: 1.0 / telemetry_hz for ids in STREAMS.values() for m in ids}
+        self._default_interval_s = dict(self.interval_s)
         self.dt_s = dt_s
         self.log = log or (lambda text: None)
         self.mode = "MANUAL"
@@ -164,12 +177,49 @@ class SimVehicle:
             return
         if done:
             seq = f.current_seq
+            self._say_completed(seq)
             self._send(self.mav.mission_item_reached_send, self._reached_index(seq))
             f.complete()
+            self._say_started(seq + 1, f.current_seq)
             if not f.active:
-                f.loiter()
-                self._statustext(6, f"Mission: {seq} complete; loitering")
-            self._send_mission_current()
+                # Plane::exit_mission_callback
+                self._statustext(6, "Mission complete, changing mode to RTL")
+                self.mode = "RTL"
+                f.return_to_launch()
+
+    def _say_completed(self, seq: int) -> None:
+        """ArduPlane's STATUSTEXT as a NAV command completes (``commands_logic.cpp``)."""
+        f = self.flight
+        cmd = int(self.protocol.mission[seq][1])
+        if cmd == MAV_CMD["NAV_TAKEOFF"]:
+            self._statustext(6, f"Takeoff complete at {f.ac.up_m - f.home[2]:.2f}m")
+        elif cmd == MAV_CMD["NAV_WAYPOINT"] and seq in f.waypoints:
+            wp = f.waypoints[seq]
+            tn, te, _ = f.runner.next
+            dist = int(math.hypot(tn - f.ac.north_m, te - f.ac.east_m))
+            self._statustext(6, f"{'Reached' if wp.how == 'radius' else 'Passed'} waypoint #{seq} dist {dist}m")
+
+    def _say_auto_start(self, airborne: bool) -> None:
+        """Entering AUTO starts the mission's current command (on the ground: its first)."""
+        rows = self.protocol.mission
+        if self.flight is not None and airborne and self.flight.current_seq is not None:
+            seq = self.flight.current_seq
+        else:
+            seq = next((k for k in range(1, len(rows)) if is_nav_command(int(rows[k][1]))), None)
+        if seq is not None:
+            self._statustext(6, f"Mission: {seq} {COMMAND_NAMES.get(int(rows[seq][1]), str(int(rows[seq][1])))}")
+
+    def _say_started(self, first: int, nav_seq: int | None) -> None:
+        """``AP_Mission::start_command``'s "Mission: N Type" for the DO items from ``first`` and the NAV item
+        ``nav_seq`` started after them; an accepted DO_CHANGE_SPEED also says "Set airspeed N m/s"."""
+        rows = self.protocol.mission
+        last = nav_seq if nav_seq is not None else len(rows) - 1
+        for k in range(max(first, 1), last + 1):
+            cmd, p1, p2 = int(rows[k][1]), rows[k][3], rows[k][4]
+            self._statustext(6, f"Mission: {k} {COMMAND_NAMES.get(cmd, str(cmd))}")
+            if cmd == MAV_CMD["DO_CHANGE_SPEED"] and int(p1) == 0 and \
+                    self.params.AIRSPEED_MIN <= p2 <= self.params.AIRSPEED_MAX:
+                self._statustext(6, f"Set airspeed {int(p2)} m/s")
 
     def _reached_index(self, nav_seq: int) -> int:
         """The seq MISSION_ITEM_REACHED carries when NAV item ``nav_seq`` completes, as ArduPilot sends it:
@@ -211,13 +261,14 @@ class SimVehicle:
                 return FAILED
             self.armed = True
             self.arm_t_s = self.sim_t_s
-            self._statustext(6, "Arming motors")
+            self._statustext(6, "Throttle armed")      # AP_Arming_Plane::arm
+            self._send_home()                           # update_home at arming
             return ACCEPTED
         if self.armed and not self.on_ground() and not force:
             self._statustext(3, "Arm: cannot disarm in flight (force with 21196)")
             return FAILED
         self.armed = False
-        self._statustext(6, "Disarming motors")
+        self._statustext(6, "Throttle disarmed")
         return ACCEPTED
 
     def _set_mode(self, number: int) -> int:
@@ -233,6 +284,8 @@ class SimVehicle:
             f.return_to_launch()
         elif name not in ("AUTO", "RTL") and airborne:
             f.loiter()
+        if name == "AUTO" and self.mode != "AUTO":
+            self._say_auto_start(airborne)
         self.mode = name
         self._send_heartbeat()
         return ACCEPTED
@@ -265,7 +318,7 @@ class SimVehicle:
         elif kind == "PARAM_SET":
             self._param_set(msg.param_id.rstrip("\x00"), float(msg.param_value))
         elif kind == "REQUEST_DATA_STREAM":
-            pass
+            self._request_data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop)
 
     def _command(self, cmd: int, p: list, position) -> int:
         cmd = int(cmd)
@@ -300,9 +353,7 @@ class SimVehicle:
             self._send_home()
             return ACCEPTED
         if cmd == 511:
-            if int(p[0]) == 33 and p[1] > 0:     # GLOBAL_POSITION_INT (and VFR_HUD, ATTITUDE with it)
-                self.position_period_s = max(p[1] / 1e6, self.speedup / MAX_WALL_HZ)
-            return ACCEPTED
+            return self._set_interval(int(p[0]), float(p[1]))
         if cmd == 512:
             return self._request_message(int(p[0]))
         if cmd == 520:
@@ -311,9 +362,7 @@ class SimVehicle:
         return UNSUPPORTED
 
     def _request_message(self, msg_id: int) -> int:
-        senders = {148: self._send_version, 242: self._send_home, 0: self._send_heartbeat,
-                   42: self._send_mission_current, 2: self._send_system_time, 1: self._send_sys_status,
-                   168: self._send_wind}
+        senders = {148: self._send_version, 242: self._send_home, 0: self._send_heartbeat, **self._senders}
         fn = senders.get(msg_id)
         if fn is None:
             return UNSUPPORTED
@@ -379,27 +428,52 @@ class SimVehicle:
         return float(lat), float(lon), float(alt)
 
     def _telemetry(self, now: float) -> None:
-        def due(name: str, period: float) -> bool:
-            if now >= self._due.get(name, 0.0):
-                self._due[name] = now + period
+        def due(key, period: float) -> bool:
+            if now >= self._due.get(key, 0.0):
+                self._due[key] = now + period
                 return True
             return False
 
         if due("hb", 1.0):
             self._send_heartbeat()
-            self._send_sys_status()
-            self._send_system_time()
-            self._send_wind()            # STREAM_EXTRA3, 1 Hz by default (SR*_EXTRA3), with SYSTEM_TIME
-            self._send_mission_current()
-            self._send_gps()
-        if due("pos", self.position_period_s):
-            self._send_position()
-            n, e, u, vn, ve, climb, eas, psi = self.state_neu()
-            bank = self.flight.ac.bank_rad if self.flight else 0.0
-            v = max(math.hypot(vn, ve), 0.1)
-            self._send(self.mav.attitude_send, self._boot_ms(), bank, math.atan2(climb, v), _wrap_pi(psi), 0.0, 0.0, 0.0)
-        if due("home", 5.0):
-            self._send_home()
+        if not self.armed and due("home", HOME_PERIOD_DISARMED_S):
+            self._send_home()            # Plane::update_home while disarmed
+        floor_s = self.speedup / MAX_WALL_HZ
+        for msg_id, interval in self.interval_s.items():
+            if interval > 0.0 and due(msg_id, max(interval, floor_s)):
+                self._senders[msg_id]()
+
+    @property
+    def _senders(self) -> dict:
+        return {1: self._send_sys_status, 42: self._send_mission_current, 24: self._send_gps,
+                62: self._send_nav_controller, 33: self._send_position, 32: self._send_local_position,
+                30: self._send_attitude, 74: self._send_vfr_hud, 168: self._send_wind, 2: self._send_system_time}
+
+    def _set_interval(self, msg_id: int, interval_us: float) -> int:
+        """SET_MESSAGE_INTERVAL as ``GCS_MAVLINK::set_message_interval``: 0 the default, -1 stop."""
+        if msg_id not in self.interval_s:
+            return DENIED            # ArduPilot: a message it has no ap_message for; here: one not simulated
+        if interval_us == 0:
+            self.interval_s[msg_id] = self._default_interval_s[msg_id]
+        elif interval_us == -1:
+            self.interval_s[msg_id] = 0.0
+        elif interval_us < 0:
+            return DENIED
+        else:
+            self.interval_s[msg_id] = min(max(interval_us, 1000.0), 60e6) / 1e6
+        self._due.pop(msg_id, None)
+        return ACCEPTED
+
+    def _request_data_stream(self, stream_id: int, rate_hz: int, start: int) -> None:
+        """REQUEST_DATA_STREAM as ``GCS_MAVLINK::handle_request_data_stream``: one stream's rate, or all (0)."""
+        if start not in (0, 1):
+            return
+        hz = float(rate_hz) if start == 1 else 0.0
+        for sid, ids in STREAMS.items():
+            if stream_id in (0, sid):
+                for m in ids:
+                    self.interval_s[m] = 1.0 / hz if hz > 0 else 0.0
+                    self._due.pop(m, None)
 
     def _send_wind(self) -> None:
         """WIND (168) as ``GCS_MAVLINK_Plane::send_wind``: direction ``degrees(atan2f(-wind.y, -wind.x))`` of the
@@ -427,13 +501,40 @@ class SimVehicle:
         n, e, u, vn, ve, climb, eas, psi = self.state_neu()
         lat, lon, alt = self.position_geo()
         rel = u - (self.flight.home[2] if self.flight else 0.0)
-        t = self._boot_ms()
         hdg = int(round(math.degrees(psi) % 360.0 * 100)) % 36000
-        self._send(self.mav.global_position_int_send, t, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
-                   round(rel * 1000), round(vn * 100), round(ve * 100), round(-climb * 100), hdg)
-        gs = math.hypot(vn, ve)
+        self._send(self.mav.global_position_int_send, self._boot_ms(), round(lat * 1e7), round(lon * 1e7),
+                   round(alt * 1000), round(rel * 1000), round(vn * 100), round(ve * 100), round(-climb * 100), hdg)
+
+    def _send_local_position(self) -> None:
+        n, e, u, vn, ve, climb, eas, psi = self.state_neu()
+        h = self.flight.home if self.flight else (0.0, 0.0, 0.0)
+        self._send(self.mav.local_position_ned_send, self._boot_ms(), n - h[1], e - h[0], -(u - h[2]), vn, ve, -climb)
+
+    def _send_attitude(self) -> None:
+        n, e, u, vn, ve, climb, eas, psi = self.state_neu()
+        bank = self.flight.ac.bank_rad if self.flight else 0.0
+        v = max(math.hypot(vn, ve), 0.1)
+        self._send(self.mav.attitude_send, self._boot_ms(), bank, math.atan2(climb, v), _wrap_pi(psi), 0.0, 0.0, 0.0)
+
+    def _send_vfr_hud(self) -> None:
+        n, e, u, vn, ve, climb, eas, psi = self.state_neu()
+        alt = self.position_geo()[2]
         throttle = 0 if not self.armed or self.landed else (100 if self.flight and self.flight.ac.takeoff else 50)
-        self._send(self.mav.vfr_hud_send, eas, gs, int(round(math.degrees(psi))) % 360, throttle, alt, climb)
+        self._send(self.mav.vfr_hud_send, eas, math.hypot(vn, ve), int(round(math.degrees(psi))) % 360, throttle, alt,
+                   climb)
+
+    def _send_nav_controller(self) -> None:
+        """NAV_CONTROLLER_OUTPUT as ``GCS_MAVLINK_Plane::send_nav_controller_output``: not in MANUAL; the
+        demanded bank, the bearing and distance to the current target."""
+        f = self.flight
+        if self.mode == "MANUAL" or f is None:
+            return
+        n, e, u, vn, ve, climb, eas, psi = self.state_neu()
+        tn, te, tu = f.runner.next
+        bearing = int(round(math.degrees(math.atan2(te - e, tn - n)))) % 360
+        wp_dist = min(int(math.hypot(tn - n, te - e)), 65535)
+        self._send(self.mav.nav_controller_output_send, math.degrees(f.ac.bank_rad), 0.0,
+                   int(round(math.degrees(psi))) % 360, bearing, wp_dist, tu - u, 0.0, 0.0)
 
     def _send_gps(self) -> None:
         n, e, u, vn, ve, climb, eas, psi = self.state_neu()
@@ -455,9 +556,12 @@ class SimVehicle:
         self._send(self.mav.system_time_send, int((self.utc_boot_s + self.sim_t_s) * 1e6), self._boot_ms())
 
     def _send_home(self) -> None:
+        """HOME_POSITION and GPS_GLOBAL_ORIGIN, as ``AP_AHRS::set_home`` sends them together."""
         lat, lon, alt = self.home
         self._send(self.mav.home_position_send, round(lat * 1e7), round(lon * 1e7), round(alt * 1000), 0.0, 0.0, 0.0,
                    [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
+        self._send(self.mav.gps_global_origin_send, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+                   int(self.sim_t_s * 1e6))
 
     def _send_version(self) -> None:
         # MISSION_FLOAT | PARAM_FLOAT | MISSION_INT | COMMAND_INT | SET_POSITION_TARGET_GLOBAL_INT | MAVLINK2 |

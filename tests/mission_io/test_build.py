@@ -143,3 +143,43 @@ def test_speed_lead_in_the_export(default_result):
     sl = [it.param2 for it in led.mission.items if it.command == MAV_CMD["DO_CHANGE_SPEED"]]
     assert sp[0] == sl[0]  # the transit speed is not led
     assert sp[1:] != sl[1:] and all(10.0 <= s <= 60.0 for s in sl)
+
+
+def test_timed_leg_commands_stay_inside_the_scenario_speed_band(tmp_path):
+    """A slow ship with short slots (the small-UAV example: 21 slots of 15 s, protected users 1.2 km
+    away): the exporter used to command a leg below the plan's speed floor to win back the second a
+    deceleration lost (13.0 m/s EAS, 13.5 m/s true, floor 14), and the check failed the plan on its own
+    airspeed band.  Every timed leg's command, as true airspeed at the leg's altitude, is inside
+    [speed_min_m_s, speed_max_m_s]; the check PASSes."""
+    import json
+    from pathlib import Path
+
+    from mission_io.vehicle_io import read_mission_file
+    from uavplan.app.cli import main
+    from uavplan.arduplane.tecs import eas2tas
+    from uavplan.model.scenario import load_scenario, scenario_to_toml
+    from uavplan.model.vehicle import params_for
+
+    example = Path(__file__).resolve().parents[2] / "examples" / "small_uav.toml"
+    sc = load_scenario(example).replace(**{"time.slots": 21, "time.slot_s": 15.0, "satellite_users.offset_m": 1200.0,
+                                           "ship.start_m": [3000.0, 500.0, 5.0],
+                                           "ship.end_m": [3000.0 + 2816.0, 500.0 + 1408.0, 5.0]})
+    path = tmp_path / "slow.toml"
+    path.write_text(scenario_to_toml(sc))
+    assert main(["plan", str(path), "--out", str(tmp_path / "out")]) == 0
+    mission = read_mission_file(tmp_path / "out" / "mission.plan")
+    params = params_for(sc)
+    items = mission.items
+    home_alt = mission.home.altitude_m
+    timed = {int(r.split(",")[1]) for r in (tmp_path / "out" / "power_schedule.csv").read_text().splitlines()[1:]}
+    seq_of = {i + mission.seq_offset: it for i, it in enumerate(items)}
+    tas = []
+    for seq, it in seq_of.items():
+        nxt = seq_of.get(seq + 1)
+        prev_wp = seq_of.get(seq - 1)
+        if it.command == MAV_CMD["DO_CHANGE_SPEED"] and nxt is not None and seq + 1 in timed and seq - 1 in timed:
+            mid = home_alt + 0.5 * (prev_wp.altitude_m + nxt.altitude_m)
+            tas.append(it.param2 * eas2tas(params, mid, sc.weather.air()))
+    assert len(tas) == sc.time.slots
+    assert min(tas) >= sc.uav.speed_min_m_s - 1e-6 and max(tas) <= sc.uav.speed_max_m_s + 1e-6, (min(tas), max(tas))
+    assert json.loads((tmp_path / "out" / "check.json").read_text())["verdict"] == "PASS"

@@ -36,7 +36,7 @@ class Sitl:
     """One ArduPlane SITL process; ``url`` is the ground station's end (udpin)."""
 
     def __init__(self, workdir: Path, home: tuple[float, float, float], params: dict[str, float] | None = None,
-                 speedup: int = SPEEDUP):
+                 speedup: int = SPEEDUP, instance: int = 0):
         self.port, self.port2 = free_udp_port(), free_udp_port()
         self.url = f"udpin:127.0.0.1:{self.port}"
         self.url2 = f"udpin:127.0.0.1:{self.port2}"     # a second ground station (SERIAL1)
@@ -49,7 +49,7 @@ class Sitl:
         self.log = open(workdir / "sitl.out", "wb")
         self.proc = subprocess.Popen(
             [str(BINARY), "--model", "plane", "--speedup", str(speedup), "--home",
-             f"{home[0]:.7f},{home[1]:.7f},{home[2]:.1f},0", "--defaults", ",".join(defaults), "--wipe", "-I0",
+             f"{home[0]:.7f},{home[1]:.7f},{home[2]:.1f},0", "--defaults", ",".join(defaults), "--wipe", f"-I{instance}",
              "--serial0", f"udpclient:127.0.0.1:{self.port}", "--serial1", f"udpclient:127.0.0.1:{self.port2}"],
             cwd=workdir, stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True)
         time.sleep(1.0)

@@ -36,6 +36,18 @@ def _fly(plan, scenario_path, sitl, out, *extra):
     return json.loads((out / "fly.json").read_text())
 
 
+def _report(name, doc, check):
+    """What the README's SITL table reports (pytest -s shows it)."""
+    fly_err = {w["seq"]: w["error_s"] for w in doc["waypoints"]}
+    both = [abs(w["error_s"] - fly_err[w["seq"]]) for w in check["waypoints"]
+            if w["planned_t_s"] is not None and w["error_s"] is not None and w["seq"] in fly_err]
+    print(f"\n{name}: reached {doc['reached']}/{doc['timed_waypoints']}, worst from the 4th "
+          f"{doc['max_abs_error_from_4th_s']} s, worst {doc['max_abs_error_s']} s; check of fly.tlog "
+          f"{check['verdict']} {check['reasons']}, arrivals vs fly's max {max(both):.2f} s mean "
+          f"{sum(both) / len(both):.2f} s; rate flown {check['min_rate_flown_bps_hz']:.2f} vs planned "
+          f"{check['min_rate_planned_bps_hz']:.2f}")
+
+
 def test_upload_to_sitl_is_verified(tmp_path, sitl_factory, capsys):
     plan = _plan(tmp_path, EXAMPLE)
     sitl = sitl_factory(_home(load_scenario(EXAMPLE)))
@@ -59,6 +71,7 @@ def test_on_time_after_a_20_s_late_launch_counts_every_waypoint(tmp_path, sitl_f
     check = json.loads((tmp_path / "chk" / "check.json").read_text())
     timed = [w for w in check["waypoints"] if w["planned_t_s"] is not None]
     fly_err = {w["seq"]: w["error_s"] for w in doc["waypoints"]}
+    _report("late launch", doc, check)
     # fly's arrivals (MISSION_CURRENT transitions) against the check's from the same telemetry, within 1 s
     assert all(abs(w["error_s"] - fly_err[w["seq"]]) < 1.0 for w in timed if w["error_s"] is not None)
     assert check["min_rate_flown_bps_hz"] >= check["min_rate_planned_bps_hz"] - 0.1
@@ -103,5 +116,6 @@ def test_on_time_in_a_wind_off_the_forecast(tmp_path, sitl_factory):
                  "--out", str(tmp_path / "chk")]) in (0, 3)
     check = json.loads((tmp_path / "chk" / "check.json").read_text())
     guaranteed = json.loads((plan / "result.json").read_text())["min_rate_bps_hz"]
+    _report("wind off the forecast", doc, check)
     assert check["min_rate_flown_bps_hz"] >= guaranteed - 0.1
     assert not check["intervals"]["interference_above_limit_s"], check["reasons"]

@@ -217,8 +217,9 @@ def _add_sim_vehicle(sub) -> None:
     p.add_argument("--wind-error", type=str, metavar="E,N", help="the scenario's [weather] plus this wind [m/s]")
     p.add_argument("--launch-heading", type=HEADING, metavar="DEG", help="heading on the runway (default: 0, north)")
     p.add_argument("--system-id", type=_number(1, 255, integer=True), default=1, metavar="ID")
-    p.add_argument("--telemetry-hz", type=_number(0.2, 50.0, unit="Hz"), default=4.0, metavar="HZ",
-                   help="position telemetry rate in simulated time (default: %(default)s)")
+    p.add_argument("--telemetry-hz", type=_number(0.2, 50.0, unit="Hz"), default=1.0, metavar="HZ",
+                   help="every telemetry stream's rate in simulated time until a ground station asks for another "
+                        "(default: %(default)s, ArduPlane's SRn_ defaults)")
     p.add_argument("--duration", type=_number(0.1, 86400.0, lo_open=True, unit="s"), metavar="S",
                    help="stop after S seconds of wall time (default: until interrupted)")
     p.add_argument("--quiet", action="store_true", help="no status lines")

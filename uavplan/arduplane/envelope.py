@@ -261,7 +261,8 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
     cmds, _ = leg_speed_commands(params, lengths, times, datum + allpts[:, 2],
                                  start_tas_m_s=settled_tas_m_s(params, u0, datum + z0, air),
                                  max_overcommand_m_s=env.speed_change_m_s, wind_along_m_s=w_along,
-                                 wind_cross_m_s=w_cross, air=air)
+                                 wind_cross_m_s=w_cross, air=air,
+                                 tas_band_m_s=(scenario.uav.speed_min_m_s, scenario.uav.speed_max_m_s))
     items = []
     start_geo = frame.local_to_geodetic(*(lead - 2.0 * d0 / np.linalg.norm(d0) * speed_m_s))
     items.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=MAV_FRAME["GLOBAL"],

@@ -104,7 +104,8 @@ def eas_for_time_m_s(time_s_at: Callable[[float], float], target_s: float, lo_m_
 
 def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.ndarray, alts_amsl_m: np.ndarray,
                        *, start_tas_m_s: float, max_overcommand_m_s: float | None = None,
-                       wind_along_m_s=None, wind_cross_m_s=None, air: Air | None = None) -> tuple[np.ndarray, np.ndarray]:
+                       wind_along_m_s=None, wind_cross_m_s=None, air: Air | None = None,
+                       tas_band_m_s: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """EAS commands, one per leg, that keep the waypoint arrivals on time under TECS's speed loop.
 
     ``lengths_m`` (K,) 3-D leg lengths, ``times_s`` (K,) planned leg times, ``alts_amsl_m`` (K+1,)
@@ -136,6 +137,9 @@ def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.nd
             return leg_time_s(p, trial, u, length, a0, a1, **wind)
 
         lo, hi = p.AIRSPEED_MIN, p.AIRSPEED_MAX
+        if tas_band_m_s is not None and tas_band_m_s[0] / ratio <= tas_band_m_s[1] / ratio:
+            lo, hi = max(lo, tas_band_m_s[0] / ratio), min(hi, tas_band_m_s[1] / ratio)
+            lo = min(lo, hi)
         if max_overcommand_m_s is not None:
             v_leg = air_speed_m_s(length / t_plan, wind["wind_along_m_s"], wind["wind_cross_m_s"])
             lo = max(lo, (v_leg - max_overcommand_m_s) / ratio)

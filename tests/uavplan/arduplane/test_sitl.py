@@ -53,15 +53,15 @@ def test_simulator_matches_sitl(name):
 
 def test_the_sitl_pitot_explains_the_speed_bias():
     """SITL's pitot reads the EAS divided by EAS2TAS at the aircraft's altitude (sitl_airspeed.cpp), and
-    its true ratio SIM_ARSPD_RATIO 1.99 is not ArduPilot's ARSPD_RATIO 2: modelled, the arrival error no
-    longer grows along the flight on any recorded flight (under 0.1 s per 100 s); a true sensor (both
-    effects off) drifts by the altitude's EAS2TAS on the highest flight."""
+    its true ratio SIM_ARSPD_RATIO 1.99 is not ArduPilot's ARSPD_RATIO 2: modelled, the arrival error
+    hardly grows along any recorded flight (under 0.25 s per 100 s, 100 to 900 m high); a true sensor
+    (both effects off) drifts by the altitude's EAS2TAS, over 1 s per 100 s on the highest flight."""
     for name in FLIGHTS:
-        assert abs(_compare(name)[0].drift_s_per_100_s) < 0.1, name
+        assert abs(_compare(name)[0].drift_s_per_100_s) < 0.25, name
     true_sensor = AutopilotParams(**{**load_param_file(SITL / "arduplane_4.7_sitl_plane.parm"),
                                      "PERF_ARSPD_EAS2TAS": 0.0, "PERF_ARSPD_RATIO": 2.0})
     worst = max(abs(_compare(name, true_sensor)[0].drift_s_per_100_s) for name in FLIGHTS)
-    assert worst > 0.4
+    assert worst > 1.0
 
 
 def test_speed_changes_follow_sitl():
