@@ -496,9 +496,10 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
         return items, seqs, mission, lead_s
 
     items, seqs, mission, lead_s = build(commands)
-    # in a wind (only: a still-air plan stays what it was, to the bit) the timing is refined on the flight model
-    refined = (None if air.calm else
-               _refine_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air, band))
+    # when the flight model's own flight of the mission puts a timed waypoint more than TIMING_TOLERANCE_S off
+    # plan (a tailwind's corner cutting; the corners of legs at the floor, which the envelope keeps room for)
+    # the timing is refined on it; a mission on time stays what it was, to the bit
+    refined = _refine_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air, band)
     if refined is not None:
         commands = refined
         items, seqs, mission, lead_s = build(commands)

@@ -66,7 +66,7 @@ class CheckOptions:
     xtrack_tolerance_m: float | None = None     # default 2 x WP_RADIUS
     altitude_tolerance_m: float = 25.0
     speed_tolerance_m_s: float = 0.5
-    recorded_speed_tolerance_m_s: float = 1.0   # a recorded flight: TECS's own transients (see _rule_service_limits)
+    recorded_speed_tolerance_m_s: float = 1.5   # a recorded flight: TECS's own transients (see _rule_service_limits)
     recorded_position_tolerance_m: float = 2.0  # a recorded flight: its logged positions against its navigation's
     comm_step_s: float = 1.0
     dt_s: float = 0.02
@@ -404,9 +404,10 @@ def _rule_service_limits(j: _Judged) -> None:
         j.reasons.append("the flight never reaches the service window")
         return
     # the scenario's speed limits are the service's (a takeoff climbs out at full throttle)
-    # A recorded airspeed is the sensor's, and real TECS overshoots a speed step (ArduPlane SITL, the
-    # flights in tests/fixtures/sitl: up to 0.6 m/s past a leg speed at the band's edge, for 2-3 s), which
-    # the simulator's speed loop does not: a recorded flight is judged with recorded_speed_tolerance_m_s.
+    # A recorded airspeed is the sensor's, and real TECS overshoots a speed step and loses airspeed in a
+    # banked turn (ArduPlane SITL: up to 0.8 m/s past a leg speed at the band's edge for 2-3 s, the flights
+    # in tests/fixtures/sitl; 1.3 m/s for 4 s in the turns of a weave flown at the 14 m/s floor), which the
+    # simulator's speed loop does not model: a recorded flight is judged with recorded_speed_tolerance_m_s.
     v_lo, v_hi = sc.uav.speed_min_m_s, sc.uav.speed_max_m_s
     tol = opt.recorded_speed_tolerance_m_s if j.recorded else opt.speed_tolerance_m_s
     sv_min, sv_max = float(np.min(track.airspeed_m_s[service])), float(np.max(track.airspeed_m_s[service]))

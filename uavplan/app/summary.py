@@ -56,7 +56,8 @@ def format_summary(doc: dict[str, Any]) -> str:
              f"I0 = {sc['channel']['interference_limit_dbm']:g} dBm, E0 = {sc['uav']['energy_budget_j']:g} J",
              f"  {'':<28s} {'min SNR [dB]':>12s} {'min rate [bit/s/Hz]':>20s}",
              _fmt_row(f"optimised ({doc['method']})", doc["min_snr_db"], doc["min_rate_bps_hz"])]
-    labels = {"flyover": "fly-over", "power_only": "power only", "trajectory_only": "trajectory only"}
+    labels = {"flyover": "fly-over", "power_only": "power only", "trajectory_only": "trajectory only",
+              "operator_loop": "operator's loop"}
     for name, b in doc["baselines"].items():
         if b["min_snr_db"] is not None:
             label = labels.get(name, name) + (" (not flyable)" if b.get("flyable") is False else "")

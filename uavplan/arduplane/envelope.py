@@ -34,6 +34,7 @@ import numpy as np
 
 from uavplan.arduplane.aircraft import load_factor
 from uavplan.arduplane.flight import fly_mission
+from uavplan.arduplane.l1 import l1_distance_m
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 from uavplan.arduplane.tecs import G_M_S2, eas2tas, speed_rate_limits_m_s2
 from uavplan.arduplane.timing import leg_speed_commands, settled_tas_m_s
@@ -113,6 +114,42 @@ class FlightEnvelope:
         return out * slot_s
 
 
+def corner_cut_m(scenario: Scenario, params: AutopilotParams, speed_m_s: float, turn_deg: float) -> float:
+    """Path [m] the autopilot saves at a waypoint turning by ``turn_deg`` at ``speed_m_s`` (true airspeed), against
+    the two legs' chords: the simulator flies a straight lead-in, a leg of one slot, the turn and a second
+    leg at a constant command, and the second leg's end arrives early by the cut over the speed (still air,
+    the middle of the altitude band).  About 1.4 m at 45 deg and 14 m/s for SITL's plane."""
+    dt = scenario.time.slot_s
+    if turn_deg <= 0.0:
+        return 0.0
+    datum = scenario.origin.alt_amsl_m
+    z0 = 0.5 * (scenario.uav.altitude_min_m + scenario.uav.altitude_max_m)
+    frame = scenario.frame
+    # legs of a few L1 distances are enough for the turn to settle (a long slot's leg only costs time); the
+    # flight starts at the speed on the lead-in's line
+    leg = min(speed_m_s * dt, max(8.0 * l1_distance_m(params.NAVL1_PERIOD, params.NAVL1_DAMPING, speed_m_s), 400.0))
+    lead = 2.0 * leg
+    th = math.radians(turn_deg)
+    pts = [np.array([0.0, -lead, z0]), np.array([0.0, 0.0, z0]), np.array([0.0, leg, z0]),
+           np.array([leg * math.sin(th), leg * (1.0 + math.cos(th)), z0])]
+    pts.append(pts[-1] + np.array([leg * math.sin(th), leg * math.cos(th), 0.0]))
+    u = speed_m_s / eas2tas(params, datum + z0)
+    items = []
+    for pt in pts:
+        lat, lon, alt = frame.local_to_geodetic(*pt)
+        items.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=MAV_FRAME["GLOBAL"], latitude_deg=float(lat),
+                                 longitude_deg=float(lon), altitude_m=float(alt)))
+    home_lat, home_lon, _ = frame.local_to_geodetic(0.0, -lead - leg, z0)
+    mission = Mission(items=tuple(items), home=home_item(float(home_lat), float(home_lon), datum + z0), flavour="px4")
+    p = AutopilotParams(**{**params.as_dict(), "AIRSPEED_CRUISE": min(max(u, params.AIRSPEED_MIN),
+                                                                      params.AIRSPEED_MAX)})
+    track = fly_mission(mission, frame, p, record_every=50, stop_after_seq=3)
+    ev = {w.seq: w for w in track.waypoints}
+    if any(ev.get(k) is None or ev[k].arrival_t_s is None for k in (1, 3)):
+        return 0.0
+    return max(0.0, 2.0 * leg - speed_m_s * (ev[3].arrival_t_s - ev[1].arrival_t_s))
+
+
 def default_timing_margin_s(slot_s: float) -> float:
     """tau [s] by default, and the check's waypoint timing tolerance: max(5 s, 10 % of a slot).
 
@@ -172,6 +209,12 @@ def _flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvel
     bank = math.radians(params.ROLL_LIMIT_DEG)
     load = load_factor(params, bank)
     turn_deg = min(fl.turn_max_deg, math.degrees(G_M_S2 * load * math.sin(bank) / v_hi * 0.5 * dt))
+    # the autopilot cuts every corner, so a leg flown at the floor arrives early by the path the turn saved,
+    # and no slower command is left to win it back (a weave at the floor: 0.1 s per waypoint, 3 s over
+    # 31 legs): the plan's legs keep that much above the scenario's floor, measured on the flight model
+    cut_m = corner_cut_m(scenario, params, v_lo, turn_deg)
+    if v_lo + cut_m / dt < v_hi:
+        v_lo += cut_m / dt
     base = FlightEnvelope(speed_min_m_s=v_lo, speed_max_m_s=v_hi,
                           speed_change_m_s=change,
                           turn_max_deg=turn_deg, climb_max_m_s=CLIMB_FRACTION * params.TECS_CLMB_MAX,

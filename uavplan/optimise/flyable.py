@@ -66,16 +66,25 @@ def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep, star
     return run
 
 
-def _baselines(model: LinkModel, rep: FlownRepresentation, env: FlightEnvelope, first: Run) -> dict[str, Run]:
-    """fly-over (above the ship at z_min, optimal power; not necessarily flyable) and power-only
-    (the first flyable start, optimal power), both scored on the flown representation."""
+def _baselines(model: LinkModel, rep: FlownRepresentation, env: FlightEnvelope, first: Run,
+               cands: list[Run]) -> dict[str, Run]:
+    """fly-over (above the ship at z_min, optimal power; not necessarily flyable), power-only
+    (the first flyable start, optimal power) and the operator's loop (the better of the flyable starts
+    that follow the ship at the lowest allowed altitude — straight above it when the ship is fast
+    enough, else a loop drifting with it or S-turns along its track —, optimal power), all scored on
+    the flown representation.  It is one of the starts, so the plan is at least as good by construction."""
     t = np.arange(model.slots + 1) * model.slot_s
     over = ship_position_at(model, t)
     over[:, 2] = model.altitude_min_m + env.altitude_margin_m
     fly = _run("flyover", rep, over)
     power_only = Run(name="power_only", trajectory=first.trajectory, power_w=first.power_w, min_snr=first.min_snr,
                      history_min_snr=[first.min_snr])
-    return {"flyover": fly, "power_only": power_only}
+    out = {"flyover": fly, "power_only": power_only}
+    loop = max((c for c in cands if c.name.startswith(("fly-over", "weave"))), key=lambda c: c.min_snr, default=None)
+    if loop is not None:
+        out["operator_loop"] = Run(name="operator_loop", trajectory=loop.trajectory, power_w=loop.power_w,
+                                   min_snr=loop.min_snr, history_min_snr=[loop.min_snr])
+    return out
 
 
 def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: float = 0.5,
@@ -100,12 +109,16 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
             "no flyable start: the airframe's speed range, turn and speed-change limits admit no waypoint pattern "
             f"for {model.slot_s:g} s slots (speed {envelope.speed_min_m_s:.1f}-{envelope.speed_max_m_s:.1f} m/s)"
             f"{wind}; widen [uav] speed_min_m_s/speed_max_m_s or the autopilot's AIRSPEED_MIN/MAX")
-    baselines = _baselines(model, rep, envelope, cands[0])
+    baselines = _baselines(model, rep, envelope, cands[0], cands)
     t0 = time.perf_counter()
     step = LegJointStep(model, rep, solver_opts=SOLVER_OPTS)
     order = sorted(range(len(cands)), key=lambda i: -cands[i].min_snr)
+    chosen = order[:starts]
+    # the weave behind a slow ship is always refined too: it is the pattern that keeps up with the ship, and
+    # the starts chosen by their first score stay as they were (no scene loses a start it had)
+    chosen += [i for i, c in enumerate(cands) if c.name.startswith("weave") and i not in chosen]
     runs = list(cands)
-    for i in order[:starts]:
+    for i in chosen:
         runs[i] = _sca(rep, envelope, step, cands[i], max_iterations=max_iterations, tolerance=tolerance,
                        progress=progress)
     best = max(runs, key=lambda r: r.min_snr)

@@ -50,6 +50,9 @@ CONSTRAINT_TOL = 1e-6
 BASELINE_DESCRIPTIONS = {
     "flyover": "UAV above the ship at z_min, optimal power",
     "power_only": "initial trajectory, optimal power",
+    "operator_loop": "what an operator would fly: following the ship at the lowest allowed altitude (above it, or a "
+                     "loop drifting with it or S-turns along its track when it is slower than the speed floor), "
+                     "optimal power, the same guarantee",
     "trajectory_only": "constant power min(P_max, E0/(T*dt)) (capped on the initial trajectory), "
                        "optimised trajectory",
 }

@@ -122,6 +122,60 @@ def _orbit(model: LinkModel, envelope: FlightEnvelope, center0_m: np.ndarray, dr
     return pos if _feasible(model, envelope, pos) else None
 
 
+def _weave(model: LinkModel, envelope: FlightEnvelope, z_m: float) -> np.ndarray | None:
+    """A weave along the ship's course that keeps up with a ship slower than the speed floor, at a constant
+    airspeed v: the heading steps by theta through theta, ..., a theta and back to 0, then to the other
+    side, so that the mean forward speed ``v mean(cos psi)`` is the ship's — the smallest amplitude a, at
+    the lowest v, whose theta (found by bisection) stays inside the turn limit — centred on the ship's
+    track: an operator's "S-turns along the ship".  Still air only; None when no weave fits or the ship is
+    fast enough to fly straight."""
+    if envelope.windy:
+        return None
+    dt = model.slot_s
+    t_end = model.slots * dt
+    ship0 = ship_position_at(model, [0.0])[0]
+    course = ship_position_at(model, [t_end])[0] - ship0
+    speed = float(np.linalg.norm(course[:2])) / t_end
+    v_lo, v_hi = envelope.speed_min_m_s, envelope.speed_max_m_s
+    if speed >= v_lo or speed <= 0.0:
+        return None
+    chord = 0.95 * turn_chord_m(envelope, dt)          # the turn limit bounds the chord between legs
+
+    def pattern(a: int, theta: float) -> np.ndarray:
+        up = [k * theta for k in range(1, a + 1)] + [k * theta for k in range(a - 1, -1, -1)]
+        return np.array(up + [-x for x in up])
+
+    found = None
+    for a in range(1, 8):                                 # the narrowest weave first, at the lowest speed
+        for v in np.linspace(v_lo, v_hi, 25):
+            theta_max = 2.0 * math.asin(min(1.0, chord / (2.0 * v * dt)))
+            want = speed / v                              # mean(cos psi) that keeps up with the ship
+            if not float(np.mean(np.cos(pattern(a, theta_max)))) <= want < 1.0:
+                continue
+            lo, hi = 0.0, theta_max                       # mean(cos) falls as theta grows: bisection
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if float(np.mean(np.cos(pattern(a, mid)))) > want else (lo, mid)
+            found = (pattern(a, 0.5 * (lo + hi)), float(v))
+            break
+        if found:
+            break
+    if found is None:
+        return None
+    psi, v = found
+    ux, uy = course[0] / np.linalg.norm(course[:2]), course[1] / np.linalg.norm(course[:2])
+    heads = np.resize(psi, model.slots)
+    steps = np.column_stack([np.cos(heads), np.sin(heads)]) * v * dt      # (along, across)
+    rel = np.vstack([[0.0, 0.0], np.cumsum(steps, axis=0)])
+    rel[:, 1] -= rel[:len(psi), 1].mean()                                # centred on the track
+    rel[:, 0] -= rel[:, 0].mean() - speed * 0.5 * t_end                  # level with the ship on average
+    pos = np.zeros((model.slots + 1, 3))
+    pos[:, 0] = ship0[0] + rel[:, 0] * ux - rel[:, 1] * uy
+    pos[:, 1] = ship0[1] + rel[:, 0] * uy + rel[:, 1] * ux
+    pos[:, 2] = z_m
+    return pos if _feasible(model, envelope, pos) else None
+
+
 def waypoint_starts(model: LinkModel, envelope: FlightEnvelope, fractions: dict[float, str]) -> list[tuple[str, np.ndarray]]:
     """Flyable starts: per blend fraction the straight blend if it is flyable, else an orbit
     drifting along it; and a stationary orbit above the middle of the ship's route."""
@@ -142,4 +196,7 @@ def waypoint_starts(model: LinkModel, envelope: FlightEnvelope, fractions: dict[
     orb = _orbit(model, envelope, mid, np.zeros(3), z)
     if orb is not None:
         out.append(("orbit over the route's middle", orb))
+    weave = _weave(model, envelope, z)
+    if weave is not None:
+        out.append(("weave along the ship's track", weave))
     return out

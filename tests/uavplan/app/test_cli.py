@@ -44,7 +44,8 @@ def test_plan_default_scenario_writes_the_contract(planned):
     for key in ("t_s", "uav_m", "uav_velocity_m_s", "ship_m", "power_w", "snr_db", "rate_bps_hz",
                 "backhaul_snr_db", "interference_dbm"):
         assert key in doc["slots"][0]
-    assert set(doc["baselines"]) == {"flyover", "power_only"}
+    assert set(doc["baselines"]) == {"flyover", "power_only", "operator_loop"}
+    assert doc["baselines"]["operator_loop"]["flyable"] and doc["baselines"]["operator_loop"]["min_snr_db"] <= doc["min_snr_db"]
     assert doc["constraints"]["satisfied"] is True
     assert (out / "plan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "min SNR" in proc.stdout and "fly-over" in proc.stdout

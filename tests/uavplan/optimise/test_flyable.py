@@ -93,7 +93,50 @@ def test_starts_are_flyable_even_for_a_slow_ship(small_plan):
     assert starts  # orbits: the ship (9 m/s) is slower than the slowest leg (14 m/s)
     for name, pos in starts:
         assert max(leg_residuals(model, env, pos).values()) <= LEG_TOL, name
-        assert "orbit" in name
+        assert "orbit" in name or "weave" in name
+
+
+def test_the_weave_keeps_up_with_a_slow_ship(small_plan):
+    """S-turns along the ship's track at a constant airspeed inside the band: every waypoint turns by no
+    more than the limit, and the weave's mean velocity over its whole periods is the ship's (9 m/s, slower
+    than the 14 m/s floor) — computed here from the waypoints, against the ship's own track."""
+    sc, model, env, _ = small_plan
+    weave = dict(waypoint_starts(model, env, {}))["weave along the ship's track"]
+    assert max(leg_residuals(model, env, weave).values()) <= LEG_TOL
+    legs = np.diff(weave[:, :2], axis=0)
+    speed = np.linalg.norm(legs, axis=1) / model.slot_s
+    assert np.ptp(speed) < 1e-9 and env.speed_min_m_s - 1e-9 <= speed[0] <= env.speed_max_m_s
+    heading = np.unwrap(np.arctan2(legs[:, 1], legs[:, 0]))
+    turns = np.abs(np.diff(heading))
+    period = next(p for p in range(2, len(heading)) if np.allclose(heading[p:], heading[:-p]))   # it repeats
+    ship_v = (model.ship_m[-1] - model.ship_m[0])[:2] / ((model.slots - 1) * model.slot_s)
+    whole = (len(legs) // period) * period
+    mean_v = (weave[whole, :2] - weave[0, :2]) / (whole * model.slot_s)
+    assert np.linalg.norm(mean_v - ship_v) < 0.02 * np.linalg.norm(ship_v), (mean_v, ship_v)
+    assert np.max(turns) <= np.radians(env.turn_max_deg)
+
+
+def test_the_operators_loop_follows_the_ship_low_and_the_plan_beats_it(small_plan):
+    """The operator's baseline: a flyable loop at the lowest allowed altitude whose centre keeps up with
+    the ship (the ship at 9 m/s is slower than the 14 m/s floor), scored with the plan's guarantee
+    (recomputed here from its waypoints); the plan is at least as good."""
+    sc, model, env, plan = small_plan
+    loop = plan.baselines["operator_loop"]
+    pos = loop.trajectory.pos_m
+    assert max(leg_residuals(model, env, pos).values()) <= LEG_TOL
+    assert np.allclose(pos[:, 2], model.altitude_min_m + env.altitude_margin_m)
+    t = np.arange(model.slots + 1) * model.slot_s
+    ship = model.ship_m[0] + (model.ship_m[-1] - model.ship_m[0]) / ((model.slots - 1) * model.slot_s) * t[:, None]
+    # around the ship: the waypoints' mean within the loop's own size of the ship's mean, and the first and
+    # second half's means move the way the ship does
+    size = np.max(np.linalg.norm(pos[:, :2] - pos[:, :2].mean(axis=0), axis=1))
+    assert np.linalg.norm(pos[:, :2].mean(axis=0) - ship[:, :2].mean(axis=0)) < size
+    h = len(t) // 2
+    moved = pos[h:, :2].mean(axis=0) - pos[:h, :2].mean(axis=0)
+    ship_moved = ship[h:, :2].mean(axis=0) - ship[:h, :2].mean(axis=0)
+    assert np.dot(moved, ship_moved) > 0.0
+    assert evaluate_flown_power(plan.representation, pos).min_snr == pytest.approx(loop.min_snr, rel=1e-12)
+    assert plan.best.min_snr >= loop.min_snr
 
 
 def test_an_impossible_speed_range_exits_3():
