@@ -379,6 +379,8 @@ def _timed_leg_commands(params, geo: np.ndarray, dt: float, start_eas_m_s: float
 
 
 REFINE_ITERATIONS = 3
+FLOOR_REFINE_MARGIN_M_S = 0.5
+"""A still-air mission is test-flown for its timing when a timed leg is commanded this close to the speed floor."""
 
 
 def _refine_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray, geo: np.ndarray, dt: float,
@@ -498,8 +500,13 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
     items, seqs, mission, lead_s = build(commands)
     # when the flight model's own flight of the mission puts a timed waypoint more than TIMING_TOLERANCE_S off
     # plan (a tailwind's corner cutting; the corners of legs at the floor, which the envelope keeps room for)
-    # the timing is refined on it; a mission on time stays what it was, to the bit
-    refined = _refine_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air, band)
+    # the timing is refined on it; a mission on time stays what it was, to the bit.  In still air only legs
+    # flown near the floor can drift (above it the straight-leg timing already absorbs the corners): the
+    # test flight is flown only for those
+    tas = commands * np.array([eas2tas(params, 0.5 * (geo[k, 2] + geo[k + 1, 2]), air) for k in range(len(commands))])
+    near_floor = bool(np.any(tas <= band[0] + FLOOR_REFINE_MARGIN_M_S))
+    refined = (None if air.calm and not near_floor else
+               _refine_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air, band))
     if refined is not None:
         commands = refined
         items, seqs, mission, lead_s = build(commands)

@@ -85,7 +85,7 @@ def vehicle():
 
 def test_unasked_telemetry_is_sitls(vehicle):
     census = json.loads((SITL / "telemetry_census.json").read_text())["idle_rates_hz"]
-    v = vehicle(speedup=5.0)
+    v = vehicle(speedup=10.0)
     v.link.heartbeat(force=True)
     v.listen(8.0)                              # settle: the first HOME_POSITION is at boot
     got = v.listen(60.0)
@@ -97,7 +97,7 @@ def test_unasked_telemetry_is_sitls(vehicle):
 
 
 def test_message_interval_and_data_stream_requests(vehicle):
-    v = vehicle(speedup=5.0)
+    v = vehicle(speedup=5.0)                 # 5 Hz asked: under the 40 a wall second the vehicle allows
     v.link.heartbeat(force=True)
     v.listen(2.0)
     target = (1, 1)

@@ -31,10 +31,17 @@ def _params():
     return AutopilotParams(**load_param_file(SITL / "arduplane_4.7_sitl_plane.parm"))
 
 
+_COMPARED: dict = {}
+
+
 def _compare(name, params=None):
-    rows = read_flight_log_csv(SITL / name / "flight_log.csv")
-    mission = read_mission_file(SITL / name / "mission.plan")
-    return compare_with_log(mission, rows, FRAME, params or _params())
+    """The simulator's flight of a recorded mission against its log (each (flight, parameters) flown once)."""
+    key = (name, repr(params))
+    if key not in _COMPARED:
+        rows = read_flight_log_csv(SITL / name / "flight_log.csv")
+        mission = read_mission_file(SITL / name / "mission.plan")
+        _COMPARED[key] = compare_with_log(mission, rows, FRAME, params or _params())
+    return _COMPARED[key]
 
 
 @pytest.mark.parametrize("name", FLIGHTS)
@@ -55,13 +62,12 @@ def test_the_sitl_pitot_explains_the_speed_bias():
     """SITL's pitot reads the EAS divided by EAS2TAS at the aircraft's altitude (sitl_airspeed.cpp), and
     its true ratio SIM_ARSPD_RATIO 1.99 is not ArduPilot's ARSPD_RATIO 2: modelled, the arrival error
     hardly grows along any recorded flight (under 0.25 s per 100 s, 100 to 900 m high); a true sensor
-    (both effects off) drifts by the altitude's EAS2TAS, over 1 s per 100 s on the highest flight."""
+    (both effects off) drifts by the altitude's EAS2TAS, over 1 s per 100 s on the highest flight (380-780 m)."""
     for name in FLIGHTS:
         assert abs(_compare(name)[0].drift_s_per_100_s) < 0.25, name
     true_sensor = AutopilotParams(**{**load_param_file(SITL / "arduplane_4.7_sitl_plane.parm"),
                                      "PERF_ARSPD_EAS2TAS": 0.0, "PERF_ARSPD_RATIO": 2.0})
-    worst = max(abs(_compare(name, true_sensor)[0].drift_s_per_100_s) for name in FLIGHTS)
-    assert worst > 1.0
+    assert abs(_compare("high_fast", true_sensor)[0].drift_s_per_100_s) > 1.0
 
 
 def test_speed_changes_follow_sitl():
