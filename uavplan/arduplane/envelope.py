@@ -114,6 +114,11 @@ class FlightEnvelope:
         return out * slot_s
 
 
+ON_TIME_HEADROOM_M_S = 0.3
+"""Airspeed [m/s] the slowest planned leg keeps above the scenario's floor (besides the corner cut) for the
+on-time controller: a weave at the floor recovered from a 20 s late launch to 2.2 s early and stayed there."""
+
+
 def corner_cut_m(scenario: Scenario, params: AutopilotParams, speed_m_s: float, turn_deg: float) -> float:
     """Path [m] the autopilot saves at a waypoint turning by ``turn_deg`` at ``speed_m_s`` (true airspeed), against
     the two legs' chords: the simulator flies a straight lead-in, a leg of one slot, the turn and a second
@@ -212,9 +217,10 @@ def _flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvel
     # the autopilot cuts every corner, so a leg flown at the floor arrives early by the path the turn saved,
     # and no slower command is left to win it back (a weave at the floor: 0.1 s per waypoint, 3 s over
     # 31 legs): the plan's legs keep that much above the scenario's floor, measured on the flight model
+    # and ON_TIME_HEADROOM_M_S more, so that `fly --on-time` can still slow a floor leg to win back an early arrival
     cut_m = corner_cut_m(scenario, params, v_lo, turn_deg)
-    if v_lo + cut_m / dt < v_hi:
-        v_lo += cut_m / dt
+    if v_lo + cut_m / dt + ON_TIME_HEADROOM_M_S < v_hi:
+        v_lo += cut_m / dt + ON_TIME_HEADROOM_M_S
     base = FlightEnvelope(speed_min_m_s=v_lo, speed_max_m_s=v_hi,
                           speed_change_m_s=change,
                           turn_max_deg=turn_deg, climb_max_m_s=CLIMB_FRACTION * params.TECS_CLMB_MAX,
