@@ -121,8 +121,8 @@ on-time controller: a weave at the floor recovered from a 20 s late launch to 2.
 
 def corner_cut_m(scenario: Scenario, params: AutopilotParams, speed_m_s: float, turn_deg: float) -> float:
     """Path [m] the autopilot saves at a waypoint turning by ``turn_deg`` at ``speed_m_s`` (true airspeed), against
-    the two legs' chords: the simulator flies a straight lead-in, a leg of one slot, the turn and a second
-    leg at a constant command, and the second leg's end arrives early by the cut over the speed (still air,
+    the two legs' chords: the simulator flies a straight lead-in, a leg (one slot, or 8 L1 distances if
+    shorter), the turn and a second such leg at a constant command, and the second leg's end arrives early by the cut over the speed (still air,
     the middle of the altitude band).  About 1.4 m at 45 deg and 14 m/s for SITL's plane."""
     dt = scenario.time.slot_s
     if turn_deg <= 0.0:
