@@ -36,6 +36,7 @@ happen between the window points that these bounds do not cover.  The end-to-end
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from uavplan.arduplane.envelope import FlightEnvelope
 from uavplan.model.channel import LinkModel
@@ -123,6 +124,7 @@ class FlownRepresentation:
                     segments.append((i, i + 1))
                     seg_slot.append(k)
         self.weights = np.array(rows)
+        self._weights_csr = sp.csr_matrix(self.weights)      # two waypoints per row: points_m in O(N)
         self.point_slot = np.array(slots, dtype=int)
         self.point_time_s = np.array(times)
         clamped = np.array(clamped)
@@ -159,7 +161,7 @@ class FlownRepresentation:
 
     def points_m(self, waypoints_m: np.ndarray) -> np.ndarray:
         """(N, 3) — window points of the waypoints (T+1, 3) [m]."""
-        return self.weights @ np.asarray(waypoints_m, dtype=float)
+        return self._weights_csr @ np.asarray(waypoints_m, dtype=float)
 
     # -- exact robust bounds --------------------------------------------------------
     def access_distance_m(self, waypoints_m: np.ndarray) -> np.ndarray:

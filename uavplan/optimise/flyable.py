@@ -9,12 +9,15 @@ flown path (every instant, arrivals up to tau off plan, the path within eps of t
 
 from __future__ import annotations
 
+import os
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from uavplan.arduplane.envelope import FlightEnvelope
-from uavplan.errors import InfeasibleError
+from uavplan.errors import InfeasibleError, InputError
 from uavplan.model.channel import LinkModel
 from uavplan.optimise.flown import FlownRepresentation, ship_position_at
 from uavplan.optimise.legstep import LegJointStep
@@ -23,7 +26,20 @@ from uavplan.optimise.solve import SOLVER_OPTS, Run, Solution
 from uavplan.optimise.starts import balanced_blend
 from uavplan.optimise.waypoints import LEG_TOL, Waypoints, leg_residuals, waypoint_starts
 
-__all__ = ["solve_flyable", "evaluate_flown_power"]
+__all__ = ["solve_flyable", "evaluate_flown_power", "workers"]
+
+
+def workers() -> int:
+    """How many SCA runs go at once: ``UAVPLAN_WORKERS`` if set (1 = one after the other), else the CPU count.
+    Clarabel releases the GIL while it solves, so the runs from different starts share the cores as threads."""
+    value = os.environ.get("UAVPLAN_WORKERS", "").strip()
+    if value:
+        try:
+            return max(1, int(value))
+        except ValueError:
+            raise InputError(f"UAVPLAN_WORKERS = {value!r}: give a whole number of parallel solver runs, "
+                             "e.g. UAVPLAN_WORKERS=1 for one at a time") from None
+    return max(1, os.cpu_count() or 1)
 
 
 def evaluate_flown_power(rep: FlownRepresentation, pos_m: np.ndarray) -> PowerAllocation:
@@ -118,9 +134,25 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
     # the starts chosen by their first score stay as they were (no scene loses a start it had)
     chosen += [i for i, c in enumerate(cands) if c.name.startswith("weave") and i not in chosen]
     runs = list(cands)
-    for i in chosen:
-        runs[i] = _sca(rep, envelope, step, cands[i], max_iterations=max_iterations, tolerance=tolerance,
-                       progress=progress)
+    lock = threading.Lock()
+
+    def tick(k: int) -> None:
+        if progress is not None:
+            with lock:
+                progress(k)
+
+    def refine(i: int) -> Run:
+        return _sca(rep, envelope, step, cands[i], max_iterations=max_iterations, tolerance=tolerance, progress=tick)
+
+    # the runs from different starts are independent: the same plans one after the other or side by side
+    n_workers = min(workers(), len(chosen))
+    if n_workers > 1:
+        with ThreadPoolExecutor(max_workers=n_workers, thread_name_prefix="uavplan-sca") as pool:
+            for i, run in zip(chosen, pool.map(refine, chosen)):
+                runs[i] = run
+    else:
+        for i in chosen:
+            runs[i] = refine(i)
     best = max(runs, key=lambda r: r.min_snr)
     return Solution(method="fast", best=best, runs=runs, baselines=baselines, solve_time_s=time.perf_counter() - t0,
                     baselines_time_s=t0 - tb, solver_calls=step.solves, representation=rep)

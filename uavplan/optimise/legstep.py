@@ -20,30 +20,55 @@ representation (:mod:`uavplan.optimise.flown`) instead of at the samples:
 
 Every restriction is exact at the reference, so the reference is feasible with s = 1 and a
 step never loses; the exact robust power step (:mod:`uavplan.optimise.flown`) scores the result.
+
+Two assemblies of the same program.  :class:`LegJointStep` (what the planner runs) writes the
+conic program for Clarabel directly — ``A x + s = b, s in K`` from numpy/scipy arrays — and
+shares what repeats: a window point at one instant belongs to the windows of every slot whose
+window holds it (with tau = 5 s and 1 s slots, eleven), so its access and backhaul cones are
+written once (an access epigraph ``a_u >= |q_u - ship_u|`` and one linear row ``D_k >= a_u +
+margin`` per slot; the backhaul cone with the smallest of those slots' coefficients), and the
+altitude limits are kept only at the points outside the waypoints' convex hull (the lead-in and
+lead-out extrapolations).  :class:`LegJointStepCvxpy` is the same program written in cvxpy, one
+constraint per (slot, point), as the reference the tests hold the direct assembly to.
 """
+
 
 from __future__ import annotations
 
-import cvxpy as cp
+import math
+import threading
+from dataclasses import dataclass
+from fractions import Fraction
+
+import clarabel
 import numpy as np
+import scipy.sparse as sp
 
 from uavplan.model.channel import LinkModel
-from uavplan.optimise.conic import USABLE, solve_problem
 from uavplan.optimise.flown import FlownRepresentation
 from uavplan.optimise.waypoints import turn_chord_m
 
-__all__ = ["LegJointStep", "LegStepOutcome", "LEG_DPP_MAX_SLOTS"]
+__all__ = ["LegJointStep", "LegJointStepCvxpy", "LegStepOutcome", "LEG_DPP_MAX_SLOTS"]
 
 KM = 1000.0
 LEG_DPP_MAX_SLOTS = 60
-"""Above this many slots the problem is re-canonicalised each solve (DPP compilation would cost more)."""
+"""Above this many slots the cvxpy reference is re-canonicalised each solve (DPP compilation would cost more)."""
+
+# Clarabel's statuses as cvxpy names them (cvxpy's CLARABEL.STATUS_MAP), so both assemblies answer alike
+_STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate", "PrimalInfeasible": "infeasible",
+           "DualInfeasible": "unbounded", "AlmostPrimalInfeasible": "infeasible_inaccurate",
+           "AlmostDualInfeasible": "unbounded_inaccurate", "MaxIterations": "user_limit", "MaxTime": "user_limit"}
+_USABLE = ("optimal", "optimal_inaccurate")
 
 
 class LegStepOutcome:
-    """status : str; ok : bool; pos_m : (T+1, 3) or None; s : float (r/r0 reached)."""
+    """status : str; ok : bool; pos_m : (T+1, 3) or None; s : float (r/r0 reached); worst_access_km : (T,) or
+    None (the step's D_k)."""
 
-    def __init__(self, status: str, ok: bool, pos_m: np.ndarray | None = None, s: float = 1.0):
+    def __init__(self, status: str, ok: bool, pos_m: np.ndarray | None = None, s: float = 1.0,
+                 worst_access_km: np.ndarray | None = None):
         self.status, self.ok, self.pos_m, self.s = status, ok, pos_m, s
+        self.worst_access_km = worst_access_km
 
 
 def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -51,15 +76,320 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v / np.maximum(n, 1e-12)[..., None], n
 
 
+@dataclass
+class _Forms:
+    """The interference forms: both ends of every piece of every window (per protected user)."""
+
+    point: np.ndarray      # (F,) window point of the form
+    segment: np.ndarray    # (F,) its piece
+    slot: np.ndarray       # (F,) the slot whose window it is
+
+    @classmethod
+    def of(cls, rep: FlownRepresentation) -> "_Forms":
+        ends = np.concatenate([rep.segments[:, 0], rep.segments[:, 1]])
+        return cls(point=ends, segment=np.concatenate([np.arange(len(rep.segments))] * 2), slot=rep.point_slot[ends])
+
+
+@dataclass
+class _Reference:
+    """Everything a step takes from its reference (the tangents, the scaled coefficients; km)."""
+
+    wind_km: np.ndarray | None     # (T, 3) the air's displacement over each leg, or None in still air
+    u: np.ndarray                  # (T, 3) leg directions (in the air)
+    u_wind: np.ndarray | None      # (T,) u_k . wind_k
+    pmax_r: np.ndarray             # (T,)
+    bh_r: np.ndarray | None        # (T,) TBS backhaul, or None
+    sat_s_min: float | None        # satellite backhaul: s >= this
+    interference: list[tuple[np.ndarray, ...]]   # per user: m0, m0_dir, m0_off, sq_m0, sq_dir, sq_off (per form)
+    energy_w: np.ndarray           # (T,)
+
+
+def _reference(model: LinkModel, rep: FlownRepresentation, forms: _Forms, ref_m: np.ndarray,
+               ref_min_snr: float) -> _Reference:
+    """The restriction's coefficients at the reference waypoints ``ref_m`` (T+1, 3) [m] whose guaranteed
+    min SNR is ``ref_min_snr`` — the one computation both assemblies use."""
+    m = model
+    inv = 1.0 / m.exponent
+    ref_m = np.asarray(ref_m, dtype=float)
+    legs = np.diff(ref_m, axis=0)
+    wind_km = u_wind = None
+    if rep.envelope.windy:
+        winds = rep.envelope.leg_winds_m(ref_m, m.slot_s)
+        wind_km = winds / KM
+        legs = legs - winds
+    u, _ = _unit(legs)
+    if wind_km is not None:
+        u_wind = np.sum(u * wind_km, axis=1)
+    r0 = ref_min_snr ** -inv
+    pmax_r = (m.access_coef * m.max_power_w) ** inv * r0 / KM
+    bh_r = sat_s_min = None
+    if m.backhaul_kind == "tbs":
+        bh_r = m.backhaul_coef ** inv * r0 / KM
+    else:
+        sat_s_min = m.satellite_backhaul_snr ** -inv / r0
+    pts = rep.points_m(ref_m)
+    interference = []
+    for j in range(m.satellite_m.shape[1]):
+        rel = pts - rep.user_m[:, j, :]                   # (N, 3) m
+        a = rel[rep.segments[:, 0]]
+        b = rel[rep.segments[:, 1]]
+        # separating direction of each piece at the reference: towards its closest point
+        seg = b - a
+        ss = np.sum(seg * seg, axis=1)
+        t = np.clip(np.where(ss > 0, -np.sum(a * seg, axis=1) / np.where(ss > 0, ss, 1.0), 0.0), 0.0, 1.0)
+        u_seg, _ = _unit(a + t[:, None] * seg)
+        uf = u_seg[forms.segment]
+        users_km = rep.user_m[forms.point, j, :] / KM
+        along_km = np.sum(uf * users_km, axis=1) + rep.user_margin_m / KM  # u.q - along = n*L0
+        l0_km = np.sum(uf * pts[forms.point] / KM, axis=1) - along_km
+        l0_km = np.maximum(l0_km, 1e-9)
+        kappa = (m.access_coef * m.interference_limit_w / m.interference_coef[:, j]) ** inv
+        m0 = kappa[forms.slot] * r0 * l0_km          # km: the right side at the reference
+        sq = np.sqrt(m0)
+        interference.append((m0, (m0 / l0_km)[:, None] * uf, m0 / l0_km * along_km,
+                             sq, (sq / l0_km)[:, None] * uf, sq / l0_km * along_km))
+    budget_w = m.energy_budget_j / m.slot_s
+    energy_w = ref_min_snr * KM ** m.exponent / m.access_coef / budget_w
+    return _Reference(wind_km=wind_km, u=u, u_wind=u_wind, pmax_r=pmax_r, bh_r=bh_r, sat_s_min=sat_s_min,
+                      interference=interference, energy_w=energy_w)
+
+
+class _Program:
+    """Rows of ``A x + s = b, s in K`` gathered cone block by cone block; an affine expression is a pair
+    ``(G, h)`` (sparse rows over x, constants), constrained as ``G x + h in K`` (so ``A = -G``, ``b = h``)."""
+
+    def __init__(self, nx: int) -> None:
+        self.nx = nx
+        self.G: list[sp.csr_matrix] = []
+        self.h: list[np.ndarray] = []
+        self.cones: list = []
+
+    def nonneg(self, G, h) -> None:
+        """``G x + h >= 0`` (elementwise)."""
+        G = sp.csr_matrix(G)
+        if G.shape[0]:
+            self.G.append(G)
+            self.h.append(np.broadcast_to(np.asarray(h, dtype=float), (G.shape[0],)))
+            self.cones.append(clarabel.NonnegativeConeT(G.shape[0]))
+
+    def _rows(self, parts: list[tuple]) -> int:
+        """Append cones of ``len(parts)`` rows each, row i of every part in cone i; returns the number of cones."""
+        n = parts[0][0].shape[0]
+        if n == 0:
+            return 0
+        d = len(parts)
+        blocks = [sp.coo_matrix(G) for G, _ in parts]
+        rows = np.concatenate([blk.row * d + j for j, blk in enumerate(blocks)])
+        cols = np.concatenate([blk.col for blk in blocks])
+        vals = np.concatenate([blk.data for blk in blocks])
+        self.G.append(sp.csr_matrix((vals, (rows, cols)), shape=(n * d, self.nx)))
+        self.h.append(np.stack([np.broadcast_to(np.asarray(h, dtype=float), (n,)) for _, h in parts], axis=1).ravel())
+        return n
+
+    def soc(self, parts: list[tuple]) -> None:
+        """One second-order cone per row: ``|(x_1, ..., x_d)| <= t`` with ``parts = [(G_t, h_t), (G_1, h_1), ...]``."""
+        self.cones += [clarabel.SecondOrderConeT(len(parts))] * self._rows(parts)
+
+    def solve(self, objective: np.ndarray, settings) -> tuple[str, np.ndarray | None]:
+        A = -sp.vstack(self.G, format="csc")
+        b = np.concatenate(self.h)
+        P = sp.csc_matrix((self.nx, self.nx))
+        try:
+            sol = clarabel.DefaultSolver(P, objective, A, b, self.cones, settings).solve()
+        except BaseException as exc:  # noqa: BLE001 - a panic in the solver is a failed step, as cvxpy's SolverError
+            if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+                raise
+            return "solver_error", None
+        status = _STATUS.get(str(sol.status), "solver_error")
+        return status, (np.asarray(sol.x) if status in _USABLE else None)
+
+
+POWER_MAX_DENOMINATOR = 32
+"""The path-loss exponent of the energy cone is written as the nearest fraction p/q with q at most this (1.5 = 3/2
+exactly; cvxpy approximates a float power the same way)."""
+
+
+def _power_tower(exponent: float) -> tuple[Fraction, list[tuple]]:
+    """``e >= D^(p/q)`` as second-order cones (a geometric-mean tower): ``D <= (e^q 1^(p-q) D^(2^L-p))^(1/2^L)``
+    over a binary tree of ``u^2 <= v w`` nodes; returns p/q and the nodes (left, right) — each ``"e"``, ``"one"``,
+    ``"D"`` or the index of an earlier node — the last node's u being D itself."""
+    frac = Fraction(exponent).limit_denominator(POWER_MAX_DENOMINATOR)
+    p, q = frac.numerator, frac.denominator
+    levels = max(1, math.ceil(math.log2(p)))
+    nodes: list[tuple] = []
+
+    def build(leaves: list):
+        if all(x == leaves[0] for x in leaves):
+            return leaves[0]
+        half = len(leaves) // 2
+        left, right = build(leaves[:half]), build(leaves[half:])
+        nodes.append((left, right))
+        return len(nodes) - 1
+
+    build(["e"] * q + ["one"] * (p - q) + ["D"] * (2 ** levels - p))
+    return frac, nodes
+
+
+def _clarabel_settings(solver_opts: dict):
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for key, value in solver_opts.items():
+        if key not in ("solver", "ignore_dpp", "verbose", "warm_start"):
+            setattr(settings, key, value)
+    return settings
+
+
 class LegJointStep:
-    """Built once per representation with cvxpy parameters; :meth:`solve` takes one SCA step."""
+    """One SCA step, written for Clarabel directly (see the module docstring); :meth:`solve` takes a step."""
 
     def __init__(self, model: LinkModel, rep: FlownRepresentation, *, solver_opts: dict):
+        self.model, self.rep = model, rep
+        self.solves = 0
+        self._count = threading.Lock()     # runs from several starts share one step (threads)
+        self._settings = _clarabel_settings(solver_opts)
+        self._forms = _Forms.of(rep)
+        n = model.slots
+        self._nc = 3 * (n + 1)
+        # window points at one instant (and, for access, one ship position) share their cones
+        key = np.column_stack([rep.point_time_s, rep.ship_m])
+        access_pts, self._access_of = np.unique(key, axis=0, return_inverse=True)
+        self._access_of = self._access_of.ravel()
+        self._n_access = len(access_pts)
+        times, self._time_of = np.unique(rep.point_time_s, return_inverse=True)
+        self._time_of = self._time_of.ravel()
+        first = np.zeros(len(times), dtype=int)
+        first[self._time_of[::-1]] = np.arange(rep.n_points)[::-1]
+        self._time_point = first                                   # one point of each instant
+        self._access_point = np.zeros(self._n_access, dtype=int)
+        self._access_point[self._access_of[::-1]] = np.arange(rep.n_points)[::-1]
+        self._exponent = float(model.exponent)
+        frac, self._tower = _power_tower(self._exponent)
+        self._energy_epigraph = frac != 1
+        # variables: waypoints (km, row-major), s, D (per slot), a (per access point), e >= D^varsigma (per slot)
+        # and the tower's inner nodes (per slot)
+        self._s = self._nc
+        self._d = self._s + 1
+        self._a = self._d + n
+        self._e = self._a + self._n_access
+        self._node = self._e + n
+        self._nx = self._node + n * max(len(self._tower) - 1, 0) if self._energy_epigraph else self._e
+        W = sp.csr_matrix(rep.weights)
+        self._q = [self._coords(W, j) for j in range(3)]          # window point coordinate j: (N, nx)
+        diff = sp.diags([-np.ones(n), np.ones(n)], [0, 1], shape=(n, n + 1), format="csr")
+        self._dleg = [self._coords(diff, j) for j in range(3)]   # leg displacement coordinate j: (T, nx)
+        self._objective = np.zeros(self._nx)
+        self._objective[self._s] = 1.0
+
+    def _coords(self, M: sp.csr_matrix, j: int) -> sp.csr_matrix:
+        """Rows ``M @ c[:, j]`` as sparse rows over x."""
+        M = sp.coo_matrix(M)
+        return sp.csr_matrix((M.data, (M.row, 3 * M.col + j)), shape=(M.shape[0], self._nx))
+
+    def _unit_rows(self, idx: np.ndarray | int, coef=1.0) -> sp.csr_matrix:
+        idx = np.atleast_1d(idx)
+        return sp.csr_matrix((np.broadcast_to(np.asarray(coef, dtype=float), idx.shape), (np.arange(len(idx)), idx)),
+                             shape=(len(idx), self._nx))
+
+    def solve(self, ref_m: np.ndarray, ref_min_snr: float) -> LegStepOutcome:
+        """One step from the flyable waypoints ``ref_m`` (T+1, 3) whose guaranteed min SNR is ``ref_min_snr``."""
+        m, rep, env = self.model, self.rep, self.rep.envelope
+        n, dt = m.slots, m.slot_s
+        ref = _reference(m, rep, self._forms, ref_m, ref_min_snr)
+        prog = _Program(self._nx)
+        zeros_n = np.zeros(n)
+        wind = ref.wind_km if ref.wind_km is not None else np.zeros((n, 3))
+        dl = [(self._dleg[j], -wind[:, j]) for j in range(3)]     # the air's displacement of each leg
+        along_G = sum(sp.diags(ref.u[:, j]) @ self._dleg[j] for j in range(3))
+        along_h = -(ref.u_wind if ref.u_wind is not None else zeros_n)
+        # --- leg limits ---
+        prog.soc([(sp.csr_matrix((n, self._nx)), np.full(n, env.speed_max_m_s * dt / KM))] + dl)
+        prog.nonneg(along_G, along_h - env.speed_min_m_s * dt / KM)
+        ds = env.speed_change_m_s * dt / KM
+        if n > 1:
+            prog.soc([(along_G[:-1], along_h[:-1] + ds)] + [(G[1:], h[1:]) for G, h in dl])
+            prog.soc([(along_G[1:], along_h[1:] + ds)] + [(G[:-1], h[:-1]) for G, h in dl])
+            prog.soc([(sp.csr_matrix((n - 1, self._nx)), np.full(n - 1, turn_chord_m(env, dt) / KM))]
+                     + [(G[1:] - G[:-1], h[1:] - h[:-1]) for G, h in dl])
+        gz, hz = dl[2]
+        prog.nonneg(-gz, env.climb_max_m_s * dt / KM - hz)
+        prog.nonneg(gz, env.sink_max_m_s * dt / KM + hz)
+        z_lo = (m.altitude_min_m + env.altitude_margin_m) / KM
+        z_hi = (m.altitude_max_m - env.altitude_margin_m) / KM
+        cz = self._unit_rows(np.arange(n + 1) * 3 + 2)
+        prog.nonneg(cz, -z_lo)
+        prog.nonneg(-cz, z_hi)
+        # the lead-in / lead-out points (outside the waypoints' hull) keep the altitude limits too
+        outside = self._time_point[np.min(rep.weights[self._time_point], axis=1) < 0.0]
+        qz = self._q[2][outside]
+        prog.nonneg(qz, -z_lo)
+        prog.nonneg(-qz, z_hi)
+        # --- access: a_u >= |q_u - ship_u| once per (instant, ship position); D_k >= a_u + margin per slot ---
+        ap = self._access_point
+        ship_km = rep.ship_m[ap] / KM
+        prog.soc([(self._unit_rows(self._a + np.arange(self._n_access)), 0.0)]
+                 + [(self._q[j][ap], -ship_km[:, j]) for j in range(3)])
+        pairs = np.unique(np.column_stack([rep.point_slot, self._access_of]), axis=0)
+        prog.nonneg(self._unit_rows(self._d + pairs[:, 0]) - self._unit_rows(self._a + pairs[:, 1]),
+                    -rep.access_margin_m / KM)
+        prog.nonneg(self._unit_rows(np.full(n, self._s), ref.pmax_r) - self._unit_rows(self._d + np.arange(n)), 0.0)
+        # --- backhaul ---
+        if ref.bh_r is not None:
+            coef = np.full(len(self._time_point), np.inf)
+            np.minimum.at(coef, self._time_of, ref.bh_r[rep.point_slot])
+            tp = self._time_point
+            tbs_km = np.asarray(m.tbs_m, dtype=float) / KM
+            prog.soc([(self._unit_rows(np.full(len(tp), self._s), coef), -rep.backhaul_margin_m / KM)]
+                     + [(self._q[j][tp], -tbs_km[j]) for j in range(3)])
+        else:
+            prog.nonneg(self._unit_rows(self._s), -ref.sat_s_min)
+        # --- interference: 0.25 y^2 <= R as |(y, R - 1)| <= R + 1 per form and user ---
+        f = self._forms
+        s_f = self._unit_rows(np.full(len(f.point), self._s))
+        d_f = self._unit_rows(self._d + f.slot)
+        qf = [self._q[j][f.point] for j in range(3)]
+        for m0, m0_dir, m0_off, sq_m0, sq_dir, sq_off in ref.interference:
+            R_G = sp.diags(m0) @ s_f + sum(sp.diags(m0_dir[:, j]) @ qf[j] for j in range(3)) - d_f
+            R_h = -m0_off - m0
+            y_G = sp.diags(sq_m0) @ s_f - sum(sp.diags(sq_dir[:, j]) @ qf[j] for j in range(3))
+            y_h = sq_off
+            prog.soc([(R_G, R_h + 1.0), (y_G, y_h), (R_G, R_h - 1.0)])
+        # --- energy: sum_k w_k D_k^varsigma <= 1 + varsigma (s - 1) ---
+        if self._energy_epigraph:
+            k = np.arange(n)
+            sym = {"e": self._unit_rows(self._e + k), "D": self._unit_rows(self._d + k),
+                   "one": sp.csr_matrix((n, self._nx))}
+            const = {"e": 0.0, "D": 0.0, "one": 1.0}
+            for i, (left, right) in enumerate(self._tower):     # u^2 <= v w  as  |(2u, v - w)| <= v + w
+                u = sym["D"] if i == len(self._tower) - 1 else self._unit_rows(self._node + i * n + k)
+                sym[i], const[i] = u, 0.0
+                v, w = sym[left], sym[right]
+                prog.soc([(v + w, const[left] + const[right]), (2.0 * u, 0.0), (v - w, const[left] - const[right])])
+            used = sp.csr_matrix((ref.energy_w, (np.zeros(n, dtype=int), self._e + np.arange(n))), shape=(1, self._nx))
+        else:
+            used = sp.csr_matrix((ref.energy_w, (np.zeros(n, dtype=int), self._d + np.arange(n))), shape=(1, self._nx))
+        prog.nonneg(self._unit_rows(self._s, self._exponent) - used, 1.0 - self._exponent)
+        with self._count:
+            self.solves += 1
+        status, x = prog.solve(self._objective, self._settings)
+        if x is None:
+            return LegStepOutcome(status, False)
+        return LegStepOutcome(status, True, x[:self._nc].reshape(n + 1, 3) * KM, max(float(x[self._s]), 1e-12),
+                              x[self._d:self._d + n].copy())
+
+
+class LegJointStepCvxpy:
+    """The same step written in cvxpy, one constraint per (slot, window point): the reference formulation
+    the tests hold :class:`LegJointStep` to."""
+
+    def __init__(self, model: LinkModel, rep: FlownRepresentation, *, solver_opts: dict):
+        import cvxpy as cp
+
         self.model, self.rep = model, rep
         env = rep.envelope
         n = model.slots
         dt = model.slot_s
         self.solves = 0
+        self._forms = _Forms.of(rep)
         self._opts = dict(solver_opts, ignore_dpp=n > LEG_DPP_MAX_SLOTS)
         c = cp.Variable((n + 1, 3), name="waypoints_km")
         s = cp.Variable(name="r_over_r0", nonneg=True)
@@ -108,15 +438,10 @@ class LegJointStep:
             self._sat_s_min = cp.Parameter(nonneg=True, name="sat_s_min")
             cons.append(s >= self._sat_s_min)
         # --- interference: forms = both ends of every piece of every window, per user ---
-        n_users = model.satellite_m.shape[1]
-        ends = np.concatenate([rep.segments[:, 0], rep.segments[:, 1]])
-        self._form_point = ends
-        self._form_segment = np.concatenate([np.arange(len(rep.segments))] * 2)
-        self._form_slot = rep.point_slot[ends]
-        n_forms = len(ends)
+        n_forms = len(self._forms.point)
         self._interf = []
-        q_forms = W[ends] @ c                                # (F, 3)
-        for _ in range(n_users):
+        q_forms = W[self._forms.point] @ c                   # (F, 3)
+        for _ in range(model.satellite_m.shape[1]):
             m0 = cp.Parameter(n_forms, nonneg=True)
             m0_dir = cp.Parameter((n_forms, 3))
             m0_off = cp.Parameter(n_forms)
@@ -127,7 +452,7 @@ class LegJointStep:
             m0_n = cp.sum(cp.multiply(m0_dir, q_forms), axis=1) - m0_off
             y = cp.multiply(sq_m0, s_vec) - (cp.sum(cp.multiply(sq_dir, q_forms), axis=1) - sq_off)
             rhs = cp.multiply(m0, s_vec) + m0_n - m0 - 0.25 * cp.square(y)
-            cons.append(dist[self._form_slot] <= rhs)
+            cons.append(dist[self._forms.slot] <= rhs)
             self._interf.append((m0, m0_dir, m0_off, sq_m0, sq_dir, sq_off))
         # --- energy ---
         self._energy_w = cp.Parameter(n, nonneg=True, name="energy_w")
@@ -137,51 +462,30 @@ class LegJointStep:
 
     def solve(self, ref_m: np.ndarray, ref_min_snr: float) -> LegStepOutcome:
         """One step from the flyable waypoints ``ref_m`` (T+1, 3) whose guaranteed min SNR is ``ref_min_snr``."""
-        m, rep = self.model, self.rep
-        inv = 1.0 / m.exponent
-        ref_m = np.asarray(ref_m, dtype=float)
-        legs = np.diff(ref_m, axis=0)
+        from uavplan.optimise.conic import USABLE, solve_problem
+
+        ref = _reference(self.model, self.rep, self._forms, ref_m, ref_min_snr)
         if self._wind is not None:
-            winds = self.rep.envelope.leg_winds_m(ref_m, m.slot_s)
-            self._wind.value = winds / KM
-            legs = legs - winds
-        self._u.value, _ = _unit(legs)
-        if self._u_wind is not None:
-            self._u_wind.value = np.sum(self._u.value * self._wind.value, axis=1)
-        r0 = ref_min_snr ** -inv
-        self._pmax_r.value = (m.access_coef * m.max_power_w) ** inv * r0 / KM
-        if m.backhaul_kind == "tbs":
-            self._bh_r.value = m.backhaul_coef ** inv * r0 / KM
+            self._wind.value = ref.wind_km
+            self._u_wind.value = ref.u_wind
+        self._u.value = ref.u
+        self._pmax_r.value = ref.pmax_r
+        if ref.bh_r is not None:
+            self._bh_r.value = ref.bh_r
         else:
-            self._sat_s_min.value = m.satellite_backhaul_snr ** -inv / r0
-        pts = rep.points_m(ref_m)
-        for j, (m0, m0_dir, m0_off, sq_m0, sq_dir, sq_off) in enumerate(self._interf):
-            rel = pts - rep.user_m[:, j, :]                   # (N, 3) m
-            a = rel[rep.segments[:, 0]]
-            b = rel[rep.segments[:, 1]]
-            # separating direction of each piece at the reference: towards its closest point
-            seg = b - a
-            ss = np.sum(seg * seg, axis=1)
-            t = np.clip(np.where(ss > 0, -np.sum(a * seg, axis=1) / np.where(ss > 0, ss, 1.0), 0.0), 0.0, 1.0)
-            u_seg, _ = _unit(a + t[:, None] * seg)
-            u = u_seg[self._form_segment]
-            users_km = rep.user_m[self._form_point, j, :] / KM
-            along_km = np.sum(u * users_km, axis=1) + rep.user_margin_m / KM  # u.q - along = n*L0
-            l0_km = np.sum(u * pts[self._form_point] / KM, axis=1) - along_km
-            l0_km = np.maximum(l0_km, 1e-9)
-            kappa = (m.access_coef * m.interference_limit_w / m.interference_coef[:, j]) ** inv
-            m0v = kappa[self._form_slot] * r0 * l0_km          # km: the right side at the reference
-            m0.value = m0v
-            m0_dir.value = (m0v / l0_km)[:, None] * u
-            m0_off.value = m0v / l0_km * along_km
-            sq = np.sqrt(m0v)
-            sq_m0.value = sq
-            sq_dir.value = (sq / l0_km)[:, None] * u
-            sq_off.value = sq / l0_km * along_km
-        budget_w = m.energy_budget_j / m.slot_s
-        self._energy_w.value = ref_min_snr * KM ** m.exponent / m.access_coef / budget_w
+            self._sat_s_min.value = ref.sat_s_min
+        for params, values in zip(self._interf, ref.interference):
+            for par, val in zip(params, values):
+                par.value = val
+        self._energy_w.value = ref.energy_w
         self.solves += 1
         status = solve_problem(self._prob, self._opts)
         if status not in USABLE or self._c.value is None or self._s.value is None:
             return LegStepOutcome(status, False)
-        return LegStepOutcome(status, True, self._c.value * KM, max(float(self._s.value), 1e-12))
+        return LegStepOutcome(status, True, self._c.value * KM, max(float(self._s.value), 1e-12),
+                              np.array(self._dist.value))
+
+    def violation(self, pos_m: np.ndarray, s: float, worst_access_km: np.ndarray) -> float:
+        """The largest violation of this program's constraints (as set by the last :meth:`solve`) at a point."""
+        self._c.value, self._s.value, self._dist.value = np.asarray(pos_m) / KM, s, np.asarray(worst_access_km)
+        return max(float(np.max(con.violation())) for con in self._prob.constraints)
