@@ -12,12 +12,14 @@ each plan's wall time (the envelope probe included in both).
 """
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+os.environ["UAVPLAN_CACHE_DIR"] = "off"   # every plan pays for its envelope probe: the times compare
 
 import numpy as np  # noqa: E402
 

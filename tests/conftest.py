@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
+import tempfile
 from pathlib import Path
 
 import pytest
 
 FIXTURES = Path(__file__).parent / "fixtures"
+
+# the envelope cache of this test run (and of the commands it starts): never the user's ~/.cache
+os.environ.setdefault("UAVPLAN_CACHE_DIR", tempfile.mkdtemp(prefix="uavplan-test-cache-"))
 
 
 def free_udp_port() -> int:

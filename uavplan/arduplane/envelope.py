@@ -27,8 +27,12 @@ limits of the ``autopilot`` flight model (:class:`FlightEnvelope`):
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import os
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -41,8 +45,9 @@ from uavplan.arduplane.timing import leg_speed_commands, settled_tas_m_s
 from uavplan.model.scenario import Scenario
 from uavplan.model.vehicle import AutopilotParams
 from uavplan.model.weather import Air
+from uavplan.parallel import fork_map
 
-__all__ = ["FlightEnvelope", "flight_envelope", "default_timing_margin_s", "probe_deviation_m", "SPEED_CHANGE_FRACTION", "CLIMB_FRACTION", "EAS_FLOOR_FACTOR"]
+__all__ = ["FlightEnvelope", "flight_envelope", "envelope_key", "cache_dir", "default_timing_margin_s", "probe_deviation_m", "SPEED_CHANGE_FRACTION", "CLIMB_FRACTION", "EAS_FLOOR_FACTOR"]
 
 SPEED_CHANGE_FRACTION = 0.5
 CLIMB_FRACTION = 0.5
@@ -172,21 +177,98 @@ def _speeds(scenario: Scenario, p: AutopilotParams, headroom_m_s: float, air: Ai
     return v_lo, v_hi
 
 
-_ENVELOPES: dict[tuple[str, str], FlightEnvelope] = {}
+_ENVELOPES: dict[str, FlightEnvelope] = {}
 _ENVELOPES_KEPT = 16
 
 
 def flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvelope:
     """The autopilot model's limits for this scenario and vehicle (see the module docstring).
 
-    Computed once per (scenario, parameters) in a process — the probe flights are most of the
-    cost, and the planner and the check of the same plan ask for the same envelope."""
-    key = (repr(scenario), repr(params))
+    Computed once per (scenario, parameters) — the probe flights are most of the cost, and the planner and
+    the check of the same plan, in one process or in two, ask for the same envelope: kept in this process
+    and in the envelope cache on disk (:func:`cache_dir`), keyed by everything the envelope is made of —
+    the vehicle's parameters, the scenario's flight, time-step, weather, speed and altitude limits and
+    origin, and the source of the flight model itself (a changed model never reads an old envelope)."""
+    key = envelope_key(scenario, params)
     if key not in _ENVELOPES:
         if len(_ENVELOPES) >= _ENVELOPES_KEPT:
             _ENVELOPES.pop(next(iter(_ENVELOPES)))
-        _ENVELOPES[key] = _flight_envelope(scenario, params)
+        env = _read_cached(scenario, key)
+        if env is None:
+            env = _flight_envelope(scenario, params)
+            _write_cached(key, env)
+        _ENVELOPES[key] = env
     return _ENVELOPES[key]
+
+
+def _model_fingerprint() -> str:
+    """sha256 of the flight model's source (uavplan.arduplane, the vehicle, weather, frames and units
+    modules) and the geodesy library's version: what the probe flights' numbers depend on."""
+    global _FINGERPRINT
+    if _FINGERPRINT is None:
+        import pyproj
+
+        root = Path(__file__).resolve().parents[1]
+        files = sorted((root / "arduplane").glob("*.py")) + [root / "model" / "vehicle.py", root / "model" / "weather.py",
+                                                             root / "frames.py", root / "units.py"]
+        h = hashlib.sha256(f"pyproj {pyproj.__version__} proj {pyproj.proj_version_str}".encode())
+        for f in files:
+            h.update(f.name.encode() + b"\0" + f.read_bytes())
+        _FINGERPRINT = h.hexdigest()
+    return _FINGERPRINT
+
+
+_FINGERPRINT: str | None = None
+
+
+def envelope_key(scenario: Scenario, params: AutopilotParams) -> str:
+    """Everything :func:`flight_envelope` reads, as one string."""
+    uav = scenario.uav
+    return repr((_model_fingerprint(), params.as_dict(), scenario.flight, scenario.time.slot_s, scenario.weather.air(),
+                 scenario.origin, (uav.speed_min_m_s, uav.speed_max_m_s, uav.altitude_min_m, uav.altitude_max_m)))
+
+
+def cache_dir() -> Path | None:
+    """Where envelopes are kept between runs: ``UAVPLAN_CACHE_DIR`` (``off`` keeps none), else
+    ``$XDG_CACHE_HOME/uavplan`` or ``~/.cache/uavplan``.  Deleting it only costs the probe flights again."""
+    value = os.environ.get("UAVPLAN_CACHE_DIR", "").strip()
+    if value.lower() in ("off", "0", "none", "no"):
+        return None
+    if value:
+        return Path(value).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME", "").strip()
+    return (Path(base) if base else Path.home() / ".cache") / "uavplan"
+
+
+def _cache_file(key: str) -> Path | None:
+    d = cache_dir()
+    return None if d is None else d / "envelopes" / (hashlib.sha256(key.encode()).hexdigest() + ".json")
+
+
+def _read_cached(scenario: Scenario, key: str) -> FlightEnvelope | None:
+    path = _cache_file(key)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8")) if path is not None and path.is_file() else None
+        if not doc or doc.get("key") != key:
+            return None
+        air = scenario.weather.air()
+        return FlightEnvelope(**{k: float(v) for k, v in doc["envelope"].items()}, air=None if air.still_isa else air,
+                              datum_amsl_m=scenario.origin.alt_amsl_m)
+    except (OSError, ValueError, TypeError, KeyError):    # an unreadable entry is recomputed (and rewritten)
+        return None
+
+
+def _write_cached(key: str, env: FlightEnvelope) -> None:
+    path = _cache_file(key)
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({"key": key, "envelope": env.as_dict()}), encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError:      # a read-only home or a full disk: the cache is only a shortcut
+        pass
 
 
 def _flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvelope:
@@ -228,8 +310,9 @@ def _flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvel
                           position_margin_m=0.0, air=None if air.still_isa else air,
                           datum_amsl_m=scenario.origin.alt_amsl_m)
     if fl.position_margin_m == "auto":
-        eps = max(probe_deviation_m(scenario, params, base, v, wind) for v in (v_lo, v_hi)
-                  for wind in _probe_winds(scenario, air)) + 1.0
+        # the probe flights are independent: side by side in forked workers (the same numbers)
+        jobs = [(v, wind) for v in (v_lo, v_hi) for wind in _probe_winds(scenario, air)]
+        eps = max(fork_map(lambda job: probe_deviation_m(scenario, params, base, *job), jobs)) + 1.0
         if not math.isfinite(eps):
             raise ValueError(f"in the forecast wind ({air.describe()}) the autopilot cannot fly the limit-case "
                              f"pattern at the slowest leg speed, {v_lo:.1f} m/s true airspeed: into a wind that strong "
@@ -288,7 +371,10 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
     air = scenario.weather.air()
     wps = _probe_waypoints(env, speed_m_s, dt, z0, params.ALT_SLOPE_MIN)
     d0 = wps[1] - wps[0]
-    lead = wps[0] - d0 / np.linalg.norm(d0) * max(4.0 * speed_m_s * dt, 3000.0)
+    # the flight starts on the lead-in's line at the probe's speed and height (a mission without a takeoff starts
+    # in flight at cruise speed): one slot, at least 1 km, settles what is left (eps within 0.2 m of a 4-slot lead,
+    # the probe's own 10 Hz sampling noise, at half the cost)
+    lead = wps[0] - d0 / np.linalg.norm(d0) * max(speed_m_s * dt, 1000.0)
     allpts = np.vstack([lead, wps])
     lengths = np.linalg.norm(np.diff(allpts, axis=0), axis=1)
     times = np.concatenate([[lengths[0] / speed_m_s], np.full(PROBE_LEGS, dt)])

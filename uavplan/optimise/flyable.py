@@ -9,7 +9,6 @@ flown path (every instant, arrivals up to tau off plan, the path within eps of t
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -17,29 +16,17 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from uavplan.arduplane.envelope import FlightEnvelope
-from uavplan.errors import InfeasibleError, InputError
+from uavplan.errors import InfeasibleError
 from uavplan.model.channel import LinkModel
 from uavplan.optimise.flown import FlownRepresentation, ship_position_at
-from uavplan.optimise.legstep import LegJointStep
+from uavplan.optimise.legstep import LegJointStep, LegJointStepCvxpy
 from uavplan.optimise.power import PowerAllocation, closed_form_power
 from uavplan.optimise.solve import SOLVER_OPTS, Run, Solution
 from uavplan.optimise.starts import balanced_blend
 from uavplan.optimise.waypoints import LEG_TOL, Waypoints, leg_residuals, waypoint_starts
+from uavplan.parallel import workers
 
-__all__ = ["solve_flyable", "evaluate_flown_power", "workers"]
-
-
-def workers() -> int:
-    """How many SCA runs go at once: ``UAVPLAN_WORKERS`` if set (1 = one after the other), else the CPU count.
-    Clarabel releases the GIL while it solves, so the runs from different starts share the cores as threads."""
-    value = os.environ.get("UAVPLAN_WORKERS", "").strip()
-    if value:
-        try:
-            return max(1, int(value))
-        except ValueError:
-            raise InputError(f"UAVPLAN_WORKERS = {value!r}: give a whole number of parallel solver runs, "
-                             "e.g. UAVPLAN_WORKERS=1 for one at a time") from None
-    return max(1, os.cpu_count() or 1)
+__all__ = ["solve_flyable", "evaluate_flown_power"]
 
 
 def evaluate_flown_power(rep: FlownRepresentation, pos_m: np.ndarray) -> PowerAllocation:
@@ -104,12 +91,15 @@ def _baselines(model: LinkModel, rep: FlownRepresentation, env: FlightEnvelope, 
 
 
 def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: float = 0.5,
-                  max_iterations: int = 50, tolerance: float = 1e-3, starts: int = 2, progress=None) -> Solution:
+                  max_iterations: int = 50, tolerance: float = 1e-3, starts: int = 2, progress=None,
+                  assembly: str = "direct") -> Solution:
     """Flyable waypoints and power maximising the guaranteed minimum SNR on the flown path.
 
     The candidate starts (:func:`uavplan.optimise.waypoints.waypoint_starts`: blends, orbits) are
     scored with the exact robust power; the SCA runs from the ``starts`` best and the best plan
-    over all candidates and runs is returned.
+    over all candidates and runs is returned.  ``assembly = "cvxpy"`` takes each step through the cvxpy
+    reference formulation (:class:`~uavplan.optimise.legstep.LegJointStepCvxpy`, one run at a time) instead
+    of the direct Clarabel assembly — the same plans, for benchmarks and tests.
     """
     tb = time.perf_counter()
     rep = FlownRepresentation(model, envelope)
@@ -127,7 +117,9 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
             f"{wind}; widen [uav] speed_min_m_s/speed_max_m_s or the autopilot's AIRSPEED_MIN/MAX")
     baselines = _baselines(model, rep, envelope, cands[0], cands)
     t0 = time.perf_counter()
-    step = LegJointStep(model, rep, solver_opts=SOLVER_OPTS)
+    if assembly not in ("direct", "cvxpy"):
+        raise ValueError(f"assembly = {assembly!r}: 'direct' or 'cvxpy'")
+    step = (LegJointStep if assembly == "direct" else LegJointStepCvxpy)(model, rep, solver_opts=SOLVER_OPTS)
     order = sorted(range(len(cands)), key=lambda i: -cands[i].min_snr)
     chosen = order[:starts]
     # the weave behind a slow ship is always refined too: it is the pattern that keeps up with the ship, and
@@ -145,7 +137,7 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
         return _sca(rep, envelope, step, cands[i], max_iterations=max_iterations, tolerance=tolerance, progress=tick)
 
     # the runs from different starts are independent: the same plans one after the other or side by side
-    n_workers = min(workers(), len(chosen))
+    n_workers = min(workers(), len(chosen)) if assembly == "direct" else 1   # cvxpy's parameters are shared state
     if n_workers > 1:
         with ThreadPoolExecutor(max_workers=n_workers, thread_name_prefix="uavplan-sca") as pool:
             for i, run in zip(chosen, pool.map(refine, chosen)):

@@ -122,11 +122,3 @@ def test_runs_side_by_side_give_the_plan_of_runs_one_after_the_other(monkeypatch
     assert plans["1"].solver_calls == plans["2"].solver_calls
     assert [r.min_snr for r in plans["1"].runs] == [r.min_snr for r in plans["2"].runs]
 
-
-def test_a_bad_worker_count_names_the_variable(monkeypatch):
-    from uavplan.errors import InputError
-    from uavplan.optimise.flyable import workers
-
-    monkeypatch.setenv("UAVPLAN_WORKERS", "two")
-    with pytest.raises(InputError, match="UAVPLAN_WORKERS"):
-        workers()
