@@ -25,6 +25,7 @@ import numpy as np  # noqa: E402
 
 import uavplan.arduplane.envelope as envelope  # noqa: E402
 import uavplan.optimise.flyable as flyable  # noqa: E402
+from uavplan.app.bench import small_uav_scenes  # noqa: E402
 from uavplan.app.pipeline import run_pipeline  # noqa: E402
 from uavplan.model.scenario import PRESETS, load_scenario  # noqa: E402
 from uavplan.optimise.planner import plan_scenario  # noqa: E402
@@ -34,17 +35,7 @@ def _scenes(n: int):
     yield "default", PRESETS["paper"]
     yield "small_uav", load_scenario(ROOT / "examples" / "small_uav.toml")
     yield "ais_voyage", load_scenario(ROOT / "examples" / "ais_voyage.toml")
-    base = load_scenario(ROOT / "examples" / "small_uav.toml")
-    rng = np.random.default_rng(2026)
-    for k in range(n):
-        speed, slot = rng.uniform(6.0, 12.0), float(rng.choice([10.0, 15.0, 20.0]))
-        slots = int(rng.integers(15, 26))
-        heading = rng.uniform(0.0, 2 * np.pi)
-        start = np.array([3000.0, 500.0, 5.0])
-        end = start + np.array([np.cos(heading), np.sin(heading), 0.0]) * speed * (slots - 1) * slot
-        yield f"seed {k}", base.replace(**{"time.slots": slots, "time.slot_s": slot,
-                                           "satellite_users.offset_m": float(rng.uniform(800.0, 2000.0)),
-                                           "ship.start_m": start.tolist(), "ship.end_m": end.tolist()})
+    yield from small_uav_scenes(n, load_scenario(ROOT / "examples" / "small_uav.toml"))
 
 
 def _without_weave(model, envelope, fractions):

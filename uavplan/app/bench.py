@@ -185,12 +185,32 @@ def plan_and_fly(scenario, name: str, *, fly: bool = True) -> FlyableRow:
     return FlyableRow(**row)
 
 
-def bench_flyable(scenes: int = 10, *, fly: bool = False, progress=print) -> list[tuple[FlyableRow, FlyableRow]]:
+def small_uav_scenes(n: int, base) -> list[tuple[str, object]]:
+    """``n`` seeded small-UAV scenes from ``base`` (the small-UAV example): slow ships (6-12 m/s, below its 14 m/s
+    speed floor), short slots (10-20 s, 15-25 of them) and close protected users (0.8-2 km, alternating sides)."""
+    import numpy as np
+
+    rng = np.random.default_rng(2026)
+    out = []
+    for k in range(n):
+        speed, slot = rng.uniform(6.0, 12.0), float(rng.choice([10.0, 15.0, 20.0]))
+        slots = int(rng.integers(15, 26))
+        heading = rng.uniform(0.0, 2 * np.pi)
+        start = np.array([3000.0, 500.0, 5.0])
+        end = start + np.array([np.cos(heading), np.sin(heading), 0.0]) * speed * (slots - 1) * slot
+        out.append((f"seed {k}", base.replace(**{"time.slots": slots, "time.slot_s": slot,
+                                                 "satellite_users.offset_m": float(rng.uniform(800.0, 2000.0)),
+                                                 "ship.start_m": start.tolist(), "ship.end_m": end.tolist()})))
+    return out
+
+
+def bench_flyable(scenes: int = 10, *, fly: bool = False, progress=print,
+                  extra: list[tuple[str, object]] = ()) -> list[tuple[FlyableRow, FlyableRow]]:
     """The cost of the guarantee: each scene on the paper's model and on the autopilot model.
 
     Scenes: the default scenario, then ``scenes`` seeded random scenes of the paper's Fig. 8
-    kind (a protected user 8 km away in a random direction per slot; P_max and I0 drawn).
-    With ``fly`` both plans are exported and flown by the simulator as well.
+    kind (a protected user 8 km away in a random direction per slot; P_max and I0 drawn), then the
+    ``extra`` (name, scenario) pairs.  With ``fly`` both plans are exported and flown by the simulator as well.
     """
     import numpy as np
 
@@ -201,6 +221,7 @@ def bench_flyable(scenes: int = 10, *, fly: bool = False, progress=print) -> lis
             "satellite_users.pattern": "random", "solver.seed": int(rng.integers(1, 10_000)),
             "uav.max_tx_power_dbm": float(rng.choice([26.0, 30.0, 34.0, 38.0])),
             "channel.interference_limit_dbm": float(rng.choice([-60.0, -55.0, -50.0]))})))
+    cases += list(extra)
     out = []
     for name, sc in cases:
         progress(f"  {name}")
