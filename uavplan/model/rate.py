@@ -14,7 +14,7 @@ overflow of e^b at low SNR.  The series is truncated where the Poisson tail is b
 from __future__ import annotations
 
 import numpy as np
-from scipy import special, stats
+from scipy import special
 
 __all__ = ["ergodic_rate", "ergodic_rate_mc", "scaled_expn"]
 
@@ -93,7 +93,9 @@ def ergodic_rate(snr, rician_k: float) -> np.ndarray:
     # Enough terms that P[Poisson(K) >= j-1] < 1e-17 beyond the last one.
     if k > 0:
         j = np.arange(1, int(k + 15.0 * np.sqrt(k) + 50) + 1)
-        weight = stats.poisson.sf(j - 2, k)  # P[Poisson(K) >= j-1], decreasing in j
+        # P[Poisson(K) >= j-1] = P[Poisson(K) > j-2] (scipy.special.pdtrc, what scipy.stats.poisson.sf evaluates),
+        # decreasing in j; 1 for j = 1
+        weight = np.where(j >= 2, special.pdtrc(np.maximum(j - 2, 0), k), 1.0)
         weight = weight[: max(1, int(np.count_nonzero(weight >= _TAIL)))]
     else:
         weight = np.ones(1)
