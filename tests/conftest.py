@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
+import shutil
 import socket
 import tempfile
 from pathlib import Path
@@ -13,7 +15,9 @@ import pytest
 FIXTURES = Path(__file__).parent / "fixtures"
 
 # the envelope cache of this test run (and of the commands it starts): never the user's ~/.cache
-os.environ.setdefault("UAVPLAN_CACHE_DIR", tempfile.mkdtemp(prefix="uavplan-test-cache-"))
+if "UAVPLAN_CACHE_DIR" not in os.environ:
+    os.environ["UAVPLAN_CACHE_DIR"] = _CACHE = tempfile.mkdtemp(prefix="uavplan-test-cache-")
+    atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)
 
 
 def free_udp_port() -> int:

@@ -32,6 +32,19 @@ def test_fork_map_runs_in_this_process_beside_a_live_thread(monkeypatch):
         t.join()
 
 
+def test_a_worker_that_dies_leaves_the_work_to_this_process(monkeypatch):
+    """A forked worker killed mid-way (BrokenProcessPool): the items are done here, one after the other."""
+    monkeypatch.setenv("UAVPLAN_WORKERS", "2")
+    parent = os.getpid()
+
+    def fn(x):
+        if x == 2 and os.getpid() != parent:
+            os._exit(1)
+        return x + 1
+
+    assert fork_map(fn, [0, 1, 2, 3]) == [1, 2, 3, 4]
+
+
 def test_the_envelope_from_forked_probes_is_the_serial_one(monkeypatch):
     """The position margin is the largest of the probe flights' deviations, flown side by side or not: equal to
     the bit (a windy scene: eight probe flights)."""

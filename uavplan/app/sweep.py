@@ -343,6 +343,12 @@ def _dask_client(scheduler):
                         "(dask scheduler) or run locally without --scheduler") from None
 
 
+def _one_worker_each() -> None:
+    """A sweep's worker process plans one point at a time on its own core: no threads or forks of its own
+    (the planner's UAVPLAN_WORKERS), unless the user set them."""
+    os.environ.setdefault("UAVPLAN_WORKERS", "1")
+
+
 def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = None, scheduler: str | None = None,
               progress: Callable[[int], None] | None = None, on_total: Callable[[int], None] | None = None,
               limit: int | None = None) -> dict[str, Any]:
@@ -402,7 +408,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
             for pid, ov, m in todo:
                 finish(pid, ov, run_point(base, ov, m, spec.check, spec.monte_carlo_rounds))
         else:
-            with ProcessPoolExecutor(max_workers=workers or os.cpu_count()) as pool:
+            with ProcessPoolExecutor(max_workers=workers or os.cpu_count(), initializer=_one_worker_each) as pool:
                 futures = {pool.submit(run_point, base, ov, m, spec.check, spec.monte_carlo_rounds): (pid, ov)
                            for pid, ov, m in todo}
                 for fut in as_completed(futures):

@@ -31,6 +31,7 @@ import hashlib
 import json
 import math
 import os
+import threading
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -202,7 +203,7 @@ def flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvelo
 
 
 def _model_fingerprint() -> str:
-    """sha256 of the flight model's source (uavplan.arduplane, the vehicle, weather, frames and units
+    """sha256 of the flight model's source (uavplan.arduplane, the vehicle, weather, scenario, frames and units
     modules) and the geodesy library's version: what the probe flights' numbers depend on."""
     global _FINGERPRINT
     if _FINGERPRINT is None:
@@ -210,7 +211,8 @@ def _model_fingerprint() -> str:
 
         root = Path(__file__).resolve().parents[1]
         files = sorted((root / "arduplane").glob("*.py")) + [root / "model" / "vehicle.py", root / "model" / "weather.py",
-                                                             root / "frames.py", root / "units.py"]
+                                                             root / "model" / "scenario.py", root / "frames.py",
+                                                             root / "units.py"]
         h = hashlib.sha256(f"pyproj {pyproj.__version__} proj {pyproj.proj_version_str}".encode())
         for f in files:
             h.update(f.name.encode() + b"\0" + f.read_bytes())
@@ -264,9 +266,12 @@ def _write_cached(key: str, env: FlightEnvelope) -> None:
         return
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps({"key": key, "envelope": env.as_dict()}), encoding="utf-8")
-        os.replace(tmp, path)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+        try:
+            tmp.write_text(json.dumps({"key": key, "envelope": env.as_dict()}), encoding="utf-8")
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
     except OSError:      # a read-only home or a full disk: the cache is only a shortcut
         pass
 

@@ -22,6 +22,7 @@ def solve_problem(prob: cp.Problem, opts: dict) -> str:
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Solution may be inaccurate")
         warnings.filterwarnings("ignore", message="The problem includes expressions that don't support")
+        warnings.filterwarnings("ignore", message="Power atom with exponent")
         try:
             prob.solve(**opts)
         except cp.error.SolverError:

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import threading
+import warnings
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -204,9 +205,9 @@ class _Program:
         return status, (np.asarray(sol.x) if status in _USABLE else None)
 
 
-POWER_MAX_DENOMINATOR = 32
-"""The path-loss exponent of the energy cone is written as the nearest fraction p/q with q at most this (1.5 = 3/2
-exactly; cvxpy approximates a float power the same way)."""
+POWER_MAX_DENOMINATOR = 1024
+"""The path-loss exponent of the energy cone is written as the nearest fraction p/q with q at most this — cvxpy's
+own limit for a float power, so both assemblies state the same constraint (1.5 = 3/2 and 2.01 = 201/100 exactly)."""
 
 
 def _power_tower(exponent: float) -> tuple[Fraction, list[tuple]]:
@@ -456,8 +457,10 @@ class LegJointStepCvxpy:
             self._interf.append((m0, m0_dir, m0_off, sq_m0, sq_dir, sq_off))
         # --- energy ---
         self._energy_w = cp.Parameter(n, nonneg=True, name="energy_w")
-        cons.append(cp.sum(cp.multiply(self._energy_w, cp.power(dist, model.exponent)))
-                    <= 1.0 + model.exponent * (s - 1.0))
+        with warnings.catch_warnings():      # cvxpy says it writes 2.01 as 201/100: so does the direct assembly
+            warnings.filterwarnings("ignore", message="Power atom with exponent")
+            power = cp.power(dist, model.exponent)
+        cons.append(cp.sum(cp.multiply(self._energy_w, power)) <= 1.0 + model.exponent * (s - 1.0))
         self._prob = cp.Problem(cp.Minimize(s), cons)
 
     def solve(self, ref_m: np.ndarray, ref_min_snr: float) -> LegStepOutcome:

@@ -39,6 +39,7 @@ CASES = {
     "satellite backhaul": {"backhaul.kind": "satellite", "backhaul.satellite_snr_db": 25.0},
     "exponent 2": {"channel.pathloss_exponent": 2.0},
     "exponent 2.5, tight energy": {"channel.pathloss_exponent": 2.5, "uav.energy_budget_j": 5.0e3},
+    "exponent 2.01, tight energy": {"channel.pathloss_exponent": 2.01, "uav.energy_budget_j": 5.0e3},
     "small UAV, slow ship": SMALL,
     "small UAV in a wind": {**SMALL, "weather.wind_speed_m_s": 4.0, "weather.wind_from_deg": 250.0},
 }
@@ -69,7 +70,7 @@ def test_direct_assembly_finds_the_cvxpy_reference_optimum(case):
         assert qa == pytest.approx(qb, rel=1e-4), name
 
 
-@pytest.mark.parametrize("case", ["default", "exponent 2", "exponent 2.5, tight energy"])
+@pytest.mark.parametrize("case", ["default", "exponent 2", "exponent 2.5, tight energy", "exponent 2.01, tight energy"])
 def test_the_energy_cone_binds_where_the_budget_does(case):
     """Where the energy budget limits the step, the direct step's D_k spend exactly the energy the restriction
     allows, sum_k w_k D_k^varsigma = 1 + varsigma (s - 1) (computed here with numpy's power): the tower is the
@@ -87,7 +88,7 @@ def test_the_energy_cone_binds_where_the_budget_does(case):
     assert used == pytest.approx(1.0 + model.exponent * (out.s - 1.0), rel=1e-5)
 
 
-@pytest.mark.parametrize("exponent", [1.5, 2.0, 2.5, 3.0, 3.7, 4.25])
+@pytest.mark.parametrize("exponent", [1.5, 2.0, 2.01, 2.5, 3.0, 3.7, 4.25])
 def test_the_power_tower_is_the_power(exponent):
     """e >= D^(p/q) from the tower's nodes, evaluated bottom-up with u = sqrt(v w) at every node: the root's
     geometric mean equals D exactly when e = D^(p/q) (checked against math.pow, not the tower itself)."""
