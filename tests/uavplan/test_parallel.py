@@ -1,23 +1,37 @@
 """Work side by side: forked workers give the numbers of one-after-the-other, and refuse to fork beside a thread."""
 
 import os
+import subprocess
+import sys
+import textwrap
 import threading
+from pathlib import Path
 
 import pytest
 
-from uavplan.arduplane.envelope import flight_envelope
 from uavplan.errors import InputError
-from uavplan.model.scenario import PRESETS
-from uavplan.model.vehicle import params_for
 from uavplan.parallel import fork_map, workers
 
 
-def test_fork_map_keeps_the_order_and_uses_other_processes(monkeypatch):
-    monkeypatch.setenv("UAVPLAN_WORKERS", "2")
-    out = fork_map(lambda x: (x * x, os.getpid()), list(range(6)))
-    assert [v for v, _ in out] == [x * x for x in range(6)]
-    if (os.cpu_count() or 1) > 1:
-        assert all(pid != os.getpid() for _, pid in out)
+def _fresh_python(code: str) -> str:
+    """Run ``code`` in a new interpreter (no threads left by other tests: forking is allowed there)."""
+    env = {**os.environ, "UAVPLAN_WORKERS": "2", "UAVPLAN_CACHE_DIR": "off"}
+    r = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], env=env, capture_output=True, text=True,
+                       cwd=Path(__file__).resolve().parents[2], timeout=300)
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+def test_fork_map_keeps_the_order_and_uses_other_processes():
+    out = _fresh_python("""
+        import os
+        from uavplan.parallel import fork_map
+        res = fork_map(lambda x: (x * x, os.getpid()), list(range(6)))
+        print([v for v, _ in res], all(pid != os.getpid() for _, pid in res))
+    """)
+    values, forked = out.strip().rsplit(" ", 1)
+    assert values == str([x * x for x in range(6)])
+    assert forked == ("True" if len(os.sched_getaffinity(0)) > 1 else "False")
 
 
 def test_fork_map_runs_in_this_process_beside_a_live_thread(monkeypatch):
@@ -32,34 +46,52 @@ def test_fork_map_runs_in_this_process_beside_a_live_thread(monkeypatch):
         t.join()
 
 
-def test_a_worker_that_dies_leaves_the_work_to_this_process(monkeypatch):
+def test_a_worker_that_dies_leaves_the_work_to_this_process():
     """A forked worker killed mid-way (BrokenProcessPool): the items are done here, one after the other."""
-    monkeypatch.setenv("UAVPLAN_WORKERS", "2")
-    parent = os.getpid()
+    out = _fresh_python("""
+        import os
+        from uavplan.parallel import fork_map
+        parent = os.getpid()
+        def fn(x):
+            if x == 2 and os.getpid() != parent:
+                os._exit(1)
+            return (x + 1, os.getpid() == parent)
+        print(fork_map(fn, [0, 1, 2, 3]))
+    """)
+    res = eval(out)
+    assert [v for v, _ in res] == [1, 2, 3, 4]
+    if len(os.sched_getaffinity(0)) > 1:
+        assert all(here for _, here in res)        # the pool broke: all of it redone in the parent
 
-    def fn(x):
-        if x == 2 and os.getpid() != parent:
-            os._exit(1)
-        return x + 1
 
-    assert fork_map(fn, [0, 1, 2, 3]) == [1, 2, 3, 4]
-
-
-def test_the_envelope_from_forked_probes_is_the_serial_one(monkeypatch):
-    """The position margin is the largest of the probe flights' deviations, flown side by side or not: equal to
-    the bit (a windy scene: eight probe flights)."""
-    import uavplan.arduplane.envelope as envelope
-
-    sc = PRESETS["paper"].replace(**{"weather.wind_speed_m_s": 5.0, "weather.wind_from_deg": 200.0})
-    p = params_for(sc)
-    got = {}
-    monkeypatch.setenv("UAVPLAN_CACHE_DIR", "off")
-    for n in ("1", "2"):
-        monkeypatch.setenv("UAVPLAN_WORKERS", n)
-        envelope._ENVELOPES.clear()
-        got[n] = flight_envelope(sc, p)
-    assert got["1"] == got["2"]
-    assert got["1"].position_margin_m > 1.0
+def test_the_envelope_from_forked_probes_is_the_serial_one():
+    """The position margin is the largest of the probe flights' deviations, flown side by side (in a fresh
+    interpreter, where forking is allowed) or one after the other: equal to the bit (a windy scene: eight probe
+    flights)."""
+    out = _fresh_python("""
+        import os
+        import uavplan.arduplane.envelope as envelope
+        import uavplan.parallel as parallel
+        from uavplan.model.scenario import PRESETS
+        from uavplan.model.vehicle import params_for
+        sc = PRESETS["paper"].replace(**{"weather.wind_speed_m_s": 5.0, "weather.wind_from_deg": 200.0})
+        p = params_for(sc)
+        forks = []
+        real = parallel.ProcessPoolExecutor
+        def counting(*a, **k):
+            forks.append(1)
+            return real(*a, **k)
+        parallel.ProcessPoolExecutor = counting
+        got = {}
+        for n in ("1", "2"):
+            os.environ["UAVPLAN_WORKERS"] = n
+            envelope._ENVELOPES.clear()
+            got[n] = envelope.flight_envelope(sc, p)
+        print(repr(got["1"]) == repr(got["2"]), got["1"].position_margin_m, len(forks))
+    """)
+    same, eps, forks = out.split()
+    assert same == "True" and float(eps) > 1.0
+    assert int(forks) == (1 if len(os.sched_getaffinity(0)) > 1 else 0)     # only the two-worker run forked
 
 
 def test_a_bad_worker_count_names_the_variable(monkeypatch):
