@@ -396,6 +396,7 @@ def _refine_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarra
     flown again, up to REFINE_ITERATIONS times; the best set is kept.  Returns None when the
     first flight is on time (the commands stand, to the bit)."""
     lengths = leg_lengths_m(geo)
+    ratios = _leg_eas2tas(geo, params, air)
     w_along, w_cross = leg_winds_along_cross_m_s(geo, air)
     best, best_err, best_iteration = None, None, 0
     current = np.asarray(commands, dtype=float)
@@ -418,7 +419,7 @@ def _refine_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarra
         overrun = np.diff(errs)
         new = current.copy()
         for k in range(len(new)):
-            ratio = eas2tas(params, 0.5 * (geo[k, 2] + geo[k + 1, 2]), air)
+            ratio = ratios[k]
             tas = new[k] * ratio
             wa = 0.0 if w_along is None else float(w_along[k])
             wc = 0.0 if w_cross is None else float(w_cross[k])
@@ -430,6 +431,11 @@ def _refine_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarra
         current = new
         m = _with_leg_commands(mission, seqs, current)
     return best if best_iteration > 0 else None
+
+
+def _leg_eas2tas(geo: np.ndarray, params, air: Air) -> np.ndarray:
+    """(K,) — true over equivalent airspeed at each timed leg's middle altitude (``geo`` rows: lat, lon, alt AMSL)."""
+    return np.array([eas2tas(params, 0.5 * (geo[k, 2] + geo[k + 1, 2]), air) for k in range(len(geo) - 1)])
 
 
 def _with_leg_commands(mission: Mission, seqs: list[int], commands: np.ndarray) -> Mission:
@@ -503,7 +509,7 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
     # the timing is refined on it; a mission on time stays what it was, to the bit.  In still air only legs
     # flown near the floor can drift (above it the straight-leg timing already absorbs the corners): the
     # test flight is flown only for those
-    tas = commands * np.array([eas2tas(params, 0.5 * (geo[k, 2] + geo[k + 1, 2]), air) for k in range(len(commands))])
+    tas = commands * _leg_eas2tas(geo, params, air)
     near_floor = bool(np.any(tas <= band[0] + FLOOR_REFINE_MARGIN_M_S))
     refined = (None if air.calm and not near_floor else
                _refine_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air, band))

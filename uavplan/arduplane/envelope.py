@@ -48,7 +48,8 @@ from uavplan.model.vehicle import AutopilotParams
 from uavplan.model.weather import Air
 from uavplan.parallel import fork_map
 
-__all__ = ["FlightEnvelope", "flight_envelope", "envelope_key", "cache_dir", "default_timing_margin_s", "probe_deviation_m", "SPEED_CHANGE_FRACTION", "CLIMB_FRACTION", "EAS_FLOOR_FACTOR"]
+__all__ = ["FlightEnvelope", "flight_envelope", "envelope_key", "cache_dir", "default_timing_margin_s",
+           "probe_deviation_m", "SPEED_CHANGE_FRACTION", "CLIMB_FRACTION", "EAS_FLOOR_FACTOR"]
 
 SPEED_CHANGE_FRACTION = 0.5
 CLIMB_FRACTION = 0.5
@@ -128,8 +129,9 @@ on-time controller: a weave at the floor recovered from a 20 s late launch to 2.
 def corner_cut_m(scenario: Scenario, params: AutopilotParams, speed_m_s: float, turn_deg: float) -> float:
     """Path [m] the autopilot saves at a waypoint turning by ``turn_deg`` at ``speed_m_s`` (true airspeed), against
     the two legs' chords: the simulator flies a straight lead-in, a leg (one slot, or 8 L1 distances if
-    shorter), the turn and a second such leg at a constant command, and the second leg's end arrives early by the cut over the speed (still air,
-    the middle of the altitude band).  About 1.4 m at 45 deg and 14 m/s for SITL's plane."""
+    shorter), the turn and a second such leg at a constant command, and the second leg's end arrives early by
+    the cut over the speed (still air, the middle of the altitude band).  About 1.4 m at 45 deg and 14 m/s for
+    SITL's plane."""
     dt = scenario.time.slot_s
     if turn_deg <= 0.0:
         return 0.0
@@ -145,20 +147,32 @@ def corner_cut_m(scenario: Scenario, params: AutopilotParams, speed_m_s: float, 
            np.array([leg * math.sin(th), leg * (1.0 + math.cos(th)), z0])]
     pts.append(pts[-1] + np.array([leg * math.sin(th), leg * math.cos(th), 0.0]))
     u = speed_m_s / eas2tas(params, datum + z0)
-    items = []
-    for pt in pts:
-        lat, lon, alt = frame.local_to_geodetic(*pt)
-        items.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=MAV_FRAME["GLOBAL"], latitude_deg=float(lat),
-                                 longitude_deg=float(lon), altitude_m=float(alt)))
-    home_lat, home_lon, _ = frame.local_to_geodetic(0.0, -lead - leg, z0)
-    mission = Mission(items=tuple(items), home=home_item(float(home_lat), float(home_lon), datum + z0), flavour="px4")
-    p = AutopilotParams(**{**params.as_dict(), "AIRSPEED_CRUISE": min(max(u, params.AIRSPEED_MIN),
-                                                                      params.AIRSPEED_MAX)})
+    mission, p = _probe_mission(frame, params, pts, np.array([0.0, -lead - leg, z0]), datum + z0, u)
     track = fly_mission(mission, frame, p, record_every=50, stop_after_seq=3)
     ev = {w.seq: w for w in track.waypoints}
     if any(ev.get(k) is None or ev[k].arrival_t_s is None for k in (1, 3)):
         return 0.0
     return max(0.0, 2.0 * leg - speed_m_s * (ev[3].arrival_t_s - ev[1].arrival_t_s))
+
+
+def _probe_mission(frame, params: AutopilotParams, points_local, home_local, home_amsl_m: float, cruise_eas_m_s: float,
+                   commands=None) -> tuple[Mission, AutopilotParams]:
+    """A probe flight: NAV_WAYPOINTs at ``points_local`` (local east, north, up [m]), a DO_CHANGE_SPEED of
+    ``commands[i]`` [m/s EAS] before point i where given, home at ``home_local``; and the parameters with
+    AIRSPEED_CRUISE at ``cruise_eas_m_s`` (inside the airspeed range), the speed a mission without a takeoff
+    starts at."""
+    items = []
+    for i, pt in enumerate(points_local):
+        if commands is not None and commands[i] is not None:
+            items.append(MissionItem(command=MAV_CMD["DO_CHANGE_SPEED"], frame=MAV_FRAME["MISSION"], param1=0.0,
+                                     param2=float(commands[i]), param3=-1.0))
+        lat, lon, alt = frame.local_to_geodetic(*pt)
+        items.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=MAV_FRAME["GLOBAL"], latitude_deg=float(lat),
+                                 longitude_deg=float(lon), altitude_m=float(alt)))
+    home_lat, home_lon, _ = frame.local_to_geodetic(*home_local)
+    mission = Mission(items=tuple(items), home=home_item(float(home_lat), float(home_lon), home_amsl_m), flavour="px4")
+    cruise = min(max(cruise_eas_m_s, params.AIRSPEED_MIN), params.AIRSPEED_MAX)
+    return mission, AutopilotParams(**{**params.as_dict(), "AIRSPEED_CRUISE": cruise})
 
 
 def default_timing_margin_s(slot_s: float) -> float:
@@ -210,9 +224,8 @@ def _model_fingerprint() -> str:
         import pyproj
 
         root = Path(__file__).resolve().parents[1]
-        files = sorted((root / "arduplane").glob("*.py")) + [root / "model" / "vehicle.py", root / "model" / "weather.py",
-                                                             root / "model" / "scenario.py", root / "frames.py",
-                                                             root / "units.py"]
+        files = sorted((root / "arduplane").glob("*.py")) + [root / "model" / name for name in (
+            "vehicle.py", "weather.py", "scenario.py")] + [root / "frames.py", root / "units.py"]
         h = hashlib.sha256(f"pyproj {pyproj.__version__} proj {pyproj.proj_version_str}".encode())
         for f in files:
             h.update(f.name.encode() + b"\0" + f.read_bytes())
@@ -403,23 +416,9 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
                                  max_overcommand_m_s=env.speed_change_m_s, wind_along_m_s=w_along,
                                  wind_cross_m_s=w_cross, air=air,
                                  tas_band_m_s=(scenario.uav.speed_min_m_s, scenario.uav.speed_max_m_s))
-    items = []
-    start_geo = frame.local_to_geodetic(*(lead - 2.0 * d0 / np.linalg.norm(d0) * speed_m_s))
-    items.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=MAV_FRAME["GLOBAL"],
-                             latitude_deg=float(start_geo[0]), longitude_deg=float(start_geo[1]),
-                             altitude_m=float(start_geo[2])))
-    for k, pt in enumerate(allpts):
-        if k > 0:
-            items.append(MissionItem(command=MAV_CMD["DO_CHANGE_SPEED"], frame=MAV_FRAME["MISSION"], param1=0.0,
-                                     param2=float(cmds[k - 1]), param3=-1.0))
-        lat, lon, alt = frame.local_to_geodetic(*pt)
-        items.append(MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=MAV_FRAME["GLOBAL"], latitude_deg=float(lat),
-                                 longitude_deg=float(lon), altitude_m=float(alt)))
-    home_lat, home_lon, _ = frame.local_to_geodetic(*(lead - 3.0 * d0 / np.linalg.norm(d0) * speed_m_s))
-    mission = Mission(items=tuple(items), home=home_item(float(home_lat), float(home_lon), datum + z0),
-                      flavour="px4")
-    p = AutopilotParams(**{**params.as_dict(), "AIRSPEED_CRUISE": min(max(u0, params.AIRSPEED_MIN),
-                                                                      params.AIRSPEED_MAX)})
+    back = d0 / np.linalg.norm(d0) * speed_m_s           # one second of the first leg
+    mission, p = _probe_mission(frame, params, [lead - 2.0 * back, *allpts], lead - 3.0 * back, datum + z0, u0,
+                                commands=[None, None, *cmds])
     track = fly_mission(mission, frame, p, record_every=1, air=air.with_constant_wind(*wind_en_m_s))
     seq_c0 = 3  # items: start wp (0), lead-in wp (1), speed (2), c_0 (3)
     ev = {w.seq: w for w in track.waypoints}

@@ -253,16 +253,12 @@ class LegJointStep:
         self._nc = 3 * (n + 1)
         # window points at one instant (and, for access, one ship position) share their cones
         key = np.column_stack([rep.point_time_s, rep.ship_m])
-        access_pts, self._access_of = np.unique(key, axis=0, return_inverse=True)
-        self._access_of = self._access_of.ravel()
-        self._n_access = len(access_pts)
-        times, self._time_of = np.unique(rep.point_time_s, return_inverse=True)
-        self._time_of = self._time_of.ravel()
-        first = np.zeros(len(times), dtype=int)
-        first[self._time_of[::-1]] = np.arange(rep.n_points)[::-1]
-        self._time_point = first                                   # one point of each instant
-        self._access_point = np.zeros(self._n_access, dtype=int)
-        self._access_point[self._access_of[::-1]] = np.arange(rep.n_points)[::-1]
+        _, self._access_point, access_of = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        self._n_access = len(self._access_point)                   # one point of each (instant, ship position)
+        _, self._time_point, self._time_of = np.unique(rep.point_time_s, return_index=True, return_inverse=True)
+        self._time_of = self._time_of.ravel()                      # and of each instant
+        # the (slot, access point) pairs: D_k >= a_u + margin
+        self._pairs = np.unique(np.column_stack([rep.point_slot, access_of.ravel()]), axis=0)
         self._exponent = float(model.exponent)
         frac, self._tower = _power_tower(self._exponent)
         self._energy_epigraph = frac != 1
@@ -280,6 +276,11 @@ class LegJointStep:
         self._dleg = [self._coords(diff, j) for j in range(3)]   # leg displacement coordinate j: (T, nx)
         self._objective = np.zeros(self._nx)
         self._objective[self._s] = 1.0
+        # the lead-in / lead-out points (outside the waypoints' hull) keep the altitude limits too
+        self._outside = self._time_point[np.min(rep.weights[self._time_point], axis=1) < 0.0]
+        f = self._forms
+        self._form_rows = (self._unit_rows(np.full(len(f.point), self._s)), self._unit_rows(self._d + f.slot),
+                           [self._q[j][f.point] for j in range(3)])      # s, D_slot and q of every form
 
     def _coords(self, M: sp.csr_matrix, j: int) -> sp.csr_matrix:
         """Rows ``M @ c[:, j]`` as sparse rows over x."""
@@ -293,16 +294,29 @@ class LegJointStep:
 
     def solve(self, ref_m: np.ndarray, ref_min_snr: float) -> LegStepOutcome:
         """One step from the flyable waypoints ``ref_m`` (T+1, 3) whose guaranteed min SNR is ``ref_min_snr``."""
-        m, rep, env = self.model, self.rep, self.rep.envelope
-        n, dt = m.slots, m.slot_s
-        ref = _reference(m, rep, self._forms, ref_m, ref_min_snr)
+        n = self.model.slots
+        ref = _reference(self.model, self.rep, self._forms, ref_m, ref_min_snr)
         prog = _Program(self._nx)
-        zeros_n = np.zeros(n)
+        self._leg_rows(prog, ref)
+        self._link_rows(prog, ref)
+        self._interference_rows(prog, ref)
+        self._energy_rows(prog, ref)
+        with self._count:
+            self.solves += 1
+        status, x = prog.solve(self._objective, self._settings)
+        if x is None:
+            return LegStepOutcome(status, False)
+        return LegStepOutcome(status, True, x[:self._nc].reshape(n + 1, 3) * KM, max(float(x[self._s]), 1e-12),
+                              x[self._d:self._d + n].copy())
+
+    def _leg_rows(self, prog: _Program, ref: _Reference) -> None:
+        """The leg limits (speed, speed change, turn, climb, sink) and the altitude limits."""
+        m, env = self.model, self.rep.envelope
+        n, dt = m.slots, m.slot_s
         wind = ref.wind_km if ref.wind_km is not None else np.zeros((n, 3))
         dl = [(self._dleg[j], -wind[:, j]) for j in range(3)]     # the air's displacement of each leg
         along_G = sum(sp.diags(ref.u[:, j]) @ self._dleg[j] for j in range(3))
-        along_h = -(ref.u_wind if ref.u_wind is not None else zeros_n)
-        # --- leg limits ---
+        along_h = -(ref.u_wind if ref.u_wind is not None else np.zeros(n))
         prog.soc([(sp.csr_matrix((n, self._nx)), np.full(n, env.speed_max_m_s * dt / KM))] + dl)
         prog.nonneg(along_G, along_h - env.speed_min_m_s * dt / KM)
         ds = env.speed_change_m_s * dt / KM
@@ -316,47 +330,48 @@ class LegJointStep:
         prog.nonneg(gz, env.sink_max_m_s * dt / KM + hz)
         z_lo = (m.altitude_min_m + env.altitude_margin_m) / KM
         z_hi = (m.altitude_max_m - env.altitude_margin_m) / KM
-        cz = self._unit_rows(np.arange(n + 1) * 3 + 2)
-        prog.nonneg(cz, -z_lo)
-        prog.nonneg(-cz, z_hi)
-        # the lead-in / lead-out points (outside the waypoints' hull) keep the altitude limits too
-        outside = self._time_point[np.min(rep.weights[self._time_point], axis=1) < 0.0]
-        qz = self._q[2][outside]
-        prog.nonneg(qz, -z_lo)
-        prog.nonneg(-qz, z_hi)
-        # --- access: a_u >= |q_u - ship_u| once per (instant, ship position); D_k >= a_u + margin per slot ---
+        for G in (self._unit_rows(np.arange(n + 1) * 3 + 2), self._q[2][self._outside]):
+            prog.nonneg(G, -z_lo)
+            prog.nonneg(-G, z_hi)
+
+    def _link_rows(self, prog: _Program, ref: _Reference) -> None:
+        """Access (a_u >= |q_u - ship_u| once per instant and ship position; D_k >= a_u + margin per slot),
+        P_max and the backhaul."""
+        m, rep = self.model, self.rep
+        n = m.slots
         ap = self._access_point
         ship_km = rep.ship_m[ap] / KM
         prog.soc([(self._unit_rows(self._a + np.arange(self._n_access)), 0.0)]
                  + [(self._q[j][ap], -ship_km[:, j]) for j in range(3)])
-        pairs = np.unique(np.column_stack([rep.point_slot, self._access_of]), axis=0)
-        prog.nonneg(self._unit_rows(self._d + pairs[:, 0]) - self._unit_rows(self._a + pairs[:, 1]),
+        prog.nonneg(self._unit_rows(self._d + self._pairs[:, 0]) - self._unit_rows(self._a + self._pairs[:, 1]),
                     -rep.access_margin_m / KM)
         prog.nonneg(self._unit_rows(np.full(n, self._s), ref.pmax_r) - self._unit_rows(self._d + np.arange(n)), 0.0)
-        # --- backhaul ---
-        if ref.bh_r is not None:
-            coef = np.full(len(self._time_point), np.inf)
-            np.minimum.at(coef, self._time_of, ref.bh_r[rep.point_slot])
-            tp = self._time_point
-            tbs_km = np.asarray(m.tbs_m, dtype=float) / KM
-            prog.soc([(self._unit_rows(np.full(len(tp), self._s), coef), -rep.backhaul_margin_m / KM)]
-                     + [(self._q[j][tp], -tbs_km[j]) for j in range(3)])
-        else:
+        if ref.bh_r is None:
             prog.nonneg(self._unit_rows(self._s), -ref.sat_s_min)
-        # --- interference: 0.25 y^2 <= R as |(y, R - 1)| <= R + 1 per form and user ---
-        f = self._forms
-        s_f = self._unit_rows(np.full(len(f.point), self._s))
-        d_f = self._unit_rows(self._d + f.slot)
-        qf = [self._q[j][f.point] for j in range(3)]
+            return
+        tp = self._time_point
+        coef = np.full(len(tp), np.inf)             # the smallest coefficient of the slots holding the instant
+        np.minimum.at(coef, self._time_of, ref.bh_r[rep.point_slot])
+        tbs_km = np.asarray(m.tbs_m, dtype=float) / KM
+        prog.soc([(self._unit_rows(np.full(len(tp), self._s), coef), -rep.backhaul_margin_m / KM)]
+                 + [(self._q[j][tp], -tbs_km[j]) for j in range(3)])
+
+    def _interference_rows(self, prog: _Program, ref: _Reference) -> None:
+        """``0.25 y^2 <= R`` as ``|(y, R - 1)| <= R + 1`` per form and protected user."""
+        s_f, d_f, qf = self._form_rows
         for m0, m0_dir, m0_off, sq_m0, sq_dir, sq_off in ref.interference:
             R_G = sp.diags(m0) @ s_f + sum(sp.diags(m0_dir[:, j]) @ qf[j] for j in range(3)) - d_f
             R_h = -m0_off - m0
             y_G = sp.diags(sq_m0) @ s_f - sum(sp.diags(sq_dir[:, j]) @ qf[j] for j in range(3))
-            y_h = sq_off
-            prog.soc([(R_G, R_h + 1.0), (y_G, y_h), (R_G, R_h - 1.0)])
-        # --- energy: sum_k w_k D_k^varsigma <= 1 + varsigma (s - 1) ---
+            prog.soc([(R_G, R_h + 1.0), (y_G, sq_off), (R_G, R_h - 1.0)])
+
+    def _energy_rows(self, prog: _Program, ref: _Reference) -> None:
+        """``sum_k w_k D_k^varsigma <= 1 + varsigma (s - 1)``, ``e_k >= D_k^(p/q)`` by the tower."""
+        n = self.model.slots
+        k = np.arange(n)
+        spent = self._d
         if self._energy_epigraph:
-            k = np.arange(n)
+            spent = self._e
             sym = {"e": self._unit_rows(self._e + k), "D": self._unit_rows(self._d + k),
                    "one": sp.csr_matrix((n, self._nx))}
             const = {"e": 0.0, "D": 0.0, "one": 1.0}
@@ -365,17 +380,8 @@ class LegJointStep:
                 sym[i], const[i] = u, 0.0
                 v, w = sym[left], sym[right]
                 prog.soc([(v + w, const[left] + const[right]), (2.0 * u, 0.0), (v - w, const[left] - const[right])])
-            used = sp.csr_matrix((ref.energy_w, (np.zeros(n, dtype=int), self._e + np.arange(n))), shape=(1, self._nx))
-        else:
-            used = sp.csr_matrix((ref.energy_w, (np.zeros(n, dtype=int), self._d + np.arange(n))), shape=(1, self._nx))
+        used = sp.csr_matrix((ref.energy_w, (np.zeros(n, dtype=int), spent + k)), shape=(1, self._nx))
         prog.nonneg(self._unit_rows(self._s, self._exponent) - used, 1.0 - self._exponent)
-        with self._count:
-            self.solves += 1
-        status, x = prog.solve(self._objective, self._settings)
-        if x is None:
-            return LegStepOutcome(status, False)
-        return LegStepOutcome(status, True, x[:self._nc].reshape(n + 1, 3) * KM, max(float(x[self._s]), 1e-12),
-                              x[self._d:self._d + n].copy())
 
 
 class LegJointStepCvxpy:
