@@ -347,6 +347,7 @@ class _Runner:
             return heading_hold_accel(self.hold_heading_rad, ac.heading_rad, vn, ve, p.NAVL1_PERIOD), ac.up_m, 1.0
         if self.mode == "loiter":
             c = self.loiter_center
+            assert c is not None
             radius = max(abs(p.WP_LOITER_RAD), 1.0) * ac.eas2tas(p) ** 2
             a_lat = loiter_accel(ac.north_m, ac.east_m, c[0], c[1], vn, ve, radius, 1, p.NAVL1_PERIOD, p.NAVL1_DAMPING)
             return a_lat, c[2], 1.0
@@ -439,7 +440,7 @@ class Flight:
         heading_rad = math.radians(launch_heading_deg)
         first_nav = next(((it, pos) for _, it, pos in items if is_nav_command(it.command)), None)
         in_air = first_nav is not None and first_nav[0].command != MAV_CMD["NAV_TAKEOFF"]
-        if in_air and first_nav[1] is not None:
+        if in_air and first_nav is not None and first_nav[1] is not None:
             # a mission without a takeoff starts in flight at home, at cruise speed, heading for its first point
             heading_rad = math.atan2(first_nav[1][0] - home[0], first_nav[1][1] - home[1])
         ac = self.ac = Aircraft(north_m=home[1], east_m=home[0], up_m=home[2], datum_amsl_m=frame.alt_amsl_m,
@@ -486,6 +487,7 @@ class Flight:
         """Start the next navigation command (after the DO items before it)."""
         ac, p, runner = self.ac, self.p, self.runner
         was_takeoff = runner.mode == "takeoff"
+        assert runner.index is not None
         self.active = runner.advance(ac, self.t_s, runner.index + 1)
         if not self.active:
             self.ended = "end of mission"

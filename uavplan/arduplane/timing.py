@@ -130,25 +130,25 @@ def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.nd
         a0, a1 = float(alts_amsl_m[k]), float(alts_amsl_m[k + 1])
         ratio = eas2tas(p, 0.5 * (a0 + a1), air)
         target_s = t_plan - late_s
-        wind = {"wind_along_m_s": float(w_along[k]), "wind_cross_m_s": float(w_cross[k]), "air": air}
+        along, cross = float(w_along[k]), float(w_cross[k])
 
         def time_for(u: float) -> float:
             trial = SpeedLoop(demand_m_s=loop.demand_m_s, airspeed_m_s=loop.airspeed_m_s)
-            return leg_time_s(p, trial, u, length, a0, a1, **wind)
+            return leg_time_s(p, trial, u, length, a0, a1, wind_along_m_s=along, wind_cross_m_s=cross, air=air)
 
         lo, hi = p.AIRSPEED_MIN, p.AIRSPEED_MAX
         if tas_band_m_s is not None and tas_band_m_s[0] / ratio <= tas_band_m_s[1] / ratio:
             lo, hi = max(lo, tas_band_m_s[0] / ratio), min(hi, tas_band_m_s[1] / ratio)
             lo = min(lo, hi)
         if max_overcommand_m_s is not None:
-            v_leg = air_speed_m_s(length / t_plan, wind["wind_along_m_s"], wind["wind_cross_m_s"])
+            v_leg = air_speed_m_s(length / t_plan, along, cross)
             lo = max(lo, (v_leg - max_overcommand_m_s) / ratio)
             hi = min(hi, (v_leg + max_overcommand_m_s) / ratio)
             if lo > hi:
                 lo = hi = p.clamp_airspeed_m_s(v_leg / ratio)
         u = eas_for_time_m_s(time_for, target_s, lo, hi, tol_m_s=2e-3)
         commands[k] = u
-        late_s += leg_time_s(p, loop, u, length, a0, a1, **wind) - t_plan
+        late_s += leg_time_s(p, loop, u, length, a0, a1, wind_along_m_s=along, wind_cross_m_s=cross, air=air) - t_plan
         errors[k] = late_s
     return commands, errors
 

@@ -67,7 +67,6 @@ class Air:
         if any(b <= a for a, b in zip(alts, alts[1:])):
             raise ValueError(f"wind layers must have increasing altitudes, got {alts}")
         object.__setattr__(self, "layers", layers)
-        object.__setattr__(self, "_alts", alts)
 
     @classmethod
     def constant(cls, east_m_s: float, north_m_s: float, **kw) -> "Air":
@@ -95,7 +94,7 @@ class Air:
             return (layers[0][1], layers[0][2])
         if alt_amsl_m >= layers[-1][0]:
             return (layers[-1][1], layers[-1][2])
-        k = bisect.bisect_right(self._alts, alt_amsl_m)
+        k = bisect.bisect_right(layers, alt_amsl_m, key=lambda layer: layer[0])
         (a0, e0, n0), (a1, e1, n1) = layers[k - 1], layers[k]
         f = (alt_amsl_m - a0) / (a1 - a0)
         return (e0 + f * (e1 - e0), n0 + f * (n1 - n0))
