@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import warnings
 
-import cvxpy as cp
+from uavplan.optimise._cvxpy import cp
 
 __all__ = ["solve_problem", "USABLE"]
 
-USABLE = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+USABLE = ("optimal", "optimal_inaccurate")   # cvxpy.OPTIMAL, cvxpy.OPTIMAL_INACCURATE
 
 
 def solve_problem(prob: cp.Problem, opts: dict) -> str:

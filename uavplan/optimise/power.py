@@ -16,10 +16,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cvxpy as cp
 import numpy as np
 
 from uavplan.errors import SolverError
+from uavplan.optimise._cvxpy import cp
 from uavplan.optimise.conic import USABLE, solve_problem
 
 __all__ = ["PowerAllocation", "closed_form_power", "PowerLP", "CAP_NAMES"]

@@ -25,7 +25,6 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import cvxpy as cp
 import numpy as np
 
 from uavplan.errors import SolverError
@@ -38,7 +37,7 @@ from uavplan.optimise.trajectory import JointStep, TrajectoryStep
 __all__ = ["SOLVER_OPTS", "Run", "Solution", "solve_fast", "solve_paper", "evaluate_power",
            "baseline_runs", "KINEMATIC_TOL"]
 
-SOLVER_OPTS = {"solver": cp.CLARABEL}
+SOLVER_OPTS = {"solver": "CLARABEL"}   # cvxpy.CLARABEL
 """Solver settings shared by every convex problem of both methods (Clarabel defaults)."""
 
 KINEMATIC_TOL = 1e-6

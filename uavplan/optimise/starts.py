@@ -12,12 +12,12 @@ feasible trajectory (a small SOCP) around a circling reference.
 
 from __future__ import annotations
 
-import cvxpy as cp
 import numpy as np
 
 from uavplan.errors import SolverError
 from uavplan.model.channel import LinkModel
 from uavplan.model.kinematics import Trajectory, kinematic_residuals
+from uavplan.optimise._cvxpy import cp
 from uavplan.optimise.conic import USABLE, solve_problem
 
 __all__ = ["Trajectory", "blend_start", "balanced_blend", "kinematic_residuals"]

@@ -31,11 +31,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cvxpy as cp
 import numpy as np
 
 from uavplan.model.channel import LinkModel
 from uavplan.model.kinematics import Trajectory, midpoint_velocity_m_s
+from uavplan.optimise._cvxpy import cp
 from uavplan.optimise.conic import USABLE, solve_problem
 
 __all__ = ["TrajectoryStep", "StepOutcome", "KM"]
