@@ -12,7 +12,7 @@ following the curved sea surface.  This is the paper's flat-earth model; see
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from pyproj import Geod, Transformer
@@ -22,6 +22,13 @@ __all__ = ["LocalFrame", "WGS84", "EARTH_RADIUS_M", "flat_earth_report"]
 WGS84 = Geod(ellps="WGS84")
 EARTH_RADIUS_M = 6_371_008.8
 """Mean Earth radius (IUGG) used for the curvature estimates."""
+
+
+@lru_cache(maxsize=64)
+def _transformer(source: str, target: str) -> Transformer:
+    """One transformer per pair of CRSs for the process (making one reads PROJ's database: ~30 ms; every
+    ``Scenario.frame`` is a new LocalFrame of the same origin).  pyproj's Transformer is thread-safe (>= 3.1)."""
+    return Transformer.from_crs(source, target, always_xy=True)
 
 
 @dataclass(frozen=True)
@@ -43,13 +50,13 @@ class LocalFrame:
         return (f"+proj=aeqd +lat_0={self.lat_deg!r} +lon_0={self.lon_deg!r} +x_0=0 +y_0=0 "
                 "+ellps=WGS84 +units=m +no_defs")
 
-    @cached_property
+    @property
     def _to_geodetic(self) -> Transformer:
-        return Transformer.from_crs(self._proj, "EPSG:4326", always_xy=True)
+        return _transformer(self._proj, "EPSG:4326")
 
-    @cached_property
+    @property
     def _to_local(self) -> Transformer:
-        return Transformer.from_crs("EPSG:4326", self._proj, always_xy=True)
+        return _transformer("EPSG:4326", self._proj)
 
     def local_to_geodetic(self, x_m, y_m, z_m):
         """Local (east, north, up) [m] -> (lat_deg, lon_deg, alt_amsl_m); arrays broadcast."""

@@ -436,10 +436,17 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
     sel = (track.t_s >= t0) & (track.t_s <= plan_t[-1])
     flown = track.pos_local_m[sel]
     ft = track.t_s[sel]
-    worst = 0.0
+    # every fifth flown sample against the plan's points within +-tau of it (one offset at a time: a long slot's
+    # window holds a thousand points)
+    flown, ft = flown[::5], ft[::5]
+    if not len(ft):
+        return 0.0
     half = int(round(tau / 0.1))
-    for i in range(0, len(ft), 5):
-        j = int(round((ft[i] - fine_t[0]) / 0.1))
-        window = fine[max(0, j - half): j + half + 1]
-        worst = max(worst, float(np.min(np.linalg.norm(window - flown[i], axis=1))))
-    return worst
+    centre = np.rint((ft - fine_t[0]) / 0.1).astype(int)
+    nearest = np.full(len(ft), np.inf)
+    for offset in range(-half, half + 1):
+        k = centre + offset
+        inside = (k >= 0) & (k < len(fine))
+        d = np.linalg.norm(fine[np.clip(k, 0, len(fine) - 1)] - flown, axis=1)
+        nearest = np.minimum(nearest, np.where(inside, d, np.inf))
+    return max(0.0, float(np.max(nearest)))
