@@ -1,15 +1,18 @@
-"""Work side by side on the machine's cores: how many workers, and a map over forked processes.
+"""Work side by side on the machine's cores: how many workers, a map over forked processes, and one call in a
+forked process while this one goes on.
 
 ``UAVPLAN_WORKERS`` (a whole number; 1 = everything one after the other) caps both; by default
 every CPU.  Two kinds of work use them: the planner's SCA runs from several starts (threads —
 Clarabel releases the GIL while it solves) and the envelope's probe flights (pure Python, so
-forked processes).  Either gives the same numbers as one after the other, to the bit.
+forked processes).  Either gives the same numbers as one after the other, to the bit.  The pipeline
+draws ``plan.png`` in a forked process while the export and the check run (:func:`fork_call`).
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import pickle
 import threading
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -17,7 +20,7 @@ from typing import Any, Callable, Sequence
 
 from uavplan.errors import InputError
 
-__all__ = ["workers", "fork_map"]
+__all__ = ["workers", "fork_map", "fork_call", "Pending"]
 
 
 def workers() -> int:
@@ -53,6 +56,14 @@ def _run(i: int) -> Any:
     return fn(items[i])
 
 
+def _may_fork(n: int) -> bool:
+    """More than one worker wanted, a platform that forks, and no other thread alive in this process but a
+    progress bar's monitor (forking beside a working thread — a MAVLink reader, a status printer — could copy
+    a lock it holds, stdout's included)."""
+    others = [t for t in threading.enumerate() if t is not threading.current_thread() and not _idle_thread(t)]
+    return n > 1 and "fork" in multiprocessing.get_all_start_methods() and not others
+
+
 def fork_map(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
     """``[fn(x) for x in items]``, in forked worker processes when that can help: more than one item, more
     than one worker, a platform that forks, and no other thread alive in this process but a progress bar's
@@ -61,8 +72,7 @@ def fork_map(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
     but the results).  A pool that cannot start or loses a worker falls back to one after the other here."""
     global _TASK
     n = min(workers(), len(items))
-    others = [t for t in threading.enumerate() if t is not threading.current_thread() and not _idle_thread(t)]
-    if n <= 1 or "fork" not in multiprocessing.get_all_start_methods() or others:
+    if not _may_fork(n):
         return [fn(x) for x in items]
     _TASK = (fn, items)
     try:
@@ -72,3 +82,71 @@ def fork_map(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
         return [fn(x) for x in items]
     finally:
         _TASK = None
+
+
+class Pending:
+    """A call under way in a forked child (or already made here): :meth:`result` waits for it and returns what
+    it returned, or raises what it raised."""
+
+    def __init__(self, pid: int | None = None, read_fd: int | None = None, value: Any = None,
+                 error: BaseException | None = None) -> None:
+        self._pid, self._fd, self._value, self._error = pid, read_fd, value, error
+
+    def result(self) -> Any:
+        if self._pid is not None:
+            with os.fdopen(self._fd, "rb") as pipe:
+                data = pipe.read()
+            _, status = os.waitpid(self._pid, 0)
+            self._pid = None
+            try:
+                ok, payload = pickle.loads(data)
+            except Exception:  # noqa: BLE001 — the child died before it could answer (a signal, out of memory)
+                ok, payload = False, RuntimeError(f"the forked worker ended without an answer (wait status {status})")
+            if ok:
+                self._value = payload
+            else:
+                self._error = payload
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
+def fork_call(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Pending:
+    """``fn(*args, **kwargs)`` in a forked child while the caller goes on (where :func:`fork_map` would fork;
+    else here, at once); the arguments reach the child by the fork, the answer or the exception comes back
+    pickled through a pipe.  The child makes no thread of its own here, so the caller may fork again."""
+    if not _may_fork(workers()):
+        return _call_here(fn, *args, **kwargs)
+    read_fd, write_fd = os.pipe()
+    try:
+        pid = os.fork()
+    except OSError:
+        os.close(read_fd)
+        os.close(write_fd)
+        return _call_here(fn, *args, **kwargs)
+    if pid == 0:  # the child: answer through the pipe, then leave without running the parent's exit handlers
+        code = 0
+        try:
+            os.close(read_fd)
+            try:
+                answer = (True, fn(*args, **kwargs))
+            except BaseException as exc:  # noqa: BLE001 — every failure goes back to the parent
+                answer, code = (False, exc), 1
+            try:
+                data = pickle.dumps(answer)
+            except Exception as exc:  # noqa: BLE001 — an unpicklable answer
+                data, code = pickle.dumps((False, RuntimeError(f"the forked worker's answer: {exc}"))), 1
+            with os.fdopen(write_fd, "wb") as pipe:
+                pipe.write(data)
+        finally:
+            os._exit(code)
+    os.close(write_fd)
+    return Pending(pid=pid, read_fd=read_fd)
+
+
+def _call_here(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Pending:
+    """:func:`fork_call`'s answer made in this process."""
+    try:
+        return Pending(value=fn(*args, **kwargs))
+    except Exception as exc:  # noqa: BLE001 — raised by result(), as from a child
+        return Pending(error=exc)

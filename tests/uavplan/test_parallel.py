@@ -98,3 +98,45 @@ def test_a_bad_worker_count_names_the_variable(monkeypatch):
     monkeypatch.setenv("UAVPLAN_WORKERS", "two")
     with pytest.raises(InputError, match="UAVPLAN_WORKERS"):
         workers()
+
+
+def test_fork_call_answers_from_a_child_and_raises_what_it_raised():
+    out = _fresh_python("""
+        import os, signal
+        from uavplan.parallel import fork_call
+        parent = os.getpid()
+        a = fork_call(lambda x, y=0: (x + y, os.getpid()), 2, y=3)
+        b = fork_call(lambda: 1 / 0)
+        c = fork_call(lambda: os.kill(os.getpid(), signal.SIGKILL))
+        value, pid = a.result()
+        try:
+            b.result()
+            raised = None
+        except ZeroDivisionError:
+            raised = "ZeroDivisionError"
+        try:
+            c.result()
+            died = None
+        except RuntimeError as exc:
+            died = "without an answer" in str(exc)
+        print(value, pid != parent, raised, died)
+    """)
+    assert out.split() == ["5", "True", "ZeroDivisionError", "True"]     # UAVPLAN_WORKERS=2 there: it forks
+
+
+def test_fork_call_works_here_with_one_worker_or_beside_a_thread(monkeypatch):
+    from uavplan.parallel import fork_call
+
+    monkeypatch.setenv("UAVPLAN_WORKERS", "1")
+    assert fork_call(os.getpid).result() == os.getpid()
+    with pytest.raises(ValueError, match="here too"):
+        fork_call(lambda: (_ for _ in ()).throw(ValueError("here too"))).result()
+    monkeypatch.setenv("UAVPLAN_WORKERS", "2")
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait)
+    t.start()
+    try:
+        assert fork_call(os.getpid).result() == os.getpid()
+    finally:
+        stop.set()
+        t.join()

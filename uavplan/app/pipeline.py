@@ -14,6 +14,8 @@ plan is never lost to a failed export or check.
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +31,7 @@ from uavplan.model.vehicle import params_for
 from uavplan.optimise.planner import PlannerOutput, plan_scenario
 from uavplan.optimise.result import PlanResult, read_result, write_result
 from uavplan.output import dump_json
+from uavplan.parallel import fork_call
 
 __all__ = ["PipelineRun", "run_pipeline", "write_check_outputs"]
 
@@ -75,6 +78,31 @@ def _stage(run: PipelineRun, name: str, fn: Callable[[], Any], stage: Path | Non
         run.wall_s[name] = time.perf_counter() - t0
 
 
+class _PlotAside:
+    """``plan.png`` drawn in a forked process while the export and the check run (matplotlib's layout and
+    rendering take about as long as both), into a scratch directory — a later stage that fails cleans the stage
+    of what it wrote, and must not find the plot there half-written — and moved into place by :meth:`finish`,
+    which raises the drawing's failure as if it had been drawn here."""
+
+    def __init__(self, doc: dict, path: Path, baselines) -> None:
+        self.path = path
+        self.scratch = Path(tempfile.mkdtemp(prefix="uavplan-plot-"))
+        self.pending = fork_call(plot_plan, doc, self.scratch / path.name, baselines=baselines)
+
+    def finish(self, *, keep: bool) -> None:
+        try:
+            if keep:
+                self.pending.result()
+                shutil.move(self.scratch / self.path.name, self.path)
+            else:
+                try:
+                    self.pending.result()
+                except Exception:  # noqa: BLE001 — the stage already failed: that failure is the one reported
+                    pass
+        finally:
+            shutil.rmtree(self.scratch, ignore_errors=True)
+
+
 def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, export: bool = True,
                  export_options: dict[str, Any] | None = None, launch_heading_deg: float | None = None,
                  check: bool = True, check_options: CheckOptions | None = None, flown=None,
@@ -96,11 +124,30 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     if on_solved is not None:
         on_solved()
     doc = outcome.doc
+    plan_plot = None
     if stage is not None:
         write_result(stage / "result.json", doc)
         baselines = ({name: run.trajectory.pos_m for name, run in outcome.solution.baselines.items()
                       if name != "power_only"} if plot_baselines else None)
-        plot_plan(doc, stage / "plan.png", baselines=baselines)
+        plan_plot = _PlotAside(doc, stage / "plan.png", baselines)
+    try:
+        run = _export_and_check(outcome, doc, wall_s, params=params, export=export, export_options=export_options,
+                                launch_heading_deg=launch_heading_deg, check=check, check_options=check_options,
+                                flown=flown, stage=stage, keep_going=keep_going)
+    except BaseException:
+        if plan_plot is not None:
+            plan_plot.finish(keep=False)
+        raise
+    if plan_plot is not None:
+        plan_plot.finish(keep=True)
+    if stage is not None:
+        run.written = sorted(p.name for p in stage.iterdir())
+    return run
+
+
+def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float], *, params, export: bool,
+                      export_options, launch_heading_deg, check: bool, check_options, flown, stage: Path | None,
+                      keep_going: bool) -> PipelineRun:
     run = PipelineRun(outcome=outcome, result=read_result(doc), wall_s=wall_s)
 
     def build() -> ExportedMission:
@@ -120,6 +167,4 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
             return result
 
         run.check = _stage(run, "check", fly, stage, keep_going)
-    if stage is not None:
-        run.written = sorted(p.name for p in stage.iterdir())
     return run

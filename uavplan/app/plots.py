@@ -18,7 +18,7 @@ from sim.check import CheckResult  # noqa: E402
 from sim.monitor import FlightMonitor  # noqa: E402
 from uavplan.model.scenario import Scenario  # noqa: E402
 
-__all__ = ["plot_plan", "plot_check", "plot_fly", "label_axes"]
+__all__ = ["plot_plan", "plot_check", "plot_fly", "label_axes", "fixed_layout"]
 
 
 def label_axes(ax, xlabel: str, ylabel: str, title: str | None = None, *, legend: bool = True,
@@ -31,6 +31,21 @@ def label_axes(ax, xlabel: str, ylabel: str, title: str | None = None, *, legend
     if legend:
         ax.legend(fontsize=fontsize)
     ax.grid(alpha=0.3)
+
+
+def fixed_layout(fig, *, left_in: float = 0.85, right_in: float = 0.35, top_in: float = 0.75, bottom_in: float = 0.6,
+                 wspace_in: float = 0.95, hspace_in: float = 0.85) -> None:
+    """Place a figure's grid of panels with margins and gaps in inches: room for a suptitle and the panels'
+    titles above, tick labels and axis labels beside and below each panel (``right_in`` for a twin axis on the
+    last column).  What tight_layout does, without measuring every tick label first — a third of a plot's
+    time (1.7 s -> 1.15 s for check.png)."""
+    width_in, height_in = fig.get_size_inches()
+    gs = fig.axes[0].get_subplotspec().get_gridspec()
+    nrows, ncols = gs.get_geometry()
+    ax_w = (width_in - left_in - right_in - (ncols - 1) * wspace_in) / ncols
+    ax_h = (height_in - top_in - bottom_in - (nrows - 1) * hspace_in) / nrows
+    fig.subplots_adjust(left=left_in / width_in, right=1.0 - right_in / width_in, bottom=bottom_in / height_in,
+                        top=1.0 - top_in / height_in, wspace=wspace_in / ax_w, hspace=hspace_in / ax_h)
 
 
 BASELINE_NAMES = {"flyover": "baseline: fly-over (above the ship)",
@@ -240,7 +255,7 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
     _panel_summary(axes[1, 3], d)
     fig.suptitle(f"uavplan plan — {len(doc['slots'])} slots x {d.dt_s:g} s, method {doc['method']}, "
                  f"flight model {doc.get('flight', {}).get('model', 'paper')}")
-    fig.tight_layout()
+    fixed_layout(fig, right_in=0.85, wspace_in=1.05)   # the rate panel's own axis on the right
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
@@ -294,7 +309,7 @@ def plot_check(result: CheckResult, scenario: Scenario, path: Path) -> None:
     ax.set_title("waypoint timing")
     ax.grid(alpha=0.3)
     fig.suptitle(f"uavplan check — {doc['verdict']}" + (f": {doc['reasons'][0][:110]}" if doc["reasons"] else ""))
-    fig.tight_layout()
+    fixed_layout(fig, right_in=0.75, wspace_in=1.0)    # the bank's axis on the right of speed and bank
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
