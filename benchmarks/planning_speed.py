@@ -32,10 +32,14 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+try:
+    import uavplan  # noqa: F401 — the installed package (compiled by `pip install .`), as a user runs it
+except ImportError:
+    sys.path.insert(0, str(ROOT))
 os.environ["UAVPLAN_CACHE_DIR"] = "off"   # every plan pays for its envelope probe: the times compare
 
 import uavplan.arduplane.envelope as envelope  # noqa: E402
+import uavplan.arduplane.flight as flight  # noqa: E402
 import uavplan.optimise.planner as planner  # noqa: E402
 from uavplan.model.scenario import PRESETS, load_scenario  # noqa: E402
 from uavplan.units import lin_to_db  # noqa: E402
@@ -91,7 +95,7 @@ def _cli(model: str) -> float:
             scen.write_text(scenario_to_toml(PRESETS["paper"].replace(**{"flight.model": "paper"})))
             args.insert(4, str(scen))
         t0 = time.perf_counter()
-        subprocess.run(args, check=True, capture_output=True, cwd=ROOT)
+        subprocess.run(args, check=True, capture_output=True, cwd=tmp)    # the installed package, not the source
         return time.perf_counter() - t0
 
 
@@ -100,7 +104,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="best of N per cell (default 1)")
     ap.add_argument("--no-cli", action="store_true")
     args = ap.parse_args()
-    print(f"cores: {os.cpu_count()}; warm-up ...", flush=True)
+    model = "plain Python" if flight.__file__.endswith(".py") else "compiled (mypyc)"
+    print(f"cores: {os.cpu_count()}; flight model {model} ({Path(flight.__file__).parent}); warm-up ...", flush=True)
     _time(PRESETS["paper"].replace(**{"time.slots": 6}), "now", 1)
     _time(PRESETS["paper"].replace(**{"time.slots": 6}), "before", 1)
     _time(PRESETS["paper"].replace(**{"time.slots": 6}), "paper", 1)
