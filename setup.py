@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import sys
+from pathlib import Path
 
 from setuptools import setup
 from setuptools.command.build_ext import build_ext
@@ -60,6 +61,7 @@ class OptionalBuildExt(build_ext):
             for path in self.get_outputs():
                 if os.path.exists(path):
                     os.remove(path)
+            _drop_stale_compiled()
 
 
 def _building() -> bool:
@@ -67,8 +69,17 @@ def _building() -> bool:
     return any(arg in ("bdist_wheel", "build", "build_ext", "install") for arg in sys.argv)
 
 
+def _drop_stale_compiled() -> None:
+    """A pure build must not ship compiled modules an earlier build left in build/lib*."""
+    for lib in Path("build").glob("lib*"):
+        for path in [*lib.glob("*__mypyc*"), *lib.glob("uavplan/**/*.so"), *lib.glob("uavplan/**/*.pyd")]:
+            path.unlink()
+
+
 def _extensions() -> list:
     if _pure_requested() or _editable() or not _building():
+        if _building():
+            _drop_stale_compiled()
         return []
     try:
         from mypyc.build import mypycify
@@ -76,6 +87,7 @@ def _extensions() -> list:
         return mypycify(COMPILED, opt_level="3", verbose=False)
     except BaseException as exc:  # noqa: BLE001 — mypy absent, or a type error it reports by exiting
         _warn(f"mypyc could not translate the flight model ({exc!r})")
+        _drop_stale_compiled()
         return []
 
 
