@@ -84,7 +84,10 @@ def _extensions() -> list:
     try:
         from mypyc.build import mypycify
 
-        return mypycify(COMPILED, opt_level="3", verbose=False)
+        # numpy and pyproj are not in the isolated build environment (they install after this wheel is built):
+        # their calls stay dynamic either way; the project's other modules are read for their types, not checked
+        return mypycify(["--ignore-missing-imports", "--follow-imports=silent", *COMPILED], opt_level="3",
+                        verbose=False)
     except BaseException as exc:  # noqa: BLE001 — mypy absent, or a type error it reports by exiting
         _warn(f"mypyc could not translate the flight model ({exc!r})")
         _drop_stale_compiled()
