@@ -12,9 +12,12 @@ import os
 import shutil
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 import pytest
+
+ROOT = Path(__file__).resolve().parents[3]
 
 FLIGHTS = r'''
 import hashlib, json, math, os, sys
@@ -44,8 +47,8 @@ def digest(track):
 out = {"package": uavplan.__file__, "compiled": not flight.__file__.endswith(".py")}
 sc = PRESETS["paper"].replace(**{"time.slots": 6, "time.slot_s": 30.0})
 windy = sc.replace(**{"weather.layers": [{"alt_amsl_m": 0.0, "wind_en_m_s": [4.0, 1.0]},
-                                         {"alt_amsl_m": 600.0, "wind_en_m_s": [7.0, -2.0]}], "weather.isa_deviation_c": 12.0,
-                      "weather.wind_uncertainty_m_s": 0.5})
+                                         {"alt_amsl_m": 600.0, "wind_en_m_s": [7.0, -2.0]}],
+                      "weather.isa_deviation_c": 12.0, "weather.wind_uncertainty_m_s": 0.5})
 for name, s in (("calm", sc), ("windy", windy)):
     env = envelope._flight_envelope(s, params_for(s))
     out[name] = {k: float(v).hex() for k, v in env.as_dict().items()}
@@ -57,7 +60,8 @@ def wp(e, n, alt):
     return MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=MAV_FRAME["GLOBAL_RELATIVE_ALT"],
                        latitude_deg=float(lat), longitude_deg=float(lon), altitude_m=alt)
 def speed(v):
-    return MissionItem(command=MAV_CMD["DO_CHANGE_SPEED"], frame=MAV_FRAME["MISSION"], param1=0.0, param2=v, param3=-1.0)
+    return MissionItem(command=MAV_CMD["DO_CHANGE_SPEED"], frame=MAV_FRAME["MISSION"], param1=0.0, param2=v,
+                       param3=-1.0)
 lat0, lon0, _ = frame.local_to_geodetic(0.0, 0.0, 0.0)
 items = (MissionItem(command=MAV_CMD["NAV_TAKEOFF"], frame=MAV_FRAME["GLOBAL_RELATIVE_ALT"], param1=15.0,
                      latitude_deg=0.0, longitude_deg=0.0, altitude_m=60.0),
@@ -92,11 +96,21 @@ def _fly(cwd: Path, pythonpath: str | None) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def _can_compile() -> bool:
+    """A C compiler and Python's headers here: what setup.py needs to compile."""
+    cc = (sysconfig.get_config_var("CC") or "cc").split()[0]
+    return shutil.which(cc) is not None and (Path(sysconfig.get_paths()["include"]) / "Python.h").is_file()
+
+
 def test_the_compiled_flight_model_flies_what_its_source_flies(tmp_path):
     installed = _fly(tmp_path, None)           # cwd without the repository: the installed package
     if not installed["compiled"]:
-        pytest.skip("the installed uavplan runs its flight model as plain Python (an editable install, "
-                    "UAVPLAN_PURE_PYTHON=1, or no compiler at install time)")
+        editable = Path(installed["package"]).resolve().is_relative_to(ROOT)
+        if editable or os.environ.get("UAVPLAN_PURE_PYTHON") or not _can_compile():
+            pytest.skip("the installed uavplan runs its flight model as plain Python (an editable install, "
+                        "UAVPLAN_PURE_PYTHON=1, or no C compiler)")
+        pytest.fail("a regular install with a C compiler at hand did not compile the flight model: "
+                    "`pip install -v .` shows why (setup.py's 'uavplan:' line)")
     src = Path(installed["package"]).parent
     pure = tmp_path / "pure"
     shutil.copytree(src, pure / "uavplan", ignore=shutil.ignore_patterns("*.so", "*.pyd", "__pycache__"))
