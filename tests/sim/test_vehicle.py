@@ -32,6 +32,10 @@ from ..conftest import FIXTURES, free_udp_port
 
 SMALL = FIXTURES / "sitl" / "small_uav"
 SPEEDUP = 40.0
+ON_TIME_SPEEDUP = 20.0
+"""The on-time controller's tests run slower: the vehicle and the ground station share this process (and its GIL),
+and every millisecond one waits for the other is SPEEDUP milliseconds of simulated time — at 40x a loaded 2-core
+machine missed the 2 s bar one run in three (before and after the compiled flight model), at 20x it holds."""
 
 
 def _home(sc):
@@ -208,7 +212,7 @@ def test_on_time_recovers_a_20_s_late_launch(small_plan, tmp_path):
     """Bar: launched 20 s late, every timed waypoint from the 4th on within 2 s of plan."""
     example, plan_dir = small_plan
     sc = load_scenario(example)
-    served = Served(sc)
+    served = Served(sc, speedup=ON_TIME_SPEEDUP)
     try:
         doc = _fly(plan_dir, example, served, tmp_path / "late", "--on-time", "--arm-late-s", "20")
     finally:
@@ -235,7 +239,7 @@ def test_on_time_in_a_head_wind_beats_the_open_loop_mission(small_plan, tmp_path
     example, plan_dir = small_plan
     sc = load_scenario(example)
     results = {}
-    for name, extra, speedup in (("open", (), 100.0), ("on_time", ("--on-time",), SPEEDUP)):
+    for name, extra, speedup in (("open", (), 100.0), ("on_time", ("--on-time",), ON_TIME_SPEEDUP)):
         served = Served(sc, wind=(-2.0, 0.0), speedup=speedup)
         try:
             results[name] = _fly(plan_dir, example, served, tmp_path / name, *extra)
