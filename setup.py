@@ -13,7 +13,8 @@ Plain Python, the same results, when:
 * the install is editable (``pip install -e .``): a developer's edit of a source takes effect at once,
   never shadowed by a stale compiled copy;
 * ``UAVPLAN_PURE_PYTHON=1`` is set at install time;
-* mypyc or a C compiler is missing or fails: a warning, then the pure-Python package.
+* mypyc or a C compiler is missing or fails: a warning (``pip install -v`` shows it: pip hides a build's
+  output), then the pure-Python package.  ``python benchmarks/sim.py`` says which one is installed.
 """
 
 from __future__ import annotations
@@ -77,9 +78,9 @@ def _drop_stale_compiled() -> None:
 
 
 def _extensions() -> list:
+    if _building():
+        _drop_stale_compiled()   # a module no longer compiled, or renamed, must not ship its old .so
     if _pure_requested() or _editable() or not _building():
-        if _building():
-            _drop_stale_compiled()
         return []
     try:
         from mypyc.build import mypycify
@@ -88,7 +89,7 @@ def _extensions() -> list:
         # their calls stay dynamic either way; the project's other modules are read for their types, not checked
         return mypycify(["--ignore-missing-imports", "--follow-imports=silent", *COMPILED], opt_level="3",
                         verbose=False)
-    except BaseException as exc:  # noqa: BLE001 — mypy absent, or a type error it reports by exiting
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 — mypy absent, or a type error it reports by exiting
         _warn(f"mypyc could not translate the flight model ({exc!r})")
         _drop_stale_compiled()
         return []

@@ -13,7 +13,9 @@ from __future__ import annotations
 import multiprocessing
 import os
 import pickle
+import signal
 import threading
+import traceback
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable, Sequence
@@ -94,10 +96,13 @@ class Pending:
 
     def result(self) -> Any:
         if self._pid is not None:
-            with os.fdopen(self._fd, "rb") as pipe:
-                data = pipe.read()
-            _, status = os.waitpid(self._pid, 0)
-            self._pid = None
+            pid, fd, data, status = self._pid, self._fd, b"", None
+            self._pid = self._fd = None
+            try:
+                with os.fdopen(fd, "rb") as pipe:
+                    data = pipe.read()
+            finally:                      # reaped even when the wait is interrupted (Ctrl-C): no zombie
+                _, status = os.waitpid(pid, 0)
             try:
                 ok, payload = pickle.loads(data)
             except Exception:  # noqa: BLE001 — the child died before it could answer (a signal, out of memory)
@@ -109,6 +114,17 @@ class Pending:
         if self._error is not None:
             raise self._error
         return self._value
+
+    def cancel(self) -> None:
+        """Stop the child (if one is still at work) and reap it; what it would have answered is dropped."""
+        if self._pid is not None:
+            try:
+                os.kill(self._pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+            os.close(self._fd)
+            os.waitpid(self._pid, 0)
+            self._pid = self._fd = None
 
 
 def fork_call(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Pending:
@@ -134,8 +150,10 @@ def fork_call(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Pending:
                 answer, code = (False, exc), 1
             try:
                 data = pickle.dumps(answer)
-            except Exception as exc:  # noqa: BLE001 — an unpicklable answer
-                data, code = pickle.dumps((False, RuntimeError(f"the forked worker's answer: {exc}"))), 1
+                pickle.loads(data)        # an exception that pickles but does not unpickle: sent as text below
+            except Exception as exc:  # noqa: BLE001 — an answer that does not travel
+                what = "".join(traceback.format_exception(answer[1])) if not answer[0] else repr(exc)
+                data, code = pickle.dumps((False, RuntimeError(f"in the forked worker: {what}"))), 1
             with os.fdopen(write_fd, "wb") as pipe:
                 pipe.write(data)
         finally:

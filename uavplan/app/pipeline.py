@@ -87,7 +87,11 @@ class _PlotAside:
     def __init__(self, doc: dict, path: Path, baselines) -> None:
         self.path = path
         self.scratch = Path(tempfile.mkdtemp(prefix="uavplan-plot-"))
-        self.pending = fork_call(plot_plan, doc, self.scratch / path.name, baselines=baselines)
+        try:
+            self.pending = fork_call(plot_plan, doc, self.scratch / path.name, baselines=baselines)
+        except BaseException:        # drawn here (one worker) and interrupted
+            shutil.rmtree(self.scratch, ignore_errors=True)
+            raise
 
     def finish(self, *, keep: bool) -> None:
         try:
@@ -95,10 +99,7 @@ class _PlotAside:
                 self.pending.result()
                 shutil.move(self.scratch / self.path.name, self.path)
             else:
-                try:
-                    self.pending.result()
-                except Exception:  # noqa: BLE001 — the stage already failed: that failure is the one reported
-                    pass
+                self.pending.cancel()     # the run already failed: that failure is the one reported
         finally:
             shutil.rmtree(self.scratch, ignore_errors=True)
 

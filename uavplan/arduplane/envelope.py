@@ -449,4 +449,5 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
         inside = (k >= 0) & (k < len(fine))
         d = np.linalg.norm(fine[np.clip(k, 0, len(fine) - 1)] - flown, axis=1)
         nearest = np.minimum(nearest, np.where(inside, d, np.inf))
-    return max(0.0, float(np.max(nearest)))
+    # a sample whose window holds a NaN is skipped, as max(worst, nan) did one sample at a time
+    return float(np.max(nearest, initial=0.0, where=~np.isnan(nearest)))

@@ -17,8 +17,6 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[3]
-
 FLIGHTS = r'''
 import hashlib, json, math, os, sys
 os.environ["UAVPLAN_CACHE_DIR"] = "off"
@@ -44,7 +42,13 @@ def digest(track):
     h.update(repr((sorted(track.stats.items()), track.ended, track.steps, track.ignored_speed_commands)).encode())
     return h.hexdigest()
 
-out = {"package": uavplan.__file__, "compiled": not flight.__file__.endswith(".py")}
+import importlib.metadata
+try:     # pip's record of the install (PEP 610); none: the source tree itself runs
+    url = json.loads(importlib.metadata.distribution("uavplan").read_text("direct_url.json") or "{}")
+    editable = bool(url.get("dir_info", {}).get("editable"))
+except importlib.metadata.PackageNotFoundError:
+    editable = True
+out = {"package": uavplan.__file__, "compiled": not flight.__file__.endswith(".py"), "editable": editable}
 sc = PRESETS["paper"].replace(**{"time.slots": 6, "time.slot_s": 30.0})
 windy = sc.replace(**{"weather.layers": [{"alt_amsl_m": 0.0, "wind_en_m_s": [4.0, 1.0]},
                                          {"alt_amsl_m": 600.0, "wind_en_m_s": [7.0, -2.0]}],
@@ -105,12 +109,12 @@ def _can_compile() -> bool:
 def test_the_compiled_flight_model_flies_what_its_source_flies(tmp_path):
     installed = _fly(tmp_path, None)           # cwd without the repository: the installed package
     if not installed["compiled"]:
-        editable = Path(installed["package"]).resolve().is_relative_to(ROOT)
-        if editable or os.environ.get("UAVPLAN_PURE_PYTHON") or not _can_compile():
+        if installed["editable"] or os.environ.get("UAVPLAN_PURE_PYTHON") or not _can_compile():
             pytest.skip("the installed uavplan runs its flight model as plain Python (an editable install, "
                         "UAVPLAN_PURE_PYTHON=1, or no C compiler)")
         pytest.fail("a regular install with a C compiler at hand did not compile the flight model: "
-                    "`pip install -v .` shows why (setup.py's 'uavplan:' line)")
+                    "`pip install -v .` shows why (setup.py's 'uavplan:' line); if it was installed with "
+                    "UAVPLAN_PURE_PYTHON=1, set it for the tests too")
     src = Path(installed["package"]).parent
     pure = tmp_path / "pure"
     shutil.copytree(src, pure / "uavplan", ignore=shutil.ignore_patterns("*.so", "*.pyd", "__pycache__"))
