@@ -140,3 +140,32 @@ def test_fork_call_works_here_with_one_worker_or_beside_a_thread(monkeypatch):
     finally:
         stop.set()
         t.join()
+
+
+def test_fork_call_cancel_stops_the_child_and_an_exception_that_does_not_unpickle_comes_back_as_text():
+    out = _fresh_python("""
+        import os, time
+        from uavplan.parallel import fork_call
+        class Odd(Exception):
+            def __init__(self, a, b):
+                super().__init__(f"{a}/{b}")
+        def odd():
+            raise Odd(1, 2)
+        slow = fork_call(time.sleep, 30)
+        pid = slow._pid
+        t0 = time.monotonic()
+        slow.cancel()
+        quick = time.monotonic() - t0 < 5
+        try:
+            os.waitpid(pid, os.WNOHANG)
+            reaped = False
+        except ChildProcessError:
+            reaped = True
+        try:
+            fork_call(odd).result()
+            text = None
+        except RuntimeError as exc:
+            text = "Odd: 1/2" in str(exc)
+        print(quick, reaped, text)
+    """)
+    assert out.split() == ["True", "True", "True"]
