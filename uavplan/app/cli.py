@@ -12,6 +12,7 @@ import argparse
 import contextlib
 import importlib
 import importlib.metadata as md
+import importlib.util
 import math
 import sys
 from pathlib import Path
@@ -32,7 +33,14 @@ def _versions() -> str:
             parts.append(f"{dist} {md.version(dist)}")
         except md.PackageNotFoundError:
             parts.append(f"{dist} (not installed)")
+    parts.append(f"flight model {'compiled (mypyc)' if flight_model_compiled() else 'plain Python'}")
     return ", ".join(parts)
+
+
+def flight_model_compiled() -> bool:
+    """Whether this install runs the flight model compiled (setup.py), without importing it."""
+    spec = importlib.util.find_spec("uavplan.arduplane.flight")
+    return spec is not None and spec.origin is not None and not spec.origin.endswith(".py")
 
 
 class _VersionAction(argparse.Action):

@@ -142,10 +142,15 @@ def test_scenario_command_round_trips(tmp_path):
     assert proc.stdout.count("\n# ") > 40
 
 
-def test_version_lists_dependencies():
-    proc = run("--version")
-    assert proc.returncode == 0
-    assert "uavplan" in proc.stdout and "cvxpy" in proc.stdout and "clarabel" in proc.stdout
+def test_version_lists_dependencies_and_whether_the_flight_model_is_compiled(tmp_path):
+    for cwd in (None, tmp_path):        # the source tree; the installed package (compiled by a regular install)
+        proc = run("--version", cwd=cwd)
+        assert proc.returncode == 0
+        assert "uavplan" in proc.stdout and "cvxpy" in proc.stdout and "clarabel" in proc.stdout
+        origin = subprocess.run([sys.executable, "-c", "import uavplan.arduplane.flight as f; print(f.__file__)"],
+                                capture_output=True, text=True, cwd=cwd, check=True).stdout.strip()
+        expected = "plain Python" if origin.endswith(".py") else "compiled (mypyc)"
+        assert f"flight model {expected}" in proc.stdout, (origin, proc.stdout)
 
 
 def test_paper_method_from_cli(tmp_path):
