@@ -59,10 +59,7 @@ class OptionalBuildExt(build_ext):
             super().run()
         except Exception as exc:  # noqa: BLE001 — a missing compiler, headers, or a compiler error
             _warn(f"compiling the flight model failed ({exc})")
-            for path in self.get_outputs():
-                if os.path.exists(path):
-                    os.remove(path)
-            _drop_stale_compiled()
+            _drop_stale_compiled()   # all or none: the modules share one runtime library
 
 
 def _building() -> bool:
@@ -71,7 +68,8 @@ def _building() -> bool:
 
 
 def _drop_stale_compiled() -> None:
-    """A pure build must not ship compiled modules an earlier build left in build/lib*."""
+    """Remove the compiled modules in build/lib*: before every build (a module no longer compiled, or renamed,
+    must not ship an earlier build's .so) and after a failed compile (none of its half)."""
     for lib in Path("build").glob("lib*"):
         for path in [*lib.glob("*__mypyc*"), *lib.glob("uavplan/**/*.so"), *lib.glob("uavplan/**/*.pyd")]:
             path.unlink()
@@ -79,7 +77,7 @@ def _drop_stale_compiled() -> None:
 
 def _extensions() -> list:
     if _building():
-        _drop_stale_compiled()   # a module no longer compiled, or renamed, must not ship its old .so
+        _drop_stale_compiled()
     if _pure_requested() or _editable() or not _building():
         return []
     try:
@@ -91,7 +89,6 @@ def _extensions() -> list:
                         verbose=False)
     except (Exception, SystemExit) as exc:  # noqa: BLE001 — mypy absent, or a type error it reports by exiting
         _warn(f"mypyc could not translate the flight model ({exc!r})")
-        _drop_stale_compiled()
         return []
 
 

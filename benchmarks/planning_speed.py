@@ -41,6 +41,7 @@ os.environ["UAVPLAN_CACHE_DIR"] = "off"   # every plan pays for its envelope pro
 import uavplan.arduplane.envelope as envelope  # noqa: E402
 import uavplan.arduplane.flight as flight  # noqa: E402
 import uavplan.optimise.planner as planner  # noqa: E402
+from uavplan.app.cli import flight_model_compiled  # noqa: E402
 from uavplan.model.scenario import PRESETS, load_scenario  # noqa: E402
 from uavplan.units import lin_to_db  # noqa: E402
 
@@ -104,7 +105,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="best of N per cell (default 1)")
     ap.add_argument("--no-cli", action="store_true")
     args = ap.parse_args()
-    model = "plain Python" if flight.__file__.endswith(".py") else "compiled (mypyc)"
+    model = "compiled (mypyc)" if flight_model_compiled() else "plain Python"
     print(f"cores: {os.cpu_count()}; flight model {model} ({Path(flight.__file__).parent}); warm-up ...", flush=True)
     _time(PRESETS["paper"].replace(**{"time.slots": 6}), "now", 1)
     _time(PRESETS["paper"].replace(**{"time.slots": 6}), "before", 1)

@@ -25,6 +25,7 @@ os.environ["UAVPLAN_WORKERS"] = "1"
 import uavplan
 import uavplan.arduplane.flight as flight
 from uavplan.app.bench import bench_sim
+from uavplan.app.cli import flight_model_compiled
 from uavplan.app.pipeline import run_pipeline
 from uavplan.arduplane import envelope
 from uavplan.model.scenario import PRESETS
@@ -40,7 +41,7 @@ rows.append(["default plan, whole flight", float(track.t_s[-1]), track.steps, ti
 t0 = time.perf_counter()
 env = envelope._flight_envelope(sc, p)
 rows.append(["default's envelope (probes, one at a time)", float("nan"), 0, time.perf_counter() - t0])
-print(json.dumps({"compiled": not flight.__file__.endswith(".py"), "package": uavplan.__file__, "rows": rows,
+print(json.dumps({"compiled": flight_model_compiled(), "package": uavplan.__file__, "rows": rows,
                   "eps": env.position_margin_m}))
 """
 

@@ -439,8 +439,6 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
     # every fifth flown sample against the plan's points within +-tau of it (one offset at a time: a long slot's
     # window holds a thousand points)
     flown, ft = flown[::5], ft[::5]
-    if not len(ft):
-        return 0.0
     half = int(round(tau / 0.1))
     centre = np.rint((ft - fine_t[0]) / 0.1).astype(int)
     nearest = np.full(len(ft), np.inf)
