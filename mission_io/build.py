@@ -5,8 +5,10 @@ seq 0): ``NAV_TAKEOFF``; ``DO_CHANGE_SPEED`` to the transit speed; a lead-in ``N
 the first leg's line, far enough back to settle the track and the speed; ``DO_CHANGE_SPEED`` to
 the first leg's speed; the T + 1 timed waypoints ``c_0 .. c_T`` (``c_0`` reached when service
 starts, t = 0), each leg's ``DO_CHANGE_SPEED`` before its end waypoint being the equivalent
-airspeed that keeps the arrivals on time under TECS's speed loop (:func:`uavplan.arduplane.timing.leg_speed_commands`);
-a lead-out waypoint on the last leg's line; ``NAV_RETURN_TO_LAUNCH``.
+airspeed that keeps the arrivals on time under TECS's speed loop (:func:`uavplan.arduplane.timing.leg_speed_commands`,
+then re-timed on the flight model's flight of the whole mission); a lead-out waypoint on the last leg's line;
+``NAV_RETURN_TO_LAUNCH`` (RTL mode, flown at AIRSPEED_CRUISE), or ``DO_CHANGE_SPEED`` to the return speed (the
+transit's, faster into a headwind) and the landing sequence.
 
 Item sequence of a ``paper``-model plan: ``NAV_TAKEOFF``; ``DO_CHANGE_SPEED`` to the transit
 speed, ``NAV_WAYPOINT`` at the first slot position (t = 0); per further slot the leg's average
@@ -44,7 +46,7 @@ from uavplan.arduplane.timing import (
     settled_tas_m_s,
     time_to_waypoint_s,
 )
-from uavplan.errors import MissionValidationError
+from uavplan.errors import InfeasibleError, MissionValidationError
 from uavplan.frames import WGS84, LocalFrame, flat_earth_report
 from uavplan.model.vehicle import params_for
 from uavplan.model.weather import Air
@@ -321,15 +323,20 @@ def _item_count_warning(n_wire: int, warnings: list[str], hint: str = "") -> Non
                         f"holds about {MAX_ITEMS_WARN}){hint}")
 
 
-def _lead_in_and_out(sc, params, wp: np.ndarray, transit_eas_m_s: float,
+def _lead_in_and_out(sc, params, wp: np.ndarray, transit_eas_m_s: float, first_tas_m_s: float,
                      air: Air | None = None) -> tuple[np.ndarray, np.ndarray, float]:
-    """The lead-in point on leg 0's line (long enough to settle track and speed), the lead-out point on the
-    last leg's line, and the lead-in's length [m]."""
+    """The lead-in point on leg 0's line (long enough to settle track and speed in the first leg's wind),
+    the lead-out point on the last leg's line, and the lead-in's length [m]."""
     dt, datum = sc.time.slot_s, sc.origin.alt_amsl_m
     d_first, d_last = wp[1] - wp[0], wp[-1] - wp[-2]
-    v_first = float(np.linalg.norm(d_first)) / dt
     v_last = float(np.linalg.norm(d_last)) / dt
-    lead_len = lead_in_length_m(params, v_first, settled_tas_m_s(params, transit_eas_m_s, datum + wp[0, 2], air), dt)
+    geo0 = sc.frame.pos_local_to_geodetic(wp[:2])
+    w_along, w_cross = leg_winds_along_cross_m_s(geo0, air)
+    ratio = eas2tas(params, datum + wp[0, 2], air)
+    lead_len = lead_in_length_m(params, first_tas_m_s, settled_tas_m_s(params, transit_eas_m_s, datum + wp[0, 2], air),
+                                dt, eas2tas_ratio=ratio,
+                                wind_along_m_s=0.0 if w_along is None else float(w_along[0]),
+                                wind_cross_m_s=0.0 if w_cross is None else float(w_cross[0]))
     lead_pt = wp[0] - d_first / np.linalg.norm(d_first) * lead_len
     # long enough to fly the service's last timing margin straight, twice
     out_len = v_last * (2.0 * default_timing_margin_s(dt)) + params.WP_RADIUS
@@ -378,30 +385,33 @@ def _timed_leg_commands(params, geo: np.ndarray, dt: float, start_eas_m_s: float
     return commands
 
 
-REFINE_ITERATIONS = 3
-FLOOR_REFINE_MARGIN_M_S = 0.5
-"""A still-air mission is test-flown for its timing when a timed leg is commanded this close to the speed floor."""
+RETIME_ITERATIONS = 8
+"""At most this many corrections of the leg commands on the flight model's flight of the mission."""
 
 
-def _refine_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray, geo: np.ndarray, dt: float,
+def _retime_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray, geo: np.ndarray, dt: float,
                           frame: LocalFrame, params, launch_heading_deg: float, air: Air,
                           tas_band_m_s: tuple[float, float]) -> np.ndarray | None:
-    """Leg commands corrected on the flight model itself, when the straight-leg timing misses.
+    """Leg commands corrected on the flight model itself, whenever the straight-leg timing misses.
 
     The leg commands come from each leg's chord flown under TECS's speed loop; the autopilot cuts
-    the corners, and in a strong tailwind or at a sharp turn that shortens the path enough to
-    arrive early.  When the simulator's flight of the mission (the check's own) puts a timed
-    waypoint more than TIMING_TOLERANCE_S off plan, each leg's command is moved by its overrun over
-    the leg time's slope in the command, ``dt/du = -L ratio (V / sqrt(V^2 - w_c^2)) / v_g^2``, and
-    flown again, up to REFINE_ITERATIONS times; the best set is kept.  Returns None when the
-    first flight is on time (the commands stand, to the bit)."""
+    the corners, and over a long service, in a strong tailwind or at sharp turns, that shortens
+    the path enough to arrive early — each leg a little, the whole service by many seconds.  So
+    the mission is always flown on the flight model (the check's own flight, in the forecast air)
+    and the arrivals at *every* timed waypoint are compared with the plan's clock: the error does
+    not grow with the service's length.  When a waypoint is more than TIMING_TOLERANCE_S off, each
+    leg's command is moved by its overrun over the leg time's slope in the command,
+    ``dt/du = -L ratio (V / sqrt(V^2 - w_c^2)) / v_g^2`` (a Jacobi step: a leg's entry speed is the
+    previous leg's, so the corrections interact and are flown again), up to RETIME_ITERATIONS
+    times while they improve; the best set is kept.  Returns None when the first flight is on
+    time (the commands stand, to the bit)."""
     lengths = leg_lengths_m(geo)
     ratios = _leg_eas2tas(geo, params, air)
     w_along, w_cross = leg_winds_along_cross_m_s(geo, air)
     best, best_err, best_iteration = None, None, 0
     current = np.asarray(commands, dtype=float)
     m = mission
-    for iteration in range(REFINE_ITERATIONS + 1):
+    for iteration in range(RETIME_ITERATIONS + 1):
         track = fly_mission(m, frame, params, air=air, launch_heading_deg=launch_heading_deg,
                             stop_after_seq=seqs[-1], record_every=50)
         arrivals = {w.seq: w.arrival_t_s for w in track.waypoints}
@@ -414,23 +424,76 @@ def _refine_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarra
             return None
         if best_err is None or worst < best_err:
             best, best_err, best_iteration = current.copy(), worst, iteration
+        elif iteration - best_iteration >= 2:      # two corrections in a row made it no better
+            break
         if worst <= TIMING_TOLERANCE_S:
             break
-        overrun = np.diff(errs)
-        new = current.copy()
-        for k in range(len(new)):
-            ratio = ratios[k]
-            tas = new[k] * ratio
-            wa = 0.0 if w_along is None else float(w_along[k])
-            wc = 0.0 if w_cross is None else float(w_cross[k])
-            vg = max(ground_speed_m_s(tas, wa, wc), 1.0)
-            dvg_dtas = tas / max(math.sqrt(max(tas * tas - wc * wc, 1e-6)), 1e-3)
-            dt_du = -lengths[k] * ratio * dvg_dtas / (vg * vg)
-            u = params.clamp_airspeed_m_s(new[k] - overrun[k] / dt_du)
-            new[k] = min(max(u, tas_band_m_s[0] / ratio), tas_band_m_s[1] / ratio)
-        current = new
+        current = _leg_corrections(current, np.diff(errs), lengths, ratios, w_along, w_cross, params, tas_band_m_s)
         m = _with_leg_commands(mission, seqs, current)
     return best if best_iteration > 0 else None
+
+
+def _leg_corrections(commands: np.ndarray, overrun_s: np.ndarray, lengths: np.ndarray, ratios: np.ndarray,
+                     w_along, w_cross, params, tas_band_m_s: tuple[float, float]) -> np.ndarray:
+    """Each leg's command moved by ``overrun_s`` (the leg took that much longer than planned) over the
+    leg time's slope in the command, inside the airspeed range and the plan's true-airspeed band."""
+    new = np.asarray(commands, dtype=float).copy()
+    for k in range(len(new)):
+        ratio = ratios[k]
+        tas = new[k] * ratio
+        wa = 0.0 if w_along is None else float(w_along[k])
+        wc = 0.0 if w_cross is None else float(w_cross[k])
+        vg = max(ground_speed_m_s(tas, wa, wc), 1.0)
+        dvg_dtas = tas / max(math.sqrt(max(tas * tas - wc * wc, 1e-6)), 1e-3)
+        dt_du = -lengths[k] * ratio * dvg_dtas / (vg * vg)
+        u = params.clamp_airspeed_m_s(new[k] - overrun_s[k] / dt_du)
+        new[k] = min(max(u, tas_band_m_s[0] / ratio), tas_band_m_s[1] / ratio)
+    return new
+
+
+RETURN_GROUND_FRACTION = 0.5
+"""A landing sequence is flown home at the transit speed, or faster where a headwind would leave it less than
+this fraction of the transit's true airspeed over the ground."""
+RETURN_MIN_GROUND_FRACTION = 0.25
+"""The flight home must make at least this fraction of its true airspeed over the ground (else refused)."""
+
+
+def _return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas_m_s: float, air: Air) -> float | None:
+    """The airspeed command [m/s, EAS] for the flight home after the service, None for an RTL.
+
+    ArduPlane keeps a DO_CHANGE_SPEED until the next one or a mode change: a landing sequence (in AUTO)
+    would fly home at the last service leg's speed — a crawl into a headwind when the leg was timed near
+    the floor for a slow ship — so it is commanded: the transit speed, raised where the forecast headwind
+    between the service altitude and RTL_ALTITUDE would leave less than RETURN_GROUND_FRACTION of it over
+    the ground.  NAV_RETURN_TO_LAUNCH changes to RTL mode, which flies AIRSPEED_CRUISE whatever was
+    commanded.  Either way a flight home that makes less than RETURN_MIN_GROUND_FRACTION of its airspeed
+    over the ground somewhere between those altitudes is refused (exit 3), naming the wind."""
+    rtl = sc.launch.recovery == "rtl"
+    command = params.AIRSPEED_CRUISE if rtl else transit_eas_m_s
+    if air.calm:
+        return None if rtl else command
+    home_lat, home_lon, home_amsl = home_geo
+    legs = []
+    for alt in np.linspace(home_amsl + params.RTL_ALTITUDE, float(out_geo[2]), 5):
+        track = np.array([[float(out_geo[0]), float(out_geo[1]), alt], [home_lat, home_lon, alt]])
+        w_along, w_cross = leg_winds_along_cross_m_s(track, air)
+        legs.append((float(alt), float(w_along[0]), float(w_cross[0]), eas2tas(params, float(alt), air)))
+    if not rtl:
+        for alt, along, cross, ratio in legs:
+            g_want = RETURN_GROUND_FRACTION * transit_eas_m_s * ratio
+            command = max(command, math.hypot(g_want - along, cross) / ratio)
+        command = min(command, params.AIRSPEED_MAX)
+    for alt, along, cross, ratio in legs:
+        tas = command * ratio
+        if ground_speed_m_s(tas, along, cross) < RETURN_MIN_GROUND_FRACTION * tas:
+            fix = ("raise AIRSPEED_CRUISE (RTL's airspeed) or land at the site ([launch] recovery = \"land\", "
+                   "flown up to AIRSPEED_MAX)" if rtl else "choose a launch site downwind or a faster vehicle")
+            raise InfeasibleError(
+                f"the flight home cannot make headway in the forecast wind ({air.describe()}): at {alt:.0f} m AMSL "
+                f"a {-along:.1f} m/s headwind and {abs(cross):.1f} m/s crosswind leave {command:g} m/s of airspeed "
+                f"({'AIRSPEED_CRUISE, as RTL flies' if rtl else 'the return command'}) less than "
+                f"{RETURN_MIN_GROUND_FRACTION:.0%} of it over the ground: {fix}")
+    return None if rtl else command
 
 
 def _leg_eas2tas(geo: np.ndarray, params, air: Air) -> np.ndarray:
@@ -465,7 +528,8 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
     # the first leg's airspeed: its ground velocity minus the wind (the wind triangle)
     u_first = float(np.linalg.norm(leg0 - wind0 * dt) if not air.calm else np.linalg.norm(leg0)) / dt \
         / eas2tas(params, sc.origin.alt_amsl_m + wp[0, 2], air)
-    lead_pt, out_pt, lead_len = _lead_in_and_out(sc, params, wp, transit_eas, air)
+    lead_pt, out_pt, lead_len = _lead_in_and_out(sc, params, wp, transit_eas,
+                                                 u_first * eas2tas(params, sc.origin.alt_amsl_m + wp[0, 2], air), air)
     geo = frame.pos_local_to_geodetic(wp)
     lead_geo, out_geo = frame.pos_local_to_geodetic(np.vstack([lead_pt, out_pt]))
     band = (sc.uav.speed_min_m_s, sc.uav.speed_max_m_s)
@@ -490,6 +554,7 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
                         f"{takeoff_alt_m:.0f} m at full throttle")
     lo, hi = params.AIRSPEED_MIN, params.AIRSPEED_MAX
     off = 1 if flavour == "ardupilot" else 0
+    return_eas = _return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas, air)
 
     def build(cmds):
         items = [_takeoff_item(home_geo, takeoff_alt_m, profile.takeoff_pitch_deg, altitude_mode),
@@ -498,21 +563,17 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
                  _speed_item(min(max(u_first, lo), hi))]
         seqs, planned = _timed_waypoints(items, geo, cmds, np.arange(n + 1) * dt, off, home_amsl, altitude_mode)
         items.append(_waypoint_item(out_geo, home_amsl, altitude_mode))   # straight on after the service's end
+        if return_eas is not None:                                         # a landing sequence's speed home
+            items.append(_speed_item(return_eas))
         items += recovery_items(sc, frame, home_geo, out_geo, altitude_mode)
         mission, lead_s = _timed_mission(items, home_geo, flavour, transit_eas, planned, frame, params, seqs[0],
                                          launch_heading_deg, air)
         return items, seqs, mission, lead_s
 
     items, seqs, mission, lead_s = build(commands)
-    # when the flight model's own flight of the mission puts a timed waypoint more than TIMING_TOLERANCE_S off
-    # plan (a tailwind's corner cutting; the corners of legs at the floor, which the envelope keeps room for)
-    # the timing is refined on it; a mission on time stays what it was, to the bit.  In still air only legs
-    # flown near the floor can drift (above it the straight-leg timing already absorbs the corners): the
-    # test flight is flown only for those
-    tas = commands * _leg_eas2tas(geo, params, air)
-    near_floor = bool(np.any(tas <= band[0] + FLOOR_REFINE_MARGIN_M_S))
-    refined = (None if air.calm and not near_floor else
-               _refine_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air, band))
+    # the flight model's own flight of the mission (the check's) re-times the legs whenever it puts a timed
+    # waypoint more than TIMING_TOLERANCE_S off plan; a mission on time stays what it was, to the bit
+    refined = _retime_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air, band)
     if refined is not None:
         commands = refined
         items, seqs, mission, lead_s = build(commands)

@@ -373,7 +373,7 @@ class SimVehicle:
         if not 0 <= seq < len(self.protocol.mission):
             return DENIED
         if self.flight is not None and self.armed and self.mode == "AUTO":
-            if not self.flight.resume(max(seq, 1)):
+            if not self.flight.resume(max(seq, 1), mode_change=False):
                 return FAILED
         self._send_mission_current()
         return ACCEPTED

@@ -15,8 +15,8 @@ Commands:
   :mod:`uavplan.arduplane.l1`), the target altitude sloped along the leg
   (:func:`uavplan.arduplane.tecs.slope_target_m`); reached inside ArduPlane's turn distance
   ``min(WP_RADIUS, L1) * min(turn, 90)/90`` or past the finish line.
-* ``NAV_RETURN_TO_LAUNCH`` — to home at RTL_ALTITUDE; the flight ends within WP_LOITER_RAD of
-  home.  ``NAV_LAND`` ends the flight at its point.
+* ``NAV_RETURN_TO_LAUNCH`` — RTL mode: to home at RTL_ALTITUDE at AIRSPEED_CRUISE (every mode change
+  forgets DO_CHANGE_SPEED, ``Mode::enter``); the flight ends within WP_LOITER_RAD of home.  ``NAV_LAND`` ends the flight at its point.
 * ``DO_CHANGE_SPEED`` — speed type 0: a new airspeed, *ignored* outside [AIRSPEED_MIN,
   AIRSPEED_MAX], -2 back to AIRSPEED_CRUISE; type 1 is ArduPlane's minimum ground speed, not
   flown by the model (``Plane::do_change_speed``).
@@ -279,8 +279,16 @@ class _Runner:
         self.loiter_center = center
         self.wp = None
 
+    def enter_mode(self) -> None:
+        """A change of flight mode: ``Mode::enter`` forgets the DO_CHANGE_SPEED of AUTO and GUIDED
+        (``new_airspeed_cm = -1``), so the new mode flies AIRSPEED_CRUISE until the next one."""
+        self.airspeed_target_m_s = self.p.AIRSPEED_CRUISE
+
     def return_home(self, here: tuple[float, float, float]) -> None:
-        """RTL: to home at RTL_ALTITUDE."""
+        """RTL: to home at RTL_ALTITUDE, at AIRSPEED_CRUISE — a mission's NAV_RETURN_TO_LAUNCH is a change
+        to RTL mode (``commands_logic.cpp``: ``set_mode(mode_rtl, ModeReason::MISSION_CMD)``), which
+        forgets the mission's last DO_CHANGE_SPEED."""
+        self.enter_mode()
         self.mode = "rtl"
         self.prev = here
         self.next = (self.home[1], self.home[0], self.home[2] + self.p.RTL_ALTITUDE)
@@ -508,11 +516,14 @@ class Flight:
         self.active = True
 
     def loiter(self, center_neu_m: tuple[float, float, float] | None = None) -> None:
+        """LOITER or GUIDED (a mode change: AIRSPEED_CRUISE until a DO_CHANGE_SPEED)."""
+        self.runner.enter_mode()
         self.runner.loiter_at(center_neu_m or self.here())
         self.active = True
 
-    def resume(self, seq: int | None = None) -> bool:
-        """AUTO again: restart the command at ``seq`` (default the current one); False past the end."""
+    def resume(self, seq: int | None = None, *, mode_change: bool = True) -> bool:
+        """AUTO again: restart the command at ``seq`` (default the current one); False past the end.
+        ``mode_change`` False: the vehicle was in AUTO already (MISSION_SET_CURRENT), its speed stands."""
         r = self.runner
         if seq is None:
             j = r.index
@@ -522,6 +533,8 @@ class Flight:
             return False
         r.next_wp_crosstrack = False      # from where the aircraft is, as ArduPlane re-entering AUTO
         r.next = self.here()
+        if mode_change:                   # AUTO again flies AIRSPEED_CRUISE until the mission's next DO_CHANGE_SPEED
+            r.enter_mode()
         self.active = r.advance(self.ac, self.t_s, j)
         return self.active
 

@@ -16,13 +16,13 @@ import numpy as np
 from uavplan.arduplane.flight import fly_mission
 from uavplan.arduplane.l1 import l1_distance_m
 from uavplan.arduplane.mission import Mission
-from uavplan.arduplane.tecs import SpeedLoop, eas2tas, speed_rate_limits_m_s2
+from uavplan.arduplane.tecs import SpeedLoop, eas2tas
 from uavplan.errors import MissionValidationError
 from uavplan.model.weather import Air
 from uavplan.frames import LocalFrame
 from uavplan.model.vehicle import AutopilotParams
 
-__all__ = ["time_to_waypoint_s", "leg_time_s", "ground_speed_m_s", "air_speed_m_s", "eas_for_time_m_s", "leg_speed_commands", "settled_tas_m_s", "lead_in_length_m",
+__all__ = ["time_to_waypoint_s", "leg_time_s", "ground_speed_m_s", "air_speed_m_s", "eas_for_time_m_s", "leg_speed_commands", "settled_tas_m_s", "lead_in_length_m", "speed_settle",
            "LEG_STEP_S"]
 
 LEG_STEP_S = 0.1
@@ -158,10 +158,37 @@ def settled_tas_m_s(p: AutopilotParams, command_eas_m_s: float, alt_amsl_m: floa
     return p.clamp_airspeed_m_s(command_eas_m_s) * eas2tas(p, alt_amsl_m, air)
 
 
-def lead_in_length_m(p: AutopilotParams, speed_m_s: float, from_speed_m_s: float, slot_s: float) -> float:
-    """A straight approach long enough to settle the L1 track and the speed before service starts:
-    at least one slot, three L1 distances, and the speed ramp plus two TECS time constants."""
-    l1_m = l1_distance_m(p.NAVL1_PERIOD, p.NAVL1_DAMPING, speed_m_s)
-    up, down = speed_rate_limits_m_s2(p, max(speed_m_s, from_speed_m_s))
-    ramp_s = abs(speed_m_s - from_speed_m_s) / (up if speed_m_s > from_speed_m_s else down)
-    return max(speed_m_s * slot_s, 3.0 * l1_m, speed_m_s * (ramp_s + 2.0 * p.TECS_TIME_CONST))
+SETTLED_M_S = 0.05
+"""An airspeed this close to its demand counts as settled [m/s]."""
+
+
+def speed_settle(p: AutopilotParams, from_tas_m_s: float, to_tas_m_s: float, eas2tas_ratio: float, *,
+                 wind_along_m_s: float = 0.0, wind_cross_m_s: float = 0.0, dt_s: float = LEG_STEP_S,
+                 max_time_s: float = 3600.0) -> tuple[float, float]:
+    """(seconds, ground distance [m]) for TECS's speed loop to take the airspeed from ``from_tas_m_s``
+    (settled) to within :data:`SETTLED_M_S` of ``to_tas_m_s`` (both true airspeeds), flown along a
+    track with these wind components: the deceleration from a fast transit is limited to
+    ``0.5 g TECS_SINK_MIN / V`` and takes minutes, and in a tailwind it covers more ground."""
+    loop = SpeedLoop(demand_m_s=from_tas_m_s, airspeed_m_s=from_tas_m_s)
+    target_eas = to_tas_m_s / eas2tas_ratio
+    target_tas = p.clamp_airspeed_m_s(target_eas) * eas2tas_ratio
+    t = s = 0.0
+    while abs(loop.airspeed_m_s - target_tas) > SETTLED_M_S and t < max_time_s:
+        v0 = loop.airspeed_m_s
+        loop.step(p, target_eas, dt_s, eas2tas_ratio)
+        s += ground_speed_m_s(0.5 * (v0 + loop.airspeed_m_s), wind_along_m_s, wind_cross_m_s) * dt_s
+        t += dt_s
+    return t, s
+
+
+def lead_in_length_m(p: AutopilotParams, first_tas_m_s: float, from_tas_m_s: float, slot_s: float, *,
+                     eas2tas_ratio: float = 1.0, wind_along_m_s: float = 0.0, wind_cross_m_s: float = 0.0) -> float:
+    """A straight approach long enough to settle the L1 track and the speed before service starts: at least
+    one slot and three L1 distances (at the first leg's ground speed), and the ground TECS's speed loop
+    covers from the transit's true airspeed ``from_tas_m_s`` to the first leg's ``first_tas_m_s``
+    (:func:`speed_settle`, in the first leg's wind) plus two TECS time constants at the first leg's speed."""
+    ground_m_s = max(ground_speed_m_s(first_tas_m_s, wind_along_m_s, wind_cross_m_s), 1.0)
+    l1_m = l1_distance_m(p.NAVL1_PERIOD, p.NAVL1_DAMPING, ground_m_s)
+    _, settle_m = speed_settle(p, from_tas_m_s, first_tas_m_s, eas2tas_ratio, wind_along_m_s=wind_along_m_s,
+                               wind_cross_m_s=wind_cross_m_s)
+    return max(ground_m_s * slot_s, 3.0 * l1_m, settle_m + ground_m_s * 2.0 * p.TECS_TIME_CONST)

@@ -9,7 +9,7 @@ from mission_io.vehicle_wind import describe, read_vehicle_wind
 from uavplan.app.options import check_options, export_options, launch_heading, progress_bar, vehicle_params
 from uavplan.app.pipeline import run_pipeline
 from uavplan.app.summary import check_summary, export_summary, format_summary
-from uavplan.errors import UavplanError
+from uavplan.errors import InfeasibleError, UavplanError
 from uavplan.model.scenario import PRESETS, Scenario, load_scenario
 from uavplan.output import check_output_dir, staged_output
 
@@ -39,7 +39,10 @@ def run(args) -> int:
         bar.close()
     _print_summary(args, run)
     if run.failure is not None:
-        raise StageError(f"the plan is solved and kept in {args.out / 'result.json'}, but the {run.failure}")
+        error = StageError(f"the plan is solved and kept in {args.out / 'result.json'}, but the {run.failure}")
+        if isinstance(run.failure_exc, InfeasibleError):   # the mission cannot be flown (e.g. home into the wind)
+            error.exit_code = InfeasibleError.exit_code
+        raise error
     # an autopilot-model plan promises that it flies as planned: a failed check is a failed plan (exit 3);
     # a paper-model plan is not made to be flown, its check only informs
     check, scenario = run.check, run.outcome.scenario
