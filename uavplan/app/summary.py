@@ -75,6 +75,8 @@ def format_summary(doc: dict[str, Any]) -> str:
         lines.append(f"  legs {env['speed_min_m_s']:.1f}-{env['speed_max_m_s']:.1f} m/s (true airspeed), speed change "
                      f"<= {env['speed_change_m_s']:.2f} m/s and turn <= {env['turn_max_deg']:g} deg per waypoint, "
                      f"climb <= {env['climb_max_m_s']:g} m/s, sink <= {env['sink_max_m_s']:g} m/s")
+        if fl.get("airspeed_sensor"):
+            lines.append(f"  airspeed sensor: {fl['airspeed_sensor']['description']}")
     else:
         lines.append("  flight model paper: the seed paper's idealised double integrator, constrained at the slot "
                      "samples only (not what an autopilot flies; see 'uavplan check')")

@@ -14,6 +14,13 @@ Two kinds of fields:
 * ``PERF_*`` — the airframe's full-throttle performance, which no ArduPilot parameter holds
   (how fast it accelerates and climbs in a NAV_TAKEOFF); the defaults are those of ArduPilot
   SITL's ``plane`` model, measured on its flights;
+
+and the airspeed sensor (``PERF_ARSPD_*``, :func:`airspeed_sensor`): by default a real ArduPlane's
+calibrated pitot, which reads the equivalent airspeed (``PERF_ARSPD_EAS2TAS = 0``,
+``PERF_ARSPD_RATIO = ARSPD_RATIO``).  A parameter file or table that carries SITL's own ``SIM_*``
+parameters is ArduPilot SITL, whose simulated pitot divides the EAS by the ISA EAS2TAS once more and
+whose true ratio is SIM_ARSPD_RATIO (default 1.99): ``PERF_ARSPD_EAS2TAS = 1``,
+``PERF_ARSPD_RATIO = SIM_ARSPD_RATIO`` — 16 % faster than commanded at 4 km.
 """
 
 from __future__ import annotations
@@ -28,7 +35,7 @@ from typing import Mapping
 from uavplan.errors import InputError, read_text_file
 
 __all__ = ["AutopilotParams", "PARAM_NAMES", "PARAM_RANGES", "load_param_file", "parse_param_overrides",
-           "params_for", "canonical_param"]
+           "params_for", "canonical_param", "airspeed_sensor", "with_sitl_sensor", "SITL_ARSPD_RATIO"]
 
 
 # (low, high, low open) of every parameter: ArduPilot's documented ranges, widened where real
@@ -81,8 +88,8 @@ class AutopilotParams:
     PERF_ROTATE_AIRSPEED: float = 17.5  # m/s, airspeed at which the aircraft leaves the ground (airframe)
     PERF_TURN_LOAD: float = 0.0       # load factor pulled in a bank: 1 = coordinated 1/cos, 0 = lift = weight
     ARSPD_RATIO: float = 2.0          # ArduPilot's pitot calibration: airspeed^2 = ARSPD_RATIO * differential pressure
-    PERF_ARSPD_RATIO: float = 1.99    # the pitot's true ratio (SITL: SIM_ARSPD_RATIO); ARSPD_RATIO above it reads fast
-    PERF_ARSPD_EAS2TAS: float = 1.0   # 1: the sensor reads EAS / EAS2TAS(altitude), as ArduPilot SITL's pitot; 0: EAS
+    PERF_ARSPD_RATIO: float = 2.0     # the pitot's true ratio (= ARSPD_RATIO: calibrated; SITL: SIM_ARSPD_RATIO)
+    PERF_ARSPD_EAS2TAS: float = 0.0   # 0: the sensor reads EAS (a real pitot); 1: EAS / EAS2TAS(altitude), as SITL's
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -117,6 +124,10 @@ PARAM_ALIASES = {
 }
 SITL_ALIASES = {"SIM_ARSPD_RATIO": "PERF_ARSPD_RATIO"}
 """A SITL vehicle's simulation parameters that are the airframe's performance (its true pitot ratio)."""
+SITL_ARSPD_RATIO = 1.99
+"""SIM_ARSPD_RATIO's default in ArduPilot SITL (``libraries/SITL/SITL.cpp``)."""
+SITL_PREFIX = "SIM_"
+"""Parameters only ArduPilot SITL has: a file or table with any of them describes a SITL vehicle."""
 PARAM_NAMES = frozenset(f.name for f in fields(AutopilotParams))
 """Every parameter the model uses, by its current name."""
 
@@ -143,6 +154,7 @@ def load_param_file(path: str | Path) -> dict[str, float]:
     p = Path(path)
     text = read_text_file(p, InputError, "parameter file")
     out: dict[str, float] = {}
+    sitl = False
     for line_no, raw in enumerate(text.splitlines(), start=1):
         line = raw.split("#", 1)[0].strip()
         if not line:
@@ -155,10 +167,35 @@ def load_param_file(path: str | Path) -> dict[str, float]:
             value = float(parts[1])
         except ValueError:
             raise InputError(f"{p}:{line_no}: {name} = {parts[1]!r} is not a number") from None
+        sitl = sitl or name.startswith(SITL_PREFIX)
         canon = canonical_param(name, value)
         if canon is not None:
             out[canon[0]] = canon[1]
-    return out
+    return with_sitl_sensor(out) if sitl else out
+
+
+def with_sitl_sensor(params: dict[str, float]) -> dict[str, float]:
+    """``params`` of an ArduPilot SITL vehicle (it has ``SIM_*`` parameters): its simulated pitot
+    (PERF_ARSPD_EAS2TAS = 1, PERF_ARSPD_RATIO = SIM_ARSPD_RATIO or its default), unless given."""
+    return {"PERF_ARSPD_EAS2TAS": 1.0, "PERF_ARSPD_RATIO": SITL_ARSPD_RATIO, **params}
+
+
+def airspeed_sensor(p: "AutopilotParams") -> dict[str, object]:
+    """The airspeed sensor the model flies ``p`` with: ``model`` is ``"calibrated"`` (a real pitot,
+    ARSPD_RATIO its true ratio), ``"sitl"`` (ArduPilot SITL's simulated pitot) or ``"miscalibrated"``
+    (a real pitot whose true ratio differs from ARSPD_RATIO), with a line that says it."""
+    if p.PERF_ARSPD_EAS2TAS:
+        model = "sitl"
+        text = (f"ArduPilot SITL's simulated pitot (SIM_ARSPD_RATIO {p.PERF_ARSPD_RATIO:g}, ARSPD_RATIO "
+                f"{p.ARSPD_RATIO:g}; reads EAS / EAS2TAS, so the aircraft flies EAS2TAS faster than commanded)")
+    elif math.isclose(p.PERF_ARSPD_RATIO, p.ARSPD_RATIO, rel_tol=1e-9):
+        model, text = "calibrated", f"a calibrated pitot (ARSPD_RATIO {p.ARSPD_RATIO:g}; reads EAS)"
+    else:
+        model = "miscalibrated"
+        text = (f"a pitot of true ratio {p.PERF_ARSPD_RATIO:g} read with ARSPD_RATIO {p.ARSPD_RATIO:g} "
+                f"(the aircraft flies {100 * (math.sqrt(p.PERF_ARSPD_RATIO / p.ARSPD_RATIO) - 1):+.2f} % of the command)")
+    return {"model": model, "description": text, "PERF_ARSPD_EAS2TAS": p.PERF_ARSPD_EAS2TAS,
+            "PERF_ARSPD_RATIO": p.PERF_ARSPD_RATIO, "ARSPD_RATIO": p.ARSPD_RATIO}
 
 
 def _unknown(name: str, where: str) -> InputError:
@@ -196,12 +233,15 @@ def check_param_table(table: Mapping[str, object], where: str) -> dict[str, floa
         if canon is None:
             raise _unknown(str(name), where)
         out[canon[0]] = canon[1]
-    return out
+    return with_sitl_sensor(out) if any(str(n).upper().startswith(SITL_PREFIX) for n in table) else out
 
 
 def params_for(scenario, *, file_params: dict[str, float] | None = None,
                overrides: dict[str, float] | None = None) -> AutopilotParams:
     """Scenario limits, ArduPlane defaults, the scenario's ``[flight] params``, the vehicle's file, ``--param``.
+
+    The airspeed sensor is the vehicle file's when one is given (SITL's when it has ``SIM_*`` lines, else a
+    calibrated pitot), and PERF_ARSPD_RATIO follows ARSPD_RATIO unless it is given.
 
     ``scenario`` is a :class:`uavplan.model.scenario.Scenario` (not imported here: the scenario
     imports this module to validate its ``[flight] params``)."""
@@ -209,6 +249,10 @@ def params_for(scenario, *, file_params: dict[str, float] | None = None,
     base = AutopilotParams(AIRSPEED_MIN=uav.speed_min_m_s, AIRSPEED_MAX=uav.speed_max_m_s,
                            AIRSPEED_CRUISE=0.5 * (uav.speed_min_m_s + uav.speed_max_m_s))
     merged = dict(scenario.flight.params)
+    if file_params and "PERF_ARSPD_EAS2TAS" not in file_params:   # the vehicle's file says which pitot it has
+        merged = {k: v for k, v in merged.items() if not k.startswith("PERF_ARSPD_")}
     merged.update(file_params or {})
     merged.update(overrides or {})
+    if "ARSPD_RATIO" in merged and "PERF_ARSPD_RATIO" not in merged:   # a calibrated pitot: its own ratio
+        merged["PERF_ARSPD_RATIO"] = merged["ARSPD_RATIO"]
     return replace(base, **merged) if merged else base

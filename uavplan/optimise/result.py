@@ -31,7 +31,7 @@ from uavplan.model.channel import LinkModel
 from uavplan.model.kinematics import Trajectory, kinematic_residuals
 from uavplan.model.rate import ergodic_rate
 from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dict
-from uavplan.model.vehicle import AutopilotParams, check_param_table
+from uavplan.model.vehicle import AutopilotParams, airspeed_sensor, check_param_table
 from uavplan.optimise.flown import FlownRepresentation
 from uavplan.optimise.power import combined_cap
 from uavplan.optimise.solve import Solution
@@ -179,6 +179,7 @@ def _flyable_result(scenario: Scenario, model: LinkModel, plan: Solution, params
             "ship_speed_m_s": _r(rep.ship_speed_m_s, 4),
             "window_points": rep.n_points,
             "parameters": params.as_dict() if params is not None else None,
+            "airspeed_sensor": airspeed_sensor(params) if params is not None else None,
         },
         "scenario": scenario_to_dict(scenario),
     }
