@@ -8,7 +8,8 @@ limits of the ``autopilot`` flight model (:class:`FlightEnvelope`):
   (5 % above the minimum: TECS raises its floor by ``sqrt(load factor)`` in a bank), for any
   planned altitude, with the largest speed change to spare at both ends (the exporter
   over-commands to compensate TECS's ramp) — and inside the scenario's [speed_min_m_s,
-  speed_max_m_s];
+  speed_max_m_s]; in a forecast wind the floor is at least HEADWAY_FACTOR times the strongest
+  wind of the altitude band (with its uncertainty), so a leg into it still moves over the ground;
 * **speed change** per waypoint — what TECS's demand ramp (the slower of
   ``0.5 g TECS_CLMB_MAX / V`` and ``0.5 g TECS_SINK_MIN / V`` at the top speed) completes in
   SPEED_CHANGE_FRACTION of a slot;
@@ -54,6 +55,9 @@ __all__ = ["FlightEnvelope", "flight_envelope", "envelope_key", "cache_dir", "de
 SPEED_CHANGE_FRACTION = 0.5
 CLIMB_FRACTION = 0.5
 EAS_FLOOR_FACTOR = 1.05
+HEADWAY_FACTOR = 1.25
+"""In a forecast wind the slowest leg flies at least this many times the strongest wind of the altitude band
+(with its uncertainty), so that it still makes a fifth of its airspeed over the ground into it."""
 PROBE_LEGS = 8
 
 
@@ -309,6 +313,17 @@ def _flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvel
         keep = f", with {sigma:g} m/s kept for the forecast's wind uncertainty" if sigma else ""
         raise ValueError(f"no leg speed fits both the scenario's speed limits and the autopilot's airspeed range "
                          f"(true airspeeds {v_lo:.1f} > {v_hi:.1f} m/s{keep})")
+    # a fixed wing cannot stand still in the air: a leg at the floor into the strongest wind of the band must
+    # still move over the ground (the limit-case probe flies every direction), so the floor rises with the wind
+    datum = scenario.origin.alt_amsl_m
+    w_band = air.max_wind_m_s(datum + scenario.uav.altitude_min_m, datum + scenario.uav.altitude_max_m) + sigma
+    if v_lo < HEADWAY_FACTOR * w_band:
+        if HEADWAY_FACTOR * w_band >= v_hi:
+            raise ValueError(f"in the forecast wind ({air.describe()}) the slowest leg would have to fly "
+                             f"{HEADWAY_FACTOR * w_band:.1f} m/s true airspeed to make headway into "
+                             f"{w_band:.1f} m/s, at or above the fastest the vehicle and the scenario allow "
+                             f"({v_hi:.1f} m/s): the wind is stronger than this aircraft can serve in")
+        v_lo = HEADWAY_FACTOR * w_band
     tau = default_timing_margin_s(dt) if fl.timing_margin_s == "auto" else float(fl.timing_margin_s)
     # the heading change the bank limit allows in half a slot at the top speed (turn rate g n sin(bank)/V)
     bank = math.radians(params.ROLL_LIMIT_DEG)

@@ -127,14 +127,19 @@ def _weave(model: LinkModel, envelope: FlightEnvelope, z_m: float) -> np.ndarray
     airspeed v: the heading steps by theta through theta, ..., a theta and back to 0, then to the other
     side, so that the mean forward speed ``v mean(cos psi)`` is the ship's — the smallest amplitude a, at
     the lowest v, whose theta (found by bisection) stays inside the turn limit — centred on the ship's
-    track: an operator's "S-turns along the ship".  Still air only; None when no weave fits or the ship is
-    fast enough to fly straight."""
-    if envelope.windy:
-        return None
+    track: an operator's "S-turns along the ship".  In a wind the weave is flown in the air mass: it keeps
+    up with the ship's motion *through the air* (its velocity over the ground minus the wind at the weave's
+    altitude), and the wind carries the whole pattern — a ship steaming into a 5 m/s headwind is a ship 5 m/s
+    faster through the air, which a weave at the floor follows with shallow turns; over the ground the
+    weave would fall behind.  None when no weave fits or the ship is fast enough through the air to fly
+    straight."""
     dt = model.slot_s
     t_end = model.slots * dt
     ship0 = ship_position_at(model, [0.0])[0]
-    course = ship_position_at(model, [t_end])[0] - ship0
+    wind = np.zeros(3)
+    if envelope.windy:
+        wind[:2] = envelope.wind_en_m_s(envelope.datum_amsl_m + z_m)
+    course = ship_position_at(model, [t_end])[0] - ship0 - wind * t_end     # through the air
     speed = float(np.linalg.norm(course[:2])) / t_end
     v_lo, v_hi = envelope.speed_min_m_s, envelope.speed_max_m_s
     if speed >= v_lo or speed <= 0.0:
@@ -165,13 +170,14 @@ def _weave(model: LinkModel, envelope: FlightEnvelope, z_m: float) -> np.ndarray
     psi, v = found
     ux, uy = course[0] / np.linalg.norm(course[:2]), course[1] / np.linalg.norm(course[:2])
     heads = np.resize(psi, model.slots)
-    steps = np.column_stack([np.cos(heads), np.sin(heads)]) * v * dt      # (along, across)
+    steps = np.column_stack([np.cos(heads), np.sin(heads)]) * v * dt      # (along, across), in the air
     rel = np.vstack([[0.0, 0.0], np.cumsum(steps, axis=0)])
     rel[:, 1] -= rel[:len(psi), 1].mean()                                # centred on the track
     rel[:, 0] -= rel[:, 0].mean() - speed * 0.5 * t_end                  # level with the ship on average
+    drift = wind[:2] * (np.arange(model.slots + 1) * dt)[:, None]         # the air mass carries the pattern
     pos = np.zeros((model.slots + 1, 3))
-    pos[:, 0] = ship0[0] + rel[:, 0] * ux - rel[:, 1] * uy
-    pos[:, 1] = ship0[1] + rel[:, 0] * uy + rel[:, 1] * ux
+    pos[:, 0] = ship0[0] + rel[:, 0] * ux - rel[:, 1] * uy + drift[:, 0]
+    pos[:, 1] = ship0[1] + rel[:, 0] * uy + rel[:, 1] * ux + drift[:, 1]
     pos[:, 2] = z_m
     return pos if _feasible(model, envelope, pos) else None
 

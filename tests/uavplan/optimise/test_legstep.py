@@ -39,7 +39,7 @@ CASES = {
     "satellite backhaul": {"backhaul.kind": "satellite", "backhaul.satellite_snr_db": 25.0},
     "exponent 2": {"channel.pathloss_exponent": 2.0},
     "exponent 2.5, tight energy": {"channel.pathloss_exponent": 2.5, "uav.energy_budget_j": 5.0e3},
-    "exponent 2.01, tight energy": {"channel.pathloss_exponent": 2.01, "uav.energy_budget_j": 5.0e3},
+    "exponent 2.01, tight energy": {"channel.pathloss_exponent": 2.01, "uav.energy_budget_j": 3.0e3},
     "small UAV, slow ship": SMALL,
     "small UAV in a wind": {**SMALL, "weather.wind_speed_m_s": 4.0, "weather.wind_from_deg": 250.0},
 }
