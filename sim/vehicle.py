@@ -4,8 +4,9 @@ It looks to a ground station like ArduPlane: HEARTBEAT as an ArduPilot fixed win
 autopilot 3, ArduPlane's custom mode numbers), ArduPilot's mission protocol reply by reply
 (:class:`mission_io.ardupilot_protocol.ArduPilotMissionProtocol` behind
 :class:`mission_io.vehicle_side.VehicleEndpoint`, the code the upload tests' double runs), the
-parameter protocol over the model's parameters, and the commands a ground station and
-``uavplan fly`` use:
+parameter protocol over the model's ArduPilot parameters as ArduPilot answers it (no ``PERF_*``
+name, which no vehicle has; SITL's SIM_ARSPD_RATIO while it simulates SITL's pitot; no answer to a
+name it does not have), and the commands a ground station and ``uavplan fly`` use:
 
 * ``COMPONENT_ARM_DISARM`` (400) — arming is refused, with a ``PreArm:`` STATUSTEXT, when the
   stored mission cannot be flown by the simulator; disarming in flight needs ArduPilot's force
@@ -49,7 +50,7 @@ from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, home_item, 
 from uavplan.errors import InputError
 from uavplan.model.weather import Air
 from uavplan.frames import LocalFrame
-from uavplan.model.vehicle import PARAM_RANGES, AutopilotParams
+from uavplan.model.vehicle import PARAM_RANGES, SITL_ALIASES, AutopilotParams
 
 __all__ = ["SimVehicle", "PLANE_MODES", "MODE_NAMES", "SITL_HOME", "mission_from_rows"]
 
@@ -76,6 +77,13 @@ COMMAND_NAMES = {16: "WP", 20: "RTL", 21: "Land", 22: "Takeoff", 178: "ChangeSpe
 """``AP_Mission::Mission_Command::type()`` of the commands simulated: the "Mission: N WP" STATUSTEXT."""
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 _SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x10 | 0x20 | 0x200000   # gyro, accel, mag, baro, airspeed, GPS, AHRS
+PARAM_INDEX_BY_NAME = 65535
+"""PARAM_VALUE's param_index (uint16) answering a request by name: ArduPilot echoes the request's -1."""
+
+
+def _param_id(msg) -> str:
+    pid = msg.param_id
+    return (pid.decode(errors="replace") if isinstance(pid, bytes) else pid).rstrip("\x00")
 
 
 def mission_from_rows(rows: list[tuple], home: tuple[float, float, float]) -> Mission:
@@ -310,13 +318,9 @@ class SimVehicle:
             for k in range(len(self._param_names())):
                 self._send_param(k)
         elif kind == "PARAM_REQUEST_READ":
-            names = self._param_names()
-            pid = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id
-            k = msg.param_index if msg.param_index >= 0 else (names.index(pid) if pid in names else -1)
-            if 0 <= k < len(names):
-                self._send_param(k)
+            self._param_request_read(_param_id(msg), msg.param_index)
         elif kind == "PARAM_SET":
-            self._param_set(msg.param_id.rstrip("\x00"), float(msg.param_value))
+            self._param_set(_param_id(msg), float(msg.param_value))
         elif kind == "REQUEST_DATA_STREAM":
             self._request_data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop)
 
@@ -380,21 +384,41 @@ class SimVehicle:
 
     # -- parameters ------------------------------------------------------------------------
     def _param_names(self) -> list[str]:
-        return [f.name for f in fields(AutopilotParams) if len(f.name) <= 16]
+        """The names served, as ArduPilot's: the model's ArduPilot parameters, not its ``PERF_*`` airframe
+        performance (no vehicle has those); SITL's SIM_ARSPD_RATIO (= PERF_ARSPD_RATIO) when the simulated
+        pitot is SITL's (PERF_ARSPD_EAS2TAS = 1), as real SITL has it."""
+        names = [f.name for f in fields(AutopilotParams) if not f.name.startswith("PERF_") and len(f.name) <= 16]
+        if self.params.PERF_ARSPD_EAS2TAS == 1.0:
+            names += list(SITL_ALIASES)
+        return names
 
-    def _send_param(self, k: int) -> None:
+    def _send_param(self, k: int, *, index: int | None = None) -> None:
+        """PARAM_VALUE of parameter ``k``; ``index`` is the param_index sent (ArduPilot echoes the request's:
+        65535, i.e. -1, for a request by name)."""
         names = self._param_names()
         name = names[k]
-        self._send(self.mav.param_value_send, name.encode(), float(getattr(self.params, name)), 9, len(names), k)
+        value = float(getattr(self.params, SITL_ALIASES.get(name, name)))
+        self._send(self.mav.param_value_send, name.encode(), value, 9, len(names), k if index is None else index)
+
+    def _param_request_read(self, name: str, index: int) -> None:
+        """By index (``index`` >= 0) or by name; a name the vehicle does not have gets no answer (ArduPilot
+        before 4.7)."""
+        names = self._param_names()
+        if index >= 0:
+            if index < len(names):
+                self._send_param(index)
+        elif name in names:
+            self._send_param(names.index(name), index=PARAM_INDEX_BY_NAME)
 
     def _param_set(self, name: str, value: float) -> None:
         names = self._param_names()
         if name not in names:
             return
-        lo, hi, lo_open = PARAM_RANGES.get(name, (-math.inf, math.inf, False))
+        field = SITL_ALIASES.get(name, name)
+        lo, hi, lo_open = PARAM_RANGES.get(field, (-math.inf, math.inf, False))
         if math.isfinite(value) and (lo < value or (not lo_open and value == lo)) and value <= hi:
             try:
-                self.params = replace(self.params, **{name: value})
+                self.params = replace(self.params, **{field: value})
             except InputError as exc:
                 self._statustext(4, str(exc)[:50])
             else:

@@ -143,6 +143,7 @@ def vehicle_check(args, link, wait_s: float, mission, planned) -> dict:
     target = link.wait_autopilot(timeout_s=wait_s, target_system=args.target_system,
                                  target_component=args.target_component)
     return check_vehicle_fits(link, target, mission, planned, force=getattr(args, "force", False),
+                              settings=TransferSettings(timeout_s=args.timeout, retries=args.retries),
                               say=lambda text: print(text, file=sys.stderr))
 
 
