@@ -4,7 +4,9 @@
 
 Needs a built ArduPlane SITL (``$ARDUPILOT_DIR/build/sitl/bin/arduplane``; see the README's
 "Real ArduPlane SITL in the test suite" — the binary and its source never enter this repository).
-Each flight: the small-UAV example moved to another altitude band and speed range, planned by
+Each flight: the small-UAV example moved to another altitude band and speed range (``weave``: at its own 14 m/s
+floor at 120-130 m, where the plan weaves behind the slow ship; ``straight_<speed>``: that plan's mission
+straightened, see STRAIGHT_SPEEDS_M_S), planned by
 ``uavplan plan`` for the SITL plane's parameters, uploaded by ``uavplan upload`` (verified), then
 flown by SITL in AUTO from the arming to the end of the mission (RTL) while an independent
 pymavlink ground station — not uavplan's ``fly`` — records it:
@@ -61,11 +63,40 @@ FLIGHTS = {
     "low_slow": ((100.0, 160.0), (12.0, 18.0), None),
     "mid": ((230.0, 400.0), (16.0, 24.0), None),
     "high_fast": ((700.0, 900.0), (20.0, 28.0), ((3000.0, 500.0, 5.0), (6000.0, 2000.0, 5.0))),
+    "weave": ((120.0, 130.0), (14.0, 26.0), None),       # the example at its floor: the plan weaves behind the ship
 }
+STRAIGHT_SPEEDS_M_S = (13.0, 14.0, 15.0, 16.0, 18.0, 20.0, 22.0)
+"""The calibration flights ``straight_<speed>``: the weave plan's mission with its timed waypoints moved onto a
+line east at 125 m and every leg commanded at one airspeed (EAS), 300 s level and straight: where SITL's plane
+porpoises, and how fast it flies for an airspeed command (the pitot's bias)."""
+
+
+def _straighten(plan_dir: Path, sc, speed_m_s: float) -> None:
+    """The plan's mission flown straight and level at ``speed_m_s`` (see STRAIGHT_SPEEDS_M_S), in place."""
+    from dataclasses import replace
+
+    from mission_io.qgc_plan import write_qgc_plan
+    from mission_io.vehicle_io import read_mission_file
+
+    mission = read_mission_file(plan_dir / "mission.plan")
+    timed = [int(r.split(",")[1]) for r in (plan_dir / "power_schedule.csv").read_text().splitlines()[1:]]
+    items, off = list(mission.items), mission.seq_offset
+    first = timed[0] - off
+    lead = first - 2                     # the lead-in waypoint, before the first leg's speed
+    x0, y0, _ = sc.frame.geodetic_to_local(items[first].latitude_deg, items[first].longitude_deg, 0.0)
+    leg_m = speed_m_s * 1.0134 * sc.time.slot_s          # about a slot at the command's true airspeed
+    for i, it in enumerate(items):
+        if it.command == 178 and i > lead:
+            items[i] = replace(it, param2=speed_m_s)
+        elif it.command == 16 and i >= lead:
+            x = float(x0) - 900.0 if i == lead else float(x0) + leg_m * ((i - first) // 2)
+            lat, lon, _ = sc.frame.local_to_geodetic(x, float(y0), 0.0)
+            items[i] = replace(it, latitude_deg=float(lat), longitude_deg=float(lon), altitude_m=125.0)
+    (plan_dir / "mission.plan").write_text(write_qgc_plan(replace(mission, items=tuple(items))))
 
 
 def _scenario(name: str):
-    (z_lo, z_hi), (v_lo, v_hi), ship = FLIGHTS[name]
+    (z_lo, z_hi), (v_lo, v_hi), ship = FLIGHTS["weave" if name.startswith("straight_") else name]
     changes = {"uav.altitude_min_m": z_lo, "uav.altitude_max_m": z_hi, "uav.speed_min_m_s": v_lo,
                "uav.speed_max_m_s": v_hi}
     if ship is not None:
@@ -183,6 +214,8 @@ def record(name: str, out: Path, ardupilot: Path, speedup: int, raw_bin: bool = 
         scen.write_text(scenario_to_toml(sc))
         if main(["plan", str(scen), "--out", str(tmp / "plan")]) != 0:
             raise SystemExit(f"{name}: the plan failed")
+        if name.startswith("straight_"):
+            _straighten(tmp / "plan", sc, float(name.split("_", 1)[1]))
         home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
         sitl = Sitl(tmp / "sitl", home, None, speedup)
         try:
@@ -205,7 +238,7 @@ def record(name: str, out: Path, ardupilot: Path, speedup: int, raw_bin: bool = 
         shutil.copy(scen, stage / "scenario.toml")
         commit = subprocess.run(["git", "-C", str(ardupilot), "rev-parse", "HEAD"], capture_output=True,
                                 text=True).stdout.strip()
-        (z_lo, z_hi), (v_lo, v_hi), _ = FLIGHTS[name]
+        (z_lo, z_hi), (v_lo, v_hi), _ = FLIGHTS["weave" if name.startswith("straight_") else name]
         doc = {"flight": name, "ardupilot_commit": commit, "speedup": speedup, "model": "plane",
                "defaults": "Tools/autotest/models/plane.parm", "params_set": {},
                "home": home, "altitude_band_m": [z_lo, z_hi], "speed_range_m_s": [v_lo, v_hi],
@@ -218,7 +251,8 @@ def record(name: str, out: Path, ardupilot: Path, speedup: int, raw_bin: bool = 
 def cli() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True, help="directory to write one folder per flight into")
-    ap.add_argument("--flights", default=",".join(FLIGHTS), help=f"comma-separated, of {', '.join(FLIGHTS)}")
+    known = list(FLIGHTS) + [f"straight_{v:g}" for v in STRAIGHT_SPEEDS_M_S]
+    ap.add_argument("--flights", default=",".join(FLIGHTS), help=f"comma-separated, of {', '.join(known)}")
     ap.add_argument("--speedup", type=int, default=10)
     ap.add_argument("--raw-bin", action="store_true", help="also keep SITL's whole dataflash logs (tens of MB)")
     args = ap.parse_args()
@@ -226,8 +260,8 @@ def cli() -> None:
     if not ardupilot or not (Path(ardupilot) / "build" / "sitl" / "bin" / "arduplane").is_file():
         raise SystemExit("set ARDUPILOT_DIR to an ArduPilot tree with build/sitl/bin/arduplane")
     for name in args.flights.split(","):
-        if name not in FLIGHTS:
-            raise SystemExit(f"--flights: unknown flight {name!r}; known: {', '.join(FLIGHTS)}")
+        if name not in known:
+            raise SystemExit(f"--flights: unknown flight {name!r}; known: {', '.join(known)}")
         record(name, args.out, Path(ardupilot), args.speedup, args.raw_bin)
 
 

@@ -38,7 +38,7 @@ import numpy as np
 from uavplan.arduplane.envelope import default_timing_margin_s
 from uavplan.arduplane.flight import fly_mission
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
-from uavplan.arduplane.tecs import eas2tas, transit_climb_m
+from uavplan.arduplane.tecs import eas2tas, reading_of_tas_m_s, tas_of_command_m_s, transit_climb_m
 from uavplan.arduplane.timing import (
     ground_speed_m_s,
     lead_in_length_m,
@@ -526,10 +526,11 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
     leg0 = wp[1] - wp[0]
     wind0 = np.array([*air.wind_en_m_s(sc.origin.alt_amsl_m + 0.5 * (wp[0, 2] + wp[1, 2])), 0.0])
     # the first leg's airspeed: its ground velocity minus the wind (the wind triangle)
-    u_first = float(np.linalg.norm(leg0 - wind0 * dt) if not air.calm else np.linalg.norm(leg0)) / dt \
-        / eas2tas(params, sc.origin.alt_amsl_m + wp[0, 2], air)
+    ratio0 = eas2tas(params, sc.origin.alt_amsl_m + wp[0, 2], air)
+    u_first = reading_of_tas_m_s(params, float(np.linalg.norm(leg0 - wind0 * dt) if not air.calm else
+                                               np.linalg.norm(leg0)) / dt, ratio0)
     lead_pt, out_pt, lead_len = _lead_in_and_out(sc, params, wp, transit_eas,
-                                                 u_first * eas2tas(params, sc.origin.alt_amsl_m + wp[0, 2], air), air)
+                                                 tas_of_command_m_s(params, u_first, ratio0), air)
     geo = frame.pos_local_to_geodetic(wp)
     lead_geo, out_geo = frame.pos_local_to_geodetic(np.vstack([lead_pt, out_pt]))
     band = (sc.uav.speed_min_m_s, sc.uav.speed_max_m_s)

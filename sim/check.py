@@ -66,7 +66,6 @@ class CheckOptions:
     xtrack_tolerance_m: float | None = None     # default 2 x WP_RADIUS
     altitude_tolerance_m: float = 25.0
     speed_tolerance_m_s: float = 0.5
-    recorded_speed_tolerance_m_s: float = 1.5   # a recorded flight: TECS's own transients (see _rule_service_limits)
     recorded_position_tolerance_m: float = 2.0  # a recorded flight: its logged positions against its navigation's
     comm_step_s: float = 1.0
     dt_s: float = 0.02
@@ -403,21 +402,15 @@ def _rule_service_limits(j: _Judged) -> None:
     if not np.any(service):
         j.reasons.append("the flight never reaches the service window")
         return
-    # the scenario's speed limits are the service's (a takeoff climbs out at full throttle)
-    # A recorded airspeed is the sensor's, and real TECS overshoots a speed step and loses airspeed in a
-    # banked turn (ArduPlane SITL: up to 0.8 m/s past a leg speed at the band's edge for 2-3 s, the flights
-    # in tests/fixtures/sitl; 1.3 m/s for 4 s in the turns of a weave flown at the 14 m/s floor), which the
-    # simulator's speed loop does not model: a recorded flight is judged with recorded_speed_tolerance_m_s.
+    # the scenario's speed limits are the service's (a takeoff climbs out at full throttle); a recorded flight is
+    # judged as a simulated one: the plan keeps the headroom TECS's transients need (the floor above the
+    # airframe's clean airspeed in a bank, the speed change to spare at both ends of the band)
     v_lo, v_hi = sc.uav.speed_min_m_s, sc.uav.speed_max_m_s
-    tol = opt.recorded_speed_tolerance_m_s if j.recorded else opt.speed_tolerance_m_s
+    tol = opt.speed_tolerance_m_s
     sv_min, sv_max = float(np.min(track.airspeed_m_s[service])), float(np.max(track.airspeed_m_s[service]))
     if sv_min < v_lo - tol or sv_max > v_hi + tol:
         j.reasons.append(f"flown airspeed during service {sv_min:.1f}-{sv_max:.1f} m/s leaves [uav] speed limits "
                          f"[{v_lo:g}, {v_hi:g}] m/s by more than {tol:g} m/s")
-    elif sv_min < v_lo - opt.speed_tolerance_m_s or sv_max > v_hi + opt.speed_tolerance_m_s:
-        j.notes.append(f"flown airspeed during service {sv_min:.1f}-{sv_max:.1f} m/s: past [uav] speed limits "
-                       f"[{v_lo:g}, {v_hi:g}] m/s by up to {max(v_lo - sv_min, sv_max - v_hi):.1f} m/s, within the "
-                       f"{tol:g} m/s allowed a recorded flight (the speed loop's transients)")
     z_lo, z_hi = sc.uav.altitude_min_m, sc.uav.altitude_max_m
     z = track.pos_local_m[service, 2]
     alt_min, alt_max = float(np.min(z)), float(np.max(z))

@@ -444,7 +444,7 @@ class SimVehicle:
             return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.radians(self.launch_heading_deg)
         ac = f.ac
         vn, ve = f.ground_velocity() if (self.armed or ac.speed.airspeed_m_s > 0) else (0.0, 0.0)
-        return ac.north_m, ac.east_m, ac.up_m, vn, ve, ac.climb_m_s, ac.equivalent_airspeed_m_s, ac.heading_rad
+        return ac.north_m, ac.east_m, ac.up_m, vn, ve, ac.climb_m_s, ac.reported_airspeed_m_s(self.params), ac.heading_rad
 
     def position_geo(self) -> tuple[float, float, float]:
         n, e, u = self.state_neu()[:3]

@@ -2,9 +2,14 @@
 :mod:`uavplan.arduplane` (TECS speed and height, roll response, NAV_TAKEOFF).
 
 Position (north, east, up; local frame, m), true airspeed, heading from north (clockwise), bank
-(positive turns right) and climb rate.  ``heading' = g tan(bank) / V`` (coordinated turn,
-radius ``V^2 / (g tan(bank))``); the ground velocity is the air velocity
-``V cos(gamma) (cos psi, sin psi)`` plus the wind.
+(positive turns right) and climb rate.  ``heading' = g n sin(bank) / V`` (n the load factor the airframe
+pulls, :func:`load_factor`); the air velocity's direction (the course through the air) follows the heading
+with the airframe's slip lag PERF_SLIP_TCONST; the ground velocity is the air velocity
+``V cos(gamma) (cos chi, sin chi)`` plus the wind.  The bank follows ArduPlane's roll controller
+(desired rate = error / RLL2SRV_TCONST, limited to RLL2SRV_RMAX) through the airframe's roll-rate lag
+PERF_ROLL_RATE_TCONST.  PERF_ROLL_RATE_TCONST 0.19 s and PERF_SLIP_TCONST 0.22 s were fitted to ArduPilot
+SITL's plane flying a weave at 25 Hz (roll within 0.9 deg rms of its log, against 2.3 deg for a first-order
+roll; the slip ``course - yaw = 0.22 s x yaw rate`` within 0.95 deg rms).
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ import math
 from dataclasses import dataclass, field
 
 from uavplan.arduplane.takeoff import TakeoffRoll
-from uavplan.arduplane.tecs import G_M_S2, HeightDemand, SpeedLoop, climb_rate_m_s, eas2tas
+from uavplan.arduplane.tecs import G_M_S2, HeightDemand, SpeedLoop, climb_rate_m_s, eas2tas, reading_of_tas_m_s
 from uavplan.model.vehicle import AutopilotParams
 from uavplan.model.weather import STILL_AIR, Air
 
@@ -30,6 +35,8 @@ class Aircraft:
     speed: SpeedLoop
     heading_rad: float
     bank_rad: float = 0.0
+    course_rad: float = math.nan    # the air velocity's direction: it lags the heading by the slip (nan: = heading)
+    roll_rate_rad_s: float = 0.0
     climb_m_s: float = 0.0
     height: HeightDemand | None = None
     takeoff: TakeoffRoll | None = field(default=None)
@@ -38,6 +45,10 @@ class Aircraft:
     _ratio_alt_m: float = field(default=math.inf, repr=False)
     _ratio: float = field(default=1.0, repr=False)
 
+    def __post_init__(self) -> None:
+        if math.isnan(self.course_rad):
+            self.course_rad = self.heading_rad
+
     def eas2tas(self, p: AutopilotParams) -> float:
         """TAS/EAS here, recomputed every 2 m of height."""
         if abs(self.up_m - self._ratio_alt_m) > 2.0:
@@ -45,10 +56,9 @@ class Aircraft:
             self._ratio = eas2tas(p, self.datum_amsl_m + self.up_m, self.air)
         return self._ratio
 
-    @property
-    def equivalent_airspeed_m_s(self) -> float:
-        """The airspeed ArduPlane reports and commands refer to [m/s]."""
-        return self.speed.airspeed_m_s / self._ratio
+    def reported_airspeed_m_s(self, p: AutopilotParams) -> float:
+        """The airspeed ArduPlane reads and commands refer to [m/s, EAS] (its sensor's, bias included)."""
+        return reading_of_tas_m_s(p, self.speed.airspeed_m_s, self.eas2tas(p))
 
     @property
     def airspeed_m_s(self) -> float:
@@ -64,8 +74,8 @@ class Aircraft:
         v = self.speed.airspeed_m_s
         ratio = self.climb_m_s / v if v > 0 else 0.0
         cos_g = math.sqrt(max(0.0, 1.0 - ratio * ratio))
-        return (v * cos_g * math.cos(self.heading_rad) + wind_n_m_s,
-                v * cos_g * math.sin(self.heading_rad) + wind_e_m_s)
+        return (v * cos_g * math.cos(self.course_rad) + wind_n_m_s,
+                v * cos_g * math.sin(self.course_rad) + wind_e_m_s)
 
     def start_takeoff(self) -> None:
         self.takeoff = TakeoffRoll()
@@ -81,13 +91,20 @@ class Aircraft:
              roll_limit_rad: float, roll_rate_rad_s: float) -> tuple[float, float]:
         """Advance by ``dt_s``; returns (dV/dt [m/s^2], heading rate [rad/s])."""
         phi_dem = max(-roll_limit_rad, min(roll_limit_rad, bank_demand_rad))
-        phidot = (phi_dem - self.bank_rad) / p.RLL2SRV_TCONST
-        phidot = max(-roll_rate_rad_s, min(roll_rate_rad_s, phidot))
-        self.bank_rad += phidot * dt_s
+        # AP_RollController: the roll rate demanded is the angle error over RLL2SRV_TCONST, limited to
+        # RLL2SRV_RMAX; the airframe's roll rate follows it with its rate loop's lag PERF_ROLL_RATE_TCONST
+        # (a second-order roll response: it overshoots a step in the bank demand, as SITL's plane does)
+        rate_dem = (phi_dem - self.bank_rad) / p.RLL2SRV_TCONST
+        rate_dem = max(-roll_rate_rad_s, min(roll_rate_rad_s, rate_dem))
+        if p.PERF_ROLL_RATE_TCONST > 0.0:
+            self.roll_rate_rad_s += (rate_dem - self.roll_rate_rad_s) * min(dt_s / p.PERF_ROLL_RATE_TCONST, 1.0)
+        else:
+            self.roll_rate_rad_s = rate_dem
+        self.bank_rad += self.roll_rate_rad_s * dt_s
         psidot = G_M_S2 * _turn_factor(p, self.bank_rad) / max(self.speed.airspeed_m_s, 1.0)
         if self.takeoff is not None:
             if not self.takeoff.airborne:
-                psidot, self.bank_rad = 0.0, 0.0  # on the ground: no turning, wings level
+                psidot, self.bank_rad, self.roll_rate_rad_s = 0.0, 0.0, 0.0  # on the ground: wings level
             dvdt, self.climb_m_s = self.takeoff.step(p, self.speed.airspeed_m_s, self.climb_m_s, dt_s)
             self.speed.airspeed_m_s += dvdt * dt_s
             # TECS resets TAS_dem_adj to the demand during a takeoff
@@ -99,6 +116,12 @@ class Aircraft:
             demand_m, rate_m_s = self.height.step(p, height_target_m, dt_s)
             self.climb_m_s = climb_rate_m_s(p, self.up_m, demand_m, rate_m_s, self.speed.airspeed_m_s)
         self.heading_rad += psidot * dt_s
+        # the airframe slips in a turn: its air velocity follows the heading with PERF_SLIP_TCONST (on the ground
+        # and with 0, at once)
+        if p.PERF_SLIP_TCONST > 0.0 and (self.takeoff is None or self.takeoff.airborne):
+            self.course_rad += (self.heading_rad - self.course_rad) * min(dt_s / p.PERF_SLIP_TCONST, 1.0)
+        else:
+            self.course_rad = self.heading_rad
         self.up_m += self.climb_m_s * dt_s
         self.north_m += ground_vel[0] * dt_s
         self.east_m += ground_vel[1] * dt_s

@@ -5,7 +5,8 @@ limits of the ``autopilot`` flight model (:class:`FlightEnvelope`):
 
 * **speeds** — leg speeds are true airspeeds, commands are equivalent airspeeds: a leg at
   altitude z needs ``EAS = TAS / EAS2TAS(z)`` inside [AIRSPEED_MIN * 1.05, AIRSPEED_MAX]
-  (5 % above the minimum: TECS raises its floor by ``sqrt(load factor)`` in a bank), for any
+  (5 % above the minimum: TECS raises its floor by ``sqrt(load factor)`` in a bank), and at least the
+  airframe's clean airspeed PERF_CLEAN_AIRSPEED (below it SITL's plane porpoises) times CLEAN_TURN_FACTOR, for any
   planned altitude, with the largest speed change to spare at both ends (the exporter
   over-commands to compensate TECS's ramp) — and inside the scenario's [speed_min_m_s,
   speed_max_m_s]; in a forecast wind the floor is at least HEADWAY_FACTOR times the strongest
@@ -42,7 +43,7 @@ from uavplan.arduplane.aircraft import load_factor
 from uavplan.arduplane.flight import fly_mission
 from uavplan.arduplane.l1 import l1_distance_m
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
-from uavplan.arduplane.tecs import G_M_S2, eas2tas, speed_rate_limits_m_s2
+from uavplan.arduplane.tecs import G_M_S2, eas2tas, speed_rate_limits_m_s2, tas_of_command_m_s
 from uavplan.arduplane.timing import leg_speed_commands, settled_tas_m_s
 from uavplan.model.scenario import Scenario
 from uavplan.model.vehicle import AutopilotParams
@@ -55,6 +56,11 @@ __all__ = ["FlightEnvelope", "flight_envelope", "envelope_key", "cache_dir", "de
 SPEED_CHANGE_FRACTION = 0.5
 CLIMB_FRACTION = 0.5
 EAS_FLOOR_FACTOR = 1.05
+CLEAN_TURN_FACTOR = 1.0 / math.sqrt(math.cos(math.radians(35.0)))
+"""The floor keeps the airframe's clean airspeed PERF_CLEAN_AIRSPEED times the square root of the load factor at
+35 deg of bank (TECS raises its floor by sqrt(load factor) in a bank; the weave's 45 deg turns peak at 37 deg):
+SITL's plane, which porpoises below 16 m/s level, flies the weave's turns at 17.7 m/s cleanly (0.4 m/s rms of
+climb rate in the turns at 17.6 m/s, against 1.3 at 14.2)."""
 HEADWAY_FACTOR = 1.25
 """In a forecast wind the slowest leg flies at least this many times the strongest wind of the altitude band
 (with its uncertainty), so that it still makes a fifth of its airspeed over the ground into it."""
@@ -124,6 +130,21 @@ class FlightEnvelope:
             out[k, 0], out[k, 1] = self.air.wind_en_m_s(float(z))
         return out * slot_s
 
+    def leg_wind_gradients(self, pos_m: np.ndarray, slot_s: float) -> np.ndarray | None:
+        """(K, 3) — how much more the air moves over each leg per metre its middle altitude rises: the slot
+        times the wind's vertical gradient at the leg's middle altitude [dimensionless]; None where the wind
+        is the same at every altitude (still air or one layer).  The SCA step's first-order term of
+        :meth:`leg_winds_m` in the altitude."""
+        if not self.windy or len(self.air.layers) < 2:
+            return None
+        pos_m = np.asarray(pos_m, dtype=float)
+        out = np.zeros((len(pos_m) - 1, 3))
+        h = 0.5                                             # m: inside one layer the wind is linear in altitude
+        for k, z in enumerate(0.5 * (pos_m[1:, 2] + pos_m[:-1, 2]) + self.datum_amsl_m):
+            (e0, n0), (e1, n1) = self.air.wind_en_m_s(float(z) - h), self.air.wind_en_m_s(float(z) + h)
+            out[k, 0], out[k, 1] = (e1 - e0) / (2 * h), (n1 - n0) / (2 * h)
+        return out * slot_s
+
 
 ON_TIME_HEADROOM_M_S = 0.3
 """Airspeed [m/s] the slowest planned leg keeps above the scenario's floor (besides the corner cut) for the
@@ -190,9 +211,10 @@ def default_timing_margin_s(slot_s: float) -> float:
 def _speeds(scenario: Scenario, p: AutopilotParams, headroom_m_s: float, air: Air) -> tuple[float, float]:
     datum = scenario.origin.alt_amsl_m
     z_lo, z_hi = scenario.uav.altitude_min_m, scenario.uav.altitude_max_m
-    v_lo = max(scenario.uav.speed_min_m_s,
-               EAS_FLOOR_FACTOR * p.AIRSPEED_MIN * eas2tas(p, datum + z_hi, air) + headroom_m_s)
-    v_hi = min(scenario.uav.speed_max_m_s, p.AIRSPEED_MAX * eas2tas(p, datum + z_lo, air) - headroom_m_s)
+    floor_eas = max(EAS_FLOOR_FACTOR * p.AIRSPEED_MIN, CLEAN_TURN_FACTOR * p.PERF_CLEAN_AIRSPEED)
+    v_lo = max(scenario.uav.speed_min_m_s, tas_of_command_m_s(p, floor_eas, eas2tas(p, datum + z_hi, air)) + headroom_m_s)
+    v_hi = min(scenario.uav.speed_max_m_s,
+               tas_of_command_m_s(p, p.AIRSPEED_MAX, eas2tas(p, datum + z_lo, air)) - headroom_m_s)
     return v_lo, v_hi
 
 

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 from uavplan.model.vehicle import AutopilotParams
 from uavplan.model.weather import Air
 
-__all__ = ["G_M_S2", "eas2tas", "isa_eas2tas", "speed_rate_limits_m_s2", "SpeedLoop", "HeightDemand", "climb_rate_m_s", "slope_target_m",
+__all__ = ["G_M_S2", "eas2tas", "isa_eas2tas", "speed_rate_limits_m_s2", "pitot_bias_factor", "tas_of_command_m_s",
+           "reading_of_tas_m_s", "SpeedLoop", "HeightDemand", "climb_rate_m_s", "slope_target_m",
            "transit_climb_m"]
 
 SPEED_ERROR_TCONST_FRACTION = 0.25
@@ -85,6 +86,38 @@ def eas2tas(p: AutopilotParams, alt_amsl_m: float, air: Air | None = None) -> fl
     return math.sqrt(p.PERF_ARSPD_RATIO / p.ARSPD_RATIO) * ratio * sensor
 
 
+def pitot_bias_factor(p: AutopilotParams, eas_m_s: float) -> float:
+    """How much faster than its reading the aircraft flies because of a zero-offset bias of its pitot:
+    ``sqrt(1 + ARSPD_RATIO * PERF_ARSPD_BIAS_PA / EAS^2)``.
+
+    ArduPilot reads ``EAS^2 = ARSPD_RATIO * (dp - offset)`` with the offset calibrated at rest.  ArduPilot
+    SITL's sensor adds uniform noise of +-SIM_ARSPD_RND Pa to the pressure and reports its magnitude
+    (``sitl_airspeed.cpp``: ``sqrtf(fabsf(ratio * (dp + noise * rand_float())))``): at rest the noise is
+    rectified, its mean RND/2 is taken for the zero, and in flight every reading is RND/2 Pa low — 0.4 %
+    at 16 m/s, 0.2 % at 22 m/s (measured on SITL's straight flights: 0.37 % and 0.18 %).  A real,
+    calibrated sensor: 0."""
+    if p.PERF_ARSPD_BIAS_PA == 0.0:
+        return 1.0
+    e = max(eas_m_s, 1.0)
+    return math.sqrt(1.0 + p.ARSPD_RATIO * p.PERF_ARSPD_BIAS_PA / (e * e))
+
+
+def tas_of_command_m_s(p: AutopilotParams, command_eas_m_s: float, eas2tas_ratio: float) -> float:
+    """The true airspeed [m/s] TECS settles at for an airspeed command [m/s, EAS] (clamped to the airspeed
+    range), with ``eas2tas_ratio`` from :func:`eas2tas` at the aircraft's altitude and the sensor's bias."""
+    eas = p.clamp_airspeed_m_s(command_eas_m_s)
+    return eas * eas2tas_ratio * pitot_bias_factor(p, eas)
+
+
+def reading_of_tas_m_s(p: AutopilotParams, tas_m_s: float, eas2tas_ratio: float) -> float:
+    """The airspeed the aircraft's sensor reads [m/s, EAS] at a true airspeed: :func:`tas_of_command_m_s`'s
+    inverse, ``sqrt((TAS / ratio)^2 - ARSPD_RATIO * PERF_ARSPD_BIAS_PA)``."""
+    e = tas_m_s / eas2tas_ratio
+    if p.PERF_ARSPD_BIAS_PA == 0.0:
+        return e
+    return math.sqrt(max(e * e - p.ARSPD_RATIO * p.PERF_ARSPD_BIAS_PA, 0.0))
+
+
 def speed_rate_limits_m_s2(p: AutopilotParams, airspeed_m_s: float) -> tuple[float, float]:
     """(acceleration, deceleration) limits [m/s^2] of TECS's speed demand at this airspeed."""
     v = max(airspeed_m_s, 1.0)
@@ -107,7 +140,7 @@ class SpeedLoop:
 
         The state is in true airspeed: the command and its limits are converted with ``eas2tas_ratio``.
         """
-        target = p.clamp_airspeed_m_s(target_eas_m_s) * eas2tas_ratio
+        target = tas_of_command_m_s(p, target_eas_m_s, eas2tas_ratio)
         up, down = speed_rate_limits_m_s2(p, self.airspeed_m_s)
         delta = target - self.demand_m_s
         rate = max(-down, min(up, delta / dt_s))

@@ -16,7 +16,7 @@ import numpy as np
 from uavplan.arduplane.flight import fly_mission
 from uavplan.arduplane.l1 import l1_distance_m
 from uavplan.arduplane.mission import Mission
-from uavplan.arduplane.tecs import SpeedLoop, eas2tas
+from uavplan.arduplane.tecs import SpeedLoop, eas2tas, reading_of_tas_m_s, tas_of_command_m_s
 from uavplan.errors import MissionValidationError
 from uavplan.model.weather import Air
 from uavplan.frames import LocalFrame
@@ -155,7 +155,7 @@ def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.nd
 
 def settled_tas_m_s(p: AutopilotParams, command_eas_m_s: float, alt_amsl_m: float, air: Air | None = None) -> float:
     """The true airspeed TECS settles at for a command (clamped to the airspeed range)."""
-    return p.clamp_airspeed_m_s(command_eas_m_s) * eas2tas(p, alt_amsl_m, air)
+    return tas_of_command_m_s(p, command_eas_m_s, eas2tas(p, alt_amsl_m, air))
 
 
 SETTLED_M_S = 0.05
@@ -170,8 +170,8 @@ def speed_settle(p: AutopilotParams, from_tas_m_s: float, to_tas_m_s: float, eas
     track with these wind components: the deceleration from a fast transit is limited to
     ``0.5 g TECS_SINK_MIN / V`` and takes minutes, and in a tailwind it covers more ground."""
     loop = SpeedLoop(demand_m_s=from_tas_m_s, airspeed_m_s=from_tas_m_s)
-    target_eas = to_tas_m_s / eas2tas_ratio
-    target_tas = p.clamp_airspeed_m_s(target_eas) * eas2tas_ratio
+    target_eas = reading_of_tas_m_s(p, to_tas_m_s, eas2tas_ratio)
+    target_tas = tas_of_command_m_s(p, target_eas, eas2tas_ratio)
     t = s = 0.0
     while abs(loop.airspeed_m_s - target_tas) > SETTLED_M_S and t < max_time_s:
         v0 = loop.airspeed_m_s

@@ -53,7 +53,9 @@ PARAM_RANGES = {
     "PERF_TKOFF_AIRSPEED": (0.0, 400.0, True), "PERF_TKOFF_CLIMB": (0.0, 100.0, True),
     "PERF_ROTATE_AIRSPEED": (0.0, 400.0, True), "PERF_TURN_LOAD": (0.0, 1.0, False),
     "ARSPD_RATIO": (0.0, 100.0, True), "PERF_ARSPD_RATIO": (0.0, 100.0, True),
-    "PERF_ARSPD_EAS2TAS": (0.0, 1.0, False),
+    "PERF_ARSPD_EAS2TAS": (0.0, 1.0, False), "PERF_ROLL_RATE_TCONST": (0.0, 5.0, False), "PERF_SLIP_TCONST": (0.0, 5.0, False),
+    "PERF_CLEAN_AIRSPEED": (0.0, 400.0, False),
+    "PERF_ARSPD_BIAS_PA": (0.0, 1000.0, False),
 }
 
 
@@ -87,9 +89,13 @@ class AutopilotParams:
     PERF_TKOFF_CLIMB: float = 9.6     # m/s, climb rate of the full-throttle takeoff climb (airframe)
     PERF_ROTATE_AIRSPEED: float = 17.5  # m/s, airspeed at which the aircraft leaves the ground (airframe)
     PERF_TURN_LOAD: float = 0.0       # load factor pulled in a bank: 1 = coordinated 1/cos, 0 = lift = weight
+    PERF_ROLL_RATE_TCONST: float = 0.19  # s, lag of the achieved roll rate behind the roll controller's demand (airframe)
+    PERF_SLIP_TCONST: float = 0.22    # s, lag of the air velocity's direction behind the heading in a turn (airframe)
+    PERF_CLEAN_AIRSPEED: float = 0.0  # m/s EAS, below it the airframe porpoises in level flight (0: not known; SITL: 16)
     ARSPD_RATIO: float = 2.0          # ArduPilot's pitot calibration: airspeed^2 = ARSPD_RATIO * differential pressure
     PERF_ARSPD_RATIO: float = 2.0     # the pitot's true ratio (= ARSPD_RATIO: calibrated; SITL: SIM_ARSPD_RATIO)
     PERF_ARSPD_EAS2TAS: float = 0.0   # 0: the sensor reads EAS (a real pitot); 1: EAS / EAS2TAS(altitude), as SITL's
+    PERF_ARSPD_BIAS_PA: float = 0.0   # Pa, the pressure the sensor reads low after its zero calibration (SITL: RND / 2)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -126,6 +132,12 @@ SITL_ALIASES = {"SIM_ARSPD_RATIO": "PERF_ARSPD_RATIO"}
 """A SITL vehicle's simulation parameters that are the airframe's performance (its true pitot ratio)."""
 SITL_ARSPD_RATIO = 1.99
 """SIM_ARSPD_RATIO's default in ArduPilot SITL (``libraries/SITL/SITL.cpp``)."""
+SITL_ARSPD_RND_PA = 2.0
+"""SIM_ARSPD_RND's default [Pa]: the uniform noise SITL adds to its pitot's differential pressure."""
+SITL_CLEAN_AIRSPEED_M_S = 16.0
+"""Below this equivalent airspeed ArduPilot SITL's plane porpoises under ArduPlane's default tuning: flown level
+at 125 m for 300 s (benchmarks/sitl_record.py --flights straight), at 13, 14.2 and 15 m/s its climb rate swings
++-1.5-1.9 m/s rms (pitch +-15 deg, 0.7 % of its ground speed lost to the vertical), at 16-22 m/s 0.05-0.09 m/s."""
 SITL_PREFIX = "SIM_"
 """Parameters only ArduPilot SITL has: a file or table with any of them describes a SITL vehicle."""
 PARAM_NAMES = frozenset(f.name for f in fields(AutopilotParams))
@@ -154,7 +166,7 @@ def load_param_file(path: str | Path) -> dict[str, float]:
     p = Path(path)
     text = read_text_file(p, InputError, "parameter file")
     out: dict[str, float] = {}
-    sitl = False
+    sitl, noise = False, SITL_ARSPD_RND_PA
     for line_no, raw in enumerate(text.splitlines(), start=1):
         line = raw.split("#", 1)[0].strip()
         if not line:
@@ -168,16 +180,21 @@ def load_param_file(path: str | Path) -> dict[str, float]:
         except ValueError:
             raise InputError(f"{p}:{line_no}: {name} = {parts[1]!r} is not a number") from None
         sitl = sitl or name.startswith(SITL_PREFIX)
+        if name == "SIM_ARSPD_RND":
+            noise = value
         canon = canonical_param(name, value)
         if canon is not None:
             out[canon[0]] = canon[1]
-    return with_sitl_sensor(out) if sitl else out
+    return with_sitl_sensor(out, noise) if sitl else out
 
 
-def with_sitl_sensor(params: dict[str, float]) -> dict[str, float]:
+def with_sitl_sensor(params: dict[str, float], noise_pa: float = SITL_ARSPD_RND_PA) -> dict[str, float]:
     """``params`` of an ArduPilot SITL vehicle (it has ``SIM_*`` parameters): its simulated pitot
-    (PERF_ARSPD_EAS2TAS = 1, PERF_ARSPD_RATIO = SIM_ARSPD_RATIO or its default), unless given."""
-    return {"PERF_ARSPD_EAS2TAS": 1.0, "PERF_ARSPD_RATIO": SITL_ARSPD_RATIO, **params}
+    (PERF_ARSPD_EAS2TAS = 1, PERF_ARSPD_RATIO = SIM_ARSPD_RATIO or its default, PERF_ARSPD_BIAS_PA = half its
+    noise SIM_ARSPD_RND, :func:`uavplan.arduplane.tecs.pitot_bias_factor`) and its plane's porpoising floor
+    (PERF_CLEAN_AIRSPEED, :data:`SITL_CLEAN_AIRSPEED_M_S`), unless given."""
+    return {"PERF_ARSPD_EAS2TAS": 1.0, "PERF_ARSPD_RATIO": SITL_ARSPD_RATIO, "PERF_ARSPD_BIAS_PA": 0.5 * noise_pa,
+            "PERF_CLEAN_AIRSPEED": SITL_CLEAN_AIRSPEED_M_S, **params}
 
 
 def airspeed_sensor(p: "AutopilotParams") -> dict[str, object]:
@@ -187,15 +204,16 @@ def airspeed_sensor(p: "AutopilotParams") -> dict[str, object]:
     if p.PERF_ARSPD_EAS2TAS:
         model = "sitl"
         text = (f"ArduPilot SITL's simulated pitot (SIM_ARSPD_RATIO {p.PERF_ARSPD_RATIO:g}, ARSPD_RATIO "
-                f"{p.ARSPD_RATIO:g}; reads EAS / EAS2TAS, so the aircraft flies EAS2TAS faster than commanded)")
-    elif math.isclose(p.PERF_ARSPD_RATIO, p.ARSPD_RATIO, rel_tol=1e-9):
+                f"{p.ARSPD_RATIO:g}, zero bias {p.PERF_ARSPD_BIAS_PA:g} Pa; reads EAS / EAS2TAS, so the aircraft "
+                "flies EAS2TAS faster than commanded)")
+    elif math.isclose(p.PERF_ARSPD_RATIO, p.ARSPD_RATIO, rel_tol=1e-9) and p.PERF_ARSPD_BIAS_PA == 0.0:
         model, text = "calibrated", f"a calibrated pitot (ARSPD_RATIO {p.ARSPD_RATIO:g}; reads EAS)"
     else:
         model = "miscalibrated"
         text = (f"a pitot of true ratio {p.PERF_ARSPD_RATIO:g} read with ARSPD_RATIO {p.ARSPD_RATIO:g} "
                 f"(the aircraft flies {100 * (math.sqrt(p.PERF_ARSPD_RATIO / p.ARSPD_RATIO) - 1):+.2f} % of the command)")
     return {"model": model, "description": text, "PERF_ARSPD_EAS2TAS": p.PERF_ARSPD_EAS2TAS,
-            "PERF_ARSPD_RATIO": p.PERF_ARSPD_RATIO, "ARSPD_RATIO": p.ARSPD_RATIO}
+            "PERF_ARSPD_RATIO": p.PERF_ARSPD_RATIO, "PERF_ARSPD_BIAS_PA": p.PERF_ARSPD_BIAS_PA, "ARSPD_RATIO": p.ARSPD_RATIO}
 
 
 def _unknown(name: str, where: str) -> InputError:
@@ -250,7 +268,7 @@ def params_for(scenario, *, file_params: dict[str, float] | None = None,
                            AIRSPEED_CRUISE=0.5 * (uav.speed_min_m_s + uav.speed_max_m_s))
     merged = dict(scenario.flight.params)
     if file_params and "PERF_ARSPD_EAS2TAS" not in file_params:   # the vehicle's file says which pitot it has
-        merged = {k: v for k, v in merged.items() if not k.startswith("PERF_ARSPD_")}
+        merged = {k: v for k, v in merged.items() if not k.startswith("PERF_ARSPD_") and k != "PERF_CLEAN_AIRSPEED"}
     merged.update(file_params or {})
     merged.update(overrides or {})
     if "ARSPD_RATIO" in merged and "PERF_ARSPD_RATIO" not in merged:   # a calibrated pitot: its own ratio

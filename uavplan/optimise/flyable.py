@@ -42,6 +42,26 @@ def _run(name: str, rep: FlownRepresentation, pos: np.ndarray) -> Run:
                history_min_snr=[alloc.min_snr])
 
 
+BACKTRACK_STEPS = 8
+"""Halvings of a step that leaves the leg limits before the step is given up."""
+
+
+def _within_limits(rep: FlownRepresentation, env: FlightEnvelope, ref_m: np.ndarray, step_m: np.ndarray) -> np.ndarray | None:
+    """The step if it keeps every leg limit exactly, else the longest of its halvings towards the (feasible)
+    reference that does, None when none of BACKTRACK_STEPS does.  The SCA step bounds each leg's air displacement
+    with the wind at the *reference's* altitudes; where the wind changes with altitude a step that climbs or
+    sinks meets a slightly different wind, and the exact check can fail by a hair — a sheared forecast stalled
+    every start at the first step (the small UAV 3.8 dB below a constant wind of the same speed)."""
+    cand = step_m
+    for _ in range(BACKTRACK_STEPS + 1):
+        if max(leg_residuals(rep.model, env, cand).values()) <= LEG_TOL:
+            return cand
+        if not env.windy:
+            return None          # in still air the step's limits are exact: a violation is the solver's, not a wind's
+        cand = 0.5 * (ref_m + cand)
+    return None
+
+
 def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep, start: Run, *, max_iterations: int,
          tolerance: float, progress=None) -> Run:
     run = Run(name=start.name, trajectory=start.trajectory, power_w=start.power_w, min_snr=start.min_snr,
@@ -55,13 +75,16 @@ def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep, star
         run.iterations += 1
         if progress is not None:
             progress(1)
-        if not out.ok or max(leg_residuals(rep.model, env, out.pos_m).values()) > LEG_TOL:
+        if not out.ok:
             break
-        alloc = evaluate_flown_power(rep, out.pos_m)
+        cand = _within_limits(rep, env, pos, out.pos_m)
+        if cand is None:
+            break
+        alloc = evaluate_flown_power(rep, cand)
         if not alloc.min_snr > q * (1.0 + 1e-12):
             break
         gain = (alloc.min_snr - q) / alloc.min_snr
-        pos, q = out.pos_m, alloc.min_snr
+        pos, q = cand, alloc.min_snr
         run.trajectory, run.power_w, run.min_snr = Waypoints(pos_m=pos), alloc.power_w, q
         run.history_min_snr.append(q)
         if gain < tolerance:

@@ -95,9 +95,11 @@ class _Forms:
 class _Reference:
     """Everything a step takes from its reference (the tangents, the scaled coefficients; km)."""
 
-    wind_km: np.ndarray | None     # (T, 3) the air's displacement over each leg, or None in still air
+    wind_km: np.ndarray | None     # (T, 3) the air's displacement over each leg at z = 0 of its linearisation, or None
     u: np.ndarray                  # (T, 3) leg directions (in the air)
     u_wind: np.ndarray | None      # (T,) u_k . wind_k
+    wind_dz: np.ndarray | None     # (T, 3) the air's displacement per km of the leg's middle altitude, or None
+    u_wind_dz: np.ndarray | None   # (T,) u_k . wind_dz_k
     pmax_r: np.ndarray             # (T,)
     bh_r: np.ndarray | None        # (T,) TBS backhaul, or None
     sat_s_min: float | None        # satellite backhaul: s >= this
@@ -113,14 +115,22 @@ def _reference(model: LinkModel, rep: FlownRepresentation, forms: _Forms, ref_m:
     inv = 1.0 / m.exponent
     ref_m = np.asarray(ref_m, dtype=float)
     legs = np.diff(ref_m, axis=0)
-    wind_km = u_wind = None
+    wind_km = u_wind = wind_dz = u_wind_dz = None
     if rep.envelope.windy:
         winds = rep.envelope.leg_winds_m(ref_m, m.slot_s)
         wind_km = winds / KM
         legs = legs - winds
+        # a wind that changes with altitude, to first order at the reference's leg altitudes: the air's
+        # displacement is wind_km + wind_dz (z_mid - z_mid_ref); kept as an offset and a slope in z_mid
+        wind_dz = rep.envelope.leg_wind_gradients(ref_m, m.slot_s)
+        if wind_dz is not None:
+            z_mid_km = 0.5 * (ref_m[1:, 2] + ref_m[:-1, 2]) / KM
+            wind_km = wind_km - wind_dz * z_mid_km[:, None]
     u, _ = _unit(legs)
     if wind_km is not None:
         u_wind = np.sum(u * wind_km, axis=1)
+    if wind_dz is not None:
+        u_wind_dz = np.sum(u * wind_dz, axis=1)
     r0 = ref_min_snr ** -inv
     pmax_r = (m.access_coef * m.max_power_w) ** inv * r0 / KM
     bh_r = sat_s_min = None
@@ -151,8 +161,8 @@ def _reference(model: LinkModel, rep: FlownRepresentation, forms: _Forms, ref_m:
                              sq, (sq / l0_km)[:, None] * uf, sq / l0_km * along_km))
     budget_w = m.energy_budget_j / m.slot_s
     energy_w = ref_min_snr * KM ** m.exponent / m.access_coef / budget_w
-    return _Reference(wind_km=wind_km, u=u, u_wind=u_wind, pmax_r=pmax_r, bh_r=bh_r, sat_s_min=sat_s_min,
-                      interference=interference, energy_w=energy_w)
+    return _Reference(wind_km=wind_km, u=u, u_wind=u_wind, wind_dz=wind_dz, u_wind_dz=u_wind_dz, pmax_r=pmax_r,
+                      bh_r=bh_r, sat_s_min=sat_s_min, interference=interference, energy_w=energy_w)
 
 
 class _Program:
@@ -315,7 +325,10 @@ class LegJointStep:
         n, dt = m.slots, m.slot_s
         wind = ref.wind_km if ref.wind_km is not None else np.zeros((n, 3))
         dl = [(self._dleg[j], -wind[:, j]) for j in range(3)]     # the air's displacement of each leg
-        along_G = sum(sp.diags(ref.u[:, j]) @ self._dleg[j] for j in range(3))
+        if ref.wind_dz is not None:      # ... in a wind that changes with altitude, to first order in z_mid
+            z_mid = 0.5 * (self._unit_rows(np.arange(n) * 3 + 2) + self._unit_rows(np.arange(1, n + 1) * 3 + 2))
+            dl = [(G - sp.diags(ref.wind_dz[:, j]) @ z_mid, h) for j, (G, h) in enumerate(dl)]
+        along_G = sum(sp.diags(ref.u[:, j]) @ dl[j][0] for j in range(3))
         along_h = -(ref.u_wind if ref.u_wind is not None else np.zeros(n))
         prog.soc([(sp.csr_matrix((n, self._nx)), np.full(n, env.speed_max_m_s * dt / KM))] + dl)
         prog.nonneg(along_G, along_h - env.speed_min_m_s * dt / KM)
@@ -404,11 +417,16 @@ class LegJointStepCvxpy:
         self._c, self._s, self._dist = c, s, dist
         d_ground = c[1:] - c[:-1]
         d = d_ground
-        self._wind = self._u_wind = None
+        self._wind = self._u_wind = self._wind_dz = self._u_wind_dz = None
+        z_mid = 0.5 * (c[1:, 2] + c[:-1, 2])
         if env.windy:   # the leg limits bound the air's displacement: the ground's minus the wind's
             self._wind = cp.Parameter((n, 3), name="wind_km")
             self._u_wind = cp.Parameter(n, name="leg_dir_dot_wind_km")     # u_k . wind_k, kept DPP
             d = d_ground - self._wind
+            if len(env.air.layers) > 1:                                    # a wind that changes with altitude
+                self._wind_dz = cp.Parameter((n, 3), name="wind_dz")
+                self._u_wind_dz = cp.Parameter(n, name="leg_dir_dot_wind_dz")
+                d = d - cp.multiply(self._wind_dz, cp.reshape(z_mid, (n, 1), order="C") @ np.ones((1, 3)))
         W = rep.weights
         q = W @ c                                            # (N, 3) window points, km
         slot = rep.point_slot
@@ -419,6 +437,8 @@ class LegJointStepCvxpy:
         along = cp.sum(cp.multiply(self._u, d_ground), axis=1)       # u_k . d_k: the tangent of |d_k|
         if self._u_wind is not None:
             along = along - self._u_wind
+        if self._u_wind_dz is not None:
+            along = along - cp.multiply(self._u_wind_dz, z_mid)
         cons.append(along >= env.speed_min_m_s * dt / KM)
         ds = env.speed_change_m_s * dt / KM
         if n > 1:
@@ -477,6 +497,9 @@ class LegJointStepCvxpy:
         if self._wind is not None:
             self._wind.value = ref.wind_km
             self._u_wind.value = ref.u_wind
+        if self._wind_dz is not None:
+            self._wind_dz.value = ref.wind_dz if ref.wind_dz is not None else np.zeros((self.model.slots, 3))
+            self._u_wind_dz.value = ref.u_wind_dz if ref.u_wind_dz is not None else np.zeros(self.model.slots)
         self._u.value = ref.u
         self._pmax_r.value = ref.pmax_r
         if ref.bh_r is not None:

@@ -18,6 +18,7 @@ from uavplan.model.vehicle import AutopilotParams, load_param_file, params_for, 
 
 TOL_REL = 0.01
 FRAME = LocalFrame(35.2505, -75.5288, 0.0)
+TOL_ROLL_OVERSHOOT_DEG = 1.0
 SCENARIO = PRESETS["paper"]
 
 
@@ -117,7 +118,8 @@ def test_l1_captures_a_track_from_an_offset():
     track = fly_mission(_mission([(0.0, 3000.0, 0.0), (20_000.0, 3000.0, 0.0)], [25.0, None]), FRAME, p)
     late = track.t_s > track.t_s[-1] * 0.7
     assert np.max(np.abs(track.pos_local_m[late, 1] - 3000.0)) < 5.0
-    assert np.max(np.abs(track.bank_deg)) <= p.ROLL_LIMIT_DEG + 1e-9
+    # the demand is limited to ROLL_LIMIT_DEG; the achieved roll overshoots it by the roll-rate lag (SITL's does)
+    assert np.max(np.abs(track.bank_deg)) <= p.ROLL_LIMIT_DEG + TOL_ROLL_OVERSHOOT_DEG
 
 
 def _check(mission, *, params=None, schedule=None, scenario=SCENARIO):
@@ -138,7 +140,7 @@ def test_tight_turn_at_high_speed_fails():
     assert result.doc["verdict"] == "FAIL"
     text = " ".join(result.doc["reasons"])
     assert "passed farther than WP_RADIUS" in text and "turn is too tight" in text
-    assert result.doc["feasibility"]["bank_max_deg"] == pytest.approx(45.0, abs=0.01)
+    assert result.doc["feasibility"]["bank_max_deg"] == pytest.approx(45.0, abs=TOL_ROLL_OVERSHOOT_DEG)
 
 
 def test_speed_command_above_vmax_fails():

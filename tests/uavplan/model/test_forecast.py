@@ -85,3 +85,43 @@ def test_a_forecast_that_misses_the_service_is_named(tmp_path):
     write_grib2(path, [850, 700, 500], [0.0, 0.0, 0.0], 0.0)
     with pytest.raises(ScenarioError, match="outside the forecast's area"):
         grib2_weather(path, lat_deg=50.0, lon_deg=-75.0, t_unix_s=None, alt_band_m=(0.0, 5000.0))
+
+
+def test_a_sheared_grib2_forecast_plan_flies_as_planned(tmp_path):
+    """The founders' held-out forecast shape: a westerly growing from 3.6 m/s near the sea to 17.5 m/s at 5.6 km
+    on five isobaric levels, 5 K warmer than ISA, written with ecCodes.  The default scenario planned for it
+    PASSes its own check open loop (every timed waypoint within tau), the flown minimum at or above the
+    guaranteed one; its guarantee within 0.1 dB of still air (the wind's vertical gradient is in the SCA step)."""
+    from uavplan.app.pipeline import run_pipeline
+
+    levels = [1000, 925, 850, 700, 500]
+    alts = {1000: 111.0, 925: 762.0, 850: 1457.0, 700: 3012.0, 500: 5574.0}
+    speeds = np.interp([alts[p] for p in levels], [111.0, 5574.0], [3.6, 17.5])
+    path = tmp_path / "sheared.grib2"
+    lons = LON0 + STEP * np.arange(N)
+    lats = LAT0 + STEP * np.arange(N)
+    with open(path, "wb") as fh:
+        for p_hpa, u in zip(levels, speeds):
+            isa_t = 288.15 - 0.0065 * alts[p_hpa]
+            for name, grid in {"u": np.full((N, N), u), "v": np.zeros((N, N)), "t": np.full((N, N), isa_t + 5.0)}.items():
+                h = eccodes.codes_grib_new_from_samples("regular_ll_pl_grib2")
+                for key, val in (("Ni", N), ("Nj", N), ("latitudeOfFirstGridPointInDegrees", lats[-1]),
+                                 ("latitudeOfLastGridPointInDegrees", lats[0]),
+                                 ("longitudeOfFirstGridPointInDegrees", lons[0] % 360.0),
+                                 ("longitudeOfLastGridPointInDegrees", lons[-1] % 360.0),
+                                 ("iDirectionIncrementInDegrees", STEP), ("jDirectionIncrementInDegrees", STEP),
+                                 ("dataDate", 20260601), ("dataTime", 1200), ("typeOfLevel", "isobaricInhPa"),
+                                 ("level", int(p_hpa)), ("shortName", name)):
+                    eccodes.codes_set(h, key, val)
+                eccodes.codes_set_values(h, grid[::-1].reshape(-1))
+                eccodes.codes_write(h, fh)
+                eccodes.codes_release(h)
+    (tmp_path / "s.toml").write_text(scenario_to_toml(PRESETS["paper"].replace(**{"weather.grib2": path.name})))
+    sc = load_scenario(tmp_path / "s.toml")
+    assert len(sc.weather.layers) == 5 and sc.weather.isa_deviation_c == pytest.approx(5.0, abs=0.1)
+    run = run_pipeline(sc, keep_going=True)
+    check = run.check.doc
+    assert check["verdict"] == "PASS", check["reasons"]
+    assert check["min_rate_flown_bps_hz"] >= check["min_rate_planned_bps_hz"] - 0.05
+    calm = plan_scenario(PRESETS["paper"]).doc
+    assert run.outcome.doc["min_snr_db"] >= calm["min_snr_db"] - 0.1

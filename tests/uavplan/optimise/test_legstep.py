@@ -42,6 +42,9 @@ CASES = {
     "exponent 2.01, tight energy": {"channel.pathloss_exponent": 2.01, "uav.energy_budget_j": 3.0e3},
     "small UAV, slow ship": SMALL,
     "small UAV in a wind": {**SMALL, "weather.wind_speed_m_s": 4.0, "weather.wind_from_deg": 250.0},
+    "small UAV in a sheared wind": {**SMALL, "weather.layers": [
+        {"alt_amsl_m": 0.0, "wind_speed_m_s": 2.0, "wind_from_deg": 200.0},
+        {"alt_amsl_m": 500.0, "wind_speed_m_s": 9.0, "wind_from_deg": 260.0}]},
 }
 
 

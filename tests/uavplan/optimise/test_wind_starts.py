@@ -57,3 +57,18 @@ def test_a_headwind_costs_the_small_uav_little():
     windy = plan_scenario(base.replace(**{"weather.wind_speed_m_s": 5.0, "weather.wind_from_deg": 70.0})).doc
     assert windy["start"].startswith("weave")
     assert windy["min_snr_db"] >= calm["min_snr_db"] - TOL_DB
+
+
+def test_a_sheared_wind_costs_what_its_wind_costs():
+    """The wind at the small UAV's altitudes rising from 3.6 to 4.3 m/s (a westerly sheared with altitude): the
+    SCA step bounds each leg's air displacement with the wind at the reference's altitudes *and its vertical
+    gradient* there, so a step that climbs meets the wind it planned for.  Without the gradient every step that
+    changed altitude failed the exact check by a hair and the runs stalled at their starts, 3.8 dB below the plan
+    for a constant 4 m/s westerly; now within 0.2 dB of it."""
+    base = load_scenario(EXAMPLE)
+    layered = base.replace(**{"weather.layers": [
+        {"alt_amsl_m": 111.0, "wind_speed_m_s": 3.6, "wind_from_deg": 270.0},
+        {"alt_amsl_m": 400.0, "wind_speed_m_s": 4.3, "wind_from_deg": 270.0}]})
+    constant = base.replace(**{"weather.wind_speed_m_s": 4.0, "weather.wind_from_deg": 270.0})
+    a, b = plan_scenario(layered).doc, plan_scenario(constant).doc
+    assert a["min_snr_db"] >= b["min_snr_db"] - 0.2, (a["min_snr_db"], b["min_snr_db"])
