@@ -72,28 +72,14 @@ def _sheared(veer_to_deg: float | None = None) -> list[dict]:
 
 def _write_grib2(path: Path, lat_deg: float, lon_deg: float) -> None:
     """The sheared westerly on five isobaric levels, ISA + 5 K, on a 1-degree grid around the service (ecCodes)."""
-    import eccodes
+    from tests.uavplan.model.grib_writer import write_isobaric_grib2
 
-    n, step = 6, 1.0
-    lats = np.floor(lat_deg) - 2.0 + step * np.arange(n)
-    lons = np.floor(lon_deg) - 2.0 + step * np.arange(n)
+    lats = np.floor(lat_deg) - 2.0 + np.arange(6)
+    lons = np.floor(lon_deg) - 2.0 + np.arange(6)
     speeds = np.interp(ISOBARIC_ALT_M, [ISOBARIC_ALT_M[0], ISOBARIC_ALT_M[-1]], [3.6, 17.5])
-    with open(path, "wb") as fh:
-        for p_hpa, alt, u in zip(ISOBARIC_HPA, ISOBARIC_ALT_M, speeds):
-            fields = {"u": np.full((n, n), u), "v": np.zeros((n, n)), "t": np.full((n, n), 288.15 - 0.0065 * alt + 5.0)}
-            for name, grid in fields.items():
-                h = eccodes.codes_grib_new_from_samples("regular_ll_pl_grib2")
-                for key, val in (("Ni", n), ("Nj", n), ("latitudeOfFirstGridPointInDegrees", lats[-1]),
-                                 ("latitudeOfLastGridPointInDegrees", lats[0]),
-                                 ("longitudeOfFirstGridPointInDegrees", lons[0] % 360.0),
-                                 ("longitudeOfLastGridPointInDegrees", lons[-1] % 360.0),
-                                 ("iDirectionIncrementInDegrees", step), ("jDirectionIncrementInDegrees", step),
-                                 ("dataDate", 20260601), ("dataTime", 1200), ("typeOfLevel", "isobaricInhPa"),
-                                 ("level", int(p_hpa)), ("shortName", name)):
-                    eccodes.codes_set(h, key, val)
-                eccodes.codes_set_values(h, grid[::-1].reshape(-1))
-                eccodes.codes_write(h, fh)
-                eccodes.codes_release(h)
+    grid = np.ones((6, 6))
+    write_isobaric_grib2(path, lats, lons, {p: {"u": u * grid, "v": 0.0 * grid, "t": (288.15 - 0.0065 * alt + 5.0) * grid}
+                                            for p, alt, u in zip(ISOBARIC_HPA, ISOBARIC_ALT_M, speeds)})
 
 
 def _profiles(name: str) -> list[tuple[str, dict]]:

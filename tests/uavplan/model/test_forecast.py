@@ -11,6 +11,8 @@ eccodes = pytest.importorskip("eccodes")
 pytest.importorskip("cfgrib")
 
 from uavplan.model.forecast import grib2_weather  # noqa: E402
+
+from .grib_writer import write_isobaric_grib2  # noqa: E402
 from uavplan.model.scenario import PRESETS, load_scenario, scenario_to_toml  # noqa: E402
 from uavplan.optimise.planner import plan_scenario  # noqa: E402
 
@@ -27,24 +29,9 @@ def _u(lon):   # the test field: u grows by 2 m/s per degree of longitude eastwa
 def write_grib2(path, levels, v_m_s, t_dev_k):
     lons = LON0 + STEP * np.arange(N)
     lats = LAT0 + STEP * np.arange(N)
-    with open(path, "wb") as fh:
-        for k, p in enumerate(levels):
-            isa_t = 288.15 - 0.0065 * ISA_LEVEL_ALT_M[p]
-            fields = {"u": np.tile(_u(lons), (N, 1)), "v": np.full((N, N), v_m_s[k]),
-                      "t": np.full((N, N), isa_t + t_dev_k)}
-            for name, grid in fields.items():
-                h = eccodes.codes_grib_new_from_samples("regular_ll_pl_grib2")
-                for key, val in (("Ni", N), ("Nj", N), ("latitudeOfFirstGridPointInDegrees", lats[-1]),
-                                 ("latitudeOfLastGridPointInDegrees", lats[0]),
-                                 ("longitudeOfFirstGridPointInDegrees", lons[0] % 360.0),
-                                 ("longitudeOfLastGridPointInDegrees", lons[-1] % 360.0),
-                                 ("iDirectionIncrementInDegrees", STEP), ("jDirectionIncrementInDegrees", STEP),
-                                 ("dataDate", 20260601), ("dataTime", 1200), ("typeOfLevel", "isobaricInhPa"),
-                                 ("level", int(p)), ("shortName", name)):
-                    eccodes.codes_set(h, key, val)
-                eccodes.codes_set_values(h, grid[::-1].reshape(-1))    # north to south, as the grid runs
-                eccodes.codes_write(h, fh)
-                eccodes.codes_release(h)
+    write_isobaric_grib2(path, lats, lons, {
+        p: {"u": np.tile(_u(lons), (N, 1)), "v": np.full((N, N), v_m_s[k]),
+            "t": np.full((N, N), 288.15 - 0.0065 * ISA_LEVEL_ALT_M[p] + t_dev_k)} for k, p in enumerate(levels)})
 
 
 def test_levels_altitudes_sampling_and_temperature(tmp_path):
@@ -98,24 +85,10 @@ def test_a_sheared_grib2_forecast_plan_flies_as_planned(tmp_path):
     alts = {1000: 111.0, 925: 762.0, 850: 1457.0, 700: 3012.0, 500: 5574.0}
     speeds = np.interp([alts[p] for p in levels], [111.0, 5574.0], [3.6, 17.5])
     path = tmp_path / "sheared.grib2"
-    lons = LON0 + STEP * np.arange(N)
-    lats = LAT0 + STEP * np.arange(N)
-    with open(path, "wb") as fh:
-        for p_hpa, u in zip(levels, speeds):
-            isa_t = 288.15 - 0.0065 * alts[p_hpa]
-            for name, grid in {"u": np.full((N, N), u), "v": np.zeros((N, N)), "t": np.full((N, N), isa_t + 5.0)}.items():
-                h = eccodes.codes_grib_new_from_samples("regular_ll_pl_grib2")
-                for key, val in (("Ni", N), ("Nj", N), ("latitudeOfFirstGridPointInDegrees", lats[-1]),
-                                 ("latitudeOfLastGridPointInDegrees", lats[0]),
-                                 ("longitudeOfFirstGridPointInDegrees", lons[0] % 360.0),
-                                 ("longitudeOfLastGridPointInDegrees", lons[-1] % 360.0),
-                                 ("iDirectionIncrementInDegrees", STEP), ("jDirectionIncrementInDegrees", STEP),
-                                 ("dataDate", 20260601), ("dataTime", 1200), ("typeOfLevel", "isobaricInhPa"),
-                                 ("level", int(p_hpa)), ("shortName", name)):
-                    eccodes.codes_set(h, key, val)
-                eccodes.codes_set_values(h, grid[::-1].reshape(-1))
-                eccodes.codes_write(h, fh)
-                eccodes.codes_release(h)
+    grid = np.ones((N, N))
+    write_isobaric_grib2(path, LAT0 + STEP * np.arange(N), LON0 + STEP * np.arange(N), {
+        p: {"u": u * grid, "v": 0.0 * grid, "t": (288.15 - 0.0065 * alts[p] + 5.0) * grid}
+        for p, u in zip(levels, speeds)})
     (tmp_path / "s.toml").write_text(scenario_to_toml(PRESETS["paper"].replace(**{"weather.grib2": path.name})))
     sc = load_scenario(tmp_path / "s.toml")
     assert len(sc.weather.layers) == 5 and sc.weather.isa_deviation_c == pytest.approx(5.0, abs=0.1)
