@@ -31,7 +31,8 @@ from the plan's time here, both in the estimated wind (ground minus air velocity
 the model's EAS2TAS along the ATTITUDE heading, low-pass over 10 samples), added to the airspeed the
 mission itself commands on this leg.  On time, the mission's own commands stand (errors below
 ``deadband_s`` send nothing).  The command is clamped to [AIRSPEED_MIN, AIRSPEED_MAX] and, in
-service, to the scenario's speed band; it is sent when it differs by 0.25 m/s from the last, or
+service, to the scenario's speed band less ON_TIME_OVERSHOOT_M_S at both ends (real TECS overshoots a step:
+SITL flew 27.4 m/s for a 26 m/s ceiling in a wind off the forecast); it is sent when it differs by 0.25 m/s from the last, or
 after a waypoint (the mission's next DO_CHANGE_SPEED replaced it).  When the clamp binds for
 10 s with 2 s or more to recover, the monitor says so and flies the bound.
 
@@ -67,6 +68,10 @@ from uavplan.output import dump_json
 from uavplan.voyage.tracks import datetime_text
 
 __all__ = ["FlyOptions", "FlightMonitor", "AUTO_MODE", "FLY_CSV_COLUMNS", "read_fly_log"]
+
+ON_TIME_OVERSHOOT_M_S = 1.5
+"""The on-time speed law commands this far inside the scenario's speed band: ArduPlane SITL's TECS overshot a
+4 m/s step to the band's top by 1.4 m/s, and a recorded flight is judged with a simulated one's 0.5 m/s."""
 
 FLY_CSV_COLUMNS = ["t_vehicle_s", "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "east_m", "north_m", "up_m", "eas_m_s",
                    "groundspeed_m_s", "heading_deg", "roll_deg", "vz_up_m_s", "seq", "mode", "armed", "rate_bps_hz",
@@ -487,7 +492,9 @@ class FlightMonitor:
         lo, hi = self.p.AIRSPEED_MIN, self.p.AIRSPEED_MAX
         t_m = self.mission_time_s(t)
         if t_m is not None and 0.0 <= t_m <= self.model.slots * self.model.slot_s:
-            lo2, hi2 = max(lo, self.sc.uav.speed_min_m_s / ratio), min(hi, self.sc.uav.speed_max_m_s / ratio)
+            # inside the band by TECS's overshoot of a commanded step, so the flown airspeed stays in it too
+            lo2 = max(lo, (self.sc.uav.speed_min_m_s + ON_TIME_OVERSHOOT_M_S) / ratio)
+            hi2 = min(hi, (self.sc.uav.speed_max_m_s - ON_TIME_OVERSHOOT_M_S) / ratio)
             if lo2 <= hi2:
                 lo, hi = lo2, hi2
         eas = min(max(eas_req, lo), hi)
