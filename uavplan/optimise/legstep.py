@@ -416,17 +416,8 @@ class LegJointStepCvxpy:
         dist = cp.Variable(n, name="worst_access_km", nonneg=True)
         self._c, self._s, self._dist = c, s, dist
         d_ground = c[1:] - c[:-1]
-        d = d_ground
-        self._wind = self._u_wind = self._wind_dz = self._u_wind_dz = None
         z_mid = 0.5 * (c[1:, 2] + c[:-1, 2])
-        if env.windy:   # the leg limits bound the air's displacement: the ground's minus the wind's
-            self._wind = cp.Parameter((n, 3), name="wind_km")
-            self._u_wind = cp.Parameter(n, name="leg_dir_dot_wind_km")     # u_k . wind_k, kept DPP
-            d = d_ground - self._wind
-            if len(env.air.layers) > 1:                                    # a wind that changes with altitude
-                self._wind_dz = cp.Parameter((n, 3), name="wind_dz")
-                self._u_wind_dz = cp.Parameter(n, name="leg_dir_dot_wind_dz")
-                d = d - cp.multiply(self._wind_dz, cp.reshape(z_mid, (n, 1), order="C") @ np.ones((1, 3)))
+        d = self._air_legs(env, d_ground, z_mid, n)
         W = rep.weights
         q = W @ c                                            # (N, 3) window points, km
         slot = rep.point_slot
@@ -488,6 +479,24 @@ class LegJointStepCvxpy:
             power = cp.power(dist, model.exponent)
         cons.append(cp.sum(cp.multiply(self._energy_w, power)) <= 1.0 + model.exponent * (s - 1.0))
         self._prob = cp.Problem(cp.Minimize(s), cons)
+
+    def _air_legs(self, env, d_ground, z_mid, n: int):
+        """Each leg's displacement through the air, what the leg limits bound: the ground's less the wind's (the
+        parameters ``wind_km``, ``u . wind``; in a wind that changes with altitude also its first-order term in
+        the leg's middle altitude, ``wind_dz``, ``u . wind_dz``); the ground's in still air."""
+        import cvxpy as cp
+
+        self._wind = self._u_wind = self._wind_dz = self._u_wind_dz = None
+        if not env.windy:
+            return d_ground
+        self._wind = cp.Parameter((n, 3), name="wind_km")
+        self._u_wind = cp.Parameter(n, name="leg_dir_dot_wind_km")     # u_k . wind_k, kept DPP
+        d = d_ground - self._wind
+        if len(env.air.layers) > 1:
+            self._wind_dz = cp.Parameter((n, 3), name="wind_dz")
+            self._u_wind_dz = cp.Parameter(n, name="leg_dir_dot_wind_dz")
+            d = d - cp.multiply(self._wind_dz, cp.reshape(z_mid, (n, 1), order="C") @ np.ones((1, 3)))
+        return d
 
     def solve(self, ref_m: np.ndarray, ref_min_snr: float) -> LegStepOutcome:
         """One step from the flyable waypoints ``ref_m`` (T+1, 3) whose guaranteed min SNR is ``ref_min_snr``."""
