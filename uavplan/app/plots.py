@@ -12,13 +12,14 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import ScalarFormatter  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sim.check import CheckResult  # noqa: E402
 from sim.monitor import FlightMonitor  # noqa: E402
 from uavplan.model.scenario import Scenario  # noqa: E402
 
-__all__ = ["plot_plan", "plot_check", "plot_fly", "label_axes", "fixed_layout"]
+__all__ = ["plot_plan", "plan_figure", "plot_check", "plot_fly", "label_axes", "fixed_layout", "baseline_label"]
 
 
 def label_axes(ax, xlabel: str, ylabel: str, title: str | None = None, *, legend: bool = True,
@@ -31,6 +32,16 @@ def label_axes(ax, xlabel: str, ylabel: str, title: str | None = None, *, legend
     if legend:
         ax.legend(fontsize=fontsize)
     ax.grid(alpha=0.3)
+    for axis in (ax.xaxis, ax.yaxis):   # the values themselves (-55.0 dBm), never an offset (-6e1 and 0.000...)
+        fmt = axis.get_major_formatter()
+        if isinstance(fmt, ScalarFormatter):
+            fmt.set_useOffset(False)
+
+
+def baseline_label(name: str, baseline: dict | None = None) -> str:
+    """A baseline's name as the summary gives it, "(not flyable)" included where the plan says so."""
+    label = BASELINE_NAMES.get(name, name)
+    return label + (" (not flyable)" if baseline is not None and baseline.get("flyable") is False else "")
 
 
 def fixed_layout(fig, *, left_in: float = 0.85, right_in: float = 0.35, top_in: float = 0.75, bottom_in: float = 0.6,
@@ -50,10 +61,12 @@ def fixed_layout(fig, *, left_in: float = 0.85, right_in: float = 0.35, top_in: 
 
 BASELINE_NAMES = {"flyover": "baseline: fly-over (above the ship)",
                   "power_only": "baseline: power only (initial path)",
-                  "trajectory_only": "baseline: trajectory only (constant power)"}
+                  "trajectory_only": "baseline: trajectory only (constant power)",
+                  "operator_loop": "baseline: operator's loop"}
 BASELINE_STYLES = {"flyover": dict(color="tab:orange", ls=":", marker="s"),
                    "power_only": dict(color="tab:purple", ls="-.", marker="^"),
-                   "trajectory_only": dict(color="tab:brown", ls="--", marker="v")}
+                   "trajectory_only": dict(color="tab:brown", ls="--", marker="v"),
+                   "operator_loop": dict(color="tab:cyan", ls="-", marker="o")}
 
 
 def _zoom(ax, points_km: np.ndarray, pad: float = 0.15, min_span_km: float = 2.0) -> None:
@@ -125,7 +138,8 @@ def _panel_service_area(ax, d: _PlanSeries, baselines) -> None:
                 lw=0.8, label=d.users_label if j == 0 else None)
     for name, pos in (baselines or {}).items():
         style = BASELINE_STYLES.get(name, dict(ls=":"))
-        ax.plot(pos[:, 0] / 1000.0, pos[:, 1] / 1000.0, lw=1, ms=3, label=BASELINE_NAMES.get(name, name), **style)
+        ax.plot(pos[:, 0] / 1000.0, pos[:, 1] / 1000.0, lw=1, ms=3,
+                label=baseline_label(name, d.doc.get("baselines", {}).get(name)), **style)
     ax.plot(uav[:, 0], uav[:, 1], "go-", ms=4, lw=1.6, label=uav_label)
     ax.plot(uav[0, 0], uav[0, 1], "g>", ms=9, label="UAV at service start")
     _zoom(ax, d.service_area_km)
@@ -215,7 +229,7 @@ def _panel_convergence(ax, d: _PlanSeries) -> None:
         if b["min_snr_db"] is not None:
             style = BASELINE_STYLES.get(name, {})
             ax.axhline(b["min_snr_db"], ls=style.get("ls", ":"), color=style.get("color"), lw=1,
-                       label=f"{BASELINE_NAMES.get(name, name)}: {b['min_snr_db']:.2f} dB")
+                       label=f"{baseline_label(name, b)}: {b['min_snr_db']:.2f} dB")
     label_axes(ax, "outer iteration", "min SNR [dB]", "convergence", fontsize=7)
 
 
@@ -243,6 +257,13 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
     (every slot, the last included), interference, convergence. ``baselines`` optionally maps a
     name to (T, 3) baseline positions [m] to draw.
     """
+    fig = plan_figure(doc, baselines=baselines)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plan_figure(doc: dict[str, Any], *, baselines: dict[str, np.ndarray] | None = None):
+    """The figure :func:`plot_plan` saves (for a caller that reads its panels)."""
     d = _PlanSeries.of(doc)
     fig, axes = plt.subplots(2, 4, figsize=(21, 9.5))
     _panel_service_area(axes[0, 0], d, baselines)
@@ -256,8 +277,7 @@ def plot_plan(doc: dict[str, Any], path: Path, *, baselines: dict[str, np.ndarra
     fig.suptitle(f"uavplan plan — {len(doc['slots'])} slots x {d.dt_s:g} s, method {doc['method']}, "
                  f"flight model {doc.get('flight', {}).get('model', 'paper')}")
     fixed_layout(fig, right_in=0.85, wspace_in=1.05)   # the rate panel's own axis on the right
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    return fig
 
 
 def plot_check(result: CheckResult, scenario: Scenario, path: Path) -> None:

@@ -1,0 +1,51 @@
+"""plan.png's panels say what they show: every axis in the unit it names (the values, no offset), every baseline
+labelled as the summary labels it (a fly-over the autopilot cannot fly says "(not flyable)")."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+
+from uavplan.app.plots import plan_figure  # noqa: E402
+
+
+SUMMARY_NAMES = {"flyover": "fly-over", "power_only": "power only", "trajectory_only": "trajectory only",
+                 "operator_loop": "operator's loop"}
+"""How `uavplan plan`'s summary names each baseline."""
+
+
+def _axis(fig, title):
+    return next(ax for ax in fig.axes if ax.get_title().startswith(title))
+
+
+import copy  # noqa: E402
+
+import pytest  # noqa: E402
+
+
+@pytest.mark.parametrize("flyover_flyable", [True, False])
+def test_plan_png_reads_in_its_units_and_names_baselines_as_the_summary(flyable_result, flyover_flyable):
+    """The default plan as it is (its fly-over flyable) and as a slow-ship scene has it (a fly-over the autopilot
+    cannot fly, once shown above the optimised plan without saying so)."""
+    doc = copy.deepcopy(flyable_result[1])
+    doc["baselines"]["flyover"]["flyable"] = flyover_flyable
+    fig = plan_figure(doc)
+    fig.canvas.draw()
+    try:
+        ax = _axis(fig, "interference per slot")
+        assert ax.get_ylabel() == "interference [dBm]"
+        assert ax.yaxis.get_offset_text().get_text() == ""            # no "-6e1" above the axis
+        values = [float(t.get_text().replace("\u2212", "-")) for t in ax.get_yticklabels() if t.get_text()]
+        limit = doc["scenario"]["channel"]["interference_limit_dbm"]
+        assert values and all(abs(v - limit) < 30.0 for v in values), values   # dBm near I0, not 0.000...-0.005
+        conv = _axis(fig, "convergence")
+        labels = [t.get_text() for t in conv.get_legend().get_texts()]
+        for name, b in doc["baselines"].items():
+            if b["min_snr_db"] is None:
+                continue
+            shown = [lab for lab in labels if SUMMARY_NAMES[name] in lab and f"{b['min_snr_db']:.2f} dB" in lab]
+            assert len(shown) == 1, (name, labels)
+            assert ("(not flyable)" in shown[0]) == (b.get("flyable") is False), (name, shown)
+    finally:
+        plt.close(fig)
