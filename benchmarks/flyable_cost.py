@@ -4,7 +4,7 @@ The default scenario and ten seeded random scenes of the paper's Fig. 8 kind, ea
 both flight models in the same run; prints both minima, the cost in dB, both planning times
 and (unless ``--no-fly``) what the simulator flies of each exported mission.  With ``--study``
 also the examples (small UAV, AIS voyage) and ten seeded small-UAV scenes (slow ships, short
-slots, close protected users; the generator of ``benchmarks/plan_quality.py``): the README's study
+slots, close protected users; the generator of ``benchmarks/plan_quality.py``): docs/results/plan-quality.md's study
 of guaranteed vs idealised vs flown.  Planning times are cold (no envelope cache).
 
     python benchmarks/flyable_cost.py [--no-fly] [--study]

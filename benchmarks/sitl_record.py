@@ -2,7 +2,7 @@
 
     ARDUPILOT_DIR=/path/to/ardupilot python benchmarks/sitl_record.py --out DIR [--flights low,mid,high]
 
-Needs a built ArduPlane SITL (``$ARDUPILOT_DIR/build/sitl/bin/arduplane``; see the README's
+Needs a built ArduPlane SITL (``$ARDUPILOT_DIR/build/sitl/bin/arduplane``; see docs/results/sitl-fidelity.md,
 "Real ArduPlane SITL in the test suite" — the binary and its source never enter this repository).
 Each flight: the small-UAV example moved to another altitude band and speed range (``weave``: at its own 14 m/s
 floor at 120-130 m, where the plan weaves behind the slow ship; ``straight_<speed>``: that plan's mission

@@ -9,7 +9,7 @@ once per scene.
 
 Grids (``--grid``):
 
-* ``dense`` (the README's table): the default scenario in constant winds every 15 deg at 5, 10, 12, 14, 15 and
+* ``dense`` (docs/results/wind-study.md's table): the default scenario in constant winds every 15 deg at 5, 10, 12, 14, 15 and
   17 m/s; the small-UAV example (ArduPilot SITL's plane) every 30 deg at 3, 5, 7 and 9 m/s; and for both the
   profiles below;
 * ``held-out``: 24 constant winds on the default, off the 45 deg directions (12, 14, 17 m/s from 15, 75, ...,

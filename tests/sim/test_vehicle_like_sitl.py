@@ -33,7 +33,7 @@ SITL = FIXTURES / "sitl"
 HOME = (36.0, 120.9, 0.0)
 SIMULATED = {"HEARTBEAT", "SYS_STATUS", "MISSION_CURRENT", "GPS_RAW_INT", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED",
              "ATTITUDE", "VFR_HUD", "WIND", "SYSTEM_TIME", "HOME_POSITION", "GPS_GLOBAL_ORIGIN"}
-"""The messages of SITL's idle census sim-vehicle produces (the README lists the others)."""
+"""The messages of SITL's idle census sim-vehicle produces (docs/guide/fly.md lists the others)."""
 
 
 def _params():

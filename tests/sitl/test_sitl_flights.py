@@ -37,7 +37,7 @@ def _fly(plan, scenario_path, sitl, out, *extra):
 
 
 def _report(name, doc, check):
-    """What the README's SITL table reports (pytest -s shows it)."""
+    """What docs/results/sitl-fidelity.md's SITL table reports (pytest -s shows it)."""
     fly_err = {w["seq"]: w["error_s"] for w in doc["waypoints"]}
     both = [abs(w["error_s"] - fly_err[w["seq"]]) for w in check["waypoints"]
             if w["planned_t_s"] is not None and w["error_s"] is not None and w["seq"] in fly_err]
