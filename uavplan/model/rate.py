@@ -13,6 +13,8 @@ overflow of e^b at low SNR.  The series is truncated where the Poisson tail is b
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import special
 
@@ -20,6 +22,7 @@ __all__ = ["ergodic_rate", "ergodic_rate_mc", "scaled_expn"]
 
 LOG2_E = 1.0 / np.log(2.0)
 _TAIL = 1e-17
+_FEW = 4         # up to this many points, one at a time in floats (about 50x faster than the arrays for one)
 
 
 def _scaled_expn_direct(n: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -50,6 +53,34 @@ def _scaled_expn_direct(n: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
+def _scaled_expn_one(max_order: int, x: float) -> list[float]:
+    """:func:`scaled_expn` of one x in plain floats: the same evaluation and recurrences without the array
+    machinery, whose per-order cost dominates for the few points ``uavplan fly`` evaluates per sample."""
+    m = min(max(int(x), 1), max_order)
+    if x <= 1.0:
+        ym = float(special.expn(m, x)) * float(np.exp(x))
+    else:                                    # the same modified Lentz continued fraction as above
+        b = x + m
+        c, d = 1e300, 1.0 / b
+        ym = d
+        for i in range(1, 500):
+            an = -i * (m - 1.0 + i)
+            b += 2.0
+            d = 1.0 / (an * d + b)
+            c = b + an / c
+            delta = c * d
+            ym *= delta
+            if abs(delta - 1.0) < 1e-16:
+                break
+    y = [0.0] * max_order
+    y[m - 1] = ym
+    for n in range(m, max_order):            # y_{n+1} = (1 - x*y_n)/n
+        y[n] = (1.0 - x * y[n - 1]) / n
+    for n in range(m - 1, 0, -1):            # y_n = (1 - n*y_{n+1})/x
+        y[n - 1] = (1.0 - n * y[n]) / x
+    return y
+
+
 def scaled_expn(max_order: int, x: np.ndarray) -> np.ndarray:
     """``exp(x) * E_n(x)`` for n = 1..max_order and every x > 0: shape ``x.shape + (max_order,)``.
 
@@ -59,6 +90,9 @@ def scaled_expn(max_order: int, x: np.ndarray) -> np.ndarray:
     """
     x = np.asarray(x, dtype=float)
     flat = x.ravel()
+    if flat.size <= _FEW:
+        rows_one = [_scaled_expn_one(max_order, float(v)) for v in flat]
+        return np.array(rows_one, dtype=float).reshape(x.shape + (max_order,))
     start = np.clip(np.floor(flat), 1, max_order).astype(int)
     y = np.empty((flat.size, max_order))
     rows = np.arange(flat.size)
@@ -72,6 +106,21 @@ def scaled_expn(max_order: int, x: np.ndarray) -> np.ndarray:
         if np.any(down):
             y[down, n - 1] = (1.0 - n * y[down, n]) / flat[down]
     return y.reshape(x.shape + (max_order,))
+
+
+@functools.lru_cache(maxsize=64)
+def _poisson_tail(k: float) -> np.ndarray:
+    """The series' weights P[Poisson(K) >= j-1], j = 1, 2, ..., to where they fall below 1e-17 (read-only)."""
+    if k > 0:
+        j = np.arange(1, int(k + 15.0 * np.sqrt(k) + 50) + 1)
+        # P[Poisson(K) >= j-1] = P[Poisson(K) > j-2] (scipy.special.pdtrc, what scipy.stats.poisson.sf evaluates),
+        # decreasing in j; 1 for j = 1
+        weight = np.where(j >= 2, special.pdtrc(np.maximum(j - 2, 0), k), 1.0)
+        weight = weight[: max(1, int(np.count_nonzero(weight >= _TAIL)))]
+    else:
+        weight = np.ones(1)
+    weight.setflags(write=False)
+    return weight
 
 
 def ergodic_rate(snr, rician_k: float) -> np.ndarray:
@@ -90,15 +139,7 @@ def ergodic_rate(snr, rician_k: float) -> np.ndarray:
     k = float(rician_k)
     if k < 0 or not np.isfinite(k):
         raise ValueError(f"rician_k = {rician_k!r}: must be a finite number >= 0")
-    # Enough terms that P[Poisson(K) >= j-1] < 1e-17 beyond the last one.
-    if k > 0:
-        j = np.arange(1, int(k + 15.0 * np.sqrt(k) + 50) + 1)
-        # P[Poisson(K) >= j-1] = P[Poisson(K) > j-2] (scipy.special.pdtrc, what scipy.stats.poisson.sf evaluates),
-        # decreasing in j; 1 for j = 1
-        weight = np.where(j >= 2, special.pdtrc(np.maximum(j - 2, 0), k), 1.0)
-        weight = weight[: max(1, int(np.count_nonzero(weight >= _TAIL)))]
-    else:
-        weight = np.ones(1)
+    weight = _poisson_tail(k)
     flat = snr.ravel()
     out = np.zeros(flat.shape)
     pos = flat > 0

@@ -73,9 +73,10 @@ def test_increasing_and_concave_in_snr():
     assert np.all(np.diff(r, 2) < 0)
 
 
-def test_scaled_expn_against_scipy_where_scipy_is_accurate():
-    x = np.array([0.05, 0.7, 1.0, 1.3, 4.0, 25.0, 90.0, 300.0])
-    ours = scaled_expn(60, x)
+@pytest.mark.parametrize("one_at_a_time", [False, True], ids=["arrays", "floats"])
+def test_scaled_expn_against_scipy_where_scipy_is_accurate(one_at_a_time):
+    x = np.array([0.05, 0.7, 1.0, 1.3, 4.0, 25.0, 59.5, 60.0, 61.0, 90.0, 300.0])
+    ours = np.array([scaled_expn(60, v) for v in x]) if one_at_a_time else scaled_expn(60, x)
     n = np.arange(1, 61)
     ref = special.expn(n[None, :], x[:, None]) * np.exp(x[:, None])
     np.testing.assert_allclose(ours, ref, rtol=1e-12)
