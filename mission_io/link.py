@@ -168,6 +168,24 @@ class MavLink:
         self._last_heartbeat = 0.0
         self.sent = 0
         self.received = 0
+        self._answer_timesync()
+
+    def _answer_timesync(self) -> None:
+        """Answer the vehicle's TIMESYNC requests (``tc1 = 0``) with our clock and its ``ts1``, as MAVSDK and
+        ArduPilot do, whatever message the caller is waiting for: the answer says "everything you sent before
+        ``ts1`` is read", which ``uavplan sim-vehicle --lockstep`` paces its clock by."""
+        post = self.conn.post_message
+        mav = self.conn.mav
+
+        def answer_and_post(msg):
+            if msg.get_type() == "TIMESYNC" and msg.tc1 == 0 and msg.get_srcSystem() != mav.srcSystem:
+                try:
+                    mav.timesync_send(time.monotonic_ns(), msg.ts1)
+                except OSError:
+                    pass              # a link going down: the next receive reports it
+            post(msg)
+
+        self.conn.post_message = answer_and_post
 
     def _open(self, source_system: int, source_component: int):
         """Open the pymavlink connection.  pymavlink's own prints (each TCP connect retry's

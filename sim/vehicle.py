@@ -26,9 +26,13 @@ airspeed, as ArduPilot) and ATTITUDE at ``telemetry_hz`` (but at most 40 a wall 
 high ``--speedup`` the simulated interval grows, so that a ground station keeps up);
 HEARTBEAT, SYS_STATUS, SYSTEM_TIME, GPS_RAW_INT and MISSION_CURRENT at 1 Hz (MISSION_CURRENT
 also on each change); HOME_POSITION every 5 s; MISSION_ITEM_REACHED on each completed command;
-STATUSTEXT on events.  ``time_boot_ms`` is simulated time: at ``--speedup N`` it runs N times
+STATUSTEXT on events; TIMESYNC requests answered with the simulated time since boot [ns], as ArduPilot
+answers them.  ``time_boot_ms`` is simulated time: at ``--speedup N`` it runs N times
 faster than the wall clock, as in ArduPilot SITL; SYSTEM_TIME's UTC is the host's at boot plus
 simulated time.
+
+``lockstep=True`` (``--lockstep``): the simulated clock is held by the ground station — see
+:mod:`sim.lockstep` — so a closed loop flies the same on a loaded machine; ``speedup`` is then an upper bound.
 
 The flight is :class:`uavplan.arduplane.flight.Flight` — the same model ``uavplan check`` flies — started at
 arming.  Uploading a new mission while armed takes effect at the next disarm (said by
@@ -38,6 +42,7 @@ RTL_ALTITUDE; NAV_LAND disarms on the ground.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 import time
@@ -45,6 +50,7 @@ from dataclasses import fields, replace
 
 from mission_io.ardupilot_protocol import ArduPilotMissionProtocol
 from mission_io.vehicle_side import HANDLED, VehicleEndpoint
+from sim.lockstep import LockStep
 from uavplan.arduplane.flight import SUPPORTED_COMMANDS, Flight, flight_air
 from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, home_item, is_nav_command
 from uavplan.errors import InputError
@@ -104,7 +110,8 @@ class SimVehicle:
 
     def __init__(self, url: str, params: AutopilotParams, *, home: tuple[float, float, float] = SITL_HOME,
                  speedup: float = 1.0, wind_en_m_s=None, air: Air | None = None, launch_heading_deg: float = 0.0,
-                 system_id: int = 1, telemetry_hz: float = DEFAULT_STREAM_HZ, dt_s: float = 0.02, log=None):
+                 system_id: int = 1, telemetry_hz: float = DEFAULT_STREAM_HZ, dt_s: float = 0.02, log=None,
+                 lockstep: bool = False):
         if not 0.01 <= speedup <= 1000.0:
             raise InputError(f"--speedup {speedup!r}: must be within [0.01, 1000]")
         self.params = params
@@ -135,6 +142,8 @@ class SimVehicle:
         self._stop = False
         self._due: dict[str, float] = {}
         self._last_seq_sent: int | None = None
+        self.lockstep = LockStep() if lockstep else None     # simulated time held by the ground station's answers
+        self._locked = False
 
     # -- the loop ------------------------------------------------------------------------
     def stop(self) -> None:
@@ -148,6 +157,12 @@ class SimVehicle:
                 if duration_s is not None and now - start >= duration_s:
                     break
                 target = (now - wall0) * self.speedup
+                if self.lockstep is not None:
+                    self._locked = self.lockstep.locked(now)
+                    held = self.lockstep.limit(target, now)
+                    if held < target:      # waiting for the ground station: no burst to catch up afterwards
+                        wall0 += (target - held) / self.speedup
+                        target = held
                 n = 0
                 while self.sim_t_s + self.dt_s <= target and n < 2000:
                     self._step()
@@ -155,6 +170,10 @@ class SimVehicle:
                     n += 1
                 if n == 2000:      # cannot keep up: the simulated clock slips rather than starve the link
                     wall0 += (target - self.sim_t_s) / self.speedup
+                if self.lockstep is not None:
+                    ts1_ns = self.lockstep.request(self.sim_t_s, now)
+                    if ts1_ns is not None:
+                        self._send(self.mav.timesync_send, 0, ts1_ns)
                 msg = self.endpoint.poll(time.monotonic, 0.002)
                 for _ in range(50):            # what else is waiting, without blocking
                     if msg is None:
@@ -323,6 +342,11 @@ class SimVehicle:
             self._param_set(_param_id(msg), float(msg.param_value))
         elif kind == "REQUEST_DATA_STREAM":
             self._request_data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop)
+        elif kind == "TIMESYNC":
+            if msg.tc1 == 0:           # a ground station's request: answered as ArduPilot does (GCS_Common.cpp)
+                self._send(self.mav.timesync_send, int(self.sim_t_s * 1e9), msg.ts1)
+            elif self.lockstep is not None:
+                self.lockstep.answered(msg.tc1, msg.ts1, time.monotonic())
 
     def _command(self, cmd: int, p: list, position) -> int:
         cmd = int(cmd)
@@ -458,16 +482,18 @@ class SimVehicle:
                 return True
             return False
 
-        if due("hb", 1.0):
+        # free running, no message more than MAX_WALL_HZ a wall second; locked, the ground station paces the clock
+        floor_s = 0.0 if self._locked else self.speedup / MAX_WALL_HZ
+        if due("hb", max(1.0, floor_s)):
             self._send_heartbeat()
         if not self.armed and due("home", HOME_PERIOD_DISARMED_S):
             self._send_home()            # Plane::update_home while disarmed
-        floor_s = self.speedup / MAX_WALL_HZ
+        senders = self._senders
         for msg_id, interval in self.interval_s.items():
             if interval > 0.0 and due(msg_id, max(interval, floor_s)):
-                self._senders[msg_id]()
+                senders[msg_id]()
 
-    @property
+    @functools.cached_property
     def _senders(self) -> dict:
         return {1: self._send_sys_status, 42: self._send_mission_current, 24: self._send_gps,
                 62: self._send_nav_controller, 33: self._send_position, 32: self._send_local_position,

@@ -214,6 +214,10 @@ def _add_sim_vehicle(sub) -> None:
                         "(listen) or tcp:HOST:PORT (listen, like SITL's tcp:5760)")
     p.add_argument("--speedup", type=_number(0.01, 1000.0), default=1.0, metavar="N",
                    help="simulated seconds per wall second (default: %(default)s)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="hold the simulated clock within 0.2 s of the ground station's TIMESYNC answers (uavplan fly "
+                        "and MAVSDK answer; a ground station that does not leaves the clock free): a closed loop "
+                        "flies the same on a loaded machine, --speedup is then the fastest it runs")
     p.add_argument("--scenario", type=_path, help="take the vehicle (speed band, [flight] params) and the home "
                    "(the launch site) from a scenario TOML or result.json")
     p.add_argument("--home", metavar="LAT,LON,ALT", help="home: latitude, longitude [deg], altitude AMSL [m] "

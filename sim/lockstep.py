@@ -1,0 +1,76 @@
+"""A lock-step clock for ``uavplan sim-vehicle``: simulated time may not run ahead of the ground station.
+
+Free running, the simulator advances ``speedup`` simulated seconds per wall second whatever the ground
+station does; on a loaded machine a ground station that falls 10 ms behind sees its commands land
+``10 ms x speedup`` late in simulated time, and a test of a closed loop (``uavplan fly --on-time``) depends
+on the machine's load.  Locked, the vehicle asks the ground station for the time with MAVLink TIMESYNC
+(``tc1 = 0``, ``ts1`` = simulated time [ns]) every ``window_s / 2`` of simulated time, and a ground station
+that answers (``tc1`` its own clock, ``ts1`` echoed: MAVSDK and ``mission_io.link.MavLink`` do) has
+thereby said "I have read everything you sent up to ``ts1``".  Simulated time then never passes the newest
+echoed ``ts1`` + ``window_s``: the ground station sees the aircraft at most ``window_s`` (and one telemetry
+interval) late, whatever the machine's load and the speedup — ``speedup`` becomes an upper bound.
+
+Before the first answer, and after ``patience_wall_s`` of wall time without one (the ground station quit,
+or never answers: ``uavplan upload``, QGroundControl), the clock runs free as before.
+
+Pure: the vehicle gives it the times; nothing here reads a clock or touches a socket.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+__all__ = ["LockStep"]
+
+NS_PER_S = 1_000_000_000
+UNLOCKED_REQUEST_WALL_S = 0.05
+
+
+@dataclass
+class LockStep:
+    """The cap on simulated time from the ground station's TIMESYNC answers."""
+
+    window_s: float = 0.2               # simulated seconds the vehicle may run ahead of the last answer
+    patience_wall_s: float = 3.0        # wall seconds without an answer before the clock runs free again
+    echoed_sim_s: float | None = None   # the newest request the ground station answered [simulated s]
+    echoed_wall_s: float = 0.0          # when that answer arrived [wall s]
+    next_request_sim_s: float = 0.0
+    next_request_wall_s: float = 0.0
+    _sent_ns: set[int] = field(default_factory=set)
+
+    def request(self, sim_t_s: float, wall_s: float) -> int | None:
+        """The ``ts1`` [ns] of a TIMESYNC request to send now, or None when none is due: every ``window_s / 2``
+        of simulated time, and while unlocked at most every ``UNLOCKED_REQUEST_WALL_S`` of wall time (no flood
+        of requests nobody answers at a high speedup)."""
+        if sim_t_s < self.next_request_sim_s:
+            return None
+        if not self.locked(wall_s) and wall_s < self.next_request_wall_s:
+            return None
+        self.next_request_sim_s = sim_t_s + self.window_s / 2.0
+        self.next_request_wall_s = wall_s + UNLOCKED_REQUEST_WALL_S
+        ts1_ns = int(round(sim_t_s * NS_PER_S))
+        self._sent_ns.add(ts1_ns)
+        if len(self._sent_ns) > 64:                # unanswered requests are forgotten, oldest first
+            self._sent_ns.discard(min(self._sent_ns))
+        return ts1_ns
+
+    def answered(self, tc1_ns: int, ts1_ns: int, wall_s: float) -> bool:
+        """A TIMESYNC arrived: True if it answers one of this clock's requests (and moves the cap on)."""
+        if tc1_ns == 0 or ts1_ns not in self._sent_ns:
+            return False              # a request from the other side, or an answer to someone else
+        self._sent_ns = {t for t in self._sent_ns if t > ts1_ns}
+        sim_s = ts1_ns / NS_PER_S
+        if self.echoed_sim_s is None or sim_s > self.echoed_sim_s:
+            self.echoed_sim_s = sim_s
+        self.echoed_wall_s = wall_s
+        return True
+
+    def locked(self, wall_s: float) -> bool:
+        """Whether a ground station is holding the clock now."""
+        return self.echoed_sim_s is not None and wall_s - self.echoed_wall_s <= self.patience_wall_s
+
+    def limit(self, target_sim_s: float, wall_s: float) -> float:
+        """The simulated time the vehicle may advance to now, given the free-running ``target_sim_s``."""
+        if not self.locked(wall_s):
+            return target_sim_s
+        return min(target_sim_s, self.echoed_sim_s + self.window_s)

@@ -1,0 +1,107 @@
+"""The lock-step clock's arithmetic, without sockets: what it lets the vehicle do for each answer."""
+
+from sim.lockstep import NS_PER_S, UNLOCKED_REQUEST_WALL_S, LockStep
+
+
+def test_free_until_a_ground_station_answers_then_held_within_the_window():
+    clock = LockStep(window_s=0.2, patience_wall_s=3.0)
+    assert clock.limit(1234.5, wall_s=0.0) == 1234.5           # nobody answers yet: free running
+    ts1 = clock.request(10.0, wall_s=1.0)
+    assert ts1 == 10 * NS_PER_S
+    assert clock.answered(tc1_ns=777, ts1_ns=ts1, wall_s=1.001)
+    assert clock.locked(1.001)
+    assert clock.limit(50.0, wall_s=1.002) == 10.0 + 0.2       # no further than the answer + the window
+    assert clock.limit(10.1, wall_s=1.002) == 10.1             # the free clock's target when it is behind
+
+
+def test_requests_every_half_window_of_simulated_time_when_locked():
+    clock = LockStep(window_s=0.2)
+    first = clock.request(0.0, wall_s=0.0)
+    clock.answered(1, first, wall_s=0.0)
+    sent = [t for t in (0.05, 0.099, 0.1, 0.15, 0.2, 0.31) if clock.request(t, wall_s=0.0) is not None]
+    assert sent == [0.1, 0.2, 0.31]
+
+
+def test_unlocked_requests_are_paced_by_the_wall_clock():
+    clock = LockStep(window_s=0.2)
+    sent = [k for k in range(100) if clock.request(k * 1.0, wall_s=k * 0.001) is not None]   # 1000 s a wall second
+    assert len(sent) == 1 + int(0.099 / UNLOCKED_REQUEST_WALL_S)
+
+
+def test_only_answers_to_its_own_requests_count():
+    clock = LockStep()
+    ts1 = clock.request(5.0, wall_s=0.0)
+    assert not clock.answered(tc1_ns=0, ts1_ns=ts1, wall_s=0.0)          # a request, not an answer
+    assert not clock.answered(tc1_ns=9, ts1_ns=ts1 + 1, wall_s=0.0)      # an answer to another's request
+    assert not clock.locked(0.0)
+    assert clock.answered(tc1_ns=9, ts1_ns=ts1, wall_s=0.0)
+    assert not clock.answered(tc1_ns=9, ts1_ns=ts1, wall_s=0.0)          # the same answer twice moves nothing
+
+
+def test_an_older_answer_never_moves_the_cap_back():
+    clock = LockStep(window_s=0.2)
+    a = clock.request(1.0, wall_s=0.0)
+    clock.answered(1, a, wall_s=0.0)
+    b, c = clock.request(1.1, wall_s=0.0), clock.request(1.25, wall_s=0.0)
+    assert clock.answered(1, c, wall_s=0.1)
+    assert not clock.answered(1, b, wall_s=0.2)        # older than the newest answer: forgotten with it
+    assert clock.limit(99.0, wall_s=0.2) == 1.25 + 0.2
+
+
+def test_a_silent_ground_station_frees_the_clock_after_the_patience():
+    clock = LockStep(window_s=0.2, patience_wall_s=3.0)
+    ts1 = clock.request(7.0, wall_s=0.0)
+    clock.answered(1, ts1, wall_s=10.0)
+    assert clock.limit(100.0, wall_s=12.9) == 7.2
+    assert clock.limit(100.0, wall_s=13.1) == 100.0           # the ground station went away: free again
+
+
+def _lag_behind_a_slow_ground_station(lockstep: bool, wall_s: float = 3.0) -> tuple[float, int]:
+    """A ground station that takes 20 ms over each message (a loaded machine) reads a sim-vehicle at x1000:
+    the largest lead [simulated s] of the vehicle's clock over the newest time_boot_ms it has read, and how
+    many messages it read."""
+    import threading
+    import time
+
+    from mission_io.link import MavLink
+    from sim.vehicle import SimVehicle
+    from uavplan.model.vehicle import AutopilotParams
+
+    from ..conftest import free_udp_port
+
+    port = free_udp_port()
+    vehicle = SimVehicle(f"udpout:127.0.0.1:{port}", AutopilotParams(), speedup=1000.0, lockstep=lockstep,
+                         telemetry_hz=5.0)
+    thread = threading.Thread(target=vehicle.run, daemon=True)
+    link = MavLink(f"udpin:127.0.0.1:{port}")
+    thread.start()
+    lead, seen, read = 0.0, None, 0
+    try:
+        end = time.monotonic() + wall_s
+        while time.monotonic() < end:
+            msg = link.recv(None, 0.5)
+            if msg is None:
+                continue
+            read += 1
+            t_boot = getattr(msg, "time_boot_ms", None)
+            if t_boot is not None:
+                seen = max(seen or 0.0, t_boot / 1000.0)
+            time.sleep(0.02)                                  # the ground station's own work
+            if seen is not None:
+                lead = max(lead, vehicle.sim_t_s - seen)
+    finally:
+        vehicle.stop()
+        thread.join(5.0)
+        link.close()
+    return lead, read
+
+
+def test_a_slow_ground_station_holds_the_vehicle_clock_over_real_udp():
+    """Locked, the vehicle never leads what the ground station has read by more than the window plus one
+    telemetry interval (0.2 s + 0.2 s at 5 Hz); free running at x1000 it leads by tens of seconds — the
+    difference a loaded machine made to the on-time tests."""
+    locked, read_locked = _lag_behind_a_slow_ground_station(True)
+    free, _ = _lag_behind_a_slow_ground_station(False)
+    assert read_locked > 50
+    assert locked < 0.2 + 0.2 + 0.05, locked
+    assert free > 10.0, free
