@@ -323,10 +323,12 @@ class FlightMonitor:
         ts, ps = self._timed_t_s, self._timed_pos_m
         return np.array([np.interp(t_mission_s, ts, ps[:, k]) for k in range(3)])
 
-    def rate_now(self, t_mission_s: float, pos_m: np.ndarray) -> tuple[float, float, float]:
-        """(rate [bit/s/Hz], SNR [dB], interference [dBm]) with the UAV at ``pos_m`` now."""
-        c = self.comms_at(self.model, [t_mission_s], pos_m[None, :], self.sched_t, self.sched_p)
-        return float(c.rate_bps_hz[0]), float(c.snr_db[0]), float(c.interference_dbm[0])
+    def rates_now(self, t_mission_s: float, *pos_m: np.ndarray) -> list[tuple[float, float, float]]:
+        """(rate [bit/s/Hz], SNR [dB], interference [dBm]) with the UAV at each of ``pos_m`` now (one evaluation
+        of the links for all)."""
+        c = self.comms_at(self.model, [t_mission_s] * len(pos_m), np.array(pos_m, dtype=float).reshape(-1, 3),
+                          self.sched_t, self.sched_p)
+        return [(float(c.rate_bps_hz[k]), float(c.snr_db[k]), float(c.interference_dbm[k])) for k in range(len(pos_m))]
 
     # -- events --------------------------------------------------------------------------
     def _on_reached(self, seq: int) -> None:
@@ -352,8 +354,7 @@ class FlightMonitor:
         entry = {"seq": seq, "index": slot, "planned_t_s": self.planned[seq], "arrival_t_s": round(t_m, 3),
                  "error_s": round(err, 3)}
         if self.sched_t is not None and 0.0 <= t_m < self.model.slots * self.model.slot_s:
-            r_now, _, _ = self.rate_now(t_m, self.v.pos_m)
-            r_plan, _, _ = self.rate_now(t_m, self.planned_position_m(t_m))
+            (r_now, _, _), (r_plan, _, _) = self.rates_now(t_m, self.v.pos_m, self.planned_position_m(t_m))
             entry.update(rate_now_bps_hz=round(r_now, 4), rate_planned_bps_hz=round(r_plan, 4))
             line += f"; rate now {r_now:.2f} vs planned {r_plan:.2f} bit/s/Hz"
         if self.commands:
@@ -376,8 +377,7 @@ class FlightMonitor:
         t_m = self.mission_time_s(t)
         row["t_s"] = None if t_m is None else round(t_m, 3)
         if t_m is not None and self.sched_t is not None and self.timed and 0.0 <= t_m <= self.model.slots * self.model.slot_s:
-            r, snr, interf = self.rate_now(t_m, v.pos_m)
-            r_plan, _, _ = self.rate_now(t_m, self.planned_position_m(t_m))
+            (r, snr, interf), (r_plan, _, _) = self.rates_now(t_m, v.pos_m, self.planned_position_m(t_m))
             row.update(rate_bps_hz=round(r, 4), rate_planned_bps_hz=round(r_plan, 4), snr_db=round(snr, 3),
                        interference_dbm=round(interf, 3))
         self._estimate_wind()
@@ -432,21 +432,21 @@ class FlightMonitor:
         legs += [self.nav[k + 1][1][:2] - self.nav[k][1][:2] for k in range(k0, k1)]
         return [leg for leg in legs if float(np.linalg.norm(leg)) > 1e-3]
 
-    def _time_at_eas(self, eas: float, legs: list[np.ndarray], ratio: float, wind: np.ndarray) -> float:
-        """Seconds to fly ``legs`` at ``eas`` in ``wind`` (east, north) (each leg its own head/crosswind)."""
-        tas = eas * ratio
-        total = 0.0
-        for leg in legs:
-            length = float(np.linalg.norm(leg))
-            u = leg / length
-            w_a = float(np.dot(wind, u))
-            w_c = float(u[0] * wind[1] - u[1] * wind[0])
-            total += length / max(ground_speed_m_s(tas, w_a, w_c), 0.1)
-        return total
-
     def _eas_for(self, legs: list[np.ndarray], tau_s: float, ratio: float, wind: np.ndarray) -> float:
-        """The EAS that flies ``legs`` in ``tau_s`` in ``wind`` (bisection over 1-150 m/s; the time falls with EAS)."""
-        return eas_for_time_m_s(lambda eas: self._time_at_eas(eas, legs, ratio, wind), tau_s, 1.0, 150.0)
+        """The EAS that flies ``legs`` in ``tau_s`` in ``wind`` (bisection over 1-150 m/s; the time falls with EAS),
+        each leg with its own head/crosswind."""
+        we, wn = float(wind[0]), float(wind[1])
+        parts = []
+        for leg in legs:
+            length = math.hypot(float(leg[0]), float(leg[1]))
+            ue, un = float(leg[0]) / length, float(leg[1]) / length
+            parts.append((length, we * ue + wn * un, ue * wn - un * we))
+
+        def time_at_eas(eas: float) -> float:
+            tas = eas * ratio
+            return sum(length / max(ground_speed_m_s(tas, w_a, w_c), 0.1) for length, w_a, w_c in parts)
+
+        return eas_for_time_m_s(time_at_eas, tau_s, 1.0, 150.0)
 
     def _control(self, t: float) -> None:
         """Required time of arrival: the mission's own leg speed, corrected by the difference between
