@@ -307,6 +307,8 @@ def download_mission(link: MavLink, target: Target, *, settings: TransferSetting
     If the vehicle stops answering mid-download (it abandoned the transfer), the download is
     opened again with MISSION_REQUEST_LIST and starts over from item 0 (vehicles such as
     MAVSDK's server expect the requests of a transfer in order), up to ``settings.restarts`` times.
+    A MISSION_ACK of ERROR, INVALID_SEQUENCE or OPERATION_CANCELLED is no verdict: ArduPilot sends ERROR for
+    an item that arrives when no transfer is open — a late duplicate of the upload just read back.
 
     A lost request or answer is resent after a few round trips, not after the upload's timeout:
     vehicles answer a request in milliseconds (ArduPilot, MAVSDK's server), so the resend interval
@@ -317,6 +319,7 @@ def download_mission(link: MavLink, target: Target, *, settings: TransferSetting
     """
     count = _request_count(link, target, settings)
     items: list[MissionItem] = []
+    stray_acks: list[str] = []
     restarts = 0
     rtt_s = settings.timeout_s / 4.0          # until an answer is seen: the upload's own timeout
     while len(items) < count:
@@ -336,16 +339,21 @@ def download_mission(link: MavLink, target: Target, *, settings: TransferSetting
                         items.clear()
                         break
                     else:
+                        said = f"; the vehicle said MAV_MISSION_{stray_acks[-1]}" if stray_acks else ""
                         raise UploadError(f"{link.url}: no answer for item {seq} of {count} "
                                           f"({settings.retries} resends, {settings.timeout_s:g} s each, "
-                                          f"{restarts} restarts)")
+                                          f"{restarts} restarts{said})")
                 link.send(req)
                 sent_at = time.monotonic()
                 continue
             if not _from_us(link, msg, target):
                 continue
             if msg.get_type() == "MISSION_ACK":
-                if msg.type != 0:
+                if msg.type in (ERROR, INVALID_SEQUENCE, OPERATION_CANCELLED):
+                    # ArduPilot's answer to a late duplicate of an item of an upload that has ended (an
+                    # item when no transfer is open: ERROR), not about this download: no verdict
+                    stray_acks.append(MISSION_RESULTS[msg.type][0])
+                elif msg.type != 0:
                     raise _result_error(msg.type, link.url)
                 continue
             if msg.seq == seq:
