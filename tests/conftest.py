@@ -7,10 +7,33 @@ import json
 import os
 import shutil
 import socket
+import sys
 import tempfile
 from pathlib import Path
 
 import pytest
+
+
+def _installed_packages() -> None:
+    """Test the package as it is installed — compiled by a regular ``pip install``, as users run it — not the
+    source tree beside the tests: ``python -m pytest`` puts the working directory first on ``sys.path``, and
+    ``python -m uavplan`` in a test's subprocess would too.  An editable install maps to this same source."""
+    root = Path(__file__).resolve().parents[1]
+    inside = [p for p in sys.path if Path(p or ".").resolve() == root]
+    for p in inside:
+        sys.path.remove(p)
+    try:
+        import mission_io  # noqa: F401
+        import sim  # noqa: F401
+        import uavplan  # noqa: F401
+    except ImportError:           # not installed at all: the source tree it is
+        pass
+    finally:
+        sys.path[:0] = inside     # the tests package itself still imports from here
+    os.environ["PYTHONSAFEPATH"] = "1"     # the same for `python -m uavplan` in a subprocess
+
+
+_installed_packages()
 
 FIXTURES = Path(__file__).parent / "fixtures"
 

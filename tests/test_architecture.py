@@ -15,6 +15,8 @@ import ast
 import tomllib
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("uavplan", "mission_io", "sim")
 LAYERS = (
@@ -80,6 +82,7 @@ def _imports(module: str):
                 yield target, node.lineno, inside
 
 
+@pytest.mark.slow
 def test_every_import_runs_down_the_layers():
     upward = [f"{MODULES[m].relative_to(ROOT)}:{line} ({LAYERS[_layer(m)][0]}) imports {t} ({LAYERS[_layer(t)][0]})"
               for m in MODULES for t, line, _ in _imports(m) if _layer(t) > _layer(m)]

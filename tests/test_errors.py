@@ -344,6 +344,7 @@ def test_solver_failure_is_one_line_exit_3(tmp_path, monkeypatch, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
 
 
+@pytest.mark.slow
 def test_a_check_that_cannot_run_keeps_the_plan_and_its_mission(tmp_path, monkeypatch, capsys):
     """E502: the solve and the export succeeded, the check could not run: exit 5, result.json and
     the mission files kept, no check output."""

@@ -56,6 +56,7 @@ def _one_line(exc: Exception) -> str:
     return text
 
 
+@pytest.mark.slow
 @FAST
 @given(key=st.sampled_from(KEYS), value=HOSTILE)
 def test_scenario_values_are_validated_or_refused_naming_the_key(key, value):
@@ -282,6 +283,7 @@ NUMBER_TEXT = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr)
                         st.text(max_size=6))
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None)
 @given(option=st.sampled_from(sorted(OPTIONS)), text=NUMBER_TEXT, data=st.data())
 def test_numeric_options_accept_only_their_documented_range(option, text, data):
@@ -308,6 +310,7 @@ def _run(*args, cwd):
                           cwd=cwd, timeout=120)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("argv, needle", [
     (["plan", "--takeoff-alt", "1e6"], "--takeoff-alt"),
     (["plan", "--timing-tolerance", "-1"], "--timing-tolerance"),
@@ -342,6 +345,7 @@ def _tiny_mission():
                    home=home, flavour="ardupilot")
 
 
+@pytest.mark.slow
 def test_sweep_out_that_is_a_file_and_an_unreachable_scheduler(tmp_path):
     (tmp_path / "s.toml").write_text('[sweep]\n[sweep.grid]\n"uav.max_tx_power_dbm" = [30.0]\n')
     (tmp_path / "afile").write_text("mine")
@@ -356,6 +360,7 @@ def test_sweep_out_that_is_a_file_and_an_unreachable_scheduler(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "s.toml"]
 
 
+@pytest.mark.slow
 def test_a_huge_random_sweep_is_refused_before_it_expands(tmp_path):
     (tmp_path / "s.toml").write_text("[sweep]\n[sweep.random]\ncount = 100000\n[sweep.grid]\n"
                                      '"uav.max_tx_power_dbm" = [22.0, 26.0]\n')

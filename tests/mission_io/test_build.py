@@ -145,6 +145,7 @@ def test_speed_lead_in_the_export(default_result):
     assert sp[1:] != sl[1:] and all(10.0 <= s <= 60.0 for s in sl)
 
 
+@pytest.mark.slow
 def test_timed_leg_commands_stay_inside_the_scenario_speed_band(tmp_path):
     """A slow ship with short slots (the small-UAV example: 21 slots of 15 s, protected users 1.2 km
     away): the exporter used to command a leg below the plan's speed floor to win back the second a

@@ -80,6 +80,7 @@ def _home_ground_speed_m_s(exp, track):
     return dist_m / (track.t_s[-1] - t_out)
 
 
+@pytest.mark.slow
 def test_rtl_flies_home_at_cruise_not_at_the_last_legs_speed(flyable_result):
     """NAV_RETURN_TO_LAUNCH is a change to RTL mode, which forgets the mission's DO_CHANGE_SPEED
     (``Mode::enter``: ``new_airspeed_cm = -1``) and flies AIRSPEED_CRUISE: into a 17 m/s headwind at
@@ -97,6 +98,7 @@ def test_rtl_flies_home_at_cruise_not_at_the_last_legs_speed(flyable_result):
     assert _home_ground_speed_m_s(exp, track) >= plan.params.AIRSPEED_CRUISE - 17.0
 
 
+@pytest.mark.slow
 def test_a_landing_sequence_is_flown_home_at_a_commanded_speed(flyable_result):
     """A landing sequence stays in AUTO, where the last leg's DO_CHANGE_SPEED would stay in force: the exporter
     commands the return, fast enough to make half the transit's speed over the ground into the headwind."""
@@ -113,6 +115,7 @@ def test_a_landing_sequence_is_flown_home_at_a_commanded_speed(flyable_result):
     assert track.ended == "landed"
 
 
+@pytest.mark.slow
 def test_the_flight_home_that_cannot_make_headway_is_refused(flyable_result):
     """RTL flies AIRSPEED_CRUISE (35 m/s): a 30 m/s wind from where home lies leaves it less than a quarter of
     that over the ground, refused, naming the wind and the fix; a landing sequence may fly faster, up to

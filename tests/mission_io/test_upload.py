@@ -71,6 +71,7 @@ def test_upload_to_mavsdk_server_udpout(default_result, mavsdk_vehicle):
     _mavsdk_items_equal(received, mission.wire_items())
 
 
+@pytest.mark.slow
 def test_upload_80_items_through_20_percent_loss_each_way(mavsdk_vehicle):
     relay = LossyRelay(mavsdk_vehicle.port, drop=0.2, duplicate=0.1, reorder=0.1, seed=7)
     relay.start()
@@ -94,6 +95,7 @@ def test_upload_80_items_through_20_percent_loss_each_way(mavsdk_vehicle):
         relay.stop()
 
 
+@pytest.mark.slow
 def test_total_loss_fails_within_the_configured_timeout(mavsdk_vehicle):
     relay = LossyRelay(mavsdk_vehicle.port, seed=1)
     relay.start()
@@ -143,6 +145,7 @@ def test_ardupilot_udpin_mission_request_and_renumbered_frames(default_result, a
     assert {row[2] for row in vehicle.mission[1:] if row[1] == 178} == {0}  # DO item: frame 2 read back as 0
 
 
+@pytest.mark.slow
 def test_ardupilot_through_loss(ardupilot):
     port, make = ardupilot
     relay = LossyRelay(port, drop=0.2, duplicate=0.1, reorder=0.1, seed=11)
@@ -226,6 +229,7 @@ def _cli(*args):
     return subprocess.run([sys.executable, "-m", "uavplan", *map(str, args)], capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.slow
 def test_cli_upload_json_and_exit_codes(default_result, tmp_path, mavsdk_vehicle):
     path, doc, plan = default_result
     mission_file = tmp_path / "m.plan"
@@ -263,6 +267,7 @@ def test_cli_upload_json_and_exit_codes(default_result, tmp_path, mavsdk_vehicle
         assert "secret" not in text and key.hex() not in text and repr(key) not in text
 
 
+@pytest.mark.slow
 def test_serial_link_uploads_through_a_pseudo_terminal(default_result, tmp_path):
     """A serial device (a pty whose other end is the ArduPilot double's UDP link) via the CLI, with
     pyserial underneath pymavlink; --json keeps stdout to one JSON object."""
@@ -306,6 +311,7 @@ def test_bad_link_urls_are_refused_before_anything_opens(tmp_path, url, needle):
     assert time.monotonic() - t0 < 10
 
 
+@pytest.mark.slow
 def test_tcp_refused_is_one_line_and_json_stays_clean(tmp_path):
     mission_file = tmp_path / "m.waypoints"
     mission_file.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t35.0\t-75.0\t0\t1\n")
@@ -353,6 +359,39 @@ def test_target_system_selection(ardupilot):
             vehicle.stop()
 
 
+def test_a_late_duplicate_item_s_error_ack_does_not_fail_the_read_back(ardupilot):
+    """A duplicate of an uploaded item that reaches ArduPilot after the upload ended is answered with
+    MAV_MISSION_ERROR (no transfer open) — in the middle of the read-back that follows.  It is about
+    the upload, not the download: the read-back goes on and matches (a loaded machine found this)."""
+    port, make = ardupilot
+    items = _long_mission(15)
+    with MavLink(f"udpin:127.0.0.1:{port}") as link:
+        make()
+        target = link.wait_autopilot(timeout_s=10.0)
+        upload_mission(link, target, items, settings=FAST)
+        late = items[5]
+        sent, acks = [], []
+        post = link.conn.post_message
+
+        def seen(msg):                       # every message the download reads, as it reads it
+            if msg.get_type() == "MISSION_ACK":
+                acks.append(msg.type)
+            post(msg)
+
+        link.conn.post_message = seen
+
+        def duplicate_once(_n):
+            if not sent:                     # after the first item read back: the upload's stray item lands
+                sent.append(1)
+                link.send(link.mav.mission_item_int_encode(
+                    target.system, target.component, 5, late.frame, late.command, 0, 1, late.param1, late.param2,
+                    late.param3, late.param4, 0, 0, float(late.altitude_m or 0.0), 0))
+
+        back = download_mission(link, target, settings=FAST, progress=duplicate_once)
+    assert sent and acks == [1], acks                  # MAV_MISSION_ERROR, read in the middle of the download
+    assert compare_missions(items, back, skip_first=True) == []
+
+
 def test_download_from_ardupilot_into_a_plan_file(ardupilot, tmp_path):
     from mission_io.qgc_plan import read_qgc_plan, write_qgc_plan
     from mission_io.vehicle_io import download_to_mission
@@ -391,6 +430,7 @@ def _upload_through_relay_to_ardupilot(items, *, seed, drop=0.2, drop_if=None, s
         relay.stop()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_ardupilot_semantics_survive_20_percent_loss_each_way(seed):
     """ArduPilot answers a resent or duplicated item with INVALID_SEQUENCE and keeps the transfer open,
@@ -412,6 +452,7 @@ def test_a_lost_final_ack_is_confirmed_by_read_back():
     assert 1 in vehicle.acks_sent
 
 
+@pytest.mark.slow
 def test_a_lost_final_ack_from_mavsdk_is_confirmed_by_read_back(mavsdk_vehicle):
     relay = LossyRelay(mavsdk_vehicle.port, seed=1, drop_if=first_accepted_ack_dropper("down"))
     relay.start()
@@ -426,6 +467,7 @@ def test_a_lost_final_ack_from_mavsdk_is_confirmed_by_read_back(mavsdk_vehicle):
         relay.stop()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2])
 def test_mavsdk_server_survives_10_percent_loss_each_way(mavsdk_vehicle, seed):
     from uavplan.arduplane.mission import Mission

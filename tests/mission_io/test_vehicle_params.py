@@ -142,6 +142,7 @@ def _refusal(link, target, planned) -> str:
     return str(exc.value)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", SEEDS)
 def test_a_plan_for_other_parameters_is_refused_through_20_percent_loss(seed):
     """Every seed refuses (the finding: one in three went through), naming each difference; --force goes on
@@ -182,6 +183,7 @@ def test_a_first_request_unanswered_twice_is_asked_again():
     assert "AIRSPEED_MAX: the plan was made for 30, the vehicle has 25" in text
 
 
+@pytest.mark.slow
 def test_a_parameter_lost_beyond_the_patience_is_refused_naming_it():
     """Every answer naming TECS_SINK_MAX lost (by name, in the list, by index): unread, so refused; --force
     goes on with a warning that names it."""
@@ -196,6 +198,7 @@ def test_a_parameter_lost_beyond_the_patience_is_refused_naming_it():
     assert any(line.startswith("warning (--force): TECS_SINK_MAX not checked: no answer") for line in said), said
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", (1, 2))
 def test_a_parameter_the_vehicle_does_not_have_is_refused_naming_it(seed):
     """Unanswered by name is ambiguous (ArduPilot does not answer a name it lacks); the complete list, read
@@ -249,6 +252,7 @@ def test_a_vehicle_silent_to_parameter_requests_is_noted_after_the_whole_patienc
     assert patience_s <= wall_s < patience_s + 1.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", (1, 2))
 def test_a_plan_for_sitls_pitot_on_a_real_pitot_is_refused(seed):
     """The vehicle has no SIM_ARSPD_RATIO (known from its complete list): a real pitot, not the SITL one the
@@ -291,6 +295,7 @@ def test_a_plan_for_a_real_pitot_on_a_real_vehicle_passes_without_the_whole_list
     assert fit["airspeed_sensor"] is None
 
 
+@pytest.mark.slow
 def test_sim_vehicle_serves_ardupilot_names_only():
     """No PERF_* name (no vehicle has one); SIM_ARSPD_RATIO exactly when it simulates SITL's pitot; a name it
     does not have gets no answer; PARAM_SET of SIM_ARSPD_RATIO sets the model's PERF_ARSPD_RATIO."""

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -50,6 +51,7 @@ def _mission(takeoff_alt, items) -> Mission:
     return Mission(items=tuple(out), home=home_item(*HOME, 0.0), flavour="ardupilot")
 
 
+@pytest.mark.slow
 @settings(max_examples=int(__import__("os").environ.get("UAVPLAN_FUZZ_EXAMPLES", "20")), deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                                                                                HealthCheck.function_scoped_fixture])
 @given(takeoff_alt=st.one_of(st.none(), st.floats(-100.0, 20000.0)), items=st.lists(ITEM, min_size=0, max_size=5),

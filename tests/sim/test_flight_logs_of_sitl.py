@@ -55,6 +55,7 @@ def _errors(doc):
     return {w["seq"]: w["error_s"] for w in doc["waypoints"] if w["planned_t_s"] is not None}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("log", ["flight.tlog", "flight.bin"])
 def test_a_sitl_log_passes_its_check(weave_checks, log):
     rc, doc = weave_checks[log]
@@ -65,6 +66,7 @@ def test_a_sitl_log_passes_its_check(weave_checks, log):
     assert doc["min_rate_flown_bps_hz"] >= doc["min_rate_planned_bps_hz"] - 0.05
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("log", ["flight.tlog", "flight.bin"])
 def test_a_plan_without_the_headroom_fails_on_the_airspeed_alone(checks, log):
     """mid/'s legs were planned at its 16 m/s floor; SITL's plane lost up to 0.8 m/s in the turns (and a

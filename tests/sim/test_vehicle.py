@@ -32,10 +32,12 @@ from ..conftest import FIXTURES, free_udp_port
 
 SMALL = FIXTURES / "sitl" / "small_uav"
 SPEEDUP = 40.0
-ON_TIME_SPEEDUP = 20.0
-"""The on-time controller's tests run slower: the vehicle and the ground station share this process (and its GIL),
-and every millisecond one waits for the other is SPEEDUP milliseconds of simulated time — at 40x a loaded 2-core
-machine missed the 2 s bar one run in three (before and after the compiled flight model), at 20x it holds."""
+ON_TIME_SPEEDUP = 1000.0
+"""The closed-loop flights run in lock-step (``SimVehicle(lockstep=True)``: the vehicle's clock never more than 0.2 s
+of simulated time past the ground station's last TIMESYNC answer), so the speedup is only the upper bound and the
+result does not depend on the machine's load.  Free running, every millisecond the ground station (in this process,
+sharing its GIL) fell behind was SPEEDUP milliseconds of simulated time: at 40x a loaded 2-core machine missed the
+2 s bar one run in three, and 20x took 38 s a flight."""
 
 
 def _home(sc):
@@ -46,11 +48,11 @@ def _home(sc):
 class Served:
     """A SimVehicle running in a thread, sending to a ground station on a free UDP port."""
 
-    def __init__(self, scenario, *, speedup=SPEEDUP, wind=(0.0, 0.0)):
+    def __init__(self, scenario, *, speedup=SPEEDUP, wind=(0.0, 0.0), lockstep=False):
         self.port = free_udp_port()
         frame, home = _home(scenario)
         self.vehicle = SimVehicle(f"udpout:127.0.0.1:{self.port}", params_for(scenario), home=home, speedup=speedup,
-                                  wind_en_m_s=wind)
+                                  wind_en_m_s=wind, lockstep=lockstep)
         self.thread = threading.Thread(target=self.vehicle.run, daemon=True)
         self.thread.start()
 
@@ -105,6 +107,7 @@ def test_live_rtl_loiters_at_home_on_the_commanded_circle(small):
     assert math.hypot(c[0] - f.home[1], c[1] - f.home[0]) < 1e-6
 
 
+@pytest.mark.slow
 def test_uavplan_upload_to_sim_vehicle_and_its_track_matches_the_check(small, tmp_path, capsys):
     """Upload with the CLI (verified by read-back), arm in AUTO over MAVLink, and compare the
     reported GLOBAL_POSITION_INT track with the check's flight of the same mission."""
@@ -155,6 +158,7 @@ def test_uavplan_upload_to_sim_vehicle_and_its_track_matches_the_check(small, tm
     assert reached[:3] == [2, 4, 6] and all(kinds[s] == 178 for s in reached[:3]), reached
 
 
+@pytest.mark.slow
 def test_mavsdk_client_uploads_arms_starts_and_follows(small):
     """MAVSDK's Python API as the ground station: MissionRaw upload, Action arm, MissionRaw
     start (AUTO), mission progress and Telemetry position from the simulated vehicle."""
@@ -208,11 +212,12 @@ def _fly(plan_dir, example, served, out, *extra):
     return json.loads((out / "fly.json").read_text())
 
 
+@pytest.mark.slow
 def test_on_time_recovers_a_20_s_late_launch(small_plan, tmp_path):
     """Bar: launched 20 s late, every timed waypoint from the 4th on within 2 s of plan."""
     example, plan_dir = small_plan
     sc = load_scenario(example)
-    served = Served(sc, speedup=ON_TIME_SPEEDUP)
+    served = Served(sc, speedup=ON_TIME_SPEEDUP, lockstep=True)
     try:
         doc = _fly(plan_dir, example, served, tmp_path / "late", "--on-time", "--arm-late-s", "20")
     finally:
@@ -233,14 +238,15 @@ def test_on_time_recovers_a_20_s_late_launch(small_plan, tmp_path):
     assert check["min_rate_flown_bps_hz"] >= check["min_rate_planned_bps_hz"]
 
 
+@pytest.mark.slow
 def test_on_time_in_a_head_wind_beats_the_open_loop_mission(small_plan, tmp_path):
     """A 2 m/s wind from the east (against the transit): open loop, the mission arrives late by
     more than the check's timing tolerance; with --on-time within it, and far better."""
     example, plan_dir = small_plan
     sc = load_scenario(example)
     results = {}
-    for name, extra, speedup in (("open", (), 100.0), ("on_time", ("--on-time",), ON_TIME_SPEEDUP)):
-        served = Served(sc, wind=(-2.0, 0.0), speedup=speedup)
+    for name, extra, lockstep in (("open", (), False), ("on_time", ("--on-time",), True)):
+        served = Served(sc, wind=(-2.0, 0.0), speedup=ON_TIME_SPEEDUP if lockstep else 100.0, lockstep=lockstep)
         try:
             results[name] = _fly(plan_dir, example, served, tmp_path / name, *extra)
         finally:
@@ -257,6 +263,7 @@ def test_on_time_in_a_head_wind_beats_the_open_loop_mission(small_plan, tmp_path
     assert check["min_rate_flown_bps_hz"] < check["min_rate_planned_bps_hz"] - 0.05
 
 
+@pytest.mark.slow
 def test_lost_link_and_leaving_auto_are_reported(small_plan, tmp_path):
     example, plan_dir = small_plan
     sc = load_scenario(example)
@@ -288,6 +295,7 @@ def test_lost_link_and_leaving_auto_are_reported(small_plan, tmp_path):
     assert "left AUTO (mode 11)" in text, text
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fault, needle", [("arm", "the vehicle refused to arm for 1 s (FAILED)"),
                                            ("mode", "the vehicle refused AUTO (DENIED)"),
                                            ("silent", "no COMMAND_ACK for command 176 after 3 attempts")])
@@ -312,6 +320,7 @@ def test_a_vehicle_that_refuses_is_one_line_exit_4(small_plan, tmp_path, capsys,
     assert not (tmp_path / "f").exists()
 
 
+@pytest.mark.slow
 def test_wind_message_as_arduplane_sends_it_and_plan_wind_from(small, tmp_path, capsys):
     """sim-vehicle sends WIND (168) as GCS_MAVLINK_Plane::send_wind: zero before it flies; in flight
     the direction the wind blows from in ArduPilot's -180..180 convention and the speed.  ``uavplan
@@ -395,6 +404,7 @@ def test_upload_and_fly_refuse_a_mission_planned_for_another_vehicle(small_plan,
         thread.join(5.0)
 
 
+@pytest.mark.slow
 def test_check_judges_a_telemetry_log_a_ground_station_recorded(small_plan, tmp_path, capsys):
     """A .tlog recorded by a pymavlink ground station (as MAVProxy records one) while sim-vehicle flies
     the plan: check --flown judges it on the plan's clock from the arming in the log, every timed
@@ -406,7 +416,7 @@ def test_check_judges_a_telemetry_log_a_ground_station_recorded(small_plan, tmp_
     example, plan_dir = small_plan
     sc = load_scenario(example)
     mission = read_mission_file(plan_dir / "mission.plan")
-    served = Served(sc, speedup=SPEEDUP)
+    served = Served(sc, speedup=ON_TIME_SPEEDUP, lockstep=True)     # MavLink answers the vehicle's TIMESYNC
     tlog = tmp_path / "flight.tlog"
     try:
         link = MavLink(f"udpin:127.0.0.1:{served.port}")
@@ -424,7 +434,7 @@ def test_check_judges_a_telemetry_log_a_ground_station_recorded(small_plan, tmp_
             link.mav.command_long_send(1, 1, 176, 0, 1, PLANE_MODES["AUTO"], 0, 0, 0, 0, 0)
             link.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
             last_timed = int(max(r.seq for r in read_schedule(plan_dir / "power_schedule.csv")))
-            deadline = time.monotonic() + 900.0 / SPEEDUP
+            deadline = time.monotonic() + 120.0
             while time.monotonic() < deadline:
                 msg = link.recv(["MISSION_CURRENT"], 0.5)
                 if msg is not None and msg.seq > last_timed + 1:

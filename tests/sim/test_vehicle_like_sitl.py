@@ -83,6 +83,7 @@ def vehicle():
         v.close()
 
 
+@pytest.mark.slow
 def test_unasked_telemetry_is_sitls(vehicle):
     census = json.loads((SITL / "telemetry_census.json").read_text())["idle_rates_hz"]
     v = vehicle(speedup=10.0)
@@ -96,6 +97,7 @@ def test_unasked_telemetry_is_sitls(vehicle):
     assert set(rates) <= set(census), set(rates) - set(census)        # nothing SITL did not send
 
 
+@pytest.mark.slow
 def test_message_interval_and_data_stream_requests(vehicle):
     v = vehicle(speedup=5.0)                 # 5 Hz asked: under the 40 a wall second the vehicle allows
     v.link.heartbeat(force=True)
@@ -128,6 +130,7 @@ def _said(texts: list[str]) -> list[str]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["mid"])
 def test_a_flight_says_what_sitl_said(tmp_path, vehicle, name):
     rec = json.loads((SITL / name / "recording.json").read_text())

@@ -64,6 +64,7 @@ def test_a_worker_that_dies_leaves_the_work_to_this_process():
         assert all(here for _, here in res)        # the pool broke: all of it redone in the parent
 
 
+@pytest.mark.slow
 def test_the_envelope_from_forked_probes_is_the_serial_one():
     """The position margin is the largest of the probe flights' deviations, flown side by side (in a fresh
     interpreter, where forking is allowed) or one after the other: equal to the bit (a windy scene: eight probe

@@ -39,8 +39,8 @@ FIGURES = ("fig3", "fig4", "fig5", "fig6", "fig7", "fig8")
 BASELINES = (("flyover", "fly-over", ":"), ("power_only", "power only", "-."), ("trajectory_only", "trajectory only", "--"))
 
 
-def figure_spec(name: str, *, quick: bool = False, monte_carlo_rounds: int = 0) -> SweepSpec:
-    """The sweep behind one figure."""
+def figure_spec(name: str, *, quick: bool = False, monte_carlo_rounds: int = 0, scenes: int | None = None) -> SweepSpec:
+    """The sweep behind one figure; ``scenes``: fig8's random scenes per point (default 100, ``quick`` 10)."""
     base = PRESETS["paper-model"]
     if name in ("fig3", "fig4", "fig5", "fig6"):
         points = figure_points(name)
@@ -50,7 +50,7 @@ def figure_spec(name: str, *, quick: bool = False, monte_carlo_rounds: int = 0) 
         rounds = 0
     elif name == "fig8":
         p_values = [22.0, 30.0, 38.0] if quick else [22.0, 26.0, 30.0, 34.0, 38.0]
-        scenes = 10 if quick else 100
+        scenes = scenes if scenes is not None else 10 if quick else 100
         points = [{"uav.max_tx_power_dbm": p, "channel.interference_limit_dbm": i0, "uav.energy_budget_j": e0,
                    "satellite_users.pattern": "random", "solver.seed": k}
                   for p in p_values for i0 in (-55.0, -40.0) for e0 in (500.0, 4000.0) for k in range(scenes)]
@@ -200,9 +200,9 @@ def _fig8(rows: list[dict], out: Path) -> dict[str, Any]:
 
 
 def reproduce(out_dir: str | Path, *, figures=FIGURES, quick: bool = False, monte_carlo_rounds: int = 0,
-              workers: int | None = None, scheduler=None, progress: Callable[[str, int, int], None] | None = None
-              ) -> dict[str, Any]:
-    """Regenerate the figures into ``out_dir``; returns a summary per figure."""
+              workers: int | None = None, scheduler=None, progress: Callable[[str, int, int], None] | None = None,
+              scenes: int | None = None) -> dict[str, Any]:
+    """Regenerate the figures into ``out_dir``; returns a summary per figure (``scenes``: see :func:`figure_spec`)."""
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a directory; give a directory (re-running reuses it)")
@@ -225,7 +225,7 @@ def reproduce(out_dir: str | Path, *, figures=FIGURES, quick: bool = False, mont
         if name == "fig7":
             summary[name] = _fig7(out, cache)
             continue
-        spec = figure_spec(name, quick=quick, monte_carlo_rounds=monte_carlo_rounds)
+        spec = figure_spec(name, quick=quick, monte_carlo_rounds=monte_carlo_rounds, scenes=scenes)
         state = {"done": 0, "total": 0}
 
         def on_total(n, _name=name, _state=state):

@@ -23,6 +23,7 @@ def planned(tmp_path_factory):
     return out, proc
 
 
+@pytest.mark.slow
 def test_plan_default_scenario_writes_the_contract(planned):
     out, proc = planned
     written = {"result.json", "plan.png", "mission.plan", "mission.waypoints", "track.geojson", "track.kml",
@@ -60,6 +61,7 @@ def test_plan_default_scenario_writes_the_contract(planned):
     assert check["min_rate_planned_bps_hz"] == pytest.approx(doc["min_rate_bps_hz"], abs=1e-5)
 
 
+@pytest.mark.slow
 def test_refuses_non_empty_directory_without_force(planned, tmp_path):
     out, _ = planned
     before = (out / "result.json").read_bytes()
@@ -69,6 +71,7 @@ def test_refuses_non_empty_directory_without_force(planned, tmp_path):
     assert (out / "result.json").read_bytes() == before
 
 
+@pytest.mark.slow
 def test_force_replaces_only_its_own_files(tmp_path):
     out = tmp_path / "o"
     out.mkdir()
@@ -79,6 +82,7 @@ def test_force_replaces_only_its_own_files(tmp_path):
     assert (out / "result.json").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("content, needle", [
     ("[uav\nenergy_budget_j = 1\n", "malformed TOML"),
     ("[uav]\nenergy_budget_j = \"x\"\n", "[uav] energy_budget_j"),
@@ -105,6 +109,7 @@ def test_bad_input_exits_2_with_one_line_and_no_output(tmp_path, content, needle
     assert [p.name for p in tmp_path.iterdir()] == ["bad.toml"]
 
 
+@pytest.mark.slow
 def test_plan_for_the_vehicle_s_own_parameters(tmp_path):
     """--params / --param and [flight] params reach the planner, the export and the check alike."""
     scen = tmp_path / "s.toml"
@@ -124,6 +129,7 @@ def test_plan_for_the_vehicle_s_own_parameters(tmp_path):
     assert check["verdict"] == "PASS", check["reasons"]
 
 
+@pytest.mark.slow
 def test_infeasible_scenario_exits_3_with_reason(tmp_path):
     scen = tmp_path / "s.toml"
     scen.write_text("[channel]\ninterference_limit_dbm = -150.0\n")
@@ -153,6 +159,7 @@ def test_version_lists_dependencies_and_whether_the_flight_model_is_compiled(tmp
         assert f"flight model {expected}" in proc.stdout, (origin, proc.stdout)
 
 
+@pytest.mark.slow
 def test_paper_method_from_cli(tmp_path):
     proc = run("plan", "--method", "paper", "--out", tmp_path / "p")
     assert proc.returncode == 0, proc.stderr
@@ -160,6 +167,7 @@ def test_paper_method_from_cli(tmp_path):
     assert doc["method"] == "paper" and doc["scenario"]["solver"]["method"] == "paper"
 
 
+@pytest.mark.slow
 def test_export_each_format(planned, tmp_path):
     out, _ = planned
     for fmt, name in (("plan", "m.plan"), ("wpl", "m.waypoints"), ("geojson", "t.geojson"), ("kml", "t.kml"),
@@ -171,6 +179,7 @@ def test_export_each_format(planned, tmp_path):
     assert (tmp_path / "m.plan").read_text() == (out / "mission.plan").read_text()
 
 
+@pytest.mark.slow
 def test_export_never_overwrites_and_leaves_nothing_on_failure(planned, tmp_path):
     out, _ = planned
     target = tmp_path / "m.plan"
@@ -189,6 +198,7 @@ def test_export_never_overwrites_and_leaves_nothing_on_failure(planned, tmp_path
     assert proc.returncode == 2 and "not found" in proc.stderr
 
 
+@pytest.mark.slow
 def test_check_command(planned, tmp_path):
     out, _ = planned
     proc = run("check", out / "mission.plan", "--scenario", out / "result.json", "--out", tmp_path / "c")
@@ -226,6 +236,7 @@ def _copy_run(src, dst):
     return dst
 
 
+@pytest.mark.slow
 def test_a_failed_export_keeps_the_solved_plan_and_force_clears_the_earlier_run(planned, tmp_path):
     """Exit 5: result.json (and plan.png) are written although the export failed; the earlier run's
     mission files and check.json, which would contradict the new result, are gone; the user's file stays."""
@@ -240,6 +251,7 @@ def test_a_failed_export_keeps_the_solved_plan_and_force_clears_the_earlier_run(
     assert read_result(out / "result.json").min_rate_bps_hz > 0
 
 
+@pytest.mark.slow
 def test_check_into_a_plan_directory_keeps_its_inputs(planned, tmp_path):
     out = _copy_run(planned[0], tmp_path / "o")
     proc = run("check", out / "mission.plan", "--scenario", out / "result.json", "--out", out, "--force")
@@ -249,6 +261,7 @@ def test_check_into_a_plan_directory_keeps_its_inputs(planned, tmp_path):
                                                      "notes.txt", "power_schedule.csv", "result.json", "track.csv"]
 
 
+@pytest.mark.slow
 def test_mismatched_mission_schedule_and_scenario_are_named(planned, tmp_path):
     out = planned[0]
     px4 = tmp_path / "px4.plan"
@@ -268,6 +281,7 @@ def test_mismatched_mission_schedule_and_scenario_are_named(planned, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["moved.toml", "px4.plan", "twelve.toml"]
 
 
+@pytest.mark.slow
 def test_plan_whose_check_fails_exits_3_and_keeps_its_files(tmp_path):
     """An autopilot-model plan promises to fly as planned: a wind beyond its margins makes its own
     check FAIL, which fails the plan (exit 3) while every file stays for inspection."""

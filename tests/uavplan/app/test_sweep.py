@@ -39,6 +39,7 @@ def sweep_file(tmp_path):
     return p
 
 
+@pytest.mark.slow
 def test_interrupted_sweep_recomputes_nothing(sweep_file, tmp_path):
     spec = load_sweep(sweep_file)
     assert len(spec.tasks()) == 8
@@ -60,6 +61,7 @@ def test_interrupted_sweep_recomputes_nothing(sweep_file, tmp_path):
     assert {"uav.max_tx_power_dbm", "solver.seed", "uav.altitude_min_m"} <= set(rows[0])
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_csv(sweep_file, tmp_path):
     distributed = pytest.importorskip("distributed")
     spec = load_sweep(sweep_file)
@@ -86,20 +88,33 @@ def test_bad_sweep_files(tmp_path, text, error, needle):
     assert needle in str(exc.value)
 
 
-def test_cli_sweep_and_reproduce_quick(sweep_file, tmp_path):
+@pytest.mark.slow
+def test_cli_sweep(sweep_file, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "uavplan", "sweep", sweep_file, "--out", tmp_path / "cli"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert "8 plans (8 computed, 0 reused)" in proc.stdout
+
+
+@pytest.mark.slow
+def test_cli_reproduce_quick(tmp_path):
+    """``uavplan reproduce --quick`` end to end for Figs. 3 and 7; Fig. 8 (120 points x 2 methods when quick, 100 s
+    here) through the same function with one scene per point, and its quick size from its spec."""
+    from uavplan.app.reproduce import figure_spec, reproduce
+
     out = tmp_path / "rep"
-    proc = subprocess.run([sys.executable, "-m", "uavplan", "reproduce", "--quick", "--figures", "fig3,fig7,fig8",
+    proc = subprocess.run([sys.executable, "-m", "uavplan", "reproduce", "--quick", "--figures", "fig3,fig7",
                            "--out", out], capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr
+    reproduce(out, figures=("fig8",), quick=True, scenes=1, workers=1)
     for name in ("fig3", "fig7", "fig8"):
         assert (out / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
         assert (out / f"{name}.csv").stat().st_size > 100
     rows = _rows(out / "fig8.csv")
-    assert {r["method"] for r in rows} == {"fast", "paper"} and all(int(r["scenes"]) == 10 for r in rows)
+    assert {r["method"] for r in rows} == {"fast", "paper"} and all(int(r["scenes"]) == 1 for r in rows)
+    quick = figure_spec("fig8", quick=True)
+    assert len(quick.points) == 3 * 2 * 2 * 10 and {pt["solver.seed"] for pt in quick.points} == set(range(10))
+    assert len(figure_spec("fig8").points) == 5 * 2 * 2 * 100
     fig3 = _rows(out / "fig3.csv")
     # the paper's Fig. 3 band, 9.3-9.8 bit/s/Hz, for the paper method
     paper = [float(r["min_rate_bps_hz"]) for r in fig3 if r["method"] == "paper"]

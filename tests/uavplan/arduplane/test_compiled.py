@@ -106,6 +106,7 @@ def _can_compile() -> bool:
     return shutil.which(cc) is not None and (Path(sysconfig.get_paths()["include"]) / "Python.h").is_file()
 
 
+@pytest.mark.slow
 def test_the_compiled_flight_model_flies_what_its_source_flies(tmp_path):
     installed = _fly(tmp_path, None)           # cwd without the repository: the installed package
     if not installed["compiled"]:

@@ -84,6 +84,7 @@ def test_off_keeps_nothing(tmp_path, monkeypatch):
     assert cache_dir() == tmp_path / "uavplan"
 
 
+@pytest.mark.slow
 def test_plan_then_check_in_two_processes_fly_the_probe_once(tmp_path):
     """`uavplan plan` writes the envelope; `uavplan check` of its mission in a new process reads it (the check's
     wall time without the probe flights is what it reports)."""

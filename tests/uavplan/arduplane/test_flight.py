@@ -233,6 +233,7 @@ def test_a_mission_far_from_the_scenario_is_refused():
         fly_mission(mission, FRAME, params_for(SCENARIO))
 
 
+@pytest.mark.slow
 def test_wind_that_no_airspeed_can_beat_is_named():
     from sim.check import CheckOptions
 

@@ -96,6 +96,7 @@ def test_envelope_from_the_parameters():
     assert (fixed.timing_margin_s, fixed.position_margin_m) == (2.0, 7.5)
 
 
+@pytest.mark.slow
 def test_an_exported_plan_flies_within_the_position_margin(flyable_result):
     """The assumption behind the guarantee, on a real plan: the simulator's flight of the exported
     mission stays within eps of the representation (allowing +-tau of timing)."""

@@ -48,6 +48,7 @@ def test_levels_altitudes_sampling_and_temperature(tmp_path):
     assert "3 isobaric levels (500-850 hPa)" in note
 
 
+@pytest.mark.slow
 def test_a_grib2_forecast_plans_as_its_toml_layers(tmp_path):
     path = tmp_path / "f.grib2"
     write_grib2(path, [850, 700, 500], [1.0, 3.0, 5.0], -5.0)
@@ -74,6 +75,7 @@ def test_a_forecast_that_misses_the_service_is_named(tmp_path):
         grib2_weather(path, lat_deg=50.0, lon_deg=-75.0, t_unix_s=None, alt_band_m=(0.0, 5000.0))
 
 
+@pytest.mark.slow
 def test_a_sheared_grib2_forecast_plan_flies_as_planned(tmp_path):
     """The founders' held-out forecast shape: a westerly growing from 3.6 m/s near the sea to 17.5 m/s at 5.6 km
     on five isobaric levels, 5 K warmer than ISA, written with ecCodes.  The default scenario planned for it

@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import cvxpy
+import pytest
 
 from uavplan.optimise import conic, solve
 from uavplan.optimise._cvxpy import cp
@@ -26,6 +27,7 @@ def _plan(model: str) -> str:
     return done.stdout.split()
 
 
+@pytest.mark.slow
 def test_an_autopilot_plan_never_imports_cvxpy_and_a_paper_plan_does():
     assert _plan("autopilot") == ["True", "False"]
     assert _plan("paper") == ["True", "True"]

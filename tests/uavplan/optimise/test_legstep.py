@@ -48,6 +48,7 @@ CASES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
 def test_direct_assembly_finds_the_cvxpy_reference_optimum(case):
     sc = PRESETS["paper"].replace(**CASES[case])

@@ -91,6 +91,7 @@ def _sweep_scenarios():
     return all_sweep_points()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("point", _sweep_scenarios(), ids=lambda p: ",".join(f"{k.split('.')[-1]}={v:g}"
                                                                              for k, v in p.items()))
 def test_every_paper_sweep_point(point):

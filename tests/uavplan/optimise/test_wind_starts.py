@@ -17,6 +17,7 @@ EXAMPLE = Path(__file__).resolve().parents[3] / "examples" / "small_uav.toml"
 TOL_DB = 1.0
 
 
+@pytest.mark.slow
 def test_the_speed_floor_makes_headway_into_the_wind():
     """A 20 m/s westerly at the service altitude: the default's floor (18.9 m/s true airspeed in still air at
     5 km) rises to 1.25 x 20 m/s and its headroom; a wind no airspeed of the vehicle can beat that way is refused, naming it."""
@@ -48,6 +49,7 @@ def test_the_weave_keeps_up_with_the_ship_through_the_air():
     assert np.linalg.norm(pos[:-1, :2].mean(axis=0) - ship_mid) < 0.1 * speeds[0] * model.slot_s * len(air)
 
 
+@pytest.mark.slow
 def test_a_headwind_costs_the_small_uav_little():
     """Against the ship's course a 5 m/s wind makes the ship faster through the air: the weave at the floor follows
     it with shallower turns than in still air.  Planned over the ground the weave fell behind and the best plan
@@ -59,6 +61,7 @@ def test_a_headwind_costs_the_small_uav_little():
     assert windy["min_snr_db"] >= calm["min_snr_db"] - TOL_DB
 
 
+@pytest.mark.slow
 def test_a_sheared_wind_costs_what_its_wind_costs():
     """The wind at the small UAV's altitudes rising from 3.6 to 4.3 m/s (a westerly sheared with altitude): the
     SCA step bounds each leg's air displacement with the wind at the reference's altitudes *and its vertical

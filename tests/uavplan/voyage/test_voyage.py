@@ -198,6 +198,7 @@ def test_corrupt_and_truncated_nmea_is_reported_not_used(tmp_path):
     assert used + len(ro.dropped) == len(damaged) - 2   # the two static parts make one (non-position) message
 
 
+@pytest.mark.slow
 def test_cli_plan_from_ais_prints_the_track_report(voyage, tmp_path):
     import subprocess
     import sys
