@@ -158,7 +158,10 @@ class SimVehicle:
                     break
                 target = (now - wall0) * self.speedup
                 if self.lockstep is not None:
-                    self._locked = self.lockstep.locked(now)
+                    locked = self.lockstep.locked(now)
+                    if locked and not self._locked:     # the free clock's sparse schedule ends: every stream now
+                        self._due = {key: min(due_s, self.sim_t_s) for key, due_s in self._due.items()}
+                    self._locked = locked
                     held = self.lockstep.limit(target, now)
                     if held < target:      # waiting for the ground station: no burst to catch up afterwards
                         wall0 += (target - held) / self.speedup

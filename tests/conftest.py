@@ -37,6 +37,14 @@ _installed_packages()
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
+
+def pytest_xdist_auto_num_workers(config) -> int:
+    """``-n auto`` (pyproject.toml): one worker more than the machine has cores.  Much of the suite waits on
+    sockets — lossy links, timeouts, a served vehicle — and the spare worker fills those waits: on 2 cores,
+    3 workers took 6 min 13 s where 2 took 7 min 44 s.  The closed-loop flights run in lock-step, so load does
+    not change what they fly."""
+    return (os.cpu_count() or 1) + 1
+
 # the envelope cache of this test run (and of the commands it starts): never the user's ~/.cache
 if "UAVPLAN_CACHE_DIR" not in os.environ:
     os.environ["UAVPLAN_CACHE_DIR"] = _CACHE = tempfile.mkdtemp(prefix="uavplan-test-cache-")

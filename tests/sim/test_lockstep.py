@@ -84,8 +84,9 @@ def _lag_behind_a_slow_ground_station(lockstep: bool, wall_s: float = 3.0) -> tu
                 continue
             read += 1
             t_boot = getattr(msg, "time_boot_ms", None)
-            if t_boot is not None:
-                seen = max(seen or 0.0, t_boot / 1000.0)
+            first = vehicle.lockstep.echoed_sim_s if lockstep else 0.0
+            if t_boot is not None and first is not None and t_boot / 1000.0 >= first:
+                seen = max(seen or 0.0, t_boot / 1000.0)       # locked, or free running: from then on
             time.sleep(0.02)                                  # the ground station's own work
             if seen is not None:
                 lead = max(lead, vehicle.sim_t_s - seen)
@@ -105,3 +106,50 @@ def test_a_slow_ground_station_holds_the_vehicle_clock_over_real_udp():
     assert read_locked > 50
     assert locked < 0.2 + 0.2 + 0.05, locked
     assert free > 10.0, free
+
+
+def test_once_locked_every_stream_runs_at_its_own_rate_again():
+    """Free running at x1000 the vehicle spaces its messages 25 s of simulated time apart (40 a wall second);
+    from the moment a ground station holds the clock, the 1 Hz streams are 1 s apart again — at once, not
+    after the sparse schedule's next slot (the first armed HEARTBEAT of a recorded log came 16 s late)."""
+    import threading
+    import time
+
+    from mission_io.link import MavLink
+    from sim.vehicle import SimVehicle
+    from uavplan.model.vehicle import AutopilotParams
+
+    from ..conftest import free_udp_port
+
+    port = free_udp_port()
+    vehicle = SimVehicle(f"udpout:127.0.0.1:{port}", AutopilotParams(), speedup=1000.0, lockstep=True)
+    clock = vehicle.lockstep
+    locked_at = []
+    answered = clock.answered
+
+    def first_answer(tc1_ns, ts1_ns, wall_s):
+        ok = answered(tc1_ns, ts1_ns, wall_s)
+        if ok and not locked_at:
+            locked_at.append(vehicle.sim_t_s)
+        return ok
+
+    clock.answered = first_answer
+    thread = threading.Thread(target=vehicle.run, daemon=True)
+    thread.start()
+    time.sleep(0.5)                               # nobody answers: free running, sparse telemetry
+    positions = []
+    try:
+        with MavLink(f"udpin:127.0.0.1:{port}") as link:
+            end = time.monotonic() + 2.0
+            while time.monotonic() < end:
+                msg = link.recv(["GLOBAL_POSITION_INT"], 0.5)
+                if msg is not None:
+                    positions.append(msg.time_boot_ms / 1000.0)
+    finally:
+        vehicle.stop()
+        thread.join(5.0)
+    assert locked_at and locked_at[0] > 100.0, locked_at          # it did run free first
+    after = [t for t in positions if t >= locked_at[0]]
+    assert len(after) > 20
+    gaps = [b - a for a, b in zip([locked_at[0]] + after, after)]
+    assert max(gaps) <= 1.0 + 0.05, max(gaps)

@@ -24,7 +24,6 @@ from typing import Any, Callable
 from mission_io.build import ExportedMission
 from mission_io.export import export_files, make_export
 from sim.check import CheckOptions, CheckResult, run_check, write_track_csv
-from uavplan.app.plots import plot_check, plot_plan
 from uavplan.errors import UavplanError
 from uavplan.model.scenario import Scenario
 from uavplan.model.vehicle import params_for
@@ -54,6 +53,8 @@ def write_check_outputs(directory: Path, result: CheckResult, scenario: Scenario
     """``check.json``, ``track.csv`` and ``check.png`` into ``directory``."""
     (Path(directory) / "check.json").write_text(dump_json(result.doc, indent=1) + "\n", encoding="utf-8")
     (Path(directory) / "track.csv").write_text(write_track_csv(result, scenario.frame), encoding="utf-8")
+    from uavplan.app.plots import plot_check      # matplotlib (0.8 s to import) only where a figure is drawn
+
     plot_check(result, scenario, Path(directory) / "check.png")
 
 
@@ -78,6 +79,14 @@ def _stage(run: PipelineRun, name: str, fn: Callable[[], Any], stage: Path | Non
         run.wall_s[name] = time.perf_counter() - t0
 
 
+def _plot_plan(*args, **kwargs):
+    """plots.plot_plan, imported where it runs (in the forked child: matplotlib takes 0.8 s to import, and a
+    command that fails on its input never draws)."""
+    from uavplan.app.plots import plot_plan
+
+    return plot_plan(*args, **kwargs)
+
+
 class _PlotAside:
     """``plan.png`` drawn in a forked process while the export and the check run (matplotlib's layout and
     rendering take about as long as both), into a scratch directory — a later stage that fails cleans the stage
@@ -88,7 +97,7 @@ class _PlotAside:
         self.path = path
         self.scratch = Path(tempfile.mkdtemp(prefix="uavplan-plot-"))
         try:
-            self.pending = fork_call(plot_plan, doc, self.scratch / path.name, baselines=baselines)
+            self.pending = fork_call(_plot_plan, doc, self.scratch / path.name, baselines=baselines)
         except BaseException:        # drawn here (one worker) and interrupted
             shutil.rmtree(self.scratch, ignore_errors=True)
             raise

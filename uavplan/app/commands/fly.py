@@ -20,7 +20,6 @@ from uavplan.app.options import (
     vehicle_check,
     vehicle_params,
 )
-from uavplan.app.plots import plot_fly
 from uavplan.arduplane.flight import mission_points_local
 from uavplan.errors import InputError, UploadError
 from uavplan.output import check_output_dir, dump_json, staged_output
@@ -89,6 +88,8 @@ def run(args) -> int:
     inputs = [args.mission, args.scenario] + ([sched_path] if sched_path else [])
     with staged_output(args.out, force=args.force, command="fly", inputs=inputs) as stage:
         monitor.write_log(stage)
+        from uavplan.app.plots import plot_fly     # matplotlib only where a figure is drawn
+
         plot_fly(stage / "fly.png", monitor)
         shutil.move(str(tlog), str(stage / "fly.tlog"))
     if args.json:
