@@ -178,7 +178,8 @@ class MavLink:
         mav = self.conn.mav
 
         def answer_and_post(msg):
-            if msg.get_type() == "TIMESYNC" and msg.tc1 == 0 and msg.get_srcSystem() != mav.srcSystem:
+            if (msg.get_type() == "TIMESYNC" and msg.tc1 == 0 and msg.get_srcSystem() != mav.srcSystem
+                    and getattr(msg, "target_system", 0) in (0, mav.srcSystem)):   # MAVLink 2's extension, if any
                 try:
                     mav.timesync_send(time.monotonic_ns(), msg.ts1)
                 except OSError:

@@ -328,10 +328,12 @@ def download_mission(link: MavLink, target: Target, *, settings: TransferSetting
         link.send(req)
         sent_at = first_sent = time.monotonic()
         while True:
+            # the deadlines on the clock, whatever arrives: a stream of messages that are not the item asked for
+            # (another system's, stray ACKs) postpones neither the resend nor the restart
             resend_s = min(max(4.0 * rtt_s, 0.1), settings.timeout_s)
-            msg = link.recv(["MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"], resend_s)
-            if msg is None:
-                if time.monotonic() - first_sent > (settings.retries + 1) * settings.timeout_s:
+            now = time.monotonic()
+            if now - sent_at >= resend_s:
+                if now - first_sent > (settings.retries + 1) * settings.timeout_s:
                     if restarts < settings.restarts:
                         restarts += 1
                         if _request_count(link, target, settings) != count:
@@ -346,7 +348,8 @@ def download_mission(link: MavLink, target: Target, *, settings: TransferSetting
                 link.send(req)
                 sent_at = time.monotonic()
                 continue
-            if not _from_us(link, msg, target):
+            msg = link.recv(["MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"], sent_at + resend_s - now)
+            if msg is None or not _from_us(link, msg, target):
                 continue
             if msg.get_type() == "MISSION_ACK":
                 if msg.type in (ERROR, INVALID_SEQUENCE, OPERATION_CANCELLED):

@@ -24,6 +24,7 @@ __all__ = ["LockStep"]
 
 NS_PER_S = 1_000_000_000
 UNLOCKED_REQUEST_WALL_S = 0.05
+RESEND_WALL_S = 0.1
 
 
 @dataclass
@@ -40,14 +41,17 @@ class LockStep:
 
     def request(self, sim_t_s: float, wall_s: float) -> int | None:
         """The ``ts1`` [ns] of a TIMESYNC request to send now, or None when none is due: every ``window_s / 2``
-        of simulated time, and while unlocked at most every ``UNLOCKED_REQUEST_WALL_S`` of wall time (no flood
-        of requests nobody answers at a high speedup)."""
-        if sim_t_s < self.next_request_sim_s:
+        of simulated time; while unlocked at most every ``UNLOCKED_REQUEST_WALL_S`` of wall time (no flood of
+        requests nobody answers at a high speedup); while locked also every ``RESEND_WALL_S`` of wall time (a
+        lost request or answer must not hold the clock at its cap until the patience runs out, and a slow
+        clock stays locked)."""
+        locked = self.locked(wall_s)
+        if sim_t_s < self.next_request_sim_s and not (locked and wall_s >= self.next_request_wall_s):
             return None
-        if not self.locked(wall_s) and wall_s < self.next_request_wall_s:
+        if not locked and wall_s < self.next_request_wall_s:
             return None
         self.next_request_sim_s = sim_t_s + self.window_s / 2.0
-        self.next_request_wall_s = wall_s + UNLOCKED_REQUEST_WALL_S
+        self.next_request_wall_s = wall_s + (RESEND_WALL_S if locked else UNLOCKED_REQUEST_WALL_S)
         ts1_ns = int(round(sim_t_s * NS_PER_S))
         self._sent_ns.add(ts1_ns)
         if len(self._sent_ns) > 64:                # unanswered requests are forgotten, oldest first

@@ -204,6 +204,7 @@ class SimVehicle:
             self.landed = True
             self.armed = False
             self._statustext(6, "Landed; disarmed")
+            self._send_heartbeat()
             return
         if done:
             seq = f.current_seq
@@ -293,12 +294,14 @@ class SimVehicle:
             self.arm_t_s = self.sim_t_s
             self._statustext(6, "Throttle armed")      # AP_Arming_Plane::arm
             self._send_home()                           # update_home at arming
+            self._send_heartbeat()      # the armed state at once, also when free running spaces the heartbeats
             return ACCEPTED
         if self.armed and not self.on_ground() and not force:
             self._statustext(3, "Arm: cannot disarm in flight (force with 21196)")
             return FAILED
         self.armed = False
         self._statustext(6, "Throttle disarmed")
+        self._send_heartbeat()
         return ACCEPTED
 
     def _set_mode(self, number: int) -> int:
@@ -347,7 +350,7 @@ class SimVehicle:
             self._request_data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop)
         elif kind == "TIMESYNC":
             if msg.tc1 == 0:           # a ground station's request: answered as ArduPilot does (GCS_Common.cpp)
-                self._send(self.mav.timesync_send, int(self.sim_t_s * 1e9), msg.ts1)
+                self._send(self.mav.timesync_send, max(1, int(self.sim_t_s * 1e9)), msg.ts1)
             elif self.lockstep is not None:
                 self.lockstep.answered(msg.tc1, msg.ts1, time.monotonic())
 

@@ -26,8 +26,8 @@ def _installed_packages() -> None:
         import mission_io  # noqa: F401
         import sim  # noqa: F401
         import uavplan  # noqa: F401
-    except ImportError:           # not installed at all: the source tree it is
-        pass
+    except ImportError:           # not installed at all: the source tree it is (and for `python -m` too)
+        return
     finally:
         sys.path[:0] = inside     # the tests package itself still imports from here
     os.environ["PYTHONSAFEPATH"] = "1"     # the same for `python -m uavplan` in a subprocess
@@ -39,11 +39,23 @@ FIXTURES = Path(__file__).parent / "fixtures"
 
 
 def pytest_xdist_auto_num_workers(config) -> int:
-    """``-n auto`` (pyproject.toml): one worker more than the machine has cores.  Much of the suite waits on
-    sockets — lossy links, timeouts, a served vehicle — and the spare worker fills those waits: on 2 cores,
-    3 workers took 6 min 13 s where 2 took 7 min 44 s.  The closed-loop flights run in lock-step, so load does
-    not change what they fly."""
-    return (os.cpu_count() or 1) + 1
+    """``-n auto`` (pyproject.toml): one worker more than this process may use cores (PYTEST_XDIST_AUTO_NUM_WORKERS
+    wins, as in xdist).  Much of the suite waits on sockets — lossy links, timeouts, a served vehicle — and the
+    spare worker fills those waits: on 2 cores, 3 workers took 6 min 06 s where 2 took 7 min 44 s.  The
+    closed-loop flights run in lock-step, so load does not change what they fly."""
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return int(os.environ["PYTEST_XDIST_AUTO_NUM_WORKERS"])
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return cores + 1
+
+
+def pytest_report_header(config) -> str:
+    import uavplan
+
+    where = Path(uavplan.__file__).resolve().parent
+    built = "the source tree" if where == Path(__file__).resolve().parents[1] / "uavplan" else "installed"
+    return (f"uavplan under test: {where} ({built}); after editing the source, `pip install .` again "
+            "(or install with -e)")
 
 # the envelope cache of this test run (and of the commands it starts): never the user's ~/.cache
 if "UAVPLAN_CACHE_DIR" not in os.environ:

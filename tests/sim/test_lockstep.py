@@ -22,6 +22,30 @@ def test_requests_every_half_window_of_simulated_time_when_locked():
     assert sent == [0.1, 0.2, 0.31]
 
 
+def test_a_lost_answer_is_asked_again_after_a_tenth_of_a_wall_second():
+    """Capped at the last answer + the window, simulated time stands still: a request (or its answer) lost on
+    the link is asked again on the wall clock, not only after the next 0.1 s of simulated time."""
+    clock = LockStep(window_s=0.2)
+    clock.answered(1, clock.request(10.0, wall_s=0.0), wall_s=0.0)
+    lost = clock.request(10.2, wall_s=0.01)          # at the cap; this one never comes back
+    assert lost is not None and clock.limit(99.0, wall_s=0.05) == 10.2
+    assert clock.request(10.2, wall_s=0.05) is None
+    again = clock.request(10.2, wall_s=0.12)
+    assert again is not None
+    assert clock.answered(1, again, wall_s=0.121) and clock.limit(99.0, wall_s=0.121) == 10.2 + 0.2
+
+
+def test_a_slow_clock_stays_locked():
+    clock = LockStep(window_s=0.2, patience_wall_s=3.0)          # x0.01: 0.1 s simulated is 10 s of wall
+    clock.answered(1, clock.request(0.0, wall_s=0.0), wall_s=0.0)
+    for k in range(1, 60):
+        wall = k * 0.1
+        ts1 = clock.request(wall * 0.01, wall_s=wall)
+        if ts1 is not None:
+            clock.answered(1, ts1, wall_s=wall)
+        assert clock.locked(wall), wall
+
+
 def test_unlocked_requests_are_paced_by_the_wall_clock():
     clock = LockStep(window_s=0.2)
     sent = [k for k in range(100) if clock.request(k * 1.0, wall_s=k * 0.001) is not None]   # 1000 s a wall second

@@ -14,6 +14,7 @@ overflow of e^b at low SNR.  The series is truncated where the Poisson tail is b
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 from scipy import special
@@ -56,6 +57,8 @@ def _scaled_expn_direct(n: np.ndarray, x: np.ndarray) -> np.ndarray:
 def _scaled_expn_one(max_order: int, x: float) -> list[float]:
     """:func:`scaled_expn` of one x in plain floats: the same evaluation and recurrences without the array
     machinery, whose per-order cost dominates for the few points ``uavplan fly`` evaluates per sample."""
+    if not math.isfinite(x):                 # b = (1+K)/snr of a subnormal snr: exp(x) E_n(x) ~ 1/(x+n) -> 0
+        return [0.0] * max_order
     m = min(max(int(x), 1), max_order)
     if x <= 1.0:
         ym = float(special.expn(m, x)) * float(np.exp(x))
@@ -142,10 +145,12 @@ def ergodic_rate(snr, rician_k: float) -> np.ndarray:
     weight = _poisson_tail(k)
     flat = snr.ravel()
     out = np.zeros(flat.shape)
-    pos = flat > 0
-    if np.any(pos):
-        b = (1.0 + k) / flat[pos]
-        out[pos] = LOG2_E * (scaled_expn(weight.size, b) @ weight)
+    idx = np.flatnonzero(flat > 0)
+    with np.errstate(over="ignore"):
+        b = (1.0 + k) / flat[idx]
+    keep = np.isfinite(b)         # an SNR so small that b overflows: the rate's limit, 0
+    if np.any(keep):
+        out[idx[keep]] = LOG2_E * (scaled_expn(weight.size, b[keep]) @ weight)
     return out.reshape(snr.shape)
 
 

@@ -56,6 +56,9 @@ def test_limits():
     tiny = 1e-6
     assert ergodic_rate(tiny, 31.3) == pytest.approx(tiny / np.log(2), rel=1e-5)
     assert ergodic_rate(0.0, 31.3) == 0.0
+    # an SNR so small that (1+K)/snr overflows: 0, the limit, one point or many (not NaN, not an OverflowError)
+    assert ergodic_rate(5e-324, 31.3) == 0.0
+    np.testing.assert_array_equal(ergodic_rate(np.array([5e-324, 0.0, 5e-324, 1e-300, 1e-300]), 31.3)[:3], 0.0)
 
 
 def test_monte_carlo_within_four_standard_errors():
