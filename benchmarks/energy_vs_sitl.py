@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path[0] = str(ROOT)          # not this directory: benchmarks/sim.py is not the sim package
 
-from tests.uavplan.arduplane.test_energy import FLIGHTS, _flight, _steady_mah  # noqa: E402
+from tests.uavplan.arduplane.test_energy import FLIGHTS, MISSIONS, _flight, _steady_mah, whole_flight_mah  # noqa: E402
 from uavplan.arduplane.energy import SITL_PLANE, SITL_THRUST_MAX_N, fit_propulsion  # noqa: E402
 
 
@@ -36,6 +36,14 @@ def main() -> None:
         minutes = float(f.t_s[ok][-1] - f.t_s[ok][0]) / 60.0
         print(f"{name:12s} {minutes:7.1f} {sitl:9.1f} {held:9.1f} {held / sitl:6.3f} {shipped:8.1f} "
               f"{shipped / sitl:6.3f} {100 * rms:6.1f}%")
+    print()
+    print("whole flights: the simulator's flight of each SITL mission through the model, beside SITL's own draw")
+    print(f"{'flight':12s} {'end s':>6s} {'SITL mAh':>9s} {'model':>7s} {'ratio':>6s} {'worst minute, mAh':>18s}")
+    for name in MISSIONS:
+        minutes, sitl, model = whole_flight_mah(name)
+        worst = float(np.max(np.abs(model - sitl)))
+        print(f"{name:12s} {minutes[-1]:6.0f} {sitl[-1]:9.0f} {model[-1]:7.0f} {model[-1] / sitl[-1]:6.3f} "
+              f"{worst:18.0f}")
     print(f"shipped polar: cd0_area {SITL_PLANE.cd0_area_m2:.5f} m^2, induced {SITL_PLANE.induced_n_pa:.2f} N Pa, "
           f"climb factor {SITL_PLANE.climb_factor:.4f}, thrust max {SITL_PLANE.thrust_max_n:.2f} N")
 

@@ -37,7 +37,7 @@ import numpy as np
 from uavplan.units import coulomb_to_mah
 
 __all__ = ["GRAVITY_M_S2", "RHO0_KG_M3", "Propulsion", "SitlBattery", "SITL_PLANE", "SITL_BATTERY", "fit_propulsion",
-           "consumed_mah", "FlightSamples"]
+           "consumed_mah", "FlightSamples", "track_consumed_mah"]
 
 GRAVITY_M_S2 = 9.80665
 RHO0_KG_M3 = 1.225
@@ -94,6 +94,17 @@ def consumed_mah(t_s, current_a) -> np.ndarray:
         return np.zeros(0)
     steps_c = 0.5 * (i[1:] + i[:-1]) * np.diff(t)
     return coulomb_to_mah(np.concatenate([[0.0], np.cumsum(steps_c)]))
+
+
+def track_consumed_mah(track, propulsion: Propulsion, battery: SitlBattery) -> tuple[np.ndarray, np.ndarray]:
+    """(time since the track's first sample [s], charge drawn since [mAh]) along a simulated flight
+    (:class:`uavplan.arduplane.flight.FlownTrack`: its EAS, climb and bank; TAS taken as EAS, within 4 %
+    below 800 m)."""
+    t = np.asarray(track.t_s, dtype=float)
+    eas = np.asarray(track.airspeed_m_s, dtype=float)
+    accel = np.gradient(eas, t) if t.size > 1 else np.zeros_like(t)
+    thr = propulsion.throttle(eas, eas, track.climb_m_s, 1.0 / np.cos(np.radians(track.bank_deg)), accel)
+    return t - (t[0] if t.size else 0.0), consumed_mah(t, battery.current_a(thr))
 
 
 @dataclass(frozen=True)

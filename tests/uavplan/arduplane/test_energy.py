@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from uavplan.arduplane.energy import (SITL_BATTERY, SITL_PLANE, SITL_THRUST_MAX_N, FlightSamples, SitlBattery,
-                                      consumed_mah, fit_propulsion)
+                                      consumed_mah, fit_propulsion, track_consumed_mah)
 
 from ...conftest import FIXTURES
 
@@ -112,3 +112,40 @@ def test_no_steady_samples_is_a_clear_error():
     empty = FlightSamples(*(np.zeros(3) for _ in range(6)))
     with pytest.raises(ValueError, match="no steady samples"):
         fit_propulsion([empty], mass_kg=2.0, thrust_max_n=SITL_THRUST_MAX_N)
+
+
+MISSIONS = ("small_uav", "mid", "low_slow", "high_fast", "straight_15", "straight_16", "weave")
+
+
+def whole_flight_mah(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """At each minute of the SITL flight: (time since arming [s], SITL's charge drawn — its current law on
+    its logged throttle, the full-throttle takeoff included —, the simulator's flight of the same mission
+    through the energy model) [mAh]."""
+    from mission_io.vehicle_io import read_mission_file
+    from sim.check import CheckOptions, run_check
+    from uavplan.model.scenario import load_scenario
+    from uavplan.model.vehicle import params_for
+
+    where = FIXTURES / "sitl" / name
+    sc = load_scenario(where / "scenario.toml")
+    result = run_check(read_mission_file(where / "mission.plan"), sc, params_for(sc),
+                       options=CheckOptions(wind_en_m_s=(0.0, 0.0)))
+    t_model, model = track_consumed_mah(result.track, SITL_PLANE, SITL_BATTERY)
+    f = _flight(name)
+    ok = np.isfinite(f.throttle)
+    t_sitl = f.t_s[ok] - f.t_s[ok][0]
+    sitl = consumed_mah(t_sitl, SITL_BATTERY.current_a(f.throttle[ok]))
+    minutes = np.append(np.arange(60.0, min(t_sitl[-1], t_model[-1]), 60.0), min(t_sitl[-1], t_model[-1]))
+    return minutes, np.interp(minutes, t_sitl, sitl), np.interp(minutes, t_model, model)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", MISSIONS)
+def test_the_simulated_flight_of_a_sitl_mission_draws_what_sitl_drew(name):
+    """The founders' bar on remaining capacity: within 10 % of capacity (330 mAh) of SITL's at every minute
+    of each recorded SITL flight (measured: at most 227 mAh, high_fast's climb to 780 m; 37-69 mAh for the
+    others).  At the end of the log the consumption is within 8 % for six flights of seven and 11.8 % for
+    high_fast (docs/results/endurance.md): the full-throttle takeoff and climb are not modelled yet."""
+    minutes, sitl, model = whole_flight_mah(name)
+    assert sitl[-1] > 800.0                         # eight minutes of flight: a quarter of the battery
+    assert np.all(np.abs(model - sitl) <= 0.10 * SITL_BATTERY.capacity_mah), np.round(model - sitl)
