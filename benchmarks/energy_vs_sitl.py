@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[0] = str(ROOT)          # not this directory: benchmarks/sim.py is not the sim package
+sys.path.insert(0, str(ROOT))
 
 from tests.uavplan.arduplane.test_energy import FLIGHTS, MISSIONS, _flight, _steady_mah, whole_flight_mah  # noqa: E402
 from uavplan.arduplane.energy import SITL_PLANE, SITL_THRUST_MAX_N, fit_propulsion  # noqa: E402

@@ -19,7 +19,12 @@ def _installed_packages() -> None:
     source tree beside the tests: ``python -m pytest`` puts the working directory first on ``sys.path``, and
     ``python -m uavplan`` in a test's subprocess would too.  An editable install maps to this same source."""
     root = Path(__file__).resolve().parents[1]
-    inside = [p for p in sys.path if Path(p or ".").resolve() == root]
+
+    def in_checkout(entry: str) -> bool:   # the checkout or a directory of it (benchmarks/ holds a sim.py)
+        where = Path(entry or ".").resolve()
+        return where == root or (root in where.parents and ".venv" not in where.parts)
+
+    inside = [p for p in sys.path if in_checkout(p)]
     for p in inside:
         sys.path.remove(p)
     try:
