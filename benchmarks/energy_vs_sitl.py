@@ -30,9 +30,7 @@ def main() -> None:
         sitl, held = _steady_mah(polar, f)
         _, shipped = _steady_mah(SITL_PLANE, f)
         ok = f.steady()
-        thr = polar.throttle(f.eas_m_s[ok], f.tas_m_s[ok], f.climb_m_s[ok], 1.0 / np.cos(np.radians(f.roll_deg[ok])),
-                             f.acceleration_m_s2()[ok])
-        rms = float(np.sqrt(np.mean((thr - f.throttle[ok]) ** 2)))
+        rms = float(np.sqrt(np.mean((f.model_throttle(polar)[ok] - f.throttle[ok]) ** 2)))
         minutes = float(f.t_s[ok][-1] - f.t_s[ok][0]) / 60.0
         print(f"{name:12s} {minutes:7.1f} {sitl:9.1f} {held:9.1f} {held / sitl:6.3f} {shipped:8.1f} "
               f"{shipped / sitl:6.3f} {100 * rms:6.1f}%")

@@ -359,6 +359,14 @@ def test_target_system_selection(ardupilot):
             vehicle.stop()
 
 
+def _uploaded_to_the_double(link, make, items):
+    """Start the ArduPilot double, upload ``items`` to it on a clean link; its Target."""
+    make()
+    target = link.wait_autopilot(timeout_s=10.0)
+    upload_mission(link, target, items, settings=FAST)
+    return target
+
+
 def test_a_late_duplicate_item_s_error_ack_does_not_fail_the_read_back(ardupilot):
     """A duplicate of an uploaded item that reaches ArduPilot after the upload ended is answered with
     MAV_MISSION_ERROR (no transfer open) — in the middle of the read-back that follows.  It is about
@@ -366,9 +374,7 @@ def test_a_late_duplicate_item_s_error_ack_does_not_fail_the_read_back(ardupilot
     port, make = ardupilot
     items = _long_mission(15)
     with MavLink(f"udpin:127.0.0.1:{port}") as link:
-        make()
-        target = link.wait_autopilot(timeout_s=10.0)
-        upload_mission(link, target, items, settings=FAST)
+        target = _uploaded_to_the_double(link, make, items)
         late = items[5]
         sent, acks = [], []
         post = link.conn.post_message
@@ -399,9 +405,7 @@ def test_download_from_ardupilot_into_a_plan_file(ardupilot, tmp_path):
     port, make = ardupilot
     items = _long_mission(15)
     with MavLink(f"udpin:127.0.0.1:{port}") as link:
-        make()
-        target = link.wait_autopilot(timeout_s=10.0)
-        upload_mission(link, target, items, settings=FAST)
+        _uploaded_to_the_double(link, make, items)
         mission, info = download_to_mission(link, settings=FAST, wait_s=5.0)
     assert info["target"]["flavour"] == "ardupilot" and mission.flavour == "ardupilot"
     assert len(mission.items) == 14  # item 0 is the vehicle's home

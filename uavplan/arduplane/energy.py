@@ -34,15 +34,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uavplan.arduplane.tecs import G_M_S2, SSL_AIR_DENSITY
 from uavplan.units import coulomb_to_mah
 
-__all__ = ["GRAVITY_M_S2", "RHO0_KG_M3", "Propulsion", "SitlBattery", "SITL_PLANE", "SITL_BATTERY", "fit_propulsion",
+__all__ = ["Propulsion", "SitlBattery", "SITL_PLANE", "SITL_BATTERY", "fit_propulsion",
            "consumed_mah", "FlightSamples", "track_consumed_mah"]
 
-GRAVITY_M_S2 = 9.80665
-RHO0_KG_M3 = 1.225
-"""ISA sea-level air density [kg/m^3]: the density equivalent airspeed is defined at."""
 _Q_FLOOR_PA = 1.0      # below ~1.3 m/s EAS (on the runway) the induced term is not defined: no lift needed
+
+
+def _polar_terms(mass_kg: float, eas_m_s, tas_m_s, climb_m_s, load_factor, accel_m_s2) -> np.ndarray:
+    """The polar's three terms per sample, (..., 3): q [Pa], n^2 / q [1/Pa], m g climb / TAS + m dV/dt [N] —
+    thrust is their dot product with (cd0_area_m2, induced_n_pa, climb_factor); q at the sea-level density
+    equivalent airspeed is defined at."""
+    eas = np.asarray(eas_m_s, dtype=float)
+    q_pa = np.maximum(0.5 * SSL_AIR_DENSITY * eas * eas, _Q_FLOOR_PA)
+    n = np.asarray(load_factor, dtype=float)
+    energy_rate = (mass_kg * G_M_S2 * np.asarray(climb_m_s, dtype=float) / np.maximum(np.asarray(tas_m_s, dtype=float), 1.0)
+                   + mass_kg * np.asarray(accel_m_s2, dtype=float))
+    return np.stack(np.broadcast_arrays(q_pa, n * n / q_pa, energy_rate), axis=-1)
 
 
 @dataclass(frozen=True)
@@ -57,13 +67,8 @@ class Propulsion:
 
     def thrust_n(self, eas_m_s, tas_m_s, climb_m_s, load_factor=1.0, accel_m_s2=0.0):
         """Thrust required [N] (arrays broadcast): parasitic + induced + climb and acceleration."""
-        eas = np.asarray(eas_m_s, dtype=float)
-        q_pa = np.maximum(0.5 * RHO0_KG_M3 * eas * eas, _Q_FLOOR_PA)
-        n = np.asarray(load_factor, dtype=float)
-        energy_rate = (self.mass_kg * GRAVITY_M_S2 * np.asarray(climb_m_s, dtype=float)
-                       / np.maximum(np.asarray(tas_m_s, dtype=float), 1.0)
-                       + self.mass_kg * np.asarray(accel_m_s2, dtype=float))
-        return self.cd0_area_m2 * q_pa + self.induced_n_pa * n * n / q_pa + self.climb_factor * energy_rate
+        terms = _polar_terms(self.mass_kg, eas_m_s, tas_m_s, climb_m_s, load_factor, accel_m_s2)
+        return terms @ np.array([self.cd0_area_m2, self.induced_n_pa, self.climb_factor])
 
     def throttle(self, eas_m_s, tas_m_s, climb_m_s, load_factor=1.0, accel_m_s2=0.0):
         """Throttle [0..1] for that thrust."""
@@ -96,17 +101,6 @@ def consumed_mah(t_s, current_a) -> np.ndarray:
     return coulomb_to_mah(np.concatenate([[0.0], np.cumsum(steps_c)]))
 
 
-def track_consumed_mah(track, propulsion: Propulsion, battery: SitlBattery) -> tuple[np.ndarray, np.ndarray]:
-    """(time since the track's first sample [s], charge drawn since [mAh]) along a simulated flight
-    (:class:`uavplan.arduplane.flight.FlownTrack`: its EAS, climb and bank; TAS taken as EAS, within 4 %
-    below 800 m)."""
-    t = np.asarray(track.t_s, dtype=float)
-    eas = np.asarray(track.airspeed_m_s, dtype=float)
-    accel = np.gradient(eas, t) if t.size > 1 else np.zeros_like(t)
-    thr = propulsion.throttle(eas, eas, track.climb_m_s, 1.0 / np.cos(np.radians(track.bank_deg)), accel)
-    return t - (t[0] if t.size else 0.0), consumed_mah(t, battery.current_a(thr))
-
-
 @dataclass(frozen=True)
 class FlightSamples:
     """A recorded flight's samples a polar is fitted to: time [s], EAS, TAS [m/s], climb [m/s], bank [deg],
@@ -128,6 +122,26 @@ class FlightSamples:
     def acceleration_m_s2(self) -> np.ndarray:
         return np.gradient(self.eas_m_s, self.t_s) if self.t_s.size > 1 else np.zeros_like(self.t_s)
 
+    def load_factor(self) -> np.ndarray:
+        """n = 1 / cos(bank): a level turn."""
+        return 1.0 / np.cos(np.radians(self.roll_deg))
+
+    def model_throttle(self, propulsion: Propulsion) -> np.ndarray:
+        """The throttle ``propulsion`` needs at each sample."""
+        return propulsion.throttle(self.eas_m_s, self.tas_m_s, self.climb_m_s, self.load_factor(),
+                                   self.acceleration_m_s2())
+
+
+def track_consumed_mah(track, propulsion: Propulsion, battery: SitlBattery) -> tuple[np.ndarray, np.ndarray]:
+    """(time since the track's first sample [s], charge drawn since [mAh]) along a simulated flight
+    (:class:`uavplan.arduplane.flight.FlownTrack`: its EAS, climb and bank; TAS taken as EAS, within 4 %
+    below 800 m)."""
+    t = np.asarray(track.t_s, dtype=float)
+    eas = np.asarray(track.airspeed_m_s, dtype=float)
+    flown = FlightSamples(t_s=t, eas_m_s=eas, tas_m_s=eas, climb_m_s=np.asarray(track.climb_m_s, dtype=float),
+                          roll_deg=np.asarray(track.bank_deg, dtype=float), throttle=np.full(t.shape, np.nan))
+    return t - (t[0] if t.size else 0.0), consumed_mah(t, battery.current_a(flown.model_throttle(propulsion)))
+
 
 def fit_propulsion(flights: list[FlightSamples], *, mass_kg: float, thrust_max_n: float) -> Propulsion:
     """Least-squares polar (cd0_area_m2, induced_n_pa, climb_factor) from flights whose thrust is known: the
@@ -137,11 +151,8 @@ def fit_propulsion(flights: list[FlightSamples], *, mass_kg: float, thrust_max_n
         ok = f.steady()
         if not np.any(ok):
             continue
-        q_pa = np.maximum(0.5 * RHO0_KG_M3 * f.eas_m_s[ok] ** 2, _Q_FLOOR_PA)
-        n = 1.0 / np.cos(np.radians(f.roll_deg[ok]))
-        energy_rate = (mass_kg * GRAVITY_M_S2 * f.climb_m_s[ok] / np.maximum(f.tas_m_s[ok], 1.0)
-                       + mass_kg * f.acceleration_m_s2()[ok])
-        rows.append(np.column_stack([q_pa, n * n / q_pa, energy_rate]))
+        rows.append(_polar_terms(mass_kg, f.eas_m_s, f.tas_m_s, f.climb_m_s, f.load_factor(),
+                                 f.acceleration_m_s2())[ok])
         thrust.append(f.throttle[ok] * thrust_max_n)
     if not rows:
         raise ValueError("no steady samples to fit a propulsion polar to (airborne, throttle between 0 and full)")
@@ -151,7 +162,7 @@ def fit_propulsion(flights: list[FlightSamples], *, mass_kg: float, thrust_max_n
 
 
 SITL_MASS_KG = 2.0
-SITL_THRUST_MAX_N = SITL_MASS_KG * GRAVITY_M_S2 / 0.7     # SIM_Plane: thrust_scale = mass g / hover_throttle
+SITL_THRUST_MAX_N = SITL_MASS_KG * G_M_S2 / 0.7     # SIM_Plane: thrust_scale = mass g / hover_throttle
 SITL_PLANE = Propulsion(mass_kg=SITL_MASS_KG, cd0_area_m2=0.04401, induced_n_pa=75.19, climb_factor=0.8522,
                         thrust_max_n=SITL_THRUST_MAX_N)
 """ArduPilot SITL's ``plane`` (ArduPlane 4.7, plane.parm), fitted to the eight fixture flights (see above)."""

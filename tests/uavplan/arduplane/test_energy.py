@@ -64,9 +64,8 @@ def _steady_mah(polar, flight: FlightSamples) -> tuple[float, float]:
     ok = flight.steady()
     t = flight.t_s[ok]
     sitl = consumed_mah(t, SITL_BATTERY.current_a(flight.throttle[ok]))[-1]
-    thr = polar.throttle(flight.eas_m_s[ok], flight.tas_m_s[ok], flight.climb_m_s[ok],
-                         1.0 / np.cos(np.radians(flight.roll_deg[ok])), flight.acceleration_m_s2()[ok])
-    return float(sitl), float(consumed_mah(t, SITL_BATTERY.current_a(thr))[-1])
+    model = consumed_mah(t, SITL_BATTERY.current_a(flight.model_throttle(polar)[ok]))[-1]
+    return float(sitl), float(model)
 
 
 @pytest.mark.parametrize("held_out", FLIGHTS)
@@ -80,9 +79,7 @@ def test_a_polar_fitted_on_seven_sitl_flights_predicts_the_eighth(flights, held_
     assert model_mah == pytest.approx(sitl_mah, rel=0.05), (held_out, model_mah, sitl_mah)
     f = flights[held_out]
     ok = f.steady()
-    thr = polar.throttle(f.eas_m_s[ok], f.tas_m_s[ok], f.climb_m_s[ok], 1.0 / np.cos(np.radians(f.roll_deg[ok])),
-                         f.acceleration_m_s2()[ok])
-    assert float(np.sqrt(np.mean((thr - f.throttle[ok]) ** 2))) < 0.05
+    assert float(np.sqrt(np.mean((f.model_throttle(polar)[ok] - f.throttle[ok]) ** 2))) < 0.05
     assert polar.cd0_area_m2 == pytest.approx(SITL_PLANE.cd0_area_m2, rel=0.05)
     assert polar.induced_n_pa == pytest.approx(SITL_PLANE.induced_n_pa, rel=0.15)
 
