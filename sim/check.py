@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from sim.comms import CommsTrace, comms_along_track, intervals
+from uavplan.arduplane.endurance import EnduranceBudget, battery_refusal, flight_endurance
 from uavplan.arduplane.envelope import default_timing_margin_s, flight_envelope
 from uavplan.arduplane.flight import FlownTrack, fly_mission, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission
@@ -84,6 +85,7 @@ class CheckResult:
     planned_local_m: np.ndarray
     reasons: list[str] = field(default_factory=list)
     start_unix_s: float | None = None   # the scenario's [time] start_utc
+    endurance: EnduranceBudget | None = None   # the battery budget of the flight judged
 
     @property
     def passed(self) -> bool:
@@ -219,6 +221,7 @@ class _Judged:
     service_altitude_m: tuple[float, float] = (math.nan, math.nan)
     comms: CommsTrace | None = None
     rates: dict[str, Any] = field(default_factory=dict)
+    endurance: EnduranceBudget | None = None
 
     @property
     def mission_t_s(self) -> np.ndarray:
@@ -452,10 +455,31 @@ def _rule_communication(j: _Judged) -> None:
                          f"{opt.interference_tolerance_db:g} dB) for {sum(b - a for a, b in over_iv):.0f} s")
 
 
+def _rule_endurance(j: _Judged) -> None:
+    """Home with the battery's reserve: the energy model's current integrated along the flight judged (the charge
+    drawn at each waypoint's arrival goes on its row of ``waypoints``)."""
+    sc = j.scenario
+    radio = (j.sched_t_s, j.sched_p_w) if j.schedule else (None, None)
+    budget = flight_endurance(j.track, j.items, j.params, lead_s=j.lead_s,
+                              service_s=j.model.slots * j.model.slot_s, datum_amsl_m=sc.origin.alt_amsl_m,
+                              radio_t_s=radio[0], radio_w=radio[1], reserve_mah=sc.battery.reserve_mah,
+                              capacity_mah=sc.battery.capacity_mah)
+    j.endurance = budget
+    for row in j.waypoints:
+        if row["reached_t_s"] is not None:
+            used = budget.consumed_at(row["reached_t_s"] + j.lead_s)
+            row["consumed_mah"] = round(used, 1)
+            row["remaining_mah"] = round(budget.capacity_mah - used, 1)
+    if not j.track.ended.startswith("time limit"):
+        refusal = battery_refusal(budget, wind=f"the air flown ({j.air.describe()})" if not j.air.calm else "still air")
+        if refusal is not None:
+            j.reasons.append(refusal.split(". Shorten")[0].replace("the flight needs", "the flight flown draws", 1))
+
+
 # The check's rules, in the order their reasons are reported (ArduPilot's pre-arm checks are the model:
 # one small function per check, a list that runs them, one place that reports).
 RULES = (_rule_schedule_power, _rule_speed_commands, _rule_commanded_altitudes, _rule_waypoints, _rule_finished,
-         _rule_wind, _rule_service_limits, _rule_communication)
+         _rule_wind, _rule_service_limits, _rule_communication, _rule_endurance)
 
 
 def _rounded(x: float, digits: int):
@@ -488,6 +512,7 @@ def _check_doc(j: _Judged) -> dict[str, Any]:
         "intervals": {"interference_above_limit_s": j.rates["over_iv"], "rate_below_planned_s": j.rates["below_iv"]},
         "feasibility": feas,
         "launch_lead_s": round(j.lead_s, 3),
+        "endurance": _endurance_doc(j),
         "start_utc": utc_text(sc, 0.0),
         "launch_utc": utc_text(sc, -j.lead_s),
         "flight": {"ended": track.ended, "duration_s": round(float(track.t_s[-1]) if track.t_s.size else 0.0, 3),
@@ -503,6 +528,21 @@ def _check_doc(j: _Judged) -> dict[str, Any]:
     }
 
 
+def _endurance_doc(j: _Judged) -> dict[str, Any] | None:
+    """check.json's ``endurance``: the budget of the flight judged, and what is left at the service's start, at
+    the start of the return and at home."""
+    b = j.endurance
+    if b is None:
+        return None
+    doc = b.as_dict()
+    left = lambda t: round(b.capacity_mah - b.consumed_at(t), 1)   # noqa: E731
+    doc["remaining_at_service_start_mah"] = left(b.phases_s["service"][0])
+    doc["remaining_at_return_start_mah"] = left(b.phases_s["return"][0])
+    doc["remaining_at_landing_mah"] = left(b.phases_s["landing"][0])
+    doc["flight"] = "recorded" if j.recorded else "simulated"
+    return doc
+
+
 def run_check(mission: Mission, scenario: Scenario, params: AutopilotParams, *,
               schedule: list | None = None, options: CheckOptions = CheckOptions(),
               flown: FlownTrack | None = None) -> CheckResult:
@@ -515,7 +555,8 @@ def run_check(mission: Mission, scenario: Scenario, params: AutopilotParams, *,
     for rule in RULES:
         rule(j)
     return CheckResult(doc=_check_doc(j), track=j.track, comms=j.comms, mission_t_s=j.mission_t_s,
-                       planned_local_m=j.planned_local_m, reasons=j.reasons, start_unix_s=scenario.start_unix_s)
+                       planned_local_m=j.planned_local_m, reasons=j.reasons, start_unix_s=scenario.start_unix_s,
+                       endurance=j.endurance)
 
 
 def _guaranteed_min_rate(sc: Scenario, model, params: AutopilotParams, items, schedule, timing_tol: float):

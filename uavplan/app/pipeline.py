@@ -24,7 +24,9 @@ from typing import Any, Callable
 from mission_io.build import ExportedMission
 from mission_io.export import export_files, make_export
 from sim.check import CheckOptions, CheckResult, run_check, write_track_csv
-from uavplan.errors import UavplanError
+from uavplan.arduplane.endurance import EnduranceBudget, battery_refusal, mission_endurance
+from uavplan.arduplane.flight import fly_mission
+from uavplan.errors import InfeasibleError, UavplanError
 from uavplan.model.scenario import Scenario
 from uavplan.model.vehicle import params_for
 from uavplan.optimise.planner import PlannerOutput, plan_scenario
@@ -45,6 +47,7 @@ class PipelineRun:
     check: CheckResult | None = None
     failure: str | None = None                  # "export failed: ..." / "check failed: ..."
     failure_exc: Exception | None = None
+    endurance: EnduranceBudget | None = None    # the mission's battery budget, flown in the forecast wind
     written: list[str] = field(default_factory=list)   # file names in the stage, sorted
     wall_s: dict[str, float] = field(default_factory=dict)   # wall time of "plan", "export", "check" [s]
 
@@ -177,4 +180,34 @@ def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float
             return result
 
         run.check = _stage(run, "check", fly, stage, keep_going)
+    if run.export is not None:
+        _plan_endurance(run, outcome, doc, params or params_for(outcome.scenario), check_options or CheckOptions(),
+                        launch_heading_deg, stage, recorded=flown is not None)
     return run
+
+
+def _plan_endurance(run: PipelineRun, outcome: PlannerOutput, doc: dict, params, options: CheckOptions,
+                    launch_heading_deg, stage: Path | None, *, recorded: bool = False) -> None:
+    """The mission's battery budget in the forecast wind (the check's flight when it flew the forecast, else a
+    flight of its own) into ``result.json``'s ``endurance``; an ``autopilot``-model plan the battery cannot fly
+    home with its reserve is refused (:class:`InfeasibleError`: the staged output is dropped)."""
+    t0 = time.perf_counter()
+    sc, exp = outcome.scenario, run.export
+    forecast_check = (run.check is not None and options.wind_en_m_s is None
+                      and tuple(options.wind_error_en_m_s) == (0.0, 0.0) and not recorded)
+    if forecast_check:
+        track, lead = run.check.track, run.check.doc["launch_lead_s"]
+    else:
+        heading = sc.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg
+        track = fly_mission(exp.mission, sc.frame, params, air=sc.weather.air(), dt_s=options.dt_s,
+                            launch_heading_deg=heading, max_time_s=options.max_flight_s)
+        lead = exp.launch_lead_s
+    budget = mission_endurance(exp.mission, sc, params, track=track, lead_s=lead, schedule=exp.schedule)
+    run.endurance = budget
+    doc["endurance"] = budget.as_dict()
+    run.wall_s["endurance"] = time.perf_counter() - t0
+    refusal = battery_refusal(budget)
+    if refusal is not None and sc.flight.model == "autopilot":
+        raise InfeasibleError(f"infeasible: {refusal}")
+    if stage is not None:
+        write_result(stage / "result.json", doc)

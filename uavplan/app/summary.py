@@ -20,6 +20,18 @@ def check_summary(doc) -> list[str]:
     return lines
 
 
+def endurance_summary(e: dict | None) -> list[str]:
+    """The plan's battery budget (``result.json``'s ``endurance``) in two lines."""
+    if not e:
+        return []
+    labels = {"takeoff_and_climb": "takeoff and climb", "return": "return"}
+    phases = ", ".join(f"{labels.get(k, k)} {v:.0f}" for k, v in e["phases_mah"].items() if v >= 0.5)
+    return [f"  battery: the flight draws {e['consumed_mah']:.0f} of {e['capacity_mah']:.0f} mAh in the forecast wind "
+            f"({phases}; the radio {e['radio_mah']:.1f}), {e['remaining_at_home_mah']:.0f} mAh left at home, "
+            f"margin {e['margin_mah']:.0f} mAh over the {e['reserve_mah']:.0f} mAh reserve",
+            f"    reserve: {e['reserve_source']}"]
+
+
 def export_summary(exp, scenario=None) -> list[str]:
     lines = [f"  mission: {len(exp.mission.wire_items())} items ({exp.mission.flavour}, altitudes {exp.altitude_mode}); "
              f"{len(exp.waypoints_geo)} slot waypoints, leg speeds {exp.leg_speeds_m_s.min():.1f}-"

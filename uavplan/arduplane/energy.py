@@ -34,11 +34,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uavplan.arduplane.tecs import G_M_S2, SSL_AIR_DENSITY
+from uavplan.arduplane.tecs import (G_M_S2, ISA_GAS_CONSTANT, ISA_LAPSE_K_M, ISA_TEMPERATURE_C, SSL_AIR_DENSITY,
+                                    SSL_PRESSURE_PA)
 from uavplan.units import coulomb_to_mah
 
-__all__ = ["Propulsion", "SitlBattery", "SITL_PLANE", "SITL_BATTERY", "fit_propulsion",
-           "consumed_mah", "FlightSamples", "track_consumed_mah"]
+__all__ = ["Propulsion", "SitlBattery", "Electrics", "SITL_PLANE", "SITL_BATTERY", "fit_propulsion",
+           "consumed_mah", "FlightSamples", "track_consumed_mah", "airframe_of", "isa_eas2tas_array",
+           "track_current_a"]
 
 _Q_FLOOR_PA = 1.0      # below ~1.3 m/s EAS (on the runway) the induced term is not defined: no lift needed
 
@@ -89,6 +91,71 @@ class SitlBattery:
         thr = np.clip(np.asarray(throttle, dtype=float), 0.0, 1.0)
         volts = self.voltage_v - 0.7 * thr
         return self.amps_at_full_throttle_a * thr * thr * volts / self.voltage_v
+
+
+@dataclass(frozen=True)
+class Electrics:
+    """Where the battery current goes (the vehicle's BATT_CAPACITY and PERF_* parameters).
+
+    ``prop_efficiency`` 0 is ArduPilot SITL's plane, whose current is a function of the throttle alone
+    (:class:`SitlBattery`); otherwise the motor draws the shaft power (thrust x true airspeed) over
+    ``prop_efficiency`` (propeller x motor x ESC), the avionics ``avionics_w``, and the relay radio its transmit
+    power over ``radio_efficiency`` — all from the battery at ``voltage_v``."""
+
+    capacity_mah: float
+    voltage_v: float
+    prop_efficiency: float
+    avionics_w: float
+    radio_efficiency: float
+
+    def current_a(self, throttle, shaft_w, radio_w=0.0):
+        """Battery current [A] for a throttle [0..1] (SITL's law) or a shaft power [W], plus the radio's."""
+        radio_a = np.asarray(radio_w, dtype=float) / self.radio_efficiency / self.voltage_v
+        if self.prop_efficiency == 0.0:
+            return SitlBattery(voltage_v=self.voltage_v, capacity_mah=self.capacity_mah).current_a(throttle) + radio_a
+        motor_w = np.maximum(np.asarray(shaft_w, dtype=float), 0.0) / self.prop_efficiency
+        return (motor_w + self.avionics_w) / self.voltage_v + radio_a
+
+
+def airframe_of(params) -> tuple[Propulsion, Electrics]:
+    """The airframe's polar and electrics from its parameters (:class:`uavplan.model.vehicle.AutopilotParams`:
+    PERF_MASS_KG, PERF_CD0_AREA_M2, PERF_INDUCED_N_PA, PERF_CLIMB_FACTOR, PERF_THRUST_MAX_N; BATT_CAPACITY,
+    PERF_BATT_VOLTAGE, PERF_PROP_EFF, PERF_AVIONICS_W, PERF_RADIO_EFF)."""
+    prop = Propulsion(mass_kg=params.PERF_MASS_KG, cd0_area_m2=params.PERF_CD0_AREA_M2,
+                      induced_n_pa=params.PERF_INDUCED_N_PA, climb_factor=params.PERF_CLIMB_FACTOR,
+                      thrust_max_n=params.PERF_THRUST_MAX_N)
+    elec = Electrics(capacity_mah=params.BATT_CAPACITY, voltage_v=params.PERF_BATT_VOLTAGE,
+                     prop_efficiency=params.PERF_PROP_EFF, avionics_w=params.PERF_AVIONICS_W,
+                     radio_efficiency=params.PERF_RADIO_EFF)
+    return prop, elec
+
+
+def isa_eas2tas_array(alt_amsl_m) -> np.ndarray:
+    """:func:`uavplan.arduplane.tecs.isa_eas2tas` of an array of altitudes."""
+    h = np.clip(np.asarray(alt_amsl_m, dtype=float), -500.0, 11000.0)
+    pressure = SSL_PRESSURE_PA * (1.0 - ISA_LAPSE_K_M * h / 288.15) ** 5.25588
+    temp_k = ISA_TEMPERATURE_C + 273.15 - ISA_LAPSE_K_M * h
+    return np.sqrt(SSL_AIR_DENSITY / (pressure / (ISA_GAS_CONSTANT * temp_k)))
+
+
+def track_current_a(track, params, *, datum_amsl_m: float = 0.0, full_throttle=None, radio_w=None) -> np.ndarray:
+    """Battery current [A] at each sample of a flight (:class:`uavplan.arduplane.flight.FlownTrack`, or a
+    recorded one: its EAS, climb, bank and altitude) for the airframe of ``params``; ``full_throttle`` (a boolean
+    per sample) marks where the autopilot holds full throttle whatever the airframe needs (ArduPlane's
+    NAV_TAKEOFF climbs at TKOFF_THR_MAX); ``radio_w`` the relay's transmit power per sample [W]."""
+    prop, elec = airframe_of(params)
+    t = np.asarray(track.t_s, dtype=float)
+    eas = np.asarray(track.airspeed_m_s, dtype=float)
+    tas = eas * isa_eas2tas_array(datum_amsl_m + np.asarray(track.pos_local_m, dtype=float)[:, 2])
+    flown = FlightSamples(t_s=t, eas_m_s=eas, tas_m_s=tas, climb_m_s=np.asarray(track.climb_m_s, dtype=float),
+                          roll_deg=np.asarray(track.bank_deg, dtype=float), throttle=np.full(t.shape, np.nan))
+    thrust = prop.thrust_n(flown.eas_m_s, flown.tas_m_s, flown.climb_m_s, flown.load_factor(),
+                           flown.acceleration_m_s2())
+    thrust = np.clip(thrust, 0.0, prop.thrust_max_n)
+    if full_throttle is not None:
+        thrust = np.where(np.asarray(full_throttle, dtype=bool), prop.thrust_max_n, thrust)
+    throttle = thrust / prop.thrust_max_n
+    return elec.current_a(throttle, thrust * tas, 0.0 if radio_w is None else radio_w)
 
 
 def consumed_mah(t_s, current_a) -> np.ndarray:

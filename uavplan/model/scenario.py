@@ -53,6 +53,7 @@ __all__ = [
     "TimeGrid",
     "Solver",
     "Flight",
+    "Battery",
     "Scenario",
     "PRESETS",
     "load_scenario",
@@ -579,6 +580,24 @@ class Weather(_Section):
                                           else ""))
 
 
+@dataclass(frozen=True, kw_only=True)
+class Battery(_Section):
+    """``[battery]``: the battery the flight draws from, over the vehicle's parameters (docs/guide/endurance.md)."""
+
+    section: ClassVar[str] = "battery"
+    capacity_mah: Any = field(default="auto", metadata=_spec(
+        'the battery\'s capacity [mAh]; "auto" = the vehicle\'s BATT_CAPACITY (its parameter file, [flight] params; '
+        "the default airframe's 60 000 mAh, ArduPilot SITL's 3 300)", "auto_float", lo=1.0, hi=1e7))
+    reserve_mah: Any = field(default="auto", metadata=_spec(
+        'what the plan must still have when it is home [mAh]; "auto" = the larger of BATT_LOW_MAH and BATT_CRT_MAH '
+        "when either is set (the battery failsafe acts there), else PERF_RESERVE_PCT (20 %) of the capacity",
+        "auto_float", lo=0.0, hi=1e7))
+
+    def _check(self) -> None:
+        if "auto" not in (self.capacity_mah, self.reserve_mah) and self.reserve_mah >= self.capacity_mah:
+            self._fail("reserve_mah", f"must be below capacity_mah = {self.capacity_mah!r}")
+
+
 _SECTIONS: dict[str, type] = {
     "origin": Origin,
     "tbs": Tbs,
@@ -592,6 +611,7 @@ _SECTIONS: dict[str, type] = {
     "launch": Launch,
     "flight": Flight,
     "weather": Weather,
+    "battery": Battery,
 }
 
 
@@ -611,6 +631,7 @@ class Scenario:
     launch: Launch = field(default_factory=Launch)
     flight: Flight = field(default_factory=Flight)
     weather: Weather = field(default_factory=Weather)
+    battery: Battery = field(default_factory=Battery)
 
     def __post_init__(self) -> None:
         for name, cls in _SECTIONS.items():

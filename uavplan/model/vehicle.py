@@ -56,6 +56,12 @@ PARAM_RANGES = {
     "PERF_ARSPD_EAS2TAS": (0.0, 1.0, False), "PERF_ROLL_RATE_TCONST": (0.0, 5.0, False), "PERF_SLIP_TCONST": (0.0, 5.0, False),
     "PERF_CLEAN_AIRSPEED": (0.0, 400.0, False),
     "PERF_ARSPD_BIAS_PA": (0.0, 1000.0, False),
+    "BATT_CAPACITY": (0.0, 1e7, True), "BATT_LOW_MAH": (0.0, 1e7, False), "BATT_CRT_MAH": (0.0, 1e7, False),
+    "BATT_FS_LOW_ACT": (0.0, 7.0, False), "BATT_FS_CRT_ACT": (0.0, 7.0, False),
+    "PERF_BATT_VOLTAGE": (0.0, 1000.0, True), "PERF_MASS_KG": (0.0, 1e4, True), "PERF_CD0_AREA_M2": (0.0, 100.0, True),
+    "PERF_INDUCED_N_PA": (0.0, 1e9, False), "PERF_CLIMB_FACTOR": (0.0, 2.0, False),
+    "PERF_THRUST_MAX_N": (0.0, 1e6, True), "PERF_PROP_EFF": (0.0, 1.0, False), "PERF_AVIONICS_W": (0.0, 1e5, False),
+    "PERF_RADIO_EFF": (0.0, 1.0, True), "PERF_RESERVE_PCT": (0.0, 100.0, False),
 }
 
 
@@ -96,6 +102,24 @@ class AutopilotParams:
     PERF_ARSPD_RATIO: float = 2.0     # the pitot's true ratio (= ARSPD_RATIO: calibrated; SITL: SIM_ARSPD_RATIO)
     PERF_ARSPD_EAS2TAS: float = 0.0   # 0: the sensor reads EAS (a real pitot); 1: EAS / EAS2TAS(altitude), as SITL's
     PERF_ARSPD_BIAS_PA: float = 0.0   # Pa, the pressure the sensor reads low after its zero calibration (SITL: RND / 2)
+    # the battery (ArduPilot's battery monitor and failsafe) and the airframe's energy (uavplan/arduplane/energy.py);
+    # the defaults are the default airframe's (an illustrative electric UAV sized for the paper preset's sortie),
+    # a SITL vehicle (SIM_* parameters) gets ArduPilot SITL's plane (with_sitl_sensor)
+    BATT_CAPACITY: float = 60000.0    # mAh, the battery's capacity (ArduPlane's default: 3300)
+    BATT_LOW_MAH: float = 0.0         # mAh left at which the low-battery failsafe acts (0 = off)
+    BATT_CRT_MAH: float = 0.0         # mAh left at which the critical-battery failsafe acts (0 = off)
+    BATT_FS_LOW_ACT: float = 0.0      # the low failsafe's action (0 none, 1 RTL, 2 land, 3 terminate, ...)
+    BATT_FS_CRT_ACT: float = 0.0      # the critical failsafe's action
+    PERF_BATT_VOLTAGE: float = 44.4   # V, the battery's voltage (SITL: SIM_BATT_VOLTAGE, 12.6)
+    PERF_MASS_KG: float = 12.0        # kg, take-off mass (SITL's plane: 2)
+    PERF_CD0_AREA_M2: float = 0.03    # m^2, parasitic drag coefficient x wing area (SITL's plane: 0.04401)
+    PERF_INDUCED_N_PA: float = 383.0  # N Pa, induced drag x dynamic pressure at n = 1, W^2 / (pi e AR S) (SITL: 75.19)
+    PERF_CLIMB_FACTOR: float = 1.0    # share of the climb and acceleration power the throttle pays (SITL: 0.8522)
+    PERF_THRUST_MAX_N: float = 70.0   # N, thrust at full throttle (SITL's plane: mass g / 0.7 = 28.02)
+    PERF_PROP_EFF: float = 0.6        # shaft-to-thrust x motor x ESC efficiency; 0 = SITL's throttle-to-current law
+    PERF_AVIONICS_W: float = 15.0     # W, autopilot, radios' idle, servos (SITL: 0, its battery feeds the motor only)
+    PERF_RADIO_EFF: float = 0.3       # the relay radio's transmit power / the power it draws
+    PERF_RESERVE_PCT: float = 20.0    # %, the reserve a plan keeps when neither BATT_LOW_MAH nor BATT_CRT_MAH is set
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -128,8 +152,15 @@ PARAM_ALIASES = {
     "LIM_PITCH_MAX": ("PTCH_LIM_MAX_DEG", 0.01), "LIM_PITCH_MIN": ("PTCH_LIM_MIN_DEG", 0.01),
     "ALT_HOLD_RTL": ("RTL_ALTITUDE", 0.01), "GLIDE_SLOPE_MIN": ("ALT_SLOPE_MIN", 1.0),
 }
-SITL_ALIASES = {"SIM_ARSPD_RATIO": "PERF_ARSPD_RATIO"}
-"""A SITL vehicle's simulation parameters that are the airframe's performance (its true pitot ratio)."""
+SITL_ALIASES = {"SIM_ARSPD_RATIO": "PERF_ARSPD_RATIO", "SIM_BATT_VOLTAGE": "PERF_BATT_VOLTAGE"}
+"""A SITL vehicle's simulation parameters that are the airframe's performance (its true pitot ratio, its
+battery's voltage)."""
+SITL_AIRFRAME = {"PERF_MASS_KG": 2.0, "PERF_CD0_AREA_M2": 0.04401, "PERF_INDUCED_N_PA": 75.19,
+                 "PERF_CLIMB_FACTOR": 0.8522, "PERF_THRUST_MAX_N": 2.0 * 9.80665 / 0.7, "PERF_PROP_EFF": 0.0,
+                 "PERF_AVIONICS_W": 0.0, "PERF_BATT_VOLTAGE": 12.6, "BATT_CAPACITY": 3300.0}
+"""ArduPilot SITL's ``plane`` (``libraries/SITL/SIM_Plane.cpp``): its drag polar fitted to eight ArduPlane 4.7
+SITL flights (:mod:`uavplan.arduplane.energy`), its throttle-to-current law, SIM_BATT_VOLTAGE's default and
+ArduPlane's default BATT_CAPACITY."""
 SITL_ARSPD_RATIO = 1.99
 """SIM_ARSPD_RATIO's default in ArduPilot SITL (``libraries/SITL/SITL.cpp``)."""
 SITL_ARSPD_RND_PA = 2.0
@@ -191,10 +222,11 @@ def load_param_file(path: str | Path) -> dict[str, float]:
 def with_sitl_sensor(params: dict[str, float], noise_pa: float = SITL_ARSPD_RND_PA) -> dict[str, float]:
     """``params`` of an ArduPilot SITL vehicle (it has ``SIM_*`` parameters): its simulated pitot
     (PERF_ARSPD_EAS2TAS = 1, PERF_ARSPD_RATIO = SIM_ARSPD_RATIO or its default, PERF_ARSPD_BIAS_PA = half its
-    noise SIM_ARSPD_RND, :func:`uavplan.arduplane.tecs.pitot_bias_factor`) and its plane's porpoising floor
-    (PERF_CLEAN_AIRSPEED, :data:`SITL_CLEAN_AIRSPEED_M_S`), unless given."""
+    noise SIM_ARSPD_RND, :func:`uavplan.arduplane.tecs.pitot_bias_factor`), its plane's porpoising floor
+    (PERF_CLEAN_AIRSPEED, :data:`SITL_CLEAN_AIRSPEED_M_S`) and its airframe and battery (:data:`SITL_AIRFRAME`),
+    unless given."""
     return {"PERF_ARSPD_EAS2TAS": 1.0, "PERF_ARSPD_RATIO": SITL_ARSPD_RATIO, "PERF_ARSPD_BIAS_PA": 0.5 * noise_pa,
-            "PERF_CLEAN_AIRSPEED": SITL_CLEAN_AIRSPEED_M_S, **params}
+            "PERF_CLEAN_AIRSPEED": SITL_CLEAN_AIRSPEED_M_S, **SITL_AIRFRAME, **params}
 
 
 def airspeed_sensor(p: "AutopilotParams") -> dict[str, object]:
@@ -270,7 +302,12 @@ def params_for(scenario, *, file_params: dict[str, float] | None = None,
     if file_params and "PERF_ARSPD_EAS2TAS" not in file_params:   # the vehicle's file says which pitot it has
         merged = {k: v for k, v in merged.items() if not k.startswith("PERF_ARSPD_") and k != "PERF_CLEAN_AIRSPEED"}
     merged.update(file_params or {})
+    battery = getattr(scenario, "battery", None)
+    if battery is not None and battery.capacity_mah != "auto":
+        merged["BATT_CAPACITY"] = float(battery.capacity_mah)
     merged.update(overrides or {})
     if "ARSPD_RATIO" in merged and "PERF_ARSPD_RATIO" not in merged:   # a calibrated pitot: its own ratio
         merged["PERF_ARSPD_RATIO"] = merged["ARSPD_RATIO"]
+    if merged.get("PERF_ARSPD_EAS2TAS") == 1.0:     # SITL's simulated pitot: the vehicle is SITL's plane
+        merged = {**SITL_AIRFRAME, **merged}
     return replace(base, **merged) if merged else base

@@ -8,7 +8,7 @@ from mission_io.link import MavLink
 from mission_io.vehicle_wind import describe, read_vehicle_wind
 from uavplan.app.options import check_options, export_options, launch_heading, progress_bar, vehicle_params
 from uavplan.app.pipeline import run_pipeline
-from uavplan.app.summary import check_summary, export_summary, format_summary
+from uavplan.app.summary import check_summary, endurance_summary, export_summary, format_summary
 from uavplan.errors import InfeasibleError, UavplanError
 from uavplan.model.scenario import PRESETS, Scenario, load_scenario
 from uavplan.output import check_output_dir, staged_output
@@ -74,6 +74,7 @@ def _print_summary(args, run) -> None:
         print(f"  ship track: {scenario.ship.track_note}")
     if run.export is not None:
         print("\n".join(export_summary(run.export, scenario)))
+        print("\n".join(endurance_summary(run.outcome.doc.get("endurance"))))
     if run.check is not None:
         print("\n".join(check_summary(run.check.doc)))
         if not run.check.passed:

@@ -1,0 +1,164 @@
+"""The endurance budget: the energy model's current along a flight against closed forms, the phases of a
+mission, the reserve the vehicle's failsafe keeps, and plans the battery cannot fly refused."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from uavplan.arduplane.endurance import battery_refusal, flight_endurance, reserve_of
+from uavplan.arduplane.energy import track_current_a
+from uavplan.model.vehicle import SITL_AIRFRAME, AutopilotParams, with_sitl_sensor
+
+RHO0 = 1.225
+G = 9.80665
+
+
+def _level_track(eas_m_s: float, duration_s: float, *, alt_m: float = 0.0, bank_deg: float = 0.0, climb_m_s=0.0,
+                 dt_s: float = 0.5):
+    t = np.arange(0.0, duration_s + dt_s / 2, dt_s)
+    z = alt_m + climb_m_s * t
+    return SimpleNamespace(t_s=t, airspeed_m_s=np.full(t.shape, eas_m_s), bank_deg=np.full(t.shape, bank_deg),
+                           climb_m_s=np.full(t.shape, climb_m_s), pos_local_m=np.column_stack([0 * t, 0 * t, z]),
+                           seq=np.full(t.shape, 3), nav_started_t_s={3: 0.0})
+
+
+SITL = AutopilotParams(**SITL_AIRFRAME)
+
+
+@pytest.mark.parametrize("eas", [14.0, 18.0, 22.0, 26.0])
+@pytest.mark.parametrize("bank", [0.0, 30.0])
+def test_sitl_planes_current_in_level_flight_is_the_closed_form(eas, bank):
+    """SIM_Plane.cpp's current at the polar's throttle, by hand: T = CdA q + K n^2 / q, thr = T / (m g / 0.7),
+    I = 50 thr^2 (12.6 - 0.7 thr) / 12.6."""
+    q = 0.5 * RHO0 * eas * eas
+    n = 1.0 / math.cos(math.radians(bank))
+    thr = (0.04401 * q + 75.19 * n * n / q) / (2.0 * G / 0.7)
+    amps = 50.0 * thr * thr * (12.6 - 0.7 * thr) / 12.6
+    got = track_current_a(_level_track(eas, 10.0, bank_deg=bank), SITL)
+    assert got == pytest.approx(np.full(got.shape, amps), rel=1e-3)
+
+
+def test_a_propeller_airframes_current_is_shaft_power_over_efficiency():
+    """(T TAS / eta + P_avionics) / V, at 3 km where TAS = EAS sqrt(rho0 / rho) (ISA: rho 0.9093 kg/m^3)."""
+    p = AutopilotParams()
+    eas, alt = 30.0, 3000.0
+    q = 0.5 * RHO0 * eas * eas
+    thrust = p.PERF_CD0_AREA_M2 * q + p.PERF_INDUCED_N_PA / q
+    tas = eas * math.sqrt(RHO0 / 0.90925)
+    amps = (thrust * tas / p.PERF_PROP_EFF + p.PERF_AVIONICS_W) / p.PERF_BATT_VOLTAGE
+    got = track_current_a(_level_track(eas, 10.0, alt_m=alt), p)
+    assert got == pytest.approx(np.full(got.shape, amps), rel=2e-3)
+
+
+def test_climbing_costs_the_potential_energy_over_the_efficiency():
+    """A steady climb at 3 m/s adds m g climb / TAS of thrust: m g climb / eta of electrical power."""
+    p = AutopilotParams()
+    level = track_current_a(_level_track(25.0, 20.0), p)
+    climb = track_current_a(_level_track(25.0, 20.0, climb_m_s=3.0), p)
+    extra_w = (climb[5] - level[5]) * p.PERF_BATT_VOLTAGE
+    assert extra_w == pytest.approx(p.PERF_MASS_KG * G * 3.0 / p.PERF_PROP_EFF, rel=0.01)   # TAS ~ EAS near 0 m
+
+
+def test_the_budget_integrates_the_current_and_splits_it_by_phase():
+    """An hour at a constant current draws current x 1000 mAh; the phases add up to the whole."""
+    p = AutopilotParams()
+    track = _level_track(25.0, 3600.0, alt_m=100.0)
+    amps = float(track_current_a(track, p)[0])
+    items = [(1, SimpleNamespace(command=22), None), (3, SimpleNamespace(command=16), None)]
+    b = flight_endurance(track, items, p, lead_s=600.0, service_s=1200.0, radio_t_s=[0.0], radio_w=[2.0])
+    radio_a = 2.0 / p.PERF_RADIO_EFF / p.PERF_BATT_VOLTAGE
+    assert b.consumed_mah == pytest.approx(amps * 1000.0 + radio_a * 1000.0 * 1200.0 / 3600.0, rel=1e-3)
+    assert b.radio_mah == pytest.approx(radio_a * 1000.0 / 3.0, rel=1e-3)
+    phases = b.phase_mah()
+    assert sum(phases.values()) == pytest.approx(b.consumed_mah, rel=1e-9)
+    assert b.phases_s["service"] == (600.0, 1800.0)
+    assert b.margin_mah == pytest.approx(p.BATT_CAPACITY * 0.8 - b.consumed_mah)
+
+
+def test_the_reserve_is_the_failsafes_threshold_else_a_stated_share():
+    p = AutopilotParams(BATT_CAPACITY=5000.0)
+    assert reserve_of(p)[0] == pytest.approx(1000.0) and "20 %" in reserve_of(p)[1]
+    assert reserve_of(replace(p, BATT_LOW_MAH=800.0, BATT_CRT_MAH=400.0)) == (800.0, pytest.approx(
+        "BATT_LOW_MAH, the battery failsafe's threshold"))
+    assert reserve_of(replace(p, BATT_CRT_MAH=600.0))[0] == 600.0
+    assert reserve_of(p, 1234.0) == (1234.0, "[battery] reserve_mah")
+
+
+def test_a_sitl_vehicle_is_sitls_plane_and_battery():
+    sitl = with_sitl_sensor({})
+    assert sitl["BATT_CAPACITY"] == 3300.0 and sitl["PERF_PROP_EFF"] == 0.0 and sitl["PERF_BATT_VOLTAGE"] == 12.6
+    assert with_sitl_sensor({"BATT_CAPACITY": 5000.0})["BATT_CAPACITY"] == 5000.0
+
+
+def test_a_refusal_names_the_battery_what_it_needs_and_what_it_has():
+    p = AutopilotParams(BATT_CAPACITY=1000.0)
+    items = [(1, SimpleNamespace(command=22), None)]
+    b = flight_endurance(_level_track(25.0, 3600.0), items, p, lead_s=0.0, service_s=600.0)
+    msg = battery_refusal(b)
+    assert msg.startswith("battery: the flight needs") and "more than the battery holds" in msg
+    fits = flight_endurance(_level_track(25.0, 3600.0), items, replace(p, BATT_CAPACITY=b.consumed_mah * 1.1),
+                            lead_s=0.0, service_s=600.0)
+    assert "fits only without the reserve" in battery_refusal(fits)
+    roomy = flight_endurance(_level_track(25.0, 3600.0), items, replace(p, BATT_CAPACITY=b.consumed_mah * 2),
+                             lead_s=0.0, service_s=600.0)
+    assert battery_refusal(roomy) is None
+
+
+@pytest.mark.parametrize("capacity, fragment", [(20000, "more than the battery holds"),
+                                                (34000, "fits only without the reserve")])
+def test_plan_refuses_a_flight_the_battery_cannot_bring_home(tmp_path, capacity, fragment):
+    """The paper preset's sortie draws about 30 500 mAh (result.json): with less than that, or with it but not
+    the 20 % reserve, `uavplan plan` exits 3 naming the battery and writes nothing."""
+    from uavplan.app.cli import main
+
+    scen = tmp_path / "s.toml"
+    scen.write_text(f"[battery]\ncapacity_mah = {capacity}\n")
+    out = tmp_path / "out"
+    code = main(["plan", str(scen), "--out", str(out), "--no-check"])
+    assert code == 3
+    assert not out.exists()
+
+
+def test_plan_reports_its_budget_and_the_check_the_flown_one(tmp_path, capsys):
+    from uavplan.app.cli import main
+
+    out = tmp_path / "out"
+    assert main(["plan", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "battery: the flight draws" in text
+    doc = json.loads((out / "result.json").read_text())
+    e = doc["endurance"]
+    assert e["capacity_mah"] == 60000.0 and e["reserve_mah"] == 12000.0
+    assert e["margin_mah"] == pytest.approx(e["capacity_mah"] - e["reserve_mah"] - e["consumed_mah"], abs=0.2)
+    assert sum(e["phases_mah"].values()) == pytest.approx(e["consumed_mah"], abs=0.5)
+    check = json.loads((out / "check.json").read_text())
+    assert check["endurance"]["consumed_mah"] == pytest.approx(e["consumed_mah"], rel=1e-6)   # the same flight
+    timed = [w for w in check["waypoints"] if w["planned_t_s"] is not None]
+    used = [w["consumed_mah"] for w in timed]
+    assert len(used) == len(doc["slots"]) + 1 and used == sorted(used)
+    assert check["endurance"]["remaining_at_service_start_mah"] > check["endurance"]["remaining_at_return_start_mah"]
+
+
+def test_a_flight_flown_past_its_reserve_fails_its_check():
+    """The paper preset's mission checked against a 32 000 mAh battery: it fits, but not with 20 % in reserve."""
+    from mission_io.export import make_export
+    from sim.check import run_check
+    from uavplan.model.scenario import Scenario
+    from uavplan.model.vehicle import params_for
+    from uavplan.optimise.planner import plan_scenario
+    from uavplan.optimise.result import read_result
+
+    sc = Scenario()
+    exp = make_export(read_result(plan_scenario(sc).doc), params=params_for(sc))
+    small = sc.replace(**{"battery.capacity_mah": 32000.0})
+    result = run_check(exp.mission, small, params_for(small), schedule=exp.schedule)
+    assert not result.passed
+    reason = next(r for r in result.reasons if r.startswith("battery"))
+    assert "the flight flown draws" in reason and "fits only without the reserve" in reason
+    assert result.doc["endurance"]["capacity_mah"] == 32000.0 and result.doc["endurance"]["margin_mah"] < 0
