@@ -37,9 +37,10 @@ __all__ = ["PLAN_PARAMS", "OPTIONAL_PARAMS", "ParamReading", "read_vehicle_param
 PLAN_PARAMS = ("AIRSPEED_MIN", "AIRSPEED_MAX", "AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "WP_RADIUS", "WP_LOITER_RAD",
                "NAVL1_PERIOD", "NAVL1_DAMPING", "TECS_CLMB_MAX", "TECS_SINK_MIN", "TECS_SINK_MAX", "TECS_TIME_CONST",
                "TECS_HDEM_TCONST", "PTCH_LIM_MAX_DEG", "PTCH_LIM_MIN_DEG", "ALT_SLOPE_MIN", "RTL_ALTITUDE",
-               "ARSPD_RATIO")
-"""The parameters a plan's timing, speeds and turns depend on (AIRSPEED_CRUISE: the transit): a vehicle
-that does not show one is refused."""
+               "ARSPD_RATIO", "BATT_CAPACITY", "BATT_LOW_MAH", "BATT_CRT_MAH", "BATT_FS_LOW_ACT", "BATT_FS_CRT_ACT")
+"""The parameters a plan's timing, speeds, turns and battery budget depend on (AIRSPEED_CRUISE: the transit;
+BATT_*: the capacity it was made for and the failsafe its reserve relies on): a vehicle that does not show
+one is refused."""
 OPTIONAL_PARAMS = ("SIM_ARSPD_RATIO",)
 """Read when there: SITL's simulated pitot (its true ratio); a real vehicle has no SIM_* parameter."""
 PARAM_REL_TOL = 1e-3
@@ -314,7 +315,22 @@ def vehicle_differences(mission: Mission, vehicle: dict[str, float | None],
             have = vehicle.get(name)
             want = float(getattr(planned, name))
             if have is not None and not _same(have, want):
-                out.append(f"{name}: the plan was made for {want:g}, the vehicle has {have:g}")
+                out.append(f"{name}: the plan was made for {want:g}, the vehicle has {have:g}"
+                           + (" (another battery: plan it for this one, --params or [battery] capacity_mah)"
+                              if name == "BATT_CAPACITY" else ""))
+        out += _failsafe_differences(vehicle, planned)
+    return out
+
+
+def _failsafe_differences(vehicle: dict[str, float | None], planned: AutopilotParams) -> list[str]:
+    """A plan whose reserve is a battery failsafe's threshold (BATT_LOW_MAH / BATT_CRT_MAH) relies on the vehicle
+    acting there: a vehicle with that failsafe's action off (0) would fly on into the reserve."""
+    out = []
+    for mah, act in (("BATT_LOW_MAH", "BATT_FS_LOW_ACT"), ("BATT_CRT_MAH", "BATT_FS_CRT_ACT")):
+        threshold, action = float(getattr(planned, mah)), vehicle.get(act)
+        if threshold > 0 and action is not None and action == 0:
+            out.append(f"{act}: 0, the battery failsafe is off, while the plan's reserve is {mah} = {threshold:g} mAh: "
+                       f"set {act} (1 RTL, 2 land) so the vehicle acts there")
     return out
 
 

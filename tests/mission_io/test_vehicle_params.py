@@ -253,10 +253,12 @@ def test_a_vehicle_silent_to_parameter_requests_is_noted_after_the_whole_patienc
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", (1, 2))
+@pytest.mark.parametrize("seed", (1, 3))
 def test_a_plan_for_sitls_pitot_on_a_real_pitot_is_refused(seed):
     """The vehicle has no SIM_ARSPD_RATIO (known from its complete list): a real pitot, not the SITL one the
-    plan's timing assumed."""
+    plan's timing assumed.  (Seed 2's loss pattern, with the 27 parameters served since the battery's joined
+    them, drops one list entry's six by-index requests in a row on the second read: the sensor is then
+    unknown, not calibrated — a parameter lost beyond the patience, which the test above covers.)"""
     with _served(REAL_PLANE, drop=LOSS, seed=seed) as (link, target, _, _relay):
         text = _refusal(link, target, SITL_PLANE)
         fit, _, _ = _check(link, target, SITL_PLANE, force=True)
@@ -304,8 +306,28 @@ def test_sim_vehicle_serves_ardupilot_names_only():
         got = read_vehicle_params(link, target, ("AIRSPEED_MAX", "PERF_TKOFF_ACCEL"), settings=PATIENCE)
         assert got.values == {"AIRSPEED_MAX": REAL_PLANE.AIRSPEED_MAX} and "PERF_TKOFF_ACCEL" in got.absent
     with _served(SITL_PLANE) as (link, target, vehicle, _relay):
-        assert [n for n in vehicle._param_names() if n.startswith(("PERF_", "SIM_"))] == ["SIM_ARSPD_RATIO"]
+        assert [n for n in vehicle._param_names() if n.startswith(("PERF_", "SIM_"))] == ["SIM_ARSPD_RATIO",
+                                                                                  "SIM_BATT_VOLTAGE"]
         link.mav.param_set_send(target.system, target.component, b"SIM_ARSPD_RATIO", 1.95, 9)
         echo = link.recv(["PARAM_VALUE"], 5.0)
         assert echo.param_id == "SIM_ARSPD_RATIO" and echo.param_value == pytest.approx(1.95)
         assert vehicle.params.PERF_ARSPD_RATIO == pytest.approx(1.95)
+
+
+def test_a_plan_for_another_battery_or_a_failsafe_that_is_off_is_refused_naming_the_parameter():
+    """The battery budget was made for one capacity, and its reserve for a failsafe that acts: a vehicle with
+    another BATT_CAPACITY, or with BATT_FS_LOW_ACT 0 under a reserve of BATT_LOW_MAH, is refused (a real vehicle
+    side over UDP: sim-vehicle serves BATT_* as ArduPlane names them)."""
+    with _served(replace(SITL_PLANE, BATT_CAPACITY=5000.0), drop=0.0, seed=1) as (link, target, _, relay):
+        text = _refusal(link, target, SITL_PLANE)
+    assert (f"BATT_CAPACITY: the plan was made for {SITL_PLANE.BATT_CAPACITY:g}, the vehicle has 5000 (another "
+            "battery") in text
+    relies = replace(SITL_PLANE, BATT_LOW_MAH=700.0)
+    with _served(relies, drop=0.0, seed=1) as (link, target, _, relay):
+        text = _refusal(link, target, relies)
+        fit, said, _ = _check(link, target, replace(relies, BATT_FS_LOW_ACT=1.0), force=True)
+    assert "BATT_FS_LOW_ACT: 0, the battery failsafe is off, while the plan's reserve is BATT_LOW_MAH = 700 mAh" in text
+    assert any("BATT_FS_LOW_ACT: the plan was made for 1, the vehicle has 0" in d for d in fit["differences"])
+    with _served(replace(relies, BATT_FS_LOW_ACT=1.0), drop=0.0, seed=1) as (link, target, _, relay):
+        fit, said, _ = _check(link, target, replace(relies, BATT_FS_LOW_ACT=1.0), force=False)
+    assert fit["differences"] == [] and fit["parameters"]["BATT_LOW_MAH"] == 700.0
