@@ -53,10 +53,12 @@ from typing import Callable
 
 import numpy as np
 
+from sim.bingo import BatteryWatch
 from sim.comms import comms_at
 from uavplan.arduplane.aircraft import load_factor
 from uavplan.arduplane.flight import FlownTrack, WaypointEvent, fly_mission, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
+from uavplan.arduplane.endurance import flight_endurance
 from uavplan.arduplane.tecs import eas2tas
 from uavplan.arduplane.timing import eas_for_time_m_s, ground_speed_m_s
 from uavplan.errors import InputError, UploadError
@@ -75,14 +77,18 @@ ON_TIME_OVERSHOOT_M_S = 1.5
 
 FLY_CSV_COLUMNS = ["t_vehicle_s", "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "east_m", "north_m", "up_m", "eas_m_s",
                    "groundspeed_m_s", "heading_deg", "roll_deg", "vz_up_m_s", "seq", "mode", "armed", "rate_bps_hz",
-                   "rate_planned_bps_hz", "snr_db", "interference_dbm", "eas_command_m_s"]
+                   "rate_planned_bps_hz", "snr_db", "interference_dbm", "eas_command_m_s", "consumed_mah",
+                   "consumed_planned_mah", "bingo_in_s"]
 """``fly.csv``: one row per GLOBAL_POSITION_INT; ``t_s`` is mission time on the plan's clock (0 =
-planned service start), east/north/up in the scenario's local frame [m]."""
+planned service start), east/north/up in the scenario's local frame [m]; ``consumed_mah`` the charge the vehicle
+reports consumed since arming (BATTERY_STATUS), ``consumed_planned_mah`` the plan's by then, ``bingo_in_s`` the
+time left before it must turn home to land with its reserve (:mod:`sim.bingo`)."""
 
 AUTO_MODE = 10
-STREAMS = ((33, 5.0), (74, 5.0), (30, 5.0), (42, 5.0), (2, 1.0))
+STREAMS = ((33, 5.0), (74, 5.0), (30, 5.0), (42, 5.0), (2, 1.0), (147, 1.0))
 """SET_MESSAGE_INTERVAL requests: GLOBAL_POSITION_INT, VFR_HUD, ATTITUDE and MISSION_CURRENT (whose
-transitions time the arrivals) at 5 Hz, SYSTEM_TIME at 1 Hz (the shared SITL flights were logged at 5 Hz)."""
+transitions time the arrivals) at 5 Hz, SYSTEM_TIME and BATTERY_STATUS at 1 Hz (the shared SITL flights were
+logged at 5 Hz)."""
 RTL_MODE = 11
 WIND_FILTER = 0.03
 """The wind estimate's low-pass gain per position report (5 Hz: a 7 s time constant): the wind is steady, the
@@ -102,7 +108,8 @@ class FlyOptions:
     control_period_s: float = 1.0      # vehicle seconds between speed decisions
     arm_timeout_s: float = 120.0       # wall seconds of arming retries while pre-arm checks fail
     launch_heading_deg: float = 0.0
-    until: str = "service"             # "service": end after the last timed waypoint; "disarm"
+    until: str = "service"             # "service": end after the last timed waypoint; "home"; "disarm"
+    bingo_rtl: bool = False            # command RTL at the bingo point (sim/bingo.py)
 
 
 @dataclass
@@ -119,6 +126,8 @@ class _Vehicle:
     mode: int | None = None
     seq: int | None = None
     utc_offset_s: float | None = None  # UTC - vehicle time, from SYSTEM_TIME
+    consumed_mah: float | None = None  # BATTERY_STATUS.current_consumed (since boot)
+    battery_remaining_pct: int | None = None
     wall_last: float = field(default_factory=time.monotonic)
 
 
@@ -178,6 +187,10 @@ class FlightMonitor:
                 eas = float(it.param2)
             elif is_nav_command(it.command):
                 self.leg_eas[seq] = eas
+        self.battery_watch = self._battery_watch(items, calm)
+        self.battery: dict = {}                 # the newest BatteryReading's numbers, for the report
+        self._consumed_at_arm: float | None = None
+        self._rtl_commanded = False
         self.v = _Vehicle()
         self.t_launch_s: float | None = None    # planned launch, vehicle time
         self.t_arm_s: float | None = None
@@ -201,6 +214,42 @@ class FlightMonitor:
         self.status_every_s = 30.0
         self.horizon_s = 12.0          # correct the timing over this much flight ahead
         self.deadband_s = 0.5          # errors below this leave the mission's own speed commands alone
+
+    def _battery_watch(self, items, calm) -> BatteryWatch:
+        """The plan's consumption (the mission flown in the forecast wind, as the plan's budget) to watch against."""
+        sc, p = self.sc, self.p
+        sched = (self.sched_t, self.sched_p) if self.sched_t is not None else (None, None)
+        budget = flight_endurance(calm, items, p, lead_s=self.lead_s, service_s=self.model.slots * self.model.slot_s,
+                                  datum_amsl_m=sc.origin.alt_amsl_m, radio_t_s=sched[0], radio_w=sched[1],
+                                  reserve_mah=sc.battery.reserve_mah)
+        return BatteryWatch(params=p, capacity_mah=budget.capacity_mah, reserve_mah=budget.reserve_mah,
+                            plan_t_s=budget.t_s, plan_mah=budget.consumed_t_mah,
+                            home_m=np.asarray(calm.home_local_m, dtype=float), air=self.air,
+                            datum_amsl_m=sc.origin.alt_amsl_m)
+
+    def _watch_battery(self, row: dict) -> None:
+        """The battery against the plan at this position report: warnings, the bingo point, RTL at bingo."""
+        v = self.v
+        if v.consumed_mah is None or not v.armed or self.t_arm_s is None:
+            return
+        if self._consumed_at_arm is None:
+            self._consumed_at_arm = v.consumed_mah
+        reading, lines = self.battery_watch.step(v.pos_t_s - self.t_arm_s, v.consumed_mah - self._consumed_at_arm,
+                                                 v.pos_m)
+        row.update(consumed_mah=round(reading.consumed_mah, 1), consumed_planned_mah=round(reading.planned_mah, 1),
+                   bingo_in_s=None if reading.bingo_in_s is None else round(reading.bingo_in_s, 1))
+        self.battery = {**self.battery, "consumed_mah": round(reading.consumed_mah, 1), "planned_mah": round(reading.planned_mah, 1),
+                        "home_mah": round(reading.home_mah, 1), "margin_mah": round(reading.margin_mah, 1),
+                        "drain_ratio": round(reading.drain_ratio, 3),
+                        "remaining_mah": round(self.battery_watch.capacity_mah - reading.consumed_mah, 1)}
+        for line in lines:
+            self._note(line)
+        if self.battery_watch.bingo and self.opt.bingo_rtl and not self._rtl_commanded:
+            self._rtl_commanded = True
+            res = self._command(MAV_CMD["NAV_RETURN_TO_LAUNCH"])
+            self._note(f"--bingo-rtl: RTL commanded ({MAV_RESULT.get(res, res)}) with "
+                       f"{self.battery_watch.capacity_mah - reading.consumed_mah:.0f} mAh left")
+            self.battery["rtl_at_s"] = round(reading.t_since_arm_s, 1)
 
     # -- messages --------------------------------------------------------------------
     def _from_target(self, msg) -> bool:
@@ -247,6 +296,9 @@ class FlightMonitor:
             self._on_position()
         elif kind == "VFR_HUD":
             self.v.eas_m_s = float(msg.airspeed)
+        elif kind == "BATTERY_STATUS" and msg.id == 0 and msg.current_consumed >= 0:
+            self.v.consumed_mah = float(msg.current_consumed)
+            self.v.battery_remaining_pct = int(msg.battery_remaining)
         elif kind == "ATTITUDE":
             self.v.yaw_rad = float(msg.yaw)
             self.v.roll_rad = float(msg.roll)
@@ -384,6 +436,7 @@ class FlightMonitor:
         if self.opt.on_time and self.t_launch_s is not None:
             self._control(t)
         row["eas_command_m_s"] = self._last_cmd
+        self._watch_battery(row)
         self.rows.append(row)
         if t - self._last_status >= self.status_every_s:
             self._last_status = t
@@ -392,6 +445,10 @@ class FlightMonitor:
                 text += f"  mission t {row['t_s']:7.1f} s"
             if row.get("rate_bps_hz") is not None:
                 text += f"  rate {row['rate_bps_hz']:.2f} (planned {row['rate_planned_bps_hz']:.2f}) bit/s/Hz"
+            if row.get("consumed_mah") is not None:
+                text += f"  battery {row['consumed_mah']:.0f} mAh (plan {row['consumed_planned_mah']:.0f})"
+                if row.get("bingo_in_s") is not None:
+                    text += f", bingo in {max(row['bingo_in_s'], 0):.0f} s"
             self.say(text)
 
     def _estimate_wind(self) -> None:
@@ -585,6 +642,10 @@ class FlightMonitor:
             if armed_seen and not v.armed:
                 self._note("the vehicle disarmed")
                 break
+            if opt.until == "home" and v.mode == RTL_MODE and v.pos_m is not None \
+                    and np.hypot(*(v.pos_m[:2] - self.battery_watch.home_m[:2])) <= 1.5 * self.p.WP_LOITER_RAD:
+                self._note("the vehicle is home (RTL)")
+                break
             if opt.until == "service" and last is not None and last in self.arrivals:
                 if self._service_end is None:
                     self._service_end = self._now()
@@ -610,7 +671,10 @@ class FlightMonitor:
                 "max_abs_error_s": round(max(map(abs, errs)), 3) if errs else None,
                 "max_abs_error_from_4th_s": round(max(from4), 3) if from4 else None,
                 "waypoints": sorted(self.arrivals.values(), key=lambda a: a["index"]),
-                "speed_commands": self.commands, "events": self.events}
+                "speed_commands": self.commands, "events": self.events,
+                "battery": {**self.battery, "capacity_mah": round(self.battery_watch.capacity_mah, 1),
+                            "reserve_mah": round(self.battery_watch.reserve_mah, 1),
+                            "warned_ahead": self.battery_watch.warned_ahead, "bingo": self.battery_watch.bingo}}
 
     def write_log(self, out_dir: Path) -> list[Path]:
         """``fly.csv`` (one row per position report) and ``fly.json`` (the report) in ``out_dir``."""

@@ -50,6 +50,7 @@ from dataclasses import fields, replace
 
 from mission_io.ardupilot_protocol import ArduPilotMissionProtocol
 from mission_io.vehicle_side import HANDLED, VehicleEndpoint
+from sim.battery import SimBattery
 from sim.lockstep import LockStep
 from uavplan.arduplane.flight import SUPPORTED_COMMANDS, Flight, flight_air
 from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, home_item, is_nav_command
@@ -69,11 +70,14 @@ SITL_HOME = (-35.363262, 149.165237, 584.0)
 
 FORCE_DISARM = 21196.0
 MAX_WALL_HZ = 40.0
-STREAMS = {2: (1, 42, 24, 62), 6: (33, 32), 10: (30,), 11: (74,), 12: (168, 2)}
+STREAMS = {2: (1, 42, 24, 62), 6: (33, 32), 10: (30,), 11: (74,), 12: (168, 2, 147)}
 """ArduPlane's telemetry streams (``GCS_MAVLink_Parameters.cpp``), by MAV_DATA_STREAM id, with the messages
 of each the simulator produces: EXTENDED_STATUS (SYS_STATUS, MISSION_CURRENT, GPS_RAW_INT,
 NAV_CONTROLLER_OUTPUT), POSITION (GLOBAL_POSITION_INT, LOCAL_POSITION_NED), EXTRA1 (ATTITUDE), EXTRA2
-(VFR_HUD), EXTRA3 (WIND, SYSTEM_TIME)."""
+(VFR_HUD), EXTRA3 (WIND, SYSTEM_TIME, BATTERY_STATUS: ArduPlane's ``STREAM_EXTRA3_msgs``)."""
+BATTERY_PERIOD_S = 0.2
+"""How often [s, simulated] the battery integrates the energy model's current (ArduPlane's monitor reads at
+10 Hz; the current changes with the flight's seconds-long manoeuvres)."""
 DEFAULT_STREAM_HZ = 1.0
 """ArduPlane's default rate of every stream above (SRn_* / MAVn_*): 1 Hz until a ground station asks."""
 HOME_PERIOD_DISARMED_S = 6.0
@@ -111,7 +115,7 @@ class SimVehicle:
     def __init__(self, url: str, params: AutopilotParams, *, home: tuple[float, float, float] = SITL_HOME,
                  speedup: float = 1.0, wind_en_m_s=None, air: Air | None = None, launch_heading_deg: float = 0.0,
                  system_id: int = 1, telemetry_hz: float = DEFAULT_STREAM_HZ, dt_s: float = 0.02, log=None,
-                 lockstep: bool = False):
+                 lockstep: bool = False, battery_drain: float = 1.0):
         if not 0.01 <= speedup <= 1000.0:
             raise InputError(f"--speedup {speedup!r}: must be within [0.01, 1000]")
         self.params = params
@@ -144,6 +148,12 @@ class SimVehicle:
         self._last_seq_sent: int | None = None
         self.lockstep = LockStep() if lockstep else None     # simulated time held by the ground station's answers
         self._locked = False
+        try:
+            self.battery = SimBattery(params, drain=battery_drain)  # consumed from the energy model, x drain
+        except ValueError as exc:
+            raise InputError(f"--battery-drain: {exc}") from None
+        self._battery_due_s = 0.0
+        self._last_eas_m_s = 0.0
 
     # -- the loop ------------------------------------------------------------------------
     def stop(self) -> None:
@@ -200,6 +210,9 @@ class SimVehicle:
         if self.mode != "AUTO" and self.on_ground():
             return                  # on the runway outside AUTO: nothing moves
         done = f.step()
+        if self.sim_t_s >= self._battery_due_s:
+            self._battery_due_s = self.sim_t_s + BATTERY_PERIOD_S
+            self._update_battery()
         if f.ended == "landed":
             self.landed = True
             self.armed = False
@@ -452,6 +465,7 @@ class SimVehicle:
             except InputError as exc:
                 self._statustext(4, str(exc)[:50])
             else:
+                self.battery.params = self.params
                 if self.flight is not None:
                     self.flight.p = self.flight.runner.p = self.params
         self._send_param(names.index(name))
@@ -481,6 +495,29 @@ class SimVehicle:
         lat, lon, alt = self.frame.local_to_geodetic(e, n, u)
         return float(lat), float(lon), float(alt)
 
+    def _update_battery(self) -> None:
+        """The battery's current now (the energy model at the flight's airspeed, climb and bank; full throttle on
+        the takeoff), and its failsafe: past BATT_LOW_MAH / BATT_CRT_MAH the vehicle says so and acts as
+        BATT_FS_*_ACT says (RTL; land: RTL, which the simulator flies home)."""
+        f = self.flight
+        ac = f.ac
+        eas = ac.reported_airspeed_m_s(self.params)
+        accel = (eas - self._last_eas_m_s) / BATTERY_PERIOD_S
+        self._last_eas_m_s = eas
+        which = self.battery.update(self.sim_t_s, drawing=self.armed and not self.landed, eas_m_s=eas,
+                                    tas_m_s=ac.speed.airspeed_m_s, climb_m_s=ac.climb_m_s,
+                                    bank_deg=math.degrees(ac.bank_rad), accel_m_s2=accel,
+                                    full_throttle=ac.takeoff is not None)
+        if which is None:
+            return
+        self._statustext(2 if which == "critical" else 4, self.battery.status_text(which))
+        action = self.battery.action(which)
+        if action in ("RTL", "land") and self.mode not in ("RTL",) and not self.on_ground():
+            self._statustext(6, f"Battery failsafe: {action}, changing mode to RTL")
+            self.mode = "RTL"
+            f.return_to_launch()
+            self._send_heartbeat()
+
     def _telemetry(self, now: float) -> None:
         def due(key, period: float) -> bool:
             if now >= self._due.get(key, 0.0):
@@ -503,7 +540,8 @@ class SimVehicle:
     def _senders(self) -> dict:
         return {1: self._send_sys_status, 42: self._send_mission_current, 24: self._send_gps,
                 62: self._send_nav_controller, 33: self._send_position, 32: self._send_local_position,
-                30: self._send_attitude, 74: self._send_vfr_hud, 168: self._send_wind, 2: self._send_system_time}
+                30: self._send_attitude, 74: self._send_vfr_hud, 168: self._send_wind, 2: self._send_system_time,
+                147: self._send_battery_status}
 
     def _set_interval(self, msg_id: int, interval_us: float) -> int:
         """SET_MESSAGE_INTERVAL as ``GCS_MAVLINK::set_message_interval``: 0 the default, -1 stop."""
@@ -551,7 +589,8 @@ class SimVehicle:
             base |= 4 | 8 | 16
         elif self.mode not in ("MANUAL", "ACRO", "TRAINING"):
             base |= 16
-        self._send(self.mav.heartbeat_send, 1, 3, base, PLANE_MODES[self.mode], 4 if self.armed else 3)
+        status = 5 if self.battery.failsafe else (4 if self.armed else 3)   # Plane::send_heartbeat: CRITICAL
+        self._send(self.mav.heartbeat_send, 1, 3, base, PLANE_MODES[self.mode], status)
 
     def _send_position(self) -> None:
         n, e, u, vn, ve, climb, eas, psi = self.state_neu()
@@ -606,7 +645,17 @@ class SimVehicle:
         self._send(self.mav.mission_current_send, seq, total)
 
     def _send_sys_status(self) -> None:
-        self._send(self.mav.sys_status_send, _SENSORS, _SENSORS, _SENSORS, 100, 12600, -1, 100, 0, 0, 0, 0, 0, 0)
+        b = self.battery
+        self._send(self.mav.sys_status_send, _SENSORS, _SENSORS, _SENSORS, 100, round(b.voltage_v * 1000),
+                   round(b.current_a * 100), b.remaining_pct, 0, 0, 0, 0, 0, 0)
+
+    def _send_battery_status(self) -> None:
+        """BATTERY_STATUS as ``GCS_MAVLINK::send_battery_status``: the pack's voltage in the first cell, the
+        consumed charge [mAh] and energy [hJ], the remaining %."""
+        b = self.battery
+        cells = [min(round(b.voltage_v * 1000), 65534)] + [65535] * 9
+        self._send(self.mav.battery_status_send, 0, 1, 0, 32767, cells, round(b.current_a * 100),
+                   round(b.consumed_mah), round(b.consumed_mah * b.voltage_v * 3.6 / 100), b.remaining_pct)
 
     def _send_system_time(self) -> None:
         self._send(self.mav.system_time_send, int((self.utc_boot_s + self.sim_t_s) * 1e6), self._boot_ms())
@@ -632,7 +681,8 @@ class SimVehicle:
         n, e, u, vn, ve, climb, eas, psi = self.state_neu()
         seq = f.current_seq if f is not None else None
         return (f"t {self.sim_t_s:7.1f} s  {self.mode:<6} {'armed' if self.armed else 'disarmed':<8} seq {seq}  "
-                f"alt {u:6.1f} m  EAS {eas:4.1f} m/s  GS {math.hypot(vn, ve):4.1f} m/s")
+                f"alt {u:6.1f} m  EAS {eas:4.1f} m/s  GS {math.hypot(vn, ve):4.1f} m/s  "
+                f"battery {self.battery.consumed_mah:5.0f} mAh used {self.battery.current_a:4.1f} A")
 
 
 def _wrap_pi(a: float) -> float:

@@ -48,11 +48,11 @@ def _home(sc):
 class Served:
     """A SimVehicle running in a thread, sending to a ground station on a free UDP port."""
 
-    def __init__(self, scenario, *, speedup=SPEEDUP, wind=(0.0, 0.0), lockstep=False):
+    def __init__(self, scenario, *, speedup=SPEEDUP, wind=(0.0, 0.0), lockstep=False, battery_drain=1.0):
         self.port = free_udp_port()
         frame, home = _home(scenario)
         self.vehicle = SimVehicle(f"udpout:127.0.0.1:{self.port}", params_for(scenario), home=home, speedup=speedup,
-                                  wind_en_m_s=wind, lockstep=lockstep)
+                                  wind_en_m_s=wind, lockstep=lockstep, battery_drain=battery_drain)
         self.thread = threading.Thread(target=self.vehicle.run, daemon=True)
         self.thread.start()
 
@@ -452,3 +452,33 @@ def test_check_judges_a_telemetry_log_a_ground_station_recorded(small_plan, tmp_
     assert max(abs(w["error_s"]) for w in timed) < 2.0, [w["error_s"] for w in timed]
     assert doc["verdict"] == "PASS" and doc["min_rate_flown_bps_hz"] >= doc["min_rate_planned_bps_hz"] - 0.05
     assert any("flight.tlog" in n for n in doc["notes"])
+
+
+@pytest.mark.slow
+def test_a_battery_draining_30_percent_fast_is_warned_before_bingo_and_comes_home_with_its_reserve(small_plan, tmp_path):
+    """The founders' bar.  examples/small_uav.toml on SITL's plane: the plan draws about 2 300 of 3 300 mAh with a
+    660 mAh reserve; a battery that drains 30 % faster would land with about 330.  ``fly --bingo-rtl`` warns
+    that the consumption runs ahead of the plan before the bingo point, commands RTL at bingo, and the
+    vehicle is home with at least its reserve (what sim-vehicle's battery says, not fly's estimate)."""
+    example, plan_dir = small_plan
+    sc = load_scenario(example)
+    plan = json.loads((plan_dir / "result.json").read_text())["endurance"]
+    assert plan["capacity_mah"] == 3300.0 and plan["margin_mah"] > 0                  # the plan fits
+    assert plan["consumed_mah"] * 1.3 > plan["capacity_mah"] - plan["reserve_mah"]      # the drained one would not
+    served = Served(sc, speedup=ON_TIME_SPEEDUP, lockstep=True, battery_drain=1.3)
+    try:
+        doc = _fly(plan_dir, example, served, tmp_path / "f", "--bingo-rtl", "--until", "home", "--max-time", "300")
+        left_home = served.vehicle.battery.remaining_mah
+        mode = served.vehicle.mode
+    finally:
+        served.stop()
+    events = doc["events"]
+    ahead = next(i for i, e in enumerate(events) if e.startswith("battery:") and "ahead of the plan" in e)
+    bingo = next(i for i, e in enumerate(events) if e.startswith("BINGO"))
+    assert ahead < bingo, events
+    assert any(e.startswith("--bingo-rtl: RTL commanded (ACCEPTED)") for e in events), events
+    assert mode == "RTL" and doc["battery"]["bingo"] and doc["battery"]["rtl_at_s"] > 0
+    assert left_home >= plan["reserve_mah"], (left_home, plan["reserve_mah"])
+    assert 1.2 < doc["battery"]["drain_ratio"] < 1.45            # fly measured the drain: 1.3
+    rows = (tmp_path / "f" / "fly.csv").read_text().splitlines()
+    assert "consumed_mah" in rows[0] and "bingo_in_s" in rows[0]

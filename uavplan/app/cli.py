@@ -199,6 +199,12 @@ def _add_fly(sub) -> None:
                    help="silence reported as a lost link (default: %(default)s s)")
     p.add_argument("--max-time", type=_number(1.0, 86400.0, unit="s"), default=6 * 3600.0, metavar="S",
                    help="stop monitoring after S seconds of wall time (default: 6 h)")
+    p.add_argument("--bingo-rtl", action="store_true", help="command RTL at the bingo point: the last moment from "
+                   "which the vehicle still reaches home with its battery reserve in the forecast wind (without it, "
+                   "fly only warns)")
+    p.add_argument("--until", choices=("service", "home", "disarm"), default="service",
+                   help="stop following the flight 10 s after the last timed waypoint (service, the default), when "
+                        "it is home in RTL (home), or when it disarms")
     g = p.add_argument_group("vehicle model")
     g.add_argument("--params", type=_path, metavar="FILE", help="the vehicle's parameters (.parm or Mission Planner)")
     g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="override one parameter")
@@ -229,6 +235,9 @@ def _add_sim_vehicle(sub) -> None:
     p.add_argument("--wind-error", type=str, metavar="E,N", help="the scenario's [weather] plus this wind [m/s]")
     p.add_argument("--launch-heading", type=HEADING, metavar="DEG", help="heading on the runway (default: 0, north)")
     p.add_argument("--system-id", type=_number(1, 255, integer=True), default=1, metavar="ID")
+    p.add_argument("--battery-drain", type=_number(0.1, 10.0), default=1.0, metavar="X",
+                   help="the battery draws X times the energy model's current (default: %(default)s; 1.3 = a battery "
+                        "that drains 30 %% faster than planned, to try fly's warnings and --bingo-rtl)")
     p.add_argument("--telemetry-hz", type=_number(0.2, 50.0, unit="Hz"), default=1.0, metavar="HZ",
                    help="every telemetry stream's rate in simulated time until a ground station asks for another "
                         "(default: %(default)s, ArduPlane's SRn_ defaults)")

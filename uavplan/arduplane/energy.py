@@ -40,7 +40,7 @@ from uavplan.units import coulomb_to_mah
 
 __all__ = ["Propulsion", "SitlBattery", "Electrics", "SITL_PLANE", "SITL_BATTERY", "fit_propulsion",
            "consumed_mah", "FlightSamples", "track_consumed_mah", "airframe_of", "isa_eas2tas_array",
-           "track_current_a"]
+           "current_a", "track_current_a"]
 
 _Q_FLOOR_PA = 1.0      # below ~1.3 m/s EAS (on the runway) the induced term is not defined: no lift needed
 
@@ -138,24 +138,28 @@ def isa_eas2tas_array(alt_amsl_m) -> np.ndarray:
     return np.sqrt(SSL_AIR_DENSITY / (pressure / (ISA_GAS_CONSTANT * temp_k)))
 
 
-def track_current_a(track, params, *, datum_amsl_m: float = 0.0, full_throttle=None, radio_w=None) -> np.ndarray:
-    """Battery current [A] at each sample of a flight (:class:`uavplan.arduplane.flight.FlownTrack`, or a
-    recorded one: its EAS, climb, bank and altitude) for the airframe of ``params``; ``full_throttle`` (a boolean
-    per sample) marks where the autopilot holds full throttle whatever the airframe needs (ArduPlane's
-    NAV_TAKEOFF climbs at TKOFF_THR_MAX); ``radio_w`` the relay's transmit power per sample [W]."""
+def current_a(params, eas_m_s, tas_m_s, climb_m_s, bank_deg, accel_m_s2, *, full_throttle=False, radio_w=0.0):
+    """Battery current [A] (arrays broadcast) of the airframe of ``params`` flying at that EAS, TAS, climb, bank
+    and acceleration; ``full_throttle`` where the autopilot holds full throttle whatever the airframe needs
+    (ArduPlane's NAV_TAKEOFF climbs at TKOFF_THR_MAX); ``radio_w`` the relay's transmit power [W]."""
     prop, elec = airframe_of(params)
+    load = 1.0 / np.cos(np.radians(np.asarray(bank_deg, dtype=float)))
+    thrust = np.clip(prop.thrust_n(eas_m_s, tas_m_s, climb_m_s, load, accel_m_s2), 0.0, prop.thrust_max_n)
+    thrust = np.where(np.asarray(full_throttle, dtype=bool), prop.thrust_max_n, thrust)
+    return elec.current_a(thrust / prop.thrust_max_n, thrust * np.asarray(tas_m_s, dtype=float), radio_w)
+
+
+def track_current_a(track, params, *, datum_amsl_m: float = 0.0, full_throttle=None, radio_w=None) -> np.ndarray:
+    """:func:`current_a` at each sample of a flight (:class:`uavplan.arduplane.flight.FlownTrack`, or a recorded
+    one: its EAS, climb, bank and altitude; TAS from the ISA at the altitude, the acceleration from the EAS)."""
     t = np.asarray(track.t_s, dtype=float)
     eas = np.asarray(track.airspeed_m_s, dtype=float)
     tas = eas * isa_eas2tas_array(datum_amsl_m + np.asarray(track.pos_local_m, dtype=float)[:, 2])
-    flown = FlightSamples(t_s=t, eas_m_s=eas, tas_m_s=tas, climb_m_s=np.asarray(track.climb_m_s, dtype=float),
-                          roll_deg=np.asarray(track.bank_deg, dtype=float), throttle=np.full(t.shape, np.nan))
-    thrust = prop.thrust_n(flown.eas_m_s, flown.tas_m_s, flown.climb_m_s, flown.load_factor(),
-                           flown.acceleration_m_s2())
-    thrust = np.clip(thrust, 0.0, prop.thrust_max_n)
-    if full_throttle is not None:
-        thrust = np.where(np.asarray(full_throttle, dtype=bool), prop.thrust_max_n, thrust)
-    throttle = thrust / prop.thrust_max_n
-    return elec.current_a(throttle, thrust * tas, 0.0 if radio_w is None else radio_w)
+    accel = np.gradient(eas, t) if t.size > 1 else np.zeros_like(t)
+    return current_a(params, eas, tas, np.asarray(track.climb_m_s, dtype=float),
+                     np.asarray(track.bank_deg, dtype=float), accel,
+                     full_throttle=False if full_throttle is None else full_throttle,
+                     radio_w=0.0 if radio_w is None else radio_w)
 
 
 def consumed_mah(t_s, current_a) -> np.ndarray:

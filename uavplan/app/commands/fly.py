@@ -40,7 +40,8 @@ def run(args) -> int:
     options = FlyOptions(arm=args.arm, on_time=args.on_time, launch_utc_s=parse_utc_option("--launch-utc", args.launch_utc),
                          start_utc_s=parse_utc_option("--start-utc", args.start_utc), arm_late_s=args.arm_late_s,
                          link_lost_s=args.link_lost, max_wall_s=args.max_time, arm_timeout_s=args.arm_timeout,
-                         launch_heading_deg=launch_heading(scenario, args))
+                         launch_heading_deg=launch_heading(scenario, args), bingo_rtl=args.bingo_rtl,
+                         until=args.until)
     params = vehicle_params(scenario, args)
     for note in match_inputs(mission, scenario, schedule):      # mismatches raise (exit 2)
         print(f"note: {note}", file=sys.stderr)
@@ -101,5 +102,10 @@ def run(args) -> int:
               + ("" if doc["max_abs_error_from_4th_s"] is None else
                  f", from the 4th on {doc['max_abs_error_from_4th_s']:.1f} s")
               + f"; {len(doc['speed_commands'])} airspeed commands")
+        b = doc.get("battery") or {}
+        if b.get("consumed_mah") is not None:
+            print(f"  battery: {b['consumed_mah']:.0f} mAh used (the plan's {b['planned_mah']:.0f} by then), "
+                  f"{b['remaining_mah']:.0f} of {b['capacity_mah']:.0f} mAh left, reserve {b['reserve_mah']:.0f} mAh"
+                  + ("; bingo reached" if b["bingo"] else "") + ("; RTL at bingo" if b.get("rtl_at_s") else ""))
         print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}, {args.out / 'fly.tlog'}")
     return 0

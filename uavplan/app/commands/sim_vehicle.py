@@ -30,10 +30,12 @@ def run(args) -> int:
     air = air.with_wind_error(*(wind(args, "wind_error") or (0.0, 0.0)))
     vehicle = SimVehicle(args.connect, params, home=home, speedup=args.speedup, wind_en_m_s=wind(args), air=air,
                          launch_heading_deg=heading, system_id=args.system_id, telemetry_hz=args.telemetry_hz, log=say,
-                         lockstep=args.lockstep)
+                         lockstep=args.lockstep, battery_drain=args.battery_drain)
     pace = f"at most x{args.speedup:g}, in lock-step with the ground station" if args.lockstep else f"x{args.speedup:g}"
     say(f"ArduPlane-like vehicle {args.system_id} on {vehicle.endpoint.url}, home {home[0]:.6f},{home[1]:.6f} "
-        f"{home[2]:.1f} m AMSL, {pace}; Ctrl-C stops")
+        f"{home[2]:.1f} m AMSL, {pace}; battery {params.BATT_CAPACITY:.0f} mAh"
+        + (f" draining x{args.battery_drain:g} the model's current" if args.battery_drain != 1.0 else "")
+        + "; Ctrl-C stops")
 
     if not args.quiet:
         def status() -> None:

@@ -1,0 +1,131 @@
+"""Watching the battery in flight: the measured consumption against the plan's, and the bingo point.
+
+A pure core (no I/O) for ``uavplan fly``: :meth:`BatteryWatch.step` takes what the vehicle reports (the
+charge consumed since arming, BATTERY_STATUS.current_consumed) with its position and returns what to say
+and whether to turn home.
+
+* **The plan's consumption**: the charge the plan's flight draws by each second after the launch
+  (:class:`~uavplan.arduplane.endurance.EnduranceBudget` of the mission flown in the forecast wind).
+* **Running ahead**: the measured charge more than ``ahead_fraction`` (10 %) above the plan's at the same time
+  after arming, and by at least ``ahead_min_fraction`` (1 %) of the capacity, is warned once; the measured
+  rate over the plan's (``drain_ratio``, the last ``rate_window_s`` of flight) scales every prediction after.
+* **Home from here**: RTL flies home at AIRSPEED_CRUISE and RTL_ALTITUDE: the charge to get home is the
+  straight-line distance over the ground speed that airspeed makes good in the forecast wind toward home,
+  times the energy model's level-flight current at that airspeed, times ``drain_ratio`` (never below 1),
+  plus ``home_margin_fraction`` (10 %) for the turn onto the course and the loiter down.
+* **Bingo**: the last moment from which the aircraft still reaches home with its reserve: when the charge left
+  less the charge home falls to the reserve.  The time to bingo is that margin over the measured rate of draw.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uavplan.arduplane.energy import current_a
+from uavplan.arduplane.tecs import eas2tas
+
+__all__ = ["BatteryWatch", "BatteryReading"]
+
+
+@dataclass(frozen=True)
+class BatteryReading:
+    """What :meth:`BatteryWatch.step` found at one report."""
+
+    t_since_arm_s: float
+    consumed_mah: float            # measured, since arming
+    planned_mah: float             # the plan's at the same time after the launch
+    home_mah: float                # the charge to fly home from here (scaled by the measured drain)
+    margin_mah: float              # left - home - reserve: bingo when it reaches 0
+    bingo_in_s: float | None       # at the measured rate (None: not drawing)
+    drain_ratio: float             # measured rate / the plan's, over the last window
+
+
+@dataclass
+class BatteryWatch:
+    """The battery of one flight against its plan (see the module docstring)."""
+
+    params: object                        # the vehicle's AutopilotParams
+    capacity_mah: float
+    reserve_mah: float
+    plan_t_s: np.ndarray                  # seconds after the launch
+    plan_mah: np.ndarray                  # the plan's charge drawn by then
+    home_m: np.ndarray                    # local east, north, up of home
+    air: object = None                    # the forecast Air (its wind at RTL altitude); None: still air
+    datum_amsl_m: float = 0.0
+    ahead_fraction: float = 0.10
+    ahead_min_fraction: float = 0.01
+    home_margin_fraction: float = 0.10
+    rate_window_s: float = 60.0
+    warned_ahead: bool = False
+    bingo: bool = False
+    _history: list = field(default_factory=list)      # (t since arm, measured mAh)
+
+    def planned_at(self, t_since_launch_s: float) -> float:
+        return float(np.interp(t_since_launch_s, self.plan_t_s, self.plan_mah))
+
+    def _drain_ratio(self, t: float) -> float:
+        """Measured over planned draw in the last window (1 until a window is in)."""
+        past = [(ts, m) for ts, m in self._history if t - ts <= self.rate_window_s]
+        if not past or t - past[0][0] < 0.5 * self.rate_window_s:
+            return 1.0
+        t0, m0 = past[0]
+        planned = self.planned_at(t) - self.planned_at(t0)
+        measured = self._history[-1][1] - m0
+        return max(1.0, measured / planned) if planned > 1e-6 else 1.0
+
+    def home_mah(self, pos_m: np.ndarray, drain_ratio: float = 1.0) -> float:
+        """The charge to fly home from ``pos_m`` (local frame) as RTL does, at the measured drain."""
+        p = self.params
+        eas = p.AIRSPEED_CRUISE
+        alt_amsl = self.datum_amsl_m + float(self.home_m[2]) + p.RTL_ALTITUDE
+        tas = eas * eas2tas(p, alt_amsl, self.air)
+        to_home = np.asarray(self.home_m[:2], dtype=float) - np.asarray(pos_m[:2], dtype=float)
+        dist = float(np.hypot(*to_home))
+        if dist < 1.0:
+            return 0.0
+        course = to_home / dist
+        wind = np.asarray(self.air.wind_en_m_s(alt_amsl), dtype=float) if self.air is not None else np.zeros(2)
+        along, cross = float(wind @ course), float(wind[0] * course[1] - wind[1] * course[0])
+        ground = along + math.sqrt(max(tas * tas - cross * cross, 0.0))
+        if ground <= 0.5:
+            return math.inf
+        amps = float(current_a(p, eas, tas, 0.0, 0.0, 0.0))
+        return amps * (dist / ground) / 3.6 * drain_ratio * (1.0 + self.home_margin_fraction)
+
+    def step(self, t_since_arm_s: float, consumed_mah: float, pos_m: np.ndarray) -> tuple[BatteryReading, list[str]]:
+        """One battery report: (the reading, lines to say — a warning when the consumption runs ahead of the
+        plan, "BINGO" once when the margin to come home with the reserve is gone)."""
+        t = float(t_since_arm_s)
+        self._history.append((t, float(consumed_mah)))
+        while len(self._history) > 2 and t - self._history[0][0] > 2 * self.rate_window_s:
+            self._history.pop(0)
+        ratio = self._drain_ratio(t)
+        planned = self.planned_at(t)
+        home = self.home_mah(pos_m, ratio)
+        left = self.capacity_mah - consumed_mah
+        margin = left - home - self.reserve_mah
+        rate = self._rate_mah_s(t)
+        bingo_in = margin / rate if rate > 1e-6 else None
+        lines = []
+        ahead = consumed_mah - planned
+        if not self.warned_ahead and ahead > max(self.ahead_fraction * planned, self.ahead_min_fraction * self.capacity_mah):
+            self.warned_ahead = True
+            lines.append(f"battery: {consumed_mah:.0f} mAh used, {ahead:.0f} mAh ({100 * ahead / max(planned, 1):.0f} %) "
+                         f"ahead of the plan's {planned:.0f} mAh at {t:.0f} s after arming; bingo "
+                         + (f"in {max(bingo_in, 0):.0f} s" if bingo_in is not None else "not in sight")
+                         + " at this rate")
+        if not self.bingo and margin <= 0.0:
+            self.bingo = True
+            lines.append(f"BINGO: {left:.0f} mAh left, {home:.0f} mAh to fly home in the forecast wind and "
+                         f"{self.reserve_mah:.0f} mAh of reserve: turn home now")
+        return BatteryReading(t_since_arm_s=t, consumed_mah=float(consumed_mah), planned_mah=planned,
+                              home_mah=home, margin_mah=margin, bingo_in_s=bingo_in, drain_ratio=ratio), lines
+
+    def _rate_mah_s(self, t: float) -> float:
+        past = [(ts, m) for ts, m in self._history if t - ts <= self.rate_window_s]
+        if len(past) < 2 or past[-1][0] - past[0][0] < 1.0:
+            return 0.0
+        return (past[-1][1] - past[0][1]) / (past[-1][0] - past[0][0])
