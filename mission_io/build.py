@@ -75,6 +75,9 @@ class VehicleProfile:
     takeoff_pitch_deg : float — NAV_TAKEOFF param1, minimum pitch [deg]
     speed_lead_s : float — the autopilot's speed-loop time constant to compensate (ArduPlane:
         about TECS_TIME_CONST, 5 s); 0 = command the leg-average speeds themselves
+    return_speed_m_s : float | None — with ``[launch] recovery = "rtl"``: fly home in AUTO at this airspeed (a
+        DO_CHANGE_SPEED and a NAV_WAYPOINT above home at RTL_ALTITUDE) before the NAV_RETURN_TO_LAUNCH, instead
+        of RTL's AIRSPEED_CRUISE all the way (the battery's economy, uavplan/app/battery_fit.py); None: RTL
     """
 
     airspeed_min_m_s: float
@@ -83,6 +86,7 @@ class VehicleProfile:
     takeoff_alt_m: float = 100.0
     takeoff_pitch_deg: float = 15.0
     speed_lead_s: float = 0.0
+    return_speed_m_s: float | None = None
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.speed_lead_s) and self.speed_lead_s >= 0):
@@ -95,10 +99,12 @@ class VehicleProfile:
             raise MissionValidationError(
                 f"vehicle profile: airspeed_min_m_s = {self.airspeed_min_m_s} must be below "
                 f"airspeed_max_m_s = {self.airspeed_max_m_s}")
-        if not self.airspeed_min_m_s <= self.transit_speed_m_s <= self.airspeed_max_m_s:
-            raise MissionValidationError(
-                f"vehicle profile: transit_speed_m_s = {self.transit_speed_m_s} is outside "
-                f"[{self.airspeed_min_m_s}, {self.airspeed_max_m_s}]: ArduPlane would ignore it")
+        for name in ("transit_speed_m_s", "return_speed_m_s"):
+            v = getattr(self, name)
+            if v is not None and not self.airspeed_min_m_s <= v <= self.airspeed_max_m_s:
+                raise MissionValidationError(
+                    f"vehicle profile: {name} = {v} is outside "
+                    f"[{self.airspeed_min_m_s}, {self.airspeed_max_m_s}]: ArduPlane would ignore it")
 
     @classmethod
     def from_plan(cls, plan: PlanResult, **overrides) -> "VehicleProfile":
@@ -116,14 +122,21 @@ APPROACH_DISTANCE_M = 2000.0
 APPROACH_HEIGHT_M = 100.0
 
 
-def recovery_items(sc, frame: LocalFrame, home_geo, last_geo, altitude_mode: str) -> list[MissionItem]:
-    """After the service: ``NAV_RETURN_TO_LAUNCH`` (``[launch] recovery = "rtl"``), or a landing sequence
-    at the launch site (``"land"``): DO_LAND_START (the marker ArduPlane's RTL / DO_LAND_START jumps
+def recovery_items(sc, frame: LocalFrame, home_geo, last_geo, altitude_mode: str, *,
+                   home_first_alt_m: float | None = None) -> list[MissionItem]:
+    """After the service: ``NAV_RETURN_TO_LAUNCH`` (``[launch] recovery = "rtl"``; with ``home_first_alt_m``, a
+    NAV_WAYPOINT above home at that height first, flown in AUTO at the last commanded airspeed), or a landing
+    sequence at the launch site (``"land"``): DO_LAND_START (the marker ArduPlane's RTL / DO_LAND_START jumps
     to), an approach waypoint 2 km out on the line from the last waypoint at 100 m above home, and
     NAV_LAND at the site, so the final approach comes straight in from the service area."""
-    if sc.launch.recovery == "rtl":
-        return [MissionItem(command=MAV_CMD["NAV_RETURN_TO_LAUNCH"], frame=MAV_FRAME["MISSION"])]
     home_lat, home_lon, home_amsl = home_geo
+    if sc.launch.recovery == "rtl":
+        rtl = [MissionItem(command=MAV_CMD["NAV_RETURN_TO_LAUNCH"], frame=MAV_FRAME["MISSION"])]
+        if home_first_alt_m is None:
+            return rtl
+        f_home, alt_home = _alt_field(home_amsl + home_first_alt_m, home_amsl, altitude_mode)
+        return [MissionItem(command=MAV_CMD["NAV_WAYPOINT"], frame=f_home, param4=0.0, latitude_deg=home_lat,
+                            longitude_deg=home_lon, altitude_m=alt_home)] + rtl
     hx, hy, hz = frame.geodetic_to_local(home_lat, home_lon, home_amsl)
     lx, ly, _ = frame.geodetic_to_local(float(last_geo[0]), float(last_geo[1]), float(last_geo[2]))
     d = np.array([float(lx) - float(hx), float(ly) - float(hy)])
@@ -458,7 +471,8 @@ RETURN_MIN_GROUND_FRACTION = 0.25
 """The flight home must make at least this fraction of its true airspeed over the ground (else refused)."""
 
 
-def _return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas_m_s: float, air: Air) -> float | None:
+def _return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas_m_s: float, air: Air,
+                          economy_eas_m_s: float | None = None) -> float | None:
     """The airspeed command [m/s, EAS] for the flight home after the service, None for an RTL.
 
     ArduPlane keeps a DO_CHANGE_SPEED until the next one or a mode change: a landing sequence (in AUTO)
@@ -467,9 +481,11 @@ def _return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas_m_s: float,
     between the service altitude and RTL_ALTITUDE would leave less than RETURN_GROUND_FRACTION of it over
     the ground.  NAV_RETURN_TO_LAUNCH changes to RTL mode, which flies AIRSPEED_CRUISE whatever was
     commanded.  Either way a flight home that makes less than RETURN_MIN_GROUND_FRACTION of its airspeed
-    over the ground somewhere between those altitudes is refused (exit 3), naming the wind."""
-    rtl = sc.launch.recovery == "rtl"
-    command = params.AIRSPEED_CRUISE if rtl else transit_eas_m_s
+    over the ground somewhere between those altitudes is refused (exit 3), naming the wind.  With
+    ``economy_eas_m_s`` (an RTL recovery flown home in AUTO, :class:`VehicleProfile`'s ``return_speed_m_s``) the
+    flight home is commanded at that airspeed, raised as a landing sequence's is."""
+    rtl = sc.launch.recovery == "rtl" and economy_eas_m_s is None
+    command = params.AIRSPEED_CRUISE if rtl else (economy_eas_m_s or transit_eas_m_s)
     if air.calm:
         return None if rtl else command
     home_lat, home_lon, home_amsl = home_geo
@@ -480,7 +496,7 @@ def _return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas_m_s: float,
         legs.append((float(alt), float(w_along[0]), float(w_cross[0]), eas2tas(params, float(alt), air)))
     if not rtl:
         for alt, along, cross, ratio in legs:
-            g_want = RETURN_GROUND_FRACTION * transit_eas_m_s * ratio
+            g_want = RETURN_GROUND_FRACTION * (economy_eas_m_s or transit_eas_m_s) * ratio
             command = max(command, math.hypot(g_want - along, cross) / ratio)
         command = min(command, params.AIRSPEED_MAX)
     for alt, along, cross, ratio in legs:
@@ -555,7 +571,8 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
                         f"{takeoff_alt_m:.0f} m at full throttle")
     lo, hi = params.AIRSPEED_MIN, params.AIRSPEED_MAX
     off = 1 if flavour == "ardupilot" else 0
-    return_eas = _return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas, air)
+    economy = profile.return_speed_m_s if sc.launch.recovery == "rtl" else None
+    return_eas = _return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas, air, economy)
 
     def build(cmds):
         items = [_takeoff_item(home_geo, takeoff_alt_m, profile.takeoff_pitch_deg, altitude_mode),
@@ -566,7 +583,8 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
         items.append(_waypoint_item(out_geo, home_amsl, altitude_mode))   # straight on after the service's end
         if return_eas is not None:                                         # a landing sequence's speed home
             items.append(_speed_item(return_eas))
-        items += recovery_items(sc, frame, home_geo, out_geo, altitude_mode)
+        items += recovery_items(sc, frame, home_geo, out_geo, altitude_mode,
+                                home_first_alt_m=None if economy is None else params.RTL_ALTITUDE)
         mission, lead_s = _timed_mission(items, home_geo, flavour, transit_eas, planned, frame, params, seqs[0],
                                          launch_heading_deg, air)
         return items, seqs, mission, lead_s

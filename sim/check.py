@@ -38,6 +38,8 @@ from uavplan.arduplane.endurance import EnduranceBudget, battery_refusal, flight
 from uavplan.arduplane.envelope import default_timing_margin_s, flight_envelope
 from uavplan.arduplane.flight import FlownTrack, fly_mission, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission
+
+NAV_COMMANDS = (MAV_CMD["NAV_TAKEOFF"], MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_RETURN_TO_LAUNCH"], MAV_CMD["NAV_LAND"])
 from uavplan.arduplane.timing import time_to_waypoint_s
 from uavplan.errors import MissionValidationError
 from uavplan.frames import LocalFrame
@@ -227,6 +229,17 @@ class _Judged:
     def mission_t_s(self) -> np.ndarray:
         return self.track.t_s - self.lead_s
 
+    @property
+    def home_waypoints(self) -> set[int]:
+        """The flight home in AUTO before an RTL (the battery's economy, ``VehicleProfile.return_speed_m_s``): a
+        NAV_WAYPOINT above home followed by the NAV_RETURN_TO_LAUNCH — recovery, not service: neither the
+        service's altitude band nor its cross-track tolerance (the leg starts with the turn home) applies."""
+        home = np.asarray(self.track.home_local_m, dtype=float)
+        navs = [(seq, it, pos) for seq, it, pos in self.items if it.command in NAV_COMMANDS]
+        return {a[0] for a, b in zip(navs[:-1], navs[1:])
+                if a[1].command == MAV_CMD["NAV_WAYPOINT"] and b[1].command == MAV_CMD["NAV_RETURN_TO_LAUNCH"]
+                and a[2] is not None and math.hypot(a[2][0] - home[0], a[2][1] - home[1]) < 1.0}
+
 
 def _planned_schedule(model, schedule: list | None, notes: list[str]):
     """(times [s], powers [W], seq -> planned time) of the power schedule; without one, a constant power
@@ -243,15 +256,16 @@ def _planned_schedule(model, schedule: list | None, notes: list[str]):
 
 
 def _fly(mission: Mission, scenario: Scenario, params: AutopilotParams, schedule: list | None,
-         options: CheckOptions, flown: FlownTrack | None) -> _Judged:
+         options: CheckOptions, flown: FlownTrack | None, simulated: FlownTrack | None = None) -> _Judged:
     """Simulate the flight (or take the recorded one onto the plan's clock) and gather what the rules need."""
     sc = scenario
     notes = list(match_inputs(mission, sc, schedule))
     frame = sc.frame
     model = link_model(sc)
     forecast, air = sc.weather.air(), flown_air(sc, options)
-    track = fly_mission(mission, frame, params, air=air, dt_s=options.dt_s,
-                        launch_heading_deg=options.launch_heading_deg, max_time_s=options.max_flight_s)
+    track = simulated if simulated is not None else fly_mission(
+        mission, frame, params, air=air, dt_s=options.dt_s, launch_heading_deg=options.launch_heading_deg,
+        max_time_s=options.max_flight_s)
     sched_t, sched_p, planned_of_seq = _planned_schedule(model, schedule, notes)
     # The planned launch lead: when the mission, launched on time in calm air, reaches its first timed
     # waypoint (the exporter's own timing, from the same model).
@@ -301,7 +315,7 @@ def _rule_commanded_altitudes(j: _Judged) -> None:
     landing = False   # a landing sequence (from DO_LAND_START on) is recovery, not service: no altitude band
     for seq, it, pos in j.items:
         landing = landing or it.command == MAV_CMD["DO_LAND_START"]
-        if it.command != MAV_CMD["NAV_WAYPOINT"] or landing:
+        if it.command != MAV_CMD["NAV_WAYPOINT"] or landing or seq in j.home_waypoints:
             continue
         planned.append(pos)
         if pos[2] > z_hi + 1e-6:
@@ -334,6 +348,7 @@ def _rule_waypoints(j: _Judged) -> None:
     # line and the speed; its cross-track is the turn itself, not a flown service leg (the arrival at the
     # first timed waypoint and its timing are judged as every other)
     first_timed = min(j.planned_of_seq, key=j.planned_of_seq.get) if j.planned_of_seq else None
+    home = j.home_waypoints
     for w in track.waypoints:
         row = _waypoint_row(j, w)
         err, reached = row.pop("_err"), row.pop("_reached")
@@ -349,7 +364,7 @@ def _rule_waypoints(j: _Judged) -> None:
         # dist 49m", 50.7 m from the logged track)
         if w.closest_m > p.WP_RADIUS + (opt.recorded_position_tolerance_m if j.recorded else 0.0):
             missed.append((w.closest_m, w.seq))
-        if w.xtrack_max_m > j.xtrack_tol_m and w.seq != first_timed:
+        if w.xtrack_max_m > j.xtrack_tol_m and w.seq != first_timed and w.seq not in home:
             wide.append((w.xtrack_max_m, w.seq))
         if err is not None and abs(err) > j.timing_tol_s:
             late.append((abs(err), w.seq, err, row["planned_t_s"]))
@@ -545,13 +560,15 @@ def _endurance_doc(j: _Judged) -> dict[str, Any] | None:
 
 def run_check(mission: Mission, scenario: Scenario, params: AutopilotParams, *,
               schedule: list | None = None, options: CheckOptions = CheckOptions(),
-              flown: FlownTrack | None = None) -> CheckResult:
+              flown: FlownTrack | None = None, simulated: FlownTrack | None = None) -> CheckResult:
     """Fly ``mission`` against ``scenario``, run every rule of :data:`RULES` and produce the check document.
 
     ``flown`` (times in mission time, e.g. :func:`sim.monitor.read_fly_log` of a ``fly.csv``)
     replaces the simulated flight: the check then judges what was really flown, on the plan's clock.
+    ``simulated`` is the simulator's flight of this mission in the air the check flies, already flown (the
+    pipeline's endurance flight): it is not flown again.
     """
-    j = _fly(mission, scenario, params, schedule, options, flown)
+    j = _fly(mission, scenario, params, schedule, options, flown, simulated)
     for rule in RULES:
         rule(j)
     return CheckResult(doc=_check_doc(j), track=j.track, comms=j.comms, mission_t_s=j.mission_t_s,

@@ -48,6 +48,7 @@ class PipelineRun:
     failure: str | None = None                  # "export failed: ..." / "check failed: ..."
     failure_exc: Exception | None = None
     endurance: EnduranceBudget | None = None    # the mission's battery budget, flown in the forecast wind
+    fit: Any = None                             # what fitting the plan to the battery chose (battery_fit.BatteryFit)
     written: list[str] = field(default_factory=list)   # file names in the stage, sorted
     wall_s: dict[str, float] = field(default_factory=dict)   # wall time of "plan", "export", "check" [s]
 
@@ -116,23 +117,75 @@ class _PlotAside:
             shutil.rmtree(self.scratch, ignore_errors=True)
 
 
+class BatteryRefusal(InfeasibleError):
+    """The battery cannot fly the plan's mission home with its reserve (the run that found it attached)."""
+
+    def __init__(self, message: str, run: PipelineRun) -> None:
+        super().__init__(message)
+        self.run = run
+
+
 def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, export: bool = True,
                  export_options: dict[str, Any] | None = None, launch_heading_deg: float | None = None,
                  check: bool = True, check_options: CheckOptions | None = None, flown=None,
                  progress: Callable[[int], None] | None = None, stage: Path | None = None,
                  keep_going: bool = False, plot_baselines: bool = True,
-                 on_solved: Callable[[], None] | None = None) -> PipelineRun:
-    """Plan ``scenario``, export the plan's mission (unless not ``export``) and (with ``check``) fly it
-    in the simulator.
+                 on_solved: Callable[[], None] | None = None, fit_battery: bool = True,
+                 say: Callable[[str], None] | None = None) -> PipelineRun:
+    """Plan ``scenario``, export the plan's mission (unless not ``export``), check that the battery brings it home
+    with its reserve and (with ``check``) fly it in the simulator.
 
     ``params`` — the vehicle (:class:`~uavplan.model.vehicle.AutopilotParams`; default: the
     scenario's) for the planner, the exporter and the check alike; ``export_options`` — keywords
     of :func:`mission_io.export.make_export`; ``check_options`` — :class:`sim.check.CheckOptions`.
     ``on_solved`` is called when the solve is done (e.g. to close a progress bar).  The solve's own
-    errors (bad input, infeasible) always raise.
+    errors (bad input, infeasible) always raise.  An ``autopilot``-model plan the battery cannot fly is planned
+    again economically (``fit_battery``, :mod:`uavplan.app.battery_fit`: the transit at its best-range
+    airspeed, then the service's legs capped) and refused (:class:`BatteryRefusal`, exit 3) when nothing fits.
     """
+    kw = dict(method=method, params=params, export=export, launch_heading_deg=launch_heading_deg,
+              check_options=check_options, flown=flown, keep_going=keep_going, plot_baselines=plot_baselines)
+    try:
+        return _run_once(scenario, export_options=export_options, check=check, progress=progress, stage=stage,
+                         on_solved=on_solved, **kw)
+    except BatteryRefusal as refusal:
+        if not fit_battery:
+            raise
+        first, message = refusal.run, str(refusal)
+        if stage is not None:
+            for p in stage.iterdir():          # the refused plan's files: the fitted plan replaces them
+                p.unlink()
+    from uavplan.app.battery_fit import fit_to_battery
+
+    def try_plan(options: dict, speed_cap_m_s: float | None = None):
+        return _run_once(first.outcome.scenario, export_options=options, check=False, stage=None,
+                         refuse_battery=False, speed_cap_m_s=speed_cap_m_s, **kw)
+
+    vehicle = params or params_for(first.outcome.scenario)
+    fit = fit_to_battery(first.outcome.scenario, vehicle, first, try_plan, export_options=export_options, say=say)
+    if not fit.fitted:
+        frugal = battery_refusal(fit.frugal) if fit.frugal is not None else None
+        base = f"infeasible: {frugal}" if frugal else message
+        raise InfeasibleError(f"{base}; planned economically, nothing fits (as optimised for the rate alone "
+                              f"{first.endurance.consumed_mah:.0f} mAh; {'; '.join(fit.tried)})")
+    run = _run_once(first.outcome.scenario, export_options=fit.export_options, check=check, progress=None,
+                    stage=stage, on_solved=None, speed_cap_m_s=fit.speed_cap_m_s, **kw)
+    run.fit = fit
+    run.outcome.doc["endurance"]["fit"] = fit.as_dict()
+    if stage is not None:
+        write_result(stage / "result.json", run.outcome.doc)
+    return run
+
+
+def _run_once(scenario: Scenario, *, method: str | None = None, params=None, export: bool = True,
+              export_options: dict[str, Any] | None = None, launch_heading_deg: float | None = None,
+              check: bool = True, check_options: CheckOptions | None = None, flown=None,
+              progress: Callable[[int], None] | None = None, stage: Path | None = None,
+              keep_going: bool = False, plot_baselines: bool = True,
+              on_solved: Callable[[], None] | None = None, refuse_battery: bool = True,
+              speed_cap_m_s: float | None = None) -> PipelineRun:
     t0 = time.perf_counter()
-    outcome = plan_scenario(scenario, method=method, progress=progress, params=params)
+    outcome = plan_scenario(scenario, method=method, progress=progress, params=params, speed_cap_m_s=speed_cap_m_s)
     wall_s = {"plan": time.perf_counter() - t0}
     if on_solved is not None:
         on_solved()
@@ -146,7 +199,7 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     try:
         run = _export_and_check(outcome, doc, wall_s, params=params, export=export, export_options=export_options,
                                 launch_heading_deg=launch_heading_deg, check=check, check_options=check_options,
-                                flown=flown, stage=stage, keep_going=keep_going)
+                                flown=flown, stage=stage, keep_going=keep_going, refuse_battery=refuse_battery)
     except BaseException:
         if plan_plot is not None:
             plan_plot.finish(keep=False)
@@ -160,7 +213,7 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
 
 def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float], *, params, export: bool,
                       export_options, launch_heading_deg, check: bool, check_options, flown, stage: Path | None,
-                      keep_going: bool) -> PipelineRun:
+                      keep_going: bool, refuse_battery: bool = True) -> PipelineRun:
     run = PipelineRun(outcome=outcome, result=read_result(doc), wall_s=wall_s)
 
     def build() -> ExportedMission:
@@ -171,43 +224,51 @@ def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float
 
     if export:
         run.export = _stage(run, "export", build, stage, keep_going)
+    options = check_options or CheckOptions()
+    vehicle = params or params_for(outcome.scenario)
+    forecast_track = None
+    if run.export is not None:
+        forecast_track = _plan_endurance(run, outcome, doc, vehicle, options, launch_heading_deg, stage,
+                                         refuse=refuse_battery)
     if run.export is not None and check:
+        # the check flies the forecast air unless told otherwise: then its flight is the endurance's
+        heading = (outcome.scenario.flight.launch_heading_deg if launch_heading_deg is None
+                   else launch_heading_deg)
+        simulated = (forecast_track if flown is None and _flies_forecast(options)
+                     and options.launch_heading_deg == heading else None)
+
         def fly() -> CheckResult:
-            result = run_check(run.export.mission, outcome.scenario, params or params_for(outcome.scenario),
-                               schedule=run.export.schedule, options=check_options or CheckOptions(), flown=flown)
+            result = run_check(run.export.mission, outcome.scenario, vehicle, schedule=run.export.schedule,
+                               options=options, flown=flown, simulated=simulated)
             if stage is not None:
                 write_check_outputs(stage, result, outcome.scenario)
             return result
 
         run.check = _stage(run, "check", fly, stage, keep_going)
-    if run.export is not None:
-        _plan_endurance(run, outcome, doc, params or params_for(outcome.scenario), check_options or CheckOptions(),
-                        launch_heading_deg, stage, recorded=flown is not None)
     return run
 
 
+def _flies_forecast(options: CheckOptions) -> bool:
+    return options.wind_en_m_s is None and tuple(options.wind_error_en_m_s) == (0.0, 0.0)
+
+
 def _plan_endurance(run: PipelineRun, outcome: PlannerOutput, doc: dict, params, options: CheckOptions,
-                    launch_heading_deg, stage: Path | None, *, recorded: bool = False) -> None:
-    """The mission's battery budget in the forecast wind (the check's flight when it flew the forecast, else a
-    flight of its own) into ``result.json``'s ``endurance``; an ``autopilot``-model plan the battery cannot fly
-    home with its reserve is refused (:class:`InfeasibleError`: the staged output is dropped)."""
+                    launch_heading_deg, stage: Path | None, *, refuse: bool = True):
+    """The mission's battery budget in the forecast wind (the flight the check then judges, when it flies the
+    forecast) into ``result.json``'s ``endurance``; an ``autopilot``-model plan the battery cannot fly home with its
+    reserve is refused (:class:`BatteryRefusal`: the staged output is dropped).  Returns the flight."""
     t0 = time.perf_counter()
     sc, exp = outcome.scenario, run.export
-    forecast_check = (run.check is not None and options.wind_en_m_s is None
-                      and tuple(options.wind_error_en_m_s) == (0.0, 0.0) and not recorded)
-    if forecast_check:
-        track, lead = run.check.track, run.check.doc["launch_lead_s"]
-    else:
-        heading = sc.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg
-        track = fly_mission(exp.mission, sc.frame, params, air=sc.weather.air(), dt_s=options.dt_s,
-                            launch_heading_deg=heading, max_time_s=options.max_flight_s)
-        lead = exp.launch_lead_s
-    budget = mission_endurance(exp.mission, sc, params, track=track, lead_s=lead, schedule=exp.schedule)
+    heading = sc.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg
+    track = fly_mission(exp.mission, sc.frame, params, air=sc.weather.air(), dt_s=options.dt_s,
+                        launch_heading_deg=heading, max_time_s=options.max_flight_s)
+    budget = mission_endurance(exp.mission, sc, params, track=track, lead_s=exp.launch_lead_s, schedule=exp.schedule)
     run.endurance = budget
     doc["endurance"] = budget.as_dict()
     run.wall_s["endurance"] = time.perf_counter() - t0
     refusal = battery_refusal(budget)
-    if refusal is not None and sc.flight.model == "autopilot":
-        raise InfeasibleError(f"infeasible: {refusal}")
+    if refusal is not None and sc.flight.model == "autopilot" and refuse:
+        raise BatteryRefusal(f"infeasible: {refusal}", run)
     if stage is not None:
         write_result(stage / "result.json", doc)
+    return track

@@ -29,7 +29,8 @@ def endurance_summary(e: dict | None) -> list[str]:
     return [f"  battery: the flight draws {e['consumed_mah']:.0f} of {e['capacity_mah']:.0f} mAh in the forecast wind "
             f"({phases}; the radio {e['radio_mah']:.1f}), {e['remaining_at_home_mah']:.0f} mAh left at home, "
             f"margin {e['margin_mah']:.0f} mAh over the {e['reserve_mah']:.0f} mAh reserve",
-            f"    reserve: {e['reserve_source']}"]
+            f"    reserve: {e['reserve_source']}"] + ([f"  {e['fit']['description']} — {e['fit']['unconstrained_consumed_mah']:.0f} "
+                                                  "mAh as optimised for the rate alone"] if e.get("fit") else [])
 
 
 def export_summary(exp, scenario=None) -> list[str]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -40,13 +41,17 @@ class PlannerOutput:
 
 
 def plan_scenario(scenario: Scenario, *, method: str | None = None,
-                  progress: Callable[[int], None] | None = None, params=None) -> PlannerOutput:
+                  progress: Callable[[int], None] | None = None, params=None,
+                  speed_cap_m_s: float | None = None) -> PlannerOutput:
     """Solve a scenario with its ``[solver]`` settings (``method`` overrides the method).
 
     With ``[flight] model = "autopilot"`` the plan is made for the vehicle's ArduPilot
     parameters ``params`` (:class:`uavplan.model.vehicle.AutopilotParams`; default: the
     scenario's, on ArduPlane's defaults).  ``method = "paper"`` runs the seed paper's algorithm,
     which is defined on its idealised model: the scenario's flight model becomes ``"paper"``.
+
+    ``speed_cap_m_s`` caps the service's leg airspeeds (true, the envelope's ceiling) below what the scenario and
+    the vehicle allow (the battery's economy, :mod:`uavplan.app.battery_fit`).
 
     Raises :class:`InfeasibleError` when the best plan's min SNR is below ``[ship] min_snr_db``.
     """
@@ -66,6 +71,11 @@ def plan_scenario(scenario: Scenario, *, method: str | None = None,
         except ValueError as exc:
             raise InfeasibleError(f"infeasible: {exc}; widen [uav] speed_min_m_s/speed_max_m_s or the "
                                   "vehicle's AIRSPEED_MIN/AIRSPEED_MAX") from None
+        if speed_cap_m_s is not None and speed_cap_m_s < envelope.speed_max_m_s:
+            if not speed_cap_m_s > envelope.speed_min_m_s:
+                raise InfeasibleError(f"infeasible: a leg speed cap of {speed_cap_m_s:.1f} m/s is below the envelope's "
+                                      f"floor {envelope.speed_min_m_s:.1f} m/s")
+            envelope = dataclasses.replace(envelope, speed_max_m_s=float(speed_cap_m_s))
         plan = solve_flyable(model, envelope, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
                              tolerance=sv.tolerance, starts=sv.starts, progress=progress)
     elif method == "paper":

@@ -110,19 +110,66 @@ def test_a_refusal_names_the_battery_what_it_needs_and_what_it_has():
     assert battery_refusal(roomy) is None
 
 
-@pytest.mark.parametrize("capacity, fragment", [(20000, "more than the battery holds"),
-                                                (34000, "fits only without the reserve")])
-def test_plan_refuses_a_flight_the_battery_cannot_bring_home(tmp_path, capacity, fragment):
-    """The paper preset's sortie draws about 30 500 mAh (result.json): with less than that, or with it but not
-    the 20 % reserve, `uavplan plan` exits 3 naming the battery and writes nothing."""
+@pytest.mark.slow
+@pytest.mark.parametrize("capacity, fragment", [(10000, "more than the battery holds"),
+                                                (13000, "fits only without the reserve")])
+def test_plan_refuses_a_flight_the_battery_cannot_bring_home(tmp_path, capsys, capacity, fragment):
+    """The paper preset's sortie draws about 30 500 mAh as optimised for the rate alone and 11 600 planned
+    economically (the transit and the flight home at the best-range airspeed, the service's legs capped): with
+    less than that, or with it but not its 20 % reserve, `uavplan plan` exits 3 naming the battery and what was
+    tried, and writes nothing."""
     from uavplan.app.cli import main
 
     scen = tmp_path / "s.toml"
     scen.write_text(f"[battery]\ncapacity_mah = {capacity}\n")
     out = tmp_path / "out"
     code = main(["plan", str(scen), "--out", str(out), "--no-check"])
-    assert code == 3
-    assert not out.exists()
+    err = capsys.readouterr().err
+    assert code == 3 and not out.exists()
+    assert "infeasible: battery: the flight needs" in err and fragment in err, err
+    assert "planned economically, nothing fits" in err and "best-range airspeeds" in err and "legs <=" in err
+
+
+@pytest.mark.slow
+def test_a_battery_that_binds_is_spent_where_the_rate_gains_most(tmp_path):
+    """The founders' bar, on a small UAV: examples/small_uav.toml with 2 600 mAh (SITL's plane; its plan as optimised
+    for the rate alone draws 2 288 mAh, over the 2 080 usable).  Planned with the energy, the transit and the flight
+    home at the best-range airspeed (17 m/s against RTL's 22: SITL's current rises with the square of the throttle)
+    bring the flight to 1 658 mAh with the *same* guaranteed rate: the service already flies its envelope's floor,
+    so the energy costs no dB.  Cut down instead (the rate-alone plan's service shortened until the flight fits),
+    the ship goes unserved for the rest of its voyage: a guaranteed minimum of 0."""
+    from pathlib import Path
+
+    from uavplan.app.pipeline import BatteryRefusal, run_pipeline
+    from uavplan.model.scenario import load_scenario
+
+    example = Path(__file__).resolve().parents[3] / "examples" / "small_uav.toml"
+    sc = load_scenario(example).replace(**{"battery.capacity_mah": 2600.0})
+    with pytest.raises(BatteryRefusal) as refused:
+        run_pipeline(sc, fit_battery=False, check=False)
+    blind = refused.value.run
+    run = run_pipeline(sc)
+    fit = run.outcome.doc["endurance"]["fit"]
+    assert fit["limited_by_battery"] and fit["transit_speed_m_s"] < 20.0 and fit["return_speed_m_s"] < 20.0
+    assert run.outcome.doc["min_rate_bps_hz"] >= blind.outcome.doc["min_rate_bps_hz"] - 1e-9
+    assert run.endurance.margin_mah >= 0 and run.endurance.consumed_mah < 0.8 * blind.endurance.consumed_mah
+    assert run.check.passed, run.check.reasons
+    assert "the battery, not the radio, limited the plan" in fit["description"]
+
+
+@pytest.mark.slow
+def test_a_battery_that_binds_harder_trades_the_services_speed_for_the_rate():
+    """The paper preset with 15 000 mAh: the best-range transit and return are not enough (12 328 mAh, 2 328 over
+    the usable 12 000), so the service's legs are capped — the guaranteed rate drops a little (from 10.054) for the
+    energy, and the plan fits."""
+    from uavplan.app.pipeline import run_pipeline
+    from uavplan.model.scenario import Scenario
+
+    run = run_pipeline(Scenario().replace(**{"battery.capacity_mah": 15000.0}), check=False)
+    fit = run.outcome.doc["endurance"]["fit"]
+    assert fit["service_speed_cap_m_s"] is not None and run.endurance.margin_mah >= 0
+    assert fit["min_rate_bps_hz"] <= fit["unconstrained_min_rate_bps_hz"] + 1e-9
+    assert fit["min_rate_bps_hz"] > 0.99 * fit["unconstrained_min_rate_bps_hz"]
 
 
 def test_plan_reports_its_budget_and_the_check_the_flown_one(tmp_path, capsys):

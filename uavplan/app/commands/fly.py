@@ -102,10 +102,13 @@ def run(args) -> int:
               + ("" if doc["max_abs_error_from_4th_s"] is None else
                  f", from the 4th on {doc['max_abs_error_from_4th_s']:.1f} s")
               + f"; {len(doc['speed_commands'])} airspeed commands")
-        b = doc.get("battery") or {}
-        if b.get("consumed_mah") is not None:
-            print(f"  battery: {b['consumed_mah']:.0f} mAh used (the plan's {b['planned_mah']:.0f} by then), "
-                  f"{b['remaining_mah']:.0f} of {b['capacity_mah']:.0f} mAh left, reserve {b['reserve_mah']:.0f} mAh"
-                  + ("; bingo reached" if b["bingo"] else "") + ("; RTL at bingo" if b.get("rtl_at_s") else ""))
+        _print_battery(doc.get("battery") or {})
         print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}, {args.out / 'fly.tlog'}")
     return 0
+
+
+def _print_battery(b: dict) -> None:
+    if b.get("consumed_mah") is not None:
+        print(f"  battery: {b['consumed_mah']:.0f} mAh used (the plan's {b['planned_mah']:.0f} by then), "
+              f"{b['remaining_mah']:.0f} of {b['capacity_mah']:.0f} mAh left, reserve {b['reserve_mah']:.0f} mAh"
+              + ("; bingo reached" if b["bingo"] else "") + ("; RTL at bingo" if b.get("rtl_at_s") else ""))
