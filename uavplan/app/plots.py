@@ -281,10 +281,38 @@ def plan_figure(doc: dict[str, Any], *, baselines: dict[str, np.ndarray] | None 
 
 
 def plot_check(result: CheckResult, scenario: Scenario, path: Path) -> None:
-    """``check.png``: flown vs planned track, altitude, rate and interference over time, speed and bank."""
+    """``check.png``: flown vs planned track, altitude, rate and interference over time, speed and bank, the
+    battery."""
+    fig = check_figure(result, scenario)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _battery_panel(ax, result: CheckResult) -> None:
+    """The charge left [mAh] along the flight (mission time), the reserve and what each timed waypoint had left."""
+    b, doc = result.endurance, result.doc
+    ax.set_title("battery")
+    if b is None:
+        ax.text(0.5, 0.5, "no battery budget", ha="center", va="center", transform=ax.transAxes)
+        return
+    lead = doc["launch_lead_s"]
+    ax.plot(b.t_s - lead, b.capacity_mah - b.consumed_t_mah, "g-", lw=1, label="left (energy model, flown path)")
+    ax.axhline(b.reserve_mah, color="r", ls="--", lw=1, label=f"reserve {b.reserve_mah:.0f} mAh")
+    timed = [(w["arrival_t_s"], w["remaining_mah"]) for w in doc["waypoints"]
+             if w.get("remaining_mah") is not None and w["planned_t_s"] is not None and w["arrival_t_s"] is not None]
+    if timed:
+        ax.plot(*zip(*timed), "k.", ms=4, label="at the timed waypoints")
+    ax.set_ylim(0.0, b.capacity_mah * 1.05)
+    e = doc["endurance"]
+    label_axes(ax, "mission time [s]", "charge left [mAh]",
+               f"battery: {e['consumed_mah']:.0f} of {e['capacity_mah']:.0f} mAh, margin {e['margin_mah']:.0f} mAh")
+
+
+def check_figure(result: CheckResult, scenario: Scenario):
+    """The figure of ``check.png`` (the caller saves and closes it)."""
     tr, cm, doc = result.track, result.comms, result.doc
     mt = result.mission_t_s
-    fig, axes = plt.subplots(2, 3, figsize=(17, 9))
+    fig, axes = plt.subplots(2, 4, figsize=(22, 9))
     ax = axes[0, 0]
     ax.plot(tr.pos_local_m[:, 0] / 1e3, tr.pos_local_m[:, 1] / 1e3, "g-", lw=1, label="flown")
     if result.planned_local_m.size:
@@ -328,10 +356,22 @@ def plot_check(result: CheckResult, scenario: Scenario, path: Path) -> None:
     ax.set_ylabel("arrival - plan [s]")
     ax.set_title("waypoint timing")
     ax.grid(alpha=0.3)
+    _battery_panel(axes[0, 3], result)
+    axes[1, 3].axis("off")
+    e = doc.get("endurance") or {}
+    if e:
+        lines = [f"capacity {e['capacity_mah']:.0f} mAh, reserve {e['reserve_mah']:.0f} mAh",
+                 f"drawn launch to home {e['consumed_mah']:.0f} mAh ({e['flight']} flight)",
+                 *(f"  {k.replace('_', ' ')}: {v:.0f} mAh" for k, v in e["phases_mah"].items() if v >= 0.5),
+                 f"left at the service start {e['remaining_at_service_start_mah']:.0f} mAh",
+                 f"left at the return's start {e['remaining_at_return_start_mah']:.0f} mAh",
+                 f"left at home {e['remaining_at_home_mah']:.0f} mAh (margin {e['margin_mah']:.0f})"]
+        axes[1, 3].text(0.0, 1.0, "\n".join(lines), va="top", ha="left", family="monospace", fontsize=9,
+                        transform=axes[1, 3].transAxes)
+        axes[1, 3].set_title("battery budget (check.json endurance)")
     fig.suptitle(f"uavplan check — {doc['verdict']}" + (f": {doc['reasons'][0][:110]}" if doc["reasons"] else ""))
-    fixed_layout(fig, right_in=0.75, wspace_in=1.0)    # the bank's axis on the right of speed and bank
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    fixed_layout(fig, right_in=0.35, wspace_in=1.6)    # the bank's axis on the right of speed and bank
+    return fig
 
 
 def plot_fly(path: Path, monitor: FlightMonitor) -> None:

@@ -49,3 +49,33 @@ def test_plan_png_reads_in_its_units_and_names_baselines_as_the_summary(flyable_
             assert ("(not flyable)" in shown[0]) == (b.get("flyable") is False), (name, shown)
     finally:
         plt.close(fig)
+
+
+def test_check_png_has_a_battery_panel_in_mah_with_the_reserve():
+    """check.png's battery panel: the charge left in mAh from the capacity down, the reserve line, the timed
+    waypoints' remaining charge as check.json has it."""
+    from mission_io.export import make_export
+    from sim.check import run_check
+    from uavplan.app.plots import check_figure
+    from uavplan.model.scenario import Scenario
+    from uavplan.model.vehicle import params_for
+    from uavplan.optimise.planner import plan_scenario
+    from uavplan.optimise.result import read_result
+
+    sc = Scenario()
+    exp = make_export(read_result(plan_scenario(sc).doc), params=params_for(sc))
+    result = run_check(exp.mission, sc, params_for(sc), schedule=exp.schedule)
+    fig = check_figure(result, sc)
+    try:
+        ax = _axis(fig, "battery:")
+        assert ax.get_ylabel() == "charge left [mAh]"
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert f"reserve {result.doc['endurance']['reserve_mah']:.0f} mAh" in labels
+        line = ax.get_lines()[0]
+        assert line.get_ydata()[0] == 60000.0 and abs(line.get_ydata()[-1] - result.doc["endurance"][
+            "remaining_at_home_mah"]) < 1.0
+        dots = next(ln for ln in ax.get_lines() if ln.get_label() == "at the timed waypoints")
+        timed = [w["remaining_mah"] for w in result.doc["waypoints"] if w["planned_t_s"] is not None]
+        assert list(dots.get_ydata()) == timed
+    finally:
+        plt.close(fig)
