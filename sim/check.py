@@ -224,6 +224,7 @@ class _Judged:
     comms: CommsTrace | None = None
     rates: dict[str, Any] = field(default_factory=dict)
     endurance: EnduranceBudget | None = None
+    battery_record: dict | None = None         # a recorded flight's own battery record against the model
 
     @property
     def mission_t_s(self) -> np.ndarray:
@@ -485,6 +486,22 @@ def _rule_endurance(j: _Judged) -> None:
             used = budget.consumed_at(row["reached_t_s"] + j.lead_s)
             row["consumed_mah"] = round(used, 1)
             row["remaining_mah"] = round(budget.capacity_mah - used, 1)
+    measured = j.track.battery_consumed_mah if j.recorded else None
+    if measured is not None and np.any(np.isfinite(measured)):
+        logged = np.isfinite(measured)
+        t_end = float(np.asarray(j.track.t_s)[logged][-1])
+        used, model = float(measured[logged][-1]), budget.consumed_at(t_end) - budget.consumed_at(
+            float(np.asarray(j.track.t_s)[logged][0]))
+        j.battery_record = {"measured_consumed_mah": round(used, 1), "model_consumed_mah": round(model, 1),
+                            "measured_over_model": round(used / model, 4) if model > 0 else None,
+                            "measured_remaining_mah": round(budget.capacity_mah - used, 1)}
+        j.notes.append(f"battery: the log's own record says {used:.0f} mAh consumed by its end, the energy model "
+                       f"along the flown path {model:.0f} mAh ({used / model:.3f} x)" if model > 0 else
+                       f"battery: the log's own record says {used:.0f} mAh consumed")
+        if budget.capacity_mah - used < budget.reserve_mah:
+            j.reasons.append(f"battery: the log's own record says {used:.0f} mAh consumed, {budget.capacity_mah - used:.0f}"
+                             f" mAh left, below the {budget.reserve_mah:.0f} mAh reserve ({budget.reserve_source})")
+            return
     if not j.track.ended.startswith("time limit"):
         refusal = battery_refusal(budget, wind=f"the air flown ({j.air.describe()})" if not j.air.calm else "still air")
         if refusal is not None:
@@ -555,6 +572,8 @@ def _endurance_doc(j: _Judged) -> dict[str, Any] | None:
     doc["remaining_at_return_start_mah"] = left(b.phases_s["return"][0])
     doc["remaining_at_landing_mah"] = left(b.phases_s["landing"][0])
     doc["flight"] = "recorded" if j.recorded else "simulated"
+    if j.battery_record is not None:
+        doc["battery_record"] = j.battery_record
     return doc
 
 

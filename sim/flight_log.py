@@ -4,11 +4,13 @@
   Read with pymavlink; the clock is the vehicle's (``time_boot_ms``), UTC through its SYSTEM_TIME:
   GLOBAL_POSITION_INT (position, velocity), VFR_HUD (the airspeed, EAS), ATTITUDE (roll, yaw),
   MISSION_CURRENT (the NAV command in progress), HEARTBEAT and the STATUSTEXT "Throttle armed"
-  (armed: the text the moment it arms, the 1 Hz HEARTBEAT up to a second later).
+  (armed: the text the moment it arms, the 1 Hz HEARTBEAT up to a second later), BATTERY_STATUS (the charge
+  consumed, ``current_consumed``).
 * ``.bin`` — the autopilot's own dataflash log, read with pymavlink's DFReader: POS (position AMSL),
   GPS (ground speed, course, vertical speed; its week/ms give UTC), ATT (roll, yaw), ARSP or CTUN
   (the airspeed), MISE (every mission command as it starts: the NAV ones give the command in
-  progress; CMD in logs of ArduPilot before 4.1), ARM / EV, else the MSG "Throttle armed" (armed).
+  progress; CMD in logs of ArduPilot before 4.1), ARM / EV, else the MSG "Throttle armed" (armed), BAT (the
+  charge consumed, ``CurrTot`` [mAh]).
 
 The clock of the plan: the log's times are taken from ``launch_utc_s`` (the planned launch) or
 ``start_utc_s`` (the planned service start) when given, else from the arming in the log; the
@@ -58,7 +60,8 @@ def _tlog_rows(path: Path, frame: LocalFrame) -> tuple[list[dict], float | None,
 
 def _tlog_messages(log, frame: LocalFrame) -> tuple[list[dict], float | None, float | None]:
     rows, utc_offset, armed_t, last = [], None, None, {}
-    types = ["GLOBAL_POSITION_INT", "VFR_HUD", "ATTITUDE", "MISSION_CURRENT", "HEARTBEAT", "SYSTEM_TIME", "STATUSTEXT"]
+    types = ["GLOBAL_POSITION_INT", "VFR_HUD", "ATTITUDE", "MISSION_CURRENT", "HEARTBEAT", "SYSTEM_TIME", "STATUSTEXT",
+             "BATTERY_STATUS"]
     t_now = None
     while True:
         msg = log.recv_match(type=types, blocking=False)
@@ -78,6 +81,8 @@ def _tlog_messages(log, frame: LocalFrame) -> tuple[list[dict], float | None, fl
             armed_t, last["armed"] = t_now, True
         elif kind == "VFR_HUD":
             last["eas"] = float(msg.airspeed)
+        elif kind == "BATTERY_STATUS" and msg.id == 0 and msg.current_consumed >= 0:
+            last["mah"] = float(msg.current_consumed)
         elif kind == "ATTITUDE":
             last["roll"], last["yaw"] = math.degrees(msg.roll), math.degrees(msg.yaw) % 360.0
             t_now = msg.time_boot_ms / 1000.0
@@ -90,7 +95,8 @@ def _tlog_messages(log, frame: LocalFrame) -> tuple[list[dict], float | None, fl
                          "eas_m_s": last.get("eas", 0.0), "seq": last.get("seq", -1),
                          "armed": last.get("armed", False), "roll_deg": last.get("roll", 0.0),
                          "heading_deg": last.get("yaw", (msg.hdg / 100.0) if msg.hdg != 65535 else 0.0),
-                         "vz_up_m_s": -msg.vz / 100.0, "groundspeed_m_s": math.hypot(msg.vx, msg.vy) / 100.0})
+                         "vz_up_m_s": -msg.vz / 100.0, "groundspeed_m_s": math.hypot(msg.vx, msg.vy) / 100.0,
+                         "consumed_mah": last.get("mah")})
     return rows, utc_offset, armed_t
 
 
@@ -106,7 +112,7 @@ def _bin_messages(log, frame: LocalFrame, mission: Mission) -> tuple[list[dict],
     rows, utc_offset, armed_t, last = [], None, None, {}
     nav_seqs = {seq for seq, it in enumerate(mission.wire_items()) if is_nav_command(it.command)}
     while True:
-        msg = log.recv_match(type=["POS", "GPS", "ATT", "ARSP", "CTUN", "CMD", "MISE", "ARM", "EV", "MSG"],
+        msg = log.recv_match(type=["POS", "GPS", "ATT", "ARSP", "CTUN", "CMD", "MISE", "ARM", "EV", "MSG", "BAT"],
                              blocking=False)
         if msg is None:
             break
@@ -119,6 +125,8 @@ def _bin_messages(log, frame: LocalFrame, mission: Mission) -> tuple[list[dict],
             last["gs"], last["vz"] = float(msg.Spd), -float(getattr(msg, "VZ", 0.0))
         elif kind == "ATT":
             last["roll"], last["yaw"] = float(msg.Roll), float(msg.Yaw) % 360.0
+        elif kind == "BAT" and getattr(msg, "Inst", getattr(msg, "Instance", 0)) == 0:
+            last["mah"] = float(msg.CurrTot)
         elif kind == "ARSP" and getattr(msg, "I", 0) == 0:
             last["eas"] = float(msg.Airspeed)
         elif kind == "CTUN" and "eas" not in last and hasattr(msg, "As"):
@@ -145,7 +153,7 @@ def _bin_messages(log, frame: LocalFrame, mission: Mission) -> tuple[list[dict],
                          "seq_mise": last.get("seq_mise", -1), "seq_cmd": last.get("seq_cmd", -1),
                          "armed": last.get("armed", False), "roll_deg": last.get("roll", 0.0),
                          "heading_deg": last.get("yaw", 0.0), "vz_up_m_s": last.get("vz", 0.0),
-                         "groundspeed_m_s": last.get("gs", 0.0)})
+                         "groundspeed_m_s": last.get("gs", 0.0), "consumed_mah": last.get("mah")})
     # MISE: a command as it starts (ArduPilot 4.1 on); CMD: every command as the log opens or a mission
     # arrives — before 4.1 also as it started
     key = "seq_mise" if any(r["seq_mise"] >= 0 for r in rows) else "seq_cmd"

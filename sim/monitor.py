@@ -729,8 +729,9 @@ def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: Autopi
 def flown_track_from_rows(raw: list[dict], mission: Mission, frame: LocalFrame, params: AutopilotParams,
                           air: Air | None, source: str) -> FlownTrack:
     """Recorded rows (``t_s``, ``east_m``, ``north_m``, ``up_m``, ``eas_m_s``, ``seq`` — the NAV command in
-    progress — ``roll_deg``, ``heading_deg``, ``vz_up_m_s``, ``groundspeed_m_s``; armed only) as a flown
-    track: the waypoint events the check judges, and the feasibility statistics."""
+    progress — ``roll_deg``, ``heading_deg``, ``vz_up_m_s``, ``groundspeed_m_s``, and where logged
+    ``consumed_mah``, the battery's; armed only) as a flown track: the waypoint events the check judges, the
+    feasibility statistics and the battery's own record (charge since the first armed row)."""
     path = source
 
     def num(r, k, default=0.0):
@@ -748,6 +749,9 @@ def flown_track_from_rows(raw: list[dict], mission: Mission, frame: LocalFrame, 
     climb = np.array([num(r, "vz_up_m_s") for r in raw])
     gs = np.array([num(r, "groundspeed_m_s") for r in raw])
     seq = np.array([int(num(r, "seq", -1)) for r in raw])
+    consumed = np.array([num(r, "consumed_mah", math.nan) for r in raw])
+    logged = np.isfinite(consumed)
+    battery = (np.where(logged, consumed - consumed[logged][0], math.nan) if np.any(logged) else None)
     home, items = mission_points_local(mission, frame)
     nav = [(s, it, p) for s, it, p in items if is_nav_command(it.command)]
     events = []
@@ -797,4 +801,5 @@ def flown_track_from_rows(raw: list[dict], mission: Mission, frame: LocalFrame, 
     return FlownTrack(t_s=t, pos_local_m=pos, airspeed_m_s=tas, bank_deg=bank, heading_deg=heading, climb_m_s=climb,
                       seq=seq, waypoints=events, ignored_speed_commands=[], speed_commands=[], stats=stats,
                       ended=f"log ends ({len(t)} rows)", dt_s=float(np.median(dt)) if dt.size else 0.0,
-                      home_local_m=home, steps=len(t), notes=[f"flown track from {path}"])
+                      home_local_m=home, steps=len(t), notes=[f"flown track from {path}"],
+                      battery_consumed_mah=battery)

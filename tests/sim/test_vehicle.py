@@ -482,3 +482,10 @@ def test_a_battery_draining_30_percent_fast_is_warned_before_bingo_and_comes_hom
     assert 1.2 < doc["battery"]["drain_ratio"] < 1.45            # fly measured the drain: 1.3
     rows = (tmp_path / "f" / "fly.csv").read_text().splitlines()
     assert "consumed_mah" in rows[0] and "bingo_in_s" in rows[0]
+    # the check of the recorded flight compares the vehicle's own battery record with the energy model along the
+    # flown path: sim-vehicle drew 1.3 x the model (its own integration of its own state, 0.2 s steps; the check's
+    # of the 5 Hz telemetry)
+    assert main(["check", str(plan_dir / "mission.plan"), "--scenario", str(example), "--flown",
+                 str(tmp_path / "f" / "fly.csv"), "--out", str(tmp_path / "c")]) == 3     # it turned home early
+    record = json.loads((tmp_path / "c" / "check.json").read_text())["endurance"]["battery_record"]
+    assert record["measured_over_model"] == pytest.approx(1.3, rel=0.05), record

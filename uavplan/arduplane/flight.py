@@ -36,6 +36,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+from typing import Optional
+
 import numpy as np
 
 from uavplan.arduplane.aircraft import Aircraft, load_factor
@@ -115,6 +117,7 @@ class FlownTrack:
     notes: list[str] = field(default_factory=list)
     nav_started_t_s: dict[int, float] = field(default_factory=dict)
     clock: str = "mission"     # a recorded track's times: "mission" (0 = service start) or "launch" (0 = launch)
+    battery_consumed_mah: Optional[np.ndarray] = None   # a recorded flight's own battery record: charge since arming
 
 
 def _item_local(item: MissionItem, frame: LocalFrame, home_z_m: float, seq: int) -> tuple[float, float, float]:
