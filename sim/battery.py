@@ -16,6 +16,7 @@ else RTL — here RTL), 0 none.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from uavplan.arduplane.energy import current_a
@@ -37,6 +38,7 @@ class SimBattery:
     voltage_v: float = 0.0
     failsafe: str = ""                   # "", "low", "critical": the worst triggered
     _last_t_s: float | None = None
+    _last_eas_m_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.1 <= self.drain <= 10.0:
@@ -77,6 +79,18 @@ class SimBattery:
             thr = min(1.0, (self.current_a / self.drain / 50.0) ** 0.5) if self.current_a > 0 else 0.0
             self.voltage_v = p.PERF_BATT_VOLTAGE - 0.7 * thr
         return self._check_failsafe()
+
+    def update_flight(self, t_s: float, aircraft, *, drawing: bool) -> str | None:
+        """:meth:`update` from the simulator's aircraft (:class:`uavplan.arduplane.aircraft.Aircraft`): its reported
+        airspeed, true airspeed, climb and bank, the acceleration since the last update, full throttle on the
+        takeoff."""
+        eas = aircraft.reported_airspeed_m_s(self.params)
+        dt = t_s - self._last_t_s if self._last_t_s is not None and t_s > self._last_t_s else None
+        accel = (eas - self._last_eas_m_s) / dt if dt else 0.0
+        self._last_eas_m_s = eas
+        return self.update(t_s, drawing=drawing, eas_m_s=eas, tas_m_s=aircraft.speed.airspeed_m_s,
+                           climb_m_s=aircraft.climb_m_s, bank_deg=math.degrees(aircraft.bank_rad), accel_m_s2=accel,
+                           full_throttle=aircraft.takeoff is not None)
 
     def _check_failsafe(self) -> str | None:
         p = self.params

@@ -27,7 +27,7 @@ import numpy as np
 from uavplan.arduplane.energy import current_a
 from uavplan.arduplane.tecs import eas2tas
 
-__all__ = ["BatteryWatch", "BatteryReading"]
+__all__ = ["BatteryWatch", "BatteryReading", "watch_for_plan"]
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,17 @@ class BatteryReading:
     margin_mah: float              # left - home - reserve: bingo when it reaches 0
     bingo_in_s: float | None       # at the measured rate (None: not drawing)
     drain_ratio: float             # measured rate / the plan's, over the last window
+
+    def row(self) -> dict:
+        """fly.csv's battery columns."""
+        return {"consumed_mah": round(self.consumed_mah, 1), "consumed_planned_mah": round(self.planned_mah, 1),
+                "bingo_in_s": None if self.bingo_in_s is None else round(self.bingo_in_s, 1)}
+
+    def summary(self, capacity_mah: float) -> dict:
+        """fly.json's ``battery`` (with the watch's capacity, reserve and flags added by the caller)."""
+        return {"consumed_mah": round(self.consumed_mah, 1), "planned_mah": round(self.planned_mah, 1),
+                "home_mah": round(self.home_mah, 1), "margin_mah": round(self.margin_mah, 1),
+                "drain_ratio": round(self.drain_ratio, 3), "remaining_mah": round(capacity_mah - self.consumed_mah, 1)}
 
 
 @dataclass
@@ -129,3 +140,19 @@ class BatteryWatch:
         if len(past) < 2 or past[-1][0] - past[0][0] < 1.0:
             return 0.0
         return (past[-1][1] - past[0][1]) / (past[-1][0] - past[0][0])
+
+
+def watch_for_plan(scenario, params, calm_track, items, *, lead_s: float, sched_t=None, sched_p=None,
+                   air=None) -> BatteryWatch:
+    """The watch of a mission's flight: the plan's consumption is the budget of ``calm_track`` (the mission flown
+    in the forecast air from launch, :func:`uavplan.arduplane.endurance.flight_endurance`)."""
+    from uavplan.arduplane.endurance import flight_endurance
+
+    budget = flight_endurance(calm_track, items, params, lead_s=lead_s,
+                              service_s=scenario.time.slots * scenario.time.slot_s,
+                              datum_amsl_m=scenario.origin.alt_amsl_m, radio_t_s=sched_t, radio_w=sched_p,
+                              reserve_mah=scenario.battery.reserve_mah)
+    return BatteryWatch(params=params, capacity_mah=budget.capacity_mah, reserve_mah=budget.reserve_mah,
+                        plan_t_s=budget.t_s, plan_mah=budget.consumed_t_mah,
+                        home_m=np.asarray(calm_track.home_local_m, dtype=float), air=air,
+                        datum_amsl_m=scenario.origin.alt_amsl_m)

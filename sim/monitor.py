@@ -53,12 +53,11 @@ from typing import Callable
 
 import numpy as np
 
-from sim.bingo import BatteryWatch
+from sim.bingo import watch_for_plan
 from sim.comms import comms_at
 from uavplan.arduplane.aircraft import load_factor
 from uavplan.arduplane.flight import FlownTrack, WaypointEvent, fly_mission, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
-from uavplan.arduplane.endurance import flight_endurance
 from uavplan.arduplane.tecs import eas2tas
 from uavplan.arduplane.timing import eas_for_time_m_s, ground_speed_m_s
 from uavplan.errors import InputError, UploadError
@@ -187,10 +186,10 @@ class FlightMonitor:
                 eas = float(it.param2)
             elif is_nav_command(it.command):
                 self.leg_eas[seq] = eas
-        self.battery_watch = self._battery_watch(items, calm)
-        self.battery: dict = {}                 # the newest BatteryReading's numbers, for the report
-        self._consumed_at_arm: float | None = None
-        self._rtl_commanded = False
+        self.battery_watch = watch_for_plan(scenario, params, calm, items, lead_s=self.lead_s, sched_t=self.sched_t,
+                                            sched_p=self.sched_p, air=self.air)
+        # the newest BatteryReading's numbers (the report); the charge the vehicle had used when it armed; RTL sent
+        self.battery, self._consumed_at_arm, self._rtl_commanded = {}, None, False
         self.v = _Vehicle()
         self.t_launch_s: float | None = None    # planned launch, vehicle time
         self.t_arm_s: float | None = None
@@ -214,18 +213,6 @@ class FlightMonitor:
         self.status_every_s = 30.0
         self.horizon_s = 12.0          # correct the timing over this much flight ahead
         self.deadband_s = 0.5          # errors below this leave the mission's own speed commands alone
-
-    def _battery_watch(self, items, calm) -> BatteryWatch:
-        """The plan's consumption (the mission flown in the forecast wind, as the plan's budget) to watch against."""
-        sc, p = self.sc, self.p
-        sched = (self.sched_t, self.sched_p) if self.sched_t is not None else (None, None)
-        budget = flight_endurance(calm, items, p, lead_s=self.lead_s, service_s=self.model.slots * self.model.slot_s,
-                                  datum_amsl_m=sc.origin.alt_amsl_m, radio_t_s=sched[0], radio_w=sched[1],
-                                  reserve_mah=sc.battery.reserve_mah)
-        return BatteryWatch(params=p, capacity_mah=budget.capacity_mah, reserve_mah=budget.reserve_mah,
-                            plan_t_s=budget.t_s, plan_mah=budget.consumed_t_mah,
-                            home_m=np.asarray(calm.home_local_m, dtype=float), air=self.air,
-                            datum_amsl_m=sc.origin.alt_amsl_m)
 
     def _watch_battery(self, row: dict) -> None:
         """The battery against the plan at this position report: warnings, the bingo point, RTL at bingo."""

@@ -153,7 +153,6 @@ class SimVehicle:
         except ValueError as exc:
             raise InputError(f"--battery-drain: {exc}") from None
         self._battery_due_s = 0.0
-        self._last_eas_m_s = 0.0
 
     # -- the loop ------------------------------------------------------------------------
     def stop(self) -> None:
@@ -500,14 +499,7 @@ class SimVehicle:
         the takeoff), and its failsafe: past BATT_LOW_MAH / BATT_CRT_MAH the vehicle says so and acts as
         BATT_FS_*_ACT says (RTL; land: RTL, which the simulator flies home)."""
         f = self.flight
-        ac = f.ac
-        eas = ac.reported_airspeed_m_s(self.params)
-        accel = (eas - self._last_eas_m_s) / BATTERY_PERIOD_S
-        self._last_eas_m_s = eas
-        which = self.battery.update(self.sim_t_s, drawing=self.armed and not self.landed, eas_m_s=eas,
-                                    tas_m_s=ac.speed.airspeed_m_s, climb_m_s=ac.climb_m_s,
-                                    bank_deg=math.degrees(ac.bank_rad), accel_m_s2=accel,
-                                    full_throttle=ac.takeoff is not None)
+        which = self.battery.update_flight(self.sim_t_s, f.ac, drawing=self.armed and not self.landed)
         if which is None:
             return
         self._statustext(2 if which == "critical" else 4, self.battery.status_text(which))
