@@ -26,6 +26,7 @@ def make_export(plan: PlanResult, *, flavour: str = "ardupilot", altitude_mode: 
                 profile_overrides: dict | None = None, params=None,
                 launch_heading_deg: float | None = None) -> ExportedMission:
     overrides = {k: v for k, v in (profile_overrides or {}).items() if v is not None}
+    overrides = {**(plan.economy or {}), **overrides}      # a plan fitted to its battery flies out and home as fitted
     if plan.flight_model == "autopilot":
 
         params = params or plan.params or params_for(plan.scenario)

@@ -305,6 +305,8 @@ class PlanResult:
     flight_model: str = "paper"
     params: object | None = None    # the AutopilotParams an autopilot-model plan was made for
     envelope: dict | None = None    # its flight envelope (result.json's flight.envelope)
+    economy: dict | None = None     # the airspeeds a plan fitted to its battery flies home and out at (transit_speed_m_s,
+                                    # return_speed_m_s: result.json's endurance.fit), for the exporter
 
     @property
     def waypoints_m(self) -> np.ndarray:
@@ -314,6 +316,13 @@ class PlanResult:
     @property
     def trajectory(self) -> Trajectory:
         return Trajectory(pos_m=self.pos_m, vel_m_s=self.vel_m_s, acc_m_s2=self.acc_m_s2)
+
+
+def _economy(doc: dict[str, Any]) -> dict | None:
+    """The transit and return airspeeds of a plan fitted to its battery (``endurance.fit``), None otherwise."""
+    fit = (doc.get("endurance") or {}).get("fit") or {}
+    speeds = {k: float(fit[k]) for k in ("transit_speed_m_s", "return_speed_m_s") if fit.get(k) is not None}
+    return speeds or None
 
 
 def read_result(source: str | Path | dict[str, Any]) -> PlanResult:
@@ -351,7 +360,8 @@ def read_result(source: str | Path | dict[str, Any]) -> PlanResult:
                           power_w=power_w, ship_m=ship_m, min_rate_bps_hz=float(doc["min_rate_bps_hz"]),
                           min_snr_db=float(doc["min_snr_db"]), method=str(doc["method"]), end_pos_m=end_pos,
                           flight_model=model_name, params=params,
-                          envelope=doc.get("flight", {}).get("envelope"))
+                          envelope=doc.get("flight", {}).get("envelope"),
+                          economy=_economy(doc))
     except KeyError as exc:
         raise InputError(f"{p}: missing key {exc.args[0]!r} in result file") from None
     except (TypeError, ValueError) as exc:

@@ -155,6 +155,12 @@ def test_a_battery_that_binds_is_spent_where_the_rate_gains_most(tmp_path):
     assert run.endurance.margin_mah >= 0 and run.endurance.consumed_mah < 0.8 * blind.endurance.consumed_mah
     assert run.check.passed, run.check.reasons
     assert "the battery, not the radio, limited the plan" in fit["description"]
+    # `uavplan export result.json` of the fitted plan is the same mission (the fit's airspeeds are in result.json)
+    from mission_io.export import make_export
+    from uavplan.optimise.result import read_result
+
+    again = make_export(read_result(run.outcome.doc))
+    assert again.mission.wire_items() == run.export.mission.wire_items()
 
 
 @pytest.mark.slow
