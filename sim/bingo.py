@@ -11,8 +11,9 @@ and whether to turn home.
   rate over the plan's (``drain_ratio``, the last ``rate_window_s`` of flight) scales every prediction after.
 * **Home from here**: RTL flies home at AIRSPEED_CRUISE and RTL_ALTITUDE: the charge to get home is the
   straight-line distance over the ground speed that airspeed makes good in the forecast wind toward home,
-  times the energy model's level-flight current at that airspeed, times ``drain_ratio`` (never below 1),
-  plus ``home_margin_fraction`` (10 %) for the turn onto the course and the loiter down.
+  times the energy model's level-flight current at that airspeed, times ``drain_ratio`` — the battery's draw over
+  the energy model's along the flight as flown, never below 1 — plus ``home_margin_fraction`` (10 %) for the
+  turn onto the course and the loiter down.
 * **Bingo**: the last moment from which the aircraft still reaches home with its reserve: when the charge left
   less the charge home falls to the reserve.  The time to bingo is that margin over the measured rate of draw.
 """
@@ -72,20 +73,24 @@ class BatteryWatch:
     rate_window_s: float = 60.0
     warned_ahead: bool = False
     bingo: bool = False
-    _history: list = field(default_factory=list)      # (t since arm, measured mAh)
+    _history: list = field(default_factory=list)      # (t since arm, measured mAh, the model's along the flight)
+    _model_mah: float = 0.0                            # the energy model's charge along the flight as flown
+    _last: tuple | None = None                         # (t, model current) of the last report
 
     def planned_at(self, t_since_launch_s: float) -> float:
         return float(np.interp(t_since_launch_s, self.plan_t_s, self.plan_mah))
 
     def _drain_ratio(self, t: float) -> float:
-        """Measured over planned draw in the last window (1 until a window is in)."""
-        past = [(ts, m) for ts, m in self._history if t - ts <= self.rate_window_s]
+        """The battery's draw over the model's, in the last window (never below 1; 1 until a window is in): over
+        the model along the flight as flown where the caller gives its current (a flight faster than planned
+        draws more, and that is not the battery's), else over the plan's."""
+        past = [h for h in self._history if t - h[0] <= self.rate_window_s]
         if not past or t - past[0][0] < 0.5 * self.rate_window_s:
             return 1.0
-        t0, m0 = past[0]
-        planned = self.planned_at(t) - self.planned_at(t0)
+        t0, m0, f0 = past[0]
         measured = self._history[-1][1] - m0
-        return max(1.0, measured / planned) if planned > 1e-6 else 1.0
+        model = (self._history[-1][2] - f0) if self._last is not None else self.planned_at(t) - self.planned_at(t0)
+        return max(1.0, measured / model) if model > 1e-6 else 1.0
 
     def home_mah(self, pos_m: np.ndarray, drain_ratio: float = 1.0) -> float:
         """The charge to fly home from ``pos_m`` (local frame) as RTL does, at the measured drain."""
@@ -106,11 +111,18 @@ class BatteryWatch:
         amps = float(current_a(p, eas, tas, 0.0, 0.0, 0.0))
         return amps * (dist / ground) / 3.6 * drain_ratio * (1.0 + self.home_margin_fraction)
 
-    def step(self, t_since_arm_s: float, consumed_mah: float, pos_m: np.ndarray) -> tuple[BatteryReading, list[str]]:
+    def step(self, t_since_arm_s: float, consumed_mah: float, pos_m: np.ndarray,
+             model_current_a: float | None = None) -> tuple[BatteryReading, list[str]]:
         """One battery report: (the reading, lines to say — a warning when the consumption runs ahead of the
-        plan, "BINGO" once when the margin to come home with the reserve is gone)."""
+        plan, "BINGO" once when the margin to come home with the reserve is gone).  ``model_current_a`` is the
+        energy model's current for the flight as it is flown now (its airspeed, climb, bank): with it, the drain
+        that scales the charge home is the battery's against the model, not the flight's against the plan."""
         t = float(t_since_arm_s)
-        self._history.append((t, float(consumed_mah)))
+        if model_current_a is not None:
+            if self._last is not None and t > self._last[0]:
+                self._model_mah += 0.5 * (self._last[1] + model_current_a) * (t - self._last[0]) / 3.6
+            self._last = (t, float(model_current_a))
+        self._history.append((t, float(consumed_mah), self._model_mah))
         while len(self._history) > 2 and t - self._history[0][0] > 2 * self.rate_window_s:
             self._history.pop(0)
         ratio = self._drain_ratio(t)
@@ -136,7 +148,7 @@ class BatteryWatch:
                               home_mah=home, margin_mah=margin, bingo_in_s=bingo_in, drain_ratio=ratio), lines
 
     def _rate_mah_s(self, t: float) -> float:
-        past = [(ts, m) for ts, m in self._history if t - ts <= self.rate_window_s]
+        past = [h for h in self._history if t - h[0] <= self.rate_window_s]
         if len(past) < 2 or past[-1][0] - past[0][0] < 1.0:
             return 0.0
         return (past[-1][1] - past[0][1]) / (past[-1][0] - past[0][0])

@@ -45,6 +45,7 @@ last timed waypoint is passed (``until = "service"``) or the vehicle disarms.
 from __future__ import annotations
 
 import csv
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -58,6 +59,7 @@ from sim.comms import comms_at
 from uavplan.arduplane.aircraft import load_factor
 from uavplan.arduplane.flight import FlownTrack, WaypointEvent, fly_mission, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
+from uavplan.arduplane.energy import current_a
 from uavplan.arduplane.tecs import eas2tas
 from uavplan.arduplane.timing import eas_for_time_m_s, ground_speed_m_s
 from uavplan.errors import InputError, UploadError
@@ -214,6 +216,20 @@ class FlightMonitor:
         self.horizon_s = 12.0          # correct the timing over this much flight ahead
         self.deadband_s = 0.5          # errors below this leave the mission's own speed commands alone
 
+    @functools.cached_property
+    def _takeoff_seqs(self) -> frozenset:
+        return frozenset(k for k, it in enumerate(self.mission.wire_items()) if it.command == MAV_CMD["NAV_TAKEOFF"])
+
+    def _model_current_a(self) -> float | None:
+        """The energy model's current for the flight as flown now (EAS, climb, bank; full throttle on the takeoff)."""
+        v = self.v
+        if v.eas_m_s is None or v.alt_amsl_m is None:
+            return None
+        takeoff = v.seq in self._takeoff_seqs
+        tas = v.eas_m_s * eas2tas(self.p, v.alt_amsl_m, self.air)
+        bank = 0.0 if v.roll_rad is None else math.degrees(v.roll_rad)
+        return float(current_a(self.p, v.eas_m_s, tas, self._climb, bank, 0.0, full_throttle=takeoff))
+
     def _watch_battery(self, row: dict) -> None:
         """The battery against the plan at this position report: warnings, the bingo point, RTL at bingo."""
         v = self.v
@@ -222,7 +238,7 @@ class FlightMonitor:
         if self._consumed_at_arm is None:
             self._consumed_at_arm = v.consumed_mah
         reading, lines = self.battery_watch.step(v.pos_t_s - self.t_arm_s, v.consumed_mah - self._consumed_at_arm,
-                                                 v.pos_m)
+                                                 v.pos_m, self._model_current_a())
         row.update(consumed_mah=round(reading.consumed_mah, 1), consumed_planned_mah=round(reading.planned_mah, 1),
                    bingo_in_s=None if reading.bingo_in_s is None else round(reading.bingo_in_s, 1))
         self.battery = {**self.battery, "consumed_mah": round(reading.consumed_mah, 1), "planned_mah": round(reading.planned_mah, 1),

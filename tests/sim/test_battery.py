@@ -95,3 +95,23 @@ def test_running_ahead_is_warned_once_then_bingo_when_the_margin_is_gone():
     home = _sitl_amps(22.0) * 3000.0 / 22.0 / 3.6 * 1.1 * 1.3
     assert 3300.0 - 1.3 * t_bingo - home - 660.0 == pytest.approx(0.0, abs=2.0)
     assert sum(line.startswith("BINGO") for line in said) == 1
+
+
+def test_a_flight_faster_than_planned_is_not_a_weak_battery():
+    """The drain that scales the charge home is the battery's against the model along the flight *as flown*: a
+    flight drawing 1.3 x the plan because it flies faster (the model says so too) keeps a drain of 1; a battery
+    drawing 1.3 x the model for the same flight gets 1.3."""
+    p = AutopilotParams(**SITL_AIRFRAME, RTL_ALTITUDE=0.0)
+
+    def watch():
+        return BatteryWatch(params=p, capacity_mah=3300.0, reserve_mah=660.0, plan_t_s=np.array([0.0, 5000.0]),
+                            plan_mah=np.array([0.0, 5000.0]), home_m=np.zeros(3))
+
+    fast, weak = watch(), watch()
+    model_a = 1.3 * 3.6            # the model's current for the flight as flown: 1.3 mAh/s
+    for k in range(200):
+        fast_reading, _ = fast.step(float(k), 1.3 * k, np.array([3000.0, 0.0, 100.0]), model_a)
+        weak_reading, _ = weak.step(float(k), 1.69 * k, np.array([3000.0, 0.0, 100.0]), model_a)
+    assert fast_reading.drain_ratio == pytest.approx(1.0)
+    assert weak_reading.drain_ratio == pytest.approx(1.3, rel=1e-6)
+    assert weak_reading.home_mah == pytest.approx(1.3 * fast_reading.home_mah, rel=1e-6)
