@@ -15,7 +15,9 @@ and whether to turn home.
   the energy model's along the flight as flown, never below 1 — plus ``home_margin_fraction`` (10 %) for the
   turn onto the course and the loiter down.
 * **Bingo**: the last moment from which the aircraft still reaches home with its reserve: when the charge left
-  less the charge home falls to the reserve.  The time to bingo is that margin over the measured rate of draw.
+  less the cheaper of the charge home from here and the rest of the plan (the plan's remaining draw at the
+  draw measured against the plan) falls to the reserve.  The time to bingo is that margin over the measured
+  rate of draw.
 """
 
 from __future__ import annotations
@@ -80,17 +82,22 @@ class BatteryWatch:
     def planned_at(self, t_since_launch_s: float) -> float:
         return float(np.interp(t_since_launch_s, self.plan_t_s, self.plan_mah))
 
-    def _drain_ratio(self, t: float) -> float:
-        """The battery's draw over the model's, in the last window (never below 1; 1 until a window is in): over
-        the model along the flight as flown where the caller gives its current (a flight faster than planned
-        draws more, and that is not the battery's), else over the plan's."""
+    def _drain_ratio(self, t: float, *, against_plan: bool = False) -> float:
+        """The draw over the model's in the last window (never below 1; 1 until a window is in): over the model
+        along the flight as flown where the caller gives its current (a flight faster than planned draws more,
+        and that is not the battery's), else — or ``against_plan`` — over the plan's."""
         past = [h for h in self._history if t - h[0] <= self.rate_window_s]
         if not past or t - past[0][0] < 0.5 * self.rate_window_s:
             return 1.0
         t0, m0, f0 = past[0]
         measured = self._history[-1][1] - m0
-        model = (self._history[-1][2] - f0) if self._last is not None else self.planned_at(t) - self.planned_at(t0)
+        flown = self._last is not None and not against_plan
+        model = (self._history[-1][2] - f0) if flown else self.planned_at(t) - self.planned_at(t0)
         return max(1.0, measured / model) if model > 1e-6 else 1.0
+
+    def rest_of_plan_mah(self, t: float) -> float:
+        """What the rest of the plan draws from ``t`` (after arming) home, at the draw measured against the plan."""
+        return (float(self.plan_mah[-1]) - self.planned_at(t)) * self._drain_ratio(t, against_plan=True)
 
     def home_mah(self, pos_m: np.ndarray, drain_ratio: float = 1.0) -> float:
         """The charge to fly home from ``pos_m`` (local frame) as RTL does, at the measured drain."""
@@ -129,7 +136,8 @@ class BatteryWatch:
         planned = self.planned_at(t)
         home = self.home_mah(pos_m, ratio)
         left = self.capacity_mah - consumed_mah
-        margin = left - home - self.reserve_mah
+        # the mission flown on may bring it nearer home than a turn home now: the cheaper of the two is what it needs
+        margin = left - min(home, self.rest_of_plan_mah(t)) - self.reserve_mah
         rate = self._rate_mah_s(t)
         bingo_in = margin / rate if rate > 1e-6 else None
         lines = []
