@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from uavplan.arduplane.endurance import flight_endurance
 from uavplan.arduplane.energy import current_a
 from uavplan.arduplane.tecs import eas2tas
 
@@ -166,8 +167,6 @@ def watch_for_plan(scenario, params, calm_track, items, *, lead_s: float, sched_
                    air=None) -> BatteryWatch:
     """The watch of a mission's flight: the plan's consumption is the budget of ``calm_track`` (the mission flown
     in the forecast air from launch, :func:`uavplan.arduplane.endurance.flight_endurance`)."""
-    from uavplan.arduplane.endurance import flight_endurance
-
     budget = flight_endurance(calm_track, items, params, lead_s=lead_s,
                               service_s=scenario.time.slots * scenario.time.slot_s,
                               datum_amsl_m=scenario.origin.alt_amsl_m, radio_t_s=sched_t, radio_w=sched_p,

@@ -10,8 +10,12 @@ thereby said "I have read everything you sent up to ``ts1``".  Simulated time th
 echoed ``ts1`` + ``window_s``: the ground station sees the aircraft at most ``window_s`` (and one telemetry
 interval) late, whatever the machine's load and the speedup — ``speedup`` becomes an upper bound.
 
-Before the first answer, and after ``patience_wall_s`` of wall time without one (the ground station quit,
-or never answers: ``uavplan upload``, QGroundControl), the clock runs free as before.
+At the start the clock waits at ``window_s`` for a first answer, up to ``hold_wall_s`` of wall time: a ground
+station that connects a few milliseconds after the vehicle started (a test's listener, a ``fly`` started
+after ``sim-vehicle``) finds the aircraft on the runway, not a minute into a free-running x1000 flight it
+missed (its first requests went nowhere).  After that hold without any answer, and after
+``patience_wall_s`` of wall time without one (the ground station quit, or never answers: ``uavplan upload``,
+QGroundControl), the clock runs free as before.
 
 Pure: the vehicle gives it the times; nothing here reads a clock or touches a socket.
 """
@@ -37,7 +41,15 @@ class LockStep:
     echoed_wall_s: float = 0.0          # when that answer arrived [wall s]
     next_request_sim_s: float = 0.0
     next_request_wall_s: float = 0.0
+    hold_wall_s: float = 3.0            # at the start: wall seconds the clock waits at window_s for a first answer
     _sent_ns: set[int] = field(default_factory=set)
+    _started_wall_s: float | None = None
+
+    def holding(self, wall_s: float) -> bool:
+        """At the start, waiting (at most ``hold_wall_s``) for a first answer: the clock stays at ``window_s``."""
+        if self._started_wall_s is None:
+            self._started_wall_s = wall_s
+        return self.echoed_sim_s is None and wall_s - self._started_wall_s <= self.hold_wall_s
 
     def request(self, sim_t_s: float, wall_s: float) -> int | None:
         """The ``ts1`` [ns] of a TIMESYNC request to send now, or None when none is due: every ``window_s / 2``
@@ -46,7 +58,8 @@ class LockStep:
         lost request or answer must not hold the clock at its cap until the patience runs out, and a slow
         clock stays locked)."""
         locked = self.locked(wall_s)
-        if sim_t_s < self.next_request_sim_s and not (locked and wall_s >= self.next_request_wall_s):
+        waiting = locked or self.holding(wall_s)       # the clock held: the wall clock paces the requests too
+        if sim_t_s < self.next_request_sim_s and not (waiting and wall_s >= self.next_request_wall_s):
             return None
         if not locked and wall_s < self.next_request_wall_s:
             return None
@@ -75,6 +88,8 @@ class LockStep:
 
     def limit(self, target_sim_s: float, wall_s: float) -> float:
         """The simulated time the vehicle may advance to now, given the free-running ``target_sim_s``."""
+        if self.holding(wall_s):
+            return min(target_sim_s, self.window_s)
         if not self.locked(wall_s):
             return target_sim_s
         return min(target_sim_s, self.echoed_sim_s + self.window_s)

@@ -3,15 +3,18 @@
 from sim.lockstep import NS_PER_S, UNLOCKED_REQUEST_WALL_S, LockStep
 
 
-def test_free_until_a_ground_station_answers_then_held_within_the_window():
-    clock = LockStep(window_s=0.2, patience_wall_s=3.0)
-    assert clock.limit(1234.5, wall_s=0.0) == 1234.5           # nobody answers yet: free running
-    ts1 = clock.request(10.0, wall_s=1.0)
+def test_held_at_the_start_until_a_ground_station_answers_then_within_the_window():
+    clock = LockStep(window_s=0.2, patience_wall_s=3.0, hold_wall_s=3.0)
+    assert clock.limit(1234.5, wall_s=0.0) == 0.2              # nobody has answered yet: waits on the runway
+    assert clock.request(0.2, wall_s=0.05) is not None and clock.request(0.2, wall_s=0.06) is None
+    assert clock.request(0.2, wall_s=0.1) is not None          # asked again by the wall clock while it waits
+    assert clock.limit(1234.5, wall_s=3.5) == 1234.5           # nobody answered within the hold: free running
+    ts1 = clock.request(10.0, wall_s=4.0)
     assert ts1 == 10 * NS_PER_S
-    assert clock.answered(tc1_ns=777, ts1_ns=ts1, wall_s=1.001)
-    assert clock.locked(1.001)
-    assert clock.limit(50.0, wall_s=1.002) == 10.0 + 0.2       # no further than the answer + the window
-    assert clock.limit(10.1, wall_s=1.002) == 10.1             # the free clock's target when it is behind
+    assert clock.answered(tc1_ns=777, ts1_ns=ts1, wall_s=4.001)
+    assert clock.locked(4.001)
+    assert clock.limit(50.0, wall_s=4.002) == 10.0 + 0.2       # no further than the answer + the window
+    assert clock.limit(10.1, wall_s=4.002) == 10.1             # the free clock's target when it is behind
 
 
 def test_requests_every_half_window_of_simulated_time_when_locked():
@@ -47,7 +50,7 @@ def test_a_slow_clock_stays_locked():
 
 
 def test_unlocked_requests_are_paced_by_the_wall_clock():
-    clock = LockStep(window_s=0.2)
+    clock = LockStep(window_s=0.2, hold_wall_s=0.0)
     sent = [k for k in range(100) if clock.request(k * 1.0, wall_s=k * 0.001) is not None]   # 1000 s a wall second
     assert len(sent) == 1 + int(0.099 / UNLOCKED_REQUEST_WALL_S)
 
@@ -148,6 +151,7 @@ def test_once_locked_every_stream_runs_at_its_own_rate_again():
     port = free_udp_port()
     vehicle = SimVehicle(f"udpout:127.0.0.1:{port}", AutopilotParams(), speedup=1000.0, lockstep=True)
     clock = vehicle.lockstep
+    clock.hold_wall_s = 0.0                       # no wait for a first answer: the free clock's sparse schedule first
     locked_at = []
     answered = clock.answered
 
@@ -177,3 +181,38 @@ def test_once_locked_every_stream_runs_at_its_own_rate_again():
     assert len(after) > 20
     gaps = [b - a for a, b in zip([locked_at[0]] + after, after)]
     assert max(gaps) <= 1.0 + 0.05, max(gaps)
+
+
+def test_a_ground_station_that_connects_late_finds_the_vehicle_on_the_runway():
+    """The vehicle's first TIMESYNC requests go nowhere while the ground station is not listening yet; at x1000
+    a free clock would be half a minute into its flight 30 ms later (a recorded log's arming then fell between
+    25 s-apart reports: every waypoint 20 s late).  Held at the start, the ground station that listens 0.3 s
+    after the vehicle started reads it at 0.2 s of simulated time and locks it from there."""
+    import threading
+    import time
+
+    from mission_io.link import MavLink
+    from sim.vehicle import SimVehicle
+    from uavplan.model.vehicle import AutopilotParams
+
+    from ..conftest import free_udp_port
+
+    port = free_udp_port()
+    vehicle = SimVehicle(f"udpout:127.0.0.1:{port}", AutopilotParams(), speedup=1000.0, lockstep=True)
+    thread = threading.Thread(target=vehicle.run, daemon=True)
+    thread.start()
+    time.sleep(0.3)
+    try:
+        with MavLink(f"udpin:127.0.0.1:{port}") as link:
+            first = link.recv(["GLOBAL_POSITION_INT", "HEARTBEAT", "SYS_STATUS"], 2.0)
+            assert first is not None
+            t_first = vehicle.sim_t_s
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:
+                link.recv(None, 0.05)
+            locked = vehicle._locked
+    finally:
+        vehicle.stop()
+        thread.join(5.0)
+    assert t_first <= 0.2 + 0.2, t_first          # waited on the runway for the ground station
+    assert locked

@@ -444,8 +444,9 @@ def test_check_judges_a_telemetry_log_a_ground_station_recorded(small_plan, tmp_
             link.close()
     finally:
         served.stop()
-    assert main(["check", str(plan_dir / "mission.plan"), "--scenario", str(example), "--flown", str(tlog),
-                 "--out", str(tmp_path / "chk")]) == 0, capsys.readouterr().err
+    code = main(["check", str(plan_dir / "mission.plan"), "--scenario", str(example), "--flown", str(tlog),
+                 "--out", str(tmp_path / "chk")])
+    assert code == 0, capsys.readouterr()
     doc = json.loads((tmp_path / "chk" / "check.json").read_text())
     timed = [w for w in doc["waypoints"] if w["planned_t_s"] is not None]
     assert len(timed) == sc.time.slots + 1 and all(w["error_s"] is not None for w in timed)

@@ -222,7 +222,8 @@ def _add_sim_vehicle(sub) -> None:
                    help="simulated seconds per wall second (default: %(default)s)")
     p.add_argument("--lockstep", action="store_true",
                    help="hold the simulated clock within 0.2 s of the ground station's TIMESYNC answers (uavplan fly "
-                        "and MAVSDK answer; a ground station that does not leaves the clock free): a closed loop "
+                        "and MAVSDK answer; at the start it waits up to 3 s for one, and a ground station that does "
+                        "not answer leaves the clock free): a closed loop "
                         "flies the same on a loaded machine, --speedup is then the fastest it runs")
     p.add_argument("--scenario", type=_path, help="take the vehicle (speed band, [flight] params) and the home "
                    "(the launch site) from a scenario TOML or result.json")
