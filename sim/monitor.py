@@ -56,12 +56,12 @@ import numpy as np
 
 from sim.bingo import watch_for_plan
 from sim.comms import comms_at
+from sim.ontime import OnTimeLaw, Telemetry, WindEstimate, timed_mission
 from uavplan.arduplane.aircraft import load_factor
-from uavplan.arduplane.flight import FlownTrack, WaypointEvent, fly_mission, mission_points_local
-from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
 from uavplan.arduplane.energy import current_a
+from uavplan.arduplane.flight import FlownTrack, WaypointEvent, mission_points_local
+from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
 from uavplan.arduplane.tecs import eas2tas
-from uavplan.arduplane.timing import eas_for_time_m_s, ground_speed_m_s
 from uavplan.errors import InputError, UploadError
 from uavplan.frames import LocalFrame
 from uavplan.model.channel import link_model
@@ -71,10 +71,6 @@ from uavplan.output import dump_json
 from uavplan.voyage.tracks import datetime_text
 
 __all__ = ["FlyOptions", "FlightMonitor", "AUTO_MODE", "FLY_CSV_COLUMNS", "read_fly_log"]
-
-ON_TIME_OVERSHOOT_M_S = 1.5
-"""The on-time speed law commands this far inside the scenario's speed band: ArduPlane SITL's TECS overshot a
-4 m/s step to the band's top by 1.4 m/s, and a recorded flight is judged with a simulated one's 0.5 m/s."""
 
 FLY_CSV_COLUMNS = ["t_vehicle_s", "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "east_m", "north_m", "up_m", "eas_m_s",
                    "groundspeed_m_s", "heading_deg", "roll_deg", "vz_up_m_s", "seq", "mode", "armed", "rate_bps_hz",
@@ -91,9 +87,6 @@ STREAMS = ((33, 5.0), (74, 5.0), (30, 5.0), (42, 5.0), (2, 1.0), (147, 1.0))
 transitions time the arrivals) at 5 Hz, SYSTEM_TIME and BATTERY_STATUS at 1 Hz (the shared SITL flights were
 logged at 5 Hz)."""
 RTL_MODE = 11
-WIND_FILTER = 0.03
-"""The wind estimate's low-pass gain per position report (5 Hz: a 7 s time constant): the wind is steady, the
-estimate from one sample is not (sideslip and heading lag in turns)."""
 MAV_RESULT = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED", 5: "IN_PROGRESS"}
 
 
@@ -144,50 +137,23 @@ class FlightMonitor:
         sc = scenario
         self.frame = sc.frame
         self.model = link_model(sc)
-        _, items = mission_points_local(mission, self.frame)
-        self.nav = [(seq, np.asarray(pos, dtype=float)) for seq, it, pos in items
-                    if it.command in (MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_LAND"]) and pos is not None]
-        self.nav_index = {seq: k for k, (seq, _) in enumerate(self.nav)}
-        self.planned: dict[int, float] = {}
-        if schedule:
-            for r in schedule:
-                self.planned.setdefault(r.seq, r.t_s)
-            self.sched_t = np.array([r.t_s for r in schedule])
-            self.sched_p = np.array([r.power_w for r in schedule])
-        else:
-            self.sched_t = self.sched_p = None
-        self.planned = {s: t for s, t in self.planned.items() if s in self.nav_index}
-        if options.on_time and not self.planned:
-            raise UploadError("--on-time needs the plan's waypoint times: give --power-schedule (power_schedule.csv "
-                              "of the plan)")
-        self.timed = sorted(self.planned, key=lambda s: self.planned[s])
-        self._timed_t_s = np.array([self.planned[s] for s in self.timed])
-        self._timed_pos_m = np.array([self.nav[self.nav_index[s]][1] for s in self.timed]).reshape(-1, 3)
         # the whole mission on the model's clock: seconds after a launch on time, in the forecast air (the
         # exporter's own timing); the timed waypoints at the schedule's times after the lead
         self.air = scenario.weather.air()
-        calm = fly_mission(mission, self.frame, params, launch_heading_deg=options.launch_heading_deg, record_every=10,
-                           air=self.air)
-        self._calm = calm
-        arrivals = {w.seq: w.arrival_t_s for w in calm.waypoints if w.arrival_t_s is not None}
-        self.lead_s = 0.0
-        if self.timed:
-            first = self.timed[0]
-            if first not in arrivals:
-                raise UploadError(f"mission item {first} is never reached in calm air ({calm.ended}): the mission "
-                                  "cannot be timed")
-            self.lead_s = arrivals[first] - self.planned[first]
-        self.calm_arrival_s = {seq: arrivals[seq] for seq, _ in self.nav if seq in arrivals}
-        self.after_launch_s = dict(self.calm_arrival_s)
-        self.after_launch_s.update({seq: self.lead_s + t for seq, t in self.planned.items()})
-        # the airspeed the mission commands on the leg into each navigation item
-        self.leg_eas: dict[int, float] = {}
-        eas = params.AIRSPEED_CRUISE
-        for seq, it, _ in items:
-            if it.command == MAV_CMD["DO_CHANGE_SPEED"] and (it.param2 or 0) > 0 and (it.param1 or 0.0) == 0.0:
-                eas = float(it.param2)
-            elif is_nav_command(it.command):
-                self.leg_eas[seq] = eas
+        tm = timed_mission(mission, self.frame, params, schedule, self.air, need_times=options.on_time,
+                           launch_heading_deg=options.launch_heading_deg)
+        self.tm, items, calm = tm, tm.items, tm.calm
+        self.nav, self.nav_index, self.planned, self.timed = tm.nav, tm.nav_index, tm.planned, tm.timed
+        self.lead_s, self.calm_arrival_s, self.after_launch_s, self.leg_eas = (tm.lead_s, tm.calm_arrival_s,
+                                                                               tm.after_launch_s, tm.leg_eas)
+        self.sched_t = np.array([r.t_s for r in schedule]) if schedule else None
+        self.sched_p = np.array([r.power_w for r in schedule]) if schedule else None
+        self._timed_t_s = np.array([self.planned[s] for s in self.timed])
+        self._timed_pos_m = np.array([self.nav[self.nav_index[s]][1] for s in self.timed]).reshape(-1, 3)
+        self.law = OnTimeLaw(mission=tm, params=params, air=self.air,
+                             speed_band_m_s=(sc.uav.speed_min_m_s, sc.uav.speed_max_m_s),
+                             service_s=self.model.slots * self.model.slot_s, control_period_s=options.control_period_s)
+        self.wind = WindEstimate(params=params, air=self.air)
         self.battery_watch = watch_for_plan(scenario, params, calm, items, lead_s=self.lead_s, sched_t=self.sched_t,
                                             sched_p=self.sched_p, air=self.air)
         # the newest BatteryReading's numbers (the report); the charge the vehicle had used when it armed; RTL sent
@@ -199,11 +165,6 @@ class FlightMonitor:
         self.rows: list[dict] = []
         self.commands: list[dict] = []
         self.events: list[str] = []
-        self._wind = np.zeros(2)
-        self._last_cmd: float | None = None
-        self._last_control = -math.inf
-        self._bound_since: float | None = None
-        self._bound_said: set[int] = set()
         self._link_lost = False
         self._left_auto_said = False
         self._last_reached: int | None = None
@@ -213,8 +174,6 @@ class FlightMonitor:
         self._clock: list[tuple[float, float]] = []   # (host monotonic, vehicle time) of recent samples
         self._last_status = -math.inf
         self.status_every_s = 30.0
-        self.horizon_s = 12.0          # correct the timing over this much flight ahead
-        self.deadband_s = 0.5          # errors below this leave the mission's own speed commands alone
 
     @functools.cached_property
     def _takeoff_seqs(self) -> frozenset:
@@ -309,7 +268,7 @@ class FlightMonitor:
             if self._pending:
                 self.commands[self._pending.pop(0)]["result"] = MAV_RESULT.get(msg.result, msg.result)
             if msg.result != 0:
-                self._last_cmd = None
+                self.law.refused()
                 self._note(f"the vehicle refused the airspeed command ({MAV_RESULT.get(msg.result, msg.result)})")
         elif kind == "MISSION_CURRENT":
             if self.v.seq is not None and msg.seq != self.v.seq and self.v.seq in self.nav_index \
@@ -390,7 +349,7 @@ class FlightMonitor:
         if seq == self._last_reached or seq in self.arrivals:
             return
         self._last_reached = seq
-        self._last_cmd = None           # the mission's DO_CHANGE_SPEED after this waypoint replaces ours
+        self.law.refused()              # the mission's DO_CHANGE_SPEED after this waypoint replaces ours
         if seq not in self.planned or self.t_launch_s is None or self.v.pos_m is None:
             return
         k = self.nav_index[seq]
@@ -435,7 +394,7 @@ class FlightMonitor:
             (r, snr, interf), (r_plan, _, _) = self.rates_now(t_m, v.pos_m, self.planned_position_m(t_m))
             row.update(rate_bps_hz=round(r, 4), rate_planned_bps_hz=round(r_plan, 4), snr_db=round(snr, 3),
                        interference_dbm=round(interf, 3))
-        self._estimate_wind()
+        self.wind.update(v.eas_m_s, v.alt_amsl_m, v.vel_ne_m_s, v.yaw_rad)
         if self.opt.on_time and self.t_launch_s is not None:
             self._control(t)
         row["eas_command_m_s"] = self._last_cmd
@@ -454,130 +413,25 @@ class FlightMonitor:
                     text += f", bingo in {max(row['bingo_in_s'], 0):.0f} s"
             self.say(text)
 
-    def _estimate_wind(self) -> None:
-        v = self.v
-        if v.eas_m_s is None or v.alt_amsl_m is None or v.eas_m_s < 3.0:
-            return
-        tas = v.eas_m_s * eas2tas(self.p, v.alt_amsl_m, self.air)
-        vn, ve = v.vel_ne_m_s
-        gs = math.hypot(vn, ve)
-        if gs < 1.0:
-            return
-        if v.yaw_rad is not None:
-            air = np.array([math.sin(v.yaw_rad), math.cos(v.yaw_rad)]) * tas
-        else:   # no heading: the course (no crosswind estimate; the along-track wind is right)
-            air = np.array([ve, vn]) / gs * tas
-        w = np.array([ve, vn]) - air
-        self._wind += (w - self._wind) * WIND_FILTER
-
-    # -- required time of arrival ---------------------------------------------------------
-    def _planned_time_here_s(self, seq: int, dist_to_wp_m: float) -> float | None:
-        """Seconds after launch at which the calm flight, flying command ``seq``, was ``dist_to_wp_m``
-        from its waypoint (interpolated; the nearest end outside the range)."""
-        calm = self._calm
-        mask = calm.seq == seq
-        if not np.any(mask):
-            return None
-        wp = self.nav[self.nav_index[seq]][1]
-        d = np.linalg.norm(calm.pos_local_m[mask, :2] - wp[:2], axis=1)
-        t = calm.t_s[mask]
-        order = np.argsort(d)
-        return float(np.interp(dist_to_wp_m, d[order], t[order]))
-
-    def _legs_left(self, seq_target: int) -> list[np.ndarray]:
-        """The horizontal legs (east, north vectors) from here to ``seq_target`` along the mission."""
-        v = self.v
-        k0, k1 = self.nav_index[v.seq], self.nav_index[seq_target]
-        legs = [self.nav[k0][1][:2] - v.pos_m[:2]]
-        legs += [self.nav[k + 1][1][:2] - self.nav[k][1][:2] for k in range(k0, k1)]
-        return [leg for leg in legs if float(np.linalg.norm(leg)) > 1e-3]
-
-    def _eas_for(self, legs: list[np.ndarray], tau_s: float, ratio: float, wind: np.ndarray) -> float:
-        """The EAS that flies ``legs`` in ``tau_s`` in ``wind`` (bisection over 1-150 m/s; the time falls with EAS),
-        each leg with its own head/crosswind."""
-        we, wn = float(wind[0]), float(wind[1])
-        parts = []
-        for leg in legs:
-            length = math.hypot(float(leg[0]), float(leg[1]))
-            ue, un = float(leg[0]) / length, float(leg[1]) / length
-            parts.append((length, we * ue + wn * un, ue * wn - un * we))
-
-        def time_at_eas(eas: float) -> float:
-            tas = eas * ratio
-            return sum(length / max(ground_speed_m_s(tas, w_a, w_c), 0.1) for length, w_a, w_c in parts)
-
-        return eas_for_time_m_s(time_at_eas, tau_s, 1.0, 150.0)
-
     def _control(self, t: float) -> None:
-        """Required time of arrival: the mission's own leg speed, corrected by the difference between
-        the EAS that reaches a waypoint ``horizon_s`` ahead at its planned time from here, now, in the
-        wind estimated from the telemetry, and the EAS that would if the aircraft were on time here in
-        the forecast wind the mission's commands were made for.  On time in the forecast wind, the
-        mission's commands stand; a wind off the forecast is compensated directly, not only once it
-        has made the aircraft late."""
+        """The on-time law's decision at this position report (:class:`sim.ontime.OnTimeLaw`), sent as a
+        DO_CHANGE_SPEED; what it says goes to the events."""
         v = self.v
-        if t - self._last_control < self.opt.control_period_s:
+        if v.pos_m is None or v.eas_m_s is None or v.alt_amsl_m is None:
             return
-        if not v.armed or v.mode != AUTO_MODE or v.pos_m is None or v.eas_m_s is None:
-            return
-        if v.seq is None or v.seq not in self.nav_index or v.seq not in self.after_launch_s:
-            return                                   # takeoff: full throttle, nothing to command
-        self._last_control = t
-        last_timed = self.timed[-1]
-        if self.nav_index[v.seq] > self.nav_index[last_timed]:
-            return                                   # the service is over
-        k_cur = self.nav_index[v.seq]
-        ahead = [s for s, _ in self.nav[k_cur:] if s in self.after_launch_s
-                 and self.nav_index[s] <= self.nav_index[last_timed]]
-        target = next((s for s in ahead if self.t_launch_s + self.after_launch_s[s] - t >= self.horizon_s), ahead[-1])
-        tau = self.t_launch_s + self.after_launch_s[target] - t
-        legs = self._legs_left(target)
-        if not legs:
-            return
-        dist = sum(float(np.linalg.norm(leg)) for leg in legs)
-        # where the plan is now: when the calm flight of the same command was as far from its waypoint
-        wp = self.nav[k_cur][1]
-        t_here = self._planned_time_here_s(v.seq, float(np.linalg.norm(wp[:2] - v.pos_m[:2])))
-        if t_here is None:
-            return
-        # on the schedule's clock: the calm flight's own error at this waypoint is lateness too
-        t_here += self.after_launch_s[v.seq] - self.calm_arrival_s.get(v.seq, self.after_launch_s[v.seq])
-        late = (t - self.t_launch_s) - t_here
-        tau_plan = self.after_launch_s[target] - t_here
-        ratio = eas2tas(self.p, v.alt_amsl_m, self.air)
-        plan_eas = self.leg_eas.get(v.seq, self.p.AIRSPEED_CRUISE)
-        forecast = np.array(self.air.wind_en_m_s(v.alt_amsl_m))
-        eas_req = (plan_eas + self._eas_for(legs, max(tau, 0.5), ratio, self._wind)
-                   - self._eas_for(legs, max(tau_plan, 0.5), ratio, forecast))
-        lo, hi = self.p.AIRSPEED_MIN, self.p.AIRSPEED_MAX
-        t_m = self.mission_time_s(t)
-        if t_m is not None and 0.0 <= t_m <= self.model.slots * self.model.slot_s:
-            # inside the band by TECS's overshoot of a commanded step, so the flown airspeed stays in it too
-            lo2 = max(lo, (self.sc.uav.speed_min_m_s + ON_TIME_OVERSHOOT_M_S) / ratio)
-            hi2 = min(hi, (self.sc.uav.speed_max_m_s - ON_TIME_OVERSHOOT_M_S) / ratio)
-            if lo2 <= hi2:
-                lo, hi = lo2, hi2
-        eas = min(max(eas_req, lo), hi)
-        if abs(late) < self.deadband_s and self._last_cmd is None:
-            return                                   # on time: the mission's own command stands
-        if eas != eas_req and abs(late) >= 2.0:
-            if self._bound_since is None:
-                self._bound_since = t
-            elif t - self._bound_since >= 10.0 and target not in self._bound_said:
-                self._bound_said.add(target)
-                self._note(f"{abs(late):.0f} s {'late' if late > 0 else 'early'}: beyond what the speed range "
-                           f"recovers before seq {target} — needs EAS {eas_req:.1f} m/s, flying {eas:.1f} m/s "
-                           f"({lo:.1f}-{hi:.1f})")
-        else:
-            self._bound_since = None
-        if self._last_cmd is None or abs(eas - self._last_cmd) >= 0.25:
-            self._send_speed(eas)
+        tel = Telemetry(t_s=t, pos_m=v.pos_m, eas_m_s=v.eas_m_s, alt_amsl_m=v.alt_amsl_m, seq=v.seq,
+                        auto_armed=v.armed and v.mode == AUTO_MODE, wind_en_m_s=self.wind.wind_en_m_s)
+        cmd = self.law.step(tel, self.t_launch_s)
+        while self.law.notes:
+            self._note(self.law.notes.pop(0))
+        if cmd is not None:
+            self._send_speed(cmd.eas_m_s)
             self._pending.append(len(self.commands))
-            self.commands.append({"t_vehicle_s": round(t, 3), "target_seq": target, "late_s": round(late, 3),
-                                  "eas_m_s": round(eas, 3), "plan_eas_m_s": round(plan_eas, 3),
-                                  "required_eas_m_s": round(eas_req, 3), "time_left_s": round(tau, 3),
-                                  "path_left_m": round(dist, 1), "result": None})
-            self._last_cmd = eas            # until the vehicle says otherwise (its ACK arrives with the telemetry)
+            self.commands.append(cmd.record(t))
+
+    @property
+    def _last_cmd(self) -> float | None:
+        return self.law.last_cmd_m_s
 
     def _send_speed(self, eas: float) -> None:
         """DO_CHANGE_SPEED (airspeed, no throttle change); its COMMAND_ACK is read with the telemetry."""
