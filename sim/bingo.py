@@ -31,7 +31,7 @@ from uavplan.arduplane.endurance import flight_endurance
 from uavplan.arduplane.energy import current_a
 from uavplan.arduplane.tecs import eas2tas
 
-__all__ = ["BatteryWatch", "BatteryReading", "watch_for_plan"]
+__all__ = ["BatteryWatch", "BatteryReading", "watch_for_plan", "BatteryFollower"]
 
 
 @dataclass(frozen=True)
@@ -175,3 +175,40 @@ def watch_for_plan(scenario, params, calm_track, items, *, lead_s: float, sched_
                         plan_t_s=budget.t_s, plan_mah=budget.consumed_t_mah,
                         home_m=np.asarray(calm_track.home_local_m, dtype=float), air=air,
                         datum_amsl_m=scenario.origin.alt_amsl_m)
+
+
+@dataclass
+class BatteryFollower:
+    """:class:`BatteryWatch` fed from the vehicle's telemetry state (``sim.monitor``'s: its consumed charge,
+    position, EAS, climb, bank, the command in progress): the charge since arming, the energy model's current for
+    the flight as flown (full throttle while a NAV_TAKEOFF climbs), fly.csv's columns and fly.json's summary."""
+
+    watch: BatteryWatch
+    takeoff_seqs: frozenset
+    summary: dict = field(default_factory=dict)
+    consumed_at_arm_mah: float | None = None
+
+    def model_current_a(self, v) -> float | None:
+        if v.eas_m_s is None or v.alt_amsl_m is None:
+            return None
+        p = self.watch.params
+        tas = v.eas_m_s * eas2tas(p, v.alt_amsl_m, self.watch.air)
+        bank = 0.0 if v.roll_rad is None else math.degrees(v.roll_rad)
+        return float(current_a(p, v.eas_m_s, tas, v.climb_m_s, bank, 0.0, full_throttle=v.seq in self.takeoff_seqs))
+
+    def step(self, v, t_arm_s: float | None) -> tuple[dict, list[str]] | None:
+        """(fly.csv's battery columns, lines to say) at this position report; None before the vehicle reports a
+        consumed charge armed."""
+        if v.consumed_mah is None or not v.armed or t_arm_s is None:
+            return None
+        if self.consumed_at_arm_mah is None:
+            self.consumed_at_arm_mah = v.consumed_mah
+        reading, lines = self.watch.step(v.pos_t_s - t_arm_s, v.consumed_mah - self.consumed_at_arm_mah, v.pos_m,
+                                         self.model_current_a(v))
+        self.summary = {**self.summary, **reading.summary(self.watch.capacity_mah), "t_since_arm_s": reading.t_since_arm_s}
+        return reading.row(), lines
+
+    def report(self) -> dict:
+        return {**{k: v for k, v in self.summary.items() if k != "t_since_arm_s"},
+                "capacity_mah": round(self.watch.capacity_mah, 1), "reserve_mah": round(self.watch.reserve_mah, 1),
+                "warned_ahead": self.watch.warned_ahead, "bingo": self.watch.bingo}

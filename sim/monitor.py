@@ -45,7 +45,6 @@ last timed waypoint is passed (``until = "service"``) or the vehicle disarms.
 from __future__ import annotations
 
 import csv
-import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -54,11 +53,10 @@ from typing import Callable
 
 import numpy as np
 
-from sim.bingo import watch_for_plan
+from sim.bingo import BatteryFollower, watch_for_plan
 from sim.comms import comms_at
 from sim.ontime import OnTimeLaw, Telemetry, WindEstimate, timed_mission
 from uavplan.arduplane.aircraft import load_factor
-from uavplan.arduplane.energy import current_a
 from uavplan.arduplane.flight import FlownTrack, WaypointEvent, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
 from uavplan.arduplane.tecs import eas2tas
@@ -122,7 +120,28 @@ class _Vehicle:
     utc_offset_s: float | None = None  # UTC - vehicle time, from SYSTEM_TIME
     consumed_mah: float | None = None  # BATTERY_STATUS.current_consumed (since boot)
     battery_remaining_pct: int | None = None
+    climb_m_s: float = 0.0
     wall_last: float = field(default_factory=time.monotonic)
+
+    def take(self, msg, frame: LocalFrame) -> None:
+        """The state the vehicle's message reports (HEARTBEAT, SYSTEM_TIME, GLOBAL_POSITION_INT, VFR_HUD,
+        BATTERY_STATUS, ATTITUDE); the others leave it as it was."""
+        kind = msg.get_type()
+        if kind == "HEARTBEAT" and msg.autopilot != 8:
+            self.armed, self.mode = bool(msg.base_mode & 128), msg.custom_mode
+        elif kind == "SYSTEM_TIME" and msg.time_unix_usec > 0:
+            self.utc_offset_s = msg.time_unix_usec / 1e6 - msg.time_boot_ms / 1000.0
+        elif kind == "GLOBAL_POSITION_INT":
+            e, n, u = frame.geodetic_to_local(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)
+            self.pos_m, self.pos_t_s = np.array([float(e), float(n), float(u)]), msg.time_boot_ms / 1000.0
+            self.vel_ne_m_s, self.climb_m_s = (msg.vx / 100.0, msg.vy / 100.0), -msg.vz / 100.0
+            self.alt_amsl_m = msg.alt / 1000.0
+        elif kind == "VFR_HUD":
+            self.eas_m_s = float(msg.airspeed)
+        elif kind == "BATTERY_STATUS" and msg.id == 0 and msg.current_consumed >= 0:
+            self.consumed_mah, self.battery_remaining_pct = float(msg.current_consumed), int(msg.battery_remaining)
+        elif kind == "ATTITUDE":
+            self.yaw_rad, self.roll_rad = float(msg.yaw), float(msg.roll)
 
 
 class FlightMonitor:
@@ -154,10 +173,11 @@ class FlightMonitor:
                              speed_band_m_s=(sc.uav.speed_min_m_s, sc.uav.speed_max_m_s),
                              service_s=self.model.slots * self.model.slot_s, control_period_s=options.control_period_s)
         self.wind = WindEstimate(params=params, air=self.air)
-        self.battery_watch = watch_for_plan(scenario, params, calm, items, lead_s=self.lead_s, sched_t=self.sched_t,
-                                            sched_p=self.sched_p, air=self.air)
-        # the newest BatteryReading's numbers (the report); the charge the vehicle had used when it armed; RTL sent
-        self.battery, self._consumed_at_arm, self._rtl_commanded = {}, None, False
+        watch = watch_for_plan(scenario, params, calm, items, lead_s=self.lead_s, sched_t=self.sched_t,
+                               sched_p=self.sched_p, air=self.air)
+        self.battery = BatteryFollower(watch, frozenset(seq for seq, it, _ in items
+                                                        if it.command == MAV_CMD["NAV_TAKEOFF"]))
+        self._rtl_commanded = False
         self.v = _Vehicle()
         self.t_launch_s: float | None = None    # planned launch, vehicle time
         self.t_arm_s: float | None = None
@@ -169,49 +189,26 @@ class FlightMonitor:
         self._left_auto_said = False
         self._last_reached: int | None = None
         self._pending: list[int] = []   # speed commands awaiting their COMMAND_ACK
-        self._climb = 0.0
         self._service_end: float | None = None
         self._clock: list[tuple[float, float]] = []   # (host monotonic, vehicle time) of recent samples
         self._last_status = -math.inf
         self.status_every_s = 30.0
 
-    @functools.cached_property
-    def _takeoff_seqs(self) -> frozenset:
-        return frozenset(k for k, it in enumerate(self.mission.wire_items()) if it.command == MAV_CMD["NAV_TAKEOFF"])
-
-    def _model_current_a(self) -> float | None:
-        """The energy model's current for the flight as flown now (EAS, climb, bank; full throttle on the takeoff)."""
-        v = self.v
-        if v.eas_m_s is None or v.alt_amsl_m is None:
-            return None
-        takeoff = v.seq in self._takeoff_seqs
-        tas = v.eas_m_s * eas2tas(self.p, v.alt_amsl_m, self.air)
-        bank = 0.0 if v.roll_rad is None else math.degrees(v.roll_rad)
-        return float(current_a(self.p, v.eas_m_s, tas, self._climb, bank, 0.0, full_throttle=takeoff))
-
     def _watch_battery(self, row: dict) -> None:
-        """The battery against the plan at this position report: warnings, the bingo point, RTL at bingo."""
-        v = self.v
-        if v.consumed_mah is None or not v.armed or self.t_arm_s is None:
+        """The battery against the plan at this position report (:class:`sim.bingo.BatteryFollower`): warnings,
+        the bingo point, RTL there with ``--bingo-rtl``."""
+        got = self.battery.step(self.v, self.t_arm_s)
+        if got is None:
             return
-        if self._consumed_at_arm is None:
-            self._consumed_at_arm = v.consumed_mah
-        reading, lines = self.battery_watch.step(v.pos_t_s - self.t_arm_s, v.consumed_mah - self._consumed_at_arm,
-                                                 v.pos_m, self._model_current_a())
-        row.update(consumed_mah=round(reading.consumed_mah, 1), consumed_planned_mah=round(reading.planned_mah, 1),
-                   bingo_in_s=None if reading.bingo_in_s is None else round(reading.bingo_in_s, 1))
-        self.battery = {**self.battery, "consumed_mah": round(reading.consumed_mah, 1), "planned_mah": round(reading.planned_mah, 1),
-                        "home_mah": round(reading.home_mah, 1), "margin_mah": round(reading.margin_mah, 1),
-                        "drain_ratio": round(reading.drain_ratio, 3),
-                        "remaining_mah": round(self.battery_watch.capacity_mah - reading.consumed_mah, 1)}
-        for line in lines:
+        row.update(got[0])
+        for line in got[1]:
             self._note(line)
-        if self.battery_watch.bingo and self.opt.bingo_rtl and not self._rtl_commanded:
+        if self.battery.watch.bingo and self.opt.bingo_rtl and not self._rtl_commanded:
             self._rtl_commanded = True
             res = self._command(MAV_CMD["NAV_RETURN_TO_LAUNCH"])
             self._note(f"--bingo-rtl: RTL commanded ({MAV_RESULT.get(res, res)}) with "
-                       f"{self.battery_watch.capacity_mah - reading.consumed_mah:.0f} mAh left")
-            self.battery["rtl_at_s"] = round(reading.t_since_arm_s, 1)
+                       f"{self.battery.summary['remaining_mah']:.0f} mAh left")
+            self.battery.summary["rtl_at_s"] = round(self.battery.summary["t_since_arm_s"], 1)
 
     # -- messages --------------------------------------------------------------------
     def _from_target(self, msg) -> bool:
@@ -243,27 +240,9 @@ class FlightMonitor:
             while len(self._clock) > 2 and now - self._clock[0][0] > 10.0:
                 self._clock.pop(0)
         kind = msg.get_type()
-        if kind == "HEARTBEAT" and msg.autopilot != 8:
-            self.v.armed = bool(msg.base_mode & 128)
-            self.v.mode = msg.custom_mode
-        elif kind == "SYSTEM_TIME" and msg.time_unix_usec > 0:
-            self.v.utc_offset_s = msg.time_unix_usec / 1e6 - msg.time_boot_ms / 1000.0
-        elif kind == "GLOBAL_POSITION_INT":
-            e, n, u = self.frame.geodetic_to_local(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)
-            self.v.pos_m = np.array([float(e), float(n), float(u)])
-            self.v.pos_t_s = msg.time_boot_ms / 1000.0
-            self.v.vel_ne_m_s = (msg.vx / 100.0, msg.vy / 100.0)
-            self._climb = -msg.vz / 100.0
-            self.v.alt_amsl_m = msg.alt / 1000.0
+        self.v.take(msg, self.frame)
+        if kind == "GLOBAL_POSITION_INT":
             self._on_position()
-        elif kind == "VFR_HUD":
-            self.v.eas_m_s = float(msg.airspeed)
-        elif kind == "BATTERY_STATUS" and msg.id == 0 and msg.current_consumed >= 0:
-            self.v.consumed_mah = float(msg.current_consumed)
-            self.v.battery_remaining_pct = int(msg.battery_remaining)
-        elif kind == "ATTITUDE":
-            self.v.yaw_rad = float(msg.yaw)
-            self.v.roll_rad = float(msg.roll)
         elif kind == "COMMAND_ACK" and msg.command == MAV_CMD["DO_CHANGE_SPEED"]:
             if self._pending:
                 self.commands[self._pending.pop(0)]["result"] = MAV_RESULT.get(msg.result, msg.result)
@@ -387,7 +366,7 @@ class FlightMonitor:
                    seq=v.seq, mode=v.mode, armed=int(v.armed),
                    roll_deg=None if v.roll_rad is None else round(math.degrees(v.roll_rad), 2),
                    heading_deg=None if v.yaw_rad is None else round(math.degrees(v.yaw_rad) % 360.0, 2),
-                   vz_up_m_s=round(self._climb, 3))
+                   vz_up_m_s=round(self.v.climb_m_s, 3))
         t_m = self.mission_time_s(t)
         row["t_s"] = None if t_m is None else round(t_m, 3)
         if t_m is not None and self.sched_t is not None and self.timed and 0.0 <= t_m <= self.model.slots * self.model.slot_s:
@@ -500,7 +479,7 @@ class FlightMonitor:
                 self._note("the vehicle disarmed")
                 break
             if opt.until == "home" and v.mode == RTL_MODE and v.pos_m is not None \
-                    and np.hypot(*(v.pos_m[:2] - self.battery_watch.home_m[:2])) <= 1.5 * self.p.WP_LOITER_RAD:
+                    and np.hypot(*(v.pos_m[:2] - self.battery.watch.home_m[:2])) <= 1.5 * self.p.WP_LOITER_RAD:
                 self._note("the vehicle is home (RTL)")
                 break
             if opt.until == "service" and last is not None and last in self.arrivals:
@@ -529,9 +508,7 @@ class FlightMonitor:
                 "max_abs_error_from_4th_s": round(max(from4), 3) if from4 else None,
                 "waypoints": sorted(self.arrivals.values(), key=lambda a: a["index"]),
                 "speed_commands": self.commands, "events": self.events,
-                "battery": {**self.battery, "capacity_mah": round(self.battery_watch.capacity_mah, 1),
-                            "reserve_mah": round(self.battery_watch.reserve_mah, 1),
-                            "warned_ahead": self.battery_watch.warned_ahead, "bingo": self.battery_watch.bingo}}
+                "battery": self.battery.report()}
 
     def write_log(self, out_dir: Path) -> list[Path]:
         """``fly.csv`` (one row per position report) and ``fly.json`` (the report) in ``out_dir``."""
