@@ -55,7 +55,7 @@ import numpy as np
 
 from sim.bingo import BatteryFollower, watch_for_plan
 from sim.comms import comms_at
-from sim.ontime import OnTimeLaw, Telemetry, WindEstimate, timed_mission
+from sim.ontime import OnTimeLaw, Telemetry, TimedMission, WindEstimate, timed_mission
 from uavplan.arduplane.aircraft import load_factor
 from uavplan.arduplane.flight import FlownTrack, WaypointEvent, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
@@ -68,7 +68,7 @@ from uavplan.model.weather import Air
 from uavplan.output import dump_json
 from uavplan.voyage.tracks import datetime_text
 
-__all__ = ["FlyOptions", "FlightMonitor", "AUTO_MODE", "FLY_CSV_COLUMNS", "read_fly_log"]
+__all__ = ["FlyOptions", "FlightMonitor", "PlanView", "AUTO_MODE", "FLY_CSV_COLUMNS", "read_fly_log", "write_fly_log"]
 
 FLY_CSV_COLUMNS = ["t_vehicle_s", "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "east_m", "north_m", "up_m", "eas_m_s",
                    "groundspeed_m_s", "heading_deg", "roll_deg", "vz_up_m_s", "seq", "mode", "armed", "rate_bps_hz",
@@ -122,6 +122,53 @@ class _Vehicle:
     battery_remaining_pct: int | None = None
     climb_m_s: float = 0.0
     wall_last: float = field(default_factory=time.monotonic)
+    clock: list = field(default_factory=list)    # (host monotonic, vehicle time) of the last 10 s of samples
+
+    def stamp(self, t_boot_s: float, host_s: float) -> None:
+        """A message's ``time_boot_ms``: the vehicle's clock moves on (never back)."""
+        if self.t_s is None or t_boot_s > self.t_s:
+            self.t_s = t_boot_s
+            self.clock.append((host_s, t_boot_s))
+            while len(self.clock) > 2 and host_s - self.clock[0][0] > 10.0:
+                self.clock.pop(0)
+
+    def now_precise(self, host_s: float) -> float:
+        """Vehicle time now, between telemetry samples: the newest sample advanced at the vehicle clock's rate
+        against the host's over the last 10 s (SITL and sim-vehicle may run faster than real time), at most one
+        sample interval ahead."""
+        now = self.t_s if self.t_s is not None else 0.0
+        if len(self.clock) < 2:
+            return now
+        (w0, t0), (w1, t1) = self.clock[0], self.clock[-1]
+        rate = (t1 - t0) / (w1 - w0) if w1 > w0 else 1.0
+        return t1 + min(max(host_s - w1, 0.0) * rate, t1 - self.clock[-2][1])
+
+    def vehicle_time_of_utc(self, utc_s: float) -> float:
+        """A UTC instant on the vehicle's clock (SYSTEM_TIME's offset, else the host's clock now)."""
+        if self.utc_offset_s is not None:
+            return utc_s - self.utc_offset_s
+        return utc_s - (time.time() - (self.t_s if self.t_s is not None else 0.0))
+
+    def launch_reference(self, opt: "FlyOptions", lead_s: float, *, default: float) -> float:
+        """The planned launch on the vehicle's clock: ``--launch-utc``, or ``--start-utc`` less the lead, else
+        ``default``."""
+        if opt.launch_utc_s is not None:
+            return self.vehicle_time_of_utc(opt.launch_utc_s)
+        if opt.start_utc_s is not None:
+            return self.vehicle_time_of_utc(opt.start_utc_s) - lead_s
+        return default
+
+    def row(self, frame: LocalFrame) -> dict:
+        """fly.csv's row of the newest position report (the state's columns)."""
+        lat, lon, alt = frame.local_to_geodetic(*self.pos_m)
+        return {"t_vehicle_s": round(self.pos_t_s, 3), "lat_deg": round(float(lat), 8), "lon_deg": round(float(lon), 8),
+                "alt_amsl_m": round(float(alt), 2), "east_m": round(float(self.pos_m[0]), 2),
+                "north_m": round(float(self.pos_m[1]), 2), "up_m": round(float(self.pos_m[2]), 2), "eas_m_s": self.eas_m_s,
+                "groundspeed_m_s": round(math.hypot(*self.vel_ne_m_s), 2), "seq": self.seq, "mode": self.mode,
+                "armed": int(self.armed),
+                "roll_deg": None if self.roll_rad is None else round(math.degrees(self.roll_rad), 2),
+                "heading_deg": None if self.yaw_rad is None else round(math.degrees(self.yaw_rad) % 360.0, 2),
+                "vz_up_m_s": round(self.climb_m_s, 3)}
 
     def take(self, msg, frame: LocalFrame) -> None:
         """The state the vehicle's message reports (HEARTBEAT, SYSTEM_TIME, GLOBAL_POSITION_INT, VFR_HUD,
@@ -144,6 +191,46 @@ class _Vehicle:
             self.yaw_rad, self.roll_rad = float(msg.yaw), float(msg.roll)
 
 
+@dataclass
+class PlanView:
+    """What the plan says at an instant of mission time (pure): where the flown representation is (straight legs
+    between the timed waypoints at their times), and the rate and interference with the UAV at given positions
+    (the check's evaluation, ``sim.comms.comms_at``, with the schedule's power)."""
+
+    tm: TimedMission
+    model: object                        # the scenario's LinkModel
+    sched_t: np.ndarray | None           # the power schedule [s, mission time] and power [W]
+    sched_p: np.ndarray | None
+
+    @property
+    def service_s(self) -> float:
+        return self.model.slots * self.model.slot_s
+
+    def in_service(self, t_mission_s: float | None) -> bool:
+        return (t_mission_s is not None and self.sched_t is not None and bool(self.tm.timed)
+                and 0.0 <= t_mission_s <= self.service_s)
+
+    def planned_position_m(self, t_mission_s: float) -> np.ndarray:
+        ts = np.array([self.tm.planned[s] for s in self.tm.timed])
+        ps = np.array([self.tm.nav[self.tm.nav_index[s]][1] for s in self.tm.timed]).reshape(-1, 3)
+        return np.array([np.interp(t_mission_s, ts, ps[:, k]) for k in range(3)])
+
+    def rates_now(self, t_mission_s: float, *pos_m: np.ndarray) -> list[tuple[float, float, float]]:
+        """(rate [bit/s/Hz], SNR [dB], interference [dBm]) with the UAV at each of ``pos_m`` (one evaluation)."""
+        c = comms_at(self.model, [t_mission_s] * len(pos_m), np.array(pos_m, dtype=float).reshape(-1, 3),
+                     self.sched_t, self.sched_p)
+        return [(float(c.rate_bps_hz[k]), float(c.snr_db[k]), float(c.interference_dbm[k])) for k in range(len(pos_m))]
+
+    def arrival_s(self, seq: int, pos_m: np.ndarray, pos_t_s: float, vel_ne_m_s) -> float:
+        """When the aircraft reaching ``seq``'s waypoint at this report arrives there [vehicle s]: the along-leg
+        distance left over its ground speed (ArduPlane switches up to the acceptance radius early)."""
+        k = self.tm.nav_index[seq]
+        wp = self.tm.nav[k][1]
+        d = wp[:2] - (self.tm.nav[k - 1][1] if k > 0 else pos_m)[:2]
+        u = d / max(float(np.linalg.norm(d)), 1e-6)
+        return pos_t_s + float(np.dot(wp[:2] - pos_m[:2], u)) / max(math.hypot(*vel_ne_m_s), 1.0)
+
+
 class FlightMonitor:
     """Watch (and with ``on_time`` steer the airspeed of) one flight of ``mission``."""
 
@@ -152,7 +239,6 @@ class FlightMonitor:
 
         self.mission, self.sc, self.p, self.link, self.target, self.opt = mission, scenario, params, link, target, options
         self.say = say
-        self.comms_at = comms_at
         sc = scenario
         self.frame = sc.frame
         self.model = link_model(sc)
@@ -161,20 +247,16 @@ class FlightMonitor:
         self.air = scenario.weather.air()
         tm = timed_mission(mission, self.frame, params, schedule, self.air, need_times=options.on_time,
                            launch_heading_deg=options.launch_heading_deg)
-        self.tm, items, calm = tm, tm.items, tm.calm
-        self.nav, self.nav_index, self.planned, self.timed = tm.nav, tm.nav_index, tm.planned, tm.timed
-        self.lead_s, self.calm_arrival_s, self.after_launch_s, self.leg_eas = (tm.lead_s, tm.calm_arrival_s,
-                                                                               tm.after_launch_s, tm.leg_eas)
-        self.sched_t = np.array([r.t_s for r in schedule]) if schedule else None
-        self.sched_p = np.array([r.power_w for r in schedule]) if schedule else None
-        self._timed_t_s = np.array([self.planned[s] for s in self.timed])
-        self._timed_pos_m = np.array([self.nav[self.nav_index[s]][1] for s in self.timed]).reshape(-1, 3)
+        self.tm, items, calm, self.nav, self.nav_index, self.planned, self.timed, self.lead_s, self.leg_eas = (
+            tm, tm.items, tm.calm, tm.nav, tm.nav_index, tm.planned, tm.timed, tm.lead_s, tm.leg_eas)
+        self.view = PlanView(tm, self.model, np.array([r.t_s for r in schedule]) if schedule else None,
+                             np.array([r.power_w for r in schedule]) if schedule else None)
         self.law = OnTimeLaw(mission=tm, params=params, air=self.air,
                              speed_band_m_s=(sc.uav.speed_min_m_s, sc.uav.speed_max_m_s),
                              service_s=self.model.slots * self.model.slot_s, control_period_s=options.control_period_s)
         self.wind = WindEstimate(params=params, air=self.air)
-        watch = watch_for_plan(scenario, params, calm, items, lead_s=self.lead_s, sched_t=self.sched_t,
-                               sched_p=self.sched_p, air=self.air)
+        watch = watch_for_plan(scenario, params, calm, items, lead_s=self.lead_s, sched_t=self.view.sched_t,
+                               sched_p=self.view.sched_p, air=self.air)
         self.battery = BatteryFollower(watch, frozenset(seq for seq, it, _ in items
                                                         if it.command == MAV_CMD["NAV_TAKEOFF"]))
         self._rtl_commanded = False
@@ -190,7 +272,6 @@ class FlightMonitor:
         self._last_reached: int | None = None
         self._pending: list[int] = []   # speed commands awaiting their COMMAND_ACK
         self._service_end: float | None = None
-        self._clock: list[tuple[float, float]] = []   # (host monotonic, vehicle time) of recent samples
         self._last_status = -math.inf
         self.status_every_s = 30.0
 
@@ -234,11 +315,8 @@ class FlightMonitor:
             self._link_lost = False
             self._note("link back")
         t_boot = getattr(msg, "time_boot_ms", None)
-        if t_boot is not None and (self.v.t_s is None or t_boot / 1000.0 > self.v.t_s):
-            self.v.t_s = t_boot / 1000.0
-            self._clock.append((now, self.v.t_s))
-            while len(self._clock) > 2 and now - self._clock[0][0] > 10.0:
-                self._clock.pop(0)
+        if t_boot is not None:
+            self.v.stamp(t_boot / 1000.0, now)
         kind = msg.get_type()
         self.v.take(msg, self.frame)
         if kind == "GLOBAL_POSITION_INT":
@@ -266,20 +344,7 @@ class FlightMonitor:
         return self.v.t_s if self.v.t_s is not None else 0.0
 
     def _now_precise(self) -> float:
-        """Vehicle time now, between telemetry samples: the newest sample advanced at the vehicle
-        clock's rate against the host's over the last 10 s (SITL and sim-vehicle may run faster than
-        real time), at most one sample interval ahead."""
-        if len(self._clock) < 2:
-            return self._now()
-        (w0, t0), (w1, t1) = self._clock[0], self._clock[-1]
-        rate = (t1 - t0) / (w1 - w0) if w1 > w0 else 1.0
-        step = (t1 - self._clock[-2][1]) if len(self._clock) >= 2 else 1.0
-        return t1 + min(max(time.monotonic() - w1, 0.0) * rate, step)
-
-    def _vehicle_time_of_utc(self, utc_s: float) -> float:
-        if self.v.utc_offset_s is not None:
-            return utc_s - self.v.utc_offset_s
-        return utc_s - (time.time() - self._now())
+        return self.v.now_precise(time.monotonic())
 
     def _wait(self, until: Callable[[], bool], timeout_s: float, what: str) -> None:
         deadline = time.monotonic() + timeout_s
@@ -308,21 +373,6 @@ class FlightMonitor:
             return None
         return t_vehicle_s - self.t_launch_s - self.lead_s
 
-    def planned_vehicle_time_s(self, seq: int) -> float:
-        return self.t_launch_s + self.lead_s + self.planned[seq]
-
-    def planned_position_m(self, t_mission_s: float) -> np.ndarray:
-        """The flown representation: straight legs between the timed waypoints at their times."""
-        ts, ps = self._timed_t_s, self._timed_pos_m
-        return np.array([np.interp(t_mission_s, ts, ps[:, k]) for k in range(3)])
-
-    def rates_now(self, t_mission_s: float, *pos_m: np.ndarray) -> list[tuple[float, float, float]]:
-        """(rate [bit/s/Hz], SNR [dB], interference [dBm]) with the UAV at each of ``pos_m`` now (one evaluation
-        of the links for all)."""
-        c = self.comms_at(self.model, [t_mission_s] * len(pos_m), np.array(pos_m, dtype=float).reshape(-1, 3),
-                          self.sched_t, self.sched_p)
-        return [(float(c.rate_bps_hz[k]), float(c.snr_db[k]), float(c.interference_dbm[k])) for k in range(len(pos_m))]
-
     # -- events --------------------------------------------------------------------------
     def _on_reached(self, seq: int) -> None:
         if seq == self._last_reached or seq in self.arrivals:
@@ -331,23 +381,15 @@ class FlightMonitor:
         self.law.refused()              # the mission's DO_CHANGE_SPEED after this waypoint replaces ours
         if seq not in self.planned or self.t_launch_s is None or self.v.pos_m is None:
             return
-        k = self.nav_index[seq]
-        wp = self.nav[k][1]
-        prev = self.nav[k - 1][1] if k > 0 else self.v.pos_m
-        d = wp[:2] - prev[:2]
-        u = d / max(float(np.linalg.norm(d)), 1e-6)
-        left = float(np.dot(wp[:2] - self.v.pos_m[:2], u))
-        gs = max(math.hypot(*self.v.vel_ne_m_s), 1.0)
-        arrival = self.v.pos_t_s + left / gs
-        planned = self.planned_vehicle_time_s(seq)
-        err = arrival - planned
+        arrival = self.view.arrival_s(seq, self.v.pos_m, self.v.pos_t_s, self.v.vel_ne_m_s)
+        err = arrival - (self.t_launch_s + self.lead_s + self.planned[seq])
         t_m = arrival - self.t_launch_s - self.lead_s
         slot = self.timed.index(seq)
         line = f"seq {seq} (timed waypoint {slot + 1}/{len(self.timed)}): {abs(err):.1f} s {'late' if err > 0 else 'early'}"
         entry = {"seq": seq, "index": slot, "planned_t_s": self.planned[seq], "arrival_t_s": round(t_m, 3),
                  "error_s": round(err, 3)}
-        if self.sched_t is not None and 0.0 <= t_m < self.model.slots * self.model.slot_s:
-            (r_now, _, _), (r_plan, _, _) = self.rates_now(t_m, self.v.pos_m, self.planned_position_m(t_m))
+        if self.view.in_service(t_m) and t_m < self.view.service_s:
+            (r_now, _, _), (r_plan, _, _) = self.view.rates_now(t_m, self.v.pos_m, self.view.planned_position_m(t_m))
             entry.update(rate_now_bps_hz=round(r_now, 4), rate_planned_bps_hz=round(r_plan, 4))
             line += f"; rate now {r_now:.2f} vs planned {r_plan:.2f} bit/s/Hz"
         if self.commands:
@@ -358,19 +400,11 @@ class FlightMonitor:
     def _on_position(self) -> None:
         v = self.v
         t = v.pos_t_s
-        row = {"t_vehicle_s": round(t, 3), "lat_deg": None, "lon_deg": None}
-        lat, lon, alt = self.frame.local_to_geodetic(*v.pos_m)
-        row.update(lat_deg=round(float(lat), 8), lon_deg=round(float(lon), 8), alt_amsl_m=round(float(alt), 2),
-                   east_m=round(float(v.pos_m[0]), 2), north_m=round(float(v.pos_m[1]), 2),
-                   up_m=round(float(v.pos_m[2]), 2), eas_m_s=v.eas_m_s, groundspeed_m_s=round(math.hypot(*v.vel_ne_m_s), 2),
-                   seq=v.seq, mode=v.mode, armed=int(v.armed),
-                   roll_deg=None if v.roll_rad is None else round(math.degrees(v.roll_rad), 2),
-                   heading_deg=None if v.yaw_rad is None else round(math.degrees(v.yaw_rad) % 360.0, 2),
-                   vz_up_m_s=round(self.v.climb_m_s, 3))
+        row = v.row(self.frame)
         t_m = self.mission_time_s(t)
         row["t_s"] = None if t_m is None else round(t_m, 3)
-        if t_m is not None and self.sched_t is not None and self.timed and 0.0 <= t_m <= self.model.slots * self.model.slot_s:
-            (r, snr, interf), (r_plan, _, _) = self.rates_now(t_m, v.pos_m, self.planned_position_m(t_m))
+        if self.view.in_service(t_m):
+            (r, snr, interf), (r_plan, _, _) = self.view.rates_now(t_m, v.pos_m, self.view.planned_position_m(t_m))
             row.update(rate_bps_hz=round(r, 4), rate_planned_bps_hz=round(r_plan, 4), snr_db=round(snr, 3),
                        interference_dbm=round(interf, 3))
         self.wind.update(v.eas_m_s, v.alt_amsl_m, v.vel_ne_m_s, v.yaw_rad)
@@ -381,16 +415,7 @@ class FlightMonitor:
         self.rows.append(row)
         if t - self._last_status >= self.status_every_s:
             self._last_status = t
-            text = f"t {t:8.1f} s  seq {v.seq}  EAS {v.eas_m_s or 0:4.1f}  GS {row['groundspeed_m_s']:4.1f} m/s"
-            if row.get("t_s") is not None:
-                text += f"  mission t {row['t_s']:7.1f} s"
-            if row.get("rate_bps_hz") is not None:
-                text += f"  rate {row['rate_bps_hz']:.2f} (planned {row['rate_planned_bps_hz']:.2f}) bit/s/Hz"
-            if row.get("consumed_mah") is not None:
-                text += f"  battery {row['consumed_mah']:.0f} mAh (plan {row['consumed_planned_mah']:.0f})"
-                if row.get("bingo_in_s") is not None:
-                    text += f", bingo in {max(row['bingo_in_s'], 0):.0f} s"
-            self.say(text)
+            self.say(_status_line(t, v, row))
 
     def _control(self, t: float) -> None:
         """The on-time law's decision at this position report (:class:`sim.ontime.OnTimeLaw`), sent as a
@@ -432,7 +457,7 @@ class FlightMonitor:
             if res != 0:
                 raise UploadError(f"{self.link.url}: the vehicle refused AUTO ({MAV_RESULT.get(res, res)})")
             t_ready = self._now_precise()
-            self.t_launch_s = self._launch_reference(default=t_ready)
+            self.t_launch_s = self.v.launch_reference(self.opt, self.lead_s, default=t_ready)
             arm_at = self.t_launch_s + opt.arm_late_s
             if arm_at > self._now():
                 self.say(f"arming in {arm_at - self._now():.1f} s (vehicle time)")
@@ -459,7 +484,7 @@ class FlightMonitor:
             self.say("waiting for the pilot to arm in AUTO")
             self._wait(lambda: self.v.armed, opt.max_wall_s, "the vehicle was not armed")
             self.t_arm_s = self._now()
-            self.t_launch_s = self._launch_reference(default=self.t_arm_s)
+            self.t_launch_s = self.v.launch_reference(self.opt, self.lead_s, default=self.t_arm_s)
         late = self.t_arm_s - self.t_launch_s
         self._note(f"launch {abs(late):.1f} s {'late' if late >= 0 else 'early'} on the plan's clock; service starts "
                    f"{self.lead_s:.1f} s after a launch on time")
@@ -489,13 +514,6 @@ class FlightMonitor:
                     break
         return self.report(late)
 
-    def _launch_reference(self, *, default: float) -> float:
-        if self.opt.launch_utc_s is not None:
-            return self._vehicle_time_of_utc(self.opt.launch_utc_s)
-        if self.opt.start_utc_s is not None:
-            return self._vehicle_time_of_utc(self.opt.start_utc_s) - self.lead_s
-        return default
-
     def report(self, late_s: float) -> dict:
         errs = [a["error_s"] for a in sorted(self.arrivals.values(), key=lambda a: a["index"])]
         from4 = [abs(e) for e in errs[3:]]
@@ -510,20 +528,33 @@ class FlightMonitor:
                 "speed_commands": self.commands, "events": self.events,
                 "battery": self.battery.report()}
 
-    def write_log(self, out_dir: Path) -> list[Path]:
-        """``fly.csv`` (one row per position report) and ``fly.json`` (the report) in ``out_dir``."""
+def write_fly_log(out_dir: Path, monitor: FlightMonitor) -> list[Path]:
+    """``fly.csv`` (one row per position report) and ``fly.json`` (the report) of ``monitor``'s flight in
+    ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path, json_path = out_dir / "fly.csv", out_dir / "fly.json"
+    with open(csv_path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FLY_CSV_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for r in monitor.rows:
+            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in FLY_CSV_COLUMNS})
+    late = monitor.t_arm_s - monitor.t_launch_s if monitor.t_arm_s is not None else 0.0
+    json_path.write_text(dump_json(monitor.report(late)) + "\n")
+    return [csv_path, json_path]
 
-        out_dir.mkdir(parents=True, exist_ok=True)
-        cols = FLY_CSV_COLUMNS
-        csv_path, json_path = out_dir / "fly.csv", out_dir / "fly.json"
-        with open(csv_path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
-            w.writeheader()
-            for r in self.rows:
-                w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
-        json_path.write_text(dump_json(self.report(self.t_arm_s - self.t_launch_s if self.t_arm_s is not None else 0.0))
-                             + "\n")
-        return [csv_path, json_path]
+
+def _status_line(t: float, v: _Vehicle, row: dict) -> str:
+    """fly's line every ``status_every_s``: where it is on the plan's clock, the rate and the battery."""
+    text = f"t {t:8.1f} s  seq {v.seq}  EAS {v.eas_m_s or 0:4.1f}  GS {row['groundspeed_m_s']:4.1f} m/s"
+    if row.get("t_s") is not None:
+        text += f"  mission t {row['t_s']:7.1f} s"
+    if row.get("rate_bps_hz") is not None:
+        text += f"  rate {row['rate_bps_hz']:.2f} (planned {row['rate_planned_bps_hz']:.2f}) bit/s/Hz"
+    if row.get("consumed_mah") is not None:
+        text += f"  battery {row['consumed_mah']:.0f} mAh (plan {row['consumed_planned_mah']:.0f})"
+        if row.get("bingo_in_s") is not None:
+            text += f", bingo in {max(row['bingo_in_s'], 0):.0f} s"
+    return text
 
 
 def _closest_to_samples_m(xy: np.ndarray, target: np.ndarray) -> float:

@@ -10,7 +10,7 @@ from pathlib import Path
 from mission_io.transfer import compare_missions, download_mission
 from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
 from sim.check import match_inputs
-from sim.monitor import FlightMonitor, FlyOptions
+from sim.monitor import FlightMonitor, FlyOptions, write_fly_log
 from uavplan.app.options import (
     launch_heading,
     open_link,
@@ -88,7 +88,7 @@ def run(args) -> int:
     link.close()
     inputs = [args.mission, args.scenario] + ([sched_path] if sched_path else [])
     with staged_output(args.out, force=args.force, command="fly", inputs=inputs) as stage:
-        monitor.write_log(stage)
+        write_fly_log(stage, monitor)
         from uavplan.app.plots import plot_fly     # matplotlib only where a figure is drawn
 
         plot_fly(stage / "fly.png", monitor)
