@@ -143,9 +143,11 @@ class BatteryWatch:
         bingo_in = margin / rate if rate > 1e-6 else None
         lines = []
         ahead = consumed_mah - planned
-        if not self.warned_ahead and ahead > max(self.ahead_fraction * planned, self.ahead_min_fraction * self.capacity_mah):
+        threshold = max(self.ahead_fraction * planned, self.ahead_min_fraction * self.capacity_mah)
+        if not self.warned_ahead and ahead > threshold:
             self.warned_ahead = True
-            lines.append(f"battery: {consumed_mah:.0f} mAh used, {ahead:.0f} mAh ({100 * ahead / max(planned, 1):.0f} %) "
+            lines.append(f"battery: {consumed_mah:.0f} mAh used, {ahead:.0f} mAh "
+                         f"({100 * ahead / max(planned, 1):.0f} %) "
                          f"ahead of the plan's {planned:.0f} mAh at {t:.0f} s after arming; bingo "
                          + (f"in {max(bingo_in, 0):.0f} s" if bingo_in is not None else "not in sight")
                          + " at this rate")
@@ -205,7 +207,8 @@ class BatteryFollower:
             self.consumed_at_arm_mah = v.consumed_mah
         reading, lines = self.watch.step(v.pos_t_s - t_arm_s, v.consumed_mah - self.consumed_at_arm_mah, v.pos_m,
                                          self.model_current_a(v))
-        self.summary = {**self.summary, **reading.summary(self.watch.capacity_mah), "t_since_arm_s": reading.t_since_arm_s}
+        self.summary = {**self.summary, **reading.summary(self.watch.capacity_mah),
+                        "t_since_arm_s": reading.t_since_arm_s}
         return reading.row(), lines
 
     def report(self) -> dict:

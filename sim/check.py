@@ -499,8 +499,8 @@ def _rule_endurance(j: _Judged) -> None:
                        f"along the flown path {model:.0f} mAh ({used / model:.3f} x)" if model > 0 else
                        f"battery: the log's own record says {used:.0f} mAh consumed")
         if budget.capacity_mah - used < budget.reserve_mah:
-            j.reasons.append(f"battery: the log's own record says {used:.0f} mAh consumed, {budget.capacity_mah - used:.0f}"
-                             f" mAh left, below the {budget.reserve_mah:.0f} mAh reserve ({budget.reserve_source})")
+            j.reasons.append(f"battery: the log's own record says {used:.0f} mAh consumed, "
+                             f"{budget.capacity_mah - used:.0f} mAh left, below the {budget.reserve_mah:.0f} mAh reserve ({budget.reserve_source})")
             return
     if not j.track.ended.startswith("time limit"):
         refusal = battery_refusal(budget, wind=f"the air flown ({j.air.describe()})" if not j.air.calm else "still air")

@@ -163,7 +163,8 @@ class _Vehicle:
         lat, lon, alt = frame.local_to_geodetic(*self.pos_m)
         return {"t_vehicle_s": round(self.pos_t_s, 3), "lat_deg": round(float(lat), 8), "lon_deg": round(float(lon), 8),
                 "alt_amsl_m": round(float(alt), 2), "east_m": round(float(self.pos_m[0]), 2),
-                "north_m": round(float(self.pos_m[1]), 2), "up_m": round(float(self.pos_m[2]), 2), "eas_m_s": self.eas_m_s,
+                "north_m": round(float(self.pos_m[1]), 2), "up_m": round(float(self.pos_m[2]), 2),
+                "eas_m_s": self.eas_m_s,
                 "groundspeed_m_s": round(math.hypot(*self.vel_ne_m_s), 2), "seq": self.seq, "mode": self.mode,
                 "armed": int(self.armed),
                 "roll_deg": None if self.roll_rad is None else round(math.degrees(self.roll_rad), 2),
@@ -448,12 +449,12 @@ class FlightMonitor:
         wall0 = time.monotonic()
         # ArduPilot streams position at 1 Hz by default (MAVn_POSITION): ask for what the monitor needs
         for msg_id, hz in STREAMS:
-            self.link.mav.command_long_send(self.target.system, self.target.component, 511, 0, float(msg_id),
-                                            1e6 / hz, 0, 0, 0, 0, 0)
+            self.link.mav.command_long_send(self.target.system, self.target.component,
+                                            MAV_CMD["SET_MESSAGE_INTERVAL"], 0, float(msg_id), 1e6 / hz, 0, 0, 0, 0, 0)
         self._wait(lambda: self.v.t_s is not None and self.v.mode is not None, 10.0,
                    "no telemetry from the vehicle (GLOBAL_POSITION_INT, HEARTBEAT) within 10 s")
         if opt.arm:
-            res = self._command(176, 1.0, float(AUTO_MODE))
+            res = self._command(MAV_CMD["DO_SET_MODE"], 1.0, float(AUTO_MODE))
             if res != 0:
                 raise UploadError(f"{self.link.url}: the vehicle refused AUTO ({MAV_RESULT.get(res, res)})")
             t_ready = self._now_precise()
@@ -463,7 +464,7 @@ class FlightMonitor:
                 self.say(f"arming in {arm_at - self._now():.1f} s (vehicle time)")
             self._wait(lambda: self._now_precise() >= arm_at, opt.max_wall_s, "vehicle time stopped before the launch")
             t_sent = self._now_precise()
-            res = self._command(400, 1.0)
+            res = self._command(MAV_CMD["COMPONENT_ARM_DISARM"], 1.0)
             t_acked = self._now_precise()
             give_up = time.monotonic() + opt.arm_timeout_s
             while res != 0 and time.monotonic() < give_up:
@@ -472,7 +473,7 @@ class FlightMonitor:
                 while time.monotonic() < pause:
                     self._receive(0.1)
                 t_sent = self._now_precise()
-                res = self._command(400, 1.0)
+                res = self._command(MAV_CMD["COMPONENT_ARM_DISARM"], 1.0)
                 t_acked = self._now_precise()
             if res != 0:
                 raise UploadError(f"{self.link.url}: the vehicle refused to arm for {opt.arm_timeout_s:g} s "

@@ -21,6 +21,7 @@ from mission_io.link import MavLink
 from mission_io.transfer import TransferSettings
 from mission_io.vehicle_params import PLAN_PARAMS, check_vehicle_fits, read_vehicle_params
 from sim.vehicle import SimVehicle
+from sim.vehicle_codec import ParamServer
 from uavplan.app.options import vehicle_check
 from uavplan.arduplane.mission import Mission, MissionItem, home_item
 from uavplan.errors import InputError
@@ -51,29 +52,44 @@ def _mission() -> Mission:
     return Mission(items=items, home=home_item(-35.363262, 149.165237, 584.0), flavour="ardupilot")
 
 
-class HidingVehicle(SimVehicle):
-    """A vehicle without some of the names (a firmware that lacks them): PARAM_REQUEST_READ of one is
-    not answered, and its list has none of them."""
+class HidingParams(ParamServer):
+    """A firmware without some of the names: PARAM_REQUEST_READ of one is not answered, and its list has none."""
 
     hidden: tuple[str, ...] = ("WP_LOITER_RAD",)
 
-    def _param_names(self) -> list[str]:
-        return [n for n in super()._param_names() if n not in self.hidden]
+    def names(self) -> list[str]:
+        return [n for n in super().names() if n not in self.hidden]
 
 
-class OldNamesVehicle(SimVehicle):
+class HidingVehicle(SimVehicle):
+    """A vehicle serving :class:`HidingParams`."""
+
+    def __init__(self, *args, **kw) -> None:
+        super().__init__(*args, **kw)
+        self.param_server = HidingParams(self)
+
+
+class OldNamesParams(ParamServer):
     """ArduPlane before 4.5: ARSPD_FBW_MIN and TRIM_ARSPD_CM (cm/s) where 4.5 has AIRSPEED_MIN, AIRSPEED_CRUISE."""
 
     renamed = {"AIRSPEED_MIN": "ARSPD_FBW_MIN", "AIRSPEED_CRUISE": "TRIM_ARSPD_CM"}
 
-    def _param_names(self) -> list[str]:
-        return [self.renamed.get(n, n) for n in super()._param_names()]
+    def names(self) -> list[str]:
+        return [self.renamed.get(n, n) for n in super().names()]
 
-    def _send_param(self, k: int, *, index: int | None = None) -> None:
-        names = self._param_names()
+    def send(self, k: int, *, index: int | None = None) -> None:
+        names = self.names()
         current, scale = PARAM_ALIASES.get(names[k], (names[k], 1.0))
-        value = getattr(self.params, "PERF_ARSPD_RATIO" if current == "SIM_ARSPD_RATIO" else current) / scale
-        self._send(self.mav.param_value_send, names[k].encode(), value, 9, len(names), k if index is None else index)
+        value = getattr(self.v.params, "PERF_ARSPD_RATIO" if current == "SIM_ARSPD_RATIO" else current) / scale
+        self.v._send(self.v.mav.param_value_send, names[k].encode(), value, 9, len(names), k if index is None else index)
+
+
+class OldNamesVehicle(SimVehicle):
+    """A vehicle serving :class:`OldNamesParams`."""
+
+    def __init__(self, *args, **kw) -> None:
+        super().__init__(*args, **kw)
+        self.param_server = OldNamesParams(self)
 
 
 class NoParamsVehicle(SimVehicle):
