@@ -75,3 +75,5 @@ def read_text_file(path, error_cls: type[UavplanError], what: str = "file") -> s
         raise error_cls(f"{p}: cannot read {what}: {exc.strerror}") from None
     except UnicodeDecodeError:
         raise error_cls(f"{p}: {what} is not UTF-8 text") from None
+    except ValueError:          # a NUL byte in the path: no file system has such a name
+        raise error_cls(f"{str(p)!r}: not a valid {what} path (it contains a NUL byte)") from None

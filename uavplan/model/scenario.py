@@ -82,94 +82,122 @@ def _where(section: str, name: str) -> str:
     return f"[{section}] {name}"
 
 
+def _number(where: str, value: Any, what: str = "a number") -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{where} = {value!r}: expected {what}, got {type(value).__name__}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(f"{where} = {value!r}: must be a finite number")
+    return value
+
+
+def _check_int(where: str, value: Any, spec) -> Any:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(f"{where} = {value!r}: expected an integer, got {type(value).__name__}")
+    return value
+
+
+def _check_auto(word: str, message: str):
+    """A kind that is ``word`` or a finite number (``message`` names what the number is)."""
+    def check(where: str, value: Any, spec) -> Any:
+        if value == word:
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ScenarioError(f'{where} = {value!r}: expected "{word}" or {message}')
+        return float(value)
+    return check
+
+
+def _check_bool(where: str, value: Any, spec) -> bool:
+    if not isinstance(value, bool):
+        raise ScenarioError(f"{where} = {value!r}: expected true or false, got {type(value).__name__}")
+    return value
+
+
+def _check_str(where: str, value: Any, spec) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(f"{where} = {value!r}: expected a string, got {type(value).__name__}")
+    if spec["choices"] and value not in spec["choices"]:
+        hint = difflib.get_close_matches(value, spec["choices"], n=1)
+        opts = ", ".join(f'"{c}"' for c in spec["choices"])
+        extra = f' (did you mean "{hint[0]}"?)' if hint else ""
+        raise ScenarioError(f"{where} = {value!r}: must be one of {opts}{extra}")
+    return value
+
+
+def _check_params(where: str, value: Any, spec) -> dict:
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{where} = {value!r}: expected a table of ArduPilot parameters, "
+                            "e.g. params = {{ ROLL_LIMIT_DEG = 45, TECS_CLMB_MAX = 5 }}")
+    try:
+        return check_param_table(value, where)
+    except InputError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def _check_utc(where: str, value: Any, spec) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(f"{where} = {value!r}: expected an ISO 8601 time string, e.g. \"2024-05-01T12:00:00Z\"")
+    if value:
+        parse_utc(value, where)
+    return value
+
+
+def _check_mmsis(where: str, value: Any, spec) -> tuple:
+    if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) or not isinstance(v, int) or
+                                                   not 0 <= v <= 999_999_999 for v in value):
+        raise ScenarioError(f"{where} = {value!r}: expected a list of MMSI numbers (integers up to 9 digits)")
+    return tuple(value)
+
+
+def _check_tracks(where: str, value: Any, spec) -> tuple:
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where} = {value!r}: expected a list of tracks")
+    return tuple(_check_track(v, f"{where}[{k}]") for k, v in enumerate(value))
+
+
+def _check_vec3(where: str, value: Any, spec) -> tuple:
+    if spec["kind"] == "vec3_opt" and isinstance(value, (list, tuple)) and len(value) == 0:
+        return ()
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        raise ScenarioError(f"{where} = {value!r}: expected an array of 3 numbers [x, y, z] in metres")
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ScenarioError(f"{where} = {value!r}: every element must be a finite number")
+        if abs(v) > MAX_POSITION_M:
+            raise ScenarioError(f"{where} = {value!r}: every element must be within +-{MAX_POSITION_M:g} m of "
+                                "the origin (the local frame is a tangent plane; move [origin] instead)")
+        out.append(float(v))
+    return tuple(out)
+
+
+_RANGED = {"float": lambda where, value, spec: _number(where, value), "int": _check_int,
+           "auto_float": _check_auto("auto", "a finite number"),
+           "isa_float": _check_auto("isa", "a temperature in degC")}
+"""The kinds whose value is then held to the field's range (a word such as "auto" passes as it is)."""
+_STRUCTURED = {"bool": _check_bool, "str": _check_str, "params": _check_params, "utc": _check_utc,
+               "int_list": _check_mmsis, "track": lambda where, value, spec: _check_track(value, where),
+               "tracks": _check_tracks,
+               "vec2_opt": lambda where, value, spec: (() if isinstance(value, (list, tuple)) and len(value) == 0
+                                                       else _check_wind_vector(value, where)),
+               "wind_layers": lambda where, value, spec: _check_wind_layers(value, where),
+               "vec3": _check_vec3, "vec3_opt": _check_vec3}
+"""The kinds checked whole (their own shape and contents)."""
+
+
 def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
     """Validate and normalise one value against its field spec; returns the clean value."""
     spec = f.metadata
     kind = spec["kind"]
     where = _where(section, f.name)
-    if kind == "float":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(f"{where} = {value!r}: expected a number, got {type(value).__name__}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise ScenarioError(f"{where} = {value!r}: must be a finite number")
-    elif kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{where} = {value!r}: expected an integer, got {type(value).__name__}")
-    elif kind == "bool":
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{where} = {value!r}: expected true or false, got {type(value).__name__}")
-        return value
-    elif kind == "str":
-        if not isinstance(value, str):
-            raise ScenarioError(f"{where} = {value!r}: expected a string, got {type(value).__name__}")
-        if spec["choices"] and value not in spec["choices"]:
-            hint = difflib.get_close_matches(value, spec["choices"], n=1)
-            opts = ", ".join(f'"{c}"' for c in spec["choices"])
-            extra = f' (did you mean "{hint[0]}"?)' if hint else ""
-            raise ScenarioError(f"{where} = {value!r}: must be one of {opts}{extra}")
-        return value
-    elif kind == "auto_float":
-        if value == "auto":
-            return value
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ScenarioError(f'{where} = {value!r}: expected "auto" or a finite number')
-        value = float(value)
-    elif kind == "params":
-        if not isinstance(value, dict):
-            raise ScenarioError(f"{where} = {value!r}: expected a table of ArduPilot parameters, "
-                                "e.g. params = {{ ROLL_LIMIT_DEG = 45, TECS_CLMB_MAX = 5 }}")
-
-        try:
-            return check_param_table(value, where)
-        except InputError as exc:
-            raise ScenarioError(str(exc)) from None
-    elif kind == "utc":
-        if not isinstance(value, str):
-            raise ScenarioError(f"{where} = {value!r}: expected an ISO 8601 time string, e.g. \"2024-05-01T12:00:00Z\"")
-        if value:
-
-            parse_utc(value, where)
-        return value
-    elif kind == "int_list":
-        if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) or not isinstance(v, int) or
-                                                       not 0 <= v <= 999_999_999 for v in value):
-            raise ScenarioError(f"{where} = {value!r}: expected a list of MMSI numbers (integers up to 9 digits)")
-        return tuple(value)
-    elif kind == "track":
-        return _check_track(value, where)
-    elif kind == "tracks":
-        if not isinstance(value, (list, tuple)):
-            raise ScenarioError(f"{where} = {value!r}: expected a list of tracks")
-        return tuple(_check_track(v, f"{where}[{k}]") for k, v in enumerate(value))
-    elif kind == "isa_float":
-        if value == "isa":
-            return value
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ScenarioError(f'{where} = {value!r}: expected "isa" or a temperature in degC')
-        value = float(value)
-    elif kind == "vec2_opt":
-        if isinstance(value, (list, tuple)) and len(value) == 0:
-            return ()
-        return _check_wind_vector(value, where)
-    elif kind == "wind_layers":
-        return _check_wind_layers(value, where)
-    elif kind in ("vec3", "vec3_opt"):
-        if kind == "vec3_opt" and isinstance(value, (list, tuple)) and len(value) == 0:
-            return ()
-        if not isinstance(value, (list, tuple)) or len(value) != 3:
-            raise ScenarioError(f"{where} = {value!r}: expected an array of 3 numbers [x, y, z] in metres")
-        out = []
-        for v in value:
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ScenarioError(f"{where} = {value!r}: every element must be a finite number")
-            if abs(v) > MAX_POSITION_M:
-                raise ScenarioError(f"{where} = {value!r}: every element must be within +-{MAX_POSITION_M:g} m of "
-                                    "the origin (the local frame is a tangent plane; move [origin] instead)")
-            out.append(float(v))
-        return tuple(out)
-    else:  # pragma: no cover - programming error
+    if kind in _STRUCTURED:
+        return _STRUCTURED[kind](where, value, spec)
+    if kind not in _RANGED:  # pragma: no cover - programming error
         raise AssertionError(kind)
+    value = _RANGED[kind](where, value, spec)
+    if isinstance(value, str):
+        return value
     lo, hi = spec["lo"], spec["hi"]
     if lo is not None and (value < lo or (spec["lo_open"] and value == lo)):
         rel = ">" if spec["lo_open"] else ">="
