@@ -110,6 +110,71 @@ def _add(out: AisReadout, mmsi: int, t: float, lat, lon, sog, cog, where: str) -
                                                       sog_m_s=sog, cog_deg=cog, where=where))
 
 
+def _time_and_sentence(line: str, where: str, out: AisReadout) -> tuple[bool, float | None, bytes]:
+    """(usable, UNIX time or None, the sentence's bytes) of a line: a leading ISO time, or an NMEA 4.10 tag block's
+    ``c:`` time (its checksum checked); a line to drop is recorded in ``out`` and comes back unusable."""
+    t_unix = None
+    m = _ISO_PREFIX.match(line)
+    if m:
+        try:
+            t_unix = parse_utc(_as_utc(m.group(1)), where)
+        except ScenarioError:
+            out.dropped.append((where, "unreadable leading time"))
+            return False, None, b""
+        line = m.group(2)
+    data = line.encode("ascii", errors="replace")
+    tag = _TAG.match(data)
+    if tag:
+        body, data = tag.group(1), tag.group(2)
+        fields_text, _, check = body.decode("ascii", errors="replace").partition("*")
+        expected = 0
+        for ch in fields_text:
+            expected ^= ord(ch)
+        try:
+            if int(check, 16) != expected:
+                raise ValueError
+        except ValueError:
+            out.dropped.append((where, "tag block checksum"))
+            return False, None, b""
+        for item in fields_text.split(","):
+            key, _, value = item.partition(":")
+            if key == "c":
+                try:
+                    t_unix = _unix_from_tag(value)
+                except ValueError:
+                    out.dropped.append((where, f"unreadable tag block time: {value!r}"))
+                    t_unix = None
+    return True, t_unix, data
+
+
+def _assembled(msg, where: str, t_unix, pending: dict, out: AisReadout):
+    """A multi-part sentence's fragment into ``pending``: (the whole message, where and when its first part was)
+    once its last part is in, None until then (or when the parts are out of order or do not assemble)."""
+    from pyais import NMEAMessage
+    from pyais.exceptions import InvalidNMEAMessageException
+
+    parts = pending.setdefault((msg.seq_id, msg.channel, msg.frag_cnt), [])
+    if msg.frag_num == 1 and parts:
+        out.dropped.append((parts[0][0], "multi-part message never completed"))
+        parts.clear()
+    if msg.frag_num != len(parts) + 1:
+        out.dropped.append((where, "multi-part message out of order"))
+        parts.clear()
+        return None
+    parts.append((where, t_unix, msg))
+    if len(parts) < msg.frag_cnt:
+        return None
+    first_where, first_t = parts[0][0], parts[0][1]
+    try:
+        whole = NMEAMessage.assemble_from_iterable([p[2] for p in parts])
+    except (InvalidNMEAMessageException, ValueError):
+        out.dropped.append((first_where, "multi-part message could not be assembled"))
+        return None
+    finally:
+        parts.clear()
+    return whole, first_where, first_t
+
+
 def _read_nmea(text: str, source: str) -> AisReadout:
     from pyais import NMEAMessage
     from pyais.exceptions import InvalidNMEAMessageException
@@ -121,37 +186,9 @@ def _read_nmea(text: str, source: str) -> AisReadout:
         line = raw_line.strip()
         if not line or line.startswith("#"):
             continue
-        t_unix = None
-        m = _ISO_PREFIX.match(line)
-        if m:
-            try:
-                t_unix = parse_utc(_as_utc(m.group(1)), where)
-            except ScenarioError:
-                out.dropped.append((where, "unreadable leading time"))
-                continue
-            line = m.group(2)
-        data = line.encode("ascii", errors="replace")
-        tag = _TAG.match(data)
-        if tag:
-            body, data = tag.group(1), tag.group(2)
-            fields_text, _, check = body.decode("ascii", errors="replace").partition("*")
-            expected = 0
-            for ch in fields_text:
-                expected ^= ord(ch)
-            try:
-                if int(check, 16) != expected:
-                    raise ValueError
-            except ValueError:
-                out.dropped.append((where, "tag block checksum"))
-                continue
-            for item in fields_text.split(","):
-                key, _, value = item.partition(":")
-                if key == "c":
-                    try:
-                        t_unix = _unix_from_tag(value)
-                    except ValueError:
-                        out.dropped.append((where, f"unreadable tag block time: {value!r}"))
-                        t_unix = None
+        usable, t_unix, data = _time_and_sentence(line, where, out)
+        if not usable:
+            continue
         if not data.startswith((b"!AIVDM", b"!AIVDO", b"!BSVDM", b"!ABVDM", b"!SAVDM")):
             out.dropped.append((where, "not an AIS sentence"))
             continue
@@ -164,27 +201,10 @@ def _read_nmea(text: str, source: str) -> AisReadout:
             out.dropped.append((where, "checksum"))
             continue
         if msg.frag_cnt > 1:
-            key = (msg.seq_id, msg.channel, msg.frag_cnt)
-            parts = pending.setdefault(key, [])
-            if msg.frag_num == 1 and parts:
-                out.dropped.append((parts[0][0], "multi-part message never completed"))
-                parts.clear()
-            if msg.frag_num != len(parts) + 1:
-                out.dropped.append((where, "multi-part message out of order"))
-                parts.clear()
+            got = _assembled(msg, where, t_unix, pending, out)
+            if got is None:
                 continue
-            parts.append((where, t_unix, msg))
-            if len(parts) < msg.frag_cnt:
-                continue
-            first_where, t_unix = parts[0][0], parts[0][1]
-            try:
-                msg = NMEAMessage.assemble_from_iterable([p[2] for p in parts])
-            except (InvalidNMEAMessageException, ValueError):
-                out.dropped.append((first_where, "multi-part message could not be assembled"))
-                parts.clear()
-                continue
-            parts.clear()
-            where = first_where
+            msg, where, t_unix = got
         try:
             decoded = msg.decode()
         except Exception:  # noqa: BLE001 - pyais raises several types for a corrupt payload
