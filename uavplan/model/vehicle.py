@@ -65,9 +65,13 @@ PARAM_RANGES = {
 }
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(frozen=True, kw_only=True, init=False)
 class AutopilotParams:
-    """ArduPlane parameters the autopilot model uses (ArduPilot names; units as ArduPilot's)."""
+    """ArduPlane parameters the autopilot model uses (ArduPilot names; units as ArduPilot's).
+
+    Built from any values and checked here, so the compiled build (mypyc checks a field's type before any code of
+    the class runs) and the plain one refuse the same bad value with the same :class:`InputError`; an unknown
+    name is a ``TypeError``, as a dataclass's."""
 
     AIRSPEED_CRUISE: float = 22.0     # m/s, target airspeed before any DO_CHANGE_SPEED
     AIRSPEED_MIN: float = 10.0        # m/s, DO_CHANGE_SPEED below is ignored; speed floor
@@ -121,12 +125,19 @@ class AutopilotParams:
     PERF_RADIO_EFF: float = 0.3       # the relay radio's transmit power / the power it draws
     PERF_RESERVE_PCT: float = 20.0    # %, the reserve a plan keeps when neither BATT_LOW_MAH nor BATT_CRT_MAH is set
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
+    def __init__(self, **values: object) -> None:
+        known = fields(AutopilotParams)
+        unknown = set(values) - {f.name for f in known}
+        if unknown:
+            raise TypeError(f"AutopilotParams: unexpected parameter {sorted(unknown)[0]!r}")
+        for f in known:
+            v = values.get(f.name, f.default)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise InputError(f"parameter {f.name} = {v!r}: must be a finite number")
             object.__setattr__(self, f.name, float(v))
+        self._check_ranges()
+
+    def _check_ranges(self) -> None:
         for name, (lo, hi, lo_open) in PARAM_RANGES.items():
             v = getattr(self, name)
             if v < lo or (lo_open and v == lo) or v > hi:

@@ -86,6 +86,18 @@ for _ in range(20000):
     live.step()
 out["live"] = hexes([live.t_s, live.ac.north_m, live.ac.east_m, live.ac.up_m, live.ac.heading_rad, live.ac.bank_rad,
                      live.ac.speed.airspeed_m_s]) + [live.runner.mode]
+from dataclasses import replace
+from uavplan.model.vehicle import AutopilotParams
+def outcome(make):
+    try:
+        make()
+        return ["accepted"]
+    except Exception as exc:
+        return [type(exc).__name__, str(exc)]
+bad = ("12", None, True, float("nan"), float("inf"), [1.0], -5.0)
+out["bad"] = ([outcome(lambda v=v: AutopilotParams(AIRSPEED_MIN=v)) for v in bad]
+              + [outcome(lambda v=v: replace(p, ROLL_LIMIT_DEG=v)) for v in bad]
+              + [outcome(lambda: AutopilotParams(NOT_A_PARAM=1.0))])
 print(json.dumps(out))
 '''
 
@@ -123,6 +135,10 @@ def test_the_compiled_flight_model_flies_what_its_source_flies(tmp_path):
     assert not source["compiled"] and Path(source["package"]).is_relative_to(pure)
     for key in ("calm", "windy", "mission", "launch", "live"):
         assert installed[key] == source[key], key
+    # bad parameter values: the same InputError, word for word, from the compiled build and from its source (the
+    # compiled dataclass once raised a bare TypeError for "12" or None, and took True)
+    assert installed["bad"] == source["bad"]
+    assert [o[0] for o in installed["bad"]] == ["InputError"] * 14 + ["TypeError"], installed["bad"]
     # the flights did happen: a margin measured, a takeoff that reached its waypoints, a live vehicle at home
     assert float.fromhex(installed["calm"]["position_margin_m"]) > 1.0
     assert installed["live"][-1] == "loiter"
