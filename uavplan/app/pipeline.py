@@ -48,7 +48,6 @@ class PipelineRun:
     failure: str | None = None                  # "export failed: ..." / "check failed: ..."
     failure_exc: Exception | None = None
     endurance: EnduranceBudget | None = None    # the mission's battery budget, flown in the forecast wind
-    fit: Any = None                             # what fitting the plan to the battery chose (battery_fit.BatteryFit)
     written: list[str] = field(default_factory=list)   # file names in the stage, sorted
     wall_s: dict[str, float] = field(default_factory=dict)   # wall time of "plan", "export", "check" [s]
 
@@ -170,7 +169,6 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
                               f"{first.endurance.consumed_mah:.0f} mAh; {'; '.join(fit.tried)})")
     run = _run_once(first.outcome.scenario, export_options=fit.export_options, check=check, progress=None,
                     stage=stage, on_solved=None, speed_cap_m_s=fit.speed_cap_m_s, **kw)
-    run.fit = fit
     run.outcome.doc["endurance"]["fit"] = fit.as_dict()
     if stage is not None:
         write_result(stage / "result.json", run.outcome.doc)
@@ -226,14 +224,12 @@ def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float
         run.export = _stage(run, "export", build, stage, keep_going)
     options = check_options or CheckOptions()
     vehicle = params or params_for(outcome.scenario)
+    heading = outcome.scenario.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg
     forecast_track = None
     if run.export is not None:
-        forecast_track = _plan_endurance(run, outcome, doc, vehicle, options, launch_heading_deg, stage,
-                                         refuse=refuse_battery)
+        forecast_track = _plan_endurance(run, outcome, doc, vehicle, options, heading, stage, refuse=refuse_battery)
     if run.export is not None and check:
         # the check flies the forecast air unless told otherwise: then its flight is the endurance's
-        heading = (outcome.scenario.flight.launch_heading_deg if launch_heading_deg is None
-                   else launch_heading_deg)
         simulated = (forecast_track if flown is None and _flies_forecast(options)
                      and options.launch_heading_deg == heading else None)
 
@@ -253,15 +249,14 @@ def _flies_forecast(options: CheckOptions) -> bool:
 
 
 def _plan_endurance(run: PipelineRun, outcome: PlannerOutput, doc: dict, params, options: CheckOptions,
-                    launch_heading_deg, stage: Path | None, *, refuse: bool = True):
+                    heading_deg: float, stage: Path | None, *, refuse: bool = True):
     """The mission's battery budget in the forecast wind (the flight the check then judges, when it flies the
     forecast) into ``result.json``'s ``endurance``; an ``autopilot``-model plan the battery cannot fly home with its
     reserve is refused (:class:`BatteryRefusal`: the staged output is dropped).  Returns the flight."""
     t0 = time.perf_counter()
     sc, exp = outcome.scenario, run.export
-    heading = sc.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg
     track = fly_mission(exp.mission, sc.frame, params, air=sc.weather.air(), dt_s=options.dt_s,
-                        launch_heading_deg=heading, max_time_s=options.max_flight_s)
+                        launch_heading_deg=heading_deg, max_time_s=options.max_flight_s)
     budget = mission_endurance(exp.mission, sc, params, track=track, lead_s=exp.launch_lead_s, schedule=exp.schedule)
     run.endurance = budget
     doc["endurance"] = budget.as_dict()

@@ -39,7 +39,7 @@ from uavplan.arduplane.tecs import (G_M_S2, ISA_GAS_CONSTANT, ISA_LAPSE_K_M, ISA
 from uavplan.units import coulomb_to_mah
 
 __all__ = ["Propulsion", "SitlBattery", "Electrics", "SITL_PLANE", "SITL_BATTERY", "fit_propulsion",
-           "consumed_mah", "FlightSamples", "track_consumed_mah", "airframe_of", "isa_eas2tas_array",
+           "consumed_mah", "FlightSamples", "airframe_of", "isa_eas2tas_array",
            "current_a", "track_current_a"]
 
 _Q_FLOOR_PA = 1.0      # below ~1.3 m/s EAS (on the runway) the induced term is not defined: no lift needed
@@ -201,17 +201,6 @@ class FlightSamples:
         """The throttle ``propulsion`` needs at each sample."""
         return propulsion.throttle(self.eas_m_s, self.tas_m_s, self.climb_m_s, self.load_factor(),
                                    self.acceleration_m_s2())
-
-
-def track_consumed_mah(track, propulsion: Propulsion, battery: SitlBattery) -> tuple[np.ndarray, np.ndarray]:
-    """(time since the track's first sample [s], charge drawn since [mAh]) along a simulated flight
-    (:class:`uavplan.arduplane.flight.FlownTrack`: its EAS, climb and bank; TAS taken as EAS, within 4 %
-    below 800 m)."""
-    t = np.asarray(track.t_s, dtype=float)
-    eas = np.asarray(track.airspeed_m_s, dtype=float)
-    flown = FlightSamples(t_s=t, eas_m_s=eas, tas_m_s=eas, climb_m_s=np.asarray(track.climb_m_s, dtype=float),
-                          roll_deg=np.asarray(track.bank_deg, dtype=float), throttle=np.full(t.shape, np.nan))
-    return t - (t[0] if t.size else 0.0), consumed_mah(t, battery.current_a(flown.model_throttle(propulsion)))
 
 
 def fit_propulsion(flights: list[FlightSamples], *, mass_kg: float, thrust_max_n: float) -> Propulsion:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from uavplan.arduplane.energy import (SITL_BATTERY, SITL_PLANE, SITL_THRUST_MAX_N, FlightSamples, SitlBattery,
-                                      consumed_mah, fit_propulsion, track_consumed_mah)
+                                      consumed_mah, fit_propulsion)
 
 from ...conftest import FIXTURES
 
