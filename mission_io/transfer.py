@@ -34,7 +34,7 @@ from mission_io.link import MavLink, Target
 from uavplan.arduplane.mission import MissionItem, int_frame_of, is_positional, non_int_frame_of
 from uavplan.errors import UploadError
 
-__all__ = ["MISSION_RESULTS", "TransferSettings", "UploadReport", "upload_mission", "download_mission",
+__all__ = ["MISSION_RESULTS", "item_message", "TransferSettings", "UploadReport", "upload_mission", "download_mission",
            "compare_missions", "TOL"]
 
 MISSION_TYPE_MISSION = 0
@@ -112,7 +112,10 @@ def _from_us(link: MavLink, msg, target: Target) -> bool:
     return getattr(msg, "mission_type", MISSION_TYPE_MISSION) == MISSION_TYPE_MISSION
 
 
-def _item_msg(link: MavLink, target: Target, seq: int, item: MissionItem):
+def item_message(mav, target: Target, seq: int, item: MissionItem):
+    """MISSION_ITEM_INT of ``item`` at ``seq`` for ``target``, as the upload sends it (``mav``: pymavlink's
+    encoder, e.g. a link's ``.mav``): positional items' coordinates as ``round(deg * 1e7)`` in the frame's
+    ``_INT`` variant, NaN for an unset parameter."""
     def f(v):
         return float("nan") if v is None else float(v)
 
@@ -124,7 +127,7 @@ def _item_msg(link: MavLink, target: Target, seq: int, item: MissionItem):
         frame = item.frame
         x = round(item.latitude_deg or 0.0)
         y = round(item.longitude_deg or 0.0)
-    return link.mav.mission_item_int_encode(
+    return mav.mission_item_int_encode(
         target.system, target.component, seq, frame, item.command, 1 if seq == 0 and item.current else 0,
         1 if item.autocontinue else 0, f(item.param1), f(item.param2), f(item.param3), f(item.param4),
         x, y, f(item.altitude_m), MISSION_TYPE_MISSION)
@@ -262,7 +265,7 @@ class _Upload:
         elif self.progress is not None:
             self.progress(1)
         self.answered.add(seq)
-        self.last = _item_msg(self.link, self.target, seq, self.items[seq])
+        self.last = item_message(self.link.mav, self.target, seq, self.items[seq])
         self.link.send(self.last)
         return False
 

@@ -14,7 +14,6 @@ import struct
 import time
 from dataclasses import fields, replace
 
-from uavplan.arduplane.mission import MAV_CMD, is_nav_command
 from uavplan.errors import InputError
 from uavplan.model.vehicle import PARAM_RANGES, SITL_ALIASES, AutopilotParams
 
@@ -33,8 +32,6 @@ HOME_PERIOD_DISARMED_S = 6.0
 """``Plane::update_home``: while disarmed, home follows the GPS at most every 5 s from the 1 Hz loop — a
 HOME_POSITION (and GPS_GLOBAL_ORIGIN) every 6 s; once more at arming; none in flight unless asked."""
 ACCEPTED, DENIED, UNSUPPORTED = 0, 2, 3
-COMMAND_NAMES = {16: "WP", 20: "RTL", 21: "Land", 22: "Takeoff", 178: "ChangeSpeed", 189: "LandStart"}
-"""``AP_Mission::Mission_Command::type()`` of the commands simulated: the "Mission: N WP" STATUSTEXT."""
 _SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x10 | 0x20 | 0x200000   # gyro, accel, mag, baro, airspeed, GPS, AHRS
 PARAM_INDEX_BY_NAME = 65535
 """PARAM_VALUE's param_index (uint16) answering a request by name: ArduPilot echoes the request's -1."""
@@ -221,55 +218,7 @@ class VehicleTelemetry:
         self._send(self.mav.autopilot_version_send, caps, version, 0, 0, 0, list(b"uavplan\0"), [0] * 8, [0] * 8,
                    0, 0, struct.unpack("<Q", b"uavplsim")[0])
 
-    # -- what ArduPilot says (STATUSTEXT) and answers on request ---------------------------------------------------
-    def say_completed(self, seq: int) -> None:
-        """ArduPlane's STATUSTEXT as a NAV command completes (``commands_logic.cpp``)."""
-        f = self.flight
-        cmd = int(self.protocol.mission[seq][1])
-        if cmd == MAV_CMD["NAV_TAKEOFF"]:
-            self._statustext(6, f"Takeoff complete at {f.ac.up_m - f.home[2]:.2f}m")
-        elif cmd == MAV_CMD["NAV_WAYPOINT"] and seq in f.waypoints:
-            wp = f.waypoints[seq]
-            tn, te, _ = f.runner.next
-            dist = int(math.hypot(tn - f.ac.north_m, te - f.ac.east_m))
-            self._statustext(6, f"{'Reached' if wp.how == 'radius' else 'Passed'} waypoint #{seq} dist {dist}m")
-
-    def say_auto_start(self, airborne: bool) -> None:
-        """Entering AUTO starts the mission's current command (on the ground: its first)."""
-        rows = self.protocol.mission
-        if self.flight is not None and airborne and self.flight.current_seq is not None:
-            seq = self.flight.current_seq
-        else:
-            seq = next((k for k in range(1, len(rows)) if is_nav_command(int(rows[k][1]))), None)
-        if seq is not None:
-            self._statustext(6, f"Mission: {seq} {COMMAND_NAMES.get(int(rows[seq][1]), str(int(rows[seq][1])))}")
-
-    def say_started(self, first: int, nav_seq: int | None) -> None:
-        """``AP_Mission::start_command``'s "Mission: N Type" for the DO items from ``first`` and the NAV item
-        ``nav_seq`` started after them; an accepted DO_CHANGE_SPEED also says "Set airspeed N m/s"."""
-        rows = self.protocol.mission
-        last = nav_seq if nav_seq is not None else len(rows) - 1
-        for k in range(max(first, 1), last + 1):
-            cmd, p1, p2 = int(rows[k][1]), rows[k][3], rows[k][4]
-            self._statustext(6, f"Mission: {k} {COMMAND_NAMES.get(cmd, str(cmd))}")
-            if cmd == MAV_CMD["DO_CHANGE_SPEED"] and int(p1) == 0 and \
-                    self.params.AIRSPEED_MIN <= p2 <= self.params.AIRSPEED_MAX:
-                self._statustext(6, f"Set airspeed {int(p2)} m/s")
-
-    def reached_index(self, nav_seq: int) -> int:
-        """The seq MISSION_ITEM_REACHED carries when NAV item ``nav_seq`` completes, as ArduPilot sends it:
-        ``GCS::send_mission_item_reached_message`` keeps *one* index per channel and defers the message,
-        and ``Plane::verify_command_callback`` calls it for every completed command — so the DO items
-        that run (and complete at once) right after the waypoint overwrite it: the ground station hears
-        the last of them, e.g. the leg's DO_CHANGE_SPEED, not the waypoint."""
-        rows = self.protocol.mission
-        last = nav_seq
-        k = nav_seq + 1
-        while 0 < k < len(rows) and not is_nav_command(int(rows[k][1])):
-            last = k
-            k += 1
-        return last
-
+    # -- answered on request ---------------------------------------------------------------------------------
     def request_message(self, msg_id: int) -> int:
         senders = {148: self.send_version, 242: self.send_home, 0: self.send_heartbeat, **self.senders}
         fn = senders.get(msg_id)
@@ -277,14 +226,6 @@ class VehicleTelemetry:
             return UNSUPPORTED
         fn()
         return ACCEPTED
-
-    def state_text(self) -> str:
-        f = self.flight
-        n, e, u, vn, ve, climb, eas, psi = self.state_neu()
-        seq = f.current_seq if f is not None else None
-        return (f"t {self.sim_t_s:7.1f} s  {self.mode:<6} {'armed' if self.armed else 'disarmed':<8} seq {seq}  "
-                f"alt {u:6.1f} m  EAS {eas:4.1f} m/s  GS {math.hypot(vn, ve):4.1f} m/s  "
-                f"battery {self.battery.consumed_mah:5.0f} mAh used {self.battery.current_a:4.1f} A")
 
 
 class ParamServer:

@@ -304,9 +304,9 @@ def test_a_vehicle_that_refuses_is_one_line_exit_4(small_plan, tmp_path, capsys,
     example, plan_dir = small_plan
     served = Served(load_scenario(example))
     if fault == "arm":
-        served.vehicle._arm = lambda arm, force: 4            # its pre-arm checks fail
+        served.vehicle.core.arm = lambda arm, force=False: 4   # its pre-arm checks fail
     elif fault == "mode":
-        served.vehicle._set_mode = lambda number: 2
+        served.vehicle.core.set_mode = lambda number: 2
     else:                                                      # commands are never answered
         handle = served.vehicle._handle
         served.vehicle._handle = lambda msg: None if msg.get_type() == "COMMAND_LONG" else handle(msg)
