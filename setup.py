@@ -13,8 +13,18 @@ Plain Python, the same results, when:
 * the install is editable (``pip install -e .``): a developer's edit of a source takes effect at once,
   never shadowed by a stale compiled copy;
 * ``UAVPLAN_PURE_PYTHON=1`` is set at install time;
-* mypyc or a C compiler is missing or fails: a warning (``pip install -v`` shows it: pip hides a build's
-  output), then the pure-Python package.  ``python benchmarks/sim.py`` says which one is installed.
+* mypyc or a working C compiler is missing (probed before translating: a one-line C file that includes
+  ``Python.h``, built with the compiler setuptools would use, ``CC`` included), or the compile fails: a
+  warning (``pip install -v`` shows it: pip hides a build's output), then the pure-Python package — a
+  ``py3-none-any`` wheel when the probe failed, never a platform wheel holding no compiled module.
+
+Every non-editable build records its outcome in the package (``uavplan/_build.txt``: ``compiled``,
+``plain: requested`` or ``plain: failed: <why>``): ``uavplan --version`` says which, and after a failed
+compile every command that flies the model says so on stderr, where a user sees it.
+
+mypyc's own C flags include ``-Werror``: a warning from a newer compiler would fail the compile and quietly give
+the slow build.  It is removed; warnings stay warnings.  mypy (mypyc) is a build requirement only of a build
+that compiles (``build_backend.py`` asks for it; an editable or ``UAVPLAN_PURE_PYTHON`` build does not).
 """
 
 from __future__ import annotations
@@ -25,6 +35,7 @@ from pathlib import Path
 
 from setuptools import setup
 from setuptools.command.build_ext import build_ext
+from setuptools.command.build_py import build_py
 
 COMPILED = [
     "uavplan/arduplane/tecs.py",
@@ -37,8 +48,20 @@ COMPILED = [
 ]
 
 
+BUILD_NOTE = "uavplan/_build.txt"
+"""The build's outcome, installed with the package (read by ``uavplan.app.cli.build_note``)."""
+_outcome = {"note": "compiled"}
+
+
 def _warn(message: str) -> None:
     print(f"uavplan: {message}; the flight model stays plain Python (same results, slower)", file=sys.stderr)
+    _outcome["note"] = f"plain: failed: {message}"
+
+
+def _write_note(build_lib: str) -> None:
+    path = Path(build_lib) / BUILD_NOTE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(_outcome["note"] + "\n", encoding="utf-8")
 
 
 def _pure_requested() -> bool:
@@ -47,6 +70,15 @@ def _pure_requested() -> bool:
 
 def _editable() -> bool:
     return any(arg in ("editable_wheel", "develop") for arg in sys.argv) or "--editable" in sys.argv
+
+
+class NotedBuildPy(build_py):
+    """build_py that records the build's outcome so far (build_ext, which runs after it, records a failure)."""
+
+    def run(self) -> None:
+        super().run()
+        if not getattr(self, "editable_mode", False):
+            _write_note(self.build_lib)
 
 
 class OptionalBuildExt(build_ext):
@@ -60,6 +92,7 @@ class OptionalBuildExt(build_ext):
         except Exception as exc:  # noqa: BLE001 — a missing compiler, headers, or a compiler error
             _warn(f"compiling the flight model failed ({exc})")
             _drop_stale_compiled()   # all or none: the modules share one runtime library
+            _write_note(self.build_lib)
 
 
 def _building() -> bool:
@@ -75,21 +108,54 @@ def _drop_stale_compiled() -> None:
             path.unlink()
 
 
+def _compiler_problem() -> str | None:
+    """Why no C extension can be built here (None: one can): a one-line C file including ``Python.h``, compiled
+    with the compiler build_ext would use (``CC``, ``CFLAGS`` honoured)."""
+    import sysconfig
+    import tempfile
+
+    from setuptools._distutils.ccompiler import new_compiler
+    from setuptools._distutils.sysconfig import customize_compiler
+
+    compiler = new_compiler()
+    try:
+        customize_compiler(compiler)
+        with tempfile.TemporaryDirectory() as tmp:
+            source = Path(tmp) / "probe.c"
+            source.write_text("#include <Python.h>\nint uavplan_probe(void) { return 0; }\n", encoding="utf-8")
+            compiler.compile([str(source)], output_dir=tmp, include_dirs=[sysconfig.get_paths()["include"]])
+    except Exception as exc:  # noqa: BLE001 — CompileError, a missing executable, anything: no compile here
+        cc = (getattr(compiler, "compiler_so", None) or ["the C compiler"])[0]
+        return f"no working C compiler ({cc} could not compile a test file including Python.h: {type(exc).__name__})"
+    return None
+
+
 def _extensions() -> list:
     if _building():
         _drop_stale_compiled()
-    if _pure_requested() or _editable() or not _building():
+    if _pure_requested():
+        _outcome["note"] = "plain: requested (UAVPLAN_PURE_PYTHON)"
+        return []
+    if _editable() or not _building():
+        return []
+    problem = _compiler_problem()
+    if problem is not None:
+        _warn(problem)
         return []
     try:
         from mypyc.build import mypycify
 
         # numpy and pyproj are not in the isolated build environment (they install after this wheel is built):
         # their calls stay dynamic either way; the project's other modules are read for their types, not checked
-        return mypycify(["--ignore-missing-imports", "--follow-imports=silent", *COMPILED], opt_level="3",
-                        verbose=False)
+        extensions = mypycify(["--ignore-missing-imports", "--follow-imports=silent", *COMPILED], opt_level="3",
+                              verbose=False)
     except (Exception, SystemExit) as exc:  # noqa: BLE001 — mypy absent, or a type error it reports by exiting
         _warn(f"mypyc could not translate the flight model ({exc!r})")
         return []
+    for ext in extensions:      # a new compiler's new warning must not turn into the slow build
+        ext.extra_compile_args = [a for a in ext.extra_compile_args if a != "-Werror"]
+    return extensions
 
 
-setup(ext_modules=_extensions(), cmdclass={"build_ext": OptionalBuildExt})
+if __name__ == "__main__":     # setuptools runs this file as __main__; a test imports it for its functions
+    setup(ext_modules=_extensions(), cmdclass={"build_ext": OptionalBuildExt, "build_py": NotedBuildPy})

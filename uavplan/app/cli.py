@@ -33,8 +33,38 @@ def _versions() -> str:
             parts.append(f"{dist} {md.version(dist)}")
         except md.PackageNotFoundError:
             parts.append(f"{dist} (not installed)")
-    parts.append(f"flight model {'compiled (mypyc)' if flight_model_compiled() else 'plain Python'}")
+    if flight_model_compiled():
+        parts.append("flight model compiled (mypyc)")
+    else:
+        note = build_note()
+        why = {"": "a source checkout or an editable install"}.get(note, note.removeprefix("plain: "))
+        parts.append(f"flight model plain Python ({why})")
     return ", ".join(parts)
+
+
+def build_note() -> str:
+    """The install's build outcome as ``setup.py`` recorded it (``compiled``, ``plain: requested``,
+    ``plain: failed: <why>``); "" where none was recorded (an editable install, a source checkout)."""
+    spec = importlib.util.find_spec("uavplan")
+    if spec is None or not spec.submodule_search_locations:
+        return ""
+    for where in spec.submodule_search_locations:
+        path = Path(where) / "_build.txt"
+        if path.is_file():
+            return path.read_text(encoding="utf-8").strip()
+    return ""
+
+
+FLYING_COMMANDS = ("plan", "check", "export", "sweep", "reproduce", "fly", "sim-vehicle", "bench")
+"""The commands that fly the flight model (a failed compile makes them 4-6x slower: they say so)."""
+
+
+def _say_failed_compile(command: str) -> None:
+    note = build_note()
+    if command in FLYING_COMMANDS and note.startswith("plain: failed") and not flight_model_compiled():
+        print(f"uavplan: note: the flight model runs as plain Python, 4-6x slower: its compile failed at install "
+              f"({note.removeprefix('plain: failed: ')}); reinstall where a C compiler works "
+              "(pip install --force-reinstall --no-deps .)", file=sys.stderr)
 
 
 def flight_model_compiled() -> bool:
@@ -369,6 +399,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     args.stdout = sys.stdout
+    _say_failed_compile(args.command)
     quiet = contextlib.redirect_stdout(sys.stderr) if getattr(args, "json", False) else contextlib.nullcontext()
     try:
         with quiet:
