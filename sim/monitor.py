@@ -238,7 +238,7 @@ class FlightMonitor:
     def __init__(self, mission: Mission, scenario, params: AutopilotParams, schedule, link, target,
                  options: FlyOptions, *, say: Callable[[str], None] = print):
 
-        self.mission, self.sc, self.p, self.link, self.target, self.opt = mission, scenario, params, link, target, options
+        self.mission, self.scenario, self.params, self.link, self.target, self.options = mission, scenario, params, link, target, options
         self.say = say
         sc = scenario
         self.frame = sc.frame
@@ -261,7 +261,7 @@ class FlightMonitor:
         self.battery = BatteryFollower(watch, frozenset(seq for seq, it, _ in items
                                                         if it.command == MAV_CMD["NAV_TAKEOFF"]))
         self._rtl_commanded = False
-        self.v = _Vehicle()
+        self.vehicle = _Vehicle()
         self.t_launch_s: float | None = None    # planned launch, vehicle time
         self.t_arm_s: float | None = None
         self.arrivals: dict[int, dict] = {}
@@ -279,13 +279,13 @@ class FlightMonitor:
     def _watch_battery(self, row: dict) -> None:
         """The battery against the plan at this position report (:class:`sim.bingo.BatteryFollower`): warnings,
         the bingo point, RTL there with ``--bingo-rtl``."""
-        got = self.battery.step(self.v, self.t_arm_s)
+        got = self.battery.step(self.vehicle, self.t_arm_s)
         if got is None:
             return
         row.update(got[0])
         for line in got[1]:
             self._note(line)
-        if self.battery.watch.bingo and self.opt.bingo_rtl and not self._rtl_commanded:
+        if self.battery.watch.bingo and self.options.bingo_rtl and not self._rtl_commanded:
             self._rtl_commanded = True
             res = self._command(MAV_CMD["NAV_RETURN_TO_LAUNCH"])
             self._note(f"--bingo-rtl: RTL commanded ({MAV_RESULT.get(res, res)}) with "
@@ -304,22 +304,22 @@ class FlightMonitor:
         msg = self.link.recv(None, timeout_s)
         now = time.monotonic()
         if msg is None:
-            if not self._link_lost and now - self.v.wall_last > self.opt.link_lost_s:
+            if not self._link_lost and now - self.vehicle.wall_last > self.options.link_lost_s:
                 self._link_lost = True
-                self._note(f"link lost: no telemetry for {self.opt.link_lost_s:g} s; the vehicle keeps flying its "
+                self._note(f"link lost: no telemetry for {self.options.link_lost_s:g} s; the vehicle keeps flying its "
                            "mission as uploaded")
             return None
         if not self._from_target(msg):
             return msg
-        self.v.wall_last = now
+        self.vehicle.wall_last = now
         if self._link_lost:
             self._link_lost = False
             self._note("link back")
         t_boot = getattr(msg, "time_boot_ms", None)
         if t_boot is not None:
-            self.v.stamp(t_boot / 1000.0, now)
+            self.vehicle.stamp(t_boot / 1000.0, now)
         kind = msg.get_type()
-        self.v.take(msg, self.frame)
+        self.vehicle.take(msg, self.frame)
         if kind == "GLOBAL_POSITION_INT":
             self._on_position()
         elif kind == "COMMAND_ACK" and msg.command == MAV_CMD["DO_CHANGE_SPEED"]:
@@ -329,10 +329,10 @@ class FlightMonitor:
                 self.law.refused()
                 self._note(f"the vehicle refused the airspeed command ({MAV_RESULT.get(msg.result, msg.result)})")
         elif kind == "MISSION_CURRENT":
-            if self.v.seq is not None and msg.seq != self.v.seq and self.v.seq in self.nav_index \
-                    and msg.seq in self.nav_index and self.nav_index[msg.seq] > self.nav_index[self.v.seq]:
-                self._on_reached(self.v.seq)      # the NAV command in progress moved on: its waypoint is reached
-            self.v.seq = msg.seq
+            if self.vehicle.seq is not None and msg.seq != self.vehicle.seq and self.vehicle.seq in self.nav_index \
+                    and msg.seq in self.nav_index and self.nav_index[msg.seq] > self.nav_index[self.vehicle.seq]:
+                self._on_reached(self.vehicle.seq)      # the NAV command in progress moved on: its waypoint is reached
+            self.vehicle.seq = msg.seq
         elif kind == "MISSION_ITEM_REACHED":
             if msg.seq in self.nav_index:         # a hint, when it names a NAV item (not overwritten by a DO)
                 self._on_reached(msg.seq)
@@ -342,10 +342,10 @@ class FlightMonitor:
         return msg
 
     def _now(self) -> float:
-        return self.v.t_s if self.v.t_s is not None else 0.0
+        return self.vehicle.t_s if self.vehicle.t_s is not None else 0.0
 
     def _now_precise(self) -> float:
-        return self.v.now_precise(time.monotonic())
+        return self.vehicle.now_precise(time.monotonic())
 
     def _wait(self, until: Callable[[], bool], timeout_s: float, what: str) -> None:
         deadline = time.monotonic() + timeout_s
@@ -380,9 +380,9 @@ class FlightMonitor:
             return
         self._last_reached = seq
         self.law.refused()              # the mission's DO_CHANGE_SPEED after this waypoint replaces ours
-        if seq not in self.planned or self.t_launch_s is None or self.v.pos_m is None:
+        if seq not in self.planned or self.t_launch_s is None or self.vehicle.pos_m is None:
             return
-        arrival = self.view.arrival_s(seq, self.v.pos_m, self.v.pos_t_s, self.v.vel_ne_m_s)
+        arrival = self.view.arrival_s(seq, self.vehicle.pos_m, self.vehicle.pos_t_s, self.vehicle.vel_ne_m_s)
         err = arrival - (self.t_launch_s + self.lead_s + self.planned[seq])
         t_m = arrival - self.t_launch_s - self.lead_s
         slot = self.timed.index(seq)
@@ -390,7 +390,7 @@ class FlightMonitor:
         entry = {"seq": seq, "index": slot, "planned_t_s": self.planned[seq], "arrival_t_s": round(t_m, 3),
                  "error_s": round(err, 3)}
         if self.view.in_service(t_m) and t_m < self.view.service_s:
-            (r_now, _, _), (r_plan, _, _) = self.view.rates_now(t_m, self.v.pos_m, self.view.planned_position_m(t_m))
+            (r_now, _, _), (r_plan, _, _) = self.view.rates_now(t_m, self.vehicle.pos_m, self.view.planned_position_m(t_m))
             entry.update(rate_now_bps_hz=round(r_now, 4), rate_planned_bps_hz=round(r_plan, 4))
             line += f"; rate now {r_now:.2f} vs planned {r_plan:.2f} bit/s/Hz"
         if self.commands:
@@ -399,7 +399,7 @@ class FlightMonitor:
         self.say(line)
 
     def _on_position(self) -> None:
-        v = self.v
+        v = self.vehicle
         t = v.pos_t_s
         row = v.row(self.frame)
         t_m = self.mission_time_s(t)
@@ -409,7 +409,7 @@ class FlightMonitor:
             row.update(rate_bps_hz=round(r, 4), rate_planned_bps_hz=round(r_plan, 4), snr_db=round(snr, 3),
                        interference_dbm=round(interf, 3))
         self.wind.update(v.eas_m_s, v.alt_amsl_m, v.vel_ne_m_s, v.yaw_rad)
-        if self.opt.on_time and self.t_launch_s is not None:
+        if self.options.on_time and self.t_launch_s is not None:
             self._control(t)
         row["eas_command_m_s"] = self._last_cmd
         self._watch_battery(row)
@@ -421,7 +421,7 @@ class FlightMonitor:
     def _control(self, t: float) -> None:
         """The on-time law's decision at this position report (:class:`sim.ontime.OnTimeLaw`), sent as a
         DO_CHANGE_SPEED; what it says goes to the events."""
-        v = self.v
+        v = self.vehicle
         if v.pos_m is None or v.eas_m_s is None or v.alt_amsl_m is None:
             return
         tel = Telemetry(t_s=t, pos_m=v.pos_m, eas_m_s=v.eas_m_s, alt_amsl_m=v.alt_amsl_m, seq=v.seq,
@@ -445,20 +445,20 @@ class FlightMonitor:
 
     # -- the flight --------------------------------------------------------------------------
     def run(self) -> dict:
-        opt = self.opt
+        opt = self.options
         wall0 = time.monotonic()
         # ArduPilot streams position at 1 Hz by default (MAVn_POSITION): ask for what the monitor needs
         for msg_id, hz in STREAMS:
             self.link.mav.command_long_send(self.target.system, self.target.component,
                                             MAV_CMD["SET_MESSAGE_INTERVAL"], 0, float(msg_id), 1e6 / hz, 0, 0, 0, 0, 0)
-        self._wait(lambda: self.v.t_s is not None and self.v.mode is not None, 10.0,
+        self._wait(lambda: self.vehicle.t_s is not None and self.vehicle.mode is not None, 10.0,
                    "no telemetry from the vehicle (GLOBAL_POSITION_INT, HEARTBEAT) within 10 s")
         if opt.arm:
             res = self._command(MAV_CMD["DO_SET_MODE"], 1.0, float(AUTO_MODE))
             if res != 0:
                 raise UploadError(f"{self.link.url}: the vehicle refused AUTO ({MAV_RESULT.get(res, res)})")
             t_ready = self._now_precise()
-            self.t_launch_s = self.v.launch_reference(self.opt, self.lead_s, default=t_ready)
+            self.t_launch_s = self.vehicle.launch_reference(self.options, self.lead_s, default=t_ready)
             arm_at = self.t_launch_s + opt.arm_late_s
             if arm_at > self._now():
                 self.say(f"arming in {arm_at - self._now():.1f} s (vehicle time)")
@@ -483,9 +483,9 @@ class FlightMonitor:
                 self.t_launch_s = self.t_arm_s      # no clock given: the plan's clock starts at the arming
         else:
             self.say("waiting for the pilot to arm in AUTO")
-            self._wait(lambda: self.v.armed, opt.max_wall_s, "the vehicle was not armed")
+            self._wait(lambda: self.vehicle.armed, opt.max_wall_s, "the vehicle was not armed")
             self.t_arm_s = self._now()
-            self.t_launch_s = self.v.launch_reference(self.opt, self.lead_s, default=self.t_arm_s)
+            self.t_launch_s = self.vehicle.launch_reference(self.options, self.lead_s, default=self.t_arm_s)
         late = self.t_arm_s - self.t_launch_s
         self._note(f"launch {abs(late):.1f} s {'late' if late >= 0 else 'early'} on the plan's clock; service starts "
                    f"{self.lead_s:.1f} s after a launch on time")
@@ -493,7 +493,7 @@ class FlightMonitor:
         armed_seen = False
         while time.monotonic() - wall0 < opt.max_wall_s:
             self._receive(0.2)
-            v = self.v
+            v = self.vehicle
             if v.armed and v.mode is not None and v.mode != AUTO_MODE and not self._left_auto_said:
                 self._left_auto_said = True
                 self._note(f"the vehicle left AUTO (mode {v.mode}): no speed commands until it is back in AUTO")
@@ -505,7 +505,7 @@ class FlightMonitor:
                 self._note("the vehicle disarmed")
                 break
             if opt.until == "home" and v.mode == RTL_MODE and v.pos_m is not None \
-                    and np.hypot(*(v.pos_m[:2] - self.battery.watch.home_m[:2])) <= 1.5 * self.p.WP_LOITER_RAD:
+                    and np.hypot(*(v.pos_m[:2] - self.battery.watch.home_m[:2])) <= 1.5 * self.params.WP_LOITER_RAD:
                 self._note("the vehicle is home (RTL)")
                 break
             if opt.until == "service" and last is not None and last in self.arrivals:
@@ -518,11 +518,11 @@ class FlightMonitor:
     def report(self, late_s: float) -> dict:
         errs = [a["error_s"] for a in sorted(self.arrivals.values(), key=lambda a: a["index"])]
         from4 = [abs(e) for e in errs[3:]]
-        launch_utc = (None if self.t_launch_s is None or self.v.utc_offset_s is None else
-                      datetime_text(self.t_launch_s + self.v.utc_offset_s, millis=True))
+        launch_utc = (None if self.t_launch_s is None or self.vehicle.utc_offset_s is None else
+                      datetime_text(self.t_launch_s + self.vehicle.utc_offset_s, millis=True))
         return {"status": "ok", "launch_late_s": round(late_s, 3), "launch_lead_s": round(self.lead_s, 3),
                 "planned_launch_utc": launch_utc,
-                "on_time": self.opt.on_time, "timed_waypoints": len(self.timed), "reached": len(self.arrivals),
+                "on_time": self.options.on_time, "timed_waypoints": len(self.timed), "reached": len(self.arrivals),
                 "max_abs_error_s": round(max(map(abs, errs)), 3) if errs else None,
                 "max_abs_error_from_4th_s": round(max(from4), 3) if from4 else None,
                 "waypoints": sorted(self.arrivals.values(), key=lambda a: a["index"]),

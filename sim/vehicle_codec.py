@@ -48,13 +48,13 @@ class VehicleTelemetry:
     acknowledgements).  Reads the vehicle's state by attribute (``self.flight`` is the vehicle's)."""
 
     def __init__(self, vehicle, telemetry_hz: float = DEFAULT_STREAM_HZ) -> None:
-        self.__dict__["v"] = vehicle
+        self.__dict__["vehicle"] = vehicle
         self.interval_s: dict[int, float] = {m: 1.0 / telemetry_hz for ids in STREAMS.values() for m in ids}
         self._default_interval_s = dict(self.interval_s)
         self._due: dict = {}
 
     def __getattr__(self, name: str):
-        return getattr(self.__dict__["v"], name)      # the vehicle's state: its flight, mode, battery, endpoint
+        return getattr(self.__dict__["vehicle"], name)      # the vehicle's state: its flight, mode, battery, endpoint
 
     def resume(self, now: float) -> None:
         """The clock is held from now (lock-step): every stream due at once, not at the free clock's sparse slots."""
@@ -132,7 +132,7 @@ class VehicleTelemetry:
         elif self.mode not in ("MANUAL", "ACRO", "TRAINING"):
             base |= 16
         status = 5 if self.battery.failsafe else (4 if self.armed else 3)   # Plane::send_heartbeat: CRITICAL
-        self._send(self.mav.heartbeat_send, 1, 3, base, self.v.mode_number, status)
+        self._send(self.mav.heartbeat_send, 1, 3, base, self.vehicle.mode_number, status)
 
     def send_position(self) -> None:
         n, e, u, vn, ve, climb, eas, psi = self.state_neu()
@@ -232,14 +232,14 @@ class ParamServer:
     """The parameter protocol of the vehicle's ArduPilot parameters (``GCS_Param.cpp``'s behaviour)."""
 
     def __init__(self, vehicle) -> None:
-        self.v = vehicle
+        self.vehicle = vehicle
 
     def names(self) -> list[str]:
         """The names served, as ArduPilot's: the model's ArduPilot parameters, not its ``PERF_*`` airframe
         performance (no vehicle has those); SITL's SIM_ARSPD_RATIO (= PERF_ARSPD_RATIO) when the simulated
         pitot is SITL's (PERF_ARSPD_EAS2TAS = 1), as real SITL has it."""
         names = [f.name for f in fields(AutopilotParams) if not f.name.startswith("PERF_") and len(f.name) <= 16]
-        if self.v.params.PERF_ARSPD_EAS2TAS == 1.0:
+        if self.vehicle.params.PERF_ARSPD_EAS2TAS == 1.0:
             names += list(SITL_ALIASES)
         return names
 
@@ -248,8 +248,8 @@ class ParamServer:
         65535, i.e. -1, for a request by name)."""
         names = self.names()
         name = names[k]
-        value = float(getattr(self.v.params, SITL_ALIASES.get(name, name)))
-        self.v._send(self.v.mav.param_value_send, name.encode(), value, 9, len(names), k if index is None else index)
+        value = float(getattr(self.vehicle.params, SITL_ALIASES.get(name, name)))
+        self.vehicle._send(self.vehicle.mav.param_value_send, name.encode(), value, 9, len(names), k if index is None else index)
 
     def request_read(self, name: str, index: int) -> None:
         """By index (``index`` >= 0) or by name; a name the vehicle does not have gets no answer (ArduPilot
@@ -269,9 +269,9 @@ class ParamServer:
         lo, hi, lo_open = PARAM_RANGES.get(field, (-math.inf, math.inf, False))
         if math.isfinite(value) and (lo < value or (not lo_open and value == lo)) and value <= hi:
             try:
-                self.v.set_params(replace(self.v.params, **{field: value}))
+                self.vehicle.set_params(replace(self.vehicle.params, **{field: value}))
             except InputError as exc:
-                self.v._statustext(4, str(exc)[:50])
+                self.vehicle._statustext(4, str(exc)[:50])
         self.send(names.index(name))
 
 

@@ -23,7 +23,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from mission_io.ardupilot_protocol import ArduPilotMissionProtocol
+from mission_io.link import Target
+from mission_io.transfer import item_message
 from sim.battery import SimBattery
 from uavplan.arduplane.flight import SUPPORTED_COMMANDS, Flight
 from uavplan.arduplane.mission import MAV_CMD, Mission, MissionItem, home_item, is_nav_command
@@ -167,11 +171,6 @@ class PlaneCore:
         """Store ``mission`` as an upload over MAVLink would: each item encoded as uavplan's upload encodes it
         (:func:`mission_io.transfer.item_message`) and stored by the vehicle's own mission protocol (ArduPilot
         keeps its home at seq 0); no socket.  Raises ValueError when the protocol refuses it."""
-        from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-        from mission_io.link import Target
-        from mission_io.transfer import item_message
-
         mav = mavlink.MAVLink(None, srcSystem=gcs[0], srcComponent=gcs[1])
         target = Target(1, 1, 3, 1)
         items = [mission.home or home_item(*self.home), *mission.items]
@@ -187,7 +186,7 @@ class PlaneCore:
         """New parameters (a PARAM_SET): the flight, its runner and the battery fly with them from now."""
         self.params = self.battery.params = params
         if self.flight is not None:
-            self.flight.p = self.flight.runner.p = params
+            self.flight.params = self.flight.runner.params = params
 
     # -- time ------------------------------------------------------------------------------
     def step(self) -> None:

@@ -80,8 +80,8 @@ class OldNamesParams(ParamServer):
     def send(self, k: int, *, index: int | None = None) -> None:
         names = self.names()
         current, scale = PARAM_ALIASES.get(names[k], (names[k], 1.0))
-        value = getattr(self.v.params, "PERF_ARSPD_RATIO" if current == "SIM_ARSPD_RATIO" else current) / scale
-        self.v._send(self.v.mav.param_value_send, names[k].encode(), value, 9, len(names), k if index is None else index)
+        value = getattr(self.vehicle.params, "PERF_ARSPD_RATIO" if current == "SIM_ARSPD_RATIO" else current) / scale
+        self.vehicle._send(self.vehicle.mav.param_value_send, names[k].encode(), value, 9, len(names), k if index is None else index)
 
 
 class OldNamesVehicle(SimVehicle):

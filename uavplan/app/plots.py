@@ -407,8 +407,8 @@ def plot_fly(path: Path, monitor: FlightMonitor) -> None:
         ct = [c["t_vehicle_s"] - monitor.t_launch_s - monitor.lead_s for c in monitor.commands]
         ax.plot(ct, [c["eas_m_s"] for c in monitor.commands], "v", color="tab:orange", ms=5,
                 label="DO_CHANGE_SPEED sent (--on-time)")
-    ax.axhline(monitor.p.AIRSPEED_MIN, color="grey", ls=":", lw=0.8)
-    ax.axhline(monitor.p.AIRSPEED_MAX, color="grey", ls=":", lw=0.8, label="AIRSPEED_MIN/MAX")
+    ax.axhline(monitor.params.AIRSPEED_MIN, color="grey", ls=":", lw=0.8)
+    ax.axhline(monitor.params.AIRSPEED_MAX, color="grey", ls=":", lw=0.8, label="AIRSPEED_MIN/MAX")
     ax.set_xlabel("mission time [s]")
     ax.set_ylabel("airspeed [m/s]")
     ax.set_title("Airspeed")

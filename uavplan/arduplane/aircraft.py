@@ -64,13 +64,13 @@ class Aircraft:
     def airspeed_m_s(self) -> float:
         return self.speed.airspeed_m_s
 
-    def wind_ne_m_s(self) -> tuple[float, float]:
-        """(north, east) wind [m/s] where the aircraft is."""
-        east, north = self.air.wind_en_m_s(self.datum_amsl_m + self.up_m)
-        return north, east
+    def wind_en_m_s(self) -> tuple[float, float]:
+        """(east, north) wind [m/s] where the aircraft is (the project's wind convention, as :class:`Air`'s)."""
+        return self.air.wind_en_m_s(self.datum_amsl_m + self.up_m)
 
-    def ground_velocity(self, wind_n_m_s: float, wind_e_m_s: float) -> tuple[float, float]:
-        """(north, east) ground velocity [m/s]."""
+    def ground_velocity(self, wind_e_m_s: float, wind_n_m_s: float) -> tuple[float, float]:
+        """(north, east) ground velocity [m/s] (MAVLink's vx, vy) in the (east, north) wind ``wind_e_m_s``,
+        ``wind_n_m_s``."""
         v = self.speed.airspeed_m_s
         ratio = self.climb_m_s / v if v > 0 else 0.0
         cos_g = math.sqrt(max(0.0, 1.0 - ratio * ratio))

@@ -251,7 +251,8 @@ def _model_fingerprint() -> str:
 
         root = Path(__file__).resolve().parents[1]
         files = sorted((root / "arduplane").glob("*.py")) + [root / "model" / name for name in (
-            "vehicle.py", "weather.py", "scenario.py")] + [root / "frames.py", root / "units.py"]
+            "vehicle.py", "weather.py")] + sorted((root / "model" / "scenario").glob("*.py")) + [
+            root / "frames.py", root / "units.py"]
         h = hashlib.sha256(f"pyproj {pyproj.__version__} proj {pyproj.proj_version_str}".encode())
         for f in files:
             h.update(f.name.encode() + b"\0" + f.read_bytes())

@@ -176,7 +176,7 @@ class _Stats:
     """Extremes over every step."""
 
     def __init__(self, p: AutopilotParams) -> None:
-        self.p = p
+        self.params = p
         self.v_min = math.inf
         self.v_max = 0.0
         self.dvdt_max = 0.0
@@ -203,7 +203,7 @@ class _Stats:
     def as_dict(self) -> dict[str, float]:
         bank_deg = math.degrees(self.bank_max)
         return {"v_min": self.v_min, "v_max": self.v_max, "dvdt_max": self.dvdt_max, "bank_max_deg": bank_deg,
-                "turn_rate_max_deg_s": math.degrees(self.turn_rate_max), "load_factor_max": load_factor(self.p, self.bank_max),
+                "turn_rate_max_deg_s": math.degrees(self.turn_rate_max), "load_factor_max": load_factor(self.params, self.bank_max),
                 "climb_max": self.climb_max, "sink_max": self.sink_max, "bank_saturated_s": self.bank_saturated_s}
 
 
@@ -215,7 +215,7 @@ class _Runner:
         self.items = items
         self.frame = frame
         self.home = home
-        self.p = params
+        self.params = params
         self.waypoints = waypoints
         self.airspeed_target_m_s = params.AIRSPEED_CRUISE
         self.min_groundspeed_m_s = 0.0
@@ -267,10 +267,10 @@ class _Runner:
         if speed_type != 0.0:
             return False
         if speed == -2.0:
-            self.airspeed_target_m_s = self.p.AIRSPEED_CRUISE
+            self.airspeed_target_m_s = self.params.AIRSPEED_CRUISE
             return True
         if speed > 0:
-            if self.p.AIRSPEED_MIN <= speed <= self.p.AIRSPEED_MAX:
+            if self.params.AIRSPEED_MIN <= speed <= self.params.AIRSPEED_MAX:
                 self.airspeed_target_m_s = speed
                 return True
             self.ignored.append((seq, speed))
@@ -285,7 +285,7 @@ class _Runner:
     def enter_mode(self) -> None:
         """A change of flight mode: ``Mode::enter`` forgets the DO_CHANGE_SPEED of AUTO and GUIDED
         (``new_airspeed_cm = -1``), so the new mode flies AIRSPEED_CRUISE until the next one."""
-        self.airspeed_target_m_s = self.p.AIRSPEED_CRUISE
+        self.airspeed_target_m_s = self.params.AIRSPEED_CRUISE
 
     def return_home(self, here: tuple[float, float, float]) -> None:
         """RTL: to home at RTL_ALTITUDE, at AIRSPEED_CRUISE — a mission's NAV_RETURN_TO_LAUNCH is a change
@@ -294,7 +294,7 @@ class _Runner:
         self.enter_mode()
         self.mode = "rtl"
         self.prev = here
-        self.next = (self.home[1], self.home[0], self.home[2] + self.p.RTL_ALTITUDE)
+        self.next = (self.home[1], self.home[0], self.home[2] + self.params.RTL_ALTITUDE)
         self.crosstrack = True
         self.wp = None
 
@@ -353,7 +353,7 @@ class _Runner:
     # -- guidance ---------------------------------------------------------------------
     def guidance(self, ac: Aircraft, vn: float, ve: float) -> tuple[float, float, float]:
         """(lateral acceleration demand [m/s^2], height target [m], L1 distance [m])."""
-        p = self.p
+        p = self.params
         if self.mode == "takeoff":
             return heading_hold_accel(self.hold_heading_rad, ac.heading_rad, vn, ve, p.NAVL1_PERIOD), ac.up_m, 1.0
         if self.mode == "loiter":
@@ -379,7 +379,7 @@ class _Runner:
         """Whether the current NAV command is complete (ends the flight for RTL and LAND)."""
         if self.mode == "takeoff":
             if ac.up_m - self.home[2] > self.takeoff_alt_m - self.home[2]:
-                ac.end_takeoff(self.p)
+                ac.end_takeoff(self.params)
                 self.prev = self.next = (ac.north_m, ac.east_m, ac.up_m)
                 self.next_wp_crosstrack = False  # "don't cross-track on completion of takeoff"
                 return True
@@ -402,14 +402,14 @@ class _Runner:
                 wp.xtrack_sq_sum += xt * xt
                 wp.samples += 1
         if self.mode == "rtl":
-            if d <= max(self.p.WP_LOITER_RAD, 1.0):
+            if d <= max(self.params.WP_LOITER_RAD, 1.0):
                 if self.live:
                     self.loiter_at(self.next)
                 else:
                     self.ended = "RTL reached home"
             return False
         how = ""
-        if d <= acceptance_radius_m(self.p.WP_RADIUS, l1_m, self.turn_deg):
+        if d <= acceptance_radius_m(self.params.WP_RADIUS, l1_m, self.turn_deg):
             how = "radius"
         elif passed_finish_line(ac.north_m, ac.east_m, self.prev[0], self.prev[1], bn, be):
             how = "finish line"
@@ -436,7 +436,7 @@ class Flight:
     def __init__(self, mission: Mission, frame: LocalFrame, params: AutopilotParams, *, wind_en_m_s=None,
                  air: Air | None = None, dt_s: float = 0.02, launch_heading_deg: float = 0.0, live: bool = False):
         home, items = mission_points_local(mission, frame)
-        p = self.p = params
+        p = self.params = params
         self.frame = frame
         self.home = home
         self.items = items
@@ -473,12 +473,12 @@ class Flight:
         return None if r.index is None else r.items[r.index][0]
 
     def ground_velocity(self) -> tuple[float, float]:
-        return self.ac.ground_velocity(*self.ac.wind_ne_m_s())
+        return self.ac.ground_velocity(*self.ac.wind_en_m_s())
 
     def step(self) -> bool:
         """Advance by ``dt_s``; True when the current navigation command completed in this step."""
-        ac, p, runner = self.ac, self.p, self.runner
-        vn, ve = ac.ground_velocity(*ac.wind_ne_m_s())
+        ac, p, runner = self.ac, self.params, self.runner
+        vn, ve = ac.ground_velocity(*ac.wind_en_m_s())
         a_lat, h_target, self._l1 = runner.guidance(ac, vn, ve)
         dvdt, psidot = ac.step(p, bank_demand_rad=math.atan(a_lat / G_M_S2), airspeed_target_m_s=runner.airspeed_target_m_s,
                                height_target_m=h_target, ground_vel=(vn, ve), dt_s=self.dt_s,
@@ -486,7 +486,7 @@ class Flight:
         self.t_s += self.dt_s
         self.steps += 1
         self.stats.update(ac, dvdt, psidot, self.roll_lim, self.dt_s, ac.takeoff is None or ac.takeoff.airborne)
-        vn, ve = ac.ground_velocity(*ac.wind_ne_m_s())
+        vn, ve = ac.ground_velocity(*ac.wind_en_m_s())
         done = runner.verify(ac, self.t_s, self._l1, vn, ve)
         if runner.ended:
             self.ended = runner.ended
@@ -496,7 +496,7 @@ class Flight:
 
     def complete(self) -> None:
         """Start the next navigation command (after the DO items before it)."""
-        ac, p, runner = self.ac, self.p, self.runner
+        ac, p, runner = self.ac, self.params, self.runner
         was_takeoff = runner.mode == "takeoff"
         assert runner.index is not None
         self.active = runner.advance(ac, self.t_s, runner.index + 1)

@@ -1,0 +1,255 @@
+"""The scenario's validation framework: one checker per field kind, the field spec (``_spec``: doc, kind, range),
+and the section mixin (``_Section``) that checks every field of a section dataclass when it is built."""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from typing import Any, ClassVar
+
+from uavplan.errors import InputError, ScenarioError
+from uavplan.model.vehicle import check_param_table
+from uavplan.model.weather import wind_from_to_en_m_s
+
+from uavplan.voyage.ais import parse_utc
+
+
+MAX_POSITION_M = 2.0e6  # |x|, |y|, |z| of a position in the local frame
+
+
+def _spec(doc: str, kind: str = "float", *, lo=None, hi=None, lo_open=False, hi_open=False,
+          choices=None) -> dict:
+    """Field metadata: documentation, value kind and range (checked by ``_check_field``)."""
+    return {"doc": doc, "kind": kind, "lo": lo, "hi": hi, "lo_open": lo_open,
+            "hi_open": hi_open, "choices": choices}
+
+
+def _vec(x: float, y: float, z: float) -> tuple[float, float, float]:
+    return (float(x), float(y), float(z))
+
+
+def _where(section: str, name: str) -> str:
+    return f"[{section}] {name}"
+
+
+def _number(where: str, value: Any, what: str = "a number") -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{where} = {value!r}: expected {what}, got {type(value).__name__}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(f"{where} = {value!r}: must be a finite number")
+    return value
+
+
+def _check_int(where: str, value: Any, spec) -> Any:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(f"{where} = {value!r}: expected an integer, got {type(value).__name__}")
+    return value
+
+
+def _check_auto(word: str, message: str):
+    """A kind that is ``word`` or a finite number (``message`` names what the number is)."""
+    def check(where: str, value: Any, spec) -> Any:
+        if value == word:
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ScenarioError(f'{where} = {value!r}: expected "{word}" or {message}')
+        return float(value)
+    return check
+
+
+def _check_bool(where: str, value: Any, spec) -> bool:
+    if not isinstance(value, bool):
+        raise ScenarioError(f"{where} = {value!r}: expected true or false, got {type(value).__name__}")
+    return value
+
+
+def _check_str(where: str, value: Any, spec) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(f"{where} = {value!r}: expected a string, got {type(value).__name__}")
+    if spec["choices"] and value not in spec["choices"]:
+        hint = difflib.get_close_matches(value, spec["choices"], n=1)
+        opts = ", ".join(f'"{c}"' for c in spec["choices"])
+        extra = f' (did you mean "{hint[0]}"?)' if hint else ""
+        raise ScenarioError(f"{where} = {value!r}: must be one of {opts}{extra}")
+    return value
+
+
+def _check_params(where: str, value: Any, spec) -> dict:
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{where} = {value!r}: expected a table of ArduPilot parameters, "
+                            "e.g. params = {{ ROLL_LIMIT_DEG = 45, TECS_CLMB_MAX = 5 }}")
+    try:
+        return check_param_table(value, where)
+    except InputError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def _check_utc(where: str, value: Any, spec) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(f"{where} = {value!r}: expected an ISO 8601 time string, e.g. \"2024-05-01T12:00:00Z\"")
+    if value:
+        parse_utc(value, where)
+    return value
+
+
+def _check_mmsis(where: str, value: Any, spec) -> tuple:
+    if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) or not isinstance(v, int) or
+                                                   not 0 <= v <= 999_999_999 for v in value):
+        raise ScenarioError(f"{where} = {value!r}: expected a list of MMSI numbers (integers up to 9 digits)")
+    return tuple(value)
+
+
+def _check_tracks(where: str, value: Any, spec) -> tuple:
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where} = {value!r}: expected a list of tracks")
+    return tuple(_check_track(v, f"{where}[{k}]") for k, v in enumerate(value))
+
+
+def _check_vec3(where: str, value: Any, spec) -> tuple:
+    if spec["kind"] == "vec3_opt" and isinstance(value, (list, tuple)) and len(value) == 0:
+        return ()
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        raise ScenarioError(f"{where} = {value!r}: expected an array of 3 numbers [x, y, z] in metres")
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ScenarioError(f"{where} = {value!r}: every element must be a finite number")
+        if abs(v) > MAX_POSITION_M:
+            raise ScenarioError(f"{where} = {value!r}: every element must be within +-{MAX_POSITION_M:g} m of "
+                                "the origin (the local frame is a tangent plane; move [origin] instead)")
+        out.append(float(v))
+    return tuple(out)
+
+
+_RANGED = {"float": lambda where, value, spec: _number(where, value), "int": _check_int,
+           "auto_float": _check_auto("auto", "a finite number"),
+           "isa_float": _check_auto("isa", "a temperature in degC")}
+"""The kinds whose value is then held to the field's range (a word such as "auto" passes as it is)."""
+_STRUCTURED = {"bool": _check_bool, "str": _check_str, "params": _check_params, "utc": _check_utc,
+               "int_list": _check_mmsis, "track": lambda where, value, spec: _check_track(value, where),
+               "tracks": _check_tracks,
+               "vec2_opt": lambda where, value, spec: (() if isinstance(value, (list, tuple)) and len(value) == 0
+                                                       else _check_wind_vector(value, where)),
+               "wind_layers": lambda where, value, spec: _check_wind_layers(value, where),
+               "vec3": _check_vec3, "vec3_opt": _check_vec3}
+"""The kinds checked whole (their own shape and contents)."""
+
+
+def _check_field(section: str, f: dataclasses.Field, value: Any) -> Any:
+    """Validate and normalise one value against its field spec; returns the clean value."""
+    spec = f.metadata
+    kind = spec["kind"]
+    where = _where(section, f.name)
+    if kind in _STRUCTURED:
+        return _STRUCTURED[kind](where, value, spec)
+    if kind not in _RANGED:  # pragma: no cover - programming error
+        raise AssertionError(kind)
+    value = _RANGED[kind](where, value, spec)
+    if isinstance(value, str):
+        return value
+    lo, hi = spec["lo"], spec["hi"]
+    if lo is not None and (value < lo or (spec["lo_open"] and value == lo)):
+        rel = ">" if spec["lo_open"] else ">="
+        raise ScenarioError(f"{where} = {value!r}: must be {rel} {lo}")
+    if hi is not None and (value > hi or (spec["hi_open"] and value == hi)):
+        rel = "<" if spec["hi_open"] else "<="
+        raise ScenarioError(f"{where} = {value!r}: must be {rel} {hi}")
+    return value
+
+
+MAX_WIND_M_S = 100.0
+
+
+def _check_wind_vector(value: Any, where: str) -> tuple[float, float]:
+    """A wind ``[east, north]`` [m/s]: two finite numbers, at most MAX_WIND_M_S."""
+    if not isinstance(value, (list, tuple)) or len(value) != 2 or any(
+            isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value):
+        raise ScenarioError(f"{where} = {value!r}: expected [east, north] in m/s, e.g. [3.0, -2.0]")
+    if math.hypot(*value) > MAX_WIND_M_S:
+        raise ScenarioError(f"{where} = {value!r}: more than {MAX_WIND_M_S:g} m/s")
+    return (float(value[0]), float(value[1]))
+
+
+def _check_wind_layers(value: Any, where: str) -> tuple:
+    """Wind layers: tables ``{ alt_amsl_m, wind_speed_m_s, wind_from_deg }`` or ``{ alt_amsl_m, wind_en_m_s }``,
+    altitudes strictly increasing; normalised to ``(alt_amsl_m, east_m_s, north_m_s)`` rows."""
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where} = {value!r}: expected a list of tables, e.g. [{{ alt_amsl_m = 0, "
+                            "wind_speed_m_s = 5, wind_from_deg = 270 }}, {{ alt_amsl_m = 3000, wind_en_m_s = [12, 3] }}]")
+    rows = []
+    for k, layer in enumerate(value):
+        here = f"{where}[{k}]"
+        if isinstance(layer, (list, tuple)) and len(layer) == 3:   # a normalised row (a result.json)
+            layer = {"alt_amsl_m": layer[0], "wind_en_m_s": list(layer[1:])}
+        if not isinstance(layer, dict):
+            raise ScenarioError(f"{here} = {layer!r}: expected a table {{ alt_amsl_m = .., wind_speed_m_s = .., "
+                                "wind_from_deg = .. }}")
+        extra = set(layer) - {"alt_amsl_m", "wind_speed_m_s", "wind_from_deg", "wind_en_m_s"}
+        if extra:
+            raise ScenarioError(f"{here}: unknown key {sorted(extra)[0]!r}; a layer has alt_amsl_m and "
+                                "wind_speed_m_s + wind_from_deg, or wind_en_m_s")
+        nums = {k2: v for k2, v in layer.items() if k2 != "wind_en_m_s"}
+        if any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in nums.values()):
+            raise ScenarioError(f"{here} = {layer!r}: every value must be a finite number")
+        if "alt_amsl_m" not in layer:
+            raise ScenarioError(f"{here} = {layer!r}: give its altitude, alt_amsl_m")
+        if "wind_en_m_s" in layer:
+            if "wind_speed_m_s" in layer or "wind_from_deg" in layer:
+                raise ScenarioError(f"{here}: give the wind as wind_en_m_s or as wind_speed_m_s + wind_from_deg, "
+                                    "not both")
+            east, north = _check_wind_vector(layer["wind_en_m_s"], f"{here} wind_en_m_s")
+        else:
+            speed, frm = float(layer.get("wind_speed_m_s", 0.0)), float(layer.get("wind_from_deg", 0.0))
+            if speed < 0:
+                raise ScenarioError(f"{here} wind_speed_m_s = {speed!r}: must be >= 0 (turn wind_from_deg instead)")
+            east, north = wind_from_to_en_m_s(speed, frm)
+        if math.hypot(east, north) > MAX_WIND_M_S:
+            raise ScenarioError(f"{here}: a wind of {math.hypot(east, north):.1f} m/s is more than "
+                                f"{MAX_WIND_M_S:g} m/s")
+        alt = float(layer["alt_amsl_m"])
+        if not -500.0 <= alt <= 30000.0:
+            raise ScenarioError(f"{here} alt_amsl_m = {alt!r}: must be within [-500, 30000] m")
+        if rows and alt <= rows[-1][0]:
+            raise ScenarioError(f"{here} alt_amsl_m = {alt!r}: the layers' altitudes must increase "
+                                f"(the one before is at {rows[-1][0]:g} m)")
+        rows.append((alt, east, north))
+    return tuple(rows)
+
+
+def _check_track(value: Any, where: str) -> tuple:
+    """A vessel track: rows (t_unix_s, lat_deg, lon_deg, sog_m_s, cog_deg), strictly increasing in time."""
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where}: expected rows [t_unix_s, lat_deg, lon_deg, sog_m_s, cog_deg]")
+    rows = []
+    for k, row in enumerate(value):
+        if (not isinstance(row, (list, tuple)) or len(row) != 5 or
+                any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in row)):
+            raise ScenarioError(f"{where} row {k + 1} = {row!r}: expected 5 finite numbers "
+                                "[t_unix_s, lat_deg, lon_deg, sog_m_s, cog_deg]")
+        t, lat, lon, sog, cog = (float(v) for v in row)
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180 and 0 <= sog <= 100 and 0 <= cog <= 360):
+            raise ScenarioError(f"{where} row {k + 1} = {row!r}: latitude, longitude, speed (0-100 m/s) or course "
+                                "out of range")
+        if rows and t <= rows[-1][0]:
+            raise ScenarioError(f"{where} row {k + 1}: times must increase")
+        rows.append((t, lat, lon, sog, cog))
+    return tuple(rows)
+
+
+class _Section:
+    """Mixin: validates every field of a section dataclass in ``__post_init__``."""
+
+    section: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, _check_field(self.section, f, getattr(self, f.name)))
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field checks of one section (override)."""
+
+    def _fail(self, name: str, message: str) -> None:
+        raise ScenarioError(f"{_where(self.section, name)} = {getattr(self, name)!r}: {message}")
