@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 
 from mission_io.link import MavLink, Target
+from uavplan.arduplane.mission import MAV_CMD
 from uavplan.errors import UploadError
 from uavplan.model.weather import en_to_wind_from, wind_from_to_en_m_s
 
@@ -29,8 +30,8 @@ def read_vehicle_wind(link: MavLink, target: Target, *, duration_s: float = 10.0
     "messages", "duration_s", "target"}``; raises :class:`UploadError` when fewer than ``min_messages``
     arrive, or when every estimate is zero (ArduPilot's estimate before it flies)."""
     for msg_id in (WIND_MSG_ID, GLOBAL_POSITION_INT_ID):
-        link.send(link.mav.command_long_encode(target.system, target.component, 511, 0, float(msg_id), 1e6,
-                                               0, 0, 0, 0, 0))
+        link.send(link.mav.command_long_encode(target.system, target.component, MAV_CMD["SET_MESSAGE_INTERVAL"], 0,
+                                               float(msg_id), 1e6, 0, 0, 0, 0, 0))
     east = north = 0.0
     n = 0
     alts = []
