@@ -55,7 +55,7 @@ def build_note() -> str:
     return ""
 
 
-FLYING_COMMANDS = ("plan", "check", "export", "sweep", "reproduce", "fly", "sim-vehicle", "bench")
+FLYING_COMMANDS = ("plan", "check", "export", "sweep", "campaign", "reproduce", "fly", "sim-vehicle", "bench")
 """The commands that fly the flight model (a failed compile makes them 4-6x slower: they say so)."""
 
 
@@ -140,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_download(sub)
     _add_wind(sub)
     _add_sweep(sub)
+    _add_campaign(sub)
     _add_reproduce(sub)
     _add_bench(sub)
     _add_scenario(sub)
@@ -300,6 +301,19 @@ def _add_sweep(sub) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed scheduler (uavplan[dask])")
 
 
+def _add_campaign(sub) -> None:
+    p = sub.add_parser("campaign", help="a fleet relieving each other over the whole [time] window: sorties "
+                                        "planned, checked and scheduled (resumable, parallel)")
+    p.add_argument("scenario", type=_path, help="scenario TOML; its [time] is the whole window, [fleet] the vehicles")
+    p.add_argument("--out", type=_path, default=Path("uavplan-campaign"),
+                   help="output directory (default: %(default)s); an interrupted run resumes from its staging")
+    p.add_argument("--params", type=_path, metavar="FILE", help="every vehicle's parameters (.parm or Mission "
+                   "Planner; default: the scenario's [flight] params / params_file)")
+    p.add_argument("--workers", type=WORKERS, help="sorties planned side by side (default: the machine's cores)")
+    p.add_argument("--no-check", action="store_true", help="do not fly the sorties in the simulator")
+    p.add_argument("--force", action="store_true", help="replace what an earlier campaign wrote in --out")
+
+
 def _add_reproduce(sub) -> None:
     p = sub.add_parser("reproduce", help="regenerate the seed paper's Figs. 3-8 (PNG + CSV)")
     p.add_argument("--out", type=_path, required=True, help="output directory; re-running reuses finished points")
@@ -390,7 +404,7 @@ def _command(module: str):
     return run
 
 
-COMMANDS = {"plan": _command("plan"), "check": _command("check"), "export": _command("export"), "upload": _command("upload"), "fly": _command("fly"), "sim-vehicle": _command("sim_vehicle"), "download": _command("download"), "wind": _command("wind"), "sweep": _command("sweep"), "reproduce": _command("reproduce"), "bench": _command("bench"), "scenario": _command("scenario")}
+COMMANDS = {"plan": _command("plan"), "check": _command("check"), "export": _command("export"), "upload": _command("upload"), "fly": _command("fly"), "sim-vehicle": _command("sim_vehicle"), "download": _command("download"), "wind": _command("wind"), "sweep": _command("sweep"), "campaign": _command("campaign"), "reproduce": _command("reproduce"), "bench": _command("bench"), "scenario": _command("scenario")}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

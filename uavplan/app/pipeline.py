@@ -165,8 +165,8 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     if not fit.fitted:
         frugal = battery_refusal(fit.frugal) if fit.frugal is not None else None
         base = f"infeasible: {frugal}" if frugal else message
-        raise InfeasibleError(f"{base}; planned economically, nothing fits (as optimised for the rate alone "
-                              f"{first.endurance.consumed_mah:.0f} mAh; {'; '.join(fit.tried)})")
+        raise BatteryRefusal(f"{base}; planned economically, nothing fits (as optimised for the rate alone "
+                             f"{first.endurance.consumed_mah:.0f} mAh; {'; '.join(fit.tried)})", first)
     run = _run_once(first.outcome.scenario, export_options=fit.export_options, check=check, progress=None,
                     stage=stage, on_solved=None, speed_cap_m_s=fit.speed_cap_m_s, **kw)
     run.outcome.doc["endurance"]["fit"] = fit.as_dict()

@@ -14,7 +14,7 @@ import numpy as np
 
 from uavplan.errors import ScenarioError
 from uavplan.frames import LocalFrame
-from uavplan.model.scenario.sections import (_SECTIONS, Backhaul, Battery, Channel, FlightSettings, Launch, Origin,
+from uavplan.model.scenario.sections import (_SECTIONS, Backhaul, Battery, Channel, FlightSettings, Fleet, Launch, Origin,
                                                   SatelliteUsers, Ship, Solver, Tbs, TimeGrid, Uav, Weather)
 from uavplan.voyage.ais import parse_utc
 from uavplan.voyage.tracks import track_local_m
@@ -37,6 +37,7 @@ class Scenario:
     flight: FlightSettings = field(default_factory=FlightSettings)
     weather: Weather = field(default_factory=Weather)
     battery: Battery = field(default_factory=Battery)
+    fleet: Fleet = field(default_factory=Fleet)
 
     def __post_init__(self) -> None:
         for name, cls in _SECTIONS.items():
@@ -156,11 +157,11 @@ PRESETS: dict[str, Scenario] = {
 
 def scenario_to_dict(scenario: Scenario, *, all_sections: bool = False) -> dict[str, dict[str, Any]]:
     """The scenario as plain TOML/JSON-compatible nested dicts (vectors as lists).  A ``[weather]`` of still
-    air at ISA is left out unless ``all_sections`` (a plan without weather records what it recorded before)."""
+    air at ISA and a default ``[fleet]`` are left out unless ``all_sections`` (a plan without weather records what it recorded before)."""
     out: dict[str, dict[str, Any]] = {}
     for name in _SECTIONS:
         sec = getattr(scenario, name)
-        if name == "weather" and sec.still_isa and not all_sections:
+        if (name == "weather" and sec.still_isa or name == "fleet" and sec.is_default) and not all_sections:
             continue
         out[name] = {f.name: (list(v) if isinstance(v := getattr(sec, f.name), tuple) else
                               dict(v) if isinstance(v, dict) else v)

@@ -123,8 +123,16 @@ def _check_vec3(where: str, value: Any, spec) -> tuple:
     return tuple(out)
 
 
+def _check_auto_int(where: str, value: Any, spec) -> Any:
+    if value == "auto":
+        return value
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(f'{where} = {value!r}: expected "auto" or an integer')
+    return value
+
+
 _RANGED = {"float": lambda where, value, spec: _number(where, value), "int": _check_int,
-           "auto_float": _check_auto("auto", "a finite number"),
+           "auto_float": _check_auto("auto", "a finite number"), "auto_int": _check_auto_int,
            "isa_float": _check_auto("isa", "a temperature in degC")}
 """The kinds whose value is then held to the field's range (a word such as "auto" passes as it is)."""
 _STRUCTURED = {"bool": _check_bool, "str": _check_str, "params": _check_params, "utc": _check_utc,

@@ -332,6 +332,37 @@ class Battery(_Section):
             self._fail("reserve_mah", f"must be below capacity_mah = {self.capacity_mah!r}")
 
 
+@dataclass(frozen=True, kw_only=True)
+class Fleet(_Section):
+    """``[fleet]``: the vehicles of a campaign (``uavplan campaign``), relieving each other so that the whole ``[time]``
+    window is served (docs/guide/fleet.md).  Every vehicle flies the scenario's parameters and battery."""
+
+    section: ClassVar[str] = "fleet"
+    vehicles: Any = field(default="auto", metadata=_spec(
+        'how many vehicles the campaign may use; "auto" = as few as cover the window (the minimum is reported '
+        "either way; too few: exit 3 naming the gap)", "auto_int", lo=1, hi=250))
+    turnaround_s: float = field(default=900.0, metadata=_spec(
+        "time from a vehicle's landing to its next launch: battery swap, inspection, pre-flight [s]",
+        lo=0.0, hi=86400.0))
+    handover_s: float = field(default=30.0, metadata=_spec(
+        "how long before the handover the relief is on station (its radio silent, the outgoing vehicle serving); "
+        "rounded up to whole slots, at least one [s]", lo=0.0, hi=3600.0))
+    sortie_service_s: Any = field(default="auto", metadata=_spec(
+        'the longest time on station of one sortie [s]; "auto" = what the battery allows (measured on the first '
+        "sortie's plan, with 15 % to spare for the others' longer transits)", "auto_float", lo=0.0, lo_open=True,
+        hi=86400.0))
+    system_id_first: int = field(default=1, metadata=_spec(
+        "MAVLink system id of the first vehicle; vehicle k has system_id_first + k", "int", lo=1, hi=250))
+
+    @property
+    def is_default(self) -> bool:
+        return self == Fleet()
+
+    def _check(self) -> None:
+        if self.vehicles != "auto" and self.system_id_first + self.vehicles - 1 > 250:
+            self._fail("system_id_first", f"with vehicles = {self.vehicles} the last system id passes 250")
+
+
 _SECTIONS: dict[str, type] = {
     "origin": Origin,
     "tbs": Tbs,
@@ -346,4 +377,5 @@ _SECTIONS: dict[str, type] = {
     "flight": FlightSettings,
     "weather": Weather,
     "battery": Battery,
+    "fleet": Fleet,
 }

@@ -1,0 +1,386 @@
+"""``uavplan campaign``: a fleet relieving each other so that the ship is served over the whole ``[time]`` window.
+
+The window is cut into sorties (:mod:`uavplan.fleet.schedule`) as long as the battery allows — measured on a
+probe plan of the window's start, then each sortie planned, exported, budgeted and checked by today's pipeline
+(:func:`uavplan.app.pipeline.run_pipeline`) for its own slots, ship track, weather and energy share, side by side
+in a process pool.  A sortie the battery cannot fly is split in two and planned again.  Vehicles are then
+assigned (the fewest that fly the sorties, or the ``[fleet] vehicles`` given: too few is a gap, exit 3), and the
+campaign is written: ``sortie_NN/`` (today's plan files, check.json included), ``campaign.json``,
+``campaign.csv`` and ``campaign.png``.
+
+The work is staged in a hidden directory beside ``--out`` (``.NAME.campaign-KEY``, the key a hash of the
+scenario and vehicle): a run that stops — interrupted, or refused for a gap — is resumed by the same command,
+each sortie already planned for the same window reused; ``--out`` appears only complete.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import shutil
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any, Callable
+
+from uavplan.app.pipeline import BatteryRefusal, run_pipeline
+from uavplan.errors import InfeasibleError, InputError, ScenarioError
+from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_vehicles, cut_windows, fewest_vehicles,
+                                    handover_slots, split_window)
+from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dict
+from uavplan.model.vehicle import params_for
+from uavplan.output import dump_json
+from uavplan.voyage.tracks import datetime_text
+
+__all__ = ["run_campaign", "sortie_scenario", "CampaignGap", "PROBE_SERVICE_S", "SIZING_SPARE"]
+
+PROBE_SERVICE_S = 600.0
+"""The probe plan's time on station [s] (capped by the window): long enough for the service's mean current."""
+SIZING_SPARE = 0.85
+"""The share of the probe's measured on-station endurance a sortie is planned for: the others' transits are longer
+when the ship is farther out; a sortie that still does not fit is split."""
+MAX_SPLIT_ROUNDS = 6
+STATE = "campaign_state.json"
+
+
+class CampaignGap(InfeasibleError):
+    """Too few vehicles: the ship would go unserved (exit 3; the message says where the gap is)."""
+
+
+def sortie_scenario(scenario: Scenario, window: SortieWindow) -> Scenario:
+    """The scenario of one sortie: its slots of the window (the ship where it is then, the service start's UTC),
+    its share of ``[uav] energy_budget_j``."""
+    dt = scenario.time.slot_s
+    changes: dict[str, Any] = {"time.slots": window.slots,
+                               "uav.energy_budget_j": scenario.uav.energy_budget_j * window.slots / scenario.time.slots}
+    if scenario.time.start_utc:
+        changes["time.start_utc"] = datetime_text(scenario.start_unix_s + window.first * dt, millis=True)
+    if not scenario.ship.track:
+        ship = scenario.ship_positions_m()
+        changes["ship.start_m"] = [float(v) for v in ship[window.first]]
+        changes["ship.end_m"] = [float(v) for v in ship[window.last]]
+    return scenario.replace(**changes)
+
+
+def _key(data: Any) -> str:
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], out_dir: str, check: bool) -> dict:
+    """Plan, export, budget and check one sortie into ``out_dir`` (a worker process); its record."""
+    import warnings
+
+    warnings.simplefilter("ignore")
+    os.environ.setdefault("UAVPLAN_WORKERS", "1")
+    t0 = time.perf_counter()
+    w = SortieWindow(*window)
+    scenario = sortie_scenario(scenario_from_dict(base), w)
+    params = params_for(scenario, file_params=file_params or None)
+    out = Path(out_dir)
+    record: dict[str, Any] = {"window": list(window), "status": "ok", "message": ""}
+    if out.exists():
+        shutil.rmtree(out)
+    stage = out.with_name(f".{out.name}.stage")
+    shutil.rmtree(stage, ignore_errors=True)
+    stage.mkdir(parents=True)
+    try:
+        run = run_pipeline(scenario, params=params, export_options={"speed_policy": "clamp"}, check=check,
+                           stage=stage, keep_going=True)
+    except BatteryRefusal as exc:
+        record.update(status="battery", message=str(exc), endurance=_budget_dict(exc.run))
+    except (InfeasibleError, ScenarioError) as exc:
+        record.update(status="infeasible", message=str(exc))
+    else:
+        record.update(_sortie_facts(run))
+        stage.rename(out)
+    shutil.rmtree(stage, ignore_errors=True)
+    record["wall_s"] = round(time.perf_counter() - t0, 2)
+    return record
+
+
+def _budget_dict(run) -> dict | None:
+    return run.endurance.as_dict() if run is not None and run.endurance is not None else None
+
+
+def _sortie_facts(run) -> dict[str, Any]:
+    doc = run.outcome.doc
+    facts: dict[str, Any] = {"min_rate_bps_hz": doc["min_rate_bps_hz"], "min_snr_db": doc["min_snr_db"],
+                             "endurance": _budget_dict(run),
+                             "launch_lead_s": run.export.launch_lead_s if run.export is not None else None}
+    if run.failure is not None:
+        facts.update(status="error", message=run.failure)
+    if run.check is not None:
+        chk = run.check.doc
+        facts.update(verdict=chk["verdict"], min_rate_flown_bps_hz=chk["min_rate_flown_bps_hz"],
+                     guarantee_min_rate_bps_hz=chk["guarantee"]["min_rate_bps_hz"],
+                     max_interference_dbm=chk["guarantee"]["max_interference_dbm"],
+                     reasons=chk.get("reasons", []))
+    return facts
+
+
+# -- sizing -------------------------------------------------------------------------------------------------------
+def sortie_slots(scenario: Scenario, probe: dict | None) -> tuple[int, str]:
+    """Slots per sortie and how they were chosen: ``[fleet] sortie_service_s``, or the probe plan's battery budget
+    (``probe``: its record) — the usable charge less the fixed cost (takeoff, transit, return) over the service's
+    mean current, x SIZING_SPARE."""
+    dt, n = scenario.time.slot_s, scenario.time.slots
+    fleet = scenario.fleet
+    if fleet.sortie_service_s != "auto":
+        return max(2, min(n, int(fleet.sortie_service_s // dt))), f"[fleet] sortie_service_s = {fleet.sortie_service_s:g} s"
+    budget = (probe or {}).get("endurance")
+    if not budget:
+        raise InfeasibleError(f"infeasible: the first sortie cannot be planned: {(probe or {}).get('message', '')}")
+    phases = budget["phases_mah"]
+    a, b = budget["phases_s"]["service"]
+    service_mah_s = phases["service"] / max(b - a, 1e-6)
+    fixed_mah = budget["consumed_mah"] - phases["service"]
+    usable_mah = budget["capacity_mah"] - budget["reserve_mah"]
+    service_s = (usable_mah - fixed_mah) / max(service_mah_s, 1e-9) * SIZING_SPARE
+    if service_s < 2 * dt:
+        raise InfeasibleError(
+            f"infeasible: battery: a sortie cannot stay on station two slots ({2 * dt:g} s): the flight there and "
+            f"back takes {fixed_mah:.0f} mAh of {usable_mah:.0f} usable, and the service {service_mah_s * 60:.0f} "
+            "mAh a minute")
+    slots = max(2, min(n, int(service_s // dt)))
+    return slots, (f"the battery: {usable_mah:.0f} mAh usable, {fixed_mah:.0f} mAh there and back, "
+                   f"{service_mah_s * 60:.1f} mAh a minute on station (the probe plan) -> {slots * dt:g} s on station "
+                   f"({SIZING_SPARE:.0%})")
+
+
+# -- planning the sorties ------------------------------------------------------------------------------------------
+def _window_name(w: SortieWindow) -> str:
+    return f"w{w.first:05d}-{w.last:05d}-{w.serve_from:05d}"
+
+
+class _Work:
+    """The campaign's staging directory: each sortie's record (``campaign_state.json``) and folder, by window."""
+
+    def __init__(self, stage: Path, base: dict, file_params: dict, check: bool, workers: int | None,
+                 progress: Callable[[int], None] | None) -> None:
+        self.stage, self.base, self.file_params, self.check = stage, base, file_params, check
+        self.workers = workers or os.cpu_count() or 1
+        self.progress = progress
+        path = stage / STATE
+        self.records: dict[str, dict] = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+
+    def record(self, w: SortieWindow) -> dict | None:
+        rec = self.records.get(_window_name(w))
+        if rec is not None and rec["status"] == "ok" and not (self.stage / _window_name(w)).is_dir():
+            return None          # its folder is gone: plan it again
+        return rec
+
+    def _store(self, w: SortieWindow, rec: dict) -> None:
+        self.records[_window_name(w)] = rec
+        tmp = self.stage / (STATE + ".tmp")
+        tmp.write_text(json.dumps(self.records, indent=1), encoding="utf-8")
+        os.replace(tmp, self.stage / STATE)
+        if self.progress is not None:
+            self.progress(1)
+
+    def plan(self, windows: list[SortieWindow], *, check: bool | None = None) -> None:
+        """Plan every window not planned yet (in a process pool when there are several)."""
+        todo = [w for w in windows if self.record(w) is None]
+        check = self.check if check is None else check
+        args = [(self.base, self.file_params, dataclasses.astuple(w), str(self.stage / _window_name(w)), check)
+                for w in todo]
+        if len(todo) <= 1 or self.workers <= 1:
+            for w, a in zip(todo, args):
+                self._store(w, plan_sortie(*a))
+            return
+        with ProcessPoolExecutor(max_workers=min(self.workers, len(todo))) as pool:
+            futures = {pool.submit(plan_sortie, *a): w for w, a in zip(todo, args)}
+            for fut in as_completed(futures):
+                self._store(futures[fut], fut.result())
+
+
+def _plan_until_fits(work: _Work, windows: list[SortieWindow], overlap: int, even: bool,
+                     say: Callable[[str], None]) -> list[SortieWindow]:
+    """Plan the windows; one the battery cannot fly is split in two and planned again (MAX_SPLIT_ROUNDS)."""
+    for _ in range(MAX_SPLIT_ROUNDS):
+        work.plan(windows)
+        failed = [(k, w) for k, w in enumerate(windows) if work.record(w)["status"] != "ok"]
+        for k, w in failed:
+            rec = work.record(w)
+            if rec["status"] not in ("battery",):
+                raise InfeasibleError(f"infeasible: sortie {k + 1} (slots {w.first + 1}-{w.last + 1}): "
+                                      f"{rec['message'].removeprefix('infeasible: ')}")
+        if not failed:
+            return windows
+        out: list[SortieWindow] = []
+        for k, w in enumerate(windows):
+            if work.record(w)["status"] == "ok":
+                out.append(w)
+                continue
+            halves = split_window(w, overlap, even_first=even)
+            if halves is None:
+                raise InfeasibleError(f"infeasible: battery: sortie {k + 1} (slots {w.first + 1}-{w.last + 1}) does "
+                                      f"not fit even split: {work.record(w)['message'].removeprefix('infeasible: ')}")
+            say(f"sortie {k + 1} (slots {w.first + 1}-{w.last + 1}) does not fit the battery: split in two")
+            out.extend(halves)
+        windows = out
+    raise InfeasibleError("infeasible: battery: the sorties still do not fit after "
+                          f"{MAX_SPLIT_ROUNDS} rounds of splitting")
+
+
+def _times(scenario: Scenario, windows: list[SortieWindow], records: list[dict]) -> list[SortieTimes]:
+    dt = scenario.time.slot_s
+    out = []
+    for w, rec in zip(windows, records):
+        on = w.first * dt
+        launch = on - float(rec["launch_lead_s"] or 0.0)
+        out.append(SortieTimes(launch_s=launch, on_station_s=on, serve_from_s=w.serve_from * dt,
+                               off_station_s=(w.last + 1) * dt,
+                               home_s=launch + float(rec["endurance"]["duration_s"])))
+    return out
+
+
+def _refuse_unsplittable(scenario: Scenario) -> None:
+    if scenario.satellite_users.pattern == "random":
+        raise ScenarioError('[satellite_users] pattern = "random": a campaign plans each sortie for its own slots, and '
+                            "the random scene is drawn for a whole window; use \"constant\", \"alternating\" or AIS "
+                            "tracks (pattern \"ais\")")
+    if scenario.flight.model != "autopilot":
+        raise ScenarioError('[flight] model = "paper": a campaign flies its sorties; use model = "autopilot"')
+
+
+# -- the campaign ------------------------------------------------------------------------------------------------
+def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = None, workers: int | None = None,
+                 check: bool = True, force: bool = False, progress: Callable[[int], None] | None = None,
+                 say: Callable[[str], None] = print) -> dict[str, Any]:
+    """Plan the campaign of ``scenario`` into ``out``; its campaign.json document.  Raises
+    :class:`CampaignGap` (too few vehicles) or :class:`InfeasibleError` (a sortie cannot be flown)."""
+    t0 = time.perf_counter()
+    _refuse_unsplittable(scenario)
+    out = Path(out)
+    _check_out(out, force)
+    neutral = scenario.replace(**{"fleet.vehicles": "auto", "fleet.system_id_first": 1})
+    key = _key({"scenario": scenario_to_dict(neutral, all_sections=True), "params": file_params or {},
+                "check": check})
+    stage = out.resolve().parent / f".{out.name}.campaign-{key}"
+    stage.mkdir(exist_ok=True)
+    work = _Work(stage, scenario_to_dict(scenario, all_sections=True), file_params or {}, check, workers, progress)
+    dt, n = scenario.time.slot_s, scenario.time.slots
+    overlap = handover_slots(scenario.fleet.handover_s, dt)
+    even = scenario.satellite_users.pattern == "alternating"
+    probe = None
+    if scenario.fleet.sortie_service_s == "auto":
+        probe_w = SortieWindow(0, min(n, max(2, math.ceil(PROBE_SERVICE_S / dt))) - 1, 0)
+        work.plan([probe_w], check=False)
+        probe = work.record(probe_w)
+    slots, sizing = sortie_slots(scenario, probe)
+    if slots <= overlap and slots < n:
+        raise InfeasibleError(f"infeasible: battery: a sortie stays {slots * dt:g} s on station, not more than the "
+                              f"handover ({overlap * dt:g} s): no relief can take over; shorten [fleet] handover_s")
+    say(f"campaign: {n} slots of {dt:g} s; sorties of up to {slots * dt:g} s on station ({sizing}); handover "
+        f"{overlap * dt:g} s")
+    windows = _plan_until_fits(work, cut_windows(n, slots, overlap, even_first=even), overlap, even, say)
+    records = [work.record(w) for w in windows]
+    times = _times(scenario, windows, records)
+    fewest = fewest_vehicles(times, scenario.fleet.turnaround_s)
+    given = None if scenario.fleet.vehicles == "auto" else int(scenario.fleet.vehicles)
+    assignment = assign_vehicles(times, scenario.fleet.turnaround_s, given)
+    if assignment.gap_sortie is not None:
+        raise CampaignGap(_gap_message(scenario, times, assignment, given, fewest, stage))
+    doc = campaign_document(scenario, windows, records, times, assignment, fewest, overlap, sizing)
+    _write(out, stage, scenario, windows, doc, force)
+    doc["wall_s"] = round(time.perf_counter() - t0, 1)
+    (out / "campaign.json").write_text(dump_json(doc, indent=1) + "\n", encoding="utf-8")
+    return doc
+
+
+def _check_out(out: Path, force: bool) -> None:
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory; choose another path")
+    if not out.resolve().parent.is_dir():
+        raise InputError(f"--out {out}: parent directory {out.resolve().parent} does not exist")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise InputError(f"--out {out}: directory is not empty; choose an empty one or add --force to replace what "
+                         "an earlier campaign wrote there (other files are kept)")
+
+
+def _utc(scenario: Scenario, t_s: float) -> str | None:
+    return None if scenario.start_unix_s is None else datetime_text(scenario.start_unix_s + t_s, millis=True)
+
+
+def _gap_message(scenario: Scenario, times: list[SortieTimes], a, given: int | None, fewest: int, stage: Path) -> str:
+    k = a.gap_sortie
+    where = (f"unserved from {a.gap_s[0]:.0f} s to {a.gap_s[1]:.0f} s of the window"
+             + (f" ({_utc(scenario, a.gap_s[0])} for {a.gap_s[1] - a.gap_s[0]:.0f} s)" if scenario.start_unix_s else "")
+             if a.gap_s else "its relief ready only after the handover")
+    return (f"infeasible: a gap in the coverage: with {given} vehicle{'s' if given != 1 else ''} sortie {k + 1} has "
+            f"no vehicle ready at its launch ({times[k].launch_s:.0f} s; the first is ready {a.gap_late_s:.0f} s "
+            f"later): the ship is {where}; the window needs {fewest} vehicles ([fleet] vehicles = {fewest}, or "
+            f"\"auto\"); the sorties' plans are kept in {stage} for the rerun")
+
+
+def _sortie_row(scenario: Scenario, k: int, w: SortieWindow, rec: dict, t: SortieTimes, vehicle: int) -> dict:
+    end = rec["endurance"] or {}
+    row: dict[str, Any] = {"sortie": k + 1, "vehicle": vehicle + 1, "system_id": scenario.fleet.system_id_first + vehicle,
+                           "dir": f"sortie_{k + 1:02d}", "first_slot": w.first, "last_slot": w.last,
+                           "serve_from_slot": w.serve_from}
+    for name in ("launch", "on_station", "serve_from", "off_station", "home"):
+        value = getattr(t, f"{name}_s")
+        row[f"{name}_s"] = round(value, 2)
+        row[f"{name}_utc"] = _utc(scenario, value)
+    row.update(min_rate_bps_hz=rec.get("min_rate_bps_hz"), min_rate_flown_bps_hz=rec.get("min_rate_flown_bps_hz"),
+               max_interference_dbm=rec.get("max_interference_dbm"), verdict=rec.get("verdict", "NOT CHECKED"),
+               consumed_mah=end.get("consumed_mah"), margin_mah=end.get("margin_mah"),
+               remaining_at_home_mah=end.get("remaining_at_home_mah"), reserve_mah=end.get("reserve_mah"),
+               reasons=rec.get("reasons", []))
+    return row
+
+
+def campaign_document(scenario: Scenario, windows, records, times, assignment, fewest: int, overlap: int,
+                      sizing: str) -> dict[str, Any]:
+    """campaign.json: the schedule, each sortie's numbers, the handovers and the verdict."""
+    dt = scenario.time.slot_s
+    sorties = [_sortie_row(scenario, k, w, rec, t, v)
+               for k, (w, rec, t, v) in enumerate(zip(windows, records, times, assignment.vehicles))]
+    handovers = [{"at_s": s["serve_from_s"], "at_utc": s["serve_from_utc"], "from_sortie": s["sortie"] - 1,
+                  "to_sortie": s["sortie"], "relief_on_station_s": round(s["serve_from_s"] - s["on_station_s"], 2)}
+                 for s in sorties[1:]]
+    reasons = [f"sortie {s['sortie']}: {s['verdict']}" + (f" ({'; '.join(s['reasons'])})" if s["reasons"] else "")
+               for s in sorties if s["verdict"] != "PASS"]
+    reasons += [f"sortie {s['sortie']}: home {-s['margin_mah']:.0f} mAh into its reserve" for s in sorties
+                if s["margin_mah"] is not None and s["margin_mah"] < 0]
+    flown = [s["min_rate_flown_bps_hz"] for s in sorties if s["min_rate_flown_bps_hz"] is not None]
+    used = assignment.vehicles_used
+    return {
+        "schema": "uavplan.campaign/1",
+        "window": {"slots": scenario.time.slots, "slot_s": dt, "duration_s": scenario.duration_s,
+                   "start_utc": scenario.time.start_utc or None, "end_utc": _utc(scenario, scenario.duration_s)},
+        "fleet": {"vehicles": scenario.fleet.vehicles, "turnaround_s": scenario.fleet.turnaround_s,
+                  "handover_s": overlap * dt, "sortie_service_s": max(w.slots for w in windows) * dt,
+                  "sizing": sizing, "system_id_first": scenario.fleet.system_id_first},
+        "vehicles_used": used, "vehicles_min": fewest,
+        "one_more_vehicle": (f"nothing: the {len(sorties)} sorties are as long as the battery allows and "
+                             f"{fewest} vehicle{'s' if fewest != 1 else ''} fly them; another would stand by"),
+        "sorties": sorties, "handovers": handovers,
+        "min_rate_bps_hz": min(s["min_rate_bps_hz"] for s in sorties),
+        "min_rate_flown_bps_hz": min(flown) if len(flown) == len(sorties) else None,
+        "max_interference_dbm": max((s["max_interference_dbm"] for s in sorties
+                                     if s["max_interference_dbm"] is not None), default=None),
+        "coverage_gaps_s": [], "transmitting_at_once_max": 1,
+        "verdict": "PASS" if not reasons and flown and len(flown) == len(sorties) else
+        ("FAIL" if reasons else "NOT CHECKED"),
+        "reasons": reasons,
+    }
+
+
+def _write(out: Path, stage: Path, scenario: Scenario, windows: list[SortieWindow], doc: dict, force: bool) -> None:
+    """The sorties' folders, campaign.json/.csv/.png into ``out`` (earlier campaign files replaced with ``force``)."""
+    from uavplan.app.campaign_outputs import campaign_csv, plot_campaign
+
+    out.mkdir(exist_ok=True)
+    if force:
+        for old in [*out.glob("sortie_*"), *[out / f for f in ("campaign.json", "campaign.csv", "campaign.png")]]:
+            shutil.rmtree(old) if old.is_dir() else old.unlink(missing_ok=True)
+    for k, w in enumerate(windows):
+        shutil.copytree(stage / _window_name(w), out / f"sortie_{k + 1:02d}")
+    (out / "campaign.csv").write_text(campaign_csv(doc), encoding="utf-8")
+    plot_campaign(doc, [json.loads((out / f"sortie_{k + 1:02d}" / "result.json").read_text(encoding="utf-8"))
+                        for k in range(len(windows))], out / "campaign.png")
+    shutil.rmtree(stage, ignore_errors=True)

@@ -1,0 +1,46 @@
+"""``uavplan campaign``: a fleet relieving each other over the scenario's whole window (uavplan.app.campaign)."""
+
+from __future__ import annotations
+
+import sys
+
+from tqdm import tqdm
+
+from uavplan.app.campaign import run_campaign
+from uavplan.model.scenario import load_scenario
+from uavplan.model.vehicle import load_param_file
+
+
+def run(args) -> int:
+    scenario = load_scenario(args.scenario)
+    file_params = load_param_file(args.params) if args.params else None
+    bar = tqdm(desc="campaign", unit=" sortie", file=sys.stderr, disable=None, leave=False)
+    try:
+        doc = run_campaign(scenario, args.out, file_params=file_params, workers=args.workers,
+                           check=not args.no_check, force=args.force, progress=bar.update,
+                           say=lambda text: tqdm.write(text, file=sys.stdout))
+    finally:
+        bar.close()
+    print(format_campaign(doc, args.out))
+    return 0 if doc["verdict"] in ("PASS", "NOT CHECKED") else 3
+
+
+def format_campaign(doc: dict, out) -> str:
+    lines = [f"campaign: {len(doc['sorties'])} sorties by {doc['vehicles_used']} vehicles (the fewest that cover the "
+             f"window: {doc['vehicles_min']}); one more buys {doc['one_more_vehicle']}",
+             f"  window {doc['window']['duration_s']:g} s" + (f" from {doc['window']['start_utc']}"
+                                                          if doc['window']['start_utc'] else "")
+             + f"; no gap; handovers {len(doc['handovers'])} ({doc['fleet']['handover_s']:g} s on station before each)",
+             f"  guaranteed minimum rate {doc['min_rate_bps_hz']:.3f} bit/s/Hz"
+             + (f", flown {doc['min_rate_flown_bps_hz']:.3f}" if doc["min_rate_flown_bps_hz"] is not None else "")
+             + (f"; interference <= {doc['max_interference_dbm']:.2f} dBm" if doc["max_interference_dbm"] is not None
+                else "")]
+    for s in doc["sorties"]:
+        when = s["launch_utc"] or f"{s['launch_s']:.0f} s"
+        lines.append(f"  sortie {s['sortie']:2d}: vehicle {s['vehicle']} (sysid {s['system_id']}) launch {when}, "
+                     f"serves {s['serve_from_s']:.0f}-{s['off_station_s']:.0f} s, home {s['home_s']:.0f} s, "
+                     f"{s['consumed_mah']:.0f} mAh (margin {s['margin_mah']:.0f}), {s['verdict']}")
+    lines.append(f"  verdict {doc['verdict']}" + (": " + "; ".join(doc["reasons"]) if doc["reasons"] else ""))
+    lines.append(f"wrote {out}/campaign.json, campaign.csv, campaign.png and {len(doc['sorties'])} sortie folders "
+                 f"in {doc['wall_s']:.0f} s")
+    return "\n".join(lines)

@@ -1,0 +1,135 @@
+"""A campaign's schedule, pure arithmetic: the service window cut into sorties, and vehicles assigned to them.
+
+The window is the scenario's ``[time]`` grid: slots 0 .. T-1, slot k from ``k*dt`` to ``(k+1)*dt`` on the campaign
+clock (0 = the window's start).  A sortie plans a contiguous run of slots ``first .. last``; it *serves* (its radio
+transmits) from ``serve_from`` on: the slots before that are its handover — the relief on station while the
+vehicle it relieves still serves, so that at every instant exactly one vehicle transmits (the interference limit
+then holds for what transmits, and the ship's rate is the serving sortie's).
+
+Vehicles are identical (the scenario's parameters and battery), so the fewest that fly a set of sorties is the
+largest number of sorties *busy* at one instant — from launch to landing plus the turnaround — (interval
+partitioning: the greedy assignment by launch time to the vehicle free longest meets it), and with fewer vehicles
+the first sortie no vehicle is ready for is the gap.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+__all__ = ["SortieWindow", "SortieTimes", "Assignment", "cut_windows", "split_window", "handover_slots",
+           "assign_vehicles", "fewest_vehicles"]
+
+
+@dataclass(frozen=True)
+class SortieWindow:
+    """Slots ``first .. last`` (inclusive) planned, ``serve_from .. last`` served."""
+
+    first: int
+    last: int
+    serve_from: int
+
+    @property
+    def slots(self) -> int:
+        return self.last - self.first + 1
+
+    @property
+    def handover_slots(self) -> int:
+        return self.serve_from - self.first
+
+
+def handover_slots(handover_s: float, slot_s: float) -> int:
+    """``[fleet] handover_s`` in whole slots, at least one."""
+    return max(1, math.ceil(handover_s / slot_s - 1e-9))
+
+
+def cut_windows(n_slots: int, sortie_slots: int, overlap: int, *, even_first: bool = False) -> list[SortieWindow]:
+    """The window 0 .. n_slots-1 cut into sorties of ``sortie_slots`` slots (the last may be shorter), each after the
+    first starting ``overlap`` slots before the previous one's end.  ``even_first``: every sortie starts at an even
+    slot (the "alternating" protected user keeps its side), the overlap one slot longer where needed.  Raises
+    ValueError when a sortie cannot serve one new slot."""
+    if sortie_slots < 2 or sortie_slots <= overlap:
+        raise ValueError(f"a sortie of {sortie_slots} slots cannot serve past a handover of {overlap}")
+    windows = [SortieWindow(0, min(sortie_slots, n_slots) - 1, 0)]
+    while windows[-1].last < n_slots - 1:
+        serve_from = windows[-1].last + 1
+        first = serve_from - overlap
+        if even_first and first % 2:
+            first -= 1
+        last = min(first + sortie_slots - 1, n_slots - 1)
+        if last < serve_from:
+            raise ValueError(f"a sortie of {sortie_slots} slots cannot serve past a handover of {serve_from - first}")
+        windows.append(SortieWindow(first, last, serve_from))
+    return windows
+
+
+def split_window(window: SortieWindow, overlap: int, *, even_first: bool = False) -> list[SortieWindow] | None:
+    """``window`` as two sorties (the second relieving the first half-way), or None when too short to split."""
+    middle = (window.serve_from + window.last) // 2
+    first = middle + 1 - overlap
+    if even_first and first % 2:
+        first -= 1
+    if middle < window.serve_from or middle - window.first + 1 < 2 or first <= window.first or middle >= window.last:
+        return None
+    return [SortieWindow(window.first, middle, window.serve_from), SortieWindow(first, window.last, middle + 1)]
+
+
+@dataclass(frozen=True)
+class SortieTimes:
+    """One sortie on the campaign clock [s]: launch, on station (its first planned slot), serving from (the
+    handover), off station (its last slot's end), home (landed)."""
+
+    launch_s: float
+    on_station_s: float
+    serve_from_s: float
+    off_station_s: float
+    home_s: float
+
+
+@dataclass(frozen=True)
+class Assignment:
+    """The vehicle (0-based) of each sortie, in the sorties' order; or the first gap: the sortie no vehicle is ready
+    for (``gap_sortie``), how late its vehicle would be ready (``gap_late_s``) and the unserved time it leaves."""
+
+    vehicles: tuple[int, ...]
+    vehicles_used: int
+    gap_sortie: int | None = None
+    gap_late_s: float = 0.0
+    gap_s: tuple[float, float] | None = None     # unserved (from, to) on the campaign clock
+
+
+def assign_vehicles(times: list[SortieTimes], turnaround_s: float, vehicles: int | None = None) -> Assignment:
+    """Vehicles to sorties, by launch time, each to the vehicle free longest; ``vehicles`` None: as many as needed
+    (the fewest). With ``vehicles`` given, the first sortie no vehicle is ready for is a gap: a late relief leaves
+    the ship unserved from the outgoing vehicle's leaving to the relief's arrival, less the handover."""
+    order = sorted(range(len(times)), key=lambda k: times[k].launch_s)
+    free: list[tuple[float, int]] = []          # (ready at, vehicle)
+    given = [0] * len(times)
+    used = 0
+    for k in order:
+        t = times[k]
+        if free and free[0][0] <= t.launch_s + 1e-9:
+            _, v = heapq.heappop(free)
+        elif vehicles is None or used < vehicles:
+            v = used
+            used += 1
+        else:
+            late = free[0][0] - t.launch_s
+            unserved = (t.serve_from_s, t.on_station_s + late) if t.on_station_s + late > t.serve_from_s else None
+            return Assignment(tuple(given), used, gap_sortie=k, gap_late_s=late, gap_s=unserved)
+        given[k] = v
+        heapq.heappush(free, (t.home_s + turnaround_s, v))
+    return Assignment(tuple(given), used)
+
+
+def fewest_vehicles(times: list[SortieTimes], turnaround_s: float) -> int:
+    """The largest number of sorties busy (launch to landing + turnaround) at one instant: no fewer vehicles can fly
+    them, and :func:`assign_vehicles` uses exactly this many."""
+    events = sorted([(t.launch_s, 1) for t in times] + [(t.home_s + turnaround_s, -1) for t in times],
+                    key=lambda e: (e[0], e[1]))        # a vehicle back at an instant is ready for a launch then
+    busy = most = 0
+    for _, step in events:
+        busy += step
+        most = max(most, busy)
+    return most
