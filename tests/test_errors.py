@@ -216,6 +216,16 @@ CASES = {
     "E293": (["export", "r.json", "--format", "plan", "-o", "m.plan", "--airspeed-min", "30", "--airspeed-max", "20"],
              {"r.json": "@result"}, 2, "vehicle profile: airspeed_min_m_s = 30.0 must be below airspeed_max_m_s"),
     # ---- exit 2: sweeps
+    # ---- exit 2 and 3: campaigns
+    "E311": (["campaign", "s.toml"], {"s.toml": '[fleet]\nvehicles = "two"\n'}, 2,
+             "[fleet] vehicles = 'two': expected \"auto\" or an integer"),
+    "E312": (["campaign", "s.toml"], {"s.toml": '[satellite_users]\npattern = "random"\n'}, 2,
+             '[satellite_users] pattern = "random": a campaign plans each sortie for its own slots'),
+    "E313": (["campaign", "s.toml"], {"s.toml": '[flight]\nmodel = "paper"\n'}, 2,
+             '[flight] model = "paper": a campaign flies its sorties; use model = "autopilot"'),
+    "E328": (["campaign", "s.toml"], {"s.toml": "[fleet]\nsortie_service_s = 120\nhandover_s = 120\n"}, 3,
+             "infeasible: battery: a sortie of 2 slots cannot serve past a handover of 2 (sorties of 120 s on "
+             "station): no relief can take over; shorten [fleet] handover_s"),
     "E300": (["sweep", "s.toml", "--out", "o"], {"s.toml": "name = 1\n"}, 2, "s.toml: expected a [sweep] table"),
     "E301": (["sweep", "s.toml", "--out", "o"], {"s.toml": "[sweep]\nmethod = [\"fast\"]\n"}, 2,
              "unknown key [sweep] method"),

@@ -261,6 +261,18 @@ def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = No
                 "check": check})
     stage = out.resolve().parent / f".{out.name}.campaign-{key}"
     stage.mkdir(exist_ok=True)
+    try:
+        doc = _campaign(scenario, out, stage, file_params, check, workers, progress, say, force)
+    finally:
+        if stage.is_dir() and not (stage / STATE).is_file():      # nothing planned yet: nothing to resume
+            shutil.rmtree(stage, ignore_errors=True)
+    doc["wall_s"] = round(time.perf_counter() - t0, 1)
+    (out / "campaign.json").write_text(dump_json(doc, indent=1) + "\n", encoding="utf-8")
+    return doc
+
+
+def _campaign(scenario: Scenario, out: Path, stage: Path, file_params, check: bool, workers, progress, say,
+              force: bool) -> dict[str, Any]:
     work = _Work(stage, scenario_to_dict(scenario, all_sections=True), file_params or {}, check, workers, progress)
     dt, n = scenario.time.slot_s, scenario.time.slots
     overlap = handover_slots(scenario.fleet.handover_s, dt)
@@ -271,12 +283,14 @@ def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = No
         work.plan([probe_w], check=False)
         probe = work.record(probe_w)
     slots, sizing = sortie_slots(scenario, probe)
-    if slots <= overlap and slots < n:
-        raise InfeasibleError(f"infeasible: battery: a sortie stays {slots * dt:g} s on station, not more than the "
-                              f"handover ({overlap * dt:g} s): no relief can take over; shorten [fleet] handover_s")
     say(f"campaign: {n} slots of {dt:g} s; sorties of up to {slots * dt:g} s on station ({sizing}); handover "
         f"{overlap * dt:g} s")
-    windows = _plan_until_fits(work, cut_windows(n, slots, overlap, even_first=even), overlap, even, say)
+    try:
+        windows = cut_windows(n, slots, overlap, even_first=even)
+    except ValueError as exc:
+        raise InfeasibleError(f"infeasible: battery: {exc} (sorties of {slots * dt:g} s on station): no relief can "
+                              "take over; shorten [fleet] handover_s") from None
+    windows = _plan_until_fits(work, windows, overlap, even, say)
     records = [work.record(w) for w in windows]
     times = _times(scenario, windows, records)
     fewest = fewest_vehicles(times, scenario.fleet.turnaround_s)
@@ -286,8 +300,6 @@ def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = No
         raise CampaignGap(_gap_message(scenario, times, assignment, given, fewest, stage))
     doc = campaign_document(scenario, windows, records, times, assignment, fewest, overlap, sizing)
     _write(out, stage, scenario, windows, doc, force)
-    doc["wall_s"] = round(time.perf_counter() - t0, 1)
-    (out / "campaign.json").write_text(dump_json(doc, indent=1) + "\n", encoding="utf-8")
     return doc
 
 

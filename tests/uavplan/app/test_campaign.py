@@ -1,0 +1,123 @@
+"""``uavplan campaign`` end to end on examples/fleet_small_uav.toml (SITL's plane, 3300 mAh, a 20-minute window):
+the schedule read back from campaign.json and judged on its own terms — every second of the window served by
+exactly one sortie, each relief on station before its handover, no vehicle asked for two sorties closer than the
+turnaround, the fleet as small as the busiest instant allows — and each sortie's own files (its check, its battery,
+its ship where the whole scenario has the ship).  One vehicle fewer is refused, exit 3, naming the gap, with
+nothing written; the rerun reuses the staged sorties."""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uavplan.app.campaign import sortie_scenario
+from uavplan.app.cli import main
+from uavplan.fleet.schedule import SortieWindow
+from uavplan.model.scenario import load_scenario
+
+EXAMPLE = Path(__file__).resolve().parents[3] / "examples" / "fleet_small_uav.toml"
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory):
+    out = tmp_path_factory.mktemp("campaign") / "out"
+    t0 = time.perf_counter()
+    assert main(["campaign", str(EXAMPLE), "--out", str(out)]) == 0
+    wall_s = time.perf_counter() - t0
+    return out, json.loads((out / "campaign.json").read_text(encoding="utf-8")), wall_s
+
+
+@pytest.mark.slow
+def test_every_second_is_served_by_exactly_one_sortie(campaign):
+    out, doc, _ = campaign
+    assert doc["verdict"] == "PASS" and doc["coverage_gaps_s"] == []
+    window_s = doc["window"]["duration_s"]
+    for t in np.arange(0.0, window_s, 1.0):
+        serving = [s for s in doc["sorties"] if s["serve_from_s"] <= t < s["off_station_s"]]
+        assert len(serving) == 1, (t, [s["sortie"] for s in serving])
+    for prev, relief in zip(doc["sorties"], doc["sorties"][1:]):
+        assert relief["serve_from_s"] == prev["off_station_s"]                 # the handover instant
+        assert relief["on_station_s"] <= relief["serve_from_s"] - doc["fleet"]["handover_s"] + 1e-6
+
+
+@pytest.mark.slow
+def test_the_fleet_is_the_smallest_the_busiest_instant_allows(campaign):
+    _, doc, _ = campaign
+    turnaround_s = doc["fleet"]["turnaround_s"]
+    sorties = doc["sorties"]
+    instants = [s["launch_s"] for s in sorties]
+    busiest = max(sum(s["launch_s"] <= t < s["home_s"] + turnaround_s for s in sorties) for t in instants)
+    assert doc["vehicles_used"] == doc["vehicles_min"] == busiest >= 2
+    for v in {s["vehicle"] for s in sorties}:
+        mine = sorted((s for s in sorties if s["vehicle"] == v), key=lambda s: s["launch_s"])
+        assert all(b["launch_s"] >= a["home_s"] + turnaround_s - 1e-6 for a, b in zip(mine, mine[1:]))
+        assert {s["system_id"] for s in mine} == {doc["fleet"]["system_id_first"] + v - 1}
+
+
+@pytest.mark.slow
+def test_each_sortie_passes_its_check_home_with_its_reserve_at_its_rate(campaign):
+    out, doc, _ = campaign
+    for s in doc["sorties"]:
+        chk = json.loads((out / s["dir"] / "check.json").read_text(encoding="utf-8"))
+        assert chk["verdict"] == "PASS", chk["reasons"]
+        assert chk["intervals"]["interference_above_limit_s"] == [] and chk["intervals"]["rate_below_planned_s"] == []
+        end = chk["endurance"]
+        assert end["capacity_mah"] - end["consumed_mah"] >= end["reserve_mah"]
+        assert chk["min_rate_flown_bps_hz"] >= chk["guarantee"]["min_rate_bps_hz"] - 1e-6
+        assert (out / s["dir"] / "mission.plan").is_file() and (out / s["dir"] / "power_schedule.csv").is_file()
+    assert doc["min_rate_flown_bps_hz"] >= doc["min_rate_bps_hz"]
+    rows = list(csv.DictReader((out / "campaign.csv").read_text(encoding="utf-8").splitlines()))
+    assert [int(r["sortie"]) for r in rows] == [s["sortie"] for s in doc["sorties"]]
+    assert (out / "campaign.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.slow
+def test_each_sortie_serves_the_ship_where_the_whole_scenario_has_it(campaign):
+    out, doc, _ = campaign
+    whole = load_scenario(EXAMPLE)
+    ship = whole.ship_positions_m()
+    users = whole.satellite_positions_m()
+    for s in doc["sorties"]:
+        res = json.loads((out / s["dir"] / "result.json").read_text(encoding="utf-8"))
+        for sl in res["slots"]:
+            k = s["first_slot"] + sl["index"]
+            assert sl["ship_m"] == pytest.approx(list(ship[k]), abs=1e-3)
+            assert sl["satellite_users_m"][0] == pytest.approx(list(users[k, 0]), abs=1e-3)
+
+
+def test_a_sortie_scenario_keeps_the_whole_scenarios_ship_and_protected_users():
+    """The same, with no plan: odd and even windows of the example, and of the AIS voyage (a track in UTC)."""
+    for path, windows in ((EXAMPLE, [SortieWindow(0, 9, 0), SortieWindow(6, 40, 9)]),
+                          (EXAMPLE.with_name("ais_voyage.toml"), [SortieWindow(2, 5, 3)])):
+        whole = load_scenario(path)
+        for w in windows:
+            part = sortie_scenario(whole, w)
+            assert part.time.slots == w.slots
+            assert part.ship_positions_m() == pytest.approx(whole.ship_positions_m()[w.first:w.last + 1], abs=1e-6)
+            if whole.satellite_users.pattern != "alternating" or w.first % 2 == 0:
+                assert part.satellite_positions_m() == pytest.approx(
+                    whole.satellite_positions_m()[w.first:w.last + 1], abs=1e-6)
+
+
+@pytest.mark.slow
+def test_one_vehicle_fewer_is_a_gap_exit_3_and_nothing_written(campaign, tmp_path, capsys):
+    _, doc, first_wall_s = campaign
+    fewer = doc["vehicles_min"] - 1
+    scenario = tmp_path / "fewer.toml"
+    text = EXAMPLE.read_text(encoding="utf-8").replace('vehicles = "auto"', f"vehicles = {fewer}")
+    scenario.write_text(text.replace('params_file = "arduplane_sitl_plane.parm"',
+                                     f'params_file = "{EXAMPLE.parent / "arduplane_sitl_plane.parm"}"'),
+                        encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["campaign", str(scenario), "--out", str(out)]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "gap" in err[0] and f"needs {doc['vehicles_min']} vehicles" in err[0]
+    assert not out.exists()
+    t0 = time.perf_counter()                       # asked again: the staged sorties are reused, not planned again
+    assert main(["campaign", str(scenario), "--out", str(out)]) == 3
+    assert time.perf_counter() - t0 < 0.5 * first_wall_s

@@ -1,0 +1,119 @@
+"""The campaign's schedule arithmetic (uavplan.fleet.schedule) against independent references: every slot of the
+window served by exactly one sortie (counted slot by slot), and the fewest vehicles against a brute-force search
+over every assignment of sorties to vehicles, on a grid of random instances."""
+
+from __future__ import annotations
+
+import itertools
+import random
+
+import pytest
+
+from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_vehicles, cut_windows, fewest_vehicles,
+                                    handover_slots, split_window)
+
+
+def _served_once(windows: list[SortieWindow], n: int) -> bool:
+    count = [0] * n
+    for w in windows:
+        for k in range(w.serve_from, w.last + 1):
+            count[k] += 1
+    return count == [1] * n
+
+
+@pytest.mark.parametrize("n, size, overlap", [(n, s, h) for n in (2, 7, 60, 301) for s in (2, 5, 37)
+                                              for h in (1, 3) if s > h])
+@pytest.mark.parametrize("even", [False, True])
+def test_every_slot_is_served_by_one_sortie_and_each_relief_is_on_station_first(n, size, overlap, even):
+    if even and size <= overlap + 1 and n > size:        # an odd start moves back a slot: nothing left to serve
+        with pytest.raises(ValueError, match="cannot serve past a handover"):
+            cut_windows(n, size, overlap, even_first=even)
+        return
+    windows = cut_windows(n, size, overlap, even_first=even)
+    assert _served_once(windows, n)
+    assert windows[0].first == 0 and windows[-1].last == n - 1
+    for prev, w in zip(windows, windows[1:]):
+        assert w.serve_from == prev.last + 1                 # the relief serves from the slot after the outgoing's
+        assert w.handover_slots >= overlap                    # ... and is on station that long before
+        assert w.slots <= size
+        if even:
+            assert w.first % 2 == 0
+
+
+def test_a_sortie_that_cannot_pass_its_handover_is_refused():
+    with pytest.raises(ValueError, match="cannot serve past a handover"):
+        cut_windows(100, 3, 3)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_a_split_window_still_serves_its_slots_once(seed):
+    rng = random.Random(seed)
+    n, size, overlap = rng.randint(20, 200), rng.randint(6, 40), rng.randint(1, 4)
+    windows = cut_windows(n, size, overlap)
+    k = rng.randrange(len(windows))
+    halves = split_window(windows[k], overlap)
+    if halves is None:
+        assert windows[k].last - windows[k].serve_from < 2 * overlap + 2
+        return
+    new = windows[:k] + halves + windows[k + 1:]
+    assert _served_once(new, n)
+    assert all(h.slots < windows[k].slots for h in halves)
+    assert halves[1].handover_slots >= overlap
+
+
+def test_handover_slots_round_up_to_at_least_one():
+    assert handover_slots(0.0, 10.0) == 1
+    assert handover_slots(30.0, 10.0) == 3
+    assert handover_slots(31.0, 10.0) == 4
+
+
+def _feasible(times: list[SortieTimes], turnaround_s: float, vehicles: int) -> bool:
+    """Brute force: some assignment of sorties to ``vehicles`` vehicles never asks a vehicle for two sorties less
+    than the turnaround apart."""
+    for assignment in itertools.product(range(vehicles), repeat=len(times)):
+        ok = True
+        for v in range(vehicles):
+            mine = sorted((times[k] for k in range(len(times)) if assignment[k] == v), key=lambda t: t.launch_s)
+            if any(b.launch_s < a.home_s + turnaround_s - 1e-9 for a, b in zip(mine, mine[1:])):
+                ok = False
+                break
+        if ok:
+            return True
+    return False
+
+
+def _random_times(rng: random.Random, n: int) -> list[SortieTimes]:
+    out, t = [], 0.0
+    for _ in range(n):
+        on = t
+        serve = on + rng.uniform(0, 40)
+        off = serve + rng.uniform(100, 600)
+        launch = on - rng.uniform(50, 300)
+        out.append(SortieTimes(launch, on, serve, off, off + rng.uniform(50, 400)))
+        t = off - (serve - on)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_the_fewest_vehicles_is_what_brute_force_finds(seed):
+    rng = random.Random(seed)
+    times = _random_times(rng, rng.randint(1, 6))
+    turnaround_s = rng.choice([0.0, 120.0, 600.0, 1500.0])
+    fewest = fewest_vehicles(times, turnaround_s)
+    assert _feasible(times, turnaround_s, fewest)
+    assert fewest == 1 or not _feasible(times, turnaround_s, fewest - 1)
+    auto = assign_vehicles(times, turnaround_s)
+    assert auto.gap_sortie is None and auto.vehicles_used == fewest
+    assert assign_vehicles(times, turnaround_s, fewest).gap_sortie is None
+    if fewest > 1:
+        short = assign_vehicles(times, turnaround_s, fewest - 1)
+        assert short.gap_sortie is not None and short.gap_late_s > 0
+
+
+def test_the_gap_is_from_the_outgoing_leaving_to_the_late_relief_arriving():
+    # one vehicle: sortie 2 launches 100 s after sortie 1 lands + turnaround would allow
+    a = SortieTimes(launch_s=-200, on_station_s=0, serve_from_s=0, off_station_s=500, home_s=700)
+    b = SortieTimes(launch_s=300, on_station_s=470, serve_from_s=500, off_station_s=1000, home_s=1200)
+    got = assign_vehicles([a, b], turnaround_s=0.0, vehicles=1)
+    assert got.gap_sortie == 1 and got.gap_late_s == pytest.approx(400.0)
+    assert got.gap_s == pytest.approx((500.0, 870.0))      # on station 470 + 400 late; serving would start at 500
