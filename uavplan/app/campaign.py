@@ -31,6 +31,7 @@ from uavplan.errors import InfeasibleError, InputError, ScenarioError
 from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_vehicles, cut_windows, fewest_vehicles,
                                     handover_slots, split_window)
 from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dict
+from uavplan.model.scenario.io import with_grib2_weather
 from uavplan.model.vehicle import params_for
 from uavplan.output import dump_json
 from uavplan.voyage.tracks import datetime_text
@@ -78,9 +79,15 @@ def plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], out
     t0 = time.perf_counter()
     w = SortieWindow(*window)
     scenario = sortie_scenario(scenario_from_dict(base), w)
-    params = params_for(scenario, file_params=file_params or None)
     out = Path(out_dir)
     record: dict[str, Any] = {"window": list(window), "status": "ok", "message": ""}
+    try:
+        if scenario.weather.grib2:                 # the forecast where and when this sortie serves
+            scenario = with_grib2_weather(scenario)
+    except ScenarioError as exc:
+        record.update(status="infeasible", message=str(exc), wall_s=round(time.perf_counter() - t0, 2))
+        return record
+    params = params_for(scenario, file_params=file_params or None)
     if out.exists():
         shutil.rmtree(out)
     stage = out.with_name(f".{out.name}.stage")

@@ -100,3 +100,25 @@ def test_a_sheared_grib2_forecast_plan_flies_as_planned(tmp_path):
     assert check["min_rate_flown_bps_hz"] >= check["min_rate_planned_bps_hz"] - 0.05
     calm = plan_scenario(PRESETS["paper"]).doc
     assert run.outcome.doc["min_snr_db"] >= calm["min_snr_db"] - 0.1
+
+
+def test_a_campaign_samples_the_forecast_where_each_sortie_serves(tmp_path):
+    """``load_scenario(read_grib2=False)`` keeps the forecast unread; each sortie's scenario samples it at its own
+    ship (``with_grib2_weather``): u grows 2 m/s a degree eastwards, and the ship sails 1.6 degrees east."""
+    from uavplan.app.campaign import sortie_scenario
+    from uavplan.fleet.schedule import SortieWindow
+    from uavplan.model.scenario.io import with_grib2_weather
+
+    path = tmp_path / "f.grib2"
+    write_grib2(path, [850, 700, 500], [0.0, 0.0, 0.0], 0.0)
+    base = PRESETS["paper"].replace(**{"ship.start_m": [0.0, 0.0, 10.0], "ship.end_m": [150_000.0, 0.0, 10.0],
+                                       "time.slots": 40, "weather.grib2": "f.grib2"})
+    (tmp_path / "g.toml").write_text(scenario_to_toml(base))
+    whole = load_scenario(tmp_path / "g.toml", read_grib2=False)
+    assert whole.weather.grib2 == str(path.resolve()) and whole.weather.layers == ()
+    for w in (SortieWindow(0, 9, 0), SortieWindow(28, 39, 30)):
+        part = with_grib2_weather(sortie_scenario(whole, w))
+        mid = part.ship_positions_m()[part.time.slots // 2]
+        lon = float(part.frame.local_to_geodetic(float(mid[0]), float(mid[1]), 0.0)[1])
+        assert part.weather.layers[0][1] == pytest.approx(_u(lon), abs=1e-3)
+    assert whole.ship_positions_m()[39][0] - whole.ship_positions_m()[0][0] == pytest.approx(150_000.0)

@@ -12,7 +12,7 @@ from uavplan.model.vehicle import load_param_file
 
 
 def run(args) -> int:
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, read_grib2=False)     # a GRIB2 forecast: sampled for each sortie
     file_params = load_param_file(args.params) if args.params else None
     bar = tqdm(desc="campaign", unit=" sortie", file=sys.stderr, disable=None, leave=False)
     try:

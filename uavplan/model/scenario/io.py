@@ -37,9 +37,11 @@ def parse_scenario(text: str, *, source: str = "scenario", base_dir: Path | None
     return scenario_from_dict(data, source=source)
 
 
-def load_scenario(path: str | Path) -> Scenario:
+def load_scenario(path: str | Path, *, read_grib2: bool = True) -> Scenario:
     """Read and validate a scenario TOML file; a ``[flight] params_file`` is read here, relative to
-    the scenario, and merged under ``[flight] params`` (which then carries every value)."""
+    the scenario, and merged under ``[flight] params`` (which then carries every value).  A ``[weather] grib2``
+    forecast is sampled here at the service's mid-point; ``read_grib2`` False keeps it unread, its path made
+    absolute, for :func:`with_grib2_weather` to sample for part of the window (a campaign's sorties)."""
     scenario = parse_scenario(read_text_file(path, ScenarioError, "scenario file"), source=str(path),
                               base_dir=Path(path).parent)
     fl = scenario.flight
@@ -53,16 +55,19 @@ def load_scenario(path: str | Path) -> Scenario:
         except InputError as exc:
             raise ScenarioError(f"{path}: [flight] params_file: {exc}") from None
         scenario = dataclasses.replace(scenario, flight=dataclasses.replace(fl, params=merged, params_file=""))
+    if scenario.weather.grib2 and not read_grib2:
+        absolute = (Path(path).parent / scenario.weather.grib2).resolve()
+        return dataclasses.replace(scenario, weather=dataclasses.replace(scenario.weather, grib2=str(absolute)))
     if scenario.weather.grib2:
-        scenario = _with_grib2_weather(scenario, Path(path).parent)
+        scenario = with_grib2_weather(scenario, Path(path).parent)
     return scenario
 
 
-def _with_grib2_weather(scenario: Scenario, base_dir: Path) -> Scenario:
+def with_grib2_weather(scenario: Scenario, base_dir: Path | None = None) -> Scenario:
     """``[weather] grib2`` read (relative to the scenario) at the served ship's mid-service position and
     time, into wind layers and an ISA deviation (:mod:`uavplan.model.forecast`)."""
     w = scenario.weather
-    file_path = Path(w.grib2) if Path(w.grib2).is_absolute() else base_dir / w.grib2
+    file_path = Path(w.grib2) if Path(w.grib2).is_absolute() else (base_dir or Path(".")) / w.grib2
     mid = scenario.time.slots // 2
     ship = scenario.ship_positions_m()[mid]
     lat, lon, _ = (float(v) for v in scenario.frame.local_to_geodetic(float(ship[0]), float(ship[1]), 0.0))

@@ -1,0 +1,63 @@
+"""How long a campaign takes to plan: ``uavplan campaign`` of benchmarks/campaign_12h.toml (12 hours, 4320 slots of
+10 s, SITL's plane) as a whole process, and where the time goes (the probe, the sorties side by side).
+
+    python benchmarks/campaign.py                 # the 12-hour campaign, all cores
+    python benchmarks/campaign.py --hours 3 --workers 1 2    # a shorter one, 1 and 2 workers side by side
+
+Prints one row per run: wall time, sorties, vehicles, the mean wall time of one sortie's plan + export + budget +
+check (its worker's own clock), and the ratio to the first row.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+def _run(hours: float, workers: int | None, tmp: Path) -> dict:
+    text = (HERE / "campaign_12h.toml").read_text(encoding="utf-8")
+    text = text.replace("slots = 4320", f"slots = {int(round(hours * 360))}")
+    text = text.replace('params_file = "../examples/', f'params_file = "{HERE.parent / "examples"}/')
+    scenario = tmp / f"c{hours:g}h_{workers}.toml"
+    scenario.write_text(text, encoding="utf-8")
+    out = tmp / f"out_{hours:g}h_{workers}"
+    argv = [sys.executable, "-m", "uavplan", "campaign", str(scenario), "--out", str(out)]
+    if workers:
+        argv += ["--workers", str(workers)]
+    t0 = time.perf_counter()
+    done = subprocess.run(argv, capture_output=True, text=True)
+    wall_s = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise SystemExit(done.stderr)
+    doc = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
+    return {"hours": hours, "workers": workers or "all", "wall_s": wall_s, "sorties": len(doc["sorties"]),
+            "vehicles": doc["vehicles_used"], "verdict": doc["verdict"], "min_rate": doc["min_rate_bps_hz"]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--hours", type=float, default=12.0)
+    ap.add_argument("--workers", type=int, nargs="*", default=[0])
+    args = ap.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for w in args.workers:
+            rows.append(_run(args.hours, w or None, Path(tmp)))
+    base = rows[0]["wall_s"]
+    print(f"{'window':>7} {'workers':>7} {'wall':>9} {'sorties':>7} {'vehicles':>8} {'s/sortie':>8} {'ratio':>6}  "
+          "verdict, min rate")
+    for r in rows:
+        print(f"{r['hours']:>6g}h {r['workers']!s:>7} {r['wall_s']:>8.1f}s {r['sorties']:>7} {r['vehicles']:>8} "
+              f"{r['wall_s'] / r['sorties']:>8.2f} {r['wall_s'] / base:>6.2f}  {r['verdict']}, "
+              f"{r['min_rate']:.3f} bit/s/Hz")
+
+
+if __name__ == "__main__":
+    main()
