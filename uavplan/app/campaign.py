@@ -362,7 +362,7 @@ def campaign_document(scenario: Scenario, windows, records, times, assignment, f
                   "to_sortie": s["sortie"], "relief_on_station_s": round(s["serve_from_s"] - s["on_station_s"], 2)}
                  for s in sorties[1:]]
     reasons = [f"sortie {s['sortie']}: {s['verdict']}" + (f" ({'; '.join(s['reasons'])})" if s["reasons"] else "")
-               for s in sorties if s["verdict"] != "PASS"]
+               for s in sorties if s["verdict"] not in ("PASS", "NOT CHECKED")]
     reasons += [f"sortie {s['sortie']}: home {-s['margin_mah']:.0f} mAh into its reserve" for s in sorties
                 if s["margin_mah"] is not None and s["margin_mah"] < 0]
     flown = [s["min_rate_flown_bps_hz"] for s in sorties if s["min_rate_flown_bps_hz"] is not None]
@@ -375,7 +375,8 @@ def campaign_document(scenario: Scenario, windows, records, times, assignment, f
                   "handover_s": overlap * dt, "sortie_service_s": max(w.slots for w in windows) * dt,
                   "sizing": sizing, "system_id_first": scenario.fleet.system_id_first},
         "vehicles_used": used, "vehicles_min": fewest,
-        "one_more_vehicle": (f"nothing: the {len(sorties)} sorties are as long as the battery allows and "
+        "one_more_vehicle": (f"nothing: the {len(sorties)} sorties are as long as "
+                             f"{'the battery allows' if scenario.fleet.sortie_service_s == 'auto' else 'sortie_service_s'} and "
                              f"{fewest} vehicle{'s' if fewest != 1 else ''} fly them; another would stand by"),
         "sorties": sorties, "handovers": handovers,
         "min_rate_bps_hz": min(s["min_rate_bps_hz"] for s in sorties),

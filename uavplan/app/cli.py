@@ -267,6 +267,9 @@ def _add_sim_vehicle(sub) -> None:
     p.add_argument("--wind-error", type=str, metavar="E,N", help="the scenario's [weather] plus this wind [m/s]")
     p.add_argument("--launch-heading", type=HEADING, metavar="DEG", help="heading on the runway (default: 0, north)")
     p.add_argument("--system-id", type=_number(1, 255, integer=True), default=1, metavar="ID")
+    p.add_argument("--count", type=_number(1, 64, integer=True), default=1, metavar="N",
+                   help="N vehicles in this process (a fleet): vehicle k has system id --system-id + k and its own "
+                        "link, --connect's port + k (default: %(default)s)")
     p.add_argument("--battery-drain", type=_number(0.1, 10.0), default=1.0, metavar="X",
                    help="the battery draws X times the energy model's current (default: %(default)s; 1.3 = a battery "
                         "that drains 30 %% faster than planned, to try fly's warnings and --bingo-rtl)")

@@ -9,6 +9,7 @@ from dataclasses import replace
 from sim.vehicle import SITL_HOME, SimVehicle
 from uavplan.app.options import parse_home, scenario_or_result, vehicle_params, wind
 from uavplan.model.vehicle import AutopilotParams, load_param_file, parse_param_overrides
+from uavplan.errors import InputError
 from uavplan.model.weather import STILL_AIR
 
 
@@ -28,26 +29,52 @@ def run(args) -> int:
     heading = args.launch_heading if args.launch_heading is not None else 0.0
     say = (lambda text: None) if args.quiet else (lambda text: print(f"sim-vehicle: {text}", flush=True))
     air = air.with_wind_error(*(wind(args, "wind_error") or (0.0, 0.0)))
-    vehicle = SimVehicle(args.connect, params, home=home, speedup=args.speedup, wind_en_m_s=wind(args), air=air,
-                         launch_heading_deg=heading, system_id=args.system_id, telemetry_hz=args.telemetry_hz, log=say,
-                         lockstep=args.lockstep, battery_drain=args.battery_drain)
+    count = int(getattr(args, "count", 1))
+    urls = [fleet_url(args.connect, k) for k in range(count)]
+    if args.system_id + count - 1 > 255:
+        raise InputError(f"--count {count}: with --system-id {args.system_id} the last system id passes 255")
     pace = f"at most x{args.speedup:g}, in lock-step with the ground station" if args.lockstep else f"x{args.speedup:g}"
-    say(f"ArduPlane-like vehicle {args.system_id} on {vehicle.endpoint.url}, home {home[0]:.6f},{home[1]:.6f} "
-        f"{home[2]:.1f} m AMSL, {pace}; battery {params.BATT_CAPACITY:.0f} mAh"
-        + (f" draining x{args.battery_drain:g} the model's current" if args.battery_drain != 1.0 else "")
-        + "; Ctrl-C stops")
-
+    vehicles = []
+    for k, url in enumerate(urls):
+        sysid = args.system_id + k
+        tell = say if count == 1 else (lambda text, sysid=sysid: say(f"[{sysid}] {text}"))
+        vehicle = SimVehicle(url, params, home=home, speedup=args.speedup, wind_en_m_s=wind(args), air=air,
+                             launch_heading_deg=heading, system_id=sysid, telemetry_hz=args.telemetry_hz, log=tell,
+                             lockstep=args.lockstep, battery_drain=args.battery_drain)
+        vehicles.append(vehicle)
+        say(f"ArduPlane-like vehicle {sysid} on {vehicle.endpoint.url}, home {home[0]:.6f},{home[1]:.6f} "
+            f"{home[2]:.1f} m AMSL, {pace}; battery {params.BATT_CAPACITY:.0f} mAh"
+            + (f" draining x{args.battery_drain:g} the model's current" if args.battery_drain != 1.0 else "")
+            + ("; Ctrl-C stops" if k == count - 1 else ""))
     if not args.quiet:
         def status() -> None:
-            while not vehicle._stop:
+            while not vehicles[0]._stop:
                 time.sleep(5.0)
-                print(f"sim-vehicle: {vehicle.state_text()}", flush=True)
+                for v in vehicles:
+                    print(f"sim-vehicle: {'' if count == 1 else f'[{v.mav.srcSystem}] '}{v.state_text()}", flush=True)
 
         threading.Thread(target=status, daemon=True).start()
+    threads = [threading.Thread(target=v.run, kwargs={"duration_s": args.duration}, daemon=True) for v in vehicles[1:]]
+    for t in threads:
+        t.start()
     try:
-        vehicle.run(duration_s=args.duration)
+        vehicles[0].run(duration_s=args.duration)
     except KeyboardInterrupt:
         pass
     finally:
-        vehicle.stop()
+        for v in vehicles:
+            v.stop()
+        for t in threads:
+            t.join(5.0)
     return 0
+
+
+def fleet_url(url: str, k: int) -> str:
+    """Vehicle ``k``'s link: ``url`` with its port + k (``udpout:127.0.0.1:14550`` -> ``...:14551`` for k = 1)."""
+    if k == 0:
+        return url
+    head, sep, port = url.rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) + k < 65536:
+        raise InputError(f"--connect {url!r}: --count needs a URL ending in a port (udpout:HOST:PORT, udpin:HOST:PORT, "
+                         "tcp:HOST:PORT), one more for each vehicle")
+    return f"{head}:{int(port) + k}"

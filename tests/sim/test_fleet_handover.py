@@ -1,0 +1,94 @@
+"""A campaign flown: two vehicles of one ``uavplan sim-vehicle --count 2`` (system ids 1 and 2, a link each), each
+sortie flown by its own ``uavplan fly --arm --on-time --launch-utc`` at the launch campaign.json gives it, through
+the handover; each recorded flight judged by ``uavplan check --flown``.  The ship's rate along both recorded tracks
+is at least the guarantee - 0.1 bit/s/Hz, each timed waypoint from the 4th on within 2 s, and the relief reaches its
+first service waypoint before the handover instant (both vehicles' clocks are UTC, as GPS gives real ones)."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import pytest
+
+from uavplan.app.cli import main
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "fleet_small_uav.toml"
+SPEEDUP = 20.0
+
+
+def _free_port_pair() -> int:
+    for _ in range(50):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as a:
+            a.bind(("127.0.0.1", 0))
+            port = a.getsockname()[1]
+            if port >= 65535:
+                continue
+            try:
+                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as b:
+                    b.bind(("127.0.0.1", port + 1))
+                    return port
+            except OSError:
+                continue
+    raise RuntimeError("no two free UDP ports in a row")
+
+
+def _utc_s(text: str) -> float:
+    return datetime.fromisoformat(text.replace("Z", "+00:00")).timestamp()
+
+
+@pytest.mark.slow
+def test_two_vehicles_fly_a_campaign_through_its_handover(tmp_path):
+    start = datetime.fromtimestamp(round(time.time()) + 420, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    text = EXAMPLE.read_text(encoding="utf-8")
+    text = text.replace("slots = 120\n", f'slots = 40\nstart_utc = "{start}"\n')
+    text = text.replace('handover_s = 30.0', "handover_s = 30.0\nsortie_service_s = 220.0")
+    text = text.replace('params_file = "arduplane_sitl_plane.parm"',
+                        f'params_file = "{EXAMPLE.parent / "arduplane_sitl_plane.parm"}"')
+    scenario = tmp_path / "fleet.toml"
+    scenario.write_text(text, encoding="utf-8")
+    out = tmp_path / "campaign"
+    assert main(["campaign", str(scenario), "--out", str(out), "--no-check"]) == 0
+    doc = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
+    assert [s["vehicle"] for s in doc["sorties"]] == [1, 2] and len(doc["handovers"]) == 1
+    guarantee = doc["min_rate_bps_hz"]
+
+    port = _free_port_pair()
+    first = out / "sortie_01"
+    vehicles = subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--count", "2", "--connect",
+                                 f"udpout:127.0.0.1:{port}", "--scenario", str(first / "result.json"), "--speedup",
+                                 str(SPEEDUP), "--lockstep", "--quiet", "--duration", "600"],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        flies = []
+        for k, s in enumerate(doc["sorties"]):
+            d = out / s["dir"]
+            flies.append(subprocess.Popen(
+                [sys.executable, "-m", "uavplan", "fly", str(d / "mission.plan"), "--scenario", str(d / "result.json"),
+                 "--connect", f"udpin:127.0.0.1:{port + k}", "--arm", "--on-time", "--launch-utc", s["launch_utc"],
+                 "--out", str(tmp_path / f"fly_{k + 1}")], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                text=True))
+        logs = [f.communicate(timeout=540)[0] for f in flies]
+        assert [f.returncode for f in flies] == [0, 0], logs
+    finally:
+        vehicles.terminate()
+        vehicles.communicate(timeout=30)
+
+    arrivals = []
+    for k, s in enumerate(doc["sorties"]):
+        d = out / s["dir"]
+        assert main(["check", str(d / "mission.plan"), "--scenario", str(d / "result.json"), "--flown",
+                     str(tmp_path / f"fly_{k + 1}" / "fly.csv"), "--out", str(tmp_path / f"check_{k + 1}")]) in (0, 3)
+        chk = json.loads((tmp_path / f"check_{k + 1}" / "check.json").read_text(encoding="utf-8"))
+        assert chk["min_rate_flown_bps_hz"] >= guarantee - 0.1, (k, chk["reasons"])
+        timed = [w for w in chk["waypoints"] if w["planned_t_s"] is not None and w["planned_t_s"] >= 0]
+        late = [(w["seq"], w["error_s"]) for w in timed[3:] if w["error_s"] is None or abs(w["error_s"]) > 2.0]
+        assert not late, (k, late, logs[k][-2000:])
+        arrivals.append(_utc_s(timed[0]["arrival_utc"]))
+    handover = _utc_s(doc["handovers"][0]["at_utc"])
+    assert arrivals[1] < handover                   # the relief on station before the outgoing vehicle leaves
