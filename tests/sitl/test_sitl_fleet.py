@@ -1,0 +1,72 @@
+"""A campaign flown by two real ArduPlane SITL instances (``-I0``/``-I1``, SYSID_THISMAV 1 and 2, a working directory
+and a link each) through a handover, each sortie driven by ``uavplan fly --arm --on-time --launch-utc`` at the launch
+campaign.json gives it (the vehicles' own GPS clocks, UTC), and each recorded telemetry log judged by ``uavplan check
+--flown``: the ship's rate along both recorded tracks at least the guarantee - 0.1 bit/s/Hz, every timed waypoint from
+the 4th on within 2 s, the relief at its first service waypoint before the handover."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+from uavplan.app.cli import main
+from uavplan.model.scenario import load_scenario
+
+from .conftest import Sitl
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = ROOT / "examples" / "fleet_small_uav.toml"
+
+
+def _utc_s(text: str) -> float:
+    return datetime.fromisoformat(text.replace("Z", "+00:00")).timestamp()
+
+
+def test_two_sitl_vehicles_fly_a_campaign_through_its_handover(tmp_path):
+    start = datetime.fromtimestamp(round(time.time()) + 480, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    text = EXAMPLE.read_text(encoding="utf-8").replace("slots = 120\n", f'slots = 40\nstart_utc = "{start}"\n')
+    text = text.replace("handover_s = 30.0", "handover_s = 30.0\nsortie_service_s = 220.0")
+    text = text.replace('params_file = "arduplane_sitl_plane.parm"',
+                        f'params_file = "{EXAMPLE.parent / "arduplane_sitl_plane.parm"}"')
+    scenario = tmp_path / "fleet.toml"
+    scenario.write_text(text, encoding="utf-8")
+    out = tmp_path / "campaign"
+    assert main(["campaign", str(scenario), "--out", str(out), "--no-check"]) == 0
+    doc = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
+    assert [s["vehicle"] for s in doc["sorties"]] == [1, 2]
+    sc = load_scenario(scenario)
+    home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
+    vehicles = [Sitl(tmp_path / f"sitl{k}", home, {"SYSID_THISMAV": s["system_id"]}, instance=k)
+                for k, s in enumerate(doc["sorties"])]
+    try:
+        flies = [subprocess.Popen(
+            [sys.executable, "-m", "uavplan", "fly", str(out / s["dir"] / "mission.plan"), "--scenario",
+             str(out / s["dir"] / "result.json"), "--connect", vehicles[k].url, "--arm", "--on-time", "--arm-timeout",
+             "300", "--max-time", "900", "--launch-utc", s["launch_utc"], "--out", str(tmp_path / f"fly_{k + 1}")],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for k, s in enumerate(doc["sorties"])]
+        logs = [f.communicate(timeout=1200)[0] for f in flies]
+    finally:
+        for v in vehicles:
+            v.stop()
+    assert [f.returncode for f in flies] == [0, 0], [log[-3000:] for log in logs]
+    arrivals = []
+    for k, s in enumerate(doc["sorties"]):
+        d = out / s["dir"]
+        flown = json.loads((tmp_path / f"fly_{k + 1}" / "fly.json").read_text(encoding="utf-8"))
+        assert main(["check", str(d / "mission.plan"), "--scenario", str(d / "result.json"), "--flown",
+                     str(tmp_path / f"fly_{k + 1}" / "fly.tlog"), "--launch-utc", flown["planned_launch_utc"],
+                     "--out", str(tmp_path / f"check_{k + 1}")]) in (0, 3)
+        chk = json.loads((tmp_path / f"check_{k + 1}" / "check.json").read_text(encoding="utf-8"))
+        timed = [w for w in chk["waypoints"] if w["planned_t_s"] is not None and w["planned_t_s"] >= 0]
+        late = [(w["seq"], w["error_s"]) for w in timed[3:] if w["error_s"] is None or abs(w["error_s"]) > 2.0]
+        print(f"\nsortie {k + 1} (SITL sysid {s['system_id']}): rate flown {chk['min_rate_flown_bps_hz']:.3f} vs "
+              f"guarantee {doc['min_rate_bps_hz']:.3f}; worst timed waypoint from the 4th "
+              f"{max(abs(w['error_s']) for w in timed[3:] if w['error_s'] is not None):.2f} s")
+        assert chk["min_rate_flown_bps_hz"] >= doc["min_rate_bps_hz"] - 0.1, chk["reasons"]
+        assert not late, late
+        arrivals.append(_utc_s(timed[0]["arrival_utc"]))
+    assert arrivals[1] < _utc_s(doc["handovers"][0]["at_utc"])
