@@ -520,8 +520,8 @@ class FlightMonitor:
         from4 = [abs(e) for e in errs[3:]]
         launch_utc = (None if self.t_launch_s is None or self.vehicle.utc_offset_s is None else
                       datetime_text(self.t_launch_s + self.vehicle.utc_offset_s, millis=True))
-        return {"status": "ok", "launch_late_s": round(late_s, 3), "launch_lead_s": round(self.lead_s, 3),
-                "planned_launch_utc": launch_utc,
+        return {"status": "ok", "system_id": self.target.system, "launch_late_s": round(late_s, 3),
+                "launch_lead_s": round(self.lead_s, 3), "planned_launch_utc": launch_utc,
                 "on_time": self.options.on_time, "timed_waypoints": len(self.timed), "reached": len(self.arrivals),
                 "max_abs_error_s": round(max(map(abs, errs)), 3) if errs else None,
                 "max_abs_error_from_4th_s": round(max(from4), 3) if from4 else None,

@@ -85,6 +85,8 @@ def test_two_vehicles_fly_a_campaign_through_its_handover(tmp_path):
         assert main(["check", str(d / "mission.plan"), "--scenario", str(d / "result.json"), "--flown",
                      str(tmp_path / f"fly_{k + 1}" / "fly.csv"), "--out", str(tmp_path / f"check_{k + 1}")]) in (0, 3)
         chk = json.loads((tmp_path / f"check_{k + 1}" / "check.json").read_text(encoding="utf-8"))
+        flown = json.loads((tmp_path / f"fly_{k + 1}" / "fly.json").read_text(encoding="utf-8"))
+        assert flown["system_id"] == s["system_id"] == k + 1
         assert chk["min_rate_flown_bps_hz"] >= guarantee - 0.1, (k, chk["reasons"])
         timed = [w for w in chk["waypoints"] if w["planned_t_s"] is not None and w["planned_t_s"] >= 0]
         late = [(w["seq"], w["error_s"]) for w in timed[3:] if w["error_s"] is None or abs(w["error_s"]) > 2.0]

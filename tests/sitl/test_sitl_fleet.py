@@ -57,6 +57,7 @@ def test_two_sitl_vehicles_fly_a_campaign_through_its_handover(tmp_path):
     for k, s in enumerate(doc["sorties"]):
         d = out / s["dir"]
         flown = json.loads((tmp_path / f"fly_{k + 1}" / "fly.json").read_text(encoding="utf-8"))
+        assert flown["system_id"] == s["system_id"]          # each SITL flew as its own vehicle
         assert main(["check", str(d / "mission.plan"), "--scenario", str(d / "result.json"), "--flown",
                      str(tmp_path / f"fly_{k + 1}" / "fly.tlog"), "--launch-utc", flown["planned_launch_utc"],
                      "--out", str(tmp_path / f"check_{k + 1}")]) in (0, 3)
