@@ -36,7 +36,7 @@ class Sitl:
     """One ArduPlane SITL process; ``url`` is the ground station's end (udpin)."""
 
     def __init__(self, workdir: Path, home: tuple[float, float, float], params: dict[str, float] | None = None,
-                 speedup: int = SPEEDUP, instance: int = 0):
+                 speedup: int = SPEEDUP, instance: int = 0, sysid: int | None = None):
         self.port, self.port2 = free_udp_port(), free_udp_port()
         self.url = f"udpin:127.0.0.1:{self.port}"
         self.url2 = f"udpin:127.0.0.1:{self.port2}"     # a second ground station (SERIAL1)
@@ -50,7 +50,8 @@ class Sitl:
         self.proc = subprocess.Popen(
             [str(BINARY), "--model", "plane", "--speedup", str(speedup), "--home",
              f"{home[0]:.7f},{home[1]:.7f},{home[2]:.1f},0", "--defaults", ",".join(defaults), "--wipe", f"-I{instance}",
-             "--serial0", f"udpclient:127.0.0.1:{self.port}", "--serial1", f"udpclient:127.0.0.1:{self.port2}"],
+             "--serial0", f"udpclient:127.0.0.1:{self.port}", "--serial1", f"udpclient:127.0.0.1:{self.port2}",
+             *([] if sysid is None else ["--sysid", str(sysid)])],
             cwd=workdir, stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True)
         time.sleep(1.0)
 

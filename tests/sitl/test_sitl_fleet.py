@@ -1,4 +1,4 @@
-"""A campaign flown by two real ArduPlane SITL instances (``-I0``/``-I1``, SYSID_THISMAV 1 and 2, a working directory
+"""A campaign flown by two real ArduPlane SITL instances (``-I0``/``-I1``, ``--sysid`` 1 and 2, a working directory
 and a link each) through a handover, each sortie driven by ``uavplan fly --arm --on-time --launch-utc`` at the launch
 campaign.json gives it (the vehicles' own GPS clocks, UTC), and each recorded telemetry log judged by ``uavplan check
 --flown``: the ship's rate along both recorded tracks at least the guarantee - 0.1 bit/s/Hz, every timed waypoint from
@@ -40,7 +40,7 @@ def test_two_sitl_vehicles_fly_a_campaign_through_its_handover(tmp_path):
     assert [s["vehicle"] for s in doc["sorties"]] == [1, 2]
     sc = load_scenario(scenario)
     home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
-    vehicles = [Sitl(tmp_path / f"sitl{k}", home, {"SYSID_THISMAV": s["system_id"]}, instance=k)
+    vehicles = [Sitl(tmp_path / f"sitl{k}", home, instance=k, sysid=s["system_id"])    # SITL's --sysid: MAV_SYSID
                 for k, s in enumerate(doc["sorties"])]
     try:
         flies = [subprocess.Popen(
