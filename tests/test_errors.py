@@ -223,6 +223,8 @@ CASES = {
              '[satellite_users] pattern = "random": a campaign plans each sortie for its own slots'),
     "E313": (["campaign", "s.toml"], {"s.toml": '[flight]\nmodel = "paper"\n'}, 2,
              '[flight] model = "paper": a campaign flies its sorties; use model = "autopilot"'),
+    "E314": (["sim-vehicle", "--count", "2", "--connect", "/dev/null", "--duration", "1"], {}, 2,
+             "--connect '/dev/null': --count needs a URL ending in a port"),
     "E328": (["campaign", "s.toml"], {"s.toml": "[fleet]\nsortie_service_s = 120\nhandover_s = 120\n"}, 3,
              "infeasible: battery: a sortie of 2 slots cannot serve past a handover of 2 (sorties of 120 s on "
              "station): no relief can take over; shorten [fleet] handover_s"),
