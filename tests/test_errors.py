@@ -225,6 +225,9 @@ CASES = {
              '[flight] model = "paper": a campaign flies its sorties; use model = "autopilot"'),
     "E314": (["sim-vehicle", "--count", "2", "--connect", "/dev/null", "--duration", "1"], {}, 2,
              "--connect '/dev/null': --count needs a URL ending in a port"),
+    "E315": (["check", "campaign.json", "--flown", "f.csv"],
+             {"campaign.json": '{"schema": "uavplan.campaign/1", "sorties": [], "handovers": []}', "f.csv": ""}, 2,
+             "check campaign.json: --flown is for one mission; a campaign's sorties are read from their folders"),
     "E328": (["campaign", "s.toml"], {"s.toml": "[fleet]\nsortie_service_s = 120\nhandover_s = 120\n"}, 3,
              "infeasible: battery: a sortie of 2 slots cannot serve past a handover of 2 (sorties of 120 s on "
              "station): no relief can take over; shorten [fleet] handover_s"),

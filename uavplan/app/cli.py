@@ -164,9 +164,10 @@ def _add_plan(sub) -> None:
 
 def _add_check(sub) -> None:
     p = sub.add_parser("check", help="fly a mission in the fixed-wing simulator; PASS/FAIL with reasons")
-    p.add_argument("mission", type=_path, help="mission.plan or mission.waypoints")
-    p.add_argument("--scenario", required=True, type=_path,
-                   help="the scenario TOML the mission was planned for (or its result.json)")
+    p.add_argument("mission", type=_path, help="mission.plan or mission.waypoints; or a campaign's campaign.json "
+                                               "(every sortie flown, the handovers judged)")
+    p.add_argument("--scenario", type=_path,
+                   help="the scenario TOML the mission was planned for (or its result.json); not for a campaign")
     p.add_argument("--power-schedule", type=_path, metavar="CSV",
                    help="power_schedule.csv (default: the one beside the mission, if any)")
     p.add_argument("--flown", type=_path, metavar="LOG",

@@ -121,3 +121,18 @@ def test_one_vehicle_fewer_is_a_gap_exit_3_and_nothing_written(campaign, tmp_pat
     t0 = time.perf_counter()                       # asked again: the staged sorties are reused, not planned again
     assert main(["campaign", str(scenario), "--out", str(out)]) == 3
     assert time.perf_counter() - t0 < 0.5 * first_wall_s
+
+
+@pytest.mark.slow
+def test_check_of_a_campaign_flies_every_sortie_and_judges_the_handovers(campaign, tmp_path, capsys):
+    out, doc, _ = campaign
+    assert main(["check", str(out / "campaign.json"), "--out", str(tmp_path / "calm")]) == 0
+    report = json.loads((tmp_path / "calm" / "campaign_check.json").read_text(encoding="utf-8"))
+    assert report["verdict"] == "PASS" and len(report["sorties"]) == len(doc["sorties"])
+    assert all(h["relief_on_station_before"] for h in report["handovers"])
+    assert report["min_rate_flown_bps_hz"] >= doc["min_rate_bps_hz"]
+    assert all((tmp_path / "calm" / s["dir"] / "check.json").is_file() for s in doc["sorties"])
+    # a 6 m/s wind off the forecast: the sorties fly off plan, the campaign FAILs, exit 3, saying which
+    assert main(["check", str(out / "campaign.json"), "--wind", "6,0", "--out", str(tmp_path / "windy")]) == 3
+    windy = json.loads((tmp_path / "windy" / "campaign_check.json").read_text(encoding="utf-8"))
+    assert windy["verdict"] == "FAIL" and windy["reasons"][0].startswith("sortie 1:")

@@ -7,10 +7,18 @@ from sim.check import run_check
 from uavplan.app.options import check_options, flown_track, scenario_or_result, schedule_of, vehicle_params
 from uavplan.app.pipeline import write_check_outputs
 from uavplan.app.summary import check_summary
+from uavplan.errors import InputError
 from uavplan.output import check_output_dir, staged_output
 
 
 def run(args) -> int:
+    if args.mission.name == "campaign.json" or args.mission.suffix == ".json":
+        from uavplan.app.campaign_check import check_campaign
+
+        return check_campaign(args)
+    if args.scenario is None:
+        raise InputError(f"check {args.mission}: give --scenario, the scenario TOML the mission was planned for (or "
+                         "its result.json)")
     scenario = scenario_or_result(args.scenario)
     mission = read_mission_file(args.mission)
     sched_path, schedule = schedule_of(args)
