@@ -53,13 +53,12 @@ class _Vehicle:
         got, t_end = [], None
         wall_end = time.monotonic() + sim_s / self.vehicle.speedup * 3 + 10
         while time.monotonic() < wall_end:
-            msg = self.link.recv(types, 0.5)
-            if msg is None:
-                continue
-            got.append((self.vehicle.sim_t_s, msg))
-            if t_end is None:
-                t_end = self.vehicle.sim_t_s + sim_s
-            if self.vehicle.sim_t_s >= t_end:
+            msg = self.link.recv(types, 0.1)
+            if msg is not None:
+                got.append((self.vehicle.sim_t_s, msg))
+                if t_end is None:
+                    t_end = self.vehicle.sim_t_s + sim_s
+            if t_end is not None and self.vehicle.sim_t_s >= t_end:   # also when the awaited kind stops coming
                 break
         return got
 
