@@ -228,6 +228,12 @@ CASES = {
     "E315": (["check", "campaign.json", "--flown", "f.csv"],
              {"campaign.json": '{"schema": "uavplan.campaign/1", "sorties": [], "handovers": []}', "f.csv": ""}, 2,
              "check campaign.json: --flown is for one mission; a campaign's sorties are read from their folders"),
+    "E316": (["fly", "campaign.json", "--connect", "udpin:127.0.0.1:1,udpin:127.0.0.1:2,udpin:127.0.0.1:3"],
+             {"campaign.json": '{"schema": "uavplan.campaign/1", "vehicles_used": 2, "handovers": [], "sorties": [{"sortie": 1, "vehicle": 1, "system_id": 1, "dir": "s1", "launch_utc": "2026-06-01T12:00:00Z"}, {"sortie": 2, "vehicle": 2, "system_id": 2, "dir": "s2", "launch_utc": "2026-06-01T12:10:00Z"}]}'}, 2,
+             "--connect: 3 URLs for a campaign of 2 vehicles; give one each"),
+    "E317": (["fly", "campaign.json", "--connect", "udpin:127.0.0.1:1"], {"campaign.json": '{"schema": "uavplan.campaign/1", "vehicles_used": 2, "handovers": [], "sorties": [{"sortie": 1, "vehicle": 1, "system_id": 1, "dir": "s1", "launch_utc": null}]}'}, 2,
+             "fly campaign.json: the campaign has no UTC ([time] start_utc): its sorties cannot be armed at their "
+             "planned launches"),
     "E328": (["campaign", "s.toml"], {"s.toml": "[fleet]\nsortie_service_s = 120\nhandover_s = 120\n"}, 3,
              "infeasible: battery: a sortie of 2 slots cannot serve past a handover of 2 (sorties of 120 s on "
              "station): no relief can take over; shorten [fleet] handover_s"),

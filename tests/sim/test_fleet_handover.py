@@ -1,6 +1,7 @@
-"""A campaign flown: two vehicles of one ``uavplan sim-vehicle --count 2`` (system ids 1 and 2, a link each), each
-sortie flown by its own ``uavplan fly --arm --on-time --launch-utc`` at the launch campaign.json gives it, through
-the handover; each recorded flight judged by ``uavplan check --flown``.  The ship's rate along both recorded tracks
+"""A campaign flown: two vehicles of one ``uavplan sim-vehicle --count 2`` (system ids 1 and 2, a link each), the
+campaign by ``uavplan fly campaign.json --arm --on-time`` (each sortie on its vehicle, armed at the launch campaign.json
+gives it, the handover said as the relief reaches its station); each recorded flight judged by ``uavplan check
+--flown``.  The ship's rate along both recorded tracks
 is at least the guarantee - 0.1 bit/s/Hz, each timed waypoint from the 4th on within 2 s, and the relief reaches its
 first service waypoint before the handover instant (both vehicles' clocks are UTC, as GPS gives real ones)."""
 
@@ -65,27 +66,25 @@ def test_two_vehicles_fly_a_campaign_through_its_handover(tmp_path):
                                  str(SPEEDUP), "--lockstep", "--quiet", "--duration", "600"],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        flies = []
-        for k, s in enumerate(doc["sorties"]):
-            d = out / s["dir"]
-            flies.append(subprocess.Popen(
-                [sys.executable, "-m", "uavplan", "fly", str(d / "mission.plan"), "--scenario", str(d / "result.json"),
-                 "--connect", f"udpin:127.0.0.1:{port + k}", "--arm", "--on-time", "--launch-utc", s["launch_utc"],
-                 "--out", str(tmp_path / f"fly_{k + 1}")], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                text=True))
-        logs = [f.communicate(timeout=540)[0] for f in flies]
-        assert [f.returncode for f in flies] == [0, 0], logs
+        fly = subprocess.run([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect",
+                              f"udpin:127.0.0.1:{port}", "--arm", "--on-time", "--out", str(tmp_path / "fly")],
+                             capture_output=True, text=True, timeout=540)
     finally:
         vehicles.terminate()
         vehicles.communicate(timeout=30)
-
+    assert fly.returncode == 0, fly.stdout[-4000:] + fly.stderr[-2000:]
+    report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
+    assert report["verdict"] == "PASS" and report["handovers"][0]["relief_on_station_before"]
+    told = [line for line in fly.stdout.splitlines() if line.startswith("handover to sortie 02")]
+    assert len(told) == 1 and "the relief is on station" in told[0], fly.stdout[-3000:]   # said as it happened
+    logs = fly.stdout.split("[sortie 02]", 1)
     arrivals = []
     for k, s in enumerate(doc["sorties"]):
         d = out / s["dir"]
         assert main(["check", str(d / "mission.plan"), "--scenario", str(d / "result.json"), "--flown",
-                     str(tmp_path / f"fly_{k + 1}" / "fly.csv"), "--out", str(tmp_path / f"check_{k + 1}")]) in (0, 3)
+                     str(tmp_path / "fly" / s["dir"] / "fly.csv"), "--out", str(tmp_path / f"check_{k + 1}")]) in (0, 3)
         chk = json.loads((tmp_path / f"check_{k + 1}" / "check.json").read_text(encoding="utf-8"))
-        flown = json.loads((tmp_path / f"fly_{k + 1}" / "fly.json").read_text(encoding="utf-8"))
+        flown = json.loads((tmp_path / "fly" / s["dir"] / "fly.json").read_text(encoding="utf-8"))
         assert flown["system_id"] == s["system_id"] == k + 1
         assert chk["min_rate_flown_bps_hz"] >= guarantee - 0.1, (k, chk["reasons"])
         timed = [w for w in chk["waypoints"] if w["planned_t_s"] is not None and w["planned_t_s"] >= 0]

@@ -205,9 +205,11 @@ def _add_upload(sub) -> None:
 def _add_fly(sub) -> None:
     p = sub.add_parser("fly", help="upload a mission (verified), follow the flight on the plan's clock; --on-time "
                                    "keeps the slot waypoints on time by commanding the airspeed")
-    p.add_argument("mission", type=_path, help="mission.plan or mission.waypoints")
-    p.add_argument("--scenario", required=True, type=_path,
-                   help="the scenario TOML the mission was planned for (or its result.json)")
+    p.add_argument("mission", type=_path, help="mission.plan or mission.waypoints; or a campaign's campaign.json "
+                                               "(every sortie on its vehicle: --connect URL1,URL2,... or one URL whose "
+                                               "port counts up)")
+    p.add_argument("--scenario", type=_path,
+                   help="the scenario TOML the mission was planned for (or its result.json); not for a campaign")
     p.add_argument("--power-schedule", type=_path, metavar="CSV",
                    help="power_schedule.csv: the planned waypoint times and power (default: the one beside the mission)")
     p.add_argument("--out", type=_path, default=Path("uavplan-fly"), help="output directory for fly.csv, fly.json, "

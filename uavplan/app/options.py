@@ -180,3 +180,15 @@ def parse_utc_option(name: str, text: str | None) -> float | None:
 
 def progress_bar(desc: str):
     return tqdm(desc=desc, unit=" solve", file=sys.stderr, disable=None, leave=False)
+
+
+def fleet_url(url: str, k: int) -> str:
+    """Vehicle ``k``'s (0-based) link in a fleet: ``url`` with its port + k (``udpout:127.0.0.1:14550`` ->
+    ``...:14551`` for k = 1): how ``sim-vehicle --count`` serves one and ``fly campaign.json`` finds them."""
+    if k == 0:
+        return url
+    head, sep, port = url.rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) + k < 65536:
+        raise InputError(f"--connect {url!r}: --count needs a URL ending in a port (udpout:HOST:PORT, udpin:HOST:PORT, "
+                         "tcp:HOST:PORT), one more for each vehicle")
+    return f"{head}:{int(port) + k}"

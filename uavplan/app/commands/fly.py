@@ -26,6 +26,13 @@ from uavplan.output import check_output_dir, dump_json, staged_output
 
 
 def run(args) -> int:
+    if args.mission.suffix == ".json":
+        from uavplan.app.campaign_fly import fly_campaign
+
+        return fly_campaign(args)
+    if args.scenario is None:
+        raise InputError(f"fly {args.mission}: give --scenario, the scenario TOML the mission was planned for (or "
+                         "its result.json)")
     scenario = scenario_or_result(args.scenario)
     mission = read_mission_file(args.mission)
     check_uploadable(mission, str(args.mission))

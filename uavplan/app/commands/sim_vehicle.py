@@ -7,7 +7,7 @@ import time
 from dataclasses import replace
 
 from sim.vehicle import SITL_HOME, SimVehicle
-from uavplan.app.options import parse_home, scenario_or_result, vehicle_params, wind
+from uavplan.app.options import fleet_url, parse_home, scenario_or_result, vehicle_params, wind
 from uavplan.model.vehicle import AutopilotParams, load_param_file, parse_param_overrides
 from uavplan.errors import InputError
 from uavplan.model.weather import STILL_AIR
@@ -67,14 +67,3 @@ def run(args) -> int:
         for t in threads:
             t.join(5.0)
     return 0
-
-
-def fleet_url(url: str, k: int) -> str:
-    """Vehicle ``k``'s link: ``url`` with its port + k (``udpout:127.0.0.1:14550`` -> ``...:14551`` for k = 1)."""
-    if k == 0:
-        return url
-    head, sep, port = url.rpartition(":")
-    if not sep or not port.isdigit() or not 0 < int(port) + k < 65536:
-        raise InputError(f"--connect {url!r}: --count needs a URL ending in a port (udpout:HOST:PORT, udpin:HOST:PORT, "
-                         "tcp:HOST:PORT), one more for each vehicle")
-    return f"{head}:{int(port) + k}"
