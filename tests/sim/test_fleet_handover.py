@@ -20,7 +20,7 @@ import pytest
 from uavplan.app.cli import main
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "fleet_small_uav.toml"
-SPEEDUP = 20.0
+SPEEDUP = 200.0
 
 
 def _free_port_pair() -> int:
@@ -61,23 +61,27 @@ def test_two_vehicles_fly_a_campaign_through_its_handover(tmp_path):
 
     port = _free_port_pair()
     first = out / "sortie_01"
+    # fly first, listening; then the vehicles: lock-step from their first second, so the clocks run as fast as
+    # fly keeps up (not faster: SPEEDUP is the ceiling) on a loaded machine too
+    fly = subprocess.Popen([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect",
+                            f"udpin:127.0.0.1:{port}", "--arm", "--on-time", "--wait", "30", "--out",
+                            str(tmp_path / "fly")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.0)
     vehicles = subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--count", "2", "--connect",
                                  f"udpout:127.0.0.1:{port}", "--scenario", str(first / "result.json"), "--speedup",
                                  str(SPEEDUP), "--lockstep", "--quiet", "--duration", "600"],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        fly = subprocess.run([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect",
-                              f"udpin:127.0.0.1:{port}", "--arm", "--on-time", "--out", str(tmp_path / "fly")],
-                             capture_output=True, text=True, timeout=540)
+        stdout, stderr = fly.communicate(timeout=540)
     finally:
         vehicles.terminate()
         vehicles.communicate(timeout=30)
-    assert fly.returncode == 0, fly.stdout[-4000:] + fly.stderr[-2000:]
+    assert fly.returncode == 0, stdout[-4000:] + stderr[-2000:]
     report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
     assert report["verdict"] == "PASS" and report["handovers"][0]["relief_on_station_before"]
-    told = [line for line in fly.stdout.splitlines() if line.startswith("handover to sortie 02")]
-    assert len(told) == 1 and "the relief is on station" in told[0], fly.stdout[-3000:]   # said as it happened
-    logs = fly.stdout.split("[sortie 02]", 1)
+    told = [line for line in stdout.splitlines() if line.startswith("handover to sortie 02")]
+    assert len(told) == 1 and "the relief is on station" in told[0], stdout[-3000:]   # said as it happened
+    logs = stdout.split("[sortie 02]", 1)
     arrivals = []
     for k, s in enumerate(doc["sorties"]):
         d = out / s["dir"]
