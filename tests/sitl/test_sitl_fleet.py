@@ -1,8 +1,8 @@
 """A campaign flown by two real ArduPlane SITL instances (``-I0``/``-I1``, ``--sysid`` 1 and 2, a working directory
-and a link each) through a handover, each sortie driven by ``uavplan fly --arm --on-time --launch-utc`` at the launch
-campaign.json gives it (the vehicles' own GPS clocks, UTC), and each recorded telemetry log judged by ``uavplan check
---flown``: the ship's rate along both recorded tracks at least the guarantee - 0.1 bit/s/Hz, every timed waypoint from
-the 4th on within 2 s, the relief at its first service waypoint before the handover."""
+and a link each) through a handover: ``uavplan fly campaign.json --arm --on-time`` flies each sortie on its vehicle
+from the launch campaign.json gives it (the vehicles' own GPS clocks, UTC), and each recorded telemetry log is judged
+by ``uavplan check --flown``: the ship's rate along both recorded tracks at least the guarantee - 0.1 bit/s/Hz, every
+timed waypoint from the 4th on within 2 s, the relief at its first service waypoint before the handover."""
 
 from __future__ import annotations
 
@@ -42,24 +42,23 @@ def test_two_sitl_vehicles_fly_a_campaign_through_its_handover(tmp_path):
     home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
     vehicles = [Sitl(tmp_path / f"sitl{k}", home, instance=k, sysid=s["system_id"])    # SITL's --sysid: MAV_SYSID
                 for k, s in enumerate(doc["sorties"])]
+    urls = ",".join(v.url for v in vehicles)
     try:
-        flies = [subprocess.Popen(
-            [sys.executable, "-m", "uavplan", "fly", str(out / s["dir"] / "mission.plan"), "--scenario",
-             str(out / s["dir"] / "result.json"), "--connect", vehicles[k].url, "--arm", "--on-time", "--arm-timeout",
-             "300", "--max-time", "900", "--launch-utc", s["launch_utc"], "--out", str(tmp_path / f"fly_{k + 1}")],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for k, s in enumerate(doc["sorties"])]
-        logs = [f.communicate(timeout=1200)[0] for f in flies]
+        fly = subprocess.run([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect", urls,
+                              "--arm", "--on-time", "--arm-timeout", "300", "--max-time", "900", "--out",
+                              str(tmp_path / "fly")], capture_output=True, text=True, timeout=1500)
     finally:
         for v in vehicles:
             v.stop()
-    assert [f.returncode for f in flies] == [0, 0], [log[-3000:] for log in logs]
+    assert fly.returncode == 0, fly.stdout[-4000:] + fly.stderr[-2000:]
+    print("\n".join(line for line in fly.stdout.splitlines() if line.startswith("handover")))
     arrivals = []
     for k, s in enumerate(doc["sorties"]):
         d = out / s["dir"]
-        flown = json.loads((tmp_path / f"fly_{k + 1}" / "fly.json").read_text(encoding="utf-8"))
+        flown = json.loads((tmp_path / "fly" / s["dir"] / "fly.json").read_text(encoding="utf-8"))
         assert flown["system_id"] == s["system_id"]          # each SITL flew as its own vehicle
         assert main(["check", str(d / "mission.plan"), "--scenario", str(d / "result.json"), "--flown",
-                     str(tmp_path / f"fly_{k + 1}" / "fly.tlog"), "--launch-utc", flown["planned_launch_utc"],
+                     str(tmp_path / "fly" / s["dir"] / "fly.tlog"), "--launch-utc", flown["planned_launch_utc"],
                      "--out", str(tmp_path / f"check_{k + 1}")]) in (0, 3)
         chk = json.loads((tmp_path / f"check_{k + 1}" / "check.json").read_text(encoding="utf-8"))
         timed = [w for w in chk["waypoints"] if w["planned_t_s"] is not None and w["planned_t_s"] >= 0]
