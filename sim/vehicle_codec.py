@@ -116,10 +116,8 @@ class VehicleTelemetry:
         NED wind (where it blows from, -180..180), speed ``wind.length()``, ``speed_z`` = ``wind.z``.  ArduPlane
         sends its AHRS estimate, zero until it flies; the simulator sends the true wind at the aircraft
         (the estimate converged)."""
-        airborne = self.flight is not None and self.armed and not self.landed and (
-            self.flight.ac.takeoff is None or self.flight.ac.takeoff.airborne)
         east = north = 0.0
-        if airborne:
+        if self.airborne():
             east, north = self.air.wind_en_m_s(self.home[2] + self.state_neu()[2])
         self._send(self.mav.wind_send, math.degrees(math.atan2(-east, -north)), math.hypot(east, north), 0.0)
 
