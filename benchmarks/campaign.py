@@ -23,7 +23,9 @@ HERE = Path(__file__).resolve().parent
 
 def _run(hours: float, workers: int | None, tmp: Path) -> dict:
     text = (HERE / "campaign_12h.toml").read_text(encoding="utf-8")
-    text = text.replace("slots = 4320", f"slots = {int(round(hours * 360))}")
+    slots = int(round(hours * 360))
+    text = text.replace("slots = 4320", f"slots = {slots}")
+    text = text.replace("energy_budget_j = 16720.0", f"energy_budget_j = {16720.0 * slots / 4320:.1f}")
     text = text.replace('params_file = "../examples/', f'params_file = "{HERE.parent / "examples"}/')
     scenario = tmp / f"c{hours:g}h_{workers}.toml"
     scenario.write_text(text, encoding="utf-8")
