@@ -10,7 +10,7 @@ decodes a ground station's messages, calls the core, and encodes the events.  A 
 microseconds (no port, no clock); a fleet runs several in one process.
 
 ArduPlane's behaviour modelled, with its sources: arming refused (``PreArm:``) when the stored mission
-cannot be flown; disarming in flight only with the force code 21196 (``AP_Arming``); the mode changes of
+cannot be flown; a vehicle armed again after it landed flies on a fresh battery (the turnaround's swap); disarming in flight only with the force code 21196 (``AP_Arming``); the mode changes of
 ``mode.cpp`` (AUTO resumes the current command in flight, RTL flies home, any other mode circles where it
 is); ``DO_CHANGE_SPEED`` ignored outside [AIRSPEED_MIN, AIRSPEED_MAX] (ACK FAILED); the mission's end
 switching to RTL (``Plane::exit_mission_callback``); the "Mission: N WP", "Reached waypoint", "Takeoff
@@ -257,6 +257,8 @@ class PlaneCore:
         if arm:
             if self.armed:
                 return ACCEPTED
+            if self.landed:              # a landed vehicle armed again: the turnaround swapped its battery
+                self.battery = SimBattery(self.params, drain=self.battery.drain)
             reason = self._build_flight()
             if reason is not None:
                 self.say(3, f"PreArm: {reason}")

@@ -220,3 +220,17 @@ def test_two_vehicles_in_one_process_are_independent():
     _airborne_auto(a)
     assert not b.armed and b.flight is None and b.sim_t_s == 0.0 and b.battery.consumed_mah == 0.0
     assert a.protocol is not b.protocol and a.mission_rows is not b.mission_rows
+
+
+def test_a_landed_vehicle_armed_again_flies_a_fresh_battery():
+    """The campaign's turnaround: landed (NAV_LAND disarms), the next mission stored, armed again: the consumed charge
+    starts from zero and the new flight from home."""
+    land = MissionItem(command=21, frame=3, latitude_deg=HOME[0], longitude_deg=HOME[1], altitude_m=0.0)
+    core = _core(mission=_mission(extra=(land,)))
+    _airborne_auto(core)
+    _fly_until(core, lambda c, s: c.landed, limit_s=900.0)
+    used = core.battery.consumed_mah
+    assert not core.armed and used > 50.0
+    core.load_mission(_mission())
+    assert core.arm(True) == ACCEPTED
+    assert core.battery.consumed_mah == 0.0 and core.state_neu()[:3] == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
