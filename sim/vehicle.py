@@ -42,7 +42,8 @@ encoding what the core says and its telemetry (:class:`sim.vehicle_codec.Vehicle
 The flight is :class:`uavplan.arduplane.flight.Flight` — the same model ``uavplan check`` flies — started at
 arming.  Uploading a new mission while armed takes effect at the next disarm (said by
 STATUSTEXT).  After the last command the aircraft circles where it is; RTL circles home at
-RTL_ALTITUDE; NAV_LAND disarms on the ground.
+RTL_ALTITUDE; NAV_LAND disarms on the ground, and a landed vehicle armed again flies a fresh battery (a
+campaign's turnaround swaps it).
 """
 
 from __future__ import annotations
