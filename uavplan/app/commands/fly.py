@@ -37,18 +37,7 @@ def run(args) -> int:
     mission = read_mission_file(args.mission)
     check_uploadable(mission, str(args.mission))
     sched_path, schedule = schedule_of(args)
-    if args.launch_utc and args.start_utc:
-        raise InputError("--launch-utc and --start-utc: give one of them (the other follows from the plan's lead)")
-    if args.arm_late_s and not args.arm:
-        raise InputError("--arm-late-s needs --arm (without it the pilot chooses the launch)")
-    if args.on_time and schedule is None:
-        raise InputError("--on-time needs the plan's waypoint times: give --power-schedule (the plan's "
-                         "power_schedule.csv), or put it beside the mission")
-    options = FlyOptions(arm=args.arm, on_time=args.on_time, launch_utc_s=parse_utc_option("--launch-utc", args.launch_utc),
-                         start_utc_s=parse_utc_option("--start-utc", args.start_utc), arm_late_s=args.arm_late_s,
-                         link_lost_s=args.link_lost, max_wall_s=args.max_time, arm_timeout_s=args.arm_timeout,
-                         launch_heading_deg=launch_heading(scenario, args), bingo_rtl=args.bingo_rtl,
-                         until=args.until)
+    options = _fly_options(args, scenario, schedule)
     params = vehicle_params(scenario, args)
     for note in match_inputs(mission, scenario, schedule):      # mismatches raise (exit 2)
         print(f"note: {note}", file=sys.stderr)
@@ -66,22 +55,7 @@ def run(args) -> int:
     say = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else \
         (lambda text: print(text, flush=True))
     try:
-        if args.no_upload:
-            target = link.wait_autopilot(timeout_s=wait_s, target_system=args.target_system,
-                                         target_component=args.target_component)
-            items = mission.wire_items()
-            got = download_mission(link, target, settings=settings)
-            diffs = compare_missions(items, got, skip_first=(target.flavour or mission.flavour) == "ardupilot")
-            if diffs:
-                raise UploadError(f"{link.url}: the vehicle's mission differs from {args.mission}: {diffs[0]}; "
-                                  "upload it (drop --no-upload)")
-            say(f"the vehicle's mission matches {args.mission} ({len(items)} items, read back)")
-        else:
-            report = upload_and_verify(mission, link, settings=settings, wait_s=wait_s,
-                                       target_system=args.target_system, target_component=args.target_component)
-            t = report["target"]
-            target = link.wait_autopilot(timeout_s=wait_s, target_system=t["system"], target_component=t["component"])
-            say(f"uploaded {report['items']} items to system {t['system']}/{t['component']}, verified by read-back")
+        target = _mission_on_vehicle(args, link, mission, settings, wait_s, say)
         monitor = FlightMonitor(mission, scenario, params, schedule, link, target, options, say=say)
         try:
             doc = monitor.run()
@@ -112,6 +86,42 @@ def run(args) -> int:
         _print_battery(doc.get("battery") or {})
         print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}, {args.out / 'fly.tlog'}")
     return 0
+
+
+def _fly_options(args, scenario, schedule) -> FlyOptions:
+    if args.launch_utc and args.start_utc:
+        raise InputError("--launch-utc and --start-utc: give one of them (the other follows from the plan's lead)")
+    if args.arm_late_s and not args.arm:
+        raise InputError("--arm-late-s needs --arm (without it the pilot chooses the launch)")
+    if args.on_time and schedule is None:
+        raise InputError("--on-time needs the plan's waypoint times: give --power-schedule (the plan's "
+                         "power_schedule.csv), or put it beside the mission")
+    return FlyOptions(arm=args.arm, on_time=args.on_time, launch_utc_s=parse_utc_option("--launch-utc", args.launch_utc),
+                      start_utc_s=parse_utc_option("--start-utc", args.start_utc), arm_late_s=args.arm_late_s,
+                      link_lost_s=args.link_lost, max_wall_s=args.max_time, arm_timeout_s=args.arm_timeout,
+                      launch_heading_deg=launch_heading(scenario, args), bingo_rtl=args.bingo_rtl, until=args.until)
+
+
+def _mission_on_vehicle(args, link, mission, settings, wait_s: float, say):
+    """Upload the mission, verified by read-back (or, ``--no-upload``, read the vehicle's back and compare); the
+    vehicle's Target."""
+    if args.no_upload:
+        target = link.wait_autopilot(timeout_s=wait_s, target_system=args.target_system,
+                                     target_component=args.target_component)
+        items = mission.wire_items()
+        got = download_mission(link, target, settings=settings)
+        diffs = compare_missions(items, got, skip_first=(target.flavour or mission.flavour) == "ardupilot")
+        if diffs:
+            raise UploadError(f"{link.url}: the vehicle's mission differs from {args.mission}: {diffs[0]}; "
+                              "upload it (drop --no-upload)")
+        say(f"the vehicle's mission matches {args.mission} ({len(items)} items, read back)")
+        return target
+    report = upload_and_verify(mission, link, settings=settings, wait_s=wait_s,
+                               target_system=args.target_system, target_component=args.target_component)
+    t = report["target"]
+    target = link.wait_autopilot(timeout_s=wait_s, target_system=t["system"], target_component=t["component"])
+    say(f"uploaded {report['items']} items to system {t['system']}/{t['component']}, verified by read-back")
+    return target
 
 
 def _print_battery(b: dict) -> None:
