@@ -32,6 +32,13 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(skip)
 
 
+def _worker_instances() -> int:
+    """The first SITL instance of this xdist worker: each worker its own four (-I moves SITL's own ports by 10 each),
+    so ``pytest tests/sitl`` in parallel (the default ``-n auto``) starts no two SITLs on the same ports."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    return 4 * int(worker[2:]) if worker[2:].isdigit() else 0
+
+
 class Sitl:
     """One ArduPlane SITL process; ``url`` is the ground station's end (udpin)."""
 
@@ -49,7 +56,8 @@ class Sitl:
         self.log = open(workdir / "sitl.out", "wb")
         self.proc = subprocess.Popen(
             [str(BINARY), "--model", "plane", "--speedup", str(speedup), "--home",
-             f"{home[0]:.7f},{home[1]:.7f},{home[2]:.1f},0", "--defaults", ",".join(defaults), "--wipe", f"-I{instance}",
+             f"{home[0]:.7f},{home[1]:.7f},{home[2]:.1f},0", "--defaults", ",".join(defaults), "--wipe",
+             f"-I{_worker_instances() + instance}",
              "--serial0", f"udpclient:127.0.0.1:{self.port}", "--serial1", f"udpclient:127.0.0.1:{self.port2}",
              *([] if sysid is None else ["--sysid", str(sysid)])],
             cwd=workdir, stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True)
