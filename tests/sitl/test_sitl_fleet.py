@@ -9,36 +9,19 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
-from datetime import datetime, timezone
-from pathlib import Path
 
 from uavplan.app.cli import main
 from uavplan.model.scenario import load_scenario
 
+from ..campaigns import plan_campaign, utc_s
 from .conftest import Sitl
 
-ROOT = Path(__file__).resolve().parents[2]
-EXAMPLE = ROOT / "examples" / "fleet_small_uav.toml"
-
-
-def _utc_s(text: str) -> float:
-    return datetime.fromisoformat(text.replace("Z", "+00:00")).timestamp()
 
 
 def test_two_sitl_vehicles_fly_a_campaign_through_its_handover(tmp_path):
-    start = datetime.fromtimestamp(round(time.time()) + 480, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-    text = EXAMPLE.read_text(encoding="utf-8").replace("slots = 120\n", f'slots = 40\nstart_utc = "{start}"\n')
-    text = text.replace("handover_s = 30.0", "handover_s = 30.0\nsortie_service_s = 220.0")
-    text = text.replace('params_file = "arduplane_sitl_plane.parm"',
-                        f'params_file = "{EXAMPLE.parent / "arduplane_sitl_plane.parm"}"')
-    scenario = tmp_path / "fleet.toml"
-    scenario.write_text(text, encoding="utf-8")
-    out = tmp_path / "campaign"
-    assert main(["campaign", str(scenario), "--out", str(out), "--no-check"]) == 0
-    doc = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
+    out, doc = plan_campaign(tmp_path, slots=40, start_in_s=480, fleet={"sortie_service_s": "220.0"})
     assert [s["vehicle"] for s in doc["sorties"]] == [1, 2]
-    sc = load_scenario(scenario)
+    sc = load_scenario(tmp_path / "fleet.toml")
     home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
     vehicles = [Sitl(tmp_path / f"sitl{k}", home, instance=k, sysid=s["system_id"])    # SITL's --sysid: MAV_SYSID
                 for k, s in enumerate(doc["sorties"])]
@@ -68,5 +51,5 @@ def test_two_sitl_vehicles_fly_a_campaign_through_its_handover(tmp_path):
               f"{max(abs(w['error_s']) for w in timed[3:] if w['error_s'] is not None):.2f} s")
         assert chk["min_rate_flown_bps_hz"] >= doc["min_rate_bps_hz"] - 0.1, chk["reasons"]
         assert not late, late
-        arrivals.append(_utc_s(timed[0]["arrival_utc"]))
-    assert arrivals[1] < _utc_s(doc["handovers"][0]["at_utc"])
+        arrivals.append(utc_s(timed[0]["arrival_utc"]))
+    assert arrivals[1] < utc_s(doc["handovers"][0]["at_utc"])

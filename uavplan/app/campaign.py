@@ -33,7 +33,7 @@ from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_vehicles, 
 from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dict
 from uavplan.model.scenario.io import with_grib2_weather
 from uavplan.model.vehicle import params_for
-from uavplan.output import dump_json
+from uavplan.output import check_output_dir, dump_json
 from uavplan.voyage.tracks import datetime_text
 
 __all__ = ["run_campaign", "sortie_scenario", "CampaignGap", "PROBE_SERVICE_S", "SIZING_SPARE"]
@@ -311,13 +311,9 @@ def _campaign(scenario: Scenario, out: Path, stage: Path, file_params, check: bo
 
 
 def _check_out(out: Path, force: bool) -> None:
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory; choose another path")
+    check_output_dir(out, force=force)
     if not out.resolve().parent.is_dir():
         raise InputError(f"--out {out}: parent directory {out.resolve().parent} does not exist")
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise InputError(f"--out {out}: directory is not empty; choose an empty one or add --force to replace what "
-                         "an earlier campaign wrote there (other files are kept)")
 
 
 def _utc(scenario: Scenario, t_s: float) -> str | None:
