@@ -58,6 +58,7 @@ class ArduPilotMissionProtocol:
     time_scale: float = 1.0
     mission: list = field(default_factory=list)
     receiving: bool = False
+    uploads: int = 0                  # completed (ACCEPTED) uploads: a vehicle in flight reads its new items
     _request_i: int = 0
     _request_last: int = 0
     _dest: tuple = (0, 0)
@@ -152,6 +153,7 @@ class ArduPilotMissionProtocol:
         self._request_i += 1
         if self._request_i > self._request_last:
             self.receiving = False
+            self.uploads += 1
             return [self._ack(src, ACCEPTED)]
         return [self._request(now)]
 

@@ -12,6 +12,7 @@ from its heartbeats, ignoring ground stations and other non-autopilot components
 
 from __future__ import annotations
 
+import collections
 import hashlib
 import os
 import re
@@ -168,6 +169,7 @@ class MavLink:
         self._last_heartbeat = 0.0
         self.sent = 0
         self.received = 0
+        self.backlog: collections.deque | None = None   # see keep_others()
         self._answer_timesync()
 
     def _answer_timesync(self) -> None:
@@ -259,17 +261,31 @@ class MavLink:
             raise UploadError(f"{self.url}: send failed: {exc.strerror or exc}") from None
         self.sent += 1
 
+    def keep_others(self) -> None:
+        """From now on a reader waiting for some ``types`` (a mission upload in flight) leaves every other message in
+        a backlog, which the next ``recv(None)`` returns first, in order: a flight monitor that uploads a mission
+        while the vehicle flies loses none of its telemetry."""
+        if self.backlog is None:
+            self.backlog = collections.deque(maxlen=50_000)
+
     def recv(self, types: list[str] | None, timeout_s: float):
         """The next message of ``types`` within ``timeout_s`` (None on silence); heartbeats continue."""
+        if types is None and self.backlog:
+            return self.backlog.popleft()
+        wanted = {types} if isinstance(types, str) else (set(types) if types is not None else None)
         deadline = time.monotonic() + timeout_s
         while True:
             self.heartbeat()
             left = deadline - time.monotonic()
             if left <= 0:
                 return None
-            msg = self.conn.recv_match(type=types, blocking=True, timeout=min(left, 0.2))
+            keep = self.backlog is not None and wanted is not None
+            msg = self.conn.recv_match(type=None if keep else types, blocking=True, timeout=min(left, 0.2))
             if msg is not None and msg.get_type() != "BAD_DATA":
                 self.received += 1
+                if keep and msg.get_type() not in wanted:
+                    self.backlog.append(msg)
+                    continue
                 return msg
 
     def wait_autopilot(self, *, timeout_s: float = 10.0, target_system: int | None = None,

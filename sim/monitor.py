@@ -53,6 +53,8 @@ from typing import Callable
 
 import numpy as np
 
+from mission_io.qgc_plan import write_qgc_plan
+from mission_io.schedule import write_schedule
 from sim.bingo import BatteryFollower, watch_for_plan
 from sim.comms import comms_at
 from sim.ontime import OnTimeLaw, Telemetry, TimedMission, WindEstimate, timed_mission
@@ -132,6 +134,14 @@ class _Vehicle:
             while len(self.clock) > 2 and host_s - self.clock[0][0] > 10.0:
                 self.clock.pop(0)
 
+    def clock_rate(self) -> float:
+        """Vehicle seconds per host second over the last 10 s (1 before two samples; SITL and sim-vehicle may run
+        faster)."""
+        if len(self.clock) < 2:
+            return 1.0
+        (w0, t0), (w1, t1) = self.clock[0], self.clock[-1]
+        return (t1 - t0) / (w1 - w0) if w1 > w0 else 1.0
+
     def now_precise(self, host_s: float) -> float:
         """Vehicle time now, between telemetry samples: the newest sample advanced at the vehicle clock's rate
         against the host's over the last 10 s (SITL and sim-vehicle may run faster than real time), at most one
@@ -139,9 +149,8 @@ class _Vehicle:
         now = self.t_s if self.t_s is not None else 0.0
         if len(self.clock) < 2:
             return now
-        (w0, t0), (w1, t1) = self.clock[0], self.clock[-1]
-        rate = (t1 - t0) / (w1 - w0) if w1 > w0 else 1.0
-        return t1 + min(max(host_s - w1, 0.0) * rate, t1 - self.clock[-2][1])
+        w1, t1 = self.clock[-1]
+        return t1 + min(max(host_s - w1, 0.0) * self.clock_rate(), t1 - self.clock[-2][1])
 
     def vehicle_time_of_utc(self, utc_s: float) -> float:
         """A UTC instant on the vehicle's clock (SYSTEM_TIME's offset, else the host's clock now)."""
@@ -246,21 +255,10 @@ class FlightMonitor:
         # the whole mission on the model's clock: seconds after a launch on time, in the forecast air (the
         # exporter's own timing); the timed waypoints at the schedule's times after the lead
         self.air = scenario.weather.air()
-        tm = timed_mission(mission, self.frame, params, schedule, self.air, need_times=options.on_time,
-                           launch_heading_deg=options.launch_heading_deg)
-        self.tm, items, calm, self.nav, self.nav_index, self.planned, self.timed, self.lead_s, self.leg_eas = (
-            tm, tm.items, tm.calm, tm.nav, tm.nav_index, tm.planned, tm.timed, tm.lead_s, tm.leg_eas)
-        self.view = PlanView(tm, self.model, np.array([r.t_s for r in schedule]) if schedule else None,
-                             np.array([r.power_w for r in schedule]) if schedule else None)
-        self.law = OnTimeLaw(mission=tm, params=params, air=self.air,
-                             speed_band_m_s=(sc.uav.speed_min_m_s, sc.uav.speed_max_m_s),
-                             service_s=self.model.slots * self.model.slot_s, control_period_s=options.control_period_s)
         self.wind = WindEstimate(params=params, air=self.air)
-        watch = watch_for_plan(scenario, params, calm, items, lead_s=self.lead_s, sched_t=self.view.sched_t,
-                               sched_p=self.view.sched_p, air=self.air)
-        self.battery = BatteryFollower(watch, frozenset(seq for seq, it, _ in items
-                                                        if it.command == MAV_CMD["NAV_TAKEOFF"]))
+        self._adopt(mission, schedule, self.model)
         self._rtl_commanded = False
+        self.live = None                         # the live AIS follower (sim.live_ship.LiveShip), fly --ais
         self.vehicle = _Vehicle()
         self.t_launch_s: float | None = None    # planned launch, vehicle time
         self.t_arm_s: float | None = None
@@ -275,6 +273,37 @@ class FlightMonitor:
         self._service_end: float | None = None
         self._last_status = -math.inf
         self.status_every_s = 30.0
+
+    def _adopt(self, mission: Mission, schedule, model) -> None:
+        """Fly ``mission`` with its power ``schedule`` from now (at the start, or after a re-plan put a new mission
+        on the vehicle): its timing on the model's clock, the plan's view with the ship of ``model``, the on-time
+        law and the battery's watch of it."""
+        sc, params, options = self.scenario, self.params, self.options
+        self.mission, self.schedule = mission, schedule
+        tm = timed_mission(mission, self.frame, params, schedule, self.air, need_times=options.on_time,
+                           launch_heading_deg=options.launch_heading_deg)
+        self.tm, items, calm, self.nav, self.nav_index, self.planned, self.timed, self.lead_s, self.leg_eas = (
+            tm, tm.items, tm.calm, tm.nav, tm.nav_index, tm.planned, tm.timed, tm.lead_s, tm.leg_eas)
+        self.view = PlanView(tm, model, np.array([r.t_s for r in schedule]) if schedule else None,
+                             np.array([r.power_w for r in schedule]) if schedule else None)
+        self.law = OnTimeLaw(mission=tm, params=params, air=self.air,
+                             speed_band_m_s=(sc.uav.speed_min_m_s, sc.uav.speed_max_m_s),
+                             service_s=self.model.slots * self.model.slot_s, control_period_s=options.control_period_s)
+        watch = watch_for_plan(sc, params, calm, items, lead_s=self.lead_s, sched_t=self.view.sched_t,
+                               sched_p=self.view.sched_p, air=self.air)
+        takeoffs = frozenset(seq for seq, it, _ in items if it.command == MAV_CMD["NAV_TAKEOFF"])
+        if getattr(self, "battery", None) is None:
+            self.battery = BatteryFollower(watch, takeoffs)
+        else:                       # the same battery, watched against the new mission's budget from here
+            self.battery.watch, self.battery.takeoff_seqs = watch, takeoffs
+
+    def utc_now_s(self) -> float:
+        """UTC now on the flight's clock [UNIX s]: the vehicle's (SYSTEM_TIME: simulated UTC at a speed-up), else the
+        host's."""
+        v = self.vehicle
+        if v.utc_offset_s is None or v.t_s is None:
+            return time.time()
+        return self._now_precise() + v.utc_offset_s
 
     def _watch_battery(self, row: dict) -> None:
         """The battery against the plan at this position report (:class:`sim.bingo.BatteryFollower`): warnings,
@@ -303,6 +332,8 @@ class FlightMonitor:
     def _receive(self, timeout_s: float):
         msg = self.link.recv(None, timeout_s)
         now = time.monotonic()
+        if self.live is not None:
+            self.live.tick(now)
         if msg is None:
             if not self._link_lost and now - self.vehicle.wall_last > self.options.link_lost_s:
                 self._link_lost = True
@@ -527,7 +558,9 @@ class FlightMonitor:
                 "max_abs_error_from_4th_s": round(max(from4), 3) if from4 else None,
                 "waypoints": sorted(self.arrivals.values(), key=lambda a: a["index"]),
                 "speed_commands": self.commands, "events": self.events,
-                "battery": self.battery.report()}
+                "battery": self.battery.report(),
+                **({} if self.live is None else {"ais": self.live.report(), "ais_track": self.live.track,
+                                                 "replans": self.live.replans})}
 
 def write_fly_log(out_dir: Path, monitor: FlightMonitor) -> list[Path]:
     """``fly.csv`` (one row per position report) and ``fly.json`` (the report) of ``monitor``'s flight in
@@ -541,7 +574,13 @@ def write_fly_log(out_dir: Path, monitor: FlightMonitor) -> list[Path]:
             w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in FLY_CSV_COLUMNS})
     late = monitor.t_arm_s - monitor.t_launch_s if monitor.t_arm_s is not None else 0.0
     json_path.write_text(dump_json(monitor.report(late)) + "\n")
-    return [csv_path, json_path]
+    out = [csv_path, json_path]
+    joined = getattr(monitor.live, "joined", None)
+    if joined is not None:          # a re-plan was put on the vehicle: the mission it flew, and its power schedule
+        out += [out_dir / "replanned.plan", out_dir / "replanned_power_schedule.csv"]
+        write_qgc_plan(joined[0], out[2])
+        out[3].write_text(write_schedule(joined[1]), encoding="utf-8")
+    return out
 
 
 def _status_line(t: float, v: _Vehicle, row: dict) -> str:

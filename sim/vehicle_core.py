@@ -119,6 +119,7 @@ class PlaneCore:
         except ValueError as exc:
             raise InputError(f"--battery-drain: {exc}") from None
         self._battery_due_s = 0.0
+        self._uploads_seen = self.protocol.uploads
         self.outbox: list[Event] = []
 
     # -- what it says ----------------------------------------------------------------------
@@ -194,6 +195,10 @@ class PlaneCore:
         drains, a completed command says so and starts the next; the mission's end switches to RTL."""
         self.sim_t_s += self.dt_s
         f = self.flight
+        if self.protocol.uploads != self._uploads_seen:
+            self._uploads_seen = self.protocol.uploads
+            if f is not None and self.armed and f.active:      # a new mission while flying: read at the next advance
+                f.replace_items(mission_from_rows(self.mission_rows, self.home))
         if f is None or not self.armed or not f.active:
             return
         if self.mode != "AUTO" and self.on_ground():

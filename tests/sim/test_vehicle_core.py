@@ -9,6 +9,7 @@ no port, no wall clock — the whole file runs in about a second.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -234,3 +235,32 @@ def test_a_landed_vehicle_armed_again_flies_a_fresh_battery():
     core.load_mission(_mission())
     assert core.arm(True) == ACCEPTED
     assert core.battery.consumed_mah == 0.0 and core.state_neu()[:3] == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
+
+
+def _wp(north_m: float, east_m: float, alt_m: float = 60.0) -> MissionItem:
+    lat, lon = _geo(north_m, east_m)
+    return MissionItem(command=16, frame=3, latitude_deg=lat, longitude_deg=lon, altitude_m=alt_m)
+
+
+def test_a_mission_uploaded_in_flight_runs_on_from_the_command_in_progress():
+    """``AP_Mission``: MISSION_COUNT truncates, each item is stored as it arrives, the NAV command in progress runs on
+    from its copy in memory and the next advance reads the new items — twice in a row, no mode change, no text of a
+    restart; the replaced command in progress is not restarted (its target stands)."""
+    base = _mission()
+    core = _core(mission=base)
+    assert core.arm(True) == ACCEPTED and core.set_mode(PLANE_MODES["AUTO"]) == ACCEPTED
+    _fly_until(core, lambda c, ev: c.flight.current_seq == 3)          # on the leg to the waypoint 500 m north
+    target = core.flight.runner.next
+    # the second waypoint moved 500 m west instead of east; item 3 (in progress) rewritten 100 m off
+    first = replace(base, items=base.items[:2] + (_wp(600.0, 0.0), _wp(500.0, -500.0), _wp(0.0, -500.0)))
+    core.load_mission(first)
+    said = _fly_until(core, lambda c, ev: c.flight.current_seq == 4)
+    assert core.flight.runner.next[:2] == pytest.approx((500.0, -500.0), abs=0.5)   # the new item 4
+    assert "Mission: 4 WP" in _texts(said) and core.mode == "AUTO"
+    # the waypoint reached was the one in progress (500 m north), not its rewritten copy
+    assert target[:2] == pytest.approx((500.0, 0.0), abs=0.5)
+    # and again, while flying to the new item 4: item 5 changes
+    second = replace(first, items=first.items[:4] + (_wp(1000.0, -500.0),))
+    core.load_mission(second)
+    _fly_until(core, lambda c, ev: c.flight.current_seq == 5)
+    assert core.flight.runner.next[:2] == pytest.approx((1000.0, -500.0), abs=0.5)

@@ -239,6 +239,16 @@ def _add_fly(sub) -> None:
     p.add_argument("--until", choices=("service", "home", "disarm"), default="service",
                    help="stop following the flight 10 s after the last timed waypoint (service, the default), when "
                         "it is home in RTL (home), or when it disarms")
+    a = p.add_argument_group("live ship (AIS)")
+    a.add_argument("--ais", metavar="SOURCE", help="follow the served ship live: udp://HOST:PORT (udp://:PORT listens on "
+                   "every interface), tcp://HOST:PORT, a serial device (/dev/ttyUSB0, serial:///dev/ttyUSB0?baud=38400) "
+                   "or an NMEA file replayed on the flight's clock; the ship against the plan's forecast is logged and "
+                   "a departure from what the plan tolerates is said, with the re-plan's guarantee")
+    a.add_argument("--mmsi", type=_number(1, 999_999_999, integer=True), metavar="N",
+                   help="the served ship's MMSI in the AIS feed (default: the scenario's [ship] mmsi)")
+    a.add_argument("--replan", action="store_true", help="with --ais: when the ship leaves what the plan tolerates, "
+                   "re-plan the rest of the service and upload it while the vehicle flies AUTO (verified by read-back; "
+                   "without it fly only advises)")
     g = p.add_argument_group("vehicle model")
     g.add_argument("--params", type=_path, metavar="FILE", help="the vehicle's parameters (.parm or Mission Planner)")
     g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="override one parameter")

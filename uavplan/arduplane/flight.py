@@ -524,6 +524,25 @@ class Flight:
         self.runner.loiter_at(center_neu_m or self.here())
         self.active = True
 
+    def replace_items(self, mission: Mission) -> None:
+        """A mission uploaded while flying (``AP_Mission``: MISSION_COUNT truncates the stored mission and each item
+        is written to storage as it arrives; the navigation command in progress runs on from its copy in memory —
+        ``replace_cmd``: "replacing the current active command will have no effect until the command is restarted"
+        — and the next advance reads the new items).  The current command, its target and its turn stand; the
+        items after it are the new mission's."""
+        _, items = mission_points_local(mission, self.frame)
+        r = self.runner
+        for seq, it, pos in items:
+            done = seq in self.waypoints and self.waypoints[seq].arrival_t_s is not None
+            if it.command == MAV_CMD["NAV_WAYPOINT"] and not done and seq != self.current_seq:
+                self.waypoints[seq] = WaypointEvent(seq=seq, target_local_m=pos)
+        if r.index is not None:
+            if r.index >= len(items):    # a mission that ends before the command in progress: it is the last
+                items = list(items[:r.index]) + [r.items[r.index]]
+            else:
+                items[r.index] = r.items[r.index]
+        r.items = self.items = items
+
     def resume(self, seq: int | None = None, *, mode_change: bool = True) -> bool:
         """AUTO again: restart the command at ``seq`` (default the current one); False past the end.
         ``mode_change`` False: the vehicle was in AUTO already (MISSION_SET_CURRENT), its speed stands."""

@@ -19,14 +19,14 @@ from uavplan.arduplane.envelope import FlightEnvelope
 from uavplan.errors import InfeasibleError
 from uavplan.model.channel import LinkModel
 from uavplan.optimise.flown import FlownRepresentation, ship_position_at
-from uavplan.optimise.legstep import LegJointStep, LegJointStepCvxpy
+from uavplan.optimise.legstep import Entry, LegJointStep, LegJointStepCvxpy
 from uavplan.optimise.power import PowerAllocation, closed_form_power
 from uavplan.optimise.solve import SOLVER_OPTS, Run, Solution
 from uavplan.optimise.starts import balanced_blend
 from uavplan.optimise.waypoints import LEG_TOL, Waypoints, leg_residuals, waypoint_starts
 from uavplan.parallel import workers
 
-__all__ = ["solve_flyable", "evaluate_flown_power"]
+__all__ = ["solve_flyable", "evaluate_flown_power", "entry_residual"]
 
 
 def evaluate_flown_power(rep: FlownRepresentation, pos_m: np.ndarray) -> PowerAllocation:
@@ -46,7 +46,18 @@ BACKTRACK_STEPS = 8
 """Halvings of a step that leaves the leg limits before the step is given up."""
 
 
-def _within_limits(rep: FlownRepresentation, env: FlightEnvelope, ref_m: np.ndarray, step_m: np.ndarray) -> np.ndarray | None:
+def entry_residual(model: LinkModel, env: FlightEnvelope, pos_m: np.ndarray, entry: Entry | None) -> float:
+    """The largest relative leg-limit violation of waypoints ``pos_m`` — with an ``entry``, of the leg into them
+    too (its turn and speed change at the first waypoint) and of the pin (the first waypoint off it, per metre)."""
+    if entry is None:
+        return max(leg_residuals(model, env, pos_m).values())
+    pin = float(np.linalg.norm(np.asarray(pos_m[0], dtype=float) - entry.first_m))
+    full = np.vstack([entry.prev_m, np.asarray(pos_m, dtype=float)])
+    return max(max(leg_residuals(model, env, full).values()), 0.0 if pin < 0.01 else pin)
+
+
+def _within_limits(rep: FlownRepresentation, env: FlightEnvelope, ref_m: np.ndarray, step_m: np.ndarray,
+                   entry: Entry | None = None) -> np.ndarray | None:
     """The step if it keeps every leg limit exactly, else the longest of its halvings towards the (feasible)
     reference that does, None when none of BACKTRACK_STEPS does.  The SCA step bounds each leg's air displacement
     with the wind at the *reference's* altitudes; where the wind changes with altitude a step that climbs or
@@ -54,7 +65,7 @@ def _within_limits(rep: FlownRepresentation, env: FlightEnvelope, ref_m: np.ndar
     every start at the first step (the small UAV 3.8 dB below a constant wind of the same speed)."""
     cand = step_m
     for _ in range(BACKTRACK_STEPS + 1):
-        if max(leg_residuals(rep.model, env, cand).values()) <= LEG_TOL:
+        if entry_residual(rep.model, env, cand, entry) <= LEG_TOL:
             return cand
         if not env.windy:
             return None          # in still air the step's limits are exact: a violation is the solver's, not a wind's
@@ -63,7 +74,7 @@ def _within_limits(rep: FlownRepresentation, env: FlightEnvelope, ref_m: np.ndar
 
 
 def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep, start: Run, *, max_iterations: int,
-         tolerance: float, progress=None) -> Run:
+         tolerance: float, progress=None, entry: Entry | None = None) -> Run:
     run = Run(name=start.name, trajectory=start.trajectory, power_w=start.power_w, min_snr=start.min_snr,
               history_min_snr=[start.min_snr])
     pos, q = start.trajectory.pos_m, start.min_snr
@@ -77,7 +88,7 @@ def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep, star
             progress(1)
         if not out.ok:
             break
-        cand = _within_limits(rep, env, pos, out.pos_m)
+        cand = _within_limits(rep, env, pos, out.pos_m, entry)
         if cand is None:
             break
         alloc = evaluate_flown_power(rep, cand)
@@ -115,7 +126,8 @@ def _baselines(model: LinkModel, rep: FlownRepresentation, env: FlightEnvelope, 
 
 def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: float = 0.5,
                   max_iterations: int = 50, tolerance: float = 1e-3, starts: int = 2, progress=None,
-                  assembly: str = "direct") -> Solution:
+                  assembly: str = "direct", entry: Entry | None = None,
+                  start_points: list[tuple[str, np.ndarray]] | None = None) -> Solution:
     """Flyable waypoints and power maximising the guaranteed minimum SNR on the flown path.
 
     The candidate starts (:func:`uavplan.optimise.waypoints.waypoint_starts`: blends, orbits) are
@@ -123,6 +135,10 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
     over all candidates and runs is returned.  ``assembly = "cvxpy"`` takes each step through the cvxpy
     reference formulation (:class:`~uavplan.optimise.legstep.LegJointStepCvxpy`, one run at a time) instead
     of the direct Clarabel assembly — the same plans, for benchmarks and tests.
+
+    A re-plan from a flying vehicle (:mod:`uavplan.optimise.replan`) gives the leg it is on (``entry``: the first
+    waypoint pinned, the first leg's turn and speed change against it) and its own candidate starts
+    (``start_points``, e.g. the rest of the old plan); the candidates that break a limit are dropped.
     """
     tb = time.perf_counter()
     rep = FlownRepresentation(model, envelope)
@@ -130,7 +146,14 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
     balanced = balanced_blend(model)
     if all(abs(balanced - f) > 0.02 for f in fractions):
         fractions[balanced] = f"balanced blend {balanced:.2f}"
-    cands = [_run(name, rep, pos) for name, pos in waypoint_starts(model, envelope, fractions)]
+    if start_points is None:
+        cands = [_run(name, rep, pos) for name, pos in waypoint_starts(model, envelope, fractions)]
+    else:
+        cands = [_run(name, rep, pos) for name, pos in start_points
+                 if entry_residual(model, envelope, pos, entry) <= LEG_TOL]
+    if not cands and start_points is not None:
+        raise InfeasibleError("no flyable start for the re-plan: every candidate breaks a leg limit from the leg the "
+                              "vehicle is on")
     if not cands:
         wind = (f" in the forecast wind ({envelope.air.describe()}: no pattern keeps the airspeed in the band "
                 "while following the ship over the ground)" if envelope.windy else "")
@@ -142,7 +165,10 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
     t0 = time.perf_counter()
     if assembly not in ("direct", "cvxpy"):
         raise ValueError(f"assembly = {assembly!r}: 'direct' or 'cvxpy'")
-    step = (LegJointStep if assembly == "direct" else LegJointStepCvxpy)(model, rep, solver_opts=SOLVER_OPTS)
+    if entry is not None and assembly != "direct":
+        raise ValueError("a re-plan's entry leg is written for the direct assembly only")
+    step = (LegJointStep(model, rep, solver_opts=SOLVER_OPTS, entry=entry) if assembly == "direct" else
+            LegJointStepCvxpy(model, rep, solver_opts=SOLVER_OPTS))
     order = sorted(range(len(cands)), key=lambda i: -cands[i].min_snr)
     chosen = order[:starts]
     # the weave behind a slow ship is always refined too: it is the pattern that keeps up with the ship, and
@@ -157,7 +183,8 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
                 progress(k)
 
     def refine(i: int) -> Run:
-        return _sca(rep, envelope, step, cands[i], max_iterations=max_iterations, tolerance=tolerance, progress=tick)
+        return _sca(rep, envelope, step, cands[i], max_iterations=max_iterations, tolerance=tolerance, progress=tick,
+                    entry=entry)
 
     # the runs from different starts are independent: the same plans one after the other or side by side
     n_workers = min(workers(), len(chosen)) if assembly == "direct" else 1   # cvxpy's parameters are shared state

@@ -49,7 +49,7 @@ from uavplan.model.channel import LinkModel
 from uavplan.optimise.flown import FlownRepresentation
 from uavplan.optimise.waypoints import turn_chord_m
 
-__all__ = ["LegJointStep", "LegJointStepCvxpy", "LegStepOutcome", "LEG_DPP_MAX_SLOTS"]
+__all__ = ["LegJointStep", "LegJointStepCvxpy", "LegStepOutcome", "LEG_DPP_MAX_SLOTS", "Entry"]
 
 KM = 1000.0
 LEG_DPP_MAX_SLOTS = 60
@@ -89,6 +89,22 @@ class _Forms:
     def of(cls, rep: FlownRepresentation) -> "_Forms":
         ends = np.concatenate([rep.segments[:, 0], rep.segments[:, 1]])
         return cls(point=ends, segment=np.concatenate([np.arange(len(rep.segments))] * 2), slot=rep.point_slot[ends])
+
+
+@dataclass(frozen=True)
+class Entry:
+    """The leg a flying vehicle is on when its service is re-planned: from ``prev_m`` to ``first_m`` (local, m),
+    the waypoint it is committed to.  The re-plan's first waypoint is pinned there, and its first leg keeps the
+    speed-change and turn limits against this one (in the air, the wind at its altitudes)."""
+
+    prev_m: np.ndarray
+    first_m: np.ndarray
+
+    def air_leg_m(self, envelope, slot_s: float) -> np.ndarray:
+        """(3,) the incoming leg's displacement through the air over one slot [m]."""
+        pts = np.vstack([self.prev_m, self.first_m]).astype(float)
+        d = pts[1] - pts[0]
+        return d - envelope.leg_winds_m(pts, slot_s)[0] if envelope.windy else d
 
 
 @dataclass
@@ -175,6 +191,13 @@ class _Program:
         self.h: list[np.ndarray] = []
         self.cones: list = []
 
+    def zero(self, G, h) -> None:
+        """``G x + h = 0``."""
+        G = sp.csr_matrix(G)
+        self.G.append(G)
+        self.h.append(np.broadcast_to(np.asarray(h, dtype=float), (G.shape[0],)))
+        self.cones.append(clarabel.ZeroConeT(G.shape[0]))
+
     def nonneg(self, G, h) -> None:
         """``G x + h >= 0`` (elementwise)."""
         G = sp.csr_matrix(G)
@@ -253,8 +276,9 @@ def _clarabel_settings(solver_opts: dict):
 class LegJointStep:
     """One SCA step, written for Clarabel directly (see the module docstring); :meth:`solve` takes a step."""
 
-    def __init__(self, model: LinkModel, rep: FlownRepresentation, *, solver_opts: dict):
+    def __init__(self, model: LinkModel, rep: FlownRepresentation, *, solver_opts: dict, entry: Entry | None = None):
         self.model, self.rep = model, rep
+        self.entry = entry
         self.solves = 0
         self._count = threading.Lock()     # runs from several starts share one step (threads)
         self._settings = _clarabel_settings(solver_opts)
@@ -338,6 +362,8 @@ class LegJointStep:
             prog.soc([(along_G[1:], along_h[1:] + ds)] + [(G[:-1], h[:-1]) for G, h in dl])
             prog.soc([(sp.csr_matrix((n - 1, self._nx)), np.full(n - 1, turn_chord_m(env, dt) / KM))]
                      + [(G[1:] - G[:-1], h[1:] - h[:-1]) for G, h in dl])
+        if self.entry is not None:
+            self._entry_rows(prog, dl, along_G, along_h, ds)
         gz, hz = dl[2]
         prog.nonneg(-gz, env.climb_max_m_s * dt / KM - hz)
         prog.nonneg(gz, env.sink_max_m_s * dt / KM + hz)
@@ -346,6 +372,19 @@ class LegJointStep:
         for G in (self._unit_rows(np.arange(n + 1) * 3 + 2), self._q[2][self._outside]):
             prog.nonneg(G, -z_lo)
             prog.nonneg(-G, z_hi)
+
+    def _entry_rows(self, prog: _Program, dl: list, along_G, along_h, ds: float) -> None:
+        """A re-plan's first waypoint where the vehicle is committed to (the pin), and the first leg against the
+        leg into it: ``|d_0| <= |d_in| + ds``, ``u_0 . d_0 >= |d_in| - ds`` (the tangent), ``|d_0 - d_in| <= chord``."""
+        e, env, dt = self.entry, self.rep.envelope, self.model.slot_s
+        prog.zero(self._unit_rows(np.arange(3)), -np.asarray(e.first_m, dtype=float) / KM)
+        d_in = e.air_leg_m(env, dt) / KM
+        length = float(np.linalg.norm(d_in))
+        none = sp.csr_matrix((1, self._nx))
+        first = [(G[:1], h[:1]) for G, h in dl]
+        prog.soc([(none, length + ds)] + first)
+        prog.nonneg(along_G[:1], along_h[:1] - (length - ds))
+        prog.soc([(none, turn_chord_m(env, dt) / KM)] + [(G, h - d_in[j]) for j, (G, h) in enumerate(first)])
 
     def _link_rows(self, prog: _Program, ref: _Reference) -> None:
         """Access (a_u >= |q_u - ship_u| once per instant and ship position; D_k >= a_u + margin per slot),

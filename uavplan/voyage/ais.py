@@ -28,7 +28,7 @@ from pathlib import Path
 from uavplan.errors import ScenarioError, read_text_file
 from uavplan.units import knots_to_m_s, m_s_to_knots
 
-__all__ = ["AisReport", "AisReadout", "read_ais", "clean_track", "parse_utc", "MAX_SPEED_M_S"]
+__all__ = ["AisReport", "AisReadout", "NmeaDecoder", "read_ais", "clean_track", "parse_utc", "MAX_SPEED_M_S"]
 
 POSITION_TYPES = {1, 2, 3, 18, 19}
 MAX_SPEED_M_S = 30.0   # ~58 kn: faster than any ship in ordinary service; a jump implying more is an error
@@ -175,52 +175,76 @@ def _assembled(msg, where: str, t_unix, pending: dict, out: AisReadout):
     return whole, first_where, first_t
 
 
-def _read_nmea(text: str, source: str) -> AisReadout:
-    from pyais import NMEAMessage
-    from pyais.exceptions import InvalidNMEAMessageException
+class NmeaDecoder:
+    """NMEA ``!AIVDM`` lines -> position reports, one line at a time (a file, or a live stream: a UDP datagram, a
+    TCP or serial line).  Multi-part messages are assembled across lines; what is dropped goes to ``out.dropped``.
+    A line without a time (no tag block ``c:``, no leading ISO time) takes ``t_default_unix_s`` when given (a live
+    stream: when it arrived on the flight's clock) and is dropped otherwise."""
 
-    out = AisReadout(source=source, kind="nmea")
-    pending: dict[tuple, list] = {}   # (seq id, channel, fragment count) -> [(line no, time, message), ...]
-    for line_no, raw_line in enumerate(text.splitlines(), start=1):
-        where = f"{source}:{line_no}"
+    def __init__(self, source: str) -> None:
+        self.out = AisReadout(source=source, kind="nmea")
+        self._pending: dict[tuple, list] = {}   # (seq id, channel, fragment count) -> [(where, time, message), ...]
+
+    def feed(self, raw_line: str, where: str, t_default_unix_s: float | None = None) -> list[AisReport]:
+        """The reports ``raw_line`` completes (usually none or one)."""
+        from pyais import NMEAMessage
+        from pyais.exceptions import InvalidNMEAMessageException
+
+        out = self.out
         line = raw_line.strip()
         if not line or line.startswith("#"):
-            continue
+            return []
         usable, t_unix, data = _time_and_sentence(line, where, out)
         if not usable:
-            continue
+            return []
         if not data.startswith((b"!AIVDM", b"!AIVDO", b"!BSVDM", b"!ABVDM", b"!SAVDM")):
             out.dropped.append((where, "not an AIS sentence"))
-            continue
+            return []
         try:
             msg = NMEAMessage(data)
         except (InvalidNMEAMessageException, ValueError, IndexError):
             out.dropped.append((where, "malformed sentence"))
-            continue
+            return []
         if not msg.is_valid:
             out.dropped.append((where, "checksum"))
-            continue
+            return []
+        if t_unix is None:
+            t_unix = t_default_unix_s
         if msg.frag_cnt > 1:
-            got = _assembled(msg, where, t_unix, pending, out)
+            got = _assembled(msg, where, t_unix, self._pending, out)
             if got is None:
-                continue
+                return []
             msg, where, t_unix = got
         try:
             decoded = msg.decode()
         except Exception:  # noqa: BLE001 - pyais raises several types for a corrupt payload
             out.dropped.append((where, "undecodable payload"))
-            continue
-        msg_type = getattr(decoded, "msg_type", None)
-        if msg_type not in POSITION_TYPES:
-            continue   # static and voyage data, base stations, ...: not positions of a ship
+            return []
+        if getattr(decoded, "msg_type", None) not in POSITION_TYPES:
+            return []   # static and voyage data, base stations, ...: not positions of a ship
         if t_unix is None:
             out.dropped.append((where, "no time: give a tag block \\c:UNIX*hh\\ or a leading ISO time"))
-            continue
-        _add(out, int(decoded.mmsi), t_unix, decoded.lat, decoded.lon, _sog(decoded.speed), _cog(decoded.course), where)
-    for parts in pending.values():
-        if parts:
-            out.dropped.append((parts[0][0], "multi-part message never completed"))
-    return out
+            return []
+        mmsi = int(decoded.mmsi)
+        before = len(out.reports.get(mmsi, ()))
+        _add(out, mmsi, t_unix, decoded.lat, decoded.lon, _sog(decoded.speed), _cog(decoded.course), where)
+        got_reports = out.reports.get(mmsi, [])
+        return got_reports[before:]
+
+    def finish(self) -> AisReadout:
+        """The readout, every multi-part message still incomplete recorded as dropped."""
+        for parts in self._pending.values():
+            if parts:
+                self.out.dropped.append((parts[0][0], "multi-part message never completed"))
+                parts.clear()
+        return self.out
+
+
+def _read_nmea(text: str, source: str) -> AisReadout:
+    decoder = NmeaDecoder(source)
+    for line_no, raw_line in enumerate(text.splitlines(), start=1):
+        decoder.feed(raw_line, f"{source}:{line_no}")
+    return decoder.finish()
 
 
 def _read_csv(text: str, source: str) -> AisReadout:

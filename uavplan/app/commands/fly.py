@@ -10,6 +10,7 @@ from pathlib import Path
 from mission_io.transfer import compare_missions, download_mission
 from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
 from sim.check import match_inputs
+from sim.live_ship import LiveSettings, LiveShip
 from sim.monitor import FlightMonitor, FlyOptions, write_fly_log
 from uavplan.app.options import (
     launch_heading,
@@ -21,8 +22,9 @@ from uavplan.app.options import (
     vehicle_params,
 )
 from uavplan.arduplane.flight import mission_points_local
-from uavplan.errors import InputError, UploadError
+from uavplan.errors import InputError, UavplanError, UploadError
 from uavplan.output import check_output_dir, dump_json, staged_output
+from uavplan.voyage.live import open_ais_source
 
 
 def run(args) -> int:
@@ -43,7 +45,14 @@ def run(args) -> int:
         print(f"note: {note}", file=sys.stderr)
     mission_points_local(mission, scenario.frame)
     check_output_dir(args.out, force=args.force)
-    link, settings, wait_s = open_link(args)
+    live = _live_settings(args, scenario, schedule)
+    source = open_ais_source(args.ais) if live is not None else None
+    try:
+        link, settings, wait_s = open_link(args)
+    except BaseException:
+        if source is not None:
+            source.close()
+        raise
     tlog = Path(tempfile.mkstemp(prefix="uavplan-fly-", suffix=".tlog")[1])
     link.record(tlog)                  # fly.tlog: the telemetry log of the whole session, as MAVProxy keeps one
     try:
@@ -57,6 +66,9 @@ def run(args) -> int:
     try:
         target = _mission_on_vehicle(args, link, mission, settings, wait_s, say)
         monitor = FlightMonitor(mission, scenario, params, schedule, link, target, options, say=say)
+        if live is not None:
+            monitor.live = LiveShip(monitor, source, live, transfer=settings)
+            link.keep_others()          # a re-plan's upload in flight must not swallow the telemetry
         try:
             doc = monitor.run()
         except KeyboardInterrupt:
@@ -66,6 +78,9 @@ def run(args) -> int:
         link.close()
         tlog.unlink(missing_ok=True)
         raise
+    finally:
+        if source is not None:
+            source.close()
     link.close()
     inputs = [args.mission, args.scenario] + ([sched_path] if sched_path else [])
     with staged_output(args.out, force=args.force, command="fly", inputs=inputs) as stage:
@@ -86,6 +101,34 @@ def run(args) -> int:
         _print_battery(doc.get("battery") or {})
         print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}, {args.out / 'fly.tlog'}")
     return 0
+
+
+def _live_settings(args, scenario, schedule) -> LiveSettings | None:
+    """``--ais``/``--mmsi``/``--replan``: the live ship's settings (None without ``--ais``)."""
+    if args.ais is None:
+        if args.replan or args.mmsi is not None:
+            raise InputError(f"{'--replan' if args.replan else '--mmsi'} needs --ais SOURCE (the live AIS feed)")
+        return None
+    mmsi = args.mmsi or scenario.ship.mmsi
+    if not mmsi:
+        raise InputError("--ais: give --mmsi N, the served ship's MMSI (the scenario's [ship] has none)")
+    if schedule is None:
+        raise InputError("--ais needs the plan's waypoint times and power: give --power-schedule (the plan's "
+                         "power_schedule.csv), or put it beside the mission")
+    result = args.scenario if args.scenario.suffix.lower() == ".json" else args.mission.parent / "result.json"
+    guarantee = waypoints = None
+    if result.is_file():
+        from uavplan.optimise.result import read_result
+
+        try:
+            plan = read_result(result)
+            guarantee, waypoints = float(plan.min_rate_bps_hz), plan.waypoints_m
+        except (UavplanError, TypeError, ValueError):
+            guarantee = waypoints = None
+    if guarantee is None:
+        print(f"note: --ais: no result.json beside {args.mission} (or given as --scenario): the plan's guarantee is "
+              "taken as its nominal minimum rate", file=sys.stderr)
+    return LiveSettings(mmsi=int(mmsi), replan=args.replan, guarantee_bps_hz=guarantee, waypoints_m=waypoints)
 
 
 def _fly_options(args, scenario, schedule) -> FlyOptions:

@@ -1,0 +1,360 @@
+"""``uavplan fly --ais``: follow the served ship live, and re-plan the rest of the service when it leaves the plan.
+
+:class:`LiveShip` is driven by :class:`sim.monitor.FlightMonitor` (``tick`` from its receive loop).  Every
+``poll_s`` (wall) it reads the AIS source (:mod:`uavplan.voyage.live`) on the flight's UTC clock; each new report of
+the served ship (``--mmsi``) is logged beside the plan's forecast at that instant (``ais_track`` of fly.json, the
+deviation in metres) and — in service — the rest of the plan is tested against the live forecast
+(:func:`forecast_holds`: the planned path and power against the ship's live track, every second, by the check's own
+evaluation :func:`sim.comms.comms_at`).  The plan's guarantee holds for the flown path within its margins (eps, tau)
+of the planned one with the ship on its forecast, so the nominal path against the forecast it was made for is at or
+above the guarantee; when the nominal path against the *live* forecast falls below it (or the interference above
+the limit) from the first waypoint a re-plan could still move, the ship has left what the plan's margins tolerate.
+The rates fly.csv reports are from then on against the live forecast.
+
+When the test fails the deviation is *detectable*: fly says why, and
+
+* without ``--replan`` advises: it re-plans the remainder (cheap: tens of milliseconds) and says what the new plan
+  would guarantee against what the old one now does, once per departure;
+* with ``--replan`` re-plans the remainder from the timed waypoint the vehicle is flying to (or the next one when it
+  is less than ``guard_s`` away: the upload must land before the vehicle moves on), joins it to the mission
+  (:func:`mission_io.remainder.join_remainder`), uploads it while the vehicle flies AUTO, verified by read-back
+  (:func:`mission_io.vehicle_io.upload_and_verify`), and from then on follows the joined mission (its times, power,
+  on-time law, battery budget).  A failed upload leaves the old mission flying, and says so.
+
+Every re-plan goes to ``replans`` (fly.json): mission time and UTC of the detection and of the mission on the
+vehicle, why, the slot it starts from, the guarantee before and after, compute and upload times, uploaded, verified.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mission_io.export import make_export
+from mission_io.remainder import join_remainder
+from mission_io.vehicle_io import upload_and_verify
+from sim.comms import comms_at
+from uavplan.arduplane.envelope import flight_envelope
+from uavplan.errors import InfeasibleError, UavplanError, UploadError
+from uavplan.model.channel import LinkModel, link_model
+from uavplan.optimise.flown import ship_position_at
+from uavplan.optimise.replan import live_scenario, replan_remainder
+from uavplan.optimise.result import read_result
+from uavplan.voyage.live import LiveShips
+
+__all__ = ["LiveShip", "LiveSettings", "ForecastCheck", "forecast_holds"]
+
+
+@dataclass(frozen=True)
+class ForecastCheck:
+    """The rest of the plan as planned, against a forecast: its lowest rate and highest interference."""
+
+    holds: bool
+    min_rate_bps_hz: float
+    max_interference_dbm: float
+    worst_t_s: float            # mission time of the lowest rate
+    deviation_m: float          # largest horizontal distance between the forecasts over the rest [m]
+
+    def why(self, guarantee_bps_hz: float, limit_dbm: float) -> str:
+        parts = []
+        if self.min_rate_bps_hz < guarantee_bps_hz:
+            parts.append(f"the rest of the plan would give {self.min_rate_bps_hz:.2f} bit/s/Hz at t = "
+                         f"{self.worst_t_s:.0f} s, below its guarantee {guarantee_bps_hz:.2f}")
+        if self.max_interference_dbm > limit_dbm:
+            parts.append(f"interference {self.max_interference_dbm:.1f} dBm over the limit {limit_dbm:g} dBm")
+        return "; ".join(parts) + f" (the ship up to {self.deviation_m:.0f} m off the plan's forecast)"
+
+
+def forecast_holds(plan_model: LinkModel, live_model: LinkModel, waypoints_t_s: np.ndarray, waypoints_m: np.ndarray,
+                   schedule_t_s: np.ndarray, schedule_power_w: np.ndarray, *, from_t_s: float,
+                   guarantee_bps_hz: float, interference_limit_dbm: float, step_s: float = 1.0) -> ForecastCheck:
+    """Does the rest of the plan (from mission time ``from_t_s``) still keep its guarantee with the ship on the
+    live forecast?  (The nominal path: the planned waypoints at their times, straight between.)"""
+    end = live_model.slots * live_model.slot_s
+    t = np.arange(max(from_t_s, 0.0), end, step_s)
+    if t.size == 0:
+        return ForecastCheck(True, math.inf, -math.inf, from_t_s, 0.0)
+    pos = np.column_stack([np.interp(t, waypoints_t_s, waypoints_m[:, j]) for j in range(3)])
+    c = comms_at(live_model, t, pos, schedule_t_s, schedule_power_w)
+    dev = np.linalg.norm((ship_position_at(live_model, t) - ship_position_at(plan_model, t))[:, :2], axis=1)
+    worst = int(np.argmin(c.rate_bps_hz))
+    min_rate, max_i = float(c.rate_bps_hz[worst]), float(np.max(c.interference_dbm))
+    holds = min_rate >= guarantee_bps_hz and max_i <= interference_limit_dbm + 1e-6
+    return ForecastCheck(holds, min_rate, max_i, float(t[worst]), float(np.max(dev)))
+
+
+@dataclass
+class LiveSettings:
+    mmsi: int
+    replan: bool = False
+    poll_s: float = 0.25              # seconds (wall or vehicle) between reads of the AIS source
+    guard_s: float | None = None      # vehicle seconds before a waypoint inside which the re-plan starts after it
+    guarantee_bps_hz: float | None = None   # the plan's guaranteed minimum rate (result.json); None: the nominal
+    waypoints_m: np.ndarray | None = None   # the plan's T+1 waypoints exactly (result.json); None: the mission's
+    steady_cog_deg_s: float = 0.5     # the ship turns faster than this, or
+    steady_sog_m_s2: float = 0.05     # changes speed faster than this: it is manoeuvring (its forecast will change)
+
+
+@dataclass
+class LiveShip:
+    monitor: object                   # sim.monitor.FlightMonitor
+    source: object                    # uavplan.voyage.live.AisSource
+    settings: LiveSettings
+    transfer: object = None           # mission_io.transfer.TransferSettings of the link
+    track: list = field(default_factory=list)      # fly.json "ais_track"
+    replans: list = field(default_factory=list)    # fly.json "replans"
+    _last_poll: float = -math.inf
+    _last_poll_vehicle: float = -math.inf
+    _busy: bool = False
+    _departed: bool = False           # the live forecast is outside the current plan's margins (said once)
+
+    def __post_init__(self) -> None:
+        m = self.monitor
+        self.ships = LiveShips(source=self.source.url)
+        self.plan_model = link_model(m.scenario)         # the forecast the plan on the vehicle was made for
+        self.first_model = self.plan_model               # ... and the one the flight started with
+        self.plan_scenario = m.scenario
+        self.envelope = None
+        sc = m.scenario
+        self.protected = {int(x) for x in sc.satellite_users.mmsi} if sc.satellite_users.pattern == "ais" else set()
+        self.guarantee_bps_hz = self.settings.guarantee_bps_hz
+        self.guarantee_note = "" if self.guarantee_bps_hz is not None else "nominal"
+        self.guard_s = self.settings.guard_s if self.settings.guard_s is not None else 0.5 * sc.time.slot_s
+        self.waypoints_m = self.settings.waypoints_m
+        self._last_replan_t_s = -math.inf
+        self._busy_vehicle_s = 2.0        # vehicle seconds from detection to the mission on the vehicle (measured)
+
+    # -- the loop --------------------------------------------------------------------------
+    def tick(self, wall_s: float) -> None:
+        """Read the source every ``poll_s`` of wall time or of the vehicle's (a simulator ahead of the wall clock is
+        polled on its own clock: every report is judged when it is due)."""
+        t_vehicle = self.monitor._now()
+        if self._busy or (wall_s - self._last_poll < self.settings.poll_s
+                          and t_vehicle - self._last_poll_vehicle < self.settings.poll_s):
+            return
+        self._last_poll, self._last_poll_vehicle = wall_s, t_vehicle
+        self._busy = True
+        try:
+            utc = self.monitor.utc_now_s()
+            new = self.ships.feed(self.source.poll(utc), utc)
+            for line in getattr(self.source, "notes", []):
+                self.monitor._note(line)
+            if hasattr(self.source, "notes"):
+                self.source.notes.clear()
+            served = [r for r in new if r.mmsi == self.settings.mmsi]
+            if served or any(r.mmsi in self.protected for r in new):
+                self._on_reports(served)
+        finally:
+            self._busy = False
+
+    # -- the ship ----------------------------------------------------------------------------
+    def _service_start_unix_s(self) -> float | None:
+        m = self.monitor
+        if m.scenario.start_unix_s is not None:
+            return m.scenario.start_unix_s
+        if m.t_launch_s is None or m.vehicle.utc_offset_s is None:
+            return None
+        return m.t_launch_s + m.lead_s + m.vehicle.utc_offset_s
+
+    def _on_reports(self, served: list) -> None:
+        m = self.monitor
+        start = self._service_start_unix_s()
+        for r in served:
+            x, y, _ = m.frame.geodetic_to_local(r.lat_deg, r.lon_deg, 0.0)
+            row = {"utc": r.t_unix_s, "t_s": None if start is None else round(r.t_unix_s - start, 3),
+                   "lat_deg": r.lat_deg, "lon_deg": r.lon_deg, "sog_m_s": r.sog_m_s, "cog_deg": r.cog_deg,
+                   "east_m": round(float(x), 2), "north_m": round(float(y), 2)}
+            if start is not None and 0.0 <= r.t_unix_s - start <= self.plan_model.slots * self.plan_model.slot_s:
+                f = ship_position_at(self.first_model, [r.t_unix_s - start])[0]
+                now = ship_position_at(self.plan_model, [r.t_unix_s - start])[0]
+                row["forecast_east_m"], row["forecast_north_m"] = round(float(f[0]), 2), round(float(f[1]), 2)
+                row["deviation_m"] = round(float(math.hypot(x - f[0], y - f[1])), 2)
+                row["deviation_current_m"] = round(float(math.hypot(x - now[0], y - now[1])), 2)
+            self.track.append(row)
+        reports = self.ships.reports.get(self.settings.mmsi, [])
+        if start is None or not reports:
+            return
+        try:
+            live = live_scenario(self.plan_scenario, reports, start_unix_s=start,
+                                 protected={k: v for k, v in self.ships.reports.items() if k in self.protected})
+            live_model = link_model(live)
+        except UavplanError as exc:
+            m._note(f"AIS: the live track cannot be used ({exc})")
+            return
+        m.view.model = live_model          # rates now: against the ship where it is
+        t_m = m.mission_time_s(m._now_precise())
+        service_s = self.plan_model.slots * self.plan_model.slot_s
+        if t_m is None or not 0.0 <= t_m < service_s or len(m.timed) != self.plan_model.slots + 1 \
+                or m.view.sched_t is None:
+            return
+        self._check(live, live_model, t_m)
+
+    def _waypoints(self):
+        """(times, positions) of the timed waypoints of the mission on the vehicle: the plan's own positions where
+        known (the mission's are rounded to 1e-7 deg and 1 cm: a plan on a leg limit would break it by a hair)."""
+        m = self.monitor
+        ts = np.array([m.planned[s] for s in m.timed])
+        if self.waypoints_m is None or len(self.waypoints_m) != len(ts):
+            self.waypoints_m = np.array([m.nav[m.nav_index[s]][1] for s in m.timed], dtype=float).reshape(-1, 3)
+        return ts, self.waypoints_m
+
+    def manoeuvring(self) -> str:
+        """What the served ship is doing that its forecast (dead reckoning on its last course and speed) does not
+        follow — "turning 3.0 deg/s", "slowing 0.20 m/s^2" — over its last 10 s of reports; "" when steady."""
+        reports = self.ships.reports.get(self.settings.mmsi, [])
+        recent = [r for r in reports if r.t_unix_s >= reports[-1].t_unix_s - 10.0] if reports else []
+        turn = accel = 0.0
+        for a, b in zip(recent, recent[1:]):
+            dt = max(b.t_unix_s - a.t_unix_s, 1e-3)
+            if a.cog_deg is not None and b.cog_deg is not None:
+                turn = max(turn, abs((b.cog_deg - a.cog_deg + 180.0) % 360.0 - 180.0) / dt)
+            if a.sog_m_s is not None and b.sog_m_s is not None:
+                accel = max(accel, abs(b.sog_m_s - a.sog_m_s) / dt)
+        out = []
+        if turn > self.settings.steady_cog_deg_s:
+            out.append(f"turning {turn:.1f} deg/s")
+        if accel > self.settings.steady_sog_m_s2:
+            out.append(f"changing speed {accel:.2f} m/s^2")
+        return " and ".join(out)
+
+    def _check(self, live, live_model, t_m: float) -> None:
+        m = self.monitor
+        ts, ps = self._waypoints()
+        limit = m.scenario.channel.interference_limit_dbm
+        if self.guarantee_bps_hz is None:          # no result.json: the plan's nominal minimum for its own forecast
+            nominal = forecast_holds(self.plan_model, self.plan_model, ts, ps, m.view.sched_t, m.view.sched_p,
+                                     from_t_s=0.0, guarantee_bps_hz=0.0, interference_limit_dbm=limit)
+            self.guarantee_bps_hz = nominal.min_rate_bps_hz
+        g = self.guarantee_bps_hz
+        k = self._from_slot(t_m)
+        if k >= len(ts) - 1:
+            return
+        # judged from the first waypoint a re-plan could still move: before it the vehicle is committed
+        check = forecast_holds(self.plan_model, live_model, ts, ps, m.view.sched_t, m.view.sched_p,
+                               from_t_s=float(ts[k]), guarantee_bps_hz=g, interference_limit_dbm=limit)
+        if check.holds:
+            if self._departed:
+                m._note(f"AIS: the ship is back within the plan's margins (the rest of the plan gives "
+                        f"{check.min_rate_bps_hz:.2f} >= {g:.2f} bit/s/Hz)")
+            self._departed = False
+            return
+        first = not self._departed
+        self._departed = True
+        if not (self.settings.replan or first):
+            return
+        moving = self.manoeuvring()
+        if moving and t_m - self._last_replan_t_s < self.plan_model.slot_s:
+            return       # a re-plan within the last slot, and the ship still manoeuvring: its next forecast will differ
+        why = check.why(g, limit) + (f"; the ship is {moving}" if moving else "")
+        m._note(f"AIS: t = {t_m:.0f} s, the ship has left the plan's forecast: {why}")
+        self._last_replan_t_s = t_m
+        self._replan(live, live_model, t_m, why, upload=self.settings.replan)
+
+    # -- the re-plan ------------------------------------------------------------------------
+    def guard_vehicle_s(self) -> float:
+        """How far ahead (vehicle seconds) the waypoint a re-plan starts from must be: ``guard_s``, and at least twice
+        the vehicle time the last re-plan took from its detection to its mission verified on the vehicle (compute,
+        upload, read-back; a simulator at a speed-up flies further meanwhile), plus a second."""
+        return max(self.guard_s, 1.0 + 2.0 * self._busy_vehicle_s)
+
+    def _from_slot(self, t_m: float) -> int:
+        """The timed waypoint the re-plan starts from: the one the vehicle flies to, or a later one when it is less
+        than :meth:`guard_vehicle_s` ahead."""
+        m = self.monitor
+        seq = m.vehicle.seq
+        if seq in m.timed:
+            k = m.timed.index(seq)
+        else:
+            k = next((i for i, s in enumerate(m.timed) if m.planned[s] > t_m), len(m.timed) - 1)
+        guard = self.guard_vehicle_s()
+        while k < len(m.timed) and m.planned[m.timed[k]] - t_m < guard:
+            k += 1
+        return max(k, 1)
+
+    def _energy_left_j(self, k: int) -> float:
+        m = self.monitor
+        dt = self.plan_model.slot_s
+        t, p = m.view.sched_t, m.view.sched_p
+        used = sum(float(p[np.searchsorted(t, j * dt, side="right") - 1]) * dt for j in range(k))
+        return max(self.plan_scenario.uav.energy_budget_j - used, 0.0)
+
+    def _replan(self, live, live_model, t_m: float, why: str, *, upload: bool) -> None:
+        m = self.monitor
+        k = self._from_slot(t_m)
+        entry = {"detected_t_s": round(t_m, 3), "detected_utc": round(m.utc_now_s(), 3), "why": why,
+                 "from_slot": k, "vehicle_seq": m.vehicle.seq, "previous_guarantee_bps_hz": round(self.guarantee_bps_hz, 4),
+                 "uploaded": False, "verified": False}
+        self.replans.append(entry)
+        if k >= self.plan_model.slots - 1:
+            entry["error"] = "too few slots left to re-plan"
+            m._note("AIS: too few slots left to re-plan; the mission flies on")
+            return
+        _, ps = self._waypoints()
+        t0 = time.perf_counter()
+        try:
+            if self.envelope is None:
+                self.envelope = flight_envelope(self.plan_scenario, m.params)
+            rp = replan_remainder(self.plan_scenario, live, m.params, ps, k, self._energy_left_j(k),
+                                  envelope=self.envelope, old_model=self.plan_model)
+            alt_mode = "amsl" if all(it.frame == 0 for it in m.mission.items if it.command == 16) else "relative"
+            exp = make_export(read_result(rp.doc), flavour=m.mission.flavour, altitude_mode=alt_mode,
+                              speed_policy="clamp", params=m.params,
+                              launch_heading_deg=m.options.launch_heading_deg)
+            old_seq = m.timed[k]
+            joined, schedule = join_remainder(m.mission, m.schedule, old_seq, exp, k * self.plan_model.slot_s)
+        except (UavplanError, ValueError) as exc:
+            entry["error"] = f"re-plan failed: {exc}"
+            m._note(f"AIS: re-plan failed ({exc}); the mission flies on")
+            return
+        entry.update(replan_s=round(time.perf_counter() - t0, 3), guarantee_bps_hz=round(rp.guarantee_bps_hz, 4),
+                     old_guarantee_live_bps_hz=round(rp.old_guarantee_bps_hz, 4), from_seq=old_seq,
+                     items=len(joined.items), export_warnings=list(exp.warnings))
+        head = (f"re-plan from timed waypoint {k} (seq {old_seq}) in {entry['replan_s'] * 1000:.0f} ms: guarantee "
+                f"{rp.guarantee_bps_hz:.2f} bit/s/Hz (the rest of the old plan now {rp.old_guarantee_bps_hz:.2f})")
+        if not upload:
+            m._note(f"AIS: advice: {head}; fly --replan uploads it")
+            return
+        m._note(f"AIS: {head}; uploading while the vehicle flies AUTO")
+        if not self._upload(joined, entry):
+            return
+        m._adopt(joined, schedule, live_model)
+        self.waypoints_m = np.vstack([ps[:k], rp.waypoints_m])
+        self.plan_model, self.plan_scenario = live_model, live
+        self.guarantee_bps_hz = rp.guarantee_bps_hz
+        self._departed = False
+        self.joined = (joined, schedule, rp)
+
+    def _upload(self, joined, entry: dict) -> bool:
+        m = self.monitor
+        t0 = time.perf_counter()
+        try:
+            report = upload_and_verify(joined, m.link, settings=self.transfer, wait_s=5.0,
+                                       target_system=m.target.system, target_component=m.target.component)
+        except (UploadError, InfeasibleError) as exc:
+            entry["error"] = f"upload failed: {exc}"
+            m._note(f"AIS: the re-planned mission was NOT uploaded ({exc}); the old mission keeps flying")
+            return False
+        upload_s = time.perf_counter() - t0
+        while m.link.backlog:            # what the vehicle said meanwhile, read on the old mission's terms
+            m._receive(0.0)
+        t_on = m.mission_time_s(m._now_precise())
+        if t_on is not None:
+            self._busy_vehicle_s = max(t_on - entry["detected_t_s"], 0.0)
+        entry.update(uploaded=True, verified=bool(report.get("verified")), upload_s=round(upload_s, 3),
+                     on_vehicle_t_s=None if t_on is None else round(t_on, 3), on_vehicle_utc=round(m.utc_now_s(), 3))
+        if not entry["verified"]:
+            entry["error"] = "the read-back differs"
+            m._note("AIS: the vehicle's read-back of the re-planned mission differs; the old plan's clock stays")
+            return False
+        m._note(f"AIS: the re-planned mission is on the vehicle ({report['items']} items, verified by read-back, "
+                f"{entry['upload_s']:.2f} s); the vehicle flies on in AUTO")
+        return True
+
+    def report(self) -> dict:
+        return {"source": self.source.url, "mmsi": self.settings.mmsi, "replan": self.settings.replan,
+                "reports": len(self.ships.reports.get(self.settings.mmsi, [])), "lines": self.ships.lines,
+                "dropped": len(self.ships.dropped), "guarantee_bps_hz": self.guarantee_bps_hz,
+                "guarantee_source": self.guarantee_note or "result.json"}

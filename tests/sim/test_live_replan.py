@@ -1,0 +1,141 @@
+"""``fly --ais`` on sim-vehicle over real sockets: the served ship of examples/small_uav.toml turns 60 deg and slows
+to 60 % mid-service, heard as NMEA over UDP (encoded with pyais, each report with its tag-block time, sent on the
+vehicle's clock as a receiver forwards what it hears).  With ``--replan`` the new mission is on the vehicle within a
+slot of the departure being detectable, read back equal, the vehicle never leaves AUTO, and the rate along the flown
+path against the ship's *true* track (the generator's, not the live forecast) keeps the last re-plan's guarantee.
+Without it fly only advises (the vehicle keeps the mission it was given), and the plan flown against the true track
+falls below its guarantee: the case is real.  Lock-step at up to 100x: the same flight on a loaded machine."""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mission_io.schedule import read_schedule
+from mission_io.transfer import TransferSettings, compare_missions, download_mission
+from mission_io.link import MavLink
+from mission_io.vehicle_io import read_mission_file
+from sim.comms import comms_at
+from uavplan.app.cli import main
+from uavplan.model.channel import link_model
+from uavplan.model.scenario import load_scenario, scenario_to_toml
+from uavplan.voyage.tracks import datetime_text
+
+from ..conftest import free_udp_port
+from ..live_ais import AisSender, turning_ship
+from .test_vehicle import Served
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "small_uav.toml"
+MMSI = 367000001
+SPEEDUP = 100.0
+TURN_AT_S = 100.0
+
+
+@pytest.fixture(scope="module")
+def plan_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("live") / "plan"
+    assert main(["plan", str(EXAMPLE), "--out", str(out), "--no-check"]) == 0
+    return out
+
+
+def _truth(sc, start: int, rows, tmp_path: Path) -> Path:
+    """The scenario with the ship on its true track (what it did), as a file."""
+    truth = sc.replace(**{"time.start_utc": datetime_text(start), "ship.track": rows, "ship.antenna_height_m": 5.0,
+                          "ship.extrapolate_max_s": 3600.0})
+    path = tmp_path / "truth.toml"
+    path.write_text(scenario_to_toml(truth), encoding="utf-8")
+    return path
+
+
+def _fly(plan_dir: Path, out: Path, *extra: str, turn_deg: float = 60.0):
+    sc = load_scenario(EXAMPLE)
+    start = int(time.time()) + 400
+    lines, rows = turning_ship(sc, start_unix_s=start, turn_at_s=TURN_AT_S, turn_deg=turn_deg, slow_to=0.6, mmsi=MMSI)
+    served = Served(sc, speedup=SPEEDUP, lockstep=True)
+    port = free_udp_port()
+    v = served.vehicle
+    sender = AisSender(port, lines, lambda: v.utc_boot_s + v.sim_t_s)
+    try:
+        rc = main(["fly", str(plan_dir / "mission.plan"), "--scenario", str(plan_dir / "result.json"), "--connect",
+                   f"udpin:127.0.0.1:{served.port}", "--arm", "--on-time", "--out", str(out), "--start-utc",
+                   datetime_text(start), "--ais", f"udp://127.0.0.1:{port}", "--mmsi", str(MMSI), *extra])
+        back = None
+        if "--max-time" in extra:              # the vehicle's mission as it is now
+            link = MavLink(f"udpin:127.0.0.1:{served.port}")
+            try:
+                target = link.wait_autopilot(timeout_s=5.0)
+                back = download_mission(link, target, settings=TransferSettings())
+            finally:
+                link.close()
+    finally:
+        sender.stop()
+        served.stop()
+    assert rc == 0
+    return sc, start, rows, json.loads((out / "fly.json").read_text()), back
+
+
+def _flown(out: Path):
+    t, pos, modes = [], [], []
+    with open(out / "fly.csv", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        if r["armed"] == "True" or r["armed"] == "1":
+            modes.append(int(r["mode"]))
+        if r["t_s"]:
+            t.append(float(r["t_s"]))
+            pos.append([float(r["east_m"]), float(r["north_m"]), float(r["up_m"])])
+    return np.array(t), np.array(pos), modes
+
+
+def test_a_ship_that_turns_and_slows_is_replanned_in_flight_and_the_new_guarantee_holds(plan_dir, tmp_path):
+    out = tmp_path / "replan"
+    sc, start, rows, doc, _ = _fly(plan_dir, out, "--replan")
+    assert doc["reached"] == doc["timed_waypoints"] == sc.time.slots + 1
+    assert doc["max_abs_error_from_4th_s"] < 2.0
+    done = [r for r in doc["replans"] if r["uploaded"]]
+    assert done and all(r["verified"] for r in done), doc["replans"]
+    first = doc["replans"][0]
+    assert TURN_AT_S <= first["detected_t_s"] <= TURN_AT_S + 6.0         # the first reports after the turn began
+    for r in done:                                                       # on the vehicle within a slot
+        assert r["on_vehicle_t_s"] - r["detected_t_s"] <= sc.time.slot_s, r
+        assert r["replan_s"] < 2.0
+    t, pos, modes = _flown(out)
+    assert modes and set(modes[len(modes) // 10:]) == {10}, set(modes)     # AUTO from the takeoff to the end
+    # the rate along the flown path against the true track, from the last re-plan's first slot on
+    truth = load_scenario(_truth(sc, start, rows, tmp_path))
+    sched = read_schedule(out / "replanned_power_schedule.csv")
+    last = done[-1]
+    sel = (t >= last["from_slot"] * sc.time.slot_s) & (t < sc.time.slots * sc.time.slot_s)
+    c = comms_at(link_model(truth), t[sel], pos[sel], np.array([r.t_s for r in sched]),
+                 np.array([r.power_w for r in sched]))
+    assert c.rate_bps_hz.min() >= last["guarantee_bps_hz"] - 0.05, (c.rate_bps_hz.min(), last)
+    assert c.interference_dbm.max() <= sc.channel.interference_limit_dbm + 0.1
+    # the mission flown is in the output, and it is a mission a ground station reads
+    joined = read_mission_file(out / "replanned.plan")
+    assert len(joined.items) == last["items"]
+    assert doc["ais"]["reports"] > 100 and doc["ais"]["dropped"] == 0
+    track = [r for r in doc["ais_track"] if r.get("deviation_m") is not None]
+    assert max(r["deviation_m"] for r in track) > 1000.0                 # the ship really left the forecast
+
+
+def test_without_replan_fly_only_advises_and_the_plan_falls_below_its_guarantee(plan_dir, tmp_path):
+    out = tmp_path / "advice"
+    sc, start, rows, doc, back = _fly(plan_dir, out, "--max-time", "12")
+    advice = doc["replans"]
+    assert len(advice) == 1 and not advice[0]["uploaded"], advice
+    assert advice[0]["guarantee_bps_hz"] > advice[0]["old_guarantee_live_bps_hz"]
+    assert any("fly --replan uploads it" in e for e in doc["events"])
+    # the vehicle still holds the mission it was given
+    mission = read_mission_file(plan_dir / "mission.plan")
+    assert back is not None and not compare_missions(mission.wire_items(), back, skip_first=True)
+    # the plan flown (the simulator's flight of it) against the ship's true track: below its guarantee
+    truth = _truth(sc, start, rows, tmp_path)
+    main(["check", str(plan_dir / "mission.plan"), "--scenario", str(truth), "--out", str(tmp_path / "check")])
+    check = json.loads((tmp_path / "check" / "check.json").read_text())
+    guarantee = json.loads((plan_dir / "result.json").read_text())["min_rate_bps_hz"]
+    assert check["min_rate_flown_bps_hz"] < guarantee - 0.5, (check["min_rate_flown_bps_hz"], guarantee)

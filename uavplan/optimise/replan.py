@@ -1,0 +1,168 @@
+"""Re-planning the rest of a service from a flying vehicle, for the ship where it really goes (pure: no I/O).
+
+A plan is made for the ship's forecast track.  In flight, the live AIS reports (:mod:`uavplan.voyage.live`) give a
+new forecast: the reports so far, dead-reckoned from the last one on its course and speed (the plan's forecast
+before the first live report).  :func:`live_scenario` is the flight's scenario with that track.
+
+When the ship has left what the plan tolerates (``fly`` tests it: :func:`sim.live_ship.forecast_holds`),
+:func:`replan_remainder` plans slots k..T-1 — from the waypoint the vehicle is committed to (it is on the leg
+into it, so that waypoint is pinned and the first new leg keeps the turn and speed-change limits against the leg
+flown into it: :class:`uavplan.optimise.legstep.Entry`), with the energy left of ``[uav] energy_budget_j`` and the
+live forecast — by the same solver as the plan (``autopilot`` model, the envelope cached), started from the rest
+of the old plan and from it shifted onto the ship's new track.  Its link model is the live scenario's, sliced at
+slot k (the same shadowing draws and protected-user placement as the whole service).  The guarantee it reports
+is the new plan's, on the flown representation, as every plan's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from uavplan.errors import InfeasibleError
+from uavplan.model.channel import LinkModel, link_model
+from uavplan.model.rate import ergodic_rate
+from uavplan.model.scenario import Scenario
+from uavplan.optimise.legstep import Entry
+
+__all__ = ["live_scenario", "remainder_model", "Replan", "replan_remainder", "REPLAN_MIN_SLOTS"]
+
+REPLAN_MIN_SLOTS = 2
+"""Fewer slots left than this: nothing to re-plan (a scenario has at least two)."""
+
+
+def _rows_of_positions(scenario: Scenario, pos_m: np.ndarray, times_unix_s: np.ndarray) -> list[tuple]:
+    """Track rows [t, lat, lon, sog, cog] of local positions at times (course and speed from the next one)."""
+    from pyproj import Geod
+
+    geod = Geod(ellps="WGS84")
+    lat, lon, _ = scenario.frame.local_to_geodetic(pos_m[:, 0], pos_m[:, 1], np.zeros(len(pos_m)))
+    lat, lon = np.atleast_1d(lat), np.atleast_1d(lon)
+    rows = []
+    for k in range(len(pos_m)):
+        a, b = (k, k + 1) if k + 1 < len(pos_m) else (k - 1, k)
+        az, _, dist = geod.inv(lon[a], lat[a], lon[b], lat[b])
+        dt = float(times_unix_s[b] - times_unix_s[a])
+        rows.append((float(times_unix_s[k]), float(lat[k]), float(lon[k]), dist / dt if dt > 0 else 0.0, az % 360.0))
+    return rows
+
+
+def _merged(forecast_rows: list[tuple], reports) -> tuple:
+    """The forecast's rows before the first live report, then the live reports (their SOG/COG, or from the last
+    two when a report lacks them)."""
+    from uavplan.voyage.tracks import track_rows
+
+    live = list(track_rows(list(reports)))
+    first = live[0][0]
+    return tuple([r for r in forecast_rows if r[0] < first - 1e-3] + live)
+
+
+def live_scenario(scenario: Scenario, ship_reports, *, start_unix_s: float,
+                  protected: dict[int, list] | None = None) -> Scenario:
+    """The flight's scenario with the served ship (and the AIS-tracked protected vessels with reports) on their live
+    tracks: the plan's forecast before the first live report, the reports, dead reckoning past the last one (as far
+    as the service needs).  ``start_unix_s``: the service start on the flight's clock (the scenario's own
+    ``[time] start_utc`` when it has one)."""
+    from uavplan.voyage.tracks import datetime_text
+
+    sc = scenario if scenario.time.start_utc else scenario.replace(
+        **{"time.start_utc": datetime_text(start_unix_s, millis=True)})
+    times = sc.slot_times_unix_s()
+    horizon = float(sc.duration_s + 3600.0)
+    changes: dict[str, Any] = {"ship.extrapolate_max_s": max(sc.ship.extrapolate_max_s, horizon)}
+    if ship_reports:
+        ship_m = sc.ship_positions_m()
+        changes["ship.track"] = [list(r) for r in _merged(_rows_of_positions(sc, ship_m, times), ship_reports)]
+        if not sc.ship.track:
+            changes["ship.antenna_height_m"] = float(ship_m[0, 2])
+    users = sc.satellite_users
+    if protected and users.pattern == "ais" and len(users.tracks) == len(users.mmsi):
+        tracks = []
+        for mmsi, rows in zip(users.mmsi, users.tracks):
+            got = protected.get(int(mmsi))
+            tracks.append([list(r) for r in (_merged([tuple(r) for r in rows], got) if got else rows)])
+        changes["satellite_users.tracks"] = tracks
+    return sc.replace(**changes)
+
+
+def remainder_model(model: LinkModel, from_slot: int, energy_left_j: float) -> LinkModel:
+    """Slots ``from_slot``.. of a link model, with ``energy_left_j`` to spend."""
+    k = int(from_slot)
+    return dataclasses.replace(model, ship_m=model.ship_m[k:], satellite_m=model.satellite_m[k:],
+                               access_coef=model.access_coef[k:], backhaul_coef=model.backhaul_coef[k:],
+                               interference_coef=model.interference_coef[k:], energy_budget_j=float(energy_left_j))
+
+
+@dataclass
+class Replan:
+    """A re-planned remainder: slots ``from_slot``.. of the service."""
+
+    from_slot: int
+    scenario: Scenario              # the remainder's scenario (its slots, start, energy; the live tracks)
+    model: LinkModel
+    doc: dict                       # its result.json document
+    guarantee_bps_hz: float         # the new plan's guaranteed minimum rate over the remainder
+    old_guarantee_bps_hz: float     # what the rest of the old plan guarantees against the live forecast
+    wall_s: float
+    start: str                      # the candidate start the winning run came from
+    waypoints_m: np.ndarray         # (T-k+1, 3) its waypoints, the first the pinned one [m, local]
+
+
+def _shifted_starts(old_m: np.ndarray, shift_m: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    """The rest of the old plan, and it moved onto the ship's new track (horizontally) over 2, 4, 8 slots or the
+    whole remainder (the pinned first waypoint stays)."""
+    out = [("rest of the old plan", old_m.copy())]
+    n = len(old_m) - 1
+    for ramp in sorted({2, 4, 8, n}):
+        if ramp > n or ramp < 1:
+            continue
+        w = np.minimum(np.arange(n + 1) / ramp, 1.0)[:, None]
+        cand = old_m + w * shift_m
+        cand[0] = old_m[0]
+        out.append((f"onto the ship's new track over {ramp} slots", cand))
+    return out
+
+
+def replan_remainder(plan_scenario: Scenario, live: Scenario, params, waypoints_m: np.ndarray, from_slot: int,
+                     energy_left_j: float, *, envelope=None, old_model: LinkModel | None = None) -> Replan:
+    """Plan slots ``from_slot``.. again for the live forecast (see the module docstring).  ``waypoints_m``: the
+    plan's T+1 waypoints (local, m) — the vehicle is on the leg into ``waypoints_m[from_slot]``."""
+    from uavplan.arduplane.envelope import flight_envelope
+    from uavplan.optimise.flyable import evaluate_flown_power, solve_flyable
+    from uavplan.optimise.result import result_dict
+    from uavplan.voyage.tracks import datetime_text
+
+    t0 = time.perf_counter()
+    k = int(from_slot)
+    n_slots = plan_scenario.time.slots
+    if n_slots - k < REPLAN_MIN_SLOTS:
+        raise InfeasibleError(f"re-plan: {n_slots - k} slot(s) left; nothing to re-plan")
+    if k < 1:
+        raise InfeasibleError("re-plan: the vehicle is not on a service leg yet (before the first service waypoint)")
+    env = envelope or flight_envelope(plan_scenario, params)
+    full = link_model(live)
+    model = remainder_model(full, k, energy_left_j)
+    entry = Entry(prev_m=np.asarray(waypoints_m[k - 1], dtype=float), first_m=np.asarray(waypoints_m[k], dtype=float))
+    old = np.asarray(waypoints_m[k:], dtype=float)
+    planned = old_model if old_model is not None else link_model(plan_scenario)
+    shift = np.zeros_like(old)
+    shift[:-1, :2] = (full.ship_m[k:] - planned.ship_m[k:])[:, :2]
+    shift[-1, :2] = shift[-2, :2]
+    sv = plan_scenario.solver
+    sol = solve_flyable(model, env, max_iterations=max(sv.max_iterations, 100), tolerance=min(sv.tolerance, 1e-5), starts=2,
+                        entry=entry, start_points=_shifted_starts(old, shift))
+    old_snr = evaluate_flown_power(sol.representation, old).min_snr       # the old plan, unrefined
+    start_utc = datetime_text(live.start_unix_s + k * live.time.slot_s, millis=True)
+    rem = live.replace(**{"time.slots": n_slots - k, "time.start_utc": start_utc,
+                          "uav.energy_budget_j": max(float(energy_left_j), 1e-6)})
+    doc = result_dict(rem, model, sol, params=params, envelope=env)
+    K = model.rician_k
+    return Replan(from_slot=k, scenario=rem, model=model, doc=doc,
+                  guarantee_bps_hz=float(ergodic_rate(sol.best.min_snr, K)),
+                  old_guarantee_bps_hz=float(ergodic_rate(old_snr, K)) if old_snr > 0 else 0.0,
+                  wall_s=time.perf_counter() - t0, start=sol.best.name,
+                  waypoints_m=np.asarray(sol.best.trajectory.pos_m, dtype=float))
