@@ -64,7 +64,7 @@ class ForecastCheck:
             parts.append(f"the rest of the plan would give {self.min_rate_bps_hz:.2f} bit/s/Hz at t = "
                          f"{self.worst_t_s:.0f} s, below its guarantee {guarantee_bps_hz:.2f}")
         if self.max_interference_dbm > limit_dbm:
-            parts.append(f"interference {self.max_interference_dbm:.1f} dBm over the limit {limit_dbm:g} dBm")
+            parts.append(f"interference {self.max_interference_dbm:.2f} dBm over the limit {limit_dbm:g} dBm")
         return "; ".join(parts) + f" (the ship up to {self.deviation_m:.0f} m off the plan's forecast)"
 
 
@@ -106,6 +106,7 @@ class LiveShip:
     transfer: object = None           # mission_io.transfer.TransferSettings of the link
     track: list = field(default_factory=list)      # fly.json "ais_track"
     replans: list = field(default_factory=list)    # fly.json "replans"
+    plans: list = field(default_factory=list)      # (first slot, waypoints [m], guarantee): the plan, then each re-plan
     _last_poll: float = -math.inf
     _last_poll_vehicle: float = -math.inf
     _busy: bool = False
@@ -192,6 +193,12 @@ class LiveShip:
             return
         self._check(live, live_model, t_m)
 
+    def first_plan(self) -> None:
+        """The plan as the flight starts (its waypoints and guarantee), for the picture."""
+        if not self.plans and self.monitor.timed:
+            _, ps = self._waypoints()
+            self.plans.append((0, ps.copy(), self.guarantee_bps_hz))
+
     def _waypoints(self):
         """(times, positions) of the timed waypoints of the mission on the vehicle: the plan's own positions where
         known (the mission's are rounded to 1e-7 deg and 1 cm: a plan on a leg limit would break it by a hair)."""
@@ -228,6 +235,7 @@ class LiveShip:
             nominal = forecast_holds(self.plan_model, self.plan_model, ts, ps, m.view.sched_t, m.view.sched_p,
                                      from_t_s=0.0, guarantee_bps_hz=0.0, interference_limit_dbm=limit)
             self.guarantee_bps_hz = nominal.min_rate_bps_hz
+        self.first_plan()
         g = self.guarantee_bps_hz
         k = self._from_slot(t_m)
         if k >= len(ts) - 1:
@@ -321,6 +329,7 @@ class LiveShip:
         if not self._upload(joined, entry):
             return
         m._adopt(joined, schedule, live_model)
+        self.plans.append((k, rp.waypoints_m.copy(), rp.guarantee_bps_hz))
         self.waypoints_m = np.vstack([ps[:k], rp.waypoints_m])
         self.plan_model, self.plan_scenario = live_model, live
         self.guarantee_bps_hz = rp.guarantee_bps_hz

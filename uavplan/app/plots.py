@@ -416,3 +416,58 @@ def plot_fly(path: Path, monitor: FlightMonitor) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_live_ship(path: Path, monitor: FlightMonitor) -> None:
+    """fly_ais.png (fly --ais): the ship's forecast and live tracks, the plan and each re-plan, the path flown (map);
+    the rate along the flown path against the live ship with the guarantee of the plan in force."""
+    live = monitor.live
+    fig, axes = plt.subplots(1, 2, figsize=(14, 5.6))
+    ax = axes[0]
+    ship = live.first_model.ship_m
+    ax.plot(ship[:, 0], ship[:, 1], "--", color="grey", lw=1.5, label="ship: the plan's forecast")
+    track = [r for r in live.track if r.get("t_s") is not None]
+    if track:
+        ax.plot([r["east_m"] for r in track], [r["north_m"] for r in track], ".", color="tab:blue", ms=3,
+                label="ship: live AIS")
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for n, (k, wp, g) in enumerate(live.plans):
+        what = "plan" if n == 0 else f"re-plan {n} (from waypoint {k})"
+        ax.plot(wp[:, 0], wp[:, 1], "-", marker="o", ms=2, lw=0.9, color=colours[(n + 1) % len(colours)],
+                alpha=0.9 if n == len(live.plans) - 1 else 0.5,
+                label=f"{what}: {g:.2f} bit/s/Hz" if g is not None else what)
+    flown = [r for r in monitor.rows if r.get("t_s") is not None and r["t_s"] >= -30.0]
+    if flown:
+        ax.plot([r["east_m"] for r in flown], [r["north_m"] for r in flown], color="k", lw=0.8, label="flown")
+    for r in live.replans:
+        if r.get("uploaded"):
+            k = r["from_slot"]
+            wp = next(w for kk, w, _ in live.plans if kk == k)
+            ax.plot(wp[0, 0], wp[0, 1], "*", color="tab:red", ms=11)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.set_title("The ship as it sails, and the plans (* = a re-plan's first waypoint)")
+    ax.legend(loc="best", fontsize=7)
+    ax = axes[1]
+    rows = [r for r in monitor.rows if r.get("rate_bps_hz") is not None]
+    if rows:
+        ax.plot([r["t_s"] for r in rows], [r["rate_bps_hz"] for r in rows], color="k", lw=1.0,
+                label="flown, against the live ship")
+    dt = monitor.scenario.time.slot_s
+    end = monitor.scenario.time.slots * dt
+    for n, (k, _, g) in enumerate(live.plans):
+        if g is None:
+            continue
+        until = live.plans[n + 1][0] * dt if n + 1 < len(live.plans) else end
+        ax.hlines(g, k * dt, until, colors=colours[(n + 1) % len(colours)], linestyles="--",
+                  label="guarantee of the plan" if n == 0 else f"guarantee of re-plan {n}")
+    for r in live.replans:
+        ax.axvline(r["detected_t_s"], color="tab:red", lw=0.7, ls=":" if not r.get("uploaded") else "-")
+    ax.set_xlabel("mission time [s] (0 = service start)")
+    ax.set_ylabel("rate to the ship [bit/s/Hz]")
+    ax.set_title("Rate flown; red lines: departures detected (solid: re-planned and uploaded)")
+    ax.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -88,6 +88,10 @@ def run(args) -> int:
         from uavplan.app.plots import plot_fly     # matplotlib only where a figure is drawn
 
         plot_fly(stage / "fly.png", monitor)
+        if monitor.live is not None:
+            from uavplan.app.plots import plot_live_ship
+
+            plot_live_ship(stage / "fly_ais.png", monitor)
         shutil.move(str(tlog), str(stage / "fly.tlog"))
     if args.json:
         print(dump_json(doc), file=args.stdout)
@@ -99,7 +103,11 @@ def run(args) -> int:
                  f", from the 4th on {doc['max_abs_error_from_4th_s']:.1f} s")
               + f"; {len(doc['speed_commands'])} airspeed commands")
         _print_battery(doc.get("battery") or {})
-        print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}, {args.out / 'fly.tlog'}")
+        extra = "" if monitor.live is None else (f", {args.out / 'fly_ais.png'}" + (
+            f", {args.out / 'replanned.plan'}, {args.out / 'replanned_power_schedule.csv'}"
+            if getattr(monitor.live, "joined", None) is not None else ""))
+        print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}, {args.out / 'fly.tlog'}"
+              f"{extra}")
     return 0
 
 

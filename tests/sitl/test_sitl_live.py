@@ -1,0 +1,99 @@
+"""``fly --ais --replan`` against real ArduPlane SITL: the served ship of examples/small_uav.toml turns 60 deg and slows
+mid-service (NMEA over UDP); the re-planned remainder is uploaded while ArduPlane flies AUTO, read back equal, and
+flown from the waypoint it was committed to — ArduPlane's own MISSION_CURRENT moving on to the new items, never
+leaving AUTO — and the rate along the flown path against the ship's true track keeps the re-plan's guarantee."""
+
+from __future__ import annotations
+
+import csv
+import json
+import socket
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mission_io.link import MavLink
+from mission_io.schedule import read_schedule
+from mission_io.transfer import TransferSettings, compare_missions, download_mission
+from mission_io.vehicle_io import read_mission_file
+from sim.comms import comms_at
+from uavplan.app.cli import main
+from uavplan.model.channel import link_model
+from uavplan.model.scenario import load_scenario
+from uavplan.voyage.tracks import datetime_text
+
+from ..conftest import free_udp_port
+from ..live_ais import turning_ship
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "small_uav.toml"
+MMSI = 367000002
+
+
+def _resend(port: int, lines, stop: threading.Event) -> None:
+    """The whole recording every 2 s (a receiver's forwarder that does not know the vehicle's clock: fly takes each
+    report when it is due on the vehicle's UTC and drops the repeats)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    while not stop.is_set():
+        for k in range(0, len(lines), 8):
+            sock.sendto("\r\n".join(ln for _, ln in lines[k:k + 8]).encode(), ("127.0.0.1", port))
+        stop.wait(2.0)
+    sock.close()
+
+
+def test_sitl_flies_a_mission_replanned_in_flight_for_a_ship_that_turns(tmp_path, sitl_factory):
+    sc = load_scenario(EXAMPLE)
+    plan = tmp_path / "plan"
+    assert main(["plan", str(EXAMPLE), "--out", str(plan), "--no-check"]) == 0
+    home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
+    sitl = sitl_factory(home)
+    start = int(time.time()) + 600                 # SITL's UTC runs at its speed-up from the wall clock at boot
+    lines, rows = turning_ship(sc, start_unix_s=start, turn_at_s=110.0, turn_deg=-60.0, slow_to=0.6, mmsi=MMSI)
+    port = free_udp_port()
+    stop = threading.Event()
+    sender = threading.Thread(target=_resend, args=(port, lines, stop), daemon=True)
+    sender.start()
+    out = tmp_path / "fly"
+    try:
+        rc = main(["fly", str(plan / "mission.plan"), "--scenario", str(plan / "result.json"), "--connect", sitl.url,
+                   "--arm", "--arm-timeout", "300", "--on-time", "--out", str(out), "--max-time", "900",
+                   "--start-utc", datetime_text(start), "--ais", f"udp://127.0.0.1:{port}", "--mmsi", str(MMSI),
+                   "--replan"])
+        link = MavLink(sitl.url2)
+        try:
+            target = link.wait_autopilot(timeout_s=30.0)
+            back = download_mission(link, target, settings=TransferSettings())
+        finally:
+            link.close()
+    finally:
+        stop.set()
+        sender.join(5.0)
+    assert rc == 0
+    doc = json.loads((out / "fly.json").read_text())
+    done = [r for r in doc["replans"] if r["uploaded"]]
+    print(f"\nSITL re-plans: {[(r['detected_t_s'], r['on_vehicle_t_s'], r['from_slot'], r['guarantee_bps_hz']) for r in done]}")
+    assert done and all(r["verified"] for r in done), doc["replans"]
+    for r in done:
+        assert r["on_vehicle_t_s"] - r["detected_t_s"] <= sc.time.slot_s, r
+    assert doc["reached"] == doc["timed_waypoints"] == sc.time.slots + 1, doc["waypoints"]
+    # the mission on ArduPlane after the flight is the one fly says it flew
+    joined = read_mission_file(out / "replanned.plan")
+    assert not compare_missions(joined.wire_items(), back, skip_first=True)
+    modes, t, pos = [], [], []
+    with open(out / "fly.csv", encoding="utf-8") as fh:
+        for r in csv.DictReader(fh):
+            if r["t_s"] and 0.0 <= float(r["t_s"]) < sc.time.slots * sc.time.slot_s:
+                modes.append(int(r["mode"]))
+                t.append(float(r["t_s"]))
+                pos.append([float(r["east_m"]), float(r["north_m"]), float(r["up_m"])])
+    assert set(modes) == {10}                                     # AUTO through the whole service
+    truth = sc.replace(**{"time.start_utc": datetime_text(start), "ship.track": rows, "ship.antenna_height_m": 5.0,
+                          "ship.extrapolate_max_s": 3600.0})
+    sched = read_schedule(out / "replanned_power_schedule.csv")
+    t, pos = np.array(t), np.array(pos)
+    sel = t >= done[-1]["from_slot"] * sc.time.slot_s
+    c = comms_at(link_model(truth), t[sel], pos[sel], np.array([r.t_s for r in sched]),
+                 np.array([r.power_w for r in sched]))
+    print(f"rate flown after the last re-plan {c.rate_bps_hz.min():.3f} vs its guarantee {done[-1]['guarantee_bps_hz']}")
+    assert c.rate_bps_hz.min() >= done[-1]["guarantee_bps_hz"] - 0.05
