@@ -47,6 +47,9 @@ def run(args) -> int:
     check_output_dir(args.out, force=args.force)
     live = _live_settings(args, scenario, schedule)
     source = open_ais_source(args.ais) if live is not None else None
+    if live is not None and live.guarantee_bps_hz is None:
+        print(f"note: --ais: no result.json beside {args.mission} (or given as --scenario): the plan's guarantee is "
+              "taken as its nominal minimum rate", file=sys.stderr)
     try:
         link, settings, wait_s = open_link(args)
     except BaseException:
@@ -133,9 +136,6 @@ def _live_settings(args, scenario, schedule) -> LiveSettings | None:
             guarantee, waypoints = float(plan.min_rate_bps_hz), plan.waypoints_m
         except (UavplanError, TypeError, ValueError):
             guarantee = waypoints = None
-    if guarantee is None:
-        print(f"note: --ais: no result.json beside {args.mission} (or given as --scenario): the plan's guarantee is "
-              "taken as its nominal minimum rate", file=sys.stderr)
     return LiveSettings(mmsi=int(mmsi), replan=args.replan, guarantee_bps_hz=guarantee, waypoints_m=waypoints)
 
 
