@@ -83,7 +83,7 @@ class BatteryWatch:
     def planned_at(self, t_since_launch_s: float) -> float:
         return float(np.interp(t_since_launch_s, self.plan_t_s, self.plan_mah))
 
-    def _drain_ratio(self, t: float, *, against_plan: bool = False) -> float:
+    def drain_ratio_at(self, t: float, *, against_plan: bool = False) -> float:
         """The draw over the model's in the last window (never below 1; 1 until a window is in): over the model
         along the flight as flown where the caller gives its current (a flight faster than planned draws more,
         and that is not the battery's), else — or ``against_plan`` — over the plan's."""
@@ -98,7 +98,7 @@ class BatteryWatch:
 
     def rest_of_plan_mah(self, t: float) -> float:
         """What the rest of the plan draws from ``t`` (after arming) home, at the draw measured against the plan."""
-        return (float(self.plan_mah[-1]) - self.planned_at(t)) * self._drain_ratio(t, against_plan=True)
+        return (float(self.plan_mah[-1]) - self.planned_at(t)) * self.drain_ratio_at(t, against_plan=True)
 
     def home_mah(self, pos_m: np.ndarray, drain_ratio: float = 1.0) -> float:
         """The charge to fly home from ``pos_m`` (local frame) as RTL does, at the measured drain."""
@@ -133,7 +133,7 @@ class BatteryWatch:
         self._history.append((t, float(consumed_mah), self._model_mah))
         while len(self._history) > 2 and t - self._history[0][0] > 2 * self.rate_window_s:
             self._history.pop(0)
-        ratio = self._drain_ratio(t)
+        ratio = self.drain_ratio_at(t)
         planned = self.planned_at(t)
         home = self.home_mah(pos_m, ratio)
         left = self.capacity_mah - consumed_mah

@@ -153,12 +153,12 @@ class LiveShip:
 
     # -- the ship ----------------------------------------------------------------------------
     def _service_start_unix_s(self) -> float | None:
+        """The service start in UTC on the flight's clock (the planned launch plus the lead, through the vehicle's
+        SYSTEM_TIME) — where the UAV is at mission time t is where the ship is at this + t — else the scenario's."""
         m = self.monitor
-        if m.scenario.start_unix_s is not None:
-            return m.scenario.start_unix_s
-        if m.t_launch_s is None or m.vehicle.utc_offset_s is None:
-            return None
-        return m.t_launch_s + m.lead_s + m.vehicle.utc_offset_s
+        if m.t_launch_s is not None and m.vehicle.utc_offset_s is not None:
+            return m.t_launch_s + m.lead_s + m.vehicle.utc_offset_s
+        return m.scenario.start_unix_s
 
     def _on_reports(self, served: list) -> None:
         m = self.monitor
@@ -268,17 +268,33 @@ class LiveShip:
         upload, read-back; a simulator at a speed-up flies further meanwhile), plus a second."""
         return max(self.guard_s, 1.0 + 2.0 * self._busy_vehicle_s)
 
+    def _eta_s(self, seq_target: int) -> float | None:
+        """Vehicle seconds until the vehicle reaches ``seq_target`` along the mission's legs at its ground speed now
+        (None when its position or current command is unknown)."""
+        m, v = self.monitor, self.monitor.vehicle
+        if v.pos_m is None or v.seq not in m.nav_index or m.nav_index[v.seq] > m.nav_index[seq_target]:
+            return None
+        length = sum(float(np.linalg.norm(leg)) for leg in m.tm.legs_left(v.seq, v.pos_m, seq_target))
+        return length / max(math.hypot(*v.vel_ne_m_s), 1.0)
+
     def _from_slot(self, t_m: float) -> int:
-        """The timed waypoint the re-plan starts from: the one the vehicle flies to, or a later one when it is less
-        than :meth:`guard_vehicle_s` ahead."""
+        """The timed waypoint the re-plan starts from: the one the vehicle flies to (the second when it is still
+        before the service: the first is where its transit ends), or a later one while it is — by the plan's clock
+        or by its own flight, whichever is sooner — less than :meth:`guard_vehicle_s` away."""
         m = self.monitor
         seq = m.vehicle.seq
         if seq in m.timed:
             k = m.timed.index(seq)
+        elif seq in m.nav_index and m.nav_index[seq] < m.nav_index[m.timed[0]]:
+            k = 1
         else:
             k = next((i for i, s in enumerate(m.timed) if m.planned[s] > t_m), len(m.timed) - 1)
         guard = self.guard_vehicle_s()
-        while k < len(m.timed) and m.planned[m.timed[k]] - t_m < guard:
+        while k < len(m.timed):
+            eta = self._eta_s(m.timed[k])
+            ahead = m.planned[m.timed[k]] - t_m
+            if (ahead if eta is None else min(ahead, eta)) >= guard:
+                break
             k += 1
         return max(k, 1)
 
@@ -317,24 +333,48 @@ class LiveShip:
             entry["error"] = f"re-plan failed: {exc}"
             m._note(f"AIS: re-plan failed ({exc}); the mission flies on")
             return
+        timing = m.timing_of(joined, schedule)
+        short = self._battery_short(timing[1], entry)
         entry.update(replan_s=round(time.perf_counter() - t0, 3), guarantee_bps_hz=round(rp.guarantee_bps_hz, 4),
                      old_guarantee_live_bps_hz=round(rp.old_guarantee_bps_hz, 4), from_seq=old_seq,
                      items=len(joined.items), export_warnings=list(exp.warnings))
         head = (f"re-plan from timed waypoint {k} (seq {old_seq}) in {entry['replan_s'] * 1000:.0f} ms: guarantee "
                 f"{rp.guarantee_bps_hz:.2f} bit/s/Hz (the rest of the old plan now {rp.old_guarantee_bps_hz:.2f})")
+        if short:
+            entry["error"] = short
+            m._note(f"AIS: {head}; NOT uploaded: {short}; the mission flies on")
+            return
         if not upload:
             m._note(f"AIS: advice: {head}; fly --replan uploads it")
             return
         m._note(f"AIS: {head}; uploading while the vehicle flies AUTO")
         if not self._upload(joined, entry):
             return
-        m._adopt(joined, schedule, live_model)
+        m._adopt(joined, schedule, live_model, timing)
         self.plans.append((k, rp.waypoints_m.copy(), rp.guarantee_bps_hz))
         self.waypoints_m = np.vstack([ps[:k], rp.waypoints_m])
         self.plan_model, self.plan_scenario = live_model, live
         self.guarantee_bps_hz = rp.guarantee_bps_hz
         self._departed = False
         self.joined = (joined, schedule, rp)
+
+    def _battery_short(self, watch, entry: dict) -> str:
+        """Why the battery cannot fly the joined mission home with its reserve ("" when it can, or before the
+        vehicle reports its charge): the charge drawn since arming plus what the rest of the new mission draws from
+        here, at the draw measured against the plan so far."""
+        m = self.monitor
+        used = m.battery.summary.get("consumed_mah")
+        if used is None or m.t_arm_s is None:
+            return ""
+        t = m._now_precise() - m.t_arm_s
+        ratio = m.battery.watch.drain_ratio_at(t, against_plan=True)
+        rest = (float(watch.plan_mah[-1]) - watch.planned_at(t)) * ratio
+        margin = watch.capacity_mah - watch.reserve_mah - used - rest
+        entry["battery_margin_mah"] = round(margin, 1)
+        if margin >= 0.0:
+            return ""
+        return (f"battery: {used:.0f} mAh drawn and {rest:.0f} mAh for the rest of the re-planned flight leave "
+                f"{-margin:.0f} mAh less than the {watch.reserve_mah:.0f} mAh reserve")
 
     def _upload(self, joined, entry: dict) -> bool:
         m = self.monitor

@@ -274,23 +274,30 @@ class FlightMonitor:
         self._last_status = -math.inf
         self.status_every_s = 30.0
 
-    def _adopt(self, mission: Mission, schedule, model) -> None:
+    def timing_of(self, mission: Mission, schedule) -> tuple[TimedMission, object]:
+        """``mission`` on the model's clock (its :class:`TimedMission`) and the battery's watch of it."""
+        tm = timed_mission(mission, self.frame, self.params, schedule, self.air, need_times=self.options.on_time,
+                           launch_heading_deg=self.options.launch_heading_deg)
+        sched_t = np.array([r.t_s for r in schedule]) if schedule else None
+        sched_p = np.array([r.power_w for r in schedule]) if schedule else None
+        watch = watch_for_plan(self.scenario, self.params, tm.calm, tm.items, lead_s=tm.lead_s, sched_t=sched_t,
+                               sched_p=sched_p, air=self.air)
+        return tm, watch
+
+    def _adopt(self, mission: Mission, schedule, model, timing: tuple | None = None) -> None:
         """Fly ``mission`` with its power ``schedule`` from now (at the start, or after a re-plan put a new mission
         on the vehicle): its timing on the model's clock, the plan's view with the ship of ``model``, the on-time
-        law and the battery's watch of it."""
+        law and the battery's watch of it (``timing``: :meth:`timing_of`'s, when already made)."""
         sc, params, options = self.scenario, self.params, self.options
         self.mission, self.schedule = mission, schedule
-        tm = timed_mission(mission, self.frame, params, schedule, self.air, need_times=options.on_time,
-                           launch_heading_deg=options.launch_heading_deg)
-        self.tm, items, calm, self.nav, self.nav_index, self.planned, self.timed, self.lead_s, self.leg_eas = (
-            tm, tm.items, tm.calm, tm.nav, tm.nav_index, tm.planned, tm.timed, tm.lead_s, tm.leg_eas)
+        tm, watch = timing if timing is not None else self.timing_of(mission, schedule)
+        self.tm, items, self.nav, self.nav_index, self.planned, self.timed, self.lead_s, self.leg_eas = (
+            tm, tm.items, tm.nav, tm.nav_index, tm.planned, tm.timed, tm.lead_s, tm.leg_eas)
         self.view = PlanView(tm, model, np.array([r.t_s for r in schedule]) if schedule else None,
                              np.array([r.power_w for r in schedule]) if schedule else None)
         self.law = OnTimeLaw(mission=tm, params=params, air=self.air,
                              speed_band_m_s=(sc.uav.speed_min_m_s, sc.uav.speed_max_m_s),
                              service_s=self.model.slots * self.model.slot_s, control_period_s=options.control_period_s)
-        watch = watch_for_plan(sc, params, calm, items, lead_s=self.lead_s, sched_t=self.view.sched_t,
-                               sched_p=self.view.sched_p, air=self.air)
         takeoffs = frozenset(seq for seq, it, _ in items if it.command == MAV_CMD["NAV_TAKEOFF"])
         if getattr(self, "battery", None) is None:
             self.battery = BatteryFollower(watch, takeoffs)

@@ -65,12 +65,12 @@ def live_scenario(scenario: Scenario, ship_reports, *, start_unix_s: float,
                   protected: dict[int, list] | None = None) -> Scenario:
     """The flight's scenario with the served ship (and the AIS-tracked protected vessels with reports) on their live
     tracks: the plan's forecast before the first live report, the reports, dead reckoning past the last one (as far
-    as the service needs).  ``start_unix_s``: the service start on the flight's clock (the scenario's own
-    ``[time] start_utc`` when it has one)."""
+    as the service needs).  ``start_unix_s``: the service start on the flight's clock (the forecast is sampled
+    when the UAV is at each slot: a flight launched later than the scenario's ``[time] start_utc`` meets the
+    ship later)."""
     from uavplan.voyage.tracks import datetime_text
 
-    sc = scenario if scenario.time.start_utc else scenario.replace(
-        **{"time.start_utc": datetime_text(start_unix_s, millis=True)})
+    sc = scenario.replace(**{"time.start_utc": datetime_text(start_unix_s, millis=True)})
     times = sc.slot_times_unix_s()
     horizon = float(sc.duration_s + 3600.0)
     changes: dict[str, Any] = {"ship.extrapolate_max_s": max(sc.ship.extrapolate_max_s, horizon)}
