@@ -35,6 +35,7 @@ import numpy as np
 
 from mission_io.export import make_export
 from mission_io.remainder import join_remainder
+from mission_io.transfer import compare_missions, download_mission
 from mission_io.vehicle_io import upload_and_verify
 from sim.comms import comms_at
 from uavplan.arduplane.envelope import flight_envelope
@@ -127,6 +128,7 @@ class LiveShip:
         self.waypoints_m = self.settings.waypoints_m
         self._last_replan_t_s = -math.inf
         self._busy_vehicle_s = 2.0        # vehicle seconds from detection to the mission on the vehicle (measured)
+        self._last_failed = False         # the last re-plan was not put on the vehicle
 
     # -- the loop --------------------------------------------------------------------------
     def tick(self, wall_s: float) -> None:
@@ -254,12 +256,14 @@ class LiveShip:
         if not (self.settings.replan or first):
             return
         moving = self.manoeuvring()
-        if moving and t_m - self._last_replan_t_s < self.plan_model.slot_s:
-            return       # a re-plan within the last slot, and the ship still manoeuvring: its next forecast will differ
+        if (moving or self._last_failed) and t_m - self._last_replan_t_s < self.plan_model.slot_s:
+            return       # a re-plan within the last slot, and the ship still manoeuvring (its next forecast will
+            #              differ) or that re-plan not put on the vehicle: at most one a slot
         why = check.why(g, limit) + (f"; the ship is {moving}" if moving else "")
         m._note(f"AIS: t = {t_m:.0f} s, the ship has left the plan's forecast: {why}")
         self._last_replan_t_s = t_m
         self._replan(live, live_model, t_m, why, upload=self.settings.replan)
+        self._last_failed = bool(self.replans) and not self.replans[-1]["uploaded"]
 
     # -- the re-plan ------------------------------------------------------------------------
     def guard_vehicle_s(self) -> float:
@@ -384,7 +388,11 @@ class LiveShip:
                                        target_system=m.target.system, target_component=m.target.component)
         except (UploadError, InfeasibleError) as exc:
             entry["error"] = f"upload failed: {exc}"
-            m._note(f"AIS: the re-planned mission was NOT uploaded ({exc}); the old mission keeps flying")
+            entry["restored"] = self._restore(m.mission)
+            m._note(f"AIS: the re-planned mission was NOT uploaded ({exc}); " + (
+                "the old mission keeps flying (read back equal)" if entry["restored"] else
+                "the vehicle's mission could not be read back equal to the old one either: its items after "
+                f"seq {entry.get('from_seq')} may be a mix of old and new — check it in a ground station"))
             return False
         upload_s = time.perf_counter() - t0
         while m.link.backlog:            # what the vehicle said meanwhile, read on the old mission's terms
@@ -401,6 +409,30 @@ class LiveShip:
         m._note(f"AIS: the re-planned mission is on the vehicle ({report['items']} items, verified by read-back, "
                 f"{entry['upload_s']:.2f} s); the vehicle flies on in AUTO")
         return True
+
+    def status(self) -> str:
+        """For fly's status line: where the ship is against the plan's forecast (its last report)."""
+        row = self.track[-1] if self.track else None
+        if row is None:
+            return "  ship: no AIS report yet"
+        age = self.monitor.utc_now_s() - row["utc"]
+        if row.get("deviation_m") is None:
+            return f"  ship: last report {age:.0f} s ago"
+        return f"  ship {row['deviation_m']:.0f} m off the forecast ({age:.0f} s ago)"
+
+    def _restore(self, old) -> bool:
+        """After a failed upload: is the old mission on the vehicle? (an upload that failed half-way has truncated it
+        and replaced some items, as ArduPilot stores them as they arrive) — read back, and uploaded again if not."""
+        m = self.monitor
+        try:
+            back = download_mission(m.link, m.target, settings=self.transfer)
+            if not compare_missions(old.wire_items(), back, skip_first=old.flavour == "ardupilot"):
+                return True
+            upload_and_verify(old, m.link, settings=self.transfer, wait_s=5.0, target_system=m.target.system,
+                              target_component=m.target.component)
+            return True
+        except (UploadError, InfeasibleError):
+            return False
 
     def report(self) -> dict:
         return {"source": self.source.url, "mmsi": self.settings.mmsi, "replan": self.settings.replan,

@@ -454,7 +454,7 @@ class FlightMonitor:
         self.rows.append(row)
         if t - self._last_status >= self.status_every_s:
             self._last_status = t
-            self.say(_status_line(t, v, row))
+            self.say(_status_line(t, v, row) + ("" if self.live is None else self.live.status()))
 
     def _control(self, t: float) -> None:
         """The on-time law's decision at this position report (:class:`sim.ontime.OnTimeLaw`), sent as a

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import threading
 import time
 from pathlib import Path
 
@@ -52,7 +53,7 @@ def _truth(sc, start: int, rows, tmp_path: Path) -> Path:
     return path
 
 
-def _fly(plan_dir: Path, out: Path, *extra: str, turn_deg: float = 60.0):
+def _fly(plan_dir: Path, out: Path, *extra: str, turn_deg: float = 60.0, refuse_uploads_in_flight: bool = False):
     sc = load_scenario(EXAMPLE)
     start = int(time.time()) + 400
     lines, rows = turning_ship(sc, start_unix_s=start, turn_at_s=TURN_AT_S, turn_deg=turn_deg, slow_to=0.6, mmsi=MMSI)
@@ -60,6 +61,14 @@ def _fly(plan_dir: Path, out: Path, *extra: str, turn_deg: float = 60.0):
     port = free_udp_port()
     v = served.vehicle
     sender = AisSender(port, lines, lambda: v.utc_boot_s + v.sim_t_s)
+    if refuse_uploads_in_flight:     # once armed, the vehicle's mission protocol answers MISSION_COUNT with DENIED
+
+        def refuse():
+            while not v.core.armed:
+                time.sleep(0.01)
+            v.core.protocol.read_only = True
+
+        threading.Thread(target=refuse, daemon=True).start()
     try:
         rc = main(["fly", str(plan_dir / "mission.plan"), "--scenario", str(plan_dir / "result.json"), "--connect",
                    f"udpin:127.0.0.1:{served.port}", "--arm", "--on-time", "--out", str(out), "--start-utc",
@@ -139,3 +148,16 @@ def test_without_replan_fly_only_advises_and_the_plan_falls_below_its_guarantee(
     check = json.loads((tmp_path / "check" / "check.json").read_text())
     guarantee = json.loads((plan_dir / "result.json").read_text())["min_rate_bps_hz"]
     assert check["min_rate_flown_bps_hz"] < guarantee - 0.5, (check["min_rate_flown_bps_hz"], guarantee)
+
+
+def test_a_refused_upload_leaves_the_old_mission_flying_and_says_so(plan_dir, tmp_path):
+    out = tmp_path / "refused"
+    sc, _, _, doc, _ = _fly(plan_dir, out, "--replan", refuse_uploads_in_flight=True)
+    tried = doc["replans"]
+    assert tried and not any(r["uploaded"] for r in tried), tried
+    failed = [r for r in tried if "upload failed" in r.get("error", "")]
+    assert failed and all(r["restored"] for r in failed), tried
+    assert all(b["detected_t_s"] - a["detected_t_s"] >= sc.time.slot_s - 1e-6 for a, b in zip(tried, tried[1:]))
+    assert any("NOT uploaded" in e and "the old mission keeps flying" in e for e in doc["events"])
+    assert doc["reached"] == doc["timed_waypoints"] == sc.time.slots + 1            # the old mission, flown through
+    assert not (out / "replanned.plan").exists()

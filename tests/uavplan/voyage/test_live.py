@@ -153,3 +153,25 @@ def test_an_impossible_jump_and_an_old_report_are_dropped():
     assert [r.t_unix_s for r in got] == [T0]
     assert sorted(why for _, why in ships.dropped) == ["impossible jump from the vessel's last report",
                                                       "not newer than the vessel's last report"]
+
+
+def test_a_serial_device_delivers_its_lines(tmp_path):
+    """A pseudo-terminal stands in for a receiver's serial port: the kernel's tty, opened by pyserial as a device."""
+    import os
+    import pty
+
+    master, slave = pty.openpty()
+    src = open_ais_source(f"serial://{os.ttyname(slave)}?baud=38400")
+    ships = LiveShips(source=src.url)
+    lines = _lines(3)
+    try:
+        data = "".join(ln + "\r\n" for _, ln, _, _ in lines).encode()
+        os.write(master, data[:50])                  # a line arrives in pieces, as at 38400 baud
+        time.sleep(0.05)
+        os.write(master, data[50:])
+        got = _poll_until(src, ships, T0 + 100, 3)
+        assert [r.t_unix_s for r in got] == [T0, T0 + 10, T0 + 20]
+    finally:
+        src.close()
+        os.close(master)
+        os.close(slave)
