@@ -48,7 +48,9 @@ from uavplan.arduplane.timing import (
 )
 from uavplan.errors import InfeasibleError, MissionValidationError
 from uavplan.frames import WGS84, LocalFrame, flat_earth_report
+from uavplan.model import airspace as air
 from uavplan.model.vehicle import params_for
+from uavplan.optimise.fence import fence_of
 from uavplan.model.weather import Air
 from uavplan.optimise.result import PlanResult
 from uavplan.units import lin_to_db, w_to_dbm
@@ -151,6 +153,28 @@ def recovery_items(sc, frame: LocalFrame, home_geo, last_geo, altitude_mode: str
                         longitude_deg=a_lon, altitude_m=alt_app),
             MissionItem(command=MAV_CMD["NAV_LAND"], frame=f_land, latitude_deg=home_lat, longitude_deg=home_lon,
                         altitude_m=alt_land)]
+
+
+def _around_the_airspace(plan: PlanResult, frame: LocalFrame, home_geo, lead_geo, out_geo,
+                         warnings: list[str]) -> tuple[list, list]:
+    """The transit's and the flight home's waypoints round the ``[airspace]`` keep-out zones (geodetic, at the
+    lead-in's and the lead-out's altitudes): the shortest paths that keep the planner's clearance (eps + margin)
+    from every zone (:func:`uavplan.model.airspace.detour`); none when the straight lines are clear."""
+    sc = plan.scenario
+    if not sc.airspace.fenced:
+        return [], []
+    fence = fence_of(sc, float((plan.envelope or {}).get("position_margin_m", 0.0)))
+    home = np.asarray(frame.geodetic_to_local(*home_geo), dtype=float)
+    ends = np.array([frame.geodetic_to_local(*(float(v) for v in g)) for g in (lead_geo, out_geo)], dtype=float)
+    out = []
+    for (a, b, z, what) in ((home, ends[0], float(ends[0][2]), "the transit"), (ends[1], home, float(ends[1][2]),
+                                                                                    "the flight home")):
+        via = air.detour(a, b, fence.zones, fence.clearance_m)
+        if via is None:
+            warnings.append(f"[airspace]: no path round the keep-out zones found for {what}; it flies straight")
+            via = []
+        out.append([tuple(float(v) for v in frame.local_to_geodetic(p[0], p[1], z)) for p in via])
+    return out[0], out[1]
 
 
 def _check_takeoff_alt(profile: VehicleProfile, first_height_m: float) -> None:
@@ -574,16 +598,20 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
     economy = profile.return_speed_m_s if sc.launch.recovery == "rtl" else None
     return_eas = _return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas, air, economy)
 
+    out_via, home_via = _around_the_airspace(plan, frame, home_geo, lead_geo, out_geo, warnings)
+
     def build(cmds):
         items = [_takeoff_item(home_geo, takeoff_alt_m, profile.takeoff_pitch_deg, altitude_mode),
                  _speed_item(transit_eas),
+                 *(_waypoint_item(g, home_amsl, altitude_mode) for g in out_via),   # round the keep-out zones
                  _waypoint_item(lead_geo, home_amsl, altitude_mode),   # the approach: leg 0's line, settled at its speed
                  _speed_item(min(max(u_first, lo), hi))]
         seqs, planned = _timed_waypoints(items, geo, cmds, np.arange(n + 1) * dt, off, home_amsl, altitude_mode)
         items.append(_waypoint_item(out_geo, home_amsl, altitude_mode))   # straight on after the service's end
         if return_eas is not None:                                         # a landing sequence's speed home
             items.append(_speed_item(return_eas))
-        items += recovery_items(sc, frame, home_geo, out_geo, altitude_mode,
+        items += [_waypoint_item(g, home_amsl, altitude_mode) for g in home_via]
+        items += recovery_items(sc, frame, home_geo, home_via[-1] if home_via else out_geo, altitude_mode,
                                 home_first_alt_m=None if economy is None else params.RTL_ALTITUDE)
         mission, lead_s = _timed_mission(items, home_geo, flavour, transit_eas, planned, frame, params, seqs[0],
                                          launch_heading_deg, air)

@@ -43,12 +43,13 @@ NAV_COMMANDS = (MAV_CMD["NAV_TAKEOFF"], MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_RE
 from uavplan.arduplane.timing import time_to_waypoint_s
 from uavplan.errors import MissionValidationError
 from uavplan.frames import LocalFrame
+from uavplan.model.airspace import clearance_m
 from uavplan.model.channel import link_model
 from uavplan.model.rate import ergodic_rate
 from uavplan.model.scenario import Scenario, scenario_to_dict
 from uavplan.model.vehicle import AutopilotParams
 from uavplan.model.weather import Air
-from uavplan.optimise.flown import FlownRepresentation
+from uavplan.optimise.flown import FlownRepresentation, users_position_at
 from uavplan.optimise.result import utc_text
 from uavplan.units import lin_to_db, w_to_dbm
 from uavplan.voyage.tracks import datetime_text
@@ -225,6 +226,7 @@ class _Judged:
     rates: dict[str, Any] = field(default_factory=dict)
     endurance: EnduranceBudget | None = None
     battery_record: dict | None = None         # a recorded flight's own battery record against the model
+    airspace: list | None = None               # [airspace]: the least clearance from every zone (check.json)
 
     @property
     def mission_t_s(self) -> np.ndarray:
@@ -365,7 +367,10 @@ def _rule_waypoints(j: _Judged) -> None:
         # dist 49m", 50.7 m from the logged track)
         if w.closest_m > p.WP_RADIUS + (opt.recorded_position_tolerance_m if j.recorded else 0.0):
             missed.append((w.closest_m, w.seq))
-        if w.xtrack_max_m > j.xtrack_tol_m and w.seq != first_timed and w.seq not in home:
+        # with an [airspace], the transit and the flight home bend round the keep-out zones: those untimed legs
+        # are judged by their clearance (the airspace rule), not by the service's cross-track tolerance
+        detour = j.scenario.airspace.fenced and w.seq not in j.planned_of_seq
+        if w.xtrack_max_m > j.xtrack_tol_m and w.seq != first_timed and w.seq not in home and not detour:
             wide.append((w.xtrack_max_m, w.seq))
         if err is not None and abs(err) > j.timing_tol_s:
             late.append((abs(err), w.seq, err, row["planned_t_s"]))
@@ -510,8 +515,47 @@ def _rule_endurance(j: _Judged) -> None:
 
 # The check's rules, in the order their reasons are reported (ArduPilot's pre-arm checks are the model:
 # one small function per check, a list that runs them, one place that reports).
+def _rule_airspace(j: _Judged) -> None:
+    """[airspace]: the least clearance of the whole flight (takeoff to landing) from every zone's boundary —
+    positive on the allowed side — and from each protected vessel's stand-off circle during the service (the vessel
+    where it is at that instant); a breach (negative) FAILs, as does a climb through the fence's ceiling."""
+    sc = j.scenario
+    a = sc.airspace
+    if not (a.fenced or a.ceiling_m):
+        return
+    pos, t = j.track.pos_local_m, j.mission_t_s
+    out = []
+    for z in sc.zones():
+        c = clearance_m(z, pos)
+        k = int(np.argmin(c))
+        out.append({"zone": z.name, "inclusion": z.inclusion, "least_clearance_m": round(float(c[k]), 2),
+                    "t_s": round(float(t[k]), 2)})
+    if a.standoff_m > 0:
+        service = (t >= 0.0) & (t <= sc.duration_s)
+        if np.any(service):
+            users = users_position_at(j.model, t[service])
+            for u in range(users.shape[1]):
+                d = np.linalg.norm(pos[service, :2] - users[:, u, :2], axis=1) - a.standoff_m
+                k = int(np.argmin(d))
+                out.append({"zone": f"stand-off of protected vessel {u + 1}", "inclusion": False,
+                            "least_clearance_m": round(float(d[k]), 2), "t_s": round(float(t[service][k]), 2)})
+    for z in out:
+        if z["least_clearance_m"] < 0.0:
+            how = "leaves the operating area" if z["inclusion"] else f"enters {z['zone']}"
+            j.reasons.append(f"airspace: the flown path {how} by {-z['least_clearance_m']:.0f} m at t = "
+                             f"{z['t_s']:.0f} s (mission time)")
+    if a.ceiling_m:
+        k = int(np.argmax(pos[:, 2]))
+        out.append({"zone": "ceiling", "inclusion": True, "least_clearance_m": round(float(a.ceiling_m - pos[k, 2]), 2),
+                    "t_s": round(float(t[k]), 2)})
+        if pos[k, 2] > a.ceiling_m:
+            j.reasons.append(f"airspace: the flown path climbs {pos[k, 2] - a.ceiling_m:.0f} m above the fence's "
+                             f"ceiling ({a.ceiling_m:g} m) at t = {t[k]:.0f} s")
+    j.airspace = out
+
+
 RULES = (_rule_schedule_power, _rule_speed_commands, _rule_commanded_altitudes, _rule_waypoints, _rule_finished,
-         _rule_wind, _rule_service_limits, _rule_communication, _rule_endurance)
+         _rule_wind, _rule_service_limits, _rule_communication, _rule_endurance, _rule_airspace)
 
 
 def _rounded(x: float, digits: int):
@@ -545,6 +589,7 @@ def _check_doc(j: _Judged) -> dict[str, Any]:
         "feasibility": feas,
         "launch_lead_s": round(j.lead_s, 3),
         "endurance": _endurance_doc(j),
+        **({} if j.airspace is None else {"airspace": j.airspace}),
         "start_utc": utc_text(sc, 0.0),
         "launch_utc": utc_text(sc, -j.lead_s),
         "flight": {"ended": track.ended, "duration_s": round(float(track.t_s[-1]) if track.t_s.size else 0.0, 3),

@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 
 from sim.check import CheckResult  # noqa: E402
 from sim.monitor import FlightMonitor  # noqa: E402
-from uavplan.model.scenario import Scenario  # noqa: E402
+from uavplan.model.scenario import Scenario, scenario_from_dict  # noqa: E402
 
 __all__ = ["plot_plan", "plan_figure", "plot_check", "plot_fly", "label_axes", "fixed_layout", "baseline_label"]
 
@@ -267,6 +267,9 @@ def plan_figure(doc: dict[str, Any], *, baselines: dict[str, np.ndarray] | None 
     d = _PlanSeries.of(doc)
     fig, axes = plt.subplots(2, 4, figsize=(21, 9.5))
     _panel_service_area(axes[0, 0], d, baselines)
+    if doc.get("airspace"):
+        draw_zones(axes[0, 0], scenario_from_dict(doc["scenario"]), scale=1e-3)
+        _zoom(axes[0, 0], d.service_area_km)
     _panel_route(axes[0, 1], d)
     _panel_altitude(axes[0, 2], d)
     _panel_rate(axes[0, 3], d)
@@ -278,6 +281,22 @@ def plan_figure(doc: dict[str, Any], *, baselines: dict[str, np.ndarray] | None 
                  f"flight model {doc.get('flight', {}).get('model', 'paper')}")
     fixed_layout(fig, right_in=0.85, wspace_in=1.05)   # the rate panel's own axis on the right
     return fig
+
+
+def draw_zones(ax, scenario: Scenario, *, scale: float = 1.0) -> None:
+    """The ``[airspace]`` fence on a map of the local frame: the operating area's edge (green), the keep-out zones
+    (red, shaded), drawn in metres x ``scale``."""
+    from matplotlib.patches import Circle, Polygon
+
+    for z in scenario.zones():
+        colour = "tab:green" if z.inclusion else "tab:red"
+        if z.is_circle:
+            patch = Circle(tuple(z.center_m * scale), z.radius_m * scale)
+        else:
+            patch = Polygon(z.vertices_m * scale, closed=True)
+        patch.set(facecolor="none" if z.inclusion else colour, alpha=0.9 if z.inclusion else 0.25,
+                  edgecolor=colour, lw=1.2, label=z.name)
+        ax.add_patch(patch)
 
 
 def plot_check(result: CheckResult, scenario: Scenario, path: Path) -> None:
@@ -321,6 +340,7 @@ def check_figure(result: CheckResult, scenario: Scenario):
     ship = np.array([scenario.ship.start_m, scenario.ship.end_m]) / 1e3
     ax.plot(ship[:, 0], ship[:, 1], "b-", lw=2, label="ship track")
     ax.plot(tr.home_local_m[0] / 1e3, tr.home_local_m[1] / 1e3, "k^", label="home")
+    draw_zones(ax, scenario, scale=1e-3)
     label_axes(ax, "x east [km]", "y north [km]", "track, local frame")
     ax = axes[0, 1]
     ax.plot(mt, tr.pos_local_m[:, 2], "g-", lw=1, label="flown")

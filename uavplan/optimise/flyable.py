@@ -18,6 +18,7 @@ import numpy as np
 from uavplan.arduplane.envelope import FlightEnvelope
 from uavplan.errors import InfeasibleError
 from uavplan.model.channel import LinkModel
+from uavplan.optimise.fence import zone_scale_m
 from uavplan.optimise.flown import FlownRepresentation, ship_position_at
 from uavplan.optimise.legstep import Entry, LegJointStep, LegJointStepCvxpy
 from uavplan.optimise.power import PowerAllocation, closed_form_power
@@ -26,7 +27,7 @@ from uavplan.optimise.starts import balanced_blend
 from uavplan.optimise.waypoints import LEG_TOL, Waypoints, leg_residuals, waypoint_starts
 from uavplan.parallel import workers
 
-__all__ = ["solve_flyable", "evaluate_flown_power", "entry_residual"]
+__all__ = ["solve_flyable", "evaluate_flown_power", "entry_residual", "fence_violation", "fence_refusal"]
 
 
 def evaluate_flown_power(rep: FlownRepresentation, pos_m: np.ndarray) -> PowerAllocation:
@@ -46,6 +47,50 @@ BACKTRACK_STEPS = 8
 """Halvings of a step that leaves the leg limits before the step is given up."""
 
 
+def fence_violation(rep: FlownRepresentation, pos_m: np.ndarray, fence) -> float:
+    """Relative violation of the airspace by waypoints ``pos_m`` (metres inside the fence's clearance per metre of
+    it; 0 = clear), on the flown representation's points."""
+    if fence is None:
+        return 0.0
+    return fence.violation_m(rep.points_m(pos_m), rep.user_m) / max(fence.clearance_m, 1.0)
+
+
+def _fenced_starts(rep: FlownRepresentation, env: FlightEnvelope, cands: list[Run], fence, entry, want: int) -> list[Run]:
+    """The candidates that keep clear of the airspace; when fewer than ``want`` do, each one moved bodily (a
+    translation keeps its leg limits in a wind uniform in the horizontal) by half, one, two and four zone sizes in
+    eight directions, as many as clear it (the SCA then draws them back as far as the fence allows)."""
+    clear = [c for c in cands if fence_violation(rep, c.trajectory.pos_m, fence) <= 1e-6]
+    if len(clear) >= want or entry is not None:
+        return clear
+    scale = zone_scale_m(fence)
+    for c in cands:
+        if c in clear:
+            continue
+        moved = []
+        for f in (0.5, 1.0, 2.0, 4.0):
+            for a in np.arange(8) * np.pi / 4:
+                pos = c.trajectory.pos_m + np.array([np.cos(a), np.sin(a), 0.0]) * f * scale
+                if fence_violation(rep, pos, fence) <= 1e-6 and max(leg_residuals(rep.model, env, pos).values()) <= LEG_TOL:
+                    moved.append(_run(f"{c.name}, moved {f * scale:.0f} m clear of the airspace", rep, pos))
+            if moved:
+                break
+        clear += sorted(moved, key=lambda r: -r.min_snr)[:2]
+    return clear
+
+
+def fence_refusal(rep: FlownRepresentation, fence, starts) -> str:
+    """Why no start is flyable inside the airspace: the zone the best of them enters most, for exit 3."""
+    worst = []
+    for name, pos in starts:
+        least, zone = fence.least(rep.points_m(pos), rep.user_m)
+        worst.append((least, zone, name))
+    least, zone, name = max(worst, default=(float("-inf"), "", ""))
+    return (f"infeasible: [airspace] leaves no flyable start — every pattern that follows the ship enters "
+            f"{zone or 'a zone'} (the best, {name}, comes within {least:.0f} m of its boundary, {fence.clearance_m:.0f} m "
+            "kept); the service area is unservable inside this fence: widen the operating area or move the keep-out "
+            "zones")
+
+
 def entry_residual(model: LinkModel, env: FlightEnvelope, pos_m: np.ndarray, entry: Entry | None) -> float:
     """The largest relative leg-limit violation of waypoints ``pos_m`` — with an ``entry``, of the leg into them
     too (its turn and speed change at the first waypoint) and of the pin (the first waypoint off it, per metre)."""
@@ -57,7 +102,7 @@ def entry_residual(model: LinkModel, env: FlightEnvelope, pos_m: np.ndarray, ent
 
 
 def _within_limits(rep: FlownRepresentation, env: FlightEnvelope, ref_m: np.ndarray, step_m: np.ndarray,
-                   entry: Entry | None = None) -> np.ndarray | None:
+                   entry: Entry | None = None, fence=None) -> np.ndarray | None:
     """The step if it keeps every leg limit exactly, else the longest of its halvings towards the (feasible)
     reference that does, None when none of BACKTRACK_STEPS does.  The SCA step bounds each leg's air displacement
     with the wind at the *reference's* altitudes; where the wind changes with altitude a step that climbs or
@@ -65,16 +110,16 @@ def _within_limits(rep: FlownRepresentation, env: FlightEnvelope, ref_m: np.ndar
     every start at the first step (the small UAV 3.8 dB below a constant wind of the same speed)."""
     cand = step_m
     for _ in range(BACKTRACK_STEPS + 1):
-        if entry_residual(rep.model, env, cand, entry) <= LEG_TOL:
+        if entry_residual(rep.model, env, cand, entry) <= LEG_TOL and fence_violation(rep, cand, fence) <= 1e-6:
             return cand
-        if not env.windy:
+        if not env.windy and fence is None:
             return None          # in still air the step's limits are exact: a violation is the solver's, not a wind's
         cand = 0.5 * (ref_m + cand)
     return None
 
 
 def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep, start: Run, *, max_iterations: int,
-         tolerance: float, progress=None, entry: Entry | None = None) -> Run:
+         tolerance: float, progress=None, entry: Entry | None = None, fence=None) -> Run:
     run = Run(name=start.name, trajectory=start.trajectory, power_w=start.power_w, min_snr=start.min_snr,
               history_min_snr=[start.min_snr])
     pos, q = start.trajectory.pos_m, start.min_snr
@@ -88,7 +133,7 @@ def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep, star
             progress(1)
         if not out.ok:
             break
-        cand = _within_limits(rep, env, pos, out.pos_m, entry)
+        cand = _within_limits(rep, env, pos, out.pos_m, entry, fence)
         if cand is None:
             break
         alloc = evaluate_flown_power(rep, cand)
@@ -127,7 +172,7 @@ def _baselines(model: LinkModel, rep: FlownRepresentation, env: FlightEnvelope, 
 def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: float = 0.5,
                   max_iterations: int = 50, tolerance: float = 1e-3, starts: int = 2, progress=None,
                   assembly: str = "direct", entry: Entry | None = None,
-                  start_points: list[tuple[str, np.ndarray]] | None = None) -> Solution:
+                  start_points: list[tuple[str, np.ndarray]] | None = None, fence=None) -> Solution:
     """Flyable waypoints and power maximising the guaranteed minimum SNR on the flown path.
 
     The candidate starts (:func:`uavplan.optimise.waypoints.waypoint_starts`: blends, orbits) are
@@ -151,6 +196,10 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
     else:
         cands = [_run(name, rep, pos) for name, pos in start_points
                  if entry_residual(model, envelope, pos, entry) <= LEG_TOL]
+    if fence is not None:
+        cands = _fenced_starts(rep, envelope, cands, fence, entry, starts)
+        if not cands:
+            raise InfeasibleError(fence_refusal(rep, fence, waypoint_starts(model, envelope, fractions)))
     if not cands and start_points is not None:
         raise InfeasibleError("no flyable start for the re-plan: every candidate breaks a leg limit from the leg the "
                               "vehicle is on")
@@ -165,9 +214,9 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
     t0 = time.perf_counter()
     if assembly not in ("direct", "cvxpy"):
         raise ValueError(f"assembly = {assembly!r}: 'direct' or 'cvxpy'")
-    if entry is not None and assembly != "direct":
-        raise ValueError("a re-plan's entry leg is written for the direct assembly only")
-    step = (LegJointStep(model, rep, solver_opts=SOLVER_OPTS, entry=entry) if assembly == "direct" else
+    if (entry is not None or fence is not None) and assembly != "direct":
+        raise ValueError("a re-plan's entry leg and the airspace are written for the direct assembly only")
+    step = (LegJointStep(model, rep, solver_opts=SOLVER_OPTS, entry=entry, fence=fence) if assembly == "direct" else
             LegJointStepCvxpy(model, rep, solver_opts=SOLVER_OPTS))
     order = sorted(range(len(cands)), key=lambda i: -cands[i].min_snr)
     chosen = order[:starts]
@@ -184,7 +233,7 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
 
     def refine(i: int) -> Run:
         return _sca(rep, envelope, step, cands[i], max_iterations=max_iterations, tolerance=tolerance, progress=tick,
-                    entry=entry)
+                    entry=entry, fence=fence)
 
     # the runs from different starts are independent: the same plans one after the other or side by side
     n_workers = min(workers(), len(chosen)) if assembly == "direct" else 1   # cvxpy's parameters are shared state

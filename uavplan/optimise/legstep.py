@@ -45,7 +45,9 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from uavplan.model import airspace as air
 from uavplan.model.channel import LinkModel
+from uavplan.optimise.fence import supporting_rows
 from uavplan.optimise.flown import FlownRepresentation
 from uavplan.optimise.waypoints import turn_chord_m
 
@@ -276,9 +278,11 @@ def _clarabel_settings(solver_opts: dict):
 class LegJointStep:
     """One SCA step, written for Clarabel directly (see the module docstring); :meth:`solve` takes a step."""
 
-    def __init__(self, model: LinkModel, rep: FlownRepresentation, *, solver_opts: dict, entry: Entry | None = None):
+    def __init__(self, model: LinkModel, rep: FlownRepresentation, *, solver_opts: dict, entry: Entry | None = None,
+                 fence=None):
         self.model, self.rep = model, rep
         self.entry = entry
+        self.fence = fence                 # uavplan.optimise.fence.Fence, or None
         self.solves = 0
         self._count = threading.Lock()     # runs from several starts share one step (threads)
         self._settings = _clarabel_settings(solver_opts)
@@ -335,6 +339,8 @@ class LegJointStep:
         self._link_rows(prog, ref)
         self._interference_rows(prog, ref)
         self._energy_rows(prog, ref)
+        if self.fence is not None:
+            self._fence_rows(prog, ref_m)
         with self._count:
             self.solves += 1
         status, x = prog.solve(self._objective, self._settings)
@@ -385,6 +391,36 @@ class LegJointStep:
         prog.soc([(none, length + ds)] + first)
         prog.nonneg(along_G[:1], along_h[:1] - (length - ds))
         prog.soc([(none, turn_chord_m(env, dt) / KM)] + [(G, h - d_in[j]) for j, (G, h) in enumerate(first)])
+
+    def _fence_rows(self, prog: _Program, ref_m: np.ndarray) -> None:
+        """The airspace (:mod:`uavplan.optimise.fence`): every representation point (one per instant) clears every
+        zone by the fence's clearance — a convex inclusion by its edges, an inclusion circle by a cone, an exclusion
+        and a vessel's stand-off by the supporting half plane facing the reference point."""
+        fence, tp = self.fence, self._time_point
+        pts = self.rep.points_m(ref_m)[tp]
+        qx, qy = self._q[0][tp], self._q[1][tp]
+        n = len(tp)
+        cl = fence.clearance_m
+
+        def outside(normal: np.ndarray, offset_m: np.ndarray) -> None:       # normal . q >= offset + clearance
+            prog.nonneg(sp.diags(normal[:, 0]) @ qx + sp.diags(normal[:, 1]) @ qy, -(offset_m + cl) / KM)
+
+        for z in fence.zones:
+            if z.inclusion and z.is_circle:
+                prog.soc([(sp.csr_matrix((n, self._nx)), np.full(n, (z.radius_m - cl) / KM)),
+                          (qx, -z.center_m[0] / KM), (qy, -z.center_m[1] / KM)])
+            elif z.inclusion:
+                normals, offsets = air.half_planes(z.vertices_m)
+                for (ax, ay), b in zip(normals, offsets):
+                    prog.nonneg(-(ax * qx + ay * qy), np.full(n, (b - cl) / KM))
+            else:
+                outside(*supporting_rows(z, pts))
+        if fence.standoff_m > 0:
+            users = self.rep.user_m[tp]
+            for j in range(users.shape[1]):
+                d = pts[:, :2] - users[:, j, :2]
+                normal = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+                outside(normal, np.sum(normal * users[:, j, :2], axis=1) + fence.standoff_m)
 
     def _link_rows(self, prog: _Program, ref: _Reference) -> None:
         """Access (a_u >= |q_u - ship_u| once per instant and ship position; D_k >= a_u + margin per slot),

@@ -13,6 +13,7 @@ from uavplan.errors import InfeasibleError
 from uavplan.model.channel import LinkModel, link_model
 from uavplan.model.scenario import Scenario
 from uavplan.model.vehicle import params_for
+from uavplan.optimise.fence import fence_of
 from uavplan.optimise.flyable import solve_flyable
 from uavplan.optimise.result import result_dict
 from uavplan.optimise.solve import Solution, solve_fast, solve_paper
@@ -40,6 +41,35 @@ class PlannerOutput:
     doc: dict[str, Any]
 
 
+def _fenced_altitudes(model: LinkModel, scenario: Scenario) -> LinkModel:
+    """The altitude band inside the fence's floor and ceiling ([airspace] floor_m, ceiling_m)."""
+    a = scenario.airspace
+    lo = max(model.altitude_min_m, a.floor_m) if a.floor_m else model.altitude_min_m
+    hi = min(model.altitude_max_m, a.ceiling_m) if a.ceiling_m else model.altitude_max_m
+    if not lo < hi:
+        raise InfeasibleError(f"infeasible: [airspace] floor_m/ceiling_m leave no altitude of [uav] altitude_min_m .. "
+                              f"altitude_max_m ({model.altitude_min_m:g} .. {model.altitude_max_m:g} m)")
+    return dataclasses.replace(model, altitude_min_m=lo, altitude_max_m=hi) if (lo, hi) != (
+        model.altitude_min_m, model.altitude_max_m) else model
+
+
+def _airspace_doc(model: LinkModel, envelope, plan: Solution, fence, sv) -> dict[str, Any]:
+    """result.json's ``airspace``: the least clearance of the flown representation, whether the fence bound the plan
+    (a zone within 1 m of the clearance kept) and, if so, what it cost (the same solve without the fence)."""
+    rep = plan.representation
+    least, zone = fence.least(rep.points_m(plan.best.trajectory.pos_m), rep.user_m)
+    out: dict[str, Any] = {"zones": [z.name for z in fence.checked] + (
+        ["stand-off of the protected vessels"] if fence.standoff_m > 0 else []),
+        "clearance_kept_m": round(fence.clearance_m, 2), "least_clearance_m": round(least, 2), "nearest_zone": zone,
+        "bound": bool(least <= fence.clearance_m + 1.0)}
+    if out["bound"]:
+        free = solve_flyable(model, envelope, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
+                             tolerance=sv.tolerance, starts=sv.starts)
+        out["unfenced_min_snr_db"] = round(float(lin_to_db(free.best.min_snr)), 4)
+        out["cost_db"] = round(float(lin_to_db(free.best.min_snr) - lin_to_db(plan.best.min_snr)), 4)
+    return out
+
+
 def plan_scenario(scenario: Scenario, *, method: str | None = None,
                   progress: Callable[[int], None] | None = None, params=None,
                   speed_cap_m_s: float | None = None) -> PlannerOutput:
@@ -62,7 +92,7 @@ def plan_scenario(scenario: Scenario, *, method: str | None = None,
         scenario = scenario.replace(**{"flight.model": "paper"})
     model = link_model(scenario)
     sv = scenario.solver
-    envelope = None
+    envelope = fence = None
     if scenario.flight.model == "autopilot":
 
         params = params or params_for(scenario)
@@ -76,8 +106,10 @@ def plan_scenario(scenario: Scenario, *, method: str | None = None,
                 raise InfeasibleError(f"infeasible: a leg speed cap of {speed_cap_m_s:.1f} m/s is below the envelope's "
                                       f"floor {envelope.speed_min_m_s:.1f} m/s")
             envelope = dataclasses.replace(envelope, speed_max_m_s=float(speed_cap_m_s))
+        fence = fence_of(scenario, envelope.position_margin_m)
+        model = _fenced_altitudes(model, scenario)
         plan = solve_flyable(model, envelope, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
-                             tolerance=sv.tolerance, starts=sv.starts, progress=progress)
+                             tolerance=sv.tolerance, starts=sv.starts, progress=progress, fence=fence)
     elif method == "paper":
         plan = solve_paper(model, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
                            tolerance=sv.tolerance, bisection_steps=sv.bisection_steps, progress=progress)
@@ -86,6 +118,8 @@ def plan_scenario(scenario: Scenario, *, method: str | None = None,
                           tolerance=sv.tolerance, trajectory_step=sv.trajectory_step, starts=sv.starts,
                           progress=progress)
     doc = result_dict(scenario, model, plan, params=params, envelope=envelope)
+    if envelope is not None and fence is not None:
+        doc["airspace"] = _airspace_doc(model, envelope, plan, fence, sv)
     min_snr = plan.best.min_snr
     if min_snr < model.min_snr:
         worst = int(np.argmin([s["snr_db"] for s in doc["slots"]]))

@@ -30,7 +30,7 @@ from uavplan.model.scenario.core import PRESETS, Scenario, scenario_from_dict, s
 from uavplan.model.scenario.fields import MAX_POSITION_M, MAX_WIND_M_S
 from uavplan.model.scenario.io import load_scenario, parse_scenario, scenario_to_toml
 from uavplan.model.scenario.sections import _SECTIONS  # noqa: F401 — the sections by table name
-from uavplan.model.scenario.sections import (Backhaul, Battery, Channel, FlightSettings, Fleet, Launch, Origin,
+from uavplan.model.scenario.sections import (Airspace, Backhaul, Battery, Channel, FlightSettings, Fleet, Launch, Origin,
                                              SatelliteUsers, Ship, Solver, Tbs, TimeGrid, Uav, Weather)
 
 __all__ = [
@@ -50,6 +50,7 @@ __all__ = [
     "Weather",
     "Battery",
     "Fleet",
+    "Airspace",
     "Scenario",
     "PRESETS",
     "load_scenario",

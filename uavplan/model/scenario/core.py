@@ -14,7 +14,7 @@ import numpy as np
 
 from uavplan.errors import ScenarioError
 from uavplan.frames import LocalFrame
-from uavplan.model.scenario.sections import (_SECTIONS, Backhaul, Battery, Channel, FlightSettings, Fleet, Launch, Origin,
+from uavplan.model.scenario.sections import (_SECTIONS, Airspace, Backhaul, Battery, Channel, FlightSettings, Fleet, Launch, Origin,
                                                   SatelliteUsers, Ship, Solver, Tbs, TimeGrid, Uav, Weather)
 from uavplan.voyage.ais import parse_utc
 from uavplan.voyage.tracks import track_local_m
@@ -38,6 +38,7 @@ class Scenario:
     weather: Weather = field(default_factory=Weather)
     battery: Battery = field(default_factory=Battery)
     fleet: Fleet = field(default_factory=Fleet)
+    airspace: Airspace = field(default_factory=Airspace)
 
     def __post_init__(self) -> None:
         for name, cls in _SECTIONS.items():
@@ -60,6 +61,8 @@ class Scenario:
         if (users.pattern == "ais") != bool(users.tracks):
             raise ScenarioError('[satellite_users] pattern = "ais" and tracks go together: give mmsi or radius_m '
                                 "with an AIS file (the tracks are read at load)")
+        if self.airspace.fenced:
+            self._check_launch_in_airspace()
         if self.ship.track or users.tracks:
             if not self.time.start_utc:
                 raise ScenarioError("[time] start_utc: AIS tracks need the service start in UTC, e.g. "
@@ -69,6 +72,37 @@ class Scenario:
                                     f"altitude_min_m = {z_min} m")
             self.ship_positions_m()      # every slot time has a position on the tracks (else a ScenarioError)
             self.satellite_positions_m()
+
+    def _check_launch_in_airspace(self) -> None:
+        from uavplan.model.airspace import clearance_m
+
+        site = np.asarray(self.launch_site_m[:2], dtype=float)
+        for z in self.zones():
+            if float(clearance_m(z, site[None])[0]) < 0.0:
+                side = "outside the operating area" if z.inclusion else f"inside {z.name}"
+                raise ScenarioError(f"[airspace] {z.name}: the launch site {tuple(round(v) for v in site)} m (local) is "
+                                    f"{side}; move the fence or [launch] position_geo")
+
+    def zones(self) -> list:
+        """The ``[airspace]`` fence as :class:`uavplan.model.airspace.Zone` s in the local frame (the stand-off around
+        the protected vessels is not among them: it moves, see :meth:`standoff_centers_m`)."""
+        from uavplan.model import airspace as air
+
+        a, frame, out = self.airspace, self.frame, []
+
+        def local(pts):
+            lat = np.array([p[0] for p in pts])
+            lon = np.array([p[1] for p in pts])
+            x, y, _ = frame.geodetic_to_local(lat, lon, np.zeros(len(pts)))
+            return np.column_stack([np.atleast_1d(x), np.atleast_1d(y)])
+
+        if a.inclusion_geo:
+            out.append(air.polygon("inclusion", local(a.inclusion_geo), True))
+        for k, poly in enumerate(a.exclusions_geo, start=1):
+            out.append(air.polygon(f"exclusion {k}", local(poly), False))
+        for k, (lat, lon, radius, inclusion) in enumerate(a.circles_geo, start=1):
+            out.append(air.circle(f"circle {k}", local([(lat, lon)])[0], radius, inclusion))
+        return out
 
     @property
     def launch_site_m(self) -> tuple[float, float, float]:
@@ -161,7 +195,8 @@ def scenario_to_dict(scenario: Scenario, *, all_sections: bool = False) -> dict[
     out: dict[str, dict[str, Any]] = {}
     for name in _SECTIONS:
         sec = getattr(scenario, name)
-        if (name == "weather" and sec.still_isa or name == "fleet" and sec.is_default) and not all_sections:
+        if (name == "weather" and sec.still_isa or name in ("fleet", "airspace") and sec.is_default) \
+                and not all_sections:
             continue
         out[name] = {f.name: (list(v) if isinstance(v := getattr(sec, f.name), tuple) else
                               dict(v) if isinstance(v, dict) else v)

@@ -9,6 +9,7 @@ import math
 from typing import Any, ClassVar
 
 from uavplan.errors import InputError, ScenarioError
+from uavplan.model.airspace import self_intersection
 from uavplan.model.vehicle import check_param_table
 from uavplan.model.weather import wind_from_to_en_m_s
 
@@ -131,6 +132,83 @@ def _check_auto_int(where: str, value: Any, spec) -> Any:
     return value
 
 
+def _latlon(where: str, value: Any) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2 or any(
+            isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value):
+        raise ScenarioError(f"{where} = {value!r}: expected [lat, lon] in degrees, e.g. [36.01, 120.93]")
+    lat, lon = float(value[0]), float(value[1])
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise ScenarioError(f"{where} = {value!r}: latitude within [-90, 90], longitude within [-180, 180] "
+                            "(the order is [lat, lon])")
+    return lat, lon
+
+
+def _check_polygon_geo(where: str, value: Any, spec=None) -> tuple:
+    """A polygon ``[[lat, lon], ...]`` (empty: none): at least 3 distinct vertices, not self-intersecting."""
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where} = {value!r}: expected a polygon [[lat, lon], [lat, lon], [lat, lon], ...]")
+    if len(value) == 0 and spec is not None:
+        return ()
+    pts = [_latlon(f"{where}[{k}]", v) for k, v in enumerate(value)]
+    if len(pts) > 1 and pts[0] == pts[-1]:
+        pts = pts[:-1]                          # a closed ring as GeoJSON writes it
+    if len(set(pts)) < 3:
+        raise ScenarioError(f"{where}: a polygon needs at least 3 distinct vertices, got {len(set(pts))}")
+    crossing = self_intersection([(lon, lat) for lat, lon in pts])
+    if crossing is not None:
+        i, j = crossing
+        raise ScenarioError(f"{where}: the polygon crosses itself (edge {i + 1}, from vertex {i + 1}, crosses edge "
+                            f"{j + 1}); list the vertices in order around the area")
+    return tuple(pts)
+
+
+def _check_polygons_geo(where: str, value: Any, spec) -> tuple:
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where} = {value!r}: expected a list of polygons [[[lat, lon], ...], ...]")
+    return tuple(_check_polygon_geo(f"{where}[{k}]", v) for k, v in enumerate(value))
+
+
+def _check_circles_geo(where: str, value: Any, spec) -> tuple:
+    """Circles ``{ lat_deg, lon_deg, radius_m, inclusion }`` -> (lat, lon, radius, inclusion) rows."""
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where} = {value!r}: expected a list of tables "
+                            "[{{ lat_deg = 36.01, lon_deg = 120.93, radius_m = 500, inclusion = false }}]")
+    rows = []
+    for k, c in enumerate(value):
+        here = f"{where}[{k}]"
+        if isinstance(c, (list, tuple)) and len(c) == 4:        # a normalised row (a result.json)
+            c = {"lat_deg": c[0], "lon_deg": c[1], "radius_m": c[2], "inclusion": c[3]}
+        if not isinstance(c, dict) or set(c) - {"lat_deg", "lon_deg", "radius_m", "inclusion"} or \
+                not {"lat_deg", "lon_deg", "radius_m"} <= set(c):
+            raise ScenarioError(f"{here} = {c!r}: expected {{ lat_deg = .., lon_deg = .., radius_m = .., inclusion = "
+                                "false }} (inclusion optional, default false: keep out)")
+        lat, lon = _latlon(here, [c["lat_deg"], c["lon_deg"]])
+        radius = _number(f"{here} radius_m", c["radius_m"])
+        if not 0.0 < radius <= 1e6:
+            raise ScenarioError(f"{here} radius_m = {radius!r}: must be in (0, 1e6] m")
+        inclusion = c.get("inclusion", False)
+        if not isinstance(inclusion, bool):
+            raise ScenarioError(f"{here} inclusion = {inclusion!r}: expected true or false")
+        rows.append((lat, lon, radius, inclusion))
+    return tuple(rows)
+
+
+def _check_points3_geo(where: str, value: Any, spec) -> tuple:
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where} = {value!r}: expected [[lat, lon, alt_m], ...]")
+    rows = []
+    for k, v in enumerate(value):
+        here = f"{where}[{k}]"
+        if not isinstance(v, (list, tuple)) or len(v) != 3:
+            raise ScenarioError(f"{here} = {v!r}: expected [lat, lon, alt_m] (alt_m above home, as a rally point)")
+        lat, lon = _latlon(here, list(v[:2]))
+        alt = _number(here, v[2])
+        if not 0.0 <= alt <= 10_000.0:
+            raise ScenarioError(f"{here} = {list(v)!r}: alt_m must be within [0, 10000] m above home")
+        rows.append((lat, lon, alt))
+    return tuple(rows)
+
+
 _RANGED = {"float": lambda where, value, spec: _number(where, value), "int": _check_int,
            "auto_float": _check_auto("auto", "a finite number"), "auto_int": _check_auto_int,
            "isa_float": _check_auto("isa", "a temperature in degC")}
@@ -141,7 +219,9 @@ _STRUCTURED = {"bool": _check_bool, "str": _check_str, "params": _check_params, 
                "vec2_opt": lambda where, value, spec: (() if isinstance(value, (list, tuple)) and len(value) == 0
                                                        else _check_wind_vector(value, where)),
                "wind_layers": lambda where, value, spec: _check_wind_layers(value, where),
-               "vec3": _check_vec3, "vec3_opt": _check_vec3}
+               "vec3": _check_vec3, "vec3_opt": _check_vec3, "polygon_geo": _check_polygon_geo,
+               "polygons_geo": _check_polygons_geo, "circles_geo": _check_circles_geo,
+               "points3_geo": _check_points3_geo}
 """The kinds checked whole (their own shape and contents)."""
 
 

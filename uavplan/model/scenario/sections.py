@@ -363,6 +363,48 @@ class Fleet(_Section):
             self._fail("system_id_first", f"with vehicles = {self.vehicles} the last system id passes 250")
 
 
+@dataclass(frozen=True, kw_only=True)
+class Airspace(_Section):
+    """``[airspace]``: where the UAV may fly (docs/guide/airspace.md) — the plan keeps its flown path inside the
+    inclusion and outside every exclusion, the mission files carry the fence and the rally points, ``upload`` sends
+    them, ``check`` measures the flown path against them."""
+
+    section: ClassVar[str] = "airspace"
+    inclusion_geo: tuple = field(default=(), metadata=_spec(
+        "the operating area: a polygon [[lat, lon], ...] (convex, to be planned for; empty = none)", "polygon_geo"))
+    exclusions_geo: tuple = field(default=(), metadata=_spec(
+        "keep-out areas: a list of polygons [[[lat, lon], ...], ...] (restricted areas, a coast)", "polygons_geo"))
+    circles_geo: tuple = field(default=(), metadata=_spec(
+        "circles { lat_deg, lon_deg, radius_m, inclusion } (inclusion = true: stay inside; default false: keep out)",
+        "circles_geo"))
+    standoff_m: float = field(default=0.0, metadata=_spec(
+        "keep this far (horizontally) from every protected vessel, moving with it (0 = no stand-off) [m]",
+        lo=0.0, hi=1e5))
+    margin_m: float = field(default=10.0, metadata=_spec(
+        "clearance kept from every boundary beyond the flown path's own margin ([flight] position_margin_m) [m]",
+        lo=0.0, hi=1e4))
+    ceiling_m: float = field(default=0.0, metadata=_spec(
+        "the fence's ceiling, local frame (0 = none; also lowers [uav] altitude_max_m for the plan) [m]",
+        lo=0.0, hi=30000.0))
+    floor_m: float = field(default=0.0, metadata=_spec(
+        "the fence's floor over the service, local frame (0 = none; also raises [uav] altitude_min_m) [m]",
+        lo=0.0, hi=30000.0))
+    rally_geo: tuple = field(default=(), metadata=_spec(
+        "rally points [[lat, lon, alt_m], ...] (alternative homes for RTL; alt_m above home)", "points3_geo"))
+
+    @property
+    def is_default(self) -> bool:
+        return self == Airspace()
+
+    @property
+    def fenced(self) -> bool:
+        return bool(self.inclusion_geo or self.exclusions_geo or self.circles_geo or self.standoff_m > 0)
+
+    def _check(self) -> None:
+        if self.ceiling_m and self.floor_m and self.floor_m >= self.ceiling_m:
+            self._fail("floor_m", f"must be below ceiling_m = {self.ceiling_m!r}")
+
+
 _SECTIONS: dict[str, type] = {
     "origin": Origin,
     "tbs": Tbs,
@@ -378,4 +420,5 @@ _SECTIONS: dict[str, type] = {
     "weather": Weather,
     "battery": Battery,
     "fleet": Fleet,
+    "airspace": Airspace,
 }

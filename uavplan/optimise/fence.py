@@ -1,0 +1,115 @@
+"""The airspace as the planner sees it: zones to keep the flown representation's points inside or outside of.
+
+The flown path stays within ``eps`` ([flight] position_margin_m) of the representation's window points (the plan's
+straight legs at every instant, arrivals up to tau off plan, the lead-in and lead-out included); every point must
+therefore clear every boundary by ``eps + [airspace] margin_m`` — on the inside of the operating area, the outside
+of each keep-out area and of the stand-off circle around each protected vessel at that point's instant.
+
+For the SCA step (:class:`uavplan.optimise.legstep.LegJointStep`) each zone gives linear rows per point: a convex
+inclusion polygon its edges' half planes (exact); an inclusion circle a second-order cone (exact); an exclusion —
+a polygon by its convex hull, a circle, a vessel's stand-off — the half plane through the zone's point nearest the
+reference point, facing it (it supports the convex zone: a convex restriction of "outside", exact at the reference,
+where it holds with the reference's own clearance).  :meth:`Fence.violation_m` is the exact test every start and
+every accepted step passes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uavplan.errors import ScenarioError
+from uavplan.model import airspace as air
+
+__all__ = ["Fence", "fence_of", "supporting_rows", "zone_scale_m"]
+
+
+@dataclass(frozen=True)
+class Fence:
+    zones: tuple                           # static Zones (local frame), exclusion polygons by their convex hulls
+    standoff_m: float = 0.0                # around every protected vessel (moving)
+    clearance_m: float = 0.0               # eps + margin: what every representation point keeps from a boundary
+    checked: tuple = field(default=())     # the zones as given (exact polygons), for reports
+
+    def point_clearance_m(self, pts_m: np.ndarray, users_m: np.ndarray | None) -> tuple[np.ndarray, list[str]]:
+        """(Z, N) clearance of every point from every zone (planning shapes), and the zones' names."""
+        rows, names = [], []
+        for z in self.zones:
+            rows.append(air.clearance_m(z, pts_m))
+            names.append(z.name)
+        if self.standoff_m > 0 and users_m is not None:
+            for j in range(users_m.shape[1]):
+                rows.append(np.linalg.norm(pts_m[:, :2] - users_m[:, j, :2], axis=1) - self.standoff_m)
+                names.append(f"stand-off of protected vessel {j + 1}")
+        return (np.array(rows) if rows else np.zeros((0, len(pts_m)))), names
+
+    def violation_m(self, pts_m: np.ndarray, users_m: np.ndarray | None) -> float:
+        """How far [m] the worst point is inside its clearance (0: every point clears every zone)."""
+        c, _ = self.point_clearance_m(pts_m, users_m)
+        return float(max(0.0, np.max(self.clearance_m - c))) if c.size else 0.0
+
+    def least(self, pts_m: np.ndarray, users_m: np.ndarray | None) -> tuple[float, str]:
+        """(the least clearance [m], the zone's name) of the points."""
+        c, names = self.point_clearance_m(pts_m, users_m)
+        if not c.size:
+            return float("inf"), ""
+        z = int(np.argmin(np.min(c, axis=1)))
+        return float(np.min(c[z])), names[z]
+
+
+def fence_of(scenario, eps_m: float) -> Fence | None:
+    """The scenario's ``[airspace]`` for the planner (None without one).  An inclusion polygon must be convex (the
+    planner keeps the path inside by its edges); say so otherwise."""
+    a = scenario.airspace
+    if not a.fenced:
+        return None
+    zones, given = [], scenario.zones()
+    for z in given:
+        if z.is_circle:
+            zones.append(z)
+        elif z.inclusion:
+            if not air.is_convex(z.vertices_m):
+                raise ScenarioError("[airspace] inclusion_geo: the operating area is not convex; the planner keeps "
+                                    "the path inside a convex one — give its convex part and the rest as "
+                                    "exclusions_geo")
+            zones.append(z)
+        else:
+            zones.append(air.polygon(z.name, air.convex_hull(z.vertices_m), False))
+    return Fence(zones=tuple(zones), standoff_m=float(a.standoff_m), clearance_m=float(eps_m + a.margin_m),
+                 checked=tuple(given))
+
+
+def zone_scale_m(fence: Fence) -> float:
+    """The size of the largest keep-out zone (a diameter, the stand-off's included) [m]: how far a start is moved."""
+    sizes = [2.0 * fence.standoff_m]
+    for z in fence.zones:
+        if not z.inclusion:
+            sizes.append(2.0 * z.radius_m if z.is_circle else
+                         float(np.max(np.linalg.norm(z.vertices_m[:, None] - z.vertices_m[None], axis=2))))
+    return max(sizes) + 2.0 * fence.clearance_m
+
+
+def supporting_rows(zone, ref_pts_m: np.ndarray):
+    """For an exclusion ``zone`` and reference points (N, 2): the unit normals (N, 2) and offsets (N,) of the half
+    planes ``n . p >= offset`` through the zone's point nearest each reference point, facing it (a point inside
+    takes the nearest edge's outward normal: the step is then infeasible, which the exact start check prevents)."""
+    p = np.asarray(ref_pts_m, dtype=float)[:, :2]
+    if zone.is_circle:
+        d = p - zone.center_m
+        n = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        return n, np.sum(n * zone.center_m, axis=1) + zone.radius_m
+    v = zone.vertices_m
+    a, b = v, np.roll(v, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.einsum("pkj,kj->pk", p[:, None, :] - a[None], ab) / np.maximum(np.sum(ab * ab, axis=1), 1e-12),
+                0.0, 1.0)
+    closest = a[None] + t[..., None] * ab[None]
+    dist = np.linalg.norm(p[:, None, :] - closest, axis=2)
+    k = np.argmin(dist, axis=1)
+    c = closest[np.arange(len(p)), k]
+    d = p - c
+    norm = np.linalg.norm(d, axis=1, keepdims=True)
+    edge_out = np.column_stack([ab[k, 1], -ab[k, 0]]) / np.maximum(np.linalg.norm(ab[k], axis=1, keepdims=True), 1e-9)
+    n = np.where(norm > 1e-6, d / np.maximum(norm, 1e-9), edge_out)
+    return n, np.sum(n * c, axis=1)
