@@ -36,7 +36,8 @@ REREQUEST_S = 1.0         # wp_recv_timeout_ms (1000 + stream slowdown)
 UPLOAD_TIMEOUT_S = 8.0    # upload_timeout_ms
 
 ACCEPTED, ERROR, NO_SPACE, INVALID_SEQUENCE, DENIED, OPERATION_CANCELLED = 0, 1, 4, 13, 14, 15
-_DO_WITH_POSITION = (189, 192, 195, 201)  # DO_LAND_START, DO_REPOSITION, DO_SET_ROI_LOCATION, DO_SET_ROI
+_DO_WITH_POSITION = (189, 192, 195, 201,  # DO_LAND_START, DO_REPOSITION, DO_SET_ROI_LOCATION, DO_SET_ROI,
+                     5000, 5001, 5002, 5003, 5004, 5100)   # the fence's return point, vertices and circles; a rally point
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,7 @@ class ArduPilotMissionProtocol:
     mission: list = field(default_factory=list)
     receiving: bool = False
     uploads: int = 0                  # completed (ACCEPTED) uploads: a vehicle in flight reads its new items
+    mission_type: int = 0             # 0 the mission (item 0 its home), 1 the fence, 2 the rally points (no home)
     _request_i: int = 0
     _request_last: int = 0
     _dest: tuple = (0, 0)
@@ -66,7 +68,7 @@ class ArduPilotMissionProtocol:
     _last_request: float = 0.0
 
     def __post_init__(self) -> None:
-        if not self.mission:
+        if not self.mission and self.mission_type == 0:
             self.mission = [self._home_row()]
 
     def _home_row(self) -> tuple:
@@ -74,16 +76,16 @@ class ArduPilotMissionProtocol:
         return (0, 16, 0, 0.0, 0.0, 0.0, 0.0, lat, lon, alt, 1)  # seq, cmd, frame, p1-p4, x, y, z, autocontinue
 
     def _ack(self, to: tuple, result: int) -> Reply:
-        return Reply("MISSION_ACK", to, (result, 0))
+        return Reply("MISSION_ACK", to, (result, self.mission_type))
 
     def _request(self, now: float) -> Reply:
         self._last_request = now
-        return Reply("MISSION_REQUEST", self._dest, (self._request_i, 0))
+        return Reply("MISSION_REQUEST", self._dest, (self._request_i, self.mission_type))
 
     # -- messages from a ground station ---------------------------------------------
     def handle(self, kind: str, src: tuple, msg, now: float) -> list[Reply]:
         """Replies to a message ``kind`` from ``src`` = (system, component) at time ``now`` [s]."""
-        if getattr(msg, "mission_type", 0) != 0:
+        if getattr(msg, "mission_type", 0) != self.mission_type:
             return []
         if kind == "MISSION_COUNT":
             return self._count(src, msg.count, now)
@@ -94,7 +96,7 @@ class ArduPilotMissionProtocol:
         if kind == "MISSION_REQUEST_LIST":
             if self.receiving:
                 return [self._ack(src, DENIED)]
-            return [Reply("MISSION_COUNT", src, (len(self.mission), 0))]
+            return [Reply("MISSION_COUNT", src, (len(self.mission), self.mission_type))]
         if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             if self.receiving:
                 return [self._ack(src, DENIED)]
@@ -103,10 +105,11 @@ class ArduPilotMissionProtocol:
             r = self.mission[msg.seq]
             if kind == "MISSION_REQUEST_INT":
                 return [Reply("MISSION_ITEM_INT", src, (r[0], r[2], r[1], 0, r[10], r[3], r[4], r[5], r[6],
-                                                        r[7], r[8], r[9], 0))]
+                                                        r[7], r[8], r[9], self.mission_type))]
             positional = is_nav_command(r[1]) or r[1] in _DO_WITH_POSITION
             x, y = (r[7] / 1e7, r[8] / 1e7) if positional else (float(r[7]), float(r[8]))
-            return [Reply("MISSION_ITEM", src, (r[0], r[2], r[1], 0, r[10], r[3], r[4], r[5], r[6], x, y, r[9], 0))]
+            return [Reply("MISSION_ITEM", src, (r[0], r[2], r[1], 0, r[10], r[3], r[4], r[5], r[6], x, y, r[9],
+                                                self.mission_type))]
         return []
 
     def _count(self, src: tuple, count: int, now: float) -> list[Reply]:
@@ -119,7 +122,7 @@ class ArduPilotMissionProtocol:
             return [self._ack(src, NO_SPACE)]
         # truncate(): the stored mission is cut to the new count now and its items replaced as they
         # arrive, so an upload that fails half-way leaves a mix of new and old items (not atomic)
-        self.mission = self.mission[:max(count, 1)]
+        self.mission = self.mission[:max(count, 1 if self.mission_type == 0 else 0)]
         if count == 0:
             return [self._ack(src, ACCEPTED)]
         self.receiving = True
@@ -133,7 +136,7 @@ class ArduPilotMissionProtocol:
             return [self._ack(src, INVALID_SEQUENCE)]     # the transfer stays open
         if src != self._dest:
             return [self._ack(src, DENIED)]
-        if msg.seq == 0:
+        if msg.seq == 0 and self.mission_type == 0:
             row = self._home_row()                        # ArduPilot keeps its own home at seq 0
         else:
             frame = {6: 3, 5: 0, 11: 10}.get(msg.frame, msg.frame)

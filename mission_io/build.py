@@ -35,6 +35,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from mission_io.airspace import qgc_geofence, qgc_rally_points
 from uavplan.arduplane.envelope import default_timing_margin_s
 from uavplan.arduplane.flight import fly_mission
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
@@ -729,9 +730,10 @@ def build_mission(plan: PlanResult, *, flavour: str = "ardupilot", altitude_mode
         raise MissionValidationError(f"--reduce-tolerance-m {reduce_tolerance_m!r}: must be > 0 metres")
     heading = plan.scenario.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg
     if plan.flight_model != "autopilot":
-        return _build_paper(plan, flavour=flavour, altitude_mode=altitude_mode,
-                            profile=profile or VehicleProfile.from_plan(plan), speed_policy=speed_policy,
-                            reduce_tolerance_m=reduce_tolerance_m, params=params, launch_heading_deg=heading)
+        return _with_airspace(plan, _build_paper(plan, flavour=flavour, altitude_mode=altitude_mode,
+                                                 profile=profile or VehicleProfile.from_plan(plan),
+                                                 speed_policy=speed_policy, reduce_tolerance_m=reduce_tolerance_m,
+                                                 params=params, launch_heading_deg=heading))
     if reduce_tolerance_m is not None:
         raise MissionValidationError(
             "--reduce-tolerance-m: an autopilot-model plan's guarantee holds for its own waypoints; thinning "
@@ -741,5 +743,15 @@ def build_mission(plan: PlanResult, *, flavour: str = "ardupilot", altitude_mode
         profile = VehicleProfile(airspeed_min_m_s=params.AIRSPEED_MIN, airspeed_max_m_s=params.AIRSPEED_MAX,
                                  transit_speed_m_s=min(max(params.AIRSPEED_CRUISE, params.AIRSPEED_MIN),
                                                        params.AIRSPEED_MAX))
-    return _build_flyable(plan, flavour=flavour, altitude_mode=altitude_mode, profile=profile,
-                          params=params, launch_heading_deg=heading, speed_policy=speed_policy)
+    return _with_airspace(plan, _build_flyable(plan, flavour=flavour, altitude_mode=altitude_mode, profile=profile,
+                                               params=params, launch_heading_deg=heading, speed_policy=speed_policy))
+
+
+def _with_airspace(plan: PlanResult, exp: ExportedMission) -> ExportedMission:
+    """The mission with the scenario's ``[airspace]`` fence and rally points (``.plan``'s geoFence and rallyPoints,
+    what ``upload`` sends as mission types 1 and 2)."""
+    a = plan.scenario.airspace
+    if a.is_default:
+        return exp
+    mission = replace(exp.mission, geofence=qgc_geofence(plan.scenario), rally_points=qgc_rally_points(plan.scenario))
+    return replace(exp, mission=mission)

@@ -103,16 +103,16 @@ def _result_error(result: int, link_url: str) -> UploadError:
                        "upload again or clear the mission before flying")
 
 
-def _from_us(link: MavLink, msg, target: Target) -> bool:
+def _from_us(link: MavLink, msg, target: Target, mission_type: int = MISSION_TYPE_MISSION) -> bool:
     if msg.get_srcSystem() != target.system or msg.get_srcComponent() != target.component:
         return False
     ts = getattr(msg, "target_system", None)
     if ts not in (None, 0, link.mav.srcSystem):
         return False
-    return getattr(msg, "mission_type", MISSION_TYPE_MISSION) == MISSION_TYPE_MISSION
+    return getattr(msg, "mission_type", MISSION_TYPE_MISSION) == mission_type
 
 
-def item_message(mav, target: Target, seq: int, item: MissionItem):
+def item_message(mav, target: Target, seq: int, item: MissionItem, mission_type: int = MISSION_TYPE_MISSION):
     """MISSION_ITEM_INT of ``item`` at ``seq`` for ``target``, as the upload sends it (``mav``: pymavlink's
     encoder, e.g. a link's ``.mav``): positional items' coordinates as ``round(deg * 1e7)`` in the frame's
     ``_INT`` variant, NaN for an unset parameter."""
@@ -130,7 +130,7 @@ def item_message(mav, target: Target, seq: int, item: MissionItem):
     return mav.mission_item_int_encode(
         target.system, target.component, seq, frame, item.command, 1 if seq == 0 and item.current else 0,
         1 if item.autocontinue else 0, f(item.param1), f(item.param2), f(item.param3), f(item.param4),
-        x, y, f(item.altitude_m), MISSION_TYPE_MISSION)
+        x, y, f(item.altitude_m), mission_type)
 
 
 INVALID_SEQUENCE, ERROR, OPERATION_CANCELLED = 13, 1, 15
@@ -139,8 +139,9 @@ INVALID_SEQUENCE, ERROR, OPERATION_CANCELLED = 13, 1, 15
 def upload_mission(link: MavLink, target: Target, items: list[MissionItem], *,
                    settings: TransferSettings = TransferSettings(),
                    progress: Callable[[int], None] | None = None,
-                   confirm: Callable[[], bool] | None = None) -> UploadReport:
-    """Upload ``items`` (wire order, seq = index); returns when the vehicle ACCEPTED them.
+                   confirm: Callable[[], bool] | None = None, mission_type: int = MISSION_TYPE_MISSION) -> UploadReport:
+    """Upload ``items`` (wire order, seq = index); returns when the vehicle ACCEPTED them.  ``mission_type``: 0 the
+    mission, 1 the fence, 2 the rally points (the same protocol; only the mission has its home at seq 0).
 
     What the vehicle's answers mean (ArduPilot's ``MissionItemProtocol.cpp``, MAVSDK's server):
 
@@ -158,21 +159,22 @@ def upload_mission(link: MavLink, target: Target, items: list[MissionItem], *,
     ``settings.restarts`` bounds the restarts.  ``confirm`` returns whether the vehicle holds
     the mission (a read-back that matches); without it a lost final ACK is a failure.
     """
-    return _Upload(link, target, items, settings, progress, confirm).run()
+    return _Upload(link, target, items, settings, progress, confirm, mission_type).run()
 
 
 class _Upload:
     """One upload's state: what was answered, the last message (to resend), the silence counter."""
 
     def __init__(self, link: MavLink, target: Target, items: list[MissionItem], settings: TransferSettings,
-                 progress: Callable[[int], None] | None, confirm: Callable[[], bool] | None) -> None:
+                 progress: Callable[[int], None] | None, confirm: Callable[[], bool] | None,
+                 mission_type: int = MISSION_TYPE_MISSION) -> None:
         self.link, self.target, self.items, self.settings = link, target, items, settings
+        self.mission_type = mission_type
         self.progress, self.confirm = progress, confirm
         self.count = len(items)
         self.t0 = time.monotonic()
         self.report = UploadReport(items=self.count, duration_s=0.0)
-        self.count_msg = link.mav.mission_count_encode(target.system, target.component, self.count,
-                                                       MISSION_TYPE_MISSION)
+        self.count_msg = link.mav.mission_count_encode(target.system, target.component, self.count, mission_type)
         self.last = self.count_msg
         self.silent = 0
         self.answered: set[int] = set()
@@ -183,7 +185,7 @@ class _Upload:
             msg = self.link.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], self.settings.timeout_s)
             if msg is None:
                 finished = self._on_silence()
-            elif not _from_us(self.link, msg, self.target):
+            elif not _from_us(self.link, msg, self.target, self.mission_type):
                 continue
             elif msg.get_type() == "MISSION_ACK":
                 self.silent = 0
@@ -265,7 +267,7 @@ class _Upload:
         elif self.progress is not None:
             self.progress(1)
         self.answered.add(seq)
-        self.last = item_message(self.link.mav, self.target, seq, self.items[seq])
+        self.last = item_message(self.link.mav, self.target, seq, self.items[seq], self.mission_type)
         self.link.send(self.last)
         return False
 
@@ -287,8 +289,9 @@ def _to_item(msg) -> MissionItem:
                                "y_e7": msg.y if integer else round(msg.y * 1e7)})
 
 
-def _request_count(link: MavLink, target: Target, settings: TransferSettings) -> int:
-    req_list = link.mav.mission_request_list_encode(target.system, target.component, MISSION_TYPE_MISSION)
+def _request_count(link: MavLink, target: Target, settings: TransferSettings,
+                   mission_type: int = MISSION_TYPE_MISSION) -> int:
+    req_list = link.mav.mission_request_list_encode(target.system, target.component, mission_type)
     link.send(req_list)
     silent = 0
     while True:
@@ -299,13 +302,14 @@ def _request_count(link: MavLink, target: Target, settings: TransferSettings) ->
                 raise UploadError(f"{link.url}: the vehicle did not answer MISSION_REQUEST_LIST "
                                   f"({settings.retries} resends, {settings.timeout_s:g} s each)")
             link.send(req_list)
-        elif _from_us(link, msg, target):
+        elif _from_us(link, msg, target, mission_type):
             return msg.count
 
 
 def download_mission(link: MavLink, target: Target, *, settings: TransferSettings = TransferSettings(),
-                     progress: Callable[[int], None] | None = None) -> list[MissionItem]:
-    """Download the vehicle's mission (mission_type 0) in wire order.
+                     progress: Callable[[int], None] | None = None,
+                     mission_type: int = MISSION_TYPE_MISSION) -> list[MissionItem]:
+    """Download the vehicle's mission (``mission_type`` 0; 1 its fence, 2 its rally points) in wire order.
 
     If the vehicle stops answering mid-download (it abandoned the transfer), the download is
     opened again with MISSION_REQUEST_LIST and starts over from item 0 (vehicles such as
@@ -320,14 +324,14 @@ def download_mission(link: MavLink, target: Target, *, settings: TransferSetting
     silence tolerated before a restart stays ``(retries + 1) * timeout_s`` — as quick as the upload
     through loss, and as patient.
     """
-    count = _request_count(link, target, settings)
+    count = _request_count(link, target, settings, mission_type)
     items: list[MissionItem] = []
     stray_acks: list[str] = []
     restarts = 0
     rtt_s = settings.timeout_s / 4.0          # until an answer is seen: the upload's own timeout
     while len(items) < count:
         seq = len(items)
-        req = link.mav.mission_request_int_encode(target.system, target.component, seq, MISSION_TYPE_MISSION)
+        req = link.mav.mission_request_int_encode(target.system, target.component, seq, mission_type)
         link.send(req)
         sent_at = first_sent = time.monotonic()
         while True:
@@ -339,7 +343,7 @@ def download_mission(link: MavLink, target: Target, *, settings: TransferSetting
                 if now - first_sent > (settings.retries + 1) * settings.timeout_s:
                     if restarts < settings.restarts:
                         restarts += 1
-                        if _request_count(link, target, settings) != count:
+                        if _request_count(link, target, settings, mission_type) != count:
                             raise UploadError(f"{link.url}: the vehicle's mission changed during the download")
                         items.clear()
                         break
@@ -352,7 +356,7 @@ def download_mission(link: MavLink, target: Target, *, settings: TransferSetting
                 sent_at = time.monotonic()
                 continue
             msg = link.recv(["MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"], sent_at + resend_s - now)
-            if msg is None or not _from_us(link, msg, target):
+            if msg is None or not _from_us(link, msg, target, mission_type):
                 continue
             if msg.get_type() == "MISSION_ACK":
                 if msg.type in (ERROR, INVALID_SEQUENCE, OPERATION_CANCELLED):
@@ -369,7 +373,7 @@ def download_mission(link: MavLink, target: Target, *, settings: TransferSetting
                 if progress is not None:
                     progress(1)
                 break
-    link.send(link.mav.mission_ack_encode(target.system, target.component, 0, MISSION_TYPE_MISSION))
+    link.send(link.mav.mission_ack_encode(target.system, target.component, 0, mission_type))
     return items
 
 

@@ -15,6 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
+from mission_io.airspace import MISSION_TYPE_FENCE, MISSION_TYPE_RALLY, fence_items, rally_items
 from mission_io.link import MavLink
 from mission_io.qgc_plan import read_qgc_plan
 from mission_io.transfer import TOL, TransferSettings, compare_missions, download_mission, upload_mission
@@ -114,7 +115,29 @@ def upload_and_verify(mission: Mission, link: MavLink, *, settings: TransferSett
         shown = "; ".join(diffs[:5]) + (f"; ... {len(diffs) - 5} more" if len(diffs) > 5 else "")
         raise UploadError(f"{link.url}: the vehicle acknowledged the mission but the read-back differs: {shown}")
     out["verified"] = True
+    for key, mission_type, items in (("fence", MISSION_TYPE_FENCE, fence_items(mission.geofence, source=mission.source)),
+                                     ("rally", MISSION_TYPE_RALLY,
+                                      rally_items(mission.rally_points, source=mission.source))):
+        if items:        # the plan's fence and rally points; a plan without them leaves the vehicle's alone
+            out[key] = _upload_typed(link, target, items, mission_type, key, settings)
     return out
+
+
+def _upload_typed(link: MavLink, target, items: list[MissionItem], mission_type: int, what: str,
+                  settings: TransferSettings) -> dict:
+    """Upload the fence (mission type 1) or the rally points (2) and read them back (no home: seq 0 is compared)."""
+    name = {1: "fence", 2: "rally points"}[mission_type]
+    t0 = time.monotonic()
+    try:
+        upload_mission(link, target, items, settings=settings, mission_type=mission_type)
+        back = download_mission(link, target, settings=settings, mission_type=mission_type)
+    except UploadError as exc:
+        raise UploadError(f"the mission was uploaded and verified, but its {name}: {exc}") from None
+    diffs = compare_missions(items, back, skip_first=False)
+    if diffs:
+        raise UploadError(f"{link.url}: the vehicle acknowledged the {name} but the read-back differs: "
+                          + "; ".join(diffs[:5]))
+    return {"items": len(items), "verified": True, "upload_s": round(time.monotonic() - t0, 4)}
 
 
 def download_to_mission(link: MavLink, *, settings: TransferSettings, wait_s: float,

@@ -42,7 +42,7 @@ class VehicleEndpoint:
     """
 
     def __init__(self, url: str, protocol: ArduPilotMissionProtocol, *, system_id: int = 1, component_id: int = 1,
-                 signing_key: bytes | None = None):
+                 signing_key: bytes | None = None, others: dict[int, ArduPilotMissionProtocol] | None = None):
         from pymavlink import mavutil
 
         link = parse_url(url)
@@ -62,6 +62,8 @@ class VehicleEndpoint:
         self.mav = self.conn.mav
         self.system_id = system_id
         self.protocol = protocol
+        # the fence (mission_type 1) and the rally points (2): the same protocol, stores of their own
+        self.protocols = {0: protocol, **(others or {})}
         self.requests_sent = 0
         self.acks_sent: list[int] = []
         self.mission_changes = 0      # completed uploads (an ACCEPTED ack after a count)
@@ -90,8 +92,9 @@ class VehicleEndpoint:
             return False
 
     def poll(self, clock, timeout_s: float):
-        for reply in self.protocol.update(clock()):
-            self.send_reply(reply)
+        for prot in self.protocols.values():
+            for reply in prot.update(clock()):
+                self.send_reply(reply)
         try:
             # pymavlink's recv_match checks its timeout before reading: 0 means "what is there now"
             msg = self.conn.recv_match(blocking=True, timeout=timeout_s) if timeout_s > 0 else \
@@ -104,10 +107,16 @@ class VehicleEndpoint:
             return HANDLED
         kind = msg.get_type()
         if kind in MISSION_MESSAGES:
-            was_receiving = self.protocol.receiving
-            for reply in self.protocol.handle(kind, (msg.get_srcSystem(), msg.get_srcComponent()), msg, clock()):
+            prot = self.protocols.get(getattr(msg, "mission_type", 0))
+            if prot is None:       # a mission type the vehicle does not keep: ArduPilot answers UNSUPPORTED
+                self.send_reply(Reply("MISSION_ACK", (msg.get_srcSystem(), msg.get_srcComponent()),
+                                      (3, getattr(msg, "mission_type", 0))))
+                return HANDLED
+            was_receiving = prot.receiving
+            for reply in prot.handle(kind, (msg.get_srcSystem(), msg.get_srcComponent()), msg, clock()):
                 self.send_reply(reply)
-                if reply.kind == "MISSION_ACK" and reply.fields[0] == 0 and (was_receiving or kind == "MISSION_COUNT"):
+                if reply.kind == "MISSION_ACK" and reply.fields[0] == 0 and (was_receiving or kind == "MISSION_COUNT") \
+                        and prot is self.protocol:
                     self.mission_changes += 1
             return HANDLED
         return msg

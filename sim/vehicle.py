@@ -79,7 +79,8 @@ class SimVehicle:
         # the true air: the scenario's weather, or a constant wind
         self.core = PlaneCore(params, home=home, air=flight_air(air, wind_en_m_s),
                               launch_heading_deg=launch_heading_deg, dt_s=dt_s, battery_drain=battery_drain)
-        self.endpoint = VehicleEndpoint(url, self.core.protocol, system_id=system_id)
+        self.endpoint = VehicleEndpoint(url, self.core.protocol, system_id=system_id,
+                                        others={1: self.core.fence, 2: self.core.rally})
         self.mav = self.endpoint.mav
         self.speedup = float(speedup)
         self.tx = VehicleTelemetry(self, telemetry_hz)         # the telemetry streams (sim/vehicle_codec.py)

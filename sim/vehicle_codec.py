@@ -239,14 +239,15 @@ class ParamServer:
         names = [f.name for f in fields(AutopilotParams) if not f.name.startswith("PERF_") and len(f.name) <= 16]
         if self.vehicle.params.PERF_ARSPD_EAS2TAS == 1.0:
             names += list(SITL_ALIASES)
-        return names
+        return names + list(self.vehicle.core.fence_params)
 
     def send(self, k: int, *, index: int | None = None) -> None:
         """PARAM_VALUE of parameter ``k``; ``index`` is the param_index sent (ArduPilot echoes the request's:
         65535, i.e. -1, for a request by name)."""
         names = self.names()
         name = names[k]
-        value = float(getattr(self.vehicle.params, SITL_ALIASES.get(name, name)))
+        fence = self.vehicle.core.fence_params
+        value = float(fence[name] if name in fence else getattr(self.vehicle.params, SITL_ALIASES.get(name, name)))
         self.vehicle._send(self.vehicle.mav.param_value_send, name.encode(), value, 9, len(names), k if index is None else index)
 
     def request_read(self, name: str, index: int) -> None:
@@ -262,6 +263,11 @@ class ParamServer:
     def set(self, name: str, value: float) -> None:
         names = self.names()
         if name not in names:
+            return
+        if name in self.vehicle.core.fence_params:          # kept and answered; the simulator does not enforce it
+            if math.isfinite(value):
+                self.vehicle.core.fence_params[name] = float(value)
+            self.send(names.index(name))
             return
         field = SITL_ALIASES.get(name, name)
         lo, hi, lo_open = PARAM_RANGES.get(field, (-math.inf, math.inf, False))

@@ -105,6 +105,10 @@ class PlaneCore:
         self.frame = LocalFrame(*self.home)
         self.protocol = protocol if protocol is not None else ArduPilotMissionProtocol(
             home=(round(self.home[0] * 1e7), round(self.home[1] * 1e7), self.home[2]))
+        # the fence and the rally points, stored by the same protocol (mission types 1 and 2); kept, not flown
+        self.fence = ArduPilotMissionProtocol(mission_type=1)
+        self.rally = ArduPilotMissionProtocol(mission_type=2)
+        self.fence_params = {"FENCE_ENABLE": 0.0, "FENCE_ACTION": 1.0}   # ArduPlane's defaults (1: RTL on a breach)
         self.air = air
         self.launch_heading_deg = float(launch_heading_deg)
         self.dt_s = float(dt_s)

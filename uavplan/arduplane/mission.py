@@ -25,6 +25,10 @@ MAV_CMD = {
     "NAV_WAYPOINT": 16, "NAV_LOITER_UNLIM": 17, "NAV_LOITER_TURNS": 18, "NAV_LOITER_TIME": 19,
     "NAV_RETURN_TO_LAUNCH": 20, "NAV_LAND": 21, "NAV_TAKEOFF": 22, "NAV_LOITER_TO_ALT": 31,
     "DO_JUMP": 177, "DO_CHANGE_SPEED": 178, "DO_LAND_START": 189,
+    # fence (mission_type 1) and rally (mission_type 2) items
+    "NAV_FENCE_RETURN_POINT": 5000, "NAV_FENCE_POLYGON_VERTEX_INCLUSION": 5001,
+    "NAV_FENCE_POLYGON_VERTEX_EXCLUSION": 5002, "NAV_FENCE_CIRCLE_INCLUSION": 5003, "NAV_FENCE_CIRCLE_EXCLUSION": 5004,
+    "NAV_RALLY_POINT": 5100,
     # commands (COMMAND_LONG), not mission items
     "DO_SET_MODE": 176, "DO_REPOSITION": 192, "DO_SET_MISSION_CURRENT": 224, "MISSION_START": 300,
     "COMPONENT_ARM_DISARM": 400, "GET_HOME_POSITION": 410, "SET_MESSAGE_INTERVAL": 511, "REQUEST_MESSAGE": 512,
@@ -41,6 +45,8 @@ _NON_INT_OF = {v: k for k, v in _INT_OF.items()}
 _GLOBAL_FRAMES = {0, 3, 5, 6, 10, 11}
 # DO_ commands that carry a position (MAVLink common.xml): LAND_START, REPOSITION, SET_ROI_LOCATION, SET_ROI
 _POSITIONAL_DO = {189, 192, 195, 201}
+# the fence's and the rally points' items (mission types 1 and 2) carry positions too
+_POSITIONAL_FENCE_RALLY = {5000, 5001, 5002, 5003, 5004, 5100}
 
 
 def is_nav_command(command: int) -> bool:
@@ -51,7 +57,7 @@ def is_nav_command(command: int) -> bool:
 
 def is_positional(command: int) -> bool:
     """Whether params 5-7 of ``command`` are a position (NAV commands and a few DO commands)."""
-    return is_nav_command(command) or command in _POSITIONAL_DO
+    return is_nav_command(command) or command in _POSITIONAL_DO or command in _POSITIONAL_FENCE_RALLY
 
 
 def int_frame_of(frame: int) -> int:

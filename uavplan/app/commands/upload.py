@@ -6,7 +6,9 @@ import sys
 
 from tqdm import tqdm
 
+from mission_io.link import Target
 from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
+from mission_io.vehicle_params import read_vehicle_params
 from uavplan.app.options import open_link, planned_params, vehicle_check
 from uavplan.output import dump_json
 
@@ -26,6 +28,8 @@ def run(args) -> int:
         report = upload_and_verify(mission, link, settings=settings, wait_s=wait_s, target_system=args.target_system,
                                    target_component=args.target_component, progress=bar.update, on_total=set_total)
         report["vehicle_check"] = fit
+        if "fence" in report:
+            report["fence"]["fence_enable"] = fence_enabled(link, report, settings)
     finally:
         bar.close()
         link.close()
@@ -38,4 +42,21 @@ def run(args) -> int:
               f"{report['restarts']} restarts); "
               + ("the vehicle's final ACK was lost; " if report["final_ack_lost"] else "acknowledged and ")
               + f"verified by read-back (items {report['compared_from_seq']}..{report['items'] - 1})")
+        for key, what in (("fence", "fence items (mission type 1)"), ("rally", "rally points (mission type 2)")):
+            if key in report:
+                print(f"  and {report[key]['items']} {what}, verified by read-back")
+    fence = report.get("fence")
+    if fence is not None and fence.get("fence_enable") == 0:
+        print("warning: the plan relies on its fence, but the vehicle's FENCE_ENABLE is 0: ArduPilot stores the fence "
+              "and does not enforce it; set FENCE_ENABLE = 1 (uavplan leaves it to you)", file=sys.stderr)
     return 0
+
+
+def fence_enabled(link, report: dict, settings) -> float | None:
+    """The vehicle's FENCE_ENABLE after a fence upload (None: not read)."""
+    t = report["target"]
+    target = Target(t["system"], t["component"], t["autopilot"], t["vehicle_type"])
+    reading = read_vehicle_params(link, target, (), optional=("FENCE_ENABLE",), list_for_optional=False,
+                                  settings=settings)
+    value = reading.values.get("FENCE_ENABLE") if reading.answered else None
+    return None if value is None else float(value)
