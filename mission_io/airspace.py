@@ -9,17 +9,22 @@
   ``_EXCLUSION`` (5004) with the radius in param1, frame GLOBAL, z 0 (ArduPilot's MissionItemProtocol_Fence reads
   them back so); the rally points mission type 2 — ``MAV_CMD_NAV_RALLY_POINT`` (5100), frame GLOBAL_RELATIVE_ALT,
   z the height above home.  ArduPilot stores a circle's radius and a rally point's height in whole metres: both are
-  written rounded, so the read-back is equal.
+  written rounded, and every item with autocontinue 0 (what ArduPilot sends back), so the read-back is equal.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, MissionItem
 from uavplan.errors import MissionFormatError
+from uavplan.frames import LocalFrame
+from uavplan.model import airspace as air
 
-__all__ = ["qgc_geofence", "qgc_rally_points", "fence_items", "rally_items", "MISSION_TYPE_FENCE", "MISSION_TYPE_RALLY"]
+__all__ = ["qgc_geofence", "qgc_rally_points", "fence_items", "rally_items", "fence_breaches", "MISSION_TYPE_FENCE",
+           "MISSION_TYPE_RALLY"]
 
 MISSION_TYPE_FENCE, MISSION_TYPE_RALLY = 1, 2
 
@@ -62,6 +67,7 @@ def fence_items(geofence: dict | None, *, source: str = "plan") -> list[MissionI
             raise MissionFormatError(_where(source, f"geoFence polygons[{k}]: a polygon needs at least 3 vertices"))
         cmd = MAV_CMD["NAV_FENCE_POLYGON_VERTEX_INCLUSION" if inclusion else "NAV_FENCE_POLYGON_VERTEX_EXCLUSION"]
         items += [MissionItem(command=cmd, frame=MAV_FRAME["GLOBAL"], param1=float(len(vertices)), latitude_deg=lat,
+                              autocontinue=False,
                               longitude_deg=lon, altitude_m=0.0) for lat, lon in vertices]
     for k, circ in enumerate(geofence.get("circles") or []):
         try:
@@ -73,6 +79,7 @@ def fence_items(geofence: dict | None, *, source: str = "plan") -> list[MissionI
                                                     "inclusion")) from None
         cmd = MAV_CMD["NAV_FENCE_CIRCLE_INCLUSION" if inclusion else "NAV_FENCE_CIRCLE_EXCLUSION"]
         items.append(MissionItem(command=cmd, frame=MAV_FRAME["GLOBAL"], param1=float(round(radius)), latitude_deg=lat,
+                                 autocontinue=False,
                                  longitude_deg=lon, altitude_m=0.0))
     return items
 
@@ -85,6 +92,46 @@ def rally_items(rally: dict | None, *, source: str = "plan") -> list[MissionItem
             lat, lon, alt = float(p[0]), float(p[1]), float(p[2])
         except (TypeError, ValueError, IndexError):
             raise MissionFormatError(_where(source, f"rallyPoints points[{k}]: expected [lat, lon, alt]")) from None
-        out.append(MissionItem(command=MAV_CMD["NAV_RALLY_POINT"], frame=MAV_FRAME["GLOBAL_RELATIVE_ALT"],
+        out.append(MissionItem(command=MAV_CMD["NAV_RALLY_POINT"], frame=MAV_FRAME["GLOBAL_RELATIVE_ALT"], autocontinue=False,
                                latitude_deg=lat, longitude_deg=lon, altitude_m=float(round(alt))))
+    return out
+
+
+def fence_breaches(mission, *, step_m: float = 5.0) -> list[str]:
+    """Where the mission's own legs — home, takeoff, every positional NAV item in order, home again — cross its
+    ``geoFence`` (leave an inclusion zone, enter an exclusion zone), as the straight lines between them: what an
+    autopilot enforcing that fence would breach.  Empty without a fence or without a breach."""
+    geofence = mission.geofence or {}
+    if not (geofence.get("polygons") or geofence.get("circles")) or mission.home is None:
+        return []
+    home = mission.home
+    frame = LocalFrame(home.latitude_deg, home.longitude_deg, 0.0)
+
+    def local(lat, lon):
+        x, y, _ = frame.geodetic_to_local(lat, lon, 0.0)
+        return float(x), float(y)
+
+    zones = []
+    for k, poly in enumerate(geofence.get("polygons") or [], start=1):
+        kind = "the operating area" if poly.get("inclusion") else f"keep-out polygon {k}"
+        zones.append(air.polygon(kind, [local(*p[:2]) for p in poly["polygon"]], bool(poly.get("inclusion"))))
+    for k, circ in enumerate(geofence.get("circles") or [], start=1):
+        c = circ["circle"]
+        kind = "the operating circle" if circ.get("inclusion") else f"keep-out circle {k}"
+        zones.append(air.circle(kind, local(*c["center"][:2]), float(c["radius"]), bool(circ.get("inclusion"))))
+    points = [("home", local(home.latitude_deg, home.longitude_deg))]
+    for seq, it in enumerate(mission.items, start=mission.seq_offset):
+        if it.positional and (it.latitude_deg or it.longitude_deg) and it.command < 100:
+            points.append((f"item {seq}", local(it.latitude_deg, it.longitude_deg)))
+    points.append(("home", points[0][1]))
+    out = []
+    for (_, a), (name, b) in zip(points, points[1:]):
+        a, b = np.asarray(a), np.asarray(b)
+        n = max(int(np.ceil(np.linalg.norm(b - a) / step_m)), 1)
+        pts = a + (b - a) * np.linspace(0.0, 1.0, n + 1)[:, None]
+        for z in zones:
+            c = air.clearance_m(z, pts)
+            if float(np.min(c)) < 0.0:
+                how = "leaves" if z.inclusion else "enters"
+                out.append(f"the leg into {name} {how} {z.name} by {-float(np.min(c)):.0f} m")
     return out

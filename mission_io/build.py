@@ -156,6 +156,26 @@ def recovery_items(sc, frame: LocalFrame, home_geo, last_geo, altitude_mode: str
                         altitude_m=alt_land)]
 
 
+def _takeoff_alt_m(params, profile: VehicleProfile, home_geo, lead_geo, transit_eas: float, air: Air,
+                   warnings: list[str]) -> float:
+    """NAV_TAKEOFF's height: TECS climbs the transit at no more than TECS_CLMB_MAX; when the transit is too short for
+    the climb, the full-throttle takeoff climbs the rest."""
+    home_lat, home_lon, home_amsl = home_geo
+    _, _, transit_h_m = WGS84.inv(home_lon, home_lat, float(lead_geo[1]), float(lead_geo[0]))
+    transit_tas = settled_tas_m_s(params, transit_eas, float(lead_geo[2]), air)
+    if not air.calm:   # the climb takes as long as the transit over the ground, in the wind at the service altitude
+        w_along, w_cross = leg_winds_along_cross_m_s(np.array([[home_lat, home_lon, float(lead_geo[2])], lead_geo]),
+                                                     air)
+        transit_tas = max(ground_speed_m_s(transit_tas, float(w_along[0]), float(w_cross[0])), 1.0)
+    climbable_m = transit_climb_m(params, float(transit_h_m), transit_tas)
+    service_h_m = float(lead_geo[2]) - home_amsl
+    takeoff_alt_m = max(profile.takeoff_alt_m, min(service_h_m - climbable_m, service_h_m))
+    if takeoff_alt_m > profile.takeoff_alt_m + 1.0:
+        warnings.append(f"the transit is too short to climb to the service altitude: NAV_TAKEOFF climbs to "
+                        f"{takeoff_alt_m:.0f} m at full throttle")
+    return takeoff_alt_m
+
+
 def _around_the_airspace(plan: PlanResult, frame: LocalFrame, home_geo, lead_geo, out_geo,
                          warnings: list[str]) -> tuple[list, list]:
     """The transit's and the flight home's waypoints round the ``[airspace]`` keep-out zones (geodetic, at the
@@ -580,20 +600,7 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
     home_geo = _home(sc, frame)
     home_lat, home_lon, home_amsl = home_geo
     _check_takeoff_alt(profile, float(lead_geo[2]) - home_amsl)
-    # TECS climbs the transit at no more than TECS_CLMB_MAX: when the transit is too short for the climb,
-    # the full-throttle takeoff climbs the rest
-    _, _, transit_h_m = WGS84.inv(home_lon, home_lat, float(lead_geo[1]), float(lead_geo[0]))
-    transit_tas = settled_tas_m_s(params, transit_eas, float(lead_geo[2]), air)
-    if not air.calm:   # the climb takes as long as the transit over the ground, in the wind at the service altitude
-        w_along, w_cross = leg_winds_along_cross_m_s(np.array([[home_lat, home_lon, float(lead_geo[2])], lead_geo]),
-                                                     air)
-        transit_tas = max(ground_speed_m_s(transit_tas, float(w_along[0]), float(w_cross[0])), 1.0)
-    climbable_m = transit_climb_m(params, float(transit_h_m), transit_tas)
-    service_h_m = float(lead_geo[2]) - home_amsl
-    takeoff_alt_m = max(profile.takeoff_alt_m, min(service_h_m - climbable_m, service_h_m))
-    if takeoff_alt_m > profile.takeoff_alt_m + 1.0:
-        warnings.append(f"the transit is too short to climb to the service altitude: NAV_TAKEOFF climbs to "
-                        f"{takeoff_alt_m:.0f} m at full throttle")
+    takeoff_alt_m = _takeoff_alt_m(params, profile, home_geo, lead_geo, transit_eas, air, warnings)
     lo, hi = params.AIRSPEED_MIN, params.AIRSPEED_MAX
     off = 1 if flavour == "ardupilot" else 0
     economy = profile.return_speed_m_s if sc.launch.recovery == "rtl" else None

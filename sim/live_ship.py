@@ -38,6 +38,7 @@ from mission_io.remainder import join_remainder
 from mission_io.transfer import compare_missions, download_mission
 from mission_io.vehicle_io import upload_and_verify
 from sim.comms import comms_at
+from sim.monitor import timing_of
 from uavplan.arduplane.envelope import flight_envelope
 from uavplan.errors import InfeasibleError, UavplanError, UploadError
 from uavplan.model.channel import LinkModel, link_model
@@ -337,8 +338,8 @@ class LiveShip:
             entry["error"] = f"re-plan failed: {exc}"
             m._note(f"AIS: re-plan failed ({exc}); the mission flies on")
             return
-        timing = m.timing_of(joined, schedule)
-        short = self._battery_short(timing[1], entry)
+        timing = timing_of(m.scenario, m.params, m.options, m.air, joined, schedule)
+        short = battery_short(m, timing[1], entry)
         entry.update(replan_s=round(time.perf_counter() - t0, 3), guarantee_bps_hz=round(rp.guarantee_bps_hz, 4),
                      old_guarantee_live_bps_hz=round(rp.old_guarantee_bps_hz, 4), from_seq=old_seq,
                      items=len(joined.items), export_warnings=list(exp.warnings))
@@ -352,7 +353,7 @@ class LiveShip:
             m._note(f"AIS: advice: {head}; fly --replan uploads it")
             return
         m._note(f"AIS: {head}; uploading while the vehicle flies AUTO")
-        if not self._upload(joined, entry):
+        if not upload_joined(self, joined, entry):
             return
         m._adopt(joined, schedule, live_model, timing)
         self.plans.append((k, rp.waypoints_m.copy(), rp.guarantee_bps_hz))
@@ -361,54 +362,6 @@ class LiveShip:
         self.guarantee_bps_hz = rp.guarantee_bps_hz
         self._departed = False
         self.joined = (joined, schedule, rp)
-
-    def _battery_short(self, watch, entry: dict) -> str:
-        """Why the battery cannot fly the joined mission home with its reserve ("" when it can, or before the
-        vehicle reports its charge): the charge drawn since arming plus what the rest of the new mission draws from
-        here, at the draw measured against the plan so far."""
-        m = self.monitor
-        used = m.battery.summary.get("consumed_mah")
-        if used is None or m.t_arm_s is None:
-            return ""
-        t = m._now_precise() - m.t_arm_s
-        ratio = m.battery.watch.drain_ratio_at(t, against_plan=True)
-        rest = (float(watch.plan_mah[-1]) - watch.planned_at(t)) * ratio
-        margin = watch.capacity_mah - watch.reserve_mah - used - rest
-        entry["battery_margin_mah"] = round(margin, 1)
-        if margin >= 0.0:
-            return ""
-        return (f"battery: {used:.0f} mAh drawn and {rest:.0f} mAh for the rest of the re-planned flight leave "
-                f"{-margin:.0f} mAh less than the {watch.reserve_mah:.0f} mAh reserve")
-
-    def _upload(self, joined, entry: dict) -> bool:
-        m = self.monitor
-        t0 = time.perf_counter()
-        try:
-            report = upload_and_verify(joined, m.link, settings=self.transfer, wait_s=5.0,
-                                       target_system=m.target.system, target_component=m.target.component)
-        except (UploadError, InfeasibleError) as exc:
-            entry["error"] = f"upload failed: {exc}"
-            entry["restored"] = self._restore(m.mission)
-            m._note(f"AIS: the re-planned mission was NOT uploaded ({exc}); " + (
-                "the old mission keeps flying (read back equal)" if entry["restored"] else
-                "the vehicle's mission could not be read back equal to the old one either: its items after "
-                f"seq {entry.get('from_seq')} may be a mix of old and new — check it in a ground station"))
-            return False
-        upload_s = time.perf_counter() - t0
-        while m.link.backlog:            # what the vehicle said meanwhile, read on the old mission's terms
-            m._receive(0.0)
-        t_on = m.mission_time_s(m._now_precise())
-        if t_on is not None:
-            self._busy_vehicle_s = max(t_on - entry["detected_t_s"], 0.0)
-        entry.update(uploaded=True, verified=bool(report.get("verified")), upload_s=round(upload_s, 3),
-                     on_vehicle_t_s=None if t_on is None else round(t_on, 3), on_vehicle_utc=round(m.utc_now_s(), 3))
-        if not entry["verified"]:
-            entry["error"] = "the read-back differs"
-            m._note("AIS: the vehicle's read-back of the re-planned mission differs; the old plan's clock stays")
-            return False
-        m._note(f"AIS: the re-planned mission is on the vehicle ({report['items']} items, verified by read-back, "
-                f"{entry['upload_s']:.2f} s); the vehicle flies on in AUTO")
-        return True
 
     def status(self) -> str:
         """For fly's status line: where the ship is against the plan's forecast (its last report)."""
@@ -420,22 +373,73 @@ class LiveShip:
             return f"  ship: last report {age:.0f} s ago"
         return f"  ship {row['deviation_m']:.0f} m off the forecast ({age:.0f} s ago)"
 
-    def _restore(self, old) -> bool:
-        """After a failed upload: is the old mission on the vehicle? (an upload that failed half-way has truncated it
-        and replaced some items, as ArduPilot stores them as they arrive) — read back, and uploaded again if not."""
-        m = self.monitor
-        try:
-            back = download_mission(m.link, m.target, settings=self.transfer)
-            if not compare_missions(old.wire_items(), back, skip_first=old.flavour == "ardupilot"):
-                return True
-            upload_and_verify(old, m.link, settings=self.transfer, wait_s=5.0, target_system=m.target.system,
-                              target_component=m.target.component)
-            return True
-        except (UploadError, InfeasibleError):
-            return False
-
     def report(self) -> dict:
         return {"source": self.source.url, "mmsi": self.settings.mmsi, "replan": self.settings.replan,
                 "reports": len(self.ships.reports.get(self.settings.mmsi, [])), "lines": self.ships.lines,
                 "dropped": len(self.ships.dropped), "guarantee_bps_hz": self.guarantee_bps_hz,
                 "guarantee_source": self.guarantee_note or "result.json"}
+
+
+def battery_short(m, watch, entry: dict) -> str:
+    """Why the battery cannot fly the joined mission home with its reserve ("" when it can, or before the
+    vehicle reports its charge): the charge drawn since arming plus what the rest of the new mission draws from
+    here, at the draw measured against the plan so far."""
+    used = m.battery.summary.get("consumed_mah")
+    if used is None or m.t_arm_s is None:
+        return ""
+    t = m._now_precise() - m.t_arm_s
+    ratio = m.battery.watch.drain_ratio_at(t, against_plan=True)
+    rest = (float(watch.plan_mah[-1]) - watch.planned_at(t)) * ratio
+    margin = watch.capacity_mah - watch.reserve_mah - used - rest
+    entry["battery_margin_mah"] = round(margin, 1)
+    if margin >= 0.0:
+        return ""
+    return (f"battery: {used:.0f} mAh drawn and {rest:.0f} mAh for the rest of the re-planned flight leave "
+            f"{-margin:.0f} mAh less than the {watch.reserve_mah:.0f} mAh reserve")
+
+
+def upload_joined(ship: "LiveShip", joined, entry: dict) -> bool:
+    """The joined mission onto the vehicle flying AUTO, verified by read-back; what the vehicle said meanwhile read
+    on the old mission's terms; True when it is on the vehicle (``entry`` records how it went)."""
+    m = ship.monitor
+    t0 = time.perf_counter()
+    try:
+        report = upload_and_verify(joined, m.link, settings=ship.transfer, wait_s=5.0,
+                                   target_system=m.target.system, target_component=m.target.component)
+    except (UploadError, InfeasibleError) as exc:
+        entry["error"] = f"upload failed: {exc}"
+        entry["restored"] = restore_mission(m, m.mission, ship.transfer)
+        m._note(f"AIS: the re-planned mission was NOT uploaded ({exc}); " + (
+            "the old mission keeps flying (read back equal)" if entry["restored"] else
+            "the vehicle's mission could not be read back equal to the old one either: its items after "
+            f"seq {entry.get('from_seq')} may be a mix of old and new — check it in a ground station"))
+        return False
+    upload_s = time.perf_counter() - t0
+    while m.link.backlog:            # what the vehicle said meanwhile, read on the old mission's terms
+        m._receive(0.0)
+    t_on = m.mission_time_s(m._now_precise())
+    if t_on is not None:
+        ship._busy_vehicle_s = max(t_on - entry["detected_t_s"], 0.0)
+    entry.update(uploaded=True, verified=bool(report.get("verified")), upload_s=round(upload_s, 3),
+                 on_vehicle_t_s=None if t_on is None else round(t_on, 3), on_vehicle_utc=round(m.utc_now_s(), 3))
+    if not entry["verified"]:
+        entry["error"] = "the read-back differs"
+        m._note("AIS: the vehicle's read-back of the re-planned mission differs; the old plan's clock stays")
+        return False
+    m._note(f"AIS: the re-planned mission is on the vehicle ({report['items']} items, verified by read-back, "
+            f"{entry['upload_s']:.2f} s); the vehicle flies on in AUTO")
+    return True
+
+
+def restore_mission(m, old, transfer) -> bool:
+    """After a failed upload: is the old mission on the vehicle? (an upload that failed half-way has truncated it
+    and replaced some items, as ArduPilot stores them as they arrive) — read back, and uploaded again if not."""
+    try:
+        back = download_mission(m.link, m.target, settings=transfer)
+        if not compare_missions(old.wire_items(), back, skip_first=old.flavour == "ardupilot"):
+            return True
+        upload_and_verify(old, m.link, settings=transfer, wait_s=5.0, target_system=m.target.system,
+                          target_component=m.target.component)
+        return True
+    except (UploadError, InfeasibleError):
+        return False

@@ -152,6 +152,13 @@ class _Vehicle:
         w1, t1 = self.clock[-1]
         return t1 + min(max(host_s - w1, 0.0) * self.clock_rate(), t1 - self.clock[-2][1])
 
+    def utc_now_s(self, host_s: float) -> float:
+        """UTC now [UNIX s]: the vehicle's clock through its SYSTEM_TIME (simulated UTC at a speed-up), else the
+        host's."""
+        if self.utc_offset_s is None or self.t_s is None:
+            return time.time()
+        return self.now_precise(host_s) + self.utc_offset_s
+
     def vehicle_time_of_utc(self, utc_s: float) -> float:
         """A UTC instant on the vehicle's clock (SYSTEM_TIME's offset, else the host's clock now)."""
         if self.utc_offset_s is not None:
@@ -274,23 +281,13 @@ class FlightMonitor:
         self._last_status = -math.inf
         self.status_every_s = 30.0
 
-    def timing_of(self, mission: Mission, schedule) -> tuple[TimedMission, object]:
-        """``mission`` on the model's clock (its :class:`TimedMission`) and the battery's watch of it."""
-        tm = timed_mission(mission, self.frame, self.params, schedule, self.air, need_times=self.options.on_time,
-                           launch_heading_deg=self.options.launch_heading_deg)
-        sched_t = np.array([r.t_s for r in schedule]) if schedule else None
-        sched_p = np.array([r.power_w for r in schedule]) if schedule else None
-        watch = watch_for_plan(self.scenario, self.params, tm.calm, tm.items, lead_s=tm.lead_s, sched_t=sched_t,
-                               sched_p=sched_p, air=self.air)
-        return tm, watch
-
     def _adopt(self, mission: Mission, schedule, model, timing: tuple | None = None) -> None:
         """Fly ``mission`` with its power ``schedule`` from now (at the start, or after a re-plan put a new mission
         on the vehicle): its timing on the model's clock, the plan's view with the ship of ``model``, the on-time
-        law and the battery's watch of it (``timing``: :meth:`timing_of`'s, when already made)."""
+        law and the battery's watch of it (``timing``: :func:`timing_of`'s, when already made)."""
         sc, params, options = self.scenario, self.params, self.options
         self.mission, self.schedule = mission, schedule
-        tm, watch = timing if timing is not None else self.timing_of(mission, schedule)
+        tm, watch = timing or timing_of(sc, params, options, self.air, mission, schedule)
         self.tm, items, self.nav, self.nav_index, self.planned, self.timed, self.lead_s, self.leg_eas = (
             tm, tm.items, tm.nav, tm.nav_index, tm.planned, tm.timed, tm.lead_s, tm.leg_eas)
         self.view = PlanView(tm, model, np.array([r.t_s for r in schedule]) if schedule else None,
@@ -305,12 +302,8 @@ class FlightMonitor:
             self.battery.watch, self.battery.takeoff_seqs = watch, takeoffs
 
     def utc_now_s(self) -> float:
-        """UTC now on the flight's clock [UNIX s]: the vehicle's (SYSTEM_TIME: simulated UTC at a speed-up), else the
-        host's."""
-        v = self.vehicle
-        if v.utc_offset_s is None or v.t_s is None:
-            return time.time()
-        return self._now_precise() + v.utc_offset_s
+        """UTC now on the flight's clock (the vehicle's SYSTEM_TIME, else the host's) [UNIX s]."""
+        return self.vehicle.utc_now_s(time.monotonic())
 
     def _watch_battery(self, row: dict) -> None:
         """The battery against the plan at this position report (:class:`sim.bingo.BatteryFollower`): warnings,
@@ -568,6 +561,16 @@ class FlightMonitor:
                 "battery": self.battery.report(),
                 **({} if self.live is None else {"ais": self.live.report(), "ais_track": self.live.track,
                                                  "replans": self.live.replans})}
+
+def timing_of(scenario, params: AutopilotParams, options: FlyOptions, air, mission: Mission, schedule):
+    """(``mission`` on the model's clock — its :class:`TimedMission` —, the battery's watch of it)."""
+    tm = timed_mission(mission, scenario.frame, params, schedule, air, need_times=options.on_time,
+                       launch_heading_deg=options.launch_heading_deg)
+    sched_t = np.array([r.t_s for r in schedule]) if schedule else None
+    sched_p = np.array([r.power_w for r in schedule]) if schedule else None
+    return tm, watch_for_plan(scenario, params, tm.calm, tm.items, lead_s=tm.lead_s, sched_t=sched_t, sched_p=sched_p,
+                              air=air)
+
 
 def write_fly_log(out_dir: Path, monitor: FlightMonitor) -> list[Path]:
     """``fly.csv`` (one row per position report) and ``fly.json`` (the report) of ``monitor``'s flight in

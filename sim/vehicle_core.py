@@ -93,6 +93,13 @@ def reached_index(rows: list[tuple], nav_seq: int) -> int:
     return last
 
 
+def _fence_and_rally() -> tuple[ArduPilotMissionProtocol, ArduPilotMissionProtocol, dict[str, float]]:
+    """The fence and the rally points, stored by the same protocol (mission types 1 and 2) — kept, not flown — and
+    ArduPlane's fence parameters at their defaults (FENCE_ACTION 1: RTL on a breach)."""
+    return (ArduPilotMissionProtocol(mission_type=1), ArduPilotMissionProtocol(mission_type=2),
+            {"FENCE_ENABLE": 0.0, "FENCE_ACTION": 1.0})
+
+
 class PlaneCore:
     """One simulated ArduPlane's behaviour and state; every method is pure computation (no I/O, no clock but
     :attr:`sim_t_s`, which :meth:`step` advances by ``dt_s``)."""
@@ -105,10 +112,7 @@ class PlaneCore:
         self.frame = LocalFrame(*self.home)
         self.protocol = protocol if protocol is not None else ArduPilotMissionProtocol(
             home=(round(self.home[0] * 1e7), round(self.home[1] * 1e7), self.home[2]))
-        # the fence and the rally points, stored by the same protocol (mission types 1 and 2); kept, not flown
-        self.fence = ArduPilotMissionProtocol(mission_type=1)
-        self.rally = ArduPilotMissionProtocol(mission_type=2)
-        self.fence_params = {"FENCE_ENABLE": 0.0, "FENCE_ACTION": 1.0}   # ArduPlane's defaults (1: RTL on a breach)
+        self.fence, self.rally, self.fence_params = _fence_and_rally()
         self.air = air
         self.launch_heading_deg = float(launch_heading_deg)
         self.dt_s = float(dt_s)
@@ -199,10 +203,9 @@ class PlaneCore:
         drains, a completed command says so and starts the next; the mission's end switches to RTL."""
         self.sim_t_s += self.dt_s
         f = self.flight
-        if self.protocol.uploads != self._uploads_seen:
-            self._uploads_seen = self.protocol.uploads
-            if f is not None and self.armed and f.active:      # a new mission while flying: read at the next advance
-                f.replace_items(mission_from_rows(self.mission_rows, self.home))
+        if self.protocol.uploads != self._uploads_seen and f is not None and self.armed and f.active:
+            f.replace_items(mission_from_rows(self.mission_rows, self.home))   # flying: read at the next advance
+        self._uploads_seen = self.protocol.uploads
         if f is None or not self.armed or not f.active:
             return
         if self.mode != "AUTO" and self.on_ground():

@@ -150,6 +150,15 @@ CASES = {
               "--power-schedule", "p.csv"],
              {"m.waypoints": PLAN_WPL, "s.toml": "[time]\nslots = 2\n", "p.csv": SCHEDULE + "60,2,1,30\n"}, 2,
              "--ais voyage.nmea: no such file; give udp://HOST:PORT, tcp://HOST:PORT, a serial device or an NMEA file"),
+    "E249": (["plan", "s.toml"], {"s.toml": "[airspace]\nexclusions_geo = [[[35.0, -75.0], [35.1, -74.9], [35.1, -75.0], "
+                                        "[35.0, -74.9]]]\n"}, 2,
+             "[airspace] exclusions_geo[0]: the polygon crosses itself (edge 1, from vertex 1, crosses edge 3)"),
+    "E318": (["plan", "s.toml"], {"s.toml": "[airspace]\ncircles_geo = [{ lat_deg = 35.2505, lon_deg = -75.5288, "
+                                        "radius_m = 500 }]\n"}, 2,
+             "[airspace] circle 1: the launch site (0, 0) m (local) is inside circle 1; move the fence or [launch]"),
+    "E319": (["plan", "s.toml"], {"s.toml": "[airspace]\ninclusion_geo = [[35.2, -75.6], [35.2, -74.5], [35.3, -75.0], "
+                                        "[35.4, -74.5], [35.4, -75.6]]\n"}, 2,
+             "[airspace] inclusion_geo: the operating area is not convex"),
     "E295": (["sim-vehicle", "--home", "91,0,0", "--duration", "1"], {}, 2,
              "--home '91,0,0': latitude within [-90, 90]"),
     "E296": (["sim-vehicle", "--home", "here", "--duration", "1"], {}, 2, "--home 'here': expected LAT,LON,ALT"),
@@ -246,6 +255,9 @@ CASES = {
     "E317": (["fly", "campaign.json", "--connect", "udpin:127.0.0.1:1"], {"campaign.json": '{"schema": "uavplan.campaign/1", "vehicles_used": 2, "handovers": [], "sorties": [{"sortie": 1, "vehicle": 1, "system_id": 1, "dir": "s1", "launch_utc": null}]}'}, 2,
              "fly campaign.json: the campaign has no UTC ([time] start_utc): its sorties cannot be armed at their "
              "planned launches"),
+    "E329": (["plan", "s.toml", "--out", "o"], {"s.toml": "[airspace]\ninclusion_geo = [[35.24, -75.54], [35.24, -75.51], "
+                                                   "[35.26, -75.51], [35.26, -75.54]]\n"}, 3,
+             "infeasible: [airspace] leaves no flyable start"),
     "E328": (["campaign", "s.toml"], {"s.toml": "[fleet]\nsortie_service_s = 120\nhandover_s = 120\n"}, 3,
              "infeasible: battery: a sortie of 2 slots cannot serve past a handover of 2 (sorties of 120 s on "
              "station): no relief can take over; shorten [fleet] handover_s"),

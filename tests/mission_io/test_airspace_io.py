@@ -120,3 +120,37 @@ def test_a_scenario_with_an_airspace_round_trips_through_toml(tmp_path):
     from uavplan.model.scenario import load_scenario
 
     assert load_scenario(path).airspace == sc.airspace
+
+
+def test_a_mission_that_would_breach_its_own_fence_is_refused_before_upload(tmp_path, capsys):
+    """The unconstrained plan of examples/small_uav.toml carrying a keep-out circle across its path: upload and fly
+    refuse it (exit 2, nothing sent: no vehicle is even asked); --force uploads it with a warning."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from mission_io.airspace import fence_breaches, qgc_geofence
+    from uavplan.model.scenario import load_scenario
+
+    sc = load_scenario(Path(__file__).resolve().parents[2] / "examples" / "small_uav.toml")
+    params = params_for(sc)
+    doc = plan_scenario(sc, params=params).doc
+    wp = read_result(doc).waypoints_m
+    c = wp[len(wp) // 2]
+    lat, lon, _ = sc.frame.local_to_geodetic(c[0], c[1], 0.0)
+    fenced = sc.replace(**{"airspace.circles_geo": [{"lat_deg": float(lat), "lon_deg": float(lon), "radius_m": 250.0}]})
+    mission = make_export(read_result(doc), params=params).mission
+    mission = replace(mission, geofence=qgc_geofence(fenced))
+    breaches = fence_breaches(mission)
+    assert breaches and all("enters keep-out circle 1" in b for b in breaches)
+    path = tmp_path / "breach.plan"
+    write_qgc_plan(mission, path)
+    capsys.readouterr()
+    assert main(["upload", str(path), "--connect", "udpout:127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err
+    assert "the mission would breach its own fence: the leg into item" in err and "enters keep-out circle 1 by" in err
+    (tmp_path / "fenced.toml").write_text(scenario_to_toml(fenced))
+    assert main(["fly", str(path), "--scenario", str(tmp_path / "fenced.toml"), "--connect", "udpout:127.0.0.1:9"]) == 2
+    assert "the mission would breach its own fence" in capsys.readouterr().err
+    # the plan made with the fence does not breach it
+    planned = make_export(read_result(plan_scenario(fenced, params=params).doc), params=params).mission
+    assert fence_breaches(planned) == []

@@ -93,6 +93,16 @@ def format_summary(doc: dict[str, Any]) -> str:
     else:
         lines.append("  flight model paper: the seed paper's idealised double integrator, constrained at the slot "
                      "samples only (not what an autopilot flies; see 'uavplan check')")
+    a = doc.get("airspace")
+    if a:
+        text = (f"  airspace: {', '.join(a['zones'])}; the flown path keeps {a['clearance_kept_m']:.0f} m from every "
+                f"boundary (least {a['least_clearance_m']:.0f} m, {a['nearest_zone']})")
+        if a["bound"]:
+            text += (f"; the fence bound the plan: it cost {a['cost_db']:.2f} dB (without it "
+                     f"{a['unfenced_min_snr_db']:.3f} dB)")
+        else:
+            text += "; the fence did not bind the plan"
+        lines.append(text)
     bind: dict[str, int] = {}
     for s in doc["slots"]:
         bind[s["binding"]] = bind.get(s["binding"], 0) + 1

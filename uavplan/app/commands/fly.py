@@ -12,6 +12,7 @@ from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_an
 from sim.check import match_inputs
 from sim.live_ship import LiveSettings, LiveShip
 from sim.monitor import FlightMonitor, FlyOptions, write_fly_log
+from uavplan.app.commands.upload import refuse_fence_breach
 from uavplan.app.options import (
     launch_heading,
     open_link,
@@ -38,6 +39,8 @@ def run(args) -> int:
     scenario = scenario_or_result(args.scenario)
     mission = read_mission_file(args.mission)
     check_uploadable(mission, str(args.mission))
+    if not args.no_upload:
+        refuse_fence_breach(mission, args.mission, force=args.force)
     sched_path, schedule = schedule_of(args)
     options = _fly_options(args, scenario, schedule)
     params = vehicle_params(scenario, args)
@@ -85,7 +88,12 @@ def run(args) -> int:
         if source is not None:
             source.close()
     link.close()
-    inputs = [args.mission, args.scenario] + ([sched_path] if sched_path else [])
+    _write_outputs(args, monitor, tlog, doc, [args.mission, args.scenario] + ([sched_path] if sched_path else []))
+    return 0
+
+
+def _write_outputs(args, monitor, tlog: Path, doc: dict, inputs: list) -> None:
+    """fly.csv, fly.json, fly.png (fly_ais.png, the re-planned mission), fly.tlog; the summary."""
     with staged_output(args.out, force=args.force, command="fly", inputs=inputs) as stage:
         write_fly_log(stage, monitor)
         from uavplan.app.plots import plot_fly     # matplotlib only where a figure is drawn
@@ -111,7 +119,6 @@ def run(args) -> int:
             if getattr(monitor.live, "joined", None) is not None else ""))
         print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}, {args.out / 'fly.tlog'}"
               f"{extra}")
-    return 0
 
 
 def _live_settings(args, scenario, schedule) -> LiveSettings | None:

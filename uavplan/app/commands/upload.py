@@ -6,16 +6,19 @@ import sys
 
 from tqdm import tqdm
 
+from mission_io.airspace import fence_breaches
 from mission_io.link import Target
 from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
 from mission_io.vehicle_params import read_vehicle_params
 from uavplan.app.options import open_link, planned_params, vehicle_check
+from uavplan.errors import MissionValidationError
 from uavplan.output import dump_json
 
 
 def run(args) -> int:
     mission = read_mission_file(args.mission)
     check_uploadable(mission, str(args.mission))
+    refuse_fence_breach(mission, args.mission, force=args.force)
     link, settings, wait_s = open_link(args)
     bar = tqdm(desc="upload", unit=" item", file=sys.stderr, disable=True if args.json else None, leave=False)
 
@@ -60,3 +63,16 @@ def fence_enabled(link, report: dict, settings) -> float | None:
                                   settings=settings)
     value = reading.values.get("FENCE_ENABLE") if reading.answered else None
     return None if value is None else float(value)
+
+
+def refuse_fence_breach(mission, source, *, force: bool) -> None:
+    """A mission whose own legs cross its fence would breach it on a vehicle enforcing it: refused (``--force``:
+    warned), before anything is sent."""
+    breaches = fence_breaches(mission)
+    if not breaches:
+        return
+    more = f" (and {len(breaches) - 1} more)" if len(breaches) > 1 else ""
+    if not force:
+        raise MissionValidationError(f"{source}: the mission would breach its own fence: {breaches[0]}{more}; plan it "
+                                     "with the [airspace] (uavplan plan keeps it clear), or --force to upload anyway")
+    print(f"warning (--force): {source}: the mission would breach its own fence: {breaches[0]}{more}", file=sys.stderr)
