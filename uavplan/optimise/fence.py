@@ -22,7 +22,7 @@ import numpy as np
 from uavplan.errors import ScenarioError
 from uavplan.model import airspace as air
 
-__all__ = ["Fence", "fence_of", "supporting_rows", "zone_scale_m"]
+__all__ = ["Fence", "fence_of", "supporting_rows", "segment_supporting_rows", "zone_scale_m"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,19 @@ class Fence:
         """How far [m] the worst point is inside its clearance (0: every point clears every zone)."""
         c, _ = self.point_clearance_m(pts_m, users_m)
         return float(max(0.0, np.max(self.clearance_m - c))) if c.size else 0.0
+
+    def densified(self, pts_m: np.ndarray, users_m: np.ndarray | None, segments: np.ndarray, step_m: float = 5.0):
+        """The points of every segment (index pairs into ``pts_m``) every ``step_m`` or closer, and the users at
+        them (linear between the segment's ends): the flown representation between its points."""
+        a, b = pts_m[segments[:, 0]], pts_m[segments[:, 1]]
+        n = int(max(np.ceil(np.max(np.linalg.norm((b - a)[:, :2], axis=1)) / step_m), 1)) if len(a) else 1
+        f = np.linspace(0.0, 1.0, n + 1)[None, :, None]
+        pts = (a[:, None, :] + f * (b - a)[:, None, :]).reshape(-1, pts_m.shape[1])
+        if users_m is None:
+            return pts, None
+        ua, ub = users_m[segments[:, 0]], users_m[segments[:, 1]]
+        users = (ua[:, None] + f[..., None] * (ub - ua)[:, None]).reshape(-1, *users_m.shape[1:])
+        return pts, users
 
     def least(self, pts_m: np.ndarray, users_m: np.ndarray | None) -> tuple[float, str]:
         """(the least clearance [m], the zone's name) of the points."""
@@ -88,6 +101,49 @@ def zone_scale_m(fence: Fence) -> float:
             sizes.append(2.0 * z.radius_m if z.is_circle else
                          float(np.max(np.linalg.norm(z.vertices_m[:, None] - z.vertices_m[None], axis=2))))
     return max(sizes) + 2.0 * fence.clearance_m
+
+
+def _closest_on_segments(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(..., 2) the point of each segment [a, b] nearest ``p`` (broadcast)."""
+    ab = b - a
+    t = np.clip(np.sum((p - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-12), 0.0, 1.0)
+    return a + t[..., None] * ab
+
+
+def segment_supporting_rows(zone, a_m: np.ndarray, b_m: np.ndarray):
+    """For an exclusion ``zone`` and reference segments [a, b] (S, 2): unit normals (S, 2) and offsets (S,) of the
+    lines ``n . p = offset`` that separate each segment from the (convex) zone — through the zone's point nearest
+    the segment, facing it.  A segment whose two ends keep ``n . q >= offset + c`` keeps ``c`` from the zone along
+    its whole length (a half plane is convex); at the reference both ends do, by the segment's own clearance."""
+    a, b = np.asarray(a_m, dtype=float)[:, :2], np.asarray(b_m, dtype=float)[:, :2]
+    if zone.is_circle:
+        p = _closest_on_segments(a, b, zone.center_m[None])
+        d = p - zone.center_m
+        n = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        return n, np.sum(n * zone.center_m, axis=1) + zone.radius_m
+    v = zone.vertices_m
+    ea, eb = v, np.roll(v, -1, axis=0)                             # (E, 2) the zone's edges
+    # the closest pair of two segments that do not cross is an end of one against the other
+    cands = []
+    for p_on_seg, q_on_edge in (
+            (a[:, None], _closest_on_segments(ea[None], eb[None], a[:, None])),
+            (b[:, None], _closest_on_segments(ea[None], eb[None], b[:, None])),
+            (_closest_on_segments(a[:, None], b[:, None], ea[None]), np.broadcast_to(ea[None], (len(a), len(v), 2))),
+            (_closest_on_segments(a[:, None], b[:, None], eb[None]), np.broadcast_to(eb[None], (len(a), len(v), 2)))):
+        p_on_seg = np.broadcast_to(p_on_seg, q_on_edge.shape)
+        cands.append((np.linalg.norm(p_on_seg - q_on_edge, axis=2), p_on_seg, q_on_edge))
+    dist = np.concatenate([c[0] for c in cands], axis=1)             # (S, 4E)
+    ps = np.concatenate([c[1] for c in cands], axis=1)
+    zs = np.concatenate([c[2] for c in cands], axis=1)
+    k = np.argmin(dist, axis=1)
+    idx = np.arange(len(a))
+    p, z = ps[idx, k], zs[idx, k]
+    d = p - z
+    norm = np.linalg.norm(d, axis=1, keepdims=True)
+    centroid = np.mean(v, axis=0)
+    away = (p - centroid) / np.maximum(np.linalg.norm(p - centroid, axis=1, keepdims=True), 1e-9)
+    n = np.where(norm > 1e-6, d / np.maximum(norm, 1e-9), away)
+    return n, np.sum(n * z, axis=1)
 
 
 def supporting_rows(zone, ref_pts_m: np.ndarray):

@@ -52,7 +52,8 @@ def fence_violation(rep: FlownRepresentation, pos_m: np.ndarray, fence) -> float
     it; 0 = clear), on the flown representation's points."""
     if fence is None:
         return 0.0
-    return fence.violation_m(rep.points_m(pos_m), rep.user_m) / max(fence.clearance_m, 1.0)
+    pts, users = fence.densified(rep.points_m(pos_m), rep.user_m, rep.segments)
+    return fence.violation_m(pts, users) / max(fence.clearance_m, 1.0)
 
 
 def _fenced_starts(rep: FlownRepresentation, env: FlightEnvelope, cands: list[Run], fence, entry, want: int) -> list[Run]:

@@ -47,7 +47,7 @@ import scipy.sparse as sp
 
 from uavplan.model import airspace as air
 from uavplan.model.channel import LinkModel
-from uavplan.optimise.fence import supporting_rows
+from uavplan.optimise.fence import segment_supporting_rows
 from uavplan.optimise.flown import FlownRepresentation
 from uavplan.optimise.waypoints import turn_chord_m
 
@@ -396,14 +396,18 @@ class LegJointStep:
         """The airspace (:mod:`uavplan.optimise.fence`): every representation point (one per instant) clears every
         zone by the fence's clearance — a convex inclusion by its edges, an inclusion circle by a cone, an exclusion
         and a vessel's stand-off by the supporting half plane facing the reference point."""
-        fence, tp = self.fence, self._time_point
-        pts = self.rep.points_m(ref_m)[tp]
+        fence, tp, seg = self.fence, self._time_point, self.rep.segments
+        pts = self.rep.points_m(ref_m)
         qx, qy = self._q[0][tp], self._q[1][tp]
         n = len(tp)
         cl = fence.clearance_m
+        ends = [(self._q[0][seg[:, e]], self._q[1][seg[:, e]]) for e in (0, 1)]
 
-        def outside(normal: np.ndarray, offset_m: np.ndarray) -> None:       # normal . q >= offset + clearance
-            prog.nonneg(sp.diags(normal[:, 0]) @ qx + sp.diags(normal[:, 1]) @ qy, -(offset_m + cl) / KM)
+        def outside(normal: np.ndarray, offset_m: np.ndarray, shift_m=(None, None)) -> None:
+            """normal . (q - shift) >= offset + clearance at both ends of every segment."""
+            for (gx, gy), sh in zip(ends, shift_m):
+                h = -(offset_m + cl) / KM - (0.0 if sh is None else np.sum(normal * sh, axis=1) / KM)
+                prog.nonneg(sp.diags(normal[:, 0]) @ gx + sp.diags(normal[:, 1]) @ gy, h)
 
         for z in fence.zones:
             if z.inclusion and z.is_circle:
@@ -414,13 +418,14 @@ class LegJointStep:
                 for (ax, ay), b in zip(normals, offsets):
                     prog.nonneg(-(ax * qx + ay * qy), np.full(n, (b - cl) / KM))
             else:
-                outside(*supporting_rows(z, pts))
-        if fence.standoff_m > 0:
-            users = self.rep.user_m[tp]
+                outside(*segment_supporting_rows(z, pts[seg[:, 0]], pts[seg[:, 1]]))
+        if fence.standoff_m > 0:       # relative to each vessel, moving between the segment's ends
+            users = self.rep.user_m
             for j in range(users.shape[1]):
-                d = pts[:, :2] - users[:, j, :2]
-                normal = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-                outside(normal, np.sum(normal * users[:, j, :2], axis=1) + fence.standoff_m)
+                ua, ub = users[seg[:, 0], j, :2], users[seg[:, 1], j, :2]
+                rel = air.circle("stand-off", (0.0, 0.0), fence.standoff_m, False)
+                normal, offset = segment_supporting_rows(rel, pts[seg[:, 0], :2] - ua, pts[seg[:, 1], :2] - ub)
+                outside(normal, offset, (ua, ub))
 
     def _link_rows(self, prog: _Program, ref: _Reference) -> None:
         """Access (a_u >= |q_u - ship_u| once per instant and ship position; D_k >= a_u + margin per slot),

@@ -126,3 +126,23 @@ def test_a_fence_that_leaves_no_service_is_exit_3_naming_it(free_plan):
     boxed = sc.replace(**{"airspace.inclusion_geo": [[float(a), float(b)] for a, b in square]})
     with pytest.raises(InfeasibleError, match=r"\[airspace\] leaves no flyable start .* inclusion"):
         plan_scenario(boxed, params=params)
+
+
+def test_a_keep_out_polygon_across_the_path_is_cleared_along_the_legs_not_only_at_samples(free_plan):
+    """A quadrilateral keep-out zone on the unconstrained path, a third of the way through the service: the flown
+    representation's points are a few per slot — the zone must be cleared along the segments between them (the
+    simulator's flight is judged, and shapely measures it)."""
+    sc, params, free, wp = free_plan
+    c = wp[int(0.3 * (len(wp) - 1))]
+    r = 200.0
+    quad = [(c[0] - r, c[1] - r), (c[0] + r, c[1] - 0.5 * r), (c[0] + 0.8 * r, c[1] + r), (c[0] - 0.6 * r, c[1] + 0.7 * r)]
+    geo = [[float(v) for v in sc.frame.local_to_geodetic(x, y, 0.0)[:2]] for x, y in quad]
+    fenced = sc.replace(**{"airspace.exclusions_geo": [geo]})
+    out = plan_scenario(fenced, params=params)
+    assert out.doc["airspace"]["bound"] and out.doc["airspace"]["cost_db"] > 0.0
+    exp = make_export(read_result(out.doc), params=params)
+    check = run_check(exp.mission, fenced, params, schedule=exp.schedule)
+    assert check.doc["verdict"] == "PASS", check.doc["reasons"]
+    zone = Polygon(fenced.zones()[0].vertices_m)
+    assert min(zone.exterior.distance(Point(p)) for p in check.track.pos_local_m[::5, :2]) > 0.0
+    assert not any(zone.contains(Point(p)) for p in check.track.pos_local_m[::5, :2])
