@@ -23,11 +23,15 @@ from typing import Any
 
 import numpy as np
 
+from uavplan.arduplane.envelope import flight_envelope
 from uavplan.errors import InfeasibleError
 from uavplan.model.channel import LinkModel, link_model
 from uavplan.model.rate import ergodic_rate
 from uavplan.model.scenario import Scenario
+from uavplan.optimise.flyable import evaluate_flown_power, solve_flyable
 from uavplan.optimise.legstep import Entry
+from uavplan.optimise.result import result_dict
+from uavplan.voyage.tracks import datetime_text, track_rows
 
 __all__ = ["live_scenario", "remainder_model", "Replan", "replan_remainder", "REPLAN_MIN_SLOTS"]
 
@@ -54,8 +58,6 @@ def _rows_of_positions(scenario: Scenario, pos_m: np.ndarray, times_unix_s: np.n
 def _merged(forecast_rows: list[tuple], reports) -> tuple:
     """The forecast's rows before the first live report, then the live reports (their SOG/COG, or from the last
     two when a report lacks them)."""
-    from uavplan.voyage.tracks import track_rows
-
     live = list(track_rows(list(reports)))
     first = live[0][0]
     return tuple([r for r in forecast_rows if r[0] < first - 1e-3] + live)
@@ -68,8 +70,6 @@ def live_scenario(scenario: Scenario, ship_reports, *, start_unix_s: float,
     as the service needs).  ``start_unix_s``: the service start on the flight's clock (the forecast is sampled
     when the UAV is at each slot: a flight launched later than the scenario's ``[time] start_utc`` meets the
     ship later)."""
-    from uavplan.voyage.tracks import datetime_text
-
     sc = scenario.replace(**{"time.start_utc": datetime_text(start_unix_s, millis=True)})
     times = sc.slot_times_unix_s()
     horizon = float(sc.duration_s + 3600.0)
@@ -131,11 +131,6 @@ def replan_remainder(plan_scenario: Scenario, live: Scenario, params, waypoints_
                      energy_left_j: float, *, envelope=None, old_model: LinkModel | None = None) -> Replan:
     """Plan slots ``from_slot``.. again for the live forecast (see the module docstring).  ``waypoints_m``: the
     plan's T+1 waypoints (local, m) — the vehicle is on the leg into ``waypoints_m[from_slot]``."""
-    from uavplan.arduplane.envelope import flight_envelope
-    from uavplan.optimise.flyable import evaluate_flown_power, solve_flyable
-    from uavplan.optimise.result import result_dict
-    from uavplan.voyage.tracks import datetime_text
-
     t0 = time.perf_counter()
     k = int(from_slot)
     n_slots = plan_scenario.time.slots

@@ -14,6 +14,7 @@ import numpy as np
 
 from uavplan.errors import ScenarioError
 from uavplan.frames import LocalFrame
+from uavplan.model import airspace as air
 from uavplan.model.scenario.sections import (_SECTIONS, Airspace, Backhaul, Battery, Channel, FlightSettings, Fleet, Launch, Origin,
                                                   SatelliteUsers, Ship, Solver, Tbs, TimeGrid, Uav, Weather)
 from uavplan.voyage.ais import parse_utc
@@ -74,11 +75,9 @@ class Scenario:
             self.satellite_positions_m()
 
     def _check_launch_in_airspace(self) -> None:
-        from uavplan.model.airspace import clearance_m
-
         site = np.asarray(self.launch_site_m[:2], dtype=float)
         for z in self.zones():
-            if float(clearance_m(z, site[None])[0]) < 0.0:
+            if float(air.clearance_m(z, site[None])[0]) < 0.0:
                 side = "outside the operating area" if z.inclusion else f"inside {z.name}"
                 raise ScenarioError(f"[airspace] {z.name}: the launch site {tuple(round(v) for v in site)} m (local) is "
                                     f"{side}; move the fence or [launch] position_geo")
@@ -86,8 +85,6 @@ class Scenario:
     def zones(self) -> list:
         """The ``[airspace]`` fence as :class:`uavplan.model.airspace.Zone` s in the local frame (the stand-off around
         the protected vessels is not among them: it moves, see :meth:`standoff_centers_m`)."""
-        from uavplan.model import airspace as air
-
         a, frame, out = self.airspace, self.frame, []
 
         def local(pts):
