@@ -120,6 +120,7 @@ class LiveShip:
         self.plan_model = link_model(m.scenario)         # the forecast the plan on the vehicle was made for
         self.first_model = self.plan_model               # ... and the one the flight started with
         self.plan_scenario = m.scenario
+        self.first_start_unix_s = m.scenario.start_unix_s   # the plan's own clock (None: the feed is live)
         self.envelope = None
         sc = m.scenario
         self.protected = {int(x) for x in sc.satellite_users.mmsi} if sc.satellite_users.pattern == "ais" else set()
@@ -143,7 +144,11 @@ class LiveShip:
         self._busy = True
         try:
             utc = self.monitor.utc_now_s()
-            new = self.ships.feed(self.source.poll(utc), utc)
+            shift = self._clock_shift_s()
+            if shift is None:            # the recording's timeline is placed once the flight's clock is known
+                return
+            self.ships.shift_s = shift
+            new = self.ships.feed(self.source.poll(utc - shift), utc)
             for line in getattr(self.source, "notes", []):
                 self.monitor._note(line)
             if hasattr(self.source, "notes"):
@@ -155,6 +160,17 @@ class LiveShip:
             self._busy = False
 
     # -- the ship ----------------------------------------------------------------------------
+    def _clock_shift_s(self) -> float | None:
+        """The flight's clock minus the reports' [s]: 0 for a scenario without ``[time] start_utc`` (the feed is
+        live), else the flight's service start minus the scenario's — a voyage recorded for a plan at 12:00 played
+        to a flight that starts its service at 14:30 meets the ship as the plan did (a live feed for a plan flown at
+        its own time: 0); None until the flight's clock is known (the launch)."""
+        s0 = self.first_start_unix_s
+        if s0 is None:
+            return 0.0
+        s1 = self._service_start_unix_s()
+        return None if s1 is None or (self.monitor.t_launch_s is None) else s1 - s0
+
     def _service_start_unix_s(self) -> float | None:
         """The service start in UTC on the flight's clock (the planned launch plus the lead, through the vehicle's
         SYSTEM_TIME) — where the UAV is at mission time t is where the ship is at this + t — else the scenario's."""

@@ -27,6 +27,7 @@ from uavplan.model.channel import link_model
 from uavplan.model.scenario import load_scenario, scenario_to_toml
 from uavplan.voyage.tracks import datetime_text
 
+from ..campaigns import utc_s as utc_text_s
 from ..conftest import free_udp_port
 from ..live_ais import AisSender, turning_ship
 from .test_vehicle import Served
@@ -161,3 +162,42 @@ def test_a_refused_upload_leaves_the_old_mission_flying_and_says_so(plan_dir, tm
     assert any("NOT uploaded" in e and "the old mission keeps flying" in e for e in doc["events"])
     assert doc["reached"] == doc["timed_waypoints"] == sc.time.slots + 1            # the old mission, flown through
     assert not (out / "replanned.plan").exists()
+
+
+def test_a_recorded_voyage_replayed_from_a_file_keeps_the_plans_timeline(tmp_path):
+    """The scenario planned for 2026-06-01T12:00Z, its ship's AIS recorded then (an NMEA file, tag-block times);
+    flown now: ``--ais FILE`` replays the recording on the flight's clock — the plan's t = 100 s is the recording's —
+    and the re-plan follows the turn as in the live case."""
+    s0 = int(utc_text_s("2026-06-01T12:00:00Z"))
+    sc = load_scenario(EXAMPLE).replace(**{"time.start_utc": "2026-06-01T12:00:00Z"})
+    scenario = tmp_path / "recorded.toml"
+    scenario.write_text(scenario_to_toml(sc.replace(
+        **{"flight.params_file": str(EXAMPLE.parent / "arduplane_sitl_plane.parm")})), encoding="utf-8")
+    plan = tmp_path / "plan"
+    assert main(["plan", str(scenario), "--out", str(plan), "--no-check"]) == 0
+    lines, rows = turning_ship(sc, start_unix_s=s0, turn_at_s=TURN_AT_S, turn_deg=60.0, slow_to=0.6, mmsi=MMSI)
+    recording = tmp_path / "voyage.nmea"
+    recording.write_text("".join(line + "\n" for _, line in lines), encoding="utf-8")
+    served = Served(sc, speedup=SPEEDUP, lockstep=True)
+    start = int(time.time()) + 400
+    out = tmp_path / "fly"
+    try:
+        assert main(["fly", str(plan / "mission.plan"), "--scenario", str(plan / "result.json"), "--connect",
+                     f"udpin:127.0.0.1:{served.port}", "--arm", "--on-time", "--out", str(out), "--start-utc",
+                     datetime_text(start), "--ais", str(recording), "--mmsi", str(MMSI), "--replan"]) == 0
+    finally:
+        served.stop()
+    doc = json.loads((out / "fly.json").read_text())
+    done = [r for r in doc["replans"] if r["uploaded"]]
+    assert done and all(r["verified"] for r in done)
+    assert TURN_AT_S <= doc["replans"][0]["detected_t_s"] <= TURN_AT_S + 6.0
+    track = [r for r in doc["ais_track"] if r["t_s"] is not None and 0 <= r["t_s"] <= 90]
+    assert track and max(r["deviation_m"] for r in track) < 5.0      # before the turn: on the plan's forecast
+    t, pos, _ = _flown(out)
+    shifted = [[r[0] + (start - s0), *r[1:]] for r in rows]          # the truth on the flight's clock
+    truth = load_scenario(_truth(sc.replace(**{"time.start_utc": ""}), start, shifted, tmp_path))
+    sched = read_schedule(out / "replanned_power_schedule.csv")
+    sel = (t >= done[-1]["from_slot"] * sc.time.slot_s) & (t < sc.time.slots * sc.time.slot_s)
+    c = comms_at(link_model(truth), t[sel], pos[sel], np.array([r.t_s for r in sched]),
+                 np.array([r.power_w for r in sched]))
+    assert c.rate_bps_hz.min() >= done[-1]["guarantee_bps_hz"] - 0.05

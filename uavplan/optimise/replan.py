@@ -67,26 +67,34 @@ def live_scenario(scenario: Scenario, ship_reports, *, start_unix_s: float,
                   protected: dict[int, list] | None = None) -> Scenario:
     """The flight's scenario with the served ship (and the AIS-tracked protected vessels with reports) on their live
     tracks: the plan's forecast before the first live report, the reports, dead reckoning past the last one (as far
-    as the service needs).  ``start_unix_s``: the service start on the flight's clock (the forecast is sampled
-    when the UAV is at each slot: a flight launched later than the scenario's ``[time] start_utc`` meets the
-    ship later)."""
-    sc = scenario.replace(**{"time.start_utc": datetime_text(start_unix_s, millis=True)})
-    times = sc.slot_times_unix_s()
-    horizon = float(sc.duration_s + 3600.0)
-    changes: dict[str, Any] = {"ship.extrapolate_max_s": max(sc.ship.extrapolate_max_s, horizon)}
+    as the service needs).  ``start_unix_s``: the service start on the flight's clock; the plan's own tracks (AIS
+    rows stamped on the scenario's ``[time] start_utc`` clock) move with it, so the forecast is where the plan had
+    the ship at each slot, and the reports (on the flight's clock) are compared with it."""
+    s0 = scenario.start_unix_s
+    shift = 0.0 if s0 is None else float(start_unix_s) - s0
+    dt, n = scenario.time.slot_s, scenario.time.slots
+    times = float(start_unix_s) + np.arange(n) * dt
+
+    def moved(rows) -> list:
+        return [[float(r[0]) + shift, *(float(v) for v in r[1:])] for r in rows]
+
+    changes: dict[str, Any] = {"time.start_utc": datetime_text(start_unix_s, millis=True),
+                               "ship.extrapolate_max_s": max(scenario.ship.extrapolate_max_s, float(n * dt + 3600.0))}
+    if scenario.ship.track:
+        changes["ship.track"] = moved(scenario.ship.track)
     if ship_reports:
-        ship_m = sc.ship_positions_m()
-        changes["ship.track"] = [list(r) for r in _merged(_rows_of_positions(sc, ship_m, times), ship_reports)]
-        if not sc.ship.track:
+        ship_m = scenario.ship_positions_m()
+        changes["ship.track"] = [list(r) for r in _merged(_rows_of_positions(scenario, ship_m, times), ship_reports)]
+        if not scenario.ship.track:
             changes["ship.antenna_height_m"] = float(ship_m[0, 2])
-    users = sc.satellite_users
-    if protected and users.pattern == "ais" and len(users.tracks) == len(users.mmsi):
-        tracks = []
-        for mmsi, rows in zip(users.mmsi, users.tracks):
-            got = protected.get(int(mmsi))
-            tracks.append([list(r) for r in (_merged([tuple(r) for r in rows], got) if got else rows)])
+    users = scenario.satellite_users
+    if users.tracks:
+        tracks = [moved(rows) for rows in users.tracks]
+        if protected and users.pattern == "ais" and len(users.tracks) == len(users.mmsi):
+            tracks = [[list(r) for r in _merged([tuple(r) for r in rows], protected[int(mmsi)])]
+                      if protected.get(int(mmsi)) else rows for mmsi, rows in zip(users.mmsi, tracks)]
         changes["satellite_users.tracks"] = tracks
-    return sc.replace(**changes)
+    return scenario.replace(**changes)
 
 
 def remainder_model(model: LinkModel, from_slot: int, energy_left_j: float) -> LinkModel:

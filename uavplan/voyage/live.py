@@ -12,7 +12,9 @@
   available when the flight's UTC reaches its time (tests, rehearsals, a recorded voyage).
 
 Every source is polled (:meth:`AisSource.poll`, never blocking) from the flight's loop with the flight's UTC (the
-vehicle's clock: at a simulator's speed-up, the simulated UTC).  :class:`LiveShips` keeps each vessel's reports:
+vehicle's clock: at a simulator's speed-up, the simulated UTC).  A recording played to a flight at another time
+keeps its timeline: :attr:`LiveShips.shift_s` (the flight's clock minus the reports') moves every stamped report
+onto the flight's clock.  :class:`LiveShips` keeps each vessel's reports:
 a report stamped (tag block) later than the flight's clock waits until its time, so a stream sent ahead of a
 simulated clock is still received in order; a report without a time is stamped with its arrival.
 """
@@ -22,7 +24,7 @@ from __future__ import annotations
 import math
 import re
 import socket
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from uavplan.errors import InputError, read_text_file
@@ -231,6 +233,7 @@ class LiveShips:
     """Every vessel's reports as the feed brings them, in time order on the flight's clock."""
 
     source: str
+    shift_s: float = 0.0          # the flight's clock minus the reports' (a recording replayed: see LiveShip)
     decoder: NmeaDecoder = field(init=False)
     reports: dict[int, list[AisReport]] = field(default_factory=dict)
     waiting: list[AisReport] = field(default_factory=list)       # stamped after the flight's clock: not yet due
@@ -244,7 +247,8 @@ class LiveShips:
         """Decode arrived lines; the reports now due (new, in time order)."""
         for line, arrived in lines:
             self.lines += 1
-            self.waiting += self.decoder.feed(line, f"{self.source} line {self.lines}", arrived)
+            got = self.decoder.feed(line, f"{self.source} line {self.lines}", arrived - self.shift_s)
+            self.waiting += [replace(r, t_unix_s=r.t_unix_s + self.shift_s) for r in got]
         self.dropped = self.decoder.out.dropped
         due = sorted((r for r in self.waiting if r.t_unix_s <= now_utc_s + 1e-6), key=lambda r: r.t_unix_s)
         self.waiting = [r for r in self.waiting if r.t_unix_s > now_utc_s + 1e-6]
