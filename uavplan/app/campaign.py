@@ -70,6 +70,17 @@ def _key(data: Any) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def campaign_key(scenario: Scenario, file_params: dict | None, check: bool) -> str:
+    """What a resumed campaign must share with the one that left its staging folder: the scenario (the fleet's size
+    and first system id aside: they do not change a sortie's plan), the vehicle's parameters, the check, and the
+    contents of a ``[weather] grib2`` forecast (a newer forecast under the same name plans every sortie again)."""
+    neutral = scenario.replace(**{"fleet.vehicles": "auto", "fleet.system_id_first": 1})
+    grib = Path(scenario.weather.grib2) if scenario.weather.grib2 else None
+    digest = hashlib.sha256(grib.read_bytes()).hexdigest() if grib is not None and grib.is_file() else ""
+    return _key({"scenario": scenario_to_dict(neutral, all_sections=True), "params": file_params or {},
+                 "check": check, "grib2_sha256": digest})
+
+
 def plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], out_dir: str, check: bool) -> dict:
     """Plan, export, budget and check one sortie into ``out_dir`` (a worker process); its record."""
     import warnings
@@ -263,10 +274,7 @@ def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = No
     _refuse_unsplittable(scenario)
     out = Path(out)
     _check_out(out, force)
-    neutral = scenario.replace(**{"fleet.vehicles": "auto", "fleet.system_id_first": 1})
-    key = _key({"scenario": scenario_to_dict(neutral, all_sections=True), "params": file_params or {},
-                "check": check})
-    stage = out.resolve().parent / f".{out.name}.campaign-{key}"
+    stage = out.resolve().parent / f".{out.name}.campaign-{campaign_key(scenario, file_params, check)}"
     stage.mkdir(exist_ok=True)
     try:
         doc = _campaign(scenario, out, stage, file_params, check, workers, progress, say, force)

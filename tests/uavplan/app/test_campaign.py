@@ -136,3 +136,19 @@ def test_check_of_a_campaign_flies_every_sortie_and_judges_the_handovers(campaig
     assert main(["check", str(out / "campaign.json"), "--wind", "6,0", "--out", str(tmp_path / "windy")]) == 3
     windy = json.loads((tmp_path / "windy" / "campaign_check.json").read_text(encoding="utf-8"))
     assert windy["verdict"] == "FAIL" and windy["reasons"][0].startswith("sortie 1:")
+
+
+def test_a_newer_forecast_under_the_same_name_is_not_resumed(tmp_path):
+    """The staging key of a resumable campaign hashes a GRIB2 forecast's contents, not only its name: a file
+    replaced by a newer run of the model plans every sortie again (the same bytes resume)."""
+    from uavplan.app.campaign import campaign_key
+    from uavplan.model.scenario import PRESETS
+
+    grib = tmp_path / "gfs.grib2"
+    grib.write_bytes(b"GRIB forecast of 00Z")
+    sc = PRESETS["paper"].replace(**{"weather.grib2": str(grib)})
+    first = campaign_key(sc, None, True)
+    assert campaign_key(sc, None, True) == first
+    grib.write_bytes(b"GRIB forecast of 06Z")
+    assert campaign_key(sc, None, True) != first
+    assert campaign_key(sc.replace(**{"fleet.vehicles": 3}), None, True) == campaign_key(sc, None, True)
