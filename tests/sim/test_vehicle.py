@@ -490,3 +490,36 @@ def test_a_battery_draining_30_percent_fast_is_warned_before_bingo_and_comes_hom
                  str(tmp_path / "f" / "fly.csv"), "--out", str(tmp_path / "c")]) == 3     # it turned home early
     record = json.loads((tmp_path / "c" / "check.json").read_text())["endurance"]["battery_record"]
     assert record["measured_over_model"] == pytest.approx(1.3, rel=0.05), record
+
+
+def test_fly_no_upload_reads_the_vehicles_mission_back_and_compares(small_plan, tmp_path, capsys):
+    """``fly --no-upload``: the vehicle's mission is read back and compared with the file — another mission on the
+    vehicle is refused (exit 4, nothing uploaded, the fix named); the same one is followed (here until the
+    monitor's patience for a pilot who never arms runs out: exit 4 saying so, after the match was said)."""
+    example, plan_dir = small_plan
+    sc = load_scenario(example)
+    port = free_udp_port()
+    vehicle = SimVehicle(f"udpout:127.0.0.1:{port}", params_for(sc), home=_home(sc)[1], speedup=SPEEDUP)
+    thread = threading.Thread(target=vehicle.run, daemon=True)
+    thread.start()
+    url = f"udpin:127.0.0.1:{port}"
+    try:
+        mission = read_mission_file(plan_dir / "mission.plan")
+        other = type(mission)(items=mission.items[:-2], home=mission.home, flavour=mission.flavour)
+        vehicle.core.load_mission(other)
+        stored = list(vehicle.core.mission_rows)
+        capsys.readouterr()
+        assert main(["fly", str(plan_dir / "mission.plan"), "--scenario", str(example), "--connect", url,
+                     "--no-upload", "--out", str(tmp_path / "a"), "--max-time", "3"]) == 4
+        err = capsys.readouterr().err
+        assert "the vehicle's mission differs from" in err and "upload it (drop --no-upload)" in err
+        assert vehicle.core.mission_rows == stored and not (tmp_path / "a").exists()
+        vehicle.core.load_mission(mission)
+        assert main(["fly", str(plan_dir / "mission.plan"), "--scenario", str(example), "--connect", url,
+                     "--no-upload", "--out", str(tmp_path / "b"), "--max-time", "3"]) == 4
+        out = capsys.readouterr()
+        assert f"the vehicle's mission matches {plan_dir / 'mission.plan'}" in out.out
+        assert "the vehicle was not armed" in out.err
+    finally:
+        vehicle.stop()
+        thread.join(5.0)
