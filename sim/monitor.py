@@ -305,22 +305,6 @@ class FlightMonitor:
         """UTC now on the flight's clock (the vehicle's SYSTEM_TIME, else the host's) [UNIX s]."""
         return self.vehicle.utc_now_s(time.monotonic())
 
-    def _watch_battery(self, row: dict) -> None:
-        """The battery against the plan at this position report (:class:`sim.bingo.BatteryFollower`): warnings,
-        the bingo point, RTL there with ``--bingo-rtl``."""
-        got = self.battery.step(self.vehicle, self.t_arm_s)
-        if got is None:
-            return
-        row.update(got[0])
-        for line in got[1]:
-            self._note(line)
-        if self.battery.watch.bingo and self.options.bingo_rtl and not self._rtl_commanded:
-            self._rtl_commanded = True
-            res = self._command(MAV_CMD["NAV_RETURN_TO_LAUNCH"])
-            self._note(f"--bingo-rtl: RTL commanded ({MAV_RESULT.get(res, res)}) with "
-                       f"{self.battery.summary['remaining_mah']:.0f} mAh left")
-            self.battery.summary["rtl_at_s"] = round(self.battery.summary["t_since_arm_s"], 1)
-
     # -- messages --------------------------------------------------------------------
     def _from_target(self, msg) -> bool:
         return msg.get_srcSystem() == self.target.system
@@ -443,7 +427,7 @@ class FlightMonitor:
         if self.options.on_time and self.t_launch_s is not None:
             self._control(t)
         row["eas_command_m_s"] = self._last_cmd
-        self._watch_battery(row)
+        _watch_battery(self, row)
         self.rows.append(row)
         if t - self._last_status >= self.status_every_s:
             self._last_status = t
@@ -561,6 +545,23 @@ class FlightMonitor:
                 "battery": self.battery.report(),
                 **({} if self.live is None else {"ais": self.live.report(), "ais_track": self.live.track,
                                                  "replans": self.live.replans})}
+
+def _watch_battery(m: "FlightMonitor", row: dict) -> None:
+    """The battery against the plan at this position report (:class:`sim.bingo.BatteryFollower`): warnings,
+    the bingo point, RTL there with ``--bingo-rtl``."""
+    got = m.battery.step(m.vehicle, m.t_arm_s)
+    if got is None:
+        return
+    row.update(got[0])
+    for line in got[1]:
+        m._note(line)
+    if m.battery.watch.bingo and m.options.bingo_rtl and not m._rtl_commanded:
+        m._rtl_commanded = True
+        res = m._command(MAV_CMD["NAV_RETURN_TO_LAUNCH"])
+        m._note(f"--bingo-rtl: RTL commanded ({MAV_RESULT.get(res, res)}) with "
+                   f"{m.battery.summary['remaining_mah']:.0f} mAh left")
+        m.battery.summary["rtl_at_s"] = round(m.battery.summary["t_since_arm_s"], 1)
+
 
 def timing_of(scenario, params: AutopilotParams, options: FlyOptions, air, mission: Mission, schedule):
     """(``mission`` on the model's clock — its :class:`TimedMission` —, the battery's watch of it)."""

@@ -213,7 +213,7 @@ class PlaneCore:
         done = f.step()
         if self.sim_t_s >= self._battery_due_s:
             self._battery_due_s = self.sim_t_s + BATTERY_PERIOD_S
-            self._update_battery()
+            _update_battery(self)
         if f.ended == "landed":
             self.landed = True
             self.armed = False
@@ -231,22 +231,6 @@ class PlaneCore:
                 self.say(6, "Mission complete, changing mode to RTL")
                 self.mode = "RTL"
                 f.return_to_launch()
-
-    def _update_battery(self) -> None:
-        """The battery's current now (the energy model at the flight's airspeed, climb and bank; full throttle on
-        the takeoff), and its failsafe: past BATT_LOW_MAH / BATT_CRT_MAH the vehicle says so and acts as
-        BATT_FS_*_ACT says (RTL; land: RTL, which the simulator flies home)."""
-        f = self.flight
-        which = self.battery.update_flight(self.sim_t_s, f.ac, drawing=self.armed and not self.landed)
-        if which is None:
-            return
-        self.say(2 if which == "critical" else 4, self.battery.status_text(which))
-        action = self.battery.action(which)
-        if action in ("RTL", "land") and self.mode != "RTL" and not self.on_ground():
-            self.say(6, f"Battery failsafe: {action}, changing mode to RTL")
-            self.mode = "RTL"
-            f.return_to_launch()
-            self._emit("heartbeat")
 
     # -- commands --------------------------------------------------------------------------
     def _build_flight(self) -> str | None:
@@ -402,3 +386,20 @@ class PlaneCore:
         return (f"t {self.sim_t_s:7.1f} s  {self.mode:<6} {'armed' if self.armed else 'disarmed':<8} seq {seq}  "
                 f"alt {u:6.1f} m  EAS {eas:4.1f} m/s  GS {math.hypot(vn, ve):4.1f} m/s  "
                 f"battery {self.battery.consumed_mah:5.0f} mAh used {self.battery.current_a:4.1f} A")
+
+
+def _update_battery(core: "PlaneCore") -> None:
+    """The battery's current now (the energy model at the flight's airspeed, climb and bank; full throttle on
+    the takeoff), and its failsafe: past BATT_LOW_MAH / BATT_CRT_MAH the vehicle says so and acts as
+    BATT_FS_*_ACT says (RTL; land: RTL, which the simulator flies home)."""
+    f = core.flight
+    which = core.battery.update_flight(core.sim_t_s, f.ac, drawing=core.armed and not core.landed)
+    if which is None:
+        return
+    core.say(2 if which == "critical" else 4, core.battery.status_text(which))
+    action = core.battery.action(which)
+    if action in ("RTL", "land") and core.mode != "RTL" and not core.on_ground():
+        core.say(6, f"Battery failsafe: {action}, changing mode to RTL")
+        core.mode = "RTL"
+        f.return_to_launch()
+        core._emit("heartbeat")
