@@ -111,14 +111,13 @@ def fence_breaches(mission, *, step_m: float = 5.0) -> list[str]:
         x, y, _ = frame.geodetic_to_local(lat, lon, 0.0)
         return float(x), float(y)
 
-    zones = []
-    for k, poly in enumerate(geofence.get("polygons") or [], start=1):
-        kind = "the operating area" if poly.get("inclusion") else f"keep-out polygon {k}"
-        zones.append(air.polygon(kind, [local(*p[:2]) for p in poly["polygon"]], bool(poly.get("inclusion"))))
-    for k, circ in enumerate(geofence.get("circles") or [], start=1):
-        c = circ["circle"]
-        kind = "the operating circle" if circ.get("inclusion") else f"keep-out circle {k}"
-        zones.append(air.circle(kind, local(*c["center"][:2]), float(c["radius"]), bool(circ.get("inclusion"))))
+    polygons = [("the operating area" if p.get("inclusion") else f"keep-out polygon {k}",
+                 [q[:2] for q in p["polygon"]], bool(p.get("inclusion")))
+                for k, p in enumerate(geofence.get("polygons") or [], start=1)]
+    circles = [("the operating circle" if c.get("inclusion") else f"keep-out circle {k}", *c["circle"]["center"][:2],
+                float(c["circle"]["radius"]), bool(c.get("inclusion")))
+               for k, c in enumerate(geofence.get("circles") or [], start=1)]
+    zones = air.zones_of(frame, polygons, circles)
     points = [("home", local(home.latitude_deg, home.longitude_deg))]
     for seq, it in enumerate(mission.items, start=mission.seq_offset):
         if it.positional and (it.latitude_deg or it.longitude_deg) and it.command < 100:
@@ -126,9 +125,7 @@ def fence_breaches(mission, *, step_m: float = 5.0) -> list[str]:
     points.append(("home", points[0][1]))
     out = []
     for (_, a), (name, b) in zip(points, points[1:]):
-        a, b = np.asarray(a), np.asarray(b)
-        n = max(int(np.ceil(np.linalg.norm(b - a) / step_m)), 1)
-        pts = a + (b - a) * np.linspace(0.0, 1.0, n + 1)[:, None]
+        pts = air.segment_points(a, b, step_m)
         for z in zones:
             c = air.clearance_m(z, pts)
             if float(np.min(c)) < 0.0:

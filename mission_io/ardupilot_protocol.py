@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from uavplan.arduplane.mission import is_nav_command
+from uavplan.arduplane.mission import is_positional
 
 __all__ = ["ArduPilotMissionProtocol", "Reply", "REREQUEST_S", "UPLOAD_TIMEOUT_S"]
 
@@ -36,8 +36,6 @@ REREQUEST_S = 1.0         # wp_recv_timeout_ms (1000 + stream slowdown)
 UPLOAD_TIMEOUT_S = 8.0    # upload_timeout_ms
 
 ACCEPTED, ERROR, NO_SPACE, INVALID_SEQUENCE, DENIED, OPERATION_CANCELLED = 0, 1, 4, 13, 14, 15
-_DO_WITH_POSITION = (189, 192, 195, 201,  # DO_LAND_START, DO_REPOSITION, DO_SET_ROI_LOCATION, DO_SET_ROI,
-                     5000, 5001, 5002, 5003, 5004, 5100)   # the fence's return point, vertices and circles; a rally point
 
 
 @dataclass(frozen=True)
@@ -106,7 +104,7 @@ class ArduPilotMissionProtocol:
             if kind == "MISSION_REQUEST_INT":
                 return [Reply("MISSION_ITEM_INT", src, (r[0], r[2], r[1], 0, r[10], r[3], r[4], r[5], r[6],
                                                         r[7], r[8], r[9], self.mission_type))]
-            positional = is_nav_command(r[1]) or r[1] in _DO_WITH_POSITION
+            positional = is_positional(r[1])
             x, y = (r[7] / 1e7, r[8] / 1e7) if positional else (float(r[7]), float(r[8]))
             return [Reply("MISSION_ITEM", src, (r[0], r[2], r[1], 0, r[10], r[3], r[4], r[5], r[6], x, y, r[9],
                                                 self.mission_type))]
@@ -140,7 +138,7 @@ class ArduPilotMissionProtocol:
             row = self._home_row()                        # ArduPilot keeps its own home at seq 0
         else:
             frame = {6: 3, 5: 0, 11: 10}.get(msg.frame, msg.frame)
-            if not is_nav_command(msg.command) and msg.command not in _DO_WITH_POSITION:
+            if not is_positional(msg.command):
                 frame = 0
             x, y = (msg.x, msg.y) if integer else (round(msg.x * 1e7), round(msg.y * 1e7))
             row = (msg.seq, msg.command, frame, msg.param1, msg.param2, msg.param3, msg.param4, x, y,

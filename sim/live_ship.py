@@ -149,10 +149,8 @@ class LiveShip:
                 return
             self.ships.shift_s = shift
             new = self.ships.feed(self.source.poll(utc - shift), utc)
-            for line in getattr(self.source, "notes", []):
+            for line in self.source.drain_notes():
                 self.monitor._note(line)
-            if hasattr(self.source, "notes"):
-                self.source.notes.clear()
             served = [r for r in new if r.mmsi == self.settings.mmsi]
             if served or any(r.mmsi in self.protected for r in new):
                 self._on_reports(served)
@@ -279,7 +277,7 @@ class LiveShip:
         why = check.why(g, limit) + (f"; the ship is {moving}" if moving else "")
         m._note(f"AIS: t = {t_m:.0f} s, the ship has left the plan's forecast: {why}")
         self._last_replan_t_s = t_m
-        self._replan(live, live_model, t_m, why, upload=self.settings.replan)
+        self._replan(live, live_model, t_m, k, why, upload=self.settings.replan)
         self._last_failed = bool(self.replans) and not self.replans[-1]["uploaded"]
 
     # -- the re-plan ------------------------------------------------------------------------
@@ -326,9 +324,8 @@ class LiveShip:
         used = sum(float(p[np.searchsorted(t, j * dt, side="right") - 1]) * dt for j in range(k))
         return max(self.plan_scenario.uav.energy_budget_j - used, 0.0)
 
-    def _replan(self, live, live_model, t_m: float, why: str, *, upload: bool) -> None:
+    def _replan(self, live, live_model, t_m: float, k: int, why: str, *, upload: bool) -> None:
         m = self.monitor
-        k = self._from_slot(t_m)
         entry = {"detected_t_s": round(t_m, 3), "detected_utc": round(m.utc_now_s(), 3), "why": why,
                  "from_slot": k, "vehicle_seq": m.vehicle.seq, "previous_guarantee_bps_hz": round(self.guarantee_bps_hz, 4),
                  "uploaded": False, "verified": False}

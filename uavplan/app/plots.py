@@ -465,10 +465,8 @@ def plot_live_ship(path: Path, monitor: FlightMonitor) -> None:
             wp = next(w for kk, w, _ in live.plans if kk == k)
             ax.plot(wp[0, 0], wp[0, 1], "*", color="tab:red", ms=11)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("east [m]")
-    ax.set_ylabel("north [m]")
-    ax.set_title("The ship as it sails, and the plans (* = a re-plan's first waypoint)")
-    ax.legend(loc="best", fontsize=7)
+    label_axes(ax, "east [m]", "north [m]", "The ship as it sails, and the plans (* = a re-plan's first waypoint)",
+               fontsize=7)
     ax = axes[1]
     rows = [r for r in monitor.rows if r.get("rate_bps_hz") is not None]
     if rows:
@@ -484,10 +482,8 @@ def plot_live_ship(path: Path, monitor: FlightMonitor) -> None:
                   label="guarantee of the plan" if n == 0 else f"guarantee of re-plan {n}")
     for r in live.replans:
         ax.axvline(r["detected_t_s"], color="tab:red", lw=0.7, ls=":" if not r.get("uploaded") else "-")
-    ax.set_xlabel("mission time [s] (0 = service start)")
-    ax.set_ylabel("rate to the ship [bit/s/Hz]")
-    ax.set_title("Rate flown; red lines: departures detected (solid: re-planned and uploaded)")
-    ax.legend(loc="lower left", fontsize=8)
+    label_axes(ax, "mission time [s] (0 = service start)", "rate to the ship [bit/s/Hz]",
+               "Rate flown; red lines: departures detected (solid: re-planned and uploaded)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Zone", "clearance_m", "worst", "self_intersection", "is_convex", "convex_hull", "half_planes", "detour"]
+__all__ = ["Zone", "zones_of", "segment_points", "clearance_m", "worst", "self_intersection", "is_convex", "convex_hull", "half_planes", "detour"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,19 @@ def polygon(name: str, vertices_m, inclusion: bool) -> Zone:
 
 def circle(name: str, center_m, radius_m: float, inclusion: bool) -> Zone:
     return Zone(name=name, inclusion=inclusion, center_m=np.asarray(center_m, dtype=float)[:2], radius_m=float(radius_m))
+
+
+def zones_of(frame, polygons, circles) -> list[Zone]:
+    """Zones in ``frame`` (a :class:`uavplan.frames.LocalFrame`) of geodetic shapes: ``polygons`` as (name,
+    [(lat, lon), ...], inclusion), ``circles`` as (name, lat, lon, radius_m, inclusion)."""
+    def local(pts) -> np.ndarray:
+        lat = np.array([float(p[0]) for p in pts])
+        lon = np.array([float(p[1]) for p in pts])
+        x, y, _ = frame.geodetic_to_local(lat, lon, np.zeros(len(pts)))
+        return np.column_stack([np.atleast_1d(x), np.atleast_1d(y)])
+
+    return ([polygon(name, local(pts), inclusion) for name, pts, inclusion in polygons]
+            + [circle(name, local([(lat, lon)])[0], radius, inclusion) for name, lat, lon, radius, inclusion in circles])
 
 
 def _segments_cross(p1, p2, q1, q2) -> bool:
@@ -158,9 +171,15 @@ def worst(zones, pts_m, moving_centers: dict | None = None) -> tuple[float, str]
     return best, name
 
 
-def _path_clear(a: np.ndarray, b: np.ndarray, zones, keep_m: float, step_m: float = 5.0) -> bool:
+def segment_points(a, b, step_m: float = 5.0) -> np.ndarray:
+    """Points along the segment [a, b], both ends included, at most ``step_m`` apart."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     n = max(int(np.ceil(np.linalg.norm(b - a) / step_m)), 1)
-    pts = a + (b - a) * np.linspace(0.0, 1.0, n + 1)[:, None]
+    return a + (b - a) * np.linspace(0.0, 1.0, n + 1)[:, None]
+
+
+def _path_clear(a: np.ndarray, b: np.ndarray, zones, keep_m: float, step_m: float = 5.0) -> bool:
+    pts = segment_points(a, b, step_m)
     return all(float(np.min(clearance_m(z, pts))) >= keep_m - 1e-6 for z in zones)
 
 

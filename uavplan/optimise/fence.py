@@ -1,16 +1,18 @@
 """The airspace as the planner sees it: zones to keep the flown representation's points inside or outside of.
 
-The flown path stays within ``eps`` ([flight] position_margin_m) of the representation's window points (the plan's
-straight legs at every instant, arrivals up to tau off plan, the lead-in and lead-out included); every point must
-therefore clear every boundary by ``eps + [airspace] margin_m`` — on the inside of the operating area, the outside
-of each keep-out area and of the stand-off circle around each protected vessel at that point's instant.
+The flown path stays within ``eps`` ([flight] position_margin_m) of the flown representation (the plan's straight
+legs at every instant, arrivals up to tau off plan, the lead-in and lead-out included: window points joined by
+segments); every segment must therefore clear every boundary by ``eps + [airspace] margin_m`` — on the inside of
+the operating area, the outside of each keep-out area and of the stand-off circle around each protected vessel
+(moving between the segment's instants).
 
-For the SCA step (:class:`uavplan.optimise.legstep.LegJointStep`) each zone gives linear rows per point: a convex
-inclusion polygon its edges' half planes (exact); an inclusion circle a second-order cone (exact); an exclusion —
-a polygon by its convex hull, a circle, a vessel's stand-off — the half plane through the zone's point nearest the
-reference point, facing it (it supports the convex zone: a convex restriction of "outside", exact at the reference,
-where it holds with the reference's own clearance).  :meth:`Fence.violation_m` is the exact test every start and
-every accepted step passes.
+For the SCA step (:class:`uavplan.optimise.legstep.LegJointStep`) each zone gives linear rows: a convex inclusion
+polygon its edges' half planes at every point (exact: the segments between inside points stay inside); an inclusion
+circle a second-order cone (exact); an exclusion — a polygon by its convex hull, a circle, a vessel's stand-off —
+both ends of every segment behind the line that separates the segment from the zone at the reference
+(:func:`segment_supporting_rows`: a convex restriction of "outside", exact at the reference, where it holds with
+the segment's own clearance).  :meth:`Fence.violation_m` on :meth:`Fence.densified` segments is the exact test
+every start and every accepted step passes.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import numpy as np
 from uavplan.errors import ScenarioError
 from uavplan.model import airspace as air
 
-__all__ = ["Fence", "fence_of", "supporting_rows", "segment_supporting_rows", "zone_scale_m"]
+__all__ = ["Fence", "fence_of", "segment_supporting_rows", "zone_scale_m"]
 
 
 @dataclass(frozen=True)
@@ -144,28 +146,3 @@ def segment_supporting_rows(zone, a_m: np.ndarray, b_m: np.ndarray):
     away = (p - centroid) / np.maximum(np.linalg.norm(p - centroid, axis=1, keepdims=True), 1e-9)
     n = np.where(norm > 1e-6, d / np.maximum(norm, 1e-9), away)
     return n, np.sum(n * z, axis=1)
-
-
-def supporting_rows(zone, ref_pts_m: np.ndarray):
-    """For an exclusion ``zone`` and reference points (N, 2): the unit normals (N, 2) and offsets (N,) of the half
-    planes ``n . p >= offset`` through the zone's point nearest each reference point, facing it (a point inside
-    takes the nearest edge's outward normal: the step is then infeasible, which the exact start check prevents)."""
-    p = np.asarray(ref_pts_m, dtype=float)[:, :2]
-    if zone.is_circle:
-        d = p - zone.center_m
-        n = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-        return n, np.sum(n * zone.center_m, axis=1) + zone.radius_m
-    v = zone.vertices_m
-    a, b = v, np.roll(v, -1, axis=0)
-    ab = b - a
-    t = np.clip(np.einsum("pkj,kj->pk", p[:, None, :] - a[None], ab) / np.maximum(np.sum(ab * ab, axis=1), 1e-12),
-                0.0, 1.0)
-    closest = a[None] + t[..., None] * ab[None]
-    dist = np.linalg.norm(p[:, None, :] - closest, axis=2)
-    k = np.argmin(dist, axis=1)
-    c = closest[np.arange(len(p)), k]
-    d = p - c
-    norm = np.linalg.norm(d, axis=1, keepdims=True)
-    edge_out = np.column_stack([ab[k, 1], -ab[k, 0]]) / np.maximum(np.linalg.norm(ab[k], axis=1, keepdims=True), 1e-9)
-    n = np.where(norm > 1e-6, d / np.maximum(norm, 1e-9), edge_out)
-    return n, np.sum(n * c, axis=1)

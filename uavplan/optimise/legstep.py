@@ -393,9 +393,10 @@ class LegJointStep:
         prog.soc([(none, turn_chord_m(env, dt) / KM)] + [(G, h - d_in[j]) for j, (G, h) in enumerate(first)])
 
     def _fence_rows(self, prog: _Program, ref_m: np.ndarray) -> None:
-        """The airspace (:mod:`uavplan.optimise.fence`): every representation point (one per instant) clears every
-        zone by the fence's clearance — a convex inclusion by its edges, an inclusion circle by a cone, an exclusion
-        and a vessel's stand-off by the supporting half plane facing the reference point."""
+        """The airspace (:mod:`uavplan.optimise.fence`): the flown representation clears every zone by the fence's
+        clearance — a convex inclusion by its edges and an inclusion circle by a cone at every point (one per
+        instant), an exclusion and a vessel's stand-off at both ends of every segment, behind the line separating
+        the segment from the zone at the reference."""
         fence, tp, seg = self.fence, self._time_point, self.rep.segments
         pts = self.rep.points_m(ref_m)
         qx, qy = self._q[0][tp], self._q[1][tp]

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import re
 import socket
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -38,9 +39,16 @@ _NET = re.compile(r"^(udp|tcp)://([^:/]*):(\d+)/?$")
 
 
 class AisSource:
-    """Lines of NMEA as they arrive; :meth:`poll` returns ``(line, arrival UTC)`` pairs without blocking."""
+    """Lines of NMEA as they arrive; :meth:`poll` returns ``(line, arrival UTC)`` pairs without blocking, and
+    :meth:`drain_notes` what the source has to say about itself (a dropped connection, a reconnection)."""
 
-    url: str
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self.notes: list[str] = []
+
+    def drain_notes(self) -> list[str]:
+        out, self.notes = self.notes, []
+        return out
 
     def poll(self, now_utc_s: float) -> list[tuple[str, float]]:
         raise NotImplementedError
@@ -63,7 +71,7 @@ class _Lines:
 
 class UdpSource(AisSource):
     def __init__(self, host: str, port: int, url: str) -> None:
-        self.url = url
+        super().__init__(url)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
@@ -82,11 +90,9 @@ class UdpSource(AisSource):
         while True:
             try:
                 data = self.sock.recv(65536)
-            except (BlockingIOError, InterruptedError):
+            except OSError:                      # nothing more now (BlockingIOError), or the socket closed
                 return out
-            except OSError:
-                return out
-            out += [(ln, now_utc_s) for ln in _Lines().split(data + b"\n")]
+            out += [(ln, now_utc_s) for ln in _Lines().split(data + b"\n")]   # a datagram holds whole lines
 
     def close(self) -> None:
         self.sock.close()
@@ -96,13 +102,11 @@ class TcpSource(AisSource):
     RETRY_S = 2.0
 
     def __init__(self, host: str, port: int, url: str) -> None:
-        import time
-
-        self.url, self.addr, self._clock = url, (host or "127.0.0.1", port), time.monotonic
+        super().__init__(url)
+        self.addr, self._clock = (host or "127.0.0.1", port), time.monotonic
         self.sock: socket.socket | None = None
         self._lines = _Lines()
         self._next_try = -math.inf
-        self.notes: list[str] = []
         self._connect()
         if self.sock is None:
             raise InputError(f"--ais {url}: cannot connect to {self.addr[0]}:{port} ({self.notes[-1]}); "
@@ -150,7 +154,8 @@ class SerialSource(AisSource):
     def __init__(self, device: str, baud: int, url: str) -> None:
         import serial
 
-        self.url, self._lines = url, _Lines()
+        super().__init__(url)
+        self._lines = _Lines()
         try:
             self.port = serial.Serial(device, baudrate=baud, timeout=0)
         except (serial.SerialException, OSError, ValueError) as exc:
@@ -170,7 +175,7 @@ class FileReplay(AisSource):
     with the timed line before it: the second part of a multi-part message)."""
 
     def __init__(self, path: Path, url: str) -> None:
-        self.url = url
+        super().__init__(url)
         text = read_text_file(path, InputError, "--ais file")
         self.lines: list[tuple[float, str]] = []
         scratch = AisReadout(source=url, kind="nmea")

@@ -84,22 +84,12 @@ class Scenario:
 
     def zones(self) -> list:
         """The ``[airspace]`` fence as :class:`uavplan.model.airspace.Zone` s in the local frame (the stand-off around
-        the protected vessels is not among them: it moves, see :meth:`standoff_centers_m`)."""
-        a, frame, out = self.airspace, self.frame, []
-
-        def local(pts):
-            lat = np.array([p[0] for p in pts])
-            lon = np.array([p[1] for p in pts])
-            x, y, _ = frame.geodetic_to_local(lat, lon, np.zeros(len(pts)))
-            return np.column_stack([np.atleast_1d(x), np.atleast_1d(y)])
-
-        if a.inclusion_geo:
-            out.append(air.polygon("inclusion", local(a.inclusion_geo), True))
-        for k, poly in enumerate(a.exclusions_geo, start=1):
-            out.append(air.polygon(f"exclusion {k}", local(poly), False))
-        for k, (lat, lon, radius, inclusion) in enumerate(a.circles_geo, start=1):
-            out.append(air.circle(f"circle {k}", local([(lat, lon)])[0], radius, inclusion))
-        return out
+        the protected vessels is not among them: it moves with them)."""
+        a = self.airspace
+        polygons = ([("inclusion", a.inclusion_geo, True)] if a.inclusion_geo else []) + \
+            [(f"exclusion {k}", poly, False) for k, poly in enumerate(a.exclusions_geo, start=1)]
+        circles = [(f"circle {k}", *c) for k, c in enumerate(a.circles_geo, start=1)]
+        return air.zones_of(self.frame, polygons, circles)
 
     @property
     def launch_site_m(self) -> tuple[float, float, float]:
