@@ -737,7 +737,7 @@ def build_mission(plan: PlanResult, *, flavour: str = "ardupilot", altitude_mode
         raise MissionValidationError(f"--reduce-tolerance-m {reduce_tolerance_m!r}: must be > 0 metres")
     heading = plan.scenario.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg
     if plan.flight_model != "autopilot":
-        return _with_airspace(plan, _build_paper(plan, flavour=flavour, altitude_mode=altitude_mode,
+        return _finished(plan, _build_paper(plan, flavour=flavour, altitude_mode=altitude_mode,
                                                  profile=profile or VehicleProfile.from_plan(plan),
                                                  speed_policy=speed_policy, reduce_tolerance_m=reduce_tolerance_m,
                                                  params=params, launch_heading_deg=heading))
@@ -750,8 +750,22 @@ def build_mission(plan: PlanResult, *, flavour: str = "ardupilot", altitude_mode
         profile = VehicleProfile(airspeed_min_m_s=params.AIRSPEED_MIN, airspeed_max_m_s=params.AIRSPEED_MAX,
                                  transit_speed_m_s=min(max(params.AIRSPEED_CRUISE, params.AIRSPEED_MIN),
                                                        params.AIRSPEED_MAX))
-    return _with_airspace(plan, _build_flyable(plan, flavour=flavour, altitude_mode=altitude_mode, profile=profile,
-                                               params=params, launch_heading_deg=heading, speed_policy=speed_policy))
+    return _finished(plan, _build_flyable(plan, flavour=flavour, altitude_mode=altitude_mode, profile=profile,
+                                          params=params, launch_heading_deg=heading, speed_policy=speed_policy))
+
+
+def _finished(plan: PlanResult, exp: ExportedMission) -> ExportedMission:
+    """The mission with the scenario's airspace, and a relief sortie's radio silent through its handover."""
+    return _with_airspace(plan, silent_handover(exp, plan.scenario.fleet.relief_slots * plan.scenario.time.slot_s))
+
+
+def silent_handover(exp: ExportedMission, until_s: float) -> ExportedMission:
+    """``exp`` with its power schedule at 0 W before ``until_s`` (a campaign's relief on station while the vehicle
+    it relieves still serves: one transmitter at a time); from ``until_s`` on the plan's own power."""
+    if until_s <= 0:
+        return exp
+    return replace(exp, schedule=[replace(r, power_w=0.0) if r.t_s < until_s - 1e-9 else r
+                                              for r in exp.schedule])
 
 
 def _with_airspace(plan: PlanResult, exp: ExportedMission) -> ExportedMission:

@@ -234,14 +234,22 @@ class _Judged:
 
     @property
     def home_waypoints(self) -> set[int]:
-        """The flight home in AUTO before an RTL (the battery's economy, ``VehicleProfile.return_speed_m_s``): a
-        NAV_WAYPOINT above home followed by the NAV_RETURN_TO_LAUNCH — recovery, not service: neither the
-        service's altitude band nor its cross-track tolerance (the leg starts with the turn home) applies."""
+        """The flight home — recovery, not service: neither the service's altitude band nor its cross-track
+        tolerance (the leg starts with the turn home) applies.  In AUTO before an RTL (the battery's economy,
+        ``VehicleProfile.return_speed_m_s``) a NAV_WAYPOINT above home followed by the NAV_RETURN_TO_LAUNCH; in a
+        landing sequence the waypoints after its DO_LAND_START before the NAV_LAND (the NAV_LAND's own leg, the
+        final approach, is judged)."""
         home = np.asarray(self.track.home_local_m, dtype=float)
         navs = [(seq, it, pos) for seq, it, pos in self.items if it.command in NAV_COMMANDS]
-        return {a[0] for a, b in zip(navs[:-1], navs[1:])
-                if a[1].command == MAV_CMD["NAV_WAYPOINT"] and b[1].command == MAV_CMD["NAV_RETURN_TO_LAUNCH"]
-                and a[2] is not None and math.hypot(a[2][0] - home[0], a[2][1] - home[1]) < 1.0}
+        out = {a[0] for a, b in zip(navs[:-1], navs[1:])
+               if a[1].command == MAV_CMD["NAV_WAYPOINT"] and b[1].command == MAV_CMD["NAV_RETURN_TO_LAUNCH"]
+               and a[2] is not None and math.hypot(a[2][0] - home[0], a[2][1] - home[1]) < 1.0}
+        landing = False
+        for seq, it, _ in self.items:
+            landing = landing or it.command == MAV_CMD["DO_LAND_START"]
+            if landing and it.command == MAV_CMD["NAV_WAYPOINT"]:
+                out.add(seq)
+        return out
 
 
 def _planned_schedule(model, schedule: list | None, notes: list[str]):
@@ -451,22 +459,29 @@ def _rule_communication(j: _Judged) -> None:
     comms = comms_along_track(model, j.mission_t_s, j.track.pos_local_m, j.sched_t_s, j.sched_p_w,
                               step_s=opt.comm_step_s)
     j.comms = comms
-    sample_rate = _planned_min_rate(model, j.items, j.schedule)
-    guaranteed = _guaranteed_min_rate(j.scenario, model, j.params, j.items, j.schedule, j.timing_tol_s)
+    relief = j.scenario.fleet.relief_slots           # a campaign's relief: its handover slots are silent
+    sample_rate = _planned_min_rate(model, j.items, j.schedule, from_slot=relief)
+    guaranteed = _guaranteed_min_rate(j.scenario, model, j.params, j.items, j.schedule, j.timing_tol_s,
+                                      from_slot=relief)
     planned_rate = sample_rate if guaranteed is None else guaranteed["min_rate_bps_hz"]
     if guaranteed is not None:
         j.notes.append(f"planned minimum = the rate the plan guarantees along the flown representation (every "
                        f"instant, arrivals within {j.timing_tol_s:g} s, path within "
                        f"{guaranteed['position_margin_m']:.1f} m of the legs): {planned_rate:.3f} bit/s/Hz; at the "
                        f"slot waypoints {sample_rate:.3f} bit/s/Hz")
-    flown_rate = float(np.min(comms.rate_bps_hz)) if comms.t_s.size else math.nan
+    if relief:
+        j.notes.append(f"a relief: on station from the service start, silent through its {relief} handover slot(s); "
+                       f"its rate is judged from t = {relief * model.slot_s:g} s")
+    serving = comms.t_s >= relief * model.slot_s - 1e-9
+    flown_rate = float(np.min(comms.rate_bps_hz[serving])) if np.any(serving) else math.nan
     limit_dbm = j.scenario.channel.interference_limit_dbm
     over_iv = intervals(comms.t_s, comms.interference_dbm > limit_dbm + opt.interference_tolerance_db, opt.comm_step_s)
-    below_iv = intervals(comms.t_s, comms.rate_bps_hz < planned_rate - opt.rate_tolerance_bps_hz, opt.comm_step_s)
+    below_iv = intervals(comms.t_s, serving & (comms.rate_bps_hz < planned_rate - opt.rate_tolerance_bps_hz),
+                         opt.comm_step_s)
     j.rates = {"flown": flown_rate, "planned": planned_rate, "samples": sample_rate, "guarantee": guaranteed,
                "over_iv": over_iv, "below_iv": below_iv}
-    if comms.t_s.size and flown_rate < planned_rate - opt.rate_tolerance_bps_hz:
-        k = int(np.argmin(comms.rate_bps_hz))
+    if np.any(serving) and flown_rate < planned_rate - opt.rate_tolerance_bps_hz:
+        k = int(np.argmin(np.where(serving, comms.rate_bps_hz, np.inf)))
         j.reasons.append(f"min rate along the flown path {flown_rate:.3f} bit/s/Hz (t = {comms.t_s[k]:g} s) is below "
                          f"the planned minimum {planned_rate:.3f} bit/s/Hz by more than {opt.rate_tolerance_bps_hz:g} "
                          f"({sum(b - a for a, b in below_iv):.0f} s below)")
@@ -640,10 +655,12 @@ def run_check(mission: Mission, scenario: Scenario, params: AutopilotParams, *,
                        endurance=j.endurance)
 
 
-def _guaranteed_min_rate(sc: Scenario, model, params: AutopilotParams, items, schedule, timing_tol: float):
+def _guaranteed_min_rate(sc: Scenario, model, params: AutopilotParams, items, schedule, timing_tol: float, *,
+                         from_slot: int = 0):
     """The minimum an ``autopilot``-model mission guarantees on its flown representation
-    (:mod:`uavplan.optimise.flown`), recomputed from the mission's timed waypoints and the schedule's power;
-    None for other missions (a ``paper``-model scenario, or no T + 1 timed waypoints)."""
+    (:mod:`uavplan.optimise.flown`) over its slots from ``from_slot`` on, recomputed from the mission's timed
+    waypoints and the schedule's power; None for other missions (a ``paper``-model scenario, or no T + 1 timed
+    waypoints)."""
     if sc.flight.model != "autopilot" or not schedule or len(schedule) != model.slots + 1:
         return None
 
@@ -658,7 +675,7 @@ def _guaranteed_min_rate(sc: Scenario, model, params: AutopilotParams, items, sc
         return None
     rep = FlownRepresentation(model, envelope)
     power = np.array([r.power_w for r in rows[: model.slots]])
-    q = float(np.min(rep.guaranteed_snr(waypoints, power)))
+    q = float(np.min(rep.guaranteed_snr(waypoints, power)[min(from_slot, model.slots - 1):]))
     interference = rep.worst_interference_w(waypoints, power)
     return {"min_rate_bps_hz": round(float(ergodic_rate(q, model.rician_k)), 6),
             "min_snr_db": round(float(lin_to_db(q)), 4),
@@ -666,15 +683,15 @@ def _guaranteed_min_rate(sc: Scenario, model, params: AutopilotParams, items, sc
             "timing_margin_s": timing_tol, "position_margin_m": round(envelope.position_margin_m, 3)}
 
 
-def _planned_min_rate(model, items, schedule) -> float:
-    """Min end-to-end rate at the planned waypoint of each slot, with the planned power."""
+def _planned_min_rate(model, items, schedule, *, from_slot: int = 0) -> float:
+    """Min end-to-end rate at the planned waypoint of each slot from ``from_slot`` on, with the planned power."""
     if not schedule:
         return math.nan
     pos_of_seq = {seq: pos for seq, it, pos in items if it.command == MAV_CMD["NAV_WAYPOINT"]}
     rates = []
     for k, r in enumerate(schedule[: model.slots]):
         pos = pos_of_seq.get(r.seq)
-        if pos is None:
+        if pos is None or k < from_slot:
             continue
         pos = np.asarray(pos, dtype=float)
         slot = min(int(round(r.t_s / model.slot_s)), model.slots - 1)

@@ -3,7 +3,7 @@
 The window is cut into sorties (:mod:`uavplan.fleet.schedule`) as long as the battery allows — measured on a
 probe plan of the window's start, then each sortie planned, exported, budgeted and checked by today's pipeline
 (:func:`uavplan.app.pipeline.run_pipeline`) for its own slots, ship track, weather and energy share, side by side
-in a process pool.  A sortie the battery cannot fly is split in two and planned again.  Vehicles are then
+in a process pool.  A sortie the battery cannot fly is shortened and the window cut again after it.  Vehicles are then
 assigned (the fewest that fly the sorties, or the ``[fleet] vehicles`` given: too few is a gap, exit 3), and the
 campaign is written: ``sortie_NN/`` (today's plan files, check.json included), ``campaign.json``,
 ``campaign.csv`` and ``campaign.png``.
@@ -28,8 +28,9 @@ from typing import Any, Callable
 
 from uavplan.app.pipeline import BatteryRefusal, run_pipeline
 from uavplan.errors import InfeasibleError, InputError, ScenarioError
-from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_vehicles, cut_windows, fewest_vehicles,
-                                    handover_slots, split_window)
+from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_vehicles, fewest_vehicles, handover_slots,
+                                    next_window, relief_first, shrunk_window)
+from uavplan.fleet.sizing import SortieSizer
 from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dict
 from uavplan.model.scenario.io import with_grib2_weather
 from uavplan.model.vehicle import params_for
@@ -40,10 +41,11 @@ __all__ = ["run_campaign", "sortie_scenario", "CampaignGap", "PROBE_SERVICE_S", 
 
 PROBE_SERVICE_S = 600.0
 """The probe plan's time on station [s] (capped by the window): long enough for the service's mean current."""
-SIZING_SPARE = 0.85
-"""The share of the probe's measured on-station endurance a sortie is planned for: the others' transits are longer
-when the ship is farther out; a sortie that still does not fit is split."""
-MAX_SPLIT_ROUNDS = 6
+SIZING_SPARE = 0.9
+"""The share of the charge left for the service (the usable less the flight there and back, from each sortie's
+own distances) a sortie is planned for; a sortie that still does not fit is shortened."""
+MAX_SHRINKS = 40
+"""At most this many sorties shortened after planning (each costs a wave planned again)."""
 STATE = "campaign_state.json"
 
 
@@ -53,9 +55,10 @@ class CampaignGap(InfeasibleError):
 
 def sortie_scenario(scenario: Scenario, window: SortieWindow) -> Scenario:
     """The scenario of one sortie: its slots of the window (the ship where it is then, the service start's UTC),
-    its share of ``[uav] energy_budget_j``."""
+    its share of ``[uav] energy_budget_j``, its handover slots (``[fleet] relief_slots``: its radio silent in
+    them)."""
     dt = scenario.time.slot_s
-    changes: dict[str, Any] = {"time.slots": window.slots,
+    changes: dict[str, Any] = {"time.slots": window.slots, "fleet.relief_slots": window.handover_slots,
                                "uav.energy_budget_j": scenario.uav.energy_budget_j * window.slots / scenario.time.slots}
     if scenario.time.start_utc:
         changes["time.start_utc"] = datetime_text(scenario.start_unix_s + window.first * dt, millis=True)
@@ -135,15 +138,27 @@ def _sortie_facts(run) -> dict[str, Any]:
         facts.update(verdict=chk["verdict"], min_rate_flown_bps_hz=chk["min_rate_flown_bps_hz"],
                      guarantee_min_rate_bps_hz=chk["guarantee"]["min_rate_bps_hz"],
                      max_interference_dbm=chk["guarantee"]["max_interference_dbm"],
-                     reasons=chk.get("reasons", []))
+                     reasons=chk.get("reasons", []), check_endurance=chk.get("endurance"))
     return facts
 
 
 # -- sizing -------------------------------------------------------------------------------------------------------
-def sortie_slots(scenario: Scenario, probe: dict | None) -> tuple[int, str]:
-    """Slots per sortie and how they were chosen: ``[fleet] sortie_service_s``, or the probe plan's battery budget
-    (``probe``: its record) — the usable charge less the fixed cost (takeoff, transit, return) over the service's
-    mean current, x SIZING_SPARE."""
+def launch_distances_m(scenario: Scenario) -> list[float]:
+    """The launch site's horizontal distance to the ship [m], per slot of the window."""
+    ship = scenario.ship_positions_m()
+    x, y, _ = scenario.launch_site_m
+    return [math.hypot(float(p[0]) - x, float(p[1]) - y) for p in ship]
+
+
+def probe_window(scenario: Scenario) -> SortieWindow:
+    n, dt = scenario.time.slots, scenario.time.slot_s
+    return SortieWindow(0, min(n, max(2, math.ceil(PROBE_SERVICE_S / dt))) - 1, 0)
+
+
+def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float) -> tuple[SortieSizer | int, str]:
+    """How long each sortie is: ``[fleet] sortie_service_s`` (a slot count), or a :class:`SortieSizer` from the probe
+    plan's battery budget (``probe``: its record) — the usable charge less the flight there and back (from the
+    distance to the ship where each sortie starts and ends) over the service's current, x SIZING_SPARE."""
     dt, n = scenario.time.slot_s, scenario.time.slots
     fleet = scenario.fleet
     if fleet.sortie_service_s != "auto":
@@ -151,21 +166,15 @@ def sortie_slots(scenario: Scenario, probe: dict | None) -> tuple[int, str]:
     budget = (probe or {}).get("endurance")
     if not budget:
         raise InfeasibleError(f"infeasible: the first sortie cannot be planned: {(probe or {}).get('message', '')}")
-    phases = budget["phases_mah"]
-    a, b = budget["phases_s"]["service"]
-    service_mah_s = phases["service"] / max(b - a, 1e-6)
-    fixed_mah = budget["consumed_mah"] - phases["service"]
-    usable_mah = budget["capacity_mah"] - budget["reserve_mah"]
-    service_s = (usable_mah - fixed_mah) / max(service_mah_s, 1e-9) * SIZING_SPARE
-    if service_s < 2 * dt:
+    w = probe_window(scenario)
+    sizer = SortieSizer.from_budget(budget, launch_distances_m(scenario), w.first, w.last, dt, spare=SIZING_SPARE,
+                                    cruise_m_s=cruise_m_s)
+    if sizer.slots(0) < 2:
         raise InfeasibleError(
             f"infeasible: battery: a sortie cannot stay on station two slots ({2 * dt:g} s): the flight there and "
-            f"back takes {fixed_mah:.0f} mAh of {usable_mah:.0f} usable, and the service {service_mah_s * 60:.0f} "
-            "mAh a minute")
-    slots = max(2, min(n, int(service_s // dt)))
-    return slots, (f"the battery: {usable_mah:.0f} mAh usable, {fixed_mah:.0f} mAh there and back, "
-                   f"{service_mah_s * 60:.1f} mAh a minute on station (the probe plan) -> {slots * dt:g} s on station "
-                   f"({SIZING_SPARE:.0%})")
+            f"back takes {sizer.there_and_back_mah(0, 0):.0f} mAh of {sizer.usable_mah:.0f} usable, and the service "
+            f"{sizer.service_mah_s * 60:.0f} mAh a minute")
+    return sizer, f"the battery (the probe plan): {sizer.describe()}"
 
 
 # -- planning the sorties ------------------------------------------------------------------------------------------
@@ -200,8 +209,9 @@ class _Work:
 
     def plan(self, windows: list[SortieWindow], *, check: bool | None = None) -> None:
         """Plan every window not planned yet (in a process pool when there are several)."""
-        todo = [w for w in windows if self.record(w) is None]
         check = self.check if check is None else check
+        todo = [w for w in windows if self.record(w) is None
+                or (check and self.record(w)["status"] == "ok" and "verdict" not in self.record(w))]  # the probe
         args = [(self.base, self.file_params, dataclasses.astuple(w), str(self.stage / _window_name(w)), check)
                 for w in todo]
         if len(todo) <= 1 or self.workers <= 1:
@@ -214,33 +224,74 @@ class _Work:
                 self._store(futures[fut], fut.result())
 
 
-def _plan_until_fits(work: _Work, windows: list[SortieWindow], overlap: int, even: bool,
-                     say: Callable[[str], None]) -> list[SortieWindow]:
-    """Plan the windows; one the battery cannot fly is split in two and planned again (MAX_SPLIT_ROUNDS)."""
-    for _ in range(MAX_SPLIT_ROUNDS):
-        work.plan(windows)
-        failed = [(k, w) for k, w in enumerate(windows) if work.record(w)["status"] != "ok"]
-        for k, w in failed:
+def battery_budget_failed(rec: dict) -> dict | None:
+    """The budget of a sortie the battery cannot fly — refused by the plan, or home below its reserve in its check
+    (the flight checked is the one judged) — else None."""
+    if rec["status"] == "battery":
+        return rec.get("endurance")
+    checked = rec.get("check_endurance")
+    if rec["status"] == "ok" and checked and checked["margin_mah"] < 0:
+        return checked
+    return None
+
+
+def _plan_sorties(work: _Work, scenario: Scenario, sizer: SortieSizer | int, overlap: int, even: bool,
+                  cruise_m_s: float, say: Callable[[str], None]) -> list[SortieWindow]:
+    """Cut and plan the window in waves (a few sorties a worker, in order): each sortie as long as ``sizer`` predicts
+    from where it starts; one the battery cannot fly is shortened to what its own budget allows (the sizer learns
+    by how much: the later ones are predicted shorter), and the wave after it is cut again from there."""
+    n, dt = scenario.time.slots, scenario.time.slot_s
+    distances = launch_distances_m(scenario)
+    length = sizer.slots if isinstance(sizer, SortieSizer) else (lambda first: sizer)
+    done: list[SortieWindow] = []
+    pending: SortieWindow | None = None
+    shrinks = 0
+    while not done or done[-1].last < n - 1:
+        wave = [pending] if pending is not None else []
+        prev = pending if pending is not None else (done[-1] if done else None)
+        while len(wave) < 2 * work.workers and (prev is None or prev.last < n - 1):
+            first = 0 if prev is None else relief_first(prev, overlap, even_first=even)
+            try:
+                prev = next_window(prev, length(first), n, overlap, even_first=even)
+            except ValueError as exc:
+                raise InfeasibleError(f"infeasible: battery: {exc} (a sortie from {first * dt:g} s of the window "
+                                      f"stays {length(first) * dt:g} s on station): no relief can take over; shorten "
+                                      "[fleet] handover_s") from None
+            wave.append(prev)
+        work.plan(wave)
+        pending = None
+        for w in wave:
             rec = work.record(w)
-            if rec["status"] not in ("battery",):
-                raise InfeasibleError(f"infeasible: sortie {k + 1} (slots {w.first + 1}-{w.last + 1}): "
+            budget = battery_budget_failed(rec)
+            if rec["status"] != "ok" and budget is None:
+                raise InfeasibleError(f"infeasible: sortie {len(done) + 1} (slots {w.first + 1}-{w.last + 1}): "
                                       f"{rec['message'].removeprefix('infeasible: ')}")
-        if not failed:
-            return windows
-        out: list[SortieWindow] = []
-        for k, w in enumerate(windows):
-            if work.record(w)["status"] == "ok":
-                out.append(w)
+            if budget is None:
+                done.append(w)
                 continue
-            halves = split_window(w, overlap, even_first=even)
-            if halves is None:
-                raise InfeasibleError(f"infeasible: battery: sortie {k + 1} (slots {w.first + 1}-{w.last + 1}) does "
-                                      f"not fit even split: {work.record(w)['message'].removeprefix('infeasible: ')}")
-            say(f"sortie {k + 1} (slots {w.first + 1}-{w.last + 1}) does not fit the battery: split in two")
-            out.extend(halves)
-        windows = out
-    raise InfeasibleError("infeasible: battery: the sorties still do not fit after "
-                          f"{MAX_SPLIT_ROUNDS} rounds of splitting")
+            own = SortieSizer.from_budget(budget, distances, w.first, w.last, dt, spare=1.0, cruise_m_s=cruise_m_s)
+            fitted = min(own.slots(w.first), w.slots - 1)
+            pending = shrunk_window(w, fitted)
+            shrinks += 1
+            if pending is None or shrinks > MAX_SHRINKS:
+                why = rec["message"] or "home below its reserve in its check"
+                raise InfeasibleError(f"infeasible: battery: sortie {len(done) + 1} (slots {w.first + 1}-{w.last + 1}) "
+                                      f"does not fit even shortened: {why.removeprefix('infeasible: ')}")
+            if isinstance(sizer, SortieSizer):
+                sizer = sizer.learned(w.first, fitted)
+                length = sizer.slots
+            say(f"sortie {len(done) + 1} (from {w.first * dt:g} s) does not fit the battery for {w.slots * dt:g} s on "
+                f"station: {fitted * dt:g} s")
+            break
+        if isinstance(sizer, SortieSizer):        # what the flights so far cost: the next wave sized by them
+            sizer = sizer.refitted([(_flown_budget(work.record(w)), w.first, w.last) for w in done])
+            length = sizer.slots
+    return done
+
+
+def _flown_budget(rec: dict) -> dict:
+    """The budget of the flight judged: the check's, else the plan's."""
+    return rec.get("check_endurance") or rec["endurance"]
 
 
 def _times(scenario: Scenario, windows: list[SortieWindow], records: list[dict]) -> list[SortieTimes]:
@@ -286,6 +337,11 @@ def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = No
     return doc
 
 
+def length_s(sizer: SortieSizer | int, slot_s: float) -> float:
+    """The first sortie's time on station [s]."""
+    return (sizer.slots(0) if isinstance(sizer, SortieSizer) else sizer) * slot_s
+
+
 def _campaign(scenario: Scenario, out: Path, stage: Path, file_params, check: bool, workers, progress, say,
               force: bool) -> dict[str, Any]:
     work = _Work(stage, scenario_to_dict(scenario, all_sections=True), file_params or {}, check, workers, progress)
@@ -294,18 +350,13 @@ def _campaign(scenario: Scenario, out: Path, stage: Path, file_params, check: bo
     even = scenario.satellite_users.pattern == "alternating"
     probe = None
     if scenario.fleet.sortie_service_s == "auto":
-        probe_w = SortieWindow(0, min(n, max(2, math.ceil(PROBE_SERVICE_S / dt))) - 1, 0)
-        work.plan([probe_w], check=False)
-        probe = work.record(probe_w)
-    slots, sizing = sortie_slots(scenario, probe)
-    say(f"campaign: {n} slots of {dt:g} s; sorties of up to {slots * dt:g} s on station ({sizing}); handover "
-        f"{overlap * dt:g} s")
-    try:
-        windows = cut_windows(n, slots, overlap, even_first=even)
-    except ValueError as exc:
-        raise InfeasibleError(f"infeasible: battery: {exc} (sorties of {slots * dt:g} s on station): no relief can "
-                              "take over; shorten [fleet] handover_s") from None
-    windows = _plan_until_fits(work, windows, overlap, even, say)
+        work.plan([probe_window(scenario)], check=False)
+        probe = work.record(probe_window(scenario))
+    cruise_m_s = params_for(scenario, file_params=file_params or None).AIRSPEED_CRUISE
+    sizer, sizing = sortie_sizer(scenario, probe, cruise_m_s)
+    say(f"campaign: {n} slots of {dt:g} s; sorties of up to {length_s(sizer, dt):g} s on station ({sizing}); "
+        f"handover {overlap * dt:g} s")
+    windows = _plan_sorties(work, scenario, sizer, overlap, even, cruise_m_s, say)
     records = [work.record(w) for w in windows]
     times = _times(scenario, windows, records)
     fewest = fewest_vehicles(times, scenario.fleet.turnaround_s)

@@ -222,9 +222,9 @@ def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float
 
     if export:
         run.export = _stage(run, "export", build, stage, keep_going)
-    options = check_options or CheckOptions()
     vehicle = params or params_for(outcome.scenario)
     heading = outcome.scenario.flight.launch_heading_deg if launch_heading_deg is None else launch_heading_deg
+    options = check_options or default_check_options(outcome.scenario, heading)
     forecast_track = None
     if run.export is not None:
         forecast_track = _plan_endurance(run, outcome, doc, vehicle, options, heading, stage, refuse=refuse_battery)
@@ -242,6 +242,14 @@ def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float
 
         run.check = _stage(run, "check", fly, stage, keep_going)
     return run
+
+
+def default_check_options(scenario: Scenario, launch_heading_deg: float) -> CheckOptions:
+    """The check's settings when none are given: the default tolerances, the scenario's timing margin, and the
+    launch heading the mission was exported for (a check from another runway flies another flight)."""
+    margin = scenario.flight.timing_margin_s
+    return CheckOptions(launch_heading_deg=launch_heading_deg,
+                        timing_tolerance_s=None if margin == "auto" else float(margin))
 
 
 def _flies_forecast(options: CheckOptions) -> bool:

@@ -17,8 +17,10 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass
+from typing import Callable
 
-__all__ = ["SortieWindow", "SortieTimes", "Assignment", "cut_windows", "split_window", "handover_slots",
+__all__ = ["SortieWindow", "SortieTimes", "Assignment", "cut_windows", "next_window", "relief_first",
+           "shrunk_window", "handover_slots",
            "assign_vehicles", "fewest_vehicles"]
 
 
@@ -44,35 +46,50 @@ def handover_slots(handover_s: float, slot_s: float) -> int:
     return max(1, math.ceil(handover_s / slot_s - 1e-9))
 
 
-def cut_windows(n_slots: int, sortie_slots: int, overlap: int, *, even_first: bool = False) -> list[SortieWindow]:
-    """The window 0 .. n_slots-1 cut into sorties of ``sortie_slots`` slots (the last may be shorter), each after the
-    first starting ``overlap`` slots before the previous one's end.  ``even_first``: every sortie starts at an even
-    slot (the "alternating" protected user keeps its side), the overlap one slot longer where needed.  Raises
-    ValueError when a sortie cannot serve one new slot."""
-    if sortie_slots < 2 or sortie_slots <= overlap:
-        raise ValueError(f"a sortie of {sortie_slots} slots cannot serve past a handover of {overlap}")
-    windows = [SortieWindow(0, min(sortie_slots, n_slots) - 1, 0)]
+def relief_first(prev: SortieWindow, overlap: int, *, even_first: bool = False) -> int:
+    """The first slot of ``prev``'s relief: ``overlap`` slots before it takes over, on an even slot with
+    ``even_first``."""
+    first = prev.last + 1 - overlap
+    return first - 1 if even_first and first % 2 else first
+
+
+def next_window(prev: SortieWindow | None, sortie_slots: int, n_slots: int, overlap: int, *,
+                even_first: bool = False) -> SortieWindow:
+    """The sortie after ``prev`` (None: the first, from slot 0): it serves from the slot after ``prev``'s last, is on
+    station ``overlap`` slots before that (one more where ``even_first`` moves an odd start back: the "alternating"
+    protected user keeps its side) and plans ``sortie_slots`` slots in all, the window's end permitting.  Raises
+    ValueError when it cannot serve one slot of its own."""
+    if prev is None:
+        return SortieWindow(0, max(0, min(sortie_slots, n_slots) - 1), 0)
+    serve_from, first = prev.last + 1, relief_first(prev, overlap, even_first=even_first)
+    last = min(first + sortie_slots - 1, n_slots - 1)
+    if sortie_slots < 2 or last < serve_from:
+        raise ValueError(f"a sortie of {sortie_slots} slots cannot serve past a handover of {serve_from - first}")
+    return SortieWindow(first, last, serve_from)
+
+
+def cut_windows(n_slots: int, sortie_slots: int | Callable[[int], int], overlap: int, *,
+                even_first: bool = False) -> list[SortieWindow]:
+    """The window 0 .. n_slots-1 cut into sorties (:func:`next_window`) of ``sortie_slots`` slots — a count, or a
+    function of the slot a sortie is on station from (what the battery allows there) — the last possibly shorter.
+    Raises ValueError when a sortie cannot serve one new slot."""
+    length = sortie_slots if callable(sortie_slots) else (lambda first: sortie_slots)
+    if length(0) < 2 or length(0) <= overlap:
+        raise ValueError(f"a sortie of {length(0)} slots cannot serve past a handover of {overlap}")
+    windows = [next_window(None, length(0), n_slots, overlap, even_first=even_first)]
     while windows[-1].last < n_slots - 1:
-        serve_from = windows[-1].last + 1
-        first = serve_from - overlap
-        if even_first and first % 2:
-            first -= 1
-        last = min(first + sortie_slots - 1, n_slots - 1)
-        if last < serve_from:
-            raise ValueError(f"a sortie of {sortie_slots} slots cannot serve past a handover of {serve_from - first}")
-        windows.append(SortieWindow(first, last, serve_from))
+        first = relief_first(windows[-1], overlap, even_first=even_first)
+        windows.append(next_window(windows[-1], length(first), n_slots, overlap, even_first=even_first))
     return windows
 
 
-def split_window(window: SortieWindow, overlap: int, *, even_first: bool = False) -> list[SortieWindow] | None:
-    """``window`` as two sorties (the second relieving the first half-way), or None when too short to split."""
-    middle = (window.serve_from + window.last) // 2
-    first = middle + 1 - overlap
-    if even_first and first % 2:
-        first -= 1
-    if middle < window.serve_from or middle - window.first + 1 < 2 or first <= window.first or middle >= window.last:
+def shrunk_window(window: SortieWindow, slots: int) -> SortieWindow | None:
+    """``window`` planned for ``slots`` slots from its first (it ends earlier; its relief takes over sooner), or None
+    when that leaves it no slot of its own to serve."""
+    last = window.first + slots - 1
+    if slots < 2 or last < window.serve_from or last >= window.last:
         return None
-    return [SortieWindow(window.first, middle, window.serve_from), SortieWindow(first, window.last, middle + 1)]
+    return SortieWindow(window.first, last, window.serve_from)
 
 
 @dataclass(frozen=True)

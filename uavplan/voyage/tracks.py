@@ -260,9 +260,12 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
     sat = data.get("satellite_users") if isinstance(data.get("satellite_users"), dict) else {}
     ship_file = ship.get("ais")
     wants_users = bool(sat.get("mmsi")) or bool(sat.get("radius_m"))
-    if not ship_file and not wants_users:
+    window = isinstance(data.get("time"), dict) and any(k in data["time"] for k in WINDOW_KEYS)
+    if not ship_file and not wants_users and not window:
         return data
     data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    if window:
+        resolve_window(data, _AisFiles(base_dir))
     ship = data.setdefault("ship", {})
     sat = data.setdefault("satellite_users", {}) if wants_users else sat
     try:
@@ -287,6 +290,82 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
         sat.update(tracks=tracks, pattern="ais", ais="", mmsi=chosen)
     ship["track_note"] = "; ".join(notes)
     return data
+
+
+WINDOW_KEYS = ("end_utc", "window")
+"""``[time]`` keys resolved at load into ``start_utc`` and ``slots``."""
+
+
+def resolve_window(data: dict, files: "_AisFiles") -> None:
+    """``[time] end_utc`` (the window's end: ``slots`` = whole slots from ``start_utc`` to it) and ``[time] window =
+    "ais"`` (the served ship's whole recorded voyage — inside ``[airspace] inclusion_geo`` when there is one — from
+    ``start_utc`` or its first report to ``end_utc`` or its last) into ``start_utc`` and ``slots``, in place."""
+    time = data["time"] = dict(data["time"])
+    window, end = time.pop("window", None), time.pop("end_utc", None)
+    if "slots" in time:
+        given = "window" if window is not None else "end_utc"
+        raise ScenarioError(f"[time] slots and [time] {given}: give one of them (the window's length follows from "
+                            f"{given})")
+    slot_s = time.get("slot_s", 60.0)
+    if isinstance(slot_s, bool) or not isinstance(slot_s, (int, float)) or not slot_s > 0:
+        raise ScenarioError(f"[time] slot_s = {slot_s!r}: expected a positive number of seconds")
+    start = parse_utc(time["start_utc"], "[time] start_utc") if isinstance(time.get("start_utc"), str) \
+        and time["start_utc"] else None
+    stop = parse_utc(end, "[time] end_utc") if isinstance(end, str) else None
+    if end is not None and stop is None:
+        raise ScenarioError(f"[time] end_utc = {end!r}: expected an ISO 8601 time with its UTC offset, e.g. "
+                            '"2024-05-01T18:00:00Z"')
+    if window is not None:
+        if window != "ais":
+            raise ScenarioError(f'[time] window = {window!r}: the only window is "ais" (the served ship\'s recorded '
+                                "voyage); or give [time] start_utc with slots or end_utc")
+        first, last = _voyage_span(data, files)
+        start = first if start is None else start
+        stop = last if stop is None else stop
+    if start is None:
+        raise ScenarioError("[time] end_utc: needs [time] start_utc, the window's start (or window = \"ais\")")
+    slots = math.floor((stop - start) / slot_s + 1e-9)
+    if slots < 2:
+        raise ScenarioError(f"[time]: the window from {datetime_text(start)} to {datetime_text(stop)} holds "
+                            f"{max(slots, 0)} slot(s) of {slot_s:g} s; it needs at least 2")
+    time.update(start_utc=datetime_text(start), slots=slots)
+
+
+def _voyage_span(data: dict, files: "_AisFiles") -> tuple[float, float]:
+    """First and last whole second of the served ship's cleaned reports (inside the inclusion zone, if any)."""
+    ship = data.get("ship") or {}
+    if not ship.get("ais") or not ship.get("mmsi"):
+        raise ScenarioError('[time] window = "ais": needs the served ship\'s AIS track ([ship] ais and mmsi)')
+    ro = files.read(ship["ais"], "[ship] ais")
+    if ship["mmsi"] not in ro.reports:
+        raise ScenarioError(f"[ship] mmsi = {ship['mmsi']}: not in {ship['ais']} ({_vessels(ro)})")
+    kept, _ = clean_track(ro.reports[ship["mmsi"]])
+    where = "recorded"
+    inclusion = ((data.get("airspace") or {}).get("inclusion_geo") or [])
+    if inclusion:
+        ring = [(float(p[1]), float(p[0])) for p in inclusion]          # [lat, lon] pairs
+        kept = [r for r in kept if _inside(r.lon_deg, r.lat_deg, ring)]
+        where = "inside [airspace] inclusion_geo"
+    if len(kept) < 2:
+        raise ScenarioError(f'[time] window = "ais": the served ship (MMSI {ship["mmsi"]}) has {len(kept)} usable '
+                            f"report(s) {where}; a window needs two")
+    first, last = math.ceil(kept[0].t_unix_s), math.floor(kept[-1].t_unix_s)
+    sat = data.get("satellite_users") or {}
+    others = files.read(sat.get("ais") or ship["ais"], "[satellite_users] ais") if sat.get("mmsi") else None
+    for m in sat.get("mmsi") or []:           # the protected vessels are needed over the whole window too
+        tracked, _ = clean_track(others.reports.get(m, [])) if isinstance(m, int) else ([], [])
+        if len(tracked) >= 2:
+            first, last = max(first, math.ceil(tracked[0].t_unix_s)), min(last, math.floor(tracked[-1].t_unix_s))
+    return first, last
+
+
+def _inside(x: float, y: float, ring: list[tuple[float, float]]) -> bool:
+    """Ray casting: is (x, y) inside the polygon ``ring`` (lon, lat)?"""
+    inside = False
+    for (x1, y1), (x2, y2) in zip(ring, ring[1:] + ring[:1]):
+        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
+            inside = not inside
+    return inside
 
 
 def datetime_text(t_unix_s: float, *, millis: bool = False) -> str:

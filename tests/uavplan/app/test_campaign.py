@@ -46,6 +46,37 @@ def test_every_second_is_served_by_exactly_one_sortie(campaign):
 
 
 @pytest.mark.slow
+def test_one_radio_transmits_at_a_time_through_every_handover(campaign):
+    """Read from the power schedules the vehicles are given (the csv module, campaign time = the sortie's first slot
+    + t_s): at every second of the window exactly one sortie's radio is on — the relief silent on station through
+    its handover — so what the protected users receive is one radio's, which that sortie's check bounds by I0."""
+    out, doc, _ = campaign
+    whole = load_scenario(EXAMPLE)
+    dt = whole.time.slot_s
+    schedules = []
+    for s in doc["sorties"]:
+        rows = list(csv.DictReader((out / s["dir"] / "power_schedule.csv").read_text(encoding="utf-8").splitlines()))
+        schedules.append((s["first_slot"] * dt, [(float(r["t_s"]), float(r["power_w"])) for r in rows]))
+
+    def power_at(start_s, rows, t):
+        p = 0.0
+        for t_s, p_w in rows:
+            if start_s + t_s <= t + 1e-9:
+                p = p_w
+        return p if t < start_s + rows[-1][0] else 0.0
+
+    for t in np.arange(0.5, doc["window"]["duration_s"], 1.0):
+        on = [k for k, (start, rows) in enumerate(schedules) if power_at(start, rows, t) > 0]
+        assert len(on) == 1, (t, on)
+        serving = doc["sorties"][on[0]]
+        assert serving["serve_from_s"] <= t < serving["off_station_s"]
+    for k, s in enumerate(doc["sorties"][1:], start=1):
+        assert s["serve_from_slot"] > s["first_slot"]               # a relief: on station before it takes over
+        start, rows = schedules[k]
+        assert all(p_w == 0.0 for t_s, p_w in rows if start + t_s < s["serve_from_s"] - 1e-9)
+
+
+@pytest.mark.slow
 def test_the_fleet_is_the_smallest_the_busiest_instant_allows(campaign):
     _, doc, _ = campaign
     turnaround_s = doc["fleet"]["turnaround_s"]

@@ -215,3 +215,21 @@ def test_a_flight_flown_past_its_reserve_fails_its_check():
     reason = next(r for r in result.reasons if r.startswith("battery"))
     assert "the flight flown draws" in reason and "fits only without the reserve" in reason
     assert result.doc["endurance"]["capacity_mah"] == 32000.0 and result.doc["endurance"]["margin_mah"] < 0
+
+
+@pytest.mark.slow
+def test_a_check_without_options_flies_from_the_runway_the_mission_was_exported_for():
+    """run_pipeline with no check options (as `uavplan campaign` calls it): the check flies the scenario's launch
+    heading, so its flight is the one the battery budget was made of — the same charge to the tenth of a mAh.  (It
+    flew north whatever the runway: a campaign's sortie planned 5 mAh inside its battery came home 14 mAh into its
+    reserve in its own check.)"""
+    from pathlib import Path
+
+    from uavplan.app.pipeline import run_pipeline
+    from uavplan.model.scenario import load_scenario
+
+    example = Path(__file__).resolve().parents[3] / "examples" / "small_uav.toml"
+    sc = load_scenario(example).replace(**{"flight.launch_heading_deg": 120.0})
+    run = run_pipeline(sc)
+    assert run.check.doc["options"]["launch_heading_deg"] == 120.0
+    assert run.check.doc["endurance"]["consumed_mah"] == pytest.approx(run.endurance.consumed_mah, abs=0.1)

@@ -10,7 +10,7 @@ import random
 import pytest
 
 from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_vehicles, cut_windows, fewest_vehicles,
-                                    handover_slots, split_window)
+                                    handover_slots, shrunk_window)
 
 
 def _served_once(windows: list[SortieWindow], n: int) -> bool:
@@ -46,19 +46,30 @@ def test_a_sortie_that_cannot_pass_its_handover_is_refused():
 
 
 @pytest.mark.parametrize("seed", range(20))
-def test_a_split_window_still_serves_its_slots_once(seed):
+def test_sorties_as_long_as_where_they_start_allows_still_serve_every_slot_once(seed):
+    """A length that depends on the sortie's first slot (the battery there): every slot served once, each sortie as
+    long as the function says where it starts (the last one cut by the window's end)."""
+    rng = random.Random(seed)
+    n, overlap, even = rng.randint(30, 400), rng.randint(1, 4), rng.random() < 0.5
+    lengths = [rng.randint(overlap + 3, overlap + 40) for _ in range(n)]
+    windows = cut_windows(n, lambda first: lengths[first], overlap, even_first=even)
+    assert _served_once(windows, n)
+    for w in windows[:-1]:
+        assert w.slots == lengths[w.first]
+    assert windows[-1].slots <= lengths[windows[-1].first] and windows[-1].last == n - 1
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_a_shortened_sortie_ends_earlier_and_keeps_its_start(seed):
     rng = random.Random(seed)
     n, size, overlap = rng.randint(20, 200), rng.randint(6, 40), rng.randint(1, 4)
-    windows = cut_windows(n, size, overlap)
-    k = rng.randrange(len(windows))
-    halves = split_window(windows[k], overlap)
-    if halves is None:
-        assert windows[k].last - windows[k].serve_from < 2 * overlap + 2
+    w = rng.choice(cut_windows(n, size, overlap))
+    slots = rng.randint(1, w.slots + 2)
+    short = shrunk_window(w, slots)
+    if slots < 2 or w.first + slots - 1 < w.serve_from or slots >= w.slots:
+        assert short is None
         return
-    new = windows[:k] + halves + windows[k + 1:]
-    assert _served_once(new, n)
-    assert all(h.slots < windows[k].slots for h in halves)
-    assert halves[1].handover_slots >= overlap
+    assert (short.first, short.serve_from, short.slots) == (w.first, w.serve_from, slots)
 
 
 def test_handover_slots_round_up_to_at_least_one():

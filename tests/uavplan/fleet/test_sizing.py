@@ -1,0 +1,67 @@
+"""How long a sortie can stay on station (uavplan.fleet.sizing) against independent references: a battery whose
+costs are known in closed form (a fixed charge, a charge per metre out and back, a current on station), the longest
+sortie found by trying every length, and the cost line recovered from flights that follow it exactly."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from uavplan.fleet.sizing import SortieSizer
+
+
+def _budget(base_mah, per_m_mah, service_mah_s, d_out_m, d_back_m, service_s, *, capacity_mah=5000.0,
+            reserve_mah=1000.0, transit_share=0.5):
+    """A flight's budget (EnduranceBudget.as_dict()'s shape) that costs exactly base + per_m (out + back) +
+    the service."""
+    there_and_back = base_mah + per_m_mah * (d_out_m + d_back_m)
+    service = service_mah_s * service_s
+    return {"capacity_mah": capacity_mah, "reserve_mah": reserve_mah, "consumed_mah": there_and_back + service,
+            "phases_mah": {"takeoff_and_climb": 0.2 * base_mah, "transit": per_m_mah * d_out_m, "service": service,
+                           "return": 0.0, "landing": there_and_back - 0.2 * base_mah - per_m_mah * d_out_m},
+            "phases_s": {"service": [100.0, 100.0 + service_s]}}
+
+
+@pytest.mark.parametrize("seed", range(15))
+def test_the_longest_sortie_is_the_longest_that_comes_home_with_the_reserve(seed):
+    rng = random.Random(seed)
+    dt = rng.choice([5.0, 10.0, 30.0])
+    n = rng.randint(50, 600)
+    d0, speed = rng.uniform(2000, 15000), rng.uniform(-4.0, 4.0)      # a ship sailing to or from the launch site
+    distance = [max(0.0, d0 + speed * dt * k) for k in range(n)]
+    base, per_m, rate = rng.uniform(50, 400), rng.uniform(0.03, 0.1), rng.uniform(1.5, 4.0)
+    spare = rng.choice([1.0, 0.9])
+    probe = _budget(base, per_m, rate, distance[0], distance[59], 60 * dt)
+    sizer = SortieSizer.from_budget(probe, distance, 0, 59, dt, spare=spare, cruise_m_s=20.0)
+    assert sizer.base_mah == pytest.approx(base) and sizer.per_m_mah == pytest.approx(per_m)
+    for first in rng.sample(range(n - 1), 10):
+        fits = [c for c in range(1, n - first + 1)
+                if c * dt * rate <= (4000.0 - base - per_m * (distance[first] + distance[first + c - 1])) * spare]
+        assert sizer.slots(first) == (max(fits) if fits else 0)
+
+
+def test_a_fit_to_flights_recovers_the_cost_line_and_one_distance_says_nothing_of_the_slope():
+    distance = [1000.0 + 40.0 * k for k in range(500)]
+    truth = dict(base_mah=180.0, per_m_mah=0.07, service_mah_s=3.1)
+    probe = _budget(300.0, 0.05, 2.0, distance[0], distance[59], 600.0)
+    sizer = SortieSizer.from_budget(probe, distance, 0, 59, 10.0, spare=0.9, cruise_m_s=20.0)
+    flights = [(_budget(truth["base_mah"], truth["per_m_mah"], truth["service_mah_s"], distance[a], distance[b],
+                        (b - a + 1) * 10.0), a, b) for a, b in ((0, 40), (60, 90), (150, 170), (300, 330))]
+    fitted = sizer.refitted(flights)
+    for key, value in truth.items():
+        assert getattr(fitted, key) == pytest.approx(value, rel=1e-9)
+    same_place = sizer.refitted([flights[0]])          # one distance: the slope is kept, the level fitted to it
+    assert same_place.per_m_mah == sizer.per_m_mah
+    d = distance[0] + distance[40]
+    assert same_place.base_mah + same_place.per_m_mah * d == pytest.approx(truth["base_mah"] + truth["per_m_mah"] * d)
+
+
+def test_a_sortie_that_fitted_less_than_predicted_scales_the_later_ones_down():
+    distance = [5000.0] * 400
+    probe = _budget(200.0, 0.05, 3.0, 5000.0, 5000.0, 600.0)
+    sizer = SortieSizer.from_budget(probe, distance, 0, 59, 10.0, spare=1.0, cruise_m_s=20.0)
+    predicted = sizer.slots(100)
+    learned = sizer.learned(100, predicted // 2)
+    assert learned.slots(100) <= predicted // 2 + 1 and learned.slots(200) < predicted
+    assert sizer.learned(100, predicted + 5) is sizer                  # fitting more teaches nothing
