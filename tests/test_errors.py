@@ -259,8 +259,8 @@ CASES = {
                                                    "[35.26, -75.51], [35.26, -75.54]]\n"}, 3,
              "infeasible: [airspace] leaves no flyable start"),
     "E328": (["campaign", "s.toml"], {"s.toml": "[fleet]\nsortie_service_s = 120\nhandover_s = 120\n"}, 3,
-             "infeasible: battery: a sortie of 2 slots cannot serve past a handover of 2 (sorties of 120 s on "
-             "station): no relief can take over; shorten [fleet] handover_s"),
+             "infeasible: battery: a sortie of 2 slots cannot serve past a handover of 2 (a sortie from 0 s of the "
+             "window stays 120 s on station): no relief can take over; shorten [fleet] handover_s"),
     "E300": (["sweep", "s.toml", "--out", "o"], {"s.toml": "name = 1\n"}, 2, "s.toml: expected a [sweep] table"),
     "E301": (["sweep", "s.toml", "--out", "o"], {"s.toml": "[sweep]\nmethod = [\"fast\"]\n"}, 2,
              "unknown key [sweep] method"),

@@ -16,6 +16,7 @@ each sortie already planned for the same window reused; ``--out`` appears only c
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import replace
 import hashlib
 import json
 import math
@@ -27,10 +28,11 @@ from pathlib import Path
 from typing import Any, Callable
 
 from uavplan.app.pipeline import BatteryRefusal, run_pipeline
+from uavplan.app.sweep import dask_client
 from uavplan.errors import InfeasibleError, InputError, ScenarioError
-from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_vehicles, fewest_vehicles, handover_slots,
-                                    next_window, relief_first, shrunk_window)
-from uavplan.fleet.sizing import SortieSizer
+from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_by_site, handover_slots, next_window,
+                                    relief_first, shrunk_window)
+from uavplan.fleet.sizing import MIN_TRANSIT_M, SortieSizer
 from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dict
 from uavplan.model.scenario.io import with_grib2_weather
 from uavplan.model.vehicle import params_for
@@ -41,7 +43,7 @@ __all__ = ["run_campaign", "sortie_scenario", "CampaignGap", "PROBE_SERVICE_S", 
 
 PROBE_SERVICE_S = 600.0
 """The probe plan's time on station [s] (capped by the window): long enough for the service's mean current."""
-SIZING_SPARE = 0.9
+SIZING_SPARE = 0.95
 """The share of the charge left for the service (the usable less the flight there and back, from each sortie's
 own distances) a sortie is planned for; a sortie that still does not fit is shortened."""
 MAX_SHRINKS = 40
@@ -66,7 +68,17 @@ def sortie_scenario(scenario: Scenario, window: SortieWindow) -> Scenario:
         ship = scenario.ship_positions_m()
         changes["ship.start_m"] = [float(v) for v in ship[window.first]]
         changes["ship.end_m"] = [float(v) for v in ship[window.last]]
+    if window.site:
+        changes["launch.position_m"] = list(launch_sites_m(scenario)[window.site])
     return scenario.replace(**changes)
+
+
+def launch_sites_m(scenario: Scenario) -> list[tuple[float, float, float]]:
+    """The campaign's launch and recovery sites, local frame [m]: the scenario's [launch] site, then ``[fleet]
+    sites_geo``."""
+    more = [tuple(float(v) for v in scenario.frame.geodetic_to_local(lat, lon, alt))
+            for lat, lon, alt in scenario.fleet.sites_geo]
+    return [tuple(float(v) for v in scenario.launch_site_m), *more]
 
 
 def _key(data: Any) -> str:
@@ -111,15 +123,28 @@ def plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], out
         run = run_pipeline(scenario, params=params, export_options={"speed_policy": "clamp"}, check=check,
                            stage=stage, keep_going=True)
     except BatteryRefusal as exc:
-        record.update(status="battery", message=str(exc), endurance=_budget_dict(exc.run))
+        record.update(status="battery", message=str(exc), endurance=_budget_dict(exc.run),
+                      relay=relay_geometry(scenario, exc.run.outcome.doc) if exc.run is not None else None)
     except (InfeasibleError, ScenarioError) as exc:
         record.update(status="infeasible", message=str(exc))
     else:
-        record.update(_sortie_facts(run))
+        record.update(_sortie_facts(run), relay=relay_geometry(scenario, run.outcome.doc))
         stage.rename(out)
     shutil.rmtree(stage, ignore_errors=True)
     record["wall_s"] = round(time.perf_counter() - t0, 2)
     return record
+
+
+def plan_sortie_files(base: dict, file_params: dict, window: tuple[int, int, int], check: bool) -> tuple[dict, dict]:
+    """:func:`plan_sortie` on a machine of a Dask cluster: planned in a scratch folder there, the record and the
+    sortie's files (name -> bytes) sent back."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="uavplan-sortie-") as tmp:
+        out = Path(tmp) / "sortie"
+        record = plan_sortie(base, file_params, window, str(out), check)
+        files = {p.name: p.read_bytes() for p in out.iterdir()} if out.is_dir() else {}
+    return record, files
 
 
 def _budget_dict(run) -> dict | None:
@@ -143,16 +168,62 @@ def _sortie_facts(run) -> dict[str, Any]:
 
 
 # -- sizing -------------------------------------------------------------------------------------------------------
-def launch_distances_m(scenario: Scenario) -> list[float]:
-    """The launch site's horizontal distance to the ship [m], per slot of the window."""
+def launch_distances_m(scenario: Scenario, relay: tuple[float, float] = (1.0, 0.0)) -> list[list[float]]:
+    """Each launch site's horizontal distance [m], per slot of the window, to where the UAV serves from: on the line
+    from the TBS to the ship, the fraction ``a + b r`` of the way when the ship is ``r`` metres from the TBS
+    (``relay`` = (a, b); (1, 0): the ship itself)."""
     ship = scenario.ship_positions_m()
+    tx, ty = (float(v) for v in scenario.tbs.position_m[:2])
+    a, b = relay
+    points = []
+    for p in ship:
+        dx, dy = float(p[0]) - tx, float(p[1]) - ty
+        f = min(max(a + b * math.hypot(dx, dy), 0.0), 1.5)
+        points.append((tx + f * dx, ty + f * dy))
+    return [[math.hypot(px - x, py - y) for px, py in points] for x, y, _ in launch_sites_m(scenario)]
+
+
+def relay_geometry(scenario: Scenario, doc: dict) -> dict[str, Any] | None:
+    """Where a sortie's plan (its result.json ``doc``) served from at its first and last slots: the ship's distance
+    from the TBS and the UAV's fraction of the way there (``ends``: [[r_m, fraction], ...]), and its launch site's
+    horizontal distance to those two positions (``out_m``, ``back_m``)."""
+    slots = doc.get("slots") or []
+    if not slots:
+        return None
+    tx, ty = (float(v) for v in scenario.tbs.position_m[:2])
     x, y, _ = scenario.launch_site_m
-    return [math.hypot(float(p[0]) - x, float(p[1]) - y) for p in ship]
+    ends = []
+    for sl in (slots[0], slots[-1]):
+        r = math.hypot(sl["ship_m"][0] - tx, sl["ship_m"][1] - ty)
+        if r > 1.0:
+            ends.append([r, math.hypot(sl["uav_m"][0] - tx, sl["uav_m"][1] - ty) / r])
+    first, last = slots[0]["uav_m"], slots[-1]["uav_m"]
+    return {"ends": ends, "out_m": math.hypot(first[0] - x, first[1] - y),
+            "back_m": math.hypot(last[0] - x, last[1] - y)}
+
+
+def relay_fit(records: list[dict]) -> tuple[float, float]:
+    """(a, b): the UAV's fraction of the way from the TBS to the ship, a + b r, fitted (least squares) to the
+    planned sorties' first and last slots — a UAV serves nearer the TBS, in proportion, the farther out the ship;
+    one distance (or none) fits the mean fraction (1: the ship, before any is planned)."""
+    pts = [tuple(e) for rec in records if rec and rec.get("relay") for e in rec["relay"].get("ends", [])]
+    if not pts:
+        return 1.0, 0.0
+    mean_r = sum(r for r, _ in pts) / len(pts)
+    mean_f = sum(f for _, f in pts) / len(pts)
+    spread = sum((r - mean_r) ** 2 for r, _ in pts)
+    if max(r for r, _ in pts) - min(r for r, _ in pts) < MIN_TRANSIT_M or spread <= 0:
+        return mean_f, 0.0
+    b = sum((r - mean_r) * (f - mean_f) for r, f in pts) / spread
+    return mean_f - b * mean_r, b
 
 
 def probe_window(scenario: Scenario) -> SortieWindow:
+    """The probe plan's window: the window's first 10 minutes (or less), from the site nearest the ship."""
     n, dt = scenario.time.slots, scenario.time.slot_s
-    return SortieWindow(0, min(n, max(2, math.ceil(PROBE_SERVICE_S / dt))) - 1, 0)
+    d = launch_distances_m(scenario)
+    site = min(range(len(d)), key=lambda k: d[k][0])
+    return SortieWindow(0, min(n, max(2, math.ceil(PROBE_SERVICE_S / dt))) - 1, 0, site)
 
 
 def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float) -> tuple[SortieSizer | int, str]:
@@ -167,8 +238,8 @@ def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float) -> t
     if not budget:
         raise InfeasibleError(f"infeasible: the first sortie cannot be planned: {(probe or {}).get('message', '')}")
     w = probe_window(scenario)
-    sizer = SortieSizer.from_budget(budget, launch_distances_m(scenario), w.first, w.last, dt, spare=SIZING_SPARE,
-                                    cruise_m_s=cruise_m_s)
+    sizer = SortieSizer.from_budget(budget, launch_distances_m(scenario, relay_fit([probe]))[w.site], w.first,
+                                    w.last, dt, spare=SIZING_SPARE, cruise_m_s=cruise_m_s, out_back_m=_out_back(probe))
     if sizer.slots(0) < 2:
         raise InfeasibleError(
             f"infeasible: battery: a sortie cannot stay on station two slots ({2 * dt:g} s): the flight there and "
@@ -179,16 +250,18 @@ def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float) -> t
 
 # -- planning the sorties ------------------------------------------------------------------------------------------
 def _window_name(w: SortieWindow) -> str:
-    return f"w{w.first:05d}-{w.last:05d}-{w.serve_from:05d}"
+    return f"w{w.first:05d}-{w.last:05d}-{w.serve_from:05d}" + (f"-site{w.site + 1}" if w.site else "")
 
 
 class _Work:
     """The campaign's staging directory: each sortie's record (``campaign_state.json``) and folder, by window."""
 
     def __init__(self, stage: Path, base: dict, file_params: dict, check: bool, workers: int | None,
-                 progress: Callable[[int], None] | None) -> None:
+                 progress: Callable[[int], None] | None, client=None) -> None:
         self.stage, self.base, self.file_params, self.check = stage, base, file_params, check
-        self.workers = workers or os.cpu_count() or 1
+        self.client = client            # a Dask client: the sorties planned on its cluster
+        self.workers = (workers or os.cpu_count() or 1) if client is None else \
+            max(1, sum(client.nthreads().values()))
         self.progress = progress
         path = stage / STATE
         self.records: dict[str, dict] = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
@@ -212,6 +285,9 @@ class _Work:
         check = self.check if check is None else check
         todo = [w for w in windows if self.record(w) is None
                 or (check and self.record(w)["status"] == "ok" and "verdict" not in self.record(w))]  # the probe
+        if self.client is not None and todo:
+            self._plan_on_cluster(todo, check)
+            return
         args = [(self.base, self.file_params, dataclasses.astuple(w), str(self.stage / _window_name(w)), check)
                 for w in todo]
         if len(todo) <= 1 or self.workers <= 1:
@@ -222,6 +298,25 @@ class _Work:
             futures = {pool.submit(plan_sortie, *a): w for w, a in zip(todo, args)}
             for fut in as_completed(futures):
                 self._store(futures[fut], fut.result())
+
+    def _plan_on_cluster(self, todo: list[SortieWindow], check: bool) -> None:
+        from dask.distributed import as_completed as dask_completed
+
+        futures = {self.client.submit(plan_sortie_files, self.base, self.file_params, dataclasses.astuple(w), check,
+                                      pure=False): w for w in todo}
+        for fut in dask_completed(futures):
+            w = futures[fut]
+            record, files = fut.result()
+            folder = self.stage / _window_name(w)
+            shutil.rmtree(folder, ignore_errors=True)
+            if files:
+                tmp = folder.with_name(folder.name + ".part")
+                shutil.rmtree(tmp, ignore_errors=True)
+                tmp.mkdir()
+                for name, data in files.items():
+                    (tmp / name).write_bytes(data)
+                tmp.rename(folder)
+            self._store(w, record)
 
 
 def battery_budget_failed(rec: dict) -> dict | None:
@@ -238,11 +333,12 @@ def battery_budget_failed(rec: dict) -> dict | None:
 def _plan_sorties(work: _Work, scenario: Scenario, sizer: SortieSizer | int, overlap: int, even: bool,
                   cruise_m_s: float, say: Callable[[str], None]) -> list[SortieWindow]:
     """Cut and plan the window in waves (a few sorties a worker, in order): each sortie as long as ``sizer`` predicts
-    from where it starts; one the battery cannot fly is shortened to what its own budget allows (the sizer learns
-    by how much: the later ones are predicted shorter), and the wave after it is cut again from there."""
+    from where it starts, from the launch site that makes it longest; one the battery cannot fly is shortened to
+    what its own budget allows (the sizer learns by how much: the later ones are predicted shorter), and the wave
+    after it is cut again from there."""
     n, dt = scenario.time.slots, scenario.time.slot_s
-    distances = launch_distances_m(scenario)
-    length = sizer.slots if isinstance(sizer, SortieSizer) else (lambda first: sizer)
+    probe = work.record(probe_window(scenario)) if scenario.fleet.sortie_service_s == "auto" else None
+    distances = launch_distances_m(scenario, relay_fit([probe] if probe else []))
     done: list[SortieWindow] = []
     pending: SortieWindow | None = None
     shrinks = 0
@@ -251,11 +347,12 @@ def _plan_sorties(work: _Work, scenario: Scenario, sizer: SortieSizer | int, ove
         prev = pending if pending is not None else (done[-1] if done else None)
         while len(wave) < 2 * work.workers and (prev is None or prev.last < n - 1):
             first = 0 if prev is None else relief_first(prev, overlap, even_first=even)
+            slots, site = _longest_from(sizer, distances, first)
             try:
-                prev = next_window(prev, length(first), n, overlap, even_first=even)
+                prev = replace(next_window(prev, slots, n, overlap, even_first=even), site=site)
             except ValueError as exc:
                 raise InfeasibleError(f"infeasible: battery: {exc} (a sortie from {first * dt:g} s of the window "
-                                      f"stays {length(first) * dt:g} s on station): no relief can take over; shorten "
+                                      f"stays {slots * dt:g} s on station): no relief can take over; shorten "
                                       "[fleet] handover_s") from None
             wave.append(prev)
         work.plan(wave)
@@ -269,7 +366,8 @@ def _plan_sorties(work: _Work, scenario: Scenario, sizer: SortieSizer | int, ove
             if budget is None:
                 done.append(w)
                 continue
-            own = SortieSizer.from_budget(budget, distances, w.first, w.last, dt, spare=1.0, cruise_m_s=cruise_m_s)
+            own = SortieSizer.from_budget(budget, distances[w.site], w.first, w.last, dt, spare=1.0,
+                                          cruise_m_s=cruise_m_s, out_back_m=_out_back(rec))
             fitted = min(own.slots(w.first), w.slots - 1)
             pending = shrunk_window(w, fitted)
             shrinks += 1
@@ -278,15 +376,35 @@ def _plan_sorties(work: _Work, scenario: Scenario, sizer: SortieSizer | int, ove
                 raise InfeasibleError(f"infeasible: battery: sortie {len(done) + 1} (slots {w.first + 1}-{w.last + 1}) "
                                       f"does not fit even shortened: {why.removeprefix('infeasible: ')}")
             if isinstance(sizer, SortieSizer):
-                sizer = sizer.learned(w.first, fitted)
-                length = sizer.slots
+                sizer = sizer.at(distances[w.site]).learned(w.first, fitted)
             say(f"sortie {len(done) + 1} (from {w.first * dt:g} s) does not fit the battery for {w.slots * dt:g} s on "
                 f"station: {fitted * dt:g} s")
             break
         if isinstance(sizer, SortieSizer):        # what the flights so far cost: the next wave sized by them
-            sizer = sizer.refitted([(_flown_budget(work.record(w)), w.first, w.last) for w in done])
-            length = sizer.slots
+            records = [work.record(w) for w in done]
+            distances = launch_distances_m(scenario, relay_fit(records))
+            sizer = sizer.refitted([(_flown_budget(rec), sum(_out_back(rec) or (distances[w.site][w.first],
+                                                                               distances[w.site][w.last])))
+                                    for w, rec in zip(done, records)])
     return done
+
+
+def _out_back(rec: dict) -> tuple[float, float] | None:
+    relay = rec.get("relay") if rec else None
+    return (relay["out_m"], relay["back_m"]) if relay else None
+
+
+def _longest_from(sizer: SortieSizer | int, distances: list[list[float]], first: int) -> tuple[int, int]:
+    """(slots, site) of the longest sortie from slot ``first``: the site whose distances to the ship allow most; of
+    those (a fixed ``sortie_service_s``, or the window's end capping them) the nearest out and back."""
+    n = len(distances[0])
+    lengths = [sizer.at(d).slots(first) if isinstance(sizer, SortieSizer) else sizer for d in distances]
+
+    def out_and_back(k: int) -> float:
+        return distances[k][first] + distances[k][min(first + max(lengths[k], 1), n) - 1]
+
+    site = max(range(len(distances)), key=lambda k: (min(lengths[k], n - first), -out_and_back(k), -k))
+    return lengths[site], site
 
 
 def _flown_budget(rec: dict) -> dict:
@@ -318,18 +436,24 @@ def _refuse_unsplittable(scenario: Scenario) -> None:
 # -- the campaign ------------------------------------------------------------------------------------------------
 def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = None, workers: int | None = None,
                  check: bool = True, force: bool = False, progress: Callable[[int], None] | None = None,
-                 say: Callable[[str], None] = print) -> dict[str, Any]:
-    """Plan the campaign of ``scenario`` into ``out``; its campaign.json document.  Raises
+                 say: Callable[[str], None] = print, scheduler=None) -> dict[str, Any]:
+    """Plan the campaign of ``scenario`` into ``out``; its campaign.json document.  ``scheduler``: a Dask
+    distributed address (or client) to plan the sorties on, instead of ``workers`` local processes.  Raises
     :class:`CampaignGap` (too few vehicles) or :class:`InfeasibleError` (a sortie cannot be flown)."""
     t0 = time.perf_counter()
     _refuse_unsplittable(scenario)
     out = Path(out)
     _check_out(out, force)
     stage = out.resolve().parent / f".{out.name}.campaign-{campaign_key(scenario, file_params, check)}"
+    client = dask_client(scheduler) if scheduler is not None else None
     stage.mkdir(exist_ok=True)
+    work = _Work(stage, scenario_to_dict(scenario, all_sections=True), file_params or {}, check, workers, progress,
+                 client=client)
     try:
-        doc = _campaign(scenario, out, stage, file_params, check, workers, progress, say, force)
+        doc = _campaign(scenario, out, work, file_params, say, force)
     finally:
+        if client is not None and client is not scheduler:
+            client.close()
         if stage.is_dir() and not (stage / STATE).is_file():      # nothing planned yet: nothing to resume
             shutil.rmtree(stage, ignore_errors=True)
     doc["wall_s"] = round(time.perf_counter() - t0, 1)
@@ -342,9 +466,8 @@ def length_s(sizer: SortieSizer | int, slot_s: float) -> float:
     return (sizer.slots(0) if isinstance(sizer, SortieSizer) else sizer) * slot_s
 
 
-def _campaign(scenario: Scenario, out: Path, stage: Path, file_params, check: bool, workers, progress, say,
-              force: bool) -> dict[str, Any]:
-    work = _Work(stage, scenario_to_dict(scenario, all_sections=True), file_params or {}, check, workers, progress)
+def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, force: bool) -> dict[str, Any]:
+    stage = work.stage
     dt, n = scenario.time.slot_s, scenario.time.slots
     overlap = handover_slots(scenario.fleet.handover_s, dt)
     even = scenario.satellite_users.pattern == "alternating"
@@ -359,14 +482,27 @@ def _campaign(scenario: Scenario, out: Path, stage: Path, file_params, check: bo
     windows = _plan_sorties(work, scenario, sizer, overlap, even, cruise_m_s, say)
     records = [work.record(w) for w in windows]
     times = _times(scenario, windows, records)
-    fewest = fewest_vehicles(times, scenario.fleet.turnaround_s)
     given = None if scenario.fleet.vehicles == "auto" else int(scenario.fleet.vehicles)
-    assignment = assign_vehicles(times, scenario.fleet.turnaround_s, given)
+    assignment, per_site = assign_by_site([w.site for w in windows], times, scenario.fleet.turnaround_s, given)
+    fewest = sum(per_site)
     if assignment.gap_sortie is not None:
         raise CampaignGap(_gap_message(scenario, times, assignment, given, fewest, stage))
     doc = campaign_document(scenario, windows, records, times, assignment, fewest, overlap, sizing)
+    doc["fleet"]["sites"] = _sites_doc(scenario, per_site)
     _write(out, stage, scenario, windows, doc, force)
     return doc
+
+
+def _sites_doc(scenario: Scenario, per_site: list[int]) -> list[dict[str, Any]]:
+    """campaign.json's launch sites: where each is and how many vehicles are based there."""
+    frame = scenario.frame
+    out = []
+    for k, (x, y, z) in enumerate(launch_sites_m(scenario)):
+        lat, lon, alt = frame.local_to_geodetic(x, y, z)
+        out.append({"site": k + 1, "position_m": [round(x, 3), round(y, 3), round(z, 3)],
+                    "lat_deg": round(float(lat), 7), "lon_deg": round(float(lon), 7),
+                    "alt_amsl_m": round(float(alt), 2), "vehicles": per_site[k] if k < len(per_site) else 0})
+    return out
 
 
 def _check_out(out: Path, force: bool) -> None:
@@ -384,9 +520,11 @@ def _gap_message(scenario: Scenario, times: list[SortieTimes], a, given: int | N
     where = (f"unserved from {a.gap_s[0]:.0f} s to {a.gap_s[1]:.0f} s of the window"
              + (f" ({_utc(scenario, a.gap_s[0])} for {a.gap_s[1] - a.gap_s[0]:.0f} s)" if scenario.start_unix_s else "")
              if a.gap_s else "its relief ready only after the handover")
+    ready = ("none is left for its launch site" if math.isinf(a.gap_late_s)
+             else f"the first is ready {a.gap_late_s:.0f} s later")
     return (f"infeasible: a gap in the coverage: with {given} vehicle{'s' if given != 1 else ''} sortie {k + 1} has "
-            f"no vehicle ready at its launch ({times[k].launch_s:.0f} s; the first is ready {a.gap_late_s:.0f} s "
-            f"later): the ship is {where}; the window needs {fewest} vehicles ([fleet] vehicles = {fewest}, or "
+            f"no vehicle ready at its launch ({times[k].launch_s:.0f} s; {ready}): the ship is {where}; the window "
+            f"needs {fewest} vehicles ([fleet] vehicles = {fewest}, or "
             f"\"auto\"); the sorties' plans are kept in {stage} for the rerun")
 
 
@@ -394,7 +532,7 @@ def _sortie_row(scenario: Scenario, k: int, w: SortieWindow, rec: dict, t: Sorti
     end = rec["endurance"] or {}
     row: dict[str, Any] = {"sortie": k + 1, "vehicle": vehicle + 1, "system_id": scenario.fleet.system_id_first + vehicle,
                            "dir": f"sortie_{k + 1:02d}", "first_slot": w.first, "last_slot": w.last,
-                           "serve_from_slot": w.serve_from}
+                           "serve_from_slot": w.serve_from, "site": w.site + 1}
     for name in ("launch", "on_station", "serve_from", "off_station", "home"):
         value = getattr(t, f"{name}_s")
         row[f"{name}_s"] = round(value, 2)

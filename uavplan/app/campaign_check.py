@@ -5,6 +5,7 @@ PASSes its check and each relief reaches its first service waypoint before the h
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any
 
 from mission_io.schedule import read_schedule
@@ -15,16 +16,17 @@ from uavplan.app.pipeline import write_check_outputs
 from uavplan.errors import InputError
 from uavplan.output import check_output_dir, dump_json, staged_output
 
-__all__ = ["check_campaign", "campaign_check_document"]
+__all__ = ["check_campaign", "campaign_check_document", "read_campaign"]
 
 
-def _read_campaign(path) -> dict:
+def read_campaign(path, where: str = "check") -> dict:
+    """A campaign.json, or an error naming ``where`` it was given."""
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise InputError(f"check {path}: not a campaign.json ({type(exc).__name__}: {exc})") from None
+        raise InputError(f"{where} {path}: not a campaign.json ({type(exc).__name__}: {exc})") from None
     if not isinstance(doc, dict) or doc.get("schema") != "uavplan.campaign/1":
-        raise InputError(f"check {path}: not a campaign.json (schema uavplan.campaign/1); a mission is a .plan or "
+        raise InputError(f"{where} {path}: not a campaign.json (schema uavplan.campaign/1); a mission is a .plan or "
                          ".waypoints file")
     return doc
 
@@ -59,7 +61,7 @@ def campaign_check_document(doc: dict, checks: list[dict]) -> dict[str, Any]:
 
 def check_campaign(args) -> int:
     path = args.mission
-    doc = _read_campaign(path)
+    doc = read_campaign(path)
     for option in ("flown", "scenario", "power_schedule"):
         if getattr(args, option, None) is not None:
             raise InputError(f"check {path}: --{option.replace('_', '-')} is for one mission; a campaign's sorties are "

@@ -19,7 +19,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from uavplan.app.campaign_check import _read_campaign
+from uavplan.app.campaign_check import read_campaign
 from uavplan.app.options import fleet_url
 from uavplan.errors import InputError
 from uavplan.output import check_output_dir, dump_json, staged_output
@@ -77,7 +77,7 @@ def _check_flyable(doc: dict, root: Path) -> dict[int, list[dict]]:
 
 def fly_campaign(args) -> int:
     path = args.mission
-    doc = _read_campaign(path)
+    doc = read_campaign(path, "fly")
     root = path.parent
     lanes = _check_flyable(doc, root)
     urls = vehicle_urls(args.connect, doc["vehicles_used"])

@@ -9,7 +9,7 @@ from pathlib import Path
 
 __all__ = ["campaign_csv", "plot_campaign", "CSV_COLUMNS"]
 
-CSV_COLUMNS = ("sortie", "vehicle", "system_id", "dir", "first_slot", "last_slot", "serve_from_slot",
+CSV_COLUMNS = ("sortie", "vehicle", "system_id", "site", "dir", "first_slot", "last_slot", "serve_from_slot",
                "launch_s", "on_station_s", "serve_from_s", "off_station_s", "home_s",
                "launch_utc", "on_station_utc", "serve_from_utc", "off_station_utc", "home_utc",
                "min_rate_bps_hz", "min_rate_flown_bps_hz", "max_interference_dbm", "consumed_mah", "margin_mah",
@@ -55,7 +55,10 @@ def plot_campaign(doc: dict, results: list[dict], path: Path) -> None:
     handles = [Patch(facecolor=c, edgecolor="white", hatch="//" if name == "turnaround" else None, label=name)
                for name, c in colours.items()]
     gantt.set_yticks(range(1, doc["vehicles_used"] + 1))
-    gantt.set_yticklabels([f"vehicle {v} (sysid {doc['fleet']['system_id_first'] + v - 1})"
+    site_of = {s["vehicle"]: s.get("site", 1) for s in sorties}
+    several = len(doc["fleet"].get("sites", [])) > 1
+    gantt.set_yticklabels([f"vehicle {v} (sysid {doc['fleet']['system_id_first'] + v - 1}"
+                           + (f", site {site_of.get(v, 1)})" if several else ")")
                            for v in range(1, doc["vehicles_used"] + 1)])
     gantt.set_ylim(doc["vehicles_used"] + 0.6, 0.4)
     gantt.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.02), fontsize=7, ncol=5, frameon=False)

@@ -326,6 +326,8 @@ def _add_campaign(sub) -> None:
     p.add_argument("--params", type=_path, metavar="FILE", help="every vehicle's parameters (.parm or Mission "
                    "Planner; default: the scenario's [flight] params / params_file)")
     p.add_argument("--workers", type=WORKERS, help="sorties planned side by side (default: the machine's cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="plan the sorties on a Dask distributed scheduler "
+                   "(uavplan[dask]); each sortie's files come back to --out")
     p.add_argument("--no-check", action="store_true", help="do not fly the sorties in the simulator")
     p.add_argument("--force", action="store_true", help="replace what an earlier campaign wrote in --out")
 

@@ -311,7 +311,7 @@ def todo_exists(spec: SweepSpec, out: Path) -> bool:
     return any(not (points_dir / f"{pid}.json").exists() for pid, _, _ in spec.tasks())
 
 
-def _dask_client(scheduler):
+def dask_client(scheduler):
     """A Dask client for ``scheduler`` (an address, or a client passed through); an address is
     validated and must answer within 5 s."""
     if not isinstance(scheduler, str):
@@ -367,7 +367,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
         raise InputError(f"--out {out}: {out / 'points'} is not a directory; this is not a sweep directory")
     client = None
     if scheduler is not None and todo_exists(spec, out):
-        client = _dask_client(scheduler)
+        client = dask_client(scheduler)
     points_dir = out / "points"
     points_dir.mkdir(parents=True, exist_ok=True)
     done = _load_done(points_dir)

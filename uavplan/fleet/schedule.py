@@ -16,21 +16,22 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 __all__ = ["SortieWindow", "SortieTimes", "Assignment", "cut_windows", "next_window", "relief_first",
            "shrunk_window", "handover_slots",
-           "assign_vehicles", "fewest_vehicles"]
+           "assign_vehicles", "assign_by_site", "fewest_vehicles"]
 
 
 @dataclass(frozen=True)
 class SortieWindow:
-    """Slots ``first .. last`` (inclusive) planned, ``serve_from .. last`` served."""
+    """Slots ``first .. last`` (inclusive) planned, ``serve_from .. last`` served, from launch site ``site``."""
 
     first: int
     last: int
     serve_from: int
+    site: int = 0          # the launch and recovery site it flies from (0: the scenario's [launch])
 
     @property
     def slots(self) -> int:
@@ -89,7 +90,7 @@ def shrunk_window(window: SortieWindow, slots: int) -> SortieWindow | None:
     last = window.first + slots - 1
     if slots < 2 or last < window.serve_from or last >= window.last:
         return None
-    return SortieWindow(window.first, last, window.serve_from)
+    return replace(window, last=last)
 
 
 @dataclass(frozen=True)
@@ -131,6 +132,9 @@ def assign_vehicles(times: list[SortieTimes], turnaround_s: float, vehicles: int
         elif vehicles is None or used < vehicles:
             v = used
             used += 1
+        elif not free:                       # no vehicle at all (a site the fleet has none left for)
+            return Assignment(tuple(given), used, gap_sortie=k, gap_late_s=math.inf,
+                              gap_s=(t.serve_from_s, t.off_station_s))
         else:
             late = free[0][0] - t.launch_s
             unserved = (t.serve_from_s, t.on_station_s + late) if t.on_station_s + late > t.serve_from_s else None
@@ -150,3 +154,25 @@ def fewest_vehicles(times: list[SortieTimes], turnaround_s: float) -> int:
         busy += step
         most = max(most, busy)
     return most
+
+
+def assign_by_site(sites: list[int], times: list[SortieTimes], turnaround_s: float,
+                   vehicles: int | None = None) -> tuple[Assignment, list[int]]:
+    """:func:`assign_vehicles` at each launch site on its own (a vehicle lands where it took off, and flies its next
+    sortie from there): (the assignment — vehicles numbered site by site —, the fewest vehicles of each site).  With
+    ``vehicles`` given, each site in turn gets the fewest it needs; the first that cannot is the gap."""
+    fewest = [fewest_vehicles([t for s, t in zip(sites, times) if s == site], turnaround_s)
+              for site in range(max(sites, default=-1) + 1)]
+    given = [0] * len(times)
+    offset, left = 0, vehicles
+    for site, need in enumerate(fewest):
+        mine = [k for k, s in enumerate(sites) if s == site]
+        a = assign_vehicles([times[k] for k in mine], turnaround_s, None if left is None else min(need, left))
+        if a.gap_sortie is not None:
+            return Assignment(tuple(given), offset, gap_sortie=mine[a.gap_sortie], gap_late_s=a.gap_late_s,
+                              gap_s=a.gap_s), fewest
+        for k, v in zip(mine, a.vehicles):
+            given[k] = offset + v
+        offset += a.vehicles_used
+        left = None if left is None else left - a.vehicles_used
+    return Assignment(tuple(given), offset), fewest

@@ -183,3 +183,72 @@ def test_a_newer_forecast_under_the_same_name_is_not_resumed(tmp_path):
     grib.write_bytes(b"GRIB forecast of 06Z")
     assert campaign_key(sc, None, True) != first
     assert campaign_key(sc.replace(**{"fleet.vehicles": 3}), None, True) == campaign_key(sc, None, True)
+
+
+@pytest.mark.slow
+def test_a_dask_cluster_plans_the_same_campaign(campaign, tmp_path):
+    """The sorties planned on a Dask cluster (a local one: worker processes with their own scratch folders, the
+    files sent back): the same schedule, the same numbers, the same files in every sortie folder."""
+    distributed = pytest.importorskip("distributed")
+    from uavplan.app.campaign import run_campaign
+
+    local_out, local, _ = campaign
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        with distributed.Client(cl) as client:
+            doc = run_campaign(load_scenario(EXAMPLE), tmp_path / "out", scheduler=client, say=lambda _: None)
+
+    def schedule(d):
+        return [{k: v for k, v in s.items() if k != "reasons"} for s in d["sorties"]]
+
+    assert schedule(doc) == schedule(local) and doc["verdict"] == local["verdict"] == "PASS"
+    for s in doc["sorties"]:
+        names = sorted(p.name for p in (tmp_path / "out" / s["dir"]).iterdir())
+        assert names == sorted(p.name for p in (local_out / s["dir"]).iterdir())
+        for name in ("mission.plan", "power_schedule.csv"):
+            assert (tmp_path / "out" / s["dir"] / name).read_bytes() == (local_out / s["dir"] / name).read_bytes()
+
+
+@pytest.mark.slow
+def test_a_second_launch_site_flies_the_sorties_it_is_nearer_for(tmp_path):
+    """[fleet] sites_geo: the example with a second airfield beyond the ship's end.  Each sortie flies from the site
+    nearer the ship out and back (computed here from the ship's positions at its first and last slots), its mission
+    takes off from there (the .plan's planned home, read as JSON), a vehicle stays at its site, and sim-vehicle
+    given the campaign puts each vehicle at its own site."""
+    import subprocess
+    import sys
+
+    whole = load_scenario(EXAMPLE)
+    lat, lon, _ = whole.frame.local_to_geodetic(7000.0, 3000.0, 0.0)
+    text = EXAMPLE.read_text(encoding="utf-8").replace(
+        "handover_s = 30.0", f"handover_s = 30.0\nsites_geo = [[{float(lat):.7f}, {float(lon):.7f}, 0.0]]")
+    scenario = tmp_path / "two_sites.toml"
+    scenario.write_text(text, encoding="utf-8")
+    (tmp_path / "arduplane_sitl_plane.parm").write_bytes((EXAMPLE.parent / "arduplane_sitl_plane.parm").read_bytes())
+    out = tmp_path / "out"
+    assert main(["campaign", str(scenario), "--out", str(out)]) == 0
+    doc = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
+    assert doc["verdict"] == "PASS" and len(doc["fleet"]["sites"]) == 2
+    ship = whole.ship_positions_m()
+    sites_m = [(0.0, 0.0), (7000.0, 3000.0)]
+    for s in doc["sorties"]:
+        trip = [float(np.hypot(*(ship[s["first_slot"], :2] - xy)) + np.hypot(*(ship[s["last_slot"], :2] - xy)))
+                for xy in map(np.array, sites_m)]
+        assert s["site"] == 1 + int(np.argmin(trip)), (s["sortie"], trip)
+        site = doc["fleet"]["sites"][s["site"] - 1]
+        home = json.loads((out / s["dir"] / "mission.plan").read_text(encoding="utf-8"))["mission"]["plannedHomePosition"]
+        assert home[:2] == pytest.approx([site["lat_deg"], site["lon_deg"]], abs=1e-6)
+    assert {s["site"] for s in doc["sorties"]} == {1, 2}
+    for v in {s["vehicle"] for s in doc["sorties"]}:
+        assert len({s["site"] for s in doc["sorties"] if s["vehicle"] == v}) == 1
+    proc = subprocess.run([sys.executable, "-m", "uavplan", "sim-vehicle", "--scenario", str(out / "campaign.json"),
+                           "--connect", "udpout:127.0.0.1:14990", "--duration", "0.5"],
+                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    import re
+
+    homes = {int(m.group(1)): (float(m.group(2)), float(m.group(3)))
+             for m in re.finditer(r"vehicle (\d+) on \S+, home (-?[\d.]+),(-?[\d.]+)", proc.stdout)}
+    assert len(homes) == doc["vehicles_used"]
+    for s in doc["sorties"]:
+        site = doc["fleet"]["sites"][s["site"] - 1]
+        assert homes[s["system_id"]] == pytest.approx((site["lat_deg"], site["lon_deg"]), abs=2e-6)

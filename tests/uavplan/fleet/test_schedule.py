@@ -9,8 +9,8 @@ import random
 
 import pytest
 
-from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_vehicles, cut_windows, fewest_vehicles,
-                                    handover_slots, shrunk_window)
+from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_by_site, assign_vehicles, cut_windows,
+                                    fewest_vehicles, handover_slots, shrunk_window)
 
 
 def _served_once(windows: list[SortieWindow], n: int) -> bool:
@@ -128,3 +128,29 @@ def test_the_gap_is_from_the_outgoing_leaving_to_the_late_relief_arriving():
     got = assign_vehicles([a, b], turnaround_s=0.0, vehicles=1)
     assert got.gap_sortie == 1 and got.gap_late_s == pytest.approx(400.0)
     assert got.gap_s == pytest.approx((500.0, 870.0))      # on station 470 + 400 late; serving would start at 500
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_vehicles_at_several_sites_are_the_fewest_each_site_needs(seed):
+    """A vehicle lands where it took off: the fewest for sorties from several sites is the sum, site by site, of the
+    brute-force fewest; no vehicle flies from two sites; with one vehicle fewer the gap is found."""
+    rng = random.Random(seed)
+    turnaround = rng.uniform(0, 300)
+    times, sites = [], []
+    t = 0.0
+    for _ in range(rng.randint(2, 7)):
+        launch = t + rng.uniform(-400, 200)
+        times.append(SortieTimes(launch_s=launch, on_station_s=t, serve_from_s=t, off_station_s=t + 300,
+                                 home_s=t + 300 + rng.uniform(100, 600)))
+        sites.append(rng.randrange(3))
+        t += 300
+    want = 0
+    for site in set(sites):
+        mine = [tm for tm, s in zip(times, sites) if s == site]
+        want += min(n for n in range(1, len(mine) + 1) if _feasible(mine, turnaround, n))
+    a, per_site = assign_by_site(sites, times, turnaround)
+    assert sum(per_site) == a.vehicles_used == want and a.gap_sortie is None
+    for v in set(a.vehicles):
+        assert len({s for s, x in zip(sites, a.vehicles) if x == v}) == 1
+    short, _ = assign_by_site(sites, times, turnaround, want - 1)
+    assert short.gap_sortie is not None

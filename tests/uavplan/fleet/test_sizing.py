@@ -47,7 +47,8 @@ def test_a_fit_to_flights_recovers_the_cost_line_and_one_distance_says_nothing_o
     probe = _budget(300.0, 0.05, 2.0, distance[0], distance[59], 600.0)
     sizer = SortieSizer.from_budget(probe, distance, 0, 59, 10.0, spare=0.9, cruise_m_s=20.0)
     flights = [(_budget(truth["base_mah"], truth["per_m_mah"], truth["service_mah_s"], distance[a], distance[b],
-                        (b - a + 1) * 10.0), a, b) for a, b in ((0, 40), (60, 90), (150, 170), (300, 330))]
+                        (b - a + 1) * 10.0), distance[a] + distance[b])
+               for a, b in ((0, 40), (60, 90), (150, 170), (300, 330))]
     fitted = sizer.refitted(flights)
     for key, value in truth.items():
         assert getattr(fitted, key) == pytest.approx(value, rel=1e-9)

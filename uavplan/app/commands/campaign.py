@@ -18,7 +18,7 @@ def run(args) -> int:
     try:
         doc = run_campaign(scenario, args.out, file_params=file_params, workers=args.workers,
                            check=not args.no_check, force=args.force, progress=bar.update,
-                           say=lambda text: tqdm.write(text, file=sys.stdout))
+                           say=lambda text: tqdm.write(text, file=sys.stdout), scheduler=args.scheduler)
     finally:
         bar.close()
     print(format_campaign(doc, args.out))

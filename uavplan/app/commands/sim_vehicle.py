@@ -5,18 +5,40 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import replace
+from pathlib import Path
 
 from sim.vehicle import SITL_HOME, SimVehicle
+from uavplan.app.campaign import launch_sites_m
+from uavplan.app.campaign_check import read_campaign
 from uavplan.app.options import fleet_url, parse_home, scenario_or_result, vehicle_params, wind
 from uavplan.model.vehicle import AutopilotParams, load_param_file, parse_param_overrides
 from uavplan.errors import InputError
 from uavplan.model.weather import STILL_AIR
 
 
+def _campaign_fleet(path: Path, args):
+    """``--scenario DIR/campaign.json``: the campaign's scenario (its first sortie's), and each of its vehicles' home
+    (the launch site it is based at) and system id."""
+    doc = read_campaign(path, "--scenario")
+    sc = scenario_or_result(path.parent / doc["sorties"][0]["dir"] / "result.json")
+    sites = {s["site"]: (s["lat_deg"], s["lon_deg"], s["alt_amsl_m"]) for s in doc["fleet"].get("sites", [])}
+    default = tuple(float(v) for v in sc.frame.local_to_geodetic(*launch_sites_m(sc)[0]))
+    homes = {}
+    for s in doc["sorties"]:
+        homes.setdefault(s["vehicle"], (sites.get(s.get("site", 1), default), s["system_id"]))
+    return sc, [homes[v] for v in sorted(homes)]
+
+
 def run(args) -> int:
     home = SITL_HOME
     air = STILL_AIR
-    if args.scenario is not None:
+    fleet = None
+    if args.scenario is not None and Path(args.scenario).name.endswith("campaign.json"):
+        sc, fleet = _campaign_fleet(Path(args.scenario), args)
+        params = vehicle_params(sc, args)
+        home = fleet[0][0]
+        air = sc.weather.air()
+    elif args.scenario is not None:
         sc = scenario_or_result(args.scenario)
         params = vehicle_params(sc, args)
         home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
@@ -30,6 +52,8 @@ def run(args) -> int:
     say = (lambda text: None) if args.quiet else (lambda text: print(f"sim-vehicle: {text}", flush=True))
     air = air.with_wind_error(*(wind(args, "wind_error") or (0.0, 0.0)))
     count = int(getattr(args, "count", 1))
+    if fleet is not None and count == 1:
+        count = len(fleet)                # the campaign's vehicles, each at its site with its system id
     urls = [fleet_url(args.connect, k) for k in range(count)]
     if args.system_id + count - 1 > 255:
         raise InputError(f"--count {count}: with --system-id {args.system_id} the last system id passes 255")
@@ -37,6 +61,8 @@ def run(args) -> int:
     vehicles = []
     for k, url in enumerate(urls):
         sysid = args.system_id + k
+        if fleet is not None and k < len(fleet) and not args.home:
+            home, sysid = fleet[k][0], (fleet[k][1] if args.system_id == 1 else sysid)
         tell = say if count == 1 else (lambda text, sysid=sysid: say(f"[{sysid}] {text}"))
         vehicle = SimVehicle(url, params, home=home, speedup=args.speedup, wind_en_m_s=wind(args), air=air,
                              launch_heading_deg=heading, system_id=sysid, telemetry_hz=args.telemetry_hz, log=tell,

@@ -209,6 +209,24 @@ def _check_points3_geo(where: str, value: Any, spec) -> tuple:
     return tuple(rows)
 
 
+def _check_sites_geo(where: str, value: Any, spec) -> tuple:
+    """Launch and recovery sites ``[[lat, lon, alt_amsl_m], ...]`` -> (lat, lon, alt_amsl_m) rows."""
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where} = {value!r}: expected [[lat, lon, alt_amsl_m], ...]")
+    rows = []
+    for k, v in enumerate(value):
+        here = f"{where}[{k}]"
+        if not isinstance(v, (list, tuple)) or len(v) != 3:
+            raise ScenarioError(f"{here} = {v!r}: expected [lat, lon, alt_amsl_m] (the airfield's elevation above "
+                                "mean sea level)")
+        lat, lon = _latlon(here, list(v[:2]))
+        alt = _number(here, v[2])
+        if not -500.0 <= alt <= 9000.0:
+            raise ScenarioError(f"{here} = {list(v)!r}: alt_amsl_m must be within [-500, 9000] m")
+        rows.append((lat, lon, alt))
+    return tuple(rows)
+
+
 _RANGED = {"float": lambda where, value, spec: _number(where, value), "int": _check_int,
            "auto_float": _check_auto("auto", "a finite number"), "auto_int": _check_auto_int,
            "isa_float": _check_auto("isa", "a temperature in degC")}
@@ -221,7 +239,7 @@ _STRUCTURED = {"bool": _check_bool, "str": _check_str, "params": _check_params, 
                "wind_layers": lambda where, value, spec: _check_wind_layers(value, where),
                "vec3": _check_vec3, "vec3_opt": _check_vec3, "polygon_geo": _check_polygon_geo,
                "polygons_geo": _check_polygons_geo, "circles_geo": _check_circles_geo,
-               "points3_geo": _check_points3_geo}
+               "points3_geo": _check_points3_geo, "sites_geo": _check_sites_geo}
 """The kinds checked whole (their own shape and contents)."""
 
 

@@ -349,10 +349,14 @@ class Fleet(_Section):
         "rounded up to whole slots, at least one [s]", lo=0.0, hi=3600.0))
     sortie_service_s: Any = field(default="auto", metadata=_spec(
         'the longest time on station of one sortie [s]; "auto" = what the battery allows (measured on the first '
-        "sortie's plan and each sortie's distance to the ship, with 10 % to spare)", "auto_float", lo=0.0, lo_open=True,
-        hi=86400.0))
+        "sortie's plan and each sortie's distance to its station, with 5 % to spare)", "auto_float", lo=0.0,
+        lo_open=True, hi=86400.0))
     system_id_first: int = field(default=1, metadata=_spec(
         "MAVLink system id of the first vehicle; vehicle k has system_id_first + k", "int", lo=1, hi=250))
+    sites_geo: tuple = field(default=(), metadata=_spec(
+        "more launch and recovery sites [[lat, lon, alt_amsl_m], ...] beside [launch]'s: each sortie flies from "
+        "and back to the site that gives it the longest time on station, and each vehicle is based at one site",
+        "sites_geo"))
     relief_slots: int = field(default=0, metadata=_spec(
         "set by `uavplan campaign` in a relief sortie's scenario: its first slots are the handover — on station, "
         "its radio silent (power 0 in its power schedule) while the vehicle it relieves serves; its rate is judged "
