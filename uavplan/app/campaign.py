@@ -46,6 +46,9 @@ PROBE_SERVICE_S = 600.0
 SIZING_SPARE = 0.95
 """The share of the charge left for the service (the usable less the flight there and back, from each sortie's
 own distances) a sortie is planned for; a sortie that still does not fit is shortened."""
+WAVE_PER_WORKER = 3
+"""Sorties cut ahead per worker before the next refit of the sizer (a shortened sortie discards the rest of its
+wave: they are cut again after it)."""
 MAX_SHRINKS = 40
 """At most this many sorties shortened after planning (each costs a wave planned again)."""
 STATE = "campaign_state.json"
@@ -260,6 +263,7 @@ class _Work:
                  progress: Callable[[int], None] | None, client=None) -> None:
         self.stage, self.base, self.file_params, self.check = stage, base, file_params, check
         self.client = client            # a Dask client: the sorties planned on its cluster
+        self._pool: ProcessPoolExecutor | None = None
         self.workers = (workers or os.cpu_count() or 1) if client is None else \
             max(1, sum(client.nthreads().values()))
         self.progress = progress
@@ -294,10 +298,16 @@ class _Work:
             for w, a in zip(todo, args):
                 self._store(w, plan_sortie(*a))
             return
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(todo))) as pool:
-            futures = {pool.submit(plan_sortie, *a): w for w, a in zip(todo, args)}
-            for fut in as_completed(futures):
-                self._store(futures[fut], fut.result())
+        if self._pool is None:               # one pool for the whole campaign: its workers import once
+            self._pool = ProcessPoolExecutor(max_workers=self.workers)
+        futures = {self._pool.submit(plan_sortie, *a): w for w, a in zip(todo, args)}
+        for fut in as_completed(futures):
+            self._store(futures[fut], fut.result())
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
     def _plan_on_cluster(self, todo: list[SortieWindow], check: bool) -> None:
         from dask.distributed import as_completed as dask_completed
@@ -345,7 +355,7 @@ def _plan_sorties(work: _Work, scenario: Scenario, sizer: SortieSizer | int, ove
     while not done or done[-1].last < n - 1:
         wave = [pending] if pending is not None else []
         prev = pending if pending is not None else (done[-1] if done else None)
-        while len(wave) < 2 * work.workers and (prev is None or prev.last < n - 1):
+        while len(wave) < WAVE_PER_WORKER * work.workers and (prev is None or prev.last < n - 1):
             first = 0 if prev is None else relief_first(prev, overlap, even_first=even)
             slots, site = _longest_from(sizer, distances, first)
             try:
@@ -452,6 +462,7 @@ def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = No
     try:
         doc = _campaign(scenario, out, work, file_params, say, force)
     finally:
+        work.close()
         if client is not None and client is not scheduler:
             client.close()
         if stage.is_dir() and not (stage / STATE).is_file():      # nothing planned yet: nothing to resume
