@@ -258,6 +258,13 @@ CASES = {
     "E329": (["plan", "s.toml", "--out", "o"], {"s.toml": "[airspace]\ninclusion_geo = [[35.24, -75.54], [35.24, -75.51], "
                                                    "[35.26, -75.51], [35.26, -75.54]]\n"}, 3,
              "infeasible: [airspace] leaves no flyable start"),
+    "E330": (["campaign", "s.toml", "--params", "p.parm"],
+             {"s.toml": '[fleet]\nvehicle_types = [{ name = "a" }]\n', "p.parm": "AIRSPEED_CRUISE 20\n"}, 2,
+             "--params with [fleet] vehicle_types: each type's parameters are its own"),
+    "E331": (["campaign", "s.toml"], {"s.toml": '[fleet]\nvehicles = 3\nvehicle_types = [{ name = "a" }]\n'}, 2,
+             "[fleet] vehicles = 3: with vehicle_types give each type's count there"),
+    "E332": (["campaign", "s.toml"], {"s.toml": '[fleet]\nvehicle_types = [{ name = "a", count = 0 }]\n'}, 2,
+             "[fleet] vehicle_types[0] count = 0: a whole number of vehicles in [1, 250]"),
     "E328": (["campaign", "s.toml"], {"s.toml": "[fleet]\nsortie_service_s = 120\nhandover_s = 120\n"}, 3,
              "infeasible: battery: a sortie of 2 slots cannot serve past a handover of 2 (a sortie from 0 s of the "
              "window stays 120 s on station): no relief can take over; shorten [fleet] handover_s"),

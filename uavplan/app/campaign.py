@@ -30,8 +30,8 @@ from typing import Any, Callable
 from uavplan.app.pipeline import BatteryRefusal, run_pipeline
 from uavplan.app.sweep import dask_client
 from uavplan.errors import InfeasibleError, InputError, ScenarioError
-from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_by_site, handover_slots, next_window,
-                                    relief_first, shrunk_window)
+from uavplan.fleet.schedule import (FleetForecast, SortieTimes, SortieWindow, assign_by_group, handover_slots,
+                                    next_window, relief_first, shrunk_window)
 from uavplan.fleet.sizing import MIN_TRANSIT_M, SortieSizer
 from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dict
 from uavplan.model.scenario.io import with_grib2_weather
@@ -47,6 +47,9 @@ SIZING_SPARE = 0.95
 """The share of the charge left for the service (the usable less the flight there and back, from each sortie's
 own distances) a sortie is planned for; a sortie that still does not fit is shortened."""
 WAVE_PER_WORKER = 3
+READY_MARGIN_S = 60.0
+"""A vehicle type is chosen for a sortie only when one of its vehicles is predicted ready this long before the
+predicted launch (the prediction is the probe's flight, longer or shorter by the distance)."""
 """Sorties cut ahead per worker before the next refit of the sizer (a shortened sortie discards the rest of its
 wave: they are cut again after it)."""
 MAX_SHRINKS = 40
@@ -73,7 +76,20 @@ def sortie_scenario(scenario: Scenario, window: SortieWindow) -> Scenario:
         changes["ship.end_m"] = [float(v) for v in ship[window.last]]
     if window.site:
         changes["launch.position_m"] = list(launch_sites_m(scenario)[window.site])
+    if scenario.fleet.vehicle_types:            # the vehicle type that flies it: its parameters and battery
+        kind = scenario.fleet.vehicle_types[window.kind]
+        changes["flight.params"] = {**scenario.flight.params, **kind["params"]}
+        if kind["capacity_mah"] != "auto":
+            changes["battery.capacity_mah"] = kind["capacity_mah"]
     return scenario.replace(**changes)
+
+
+def vehicle_kinds(scenario: Scenario) -> list[dict[str, Any]]:
+    """The campaign's vehicle types: ``[fleet] vehicle_types``, else one — the scenario's own vehicle, ``[fleet]
+    vehicles`` of it."""
+    if scenario.fleet.vehicle_types:
+        return [dict(t) for t in scenario.fleet.vehicle_types]
+    return [{"name": "", "params": {}, "capacity_mah": "auto", "count": scenario.fleet.vehicles}]
 
 
 def launch_sites_m(scenario: Scenario) -> list[tuple[float, float, float]]:
@@ -221,15 +237,17 @@ def relay_fit(records: list[dict]) -> tuple[float, float]:
     return mean_f - b * mean_r, b
 
 
-def probe_window(scenario: Scenario) -> SortieWindow:
-    """The probe plan's window: the window's first 10 minutes (or less), from the site nearest the ship."""
+def probe_window(scenario: Scenario, kind: int = 0) -> SortieWindow:
+    """The probe plan of vehicle type ``kind``: the window's first 10 minutes (or less), from the site nearest the
+    ship."""
     n, dt = scenario.time.slots, scenario.time.slot_s
     d = launch_distances_m(scenario)
     site = min(range(len(d)), key=lambda k: d[k][0])
-    return SortieWindow(0, min(n, max(2, math.ceil(PROBE_SERVICE_S / dt))) - 1, 0, site)
+    return SortieWindow(0, min(n, max(2, math.ceil(PROBE_SERVICE_S / dt))) - 1, 0, site, kind)
 
 
-def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float) -> tuple[SortieSizer | int, str]:
+def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float,
+                 kind: int = 0) -> tuple[SortieSizer | int, str]:
     """How long each sortie is: ``[fleet] sortie_service_s`` (a slot count), or a :class:`SortieSizer` from the probe
     plan's battery budget (``probe``: its record) — the usable charge less the flight there and back (from the
     distance to the ship where each sortie starts and ends) over the service's current, x SIZING_SPARE."""
@@ -240,7 +258,7 @@ def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float) -> t
     budget = (probe or {}).get("endurance")
     if not budget:
         raise InfeasibleError(f"infeasible: the first sortie cannot be planned: {(probe or {}).get('message', '')}")
-    w = probe_window(scenario)
+    w = probe_window(scenario, kind)
     sizer = SortieSizer.from_budget(budget, launch_distances_m(scenario, relay_fit([probe]))[w.site], w.first,
                                     w.last, dt, spare=SIZING_SPARE, cruise_m_s=cruise_m_s, out_back_m=_out_back(probe))
     if sizer.slots(0) < 2:
@@ -253,7 +271,8 @@ def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float) -> t
 
 # -- planning the sorties ------------------------------------------------------------------------------------------
 def _window_name(w: SortieWindow) -> str:
-    return f"w{w.first:05d}-{w.last:05d}-{w.serve_from:05d}" + (f"-site{w.site + 1}" if w.site else "")
+    return (f"w{w.first:05d}-{w.last:05d}-{w.serve_from:05d}" + (f"-site{w.site + 1}" if w.site else "")
+            + (f"-type{w.kind + 1}" if w.kind else ""))
 
 
 class _Work:
@@ -340,62 +359,120 @@ def battery_budget_failed(rec: dict) -> dict | None:
     return None
 
 
-def _plan_sorties(work: _Work, scenario: Scenario, sizer: SortieSizer | int, overlap: int, even: bool,
-                  cruise_m_s: float, say: Callable[[str], None]) -> list[SortieWindow]:
-    """Cut and plan the window in waves (a few sorties a worker, in order): each sortie as long as ``sizer`` predicts
-    from where it starts, from the launch site that makes it longest; one the battery cannot fly is shortened to
-    what its own budget allows (the sizer learns by how much: the later ones are predicted shorter), and the wave
-    after it is cut again from there."""
-    n, dt = scenario.time.slots, scenario.time.slot_s
-    probe = work.record(probe_window(scenario)) if scenario.fleet.sortie_service_s == "auto" else None
-    distances = launch_distances_m(scenario, relay_fit([probe] if probe else []))
-    done: list[SortieWindow] = []
-    pending: SortieWindow | None = None
-    shrinks = 0
-    while not done or done[-1].last < n - 1:
+class _Cutter:
+    """Cuts the window into sorties wave by wave: for each, the vehicle type and launch site that stay longest on
+    station (of the types with a vehicle predicted ready for it), sized by that type's :class:`SortieSizer`; refits
+    the sizers and where the UAV relays from to the sorties planned; shortens a sortie the battery cannot fly."""
+
+    def __init__(self, scenario: Scenario, sizers: list, cruise_m_s: list[float], probes: list[dict | None],
+                 overlap: int, even: bool) -> None:
+        self.scenario, self.sizers, self.cruise_m_s, self.probes = scenario, list(sizers), cruise_m_s, probes
+        self.overlap, self.even = overlap, even
+        self.n, self.dt = scenario.time.slots, scenario.time.slot_s
+        self.limits = [None if k["count"] == "auto" else int(k["count"]) for k in vehicle_kinds(scenario)]
+        self.distances = launch_distances_m(scenario, relay_fit([p for p in probes if p]))
+        self.shrinks = 0
+        self.banned: set[tuple[int, int]] = set()   # (first slot, type): predicted ready, found not when planned
+
+    def wave(self, done: list[SortieWindow], records: list[dict], pending: SortieWindow | None,
+             size: int) -> list[SortieWindow]:
+        """Up to ``size`` sorties after ``done`` (``pending`` first: a shortened one planned again)."""
+        forecast = FleetForecast(self.limits, self.scenario.fleet.turnaround_s)
+        for t, w in zip(_times(self.scenario, done, records), done):
+            forecast.take(w.kind, w.site, t.launch_s, t.home_s)
         wave = [pending] if pending is not None else []
         prev = pending if pending is not None else (done[-1] if done else None)
-        while len(wave) < WAVE_PER_WORKER * work.workers and (prev is None or prev.last < n - 1):
-            first = 0 if prev is None else relief_first(prev, overlap, even_first=even)
-            slots, site = _longest_from(sizer, distances, first)
+        while len(wave) < size and (prev is None or prev.last < self.n - 1):
+            first = 0 if prev is None else relief_first(prev, self.overlap, even_first=self.even)
+            options = []
+            for kind, sizer in enumerate(self.sizers):
+                slots, site = _longest_from(sizer, self.distances, first)
+                launch, home = self._predicted(kind, site, first, min(first + max(slots, 1), self.n) - 1)
+                ready = forecast.available(kind, site, launch - READY_MARGIN_S) and (first, kind) not in self.banned
+                options.append((ready, slots, -kind, site, launch, home))
+            ready, slots, kind, site, launch, home = max(options)
             try:
-                prev = replace(next_window(prev, slots, n, overlap, even_first=even), site=site)
+                prev = replace(next_window(prev, slots, self.n, self.overlap, even_first=self.even), site=site,
+                               kind=-kind)
             except ValueError as exc:
-                raise InfeasibleError(f"infeasible: battery: {exc} (a sortie from {first * dt:g} s of the window "
-                                      f"stays {slots * dt:g} s on station): no relief can take over; shorten "
+                raise InfeasibleError(f"infeasible: battery: {exc} (a sortie from {first * self.dt:g} s of the window "
+                                      f"stays {slots * self.dt:g} s on station): no relief can take over; shorten "
                                       "[fleet] handover_s") from None
+            forecast.take(-kind, site, launch, home)
             wave.append(prev)
-        work.plan(wave)
-        pending = None
+        return wave
+
+    def _predicted(self, kind: int, site: int, first: int, last: int) -> tuple[float, float]:
+        """Launch and landing [s] of a sortie of ``kind`` from ``site``: the type's probe's launch lead and flight
+        home, longer or shorter by the distance out and back at its cruise airspeed."""
+        probe, v = self.probes[kind], max(self.cruise_m_s[kind], 1.0)
+        out, back = self.distances[site][first], self.distances[site][last]
+        lead, tail, out0, back0 = 60.0 + out / v, 120.0 + back / v, out, back
+        if probe and probe.get("endurance") and probe.get("launch_lead_s") is not None and _out_back(probe):
+            out0, back0 = _out_back(probe)
+            span = probe["endurance"]["phases_s"]["service"]
+            lead = float(probe["launch_lead_s"])
+            tail = probe["endurance"]["duration_s"] - lead - (span[1] - span[0])
+        return first * self.dt - (lead + (out - out0) / v), (last + 1) * self.dt + tail + (back - back0) / v
+
+    def settle(self, wave: list[SortieWindow], work: _Work, done: list[SortieWindow],
+               say: Callable[[str], None]) -> SortieWindow | None:
+        """The wave's sorties into ``done`` up to the first the battery cannot fly: that one shortened (returned,
+        to be planned first in the next wave; the rest of the wave is cut again after it).  A sortie whose vehicle
+        type, as planned, has no vehicle ready for its launch stops the wave too: it is cut again for another."""
+        forecast = FleetForecast(self.limits, self.scenario.fleet.turnaround_s)
+        for t, w in zip(_times(self.scenario, done, [work.record(w) for w in done]), done):
+            forecast.take(w.kind, w.site, t.launch_s, t.home_s)
         for w in wave:
             rec = work.record(w)
             budget = battery_budget_failed(rec)
+            if budget is None and rec["status"] == "ok" and len(self.sizers) > 1:
+                t = _times(self.scenario, [w], [rec])[0]
+                if not forecast.available(w.kind, w.site, t.launch_s) and (w.first, w.kind) not in self.banned:
+                    self.banned.add((w.first, w.kind))      # (chosen again when no type is ready: the gap is told)
+                    return None
+                forecast.take(w.kind, w.site, t.launch_s, t.home_s)
             if rec["status"] != "ok" and budget is None:
                 raise InfeasibleError(f"infeasible: sortie {len(done) + 1} (slots {w.first + 1}-{w.last + 1}): "
                                       f"{rec['message'].removeprefix('infeasible: ')}")
             if budget is None:
                 done.append(w)
                 continue
-            own = SortieSizer.from_budget(budget, distances[w.site], w.first, w.last, dt, spare=1.0,
-                                          cruise_m_s=cruise_m_s, out_back_m=_out_back(rec))
+            own = SortieSizer.from_budget(budget, self.distances[w.site], w.first, w.last, self.dt, spare=1.0,
+                                          cruise_m_s=self.cruise_m_s[w.kind], out_back_m=_out_back(rec))
             fitted = min(own.slots(w.first), w.slots - 1)
-            pending = shrunk_window(w, fitted)
-            shrinks += 1
-            if pending is None or shrinks > MAX_SHRINKS:
+            shorter = shrunk_window(w, fitted)
+            self.shrinks += 1
+            if shorter is None or self.shrinks > MAX_SHRINKS:
                 why = rec["message"] or "home below its reserve in its check"
                 raise InfeasibleError(f"infeasible: battery: sortie {len(done) + 1} (slots {w.first + 1}-{w.last + 1}) "
                                       f"does not fit even shortened: {why.removeprefix('infeasible: ')}")
+            if isinstance(self.sizers[w.kind], SortieSizer):
+                self.sizers[w.kind] = self.sizers[w.kind].at(self.distances[w.site]).learned(w.first, fitted)
+            say(f"sortie {len(done) + 1} (from {w.first * self.dt:g} s) does not fit the battery for "
+                f"{w.slots * self.dt:g} s on station: {fitted * self.dt:g} s")
+            return shorter
+        return None
+
+    def refit(self, done: list[SortieWindow], records: list[dict]) -> None:
+        """The sizers and the relay line fitted to what the sorties planned so far cost."""
+        self.distances = launch_distances_m(self.scenario, relay_fit(records))
+        for kind, sizer in enumerate(self.sizers):
             if isinstance(sizer, SortieSizer):
-                sizer = sizer.at(distances[w.site]).learned(w.first, fitted)
-            say(f"sortie {len(done) + 1} (from {w.first * dt:g} s) does not fit the battery for {w.slots * dt:g} s on "
-                f"station: {fitted * dt:g} s")
-            break
-        if isinstance(sizer, SortieSizer):        # what the flights so far cost: the next wave sized by them
-            records = [work.record(w) for w in done]
-            distances = launch_distances_m(scenario, relay_fit(records))
-            sizer = sizer.refitted([(_flown_budget(rec), sum(_out_back(rec) or (distances[w.site][w.first],
-                                                                               distances[w.site][w.last])))
-                                    for w, rec in zip(done, records)])
+                mine = [(w, rec) for w, rec in zip(done, records) if w.kind == kind]
+                self.sizers[kind] = sizer.refitted([(_flown_budget(rec), sum(_out_back(rec) or (
+                    self.distances[w.site][w.first], self.distances[w.site][w.last]))) for w, rec in mine])
+
+
+def _plan_sorties(work: _Work, cutter: _Cutter, say: Callable[[str], None]) -> list[SortieWindow]:
+    """Cut and plan the window in waves (WAVE_PER_WORKER sorties a worker, in order), refitting after each."""
+    done: list[SortieWindow] = []
+    pending: SortieWindow | None = None
+    while not done or done[-1].last < cutter.n - 1:
+        wave = cutter.wave(done, [work.record(w) for w in done], pending, WAVE_PER_WORKER * work.workers)
+        work.plan(wave)
+        pending = cutter.settle(wave, work, done, say)
+        cutter.refit(done, [work.record(w) for w in done])
     return done
 
 
@@ -452,6 +529,9 @@ def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = No
     :class:`CampaignGap` (too few vehicles) or :class:`InfeasibleError` (a sortie cannot be flown)."""
     t0 = time.perf_counter()
     _refuse_unsplittable(scenario)
+    if scenario.fleet.vehicle_types and file_params:
+        raise InputError("--params with [fleet] vehicle_types: each type's parameters are its own (vehicle_types "
+                         "params_file / params); drop --params")
     out = Path(out)
     _check_out(out, force)
     stage = out.resolve().parent / f".{out.name}.campaign-{campaign_key(scenario, file_params, check)}"
@@ -482,26 +562,41 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
     dt, n = scenario.time.slot_s, scenario.time.slots
     overlap = handover_slots(scenario.fleet.handover_s, dt)
     even = scenario.satellite_users.pattern == "alternating"
-    probe = None
+    kinds = vehicle_kinds(scenario)
+    probes_w = [probe_window(scenario, k) for k in range(len(kinds))]
     if scenario.fleet.sortie_service_s == "auto":
-        work.plan([probe_window(scenario)], check=False)
-        probe = work.record(probe_window(scenario))
-    cruise_m_s = params_for(scenario, file_params=file_params or None).AIRSPEED_CRUISE
-    sizer, sizing = sortie_sizer(scenario, probe, cruise_m_s)
-    say(f"campaign: {n} slots of {dt:g} s; sorties of up to {length_s(sizer, dt):g} s on station ({sizing}); "
-        f"handover {overlap * dt:g} s")
-    windows = _plan_sorties(work, scenario, sizer, overlap, even, cruise_m_s, say)
+        work.plan(probes_w, check=False)
+    probes = [work.record(w) if scenario.fleet.sortie_service_s == "auto" else None for w in probes_w]
+    cruise = [params_for(sortie_scenario(scenario, w), file_params=file_params or None).AIRSPEED_CRUISE
+              for w in probes_w]
+    sized = [sortie_sizer(scenario, probes[k], cruise[k], k) for k in range(len(kinds))]
+    for k, (sizer, sizing) in enumerate(sized):
+        say(f"campaign: {n} slots of {dt:g} s; {_kind_label(kinds[k])}sorties of up to {length_s(sizer, dt):g} s on "
+            f"station ({sizing}); handover {overlap * dt:g} s")
+    cutter = _Cutter(scenario, [z for z, _ in sized], cruise, probes, overlap, even)
+    windows = _plan_sorties(work, cutter, say)
     records = [work.record(w) for w in windows]
     times = _times(scenario, windows, records)
-    given = None if scenario.fleet.vehicles == "auto" else int(scenario.fleet.vehicles)
-    assignment, per_site = assign_by_site([w.site for w in windows], times, scenario.fleet.turnaround_s, given)
-    fewest = sum(per_site)
+    assignment, per_group = assign_by_group([(w.site, w.kind) for w in windows], times, scenario.fleet.turnaround_s,
+                                            cutter.limits)
+    fewest = sum(per_group.values())
+    given = None if any(v is None for v in cutter.limits) else sum(cutter.limits)
     if assignment.gap_sortie is not None:
         raise CampaignGap(_gap_message(scenario, times, assignment, given, fewest, stage))
-    doc = campaign_document(scenario, windows, records, times, assignment, fewest, overlap, sizing)
-    doc["fleet"]["sites"] = _sites_doc(scenario, per_site)
+    doc = campaign_document(scenario, windows, records, times, assignment, fewest, overlap, sized[0][1])
+    doc["fleet"]["sites"] = _sites_doc(scenario, [sum(v for (site, _), v in per_group.items() if site == k)
+                                                  for k in range(len(launch_sites_m(scenario)))])
+    if scenario.fleet.vehicle_types:
+        doc["fleet"]["vehicle_types"] = [
+            {"name": t["name"], "count": t["count"], "capacity_mah": t["capacity_mah"],
+             "vehicles_used": sum(v for (_, kind), v in per_group.items() if kind == k),
+             "sorties": sum(1 for w in windows if w.kind == k)} for k, t in enumerate(kinds)]
     _write(out, stage, scenario, windows, doc, force)
     return doc
+
+
+def _kind_label(kind: dict) -> str:
+    return f"{kind['name']}: " if kind["name"] else ""
 
 
 def _sites_doc(scenario: Scenario, per_site: list[int]) -> list[dict[str, Any]]:
@@ -533,7 +628,8 @@ def _gap_message(scenario: Scenario, times: list[SortieTimes], a, given: int | N
              if a.gap_s else "its relief ready only after the handover")
     ready = ("none is left for its launch site" if math.isinf(a.gap_late_s)
              else f"the first is ready {a.gap_late_s:.0f} s later")
-    return (f"infeasible: a gap in the coverage: with {given} vehicle{'s' if given != 1 else ''} sortie {k + 1} has "
+    fleet = "the fleet's vehicles" if given is None else f"{given} vehicle{'s' if given != 1 else ''}"
+    return (f"infeasible: a gap in the coverage: with {fleet} sortie {k + 1} has "
             f"no vehicle ready at its launch ({times[k].launch_s:.0f} s; {ready}): the ship is {where}; the window "
             f"needs {fewest} vehicles ([fleet] vehicles = {fewest}, or "
             f"\"auto\"); the sorties' plans are kept in {stage} for the rerun")
@@ -544,6 +640,8 @@ def _sortie_row(scenario: Scenario, k: int, w: SortieWindow, rec: dict, t: Sorti
     row: dict[str, Any] = {"sortie": k + 1, "vehicle": vehicle + 1, "system_id": scenario.fleet.system_id_first + vehicle,
                            "dir": f"sortie_{k + 1:02d}", "first_slot": w.first, "last_slot": w.last,
                            "serve_from_slot": w.serve_from, "site": w.site + 1}
+    if scenario.fleet.vehicle_types:
+        row["vehicle_type"] = scenario.fleet.vehicle_types[w.kind]["name"]
     for name in ("launch", "on_station", "serve_from", "off_station", "home"):
         value = getattr(t, f"{name}_s")
         row[f"{name}_s"] = round(value, 2)

@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 __all__ = ["SortieWindow", "SortieTimes", "Assignment", "cut_windows", "next_window", "relief_first",
            "shrunk_window", "handover_slots",
-           "assign_vehicles", "assign_by_site", "fewest_vehicles"]
+           "assign_vehicles", "assign_by_site", "assign_by_group", "fewest_vehicles", "FleetForecast"]
 
 
 @dataclass(frozen=True)
@@ -32,6 +32,7 @@ class SortieWindow:
     last: int
     serve_from: int
     site: int = 0          # the launch and recovery site it flies from (0: the scenario's [launch])
+    kind: int = 0          # the vehicle type that flies it ([fleet] vehicle_types; 0: the scenario's own)
 
     @property
     def slots(self) -> int:
@@ -161,18 +162,60 @@ def assign_by_site(sites: list[int], times: list[SortieTimes], turnaround_s: flo
     """:func:`assign_vehicles` at each launch site on its own (a vehicle lands where it took off, and flies its next
     sortie from there): (the assignment — vehicles numbered site by site —, the fewest vehicles of each site).  With
     ``vehicles`` given, each site in turn gets the fewest it needs; the first that cannot is the gap."""
-    fewest = [fewest_vehicles([t for s, t in zip(sites, times) if s == site], turnaround_s)
-              for site in range(max(sites, default=-1) + 1)]
+    a, fewest = assign_by_group([(s, 0) for s in sites], times, turnaround_s, [vehicles])
+    return a, [fewest.get((site, 0), 0) for site in range(max(sites, default=-1) + 1)]
+
+
+def assign_by_group(groups: list[tuple[int, int]], times: list[SortieTimes], turnaround_s: float,
+                    limits: list[int | None]) -> tuple[Assignment, dict[tuple[int, int], int]]:
+    """:func:`assign_vehicles` for each (site, vehicle type) on its own — a vehicle lands where it took off, and a
+    sortie planned for a type is flown by one — with at most ``limits[type]`` vehicles of each type (None: as many
+    as needed): (the assignment, vehicles numbered group by group; the fewest vehicles of each group).  Each group in
+    turn gets the fewest it needs of its type's vehicles left; the first that cannot is the gap."""
+    keys = sorted(set(groups))
+    fewest = {g: fewest_vehicles([t for h, t in zip(groups, times) if h == g], turnaround_s) for g in keys}
     given = [0] * len(times)
-    offset, left = 0, vehicles
-    for site, need in enumerate(fewest):
-        mine = [k for k, s in enumerate(sites) if s == site]
-        a = assign_vehicles([times[k] for k in mine], turnaround_s, None if left is None else min(need, left))
+    offset = 0
+    left = list(limits)
+    for g in keys:
+        mine = [k for k, h in enumerate(groups) if h == g]
+        kind = g[1]
+        a = assign_vehicles([times[k] for k in mine], turnaround_s,
+                            None if left[kind] is None else min(fewest[g], left[kind]))
         if a.gap_sortie is not None:
             return Assignment(tuple(given), offset, gap_sortie=mine[a.gap_sortie], gap_late_s=a.gap_late_s,
                               gap_s=a.gap_s), fewest
         for k, v in zip(mine, a.vehicles):
             given[k] = offset + v
         offset += a.vehicles_used
-        left = None if left is None else left - a.vehicles_used
+        if left[kind] is not None:
+            left[kind] -= a.vehicles_used
     return Assignment(tuple(given), offset), fewest
+
+
+@dataclass
+class FleetForecast:
+    """The fleet while the window is cut: when each vehicle in use is ready again (landed + turnaround), by launch
+    site and vehicle type, and how many of each type are in use (``limits``: how many there are; None: no limit)."""
+
+    limits: list[int | None]
+    turnaround_s: float
+    ready: dict[tuple[int, int], list[float]] = field(default_factory=dict)
+    used: dict[int, int] = field(default_factory=dict)
+
+    def available(self, kind: int, site: int, launch_s: float) -> bool:
+        """A vehicle of ``kind`` can launch from ``site`` at ``launch_s``: one there is ready, or one more exists."""
+        if any(r <= launch_s + 1e-9 for r in self.ready.get((site, kind), [])):
+            return True
+        limit = self.limits[kind]
+        return limit is None or self.used.get(kind, 0) < limit
+
+    def take(self, kind: int, site: int, launch_s: float, home_s: float) -> None:
+        """A sortie of ``kind`` from ``site``: the vehicle there ready longest flies it (or a new one)."""
+        pool = self.ready.setdefault((site, kind), [])
+        ready = [r for r in pool if r <= launch_s + 1e-9]
+        if ready:
+            pool.remove(min(ready))
+        else:
+            self.used[kind] = self.used.get(kind, 0) + 1
+        pool.append(home_s + self.turnaround_s)

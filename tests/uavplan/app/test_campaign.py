@@ -252,3 +252,38 @@ def test_a_second_launch_site_flies_the_sorties_it_is_nearer_for(tmp_path):
     for s in doc["sorties"]:
         site = doc["fleet"]["sites"][s["site"] - 1]
         assert homes[s["system_id"]] == pytest.approx((site["lat_deg"], site["lon_deg"]), abs=2e-6)
+
+
+@pytest.mark.slow
+def test_a_fleet_of_two_vehicle_types_flies_each_sortie_with_its_types_battery(tmp_path, capsys):
+    """[fleet] vehicle_types: one long-endurance vehicle (4 800 mAh) and as many small ones (the example's 3 300 mAh)
+    as needed.  Each sortie's own plan is made for its type (its result.json's battery) and checked PASS with its
+    reserve; a vehicle flies one type; the long-endurance one (count 1) flies no two sorties closer than the
+    turnaround; campaign.json counts each type's vehicles and sorties."""
+    text = EXAMPLE.read_text(encoding="utf-8").replace("handover_s = 30.0", """handover_s = 30.0
+vehicle_types = [
+  { name = "long", params_file = "arduplane_sitl_plane.parm", capacity_mah = 4800, count = 1 },
+  { name = "small", params_file = "arduplane_sitl_plane.parm" },
+]""")
+    scenario = tmp_path / "types.toml"
+    scenario.write_text(text.replace("[time]\nslots = 120", "[time]\nslots = 240"), encoding="utf-8")
+    (tmp_path / "arduplane_sitl_plane.parm").write_bytes((EXAMPLE.parent / "arduplane_sitl_plane.parm").read_bytes())
+    out = tmp_path / "out"
+    assert main(["campaign", str(scenario), "--out", str(out)]) == 0, capsys.readouterr().err
+    doc = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
+    assert doc["verdict"] == "PASS"
+    capacity = {"long": 4800.0, "small": 3300.0}
+    for s in doc["sorties"]:
+        res = json.loads((out / s["dir"] / "result.json").read_text(encoding="utf-8"))
+        chk = json.loads((out / s["dir"] / "check.json").read_text(encoding="utf-8"))
+        assert res["endurance"]["capacity_mah"] == capacity[s["vehicle_type"]]
+        assert chk["verdict"] == "PASS" and chk["endurance"]["consumed_mah"] <= 0.8 * capacity[s["vehicle_type"]]
+    for v in {s["vehicle"] for s in doc["sorties"]}:
+        mine = sorted((s for s in doc["sorties"] if s["vehicle"] == v), key=lambda s: s["launch_s"])
+        assert len({s["vehicle_type"] for s in mine}) == 1
+        assert all(b["launch_s"] >= a["home_s"] + doc["fleet"]["turnaround_s"] - 1e-6 for a, b in zip(mine, mine[1:]))
+    types = {t["name"]: t for t in doc["fleet"]["vehicle_types"]}
+    assert types["long"]["vehicles_used"] == 1 and types["long"]["sorties"] >= 1
+    assert sum(t["sorties"] for t in types.values()) == len(doc["sorties"])
+    longest = max(doc["sorties"], key=lambda s: s["off_station_s"] - s["serve_from_s"])
+    assert longest["vehicle_type"] == "long"

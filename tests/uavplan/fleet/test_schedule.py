@@ -9,8 +9,8 @@ import random
 
 import pytest
 
-from uavplan.fleet.schedule import (SortieTimes, SortieWindow, assign_by_site, assign_vehicles, cut_windows,
-                                    fewest_vehicles, handover_slots, shrunk_window)
+from uavplan.fleet.schedule import (FleetForecast, SortieTimes, SortieWindow, assign_by_group, assign_by_site,
+                                    assign_vehicles, cut_windows, fewest_vehicles, handover_slots, shrunk_window)
 
 
 def _served_once(windows: list[SortieWindow], n: int) -> bool:
@@ -154,3 +154,45 @@ def test_vehicles_at_several_sites_are_the_fewest_each_site_needs(seed):
         assert len({s for s, x in zip(sites, a.vehicles) if x == v}) == 1
     short, _ = assign_by_site(sites, times, turnaround, want - 1)
     assert short.gap_sortie is not None
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_vehicle_types_with_counts_are_feasible_exactly_when_brute_force_says(seed):
+    """Sorties planned for a vehicle type from a site: flown by that type's vehicles based there.  With a count of
+    each type, assign_by_group finds a gap exactly when no assignment of that many vehicles exists (brute force over
+    each (site, type) group: vehicles never move between sites, never change type)."""
+    rng = random.Random(1000 + seed)
+    turnaround = rng.uniform(0, 300)
+    times, groups = [], []
+    t = 0.0
+    for _ in range(rng.randint(2, 6)):
+        times.append(SortieTimes(launch_s=t + rng.uniform(-400, 100), on_station_s=t, serve_from_s=t,
+                                 off_station_s=t + 300, home_s=t + 300 + rng.uniform(100, 700)))
+        groups.append((rng.randrange(2), rng.randrange(2)))
+        t += 300
+    limits = [rng.choice([None, 1, 2, 3]), rng.choice([None, 1, 2])]
+    need = {g: min(n for n in range(1, 7) if _feasible([tm for tm, h in zip(times, groups) if h == g], turnaround, n))
+            for g in set(groups)}
+    feasible = all(limits[k] is None or sum(v for (_, kind), v in need.items() if kind == k) <= limits[k]
+                   for k in range(2))
+    a, fewest = assign_by_group(groups, times, turnaround, limits)
+    assert fewest == need
+    assert (a.gap_sortie is None) == feasible
+    if feasible:
+        for v in set(a.vehicles):
+            assert len({g for g, x in zip(groups, a.vehicles) if x == v}) == 1     # one site, one type
+        for k, limit in enumerate(limits):
+            used = {x for g, x in zip(groups, a.vehicles) if g[1] == k}
+            assert limit is None or len(used) <= limit
+
+
+def test_the_fleet_forecast_reuses_a_vehicle_only_once_it_is_ready_and_counts_new_ones():
+    f = FleetForecast([1, None], turnaround_s=100.0)
+    assert f.available(0, 0, 0.0)
+    f.take(0, 0, 0.0, 500.0)                       # ready again at 600 s
+    assert not f.available(0, 0, 599.0) and f.available(0, 0, 600.0)
+    assert not f.available(0, 1, 10_000.0)         # the only one is based at site 0
+    for k in range(5):
+        assert f.available(1, 0, 0.0)
+        f.take(1, 0, 0.0, 50.0)
+    assert f.used == {0: 1, 1: 5}

@@ -35,9 +35,12 @@ def format_campaign(doc: dict, out) -> str:
              + (f", flown {doc['min_rate_flown_bps_hz']:.3f}" if doc["min_rate_flown_bps_hz"] is not None else "")
              + (f"; interference <= {doc['max_interference_dbm']:.2f} dBm" if doc["max_interference_dbm"] is not None
                 else "")]
+    several_sites = len(doc["fleet"].get("sites", [])) > 1
     for s in doc["sorties"]:
         when = s["launch_utc"] or f"{s['launch_s']:.0f} s"
-        lines.append(f"  sortie {s['sortie']:2d}: vehicle {s['vehicle']} (sysid {s['system_id']}) launch {when}, "
+        what = ", ".join([f"sysid {s['system_id']}"] + ([s["vehicle_type"]] if s.get("vehicle_type") else [])
+                         + ([f"site {s['site']}"] if several_sites else []))
+        lines.append(f"  sortie {s['sortie']:2d}: vehicle {s['vehicle']} ({what}) launch {when}, "
                      f"serves {s['serve_from_s']:.0f}-{s['off_station_s']:.0f} s, home {s['home_s']:.0f} s, "
                      f"{s['consumed_mah']:.0f} mAh (margin {s['margin_mah']:.0f}), {s['verdict']}")
     lines.append(f"  verdict {doc['verdict']}" + (": " + "; ".join(doc["reasons"]) if doc["reasons"] else ""))

@@ -17,16 +17,18 @@ from uavplan.model.weather import STILL_AIR
 
 
 def _campaign_fleet(path: Path, args):
-    """``--scenario DIR/campaign.json``: the campaign's scenario (its first sortie's), and each of its vehicles' home
-    (the launch site it is based at) and system id."""
+    """``--scenario DIR/campaign.json``: the campaign's scenario (its first sortie's), and each of its vehicles'
+    home (the launch site it is based at), system id and parameters (its type's: its first sortie's)."""
     doc = read_campaign(path, "--scenario")
     sc = scenario_or_result(path.parent / doc["sorties"][0]["dir"] / "result.json")
     sites = {s["site"]: (s["lat_deg"], s["lon_deg"], s["alt_amsl_m"]) for s in doc["fleet"].get("sites", [])}
     default = tuple(float(v) for v in sc.frame.local_to_geodetic(*launch_sites_m(sc)[0]))
-    homes = {}
+    fleet = {}
     for s in doc["sorties"]:
-        homes.setdefault(s["vehicle"], (sites.get(s.get("site", 1), default), s["system_id"]))
-    return sc, [homes[v] for v in sorted(homes)]
+        if s["vehicle"] not in fleet:
+            own = scenario_or_result(path.parent / s["dir"] / "result.json")
+            fleet[s["vehicle"]] = (sites.get(s.get("site", 1), default), s["system_id"], vehicle_params(own, args))
+    return sc, [fleet[v] for v in sorted(fleet)]
 
 
 def run(args) -> int:
@@ -61,15 +63,17 @@ def run(args) -> int:
     vehicles = []
     for k, url in enumerate(urls):
         sysid = args.system_id + k
-        if fleet is not None and k < len(fleet) and not args.home:
-            home, sysid = fleet[k][0], (fleet[k][1] if args.system_id == 1 else sysid)
+        own = params
+        if fleet is not None and k < len(fleet):
+            home = fleet[k][0] if not args.home else home
+            sysid, own = (fleet[k][1] if args.system_id == 1 else sysid), fleet[k][2]
         tell = say if count == 1 else (lambda text, sysid=sysid: say(f"[{sysid}] {text}"))
-        vehicle = SimVehicle(url, params, home=home, speedup=args.speedup, wind_en_m_s=wind(args), air=air,
+        vehicle = SimVehicle(url, own, home=home, speedup=args.speedup, wind_en_m_s=wind(args), air=air,
                              launch_heading_deg=heading, system_id=sysid, telemetry_hz=args.telemetry_hz, log=tell,
                              lockstep=args.lockstep, battery_drain=args.battery_drain)
         vehicles.append(vehicle)
         say(f"ArduPlane-like vehicle {sysid} on {vehicle.endpoint.url}, home {home[0]:.6f},{home[1]:.6f} "
-            f"{home[2]:.1f} m AMSL, {pace}; battery {params.BATT_CAPACITY:.0f} mAh"
+            f"{home[2]:.1f} m AMSL, {pace}; battery {own.BATT_CAPACITY:.0f} mAh"
             + (f" draining x{args.battery_drain:g} the model's current" if args.battery_drain != 1.0 else "")
             + ("; Ctrl-C stops" if k == count - 1 else ""))
     if not args.quiet:

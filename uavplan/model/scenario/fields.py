@@ -227,6 +227,44 @@ def _check_sites_geo(where: str, value: Any, spec) -> tuple:
     return tuple(rows)
 
 
+VEHICLE_TYPE_KEYS = ("name", "params_file", "params", "capacity_mah", "count")
+
+
+def _check_vehicle_types(where: str, value: Any, spec) -> tuple:
+    """A fleet's vehicle types ``[{ name, params_file, params, capacity_mah, count }, ...]`` -> a tuple of tables
+    (name given, params a table, capacity_mah "auto" or mAh, count "auto" or a count)."""
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where} = {value!r}: expected a list of tables [{{ name = \"long\", params_file = "
+                            "\"big.parm\", capacity_mah = 10000, count = 2 }}, ...]")
+    rows, names = [], set()
+    for k, t in enumerate(value):
+        here = f"{where}[{k}]"
+        if not isinstance(t, dict) or set(t) - set(VEHICLE_TYPE_KEYS):
+            extra = sorted(set(t) - set(VEHICLE_TYPE_KEYS)) if isinstance(t, dict) else None
+            raise ScenarioError(f"{here} = {t!r}: expected a table of {', '.join(VEHICLE_TYPE_KEYS)}"
+                                + (f" (unknown: {', '.join(extra)})" if extra else ""))
+        name = t.get("name", f"type {k + 1}")
+        if not isinstance(name, str) or not name.strip() or name in names:
+            raise ScenarioError(f"{here} name = {name!r}: give each type its own name")
+        names.add(name)
+        params_file = t.get("params_file", "")
+        if not isinstance(params_file, str):
+            raise ScenarioError(f"{here} params_file = {params_file!r}: expected the path of a parameter file")
+        capacity = t.get("capacity_mah", "auto")
+        if capacity != "auto":
+            capacity = _number(f"{here} capacity_mah", capacity)
+            if not 0.0 < capacity <= 1e6:
+                raise ScenarioError(f"{here} capacity_mah = {capacity!r}: must be in (0, 1e6] mAh")
+        count = t.get("count", "auto")
+        if count != "auto" and (isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= 250):
+            raise ScenarioError(f"{here} count = {count!r}: a whole number of vehicles in [1, 250], or \"auto\" "
+                                "(as many as needed)")
+        rows.append({"name": name, "params_file": params_file,
+                     "params": _check_params(f"{here} params", t.get("params", {}), spec),
+                     "capacity_mah": capacity, "count": count})
+    return tuple(rows)
+
+
 _RANGED = {"float": lambda where, value, spec: _number(where, value), "int": _check_int,
            "auto_float": _check_auto("auto", "a finite number"), "auto_int": _check_auto_int,
            "isa_float": _check_auto("isa", "a temperature in degC")}
@@ -239,7 +277,8 @@ _STRUCTURED = {"bool": _check_bool, "str": _check_str, "params": _check_params, 
                "wind_layers": lambda where, value, spec: _check_wind_layers(value, where),
                "vec3": _check_vec3, "vec3_opt": _check_vec3, "polygon_geo": _check_polygon_geo,
                "polygons_geo": _check_polygons_geo, "circles_geo": _check_circles_geo,
-               "points3_geo": _check_points3_geo, "sites_geo": _check_sites_geo}
+               "points3_geo": _check_points3_geo, "sites_geo": _check_sites_geo,
+               "vehicle_types": _check_vehicle_types}
 """The kinds checked whole (their own shape and contents)."""
 
 

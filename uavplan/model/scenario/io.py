@@ -55,6 +55,18 @@ def load_scenario(path: str | Path, *, read_grib2: bool = True) -> Scenario:
         except InputError as exc:
             raise ScenarioError(f"{path}: [flight] params_file: {exc}") from None
         scenario = dataclasses.replace(scenario, flight=dataclasses.replace(fl, params=merged, params_file=""))
+    if any(t["params_file"] for t in scenario.fleet.vehicle_types):
+        types = []
+        for k, t in enumerate(scenario.fleet.vehicle_types):
+            if t["params_file"]:
+                file_path = Path(t["params_file"])
+                file_path = file_path if file_path.is_absolute() else Path(path).parent / file_path
+                try:
+                    t = {**t, "params": {**load_param_file(file_path), **t["params"]}, "params_file": ""}
+                except InputError as exc:
+                    raise ScenarioError(f"{path}: [fleet] vehicle_types[{k}] params_file: {exc}") from None
+            types.append(t)
+        scenario = dataclasses.replace(scenario, fleet=dataclasses.replace(scenario.fleet, vehicle_types=tuple(types)))
     if scenario.weather.grib2 and not read_grib2:
         absolute = (Path(path).parent / scenario.weather.grib2).resolve()
         return dataclasses.replace(scenario, weather=dataclasses.replace(scenario.weather, grib2=str(absolute)))

@@ -357,6 +357,12 @@ class Fleet(_Section):
         "more launch and recovery sites [[lat, lon, alt_amsl_m], ...] beside [launch]'s: each sortie flies from "
         "and back to the site that gives it the longest time on station, and each vehicle is based at one site",
         "sites_geo"))
+    vehicle_types: tuple = field(default=(), metadata=_spec(
+        "a fleet of different vehicles: [{ name, params_file, params, capacity_mah, count }, ...] — each type's "
+        "ArduPilot parameters (params_file read at load, relative to the scenario; params on top; both on top of "
+        "[flight]'s), its battery (capacity_mah; \"auto\": BATT_CAPACITY) and how many there are (count; \"auto\": as "
+        "many as needed); each sortie flies the type that stays longest on station of those ready; empty = the "
+        "scenario's own vehicle, `vehicles` of them", "vehicle_types"))
     relief_slots: int = field(default=0, metadata=_spec(
         "set by `uavplan campaign` in a relief sortie's scenario: its first slots are the handover — on station, "
         "its radio silent (power 0 in its power schedule) while the vehicle it relieves serves; its rate is judged "
@@ -369,6 +375,8 @@ class Fleet(_Section):
     def _check(self) -> None:
         if self.vehicles != "auto" and self.system_id_first + self.vehicles - 1 > 250:
             self._fail("system_id_first", f"with vehicles = {self.vehicles} the last system id passes 250")
+        if self.vehicle_types and self.vehicles != "auto":
+            self._fail("vehicles", "with vehicle_types give each type's count there (vehicles = \"auto\")")
 
 
 @dataclass(frozen=True, kw_only=True)
