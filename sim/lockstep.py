@@ -15,7 +15,9 @@ station that connects a few milliseconds after the vehicle started (a test's lis
 after ``sim-vehicle``) finds the aircraft on the runway, not a minute into a free-running x1000 flight it
 missed (its first requests went nowhere).  After that hold without any answer, and after
 ``patience_wall_s`` of wall time without one (the ground station quit, or never answers: ``uavplan upload``,
-QGroundControl), the clock runs free as before.
+QGroundControl), the clock runs free as before.  A vehicle on the ground, disarmed, waits longer
+(``ground_patience_wall_s``): a campaign's vehicle that landed waits there while the ground station of its next
+sortie starts, instead of running into that sortie's launch time unseen.
 
 Pure: the vehicle gives it the times; nothing here reads a clock or touches a socket.
 """
@@ -42,6 +44,8 @@ class LockStep:
     next_request_sim_s: float = 0.0
     next_request_wall_s: float = 0.0
     hold_wall_s: float = 3.0            # at the start: wall seconds the clock waits at window_s for a first answer
+    ground_patience_wall_s: float = 15.0    # patience_wall_s of a vehicle on the ground, disarmed
+    on_ground: bool = False             # the vehicle says so (disarmed): the ground patience applies
     _sent_ns: set[int] = field(default_factory=set)
     _started_wall_s: float | None = None
 
@@ -84,7 +88,8 @@ class LockStep:
 
     def locked(self, wall_s: float) -> bool:
         """Whether a ground station is holding the clock now."""
-        return self.echoed_sim_s is not None and wall_s - self.echoed_wall_s <= self.patience_wall_s
+        patience = self.ground_patience_wall_s if self.on_ground else self.patience_wall_s
+        return self.echoed_sim_s is not None and wall_s - self.echoed_wall_s <= patience
 
     def limit(self, target_sim_s: float, wall_s: float) -> float:
         """The simulated time the vehicle may advance to now, given the free-running ``target_sim_s``."""

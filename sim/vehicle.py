@@ -109,6 +109,7 @@ class SimVehicle:
                     break
                 target = (now - wall0) * self.speedup
                 if self.lockstep is not None:
+                    self.lockstep.on_ground = not self.core.armed
                     locked = self.lockstep.locked(now)
                     if locked and not self._locked:     # the free clock's sparse schedule ends: every stream now
                         self.tx.resume(self.sim_t_s)

@@ -20,10 +20,9 @@ from uavplan.app.cli import main
 
 from ..campaigns import plan_campaign, utc_s
 SPEEDUP = 200.0
-RELAND_SPEEDUP = 20.0
-"""Between a vehicle's two sorties one fly process ends and the next starts: the vehicle's clock is held for 3 s wall
-(lock-step) and then runs free — at x20 a slow start costs seconds of the 24 s from landing to the next launch, at
-x200 minutes."""
+# Between a vehicle's two sorties one fly process ends and the next starts: the landed vehicle's clock is held
+# (lock-step, up to 15 s wall on the ground) until the next fly answers, so the 28 s from landing to the next launch
+# are flown in simulated time whatever the start-up takes (before the ground hold the test ran at x20: 67 s).
 
 
 def _free_port_pair() -> int:
@@ -101,7 +100,7 @@ def test_a_vehicle_lands_and_flies_its_next_sortie(tmp_path):
                              fleet={"sortie_service_s": "220.0", "turnaround_s": "0.0"},
                              extra='\n[launch]\nposition_m = [2500.0, 300.0, 0.0]\nrecovery = "land"\n')
     assert [s["vehicle"] for s in doc["sorties"]] == [1, 2, 3, 1]
-    code, stdout, stderr = _fly_on_sim_vehicles(out, tmp_path / "fly", count=3, speedup=RELAND_SPEEDUP)
+    code, stdout, stderr = _fly_on_sim_vehicles(out, tmp_path / "fly", count=3, speedup=SPEEDUP)
     assert code == 0, stdout[-5000:] + stderr[-2000:]
     report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
     assert report["verdict"] == "PASS" and all(h["relief_on_station_before"] for h in report["handovers"])

@@ -83,6 +83,19 @@ def test_a_silent_ground_station_frees_the_clock_after_the_patience():
     assert clock.limit(100.0, wall_s=13.1) == 100.0           # the ground station went away: free again
 
 
+def test_a_landed_vehicle_waits_longer_for_its_next_ground_station():
+    """Disarmed on the ground the patience is ground_patience_wall_s: a campaign's next fly starting (seconds of
+    wall time) finds the vehicle where it landed; armed, the flight's own patience frees it as before."""
+    clock = LockStep(window_s=0.2, patience_wall_s=3.0, ground_patience_wall_s=15.0)
+    ts1 = clock.request(500.0, wall_s=0.0)
+    clock.answered(1, ts1, wall_s=10.0)
+    clock.on_ground = True
+    assert clock.limit(1e6, wall_s=24.9) == 500.2                # the last fly quit 14.9 s ago: still held
+    assert clock.limit(1e6, wall_s=25.1) == 1e6                  # nobody came: free again
+    clock.on_ground = False
+    assert clock.limit(1e6, wall_s=13.1) == 1e6                  # in the air: 3 s
+
+
 def _lag_behind_a_slow_ground_station(lockstep: bool, wall_s: float = 3.0) -> tuple[float, int]:
     """A ground station that takes 20 ms over each message (a loaded machine) reads a sim-vehicle at x1000:
     the largest lead [simulated s] of the vehicle's clock over the newest time_boot_ms it has read, and how
