@@ -258,6 +258,9 @@ CASES = {
     "E329": (["plan", "s.toml", "--out", "o"], {"s.toml": "[airspace]\ninclusion_geo = [[35.24, -75.54], [35.24, -75.51], "
                                                    "[35.26, -75.51], [35.26, -75.54]]\n"}, 3,
              "infeasible: [airspace] leaves no flyable start"),
+    "E333": (["upload", "m.waypoints", "--connect", "udpin:127.0.0.1:14599", "--sortie", "2"],
+             {"m.waypoints": "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t35.0\t-75.0\t0\t1\n"}, 2,
+             "--sortie 2: for a campaign.json; m.waypoints is one mission"),
     "E330": (["campaign", "s.toml", "--params", "p.parm"],
              {"s.toml": '[fleet]\nvehicle_types = [{ name = "a" }]\n', "p.parm": "AIRSPEED_CRUISE 20\n"}, 2,
              "--params with [fleet] vehicle_types: each type's parameters are its own"),

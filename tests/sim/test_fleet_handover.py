@@ -25,20 +25,27 @@ SPEEDUP = 200.0
 # are flown in simulated time whatever the start-up takes (before the ground hold the test ran at x20: 67 s).
 
 
-def _free_port_pair() -> int:
+def _free_port_pair(count: int = 3) -> int:
+    """The first of ``count`` free UDP ports in a row (a campaign's vehicles: one each)."""
     for _ in range(50):
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as a:
             a.bind(("127.0.0.1", 0))
             port = a.getsockname()[1]
-            if port >= 65535:
+            if port + count - 1 > 65535:
                 continue
+            others = []
             try:
-                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as b:
-                    b.bind(("127.0.0.1", port + 1))
-                    return port
+                for k in range(1, count):
+                    b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                    others.append(b)
+                    b.bind(("127.0.0.1", port + k))
+                return port
             except OSError:
                 continue
-    raise RuntimeError("no two free UDP ports in a row")
+            finally:
+                for b in others:
+                    b.close()
+    raise RuntimeError(f"no {count} free UDP ports in a row")
 
 
 def _fly_on_sim_vehicles(out: Path, fly_out: Path, *, count: int, speedup: float) -> tuple[int, str, str]:
@@ -110,3 +117,47 @@ def test_a_vehicle_lands_and_flies_its_next_sortie(tmp_path):
     with open(tmp_path / "fly" / "sortie_04" / "fly.json", encoding="utf-8") as fh:
         battery = json.load(fh)["battery"]
     assert battery["consumed_mah"] < 0.8 * 3300.0, battery              # a fresh battery after the landing    assert "the vehicle disarmed" in stdout.split("[sortie 04]")[0]       # sortie 1 followed to its landing
+
+
+@pytest.mark.slow
+def test_upload_of_a_campaign_puts_each_vehicles_first_sortie_on_it(tmp_path):
+    """``uavplan upload campaign.json`` to the campaign's vehicles (``sim-vehicle --scenario campaign.json``: each
+    at its site with its system id, a link each): each vehicle holds its first sortie's mission — downloaded back by
+    ``uavplan download`` and compared, waypoint by waypoint, with that sortie's mission.plan read as JSON — and
+    ``--sortie N`` puts sortie N on its vehicle."""
+    out, doc = plan_campaign(tmp_path, slots=70, start_in_s=420,
+                             fleet={"sortie_service_s": "220.0", "turnaround_s": "0.0"},
+                             extra='\n[launch]\nposition_m = [2500.0, 300.0, 0.0]\nrecovery = "land"\n')
+    port = _free_port_pair()
+    assert doc["vehicles_used"] == 3
+    vehicles = subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--scenario",
+                                 str(out / "campaign.json"), "--connect", f"udpout:127.0.0.1:{port}",
+                                 "--quiet", "--duration", "120"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        urls = ",".join(f"udpin:127.0.0.1:{port + k}" for k in range(doc["vehicles_used"]))
+        up = subprocess.run([sys.executable, "-m", "uavplan", "upload", str(out / "campaign.json"), "--connect", urls],
+                            capture_output=True, text=True, timeout=120)
+        assert up.returncode == 0, up.stdout + up.stderr
+        firsts = {}
+        for s in doc["sorties"]:
+            firsts.setdefault(s["vehicle"], s)
+        assert up.stdout.count("verified by read-back") == len(firsts)
+        last = doc["sorties"][-1]
+        up4 = subprocess.run([sys.executable, "-m", "uavplan", "upload", str(out / "campaign.json"), "--connect", urls,
+                              "--sortie", str(last["sortie"])], capture_output=True, text=True, timeout=120)
+        assert up4.returncode == 0 and f"sortie {last['sortie']:02d} -> vehicle {last['vehicle']}" in up4.stdout
+        expected = {**{v: s for v, s in firsts.items()}, last["vehicle"]: last}
+        for v, s in expected.items():
+            got = tmp_path / f"vehicle_{v}.plan"
+            down = subprocess.run([sys.executable, "-m", "uavplan", "download", "--connect",
+                                   f"udpin:127.0.0.1:{port + v - 1}", "--target-system", str(s["system_id"]),
+                                   "-o", str(got)], capture_output=True, text=True, timeout=120)
+            assert down.returncode == 0, down.stderr
+            want = json.loads((out / s["dir"] / "mission.plan").read_text(encoding="utf-8"))["mission"]["items"]
+            have = json.loads(got.read_text(encoding="utf-8"))["mission"]["items"]
+            assert [it["command"] for it in have] == [it["command"] for it in want]
+            for a, b in zip(have, want):
+                assert a["params"][4:6] == pytest.approx(b["params"][4:6], abs=1e-6)
+    finally:
+        vehicles.kill()
+        vehicles.wait()

@@ -194,7 +194,11 @@ def _add_export(sub) -> None:
 
 def _add_upload(sub) -> None:
     p = sub.add_parser("upload", help="upload a mission to an autopilot over MAVLink and verify it by read-back")
-    p.add_argument("mission", type=_path, help="mission.plan or mission.waypoints")
+    p.add_argument("mission", type=_path, help="mission.plan or mission.waypoints; or a campaign's campaign.json: "
+                   "each vehicle's first sortie onto it, by its system id (--connect URL1,URL2,... or one URL whose "
+                   "port counts up)")
+    p.add_argument("--sortie", type=_number(1, 10000, integer=True), metavar="N",
+                   help="with a campaign.json: upload sortie N only, to its vehicle")
     p.add_argument("--scenario", type=_path, help="the scenario or result.json the mission was planned for: its "
                    "vehicle parameters are checked against the vehicle's (default: a result.json beside the mission)")
     p.add_argument("--force", action="store_true", help="upload even when the vehicle's parameters differ from the "

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
+from pathlib import Path
 
 from tqdm import tqdm
 
@@ -10,12 +12,63 @@ from mission_io.airspace import fence_breaches
 from mission_io.link import Target
 from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
 from mission_io.vehicle_params import read_vehicle_params
+from uavplan.app.campaign_check import read_campaign
+from uavplan.app.campaign_fly import vehicle_urls
 from uavplan.app.options import open_link, planned_params, vehicle_check
-from uavplan.errors import MissionValidationError
+from uavplan.errors import InputError, MissionValidationError
 from uavplan.output import dump_json
 
 
 def run(args) -> int:
+    if Path(args.mission).name.endswith("campaign.json"):
+        return upload_campaign(args)
+    if args.sortie is not None:
+        raise InputError(f"--sortie {args.sortie}: for a campaign.json; {args.mission} is one mission")
+    report = upload_one(args)
+    if args.json:
+        print(dump_json(report), file=args.stdout)
+    else:
+        print(_uploaded_text(report))
+    _warn_fence(report)
+    return 0
+
+
+def upload_campaign(args) -> int:
+    """``upload DIR/campaign.json``: each vehicle's next sortie (its first; ``--sortie N``: that one, to its vehicle)
+    onto the vehicle, addressed by its system id on its link (``--connect URL1,URL2,…``, or one URL whose port
+    counts up), each verified by read-back before the next; a vehicle that fails stops the rest (those before it
+    are said uploaded)."""
+    path = Path(args.mission)
+    doc = read_campaign(path, "upload")
+    urls = vehicle_urls(args.connect, doc["vehicles_used"])
+    firsts: dict[int, dict] = {}
+    for s in doc["sorties"]:
+        firsts.setdefault(s["vehicle"], s)
+    if args.sortie is not None:
+        chosen = [s for s in doc["sorties"] if s["sortie"] == args.sortie]
+        if not chosen:
+            raise InputError(f"--sortie {args.sortie}: the campaign has sorties 1..{len(doc['sorties'])}")
+    else:
+        chosen = [firsts[v] for v in sorted(firsts)]
+    reports = []
+    for s in chosen:
+        one = argparse.Namespace(**{**vars(args), "mission": path.parent / s["dir"] / "mission.plan",
+                                    "scenario": None, "connect": urls[s["vehicle"] - 1],
+                                    "target_system": s["system_id"]})
+        report = upload_one(one)
+        report["sortie"], report["vehicle"] = s["sortie"], s["vehicle"]
+        reports.append(report)
+        if not args.json:
+            print(f"sortie {s['sortie']:02d} -> vehicle {s['vehicle']} on {one.connect}: {_uploaded_text(report)}",
+                  flush=True)
+        _warn_fence(report)
+    if args.json:
+        print(dump_json({"campaign": str(path), "uploads": reports}), file=args.stdout)
+    return 0
+
+
+def upload_one(args) -> dict:
+    """Upload ``args.mission`` on ``args.connect`` (fence and rally with it), verified by read-back; the report."""
     mission = read_mission_file(args.mission)
     check_uploadable(mission, str(args.mission))
     refuse_fence_breach(mission, args.mission, force=args.force)
@@ -36,23 +89,27 @@ def run(args) -> int:
     finally:
         bar.close()
         link.close()
-    if args.json:
-        print(dump_json(report), file=args.stdout)
-    else:
-        t = report["target"]
-        print(f"uploaded {report['items']} items to system {t['system']}/{t['component']} ({t['flavour']}) in "
-              f"{report['upload_s']:.2f} s ({report['items_per_s']} items/s, {report['resends']} resends, "
-              f"{report['restarts']} restarts); "
-              + ("the vehicle's final ACK was lost; " if report["final_ack_lost"] else "acknowledged and ")
-              + f"verified by read-back (items {report['compared_from_seq']}..{report['items'] - 1})")
-        for key, what in (("fence", "fence items (mission type 1)"), ("rally", "rally points (mission type 2)")):
-            if key in report:
-                print(f"  and {report[key]['items']} {what}, verified by read-back")
+    return report
+
+
+def _uploaded_text(report: dict) -> str:
+    t = report["target"]
+    text = (f"uploaded {report['items']} items to system {t['system']}/{t['component']} ({t['flavour']}) in "
+            f"{report['upload_s']:.2f} s ({report['items_per_s']} items/s, {report['resends']} resends, "
+            f"{report['restarts']} restarts); "
+            + ("the vehicle's final ACK was lost; " if report["final_ack_lost"] else "acknowledged and ")
+            + f"verified by read-back (items {report['compared_from_seq']}..{report['items'] - 1})")
+    for key, what in (("fence", "fence items (mission type 1)"), ("rally", "rally points (mission type 2)")):
+        if key in report:
+            text += f"\n  and {report[key]['items']} {what}, verified by read-back"
+    return text
+
+
+def _warn_fence(report: dict) -> None:
     fence = report.get("fence")
     if fence is not None and fence.get("fence_enable") == 0:
         print("warning: the plan relies on its fence, but the vehicle's FENCE_ENABLE is 0: ArduPilot stores the fence "
               "and does not enforce it; set FENCE_ENABLE = 1 (uavplan leaves it to you)", file=sys.stderr)
-    return 0
 
 
 def fence_enabled(link, report: dict, settings) -> float | None:
