@@ -373,6 +373,7 @@ class _Cutter:
         self.distances = launch_distances_m(scenario, relay_fit([p for p in probes if p]))
         self.shrinks = 0
         self.banned: set[tuple[int, int]] = set()   # (first slot, type): predicted ready, found not when planned
+        self.refused: list[tuple[SortieWindow, dict, dict]] = []   # sorties the battery could not fly, their budgets
 
     def wave(self, done: list[SortieWindow], records: list[dict], pending: SortieWindow | None,
              size: int) -> list[SortieWindow]:
@@ -438,8 +439,9 @@ class _Cutter:
             if budget is None:
                 done.append(w)
                 continue
-            own = SortieSizer.from_budget(budget, self.distances[w.site], w.first, w.last, self.dt, spare=1.0,
+            own = SortieSizer.from_budget(budget, self.distances[w.site], w.first, w.last, self.dt, spare=SIZING_SPARE,
                                           cruise_m_s=self.cruise_m_s[w.kind], out_back_m=_out_back(rec))
+            self.refused.append((w, rec, budget))      # what it cost is a point of the sizer's fit too
             fitted = min(own.slots(w.first), w.slots - 1)
             shorter = shrunk_window(w, fitted)
             self.shrinks += 1
@@ -447,8 +449,6 @@ class _Cutter:
                 why = rec["message"] or "home below its reserve in its check"
                 raise InfeasibleError(f"infeasible: battery: sortie {len(done) + 1} (slots {w.first + 1}-{w.last + 1}) "
                                       f"does not fit even shortened: {why.removeprefix('infeasible: ')}")
-            if isinstance(self.sizers[w.kind], SortieSizer):
-                self.sizers[w.kind] = self.sizers[w.kind].at(self.distances[w.site]).learned(w.first, fitted)
             say(f"sortie {len(done) + 1} (from {w.first * self.dt:g} s) does not fit the battery for "
                 f"{w.slots * self.dt:g} s on station: {fitted * self.dt:g} s")
             return shorter
@@ -457,11 +457,12 @@ class _Cutter:
     def refit(self, done: list[SortieWindow], records: list[dict]) -> None:
         """The sizers and the relay line fitted to what the sorties planned so far cost."""
         self.distances = launch_distances_m(self.scenario, relay_fit(records))
+        flights = [(w, rec, _flown_budget(rec)) for w, rec in zip(done, records)] + self.refused
         for kind, sizer in enumerate(self.sizers):
             if isinstance(sizer, SortieSizer):
-                mine = [(w, rec) for w, rec in zip(done, records) if w.kind == kind]
-                self.sizers[kind] = sizer.refitted([(_flown_budget(rec), sum(_out_back(rec) or (
-                    self.distances[w.site][w.first], self.distances[w.site][w.last]))) for w, rec in mine])
+                self.sizers[kind] = sizer.refitted([(budget, sum(_out_back(rec) or (
+                    self.distances[w.site][w.first], self.distances[w.site][w.last])))
+                    for w, rec, budget in flights if w.kind == kind])
 
 
 def _plan_sorties(work: _Work, cutter: _Cutter, say: Callable[[str], None]) -> list[SortieWindow]:

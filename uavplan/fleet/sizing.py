@@ -24,8 +24,7 @@ current at the cruise airspeed is taken instead."""
 @dataclass(frozen=True)
 class SortieSizer:
     """``slots(first)``: the longest sortie (planned slots, its handover included) on station from slot ``first``
-    whose flight comes home with the reserve, x ``spare``; ``scale`` (<= 1) what the campaign learned from a sortie
-    that needed less than predicted."""
+    whose flight comes home with the reserve, x ``spare``."""
 
     usable_mah: float
     base_mah: float
@@ -34,7 +33,6 @@ class SortieSizer:
     distance_m: tuple[float, ...]         # the launch site to the ship, per slot of the window
     slot_s: float
     spare: float
-    scale: float = 1.0
 
     @classmethod
     def from_budget(cls, budget: dict, distance_m: Sequence[float], first: int, last: int, slot_s: float, *,
@@ -56,7 +54,7 @@ class SortieSizer:
         """This sizer fitted to the budgets of sorties planned so far, each with its distance out and back [m]
         (``(budget, out_and_back_m)``): the flight there and back as a straight line in that distance (least
         squares, once the distances differ by MIN_TRANSIT_M — one point says nothing of the slope), the service's
-        mean current; ``scale`` kept."""
+        mean current."""
         if not flights:
             return self
         x = [float(d) for _, d in flights]
@@ -81,20 +79,12 @@ class SortieSizer:
     def slots(self, first: int) -> int:
         """Planned slots from ``first`` (capped by the window's end); 0 when not even one fits."""
         n = len(self.distance_m)
-        most = (self.usable_mah - self.base_mah) / self.service_mah_s * self.spare * self.scale / self.slot_s
+        most = (self.usable_mah - self.base_mah) / self.service_mah_s * self.spare / self.slot_s
         for count in range(min(n - first, max(0, math.floor(most))), 0, -1):
             room = self.usable_mah - self.there_and_back_mah(first, first + count - 1)
-            if count * self.slot_s <= room / self.service_mah_s * self.spare * self.scale:
+            if count * self.slot_s <= room / self.service_mah_s * self.spare:
                 return count
         return 0
-
-    def learned(self, first: int, fitted_slots: int) -> "SortieSizer":
-        """This sizer after a sortie from ``first`` fitted only ``fitted_slots``: every later prediction scaled down
-        as much as this one was too long."""
-        predicted = self.slots(first)
-        if predicted <= fitted_slots:
-            return self
-        return replace(self, scale=self.scale * fitted_slots / predicted)
 
     def describe(self) -> str:
         return (f"{self.usable_mah:.0f} mAh usable; {self.base_mah:.0f} mAh takeoff and landing, "

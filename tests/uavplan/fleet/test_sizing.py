@@ -56,13 +56,3 @@ def test_a_fit_to_flights_recovers_the_cost_line_and_one_distance_says_nothing_o
     assert same_place.per_m_mah == sizer.per_m_mah
     d = distance[0] + distance[40]
     assert same_place.base_mah + same_place.per_m_mah * d == pytest.approx(truth["base_mah"] + truth["per_m_mah"] * d)
-
-
-def test_a_sortie_that_fitted_less_than_predicted_scales_the_later_ones_down():
-    distance = [5000.0] * 400
-    probe = _budget(200.0, 0.05, 3.0, 5000.0, 5000.0, 600.0)
-    sizer = SortieSizer.from_budget(probe, distance, 0, 59, 10.0, spare=1.0, cruise_m_s=20.0)
-    predicted = sizer.slots(100)
-    learned = sizer.learned(100, predicted // 2)
-    assert learned.slots(100) <= predicted // 2 + 1 and learned.slots(200) < predicted
-    assert sizer.learned(100, predicted + 5) is sizer                  # fitting more teaches nothing
