@@ -246,7 +246,7 @@ class _Judged:
                and a[2] is not None and math.hypot(a[2][0] - home[0], a[2][1] - home[1]) < 1.0}
         landing = False
         for seq, it, _ in self.items:
-            landing = landing or it.command == MAV_CMD["DO_LAND_START"]
+            landing = (landing or it.command == MAV_CMD["DO_LAND_START"]) and it.command != MAV_CMD["NAV_LAND"]
             if landing and it.command == MAV_CMD["NAV_WAYPOINT"]:
                 out.add(seq)
         return out

@@ -48,6 +48,7 @@ class LockStep:
     on_ground: bool = False             # the vehicle says so (disarmed): the ground patience applies
     _sent_ns: set[int] = field(default_factory=set)
     _started_wall_s: float | None = None
+    _freed: bool = False                # ran free since the last answer
 
     def holding(self, wall_s: float) -> bool:
         """At the start, waiting (at most ``hold_wall_s``) for a first answer: the clock stays at ``window_s``."""
@@ -84,12 +85,19 @@ class LockStep:
         if self.echoed_sim_s is None or sim_s > self.echoed_sim_s:
             self.echoed_sim_s = sim_s
         self.echoed_wall_s = wall_s
+        self._freed = False
         return True
 
     def locked(self, wall_s: float) -> bool:
-        """Whether a ground station is holding the clock now."""
+        """Whether a ground station is holding the clock now (once it ran free, only a new answer locks it again:
+        a vehicle that landed after its ground station went away does not stall at that station's last time)."""
         patience = self.ground_patience_wall_s if self.on_ground else self.patience_wall_s
-        return self.echoed_sim_s is not None and wall_s - self.echoed_wall_s <= patience
+        if self.echoed_sim_s is None or self._freed:
+            return False
+        if wall_s - self.echoed_wall_s > patience:
+            self._freed = True
+            return False
+        return True
 
     def limit(self, target_sim_s: float, wall_s: float) -> float:
         """The simulated time the vehicle may advance to now, given the free-running ``target_sim_s``."""

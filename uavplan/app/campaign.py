@@ -47,13 +47,13 @@ SIZING_SPARE = 0.95
 """The share of the charge left for the service (the usable less the flight there and back, from each sortie's
 own distances) a sortie is planned for; a sortie that still does not fit is shortened."""
 WAVE_PER_WORKER = 3
+"""Sorties cut ahead per worker before the next refit of the sizer (a shortened sortie discards the rest of its
+wave: they are cut again after it)."""
 READY_MARGIN_S = 60.0
 """A vehicle type is chosen for a sortie only when one of its vehicles is predicted ready this long before the
 predicted launch (the prediction is the probe's flight, longer or shorter by the distance)."""
-"""Sorties cut ahead per worker before the next refit of the sizer (a shortened sortie discards the rest of its
-wave: they are cut again after it)."""
-MAX_SHRINKS = 40
-"""At most this many sorties shortened after planning (each costs a wave planned again)."""
+MAX_SHRINKS = 6
+"""At most this many shortenings of the sortie from one slot (each costs a wave planned again)."""
 STATE = "campaign_state.json"
 
 
@@ -79,8 +79,7 @@ def sortie_scenario(scenario: Scenario, window: SortieWindow) -> Scenario:
     if scenario.fleet.vehicle_types:            # the vehicle type that flies it: its parameters and battery
         kind = scenario.fleet.vehicle_types[window.kind]
         changes["flight.params"] = {**scenario.flight.params, **kind["params"]}
-        if kind["capacity_mah"] != "auto":
-            changes["battery.capacity_mah"] = kind["capacity_mah"]
+        changes["battery.capacity_mah"] = kind["capacity_mah"]     # "auto": the type's own BATT_CAPACITY
     return scenario.replace(**changes)
 
 
@@ -108,7 +107,8 @@ def campaign_key(scenario: Scenario, file_params: dict | None, check: bool) -> s
     """What a resumed campaign must share with the one that left its staging folder: the scenario (the fleet's size
     and first system id aside: they do not change a sortie's plan), the vehicle's parameters, the check, and the
     contents of a ``[weather] grib2`` forecast (a newer forecast under the same name plans every sortie again)."""
-    neutral = scenario.replace(**{"fleet.vehicles": "auto", "fleet.system_id_first": 1})
+    neutral = scenario.replace(**{"fleet.vehicles": "auto", "fleet.system_id_first": 1,
+                                  "fleet.vehicle_types": [{**t, "count": "auto"} for t in scenario.fleet.vehicle_types]})
     grib = Path(scenario.weather.grib2) if scenario.weather.grib2 else None
     digest = hashlib.sha256(grib.read_bytes()).hexdigest() if grib is not None and grib.is_file() else ""
     return _key({"scenario": scenario_to_dict(neutral, all_sections=True), "params": file_params or {},
@@ -261,10 +261,11 @@ def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float,
     w = probe_window(scenario, kind)
     sizer = SortieSizer.from_budget(budget, launch_distances_m(scenario, relay_fit([probe]))[w.site], w.first,
                                     w.last, dt, spare=SIZING_SPARE, cruise_m_s=cruise_m_s, out_back_m=_out_back(probe))
-    if sizer.slots(0) < 2:
+    if sizer.slots(0) <= handover_slots(fleet.handover_s, dt):
         raise InfeasibleError(
-            f"infeasible: battery: a sortie cannot stay on station two slots ({2 * dt:g} s): the flight there and "
-            f"back takes {sizer.there_and_back_mah(0, 0):.0f} mAh of {sizer.usable_mah:.0f} usable, and the service "
+            f"infeasible: battery: a sortie cannot stay on station past its handover "
+            f"({handover_slots(fleet.handover_s, dt) * dt:g} s): the flight there and back takes "
+            f"{sizer.there_and_back_mah(0, 0):.0f} mAh of {sizer.usable_mah:.0f} usable, and the service "
             f"{sizer.service_mah_s * 60:.0f} mAh a minute")
     return sizer, f"the battery (the probe plan): {sizer.describe()}"
 
@@ -323,6 +324,17 @@ class _Work:
         for fut in as_completed(futures):
             self._store(futures[fut], fut.result())
 
+    def _remote_base(self, w: SortieWindow) -> dict:
+        """The scenario a cluster's worker plans sortie ``w`` of: with a ``[weather] grib2`` forecast, the forecast
+        sampled here for that sortie (the file is on this machine, not the worker's)."""
+        if not (self.base.get("weather") or {}).get("grib2"):
+            return self.base
+        try:
+            sampled = with_grib2_weather(sortie_scenario(scenario_from_dict(self.base), w))
+        except ScenarioError:
+            return self.base          # the worker meets the same error and records it
+        return {**self.base, "weather": scenario_to_dict(sampled, all_sections=True)["weather"]}
+
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
@@ -331,8 +343,8 @@ class _Work:
     def _plan_on_cluster(self, todo: list[SortieWindow], check: bool) -> None:
         from dask.distributed import as_completed as dask_completed
 
-        futures = {self.client.submit(plan_sortie_files, self.base, self.file_params, dataclasses.astuple(w), check,
-                                      pure=False): w for w in todo}
+        futures = {self.client.submit(plan_sortie_files, self._remote_base(w), self.file_params,
+                                      dataclasses.astuple(w), check, pure=False): w for w in todo}
         for fut in dask_completed(futures):
             w = futures[fut]
             record, files = fut.result()
@@ -371,7 +383,7 @@ class _Cutter:
         self.n, self.dt = scenario.time.slots, scenario.time.slot_s
         self.limits = [None if k["count"] == "auto" else int(k["count"]) for k in vehicle_kinds(scenario)]
         self.distances = launch_distances_m(scenario, relay_fit([p for p in probes if p]))
-        self.shrinks = 0
+        self.shrinks: dict[int, int] = {}              # shortenings of the sortie from each first slot
         self.banned: set[tuple[int, int]] = set()   # (first slot, type): predicted ready, found not when planned
         self.refused: list[tuple[SortieWindow, dict, dict]] = []   # sorties the battery could not fly, their budgets
 
@@ -382,26 +394,38 @@ class _Cutter:
         for t, w in zip(_times(self.scenario, done, records), done):
             forecast.take(w.kind, w.site, t.launch_s, t.home_s)
         wave = [pending] if pending is not None else []
+        if pending is not None:
+            forecast.take(pending.kind, pending.site, *self._predicted(pending.kind, pending.site, pending.first,
+                                                                        pending.last))
         prev = pending if pending is not None else (done[-1] if done else None)
         while len(wave) < size and (prev is None or prev.last < self.n - 1):
             first = 0 if prev is None else relief_first(prev, self.overlap, even_first=self.even)
-            options = []
+            serve_from = 0 if prev is None else prev.last + 1
+            options, longest = [], 0
             for kind, sizer in enumerate(self.sizers):
                 slots, site = _longest_from(sizer, self.distances, first)
-                launch, home = self._predicted(kind, site, first, min(first + max(slots, 1), self.n) - 1)
+                longest = max(longest, slots)
+                if first + slots - 1 < serve_from or slots < 2:
+                    continue                          # cannot serve past its handover from there
+                launch, home = self._predicted(kind, site, first, min(first + slots, self.n) - 1)
                 ready = forecast.available(kind, site, launch - READY_MARGIN_S) and (first, kind) not in self.banned
                 options.append((ready, slots, -kind, site, launch, home))
+            if not options:
+                raise InfeasibleError(self._no_relief(first, serve_from, longest))
             ready, slots, kind, site, launch, home = max(options)
-            try:
-                prev = replace(next_window(prev, slots, self.n, self.overlap, even_first=self.even), site=site,
-                               kind=-kind)
-            except ValueError as exc:
-                raise InfeasibleError(f"infeasible: battery: {exc} (a sortie from {first * self.dt:g} s of the window "
-                                      f"stays {slots * self.dt:g} s on station): no relief can take over; shorten "
-                                      "[fleet] handover_s") from None
+            prev = replace(next_window(prev, slots, self.n, self.overlap, even_first=self.even), site=site, kind=-kind)
             forecast.take(-kind, site, launch, home)
             wave.append(prev)
         return wave
+
+    def _no_relief(self, first: int, serve_from: int, longest: int) -> str:
+        if longest >= 2:                   # the handover eats the whole sortie
+            return (f"infeasible: battery: a sortie of {longest} slots cannot serve past a handover of "
+                    f"{serve_from - first} (a sortie from {first * self.dt:g} s of the window stays "
+                    f"{longest * self.dt:g} s on station): no relief can take over; shorten [fleet] handover_s")
+        return (f"infeasible: battery: from {first * self.dt:g} s of the window no vehicle can stay on station: the "
+                "ship is beyond what the battery allows from every launch site; add a site nearer the ship ([fleet] "
+                "sites_geo) or a bigger battery")
 
     def _predicted(self, kind: int, site: int, first: int, last: int) -> tuple[float, float]:
         """Launch and landing [s] of a sortie of ``kind`` from ``site``: the type's probe's launch lead and flight
@@ -439,16 +463,17 @@ class _Cutter:
             if budget is None:
                 done.append(w)
                 continue
-            own = SortieSizer.from_budget(budget, self.distances[w.site], w.first, w.last, self.dt, spare=SIZING_SPARE,
-                                          cruise_m_s=self.cruise_m_s[w.kind], out_back_m=_out_back(rec))
             self.refused.append((w, rec, budget))      # what it cost is a point of the sizer's fit too
-            fitted = min(own.slots(w.first), w.slots - 1)
+            fitted = _fitted_slots(w, budget, self.dt)
             shorter = shrunk_window(w, fitted)
-            self.shrinks += 1
-            if shorter is None or self.shrinks > MAX_SHRINKS:
-                why = rec["message"] or "home below its reserve in its check"
+            self.shrinks[w.first] = self.shrinks.get(w.first, 0) + 1
+            why = (rec["message"] or "home below its reserve in its check").removeprefix("infeasible: ")
+            if shorter is None:
                 raise InfeasibleError(f"infeasible: battery: sortie {len(done) + 1} (slots {w.first + 1}-{w.last + 1}) "
-                                      f"does not fit even shortened: {why.removeprefix('infeasible: ')}")
+                                      f"does not fit even shortened past its handover: {why}")
+            if self.shrinks[w.first] > MAX_SHRINKS:
+                raise InfeasibleError(f"infeasible: battery: sortie {len(done) + 1} (slots {w.first + 1}-{w.last + 1}) "
+                                      f"still does not fit after {MAX_SHRINKS} shortenings: {why}")
             say(f"sortie {len(done) + 1} (from {w.first * self.dt:g} s) does not fit the battery for "
                 f"{w.slots * self.dt:g} s on station: {fitted * self.dt:g} s")
             return shorter
@@ -463,6 +488,15 @@ class _Cutter:
                 self.sizers[kind] = sizer.refitted([(budget, sum(_out_back(rec) or (
                     self.distances[w.site][w.first], self.distances[w.site][w.last])))
                     for w, rec, budget in flights if w.kind == kind])
+
+
+def _fitted_slots(w: SortieWindow, budget: dict, slot_s: float) -> int:
+    """The slots a sortie the battery could not fly keeps: its charge over the usable (``-margin_mah``) and
+    SIZING_SPARE of its service taken off at the service's own current, a slot at least."""
+    span = budget["phases_s"]["service"]
+    rate_mah_s = budget["phases_mah"]["service"] / max(span[1] - span[0], 1e-6)
+    deficit_mah = max(0.0, -budget["margin_mah"]) + (1.0 - SIZING_SPARE) * budget["phases_mah"]["service"]
+    return w.slots - max(1, math.ceil(deficit_mah / max(rate_mah_s * slot_s, 1e-9) - 1e-9))
 
 
 def _plan_sorties(work: _Work, cutter: _Cutter, say: Callable[[str], None]) -> list[SortieWindow]:
@@ -589,7 +623,7 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
                                                   for k in range(len(launch_sites_m(scenario)))])
     if scenario.fleet.vehicle_types:
         doc["fleet"]["vehicle_types"] = [
-            {"name": t["name"], "count": t["count"], "capacity_mah": t["capacity_mah"],
+            {"name": t["name"], "count": t["count"], "capacity_mah": t["capacity_mah"], "sizing": sized[k][1],
              "vehicles_used": sum(v for (_, kind), v in per_group.items() if kind == k),
              "sorties": sum(1 for w in windows if w.kind == k)} for k, t in enumerate(kinds)]
     _write(out, stage, scenario, windows, doc, force)
@@ -630,10 +664,13 @@ def _gap_message(scenario: Scenario, times: list[SortieTimes], a, given: int | N
     ready = ("none is left for its launch site" if math.isinf(a.gap_late_s)
              else f"the first is ready {a.gap_late_s:.0f} s later")
     fleet = "the fleet's vehicles" if given is None else f"{given} vehicle{'s' if given != 1 else ''}"
+    if scenario.fleet.vehicle_types:
+        need = "more vehicles of its type (a larger count in [fleet] vehicle_types, or count = \"auto\")"
+    else:
+        need = f"{fewest} vehicles ([fleet] vehicles = {fewest}, or \"auto\")"
     return (f"infeasible: a gap in the coverage: with {fleet} sortie {k + 1} has "
             f"no vehicle ready at its launch ({times[k].launch_s:.0f} s; {ready}): the ship is {where}; the window "
-            f"needs {fewest} vehicles ([fleet] vehicles = {fewest}, or "
-            f"\"auto\"); the sorties' plans are kept in {stage} for the rerun")
+            f"needs {need}; the sorties' plans are kept in {stage} for the rerun")
 
 
 def _sortie_row(scenario: Scenario, k: int, w: SortieWindow, rec: dict, t: SortieTimes, vehicle: int) -> dict:

@@ -320,8 +320,8 @@ def resolve_window(data: dict, files: "_AisFiles") -> None:
             raise ScenarioError(f'[time] window = {window!r}: the only window is "ais" (the served ship\'s recorded '
                                 "voyage); or give [time] start_utc with slots or end_utc")
         first, last = _voyage_span(data, files)
-        start = first if start is None else start
-        stop = last if stop is None else stop
+        start = first if start is None else max(start, first)       # start_utc / end_utc clip the recording
+        stop = last if stop is None else min(stop, last)
     if start is None:
         raise ScenarioError("[time] end_utc: needs [time] start_utc, the window's start (or window = \"ais\")")
     slots = math.floor((stop - start) / slot_s + 1e-9)
@@ -342,8 +342,11 @@ def _voyage_span(data: dict, files: "_AisFiles") -> tuple[float, float]:
     kept, _ = clean_track(ro.reports[ship["mmsi"]])
     where = "recorded"
     inclusion = ((data.get("airspace") or {}).get("inclusion_geo") or [])
-    if inclusion:
+    try:
         ring = [(float(p[1]), float(p[0])) for p in inclusion]          # [lat, lon] pairs
+    except (TypeError, ValueError, IndexError, KeyError):
+        raise ScenarioError(f"[airspace] inclusion_geo = {inclusion!r}: expected [[lat, lon], ...]") from None
+    if ring:
         kept = [r for r in kept if _inside(r.lon_deg, r.lat_deg, ring)]
         where = "inside [airspace] inclusion_geo"
     if len(kept) < 2:
@@ -351,8 +354,9 @@ def _voyage_span(data: dict, files: "_AisFiles") -> tuple[float, float]:
                             f"report(s) {where}; a window needs two")
     first, last = math.ceil(kept[0].t_unix_s), math.floor(kept[-1].t_unix_s)
     sat = data.get("satellite_users") or {}
-    others = files.read(sat.get("ais") or ship["ais"], "[satellite_users] ais") if sat.get("mmsi") else None
-    for m in sat.get("mmsi") or []:           # the protected vessels are needed over the whole window too
+    ids = sat.get("mmsi") if isinstance(sat.get("mmsi"), list) else []   # a malformed list: refused later, named
+    others = files.read(sat.get("ais") or ship["ais"], "[satellite_users] ais") if ids else None
+    for m in ids:                             # the protected vessels named are needed over the whole window too
         tracked, _ = clean_track(others.reports.get(m, [])) if isinstance(m, int) else ([], [])
         if len(tracked) >= 2:
             first, last = max(first, math.ceil(tracked[0].t_unix_s)), min(last, math.floor(tracked[-1].t_unix_s))

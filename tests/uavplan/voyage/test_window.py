@@ -64,3 +64,17 @@ def test_a_window_that_cannot_be_resolved_is_refused_naming_the_key(tmp_path, ca
     assert main(["plan", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert words in err and "Traceback" not in err and not (tmp_path / "out").exists()
+
+
+def test_a_start_before_the_recording_is_clipped_to_its_first_report(tmp_path):
+    sc = load_scenario(_scenario(tmp_path, 'window = "ais"\nstart_utc = "2026-06-01T09:00:00Z"\nslot_s = 30.0'))
+    first = max(math.ceil(_span(m)[0]) for m in (SHIP, *PROTECTED))
+    assert sc.start_unix_s == first
+
+
+def test_a_relief_must_serve_one_of_its_slots():
+    from uavplan.errors import ScenarioError
+    from uavplan.model.scenario import Scenario
+
+    with pytest.raises(ScenarioError, match=r"\[fleet\] relief_slots = 10: a relief must serve at least one"):
+        Scenario().replace(**{"fleet.relief_slots": 10})

@@ -52,6 +52,9 @@ class Scenario:
                 raise ScenarioError(
                     f"[ship] {key} = {list(getattr(self.ship, key))!r}: the ship antenna height "
                     f"{z_ship} m must be below [uav] altitude_min_m = {z_min} m")
+        if self.fleet.relief_slots >= self.time.slots:
+            raise ScenarioError(f"[fleet] relief_slots = {self.fleet.relief_slots}: a relief must serve at least one of "
+                                f"its [time] slots = {self.time.slots} (relief_slots is set by uavplan campaign)")
         if self.ship.ais and not self.ship.track:
             raise ScenarioError(f"[ship] ais = {self.ship.ais!r}: the AIS file is read when a scenario file is loaded "
                                 "(uavplan plan FILE.toml), relative to it")
