@@ -45,6 +45,8 @@ class SortieSizer:
         per_m = (phases["transit"] / d_out if d_out >= MIN_TRANSIT_M
                  else service_mah_s / max(cruise_m_s, 1.0))
         fixed = budget["consumed_mah"] - phases["service"]
+        if fixed - per_m * (d_out + d_back) < 0.0:     # the transit's rate over-counts: the whole flight's instead
+            per_m = fixed / max(d_out + d_back, 1e-9)
         return cls(usable_mah=budget["capacity_mah"] - budget["reserve_mah"],
                    base_mah=max(0.0, fixed - per_m * (d_out + d_back)), per_m_mah=per_m,
                    service_mah_s=max(service_mah_s, 1e-9), distance_m=tuple(float(d) for d in distance_m),
@@ -66,7 +68,9 @@ class SortieSizer:
         spread = sum((v - mean_x) ** 2 for v in x)
         if max(x) - min(x) >= MIN_TRANSIT_M and spread > 0:
             per_m = max(0.0, sum((a - mean_x) * (b - mean_y) for a, b in zip(x, y)) / spread)
-        base = max(0.0, mean_y - per_m * mean_x)
+        base = mean_y - per_m * mean_x
+        if base < 0.0:                     # a line below the origin: the charge through it (no negative fixed part)
+            base, per_m = 0.0, sum(a * b for a, b in zip(x, y)) / max(sum(a * a for a in x), 1e-9)
         return replace(self, base_mah=base, per_m_mah=per_m, service_mah_s=max(service_mah / max(service_s, 1e-6), 1e-9))
 
     def at(self, distance_m: Sequence[float]) -> "SortieSizer":

@@ -69,3 +69,21 @@ def test_a_sortie_the_battery_refused_keeps_what_its_own_deficit_leaves():
     assert _fitted_slots(SortieWindow(10, 79, 13), budget, 10.0) == 70 - 6
     budget["margin_mah"] = 50.0                           # home above its reserve: only the spare comes off
     assert _fitted_slots(SortieWindow(10, 79, 13), budget, 10.0) == 70 - 3
+
+
+def test_a_fit_whose_line_would_cross_below_the_origin_goes_through_it():
+    """Far-out sorties whose fixed charge grows faster than in proportion (a line fitted to them would have a
+    negative fixed part): the charge is fitted through the origin, not the steep line with its intercept cut to 0
+    (which over-predicts farther out).  Least squares through the origin: slope = sum(x y) / sum(x x)."""
+    distance = [50_000.0 + 100.0 * k for k in range(200)]
+    probe = _budget(300.0, 0.3, 2.0, distance[0], distance[50], 600.0)
+    sizer = SortieSizer.from_budget(probe, distance, 0, 50, 60.0, spare=0.95, cruise_m_s=20.0)
+    points = [(104_600.0, 29_342.0), (118_431.0, 33_260.0), (125_628.0, 36_776.0)]
+    flights = []
+    for x, y in points:
+        b = _budget(0.0, y / x, 2.0, x / 2, x / 2, 600.0)
+        flights.append((b, x))
+    fitted = sizer.refitted(flights)
+    slope = sum(x * y for x, y in points) / sum(x * x for x, _ in points)
+    assert fitted.base_mah == 0.0 and fitted.per_m_mah == pytest.approx(slope)
+    assert fitted.there_and_back_mah(0, 0) == pytest.approx(slope * 2 * distance[0])
