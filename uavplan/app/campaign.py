@@ -390,9 +390,7 @@ class _Cutter:
     def wave(self, done: list[SortieWindow], records: list[dict], pending: SortieWindow | None,
              size: int) -> list[SortieWindow]:
         """Up to ``size`` sorties after ``done`` (``pending`` first: a shortened one planned again)."""
-        forecast = FleetForecast(self.limits, self.scenario.fleet.turnaround_s)
-        for t, w in zip(_times(self.scenario, done, records), done):
-            forecast.take(w.kind, w.site, t.launch_s, t.home_s)
+        forecast = self._flown(done, records)
         wave = [pending] if pending is not None else []
         if pending is not None:
             forecast.take(pending.kind, pending.site, *self._predicted(pending.kind, pending.site, pending.first,
@@ -417,6 +415,13 @@ class _Cutter:
             forecast.take(-kind, site, launch, home)
             wave.append(prev)
         return wave
+
+    def _flown(self, done: list[SortieWindow], records: list[dict]) -> FleetForecast:
+        """The fleet after the sorties planned so far, on their planned launches and landings."""
+        forecast = FleetForecast(self.limits, self.scenario.fleet.turnaround_s)
+        for t, w in zip(_times(self.scenario, done, records), done):
+            forecast.take(w.kind, w.site, t.launch_s, t.home_s)
+        return forecast
 
     def _no_relief(self, first: int, serve_from: int, longest: int) -> str:
         if longest >= 2:                   # the handover eats the whole sortie
@@ -445,9 +450,7 @@ class _Cutter:
         """The wave's sorties into ``done`` up to the first the battery cannot fly: that one shortened (returned,
         to be planned first in the next wave; the rest of the wave is cut again after it).  A sortie whose vehicle
         type, as planned, has no vehicle ready for its launch stops the wave too: it is cut again for another."""
-        forecast = FleetForecast(self.limits, self.scenario.fleet.turnaround_s)
-        for t, w in zip(_times(self.scenario, done, [work.record(w) for w in done]), done):
-            forecast.take(w.kind, w.site, t.launch_s, t.home_s)
+        forecast = self._flown(done, [work.record(w) for w in done])
         for w in wave:
             rec = work.record(w)
             budget = battery_budget_failed(rec)

@@ -193,38 +193,32 @@ def _check_circles_geo(where: str, value: Any, spec) -> tuple:
     return tuple(rows)
 
 
-def _check_points3_geo(where: str, value: Any, spec) -> tuple:
+def _points3_geo(where: str, value: Any, alt: str, hint: str, lo: float, hi: float, after: str) -> tuple:
+    """``[[lat, lon, <alt>], ...]`` -> (lat, lon, alt) rows, ``alt`` within [lo, hi] m."""
     if not isinstance(value, (list, tuple)):
-        raise ScenarioError(f"{where} = {value!r}: expected [[lat, lon, alt_m], ...]")
+        raise ScenarioError(f"{where} = {value!r}: expected [[lat, lon, {alt}], ...]")
     rows = []
     for k, v in enumerate(value):
         here = f"{where}[{k}]"
         if not isinstance(v, (list, tuple)) or len(v) != 3:
-            raise ScenarioError(f"{here} = {v!r}: expected [lat, lon, alt_m] (alt_m above home, as a rally point)")
+            raise ScenarioError(f"{here} = {v!r}: expected [lat, lon, {alt}] ({hint})")
         lat, lon = _latlon(here, list(v[:2]))
-        alt = _number(here, v[2])
-        if not 0.0 <= alt <= 10_000.0:
-            raise ScenarioError(f"{here} = {list(v)!r}: alt_m must be within [0, 10000] m above home")
-        rows.append((lat, lon, alt))
+        height = _number(here, v[2])
+        if not lo <= height <= hi:
+            raise ScenarioError(f"{here} = {list(v)!r}: {alt} must be within [{lo:g}, {hi:g}] m{after}")
+        rows.append((lat, lon, height))
     return tuple(rows)
+
+
+def _check_points3_geo(where: str, value: Any, spec) -> tuple:
+    """Rally points ``[[lat, lon, alt_m], ...]``, alt_m above home."""
+    return _points3_geo(where, value, "alt_m", "alt_m above home, as a rally point", 0.0, 10_000.0, " above home")
 
 
 def _check_sites_geo(where: str, value: Any, spec) -> tuple:
     """Launch and recovery sites ``[[lat, lon, alt_amsl_m], ...]`` -> (lat, lon, alt_amsl_m) rows."""
-    if not isinstance(value, (list, tuple)):
-        raise ScenarioError(f"{where} = {value!r}: expected [[lat, lon, alt_amsl_m], ...]")
-    rows = []
-    for k, v in enumerate(value):
-        here = f"{where}[{k}]"
-        if not isinstance(v, (list, tuple)) or len(v) != 3:
-            raise ScenarioError(f"{here} = {v!r}: expected [lat, lon, alt_amsl_m] (the airfield's elevation above "
-                                "mean sea level)")
-        lat, lon = _latlon(here, list(v[:2]))
-        alt = _number(here, v[2])
-        if not -500.0 <= alt <= 9000.0:
-            raise ScenarioError(f"{here} = {list(v)!r}: alt_amsl_m must be within [-500, 9000] m")
-        rows.append((lat, lon, alt))
-    return tuple(rows)
+    return _points3_geo(where, value, "alt_amsl_m", "the airfield's elevation above mean sea level", -500.0, 9000.0,
+                        "")
 
 
 VEHICLE_TYPE_KEYS = ("name", "params_file", "params", "capacity_mah", "count")
