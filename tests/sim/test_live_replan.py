@@ -111,9 +111,13 @@ def test_a_ship_that_turns_and_slows_is_replanned_in_flight_and_the_new_guarante
     assert done and all(r["verified"] for r in done), doc["replans"]
     first = doc["replans"][0]
     assert TURN_AT_S <= first["detected_t_s"] <= TURN_AT_S + 6.0         # the first reports after the turn began
-    for r in done:                                                       # on the vehicle within a slot
-        assert r["on_vehicle_t_s"] - r["detected_t_s"] <= sc.time.slot_s, r
+    for r in done:
+        # on the vehicle within a slot at a real flight's pace: the compute and the transfer, in wall seconds
+        assert r["replan_s"] + r["upload_s"] <= sc.time.slot_s / 5.0, r
         assert r["replan_s"] < 2.0
+        # the lock-stepped clock waits while fly computes: the vehicle flew on only during the transfer, at up to
+        # SPEEDUP (a loaded machine's slower transfer is more vehicle seconds, not a late mission at 1x)
+        assert r["on_vehicle_t_s"] - r["detected_t_s"] <= SPEEDUP * r["upload_s"] + 2.0, r
     t, pos, modes = _flown(out)
     assert modes and set(modes[len(modes) // 10:]) == {10}, set(modes)     # AUTO from the takeoff to the end
     # the rate along the flown path against the true track, from the last re-plan's first slot on
