@@ -81,7 +81,8 @@ def test_upload_sends_the_fence_and_rally_points_and_reads_them_back(fenced, tmp
     sc, exp, path = fenced
     port = free_udp_port()
     home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
-    vehicle = SimVehicle(f"udpin:127.0.0.1:{port}", params_for(sc), home=home, speedup=1.0)
+    # idle on the ground: at x5 its 1 Hz HEARTBEAT comes 5 times a wall second for each command's wait
+    vehicle = SimVehicle(f"udpin:127.0.0.1:{port}", params_for(sc), home=home, speedup=5.0)
     thread = threading.Thread(target=vehicle.run, daemon=True)
     thread.start()
     try:

@@ -25,16 +25,18 @@ from .vehicles import (
 )
 
 FAST = TransferSettings(timeout_s=0.3, retries=5)
-# Loopback RTT is ~0.1 ms, so timeouts are scaled down from the 1.5 s default (MAVSDK's own to
-# 0.3 s).  MAVSDK's server abandons a transfer after a few unanswered re-requests — at 20 % loss
-# each way that happens about once per 300 items — and the client then starts again (restarts).
-LOSSY = TransferSettings(timeout_s=0.3, retries=10, restarts=10)  # MAVSDK re-requests at >= 0.3 s
-LOSSY_AP = TransferSettings(timeout_s=0.1, retries=10, restarts=5)  # the double re-requests at 0.1 s
+# Loopback RTT is ~0.1 ms, so timeouts are scaled down from the 1.5 s default (MAVSDK's own to 0.1 s:
+# every lost message costs about one timeout — 80 items through 20 % loss each way took 19 s at 0.3 s,
+# 5 s at 0.1 s; 0.05 s passes too, so 0.1 s keeps a margin for a loaded machine).  MAVSDK's server
+# abandons a transfer after a few unanswered re-requests — at 20 % loss each way that happens about
+# once per 300 items — and the client then starts again (restarts).
+LOSSY = TransferSettings(timeout_s=0.1, retries=10, restarts=10)  # MAVSDK re-requests at >= 0.1 s
+LOSSY_AP = TransferSettings(timeout_s=0.05, retries=10, restarts=5)  # the double re-requests at 0.05 s
 
 
 @pytest.fixture
 def mavsdk_vehicle():
-    v = MavsdkVehicle(timeout_s=0.3)
+    v = MavsdkVehicle(timeout_s=0.1)
     yield v
     v.close()
 
@@ -465,7 +467,7 @@ def test_a_lost_final_ack_from_mavsdk_is_confirmed_by_read_back(mavsdk_vehicle):
 
         items = _long_mission(10)
         with MavLink(f"udpout:127.0.0.1:{relay.port}") as link:
-            report = upload_and_verify(Mission(items=tuple(items), flavour="px4"), link, settings=FAST, wait_s=10.0)
+            report = upload_and_verify(Mission(items=tuple(items), flavour="px4"), link, settings=LOSSY, wait_s=10.0)
         assert report["final_ack_lost"] and report["verified"]
     finally:
         relay.stop()

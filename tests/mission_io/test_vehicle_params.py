@@ -25,15 +25,22 @@ from sim.vehicle_codec import ParamServer
 from uavplan.app.options import vehicle_check
 from uavplan.arduplane.mission import Mission, MissionItem, home_item
 from uavplan.errors import InputError
-from uavplan.model.vehicle import PARAM_ALIASES, AutopilotParams
+from uavplan.model.vehicle import PARAM_ALIASES, SITL_ALIASES, AutopilotParams
 
 from .vehicles import LossyRelay, MavsdkVehicle, free_udp_port, mavlink2_id
 
-PATIENCE = TransferSettings(timeout_s=0.3, retries=5)
-"""The upload's patience scaled to loopback (the 1.5 s default to 0.3 s, as the upload tests' FAST)."""
+PATIENCE = TransferSettings(timeout_s=0.1, retries=8)
+"""The upload's patience scaled to loopback (the 1.5 s default to 0.1 s, as the upload tests' LOSSY: every answer
+lost costs one timeout).  Nine attempts: at 20 % loss each way one fails with p = 0.36, so a list entry is lost
+beyond the patience once in ~10 000 (at six, once in ~450: with ~6 entries re-requested a read, a test of two
+reads failed about once in 40 whatever its seed — the seeded relay's drops depend on how the vehicle's timed
+telemetry interleaves, so a seed is not a fixed pattern)."""
 LOSS = 0.2
 SEEDS = (1, 2, 3, 4, 5)
 HEARTBEAT_WAIT_S = 10.0
+SPEEDUP = 5.0
+"""The idle vehicle's clock: its 1 Hz HEARTBEAT 5 times a wall second (upload and fly wait for a fresh one), the
+parameter protocol unchanged."""
 CHECK_BUDGET_S = 8.0
 """A check through 20 % loss at PATIENCE, the whole list included, ends well within this."""
 SITL_PLANE = AutopilotParams(PERF_ARSPD_EAS2TAS=1.0, PERF_ARSPD_RATIO=1.99)
@@ -80,7 +87,7 @@ class OldNamesParams(ParamServer):
     def send(self, k: int, *, index: int | None = None) -> None:
         names = self.names()
         current, scale = PARAM_ALIASES.get(names[k], (names[k], 1.0))
-        value = getattr(self.vehicle.params, "PERF_ARSPD_RATIO" if current == "SIM_ARSPD_RATIO" else current) / scale
+        value = getattr(self.vehicle.params, SITL_ALIASES.get(current, current)) / scale
         self.vehicle._send(self.vehicle.mav.param_value_send, names[k].encode(), value, 9, len(names), k if index is None else index)
 
 
@@ -130,7 +137,7 @@ def _served(params: AutopilotParams, *, drop: float = 0.0, seed: int = 0, drop_i
     gcs_port = free_udp_port()
     relay = LossyRelay(gcs_port, drop=drop, seed=seed, drop_if=drop_if)
     relay.start()
-    vehicle = cls(f"udpout:127.0.0.1:{relay.port}", params)
+    vehicle = cls(f"udpout:127.0.0.1:{relay.port}", params, speedup=SPEEDUP)
     thread = threading.Thread(target=vehicle.run, daemon=True)
     thread.start()
     try:
@@ -208,7 +215,7 @@ def test_a_parameter_lost_beyond_the_patience_is_refused_naming_it():
         text = _refusal(link, target, SITL_PLANE)
         fit, said, _ = _check(link, target, SITL_PLANE, force=True)
     assert "the vehicle's parameters could not all be checked against the plan's — TECS_SINK_MAX: no answer to " \
-           "6 requests by name of 0.3 s each, and 1 of its" in text
+           "9 requests by name of 0.1 s each, and 1 of its" in text
     assert "a longer --timeout, more --retries" in text and "--force" in text
     assert list(fit["unread"]) == ["TECS_SINK_MAX"] and fit["differences"] == []
     assert any(line.startswith("warning (--force): TECS_SINK_MAX not checked: no answer") for line in said), said
@@ -244,7 +251,7 @@ def test_older_parameter_names_are_read_in_the_current_units():
 
 @pytest.fixture
 def mavsdk_vehicle():
-    v = MavsdkVehicle(timeout_s=0.3)
+    v = MavsdkVehicle(timeout_s=0.1)
     yield v
     v.close()
 
@@ -272,8 +279,7 @@ def test_a_vehicle_silent_to_parameter_requests_is_noted_after_the_whole_patienc
 @pytest.mark.parametrize("seed", (1, 3))
 def test_a_plan_for_sitls_pitot_on_a_real_pitot_is_refused(seed):
     """The vehicle has no SIM_ARSPD_RATIO (known from its complete list): a real pitot, not the SITL one the
-    plan's timing assumed.  (Seed 2's loss pattern, with the 27 parameters served since the battery's joined
-    them, drops one list entry's six by-index requests in a row on the second read: the sensor is then
+    plan's timing assumed.  (Were SIM_ARSPD_RATIO's list entry lost beyond the patience, the sensor would be
     unknown, not calibrated — a parameter lost beyond the patience, which the test above covers.)"""
     with _served(REAL_PLANE, drop=LOSS, seed=seed) as (link, target, _, _relay):
         text = _refusal(link, target, SITL_PLANE)

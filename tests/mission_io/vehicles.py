@@ -75,11 +75,11 @@ class ArduPilotDouble(threading.Thread):
 
     Like ArduPlane SITL it is the UDP client, sends a fixed-wing ArduPilot heartbeat at 2 Hz and
     can require MAVLink 2 signing.  ``time_scale`` scales ArduPilot's 1 s re-request and 8 s
-    give-up (tests run at 0.1).
+    give-up (tests run at 0.05: 0.05 s re-requests, a 0.4 s give-up).
     """
 
     def __init__(self, gcs_port: int, *, capacity: int = 10_000, deny: bool = False, signing_key: bytes | None = None,
-                 home=(0, 0, 0.0), gcs_heartbeat_first: bool = False, system_id: int = 1, time_scale: float = 0.1):
+                 home=(0, 0, 0.0), gcs_heartbeat_first: bool = False, system_id: int = 1, time_scale: float = 0.05):
         super().__init__(daemon=True)
         from pymavlink import mavutil
 
