@@ -33,6 +33,8 @@ from ..conftest import FIXTURES, free_udp_port
 SMALL = FIXTURES / "sitl" / "small_uav"
 SPEEDUP = 40.0
 ON_TIME_SPEEDUP = 1000.0
+TRACK_SPEEDUP = 80.0
+"""A track read at 40 GLOBAL_POSITION_INT a wall second (the vehicle's cap): one every 2 simulated seconds."""
 """The closed-loop flights run in lock-step (``SimVehicle(lockstep=True)``: the vehicle's clock never more than 0.2 s
 of simulated time past the ground station's last TIMESYNC answer), so the speedup is only the upper bound and the
 result does not depend on the machine's load.  Free running, every millisecond the ground station (in this process,
@@ -114,9 +116,12 @@ def test_uavplan_upload_to_sim_vehicle_and_its_track_matches_the_check(small, tm
     from mission_io.link import MavLink
 
     sc, mission = small
-    served = Served(sc)
+    served = Served(sc, speedup=TRACK_SPEEDUP, lockstep=True)     # the test's link answers its TIMESYNC requests
     try:
-        rc = main(["upload", str(SMALL / "mission.plan"), "--connect", f"udpin:127.0.0.1:{served.port}", "--json"])
+        # --timeout at loopback's pace: the plan is for a calibrated pitot, and the vehicle (as ArduPilot before 4.7)
+        # does not answer a request for SITL's SIM_ARSPD_RATIO: the check waits out its whole patience
+        rc = main(["upload", str(SMALL / "mission.plan"), "--connect", f"udpin:127.0.0.1:{served.port}", "--json",
+                   "--timeout", "0.2"])
         report = json.loads(capsys.readouterr().out)
         assert rc == 0 and report["status"] == "ok", report
         assert len(served.vehicle.protocol.mission) == len(mission.wire_items())
@@ -131,8 +136,8 @@ def test_uavplan_upload_to_sim_vehicle_and_its_track_matches_the_check(small, tm
             t_arm = served.vehicle.arm_t_s
             frame, _ = _home(sc)
             rows, reached = [], []
-            deadline = time.monotonic() + 250.0 / SPEEDUP
-            while time.monotonic() < deadline:
+            deadline = time.monotonic() + 60.0
+            while time.monotonic() < deadline and served.vehicle.sim_t_s - t_arm < 250.0:
                 msg = link.recv(["GLOBAL_POSITION_INT", "MISSION_ITEM_REACHED"], 0.5)
                 if msg is None:
                     continue
@@ -169,7 +174,7 @@ def test_mavsdk_client_uploads_arms_starts_and_follows(small):
     from mavsdk.plugins.telemetry import Telemetry
 
     sc, mission = small
-    served = Served(sc, speedup=20.0)
+    served = Served(sc, speedup=50.0)      # free-running: MAVSDK does not answer the vehicle's TIMESYNC requests
     sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
     try:
         sdk.add_any_connection(f"udpin://127.0.0.1:{served.port}")
@@ -245,8 +250,8 @@ def test_on_time_in_a_head_wind_beats_the_open_loop_mission(small_plan, tmp_path
     example, plan_dir = small_plan
     sc = load_scenario(example)
     results = {}
-    for name, extra, lockstep in (("open", (), False), ("on_time", ("--on-time",), True)):
-        served = Served(sc, wind=(-2.0, 0.0), speedup=ON_TIME_SPEEDUP if lockstep else 100.0, lockstep=lockstep)
+    for name, extra in (("open", ()), ("on_time", ("--on-time",))):     # both in lock-step: fly answers either way
+        served = Served(sc, wind=(-2.0, 0.0), speedup=ON_TIME_SPEEDUP, lockstep=True)
         try:
             results[name] = _fly(plan_dir, example, served, tmp_path / name, *extra)
         finally:
@@ -280,6 +285,9 @@ def test_lost_link_and_leaving_auto_are_reported(small_plan, tmp_path):
         time.sleep(0.5)
         v._set_mode(PLANE_MODES["RTL"])
         events.append("rtl")
+        time.sleep(1.0)                 # fly hears RTL's heartbeats (40 a wall second at x40), then the flight ends
+        v.core.arm(False, force=True)
+        events.append("disarmed")
 
     threading.Thread(target=saboteur, daemon=True).start()
     try:
@@ -288,11 +296,12 @@ def test_lost_link_and_leaving_auto_are_reported(small_plan, tmp_path):
                    "--link-lost", "1", "--max-time", "12"])
     finally:
         served.stop()
-    assert rc == 0 and events == ["rtl"]
+    assert rc == 0 and events == ["rtl", "disarmed"]
     doc = json.loads((tmp_path / "f" / "fly.json").read_text())
     text = " | ".join(doc["events"])
     assert "link lost" in text and "link back" in text, text
     assert "left AUTO (mode 11)" in text, text
+    assert text.index("left AUTO (mode 11)") < text.index("the vehicle disarmed"), text
 
 
 @pytest.mark.slow
@@ -331,9 +340,9 @@ def test_wind_message_as_arduplane_sends_it_and_plan_wind_from(small, tmp_path, 
     served = Served(sc, wind=(4.0, -3.0), speedup=20.0)       # towards east-south-east: from 306.87 deg
     url = f"udpin:127.0.0.1:{served.port}"
     try:
-        assert main(["upload", str(SMALL / "mission.plan"), "--connect", url, "--json"]) == 0
+        assert main(["upload", str(SMALL / "mission.plan"), "--connect", url, "--json", "--timeout", "0.2"]) == 0
         capsys.readouterr()
-        assert main(["wind", "--connect", url, "--duration", "2"]) == 4          # on the ground: no estimate
+        assert main(["wind", "--connect", url, "--duration", "1"]) == 4          # on the ground: no estimate
         assert "estimates the wind only in flight" in capsys.readouterr().err
         link = MavLink(url)
         try:
@@ -355,12 +364,12 @@ def test_wind_message_as_arduplane_sends_it_and_plan_wind_from(small, tmp_path, 
         towards_deg = math.degrees(math.atan2(4.0, -3.0))
         assert msg.direction == pytest.approx(towards_deg - 180.0, abs=1e-3)     # -53.13: ArduPilot's -180..180
         assert msg.speed == pytest.approx(5.0, abs=1e-4)
-        assert main(["wind", "--connect", url, "--duration", "2", "--json"]) == 0
+        assert main(["wind", "--connect", url, "--duration", "1", "--json"]) == 0
         wind = json.loads(capsys.readouterr().out)
         assert wind["wind_en_m_s"] == pytest.approx([4.0, -3.0], abs=1e-3)
         assert wind["wind_from_deg"] == pytest.approx(towards_deg + 180.0, abs=0.01)
         out = tmp_path / "plan"
-        assert main(["plan", str(SMALL / "scenario.toml"), "--wind-from", url, "--wind-duration", "2", "--no-check",
+        assert main(["plan", str(SMALL / "scenario.toml"), "--wind-from", url, "--wind-duration", "1", "--no-check",
                      "--out", str(out)]) == 0
     finally:
         served.stop()

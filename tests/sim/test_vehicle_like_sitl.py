@@ -43,7 +43,8 @@ def _params():
 class _Vehicle:
     def __init__(self, speedup: float):
         self.port = free_udp_port()
-        self.vehicle = SimVehicle(f"udpout:127.0.0.1:{self.port}", _params(), home=HOME, speedup=speedup)
+        self.vehicle = SimVehicle(f"udpout:127.0.0.1:{self.port}", _params(), home=HOME, speedup=speedup,
+                                  lockstep=True)      # the link answers its TIMESYNC: rates on a loaded machine too
         self.thread = threading.Thread(target=self.vehicle.run, daemon=True)
         self.thread.start()
         self.link = MavLink(f"udpin:127.0.0.1:{self.port}")
@@ -85,7 +86,7 @@ def vehicle():
 @pytest.mark.slow
 def test_unasked_telemetry_is_sitls(vehicle):
     census = json.loads((SITL / "telemetry_census.json").read_text())["idle_rates_hz"]
-    v = vehicle(speedup=10.0)
+    v = vehicle(speedup=30.0)
     v.link.heartbeat(force=True)
     v.listen(8.0)                              # settle: the first HOME_POSITION is at boot
     got = v.listen(60.0)
@@ -135,7 +136,7 @@ def test_a_flight_says_what_sitl_said(tmp_path, vehicle, name):
     rec = json.loads((SITL / name / "recording.json").read_text())
     sitl = _said(rec["statustext"])
     mission = read_mission_file(SITL / name / "mission.plan")
-    v = vehicle(speedup=50.0)
+    v = vehicle(speedup=300.0)
     upload_and_verify(mission, v.link, settings=TransferSettings(), wait_s=10.0)
     v.link.mav.command_long_send(1, 1, 176, 0, 1.0, 10.0, 0, 0, 0, 0, 0)     # AUTO
     v.link.mav.command_long_send(1, 1, 400, 0, 1.0, 0, 0, 0, 0, 0, 0)       # arm
