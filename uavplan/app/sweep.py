@@ -337,6 +337,9 @@ def dask_client(scheduler):
     for name in ("distributed", "distributed.client", "distributed.comm", "tornado"):
         logging.getLogger(name).setLevel(logging.CRITICAL)
     try:
+        # nothing listening there is known at once (Dask's Client would retry a refused connection for its
+        # whole timeout); a scheduler that listens gets the timeout to answer
+        socket.create_connection((m.group(2), int(m.group(3))), timeout=5.0).close()
         return Client(address, timeout="5s")
     except (OSError, TimeoutError) as exc:
         raise LinkError(f"--scheduler {scheduler}: no Dask scheduler answers there ({type(exc).__name__}); start one "
