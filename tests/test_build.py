@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -29,8 +30,9 @@ def _load(name: str, path: Path):
     return module
 
 
-def _wheel(tmp_path: Path, **env) -> tuple[Path, str]:
-    """pip wheel of a copy of the sources with ``env``; the wheel and pip's verbose output."""
+def _wheel(tmp_path: Path, compiled: list[str] | None = None, **env) -> tuple[Path, str]:
+    """pip wheel of a copy of the sources with ``env`` (and, given ``compiled``, setup.py compiling only those
+    modules); the wheel and pip's verbose output."""
     src = tmp_path / "src"
     src.mkdir()
     for name in SOURCES:
@@ -38,6 +40,11 @@ def _wheel(tmp_path: Path, **env) -> tuple[Path, str]:
             shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.pyd"))
         else:
             shutil.copy2(ROOT / name, src / name)
+    if compiled is not None:
+        text = (src / "setup.py").read_text(encoding="utf-8")
+        edited = re.sub(r"(?ms)^COMPILED = \[.*?^\]", "COMPILED = " + repr(compiled), text, count=1)
+        assert edited != text
+        (src / "setup.py").write_text(edited, encoding="utf-8")
     run_env = {k: v for k, v in os.environ.items() if k not in ("UAVPLAN_PURE_PYTHON", "CC", "CFLAGS")}
     done = subprocess.run([sys.executable, "-m", "pip", "wheel", "-v", "--no-deps", "-w", str(tmp_path / "dist"),
                            str(src)], capture_output=True, text=True, env={**run_env, **env}, timeout=600)
@@ -102,12 +109,14 @@ def test_no_compiler_gives_a_pure_wheel_that_says_so(tmp_path):
 @pytest.mark.slow
 def test_compiler_warnings_do_not_give_the_slow_build(tmp_path):
     """CFLAGS=-Wpedantic: gcc and clang warn on mypyc's runtime (function/object pointer casts); with mypyc's
-    -Werror that failed the compile and quietly installed plain Python.  The wheel is compiled."""
+    -Werror that failed the compile and quietly installed plain Python.  The wheel is compiled.  One module
+    (l1.py, which imports only math) meets the runtime's warnings: 7 s here, where the seven modules took 26 s;
+    every install compiles all seven (CI's own, and tests/uavplan/arduplane/test_compiled.py flies them)."""
     if shutil.which(os.environ.get("CC", "cc")) is None:
         pytest.skip("no C compiler here")
-    wheel, log = _wheel(tmp_path, CFLAGS="-Wpedantic")
+    wheel, log = _wheel(tmp_path, compiled=["uavplan/arduplane/l1.py"], CFLAGS="-Wpedantic")
     assert "warning:" in log                  # the compiler did warn
     assert not wheel.name.endswith("-none-any.whl")
     with zipfile.ZipFile(wheel) as z:
         assert z.read("uavplan/_build.txt").decode().strip() == "compiled"
-        assert any(n.startswith("uavplan/arduplane/flight.") and n.endswith(".so") for n in z.namelist())
+        assert any(n.startswith("uavplan/arduplane/l1.") and n.endswith(".so") for n in z.namelist())
