@@ -4,7 +4,9 @@ vehicle's clock as a receiver forwards what it hears).  With ``--replan`` the ne
 slot of the departure being detectable, read back equal, the vehicle never leaves AUTO, and the rate along the flown
 path against the ship's *true* track (the generator's, not the live forecast) keeps the last re-plan's guarantee.
 Without it fly only advises (the vehicle keeps the mission it was given), and the plan flown against the true track
-falls below its guarantee: the case is real.  Lock-step at up to 250x: the same flight on a loaded machine."""
+falls below its guarantee: the case is real.  Lock-step at up to 100x: the same flight on a loaded machine.
+(fly answers the vehicle's TIMESYNC while it uploads a re-plan, so an upload's wall time is flown at up to the
+speed-up: at 250x a loaded machine's 0.1 s upload was 25 s of flight, past the re-plan's first waypoint.)"""
 
 from __future__ import annotations
 
@@ -34,7 +36,7 @@ from .test_vehicle import Served
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "small_uav.toml"
 MMSI = 367000001
-SPEEDUP = 250.0
+SPEEDUP = 100.0
 TURN_AT_S = 100.0
 
 
