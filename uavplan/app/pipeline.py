@@ -14,6 +14,8 @@ plan is never lost to a failed export or check.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import shutil
 import tempfile
 import time
@@ -156,9 +158,15 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
                 p.unlink()
     from uavplan.app.battery_fit import fit_to_battery
 
+    # the plan of each speed cap, solved once: the transit's airspeed is the export's (the refused plan is the
+    # uncapped one), and the plan chosen is the one the fit flew
+    solved = {None: (_unflown(first.outcome), first.wall_s["plan"])}
+
     def try_plan(options: dict, speed_cap_m_s: float | None = None):
-        return _run_once(first.outcome.scenario, export_options=options, check=False, stage=None,
-                         refuse_battery=False, speed_cap_m_s=speed_cap_m_s, **kw)
+        run = _run_once(first.outcome.scenario, export_options=options, check=False, stage=None,
+                        refuse_battery=False, speed_cap_m_s=speed_cap_m_s, planned=solved.get(speed_cap_m_s), **kw)
+        solved.setdefault(speed_cap_m_s, (_unflown(run.outcome), run.wall_s["plan"]))
+        return run
 
     vehicle = params or params_for(first.outcome.scenario)
     fit = fit_to_battery(first.outcome.scenario, vehicle, first, try_plan, export_options=export_options, say=say)
@@ -168,7 +176,8 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
         raise BatteryRefusal(f"{base}; planned economically, nothing fits (as optimised for the rate alone "
                              f"{first.endurance.consumed_mah:.0f} mAh; {'; '.join(fit.tried)})", first)
     run = _run_once(first.outcome.scenario, export_options=fit.export_options, check=check, progress=None,
-                    stage=stage, on_solved=None, speed_cap_m_s=fit.speed_cap_m_s, **kw)
+                    stage=stage, on_solved=None, speed_cap_m_s=fit.speed_cap_m_s,
+                    planned=solved.get(fit.speed_cap_m_s), **kw)
     run.outcome.doc["endurance"]["fit"] = fit.as_dict()
     if stage is not None:
         write_result(stage / "result.json", run.outcome.doc)
@@ -181,37 +190,59 @@ def _run_once(scenario: Scenario, *, method: str | None = None, params=None, exp
               progress: Callable[[int], None] | None = None, stage: Path | None = None,
               keep_going: bool = False, plot_baselines: bool = True,
               on_solved: Callable[[], None] | None = None, refuse_battery: bool = True,
-              speed_cap_m_s: float | None = None) -> PipelineRun:
-    t0 = time.perf_counter()
-    outcome = plan_scenario(scenario, method=method, progress=progress, params=params, speed_cap_m_s=speed_cap_m_s)
-    wall_s = {"plan": time.perf_counter() - t0}
+              speed_cap_m_s: float | None = None, planned: tuple[PlannerOutput, float] | None = None) -> PipelineRun:
+    """One plan, export, budget and check; ``planned`` — a plan of the same scenario and speed cap already solved
+    (an unflown copy, and its solve's wall time) — is used instead of solving it again."""
+    if planned is not None:
+        outcome, wall_s = _unflown(planned[0]), {"plan": planned[1]}
+    else:
+        t0 = time.perf_counter()
+        outcome = plan_scenario(scenario, method=method, progress=progress, params=params,
+                                speed_cap_m_s=speed_cap_m_s)
+        wall_s = {"plan": time.perf_counter() - t0}
     if on_solved is not None:
         on_solved()
     doc = outcome.doc
-    plan_plot = None
+    plots: list[_PlotAside] = []
+
+    def draw_plan() -> None:
+        """plan.png, drawn aside while the check flies — once the battery did not refuse the plan (a refused plan's
+        figure would be thrown away)."""
+        if stage is not None and not plots:
+            baselines = ({name: run.trajectory.pos_m for name, run in outcome.solution.baselines.items()
+                          if name != "power_only"} if plot_baselines else None)
+            plots.append(_PlotAside(doc, stage / "plan.png", baselines))
+
     if stage is not None:
         write_result(stage / "result.json", doc)
-        baselines = ({name: run.trajectory.pos_m for name, run in outcome.solution.baselines.items()
-                      if name != "power_only"} if plot_baselines else None)
-        plan_plot = _PlotAside(doc, stage / "plan.png", baselines)
     try:
         run = _export_and_check(outcome, doc, wall_s, params=params, export=export, export_options=export_options,
                                 launch_heading_deg=launch_heading_deg, check=check, check_options=check_options,
-                                flown=flown, stage=stage, keep_going=keep_going, refuse_battery=refuse_battery)
+                                flown=flown, stage=stage, keep_going=keep_going, refuse_battery=refuse_battery,
+                                before_check=draw_plan)
+        draw_plan()                     # no export (or it failed): the solved plan's figure all the same
     except BaseException:
-        if plan_plot is not None:
-            plan_plot.finish(keep=False)
+        for plot in plots:
+            plot.finish(keep=False)
         raise
-    if plan_plot is not None:
-        plan_plot.finish(keep=True)
+    for plot in plots:
+        plot.finish(keep=True)
     if stage is not None:
         run.written = sorted(p.name for p in stage.iterdir())
     return run
 
 
+def _unflown(outcome: PlannerOutput) -> PlannerOutput:
+    """``outcome`` as the planner returned it, for another export and flight: its own copy of ``result.json``'s
+    document without the ``endurance`` a run of the pipeline adds (the one key it adds to a plan's document)."""
+    doc = copy.deepcopy({k: v for k, v in outcome.doc.items() if k != "endurance"})
+    return dataclasses.replace(outcome, doc=doc)
+
+
 def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float], *, params, export: bool,
                       export_options, launch_heading_deg, check: bool, check_options, flown, stage: Path | None,
-                      keep_going: bool, refuse_battery: bool = True) -> PipelineRun:
+                      keep_going: bool, refuse_battery: bool = True,
+                      before_check: Callable[[], None] = lambda: None) -> PipelineRun:
     run = PipelineRun(outcome=outcome, result=read_result(doc), wall_s=wall_s)
 
     def build() -> ExportedMission:
@@ -228,6 +259,7 @@ def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float
     forecast_track = None
     if run.export is not None:
         forecast_track = _plan_endurance(run, outcome, doc, vehicle, options, heading, stage, refuse=refuse_battery)
+    before_check()
     if run.export is not None and check:
         # the check flies the forecast air unless told otherwise: then its flight is the endurance's
         simulated = (forecast_track if flown is None and _flies_forecast(options)

@@ -193,7 +193,7 @@ def test_a_dask_cluster_plans_the_same_campaign(campaign, tmp_path):
     from uavplan.app.campaign import run_campaign
 
     local_out, local, _ = campaign
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cl:
         with distributed.Client(cl) as client:
             doc = run_campaign(load_scenario(EXAMPLE), tmp_path / "out", scheduler=client, say=lambda _: None)
 

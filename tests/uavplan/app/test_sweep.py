@@ -66,7 +66,7 @@ def test_dask_local_cluster_gives_the_same_csv(sweep_file, tmp_path):
     distributed = pytest.importorskip("distributed")
     spec = load_sweep(sweep_file)
     run_sweep(spec, tmp_path / "local", workers=2)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
         with distributed.Client(cluster) as client:
             res = run_sweep(spec, tmp_path / "dask", scheduler=client)
     assert res["computed"] == 8

@@ -131,7 +131,7 @@ def test_plan_refuses_a_flight_the_battery_cannot_bring_home(tmp_path, capsys, c
 
 
 @pytest.mark.slow
-def test_a_battery_that_binds_is_spent_where_the_rate_gains_most(tmp_path):
+def test_a_battery_that_binds_is_spent_where_the_rate_gains_most(tmp_path, monkeypatch):
     """The founders' bar, on a small UAV: examples/small_uav.toml with 2 600 mAh (SITL's plane; its plan as optimised
     for the rate alone draws 2 288 mAh, over the 2 080 usable).  Planned with the energy, the transit and the flight
     home at the best-range airspeed (17 m/s against RTL's 22: SITL's current rises with the square of the throttle)
@@ -148,8 +148,12 @@ def test_a_battery_that_binds_is_spent_where_the_rate_gains_most(tmp_path):
     with pytest.raises(BatteryRefusal) as refused:
         run_pipeline(sc, fit_battery=False, check=False)
     blind = refused.value.run
+    solves = _counting_solves(monkeypatch)
     run = run_pipeline(sc)
     fit = run.outcome.doc["endurance"]["fit"]
+    # the transit's airspeed is the export's: the plan is the one solved for the refused flight, solved once
+    assert len(solves) == 1 and fit["service_speed_cap_m_s"] is None
+    assert run.outcome.doc["slots"] == blind.outcome.doc["slots"]
     assert fit["limited_by_battery"] and fit["transit_speed_m_s"] < 20.0 and fit["return_speed_m_s"] < 20.0
     assert run.outcome.doc["min_rate_bps_hz"] >= blind.outcome.doc["min_rate_bps_hz"] - 1e-9
     assert run.endurance.margin_mah >= 0 and run.endurance.consumed_mah < 0.8 * blind.endurance.consumed_mah
@@ -164,18 +168,43 @@ def test_a_battery_that_binds_is_spent_where_the_rate_gains_most(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_battery_that_binds_harder_trades_the_services_speed_for_the_rate():
+def test_a_battery_that_binds_harder_trades_the_services_speed_for_the_rate(monkeypatch):
     """The paper preset with 15 000 mAh: the best-range transit and return are not enough (12 328 mAh, 2 328 over
     the usable 12 000), so the service's legs are capped — the guaranteed rate drops a little (from 10.054) for the
     energy, and the plan fits."""
     from uavplan.app.pipeline import run_pipeline
     from uavplan.model.scenario import Scenario
+    from uavplan.optimise.planner import plan_scenario
 
-    run = run_pipeline(Scenario().replace(**{"battery.capacity_mah": 15000.0}), check=False)
+    sc = Scenario().replace(**{"battery.capacity_mah": 15000.0})
+    solves = _counting_solves(monkeypatch)
+    run = run_pipeline(sc, check=False)
     fit = run.outcome.doc["endurance"]["fit"]
     assert fit["service_speed_cap_m_s"] is not None and run.endurance.margin_mah >= 0
     assert fit["min_rate_bps_hz"] <= fit["unconstrained_min_rate_bps_hz"] + 1e-9
     assert fit["min_rate_bps_hz"] > 0.99 * fit["unconstrained_min_rate_bps_hz"]
+    # one solve for each speed cap tried (and the uncapped plan): the plan exported is the one the fit flew,
+    # the same as a fresh solve at its cap
+    caps = [c for c, _ in solves]
+    assert caps[0] is None and len(caps) == len(set(caps)) == 1 + sum(t.startswith("legs <=") for t in fit["tried"])
+    assert fit["service_speed_cap_m_s"] in caps
+    fresh = plan_scenario(sc, speed_cap_m_s=fit["service_speed_cap_m_s"]).doc
+    assert run.outcome.doc["slots"] == fresh["slots"] and run.outcome.doc["min_rate_bps_hz"] == fresh["min_rate_bps_hz"]
+
+
+def _counting_solves(monkeypatch) -> list[tuple]:
+    """The pipeline's solves from now on: (speed cap, the scenario's slots) of each plan_scenario call."""
+    import uavplan.app.pipeline as pipeline
+
+    calls: list[tuple] = []
+    solve = pipeline.plan_scenario
+
+    def counted(scenario, **kw):
+        calls.append((kw.get("speed_cap_m_s"), scenario.time.slots))
+        return solve(scenario, **kw)
+
+    monkeypatch.setattr(pipeline, "plan_scenario", counted)
+    return calls
 
 
 def test_plan_reports_its_budget_and_the_check_the_flown_one(tmp_path, capsys):
