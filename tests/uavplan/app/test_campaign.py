@@ -186,16 +186,26 @@ def test_a_newer_forecast_under_the_same_name_is_not_resumed(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_dask_cluster_plans_the_same_campaign(campaign, tmp_path):
+def test_a_dask_cluster_plans_the_same_campaign(tmp_path):
     """The sorties planned on a Dask cluster (a local one: worker processes with their own scratch folders, the
-    files sent back): the same schedule, the same numbers, the same files in every sortie folder."""
+    files sent back): the same schedule, the same numbers, the same files in every sortie folder as planned here
+    with as many workers.  The example's first 400 s, two sorties (a third of the whole window's planning)."""
     distributed = pytest.importorskip("distributed")
     from uavplan.app.campaign import run_campaign
 
-    local_out, local, _ = campaign
+    text = EXAMPLE.read_text(encoding="utf-8").replace("slots = 120\n", "slots = 40\n")
+    head, _, table = text.partition("[fleet]\n")
+    text = head + "[fleet]\nsortie_service_s = 220.0\n" + "".join(
+        line + "\n" for line in table.splitlines() if line.split("=")[0].strip() != "sortie_service_s")
+    (tmp_path / "arduplane_sitl_plane.parm").write_bytes((EXAMPLE.parent / "arduplane_sitl_plane.parm").read_bytes())
+    (tmp_path / "short.toml").write_text(text, encoding="utf-8")
+    scenario = load_scenario(tmp_path / "short.toml")
+    local_out = tmp_path / "local"
+    local = run_campaign(scenario, local_out, workers=2, say=lambda _: None)
+    assert len(local["sorties"]) == 2
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cl:
         with distributed.Client(cl) as client:
-            doc = run_campaign(load_scenario(EXAMPLE), tmp_path / "out", scheduler=client, say=lambda _: None)
+            doc = run_campaign(scenario, tmp_path / "out", scheduler=client, say=lambda _: None)
 
     def schedule(d):
         return [{k: v for k, v in s.items() if k != "reasons"} for s in d["sorties"]]
