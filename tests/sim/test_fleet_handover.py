@@ -116,7 +116,8 @@ def test_a_vehicle_lands_and_flies_its_next_sortie(tmp_path):
     assert last["max_abs_error_from_4th_s"] < 2.0
     with open(tmp_path / "fly" / "sortie_04" / "fly.json", encoding="utf-8") as fh:
         battery = json.load(fh)["battery"]
-    assert battery["consumed_mah"] < 0.8 * 3300.0, battery              # a fresh battery after the landing    assert "the vehicle disarmed" in stdout.split("[sortie 04]")[0]       # sortie 1 followed to its landing
+    assert battery["consumed_mah"] < 0.8 * 3300.0, battery              # a fresh battery after the landing
+    assert "the vehicle disarmed" in stdout.split("[sortie 04]")[0]       # sortie 1 followed to its landing
 
 
 @pytest.mark.slow
