@@ -19,10 +19,12 @@ import pytest
 from uavplan.app.cli import main
 
 from ..campaigns import plan_campaign, utc_s
-SPEEDUP = 200.0
+
+SPEEDUP = 400.0
 # Between a vehicle's two sorties one fly process ends and the next starts: the landed vehicle's clock is held
 # (lock-step, up to 15 s wall on the ground) until the next fly answers, so the 28 s from landing to the next launch
-# are flown in simulated time whatever the start-up takes (before the ground hold the test ran at x20: 67 s).
+# are flown in simulated time whatever the start-up takes (before the ground hold the test ran at x20: 67 s; at
+# x200 19 s, at x400 15 s for the same CPU; three copies side by side with a busy core pass).
 
 
 def _free_port_pair(count: int = 3) -> int:
