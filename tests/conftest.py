@@ -44,14 +44,15 @@ FIXTURES = Path(__file__).parent / "fixtures"
 
 
 def pytest_xdist_auto_num_workers(config) -> int:
-    """``-n auto`` (pyproject.toml): one worker more than this process may use cores (PYTEST_XDIST_AUTO_NUM_WORKERS
-    wins, as in xdist).  Much of the suite waits on sockets — lossy links, timeouts, a served vehicle — and the
-    spare worker fills those waits: on 2 cores, 3 workers took 6 min 06 s where 2 took 7 min 44 s.  The
-    closed-loop flights run in lock-step, so load does not change what they fly."""
+    """``-n auto`` (pyproject.toml): twice the cores this process may use, at most cores + 4
+    (PYTEST_XDIST_AUTO_NUM_WORKERS wins, as in xdist).  Part of the suite waits on sockets — lossy links, timeouts,
+    a served vehicle paced by its speed-up — and the spare workers fill those waits: on 2 cores, the suite of
+    2026-12-24 took 3 min 33 s with 3 workers, 3 min 09 s with 4 and 3 min 12 s with 5 (the same CPU time, 6 min
+    04 s).  The closed-loop flights run in lock-step, so load does not change what they fly."""
     if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
         return int(os.environ["PYTEST_XDIST_AUTO_NUM_WORKERS"])
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return cores + 1
+    return min(2 * cores, cores + 4)
 
 
 def pytest_report_header(config) -> str:
