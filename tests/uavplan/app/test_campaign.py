@@ -2,8 +2,8 @@
 the schedule read back from campaign.json and judged on its own terms — every second of the window served by
 exactly one sortie, each relief on station before its handover, no vehicle asked for two sorties closer than the
 turnaround, the fleet as small as the busiest instant allows — and each sortie's own files (its check, its battery,
-its ship where the whole scenario has the ship).  One vehicle fewer is refused, exit 3, naming the gap, with
-nothing written; the rerun reuses the staged sorties."""
+its ship where the whole scenario has the ship).  One vehicle fewer (on the example's first 400 s, two sorties) is
+refused, exit 3, naming the gap, with nothing written; the rerun reuses the staged sorties."""
 
 from __future__ import annotations
 
@@ -30,6 +30,24 @@ def campaign(tmp_path_factory):
     assert main(["campaign", str(EXAMPLE), "--out", str(out)]) == 0
     wall_s = time.perf_counter() - t0
     return out, json.loads((out / "campaign.json").read_text(encoding="utf-8")), wall_s
+
+
+@pytest.fixture(scope="module")
+def short(tmp_path_factory):
+    """The example's first 400 s (two sorties of 220 s and 180 s) planned here on two workers: (its folder, with
+    short.toml and the parameter file; campaign.json's document)."""
+    from uavplan.app.campaign import run_campaign
+
+    d = tmp_path_factory.mktemp("short")
+    text = EXAMPLE.read_text(encoding="utf-8").replace("slots = 120\n", "slots = 40\n")
+    head, _, table = text.partition("[fleet]\n")
+    text = head + "[fleet]\nsortie_service_s = 220.0\n" + "".join(
+        line + "\n" for line in table.splitlines() if line.split("=")[0].strip() != "sortie_service_s")
+    (d / "arduplane_sitl_plane.parm").write_bytes((EXAMPLE.parent / "arduplane_sitl_plane.parm").read_bytes())
+    (d / "short.toml").write_text(text, encoding="utf-8")
+    doc = run_campaign(load_scenario(d / "short.toml"), d / "local", workers=2, say=lambda _: None)
+    assert len(doc["sorties"]) == 2 and doc["verdict"] == "PASS"
+    return d, doc
 
 
 @pytest.mark.slow
@@ -136,16 +154,17 @@ def test_a_sortie_scenario_keeps_the_whole_scenarios_ship_and_protected_users():
 
 
 @pytest.mark.slow
-def test_one_vehicle_fewer_is_a_gap_exit_3_and_nothing_written(campaign, tmp_path, capsys):
-    _, doc, first_wall_s = campaign
+def test_one_vehicle_fewer_is_a_gap_exit_3_and_nothing_written(short, tmp_path, capsys):
+    folder, doc = short
     fewer = doc["vehicles_min"] - 1
-    scenario = tmp_path / "fewer.toml"
-    text = EXAMPLE.read_text(encoding="utf-8").replace('vehicles = "auto"', f"vehicles = {fewer}")
-    scenario.write_text(text.replace('params_file = "arduplane_sitl_plane.parm"',
-                                     f'params_file = "{EXAMPLE.parent / "arduplane_sitl_plane.parm"}"'),
+    scenario = folder / "fewer.toml"
+    scenario.write_text((folder / "short.toml").read_text(encoding="utf-8").replace('vehicles = "auto"',
+                                                                                    f"vehicles = {fewer}"),
                         encoding="utf-8")
     out = tmp_path / "out"
+    t0 = time.perf_counter()
     assert main(["campaign", str(scenario), "--out", str(out)]) == 3
+    first_wall_s = time.perf_counter() - t0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "gap" in err[0] and f"needs {doc['vehicles_min']} vehicles" in err[0]
     assert not out.exists()
@@ -186,26 +205,19 @@ def test_a_newer_forecast_under_the_same_name_is_not_resumed(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_dask_cluster_plans_the_same_campaign(tmp_path):
+def test_a_dask_cluster_plans_the_same_campaign(short, tmp_path):
     """The sorties planned on a Dask cluster (a local one: worker processes with their own scratch folders, the
     files sent back): the same schedule, the same numbers, the same files in every sortie folder as planned here
     with as many workers.  The example's first 400 s, two sorties (a third of the whole window's planning)."""
     distributed = pytest.importorskip("distributed")
     from uavplan.app.campaign import run_campaign
 
-    text = EXAMPLE.read_text(encoding="utf-8").replace("slots = 120\n", "slots = 40\n")
-    head, _, table = text.partition("[fleet]\n")
-    text = head + "[fleet]\nsortie_service_s = 220.0\n" + "".join(
-        line + "\n" for line in table.splitlines() if line.split("=")[0].strip() != "sortie_service_s")
-    (tmp_path / "arduplane_sitl_plane.parm").write_bytes((EXAMPLE.parent / "arduplane_sitl_plane.parm").read_bytes())
-    (tmp_path / "short.toml").write_text(text, encoding="utf-8")
-    scenario = load_scenario(tmp_path / "short.toml")
-    local_out = tmp_path / "local"
-    local = run_campaign(scenario, local_out, workers=2, say=lambda _: None)
-    assert len(local["sorties"]) == 2
+    folder, local = short
+    local_out = folder / "local"
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cl:
         with distributed.Client(cl) as client:
-            doc = run_campaign(scenario, tmp_path / "out", scheduler=client, say=lambda _: None)
+            doc = run_campaign(load_scenario(folder / "short.toml"), tmp_path / "out", scheduler=client,
+                               say=lambda _: None)
 
     def schedule(d):
         return [{k: v for k, v in s.items() if k != "reasons"} for s in d["sorties"]]
