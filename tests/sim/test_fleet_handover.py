@@ -101,13 +101,20 @@ def test_two_vehicles_fly_a_campaign_through_its_handover(tmp_path):
     assert arrivals[1] < handover                   # the relief on station before the outgoing vehicle leaves
 
 
+@pytest.fixture(scope="module")
+def four_sorties(tmp_path_factory):
+    """Three vehicles for four sorties, each landing at its airfield (vehicle 1 flies sorties 1 and 4), the window
+    starting 7 minutes from now: (the campaign's folder, campaign.json)."""
+    return plan_campaign(tmp_path_factory.mktemp("four"), slots=70, start_in_s=420,
+                         fleet={"sortie_service_s": "220.0", "turnaround_s": "0.0"},
+                         extra='\n[launch]\nposition_m = [2500.0, 300.0, 0.0]\nrecovery = "land"\n')
+
+
 @pytest.mark.slow
-def test_a_vehicle_lands_and_flies_its_next_sortie(tmp_path):
+def test_a_vehicle_lands_and_flies_its_next_sortie(four_sorties, tmp_path):
     """Three vehicles for four sorties: vehicle 1 lands after sortie 1 ([launch] recovery = "land"), is given sortie
     4's mission on the ground, armed at its launch and flies it on time; every sortie's fly succeeds."""
-    out, doc = plan_campaign(tmp_path, slots=70, start_in_s=420,
-                             fleet={"sortie_service_s": "220.0", "turnaround_s": "0.0"},
-                             extra='\n[launch]\nposition_m = [2500.0, 300.0, 0.0]\nrecovery = "land"\n')
+    out, doc = four_sorties
     assert [s["vehicle"] for s in doc["sorties"]] == [1, 2, 3, 1]
     code, stdout, stderr = _fly_on_sim_vehicles(out, tmp_path / "fly", count=3, speedup=SPEEDUP)
     assert code == 0, stdout[-5000:] + stderr[-2000:]
@@ -123,14 +130,12 @@ def test_a_vehicle_lands_and_flies_its_next_sortie(tmp_path):
 
 
 @pytest.mark.slow
-def test_upload_of_a_campaign_puts_each_vehicles_first_sortie_on_it(tmp_path):
+def test_upload_of_a_campaign_puts_each_vehicles_first_sortie_on_it(four_sorties, tmp_path):
     """``uavplan upload campaign.json`` to the campaign's vehicles (``sim-vehicle --scenario campaign.json``: each
     at its site with its system id, a link each): each vehicle holds its first sortie's mission — downloaded back by
     ``uavplan download`` and compared, waypoint by waypoint, with that sortie's mission.plan read as JSON — and
     ``--sortie N`` puts sortie N on its vehicle."""
-    out, doc = plan_campaign(tmp_path, slots=70, start_in_s=420,
-                             fleet={"sortie_service_s": "220.0", "turnaround_s": "0.0"},
-                             extra='\n[launch]\nposition_m = [2500.0, 300.0, 0.0]\nrecovery = "land"\n')
+    out, doc = four_sorties
     port = _free_port_pair()
     assert doc["vehicles_used"] == 3
     vehicles = subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--scenario",
