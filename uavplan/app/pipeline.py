@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import importlib
 import shutil
 import tempfile
 import time
@@ -205,10 +206,13 @@ def _run_once(scenario: Scenario, *, method: str | None = None, params=None, exp
     doc = outcome.doc
     plots: list[_PlotAside] = []
 
-    def draw_plan() -> None:
+    def draw_plan(checks: bool = False) -> None:
         """plan.png, drawn aside while the check flies — once the battery did not refuse the plan (a refused plan's
-        figure would be thrown away)."""
+        figure would be thrown away).  When the check will draw check.png here, matplotlib is imported here first:
+        the drawing's fork inherits it instead of importing it again (0.4 s of CPU a plan)."""
         if stage is not None and not plots:
+            if checks:
+                importlib.import_module("uavplan.app.plots")
             baselines = ({name: run.trajectory.pos_m for name, run in outcome.solution.baselines.items()
                           if name != "power_only"} if plot_baselines else None)
             plots.append(_PlotAside(doc, stage / "plan.png", baselines))
@@ -242,7 +246,7 @@ def _unflown(outcome: PlannerOutput) -> PlannerOutput:
 def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float], *, params, export: bool,
                       export_options, launch_heading_deg, check: bool, check_options, flown, stage: Path | None,
                       keep_going: bool, refuse_battery: bool = True,
-                      before_check: Callable[[], None] = lambda: None) -> PipelineRun:
+                      before_check: Callable[[bool], None] = lambda checks: None) -> PipelineRun:
     run = PipelineRun(outcome=outcome, result=read_result(doc), wall_s=wall_s)
 
     def build() -> ExportedMission:
@@ -259,7 +263,7 @@ def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float
     forecast_track = None
     if run.export is not None:
         forecast_track = _plan_endurance(run, outcome, doc, vehicle, options, heading, stage, refuse=refuse_battery)
-    before_check()
+    before_check(run.export is not None and check)
     if run.export is not None and check:
         # the check flies the forecast air unless told otherwise: then its flight is the endurance's
         simulated = (forecast_track if flown is None and _flies_forecast(options)
