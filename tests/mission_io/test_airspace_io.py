@@ -77,6 +77,7 @@ def test_mavsdk_imports_the_fence_and_rally_points(fenced, mavsdk_mission_raw):
     assert [round(it.z) for it in rally] == [120, 150] and all(it.mission_type == MISSION_TYPE_RALLY for it in rally)
 
 
+@pytest.mark.slow
 def test_upload_sends_the_fence_and_rally_points_and_reads_them_back(fenced, tmp_path, capsys):
     sc, exp, path = fenced
     port = free_udp_port()
@@ -123,6 +124,7 @@ def test_a_scenario_with_an_airspace_round_trips_through_toml(tmp_path):
     assert load_scenario(path).airspace == sc.airspace
 
 
+@pytest.mark.slow
 def test_a_mission_that_would_breach_its_own_fence_is_refused_before_upload(tmp_path, capsys):
     """The unconstrained plan of examples/small_uav.toml carrying a keep-out circle across its path: upload and fly
     refuse it (exit 2, nothing sent: no vehicle is even asked); --force uploads it with a warning."""

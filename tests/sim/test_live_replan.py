@@ -36,6 +36,8 @@ from .test_vehicle import Served
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "small_uav.toml"
 MMSI = 367000001
+pytestmark = pytest.mark.slow        # every test here is a served flight of several seconds
+
 SPEEDUP = 100.0
 TURN_AT_S = 100.0
 

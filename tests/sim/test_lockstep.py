@@ -1,5 +1,7 @@
 """The lock-step clock's arithmetic, without sockets: what it lets the vehicle do for each answer."""
 
+import pytest
+
 from sim.lockstep import NS_PER_S, UNLOCKED_REQUEST_WALL_S, LockStep
 
 
@@ -137,6 +139,7 @@ def _lag_behind_a_slow_ground_station(lockstep: bool, wall_s: float = 3.0) -> tu
     return lead, read
 
 
+@pytest.mark.slow
 def test_a_slow_ground_station_holds_the_vehicle_clock_over_real_udp():
     """Locked, the vehicle never leads what the ground station has read by more than the window plus one
     telemetry interval (0.2 s + 0.2 s at 5 Hz); free running at x1000 it leads by tens of seconds — the
@@ -148,6 +151,7 @@ def test_a_slow_ground_station_holds_the_vehicle_clock_over_real_udp():
     assert free > 10.0, free
 
 
+@pytest.mark.slow
 def test_once_locked_every_stream_runs_at_its_own_rate_again():
     """Free running at x1000 the vehicle spaces its messages 25 s of simulated time apart (40 a wall second);
     from the moment a ground station holds the clock, the 1 Hz streams are 1 s apart again — at once, not

@@ -501,6 +501,7 @@ def test_a_battery_draining_30_percent_fast_is_warned_before_bingo_and_comes_hom
     assert record["measured_over_model"] == pytest.approx(1.3, rel=0.05), record
 
 
+@pytest.mark.slow
 def test_fly_no_upload_reads_the_vehicles_mission_back_and_compares(small_plan, tmp_path, capsys):
     """``fly --no-upload``: the vehicle's mission is read back and compared with the file — another mission on the
     vehicle is refused (exit 4, nothing uploaded, the fix named); the same one is followed (here until the

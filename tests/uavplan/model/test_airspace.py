@@ -128,6 +128,7 @@ def test_a_fence_that_leaves_no_service_is_exit_3_naming_it(free_plan):
         plan_scenario(boxed, params=params)
 
 
+@pytest.mark.slow
 def test_a_keep_out_polygon_across_the_path_is_cleared_along_the_legs_not_only_at_samples(free_plan):
     """A quadrilateral keep-out zone on the unconstrained path, a third of the way through the service: the flown
     representation's points are a few per slot — the zone must be cleared along the segments between them (the

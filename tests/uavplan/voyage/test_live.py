@@ -75,6 +75,7 @@ def test_a_report_without_a_time_is_stamped_on_arrival_and_a_corrupt_one_is_coun
         src.close()
 
 
+@pytest.mark.slow
 def test_tcp_stream_cut_mid_line_then_closed_and_reconnected():
     server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     server.bind(("127.0.0.1", 0))
