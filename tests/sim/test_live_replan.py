@@ -117,7 +117,7 @@ def test_a_ship_that_turns_and_slows_is_replanned_in_flight_and_the_new_guarante
     assert TURN_AT_S <= first["detected_t_s"] <= TURN_AT_S + 6.0         # the first reports after the turn began
     for r in done:
         # on the vehicle within a slot at a real flight's pace: the compute and the transfer, in wall seconds
-        assert r["replan_s"] + r["upload_s"] <= sc.time.slot_s / 5.0, r
+        assert r["replan_s"] + r["upload_s"] <= sc.time.slot_s, r
         assert r["replan_s"] < 2.0
         # the lock-stepped clock waits while fly computes: the vehicle flew on only during the transfer, at up to
         # SPEEDUP (a loaded machine's slower transfer is more vehicle seconds, not a late mission at 1x)

@@ -33,13 +33,14 @@ from ..conftest import FIXTURES, free_udp_port
 SMALL = FIXTURES / "sitl" / "small_uav"
 SPEEDUP = 40.0
 ON_TIME_SPEEDUP = 1000.0
-TRACK_SPEEDUP = 80.0
-"""A track read at 40 GLOBAL_POSITION_INT a wall second (the vehicle's cap): one every 2 simulated seconds."""
 """The closed-loop flights run in lock-step (``SimVehicle(lockstep=True)``: the vehicle's clock never more than 0.2 s
 of simulated time past the ground station's last TIMESYNC answer), so the speedup is only the upper bound and the
 result does not depend on the machine's load.  Free running, every millisecond the ground station (in this process,
 sharing its GIL) fell behind was SPEEDUP milliseconds of simulated time: at 40x a loaded 2-core machine missed the
 2 s bar one run in three, and 20x took 38 s a flight."""
+TRACK_SPEEDUP = 80.0
+"""The track read by the test's own link, in lock-step: a locked clock sends its telemetry on simulated time (1 Hz
+GLOBAL_POSITION_INT, about 250 rows in the 250 s compared)."""
 
 
 def _home(sc):
@@ -174,7 +175,9 @@ def test_mavsdk_client_uploads_arms_starts_and_follows(small):
     from mavsdk.plugins.telemetry import Telemetry
 
     sc, mission = small
-    served = Served(sc, speedup=50.0)      # free-running: MAVSDK does not answer the vehicle's TIMESYNC requests
+    # free-running at x20 (MAVSDK does not answer the vehicle's TIMESYNC requests): MAVSDK's cached fix, compared
+    # within 1e-3 deg (~90 m) below, lags the vehicle by its age and a scheduling stall at 20 x 22 m/s
+    served = Served(sc, speedup=20.0)
     sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
     try:
         sdk.add_any_connection(f"udpin://127.0.0.1:{served.port}")

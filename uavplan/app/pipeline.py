@@ -94,8 +94,8 @@ def _plot_plan(*args, **kwargs):
 
 
 class _PlotAside:
-    """``plan.png`` drawn in a forked process while the export and the check run (matplotlib's layout and
-    rendering take about as long as both), into a scratch directory — a later stage that fails cleans the stage
+    """``plan.png`` drawn in a forked process while the check runs (or, without a check, the export and the battery's
+    budget; matplotlib's layout and rendering take about as long), into a scratch directory — a later stage that fails cleans the stage
     of what it wrote, and must not find the plot there half-written — and moved into place by :meth:`finish`,
     which raises the drawing's failure as if it had been drawn here."""
 
@@ -209,7 +209,7 @@ def _run_once(scenario: Scenario, *, method: str | None = None, params=None, exp
     def draw_plan(checks: bool = False) -> None:
         """plan.png, drawn aside while the check flies — once the battery did not refuse the plan (a refused plan's
         figure would be thrown away).  When the check will draw check.png here, matplotlib is imported here first:
-        the drawing's fork inherits it instead of importing it again (0.4 s of CPU a plan)."""
+        the drawing's fork inherits it instead of importing it again (``uavplan plan``: 2.30 -> 2.09 s of CPU)."""
         if stage is not None and not plots:
             if checks:
                 importlib.import_module("uavplan.app.plots")
@@ -219,6 +219,8 @@ def _run_once(scenario: Scenario, *, method: str | None = None, params=None, exp
 
     if stage is not None:
         write_result(stage / "result.json", doc)
+    if not (check and export):
+        draw_plan()                     # no check to draw beside: beside the export and the budget, as it was
     try:
         run = _export_and_check(outcome, doc, wall_s, params=params, export=export, export_options=export_options,
                                 launch_heading_deg=launch_heading_deg, check=check, check_options=check_options,

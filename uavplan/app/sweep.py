@@ -313,7 +313,7 @@ def todo_exists(spec: SweepSpec, out: Path) -> bool:
 
 def dask_client(scheduler):
     """A Dask client for ``scheduler`` (an address, or a client passed through); an address is
-    validated and must answer within 5 s."""
+    validated, must accept a connection within 5 s (a refused one fails at once) and then answer within 5 s."""
     if not isinstance(scheduler, str):
         return scheduler
     try:
