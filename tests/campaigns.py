@@ -18,6 +18,13 @@ def utc_s(text: str) -> float:
     return datetime.fromisoformat(text.replace("Z", "+00:00")).timestamp()
 
 
+def with_fleet(text: str, fleet: dict[str, str]) -> str:
+    """A scenario's TOML text with its ``[fleet]`` keys set to ``fleet``'s TOML values (first in the table)."""
+    head, _, table = text.partition("[fleet]\n")
+    kept = [line for line in table.splitlines() if line.split("=")[0].strip() not in fleet]
+    return head + "[fleet]\n" + "".join(f"{k} = {v}\n" for k, v in fleet.items()) + "\n".join(kept) + "\n"
+
+
 def plan_campaign(tmp_path: Path, *, slots: int, start_in_s: float, fleet: dict[str, str],
                   extra: str = "") -> tuple[Path, dict]:
     """Plan (``--no-check``) the example for ``slots`` slots from ``start_in_s`` seconds from now, its ``[fleet]``
@@ -25,9 +32,7 @@ def plan_campaign(tmp_path: Path, *, slots: int, start_in_s: float, fleet: dict[
     start = datetime.fromtimestamp(round(time.time() + start_in_s), tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     text = EXAMPLE.read_text(encoding="utf-8")
     text = text.replace("slots = 120\n", f'slots = {slots}\nstart_utc = "{start}"\n')
-    head, _, table = text.partition("[fleet]\n")
-    kept = [line for line in table.splitlines() if line.split("=")[0].strip() not in fleet]
-    text = head + "[fleet]\n" + "".join(f"{k} = {v}\n" for k, v in fleet.items()) + "\n".join(kept) + "\n"
+    text = with_fleet(text, fleet)
     text = text.replace('params_file = "arduplane_sitl_plane.parm"',
                         f'params_file = "{EXAMPLE.parent / "arduplane_sitl_plane.parm"}"')
     scenario = tmp_path / "fleet.toml"

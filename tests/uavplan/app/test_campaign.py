@@ -20,6 +20,8 @@ from uavplan.app.cli import main
 from uavplan.fleet.schedule import SortieWindow
 from uavplan.model.scenario import load_scenario
 
+from ...campaigns import with_fleet
+
 EXAMPLE = Path(__file__).resolve().parents[3] / "examples" / "fleet_small_uav.toml"
 
 
@@ -39,10 +41,8 @@ def short(tmp_path_factory):
     from uavplan.app.campaign import run_campaign
 
     d = tmp_path_factory.mktemp("short")
-    text = EXAMPLE.read_text(encoding="utf-8").replace("slots = 120\n", "slots = 40\n")
-    head, _, table = text.partition("[fleet]\n")
-    text = head + "[fleet]\nsortie_service_s = 220.0\n" + "".join(
-        line + "\n" for line in table.splitlines() if line.split("=")[0].strip() != "sortie_service_s")
+    text = with_fleet(EXAMPLE.read_text(encoding="utf-8").replace("slots = 120\n", "slots = 40\n"),
+                      {"sortie_service_s": "220.0"})
     (d / "arduplane_sitl_plane.parm").write_bytes((EXAMPLE.parent / "arduplane_sitl_plane.parm").read_bytes())
     (d / "short.toml").write_text(text, encoding="utf-8")
     doc = run_campaign(load_scenario(d / "short.toml"), d / "local", workers=2, say=lambda _: None)
