@@ -56,7 +56,8 @@ def _fly(plan: Path, sc, out: Path, turn_deg: float, slow_to: float, replan: boo
                                slow_to=slow_to, mmsi=367000001)
     port = free_udp_port()
     home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
-    vehicle = SimVehicle(f"udpout:127.0.0.1:{port}", params_for(sc), home=home, speedup=speedup, lockstep=True)
+    vehicle = SimVehicle(f"udpout:127.0.0.1:{port}", params_for(sc), home=home, speedup=speedup, lockstep=True,
+                         lockstep_patience_s=300.0)   # fly computing a re-plan must not let the clock run free
     thread = threading.Thread(target=vehicle.run, daemon=True)
     thread.start()
     ais_port = free_udp_port()

@@ -73,7 +73,7 @@ class SimVehicle:
     def __init__(self, url: str, params: AutopilotParams, *, home: tuple[float, float, float] = SITL_HOME,
                  speedup: float = 1.0, wind_en_m_s=None, air: Air | None = None, launch_heading_deg: float = 0.0,
                  system_id: int = 1, telemetry_hz: float = DEFAULT_STREAM_HZ, dt_s: float = 0.02, log=None,
-                 lockstep: bool = False, battery_drain: float = 1.0):
+                 lockstep: bool = False, lockstep_patience_s: float = 3.0, battery_drain: float = 1.0):
         if not 0.01 <= speedup <= 1000.0:
             raise InputError(f"--speedup {speedup!r}: must be within [0.01, 1000]")
         # the true air: the scenario's weather, or a constant wind
@@ -88,7 +88,11 @@ class SimVehicle:
         self.log = log or (lambda text: None)
         self.utc_boot_s = time.time()
         self._stop = False
-        self.lockstep = LockStep() if lockstep else None     # simulated time held by the ground station's answers
+        # simulated time held by the ground station's answers; ``lockstep_patience_s`` of wall time without one (at the
+        # start, and whenever the station is busy: a re-plan computed on a loaded machine) before the clock runs free
+        self.lockstep = None if not lockstep else LockStep(
+            patience_wall_s=lockstep_patience_s, hold_wall_s=lockstep_patience_s,
+            ground_patience_wall_s=max(LockStep.ground_patience_wall_s, lockstep_patience_s))
         self._locked = False
 
     def __getattr__(self, name: str):

@@ -42,6 +42,15 @@ _installed_packages()
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
+LOCKSTEP_PATIENCE_S = 300.0
+"""A lock-stepped vehicle in a test waits this long (wall) for the ground station's first TIMESYNC answer and for
+each next one before its clock runs free: a liveness bound that a ground station that is only slow never reaches
+(``fly`` computing a re-plan on a loaded machine: past sim-vehicle's default 3 s the clock ran free at x100 and the
+flight's telemetry was lost while fly computed)."""
+LIVENESS_WALL_S = 600.0
+"""A wait whose end is the vehicle's (its clock, a waypoint, a message) gives up after this long of wall time: only a
+vehicle that stopped reaches it.  No test budgets wall time for simulated work: a slower machine only waits longer."""
+
 
 def pytest_xdist_auto_num_workers(config) -> int:
     """``-n auto`` (pyproject.toml): twice the cores this process may use, at most cores + 4

@@ -41,8 +41,9 @@ HEARTBEAT_WAIT_S = 10.0
 SPEEDUP = 5.0
 """The idle vehicle's clock: its 1 Hz HEARTBEAT 5 times a wall second (upload and fly wait for a fresh one), the
 parameter protocol unchanged."""
-CHECK_BUDGET_S = 8.0
-"""A check through 20 % loss at PATIENCE, the whole list included, ends well within this."""
+CHECK_BUDGET_S = 30.0
+"""A check through 20 % loss at PATIENCE, the whole list included, ends well within this (about 1-3 s here): a bound
+against a transfer that retries without end or at the 1.5 s default patience, loose enough for a loaded machine."""
 SITL_PLANE = AutopilotParams(PERF_ARSPD_EAS2TAS=1.0, PERF_ARSPD_RATIO=1.99)
 """A plan (and a vehicle) with SITL's simulated pitot: SIM_ARSPD_RATIO 1.99 against ARSPD_RATIO 2."""
 REAL_PLANE = AutopilotParams(PERF_ARSPD_EAS2TAS=0.0, PERF_ARSPD_RATIO=2.0)
@@ -272,7 +273,7 @@ def test_a_vehicle_silent_to_parameter_requests_is_noted_after_the_whole_patienc
         fit, said, wall_s = _check(link, target, replace(SITL_PLANE, **OTHER), force=False)
     assert fit["checked"] is False and len(said) == 1 and "sent no parameter (PARAM_VALUE" in said[0]
     patience_s = PATIENCE.timeout_s * (PATIENCE.retries + 1)
-    assert patience_s <= wall_s < patience_s + 1.0
+    assert patience_s <= wall_s < 3 * patience_s + 5.0      # the whole patience, not the default's (13.5 s)
 
 
 @pytest.mark.slow

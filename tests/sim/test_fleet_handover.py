@@ -19,6 +19,7 @@ import pytest
 from uavplan.app.cli import main
 
 from ..campaigns import plan_campaign, utc_s
+from ..conftest import LIVENESS_WALL_S, LOCKSTEP_PATIENCE_S
 
 SPEEDUP = 400.0
 # Between a vehicle's two sorties one fly process ends and the next starts: the landed vehicle's clock is held
@@ -56,15 +57,16 @@ def _fly_on_sim_vehicles(out: Path, fly_out: Path, *, count: int, speedup: float
     at most ``speedup``) — on a loaded machine too.  fly's exit code, stdout and stderr."""
     port = _free_port_pair()
     fly = subprocess.Popen([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect",
-                            f"udpin:127.0.0.1:{port}", "--arm", "--on-time", "--wait", "30", "--out", str(fly_out)],
+                            f"udpin:127.0.0.1:{port}", "--arm", "--on-time", "--wait", "120", "--out", str(fly_out)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)
     vehicles = subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--count", str(count), "--connect",
                                  f"udpout:127.0.0.1:{port}", "--scenario", str(out / "sortie_01" / "result.json"),
-                                 "--speedup", str(speedup), "--lockstep", "--quiet", "--duration", "600"],
+                                 "--speedup", str(speedup), "--lockstep", "--lockstep-patience", str(LOCKSTEP_PATIENCE_S),
+                                 "--quiet", "--duration", str(3 * LIVENESS_WALL_S)],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        stdout, stderr = fly.communicate(timeout=540)
+        stdout, stderr = fly.communicate(timeout=3 * LIVENESS_WALL_S)
     finally:
         vehicles.terminate()
         vehicles.communicate(timeout=30)

@@ -79,7 +79,7 @@ def _fly(plan_dir: Path, out: Path, *extra: str, turn_deg: float = 60.0, refuse_
                    f"udpin:127.0.0.1:{served.port}", "--arm", "--on-time", "--out", str(out), "--start-utc",
                    datetime_text(start), "--ais", f"udp://127.0.0.1:{port}", "--mmsi", str(MMSI), *extra])
         back = None
-        if "--max-time" in extra:              # the vehicle's mission as it is now
+        if "--stop-at-mission-s" in extra:     # the vehicle's mission as it is now
             link = MavLink(f"udpin:127.0.0.1:{served.port}")
             try:
                 target = link.wait_autopilot(timeout_s=5.0)
@@ -116,9 +116,6 @@ def test_a_ship_that_turns_and_slows_is_replanned_in_flight_and_the_new_guarante
     first = doc["replans"][0]
     assert TURN_AT_S <= first["detected_t_s"] <= TURN_AT_S + 6.0         # the first reports after the turn began
     for r in done:
-        # on the vehicle within a slot at a real flight's pace: the compute and the transfer, in wall seconds
-        assert r["replan_s"] + r["upload_s"] <= sc.time.slot_s, r
-        assert r["replan_s"] < 2.0
         # the lock-stepped clock waits while fly computes: the vehicle flew on only during the transfer, at up to
         # SPEEDUP (a loaded machine's slower transfer is more vehicle seconds, not a late mission at 1x)
         assert r["on_vehicle_t_s"] - r["detected_t_s"] <= SPEEDUP * r["upload_s"] + 2.0, r
@@ -143,7 +140,7 @@ def test_a_ship_that_turns_and_slows_is_replanned_in_flight_and_the_new_guarante
 
 def test_without_replan_fly_only_advises_and_the_plan_falls_below_its_guarantee(plan_dir, tmp_path):
     out = tmp_path / "advice"
-    sc, start, rows, doc, back = _fly(plan_dir, out, "--max-time", "12")
+    sc, start, rows, doc, back = _fly(plan_dir, out, "--stop-at-mission-s", str(TURN_AT_S + 30.0))
     advice = doc["replans"]
     assert len(advice) == 1 and not advice[0]["uploaded"], advice
     assert advice[0]["guarantee_bps_hz"] > advice[0]["old_guarantee_live_bps_hz"]

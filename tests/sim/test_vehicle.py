@@ -28,7 +28,7 @@ from uavplan.arduplane.flight import Flight, fly_mission
 from uavplan.model.scenario import load_scenario
 from uavplan.model.vehicle import params_for
 
-from ..conftest import FIXTURES, free_udp_port
+from ..conftest import FIXTURES, LIVENESS_WALL_S, LOCKSTEP_PATIENCE_S, free_udp_port
 
 SMALL = FIXTURES / "sitl" / "small_uav"
 SPEEDUP = 40.0
@@ -55,7 +55,8 @@ class Served:
         self.port = free_udp_port()
         frame, home = _home(scenario)
         self.vehicle = SimVehicle(f"udpout:127.0.0.1:{self.port}", params_for(scenario), home=home, speedup=speedup,
-                                  wind_en_m_s=wind, lockstep=lockstep, battery_drain=battery_drain)
+                                  wind_en_m_s=wind, lockstep=lockstep, lockstep_patience_s=LOCKSTEP_PATIENCE_S,
+                                  battery_drain=battery_drain)
         self.thread = threading.Thread(target=self.vehicle.run, daemon=True)
         self.thread.start()
 
@@ -137,7 +138,7 @@ def test_uavplan_upload_to_sim_vehicle_and_its_track_matches_the_check(small, tm
             t_arm = served.vehicle.arm_t_s
             frame, _ = _home(sc)
             rows, reached = [], []
-            deadline = time.monotonic() + 60.0
+            deadline = time.monotonic() + LIVENESS_WALL_S
             while time.monotonic() < deadline and served.vehicle.sim_t_s - t_arm < 250.0:
                 msg = link.recv(["GLOBAL_POSITION_INT", "MISSION_ITEM_REACHED"], 0.5)
                 if msg is None:
@@ -199,7 +200,7 @@ def test_mavsdk_client_uploads_arms_starts_and_follows(small):
         action.arm()
         raw.start_mission()
         assert served.vehicle.armed and served.vehicle.mode == "AUTO"
-        deadline = time.monotonic() + 30.0
+        deadline = time.monotonic() + LIVENESS_WALL_S
         while time.monotonic() < deadline and not any(c >= 5 for c, _ in progress):
             time.sleep(0.2)
         assert any(c >= 5 for c, _ in progress), progress
@@ -215,7 +216,7 @@ def test_mavsdk_client_uploads_arms_starts_and_follows(small):
 
 def _fly(plan_dir, example, served, out, *extra):
     rc = main(["fly", str(plan_dir / "mission.plan"), "--scenario", str(example), "--connect",
-               f"udpin:127.0.0.1:{served.port}", "--arm", "--out", str(out), "--max-time", "120", *extra])
+               f"udpin:127.0.0.1:{served.port}", "--arm", "--out", str(out), "--max-time", str(LIVENESS_WALL_S), *extra])
     assert rc == 0
     return json.loads((out / "fly.json").read_text())
 
@@ -279,16 +280,22 @@ def test_lost_link_and_leaving_auto_are_reported(small_plan, tmp_path):
     v = served.vehicle
     events = []
 
+    def flown(sim_s: float, wall_s: float = 0.0) -> None:
+        """Wait until the vehicle has flown ``sim_s`` more simulated seconds (and at least ``wall_s`` have passed)."""
+        t_end, wall_end = v.sim_t_s + sim_s, time.monotonic() + wall_s
+        while v.sim_t_s < t_end or time.monotonic() < wall_end:
+            time.sleep(0.02)
+
     def saboteur():
         while v.flight is None or v.flight.current_seq is None or v.flight.current_seq < 9:
             time.sleep(0.05)
         v.endpoint.mute = True          # the radio goes quiet; the aircraft flies on
-        time.sleep(1.5)
+        flown(20.0, wall_s=1.5)         # silence past --link-lost 1 (wall seconds: a link's silence is the wall's)
         v.endpoint.mute = False
-        time.sleep(0.5)
+        flown(20.0)                     # fly hears the link back (20 heartbeats)
         v._set_mode(PLANE_MODES["RTL"])
         events.append("rtl")
-        time.sleep(1.0)                 # fly hears RTL's heartbeats (40 a wall second at x40), then the flight ends
+        flown(20.0)                     # fly hears RTL's heartbeats, then the flight ends
         v.core.arm(False, force=True)
         events.append("disarmed")
 
@@ -296,7 +303,7 @@ def test_lost_link_and_leaving_auto_are_reported(small_plan, tmp_path):
     try:
         rc = main(["fly", str(plan_dir / "mission.plan"), "--scenario", str(example), "--connect",
                    f"udpin:127.0.0.1:{served.port}", "--arm", "--on-time", "--out", str(tmp_path / "f"),
-                   "--link-lost", "1", "--max-time", "12"])
+                   "--link-lost", "1", "--max-time", str(LIVENESS_WALL_S)])
     finally:
         served.stop()
     assert rc == 0 and events == ["rtl", "disarmed"]
@@ -354,7 +361,7 @@ def test_wind_message_as_arduplane_sends_it_and_plan_wind_from(small, tmp_path, 
             assert link.recv(["COMMAND_ACK"], 3.0).result == 0
             link.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
             assert link.recv(["COMMAND_ACK"], 3.0).result == 0
-            deadline, msg = time.monotonic() + 10.0, None
+            deadline, msg = time.monotonic() + LIVENESS_WALL_S, None
             while time.monotonic() < deadline:
                 got = link.recv(["WIND"], 1.0)
                 if got is not None and got.speed > 0:
@@ -446,7 +453,7 @@ def test_check_judges_a_telemetry_log_a_ground_station_recorded(small_plan, tmp_
             link.mav.command_long_send(1, 1, 176, 0, 1, PLANE_MODES["AUTO"], 0, 0, 0, 0, 0)
             link.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
             last_timed = int(max(r.seq for r in read_schedule(plan_dir / "power_schedule.csv")))
-            deadline = time.monotonic() + 120.0
+            deadline = time.monotonic() + LIVENESS_WALL_S
             while time.monotonic() < deadline:
                 msg = link.recv(["MISSION_CURRENT"], 0.5)
                 if msg is not None and msg.seq > last_timed + 1:
@@ -480,7 +487,7 @@ def test_a_battery_draining_30_percent_fast_is_warned_before_bingo_and_comes_hom
     assert plan["consumed_mah"] * 1.3 > plan["capacity_mah"] - plan["reserve_mah"]      # the drained one would not
     served = Served(sc, speedup=ON_TIME_SPEEDUP, lockstep=True, battery_drain=1.3)
     try:
-        doc = _fly(plan_dir, example, served, tmp_path / "f", "--bingo-rtl", "--until", "home", "--max-time", "300")
+        doc = _fly(plan_dir, example, served, tmp_path / "f", "--bingo-rtl", "--until", "home")
         left_home = served.vehicle.battery.remaining_mah
         mode = served.vehicle.mode
     finally:

@@ -20,14 +20,13 @@ from collections import Counter
 
 import pytest
 
-import mission_io.link  # noqa: F401
 from mission_io.link import MavLink
 from mission_io.transfer import TransferSettings
 from mission_io.vehicle_io import read_mission_file, upload_and_verify
 from sim.vehicle import SimVehicle
 from uavplan.model.vehicle import AutopilotParams, load_param_file
 
-from ..conftest import FIXTURES, free_udp_port
+from ..conftest import FIXTURES, LIVENESS_WALL_S, LOCKSTEP_PATIENCE_S, free_udp_port
 
 SITL = FIXTURES / "sitl"
 HOME = (36.0, 120.9, 0.0)
@@ -44,7 +43,8 @@ class _Vehicle:
     def __init__(self, speedup: float):
         self.port = free_udp_port()
         self.vehicle = SimVehicle(f"udpout:127.0.0.1:{self.port}", _params(), home=HOME, speedup=speedup,
-                                  lockstep=True)      # the link answers its TIMESYNC: rates on a loaded machine too
+                                  lockstep=True,      # the link answers its TIMESYNC: rates on a loaded machine too
+                                  lockstep_patience_s=LOCKSTEP_PATIENCE_S)
         self.thread = threading.Thread(target=self.vehicle.run, daemon=True)
         self.thread.start()
         self.link = MavLink(f"udpin:127.0.0.1:{self.port}")
@@ -52,7 +52,7 @@ class _Vehicle:
     def listen(self, sim_s: float, types=None) -> list:
         """Every message for ``sim_s`` simulated seconds (the vehicle's SYSTEM_TIME / time_boot_ms clock)."""
         got, t_end = [], None
-        wall_end = time.monotonic() + sim_s / self.vehicle.speedup * 3 + 10
+        wall_end = time.monotonic() + LIVENESS_WALL_S    # a bound for a vehicle that stopped; the loop ends on its clock
         while time.monotonic() < wall_end:
             msg = self.link.recv(types, 0.1)
             if msg is not None:
@@ -141,7 +141,7 @@ def test_a_flight_says_what_sitl_said(tmp_path, vehicle, name):
     v.link.mav.command_long_send(1, 1, 176, 0, 1.0, 10.0, 0, 0, 0, 0, 0)     # AUTO
     v.link.mav.command_long_send(1, 1, 400, 0, 1.0, 0, 0, 0, 0, 0, 0)       # arm
     texts = []
-    wall_end = time.monotonic() + 120.0
+    wall_end = time.monotonic() + LIVENESS_WALL_S
     while time.monotonic() < wall_end and len(_said(texts)) < len(sitl):
         msg = v.link.recv(["STATUSTEXT"], 1.0)
         if msg is not None:

@@ -31,7 +31,7 @@ def test_fork_map_keeps_the_order_and_uses_other_processes():
     """)
     values, forked = out.strip().rsplit(" ", 1)
     assert values == str([x * x for x in range(6)])
-    assert forked == ("True" if len(os.sched_getaffinity(0)) > 1 else "False")
+    assert forked == "True"           # UAVPLAN_WORKERS=2 asks for two, whatever the CPUs (one, under taskset)
 
 
 def test_fork_map_runs_in_this_process_beside_a_live_thread(monkeypatch):
@@ -92,7 +92,7 @@ def test_the_envelope_from_forked_probes_is_the_serial_one():
     """)
     same, eps, forks = out.split()
     assert same == "True" and float(eps) > 1.0
-    assert int(forks) == (1 if len(os.sched_getaffinity(0)) > 1 else 0)     # only the two-worker run forked
+    assert int(forks) == 1             # only the two-worker run forked (UAVPLAN_WORKERS=2, whatever the CPUs)
 
 
 def test_a_bad_worker_count_names_the_variable(monkeypatch):
@@ -152,11 +152,11 @@ def test_fork_call_cancel_stops_the_child_and_an_exception_that_does_not_unpickl
                 super().__init__(f"{a}/{b}")
         def odd():
             raise Odd(1, 2)
-        slow = fork_call(time.sleep, 30)
+        slow = fork_call(time.sleep, 600)
         pid = slow._pid
         t0 = time.monotonic()
         slow.cancel()
-        quick = time.monotonic() - t0 < 5
+        quick = time.monotonic() - t0 < 60     # killed, not waited for (600 s)
         try:
             os.waitpid(pid, os.WNOHANG)
             reaped = False

@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import csv
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from uavplan.app.campaign import sortie_scenario
+from uavplan.fleet.sortie import sortie_scenario
 from uavplan.app.cli import main
 from uavplan.fleet.schedule import SortieWindow
 from uavplan.model.scenario import load_scenario
@@ -28,10 +27,8 @@ EXAMPLE = Path(__file__).resolve().parents[3] / "examples" / "fleet_small_uav.to
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory):
     out = tmp_path_factory.mktemp("campaign") / "out"
-    t0 = time.perf_counter()
     assert main(["campaign", str(EXAMPLE), "--out", str(out)]) == 0
-    wall_s = time.perf_counter() - t0
-    return out, json.loads((out / "campaign.json").read_text(encoding="utf-8")), wall_s
+    return out, json.loads((out / "campaign.json").read_text(encoding="utf-8"))
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +49,7 @@ def short(tmp_path_factory):
 
 @pytest.mark.slow
 def test_every_second_is_served_by_exactly_one_sortie(campaign):
-    out, doc, _ = campaign
+    out, doc = campaign
     assert doc["verdict"] == "PASS" and doc["coverage_gaps_s"] == []
     window_s = doc["window"]["duration_s"]
     for t in np.arange(0.0, window_s, 1.0):
@@ -68,7 +65,7 @@ def test_one_radio_transmits_at_a_time_through_every_handover(campaign):
     """Read from the power schedules the vehicles are given (the csv module, campaign time = the sortie's first slot
     + t_s): at every second of the window exactly one sortie's radio is on — the relief silent on station through
     its handover — so what the protected users receive is one radio's, which that sortie's check bounds by I0."""
-    out, doc, _ = campaign
+    out, doc = campaign
     whole = load_scenario(EXAMPLE)
     dt = whole.time.slot_s
     schedules = []
@@ -96,7 +93,7 @@ def test_one_radio_transmits_at_a_time_through_every_handover(campaign):
 
 @pytest.mark.slow
 def test_the_fleet_is_the_smallest_the_busiest_instant_allows(campaign):
-    _, doc, _ = campaign
+    _, doc = campaign
     turnaround_s = doc["fleet"]["turnaround_s"]
     sorties = doc["sorties"]
     instants = [s["launch_s"] for s in sorties]
@@ -110,7 +107,7 @@ def test_the_fleet_is_the_smallest_the_busiest_instant_allows(campaign):
 
 @pytest.mark.slow
 def test_each_sortie_passes_its_check_home_with_its_reserve_at_its_rate(campaign):
-    out, doc, _ = campaign
+    out, doc = campaign
     for s in doc["sorties"]:
         chk = json.loads((out / s["dir"] / "check.json").read_text(encoding="utf-8"))
         assert chk["verdict"] == "PASS", chk["reasons"]
@@ -127,7 +124,7 @@ def test_each_sortie_passes_its_check_home_with_its_reserve_at_its_rate(campaign
 
 @pytest.mark.slow
 def test_each_sortie_serves_the_ship_where_the_whole_scenario_has_it(campaign):
-    out, doc, _ = campaign
+    out, doc = campaign
     whole = load_scenario(EXAMPLE)
     ship = whole.ship_positions_m()
     users = whole.satellite_positions_m()
@@ -162,20 +159,20 @@ def test_one_vehicle_fewer_is_a_gap_exit_3_and_nothing_written(short, tmp_path, 
                                                                                     f"vehicles = {fewer}"),
                         encoding="utf-8")
     out = tmp_path / "out"
-    t0 = time.perf_counter()
     assert main(["campaign", str(scenario), "--out", str(out)]) == 3
-    first_wall_s = time.perf_counter() - t0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "gap" in err[0] and f"needs {doc['vehicles_min']} vehicles" in err[0]
     assert not out.exists()
-    t0 = time.perf_counter()                       # asked again: the staged sorties are reused, not planned again
+    staged = {p: p.stat().st_mtime_ns for p in tmp_path.glob(".out.campaign-*/*/result.json")}
+    assert staged
     assert main(["campaign", str(scenario), "--out", str(out)]) == 3
-    assert time.perf_counter() - t0 < 0.5 * first_wall_s
+    # asked again: the staged sorties are reused, not planned again (not one result.json written anew)
+    assert {p: p.stat().st_mtime_ns for p in tmp_path.glob(".out.campaign-*/*/result.json")} == staged
 
 
 @pytest.mark.slow
 def test_check_of_a_campaign_flies_every_sortie_and_judges_the_handovers(campaign, tmp_path, capsys):
-    out, doc, _ = campaign
+    out, doc = campaign
     assert main(["check", str(out / "campaign.json"), "--out", str(tmp_path / "calm")]) == 0
     report = json.loads((tmp_path / "calm" / "campaign_check.json").read_text(encoding="utf-8"))
     assert report["verdict"] == "PASS" and len(report["sorties"]) == len(doc["sorties"])

@@ -8,7 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from sim.vehicle import SITL_HOME, SimVehicle
-from uavplan.app.campaign import launch_sites_m
+from uavplan.fleet.sortie import launch_sites_m
 from uavplan.app.campaign_check import read_campaign
 from uavplan.app.options import fleet_url, parse_home, scenario_or_result, vehicle_params, wind
 from uavplan.model.vehicle import AutopilotParams, load_param_file, parse_param_overrides
@@ -70,7 +70,8 @@ def run(args) -> int:
         tell = say if count == 1 else (lambda text, sysid=sysid: say(f"[{sysid}] {text}"))
         vehicle = SimVehicle(url, own, home=home, speedup=args.speedup, wind_en_m_s=wind(args), air=air,
                              launch_heading_deg=heading, system_id=sysid, telemetry_hz=args.telemetry_hz, log=tell,
-                             lockstep=args.lockstep, battery_drain=args.battery_drain)
+                             lockstep=args.lockstep, lockstep_patience_s=args.lockstep_patience,
+                             battery_drain=args.battery_drain)
         vehicles.append(vehicle)
         say(f"ArduPlane-like vehicle {sysid} on {vehicle.endpoint.url}, home {home[0]:.6f},{home[1]:.6f} "
             f"{home[2]:.1f} m AMSL, {pace}; battery {own.BATT_CAPACITY:.0f} mAh"
