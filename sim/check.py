@@ -642,7 +642,7 @@ def run_check(mission: Mission, scenario: Scenario, params: AutopilotParams, *,
               flown: FlownTrack | None = None, simulated: FlownTrack | None = None) -> CheckResult:
     """Fly ``mission`` against ``scenario``, run every rule of :data:`RULES` and produce the check document.
 
-    ``flown`` (times in mission time, e.g. :func:`sim.monitor.read_fly_log` of a ``fly.csv``)
+    ``flown`` (times in mission time, e.g. :func:`sim.flight_log.read_fly_log` of a ``fly.csv``)
     replaces the simulated flight: the check then judges what was really flown, on the plan's clock.
     ``simulated`` is the simulator's flight of this mission in the air the check flies, already flown (the
     pipeline's endurance flight): it is not flown again.

@@ -1,4 +1,5 @@
-"""Flight logs a user already has, as the check's flown track: telemetry logs and ArduPilot dataflash logs.
+"""Flight logs as the check's flown track: ``uavplan fly``'s own ``fly.csv``, and the logs a user already has —
+telemetry logs and ArduPilot dataflash logs.
 
 * ``.tlog`` — what QGroundControl and MAVProxy record: every MAVLink message with a timestamp.
   Read with pymavlink; the clock is the vehicle's (``time_boot_ms``), UTC through its SYSTEM_TIME:
@@ -19,21 +20,23 @@ check then judges the flight exactly as it judges ``uavplan fly``'s ``fly.csv``.
 
 from __future__ import annotations
 
+import csv
 import math
 from pathlib import Path
 
-import mission_io.link  # noqa: F401  (MAVLink 2 selected before pymavlink loads, process-wide)
-from pymavlink import mavutil
+import numpy as np
 
-from sim.monitor import flown_track_from_rows
-from uavplan.arduplane.flight import FlownTrack
-from uavplan.arduplane.mission import Mission, is_nav_command
+from mission_io.link import mavutil   # pymavlink with the MAVLink 2 dialect, the environment untouched
+from uavplan.arduplane.aircraft import load_factor
+from uavplan.arduplane.flight import FlownTrack, WaypointEvent, mission_points_local
+from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
+from uavplan.arduplane.tecs import eas2tas
 from uavplan.errors import InputError
 from uavplan.frames import LocalFrame
 from uavplan.model.vehicle import AutopilotParams
 from uavplan.model.weather import Air
 
-__all__ = ["LOG_SUFFIXES", "read_flight_log"]
+__all__ = ["LOG_SUFFIXES", "read_flight_log", "read_fly_log", "flown_track_from_rows"]
 
 LOG_SUFFIXES = (".tlog", ".bin")
 ARMED_TEXTS = ("Throttle armed", "Arming motors")
@@ -190,3 +193,116 @@ def read_flight_log(path: Path, mission: Mission, frame: LocalFrame, params: Aut
     track = flown_track_from_rows([r for r in rows if r["armed"] == "1"], mission, frame, params, air, str(path))
     track.clock = clock
     return track
+
+
+def _closest_to_samples_m(xy: np.ndarray, target: np.ndarray) -> float:
+    """Closest horizontal distance [m] of ``target`` to the path through the samples ``xy`` (N, 2): on the
+    segments between consecutive samples, not only at them — a recording at 5 Hz and 25 m/s has 5 m
+    between samples, and ArduPlane switches a waypoint the moment it is inside the acceptance radius."""
+    if len(xy) == 1:
+        return float(np.hypot(*(xy[0] - target)))
+    a, b = xy[:-1], xy[1:]
+    ab = b - a
+    length_sq = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
+    u = np.clip(np.sum((target - a) * ab, axis=1) / length_sq, 0.0, 1.0)
+    nearest = a + u[:, None] * ab
+    return float(np.min(np.hypot(nearest[:, 0] - target[0], nearest[:, 1] - target[1])))
+
+
+def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: AutopilotParams, air: Air | None = None):
+    """A ``fly.csv`` as the check's :class:`uavplan.arduplane.flight.FlownTrack`, times in *mission time* (the
+    caller adds the plan's launch lead): the armed rows; TAS = EAS x EAS2TAS(alt); per
+    NAV_WAYPOINT the closest approach, the cross-track on the leg into it (not after a takeoff,
+    flown "direct to"), and the arrival as ``fly`` measures it (the last row flying to it
+    projected along the leg)."""
+
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            missing = [c for c in ("t_s", "east_m", "north_m", "up_m", "eas_m_s", "seq", "armed")
+                       if c not in (reader.fieldnames or [])]
+            if missing:
+                raise InputError(f"--flown {path}: not a fly.csv of 'uavplan fly' (missing {', '.join(missing)})")
+            raw = [r for r in reader if r["armed"] == "1" and r["t_s"] not in ("", None)]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"--flown {path}: cannot read it ({exc})") from None
+    return flown_track_from_rows(raw, mission, frame, params, air, str(path))
+
+
+def flown_track_from_rows(raw: list[dict], mission: Mission, frame: LocalFrame, params: AutopilotParams,
+                          air: Air | None, source: str) -> FlownTrack:
+    """Recorded rows (``t_s``, ``east_m``, ``north_m``, ``up_m``, ``eas_m_s``, ``seq`` — the NAV command in
+    progress — ``roll_deg``, ``heading_deg``, ``vz_up_m_s``, ``groundspeed_m_s``, and where logged
+    ``consumed_mah``, the battery's; armed only) as a flown track: the waypoint events the check judges, the
+    feasibility statistics and the battery's own record (charge since the first armed row)."""
+    path = source
+
+    def num(r, k, default=0.0):
+        v = r.get(k)
+        return float(v) if v not in ("", None) else default
+
+    if len(raw) < 2:
+        raise InputError(f"--flown {path}: fewer than 2 armed rows on the plan's clock; nothing to check")
+    t = np.array([num(r, "t_s") for r in raw])
+    pos = np.array([[num(r, "east_m"), num(r, "north_m"), num(r, "up_m")] for r in raw])
+    eas = np.array([num(r, "eas_m_s") for r in raw])
+    tas = np.array([e * eas2tas(params, frame.alt_amsl_m + z, air) for e, z in zip(eas, pos[:, 2])])
+    bank = np.array([num(r, "roll_deg") for r in raw])
+    heading = np.array([num(r, "heading_deg") for r in raw])
+    climb = np.array([num(r, "vz_up_m_s") for r in raw])
+    gs = np.array([num(r, "groundspeed_m_s") for r in raw])
+    seq = np.array([int(num(r, "seq", -1)) for r in raw])
+    consumed = np.array([num(r, "consumed_mah", math.nan) for r in raw])
+    logged = np.isfinite(consumed)
+    battery = (np.where(logged, consumed - consumed[logged][0], math.nan) if np.any(logged) else None)
+    home, items = mission_points_local(mission, frame)
+    nav = [(s, it, p) for s, it, p in items if is_nav_command(it.command)]
+    events = []
+    for k, (s, it, p) in enumerate(nav):
+        if it.command != MAV_CMD["NAV_WAYPOINT"]:
+            continue
+        w = WaypointEvent(seq=s, target_local_m=p)
+        rows = np.flatnonzero(seq == s)
+        if rows.size:
+            after = rows[-1] + 1
+            idx = np.append(rows, after) if after < len(t) else rows
+            w.closest_m = _closest_to_samples_m(pos[idx, :2], np.asarray(p[:2], dtype=float))
+            prev = nav[k - 1] if k > 0 else None
+            if prev is not None and prev[2] is not None and prev[1].command != MAV_CMD["NAV_TAKEOFF"]:
+                a = np.asarray(prev[2][:2])
+                ab = np.asarray(p[:2]) - a
+                length = float(np.linalg.norm(ab))
+                if length > 1.0:
+                    xt = np.abs((pos[rows, 0] - a[0]) * ab[1] - (pos[rows, 1] - a[1]) * ab[0]) / length
+                    w.xtrack_max_m = float(np.max(xt))
+                    w.xtrack_sq_sum = float(np.sum(xt * xt))
+                    w.samples = int(xt.size)
+                u = ab / max(length, 1e-6)
+            else:
+                u = np.asarray(p[:2]) - pos[rows[-1], :2]
+                u = u / max(float(np.linalg.norm(u)), 1e-6)
+            if rows[-1] + 1 < len(t):                         # the vehicle went on to the next item
+                j = rows[-1]
+                w.reached_t_s = float(t[j])
+                w.reach_distance_m = max(float(np.dot(np.asarray(p[:2]) - pos[j, :2], u)), 0.0)
+                w.reach_groundspeed_m_s = float(gs[j])
+                w.how = "log"
+        events.append(w)
+    dt = np.diff(t)
+    ok = dt > 0
+    dvdt = np.abs(np.diff(tas)[ok] / dt[ok]) if np.any(ok) else np.zeros(1)
+    dpsi = (np.diff(heading) + 180.0) % 360.0 - 180.0
+    turn = np.abs(np.radians(dpsi)[ok] / dt[ok]) if np.any(ok) else np.zeros(1)
+    airborne = pos[:, 2] - home[2] > 5.0
+    roll_lim = params.ROLL_LIMIT_DEG
+    stats = {"v_min": float(np.min(tas[airborne])) if np.any(airborne) else 0.0, "v_max": float(np.max(tas)),
+             "dvdt_max": float(np.max(dvdt)) if dvdt.size else 0.0, "bank_max_deg": float(np.max(np.abs(bank))),
+             "turn_rate_max_deg_s": float(np.degrees(np.max(turn))) if turn.size else 0.0,
+             "load_factor_max": load_factor(params, math.radians(min(float(np.max(np.abs(bank))), 89.0))),
+             "climb_max": float(np.max(climb)), "sink_max": float(np.max(-climb)),
+             "bank_saturated_s": float(np.sum(np.where(np.abs(bank[1:]) >= 0.999 * roll_lim, np.diff(t), 0.0)))}
+    return FlownTrack(t_s=t, pos_local_m=pos, airspeed_m_s=tas, bank_deg=bank, heading_deg=heading, climb_m_s=climb,
+                      seq=seq, waypoints=events, ignored_speed_commands=[], speed_commands=[], stats=stats,
+                      ended=f"log ends ({len(t)} rows)", dt_s=float(np.median(dt)) if dt.size else 0.0,
+                      home_local_m=home, steps=len(t), notes=[f"flown track from {path}"],
+                      battery_consumed_mah=battery)

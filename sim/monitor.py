@@ -58,19 +58,15 @@ from mission_io.schedule import write_schedule
 from sim.bingo import BatteryFollower, watch_for_plan
 from sim.comms import comms_at
 from sim.ontime import OnTimeLaw, Telemetry, TimedMission, WindEstimate, timed_mission
-from uavplan.arduplane.aircraft import load_factor
-from uavplan.arduplane.flight import FlownTrack, WaypointEvent, mission_points_local
-from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
-from uavplan.arduplane.tecs import eas2tas
-from uavplan.errors import InputError, UploadError
+from uavplan.arduplane.mission import MAV_CMD, Mission
+from uavplan.errors import UploadError
 from uavplan.frames import LocalFrame
 from uavplan.model.channel import link_model
 from uavplan.model.vehicle import AutopilotParams
-from uavplan.model.weather import Air
 from uavplan.output import dump_json
 from uavplan.voyage.tracks import datetime_text
 
-__all__ = ["FlyOptions", "FlightMonitor", "PlanView", "AUTO_MODE", "FLY_CSV_COLUMNS", "read_fly_log", "write_fly_log"]
+__all__ = ["FlyOptions", "FlightMonitor", "PlanView", "AUTO_MODE", "FLY_CSV_COLUMNS", "write_fly_log"]
 
 FLY_CSV_COLUMNS = ["t_vehicle_s", "t_s", "lat_deg", "lon_deg", "alt_amsl_m", "east_m", "north_m", "up_m", "eas_m_s",
                    "groundspeed_m_s", "heading_deg", "roll_deg", "vz_up_m_s", "seq", "mode", "armed", "rate_bps_hz",
@@ -103,6 +99,7 @@ class FlyOptions:
     arm_timeout_s: float = 120.0       # wall seconds of arming retries while pre-arm checks fail
     launch_heading_deg: float = 0.0
     until: str = "service"             # "service": end after the last timed waypoint; "home"; "disarm"
+    stop_at_mission_s: float | None = None   # end at this mission time (vehicle clock, from the service start)
     bingo_rtl: bool = False            # command RTL at the bingo point (sim/bingo.py)
 
 
@@ -523,6 +520,11 @@ class FlightMonitor:
                     and np.hypot(*(v.pos_m[:2] - self.battery.watch.home_m[:2])) <= 1.5 * self.params.WP_LOITER_RAD:
                 self._note("the vehicle is home (RTL)")
                 break
+            if opt.stop_at_mission_s is not None and v.t_s is not None \
+                    and (self.mission_time_s(v.t_s) or -math.inf) >= opt.stop_at_mission_s:
+                self._note(f"stopped following at mission t = {opt.stop_at_mission_s:g} s (--stop-at-mission-s); "
+                           "the vehicle flies on")
+                break
             if opt.until == "service" and last is not None and last in self.arrivals:
                 if self._service_end is None:
                     self._service_end = self._now()
@@ -606,116 +608,3 @@ def _status_line(t: float, v: _Vehicle, row: dict) -> str:
         if row.get("bingo_in_s") is not None:
             text += f", bingo in {max(row['bingo_in_s'], 0):.0f} s"
     return text
-
-
-def _closest_to_samples_m(xy: np.ndarray, target: np.ndarray) -> float:
-    """Closest horizontal distance [m] of ``target`` to the path through the samples ``xy`` (N, 2): on the
-    segments between consecutive samples, not only at them — a recording at 5 Hz and 25 m/s has 5 m
-    between samples, and ArduPlane switches a waypoint the moment it is inside the acceptance radius."""
-    if len(xy) == 1:
-        return float(np.hypot(*(xy[0] - target)))
-    a, b = xy[:-1], xy[1:]
-    ab = b - a
-    length_sq = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
-    u = np.clip(np.sum((target - a) * ab, axis=1) / length_sq, 0.0, 1.0)
-    nearest = a + u[:, None] * ab
-    return float(np.min(np.hypot(nearest[:, 0] - target[0], nearest[:, 1] - target[1])))
-
-
-def read_fly_log(path: Path, mission: Mission, frame: LocalFrame, params: AutopilotParams, air: Air | None = None):
-    """A ``fly.csv`` as the check's :class:`uavplan.arduplane.flight.FlownTrack`, times in *mission time* (the
-    caller adds the plan's launch lead): the armed rows; TAS = EAS x EAS2TAS(alt); per
-    NAV_WAYPOINT the closest approach, the cross-track on the leg into it (not after a takeoff,
-    flown "direct to"), and the arrival as ``fly`` measures it (the last row flying to it
-    projected along the leg)."""
-
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.DictReader(fh)
-            missing = [c for c in ("t_s", "east_m", "north_m", "up_m", "eas_m_s", "seq", "armed")
-                       if c not in (reader.fieldnames or [])]
-            if missing:
-                raise InputError(f"--flown {path}: not a fly.csv of 'uavplan fly' (missing {', '.join(missing)})")
-            raw = [r for r in reader if r["armed"] == "1" and r["t_s"] not in ("", None)]
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"--flown {path}: cannot read it ({exc})") from None
-    return flown_track_from_rows(raw, mission, frame, params, air, str(path))
-
-
-def flown_track_from_rows(raw: list[dict], mission: Mission, frame: LocalFrame, params: AutopilotParams,
-                          air: Air | None, source: str) -> FlownTrack:
-    """Recorded rows (``t_s``, ``east_m``, ``north_m``, ``up_m``, ``eas_m_s``, ``seq`` — the NAV command in
-    progress — ``roll_deg``, ``heading_deg``, ``vz_up_m_s``, ``groundspeed_m_s``, and where logged
-    ``consumed_mah``, the battery's; armed only) as a flown track: the waypoint events the check judges, the
-    feasibility statistics and the battery's own record (charge since the first armed row)."""
-    path = source
-
-    def num(r, k, default=0.0):
-        v = r.get(k)
-        return float(v) if v not in ("", None) else default
-
-    if len(raw) < 2:
-        raise InputError(f"--flown {path}: fewer than 2 armed rows on the plan's clock; nothing to check")
-    t = np.array([num(r, "t_s") for r in raw])
-    pos = np.array([[num(r, "east_m"), num(r, "north_m"), num(r, "up_m")] for r in raw])
-    eas = np.array([num(r, "eas_m_s") for r in raw])
-    tas = np.array([e * eas2tas(params, frame.alt_amsl_m + z, air) for e, z in zip(eas, pos[:, 2])])
-    bank = np.array([num(r, "roll_deg") for r in raw])
-    heading = np.array([num(r, "heading_deg") for r in raw])
-    climb = np.array([num(r, "vz_up_m_s") for r in raw])
-    gs = np.array([num(r, "groundspeed_m_s") for r in raw])
-    seq = np.array([int(num(r, "seq", -1)) for r in raw])
-    consumed = np.array([num(r, "consumed_mah", math.nan) for r in raw])
-    logged = np.isfinite(consumed)
-    battery = (np.where(logged, consumed - consumed[logged][0], math.nan) if np.any(logged) else None)
-    home, items = mission_points_local(mission, frame)
-    nav = [(s, it, p) for s, it, p in items if is_nav_command(it.command)]
-    events = []
-    for k, (s, it, p) in enumerate(nav):
-        if it.command != MAV_CMD["NAV_WAYPOINT"]:
-            continue
-        w = WaypointEvent(seq=s, target_local_m=p)
-        rows = np.flatnonzero(seq == s)
-        if rows.size:
-            after = rows[-1] + 1
-            idx = np.append(rows, after) if after < len(t) else rows
-            w.closest_m = _closest_to_samples_m(pos[idx, :2], np.asarray(p[:2], dtype=float))
-            prev = nav[k - 1] if k > 0 else None
-            if prev is not None and prev[2] is not None and prev[1].command != MAV_CMD["NAV_TAKEOFF"]:
-                a = np.asarray(prev[2][:2])
-                ab = np.asarray(p[:2]) - a
-                length = float(np.linalg.norm(ab))
-                if length > 1.0:
-                    xt = np.abs((pos[rows, 0] - a[0]) * ab[1] - (pos[rows, 1] - a[1]) * ab[0]) / length
-                    w.xtrack_max_m = float(np.max(xt))
-                    w.xtrack_sq_sum = float(np.sum(xt * xt))
-                    w.samples = int(xt.size)
-                u = ab / max(length, 1e-6)
-            else:
-                u = np.asarray(p[:2]) - pos[rows[-1], :2]
-                u = u / max(float(np.linalg.norm(u)), 1e-6)
-            if rows[-1] + 1 < len(t):                         # the vehicle went on to the next item
-                j = rows[-1]
-                w.reached_t_s = float(t[j])
-                w.reach_distance_m = max(float(np.dot(np.asarray(p[:2]) - pos[j, :2], u)), 0.0)
-                w.reach_groundspeed_m_s = float(gs[j])
-                w.how = "log"
-        events.append(w)
-    dt = np.diff(t)
-    ok = dt > 0
-    dvdt = np.abs(np.diff(tas)[ok] / dt[ok]) if np.any(ok) else np.zeros(1)
-    dpsi = (np.diff(heading) + 180.0) % 360.0 - 180.0
-    turn = np.abs(np.radians(dpsi)[ok] / dt[ok]) if np.any(ok) else np.zeros(1)
-    airborne = pos[:, 2] - home[2] > 5.0
-    roll_lim = params.ROLL_LIMIT_DEG
-    stats = {"v_min": float(np.min(tas[airborne])) if np.any(airborne) else 0.0, "v_max": float(np.max(tas)),
-             "dvdt_max": float(np.max(dvdt)) if dvdt.size else 0.0, "bank_max_deg": float(np.max(np.abs(bank))),
-             "turn_rate_max_deg_s": float(np.degrees(np.max(turn))) if turn.size else 0.0,
-             "load_factor_max": load_factor(params, math.radians(min(float(np.max(np.abs(bank))), 89.0))),
-             "climb_max": float(np.max(climb)), "sink_max": float(np.max(-climb)),
-             "bank_saturated_s": float(np.sum(np.where(np.abs(bank[1:]) >= 0.999 * roll_lim, np.diff(t), 0.0)))}
-    return FlownTrack(t_s=t, pos_local_m=pos, airspeed_m_s=tas, bank_deg=bank, heading_deg=heading, climb_m_s=climb,
-                      seq=seq, waypoints=events, ignored_speed_commands=[], speed_commands=[], stats=stats,
-                      ended=f"log ends ({len(t)} rows)", dt_s=float(np.median(dt)) if dt.size else 0.0,
-                      home_local_m=home, steps=len(t), notes=[f"flown track from {path}"],
-                      battery_consumed_mah=battery)

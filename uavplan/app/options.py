@@ -18,7 +18,7 @@ from mission_io.transfer import TransferSettings
 from mission_io.vehicle_params import check_vehicle_fits
 from sim.check import CheckOptions
 from sim.flight_log import LOG_SUFFIXES, read_flight_log
-from sim.monitor import read_fly_log
+from sim.flight_log import read_fly_log
 from uavplan.arduplane.mission import MAV_CMD
 from uavplan.errors import InputError
 from uavplan.model.scenario import load_scenario

@@ -96,11 +96,11 @@ def _write_outputs(args, monitor, tlog: Path, doc: dict, inputs: list) -> None:
     """fly.csv, fly.json, fly.png (fly_ais.png, the re-planned mission), fly.tlog; the summary."""
     with staged_output(args.out, force=args.force, command="fly", inputs=inputs) as stage:
         write_fly_log(stage, monitor)
-        from uavplan.app.plots import plot_fly     # matplotlib only where a figure is drawn
+        from uavplan.app.fly_plots import plot_fly     # matplotlib only where a figure is drawn
 
         plot_fly(stage / "fly.png", monitor)
         if monitor.live is not None:
-            from uavplan.app.plots import plot_live_ship
+            from uavplan.app.fly_plots import plot_live_ship
 
             plot_live_ship(stage / "fly_ais.png", monitor)
         shutil.move(str(tlog), str(stage / "fly.tlog"))
@@ -157,7 +157,8 @@ def _fly_options(args, scenario, schedule) -> FlyOptions:
     return FlyOptions(arm=args.arm, on_time=args.on_time, launch_utc_s=parse_utc_option("--launch-utc", args.launch_utc),
                       start_utc_s=parse_utc_option("--start-utc", args.start_utc), arm_late_s=args.arm_late_s,
                       link_lost_s=args.link_lost, max_wall_s=args.max_time, arm_timeout_s=args.arm_timeout,
-                      launch_heading_deg=launch_heading(scenario, args), bingo_rtl=args.bingo_rtl, until=args.until)
+                      launch_heading_deg=launch_heading(scenario, args), bingo_rtl=args.bingo_rtl, until=args.until,
+                      stop_at_mission_s=args.stop_at_mission_s)
 
 
 def _mission_on_vehicle(args, link, mission, settings, wait_s: float, say):
