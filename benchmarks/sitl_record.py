@@ -39,8 +39,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import mission_io.link  # noqa: E402,F401  (MAVLink 2 before pymavlink loads)
-from pymavlink import mavutil  # noqa: E402
+from mission_io.link import mavutil  # noqa: E402  (pymavlink with the MAVLink 2 dialect)
 
 from tests.sitl.conftest import Sitl  # noqa: E402  (the SITL process the SITL tests start)
 from uavplan.app.cli import main  # noqa: E402
@@ -105,7 +104,7 @@ def _scenario(name: str):
 
 
 def _record(sitl: Sitl, mission_items: int, tlog: Path, csv_path: Path, max_sim_s: float) -> dict:
-    conn = mavutil.mavlink_connection(sitl.url, source_system=250, dialect="ardupilotmega")
+    conn = mavutil.mavlink_connection(sitl.url, source_system=250)
     log = open(tlog, "wb")               # pymavlink's setup_logfile is not written by its UDP links
     post = conn.post_message
 

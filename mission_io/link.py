@@ -23,13 +23,30 @@ from pathlib import Path
 
 from uavplan.errors import InputError, UploadError
 
-# MAVLink 2 (signing, mission_type).  pymavlink chooses the protocol from this variable when a
-# dialect is loaded, process-wide; setting both together keeps pymavlink's global module and
-# its mavlink20() answer consistent for every other user in the process (e.g. mavwp).
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
 
-mavutil.set_dialect("ardupilotmega")
+
+def _load_pymavlink():
+    """pymavlink's mavutil with the MAVLink 2 ardupilotmega dialect (signing, mission_type) — the process's
+    environment left as it was: pymavlink picks the wire protocol from ``MAVLINK20`` when a dialect is loaded and
+    sets ``MAVLINK_DIALECT`` on import, so both are set only while it loads.  Every connection then speaks MAVLink 2
+    (the dialect module's WIRE_PROTOCOL_VERSION), and pymavlink's own switch on hearing MAVLink 2, which sets
+    ``MAVLINK20`` process-wide, is never taken."""
+    saved = {name: os.environ.get(name) for name in ("MAVLINK20", "MAVLINK_DIALECT")}
+    os.environ["MAVLINK20"] = "1"
+    try:
+        from pymavlink import mavutil as module
+
+        module.set_dialect("ardupilotmega")
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+    return module
+
+
+mavutil = _load_pymavlink()
 
 __all__ = ["Target", "MavLink", "LinkUrl", "load_signing_key", "normalise_url", "parse_url", "AUTOPILOT_NAMES"]
 
@@ -197,7 +214,9 @@ class MavLink:
         import contextlib
         import io
 
-        kw = {"source_system": source_system, "source_component": source_component, "dialect": "ardupilotmega"}
+        # no dialect= here: pymavlink would load it again under the environment's MAVLINK20 (MAVLink 1 without it);
+        # the MAVLink 2 ardupilotmega dialect is loaded once, at import (_load_pymavlink)
+        kw = {"source_system": source_system, "source_component": source_component}
         if self.link_url.kind == "serial":
             kw["baud"] = self.link_url.baud
         if self.link_url.kind == "tcp":

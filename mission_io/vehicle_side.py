@@ -16,9 +16,8 @@ from __future__ import annotations
 import contextlib
 import io
 
-import mission_io.link  # noqa: F401  (selects MAVLink 2 consistently, process-wide)
 from mission_io.ardupilot_protocol import ArduPilotMissionProtocol, Reply
-from mission_io.link import parse_url
+from mission_io.link import mavutil, parse_url
 from uavplan.errors import InputError
 
 __all__ = ["VehicleEndpoint", "MISSION_MESSAGES", "HANDLED"]
@@ -43,7 +42,6 @@ class VehicleEndpoint:
 
     def __init__(self, url: str, protocol: ArduPilotMissionProtocol, *, system_id: int = 1, component_id: int = 1,
                  signing_key: bytes | None = None, others: dict[int, ArduPilotMissionProtocol] | None = None):
-        from pymavlink import mavutil
 
         link = parse_url(url)
         if link.kind == "serial":
@@ -53,8 +51,7 @@ class VehicleEndpoint:
         self.mavlink = mavutil.mavlink
         try:
             with contextlib.redirect_stdout(io.StringIO()):
-                self.conn = mavutil.mavlink_connection(pym, source_system=system_id, source_component=component_id,
-                                                       dialect="ardupilotmega")
+                self.conn = mavutil.mavlink_connection(pym, source_system=system_id, source_component=component_id)
         except OSError as exc:
             raise InputError(f"--connect {url!r}: cannot open it: {exc.strerror or exc}") from None
         if signing_key is not None:

@@ -18,7 +18,7 @@ import socket
 import threading
 import time
 
-import mission_io.link  # noqa: F401,E402  (selects MAVLink 2 consistently, process-wide)
+from mission_io.link import mavutil  # pymavlink with the MAVLink 2 dialect
 
 
 def free_udp_port() -> int:
@@ -81,8 +81,6 @@ class ArduPilotDouble(threading.Thread):
     def __init__(self, gcs_port: int, *, capacity: int = 10_000, deny: bool = False, signing_key: bytes | None = None,
                  home=(0, 0, 0.0), gcs_heartbeat_first: bool = False, system_id: int = 1, time_scale: float = 0.05):
         super().__init__(daemon=True)
-        from pymavlink import mavutil
-
         from mission_io.ardupilot_protocol import ArduPilotMissionProtocol
         from mission_io.vehicle_side import VehicleEndpoint
 

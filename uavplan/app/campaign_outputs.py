@@ -1,13 +1,21 @@
-"""A campaign's tidy table (campaign.csv, one row per sortie) and its picture (campaign.png): the fleet's Gantt
-chart above the ship's rate over the whole window, the handovers marked."""
+"""A campaign's outputs: campaign.json's document (the schedule, each sortie's numbers, the handovers, the
+verdict), the gap message of a fleet too small, the tidy table (campaign.csv, one row per sortie) and its picture
+(campaign.png): the fleet's Gantt chart above the ship's rate over the whole window, the handovers marked."""
 
 from __future__ import annotations
 
 import csv
 import io
+import math
 from pathlib import Path
+from typing import Any
 
-__all__ = ["campaign_csv", "plot_campaign", "CSV_COLUMNS"]
+from uavplan.fleet.schedule import SortieTimes, SortieWindow
+from uavplan.fleet.sortie import launch_sites_m
+from uavplan.model.scenario import Scenario
+from uavplan.voyage.tracks import datetime_text
+
+__all__ = ["campaign_document", "sites_doc", "gap_message", "campaign_csv", "plot_campaign", "CSV_COLUMNS"]
 
 CSV_COLUMNS = ("sortie", "vehicle", "system_id", "site", "dir", "first_slot", "last_slot", "serve_from_slot",
                "launch_s", "on_station_s", "serve_from_s", "off_station_s", "home_s",
@@ -87,3 +95,93 @@ def plot_campaign(doc: dict, results: list[dict], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def sites_doc(scenario: Scenario, per_site: list[int]) -> list[dict[str, Any]]:
+    """campaign.json's launch sites: where each is and how many vehicles are based there."""
+    frame = scenario.frame
+    out = []
+    for k, (x, y, z) in enumerate(launch_sites_m(scenario)):
+        lat, lon, alt = frame.local_to_geodetic(x, y, z)
+        out.append({"site": k + 1, "position_m": [round(x, 3), round(y, 3), round(z, 3)],
+                    "lat_deg": round(float(lat), 7), "lon_deg": round(float(lon), 7),
+                    "alt_amsl_m": round(float(alt), 2), "vehicles": per_site[k] if k < len(per_site) else 0})
+    return out
+
+
+def window_utc(scenario: Scenario, t_s: float) -> str | None:
+    return None if scenario.start_unix_s is None else datetime_text(scenario.start_unix_s + t_s, millis=True)
+
+
+def gap_message(scenario: Scenario, times: list[SortieTimes], a, given: int | None, fewest: int, stage: Path) -> str:
+    k = a.gap_sortie
+    where = (f"unserved from {a.gap_s[0]:.0f} s to {a.gap_s[1]:.0f} s of the window"
+             + (f" ({window_utc(scenario, a.gap_s[0])} for {a.gap_s[1] - a.gap_s[0]:.0f} s)" if scenario.start_unix_s else "")
+             if a.gap_s else "its relief ready only after the handover")
+    ready = ("none is left for its launch site" if math.isinf(a.gap_late_s)
+             else f"the first is ready {a.gap_late_s:.0f} s later")
+    fleet = "the fleet's vehicles" if given is None else f"{given} vehicle{'s' if given != 1 else ''}"
+    if scenario.fleet.vehicle_types:
+        need = "more vehicles of its type (a larger count in [fleet] vehicle_types, or count = \"auto\")"
+    else:
+        need = f"{fewest} vehicles ([fleet] vehicles = {fewest}, or \"auto\")"
+    return (f"infeasible: a gap in the coverage: with {fleet} sortie {k + 1} has "
+            f"no vehicle ready at its launch ({times[k].launch_s:.0f} s; {ready}): the ship is {where}; the window "
+            f"needs {need}; the sorties' plans are kept in {stage} for the rerun")
+
+
+def sortie_row(scenario: Scenario, k: int, w: SortieWindow, rec: dict, t: SortieTimes, vehicle: int) -> dict:
+    end = rec["endurance"] or {}
+    row: dict[str, Any] = {"sortie": k + 1, "vehicle": vehicle + 1, "system_id": scenario.fleet.system_id_first + vehicle,
+                           "dir": f"sortie_{k + 1:02d}", "first_slot": w.first, "last_slot": w.last,
+                           "serve_from_slot": w.serve_from, "site": w.site + 1}
+    if scenario.fleet.vehicle_types:
+        row["vehicle_type"] = scenario.fleet.vehicle_types[w.kind]["name"]
+    for name in ("launch", "on_station", "serve_from", "off_station", "home"):
+        value = getattr(t, f"{name}_s")
+        row[f"{name}_s"] = round(value, 2)
+        row[f"{name}window_utc"] = window_utc(scenario, value)
+    row.update(min_rate_bps_hz=rec.get("min_rate_bps_hz"), min_rate_flown_bps_hz=rec.get("min_rate_flown_bps_hz"),
+               max_interference_dbm=rec.get("max_interference_dbm"), verdict=rec.get("verdict", "NOT CHECKED"),
+               consumed_mah=end.get("consumed_mah"), margin_mah=end.get("margin_mah"),
+               remaining_at_home_mah=end.get("remaining_at_home_mah"), reserve_mah=end.get("reserve_mah"),
+               reasons=rec.get("reasons", []))
+    return row
+
+
+def campaign_document(scenario: Scenario, windows, records, times, assignment, fewest: int, overlap: int,
+                      sizing: str) -> dict[str, Any]:
+    """campaign.json: the schedule, each sortie's numbers, the handovers and the verdict."""
+    dt = scenario.time.slot_s
+    sorties = [sortie_row(scenario, k, w, rec, t, v)
+               for k, (w, rec, t, v) in enumerate(zip(windows, records, times, assignment.vehicles))]
+    handovers = [{"at_s": s["serve_from_s"], "at_utc": s["serve_from_utc"], "from_sortie": s["sortie"] - 1,
+                  "to_sortie": s["sortie"], "relief_on_station_s": round(s["serve_from_s"] - s["on_station_s"], 2)}
+                 for s in sorties[1:]]
+    reasons = [f"sortie {s['sortie']}: {s['verdict']}" + (f" ({'; '.join(s['reasons'])})" if s["reasons"] else "")
+               for s in sorties if s["verdict"] not in ("PASS", "NOT CHECKED")]
+    reasons += [f"sortie {s['sortie']}: home {-s['margin_mah']:.0f} mAh into its reserve" for s in sorties
+                if s["margin_mah"] is not None and s["margin_mah"] < 0]
+    flown = [s["min_rate_flown_bps_hz"] for s in sorties if s["min_rate_flown_bps_hz"] is not None]
+    used = assignment.vehicles_used
+    return {
+        "schema": "uavplan.campaign/1",
+        "window": {"slots": scenario.time.slots, "slot_s": dt, "duration_s": scenario.duration_s,
+                   "start_utc": scenario.time.start_utc or None, "end_utc": window_utc(scenario, scenario.duration_s)},
+        "fleet": {"vehicles": scenario.fleet.vehicles, "turnaround_s": scenario.fleet.turnaround_s,
+                  "handover_s": overlap * dt, "sortie_service_s": max(w.slots for w in windows) * dt,
+                  "sizing": sizing, "system_id_first": scenario.fleet.system_id_first},
+        "vehicles_used": used, "vehicles_min": fewest,
+        "one_more_vehicle": (f"nothing: the {len(sorties)} sorties are as long as "
+                             f"{'the battery allows' if scenario.fleet.sortie_service_s == 'auto' else 'sortie_service_s'} and "
+                             f"{fewest} vehicle{'s' if fewest != 1 else ''} fly them; another would stand by"),
+        "sorties": sorties, "handovers": handovers,
+        "min_rate_bps_hz": min(s["min_rate_bps_hz"] for s in sorties),
+        "min_rate_flown_bps_hz": min(flown) if len(flown) == len(sorties) else None,
+        "max_interference_dbm": max((s["max_interference_dbm"] for s in sorties
+                                     if s["max_interference_dbm"] is not None), default=None),
+        "coverage_gaps_s": [], "transmitting_at_once_max": 1,
+        "verdict": "PASS" if not reasons and flown and len(flown) == len(sorties) else
+        ("FAIL" if reasons else "NOT CHECKED"),
+        "reasons": reasons,
+    }

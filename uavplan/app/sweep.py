@@ -40,7 +40,7 @@ import math
 import os
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -48,10 +48,11 @@ from typing import Any, Callable
 import numpy as np
 
 from uavplan.app.pipeline import run_pipeline
-from uavplan.errors import InfeasibleError, InputError, LinkError, ScenarioError, read_text_file
+from uavplan.errors import InfeasibleError, InputError, ScenarioError, read_text_file
 from uavplan.model.rate import ergodic_rate_mc
 from uavplan.model.scenario import PRESETS, Scenario, load_scenario, scenario_from_dict, scenario_to_dict
 from uavplan.output import dump_json
+from uavplan.parallel import TaskPool, dask_client
 from uavplan.units import db_to_lin
 
 __all__ = ["SweepSpec", "load_sweep", "expand_points", "run_point", "run_sweep", "RESULT_COLUMNS"]
@@ -221,10 +222,15 @@ def _fmt(x: Any) -> str:
 
 def run_point(base_dict: dict, overrides: dict[str, Any], method: str, check: bool = False,
               monte_carlo_rounds: int = 0) -> dict[str, Any]:
-    """One plan (and optionally its check); returns a JSON-able row.  Runs in worker processes."""
-    import warnings
+    """One plan (and optionally its check); returns a JSON-able row.  Runs in worker processes (the solvers'
+    warnings of a point silenced for that point only)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return _run_point(base_dict, overrides, method, check, monte_carlo_rounds)
 
-    warnings.simplefilter("ignore")
+
+def _run_point(base_dict: dict, overrides: dict[str, Any], method: str, check: bool,
+               monte_carlo_rounds: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     scenario = scenario_from_dict(base_dict).replace(**overrides)
     row: dict[str, Any] = {"method": method, "status": "ok", "message": ""}
@@ -311,45 +317,6 @@ def todo_exists(spec: SweepSpec, out: Path) -> bool:
     return any(not (points_dir / f"{pid}.json").exists() for pid, _, _ in spec.tasks())
 
 
-def dask_client(scheduler):
-    """A Dask client for ``scheduler`` (an address, or a client passed through); an address is
-    validated, must accept a connection within 5 s (a refused one fails at once) and then answer within 5 s."""
-    if not isinstance(scheduler, str):
-        return scheduler
-    try:
-        from dask.distributed import Client
-    except ImportError:
-        raise InputError("--scheduler needs Dask: pip install 'uavplan[dask]'") from None
-    import re
-    import socket
-
-    m = re.fullmatch(r"(?:(tcp|tls)://)?([^:/\s]+):(\d+)", scheduler.strip())
-    if m is None or not 1 <= int(m.group(3)) <= 65535:
-        raise InputError(f"--scheduler {scheduler!r}: expected HOST:PORT or tcp://HOST:PORT with a port in 1-65535, "
-                         "e.g. tcp://127.0.0.1:8786")
-    try:
-        socket.getaddrinfo(m.group(2), int(m.group(3)))
-    except (socket.gaierror, UnicodeError):
-        raise InputError(f"--scheduler {scheduler!r}: host {m.group(2)!r} cannot be resolved") from None
-    address = f"{m.group(1) or 'tcp'}://{m.group(2)}:{m.group(3)}"
-    import logging
-
-    for name in ("distributed", "distributed.client", "distributed.comm", "tornado"):
-        logging.getLogger(name).setLevel(logging.CRITICAL)
-    try:
-        # nothing listening there is known at once (Dask's Client would retry a refused connection for its
-        # whole timeout); a scheduler that listens gets the timeout to answer
-        socket.create_connection((m.group(2), int(m.group(3))), timeout=5.0).close()
-        return Client(address, timeout="5s")
-    except (OSError, TimeoutError) as exc:
-        raise LinkError(f"--scheduler {scheduler}: no Dask scheduler answers there ({type(exc).__name__}); start one "
-                        "(dask scheduler) or run locally without --scheduler") from None
-
-
-def _one_worker_each() -> None:
-    """A sweep's worker process plans one point at a time on its own core: no threads or forks of its own
-    (the planner's UAVPLAN_WORKERS), unless the user set them."""
-    os.environ.setdefault("UAVPLAN_WORKERS", "1")
 
 
 def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = None, scheduler: str | None = None,
@@ -392,32 +359,14 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
         if progress is not None:
             progress(1)
 
+    calls = [(base, ov, m, spec.check, spec.monte_carlo_rounds) for _, ov, m in todo]
     try:
-        if not todo:
-            pass
-        elif client is not None:
-            from dask.distributed import as_completed as dask_completed
-
-            try:
-                futures = {client.submit(run_point, base, ov, m, spec.check, spec.monte_carlo_rounds, pure=False):
-                           (pid, ov) for pid, ov, m in todo}
-                for fut in dask_completed(futures):
-                    pid, ov = futures[fut]
-                    finish(pid, ov, fut.result())
-            finally:
-                if client is not scheduler:
-                    client.close()
-        elif (workers or os.cpu_count() or 1) <= 1 or len(todo) == 1:
-            for pid, ov, m in todo:
-                finish(pid, ov, run_point(base, ov, m, spec.check, spec.monte_carlo_rounds))
-        else:
-            with ProcessPoolExecutor(max_workers=workers or os.cpu_count(), initializer=_one_worker_each) as pool:
-                futures = {pool.submit(run_point, base, ov, m, spec.check, spec.monte_carlo_rounds): (pid, ov)
-                           for pid, ov, m in todo}
-                for fut in as_completed(futures):
-                    pid, ov = futures[fut]
-                    finish(pid, ov, fut.result())
+        with TaskPool(workers, client) as pool:
+            for k, payload in pool.run(run_point, calls):
+                finish(todo[k][0], todo[k][1], payload)
     finally:
+        if client is not None and client is not scheduler:
+            client.close()
         rpath, tpath = _write_tables(out, spec, done)
     return {"tasks": len(spec.tasks()), "computed": computed, "reused": reused, "results": str(rpath),
             "timings": str(tpath), "wall_s": time.perf_counter() - t0}

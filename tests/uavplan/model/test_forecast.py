@@ -105,7 +105,7 @@ def test_a_sheared_grib2_forecast_plan_flies_as_planned(tmp_path):
 def test_a_campaign_samples_the_forecast_where_each_sortie_serves(tmp_path):
     """``load_scenario(read_grib2=False)`` keeps the forecast unread; each sortie's scenario samples it at its own
     ship (``with_grib2_weather``): u grows 2 m/s a degree eastwards, and the ship sails 1.6 degrees east."""
-    from uavplan.app.campaign import sortie_scenario
+    from uavplan.fleet.sortie import sortie_scenario
     from uavplan.fleet.schedule import SortieWindow
     from uavplan.model.scenario.io import with_grib2_weather
 
