@@ -30,14 +30,12 @@ Douglas-Peucker, so both the cross-track and the timing error are bounded by the
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from mission_io.airspace import qgc_geofence, qgc_rally_points
 from uavplan.arduplane.envelope import default_timing_margin_s
-from uavplan.arduplane.flight import fly_mission
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 from uavplan.arduplane.tecs import eas2tas, reading_of_tas_m_s, tas_of_command_m_s, transit_climb_m
 from uavplan.arduplane.timing import (
@@ -47,7 +45,15 @@ from uavplan.arduplane.timing import (
     settled_tas_m_s,
     time_to_waypoint_s,
 )
-from uavplan.errors import InfeasibleError, MissionValidationError
+from uavplan.arduplane.retime import (
+    TIMING_TOLERANCE_S,
+    change_speed_item,
+    leg_lengths_m,
+    leg_winds_along_cross_m_s,
+    retime_on_the_flight,
+    return_speed_eas_m_s,
+)
+from uavplan.errors import MissionValidationError
 from uavplan.frames import WGS84, LocalFrame, flat_earth_report
 from uavplan.model import airspace as air
 from uavplan.model.vehicle import params_for
@@ -62,8 +68,6 @@ __all__ = ["VehicleProfile", "ExportedMission", "ScheduleRow", "build_mission", 
 ALTITUDE_MODES = ("relative", "amsl")
 SPEED_ROUNDING_M_S = 0.05
 """Leg speeds this close outside the airspeed range are set to the limit instead of refused."""
-TIMING_TOLERANCE_S = 1.0
-"""An autopilot-model export refuses commands that leave a waypoint this far off plan (the timing model)."""
 MAX_ITEMS_WARN = 700
 """Above this many items some autopilots run out of mission storage (ArduPilot on 16 kB boards)."""
 
@@ -265,13 +269,6 @@ def lead_speeds(speeds_m_s: np.ndarray, times_s: np.ndarray, tau_s: float, lo: f
     return np.clip(v + tau_s * np.gradient(v, mid), lo, hi)
 
 
-def leg_lengths_m(geo: np.ndarray) -> np.ndarray:
-    """(K-1,) 3-D chord lengths between consecutive [lat, lon, alt] points: geodesic + height."""
-    geo = np.asarray(geo, dtype=float)
-    _, _, horizontal = WGS84.inv(geo[:-1, 1], geo[:-1, 0], geo[1:, 1], geo[1:, 0])
-    return np.hypot(np.asarray(horizontal), np.diff(geo[:, 2]))
-
-
 def reduce_waypoints(pos_m: np.ndarray, times_s: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, float]:
     """Indices of the waypoints to keep so that the timed path stays within ``tolerance_m``.
 
@@ -306,12 +303,6 @@ def _alt_field(alt_amsl_m: float, home_amsl_m: float, mode: str) -> tuple[int, f
     if mode == "relative":
         return MAV_FRAME["GLOBAL_RELATIVE_ALT"], alt_amsl_m - home_amsl_m
     return MAV_FRAME["GLOBAL"], alt_amsl_m
-
-
-def _speed_item(speed_m_s: float) -> MissionItem:
-    # param1 0 = airspeed, param2 speed [m/s], param3 -1 = throttle unchanged (as QGC writes).
-    return MissionItem(command=MAV_CMD["DO_CHANGE_SPEED"], frame=MAV_FRAME["MISSION"], param1=0.0,
-                       param2=float(speed_m_s), param3=-1.0, param4=0.0)
 
 
 def _flat_earth(frame: LocalFrame, plan: PlanResult, pos_m: np.ndarray, warnings: list[str]) -> dict:
@@ -355,7 +346,7 @@ def _timed_waypoints(items: list[MissionItem], geo: np.ndarray, commands, times_
     seqs, planned = [], {}
     for k in range(len(geo)):
         if k > 0:
-            items.append(_speed_item(commands[k - 1]))
+            items.append(change_speed_item(commands[k - 1]))
         items.append(_waypoint_item(geo[k], home_amsl_m, altitude_mode))
         seqs.append(off + len(items) - 1)
         planned[seqs[-1]] = float(times_s[k])
@@ -405,19 +396,6 @@ def _lead_in_and_out(sc, params, wp: np.ndarray, transit_eas_m_s: float, first_t
     return lead_pt, out_pt, lead_len
 
 
-def leg_winds_along_cross_m_s(geo: np.ndarray, air: Air | None) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """(K,) wind components along and across each leg between geodetic points ``geo`` (K+1, 3)
-    [lat, lon, alt AMSL], the forecast's at the leg's middle altitude; (None, None) in calm air."""
-    if air is None or air.calm:
-        return None, None
-    geo = np.asarray(geo, dtype=float)
-    az_deg, _, _ = WGS84.inv(geo[:-1, 1], geo[:-1, 0], geo[1:, 1], geo[1:, 0])
-    az = np.radians(np.asarray(az_deg, dtype=float))
-    u_e, u_n = np.sin(az), np.cos(az)
-    wind = np.array([air.wind_en_m_s(float(z)) for z in 0.5 * (geo[:-1, 2] + geo[1:, 2])])
-    return u_e * wind[:, 0] + u_n * wind[:, 1], u_e * wind[:, 1] - u_n * wind[:, 0]
-
-
 def _timed_leg_commands(params, geo: np.ndarray, dt: float, start_eas_m_s: float, overcommand_m_s,
                         speed_policy: str, warnings: list[str], air: Air | None = None,
                         tas_band_m_s: tuple[float, float] | None = None) -> np.ndarray:
@@ -441,135 +419,6 @@ def _timed_leg_commands(params, geo: np.ndarray, dt: float, start_eas_m_s: float
                                          "or export with --speed-policy clamp")
         warnings.append(f"{detail}; clamped")
     return commands
-
-
-RETIME_ITERATIONS = 8
-"""At most this many corrections of the leg commands on the flight model's flight of the mission."""
-
-
-def _retime_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray, geo: np.ndarray, dt: float,
-                          frame: LocalFrame, params, launch_heading_deg: float, air: Air,
-                          tas_band_m_s: tuple[float, float]) -> np.ndarray | None:
-    """Leg commands corrected on the flight model itself, whenever the straight-leg timing misses.
-
-    The leg commands come from each leg's chord flown under TECS's speed loop; the autopilot cuts
-    the corners, and over a long service, in a strong tailwind or at sharp turns, that shortens
-    the path enough to arrive early — each leg a little, the whole service by many seconds.  So
-    the mission is always flown on the flight model (the check's own flight, in the forecast air)
-    and the arrivals at *every* timed waypoint are compared with the plan's clock: the error does
-    not grow with the service's length.  When a waypoint is more than TIMING_TOLERANCE_S off, each
-    leg's command is moved by its overrun over the leg time's slope in the command,
-    ``dt/du = -L ratio (V / sqrt(V^2 - w_c^2)) / v_g^2`` (a Jacobi step: a leg's entry speed is the
-    previous leg's, so the corrections interact and are flown again), up to RETIME_ITERATIONS
-    times while they improve; the best set is kept.  Returns None when the first flight is on
-    time (the commands stand, to the bit)."""
-    lengths = leg_lengths_m(geo)
-    ratios = _leg_eas2tas(geo, params, air)
-    w_along, w_cross = leg_winds_along_cross_m_s(geo, air)
-    best, best_err, best_iteration = None, None, 0
-    current = np.asarray(commands, dtype=float)
-    m = mission
-    for iteration in range(RETIME_ITERATIONS + 1):
-        track = fly_mission(m, frame, params, air=air, launch_heading_deg=launch_heading_deg,
-                            stop_after_seq=seqs[-1], record_every=50)
-        arrivals = {w.seq: w.arrival_t_s for w in track.waypoints}
-        if any(arrivals.get(s) is None for s in seqs):
-            break
-        t = np.array([arrivals[s] for s in seqs])
-        errs = t - t[0] - np.arange(len(seqs)) * dt
-        worst = float(np.max(np.abs(errs)))
-        if best_err is None and worst <= TIMING_TOLERANCE_S:
-            return None
-        if best_err is None or worst < best_err:
-            best, best_err, best_iteration = current.copy(), worst, iteration
-        elif iteration - best_iteration >= 2:      # two corrections in a row made it no better
-            break
-        if worst <= TIMING_TOLERANCE_S:
-            break
-        current = _leg_corrections(current, np.diff(errs), lengths, ratios, w_along, w_cross, params, tas_band_m_s)
-        m = _with_leg_commands(mission, seqs, current)
-    return best if best_iteration > 0 else None
-
-
-def _leg_corrections(commands: np.ndarray, overrun_s: np.ndarray, lengths: np.ndarray, ratios: np.ndarray,
-                     w_along, w_cross, params, tas_band_m_s: tuple[float, float]) -> np.ndarray:
-    """Each leg's command moved by ``overrun_s`` (the leg took that much longer than planned) over the
-    leg time's slope in the command, inside the airspeed range and the plan's true-airspeed band."""
-    new = np.asarray(commands, dtype=float).copy()
-    for k in range(len(new)):
-        ratio = ratios[k]
-        tas = new[k] * ratio
-        wa = 0.0 if w_along is None else float(w_along[k])
-        wc = 0.0 if w_cross is None else float(w_cross[k])
-        vg = max(ground_speed_m_s(tas, wa, wc), 1.0)
-        dvg_dtas = tas / max(math.sqrt(max(tas * tas - wc * wc, 1e-6)), 1e-3)
-        dt_du = -lengths[k] * ratio * dvg_dtas / (vg * vg)
-        u = params.clamp_airspeed_m_s(new[k] - overrun_s[k] / dt_du)
-        new[k] = min(max(u, tas_band_m_s[0] / ratio), tas_band_m_s[1] / ratio)
-    return new
-
-
-RETURN_GROUND_FRACTION = 0.5
-"""A landing sequence is flown home at the transit speed, or faster where a headwind would leave it less than
-this fraction of the transit's true airspeed over the ground."""
-RETURN_MIN_GROUND_FRACTION = 0.25
-"""The flight home must make at least this fraction of its true airspeed over the ground (else refused)."""
-
-
-def _return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas_m_s: float, air: Air,
-                          economy_eas_m_s: float | None = None) -> float | None:
-    """The airspeed command [m/s, EAS] for the flight home after the service, None for an RTL.
-
-    ArduPlane keeps a DO_CHANGE_SPEED until the next one or a mode change: a landing sequence (in AUTO)
-    would fly home at the last service leg's speed — a crawl into a headwind when the leg was timed near
-    the floor for a slow ship — so it is commanded: the transit speed, raised where the forecast headwind
-    between the service altitude and RTL_ALTITUDE would leave less than RETURN_GROUND_FRACTION of it over
-    the ground.  NAV_RETURN_TO_LAUNCH changes to RTL mode, which flies AIRSPEED_CRUISE whatever was
-    commanded.  Either way a flight home that makes less than RETURN_MIN_GROUND_FRACTION of its airspeed
-    over the ground somewhere between those altitudes is refused (exit 3), naming the wind.  With
-    ``economy_eas_m_s`` (an RTL recovery flown home in AUTO, :class:`VehicleProfile`'s ``return_speed_m_s``) the
-    flight home is commanded at that airspeed, raised as a landing sequence's is."""
-    rtl = sc.launch.recovery == "rtl" and economy_eas_m_s is None
-    command = params.AIRSPEED_CRUISE if rtl else (economy_eas_m_s or transit_eas_m_s)
-    if air.calm:
-        return None if rtl else command
-    home_lat, home_lon, home_amsl = home_geo
-    legs = []
-    for alt in np.linspace(home_amsl + params.RTL_ALTITUDE, float(out_geo[2]), 5):
-        track = np.array([[float(out_geo[0]), float(out_geo[1]), alt], [home_lat, home_lon, alt]])
-        w_along, w_cross = leg_winds_along_cross_m_s(track, air)
-        legs.append((float(alt), float(w_along[0]), float(w_cross[0]), eas2tas(params, float(alt), air)))
-    if not rtl:
-        for alt, along, cross, ratio in legs:
-            g_want = RETURN_GROUND_FRACTION * (economy_eas_m_s or transit_eas_m_s) * ratio
-            command = max(command, math.hypot(g_want - along, cross) / ratio)
-        command = min(command, params.AIRSPEED_MAX)
-    for alt, along, cross, ratio in legs:
-        tas = command * ratio
-        if ground_speed_m_s(tas, along, cross) < RETURN_MIN_GROUND_FRACTION * tas:
-            fix = ("raise AIRSPEED_CRUISE (RTL's airspeed) or land at the site ([launch] recovery = \"land\", "
-                   "flown up to AIRSPEED_MAX)" if rtl else "choose a launch site downwind or a faster vehicle")
-            raise InfeasibleError(
-                f"the flight home cannot make headway in the forecast wind ({air.describe()}): at {alt:.0f} m AMSL "
-                f"a {-along:.1f} m/s headwind and {abs(cross):.1f} m/s crosswind leave {command:g} m/s of airspeed "
-                f"({'AIRSPEED_CRUISE, as RTL flies' if rtl else 'the return command'}) less than "
-                f"{RETURN_MIN_GROUND_FRACTION:.0%} of it over the ground: {fix}")
-    return None if rtl else command
-
-
-def _leg_eas2tas(geo: np.ndarray, params, air: Air) -> np.ndarray:
-    """(K,) — true over equivalent airspeed at each timed leg's middle altitude (``geo`` rows: lat, lon, alt AMSL)."""
-    return np.array([eas2tas(params, 0.5 * (geo[k, 2] + geo[k + 1, 2]), air) for k in range(len(geo) - 1)])
-
-
-def _with_leg_commands(mission: Mission, seqs: list[int], commands: np.ndarray) -> Mission:
-    """The mission with each timed leg's DO_CHANGE_SPEED (the item before the leg's end waypoint) replaced."""
-    items = list(mission.items)
-    off = mission.seq_offset
-    for k, seq in enumerate(seqs[1:]):
-        i = seq - off - 1
-        items[i] = _speed_item(commands[k])
-    return replace(mission, items=tuple(items))
 
 
 def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profile: VehicleProfile,
@@ -604,20 +453,20 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
     lo, hi = params.AIRSPEED_MIN, params.AIRSPEED_MAX
     off = 1 if flavour == "ardupilot" else 0
     economy = profile.return_speed_m_s if sc.launch.recovery == "rtl" else None
-    return_eas = _return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas, air, economy)
+    return_eas = return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas, air, economy)
 
     out_via, home_via = _around_the_airspace(plan, frame, home_geo, lead_geo, out_geo, warnings)
 
     def build(cmds):
         items = [_takeoff_item(home_geo, takeoff_alt_m, profile.takeoff_pitch_deg, altitude_mode),
-                 _speed_item(transit_eas),
+                 change_speed_item(transit_eas),
                  *(_waypoint_item(g, home_amsl, altitude_mode) for g in out_via),   # round the keep-out zones
                  _waypoint_item(lead_geo, home_amsl, altitude_mode),   # the approach: leg 0's line, settled at its speed
-                 _speed_item(min(max(u_first, lo), hi))]
+                 change_speed_item(min(max(u_first, lo), hi))]
         seqs, planned = _timed_waypoints(items, geo, cmds, np.arange(n + 1) * dt, off, home_amsl, altitude_mode)
         items.append(_waypoint_item(out_geo, home_amsl, altitude_mode))   # straight on after the service's end
         if return_eas is not None:                                         # a landing sequence's speed home
-            items.append(_speed_item(return_eas))
+            items.append(change_speed_item(return_eas))
         items += [_waypoint_item(g, home_amsl, altitude_mode) for g in home_via]
         items += recovery_items(sc, frame, home_geo, home_via[-1] if home_via else out_geo, altitude_mode,
                                 home_first_alt_m=None if economy is None else params.RTL_ALTITUDE)
@@ -628,7 +477,7 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
     items, seqs, mission, lead_s = build(commands)
     # the flight model's own flight of the mission (the check's) re-times the legs whenever it puts a timed
     # waypoint more than TIMING_TOLERANCE_S off plan; a mission on time stays what it was, to the bit
-    refined = _retime_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air, band)
+    refined = retime_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air, band)
     if refined is not None:
         commands = refined
         items, seqs, mission, lead_s = build(commands)
@@ -695,7 +544,7 @@ def _build_paper(plan: PlanResult, *, flavour: str, altitude_mode: str, profile:
     home_lat, home_lon, home_amsl = home_geo
     _check_takeoff_alt(profile, float(geo[0, 2]) - home_amsl)
     items = [_takeoff_item(home_geo, profile.takeoff_alt_m, profile.takeoff_pitch_deg, altitude_mode),
-             _speed_item(profile.transit_speed_m_s)]
+             change_speed_item(profile.transit_speed_m_s)]
     # Transit: from the top of the takeoff climb to the first slot position.
     takeoff_geo = np.array([[home_lat, home_lon, home_amsl + profile.takeoff_alt_m]])
     transit_m = float(leg_lengths_m(np.vstack([takeoff_geo, geo[:1]]))[0])

@@ -2,8 +2,8 @@
 
 Layers, lowest first (README, *Architecture*); a module imports only from its own layer or below:
 
-    foundation (uavplan.errors, .units, .frames, .output) <- uavplan.voyage <- uavplan.model
-        <- uavplan.arduplane <- uavplan.optimise <- mission_io <- sim <- uavplan.app
+    foundation (uavplan.errors, .units, .frames, .output, .parallel) <- uavplan.voyage <- uavplan.model
+        <- uavplan.arduplane <- uavplan.optimise <- uavplan.fleet <- mission_io <- sim <- uavplan.app
 
 So only the application layer (and tests, benchmarks) imports ``mission_io`` or ``sim``; no
 import of another of the three packages hides inside a function; no module cycle.
@@ -20,11 +20,13 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("uavplan", "mission_io", "sim")
 LAYERS = (
-    ("foundation", ("uavplan", "uavplan.errors", "uavplan.units", "uavplan.frames", "uavplan.output")),
+    ("foundation", ("uavplan", "uavplan.errors", "uavplan.units", "uavplan.frames", "uavplan.output",
+                    "uavplan.parallel")),
     ("voyage", ("uavplan.voyage",)),
     ("model", ("uavplan.model",)),
     ("arduplane", ("uavplan.arduplane",)),
     ("optimise", ("uavplan.optimise",)),
+    ("fleet", ("uavplan.fleet",)),
     ("mission_io", ("mission_io",)),
     ("sim", ("sim",)),
     ("app", ("uavplan.app", "uavplan.__main__")),
@@ -141,3 +143,24 @@ def test_functions_a_reader_can_hold():
                 if n > LONG_FUNCTION_LINES:
                     long_functions.append(f"{path.relative_to(ROOT)}:{node.name} {n} lines")
     assert len(long_functions) <= LONG_FUNCTIONS_ALLOWED, "\n".join(sorted(long_functions))
+
+
+APP_MODULE_LINES = 400
+
+
+def test_the_application_modules_stay_small():
+    """The application layer dispatches and writes: a module of it past APP_MODULE_LINES holds a concept that
+    belongs in a layer below (the campaign's arithmetic in uavplan.fleet, the flight model's timing in
+    uavplan.arduplane)."""
+    big = [f"{path.relative_to(ROOT)}: {len(path.read_text().splitlines())} lines" for m, path in MODULES.items()
+           if m.startswith("uavplan.app") and len(path.read_text().splitlines()) > APP_MODULE_LINES]
+    assert not big, "\n".join(big)
+
+
+def test_every_layer_is_in_the_readme():
+    """README's layer diagram names every layer of LAYERS (the package names at the left of its lines)."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    diagram = readme[readme.index("## Architecture"):].split("```")[1]
+    named = {line.split()[0] for line in diagram.splitlines() if line.strip() and not line.startswith(" " * 6)}
+    want = {"foundation" if name == "foundation" else prefixes[0] for name, prefixes in LAYERS}
+    assert want <= named, want - named

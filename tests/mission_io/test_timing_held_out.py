@@ -16,7 +16,6 @@ from uavplan.arduplane.tecs import G_M_S2
 from uavplan.arduplane.timing import speed_settle
 from uavplan.model.scenario import load_scenario
 from uavplan.model.vehicle import AutopilotParams, params_for
-from uavplan.model.weather import wind_from_to_en_m_s
 from uavplan.optimise.result import PlanResult
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "small_uav.toml"

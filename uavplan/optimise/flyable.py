@@ -22,7 +22,7 @@ from uavplan.optimise.fence import zone_scale_m
 from uavplan.optimise.flown import FlownRepresentation, ship_position_at
 from uavplan.optimise.legstep import Entry, LegJointStep, LegJointStepCvxpy
 from uavplan.optimise.power import PowerAllocation, closed_form_power
-from uavplan.optimise.solve import SOLVER_OPTS, Run, Solution
+from uavplan.optimise.solve import SOLVER_OPTS, Run, Solution, monotone_sca
 from uavplan.optimise.starts import balanced_blend
 from uavplan.optimise.waypoints import LEG_TOL, Waypoints, leg_residuals, waypoint_starts
 from uavplan.parallel import workers
@@ -123,29 +123,22 @@ def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep, star
          tolerance: float, progress=None, entry: Entry | None = None, fence=None) -> Run:
     run = Run(name=start.name, trajectory=start.trajectory, power_w=start.power_w, min_snr=start.min_snr,
               history_min_snr=[start.min_snr])
-    pos, q = start.trajectory.pos_m, start.min_snr
-    if not q > 0:         # a start that guarantees nothing (or NaN): nothing to improve from
+    if not start.min_snr > 0:         # a start that guarantees nothing (or NaN): nothing to improve from
         return run
-    for _ in range(max_iterations):
-        out = step.solve(pos, q)
-        run.statuses.append(out.status)
-        run.iterations += 1
-        if progress is not None:
-            progress(1)
-        if not out.ok:
-            break
-        cand = _within_limits(rep, env, pos, out.pos_m, entry, fence)
+
+    def candidate(out):
+        cand = _within_limits(rep, env, run.trajectory.pos_m, out.pos_m, entry, fence)
         if cand is None:
-            break
+            return None
         alloc = evaluate_flown_power(rep, cand)
-        if not alloc.min_snr > q * (1.0 + 1e-12):
-            break
-        gain = (alloc.min_snr - q) / alloc.min_snr
-        pos, q = cand, alloc.min_snr
-        run.trajectory, run.power_w, run.min_snr = Waypoints(pos_m=pos), alloc.power_w, q
-        run.history_min_snr.append(q)
-        if gain < tolerance:
-            break
+        return (cand, alloc.power_w), alloc.min_snr
+
+    def keep(point, q: float) -> None:
+        pos, power_w = point
+        run.trajectory, run.power_w, run.min_snr = Waypoints(pos_m=pos), power_w, q
+
+    monotone_sca(run, start.min_snr, lambda: step.solve(run.trajectory.pos_m, run.min_snr), candidate, keep,
+                 max_iterations=max_iterations, tolerance=tolerance, progress=progress)
     return run
 
 

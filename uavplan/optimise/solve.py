@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 
@@ -89,6 +90,36 @@ def _improves(new: float, old: float) -> bool:
     return new > old * (1.0 + 1e-12)
 
 
+def monotone_sca(run: Run, q: float, solve: Callable[[], Any], candidate: Callable[[Any], tuple[Any, float] | None],
+                 keep: Callable[[Any, float], None], *, max_iterations: int, tolerance: float, progress=None) -> float:
+    """The SCA's outer loop, for every formulation: up to ``max_iterations`` steps, each ``solve()`` (its outcome
+    has ``.ok`` and ``.status``, recorded in ``run``), then ``candidate(outcome)`` — the step's point and its min
+    SNR, or None when it is not feasible — kept (``keep(point, q)``, the history grows) only when it improves the
+    min SNR; stops at the first failed, infeasible or non-improving step, or when the relative gain falls below
+    ``tolerance``.  Returns the last min SNR kept (``q`` when none was)."""
+    for _ in range(max_iterations):
+        out = solve()
+        run.statuses.append(out.status)
+        run.iterations += 1
+        if progress is not None:
+            progress(1)
+        if not out.ok:
+            break
+        cand = candidate(out)
+        if cand is None:
+            break
+        point, cand_q = cand
+        if not _improves(cand_q, q):
+            break
+        gain = (cand_q - q) / cand_q
+        q = cand_q
+        keep(point, q)
+        run.history_min_snr.append(q)
+        if gain < tolerance:
+            break
+    return q
+
+
 def _feasible(model: LinkModel, traj: Trajectory) -> bool:
     return max(kinematic_residuals(model, traj).values()) <= KINEMATIC_TOL
 
@@ -111,29 +142,23 @@ def _sca_fast(model: LinkModel, step, start: Trajectory, name: str, *,
 
     power_w, q = power_of(traj)
     run = Run(name=name, trajectory=traj, power_w=power_w, min_snr=q, history_min_snr=[q])
-    for _ in range(max_iterations):
-        if isinstance(step, JointStep):
-            out = step.solve(traj, q)
-        else:
-            out = step.solve_minmax(traj, power_w)
-        run.statuses.append(out.status)
-        run.iterations += 1
-        if progress is not None:
-            progress(1)
-        if not out.ok:
-            break
-        cand = out.trajectory
-        if not _feasible(model, cand):
-            break
-        cand_power_w, cand_q = power_of(cand)
-        if not _improves(cand_q, q):
-            break
-        gain = (cand_q - q) / cand_q
-        traj, power_w, q = cand, cand_power_w, cand_q
-        run.history_min_snr.append(q)
-        if gain < tolerance:
-            break
-    run.trajectory, run.power_w, run.min_snr = traj, power_w, q
+
+    def solve():
+        return step.solve(run.trajectory, run.min_snr) if isinstance(step, JointStep) else \
+            step.solve_minmax(run.trajectory, run.power_w)
+
+    def candidate(out):
+        if not _feasible(model, out.trajectory):
+            return None
+        cand_power_w, cand_q = power_of(out.trajectory)
+        return (out.trajectory, cand_power_w), cand_q
+
+    def keep(point, cand_q: float) -> None:
+        run.trajectory, run.power_w = point
+        run.min_snr = cand_q
+
+    monotone_sca(run, q, solve, candidate, keep, max_iterations=max_iterations, tolerance=tolerance,
+                 progress=progress)
     return run
 
 
