@@ -34,6 +34,7 @@ import json
 import math
 import os
 import threading
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -282,6 +283,33 @@ def cache_dir() -> Path | None:
     return (Path(base) if base else Path.home() / ".cache") / "uavplan"
 
 
+CACHE_MAX_ENTRIES = 256
+"""The envelope cache keeps at most this many entries (each a few hundred bytes), the least recently used dropped
+first: a new code version or parameter file adds entries, and none is ever needed again once it is old."""
+CACHE_MAX_AGE_S = 30 * 86400.0
+"""An entry not used for this long (30 days) is dropped whatever the count."""
+
+
+def prune_cache(directory: Path, *, max_entries: int = CACHE_MAX_ENTRIES, max_age_s: float = CACHE_MAX_AGE_S,
+                now_s: float | None = None) -> int:
+    """Drop the envelope cache's entries in ``directory`` unused for ``max_age_s`` and, past ``max_entries``, the
+    least recently used (an entry's modification time is its last use); how many were dropped."""
+    now_s = time.time() if now_s is None else now_s
+    try:
+        entries = sorted(((p.stat().st_mtime, p) for p in directory.glob("*.json")), reverse=True)
+    except OSError:
+        return 0
+    dropped = 0
+    for k, (mtime, path) in enumerate(entries):
+        if k >= max_entries or now_s - mtime > max_age_s:
+            try:
+                path.unlink()
+                dropped += 1
+            except OSError:
+                pass
+    return dropped
+
+
 def _cache_file(key: str) -> Path | None:
     d = cache_dir()
     return None if d is None else d / "envelopes" / (hashlib.sha256(key.encode()).hexdigest() + ".json")
@@ -293,6 +321,7 @@ def _read_cached(scenario: Scenario, key: str) -> FlightEnvelope | None:
         doc = json.loads(path.read_text(encoding="utf-8")) if path is not None and path.is_file() else None
         if not doc or doc.get("key") != key:
             return None
+        os.utime(path)                 # used now: the last to be pruned
         air = scenario.weather.air()
         return FlightEnvelope(**{k: float(v) for k, v in doc["envelope"].items()}, air=None if air.still_isa else air,
                               datum_amsl_m=scenario.origin.alt_amsl_m)
@@ -312,6 +341,7 @@ def _write_cached(key: str, env: FlightEnvelope) -> None:
             os.replace(tmp, path)
         finally:
             tmp.unlink(missing_ok=True)
+        prune_cache(path.parent)
     except OSError:      # a read-only home or a full disk: the cache is only a shortcut
         pass
 

@@ -95,11 +95,40 @@ def test_plan_then_check_in_two_processes_fly_the_probe_once(tmp_path):
     assert r.returncode == 0, r.stderr
     entries = list((tmp_path / "cache" / "envelopes").glob("*.json"))
     assert len(entries) == 1
-    before = entries[0].stat().st_mtime_ns
+    before = (entries[0].stat().st_ino, entries[0].read_bytes())      # a rewrite is a new file (os.replace)
     r = subprocess.run([sys.executable, "-m", "uavplan", "check", str(out / "mission.plan"), "--scenario",
                         str(out / "result.json"), "--out", str(tmp_path / "c")], env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert [e.stat().st_mtime_ns for e in (tmp_path / "cache" / "envelopes").glob("*.json")] == [before]
+    assert [(e.stat().st_ino, e.read_bytes()) for e in (tmp_path / "cache" / "envelopes").glob("*.json")] == [before]
     cached = json.loads(entries[0].read_text())["envelope"]
     guarantee = json.loads((tmp_path / "c" / "check.json").read_text())["guarantee"]
     assert guarantee["position_margin_m"] == pytest.approx(cached["position_margin_m"], abs=1e-3)
+
+
+def test_the_cache_is_bounded_the_least_recently_used_dropped_first(tmp_path):
+    """Past CACHE_MAX_ENTRIES the entries used longest ago go; an entry unused for CACHE_MAX_AGE_S goes whatever
+    the count; a read makes an entry the newest."""
+    now = 2_000_000_000.0
+    d = tmp_path / "envelopes"
+    d.mkdir()
+    n = envelope.CACHE_MAX_ENTRIES + 10
+    for k in range(n):                          # entry k last used k hours ago
+        p = d / f"{k:04d}.json"
+        p.write_text("{}")
+        os.utime(p, (now - 3600.0 * k, now - 3600.0 * k))
+    assert envelope.prune_cache(d, now_s=now) == 10
+    kept = sorted(p.name for p in d.glob("*.json"))
+    assert kept == [f"{k:04d}.json" for k in range(envelope.CACHE_MAX_ENTRIES)]
+    old = d / "0000.json"
+    os.utime(old, (now - envelope.CACHE_MAX_AGE_S - 1.0,) * 2)
+    assert envelope.prune_cache(d, now_s=now) == 1 and not old.exists()
+
+
+def test_a_cache_hit_marks_the_entry_used(cache):
+    p = params_for(SC)
+    flight_envelope(SC, p)
+    (entry,) = (cache / "envelopes").glob("*.json")
+    os.utime(entry, (1_000_000_000.0, 1_000_000_000.0))
+    envelope._ENVELOPES.clear()
+    flight_envelope(SC, p)
+    assert entry.stat().st_mtime > 1_500_000_000.0
