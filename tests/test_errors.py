@@ -255,6 +255,11 @@ CASES = {
     "E317": (["fly", "campaign.json", "--connect", "udpin:127.0.0.1:1"], {"campaign.json": '{"schema": "uavplan.campaign/1", "vehicles_used": 2, "handovers": [], "sorties": [{"sortie": 1, "vehicle": 1, "system_id": 1, "dir": "s1", "launch_utc": null}]}'}, 2,
              "fly campaign.json: the campaign has no UTC ([time] start_utc): its sorties cannot be armed at their "
              "planned launches"),
+    "E334": (["check", "nowhere/campaign.json", "--out", "o"], {}, 2, "check nowhere/campaign.json: file not found"),
+    "E335": (["check", "campaign.json", "--out", "o"],
+             {"campaign.json": '{"schema": "uavplan.campaign/1", "handovers": [], "sorties": [{"sortie": 1, "dir": '
+                               '"../../elsewhere"}]}'}, 2,
+             "sortie 1's dir '../../elsewhere' is not a folder inside the campaign's folder"),
     "E329": (["plan", "s.toml", "--out", "o"], {"s.toml": "[airspace]\ninclusion_geo = [[35.24, -75.54], [35.24, -75.51], "
                                                    "[35.26, -75.51], [35.26, -75.54]]\n"}, 3,
              "infeasible: [airspace] leaves no flyable start"),

@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 from mission_io.qgc_plan import parse_qgc_plan, write_qgc_plan
 from mission_io.schedule import read_schedule
 from mission_io.wpl import parse_wpl, write_wpl
-from uavplan.app.cli import build_parser
+from uavplan.app.cli import build_parser, main
 from uavplan.app.sweep import load_sweep
 from uavplan.errors import InputError, MissionFormatError, ScenarioError
 from uavplan.model.scenario import _SECTIONS, PRESETS, parse_scenario, scenario_from_dict, scenario_to_toml
@@ -367,3 +367,26 @@ def test_a_huge_random_sweep_is_refused_before_it_expands(tmp_path):
     proc = _run("sweep", "s.toml", "--out", "o", cwd=tmp_path)
     assert proc.returncode == 2 and "200,000 plans" in proc.stderr and "split it" in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("command", ["check", "upload", "fly"])
+@pytest.mark.parametrize("kind", ["absolute", "dotdot", "symlink", "itself"])
+def test_a_campaign_sortie_folder_linked_out_of_the_campaign_is_refused(tmp_path, capsys, command, kind):
+    """A campaign.json handed over by someone else reaches nothing outside its folder: a sortie ``dir`` that is
+    absolute, climbs out with ``..``, is a symbolic link pointing out, or is the campaign's folder itself."""
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    (outside / "result.json").write_text("{}", encoding="utf-8")
+    camp = tmp_path / "camp"
+    camp.mkdir()
+    d = {"absolute": str(outside), "dotdot": "../elsewhere", "symlink": "sortie_01", "itself": "."}[kind]
+    if kind == "symlink":
+        (camp / "sortie_01").symlink_to(outside, target_is_directory=True)
+    doc = {"schema": "uavplan.campaign/1", "vehicles_used": 1, "handovers": [],
+           "sorties": [{"sortie": 1, "vehicle": 1, "system_id": 1, "dir": d, "launch_utc": "2026-06-01T12:00:00Z"}]}
+    (camp / "campaign.json").write_text(json.dumps(doc), encoding="utf-8")
+    link = ["--connect", "udpin:127.0.0.1:9"] if command != "check" else ["--out", str(tmp_path / "o")]
+    assert main([command, str(camp / "campaign.json"), *link]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not a folder inside the campaign's folder" in err[0], err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["camp", "elsewhere"]

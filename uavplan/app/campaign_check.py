@@ -20,14 +20,31 @@ __all__ = ["check_campaign", "campaign_check_document", "read_campaign"]
 
 
 def read_campaign(path, where: str = "check") -> dict:
-    """A campaign.json, or an error naming ``where`` it was given."""
+    """A campaign.json, or an error naming ``where`` it was given.  Every sortie's ``dir`` must be a folder inside
+    the campaign's own (a campaign handed over by someone else reaches nothing outside it: no absolute path, no
+    ``..`` out of it, no symbolic link pointing out)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{where} {path}: file not found" if not path.exists() else
+                         f"{where} {path}: not a file; give the campaign's campaign.json")
     try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+        doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise InputError(f"{where} {path}: not a campaign.json ({type(exc).__name__}: {exc})") from None
     if not isinstance(doc, dict) or doc.get("schema") != "uavplan.campaign/1":
         raise InputError(f"{where} {path}: not a campaign.json (schema uavplan.campaign/1); a mission is a .plan or "
                          ".waypoints file")
+    sorties = doc.get("sorties")
+    if not isinstance(sorties, list) or not all(isinstance(x, dict) for x in sorties):
+        raise InputError(f"{where} {path}: its sorties are missing or not a list of sorties; plan it again with "
+                         "uavplan campaign")
+    root = path.parent.resolve()
+    for k, s in enumerate(sorties):
+        d = s.get("dir")
+        if not isinstance(d, str) or not d.strip() or Path(d).is_absolute() or \
+                not (root / d).resolve().is_relative_to(root) or (root / d).resolve() == root:
+            raise InputError(f"{where} {path}: sortie {k + 1}'s dir {d!r} is not a folder inside the campaign's "
+                             f"folder {root}; a campaign.json names its sorties' folders beside it (sortie_01, ...)")
     return doc
 
 

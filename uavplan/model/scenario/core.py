@@ -18,7 +18,7 @@ from uavplan.model import airspace as air
 from uavplan.model.scenario.sections import (_SECTIONS, Airspace, Backhaul, Battery, Channel, FlightSettings, Fleet, Launch, Origin,
                                                   SatelliteUsers, Ship, Solver, Tbs, TimeGrid, Uav, Weather)
 from uavplan.voyage.ais import parse_utc
-from uavplan.voyage.tracks import track_local_m
+from uavplan.voyage.tracks import WINDOW_KEYS, track_local_m
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -201,20 +201,10 @@ def scenario_from_dict(data: Any, *, source: str = "scenario", base: Scenario | 
     wrong types and out-of-range values.
     """
     base = base or PRESETS["paper"]
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{source}: expected tables like [uav], got {type(data).__name__}")
+    check_tables(data, source)
     data = _geodetic_to_local(data, base, source)
     sections: dict[str, Any] = {}
     for name, table in data.items():
-        if name not in _SECTIONS:
-            raise ScenarioError(f"{source}: unknown table [{name}]{_suggest(name, _SECTIONS)}")
-        cls = _SECTIONS[name]
-        if not isinstance(table, dict):
-            raise ScenarioError(f"{source}: [{name}] must be a table of keys, got {table!r}")
-        known = {f.name for f in dataclasses.fields(cls)}
-        for key in table:
-            if key not in known:
-                raise ScenarioError(f"{source}: unknown key [{name}] {key}{_suggest(key, known)}")
         try:
             sections[name] = dataclasses.replace(getattr(base, name), **table)
         except ScenarioError as exc:
@@ -223,6 +213,24 @@ def scenario_from_dict(data: Any, *, source: str = "scenario", base: Scenario | 
         return dataclasses.replace(base, **sections)
     except ScenarioError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
+
+
+def check_tables(data: Any, source: str = "scenario") -> None:
+    """Every table of ``data`` (a parsed scenario TOML) is a known table of known keys, else a ScenarioError naming
+    the first unknown one and what would be valid — checked before anything reads a key (an AIS file, a position
+    given geodetically), so a typo is answered as a typo on every path."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: expected tables like [uav], got {type(data).__name__}")
+    for name, table in data.items():
+        if name not in _SECTIONS:
+            raise ScenarioError(f"{source}: unknown table [{name}]{_suggest(name, _SECTIONS)}")
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{source}: [{name}] must be a table of keys, got {table!r}")
+        known = {f.name for f in dataclasses.fields(_SECTIONS[name])} | {k for sec, k in GEO_KEYS if sec == name} \
+            | ({*WINDOW_KEYS} if name == "time" else set())      # read at load into other keys
+        for key in table:
+            if key not in known:
+                raise ScenarioError(f"{source}: unknown key [{name}] {key}{_suggest(key, known)}")
 
 
 # keys that give a position geodetically, as { lat_deg, lon_deg, alt_amsl_m }, and the local key they set

@@ -12,7 +12,7 @@ from typing import Any
 from uavplan.errors import InputError, ScenarioError, read_text_file
 from uavplan.model.forecast import grib2_weather
 from uavplan.model.vehicle import load_param_file
-from uavplan.model.scenario.core import PRESETS, Scenario, scenario_from_dict
+from uavplan.model.scenario.core import PRESETS, Scenario, check_tables, scenario_from_dict
 from uavplan.model.scenario.sections import _SECTIONS
 from uavplan.voyage.tracks import resolve_ais
 
@@ -28,8 +28,8 @@ def parse_scenario(text: str, *, source: str = "scenario", base_dir: Path | None
         where = f"{source}:{m.group(1)}:{m.group(2)}" if m else source
         reason = re.sub(r" *\(at line.*\)", "", msg)
         raise ScenarioError(f"{where}: malformed TOML: {reason}") from None
+    check_tables(data, source)         # unknown keys named before an AIS file is read
     if base_dir is not None:
-
         try:
             data = resolve_ais(data, Path(base_dir), PRESETS["paper"])
         except ScenarioError as exc:
