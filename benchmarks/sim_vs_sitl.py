@@ -6,7 +6,7 @@ Per flight: the worst waypoint-arrival error, the drift of the arrival error alo
 ground-speed bias, s per 100 s), the mean track distance at the same instant and the takeoff's
 completion — for the model as it is (SITL's pitot: EAS / EAS2TAS(altitude), SIM_ARSPD_RATIO 1.99 against
 ArduPilot's ARSPD_RATIO 2, the zero biased by half of SIM_ARSPD_RND; the roll-rate lag; the slip) beside the
-model of issue 17 (the same pitot without its bias, a first-order roll, no slip) and a true sensor.  The SITL
+model of 2026-12-15 (the same pitot without its bias, a first-order roll, no slip) and a true sensor.  The SITL
 vehicle's own parameter file is used for all; the straight_* flights are the porpoising calibration.
 """
 
@@ -27,7 +27,7 @@ SITL = ROOT / "tests" / "fixtures" / "sitl"
 FRAME = LocalFrame(36.0, 120.9, 0.0)
 MODELS = {
     "now": {},
-    "issue 17 (before)": {"PERF_ARSPD_BIAS_PA": 0.0, "PERF_ROLL_RATE_TCONST": 0.0, "PERF_SLIP_TCONST": 0.0},
+    "2026-12-15 (before)": {"PERF_ARSPD_BIAS_PA": 0.0, "PERF_ROLL_RATE_TCONST": 0.0, "PERF_SLIP_TCONST": 0.0},
     "true sensor": {"PERF_ARSPD_EAS2TAS": 0.0, "PERF_ARSPD_RATIO": 2.0, "PERF_ARSPD_BIAS_PA": 0.0},
 }
 
@@ -51,7 +51,7 @@ def main() -> None:
                   f"{len(cmp.arrival_error_s):4d}")
     now = max(worst["now"])
     print("worst arrival over all flights: " + ", ".join(f"{m} {max(v):.2f} s" for m, v in worst.items())
-          + f"; before / now = {max(worst['issue 17 (before)']) / now:.1f}x")
+          + f"; before / now = {max(worst['2026-12-15 (before)']) / now:.1f}x")
 
 
 if __name__ == "__main__":

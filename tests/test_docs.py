@@ -1,9 +1,9 @@
-"""The documentation (issue 29): a README that fits on a screen or two, a user guide under docs/.
+"""The documentation: a README that fits on a screen or two, a user guide under docs/.
 
 * README.md has at most 300 lines and keeps the two set-up commands CI relies on;
 * every page under docs/ is reachable from README.md by relative links, and every relative link in
   README.md and docs/**/*.md points at a file or directory that exists (anchors are not checked);
-* every ``uavplan`` command the README showed in a code block before it was cut down (issue 29) is
+* every ``uavplan`` command the README showed in a code block before it was cut down to one page (2026-12-21) is
   still documented in README.md or a docs page;
 * every ``uavplan ...`` line in a code block of README.md and docs/**/*.md is accepted by the real
   CLI parser (``uavplan.app.cli.build_parser``): parsed, never run.
@@ -34,7 +34,7 @@ MAX_README_LINES = 300
 INSTALL_AND_RUN = "python3 -m venv .venv && .venv/bin/pip install . && .venv/bin/uavplan plan --out uavplan-out"
 TEST_COMMAND = "python3 -m venv .venv && .venv/bin/pip install -q '.[test]' && .venv/bin/python -m pytest -q"
 
-# Every command line in a code block of the README before issue 29 (git show <that commit>:README.md:
+# Every command line in a code block of the README before it was cut down (git show <that commit>:README.md:
 # lines starting with "uavplan " or containing ".venv/bin/uavplan ", continuation lines joined,
 # trailing "# comments" removed; the two lines of printed output left out). Each must still be
 # documented somewhere in README.md or docs/.
@@ -211,3 +211,14 @@ def test_a_documented_command_line_parses(where, argv):
         except SystemExit as exc:  # argparse's verdict on a bad line (0 for --help / --version)
             code = exc.code
     assert code == 0, f"{where}\n  uavplan {' '.join(argv)}\n  {err.getvalue().strip()}"
+
+
+def test_the_user_docs_speak_of_the_product_not_its_history():
+    """No development history in README.md or docs/: issue numbers and work sessions belong in git and in
+    CHANGELOG.md, not in what a user reads."""
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    found = [f"{p.relative_to(ROOT)}:{n}: {line.strip()[:80]}" for p in pages
+             for n, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+             if re.search(r"\b(issue|stop) [0-9]+", line, re.IGNORECASE)]
+    assert not found, "\n".join(found)
+    assert (ROOT / "CHANGELOG.md").is_file()

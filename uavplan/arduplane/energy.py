@@ -1,8 +1,8 @@
 """The propulsion energy of a flight: thrust, throttle and battery current along what the aircraft flies.
 
 The seed paper budgets only the radio's energy E0 and assumes the fuel "large enough"; a small electric UAV
-flies half an hour.  This is the model the endurance budget is built on (issue 24, first part: the model and
-its calibration against ArduPlane SITL; planning, the check and ``fly`` come next).
+flies half an hour.  This is the model the endurance budget is built on, calibrated against ArduPlane SITL; the
+planner's budget, the check and ``fly``'s bingo point use it.
 
 **Thrust required** (the fixed-wing drag polar, Zeng & Zhang 2017's ``c1 v^3 + c2 / v`` in level flight once
 multiplied by the speed), with the dynamic pressure ``q = rho0 EAS^2 / 2`` [Pa]::
