@@ -317,17 +317,17 @@ class MavLink:
             msg = self.recv(["HEARTBEAT"], deadline - time.monotonic())
             if msg is None:
                 break
-            sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+            system_id, component_id = msg.get_srcSystem(), msg.get_srcComponent()
             if msg.type == MAV_TYPE_GCS or msg.autopilot == MAV_AUTOPILOT_INVALID:
-                heard.append(f"{sysid}/{compid} (not an autopilot)")
+                heard.append(f"{system_id}/{component_id} (not an autopilot)")
                 continue
-            if target_system is not None and sysid != target_system:
-                heard.append(f"{sysid}/{compid}")
+            if target_system is not None and system_id != target_system:
+                heard.append(f"{system_id}/{component_id}")
                 continue
-            if target_component is not None and compid != target_component:
-                heard.append(f"{sysid}/{compid}")
+            if target_component is not None and component_id != target_component:
+                heard.append(f"{system_id}/{component_id}")
                 continue
-            return Target(sysid, compid, msg.autopilot, msg.type)
+            return Target(system_id, component_id, msg.autopilot, msg.type)
         want = "" if target_system is None else f" with system id {target_system}"
         want += "" if target_component is None else f" component {target_component}"
         others = f"; heard {', '.join(sorted(set(heard)))}" if heard else "; heard nothing"

@@ -38,7 +38,7 @@ from uavplan.output import check_output_dir, dump_json
 from uavplan.app.campaign_outputs import campaign_document, gap_message, sites_doc
 from uavplan.fleet.cutter import WaveCutter, plan_in_waves
 from uavplan.fleet.sortie import (launch_sites_m, probe_window, relay_geometry, sortie_scenario, sortie_sizer,
-                                  sortie_times, vehicle_kinds)
+                                  sortie_times, vehicle_types_of)
 from uavplan.parallel import TaskPool, dask_client
 
 __all__ = ["run_campaign", "plan_sortie", "campaign_key", "CampaignGap"]
@@ -143,7 +143,7 @@ def _sortie_facts(run) -> dict[str, Any]:
 # -- planning the sorties ------------------------------------------------------------------------------------------
 def _window_name(w: SortieWindow) -> str:
     return (f"w{w.first:05d}-{w.last:05d}-{w.serve_from:05d}" + (f"-site{w.site + 1}" if w.site else "")
-            + (f"-type{w.kind + 1}" if w.kind else ""))
+            + (f"-type{w.vehicle_type + 1}" if w.vehicle_type else ""))
 
 
 class _Work:
@@ -274,22 +274,22 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
     dt, n = scenario.time.slot_s, scenario.time.slots
     overlap = handover_slots(scenario.fleet.handover_s, dt)
     even = scenario.satellite_users.pattern == "alternating"
-    kinds = vehicle_kinds(scenario)
-    probes_w = [probe_window(scenario, k) for k in range(len(kinds))]
+    types = vehicle_types_of(scenario)
+    probes_w = [probe_window(scenario, k) for k in range(len(types))]
     if scenario.fleet.sortie_service_s == "auto":
         work.plan(probes_w, check=False)
     probes = [work.record(w) if scenario.fleet.sortie_service_s == "auto" else None for w in probes_w]
     cruise = [params_for(sortie_scenario(scenario, w), file_params=file_params or None).AIRSPEED_CRUISE
               for w in probes_w]
-    sized = [sortie_sizer(scenario, probes[k], cruise[k], k) for k in range(len(kinds))]
+    sized = [sortie_sizer(scenario, probes[k], cruise[k], k) for k in range(len(types))]
     for k, (sizer, sizing) in enumerate(sized):
-        say(f"campaign: {n} slots of {dt:g} s; {_kind_label(kinds[k])}sorties of up to {length_s(sizer, dt):g} s on "
+        say(f"campaign: {n} slots of {dt:g} s; {_type_label(types[k])}sorties of up to {length_s(sizer, dt):g} s on "
             f"station ({sizing}); handover {overlap * dt:g} s")
     cutter = WaveCutter(scenario, [z for z, _ in sized], cruise, probes, overlap, even)
     windows = plan_in_waves(cutter, work.plan, work.record, work.workers, say)
     records = [work.record(w) for w in windows]
     times = sortie_times(scenario, windows, records)
-    assignment, per_group = assign_by_group([(w.site, w.kind) for w in windows], times, scenario.fleet.turnaround_s,
+    assignment, per_group = assign_by_group([(w.site, w.vehicle_type) for w in windows], times, scenario.fleet.turnaround_s,
                                             cutter.limits)
     fewest = sum(per_group.values())
     given = None if any(v is None for v in cutter.limits) else sum(cutter.limits)
@@ -301,14 +301,14 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
     if scenario.fleet.vehicle_types:
         doc["fleet"]["vehicle_types"] = [
             {"name": t["name"], "count": t["count"], "capacity_mah": t["capacity_mah"], "sizing": sized[k][1],
-             "vehicles_used": sum(v for (_, kind), v in per_group.items() if kind == k),
-             "sorties": sum(1 for w in windows if w.kind == k)} for k, t in enumerate(kinds)]
+             "vehicles_used": sum(v for (_, vehicle_type), v in per_group.items() if vehicle_type == k),
+             "sorties": sum(1 for w in windows if w.vehicle_type == k)} for k, t in enumerate(types)]
     _write(out, stage, scenario, windows, doc, force)
     return doc
 
 
-def _kind_label(kind: dict) -> str:
-    return f"{kind['name']}: " if kind["name"] else ""
+def _type_label(vehicle_type: dict) -> str:
+    return f"{vehicle_type['name']}: " if vehicle_type["name"] else ""
 
 
 def _check_out(out: Path, force: bool) -> None:

@@ -95,7 +95,7 @@ def fly_campaign(args) -> int:
             sorties = lanes[v]
             for k, s in enumerate(sorties):
                 cmd = _command(args, s, root, urls[v - 1], stage, last=k == len(sorties) - 1)
-                say(f"[sortie {s['sortie']:02d}] vehicle {v} (sysid {s['system_id']}) on {urls[v - 1]}, launch "
+                say(f"[sortie {s['sortie']:02d}] vehicle {v} (system id {s['system_id']}) on {urls[v - 1]}, launch "
                     f"{s['launch_utc']}")
                 proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
                 for line in proc.stdout:

@@ -65,7 +65,7 @@ def plot_campaign(doc: dict, results: list[dict], path: Path) -> None:
     gantt.set_yticks(range(1, doc["vehicles_used"] + 1))
     site_of = {s["vehicle"]: s.get("site", 1) for s in sorties}
     several = len(doc["fleet"].get("sites", [])) > 1
-    gantt.set_yticklabels([f"vehicle {v} (sysid {doc['fleet']['system_id_first'] + v - 1}"
+    gantt.set_yticklabels([f"vehicle {v} (system id {doc['fleet']['system_id_first'] + v - 1}"
                            + (f", site {site_of.get(v, 1)})" if several else ")")
                            for v in range(1, doc["vehicles_used"] + 1)])
     gantt.set_ylim(doc["vehicles_used"] + 0.6, 0.4)
@@ -136,11 +136,11 @@ def sortie_row(scenario: Scenario, k: int, w: SortieWindow, rec: dict, t: Sortie
                            "dir": f"sortie_{k + 1:02d}", "first_slot": w.first, "last_slot": w.last,
                            "serve_from_slot": w.serve_from, "site": w.site + 1}
     if scenario.fleet.vehicle_types:
-        row["vehicle_type"] = scenario.fleet.vehicle_types[w.kind]["name"]
+        row["vehicle_type"] = scenario.fleet.vehicle_types[w.vehicle_type]["name"]
     for name in ("launch", "on_station", "serve_from", "off_station", "home"):
         value = getattr(t, f"{name}_s")
         row[f"{name}_s"] = round(value, 2)
-        row[f"{name}window_utc"] = window_utc(scenario, value)
+        row[f"{name}_utc"] = window_utc(scenario, value)
     row.update(min_rate_bps_hz=rec.get("min_rate_bps_hz"), min_rate_flown_bps_hz=rec.get("min_rate_flown_bps_hz"),
                max_interference_dbm=rec.get("max_interference_dbm"), verdict=rec.get("verdict", "NOT CHECKED"),
                consumed_mah=end.get("consumed_mah"), margin_mah=end.get("margin_mah"),

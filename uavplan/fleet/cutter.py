@@ -12,7 +12,7 @@ from uavplan.errors import InfeasibleError
 from uavplan.fleet.schedule import FleetForecast, SortieWindow, next_window, relief_first, shrunk_window
 from uavplan.fleet.sizing import SortieSizer
 from uavplan.fleet.sortie import (battery_budget_failed, fitted_slots, flown_budget, launch_distances_m,
-                                  longest_from, out_back_m, relay_fit, sortie_times, vehicle_kinds)
+                                  longest_from, out_back_m, relay_fit, sortie_times, vehicle_types_of)
 from uavplan.model.scenario import Scenario
 
 __all__ = ["WaveCutter", "plan_in_waves", "WAVE_PER_WORKER", "READY_MARGIN_S", "MAX_SHRINKS"]
@@ -42,7 +42,7 @@ class WaveCutter:
         self.scenario, self.sizers, self.cruise_m_s, self.probes = scenario, list(sizers), cruise_m_s, probes
         self.overlap, self.even = overlap, even
         self.n, self.dt = scenario.time.slots, scenario.time.slot_s
-        self.limits = [None if k["count"] == "auto" else int(k["count"]) for k in vehicle_kinds(scenario)]
+        self.limits = [None if k["count"] == "auto" else int(k["count"]) for k in vehicle_types_of(scenario)]
         self.distances = launch_distances_m(scenario, relay_fit([p for p in probes if p]))
         self.shrinks: dict[int, int] = {}              # shortenings of the sortie from each first slot
         self.banned: set[tuple[int, int]] = set()   # (first slot, type): predicted ready, found not when planned
@@ -54,26 +54,26 @@ class WaveCutter:
         forecast = self._flown(done, records)
         wave = [pending] if pending is not None else []
         if pending is not None:
-            forecast.take(pending.kind, pending.site, *self._predicted(pending.kind, pending.site, pending.first,
+            forecast.take(pending.vehicle_type, pending.site, *self._predicted(pending.vehicle_type, pending.site, pending.first,
                                                                         pending.last))
         prev = pending if pending is not None else (done[-1] if done else None)
         while len(wave) < size and (prev is None or prev.last < self.n - 1):
             first = 0 if prev is None else relief_first(prev, self.overlap, even_first=self.even)
             serve_from = 0 if prev is None else prev.last + 1
             options, longest = [], 0
-            for kind, sizer in enumerate(self.sizers):
+            for vehicle_type, sizer in enumerate(self.sizers):
                 slots, site = longest_from(sizer, self.distances, first)
                 longest = max(longest, slots)
                 if first + slots - 1 < serve_from or slots < 2:
                     continue                          # cannot serve past its handover from there
-                launch, home = self._predicted(kind, site, first, min(first + slots, self.n) - 1)
-                ready = forecast.available(kind, site, launch - READY_MARGIN_S) and (first, kind) not in self.banned
-                options.append((ready, slots, -kind, site, launch, home))
+                launch, home = self._predicted(vehicle_type, site, first, min(first + slots, self.n) - 1)
+                ready = forecast.available(vehicle_type, site, launch - READY_MARGIN_S) and (first, vehicle_type) not in self.banned
+                options.append((ready, slots, -vehicle_type, site, launch, home))
             if not options:
                 raise InfeasibleError(self._no_relief(first, serve_from, longest))
-            ready, slots, kind, site, launch, home = max(options)
-            prev = replace(next_window(prev, slots, self.n, self.overlap, even_first=self.even), site=site, kind=-kind)
-            forecast.take(-kind, site, launch, home)
+            ready, slots, vehicle_type, site, launch, home = max(options)
+            prev = replace(next_window(prev, slots, self.n, self.overlap, even_first=self.even), site=site, vehicle_type=-vehicle_type)
+            forecast.take(-vehicle_type, site, launch, home)
             wave.append(prev)
         return wave
 
@@ -81,7 +81,7 @@ class WaveCutter:
         """The fleet after the sorties planned so far, on their planned launches and landings."""
         forecast = FleetForecast(self.limits, self.scenario.fleet.turnaround_s)
         for t, w in zip(sortie_times(self.scenario, done, records), done):
-            forecast.take(w.kind, w.site, t.launch_s, t.home_s)
+            forecast.take(w.vehicle_type, w.site, t.launch_s, t.home_s)
         return forecast
 
     def _no_relief(self, first: int, serve_from: int, longest: int) -> str:
@@ -93,10 +93,10 @@ class WaveCutter:
                 "ship is beyond what the battery allows from every launch site; add a site nearer the ship ([fleet] "
                 "sites_geo) or a bigger battery")
 
-    def _predicted(self, kind: int, site: int, first: int, last: int) -> tuple[float, float]:
-        """Launch and landing [s] of a sortie of ``kind`` from ``site``: the type's probe's launch lead and flight
+    def _predicted(self, vehicle_type: int, site: int, first: int, last: int) -> tuple[float, float]:
+        """Launch and landing [s] of a sortie of ``vehicle_type`` from ``site``: the type's probe's launch lead and flight
         home, longer or shorter by the distance out and back at its cruise airspeed."""
-        probe, v = self.probes[kind], max(self.cruise_m_s[kind], 1.0)
+        probe, v = self.probes[vehicle_type], max(self.cruise_m_s[vehicle_type], 1.0)
         out, back = self.distances[site][first], self.distances[site][last]
         lead, tail, out0, back0 = 60.0 + out / v, 120.0 + back / v, out, back
         if probe and probe.get("endurance") and probe.get("launch_lead_s") is not None and out_back_m(probe):
@@ -117,10 +117,10 @@ class WaveCutter:
             budget = battery_budget_failed(rec)
             if budget is None and rec["status"] == "ok" and len(self.sizers) > 1:
                 t = sortie_times(self.scenario, [w], [rec])[0]
-                if not forecast.available(w.kind, w.site, t.launch_s) and (w.first, w.kind) not in self.banned:
-                    self.banned.add((w.first, w.kind))      # (chosen again when no type is ready: the gap is told)
+                if not forecast.available(w.vehicle_type, w.site, t.launch_s) and (w.first, w.vehicle_type) not in self.banned:
+                    self.banned.add((w.first, w.vehicle_type))      # (chosen again when no type is ready: the gap is told)
                     return None
-                forecast.take(w.kind, w.site, t.launch_s, t.home_s)
+                forecast.take(w.vehicle_type, w.site, t.launch_s, t.home_s)
             if rec["status"] != "ok" and budget is None:
                 raise InfeasibleError(f"infeasible: sortie {len(done) + 1} (slots {w.first + 1}-{w.last + 1}): "
                                       f"{rec['message'].removeprefix('infeasible: ')}")
@@ -147,11 +147,11 @@ class WaveCutter:
         """The sizers and the relay line fitted to what the sorties planned so far cost."""
         self.distances = launch_distances_m(self.scenario, relay_fit(records))
         flights = [(w, rec, flown_budget(rec)) for w, rec in zip(done, records)] + self.refused
-        for kind, sizer in enumerate(self.sizers):
+        for vehicle_type, sizer in enumerate(self.sizers):
             if isinstance(sizer, SortieSizer):
-                self.sizers[kind] = sizer.refitted([(budget, sum(out_back_m(rec) or (
+                self.sizers[vehicle_type] = sizer.refitted([(budget, sum(out_back_m(rec) or (
                     self.distances[w.site][w.first], self.distances[w.site][w.last])))
-                    for w, rec, budget in flights if w.kind == kind])
+                    for w, rec, budget in flights if w.vehicle_type == vehicle_type])
 
 
 def plan_in_waves(cutter: WaveCutter, plan: Callable[[list[SortieWindow]], None],

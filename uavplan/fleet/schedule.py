@@ -32,7 +32,7 @@ class SortieWindow:
     last: int
     serve_from: int
     site: int = 0          # the launch and recovery site it flies from (0: the scenario's [launch])
-    kind: int = 0          # the vehicle type that flies it ([fleet] vehicle_types; 0: the scenario's own)
+    vehicle_type: int = 0  # the vehicle type that flies it ([fleet] vehicle_types; 0: the scenario's own)
 
     @property
     def slots(self) -> int:
@@ -179,17 +179,17 @@ def assign_by_group(groups: list[tuple[int, int]], times: list[SortieTimes], tur
     left = list(limits)
     for g in keys:
         mine = [k for k, h in enumerate(groups) if h == g]
-        kind = g[1]
+        vehicle_type = g[1]
         a = assign_vehicles([times[k] for k in mine], turnaround_s,
-                            None if left[kind] is None else min(fewest[g], left[kind]))
+                            None if left[vehicle_type] is None else min(fewest[g], left[vehicle_type]))
         if a.gap_sortie is not None:
             return Assignment(tuple(given), offset, gap_sortie=mine[a.gap_sortie], gap_late_s=a.gap_late_s,
                               gap_s=a.gap_s), fewest
         for k, v in zip(mine, a.vehicles):
             given[k] = offset + v
         offset += a.vehicles_used
-        if left[kind] is not None:
-            left[kind] -= a.vehicles_used
+        if left[vehicle_type] is not None:
+            left[vehicle_type] -= a.vehicles_used
     return Assignment(tuple(given), offset), fewest
 
 
@@ -203,19 +203,19 @@ class FleetForecast:
     ready: dict[tuple[int, int], list[float]] = field(default_factory=dict)
     used: dict[int, int] = field(default_factory=dict)
 
-    def available(self, kind: int, site: int, launch_s: float) -> bool:
-        """A vehicle of ``kind`` can launch from ``site`` at ``launch_s``: one there is ready, or one more exists."""
-        if any(r <= launch_s + 1e-9 for r in self.ready.get((site, kind), [])):
+    def available(self, vehicle_type: int, site: int, launch_s: float) -> bool:
+        """A vehicle of ``vehicle_type`` can launch from ``site`` at ``launch_s``: one there is ready, or one more exists."""
+        if any(r <= launch_s + 1e-9 for r in self.ready.get((site, vehicle_type), [])):
             return True
-        limit = self.limits[kind]
-        return limit is None or self.used.get(kind, 0) < limit
+        limit = self.limits[vehicle_type]
+        return limit is None or self.used.get(vehicle_type, 0) < limit
 
-    def take(self, kind: int, site: int, launch_s: float, home_s: float) -> None:
-        """A sortie of ``kind`` from ``site``: the vehicle there ready longest flies it (or a new one)."""
-        pool = self.ready.setdefault((site, kind), [])
+    def take(self, vehicle_type: int, site: int, launch_s: float, home_s: float) -> None:
+        """A sortie of ``vehicle_type`` from ``site``: the vehicle there ready longest flies it (or a new one)."""
+        pool = self.ready.setdefault((site, vehicle_type), [])
         ready = [r for r in pool if r <= launch_s + 1e-9]
         if ready:
             pool.remove(min(ready))
         else:
-            self.used[kind] = self.used.get(kind, 0) + 1
+            self.used[vehicle_type] = self.used.get(vehicle_type, 0) + 1
         pool.append(home_s + self.turnaround_s)

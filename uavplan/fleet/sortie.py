@@ -14,7 +14,7 @@ from uavplan.fleet.sizing import MIN_TRANSIT_M, SortieSizer
 from uavplan.model.scenario import Scenario
 from uavplan.voyage.tracks import datetime_text
 
-__all__ = ["PROBE_SERVICE_S", "SIZING_SPARE", "sortie_scenario", "vehicle_kinds", "launch_sites_m",
+__all__ = ["PROBE_SERVICE_S", "SIZING_SPARE", "sortie_scenario", "vehicle_types_of", "launch_sites_m",
            "launch_distances_m", "relay_geometry", "relay_fit", "probe_window", "sortie_sizer",
            "battery_budget_failed", "fitted_slots", "out_back_m", "longest_from", "flown_budget", "sortie_times"]
 
@@ -44,13 +44,13 @@ def sortie_scenario(scenario: Scenario, window: SortieWindow) -> Scenario:
     if window.site:
         changes["launch.position_m"] = list(launch_sites_m(scenario)[window.site])
     if scenario.fleet.vehicle_types:            # the vehicle type that flies it: its parameters and battery
-        kind = scenario.fleet.vehicle_types[window.kind]
-        changes["flight.params"] = {**scenario.flight.params, **kind["params"]}
-        changes["battery.capacity_mah"] = kind["capacity_mah"]     # "auto": the type's own BATT_CAPACITY
+        vehicle_type = scenario.fleet.vehicle_types[window.vehicle_type]
+        changes["flight.params"] = {**scenario.flight.params, **vehicle_type["params"]}
+        changes["battery.capacity_mah"] = vehicle_type["capacity_mah"]     # "auto": the type's own BATT_CAPACITY
     return scenario.replace(**changes)
 
 
-def vehicle_kinds(scenario: Scenario) -> list[dict[str, Any]]:
+def vehicle_types_of(scenario: Scenario) -> list[dict[str, Any]]:
     """The campaign's vehicle types: ``[fleet] vehicle_types``, else one — the scenario's own vehicle, ``[fleet]
     vehicles`` of it."""
     if scenario.fleet.vehicle_types:
@@ -117,17 +117,17 @@ def relay_fit(records: list[dict]) -> tuple[float, float]:
     return mean_f - b * mean_r, b
 
 
-def probe_window(scenario: Scenario, kind: int = 0) -> SortieWindow:
-    """The probe plan of vehicle type ``kind``: the window's first 10 minutes (or less), from the site nearest the
+def probe_window(scenario: Scenario, vehicle_type: int = 0) -> SortieWindow:
+    """The probe plan of vehicle type ``vehicle_type``: the window's first 10 minutes (or less), from the site nearest the
     ship."""
     n, dt = scenario.time.slots, scenario.time.slot_s
     d = launch_distances_m(scenario)
     site = min(range(len(d)), key=lambda k: d[k][0])
-    return SortieWindow(0, min(n, max(2, math.ceil(PROBE_SERVICE_S / dt))) - 1, 0, site, kind)
+    return SortieWindow(0, min(n, max(2, math.ceil(PROBE_SERVICE_S / dt))) - 1, 0, site, vehicle_type)
 
 
 def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float,
-                 kind: int = 0) -> tuple[SortieSizer | int, str]:
+                 vehicle_type: int = 0) -> tuple[SortieSizer | int, str]:
     """How long each sortie is: ``[fleet] sortie_service_s`` (a slot count), or a :class:`SortieSizer` from the probe
     plan's battery budget (``probe``: its record) — the usable charge less the flight there and back (from the
     distance to the ship where each sortie starts and ends) over the service's current, x SIZING_SPARE."""
@@ -138,7 +138,7 @@ def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float,
     budget = (probe or {}).get("endurance")
     if not budget:
         raise InfeasibleError(f"infeasible: the first sortie cannot be planned: {(probe or {}).get('message', '')}")
-    w = probe_window(scenario, kind)
+    w = probe_window(scenario, vehicle_type)
     sizer = SortieSizer.from_budget(budget, launch_distances_m(scenario, relay_fit([probe]))[w.site], w.first,
                                     w.last, dt, spare=SIZING_SPARE, cruise_m_s=cruise_m_s, out_back_m=out_back_m(probe))
     if sizer.slots(0) <= handover_slots(fleet.handover_s, dt):

@@ -38,7 +38,7 @@ def format_campaign(doc: dict, out) -> str:
     several_sites = len(doc["fleet"].get("sites", [])) > 1
     for s in doc["sorties"]:
         when = s["launch_utc"] or f"{s['launch_s']:.0f} s"
-        what = ", ".join([f"sysid {s['system_id']}"] + ([s["vehicle_type"]] if s.get("vehicle_type") else [])
+        what = ", ".join([f"system id {s['system_id']}"] + ([s["vehicle_type"]] if s.get("vehicle_type") else [])
                          + ([f"site {s['site']}"] if several_sites else []))
         lines.append(f"  sortie {s['sortie']:2d}: vehicle {s['vehicle']} ({what}) launch {when}, "
                      f"serves {s['serve_from_s']:.0f}-{s['off_station_s']:.0f} s, home {s['home_s']:.0f} s, "

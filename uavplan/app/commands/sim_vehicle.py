@@ -62,18 +62,18 @@ def run(args) -> int:
     pace = f"at most x{args.speedup:g}, in lock-step with the ground station" if args.lockstep else f"x{args.speedup:g}"
     vehicles = []
     for k, url in enumerate(urls):
-        sysid = args.system_id + k
+        system_id = args.system_id + k
         own = params
         if fleet is not None and k < len(fleet):
             home = fleet[k][0] if not args.home else home
-            sysid, own = (fleet[k][1] if args.system_id == 1 else sysid), fleet[k][2]
-        tell = say if count == 1 else (lambda text, sysid=sysid: say(f"[{sysid}] {text}"))
+            system_id, own = (fleet[k][1] if args.system_id == 1 else system_id), fleet[k][2]
+        tell = say if count == 1 else (lambda text, system_id=system_id: say(f"[{system_id}] {text}"))
         vehicle = SimVehicle(url, own, home=home, speedup=args.speedup, wind_en_m_s=wind(args), air=air,
-                             launch_heading_deg=heading, system_id=sysid, telemetry_hz=args.telemetry_hz, log=tell,
+                             launch_heading_deg=heading, system_id=system_id, telemetry_hz=args.telemetry_hz, log=tell,
                              lockstep=args.lockstep, lockstep_patience_s=args.lockstep_patience,
                              battery_drain=args.battery_drain)
         vehicles.append(vehicle)
-        say(f"ArduPlane-like vehicle {sysid} on {vehicle.endpoint.url}, home {home[0]:.6f},{home[1]:.6f} "
+        say(f"ArduPlane-like vehicle {system_id} on {vehicle.endpoint.url}, home {home[0]:.6f},{home[1]:.6f} "
             f"{home[2]:.1f} m AMSL, {pace}; battery {own.BATT_CAPACITY:.0f} mAh"
             + (f" draining x{args.battery_drain:g} the model's current" if args.battery_drain != 1.0 else "")
             + ("; Ctrl-C stops" if k == count - 1 else ""))
