@@ -87,7 +87,8 @@ def _fly(plan: Path, sc, out: Path, turn_deg: float, slow_to: float, replan: boo
     c = comms_at(link_model(truth), np.array(t), np.array(pos), np.array([r.t_s for r in sched]),
                  np.array([r.power_w for r in sched]))
     done = [r for r in doc["replans"] if r.get("uploaded")]
-    promised = done[-1]["guarantee_bps_hz"] if done else json.loads((plan / "result.json").read_text())["min_rate_bps_hz"]
+    promised = (done[-1]["guarantee_bps_hz"] if done
+                else json.loads((plan / "result.json").read_text())["min_rate_bps_hz"])
     after = np.array(t) >= (done[-1]["from_slot"] * sc.time.slot_s if done else TURN_AT_S)
     delays = [r["on_vehicle_t_s"] - r["detected_t_s"] for r in done]
     return {"min_rate": float(c.rate_bps_hz.min()), "min_rate_promised_span": float(c.rate_bps_hz[after].min()),

@@ -77,8 +77,8 @@ def main() -> None:
         gains.append(gain)
         op = b.get("operator_loop", {}).get("min_snr_db")
         print(f"{name:<11s} {before['min_snr_db']:11.2f} {now['min_snr_db']:9.2f} {gain:+6.2f} "
-              f"{op if op is None else f'{op:.2f}':>9s} {b['flyover']['min_snr_db']:9.2f} {t1 - t0:8.2f} {t2 - t1:6.2f}  "
-              f"{check}")
+              f"{op if op is None else f'{op:.2f}':>9s} {b['flyover']['min_snr_db']:9.2f} "
+              f"{t1 - t0:8.2f} {t2 - t1:6.2f}  {check}")
     print(f"gain: min {min(gains):+.2f} dB, median {float(np.median(gains)):+.2f} dB, max {max(gains):+.2f} dB")
 
 

@@ -40,7 +40,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from mission_io.link import mavutil  # noqa: E402  (pymavlink with the MAVLink 2 dialect)
-
 from tests.sitl.conftest import Sitl  # noqa: E402  (the SITL process the SITL tests start)
 from uavplan.app.cli import main  # noqa: E402
 from uavplan.model.scenario import load_scenario, scenario_to_toml  # noqa: E402
@@ -49,7 +48,8 @@ EXAMPLE = ROOT / "examples" / "small_uav.toml"
 COLUMNS = ["t_s", "lat", "lon", "rel_alt", "airspeed", "groundspeed", "throttle", "climb", "roll_deg", "pitch_deg",
            "wp_dist", "nav_roll", "mission_seq", "mode"]
 STREAMS = {33: 5.0, 74: 5.0, 30: 5.0, 62: 5.0, 42: 5.0, 2: 1.0}
-"""SET_MESSAGE_INTERVAL [Hz]: GLOBAL_POSITION_INT, VFR_HUD, ATTITUDE, NAV_CONTROLLER_OUTPUT, MISSION_CURRENT, SYSTEM_TIME."""
+"""SET_MESSAGE_INTERVAL [Hz]: GLOBAL_POSITION_INT, VFR_HUD, ATTITUDE, NAV_CONTROLLER_OUTPUT, MISSION_CURRENT,
+SYSTEM_TIME."""
 BIN_KEEP = {"FMT", "FMTU", "UNIT", "MULT", "PARM", "MSG", "MODE", "ARM", "EV", "CMD", "MISE", "POS", "GPS", "ATT",
             "ARSP", "CTUN"}
 """The dataflash messages kept in ``flight.bin`` (the EKF's, the IMU's and the simulator's are dropped: 27 MB

@@ -14,6 +14,7 @@ parser.add_argument("--slots", type=int, nargs="+", default=[10, 100, 600])
 parser.add_argument("--paper-max-slots", type=int, default=600)
 parser.add_argument("--repeats", type=int, default=3, help="best of N runs per cell")
 args = parser.parse_args()
-print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+      f"Python {platform.python_version()}")
 rows = bench_solvers(args.slots, paper_max_slots=args.paper_max_slots, repeats=args.repeats)
 print(format_solver_bench(rows))

@@ -9,8 +9,8 @@ once per scene.
 
 Grids (``--grid``):
 
-* ``dense`` (docs/results/wind-study.md's table): the default scenario in constant winds every 15 deg at 5, 10, 12, 14, 15 and
-  17 m/s; the small-UAV example (ArduPilot SITL's plane) every 30 deg at 3, 5, 7 and 9 m/s; and for both the
+* ``dense`` (docs/results/wind-study.md's table): the default scenario in constant winds every 15 deg at 5, 10, 12,
+  14, 15 and 17 m/s; the small-UAV example (ArduPilot SITL's plane) every 30 deg at 3, 5, 7 and 9 m/s; and for both the
   profiles below;
 * ``held-out``: 24 constant winds on the default, off the 45 deg directions (12, 14, 17 m/s from 15, 75, ...,
   255, 270, 315 deg), and the profiles;
@@ -78,8 +78,9 @@ def _write_grib2(path: Path, lat_deg: float, lon_deg: float) -> None:
     lons = np.floor(lon_deg) - 2.0 + np.arange(6)
     speeds = np.interp(ISOBARIC_ALT_M, [ISOBARIC_ALT_M[0], ISOBARIC_ALT_M[-1]], [3.6, 17.5])
     grid = np.ones((6, 6))
-    write_isobaric_grib2(path, lats, lons, {p: {"u": u * grid, "v": 0.0 * grid, "t": (288.15 - 0.0065 * alt + 5.0) * grid}
-                                            for p, alt, u in zip(ISOBARIC_HPA, ISOBARIC_ALT_M, speeds)})
+    write_isobaric_grib2(path, lats, lons,
+                         {p: {"u": u * grid, "v": 0.0 * grid, "t": (288.15 - 0.0065 * alt + 5.0) * grid}
+                          for p, alt, u in zip(ISOBARIC_HPA, ISOBARIC_ALT_M, speeds)})
 
 
 def _profiles(name: str) -> list[tuple[str, dict]]:
@@ -218,7 +219,8 @@ def report(rows: list[dict], refs: dict[str, dict]) -> None:
     for r in rows:
         ref = refs[r["scene"]]
         if r["status"] != "ok":
-            print(f"{r['scene']:<10s} {r['wind']:<28s} {r['status']} (exit {r.get('exit', '-')}): {r.get('message', '')}")
+            print(f"{r['scene']:<10s} {r['wind']:<28s} {r['status']} (exit {r.get('exit', '-')}): "
+                  f"{r.get('message', '')}")
             continue
         cost = r["snr_db"] - ref["calm_db"]
         print(f"{r['scene']:<10s} {r['wind']:<28s} {r['guaranteed']:10.3f} {cost:+9.2f} {r['verdict']:>7s} "

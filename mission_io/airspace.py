@@ -92,8 +92,8 @@ def rally_items(rally: dict | None, *, source: str = "plan") -> list[MissionItem
             lat, lon, alt = float(p[0]), float(p[1]), float(p[2])
         except (TypeError, ValueError, IndexError):
             raise MissionFormatError(_where(source, f"rallyPoints points[{k}]: expected [lat, lon, alt]")) from None
-        out.append(MissionItem(command=MAV_CMD["NAV_RALLY_POINT"], frame=MAV_FRAME["GLOBAL_RELATIVE_ALT"], autocontinue=False,
-                               latitude_deg=lat, longitude_deg=lon, altitude_m=float(round(alt))))
+        out.append(MissionItem(command=MAV_CMD["NAV_RALLY_POINT"], frame=MAV_FRAME["GLOBAL_RELATIVE_ALT"],
+                               autocontinue=False, latitude_deg=lat, longitude_deg=lon, altitude_m=float(round(alt))))
     return out
 
 

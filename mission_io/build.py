@@ -37,14 +37,6 @@ import numpy as np
 from mission_io.airspace import qgc_geofence, qgc_rally_points
 from uavplan.arduplane.envelope import default_timing_margin_s
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
-from uavplan.arduplane.tecs import eas2tas, reading_of_tas_m_s, tas_of_command_m_s, transit_climb_m
-from uavplan.arduplane.timing import (
-    ground_speed_m_s,
-    lead_in_length_m,
-    leg_speed_commands,
-    settled_tas_m_s,
-    time_to_waypoint_s,
-)
 from uavplan.arduplane.retime import (
     TIMING_TOLERANCE_S,
     change_speed_item,
@@ -53,12 +45,20 @@ from uavplan.arduplane.retime import (
     retime_on_the_flight,
     return_speed_eas_m_s,
 )
+from uavplan.arduplane.tecs import eas2tas, reading_of_tas_m_s, tas_of_command_m_s, transit_climb_m
+from uavplan.arduplane.timing import (
+    ground_speed_m_s,
+    lead_in_length_m,
+    leg_speed_commands,
+    settled_tas_m_s,
+    time_to_waypoint_s,
+)
 from uavplan.errors import MissionValidationError
 from uavplan.frames import WGS84, LocalFrame, flat_earth_report
 from uavplan.model import airspace as air
 from uavplan.model.vehicle import params_for
-from uavplan.optimise.fence import fence_of
 from uavplan.model.weather import Air
+from uavplan.optimise.fence import fence_of
 from uavplan.optimise.result import PlanResult
 from uavplan.units import lin_to_db, w_to_dbm
 
@@ -461,7 +461,7 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
         items = [_takeoff_item(home_geo, takeoff_alt_m, profile.takeoff_pitch_deg, altitude_mode),
                  change_speed_item(transit_eas),
                  *(_waypoint_item(g, home_amsl, altitude_mode) for g in out_via),   # round the keep-out zones
-                 _waypoint_item(lead_geo, home_amsl, altitude_mode),   # the approach: leg 0's line, settled at its speed
+                 _waypoint_item(lead_geo, home_amsl, altitude_mode),   # the approach: leg 0's line, at its speed
                  change_speed_item(min(max(u_first, lo), hi))]
         seqs, planned = _timed_waypoints(items, geo, cmds, np.arange(n + 1) * dt, off, home_amsl, altitude_mode)
         items.append(_waypoint_item(out_geo, home_amsl, altitude_mode))   # straight on after the service's end

@@ -59,7 +59,8 @@ def render(fmt: str, exp: ExportedMission, plan: PlanResult, doc: dict[str, Any]
     raise ValueError(f"unknown format {fmt!r}; use one of {', '.join(FORMATS)}")
 
 
-def export_files(directory: Path, exp: ExportedMission, plan: PlanResult, doc: dict[str, Any] | None = None) -> list[Path]:
+def export_files(directory: Path, exp: ExportedMission, plan: PlanResult,
+                 doc: dict[str, Any] | None = None) -> list[Path]:
     """Write every format into ``directory`` under its default name."""
     out = []
     for fmt in FORMATS:

@@ -34,11 +34,12 @@ def write_kml(exp: ExportedMission, plan: PlanResult) -> str:
         marks.append(f"""  <Placemark><name>slot {int(slot)}</name><description>{escape(desc)}</description>
    <styleUrl>#wp</styleUrl><Point><altitudeMode>absolute</altitudeMode><coordinates>{_c(*g)}</coordinates></Point>
   </Placemark>""")
+    summary = f"min rate {plan.min_rate_bps_hz:.3f} bit/s/Hz; launch {exp.launch_lead_s:.0f} s before service"
     return f"""<?xml version="1.0" encoding="UTF-8"?>
 <kml xmlns="http://www.opengis.net/kml/2.2">
  <Document>
   <name>uavplan mission</name>
-  <description>{escape(f"min rate {plan.min_rate_bps_hz:.3f} bit/s/Hz; launch {exp.launch_lead_s:.0f} s before service")}</description>
+  <description>{escape(summary)}</description>
   <Style id="uav"><LineStyle><color>ff00aa00</color><width>3</width></LineStyle></Style>
   <Style id="ship"><LineStyle><color>ffff0000</color><width>2</width></LineStyle></Style>
   <Style id="wp"><IconStyle><scale>0.6</scale></IconStyle></Style>

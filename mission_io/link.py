@@ -24,7 +24,6 @@ from pathlib import Path
 from uavplan.errors import InputError, UploadError
 
 
-
 def _load_pymavlink():
     """pymavlink's mavutil with the MAVLink 2 ardupilotmega dialect (signing, mission_type) — the process's
     environment left as it was: pymavlink picks the wire protocol from ``MAVLINK20`` when a dialect is loaded and

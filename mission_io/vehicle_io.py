@@ -115,7 +115,8 @@ def upload_and_verify(mission: Mission, link: MavLink, *, settings: TransferSett
         shown = "; ".join(diffs[:5]) + (f"; ... {len(diffs) - 5} more" if len(diffs) > 5 else "")
         raise UploadError(f"{link.url}: the vehicle acknowledged the mission but the read-back differs: {shown}")
     out["verified"] = True
-    for key, mission_type, items in (("fence", MISSION_TYPE_FENCE, fence_items(mission.geofence, source=mission.source)),
+    for key, mission_type, items in (("fence", MISSION_TYPE_FENCE,
+                                      fence_items(mission.geofence, source=mission.source)),
                                      ("rally", MISSION_TYPE_RALLY,
                                       rally_items(mission.rally_points, source=mission.source))):
         if items:        # the plan's fence and rally points; a plan without them leaves the vehicle's alone

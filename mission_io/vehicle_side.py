@@ -100,7 +100,8 @@ class VehicleEndpoint:
             return None
         if msg is None:
             return None
-        if self.mute or msg.get_type() == "BAD_DATA" or getattr(msg, "target_system", self.system_id) not in (0, self.system_id):
+        if (self.mute or msg.get_type() == "BAD_DATA"
+                or getattr(msg, "target_system", self.system_id) not in (0, self.system_id)):
             return HANDLED
         kind = msg.get_type()
         if kind in MISSION_MESSAGES:

@@ -95,7 +95,8 @@ def parse_wpl(text: str, *, source: str = "waypoints", flavour: str = "ardupilot
                                      "(indices must count up from 0)")
         if current not in (0, 1) or auto not in (0, 1):
             k = 1 if current not in (0, 1) else 11
-            raise MissionFormatError(f"{source}:{line_no}: field {k + 1} ({FIELDS[k]}) = {tokens[k]!r}: expected 0 or 1")
+            raise MissionFormatError(f"{source}:{line_no}: field {k + 1} ({FIELDS[k]}) = {tokens[k]!r}: "
+                                     "expected 0 or 1")
         try:
             rows.append(MissionItem.from_params(command, frame, values, current=bool(current), autocontinue=bool(auto)))
         except ValueError as exc:

@@ -38,8 +38,6 @@ from uavplan.arduplane.endurance import EnduranceBudget, battery_refusal, flight
 from uavplan.arduplane.envelope import default_timing_margin_s, flight_envelope
 from uavplan.arduplane.flight import FlownTrack, fly_mission, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission
-
-NAV_COMMANDS = (MAV_CMD["NAV_TAKEOFF"], MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_RETURN_TO_LAUNCH"], MAV_CMD["NAV_LAND"])
 from uavplan.arduplane.timing import time_to_waypoint_s
 from uavplan.errors import MissionValidationError
 from uavplan.frames import LocalFrame
@@ -58,6 +56,8 @@ __all__ = ["CheckOptions", "CheckResult", "match_inputs", "run_check", "write_tr
            "SCHEMA"]
 
 SCHEMA = "uavplan.check/1"
+
+NAV_COMMANDS = (MAV_CMD["NAV_TAKEOFF"], MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_RETURN_TO_LAUNCH"], MAV_CMD["NAV_LAND"])
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -146,8 +146,8 @@ def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) ->
                      and seq >= mission.seq_offset}
     home = mission.home if mission.flavour == "ardupilot" else None
     if home is None:
-        home = next((it for it in wire if it.command == MAV_CMD["NAV_TAKEOFF"] and (it.latitude_deg or it.longitude_deg)),
-                    None)
+        home = next((it for it in wire
+                     if it.command == MAV_CMD["NAV_TAKEOFF"] and (it.latitude_deg or it.longitude_deg)), None)
     home_off_m = None
     if home is not None and (home.latitude_deg or home.longitude_deg):
         hx, hy, _ = frame.geodetic_to_local(home.latitude_deg, home.longitude_deg, sc.origin.alt_amsl_m)
@@ -164,7 +164,8 @@ def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) ->
         hint = "another mission"
         for shift, other in ((-1, "ardupilot"), (1, "px4")):
             if all(q + shift in waypoint_seqs for q in seqs):
-                hint = (f"a {other}-numbered mission ({'ArduPilot keeps home at seq 0' if other == 'ardupilot' else 'PX4 has no home item'}) "
+                why = "ArduPilot keeps home at seq 0" if other == "ardupilot" else "PX4 has no home item"
+                hint = (f"a {other}-numbered mission ({why}) "
                         f"while this mission is {mission.flavour}-numbered; export the mission and the schedule "
                         "together with the same --autopilot")
         raise MissionValidationError(
@@ -520,7 +521,8 @@ def _rule_endurance(j: _Judged) -> None:
                        f"battery: the log's own record says {used:.0f} mAh consumed")
         if budget.capacity_mah - used < budget.reserve_mah:
             j.reasons.append(f"battery: the log's own record says {used:.0f} mAh consumed, "
-                             f"{budget.capacity_mah - used:.0f} mAh left, below the {budget.reserve_mah:.0f} mAh reserve ({budget.reserve_source})")
+                             f"{budget.capacity_mah - used:.0f} mAh left, below the {budget.reserve_mah:.0f} mAh "
+                             f"reserve ({budget.reserve_source})")
             return
     if not j.track.ended.startswith("time limit"):
         refusal = battery_refusal(budget, wind=f"the air flown ({j.air.describe()})" if not j.air.calm else "still air")

@@ -50,7 +50,8 @@ def comms_along_track(model: LinkModel, track_t_s: np.ndarray, track_pos_m: np.n
     t = np.arange(0.0, model.slots * model.slot_s, step_s)
     if track_t_s.size == 0 or track_t_s[0] > t[0] or track_t_s[-1] < t[-1]:
         # the flight does not cover the service window: evaluate where it does
-        t = t[(t >= (track_t_s[0] if track_t_s.size else np.inf)) & (t <= (track_t_s[-1] if track_t_s.size else -np.inf))]
+        t = t[(t >= (track_t_s[0] if track_t_s.size else np.inf))
+              & (t <= (track_t_s[-1] if track_t_s.size else -np.inf))]
     if track_t_s.size == 0:
         uav = np.zeros((0, 3))
     else:

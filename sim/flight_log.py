@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mission_io.link import mavutil   # pymavlink with the MAVLink 2 dialect, the environment untouched
+from mission_io.link import mavutil  # pymavlink with the MAVLink 2 dialect, the environment untouched
 from uavplan.arduplane.aircraft import load_factor
 from uavplan.arduplane.flight import FlownTrack, WaypointEvent, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command

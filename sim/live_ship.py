@@ -327,8 +327,8 @@ class LiveShip:
     def _replan(self, live, live_model, t_m: float, k: int, why: str, *, upload: bool) -> None:
         m = self.monitor
         entry = {"detected_t_s": round(t_m, 3), "detected_utc": round(m.utc_now_s(), 3), "why": why,
-                 "from_slot": k, "vehicle_seq": m.vehicle.seq, "previous_guarantee_bps_hz": round(self.guarantee_bps_hz, 4),
-                 "uploaded": False, "verified": False}
+                 "from_slot": k, "vehicle_seq": m.vehicle.seq,
+                 "previous_guarantee_bps_hz": round(self.guarantee_bps_hz, 4), "uploaded": False, "verified": False}
         self.replans.append(entry)
         if k >= self.plan_model.slots - 1:
             entry["error"] = "too few slots left to re-plan"

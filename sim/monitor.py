@@ -32,8 +32,8 @@ the model's EAS2TAS along the ATTITUDE heading, low-pass over 10 samples), added
 mission itself commands on this leg.  On time, the mission's own commands stand (errors below
 ``deadband_s`` send nothing).  The command is clamped to [AIRSPEED_MIN, AIRSPEED_MAX] and, in
 service, to the scenario's speed band less ON_TIME_OVERSHOOT_M_S at both ends (real TECS overshoots a step:
-SITL flew 27.4 m/s for a 26 m/s ceiling in a wind off the forecast); it is sent when it differs by 0.25 m/s from the last, or
-after a waypoint (the mission's next DO_CHANGE_SPEED replaced it).  When the clamp binds for
+SITL flew 27.4 m/s for a 26 m/s ceiling in a wind off the forecast); it is sent when it differs by 0.25 m/s from the
+last, or after a waypoint (the mission's next DO_CHANGE_SPEED replaced it).  When the clamp binds for
 10 s with 2 s or more to recover, the monitor says so and flies the bound.
 
 Faults.  Silence for ``link_lost_s`` (wall) is reported as a lost link; the vehicle keeps
@@ -251,7 +251,8 @@ class FlightMonitor:
     def __init__(self, mission: Mission, scenario, params: AutopilotParams, schedule, link, target,
                  options: FlyOptions, *, say: Callable[[str], None] = print):
 
-        self.mission, self.scenario, self.params, self.link, self.target, self.options = mission, scenario, params, link, target, options
+        self.mission, self.scenario, self.params = mission, scenario, params
+        self.link, self.target, self.options = link, target, options
         self.say = say
         sc = scenario
         self.frame = sc.frame
@@ -398,11 +399,13 @@ class FlightMonitor:
         err = arrival - (self.t_launch_s + self.lead_s + self.planned[seq])
         t_m = arrival - self.t_launch_s - self.lead_s
         slot = self.timed.index(seq)
-        line = f"seq {seq} (timed waypoint {slot + 1}/{len(self.timed)}): {abs(err):.1f} s {'late' if err > 0 else 'early'}"
+        line = (f"seq {seq} (timed waypoint {slot + 1}/{len(self.timed)}): "
+                f"{abs(err):.1f} s {'late' if err > 0 else 'early'}")
         entry = {"seq": seq, "index": slot, "planned_t_s": self.planned[seq], "arrival_t_s": round(t_m, 3),
                  "error_s": round(err, 3)}
         if self.view.in_service(t_m) and t_m < self.view.service_s:
-            (r_now, _, _), (r_plan, _, _) = self.view.rates_now(t_m, self.vehicle.pos_m, self.view.planned_position_m(t_m))
+            (r_now, _, _), (r_plan, _, _) = self.view.rates_now(t_m, self.vehicle.pos_m,
+                                                                self.view.planned_position_m(t_m))
             entry.update(rate_now_bps_hz=round(r_now, 4), rate_planned_bps_hz=round(r_plan, 4))
             line += f"; rate now {r_now:.2f} vs planned {r_plan:.2f} bit/s/Hz"
         if self.commands:

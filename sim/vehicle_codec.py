@@ -248,7 +248,8 @@ class ParamServer:
         name = names[k]
         fence = self.vehicle.core.fence_params
         value = float(fence[name] if name in fence else getattr(self.vehicle.params, SITL_ALIASES.get(name, name)))
-        self.vehicle._send(self.vehicle.mav.param_value_send, name.encode(), value, 9, len(names), k if index is None else index)
+        self.vehicle._send(self.vehicle.mav.param_value_send, name.encode(), value, 9, len(names),
+                           k if index is None else index)
 
     def request_read(self, name: str, index: int) -> None:
         """By index (``index`` >= 0) or by name; a name the vehicle does not have gets no answer (ArduPilot

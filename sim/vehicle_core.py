@@ -10,7 +10,8 @@ decodes a ground station's messages, calls the core, and encodes the events.  A 
 microseconds (no port, no clock); a fleet runs several in one process.
 
 ArduPlane's behaviour modelled, with its sources: arming refused (``PreArm:``) when the stored mission
-cannot be flown; a vehicle armed again after it landed flies on a fresh battery (the turnaround's swap); disarming in flight only with the force code 21196 (``AP_Arming``); the mode changes of
+cannot be flown; a vehicle armed again after it landed flies on a fresh battery (the turnaround's swap); disarming
+in flight only with the force code 21196 (``AP_Arming``); the mode changes of
 ``mode.cpp`` (AUTO resumes the current command in flight, RTL flies home, any other mode circles where it
 is); ``DO_CHANGE_SPEED`` ignored outside [AIRSPEED_MIN, AIRSPEED_MAX] (ACK FAILED); the mission's end
 switching to RTL (``Plane::exit_mission_callback``); the "Mission: N WP", "Reached waypoint", "Takeoff
@@ -169,7 +170,8 @@ class PlaneCore:
             return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.radians(self.launch_heading_deg)
         ac = f.ac
         vn, ve = f.ground_velocity() if (self.armed or ac.speed.airspeed_m_s > 0) else (0.0, 0.0)
-        return ac.north_m, ac.east_m, ac.up_m, vn, ve, ac.climb_m_s, ac.reported_airspeed_m_s(self.params), ac.heading_rad
+        return (ac.north_m, ac.east_m, ac.up_m, vn, ve, ac.climb_m_s, ac.reported_airspeed_m_s(self.params),
+                ac.heading_rad)
 
     def position_geo(self) -> tuple[float, float, float]:
         n, e, u = self.state_neu()[:3]

@@ -100,7 +100,8 @@ def test_only_the_application_imports_mission_io_or_sim():
         in_app = m == app_pkg or m.startswith(app_pkg + ".") or m == "uavplan.__main__"
         for t, line, _ in _imports(m):
             tt = t.split(".")[0]
-            if not in_app and ((top == "uavplan" and tt in ("mission_io", "sim")) or (top == "mission_io" and tt == "sim")):
+            if not in_app and ((top == "uavplan" and tt in ("mission_io", "sim"))
+                               or (top == "mission_io" and tt == "sim")):
                 bad.append(f"{MODULES[m].relative_to(ROOT)}:{line} -> {t}")
     assert app_pkg == "uavplan.app"
     assert not bad, "\n".join(bad)

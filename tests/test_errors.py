@@ -22,7 +22,8 @@ PLAN_WPL = ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t35.2505\t-75.5288\t0\t1\n"
 SCHEDULE = "t_s,seq,power_w,power_dbm\n0.0,2,1.0,30.0\n"
 AIS_CSV = ("MMSI,BaseDateTime,LAT,LON,SOG,COG\n" + "".join(
     f"367000001,2026-06-01T12:{m:02d}:00,35.30,{-75.0 + 0.002 * m:.4f},10.0,90.0\n" for m in range(0, 21, 5)))
-AIS_TOML = '[time]\nstart_utc = "2026-06-01T12:00:00Z"\nslots = 10\nslot_s = 60.0\n[ship]\nais = "a.csv"\nmmsi = 367000001\n'
+AIS_TOML = ('[time]\nstart_utc = "2026-06-01T12:00:00Z"\nslots = 10\nslot_s = 60.0\n'
+            '[ship]\nais = "a.csv"\nmmsi = 367000001\n')
 LINK = ["--connect", "udpout:127.0.0.1:9"]
 
 # id: (argv, files {name: text | bytes | "@result" | "@mission" | "@schedule" | "@dir"}, exit code, fragment)
@@ -54,7 +55,8 @@ CASES = {
              "serial device /dev/ttyUSB-none does not exist"),
     "E216": (["upload", "m.waypoints", "--connect", "http://x"], {"m.waypoints": PLAN_WPL}, 2, "unknown link type"),
     # ---- exit 2: files and directories
-    "E220": (["check", "nothere.plan", "--scenario", "s.toml"], {"s.toml": ""}, 2, "nothere.plan: mission file not found"),
+    "E220": (["check", "nothere.plan", "--scenario", "s.toml"], {"s.toml": ""}, 2,
+             "nothere.plan: mission file not found"),
     "E221": (["plan", "d"], {"d": "@dir"}, 2, "d: is a directory, expected a scenario file"),
     "E222": (["plan", "s.toml"], {"s.toml": b"\xff\xfe[uav]"}, 2, "s.toml: scenario file is not UTF-8 text"),
     "E223": (["plan", "--out", "o"], {"o/x": "mine"}, 2, "--out o: directory is not empty"),
@@ -72,7 +74,8 @@ CASES = {
     "E286": (["check", "m.waypoints", "--scenario", "s.toml", "--flown", "f.tlog"],
              {"m.waypoints": PLAN_WPL, "s.toml": "", "f.tlog": b""}, 2,
              "--flown f.tlog: the log never arms; give --launch-utc or --start-utc"),
-    "E287": (["check", "m.waypoints", "--scenario", "s.toml", "--flown", "f.tlog", "--launch-utc", "2026-06-01T12:00:00Z"],
+    "E287": (["check", "m.waypoints", "--scenario", "s.toml", "--flown", "f.tlog",
+              "--launch-utc", "2026-06-01T12:00:00Z"],
              {"m.waypoints": PLAN_WPL, "s.toml": "", "f.tlog": b""}, 2,
              "--flown f.tlog: the log has no UTC (SYSTEM_TIME / GPS time) to put it on the plan's clock"),
     "E267": (["plan", "s.toml"], {"s.toml": "[weather]\nwind_speed_m_s = 5\nwind_en_m_s = [3, 1]\n"}, 2,
@@ -80,7 +83,8 @@ CASES = {
              "not both"),
     "E268": (["plan", "s.toml"], {"s.toml": "[weather]\nlayers = [{ alt_amsl_m = 500, wind_en_m_s = [1, 0] }, "
                                             "{ alt_amsl_m = 100, wind_en_m_s = [2, 0] }]\n"}, 2,
-             "[weather] layers[1] alt_amsl_m = 100.0: the layers' altitudes must increase (the one before is at 500 m)"),
+             "[weather] layers[1] alt_amsl_m = 100.0: the layers' altitudes must increase "
+             "(the one before is at 500 m)"),
     "E269": (["plan", "s.toml"], {"s.toml": "[weather]\nlayers = [{ wind_speed_m_s = 5 }]\n"}, 2,
              "[weather] layers[0] = {'wind_speed_m_s': 5}: give its altitude, alt_amsl_m"),
     "E275": (["plan", "s.toml"], {"s.toml": "[weather]\nsea_level_temperature_c = \"warm\"\n"}, 2,
@@ -150,8 +154,8 @@ CASES = {
               "--power-schedule", "p.csv"],
              {"m.waypoints": PLAN_WPL, "s.toml": "[time]\nslots = 2\n", "p.csv": SCHEDULE + "60,2,1,30\n"}, 2,
              "--ais voyage.nmea: no such file; give udp://HOST:PORT, tcp://HOST:PORT, a serial device or an NMEA file"),
-    "E249": (["plan", "s.toml"], {"s.toml": "[airspace]\nexclusions_geo = [[[35.0, -75.0], [35.1, -74.9], [35.1, -75.0], "
-                                        "[35.0, -74.9]]]\n"}, 2,
+    "E249": (["plan", "s.toml"], {"s.toml": "[airspace]\nexclusions_geo = [[[35.0, -75.0], [35.1, -74.9], "
+                                        "[35.1, -75.0], [35.0, -74.9]]]\n"}, 2,
              "[airspace] exclusions_geo[0]: the polygon crosses itself (edge 1, from vertex 1, crosses edge 3)"),
     "E318": (["plan", "s.toml"], {"s.toml": "[airspace]\ncircles_geo = [{ lat_deg = 35.2505, lon_deg = -75.5288, "
                                         "radius_m = 500 }]\n"}, 2,
@@ -182,7 +186,8 @@ CASES = {
     # ---- exit 2: mission files
     "E260": (["check", "m.txt", "--scenario", "s.toml"], {"m.txt": "hello\n", "s.toml": ""}, 2,
              "neither a QGroundControl .plan (JSON) nor a 'QGC WPL 110' file"),
-    "E261": (["check", "m.waypoints", "--scenario", "s.toml"], {"m.waypoints": "QGC WPL 110\n0\t1\t0\n", "s.toml": ""}, 2,
+    "E261": (["check", "m.waypoints", "--scenario", "s.toml"], {"m.waypoints": "QGC WPL 110\n0\t1\t0\n", "s.toml": ""},
+             2,
              "m.waypoints:2: expected 12 tab-separated fields"),
     "E262": (["check", "m.waypoints", "--scenario", "s.toml"],
              {"m.waypoints": PLAN_WPL.replace("35.2605", "north"), "s.toml": ""}, 2, "m.waypoints:4: field 9"),
@@ -230,7 +235,8 @@ CASES = {
     # ---- exit 2: export
     "E290": (["export", "r.json", "--format", "plan", "-o", "m.plan", "--airspeed-min", "25", "--airspeed-max", "26"],
              {"r.json": "@result"}, 2, "cannot be reached on time with airspeed commands inside"),
-    "E291": (["export", "r.json", "--format", "plan", "-o", "m.plan", "--takeoff-alt", "5000"], {"r.json": "@result"}, 2,
+    "E291": (["export", "r.json", "--format", "plan", "-o", "m.plan", "--takeoff-alt", "5000"],
+             {"r.json": "@result"}, 2,
              "--takeoff-alt 5000 m is above the first service waypoint"),
     "E292": (["export", "r.json", "--format", "plan", "-o", "m.plan", "--reduce-tolerance-m", "5"],
              {"r.json": "@result"}, 2, "--reduce-tolerance-m: an autopilot-model plan's guarantee"),
@@ -250,9 +256,14 @@ CASES = {
              {"campaign.json": '{"schema": "uavplan.campaign/1", "sorties": [], "handovers": []}', "f.csv": ""}, 2,
              "check campaign.json: --flown is for one mission; a campaign's sorties are read from their folders"),
     "E316": (["fly", "campaign.json", "--connect", "udpin:127.0.0.1:1,udpin:127.0.0.1:2,udpin:127.0.0.1:3"],
-             {"campaign.json": '{"schema": "uavplan.campaign/1", "vehicles_used": 2, "handovers": [], "sorties": [{"sortie": 1, "vehicle": 1, "system_id": 1, "dir": "s1", "launch_utc": "2026-06-01T12:00:00Z"}, {"sortie": 2, "vehicle": 2, "system_id": 2, "dir": "s2", "launch_utc": "2026-06-01T12:10:00Z"}]}'}, 2,
+             {"campaign.json": '{"schema": "uavplan.campaign/1", "vehicles_used": 2, "handovers": [], "sorties": '
+                               '[{"sortie": 1, "vehicle": 1, "system_id": 1, "dir": "s1", '
+                               '"launch_utc": "2026-06-01T12:00:00Z"}, {"sortie": 2, "vehicle": 2, "system_id": 2, '
+                               '"dir": "s2", "launch_utc": "2026-06-01T12:10:00Z"}]}'}, 2,
              "--connect: 3 URLs for a campaign of 2 vehicles; give one each"),
-    "E317": (["fly", "campaign.json", "--connect", "udpin:127.0.0.1:1"], {"campaign.json": '{"schema": "uavplan.campaign/1", "vehicles_used": 2, "handovers": [], "sorties": [{"sortie": 1, "vehicle": 1, "system_id": 1, "dir": "s1", "launch_utc": null}]}'}, 2,
+    "E317": (["fly", "campaign.json", "--connect", "udpin:127.0.0.1:1"],
+             {"campaign.json": '{"schema": "uavplan.campaign/1", "vehicles_used": 2, "handovers": [], "sorties": '
+                               '[{"sortie": 1, "vehicle": 1, "system_id": 1, "dir": "s1", "launch_utc": null}]}'}, 2,
              "fly campaign.json: the campaign has no UTC ([time] start_utc): its sorties cannot be armed at their "
              "planned launches"),
     "E334": (["check", "nowhere/campaign.json", "--out", "o"], {}, 2, "check nowhere/campaign.json: file not found"),
@@ -260,8 +271,8 @@ CASES = {
              {"campaign.json": '{"schema": "uavplan.campaign/1", "handovers": [], "sorties": [{"sortie": 1, "dir": '
                                '"../../elsewhere"}]}'}, 2,
              "sortie 1's dir '../../elsewhere' is not a folder inside the campaign's folder"),
-    "E329": (["plan", "s.toml", "--out", "o"], {"s.toml": "[airspace]\ninclusion_geo = [[35.24, -75.54], [35.24, -75.51], "
-                                                   "[35.26, -75.51], [35.26, -75.54]]\n"}, 3,
+    "E329": (["plan", "s.toml", "--out", "o"], {"s.toml": "[airspace]\ninclusion_geo = [[35.24, -75.54], "
+                                                   "[35.24, -75.51], [35.26, -75.51], [35.26, -75.54]]\n"}, 3,
              "infeasible: [airspace] leaves no flyable start"),
     "E333": (["upload", "m.waypoints", "--connect", "udpin:127.0.0.1:14599", "--sortie", "2"],
              {"m.waypoints": "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t35.0\t-75.0\t0\t1\n"}, 2,
@@ -286,7 +297,8 @@ CASES = {
     "E304": (["sweep", "s.toml", "--out", "o"], {"s.toml": "[sweep]\n[sweep.random]\ncount = 0\n"}, 2,
              "[sweep.random] count = 0: must be an integer in [1, 100000]"),
     "E305": (["sweep", "s.toml", "--out", "o"],
-             {"s.toml": "[sweep]\n[sweep.random]\ncount = 2\nuniform = { \"uav.energy_budget_j\" = [4000.0, 500.0] }\n"},
+             {"s.toml": "[sweep]\n[sweep.random]\ncount = 2\n"
+                        "uniform = { \"uav.energy_budget_j\" = [4000.0, 500.0] }\n"},
              2, "low is above high; write [500.0, 4000.0]"),
     "E306": (["sweep", "s.toml", "--out", "o"],
              {"s.toml": "[sweep]\nmethods = [\"fast\", \"paper\"]\n[sweep.random]\ncount = 60000\n"}, 2,

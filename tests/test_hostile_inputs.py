@@ -341,7 +341,8 @@ def _tiny_mission():
     from uavplan.arduplane.mission import Mission, MissionItem, home_item
 
     home = home_item(35.25, -75.53, 0.0)
-    return Mission(items=(MissionItem(command=16, frame=3, latitude_deg=35.26, longitude_deg=-75.52, altitude_m=100.0),),
+    return Mission(items=(MissionItem(command=16, frame=3, latitude_deg=35.26, longitude_deg=-75.52,
+                                      altitude_m=100.0),),
                    home=home, flavour="ardupilot")
 
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["db_to_lin", "lin_to_db", "dbm_to_w", "w_to_dbm", "DB_PER_DECADE", "M_S_PER_KNOT", "knots_to_m_s", "m_s_to_knots",
-           "C_PER_MAH", "coulomb_to_mah", "mah_to_coulomb"]
+__all__ = ["db_to_lin", "lin_to_db", "dbm_to_w", "w_to_dbm", "DB_PER_DECADE", "M_S_PER_KNOT", "knots_to_m_s",
+           "m_s_to_knots", "C_PER_MAH", "coulomb_to_mah", "mah_to_coulomb"]
 
 DB_PER_DECADE = 10.0
 """Decibels per decade of a power ratio."""

@@ -54,7 +54,8 @@ def test_the_plan_carries_the_fence_and_rally_points_as_qgc_writes_them(fenced):
     fence, rally = doc["geoFence"], doc["rallyPoints"]
     assert fence["version"] == 2 and rally["version"] == 2
     assert [p["inclusion"] for p in fence["polygons"]] == [True, False]
-    assert fence["polygons"][0]["polygon"] == AIRSPACE["airspace.inclusion_geo"] and fence["polygons"][0]["version"] == 1
+    assert fence["polygons"][0]["polygon"] == AIRSPACE["airspace.inclusion_geo"]
+    assert fence["polygons"][0]["version"] == 1
     assert fence["circles"] == [{"circle": {"center": [LAT0 - 0.1, LON0 + 0.1], "radius": 1500.0}, "inclusion": False,
                                  "version": 1}]
     assert rally["points"] == [[LAT0 + 0.01, LON0 + 0.01, 120.0], [LAT0 - 0.01, LON0 + 0.02, 150.0]]

@@ -78,7 +78,8 @@ def test_wpl_fixtures_round_trip(path, tmp_path):
 
 
 def test_crlf_and_comments_are_read():
-    text = "QGC WPL 110\r\n# a comment\r\n\r\n0\t1\t0\t16\t0\t0\t0\t0\t1.5\t2.5\t3\t1\r\n1 0 3 16 0 0 0 0 1.6 2.6 100 1\r\n"
+    text = ("QGC WPL 110\r\n# a comment\r\n\r\n0\t1\t0\t16\t0\t0\t0\t0\t1.5\t2.5\t3\t1\r\n"
+            "1 0 3 16 0 0 0 0 1.6 2.6 100 1\r\n")
     m = parse_wpl(text, source="x.txt")
     assert m.home.latitude_deg == 1.5 and m.items[0].longitude_deg == 2.6 and m.items[0].altitude_m == 100.0
 
@@ -89,7 +90,8 @@ def test_crlf_and_comments_are_read():
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\n", "x.txt:2: expected 12"),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\tabc\t2\t3\t1\n", "x.txt:2: field 9 (latitude) = 'abc'"),
     ("QGC WPL 110\n0\t1\t0\tX\t0\t0\t0\t0\t1\t2\t3\t1\n", "x.txt:2: field 4 (command)"),
-    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n2\t0\t3\t16\t0\t0\t0\t0\t1\t2\t3\t1\n", "x.txt:3: field 1 (index)"),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n2\t0\t3\t16\t0\t0\t0\t0\t1\t2\t3\t1\n",
+     "x.txt:3: field 1 (index)"),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t95\t2\t3\t1\n", "x.txt:2: latitude_deg"),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t7\n", "x.txt:2: field 12 (autocontinue)"),
 ])
@@ -104,7 +106,8 @@ def test_malformed_wpl_names_file_line_field(text, needle):
     (lambda d: d.update(fileType="Mission"), "fileType"),
     (lambda d: d["mission"]["items"][1]["params"].pop(), "mission.items[1].params: expected 7 params"),
     (lambda d: d["mission"]["items"][2].update(command="16"), "mission.items[2].command: expected an integer"),
-    (lambda d: d["mission"]["items"][0].update(type="ComplexItem", complexItemType="survey"), "mission.items[0]: ComplexItem"),
+    (lambda d: d["mission"]["items"][0].update(type="ComplexItem", complexItemType="survey"),
+     "mission.items[0]: ComplexItem"),
     (lambda d: d["mission"]["items"][3]["params"].__setitem__(4, "north"), "mission.items[3].params[4]"),
     (lambda d: d["mission"].update(version=9), "mission.version"),
 ])
@@ -190,7 +193,8 @@ def test_geojson_and_kml(exported):
     points = [f for f in gj["features"] if f["geometry"]["type"] == "Point"]
     assert len(points) == len(plan.times_s)
     lon, lat, alt = points[0]["geometry"]["coordinates"]  # RFC 7946 order: lon, lat
-    assert (lat, lon) == (pytest.approx(exp.waypoints_geo[0, 0], abs=1e-8), pytest.approx(exp.waypoints_geo[0, 1], abs=1e-8))
+    assert (lat, lon) == (pytest.approx(exp.waypoints_geo[0, 0], abs=1e-8),
+                          pytest.approx(exp.waypoints_geo[0, 1], abs=1e-8))
     assert points[3]["properties"]["t_s"] == plan.times_s[3]
     assert points[3]["properties"]["power_w"] == pytest.approx(plan.power_w[3])
     root = ET.fromstring(render("kml", exp, plan, doc))

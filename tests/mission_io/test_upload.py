@@ -47,8 +47,8 @@ def _long_mission(n_items: int) -> list[MissionItem]:
         if k % 2:
             items.append(MissionItem(command=178, frame=2, param1=0.0, param2=20.0 + k % 17, param3=-1.0))
         else:
-            items.append(MissionItem(command=16, frame=3, latitude_deg=35.25 + 1e-4 * k, longitude_deg=-75.52 - 7e-5 * k,
-                                     altitude_m=2600.0 + k * 0.37))
+            items.append(MissionItem(command=16, frame=3, latitude_deg=35.25 + 1e-4 * k,
+                                     longitude_deg=-75.52 - 7e-5 * k, altitude_m=2600.0 + k * 0.37))
     return items
 
 
@@ -107,7 +107,8 @@ def test_total_loss_fails_within_the_configured_timeout(mavsdk_vehicle):
             relay.set_loss(1.0)
             settings = TransferSettings(timeout_s=0.25, retries=3)
             t0 = time.monotonic()
-            with pytest.raises(UploadError, match=r"no answer from the vehicle before the first item request \(3 resends"):
+            with pytest.raises(UploadError,
+                               match=r"no answer from the vehicle before the first item request \(3 resends"):
                 upload_mission(link, target, _long_mission(20), settings=settings)
             elapsed = time.monotonic() - t0
         assert 0.25 * 4 - 0.05 <= elapsed <= 0.25 * 4 + 0.5
@@ -169,7 +170,8 @@ def test_ardupilot_through_loss(ardupilot):
         relay.stop()
 
 
-@pytest.mark.parametrize("kw, needle", [({"capacity": 50}, "MAV_MISSION_NO_SPACE"), ({"deny": True}, "MAV_MISSION_DENIED")])
+@pytest.mark.parametrize("kw, needle", [({"capacity": 50}, "MAV_MISSION_NO_SPACE"),
+                                        ({"deny": True}, "MAV_MISSION_DENIED")])
 def test_vehicle_refusal_names_the_reason(ardupilot, kw, needle):
     port, make = ardupilot
     with MavLink(f"udpin:127.0.0.1:{port}") as link:
@@ -228,7 +230,8 @@ def test_bad_urls_and_keys(tmp_path):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "uavplan", *map(str, args)], capture_output=True, text=True, timeout=120)
+    return subprocess.run([sys.executable, "-m", "uavplan", *map(str, args)], capture_output=True, text=True,
+                          timeout=120)
 
 
 @pytest.mark.slow

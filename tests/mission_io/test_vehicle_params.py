@@ -89,7 +89,8 @@ class OldNamesParams(ParamServer):
         names = self.names()
         current, scale = PARAM_ALIASES.get(names[k], (names[k], 1.0))
         value = getattr(self.vehicle.params, SITL_ALIASES.get(current, current)) / scale
-        self.vehicle._send(self.vehicle.mav.param_value_send, names[k].encode(), value, 9, len(names), k if index is None else index)
+        self.vehicle._send(self.vehicle.mav.param_value_send, names[k].encode(), value, 9, len(names),
+                           k if index is None else index)
 
 
 class OldNamesVehicle(SimVehicle):

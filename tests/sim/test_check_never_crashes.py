@@ -52,8 +52,8 @@ def _mission(takeoff_alt, items) -> Mission:
 
 
 @pytest.mark.slow
-@settings(max_examples=int(__import__("os").environ.get("UAVPLAN_FUZZ_EXAMPLES", "20")), deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                                                                               HealthCheck.function_scoped_fixture])
+@settings(max_examples=int(__import__("os").environ.get("UAVPLAN_FUZZ_EXAMPLES", "20")), deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(takeoff_alt=st.one_of(st.none(), st.floats(-100.0, 20000.0)), items=st.lists(ITEM, min_size=0, max_size=5),
        wind=st.tuples(st.floats(-70.0, 70.0), st.floats(-70.0, 70.0)), heading=st.floats(-360.0, 360.0))
 def test_any_mission_ends_as_pass_or_fail_with_strict_json(tmp_path_factory, takeoff_alt, items, wind, heading):

@@ -62,7 +62,8 @@ def _fly_on_sim_vehicles(out: Path, fly_out: Path, *, count: int, speedup: float
     time.sleep(2.0)
     vehicles = subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--count", str(count), "--connect",
                                  f"udpout:127.0.0.1:{port}", "--scenario", str(out / "sortie_01" / "result.json"),
-                                 "--speedup", str(speedup), "--lockstep", "--lockstep-patience", str(LOCKSTEP_PATIENCE_S),
+                                 "--speedup", str(speedup), "--lockstep",
+                                 "--lockstep-patience", str(LOCKSTEP_PATIENCE_S),
                                  "--quiet", "--duration", str(3 * LIVENESS_WALL_S)],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mission_io.link import MavLink
 from mission_io.schedule import read_schedule
 from mission_io.transfer import TransferSettings, compare_missions, download_mission
-from mission_io.link import MavLink
 from mission_io.vehicle_io import read_mission_file
 from sim.comms import comms_at
 from uavplan.app.cli import main

@@ -5,10 +5,10 @@ simulator's flight of it."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
-
-from pathlib import Path
 
 from mission_io.export import make_export
 from sim.ontime import ON_TIME_OVERSHOOT_M_S, OnTimeLaw, Telemetry, WindEstimate, timed_mission
@@ -55,7 +55,8 @@ def _on_plan(plan, k_timed: int = 6, *, late_s: float = 0.0, wind=(0.0, 0.0), au
 def _band(plan, tel):
     sc, p, _ = plan
     ratio = eas2tas(p, tel.alt_amsl_m, sc.weather.air())
-    return ((sc.uav.speed_min_m_s + ON_TIME_OVERSHOOT_M_S) / ratio, (sc.uav.speed_max_m_s - ON_TIME_OVERSHOOT_M_S) / ratio)
+    return ((sc.uav.speed_min_m_s + ON_TIME_OVERSHOOT_M_S) / ratio,
+            (sc.uav.speed_max_m_s - ON_TIME_OVERSHOOT_M_S) / ratio)
 
 
 def test_on_time_in_the_forecast_wind_the_missions_commands_stand(plan):

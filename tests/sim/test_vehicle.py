@@ -216,7 +216,8 @@ def test_mavsdk_client_uploads_arms_starts_and_follows(small):
 
 def _fly(plan_dir, example, served, out, *extra):
     rc = main(["fly", str(plan_dir / "mission.plan"), "--scenario", str(example), "--connect",
-               f"udpin:127.0.0.1:{served.port}", "--arm", "--out", str(out), "--max-time", str(LIVENESS_WALL_S), *extra])
+               f"udpin:127.0.0.1:{served.port}", "--arm", "--out", str(out), "--max-time", str(LIVENESS_WALL_S),
+               *extra])
     assert rc == 0
     return json.loads((out / "fly.json").read_text())
 
@@ -475,7 +476,8 @@ def test_check_judges_a_telemetry_log_a_ground_station_recorded(small_plan, tmp_
 
 
 @pytest.mark.slow
-def test_a_battery_draining_30_percent_fast_is_warned_before_bingo_and_comes_home_with_its_reserve(small_plan, tmp_path):
+def test_a_battery_draining_30_percent_fast_is_warned_before_bingo_and_comes_home_with_its_reserve(small_plan,
+                                                                                                   tmp_path):
     """The founders' bar.  examples/small_uav.toml on SITL's plane: the plan draws about 2 300 of 3 300 mAh with a
     660 mAh reserve; a battery that drains 30 % faster would land with about 330.  ``fly --bingo-rtl`` warns
     that the consumption runs ahead of the plan before the bingo point, commands RTL at bingo, and the

@@ -13,8 +13,17 @@ from dataclasses import replace
 
 import pytest
 
-from sim.vehicle_core import (ACCEPTED, DENIED, FAILED, FORCE_DISARM, PLANE_MODES, TEMPORARILY_REJECTED,
-                              UNSUPPORTED, PlaneCore, mission_from_rows)
+from sim.vehicle_core import (
+    ACCEPTED,
+    DENIED,
+    FAILED,
+    FORCE_DISARM,
+    PLANE_MODES,
+    TEMPORARILY_REJECTED,
+    UNSUPPORTED,
+    PlaneCore,
+    mission_from_rows,
+)
 from uavplan.arduplane.mission import Mission, MissionItem, home_item
 from uavplan.frames import LocalFrame
 from uavplan.model.vehicle import AutopilotParams

@@ -52,7 +52,7 @@ class _Vehicle:
     def listen(self, sim_s: float, types=None) -> list:
         """Every message for ``sim_s`` simulated seconds (the vehicle's SYSTEM_TIME / time_boot_ms clock)."""
         got, t_end = [], None
-        wall_end = time.monotonic() + LIVENESS_WALL_S    # a bound for a vehicle that stopped; the loop ends on its clock
+        wall_end = time.monotonic() + LIVENESS_WALL_S    # a bound for a vehicle that stopped; it ends on its clock
         while time.monotonic() < wall_end:
             msg = self.link.recv(types, 0.1)
             if msg is not None:

@@ -17,7 +17,6 @@ from ..campaigns import plan_campaign, utc_s
 from .conftest import Sitl
 
 
-
 def test_two_sitl_vehicles_fly_a_campaign_through_its_handover(tmp_path):
     out, doc = plan_campaign(tmp_path, slots=40, start_in_s=480, fleet={"sortie_service_s": "220.0"})
     assert [s["vehicle"] for s in doc["sorties"]] == [1, 2]

@@ -72,7 +72,8 @@ def test_sitl_flies_a_mission_replanned_in_flight_for_a_ship_that_turns(tmp_path
     assert rc == 0
     doc = json.loads((out / "fly.json").read_text())
     done = [r for r in doc["replans"] if r["uploaded"]]
-    print(f"\nSITL re-plans: {[(r['detected_t_s'], r['on_vehicle_t_s'], r['from_slot'], r['guarantee_bps_hz']) for r in done]}")
+    replans = [(r["detected_t_s"], r["on_vehicle_t_s"], r["from_slot"], r["guarantee_bps_hz"]) for r in done]
+    print(f"\nSITL re-plans: {replans}")
     assert done and all(r["verified"] for r in done), doc["replans"]
     for r in done:
         assert r["on_vehicle_t_s"] - r["detected_t_s"] <= sc.time.slot_s, r
@@ -95,5 +96,6 @@ def test_sitl_flies_a_mission_replanned_in_flight_for_a_ship_that_turns(tmp_path
     sel = t >= done[-1]["from_slot"] * sc.time.slot_s
     c = comms_at(link_model(truth), t[sel], pos[sel], np.array([r.t_s for r in sched]),
                  np.array([r.power_w for r in sched]))
-    print(f"rate flown after the last re-plan {c.rate_bps_hz.min():.3f} vs its guarantee {done[-1]['guarantee_bps_hz']}")
+    print(f"rate flown after the last re-plan {c.rate_bps_hz.min():.3f} "
+          f"vs its guarantee {done[-1]['guarantee_bps_hz']}")
     assert c.rate_bps_hz.min() >= done[-1]["guarantee_bps_hz"] - 0.05

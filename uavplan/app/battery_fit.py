@@ -9,7 +9,8 @@ A plan whose mission, flown in the forecast wind, does not come home with its re
    AIRSPEED_MIN, or the airframe's clean airspeed (PERF_CLEAN_AIRSPEED) when it has one, plus 1 m/s.  The service
    is untouched: the rate is the same.  (Only when the user gave no ``--transit-speed``.)
 2. **The service's legs capped**: the optimiser plans the service again with its leg airspeeds capped (the flight
-   envelope's ceiling, :func:`uavplan.optimise.planner.plan_scenario`'s ``speed_cap_m_s``), the cap bisected down to the highest at which the flight fits (the propulsion current rises
+   envelope's ceiling, :func:`uavplan.optimise.planner.plan_scenario`'s ``speed_cap_m_s``), the cap bisected down
+   to the highest at which the flight fits (the propulsion current rises
    with the airspeed over the whole band of a fixed wing, so a cap bounds every leg's draw: a convex restriction
    of the energy constraint, solved exactly by the same optimiser).  The plan trades its rate for the energy it
    has, and the summary says what the battery cost in dB.

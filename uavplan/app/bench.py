@@ -116,7 +116,8 @@ def bench_sim() -> list[tuple[str, float, int, float]]:
     items = [MissionItem(command=178, frame=2, param2=30.0, param3=-1.0)]
     for k in range(20):
         lat, lon, _ = frame.local_to_geodetic(900.0 * (k + 1), 150.0 * (k % 2), 0.0)
-        items.append(MissionItem(command=16, frame=3, latitude_deg=float(lat), longitude_deg=float(lon), altitude_m=0.0))
+        items.append(MissionItem(command=16, frame=3, latitude_deg=float(lat), longitude_deg=float(lon),
+                                 altitude_m=0.0))
     mission = Mission(items=tuple(items), home=home_item(sc.origin.lat_deg, sc.origin.lon_deg, 0.0))
     params = params_for(sc, overrides={"AIRSPEED_CRUISE": 30.0})
     best = None
@@ -138,7 +139,8 @@ def run_all(*, quick: bool = False, progress=print) -> str:
     rows = bench_solvers((10, 100) if quick else (10, 100, 600), repeats=1 if quick else 3, progress=progress)
     lines.append(format_solver_bench(rows))
     lines += ["", "ergodic rate, K = 31.3, SNR -10..45 dB:",
-              f"{'method':<40s} {'ms / 1000 evaluations':>22s} {'max |diff| vs series':>22s} {'slower than series':>19s}"]
+              f"{'method':<40s} {'ms / 1000 evaluations':>22s} {'max |diff| vs series':>22s} "
+              f"{'slower than series':>19s}"]
     rate_rows = bench_rate(500 if quick else 2000)
     for name, t, err in rate_rows:
         lines.append(f"{name:<40s} {t * 1e3:22.2f} {err:22.2e} {t / rate_rows[0][1]:18.0f}x")

@@ -27,18 +27,25 @@ import warnings
 from pathlib import Path
 from typing import Any, Callable
 
+from uavplan.app.campaign_outputs import campaign_document, gap_message, sites_doc
 from uavplan.app.pipeline import BatteryRefusal, run_pipeline
 from uavplan.errors import InfeasibleError, InputError, ScenarioError
-from uavplan.fleet.schedule import (SortieWindow, assign_by_group, handover_slots)
+from uavplan.fleet.cutter import WaveCutter, plan_in_waves
+from uavplan.fleet.schedule import SortieWindow, assign_by_group, handover_slots
 from uavplan.fleet.sizing import SortieSizer
+from uavplan.fleet.sortie import (
+    launch_sites_m,
+    probe_window,
+    relay_geometry,
+    sortie_scenario,
+    sortie_sizer,
+    sortie_times,
+    vehicle_types_of,
+)
 from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dict
 from uavplan.model.scenario.io import with_grib2_weather
 from uavplan.model.vehicle import params_for
 from uavplan.output import check_output_dir, dump_json
-from uavplan.app.campaign_outputs import campaign_document, gap_message, sites_doc
-from uavplan.fleet.cutter import WaveCutter, plan_in_waves
-from uavplan.fleet.sortie import (launch_sites_m, probe_window, relay_geometry, sortie_scenario, sortie_sizer,
-                                  sortie_times, vehicle_types_of)
 from uavplan.parallel import TaskPool, dask_client
 
 __all__ = ["run_campaign", "plan_sortie", "campaign_key", "CampaignGap"]
@@ -59,7 +66,8 @@ def campaign_key(scenario: Scenario, file_params: dict | None, check: bool) -> s
     and first system id aside: they do not change a sortie's plan), the vehicle's parameters, the check, and the
     contents of a ``[weather] grib2`` forecast (a newer forecast under the same name plans every sortie again)."""
     neutral = scenario.replace(**{"fleet.vehicles": "auto", "fleet.system_id_first": 1,
-                                  "fleet.vehicle_types": [{**t, "count": "auto"} for t in scenario.fleet.vehicle_types]})
+                                  "fleet.vehicle_types": [{**t, "count": "auto"}
+                                                          for t in scenario.fleet.vehicle_types]})
     grib = Path(scenario.weather.grib2) if scenario.weather.grib2 else None
     digest = hashlib.sha256(grib.read_bytes()).hexdigest() if grib is not None and grib.is_file() else ""
     return _key({"scenario": scenario_to_dict(neutral, all_sections=True), "params": file_params or {},
@@ -289,8 +297,8 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
     windows = plan_in_waves(cutter, work.plan, work.record, work.workers, say)
     records = [work.record(w) for w in windows]
     times = sortie_times(scenario, windows, records)
-    assignment, per_group = assign_by_group([(w.site, w.vehicle_type) for w in windows], times, scenario.fleet.turnaround_s,
-                                            cutter.limits)
+    assignment, per_group = assign_by_group([(w.site, w.vehicle_type) for w in windows], times,
+                                            scenario.fleet.turnaround_s, cutter.limits)
     fewest = sum(per_group.values())
     given = None if any(v is None for v in cutter.limits) else sum(cutter.limits)
     if assignment.gap_sortie is not None:

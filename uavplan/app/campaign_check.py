@@ -68,8 +68,8 @@ def campaign_check_document(doc: dict, checks: list[dict]) -> dict[str, Any]:
         handovers.append({**h, "relief_late_s": err, "relief_on_station_before": ok})
         if not ok:
             reasons.append(f"handover to sortie {h['to_sortie']}: the relief reached its station "
-                           f"{'never' if err is None else f'{err:+.1f} s off plan'}, not {h['relief_on_station_s']:g} s "
-                           "before the handover")
+                           f"{'never' if err is None else f'{err:+.1f} s off plan'}, "
+                           f"not {h['relief_on_station_s']:g} s before the handover")
     flown = [s["min_rate_flown_bps_hz"] for s in sorties]
     return {"schema": "uavplan.campaign_check/1", "verdict": "FAIL" if reasons else "PASS", "reasons": reasons,
             "min_rate_flown_bps_hz": None if None in flown else min(flown),
@@ -97,7 +97,8 @@ def check_campaign(args) -> int:
             write_check_outputs(stage / s["dir"], result, scenario)
             checks.append(result.doc)
             print(f"  sortie {s['sortie']:2d}: {result.doc['verdict']}, rate flown "
-                  f"{result.doc['min_rate_flown_bps_hz']} bit/s/Hz (guarantee {result.doc['guarantee']['min_rate_bps_hz']})")
+                  f"{result.doc['min_rate_flown_bps_hz']} bit/s/Hz "
+                  f"(guarantee {result.doc['guarantee']['min_rate_bps_hz']})")
         report = campaign_check_document(doc, checks)
         (stage / "campaign_check.json").write_text(dump_json(report, indent=1) + "\n", encoding="utf-8")
     print(f"uavplan check {path}: {report['verdict']}" + (": " + "; ".join(report["reasons"]) if report["reasons"]

@@ -35,8 +35,8 @@ def vehicle_urls(connect: str, vehicles: int) -> list[str]:
     urls = [u.strip() for u in connect.split(",") if u.strip()]
     if len(urls) > 1:
         if len(urls) != vehicles:
-            raise InputError(f"--connect: {len(urls)} URLs for a campaign of {vehicles} vehicles; give one each, or one "
-                             "URL whose port counts up (vehicle k on its port + k - 1)")
+            raise InputError(f"--connect: {len(urls)} URLs for a campaign of {vehicles} vehicles; give one each, "
+                             "or one URL whose port counts up (vehicle k on its port + k - 1)")
         return urls
     return [fleet_url(urls[0], k) for k in range(vehicles)]
 

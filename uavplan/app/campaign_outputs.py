@@ -116,7 +116,8 @@ def window_utc(scenario: Scenario, t_s: float) -> str | None:
 def gap_message(scenario: Scenario, times: list[SortieTimes], a, given: int | None, fewest: int, stage: Path) -> str:
     k = a.gap_sortie
     where = (f"unserved from {a.gap_s[0]:.0f} s to {a.gap_s[1]:.0f} s of the window"
-             + (f" ({window_utc(scenario, a.gap_s[0])} for {a.gap_s[1] - a.gap_s[0]:.0f} s)" if scenario.start_unix_s else "")
+             + (f" ({window_utc(scenario, a.gap_s[0])} for {a.gap_s[1] - a.gap_s[0]:.0f} s)"
+                if scenario.start_unix_s else "")
              if a.gap_s else "its relief ready only after the handover")
     ready = ("none is left for its launch site" if math.isinf(a.gap_late_s)
              else f"the first is ready {a.gap_late_s:.0f} s later")
@@ -132,7 +133,8 @@ def gap_message(scenario: Scenario, times: list[SortieTimes], a, given: int | No
 
 def sortie_row(scenario: Scenario, k: int, w: SortieWindow, rec: dict, t: SortieTimes, vehicle: int) -> dict:
     end = rec["endurance"] or {}
-    row: dict[str, Any] = {"sortie": k + 1, "vehicle": vehicle + 1, "system_id": scenario.fleet.system_id_first + vehicle,
+    row: dict[str, Any] = {"sortie": k + 1, "vehicle": vehicle + 1,
+                           "system_id": scenario.fleet.system_id_first + vehicle,
                            "dir": f"sortie_{k + 1:02d}", "first_slot": w.first, "last_slot": w.last,
                            "serve_from_slot": w.serve_from, "site": w.site + 1}
     if scenario.fleet.vehicle_types:
@@ -164,6 +166,7 @@ def campaign_document(scenario: Scenario, windows, records, times, assignment, f
                 if s["margin_mah"] is not None and s["margin_mah"] < 0]
     flown = [s["min_rate_flown_bps_hz"] for s in sorties if s["min_rate_flown_bps_hz"] is not None]
     used = assignment.vehicles_used
+    limit = "the battery allows" if scenario.fleet.sortie_service_s == "auto" else "sortie_service_s"
     return {
         "schema": "uavplan.campaign/1",
         "window": {"slots": scenario.time.slots, "slot_s": dt, "duration_s": scenario.duration_s,
@@ -172,8 +175,7 @@ def campaign_document(scenario: Scenario, windows, records, times, assignment, f
                   "handover_s": overlap * dt, "sortie_service_s": max(w.slots for w in windows) * dt,
                   "sizing": sizing, "system_id_first": scenario.fleet.system_id_first},
         "vehicles_used": used, "vehicles_min": fewest,
-        "one_more_vehicle": (f"nothing: the {len(sorties)} sorties are as long as "
-                             f"{'the battery allows' if scenario.fleet.sortie_service_s == 'auto' else 'sortie_service_s'} and "
+        "one_more_vehicle": (f"nothing: the {len(sorties)} sorties are as long as {limit} and "
                              f"{fewest} vehicle{'s' if fewest != 1 else ''} fly them; another would stand by"),
         "sorties": sorties, "handovers": handovers,
         "min_rate_bps_hz": min(s["min_rate_bps_hz"] for s in sorties),

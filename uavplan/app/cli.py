@@ -95,7 +95,11 @@ def _command(module: str):
     return run
 
 
-COMMANDS = {"plan": _command("plan"), "check": _command("check"), "export": _command("export"), "upload": _command("upload"), "fly": _command("fly"), "sim-vehicle": _command("sim_vehicle"), "download": _command("download"), "wind": _command("wind"), "sweep": _command("sweep"), "campaign": _command("campaign"), "reproduce": _command("reproduce"), "bench": _command("bench"), "scenario": _command("scenario")}
+COMMANDS = {"plan": _command("plan"), "check": _command("check"), "export": _command("export"),
+            "upload": _command("upload"), "fly": _command("fly"), "sim-vehicle": _command("sim_vehicle"),
+            "download": _command("download"), "wind": _command("wind"), "sweep": _command("sweep"),
+            "campaign": _command("campaign"), "reproduce": _command("reproduce"), "bench": _command("bench"),
+            "scenario": _command("scenario")}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

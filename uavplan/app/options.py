@@ -17,8 +17,7 @@ from mission_io.schedule import read_schedule
 from mission_io.transfer import TransferSettings
 from mission_io.vehicle_params import check_vehicle_fits
 from sim.check import CheckOptions
-from sim.flight_log import LOG_SUFFIXES, read_flight_log
-from sim.flight_log import read_fly_log
+from sim.flight_log import LOG_SUFFIXES, read_flight_log, read_fly_log
 from uavplan.arduplane.mission import MAV_CMD
 from uavplan.errors import InputError
 from uavplan.model.scenario import load_scenario
@@ -27,7 +26,8 @@ from uavplan.optimise.result import read_result
 from uavplan.voyage.ais import parse_utc
 
 __all__ = ["vehicle_params", "launch_heading", "check_options", "flown_track", "wind", "open_link", "export_options",
-           "schedule_of", "planned_params", "vehicle_check", "check_output_file", "scenario_or_result", "parse_home", "parse_utc_option", "progress_bar"]
+           "schedule_of", "planned_params", "vehicle_check", "check_output_file", "scenario_or_result", "parse_home",
+           "parse_utc_option", "progress_bar"]
 
 MAX_WIND_M_S = 100.0
 

@@ -150,7 +150,8 @@ def _add_fly(sub) -> None:
     p.add_argument("--scenario", type=_path,
                    help="the scenario TOML the mission was planned for (or its result.json); not for a campaign")
     p.add_argument("--power-schedule", type=_path, metavar="CSV",
-                   help="power_schedule.csv: the planned waypoint times and power (default: the one beside the mission)")
+                   help="power_schedule.csv: the planned waypoint times and power "
+                        "(default: the one beside the mission)")
     p.add_argument("--out", type=_path, default=Path("uavplan-fly"), help="output directory for fly.csv, fly.json, "
                    "fly.png (default: %(default)s)")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory, and fly even "
@@ -159,7 +160,8 @@ def _add_fly(sub) -> None:
                    "without it the pilot arms in AUTO and the launch time is taken from the arming")
     p.add_argument("--on-time", action="store_true", help="keep the timed waypoints on time with DO_CHANGE_SPEED "
                    "inside the airframe's range")
-    p.add_argument("--launch-utc", metavar="ISO", help="the planned launch, e.g. 2026-06-01T11:52:30Z (default: the arming)")
+    p.add_argument("--launch-utc", metavar="ISO",
+                   help="the planned launch, e.g. 2026-06-01T11:52:30Z (default: the arming)")
     p.add_argument("--start-utc", metavar="ISO", help="the planned service start instead (launch = start - lead)")
     p.add_argument("--arm-late-s", type=_number(0.0, 3600.0, unit="s"), default=0.0, metavar="S",
                    help="with --arm: arm S seconds after the planned launch (rehearse a late launch)")
@@ -183,8 +185,9 @@ def _add_fly(sub) -> None:
                    help="stop following the flight 10 s after the last timed waypoint (service, the default), when "
                         "it is home in RTL (home), or when it disarms")
     a = p.add_argument_group("live ship (AIS)")
-    a.add_argument("--ais", metavar="SOURCE", help="follow the served ship live: udp://HOST:PORT (udp://:PORT listens on "
-                   "every interface), tcp://HOST:PORT, a serial device (/dev/ttyUSB0, serial:///dev/ttyUSB0?baud=38400) "
+    a.add_argument("--ais", metavar="SOURCE", help="follow the served ship live: udp://HOST:PORT (udp://:PORT "
+                   "listens on every interface), tcp://HOST:PORT, a serial device (/dev/ttyUSB0, "
+                   "serial:///dev/ttyUSB0?baud=38400) "
                    "or an NMEA file replayed on the flight's clock; the ship against the plan's forecast is logged and "
                    "a departure from what the plan tolerates is said, with the re-plan's guarantee")
     a.add_argument("--mmsi", type=_number(1, 999_999_999, integer=True), metavar="N",
@@ -285,7 +288,8 @@ def _add_reproduce(sub) -> None:
     p.add_argument("--figures", default=",".join(("fig3", "fig4", "fig5", "fig6", "fig7", "fig8")),
                    help="comma-separated subset of fig3..fig8 (default: all)")
     p.add_argument("--quick", action="store_true", help="fewer random scenes for fig8 (10 instead of 100)")
-    p.add_argument("--monte-carlo", type=_number(1, 10_000_000, integer=True), nargs="?", const=1000, default=0, metavar="ROUNDS",
+    p.add_argument("--monte-carlo", type=_number(1, 10_000_000, integer=True), nargs="?", const=1000, default=0,
+                   metavar="ROUNDS",
                    help="also estimate the min rate by Monte Carlo (default 1000 rounds, as the paper)")
     p.add_argument("--workers", type=WORKERS, help="local worker processes (default: the machine's cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask distributed scheduler (uavplan[dask])")
@@ -325,11 +329,14 @@ def _link_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--connect", required=True, metavar="URL",
                    help="udpin:HOST:PORT (the vehicle connects to us, as ArduPilot SITL), udpout:HOST:PORT "
                         "(the vehicle listens), tcp:HOST:PORT or a serial device")
-    g.add_argument("--target-system", type=_number(1, 255, integer=True), metavar="ID", help="autopilot system id (default: the first heard)")
-    g.add_argument("--target-component", type=_number(0, 255, integer=True), metavar="ID", help="autopilot component id")
+    g.add_argument("--target-system", type=_number(1, 255, integer=True), metavar="ID",
+                   help="autopilot system id (default: the first heard)")
+    g.add_argument("--target-component", type=_number(0, 255, integer=True), metavar="ID",
+                   help="autopilot component id")
     g.add_argument("--timeout", type=_number(0.0, 60.0, lo_open=True, unit="s"), default=1.5, metavar="S",
                    help="silence before a resend (default: %(default)s s)")
-    g.add_argument("--retries", type=_number(0, 1000, integer=True), default=5, help="resends in a row before giving up (default: %(default)s)")
+    g.add_argument("--retries", type=_number(0, 1000, integer=True), default=5,
+                   help="resends in a row before giving up (default: %(default)s)")
     g.add_argument("--wait", type=_number(0.0, 3600.0, lo_open=True, unit="s"), metavar="S",
                    help="how long to wait for the autopilot's heartbeat (default: timeout x (retries + 1))")
     g.add_argument("--signing-key-file", type=_path, metavar="FILE",
@@ -350,7 +357,8 @@ def _export_options(p: argparse.ArgumentParser) -> None:
                    help="vehicle AIRSPEED_MAX [m/s] (default: [uav] speed_max_m_s)")
     g.add_argument("--transit-speed", type=SPEED, metavar="M_S",
                    help="airspeed from takeoff to the first slot (default: middle of the airspeed range)")
-    g.add_argument("--takeoff-alt", type=_number(0.0, 10_000.0, lo_open=True, unit="m"), metavar="M", help="NAV_TAKEOFF height above home (default: 100)")
+    g.add_argument("--takeoff-alt", type=_number(0.0, 10_000.0, lo_open=True, unit="m"), metavar="M",
+                   help="NAV_TAKEOFF height above home (default: 100)")
     g.add_argument("--speed-policy", choices=("refuse", "clamp"), default="refuse",
                    help="a leg speed outside the airspeed range: refuse the export or clamp it (default: %(default)s)")
     g.add_argument("--reduce-tolerance-m", type=_number(0.0, 100_000.0, lo_open=True, unit="m"), metavar="M",

@@ -59,7 +59,7 @@ def write_check_outputs(directory: Path, result: CheckResult, scenario: Scenario
     """``check.json``, ``track.csv`` and ``check.png`` into ``directory``."""
     (Path(directory) / "check.json").write_text(dump_json(result.doc, indent=1) + "\n", encoding="utf-8")
     (Path(directory) / "track.csv").write_text(write_track_csv(result, scenario.frame), encoding="utf-8")
-    from uavplan.app.plots import plot_check      # matplotlib (0.8 s to import) only where a figure is drawn
+    from uavplan.app.plots import plot_check  # matplotlib (0.8 s to import) only where a figure is drawn
 
     plot_check(result, scenario, Path(directory) / "check.png")
 
@@ -95,8 +95,9 @@ def _plot_plan(*args, **kwargs):
 
 class _PlotAside:
     """``plan.png`` drawn in a forked process while the check runs (or, without a check, the export and the battery's
-    budget; matplotlib's layout and rendering take about as long), into a scratch directory — a later stage that fails cleans the stage
-    of what it wrote, and must not find the plot there half-written — and moved into place by :meth:`finish`,
+    budget; matplotlib's layout and rendering take about as long), into a scratch directory — a later stage that
+    fails cleans the stage of what it wrote, and must not find the plot there half-written — and moved into place
+    by :meth:`finish`,
     which raises the drawing's failure as if it had been drawn here."""
 
     def __init__(self, doc: dict, path: Path, baselines) -> None:

@@ -13,8 +13,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.ticker import ScalarFormatter  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import ScalarFormatter  # noqa: E402
 
 from sim.check import CheckResult  # noqa: E402
 from uavplan.model.scenario import Scenario, scenario_from_dict  # noqa: E402
@@ -190,7 +190,8 @@ def _panel_altitude(ax, d: _PlanSeries) -> None:
 def _panel_rate(ax, d: _PlanSeries) -> None:
     doc = d.doc
     if d.flyable:
-        ax.step(d.t_edges_s, d.post("snr_db"), where="post", color="g", label="access SNR guaranteed (worst of the slot)")
+        ax.step(d.t_edges_s, d.post("snr_db"), where="post", color="g",
+                label="access SNR guaranteed (worst of the slot)")
         ax.plot(d.t_s, d.slot_values("snr_at_waypoint_db"), "g.", ms=5, label="access SNR at the waypoint")
     else:
         ax.plot(d.t_s, d.slot_values("snr_db"), "go-", ms=3, label="access SNR")
@@ -199,7 +200,8 @@ def _panel_rate(ax, d: _PlanSeries) -> None:
     ax.set_ylabel("SNR [dB]")
     ax.grid(alpha=0.3)
     ax2 = ax.twinx()
-    ax2.step(d.t_edges_s, d.post("rate_bps_hz"), where="post", color="m", lw=1, label="ergodic rate (worst of the slot)")
+    ax2.step(d.t_edges_s, d.post("rate_bps_hz"), where="post", color="m", lw=1,
+             label="ergodic rate (worst of the slot)")
     ax2.set_ylabel("rate [bit/s/Hz]")
     lines, lines2 = ax.get_legend_handles_labels(), ax2.get_legend_handles_labels()
     ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=7)
@@ -237,7 +239,8 @@ def _panel_summary(ax, d: _PlanSeries) -> None:
     doc, sc = d.doc, d.sc
     ax.axis("off")
     text = [f"method {doc['method']}, flight model {doc.get('flight', {}).get('model', 'paper')}",
-            f"{len(doc['slots'])} slots x {d.dt_s:g} s" + (f", from {doc['start_utc']}" if doc.get("start_utc") else ""),
+            f"{len(doc['slots'])} slots x {d.dt_s:g} s"
+            + (f", from {doc['start_utc']}" if doc.get("start_utc") else ""),
             f"min rate {doc['min_rate_bps_hz']:.3f} bit/s/Hz ({doc['min_throughput_mbit_s']:.1f} Mbit/s)",
             f"energy {doc['energy_used_j']:.0f} / {sc['uav']['energy_budget_j']:g} J",
             f"P_max {sc['uav']['max_tx_power_dbm']:g} dBm, I0 {sc['channel']['interference_limit_dbm']:g} dBm, "
@@ -363,7 +366,8 @@ def check_figure(result: CheckResult, scenario: Scenario):
     ax.plot(cm.t_s, cm.rate_bps_hz, "g-", lw=1, label="flown (end-to-end)")
     if doc["min_rate_planned_bps_hz"] is not None:
         ax.axhline(doc["min_rate_planned_bps_hz"], color="k", ls="--", lw=1, label="planned minimum")
-    label_axes(ax, "mission time [s]", "ergodic rate [bit/s/Hz]", f"rate: flown min {doc['min_rate_flown_bps_hz']} vs planned {doc['min_rate_planned_bps_hz']}")
+    label_axes(ax, "mission time [s]", "ergodic rate [bit/s/Hz]",
+               f"rate: flown min {doc['min_rate_flown_bps_hz']} vs planned {doc['min_rate_planned_bps_hz']}")
     ax = axes[1, 1]
     ax.plot(cm.t_s, cm.interference_dbm, "r-", lw=1, label="interference")
     ax.axhline(scenario.channel.interference_limit_dbm, color="k", ls="--", lw=1, label="I0")

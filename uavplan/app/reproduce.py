@@ -36,7 +36,8 @@ from uavplan.output import dump_json
 __all__ = ["FIGURES", "figure_spec", "reproduce"]
 
 FIGURES = ("fig3", "fig4", "fig5", "fig6", "fig7", "fig8")
-BASELINES = (("flyover", "fly-over", ":"), ("power_only", "power only", "-."), ("trajectory_only", "trajectory only", "--"))
+BASELINES = (("flyover", "fly-over", ":"), ("power_only", "power only", "-."),
+             ("trajectory_only", "trajectory only", "--"))
 
 
 def figure_spec(name: str, *, quick: bool = False, monte_carlo_rounds: int = 0, scenes: int | None = None) -> SweepSpec:
@@ -100,7 +101,8 @@ def _plot_rate_figure(name: str, rows: list[dict], path: Path, *, x_key: str, gr
                 xs, ys = zip(*mc)
                 ax.plot(xs, ys, "x", color="k", ms=5, label=f"fast, Monte Carlo{label_g}" if gi == 0 else None)
         for key, label, ls in BASELINES:
-            pts = sorted((r[x_key], r[f"{key}_min_rate_bps_hz"]) for r in sel if r["method"] == "fast" and r["status"] == "ok")
+            pts = sorted((r[x_key], r[f"{key}_min_rate_bps_hz"]) for r in sel
+                         if r["method"] == "fast" and r["status"] == "ok")
             if pts:
                 xs, ys = zip(*pts)
                 ax.plot(xs, ys, ls, color="gray", lw=1, label=f"{label}{label_g}" if gi == 0 or group_key else None)
@@ -141,7 +143,8 @@ def _fig7(out: Path, cache: Path) -> dict[str, Any]:
     rows = []
     for method, style in (("fast", "go-"), ("paper", "ms--")):
         uav = np.array([s["uav_m"] for s in docs[method]["slots"]]) / 1e3
-        ax.plot(uav[:, 0], uav[:, 1], style, ms=4, label=f"UAV, {method} ({docs[method]['min_rate_bps_hz']:.3f} bit/s/Hz)")
+        ax.plot(uav[:, 0], uav[:, 1], style, ms=4,
+                label=f"UAV, {method} ({docs[method]['min_rate_bps_hz']:.3f} bit/s/Hz)")
         for s in docs[method]["slots"]:
             rows.append([method, s["index"], *s["uav_m"], s["power_dbm"], s["snr_db"], s["rate_bps_hz"]])
     ax.set_xlabel("x [km]")

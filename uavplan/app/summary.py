@@ -29,12 +29,14 @@ def endurance_summary(e: dict | None) -> list[str]:
     return [f"  battery: the flight draws {e['consumed_mah']:.0f} of {e['capacity_mah']:.0f} mAh in the forecast wind "
             f"({phases}; the radio {e['radio_mah']:.1f}), {e['remaining_at_home_mah']:.0f} mAh left at home, "
             f"margin {e['margin_mah']:.0f} mAh over the {e['reserve_mah']:.0f} mAh reserve",
-            f"    reserve: {e['reserve_source']}"] + ([f"  {e['fit']['description']} — {e['fit']['unconstrained_consumed_mah']:.0f} "
-                                                  "mAh as optimised for the rate alone"] if e.get("fit") else [])
+            f"    reserve: {e['reserve_source']}"] + (
+                [f"  {e['fit']['description']} — {e['fit']['unconstrained_consumed_mah']:.0f} "
+                 "mAh as optimised for the rate alone"] if e.get("fit") else [])
 
 
 def export_summary(exp, scenario=None) -> list[str]:
-    lines = [f"  mission: {len(exp.mission.wire_items())} items ({exp.mission.flavour}, altitudes {exp.altitude_mode}); "
+    lines = [f"  mission: {len(exp.mission.wire_items())} items ({exp.mission.flavour}, "
+             f"altitudes {exp.altitude_mode}); "
              f"{len(exp.waypoints_geo)} slot waypoints, leg speeds {exp.leg_speeds_m_s.min():.1f}-"
              f"{exp.leg_speeds_m_s.max():.1f} m/s; launch {exp.launch_lead_s:.0f} s before service "
              f"({exp.transit_distance_m / 1000:.1f} km transit)"]

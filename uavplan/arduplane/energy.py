@@ -34,8 +34,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uavplan.arduplane.tecs import (G_M_S2, ISA_GAS_CONSTANT, ISA_LAPSE_K_M, ISA_TEMPERATURE_C, SSL_AIR_DENSITY,
-                                    SSL_PRESSURE_PA)
+from uavplan.arduplane.tecs import (
+    G_M_S2,
+    ISA_GAS_CONSTANT,
+    ISA_LAPSE_K_M,
+    ISA_TEMPERATURE_C,
+    SSL_AIR_DENSITY,
+    SSL_PRESSURE_PA,
+)
 from uavplan.units import coulomb_to_mah
 
 __all__ = ["Propulsion", "SitlBattery", "Electrics", "SITL_PLANE", "SITL_BATTERY", "fit_propulsion",
@@ -52,7 +58,8 @@ def _polar_terms(mass_kg: float, eas_m_s, tas_m_s, climb_m_s, load_factor, accel
     eas = np.asarray(eas_m_s, dtype=float)
     q_pa = np.maximum(0.5 * SSL_AIR_DENSITY * eas * eas, _Q_FLOOR_PA)
     n = np.asarray(load_factor, dtype=float)
-    energy_rate = (mass_kg * G_M_S2 * np.asarray(climb_m_s, dtype=float) / np.maximum(np.asarray(tas_m_s, dtype=float), 1.0)
+    energy_rate = (mass_kg * G_M_S2 * np.asarray(climb_m_s, dtype=float)
+                   / np.maximum(np.asarray(tas_m_s, dtype=float), 1.0)
                    + mass_kg * np.asarray(accel_m_s2, dtype=float))
     return np.stack(np.broadcast_arrays(q_pa, n * n / q_pa, energy_rate), axis=-1)
 

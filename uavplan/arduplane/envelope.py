@@ -213,7 +213,8 @@ def _speeds(scenario: Scenario, p: AutopilotParams, headroom_m_s: float, air: Ai
     datum = scenario.origin.alt_amsl_m
     z_lo, z_hi = scenario.uav.altitude_min_m, scenario.uav.altitude_max_m
     floor_eas = max(EAS_FLOOR_FACTOR * p.AIRSPEED_MIN, CLEAN_TURN_FACTOR * p.PERF_CLEAN_AIRSPEED)
-    v_lo = max(scenario.uav.speed_min_m_s, tas_of_command_m_s(p, floor_eas, eas2tas(p, datum + z_hi, air)) + headroom_m_s)
+    v_lo = max(scenario.uav.speed_min_m_s,
+               tas_of_command_m_s(p, floor_eas, eas2tas(p, datum + z_hi, air)) + headroom_m_s)
     v_hi = min(scenario.uav.speed_max_m_s,
                tas_of_command_m_s(p, p.AIRSPEED_MAX, eas2tas(p, datum + z_lo, air)) - headroom_m_s)
     return v_lo, v_hi

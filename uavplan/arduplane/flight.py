@@ -16,7 +16,8 @@ Commands:
   (:func:`uavplan.arduplane.tecs.slope_target_m`); reached inside ArduPlane's turn distance
   ``min(WP_RADIUS, L1) * min(turn, 90)/90`` or past the finish line.
 * ``NAV_RETURN_TO_LAUNCH`` — RTL mode: to home at RTL_ALTITUDE at AIRSPEED_CRUISE (every mode change
-  forgets DO_CHANGE_SPEED, ``Mode::enter``); the flight ends within WP_LOITER_RAD of home.  ``NAV_LAND`` ends the flight at its point.
+  forgets DO_CHANGE_SPEED, ``Mode::enter``); the flight ends within WP_LOITER_RAD of home.  ``NAV_LAND`` ends the
+  flight at its point.
 * ``DO_CHANGE_SPEED`` — speed type 0: a new airspeed, *ignored* outside [AIRSPEED_MIN,
   AIRSPEED_MAX], -2 back to AIRSPEED_CRUISE; type 1 is ArduPlane's minimum ground speed, not
   flown by the model (``Plane::do_change_speed``).
@@ -35,7 +36,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-
 from typing import Optional
 
 import numpy as np
@@ -156,7 +156,8 @@ def mission_points_local(mission: Mission, frame: LocalFrame) -> tuple[tuple[flo
         item = wire[seq]
         if item.command not in SUPPORTED_COMMANDS:
             raise InputError(f"mission item {seq}: command {item.command} is not supported by the check "
-                             "(NAV_TAKEOFF, NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, DO_CHANGE_SPEED, DO_LAND_START)")
+                             "(NAV_TAKEOFF, NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, DO_CHANGE_SPEED, "
+                             "DO_LAND_START)")
         pos = None
         if item.command in (MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_LAND"], MAV_CMD["NAV_TAKEOFF"]):
             if item.command == MAV_CMD["NAV_TAKEOFF"] and not item.latitude_deg and not item.longitude_deg:
@@ -203,7 +204,8 @@ class _Stats:
     def as_dict(self) -> dict[str, float]:
         bank_deg = math.degrees(self.bank_max)
         return {"v_min": self.v_min, "v_max": self.v_max, "dvdt_max": self.dvdt_max, "bank_max_deg": bank_deg,
-                "turn_rate_max_deg_s": math.degrees(self.turn_rate_max), "load_factor_max": load_factor(self.params, self.bank_max),
+                "turn_rate_max_deg_s": math.degrees(self.turn_rate_max),
+                "load_factor_max": load_factor(self.params, self.bank_max),
                 "climb_max": self.climb_max, "sink_max": self.sink_max, "bank_saturated_s": self.bank_saturated_s}
 
 
@@ -480,7 +482,8 @@ class Flight:
         ac, p, runner = self.ac, self.params, self.runner
         vn, ve = ac.ground_velocity(*ac.wind_en_m_s())
         a_lat, h_target, self._l1 = runner.guidance(ac, vn, ve)
-        dvdt, psidot = ac.step(p, bank_demand_rad=math.atan(a_lat / G_M_S2), airspeed_target_m_s=runner.airspeed_target_m_s,
+        dvdt, psidot = ac.step(p, bank_demand_rad=math.atan(a_lat / G_M_S2),
+                               airspeed_target_m_s=runner.airspeed_target_m_s,
                                height_target_m=h_target, ground_vel=(vn, ve), dt_s=self.dt_s,
                                roll_limit_rad=self.roll_lim, roll_rate_rad_s=self.roll_rate)
         self.t_s += self.dt_s

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["l1_distance_m", "l1_lateral_accel", "heading_hold_accel", "loiter_accel", "acceptance_radius_m", "passed_finish_line", "turn_angle_deg"]
+__all__ = ["l1_distance_m", "l1_lateral_accel", "heading_hold_accel", "loiter_accel", "acceptance_radius_m",
+           "passed_finish_line", "turn_angle_deg"]
 
 _SIN45 = 0.7071067811865476
 

@@ -3,7 +3,8 @@ what shapes a flown path and its timing.
 
 Speed (``_update_speed_demand``): the commanded airspeed is clamped to [AIRSPEED_MIN,
 AIRSPEED_MAX]; the demand TECS works with, ``TAS_dem_adj``, moves towards it no faster than
-``+0.5*g*TECS_CLMB_MAX/V`` and ``-0.5*g*TECS_SINK_MIN/V`` ("50 % of the maximum energy rate").  TECS feeds the demand's rate forward, so the airspeed follows the
+``+0.5*g*TECS_CLMB_MAX/V`` and ``-0.5*g*TECS_SINK_MIN/V`` ("50 % of the maximum energy rate").  TECS feeds the
+demand's rate forward, so the airspeed follows the
 ramp itself; an error between airspeed and demand (after a takeoff at full throttle, say)
 decays through both energy loops, the throttle's (total energy) and the pitch's (energy
 balance), each with TECS_TIME_CONST, i.e. with ``TECS_TIME_CONST/2``.

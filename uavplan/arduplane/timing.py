@@ -18,12 +18,12 @@ from uavplan.arduplane.l1 import l1_distance_m
 from uavplan.arduplane.mission import Mission
 from uavplan.arduplane.tecs import SpeedLoop, eas2tas, reading_of_tas_m_s, tas_of_command_m_s
 from uavplan.errors import MissionValidationError
-from uavplan.model.weather import Air
 from uavplan.frames import LocalFrame
 from uavplan.model.vehicle import AutopilotParams
+from uavplan.model.weather import Air
 
-__all__ = ["time_to_waypoint_s", "leg_time_s", "ground_speed_m_s", "air_speed_m_s", "eas_for_time_m_s", "leg_speed_commands", "settled_tas_m_s", "lead_in_length_m", "speed_settle",
-           "LEG_STEP_S"]
+__all__ = ["time_to_waypoint_s", "leg_time_s", "ground_speed_m_s", "air_speed_m_s", "eas_for_time_m_s",
+           "leg_speed_commands", "settled_tas_m_s", "lead_in_length_m", "speed_settle", "LEG_STEP_S"]
 
 LEG_STEP_S = 0.1
 """Integration step [s] of the leg timing model."""

@@ -11,8 +11,17 @@ from typing import Callable
 from uavplan.errors import InfeasibleError
 from uavplan.fleet.schedule import FleetForecast, SortieWindow, next_window, relief_first, shrunk_window
 from uavplan.fleet.sizing import SortieSizer
-from uavplan.fleet.sortie import (battery_budget_failed, fitted_slots, flown_budget, launch_distances_m,
-                                  longest_from, out_back_m, relay_fit, sortie_times, vehicle_types_of)
+from uavplan.fleet.sortie import (
+    battery_budget_failed,
+    fitted_slots,
+    flown_budget,
+    launch_distances_m,
+    longest_from,
+    out_back_m,
+    relay_fit,
+    sortie_times,
+    vehicle_types_of,
+)
 from uavplan.model.scenario import Scenario
 
 __all__ = ["WaveCutter", "plan_in_waves", "WAVE_PER_WORKER", "READY_MARGIN_S", "MAX_SHRINKS"]
@@ -54,8 +63,8 @@ class WaveCutter:
         forecast = self._flown(done, records)
         wave = [pending] if pending is not None else []
         if pending is not None:
-            forecast.take(pending.vehicle_type, pending.site, *self._predicted(pending.vehicle_type, pending.site, pending.first,
-                                                                        pending.last))
+            forecast.take(pending.vehicle_type, pending.site,
+                          *self._predicted(pending.vehicle_type, pending.site, pending.first, pending.last))
         prev = pending if pending is not None else (done[-1] if done else None)
         while len(wave) < size and (prev is None or prev.last < self.n - 1):
             first = 0 if prev is None else relief_first(prev, self.overlap, even_first=self.even)
@@ -67,12 +76,14 @@ class WaveCutter:
                 if first + slots - 1 < serve_from or slots < 2:
                     continue                          # cannot serve past its handover from there
                 launch, home = self._predicted(vehicle_type, site, first, min(first + slots, self.n) - 1)
-                ready = forecast.available(vehicle_type, site, launch - READY_MARGIN_S) and (first, vehicle_type) not in self.banned
+                ready = (forecast.available(vehicle_type, site, launch - READY_MARGIN_S)
+                         and (first, vehicle_type) not in self.banned)
                 options.append((ready, slots, -vehicle_type, site, launch, home))
             if not options:
                 raise InfeasibleError(self._no_relief(first, serve_from, longest))
             ready, slots, vehicle_type, site, launch, home = max(options)
-            prev = replace(next_window(prev, slots, self.n, self.overlap, even_first=self.even), site=site, vehicle_type=-vehicle_type)
+            prev = replace(next_window(prev, slots, self.n, self.overlap, even_first=self.even), site=site,
+                           vehicle_type=-vehicle_type)
             forecast.take(-vehicle_type, site, launch, home)
             wave.append(prev)
         return wave
@@ -94,8 +105,8 @@ class WaveCutter:
                 "sites_geo) or a bigger battery")
 
     def _predicted(self, vehicle_type: int, site: int, first: int, last: int) -> tuple[float, float]:
-        """Launch and landing [s] of a sortie of ``vehicle_type`` from ``site``: the type's probe's launch lead and flight
-        home, longer or shorter by the distance out and back at its cruise airspeed."""
+        """Launch and landing [s] of a sortie of ``vehicle_type`` from ``site``: the type's probe's launch lead and
+        flight home, longer or shorter by the distance out and back at its cruise airspeed."""
         probe, v = self.probes[vehicle_type], max(self.cruise_m_s[vehicle_type], 1.0)
         out, back = self.distances[site][first], self.distances[site][last]
         lead, tail, out0, back0 = 60.0 + out / v, 120.0 + back / v, out, back
@@ -117,8 +128,9 @@ class WaveCutter:
             budget = battery_budget_failed(rec)
             if budget is None and rec["status"] == "ok" and len(self.sizers) > 1:
                 t = sortie_times(self.scenario, [w], [rec])[0]
-                if not forecast.available(w.vehicle_type, w.site, t.launch_s) and (w.first, w.vehicle_type) not in self.banned:
-                    self.banned.add((w.first, w.vehicle_type))      # (chosen again when no type is ready: the gap is told)
+                if not forecast.available(w.vehicle_type, w.site, t.launch_s) \
+                        and (w.first, w.vehicle_type) not in self.banned:
+                    self.banned.add((w.first, w.vehicle_type))   # (chosen again when no type is ready: the gap is told)
                     return None
                 forecast.take(w.vehicle_type, w.site, t.launch_s, t.home_s)
             if rec["status"] != "ok" and budget is None:
@@ -155,7 +167,8 @@ class WaveCutter:
 
 
 def plan_in_waves(cutter: WaveCutter, plan: Callable[[list[SortieWindow]], None],
-                  record: Callable[[SortieWindow], dict], workers: int, say: Callable[[str], None]) -> list[SortieWindow]:
+                  record: Callable[[SortieWindow], dict], workers: int,
+                  say: Callable[[str], None]) -> list[SortieWindow]:
     """Cut and plan the window in waves (WAVE_PER_WORKER sorties a worker, in order), refitting after each:
     ``plan(windows)`` plans those not planned yet, ``record(w)`` is a planned sortie's record."""
     done: list[SortieWindow] = []

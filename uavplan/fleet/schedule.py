@@ -204,7 +204,8 @@ class FleetForecast:
     used: dict[int, int] = field(default_factory=dict)
 
     def available(self, vehicle_type: int, site: int, launch_s: float) -> bool:
-        """A vehicle of ``vehicle_type`` can launch from ``site`` at ``launch_s``: one there is ready, or one more exists."""
+        """A vehicle of ``vehicle_type`` can launch from ``site`` at ``launch_s``: one there is ready, or one more
+        exists."""
         if any(r <= launch_s + 1e-9 for r in self.ready.get((site, vehicle_type), [])):
             return True
         limit = self.limits[vehicle_type]

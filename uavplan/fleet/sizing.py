@@ -3,7 +3,8 @@
 A sortie spends its usable charge (capacity less the reserve) on three things: what does not depend on where the
 ship is (takeoff, climb, the landing circuit), the flight out to its station and back (a charge per metre of the
 launch site's distance to where the UAV serves from when the sortie starts and when it ends: the campaign predicts
-it on the line from the TBS to the ship), and the service (a current on station).  A measured budget — the campaign's probe plan, or a sortie the battery refused — gives the three, and the
+it on the line from the TBS to the ship), and the service (a current on station).  A measured budget — the campaign's
+probe plan, or a sortie the battery refused — gives the three, and the
 sortie from any slot is then as long as its own distances allow: a ship sailing away shortens the sorties as it
 goes, one coming back lengthens them again, instead of one length for the whole window.
 """
@@ -71,7 +72,8 @@ class SortieSizer:
         base = mean_y - per_m * mean_x
         if base < 0.0:                     # a line below the origin: the charge through it (no negative fixed part)
             base, per_m = 0.0, sum(a * b for a, b in zip(x, y)) / max(sum(a * a for a in x), 1e-9)
-        return replace(self, base_mah=base, per_m_mah=per_m, service_mah_s=max(service_mah / max(service_s, 1e-6), 1e-9))
+        return replace(self, base_mah=base, per_m_mah=per_m,
+                       service_mah_s=max(service_mah / max(service_s, 1e-6), 1e-9))
 
     def at(self, distance_m: Sequence[float]) -> "SortieSizer":
         """The same battery flown from another site: ``distance_m`` that site's distance to the ship per slot."""

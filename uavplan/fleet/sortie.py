@@ -118,8 +118,8 @@ def relay_fit(records: list[dict]) -> tuple[float, float]:
 
 
 def probe_window(scenario: Scenario, vehicle_type: int = 0) -> SortieWindow:
-    """The probe plan of vehicle type ``vehicle_type``: the window's first 10 minutes (or less), from the site nearest the
-    ship."""
+    """The probe plan of vehicle type ``vehicle_type``: the window's first 10 minutes (or less), from the site nearest
+    the ship."""
     n, dt = scenario.time.slots, scenario.time.slot_s
     d = launch_distances_m(scenario)
     site = min(range(len(d)), key=lambda k: d[k][0])
@@ -134,7 +134,8 @@ def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float,
     dt, n = scenario.time.slot_s, scenario.time.slots
     fleet = scenario.fleet
     if fleet.sortie_service_s != "auto":
-        return max(2, min(n, int(fleet.sortie_service_s // dt))), f"[fleet] sortie_service_s = {fleet.sortie_service_s:g} s"
+        return (max(2, min(n, int(fleet.sortie_service_s // dt))),
+                f"[fleet] sortie_service_s = {fleet.sortie_service_s:g} s")
     budget = (probe or {}).get("endurance")
     if not budget:
         raise InfeasibleError(f"infeasible: the first sortie cannot be planned: {(probe or {}).get('message', '')}")

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Zone", "zones_of", "segment_points", "clearance_m", "worst", "self_intersection", "is_convex", "convex_hull", "half_planes", "detour"]
+__all__ = ["Zone", "zones_of", "segment_points", "clearance_m", "worst", "self_intersection", "is_convex",
+           "convex_hull", "half_planes", "detour"]
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,8 @@ def polygon(name: str, vertices_m, inclusion: bool) -> Zone:
 
 
 def circle(name: str, center_m, radius_m: float, inclusion: bool) -> Zone:
-    return Zone(name=name, inclusion=inclusion, center_m=np.asarray(center_m, dtype=float)[:2], radius_m=float(radius_m))
+    return Zone(name=name, inclusion=inclusion, center_m=np.asarray(center_m, dtype=float)[:2],
+                radius_m=float(radius_m))
 
 
 def zones_of(frame, polygons, circles) -> list[Zone]:
@@ -62,7 +64,8 @@ def zones_of(frame, polygons, circles) -> list[Zone]:
         return np.column_stack([np.atleast_1d(x), np.atleast_1d(y)])
 
     return ([polygon(name, local(pts), inclusion) for name, pts, inclusion in polygons]
-            + [circle(name, local([(lat, lon)])[0], radius, inclusion) for name, lat, lon, radius, inclusion in circles])
+            + [circle(name, local([(lat, lon)])[0], radius, inclusion)
+               for name, lat, lon, radius, inclusion in circles])
 
 
 def _segments_cross(p1, p2, q1, q2) -> bool:

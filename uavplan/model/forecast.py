@@ -29,8 +29,8 @@ def isa_pressure_altitude_m(pressure_hpa: float) -> float:
 
 def _open(path: Path):
     try:
-        import xarray as xr
         import cfgrib  # noqa: F401  (the engine)
+        import xarray as xr
     except ImportError:
         raise ScenarioError(f"[weather] grib2 = {str(path)!r}: reading GRIB2 needs ecCodes, cfgrib and xarray: "
                             "pip install 'uavplan[grib]'") from None

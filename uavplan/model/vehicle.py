@@ -53,7 +53,8 @@ PARAM_RANGES = {
     "PERF_TKOFF_AIRSPEED": (0.0, 400.0, True), "PERF_TKOFF_CLIMB": (0.0, 100.0, True),
     "PERF_ROTATE_AIRSPEED": (0.0, 400.0, True), "PERF_TURN_LOAD": (0.0, 1.0, False),
     "ARSPD_RATIO": (0.0, 100.0, True), "PERF_ARSPD_RATIO": (0.0, 100.0, True),
-    "PERF_ARSPD_EAS2TAS": (0.0, 1.0, False), "PERF_ROLL_RATE_TCONST": (0.0, 5.0, False), "PERF_SLIP_TCONST": (0.0, 5.0, False),
+    "PERF_ARSPD_EAS2TAS": (0.0, 1.0, False), "PERF_ROLL_RATE_TCONST": (0.0, 5.0, False),
+    "PERF_SLIP_TCONST": (0.0, 5.0, False),
     "PERF_CLEAN_AIRSPEED": (0.0, 400.0, False),
     "PERF_ARSPD_BIAS_PA": (0.0, 1000.0, False),
     "BATT_CAPACITY": (0.0, 1e7, True), "BATT_LOW_MAH": (0.0, 1e7, False), "BATT_CRT_MAH": (0.0, 1e7, False),
@@ -99,9 +100,9 @@ class AutopilotParams:
     PERF_TKOFF_CLIMB: float = 9.6     # m/s, climb rate of the full-throttle takeoff climb (airframe)
     PERF_ROTATE_AIRSPEED: float = 17.5  # m/s, airspeed at which the aircraft leaves the ground (airframe)
     PERF_TURN_LOAD: float = 0.0       # load factor pulled in a bank: 1 = coordinated 1/cos, 0 = lift = weight
-    PERF_ROLL_RATE_TCONST: float = 0.19  # s, lag of the achieved roll rate behind the roll controller's demand (airframe)
+    PERF_ROLL_RATE_TCONST: float = 0.19  # s, lag of the achieved roll rate behind the roll controller's demand
     PERF_SLIP_TCONST: float = 0.22    # s, lag of the air velocity's direction behind the heading in a turn (airframe)
-    PERF_CLEAN_AIRSPEED: float = 0.0  # m/s EAS, below it the airframe porpoises in level flight (0: not known; SITL: 16)
+    PERF_CLEAN_AIRSPEED: float = 0.0  # m/s EAS, below it the airframe porpoises in level flight (0: unknown; SITL 16)
     ARSPD_RATIO: float = 2.0          # ArduPilot's pitot calibration: airspeed^2 = ARSPD_RATIO * differential pressure
     PERF_ARSPD_RATIO: float = 2.0     # the pitot's true ratio (= ARSPD_RATIO: calibrated; SITL: SIM_ARSPD_RATIO)
     PERF_ARSPD_EAS2TAS: float = 0.0   # 0: the sensor reads EAS (a real pitot); 1: EAS / EAS2TAS(altitude), as SITL's
@@ -254,9 +255,11 @@ def airspeed_sensor(p: "AutopilotParams") -> dict[str, object]:
     else:
         model = "miscalibrated"
         text = (f"a pitot of true ratio {p.PERF_ARSPD_RATIO:g} read with ARSPD_RATIO {p.ARSPD_RATIO:g} "
-                f"(the aircraft flies {100 * (math.sqrt(p.PERF_ARSPD_RATIO / p.ARSPD_RATIO) - 1):+.2f} % of the command)")
+                f"(the aircraft flies {100 * (math.sqrt(p.PERF_ARSPD_RATIO / p.ARSPD_RATIO) - 1):+.2f} % "
+                "of the command)")
     return {"model": model, "description": text, "PERF_ARSPD_EAS2TAS": p.PERF_ARSPD_EAS2TAS,
-            "PERF_ARSPD_RATIO": p.PERF_ARSPD_RATIO, "PERF_ARSPD_BIAS_PA": p.PERF_ARSPD_BIAS_PA, "ARSPD_RATIO": p.ARSPD_RATIO}
+            "PERF_ARSPD_RATIO": p.PERF_ARSPD_RATIO, "PERF_ARSPD_BIAS_PA": p.PERF_ARSPD_BIAS_PA,
+            "ARSPD_RATIO": p.ARSPD_RATIO}
 
 
 def _unknown(name: str, where: str) -> InputError:

@@ -56,7 +56,8 @@ def fence_violation(rep: FlownRepresentation, pos_m: np.ndarray, fence) -> float
     return fence.violation_m(pts, users) / max(fence.clearance_m, 1.0)
 
 
-def _fenced_starts(rep: FlownRepresentation, env: FlightEnvelope, cands: list[Run], fence, entry, want: int) -> list[Run]:
+def _fenced_starts(rep: FlownRepresentation, env: FlightEnvelope, cands: list[Run], fence, entry,
+                   want: int) -> list[Run]:
     """The candidates that keep clear of the airspace; when fewer than ``want`` do, each one moved bodily (a
     translation keeps its leg limits in a wind uniform in the horizontal) by half, one, two and four zone sizes in
     eight directions, as many as clear it (the SCA then draws them back as far as the fence allows)."""
@@ -71,7 +72,8 @@ def _fenced_starts(rep: FlownRepresentation, env: FlightEnvelope, cands: list[Ru
         for f in (0.5, 1.0, 2.0, 4.0):
             for a in np.arange(8) * np.pi / 4:
                 pos = c.trajectory.pos_m + np.array([np.cos(a), np.sin(a), 0.0]) * f * scale
-                if fence_violation(rep, pos, fence) <= 1e-6 and max(leg_residuals(rep.model, env, pos).values()) <= LEG_TOL:
+                if (fence_violation(rep, pos, fence) <= 1e-6
+                        and max(leg_residuals(rep.model, env, pos).values()) <= LEG_TOL):
                     moved.append(_run(f"{c.name}, moved {f * scale:.0f} m clear of the airspace", rep, pos))
             if moved:
                 break
@@ -87,9 +89,9 @@ def fence_refusal(rep: FlownRepresentation, fence, starts) -> str:
         worst.append((least, zone, name))
     least, zone, name = max(worst, default=(float("-inf"), "", ""))
     return (f"infeasible: [airspace] leaves no flyable start — every pattern that follows the ship enters "
-            f"{zone or 'a zone'} (the best, {name}, comes within {least:.0f} m of its boundary, {fence.clearance_m:.0f} m "
-            "kept); the service area is unservable inside this fence: widen the operating area or move the keep-out "
-            "zones")
+            f"{zone or 'a zone'} (the best, {name}, comes within {least:.0f} m of its boundary, "
+            f"{fence.clearance_m:.0f} m kept); the service area is unservable inside this fence: widen the operating "
+            "area or move the keep-out zones")
 
 
 def entry_residual(model: LinkModel, env: FlightEnvelope, pos_m: np.ndarray, entry: Entry | None) -> float:

@@ -156,8 +156,8 @@ def replan_remainder(plan_scenario: Scenario, live: Scenario, params, waypoints_
     shift[:-1, :2] = (full.ship_m[k:] - planned.ship_m[k:])[:, :2]
     shift[-1, :2] = shift[-2, :2]
     sv = plan_scenario.solver
-    sol = solve_flyable(model, env, max_iterations=max(sv.max_iterations, 100), tolerance=min(sv.tolerance, 1e-5), starts=2,
-                        entry=entry, start_points=_shifted_starts(old, shift))
+    sol = solve_flyable(model, env, max_iterations=max(sv.max_iterations, 100), tolerance=min(sv.tolerance, 1e-5),
+                        starts=2, entry=entry, start_points=_shifted_starts(old, shift))
     old_snr = evaluate_flown_power(sol.representation, old).min_snr       # the old plan, unrefined
     start_utc = datetime_text(live.start_unix_s + k * live.time.slot_s, millis=True)
     rem = live.replace(**{"time.slots": n_slots - k, "time.start_utc": start_utc,

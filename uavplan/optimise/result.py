@@ -305,8 +305,9 @@ class PlanResult:
     flight_model: str = "paper"
     params: object | None = None    # the AutopilotParams an autopilot-model plan was made for
     envelope: dict | None = None    # its flight envelope (result.json's flight.envelope)
-    economy: dict | None = None     # the airspeeds a plan fitted to its battery flies home and out at (transit_speed_m_s,
-                                    # return_speed_m_s: result.json's endurance.fit), for the exporter
+    economy: dict | None = None     # the airspeeds a plan fitted to its battery flies home and out at
+                                    # (transit_speed_m_s, return_speed_m_s: result.json's endurance.fit), for the
+                                    # exporter
 
     @property
     def waypoints_m(self) -> np.ndarray:

@@ -182,7 +182,8 @@ def _weave(model: LinkModel, envelope: FlightEnvelope, z_m: float) -> np.ndarray
     return pos if _feasible(model, envelope, pos) else None
 
 
-def waypoint_starts(model: LinkModel, envelope: FlightEnvelope, fractions: dict[float, str]) -> list[tuple[str, np.ndarray]]:
+def waypoint_starts(model: LinkModel, envelope: FlightEnvelope,
+                    fractions: dict[float, str]) -> list[tuple[str, np.ndarray]]:
     """Flyable starts: per blend fraction the straight blend if it is flyable, else an orbit
     drifting along it; and a stationary orbit above the middle of the ship's route."""
     z = model.altitude_min_m + envelope.altitude_margin_m

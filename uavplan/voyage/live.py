@@ -29,7 +29,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from uavplan.errors import InputError, read_text_file
-from uavplan.voyage.ais import MAX_SPEED_M_S, AisReport, NmeaDecoder, _time_and_sentence, AisReadout
+from uavplan.voyage.ais import MAX_SPEED_M_S, AisReadout, AisReport, NmeaDecoder, _time_and_sentence
 
 __all__ = ["AisSource", "open_ais_source", "LiveShips", "SERIAL_BAUD"]
 

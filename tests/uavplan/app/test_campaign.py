@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uavplan.fleet.sortie import sortie_scenario
 from uavplan.app.cli import main
 from uavplan.fleet.schedule import SortieWindow
+from uavplan.fleet.sortie import sortie_scenario
 from uavplan.model.scenario import load_scenario
 
 from ...campaigns import with_fleet
@@ -254,7 +254,8 @@ def test_a_second_launch_site_flies_the_sorties_it_is_nearer_for(tmp_path):
                 for xy in map(np.array, sites_m)]
         assert s["site"] == 1 + int(np.argmin(trip)), (s["sortie"], trip)
         site = doc["fleet"]["sites"][s["site"] - 1]
-        home = json.loads((out / s["dir"] / "mission.plan").read_text(encoding="utf-8"))["mission"]["plannedHomePosition"]
+        plan = json.loads((out / s["dir"] / "mission.plan").read_text(encoding="utf-8"))
+        home = plan["mission"]["plannedHomePosition"]
         assert home[:2] == pytest.approx([site["lat_deg"], site["lon_deg"]], abs=1e-6)
     assert {s["site"] for s in doc["sorties"]} == {1, 2}
     for v in {s["vehicle"] for s in doc["sorties"]}:

@@ -46,7 +46,8 @@ def test_plan_default_scenario_writes_the_contract(planned):
                 "backhaul_snr_db", "interference_dbm"):
         assert key in doc["slots"][0]
     assert set(doc["baselines"]) == {"flyover", "power_only", "operator_loop"}
-    assert doc["baselines"]["operator_loop"]["flyable"] and doc["baselines"]["operator_loop"]["min_snr_db"] <= doc["min_snr_db"]
+    assert doc["baselines"]["operator_loop"]["flyable"]
+    assert doc["baselines"]["operator_loop"]["min_snr_db"] <= doc["min_snr_db"]
     assert doc["constraints"]["satisfied"] is True
     assert (out / "plan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "min SNR" in proc.stdout and "fly-over" in proc.stdout

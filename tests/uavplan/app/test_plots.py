@@ -9,7 +9,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from uavplan.app.plots import plan_figure  # noqa: E402
 
-
 SUMMARY_NAMES = {"flyover": "fly-over", "power_only": "power only", "trajectory_only": "trajectory only",
                  "operator_loop": "operator's loop"}
 """How `uavplan plan`'s summary names each baseline."""

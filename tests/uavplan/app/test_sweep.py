@@ -6,13 +6,14 @@ import sys
 
 import pytest
 
+from uavplan.app.sweep import load_sweep, run_sweep
+from uavplan.errors import InputError, ScenarioError
+
 
 def _rows(path):
     with open(path, encoding="utf-8") as fh:
         return list(csv.DictReader(fh))
 
-from uavplan.app.sweep import load_sweep, run_sweep
-from uavplan.errors import InputError, ScenarioError
 
 SWEEP = """
 [sweep]
@@ -132,7 +133,8 @@ def test_sweep_with_the_check(tmp_path):
     p.write_text('[sweep]\ncheck = true\n[sweep.set]\n"flight.model" = "paper"\n[sweep.grid]\n"time.slots" = [10]\n')
     run_sweep(load_sweep(p), tmp_path / "paper", workers=1)
     (row,) = _rows(tmp_path / "paper" / "results.csv")
-    assert row["check_verdict"] == "FAIL"  # the paper's coarse plan on its idealised model, see docs/guide/sweeps-and-the-paper.md
+    # the paper's coarse plan on its idealised model, see docs/guide/sweeps-and-the-paper.md
+    assert row["check_verdict"] == "FAIL"
     assert float(row["min_rate_flown_bps_hz"]) < float(row["min_rate_planned_bps_hz"])
 
 

@@ -11,8 +11,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from uavplan.arduplane.energy import (SITL_BATTERY, SITL_PLANE, SITL_THRUST_MAX_N, FlightSamples, SitlBattery,
-                                      consumed_mah, fit_propulsion)
+from uavplan.arduplane.energy import (
+    SITL_BATTERY,
+    SITL_PLANE,
+    SITL_THRUST_MAX_N,
+    FlightSamples,
+    SitlBattery,
+    consumed_mah,
+    fit_propulsion,
+)
 
 from ...conftest import FIXTURES
 

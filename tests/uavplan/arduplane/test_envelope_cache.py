@@ -97,7 +97,8 @@ def test_plan_then_check_in_two_processes_fly_the_probe_once(tmp_path):
     assert len(entries) == 1
     before = (entries[0].stat().st_ino, entries[0].read_bytes())      # a rewrite is a new file (os.replace)
     r = subprocess.run([sys.executable, "-m", "uavplan", "check", str(out / "mission.plan"), "--scenario",
-                        str(out / "result.json"), "--out", str(tmp_path / "c")], env=env, capture_output=True, text=True)
+                        str(out / "result.json"), "--out", str(tmp_path / "c")], env=env, capture_output=True,
+                       text=True)
     assert r.returncode == 0, r.stdout + r.stderr
     assert [(e.stat().st_ino, e.read_bytes()) for e in (tmp_path / "cache" / "envelopes").glob("*.json")] == [before]
     cached = json.loads(entries[0].read_text())["envelope"]

@@ -212,7 +212,8 @@ def test_flies_real_ardupilot_autotest_missions():
 
     from ...conftest import FIXTURES
 
-    for name in ("ArduPlane_MainFlight_ap1.txt", "ArduPlane_Circuit_ap-circuit.txt", "ArduPlane-Missions_CMAC-toff-land.txt"):
+    for name in ("ArduPlane_MainFlight_ap1.txt", "ArduPlane_Circuit_ap-circuit.txt",
+                 "ArduPlane-Missions_CMAC-toff-land.txt"):
         mission = read_wpl(FIXTURES / "wpl" / name)
         frame = LocalFrame(mission.home.latitude_deg, mission.home.longitude_deg, mission.home.altitude_m)
         params = AutopilotParams(AIRSPEED_CRUISE=22.0, AIRSPEED_MIN=10.0, AIRSPEED_MAX=30.0, ROLL_LIMIT_DEG=65.0,

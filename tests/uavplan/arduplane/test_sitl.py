@@ -24,7 +24,8 @@ TOL_ARRIVAL_S = 2.0
 TOL_TRACK_MEAN_M = 20.0
 TOL_TAKEOFF_S = 1.0
 FRAME = LocalFrame(36.0, 120.9, 0.0)  # every flight: home at 36 N 120.9 E, sea level
-FLIGHTS = sorted(d.name for d in SITL.iterdir() if (d / "flight_log.csv").is_file() and not d.name.startswith("straight_"))
+FLIGHTS = sorted(d.name for d in SITL.iterdir()
+                 if (d / "flight_log.csv").is_file() and not d.name.startswith("straight_"))
 TOL_WEAVE_S = 1.0            # the weave at the floor: every slot waypoint within 1 s of SITL's
 TOL_ROLL_RMS_DEG = 1.5       # the roll law driven by SITL's own demand against SITL's roll
 TOL_SPEED_REL = 0.001        # the true airspeed of a command against SITL's ground speed in still air

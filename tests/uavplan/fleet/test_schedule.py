@@ -9,8 +9,18 @@ import random
 
 import pytest
 
-from uavplan.fleet.schedule import (FleetForecast, SortieTimes, SortieWindow, assign_by_group, assign_by_site,
-                                    assign_vehicles, cut_windows, fewest_vehicles, handover_slots, shrunk_window)
+from uavplan.fleet.schedule import (
+    FleetForecast,
+    SortieTimes,
+    SortieWindow,
+    assign_by_group,
+    assign_by_site,
+    assign_vehicles,
+    cut_windows,
+    fewest_vehicles,
+    handover_slots,
+    shrunk_window,
+)
 
 
 def _served_once(windows: list[SortieWindow], n: int) -> bool:
@@ -173,7 +183,8 @@ def test_vehicle_types_with_counts_are_feasible_exactly_when_brute_force_says(se
     limits = [rng.choice([None, 1, 2, 3]), rng.choice([None, 1, 2])]
     need = {g: min(n for n in range(1, 7) if _feasible([tm for tm, h in zip(times, groups) if h == g], turnaround, n))
             for g in set(groups)}
-    feasible = all(limits[k] is None or sum(v for (_, vehicle_type), v in need.items() if vehicle_type == k) <= limits[k]
+    feasible = all(limits[k] is None
+                   or sum(v for (_, vehicle_type), v in need.items() if vehicle_type == k) <= limits[k]
                    for k in range(2))
     a, fewest = assign_by_group(groups, times, turnaround, limits)
     assert fewest == need

@@ -61,8 +61,8 @@ def test_a_fit_to_flights_recovers_the_cost_line_and_one_distance_says_nothing_o
 def test_a_sortie_the_battery_refused_keeps_what_its_own_deficit_leaves():
     """Shortened by its charge over the usable plus the 5 % spare of its service, at its own service current:
     100 mAh over, 2 000 mAh of service in 600 s (3.33 mAh/s, 33.3 mAh a 10 s slot) -> 200 mAh, 6 slots fewer."""
-    from uavplan.fleet.sortie import fitted_slots
     from uavplan.fleet.schedule import SortieWindow
+    from uavplan.fleet.sortie import fitted_slots
 
     budget = _budget(200.0, 0.05, 2000.0 / 600.0, 5000.0, 5000.0, 600.0)
     budget["margin_mah"] = -100.0

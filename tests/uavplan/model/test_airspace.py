@@ -122,7 +122,8 @@ def test_an_unconstrained_plan_through_the_zone_fails_the_check(free_plan):
 def test_a_fence_that_leaves_no_service_is_exit_3_naming_it(free_plan):
     """An operating area of 1.2 km around the airfield, the ship 3-5 km out: nothing that follows it fits."""
     sc, params, _, _ = free_plan
-    square = [sc.frame.local_to_geodetic(x, y, 0.0)[:2] for x, y in ((-600, -600), (600, -600), (600, 600), (-600, 600))]
+    square = [sc.frame.local_to_geodetic(x, y, 0.0)[:2]
+              for x, y in ((-600, -600), (600, -600), (600, 600), (-600, 600))]
     boxed = sc.replace(**{"airspace.inclusion_geo": [[float(a), float(b)] for a, b in square]})
     with pytest.raises(InfeasibleError, match=r"\[airspace\] leaves no flyable start .* inclusion"):
         plan_scenario(boxed, params=params)
@@ -136,7 +137,8 @@ def test_a_keep_out_polygon_across_the_path_is_cleared_along_the_legs_not_only_a
     sc, params, free, wp = free_plan
     c = wp[int(0.3 * (len(wp) - 1))]
     r = 200.0
-    quad = [(c[0] - r, c[1] - r), (c[0] + r, c[1] - 0.5 * r), (c[0] + 0.8 * r, c[1] + r), (c[0] - 0.6 * r, c[1] + 0.7 * r)]
+    quad = [(c[0] - r, c[1] - r), (c[0] + r, c[1] - 0.5 * r), (c[0] + 0.8 * r, c[1] + r),
+            (c[0] - 0.6 * r, c[1] + 0.7 * r)]
     geo = [[float(v) for v in sc.frame.local_to_geodetic(x, y, 0.0)[:2]] for x, y in quad]
     fenced = sc.replace(**{"airspace.exclusions_geo": [geo]})
     out = plan_scenario(fenced, params=params)

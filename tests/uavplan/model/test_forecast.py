@@ -11,10 +11,10 @@ eccodes = pytest.importorskip("eccodes")
 pytest.importorskip("cfgrib")
 
 from uavplan.model.forecast import grib2_weather  # noqa: E402
-
-from .grib_writer import write_isobaric_grib2  # noqa: E402
 from uavplan.model.scenario import PRESETS, load_scenario, scenario_to_toml  # noqa: E402
 from uavplan.optimise.planner import plan_scenario  # noqa: E402
+
+from .grib_writer import write_isobaric_grib2  # noqa: E402
 
 # ISA: the altitude of standard pressure levels [m] (U.S. Standard Atmosphere 1976 tables)
 ISA_LEVEL_ALT_M = {850: 1457.0, 700: 3012.0, 500: 5574.0}
@@ -105,8 +105,8 @@ def test_a_sheared_grib2_forecast_plan_flies_as_planned(tmp_path):
 def test_a_campaign_samples_the_forecast_where_each_sortie_serves(tmp_path):
     """``load_scenario(read_grib2=False)`` keeps the forecast unread; each sortie's scenario samples it at its own
     ship (``with_grib2_weather``): u grows 2 m/s a degree eastwards, and the ship sails 1.6 degrees east."""
-    from uavplan.fleet.sortie import sortie_scenario
     from uavplan.fleet.schedule import SortieWindow
+    from uavplan.fleet.sortie import sortie_scenario
     from uavplan.model.scenario.io import with_grib2_weather
 
     path = tmp_path / "f.grib2"

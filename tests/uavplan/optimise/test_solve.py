@@ -20,7 +20,8 @@ FIG3 = {"channel.interference_limit_dbm": -40.0, "uav.energy_budget_j": 500.0, "
 @pytest.fixture(scope="module")
 def preset_plans():
     model = link_model(PRESETS["paper"])
-    return model, solve_fast(model), solve_paper(model), solve_fast(model, trajectory_step="fixed_power", single_start=True)
+    return (model, solve_fast(model), solve_paper(model),
+            solve_fast(model, trajectory_step="fixed_power", single_start=True))
 
 
 def _db(x):

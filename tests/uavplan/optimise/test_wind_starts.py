@@ -20,7 +20,8 @@ TOL_DB = 1.0
 @pytest.mark.slow
 def test_the_speed_floor_makes_headway_into_the_wind():
     """A 20 m/s westerly at the service altitude: the default's floor (18.9 m/s true airspeed in still air at
-    5 km) rises to 1.25 x 20 m/s and its headroom; a wind no airspeed of the vehicle can beat that way is refused, naming it."""
+    5 km) rises to 1.25 x 20 m/s and its headroom; a wind no airspeed of the vehicle can beat that way is refused,
+    naming it."""
     sc = PRESETS["paper"].replace(**{"weather.wind_speed_m_s": 20.0, "weather.wind_from_deg": 270.0})
     env = flight_envelope(sc, params_for(sc))
     # (plus the corner cut's and fly --on-time's headroom above the floor, a fraction of a m/s)

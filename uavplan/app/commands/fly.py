@@ -96,7 +96,7 @@ def _write_outputs(args, monitor, tlog: Path, doc: dict, inputs: list) -> None:
     """fly.csv, fly.json, fly.png (fly_ais.png, the re-planned mission), fly.tlog; the summary."""
     with staged_output(args.out, force=args.force, command="fly", inputs=inputs) as stage:
         write_fly_log(stage, monitor)
-        from uavplan.app.fly_plots import plot_fly     # matplotlib only where a figure is drawn
+        from uavplan.app.fly_plots import plot_fly  # matplotlib only where a figure is drawn
 
         plot_fly(stage / "fly.png", monitor)
         if monitor.live is not None:
@@ -117,8 +117,8 @@ def _write_outputs(args, monitor, tlog: Path, doc: dict, inputs: list) -> None:
         extra = "" if monitor.live is None else (f", {args.out / 'fly_ais.png'}" + (
             f", {args.out / 'replanned.plan'}, {args.out / 'replanned_power_schedule.csv'}"
             if getattr(monitor.live, "joined", None) is not None else ""))
-        print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}, {args.out / 'fly.tlog'}"
-              f"{extra}")
+        print(f"  wrote {args.out / 'fly.csv'}, {args.out / 'fly.json'}, {args.out / 'fly.png'}, "
+              f"{args.out / 'fly.tlog'}{extra}")
 
 
 def _live_settings(args, scenario, schedule) -> LiveSettings | None:
@@ -154,7 +154,8 @@ def _fly_options(args, scenario, schedule) -> FlyOptions:
     if args.on_time and schedule is None:
         raise InputError("--on-time needs the plan's waypoint times: give --power-schedule (the plan's "
                          "power_schedule.csv), or put it beside the mission")
-    return FlyOptions(arm=args.arm, on_time=args.on_time, launch_utc_s=parse_utc_option("--launch-utc", args.launch_utc),
+    return FlyOptions(arm=args.arm, on_time=args.on_time,
+                      launch_utc_s=parse_utc_option("--launch-utc", args.launch_utc),
                       start_utc_s=parse_utc_option("--start-utc", args.start_utc), arm_late_s=args.arm_late_s,
                       link_lost_s=args.link_lost, max_wall_s=args.max_time, arm_timeout_s=args.arm_timeout,
                       launch_heading_deg=launch_heading(scenario, args), bingo_rtl=args.bingo_rtl, until=args.until,

@@ -78,7 +78,8 @@ def _print_summary(args, run) -> None:
     if run.check is not None:
         print("\n".join(check_summary(run.check.doc)))
         if not run.check.passed:
-            hint = ("plan it for the autopilot: [flight] model = \"autopilot\" (docs/guide/plan-for-your-aircraft.md, 'Flyable plans')"
+            hint = ("plan it for the autopilot: [flight] model = \"autopilot\" "
+                    "(docs/guide/plan-for-your-aircraft.md, 'Flyable plans')"
                     if scenario.flight.model == "paper" else
                     "the reasons above name what breaks; plan with the vehicle's own parameters (--params)")
             print(f"  the written mission is NOT flyable as planned (see check.json): {hint}")

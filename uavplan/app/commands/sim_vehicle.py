@@ -8,11 +8,11 @@ from dataclasses import replace
 from pathlib import Path
 
 from sim.vehicle import SITL_HOME, SimVehicle
-from uavplan.fleet.sortie import launch_sites_m
 from uavplan.app.campaign_check import read_campaign
 from uavplan.app.options import fleet_url, parse_home, scenario_or_result, vehicle_params, wind
-from uavplan.model.vehicle import AutopilotParams, load_param_file, parse_param_overrides
 from uavplan.errors import InputError
+from uavplan.fleet.sortie import launch_sites_m
+from uavplan.model.vehicle import AutopilotParams, load_param_file, parse_param_overrides
 from uavplan.model.weather import STILL_AIR
 
 

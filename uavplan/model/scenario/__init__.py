@@ -29,9 +29,24 @@ presets, the plain-data form) and :mod:`~uavplan.model.scenario.io` (TOML text a
 from uavplan.model.scenario.core import PRESETS, Scenario, scenario_from_dict, scenario_to_dict
 from uavplan.model.scenario.fields import MAX_POSITION_M, MAX_WIND_M_S
 from uavplan.model.scenario.io import load_scenario, parse_scenario, scenario_to_toml
-from uavplan.model.scenario.sections import _SECTIONS  # noqa: F401 — the sections by table name
-from uavplan.model.scenario.sections import (Airspace, Backhaul, Battery, Channel, FlightSettings, Fleet, Launch, Origin,
-                                             SatelliteUsers, Ship, Solver, Tbs, TimeGrid, Uav, Weather)
+from uavplan.model.scenario.sections import (
+    _SECTIONS,  # noqa: F401 — the sections by table name
+    Airspace,
+    Backhaul,
+    Battery,
+    Channel,
+    Fleet,
+    FlightSettings,
+    Launch,
+    Origin,
+    SatelliteUsers,
+    Ship,
+    Solver,
+    Tbs,
+    TimeGrid,
+    Uav,
+    Weather,
+)
 
 __all__ = [
     "MAX_POSITION_M",

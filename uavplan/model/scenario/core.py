@@ -15,8 +15,24 @@ import numpy as np
 from uavplan.errors import ScenarioError
 from uavplan.frames import LocalFrame
 from uavplan.model import airspace as air
-from uavplan.model.scenario.sections import (_SECTIONS, Airspace, Backhaul, Battery, Channel, FlightSettings, Fleet, Launch, Origin,
-                                                  SatelliteUsers, Ship, Solver, Tbs, TimeGrid, Uav, Weather)
+from uavplan.model.scenario.sections import (
+    _SECTIONS,
+    Airspace,
+    Backhaul,
+    Battery,
+    Channel,
+    Fleet,
+    FlightSettings,
+    Launch,
+    Origin,
+    SatelliteUsers,
+    Ship,
+    Solver,
+    Tbs,
+    TimeGrid,
+    Uav,
+    Weather,
+)
 from uavplan.voyage.ais import parse_utc
 from uavplan.voyage.tracks import WINDOW_KEYS, track_local_m
 
@@ -53,8 +69,9 @@ class Scenario:
                     f"[ship] {key} = {list(getattr(self.ship, key))!r}: the ship antenna height "
                     f"{z_ship} m must be below [uav] altitude_min_m = {z_min} m")
         if self.fleet.relief_slots >= self.time.slots:
-            raise ScenarioError(f"[fleet] relief_slots = {self.fleet.relief_slots}: a relief must serve at least one of "
-                                f"its [time] slots = {self.time.slots} (relief_slots is set by uavplan campaign)")
+            raise ScenarioError(f"[fleet] relief_slots = {self.fleet.relief_slots}: a relief must serve at least "
+                                f"one of its [time] slots = {self.time.slots} "
+                                "(relief_slots is set by uavplan campaign)")
         if self.ship.ais and not self.ship.track:
             raise ScenarioError(f"[ship] ais = {self.ship.ais!r}: the AIS file is read when a scenario file is loaded "
                                 "(uavplan plan FILE.toml), relative to it")
@@ -82,8 +99,8 @@ class Scenario:
         for z in self.zones():
             if float(air.clearance_m(z, site[None])[0]) < 0.0:
                 side = "outside the operating area" if z.inclusion else f"inside {z.name}"
-                raise ScenarioError(f"[airspace] {z.name}: the launch site {tuple(round(v) for v in site)} m (local) is "
-                                    f"{side}; move the fence or [launch] position_geo")
+                raise ScenarioError(f"[airspace] {z.name}: the launch site {tuple(round(v) for v in site)} m "
+                                    f"(local) is {side}; move the fence or [launch] position_geo")
 
     def zones(self) -> list:
         """The ``[airspace]`` fence as :class:`uavplan.model.airspace.Zone` s in the local frame (the stand-off around
@@ -181,7 +198,8 @@ PRESETS: dict[str, Scenario] = {
 
 def scenario_to_dict(scenario: Scenario, *, all_sections: bool = False) -> dict[str, dict[str, Any]]:
     """The scenario as plain TOML/JSON-compatible nested dicts (vectors as lists).  A ``[weather]`` of still
-    air at ISA and a default ``[fleet]`` are left out unless ``all_sections`` (a plan without weather records what it recorded before)."""
+    air at ISA and a default ``[fleet]`` are left out unless ``all_sections`` (a plan without weather records what it
+    recorded before)."""
     out: dict[str, dict[str, Any]] = {}
     for name in _SECTIONS:
         sec = getattr(scenario, name)

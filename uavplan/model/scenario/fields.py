@@ -12,9 +12,7 @@ from uavplan.errors import InputError, ScenarioError
 from uavplan.model.airspace import self_intersection
 from uavplan.model.vehicle import check_param_table
 from uavplan.model.weather import wind_from_to_en_m_s
-
 from uavplan.voyage.ais import parse_utc
-
 
 MAX_POSITION_M = 2.0e6  # |x|, |y|, |z| of a position in the local frame
 
@@ -316,7 +314,8 @@ def _check_wind_layers(value: Any, where: str) -> tuple:
     altitudes strictly increasing; normalised to ``(alt_amsl_m, east_m_s, north_m_s)`` rows."""
     if not isinstance(value, (list, tuple)):
         raise ScenarioError(f"{where} = {value!r}: expected a list of tables, e.g. [{{ alt_amsl_m = 0, "
-                            "wind_speed_m_s = 5, wind_from_deg = 270 }}, {{ alt_amsl_m = 3000, wind_en_m_s = [12, 3] }}]")
+                            "wind_speed_m_s = 5, wind_from_deg = 270 }}, "
+                            "{{ alt_amsl_m = 3000, wind_en_m_s = [12, 3] }}]")
     rows = []
     for k, layer in enumerate(value):
         here = f"{where}[{k}]"

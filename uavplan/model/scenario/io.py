@@ -11,9 +11,9 @@ from typing import Any
 
 from uavplan.errors import InputError, ScenarioError, read_text_file
 from uavplan.model.forecast import grib2_weather
-from uavplan.model.vehicle import load_param_file
 from uavplan.model.scenario.core import PRESETS, Scenario, check_tables, scenario_from_dict
 from uavplan.model.scenario.sections import _SECTIONS
+from uavplan.model.vehicle import load_param_file
 from uavplan.voyage.tracks import resolve_ais
 
 
