@@ -14,7 +14,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -51,7 +51,7 @@ def _where(source: str, what: str) -> str:
     return f"{source}: {what}"
 
 
-def fence_items(geofence: dict | None, *, source: str = "plan") -> list[MissionItem]:
+def fence_items(geofence: Mapping[str, Any] | None, *, source: str = "plan") -> list[MissionItem]:
     """The fence's MAVLink items (mission type 1) of a ``.plan``'s ``geoFence`` section."""
     if not geofence:
         return []
@@ -84,7 +84,7 @@ def fence_items(geofence: dict | None, *, source: str = "plan") -> list[MissionI
     return items
 
 
-def rally_items(rally: dict | None, *, source: str = "plan") -> list[MissionItem]:
+def rally_items(rally: Mapping[str, Any] | None, *, source: str = "plan") -> list[MissionItem]:
     """The rally points' MAVLink items (mission type 2) of a ``.plan``'s ``rallyPoints`` section."""
     out = []
     for k, p in enumerate((rally or {}).get("points") or []):

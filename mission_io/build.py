@@ -170,6 +170,7 @@ def _takeoff_alt_m(params, profile: VehicleProfile, home_geo, lead_geo, transit_
     if not air.calm:   # the climb takes as long as the transit over the ground, in the wind at the service altitude
         w_along, w_cross = leg_winds_along_cross_m_s(np.array([[home_lat, home_lon, float(lead_geo[2])], lead_geo]),
                                                      air)
+        assert w_along is not None and w_cross is not None      # (the air is not calm)
         transit_tas = max(ground_speed_m_s(transit_tas, float(w_along[0]), float(w_cross[0])), 1.0)
     climbable_m = transit_climb_m(params, float(transit_h_m), transit_tas)
     service_h_m = float(lead_geo[2]) - home_amsl
@@ -189,6 +190,7 @@ def _around_the_airspace(plan: PlanResult, frame: LocalFrame, home_geo, lead_geo
     if not sc.airspace.fenced:
         return [], []
     fence = fence_of(sc, float((plan.envelope or {}).get("position_margin_m", 0.0)))
+    assert fence is not None                # (fenced)
     home = np.asarray(frame.geodetic_to_local(*home_geo), dtype=float)
     ends = np.array([frame.geodetic_to_local(*(float(v) for v in g)) for g in (lead_geo, out_geo)], dtype=float)
     out = []
@@ -323,7 +325,8 @@ def _flat_earth(frame: LocalFrame, plan: PlanResult, pos_m: np.ndarray, warnings
 
 def _home(sc, frame: LocalFrame) -> tuple[float, float, float]:
     """Home: the launch site ([launch] position_m; default the ground below the TBS), [lat, lon, alt AMSL]."""
-    return tuple(float(v) for v in frame.local_to_geodetic(*sc.launch_site_m))
+    lat, lon, alt = frame.local_to_geodetic(*sc.launch_site_m)
+    return float(lat), float(lon), float(alt)
 
 
 def _waypoint_item(g, home_amsl_m: float, altitude_mode: str) -> MissionItem:

@@ -20,6 +20,7 @@ import struct
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, BinaryIO
 
 from uavplan.errors import InputError, UploadError
 
@@ -72,6 +73,7 @@ class LinkUrl:
     @property
     def pymavlink(self) -> str:
         if self.kind == "serial":
+            assert self.device is not None      # parse_url gives a serial link its device
             return self.device
         return f"{self.kind}:{self.host}:{self.port}"
 
@@ -215,7 +217,7 @@ class MavLink:
 
         # no dialect= here: pymavlink would load it again under the environment's MAVLINK20 (MAVLink 1 without it);
         # the MAVLink 2 ardupilotmega dialect is loaded once, at import (_load_pymavlink)
-        kw = {"source_system": source_system, "source_component": source_component}
+        kw: dict[str, Any] = {"source_system": source_system, "source_component": source_component}
         if self.link_url.kind == "serial":
             kw["baud"] = self.link_url.baud
         if self.link_url.kind == "tcp":
@@ -236,7 +238,7 @@ class MavLink:
     def record(self, path) -> None:
         """Record every message received from now on into a telemetry log (``.tlog``, as MAVProxy and
         QGroundControl write one: each message's bytes after its 8-byte big-endian UNIX time in us)."""
-        self._tlog = open(path, "wb")
+        self._tlog: BinaryIO | None = open(path, "wb")
         post = self.conn.post_message
 
         def record_and_post(msg):
@@ -301,7 +303,7 @@ class MavLink:
             msg = self.conn.recv_match(type=None if keep else types, blocking=True, timeout=min(left, 0.2))
             if msg is not None and msg.get_type() != "BAD_DATA":
                 self.received += 1
-                if keep and msg.get_type() not in wanted:
+                if keep and wanted is not None and self.backlog is not None and msg.get_type() not in wanted:
                     self.backlog.append(msg)
                     continue
                 return msg

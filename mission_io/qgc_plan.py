@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 from uavplan.arduplane.mission import Mission, MissionItem, home_item, is_positional
 from uavplan.errors import MissionFormatError, read_text_file
@@ -86,6 +86,10 @@ def _fail(source: str, where: str, message: str) -> MissionFormatError:
     return MissionFormatError(f"{source}: {where}: {message}")
 
 
+@overload
+def _number(source: str, where: str, value: Any, *, allow_null: Literal[False]) -> float: ...
+@overload
+def _number(source: str, where: str, value: Any, *, allow_null: bool = True) -> float | None: ...
 def _number(source: str, where: str, value: Any, *, allow_null: bool = True) -> float | None:
     if value is None and allow_null:
         return None

@@ -52,7 +52,7 @@ def read_schedule(path: str | Path) -> list[ScheduleRow]:
     if names not in (COLUMNS, COLUMNS + ("utc",)):
         raise MissionFormatError(f"{p}:1: expected the header {','.join(COLUMNS)} (and optionally ,utc)")
     width = len(names)
-    rows = []
+    rows: list[ScheduleRow] = []
     for line_no, rec in enumerate(reader, start=2):
         if not rec or not "".join(rec).strip():
             continue

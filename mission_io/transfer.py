@@ -404,11 +404,14 @@ def compare_missions(sent: list[MissionItem], received: list[MissionItem], *, sk
                 diffs.append(f"{where}: param{k + 1} {a.params[k]!r} read back as {b.params[k]!r}")
         if a.positional:
             for name, key in (("latitude", "x_e7"), ("longitude", "y_e7")):
-                sent_e7 = round((a.latitude_deg if name == "latitude" else a.longitude_deg) * 1e7)
-                got_e7 = b.extras.get(key, round((b.latitude_deg if name == "latitude" else b.longitude_deg) * 1e7))
+                # a positional item's latitude or longitude left unset (None) fails here (TypeError), as it always has
+                sent_e7 = round((a.latitude_deg if name == "latitude" else a.longitude_deg) * 1e7)  # type: ignore[operator]
+                got_e7 = b.extras.get(key, round((b.latitude_deg if name == "latitude"  # type: ignore[operator]
+                                                  else b.longitude_deg) * 1e7))
                 if abs(sent_e7 - got_e7) > TOL["latlon_e7"]:
                     diffs.append(f"{where}: {name} {sent_e7 / 1e7:.7f} read back as {got_e7 / 1e7:.7f}")
             if (a.altitude_m is None) != (b.altitude_m is None) or (
-                    a.altitude_m is not None and abs(a.altitude_m - b.altitude_m) > TOL["alt_m"]):
+                    a.altitude_m is not None and b.altitude_m is not None
+                    and abs(a.altitude_m - b.altitude_m) > TOL["alt_m"]):
                 diffs.append(f"{where}: altitude {a.altitude_m!r} read back as {b.altitude_m!r}")
     return diffs

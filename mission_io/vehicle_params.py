@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Mapping
 
 from mission_io.link import MavLink, Target
 from mission_io.transfer import TransferSettings
@@ -294,7 +295,7 @@ def _same(a: float, b: float) -> bool:
     return math.isclose(a, b, rel_tol=PARAM_REL_TOL, abs_tol=PARAM_ABS_TOL)
 
 
-def vehicle_differences(mission: Mission, vehicle: dict[str, float | None],
+def vehicle_differences(mission: Mission, vehicle: Mapping[str, float | None],
                         planned: AutopilotParams | None) -> list[str]:
     """Why the vehicle will not fly ``mission`` as planned: each speed command it refuses, and each
     parameter (of :data:`PLAN_PARAMS`) that differs from the one the plan was made for.  Only the
@@ -304,7 +305,8 @@ def vehicle_differences(mission: Mission, vehicle: dict[str, float | None],
     lo, hi = vehicle.get("AIRSPEED_MIN"), vehicle.get("AIRSPEED_MAX")
     if lo is not None and hi is not None:
         refused = [(seq, it.param2) for seq, it in enumerate(mission.wire_items())
-                   if it.command == MAV_CMD["DO_CHANGE_SPEED"] and int(it.param1) in (0, 1)
+                   # (a DO_CHANGE_SPEED without its speed type, None, fails here: TypeError, as it always has)
+                   if it.command == MAV_CMD["DO_CHANGE_SPEED"] and int(it.param1) in (0, 1)  # type: ignore[arg-type]
                    and it.param2 is not None and it.param2 > 0 and not lo <= it.param2 <= hi]
         if refused:
             seq, speed = max(refused, key=lambda r: max(lo - r[1], r[1] - hi))
@@ -322,7 +324,7 @@ def vehicle_differences(mission: Mission, vehicle: dict[str, float | None],
     return out
 
 
-def _failsafe_differences(vehicle: dict[str, float | None], planned: AutopilotParams) -> list[str]:
+def _failsafe_differences(vehicle: Mapping[str, float | None], planned: AutopilotParams) -> list[str]:
     """A plan whose reserve is a battery failsafe's threshold (BATT_LOW_MAH / BATT_CRT_MAH) relies on the vehicle
     acting there: a vehicle with that failsafe's action off (0) would fly on into the reserve."""
     out = []
@@ -361,7 +363,8 @@ def airspeed_sensor_differences(sensor: str | None, vehicle: dict[str, float], p
     if assumed != sensor:
         why = (f"it shows SIM_ARSPD_RATIO = {vehicle['SIM_ARSPD_RATIO']:g}" if sensor == "sitl"
                else "it has no SIM_ARSPD_RATIO")
-        out.append(f"airspeed sensor: the plan was made for {SENSOR_MODELS.get(assumed, 'a sensor between the two')} "
+        made_for = SENSOR_MODELS.get(assumed or "", "a sensor between the two")
+        out.append(f"airspeed sensor: the plan was made for {made_for} "
                    f"(PERF_ARSPD_EAS2TAS = {planned.PERF_ARSPD_EAS2TAS:g}), the vehicle has "
                    f"{SENSOR_MODELS[sensor]} ({why})")
     if sensor == "sitl" and not _same(vehicle["SIM_ARSPD_RATIO"], planned.PERF_ARSPD_RATIO):

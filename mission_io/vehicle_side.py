@@ -89,8 +89,8 @@ class VehicleEndpoint:
             return False
 
     def poll(self, clock, timeout_s: float):
-        for prot in self.protocols.values():
-            for reply in prot.update(clock()):
+        for each in self.protocols.values():
+            for reply in each.update(clock()):
                 self.send_reply(reply)
         try:
             # pymavlink's recv_match checks its timeout before reading: 0 means "what is there now"

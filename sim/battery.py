@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 
 from uavplan.arduplane.energy import current_a
+from uavplan.model.vehicle import AutopilotParams
 
 __all__ = ["SimBattery", "FAILSAFE_ACTIONS"]
 
@@ -31,7 +32,7 @@ FAILSAFE_ACTIONS = {0: "none", 1: "RTL", 2: "land", 3: "terminate", 4: "QLand", 
 class SimBattery:
     """Charge drawn since arming, the current and the failsafe state of the simulated vehicle's battery."""
 
-    params: object                       # AutopilotParams: BATT_*, PERF_* airframe and electrics
+    params: AutopilotParams              # BATT_*, PERF_* airframe and electrics
     drain: float = 1.0                   # the current drawn, in multiples of the model's
     consumed_mah: float = 0.0
     current_a: float = 0.0

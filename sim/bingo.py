@@ -30,6 +30,8 @@ import numpy as np
 from uavplan.arduplane.endurance import flight_endurance
 from uavplan.arduplane.energy import current_a
 from uavplan.arduplane.tecs import eas2tas
+from uavplan.model.vehicle import AutopilotParams
+from uavplan.model.weather import Air
 
 __all__ = ["BatteryWatch", "BatteryReading", "watch_for_plan", "BatteryFollower"]
 
@@ -62,13 +64,13 @@ class BatteryReading:
 class BatteryWatch:
     """The battery of one flight against its plan (see the module docstring)."""
 
-    params: object                        # the vehicle's AutopilotParams
+    params: AutopilotParams               # the vehicle's
     capacity_mah: float
     reserve_mah: float
     plan_t_s: np.ndarray                  # seconds after the launch
     plan_mah: np.ndarray                  # the plan's charge drawn by then
     home_m: np.ndarray                    # local east, north, up of home
-    air: object = None                    # the forecast Air (its wind at RTL altitude); None: still air
+    air: Air | None = None                # the forecast Air (its wind at RTL altitude); None: still air
     datum_amsl_m: float = 0.0
     ahead_fraction: float = 0.10
     ahead_min_fraction: float = 0.01

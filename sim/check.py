@@ -150,7 +150,9 @@ def match_inputs(mission: Mission, scenario: Scenario, schedule: list | None) ->
                      if it.command == MAV_CMD["NAV_TAKEOFF"] and (it.latitude_deg or it.longitude_deg)), None)
     home_off_m = None
     if home is not None and (home.latitude_deg or home.longitude_deg):
-        hx, hy, _ = frame.geodetic_to_local(home.latitude_deg, home.longitude_deg, sc.origin.alt_amsl_m)
+        # (one of latitude and longitude may be unset: None reaches numpy as NaN, as it always has)
+        hx, hy, _ = frame.geodetic_to_local(home.latitude_deg, home.longitude_deg,  # type: ignore[arg-type]
+                                            sc.origin.alt_amsl_m)
         site = sc.launch_site_m
         home_off_m = float(math.hypot(hx - site[0], hy - site[1]))
     if not schedule:
@@ -359,7 +361,7 @@ def _rule_waypoints(j: _Judged) -> None:
     # the first timed waypoint's leg is the lead-in: the approach that settles the turn onto the service's
     # line and the speed; its cross-track is the turn itself, not a flown service leg (the arrival at the
     # first timed waypoint and its timing are judged as every other)
-    first_timed = min(j.planned_of_seq, key=j.planned_of_seq.get) if j.planned_of_seq else None
+    first_timed = min(j.planned_of_seq, key=j.planned_of_seq.__getitem__) if j.planned_of_seq else None
     home = j.home_waypoints
     for w in track.waypoints:
         row = _waypoint_row(j, w)
@@ -582,6 +584,7 @@ def _rounded(x: float, digits: int):
 def _check_doc(j: _Judged) -> dict[str, Any]:
     """The ``check.json`` document (schema ``uavplan.check/1``)."""
     st, track, comms, opt, sc = j.track.stats, j.track, j.comms, j.options, j.scenario
+    assert comms is not None            # _rule_communication's
     alt_min, alt_max = j.service_altitude_m
     feas = {
         "airspeed_min_m_s": round(st["v_min"], 3), "airspeed_max_m_s": round(st["v_max"], 3),
@@ -652,6 +655,7 @@ def run_check(mission: Mission, scenario: Scenario, params: AutopilotParams, *,
     j = _fly(mission, scenario, params, schedule, options, flown, simulated)
     for rule in RULES:
         rule(j)
+    assert j.comms is not None          # _rule_communication's
     return CheckResult(doc=_check_doc(j), track=j.track, comms=j.comms, mission_t_s=j.mission_t_s,
                        planned_local_m=j.planned_local_m, reasons=j.reasons, start_unix_s=scenario.start_unix_s,
                        endurance=j.endurance)

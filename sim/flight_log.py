@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -62,7 +63,10 @@ def _tlog_rows(path: Path, frame: LocalFrame) -> tuple[list[dict], float | None,
 
 
 def _tlog_messages(log, frame: LocalFrame) -> tuple[list[dict], float | None, float | None]:
-    rows, utc_offset, armed_t, last = [], None, None, {}
+    rows: list[dict[str, Any]] = []
+    utc_offset: float | None = None
+    armed_t: float | None = None
+    last: dict[str, Any] = {}
     types = ["GLOBAL_POSITION_INT", "VFR_HUD", "ATTITUDE", "MISSION_CURRENT", "HEARTBEAT", "SYSTEM_TIME", "STATUSTEXT",
              "BATTERY_STATUS"]
     t_now = None
@@ -112,7 +116,10 @@ def _bin_rows(path: Path, frame: LocalFrame, mission: Mission) -> tuple[list[dic
 
 
 def _bin_messages(log, frame: LocalFrame, mission: Mission) -> tuple[list[dict], float | None, float | None]:
-    rows, utc_offset, armed_t, last = [], None, None, {}
+    rows: list[dict[str, Any]] = []
+    utc_offset: float | None = None
+    armed_t: float | None = None
+    last: dict[str, Any] = {}
     nav_seqs = {seq for seq, it in enumerate(mission.wire_items()) if is_nav_command(it.command)}
     while True:
         msg = log.recv_match(type=["POS", "GPS", "ATT", "ARSP", "CTUN", "CMD", "MISE", "ARM", "EV", "MSG", "BAT"],
@@ -180,8 +187,10 @@ def read_flight_log(path: Path, mission: Mission, frame: LocalFrame, params: Aut
         raise InputError(f"--flown {path}: the log has no UTC (SYSTEM_TIME / GPS time) to put it on the plan's clock; "
                          "drop --launch-utc/--start-utc to take the launch from the arming in the log")
     if start_utc_s is not None:
+        assert utc_offset is not None   # refused above
         origin, clock = start_utc_s - utc_offset, "mission"
     elif launch_utc_s is not None:
+        assert utc_offset is not None
         origin, clock = launch_utc_s - utc_offset, "launch"
     elif armed_t is not None:
         origin, clock = armed_t, "launch"
@@ -261,6 +270,7 @@ def flown_track_from_rows(raw: list[dict], mission: Mission, frame: LocalFrame, 
     for k, (s, it, p) in enumerate(nav):
         if it.command != MAV_CMD["NAV_WAYPOINT"]:
             continue
+        assert p is not None            # a NAV_WAYPOINT has its position
         w = WaypointEvent(seq=s, target_local_m=p)
         rows = np.flatnonzero(seq == s)
         if rows.size:

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -46,6 +47,12 @@ from uavplan.optimise.flown import ship_position_at
 from uavplan.optimise.replan import live_scenario, replan_remainder
 from uavplan.optimise.result import read_result
 from uavplan.voyage.live import LiveShips
+
+if TYPE_CHECKING:       # sim.monitor's FlightMonitor drives this class
+    from mission_io.transfer import TransferSettings
+    from sim.monitor import FlightMonitor
+    from uavplan.arduplane.envelope import FlightEnvelope
+    from uavplan.voyage.live import AisSource
 
 __all__ = ["LiveShip", "LiveSettings", "ForecastCheck", "forecast_holds"]
 
@@ -102,13 +109,14 @@ class LiveSettings:
 
 @dataclass
 class LiveShip:
-    monitor: object                   # sim.monitor.FlightMonitor
-    source: object                    # uavplan.voyage.live.AisSource
+    monitor: FlightMonitor
+    source: AisSource
     settings: LiveSettings
-    transfer: object = None           # mission_io.transfer.TransferSettings of the link
-    track: list = field(default_factory=list)      # fly.json "ais_track"
-    replans: list = field(default_factory=list)    # fly.json "replans"
-    plans: list = field(default_factory=list)      # (first slot, waypoints [m], guarantee): the plan, then each re-plan
+    transfer: TransferSettings                     # of the link (a re-plan's upload)
+    track: list[dict[str, Any]] = field(default_factory=list)      # fly.json "ais_track"
+    replans: list[dict[str, Any]] = field(default_factory=list)    # fly.json "replans"
+    # (first slot, waypoints [m], guarantee): the plan, then each re-plan
+    plans: list[tuple[int, np.ndarray, float | None]] = field(default_factory=list)
     _last_poll: float = -math.inf
     _last_poll_vehicle: float = -math.inf
     _busy: bool = False
@@ -121,7 +129,7 @@ class LiveShip:
         self.first_model = self.plan_model               # ... and the one the flight started with
         self.plan_scenario = m.scenario
         self.first_start_unix_s = m.scenario.start_unix_s   # the plan's own clock (None: the feed is live)
-        self.envelope = None
+        self.envelope: FlightEnvelope | None = None
         sc = m.scenario
         self.protected = {int(x) for x in sc.satellite_users.mmsi} if sc.satellite_users.pattern == "ais" else set()
         self.guarantee_bps_hz = self.settings.guarantee_bps_hz
@@ -246,6 +254,7 @@ class LiveShip:
 
     def _check(self, live, live_model, t_m: float) -> None:
         m = self.monitor
+        assert m.view.sched_t is not None and m.view.sched_p is not None    # _on_reports checks before it calls
         ts, ps = self._waypoints()
         limit = m.scenario.channel.interference_limit_dbm
         if self.guarantee_bps_hz is None:          # no result.json: the plan's nominal minimum for its own forecast
@@ -321,14 +330,17 @@ class LiveShip:
         m = self.monitor
         dt = self.plan_model.slot_s
         t, p = m.view.sched_t, m.view.sched_p
+        assert t is not None and p is not None      # a re-plan is made only for a mission with its schedule
         used = sum(float(p[np.searchsorted(t, j * dt, side="right") - 1]) * dt for j in range(k))
         return max(self.plan_scenario.uav.energy_budget_j - used, 0.0)
 
     def _replan(self, live, live_model, t_m: float, k: int, why: str, *, upload: bool) -> None:
         m = self.monitor
-        entry = {"detected_t_s": round(t_m, 3), "detected_utc": round(m.utc_now_s(), 3), "why": why,
-                 "from_slot": k, "vehicle_seq": m.vehicle.seq,
-                 "previous_guarantee_bps_hz": round(self.guarantee_bps_hz, 4), "uploaded": False, "verified": False}
+        assert self.guarantee_bps_hz is not None    # _check sets it first
+        entry: dict[str, Any] = {"detected_t_s": round(t_m, 3), "detected_utc": round(m.utc_now_s(), 3), "why": why,
+                                 "from_slot": k, "vehicle_seq": m.vehicle.seq,
+                                 "previous_guarantee_bps_hz": round(self.guarantee_bps_hz, 4), "uploaded": False,
+                                 "verified": False}
         self.replans.append(entry)
         if k >= self.plan_model.slots - 1:
             entry["error"] = "too few slots left to re-plan"

@@ -103,6 +103,7 @@ class LockStep:
         """The simulated time the vehicle may advance to now, given the free-running ``target_sim_s``."""
         if self.holding(wall_s):
             return min(target_sim_s, self.window_s)
-        if not self.locked(wall_s):
+        echoed = self.echoed_sim_s
+        if not self.locked(wall_s) or echoed is None:     # (locked: an answer came)
             return target_sim_s
-        return min(target_sim_s, self.echoed_sim_s + self.window_s)
+        return min(target_sim_s, echoed + self.window_s)

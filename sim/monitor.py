@@ -49,7 +49,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable, Protocol, TypeGuard
 
 import numpy as np
 
@@ -61,7 +61,7 @@ from sim.ontime import OnTimeLaw, Telemetry, TimedMission, WindEstimate, timed_m
 from uavplan.arduplane.mission import MAV_CMD, Mission
 from uavplan.errors import UploadError
 from uavplan.frames import LocalFrame
-from uavplan.model.channel import link_model
+from uavplan.model.channel import LinkModel, link_model
 from uavplan.model.vehicle import AutopilotParams
 from uavplan.output import dump_json
 from uavplan.voyage.tracks import datetime_text
@@ -84,6 +84,20 @@ transitions time the arrivals) at 5 Hz, SYSTEM_TIME and BATTERY_STATUS at 1 Hz (
 logged at 5 Hz)."""
 RTL_MODE = 11
 MAV_RESULT = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED", 5: "IN_PROGRESS"}
+
+
+class LiveFollower(Protocol):
+    """What the flight and its outputs ask of the live AIS follower (``fly --ais``: :class:`sim.live_ship.LiveShip`,
+    which imports this module)."""
+
+    first_model: LinkModel
+    track: list[dict[str, Any]]
+    replans: list[dict[str, Any]]
+    plans: list[tuple[int, np.ndarray, float | None]]
+
+    def tick(self, wall_s: float) -> None: ...
+    def status(self) -> str: ...
+    def report(self) -> dict: ...
 
 
 @dataclass
@@ -173,6 +187,7 @@ class _Vehicle:
 
     def row(self, frame: LocalFrame) -> dict:
         """fly.csv's row of the newest position report (the state's columns)."""
+        assert self.pos_m is not None and self.pos_t_s is not None      # (a position report came in)
         lat, lon, alt = frame.local_to_geodetic(*self.pos_m)
         return {"t_vehicle_s": round(self.pos_t_s, 3), "lat_deg": round(float(lat), 8), "lon_deg": round(float(lon), 8),
                 "alt_amsl_m": round(float(alt), 2), "east_m": round(float(self.pos_m[0]), 2),
@@ -212,7 +227,7 @@ class PlanView:
     (the check's evaluation, ``sim.comms.comms_at``, with the schedule's power)."""
 
     tm: TimedMission
-    model: object                        # the scenario's LinkModel
+    model: LinkModel                     # the scenario's
     sched_t: np.ndarray | None           # the power schedule [s, mission time] and power [W]
     sched_p: np.ndarray | None
 
@@ -220,7 +235,8 @@ class PlanView:
     def service_s(self) -> float:
         return self.model.slots * self.model.slot_s
 
-    def in_service(self, t_mission_s: float | None) -> bool:
+    def in_service(self, t_mission_s: float | None) -> TypeGuard[float]:
+        """Whether ``t_mission_s`` is a time of the service (False for None) and the plan's schedule is known."""
         return (t_mission_s is not None and self.sched_t is not None and bool(self.tm.timed)
                 and 0.0 <= t_mission_s <= self.service_s)
 
@@ -231,6 +247,7 @@ class PlanView:
 
     def rates_now(self, t_mission_s: float, *pos_m: np.ndarray) -> list[tuple[float, float, float]]:
         """(rate [bit/s/Hz], SNR [dB], interference [dBm]) with the UAV at each of ``pos_m`` (one evaluation)."""
+        assert self.sched_t is not None and self.sched_p is not None     # in service (see in_service)
         c = comms_at(self.model, [t_mission_s] * len(pos_m), np.array(pos_m, dtype=float).reshape(-1, 3),
                      self.sched_t, self.sched_p)
         return [(float(c.rate_bps_hz[k]), float(c.snr_db[k]), float(c.interference_dbm[k])) for k in range(len(pos_m))]
@@ -263,7 +280,7 @@ class FlightMonitor:
         self.wind = WindEstimate(params=params, air=self.air)
         self._adopt(mission, schedule, self.model)
         self._rtl_commanded = False
-        self.live = None                         # the live AIS follower (sim.live_ship.LiveShip), fly --ais
+        self.live: LiveFollower | None = None    # the live AIS follower, fly --ais
         self.vehicle = _Vehicle()
         self.t_launch_s: float | None = None    # planned launch, vehicle time
         self.t_arm_s: float | None = None
@@ -393,7 +410,8 @@ class FlightMonitor:
             return
         self._last_reached = seq
         self.law.refused()              # the mission's DO_CHANGE_SPEED after this waypoint replaces ours
-        if seq not in self.planned or self.t_launch_s is None or self.vehicle.pos_m is None:
+        if seq not in self.planned or self.t_launch_s is None or self.vehicle.pos_m is None \
+                or self.vehicle.pos_t_s is None:
             return
         arrival = self.view.arrival_s(seq, self.vehicle.pos_m, self.vehicle.pos_t_s, self.vehicle.vel_ne_m_s)
         err = arrival - (self.t_launch_s + self.lead_s + self.planned[seq])
@@ -416,6 +434,7 @@ class FlightMonitor:
     def _on_position(self) -> None:
         v = self.vehicle
         t = v.pos_t_s
+        assert t is not None and v.pos_m is not None      # called for a position report
         row = v.row(self.frame)
         t_m = self.mission_time_s(t)
         row["t_s"] = None if t_m is None else round(t_m, 3)
@@ -441,6 +460,7 @@ class FlightMonitor:
             return
         tel = Telemetry(t_s=t, pos_m=v.pos_m, eas_m_s=v.eas_m_s, alt_amsl_m=v.alt_amsl_m, seq=v.seq,
                         auto_armed=v.armed and v.mode == AUTO_MODE, wind_en_m_s=self.wind.wind_en_m_s)
+        assert self.t_launch_s is not None      # _on_position calls it after the launch
         cmd = self.law.step(tel, self.t_launch_s)
         while self.law.notes:
             self._note(self.law.notes.pop(0))
@@ -588,7 +608,9 @@ def write_fly_log(out_dir: Path, monitor: FlightMonitor) -> list[Path]:
         w.writeheader()
         for r in monitor.rows:
             w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in FLY_CSV_COLUMNS})
-    late = monitor.t_arm_s - monitor.t_launch_s if monitor.t_arm_s is not None else 0.0
+    # (the launch is set with the arming)
+    late = (monitor.t_arm_s - monitor.t_launch_s
+            if monitor.t_arm_s is not None and monitor.t_launch_s is not None else 0.0)
     json_path.write_text(dump_json(monitor.report(late)) + "\n")
     out = [csv_path, json_path]
     joined = getattr(monitor.live, "joined", None)

@@ -29,6 +29,8 @@ from uavplan.arduplane.mission import MAV_CMD, Mission, is_nav_command
 from uavplan.arduplane.tecs import eas2tas
 from uavplan.arduplane.timing import eas_for_time_m_s, ground_speed_m_s
 from uavplan.errors import UploadError
+from uavplan.model.vehicle import AutopilotParams
+from uavplan.model.weather import Air
 
 __all__ = ["TimedMission", "timed_mission", "WindEstimate", "Telemetry", "SpeedCommand", "OnTimeLaw",
            "ON_TIME_OVERSHOOT_M_S", "WIND_FILTER"]
@@ -105,7 +107,8 @@ def timed_mission(mission: Mission, frame, params, schedule, air, *, launch_head
     leg_eas: dict[int, float] = {}
     eas = params.AIRSPEED_CRUISE
     for seq, it, _ in items:
-        if it.command == MAV_CMD["DO_CHANGE_SPEED"] and (it.param2 or 0) > 0 and (it.param1 or 0.0) == 0.0:
+        if it.command == MAV_CMD["DO_CHANGE_SPEED"] and it.param2 is not None and it.param2 > 0 \
+                and (it.param1 or 0.0) == 0.0:
             eas = float(it.param2)
         elif is_nav_command(it.command):
             leg_eas[seq] = eas
@@ -118,8 +121,8 @@ class WindEstimate:
     """The wind [east, north, m/s] from the telemetry: ground velocity minus the air velocity (TAS along the
     heading; without a heading along the course, which gets the along-track wind right), low-pass filtered."""
 
-    params: object
-    air: object = None                      # the forecast Air (its temperature, for EAS -> TAS)
+    params: AutopilotParams
+    air: Air | None = None                  # the forecast Air (its temperature, for EAS -> TAS)
     wind_en_m_s: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     def update(self, eas_m_s: float | None, alt_amsl_m: float | None, vel_ne_m_s, yaw_rad: float | None) -> None:
@@ -191,8 +194,8 @@ class OnTimeLaw:
     """The required-time-of-arrival speed law (see the module docstring); ``notes`` collects what it says."""
 
     mission: TimedMission
-    params: object
-    air: object                                   # the forecast Air the mission's commands were made for
+    params: AutopilotParams
+    air: Air                                      # the forecast Air the mission's commands were made for
     speed_band_m_s: tuple[float, float]           # the scenario's [speed_min_m_s, speed_max_m_s] (true)
     service_s: float                              # the service's length: the band applies inside it
     control_period_s: float = 1.0                 # vehicle seconds between decisions

@@ -101,7 +101,11 @@ def compare_with_log(mission: Mission, rows: list[dict[str, str]], frame: LocalF
     track = fly_mission(mission, frame, params, record_every=1, **fly_kw)
     recorded = log_arrivals_s(rows)
     ours = {w.seq: w.arrival_t_s for w in track.waypoints}
-    errors = {s: ours[s] - recorded[s] for s in sorted(set(recorded) & set(ours))}
+    errors = {}
+    for s in sorted(set(recorded) & set(ours)):
+        arrival = ours[s]
+        assert arrival is not None, f"seq {s}: reached on SITL's flight, never by the model"
+        errors[s] = arrival - recorded[s]
     t0 = float(rows[0]["t_s"])
     t_takeoff = next(float(r["t_s"]) - t0 for r in rows if r["mission_seq"] and int(r["mission_seq"]) > 1)
     ours_takeoff = min(t for seq, t in track.nav_started_t_s.items() if seq > 1)

@@ -109,7 +109,8 @@ class PlaneCore:
                  launch_heading_deg: float = 0.0, dt_s: float = 0.02, battery_drain: float = 1.0,
                  protocol: ArduPilotMissionProtocol | None = None) -> None:
         self.params = params
-        self.home = tuple(float(v) for v in home)
+        lat, lon, alt = home
+        self.home = (float(lat), float(lon), float(alt))
         self.frame = LocalFrame(*self.home)
         self.protocol = protocol if protocol is not None else ArduPilotMissionProtocol(
             home=(round(self.home[0] * 1e7), round(self.home[1] * 1e7), self.home[2]))
@@ -224,6 +225,7 @@ class PlaneCore:
             return
         if done:
             seq = f.current_seq
+            assert seq is not None         # a command completed: it was in progress
             self._say_completed(seq)
             self._emit("reached", reached_index(self.mission_rows, seq))
             f.complete()
@@ -285,9 +287,9 @@ class PlaneCore:
         if name == "AUTO" and f is not None and self.armed and self.mode != "AUTO" and airborne:
             if not f.resume():
                 f.loiter()
-        elif name == "RTL" and airborne:
+        elif name == "RTL" and airborne and f is not None:      # (airborne: there is a flight)
             f.return_to_launch()
-        elif name not in ("AUTO", "RTL") and airborne:
+        elif name not in ("AUTO", "RTL") and airborne and f is not None:
             f.loiter()
         if name == "AUTO" and self.mode != "AUTO":
             self._say_auto_start(airborne)
@@ -350,6 +352,7 @@ class PlaneCore:
     def _say_completed(self, seq: int) -> None:
         """ArduPlane's STATUSTEXT as a NAV command completes (``commands_logic.cpp``)."""
         f = self.flight
+        assert f is not None               # step() says it, for its flight
         cmd = int(self.mission_rows[seq][1])
         if cmd == MAV_CMD["NAV_TAKEOFF"]:
             self.say(6, f"Takeoff complete at {f.ac.up_m - f.home[2]:.2f}m")
@@ -362,9 +365,8 @@ class PlaneCore:
     def _say_auto_start(self, airborne: bool) -> None:
         """Entering AUTO starts the mission's current command (on the ground: its first)."""
         rows = self.mission_rows
-        if self.flight is not None and airborne and self.flight.current_seq is not None:
-            seq = self.flight.current_seq
-        else:
+        seq = self.flight.current_seq if self.flight is not None and airborne else None
+        if seq is None:
             seq = next((k for k in range(1, len(rows)) if is_nav_command(int(rows[k][1]))), None)
         if seq is not None:
             self.say(6, f"Mission: {seq} {COMMAND_NAMES.get(int(rows[seq][1]), str(int(rows[seq][1])))}")
@@ -395,6 +397,7 @@ def _update_battery(core: "PlaneCore") -> None:
     the takeoff), and its failsafe: past BATT_LOW_MAH / BATT_CRT_MAH the vehicle says so and acts as
     BATT_FS_*_ACT says (RTL; land: RTL, which the simulator flies home)."""
     f = core.flight
+    assert f is not None                   # PlaneCore.step() calls it while its flight flies
     which = core.battery.update_flight(core.sim_t_s, f.ac, drawing=core.armed and not core.landed)
     if which is None:
         return

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
 import numpy as np
+import numpy.typing as npt
 from pyproj import Geod, Transformer
 
 __all__ = ["LocalFrame", "WGS84", "EARTH_RADIUS_M", "flat_earth_report"]
@@ -58,12 +59,14 @@ class LocalFrame:
     def _to_local(self) -> Transformer:
         return _transformer("EPSG:4326", self._proj)
 
-    def local_to_geodetic(self, x_m, y_m, z_m):
+    def local_to_geodetic(self, x_m: npt.ArrayLike, y_m: npt.ArrayLike,
+                          z_m: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Local (east, north, up) [m] -> (lat_deg, lon_deg, alt_amsl_m); arrays broadcast."""
         lon, lat = self._to_geodetic.transform(np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float))
         return np.asarray(lat), np.asarray(lon), self.alt_amsl_m + np.asarray(z_m, dtype=float)
 
-    def geodetic_to_local(self, lat_deg, lon_deg, alt_amsl_m):
+    def geodetic_to_local(self, lat_deg: npt.ArrayLike, lon_deg: npt.ArrayLike,
+                          alt_amsl_m: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(lat_deg, lon_deg, alt_amsl_m) -> local (x_m, y_m, z_m); arrays broadcast."""
         x, y = self._to_local.transform(np.asarray(lon_deg, dtype=float), np.asarray(lat_deg, dtype=float))
         return np.asarray(x), np.asarray(y), np.asarray(alt_amsl_m, dtype=float) - self.alt_amsl_m
@@ -74,7 +77,7 @@ class LocalFrame:
         return np.column_stack(self.local_to_geodetic(p[:, 0], p[:, 1], p[:, 2]))
 
 
-def _ecef_m(lat_deg, lon_deg, h_m):
+def _ecef_m(lat_deg: npt.ArrayLike, lon_deg: npt.ArrayLike, h_m: npt.ArrayLike) -> np.ndarray:
     """Geodetic -> ECEF on a sphere of the mean radius (for curvature estimates only)."""
     lat, lon = np.radians(lat_deg), np.radians(lon_deg)
     r = EARTH_RADIUS_M + np.asarray(h_m, dtype=float)

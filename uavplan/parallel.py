@@ -49,8 +49,9 @@ def one_worker() -> Iterator[None]:
 def workers() -> int:
     """How many pieces of work go at once: 1 inside :func:`one_worker`, else ``UAVPLAN_WORKERS`` if set, else the
     CPU count."""
-    if _CAP.get() is not None:
-        return _CAP.get()
+    cap = _CAP.get()
+    if cap is not None:
+        return cap
     value = os.environ.get("UAVPLAN_WORKERS", "").strip()
     if value:
         try:
@@ -78,6 +79,7 @@ _TASK: tuple[Callable[..., Any], Sequence[Any]] | None = None
 
 
 def _run(i: int) -> Any:
+    assert _TASK is not None        # the forking parent set it
     fn, items = _TASK
     return fn(items[i])
 
@@ -121,6 +123,7 @@ class Pending:
     def result(self) -> Any:
         if self._pid is not None:
             pid, fd, data, status = self._pid, self._fd, b"", None
+            assert fd is not None           # (a child's pipe, with its pid)
             self._pid = self._fd = None
             try:
                 with os.fdopen(fd, "rb") as pipe:
@@ -146,6 +149,7 @@ class Pending:
                 os.kill(self._pid, signal.SIGTERM)
             except ProcessLookupError:
                 pass
+            assert self._fd is not None
             os.close(self._fd)
             os.waitpid(self._pid, 0)
             self._pid = self._fd = None

@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Sequence
 
 from uavplan.app.pipeline import run_pipeline
 from uavplan.arduplane.flight import fly_mission
 from uavplan.arduplane.mission import Mission, MissionItem, home_item
 from uavplan.model.channel import link_model
 from uavplan.model.rate import ergodic_rate, ergodic_rate_mc
-from uavplan.model.scenario import PRESETS
+from uavplan.model.scenario import PRESETS, Scenario
 from uavplan.model.vehicle import params_for
 from uavplan.optimise.solve import solve_fast, solve_paper
 from uavplan.units import db_to_lin, lin_to_db
@@ -61,6 +62,7 @@ def bench_solvers(slot_counts=(10, 100, 600), *, paper_max_slots: int = 600, rep
                 t = min(plan.solve_time_s, wall)
                 if best is None or t < best[0]:
                     best = (t, plan)
+            assert best is not None             # (repeats >= 1)
             t, plan = best
             rows.append(SolverRow(n, name, t, float(lin_to_db(plan.best.min_snr)), plan.best.iterations,
                                   plan.solver_calls))
@@ -126,6 +128,7 @@ def bench_sim() -> list[tuple[str, float, int, float]]:
         track = fly_mission(mission, frame, params, dt_s=0.02)
         wall = time.perf_counter() - t0
         best = wall if best is None else min(best, wall)
+    assert best is not None
     return [("600 s timed mission, 20 waypoints, 50 Hz", float(track.t_s[-1]), track.steps, best)]
 
 
@@ -180,6 +183,7 @@ def plan_and_fly(scenario, name: str, *, fly: bool = True) -> FlyableRow:
                rate_planned_bps_hz=doc["min_rate_bps_hz"], rate_flown_bps_hz=None, worst_timing_s=None, verdict=None,
                plan_s=run.wall_s["plan"], check_s=None)
     if fly:
+        assert run.check is not None            # (flown)
         d = run.check.doc
         errs = [w["error_s"] for w in d["waypoints"] if w["error_s"] is not None]
         row.update(rate_flown_bps_hz=d["min_rate_flown_bps_hz"], worst_timing_s=max(errs, key=abs) if errs else None,
@@ -187,7 +191,7 @@ def plan_and_fly(scenario, name: str, *, fly: bool = True) -> FlyableRow:
     return FlyableRow(**row)
 
 
-def small_uav_scenes(n: int, base) -> list[tuple[str, object]]:
+def small_uav_scenes(n: int, base: Scenario) -> list[tuple[str, Scenario]]:
     """``n`` seeded small-UAV scenes from ``base`` (the small-UAV example): slow ships (6-12 m/s, below its 14 m/s
     speed floor), short slots (10-20 s, 15-25 of them) and close protected users (0.8-2 km, alternating sides)."""
     import numpy as np
@@ -207,7 +211,7 @@ def small_uav_scenes(n: int, base) -> list[tuple[str, object]]:
 
 
 def bench_flyable(scenes: int = 10, *, fly: bool = False, progress=print,
-                  extra: list[tuple[str, object]] = ()) -> list[tuple[FlyableRow, FlyableRow]]:
+                  extra: Sequence[tuple[str, Scenario]] = ()) -> list[tuple[FlyableRow, FlyableRow]]:
     """The cost of the guarantee: each scene on the paper's model and on the autopilot model.
 
     Scenes: the default scenario, then ``scenes`` seeded random scenes of the paper's Fig. 8
@@ -242,12 +246,14 @@ def format_flyable_bench(rows: list[tuple[FlyableRow, FlyableRow]]) -> str:
     lines = [head]
     costs = []
     for paper, fly in rows:
+        assert fly.min_snr_guaranteed_db is not None        # (the autopilot model's)
         cost = paper.min_snr_samples_db - fly.min_snr_guaranteed_db
         costs.append(cost)
         line = (f"{paper.name:<10s} {paper.min_snr_samples_db:16.3f} {fly.min_snr_samples_db:18.3f} "
                 f"{fly.min_snr_guaranteed_db:15.3f} {cost:9.3f} {paper.plan_s:14.2f} {fly.plan_s:18.2f} "
                 f"{fly.plan_s / paper.plan_s:5.1f}x")
         if flown:
+            assert paper.rate_flown_bps_hz is not None and fly.rate_flown_bps_hz is not None
             gp = paper.rate_flown_bps_hz - paper.rate_planned_bps_hz
             gf = fly.rate_flown_bps_hz - fly.rate_planned_bps_hz
             line += f"  {gp:+10.3f} {paper.verdict:<4s} / {gf:+7.3f} {fly.verdict:<4s}"

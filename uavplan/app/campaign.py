@@ -173,6 +173,12 @@ class _Work:
             return None          # its folder is gone: plan it again
         return rec
 
+    def planned(self, w: SortieWindow) -> dict:
+        """The record of a window :meth:`plan` has planned."""
+        rec = self.record(w)
+        assert rec is not None
+        return rec
+
     def _store(self, w: SortieWindow, rec: dict) -> None:
         self.records[_window_name(w)] = rec
         tmp = self.stage / (STATE + ".tmp")
@@ -184,11 +190,11 @@ class _Work:
     def plan(self, windows: list[SortieWindow], *, check: bool | None = None) -> None:
         """Plan every window not planned yet (in a process pool when there are several)."""
         check = self.check if check is None else check
-        todo = [w for w in windows if self.record(w) is None
-                or (check and self.record(w)["status"] == "ok" and "verdict" not in self.record(w))]  # the probe
+        todo = [w for w in windows if (rec := self.record(w)) is None
+                or (check and rec["status"] == "ok" and "verdict" not in rec)]  # the probe
         if self.client is not None:       # planned on a cluster's machine: the record and the files come back
-            calls = [(self._remote_base(w), self.file_params, dataclasses.astuple(w), check) for w in todo]
-            for k, (record, files) in self.pool.run(plan_sortie_files, calls):
+            remote = [(self._remote_base(w), self.file_params, dataclasses.astuple(w), check) for w in todo]
+            for k, (record, files) in self.pool.run(plan_sortie_files, remote):
                 self._unpack(todo[k], files)
                 self._store(todo[k], record)
             return
@@ -294,13 +300,13 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
         say(f"campaign: {n} slots of {dt:g} s; {_type_label(types[k])}sorties of up to {length_s(sizer, dt):g} s on "
             f"station ({sizing}); handover {overlap * dt:g} s")
     cutter = WaveCutter(scenario, [z for z, _ in sized], cruise, probes, overlap, even)
-    windows = plan_in_waves(cutter, work.plan, work.record, work.workers, say)
-    records = [work.record(w) for w in windows]
+    windows = plan_in_waves(cutter, work.plan, work.planned, work.workers, say)
+    records = [work.planned(w) for w in windows]
     times = sortie_times(scenario, windows, records)
     assignment, per_group = assign_by_group([(w.site, w.vehicle_type) for w in windows], times,
                                             scenario.fleet.turnaround_s, cutter.limits)
     fewest = sum(per_group.values())
-    given = None if any(v is None for v in cutter.limits) else sum(cutter.limits)
+    given = None if any(v is None for v in cutter.limits) else sum(v for v in cutter.limits if v is not None)
     if assignment.gap_sortie is not None:
         raise CampaignGap(gap_message(scenario, times, assignment, given, fewest, stage))
     doc = campaign_document(scenario, windows, records, times, assignment, fewest, overlap, sized[0][1])

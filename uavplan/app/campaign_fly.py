@@ -98,6 +98,7 @@ def fly_campaign(args) -> int:
                 say(f"[sortie {s['sortie']:02d}] vehicle {v} (system id {s['system_id']}) on {urls[v - 1]}, launch "
                     f"{s['launch_utc']}")
                 proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                assert proc.stdout is not None      # (a pipe)
                 for line in proc.stdout:
                     say(f"[sortie {s['sortie']:02d}] {line.rstrip()}")
                     h = handovers.get(s["sortie"])

@@ -64,6 +64,7 @@ def plot_live_ship(path: Path, monitor: FlightMonitor) -> None:
     """fly_ais.png (fly --ais): the ship's forecast and live tracks, the plan and each re-plan, the path flown (map);
     the rate along the flown path against the live ship with the guarantee of the plan in force."""
     live = monitor.live
+    assert live is not None             # (fly --ais)
     fig, axes = plt.subplots(1, 2, figsize=(14, 5.6))
     ax = axes[0]
     ship = live.first_model.ship_m

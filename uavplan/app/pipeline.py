@@ -162,7 +162,7 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
 
     # the plan of each speed cap, solved once: the transit's airspeed is the export's (the refused plan is the
     # uncapped one), and the plan chosen is the one the fit flew
-    solved = {None: (_unflown(first.outcome), first.wall_s["plan"])}
+    solved: dict[float | None, tuple[PlannerOutput, float]] = {None: (_unflown(first.outcome), first.wall_s["plan"])}
 
     def try_plan(options: dict, speed_cap_m_s: float | None = None):
         run = _run_once(first.outcome.scenario, export_options=options, check=False, stage=None,
@@ -173,6 +173,7 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     vehicle = params or params_for(first.outcome.scenario)
     fit = fit_to_battery(first.outcome.scenario, vehicle, first, try_plan, export_options=export_options, say=say)
     if not fit.fitted:
+        assert first.endurance is not None      # (the battery refused it)
         frugal = battery_refusal(fit.frugal) if fit.frugal is not None else None
         base = f"infeasible: {frugal}" if frugal else message
         raise BatteryRefusal(f"{base}; planned economically, nothing fits (as optimised for the rate alone "
@@ -271,9 +272,10 @@ def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float
         # the check flies the forecast air unless told otherwise: then its flight is the endurance's
         simulated = (forecast_track if flown is None and _flies_forecast(options)
                      and options.launch_heading_deg == heading else None)
+        exported = run.export
 
         def fly() -> CheckResult:
-            result = run_check(run.export.mission, outcome.scenario, vehicle, schedule=run.export.schedule,
+            result = run_check(exported.mission, outcome.scenario, vehicle, schedule=exported.schedule,
                                options=options, flown=flown, simulated=simulated)
             if stage is not None:
                 write_check_outputs(stage, result, outcome.scenario)
@@ -302,6 +304,7 @@ def _plan_endurance(run: PipelineRun, outcome: PlannerOutput, doc: dict, params,
     reserve is refused (:class:`BatteryRefusal`: the staged output is dropped).  Returns the flight."""
     t0 = time.perf_counter()
     sc, exp = outcome.scenario, run.export
+    assert exp is not None                  # (the caller's export)
     track = fly_mission(exp.mission, sc.frame, params, air=sc.weather.air(), dt_s=options.dt_s,
                         launch_heading_deg=heading_deg, max_time_s=options.max_flight_s)
     budget = mission_endurance(exp.mission, sc, params, track=track, lead_s=exp.launch_lead_s, schedule=exp.schedule)

@@ -289,14 +289,12 @@ def plan_figure(doc: dict[str, Any], *, baselines: dict[str, np.ndarray] | None 
 def draw_zones(ax, scenario: Scenario, *, scale: float = 1.0) -> None:
     """The ``[airspace]`` fence on a map of the local frame: the operating area's edge (green), the keep-out zones
     (red, shaded), drawn in metres x ``scale``."""
-    from matplotlib.patches import Circle, Polygon
+    from matplotlib.patches import Circle, Patch, Polygon
 
     for z in scenario.zones():
         colour = "tab:green" if z.inclusion else "tab:red"
-        if z.is_circle:
-            patch = Circle(tuple(z.center_m * scale), z.radius_m * scale)
-        else:
-            patch = Polygon(z.vertices_m * scale, closed=True)
+        patch: Patch = (Circle(tuple(z.center_m * scale), z.radius_m * scale) if z.is_circle
+                        else Polygon(z.vertices_m * scale, closed=True))
         patch.set(facecolor="none" if z.inclusion else colour, alpha=0.9 if z.inclusion else 0.25,
                   edgecolor=colour, lw=1.2, label=z.name)
         ax.add_patch(patch)

@@ -110,7 +110,7 @@ def _finite(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
-def expand_points(fixed: dict[str, Any], grid: dict[str, list], random: dict[str, Any] | None, *,
+def expand_points(fixed: dict[str, Any] | None, grid: dict[str, list] | None, random: dict[str, Any] | None, *,
                   methods: int = 1) -> list[dict[str, Any]]:
     """The grid's Cartesian product (times the random scenes), each with the fixed overrides.
 

@@ -124,11 +124,12 @@ class FlightEnvelope:
         displacement minus this."""
         pos_m = np.asarray(pos_m, dtype=float)
         out = np.zeros((len(pos_m) - 1, 3))
-        if not self.windy:
+        air = self.air
+        if air is None or air.calm:         # (not windy)
             return out
         mid_z = 0.5 * (pos_m[1:, 2] + pos_m[:-1, 2]) + self.datum_amsl_m
         for k, z in enumerate(mid_z):
-            out[k, 0], out[k, 1] = self.air.wind_en_m_s(float(z))
+            out[k, 0], out[k, 1] = air.wind_en_m_s(float(z))
         return out * slot_s
 
     def leg_wind_gradients(self, pos_m: np.ndarray, slot_s: float) -> np.ndarray | None:
@@ -136,13 +137,14 @@ class FlightEnvelope:
         times the wind's vertical gradient at the leg's middle altitude [dimensionless]; None where the wind
         is the same at every altitude (still air or one layer).  The SCA step's first-order term of
         :meth:`leg_winds_m` in the altitude."""
-        if not self.windy or len(self.air.layers) < 2:
+        air = self.air
+        if air is None or air.calm or len(air.layers) < 2:     # (not windy, or one layer)
             return None
         pos_m = np.asarray(pos_m, dtype=float)
         out = np.zeros((len(pos_m) - 1, 3))
         h = 0.5                                             # m: inside one layer the wind is linear in altitude
         for k, z in enumerate(0.5 * (pos_m[1:, 2] + pos_m[:-1, 2]) + self.datum_amsl_m):
-            (e0, n0), (e1, n1) = self.air.wind_en_m_s(float(z) - h), self.air.wind_en_m_s(float(z) + h)
+            (e0, n0), (e1, n1) = air.wind_en_m_s(float(z) - h), air.wind_en_m_s(float(z) + h)
             out[k, 0], out[k, 1] = (e1 - e0) / (2 * h), (n1 - n0) / (2 * h)
         return out * slot_s
 
@@ -176,9 +178,11 @@ def corner_cut_m(scenario: Scenario, params: AutopilotParams, speed_m_s: float, 
     mission, p = _probe_mission(frame, params, pts, np.array([0.0, -lead - leg, z0]), datum + z0, u)
     track = fly_mission(mission, frame, p, record_every=50, stop_after_seq=3)
     ev = {w.seq: w for w in track.waypoints}
-    if any(ev.get(k) is None or ev[k].arrival_t_s is None for k in (1, 3)):
+    t1 = ev[1].arrival_t_s if 1 in ev else None
+    t3 = ev[3].arrival_t_s if 3 in ev else None
+    if t1 is None or t3 is None:
         return 0.0
-    return max(0.0, 2.0 * leg - speed_m_s * (ev[3].arrival_t_s - ev[1].arrival_t_s))
+    return max(0.0, 2.0 * leg - speed_m_s * (t3 - t1))
 
 
 def _probe_mission(frame, params: AutopilotParams, points_local, home_local, home_amsl_m: float, cruise_eas_m_s: float,
@@ -322,6 +326,7 @@ def _read_cached(scenario: Scenario, key: str) -> FlightEnvelope | None:
         doc = json.loads(path.read_text(encoding="utf-8")) if path is not None and path.is_file() else None
         if not doc or doc.get("key") != key:
             return None
+        assert path is not None        # (the document was read from it)
         os.utime(path)                 # used now: the last to be pruned
         air = scenario.weather.air()
         return FlightEnvelope(**{k: float(v) for k, v in doc["envelope"].items()}, air=None if air.still_isa else air,
@@ -491,9 +496,9 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
     track = fly_mission(mission, frame, p, record_every=1, air=air.with_constant_wind(*wind_en_m_s))
     seq_c0 = 3  # items: start wp (0), lead-in wp (1), speed (2), c_0 (3)
     ev = {w.seq: w for w in track.waypoints}
-    if seq_c0 not in ev or ev[seq_c0].arrival_t_s is None:
+    t0 = ev[seq_c0].arrival_t_s if seq_c0 in ev else None
+    if t0 is None:
         return float("inf")
-    t0 = ev[seq_c0].arrival_t_s
     plan_t = t0 + np.arange(PROBE_LEGS + 1) * dt
     tau = env.timing_margin_s
     fine_t = np.arange(t0 - tau, plan_t[-1] + tau, 0.1)

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -63,6 +63,9 @@ MAX_RANGE_M = 1_000_000.0
 
 SUPPORTED_COMMANDS = {MAV_CMD["NAV_TAKEOFF"], MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_RETURN_TO_LAUNCH"],
                       MAV_CMD["NAV_LAND"], MAV_CMD["DO_CHANGE_SPEED"], MAV_CMD["DO_LAND_START"]}
+
+MissionPoint = tuple[int, MissionItem, Optional[tuple[float, float, float]]]
+"""A wire item of a mission: (seq, item, its local position (east, north, up) [m], None for an item without one)."""
 
 
 @dataclass
@@ -135,7 +138,8 @@ def _item_local(item: MissionItem, frame: LocalFrame, home_z_m: float, seq: int)
     return float(x), float(y), float(z)
 
 
-def mission_points_local(mission: Mission, frame: LocalFrame) -> tuple[tuple[float, float, float], list]:
+def mission_points_local(mission: Mission,
+                         frame: LocalFrame) -> tuple[tuple[float, float, float], list[MissionPoint]]:
     """(home local position, [(seq, item, local position or None), ...]) of a mission's wire items."""
     wire = mission.wire_items()
     start = 1 if mission.flavour == "ardupilot" else 0
@@ -146,10 +150,14 @@ def mission_points_local(mission: Mission, frame: LocalFrame) -> tuple[tuple[flo
         first = next((it for it in wire[start:] if it.positional), None)
         if first is None:
             raise InputError("mission has neither a home position nor a positional item")
-        hx, hy, _ = frame.geodetic_to_local(first.latitude_deg, first.longitude_deg, 0.0)
+        # an unset (None) latitude or longitude reaches numpy as NaN, as it always has (the ignores are unused in
+        # the compiling build, which has no numpy: any argument goes)
+        lat, lon = first.latitude_deg, first.longitude_deg
+        hx, hy, _ = frame.geodetic_to_local(lat, lon, 0.0)  # type: ignore[arg-type, unused-ignore]
         home_local = (float(hx), float(hy), 0.0)
     else:
-        hx, hy, hz = frame.geodetic_to_local(home.latitude_deg, home.longitude_deg, home.altitude_m or 0.0)
+        lat, lon = home.latitude_deg, home.longitude_deg
+        hx, hy, hz = frame.geodetic_to_local(lat, lon, home.altitude_m or 0.0)  # type: ignore[arg-type, unused-ignore]
         home_local = (float(hx), float(hy), float(hz))
     out = []
     for seq in range(start, len(wire)):
@@ -158,7 +166,7 @@ def mission_points_local(mission: Mission, frame: LocalFrame) -> tuple[tuple[flo
             raise InputError(f"mission item {seq}: command {item.command} is not supported by the check "
                              "(NAV_TAKEOFF, NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, DO_CHANGE_SPEED, "
                              "DO_LAND_START)")
-        pos = None
+        pos: tuple[float, float, float] | None = None
         if item.command in (MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_LAND"], MAV_CMD["NAV_TAKEOFF"]):
             if item.command == MAV_CMD["NAV_TAKEOFF"] and not item.latitude_deg and not item.longitude_deg:
                 item = replace(item, latitude_deg=mission.home.latitude_deg if mission.home else 0.0,
@@ -212,8 +220,8 @@ class _Stats:
 class _Runner:
     """ArduPlane's AUTO mode over one mission: navigation state and the start/verify pairs."""
 
-    def __init__(self, items, home, params: AutopilotParams, waypoints: dict[int, WaypointEvent],
-                 frame: LocalFrame | None = None):
+    def __init__(self, items: list[MissionPoint], home: tuple[float, float, float], params: AutopilotParams,
+                 waypoints: dict[int, WaypointEvent], frame: LocalFrame | None = None):
         self.items = items
         self.frame = frame
         self.home = home
@@ -300,16 +308,18 @@ class _Runner:
         self.crosstrack = True
         self.wp = None
 
-    def _next_nav(self, j: int):
+    def _next_nav(self, j: int) -> MissionPoint | None:
         for k in range(j + 1, len(self.items)):
             if is_nav_command(self.items[k][1].command):
                 return self.items[k]
         return None
 
     # -- start -------------------------------------------------------------------------
-    def _start_nav(self, ac: Aircraft, seq: int, it: MissionItem, pos, j: int) -> None:
+    def _start_nav(self, ac: Aircraft, seq: int, it: MissionItem, pos: tuple[float, float, float] | None,
+                   j: int) -> None:
         here = (ac.north_m, ac.east_m, ac.up_m)
         if it.command == MAV_CMD["NAV_TAKEOFF"]:
+            assert pos is not None       # mission_points_local gives every NAV_TAKEOFF, NAV_WAYPOINT, NAV_LAND one
             self.mode = "takeoff"
             self.prev = here
             self.takeoff_alt_m = pos[2]
@@ -317,6 +327,7 @@ class _Runner:
             self.wp = None
             ac.start_takeoff()
         elif it.command in (MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_LAND"]):
+            assert pos is not None
             self.mode = "wp" if it.command == MAV_CMD["NAV_WAYPOINT"] else "land"
             self._set_next_wp(here, (pos[1], pos[0], pos[2]))
             self.wp = self.waypoints.get(seq)
@@ -324,7 +335,7 @@ class _Runner:
         else:  # RTL
             self.return_home(here)
 
-    def _turn_angle_deg(self, nxt) -> float:
+    def _turn_angle_deg(self, nxt: MissionPoint | None) -> float:
         """``Plane::setup_turn_angle``: the course change from this leg to the course from this
         waypoint to the next NAV item's location (``AP_Mission::get_next_ground_course_cd``)."""
         if nxt is None:
@@ -339,9 +350,9 @@ class _Runner:
         lat_a, lon_a, _ = self.frame.local_to_geodetic(self.prev[1], self.prev[0], 0.0)
         leg_deg, _, _ = WGS84.inv(float(lon_a), float(lat_a), float(lon), float(lat))
         next_deg, _, _ = WGS84.inv(float(lon), float(lat), 0.0, 0.0)
-        return abs((next_deg - leg_deg + 180.0) % 360.0 - 180.0)
+        return float(abs((next_deg - leg_deg + 180.0) % 360.0 - 180.0))
 
-    def _set_next_wp(self, here, target) -> None:
+    def _set_next_wp(self, here: tuple[float, float, float], target: tuple[float, float, float]) -> None:
         """``Plane::set_next_WP``: cross-track from the previous target unless told not to."""
         if self.next_wp_crosstrack:
             self.prev = self.next
@@ -435,8 +446,9 @@ class Flight:
     ``t_s`` counts from the launch (arming).
     """
 
-    def __init__(self, mission: Mission, frame: LocalFrame, params: AutopilotParams, *, wind_en_m_s=None,
-                 air: Air | None = None, dt_s: float = 0.02, launch_heading_deg: float = 0.0, live: bool = False):
+    def __init__(self, mission: Mission, frame: LocalFrame, params: AutopilotParams, *,
+                 wind_en_m_s: Sequence[float] | np.ndarray | None = None, air: Air | None = None, dt_s: float = 0.02,
+                 launch_heading_deg: float = 0.0, live: bool = False):
         home, items = mission_points_local(mission, frame)
         p = self.params = params
         self.frame = frame
@@ -447,7 +459,7 @@ class Flight:
         self.roll_lim = math.radians(p.ROLL_LIMIT_DEG)
         self.roll_rate = math.radians(p.RLL2SRV_RMAX) if p.RLL2SRV_RMAX > 0 else math.inf
         self.waypoints = {seq: WaypointEvent(seq=seq, target_local_m=pos) for seq, it, pos in items
-                          if it.command == MAV_CMD["NAV_WAYPOINT"]}
+                          if it.command == MAV_CMD["NAV_WAYPOINT"] and pos is not None}   # (each has one)
         self.runner = _Runner(items, home, p, self.waypoints, frame)
         self.runner.live = live
         heading_rad = math.radians(launch_heading_deg)
@@ -537,7 +549,7 @@ class Flight:
         r = self.runner
         for seq, it, pos in items:
             done = seq in self.waypoints and self.waypoints[seq].arrival_t_s is not None
-            if it.command == MAV_CMD["NAV_WAYPOINT"] and not done and seq != self.current_seq:
+            if it.command == MAV_CMD["NAV_WAYPOINT"] and pos is not None and not done and seq != self.current_seq:
                 self.waypoints[seq] = WaypointEvent(seq=seq, target_local_m=pos)
         if r.index is not None:
             if r.index >= len(items):    # a mission that ends before the command in progress: it is the last
@@ -564,7 +576,7 @@ class Flight:
         return self.active
 
 
-def flight_air(air: Air | None, wind_en_m_s=None) -> Air:
+def flight_air(air: Air | None, wind_en_m_s: Sequence[float] | np.ndarray | None = None) -> Air:
     """The air of a flight: ``air`` (default still air), its wind replaced by a constant ``wind_en_m_s``."""
     air = STILL_AIR if air is None else air
     if wind_en_m_s is None:
@@ -572,7 +584,8 @@ def flight_air(air: Air | None, wind_en_m_s=None) -> Air:
     return air.with_constant_wind(float(wind_en_m_s[0]), float(wind_en_m_s[1]), source="constant wind")
 
 
-def fly_mission(mission: Mission, frame: LocalFrame, params: AutopilotParams, *, wind_en_m_s=None,
+def fly_mission(mission: Mission, frame: LocalFrame, params: AutopilotParams, *,
+                wind_en_m_s: Sequence[float] | np.ndarray | None = None,
                 air: Air | None = None, dt_s: float = 0.02, record_every: int = 5, max_time_s: float = 6 * 3600.0,
                 launch_heading_deg: float = 0.0, stop_after_seq: int | None = None) -> FlownTrack:
     """Simulate the mission from launch to the end of RTL (or LAND, or the last item).

@@ -169,6 +169,7 @@ def return_speed_eas_m_s(sc, params, out_geo, home_geo, transit_eas_m_s: float, 
     for alt in np.linspace(home_amsl + params.RTL_ALTITUDE, float(out_geo[2]), 5):
         track = np.array([[float(out_geo[0]), float(out_geo[1]), alt], [home_lat, home_lon, alt]])
         w_along, w_cross = leg_winds_along_cross_m_s(track, air)
+        assert w_along is not None and w_cross is not None      # (the air is not calm)
         legs.append((float(alt), float(w_along[0]), float(w_cross[0]), eas2tas(params, float(alt), air)))
     if not rtl:
         for alt, along, cross, ratio in legs:

@@ -104,7 +104,8 @@ def eas_for_time_m_s(time_s_at: Callable[[float], float], target_s: float, lo_m_
 
 def leg_speed_commands(p: AutopilotParams, lengths_m: np.ndarray, times_s: np.ndarray, alts_amsl_m: np.ndarray,
                        *, start_tas_m_s: float, max_overcommand_m_s: float | None = None,
-                       wind_along_m_s=None, wind_cross_m_s=None, air: Air | None = None,
+                       wind_along_m_s: np.ndarray | None = None, wind_cross_m_s: np.ndarray | None = None,
+                       air: Air | None = None,
                        tas_band_m_s: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """EAS commands, one per leg, that keep the waypoint arrivals on time under TECS's speed loop.
 

@@ -110,8 +110,9 @@ class WaveCutter:
         probe, v = self.probes[vehicle_type], max(self.cruise_m_s[vehicle_type], 1.0)
         out, back = self.distances[site][first], self.distances[site][last]
         lead, tail, out0, back0 = 60.0 + out / v, 120.0 + back / v, out, back
-        if probe and probe.get("endurance") and probe.get("launch_lead_s") is not None and out_back_m(probe):
-            out0, back0 = out_back_m(probe)
+        if probe and probe.get("endurance") and probe.get("launch_lead_s") is not None \
+                and (measured := out_back_m(probe)):
+            out0, back0 = measured
             span = probe["endurance"]["phases_s"]["service"]
             lead = float(probe["launch_lead_s"])
             tail = probe["endurance"]["duration_s"] - lead - (span[1] - span[0])

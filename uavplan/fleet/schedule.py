@@ -180,16 +180,16 @@ def assign_by_group(groups: list[tuple[int, int]], times: list[SortieTimes], tur
     for g in keys:
         mine = [k for k, h in enumerate(groups) if h == g]
         vehicle_type = g[1]
-        a = assign_vehicles([times[k] for k in mine], turnaround_s,
-                            None if left[vehicle_type] is None else min(fewest[g], left[vehicle_type]))
+        room = left[vehicle_type]
+        a = assign_vehicles([times[k] for k in mine], turnaround_s, None if room is None else min(fewest[g], room))
         if a.gap_sortie is not None:
             return Assignment(tuple(given), offset, gap_sortie=mine[a.gap_sortie], gap_late_s=a.gap_late_s,
                               gap_s=a.gap_s), fewest
         for k, v in zip(mine, a.vehicles):
             given[k] = offset + v
         offset += a.vehicles_used
-        if left[vehicle_type] is not None:
-            left[vehicle_type] -= a.vehicles_used
+        if room is not None:
+            left[vehicle_type] = room - a.vehicles_used
     return Assignment(tuple(given), offset), fewest
 
 

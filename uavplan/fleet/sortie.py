@@ -35,8 +35,9 @@ def sortie_scenario(scenario: Scenario, window: SortieWindow) -> Scenario:
     dt = scenario.time.slot_s
     changes: dict[str, Any] = {"time.slots": window.slots, "fleet.relief_slots": window.handover_slots,
                                "uav.energy_budget_j": scenario.uav.energy_budget_j * window.slots / scenario.time.slots}
-    if scenario.time.start_utc:
-        changes["time.start_utc"] = datetime_text(scenario.start_unix_s + window.first * dt, millis=True)
+    start = scenario.start_unix_s           # (None without [time] start_utc)
+    if start is not None:
+        changes["time.start_utc"] = datetime_text(start + window.first * dt, millis=True)
     if not scenario.ship.track:
         ship = scenario.ship_positions_m()
         changes["ship.start_m"] = [float(v) for v in ship[window.first]]
@@ -61,9 +62,8 @@ def vehicle_types_of(scenario: Scenario) -> list[dict[str, Any]]:
 def launch_sites_m(scenario: Scenario) -> list[tuple[float, float, float]]:
     """The campaign's launch and recovery sites, local frame [m]: the scenario's [launch] site, then ``[fleet]
     sites_geo``."""
-    more = [tuple(float(v) for v in scenario.frame.geodetic_to_local(lat, lon, alt))
-            for lat, lon, alt in scenario.fleet.sites_geo]
-    return [tuple(float(v) for v in scenario.launch_site_m), *more]
+    local = (scenario.frame.geodetic_to_local(lat, lon, alt) for lat, lon, alt in scenario.fleet.sites_geo)
+    return [scenario.launch_site_m, *((float(x), float(y), float(z)) for x, y, z in local)]
 
 
 # -- sizing -------------------------------------------------------------------------------------------------------
@@ -139,6 +139,7 @@ def sortie_sizer(scenario: Scenario, probe: dict | None, cruise_m_s: float,
     budget = (probe or {}).get("endurance")
     if not budget:
         raise InfeasibleError(f"infeasible: the first sortie cannot be planned: {(probe or {}).get('message', '')}")
+    assert probe is not None                # (it has a budget)
     w = probe_window(scenario, vehicle_type)
     sizer = SortieSizer.from_budget(budget, launch_distances_m(scenario, relay_fit([probe]))[w.site], w.first,
                                     w.last, dt, spare=SIZING_SPARE, cruise_m_s=cruise_m_s, out_back_m=out_back_m(probe))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Iterable
 
 import numpy as np
 
@@ -111,8 +112,8 @@ def convex_hull(vertices) -> np.ndarray:
     if len(pts) <= 2:
         return np.array(pts)
 
-    def half(points):
-        out: list = []
+    def half(points: Iterable[tuple[float, ...]]) -> list[tuple[float, ...]]:
+        out: list[tuple[float, ...]] = []
         for p in points:
             while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
                                      - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])) <= 0:
@@ -155,12 +156,13 @@ def clearance_m(zone: Zone, pts_m, centers_m=None) -> np.ndarray:
     """Signed distance [m] of points (N, 2+) to the zone's boundary, positive on the allowed side.  ``centers_m``
     (N, 2): a moving circle's centre at each point's instant (a stand-off around a vessel)."""
     p = np.atleast_2d(np.asarray(pts_m, dtype=float))[:, :2]
-    if zone.is_circle:
+    vertices = zone.vertices_m
+    if vertices is None:                                           # a circle
         c = zone.center_m if centers_m is None else np.asarray(centers_m, dtype=float)[:, :2]
         d = np.linalg.norm(p - c, axis=1) - zone.radius_m          # positive outside
     else:
-        d = _boundary_distance(zone.vertices_m, p)
-        d = np.where(_inside(zone.vertices_m, p), -d, d)          # positive outside
+        d = _boundary_distance(vertices, p)
+        d = np.where(_inside(vertices, p), -d, d)                  # positive outside
     return -d if zone.inclusion else d
 
 
@@ -194,6 +196,7 @@ def _corners(zone: Zone, keep_m: float) -> list[np.ndarray]:
         rad = (zone.radius_m + r) / math.cos(math.pi / k)
         return [zone.center_m + rad * np.array([math.cos(a), math.sin(a)]) for a in np.arange(k) * 2 * math.pi / k]
     v = zone.vertices_m
+    assert v is not None                # (a polygon)
     out = []
     for p, a, b in zip(v, np.roll(v, 1, axis=0) - v, np.roll(v, -1, axis=0) - v):
         ua, ub = a / max(np.linalg.norm(a), 1e-9), b / max(np.linalg.norm(b), 1e-9)

@@ -30,9 +30,12 @@ import math
 import re
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Mapping
+from typing import TYPE_CHECKING, Mapping
 
 from uavplan.errors import InputError, read_text_file
+
+if TYPE_CHECKING:       # the scenario imports this module (to validate its [flight] params)
+    from uavplan.model.scenario import Scenario
 
 __all__ = ["AutopilotParams", "PARAM_NAMES", "PARAM_RANGES", "load_param_file", "parse_param_overrides",
            "params_for", "canonical_param", "airspeed_sensor", "with_sitl_sensor", "SITL_ARSPD_RATIO"]
@@ -300,7 +303,7 @@ def check_param_table(table: Mapping[str, object], where: str) -> dict[str, floa
     return with_sitl_sensor(out) if any(str(n).upper().startswith(SITL_PREFIX) for n in table) else out
 
 
-def params_for(scenario, *, file_params: dict[str, float] | None = None,
+def params_for(scenario: Scenario, *, file_params: dict[str, float] | None = None,
                overrides: dict[str, float] | None = None) -> AutopilotParams:
     """Scenario limits, ArduPlane defaults, the scenario's ``[flight] params``, the vehicle's file, ``--param``.
 

@@ -104,8 +104,12 @@ class FlownRepresentation:
         n = model.slots
         dt = model.slot_s
         tau = envelope.timing_margin_s
-        rows, slots, times, clamped = [], [], [], []
-        segments, seg_slot = [], []
+        rows: list[np.ndarray] = []
+        slots: list[int] = []
+        times: list[float] = []
+        clamped: list[bool] = []
+        segments: list[tuple[int, int]] = []
+        seg_slot: list[int] = []
         t_last = (n - 1) * dt  # the last ship sample
         for k in range(n):
             t_lo, t_hi = k * dt - tau, (k + 1) * dt + tau
@@ -127,8 +131,7 @@ class FlownRepresentation:
         self._weights_csr = sp.csr_matrix(self.weights)      # two waypoints per row: points_m in O(N)
         self.point_slot = np.array(slots, dtype=int)
         self.point_time_s = np.array(times)
-        clamped = np.array(clamped)
-        ship_t = np.where(clamped, np.clip(self.point_time_s, 0.0, t_last), self.point_time_s)
+        ship_t = np.where(np.array(clamped), np.clip(self.point_time_s, 0.0, t_last), self.point_time_s)
         self.ship_m = ship_position_at(model, ship_t)
         self.segments = np.array(segments, dtype=int)
         self.segment_slot = np.array(seg_slot, dtype=int)

@@ -121,7 +121,8 @@ def _within_limits(rep: FlownRepresentation, env: FlightEnvelope, ref_m: np.ndar
     return None
 
 
-def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep, start: Run, *, max_iterations: int,
+def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep | LegJointStepCvxpy, start: Run, *,
+         max_iterations: int,
          tolerance: float, progress=None, entry: Entry | None = None, fence=None) -> Run:
     run = Run(name=start.name, trajectory=start.trajectory, power_w=start.power_w, min_snr=start.min_snr,
               history_min_snr=[start.min_snr])
@@ -201,7 +202,7 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
                               "vehicle is on")
     if not cands:
         wind = (f" in the forecast wind ({envelope.air.describe()}: no pattern keeps the airspeed in the band "
-                "while following the ship over the ground)" if envelope.windy else "")
+                "while following the ship over the ground)" if envelope.windy and envelope.air is not None else "")
         raise InfeasibleError(
             "no flyable start: the airframe's speed range, turn and speed-change limits admit no waypoint pattern "
             f"for {model.slot_s:g} s slots (speed {envelope.speed_min_m_s:.1f}-{envelope.speed_max_m_s:.1f} m/s)"

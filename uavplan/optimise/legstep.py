@@ -40,6 +40,7 @@ import threading
 import warnings
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import Any
 
 import clarabel
 import numpy as np
@@ -157,7 +158,7 @@ def _reference(model: LinkModel, rep: FlownRepresentation, forms: _Forms, ref_m:
     else:
         sat_s_min = m.satellite_backhaul_snr ** -inv / r0
     pts = rep.points_m(ref_m)
-    interference = []
+    interference: list[tuple[np.ndarray, ...]] = []
     for j in range(m.satellite_m.shape[1]):
         rel = pts - rep.user_m[:, j, :]                   # (N, 3) m
         a = rel[rep.segments[:, 0]]
@@ -358,7 +359,7 @@ class LegJointStep:
         if ref.wind_dz is not None:      # ... in a wind that changes with altitude, to first order in z_mid
             z_mid = 0.5 * (self._unit_rows(np.arange(n) * 3 + 2) + self._unit_rows(np.arange(1, n + 1) * 3 + 2))
             dl = [(G - sp.diags(ref.wind_dz[:, j]) @ z_mid, h) for j, (G, h) in enumerate(dl)]
-        along_G = sum(sp.diags(ref.u[:, j]) @ dl[j][0] for j in range(3))
+        along_G: Any = sum(sp.diags(ref.u[:, j]) @ dl[j][0] for j in range(3))      # a scipy.sparse matrix
         along_h = -(ref.u_wind if ref.u_wind is not None else np.zeros(n))
         prog.soc([(sp.csr_matrix((n, self._nx)), np.full(n, env.speed_max_m_s * dt / KM))] + dl)
         prog.nonneg(along_G, along_h - env.speed_min_m_s * dt / KM)
@@ -383,6 +384,7 @@ class LegJointStep:
         """A re-plan's first waypoint where the vehicle is committed to (the pin), and the first leg against the
         leg into it: ``|d_0| <= |d_in| + ds``, ``u_0 . d_0 >= |d_in| - ds`` (the tangent), ``|d_0 - d_in| <= chord``."""
         e, env, dt = self.entry, self.rep.envelope, self.model.slot_s
+        assert e is not None                # (a re-plan's)
         prog.zero(self._unit_rows(np.arange(3)), -np.asarray(e.first_m, dtype=float) / KM)
         d_in = e.air_leg_m(env, dt) / KM
         length = float(np.linalg.norm(d_in))
@@ -441,6 +443,7 @@ class LegJointStep:
                     -rep.access_margin_m / KM)
         prog.nonneg(self._unit_rows(np.full(n, self._s), ref.pmax_r) - self._unit_rows(self._d + np.arange(n)), 0.0)
         if ref.bh_r is None:
+            assert ref.sat_s_min is not None        # a satellite backhaul's bound instead
             prog.nonneg(self._unit_rows(self._s), -ref.sat_s_min)
             return
         tp = self._time_point
@@ -466,9 +469,9 @@ class LegJointStep:
         spent = self._d
         if self._energy_epigraph:
             spent = self._e
-            sym = {"e": self._unit_rows(self._e + k), "D": self._unit_rows(self._d + k),
-                   "one": sp.csr_matrix((n, self._nx))}
-            const = {"e": 0.0, "D": 0.0, "one": 1.0}
+            sym: dict[str | int, Any] = {"e": self._unit_rows(self._e + k), "D": self._unit_rows(self._d + k),
+                                         "one": sp.csr_matrix((n, self._nx))}
+            const: dict[str | int, float] = {"e": 0.0, "D": 0.0, "one": 1.0}
             for i, (left, right) in enumerate(self._tower):     # u^2 <= v w  as  |(2u, v - w)| <= v + w
                 u = sym["D"] if i == len(self._tower) - 1 else self._unit_rows(self._node + i * n + k)
                 sym[i], const[i] = u, 0.0
@@ -502,7 +505,7 @@ class LegJointStepCvxpy:
         W = rep.weights
         q = W @ c                                            # (N, 3) window points, km
         slot = rep.point_slot
-        cons = []
+        cons: list[cp.Constraint] = []
         # --- leg limits ---
         cons.append(cp.SOC(np.full(n, env.speed_max_m_s * dt / KM), d, axis=1))
         self._u = cp.Parameter((n, 3), name="leg_dir")
@@ -585,9 +588,11 @@ class LegJointStepCvxpy:
 
         ref = _reference(self.model, self.rep, self._forms, ref_m, ref_min_snr)
         if self._wind is not None:
+            assert self._u_wind is not None         # (made with it)
             self._wind.value = ref.wind_km
             self._u_wind.value = ref.u_wind
         if self._wind_dz is not None:
+            assert self._u_wind_dz is not None
             self._wind_dz.value = ref.wind_dz if ref.wind_dz is not None else np.zeros((self.model.slots, 3))
             self._u_wind_dz.value = ref.u_wind_dz if ref.u_wind_dz is not None else np.zeros(self.model.slots)
         self._u.value = ref.u

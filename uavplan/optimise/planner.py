@@ -57,6 +57,7 @@ def _airspace_doc(model: LinkModel, envelope, plan: Solution, fence, sv) -> dict
     """result.json's ``airspace``: the least clearance of the flown representation, whether the fence bound the plan
     (a zone within 1 m of the clearance kept) and, if so, what it cost (the same solve without the fence)."""
     rep = plan.representation
+    assert rep is not None              # (an autopilot-model plan)
     least, zone = fence.least(*fence.densified(rep.points_m(plan.best.trajectory.pos_m), rep.user_m, rep.segments))
     out: dict[str, Any] = {"zones": [z.name for z in fence.checked] + (
         ["stand-off of the protected vessels"] if fence.standoff_m > 0 else []),

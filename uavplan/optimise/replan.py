@@ -158,7 +158,9 @@ def replan_remainder(plan_scenario: Scenario, live: Scenario, params, waypoints_
     sv = plan_scenario.solver
     sol = solve_flyable(model, env, max_iterations=max(sv.max_iterations, 100), tolerance=min(sv.tolerance, 1e-5),
                         starts=2, entry=entry, start_points=_shifted_starts(old, shift))
+    assert sol.representation is not None       # (solve_flyable's)
     old_snr = evaluate_flown_power(sol.representation, old).min_snr       # the old plan, unrefined
+    assert live.start_unix_s is not None        # (live_scenario's clock)
     start_utc = datetime_text(live.start_unix_s + k * live.time.slot_s, millis=True)
     rem = live.replace(**{"time.slots": n_slots - k, "time.start_utc": start_utc,
                           "uav.energy_budget_j": max(float(energy_left_j), 1e-6)})

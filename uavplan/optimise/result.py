@@ -32,7 +32,6 @@ from uavplan.model.kinematics import Trajectory, kinematic_residuals
 from uavplan.model.rate import ergodic_rate
 from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dict
 from uavplan.model.vehicle import AutopilotParams, airspeed_sensor, check_param_table
-from uavplan.optimise.flown import FlownRepresentation
 from uavplan.optimise.power import combined_cap
 from uavplan.optimise.solve import Solution
 from uavplan.optimise.waypoints import leg_residuals
@@ -91,7 +90,7 @@ def _binding(model: LinkModel, traj: Trajectory, power_w: np.ndarray) -> list[st
     return [str(w) if p >= c * (1 - 1e-6) else "energy" for p, c, w in zip(power_w, cap_w, which)]
 
 
-def _r(x: float, digits: int = 6) -> float:
+def _r(x: float | np.floating | np.ndarray, digits: int = 6) -> float:
     return float(round(float(x), digits))
 
 
@@ -108,7 +107,8 @@ def _baselines_doc(model: LinkModel, plan: Solution) -> dict[str, Any]:
 
 def _flyable_result(scenario: Scenario, model: LinkModel, plan: Solution, params, envelope) -> dict[str, Any]:
     """The document of an ``autopilot``-model plan: waypoints, guaranteed and per-sample minima."""
-    rep: FlownRepresentation = plan.representation
+    rep = plan.representation
+    assert rep is not None              # an autopilot-model plan has its flown representation
     best = plan.best
     wp = best.trajectory.pos_m
     power_w = best.power_w
@@ -185,7 +185,7 @@ def _flyable_result(scenario: Scenario, model: LinkModel, plan: Solution, params
     }
 
 
-def utc_text(scenario: Scenario, t_s: float) -> str | None:
+def utc_text(scenario: Scenario, t_s: float | None) -> str | None:
     """ISO 8601 UTC of ``t_s`` seconds after the service start (None without ``[time] start_utc``)."""
     if scenario.start_unix_s is None or t_s is None:
         return None
@@ -217,6 +217,7 @@ def _result_dict(scenario: Scenario, model: LinkModel, plan: Solution, *, params
         return _flyable_result(scenario, model, plan, params, envelope)
     best = plan.best
     traj = best.trajectory
+    assert isinstance(traj, Trajectory)     # the paper model's (a flyable plan has its representation)
     power_w = best.power_w
     snr = model.snr(traj.pos_m, power_w)
     rate = ergodic_rate(snr, model.rician_k)
@@ -303,7 +304,7 @@ class PlanResult:
     method: str
     end_pos_m: np.ndarray | None = None
     flight_model: str = "paper"
-    params: object | None = None    # the AutopilotParams an autopilot-model plan was made for
+    params: AutopilotParams | None = None    # the vehicle an autopilot-model plan was made for
     envelope: dict | None = None    # its flight envelope (result.json's flight.envelope)
     economy: dict | None = None     # the airspeeds a plan fitted to its battery flies home and out at
                                     # (transit_speed_m_s, return_speed_m_s: result.json's endurance.fit), for the

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -34,6 +34,10 @@ from uavplan.model.kinematics import Trajectory, kinematic_residuals
 from uavplan.optimise.power import PowerAllocation, PowerLP, closed_form_power
 from uavplan.optimise.starts import balanced_blend, blend_start
 from uavplan.optimise.trajectory import JointStep, TrajectoryStep
+
+if TYPE_CHECKING:
+    from uavplan.optimise.flown import FlownRepresentation
+    from uavplan.optimise.waypoints import Waypoints
 
 __all__ = ["SOLVER_OPTS", "Run", "Solution", "solve_fast", "solve_paper", "evaluate_power",
            "baseline_runs", "KINEMATIC_TOL"]
@@ -64,7 +68,7 @@ class Run:
     """
 
     name: str
-    trajectory: Trajectory
+    trajectory: Trajectory | Waypoints      # Waypoints: the autopilot model's (uavplan.optimise.flyable)
     power_w: np.ndarray
     min_snr: float
     history_min_snr: list[float] = field(default_factory=list)
@@ -83,7 +87,7 @@ class Solution:
     solve_time_s: float
     baselines_time_s: float
     solver_calls: int
-    representation: object | None = None   # the autopilot model's FlownRepresentation (uavplan.optimise.flown)
+    representation: FlownRepresentation | None = None   # the autopilot model's (uavplan.optimise.flown)
 
 
 def _improves(new: float, old: float) -> bool:
@@ -216,6 +220,7 @@ def solve_fast(model: LinkModel, *, initial_blend: float = 0.5, max_iterations: 
     baselines = baseline_runs(model, initial_blend=initial_blend, max_iterations=max_iterations,
                               tolerance=tolerance, step=fixed)
     t0 = time.perf_counter()
+    step: JointStep | TrajectoryStep
     if trajectory_step == "joint":
         step = JointStep(model, solver_opts=SOLVER_OPTS)
     elif trajectory_step == "fixed_power":
@@ -227,7 +232,9 @@ def solve_fast(model: LinkModel, *, initial_blend: float = 0.5, max_iterations: 
     if single_start:
         cands, starts = cands[:1], 1
     else:
-        cands.append(("trajectory-only result", baselines["trajectory_only"].trajectory))
+        trajectory_only = baselines["trajectory_only"].trajectory
+        assert isinstance(trajectory_only, Trajectory)      # (the paper model's baselines)
+        cands.append(("trajectory-only result", trajectory_only))
         cands.extend(extra_starts)
     scored = []
     for name, traj in cands:
@@ -237,7 +244,7 @@ def solve_fast(model: LinkModel, *, initial_blend: float = 0.5, max_iterations: 
     order = sorted(range(len(scored)), key=lambda i: -scored[i].min_snr)
     runs = list(scored)
     for i in order[:starts]:
-        runs[i] = _sca_fast(model, step, scored[i].trajectory, scored[i].name, max_iterations=max_iterations,
+        runs[i] = _sca_fast(model, step, cands[i][1], scored[i].name, max_iterations=max_iterations,
                             tolerance=tolerance, progress=progress)
     best = max(runs, key=lambda r: r.min_snr)
     calls = step.solves if step is not fixed else fixed.solves - calls_before

@@ -24,9 +24,14 @@ import re
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 from uavplan.errors import ScenarioError, read_text_file
 from uavplan.units import knots_to_m_s, m_s_to_knots
+
+if TYPE_CHECKING:       # pyais is imported where a sentence is decoded
+    from pyais import NMEAMessage
+    from pyais.messages import MessageType1, MessageType18, MessageType19
 
 __all__ = ["AisReport", "AisReadout", "NmeaDecoder", "read_ais", "clean_track", "parse_utc", "MAX_SPEED_M_S"]
 
@@ -88,15 +93,16 @@ def _unix_from_tag(value: str) -> float:
     return t / 1000.0 if t > 1e11 else t   # some receivers write milliseconds
 
 
-def _sog(knots) -> float | None:
+def _sog(knots: float | None) -> float | None:
     return None if knots is None or knots >= 102.2 or knots < 0 else float(knots_to_m_s(knots))
 
 
-def _cog(deg) -> float | None:
+def _cog(deg: float | None) -> float | None:
     return None if deg is None or deg >= 360.0 or deg < 0 else float(deg)
 
 
-def _add(out: AisReadout, mmsi: int, t: float, lat, lon, sog, cog, where: str) -> None:
+def _add(out: AisReadout, mmsi: int, t: float, lat: float | None, lon: float | None, sog: float | None,
+         cog: float | None, where: str) -> None:
     if lat is None or lon is None or not (math.isfinite(lat) and math.isfinite(lon)):
         out.dropped.append((where, "no position"))
         return
@@ -147,7 +153,9 @@ def _time_and_sentence(line: str, where: str, out: AisReadout) -> tuple[bool, fl
     return True, t_unix, data
 
 
-def _assembled(msg, where: str, t_unix, pending: dict, out: AisReadout):
+def _assembled(msg: NMEAMessage, where: str, t_unix: float | None,
+               pending: dict[tuple[Any, ...], list[tuple[str, float | None, NMEAMessage]]],
+               out: AisReadout) -> tuple[NMEAMessage, str, float | None] | None:
     """A multi-part sentence's fragment into ``pending``: (the whole message, where and when its first part was)
     once its last part is in, None until then (or when the parts are out of order or do not assemble)."""
     from pyais import NMEAMessage
@@ -183,7 +191,8 @@ class NmeaDecoder:
 
     def __init__(self, source: str) -> None:
         self.out = AisReadout(source=source, kind="nmea")
-        self._pending: dict[tuple, list] = {}   # (seq id, channel, fragment count) -> [(where, time, message), ...]
+        # (seq id, channel, fragment count) -> [(where, time, message), ...]
+        self._pending: dict[tuple[Any, ...], list[tuple[str, float | None, NMEAMessage]]] = {}
 
     def feed(self, raw_line: str, where: str, t_default_unix_s: float | None = None) -> list[AisReport]:
         """The reports ``raw_line`` completes (usually none or one)."""
@@ -225,9 +234,11 @@ class NmeaDecoder:
         if t_unix is None:
             out.dropped.append((where, "no time: give a tag block \\c:UNIX*hh\\ or a leading ISO time"))
             return []
-        mmsi = int(decoded.mmsi)
+        # types 1, 2, 3 (MessageType1 and its two subclasses), 18 and 19: the fields read here are in all five
+        report = cast("MessageType1 | MessageType18 | MessageType19", decoded)
+        mmsi = int(report.mmsi)
         before = len(out.reports.get(mmsi, ()))
-        _add(out, mmsi, t_unix, decoded.lat, decoded.lon, _sog(decoded.speed), _cog(decoded.course), where)
+        _add(out, mmsi, t_unix, report.lat, report.lon, _sog(report.speed), _cog(report.course), where)
         got_reports = out.reports.get(mmsi, [])
         return got_reports[before:]
 

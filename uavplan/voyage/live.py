@@ -86,7 +86,7 @@ class UdpSource(AisSource):
         return int(self.sock.getsockname()[1])
 
     def poll(self, now_utc_s: float) -> list[tuple[str, float]]:
-        out = []
+        out: list[tuple[str, float]] = []
         while True:
             try:
                 data = self.sock.recv(65536)
@@ -130,7 +130,7 @@ class TcpSource(AisSource):
                 if self.sock is not None:
                     self.notes.append(f"AIS: reconnected to {self.url}")
             return []
-        out = []
+        out: list[tuple[str, float]] = []
         while True:
             try:
                 data = self.sock.recv(65536)

@@ -14,13 +14,14 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pyproj import Geod
 
 from uavplan.errors import ScenarioError
 from uavplan.frames import LocalFrame
-from uavplan.voyage.ais import AisReport, clean_track, parse_utc, read_ais
+from uavplan.voyage.ais import AisReadout, AisReport, clean_track, parse_utc, read_ais
 
 __all__ = ["TrackSample", "track_rows", "sample_track", "track_local_m", "GAP_WARN_S"]
 
@@ -159,7 +160,7 @@ class _AisFiles:
         self.base_dir = Path(base_dir)
         self.readouts: dict = {}
 
-    def read(self, name, key: str):
+    def read(self, name, key: str) -> AisReadout:
         if not isinstance(name, str) or not name.strip():
             raise ScenarioError(f"{key} = {name!r}: expected the path of an AIS file")
         path = Path(name) if Path(name).is_absolute() else self.base_dir / name
@@ -256,8 +257,9 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
     radius_m``), relative to ``base_dir``, and put the cleaned tracks into ``[ship] track`` and
     ``[satellite_users] tracks``; every choice (what was dropped and why, dead reckoning, gaps) is
     written to ``[ship] track_note``. Errors name the key, the file and the fix."""
-    ship = data.get("ship") if isinstance(data.get("ship"), dict) else {}
-    sat = data.get("satellite_users") if isinstance(data.get("satellite_users"), dict) else {}
+    raw_ship, raw_sat = data.get("ship"), data.get("satellite_users")
+    ship: dict[str, Any] = raw_ship if isinstance(raw_ship, dict) else {}
+    sat: dict[str, Any] = raw_sat if isinstance(raw_sat, dict) else {}
     ship_file = ship.get("ais")
     wants_users = bool(sat.get("mmsi")) or bool(sat.get("radius_m"))
     window = isinstance(data.get("time"), dict) and any(k in data["time"] for k in WINDOW_KEYS)
@@ -324,6 +326,7 @@ def resolve_window(data: dict, files: "_AisFiles") -> None:
         stop = last if stop is None else min(stop, last)
     if start is None:
         raise ScenarioError("[time] end_utc: needs [time] start_utc, the window's start (or window = \"ais\")")
+    assert stop is not None         # end_utc or window = "ais" gave it (resolve_ais calls this with one of them)
     slots = math.floor((stop - start) / slot_s + 1e-9)
     if slots < 2:
         raise ScenarioError(f"[time]: the window from {datetime_text(start)} to {datetime_text(stop)} holds "
@@ -354,9 +357,11 @@ def _voyage_span(data: dict, files: "_AisFiles") -> tuple[float, float]:
                             f"report(s) {where}; a window needs two")
     first, last = math.ceil(kept[0].t_unix_s), math.floor(kept[-1].t_unix_s)
     sat = data.get("satellite_users") or {}
-    ids = sat.get("mmsi") if isinstance(sat.get("mmsi"), list) else []   # a malformed list: refused later, named
+    mmsi = sat.get("mmsi")
+    ids = mmsi if isinstance(mmsi, list) else []   # a malformed list: refused later, named
     others = files.read(sat.get("ais") or ship["ais"], "[satellite_users] ais") if ids else None
     for m in ids:                             # the protected vessels named are needed over the whole window too
+        assert others is not None
         tracked, _ = clean_track(others.reports.get(m, [])) if isinstance(m, int) else ([], [])
         if len(tracked) >= 2:
             first, last = max(first, math.ceil(tracked[0].t_unix_s)), min(last, math.floor(tracked[-1].t_unix_s))

@@ -73,6 +73,7 @@ def run(args) -> int:
         target = _mission_on_vehicle(args, link, mission, settings, wait_s, say)
         monitor = FlightMonitor(mission, scenario, params, schedule, link, target, options, say=say)
         if live is not None:
+            assert source is not None       # (opened with the settings)
             monitor.live = LiveShip(monitor, source, live, transfer=settings)
             link.keep_others()          # a re-plan's upload in flight must not swallow the telemetry
         try:

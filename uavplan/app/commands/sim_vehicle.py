@@ -6,6 +6,7 @@ import threading
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Callable
 
 from sim.vehicle import SITL_HOME, SimVehicle
 from uavplan.app.campaign_check import read_campaign
@@ -43,7 +44,8 @@ def run(args) -> int:
     elif args.scenario is not None:
         sc = scenario_or_result(args.scenario)
         params = vehicle_params(sc, args)
-        home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
+        lat, lon, alt = sc.frame.local_to_geodetic(*sc.launch_site_m)
+        home = (float(lat), float(lon), float(alt))
         air = sc.weather.air()          # the scenario's weather is the true air, unless --wind
     else:
         merged = {**(load_param_file(args.params) if args.params else {}), **parse_param_overrides(args.param)}
@@ -51,7 +53,8 @@ def run(args) -> int:
     if args.home:
         home = parse_home(args.home)
     heading = args.launch_heading if args.launch_heading is not None else 0.0
-    say = (lambda text: None) if args.quiet else (lambda text: print(f"sim-vehicle: {text}", flush=True))
+    say: Callable[[str], None] = ((lambda text: None) if args.quiet
+                                  else (lambda text: print(f"sim-vehicle: {text}", flush=True)))
     air = air.with_wind_error(*(wind(args, "wind_error") or (0.0, 0.0)))
     count = int(getattr(args, "count", 1))
     if fleet is not None and count == 1:

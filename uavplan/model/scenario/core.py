@@ -115,7 +115,8 @@ class Scenario:
     def launch_site_m(self) -> tuple[float, float, float]:
         """Launch and recovery site [m], local frame: ``[launch] position_m``, else the ground below the TBS."""
         if self.launch.position_m:
-            return tuple(float(v) for v in self.launch.position_m)
+            x, y, z = self.launch.position_m                # (a 3-vector, or empty)
+            return float(x), float(y), float(z)
         return (float(self.tbs.position_m[0]), float(self.tbs.position_m[1]), 0.0)
 
     @property
@@ -138,7 +139,9 @@ class Scenario:
 
     def slot_times_unix_s(self) -> np.ndarray:
         """(T,) — the slot start times [UNIX s, UTC] (``[time] start_utc`` + k*dt)."""
-        return self.start_unix_s + np.arange(self.time.slots) * self.time.slot_s
+        start = self.start_unix_s
+        assert start is not None            # asked for with a track, which needs [time] start_utc
+        return start + np.arange(self.time.slots) * self.time.slot_s
 
     def ship_positions_m(self) -> np.ndarray:
         """(T, 3) float — served ship positions [m], local frame, at the slot start times: on the AIS track
@@ -281,7 +284,7 @@ def _geodetic_to_local(data: dict, base: "Scenario", source: str) -> dict:
                 not {"lat_deg", "lon_deg"} <= set(geo):
             raise ScenarioError(f"{source}: {where} = {geo!r}: expected {{ lat_deg = .., lon_deg = .., "
                                 "alt_amsl_m = .. }}")
-        vals = [geo.get("lat_deg"), geo.get("lon_deg"), geo.get("alt_amsl_m", origin.alt_amsl_m)]
+        vals: list[Any] = [geo.get("lat_deg"), geo.get("lon_deg"), geo.get("alt_amsl_m", origin.alt_amsl_m)]
         if any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in vals):
             raise ScenarioError(f"{source}: {where} = {geo!r}: every value must be a finite number")
         lat, lon, alt = (float(v) for v in vals)

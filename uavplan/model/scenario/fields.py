@@ -316,7 +316,7 @@ def _check_wind_layers(value: Any, where: str) -> tuple:
         raise ScenarioError(f"{where} = {value!r}: expected a list of tables, e.g. [{{ alt_amsl_m = 0, "
                             "wind_speed_m_s = 5, wind_from_deg = 270 }}, "
                             "{{ alt_amsl_m = 3000, wind_en_m_s = [12, 3] }}]")
-    rows = []
+    rows: list[tuple[float, float, float]] = []
     for k, layer in enumerate(value):
         here = f"{where}[{k}]"
         if isinstance(layer, (list, tuple)) and len(layer) == 3:   # a normalised row (a result.json)
@@ -360,7 +360,7 @@ def _check_track(value: Any, where: str) -> tuple:
     """A vessel track: rows (t_unix_s, lat_deg, lon_deg, sog_m_s, cog_deg), strictly increasing in time."""
     if not isinstance(value, (list, tuple)):
         raise ScenarioError(f"{where}: expected rows [t_unix_s, lat_deg, lon_deg, sog_m_s, cog_deg]")
-    rows = []
+    rows: list[tuple[float, float, float, float, float]] = []
     for k, row in enumerate(value):
         if (not isinstance(row, (list, tuple)) or len(row) != 5 or
                 any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in row)):
@@ -380,6 +380,7 @@ class _Section:
     """Mixin: validates every field of a section dataclass in ``__post_init__``."""
 
     section: ClassVar[str] = ""
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]    # (every section is a dataclass)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -88,7 +88,7 @@ def with_grib2_weather(scenario: Scenario, base_dir: Path | None = None) -> Scen
     layers, deviation, note = grib2_weather(
         file_path, lat_deg=lat, lon_deg=lon, t_unix_s=None if start is None else start + 0.5 * scenario.duration_s,
         alt_band_m=(datum + scenario.uav.altitude_min_m, datum + scenario.uav.altitude_max_m))
-    temperature = {} if w.sea_level_temperature_c != "isa" else {"isa_deviation_c": deviation}
+    temperature: dict[str, Any] = {} if w.sea_level_temperature_c != "isa" else {"isa_deviation_c": deviation}
     return dataclasses.replace(scenario, weather=dataclasses.replace(
         w, layers=layers, grib2="", source=note, **temperature))
 
