@@ -30,7 +30,8 @@ README = ROOT / "README.md"
 DOCS = ROOT / "docs"
 MAX_README_LINES = 300
 
-# The two set-up commands, byte for byte (.ci/run runs the second one from a fresh clone).
+# The two set-up commands, byte for byte (.ci/run runs the second one from a fresh clone, mypy and ruff between its
+# install and its tests).
 INSTALL_AND_RUN = "python3 -m venv .venv && .venv/bin/pip install . && .venv/bin/uavplan plan --out uavplan-out"
 TEST_COMMAND = "python3 -m venv .venv && .venv/bin/pip install -q '.[test]' && .venv/bin/python -m pytest -q"
 
@@ -168,8 +169,11 @@ def test_readme_keeps_the_set_up_commands():
     lines = README.read_text(encoding="utf-8").split("\n")
     assert INSTALL_AND_RUN in lines
     assert TEST_COMMAND in lines
-    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
-    assert TEST_COMMAND in ci.split("\n"), ".ci/run no longer runs the README's test command"
+    # .ci/run runs the README's test command: its install, then (type-check and lint between) its tests
+    install, tests = TEST_COMMAND.rsplit(" && ", 1)
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").split("\n")
+    assert install in ci and tests in ci and ci.index(install) < ci.index(tests), \
+        ".ci/run no longer runs the README's test command"
 
 
 def test_every_relative_link_resolves():
