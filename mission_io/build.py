@@ -35,7 +35,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from mission_io.airspace import qgc_geofence, qgc_rally_points
-from uavplan.arduplane.envelope import default_timing_margin_s
+from uavplan.arduplane.envelope import command_band_m_s, default_timing_margin_s
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 from uavplan.arduplane.retime import (
     TIMING_TOLERANCE_S,
@@ -446,7 +446,7 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
                                                  tas_of_command_m_s(params, u_first, ratio0), air)
     geo = frame.pos_local_to_geodetic(wp)
     lead_geo, out_geo = frame.pos_local_to_geodetic(np.vstack([lead_pt, out_pt]))
-    band = (sc.uav.speed_min_m_s, sc.uav.speed_max_m_s)
+    band = command_band_m_s(sc, plan.envelope)
     commands = _timed_leg_commands(params, geo, dt, u_first, (plan.envelope or {}).get("speed_change_m_s"),
                                    speed_policy, warnings, air, band)
     home_geo = _home(sc, frame)

@@ -38,6 +38,7 @@ from uavplan.arduplane.endurance import EnduranceBudget, battery_refusal, flight
 from uavplan.arduplane.envelope import default_timing_margin_s, flight_envelope
 from uavplan.arduplane.flight import FlownTrack, fly_mission, mission_points_local
 from uavplan.arduplane.mission import MAV_CMD, Mission
+from uavplan.arduplane.tecs import eas2tas, reading_of_tas_m_s
 from uavplan.arduplane.timing import time_to_waypoint_s
 from uavplan.errors import MissionValidationError
 from uavplan.frames import LocalFrame
@@ -56,6 +57,9 @@ __all__ = ["CheckOptions", "CheckResult", "match_inputs", "run_check", "write_tr
            "SCHEMA"]
 
 SCHEMA = "uavplan.check/1"
+PREDICTION_SHARE = 0.05
+"""A recorded flight's airspeed may leave the flight model's prediction by more than the tolerance for this share of
+the service (SITL's plane at its 14 m/s floor: 1-3 % of the service, TECS's dips in the steepest turns)."""
 
 NAV_COMMANDS = (MAV_CMD["NAV_TAKEOFF"], MAV_CMD["NAV_WAYPOINT"], MAV_CMD["NAV_RETURN_TO_LAUNCH"], MAV_CMD["NAV_LAND"])
 
@@ -69,7 +73,8 @@ class CheckOptions:
     timing_tolerance_s: float | None = None     # default max(5 s, 10 % of a slot)
     xtrack_tolerance_m: float | None = None     # default 2 x WP_RADIUS
     altitude_tolerance_m: float = 25.0
-    speed_tolerance_m_s: float = 0.5
+    speed_tolerance_m_s: float = 0.5            # the flown airspeed (EAS) beyond AIRSPEED_MIN / AIRSPEED_MAX
+    airspeed_prediction_m_s: float = 1.5        # a recorded flight's airspeed beyond the flight model's prediction
     recorded_position_tolerance_m: float = 2.0  # a recorded flight: its logged positions against its navigation's
     comm_step_s: float = 1.0
     dt_s: float = 0.02
@@ -230,6 +235,7 @@ class _Judged:
     endurance: EnduranceBudget | None = None
     battery_record: dict | None = None         # a recorded flight's own battery record against the model
     airspace: list | None = None               # [airspace]: the least clearance from every zone (check.json)
+    predicted: FlownTrack | None = None        # a recorded flight's prediction: the flight model's flight of it
 
     @property
     def mission_t_s(self) -> np.ndarray:
@@ -284,6 +290,7 @@ def _fly(mission: Mission, scenario: Scenario, params: AutopilotParams, schedule
     # The planned launch lead: when the mission, launched on time in calm air, reaches its first timed
     # waypoint (the exporter's own timing, from the same model).
     lead = _planned_lead_s(mission, frame, params, planned_of_seq, track, options, forecast, air)
+    predicted = track if flown is not None else None
     if flown is not None:
         track = _shifted(flown, lead if flown.clock == "mission" else 0.0)
         notes.append(f"the flight judged is the recorded one ({flown.notes[0] if flown.notes else 'a log'}), on the "
@@ -295,7 +302,7 @@ def _fly(mission: Mission, scenario: Scenario, params: AutopilotParams, schedule
                                  else default_timing_margin_s(model.slot_s)),
                    xtrack_tol_m=(options.xtrack_tolerance_m if options.xtrack_tolerance_m is not None
                                  else 2.0 * params.WP_RADIUS),
-                   recorded=flown is not None, notes=notes, forecast=forecast, air=air)
+                   recorded=flown is not None, notes=notes, forecast=forecast, air=air, predicted=predicted)
 
 
 def _rule_schedule_power(j: _Judged) -> None:
@@ -428,24 +435,52 @@ def _rule_wind(j: _Judged) -> None:
                          "no speed command can keep the plan's timing")
 
 
+def _eas_m_s(j: _Judged, track: FlownTrack) -> np.ndarray:
+    """The airspeed the aircraft's sensor reads along ``track`` [m/s, EAS]: what AIRSPEED_MIN and AIRSPEED_MAX bound."""
+    datum = j.scenario.frame.alt_amsl_m
+    return np.array([reading_of_tas_m_s(j.params, float(v), eas2tas(j.params, datum + float(z), j.air))
+                     for v, z in zip(track.airspeed_m_s, track.pos_local_m[:, 2])])
+
+
 def _rule_service_limits(j: _Judged) -> None:
-    """During service, the flown airspeed inside the scenario's speed limits and the flown altitude inside
-    its altitude limits (within the tolerances); a flight that never reaches the service fails."""
-    sc, opt, track = j.scenario, j.options, j.track
+    """During service: the airspeed the autopilot holds (EAS) inside [AIRSPEED_MIN, AIRSPEED_MAX] (within the
+    tolerance: the stall margin the vehicle keeps, and its structural limit); a recorded flight's airspeed inside the
+    flight model's own prediction of that mission (within ``airspeed_prediction_m_s``: TECS's dips in the banked turns
+    at the floor are the model's too); the flown altitude inside [uav] altitude limits (within the tolerance).  The
+    scenario's [uav] speed limits bound the planned legs: what the flight shows of them is a note, not a verdict (a
+    leg planned at the floor dips below it in a turn, as TECS flies it).  A flight that never reaches the service
+    fails."""
+    sc, opt, track, p = j.scenario, j.options, j.track, j.params
     mt = j.mission_t_s
     service = (mt >= 0) & (mt <= j.model.slots * j.model.slot_s)
     if not np.any(service):
         j.reasons.append("the flight never reaches the service window")
         return
-    # the scenario's speed limits are the service's (a takeoff climbs out at full throttle); a recorded flight is
-    # judged as a simulated one: the plan keeps the headroom TECS's transients need (the floor above the
-    # airframe's clean airspeed in a bank, the speed change to spare at both ends of the band)
-    v_lo, v_hi = sc.uav.speed_min_m_s, sc.uav.speed_max_m_s
     tol = opt.speed_tolerance_m_s
+    eas = _eas_m_s(j, track)[service]
+    e_min, e_max = float(np.min(eas)), float(np.max(eas))
+    if e_min < p.AIRSPEED_MIN - tol:
+        j.reasons.append(f"flown airspeed during service down to {e_min:.1f} m/s (EAS): below AIRSPEED_MIN = "
+                         f"{p.AIRSPEED_MIN:g} m/s, the stall margin the autopilot keeps, by more than {tol:g} m/s")
+    if e_max > p.AIRSPEED_MAX + tol:
+        j.reasons.append(f"flown airspeed during service up to {e_max:.1f} m/s (EAS): above AIRSPEED_MAX = "
+                         f"{p.AIRSPEED_MAX:g} m/s by more than {tol:g} m/s")
+    if j.predicted is not None and len(j.predicted.t_s) > 1:
+        # the model's airspeed at the same mission time: beyond the tolerance for more than a short share of the
+        # service (TECS's dips in the turns at the floor last seconds, a wrong model or vehicle the whole service)
+        pred = np.interp(mt[service], j.predicted.t_s - j.lead_s, _eas_m_s(j, j.predicted))
+        off = eas - pred
+        ptol, share = opt.airspeed_prediction_m_s, float(np.mean(np.abs(eas - pred) > opt.airspeed_prediction_m_s))
+        if share > PREDICTION_SHARE:
+            k = int(np.argmax(np.abs(off)))
+            j.reasons.append(f"flown airspeed during service more than {ptol:g} m/s off the flight model's prediction "
+                             f"of this mission for {share:.0%} of the service (at most {PREDICTION_SHARE:.0%}; "
+                             f"worst {off[k]:+.1f} m/s at t = {mt[service][k]:.0f} s): not the vehicle the plan was "
+                             "made for, or not its mission")
     sv_min, sv_max = float(np.min(track.airspeed_m_s[service])), float(np.max(track.airspeed_m_s[service]))
-    if sv_min < v_lo - tol or sv_max > v_hi + tol:
-        j.reasons.append(f"flown airspeed during service {sv_min:.1f}-{sv_max:.1f} m/s leaves [uav] speed limits "
-                         f"[{v_lo:g}, {v_hi:g}] m/s by more than {tol:g} m/s")
+    j.notes.append(f"flown airspeed during service {sv_min:.1f}-{sv_max:.1f} m/s (true), {e_min:.1f}-{e_max:.1f} m/s "
+                   f"(EAS); the legs were planned inside [uav] speed limits [{sc.uav.speed_min_m_s:g}, "
+                   f"{sc.uav.speed_max_m_s:g}] m/s (true)")
     z_lo, z_hi = sc.uav.altitude_min_m, sc.uav.altitude_max_m
     z = track.pos_local_m[service, 2]
     alt_min, alt_max = float(np.min(z)), float(np.max(z))
@@ -618,7 +653,8 @@ def _check_doc(j: _Judged) -> dict[str, Any]:
         "tolerances": {"rate_bps_hz": opt.rate_tolerance_bps_hz,
                        "interference_db": opt.interference_tolerance_db, "timing_s": j.timing_tol_s,
                        "xtrack_m": j.xtrack_tol_m, "altitude_m": opt.altitude_tolerance_m,
-                       "speed_m_s": opt.speed_tolerance_m_s, "miss_m": j.params.WP_RADIUS},
+                       "speed_m_s": opt.speed_tolerance_m_s, "airspeed_prediction_m_s": opt.airspeed_prediction_m_s,
+                       "miss_m": j.params.WP_RADIUS},
         "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(opt).items()},
         "weather": {"forecast": j.forecast.as_dict(), "flown": j.air.as_dict()},
         "scenario": scenario_to_dict(sc),

@@ -90,6 +90,12 @@ def format_summary(doc: dict[str, Any]) -> str:
         lines.append(f"  legs {env['speed_min_m_s']:.1f}-{env['speed_max_m_s']:.1f} m/s (true airspeed), speed change "
                      f"<= {env['speed_change_m_s']:.2f} m/s and turn <= {env['turn_max_deg']:g} deg per waypoint, "
                      f"climb <= {env['climb_max_m_s']:g} m/s, sink <= {env['sink_max_m_s']:g} m/s")
+        floor = fl.get("clean_airspeed_floor")
+        if floor:
+            lines.append("  comfort floor ([flight] clean_airspeed_floor): the legs kept above the airframe's clean "
+                         "airspeed in a bank " + (f"cost {floor['cost_db']:.2f} dB of the guarantee (without it "
+                         f"{floor['min_snr_db_without']:.3f} dB, legs from {floor['speed_min_m_s_without']:.1f} m/s)"
+                         if floor["cost_db"] is not None else f"(without it: {floor['without']})"))
         if fl.get("airspeed_sensor"):
             lines.append(f"  airspeed sensor: {fl['airspeed_sensor']['description']}")
     else:

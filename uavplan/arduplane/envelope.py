@@ -5,8 +5,9 @@ limits of the ``autopilot`` flight model (:class:`FlightEnvelope`):
 
 * **speeds** — leg speeds are true airspeeds, commands are equivalent airspeeds: a leg at
   altitude z needs ``EAS = TAS / EAS2TAS(z)`` inside [AIRSPEED_MIN * 1.05, AIRSPEED_MAX]
-  (5 % above the minimum: TECS raises its floor by ``sqrt(load factor)`` in a bank), and at least the
-  airframe's clean airspeed PERF_CLEAN_AIRSPEED (below it SITL's plane porpoises) times CLEAN_TURN_FACTOR, for any
+  (5 % above the minimum: TECS raises its floor by ``sqrt(load factor)`` in a bank) — with ``[flight]
+  clean_airspeed_floor`` (a comfort floor, off by default) at least the airframe's clean airspeed
+  PERF_CLEAN_AIRSPEED (below it SITL's plane porpoises gently) times CLEAN_TURN_FACTOR —, for any
   planned altitude, with the largest speed change to spare at both ends (the exporter
   over-commands to compensate TECS's ramp) — and inside the scenario's [speed_min_m_s,
   speed_max_m_s]; in a forecast wind the floor is at least HEADWAY_FACTOR times the strongest
@@ -52,16 +53,17 @@ from uavplan.model.weather import Air
 from uavplan.parallel import fork_map
 
 __all__ = ["FlightEnvelope", "flight_envelope", "envelope_key", "cache_dir", "default_timing_margin_s",
-           "probe_deviation_m", "SPEED_CHANGE_FRACTION", "CLIMB_FRACTION", "EAS_FLOOR_FACTOR"]
+           "command_band_m_s", "probe_deviation_m", "SPEED_CHANGE_FRACTION", "CLIMB_FRACTION", "EAS_FLOOR_FACTOR"]
 
 SPEED_CHANGE_FRACTION = 0.5
 CLIMB_FRACTION = 0.5
 EAS_FLOOR_FACTOR = 1.05
 CLEAN_TURN_FACTOR = 1.0 / math.sqrt(math.cos(math.radians(35.0)))
-"""The floor keeps the airframe's clean airspeed PERF_CLEAN_AIRSPEED times the square root of the load factor at
-35 deg of bank (TECS raises its floor by sqrt(load factor) in a bank; the weave's 45 deg turns peak at 37 deg):
-SITL's plane, which porpoises below 16 m/s level, flies the weave's turns at 17.7 m/s cleanly (0.4 m/s rms of
-climb rate in the turns at 17.6 m/s, against 1.3 at 14.2)."""
+"""With ``[flight] clean_airspeed_floor`` the floor keeps the airframe's clean airspeed PERF_CLEAN_AIRSPEED times the
+square root of the load factor at 35 deg of bank (the weave's 45 deg turns peak at 37 deg): SITL's plane, which
+porpoises gently below 16 m/s level, flies the weave's turns at 17.7 m/s cleanly (0.4 m/s rms of climb rate in the
+turns at 17.6 m/s, against 1.3 at 14.2).  A comfort, not a limit: the porpoise costs neither the rate, the timing
+nor the aircraft (AIRSPEED_MIN is far below), and the flight model predicts the flight at the floor."""
 HEADWAY_FACTOR = 1.25
 """In a forecast wind the slowest leg flies at least this many times the strongest wind of the altitude band
 (with its uncertainty), so that it still makes a fifth of its airspeed over the ground into it."""
@@ -81,6 +83,9 @@ class FlightEnvelope:
     timing_margin_s : float — tau: guarantees hold for arrivals up to tau off plan
     position_margin_m : float — eps: the flown path stays this close to the representation
     altitude_margin_m : float — kept from the altitude limits
+    command_min_m_s : float — the slowest true airspeed a timed leg may be *commanded* at to keep its timing: the
+        floor less the corner the autopilot cuts at a turn (a leg at the floor flies a shorter path than its
+        chord), never below the vehicle's AIRSPEED_MIN with its margin (0: the scenario's speed_min_m_s)
     """
 
     speed_min_m_s: float
@@ -92,6 +97,7 @@ class FlightEnvelope:
     timing_margin_s: float
     position_margin_m: float
     altitude_margin_m: float = 0.0
+    command_min_m_s: float = 0.0
     air: Air | None = field(default=None, compare=False)   # the forecast the limits are for (None: still air)
     datum_amsl_m: float = field(default=0.0, compare=False)  # the local frame's z = 0, for the air's altitudes
 
@@ -205,6 +211,16 @@ def _probe_mission(frame, params: AutopilotParams, points_local, home_local, hom
     return mission, AutopilotParams(**{**params.as_dict(), "AIRSPEED_CRUISE": cruise})
 
 
+def command_band_m_s(scenario: Scenario, env: FlightEnvelope | dict | None) -> tuple[float, float]:
+    """The true airspeeds a timed leg's command may ask for: from the scenario's speed_min_m_s, or lower where the
+    envelope's ``command_min_m_s`` is (the floor less the corner the autopilot cuts at a turn), to the scenario's
+    speed_max_m_s — the exporter, its re-timing on the flight model and the envelope's probe share it (the
+    vehicle's AIRSPEED_MIN and AIRSPEED_MAX clamp every command besides)."""
+    lo = env.get("command_min_m_s", 0.0) if isinstance(env, dict) else (env.command_min_m_s if env else 0.0)
+    speed_min = scenario.uav.speed_min_m_s
+    return (min(float(lo), speed_min) if lo else speed_min), scenario.uav.speed_max_m_s
+
+
 def default_timing_margin_s(slot_s: float) -> float:
     """tau [s] by default, and the check's waypoint timing tolerance: max(5 s, 10 % of a slot).
 
@@ -216,7 +232,9 @@ def default_timing_margin_s(slot_s: float) -> float:
 def _speeds(scenario: Scenario, p: AutopilotParams, headroom_m_s: float, air: Air) -> tuple[float, float]:
     datum = scenario.origin.alt_amsl_m
     z_lo, z_hi = scenario.uav.altitude_min_m, scenario.uav.altitude_max_m
-    floor_eas = max(EAS_FLOOR_FACTOR * p.AIRSPEED_MIN, CLEAN_TURN_FACTOR * p.PERF_CLEAN_AIRSPEED)
+    floor_eas = EAS_FLOOR_FACTOR * p.AIRSPEED_MIN
+    if scenario.flight.clean_airspeed_floor:          # the comfort floor, asked for
+        floor_eas = max(floor_eas, CLEAN_TURN_FACTOR * p.PERF_CLEAN_AIRSPEED)
     v_lo = max(scenario.uav.speed_min_m_s,
                tas_of_command_m_s(p, floor_eas, eas2tas(p, datum + z_hi, air)) + headroom_m_s)
     v_hi = min(scenario.uav.speed_max_m_s,
@@ -388,14 +406,18 @@ def _flight_envelope(scenario: Scenario, params: AutopilotParams) -> FlightEnvel
     bank = math.radians(params.ROLL_LIMIT_DEG)
     load = load_factor(params, bank)
     turn_deg = min(fl.turn_max_deg, math.degrees(G_M_S2 * load * math.sin(bank) / v_hi * 0.5 * dt))
-    # the autopilot cuts every corner, so a leg flown at the floor arrives early by the path the turn saved,
-    # and no slower command is left to win it back (a weave at the floor: 0.1 s per waypoint, 3 s over
-    # 31 legs): the plan's legs keep that much above the scenario's floor, measured on the flight model
-    # and ON_TIME_HEADROOM_M_S more, so that `fly --on-time` can still slow a floor leg to win back an early arrival
+    # the autopilot cuts every corner, so a leg flown at the floor arrives early by the path the turn saved (a
+    # weave at the floor: 0.1-0.2 s per waypoint, seconds over a service): its command may go that much below
+    # the floor (the path it flies is shorter than its chord), measured on the flight model, never below the
+    # vehicle's own floor; the plan's legs keep ON_TIME_HEADROOM_M_S above the floor, so that `fly --on-time` can
+    # still slow a floor leg to win back an early arrival
     cut_m = corner_cut_m(scenario, params, v_lo, turn_deg)
-    if v_lo + cut_m / dt + ON_TIME_HEADROOM_M_S < v_hi:
-        v_lo += cut_m / dt + ON_TIME_HEADROOM_M_S
-    base = FlightEnvelope(speed_min_m_s=v_lo, speed_max_m_s=v_hi,
+    vehicle_floor = tas_of_command_m_s(params, EAS_FLOOR_FACTOR * params.AIRSPEED_MIN,
+                                       eas2tas(params, scenario.origin.alt_amsl_m + scenario.uav.altitude_max_m, air))
+    command_min = max(vehicle_floor, v_lo - cut_m / dt)
+    if v_lo + ON_TIME_HEADROOM_M_S < v_hi:
+        v_lo += ON_TIME_HEADROOM_M_S
+    base = FlightEnvelope(speed_min_m_s=v_lo, speed_max_m_s=v_hi, command_min_m_s=min(command_min, v_lo),
                           speed_change_m_s=change,
                           turn_max_deg=turn_deg, climb_max_m_s=CLIMB_FRACTION * params.TECS_CLMB_MAX,
                           sink_max_m_s=CLIMB_FRACTION * params.TECS_SINK_MAX, timing_margin_s=min(tau, 10 * dt),
@@ -489,7 +511,7 @@ def probe_deviation_m(scenario: Scenario, params: AutopilotParams, env: FlightEn
                                  start_tas_m_s=settled_tas_m_s(params, u0, datum + z0, air),
                                  max_overcommand_m_s=env.speed_change_m_s, wind_along_m_s=w_along,
                                  wind_cross_m_s=w_cross, air=air,
-                                 tas_band_m_s=(scenario.uav.speed_min_m_s, scenario.uav.speed_max_m_s))
+                                 tas_band_m_s=command_band_m_s(scenario, env))
     back = d0 / np.linalg.norm(d0) * speed_m_s           # one second of the first leg
     mission, p = _probe_mission(frame, params, [lead - 2.0 * back, *allpts], lead - 3.0 * back, datum + z0, u0,
                                 commands=[None, None, *cmds])

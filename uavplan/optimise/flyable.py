@@ -94,6 +94,10 @@ def fence_refusal(rep: FlownRepresentation, fence, starts) -> str:
             "area or move the keep-out zones")
 
 
+START_TOL = 10.0 * LEG_TOL
+"""A re-plan's given start is kept when it breaks no leg limit by more than this (relative): see solve_flyable."""
+
+
 def entry_residual(model: LinkModel, env: FlightEnvelope, pos_m: np.ndarray, entry: Entry | None) -> float:
     """The largest relative leg-limit violation of waypoints ``pos_m`` — with an ``entry``, of the leg into them
     too (its turn and speed change at the first waypoint) and of the pin (the first waypoint off it, per metre)."""
@@ -191,8 +195,10 @@ def solve_flyable(model: LinkModel, envelope: FlightEnvelope, *, initial_blend: 
     if start_points is None:
         cands = [_run(name, rep, pos) for name, pos in waypoint_starts(model, envelope, fractions)]
     else:
+        # a start given (the rest of the old plan: flyable when it was planned, to LEG_TOL on its own slots) is kept
+        # within START_TOL: its limits recomputed from the leg the vehicle is on differ by rounding (1.009e-6)
         cands = [_run(name, rep, pos) for name, pos in start_points
-                 if entry_residual(model, envelope, pos, entry) <= LEG_TOL]
+                 if entry_residual(model, envelope, pos, entry) <= START_TOL]
     if fence is not None:
         cands = _fenced_starts(rep, envelope, cands, fence, entry, starts)
         if not cands:

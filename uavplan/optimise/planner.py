@@ -55,20 +55,26 @@ def _fenced_altitudes(model: LinkModel, scenario: Scenario) -> LinkModel:
 
 def _airspace_doc(model: LinkModel, envelope, plan: Solution, fence, sv) -> dict[str, Any]:
     """result.json's ``airspace``: the least clearance of the flown representation, whether the fence bound the plan
-    (a zone within 1 m of the clearance kept) and, if so, what it cost (the same solve without the fence)."""
+    — a zone within 1 m of the clearance kept, or the plan worse than the same solve without the fence (a fence
+    also binds by ruling out the starts that cross it, the plan then clear of it) — and, if so, what it cost."""
     rep = plan.representation
     assert rep is not None              # (an autopilot-model plan)
     least, zone = fence.least(*fence.densified(rep.points_m(plan.best.trajectory.pos_m), rep.user_m, rep.segments))
+    free = solve_flyable(model, envelope, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
+                         tolerance=sv.tolerance, starts=sv.starts)
+    cost_db = float(lin_to_db(free.best.min_snr) - lin_to_db(plan.best.min_snr))
     out: dict[str, Any] = {"zones": [z.name for z in fence.checked] + (
         ["stand-off of the protected vessels"] if fence.standoff_m > 0 else []),
         "clearance_kept_m": round(fence.clearance_m, 2), "least_clearance_m": round(least, 2), "nearest_zone": zone,
-        "bound": bool(least <= fence.clearance_m + 1.0)}
+        "bound": bool(least <= fence.clearance_m + 1.0 or cost_db > BOUND_COST_DB)}
     if out["bound"]:
-        free = solve_flyable(model, envelope, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
-                             tolerance=sv.tolerance, starts=sv.starts)
         out["unfenced_min_snr_db"] = round(float(lin_to_db(free.best.min_snr)), 4)
-        out["cost_db"] = round(float(lin_to_db(free.best.min_snr) - lin_to_db(plan.best.min_snr)), 4)
+        out["cost_db"] = round(cost_db, 4)
     return out
+
+
+BOUND_COST_DB = 0.01
+"""A fence whose plan guarantees this much less than the same solve without it bound the plan."""
 
 
 def plan_scenario(scenario: Scenario, *, method: str | None = None,
@@ -131,4 +137,19 @@ def plan_scenario(scenario: Scenario, *, method: str | None = None,
             f"{worst} (t = {slot['t_s']:g} s), below [ship] min_snr_db = {scenario.ship.min_snr_db:g} dB; "
             f"the power there is limited by {limiter}: relax {_FIX.get(limiter, limiter)} "
             f"or lower [ship] min_snr_db")
+    if envelope is not None and scenario.flight.clean_airspeed_floor:
+        doc["flight"]["clean_airspeed_floor"] = _comfort_floor_cost(scenario, doc, params, speed_cap_m_s)
     return PlannerOutput(scenario=scenario, model=model, solution=plan, doc=doc)
+
+
+def _comfort_floor_cost(scenario: Scenario, doc: dict, params, speed_cap_m_s: float | None) -> dict:
+    """What ``[flight] clean_airspeed_floor`` costs this plan: the same scenario planned without the comfort floor
+    (legs down to [uav] speed_min_m_s and AIRSPEED_MIN with its margin), its guarantee beside this one's."""
+    try:
+        free = plan_scenario(scenario.replace(**{"flight.clean_airspeed_floor": False}), params=params,
+                             speed_cap_m_s=speed_cap_m_s).doc
+    except InfeasibleError as exc:
+        return {"cost_db": None, "without": str(exc)}
+    return {"cost_db": round(free["min_snr_db"] - doc["min_snr_db"], 4), "min_snr_db_without": free["min_snr_db"],
+            "min_rate_bps_hz_without": free["min_rate_bps_hz"],
+            "speed_min_m_s_without": free["flight"]["envelope"]["speed_min_m_s"]}

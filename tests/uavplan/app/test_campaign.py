@@ -239,7 +239,8 @@ def test_a_second_launch_site_flies_the_sorties_it_is_nearer_for(tmp_path):
     whole = load_scenario(EXAMPLE)
     lat, lon, _ = whole.frame.local_to_geodetic(7000.0, 3000.0, 0.0)
     text = EXAMPLE.read_text(encoding="utf-8").replace(
-        "handover_s = 30.0", f"handover_s = 30.0\nsites_geo = [[{float(lat):.7f}, {float(lon):.7f}, 0.0]]")
+        "handover_s = 30.0", f"handover_s = 30.0\nsortie_service_s = 300.0\n"
+                             f"sites_geo = [[{float(lat):.7f}, {float(lon):.7f}, 0.0]]")
     scenario = tmp_path / "two_sites.toml"
     scenario.write_text(text, encoding="utf-8")
     (tmp_path / "arduplane_sitl_plane.parm").write_bytes((EXAMPLE.parent / "arduplane_sitl_plane.parm").read_bytes())

@@ -132,19 +132,19 @@ def test_plan_refuses_a_flight_the_battery_cannot_bring_home(tmp_path, capsys, c
 
 @pytest.mark.slow
 def test_a_battery_that_binds_is_spent_where_the_rate_gains_most(tmp_path, monkeypatch):
-    """The founders' bar, on a small UAV: examples/small_uav.toml with 2 600 mAh (SITL's plane; its plan as optimised
-    for the rate alone draws 2 288 mAh, over the 2 080 usable).  Planned with the energy, the transit and the flight
-    home at the best-range airspeed (17 m/s against RTL's 22: SITL's current rises with the square of the throttle)
-    bring the flight to 1 658 mAh with the *same* guaranteed rate: the service already flies its envelope's floor,
-    so the energy costs no dB.  Cut down instead (the rate-alone plan's service shortened until the flight fits),
-    the ship goes unserved for the rest of its voyage: a guaranteed minimum of 0."""
+    """The founders' bar, on a small UAV: examples/small_uav.toml with 1 900 mAh (SITL's plane; its plan as optimised
+    for the rate alone draws about 1 620 mAh, over the 1 520 usable).  Planned with the energy, the transit and the
+    flight home at the best-range airspeed (17 m/s against RTL's 22: SITL's current rises with the square of the
+    throttle) bring the flight to about 1 030 mAh with the *same* guaranteed rate: the service already flies its
+    envelope's floor, so the energy costs no dB.  Cut down instead (the rate-alone plan's service shortened until
+    the flight fits), the ship goes unserved for the rest of its voyage: a guaranteed minimum of 0."""
     from pathlib import Path
 
     from uavplan.app.pipeline import BatteryRefusal, run_pipeline
     from uavplan.model.scenario import load_scenario
 
     example = Path(__file__).resolve().parents[3] / "examples" / "small_uav.toml"
-    sc = load_scenario(example).replace(**{"battery.capacity_mah": 2600.0})
+    sc = load_scenario(example).replace(**{"battery.capacity_mah": 1900.0})
     with pytest.raises(BatteryRefusal) as refused:
         run_pipeline(sc, fit_battery=False, check=False)
     blind = refused.value.run

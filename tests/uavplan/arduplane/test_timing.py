@@ -80,9 +80,12 @@ def test_envelope_from_the_parameters():
     from uavplan.arduplane.envelope import ON_TIME_HEADROOM_M_S, corner_cut_m
 
     floor = EAS_FLOOR_FACTOR * 12.0 * eas2tas(p, datum + sc.uav.altitude_max_m) + env.speed_change_m_s
-    # plus the corner the autopilot cuts at the largest turn, and the on-time controller's room to slow down
-    assert env.speed_min_m_s == pytest.approx(floor + corner_cut_m(sc, p, floor, env.turn_max_deg) / sc.time.slot_s
-                                              + ON_TIME_HEADROOM_M_S)
+    # plus the on-time controller's room to slow down; a leg's command may go below the floor by the corner the
+    # autopilot cuts at the largest turn (its path is shorter than its chord), never below the vehicle's floor
+    assert env.speed_min_m_s == pytest.approx(floor + ON_TIME_HEADROOM_M_S)
+    vehicle_floor = EAS_FLOOR_FACTOR * 12.0 * eas2tas(p, datum + sc.uav.altitude_max_m)
+    assert env.command_min_m_s == pytest.approx(
+        max(vehicle_floor, floor - corner_cut_m(sc, p, floor, env.turn_max_deg) / sc.time.slot_s))
     assert env.speed_max_m_s == pytest.approx(40.0 * eas2tas(p, datum + sc.uav.altitude_min_m) - env.speed_change_m_s)
     assert env.timing_margin_s == pytest.approx(max(5.0, 0.1 * sc.time.slot_s))
     assert 1.0 < env.position_margin_m < 100.0

@@ -131,11 +131,11 @@ def test_a_fence_that_leaves_no_service_is_exit_3_naming_it(free_plan):
 
 @pytest.mark.slow
 def test_a_keep_out_polygon_across_the_path_is_cleared_along_the_legs_not_only_at_samples(free_plan):
-    """A quadrilateral keep-out zone on the unconstrained path, a third of the way through the service: the flown
+    """A quadrilateral keep-out zone on the unconstrained path, 40 % of the way through the service: the flown
     representation's points are a few per slot — the zone must be cleared along the segments between them (the
     simulator's flight is judged, and shapely measures it)."""
     sc, params, free, wp = free_plan
-    c = wp[int(0.3 * (len(wp) - 1))]
+    c = wp[int(0.4 * (len(wp) - 1))]
     r = 200.0
     quad = [(c[0] - r, c[1] - r), (c[0] + r, c[1] - 0.5 * r), (c[0] + 0.8 * r, c[1] + r),
             (c[0] - 0.6 * r, c[1] + 0.7 * r)]

@@ -241,6 +241,11 @@ class FlightSettings(_Section):
         "a limit-case mission in the simulator [m]", "auto_float", lo=0.0, hi=10000.0))
     turn_max_deg: float = field(default=45.0, metadata=_spec(
         "largest heading change at a waypoint [deg]", lo=1.0, hi=120.0))
+    clean_airspeed_floor: bool = field(default=False, metadata=_spec(
+        "a comfort floor: keep every leg above the airframe's clean airspeed in a bank (PERF_CLEAN_AIRSPEED, "
+        "below which SITL's plane porpoises gently; x 1.22, the load factor at 35 deg of bank); off (the default) "
+        "the legs go down to [uav] speed_min_m_s and the vehicle's AIRSPEED_MIN with its margin, where the rate "
+        "is, and the flight model predicts the flight there; on, the summary says what it costs", "bool"))
 
 
 @dataclass(frozen=True, kw_only=True)
