@@ -64,6 +64,12 @@ FLIGHTS = {
     "high_fast": ((700.0, 900.0), (20.0, 28.0), ((3000.0, 500.0, 5.0), (6000.0, 2000.0, 5.0))),
     "weave": ((120.0, 130.0), (14.0, 26.0), None),       # the example at its floor: the plan weaves behind the ship
 }
+FLOOR_FLIGHTS = {"weave_floor": None, **{f"seed_{k}": k for k in range(8)}}
+"""Flights planned at the speed floor the planner keeps by default — the scenario's speed_min_m_s and the vehicle's
+AIRSPEED_MIN with its margin, no comfort floor above the airframe's clean airspeed: ``weave_floor`` is the example
+at its 14 m/s floor at 120-130 m (the plan weaves behind the ship in banked turns at 14-15 m/s), ``seed_<k>`` the
+k-th of the seeded small-UAV scenes (:func:`uavplan.app.bench.small_uav_scenes`: slow ships, short slots, close
+protected users) — the simulator's validation at the floor."""
 STRAIGHT_SPEEDS_M_S = (13.0, 14.0, 15.0, 16.0, 18.0, 20.0, 22.0)
 """The calibration flights ``straight_<speed>``: the weave plan's mission with its timed waypoints moved onto a
 line east at 125 m and every leg commanded at one airspeed (EAS), 300 s level and straight: where SITL's plane
@@ -94,7 +100,18 @@ def _straighten(plan_dir: Path, sc, speed_m_s: float) -> None:
     (plan_dir / "mission.plan").write_text(write_qgc_plan(replace(mission, items=tuple(items))))
 
 
+def _floor_scenario(name: str):
+    from uavplan.app.bench import small_uav_scenes
+
+    base = load_scenario(EXAMPLE)
+    k = FLOOR_FLIGHTS[name]
+    sc = _scenario("weave") if k is None else small_uav_scenes(k + 1, base)[k][1]
+    return sc.replace(**{"flight.params": {**sc.flight.params, "PERF_CLEAN_AIRSPEED": 0.0}})
+
+
 def _scenario(name: str):
+    if name in FLOOR_FLIGHTS:
+        return _floor_scenario(name)
     (z_lo, z_hi), (v_lo, v_hi), ship = FLIGHTS["weave" if name.startswith("straight_") else name]
     changes = {"uav.altitude_min_m": z_lo, "uav.altitude_max_m": z_hi, "uav.speed_min_m_s": v_lo,
                "uav.speed_max_m_s": v_hi}
@@ -237,7 +254,8 @@ def record(name: str, out: Path, ardupilot: Path, speedup: int, raw_bin: bool = 
         shutil.copy(scen, stage / "scenario.toml")
         commit = subprocess.run(["git", "-C", str(ardupilot), "rev-parse", "HEAD"], capture_output=True,
                                 text=True).stdout.strip()
-        (z_lo, z_hi), (v_lo, v_hi), _ = FLIGHTS["weave" if name.startswith("straight_") else name]
+        z_lo, z_hi = sc.uav.altitude_min_m, sc.uav.altitude_max_m
+        v_lo, v_hi = sc.uav.speed_min_m_s, sc.uav.speed_max_m_s
         doc = {"flight": name, "ardupilot_commit": commit, "speedup": speedup, "model": "plane",
                "defaults": "Tools/autotest/models/plane.parm", "params_set": {},
                "home": home, "altitude_band_m": [z_lo, z_hi], "speed_range_m_s": [v_lo, v_hi],
@@ -250,7 +268,7 @@ def record(name: str, out: Path, ardupilot: Path, speedup: int, raw_bin: bool = 
 def cli() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True, help="directory to write one folder per flight into")
-    known = list(FLIGHTS) + [f"straight_{v:g}" for v in STRAIGHT_SPEEDS_M_S]
+    known = list(FLIGHTS) + list(FLOOR_FLIGHTS) + [f"straight_{v:g}" for v in STRAIGHT_SPEEDS_M_S]
     ap.add_argument("--flights", default=",".join(FLIGHTS), help=f"comma-separated, of {', '.join(known)}")
     ap.add_argument("--speedup", type=int, default=10)
     ap.add_argument("--raw-bin", action="store_true", help="also keep SITL's whole dataflash logs (tens of MB)")

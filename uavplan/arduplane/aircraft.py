@@ -42,6 +42,7 @@ class Aircraft:
     takeoff: TakeoffRoll | None = field(default=None)
     datum_amsl_m: float = 0.0     # altitude of the local frame's z = 0 above mean sea level
     air: Air = STILL_AIR          # the wind and the temperature it flies in
+    progress: float = 1.0         # the horizontal share of the air path's speed lost to nothing but a porpoise
     _ratio_alt_m: float = field(default=math.inf, repr=False)
     _ratio: float = field(default=1.0, repr=False)
 
@@ -73,7 +74,7 @@ class Aircraft:
         ``wind_n_m_s``."""
         v = self.speed.airspeed_m_s
         ratio = self.climb_m_s / v if v > 0 else 0.0
-        cos_g = math.sqrt(max(0.0, 1.0 - ratio * ratio))
+        cos_g = math.sqrt(max(0.0, 1.0 - ratio * ratio)) * self.progress
         return (v * cos_g * math.cos(self.course_rad) + wind_n_m_s,
                 v * cos_g * math.sin(self.course_rad) + wind_e_m_s)
 
@@ -115,6 +116,7 @@ class Aircraft:
                 self.height = HeightDemand.at(self.up_m)
             demand_m, rate_m_s = self.height.step(p, height_target_m, dt_s)
             self.climb_m_s = climb_rate_m_s(p, self.up_m, demand_m, rate_m_s, self.speed.airspeed_m_s)
+        self.progress = porpoise_progress(p, self.speed.airspeed_m_s, self.eas2tas(p)) if self.takeoff is None else 1.0
         self.heading_rad += psidot * dt_s
         # the airframe slips in a turn: its air velocity follows the heading with PERF_SLIP_TCONST (on the ground
         # and with 0, at once)
@@ -127,6 +129,20 @@ class Aircraft:
         self.east_m += ground_vel[1] * dt_s
         return dvdt, psidot
 
+
+
+def porpoise_progress(p: AutopilotParams, tas_m_s: float, eas2tas_ratio: float) -> float:
+    """The share of the airspeed left for horizontal progress by the airframe's porpoise: below its clean airspeed
+    (PERF_CLEAN_AIRSPEED, EAS) ArduPlane's TECS holds the speed but the airframe's pitch oscillates (a phugoid its
+    loops excite), climbing and sinking by PERF_PORPOISE_CLIMB_M_S rms about the level path — a path that long
+    covers ``1 - sigma^2 / (2 V^2)`` of the ground a level one does (the mean of cos(gamma)); 1 above it, and for
+    an airframe that does not porpoise (0)."""
+    sigma = p.PERF_PORPOISE_CLIMB_M_S
+    if sigma <= 0.0 or p.PERF_CLEAN_AIRSPEED <= 0.0 or tas_m_s <= 1.0:
+        return 1.0
+    if tas_m_s / eas2tas_ratio >= p.PERF_CLEAN_AIRSPEED:
+        return 1.0
+    return max(0.5, 1.0 - 0.5 * (sigma / tas_m_s) ** 2)
 
 
 def load_factor(p: AutopilotParams, bank_rad: float) -> float:

@@ -58,7 +58,7 @@ PARAM_RANGES = {
     "ARSPD_RATIO": (0.0, 100.0, True), "PERF_ARSPD_RATIO": (0.0, 100.0, True),
     "PERF_ARSPD_EAS2TAS": (0.0, 1.0, False), "PERF_ROLL_RATE_TCONST": (0.0, 5.0, False),
     "PERF_SLIP_TCONST": (0.0, 5.0, False),
-    "PERF_CLEAN_AIRSPEED": (0.0, 400.0, False),
+    "PERF_CLEAN_AIRSPEED": (0.0, 400.0, False), "PERF_PORPOISE_CLIMB_M_S": (0.0, 20.0, False),
     "PERF_ARSPD_BIAS_PA": (0.0, 1000.0, False),
     "BATT_CAPACITY": (0.0, 1e7, True), "BATT_LOW_MAH": (0.0, 1e7, False), "BATT_CRT_MAH": (0.0, 1e7, False),
     "BATT_FS_LOW_ACT": (0.0, 7.0, False), "BATT_FS_CRT_ACT": (0.0, 7.0, False),
@@ -106,6 +106,7 @@ class AutopilotParams:
     PERF_ROLL_RATE_TCONST: float = 0.19  # s, lag of the achieved roll rate behind the roll controller's demand
     PERF_SLIP_TCONST: float = 0.22    # s, lag of the air velocity's direction behind the heading in a turn (airframe)
     PERF_CLEAN_AIRSPEED: float = 0.0  # m/s EAS, below it the airframe porpoises in level flight (0: unknown; SITL 16)
+    PERF_PORPOISE_CLIMB_M_S: float = 0.0  # m/s, rms climb rate of that porpoise (SITL: 1.86)
     ARSPD_RATIO: float = 2.0          # ArduPilot's pitot calibration: airspeed^2 = ARSPD_RATIO * differential pressure
     PERF_ARSPD_RATIO: float = 2.0     # the pitot's true ratio (= ARSPD_RATIO: calibrated; SITL: SIM_ARSPD_RATIO)
     PERF_ARSPD_EAS2TAS: float = 0.0   # 0: the sensor reads EAS (a real pitot); 1: EAS / EAS2TAS(altitude), as SITL's
@@ -180,6 +181,10 @@ SITL_ARSPD_RATIO = 1.99
 """SIM_ARSPD_RATIO's default in ArduPilot SITL (``libraries/SITL/SITL.cpp``)."""
 SITL_ARSPD_RND_PA = 2.0
 """SIM_ARSPD_RND's default [Pa]: the uniform noise SITL adds to its pitot's differential pressure."""
+SITL_PORPOISE_CLIMB_M_S = 1.86
+"""The rms climb rate of SITL's plane porpoising below its clean airspeed (straight and level at 15 m/s EAS, 125 m,
+300 s: tests/fixtures/sitl/straight_15): the path's vertical share costs ``sigma^2 / (2 V^2)`` of the ground
+speed, 0.77 % there — the simulator's drift against that flight before the porpoise was modelled."""
 SITL_CLEAN_AIRSPEED_M_S = 16.0
 """Below this equivalent airspeed ArduPilot SITL's plane porpoises under ArduPlane's default tuning: flown level
 at 125 m for 300 s (benchmarks/sitl_record.py --flights straight), at 13, 14.2 and 15 m/s its climb rate swings
@@ -237,11 +242,13 @@ def load_param_file(path: str | Path) -> dict[str, float]:
 def with_sitl_sensor(params: dict[str, float], noise_pa: float = SITL_ARSPD_RND_PA) -> dict[str, float]:
     """``params`` of an ArduPilot SITL vehicle (it has ``SIM_*`` parameters): its simulated pitot
     (PERF_ARSPD_EAS2TAS = 1, PERF_ARSPD_RATIO = SIM_ARSPD_RATIO or its default, PERF_ARSPD_BIAS_PA = half its
-    noise SIM_ARSPD_RND, :func:`uavplan.arduplane.tecs.pitot_bias_factor`), its plane's porpoising floor
-    (PERF_CLEAN_AIRSPEED, :data:`SITL_CLEAN_AIRSPEED_M_S`) and its airframe and battery (:data:`SITL_AIRFRAME`),
+    noise SIM_ARSPD_RND, :func:`uavplan.arduplane.tecs.pitot_bias_factor`), its plane's porpoising floor and the
+    porpoise's amplitude (PERF_CLEAN_AIRSPEED, :data:`SITL_CLEAN_AIRSPEED_M_S`; PERF_PORPOISE_CLIMB_M_S,
+    :data:`SITL_PORPOISE_CLIMB_M_S`) and its airframe and battery (:data:`SITL_AIRFRAME`),
     unless given."""
     return {"PERF_ARSPD_EAS2TAS": 1.0, "PERF_ARSPD_RATIO": SITL_ARSPD_RATIO, "PERF_ARSPD_BIAS_PA": 0.5 * noise_pa,
-            "PERF_CLEAN_AIRSPEED": SITL_CLEAN_AIRSPEED_M_S, **SITL_AIRFRAME, **params}
+            "PERF_CLEAN_AIRSPEED": SITL_CLEAN_AIRSPEED_M_S, "PERF_PORPOISE_CLIMB_M_S": SITL_PORPOISE_CLIMB_M_S,
+            **SITL_AIRFRAME, **params}
 
 
 def airspeed_sensor(p: "AutopilotParams") -> dict[str, object]:
@@ -317,7 +324,8 @@ def params_for(scenario: Scenario, *, file_params: dict[str, float] | None = Non
                            AIRSPEED_CRUISE=0.5 * (uav.speed_min_m_s + uav.speed_max_m_s))
     merged = dict(scenario.flight.params)
     if file_params and "PERF_ARSPD_EAS2TAS" not in file_params:   # the vehicle's file says which pitot it has
-        merged = {k: v for k, v in merged.items() if not k.startswith("PERF_ARSPD_") and k != "PERF_CLEAN_AIRSPEED"}
+        merged = {k: v for k, v in merged.items() if not k.startswith("PERF_ARSPD_")
+                  and k not in ("PERF_CLEAN_AIRSPEED", "PERF_PORPOISE_CLIMB_M_S")}
     merged.update(file_params or {})
     battery = getattr(scenario, "battery", None)
     if battery is not None and battery.capacity_mah != "auto":

@@ -65,11 +65,12 @@ def test_simulator_matches_sitl(name):
 def test_the_sitl_pitot_explains_the_speed_bias():
     """SITL's pitot reads the EAS divided by EAS2TAS at the aircraft's altitude (sitl_airspeed.cpp), and
     its true ratio SIM_ARSPD_RATIO 1.99 is not ArduPilot's ARSPD_RATIO 2: modelled, the arrival error
-    hardly grows along any recorded flight (under 0.25 s per 100 s, 100 to 900 m high); a true sensor
-    (both effects off) drifts by the altitude's EAS2TAS, over 1 s per 100 s on the highest flight (380-780 m)."""
+    hardly grows along any recorded flight (under 0.35 s per 100 s, 100 to 900 m high; low_slow's legs at 13 m/s
+    are what is left: +0.32, the porpoise's model there); a true sensor (both effects off) drifts by the altitude's
+    EAS2TAS, over 1 s per 100 s on the highest flight (380-780 m)."""
     for name in FLIGHTS:
-        if name != "weave":       # a turn every 10 s: held to its own bar below
-            assert abs(_compare(name)[0].drift_s_per_100_s) < 0.25, name
+        if not name.startswith("weave"):       # a turn every 10 s: held to its own bar below
+            assert abs(_compare(name)[0].drift_s_per_100_s) < 0.35, name
     true_sensor = AutopilotParams(**{**load_param_file(SITL / "arduplane_4.7_sitl_plane.parm"),
                                      "PERF_ARSPD_EAS2TAS": 0.0, "PERF_ARSPD_RATIO": 2.0})
     assert abs(_compare("high_fast", true_sensor)[0].drift_s_per_100_s) > 1.0
@@ -106,6 +107,25 @@ def test_the_weave_at_the_floor_is_within_a_second_of_sitl():
     assert all(s in cmp.arrival_error_s for s in timed)
 
 
+TOL_WEAVE_FLOOR_S = 1.5
+"""The weave planned at the floor (legs at 14.3-14.6 m/s, SITL's plane porpoising): every waypoint within 1.5 s of
+SITL's (1.28 s today; 4.07 s before the porpoise was modelled)."""
+
+
+def test_the_weave_planned_at_the_floor_flies_as_sitl_flies_it_porpoise_included():
+    """The small-UAV example planned at its 14 m/s floor and flown by SITL (tests/fixtures/sitl/weave_floor): its plane
+    porpoises there, and the path's vertical share costs it 0.8 % of its ground speed — modelled
+    (PERF_PORPOISE_CLIMB_M_S, measured on the straight flight at 15 m/s), the drift along the 32 timed waypoints is
+    under 0.5 s per 100 s (without it 1.2) and every waypoint within TOL_WEAVE_FLOOR_S."""
+    from dataclasses import replace
+
+    cmp, _ = _compare("weave_floor")
+    assert cmp.worst_arrival_s <= TOL_WEAVE_FLOOR_S, {s: round(e, 2) for s, e in cmp.arrival_error_s.items()}
+    assert abs(cmp.drift_s_per_100_s) < 0.5
+    without = replace(_params(), PERF_PORPOISE_CLIMB_M_S=0.0)
+    assert abs(_compare("weave_floor", without)[0].drift_s_per_100_s) > 1.0
+
+
 def _straight(name):
     rows = read_flight_log_csv(SITL / name / "flight_log.csv")
     seq = np.array([int(r["mission_seq"] or 0) for r in rows])
@@ -119,7 +139,8 @@ def _straight(name):
 def test_sitls_plane_porpoises_below_its_clean_airspeed():
     """Straight and level at 125 m for 300 s: at 15 m/s SITL's plane swings its climb rate by more than 1 m/s rms
     (a pitch oscillation), at 16 m/s it flies clean; the clean airspeed a SITL parameter file gives the plan,
-    PERF_CLEAN_AIRSPEED, lies between, and plans keep their floor above it."""
+    PERF_CLEAN_AIRSPEED, lies between, and a plan that asks for the comfort floor ([flight] clean_airspeed_floor, as
+    the recorded weave was planned) keeps its legs above it."""
     porpoise, clean = _straight("straight_15"), _straight("straight_16")
     assert np.std(porpoise["climb"]) > 1.0 and np.std(clean["climb"]) < 0.2
     p = _params()
