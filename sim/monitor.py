@@ -31,7 +31,8 @@ from the plan's time here, both in the estimated wind (ground minus air velocity
 the model's EAS2TAS along the ATTITUDE heading, low-pass over 10 samples), added to the airspeed the
 mission itself commands on this leg.  On time, the mission's own commands stand (errors below
 ``deadband_s`` send nothing).  The command is clamped to [AIRSPEED_MIN, AIRSPEED_MAX] and, in
-service, to the scenario's speed band less ON_TIME_OVERSHOOT_M_S at both ends (real TECS overshoots a step:
+service, to the legs' command band, ON_TIME_OVERSHOOT_M_S kept from the ceiling and AIRSPEED_MIN (real TECS
+overshoots a step:
 SITL flew 27.4 m/s for a 26 m/s ceiling in a wind off the forecast); it is sent when it differs by 0.25 m/s from the
 last, or after a waypoint (the mission's next DO_CHANGE_SPEED replaced it).  When the clamp binds for
 10 s with 2 s or more to recover, the monitor says so and flies the bound.
@@ -58,6 +59,7 @@ from mission_io.schedule import write_schedule
 from sim.bingo import BatteryFollower, watch_for_plan
 from sim.comms import comms_at
 from sim.ontime import OnTimeLaw, Telemetry, TimedMission, WindEstimate, timed_mission
+from uavplan.arduplane.envelope import command_band_m_s, flight_envelope
 from uavplan.arduplane.mission import MAV_CMD, Mission
 from uavplan.errors import UploadError
 from uavplan.frames import LocalFrame
@@ -307,8 +309,7 @@ class FlightMonitor:
             tm, tm.items, tm.nav, tm.nav_index, tm.planned, tm.timed, tm.lead_s, tm.leg_eas)
         self.view = PlanView(tm, model, np.array([r.t_s for r in schedule]) if schedule else None,
                              np.array([r.power_w for r in schedule]) if schedule else None)
-        self.law = OnTimeLaw(mission=tm, params=params, air=self.air,
-                             speed_band_m_s=(sc.uav.speed_min_m_s, sc.uav.speed_max_m_s),
+        self.law = OnTimeLaw(mission=tm, params=params, air=self.air, speed_band_m_s=_command_band(sc, params),
                              service_s=self.model.slots * self.model.slot_s, control_period_s=options.control_period_s)
         takeoffs = frozenset(seq for seq, it, _ in items if it.command == MAV_CMD["NAV_TAKEOFF"])
         if getattr(self, "battery", None) is None:
@@ -596,6 +597,16 @@ def timing_of(scenario, params: AutopilotParams, options: FlyOptions, air, missi
     sched_p = np.array([r.power_w for r in schedule]) if schedule else None
     return tm, watch_for_plan(scenario, params, tm.calm, tm.items, lead_s=tm.lead_s, sched_t=sched_t, sched_p=sched_p,
                               air=air)
+
+
+def _command_band(scenario, params: AutopilotParams) -> tuple[float, float]:
+    """The true airspeeds the plan's timed legs may be commanded at
+    (:func:`~uavplan.arduplane.envelope.command_band_m_s`: down to its floor less the corner cut, up to the scenario's
+    ceiling); the scenario's band where the scenario has no autopilot envelope (a paper-model plan)."""
+    try:
+        return command_band_m_s(scenario, flight_envelope(scenario, params))
+    except ValueError:
+        return scenario.uav.speed_min_m_s, scenario.uav.speed_max_m_s
 
 
 def write_fly_log(out_dir: Path, monitor: FlightMonitor) -> list[Path]:

@@ -36,8 +36,9 @@ __all__ = ["TimedMission", "timed_mission", "WindEstimate", "Telemetry", "SpeedC
            "ON_TIME_OVERSHOOT_M_S", "WIND_FILTER"]
 
 ON_TIME_OVERSHOOT_M_S = 1.5
-"""The on-time speed law commands this far inside the scenario's speed band: ArduPlane SITL's TECS overshot a
-4 m/s step to the band's top by 1.4 m/s, and a recorded flight is judged with a simulated one's 0.5 m/s."""
+"""The on-time speed law commands this far below the scenario's speed ceiling, and this far above the vehicle's
+AIRSPEED_MIN: ArduPlane SITL's TECS overshot a 4 m/s step to the band's top by 1.4 m/s (and undershoots a step
+down as far)."""
 WIND_FILTER = 0.03
 """The wind estimate's low-pass gain per position report (5 Hz: a 7 s time constant): the wind is steady, the
 estimate from one sample is not (sideslip and heading lag in turns)."""
@@ -196,7 +197,7 @@ class OnTimeLaw:
     mission: TimedMission
     params: AutopilotParams
     air: Air                                      # the forecast Air the mission's commands were made for
-    speed_band_m_s: tuple[float, float]           # the scenario's [speed_min_m_s, speed_max_m_s] (true)
+    speed_band_m_s: tuple[float, float]           # the timed legs' command band (true; envelope.command_band_m_s)
     service_s: float                              # the service's length: the band applies inside it
     control_period_s: float = 1.0                 # vehicle seconds between decisions
     horizon_s: float = 12.0                       # correct the timing over this much flight ahead
@@ -223,8 +224,9 @@ class OnTimeLaw:
     def _band(self, t_mission_s: float, ratio: float) -> tuple[float, float]:
         lo, hi = self.params.AIRSPEED_MIN, self.params.AIRSPEED_MAX
         if 0.0 <= t_mission_s <= self.service_s:
-            # inside the band by TECS's overshoot of a commanded step, so the flown airspeed stays in it too
-            lo2 = max(lo, (self.speed_band_m_s[0] + ON_TIME_OVERSHOOT_M_S) / ratio)
+            # the legs' command band — down to the floor the plan's legs keep ON_TIME_HEADROOM_M_S above, for a floor
+            # leg to slow down with — and TECS's overshoot of a commanded step kept from the ceiling and AIRSPEED_MIN
+            lo2 = max(lo + ON_TIME_OVERSHOOT_M_S, self.speed_band_m_s[0] / ratio)
             hi2 = min(hi, (self.speed_band_m_s[1] - ON_TIME_OVERSHOOT_M_S) / ratio)
             if lo2 <= hi2:
                 return lo2, hi2

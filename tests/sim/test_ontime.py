@@ -12,6 +12,7 @@ import pytest
 
 from mission_io.export import make_export
 from sim.ontime import ON_TIME_OVERSHOOT_M_S, OnTimeLaw, Telemetry, WindEstimate, timed_mission
+from uavplan.arduplane.envelope import command_band_m_s, flight_envelope
 from uavplan.arduplane.tecs import eas2tas
 from uavplan.model.scenario import load_scenario
 from uavplan.model.vehicle import params_for
@@ -34,7 +35,7 @@ def plan():
 def _law(plan, **kw):
     sc, p, tm = plan
     return OnTimeLaw(mission=tm, params=p, air=sc.weather.air(),
-                     speed_band_m_s=(sc.uav.speed_min_m_s, sc.uav.speed_max_m_s),
+                     speed_band_m_s=command_band_m_s(sc, flight_envelope(sc, p)),
                      service_s=sc.time.slots * sc.time.slot_s, **kw)
 
 
@@ -53,10 +54,12 @@ def _on_plan(plan, k_timed: int = 6, *, late_s: float = 0.0, wind=(0.0, 0.0), au
 
 
 def _band(plan, tel):
+    """The law's band in service [EAS]: down to the legs' command floor (the plan's floor less the corner cut, the
+    plan's legs 0.3 m/s above it) but TECS's overshoot above AIRSPEED_MIN, up to the scenario's ceiling less it."""
     sc, p, _ = plan
     ratio = eas2tas(p, tel.alt_amsl_m, sc.weather.air())
-    return ((sc.uav.speed_min_m_s + ON_TIME_OVERSHOOT_M_S) / ratio,
-            (sc.uav.speed_max_m_s - ON_TIME_OVERSHOOT_M_S) / ratio)
+    lo, hi = command_band_m_s(sc, flight_envelope(sc, p))
+    return max(p.AIRSPEED_MIN + ON_TIME_OVERSHOOT_M_S, lo / ratio), (hi - ON_TIME_OVERSHOOT_M_S) / ratio
 
 
 def test_on_time_in_the_forecast_wind_the_missions_commands_stand(plan):
@@ -97,7 +100,8 @@ def test_far_off_the_command_is_clamped_to_the_band_and_said_once(plan):
 def test_a_headwind_off_the_forecast_is_flown_against_at_once(plan):
     """Just out of the deadband (0.6 s late), the estimated wind 4 m/s against the leg (the forecast: calm): a
     faster command than the same lateness in the forecast wind — the wind is compensated as it is found, not
-    once it has made the aircraft late; a tailwind: slower."""
+    once it has made the aircraft late; a tailwind: slower (the airspeed it asks for; the plan's legs fly at the
+    floor, so what is sent is the band's floor)."""
     sc, p, tm = plan
     tel = _on_plan(plan, 12, late_s=0.6)
     leg = tm.nav[tm.nav_index[tel.seq]][1][:2] - tel.pos_m[:2]
@@ -106,7 +110,11 @@ def test_a_headwind_off_the_forecast_is_flown_against_at_once(plan):
     for sign in (-1.0, 1.0):
         cmd = _law(plan).step(_on_plan(plan, 12, late_s=0.6, wind=sign * 4.0 * u), 0.0)
         assert cmd is not None and cmd.late_s == pytest.approx(calm.late_s)
-        assert (cmd.eas_m_s > calm.eas_m_s + 2.0) if sign < 0 else (cmd.eas_m_s < calm.eas_m_s - 2.0), (sign, cmd)
+        if sign < 0:
+            assert cmd.eas_m_s > calm.eas_m_s + 2.0, (sign, cmd)
+        else:
+            assert cmd.required_eas_m_s < calm.required_eas_m_s - 2.0, (sign, cmd)
+            assert cmd.eas_m_s == pytest.approx(_band(plan, tel)[0]) and cmd.eas_m_s <= calm.eas_m_s
 
 
 def test_out_of_auto_or_unarmed_nothing_is_commanded_and_the_period_is_kept(plan):

@@ -476,16 +476,24 @@ def test_check_judges_a_telemetry_log_a_ground_station_recorded(small_plan, tmp_
 
 
 @pytest.mark.slow
-def test_a_battery_draining_30_percent_fast_is_warned_before_bingo_and_comes_home_with_its_reserve(small_plan,
-                                                                                                   tmp_path):
-    """The founders' bar.  examples/small_uav.toml on SITL's plane: the plan draws about 2 300 of 3 300 mAh with a
-    660 mAh reserve; a battery that drains 30 % faster would land with about 330.  ``fly --bingo-rtl`` warns
-    that the consumption runs ahead of the plan before the bingo point, commands RTL at bingo, and the
-    vehicle is home with at least its reserve (what sim-vehicle's battery says, not fly's estimate)."""
-    example, plan_dir = small_plan
+def test_a_battery_draining_30_percent_fast_is_warned_before_bingo_and_comes_home_with_its_reserve(tmp_path):
+    """The founders' bar.  examples/small_uav.toml on SITL's plane with a 2 300 mAh pack (the plan and the vehicle):
+    the plan draws about 1 620 mAh with a 460 mAh reserve; a battery that drains 30 % faster would land with about
+    180.  ``fly --bingo-rtl`` warns that the consumption runs ahead of the plan before the bingo point, commands RTL
+    at bingo, and the vehicle is home with at least its reserve (what sim-vehicle's battery says, not fly's
+    estimate)."""
+    from pathlib import Path
+
+    source = Path(__file__).resolve().parents[2] / "examples" / "small_uav.toml"
+    example = tmp_path / "small_uav.toml"
+    example.write_text(source.read_text(encoding="utf-8").replace(
+        'params_file = "arduplane_sitl_plane.parm"', f'params_file = "{source.parent / "arduplane_sitl_plane.parm"}"')
+        + "\n[battery]\ncapacity_mah = 2300.0\n", encoding="utf-8")
+    plan_dir = tmp_path / "plan"
+    assert main(["plan", str(example), "--out", str(plan_dir), "--no-check"]) == 0
     sc = load_scenario(example)
     plan = json.loads((plan_dir / "result.json").read_text())["endurance"]
-    assert plan["capacity_mah"] == 3300.0 and plan["margin_mah"] > 0                  # the plan fits
+    assert plan["capacity_mah"] == 2300.0 and plan["margin_mah"] > 0                  # the plan fits
     assert plan["consumed_mah"] * 1.3 > plan["capacity_mah"] - plan["reserve_mah"]      # the drained one would not
     served = Served(sc, speedup=ON_TIME_SPEEDUP, lockstep=True, battery_drain=1.3)
     try:
