@@ -22,7 +22,8 @@ def test_two_sitl_vehicles_fly_a_campaign_through_its_handover(tmp_path):
     assert [s["vehicle"] for s in doc["sorties"]] == [1, 2]
     sc = load_scenario(tmp_path / "fleet.toml")
     home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
-    vehicles = [Sitl(tmp_path / f"sitl{k}", home, instance=k, sysid=s["system_id"])    # SITL's --sysid: MAV_SYSID
+    battery = {"BATT_CAPACITY": float(sc.battery.capacity_mah)}     # the example's 2000 mAh pack, on each SITL
+    vehicles = [Sitl(tmp_path / f"sitl{k}", home, battery, instance=k, sysid=s["system_id"])   # --sysid: MAV_SYSID
                 for k, s in enumerate(doc["sorties"])]
     urls = ",".join(v.url for v in vehicles)
     try:

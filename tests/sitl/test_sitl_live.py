@@ -26,6 +26,7 @@ from uavplan.voyage.tracks import datetime_text
 
 from ..conftest import free_udp_port
 from ..live_ais import turning_ship
+from .conftest import SPEEDUP
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "small_uav.toml"
 MMSI = 367000002
@@ -76,7 +77,10 @@ def test_sitl_flies_a_mission_replanned_in_flight_for_a_ship_that_turns(tmp_path
     print(f"\nSITL re-plans: {replans}")
     assert done and all(r["verified"] for r in done), doc["replans"]
     for r in done:
-        assert r["on_vehicle_t_s"] - r["detected_t_s"] <= sc.time.slot_s, r
+        # SITL runs free at SPEEDUP (it cannot be lock-stepped): the vehicle flew on while fly computed and uploaded,
+        # SPEEDUP times the wall seconds that took (the compute and the transfer at a real flight's pace are
+        # benchmarks/live_replan.py's figures), and the re-plan's first waypoint was chosen for that
+        assert r["on_vehicle_t_s"] - r["detected_t_s"] <= SPEEDUP * (r["replan_s"] + r["upload_s"]) + 5.0, r
     assert doc["reached"] == doc["timed_waypoints"] == sc.time.slots + 1, doc["waypoints"]
     # the mission on ArduPlane after the flight is the one fly says it flew
     joined = read_mission_file(out / "replanned.plan")
