@@ -1,11 +1,14 @@
-"""How long a campaign takes to plan: ``uavplan campaign`` of benchmarks/campaign_12h.toml (12 hours, 4320 slots of
-10 s, SITL's plane) as a whole process, and where the time goes (the probe, the sorties side by side).
+"""How long a campaign takes to plan, and how many vehicles it asks for: ``uavplan campaign`` of
+benchmarks/campaign_12h.toml (12 hours, 4320 slots of 10 s, SITL's plane) as a whole process, and of
+benchmarks/campaign_survey_2h.toml (a survey vessel along a coast for two hours, a 10-minute turnaround).
 
     python benchmarks/campaign.py                 # the 12-hour campaign, all cores
     python benchmarks/campaign.py --hours 3 --workers 1 2    # a shorter one, 1 and 2 workers side by side
+    python benchmarks/campaign.py --survey        # the 2-hour survey
 
-Prints one row per run: wall time, sorties, vehicles, the mean wall time of one sortie's plan + export + budget +
-check (its worker's own clock), and the ratio to the first row.
+Prints one row per run: wall time, sorties, vehicles beside the fewest any schedule could use (campaign.json's
+``vehicles_lower_bound``), the sorties home with charge unused, the mean wall time of one sortie, and the ratio to
+the first row.
 """
 
 from __future__ import annotations
@@ -21,11 +24,15 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 
-def _run(hours: float, workers: int | None, tmp: Path) -> dict:
-    text = (HERE / "campaign_12h.toml").read_text(encoding="utf-8")
-    slots = int(round(hours * 360))
-    text = text.replace("slots = 4320", f"slots = {slots}")
-    text = text.replace("energy_budget_j = 16720.0", f"energy_budget_j = {16720.0 * slots / 4320:.1f}")
+def _run(hours: float, workers: int | None, tmp: Path, survey: bool = False) -> dict:
+    if survey:
+        text = (HERE / "campaign_survey_2h.toml").read_text(encoding="utf-8")
+        hours = 2.0
+    else:
+        text = (HERE / "campaign_12h.toml").read_text(encoding="utf-8")
+        slots = int(round(hours * 360))
+        text = text.replace("slots = 4320", f"slots = {slots}")
+        text = text.replace("energy_budget_j = 16720.0", f"energy_budget_j = {16720.0 * slots / 4320:.1f}")
     text = text.replace('params_file = "../examples/', f'params_file = "{HERE.parent / "examples"}/')
     scenario = tmp / f"c{hours:g}h_{workers}.toml"
     scenario.write_text(text, encoding="utf-8")
@@ -40,25 +47,27 @@ def _run(hours: float, workers: int | None, tmp: Path) -> dict:
         raise SystemExit(done.stderr)
     doc = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
     return {"hours": hours, "workers": workers or "all", "wall_s": wall_s, "sorties": len(doc["sorties"]),
-            "vehicles": doc["vehicles_used"], "verdict": doc["verdict"], "min_rate": doc["min_rate_bps_hz"]}
+            "vehicles": doc["vehicles_used"], "bound": doc.get("vehicles_lower_bound"),
+            "unused": len(doc.get("unused_charge", [])), "verdict": doc["verdict"], "min_rate": doc["min_rate_bps_hz"]}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--hours", type=float, default=12.0)
     ap.add_argument("--workers", type=int, nargs="*", default=[0])
+    ap.add_argument("--survey", action="store_true", help="the 2-hour survey scene instead")
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for w in args.workers:
-            rows.append(_run(args.hours, w or None, Path(tmp)))
+            rows.append(_run(args.hours, w or None, Path(tmp), args.survey))
     base = rows[0]["wall_s"]
-    print(f"{'window':>7} {'workers':>7} {'wall':>9} {'sorties':>7} {'vehicles':>8} {'s/sortie':>8} {'ratio':>6}  "
-          "verdict, min rate")
+    print(f"{'window':>7} {'workers':>7} {'wall':>9} {'sorties':>7} {'vehicles':>8} {'bound':>5} {'unused':>6} "
+          f"{'s/sortie':>8} {'ratio':>6}  verdict, min rate")
     for r in rows:
         print(f"{r['hours']:>6g}h {r['workers']!s:>7} {r['wall_s']:>8.1f}s {r['sorties']:>7} {r['vehicles']:>8} "
-              f"{r['wall_s'] / r['sorties']:>8.2f} {r['wall_s'] / base:>6.2f}  {r['verdict']}, "
-              f"{r['min_rate']:.3f} bit/s/Hz")
+              f"{r['bound']!s:>5} {r['unused']:>6} {r['wall_s'] / r['sorties']:>8.2f} {r['wall_s'] / base:>6.2f}  "
+              f"{r['verdict']}, {r['min_rate']:.3f} bit/s/Hz")
 
 
 if __name__ == "__main__":

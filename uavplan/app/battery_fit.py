@@ -31,7 +31,7 @@ from uavplan.arduplane.energy import current_a
 from uavplan.arduplane.tecs import eas2tas
 from uavplan.errors import InfeasibleError
 
-__all__ = ["best_range_eas_m_s", "BatteryFit", "fit_to_battery", "CAP_STEPS"]
+__all__ = ["best_range_eas_m_s", "best_range_overrides", "BatteryFit", "fit_to_battery", "CAP_STEPS"]
 
 CAP_STEPS = 6
 """Bisection steps on the service's speed cap (each a plan, an export and a flight): 1/64 of the band."""
@@ -111,7 +111,7 @@ def _attempt(fit: BatteryFit, try_plan, label: str, say, *args):
     return run if ok else None
 
 
-def _best_range_overrides(scenario, params, exp) -> dict[str, float]:
+def best_range_overrides(scenario, params, exp) -> dict[str, float]:
     """The transit's (and an RTL recovery's flight home's) best-range airspeeds, as profile overrides."""
     frame, air, datum = scenario.frame, scenario.weather.air(), scenario.origin.alt_amsl_m
     home = np.asarray(frame.geodetic_to_local(*exp.home_geo), dtype=float)
@@ -166,7 +166,7 @@ def fit_to_battery(scenario, params, first_run, try_plan: Callable[..., Any], *,
                      unconstrained_rate_bps_hz=first_run.outcome.doc["min_rate_bps_hz"],
                      unconstrained_consumed_mah=first_run.endurance.consumed_mah)
     given = ((export_options or {}).get("profile_overrides") or {}).get("transit_speed_m_s")
-    overrides = {} if given is not None else _best_range_overrides(scenario, params, first_run.export)
+    overrides = {} if given is not None else best_range_overrides(scenario, params, first_run.export)
     if overrides:
         fit.transit_speed_m_s = overrides.get("transit_speed_m_s")
         fit.return_speed_m_s = overrides.get("return_speed_m_s")

@@ -31,9 +31,10 @@ from uavplan.app.campaign_outputs import campaign_document, gap_message, sites_d
 from uavplan.app.pipeline import BatteryRefusal, run_pipeline
 from uavplan.errors import InfeasibleError, InputError, ScenarioError
 from uavplan.fleet.cutter import WaveCutter, plan_in_waves
-from uavplan.fleet.schedule import SortieWindow, assign_by_group, handover_slots
+from uavplan.fleet.schedule import SortieWindow, assign_by_group, handover_slots, vehicles_lower_bound
 from uavplan.fleet.sizing import SortieSizer
 from uavplan.fleet.sortie import (
+    launch_distances_m,
     launch_sites_m,
     probe_window,
     relay_geometry,
@@ -102,7 +103,7 @@ def _plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], ou
     stage.mkdir(parents=True)
     try:
         run = run_pipeline(scenario, params=params, export_options={"speed_policy": "clamp"}, check=check,
-                           stage=stage, keep_going=True)
+                           stage=stage, keep_going=True, economy=True)
     except BatteryRefusal as exc:
         record.update(status="battery", message=str(exc), endurance=_budget_dict(exc.run),
                       relay=relay_geometry(scenario, exc.run.outcome.doc) if exc.run is not None else None)
@@ -278,6 +279,26 @@ def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = No
     return doc
 
 
+def _lower_bound(scenario: Scenario, sizers: list, times: list, overlap: int) -> int:
+    """:func:`uavplan.fleet.schedule.vehicles_lower_bound` of the campaign: the longest time on station any sortie
+    could have (each type's battery from the site nearest the ship at its nearest, no spare; or [fleet]
+    sortie_service_s), the shortest time away from it between two sorties of a vehicle (the planned sorties'
+    shortest flights there and back, flown economically, plus the turnaround)."""
+    dt = scenario.time.slot_s
+    distances = launch_distances_m(scenario)
+    station = []
+    for sizer in sizers:
+        if isinstance(sizer, SortieSizer):
+            d_min = min(min(d) for d in distances)
+            room = sizer.usable_mah - sizer.base_mah - sizer.per_m_mah * 2.0 * d_min
+            station.append(room / max(sizer.service_mah_s, 1e-9))
+        else:
+            station.append(sizer * dt)
+    ground = min(t.on_station_s - t.launch_s for t in times) + min(t.home_s - t.off_station_s for t in times)
+    return vehicles_lower_bound(scenario.duration_s, min(max(station), scenario.duration_s),
+                                ground + scenario.fleet.turnaround_s, overlap * dt)
+
+
 def length_s(sizer: SortieSizer | int, slot_s: float) -> float:
     """The first sortie's time on station [s]."""
     return (sizer.slots(0) if isinstance(sizer, SortieSizer) else sizer) * slot_s
@@ -309,7 +330,8 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
     given = None if any(v is None for v in cutter.limits) else sum(v for v in cutter.limits if v is not None)
     if assignment.gap_sortie is not None:
         raise CampaignGap(gap_message(scenario, times, assignment, given, fewest, stage))
-    doc = campaign_document(scenario, windows, records, times, assignment, fewest, overlap, sized[0][1])
+    bound = _lower_bound(scenario, [z for z, _ in sized], times, overlap)
+    doc = campaign_document(scenario, windows, records, times, assignment, fewest, overlap, sized[0][1], bound)
     doc["fleet"]["sites"] = sites_doc(scenario, [sum(v for (site, _), v in per_group.items() if site == k)
                                                   for k in range(len(launch_sites_m(scenario)))])
     if scenario.fleet.vehicle_types:

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from uavplan.fleet.schedule import SortieTimes, SortieWindow
-from uavplan.fleet.sortie import launch_sites_m
+from uavplan.fleet.sortie import LENGTHEN_FRACTION, launch_sites_m, unused_fraction
 from uavplan.model.scenario import Scenario
 from uavplan.voyage.tracks import datetime_text
 
@@ -152,8 +152,9 @@ def sortie_row(scenario: Scenario, k: int, w: SortieWindow, rec: dict, t: Sortie
 
 
 def campaign_document(scenario: Scenario, windows, records, times, assignment, fewest: int, overlap: int,
-                      sizing: str) -> dict[str, Any]:
-    """campaign.json: the schedule, each sortie's numbers, the handovers and the verdict."""
+                      sizing: str, lower_bound: int | None = None) -> dict[str, Any]:
+    """campaign.json: the schedule, each sortie's numbers, the handovers, the fleet against the fewest vehicles any
+    schedule could use (``lower_bound``), the charge the sorties left unused, and the verdict."""
     dt = scenario.time.slot_s
     sorties = [sortie_row(scenario, k, w, rec, t, v)
                for k, (w, rec, t, v) in enumerate(zip(windows, records, times, assignment.vehicles))]
@@ -167,6 +168,16 @@ def campaign_document(scenario: Scenario, windows, records, times, assignment, f
     flown = [s["min_rate_flown_bps_hz"] for s in sorties if s["min_rate_flown_bps_hz"] is not None]
     used = assignment.vehicles_used
     limit = "the battery allows" if scenario.fleet.sortie_service_s == "auto" else "sortie_service_s"
+    unused = [{"sortie": s["sortie"], "margin_mah": s["margin_mah"],
+               "unused_fraction": round(unused_fraction(rec.get("check_endurance") or rec["endurance"]), 4)}
+              for s, rec in zip(sorties[:-1], records[:-1])
+              if (rec.get("check_endurance") or rec.get("endurance"))
+              and unused_fraction(rec.get("check_endurance") or rec["endurance"]) > LENGTHEN_FRACTION]
+    if lower_bound is not None and used <= lower_bound:
+        more = f"nothing: {used} vehicle{'s' if used != 1 else ''} is the fewest any schedule could use"
+    else:
+        more = (f"nothing for the rate: each sortie's plan is its own, as long as {limit}; the {used} vehicles "
+                f"are {used - (lower_bound or used)} above the fewest any schedule could use ({lower_bound})")
     return {
         "schema": "uavplan.campaign/1",
         "window": {"slots": scenario.time.slots, "slot_s": dt, "duration_s": scenario.duration_s,
@@ -174,9 +185,8 @@ def campaign_document(scenario: Scenario, windows, records, times, assignment, f
         "fleet": {"vehicles": scenario.fleet.vehicles, "turnaround_s": scenario.fleet.turnaround_s,
                   "handover_s": overlap * dt, "sortie_service_s": max(w.slots for w in windows) * dt,
                   "sizing": sizing, "system_id_first": scenario.fleet.system_id_first},
-        "vehicles_used": used, "vehicles_min": fewest,
-        "one_more_vehicle": (f"nothing: the {len(sorties)} sorties are as long as {limit} and "
-                             f"{fewest} vehicle{'s' if fewest != 1 else ''} fly them; another would stand by"),
+        "vehicles_used": used, "vehicles_min": fewest, "vehicles_lower_bound": lower_bound,
+        "one_more_vehicle": more, "unused_charge": unused,
         "sorties": sorties, "handovers": handovers,
         "min_rate_bps_hz": min(s["min_rate_bps_hz"] for s in sorties),
         "min_rate_flown_bps_hz": min(flown) if len(flown) == len(sorties) else None,

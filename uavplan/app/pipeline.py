@@ -134,7 +134,7 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
                  progress: Callable[[int], None] | None = None, stage: Path | None = None,
                  keep_going: bool = False, plot_baselines: bool = True,
                  on_solved: Callable[[], None] | None = None, fit_battery: bool = True,
-                 say: Callable[[str], None] | None = None) -> PipelineRun:
+                 economy: bool = False, say: Callable[[str], None] | None = None) -> PipelineRun:
     """Plan ``scenario``, export the plan's mission (unless not ``export``), check that the battery brings it home
     with its reserve and (with ``check``) fly it in the simulator.
 
@@ -145,12 +145,26 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     errors (bad input, infeasible) always raise.  An ``autopilot``-model plan the battery cannot fly is planned
     again economically (``fit_battery``, :mod:`uavplan.app.battery_fit`: the transit at its best-range
     airspeed, then the service's legs capped) and refused (:class:`BatteryRefusal`, exit 3) when nothing fits.
+    ``economy`` flies the transit and the flight home at their best-range airspeeds whatever the battery (a
+    campaign's sortie: every mAh the flight there and back does not draw is time on station); the service, and so
+    the plan and its rate, are the same.
     """
     kw = dict(method=method, params=params, export=export, launch_heading_deg=launch_heading_deg,
               check_options=check_options, flown=flown, keep_going=keep_going, plot_baselines=plot_baselines)
+    planned = None
+    if economy and export:
+        export_options, planned = _economical(scenario, export_options, kw)
     try:
-        return _run_once(scenario, export_options=export_options, check=check, progress=progress, stage=stage,
-                         on_solved=on_solved, **kw)
+        run = _run_once(scenario, export_options=export_options, check=check, progress=progress, stage=stage,
+                        on_solved=on_solved, planned=planned, **kw)
+        if planned is not None:          # economical by choice: result.json says at what (uavplan export reads it)
+            speeds = (export_options or {}).get("profile_overrides") or {}
+            run.outcome.doc["endurance"]["fit"] = {
+                "limited_by_battery": False, **{k: speeds.get(k) for k in ("transit_speed_m_s", "return_speed_m_s")},
+                "description": "economical: the transit and the flight home at their best-range airspeeds"}
+            if stage is not None:
+                write_result(stage / "result.json", run.outcome.doc)
+        return run
     except BatteryRefusal as refusal:
         if not fit_battery:
             raise
@@ -185,6 +199,24 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     if stage is not None:
         write_result(stage / "result.json", run.outcome.doc)
     return run
+
+
+def _economical(scenario: Scenario, export_options: dict[str, Any] | None, kw: dict):
+    """``export_options`` with the transit's and the flight home's best-range airspeeds (unless the user gave a
+    transit speed), from a first export of the plan; the plan solved for it (reused), or None when there is no
+    flight there and back to make economical."""
+    from uavplan.app.battery_fit import best_range_overrides
+
+    given = ((export_options or {}).get("profile_overrides") or {}).get("transit_speed_m_s")
+    if given is not None or scenario.flight.model != "autopilot":
+        return export_options, None
+    first = _run_once(scenario, export_options=export_options, check=False, stage=None, refuse_battery=False, **kw)
+    if first.export is None:
+        return export_options, None
+    overrides = best_range_overrides(scenario, kw.get("params") or params_for(scenario), first.export)
+    out = dict(export_options or {})
+    out["profile_overrides"] = {**(out.get("profile_overrides") or {}), **overrides}
+    return out, (_unflown(first.outcome), first.wall_s["plan"])
 
 
 def _run_once(scenario: Scenario, *, method: str | None = None, params=None, export: bool = True,

@@ -30,8 +30,9 @@ def endurance_summary(e: dict | None) -> list[str]:
             f"({phases}; the radio {e['radio_mah']:.1f}), {e['remaining_at_home_mah']:.0f} mAh left at home, "
             f"margin {e['margin_mah']:.0f} mAh over the {e['reserve_mah']:.0f} mAh reserve",
             f"    reserve: {e['reserve_source']}"] + (
-                [f"  {e['fit']['description']} — {e['fit']['unconstrained_consumed_mah']:.0f} "
-                 "mAh as optimised for the rate alone"] if e.get("fit") else [])
+                [f"  {e['fit']['description']}" + (f" — {e['fit']['unconstrained_consumed_mah']:.0f} mAh as optimised "
+                 "for the rate alone" if e["fit"].get("unconstrained_consumed_mah") is not None else "")]
+                if e.get("fit") else [])
 
 
 def export_summary(exp, scenario=None) -> list[str]:

@@ -12,19 +12,22 @@ from uavplan.errors import InfeasibleError
 from uavplan.fleet.schedule import FleetForecast, SortieWindow, next_window, relief_first, shrunk_window
 from uavplan.fleet.sizing import SortieSizer
 from uavplan.fleet.sortie import (
+    LENGTHEN_FRACTION,
     battery_budget_failed,
     fitted_slots,
     flown_budget,
+    grown_slots,
     launch_distances_m,
     longest_from,
     out_back_m,
     relay_fit,
     sortie_times,
+    unused_fraction,
     vehicle_types_of,
 )
 from uavplan.model.scenario import Scenario
 
-__all__ = ["WaveCutter", "plan_in_waves", "WAVE_PER_WORKER", "READY_MARGIN_S", "MAX_SHRINKS"]
+__all__ = ["WaveCutter", "plan_in_waves", "WAVE_PER_WORKER", "READY_MARGIN_S", "MAX_SHRINKS", "MAX_GROWS"]
 
 
 WAVE_PER_WORKER = 3
@@ -39,6 +42,8 @@ predicted launch (the prediction is the probe's flight, longer or shorter by the
 
 MAX_SHRINKS = 6
 """At most this many shortenings of the sortie from one slot (each costs a wave planned again)."""
+MAX_GROWS = 3
+"""At most this many lengthenings of the sortie from one slot (a sortie home with charge to spare)."""
 
 
 class WaveCutter:
@@ -54,6 +59,7 @@ class WaveCutter:
         self.limits = [None if k["count"] == "auto" else int(k["count"]) for k in vehicle_types_of(scenario)]
         self.distances = launch_distances_m(scenario, relay_fit([p for p in probes if p]))
         self.shrinks: dict[int, int] = {}              # shortenings of the sortie from each first slot
+        self.grows: dict[int, int] = {}                # lengthenings of it
         self.banned: set[tuple[int, int]] = set()   # (first slot, type): predicted ready, found not when planned
         self.refused: list[tuple[SortieWindow, dict, dict]] = []   # sorties the battery could not fly, their budgets
 
@@ -138,6 +144,12 @@ class WaveCutter:
                 raise InfeasibleError(f"infeasible: sortie {len(done) + 1} (slots {w.first + 1}-{w.last + 1}): "
                                       f"{rec['message'].removeprefix('infeasible: ')}")
             if budget is None:
+                longer = self._longer(w, rec)
+                if longer is not None:
+                    say(f"sortie {len(done) + 1} (from {w.first * self.dt:g} s) came home with "
+                        f"{unused_fraction(flown_budget(rec)):.0%} of its usable charge beyond the reserve: "
+                        f"{longer.slots * self.dt:g} s on station instead of {w.slots * self.dt:g} s")
+                    return longer
                 done.append(w)
                 continue
             self.refused.append((w, rec, budget))      # what it cost is a point of the sizer's fit too
@@ -155,6 +167,23 @@ class WaveCutter:
                 f"{w.slots * self.dt:g} s on station: {fitted * self.dt:g} s")
             return shorter
         return None
+
+    def _longer(self, w: SortieWindow, rec: dict) -> SortieWindow | None:
+        """``w`` planned again longer when its flight came home with more than LENGTHEN_FRACTION of its usable charge
+        beyond the reserve (sized by the battery, not the window's last sortie, at most MAX_GROWS times from one
+        slot); else None."""
+        budget = flown_budget(rec)
+        if not isinstance(self.sizers[w.vehicle_type], SortieSizer):
+            return None                       # [fleet] sortie_service_s: the length is the user's
+        if w.last >= self.n - 1 or self.grows.get(w.first, 0) >= MAX_GROWS \
+                or unused_fraction(budget) <= LENGTHEN_FRACTION:
+            return None
+        slots = grown_slots(w, budget, self.dt, self.n)
+        if slots <= w.slots:
+            return None
+        self.grows[w.first] = self.grows.get(w.first, 0) + 1
+        self.refused.append((w, rec, budget))          # what it cost is a point of the sizer's fit
+        return replace(w, last=w.first + slots - 1)
 
     def refit(self, done: list[SortieWindow], records: list[dict]) -> None:
         """The sizers and the relay line fitted to what the sorties planned so far cost."""

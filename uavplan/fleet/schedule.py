@@ -21,7 +21,8 @@ from typing import Callable
 
 __all__ = ["SortieWindow", "SortieTimes", "Assignment", "cut_windows", "next_window", "relief_first",
            "shrunk_window", "handover_slots",
-           "assign_vehicles", "assign_by_site", "assign_by_group", "fewest_vehicles", "FleetForecast"]
+           "assign_vehicles", "assign_by_site", "assign_by_group", "fewest_vehicles", "FleetForecast",
+           "vehicles_lower_bound"]
 
 
 @dataclass(frozen=True)
@@ -220,3 +221,21 @@ class FleetForecast:
         else:
             self.used[vehicle_type] = self.used.get(vehicle_type, 0) + 1
         pool.append(home_s + self.turnaround_s)
+
+
+def vehicles_lower_bound(window_s: float, station_max_s: float, ground_min_s: float, handover_s: float) -> int:
+    """The fewest vehicles any schedule could cover ``window_s`` with, a relaxation: no sortie stays on station longer
+    than ``station_max_s`` (the longest the battery allows anywhere in the window, its handover included), none
+    spends less than ``ground_min_s`` away from it between two of its vehicle's sorties (flying home, the
+    turnaround, the launch and the flight out, at the nearest the ship comes), and consecutive sorties overlap by
+    ``handover_s``.  The window takes at least ``ceil((W - h) / (S - h))`` sorties; one vehicle serves again at
+    the earliest ``S + G`` after it started serving, so it flies at most ``ceil(W / (S + G))`` of them."""
+    if window_s <= 0.0:
+        return 0
+    if station_max_s <= handover_s:
+        raise ValueError("a sortie must stay on station longer than its handover")
+    if window_s <= station_max_s:
+        return 1
+    sorties = math.ceil((window_s - handover_s) / (station_max_s - handover_s) - 1e-9)
+    per_vehicle = math.ceil(window_s / (station_max_s + max(ground_min_s, 0.0)) - 1e-9)
+    return max(1, math.ceil(sorties / per_vehicle - 1e-9))

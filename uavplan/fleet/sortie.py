@@ -16,7 +16,8 @@ from uavplan.voyage.tracks import datetime_text
 
 __all__ = ["PROBE_SERVICE_S", "SIZING_SPARE", "sortie_scenario", "vehicle_types_of", "launch_sites_m",
            "launch_distances_m", "relay_geometry", "relay_fit", "probe_window", "sortie_sizer",
-           "battery_budget_failed", "fitted_slots", "out_back_m", "longest_from", "flown_budget", "sortie_times"]
+           "battery_budget_failed", "fitted_slots", "out_back_m", "longest_from", "flown_budget", "sortie_times",
+           "LENGTHEN_FRACTION", "unused_fraction", "grown_slots"]
 
 
 PROBE_SERVICE_S = 600.0
@@ -170,6 +171,27 @@ def fitted_slots(w: SortieWindow, budget: dict, slot_s: float) -> int:
     rate_mah_s = budget["phases_mah"]["service"] / max(span[1] - span[0], 1e-6)
     deficit_mah = max(0.0, -budget["margin_mah"]) + (1.0 - SIZING_SPARE) * budget["phases_mah"]["service"]
     return w.slots - max(1, math.ceil(deficit_mah / max(rate_mah_s * slot_s, 1e-9) - 1e-9))
+
+
+LENGTHEN_FRACTION = 0.08
+"""A sortie (but the window's last) that comes home with more than this share of its usable charge beyond the
+reserve is planned again longer: its own flight says it could have stayed."""
+
+
+def unused_fraction(budget: dict) -> float:
+    """The share of the usable charge (capacity less the reserve) a flight brings home beyond the reserve."""
+    usable = budget["capacity_mah"] - budget["reserve_mah"]
+    return max(0.0, budget["margin_mah"]) / max(usable, 1e-9)
+
+
+def grown_slots(w: SortieWindow, budget: dict, slot_s: float, n_slots: int) -> int:
+    """The slots a sortie that came home with charge to spare could fly: its margin beyond SIZING_SPARE of its
+    service, at the service's own current, added (the window's end caps it)."""
+    span = budget["phases_s"]["service"]
+    rate_mah_s = budget["phases_mah"]["service"] / max(span[1] - span[0], 1e-6)
+    spare_mah = budget["margin_mah"] - (1.0 - SIZING_SPARE) * budget["phases_mah"]["service"]
+    extra = max(0, math.floor(SIZING_SPARE * spare_mah / max(rate_mah_s * slot_s, 1e-9)))
+    return min(w.slots + extra, n_slots - w.first)
 
 
 def out_back_m(rec: dict) -> tuple[float, float] | None:

@@ -308,3 +308,27 @@ vehicle_types = [
     assert sum(t["sorties"] for t in types.values()) == len(doc["sorties"])
     longest = max(doc["sorties"], key=lambda s: s["off_station_s"] - s["serve_from_s"])
     assert longest["vehicle_type"] == "long"
+
+
+@pytest.mark.slow
+def test_every_sortie_flies_there_and_back_economically_and_uses_its_charge(campaign):
+    """Each sortie's transit and flight home at their best-range airspeeds (result.json endurance.fit, which `uavplan
+    export` of it reads: the same mission); every sortie but the last home with at most 8 % of its usable charge
+    beyond the reserve; the fleet beside the fewest vehicles any schedule could use."""
+    from mission_io.export import make_export
+    from mission_io.vehicle_io import read_mission_file
+    from uavplan.fleet.sortie import LENGTHEN_FRACTION, unused_fraction
+    from uavplan.optimise.result import read_result
+
+    out, doc = campaign
+    for s in doc["sorties"]:
+        result = json.loads((out / s["dir"] / "result.json").read_text(encoding="utf-8"))
+        fit = result["endurance"]["fit"]
+        assert fit["transit_speed_m_s"] is not None and fit["transit_speed_m_s"] < 20.0, fit
+        again = make_export(read_result(result), speed_policy="clamp")
+        assert again.mission.wire_items() == read_mission_file(out / s["dir"] / "mission.plan").wire_items()
+    for s in doc["sorties"][:-1]:
+        check = json.loads((out / s["dir"] / "check.json").read_text(encoding="utf-8"))
+        assert unused_fraction(check["endurance"]) <= LENGTHEN_FRACTION, (s["sortie"], check["endurance"])
+    assert doc["unused_charge"] == []
+    assert 1 <= doc["vehicles_lower_bound"] <= doc["vehicles_used"]

@@ -26,8 +26,10 @@ def run(args) -> int:
 
 
 def format_campaign(doc: dict, out) -> str:
+    bound = doc.get("vehicles_lower_bound")
     lines = [f"campaign: {len(doc['sorties'])} sorties by {doc['vehicles_used']} vehicles (the fewest that cover the "
-             f"window: {doc['vehicles_min']}); one more buys {doc['one_more_vehicle']}",
+             f"window: {doc['vehicles_min']}" + (f"; no schedule can use fewer than {bound}" if bound else "")
+             + f"); one more buys {doc['one_more_vehicle']}",
              f"  window {doc['window']['duration_s']:g} s" + (f" from {doc['window']['start_utc']}"
                                                           if doc['window']['start_utc'] else "")
              + f"; no gap; handovers {len(doc['handovers'])} ({doc['fleet']['handover_s']:g} s on station before each)",
@@ -43,6 +45,10 @@ def format_campaign(doc: dict, out) -> str:
         lines.append(f"  sortie {s['sortie']:2d}: vehicle {s['vehicle']} ({what}) launch {when}, "
                      f"serves {s['serve_from_s']:.0f}-{s['off_station_s']:.0f} s, home {s['home_s']:.0f} s, "
                      f"{s['consumed_mah']:.0f} mAh (margin {s['margin_mah']:.0f}), {s['verdict']}")
+    if doc.get("unused_charge"):
+        lines.append("  charge unused: " + ", ".join(f"sortie {u['sortie']} home with {u['margin_mah']:.0f} mAh beyond "
+                                                     f"its reserve ({u['unused_fraction']:.0%} of its usable)"
+                                                     for u in doc["unused_charge"]))
     lines.append(f"  verdict {doc['verdict']}" + (": " + "; ".join(doc["reasons"]) if doc["reasons"] else ""))
     lines.append(f"wrote {out}/campaign.json, campaign.csv, campaign.png and {len(doc['sorties'])} sortie folders "
                  f"in {doc['wall_s']:.0f} s")
