@@ -131,11 +131,13 @@ def best_range_overrides(scenario, params, exp) -> dict[str, float]:
     return out
 
 
-def _capped(fit: BatteryFit, first_run, try_plan, say) -> BatteryFit:
+def _capped(fit: BatteryFit, first_run, try_plan, say, ceiling_m_s: float | None = None) -> BatteryFit:
     """The service's legs capped: the most frugal cap first (near the envelope's floor), then bisected towards its
     ceiling (the plan the battery could not fly) for the highest cap that still fits."""
     env = first_run.outcome.doc["flight"]["envelope"]
     floor, hi = float(env["speed_min_m_s"]), float(env["speed_max_m_s"])
+    if ceiling_m_s is not None:          # the legs already capped (a campaign's service): the fit caps below
+        hi = min(hi, float(ceiling_m_s))
     lo = floor + max(0.5, 0.1 * (hi - floor))     # at the very floor the envelope's headroom leaves no leg speed
     best = _attempt(fit, try_plan, f"legs <= {lo:.1f} m/s", say, lo) if lo < hi else None
     if best is None:
@@ -155,7 +157,8 @@ def _capped(fit: BatteryFit, first_run, try_plan, say) -> BatteryFit:
 
 
 def fit_to_battery(scenario, params, first_run, try_plan: Callable[..., Any], *,
-                   export_options: dict | None, say: Callable[[str], None] | None = None) -> BatteryFit:
+                   export_options: dict | None, say: Callable[[str], None] | None = None,
+                   ceiling_m_s: float | None = None) -> BatteryFit:
     """The economical plan of ``scenario`` (see the module docstring); ``fitted`` False when none fits.
 
     ``first_run`` is the pipeline run the battery could not fly (its export and endurance); ``try_plan(export_options,
@@ -178,4 +181,4 @@ def fit_to_battery(scenario, params, first_run, try_plan: Callable[..., Any], *,
         if run is not None:
             fit.rate_bps_hz, fit.fitted = run.outcome.doc["min_rate_bps_hz"], True
             return fit
-    return _capped(fit, first_run, try_plan, say)
+    return _capped(fit, first_run, try_plan, say, ceiling_m_s)

@@ -24,8 +24,11 @@ import shutil
 import sys
 import time
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
+
+import numpy as np
 
 from uavplan.app.campaign_outputs import campaign_document, gap_message, sites_doc
 from uavplan.app.pipeline import BatteryRefusal, run_pipeline
@@ -37,6 +40,7 @@ from uavplan.fleet.sortie import (
     launch_distances_m,
     launch_sites_m,
     probe_window,
+    relay_fit,
     relay_geometry,
     sortie_scenario,
     sortie_sizer,
@@ -66,7 +70,7 @@ def campaign_key(scenario: Scenario, file_params: dict | None, check: bool) -> s
     """What a resumed campaign must share with the one that left its staging folder: the scenario (the fleet's size
     and first system id aside: they do not change a sortie's plan), the vehicle's parameters, the check, and the
     contents of a ``[weather] grib2`` forecast (a newer forecast under the same name plans every sortie again)."""
-    neutral = scenario.replace(**{"fleet.vehicles": "auto", "fleet.system_id_first": 1,
+    neutral = scenario.replace(**{"fleet.vehicles": "auto", "fleet.system_id_first": 1, "fleet.min_rate_bps_hz": 0.0,
                                   "fleet.vehicle_types": [{**t, "count": "auto"}
                                                           for t in scenario.fleet.vehicle_types]})
     grib = Path(scenario.weather.grib2) if scenario.weather.grib2 else None
@@ -75,15 +79,24 @@ def campaign_key(scenario: Scenario, file_params: dict | None, check: bool) -> s
                  "check": check, "grib2_sha256": digest})
 
 
-def plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], out_dir: str, check: bool) -> dict:
-    """Plan, export, budget and check one sortie into ``out_dir`` (a worker process); its record.  The solvers'
-    warnings are silenced for the sortie only."""
+Level = tuple[float | None, float | None]
+"""How a sortie's service is flown for the fleet: (its legs' speed cap [m/s], its reach from the launch site [m]);
+(None, None): for the rate alone."""
+FOR_RATE: Level = (None, None)
+
+
+def plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], out_dir: str, check: bool,
+                level: Level = FOR_RATE) -> dict:
+    """Plan, export, budget and check one sortie into ``out_dir`` (a worker process), its service flown at ``level``
+    (the service flown for the fleet; FOR_RATE: for the rate); its record.  The solvers' warnings are silenced for
+    the sortie only."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return _plan_sortie(base, file_params, window, out_dir, check)
+        return _plan_sortie(base, file_params, window, out_dir, check, level)
 
 
-def _plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], out_dir: str, check: bool) -> dict:
+def _plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], out_dir: str, check: bool,
+                 level: Level) -> dict:
     t0 = time.perf_counter()
     w = SortieWindow(*window)
     scenario = sortie_scenario(scenario_from_dict(base), w)
@@ -103,7 +116,8 @@ def _plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], ou
     stage.mkdir(parents=True)
     try:
         run = run_pipeline(scenario, params=params, export_options={"speed_policy": "clamp"}, check=check,
-                           stage=stage, keep_going=True, economy=True)
+                           stage=stage, keep_going=True, economy=True, speed_cap_m_s=level[0],
+                           reach_m=level[1])
     except BatteryRefusal as exc:
         record.update(status="battery", message=str(exc), endurance=_budget_dict(exc.run),
                       relay=relay_geometry(scenario, exc.run.outcome.doc) if exc.run is not None else None)
@@ -117,14 +131,15 @@ def _plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], ou
     return record
 
 
-def plan_sortie_files(base: dict, file_params: dict, window: tuple[int, int, int], check: bool) -> tuple[dict, dict]:
+def plan_sortie_files(base: dict, file_params: dict, window: tuple[int, int, int], check: bool,
+                      level: Level = FOR_RATE) -> tuple[dict, dict]:
     """:func:`plan_sortie` on a machine of a Dask cluster: planned in a scratch folder there, the record and the
     sortie's files (name -> bytes) sent back."""
     import tempfile
 
     with tempfile.TemporaryDirectory(prefix="uavplan-sortie-") as tmp:
         out = Path(tmp) / "sortie"
-        record = plan_sortie(base, file_params, window, str(out), check)
+        record = plan_sortie(base, file_params, window, str(out), check, level)
         files = {p.name: p.read_bytes() for p in out.iterdir()} if out.is_dir() else {}
     return record, files
 
@@ -150,9 +165,11 @@ def _sortie_facts(run) -> dict[str, Any]:
 
 
 # -- planning the sorties ------------------------------------------------------------------------------------------
-def _window_name(w: SortieWindow) -> str:
+def _window_name(w: SortieWindow, level: Level = FOR_RATE) -> str:
     return (f"w{w.first:05d}-{w.last:05d}-{w.serve_from:05d}" + (f"-site{w.site + 1}" if w.site else "")
-            + (f"-type{w.vehicle_type + 1}" if w.vehicle_type else ""))
+            + (f"-type{w.vehicle_type + 1}" if w.vehicle_type else "")
+            + (f"-cap{level[0]:.2f}" if level[0] is not None else "")
+            + (f"-reach{level[1]:.0f}" if level[1] is not None else ""))
 
 
 class _Work:
@@ -165,12 +182,16 @@ class _Work:
         self.pool = TaskPool(workers, client)     # one pool for the whole campaign: its workers import once
         self.workers = self.pool.capacity
         self.progress = progress
+        self.level: Level = FOR_RATE          # how the service is flown (for the rate, or for the fleet)
         path = stage / STATE
         self.records: dict[str, dict] = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
 
+    def name(self, w: SortieWindow) -> str:
+        return _window_name(w, self.level)
+
     def record(self, w: SortieWindow) -> dict | None:
-        rec = self.records.get(_window_name(w))
-        if rec is not None and rec["status"] == "ok" and not (self.stage / _window_name(w)).is_dir():
+        rec = self.records.get(self.name(w))
+        if rec is not None and rec["status"] == "ok" and not (self.stage / self.name(w)).is_dir():
             return None          # its folder is gone: plan it again
         return rec
 
@@ -181,7 +202,7 @@ class _Work:
         return rec
 
     def _store(self, w: SortieWindow, rec: dict) -> None:
-        self.records[_window_name(w)] = rec
+        self.records[self.name(w)] = rec
         tmp = self.stage / (STATE + ".tmp")
         tmp.write_text(json.dumps(self.records, indent=1), encoding="utf-8")
         os.replace(tmp, self.stage / STATE)
@@ -194,13 +215,14 @@ class _Work:
         todo = [w for w in windows if (rec := self.record(w)) is None
                 or (check and rec["status"] == "ok" and "verdict" not in rec)]  # the probe
         if self.client is not None:       # planned on a cluster's machine: the record and the files come back
-            remote = [(self._remote_base(w), self.file_params, dataclasses.astuple(w), check) for w in todo]
+            remote = [(self._remote_base(w), self.file_params, dataclasses.astuple(w), check, self.level)
+                      for w in todo]
             for k, (record, files) in self.pool.run(plan_sortie_files, remote):
                 self._unpack(todo[k], files)
                 self._store(todo[k], record)
             return
-        calls = [(self.base, self.file_params, dataclasses.astuple(w), str(self.stage / _window_name(w)), check)
-                 for w in todo]
+        calls = [(self.base, self.file_params, dataclasses.astuple(w), str(self.stage / self.name(w)), check,
+                  self.level) for w in todo]
         for k, record in self.pool.run(plan_sortie, calls):
             self._store(todo[k], record)
 
@@ -220,7 +242,7 @@ class _Work:
 
     def _unpack(self, w: SortieWindow, files: dict[str, bytes]) -> None:
         """A sortie's files from a cluster's machine into its staged folder (whole, or not at all)."""
-        folder = self.stage / _window_name(w)
+        folder = self.stage / self.name(w)
         shutil.rmtree(folder, ignore_errors=True)
         if files:
             tmp = folder.with_name(folder.name + ".part")
@@ -279,17 +301,20 @@ def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = No
     return doc
 
 
-def _lower_bound(scenario: Scenario, sizers: list, times: list, overlap: int) -> int:
+def _lower_bound(scenario: Scenario, sizers: list, times: list, overlap: int, records: list[dict],
+                 reach_m: float | None = None) -> int:
     """:func:`uavplan.fleet.schedule.vehicles_lower_bound` of the campaign: the longest time on station any sortie
     could have (each type's battery from the site nearest the ship at its nearest, no spare; or [fleet]
     sortie_service_s), the shortest time away from it between two sorties of a vehicle (the planned sorties'
     shortest flights there and back, flown economically, plus the turnaround)."""
     dt = scenario.time.slot_s
-    distances = launch_distances_m(scenario)
+    distances = launch_distances_m(scenario, relay_fit(records))    # where the sorties relayed from
     station = []
     for sizer in sizers:
         if isinstance(sizer, SortieSizer):
             d_min = min(min(d) for d in distances)
+            if reach_m is not None:                 # the service kept within reach of the launch site
+                d_min = min(d_min, reach_m)
             room = sizer.usable_mah - sizer.base_mah - sizer.per_m_mah * 2.0 * d_min
             station.append(room / max(sizer.service_mah_s, 1e-9))
         else:
@@ -304,8 +329,44 @@ def length_s(sizer: SortieSizer | int, slot_s: float) -> float:
     return (sizer.slots(0) if isinstance(sizer, SortieSizer) else sizer) * slot_s
 
 
-def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, force: bool) -> dict[str, Any]:
-    stage = work.stage
+@dataclass
+class _Schedule:
+    """One cut of the window into planned sorties, their service flown at ``level``."""
+
+    level: Level
+    windows: list[SortieWindow]
+    records: list[dict]
+    times: list
+    assignment: Any
+    per_group: dict
+    sized: list
+    limits: list
+    bound: int
+
+    @property
+    def fewest(self) -> int:
+        return sum(self.per_group.values())
+
+    @property
+    def min_rate_bps_hz(self) -> float:
+        return min(float(r["min_rate_bps_hz"]) for r in self.records)
+
+    @property
+    def fits_fleet(self) -> bool:
+        return self.assignment.gap_sortie is None
+
+    def row(self) -> dict[str, Any]:
+        margins = [(r.get("check_endurance") or r.get("endurance") or {}).get("margin_mah") for r in self.records]
+        known = [m for m in margins if m is not None]
+        return {"vehicles": self.fewest, "min_rate_bps_hz": round(self.min_rate_bps_hz, 4),
+                "sorties": len(self.windows), "least_margin_mah": round(min(known), 1) if known else None,
+                "service_speed_cap_m_s": self.level[0], "reach_m": self.level[1],
+                "vehicles_lower_bound": self.bound}
+
+
+def _schedule(scenario: Scenario, work: _Work, file_params, say, level: Level) -> _Schedule:
+    """The window cut into sorties and planned (each sortie's service flown at ``level``), the vehicles assigned."""
+    work.level = level
     dt, n = scenario.time.slot_s, scenario.time.slots
     overlap = handover_slots(scenario.fleet.handover_s, dt)
     even = scenario.satellite_users.pattern == "alternating"
@@ -317,21 +378,175 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
     cruise = [params_for(sortie_scenario(scenario, w), file_params=file_params or None).AIRSPEED_CRUISE
               for w in probes_w]
     sized = [sortie_sizer(scenario, probes[k], cruise[k], k) for k in range(len(types))]
+    served = "" if level == FOR_RATE else f"; the service {level_text(level)}"
     for k, (sizer, sizing) in enumerate(sized):
         say(f"campaign: {n} slots of {dt:g} s; {_type_label(types[k])}sorties of up to {length_s(sizer, dt):g} s on "
-            f"station ({sizing}); handover {overlap * dt:g} s")
+            f"station ({sizing}); handover {overlap * dt:g} s{served}")
     cutter = WaveCutter(scenario, [z for z, _ in sized], cruise, probes, overlap, even)
     windows = plan_in_waves(cutter, work.plan, work.planned, work.workers, say)
     records = [work.planned(w) for w in windows]
     times = sortie_times(scenario, windows, records)
     assignment, per_group = assign_by_group([(w.site, w.vehicle_type) for w in windows], times,
                                             scenario.fleet.turnaround_s, cutter.limits)
-    fewest = sum(per_group.values())
-    given = None if any(v is None for v in cutter.limits) else sum(v for v in cutter.limits if v is not None)
+    bound = _lower_bound(scenario, [z for z, _ in sized], times, overlap, records, level[1])
+    return _Schedule(level, windows, records, times, assignment, per_group, sized, cutter.limits, bound)
+
+
+def level_text(level: Level) -> str:
+    parts = ([f"legs <= {level[0]:.1f} m/s"] if level[0] is not None else []) + (
+        [f"within {level[1]:.0f} m of the launch site"] if level[1] is not None else [])
+    return ", ".join(parts) if parts else "for the rate"
+
+
+SPEED_LADDER = (2.0 / 3.0, 1.0 / 3.0, 0.0)
+"""The service's speed caps tried for fewer vehicles, as fractions of the way from the most frugal cap (the battery
+fit's: the envelope's floor plus a tenth of its band, at least 0.5 m/s) to the fastest leg the rate-optimal probe
+flies (none when that probe already flies at its floor, as small UAVs do)."""
+REACH_LADDER = (0.85, 0.7, 0.55, 0.4)
+"""Then the service's reach from the launch site, as fractions of the farthest the rate-optimal sorties serve from:
+a shorter flight there and back, more time on station, the ship served from farther (the legs kept slow too: held
+in, the plan would otherwise fly faster legs to keep its geometry)."""
+
+
+def _levels(work: _Work, scenario: Scenario, first: _Schedule) -> list[Level]:
+    """The ways to fly the service for fewer vehicles, most rate first: its legs slower (SPEED_LADDER), then also
+    nearer the launch site (REACH_LADDER); none when the sorties' length is the user's ([fleet] sortie_service_s)."""
+    if scenario.fleet.sortie_service_s != "auto":
+        return []
+    caps: list[float] = []
+    slow = None                                   # the legs at the floor (with room for the speed loop)
+    path = work.stage / _window_name(probe_window(scenario, 0)) / "result.json"
+    if path.is_file():
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        env = doc["flight"]["envelope"]
+        floor, hi = float(env["speed_min_m_s"]), float(env["speed_max_m_s"])
+        fastest = max((float(np.hypot(*sl["uav_velocity_m_s"][:2])) for sl in doc["slots"]), default=hi)
+        top, lo = min(hi, fastest), floor + max(0.5, 0.1 * (hi - floor))
+        slow = round(min(lo, max(top, floor + 0.5)), 2) if hi > floor + 1.0 else None
+        if top - lo >= 0.5:
+            caps = [round(lo + f * (top - lo), 2) for f in SPEED_LADDER]
+    levels: list[Level] = [(c, None) for c in caps]
+    far = max((max(r["relay"]["out_m"], r["relay"]["back_m"]) for r in first.records if r.get("relay")), default=0.0)
+    if far > 1000.0:
+        levels += [(caps[-1] if caps else slow, round(f * far, -1)) for f in REACH_LADDER]
+    return levels
+
+
+class RateFloorUnmet(InfeasibleError):
+    """[fleet] min_rate_bps_hz above what the campaign can guarantee (exit 3)."""
+
+
+def _choose(scenario: Scenario, work: _Work, file_params, say) -> tuple[_Schedule, list[_Schedule]]:
+    """The schedule to fly, and every schedule planned for the choice (the rate against the vehicles).
+
+    The campaign flown for the rate first.  Where the fleet given cannot fly it (``[fleet] vehicles = N``: the best
+    rate N vehicles hold) or a rate floor is given (``min_rate_bps_hz``: the fewest vehicles that hold it), the
+    service is flown for the fleet down :func:`_levels` — slower, then nearer the launch site: each step a lower
+    rate, longer sorties — until the fleet flies it (N), or while the floor holds (the floor: the fewest vehicles
+    of the levels that hold it)."""
+    floor = float(scenario.fleet.min_rate_bps_hz)
+    first = _schedule(scenario, work, file_params, say, FOR_RATE)
+    if floor > 0 and first.min_rate_bps_hz < floor:
+        raise RateFloorUnmet(
+            f"infeasible: [fleet] min_rate_bps_hz = {floor:g}: the campaign flown for the rate alone guarantees "
+            f"{first.min_rate_bps_hz:.3f} bit/s/Hz (its weakest sortie): no fleet holds the floor; lower "
+            "min_rate_bps_hz or serve from nearer the ship")
+    tried, chosen = [first], first
+    if first.fits_fleet and (floor <= 0 or first.fewest <= 1):
+        return chosen, tried
+    for level in _levels(work, scenario, first):
+        say(f"campaign: {chosen.fewest} vehicles as flown ({level_text(chosen.level)}); for fewer, the service "
+            f"{level_text(level)}")
+        try:
+            s = _schedule(scenario, work, file_params, say, level)
+        except InfeasibleError as exc:
+            say(f"campaign: the service {level_text(level)}: {exc}")
+            continue
+        tried.append(s)
+        if floor > 0 and s.min_rate_bps_hz < floor:
+            break                                   # the floor is lost from here on
+        if not chosen.fits_fleet:
+            if s.fits_fleet or s.fewest < chosen.fewest:
+                chosen = s
+            if chosen.fits_fleet and floor <= 0:
+                break                               # the best rate the fleet given holds
+            continue
+        if s.fits_fleet and s.fewest < chosen.fewest:
+            chosen = s
+        if chosen.fewest <= 1:                      # (each level's lower bound is its own: the next may go lower)
+            break
+    if floor > 0 and not chosen.fits_fleet:
+        fleet = [s for s in tried if s.fits_fleet]
+        held = (f"they hold at best {max(s.min_rate_bps_hz for s in fleet):.3f} bit/s/Hz" if fleet
+                else "none of the services planned fits them")
+        raise RateFloorUnmet(
+            f"infeasible: [fleet] min_rate_bps_hz = {floor:g} with [fleet] vehicles = "
+            f"{sum(v for v in chosen.limits if v is not None)}: {held} "
+            f"({', '.join(_row_text(r) for r in trade_table(chosen, tried))}); more vehicles, or a lower floor")
+    if floor > 0 and chosen.min_rate_bps_hz < floor:
+        raise RateFloorUnmet(
+            f"infeasible: [fleet] min_rate_bps_hz = {floor:g}: {chosen.fewest} vehicles guarantee at best "
+            f"{chosen.min_rate_bps_hz:.3f} bit/s/Hz ({', '.join(_row_text(r) for r in trade_table(chosen, tried))}); "
+            "more vehicles ([fleet] vehicles), or a lower floor")
+    return chosen, tried
+
+
+def trade_table(chosen: _Schedule, tried: list[_Schedule]) -> list[dict[str, Any]]:
+    """The best guaranteed minimum rate planned for each number of vehicles (the chosen schedule marked)."""
+    best: dict[int, _Schedule] = {}
+    for s in tried:
+        if s.fewest not in best or s.min_rate_bps_hz > best[s.fewest].min_rate_bps_hz:
+            best[s.fewest] = s
+    best[chosen.fewest] = chosen
+    return [{**best[v].row(), "chosen": best[v] is chosen} for v in sorted(best)]
+
+
+def _row_text(r: dict) -> str:
+    return (f"{r['vehicles']} vehicles {r['min_rate_bps_hz']:.3f} bit/s/Hz "
+            f"({level_text((r['service_speed_cap_m_s'], r['reach_m']))})")
+
+
+def _trade_text(table: list[dict], bound: int) -> str:
+    if len(table) < 2 and all(r["service_speed_cap_m_s"] is None and r["reach_m"] is None for r in table):
+        return ""
+    return (f"; with the service flown for the fleet: {', '.join(_row_text(r) for r in table)}; no schedule of "
+            f"that service can use fewer than {bound}")
+
+
+def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, force: bool) -> dict[str, Any]:
+    stage = work.stage
+    dt = scenario.time.slot_s
+    overlap = handover_slots(scenario.fleet.handover_s, dt)
+    types = vehicle_types_of(scenario)
+    chosen, tried = _choose(scenario, work, file_params, say)
+    work.level = chosen.level
+    windows, records, times, assignment, sized = (chosen.windows, chosen.records, chosen.times, chosen.assignment,
+                                                  chosen.sized)
+    per_group, limits = chosen.per_group, chosen.limits
+    fewest = chosen.fewest
+    given = None if any(v is None for v in limits) else sum(v for v in limits if v is not None)
+    table = trade_table(chosen, tried)
     if assignment.gap_sortie is not None:
-        raise CampaignGap(gap_message(scenario, times, assignment, given, fewest, stage))
-    bound = _lower_bound(scenario, [z for z, _ in sized], times, overlap)
+        raise CampaignGap(gap_message(scenario, times, assignment, given, fewest, stage)
+                          + _trade_text(table, chosen.bound))
+    bound = chosen.bound
     doc = campaign_document(scenario, windows, records, times, assignment, fewest, overlap, sized[0][1], bound)
+    floor = float(scenario.fleet.min_rate_bps_hz)
+    doc["trade"] = {"min_rate_floor_bps_hz": floor or None, "service_speed_cap_m_s": chosen.level[0],
+                    "reach_m": chosen.level[1], "service": level_text(chosen.level), "table": table}
+    more = [r for r in table if r["vehicles"] > fewest and r["min_rate_bps_hz"] > chosen.min_rate_bps_hz + 1e-9]
+    if more:
+        r = min(more, key=lambda r: r["vehicles"])
+        doc["one_more_vehicle"] = (f"rate: {r['vehicles']} vehicles guarantee {r['min_rate_bps_hz']:.3f} bit/s/Hz "
+                                   f"against {chosen.min_rate_bps_hz:.3f} (the service "
+                                   f"{level_text((r['service_speed_cap_m_s'], r['reach_m']))})")
+    if floor > 0:
+        low = [s for s in doc["sorties"] if s["min_rate_flown_bps_hz"] is not None
+               and s["min_rate_flown_bps_hz"] < floor]
+        doc["reasons"] += [f"sortie {s['sortie']}: flown {s['min_rate_flown_bps_hz']:.3f} bit/s/Hz, below the "
+                           f"floor {floor:g}" for s in low]
+        if low:
+            doc["verdict"] = "FAIL"
     doc["fleet"]["sites"] = sites_doc(scenario, [sum(v for (site, _), v in per_group.items() if site == k)
                                                   for k in range(len(launch_sites_m(scenario)))])
     if scenario.fleet.vehicle_types:
@@ -339,7 +554,7 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
             {"name": t["name"], "count": t["count"], "capacity_mah": t["capacity_mah"], "sizing": sized[k][1],
              "vehicles_used": sum(v for (_, vehicle_type), v in per_group.items() if vehicle_type == k),
              "sorties": sum(1 for w in windows if w.vehicle_type == k)} for k, t in enumerate(types)]
-    _write(out, stage, scenario, windows, doc, force)
+    _write(out, stage, scenario, windows, doc, force, work)
     return doc
 
 
@@ -353,7 +568,8 @@ def _check_out(out: Path, force: bool) -> None:
         raise InputError(f"--out {out}: parent directory {out.resolve().parent} does not exist")
 
 
-def _write(out: Path, stage: Path, scenario: Scenario, windows: list[SortieWindow], doc: dict, force: bool) -> None:
+def _write(out: Path, stage: Path, scenario: Scenario, windows: list[SortieWindow], doc: dict, force: bool,
+           work: _Work) -> None:
     """The sorties' folders, campaign.json/.csv/.png into ``out`` (earlier campaign files replaced with ``force``)."""
     from uavplan.app.campaign_outputs import campaign_csv, plot_campaign
 
@@ -362,7 +578,7 @@ def _write(out: Path, stage: Path, scenario: Scenario, windows: list[SortieWindo
         for old in [*out.glob("sortie_*"), *[out / f for f in ("campaign.json", "campaign.csv", "campaign.png")]]:
             shutil.rmtree(old) if old.is_dir() else old.unlink(missing_ok=True)
     for k, w in enumerate(windows):
-        shutil.copytree(stage / _window_name(w), out / f"sortie_{k + 1:02d}")
+        shutil.copytree(stage / work.name(w), out / f"sortie_{k + 1:02d}")
     (out / "campaign.csv").write_text(campaign_csv(doc), encoding="utf-8")
     plot_campaign(doc, [json.loads((out / f"sortie_{k + 1:02d}" / "result.json").read_text(encoding="utf-8"))
                         for k in range(len(windows))], out / "campaign.png")

@@ -134,7 +134,8 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
                  progress: Callable[[int], None] | None = None, stage: Path | None = None,
                  keep_going: bool = False, plot_baselines: bool = True,
                  on_solved: Callable[[], None] | None = None, fit_battery: bool = True,
-                 economy: bool = False, say: Callable[[str], None] | None = None) -> PipelineRun:
+                 economy: bool = False, speed_cap_m_s: float | None = None, reach_m: float | None = None,
+                 say: Callable[[str], None] | None = None) -> PipelineRun:
     """Plan ``scenario``, export the plan's mission (unless not ``export``), check that the battery brings it home
     with its reserve and (with ``check``) fly it in the simulator.
 
@@ -147,21 +148,30 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     airspeed, then the service's legs capped) and refused (:class:`BatteryRefusal`, exit 3) when nothing fits.
     ``economy`` flies the transit and the flight home at their best-range airspeeds whatever the battery (a
     campaign's sortie: every mAh the flight there and back does not draw is time on station); the service, and so
-    the plan and its rate, are the same.
+    the plan and its rate, are the same.  ``speed_cap_m_s`` caps the service's leg airspeeds (a campaign's service
+    flown for the fleet: a lower current, longer sorties, at some cost in rate); the battery's fit caps below it.
+    ``reach_m`` keeps the service within that distance of the launch site (the fleet's other lever: a shorter flight
+    there and back).
     """
+    user_cap = speed_cap_m_s
     kw = dict(method=method, params=params, export=export, launch_heading_deg=launch_heading_deg,
-              check_options=check_options, flown=flown, keep_going=keep_going, plot_baselines=plot_baselines)
+              check_options=check_options, flown=flown, keep_going=keep_going, plot_baselines=plot_baselines,
+              reach_m=reach_m)
     planned = None
     if economy and export:
-        export_options, planned = _economical(scenario, export_options, kw)
+        export_options, planned = _economical(scenario, export_options, kw, user_cap)
     try:
         run = _run_once(scenario, export_options=export_options, check=check, progress=progress, stage=stage,
-                        on_solved=on_solved, planned=planned, **kw)
+                        on_solved=on_solved, planned=planned, speed_cap_m_s=user_cap, **kw)
         if planned is not None:          # economical by choice: result.json says at what (uavplan export reads it)
             speeds = (export_options or {}).get("profile_overrides") or {}
             run.outcome.doc["endurance"]["fit"] = {
                 "limited_by_battery": False, **{k: speeds.get(k) for k in ("transit_speed_m_s", "return_speed_m_s")},
-                "description": "economical: the transit and the flight home at their best-range airspeeds"}
+                "service_speed_cap_m_s": user_cap, "reach_m": reach_m,
+                "description": "economical: the transit and the flight home at their best-range airspeeds"
+                + (f", the service's legs capped at {user_cap:.1f} m/s" if user_cap is not None else "")
+                + (f", the service within {reach_m:.0f} m of the launch site" if reach_m is not None else "")
+                + (" (flown for the fleet)" if user_cap is not None or reach_m is not None else "")}
             if stage is not None:
                 write_result(stage / "result.json", run.outcome.doc)
         return run
@@ -179,21 +189,25 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     solved: dict[float | None, tuple[PlannerOutput, float]] = {None: (_unflown(first.outcome), first.wall_s["plan"])}
 
     def try_plan(options: dict, speed_cap_m_s: float | None = None):
+        if user_cap is not None:
+            speed_cap_m_s = user_cap if speed_cap_m_s is None else min(speed_cap_m_s, user_cap)
         run = _run_once(first.outcome.scenario, export_options=options, check=False, stage=None,
                         refuse_battery=False, speed_cap_m_s=speed_cap_m_s, planned=solved.get(speed_cap_m_s), **kw)
         solved.setdefault(speed_cap_m_s, (_unflown(run.outcome), run.wall_s["plan"]))
         return run
 
     vehicle = params or params_for(first.outcome.scenario)
-    fit = fit_to_battery(first.outcome.scenario, vehicle, first, try_plan, export_options=export_options, say=say)
+    fit = fit_to_battery(first.outcome.scenario, vehicle, first, try_plan, export_options=export_options, say=say,
+                         ceiling_m_s=user_cap)
     if not fit.fitted:
         assert first.endurance is not None      # (the battery refused it)
         frugal = battery_refusal(fit.frugal) if fit.frugal is not None else None
         base = f"infeasible: {frugal}" if frugal else message
         raise BatteryRefusal(f"{base}; planned economically, nothing fits (as optimised for the rate alone "
                              f"{first.endurance.consumed_mah:.0f} mAh; {'; '.join(fit.tried)})", first)
+    cap = fit.speed_cap_m_s if fit.speed_cap_m_s is not None else user_cap
     run = _run_once(first.outcome.scenario, export_options=fit.export_options, check=check, progress=None,
-                    stage=stage, on_solved=None, speed_cap_m_s=fit.speed_cap_m_s,
+                    stage=stage, on_solved=None, speed_cap_m_s=cap,
                     planned=solved.get(fit.speed_cap_m_s), **kw)
     run.outcome.doc["endurance"]["fit"] = fit.as_dict()
     if stage is not None:
@@ -201,7 +215,7 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     return run
 
 
-def _economical(scenario: Scenario, export_options: dict[str, Any] | None, kw: dict):
+def _economical(scenario: Scenario, export_options: dict[str, Any] | None, kw: dict, speed_cap_m_s: float | None):
     """``export_options`` with the transit's and the flight home's best-range airspeeds (unless the user gave a
     transit speed), from a first export of the plan; the plan solved for it (reused), or None when there is no
     flight there and back to make economical."""
@@ -210,7 +224,8 @@ def _economical(scenario: Scenario, export_options: dict[str, Any] | None, kw: d
     given = ((export_options or {}).get("profile_overrides") or {}).get("transit_speed_m_s")
     if given is not None or scenario.flight.model != "autopilot":
         return export_options, None
-    first = _run_once(scenario, export_options=export_options, check=False, stage=None, refuse_battery=False, **kw)
+    first = _run_once(scenario, export_options=export_options, check=False, stage=None, refuse_battery=False,
+                      speed_cap_m_s=speed_cap_m_s, **kw)
     if first.export is None:
         return export_options, None
     overrides = best_range_overrides(scenario, kw.get("params") or params_for(scenario), first.export)
@@ -225,7 +240,8 @@ def _run_once(scenario: Scenario, *, method: str | None = None, params=None, exp
               progress: Callable[[int], None] | None = None, stage: Path | None = None,
               keep_going: bool = False, plot_baselines: bool = True,
               on_solved: Callable[[], None] | None = None, refuse_battery: bool = True,
-              speed_cap_m_s: float | None = None, planned: tuple[PlannerOutput, float] | None = None) -> PipelineRun:
+              speed_cap_m_s: float | None = None, planned: tuple[PlannerOutput, float] | None = None,
+              reach_m: float | None = None) -> PipelineRun:
     """One plan, export, budget and check; ``planned`` — a plan of the same scenario and speed cap already solved
     (an unflown copy, and its solve's wall time) — is used instead of solving it again."""
     if planned is not None:
@@ -233,7 +249,7 @@ def _run_once(scenario: Scenario, *, method: str | None = None, params=None, exp
     else:
         t0 = time.perf_counter()
         outcome = plan_scenario(scenario, method=method, progress=progress, params=params,
-                                speed_cap_m_s=speed_cap_m_s)
+                                speed_cap_m_s=speed_cap_m_s, reach_m=reach_m)
         wall_s = {"plan": time.perf_counter() - t0}
     if on_solved is not None:
         on_solved()

@@ -60,6 +60,8 @@ class WaveCutter:
         self.distances = launch_distances_m(scenario, relay_fit([p for p in probes if p]))
         self.shrinks: dict[int, int] = {}              # shortenings of the sortie from each first slot
         self.grows: dict[int, int] = {}                # lengthenings of it
+        self.fits_at: dict[int, int] = {}              # the longest sortie from each first slot that fitted (slots)
+        self.refused_at: dict[int, int] = {}           # the shortest the battery refused
         self.banned: set[tuple[int, int]] = set()   # (first slot, type): predicted ready, found not when planned
         self.refused: list[tuple[SortieWindow, dict, dict]] = []   # sorties the battery could not fly, their budgets
 
@@ -153,13 +155,20 @@ class WaveCutter:
                 done.append(w)
                 continue
             self.refused.append((w, rec, budget))      # what it cost is a point of the sizer's fit too
+            self.refused_at[w.first] = min(self.refused_at.get(w.first, w.slots), w.slots)
             fitted = fitted_slots(w, budget, self.dt)
+            ok = self.fits_at.get(w.first)
+            if ok is not None and fitted <= ok:        # between the longest that fitted and this one (bisection)
+                fitted = max(ok, (ok + w.slots) // 2)
             shorter = shrunk_window(w, fitted)
             self.shrinks[w.first] = self.shrinks.get(w.first, 0) + 1
             why = (rec["message"] or "home below its reserve in its check").removeprefix("infeasible: ")
             if shorter is None:
                 raise InfeasibleError(f"infeasible: battery: sortie {len(done) + 1} (slots {w.first + 1}-{w.last + 1}) "
                                       f"does not fit even shortened past its handover: {why}")
+            if self.shrinks[w.first] > MAX_SHRINKS and ok is not None:
+                self.grows[w.first] = MAX_GROWS        # the longest that fitted, as it is
+                return shrunk_window(w, ok)
             if self.shrinks[w.first] > MAX_SHRINKS:
                 raise InfeasibleError(f"infeasible: battery: sortie {len(done) + 1} (slots {w.first + 1}-{w.last + 1}) "
                                       f"still does not fit after {MAX_SHRINKS} shortenings: {why}")
@@ -175,10 +184,13 @@ class WaveCutter:
         budget = flown_budget(rec)
         if not isinstance(self.sizers[w.vehicle_type], SortieSizer):
             return None                       # [fleet] sortie_service_s: the length is the user's
+        self.fits_at[w.first] = max(self.fits_at.get(w.first, 0), w.slots)
         if w.last >= self.n - 1 or self.grows.get(w.first, 0) >= MAX_GROWS \
                 or unused_fraction(budget) <= LENGTHEN_FRACTION:
             return None
         slots = grown_slots(w, budget, self.dt, self.n)
+        if w.first in self.refused_at:         # never as long as one the battery refused: between the two
+            slots = min(slots, max(w.slots, (w.slots + self.refused_at[w.first]) // 2))
         if slots <= w.slots:
             return None
         self.grows[w.first] = self.grows.get(w.first, 0) + 1

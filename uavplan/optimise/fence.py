@@ -73,13 +73,17 @@ class Fence:
         return float(np.min(c[z])), names[z]
 
 
-def fence_of(scenario, eps_m: float) -> Fence | None:
+def fence_of(scenario, eps_m: float, reach_m: float | None = None) -> Fence | None:
     """The scenario's ``[airspace]`` for the planner (None without one).  An inclusion polygon must be convex (the
-    planner keeps the path inside by its edges); say so otherwise."""
+    planner keeps the path inside by its edges); say so otherwise.  ``reach_m``: the path also kept within this
+    horizontal distance of the launch site (a campaign's service flown for the fleet: a shorter flight there and
+    back) — a planning zone only, not the vehicle's fence, not reported."""
     a = scenario.airspace
-    if not a.fenced:
+    if not a.fenced and reach_m is None:
         return None
-    zones, given = [], scenario.zones()
+    zones, given = [], (scenario.zones() if a.fenced else [])
+    if reach_m is not None:
+        zones.append(air.circle("reach from the launch site", scenario.launch_site_m[:2], float(reach_m), True))
     for z in given:
         if z.is_circle:
             zones.append(z)

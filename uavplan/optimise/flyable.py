@@ -68,7 +68,8 @@ def _fenced_starts(rep: FlownRepresentation, env: FlightEnvelope, cands: list[Ru
     for c in cands:
         if c in clear:
             continue
-        moved = []
+        moved = [m for m in (_drawn_in(rep, env, c, z, fence) for z in fence.zones if z.inclusion and z.is_circle)
+                 if m is not None]
         for f in (0.5, 1.0, 2.0, 4.0):
             for a in np.arange(8) * np.pi / 4:
                 pos = c.trajectory.pos_m + np.array([np.cos(a), np.sin(a), 0.0]) * f * scale
@@ -79,6 +80,36 @@ def _fenced_starts(rep: FlownRepresentation, env: FlightEnvelope, cands: list[Ru
                 break
         clear += sorted(moved, key=lambda r: -r.min_snr)[:2]
     return clear
+
+
+def _drawn_in(rep: FlownRepresentation, env: FlightEnvelope, c: Run, zone, fence) -> Run | None:
+    """Candidate ``c`` moved bodily towards the centre of an inclusion circle until its farthest point is inside it
+    by the fence's clearance (a reach from the launch site: the ship's pattern flown nearer home); None when it
+    does not fit or still breaks the fence."""
+    pts = rep.points_m(c.trajectory.pos_m)[:, :2]
+    centre = np.asarray(zone.center_m, dtype=float)
+    mean = pts.mean(axis=0)
+    far = float(np.max(np.linalg.norm(pts - centre, axis=1)))
+    room = zone.radius_m - fence.clearance_m
+    if far <= room:
+        return None
+    offset = mean - centre
+    dist = float(np.hypot(*offset))
+    if dist < 1e-6:
+        return None
+    unit = offset / dist
+    lo, hi = 0.0, dist                 # the shortest pull along the line to the centre that fits (bisection)
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if float(np.max(np.linalg.norm(pts - mid * unit - centre, axis=1))) <= room:
+            hi = mid
+        else:
+            lo = mid
+    shift = np.array([-unit[0] * hi, -unit[1] * hi, 0.0])
+    pos = c.trajectory.pos_m + shift
+    if fence_violation(rep, pos, fence) > 1e-6 or max(leg_residuals(rep.model, env, pos).values()) > LEG_TOL:
+        return None
+    return _run(f"{c.name}, drawn {hi:.0f} m in towards the launch site", rep, pos)
 
 
 def fence_refusal(rep: FlownRepresentation, fence, starts) -> str:

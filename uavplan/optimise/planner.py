@@ -79,7 +79,7 @@ BOUND_COST_DB = 0.01
 
 def plan_scenario(scenario: Scenario, *, method: str | None = None,
                   progress: Callable[[int], None] | None = None, params=None,
-                  speed_cap_m_s: float | None = None) -> PlannerOutput:
+                  speed_cap_m_s: float | None = None, reach_m: float | None = None) -> PlannerOutput:
     """Solve a scenario with its ``[solver]`` settings (``method`` overrides the method).
 
     With ``[flight] model = "autopilot"`` the plan is made for the vehicle's ArduPilot
@@ -88,7 +88,8 @@ def plan_scenario(scenario: Scenario, *, method: str | None = None,
     which is defined on its idealised model: the scenario's flight model becomes ``"paper"``.
 
     ``speed_cap_m_s`` caps the service's leg airspeeds (true, the envelope's ceiling) below what the scenario and
-    the vehicle allow (the battery's economy, :mod:`uavplan.app.battery_fit`).
+    the vehicle allow (the battery's economy, :mod:`uavplan.app.battery_fit`); ``reach_m`` keeps the path within
+    that horizontal distance of the launch site (a campaign's service flown for the fleet).
 
     Raises :class:`InfeasibleError` when the best plan's min SNR is below ``[ship] min_snr_db``.
     """
@@ -113,7 +114,7 @@ def plan_scenario(scenario: Scenario, *, method: str | None = None,
                 raise InfeasibleError(f"infeasible: a leg speed cap of {speed_cap_m_s:.1f} m/s is below the envelope's "
                                       f"floor {envelope.speed_min_m_s:.1f} m/s")
             envelope = dataclasses.replace(envelope, speed_max_m_s=float(speed_cap_m_s))
-        fence = fence_of(scenario, envelope.position_margin_m)
+        fence = fence_of(scenario, envelope.position_margin_m, reach_m)
         model = _fenced_altitudes(model, scenario)
         plan = solve_flyable(model, envelope, initial_blend=sv.initial_blend, max_iterations=sv.max_iterations,
                              tolerance=sv.tolerance, starts=sv.starts, progress=progress, fence=fence)
@@ -125,8 +126,10 @@ def plan_scenario(scenario: Scenario, *, method: str | None = None,
                           tolerance=sv.tolerance, trajectory_step=sv.trajectory_step, starts=sv.starts,
                           progress=progress)
     doc = result_dict(scenario, model, plan, params=params, envelope=envelope)
-    if envelope is not None and fence is not None:
+    if envelope is not None and fence is not None and scenario.airspace.fenced:
         doc["airspace"] = _airspace_doc(model, envelope, plan, fence, sv)
+    if reach_m is not None:
+        doc["flight"]["reach_m"] = float(reach_m)
     min_snr = plan.best.min_snr
     if min_snr < model.min_snr:
         worst = int(np.argmin([s["snr_db"] for s in doc["slots"]]))

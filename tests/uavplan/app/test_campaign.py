@@ -332,3 +332,43 @@ def test_every_sortie_flies_there_and_back_economically_and_uses_its_charge(camp
         assert unused_fraction(check["endurance"]) <= LENGTHEN_FRACTION, (s["sortie"], check["endurance"])
     assert doc["unused_charge"] == []
     assert 1 <= doc["vehicles_lower_bound"] <= doc["vehicles_used"]
+
+
+@pytest.mark.slow
+def test_a_rate_floor_flies_the_service_for_fewer_vehicles(tmp_path, capsys):
+    """``[fleet] min_rate_bps_hz`` below the rate-optimal guarantee: the example's 20 minutes, which the service
+    flown for the rate needs two vehicles for (the battery's 1 120 s on station), is flown by one, its service held
+    nearer the launch site and slower; the floor held by the sortie's flown rate; the flown track (distances on the
+    WGS 84 ellipsoid, pyproj's Geod, not the planner's frame) within the planned reach but for the turns'
+    overshoot; the table carries both fleets, the rate-optimal one's rate higher.  A floor above what the campaign
+    can guarantee is refused, exit 3, naming the key, nothing written."""
+    from pyproj import Geod
+
+    d = tmp_path
+    (d / "arduplane_sitl_plane.parm").write_bytes((EXAMPLE.parent / "arduplane_sitl_plane.parm").read_bytes())
+    text = EXAMPLE.read_text(encoding="utf-8")
+    (d / "floor.toml").write_text(with_fleet(text, {"min_rate_bps_hz": "7.5"}), encoding="utf-8")
+    assert main(["campaign", str(d / "floor.toml"), "--out", str(d / "out")]) == 0
+    doc = json.loads((d / "out" / "campaign.json").read_text(encoding="utf-8"))
+    assert doc["verdict"] == "PASS" and doc["vehicles_used"] == 1
+    table = {r["vehicles"]: r for r in doc["trade"]["table"]}
+    assert table[1]["chosen"] and table[2]["service_speed_cap_m_s"] is None and table[2]["reach_m"] is None
+    assert table[2]["min_rate_bps_hz"] > table[1]["min_rate_bps_hz"] >= 7.5
+    for s in doc["sorties"]:
+        assert s["min_rate_flown_bps_hz"] >= 7.5 and s["margin_mah"] >= 0.0
+    reach_m = doc["trade"]["reach_m"]
+    lat0, lon0 = doc["fleet"]["sites"][0]["lat_deg"], doc["fleet"]["sites"][0]["lon_deg"]
+    with open(d / "out" / "sortie_01" / "track.csv", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    lat = np.array([float(r["lat_deg"]) for r in rows])
+    lon = np.array([float(r["lon_deg"]) for r in rows])
+    _, _, dist_m = Geod(ellps="WGS84").inv(np.full_like(lon, lon0), np.full_like(lat, lat0), lon, lat)
+    assert np.max(dist_m) <= reach_m + 150.0
+    out = capsys.readouterr().out
+    assert "<- chosen" in out and "the service flown for the fleet" in out
+
+    (d / "high.toml").write_text(with_fleet(text, {"min_rate_bps_hz": "50.0"}), encoding="utf-8")
+    assert main(["campaign", str(d / "high.toml"), "--out", str(d / "high")]) == 3
+    err = capsys.readouterr().err
+    assert "min_rate_bps_hz = 50" in err and "Traceback" not in err
+    assert not (d / "high").exists()

@@ -6,7 +6,7 @@ import sys
 
 from tqdm import tqdm
 
-from uavplan.app.campaign import run_campaign
+from uavplan.app.campaign import level_text, run_campaign
 from uavplan.model.scenario import load_scenario
 from uavplan.model.vehicle import load_param_file
 
@@ -27,8 +27,9 @@ def run(args) -> int:
 
 def format_campaign(doc: dict, out) -> str:
     bound = doc.get("vehicles_lower_bound")
-    lines = [f"campaign: {len(doc['sorties'])} sorties by {doc['vehicles_used']} vehicles (the fewest that cover the "
-             f"window: {doc['vehicles_min']}" + (f"; no schedule can use fewer than {bound}" if bound else "")
+    n, v = len(doc["sorties"]), doc["vehicles_used"]
+    lines = [f"campaign: {n} sortie{'s' if n != 1 else ''} by {v} vehicle{'s' if v != 1 else ''} (the fewest that "
+             f"cover the window: {doc['vehicles_min']}" + (f"; no schedule can use fewer than {bound}" if bound else "")
              + f"); one more buys {doc['one_more_vehicle']}",
              f"  window {doc['window']['duration_s']:g} s" + (f" from {doc['window']['start_utc']}"
                                                           if doc['window']['start_utc'] else "")
@@ -37,6 +38,18 @@ def format_campaign(doc: dict, out) -> str:
              + (f", flown {doc['min_rate_flown_bps_hz']:.3f}" if doc["min_rate_flown_bps_hz"] is not None else "")
              + (f"; interference <= {doc['max_interference_dbm']:.2f} dBm" if doc["max_interference_dbm"] is not None
                 else "")]
+    trade = doc.get("trade") or {}
+    if trade.get("service") not in (None, "for the rate"):
+        lines.append(f"  the service flown for the fleet: {trade['service']}"
+                     + (f" (rate floor {trade['min_rate_floor_bps_hz']:g} bit/s/Hz)"
+                        if trade.get("min_rate_floor_bps_hz") else ""))
+    if len(trade.get("table") or []) > 1:
+        lines.append("  vehicles  guaranteed min [bit/s/Hz]  sorties  least margin [mAh]  the service")
+        for r in trade["table"]:
+            how = level_text((r["service_speed_cap_m_s"], r["reach_m"]))
+            margin = "" if r["least_margin_mah"] is None else f"{r['least_margin_mah']:.0f}"
+            lines.append(f"  {r['vehicles']:8d}  {r['min_rate_bps_hz']:25.3f}  {r['sorties']:7d}  {margin:>18}  {how}"
+                         + ("  <- chosen" if r["chosen"] else ""))
     several_sites = len(doc["fleet"].get("sites", [])) > 1
     for s in doc["sorties"]:
         when = s["launch_utc"] or f"{s['launch_s']:.0f} s"

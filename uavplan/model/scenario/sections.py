@@ -344,8 +344,15 @@ class Fleet(_Section):
 
     section: ClassVar[str] = "fleet"
     vehicles: Any = field(default="auto", metadata=_spec(
-        'how many vehicles the campaign may use; "auto" = as few as cover the window (the minimum is reported '
-        "either way; too few: exit 3 naming the gap)", "auto_int", lo=1, hi=250))
+        'how many vehicles the campaign may use; "auto" = as few as cover the window with the service flown for '
+        "the rate (or, with min_rate_bps_hz, as few as hold that floor); a number N = the best rate N vehicles "
+        "hold (the service flown slower and nearer the launch site, so longer sorties, where the rate-optimal "
+        "campaign needs more); too few even so: exit 3 naming the gap", "auto_int", lo=1, hi=250))
+    min_rate_bps_hz: float = field(default=0.0, metadata=_spec(
+        "a floor on the campaign's guaranteed minimum rate [bit/s/Hz]: the fewest vehicles whose campaign holds "
+        "it (the service flown slower and nearer the launch site where that saves vehicles); above what the "
+        "campaign can guarantee: exit 3 "
+        "(0 = none: the service flown for the rate)", lo=0.0, hi=100.0))
     turnaround_s: float = field(default=900.0, metadata=_spec(
         "time from a vehicle's landing to its next launch: battery swap, inspection, pre-flight [s]",
         lo=0.0, hi=86400.0))
