@@ -428,7 +428,7 @@ def test_a_check_that_cannot_run_keeps_the_plan_and_its_mission(tmp_path, monkey
 
     monkeypatch.setattr(pipeline, "run_check", refuse)
     monkeypatch.chdir(tmp_path)
-    assert main(["plan", "--out", "o"]) == 5
+    assert main(["plan", "--out", "o", "--plots", "wait"]) == 5
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "kept in o/result.json, but the check failed: parameter X" in err[0]
     assert sorted(p.name for p in (tmp_path / "o").iterdir()) == [

@@ -30,7 +30,8 @@ __all__ = ["check_output_dir", "staged_output", "write_file_atomically", "json_s
 MANIFEST = ".uavplan-run.json"
 # every file name a uavplan run writes into an output directory (plan, check)
 OUR_FILE_NAMES = frozenset({"result.json", "plan.png", "mission.plan", "mission.waypoints", "track.geojson",
-                            "track.kml", "power_schedule.csv", "check.json", "track.csv", "check.png"})
+                            "track.kml", "power_schedule.csv", "check.json", "track.csv", "check.png",
+                            "plots_failed.txt"})
 
 
 def json_safe(obj: Any) -> Any:
@@ -88,11 +89,13 @@ def _earlier_run_files(out_dir: Path) -> set[str]:
 
 @contextlib.contextmanager
 def staged_output(out_dir: Path, *, force: bool, command: str = "uavplan",
-                  inputs: Iterable[Path] = ()) -> Iterator[Path]:
+                  inputs: Iterable[Path] = (), pending: list[str] | None = None) -> Iterator[Path]:
     """Yield a staging directory; on success move its files into ``out_dir`` as one run.
 
     With ``force``, files of the earlier run recorded in ``out_dir`` that this run does not write
-    are removed (except ``inputs``, this run's own input files).
+    are removed (except ``inputs``, this run's own input files).  ``pending``: names the caller fills in before
+    the block ends — files this run writes into ``out_dir`` afterwards (figures drawn in the background): recorded
+    as the run's, an earlier run's file of the same name removed now.
     """
     out_dir = Path(out_dir)
     check_output_dir(out_dir, force=force)
@@ -102,7 +105,8 @@ def staged_output(out_dir: Path, *, force: bool, command: str = "uavplan",
     stage = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=parent))
     try:
         yield stage
-        written = sorted(p.name for p in stage.iterdir())
+        later = sorted(set(pending or ()) - {p.name for p in stage.iterdir()})
+        written = sorted([p.name for p in stage.iterdir()] + later)
         created = not out_dir.exists()
         stale = set() if created else _earlier_run_files(out_dir) - set(written)
         keep = set()
@@ -112,6 +116,10 @@ def staged_output(out_dir: Path, *, force: bool, command: str = "uavplan",
         out_dir.mkdir(exist_ok=True)
         try:
             for name in written:
+                if name in later:
+                    if (out_dir / name).is_file() and force:
+                        (out_dir / name).unlink()       # the earlier run's: this run's comes later
+                    continue
                 os.replace(stage / name, out_dir / name)
         except OSError:
             if created:

@@ -22,7 +22,7 @@ from mission_io.transfer import TransferSettings
 from mission_io.vehicle_params import PLAN_PARAMS, check_vehicle_fits, read_vehicle_params
 from sim.vehicle import SimVehicle
 from sim.vehicle_codec import ParamServer
-from uavplan.app.options import vehicle_check
+from uavplan.app.vehicle_link import vehicle_check
 from uavplan.arduplane.mission import Mission, MissionItem, home_item
 from uavplan.errors import InputError
 from uavplan.model.vehicle import PARAM_ALIASES, SITL_ALIASES, AutopilotParams
@@ -227,7 +227,7 @@ def test_a_parameter_lost_beyond_the_patience_is_refused_naming_it():
 @pytest.mark.parametrize("seed", (1, 2))
 def test_a_parameter_the_vehicle_does_not_have_is_refused_naming_it(seed):
     """Unanswered by name is ambiguous (ArduPilot does not answer a name it lacks); the complete list, read
-    through the loss, settles it.  Through ``uavplan.app.options.vehicle_check``, with the upload's
+    through the loss, settles it.  Through ``uavplan.app.vehicle_link.vehicle_check``, with the upload's
     --timeout/--retries."""
     args = argparse.Namespace(timeout=PATIENCE.timeout_s, retries=PATIENCE.retries, force=False, target_system=None,
                               target_component=None)

@@ -24,28 +24,34 @@ import shutil
 import sys
 import time
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-
-from uavplan.app.campaign_outputs import campaign_document, gap_message, sites_doc
+from uavplan.app.campaign_outputs import campaign_document, gap_message, sites_doc, write_campaign
 from uavplan.app.pipeline import BatteryRefusal, run_pipeline
 from uavplan.errors import InfeasibleError, InputError, ScenarioError
 from uavplan.fleet.cutter import WaveCutter, plan_in_waves
-from uavplan.fleet.schedule import SortieWindow, assign_by_group, handover_slots, vehicles_lower_bound
-from uavplan.fleet.sizing import SortieSizer
+from uavplan.fleet.schedule import SortieWindow, assign_by_group, handover_slots
 from uavplan.fleet.sortie import (
-    launch_distances_m,
     launch_sites_m,
     probe_window,
-    relay_fit,
     relay_geometry,
     sortie_scenario,
     sortie_sizer,
     sortie_times,
     vehicle_types_of,
+)
+from uavplan.fleet.trade import (
+    FOR_RATE,
+    Level,
+    Schedule,
+    campaign_lower_bound,
+    choose,
+    length_s,
+    level_text,
+    levels_for,
+    trade_table,
+    trade_text,
 )
 from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dict
 from uavplan.model.scenario.io import with_grib2_weather
@@ -77,12 +83,6 @@ def campaign_key(scenario: Scenario, file_params: dict | None, check: bool) -> s
     digest = hashlib.sha256(grib.read_bytes()).hexdigest() if grib is not None and grib.is_file() else ""
     return _key({"scenario": scenario_to_dict(neutral, all_sections=True), "params": file_params or {},
                  "check": check, "grib2_sha256": digest})
-
-
-Level = tuple[float | None, float | None]
-"""How a sortie's service is flown for the fleet: (its legs' speed cap [m/s], its reach from the launch site [m]);
-(None, None): for the rate alone."""
-FOR_RATE: Level = (None, None)
 
 
 def plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], out_dir: str, check: bool,
@@ -301,70 +301,7 @@ def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = No
     return doc
 
 
-def _lower_bound(scenario: Scenario, sizers: list, times: list, overlap: int, records: list[dict],
-                 reach_m: float | None = None) -> int:
-    """:func:`uavplan.fleet.schedule.vehicles_lower_bound` of the campaign: the longest time on station any sortie
-    could have (each type's battery from the site nearest the ship at its nearest, no spare; or [fleet]
-    sortie_service_s), the shortest time away from it between two sorties of a vehicle (the planned sorties'
-    shortest flights there and back, flown economically, plus the turnaround)."""
-    dt = scenario.time.slot_s
-    distances = launch_distances_m(scenario, relay_fit(records))    # where the sorties relayed from
-    station = []
-    for sizer in sizers:
-        if isinstance(sizer, SortieSizer):
-            d_min = min(min(d) for d in distances)
-            if reach_m is not None:                 # the service kept within reach of the launch site
-                d_min = min(d_min, reach_m)
-            room = sizer.usable_mah - sizer.base_mah - sizer.per_m_mah * 2.0 * d_min
-            station.append(room / max(sizer.service_mah_s, 1e-9))
-        else:
-            station.append(sizer * dt)
-    ground = min(t.on_station_s - t.launch_s for t in times) + min(t.home_s - t.off_station_s for t in times)
-    return vehicles_lower_bound(scenario.duration_s, min(max(station), scenario.duration_s),
-                                ground + scenario.fleet.turnaround_s, overlap * dt)
-
-
-def length_s(sizer: SortieSizer | int, slot_s: float) -> float:
-    """The first sortie's time on station [s]."""
-    return (sizer.slots(0) if isinstance(sizer, SortieSizer) else sizer) * slot_s
-
-
-@dataclass
-class _Schedule:
-    """One cut of the window into planned sorties, their service flown at ``level``."""
-
-    level: Level
-    windows: list[SortieWindow]
-    records: list[dict]
-    times: list
-    assignment: Any
-    per_group: dict
-    sized: list
-    limits: list
-    bound: int
-
-    @property
-    def fewest(self) -> int:
-        return sum(self.per_group.values())
-
-    @property
-    def min_rate_bps_hz(self) -> float:
-        return min(float(r["min_rate_bps_hz"]) for r in self.records)
-
-    @property
-    def fits_fleet(self) -> bool:
-        return self.assignment.gap_sortie is None
-
-    def row(self) -> dict[str, Any]:
-        margins = [(r.get("check_endurance") or r.get("endurance") or {}).get("margin_mah") for r in self.records]
-        known = [m for m in margins if m is not None]
-        return {"vehicles": self.fewest, "min_rate_bps_hz": round(self.min_rate_bps_hz, 4),
-                "sorties": len(self.windows), "least_margin_mah": round(min(known), 1) if known else None,
-                "service_speed_cap_m_s": self.level[0], "reach_m": self.level[1],
-                "vehicles_lower_bound": self.bound}
-
-
-def _schedule(scenario: Scenario, work: _Work, file_params, say, level: Level) -> _Schedule:
+def _schedule(scenario: Scenario, work: _Work, file_params, say, level: Level) -> Schedule:
     """The window cut into sorties and planned (each sortie's service flown at ``level``), the vehicles assigned."""
     work.level = level
     dt, n = scenario.time.slot_s, scenario.time.slots
@@ -388,129 +325,14 @@ def _schedule(scenario: Scenario, work: _Work, file_params, say, level: Level) -
     times = sortie_times(scenario, windows, records)
     assignment, per_group = assign_by_group([(w.site, w.vehicle_type) for w in windows], times,
                                             scenario.fleet.turnaround_s, cutter.limits)
-    bound = _lower_bound(scenario, [z for z, _ in sized], times, overlap, records, level[1])
-    return _Schedule(level, windows, records, times, assignment, per_group, sized, cutter.limits, bound)
+    bound = campaign_lower_bound(scenario, [z for z, _ in sized], times, overlap, records, level[1])
+    return Schedule(level, windows, records, times, assignment, per_group, sized, cutter.limits, bound)
 
 
-def level_text(level: Level) -> str:
-    parts = ([f"legs <= {level[0]:.1f} m/s"] if level[0] is not None else []) + (
-        [f"within {level[1]:.0f} m of the launch site"] if level[1] is not None else [])
-    return ", ".join(parts) if parts else "for the rate"
-
-
-SPEED_LADDER = (2.0 / 3.0, 1.0 / 3.0, 0.0)
-"""The service's speed caps tried for fewer vehicles, as fractions of the way from the most frugal cap (the battery
-fit's: the envelope's floor plus a tenth of its band, at least 0.5 m/s) to the fastest leg the rate-optimal probe
-flies (none when that probe already flies at its floor, as small UAVs do)."""
-REACH_LADDER = (0.85, 0.7, 0.55, 0.4)
-"""Then the service's reach from the launch site, as fractions of the farthest the rate-optimal sorties serve from:
-a shorter flight there and back, more time on station, the ship served from farther (the legs kept slow too: held
-in, the plan would otherwise fly faster legs to keep its geometry)."""
-
-
-def _levels(work: _Work, scenario: Scenario, first: _Schedule) -> list[Level]:
-    """The ways to fly the service for fewer vehicles, most rate first: its legs slower (SPEED_LADDER), then also
-    nearer the launch site (REACH_LADDER); none when the sorties' length is the user's ([fleet] sortie_service_s)."""
-    if scenario.fleet.sortie_service_s != "auto":
-        return []
-    caps: list[float] = []
-    slow = None                                   # the legs at the floor (with room for the speed loop)
+def _probe_doc(work: _Work, scenario: Scenario) -> dict | None:
+    """The rate-optimal probe's result.json (where the service's speeds come from), None when none was planned."""
     path = work.stage / _window_name(probe_window(scenario, 0)) / "result.json"
-    if path.is_file():
-        doc = json.loads(path.read_text(encoding="utf-8"))
-        env = doc["flight"]["envelope"]
-        floor, hi = float(env["speed_min_m_s"]), float(env["speed_max_m_s"])
-        fastest = max((float(np.hypot(*sl["uav_velocity_m_s"][:2])) for sl in doc["slots"]), default=hi)
-        top, lo = min(hi, fastest), floor + max(0.5, 0.1 * (hi - floor))
-        slow = round(min(lo, max(top, floor + 0.5)), 2) if hi > floor + 1.0 else None
-        if top - lo >= 0.5:
-            caps = [round(lo + f * (top - lo), 2) for f in SPEED_LADDER]
-    levels: list[Level] = [(c, None) for c in caps]
-    far = max((max(r["relay"]["out_m"], r["relay"]["back_m"]) for r in first.records if r.get("relay")), default=0.0)
-    if far > 1000.0:
-        levels += [(caps[-1] if caps else slow, round(f * far, -1)) for f in REACH_LADDER]
-    return levels
-
-
-class RateFloorUnmet(InfeasibleError):
-    """[fleet] min_rate_bps_hz above what the campaign can guarantee (exit 3)."""
-
-
-def _choose(scenario: Scenario, work: _Work, file_params, say) -> tuple[_Schedule, list[_Schedule]]:
-    """The schedule to fly, and every schedule planned for the choice (the rate against the vehicles).
-
-    The campaign flown for the rate first.  Where the fleet given cannot fly it (``[fleet] vehicles = N``: the best
-    rate N vehicles hold) or a rate floor is given (``min_rate_bps_hz``: the fewest vehicles that hold it), the
-    service is flown for the fleet down :func:`_levels` — slower, then nearer the launch site: each step a lower
-    rate, longer sorties — until the fleet flies it (N), or while the floor holds (the floor: the fewest vehicles
-    of the levels that hold it)."""
-    floor = float(scenario.fleet.min_rate_bps_hz)
-    first = _schedule(scenario, work, file_params, say, FOR_RATE)
-    if floor > 0 and first.min_rate_bps_hz < floor:
-        raise RateFloorUnmet(
-            f"infeasible: [fleet] min_rate_bps_hz = {floor:g}: the campaign flown for the rate alone guarantees "
-            f"{first.min_rate_bps_hz:.3f} bit/s/Hz (its weakest sortie): no fleet holds the floor; lower "
-            "min_rate_bps_hz or serve from nearer the ship")
-    tried, chosen = [first], first
-    if first.fits_fleet and (floor <= 0 or first.fewest <= 1):
-        return chosen, tried
-    for level in _levels(work, scenario, first):
-        say(f"campaign: {chosen.fewest} vehicles as flown ({level_text(chosen.level)}); for fewer, the service "
-            f"{level_text(level)}")
-        try:
-            s = _schedule(scenario, work, file_params, say, level)
-        except InfeasibleError as exc:
-            say(f"campaign: the service {level_text(level)}: {exc}")
-            continue
-        tried.append(s)
-        if floor > 0 and s.min_rate_bps_hz < floor:
-            break                                   # the floor is lost from here on
-        if not chosen.fits_fleet:
-            if s.fits_fleet or s.fewest < chosen.fewest:
-                chosen = s
-            if chosen.fits_fleet and floor <= 0:
-                break                               # the best rate the fleet given holds
-            continue
-        if s.fits_fleet and s.fewest < chosen.fewest:
-            chosen = s
-        if chosen.fewest <= 1:                      # (each level's lower bound is its own: the next may go lower)
-            break
-    if floor > 0 and not chosen.fits_fleet:
-        fleet = [s for s in tried if s.fits_fleet]
-        held = (f"they hold at best {max(s.min_rate_bps_hz for s in fleet):.3f} bit/s/Hz" if fleet
-                else "none of the services planned fits them")
-        raise RateFloorUnmet(
-            f"infeasible: [fleet] min_rate_bps_hz = {floor:g} with [fleet] vehicles = "
-            f"{sum(v for v in chosen.limits if v is not None)}: {held} "
-            f"({', '.join(_row_text(r) for r in trade_table(chosen, tried))}); more vehicles, or a lower floor")
-    if floor > 0 and chosen.min_rate_bps_hz < floor:
-        raise RateFloorUnmet(
-            f"infeasible: [fleet] min_rate_bps_hz = {floor:g}: {chosen.fewest} vehicles guarantee at best "
-            f"{chosen.min_rate_bps_hz:.3f} bit/s/Hz ({', '.join(_row_text(r) for r in trade_table(chosen, tried))}); "
-            "more vehicles ([fleet] vehicles), or a lower floor")
-    return chosen, tried
-
-
-def trade_table(chosen: _Schedule, tried: list[_Schedule]) -> list[dict[str, Any]]:
-    """The best guaranteed minimum rate planned for each number of vehicles (the chosen schedule marked)."""
-    best: dict[int, _Schedule] = {}
-    for s in tried:
-        if s.fewest not in best or s.min_rate_bps_hz > best[s.fewest].min_rate_bps_hz:
-            best[s.fewest] = s
-    best[chosen.fewest] = chosen
-    return [{**best[v].row(), "chosen": best[v] is chosen} for v in sorted(best)]
-
-
-def _row_text(r: dict) -> str:
-    return (f"{r['vehicles']} vehicles {r['min_rate_bps_hz']:.3f} bit/s/Hz "
-            f"({level_text((r['service_speed_cap_m_s'], r['reach_m']))})")
-
-
-def _trade_text(table: list[dict], bound: int) -> str:
-    if len(table) < 2 and all(r["service_speed_cap_m_s"] is None and r["reach_m"] is None for r in table):
-        return ""
-    return (f"; with the service flown for the fleet: {', '.join(_row_text(r) for r in table)}; no schedule of "
-            f"that service can use fewer than {bound}")
+    return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
 
 
 def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, force: bool) -> dict[str, Any]:
@@ -518,7 +340,10 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
     dt = scenario.time.slot_s
     overlap = handover_slots(scenario.fleet.handover_s, dt)
     types = vehicle_types_of(scenario)
-    chosen, tried = _choose(scenario, work, file_params, say)
+    chosen, tried = choose(lambda level: _schedule(scenario, work, file_params, say, level),
+                           lambda first: levels_for(_probe_doc(work, scenario), first,
+                                                    user_length=scenario.fleet.sortie_service_s != "auto"),
+                           float(scenario.fleet.min_rate_bps_hz), say)
     work.level = chosen.level
     windows, records, times, assignment, sized = (chosen.windows, chosen.records, chosen.times, chosen.assignment,
                                                   chosen.sized)
@@ -528,7 +353,7 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
     table = trade_table(chosen, tried)
     if assignment.gap_sortie is not None:
         raise CampaignGap(gap_message(scenario, times, assignment, given, fewest, stage)
-                          + _trade_text(table, chosen.bound))
+                          + trade_text(table, chosen.bound))
     bound = chosen.bound
     doc = campaign_document(scenario, windows, records, times, assignment, fewest, overlap, sized[0][1], bound)
     floor = float(scenario.fleet.min_rate_bps_hz)
@@ -554,7 +379,7 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
             {"name": t["name"], "count": t["count"], "capacity_mah": t["capacity_mah"], "sizing": sized[k][1],
              "vehicles_used": sum(v for (_, vehicle_type), v in per_group.items() if vehicle_type == k),
              "sorties": sum(1 for w in windows if w.vehicle_type == k)} for k, t in enumerate(types)]
-    _write(out, stage, scenario, windows, doc, force, work)
+    write_campaign(out, stage, [stage / work.name(w) for w in windows], doc, force)
     return doc
 
 
@@ -566,20 +391,3 @@ def _check_out(out: Path, force: bool) -> None:
     check_output_dir(out, force=force)
     if not out.resolve().parent.is_dir():
         raise InputError(f"--out {out}: parent directory {out.resolve().parent} does not exist")
-
-
-def _write(out: Path, stage: Path, scenario: Scenario, windows: list[SortieWindow], doc: dict, force: bool,
-           work: _Work) -> None:
-    """The sorties' folders, campaign.json/.csv/.png into ``out`` (earlier campaign files replaced with ``force``)."""
-    from uavplan.app.campaign_outputs import campaign_csv, plot_campaign
-
-    out.mkdir(exist_ok=True)
-    if force:
-        for old in [*out.glob("sortie_*"), *[out / f for f in ("campaign.json", "campaign.csv", "campaign.png")]]:
-            shutil.rmtree(old) if old.is_dir() else old.unlink(missing_ok=True)
-    for k, w in enumerate(windows):
-        shutil.copytree(stage / work.name(w), out / f"sortie_{k + 1:02d}")
-    (out / "campaign.csv").write_text(campaign_csv(doc), encoding="utf-8")
-    plot_campaign(doc, [json.loads((out / f"sortie_{k + 1:02d}" / "result.json").read_text(encoding="utf-8"))
-                        for k in range(len(windows))], out / "campaign.png")
-    shutil.rmtree(stage, ignore_errors=True)

@@ -15,7 +15,8 @@ from uavplan.fleet.sortie import LENGTHEN_FRACTION, launch_sites_m, unused_fract
 from uavplan.model.scenario import Scenario
 from uavplan.voyage.tracks import datetime_text
 
-__all__ = ["campaign_document", "sites_doc", "gap_message", "campaign_csv", "plot_campaign", "CSV_COLUMNS"]
+__all__ = ["campaign_document", "sites_doc", "gap_message", "campaign_csv", "plot_campaign", "CSV_COLUMNS",
+           "write_campaign"]
 
 CSV_COLUMNS = ("sortie", "vehicle", "system_id", "site", "dir", "first_slot", "last_slot", "serve_from_slot",
                "launch_s", "on_station_s", "serve_from_s", "off_station_s", "home_s",
@@ -197,3 +198,21 @@ def campaign_document(scenario: Scenario, windows, records, times, assignment, f
         ("FAIL" if reasons else "NOT CHECKED"),
         "reasons": reasons,
     }
+
+
+def write_campaign(out: Path, stage: Path, folders: list[Path], doc: dict, force: bool) -> None:
+    """The sorties' ``folders`` (in order) as ``sortie_NN``, campaign.csv and campaign.png into ``out`` (earlier
+    campaign files replaced with ``force``); the staging folder removed."""
+    import json
+    import shutil
+
+    out.mkdir(exist_ok=True)
+    if force:
+        for old in [*out.glob("sortie_*"), *[out / f for f in ("campaign.json", "campaign.csv", "campaign.png")]]:
+            shutil.rmtree(old) if old.is_dir() else old.unlink(missing_ok=True)
+    for k, folder in enumerate(folders):
+        shutil.copytree(folder, out / f"sortie_{k + 1:02d}")
+    (out / "campaign.csv").write_text(campaign_csv(doc), encoding="utf-8")
+    plot_campaign(doc, [json.loads((out / f"sortie_{k + 1:02d}" / "result.json").read_text(encoding="utf-8"))
+                        for k in range(len(folders))], out / "campaign.png")
+    shutil.rmtree(stage, ignore_errors=True)

@@ -1,4 +1,5 @@
-"""Command-line options -> library objects: the vehicle, the wind, the link, the export and check settings.
+"""Command-line options -> library objects: the vehicle, the wind, the export and check settings (the link's and
+the flight logs' are :mod:`uavplan.app.vehicle_link`'s).
 
 Every command shares these; each refuses bad input with an :class:`~uavplan.errors.InputError`
 that names the option and the fix."""
@@ -12,22 +13,17 @@ from typing import Any
 
 from tqdm import tqdm
 
-from mission_io.link import MavLink, load_signing_key
 from mission_io.schedule import read_schedule
-from mission_io.transfer import TransferSettings
-from mission_io.vehicle_params import check_vehicle_fits
 from sim.check import CheckOptions
-from sim.flight_log import LOG_SUFFIXES, read_flight_log, read_fly_log
-from uavplan.arduplane.mission import MAV_CMD
 from uavplan.errors import InputError
 from uavplan.model.scenario import load_scenario
 from uavplan.model.vehicle import load_param_file, params_for, parse_param_overrides
 from uavplan.optimise.result import read_result
 from uavplan.voyage.ais import parse_utc
 
-__all__ = ["vehicle_params", "launch_heading", "check_options", "flown_track", "wind", "open_link", "export_options",
-           "schedule_of", "planned_params", "vehicle_check", "check_output_file", "scenario_or_result", "parse_home",
-           "parse_utc_option", "progress_bar"]
+__all__ = ["vehicle_params", "launch_heading", "check_options", "wind", "export_options", "schedule_of",
+           "planned_params", "check_output_file", "scenario_or_result", "parse_home", "parse_utc_option",
+           "progress_bar"]
 
 MAX_WIND_M_S = 100.0
 
@@ -57,22 +53,6 @@ def check_options(scenario, args) -> CheckOptions:
                         launch_heading_deg=launch_heading(scenario, args))
 
 
-def flown_track(mission, scenario, args, params):
-    """``--flown LOG`` as the check's flown track — ``uavplan fly``'s fly.csv (on the plan's clock), a
-    telemetry log (.tlog) or a dataflash log (.bin) put on it by ``--launch-utc`` / ``--start-utc`` (else
-    the log's arming is the launch) — or None to simulate the flight."""
-    if getattr(args, "flown", None) is None:
-        return None
-    launch = parse_utc_option("--launch-utc", getattr(args, "launch_utc", None))
-    start = parse_utc_option("--start-utc", getattr(args, "start_utc", None))
-    if launch is not None and start is not None:
-        raise InputError("--launch-utc and --start-utc: give one of them (the other follows from the plan's lead)")
-    if Path(args.flown).suffix.lower() in LOG_SUFFIXES:
-        return read_flight_log(args.flown, mission, scenario.frame, params, scenario.weather.air(),
-                               launch_utc_s=launch, start_utc_s=start)
-    return read_fly_log(args.flown, mission, scenario.frame, params, scenario.weather.air())
-
-
 def wind(args, name: str = "wind") -> tuple[float, float] | None:
     """``--wind E,N`` (or ``--wind-error``) [m/s], validated; None when not given."""
     text = getattr(args, name, None)
@@ -87,19 +67,6 @@ def wind(args, name: str = "wind") -> tuple[float, float] | None:
         raise InputError(f"{option} {text!r}: give finite east,north components of at most "
                          f"{MAX_WIND_M_S:g} m/s in all (a wind above the airspeed is allowed: the check fails it)")
     return (we, wn)
-
-
-def open_link(args):
-    try:
-        settings = TransferSettings(timeout_s=args.timeout, retries=args.retries)
-    except ValueError as exc:
-        raise InputError(f"--timeout/--retries: {exc}") from None
-    if args.sign and args.signing_key_file is None:
-        raise InputError("--sign needs --signing-key-file FILE")
-    key = load_signing_key(args.signing_key_file) if args.signing_key_file else None
-    wait_s = args.wait if args.wait is not None else args.timeout * (args.retries + 1)
-    link = MavLink(args.connect, signing_key=key, sign=args.sign)
-    return link, settings, wait_s
 
 
 def export_options(args) -> dict[str, Any]:
@@ -132,19 +99,6 @@ def planned_params(args):
         result = read_result(source)
         return result.params or params_for(result.scenario)
     return params_for(load_scenario(source))
-
-
-def vehicle_check(args, link, wait_s: float, mission, planned) -> dict:
-    """The vehicle's parameters against the plan's (:func:`mission_io.vehicle_params.check_vehicle_fits`),
-    before anything is uploaded; skipped for a mission without speed commands and no known plan."""
-    has_speeds = any(it.command == MAV_CMD["DO_CHANGE_SPEED"] for it in mission.items)
-    if planned is None and not has_speeds:
-        return {"checked": False, "differences": []}
-    target = link.wait_autopilot(timeout_s=wait_s, target_system=args.target_system,
-                                 target_component=args.target_component)
-    return check_vehicle_fits(link, target, mission, planned, force=getattr(args, "force", False),
-                              settings=TransferSettings(timeout_s=args.timeout, retries=args.retries),
-                              say=lambda text: print(text, file=sys.stderr))
 
 
 def check_output_file(path: Path, force: bool) -> None:

@@ -89,6 +89,9 @@ def _add_plan(sub) -> None:
     p.add_argument("--method", choices=("fast", "paper"), help="override [solver] method")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
     p.add_argument("--no-check", action="store_true", help="do not fly the exported mission in the simulator")
+    p.add_argument("--plots", choices=("background", "wait", "none"), default="background",
+                   help="plan.png and check.png: drawn in the background after the other files are written, the "
+                        "command's exit not waiting for them (default); drawn before it exits (wait); not drawn")
     p.add_argument("--wind-from", metavar="URL", help="plan for the wind a flying vehicle estimates (its WIND "
                    "message, e.g. udpin:127.0.0.1:14550): a constant wind instead of the scenario's [weather] wind")
     p.add_argument("--wind-duration", type=_number(1.0, 600.0, unit="s"), default=10.0, metavar="S",

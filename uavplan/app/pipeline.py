@@ -17,8 +17,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import importlib
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +25,7 @@ from typing import Any, Callable
 from mission_io.build import ExportedMission
 from mission_io.export import export_files, make_export
 from sim.check import CheckOptions, CheckResult, run_check, write_track_csv
+from uavplan.app.drawing import Drawing, PlotAside, draw_in_background, plot_check_later, plot_plan_later
 from uavplan.arduplane.endurance import EnduranceBudget, battery_refusal, mission_endurance
 from uavplan.arduplane.flight import fly_mission
 from uavplan.errors import InfeasibleError, UavplanError
@@ -35,9 +34,9 @@ from uavplan.model.vehicle import params_for
 from uavplan.optimise.planner import PlannerOutput, plan_scenario
 from uavplan.optimise.result import PlanResult, read_result, write_result
 from uavplan.output import dump_json
-from uavplan.parallel import fork_call
 
-__all__ = ["PipelineRun", "run_pipeline", "write_check_outputs"]
+__all__ = ["PipelineRun", "run_pipeline", "write_check_outputs", "Drawing", "draw_in_background"]
+
 
 
 @dataclass
@@ -55,13 +54,12 @@ class PipelineRun:
     wall_s: dict[str, float] = field(default_factory=dict)   # wall time of "plan", "export", "check" [s]
 
 
-def write_check_outputs(directory: Path, result: CheckResult, scenario: Scenario) -> None:
-    """``check.json``, ``track.csv`` and ``check.png`` into ``directory``."""
+def write_check_outputs(directory: Path, result: CheckResult, scenario: Scenario, *, draw: bool = True) -> None:
+    """``check.json``, ``track.csv`` and (``draw``) ``check.png`` into ``directory``."""
     (Path(directory) / "check.json").write_text(dump_json(result.doc, indent=1) + "\n", encoding="utf-8")
     (Path(directory) / "track.csv").write_text(write_track_csv(result, scenario.frame), encoding="utf-8")
-    from uavplan.app.plots import plot_check  # matplotlib (0.8 s to import) only where a figure is drawn
-
-    plot_check(result, scenario, Path(directory) / "check.png")
+    if draw:
+        plot_check_later(result, scenario, Path(directory) / "check.png")
 
 
 def _stage(run: PipelineRun, name: str, fn: Callable[[], Any], stage: Path | None, keep_going: bool):
@@ -85,41 +83,6 @@ def _stage(run: PipelineRun, name: str, fn: Callable[[], Any], stage: Path | Non
         run.wall_s[name] = time.perf_counter() - t0
 
 
-def _plot_plan(*args, **kwargs):
-    """plots.plot_plan, imported where it runs (in the forked child: matplotlib takes 0.8 s to import, and a
-    command that fails on its input never draws)."""
-    from uavplan.app.plots import plot_plan
-
-    return plot_plan(*args, **kwargs)
-
-
-class _PlotAside:
-    """``plan.png`` drawn in a forked process while the check runs (or, without a check, the export and the battery's
-    budget; matplotlib's layout and rendering take about as long), into a scratch directory — a later stage that
-    fails cleans the stage of what it wrote, and must not find the plot there half-written — and moved into place
-    by :meth:`finish`,
-    which raises the drawing's failure as if it had been drawn here."""
-
-    def __init__(self, doc: dict, path: Path, baselines) -> None:
-        self.path = path
-        self.scratch = Path(tempfile.mkdtemp(prefix="uavplan-plot-"))
-        try:
-            self.pending = fork_call(_plot_plan, doc, self.scratch / path.name, baselines=baselines)
-        except BaseException:        # drawn here (one worker) and interrupted
-            shutil.rmtree(self.scratch, ignore_errors=True)
-            raise
-
-    def finish(self, *, keep: bool) -> None:
-        try:
-            if keep:
-                self.pending.result()
-                shutil.move(self.scratch / self.path.name, self.path)
-            else:
-                self.pending.cancel()     # the run already failed: that failure is the one reported
-        finally:
-            shutil.rmtree(self.scratch, ignore_errors=True)
-
-
 class BatteryRefusal(InfeasibleError):
     """The battery cannot fly the plan's mission home with its reserve (the run that found it attached)."""
 
@@ -135,7 +98,7 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
                  keep_going: bool = False, plot_baselines: bool = True,
                  on_solved: Callable[[], None] | None = None, fit_battery: bool = True,
                  economy: bool = False, speed_cap_m_s: float | None = None, reach_m: float | None = None,
-                 say: Callable[[str], None] | None = None) -> PipelineRun:
+                 say: Callable[[str], None] | None = None, defer_plots: list[Drawing] | None = None) -> PipelineRun:
     """Plan ``scenario``, export the plan's mission (unless not ``export``), check that the battery brings it home
     with its reserve and (with ``check``) fly it in the simulator.
 
@@ -151,12 +114,13 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     the plan and its rate, are the same.  ``speed_cap_m_s`` caps the service's leg airspeeds (a campaign's service
     flown for the fleet: a lower current, longer sorties, at some cost in rate); the battery's fit caps below it.
     ``reach_m`` keeps the service within that distance of the launch site (the fleet's other lever: a shorter flight
-    there and back).
+    there and back).  ``defer_plots``: the figures are not drawn but listed there (:class:`Drawing`, for
+    :func:`draw_in_background` once the files are in place).
     """
     user_cap = speed_cap_m_s
     kw = dict(method=method, params=params, export=export, launch_heading_deg=launch_heading_deg,
               check_options=check_options, flown=flown, keep_going=keep_going, plot_baselines=plot_baselines,
-              reach_m=reach_m)
+              reach_m=reach_m, deferred=defer_plots)
     planned = None
     if economy and export:
         export_options, planned = _economical(scenario, export_options, kw, user_cap)
@@ -179,6 +143,8 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
         if not fit_battery:
             raise
         first, message = refusal.run, str(refusal)
+        if defer_plots is not None:
+            defer_plots.clear()                # the refused plan's figures: the fitted plan's replace them
         if stage is not None:
             for p in stage.iterdir():          # the refused plan's files: the fitted plan replaces them
                 p.unlink()
@@ -241,7 +207,7 @@ def _run_once(scenario: Scenario, *, method: str | None = None, params=None, exp
               keep_going: bool = False, plot_baselines: bool = True,
               on_solved: Callable[[], None] | None = None, refuse_battery: bool = True,
               speed_cap_m_s: float | None = None, planned: tuple[PlannerOutput, float] | None = None,
-              reach_m: float | None = None) -> PipelineRun:
+              reach_m: float | None = None, deferred: list[Drawing] | None = None) -> PipelineRun:
     """One plan, export, budget and check; ``planned`` — a plan of the same scenario and speed cap already solved
     (an unflown copy, and its solve's wall time) — is used instead of solving it again."""
     if planned is not None:
@@ -254,18 +220,24 @@ def _run_once(scenario: Scenario, *, method: str | None = None, params=None, exp
     if on_solved is not None:
         on_solved()
     doc = outcome.doc
-    plots: list[_PlotAside] = []
+    plots: list[PlotAside] = []
 
     def draw_plan(checks: bool = False) -> None:
         """plan.png, drawn aside while the check flies — once the battery did not refuse the plan (a refused plan's
         figure would be thrown away).  When the check will draw check.png here, matplotlib is imported here first:
         the drawing's fork inherits it instead of importing it again (``uavplan plan``: 2.30 -> 2.09 s of CPU)."""
+        if stage is not None and deferred is not None:
+            if not any(d.name == "plan.png" for d in deferred):
+                baselines = ({name: run.trajectory.pos_m for name, run in outcome.solution.baselines.items()
+                              if name != "power_only"} if plot_baselines else None)
+                deferred.append(Drawing("plan.png", plot_plan_later, (doc,), {"baselines": baselines}))
+            return
         if stage is not None and not plots:
             if checks:
                 importlib.import_module("uavplan.app.plots")
             baselines = ({name: run.trajectory.pos_m for name, run in outcome.solution.baselines.items()
                           if name != "power_only"} if plot_baselines else None)
-            plots.append(_PlotAside(doc, stage / "plan.png", baselines))
+            plots.append(PlotAside(doc, stage / "plan.png", baselines))
 
     if stage is not None:
         write_result(stage / "result.json", doc)
@@ -275,7 +247,7 @@ def _run_once(scenario: Scenario, *, method: str | None = None, params=None, exp
         run = _export_and_check(outcome, doc, wall_s, params=params, export=export, export_options=export_options,
                                 launch_heading_deg=launch_heading_deg, check=check, check_options=check_options,
                                 flown=flown, stage=stage, keep_going=keep_going, refuse_battery=refuse_battery,
-                                before_check=draw_plan)
+                                before_check=draw_plan, deferred=deferred)
         draw_plan()                     # no export (or it failed): the solved plan's figure all the same
     except BaseException:
         for plot in plots:
@@ -298,7 +270,8 @@ def _unflown(outcome: PlannerOutput) -> PlannerOutput:
 def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float], *, params, export: bool,
                       export_options, launch_heading_deg, check: bool, check_options, flown, stage: Path | None,
                       keep_going: bool, refuse_battery: bool = True,
-                      before_check: Callable[[bool], None] = lambda checks: None) -> PipelineRun:
+                      before_check: Callable[[bool], None] = lambda checks: None,
+                      deferred: list[Drawing] | None = None) -> PipelineRun:
     run = PipelineRun(outcome=outcome, result=read_result(doc), wall_s=wall_s)
 
     def build() -> ExportedMission:
@@ -326,7 +299,9 @@ def _export_and_check(outcome: PlannerOutput, doc: dict, wall_s: dict[str, float
             result = run_check(exported.mission, outcome.scenario, vehicle, schedule=exported.schedule,
                                options=options, flown=flown, simulated=simulated)
             if stage is not None:
-                write_check_outputs(stage, result, outcome.scenario)
+                write_check_outputs(stage, result, outcome.scenario, draw=deferred is None)
+                if deferred is not None:
+                    deferred.append(Drawing("check.png", plot_check_later, (result, outcome.scenario)))
             return result
 
         run.check = _stage(run, "check", fly, stage, keep_going)

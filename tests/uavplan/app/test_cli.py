@@ -23,9 +23,25 @@ def planned(tmp_path_factory):
     return out, proc
 
 
+def _figures_drawn(out, names=("plan.png", "check.png"), liveness_s: float = 600.0) -> None:
+    """Wait for the figures the command draws in the background (each renamed into place whole); a liveness
+    bound, not a budget: the drawing is not timed."""
+    import time
+
+    t_end = time.monotonic() + liveness_s
+    while not all((out / n).is_file() for n in names):
+        assert time.monotonic() < t_end, f"{names} never drawn in {out}: {sorted(p.name for p in out.iterdir())}"
+        assert not (out / "plots_failed.txt").exists(), (out / "plots_failed.txt").read_text()
+        time.sleep(0.1)
+
+
 @pytest.mark.slow
 def test_plan_default_scenario_writes_the_contract(planned):
+    """The figures are drawn after the exit (in the background), the rest of the contract before it; the run's
+    record names them from the start."""
     out, proc = planned
+    assert "drawing plan.png, check.png in the background" in proc.stdout
+    _figures_drawn(out)
     written = {"result.json", "plan.png", "mission.plan", "mission.waypoints", "track.geojson", "track.kml",
                "power_schedule.csv", "check.json", "track.csv", "check.png"}
     assert {p.name for p in out.iterdir()} == written | {".uavplan-run.json"}
@@ -232,6 +248,7 @@ def test_check_command(planned, tmp_path):
 def _copy_run(src, dst):
     import shutil
 
+    _figures_drawn(src)              # not a figure half drawn in the copy
     shutil.copytree(src, dst)
     (dst / "notes.txt").write_text("mine")
     return dst
@@ -243,7 +260,7 @@ def test_a_failed_export_keeps_the_solved_plan_and_force_clears_the_earlier_run(
     mission files and check.json, which would contradict the new result, are gone; the user's file stays."""
     out = _copy_run(planned[0], tmp_path / "o")
     old_result = (out / "result.json").read_text()
-    proc = run("plan", "--out", out, "--force", "--airspeed-max", "20", "--method", "paper")
+    proc = run("plan", "--out", out, "--force", "--airspeed-max", "20", "--method", "paper", "--plots", "wait")
     assert proc.returncode == 5, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "the plan is solved and kept in" in lines[0] and "export failed" in lines[0]

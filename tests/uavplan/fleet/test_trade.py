@@ -1,4 +1,4 @@
-"""The choice of the rate against the vehicles (uavplan.app.campaign._choose) on a made-up ladder: each level of
+"""The choice of the rate against the vehicles (uavplan.fleet.trade.choose) on a made-up ladder: each level of
 the service (slower, nearer the launch site) a lower guaranteed rate and fewer vehicles.  ``vehicles = N`` takes
 the first level (the most rate) that N vehicles fly; a rate floor the fewest vehicles of the levels that hold it;
 a floor no level holds is refused naming the key.  Every answer is checked against a brute force over the
@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import pytest
 
-import uavplan.app.campaign as campaign
 from uavplan.errors import InfeasibleError
+from uavplan.fleet import trade
 
 # (level, vehicles needed, guaranteed min rate): the rate-optimal first
 LADDER = [((None, None), 5, 11.4), ((20.0, None), 5, 11.0), ((18.0, None), 4, 10.1), ((16.0, None), 4, 9.6),
@@ -23,28 +23,25 @@ class _Gap:
     gap_sortie: int | None
 
 
-def _fake(given: int | None, floor: float, monkeypatch):
-    scenario = type("S", (), {})()
-    scenario.fleet = type("F", (), {"min_rate_bps_hz": floor})()
+def _fake(given: int | None):
+    """(plan, levels, what was planned): a campaign at each level of LADDER, for a fleet of ``given``."""
     planned = []
 
-    def schedule(sc, work, file_params, say, level):
+    def plan(level):
         _, vehicles, rate = next(x for x in LADDER if x[0] == level)
         planned.append(level)
         fits = given is None or vehicles <= given
-        return campaign._Schedule(level, [None] * vehicles, [{"min_rate_bps_hz": rate}], [], _Gap(None if fits else 0),
-                                  {(0, 0): vehicles}, [], [given], 1)
+        return trade.Schedule(level, [None] * vehicles, [{"min_rate_bps_hz": rate}], [], _Gap(None if fits else 0),
+                              {(0, 0): vehicles}, [], [given], 1)
 
-    monkeypatch.setattr(campaign, "_schedule", schedule)
-    monkeypatch.setattr(campaign, "_levels", lambda work, sc, first: [x[0] for x in LADDER[1:]])
-    return scenario, planned
+    return plan, (lambda first: [x[0] for x in LADDER[1:]]), planned
 
 
 @pytest.mark.parametrize("given", [1, 2, 3, 4, 5, 6])
-def test_n_vehicles_get_the_best_rate_they_can_hold(given, monkeypatch):
-    scenario, planned = _fake(given, 0.0, monkeypatch)
+def test_n_vehicles_get_the_best_rate_they_can_hold(given):
+    plan, levels, planned = _fake(given)
     best = max((x for x in LADDER if x[1] <= given), key=lambda x: x[2], default=None)
-    chosen, tried = campaign._choose(scenario, None, None, lambda _: None)
+    chosen, tried = trade.choose(plan, levels, 0.0, lambda _: None)
     if best is None:
         assert not chosen.fits_fleet                   # the caller reports the gap, with the table
         assert len(tried) == len(LADDER)
@@ -54,26 +51,26 @@ def test_n_vehicles_get_the_best_rate_they_can_hold(given, monkeypatch):
 
 
 @pytest.mark.parametrize("floor", [5.5, 7.0, 8.5, 9.0, 10.0, 11.2])
-def test_a_rate_floor_gets_the_fewest_vehicles_that_hold_it(floor, monkeypatch):
-    scenario, _ = _fake(None, floor, monkeypatch)
+def test_a_rate_floor_gets_the_fewest_vehicles_that_hold_it(floor):
+    plan, levels, _ = _fake(None)
     holding = [x for x in LADDER if x[2] >= floor]
     fewest = min(x[1] for x in holding)
     best = max((x for x in holding if x[1] == fewest), key=lambda x: x[2])
-    chosen, tried = campaign._choose(scenario, None, None, lambda _: None)
+    chosen, tried = trade.choose(plan, levels, floor, lambda _: None)
     assert chosen.fewest == fewest and chosen.min_rate_bps_hz == best[2] and chosen.min_rate_bps_hz >= floor
-    table = campaign.trade_table(chosen, tried)
+    table = trade.trade_table(chosen, tried)
     assert [r["vehicles"] for r in table] == sorted({r["vehicles"] for r in table})
     assert sum(r["chosen"] for r in table) == 1
 
 
-def test_a_floor_above_every_level_is_refused_naming_the_key(monkeypatch):
-    scenario, planned = _fake(None, 12.0, monkeypatch)
+def test_a_floor_above_every_level_is_refused_naming_the_key():
+    plan, levels, planned = _fake(None)
     with pytest.raises(InfeasibleError, match=r"min_rate_bps_hz = 12"):
-        campaign._choose(scenario, None, None, lambda _: None)
+        trade.choose(plan, levels, 12.0, lambda _: None)
     assert planned == [(None, None)]
 
 
-def test_n_vehicles_with_a_floor_they_cannot_hold_is_refused(monkeypatch):
-    scenario, _ = _fake(2, 8.0, monkeypatch)
+def test_n_vehicles_with_a_floor_they_cannot_hold_is_refused():
+    plan, levels, _ = _fake(2)
     with pytest.raises(InfeasibleError, match=r"min_rate_bps_hz = 8"):
-        campaign._choose(scenario, None, None, lambda _: None)
+        trade.choose(plan, levels, 8.0, lambda _: None)

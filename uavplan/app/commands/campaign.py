@@ -6,7 +6,8 @@ import sys
 
 from tqdm import tqdm
 
-from uavplan.app.campaign import level_text, run_campaign
+from uavplan.app.campaign import run_campaign
+from uavplan.fleet.trade import level_text
 from uavplan.model.scenario import load_scenario
 from uavplan.model.vehicle import load_param_file
 

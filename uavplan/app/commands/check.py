@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from mission_io.vehicle_io import read_mission_file
 from sim.check import run_check
-from uavplan.app.options import check_options, flown_track, scenario_or_result, schedule_of, vehicle_params
+from uavplan.app.options import check_options, scenario_or_result, schedule_of, vehicle_params
 from uavplan.app.pipeline import write_check_outputs
 from uavplan.app.summary import check_summary
+from uavplan.app.vehicle_link import flown_track
 from uavplan.errors import InputError
 from uavplan.output import check_output_dir, staged_output
 

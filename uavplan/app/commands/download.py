@@ -5,7 +5,8 @@ from __future__ import annotations
 from mission_io.qgc_plan import write_qgc_plan
 from mission_io.vehicle_io import download_to_mission
 from mission_io.wpl import write_wpl
-from uavplan.app.options import check_output_file, open_link
+from uavplan.app.options import check_output_file
+from uavplan.app.vehicle_link import open_link
 from uavplan.output import dump_json, write_file_atomically
 
 

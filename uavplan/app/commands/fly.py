@@ -13,15 +13,8 @@ from sim.check import match_inputs
 from sim.live_ship import LiveSettings, LiveShip
 from sim.monitor import FlightMonitor, FlyOptions, write_fly_log
 from uavplan.app.commands.upload import refuse_fence_breach
-from uavplan.app.options import (
-    launch_heading,
-    open_link,
-    parse_utc_option,
-    scenario_or_result,
-    schedule_of,
-    vehicle_check,
-    vehicle_params,
-)
+from uavplan.app.options import launch_heading, parse_utc_option, scenario_or_result, schedule_of, vehicle_params
+from uavplan.app.vehicle_link import open_link, vehicle_check
 from uavplan.arduplane.flight import mission_points_local
 from uavplan.errors import InputError, UavplanError, UploadError
 from uavplan.output import check_output_dir, dump_json, staged_output

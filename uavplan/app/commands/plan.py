@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from mission_io.link import MavLink
-from mission_io.vehicle_wind import describe, read_vehicle_wind
 from uavplan.app.options import check_options, export_options, launch_heading, progress_bar, vehicle_params
-from uavplan.app.pipeline import run_pipeline
+from uavplan.app.pipeline import Drawing, draw_in_background, run_pipeline
 from uavplan.app.summary import check_summary, endurance_summary, export_summary, format_summary
 from uavplan.errors import InfeasibleError, UavplanError
 from uavplan.model.scenario import PRESETS, Scenario, load_scenario
@@ -24,20 +22,33 @@ def run(args) -> int:
     scenario: Scenario = load_scenario(args.scenario) if args.scenario else PRESETS["paper"]
     check_output_dir(args.out, force=args.force)
     if args.wind_from:
-        scenario = _with_vehicle_wind(scenario, args)
+        from uavplan.app.vehicle_link import with_vehicle_wind  # the MAVLink stack only where a vehicle is asked
+
+        scenario = with_vehicle_wind(scenario, args)
     params = vehicle_params(scenario, args)
     heading = launch_heading(scenario, args)
     options = check_options(scenario, args)     # a bad --wind is refused before the solve
     inputs = [args.scenario] if args.scenario else []
     bar = progress_bar("planning")
+    drawings: list[Drawing] | None = None if args.plots == "wait" else []
+    pending: list[str] = []
     try:
-        with staged_output(args.out, force=args.force, command="plan", inputs=inputs) as stage:
+        with staged_output(args.out, force=args.force, command="plan", inputs=inputs, pending=pending) as stage:
             run = run_pipeline(scenario, method=args.method, params=params, export_options=export_options(args),
                                launch_heading_deg=heading, check=not args.no_check, check_options=options,
-                               progress=bar.update, stage=stage, keep_going=not args.debug, on_solved=bar.close)
+                               progress=bar.update, stage=stage, keep_going=not args.debug, on_solved=bar.close,
+                               defer_plots=drawings)
+            if args.plots == "background" and drawings:
+                pending += [d.name for d in drawings]
     finally:
         bar.close()
-    _print_summary(args, run)
+    if drawings and args.plots == "background":
+        run.written = sorted(run.written + pending)
+    _print_summary(args, run, pending)
+    if args.plots == "background":       # after the summary: the figures are drawn while the user reads it
+        sys.stdout.flush()
+        sys.stderr.flush()
+        draw_in_background(drawings or [], args.out)
     if run.failure is not None:
         error = StageError(f"the plan is solved and kept in {args.out / 'result.json'}, but the {run.failure}")
         if isinstance(run.failure_exc, InfeasibleError):   # the mission cannot be flown (e.g. home into the wind)
@@ -53,21 +64,7 @@ def run(args) -> int:
     return 0
 
 
-def _with_vehicle_wind(scenario: Scenario, args) -> Scenario:
-    """The scenario with the wind a vehicle estimates (``--wind-from URL``) as its constant wind."""
-    link = MavLink(args.wind_from)
-    try:
-        target = link.wait_autopilot(timeout_s=10.0)
-        wind = read_vehicle_wind(link, target, duration_s=args.wind_duration)
-    finally:
-        link.close()
-    print(f"--wind-from {args.wind_from}: {describe(wind)}")
-    return scenario.replace(**{"weather.layers": [], "weather.wind_speed_m_s": 0.0, "weather.grib2": "",
-                               "weather.wind_en_m_s": wind["wind_en_m_s"],
-                               "weather.source": f"vehicle {target.system} WIND via {args.wind_from}"})
-
-
-def _print_summary(args, run) -> None:
+def _print_summary(args, run, later: list[str]) -> None:
     scenario = run.outcome.scenario
     print(format_summary(run.outcome.doc))
     if scenario.ship.track_note:
@@ -83,4 +80,5 @@ def _print_summary(args, run) -> None:
                     if scenario.flight.model == "paper" else
                     "the reasons above name what breaks; plan with the vehicle's own parameters (--params)")
             print(f"  the written mission is NOT flyable as planned (see check.json): {hint}")
-    print(f"  wrote {', '.join(str(args.out / name) for name in run.written)}")
+    print(f"  wrote {', '.join(str(args.out / name) for name in run.written if name not in later)}"
+          + (f"; drawing {', '.join(later)} in the background (a few seconds)" if later else ""))

@@ -14,7 +14,8 @@ from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_an
 from mission_io.vehicle_params import read_vehicle_params
 from uavplan.app.campaign_check import read_campaign
 from uavplan.app.campaign_fly import vehicle_urls
-from uavplan.app.options import open_link, planned_params, vehicle_check
+from uavplan.app.options import planned_params
+from uavplan.app.vehicle_link import open_link, vehicle_check
 from uavplan.errors import InputError, MissionValidationError
 from uavplan.output import dump_json
 

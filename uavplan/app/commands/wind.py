@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from mission_io.vehicle_wind import describe, read_vehicle_wind
-from uavplan.app.options import open_link
+from uavplan.app.vehicle_link import open_link
 from uavplan.output import dump_json
 
 

@@ -1,0 +1,212 @@
+"""The rate against the vehicles: a campaign's service flown for the rate, or for the fleet — its legs slower,
+then held nearer the launch site (a shorter flight there and back, longer sorties, at a cost in rate) — each level
+a whole campaign planned by the caller; the choice (the best rate a fleet given holds, or the fewest vehicles that
+hold a rate floor), the table of what was planned, and the lower bound of one level's fleet."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from uavplan.errors import InfeasibleError
+from uavplan.fleet.schedule import SortieWindow, vehicles_lower_bound
+from uavplan.fleet.sizing import SortieSizer
+from uavplan.fleet.sortie import launch_distances_m, relay_fit
+from uavplan.model.scenario import Scenario
+
+__all__ = ["Level", "FOR_RATE", "Schedule", "level_text", "levels_for", "choose", "trade_table", "row_text",
+           "trade_text", "RateFloorUnmet", "campaign_lower_bound", "length_s", "SPEED_LADDER", "REACH_LADDER"]
+
+Level = tuple[float | None, float | None]
+"""How a sortie's service is flown for the fleet: (its legs' speed cap [m/s], its reach from the launch site [m]);
+(None, None): for the rate alone."""
+FOR_RATE: Level = (None, None)
+
+
+
+@dataclass
+class Schedule:
+    """One cut of the window into planned sorties, their service flown at ``level``."""
+
+    level: Level
+    windows: list[SortieWindow]
+    records: list[dict]
+    times: list
+    assignment: Any
+    per_group: dict
+    sized: list
+    limits: list
+    bound: int
+
+    @property
+    def fewest(self) -> int:
+        return sum(self.per_group.values())
+
+    @property
+    def min_rate_bps_hz(self) -> float:
+        return min(float(r["min_rate_bps_hz"]) for r in self.records)
+
+    @property
+    def fits_fleet(self) -> bool:
+        return self.assignment.gap_sortie is None
+
+    def row(self) -> dict[str, Any]:
+        margins = [(r.get("check_endurance") or r.get("endurance") or {}).get("margin_mah") for r in self.records]
+        known = [m for m in margins if m is not None]
+        return {"vehicles": self.fewest, "min_rate_bps_hz": round(self.min_rate_bps_hz, 4),
+                "sorties": len(self.windows), "least_margin_mah": round(min(known), 1) if known else None,
+                "service_speed_cap_m_s": self.level[0], "reach_m": self.level[1],
+                "vehicles_lower_bound": self.bound}
+
+
+def level_text(level: Level) -> str:
+    parts = ([f"legs <= {level[0]:.1f} m/s"] if level[0] is not None else []) + (
+        [f"within {level[1]:.0f} m of the launch site"] if level[1] is not None else [])
+    return ", ".join(parts) if parts else "for the rate"
+
+
+SPEED_LADDER = (2.0 / 3.0, 1.0 / 3.0, 0.0)
+"""The service's speed caps tried for fewer vehicles, as fractions of the way from the most frugal cap (the battery
+fit's: the envelope's floor plus a tenth of its band, at least 0.5 m/s) to the fastest leg the rate-optimal probe
+flies (none when that probe already flies at its floor, as small UAVs do)."""
+REACH_LADDER = (0.85, 0.7, 0.55, 0.4)
+"""Then the service's reach from the launch site, as fractions of the farthest the rate-optimal sorties serve from:
+a shorter flight there and back, more time on station, the ship served from farther (the legs kept slow too: held
+in, the plan would otherwise fly faster legs to keep its geometry)."""
+
+
+def levels_for(probe_doc: dict | None, first: Schedule, *, user_length: bool = False) -> list[Level]:
+    """The ways to fly the service for fewer vehicles, most rate first: its legs slower (SPEED_LADDER, from the
+    rate-optimal probe's plan ``probe_doc``), then also nearer the launch site (REACH_LADDER, from where ``first``'s
+    sorties served); none when the sorties' length is the user's (``user_length``: [fleet] sortie_service_s)."""
+    if user_length:
+        return []
+    caps: list[float] = []
+    slow = None                                   # the legs at the floor (with room for the speed loop)
+    if probe_doc is not None:
+        env = probe_doc["flight"]["envelope"]
+        floor, hi = float(env["speed_min_m_s"]), float(env["speed_max_m_s"])
+        fastest = max((float(np.hypot(*sl["uav_velocity_m_s"][:2])) for sl in probe_doc["slots"]), default=hi)
+        top, lo = min(hi, fastest), floor + max(0.5, 0.1 * (hi - floor))
+        slow = round(min(lo, max(top, floor + 0.5)), 2) if hi > floor + 1.0 else None
+        if top - lo >= 0.5:
+            caps = [round(lo + f * (top - lo), 2) for f in SPEED_LADDER]
+    levels: list[Level] = [(c, None) for c in caps]
+    far = max((max(r["relay"]["out_m"], r["relay"]["back_m"]) for r in first.records if r.get("relay")), default=0.0)
+    if far > 1000.0:
+        levels += [(caps[-1] if caps else slow, round(f * far, -1)) for f in REACH_LADDER]
+    return levels
+
+
+class RateFloorUnmet(InfeasibleError):
+    """[fleet] min_rate_bps_hz above what the campaign can guarantee (exit 3)."""
+
+
+def choose(plan: Callable[[Level], Schedule], levels: Callable[[Schedule], list[Level]], floor: float,
+           say: Callable[[str], None]) -> tuple[Schedule, list[Schedule]]:
+    """The schedule to fly, and every schedule planned for the choice (the rate against the vehicles).
+
+    The campaign flown for the rate first (``plan(level)`` plans the campaign at a level).  Where the fleet given
+    cannot fly it (``[fleet] vehicles = N``: the best rate N vehicles hold) or a rate floor is given
+    (``min_rate_bps_hz``: the fewest vehicles that hold it), the service is flown for the fleet down ``levels(first)``
+    (:func:`levels_for`) — slower, then nearer the launch site: each step a lower
+    rate, longer sorties — until the fleet flies it (N), or while the floor holds (the floor: the fewest vehicles
+    of the levels that hold it)."""
+    first = plan(FOR_RATE)
+    if floor > 0 and first.min_rate_bps_hz < floor:
+        raise RateFloorUnmet(
+            f"infeasible: [fleet] min_rate_bps_hz = {floor:g}: the campaign flown for the rate alone guarantees "
+            f"{first.min_rate_bps_hz:.3f} bit/s/Hz (its weakest sortie): no fleet holds the floor; lower "
+            "min_rate_bps_hz or serve from nearer the ship")
+    tried, chosen = [first], first
+    if first.fits_fleet and (floor <= 0 or first.fewest <= 1):
+        return chosen, tried
+    for level in levels(first):
+        say(f"campaign: {chosen.fewest} vehicles as flown ({level_text(chosen.level)}); for fewer, the service "
+            f"{level_text(level)}")
+        try:
+            s = plan(level)
+        except InfeasibleError as exc:
+            say(f"campaign: the service {level_text(level)}: {exc}")
+            continue
+        tried.append(s)
+        if floor > 0 and s.min_rate_bps_hz < floor:
+            break                                   # the floor is lost from here on
+        if not chosen.fits_fleet:
+            if s.fits_fleet or s.fewest < chosen.fewest:
+                chosen = s
+            if chosen.fits_fleet and floor <= 0:
+                break                               # the best rate the fleet given holds
+            continue
+        if s.fits_fleet and s.fewest < chosen.fewest:
+            chosen = s
+        if chosen.fewest <= 1:                      # (each level's lower bound is its own: the next may go lower)
+            break
+    if floor > 0 and not chosen.fits_fleet:
+        fleet = [s for s in tried if s.fits_fleet]
+        held = (f"they hold at best {max(s.min_rate_bps_hz for s in fleet):.3f} bit/s/Hz" if fleet
+                else "none of the services planned fits them")
+        raise RateFloorUnmet(
+            f"infeasible: [fleet] min_rate_bps_hz = {floor:g} with [fleet] vehicles = "
+            f"{sum(v for v in chosen.limits if v is not None)}: {held} "
+            f"({', '.join(row_text(r) for r in trade_table(chosen, tried))}); more vehicles, or a lower floor")
+    if floor > 0 and chosen.min_rate_bps_hz < floor:
+        raise RateFloorUnmet(
+            f"infeasible: [fleet] min_rate_bps_hz = {floor:g}: {chosen.fewest} vehicles guarantee at best "
+            f"{chosen.min_rate_bps_hz:.3f} bit/s/Hz ({', '.join(row_text(r) for r in trade_table(chosen, tried))}); "
+            "more vehicles ([fleet] vehicles), or a lower floor")
+    return chosen, tried
+
+
+def trade_table(chosen: Schedule, tried: list[Schedule]) -> list[dict[str, Any]]:
+    """The best guaranteed minimum rate planned for each number of vehicles (the chosen schedule marked)."""
+    best: dict[int, Schedule] = {}
+    for s in tried:
+        if s.fewest not in best or s.min_rate_bps_hz > best[s.fewest].min_rate_bps_hz:
+            best[s.fewest] = s
+    best[chosen.fewest] = chosen
+    return [{**best[v].row(), "chosen": best[v] is chosen} for v in sorted(best)]
+
+
+def row_text(r: dict) -> str:
+    return (f"{r['vehicles']} vehicles {r['min_rate_bps_hz']:.3f} bit/s/Hz "
+            f"({level_text((r['service_speed_cap_m_s'], r['reach_m']))})")
+
+
+def trade_text(table: list[dict], bound: int) -> str:
+    if len(table) < 2 and all(r["service_speed_cap_m_s"] is None and r["reach_m"] is None for r in table):
+        return ""
+    return (f"; with the service flown for the fleet: {', '.join(row_text(r) for r in table)}; no schedule of "
+            f"that service can use fewer than {bound}")
+
+
+def campaign_lower_bound(scenario: Scenario, sizers: list, times: list, overlap: int, records: list[dict],
+                 reach_m: float | None = None) -> int:
+    """:func:`uavplan.fleet.schedule.vehicles_lower_bound` of the campaign: the longest time on station any sortie
+    could have (each type's battery from the site nearest the ship at its nearest, no spare; or [fleet]
+    sortie_service_s), the shortest time away from it between two sorties of a vehicle (the planned sorties'
+    shortest flights there and back, flown economically, plus the turnaround)."""
+    dt = scenario.time.slot_s
+    distances = launch_distances_m(scenario, relay_fit(records))    # where the sorties relayed from
+    station = []
+    for sizer in sizers:
+        if isinstance(sizer, SortieSizer):
+            d_min = min(min(d) for d in distances)
+            if reach_m is not None:                 # the service kept within reach of the launch site
+                d_min = min(d_min, reach_m)
+            room = sizer.usable_mah - sizer.base_mah - sizer.per_m_mah * 2.0 * d_min
+            station.append(room / max(sizer.service_mah_s, 1e-9))
+        else:
+            station.append(sizer * dt)
+    ground = min(t.on_station_s - t.launch_s for t in times) + min(t.home_s - t.off_station_s for t in times)
+    return vehicles_lower_bound(scenario.duration_s, min(max(station), scenario.duration_s),
+                                ground + scenario.fleet.turnaround_s, overlap * dt)
+
+
+def length_s(sizer: SortieSizer | int, slot_s: float) -> float:
+    """The first sortie's time on station [s]."""
+    return (sizer.slots(0) if isinstance(sizer, SortieSizer) else sizer) * slot_s
+
+
