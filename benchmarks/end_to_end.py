@@ -65,8 +65,8 @@ def _fresh(cmd: list[str], env: dict) -> float:
     return time.perf_counter() - t0
 
 
-def _plan_cmd(out: Path, scenario: Path | None) -> list[str]:
-    return [sys.executable, "-m", "uavplan", "plan", *([str(scenario)] if scenario else []), "--out", str(out)]
+def _plan_cmd(out: Path, scenario: Path | None, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "uavplan", "plan", *([str(scenario)] if scenario else []), "--out", str(out), *extra]
 
 
 def end_to_end(repeat: int) -> None:
@@ -75,16 +75,20 @@ def end_to_end(repeat: int) -> None:
     paper.write_text('[flight]\nmodel = "paper"\n', encoding="utf-8")
     env = {**os.environ, "UAVPLAN_CACHE_DIR": str(tmp / "cache")}
     cold = _fresh(_plan_cmd(tmp / "cold", None), env)          # probes the airframe, fills the cache
-    times = {"paper": [], "default": []}
+    times: dict[str, list[float]] = {"paper": [], "default": [], "wait": []}
     for n in range(repeat):
         times["paper"].append(_fresh(_plan_cmd(tmp / f"p{n}", paper), env))
         times["default"].append(_fresh(_plan_cmd(tmp / f"d{n}", None), env))
+        times["wait"].append(_fresh(_plan_cmd(tmp / f"w{n}", None, "--plots", "wait"), env))
     p, d = statistics.median(times["paper"]), statistics.median(times["default"])
+    w = statistics.median(times["wait"])
     print(f"uavplan plan --out DIR (check included), fresh process, median of {repeat}:")
     print(f"  {'scenario':<34}{'wall [s]':>9}{'vs paper model':>16}")
     print(f"  {'paper-model preset':<34}{p:>9.2f}{1.0:>15.2f}x")
     print(f"  {'default (autopilot model)':<34}{d:>9.2f}{d / p:>15.2f}x")
     print(f"  {'default, first plan (cold cache)':<34}{cold:>9.2f}{cold / p:>15.2f}x")
+    print(f"  {'default, --plots wait (drawn first)':<34}{w:>9.2f}{w / p:>15.2f}x")
+    print("  (the figures are drawn in the background after the exit, but with --plots wait)")
     out = tmp / "stages"
     out.mkdir()
     got = subprocess.run([sys.executable, "-c", STAGES, str(out)], check=True, capture_output=True, text=True, env=env,

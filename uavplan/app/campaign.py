@@ -47,6 +47,7 @@ from uavplan.fleet.trade import (
     Schedule,
     campaign_lower_bound,
     choose,
+    fewest_any_service,
     length_s,
     level_text,
     levels_for,
@@ -343,7 +344,10 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
     chosen, tried = choose(lambda level: _schedule(scenario, work, file_params, say, level),
                            lambda first: levels_for(_probe_doc(work, scenario), first,
                                                     user_length=scenario.fleet.sortie_service_s != "auto"),
-                           float(scenario.fleet.min_rate_bps_hz), say)
+                           float(scenario.fleet.min_rate_bps_hz), say, fewest_possible=lambda first: (
+                               fewest_any_service(scenario, [z for z, _ in first.sized], overlap)
+                               if not any(cap is not None and reach is None
+                                          for cap, reach in levels_for(_probe_doc(work, scenario), first)) else 1))
     work.level = chosen.level
     windows, records, times, assignment, sized = (chosen.windows, chosen.records, chosen.times, chosen.assignment,
                                                   chosen.sized)

@@ -54,6 +54,9 @@ def draw_in_background(drawings: list[Drawing], directory: Path, *, wait: bool =
         return
     try:
         os.setsid()                         # out of the terminal's process group: a Ctrl-C after exit spares it
+        null = os.open(os.devnull, os.O_RDWR)
+        for fd in (0, 1, 2):                # nor the command's pipes held open: a reader sees their end at the exit
+            os.dup2(null, fd)
         if os.fork() == 0:
             try:
                 _draw_all(drawings, directory)

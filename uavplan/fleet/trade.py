@@ -17,7 +17,8 @@ from uavplan.fleet.sortie import launch_distances_m, relay_fit
 from uavplan.model.scenario import Scenario
 
 __all__ = ["Level", "FOR_RATE", "Schedule", "level_text", "levels_for", "choose", "trade_table", "row_text",
-           "trade_text", "RateFloorUnmet", "campaign_lower_bound", "length_s", "SPEED_LADDER", "REACH_LADDER"]
+           "trade_text", "RateFloorUnmet", "campaign_lower_bound", "fewest_any_service", "length_s", "SPEED_LADDER",
+           "REACH_LADDER"]
 
 Level = tuple[float | None, float | None]
 """How a sortie's service is flown for the fleet: (its legs' speed cap [m/s], its reach from the launch site [m]);
@@ -105,7 +106,8 @@ class RateFloorUnmet(InfeasibleError):
 
 
 def choose(plan: Callable[[Level], Schedule], levels: Callable[[Schedule], list[Level]], floor: float,
-           say: Callable[[str], None]) -> tuple[Schedule, list[Schedule]]:
+           say: Callable[[str], None], fewest_possible: Callable[[Schedule], int] | None = None
+           ) -> tuple[Schedule, list[Schedule]]:
     """The schedule to fly, and every schedule planned for the choice (the rate against the vehicles).
 
     The campaign flown for the rate first (``plan(level)`` plans the campaign at a level).  Where the fleet given
@@ -113,7 +115,8 @@ def choose(plan: Callable[[Level], Schedule], levels: Callable[[Schedule], list[
     (``min_rate_bps_hz``: the fewest vehicles that hold it), the service is flown for the fleet down ``levels(first)``
     (:func:`levels_for`) — slower, then nearer the launch site: each step a lower
     rate, longer sorties — until the fleet flies it (N), or while the floor holds (the floor: the fewest vehicles
-    of the levels that hold it)."""
+    of the levels that hold it).  ``fewest_possible(first)``: the fewest vehicles any level could use (a fleet given
+    below it is refused without planning the levels)."""
     first = plan(FOR_RATE)
     if floor > 0 and first.min_rate_bps_hz < floor:
         raise RateFloorUnmet(
@@ -122,6 +125,12 @@ def choose(plan: Callable[[Level], Schedule], levels: Callable[[Schedule], list[
             "min_rate_bps_hz or serve from nearer the ship")
     tried, chosen = [first], first
     if first.fits_fleet and (floor <= 0 or first.fewest <= 1):
+        return chosen, tried
+    given = sum(v for v in first.limits if v is not None) if all(v is not None for v in first.limits) else None
+    if not first.fits_fleet and given is not None and fewest_possible is not None and given < fewest_possible(first):
+        say(f"campaign: {given} vehicle{'s' if given != 1 else ''} cannot cover the window however the service "
+            f"flies (at least "
+            f"{fewest_possible(first)})")
         return chosen, tried
     for level in levels(first):
         say(f"campaign: {chosen.fewest} vehicles as flown ({level_text(chosen.level)}); for fewer, the service "
@@ -210,3 +219,17 @@ def length_s(sizer: SortieSizer | int, slot_s: float) -> float:
     return (sizer.slots(0) if isinstance(sizer, SortieSizer) else sizer) * slot_s
 
 
+def fewest_any_service(scenario: Scenario, sizers: list, overlap: int) -> int:
+    """The fewest vehicles any level of the service could cover the window with: the relaxation of
+    :func:`campaign_lower_bound` with the service relayed from the launch site itself (no flight there and back)
+    and nothing but the turnaround between two sorties of a vehicle — at the service current the sizers measured
+    (a level that flies slower draws less: then no bound, 1)."""
+    dt = scenario.time.slot_s
+    station = []
+    for sizer in sizers:
+        if not isinstance(sizer, SortieSizer):
+            station.append(sizer * dt)
+            continue
+        station.append((sizer.usable_mah - sizer.base_mah) / max(sizer.service_mah_s, 1e-9))
+    return vehicles_lower_bound(scenario.duration_s, min(max(station), scenario.duration_s),
+                                scenario.fleet.turnaround_s, overlap * dt)

@@ -74,3 +74,40 @@ def test_n_vehicles_with_a_floor_they_cannot_hold_is_refused():
     plan, levels, _ = _fake(2)
     with pytest.raises(InfeasibleError, match=r"min_rate_bps_hz = 8"):
         trade.choose(plan, levels, 8.0, lambda _: None)
+
+
+def test_a_fleet_below_what_any_service_could_use_is_refused_without_planning_the_levels():
+    """``fewest_possible``: one vehicle where no service could do with fewer than two — nothing but the rate-optimal
+    campaign planned; the caller reports the gap."""
+    plan, levels, planned = _fake(1)
+    chosen, tried = trade.choose(plan, levels, 0.0, lambda _: None, fewest_possible=lambda first: 2)
+    assert not chosen.fits_fleet and planned == [(None, None)] and tried == [chosen]
+
+
+@pytest.mark.parametrize("window_s, station_s, turnaround_s", [(1200, 1500, 300), (7200, 3577, 600),
+                                                                (3600, 900, 600), (43200, 2400, 900)])
+def test_the_fewest_any_service_could_use_is_a_lower_bound_of_a_greedy_schedule(window_s, station_s, turnaround_s):
+    """fewest_any_service against a schedule built by hand: sorties of the longest station time back to back (the
+    handover overlapping), each vehicle ready again after its station time and the turnaround — the bound never
+    above it."""
+    from types import SimpleNamespace
+
+    from uavplan.fleet.sizing import SortieSizer
+
+    rate = 42.0 / 60.0
+    sizer = SortieSizer(usable_mah=station_s * rate, base_mah=0.0, per_m_mah=0.0, service_mah_s=rate,
+                        distance_m=(0.0,), slot_s=10.0, spare=1.0)
+    scenario = SimpleNamespace(time=SimpleNamespace(slot_s=10.0), duration_s=float(window_s),
+                               fleet=SimpleNamespace(turnaround_s=float(turnaround_s)))
+    bound = trade.fewest_any_service(scenario, [sizer], 3)
+    ready: list[float] = []
+    t, h = 0.0, 30.0
+    while t < window_s:
+        start = max(t - h, 0.0)
+        free = [k for k, r in enumerate(ready) if r <= start]
+        if free:
+            ready[free[0]] = start + station_s + turnaround_s
+        else:
+            ready.append(start + station_s + turnaround_s)
+        t = start + station_s
+    assert 1 <= bound <= len(ready)
