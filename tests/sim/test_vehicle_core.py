@@ -273,3 +273,66 @@ def test_a_mission_uploaded_in_flight_runs_on_from_the_command_in_progress():
     core.load_mission(second)
     _fly_until(core, lambda c, ev: c.flight.current_seq == 5)
     assert core.flight.runner.next[:2] == pytest.approx((1000.0, -500.0), abs=0.5)
+
+
+def _upload_over_steps(core: PlaneCore, mission: Mission, steps_between: int) -> None:
+    """``mission`` stored as a ground station's upload over a link would: MISSION_COUNT, then each item
+    ``steps_between`` simulation steps after the one before (the vehicle flies on while the items arrive)."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from mission_io.transfer import Target, item_message
+
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    target = Target(1, 1, 3, 1)
+    items = [mission.home or home_item(*HOME), *mission.items]
+    core.protocol.handle("MISSION_COUNT", (255, 190), mav.mission_count_encode(1, 1, len(items), 0), core.sim_t_s)
+    replies = []
+    for seq, item in enumerate(items):
+        for _ in range(steps_between):
+            core.step()
+        replies = core.protocol.handle("MISSION_ITEM_INT", (255, 190), item_message(mav, target, seq, item),
+                                       core.sim_t_s)
+    assert replies and replies[-1].kind == "MISSION_ACK" and replies[-1].fields[0] == ACCEPTED, replies
+
+
+def _reached(core: PlaneCore, seq: int, limit_s: float = 120.0) -> tuple[float, tuple[float, float]]:
+    """Step until NAV item ``seq`` completes (its "reached" said); (when, where: north, east)."""
+    t_end = core.sim_t_s + limit_s
+    while core.sim_t_s < t_end:
+        core.step()
+        if any(e.kind == "reached" for e in core.drain()) and core.flight.current_seq > seq:
+            n, e = core.state_neu()[:2]
+            return core.sim_t_s, (n, e)
+        if core.flight.current_seq is not None and core.flight.current_seq > seq:
+            n, e = core.state_neu()[:2]
+            return core.sim_t_s, (n, e)
+    raise AssertionError(f"item {seq} not reached in {limit_s} s")
+
+
+@pytest.mark.parametrize("short_s", [1.0, 2.0, 4.0, 7.0, 10.0])
+@pytest.mark.parametrize("steps_between", [0, 3])
+@pytest.mark.parametrize("wp_radius_m", [90.0, 30.0])
+def test_an_upload_a_few_seconds_short_of_the_waypoint_keeps_it_in_progress(short_s, steps_between, wp_radius_m):
+    """``AP_Mission::replace_cmd``: a re-plan joined to the mission (the same items up to the waypoint the vehicle
+    flies to, new ones after) uploaded ``short_s`` before the vehicle reaches that waypoint — the items arriving
+    at once or over the vehicle's steps — neither completes it early nor restarts it: it is reached when and where
+    the flight without the upload reaches it (within a step), inside WP_RADIUS of it, and the vehicle then flies
+    the new item."""
+    params = AutopilotParams(WP_RADIUS=wp_radius_m)
+    base = _mission()
+    ref = _core(params, base)
+    assert ref.arm(True) == ACCEPTED and ref.set_mode(PLANE_MODES["AUTO"]) == ACCEPTED
+    _fly_until(ref, lambda c, ev: c.flight.current_seq == 3)
+    t_ref, where_ref = _reached(ref, 3)
+
+    core = _core(params, base)
+    assert core.arm(True) == ACCEPTED and core.set_mode(PLANE_MODES["AUTO"]) == ACCEPTED
+    _fly_until(core, lambda c, ev: c.sim_t_s >= t_ref - short_s)
+    assert core.flight.current_seq == 3
+    joined = replace(base, items=base.items[:3] + (_wp(500.0, -500.0), _wp(0.0, -500.0)))
+    _upload_over_steps(core, joined, steps_between)
+    t, where = _reached(core, 3)
+    assert t == pytest.approx(t_ref, abs=core.dt_s + 1e-9)
+    assert math.dist(where, where_ref) < 1.0
+    assert math.dist(where, (500.0, 0.0)) <= params.WP_RADIUS + 1.0
+    assert core.flight.runner.next[:2] == pytest.approx((500.0, -500.0), abs=0.5)   # the new item 4
