@@ -9,11 +9,13 @@ A plan whose mission, flown in the forecast wind, does not come home with its re
    AIRSPEED_MIN, or the airframe's clean airspeed (PERF_CLEAN_AIRSPEED) when it has one, plus 1 m/s.  The service
    is untouched: the rate is the same.  (Only when the user gave no ``--transit-speed``.)
 2. **The service's legs capped**: the optimiser plans the service again with its leg airspeeds capped (the flight
-   envelope's ceiling, :func:`uavplan.optimise.planner.plan_scenario`'s ``speed_cap_m_s``), the cap bisected down
-   to the highest at which the flight fits (the propulsion current rises
-   with the airspeed over the whole band of a fixed wing, so a cap bounds every leg's draw: a convex restriction
-   of the energy constraint, solved exactly by the same optimiser).  The plan trades its rate for the energy it
-   has, and the summary says what the battery cost in dB.
+   envelope's ceiling, :func:`uavplan.optimise.planner.plan_scenario`'s ``speed_cap_m_s``), the cap bisected
+   towards the highest at which the flight fits (the propulsion current rises with the airspeed over the whole
+   band of a fixed wing, so a cap bounds every leg's draw: a convex restriction of the energy constraint, solved
+   by the same optimiser), and of the caps that fit the one whose plan guarantees most is kept — not always the
+   highest: on a long service the SCA stops at its iteration cap, and a capped plan can end better than a faster
+   one; a cap whose plan is as good as the refused one ends the search.  The plan trades its rate for the energy
+   it has, and the summary says what the battery cost in dB.
 
 If neither fits, the refusal names what was tried.  The recovery's own return (RTL flies AIRSPEED_CRUISE) is not
 changed: a lower AIRSPEED_CRUISE, or ``[launch] recovery = "land"`` (flown home at the transit speed), is the
@@ -143,16 +145,22 @@ def _capped(fit: BatteryFit, first_run, try_plan, say, ceiling_m_s: float | None
     if best is None:
         return fit
     cap = lo
+
+    def rate(run) -> float:
+        return float(run.outcome.doc["min_rate_bps_hz"])
+
     for _ in range(CAP_STEPS):
-        if hi - lo < 0.25:
-            break
+        if hi - lo < 0.25 or rate(best) >= (fit.unconstrained_rate_bps_hz or float("inf")):
+            break                  # (a capped plan as good as the one the battery refused: no cap does better)
         mid = 0.5 * (lo + hi)
         got = _attempt(fit, try_plan, f"legs <= {mid:.1f} m/s", say, mid)
         if got is not None:
-            best, cap, lo = got, mid, mid
+            lo = mid
+            if rate(got) > rate(best):      # the best rate of the caps that fit — a higher cap is not always
+                best, cap = got, mid        # better: the SCA of a long service stops at its iteration cap
         else:
             hi = mid
-    fit.speed_cap_m_s, fit.rate_bps_hz, fit.fitted = cap, best.outcome.doc["min_rate_bps_hz"], True
+    fit.speed_cap_m_s, fit.rate_bps_hz, fit.fitted = cap, rate(best), True
     return fit
 
 
