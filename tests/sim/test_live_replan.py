@@ -134,6 +134,7 @@ def test_a_ship_that_turns_and_slows_is_replanned_in_flight_and_the_new_guarante
     joined = read_mission_file(out / "replanned.plan")
     assert len(joined.items) == last["items"]
     assert doc["ais"]["reports"] > 100 and doc["ais"]["dropped"] == 0
+    assert doc["ais"]["warm_up_s"] is not None        # the envelope and the solver made ready before the flight
     track = [r for r in doc["ais_track"] if r.get("deviation_m") is not None]
     assert max(r["deviation_m"] for r in track) > 1000.0                 # the ship really left the forecast
 

@@ -68,6 +68,10 @@ def run(args) -> int:
         if live is not None:
             assert source is not None       # (opened with the settings)
             monitor.live = LiveShip(monitor, source, live, transfer=settings)
+            warm = monitor.live.warm_up()          # the first re-plan in flight as fast as the later ones
+            if warm is not None:
+                say(f"AIS: the re-plan made ready in {warm:.1f} s (the envelope, the solver, the export), before "
+                    "the flight is followed")
             link.keep_others()          # a re-plan's upload in flight must not swallow the telemetry
         try:
             doc = monitor.run()
