@@ -51,6 +51,7 @@ from uavplan.fleet.trade import (
     length_s,
     level_text,
     levels_for,
+    midpoint_of,
     trade_table,
     trade_text,
 )
@@ -347,7 +348,8 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
                            float(scenario.fleet.min_rate_bps_hz), say, fewest_possible=lambda first: (
                                fewest_any_service(scenario, [z for z, _ in first.sized], overlap)
                                if not any(cap is not None and reach is None
-                                          for cap, reach in levels_for(_probe_doc(work, scenario), first)) else 1))
+                                          for cap, reach in levels_for(_probe_doc(work, scenario), first)) else 1),
+                           between=lambda first: midpoint_of(_probe_doc(work, scenario), first))
     work.level = chosen.level
     windows, records, times, assignment, sized = (chosen.windows, chosen.records, chosen.times, chosen.assignment,
                                                   chosen.sized)

@@ -16,9 +16,9 @@ from uavplan.fleet.sizing import SortieSizer
 from uavplan.fleet.sortie import launch_distances_m, relay_fit
 from uavplan.model.scenario import Scenario
 
-__all__ = ["Level", "FOR_RATE", "Schedule", "level_text", "levels_for", "choose", "trade_table", "row_text",
-           "trade_text", "RateFloorUnmet", "campaign_lower_bound", "fewest_any_service", "length_s", "SPEED_LADDER",
-           "REACH_LADDER"]
+__all__ = ["Level", "FOR_RATE", "Schedule", "level_text", "levels_for", "midpoint_of", "choose", "BISECTIONS",
+           "trade_table", "row_text", "trade_text", "RateFloorUnmet", "campaign_lower_bound", "fewest_any_service",
+           "length_s", "SPEED_LADDER", "REACH_LADDER"]
 
 Level = tuple[float | None, float | None]
 """How a sortie's service is flown for the fleet: (its legs' speed cap [m/s], its reach from the launch site [m]);
@@ -105,8 +105,39 @@ class RateFloorUnmet(InfeasibleError):
     """[fleet] min_rate_bps_hz above what the campaign can guarantee (exit 3)."""
 
 
+BISECTIONS = 2
+"""Levels planned between two rungs of the ladder where the fleet changes (each a whole campaign): the rung with
+fewer vehicles below the floor, or the first the fleet given flies — a level between may hold more rate."""
+
+
+def midpoint_of(probe_doc: dict | None, first: Schedule) -> Callable[[Level, Level], Level | None]:
+    """``between(a, b)``: the level halfway between two levels — the caps' mean (no cap: the fastest leg of the
+    rate-optimal probe), the reaches' mean (no reach: the farthest the rate-optimal sorties serve from) — or None
+    when it is one of them (the rungs are as close as they go)."""
+    fastest = None
+    if probe_doc is not None:
+        fastest = max((float(np.hypot(*sl["uav_velocity_m_s"][:2])) for sl in probe_doc["slots"]), default=None)
+    far = max((max(r["relay"]["out_m"], r["relay"]["back_m"]) for r in first.records if r.get("relay")), default=None)
+
+    def mean(x: float | None, y: float | None, free: float | None, digits: int) -> float | None:
+        if x is None and y is None:
+            return None
+        x = free if x is None else x
+        y = free if y is None else y
+        if x is None or y is None:
+            return y if x is None else x
+        return round(0.5 * (x + y), digits)
+
+    def between(a: Level, b: Level) -> Level | None:
+        mid = (mean(a[0], b[0], fastest, 2), mean(a[1], b[1], far, -1))
+        return None if mid in (a, b) else mid
+
+    return between
+
+
 def choose(plan: Callable[[Level], Schedule], levels: Callable[[Schedule], list[Level]], floor: float,
-           say: Callable[[str], None], fewest_possible: Callable[[Schedule], int] | None = None
+           say: Callable[[str], None], fewest_possible: Callable[[Schedule], int] | None = None,
+           between: Callable[[Schedule], Callable[[Level, Level], Level | None]] | None = None
            ) -> tuple[Schedule, list[Schedule]]:
     """The schedule to fly, and every schedule planned for the choice (the rate against the vehicles).
 
@@ -116,7 +147,9 @@ def choose(plan: Callable[[Level], Schedule], levels: Callable[[Schedule], list[
     (:func:`levels_for`) — slower, then nearer the launch site: each step a lower
     rate, longer sorties — until the fleet flies it (N), or while the floor holds (the floor: the fewest vehicles
     of the levels that hold it).  ``fewest_possible(first)``: the fewest vehicles any level could use (a fleet given
-    below it is refused without planning the levels)."""
+    below it is refused without planning the levels).  ``between(first)`` (:func:`midpoint_of`): the level halfway
+    between two — where the fleet changes between two rungs, BISECTIONS levels between them are planned for more
+    rate."""
     first = plan(FOR_RATE)
     if floor > 0 and first.min_rate_bps_hz < floor:
         raise RateFloorUnmet(
@@ -132,6 +165,8 @@ def choose(plan: Callable[[Level], Schedule], levels: Callable[[Schedule], list[
             f"flies (at least "
             f"{fewest_possible(first)})")
         return chosen, tried
+    mid = between(first) if between is not None else None
+    prev = first                                    # the level planned before
     for level in levels(first):
         say(f"campaign: {chosen.fewest} vehicles as flown ({level_text(chosen.level)}); for fewer, the service "
             f"{level_text(level)}")
@@ -142,17 +177,23 @@ def choose(plan: Callable[[Level], Schedule], levels: Callable[[Schedule], list[
             continue
         tried.append(s)
         if floor > 0 and s.min_rate_bps_hz < floor:
+            if mid is not None and s.fewest < chosen.fewest and prev.min_rate_bps_hz >= floor:
+                chosen = _between_for_floor(plan, mid, prev, s, chosen, floor, tried, say)
             break                                   # the floor is lost from here on
         if not chosen.fits_fleet:
             if s.fits_fleet or s.fewest < chosen.fewest:
                 chosen = s
             if chosen.fits_fleet and floor <= 0:
+                if mid is not None:
+                    chosen = _between_for_fleet(plan, mid, prev, s, tried, say)
                 break                               # the best rate the fleet given holds
+            prev = s
             continue
         if s.fits_fleet and s.fewest < chosen.fewest:
             chosen = s
         if chosen.fewest <= 1:                      # (each level's lower bound is its own: the next may go lower)
             break
+        prev = s
     if floor > 0 and not chosen.fits_fleet:
         fleet = [s for s in tried if s.fits_fleet]
         held = (f"they hold at best {max(s.min_rate_bps_hz for s in fleet):.3f} bit/s/Hz" if fleet
@@ -167,6 +208,54 @@ def choose(plan: Callable[[Level], Schedule], levels: Callable[[Schedule], list[
             f"{chosen.min_rate_bps_hz:.3f} bit/s/Hz ({', '.join(row_text(r) for r in trade_table(chosen, tried))}); "
             "more vehicles ([fleet] vehicles), or a lower floor")
     return chosen, tried
+
+
+def _planned(plan, level: Level, tried: list[Schedule], say) -> Schedule | None:
+    say(f"campaign: between two levels, the service {level_text(level)}")
+    try:
+        s = plan(level)
+    except InfeasibleError as exc:
+        say(f"campaign: the service {level_text(level)}: {exc}")
+        return None
+    tried.append(s)
+    return s
+
+
+def _between_for_floor(plan, between, lo: Schedule, hi: Schedule, chosen: Schedule, floor: float,
+                       tried: list[Schedule], say) -> Schedule:
+    """``hi`` flies fewer vehicles than ``lo`` but below the floor: a level between that holds the floor with fewer
+    vehicles (the one with most rate of those planned), else ``chosen``."""
+    best = chosen
+    for _ in range(BISECTIONS):
+        level = between(lo.level, hi.level)
+        m = _planned(plan, level, tried, say) if level is not None else None
+        if m is None:
+            break
+        if m.min_rate_bps_hz < floor:
+            hi = m
+        elif m.fits_fleet and (m.fewest < best.fewest or (m.fewest == best.fewest
+                                                           and m.min_rate_bps_hz > best.min_rate_bps_hz)):
+            best = hi = m                      # fewer vehicles, the floor held: more rate towards ``lo``?
+        else:
+            lo = m
+    return best
+
+
+def _between_for_fleet(plan, between, lo: Schedule, hi: Schedule, tried: list[Schedule], say) -> Schedule:
+    """The fleet given flies ``hi`` but not ``lo``: a level between that it flies with more rate, else ``hi``."""
+    best = hi
+    for _ in range(BISECTIONS):
+        level = between(lo.level, hi.level)
+        m = _planned(plan, level, tried, say) if level is not None else None
+        if m is None:
+            break
+        if m.fits_fleet:
+            if m.min_rate_bps_hz > best.min_rate_bps_hz:
+                best = m
+            hi = m
+        else:
+            lo = m
+    return best
 
 
 def trade_table(chosen: Schedule, tried: list[Schedule]) -> list[dict[str, Any]]:

@@ -111,3 +111,45 @@ def test_the_fewest_any_service_could_use_is_a_lower_bound_of_a_greedy_schedule(
             ready.append(start + station_s + turnaround_s)
         t = start + station_s
     assert 1 <= bound <= len(ready)
+
+
+def _continuous(given: int | None):
+    """A service held within ``reach`` m of the airfield: 3 vehicles beyond 8 km, 2 beyond 4 km, else 1; the rate
+    5 + reach / 2 km (no reach: 12 km); the ladder 10, 7, 5 and 3 km."""
+    planned = []
+
+    def shape(level):
+        r = 12000.0 if level[1] is None else level[1]
+        return (3 if r > 8000.0 else 2 if r > 4000.0 else 1), 5.0 + r / 2000.0
+
+    def plan(level):
+        planned.append(level)
+        vehicles, rate = shape(level)
+        fits = given is None or vehicles <= given
+        return trade.Schedule(level, [None] * vehicles, [{"min_rate_bps_hz": rate,
+                                                         "relay": {"out_m": 12000.0, "back_m": 12000.0}}], [],
+                              _Gap(None if fits else 0), {(0, 0): vehicles}, [], [given], 1)
+
+    ladder = [(None, r) for r in (10000.0, 7000.0, 5000.0, 3000.0)]
+    return plan, (lambda first: ladder), (lambda first: trade.midpoint_of(None, first)), planned, shape
+
+
+def test_between_two_rungs_a_floor_is_held_with_fewer_vehicles():
+    """Floor 8.8 (reach >= 7.6 km), two vehicles need a reach of 8 km or less: the 7 km rung is below the floor,
+    the 10 km rung flies three; the levels between find two vehicles holding it (8.5 km: three; 7.75 km: two at
+    8.875)."""
+    plan, levels, between, planned, shape = _continuous(None)
+    chosen, tried = trade.choose(plan, levels, 8.8, lambda _: None, between=between)
+    assert chosen.fewest == 2 and chosen.min_rate_bps_hz >= 8.8
+    assert len(planned) <= 1 + 2 + trade.BISECTIONS
+    # against a brute force over a fine grid of reaches: no planned level beats the chosen by more than the grid
+    grid = [shape((None, r)) for r in range(4000, 12001, 50)]
+    best = max(rate for v, rate in grid if v == 2 and rate >= 8.8)
+    assert best - chosen.min_rate_bps_hz <= 0.2
+
+
+def test_between_two_rungs_the_fleet_given_gets_more_rate():
+    plan, levels, between, planned, _ = _continuous(2)
+    without, _ = trade.choose(*_continuous(2)[:2], 0.0, lambda _: None)
+    chosen, tried = trade.choose(plan, levels, 0.0, lambda _: None, between=between)
+    assert without.min_rate_bps_hz == 8.5 and chosen.fits_fleet and chosen.min_rate_bps_hz > 8.5
