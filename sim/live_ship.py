@@ -54,7 +54,7 @@ if TYPE_CHECKING:       # sim.monitor's FlightMonitor drives this class
     from uavplan.arduplane.envelope import FlightEnvelope
     from uavplan.voyage.live import AisSource
 
-__all__ = ["LiveShip", "LiveSettings", "ForecastCheck", "forecast_holds"]
+__all__ = ["LiveShip", "LiveSettings", "ForecastCheck", "forecast_holds", "warm_up"]
 
 
 @dataclass(frozen=True)
@@ -140,32 +140,6 @@ class LiveShip:
         self._last_replan_t_s = -math.inf
         self._busy_vehicle_s = 2.0        # vehicle seconds from detection to the mission on the vehicle (measured)
         self._last_failed = False         # the last re-plan was not put on the vehicle
-
-    def warm_up(self) -> float | None:
-        """The envelope and one re-plan of the plan itself (from its first timed waypoint, its export too), made
-        and thrown away before the flight is followed: the first re-plan in flight then costs what the later ones
-        do — not the envelope's probe flights of a cold cache, nor the solver's and the exporter's first calls.  The
-        wall seconds it took (fly.json ``ais.warm_up_s``); None when it could not be made (the first re-plan then
-        pays)."""
-        m = self.monitor
-        t0 = time.perf_counter()
-        try:
-            if self.envelope is None:
-                self.envelope = flight_envelope(self.plan_scenario, m.params)
-            if len(m.timed) == self.plan_model.slots + 1 and self.plan_model.slots > 2:
-                _, ps = self._waypoints()
-                live = self.plan_scenario   # the plan's own ship, on a clock (a live scenario's is UTC)
-                if live.start_unix_s is None:
-                    live = live.replace(**{"time.start_utc": "2026-01-01T00:00:00Z"})
-                rp = replan_remainder(self.plan_scenario, live, m.params, ps, 1,
-                                      self.plan_scenario.uav.energy_budget_j, envelope=self.envelope,
-                                      old_model=self.plan_model)
-                make_export(read_result(rp.doc), flavour=m.mission.flavour, speed_policy="clamp", params=m.params,
-                            launch_heading_deg=m.options.launch_heading_deg)
-        except (UavplanError, ValueError):
-            return None
-        self.warm_up_s = round(time.perf_counter() - t0, 3)
-        return self.warm_up_s
 
     # -- the loop --------------------------------------------------------------------------
     def tick(self, wall_s: float) -> None:
@@ -430,6 +404,33 @@ class LiveShip:
                 "reports": len(self.ships.reports.get(self.settings.mmsi, [])), "lines": self.ships.lines,
                 "dropped": len(self.ships.dropped), "guarantee_bps_hz": self.guarantee_bps_hz,
                 "guarantee_source": self.guarantee_note or "result.json", "warm_up_s": self.warm_up_s}
+
+
+def warm_up(ship: "LiveShip") -> float | None:
+    """The envelope and one re-plan of the plan itself (from its first timed waypoint, its export too), made
+    and thrown away before the flight is followed: the first re-plan in flight then costs what the later ones
+    do — not the envelope's probe flights of a cold cache, nor the solver's and the exporter's first calls.  The
+    wall seconds it took (fly.json ``ais.warm_up_s``); None when it could not be made (the first re-plan then
+    pays)."""
+    m = ship.monitor
+    t0 = time.perf_counter()
+    try:
+        if ship.envelope is None:
+            ship.envelope = flight_envelope(ship.plan_scenario, m.params)
+        if len(m.timed) == ship.plan_model.slots + 1 and ship.plan_model.slots > 2:
+            _, ps = ship._waypoints()
+            live = ship.plan_scenario   # the plan's own ship, on a clock (a live scenario's is UTC)
+            if live.start_unix_s is None:
+                live = live.replace(**{"time.start_utc": "2026-01-01T00:00:00Z"})
+            rp = replan_remainder(ship.plan_scenario, live, m.params, ps, 1,
+                                  ship.plan_scenario.uav.energy_budget_j, envelope=ship.envelope,
+                                  old_model=ship.plan_model)
+            make_export(read_result(rp.doc), flavour=m.mission.flavour, speed_policy="clamp", params=m.params,
+                        launch_heading_deg=m.options.launch_heading_deg)
+    except (UavplanError, ValueError):
+        return None
+    ship.warm_up_s = round(time.perf_counter() - t0, 3)
+    return ship.warm_up_s
 
 
 def battery_short(m, watch, entry: dict) -> str:

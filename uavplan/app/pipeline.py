@@ -117,25 +117,17 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     there and back).  ``defer_plots``: the figures are not drawn but listed there (:class:`Drawing`, for
     :func:`draw_in_background` once the files are in place).
     """
-    user_cap = speed_cap_m_s
     kw = dict(method=method, params=params, export=export, launch_heading_deg=launch_heading_deg,
               check_options=check_options, flown=flown, keep_going=keep_going, plot_baselines=plot_baselines,
               reach_m=reach_m, deferred=defer_plots)
     planned = None
     if economy and export:
-        export_options, planned = _economical(scenario, export_options, kw, user_cap)
+        export_options, planned = _economical(scenario, export_options, kw, speed_cap_m_s)
     try:
         run = _run_once(scenario, export_options=export_options, check=check, progress=progress, stage=stage,
-                        on_solved=on_solved, planned=planned, speed_cap_m_s=user_cap, **kw)
+                        on_solved=on_solved, planned=planned, speed_cap_m_s=speed_cap_m_s, **kw)
         if planned is not None:          # economical by choice: result.json says at what (uavplan export reads it)
-            speeds = (export_options or {}).get("profile_overrides") or {}
-            run.outcome.doc["endurance"]["fit"] = {
-                "limited_by_battery": False, **{k: speeds.get(k) for k in ("transit_speed_m_s", "return_speed_m_s")},
-                "service_speed_cap_m_s": user_cap, "reach_m": reach_m,
-                "description": "economical: the transit and the flight home at their best-range airspeeds"
-                + (f", the service's legs capped at {user_cap:.1f} m/s" if user_cap is not None else "")
-                + (f", the service within {reach_m:.0f} m of the launch site" if reach_m is not None else "")
-                + (" (flown for the fleet)" if user_cap is not None or reach_m is not None else "")}
+            run.outcome.doc["endurance"]["fit"] = _economy_fit(export_options, speed_cap_m_s, reach_m)
             if stage is not None:
                 write_result(stage / "result.json", run.outcome.doc)
         return run
@@ -154,24 +146,24 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     # uncapped one), and the plan chosen is the one the fit flew
     solved: dict[float | None, tuple[PlannerOutput, float]] = {None: (_unflown(first.outcome), first.wall_s["plan"])}
 
-    def try_plan(options: dict, speed_cap_m_s: float | None = None):
-        if user_cap is not None:
-            speed_cap_m_s = user_cap if speed_cap_m_s is None else min(speed_cap_m_s, user_cap)
+    def try_plan(options: dict, cap: float | None = None):
+        if speed_cap_m_s is not None:      # the caller's cap: the fit's caps are below it
+            cap = speed_cap_m_s if cap is None else min(cap, speed_cap_m_s)
         run = _run_once(first.outcome.scenario, export_options=options, check=False, stage=None,
-                        refuse_battery=False, speed_cap_m_s=speed_cap_m_s, planned=solved.get(speed_cap_m_s), **kw)
-        solved.setdefault(speed_cap_m_s, (_unflown(run.outcome), run.wall_s["plan"]))
+                        refuse_battery=False, speed_cap_m_s=cap, planned=solved.get(cap), **kw)
+        solved.setdefault(cap, (_unflown(run.outcome), run.wall_s["plan"]))
         return run
 
     vehicle = params or params_for(first.outcome.scenario)
     fit = fit_to_battery(first.outcome.scenario, vehicle, first, try_plan, export_options=export_options, say=say,
-                         ceiling_m_s=user_cap)
+                         ceiling_m_s=speed_cap_m_s)
     if not fit.fitted:
         assert first.endurance is not None      # (the battery refused it)
         frugal = battery_refusal(fit.frugal) if fit.frugal is not None else None
         base = f"infeasible: {frugal}" if frugal else message
         raise BatteryRefusal(f"{base}; planned economically, nothing fits (as optimised for the rate alone "
                              f"{first.endurance.consumed_mah:.0f} mAh; {'; '.join(fit.tried)})", first)
-    cap = fit.speed_cap_m_s if fit.speed_cap_m_s is not None else user_cap
+    cap = fit.speed_cap_m_s if fit.speed_cap_m_s is not None else speed_cap_m_s
     run = _run_once(first.outcome.scenario, export_options=fit.export_options, check=check, progress=None,
                     stage=stage, on_solved=None, speed_cap_m_s=cap,
                     planned=solved.get(fit.speed_cap_m_s), **kw)
@@ -179,6 +171,18 @@ def run_pipeline(scenario: Scenario, *, method: str | None = None, params=None, 
     if stage is not None:
         write_result(stage / "result.json", run.outcome.doc)
     return run
+
+
+def _economy_fit(export_options: dict[str, Any] | None, cap_m_s: float | None, reach_m: float | None) -> dict:
+    """result.json's ``endurance.fit`` of a plan flown economically by choice (not limited by the battery)."""
+    speeds = (export_options or {}).get("profile_overrides") or {}
+    fleet = cap_m_s is not None or reach_m is not None
+    return {"limited_by_battery": False, **{k: speeds.get(k) for k in ("transit_speed_m_s", "return_speed_m_s")},
+            "service_speed_cap_m_s": cap_m_s, "reach_m": reach_m,
+            "description": "economical: the transit and the flight home at their best-range airspeeds"
+            + (f", the service's legs capped at {cap_m_s:.1f} m/s" if cap_m_s is not None else "")
+            + (f", the service within {reach_m:.0f} m of the launch site" if reach_m is not None else "")
+            + (" (flown for the fleet)" if fleet else "")}
 
 
 def _economical(scenario: Scenario, export_options: dict[str, Any] | None, kw: dict, speed_cap_m_s: float | None):

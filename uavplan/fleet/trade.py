@@ -78,6 +78,17 @@ a shorter flight there and back, more time on station, the ship served from fart
 in, the plan would otherwise fly faster legs to keep its geometry)."""
 
 
+def _fastest_leg_m_s(probe_doc: dict) -> float | None:
+    """The fastest leg (horizontal ground speed) of a plan's result.json."""
+    return max((float(np.hypot(*sl["uav_velocity_m_s"][:2])) for sl in probe_doc["slots"]), default=None)
+
+
+def _farthest_m(first: Schedule) -> float | None:
+    """The farthest from its launch site any of ``first``'s sorties serves from (at its start or its end)."""
+    return max((max(r["relay"]["out_m"], r["relay"]["back_m"]) for r in first.records if r.get("relay")),
+               default=None)
+
+
 def levels_for(probe_doc: dict | None, first: Schedule, *, user_length: bool = False) -> list[Level]:
     """The ways to fly the service for fewer vehicles, most rate first: its legs slower (SPEED_LADDER, from the
     rate-optimal probe's plan ``probe_doc``), then also nearer the launch site (REACH_LADDER, from where ``first``'s
@@ -89,13 +100,13 @@ def levels_for(probe_doc: dict | None, first: Schedule, *, user_length: bool = F
     if probe_doc is not None:
         env = probe_doc["flight"]["envelope"]
         floor, hi = float(env["speed_min_m_s"]), float(env["speed_max_m_s"])
-        fastest = max((float(np.hypot(*sl["uav_velocity_m_s"][:2])) for sl in probe_doc["slots"]), default=hi)
+        fastest = _fastest_leg_m_s(probe_doc) or hi
         top, lo = min(hi, fastest), floor + max(0.5, 0.1 * (hi - floor))
         slow = round(min(lo, max(top, floor + 0.5)), 2) if hi > floor + 1.0 else None
         if top - lo >= 0.5:
             caps = [round(lo + f * (top - lo), 2) for f in SPEED_LADDER]
     levels: list[Level] = [(c, None) for c in caps]
-    far = max((max(r["relay"]["out_m"], r["relay"]["back_m"]) for r in first.records if r.get("relay")), default=0.0)
+    far = _farthest_m(first) or 0.0
     if far > 1000.0:
         levels += [(caps[-1] if caps else slow, round(f * far, -1)) for f in REACH_LADDER]
     return levels
@@ -114,10 +125,8 @@ def midpoint_of(probe_doc: dict | None, first: Schedule) -> Callable[[Level, Lev
     """``between(a, b)``: the level halfway between two levels — the caps' mean (no cap: the fastest leg of the
     rate-optimal probe), the reaches' mean (no reach: the farthest the rate-optimal sorties serve from) — or None
     when it is one of them (the rungs are as close as they go)."""
-    fastest = None
-    if probe_doc is not None:
-        fastest = max((float(np.hypot(*sl["uav_velocity_m_s"][:2])) for sl in probe_doc["slots"]), default=None)
-    far = max((max(r["relay"]["out_m"], r["relay"]["back_m"]) for r in first.records if r.get("relay")), default=None)
+    fastest = _fastest_leg_m_s(probe_doc) if probe_doc is not None else None
+    far = _farthest_m(first)
 
     def mean(x: float | None, y: float | None, free: float | None, digits: int) -> float | None:
         if x is None and y is None:
@@ -221,41 +230,41 @@ def _planned(plan, level: Level, tried: list[Schedule], say) -> Schedule | None:
     return s
 
 
+def _bisect(plan, between, lo: Schedule, hi: Schedule, best: Schedule, tried: list[Schedule], say,
+            towards_hi: Callable[[Schedule], bool], better: Callable[[Schedule, Schedule], bool]) -> Schedule:
+    """BISECTIONS levels between ``lo`` and ``hi``: each planned one that ``towards_hi`` replaces ``hi``, else
+    ``lo``; the best of ``best`` and those ``better`` than it."""
+    for _ in range(BISECTIONS):
+        level = between(lo.level, hi.level)
+        m = _planned(plan, level, tried, say) if level is not None else None
+        if m is None:
+            break
+        if towards_hi(m):
+            hi = m
+            if better(m, best):
+                best = m
+        else:
+            lo = m
+    return best
+
+
 def _between_for_floor(plan, between, lo: Schedule, hi: Schedule, chosen: Schedule, floor: float,
                        tried: list[Schedule], say) -> Schedule:
     """``hi`` flies fewer vehicles than ``lo`` but below the floor: a level between that holds the floor with fewer
     vehicles (the one with most rate of those planned), else ``chosen``."""
-    best = chosen
-    for _ in range(BISECTIONS):
-        level = between(lo.level, hi.level)
-        m = _planned(plan, level, tried, say) if level is not None else None
-        if m is None:
-            break
-        if m.min_rate_bps_hz < floor:
-            hi = m
-        elif m.fits_fleet and (m.fewest < best.fewest or (m.fewest == best.fewest
-                                                           and m.min_rate_bps_hz > best.min_rate_bps_hz)):
-            best = hi = m                      # fewer vehicles, the floor held: more rate towards ``lo``?
-        else:
-            lo = m
-    return best
+    def qualifies(m: Schedule, best: Schedule) -> bool:
+        return m.min_rate_bps_hz >= floor and m.fits_fleet and (
+            m.fewest < best.fewest or (m.fewest == best.fewest and m.min_rate_bps_hz > best.min_rate_bps_hz))
+
+    # below the floor, or fewer vehicles holding it (then more rate towards ``lo``?): towards ``hi``
+    return _bisect(plan, between, lo, hi, chosen, tried, say,
+                   lambda m: m.min_rate_bps_hz < floor or qualifies(m, chosen), qualifies)
 
 
 def _between_for_fleet(plan, between, lo: Schedule, hi: Schedule, tried: list[Schedule], say) -> Schedule:
     """The fleet given flies ``hi`` but not ``lo``: a level between that it flies with more rate, else ``hi``."""
-    best = hi
-    for _ in range(BISECTIONS):
-        level = between(lo.level, hi.level)
-        m = _planned(plan, level, tried, say) if level is not None else None
-        if m is None:
-            break
-        if m.fits_fleet:
-            if m.min_rate_bps_hz > best.min_rate_bps_hz:
-                best = m
-            hi = m
-        else:
-            lo = m
-    return best
+    return _bisect(plan, between, lo, hi, hi, tried, say, lambda m: m.fits_fleet,
+                   lambda m, best: m.min_rate_bps_hz > best.min_rate_bps_hz)
 
 
 def trade_table(chosen: Schedule, tried: list[Schedule]) -> list[dict[str, Any]]:

@@ -10,7 +10,7 @@ from pathlib import Path
 from mission_io.transfer import compare_missions, download_mission
 from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
 from sim.check import match_inputs
-from sim.live_ship import LiveSettings, LiveShip
+from sim.live_ship import LiveSettings, LiveShip, warm_up
 from sim.monitor import FlightMonitor, FlyOptions, write_fly_log
 from uavplan.app.commands.upload import refuse_fence_breach
 from uavplan.app.options import launch_heading, parse_utc_option, scenario_or_result, schedule_of, vehicle_params
@@ -68,7 +68,7 @@ def run(args) -> int:
         if live is not None:
             assert source is not None       # (opened with the settings)
             monitor.live = LiveShip(monitor, source, live, transfer=settings)
-            warm = monitor.live.warm_up()          # the first re-plan in flight as fast as the later ones
+            warm = warm_up(monitor.live)           # the first re-plan in flight as fast as the later ones
             if warm is not None:
                 say(f"AIS: the re-plan made ready in {warm:.1f} s (the envelope, the solver, the export), before "
                     "the flight is followed")
