@@ -22,8 +22,12 @@ from pyproj import Geod
 from uavplan.errors import ScenarioError
 from uavplan.frames import LocalFrame
 from uavplan.voyage.ais import AisReadout, AisReport, clean_track, parse_utc, read_ais
+from uavplan.voyage.route import route_rows
 
 __all__ = ["TrackSample", "track_rows", "sample_track", "track_local_m", "GAP_WARN_S"]
+
+ROUTE_KEYS = ("route", "route_schedule", "route_speed_m_s", "route_departure_utc")
+"""``[ship]`` keys of a voyage plan (RTZ), read at load into ``track``."""
 
 GAP_WARN_S = 600.0   # a slot time between reports further apart than this is reported
 
@@ -169,8 +173,9 @@ class _AisFiles:
         return self.readouts[path]
 
 
-def _ship_track(files: _AisFiles, ship_file: str, ship_sec, times, notes: list[str]):
-    """The served ship's cleaned track (rows) from ``[ship] ais`` and ``[ship] mmsi``; notes what was used."""
+def _ship_track(files: _AisFiles, ship_file: str, ship_sec, times, notes: list[str], *, sampled: bool = True):
+    """The served ship's cleaned track (rows) from ``[ship] ais`` and ``[ship] mmsi``; notes what was used.
+    ``sampled``: the track itself gives the positions at ``times`` (else a route does, timed by the track)."""
     ro = files.read(ship_file, "[ship] ais")
     mmsi = ship_sec.mmsi
     if not mmsi:
@@ -183,7 +188,8 @@ def _ship_track(files: _AisFiles, ship_file: str, ship_sec, times, notes: list[s
         raise ScenarioError(f"[ship] mmsi = {mmsi}: {len(kept)} usable position report(s) in {ship_file}; a track "
                             "needs at least 2")
     rows = track_rows(kept)
-    sample = sample_track(rows, times, extrapolate_max_s=ship_sec.extrapolate_max_s, what=f"[ship] MMSI {mmsi}")
+    sample = sample_track(rows, times if sampled else [rows[-1][0]], extrapolate_max_s=ship_sec.extrapolate_max_s,
+                          what=f"[ship] MMSI {mmsi}")
     notes.append(f"{Path(ship_file).name}: MMSI {mmsi}: {len(kept)} reports used "
                  f"({datetime_text(kept[0].t_unix_s)} to {datetime_text(kept[-1].t_unix_s)}), dropped from the "
                  f"track: {_dropped_text(dropped)}; left out of the file: {_dropped_text(list(ro.dropped))}")
@@ -261,9 +267,10 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
     ship: dict[str, Any] = raw_ship if isinstance(raw_ship, dict) else {}
     sat: dict[str, Any] = raw_sat if isinstance(raw_sat, dict) else {}
     ship_file = ship.get("ais")
+    route_file = ship.get("route")
     wants_users = bool(sat.get("mmsi")) or bool(sat.get("radius_m"))
     window = isinstance(data.get("time"), dict) and any(k in data["time"] for k in WINDOW_KEYS)
-    if not ship_file and not wants_users and not window:
+    if not ship_file and not route_file and not wants_users and not window:
         return data
     data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
     if window:
@@ -273,10 +280,13 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
     try:
         grid = dataclasses.replace(preset.time, **(data.get("time") or {}))
         ship_sec = dataclasses.replace(preset.ship, **{k: v for k, v in ship.items()
-                                                       if k not in ("ais", "track", "track_note")})
+                                                       if k not in ("ais", "track", "track_note") + ROUTE_KEYS})
     except TypeError as exc:
         raise ScenarioError(str(exc)) from None
     if not grid.start_utc:
+        if route_file:
+            raise ScenarioError('[time] start_utc: a route ([ship] route) is placed in time; give the service start '
+                                'in UTC, e.g. start_utc = "2024-05-01T12:00:00Z"')
         raise ScenarioError('[time] start_utc: AIS tracks need the service start in UTC, e.g. '
                             'start_utc = "2024-05-01T12:00:00Z"')
     times = parse_utc(grid.start_utc, "[time] start_utc") + np.arange(grid.slots) * grid.slot_s
@@ -284,9 +294,16 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
     notes: list[str] = []
     ship_rows = None
     if ship_file:
-        ship_rows = _ship_track(files, ship_file, ship_sec, times, notes)
+        ship_rows = _ship_track(files, ship_file, ship_sec, times, notes, sampled=not route_file)
         ship["track"] = [list(r) for r in ship_rows]
         ship["ais"] = ""
+    if route_file:
+        ship_rows, route_notes = route_rows(ship, base_dir, times, ais_rows=ship_rows,
+                                            extrapolate_max_s=ship_sec.extrapolate_max_s)
+        notes += route_notes
+        ship["track"] = [list(r) for r in ship_rows]
+        for key in ROUTE_KEYS:
+            ship.pop(key, None)
     if wants_users:
         chosen, tracks = _protected_tracks(files, sat, ship_file, ship_sec, ship_rows, times, notes)
         sat.update(tracks=tracks, pattern="ais", ais="", mmsi=chosen)

@@ -91,10 +91,10 @@ def test_an_unknown_key_in_any_table_on_any_path_is_named(folder, path, table, k
 
 
 def test_the_cli_says_so_in_one_line_exit_2_nothing_written(folder, tmp_path, capsys):
-    scenario = folder / "ship_route.toml"
-    scenario.write_text(_with_key(PATHS["ais"], "ship", "route"), encoding="utf-8")
+    scenario = folder / "ship_routing.toml"
+    scenario.write_text(_with_key(PATHS["ais"], "ship", "routing"), encoding="utf-8")
     out = tmp_path / "out"
     assert main(["plan", str(scenario), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "unknown key [ship] route" in err[0], err
+    assert len(err) == 1 and "unknown key [ship] routing" in err[0], err
     assert not out.exists()

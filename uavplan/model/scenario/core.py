@@ -75,6 +75,9 @@ class Scenario:
         if self.ship.ais and not self.ship.track:
             raise ScenarioError(f"[ship] ais = {self.ship.ais!r}: the AIS file is read when a scenario file is loaded "
                                 "(uavplan plan FILE.toml), relative to it")
+        if self.ship.route and not self.ship.track:
+            raise ScenarioError(f"[ship] route = {self.ship.route!r}: the route file is read when a scenario file is "
+                                "loaded (uavplan plan FILE.toml), relative to it")
         if self.satellite_users.ais and not self.satellite_users.tracks:
             raise ScenarioError(f"[satellite_users] ais = {self.satellite_users.ais!r}: the AIS file is read when a "
                                 "scenario file is loaded")

@@ -85,6 +85,19 @@ class Ship(_Section):
         "(needs mmsi and [time] start_utc); start_m/end_m are then unused", "str"))
     mmsi: int = field(default=0, metadata=_spec(
         "the served ship's MMSI in the AIS file", "int", lo=0, hi=999_999_999))
+    route: str = field(default="", metadata=_spec(
+        "the ship's voyage plan: an RTZ route file (IEC 61174, versions 1.0-1.2, or its .rtzp container) "
+        "relative to the scenario, read at load into track at its schedule (with ais: shifted by the ship's "
+        "lateness against it); needs [time] start_utc", "str"))
+    route_schedule: str = field(default="", metadata=_spec(
+        'which schedule of the route times it: its id or name ("" = the first; its calculated ETAs, else '
+        "the manual ones)", "str"))
+    route_speed_m_s: float = field(default=0.0, metadata=_spec(
+        "the ship's speed on the route's legs the schedule does not time [m/s] (0 = the legs' speedMax)",
+        lo=0.0, hi=30.0))
+    route_departure_utc: str = field(default="", metadata=_spec(
+        "a route without a schedule: when the ship leaves its first waypoint (ISO 8601 UTC; or give ais)",
+        "str"))
     track: tuple = field(default=(), metadata=_spec(
         "the ship's track: rows [t_unix_s, lat_deg, lon_deg, sog_m_s, cog_deg] in time order (from ais; "
         "empty = the straight line start_m -> end_m); positions at the slot times are interpolated along "
