@@ -97,7 +97,8 @@ def _command(module: str):
 
 COMMANDS = {"plan": _command("plan"), "check": _command("check"), "export": _command("export"),
             "upload": _command("upload"), "fly": _command("fly"), "sim-vehicle": _command("sim_vehicle"),
-            "download": _command("download"), "wind": _command("wind"), "sweep": _command("sweep"),
+            "download": _command("download"), "wind": _command("wind"), "weather": _command("weather"),
+            "sweep": _command("sweep"),
             "campaign": _command("campaign"), "reproduce": _command("reproduce"), "bench": _command("bench"),
             "scenario": _command("scenario")}
 

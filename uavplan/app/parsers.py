@@ -74,6 +74,7 @@ def build_parser(version_action: type[argparse.Action]) -> argparse.ArgumentPars
     _add_sim_vehicle(sub)
     _add_download(sub)
     _add_wind(sub)
+    _add_weather(sub)
     _add_sweep(sub)
     _add_campaign(sub)
     _add_reproduce(sub)
@@ -260,6 +261,17 @@ def _add_wind(sub) -> None:
     p.add_argument("--duration", type=_number(1.0, 600.0, unit="s"), default=10.0, metavar="S",
                    help="average the estimate over S seconds (default: %(default)s)")
     _link_options(p)
+
+
+def _add_weather(sub) -> None:
+    p = sub.add_parser("weather", help="fetch the newest forecast for a scenario (ECMWF open data, GRIB2)")
+    ws = p.add_subparsers(dest="weather_command", required=True, parser_class=_Parser)
+    f = ws.add_parser("fetch", help="download the newest ECMWF IFS forecast covering the scenario's area, window and "
+                      "altitude band, cut to them, as a GRIB2 file for [weather] grib2")
+    f.add_argument("scenario", type=_path, help="scenario TOML (its [time] start_utc and slots are the window)")
+    f.add_argument("-o", "--out", type=_path, help="the GRIB2 file to write (default: <scenario>.grib2 beside it)")
+    f.add_argument("--mirror", metavar="URL", help="a copy of data.ecmwf.int/forecasts in the same layout")
+    f.add_argument("--force", action="store_true", help="replace an existing output file")
 
 
 def _add_sweep(sub) -> None:
