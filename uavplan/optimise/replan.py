@@ -2,7 +2,9 @@
 
 A plan is made for the ship's forecast track.  In flight, the live AIS reports (:mod:`uavplan.voyage.live`) give a
 new forecast: the reports so far, dead-reckoned from the last one on its course and speed (the plan's forecast
-before the first live report).  :func:`live_scenario` is the flight's scenario with that track.
+before the first live report) — or, when the plan's track is the ship's voyage plan (``[ship] route``) and the last
+report is on it, the route re-timed by the ship's lateness there (the turns and slow-downs ahead kept).
+:func:`live_scenario` is the flight's scenario with that track.
 
 When the ship has left what the plan tolerates (``fly`` tests it: :func:`sim.live_ship.forecast_holds`),
 :func:`replan_remainder` plans slots k..T-1 — from the waypoint the vehicle is committed to (it is on the leg
@@ -55,12 +57,50 @@ def _rows_of_positions(scenario: Scenario, pos_m: np.ndarray, times_unix_s: np.n
     return rows
 
 
-def _merged(forecast_rows: list[tuple], reports) -> tuple:
+def _merged(forecast_rows: list[tuple], reports, *, route_rows: list[tuple] | None = None) -> tuple:
     """The forecast's rows before the first live report, then the live reports (their SOG/COG, or from the last
-    two when a report lacks them)."""
+    two when a report lacks them); past the last one dead reckoning (by the track's reader) — or, with the ship's
+    route (``route_rows``, on the flight's clock) and the last report on it, the route re-timed by the ship's
+    lateness there (:func:`along_route`)."""
     live = list(track_rows(list(reports)))
     first = live[0][0]
-    return tuple([r for r in forecast_rows if r[0] < first - 1e-3] + live)
+    merged = [r for r in forecast_rows if r[0] < first - 1e-3] + live
+    if route_rows:
+        merged += along_route(route_rows, live[-1])
+    return tuple(merged)
+
+
+ROUTE_FOLLOW_M = 250.0
+"""A live report this far off the route or nearer follows it (a ship on its voyage plan keeps within its
+cross-track limits, typically 0.1-0.2 NM); farther, it has left it and is dead-reckoned."""
+
+ROUTE_COURSE_DEG = 45.0
+"""...and its course over ground within this of the route's there (a moving ship; below 0.5 m/s any)."""
+
+
+def along_route(route_rows: list[tuple], last) -> list[tuple]:
+    """The route's rows after the point nearest the last report, re-timed so that the ship is there at the report's
+    time (its lateness against the route's schedule); none when the report is off the route or against its course."""
+    from pyproj import Geod
+
+    geod = Geod(ellps="WGS84")
+    lat = np.array([r[1] for r in route_rows])
+    lon = np.array([r[2] for r in route_rows])
+    _, _, dist = geod.inv(np.full(lat.size, last[2]), np.full(lat.size, last[1]), lon, lat)
+    k = int(np.argmin(dist))
+    t_near = float(route_rows[k][0])
+    if k + 1 < len(route_rows):                       # the nearest point of the segment after the nearest row
+        az, _, seg = geod.inv(lon[k], lat[k], lon[k + 1], lat[k + 1])
+        az_p, _, to_p = geod.inv(lon[k], lat[k], last[2], last[1])
+        along = float(np.clip(to_p * np.cos(np.radians(az_p - az)), 0.0, seg))
+        if seg > 0:
+            t_near += along / seg * (float(route_rows[k + 1][0]) - t_near)
+    off_m = float(dist[k])
+    course_gap = abs((float(last[4]) - float(route_rows[k][4]) + 180.0) % 360.0 - 180.0)
+    if off_m > ROUTE_FOLLOW_M or (float(last[3]) > 0.5 and course_gap > ROUTE_COURSE_DEG):
+        return []
+    late_s = float(last[0]) - t_near
+    return [(float(r[0]) + late_s, *r[1:]) for r in route_rows if float(r[0]) + late_s > float(last[0]) + 1e-3]
 
 
 def live_scenario(scenario: Scenario, ship_reports, *, start_unix_s: float,
@@ -84,7 +124,9 @@ def live_scenario(scenario: Scenario, ship_reports, *, start_unix_s: float,
         changes["ship.track"] = moved(scenario.ship.track)
     if ship_reports:
         ship_m = scenario.ship_positions_m()
-        changes["ship.track"] = [list(r) for r in _merged(_rows_of_positions(scenario, ship_m, times), ship_reports)]
+        route = [tuple(r) for r in moved(scenario.ship.track)] if scenario.ship.track_from_route else None
+        changes["ship.track"] = [list(r) for r in _merged(_rows_of_positions(scenario, ship_m, times), ship_reports,
+                                                          route_rows=route)]
         if not scenario.ship.track:
             changes["ship.antenna_height_m"] = float(ship_m[0, 2])
     users = scenario.satellite_users

@@ -419,7 +419,8 @@ def _fix_before(ais_rows, t_unix_s: float):
 def route_rows(ship: dict, base_dir, times_unix_s, *, ais_rows=None, extrapolate_max_s: float = 600.0):
     """``[ship] route`` read (relative to ``base_dir``) and timed -> (track rows covering the service, notes).
 
-    The rows run from a minute before the first slot to ``extrapolate_max_s`` after the last, every 5 s (a
+    The rows run from ``extrapolate_max_s`` before the first slot to as long after the last (a ship later or earlier
+    in flight than at planning is still on them), every 5 s (a
     geodesic between two rows strays < 0.5 m from a 0.15 NM turn at 6 m/s).  With
     the ship's AIS track (``ais_rows``) the route is shifted by the ship's lateness against its schedule, measured
     at the newest report at or before the first slot."""
@@ -461,7 +462,7 @@ def route_rows(ship: dict, base_dir, times_unix_s, *, ais_rows=None, extrapolate
     if times[0] < span[0] - 1 or times[-1] > span[1] + 1:
         notes.append(f"the service ({_iso(times[0])} to {_iso(times[-1])}) is not all inside the route's schedule "
                      f"({_iso(span[0])} to {_iso(span[1])}): outside it the ship is held at the route's end")
-    rows = track.rows(float(times[0]) - 60.0, float(times[-1]) + extrapolate_max_s)
+    rows = track.rows(float(times[0]) - extrapolate_max_s, float(times[-1]) + extrapolate_max_s)
     return rows, notes
 
 

@@ -279,8 +279,8 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
     sat = data.setdefault("satellite_users", {}) if wants_users else sat
     try:
         grid = dataclasses.replace(preset.time, **(data.get("time") or {}))
-        ship_sec = dataclasses.replace(preset.ship, **{k: v for k, v in ship.items()
-                                                       if k not in ("ais", "track", "track_note") + ROUTE_KEYS})
+        read_here = ("ais", "track", "track_note", "track_from_route") + ROUTE_KEYS
+        ship_sec = dataclasses.replace(preset.ship, **{k: v for k, v in ship.items() if k not in read_here})
     except TypeError as exc:
         raise ScenarioError(str(exc)) from None
     if not grid.start_utc:
@@ -302,6 +302,7 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
                                             extrapolate_max_s=ship_sec.extrapolate_max_s)
         notes += route_notes
         ship["track"] = [list(r) for r in ship_rows]
+        ship["track_from_route"] = True
         for key in ROUTE_KEYS:
             ship.pop(key, None)
     if wants_users:

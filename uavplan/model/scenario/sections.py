@@ -108,6 +108,9 @@ class Ship(_Section):
         "longest dead reckoning past the last AIS report a plan may use [s]", lo=0.0, hi=86400.0))
     track_note: str = field(default="", metadata=_spec(
         "what reading the AIS file kept and dropped (written at load; informational)", "str"))
+    track_from_route: bool = field(default=False, metadata=_spec(
+        "the track is the ship's voyage plan (route, written at load): in flight the live reports re-time it "
+        "(the ship followed along its route, late or early) instead of dead-reckoning it", "bool"))
 
 
 @dataclass(frozen=True, kw_only=True)
