@@ -258,6 +258,33 @@ def _protected_tracks(files: _AisFiles, sat: dict, ship_file, ship_sec, ship_row
     return chosen, tracks
 
 
+def _protected_routes(files: _AisFiles, sat: dict, ship_file, base_dir, times, horizon_s: float, chosen: list,
+                      tracks: list, notes: list[str]) -> None:
+    """``[satellite_users] routes``: each vessel's RTZ route at its schedule, timed by its AIS reports where the AIS
+    file has its vesselMMSI; a vessel also named by mmsi is then on its route (in place of its AIS track)."""
+    from uavplan.voyage.rtz import read_rtz
+
+    routes = sat.get("routes") or []
+    if not isinstance(routes, list) or not all(isinstance(r, str) and r.strip() for r in routes):
+        raise ScenarioError(f'[satellite_users] routes = {routes!r}: expected a list of RTZ file names, e.g. '
+                            '["vessel_a.rtz"]')
+    name = sat.get("ais") or ship_file
+    readout = files.read(name, "[satellite_users] ais") if name else None
+    for k, file in enumerate(routes):
+        path = Path(file) if Path(file).is_absolute() else Path(base_dir) / file
+        mmsi = read_rtz(path).vessel_mmsi or 0
+        kept = clean_track(readout.reports[mmsi])[0] if readout is not None and mmsi in readout.reports else []
+        rows, route_notes = route_rows({"route": file, "mmsi": mmsi}, base_dir, times,
+                                       ais_rows=track_rows(kept) if len(kept) >= 2 else None,
+                                       extrapolate_max_s=horizon_s)
+        notes += [f"[satellite_users] routes[{k}]: {n}" for n in route_notes]
+        if mmsi and mmsi in chosen:
+            tracks[chosen.index(mmsi)] = [list(r) for r in rows]
+        else:
+            chosen.append(mmsi)
+            tracks.append([list(r) for r in rows])
+
+
 def resolve_ais(data: dict, base_dir, preset) -> dict:
     """Read the AIS files a scenario's raw tables name (``[ship] ais``, ``[satellite_users] ais / mmsi /
     radius_m``), relative to ``base_dir``, and put the cleaned tracks into ``[ship] track`` and
@@ -268,7 +295,7 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
     sat: dict[str, Any] = raw_sat if isinstance(raw_sat, dict) else {}
     ship_file = ship.get("ais")
     route_file = ship.get("route")
-    wants_users = bool(sat.get("mmsi")) or bool(sat.get("radius_m"))
+    wants_users = bool(sat.get("mmsi")) or bool(sat.get("radius_m")) or bool(sat.get("routes"))
     window = isinstance(data.get("time"), dict) and any(k in data["time"] for k in WINDOW_KEYS)
     if not ship_file and not route_file and not wants_users and not window:
         return data
@@ -306,8 +333,11 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
         for key in ROUTE_KEYS:
             ship.pop(key, None)
     if wants_users:
-        chosen, tracks = _protected_tracks(files, sat, ship_file, ship_sec, ship_rows, times, notes)
-        sat.update(tracks=tracks, pattern="ais", ais="", mmsi=chosen)
+        chosen, tracks = [], []
+        if sat.get("mmsi") or sat.get("radius_m"):
+            chosen, tracks = _protected_tracks(files, sat, ship_file, ship_sec, ship_rows, times, notes)
+        _protected_routes(files, sat, ship_file, base_dir, times, ship_sec.extrapolate_max_s, chosen, tracks, notes)
+        sat.update(tracks=tracks, pattern="ais", ais="", mmsi=chosen, routes=[])
     ship["track_note"] = "; ".join(notes)
     return data
 

@@ -15,7 +15,7 @@ import pytest
 from geographiclib.geodesic import Geodesic
 from pyproj import Proj
 
-from tests.route_scene import START, Voyage, write_scene
+from tests.route_scene import START, Voyage, _iso, write_scene
 from uavplan.errors import ScenarioError
 from uavplan.model.scenario import load_scenario
 from uavplan.voyage.route import rhumb_direct, rhumb_inverse, route_track
@@ -143,3 +143,32 @@ def test_the_voyage_from_its_route_and_ais_is_the_true_track(tmp_path, v):
         reckoned = load_scenario(paths["ais"]).ship_positions_m()
         assert np.linalg.norm(reckoned[-1] - truth[-1]) > 1000.0
 
+
+
+def test_protected_vessels_on_their_routes(tmp_path):
+    """``[satellite_users] routes``: a protected vessel on its own RTZ route (a straight rhumb leg at 4 m/s from its
+    ETD) is at its waypoints at its ETAs and between them on the line (geographiclib), timed by its AIS reports."""
+    paths = write_scene(tmp_path, Voyage(), params_file=PARAMS)
+    t_dep, t_arr = START - 300.0, START + 1500.0
+    a, b = (35.99, 120.93), None
+    g = GEO.Direct(a[0], a[1], 45.0, 4.0 * (t_arr - t_dep))
+    b = (g["lat2"], g["lon2"])
+    (tmp_path / "tanker.rtz").write_text(
+        '<?xml version="1.0" encoding="UTF-8"?>\n<route xmlns="http://www.cirm.org/RTZ/1/1" version="1.1">\n'
+        '<routeInfo routeName="tanker" vesselMMSI="412000999"/>\n<waypoints>\n'
+        f'<waypoint id="1"><position lat="{a[0]}" lon="{a[1]}"/></waypoint>\n'
+        f'<waypoint id="2"><position lat="{b[0]:.8f}" lon="{b[1]:.8f}"/><leg geometryType="Orthodrome"/></waypoint>\n'
+        '</waypoints>\n<schedules><schedule id="1"><calculated>\n'
+        f'<scheduleElement waypointId="1" etd="{_iso(t_dep)}"/>\n'
+        f'<scheduleElement waypointId="2" eta="{_iso(t_arr)}"/>\n'
+        '</calculated></schedule></schedules>\n</route>\n')
+    text = paths["route"].read_text().replace('pattern = "alternating"\noffset_m = 1500.0', 'routes = ["tanker.rtz"]')
+    paths["route"].write_text(text)
+    sc = load_scenario(paths["route"])
+    assert sc.satellite_users.pattern == "ais" and list(sc.satellite_users.mmsi) == [412000999]
+    sat = sc.satellite_positions_m()[:, 0, :]
+    for t, (x, y) in zip(sc.slot_times_unix_s(), sat[:, :2]):
+        want = GEO.Direct(a[0], a[1], 45.0, 4.0 * (t - t_dep))
+        wx, wy, _ = sc.frame.geodetic_to_local(want["lat2"], want["lon2"], 0.0)
+        assert math.hypot(x - wx, y - wy) < 1.0
+    assert "routes[0]: tanker (RTZ 1.1" in sc.ship.track_note

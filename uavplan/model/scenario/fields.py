@@ -100,6 +100,12 @@ def _check_mmsis(where: str, value: Any, spec) -> tuple:
     return tuple(value)
 
 
+def _check_str_list(where: str, value: Any, spec) -> tuple:
+    if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v.strip() for v in value):
+        raise ScenarioError(f"{where} = {value!r}: expected a list of file names, e.g. [\"vessel_a.rtz\"]")
+    return tuple(value)
+
+
 def _check_tracks(where: str, value: Any, spec) -> tuple:
     if not isinstance(value, (list, tuple)):
         raise ScenarioError(f"{where} = {value!r}: expected a list of tracks")
@@ -262,7 +268,8 @@ _RANGED = {"float": lambda where, value, spec: _number(where, value), "int": _ch
            "isa_float": _check_auto("isa", "a temperature in degC")}
 """The kinds whose value is then held to the field's range (a word such as "auto" passes as it is)."""
 _STRUCTURED = {"bool": _check_bool, "str": _check_str, "params": _check_params, "utc": _check_utc,
-               "int_list": _check_mmsis, "track": lambda where, value, spec: _check_track(value, where),
+               "int_list": _check_mmsis, "str_list": _check_str_list,
+               "track": lambda where, value, spec: _check_track(value, where),
                "tracks": _check_tracks,
                "vec2_opt": lambda where, value, spec: (() if isinstance(value, (list, tuple)) and len(value) == 0
                                                        else _check_wind_vector(value, where)),

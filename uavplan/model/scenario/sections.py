@@ -133,6 +133,10 @@ class SatelliteUsers(_Section):
     radius_m: float = field(default=0.0, metadata=_spec(
         "also protect every other vessel of the AIS file that comes within this distance of the served ship "
         "at a slot time (0 = only mmsi) [m]", lo=0.0, hi=1e6))
+    routes: tuple = field(default=(), metadata=_spec(
+        "protected vessels' voyage plans: RTZ (or RTZP) files relative to the scenario, each read at load into "
+        "tracks at its schedule (shifted by the vessel's lateness where the AIS file has its vesselMMSI); with "
+        "mmsi / radius_m or alone", "str_list"))
     tracks: tuple = field(default=(), metadata=_spec(
         "the protected vessels' tracks (pattern \"ais\"): one list of rows [t_unix_s, lat_deg, lon_deg, sog_m_s, "
         "cog_deg] per vessel, set at load", "tracks"))
