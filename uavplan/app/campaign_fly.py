@@ -7,6 +7,10 @@ Vehicle k (1-based ``vehicle`` of campaign.json) is on the k-th URL of ``--conne
 all but its last followed until it disarms (landed: the campaign's ``[launch] recovery = "land"``), then the next
 uploaded on the ground and armed at its launch.  Each sortie's output is ``OUT/sortie_NN/`` (fly.csv, fly.json, ...),
 the whole in ``OUT/campaign_fly.json``.
+
+With ``--ais SOURCE`` (and ``--mmsi``, ``--replan``) every sortie follows the live ship as a single ``fly --ais``
+does, the source heard once for the whole campaign and relayed to each sortie in flight
+(:mod:`uavplan.app.campaign_live`).
 """
 
 from __future__ import annotations
@@ -20,14 +24,15 @@ from pathlib import Path
 from typing import Any
 
 from uavplan.app.campaign_check import read_campaign
+from uavplan.app.campaign_live import ais_for_sorties
 from uavplan.app.options import fleet_url
 from uavplan.errors import InputError
 from uavplan.output import check_output_dir, dump_json, staged_output
 
 __all__ = ["fly_campaign", "vehicle_urls"]
 
-PASSED_FLAGS = ("arm", "on_time", "bingo_rtl", "force")
-PASSED_VALUES = ("link_lost", "max_time", "arm_timeout", "params", "timeout", "retries", "wait")
+PASSED_FLAGS = ("arm", "on_time", "bingo_rtl", "force", "replan")
+PASSED_VALUES = ("link_lost", "max_time", "arm_timeout", "params", "timeout", "retries", "wait", "mmsi")
 
 
 def vehicle_urls(connect: str, vehicles: int) -> list[str]:
@@ -41,7 +46,7 @@ def vehicle_urls(connect: str, vehicles: int) -> list[str]:
     return [fleet_url(urls[0], k) for k in range(vehicles)]
 
 
-def _command(args, s: dict, root: Path, url: str, out: Path, last: bool) -> list[str]:
+def _command(args, s: dict, root: Path, url: str, out: Path, last: bool, ais: str | None = None) -> list[str]:
     d = root / s["dir"]
     cmd = [sys.executable, "-m", "uavplan", "fly", str(d / "mission.plan"), "--scenario", str(d / "result.json"),
            "--connect", url, "--launch-utc", s["launch_utc"], "--until", "service" if last else "disarm",
@@ -55,6 +60,8 @@ def _command(args, s: dict, root: Path, url: str, out: Path, last: bool) -> list
             cmd += ["--" + name.replace("_", "-"), str(value)]
     for p in getattr(args, "param", []) or []:
         cmd += ["--param", p]
+    if ais:
+        cmd += ["--ais", ais]
     return cmd
 
 
@@ -90,11 +97,15 @@ def fly_campaign(args) -> int:
         with lock:
             print(text, flush=True)
 
+    if getattr(args, "replan", False) and not getattr(args, "ais", None):
+        raise InputError("fly campaign.json --replan: re-planning follows the live ship; give --ais SOURCE")
+    relay, ais_file = ais_for_sorties(getattr(args, "ais", None))
     with staged_output(args.out, force=args.force, command="fly", inputs=[path]) as stage:
         def lane(v: int) -> None:
             sorties = lanes[v]
             for k, s in enumerate(sorties):
-                cmd = _command(args, s, root, urls[v - 1], stage, last=k == len(sorties) - 1)
+                ais = relay.subscribe() if relay is not None else ais_file
+                cmd = _command(args, s, root, urls[v - 1], stage, last=k == len(sorties) - 1, ais=ais)
                 say(f"[sortie {s['sortie']:02d}] vehicle {v} (system id {s['system_id']}) on {urls[v - 1]}, launch "
                     f"{s['launch_utc']}")
                 proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -106,13 +117,21 @@ def fly_campaign(args) -> int:
                     if told is not None:
                         say(told)
                 codes[s["sortie"]] = proc.wait()
+                if relay is not None and ais is not None:
+                    relay.unsubscribe(ais)
 
         threads = [threading.Thread(target=lane, args=(v,)) for v in lanes]
         for t in threads:
             t.start()
-        for t in threads:
-            t.join()
+        try:
+            for t in threads:
+                t.join()
+        finally:
+            if relay is not None:
+                relay.close()
         report = _report(doc, stage, codes)
+        if relay is not None:
+            report["ais"] = {"source": args.ais, "lines_relayed": relay.lines, "notes": relay.notes}
         (stage / "campaign_fly.json").write_text(dump_json(report, indent=1) + "\n", encoding="utf-8")
     say(f"uavplan fly {path}: {report['verdict']}" + (": " + "; ".join(report["reasons"]) if report["reasons"] else ""))
     return 0 if report["verdict"] == "PASS" else max(3, max(codes.values(), default=3))

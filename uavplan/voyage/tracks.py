@@ -333,7 +333,8 @@ def resolve_ais(data: dict, base_dir, preset) -> dict:
         for key in ROUTE_KEYS:
             ship.pop(key, None)
     if wants_users:
-        chosen, tracks = [], []
+        chosen: list = []
+        tracks: list = []
         if sat.get("mmsi") or sat.get("radius_m"):
             chosen, tracks = _protected_tracks(files, sat, ship_file, ship_sec, ship_rows, times, notes)
         _protected_routes(files, sat, ship_file, base_dir, times, ship_sec.extrapolate_max_s, chosen, tracks, notes)
