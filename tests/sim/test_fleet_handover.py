@@ -17,9 +17,11 @@ from pathlib import Path
 import pytest
 
 from uavplan.app.cli import main
+from uavplan.model.scenario import load_scenario
 
 from ..campaigns import plan_campaign, utc_s
 from ..conftest import LIVENESS_WALL_S, LOCKSTEP_PATIENCE_S
+from ..live_ais import turning_ship
 
 SPEEDUP = 400.0
 # Between a vehicle's two sorties one fly process ends and the next starts: the landed vehicle's clock is held
@@ -51,13 +53,15 @@ def _free_port_pair(count: int = 3) -> int:
     raise RuntimeError(f"no {count} free UDP ports in a row")
 
 
-def _fly_on_sim_vehicles(out: Path, fly_out: Path, *, count: int, speedup: float) -> tuple[int, str, str]:
+def _fly_on_sim_vehicles(out: Path, fly_out: Path, *, count: int, speedup: float,
+                         extra: tuple[str, ...] = ()) -> tuple[int, str, str]:
     """``uavplan fly campaign.json --arm --on-time`` on ``count`` vehicles of one ``sim-vehicle --count``: fly first,
     listening, then the vehicles, in lock-step from their first second (their clocks run as fast as fly keeps up,
     at most ``speedup``) — on a loaded machine too.  fly's exit code, stdout and stderr."""
     port = _free_port_pair()
     fly = subprocess.Popen([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect",
-                            f"udpin:127.0.0.1:{port}", "--arm", "--on-time", "--wait", "120", "--out", str(fly_out)],
+                            f"udpin:127.0.0.1:{port}", "--arm", "--on-time", "--wait", "120", "--out", str(fly_out),
+                            *extra],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)
     vehicles = subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--count", str(count), "--connect",
@@ -102,6 +106,25 @@ def test_two_vehicles_fly_a_campaign_through_its_handover(tmp_path):
         arrivals.append(utc_s(timed[0]["arrival_utc"]))
     handover = utc_s(doc["handovers"][0]["at_utc"])
     assert arrivals[1] < handover                   # the relief on station before the outgoing vehicle leaves
+
+
+@pytest.mark.slow
+def test_every_sortie_of_a_campaign_follows_the_live_ship(tmp_path):
+    """``fly campaign.json --ais FILE --mmsi N``: each sortie hears the ship (the file replayed on its own flight's
+    clock), logs it against its plan's forecast, and the campaign still PASSes (the ship keeps to the forecast)."""
+    out, doc = plan_campaign(tmp_path, slots=40, start_in_s=420, fleet={"sortie_service_s": "220.0"})
+    sc = load_scenario(tmp_path / "fleet.toml")
+    lines, _ = turning_ship(sc, start_unix_s=int(sc.start_unix_s), turn_at_s=1e9, turn_deg=1.0, slow_to=1.0,
+                            mmsi=366000007, step_s=10.0, before_s=600.0)
+    nmea = tmp_path / "ship.nmea"
+    nmea.write_text("".join(line + "\n" for _, line in lines), encoding="utf-8")
+    code, stdout, stderr = _fly_on_sim_vehicles(out, tmp_path / "fly", count=2, speedup=SPEEDUP,
+                                                extra=("--ais", str(nmea), "--mmsi", "366000007"))
+    assert code == 0, stdout[-4000:] + stderr[-2000:]
+    for s in doc["sorties"]:
+        flown = json.loads((tmp_path / "fly" / s["dir"] / "fly.json").read_text(encoding="utf-8"))
+        assert flown["ais"]["mmsi"] == 366000007 and flown["ais"]["reports"] > 10, flown.get("ais")
+        assert flown["ais"]["dropped"] == 0
 
 
 @pytest.fixture(scope="module")
