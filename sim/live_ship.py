@@ -3,7 +3,8 @@
 :class:`LiveShip` is driven by :class:`sim.monitor.FlightMonitor` (``tick`` from its receive loop).  Every
 ``poll_s`` (wall) it reads the AIS source (:mod:`uavplan.voyage.live`) on the flight's UTC clock; each new report of
 the served ship (``--mmsi``) is logged beside the plan's forecast at that instant (``ais_track`` of fly.json, the
-deviation in metres) and — in service — the rest of the plan is tested against the live forecast
+deviation in metres) and — from the launch's wait on, in transit and in service — the rest of the plan is tested
+against the live forecast
 (:func:`forecast_holds`: the planned path and power against the ship's live track, every second, by the check's own
 evaluation :func:`sim.comms.comms_at`).  The plan's guarantee holds for the flown path within its margins (eps, tau)
 of the planned one with the ship on its forecast, so the nominal path against the forecast it was made for is at or
@@ -16,7 +17,8 @@ When the test fails the deviation is *detectable*: fly says why, and
 * without ``--replan`` advises: it re-plans the remainder (cheap: tens of milliseconds) and says what the new plan
   would guarantee against what the old one now does, once per departure;
 * with ``--replan`` re-plans the remainder from the timed waypoint the vehicle is flying to (or the next one when it
-  is less than ``guard_s`` away: the upload must land before the vehicle moves on), joins it to the mission
+  is less than ``guard_s`` away: the upload must land before the vehicle moves on; before the service — on the
+  ground before the launch, or in transit — from the second, the first keeping its time), joins it to the mission
   (:func:`mission_io.remainder.join_remainder`), uploads it while the vehicle flies AUTO, verified by read-back
   (:func:`mission_io.vehicle_io.upload_and_verify`), and from then on follows the joined mission (its times, power,
   on-time law, battery budget).  A failed upload leaves the old mission flying, and says so.
@@ -214,8 +216,10 @@ class LiveShip:
         m.view.model = live_model          # rates now: against the ship where it is
         t_m = m.mission_time_s(m._now_precise())
         service_s = self.plan_model.slots * self.plan_model.slot_s
-        if t_m is None or not 0.0 <= t_m < service_s or len(m.timed) != self.plan_model.slots + 1 \
-                or m.view.sched_t is None:
+        # before the service too — on the ground waiting for the launch, or in transit: the re-plan then starts from
+        # the second timed waypoint (the first, where the transit ends, keeps its time: a relief still arrives as
+        # planned, before the vehicle it relieves leaves), uploaded before the launch or on the way out
+        if t_m is None or not t_m < service_s or len(m.timed) != self.plan_model.slots + 1 or m.view.sched_t is None:
             return
         self._check(live, live_model, t_m)
 

@@ -58,10 +58,12 @@ def _truth(sc, start: int, rows, tmp_path: Path) -> Path:
     return path
 
 
-def _fly(plan_dir: Path, out: Path, *extra: str, turn_deg: float = 60.0, refuse_uploads_in_flight: bool = False):
+def _fly(plan_dir: Path, out: Path, *extra: str, turn_deg: float = 60.0, refuse_uploads_in_flight: bool = False,
+         turn_at_s: float = TURN_AT_S, before_s: float = 30.0):
     sc = load_scenario(EXAMPLE)
     start = int(time.time()) + 400
-    lines, rows = turning_ship(sc, start_unix_s=start, turn_at_s=TURN_AT_S, turn_deg=turn_deg, slow_to=0.6, mmsi=MMSI)
+    lines, rows = turning_ship(sc, start_unix_s=start, turn_at_s=turn_at_s, turn_deg=turn_deg, slow_to=0.6, mmsi=MMSI,
+                               before_s=before_s)
     served = Served(sc, speedup=SPEEDUP, lockstep=True)
     port = free_udp_port()
     v = served.vehicle
@@ -137,6 +139,33 @@ def test_a_ship_that_turns_and_slows_is_replanned_in_flight_and_the_new_guarante
     assert doc["ais"]["warm_up_s"] is not None        # the envelope and the solver made ready before the flight
     track = [r for r in doc["ais_track"] if r.get("deviation_m") is not None]
     assert max(r["deviation_m"] for r in track) > 1000.0                 # the ship really left the forecast
+
+
+def test_a_ship_that_turned_before_the_launch_is_replanned_on_the_ground(plan_dir, tmp_path):
+    """The ship turned and slowed before the vehicle's launch: the departure is seen while fly waits to arm, the rest
+    of the service re-planned from the second timed waypoint (the first keeps its time: a relief still arrives as
+    planned) and uploaded on the ground, verified; the vehicle takes off with it and keeps its guarantee against the
+    ship's true track."""
+    out = tmp_path / "ground"
+    sc, start, rows, doc, _ = _fly(plan_dir, out, "--replan", turn_at_s=-360.0, before_s=700.0)
+    done = [r for r in doc["replans"] if r["uploaded"]]
+    assert done and all(r["verified"] for r in done), doc["replans"]
+    first = done[0]
+    launch_t_s = -doc["launch_lead_s"] + doc["launch_late_s"]                      # mission time of the arming
+    assert first["detected_t_s"] < 0.0 and first["from_slot"] == 1, first
+    assert first["on_vehicle_t_s"] < launch_t_s, (first, launch_t_s)              # on the vehicle before the launch
+    assert doc["reached"] == doc["timed_waypoints"] == sc.time.slots + 1
+    timed = doc["waypoints"]
+    assert abs(timed[0]["error_s"]) < 2.0                                           # the first arrival kept
+    t, pos, _ = _flown(out)
+    truth = load_scenario(_truth(sc, start, rows, tmp_path))
+    sched = read_schedule(out / "replanned_power_schedule.csv")
+    last = done[-1]
+    sel = (t >= last["from_slot"] * sc.time.slot_s) & (t < sc.time.slots * sc.time.slot_s)
+    c = comms_at(link_model(truth), t[sel], pos[sel], np.array([r.t_s for r in sched]),
+                 np.array([r.power_w for r in sched]))
+    assert c.rate_bps_hz.min() >= last["guarantee_bps_hz"] - 0.05, (c.rate_bps_hz.min(), last)
+    assert c.interference_dbm.max() <= sc.channel.interference_limit_dbm + 0.1
 
 
 def test_without_replan_fly_only_advises_and_the_plan_falls_below_its_guarantee(plan_dir, tmp_path):
