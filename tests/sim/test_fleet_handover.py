@@ -109,6 +109,36 @@ def test_two_vehicles_fly_a_campaign_through_its_handover(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_campaign_on_one_link_for_the_whole_fleet(tmp_path):
+    """Two vehicles (two sim-vehicle processes, system ids 1 and 2) both on one UDP port, as a fleet on one radio or
+    one QGroundControl port: ``fly campaign.json --shared-link`` routes each vehicle by its system id to the sortie
+    that flies it; the campaign flies through its handover and each recorded flight is its own vehicle's."""
+    out, doc = plan_campaign(tmp_path, slots=40, start_in_s=420, fleet={"sortie_service_s": "220.0"})
+    port = _free_port_pair(1)
+    fly = subprocess.Popen([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect",
+                            f"udpin:127.0.0.1:{port}", "--shared-link", "--arm", "--on-time", "--wait", "120",
+                            "--out", str(tmp_path / "fly")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.0)
+    vehicles = [subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--system-id", str(sid), "--connect",
+                                  f"udpout:127.0.0.1:{port}", "--scenario", str(out / "sortie_01" / "result.json"),
+                                  "--speedup", str(SPEEDUP), "--lockstep", "--lockstep-patience",
+                                  str(LOCKSTEP_PATIENCE_S), "--quiet", "--duration", str(3 * LIVENESS_WALL_S)],
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for sid in (1, 2)]
+    try:
+        stdout, stderr = fly.communicate(timeout=3 * LIVENESS_WALL_S)
+    finally:
+        for v in vehicles:
+            v.terminate()
+            v.communicate(timeout=30)
+    assert fly.returncode == 0, stdout[-4000:] + stderr[-2000:]
+    report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
+    assert report["verdict"] == "PASS" and report["handovers"][0]["relief_on_station_before"]
+    for s in doc["sorties"]:
+        flown = json.loads((tmp_path / "fly" / s["dir"] / "fly.json").read_text(encoding="utf-8"))
+        assert flown["system_id"] == s["system_id"] and flown["reached"] == flown["timed_waypoints"]
+
+
+@pytest.mark.slow
 def test_every_sortie_of_a_campaign_follows_the_live_ship(tmp_path):
     """``fly campaign.json --ais FILE --mmsi N``: each sortie hears the ship (the file replayed on its own flight's
     clock), logs it against its plan's forecast, and the campaign still PASSes (the ship keeps to the forecast)."""

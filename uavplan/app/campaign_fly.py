@@ -10,7 +10,8 @@ the whole in ``OUT/campaign_fly.json``.
 
 With ``--ais SOURCE`` (and ``--mmsi``, ``--replan``) every sortie follows the live ship as a single ``fly --ais``
 does, the source heard once for the whole campaign and relayed to each sortie in flight
-(:mod:`uavplan.app.campaign_live`).
+(:mod:`uavplan.app.campaign_live`).  With ``--shared-link`` every vehicle is on the one ``--connect udpin:HOST:PORT``,
+told apart by system id and routed to the sortie that flies it (:class:`mission_io.router.FleetRouter`).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from mission_io.router import FleetRouter
 from uavplan.app.campaign_check import read_campaign
 from uavplan.app.campaign_live import ais_for_sorties
 from uavplan.app.options import fleet_url
@@ -87,7 +89,7 @@ def fly_campaign(args) -> int:
     doc = read_campaign(path, "fly")
     root = path.parent
     lanes = _check_flyable(doc, root)
-    urls = vehicle_urls(args.connect, doc["vehicles_used"])
+    urls = vehicle_urls(args.connect, doc["vehicles_used"]) if not getattr(args, "shared_link", False) else []
     check_output_dir(args.out, force=args.force)
     codes: dict[int, int] = {}
     handovers = {h["to_sortie"]: h for h in doc["handovers"]}
@@ -100,14 +102,18 @@ def fly_campaign(args) -> int:
     if getattr(args, "replan", False) and not getattr(args, "ais", None):
         raise InputError("fly campaign.json --replan: re-planning follows the live ship; give --ais SOURCE")
     relay, ais_file = ais_for_sorties(getattr(args, "ais", None))
+    router = FleetRouter(args.connect) if getattr(args, "shared_link", False) else None
     with staged_output(args.out, force=args.force, command="fly", inputs=[path]) as stage:
         def lane(v: int) -> None:
             sorties = lanes[v]
             for k, s in enumerate(sorties):
                 ais = relay.subscribe() if relay is not None else ais_file
-                cmd = _command(args, s, root, urls[v - 1], stage, last=k == len(sorties) - 1, ais=ais)
-                say(f"[sortie {s['sortie']:02d}] vehicle {v} (system id {s['system_id']}) on {urls[v - 1]}, launch "
-                    f"{s['launch_utc']}")
+                url = router.endpoint(int(s["system_id"])) if router is not None else urls[v - 1]
+                cmd = _command(args, s, root, url, stage, last=k == len(sorties) - 1, ais=ais)
+                if router is not None:
+                    cmd += ["--target-system", str(s["system_id"])]
+                say(f"[sortie {s['sortie']:02d}] vehicle {v} (system id {s['system_id']}) on "
+                    f"{args.connect + ' (shared)' if router is not None else url}, launch {s['launch_utc']}")
                 proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
                 assert proc.stdout is not None      # (a pipe)
                 for line in proc.stdout:
@@ -119,6 +125,8 @@ def fly_campaign(args) -> int:
                 codes[s["sortie"]] = proc.wait()
                 if relay is not None and ais is not None:
                     relay.unsubscribe(ais)
+                if router is not None:
+                    router.release(int(s["system_id"]))
 
         threads = [threading.Thread(target=lane, args=(v,)) for v in lanes]
         for t in threads:
@@ -129,6 +137,8 @@ def fly_campaign(args) -> int:
         finally:
             if relay is not None:
                 relay.close()
+            if router is not None:
+                router.close()
         report = _report(doc, stage, codes)
         if relay is not None:
             report["ais"] = {"source": args.ais, "lines_relayed": relay.lines, "notes": relay.notes}

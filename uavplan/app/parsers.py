@@ -107,6 +107,9 @@ def _add_check(sub) -> None:
                                                "(every sortie flown, the handovers judged)")
     p.add_argument("--scenario", type=_path,
                    help="the scenario TOML the mission was planned for (or its result.json); not for a campaign")
+    p.add_argument("--shared-link", action="store_true",
+                   help="a campaign: every vehicle on the one --connect udpin:HOST:PORT (one radio or UDP port for the "
+                        "fleet, as QGroundControl and MAVProxy run), told apart by system id (campaign.json's)")
     p.add_argument("--power-schedule", type=_path, metavar="CSV",
                    help="power_schedule.csv (default: the one beside the mission, if any)")
     p.add_argument("--flown", type=_path, metavar="LOG",
@@ -153,6 +156,9 @@ def _add_fly(sub) -> None:
                                                "port counts up)")
     p.add_argument("--scenario", type=_path,
                    help="the scenario TOML the mission was planned for (or its result.json); not for a campaign")
+    p.add_argument("--shared-link", action="store_true",
+                   help="a campaign: every vehicle on the one --connect udpin:HOST:PORT (one radio or UDP port for the "
+                        "fleet, as QGroundControl and MAVProxy run), told apart by system id (campaign.json's)")
     p.add_argument("--power-schedule", type=_path, metavar="CSV",
                    help="power_schedule.csv: the planned waypoint times and power "
                         "(default: the one beside the mission)")

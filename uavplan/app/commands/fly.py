@@ -26,6 +26,9 @@ def run(args) -> int:
         from uavplan.app.campaign_fly import fly_campaign
 
         return fly_campaign(args)
+    if args.shared_link:
+        raise InputError(f"fly {args.mission} --shared-link: one link for a fleet is a campaign's (campaign.json); a "
+                         "single mission on a link several vehicles share takes --target-system ID")
     if args.scenario is None:
         raise InputError(f"fly {args.mission}: give --scenario, the scenario TOML the mission was planned for (or "
                          "its result.json)")
