@@ -532,7 +532,8 @@ class FlightMonitor:
             v = self.vehicle
             if v.armed and v.mode is not None and v.mode != AUTO_MODE and not self._left_auto_said:
                 self._left_auto_said = True
-                self._note(f"the vehicle left AUTO (mode {v.mode}): no speed commands until it is back in AUTO")
+                self._note(f"the vehicle left AUTO (mode {v.mode}) at {datetime_text(self.utc_now_s(), millis=True)}: "
+                           "no speed commands until it is back in AUTO")
             elif v.mode == AUTO_MODE and self._left_auto_said:
                 self._left_auto_said = False
                 self._note("the vehicle is back in AUTO")
@@ -540,9 +541,12 @@ class FlightMonitor:
             if armed_seen and not v.armed:
                 self._note("the vehicle disarmed")
                 break
-            if opt.until == "home" and v.mode == RTL_MODE and v.pos_m is not None \
+            if opt.until in ("home", "service") and v.mode == RTL_MODE and v.pos_m is not None \
                     and np.hypot(*(v.pos_m[:2] - self.battery.watch.home_m[:2])) <= 1.5 * self.params.WP_LOITER_RAD:
-                self._note("the vehicle is home (RTL)")
+                # (--until service: a vehicle that came home in RTL before its service ended — at bingo, a failsafe,
+                # an operator's RTL — will not fly the rest of it)
+                self._note("the vehicle is home (RTL)" + ("" if opt.until == "home" or last in self.arrivals else
+                                                          " before the end of its service"))
                 break
             if opt.stop_at_mission_s is not None and v.t_s is not None \
                     and (self.mission_time_s(v.t_s) or -math.inf) >= opt.stop_at_mission_s:

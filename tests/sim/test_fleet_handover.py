@@ -139,6 +139,41 @@ def test_a_campaign_on_one_link_for_the_whole_fleet(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_sortie_home_early_is_a_gap_said_live_and_recorded(tmp_path):
+    """Vehicle 1's battery drains 2.2 times faster than planned: ``--bingo-rtl`` turns it home at its bingo point
+    (before or during its service, as the drain shows).  fly says the gap as it happens (from when, why, until which
+    sortie takes over) and campaign_fly.json records it; the relief still takes over as planned."""
+    out, doc = plan_campaign(tmp_path, slots=40, start_in_s=420, fleet={"sortie_service_s": "220.0"})
+    port = _free_port_pair(2)
+    fly = subprocess.Popen([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect",
+                            f"udpin:127.0.0.1:{port}", "--arm", "--on-time", "--bingo-rtl", "--wait", "120",
+                            "--out", str(tmp_path / "fly")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.0)
+    vehicles = [subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--system-id", str(sid), "--connect",
+                                  f"udpout:127.0.0.1:{port + sid - 1}", "--scenario",
+                                  str(out / "sortie_01" / "result.json"), "--battery-drain", drain,
+                                  "--speedup", str(SPEEDUP), "--lockstep", "--lockstep-patience",
+                                  str(LOCKSTEP_PATIENCE_S), "--quiet", "--duration", str(3 * LIVENESS_WALL_S)],
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                for sid, drain in ((1, "2.2"), (2, "1.0"))]
+    try:
+        stdout, stderr = fly.communicate(timeout=3 * LIVENESS_WALL_S)
+    finally:
+        for v in vehicles:
+            v.terminate()
+            v.communicate(timeout=30)
+    report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
+    assert fly.returncode != 0 and report["verdict"] == "FAIL", stdout[-3000:]
+    said = [line for line in stdout.splitlines() if line.startswith("GAP: sortie 01")]
+    assert len(said) == 1 and "left AUTO for RTL" in said[0] and "until sortie 02 takes over" in said[0], said
+    gaps = report["gaps"]
+    assert len(gaps) == 1 and "sortie 1 " in gaps[0]["why"] and "left AUTO for RTL" in gaps[0]["why"], gaps
+    assert gaps[0]["s"] > 10.0 and gaps[0]["from_utc"] >= doc["sorties"][0]["serve_from_utc"]
+    assert gaps[0]["to_utc"] == doc["sorties"][1]["serve_from_utc"]            # the relief took over as planned
+    assert report["handovers"][0]["relief_on_station_before"]
+
+
+@pytest.mark.slow
 def test_every_sortie_of_a_campaign_follows_the_live_ship(tmp_path):
     """``fly campaign.json --ais FILE --mmsi N``: each sortie hears the ship (the file replayed on its own flight's
     clock), logs it against its plan's forecast, and the campaign still PASSes (the ship keeps to the forecast)."""

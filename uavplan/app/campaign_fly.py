@@ -26,10 +26,11 @@ from typing import Any
 
 from mission_io.router import FleetRouter
 from uavplan.app.campaign_check import read_campaign
-from uavplan.app.campaign_live import ais_for_sorties
+from uavplan.app.campaign_live import ais_for_sorties, left_service, service_gaps, utc_of
 from uavplan.app.options import fleet_url
 from uavplan.errors import InputError
 from uavplan.output import check_output_dir, dump_json, staged_output
+from uavplan.voyage.tracks import datetime_text
 
 __all__ = ["fly_campaign", "vehicle_urls"]
 
@@ -92,6 +93,7 @@ def fly_campaign(args) -> int:
     urls = vehicle_urls(args.connect, doc["vehicles_used"]) if not getattr(args, "shared_link", False) else []
     check_output_dir(args.out, force=args.force)
     codes: dict[int, int] = {}
+    left: dict[int, tuple[float, str]] = {}
     handovers = {h["to_sortie"]: h for h in doc["handovers"]}
     lock = threading.Lock()
 
@@ -122,7 +124,14 @@ def fly_campaign(args) -> int:
                     told = _handover_line(h, line) if h is not None else None
                     if told is not None:
                         say(told)
+                    gone = left_service(line)
+                    if gone is not None and s["sortie"] not in left \
+                            and gone[0] < utc_of(s["off_station_utc"]) - 1.0:
+                        left[s["sortie"]] = gone
+                        say(_gap_line(doc, s, gone[0], gone[1]))
                 codes[s["sortie"]] = proc.wait()
+                if codes[s["sortie"]] != 0 and not (stage / s["dir"] / "fly.json").is_file():
+                    say(_gap_line(doc, s, utc_of(s["serve_from_utc"]), f"fly exited {codes[s['sortie']]}"))
                 if relay is not None and ais is not None:
                     relay.unsubscribe(ais)
                 if router is not None:
@@ -139,7 +148,7 @@ def fly_campaign(args) -> int:
                 relay.close()
             if router is not None:
                 router.close()
-        report = _report(doc, stage, codes)
+        report = _report(doc, stage, codes, left)
         if relay is not None:
             report["ais"] = {"source": args.ais, "lines_relayed": relay.lines, "notes": relay.notes}
         (stage / "campaign_fly.json").write_text(dump_json(report, indent=1) + "\n", encoding="utf-8")
@@ -161,11 +170,23 @@ def _handover_line(h: dict, line: str) -> str | None:
             f"{abs(before):.1f} s {'before' if before > 0 else 'after'} it takes over")
 
 
-def _report(doc: dict, stage: Path, codes: dict[int, int]) -> dict[str, Any]:
+def _gap_line(doc: dict, s: dict, from_utc: float, why: str) -> str:
+    """Said live: from when the ship is unserved, why, and until which sortie takes over (as planned)."""
+    from_utc = max(from_utc, utc_of(s["serve_from_utc"]))          # (it may leave before its service begins)
+    nxt = next((o for o in doc["sorties"] if o is not s and utc_of(o["serve_from_utc"]) > from_utc - 1.0), None)
+    until = (f"until sortie {nxt['sortie']:02d} takes over at {nxt['serve_from_utc']} (as planned)" if nxt else
+             "to the end of the window")
+    return (f"GAP: sortie {s['sortie']:02d} (vehicle {s['vehicle']}) stopped serving at "
+            f"{datetime_text(from_utc, millis=True)}: {why}; the ship is unserved {until}")
+
+
+def _report(doc: dict, stage: Path, codes: dict[int, int], left: dict[int, tuple[float, str]]) -> dict[str, Any]:
     sorties, reasons = [], []
+    flights: dict[int, dict] = {}
     for s in doc["sorties"]:
         fly_json = stage / s["dir"] / "fly.json"
         flown = json.loads(fly_json.read_text(encoding="utf-8")) if fly_json.is_file() else {}
+        flights[s["sortie"]] = flown
         timed = flown.get("waypoints", [])
         sorties.append({"sortie": s["sortie"], "vehicle": s["vehicle"], "system_id": flown.get("system_id"),
                         "exit_code": codes.get(s["sortie"]), "reached": flown.get("reached"),
@@ -181,5 +202,8 @@ def _report(doc: dict, stage: Path, codes: dict[int, int]) -> dict[str, Any]:
         handovers.append({**h, "relief_error_s": err, "relief_on_station_before": ok})
         if not ok:
             reasons.append(f"handover to sortie {h['to_sortie']}: the relief was not on station before it")
+    gaps = service_gaps(doc, flights, left, codes)
+    reasons += [f"the ship was unserved from {g['from_utc']} to {g['to_utc']} ({g['s']:g} s): {g['why']}" for g in gaps]
     return {"schema": "uavplan.campaign_fly/1", "verdict": "FAIL" if reasons else "PASS", "reasons": reasons,
-            "sorties": sorties, "handovers": handovers}
+            "sorties": sorties, "handovers": handovers, "gaps": gaps,
+            "left_service": {str(k): {"utc": datetime_text(v[0], millis=True), "why": v[1]} for k, v in left.items()}}

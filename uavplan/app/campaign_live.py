@@ -6,18 +6,25 @@ re-planned and uploaded in flight).  A network or serial source can be opened on
 listener, a serial port one reader — while two vehicles are in the air at every handover; so the campaign opens it
 (:class:`AisRelay`) and forwards every line, as it arrives, to a local UDP port of each sortie in flight (``fly
 --ais udp://127.0.0.1:PORT``).  An NMEA file is replayed by each sortie on its own flight's clock, as it is.
+
+Faults: a sortie whose vehicle leaves the mission (RTL at bingo or a failsafe, an operator's mode change: fly says
+"left AUTO ... at UTC"), or that never serves (not armed, no link), leaves the ship unserved until the next sortie
+takes over; :func:`service_gaps` finds those spans from the flights themselves (each sortie's first arrival and the
+moment it left), said live and recorded in campaign_fly.json with why.
 """
 
 from __future__ import annotations
 
+import re
 import socket
 import threading
 import time
+from datetime import datetime
 from pathlib import Path
 
 from uavplan.voyage.live import AisSource, FileReplay, open_ais_source
 
-__all__ = ["AisRelay", "ais_for_sorties"]
+__all__ = ["AisRelay", "ais_for_sorties", "left_service", "service_gaps"]
 
 POLL_S = 0.02
 """How often the relay reads its source (wall seconds)."""
@@ -85,3 +92,74 @@ def ais_for_sorties(spec: str | None) -> tuple[AisRelay | None, str | None]:
         source.close()
         return None, str(Path(spec).resolve())
     return AisRelay(source), None
+
+
+# -- faults: the service the ship got, and the gaps ------------------------------------------------------------
+
+LEFT_AUTO = re.compile(r"the vehicle left AUTO \(mode (\d+)\) at (\d{4}-\d\d-\d\dT[\d:.]+Z)")
+"""fly's line when its vehicle leaves the mission (RTL at bingo or a failsafe, an operator's mode change)."""
+
+MODE_NAMES = {11: "RTL", 12: "LOITER", 5: "FBWA", 0: "MANUAL", 15: "GUIDED"}
+
+
+def utc_of(text: str) -> float:
+    return datetime.fromisoformat(text.replace("Z", "+00:00")).timestamp()
+
+
+def left_service(line: str) -> tuple[float, str] | None:
+    """(UTC, why) when a sortie's fly line says its vehicle left the mission."""
+    m = LEFT_AUTO.search(line)
+    if m is None:
+        return None
+    mode = int(m.group(1))
+    return utc_of(m.group(2)), f"the vehicle left AUTO for {MODE_NAMES.get(mode, f'mode {mode}')}"
+
+
+def served_interval(s: dict, flown: dict, left: tuple[float, str] | None, code: int | None):
+    """(from UTC, to UTC, why it ended early or None) of the service sortie ``s`` gave, from its fly.json; None when it
+    served nothing (not armed, no timed waypoint reached)."""
+    wps = flown.get("waypoints") or []
+    if not wps:
+        return None
+    t0 = utc_of(s["on_station_utc"])              # the sortie's mission time 0
+    first = t0 + float(wps[0]["arrival_t_s"])
+    start = max(first, utc_of(s["serve_from_utc"]))
+    end, why = utc_of(s["off_station_utc"]), None
+    if left is not None and left[0] < end:
+        end, why = left
+    elif flown.get("reached", 0) < flown.get("timed_waypoints", 0):
+        end = min(end, t0 + float(wps[-1]["arrival_t_s"]))
+        why = f"it reached {flown.get('reached')} of its {flown.get('timed_waypoints')} timed waypoints" + (
+            f" (fly exited {code})" if code else "")
+    return (start, end, why) if end > start else None
+
+
+def service_gaps(doc: dict, flown: dict[int, dict], left: dict[int, tuple[float, str]],
+                 codes: dict[int, int]) -> list[dict]:
+    """The spans of the campaign's window in which no sortie served the ship, each with why (the sortie that should
+    have, and what happened to it)."""
+    from uavplan.voyage.tracks import datetime_text
+
+    sorties = doc["sorties"]
+    spans, why_of = [], {}
+    for s in sorties:
+        got = served_interval(s, flown.get(s["sortie"], {}), left.get(s["sortie"]), codes.get(s["sortie"]))
+        if got is None:
+            gone = left.get(s["sortie"])
+            why_of[s["sortie"]] = f"sortie {s['sortie']} served nothing" + (
+                f": {gone[1]} before its service" if gone else
+                f" (fly exited {codes.get(s['sortie'])})" if codes.get(s["sortie"]) else "")
+            continue
+        spans.append(got[:2])
+        if got[2]:
+            why_of[s["sortie"]] = f"sortie {s['sortie']} ended early: {got[2]}"
+    t, end = utc_of(sorties[0]["serve_from_utc"]), utc_of(sorties[-1]["off_station_utc"])
+    gaps = []
+    for a, b in sorted(spans) + [(end, end)]:
+        if a > t + 1.0:
+            due = [s for s in sorties if utc_of(s["serve_from_utc"]) - 1.0 <= t < utc_of(s["off_station_utc"])]
+            why = "; ".join(why_of.get(s["sortie"], f"sortie {s['sortie']} was not on station") for s in due)
+            gaps.append({"from_utc": datetime_text(t, millis=True), "to_utc": datetime_text(a, millis=True),
+                         "s": round(a - t, 1), "why": why or "no sortie planned"})
+        t = max(t, b)
+    return gaps

@@ -192,8 +192,8 @@ def _add_fly(sub) -> None:
                    "which the vehicle still reaches home with its battery reserve in the forecast wind (without it, "
                    "fly only warns)")
     p.add_argument("--until", choices=("service", "home", "disarm"), default="service",
-                   help="stop following the flight 10 s after the last timed waypoint (service, the default), when "
-                        "it is home in RTL (home), or when it disarms")
+                   help="stop following the flight 10 s after the last timed waypoint (service, the default; or when "
+                        "it comes home in RTL before it), when it is home in RTL (home), or when it disarms")
     a = p.add_argument_group("live ship (AIS)")
     a.add_argument("--ais", metavar="SOURCE", help="follow the served ship live: udp://HOST:PORT (udp://:PORT "
                    "listens on every interface), tcp://HOST:PORT, a serial device (/dev/ttyUSB0, "

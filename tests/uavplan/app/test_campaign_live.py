@@ -6,10 +6,11 @@ from __future__ import annotations
 import argparse
 import socket
 import time
+from datetime import datetime, timezone
 from pathlib import Path
 
 from uavplan.app.campaign_fly import _command
-from uavplan.app.campaign_live import AisRelay, ais_for_sorties
+from uavplan.app.campaign_live import AisRelay, ais_for_sorties, service_gaps
 from uavplan.voyage.live import open_ais_source
 
 from ...live_ais import nmea_position
@@ -75,3 +76,49 @@ def test_each_sortie_gets_the_live_ship_options(tmp_path):
     text = " ".join(cmd)
     assert "--replan" in cmd and "--mmsi 366000001" in text and "--ais udp://127.0.0.1:40001" in text
     assert "udp://:10110" not in text                      # the sortie listens to the relay, not the source
+
+
+def _sortie(n: int, on: float, serve: float, off: float) -> dict:
+    from uavplan.voyage.tracks import datetime_text
+
+    return {"sortie": n, "vehicle": n, "on_station_utc": datetime_text(on, millis=True),
+            "serve_from_utc": datetime_text(serve, millis=True), "off_station_utc": datetime_text(off, millis=True)}
+
+
+T = 1_790_000_000.0
+DOC = {"sorties": [_sortie(1, T, T, T + 600), _sortie(2, T + 560, T + 600, T + 1200), _sortie(3, T + 1160, T + 1200,
+                                                                                           T + 1800)]}
+
+
+def _flown(n_timed: int, reached: int, first_arrival_s: float, last_arrival_s: float) -> dict:
+    wps = [{"arrival_t_s": first_arrival_s}] + [{"arrival_t_s": last_arrival_s}] * (reached - 1)
+    return {"waypoints": wps[:reached], "reached": reached, "timed_waypoints": n_timed}
+
+
+def test_no_gap_when_every_sortie_serves_its_span():
+    flown = {1: _flown(61, 61, 0.5, 600.0), 2: _flown(65, 65, 1.0, 640.0), 3: _flown(65, 65, 0.2, 640.0)}
+    assert service_gaps(DOC, flown, {}, {1: 0, 2: 0, 3: 0}) == []
+
+
+def test_a_sortie_home_early_leaves_a_gap_until_the_next_takes_over():
+    flown = {1: _flown(61, 61, 0.5, 600.0), 2: _flown(65, 30, 1.0, 300.0), 3: _flown(65, 65, 0.2, 640.0)}
+    left = {2: (T + 860.0, "the vehicle left AUTO for RTL")}          # 260 s into its 600 s service
+    gaps = service_gaps(DOC, flown, left, {1: 0, 2: 0, 3: 0})
+    assert len(gaps) == 1 and gaps[0]["s"] == 340.0 and "sortie 2 ended early" in gaps[0]["why"]
+    assert "RTL" in gaps[0]["why"] and gaps[0]["from_utc"] == "2026-09-21T14:27:40.000Z"
+
+
+def test_a_sortie_that_never_flew_and_a_late_relief():
+    flown = {1: _flown(61, 61, 0.5, 600.0), 3: _flown(65, 65, 70.0, 640.0)}   # 3 arrives 30 s after its takeover
+    gaps = service_gaps(DOC, flown, {}, {1: 0, 2: 4, 3: 0})
+    assert [g["s"] for g in gaps] == [630.0]                           # 600 s of sortie 2, 30 s of 3's lateness
+    assert "sortie 2 served nothing (fly exited 4)" in gaps[0]["why"]
+
+
+def test_left_service_reads_flys_line():
+    from uavplan.app.campaign_live import left_service
+
+    got = left_service("[sortie 01] the vehicle left AUTO (mode 11) at 2026-06-01T12:03:20.500Z: no speed commands")
+    assert got is not None and got[1] == "the vehicle left AUTO for RTL"
+    assert got[0] == datetime(2026, 6, 1, 12, 3, 20, 500000, tzinfo=timezone.utc).timestamp()
+    assert left_service("seq 5 (timed waypoint 2/41): 0.3 s late") is None
