@@ -173,6 +173,55 @@ def test_a_sortie_home_early_is_a_gap_said_live_and_recorded(tmp_path):
     assert report["handovers"][0]["relief_on_station_before"]
 
 
+def _fly_fleet(out: Path, fly_out: Path, drains: tuple[str, ...], speedup: float, *extra: str):
+    """fly campaign.json on a sim-vehicle process per vehicle (a port each, its own battery drain); code, stdout,
+    stderr."""
+    port = _free_port_pair(len(drains))
+    fly = subprocess.Popen([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect",
+                            f"udpin:127.0.0.1:{port}", "--arm", "--on-time", "--wait", "120", "--out", str(fly_out),
+                            *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.0)
+    vehicles = [subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--system-id", str(k + 1),
+                                  "--connect", f"udpout:127.0.0.1:{port + k}", "--scenario",
+                                  str(out / "sortie_01" / "result.json"), "--battery-drain", drain,
+                                  "--speedup", str(speedup), "--lockstep", "--lockstep-patience",
+                                  str(LOCKSTEP_PATIENCE_S), "--quiet", "--duration", str(3 * LIVENESS_WALL_S)],
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                for k, drain in enumerate(drains)]
+    try:
+        stdout, stderr = fly.communicate(timeout=3 * LIVENESS_WALL_S)
+    finally:
+        for v in vehicles:
+            v.terminate()
+            v.communicate(timeout=30)
+    return fly.returncode, stdout, stderr
+
+
+@pytest.mark.slow
+def test_the_next_vehicle_is_launched_early_to_close_the_gap(tmp_path):
+    """Sorties of up to 7.5 minutes, a vehicle each; vehicle 1's battery drains 2.2 times faster than planned and
+    ``--bingo-rtl`` turns it home early.  Vehicle 2, on the ground waiting for sortie 2, is re-planned to come on
+    station as soon as it can (the same end: the handover after it unchanged) and launched early; the gap closes that
+    much sooner, said live and in campaign_fly.json, and sortie 2 flies its new mission through, on time."""
+    out, doc = plan_campaign(tmp_path, slots=90, start_in_s=420, fleet={"sortie_service_s": "450.0"})
+    vehicles = [s["vehicle"] for s in doc["sorties"]]
+    assert vehicles == list(range(1, len(vehicles) + 1)) and len(vehicles) >= 2, vehicles     # a vehicle each
+    code, stdout, stderr = _fly_fleet(out, tmp_path / "fly", ("2.2",) + ("1.0",) * (len(vehicles) - 1), 50.0,
+                                      "--bingo-rtl")
+    report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
+    early = report["early_reliefs"]
+    assert len(early) == 1 and early[0]["outcome"] == "launched early", (early, stdout[-3000:])
+    assert early[0]["early_by_s"] > 60.0
+    said = [line for line in stdout.splitlines() if line.startswith("EARLY: sortie 02")]
+    assert len(said) == 1 and "re-planned" in said[0], said
+    gap = report["gaps"][0]
+    assert abs(utc_s(gap["to_utc"]) - utc_s(early[0]["serve_from_utc"])) < 5.0           # the relief on time
+    assert early[0]["serve_from_utc"] < early[0]["serve_from_utc_planned"]
+    assert (tmp_path / "fly" / "sortie_02_early" / "mission.plan").is_file()             # the re-planned mission
+    flown = json.loads((tmp_path / "fly" / "sortie_02" / "fly.json").read_text(encoding="utf-8"))
+    assert flown["reached"] == flown["timed_waypoints"] and abs(flown["waypoints"][0]["error_s"]) < 5.0, flown
+
+
 @pytest.mark.slow
 def test_every_sortie_of_a_campaign_follows_the_live_ship(tmp_path):
     """``fly campaign.json --ais FILE --mmsi N``: each sortie hears the ship (the file replayed on its own flight's

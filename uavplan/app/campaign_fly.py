@@ -18,15 +18,18 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import subprocess
 import sys
 import threading
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from mission_io.router import FleetRouter
 from uavplan.app.campaign_check import read_campaign
-from uavplan.app.campaign_live import ais_for_sorties, left_service, service_gaps, utc_of
+from uavplan.app.campaign_live import EARLY_SETUP_S, ais_for_sorties, left_service, plan_early, service_gaps, utc_of
 from uavplan.app.options import fleet_url
 from uavplan.errors import InputError
 from uavplan.output import check_output_dir, dump_json, staged_output
@@ -50,7 +53,7 @@ def vehicle_urls(connect: str, vehicles: int) -> list[str]:
 
 
 def _command(args, s: dict, root: Path, url: str, out: Path, last: bool, ais: str | None = None) -> list[str]:
-    d = root / s["dir"]
+    d = Path(s["plan_dir"]) if s.get("plan_dir") else root / s["dir"]
     cmd = [sys.executable, "-m", "uavplan", "fly", str(d / "mission.plan"), "--scenario", str(d / "result.json"),
            "--connect", url, "--launch-utc", s["launch_utc"], "--until", "service" if last else "disarm",
            "--out", str(out / s["dir"])]
@@ -88,56 +91,16 @@ def _check_flyable(doc: dict, root: Path) -> dict[int, list[dict]]:
 def fly_campaign(args) -> int:
     path = args.mission
     doc = read_campaign(path, "fly")
-    root = path.parent
-    lanes = _check_flyable(doc, root)
+    lanes = _check_flyable(doc, path.parent)
     urls = vehicle_urls(args.connect, doc["vehicles_used"]) if not getattr(args, "shared_link", False) else []
     check_output_dir(args.out, force=args.force)
-    codes: dict[int, int] = {}
-    left: dict[int, tuple[float, str]] = {}
-    handovers = {h["to_sortie"]: h for h in doc["handovers"]}
-    lock = threading.Lock()
-
-    def say(text: str) -> None:
-        with lock:
-            print(text, flush=True)
-
     if getattr(args, "replan", False) and not getattr(args, "ais", None):
         raise InputError("fly campaign.json --replan: re-planning follows the live ship; give --ais SOURCE")
     relay, ais_file = ais_for_sorties(getattr(args, "ais", None))
     router = FleetRouter(args.connect) if getattr(args, "shared_link", False) else None
     with staged_output(args.out, force=args.force, command="fly", inputs=[path]) as stage:
-        def lane(v: int) -> None:
-            sorties = lanes[v]
-            for k, s in enumerate(sorties):
-                ais = relay.subscribe() if relay is not None else ais_file
-                url = router.endpoint(int(s["system_id"])) if router is not None else urls[v - 1]
-                cmd = _command(args, s, root, url, stage, last=k == len(sorties) - 1, ais=ais)
-                if router is not None:
-                    cmd += ["--target-system", str(s["system_id"])]
-                say(f"[sortie {s['sortie']:02d}] vehicle {v} (system id {s['system_id']}) on "
-                    f"{args.connect + ' (shared)' if router is not None else url}, launch {s['launch_utc']}")
-                proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-                assert proc.stdout is not None      # (a pipe)
-                for line in proc.stdout:
-                    say(f"[sortie {s['sortie']:02d}] {line.rstrip()}")
-                    h = handovers.get(s["sortie"])
-                    told = _handover_line(h, line) if h is not None else None
-                    if told is not None:
-                        say(told)
-                    gone = left_service(line)
-                    if gone is not None and s["sortie"] not in left \
-                            and gone[0] < utc_of(s["off_station_utc"]) - 1.0:
-                        left[s["sortie"]] = gone
-                        say(_gap_line(doc, s, gone[0], gone[1]))
-                codes[s["sortie"]] = proc.wait()
-                if codes[s["sortie"]] != 0 and not (stage / s["dir"] / "fly.json").is_file():
-                    say(_gap_line(doc, s, utc_of(s["serve_from_utc"]), f"fly exited {codes[s['sortie']]}"))
-                if relay is not None and ais is not None:
-                    relay.unsubscribe(ais)
-                if router is not None:
-                    router.release(int(s["system_id"]))
-
-        threads = [threading.Thread(target=lane, args=(v,)) for v in lanes]
+        flight = _Flight(args, doc, path.parent, stage, urls, relay, ais_file, router)
+        threads = [threading.Thread(target=flight.lane, args=(v, lanes[v])) for v in lanes]
         for t in threads:
             t.start()
         try:
@@ -148,12 +111,143 @@ def fly_campaign(args) -> int:
                 relay.close()
             if router is not None:
                 router.close()
-        report = _report(doc, stage, codes, left)
+        report = _report(doc, stage, flight.codes, flight.left)
+        report["early_reliefs"] = flight.reliefs
         if relay is not None:
             report["ais"] = {"source": args.ais, "lines_relayed": relay.lines, "notes": relay.notes}
         (stage / "campaign_fly.json").write_text(dump_json(report, indent=1) + "\n", encoding="utf-8")
-    say(f"uavplan fly {path}: {report['verdict']}" + (": " + "; ".join(report["reasons"]) if report["reasons"] else ""))
-    return 0 if report["verdict"] == "PASS" else max(3, max(codes.values(), default=3))
+    flight.say(f"uavplan fly {path}: {report['verdict']}" + (": " + "; ".join(report["reasons"])
+                                                             if report["reasons"] else ""))
+    return 0 if report["verdict"] == "PASS" else max(3, max(flight.codes.values(), default=3))
+
+
+LAUNCHED = "on the plan's clock; service starts"
+"""fly's line once its vehicle armed (the launch)."""
+
+
+@dataclass
+class _Pending:
+    """A sortie being launched early: its lane waits for the re-plan (``sortie``: the early one, or the planned one
+    when it could not be)."""
+
+    sortie: dict
+    done: threading.Event = field(default_factory=threading.Event)
+
+
+class _Flight:
+    """The campaign in the air: a lane per vehicle flying its sorties in turn; a sortie that leaves its service
+    early said as a gap, and the next sortie launched early to close it when its vehicle is on the ground waiting."""
+
+    def __init__(self, args, doc: dict, root: Path, stage: Path, urls: list[str], relay, ais_file, router) -> None:
+        self.args, self.doc, self.root, self.stage, self.urls = args, doc, root, stage, urls
+        self.relay, self.ais_file, self.router = relay, ais_file, router
+        self.codes: dict[int, int] = {}
+        self.left: dict[int, tuple[float, str]] = {}
+        self.handovers = {h["to_sortie"]: h for h in doc["handovers"]}
+        self.waiting: dict[int, tuple[subprocess.Popen, dict]] = {}     # vehicle -> its fly waiting to arm
+        self.pending: dict[int, _Pending] = {}
+        self.reliefs: list[dict] = []
+        self.lock = threading.Lock()
+
+    def say(self, text: str) -> None:
+        with self.lock:
+            print(text, flush=True)
+
+    def lane(self, v: int, sorties: list[dict]) -> None:
+        for k, s in enumerate(sorties):
+            current: dict | None = s
+            while current is not None:
+                code = self._fly(v, current, last=k == len(sorties) - 1)
+                with self.lock:
+                    self.waiting.pop(v, None)
+                    pending = self.pending.pop(current["sortie"], None)
+                if pending is not None:             # terminated to launch it early: fly the re-plan (or the plan)
+                    pending.done.wait()
+                    shutil.rmtree(self.stage / current["dir"], ignore_errors=True)
+                    current = pending.sortie
+                    continue
+                self.codes[current["sortie"]] = code
+                if code != 0 and not (self.stage / current["dir"] / "fly.json").is_file():
+                    self.say(_gap_line(self.doc, current, utc_of(current["serve_from_utc"]), f"fly exited {code}"))
+                current = None
+
+    def _fly(self, v: int, s: dict, *, last: bool) -> int:
+        args, router = self.args, self.router
+        ais = self.relay.subscribe() if self.relay is not None else self.ais_file
+        url = router.endpoint(int(s["system_id"])) if router is not None else self.urls[v - 1]
+        cmd = _command(args, s, self.root, url, self.stage, last=last, ais=ais)
+        if router is not None:
+            cmd += ["--target-system", str(s["system_id"])]
+        self.say(f"[sortie {s['sortie']:02d}] vehicle {v} (system id {s['system_id']}) on "
+                 f"{args.connect + ' (shared)' if router is not None else url}, launch {s['launch_utc']}")
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        with self.lock:
+            self.waiting[v] = (proc, s)
+        assert proc.stdout is not None      # (a pipe)
+        for line in proc.stdout:
+            self.say(f"[sortie {s['sortie']:02d}] {line.rstrip()}")
+            if LAUNCHED in line:
+                with self.lock:
+                    self.waiting.pop(v, None)
+            h = self.handovers.get(s["sortie"])
+            told = _handover_line(h, line) if h is not None else None
+            if told is not None:
+                self.say(told)
+            gone = left_service(line)
+            if gone is not None and s["sortie"] not in self.left and gone[0] < utc_of(s["off_station_utc"]) - 1.0:
+                self.left[s["sortie"]] = gone
+                self.say(_gap_line(self.doc, s, gone[0], gone[1]))
+                threading.Thread(target=self._relieve_early, args=(s, gone[0]), daemon=True).start()
+        code = proc.wait()
+        if self.relay is not None and ais is not None:
+            self.relay.unsubscribe(ais)
+        if router is not None:
+            router.release(int(s["system_id"]))
+        return code
+
+    def _relieve_early(self, gone: dict, t_gap: float) -> None:
+        """The sortie after ``gone`` re-planned to come on station as soon as it can, when its vehicle is on the
+        ground waiting for it: its waiting fly stopped (a lock-stepped vehicle's clock holds meanwhile), the sortie
+        planned sooner (the same end), flown instead — or, when it cannot be, flown as planned."""
+        nxt = next((o for o in self.doc["sorties"] if o["sortie"] != gone["sortie"]
+                    and utc_of(o["serve_from_utc"]) > max(t_gap, utc_of(gone["serve_from_utc"])) - 1.0), None)
+        if nxt is None:
+            return
+        entry: dict[str, Any] = {"sortie": nxt["sortie"], "vehicle": nxt["vehicle"],
+                                 "because": f"sortie {gone['sortie']} stopped serving at {datetime_text(t_gap)}",
+                                 "launch_utc_planned": nxt["launch_utc"],
+                                 "serve_from_utc_planned": nxt["serve_from_utc"]}
+        self.reliefs.append(entry)
+        with self.lock:
+            w = self.waiting.get(nxt["vehicle"])
+            ready = w is not None and w[1]["sortie"] == nxt["sortie"]
+            if ready:
+                pending = self.pending[nxt["sortie"]] = _Pending(sortie=nxt)
+                assert w is not None
+                w[0].terminate()
+        if not ready:
+            entry["outcome"] = "not launched early: its vehicle is not on the ground waiting for it"
+            self.say(f"EARLY: sortie {nxt['sortie']:02d} {entry['outcome']}")
+            return
+        lead_s = utc_of(nxt["on_station_utc"]) - utc_of(nxt["launch_utc"])
+        t0 = time.perf_counter()
+        try:
+            got = plan_early(nxt, self.root, self.stage / f"{nxt['dir']}_early", t_gap + EARLY_SETUP_S + lead_s)
+        except Exception as exc:           # its lane waits for this answer: whatever went wrong, it flies as planned
+            got = f"the re-plan failed ({type(exc).__name__}: {exc})"
+        entry["replan_s"] = round(time.perf_counter() - t0, 2)
+        if isinstance(got, str):
+            entry["outcome"] = f"not launched early: {got}"
+            self.say(f"EARLY: sortie {nxt['sortie']:02d} {entry['outcome']}; it flies as planned")
+        else:
+            self.doc["sorties"][[o["sortie"] for o in self.doc["sorties"]].index(nxt["sortie"])] = got
+            pending.sortie = got
+            entry.update(outcome="launched early", launch_utc=got["launch_utc"], serve_from_utc=got["serve_from_utc"],
+                         early_by_s=got["early_by_s"], min_rate_bps_hz=got["min_rate_bps_hz"])
+            self.say(f"EARLY: sortie {nxt['sortie']:02d} (vehicle {nxt['vehicle']}) re-planned in "
+                     f"{entry['replan_s']:.1f} s to take over at {got['serve_from_utc']} ({got['early_by_s']:g} s "
+                     f"before its plan), launch {got['launch_utc']}; guarantee {got['min_rate_bps_hz']:.3f} bit/s/Hz")
+        pending.done.set()
 
 
 ARRIVAL = re.compile(r"\(timed waypoint 1/\d+\): ([\d.]+) s (late|early)")

@@ -15,7 +15,9 @@ moment it left), said live and recorded in campaign_fly.json with why.
 
 from __future__ import annotations
 
+import math
 import re
+import shutil
 import socket
 import threading
 import time
@@ -24,7 +26,7 @@ from pathlib import Path
 
 from uavplan.voyage.live import AisSource, FileReplay, open_ais_source
 
-__all__ = ["AisRelay", "ais_for_sorties", "left_service", "service_gaps"]
+__all__ = ["AisRelay", "ais_for_sorties", "left_service", "service_gaps", "plan_early"]
 
 POLL_S = 0.02
 """How often the relay reads its source (wall seconds)."""
@@ -163,3 +165,50 @@ def service_gaps(doc: dict, flown: dict[int, dict], left: dict[int, tuple[float,
                          "s": round(a - t, 1), "why": why or "no sortie planned"})
         t = max(t, b)
     return gaps
+
+
+# -- the next vehicle launched early ------------------------------------------------------------------------------
+
+EARLY_SETUP_S = 60.0
+"""Seconds (the vehicle's clock) allowed from the decision to launch a relief early to its launch: the new plan's fly
+started, its mission uploaded and verified on the ground, the vehicle armed."""
+
+
+def plan_early(sortie: dict, root: Path, plan_dir: Path, earliest_on_station_utc: float) -> dict | str:
+    """Sortie ``sortie`` planned to come on station as soon as ``earliest_on_station_utc`` allows (whole slots of its
+    own grid earlier; the same end, so the handover after it is unchanged), into ``plan_dir``: its campaign record with
+    the new times and ``plan_dir`` — or why not (nothing to gain, the battery refuses the longer sortie, ...)."""
+    from uavplan.app.pipeline import BatteryRefusal, run_pipeline
+    from uavplan.errors import InfeasibleError, ScenarioError
+    from uavplan.optimise.result import read_result
+    from uavplan.voyage.tracks import datetime_text
+
+    result = read_result(root / sortie["dir"] / "result.json")
+    sc = result.scenario
+    dt, n = sc.time.slot_s, sc.time.slots
+    start = utc_of(sortie["on_station_utc"])
+    shift = math.floor((start - earliest_on_station_utc) / dt + 1e-9)
+    if shift < 1:
+        return "it could not be on station a slot sooner"
+    changes: dict = {"time.start_utc": datetime_text(start - shift * dt, millis=True), "time.slots": n + shift,
+                     "fleet.relief_slots": 0, "uav.energy_budget_j": sc.uav.energy_budget_j * (n + shift) / n}
+    if not sc.ship.track:                          # the straight line, extended back at its speed
+        ship = sc.ship_positions_m()
+        v = (ship[-1] - ship[0]) / max((n - 1) * dt, 1e-9)
+        changes["ship.start_m"] = [float(a) for a in ship[0] - v * shift * dt]
+    shutil.rmtree(plan_dir, ignore_errors=True)
+    plan_dir.mkdir(parents=True)
+    try:
+        run = run_pipeline(sc.replace(**changes), params=result.params, export_options={"speed_policy": "clamp"},
+                           check=False, stage=plan_dir, keep_going=True, economy=True)
+    except BatteryRefusal as exc:
+        return f"its battery cannot fly the longer sortie ({exc})"
+    except (InfeasibleError, ScenarioError) as exc:
+        return f"it cannot be planned sooner ({exc})"
+    if run.export is None or run.failure is not None:
+        return f"its plan could not be exported ({run.failure})"
+    on = start - shift * dt
+    launch = on - run.export.launch_lead_s
+    return {**sortie, "plan_dir": str(plan_dir), "launch_utc": datetime_text(launch, millis=True),
+            "on_station_utc": datetime_text(on, millis=True), "serve_from_utc": datetime_text(on, millis=True),
+            "min_rate_bps_hz": run.outcome.doc["min_rate_bps_hz"], "early_by_s": shift * dt}
