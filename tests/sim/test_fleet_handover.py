@@ -112,12 +112,20 @@ def test_two_vehicles_fly_a_campaign_through_its_handover(tmp_path):
 def test_a_campaign_on_one_link_for_the_whole_fleet(tmp_path):
     """Two vehicles (two sim-vehicle processes, system ids 1 and 2) both on one UDP port, as a fleet on one radio or
     one QGroundControl port: ``fly campaign.json --shared-link`` routes each vehicle by its system id to the sortie
-    that flies it; the campaign flies through its handover and each recorded flight is its own vehicle's."""
+    that flies it; the campaign flies through its handover and each recorded flight is its own vehicle's.  And on the
+    live ship: ``--ais FILE --mmsi N`` — each sortie hears the ship (the file replayed on its own flight's clock) and
+    logs it against its plan's forecast (the ship keeps to it: the campaign still PASSes)."""
     out, doc = plan_campaign(tmp_path, slots=40, start_in_s=420, fleet={"sortie_service_s": "220.0"})
+    sc = load_scenario(tmp_path / "fleet.toml")
+    lines, _ = turning_ship(sc, start_unix_s=int(sc.start_unix_s), turn_at_s=1e9, turn_deg=1.0, slow_to=1.0,
+                            mmsi=366000007, step_s=10.0, before_s=600.0)
+    nmea = tmp_path / "ship.nmea"
+    nmea.write_text("".join(line + "\n" for _, line in lines), encoding="utf-8")
     port = _free_port_pair(1)
     fly = subprocess.Popen([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect",
                             f"udpin:127.0.0.1:{port}", "--shared-link", "--arm", "--on-time", "--wait", "120",
-                            "--out", str(tmp_path / "fly")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            "--ais", str(nmea), "--mmsi", "366000007", "--out", str(tmp_path / "fly")],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)
     vehicles = [subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--system-id", str(sid), "--connect",
                                   f"udpout:127.0.0.1:{port}", "--scenario", str(out / "sortie_01" / "result.json"),
@@ -136,41 +144,8 @@ def test_a_campaign_on_one_link_for_the_whole_fleet(tmp_path):
     for s in doc["sorties"]:
         flown = json.loads((tmp_path / "fly" / s["dir"] / "fly.json").read_text(encoding="utf-8"))
         assert flown["system_id"] == s["system_id"] and flown["reached"] == flown["timed_waypoints"]
-
-
-@pytest.mark.slow
-def test_a_sortie_home_early_is_a_gap_said_live_and_recorded(tmp_path):
-    """Vehicle 1's battery drains 2.2 times faster than planned: ``--bingo-rtl`` turns it home at its bingo point
-    (before or during its service, as the drain shows).  fly says the gap as it happens (from when, why, until which
-    sortie takes over) and campaign_fly.json records it; the relief still takes over as planned."""
-    out, doc = plan_campaign(tmp_path, slots=40, start_in_s=420, fleet={"sortie_service_s": "220.0"})
-    port = _free_port_pair(2)
-    fly = subprocess.Popen([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect",
-                            f"udpin:127.0.0.1:{port}", "--arm", "--on-time", "--bingo-rtl", "--wait", "120",
-                            "--out", str(tmp_path / "fly")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.0)
-    vehicles = [subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--system-id", str(sid), "--connect",
-                                  f"udpout:127.0.0.1:{port + sid - 1}", "--scenario",
-                                  str(out / "sortie_01" / "result.json"), "--battery-drain", drain,
-                                  "--speedup", str(SPEEDUP), "--lockstep", "--lockstep-patience",
-                                  str(LOCKSTEP_PATIENCE_S), "--quiet", "--duration", str(3 * LIVENESS_WALL_S)],
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-                for sid, drain in ((1, "2.2"), (2, "1.0"))]
-    try:
-        stdout, stderr = fly.communicate(timeout=3 * LIVENESS_WALL_S)
-    finally:
-        for v in vehicles:
-            v.terminate()
-            v.communicate(timeout=30)
-    report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
-    assert fly.returncode != 0 and report["verdict"] == "FAIL", stdout[-3000:]
-    said = [line for line in stdout.splitlines() if line.startswith("GAP: sortie 01")]
-    assert len(said) == 1 and "left AUTO for RTL" in said[0] and "until sortie 02 takes over" in said[0], said
-    gaps = report["gaps"]
-    assert len(gaps) == 1 and "sortie 1 " in gaps[0]["why"] and "left AUTO for RTL" in gaps[0]["why"], gaps
-    assert gaps[0]["s"] > 10.0 and gaps[0]["from_utc"] >= doc["sorties"][0]["serve_from_utc"]
-    assert gaps[0]["to_utc"] == doc["sorties"][1]["serve_from_utc"]            # the relief took over as planned
-    assert report["handovers"][0]["relief_on_station_before"]
+        assert flown["ais"]["mmsi"] == 366000007 and flown["ais"]["reports"] > 10, flown.get("ais")
+        assert flown["ais"]["dropped"] == 0
 
 
 def _fly_fleet(out: Path, fly_out: Path, drains: tuple[str, ...], speedup: float, *extra: str):
@@ -214,31 +189,17 @@ def test_the_next_vehicle_is_launched_early_to_close_the_gap(tmp_path):
     assert early[0]["early_by_s"] > 60.0
     said = [line for line in stdout.splitlines() if line.startswith("EARLY: sortie 02")]
     assert len(said) == 1 and "re-planned" in said[0], said
+    told = [line for line in stdout.splitlines() if line.startswith("GAP: sortie 01")]     # said as it happened
+    assert len(told) == 1 and "left AUTO for RTL" in told[0] and "until sortie 02 takes over" in told[0], told
+    assert report["verdict"] == "FAIL" and code != 0
+    assert len(report["gaps"]) == 1 and "sortie 1 " in report["gaps"][0]["why"]
+    assert "left AUTO for RTL" in report["gaps"][0]["why"]
     gap = report["gaps"][0]
     assert abs(utc_s(gap["to_utc"]) - utc_s(early[0]["serve_from_utc"])) < 5.0           # the relief on time
     assert early[0]["serve_from_utc"] < early[0]["serve_from_utc_planned"]
     assert (tmp_path / "fly" / "sortie_02_early" / "mission.plan").is_file()             # the re-planned mission
     flown = json.loads((tmp_path / "fly" / "sortie_02" / "fly.json").read_text(encoding="utf-8"))
     assert flown["reached"] == flown["timed_waypoints"] and abs(flown["waypoints"][0]["error_s"]) < 5.0, flown
-
-
-@pytest.mark.slow
-def test_every_sortie_of_a_campaign_follows_the_live_ship(tmp_path):
-    """``fly campaign.json --ais FILE --mmsi N``: each sortie hears the ship (the file replayed on its own flight's
-    clock), logs it against its plan's forecast, and the campaign still PASSes (the ship keeps to the forecast)."""
-    out, doc = plan_campaign(tmp_path, slots=40, start_in_s=420, fleet={"sortie_service_s": "220.0"})
-    sc = load_scenario(tmp_path / "fleet.toml")
-    lines, _ = turning_ship(sc, start_unix_s=int(sc.start_unix_s), turn_at_s=1e9, turn_deg=1.0, slow_to=1.0,
-                            mmsi=366000007, step_s=10.0, before_s=600.0)
-    nmea = tmp_path / "ship.nmea"
-    nmea.write_text("".join(line + "\n" for _, line in lines), encoding="utf-8")
-    code, stdout, stderr = _fly_on_sim_vehicles(out, tmp_path / "fly", count=2, speedup=SPEEDUP,
-                                                extra=("--ais", str(nmea), "--mmsi", "366000007"))
-    assert code == 0, stdout[-4000:] + stderr[-2000:]
-    for s in doc["sorties"]:
-        flown = json.loads((tmp_path / "fly" / s["dir"] / "fly.json").read_text(encoding="utf-8"))
-        assert flown["ais"]["mmsi"] == 366000007 and flown["ais"]["reports"] > 10, flown.get("ais")
-        assert flown["ais"]["dropped"] == 0
 
 
 @pytest.fixture(scope="module")

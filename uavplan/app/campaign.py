@@ -23,19 +23,17 @@ import os
 import shutil
 import sys
 import time
-import warnings
 from pathlib import Path
 from typing import Any, Callable
 
 from uavplan.app.campaign_outputs import campaign_document, gap_message, sites_doc, write_campaign
-from uavplan.app.pipeline import BatteryRefusal, run_pipeline
+from uavplan.app.campaign_sortie import plan_sortie, plan_sortie_files
 from uavplan.errors import InfeasibleError, InputError, ScenarioError
 from uavplan.fleet.cutter import WaveCutter, plan_in_waves
 from uavplan.fleet.schedule import SortieWindow, assign_by_group, handover_slots
 from uavplan.fleet.sortie import (
     launch_sites_m,
     probe_window,
-    relay_geometry,
     sortie_scenario,
     sortie_sizer,
     sortie_times,
@@ -85,85 +83,6 @@ def campaign_key(scenario: Scenario, file_params: dict | None, check: bool) -> s
     digest = hashlib.sha256(grib.read_bytes()).hexdigest() if grib is not None and grib.is_file() else ""
     return _key({"scenario": scenario_to_dict(neutral, all_sections=True), "params": file_params or {},
                  "check": check, "grib2_sha256": digest})
-
-
-def plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], out_dir: str, check: bool,
-                level: Level = FOR_RATE) -> dict:
-    """Plan, export, budget and check one sortie into ``out_dir`` (a worker process), its service flown at ``level``
-    (the service flown for the fleet; FOR_RATE: for the rate); its record.  The solvers' warnings are silenced for
-    the sortie only."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return _plan_sortie(base, file_params, window, out_dir, check, level)
-
-
-def _plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], out_dir: str, check: bool,
-                 level: Level) -> dict:
-    t0 = time.perf_counter()
-    w = SortieWindow(*window)
-    scenario = sortie_scenario(scenario_from_dict(base), w)
-    out = Path(out_dir)
-    record: dict[str, Any] = {"window": list(window), "status": "ok", "message": ""}
-    try:
-        if scenario.weather.grib2:                 # the forecast where and when this sortie serves
-            scenario = with_grib2_weather(scenario)
-    except ScenarioError as exc:
-        record.update(status="infeasible", message=str(exc), wall_s=round(time.perf_counter() - t0, 2))
-        return record
-    params = params_for(scenario, file_params=file_params or None)
-    if out.exists():
-        shutil.rmtree(out)
-    stage = out.with_name(f".{out.name}.stage")
-    shutil.rmtree(stage, ignore_errors=True)
-    stage.mkdir(parents=True)
-    try:
-        run = run_pipeline(scenario, params=params, export_options={"speed_policy": "clamp"}, check=check,
-                           stage=stage, keep_going=True, economy=True, speed_cap_m_s=level[0],
-                           reach_m=level[1])
-    except BatteryRefusal as exc:
-        record.update(status="battery", message=str(exc), endurance=_budget_dict(exc.run),
-                      relay=relay_geometry(scenario, exc.run.outcome.doc) if exc.run is not None else None)
-    except (InfeasibleError, ScenarioError) as exc:
-        record.update(status="infeasible", message=str(exc))
-    else:
-        record.update(_sortie_facts(run), relay=relay_geometry(scenario, run.outcome.doc))
-        stage.rename(out)
-    shutil.rmtree(stage, ignore_errors=True)
-    record["wall_s"] = round(time.perf_counter() - t0, 2)
-    return record
-
-
-def plan_sortie_files(base: dict, file_params: dict, window: tuple[int, int, int], check: bool,
-                      level: Level = FOR_RATE) -> tuple[dict, dict]:
-    """:func:`plan_sortie` on a machine of a Dask cluster: planned in a scratch folder there, the record and the
-    sortie's files (name -> bytes) sent back."""
-    import tempfile
-
-    with tempfile.TemporaryDirectory(prefix="uavplan-sortie-") as tmp:
-        out = Path(tmp) / "sortie"
-        record = plan_sortie(base, file_params, window, str(out), check, level)
-        files = {p.name: p.read_bytes() for p in out.iterdir()} if out.is_dir() else {}
-    return record, files
-
-
-def _budget_dict(run) -> dict | None:
-    return run.endurance.as_dict() if run is not None and run.endurance is not None else None
-
-
-def _sortie_facts(run) -> dict[str, Any]:
-    doc = run.outcome.doc
-    facts: dict[str, Any] = {"min_rate_bps_hz": doc["min_rate_bps_hz"], "min_snr_db": doc["min_snr_db"],
-                             "endurance": _budget_dict(run),
-                             "launch_lead_s": run.export.launch_lead_s if run.export is not None else None}
-    if run.failure is not None:
-        facts.update(status="error", message=run.failure)
-    if run.check is not None:
-        chk = run.check.doc
-        facts.update(verdict=chk["verdict"], min_rate_flown_bps_hz=chk["min_rate_flown_bps_hz"],
-                     guarantee_min_rate_bps_hz=chk["guarantee"]["min_rate_bps_hz"],
-                     max_interference_dbm=chk["guarantee"]["max_interference_dbm"],
-                     reasons=chk.get("reasons", []), check_endurance=chk.get("endurance"))
-    return facts
 
 
 # -- planning the sorties ------------------------------------------------------------------------------------------
@@ -362,6 +281,9 @@ def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, forc
                           + trade_text(table, chosen.bound))
     bound = chosen.bound
     doc = campaign_document(scenario, windows, records, times, assignment, fewest, overlap, sized[0][1], bound)
+    for entry, rec in zip(doc["sorties"], records):
+        entry["reused"] = bool(rec.get("cached"))          # planned before for the same inputs (sortie_cache)
+    doc["sorties_reused"] = sum(1 for s in doc["sorties"] if s["reused"])
     floor = float(scenario.fleet.min_rate_bps_hz)
     doc["trade"] = {"min_rate_floor_bps_hz": floor or None, "service_speed_cap_m_s": chosen.level[0],
                     "reach_m": chosen.level[1], "service": level_text(chosen.level), "table": table}

@@ -202,13 +202,14 @@ def test_a_newer_forecast_under_the_same_name_is_not_resumed(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_dask_cluster_plans_the_same_campaign(short, tmp_path):
+def test_a_dask_cluster_plans_the_same_campaign(short, tmp_path, monkeypatch):
     """The sorties planned on a Dask cluster (a local one: worker processes with their own scratch folders, the
     files sent back): the same schedule, the same numbers, the same files in every sortie folder as planned here
     with as many workers.  The example's first 400 s, two sorties (a third of the whole window's planning)."""
     distributed = pytest.importorskip("distributed")
     from uavplan.app.campaign import run_campaign
 
+    monkeypatch.setenv("UAVPLAN_CACHE_DIR", "off")      # planned there, not copied from the sorties kept here
     folder, local = short
     local_out = folder / "local"
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cl:
@@ -217,7 +218,7 @@ def test_a_dask_cluster_plans_the_same_campaign(short, tmp_path):
                                say=lambda _: None)
 
     def schedule(d):
-        return [{k: v for k, v in s.items() if k != "reasons"} for s in d["sorties"]]
+        return [{k: v for k, v in s.items() if k not in ("reasons", "reused")} for s in d["sorties"]]
 
     assert schedule(doc) == schedule(local) and doc["verdict"] == local["verdict"] == "PASS"
     for s in doc["sorties"]:

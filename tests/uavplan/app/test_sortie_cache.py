@@ -1,0 +1,84 @@
+"""A campaign re-planned with a newer ship track reuses every sortie whose own slots see the same ship: planned once,
+copied whole the second time (the same mission to the byte), the rest planned again — and nothing is reused across a
+change that reaches a sortie's slots, or with ``UAVPLAN_CACHE_DIR=off``."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.campaigns import EXAMPLE, with_fleet
+from uavplan.app.cli import main
+from uavplan.model.scenario import load_scenario
+
+START = "2026-06-01T12:00:00Z"
+SLOTS = 50
+
+
+def _scene(tmp_path: Path, name: str, turn_after_s: float | None) -> Path:
+    """The fleet example on the clock with its ship as a track (rows every 10 s along its line; from
+    ``turn_after_s`` on it turns north instead)."""
+    text = EXAMPLE.read_text(encoding="utf-8").replace("slots = 120\n", f'slots = {SLOTS}\nstart_utc = "{START}"\n')
+    text = text.replace('params_file = "arduplane_sitl_plane.parm"',
+                        f'params_file = "{EXAMPLE.parent / "arduplane_sitl_plane.parm"}"')
+    text = with_fleet(text, {"sortie_service_s": "220.0"})
+    plain = tmp_path / f"{name}_plain.toml"
+    plain.write_text(text, encoding="utf-8")
+    sc = load_scenario(plain)
+    t0 = sc.start_unix_s
+    a, b = np.array([3000.0, 500.0]), np.array([5000.0, 1700.0])
+    span = SLOTS * 10.0
+    rows = []
+    for t in np.arange(-60.0, span + 900.0, 10.0):
+        p = a + (b - a) * t / span
+        if turn_after_s is not None and t > turn_after_s:
+            p = a + (b - a) * turn_after_s / span + np.array([0.0, 6.0]) * (t - turn_after_s)
+        lat, lon, _ = sc.frame.local_to_geodetic(p[0], p[1], 0.0)
+        rows.append(f"[{t0 + t:.1f}, {float(lat):.9f}, {float(lon):.9f}, 4.6, 59.0]")
+    text = text.replace("[ship]\n", "[ship]\nantenna_height_m = 5.0\nextrapolate_max_s = 3600.0\ntrack = ["
+                        + ", ".join(rows) + "]\n", 1)
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _campaign(scene: Path, out: Path) -> dict:
+    assert main(["campaign", str(scene), "--out", str(out), "--no-check"]) == 0
+    return json.loads((out / "campaign.json").read_text(encoding="utf-8"))
+
+
+@pytest.mark.slow
+def test_a_re_planned_campaign_reuses_the_sorties_it_did_not_change(tmp_path, monkeypatch):
+    monkeypatch.setenv("UAVPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    first = _campaign(_scene(tmp_path, "a", None), tmp_path / "a")
+    assert first["sorties_reused"] == 0 and len(first["sorties"]) >= 2
+    end_1 = first["sorties"][0]["off_station_s"]
+    # the same campaign again, the ship turning after the first sortie's slots (a newer forecast)
+    second = _campaign(_scene(tmp_path, "b", end_1 + 40.0), tmp_path / "b")
+    s1a, s1b = first["sorties"][0], second["sorties"][0]
+    assert s1b["reused"] and s1b["dir"] == s1a["dir"]
+    for name in ("mission.plan", "result.json", "power_schedule.csv"):
+        assert (tmp_path / "b" / s1b["dir"] / name).read_bytes() == (tmp_path / "a" / s1a["dir"] / name).read_bytes()
+    assert not any(s["reused"] for s in second["sorties"][1:])          # each sees the turn
+    assert second["sorties_reused"] == 1
+    assert not math.isclose(second["min_rate_bps_hz"], 0.0)
+
+
+def test_nothing_is_kept_or_found_with_the_cache_off(tmp_path, monkeypatch):
+    from uavplan.app.sortie_cache import cached_sortie, keep_sortie
+
+    files = tmp_path / "sortie"
+    files.mkdir()
+    (files / "mission.plan").write_text("{}")
+    monkeypatch.setenv("UAVPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    keep_sortie("k1", {"status": "ok"}, files)
+    got = cached_sortie("k1", tmp_path / "copy")
+    assert got == {"status": "ok", "cached": True} and (tmp_path / "copy" / "mission.plan").read_text() == "{}"
+    monkeypatch.setenv("UAVPLAN_CACHE_DIR", "off")
+    keep_sortie("k2", {"status": "ok"}, files)
+    assert cached_sortie("k1", tmp_path / "copy2") is None and not (tmp_path / "copy2").exists()
+    assert not (tmp_path / "cache" / "sorties" / "k2").exists()
