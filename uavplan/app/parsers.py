@@ -276,7 +276,10 @@ def _add_weather(sub) -> None:
                       "altitude band, cut to them, as a GRIB2 file for [weather] grib2")
     f.add_argument("scenario", type=_path, help="scenario TOML (its [time] start_utc and slots are the window)")
     f.add_argument("-o", "--out", type=_path, help="the GRIB2 file to write (default: <scenario>.grib2 beside it)")
-    f.add_argument("--mirror", metavar="URL", help="a copy of data.ecmwf.int/forecasts in the same layout")
+    f.add_argument("--source", choices=("ecmwf", "gfs"), default="ecmwf",
+                   help="ECMWF's IFS open data (the default) or NOAA's GFS")
+    f.add_argument("--mirror", metavar="URL", help="a copy of the source in its layout (data.ecmwf.int/forecasts; "
+                   "for GFS noaa-gfs-bdp-pds.s3.amazonaws.com or NOMADS)")
     f.add_argument("--force", action="store_true", help="replace an existing output file")
 
 

@@ -101,6 +101,28 @@ def mirror(tmp_path_factory):
     server.server_close()
 
 
+@pytest.fixture(scope="module")
+def gfs_mirror(tmp_path_factory):
+    """NOAA's layout: ``gfs.YYYYMMDD/HH/atmos/gfs.tHHz.pgrb2.0p25.fFFF`` with wgrib2's ``.idx`` inventory."""
+    root = tmp_path_factory.mktemp("gfs")
+    run_dir = root / f"gfs.{RUN}" / "00" / "atmos"
+    run_dir.mkdir(parents=True)
+    names = {"u": "UGRD", "v": "VGRD", "t": "TMP", "gh": "HGT"}
+    for step in range(0, 25, 3):
+        path = run_dir / f"gfs.t00z.pgrb2.0p25.f{step:03d}"
+        entries = _write_step(path, step)
+        path.with_suffix(".index").unlink()
+        when = "anl" if step == 0 else f"{step} hour fcst"
+        (run_dir / (path.name + ".idx")).write_text("".join(
+            f"{k + 1}:{e['_offset']}:d={RUN}00:{names[e['param']]}:{e['levelist']} mb:{when}:\n"
+            for k, e in enumerate(entries)))
+    server = ThreadingHTTPServer(("127.0.0.1", 0), partial(_Ranges, directory=str(root)))
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    yield f"http://127.0.0.1:{server.server_address[1]}", run_dir
+    server.shutdown()
+    server.server_close()
+
+
 EXAMPLE = Path(__file__).resolve().parents[3] / "examples" / "small_uav.toml"
 
 
@@ -139,6 +161,24 @@ def test_fetched_file_plans_as_the_mirror_read_directly(tmp_path, mirror, capsys
                      "--plots", "none"]) == 0
         plans.append(json.loads((tmp_path / f"out_{name}" / "result.json").read_text())["min_snr_db"])
     assert plans[0] == plans[1]
+
+
+def test_gfs_from_noaas_layout_reads_as_its_files(tmp_path, gfs_mirror, capsys):
+    url, run_dir = gfs_mirror
+    scene = _scene(tmp_path, "scene.toml")
+    out = tmp_path / "gfs.grib2"
+    assert main(["weather", "fetch", str(scene), "--source", "gfs", "--mirror", url, "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "NOAA GFS" in said and "06z run" in said and "00z run" in said
+    full = tmp_path / "full.grib2"
+    with open(full, "wb") as fh:
+        for step in range(0, 25, 3):
+            fh.write((run_dir / f"gfs.t00z.pgrb2.0p25.f{step:03d}").read_bytes())
+    fetched = load_scenario(_scene(tmp_path, "a.toml", weather='[weather]\ngrib2 = "gfs.grib2"'))
+    direct = load_scenario(_scene(tmp_path, "b.toml", weather='[weather]\ngrib2 = "full.grib2"'))
+    n = len(fetched.weather.layers)
+    assert n == 2 and fetched.weather.layers == direct.weather.layers[:n]
+    assert fetched.weather.isa_deviation_c == direct.weather.isa_deviation_c
 
 
 def test_offline_exit_4_names_the_file(tmp_path, capsys):
