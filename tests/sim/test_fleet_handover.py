@@ -127,17 +127,7 @@ def test_a_campaign_on_one_link_for_the_whole_fleet(tmp_path):
                             "--ais", str(nmea), "--mmsi", "366000007", "--out", str(tmp_path / "fly")],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)
-    vehicles = [subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--system-id", str(sid), "--connect",
-                                  f"udpout:127.0.0.1:{port}", "--scenario", str(out / "sortie_01" / "result.json"),
-                                  "--speedup", str(SPEEDUP), "--lockstep", "--lockstep-patience",
-                                  str(LOCKSTEP_PATIENCE_S), "--quiet", "--duration", str(3 * LIVENESS_WALL_S)],
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for sid in (1, 2)]
-    try:
-        stdout, stderr = fly.communicate(timeout=3 * LIVENESS_WALL_S)
-    finally:
-        for v in vehicles:
-            v.terminate()
-            v.communicate(timeout=30)
+    stdout, stderr = _with_vehicles(fly, out, [(1, port, "1.0"), (2, port, "1.0")], SPEEDUP)
     assert fly.returncode == 0, stdout[-4000:] + stderr[-2000:]
     report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
     assert report["verdict"] == "PASS" and report["handovers"][0]["relief_on_station_before"]
@@ -156,20 +146,26 @@ def _fly_fleet(out: Path, fly_out: Path, drains: tuple[str, ...], speedup: float
                             f"udpin:127.0.0.1:{port}", "--arm", "--on-time", "--wait", "120", "--out", str(fly_out),
                             *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)
-    vehicles = [subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--system-id", str(k + 1),
-                                  "--connect", f"udpout:127.0.0.1:{port + k}", "--scenario",
-                                  str(out / "sortie_01" / "result.json"), "--battery-drain", drain,
-                                  "--speedup", str(speedup), "--lockstep", "--lockstep-patience",
-                                  str(LOCKSTEP_PATIENCE_S), "--quiet", "--duration", str(3 * LIVENESS_WALL_S)],
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-                for k, drain in enumerate(drains)]
+    stdout, stderr = _with_vehicles(fly, out, [(k + 1, port + k, drain) for k, drain in enumerate(drains)], speedup)
+    return fly.returncode, stdout, stderr
+
+
+def _with_vehicles(fly: subprocess.Popen, out: Path, vehicles: list[tuple[int, int, str]], speedup: float):
+    """One sim-vehicle process per (system id, UDP port it sends to, battery drain), lock-stepped, until ``fly``
+    ends; fly's stdout and stderr."""
+    procs = [subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--system-id", str(sid), "--connect",
+                               f"udpout:127.0.0.1:{port}", "--scenario", str(out / "sortie_01" / "result.json"),
+                               "--battery-drain", drain, "--speedup", str(speedup), "--lockstep",
+                               "--lockstep-patience", str(LOCKSTEP_PATIENCE_S), "--quiet",
+                               "--duration", str(3 * LIVENESS_WALL_S)],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for sid, port, drain in vehicles]
     try:
-        stdout, stderr = fly.communicate(timeout=3 * LIVENESS_WALL_S)
+        return fly.communicate(timeout=3 * LIVENESS_WALL_S)
     finally:
-        for v in vehicles:
+        for v in procs:
             v.terminate()
             v.communicate(timeout=30)
-    return fly.returncode, stdout, stderr
 
 
 @pytest.mark.slow

@@ -108,6 +108,18 @@ def _flown(out: Path):
     return np.array(t), np.array(pos), modes
 
 
+def _holds_on_the_truth(sc, start, rows, tmp_path: Path, out: Path, t, pos, last: dict) -> None:
+    """The rate along the flown path against the ship's true track, from the last re-plan's first slot on, at least
+    its guarantee (- 0.05); the interference within the limit (+ 0.1 dB)."""
+    truth = load_scenario(_truth(sc, start, rows, tmp_path))
+    sched = read_schedule(out / "replanned_power_schedule.csv")
+    sel = (t >= last["from_slot"] * sc.time.slot_s) & (t < sc.time.slots * sc.time.slot_s)
+    c = comms_at(link_model(truth), t[sel], pos[sel], np.array([r.t_s for r in sched]),
+                 np.array([r.power_w for r in sched]))
+    assert c.rate_bps_hz.min() >= last["guarantee_bps_hz"] - 0.05, (c.rate_bps_hz.min(), last)
+    assert c.interference_dbm.max() <= sc.channel.interference_limit_dbm + 0.1
+
+
 def test_a_ship_that_turns_and_slows_is_replanned_in_flight_and_the_new_guarantee_holds(plan_dir, tmp_path):
     out = tmp_path / "replan"
     sc, start, rows, doc, _ = _fly(plan_dir, out, "--replan")
@@ -123,15 +135,8 @@ def test_a_ship_that_turns_and_slows_is_replanned_in_flight_and_the_new_guarante
         assert r["on_vehicle_t_s"] - r["detected_t_s"] <= SPEEDUP * r["upload_s"] + 2.0, r
     t, pos, modes = _flown(out)
     assert modes and set(modes[len(modes) // 10:]) == {10}, set(modes)     # AUTO from the takeoff to the end
-    # the rate along the flown path against the true track, from the last re-plan's first slot on
-    truth = load_scenario(_truth(sc, start, rows, tmp_path))
-    sched = read_schedule(out / "replanned_power_schedule.csv")
     last = done[-1]
-    sel = (t >= last["from_slot"] * sc.time.slot_s) & (t < sc.time.slots * sc.time.slot_s)
-    c = comms_at(link_model(truth), t[sel], pos[sel], np.array([r.t_s for r in sched]),
-                 np.array([r.power_w for r in sched]))
-    assert c.rate_bps_hz.min() >= last["guarantee_bps_hz"] - 0.05, (c.rate_bps_hz.min(), last)
-    assert c.interference_dbm.max() <= sc.channel.interference_limit_dbm + 0.1
+    _holds_on_the_truth(sc, start, rows, tmp_path, out, t, pos, last)
     # the mission flown is in the output, and it is a mission a ground station reads
     joined = read_mission_file(out / "replanned.plan")
     assert len(joined.items) == last["items"]
@@ -158,14 +163,7 @@ def test_a_ship_that_turned_before_the_launch_is_replanned_on_the_ground(plan_di
     timed = doc["waypoints"]
     assert abs(timed[0]["error_s"]) < 2.0                                           # the first arrival kept
     t, pos, _ = _flown(out)
-    truth = load_scenario(_truth(sc, start, rows, tmp_path))
-    sched = read_schedule(out / "replanned_power_schedule.csv")
-    last = done[-1]
-    sel = (t >= last["from_slot"] * sc.time.slot_s) & (t < sc.time.slots * sc.time.slot_s)
-    c = comms_at(link_model(truth), t[sel], pos[sel], np.array([r.t_s for r in sched]),
-                 np.array([r.power_w for r in sched]))
-    assert c.rate_bps_hz.min() >= last["guarantee_bps_hz"] - 0.05, (c.rate_bps_hz.min(), last)
-    assert c.interference_dbm.max() <= sc.channel.interference_limit_dbm + 0.1
+    _holds_on_the_truth(sc, start, rows, tmp_path, out, t, pos, done[-1])
 
 
 def test_without_replan_fly_only_advises_and_the_plan_falls_below_its_guarantee(plan_dir, tmp_path):

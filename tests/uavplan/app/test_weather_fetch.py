@@ -136,6 +136,19 @@ def _scene(tmp_path: Path, name: str, hh: str = "07", weather: str = "") -> Path
     return path
 
 
+def _reads_as_its_files(tmp_path: Path, fetched_name: str, mirror_files: list[Path]) -> None:
+    """The fetched file, as ``[weather] grib2``, gives the weather the mirror's own files (all steps, every level)
+    give: the levels up to the first above the band's top (400 m: 1000 and 925 hPa), the ISA deviation."""
+    with open(tmp_path / "full.grib2", "wb") as fh:
+        for path in mirror_files:
+            fh.write(path.read_bytes())
+    fetched = load_scenario(_scene(tmp_path, "a.toml", weather=f'[weather]\ngrib2 = "{fetched_name}"'))
+    direct = load_scenario(_scene(tmp_path, "b.toml", weather='[weather]\ngrib2 = "full.grib2"'))
+    n = len(fetched.weather.layers)
+    assert n == 2 and fetched.weather.layers == direct.weather.layers[:n]
+    assert fetched.weather.isa_deviation_c == direct.weather.isa_deviation_c
+
+
 def test_fetched_file_plans_as_the_mirror_read_directly(tmp_path, mirror, capsys):
     url, run_dir = mirror
     scene = _scene(tmp_path, "scene.toml")
@@ -145,16 +158,8 @@ def test_fetched_file_plans_as_the_mirror_read_directly(tmp_path, mirror, capsys
     assert "06z run" in said and "00z run" in said           # the newest run (06z) is not on the mirror: passed over
     assert 'grib2 = "fc.grib2"' in said
     assert out.stat().st_size < 0.02 * sum(p.stat().st_size for p in run_dir.glob("*.grib2"))   # cut to the area
-    full = tmp_path / "full.grib2"
-    with open(full, "wb") as fh:
-        for step in range(0, 25, 3):
-            fh.write((run_dir / f"{RUN}000000-{step}h-oper-fc.grib2").read_bytes())
-    fetched = load_scenario(_scene(tmp_path, "a.toml", weather='[weather]\ngrib2 = "fc.grib2"'))
-    direct = load_scenario(_scene(tmp_path, "b.toml", weather='[weather]\ngrib2 = "full.grib2"'))
-    # the levels up to the first above the band's top (400 m: 1000 and 925 hPa), as the mirror's own
-    n = len(fetched.weather.layers)
-    assert n == 2 and fetched.weather.layers == direct.weather.layers[:n]
-    assert fetched.weather.isa_deviation_c == direct.weather.isa_deviation_c
+    _reads_as_its_files(tmp_path, "fc.grib2", [run_dir / f"{RUN}000000-{step}h-oper-fc.grib2"
+                                               for step in range(0, 25, 3)])
     plans = []
     for name in ("a.toml", "b.toml"):
         assert main(["plan", str(tmp_path / name), "--out", str(tmp_path / f"out_{name}"), "--no-check",
@@ -170,15 +175,8 @@ def test_gfs_from_noaas_layout_reads_as_its_files(tmp_path, gfs_mirror, capsys):
     assert main(["weather", "fetch", str(scene), "--source", "gfs", "--mirror", url, "--out", str(out)]) == 0
     said = capsys.readouterr().out
     assert "NOAA GFS" in said and "06z run" in said and "00z run" in said
-    full = tmp_path / "full.grib2"
-    with open(full, "wb") as fh:
-        for step in range(0, 25, 3):
-            fh.write((run_dir / f"gfs.t00z.pgrb2.0p25.f{step:03d}").read_bytes())
-    fetched = load_scenario(_scene(tmp_path, "a.toml", weather='[weather]\ngrib2 = "gfs.grib2"'))
-    direct = load_scenario(_scene(tmp_path, "b.toml", weather='[weather]\ngrib2 = "full.grib2"'))
-    n = len(fetched.weather.layers)
-    assert n == 2 and fetched.weather.layers == direct.weather.layers[:n]
-    assert fetched.weather.isa_deviation_c == direct.weather.isa_deviation_c
+    _reads_as_its_files(tmp_path, "gfs.grib2", [run_dir / f"gfs.t00z.pgrb2.0p25.f{step:03d}"
+                                                for step in range(0, 25, 3)])
 
 
 def test_offline_exit_4_names_the_file(tmp_path, capsys):
