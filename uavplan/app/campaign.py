@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+from uavplan.app.campaign_cuts import kept_schedule
 from uavplan.app.campaign_outputs import campaign_document, gap_message, sites_doc, write_campaign
 from uavplan.app.campaign_sortie import plan_sortie, plan_sortie_files
 from uavplan.errors import InfeasibleError, InputError, ScenarioError
@@ -186,9 +187,11 @@ def _refuse_unsplittable(scenario: Scenario) -> None:
 # -- the campaign ------------------------------------------------------------------------------------------------
 def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = None, workers: int | None = None,
                  check: bool = True, force: bool = False, progress: Callable[[int], None] | None = None,
-                 say: Callable[[str], None] = print, scheduler=None) -> dict[str, Any]:
+                 say: Callable[[str], None] = print, scheduler=None,
+                 cuts_from: dict | None = None) -> dict[str, Any]:
     """Plan the campaign of ``scenario`` into ``out``; its campaign.json document.  ``scheduler``: a Dask
-    distributed address (or client) to plan the sorties on, instead of ``workers`` local processes.  Raises
+    distributed address (or client) to plan the sorties on, instead of ``workers`` local processes.  ``cuts_from``:
+    an earlier campaign.json whose cuts are kept (:mod:`uavplan.app.campaign_cuts`).  Raises
     :class:`CampaignGap` (too few vehicles) or :class:`InfeasibleError` (a sortie cannot be flown)."""
     t0 = time.perf_counter()
     _refuse_unsplittable(scenario)
@@ -203,7 +206,7 @@ def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = No
     work = _Work(stage, scenario_to_dict(scenario, all_sections=True), file_params or {}, check, workers, progress,
                  client=client)
     try:
-        doc = _campaign(scenario, out, work, file_params, say, force)
+        doc = _campaign(scenario, out, work, file_params, say, force, cuts_from)
     except KeyboardInterrupt:
         if (stage / STATE).is_file():
             print(f"uavplan campaign: the sorties planned so far are kept in {stage}; the same command resumes "
@@ -256,19 +259,29 @@ def _probe_doc(work: _Work, scenario: Scenario) -> dict | None:
     return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
 
 
-def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, force: bool) -> dict[str, Any]:
+def _chosen(scenario: Scenario, work: _Work, file_params, say, overlap: int):
+    """The campaign's schedule: the rate-optimal one, or the service flown for the fleet (uavplan.fleet.trade)."""
+    return choose(lambda level: _schedule(scenario, work, file_params, say, level),
+                  lambda first: levels_for(_probe_doc(work, scenario), first,
+                                           user_length=scenario.fleet.sortie_service_s != "auto"),
+                  float(scenario.fleet.min_rate_bps_hz), say, fewest_possible=lambda first: (
+                      fewest_any_service(scenario, [z for z, _ in first.sized], overlap)
+                      if not any(cap is not None and reach is None
+                                 for cap, reach in levels_for(_probe_doc(work, scenario), first)) else 1),
+                  between=lambda first: midpoint_of(_probe_doc(work, scenario), first))
+
+
+def _campaign(scenario: Scenario, out: Path, work: _Work, file_params, say, force: bool,
+              cuts_from: dict | None = None) -> dict[str, Any]:
     stage = work.stage
     dt = scenario.time.slot_s
     overlap = handover_slots(scenario.fleet.handover_s, dt)
     types = vehicle_types_of(scenario)
-    chosen, tried = choose(lambda level: _schedule(scenario, work, file_params, say, level),
-                           lambda first: levels_for(_probe_doc(work, scenario), first,
-                                                    user_length=scenario.fleet.sortie_service_s != "auto"),
-                           float(scenario.fleet.min_rate_bps_hz), say, fewest_possible=lambda first: (
-                               fewest_any_service(scenario, [z for z, _ in first.sized], overlap)
-                               if not any(cap is not None and reach is None
-                                          for cap, reach in levels_for(_probe_doc(work, scenario), first)) else 1),
-                           between=lambda first: midpoint_of(_probe_doc(work, scenario), first))
+    if cuts_from is not None:                      # the rest of an earlier campaign, on its cuts
+        chosen = kept_schedule(scenario, work, file_params, say, cuts_from)
+        tried = [chosen]
+    else:
+        chosen, tried = _chosen(scenario, work, file_params, say, overlap)
     work.level = chosen.level
     windows, records, times, assignment, sized = (chosen.windows, chosen.records, chosen.times, chosen.assignment,
                                                   chosen.sized)

@@ -6,7 +6,8 @@ of exactly what its plan is made of:
 
 * its scenario as the planner sees it — with the served ship's and the protected vessels' tracks reduced to their
   positions at the sortie's own slot times (to the centimetre: a new AIS report after the sortie's window does not
-  change them, and the planner, the export and the check see the ship only there and between);
+  change them, and the planner, the export and the check see the ship only there and between), every other number
+  to 10 significant digits (a sortie reached by another route — the rest of a campaign — keys alike);
 * the vehicle's parameter file, whether it is checked, how its service is flown (the fleet's speed cap and reach);
 * and the source of the planner, the exporter and the simulator (a new uavplan plans everything again).
 
@@ -63,9 +64,25 @@ def sortie_key(scenario, file_params: dict | None, check: bool, level: tuple) ->
     if users.get("tracks"):
         users["tracks"] = np.round(scenario.satellite_positions_m(), 2).tolist()
     doc["satellite_users"] = users
-    text = json.dumps({"scenario": doc, "params": file_params or {}, "check": bool(check), "level": list(level),
-                       "source": _source_digest()}, sort_keys=True, default=str)
+    ship_keys = ("start_m", "end_m")
+    for k in ship_keys:                            # the straight line's ends, to the centimetre as the tracks
+        if ship.get(k):
+            ship[k] = [round(float(v), 2) for v in ship[k]]
+    text = json.dumps(_rounded({"scenario": doc, "params": file_params or {}, "check": bool(check),
+                                "level": list(level), "source": _source_digest()}), sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def _rounded(value):
+    """Every float to 10 significant digits: the same sortie reached by another route (a campaign's rest, its energy
+    share ``E0 * slots / window``) keys alike, whatever the last bits of its arithmetic."""
+    if isinstance(value, float):
+        return float(f"{value:.10g}")
+    if isinstance(value, dict):
+        return {k: _rounded(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_rounded(v) for v in value]
+    return value
 
 
 def _root() -> Path | None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ import pytest
 from tests.campaigns import EXAMPLE, with_fleet
 from uavplan.app.cli import main
 from uavplan.model.scenario import load_scenario
+from uavplan.voyage.tracks import datetime_text
 
 START = "2026-06-01T12:00:00Z"
 SLOTS = 50
@@ -82,3 +84,32 @@ def test_nothing_is_kept_or_found_with_the_cache_off(tmp_path, monkeypatch):
     keep_sortie("k2", {"status": "ok"}, files)
     assert cached_sortie("k1", tmp_path / "copy2") is None and not (tmp_path / "copy2").exists()
     assert not (tmp_path / "cache" / "sorties" / "k2").exists()
+
+
+@pytest.mark.slow
+def test_the_rest_of_a_campaign_on_its_cuts_reuses_what_did_not_change(tmp_path, monkeypatch, capsys):
+    """Before sortie 2's launch, the rest of the campaign planned again on its cuts (``--cuts-from``) from sortie 2's
+    first slot: the same sorties, the same missions to the byte, all found in the cache — and with the ship turning
+    after sortie 2's slots, sortie 2 still reused and the later ones planned anew."""
+    monkeypatch.setenv("UAVPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    first = _campaign(_scene(tmp_path, "a", None), tmp_path / "a")
+    s2 = first["sorties"][1]
+    for name, turn in (("rest", None), ("rest_turn", s2["off_station_s"] + 40.0)):
+        text = _scene(tmp_path, name, turn).read_text(encoding="utf-8")
+        start = datetime_text(load_scenario(tmp_path / "a_plain.toml").start_unix_s + s2["first_slot"] * 10.0)
+        e0 = load_scenario(tmp_path / "a_plain.toml").uav.energy_budget_j      # the window's: the rest its share
+        rest = SLOTS - s2["first_slot"]
+        text = text.replace(f'start_utc = "{START}"', f'start_utc = "{start}"').replace(
+            f"slots = {SLOTS}\n", f"slots = {rest}\n")
+        text = re.sub(r"(?m)^energy_budget_j = .*$", f"energy_budget_j = {e0 * rest / SLOTS!r}", text, count=1)
+        (tmp_path / f"{name}.toml").write_text(text, encoding="utf-8")
+        assert main(["campaign", str(tmp_path / f"{name}.toml"), "--out", str(tmp_path / name), "--no-check",
+                     "--cuts-from", str(tmp_path / "a" / "campaign.json")]) == 0
+        doc = json.loads((tmp_path / name / "campaign.json").read_text(encoding="utf-8"))
+        assert [s["last_slot"] + s2["first_slot"] for s in doc["sorties"]] == [s["last_slot"] for s in
+                                                                             first["sorties"][1:]]
+        reused = [s["reused"] for s in doc["sorties"]]
+        assert reused == ([True] * len(reused) if turn is None else [True] + [False] * (len(reused) - 1)), reused
+        got = tmp_path / name / doc["sorties"][0]["dir"] / "mission.plan"
+        assert got.read_bytes() == (tmp_path / "a" / s2["dir"] / "mission.plan").read_bytes()
+    assert "on the cuts of the earlier campaign" in capsys.readouterr().out

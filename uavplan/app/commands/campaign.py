@@ -7,6 +7,7 @@ import sys
 from tqdm import tqdm
 
 from uavplan.app.campaign import run_campaign
+from uavplan.app.campaign_check import read_campaign
 from uavplan.fleet.trade import level_text
 from uavplan.model.scenario import load_scenario
 from uavplan.model.vehicle import load_param_file
@@ -15,11 +16,13 @@ from uavplan.model.vehicle import load_param_file
 def run(args) -> int:
     scenario = load_scenario(args.scenario, read_grib2=False)     # a GRIB2 forecast: sampled for each sortie
     file_params = load_param_file(args.params) if args.params else None
+    cuts = read_campaign(args.cuts_from, "campaign --cuts-from") if args.cuts_from else None
     bar = tqdm(desc="campaign", unit=" sortie", file=sys.stderr, disable=None, leave=False)
     try:
         doc = run_campaign(scenario, args.out, file_params=file_params, workers=args.workers,
                            check=not args.no_check, force=args.force, progress=bar.update,
-                           say=lambda text: tqdm.write(text, file=sys.stdout), scheduler=args.scheduler)
+                           say=lambda text: tqdm.write(text, file=sys.stdout), scheduler=args.scheduler,
+                           cuts_from=cuts)
     finally:
         bar.close()
     print(format_campaign(doc, args.out))
