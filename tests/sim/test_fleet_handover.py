@@ -198,6 +198,30 @@ def test_the_next_vehicle_is_launched_early_to_close_the_gap(tmp_path):
     assert flown["reached"] == flown["timed_waypoints"] and abs(flown["waypoints"][0]["error_s"]) < 5.0, flown
 
 
+@pytest.mark.slow
+def test_upload_of_a_campaign_on_one_shared_link(tmp_path):
+    """Two vehicles (sim-vehicle processes, system ids 1 and 2) both sending to one UDP port: ``uavplan upload
+    campaign.json --shared-link`` puts each vehicle's sortie on it, each verified by read-back through the router
+    (only that vehicle's packets: a read-back from the other vehicle would not match)."""
+    out, doc = plan_campaign(tmp_path, slots=40, start_in_s=420, fleet={"sortie_service_s": "220.0"})
+    port = _free_port_pair(1)
+    procs = [subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--system-id", str(sid), "--connect",
+                               f"udpout:127.0.0.1:{port}", "--scenario", str(out / "sortie_01" / "result.json"),
+                               "--quiet", "--duration", "120"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for sid in (1, 2)]
+    try:
+        up = subprocess.run([sys.executable, "-m", "uavplan", "upload", str(out / "campaign.json"), "--connect",
+                             f"udpin:127.0.0.1:{port}", "--shared-link"], capture_output=True, text=True, timeout=120)
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
+    assert up.returncode == 0, up.stdout + up.stderr
+    for s in doc["sorties"]:
+        line = next(ln for ln in up.stdout.splitlines() if ln.startswith(f"sortie {s['sortie']:02d}"))
+        assert f"vehicle {s['vehicle']} on udpin:127.0.0.1:{port} (shared)" in line and "verified by read-back" in line
+
+
 @pytest.fixture(scope="module")
 def four_sorties(tmp_path_factory):
     """Three vehicles for four sorties, each landing at its airfield (vehicle 1 flies sorties 1 and 4), the window

@@ -141,6 +141,9 @@ def _add_upload(sub) -> None:
                    "port counts up)")
     p.add_argument("--sortie", type=_number(1, 10000, integer=True), metavar="N",
                    help="with a campaign.json: upload sortie N only, to its vehicle")
+    p.add_argument("--shared-link", action="store_true",
+                   help="with a campaign.json: every vehicle on the one --connect udpin:HOST:PORT, told apart by "
+                        "system id (campaign.json's)")
     p.add_argument("--scenario", type=_path, help="the scenario or result.json the mission was planned for: its "
                    "vehicle parameters are checked against the vehicle's (default: a result.json beside the mission)")
     p.add_argument("--force", action="store_true", help="upload even when the vehicle's parameters differ from the "

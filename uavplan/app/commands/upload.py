@@ -10,6 +10,7 @@ from tqdm import tqdm
 
 from mission_io.airspace import fence_breaches
 from mission_io.link import Target
+from mission_io.router import FleetRouter
 from mission_io.vehicle_io import check_uploadable, read_mission_file, upload_and_verify
 from mission_io.vehicle_params import read_vehicle_params
 from uavplan.app.campaign_check import read_campaign
@@ -25,6 +26,9 @@ def run(args) -> int:
         return upload_campaign(args)
     if args.sortie is not None:
         raise InputError(f"--sortie {args.sortie}: for a campaign.json; {args.mission} is one mission")
+    if args.shared_link:
+        raise InputError(f"--shared-link: for a campaign.json; one mission on a link several vehicles share takes "
+                         f"--target-system ID ({args.mission} is one mission)")
     report = upload_one(args)
     if args.json:
         print(dump_json(report), file=args.stdout)
@@ -41,7 +45,8 @@ def upload_campaign(args) -> int:
     are said uploaded)."""
     path = Path(args.mission)
     doc = read_campaign(path, "upload")
-    urls = vehicle_urls(args.connect, doc["vehicles_used"])
+    router = FleetRouter(args.connect) if args.shared_link else None    # every vehicle on one port, by system id
+    urls = vehicle_urls(args.connect, doc["vehicles_used"]) if router is None else []
     firsts: dict[int, dict] = {}
     for s in doc["sorties"]:
         firsts.setdefault(s["vehicle"], s)
@@ -52,20 +57,32 @@ def upload_campaign(args) -> int:
     else:
         chosen = [firsts[v] for v in sorted(firsts)]
     reports = []
-    for s in chosen:
-        one = argparse.Namespace(**{**vars(args), "mission": path.parent / s["dir"] / "mission.plan",
-                                    "scenario": None, "connect": urls[s["vehicle"] - 1],
-                                    "target_system": s["system_id"]})
-        report = upload_one(one)
-        report["sortie"], report["vehicle"] = s["sortie"], s["vehicle"]
-        reports.append(report)
-        if not args.json:
-            print(f"sortie {s['sortie']:02d} -> vehicle {s['vehicle']} on {one.connect}: {_uploaded_text(report)}",
-                  flush=True)
-        _warn_fence(report)
+    try:
+        for s in chosen:
+            reports.append(_upload_sortie(args, path, s, urls, router))
+    finally:
+        if router is not None:
+            router.close()
     if args.json:
         print(dump_json({"campaign": str(path), "uploads": reports}), file=args.stdout)
     return 0
+
+
+def _upload_sortie(args, path: Path, s: dict, urls: list[str], router) -> dict:
+    url = router.endpoint(int(s["system_id"])) if router is not None else urls[s["vehicle"] - 1]
+    one = argparse.Namespace(**{**vars(args), "mission": path.parent / s["dir"] / "mission.plan",
+                                "scenario": None, "connect": url, "target_system": s["system_id"]})
+    try:
+        report = upload_one(one)
+    finally:
+        if router is not None:
+            router.release(int(s["system_id"]))
+    report["sortie"], report["vehicle"] = s["sortie"], s["vehicle"]
+    if not args.json:
+        shown = f"{args.connect} (shared)" if router is not None else url
+        print(f"sortie {s['sortie']:02d} -> vehicle {s['vehicle']} on {shown}: {_uploaded_text(report)}", flush=True)
+    _warn_fence(report)
+    return report
 
 
 def upload_one(args) -> dict:
