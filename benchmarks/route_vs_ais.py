@@ -34,22 +34,33 @@ GRID = [Voyage(), Voyage(turn_deg=45.0, radius_nm=0.15, late_s=-75.0),
         Voyage(turn_deg=90.0, turn_after_start_s=360.0, speed2_m_s=1.5, late_s=30.0)]
 
 
-def _run(args) -> int:
+def run_quiet(args) -> int:
+    """A uavplan command, its output swallowed; its exit code."""
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         return uavplan(args)
 
 
-def case(tmp: Path, v: Voyage) -> dict:
+def planned(tmp: Path, v: Voyage):
+    """The voyage's scene written in ``tmp`` and planned both ways: its paths, then per plan ("ais", "route") the plan's
+    folder and its guarantee [bit/s/Hz] — or the exit code of a plan that failed."""
     paths = write_scene(tmp, v, params_file=str(ROOT / "examples" / "arduplane_sitl_plane.parm"))
-    out = {}
+    plans: dict[str, tuple[Path, float] | int] = {}
     for key in ("ais", "route"):
         plan = tmp / f"plan_{key}"
-        rc = _run(["plan", str(paths[key]), "--out", str(plan), "--plots", "none", "--no-check"])
-        if rc != 0:
-            out[key] = {"rc": rc}
+        rc = run_quiet(["plan", str(paths[key]), "--out", str(plan), "--plots", "none", "--no-check"])
+        plans[key] = rc if rc != 0 else (plan, json.loads((plan / "result.json").read_text())["min_rate_bps_hz"])
+    return paths, plans
+
+
+def case(tmp: Path, v: Voyage) -> dict:
+    paths, plans = planned(tmp, v)
+    out = {}
+    for key, got in plans.items():
+        if isinstance(got, int):
+            out[key] = {"rc": got}
             continue
-        guaranteed = json.loads((plan / "result.json").read_text())["min_rate_bps_hz"]
-        rc = _run(["check", str(plan / "mission.plan"), "--scenario", str(paths["truth"]), "--out",
+        plan, guaranteed = got
+        rc = run_quiet(["check", str(plan / "mission.plan"), "--scenario", str(paths["truth"]), "--out",
                    str(tmp / f"check_{key}")])
         doc = json.loads((tmp / f"check_{key}" / "check.json").read_text())
         out[key] = {"rc": rc, "guaranteed": guaranteed, "flown": doc["min_rate_flown_bps_hz"],

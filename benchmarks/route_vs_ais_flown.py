@@ -17,8 +17,6 @@ gain is route + AIS's flown rate less AIS alone's.  The reasons of each FAIL fol
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import socket
 import subprocess
@@ -32,19 +30,13 @@ if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
     sys.path.pop(0)
 sys.path.append(str(ROOT))
 
-from benchmarks.route_vs_ais import GRID  # noqa: E402
-from tests.route_scene import Voyage, write_scene  # noqa: E402
-from uavplan.app.cli import main as uavplan  # noqa: E402
+from benchmarks.route_vs_ais import GRID, planned, run_quiet  # noqa: E402
+from tests.route_scene import Voyage  # noqa: E402
 
 VOYAGES = GRID[:3]
 SPEEDUP = 200.0
 PATIENCE_S = 300.0      # --lockstep-patience: as tests/conftest.py's LOCKSTEP_PATIENCE_S (fly may compute a while)
 LIVENESS_WALL_S = 600.0  # a flight that takes longer than this (wall) has stopped: give up on it
-
-
-def _run(args) -> int:
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        return uavplan(args)
 
 
 def _free_udp_port() -> int:
@@ -85,21 +77,19 @@ def fly_on_sim_vehicle(plan: Path, out: Path) -> tuple[int, str]:
 
 
 def case(tmp: Path, v: Voyage) -> dict:
-    paths = write_scene(tmp, v, params_file=str(ROOT / "examples" / "arduplane_sitl_plane.parm"))
+    paths, plans = planned(tmp, v)
     out = {}
-    for key in ("ais", "route"):
-        plan = tmp / f"plan_{key}"
-        rc = _run(["plan", str(paths[key]), "--out", str(plan), "--plots", "none", "--no-check"])
-        if rc != 0:
-            out[key] = {"rc": rc, "what": "plan"}
+    for key, got in plans.items():
+        if isinstance(got, int):
+            out[key] = {"rc": got, "what": "plan"}
             continue
-        guaranteed = json.loads((plan / "result.json").read_text())["min_rate_bps_hz"]
+        plan, guaranteed = got
         rc, text = fly_on_sim_vehicle(plan, tmp / f"fly_{key}")
         if rc != 0 or not (tmp / f"fly_{key}" / "fly.csv").is_file():
             out[key] = {"rc": rc, "what": "fly", "text": text}
             continue
         flown = json.loads((tmp / f"fly_{key}" / "fly.json").read_text())
-        rc = _run(["check", str(plan / "mission.plan"), "--scenario", str(paths["truth"]), "--flown",
+        rc = run_quiet(["check", str(plan / "mission.plan"), "--scenario", str(paths["truth"]), "--flown",
                    str(tmp / f"fly_{key}" / "fly.csv"), "--out", str(tmp / f"check_{key}")])
         doc = json.loads((tmp / f"check_{key}" / "check.json").read_text())
         out[key] = {"rc": rc, "guaranteed": guaranteed, "flown": doc["min_rate_flown_bps_hz"],

@@ -28,18 +28,11 @@ from typing import Any, Callable
 
 from uavplan.app.campaign_cuts import kept_schedule
 from uavplan.app.campaign_outputs import campaign_document, gap_message, sites_doc, write_campaign
-from uavplan.app.campaign_sortie import plan_sortie, plan_sortie_files
+from uavplan.app.campaign_sortie import plan_sortie, plan_sortie_files, sortie_sizing
 from uavplan.errors import InfeasibleError, InputError, ScenarioError
 from uavplan.fleet.cutter import WaveCutter, plan_in_waves
 from uavplan.fleet.schedule import SortieWindow, assign_by_group, handover_slots
-from uavplan.fleet.sortie import (
-    launch_sites_m,
-    probe_window,
-    sortie_scenario,
-    sortie_sizer,
-    sortie_times,
-    vehicle_types_of,
-)
+from uavplan.fleet.sortie import launch_sites_m, probe_window, sortie_scenario, sortie_times, vehicle_types_of
 from uavplan.fleet.trade import (
     FOR_RATE,
     Level,
@@ -56,7 +49,6 @@ from uavplan.fleet.trade import (
 )
 from uavplan.model.scenario import Scenario, scenario_from_dict, scenario_to_dict
 from uavplan.model.scenario.io import with_grib2_weather
-from uavplan.model.vehicle import params_for
 from uavplan.output import check_output_dir, dump_json
 from uavplan.parallel import TaskPool, dask_client
 
@@ -232,13 +224,7 @@ def _schedule(scenario: Scenario, work: _Work, file_params, say, level: Level) -
     overlap = handover_slots(scenario.fleet.handover_s, dt)
     even = scenario.satellite_users.pattern == "alternating"
     types = vehicle_types_of(scenario)
-    probes_w = [probe_window(scenario, k) for k in range(len(types))]
-    if scenario.fleet.sortie_service_s == "auto":
-        work.plan(probes_w, check=False)
-    probes = [work.record(w) if scenario.fleet.sortie_service_s == "auto" else None for w in probes_w]
-    cruise = [params_for(sortie_scenario(scenario, w), file_params=file_params or None).AIRSPEED_CRUISE
-              for w in probes_w]
-    sized = [sortie_sizer(scenario, probes[k], cruise[k], k) for k in range(len(types))]
+    probes, cruise, sized = sortie_sizing(scenario, work, file_params)
     served = "" if level == FOR_RATE else f"; the service {level_text(level)}"
     for k, (sizer, sizing) in enumerate(sized):
         say(f"campaign: {n} slots of {dt:g} s; {_type_label(types[k])}sorties of up to {length_s(sizer, dt):g} s on "

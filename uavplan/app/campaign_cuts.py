@@ -17,11 +17,11 @@ from __future__ import annotations
 
 from datetime import datetime
 
+from uavplan.app.campaign_sortie import sortie_sizing
 from uavplan.errors import InfeasibleError, InputError
 from uavplan.fleet.schedule import SortieWindow, assign_by_group, handover_slots
-from uavplan.fleet.sortie import probe_window, sortie_scenario, sortie_sizer, sortie_times, vehicle_types_of
+from uavplan.fleet.sortie import sortie_times, vehicle_types_of
 from uavplan.fleet.trade import Schedule, campaign_lower_bound
-from uavplan.model.vehicle import params_for
 
 __all__ = ["kept_windows", "kept_schedule"]
 
@@ -75,13 +75,7 @@ def kept_schedule(scenario, work, file_params, say, old: dict) -> Schedule:
             raise InfeasibleError(f"--cuts-from: sortie {k + 1} (slots {w.first}-{w.last}) no longer flies with the "
                                   f"new inputs ({rec['message']}); plan the campaign without --cuts-from")
     types = vehicle_types_of(scenario)
-    probes_w = [probe_window(scenario, k) for k in range(len(types))]
-    if scenario.fleet.sortie_service_s == "auto":
-        work.plan(probes_w, check=False)
-    probes = [work.record(w) if scenario.fleet.sortie_service_s == "auto" else None for w in probes_w]
-    cruise = [params_for(sortie_scenario(scenario, w), file_params=file_params or None).AIRSPEED_CRUISE
-              for w in probes_w]
-    sized = [sortie_sizer(scenario, probes[k], cruise[k], k) for k in range(len(types))]
+    _, _, sized = sortie_sizing(scenario, work, file_params)
     times = sortie_times(scenario, windows, records)
     limits = [None if t["count"] == "auto" else int(t["count"]) for t in types]
     assignment, per_group = assign_by_group([(w.site, w.vehicle_type) for w in windows], times,

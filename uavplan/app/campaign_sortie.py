@@ -14,13 +14,13 @@ from uavplan.app.pipeline import BatteryRefusal, run_pipeline
 from uavplan.app.sortie_cache import cached_sortie, keep_sortie, sortie_key
 from uavplan.errors import InfeasibleError, ScenarioError
 from uavplan.fleet.schedule import SortieWindow
-from uavplan.fleet.sortie import relay_geometry, sortie_scenario
+from uavplan.fleet.sortie import probe_window, relay_geometry, sortie_scenario, sortie_sizer, vehicle_types_of
 from uavplan.fleet.trade import FOR_RATE, Level
 from uavplan.model.scenario import scenario_from_dict
 from uavplan.model.scenario.io import with_grib2_weather
 from uavplan.model.vehicle import params_for
 
-__all__ = ["plan_sortie", "plan_sortie_files"]
+__all__ = ["plan_sortie", "plan_sortie_files", "sortie_sizing"]
 
 
 def plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], out_dir: str, check: bool,
@@ -106,3 +106,16 @@ def _sortie_facts(run) -> dict[str, Any]:
                      max_interference_dbm=chk["guarantee"]["max_interference_dbm"],
                      reasons=chk.get("reasons", []), check_endurance=chk.get("endurance"))
     return facts
+
+
+def sortie_sizing(scenario, work, file_params) -> tuple[list, list, list]:
+    """Per vehicle type: the probe plan's record (planned by ``work`` when the sortie length is "auto"), the cruise
+    airspeed, and the sorties' sizer with what it is sized by."""
+    types = vehicle_types_of(scenario)
+    probes_w = [probe_window(scenario, k) for k in range(len(types))]
+    if scenario.fleet.sortie_service_s == "auto":
+        work.plan(probes_w, check=False)
+    probes = [work.record(w) if scenario.fleet.sortie_service_s == "auto" else None for w in probes_w]
+    cruise = [params_for(sortie_scenario(scenario, w), file_params=file_params or None).AIRSPEED_CRUISE
+              for w in probes_w]
+    return probes, cruise, [sortie_sizer(scenario, probes[k], cruise[k], k) for k in range(len(types))]
