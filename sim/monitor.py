@@ -543,10 +543,8 @@ class FlightMonitor:
                 break
             if opt.until in ("home", "service") and v.mode == RTL_MODE and v.pos_m is not None \
                     and np.hypot(*(v.pos_m[:2] - self.battery.watch.home_m[:2])) <= 1.5 * self.params.WP_LOITER_RAD:
-                # (--until service: a vehicle that came home in RTL before its service ended — at bingo, a failsafe,
-                # an operator's RTL — will not fly the rest of it)
-                self._note("the vehicle is home (RTL)" + ("" if opt.until == "home" or last in self.arrivals else
-                                                          " before the end of its service"))
+                early = opt.until == "service" and last not in self.arrivals    # home before its service ended
+                self._note("the vehicle is home (RTL)" + (" before the end of its service" if early else ""))
                 break
             if opt.stop_at_mission_s is not None and v.t_s is not None \
                     and (self.mission_time_s(v.t_s) or -math.inf) >= opt.stop_at_mission_s:
