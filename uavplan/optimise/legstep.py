@@ -267,9 +267,19 @@ def _power_tower(exponent: float) -> tuple[Fraction, list[tuple]]:
     return frac, nodes
 
 
+DIRECT_SETTINGS = {"iterative_refinement_enable": False}
+"""Clarabel settings of the direct assembly beyond the shared ones: no iterative refinement of the KKT solves.  The
+refinement polishes each interior-point iteration's linear solve to 1e-13 after the static regularisation; the step
+needs no such polish — its answer is scored by the exact robust bound and kept only when it improves — and the same
+steps come out (objective within 1e-8 relative on the 279-slot sortie's programs, the same interior-point iterations)
+1.5x faster (benchmarks/solvers.py --clarabel)."""
+
+
 def _clarabel_settings(solver_opts: dict):
     settings = clarabel.DefaultSettings()
     settings.verbose = False
+    for key, value in DIRECT_SETTINGS.items():
+        setattr(settings, key, value)
     for key, value in solver_opts.items():
         if key not in ("solver", "ignore_dpp", "verbose", "warm_start"):
             setattr(settings, key, value)
