@@ -36,6 +36,7 @@ import numpy as np
 
 from mission_io.airspace import qgc_geofence, qgc_rally_points
 from uavplan.arduplane.envelope import command_band_m_s, default_timing_margin_s
+from uavplan.arduplane.flight import FlownTrack
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem, home_item
 from uavplan.arduplane.retime import (
     TIMING_TOLERANCE_S,
@@ -260,6 +261,10 @@ class ExportedMission:
     max_sync_error_m: float = 0.0
     flat_earth: dict[str, dict[str, float]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    # the flight model's whole flight of this mission in the forecast air, when the export flew it (an autopilot-model
+    # plan whose leg commands stood: retime_on_the_flight), and its settings (flight_settings)
+    forecast_flight: FlownTrack | None = field(default=None, compare=False, repr=False)
+    forecast_flight_settings: tuple | None = field(default=None, compare=False, repr=False)
 
 
 def lead_speeds(speeds_m_s: np.ndarray, times_s: np.ndarray, tau_s: float, lo: float, hi: float) -> np.ndarray:
@@ -480,9 +485,9 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
     items, seqs, mission, lead_s = build(commands)
     # the flight model's own flight of the mission (the check's) re-times the legs whenever it puts a timed
     # waypoint more than TIMING_TOLERANCE_S off plan; a mission on time stays what it was, to the bit
-    refined = retime_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air, band)
-    if refined is not None:
-        commands = refined
+    retimed = retime_on_the_flight(mission, seqs, commands, geo, dt, frame, params, launch_heading_deg, air, band)
+    if retimed.commands is not None:
+        commands = retimed.commands
         items, seqs, mission, lead_s = build(commands)
     _item_count_warning(len(items) + off, warnings)
     schedule = [ScheduleRow(t_s=float(k * dt), seq=seqs[k], power_w=float(plan.power_w[k])) for k in range(n)]
@@ -493,7 +498,9 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
                            launch_lead_s=lead_s, transit_distance_m=transit_m + lead_len, schedule=schedule,
                            home_geo=home_geo, takeoff_geo=(home_lat, home_lon, home_amsl + takeoff_alt_m),
                            altitude_mode=altitude_mode, flat_earth=_flat_earth(frame, plan, wp, warnings),
-                           warnings=warnings)
+                           warnings=warnings,
+                           forecast_flight=retimed.flight if retimed.commands is None else None,
+                           forecast_flight_settings=retimed.settings)
 
 
 def _paper_leg_speeds(lengths_m: np.ndarray, leg_times_s: np.ndarray, keep: np.ndarray, profile: VehicleProfile,

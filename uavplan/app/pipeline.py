@@ -28,6 +28,7 @@ from sim.check import CheckOptions, CheckResult, run_check, write_track_csv
 from uavplan.app.drawing import Drawing, PlotAside, draw_in_background, plot_check_later, plot_plan_later
 from uavplan.arduplane.endurance import EnduranceBudget, battery_refusal, mission_endurance
 from uavplan.arduplane.flight import fly_mission
+from uavplan.arduplane.retime import flight_settings
 from uavplan.errors import InfeasibleError, UavplanError
 from uavplan.model.scenario import Scenario
 from uavplan.model.vehicle import params_for
@@ -332,8 +333,13 @@ def _plan_endurance(run: PipelineRun, outcome: PlannerOutput, doc: dict, params,
     t0 = time.perf_counter()
     sc, exp = outcome.scenario, run.export
     assert exp is not None                  # (the caller's export)
-    track = fly_mission(exp.mission, sc.frame, params, air=sc.weather.air(), dt_s=options.dt_s,
-                        launch_heading_deg=heading_deg, max_time_s=options.max_flight_s)
+    air = sc.weather.air()
+    if (exp.forecast_flight is not None and exp.forecast_flight_settings
+            == flight_settings(sc.frame, params, air, options.dt_s, heading_deg, options.max_flight_s)):
+        track = exp.forecast_flight          # the export flew this very mission so (its timing's flight)
+    else:
+        track = fly_mission(exp.mission, sc.frame, params, air=air, dt_s=options.dt_s,
+                            launch_heading_deg=heading_deg, max_time_s=options.max_flight_s)
     budget = mission_endurance(exp.mission, sc, params, track=track, lead_s=exp.launch_lead_s, schedule=exp.schedule)
     run.endurance = budget
     doc["endurance"] = budget.as_dict()

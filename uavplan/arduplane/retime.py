@@ -11,11 +11,11 @@ compiled flight model is what it flies).
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from uavplan.arduplane.flight import fly_mission
+from uavplan.arduplane.flight import FlownTrack, fly_mission
 from uavplan.arduplane.mission import MAV_CMD, MAV_FRAME, Mission, MissionItem
 from uavplan.arduplane.tecs import eas2tas
 from uavplan.arduplane.timing import ground_speed_m_s
@@ -24,7 +24,8 @@ from uavplan.frames import WGS84, LocalFrame
 from uavplan.model.weather import Air
 
 __all__ = ["TIMING_TOLERANCE_S", "leg_lengths_m", "leg_winds_along_cross_m_s", "leg_eas2tas", "change_speed_item",
-           "with_leg_commands", "retime_on_the_flight", "return_speed_eas_m_s"]
+           "with_leg_commands", "retime_on_the_flight", "return_speed_eas_m_s", "Retimed",
+           "flight_settings", "WHOLE_FLIGHT_S"]
 
 TIMING_TOLERANCE_S = 1.0
 """An autopilot-model export refuses commands that leave a waypoint this far off plan (the timing model)."""
@@ -85,9 +86,33 @@ def with_leg_commands(mission: Mission, seqs: list[int], commands: np.ndarray) -
     return replace(mission, items=tuple(items))
 
 
+def flight_settings(frame: LocalFrame, params, air: Air, dt_s: float, launch_heading_deg: float,
+                    max_time_s: float) -> tuple:
+    """What a whole flight of a mission on the flight model depends on beside the mission: two flights with equal
+    settings and equal missions are the same flight, step for step."""
+    return (frame, params, air, float(dt_s), float(launch_heading_deg), float(max_time_s))
+
+
+WHOLE_FLIGHT_S = 6 * 3600.0
+"""The whole flight's time limit: the check's (:class:`sim.check.CheckOptions` ``max_flight_s``)."""
+
+
+@dataclass(frozen=True)
+class Retimed:
+    """What :func:`retime_on_the_flight` found: ``commands`` — the corrected leg commands, None when the mission
+    was on time as given (its commands stand, to the bit); ``flight`` — the flight model's whole flight of the
+    mission as given (launch to the end, the check's sampling), flown with ``settings``
+    (:func:`flight_settings`): when the commands stand, it is the flight of the exported mission, and the
+    battery budget and the check read it instead of flying it again."""
+
+    commands: np.ndarray | None
+    flight: FlownTrack | None
+    settings: tuple
+
+
 def retime_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray, geo: np.ndarray, dt: float,
                           frame: LocalFrame, params, launch_heading_deg: float, air: Air,
-                          tas_band_m_s: tuple[float, float]) -> np.ndarray | None:
+                          tas_band_m_s: tuple[float, float]) -> Retimed:
     """Leg commands corrected on the flight model itself, whenever the straight-leg timing misses.
 
     The leg commands come from each leg's chord flown under TECS's speed loop; the autopilot cuts
@@ -100,7 +125,10 @@ def retime_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray
     ``dt/du = -L ratio (V / sqrt(V^2 - w_c^2)) / v_g^2`` (a Jacobi step: a leg's entry speed is the
     previous leg's, so the corrections interact and are flown again), up to RETIME_ITERATIONS
     times while they improve; the best set is kept.  Returns None when the first flight is on
-    time (the commands stand, to the bit)."""
+    time (the commands stand, to the bit) — as :class:`Retimed`, with the first flight: it flies the whole mission
+    (the later ones stop at the last timed waypoint)."""
+    settings = flight_settings(frame, params, air, 0.02, launch_heading_deg, WHOLE_FLIGHT_S)
+    whole: FlownTrack | None = None
     lengths = leg_lengths_m(geo)
     ratios = leg_eas2tas(geo, params, air)
     w_along, w_cross = leg_winds_along_cross_m_s(geo, air)
@@ -108,8 +136,12 @@ def retime_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray
     current = np.asarray(commands, dtype=float)
     m = mission
     for iteration in range(RETIME_ITERATIONS + 1):
-        track = fly_mission(m, frame, params, air=air, launch_heading_deg=launch_heading_deg,
-                            stop_after_seq=seqs[-1], record_every=50)
+        if iteration == 0:
+            track = whole = fly_mission(m, frame, params, air=air, launch_heading_deg=launch_heading_deg,
+                                        dt_s=0.02, max_time_s=WHOLE_FLIGHT_S)
+        else:
+            track = fly_mission(m, frame, params, air=air, launch_heading_deg=launch_heading_deg,
+                                stop_after_seq=seqs[-1], record_every=50)
         arrivals = {w.seq: w.arrival_t_s for w in track.waypoints}
         if any(arrivals.get(s) is None for s in seqs):
             break
@@ -117,7 +149,7 @@ def retime_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray
         errs = t - t[0] - np.arange(len(seqs)) * dt
         worst = float(np.max(np.abs(errs)))
         if best_err is None and worst <= TIMING_TOLERANCE_S:
-            return None
+            return Retimed(None, whole, settings)
         if best_err is None or worst < best_err:
             best, best_err, best_iteration = current.copy(), worst, iteration
         elif iteration - best_iteration >= 2:      # two corrections in a row made it no better
@@ -126,7 +158,7 @@ def retime_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray
             break
         current = leg_corrections(current, np.diff(errs), lengths, ratios, w_along, w_cross, params, tas_band_m_s)
         m = with_leg_commands(mission, seqs, current)
-    return best if best_iteration > 0 else None
+    return Retimed(best if best_iteration > 0 else None, whole, settings)
 
 
 def leg_corrections(commands: np.ndarray, overrun_s: np.ndarray, lengths: np.ndarray, ratios: np.ndarray,
