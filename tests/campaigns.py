@@ -38,5 +38,5 @@ def plan_campaign(tmp_path: Path, *, slots: int, start_in_s: float, fleet: dict[
     scenario = tmp_path / "fleet.toml"
     scenario.write_text(text + extra, encoding="utf-8")
     out = tmp_path / "campaign"
-    assert main(["campaign", str(scenario), "--out", str(out), "--no-check"]) == 0
+    assert main(["campaign", str(scenario), "--out", str(out), "--no-check", "--plots", "none"]) == 0
     return out, json.loads((out / "campaign.json").read_text(encoding="utf-8"))

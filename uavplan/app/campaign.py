@@ -29,6 +29,7 @@ from typing import Any, Callable
 from uavplan.app.campaign_cuts import kept_schedule
 from uavplan.app.campaign_outputs import campaign_document, gap_message, sites_doc, write_campaign
 from uavplan.app.campaign_sortie import plan_sortie, plan_sortie_files, sortie_sizing
+from uavplan.app.drawing import draw_put_off
 from uavplan.errors import InfeasibleError, InputError, ScenarioError
 from uavplan.fleet.cutter import WaveCutter, plan_in_waves
 from uavplan.fleet.schedule import SortieWindow, assign_by_group, handover_slots
@@ -180,10 +181,12 @@ def _refuse_unsplittable(scenario: Scenario) -> None:
 def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = None, workers: int | None = None,
                  check: bool = True, force: bool = False, progress: Callable[[int], None] | None = None,
                  say: Callable[[str], None] = print, scheduler=None,
-                 cuts_from: dict | None = None) -> dict[str, Any]:
+                 cuts_from: dict | None = None, plots: str = "background") -> dict[str, Any]:
     """Plan the campaign of ``scenario`` into ``out``; its campaign.json document.  ``scheduler``: a Dask
     distributed address (or client) to plan the sorties on, instead of ``workers`` local processes.  ``cuts_from``:
-    an earlier campaign.json whose cuts are kept (:mod:`uavplan.app.campaign_cuts`).  Raises
+    an earlier campaign.json whose cuts are kept (:mod:`uavplan.app.campaign_cuts`).  ``plots``: the sorties'
+    figures drawn in the background after the campaign is written ("background"), before it returns ("wait") or
+    not at all ("none").  Raises
     :class:`CampaignGap` (too few vehicles) or :class:`InfeasibleError` (a sortie cannot be flown)."""
     t0 = time.perf_counter()
     _refuse_unsplittable(scenario)
@@ -214,6 +217,9 @@ def run_campaign(scenario: Scenario, out: Path, *, file_params: dict | None = No
     (out / "campaign.json").write_text(dump_json(doc, indent=1) + "\n", encoding="utf-8")
     for stale in out.resolve().parent.glob(f".{glob.escape(out.name)}.campaign-*"):
         shutil.rmtree(stale, ignore_errors=True)    # earlier runs for this --out, with other inputs: superseded
+    # the sorties' plan.png and check.png, put off while they were planned: only the sorties kept are drawn, after
+    # everything else is written (the pool closed: the drawing's fork holds none of its workers)
+    draw_put_off([out / s["dir"] for s in doc["sorties"]], plots)
     return doc
 
 

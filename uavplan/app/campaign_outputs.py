@@ -202,7 +202,8 @@ def campaign_document(scenario: Scenario, windows, records, times, assignment, f
 
 def write_campaign(out: Path, stage: Path, folders: list[Path], doc: dict, force: bool) -> None:
     """The sorties' ``folders`` (in order) as ``sortie_NN``, campaign.csv and campaign.png into ``out`` (earlier
-    campaign files replaced with ``force``); the staging folder removed."""
+    campaign files replaced with ``force``); the staging folder removed.  The sorties' own figures, put off while
+    they were planned, are the caller's to draw (:func:`uavplan.app.drawing.draw_put_off`)."""
     import json
     import shutil
 

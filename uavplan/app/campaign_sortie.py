@@ -10,6 +10,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from uavplan.app.drawing import Drawing, put_off
 from uavplan.app.pipeline import BatteryRefusal, run_pipeline
 from uavplan.app.sortie_cache import cached_sortie, keep_sortie, sortie_key
 from uavplan.errors import InfeasibleError, ScenarioError
@@ -56,10 +57,11 @@ def _plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], ou
     stage = out.with_name(f".{out.name}.stage")
     shutil.rmtree(stage, ignore_errors=True)
     stage.mkdir(parents=True)
+    drawings: list[Drawing] = []
     try:
         run = run_pipeline(scenario, params=params, export_options={"speed_policy": "clamp"}, check=check,
                            stage=stage, keep_going=True, economy=True, speed_cap_m_s=level[0],
-                           reach_m=level[1])
+                           reach_m=level[1], defer_plots=drawings)
     except BatteryRefusal as exc:
         record.update(status="battery", message=str(exc), endurance=_budget_dict(exc.run),
                       relay=relay_geometry(scenario, exc.run.outcome.doc) if exc.run is not None else None)
@@ -67,6 +69,7 @@ def _plan_sortie(base: dict, file_params: dict, window: tuple[int, int, int], ou
         record.update(status="infeasible", message=str(exc))
     else:
         record.update(_sortie_facts(run), relay=relay_geometry(scenario, run.outcome.doc))
+        put_off(stage, drawings)       # drawn once the campaign has chosen its sorties and written them
         stage.rename(out)
     shutil.rmtree(stage, ignore_errors=True)
     record["wall_s"] = round(time.perf_counter() - t0, 2)

@@ -14,7 +14,8 @@ from typing import Any, Callable
 
 from uavplan.parallel import fork_call
 
-__all__ = ["Drawing", "draw_in_background", "PlotAside", "plot_plan_later", "plot_check_later", "FAILED_DRAWINGS"]
+__all__ = ["Drawing", "draw_in_background", "PlotAside", "plot_plan_later", "plot_check_later", "FAILED_DRAWINGS",
+           "PUT_OFF", "put_off", "draw_put_off"]
 
 
 def plot_check_later(*args, **kwargs):
@@ -43,10 +44,59 @@ def draw_in_background(drawings: list[Drawing], directory: Path, *, wait: bool =
     and renamed into place whole; a failure is told in FAILED_DRAWINGS.  Where the system cannot fork, or with
     ``wait``, they are drawn here and now."""
     directory = Path(directory)
-    if not drawings:
+    if drawings:
+        _detached(lambda: _draw_all(drawings, directory), wait=wait)
+
+
+PUT_OFF = ".figures.pickle"
+"""A folder's figures put off (:func:`put_off`): the drawings, pickled, until :func:`draw_put_off` draws them."""
+
+
+def put_off(directory: Path, drawings: list[Drawing]) -> None:
+    """Keep ``drawings`` in ``directory`` (:data:`PUT_OFF`) to be drawn there later: a campaign's sortie is planned
+    in a worker, kept in its staging and the sortie cache, and only the sorties the campaign keeps are drawn, once
+    their folders are in place.  The file is written and read only by this process's own campaign code, in folders
+    it made."""
+    import pickle
+
+    if drawings:
+        with open(Path(directory) / PUT_OFF, "wb") as f:
+            pickle.dump(drawings, f, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def draw_put_off(folders: list[Path], plots: str = "background") -> None:
+    """The figures put off in each of ``folders`` (:func:`put_off`): drawn in a detached process the command's exit
+    does not wait for (``"background"``), here and now (``"wait"``), or not at all (``"none"``); each folder's
+    :data:`PUT_OFF` file is removed once its figures are drawn (or dropped)."""
+    pending = [Path(f) for f in folders if (Path(f) / PUT_OFF).is_file()]
+    if plots == "none":
+        for folder in pending:
+            (folder / PUT_OFF).unlink(missing_ok=True)
         return
+    if pending:
+        _detached(lambda: _draw_folders(pending), wait=plots == "wait")
+
+
+def _draw_folders(folders: list[Path]) -> None:
+    import pickle
+
+    for folder in folders:
+        path = folder / PUT_OFF
+        try:
+            with open(path, "rb") as f:
+                drawings = pickle.load(f)
+        except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
+            (folder / FAILED_DRAWINGS).write_text(f"the figures put off: {type(exc).__name__}: {exc}\n",
+                                                  encoding="utf-8")
+            continue
+        _draw_all(drawings, folder)
+        path.unlink(missing_ok=True)
+
+
+def _detached(job: Callable[[], None], *, wait: bool) -> None:
+    """``job()`` in a detached process (see :func:`draw_in_background`), or here with ``wait`` or without fork."""
     if wait or not hasattr(os, "fork"):
-        _draw_all(drawings, directory)
+        job()
         return
     pid = os.fork()
     if pid:
@@ -59,7 +109,7 @@ def draw_in_background(drawings: list[Drawing], directory: Path, *, wait: bool =
             os.dup2(null, fd)
         if os.fork() == 0:
             try:
-                _draw_all(drawings, directory)
+                job()
             finally:
                 os._exit(0)
     finally:

@@ -307,6 +307,9 @@ def _add_campaign(sub) -> None:
                    "(uavplan[dask]); each sortie's files come back to --out")
     p.add_argument("--no-check", action="store_true", help="do not fly the sorties in the simulator")
     p.add_argument("--force", action="store_true", help="replace what an earlier campaign wrote in --out")
+    p.add_argument("--plots", choices=("background", "wait", "none"), default="background",
+                   help="each sortie's plan.png and check.png: drawn in the background once the campaign is written, "
+                        "the command's exit not waiting for them (default); drawn before it exits (wait); not drawn")
     p.add_argument("--cuts-from", type=_path, metavar="CAMPAIGN_JSON", help="keep an earlier campaign's sorties "
                    "(its campaign.json): each planned again for the new inputs, the unchanged ones reused — the rest "
                    "of a campaign re-planned before a launch (the window may start later, at a slot of it)")

@@ -42,9 +42,28 @@ def short(tmp_path_factory):
                       {"sortie_service_s": "220.0"})
     (d / "arduplane_sitl_plane.parm").write_bytes((EXAMPLE.parent / "arduplane_sitl_plane.parm").read_bytes())
     (d / "short.toml").write_text(text, encoding="utf-8")
-    doc = run_campaign(load_scenario(d / "short.toml"), d / "local", workers=2, say=lambda _: None)
+    doc = run_campaign(load_scenario(d / "short.toml"), d / "local", workers=2, say=lambda _: None, plots="wait")
     assert len(doc["sorties"]) == 2 and doc["verdict"] == "PASS"
     return d, doc
+
+
+def test_only_the_sorties_kept_are_drawn_once_the_campaign_is_written(short):
+    """Each sortie's figures are put off while it is planned (in a worker, into its staging and the sortie cache) and
+    drawn into the campaign's own folders at the end: the kept sorties have both, read by Pillow as whole PNGs, and
+    no put-off file is left; nothing of the staging remains beside the campaign."""
+    from PIL import Image
+
+    from uavplan.app.drawing import FAILED_DRAWINGS, PUT_OFF
+
+    d, doc = short
+    for s in doc["sorties"]:
+        folder = d / "local" / s["dir"]
+        for name in ("plan.png", "check.png"):
+            with Image.open(folder / name) as im:
+                im.verify()
+                assert im.format == "PNG" and im.size[0] > 300
+        assert not (folder / PUT_OFF).exists() and not (folder / FAILED_DRAWINGS).exists()
+    assert sorted(p.name for p in d.iterdir() if p.name.startswith(".local")) == []
 
 
 @pytest.mark.slow
@@ -204,8 +223,8 @@ def test_a_newer_forecast_under_the_same_name_is_not_resumed(tmp_path):
 @pytest.mark.slow
 def test_a_dask_cluster_plans_the_same_campaign(short, tmp_path, monkeypatch):
     """The sorties planned on a Dask cluster (a local one: worker processes with their own scratch folders, the
-    files sent back): the same schedule, the same numbers, the same files in every sortie folder as planned here
-    with as many workers.  The example's first 400 s, two sorties (a third of the whole window's planning)."""
+    files sent back, the figures' drawings among them): the same schedule, the same numbers, the same files in every
+    sortie folder as planned here with as many workers.  The example's first 400 s, two sorties (a third of the whole window's planning)."""
     distributed = pytest.importorskip("distributed")
     from uavplan.app.campaign import run_campaign
 
@@ -215,7 +234,7 @@ def test_a_dask_cluster_plans_the_same_campaign(short, tmp_path, monkeypatch):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cl:
         with distributed.Client(cl) as client:
             doc = run_campaign(load_scenario(folder / "short.toml"), tmp_path / "out", scheduler=client,
-                               say=lambda _: None)
+                               say=lambda _: None, plots="wait")    # the figures put off there, drawn here
 
     def schedule(d):
         return [{k: v for k, v in s.items() if k not in ("reasons", "reused")} for s in d["sorties"]]

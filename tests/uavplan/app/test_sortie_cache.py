@@ -14,6 +14,7 @@ import pytest
 
 from tests.campaigns import EXAMPLE, with_fleet
 from uavplan.app.cli import main
+from uavplan.app.drawing import PUT_OFF
 from uavplan.model.scenario import load_scenario
 from uavplan.voyage.tracks import datetime_text
 
@@ -48,15 +49,15 @@ def _scene(tmp_path: Path, name: str, turn_after_s: float | None) -> Path:
     return path
 
 
-def _campaign(scene: Path, out: Path) -> dict:
-    assert main(["campaign", str(scene), "--out", str(out), "--no-check"]) == 0
+def _campaign(scene: Path, out: Path, plots: str = "none") -> dict:
+    assert main(["campaign", str(scene), "--out", str(out), "--no-check", "--plots", plots]) == 0
     return json.loads((out / "campaign.json").read_text(encoding="utf-8"))
 
 
 @pytest.mark.slow
 def test_a_re_planned_campaign_reuses_the_sorties_it_did_not_change(tmp_path, monkeypatch):
     monkeypatch.setenv("UAVPLAN_CACHE_DIR", str(tmp_path / "cache"))
-    first = _campaign(_scene(tmp_path, "a", None), tmp_path / "a")
+    first = _campaign(_scene(tmp_path, "a", None), tmp_path / "a", plots="wait")
     assert first["sorties_reused"] == 0 and len(first["sorties"]) >= 2
     end_1 = first["sorties"][0]["off_station_s"]
     # the same campaign again, the ship turning after the first sortie's slots (a newer forecast)
@@ -66,6 +67,10 @@ def test_a_re_planned_campaign_reuses_the_sorties_it_did_not_change(tmp_path, mo
     for name in ("mission.plan", "result.json", "power_schedule.csv"):
         assert (tmp_path / "b" / s1b["dir"] / name).read_bytes() == (tmp_path / "a" / s1a["dir"] / name).read_bytes()
     assert not any(s["reused"] for s in second["sorties"][1:])          # each sees the turn
+    # the figures are drawn where the campaign keeps its sorties, not in the cache: the first campaign's sortie has
+    # its plan.png; the same sortie reused by a campaign drawn without figures has none, nor their put-off drawings
+    assert (tmp_path / "a" / s1a["dir"] / "plan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not {"plan.png", PUT_OFF} & {p.name for p in (tmp_path / "b" / s1b["dir"]).iterdir()}
     assert second["sorties_reused"] == 1
     assert not math.isclose(second["min_rate_bps_hz"], 0.0)
 
@@ -92,7 +97,7 @@ def test_the_rest_of_a_campaign_on_its_cuts_reuses_what_did_not_change(tmp_path,
     first slot: the same sorties, the same missions to the byte, all found in the cache — and with the ship turning
     after sortie 2's slots, sortie 2 still reused and the later ones planned anew."""
     monkeypatch.setenv("UAVPLAN_CACHE_DIR", str(tmp_path / "cache"))
-    first = _campaign(_scene(tmp_path, "a", None), tmp_path / "a")
+    first = _campaign(_scene(tmp_path, "a", None), tmp_path / "a", plots="wait")
     s2 = first["sorties"][1]
     for name, turn in (("rest", None), ("rest_turn", s2["off_station_s"] + 40.0)):
         text = _scene(tmp_path, name, turn).read_text(encoding="utf-8")

@@ -22,14 +22,14 @@ def run(args) -> int:
         doc = run_campaign(scenario, args.out, file_params=file_params, workers=args.workers,
                            check=not args.no_check, force=args.force, progress=bar.update,
                            say=lambda text: tqdm.write(text, file=sys.stdout), scheduler=args.scheduler,
-                           cuts_from=cuts)
+                           cuts_from=cuts, plots=args.plots)
     finally:
         bar.close()
-    print(format_campaign(doc, args.out))
+    print(format_campaign(doc, args.out, args.plots))
     return 0 if doc["verdict"] in ("PASS", "NOT CHECKED") else 3
 
 
-def format_campaign(doc: dict, out) -> str:
+def format_campaign(doc: dict, out, plots: str = "wait") -> str:
     bound = doc.get("vehicles_lower_bound")
     n, v = len(doc["sorties"]), doc["vehicles_used"]
     lines = [f"campaign: {n} sortie{'s' if n != 1 else ''} by {v} vehicle{'s' if v != 1 else ''} (the fewest that "
@@ -68,5 +68,6 @@ def format_campaign(doc: dict, out) -> str:
                                                      for u in doc["unused_charge"]))
     lines.append(f"  verdict {doc['verdict']}" + (": " + "; ".join(doc["reasons"]) if doc["reasons"] else ""))
     lines.append(f"wrote {out}/campaign.json, campaign.csv, campaign.png and {len(doc['sorties'])} sortie folders "
-                 f"in {doc['wall_s']:.0f} s")
+                 f"in {doc['wall_s']:.0f} s" + (" (their plan.png and check.png follow in the background)"
+                                                  if plots == "background" else ""))
     return "\n".join(lines)
