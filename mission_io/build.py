@@ -499,8 +499,7 @@ def _build_flyable(plan: PlanResult, *, flavour: str, altitude_mode: str, profil
                            home_geo=home_geo, takeoff_geo=(home_lat, home_lon, home_amsl + takeoff_alt_m),
                            altitude_mode=altitude_mode, flat_earth=_flat_earth(frame, plan, wp, warnings),
                            warnings=warnings,
-                           forecast_flight=retimed.flight if retimed.commands is None else None,
-                           forecast_flight_settings=retimed.settings)
+                           forecast_flight=retimed.flight_of(mission), forecast_flight_settings=retimed.settings)
 
 
 def _paper_leg_speeds(lengths_m: np.ndarray, leg_times_s: np.ndarray, keep: np.ndarray, profile: VehicleProfile,

@@ -70,6 +70,40 @@ def test_a_tailwind_lead_in_settles_the_speed_before_service(tailwind_plan):
     assert abs(track.airspeed_m_s[k] - track.airspeed_m_s[k + 20]) < 0.5
 
 
+@pytest.mark.parametrize("wind", ["calm", "westerly"])
+def test_the_flight_the_export_keeps_is_the_flight_of_its_mission(wind, flyable_result, monkeypatch):
+    """The export's timing flight is kept for the battery budget and the check (``forecast_flight``) — when its leg
+    commands stood (the default, calm) and when it re-timed them (the small UAV in a 6 m/s westerly: the kept flight
+    is the re-timed commands', the mission then built again from them).  Flown again here from the exported mission
+    with the check's settings (sim.check.CheckOptions), it is the same flight, sample for sample and event for
+    event."""
+    import mission_io.build as build
+    from sim.check import CheckOptions
+    from uavplan.optimise.planner import plan_scenario
+    from uavplan.optimise.result import read_result
+
+    seen = []
+    real = build.retime_on_the_flight
+    monkeypatch.setattr(build, "retime_on_the_flight", lambda *a, **k: seen.append(real(*a, **k)) or seen[-1])
+    if wind == "calm":
+        plan = flyable_result[2]
+    else:
+        windy = load_scenario(EXAMPLE).replace(**{"weather.wind_speed_m_s": 6.0, "weather.wind_from_deg": 270.0})
+        plan = read_result(plan_scenario(windy).doc)
+    sc, params = plan.scenario, plan.params
+    exp = build_mission(plan, speed_policy="clamp")
+    assert (seen[0].commands is None) == (wind == "calm")        # the two ways to the kept flight
+    kept = exp.forecast_flight
+    assert kept is not None
+    opts = CheckOptions(launch_heading_deg=sc.flight.launch_heading_deg)
+    again = fly_mission(exp.mission, sc.frame, params, air=sc.weather.air(), dt_s=opts.dt_s,
+                        launch_heading_deg=opts.launch_heading_deg, max_time_s=opts.max_flight_s)
+    for name in ("t_s", "pos_local_m", "airspeed_m_s", "bank_deg", "heading_deg", "climb_m_s", "seq"):
+        assert np.array_equal(getattr(kept, name), getattr(again, name)), name
+    assert kept.waypoints == again.waypoints and kept.stats == again.stats and kept.ended == again.ended
+    assert kept.speed_commands == again.speed_commands
+
+
 def _home_ground_speed_m_s(exp, track):
     """Distance home from the lead-out waypoint over the time it took [m/s]."""
     out_seq = int(exp.waypoint_seqs[-1]) + 1

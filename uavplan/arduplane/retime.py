@@ -100,14 +100,23 @@ WHOLE_FLIGHT_S = 6 * 3600.0
 @dataclass(frozen=True)
 class Retimed:
     """What :func:`retime_on_the_flight` found: ``commands`` — the corrected leg commands, None when the mission
-    was on time as given (its commands stand, to the bit); ``flight`` — the flight model's whole flight of the
-    mission as given (launch to the end, the check's sampling), flown with ``settings``
-    (:func:`flight_settings`): when the commands stand, it is the flight of the exported mission, and the
-    battery budget and the check read it instead of flying it again."""
+    was on time as given (its commands stand, to the bit); ``flight`` — the flight model's whole flight (launch to
+    the end, the check's sampling, with ``settings``: :func:`flight_settings`) of ``flown``, the mission with the
+    commands kept (the given ones when ``commands`` is None).  The export builds its mission again from the
+    commands; when that is ``flown`` item for item, ``flight`` is its flight, and the battery budget and the check
+    read it instead of flying it again."""
 
     commands: np.ndarray | None
     flight: FlownTrack | None
+    flown: Mission | None
     settings: tuple
+
+    def flight_of(self, mission: Mission) -> FlownTrack | None:
+        """``flight`` when ``mission`` is the mission it flew (the same items and home), else None."""
+        f = self.flown
+        if self.flight is None or f is None or (f.items, f.home) != (mission.items, mission.home):
+            return None
+        return self.flight
 
 
 def retime_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray, geo: np.ndarray, dt: float,
@@ -125,10 +134,10 @@ def retime_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray
     ``dt/du = -L ratio (V / sqrt(V^2 - w_c^2)) / v_g^2`` (a Jacobi step: a leg's entry speed is the
     previous leg's, so the corrections interact and are flown again), up to RETIME_ITERATIONS
     times while they improve; the best set is kept.  Returns None when the first flight is on
-    time (the commands stand, to the bit) — as :class:`Retimed`, with the first flight: it flies the whole mission
-    (the later ones stop at the last timed waypoint)."""
+    time (the commands stand, to the bit) — as :class:`Retimed`, with the whole flight of the mission kept (each
+    flight flies the whole mission: the one kept is the budget's and the check's too)."""
     settings = flight_settings(frame, params, air, 0.02, launch_heading_deg, WHOLE_FLIGHT_S)
-    whole: FlownTrack | None = None
+    kept: tuple[FlownTrack | None, Mission | None] = (None, None)
     lengths = leg_lengths_m(geo)
     ratios = leg_eas2tas(geo, params, air)
     w_along, w_cross = leg_winds_along_cross_m_s(geo, air)
@@ -136,12 +145,8 @@ def retime_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray
     current = np.asarray(commands, dtype=float)
     m = mission
     for iteration in range(RETIME_ITERATIONS + 1):
-        if iteration == 0:
-            track = whole = fly_mission(m, frame, params, air=air, launch_heading_deg=launch_heading_deg,
-                                        dt_s=0.02, max_time_s=WHOLE_FLIGHT_S)
-        else:
-            track = fly_mission(m, frame, params, air=air, launch_heading_deg=launch_heading_deg,
-                                stop_after_seq=seqs[-1], record_every=50)
+        track = fly_mission(m, frame, params, air=air, launch_heading_deg=launch_heading_deg, dt_s=0.02,
+                            max_time_s=WHOLE_FLIGHT_S)
         arrivals = {w.seq: w.arrival_t_s for w in track.waypoints}
         if any(arrivals.get(s) is None for s in seqs):
             break
@@ -149,16 +154,16 @@ def retime_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray
         errs = t - t[0] - np.arange(len(seqs)) * dt
         worst = float(np.max(np.abs(errs)))
         if best_err is None and worst <= TIMING_TOLERANCE_S:
-            return Retimed(None, whole, settings)
+            return Retimed(None, track, m, settings)
         if best_err is None or worst < best_err:
-            best, best_err, best_iteration = current.copy(), worst, iteration
+            best, best_err, best_iteration, kept = current.copy(), worst, iteration, (track, m)
         elif iteration - best_iteration >= 2:      # two corrections in a row made it no better
             break
         if worst <= TIMING_TOLERANCE_S:
             break
         current = leg_corrections(current, np.diff(errs), lengths, ratios, w_along, w_cross, params, tas_band_m_s)
         m = with_leg_commands(mission, seqs, current)
-    return Retimed(best if best_iteration > 0 else None, whole, settings)
+    return Retimed(best if best_iteration > 0 else None, *kept, settings)
 
 
 def leg_corrections(commands: np.ndarray, overrun_s: np.ndarray, lengths: np.ndarray, ratios: np.ndarray,

@@ -224,7 +224,8 @@ def test_a_newer_forecast_under_the_same_name_is_not_resumed(tmp_path):
 def test_a_dask_cluster_plans_the_same_campaign(short, tmp_path, monkeypatch):
     """The sorties planned on a Dask cluster (a local one: worker processes with their own scratch folders, the
     files sent back, the figures' drawings among them): the same schedule, the same numbers, the same files in every
-    sortie folder as planned here with as many workers.  The example's first 400 s, two sorties (a third of the whole window's planning)."""
+    sortie folder as planned here with as many workers.  The example's first 400 s, two sorties (a third of the
+    whole window's planning)."""
     distributed = pytest.importorskip("distributed")
     from uavplan.app.campaign import run_campaign
 
