@@ -83,6 +83,11 @@ def build_parser(version_action: type[argparse.Action]) -> argparse.ArgumentPars
     return parser
 
 
+def _plots_option(p, what: str) -> None:
+    p.add_argument("--plots", choices=("background", "wait", "none"), default="background", help=f"{what}, the "
+                   "command's exit not waiting for them (default); drawn before it exits (wait); not drawn")
+
+
 def _add_plan(sub) -> None:
     p = sub.add_parser("plan", help="optimise trajectory and power for a scenario")
     p.add_argument("scenario", nargs="?", type=_path, help="scenario TOML (default: the embedded paper preset)")
@@ -90,9 +95,7 @@ def _add_plan(sub) -> None:
     p.add_argument("--method", choices=("fast", "paper"), help="override [solver] method")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
     p.add_argument("--no-check", action="store_true", help="do not fly the exported mission in the simulator")
-    p.add_argument("--plots", choices=("background", "wait", "none"), default="background",
-                   help="plan.png and check.png: drawn in the background after the other files are written, the "
-                        "command's exit not waiting for them (default); drawn before it exits (wait); not drawn")
+    _plots_option(p, "plan.png and check.png: drawn in the background after the other files are written")
     p.add_argument("--wind-from", metavar="URL", help="plan for the wind a flying vehicle estimates (its WIND "
                    "message, e.g. udpin:127.0.0.1:14550): a constant wind instead of the scenario's [weather] wind")
     p.add_argument("--wind-duration", type=_number(1.0, 600.0, unit="s"), default=10.0, metavar="S",
@@ -165,8 +168,7 @@ def _add_fly(sub) -> None:
     p.add_argument("--power-schedule", type=_path, metavar="CSV",
                    help="power_schedule.csv: the planned waypoint times and power "
                         "(default: the one beside the mission)")
-    p.add_argument("--out", type=_path, default=Path("uavplan-fly"), help="output directory for fly.csv, fly.json, "
-                   "fly.png (default: %(default)s)")
+    p.add_argument("--out", type=_path, default=Path("uavplan-fly"), help="output directory (default: %(default)s)")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory, and fly even "
                    "when the vehicle's parameters differ from the plan's")
     p.add_argument("--arm", action="store_true", help="set AUTO and arm at the planned launch (SITL, tests); "
@@ -307,12 +309,9 @@ def _add_campaign(sub) -> None:
                    "(uavplan[dask]); each sortie's files come back to --out")
     p.add_argument("--no-check", action="store_true", help="do not fly the sorties in the simulator")
     p.add_argument("--force", action="store_true", help="replace what an earlier campaign wrote in --out")
-    p.add_argument("--plots", choices=("background", "wait", "none"), default="background",
-                   help="each sortie's plan.png and check.png: drawn in the background once the campaign is written, "
-                        "the command's exit not waiting for them (default); drawn before it exits (wait); not drawn")
-    p.add_argument("--cuts-from", type=_path, metavar="CAMPAIGN_JSON", help="keep an earlier campaign's sorties "
-                   "(its campaign.json): each planned again for the new inputs, the unchanged ones reused — the rest "
-                   "of a campaign re-planned before a launch (the window may start later, at a slot of it)")
+    _plots_option(p, "each sortie's plan.png and check.png: drawn in the background once the campaign is written")
+    p.add_argument("--cuts-from", type=_path, metavar="CAMPAIGN_JSON", help="the rest of an earlier campaign "
+                   "re-planned on its cuts (its campaign.json; unchanged sorties reused; the window may start later)")
 
 
 def _add_reproduce(sub) -> None:
