@@ -74,6 +74,18 @@ def _fly(plan: Path, sc, out: Path, turn_deg: float, slow_to: float, replan: boo
         thread.join(5.0)
     assert rc == 0, rc
     doc = json.loads((out / "fly.json").read_text())
+    judged = on_the_true_track(plan, sc, out, doc, rows, start)
+    delays = [r["on_vehicle_t_s"] - r["detected_t_s"] for r in doc["replans"] if r.get("uploaded")]
+    return {**judged, "advised": len(doc["replans"]), "worst_delay_s": max(delays) if delays else None,
+            "compute_s": max((r["replan_s"] for r in doc["replans"] if "replan_s" in r), default=None),
+            "reached": f"{doc['reached']}/{doc['timed_waypoints']}"}
+
+
+def on_the_true_track(plan: Path, sc, out: Path, doc: dict, rows, start: int) -> dict:
+    """A flight of ``plan`` (fly's ``out``, its fly.json ``doc``) judged against the ship's true track ``rows`` (the
+    generator's, from UTC ``start``): the lowest rate from the turn on (``min_rate``) and from the last uploaded
+    re-plan's first slot on (``min_rate_promised_span``), the highest interference, what was promised there (the last
+    re-plan's guarantee, else the plan's) and how many re-plans were uploaded."""
     truth = sc.replace(**{"time.start_utc": datetime_text(start), "ship.track": rows, "ship.antenna_height_m": 5.0,
                           "ship.extrapolate_max_s": 3600.0})
     sched_path = out / "replanned_power_schedule.csv"
@@ -90,12 +102,8 @@ def _fly(plan: Path, sc, out: Path, turn_deg: float, slow_to: float, replan: boo
     promised = (done[-1]["guarantee_bps_hz"] if done
                 else json.loads((plan / "result.json").read_text())["min_rate_bps_hz"])
     after = np.array(t) >= (done[-1]["from_slot"] * sc.time.slot_s if done else TURN_AT_S)
-    delays = [r["on_vehicle_t_s"] - r["detected_t_s"] for r in done]
     return {"min_rate": float(c.rate_bps_hz.min()), "min_rate_promised_span": float(c.rate_bps_hz[after].min()),
-            "max_interference": float(c.interference_dbm.max()), "promised": float(promised), "replans": len(done),
-            "advised": len(doc["replans"]), "worst_delay_s": max(delays) if delays else None,
-            "compute_s": max((r["replan_s"] for r in doc["replans"] if "replan_s" in r), default=None),
-            "reached": f"{doc['reached']}/{doc['timed_waypoints']}"}
+            "max_interference": float(c.interference_dbm.max()), "promised": float(promised), "replans": len(done)}
 
 
 def main() -> None:
