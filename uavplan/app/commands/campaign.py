@@ -68,6 +68,6 @@ def format_campaign(doc: dict, out, plots: str = "wait") -> str:
                                                      for u in doc["unused_charge"]))
     lines.append(f"  verdict {doc['verdict']}" + (": " + "; ".join(doc["reasons"]) if doc["reasons"] else ""))
     lines.append(f"wrote {out}/campaign.json, campaign.csv, campaign.png and {len(doc['sorties'])} sortie folders "
-                 f"in {doc['wall_s']:.0f} s" + (" (their plan.png and check.png follow in the background)"
+                 f"in {doc['wall_s']:.0f} s" + (" (their figures follow in the background)"
                                                   if plots == "background" else ""))
     return "\n".join(lines)
