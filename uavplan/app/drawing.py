@@ -85,9 +85,10 @@ def _draw_folders(folders: list[Path]) -> None:
         try:
             with open(path, "rb") as f:
                 drawings = pickle.load(f)
-        except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
+        except Exception as exc:  # noqa: BLE001 - unreadable (truncated, another version's): told in the folder
             (folder / FAILED_DRAWINGS).write_text(f"the figures put off: {type(exc).__name__}: {exc}\n",
                                                   encoding="utf-8")
+            path.unlink(missing_ok=True)
             continue
         _draw_all(drawings, folder)
         path.unlink(missing_ok=True)

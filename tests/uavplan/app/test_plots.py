@@ -78,3 +78,25 @@ def test_check_png_has_a_battery_panel_in_mah_with_the_reserve():
         assert list(dots.get_ydata()) == timed
     finally:
         plt.close(fig)
+
+
+def _write_text(text: str, path):
+    """A stand-in figure: ``text`` written to ``path`` (module level: pickled with the drawings put off)."""
+    path.write_text(text, encoding="utf-8")
+
+
+def test_figures_put_off_are_drawn_in_their_folder_and_an_unreadable_put_off_is_told(tmp_path):
+    """A campaign's sortie figures put off (drawing.put_off) are drawn into their own folder under their names and
+    the put-off file removed; a truncated one draws nothing, raises nothing, and says why in plots_failed.txt."""
+    from uavplan.app.drawing import FAILED_DRAWINGS, PUT_OFF, Drawing, draw_put_off, put_off
+
+    good, bad = tmp_path / "sortie_01", tmp_path / "sortie_02"
+    good.mkdir()
+    bad.mkdir()
+    put_off(good, [Drawing("plan.png", _write_text, ("one",)), Drawing("check.png", _write_text, ("two",))])
+    (bad / PUT_OFF).write_bytes((good / PUT_OFF).read_bytes()[:40])
+    draw_put_off([good, bad], "wait")
+    assert sorted(p.name for p in good.iterdir()) == ["check.png", "plan.png"]
+    assert (good / "plan.png").read_text(encoding="utf-8") == "one"
+    assert sorted(p.name for p in bad.iterdir()) == [FAILED_DRAWINGS]
+    assert "UnpicklingError" in (bad / FAILED_DRAWINGS).read_text(encoding="utf-8")
