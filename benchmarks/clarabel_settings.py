@@ -1,6 +1,9 @@
 """Benchmark: the autopilot model's SCA step with and without Clarabel's iterative refinement, one run, side by side.
 
-    python benchmarks/clarabel_settings.py [--repeat N] [--scenes NAME ...]
+    python benchmarks/clarabel_settings.py [--repeat N] [--scenes NAME ...] [--compare refinement|tangent-lead]
+
+``--compare tangent-lead``: the SCA as shipped against the same without its second, led try of a slow step
+(``uavplan.optimise.flyable.SLOW_GAIN``; the settings as shipped in both).
 
 Per scene, the whole plan (``plan_scenario``, one worker, the envelope cached) with the direct assembly's settings as
 shipped (``uavplan.optimise.legstep.DIRECT_SETTINGS``: no iterative refinement) and with Clarabel's defaults (the
@@ -11,6 +14,7 @@ T = 600, the small-UAV example, a slow-ship scene like the founders' held-out on
 """
 
 import argparse
+import math
 import os
 import platform
 import sys
@@ -26,10 +30,13 @@ except ImportError:
 
 import clarabel  # noqa: E402
 
+import uavplan.optimise.flyable as flyable  # noqa: E402
 import uavplan.optimise.legstep as legstep  # noqa: E402
 from uavplan.model.scenario import PRESETS, load_scenario  # noqa: E402
 from uavplan.optimise.planner import plan_scenario  # noqa: E402
 from uavplan.parallel import one_worker  # noqa: E402
+
+SHIPPED_SLOW_GAIN = flyable.SLOW_GAIN
 
 
 def _scenes() -> dict:
@@ -83,7 +90,8 @@ class _Meter:
 
 
 def _plan(scene, settings: dict, meter: _Meter) -> dict:
-    legstep.DIRECT_SETTINGS = settings
+    legstep.DIRECT_SETTINGS = {k: v for k, v in settings.items() if k != "slow_gain"}
+    flyable.SLOW_GAIN = settings.get("slow_gain", SHIPPED_SLOW_GAIN)
     meter.seconds, meter.iterations = 0.0, 0
     with one_worker():
         t0 = time.perf_counter()
@@ -97,15 +105,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=3, help="best of N per cell (default: %(default)s)")
     ap.add_argument("--scenes", nargs="*", help="the scenes to run (default: all)")
+    ap.add_argument("--compare", choices=("refinement", "tangent-lead"), default="refinement")
     args = ap.parse_args()
     shipped = dict(legstep.DIRECT_SETTINGS)
-    variants = {"shipped (no refinement)": shipped, "Clarabel defaults": {}}
+    if args.compare == "refinement":
+        variants = {"shipped (no refinement)": shipped, "Clarabel defaults": {}}
+    else:
+        variants = {"shipped (led 2nd try)": shipped, "without the 2nd try": {**shipped, "slow_gain": -math.inf}}
+    ref_label = list(variants)[1]
     meter = _Meter()
     scenes = _scenes()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, clarabel {clarabel.__version__}")
     print(f"{'scene':36s} {'settings':24s} {'wall [s]':>9} {'clarabel [s]':>12} {'IPM iters':>9} {'steps':>5} "
-          f"{'min SNR [dB]':>12} {'defaults/this':>13}")
+          f"{'min SNR [dB]':>12} {'other/this':>13}")
     for name, scene in scenes.items():
         if args.scenes and name not in args.scenes:
             continue
@@ -116,11 +129,12 @@ def main() -> None:
                 r = _plan(scene, settings, meter)
                 if label not in best or r["wall"] < best[label]["wall"]:
                     best[label] = r
-        ref = best["Clarabel defaults"]["wall"]
+        ref = best[ref_label]["wall"]
         for label, r in best.items():
             print(f"{name:36s} {label:24s} {r['wall']:>9.2f} {r['clarabel']:>12.2f} {r['ipm']:>9d} {r['steps']:>5d} "
                   f"{r['snr']:>12.3f} {ref / r['wall']:>12.2f}x")
     legstep.DIRECT_SETTINGS = shipped
+    flyable.SLOW_GAIN = SHIPPED_SLOW_GAIN
 
 
 if __name__ == "__main__":

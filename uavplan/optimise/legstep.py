@@ -127,9 +127,12 @@ class _Reference:
 
 
 def _reference(model: LinkModel, rep: FlownRepresentation, forms: _Forms, ref_m: np.ndarray,
-               ref_min_snr: float) -> _Reference:
+               ref_min_snr: float, directions: np.ndarray | None = None) -> _Reference:
     """The restriction's coefficients at the reference waypoints ``ref_m`` (T+1, 3) [m] whose guaranteed
-    min SNR is ``ref_min_snr`` — the one computation both assemblies use."""
+    min SNR is ``ref_min_snr`` — the one computation both assemblies use.  ``directions`` (T, 3), unit: the
+    tangents of the non-convex leg limits taken along these instead of the reference's own legs (through the air).
+    Any unit vector u gives a restriction of the same limits (``u . d <= |d|``), so the step's answer keeps them
+    exactly either way; only the reference's own directions make the reference itself feasible."""
     m = model
     inv = 1.0 / m.exponent
     ref_m = np.asarray(ref_m, dtype=float)
@@ -145,7 +148,7 @@ def _reference(model: LinkModel, rep: FlownRepresentation, forms: _Forms, ref_m:
         if wind_dz is not None:
             z_mid_km = 0.5 * (ref_m[1:, 2] + ref_m[:-1, 2]) / KM
             wind_km = wind_km - wind_dz * z_mid_km[:, None]
-    u, _ = _unit(legs)
+    u, _ = _unit(legs if directions is None else np.asarray(directions, dtype=float))
     if wind_km is not None:
         u_wind = np.sum(u * wind_km, axis=1)
     if wind_dz is not None:
@@ -341,10 +344,11 @@ class LegJointStep:
         return sp.csr_matrix((np.broadcast_to(np.asarray(coef, dtype=float), idx.shape), (np.arange(len(idx)), idx)),
                              shape=(len(idx), self._nx))
 
-    def solve(self, ref_m: np.ndarray, ref_min_snr: float) -> LegStepOutcome:
-        """One step from the flyable waypoints ``ref_m`` (T+1, 3) whose guaranteed min SNR is ``ref_min_snr``."""
+    def solve(self, ref_m: np.ndarray, ref_min_snr: float, directions: np.ndarray | None = None) -> LegStepOutcome:
+        """One step from the flyable waypoints ``ref_m`` (T+1, 3) whose guaranteed min SNR is ``ref_min_snr``
+        (``directions``: the leg limits' tangents, see :func:`_reference`)."""
         n = self.model.slots
-        ref = _reference(self.model, self.rep, self._forms, ref_m, ref_min_snr)
+        ref = _reference(self.model, self.rep, self._forms, ref_m, ref_min_snr, directions)
         prog = _Program(self._nx)
         self._leg_rows(prog, ref)
         self._link_rows(prog, ref)
@@ -592,11 +596,12 @@ class LegJointStepCvxpy:
             d = d - cp.multiply(self._wind_dz, cp.reshape(z_mid, (n, 1), order="C") @ np.ones((1, 3)))
         return d
 
-    def solve(self, ref_m: np.ndarray, ref_min_snr: float) -> LegStepOutcome:
-        """One step from the flyable waypoints ``ref_m`` (T+1, 3) whose guaranteed min SNR is ``ref_min_snr``."""
+    def solve(self, ref_m: np.ndarray, ref_min_snr: float, directions: np.ndarray | None = None) -> LegStepOutcome:
+        """One step from the flyable waypoints ``ref_m`` (T+1, 3) whose guaranteed min SNR is ``ref_min_snr``
+        (``directions``: the leg limits' tangents, see :func:`_reference`)."""
         from uavplan.optimise.conic import USABLE, solve_problem
 
-        ref = _reference(self.model, self.rep, self._forms, ref_m, ref_min_snr)
+        ref = _reference(self.model, self.rep, self._forms, ref_m, ref_min_snr, directions)
         if self._wind is not None:
             assert self._u_wind is not None         # (made with it)
             self._wind.value = ref.wind_km
