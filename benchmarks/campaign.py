@@ -38,7 +38,7 @@ def _run(hours: float, workers: int | None, tmp: Path, survey: bool = False, sch
         text = text.replace("slots = 4320", f"slots = {slots}")
         text = text.replace("energy_budget_j = 16720.0", f"energy_budget_j = {16720.0 * slots / 4320:.1f}")
     text = text.replace('params_file = "../examples/', f'params_file = "{HERE.parent / "examples"}/')
-    tag = f"{workers}" + ("-dask" if scheduler else "")
+    tag = f"{workers}" + ("-dask" if scheduler else "") + f"-{len(list(tmp.glob('out_*')))}"   # a row each
     scenario = tmp / f"c{hours:g}h_{tag}.toml"
     scenario.write_text(text, encoding="utf-8")
     out = tmp / f"out_{hours:g}h_{tag}"
