@@ -133,9 +133,9 @@ def retime_on_the_flight(mission: Mission, seqs: list[int], commands: np.ndarray
     leg's command is moved by its overrun over the leg time's slope in the command,
     ``dt/du = -L ratio (V / sqrt(V^2 - w_c^2)) / v_g^2`` (a Jacobi step: a leg's entry speed is the
     previous leg's, so the corrections interact and are flown again), up to RETIME_ITERATIONS
-    times while they improve; the best set is kept.  Returns None when the first flight is on
-    time (the commands stand, to the bit) — as :class:`Retimed`, with the whole flight of the mission kept (each
-    flight flies the whole mission: the one kept is the budget's and the check's too)."""
+    times while they improve; the best set is kept.  Returns :class:`Retimed`: its ``commands`` None when the first
+    flight is on time (the commands stand, to the bit), and the whole flight of the mission kept (every flight here
+    flies the whole mission, so the one kept can be the budget's and the check's too)."""
     settings = flight_settings(frame, params, air, 0.02, launch_heading_deg, WHOLE_FLIGHT_S)
     kept: tuple[FlownTrack | None, Mission | None] = (None, None)
     lengths = leg_lengths_m(geo)

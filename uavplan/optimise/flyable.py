@@ -179,10 +179,12 @@ def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep | Leg
     """The monotone SCA from ``start``.  A leg on the speed floor (``|d| >= v_min dt``, stated by its tangent at the
     reference's direction) turns in a step only as far as flying faster pays for (a turn by phi costs v_min phi^2/2):
     a pattern that must turn many legs a little, as a long sortie's orbit re-shaping round a drifting ship, crawls
-    (0.02 dB a step over 50 steps).  So once a step gains less than SLOW_GAIN, each step is tried a second time
-    from the same reference with the tangents taken TANGENT_LEAD times as far along the turn the first try made —
-    still a restriction of the same limits, so its answer keeps them — and the better of the two, scored by the
-    exact robust bound, is kept (the 279-slot sortie: 0.069 dB from one such step against 0.017)."""
+    (0.02 dB a step over 50 steps).  So after SLOW_STEPS steps in a row that gain less than SLOW_GAIN, each step is
+    tried a second time from the same reference with the tangents taken TANGENT_LEAD times as far along the turn the
+    first try made — still a restriction of the same limits, so its answer keeps them — and the better of the two,
+    scored by the exact robust bound, is kept (the 279-slot sortie: 0.069 dB from one such step against 0.017).
+    While the led try wins, the next step first tries the last step's turn once more (one solve instead of two); two
+    led tries in a row that lose end them for the run."""
     run = Run(name=start.name, trajectory=start.trajectory, power_w=start.power_w, min_snr=start.min_snr,
               history_min_snr=[start.min_snr])
     if not start.min_snr > 0:         # a start that guarantees nothing (or NaN): nothing to improve from
@@ -202,9 +204,6 @@ def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep | Leg
         out = step.solve(ref_m, run.min_snr, directions=w / np.linalg.norm(w, axis=1)[:, None])
         return scored(out.pos_m) if out.ok else None
 
-    def standard():
-        return step.solve(run.trajectory.pos_m, run.min_snr)
-
     def solve():
         ref_m = run.trajectory.pos_m
         if lead["momentum"] and lead["prev"] is not None:   # the last step's turn once more, from here
@@ -213,7 +212,7 @@ def _sca(rep: FlownRepresentation, env: FlightEnvelope, step: LegJointStep | Leg
             if got is not None and got[1] > run.min_snr:
                 return _Led(got)
             lead["momentum"] = False
-        return standard()
+        return step.solve(ref_m, run.min_snr)
 
     def candidate(out):
         ref_m = run.trajectory.pos_m
