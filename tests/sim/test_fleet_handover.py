@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from mission_io.qgc_plan import read_qgc_plan
+from mission_io.transfer import compare_missions
 from uavplan.app.cli import main
 from uavplan.model.scenario import load_scenario
 
@@ -174,7 +176,7 @@ def test_the_next_vehicle_is_launched_early_to_close_the_gap(tmp_path):
     ``--bingo-rtl`` turns it home early.  Vehicle 2, on the ground waiting for sortie 2, is re-planned to come on
     station as soon as it can (the same end: the handover after it unchanged) and launched early; the gap closes that
     much sooner, said live and in campaign_fly.json, and sortie 2 flies its new mission through, on time."""
-    out, doc = plan_campaign(tmp_path, slots=90, start_in_s=420, fleet={"sortie_service_s": "450.0"})
+    out, doc = plan_campaign(tmp_path, slots=86, start_in_s=420, fleet={"sortie_service_s": "450.0"})
     vehicles = [s["vehicle"] for s in doc["sorties"]]
     assert vehicles == list(range(1, len(vehicles) + 1)) and len(vehicles) >= 2, vehicles     # a vehicle each
     code, stdout, stderr = _fly_fleet(out, tmp_path / "fly", ("2.2",) + ("1.0",) * (len(vehicles) - 1), 50.0,
@@ -202,7 +204,9 @@ def test_the_next_vehicle_is_launched_early_to_close_the_gap(tmp_path):
 def test_upload_of_a_campaign_on_one_shared_link(tmp_path):
     """Two vehicles (sim-vehicle processes, system ids 1 and 2) both sending to one UDP port: ``uavplan upload
     campaign.json --shared-link`` puts each vehicle's sortie on it, each verified by read-back through the router
-    (only that vehicle's packets: a read-back from the other vehicle would not match)."""
+    (only that vehicle's packets: a read-back from the other vehicle would not match); then ``uavplan download
+    --target-system N`` on that same port, with no router, reads back each vehicle's own mission, item for item, twice
+    in turn (the other vehicle hears every request too, and drops those addressed to another system id)."""
     out, doc = plan_campaign(tmp_path, slots=40, start_in_s=420, fleet={"sortie_service_s": "220.0"})
     port = _free_port_pair(1)
     procs = [subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--system-id", str(sid), "--connect",
@@ -212,6 +216,10 @@ def test_upload_of_a_campaign_on_one_shared_link(tmp_path):
     try:
         up = subprocess.run([sys.executable, "-m", "uavplan", "upload", str(out / "campaign.json"), "--connect",
                              f"udpin:127.0.0.1:{port}", "--shared-link"], capture_output=True, text=True, timeout=120)
+        downs = [(s, tmp_path / f"down_{k}_{s['system_id']}.plan") for k in range(2) for s in doc["sorties"]]
+        got = [subprocess.run([sys.executable, "-m", "uavplan", "download", "--connect", f"udpin:127.0.0.1:{port}",
+                               "--target-system", str(s["system_id"]), "-o", str(path)],
+                              capture_output=True, text=True, timeout=120) for s, path in downs]
     finally:
         for p in procs:
             p.kill()
@@ -220,6 +228,11 @@ def test_upload_of_a_campaign_on_one_shared_link(tmp_path):
     for s in doc["sorties"]:
         line = next(ln for ln in up.stdout.splitlines() if ln.startswith(f"sortie {s['sortie']:02d}"))
         assert f"vehicle {s['vehicle']} on udpin:127.0.0.1:{port} (shared)" in line and "verified by read-back" in line
+    assert all(g.returncode == 0 for g in got), [g.stdout + g.stderr for g in got]
+    missions = {s["system_id"]: read_qgc_plan(out / s["dir"] / "mission.plan").items for s in doc["sorties"]}
+    assert compare_missions(*missions.values(), skip_first=True) != []          # two missions told apart
+    for s, path in downs:
+        assert compare_missions(missions[s["system_id"]], read_qgc_plan(path).items, skip_first=True) == [], path
 
 
 @pytest.fixture(scope="module")
