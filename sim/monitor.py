@@ -112,7 +112,7 @@ class FlyOptions:
     link_lost_s: float = 5.0           # wall seconds of silence reported as a lost link
     max_wall_s: float = 6 * 3600.0     # give up monitoring after this long
     control_period_s: float = 1.0      # vehicle seconds between speed decisions
-    arm_timeout_s: float = 120.0       # wall seconds of arming retries while pre-arm checks fail
+    arm_timeout_s: float = 120.0       # vehicle seconds of arming retries while pre-arm checks fail
     launch_heading_deg: float = 0.0
     until: str = "service"             # "service": end after the last timed waypoint; "home"; "disarm"
     stop_at_mission_s: float | None = None   # end at this mission time (vehicle clock, from the service start)
@@ -502,18 +502,20 @@ class FlightMonitor:
             t_sent = self._now_precise()
             res = self._command(MAV_CMD["COMPONENT_ARM_DISARM"], 1.0)
             t_acked = self._now_precise()
-            give_up = time.monotonic() + opt.arm_timeout_s
-            while res != 0 and time.monotonic() < give_up:
-                # ArduPilot refuses while its pre-arm checks fail (EKF, GPS settling after boot): retry
-                pause = time.monotonic() + 1.0
-                while time.monotonic() < pause:
+            # the grace on the vehicle's clock (a lock-stepped fleet's clocks agree); a stopped clock: the wall's
+            give_up, give_up_wall = t_sent + opt.arm_timeout_s, time.monotonic() + opt.arm_timeout_s
+            while res != 0 and self._now_precise() < give_up and time.monotonic() < give_up_wall:
+                # ArduPilot refuses while its pre-arm checks fail (EKF, GPS settling after boot): retry each second
+                pause, pause_wall = self._now_precise() + 1.0, time.monotonic() + 1.0
+                while self._now_precise() < pause and time.monotonic() < pause_wall:
                     self._receive(0.1)
                 t_sent = self._now_precise()
                 res = self._command(MAV_CMD["COMPONENT_ARM_DISARM"], 1.0)
                 t_acked = self._now_precise()
             if res != 0:
-                raise UploadError(f"{self.link.url}: the vehicle refused to arm for {opt.arm_timeout_s:g} s "
-                                  f"({MAV_RESULT.get(res, res)}); see its PreArm messages above")
+                raise UploadError(f"{self.link.url}: the vehicle refused to arm for {opt.arm_timeout_s:g} s, to "
+                                  f"{datetime_text(self.utc_now_s(), millis=True)} ({MAV_RESULT.get(res, res)}); "
+                                  "see its PreArm messages above")
             self.t_arm_s = 0.5 * (t_sent + t_acked)      # the vehicle armed between our command and its ACK
             if opt.launch_utc_s is None and opt.start_utc_s is None and opt.arm_late_s == 0.0:
                 self.t_launch_s = self.t_arm_s      # no clock given: the plan's clock starts at the arming

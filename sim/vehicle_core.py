@@ -124,6 +124,7 @@ class PlaneCore:
         self.sim_t_s = 0.0             # since boot
         self.arm_t_s: float | None = None
         self.landed = False
+        self.prearm_failure: str | None = None      # a pre-arm check that never passes (a fault to fly a campaign on)
         try:
             self.battery = SimBattery(params, drain=battery_drain)  # consumed from the energy model, x drain
         except ValueError as exc:
@@ -259,7 +260,7 @@ class PlaneCore:
                 return ACCEPTED
             if self.landed:              # a landed vehicle armed again: the turnaround swapped its battery
                 self.battery = SimBattery(self.params, drain=self.battery.drain)
-            reason = self._build_flight()
+            reason = self.prearm_failure or self._build_flight()
             if reason is not None:
                 self.say(3, f"PreArm: {reason}")
                 return FAILED

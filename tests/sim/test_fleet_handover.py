@@ -8,6 +8,7 @@ first service waypoint before the handover instant (both vehicles' clocks are UT
 from __future__ import annotations
 
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -129,7 +130,7 @@ def test_a_campaign_on_one_link_for_the_whole_fleet(tmp_path):
                             "--ais", str(nmea), "--mmsi", "366000007", "--out", str(tmp_path / "fly")],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)
-    stdout, stderr = _with_vehicles(fly, out, [(1, port, "1.0"), (2, port, "1.0")], SPEEDUP)
+    stdout, stderr = _with_vehicles(fly, out, [(1, port, ()), (2, port, ())], SPEEDUP)
     assert fly.returncode == 0, stdout[-4000:] + stderr[-2000:]
     report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
     assert report["verdict"] == "PASS" and report["handovers"][0]["relief_on_station_before"]
@@ -140,28 +141,29 @@ def test_a_campaign_on_one_link_for_the_whole_fleet(tmp_path):
         assert flown["ais"]["dropped"] == 0
 
 
-def _fly_fleet(out: Path, fly_out: Path, drains: tuple[str, ...], speedup: float, *extra: str):
-    """fly campaign.json on a sim-vehicle process per vehicle (a port each, its own battery drain); code, stdout,
-    stderr."""
-    port = _free_port_pair(len(drains))
+def _fly_fleet(out: Path, fly_out: Path, faults: tuple[tuple[str, ...], ...], speedup: float, *extra: str):
+    """fly campaign.json on a sim-vehicle process per vehicle (a port each, its own fault: sim-vehicle options such as
+    ``--battery-drain 2.2``); code, stdout, stderr."""
+    port = _free_port_pair(len(faults))
     fly = subprocess.Popen([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect",
                             f"udpin:127.0.0.1:{port}", "--arm", "--on-time", "--wait", "120", "--out", str(fly_out),
                             *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)
-    stdout, stderr = _with_vehicles(fly, out, [(k + 1, port + k, drain) for k, drain in enumerate(drains)], speedup)
+    stdout, stderr = _with_vehicles(fly, out, [(k + 1, port + k, fault) for k, fault in enumerate(faults)], speedup)
     return fly.returncode, stdout, stderr
 
 
-def _with_vehicles(fly: subprocess.Popen, out: Path, vehicles: list[tuple[int, int, str]], speedup: float):
-    """One sim-vehicle process per (system id, UDP port it sends to, battery drain), lock-stepped, until ``fly``
-    ends; fly's stdout and stderr."""
+def _with_vehicles(fly: subprocess.Popen, out: Path, vehicles: list[tuple[int, int, tuple[str, ...]]],
+                   speedup: float):
+    """One sim-vehicle process per (system id, UDP port it sends to, its fault's options), lock-stepped, until
+    ``fly`` ends; fly's stdout and stderr."""
     procs = [subprocess.Popen([sys.executable, "-m", "uavplan", "sim-vehicle", "--system-id", str(sid), "--connect",
                                f"udpout:127.0.0.1:{port}", "--scenario", str(out / "sortie_01" / "result.json"),
-                               "--battery-drain", drain, "--speedup", str(speedup), "--lockstep",
+                               *fault, "--speedup", str(speedup), "--lockstep",
                                "--lockstep-patience", str(LOCKSTEP_PATIENCE_S), "--quiet",
                                "--duration", str(3 * LIVENESS_WALL_S)],
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-             for sid, port, drain in vehicles]
+             for sid, port, fault in vehicles]
     try:
         return fly.communicate(timeout=3 * LIVENESS_WALL_S)
     finally:
@@ -179,8 +181,8 @@ def test_the_next_vehicle_is_launched_early_to_close_the_gap(tmp_path):
     out, doc = plan_campaign(tmp_path, slots=86, start_in_s=420, fleet={"sortie_service_s": "450.0"})
     vehicles = [s["vehicle"] for s in doc["sorties"]]
     assert vehicles == list(range(1, len(vehicles) + 1)) and len(vehicles) >= 2, vehicles     # a vehicle each
-    code, stdout, stderr = _fly_fleet(out, tmp_path / "fly", ("2.2",) + ("1.0",) * (len(vehicles) - 1), 50.0,
-                                      "--bingo-rtl")
+    faults = (("--battery-drain", "2.2"),) + ((),) * (len(vehicles) - 1)
+    code, stdout, stderr = _fly_fleet(out, tmp_path / "fly", faults, 50.0, "--bingo-rtl")
     report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
     early = report["early_reliefs"]
     assert len(early) == 1 and early[0]["outcome"] == "launched early", (early, stdout[-3000:])
@@ -196,6 +198,43 @@ def test_the_next_vehicle_is_launched_early_to_close_the_gap(tmp_path):
     assert abs(utc_s(gap["to_utc"]) - utc_s(early[0]["serve_from_utc"])) < 5.0           # the relief on time
     assert early[0]["serve_from_utc"] < early[0]["serve_from_utc_planned"]
     assert (tmp_path / "fly" / "sortie_02_early" / "mission.plan").is_file()             # the re-planned mission
+    flown = json.loads((tmp_path / "fly" / "sortie_02" / "fly.json").read_text(encoding="utf-8"))
+    assert flown["reached"] == flown["timed_waypoints"] and abs(flown["waypoints"][0]["error_s"]) < 5.0, flown
+
+
+@pytest.mark.slow
+def test_a_vehicle_that_does_not_arm_is_relieved_by_the_next_launched_early(tmp_path):
+    """Vehicle 1's pre-arm checks never pass (``sim-vehicle --prearm-fail``): its fly gives up ``--arm-timeout`` after
+    the launch on the vehicle's clock, and the campaign says the gap at once, with the vehicle's PreArm text, before
+    the sortie's service was due.  Vehicle 2, on the ground waiting for sortie 2, is re-planned to come on station as
+    soon as it can and launched early; the gap measured from the flights runs from sortie 1's planned service start
+    to the relief's arrival, and sortie 2 flies its new mission through, on time."""
+    out, doc = plan_campaign(tmp_path, slots=46, start_in_s=420, fleet={"sortie_service_s": "250.0"})
+    assert [s["vehicle"] for s in doc["sorties"]] == [1, 2], doc["sorties"]
+    code, stdout, stderr = _fly_fleet(out, tmp_path / "fly", (("--prearm-fail", "Battery 1 below minimum arming "
+                                                               "voltage"), ()), 50.0, "--arm-timeout", "30")
+    report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
+    told = [line for line in stdout.splitlines() if line.startswith("GAP: sortie 01")]
+    assert len(told) == 1 and "will not serve from" in told[0] and "did not arm in 30 s" in told[0], stdout[-3000:]
+    assert "PreArm: Battery 1 below minimum arming voltage" in told[0], told
+    early = report["early_reliefs"]
+    assert len(early) == 1 and early[0]["outcome"] == "launched early" and early[0]["sortie"] == 2, early
+    first = doc["sorties"][0]
+    launch_1, serve_1 = utc_s(first["launch_utc"]), utc_s(first["serve_from_utc"])
+    gave_up = re.search(r"refused to arm for 30 s, to (\S+Z)", stdout)
+    assert gave_up is not None, stdout[-3000:]
+    decided = utc_s(gave_up.group(1))
+    assert 30.0 <= decided - launch_1 <= 35.0           # 30 s of the vehicle's clock after its launch, retried each s
+    # the relief's 60 s set-up and its own transit after that, on its sortie's 10 s grid
+    relief_lead_s = utc_s(doc["sorties"][1]["on_station_utc"]) - utc_s(doc["sorties"][1]["launch_utc"])
+    assert decided + 60.0 + relief_lead_s - 1.0 <= utc_s(early[0]["serve_from_utc"])
+    assert utc_s(early[0]["serve_from_utc"]) <= decided + 60.0 + relief_lead_s + 10.0 + 1.0
+    assert report["verdict"] == "FAIL" and code != 0
+    gap = report["gaps"][0]
+    assert len(report["gaps"]) == 1 and "sortie 1 served nothing: its vehicle did not arm" in gap["why"], report
+    assert abs(utc_s(gap["from_utc"]) - serve_1) < 1.0
+    assert abs(utc_s(gap["to_utc"]) - utc_s(early[0]["serve_from_utc"])) < 5.0                # the relief on time
+    assert report["sorties"][0]["exit_code"] == 4 and not (tmp_path / "fly" / "sortie_01" / "fly.json").exists()
     flown = json.loads((tmp_path / "fly" / "sortie_02" / "fly.json").read_text(encoding="utf-8"))
     assert flown["reached"] == flown["timed_waypoints"] and abs(flown["waypoints"][0]["error_s"]) < 5.0, flown
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import struct
 import threading
 import time
@@ -316,15 +317,16 @@ def test_lost_link_and_leaving_auto_are_reported(small_plan, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("fault, needle", [("arm", "the vehicle refused to arm for 1 s (FAILED)"),
-                                           ("mode", "the vehicle refused AUTO (DENIED)"),
-                                           ("silent", "no COMMAND_ACK for command 176 after 3 attempts")])
+@pytest.mark.parametrize("fault, needle", [
+    ("arm", r"the vehicle refused to arm for 1 s, to 20\d\d-\d\d-\d\dT[\d:.]+Z \(FAILED\)"),   # its clock's UTC
+    ("mode", r"the vehicle refused AUTO \(DENIED\)"),
+    ("silent", r"no COMMAND_ACK for command 176 after 3 attempts")])
 def test_a_vehicle_that_refuses_is_one_line_exit_4(small_plan, tmp_path, capsys, fault, needle):
     """The mission is uploaded and verified, then the vehicle refuses: one line, exit 4, nothing written."""
     example, plan_dir = small_plan
     served = Served(load_scenario(example))
     if fault == "arm":
-        served.vehicle.core.arm = lambda arm, force=False: 4   # its pre-arm checks fail
+        served.vehicle.core.prearm_failure = "Battery 1 below minimum arming voltage"    # a check that never passes
     elif fault == "mode":
         served.vehicle.core.set_mode = lambda number: 2
     else:                                                      # commands are never answered
@@ -336,7 +338,7 @@ def test_a_vehicle_that_refuses_is_one_line_exit_4(small_plan, tmp_path, capsys,
     finally:
         served.stop()
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 4 and len(err) == 1 and needle in err[0], err
+    assert rc == 4 and len(err) == 1 and re.search(needle, err[0]), err
     assert not (tmp_path / "f").exists()
 
 

@@ -29,7 +29,15 @@ from typing import Any
 
 from mission_io.router import FleetRouter
 from uavplan.app.campaign_check import read_campaign
-from uavplan.app.campaign_live import EARLY_SETUP_S, ais_for_sorties, left_service, plan_early, service_gaps, utc_of
+from uavplan.app.campaign_live import (
+    EARLY_SETUP_S,
+    ais_for_sorties,
+    did_not_arm,
+    left_service,
+    plan_early,
+    service_gaps,
+    utc_of,
+)
 from uavplan.app.options import fleet_url
 from uavplan.errors import InputError
 from uavplan.output import check_output_dir, dump_json, staged_output
@@ -167,7 +175,8 @@ class _Flight:
                     current = pending.sortie
                     continue
                 self.codes[current["sortie"]] = code
-                if code != 0 and not (self.stage / current["dir"] / "fly.json").is_file():
+                if code != 0 and not (self.stage / current["dir"] / "fly.json").is_file() and \
+                        current["sortie"] not in self.left:
                     self.say(_gap_line(self.doc, current, utc_of(current["serve_from_utc"]), f"fly exited {code}"))
                 current = None
 
@@ -184,8 +193,11 @@ class _Flight:
         with self.lock:
             self.waiting[v] = (proc, s)
         assert proc.stdout is not None      # (a pipe)
+        prearm = None
         for line in proc.stdout:
             self.say(f"[sortie {s['sortie']:02d}] {line.rstrip()}")
+            if "PreArm: " in line:
+                prearm = line[line.index("PreArm: "):].rstrip()
             if LAUNCHED in line:
                 with self.lock:
                     self.waiting.pop(v, None)
@@ -193,7 +205,7 @@ class _Flight:
             told = _handover_line(h, line) if h is not None else None
             if told is not None:
                 self.say(told)
-            gone = left_service(line)
+            gone = left_service(line) or did_not_arm(line, prearm)
             if gone is not None and s["sortie"] not in self.left and gone[0] < utc_of(s["off_station_utc"]) - 1.0:
                 self.left[s["sortie"]] = gone
                 self.say(_gap_line(self.doc, s, gone[0], gone[1]))
@@ -266,12 +278,14 @@ def _handover_line(h: dict, line: str) -> str | None:
 
 def _gap_line(doc: dict, s: dict, from_utc: float, why: str) -> str:
     """Said live: from when the ship is unserved, why, and until which sortie takes over (as planned)."""
-    from_utc = max(from_utc, utc_of(s["serve_from_utc"]))          # (it may leave before its service begins)
+    before = from_utc < utc_of(s["serve_from_utc"])                # it left (or never left) before its service
+    from_utc = max(from_utc, utc_of(s["serve_from_utc"]))
     nxt = next((o for o in doc["sorties"] if o is not s and utc_of(o["serve_from_utc"]) > from_utc - 1.0), None)
     until = (f"until sortie {nxt['sortie']:02d} takes over at {nxt['serve_from_utc']} (as planned)" if nxt else
              "to the end of the window")
-    return (f"GAP: sortie {s['sortie']:02d} (vehicle {s['vehicle']}) stopped serving at "
-            f"{datetime_text(from_utc, millis=True)}: {why}; the ship is unserved {until}")
+    return (f"GAP: sortie {s['sortie']:02d} (vehicle {s['vehicle']}) "
+            f"{'will not serve from' if before else 'stopped serving at'} {datetime_text(from_utc, millis=True)}: "
+            f"{why}; the ship is unserved {until}")
 
 
 def _report(doc: dict, stage: Path, codes: dict[int, int], left: dict[int, tuple[float, str]]) -> dict[str, Any]:

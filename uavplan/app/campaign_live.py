@@ -8,9 +8,10 @@ listener, a serial port one reader — while two vehicles are in the air at ever
 --ais udp://127.0.0.1:PORT``).  An NMEA file is replayed by each sortie on its own flight's clock, as it is.
 
 Faults: a sortie whose vehicle leaves the mission (RTL at bingo or a failsafe, an operator's mode change: fly says
-"left AUTO ... at UTC"), or that never serves (not armed, no link), leaves the ship unserved until the next sortie
-takes over; :func:`service_gaps` finds those spans from the flights themselves (each sortie's first arrival and the
-moment it left), said live and recorded in campaign_fly.json with why.
+"left AUTO ... at UTC"), whose vehicle will not arm (fly says "refused to arm for S s, to UTC"), or that never serves
+(no link), leaves the ship unserved until the next sortie takes over; :func:`service_gaps` finds those spans from the
+flights themselves (each sortie's first arrival and the moment it left), said live and recorded in campaign_fly.json
+with why.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from pathlib import Path
 
 from uavplan.voyage.live import AisSource, FileReplay, open_ais_source
 
-__all__ = ["AisRelay", "ais_for_sorties", "left_service", "service_gaps", "plan_early"]
+__all__ = ["AisRelay", "ais_for_sorties", "did_not_arm", "left_service", "service_gaps", "plan_early"]
 
 POLL_S = 0.02
 """How often the relay reads its source (wall seconds)."""
@@ -115,6 +116,20 @@ def left_service(line: str) -> tuple[float, str] | None:
         return None
     mode = int(m.group(1))
     return utc_of(m.group(2)), f"the vehicle left AUTO for {MODE_NAMES.get(mode, f'mode {mode}')}"
+
+
+NOT_ARMED = re.compile(r"the vehicle refused to arm for ([\d.]+) s, to (\d{4}-\d\d-\d\dT[\d:.]+Z)")
+"""fly's error when its vehicle would not arm within ``--arm-timeout`` of its clock (ends with the vehicle's UTC)."""
+
+
+def did_not_arm(line: str, prearm: str | None = None) -> tuple[float, str] | None:
+    """(the vehicle's UTC when fly gave up, why) when a sortie's fly line says its vehicle would not arm;
+    ``prearm``: the vehicle's last ``PreArm:`` text."""
+    m = NOT_ARMED.search(line)
+    if m is None:
+        return None
+    return utc_of(m.group(2)), (f"its vehicle did not arm in {float(m.group(1)):g} s" +
+                                (f" ({prearm})" if prearm else ""))
 
 
 def served_interval(s: dict, flown: dict, left: tuple[float, str] | None, code: int | None):

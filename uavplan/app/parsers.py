@@ -52,9 +52,7 @@ def _path(text: str) -> Path:
 
 SPEED = _number(0.0, 150.0, lo_open=True, unit="m/s")
 
-
 HEADING = _number(-360.0, 360.0, unit="degrees")
-
 
 WORKERS = _number(1, 1024, integer=True)
 
@@ -183,8 +181,8 @@ def _add_fly(sub) -> None:
     p.add_argument("--no-upload", action="store_true", help="the vehicle has the mission already: read it back and "
                    "compare instead of uploading")
     p.add_argument("--arm-timeout", type=_number(0.0, 3600.0, unit="s"), default=120.0, metavar="S",
-                   help="with --arm: keep retrying while the vehicle refuses (pre-arm checks) for S seconds "
-                        "(default: %(default)s)")
+                   help="with --arm: keep retrying while the vehicle refuses (pre-arm checks) for S seconds of its "
+                        "clock (default: %(default)s)")
     p.add_argument("--link-lost", type=_number(0.5, 600.0, unit="s"), default=5.0, metavar="S",
                    help="silence reported as a lost link (default: %(default)s s)")
     p.add_argument("--max-time", type=_number(1.0, 86400.0, unit="s"), default=6 * 3600.0, metavar="S",
@@ -256,6 +254,8 @@ def _add_sim_vehicle(sub) -> None:
                         "(default: %(default)s, ArduPlane's SRn_ defaults)")
     p.add_argument("--duration", type=_number(0.1, 86400.0, lo_open=True, unit="s"), metavar="S",
                    help="stop after S seconds of wall time (default: until interrupted)")
+    p.add_argument("--prearm-fail", metavar="TEXT", help="refuse every arming with 'PreArm: TEXT', as ArduPlane does "
+                   "while a pre-arm check fails (a fault to try a campaign's replacement on)")
     p.add_argument("--quiet", action="store_true", help="no status lines")
 
 

@@ -75,6 +75,7 @@ def run(args) -> int:
                              launch_heading_deg=heading, system_id=system_id, telemetry_hz=args.telemetry_hz, log=tell,
                              lockstep=args.lockstep, lockstep_patience_s=args.lockstep_patience,
                              battery_drain=args.battery_drain)
+        vehicle.core.prearm_failure = getattr(args, "prearm_fail", None)
         vehicles.append(vehicle)
         say(f"ArduPlane-like vehicle {system_id} on {vehicle.endpoint.url}, home {home[0]:.6f},{home[1]:.6f} "
             f"{home[2]:.1f} m AMSL, {pace}; battery {own.BATT_CAPACITY:.0f} mAh"
