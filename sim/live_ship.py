@@ -262,18 +262,20 @@ class LiveShip:
         assert m.view.sched_t is not None and m.view.sched_p is not None    # _on_reports checks before it calls
         ts, ps = self._waypoints()
         limit = m.scenario.channel.interference_limit_dbm
+        relief_s = m.scenario.fleet.relief_slots * self.plan_model.slot_s     # a campaign's relief: silent till then
         if self.guarantee_bps_hz is None:          # no result.json: the plan's nominal minimum for its own forecast
             nominal = forecast_holds(self.plan_model, self.plan_model, ts, ps, m.view.sched_t, m.view.sched_p,
-                                     from_t_s=0.0, guarantee_bps_hz=0.0, interference_limit_dbm=limit)
+                                     from_t_s=relief_s, guarantee_bps_hz=0.0, interference_limit_dbm=limit)
             self.guarantee_bps_hz = nominal.min_rate_bps_hz
         self.first_plan()
         g = self.guarantee_bps_hz
         k = self._from_slot(t_m)
         if k >= len(ts) - 1:
             return
-        # judged from the first waypoint a re-plan could still move: before it the vehicle is committed
+        # judged from the first waypoint a re-plan could still move (before it the vehicle is committed), and where
+        # the plan transmits
         check = forecast_holds(self.plan_model, live_model, ts, ps, m.view.sched_t, m.view.sched_p,
-                               from_t_s=float(ts[k]), guarantee_bps_hz=g, interference_limit_dbm=limit)
+                               from_t_s=max(float(ts[k]), relief_s), guarantee_bps_hz=g, interference_limit_dbm=limit)
         if check.holds:
             if self._departed:
                 m._note(f"AIS: the ship is back within the plan's margins (the rest of the plan gives "

@@ -291,6 +291,7 @@ class FlightMonitor:
         self.commands: list[dict] = []
         self.events: list[str] = []
         self._link_lost = False
+        self._commanding = False       # waiting for a COMMAND_ACK (see _command)
         self._left_auto_said = False
         self._last_reached: int | None = None
         self._pending: list[int] = []   # speed commands awaiting their COMMAND_ACK
@@ -332,7 +333,7 @@ class FlightMonitor:
     def _receive(self, timeout_s: float):
         msg = self.link.recv(None, timeout_s)
         now = time.monotonic()
-        if self.live is not None:
+        if self.live is not None and not self._commanding:    # no re-plan's upload inside a command's ACK wait
             self.live.tick(now)
         if msg is None:
             if not self._link_lost and now - self.vehicle.wall_last > self.options.link_lost_s:
@@ -388,14 +389,18 @@ class FlightMonitor:
     def _command(self, command: int, *params: float, attempts: int = 3) -> int:
         """COMMAND_LONG, resent (confirmation 1, 2, ...) until its COMMAND_ACK; the result."""
         p = list(params) + [0.0] * (7 - len(params))
-        for confirmation in range(attempts):
-            self.link.mav.command_long_send(self.target.system, self.target.component, command, confirmation, *p)
-            deadline = time.monotonic() + 1.0
-            while time.monotonic() < deadline:
-                msg = self._receive(0.1)
-                if msg is not None and msg.get_type() == "COMMAND_ACK" and msg.command == command \
-                        and self._from_target(msg):
-                    return msg.result
+        self._commanding = True       # (a re-plan's upload here would take the ACK's place in the backlog of messages)
+        try:
+            for confirmation in range(attempts):
+                self.link.mav.command_long_send(self.target.system, self.target.component, command, confirmation, *p)
+                deadline = time.monotonic() + 1.0
+                while time.monotonic() < deadline:
+                    msg = self._receive(0.1)
+                    if msg is not None and msg.get_type() == "COMMAND_ACK" and msg.command == command \
+                            and self._from_target(msg):
+                        return msg.result
+        finally:
+            self._commanding = False
         raise UploadError(f"{self.link.url}: no COMMAND_ACK for command {command} after {attempts} attempts")
 
     # -- planned quantities ------------------------------------------------------------

@@ -7,6 +7,7 @@ first service waypoint before the handover instant (both vehicles' clocks are UT
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 import socket
@@ -15,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mission_io.qgc_plan import read_qgc_plan
@@ -112,22 +114,25 @@ def test_two_vehicles_fly_a_campaign_through_its_handover(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_campaign_on_one_link_for_the_whole_fleet(tmp_path):
+def test_a_campaign_on_one_link_for_the_whole_fleet_follows_a_ship_that_turns(tmp_path):
     """Two vehicles (two sim-vehicle processes, system ids 1 and 2) both on one UDP port, as a fleet on one radio or
     one QGroundControl port: ``fly campaign.json --shared-link`` routes each vehicle by its system id to the sortie
-    that flies it; the campaign flies through its handover and each recorded flight is its own vehicle's.  And on the
-    live ship: ``--ais FILE --mmsi N`` — each sortie hears the ship (the file replayed on its own flight's clock) and
-    logs it against its plan's forecast (the ship keeps to it: the campaign still PASSes)."""
+    that flies it; each recorded flight is its own vehicle's.  And on the live ship, which leaves its forecast mid-
+    window (80 s into sortie 1's service it turns 60 deg and slows to 60 %): ``--ais FILE --mmsi N --replan`` — each
+    sortie hears the ship (the file replayed on its own flight's clock); sortie 1 re-plans its service in flight,
+    sortie 2 (in transit by then) re-plans its own before it begins; every re-planned mission is uploaded, verified,
+    flown through, and along both flown paths the ship's rate against its *true* track keeps what the mission in force
+    promised (- 0.05 bit/s/Hz) while it serves, the relief on station before the handover."""
     out, doc = plan_campaign(tmp_path, slots=40, start_in_s=420, fleet={"sortie_service_s": "220.0"})
     sc = load_scenario(tmp_path / "fleet.toml")
-    lines, _ = turning_ship(sc, start_unix_s=int(sc.start_unix_s), turn_at_s=1e9, turn_deg=1.0, slow_to=1.0,
-                            mmsi=366000007, step_s=10.0, before_s=600.0)
+    lines, truth = turning_ship(sc, start_unix_s=int(sc.start_unix_s), turn_at_s=80.0, turn_deg=60.0, slow_to=0.6,
+                                mmsi=366000007, step_s=5.0, before_s=600.0)
     nmea = tmp_path / "ship.nmea"
     nmea.write_text("".join(line + "\n" for _, line in lines), encoding="utf-8")
     port = _free_port_pair(1)
     fly = subprocess.Popen([sys.executable, "-m", "uavplan", "fly", str(out / "campaign.json"), "--connect",
                             f"udpin:127.0.0.1:{port}", "--shared-link", "--arm", "--on-time", "--wait", "120",
-                            "--ais", str(nmea), "--mmsi", "366000007", "--out", str(tmp_path / "fly")],
+                            "--ais", str(nmea), "--mmsi", "366000007", "--replan", "--out", str(tmp_path / "fly")],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)
     stdout, stderr = _with_vehicles(fly, out, [(1, port, ()), (2, port, ())], SPEEDUP)
@@ -139,6 +144,35 @@ def test_a_campaign_on_one_link_for_the_whole_fleet(tmp_path):
         assert flown["system_id"] == s["system_id"] and flown["reached"] == flown["timed_waypoints"]
         assert flown["ais"]["mmsi"] == 366000007 and flown["ais"]["reports"] > 10, flown.get("ais")
         assert flown["ais"]["dropped"] == 0
+        done = [r for r in flown["replans"] if r["uploaded"]]
+        assert done and all(r["verified"] for r in done), (s["sortie"], flown["replans"])
+        if s["sortie"] == 2:                    # seen in transit: its service re-planned before it began
+            assert done[0]["detected_t_s"] < 0.0 and done[0]["from_slot"] == 1, done[0]
+        _keeps_its_promise_on_the_truth(out / s["dir"], tmp_path / "fly" / s["dir"], truth, done[-1])
+
+
+def _keeps_its_promise_on_the_truth(plan: Path, flown: Path, truth: list, last: dict) -> None:
+    """Along a sortie's flown path (fly.csv), from its last re-plan's first slot, wherever it transmits: the ship's
+    rate against its true track at least that re-plan's guarantee - 0.05, the interference within the limit + 0.1 dB."""
+    from mission_io.schedule import read_schedule
+    from sim.comms import comms_at
+    from uavplan.model.channel import link_model
+    from uavplan.optimise.result import read_result
+
+    sc = read_result(plan / "result.json").scenario
+    true_sc = sc.replace(**{"ship.track": truth, "ship.antenna_height_m": 5.0, "ship.extrapolate_max_s": 3600.0})
+    with open(flown / "fly.csv", encoding="utf-8") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["t_s"]]
+    t = np.array([float(r["t_s"]) for r in rows])
+    pos = np.array([[float(r["east_m"]), float(r["north_m"]), float(r["up_m"])] for r in rows])
+    sched = read_schedule(flown / "replanned_power_schedule.csv")
+    sched_t, sched_w = np.array([r.t_s for r in sched]), np.array([r.power_w for r in sched])
+    sel = (t >= last["from_slot"] * sc.time.slot_s) & (t < sc.time.slots * sc.time.slot_s)
+    sel &= sched_w[np.clip(np.searchsorted(sched_t, t, side="right") - 1, 0, len(sched_t) - 1)] > 0.0
+    assert sel.sum() > 20
+    c = comms_at(link_model(true_sc), t[sel], pos[sel], sched_t, sched_w)
+    assert c.rate_bps_hz.min() >= last["guarantee_bps_hz"] - 0.05, (plan.name, c.rate_bps_hz.min(), last)
+    assert c.interference_dbm.max() <= sc.channel.interference_limit_dbm + 0.1
 
 
 def _fly_fleet(out: Path, fly_out: Path, faults: tuple[tuple[str, ...], ...], speedup: float, *extra: str):

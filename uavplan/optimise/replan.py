@@ -205,7 +205,9 @@ def replan_remainder(plan_scenario: Scenario, live: Scenario, params, waypoints_
     assert live.start_unix_s is not None        # (live_scenario's clock)
     start_utc = datetime_text(live.start_unix_s + k * live.time.slot_s, millis=True)
     rem = live.replace(**{"time.slots": n_slots - k, "time.start_utc": start_utc,
-                          "uav.energy_budget_j": max(float(energy_left_j), 1e-6)})
+                          "uav.energy_budget_j": max(float(energy_left_j), 1e-6),
+                          # a relief's silent handover slots are the service's first: those left of them, if any
+                          "fleet.relief_slots": max(live.fleet.relief_slots - k, 0)})
     doc = result_dict(rem, model, sol, params=params, envelope=env)
     K = model.rician_k
     return Replan(from_slot=k, scenario=rem, model=model, doc=doc,

@@ -136,3 +136,29 @@ def test_protected_vessels_on_their_live_tracks(case):
     north = after[:, 0, 1] - before[:, 0, 1]
     assert np.allclose(north, 1112.0, atol=15.0)              # 0.01 deg of latitude north
     assert np.allclose(after[:, 1], before[:, 1])
+
+
+@pytest.mark.parametrize("from_slot", [1, 2, 5])
+def test_a_reliefs_remainder_is_silent_through_its_handover_slots_and_no_further(case, from_slot):
+    """A campaign's relief (``[fleet] relief_slots = 3``: on station, its radio silent while the vehicle it relieves
+    serves) re-planned from slot 1, 2 or 5: the joined schedule is 0 W exactly on the slots before 3 of the service's
+    own clock and the plan's power from there on — whatever slot the re-plan starts from."""
+    sc, params, plan, wp, _, live, _, env, _ = case
+    relief = sc.replace(**{"fleet.relief_slots": 3})
+    live_relief = live.replace(**{"fleet.relief_slots": 3})
+    rp = replan_remainder(relief, live_relief, params, wp, from_slot, sc.uav.energy_budget_j * 0.9, envelope=env,
+                          old_model=plan.model)
+    old = make_export(read_result(plan.doc), params=params)
+    new = make_export(read_result(rp.doc), params=params, speed_policy="clamp")
+    _, schedule = join_remainder(old.mission, old.schedule, int(old.waypoint_seqs[from_slot]), new,
+                                 from_slot * sc.time.slot_s)
+    slot_s = sc.time.slot_s
+    planned_w = read_result(rp.doc).power_w                  # the re-plan's power, slot j at (from_slot + j) slots
+    rows = [r for r in schedule if from_slot * slot_s - 1e-9 <= r.t_s < sc.time.slots * slot_s - 1e-9]
+    assert len(rows) == sc.time.slots - from_slot
+    for j, r in enumerate(rows):
+        assert r.t_s == pytest.approx((from_slot + j) * slot_s)
+        if from_slot + j < 3:
+            assert r.power_w == 0.0, (from_slot, r)
+        else:
+            assert r.power_w > 0.0 and r.power_w == pytest.approx(planned_w[j]), (from_slot, j, r)
