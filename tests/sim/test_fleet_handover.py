@@ -237,40 +237,49 @@ def test_the_next_vehicle_is_launched_early_to_close_the_gap(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_vehicle_that_does_not_arm_is_relieved_by_the_next_launched_early(tmp_path):
+def test_a_vehicle_that_does_not_arm_is_replaced_by_a_spare(tmp_path):
     """Vehicle 1's pre-arm checks never pass (``sim-vehicle --prearm-fail``): its fly gives up ``--arm-timeout`` after
     the launch on the vehicle's clock, and the campaign says the gap at once, with the vehicle's PreArm text, before
-    the sortie's service was due.  Vehicle 2, on the ground waiting for sortie 2, is re-planned to come on station as
-    soon as it can and launched early; the gap measured from the flights runs from sortie 1's planned service start
-    to the relief's arrival, and sortie 2 flies its new mission through, on time."""
+    the sortie's service was due.  ``--spares 1``: vehicle 3 (system id 3, the next port) is re-planned to fly the
+    rest of sortie 1's window — on station as soon as it can be, to the same end — and launched as sortie 3; sortie 2
+    flies as planned, relieving the spare at the planned handover.  The gap measured from the flights runs from
+    sortie 1's planned service start to the spare's arrival; the spare flies its mission through, on time."""
     out, doc = plan_campaign(tmp_path, slots=46, start_in_s=420, fleet={"sortie_service_s": "250.0"})
     assert [s["vehicle"] for s in doc["sorties"]] == [1, 2], doc["sorties"]
-    code, stdout, stderr = _fly_fleet(out, tmp_path / "fly", (("--prearm-fail", "Battery 1 below minimum arming "
-                                                               "voltage"), ()), 50.0, "--arm-timeout", "30")
+    faults = (("--prearm-fail", "Battery 1 below minimum arming voltage"), (), ())
+    code, stdout, stderr = _fly_fleet(out, tmp_path / "fly", faults, 50.0, "--arm-timeout", "30", "--spares", "1")
     report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
     told = [line for line in stdout.splitlines() if line.startswith("GAP: sortie 01")]
     assert len(told) == 1 and "will not serve from" in told[0] and "did not arm in 30 s" in told[0], stdout[-3000:]
     assert "PreArm: Battery 1 below minimum arming voltage" in told[0], told
-    early = report["early_reliefs"]
-    assert len(early) == 1 and early[0]["outcome"] == "launched early" and early[0]["sortie"] == 2, early
+    relief = report["early_reliefs"]
+    assert len(relief) == 1 and relief[0]["outcome"] == "spare launched" and relief[0]["vehicle"] == 3, relief
+    assert report["spares"] == [{"vehicle": 3, "system_id": 3, "flew": 3}]
+    spare = next(s for s in report["sorties"] if s["sortie"] == 3)
+    assert spare["vehicle"] == 3 and spare["system_id"] == 3 and spare["exit_code"] == 0, report["sorties"]
     first = doc["sorties"][0]
     launch_1, serve_1 = utc_s(first["launch_utc"]), utc_s(first["serve_from_utc"])
     gave_up = re.search(r"refused to arm for 30 s, to (\S+Z)", stdout)
     assert gave_up is not None, stdout[-3000:]
     decided = utc_s(gave_up.group(1))
     assert 30.0 <= decided - launch_1 <= 35.0           # 30 s of the vehicle's clock after its launch, retried each s
-    # the relief's 60 s set-up and its own transit after that, on its sortie's 10 s grid
-    relief_lead_s = utc_s(doc["sorties"][1]["on_station_utc"]) - utc_s(doc["sorties"][1]["launch_utc"])
-    assert decided + 60.0 + relief_lead_s - 1.0 <= utc_s(early[0]["serve_from_utc"])
-    assert utc_s(early[0]["serve_from_utc"]) <= decided + 60.0 + relief_lead_s + 10.0 + 1.0
+    # the spare's 60 s set-up and sortie 1's own transit after that, on sortie 1's 10 s grid
+    lead_s = utc_s(first["on_station_utc"]) - launch_1
+    on = utc_s(relief[0]["serve_from_utc"])
+    assert decided + 60.0 + lead_s - 1.0 <= on <= decided + 60.0 + lead_s + 10.0 + 1.0
+    assert round(on - utc_s(first["on_station_utc"]), 3) % 10.0 == 0.0
     assert report["verdict"] == "FAIL" and code != 0
     gap = report["gaps"][0]
     assert len(report["gaps"]) == 1 and "sortie 1 served nothing: its vehicle did not arm" in gap["why"], report
     assert abs(utc_s(gap["from_utc"]) - serve_1) < 1.0
-    assert abs(utc_s(gap["to_utc"]) - utc_s(early[0]["serve_from_utc"])) < 5.0                # the relief on time
+    assert abs(utc_s(gap["to_utc"]) - on) < 5.0                                     # the spare on time
     assert report["sorties"][0]["exit_code"] == 4 and not (tmp_path / "fly" / "sortie_01" / "fly.json").exists()
-    flown = json.loads((tmp_path / "fly" / "sortie_02" / "fly.json").read_text(encoding="utf-8"))
-    assert flown["reached"] == flown["timed_waypoints"] and abs(flown["waypoints"][0]["error_s"]) < 5.0, flown
+    assert report["handovers"][0]["relief_on_station_before"]                      # sortie 2 relieves the spare
+    for d in ("sortie_03", "sortie_02"):
+        flown = json.loads((tmp_path / "fly" / d / "fly.json").read_text(encoding="utf-8"))
+        assert flown["reached"] == flown["timed_waypoints"] and abs(flown["waypoints"][0]["error_s"]) < 5.0, flown
+    assert json.loads((tmp_path / "fly" / "sortie_03" / "fly.json").read_text(encoding="utf-8"))["system_id"] == 3
+    assert (tmp_path / "fly" / "sortie_01_spare" / "mission.plan").is_file()        # the spare's mission
 
 
 @pytest.mark.slow

@@ -12,6 +12,10 @@ With ``--ais SOURCE`` (and ``--mmsi``, ``--replan``) every sortie follows the li
 does, the source heard once for the whole campaign and relayed to each sortie in flight
 (:mod:`uavplan.app.campaign_live`).  With ``--shared-link`` every vehicle is on the one ``--connect udpin:HOST:PORT``,
 told apart by system id and routed to the sortie that flies it (:class:`mission_io.router.FleetRouter`).
+
+A sortie that fails (its vehicle home early, or not armed) leaves a gap, said at once; with ``--spares N`` a spare
+vehicle (after the campaign's own) flies the rest of that sortie's window, else the next sortie is launched early
+when its vehicle waits on the ground for it (:func:`uavplan.app.campaign_live.plan_rest`, ``plan_early``).
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from uavplan.app.campaign_live import (
     did_not_arm,
     left_service,
     plan_early,
+    plan_rest,
     service_gaps,
     utc_of,
 )
@@ -49,13 +54,16 @@ PASSED_FLAGS = ("arm", "on_time", "bingo_rtl", "force", "replan")
 PASSED_VALUES = ("link_lost", "max_time", "arm_timeout", "params", "timeout", "retries", "wait", "mmsi")
 
 
-def vehicle_urls(connect: str, vehicles: int) -> list[str]:
-    """One URL per vehicle: a comma-separated list (one each), or one URL whose port counts up."""
+def vehicle_urls(connect: str, vehicles: int, spares: int = 0) -> list[str]:
+    """One URL per vehicle (its spares after them): a comma-separated list (one each), or one URL whose port counts
+    up."""
     urls = [u.strip() for u in connect.split(",") if u.strip()]
+    vehicles += spares
     if len(urls) > 1:
         if len(urls) != vehicles:
-            raise InputError(f"--connect: {len(urls)} URLs for a campaign of {vehicles} vehicles; give one each, "
-                             "or one URL whose port counts up (vehicle k on its port + k - 1)")
+            raise InputError(f"--connect: {len(urls)} URLs for a campaign of {vehicles} vehicles"
+                             f"{f' (with {spares} spare(s))' if spares else ''}; give one each, or one URL whose "
+                             "port counts up (vehicle k on its port + k - 1)")
         return urls
     return [fleet_url(urls[0], k) for k in range(vehicles)]
 
@@ -100,7 +108,8 @@ def fly_campaign(args) -> int:
     path = args.mission
     doc = read_campaign(path, "fly")
     lanes = _check_flyable(doc, path.parent)
-    urls = vehicle_urls(args.connect, doc["vehicles_used"]) if not getattr(args, "shared_link", False) else []
+    spares = int(getattr(args, "spares", 0) or 0)
+    urls = vehicle_urls(args.connect, doc["vehicles_used"], spares) if not getattr(args, "shared_link", False) else []
     check_output_dir(args.out, force=args.force)
     if getattr(args, "replan", False) and not getattr(args, "ais", None):
         raise InputError("fly campaign.json --replan: re-planning follows the live ship; give --ais SOURCE")
@@ -108,12 +117,11 @@ def fly_campaign(args) -> int:
     router = FleetRouter(args.connect) if getattr(args, "shared_link", False) else None
     with staged_output(args.out, force=args.force, command="fly", inputs=[path]) as stage:
         flight = _Flight(args, doc, path.parent, stage, urls, relay, ais_file, router)
-        threads = [threading.Thread(target=flight.lane, args=(v, lanes[v])) for v in lanes]
-        for t in threads:
-            t.start()
+        flight.spares = _spares(doc, spares)
+        for v in lanes:
+            flight.start(flight.lane, v, lanes[v])
         try:
-            for t in threads:
-                t.join()
+            flight.join()
         finally:
             if relay is not None:
                 relay.close()
@@ -121,12 +129,20 @@ def fly_campaign(args) -> int:
                 router.close()
         report = _report(doc, stage, flight.codes, flight.left)
         report["early_reliefs"] = flight.reliefs
+        if flight.spares:
+            report["spares"] = flight.spares
         if relay is not None:
             report["ais"] = {"source": args.ais, "lines_relayed": relay.lines, "notes": relay.notes}
         (stage / "campaign_fly.json").write_text(dump_json(report, indent=1) + "\n", encoding="utf-8")
     flight.say(f"uavplan fly {path}: {report['verdict']}" + (": " + "; ".join(report["reasons"])
                                                              if report["reasons"] else ""))
     return 0 if report["verdict"] == "PASS" else max(3, max(flight.codes.values(), default=3))
+
+
+def _spares(doc: dict, count: int) -> list[dict]:
+    """The campaign's spare vehicles: numbered after its own, their system ids after the fleet's highest."""
+    top = max(int(s["system_id"]) for s in doc["sorties"])
+    return [{"vehicle": doc["vehicles_used"] + 1 + j, "system_id": top + 1 + j, "flew": None} for j in range(count)]
 
 
 LAUNCHED = "on the plan's clock; service starts"
@@ -155,7 +171,25 @@ class _Flight:
         self.waiting: dict[int, tuple[subprocess.Popen, dict]] = {}     # vehicle -> its fly waiting to arm
         self.pending: dict[int, _Pending] = {}
         self.reliefs: list[dict] = []
+        self.spares: list[dict] = []
         self.lock = threading.Lock()
+        self.threads: list[threading.Thread] = []       # every lane and relief, joined at the end
+
+    def start(self, target, *args) -> None:
+        t = threading.Thread(target=target, args=args)
+        with self.lock:
+            self.threads.append(t)
+        t.start()
+
+    def join(self) -> None:
+        """Until every lane has flown and every relief decided (a relief may start a spare's lane)."""
+        while True:
+            with self.lock:
+                alive = [t for t in self.threads if t.is_alive()]
+            if not alive:
+                return
+            for t in alive:
+                t.join()
 
     def say(self, text: str) -> None:
         with self.lock:
@@ -209,13 +243,55 @@ class _Flight:
             if gone is not None and s["sortie"] not in self.left and gone[0] < utc_of(s["off_station_utc"]) - 1.0:
                 self.left[s["sortie"]] = gone
                 self.say(_gap_line(self.doc, s, gone[0], gone[1]))
-                threading.Thread(target=self._relieve_early, args=(s, gone[0]), daemon=True).start()
+                self.start(self._relieve, s, gone[0])
         code = proc.wait()
         if self.relay is not None and ais is not None:
             self.relay.unsubscribe(ais)
         if router is not None:
             router.release(int(s["system_id"]))
         return code
+
+    def _relieve(self, gone: dict, t_gap: float) -> None:
+        """A spare, when the fleet has one free, flies the rest of ``gone``'s window; else the next sortie is
+        launched early when its vehicle is on the ground waiting for it."""
+        if not self._call_spare(gone, t_gap):
+            self._relieve_early(gone, t_gap)
+
+    def _call_spare(self, gone: dict, t_gap: float) -> bool:
+        with self.lock:
+            spare = next((sp for sp in self.spares if sp["flew"] is None), None)
+            if spare is None:
+                return False
+            spare["flew"] = "deciding"
+        lead_s = utc_of(gone["on_station_utc"]) - utc_of(gone["launch_utc"])     # its transit: the same site and type
+        entry: dict[str, Any] = {"sortie": gone["sortie"], "vehicle": spare["vehicle"], "spare": True,
+                                 "because": f"sortie {gone['sortie']} stopped serving at {datetime_text(t_gap)}"}
+        self.reliefs.append(entry)
+        t0 = time.perf_counter()
+        try:
+            got = plan_rest(gone, self.root, self.stage / f"{gone['dir']}_spare", t_gap + EARLY_SETUP_S + lead_s)
+        except Exception as exc:           # whatever went wrong, the next sortie may still be launched early
+            got = f"the re-plan failed ({type(exc).__name__}: {exc})"
+        entry["replan_s"] = round(time.perf_counter() - t0, 2)
+        if isinstance(got, str):
+            entry["outcome"] = f"no spare launched: {got}"
+            self.say(f"SPARE: vehicle {spare['vehicle']} not launched for sortie {gone['sortie']:02d}: {got}")
+            spare["flew"] = None
+            return False
+        with self.lock:
+            number = max(o["sortie"] for o in self.doc["sorties"]) + 1
+            rec = {**got, "sortie": number, "vehicle": spare["vehicle"], "system_id": spare["system_id"],
+                   "dir": f"sortie_{number:02d}", "spare_for": gone["sortie"]}
+            self.doc["sorties"].append(rec)
+        spare["flew"] = number
+        entry.update(outcome="spare launched", flown_as_sortie=number, launch_utc=rec["launch_utc"],
+                     serve_from_utc=rec["serve_from_utc"], min_rate_bps_hz=rec["min_rate_bps_hz"])
+        self.say(f"SPARE: vehicle {spare['vehicle']} (system id {spare['system_id']}) re-planned in "
+                 f"{entry['replan_s']:.1f} s to fly the rest of sortie {gone['sortie']:02d} as sortie {number:02d}: "
+                 f"on station at {rec['serve_from_utc']} to {rec['off_station_utc']}, launch {rec['launch_utc']}; "
+                 f"guarantee {rec['min_rate_bps_hz']:.3f} bit/s/Hz")
+        self.start(self.lane, spare["vehicle"], [rec])
+        return True
 
     def _relieve_early(self, gone: dict, t_gap: float) -> None:
         """The sortie after ``gone`` re-planned to come on station as soon as it can, when its vehicle is on the

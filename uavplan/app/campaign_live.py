@@ -27,7 +27,7 @@ from pathlib import Path
 
 from uavplan.voyage.live import AisSource, FileReplay, open_ais_source
 
-__all__ = ["AisRelay", "ais_for_sorties", "did_not_arm", "left_service", "service_gaps", "plan_early"]
+__all__ = ["AisRelay", "ais_for_sorties", "did_not_arm", "left_service", "service_gaps", "plan_early", "plan_rest"]
 
 POLL_S = 0.02
 """How often the relay reads its source (wall seconds)."""
@@ -193,33 +193,62 @@ def plan_early(sortie: dict, root: Path, plan_dir: Path, earliest_on_station_utc
     """Sortie ``sortie`` planned to come on station as soon as ``earliest_on_station_utc`` allows (whole slots of its
     own grid earlier; the same end, so the handover after it is unchanged), into ``plan_dir``: its campaign record with
     the new times and ``plan_dir`` — or why not (nothing to gain, the battery refuses the longer sortie, ...)."""
+    start = utc_of(sortie["on_station_utc"])
+    dt = _slot_s(sortie, root)
+    shift = math.floor((start - earliest_on_station_utc) / dt + 1e-9)
+    if shift < 1:
+        return "it could not be on station a slot sooner"
+    return _replanned_window(sortie, root, plan_dir, shift)
+
+
+def plan_rest(sortie: dict, root: Path, plan_dir: Path, earliest_on_station_utc: float) -> dict | str:
+    """What is left of sortie ``sortie``'s window for another vehicle (a spare): on station at its first slot at or
+    after ``earliest_on_station_utc``, to the same end (the handover after it unchanged), into ``plan_dir`` — its
+    campaign record, or why not (too little of the window left, the battery refuses, ...)."""
+    start = utc_of(sortie["on_station_utc"])
+    dt = _slot_s(sortie, root)
+    later = max(math.ceil((earliest_on_station_utc - start) / dt - 1e-9), 0)
+    return _replanned_window(sortie, root, plan_dir, -later)
+
+
+def _slot_s(sortie: dict, root: Path) -> float:
+    from uavplan.optimise.result import read_result
+
+    return read_result(root / sortie["dir"] / "result.json").scenario.time.slot_s
+
+
+def _replanned_window(sortie: dict, root: Path, plan_dir: Path, shift: int) -> dict | str:
+    """Sortie ``sortie`` planned again on its own slot grid with its start ``shift`` slots earlier (negative: later)
+    and the same end."""
     from uavplan.app.pipeline import BatteryRefusal, run_pipeline
     from uavplan.errors import InfeasibleError, ScenarioError
     from uavplan.optimise.result import read_result
     from uavplan.voyage.tracks import datetime_text
 
-    result = read_result(root / sortie["dir"] / "result.json")
+    result = read_result(root / sortie["dir"] / "result.json") if not sortie.get("plan_dir") else \
+        read_result(Path(sortie["plan_dir"]) / "result.json")
     sc = result.scenario
     dt, n = sc.time.slot_s, sc.time.slots
+    if n + shift < 2:
+        return f"only {max(n + shift, 0)} slot(s) of its window are left"
     start = utc_of(sortie["on_station_utc"])
-    shift = math.floor((start - earliest_on_station_utc) / dt + 1e-9)
-    if shift < 1:
-        return "it could not be on station a slot sooner"
     changes: dict = {"time.start_utc": datetime_text(start - shift * dt, millis=True), "time.slots": n + shift,
-                     "fleet.relief_slots": 0, "uav.energy_budget_j": sc.uav.energy_budget_j * (n + shift) / n}
-    if not sc.ship.track:                          # the straight line, extended back at its speed
+                     "fleet.relief_slots": max(sc.fleet.relief_slots + shift, 0) if shift < 0 else 0,
+                     "uav.energy_budget_j": sc.uav.energy_budget_j * (n + shift) / n}
+    if not sc.ship.track:                          # the straight line, moved along at its speed
         ship = sc.ship_positions_m()
         v = (ship[-1] - ship[0]) / max((n - 1) * dt, 1e-9)
         changes["ship.start_m"] = [float(a) for a in ship[0] - v * shift * dt]
     shutil.rmtree(plan_dir, ignore_errors=True)
     plan_dir.mkdir(parents=True)
+    longer = "longer" if shift > 0 else "shorter"
     try:
         run = run_pipeline(sc.replace(**changes), params=result.params, export_options={"speed_policy": "clamp"},
                            check=False, stage=plan_dir, keep_going=True, economy=True)
     except BatteryRefusal as exc:
-        return f"its battery cannot fly the longer sortie ({exc})"
+        return f"its battery cannot fly the {longer} sortie ({exc})"
     except (InfeasibleError, ScenarioError) as exc:
-        return f"it cannot be planned sooner ({exc})"
+        return f"it cannot be planned {'sooner' if shift > 0 else 'so'} ({exc})"
     if run.export is None or run.failure is not None:
         return f"its plan could not be exported ({run.failure})"
     on = start - shift * dt

@@ -163,9 +163,10 @@ def _add_fly(sub) -> None:
     p.add_argument("--shared-link", action="store_true",
                    help="a campaign: every vehicle on the one --connect udpin:HOST:PORT (one radio or UDP port for the "
                         "fleet, as QGroundControl and MAVProxy run), told apart by system id (campaign.json's)")
-    p.add_argument("--power-schedule", type=_path, metavar="CSV",
-                   help="power_schedule.csv: the planned waypoint times and power "
-                        "(default: the one beside the mission)")
+    p.add_argument("--power-schedule", type=_path, metavar="CSV", help="power_schedule.csv: the planned waypoint "
+                   "times and power (default: the one beside the mission)")
+    p.add_argument("--spares", type=_number(0, 64, integer=True), default=0, metavar="N", help="a campaign: N spare "
+                   "vehicles after its own (the next URLs or ports, system ids after the fleet's) for a failed sortie")
     p.add_argument("--out", type=_path, default=Path("uavplan-fly"), help="output directory (default: %(default)s)")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory, and fly even "
                    "when the vehicle's parameters differ from the plan's")
@@ -199,10 +200,9 @@ def _add_fly(sub) -> None:
                         "it comes home in RTL before it), when it is home in RTL (home), or when it disarms")
     a = p.add_argument_group("live ship (AIS)")
     a.add_argument("--ais", metavar="SOURCE", help="follow the served ship live: udp://HOST:PORT (udp://:PORT "
-                   "listens on every interface), tcp://HOST:PORT, a serial device (/dev/ttyUSB0, "
-                   "serial:///dev/ttyUSB0?baud=38400) "
-                   "or an NMEA file replayed on the flight's clock; the ship against the plan's forecast is logged and "
-                   "a departure from what the plan tolerates is said, with the re-plan's guarantee")
+                   "listens on every interface), tcp://HOST:PORT, a serial device (/dev/ttyUSB0, serial:///dev/ttyUSB0"
+                   "?baud=38400) or an NMEA file replayed on the flight's clock; the ship against the plan's forecast "
+                   "is logged and a departure from what the plan tolerates is said, with the re-plan's guarantee")
     a.add_argument("--mmsi", type=_number(1, 999_999_999, integer=True), metavar="N",
                    help="the served ship's MMSI in the AIS feed (default: the scenario's [ship] mmsi)")
     a.add_argument("--replan", action="store_true", help="with --ais: when the ship leaves what the plan tolerates, "

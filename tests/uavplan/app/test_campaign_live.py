@@ -122,3 +122,29 @@ def test_left_service_reads_flys_line():
     assert got is not None and got[1] == "the vehicle left AUTO for RTL"
     assert got[0] == datetime(2026, 6, 1, 12, 3, 20, 500000, tzinfo=timezone.utc).timestamp()
     assert left_service("seq 5 (timed waypoint 2/41): 0.3 s late") is None
+
+
+def test_spares_come_after_the_fleet_on_their_links_and_system_ids():
+    """Spares are the vehicles after the campaign's own: the next URLs of a list, or the ports counting on; on a shared
+    link the system ids after the fleet's highest.  A list of the wrong length names both counts."""
+    import pytest
+
+    from uavplan.app.campaign_fly import _spares, vehicle_urls
+    from uavplan.errors import InputError
+
+    assert vehicle_urls("udpin:127.0.0.1:14550", 2, 1) == [f"udpin:127.0.0.1:{p}" for p in (14550, 14551, 14552)]
+    assert vehicle_urls("udpin:127.0.0.1:1,udpin:127.0.0.1:7,udpin:127.0.0.1:3", 2, 1)[2] == "udpin:127.0.0.1:3"
+    with pytest.raises(InputError, match=r"2 URLs for a campaign of 3 vehicles \(with 1 spare"):
+        vehicle_urls("udpin:127.0.0.1:1,udpin:127.0.0.1:2", 2, 1)
+    doc = {"vehicles_used": 2, "sorties": [{"system_id": 4}, {"system_id": 9}, {"system_id": 4}]}
+    assert _spares(doc, 2) == [{"vehicle": 3, "system_id": 10, "flew": None}, {"vehicle": 4, "system_id": 11,
+                                                                               "flew": None}]
+
+
+def test_spares_are_refused_for_a_single_mission(tmp_path, capsys):
+    from uavplan.app.cli import main
+
+    assert main(["fly", str(tmp_path / "m.plan"), "--connect", "udpin:127.0.0.1:14550", "--spares", "1",
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "--spares: spare vehicles are a campaign's (fly campaign.json)" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

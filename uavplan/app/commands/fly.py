@@ -29,6 +29,8 @@ def run(args) -> int:
     if args.shared_link:
         raise InputError(f"fly {args.mission} --shared-link: one link for a fleet is a campaign's (campaign.json); a "
                          "single mission on a link several vehicles share takes --target-system ID")
+    if getattr(args, "spares", 0):
+        raise InputError(f"fly {args.mission} --spares: spare vehicles are a campaign's (fly campaign.json)")
     if args.scenario is None:
         raise InputError(f"fly {args.mission}: give --scenario, the scenario TOML the mission was planned for (or "
                          "its result.json)")
