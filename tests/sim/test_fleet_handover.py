@@ -1,9 +1,11 @@
-"""A campaign flown: two vehicles of one ``uavplan sim-vehicle --count 2`` (system ids 1 and 2, a link each), the
-campaign by ``uavplan fly campaign.json --arm --on-time`` (each sortie on its vehicle, armed at the launch campaign.json
-gives it, the handover said as the relief reaches its station); each recorded flight judged by ``uavplan check
---flown``.  The ship's rate along both recorded tracks
-is at least the guarantee - 0.1 bit/s/Hz, each timed waypoint from the 4th on within 2 s, and the relief reaches its
-first service waypoint before the handover instant (both vehicles' clocks are UTC, as GPS gives real ones)."""
+"""Campaigns flown by ``uavplan fly campaign.json --arm --on-time`` on ``uavplan sim-vehicle`` vehicles over real UDP
+sockets, lock-stepped: each sortie on its vehicle, armed at the launch campaign.json gives it, the handovers said as
+the reliefs reach their station; a link each (``--count``) or the whole fleet on one port (``--shared-link``); the
+ship on its forecast or leaving it (``--ais --replan``); faults — a vehicle home early at bingo, one that never
+arms — said live and closed by the next sortie launched early or by a spare.  Each recorded flight is judged by
+``uavplan check --flown`` or against the ship's true track: the rate at least the guarantee in force, the timed
+waypoints on time, every relief on station before its handover (all the vehicles' clocks are UTC, as GPS gives
+real ones)."""
 
 from __future__ import annotations
 
@@ -81,36 +83,6 @@ def _fly_on_sim_vehicles(out: Path, fly_out: Path, *, count: int, speedup: float
         vehicles.terminate()
         vehicles.communicate(timeout=30)
     return fly.returncode, stdout, stderr
-
-
-@pytest.mark.slow
-def test_two_vehicles_fly_a_campaign_through_its_handover(tmp_path):
-    out, doc = plan_campaign(tmp_path, slots=40, start_in_s=420, fleet={"sortie_service_s": "220.0"})
-    assert [s["vehicle"] for s in doc["sorties"]] == [1, 2] and len(doc["handovers"]) == 1
-    guarantee = doc["min_rate_bps_hz"]
-
-    code, stdout, stderr = _fly_on_sim_vehicles(out, tmp_path / "fly", count=2, speedup=SPEEDUP)
-    assert code == 0, stdout[-4000:] + stderr[-2000:]
-    report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
-    assert report["verdict"] == "PASS" and report["handovers"][0]["relief_on_station_before"]
-    told = [line for line in stdout.splitlines() if line.startswith("handover to sortie 02")]
-    assert len(told) == 1 and "the relief is on station" in told[0], stdout[-3000:]   # said as it happened
-    logs = stdout.split("[sortie 02]", 1)
-    arrivals = []
-    for k, s in enumerate(doc["sorties"]):
-        d = out / s["dir"]
-        assert main(["check", str(d / "mission.plan"), "--scenario", str(d / "result.json"), "--flown",
-                     str(tmp_path / "fly" / s["dir"] / "fly.csv"), "--out", str(tmp_path / f"check_{k + 1}")]) in (0, 3)
-        chk = json.loads((tmp_path / f"check_{k + 1}" / "check.json").read_text(encoding="utf-8"))
-        flown = json.loads((tmp_path / "fly" / s["dir"] / "fly.json").read_text(encoding="utf-8"))
-        assert flown["system_id"] == s["system_id"] == k + 1
-        assert chk["min_rate_flown_bps_hz"] >= guarantee - 0.1, (k, chk["reasons"])
-        timed = [w for w in chk["waypoints"] if w["planned_t_s"] is not None and w["planned_t_s"] >= 0]
-        late = [(w["seq"], w["error_s"]) for w in timed[3:] if w["error_s"] is None or abs(w["error_s"]) > 2.0]
-        assert not late, (k, late, logs[k][-2000:])
-        arrivals.append(utc_s(timed[0]["arrival_utc"]))
-    handover = utc_s(doc["handovers"][0]["at_utc"])
-    assert arrivals[1] < handover                   # the relief on station before the outgoing vehicle leaves
 
 
 @pytest.mark.slow
@@ -328,14 +300,34 @@ def four_sorties(tmp_path_factory):
 
 @pytest.mark.slow
 def test_a_vehicle_lands_and_flies_its_next_sortie(four_sorties, tmp_path):
-    """Three vehicles for four sorties: vehicle 1 lands after sortie 1 ([launch] recovery = "land"), is given sortie
-    4's mission on the ground, armed at its launch and flies it on time; every sortie's fly succeeds."""
+    """Three vehicles for four sorties (``sim-vehicle --count 3``, a link each): vehicle 1 lands after sortie 1
+    ([launch] recovery = "land"), is given sortie 4's mission on the ground, armed at its launch and flies it on
+    time; every sortie's fly succeeds, each handover is said as it happens, and each recorded flight judged by
+    ``uavplan check --flown`` keeps the campaign's guarantee (- 0.1 bit/s/Hz), every timed waypoint from the 4th on
+    within 2 s, each relief at its first service waypoint before its handover (both vehicles' clocks are UTC, as GPS
+    gives real ones)."""
     out, doc = four_sorties
     assert [s["vehicle"] for s in doc["sorties"]] == [1, 2, 3, 1]
     code, stdout, stderr = _fly_on_sim_vehicles(out, tmp_path / "fly", count=3, speedup=SPEEDUP)
     assert code == 0, stdout[-5000:] + stderr[-2000:]
     report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
     assert report["verdict"] == "PASS" and all(h["relief_on_station_before"] for h in report["handovers"])
+    for h in doc["handovers"]:
+        told = [line for line in stdout.splitlines() if line.startswith(f"handover to sortie {h['to_sortie']:02d}")]
+        assert len(told) == 1 and "the relief is on station" in told[0], stdout[-3000:]   # said as it happened
+    arrivals = {}
+    for s in doc["sorties"]:
+        d, k = out / s["dir"], s["sortie"]
+        assert main(["check", str(d / "mission.plan"), "--scenario", str(d / "result.json"), "--flown",
+                     str(tmp_path / "fly" / s["dir"] / "fly.csv"), "--out", str(tmp_path / f"check_{k}")]) in (0, 3)
+        chk = json.loads((tmp_path / f"check_{k}" / "check.json").read_text(encoding="utf-8"))
+        assert chk["min_rate_flown_bps_hz"] >= doc["min_rate_bps_hz"] - 0.1, (k, chk["reasons"])
+        timed = [w for w in chk["waypoints"] if w["planned_t_s"] is not None and w["planned_t_s"] >= 0]
+        late = [(w["seq"], w["error_s"]) for w in timed[3:] if w["error_s"] is None or abs(w["error_s"]) > 2.0]
+        assert not late, (k, late)
+        arrivals[k] = utc_s(timed[0]["arrival_utc"])
+    for h in doc["handovers"]:
+        assert arrivals[h["to_sortie"]] < utc_s(h["at_utc"])     # the relief on station before the other leaves
     last = report["sorties"][3]
     assert last["system_id"] == 1 and last["reached"] == last["timed_waypoints"]
     assert last["max_abs_error_from_4th_s"] < 2.0
