@@ -494,42 +494,8 @@ class FlightMonitor:
                                             MAV_CMD["SET_MESSAGE_INTERVAL"], 0, float(msg_id), 1e6 / hz, 0, 0, 0, 0, 0)
         self._wait(lambda: self.vehicle.t_s is not None and self.vehicle.mode is not None, 10.0,
                    "no telemetry from the vehicle (GLOBAL_POSITION_INT, HEARTBEAT) within 10 s")
-        if opt.arm:
-            res = self._command(MAV_CMD["DO_SET_MODE"], 1.0, float(AUTO_MODE))
-            if res != 0:
-                raise UploadError(f"{self.link.url}: the vehicle refused AUTO ({MAV_RESULT.get(res, res)})")
-            t_ready = self._now_precise()
-            self.t_launch_s = self.vehicle.launch_reference(self.options, self.lead_s, default=t_ready)
-            arm_at = self.t_launch_s + opt.arm_late_s
-            if arm_at > self._now():
-                self.say(f"arming in {arm_at - self._now():.1f} s (vehicle time)")
-            self._wait(lambda: self._now_precise() >= arm_at, opt.max_wall_s, "vehicle time stopped before the launch")
-            t_sent = self._now_precise()
-            res = self._command(MAV_CMD["COMPONENT_ARM_DISARM"], 1.0)
-            t_acked = self._now_precise()
-            # the grace on the vehicle's clock (a lock-stepped fleet's clocks agree); a stopped clock: the wall's
-            give_up, give_up_wall = t_sent + opt.arm_timeout_s, time.monotonic() + opt.arm_timeout_s
-            while res != 0 and self._now_precise() < give_up and time.monotonic() < give_up_wall:
-                # ArduPilot refuses while its pre-arm checks fail (EKF, GPS settling after boot): retry each second
-                pause, pause_wall = self._now_precise() + 1.0, time.monotonic() + 1.0
-                while self._now_precise() < pause and time.monotonic() < pause_wall:
-                    self._receive(0.1)
-                t_sent = self._now_precise()
-                res = self._command(MAV_CMD["COMPONENT_ARM_DISARM"], 1.0)
-                t_acked = self._now_precise()
-            if res != 0:
-                raise UploadError(f"{self.link.url}: the vehicle refused to arm for {opt.arm_timeout_s:g} s, to "
-                                  f"{datetime_text(self.utc_now_s(), millis=True)} ({MAV_RESULT.get(res, res)}); "
-                                  "see its PreArm messages above")
-            self.t_arm_s = 0.5 * (t_sent + t_acked)      # the vehicle armed between our command and its ACK
-            if opt.launch_utc_s is None and opt.start_utc_s is None and opt.arm_late_s == 0.0:
-                self.t_launch_s = self.t_arm_s      # no clock given: the plan's clock starts at the arming
-        else:
-            self.say("waiting for the pilot to arm in AUTO")
-            self._wait(lambda: self.vehicle.armed, opt.max_wall_s, "the vehicle was not armed")
-            self.t_arm_s = self._now()
-            self.t_launch_s = self.vehicle.launch_reference(self.options, self.lead_s, default=self.t_arm_s)
-        late = self.t_arm_s - self.t_launch_s
+        t_launch, t_arm = _launch(self)
+        late = t_arm - t_launch
         self._note(f"launch {abs(late):.1f} s {'late' if late >= 0 else 'early'} on the plan's clock; service starts "
                    f"{self.lead_s:.1f} s after a launch on time")
         last = self.timed[-1] if self.timed else None
@@ -580,6 +546,51 @@ class FlightMonitor:
                 "battery": self.battery.report(),
                 **({} if self.live is None else {"ais": self.live.report(), "ais_track": self.live.track,
                                                  "replans": self.live.replans})}
+
+
+def _launch(m: "FlightMonitor") -> tuple[float, float]:
+    """The plan's clock and the arming: with ``--arm`` AUTO set, armed at the planned launch (retried each second of
+    the vehicle's clock while its pre-arm checks fail, for ``arm_timeout_s`` of it); else the pilot's arming awaited.
+    Sets ``m.t_launch_s`` (before the wait: the live ship places its clock by it) and ``m.t_arm_s``; both, vehicle
+    time."""
+    opt = m.options
+    if opt.arm:
+        res = m._command(MAV_CMD["DO_SET_MODE"], 1.0, float(AUTO_MODE))
+        if res != 0:
+            raise UploadError(f"{m.link.url}: the vehicle refused AUTO ({MAV_RESULT.get(res, res)})")
+        t_ready = m._now_precise()
+        m.t_launch_s = m.vehicle.launch_reference(m.options, m.lead_s, default=t_ready)
+        arm_at = m.t_launch_s + opt.arm_late_s
+        if arm_at > m._now():
+            m.say(f"arming in {arm_at - m._now():.1f} s (vehicle time)")
+        m._wait(lambda: m._now_precise() >= arm_at, opt.max_wall_s, "vehicle time stopped before the launch")
+        t_sent = m._now_precise()
+        res = m._command(MAV_CMD["COMPONENT_ARM_DISARM"], 1.0)
+        t_acked = m._now_precise()
+        # the grace on the vehicle's clock (a lock-stepped fleet's clocks agree); a stopped clock: the wall's
+        give_up, give_up_wall = t_sent + opt.arm_timeout_s, time.monotonic() + opt.arm_timeout_s
+        while res != 0 and m._now_precise() < give_up and time.monotonic() < give_up_wall:
+            # ArduPilot refuses while its pre-arm checks fail (EKF, GPS settling after boot): retry each second
+            pause, pause_wall = m._now_precise() + 1.0, time.monotonic() + 1.0
+            while m._now_precise() < pause and time.monotonic() < pause_wall:
+                m._receive(0.1)
+            t_sent = m._now_precise()
+            res = m._command(MAV_CMD["COMPONENT_ARM_DISARM"], 1.0)
+            t_acked = m._now_precise()
+        if res != 0:
+            raise UploadError(f"{m.link.url}: the vehicle refused to arm for {opt.arm_timeout_s:g} s, to "
+                              f"{datetime_text(m.utc_now_s(), millis=True)} ({MAV_RESULT.get(res, res)}); "
+                              "see its PreArm messages above")
+        m.t_arm_s = 0.5 * (t_sent + t_acked)      # the vehicle armed between our command and its ACK
+        if opt.launch_utc_s is None and opt.start_utc_s is None and opt.arm_late_s == 0.0:
+            m.t_launch_s = m.t_arm_s      # no clock given: the plan's clock starts at the arming
+    else:
+        m.say("waiting for the pilot to arm in AUTO")
+        m._wait(lambda: m.vehicle.armed, opt.max_wall_s, "the vehicle was not armed")
+        m.t_arm_s = m._now()
+        m.t_launch_s = m.vehicle.launch_reference(m.options, m.lead_s, default=m.t_arm_s)
+    return m.t_launch_s, m.t_arm_s
+
 
 def _watch_battery(m: "FlightMonitor", row: dict) -> None:
     """The battery against the plan at this position report (:class:`sim.bingo.BatteryFollower`): warnings,
