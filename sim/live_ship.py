@@ -18,7 +18,8 @@ When the test fails the deviation is *detectable*: fly says why, and
   would guarantee against what the old one now does, once per departure;
 * with ``--replan`` re-plans the remainder from the timed waypoint the vehicle is flying to (or the next one when it
   is less than ``guard_s`` away: the upload must land before the vehicle moves on; before the service — on the
-  ground before the launch, or in transit — from the second, the first keeping its time), joins it to the mission
+  ground before the launch, or in transit — from the second, the first keeping its time; on the ground the whole
+  service too, :func:`whole_on_the_ground`, flown instead when it guarantees more), joins it to the mission
   (:func:`mission_io.remainder.join_remainder`), uploads it while the vehicle flies AUTO, verified by read-back
   (:func:`mission_io.vehicle_io.upload_and_verify`), and from then on follows the joined mission (its times, power,
   on-time law, battery budget).  A failed upload leaves the old mission flying, and says so.
@@ -356,27 +357,22 @@ class LiveShip:
         _, ps = self._waypoints()
         t0 = time.perf_counter()
         try:
-            if self.envelope is None:
-                self.envelope = flight_envelope(self.plan_scenario, m.params)
-            rp = replan_remainder(self.plan_scenario, live, m.params, ps, k, self._energy_left_j(k),
-                                  envelope=self.envelope, old_model=self.plan_model)
-            alt_mode = "amsl" if all(it.frame == 0 for it in m.mission.items if it.command == 16) else "relative"
-            exp = make_export(read_result(rp.doc), flavour=m.mission.flavour, altitude_mode=alt_mode,
-                              speed_policy="clamp", params=m.params,
-                              launch_heading_deg=m.options.launch_heading_deg)
-            old_seq = m.timed[k]
-            joined, schedule = join_remainder(m.mission, m.schedule, old_seq, exp, k * self.plan_model.slot_s)
+            rp, exp, old_seq, joined, schedule = _remainder(self, live, ps, k)
         except (UavplanError, ValueError) as exc:
             entry["error"] = f"re-plan failed: {exc}"
             m._note(f"AIS: re-plan failed ({exc}); the mission flies on")
             return
         timing = timing_of(m.scenario, m.params, m.options, m.air, joined, schedule)
+        whole = whole_on_the_ground(self, live, rp, entry) if upload else None
+        if whole is not None:              # still on the ground, time to spare: the whole service, transit and all
+            joined, schedule, timing, rp, exp = whole
+            k = entry["from_slot"] = 0
+            old_seq = int(exp.waypoint_seqs[0])
         short = battery_short(m, timing[1], entry)
         entry.update(replan_s=round(time.perf_counter() - t0, 3), guarantee_bps_hz=round(rp.guarantee_bps_hz, 4),
                      old_guarantee_live_bps_hz=round(rp.old_guarantee_bps_hz, 4), from_seq=old_seq,
                      items=len(joined.items), export_warnings=list(exp.warnings))
-        head = (f"re-plan from timed waypoint {k} (seq {old_seq}) in {entry['replan_s'] * 1000:.0f} ms: guarantee "
-                f"{rp.guarantee_bps_hz:.2f} bit/s/Hz (the rest of the old plan now {rp.old_guarantee_bps_hz:.2f})")
+        head = _said(entry, rp, whole=whole is not None)
         if short:
             entry["error"] = short
             m._note(f"AIS: {head}; NOT uploaded: {short}; the mission flies on")
@@ -387,7 +383,10 @@ class LiveShip:
         m._note(f"AIS: {head}; uploading while the vehicle flies AUTO")
         if not upload_joined(self, joined, entry):
             return
+        old_lead_s = m.lead_s
         m._adopt(joined, schedule, live_model, timing)
+        if m.t_launch_s is not None:           # the service start kept: a new transit moves the launch
+            m.t_launch_s += old_lead_s - m.lead_s
         self.plans.append((k, rp.waypoints_m.copy(), rp.guarantee_bps_hz))
         self.waypoints_m = np.vstack([ps[:k], rp.waypoints_m])
         self.plan_model, self.plan_scenario = live_model, live
@@ -437,6 +436,89 @@ def warm_up(ship: "LiveShip") -> float | None:
         return None
     ship.warm_up_s = round(time.perf_counter() - t0, 3)
     return ship.warm_up_s
+
+
+def _remainder(ship: "LiveShip", live, ps: np.ndarray, k: int):
+    """The service from timed waypoint ``k`` planned again for the live ship, exported and joined to the mission on
+    the vehicle: (re-plan, export, the seq it starts from, the joined mission, its schedule)."""
+    m = ship.monitor
+    if ship.envelope is None:
+        ship.envelope = flight_envelope(ship.plan_scenario, m.params)
+    rp = replan_remainder(ship.plan_scenario, live, m.params, ps, k, ship._energy_left_j(k), envelope=ship.envelope,
+                          old_model=ship.plan_model)
+    alt_mode = "amsl" if all(it.frame == 0 for it in m.mission.items if it.command == 16) else "relative"
+    exp = make_export(read_result(rp.doc), flavour=m.mission.flavour, altitude_mode=alt_mode, speed_policy="clamp",
+                      params=m.params, launch_heading_deg=m.options.launch_heading_deg)
+    old_seq = m.timed[k]
+    joined, schedule = join_remainder(m.mission, m.schedule, old_seq, exp, k * ship.plan_model.slot_s)
+    return rp, exp, old_seq, joined, schedule
+
+
+def _said(entry: dict, rp, *, whole: bool) -> str:
+    """What a re-plan is said as: where it starts, how long it took, what it and the old plan guarantee."""
+    took = f"in {entry['replan_s'] * 1000:.0f} ms: guarantee {rp.guarantee_bps_hz:.2f} bit/s/Hz"
+    if whole:
+        return (f"re-plan of the whole service on the ground {took} (from timed waypoint 1 "
+                f"{entry['remainder_bps_hz']:.2f}, the old plan now {rp.old_guarantee_bps_hz:.2f}); the launch moved "
+                f"{entry['launch_moved_s']:+.1f} s")
+    return (f"re-plan from timed waypoint {entry['from_slot']} (seq {entry['from_seq']}) {took} (the rest of the old "
+            f"plan now {rp.old_guarantee_bps_hz:.2f})")
+
+
+WHOLE_MARGIN_S = 60.0
+"""Vehicle seconds a whole re-plan on the ground must leave before its (new) launch: the upload, its read-back and
+the arming."""
+
+
+@dataclass
+class _Whole:
+    """A whole service planned again, in a re-plan's terms (:class:`uavplan.optimise.replan.Replan`'s fields read)."""
+
+    guarantee_bps_hz: float
+    old_guarantee_bps_hz: float
+    waypoints_m: np.ndarray
+
+
+def whole_on_the_ground(ship: "LiveShip", live, remainder, entry: dict):
+    """On the ground before the launch, the whole service planned again for the live ship — its first waypoint and
+    the transit to it too, the service start kept (a relief still takes over as planned), the launch moved by the new
+    transit — when that leaves :data:`WHOLE_MARGIN_S` before the launch, the battery holds it with its reserve, and
+    its guarantee beats the re-plan from the second timed waypoint (``remainder``, a
+    :class:`uavplan.optimise.replan.Replan`): (mission, schedule, timing, re-plan, export), else None (``entry`` says
+    why)."""
+    from uavplan.optimise.planner import plan_scenario
+
+    m = ship.monitor
+    if m.vehicle.armed or m.t_launch_s is None:
+        return None
+    remainder_bps_hz = remainder.guarantee_bps_hz
+    entry["remainder_bps_hz"] = round(remainder_bps_hz, 4)
+    try:
+        plan = plan_scenario(live, params=m.params)
+        alt_mode = "amsl" if all(it.frame == 0 for it in m.mission.items if it.command == 16) else "relative"
+        exp = make_export(read_result(plan.doc), flavour=m.mission.flavour, altitude_mode=alt_mode,
+                          speed_policy="clamp", params=m.params, launch_heading_deg=m.options.launch_heading_deg)
+    except (UavplanError, ValueError) as exc:
+        entry["whole"] = f"not planned: {exc}"
+        return None
+    timing = timing_of(m.scenario, m.params, m.options, m.air, exp.mission, exp.schedule)
+    tm, watch = timing
+    launch_s = m.t_launch_s + m.lead_s - tm.lead_s
+    guarantee = float(plan.doc["min_rate_bps_hz"])
+    entry.update(whole_bps_hz=round(guarantee, 4), launch_moved_s=round(m.lead_s - tm.lead_s, 3))   # + later
+    if launch_s < m._now_precise() + WHOLE_MARGIN_S:
+        entry["whole"] = f"not used: its launch would be {m._now_precise() + WHOLE_MARGIN_S - launch_s:.0f} s too soon"
+    elif float(watch.plan_mah[-1]) > watch.capacity_mah - watch.reserve_mah:
+        entry["whole"] = (f"not used: it draws {float(watch.plan_mah[-1]):.0f} mAh, over the "
+                          f"{watch.capacity_mah - watch.reserve_mah:.0f} mAh above the reserve")
+    elif guarantee <= remainder_bps_hz + 1e-3:
+        entry["whole"] = "not used: no better than the re-plan from the second timed waypoint"
+    else:
+        entry["whole"] = "used"
+        waypoints_m = np.asarray(read_result(plan.doc).waypoints_m, dtype=float)
+        rp = _Whole(guarantee, remainder.old_guarantee_bps_hz, waypoints_m)
+        return exp.mission, exp.schedule, timing, rp, exp
+    return None
 
 
 def battery_short(m, watch, entry: dict) -> str:

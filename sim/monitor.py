@@ -563,7 +563,9 @@ def _launch(m: "FlightMonitor") -> tuple[float, float]:
         arm_at = m.t_launch_s + opt.arm_late_s
         if arm_at > m._now():
             m.say(f"arming in {arm_at - m._now():.1f} s (vehicle time)")
-        m._wait(lambda: m._now_precise() >= arm_at, opt.max_wall_s, "vehicle time stopped before the launch")
+        # (a whole re-plan on the ground may move the launch meanwhile: the wait follows it)
+        m._wait(lambda: m._now_precise() >= (m.t_launch_s or 0.0) + opt.arm_late_s, opt.max_wall_s,
+                "vehicle time stopped before the launch")
         t_sent = m._now_precise()
         res = m._command(MAV_CMD["COMPONENT_ARM_DISARM"], 1.0)
         t_acked = m._now_precise()

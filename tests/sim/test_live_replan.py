@@ -147,18 +147,22 @@ def test_a_ship_that_turns_and_slows_is_replanned_in_flight_and_the_new_guarante
 
 
 def test_a_ship_that_turned_before_the_launch_is_replanned_on_the_ground(plan_dir, tmp_path):
-    """The ship turned and slowed before the vehicle's launch: the departure is seen while fly waits to arm, the rest
-    of the service re-planned from the second timed waypoint (the first keeps its time: a relief still arrives as
-    planned) and uploaded on the ground, verified; the vehicle takes off with it and keeps its guarantee against the
-    ship's true track."""
+    """The ship turned and slowed before the vehicle's launch: the departure is seen while fly waits to arm, and with
+    the launch minutes away the whole service is planned again — its first waypoint and the transit to it too, the
+    service start kept (a relief still takes over as planned), the launch moved by the new transit — because it
+    guarantees more than the re-plan from the second timed waypoint would (both computed, said and recorded); it is
+    uploaded on the ground, verified, the vehicle armed at the new launch, and it keeps its guarantee against the
+    ship's true track from the service's first slot."""
     out = tmp_path / "ground"
     sc, start, rows, doc, _ = _fly(plan_dir, out, "--replan", turn_at_s=-360.0, before_s=700.0)
     done = [r for r in doc["replans"] if r["uploaded"]]
     assert done and all(r["verified"] for r in done), doc["replans"]
     first = done[0]
     launch_t_s = -doc["launch_lead_s"] + doc["launch_late_s"]                      # mission time of the arming
-    assert first["detected_t_s"] < 0.0 and first["from_slot"] == 1, first
-    assert first["on_vehicle_t_s"] < launch_t_s, (first, launch_t_s)              # on the vehicle before the launch
+    assert first["detected_t_s"] < 0.0 and first["from_slot"] == 0 and first["whole"] == "used", first
+    assert first["guarantee_bps_hz"] == first["whole_bps_hz"] > first["remainder_bps_hz"] + 1e-3, first
+    assert all(r["on_vehicle_t_s"] < launch_t_s for r in done), (done, launch_t_s)   # each before the launch
+    assert abs(doc["launch_late_s"]) < 1.0                                          # armed at the moved launch
     assert doc["reached"] == doc["timed_waypoints"] == sc.time.slots + 1
     timed = doc["waypoints"]
     assert abs(timed[0]["error_s"]) < 2.0                                           # the first arrival kept
