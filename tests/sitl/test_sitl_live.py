@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from mission_io.link import MavLink
 from mission_io.schedule import read_schedule
@@ -43,14 +44,19 @@ def _resend(port: int, lines, stop: threading.Event) -> None:
     sock.close()
 
 
-def test_sitl_flies_a_mission_replanned_in_flight_for_a_ship_that_turns(tmp_path, sitl_factory):
+@pytest.mark.parametrize("turn_at_s, before_s", [(110.0, 30.0), (-360.0, 700.0)], ids=["in_flight", "on_the_ground"])
+def test_sitl_flies_a_mission_replanned_for_a_ship_that_turns(tmp_path, sitl_factory, turn_at_s, before_s):
+    """In flight: the remainder from the waypoint the vehicle is committed to.  On the ground (the ship turned six
+    minutes before the service, while ArduPlane waits to arm): the whole service planned again, the launch moved by
+    its new transit, uploaded and read back before the arming, ArduPlane armed at the moved launch."""
     sc = load_scenario(EXAMPLE)
     plan = tmp_path / "plan"
     assert main(["plan", str(EXAMPLE), "--out", str(plan), "--no-check"]) == 0
     home = tuple(float(v) for v in sc.frame.local_to_geodetic(*sc.launch_site_m))
     sitl = sitl_factory(home)
     start = int(time.time()) + 600                 # SITL's UTC runs at its speed-up from the wall clock at boot
-    lines, rows = turning_ship(sc, start_unix_s=start, turn_at_s=110.0, turn_deg=-60.0, slow_to=0.6, mmsi=MMSI)
+    lines, rows = turning_ship(sc, start_unix_s=start, turn_at_s=turn_at_s, turn_deg=-60.0, slow_to=0.6, mmsi=MMSI,
+                               before_s=before_s)
     port = free_udp_port()
     stop = threading.Event()
     sender = threading.Thread(target=_resend, args=(port, lines, stop), daemon=True)
@@ -76,6 +82,11 @@ def test_sitl_flies_a_mission_replanned_in_flight_for_a_ship_that_turns(tmp_path
     replans = [(r["detected_t_s"], r["on_vehicle_t_s"], r["from_slot"], r["guarantee_bps_hz"]) for r in done]
     print(f"\nSITL re-plans: {replans}")
     assert done and all(r["verified"] for r in done), doc["replans"]
+    if turn_at_s < 0.0:                    # on the ground: the whole service, on the vehicle before the arming
+        launch_t_s = -doc["launch_lead_s"] + doc["launch_late_s"]
+        assert done[0]["from_slot"] == 0 and done[0]["whole"] == "used", done[0]
+        assert all(r["on_vehicle_t_s"] < launch_t_s for r in done if r["from_slot"] == 0), (done, launch_t_s)
+        assert abs(doc["launch_late_s"]) < 2.0, doc["launch_late_s"]
     for r in done:
         # SITL runs free at SPEEDUP (it cannot be lock-stepped): the vehicle flew on while fly computed and uploaded,
         # SPEEDUP times the wall seconds that took (the compute and the transfer at a real flight's pace are
