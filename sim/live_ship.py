@@ -380,7 +380,7 @@ class LiveShip:
         if not upload:
             m._note(f"AIS: advice: {head}; fly --replan uploads it")
             return
-        m._note(f"AIS: {head}; uploading while the vehicle flies AUTO")
+        m._note(f"AIS: {head}; uploading " + ("while the vehicle flies AUTO" if m.vehicle.armed else "on the ground"))
         if not upload_joined(self, joined, entry):
             return
         old_lead_s = m.lead_s
@@ -567,8 +567,9 @@ def upload_joined(ship: "LiveShip", joined, entry: dict) -> bool:
         entry["error"] = "the read-back differs"
         m._note("AIS: the vehicle's read-back of the re-planned mission differs; the old plan's clock stays")
         return False
+    then = "the vehicle flies on in AUTO" if m.vehicle.armed else "the vehicle arms with it at the launch"
     m._note(f"AIS: the re-planned mission is on the vehicle ({report['items']} items, verified by read-back, "
-            f"{entry['upload_s']:.2f} s); the vehicle flies on in AUTO")
+            f"{entry['upload_s']:.2f} s); {then}")
     return True
 
 

@@ -31,6 +31,7 @@ from ..conftest import LIVENESS_WALL_S, LOCKSTEP_PATIENCE_S
 from ..live_ais import turning_ship
 
 SPEEDUP = 400.0
+LIVE_SPEEDUP = 100.0        # a flight that re-plans and uploads in the air (tests/sim/test_live_replan.py's)
 # Between a vehicle's two sorties one fly process ends and the next starts: the landed vehicle's clock is held
 # (lock-step, up to 15 s wall on the ground) until the next fly answers, so the 28 s from landing to the next launch
 # are flown in simulated time whatever the start-up takes (before the ground hold the test ran at x20: 67 s; at
@@ -107,7 +108,10 @@ def test_a_campaign_on_one_link_for_the_whole_fleet_follows_a_ship_that_turns(tm
                             "--ais", str(nmea), "--mmsi", "366000007", "--replan", "--out", str(tmp_path / "fly")],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)
-    stdout, stderr = _with_vehicles(fly, out, [(1, port, ()), (2, port, ())], SPEEDUP)
+    # at most 100x, as tests/sim/test_live_replan.py flies its re-plans: fly answers the vehicle's TIMESYNC while it
+    # uploads one, so the upload's wall time is flown at up to the speed-up (at 400x a loaded machine's upload let
+    # the vehicle pass the re-plan's last waypoint unseen)
+    stdout, stderr = _with_vehicles(fly, out, [(1, port, ()), (2, port, ())], LIVE_SPEEDUP)
     assert fly.returncode == 0, stdout[-4000:] + stderr[-2000:]
     report = json.loads((tmp_path / "fly" / "campaign_fly.json").read_text(encoding="utf-8"))
     assert report["verdict"] == "PASS" and report["handovers"][0]["relief_on_station_before"]
