@@ -47,6 +47,7 @@ from uavplan.arduplane.envelope import flight_envelope
 from uavplan.errors import InfeasibleError, UavplanError, UploadError
 from uavplan.model.channel import LinkModel, link_model
 from uavplan.optimise.flown import ship_position_at
+from uavplan.optimise.planner import plan_scenario
 from uavplan.optimise.replan import live_scenario, replan_remainder
 from uavplan.optimise.result import read_result
 from uavplan.voyage.live import LiveShips
@@ -486,8 +487,6 @@ def whole_on_the_ground(ship: "LiveShip", live, remainder, entry: dict):
     its guarantee beats the re-plan from the second timed waypoint (``remainder``, a
     :class:`uavplan.optimise.replan.Replan`): (mission, schedule, timing, re-plan, export), else None (``entry`` says
     why)."""
-    from uavplan.optimise.planner import plan_scenario
-
     m = ship.monitor
     if m.vehicle.armed or m.t_launch_s is None:
         return None
