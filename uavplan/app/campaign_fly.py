@@ -379,6 +379,9 @@ def _report(doc: dict, stage: Path, codes: dict[int, int], left: dict[int, tuple
                         "first_waypoint_error_s": timed[0]["error_s"] if timed else None})
         if codes.get(s["sortie"]) != 0:
             reasons.append(f"sortie {s['sortie']}: fly exited {codes.get(s['sortie'])}")
+        elif flown and flown.get("reached", 0) < flown.get("timed_waypoints", 0) and s["sortie"] not in left:
+            reasons.append(f"sortie {s['sortie']}: it reached {flown.get('reached')} of its "
+                           f"{flown.get('timed_waypoints')} timed waypoints")
     handovers = []
     for h in doc["handovers"]:
         err = sorties[h["to_sortie"] - 1]["first_waypoint_error_s"]

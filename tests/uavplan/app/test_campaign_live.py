@@ -148,3 +148,24 @@ def test_spares_are_refused_for_a_single_mission(tmp_path, capsys):
                  "--out", str(tmp_path / "o")]) == 2
     assert "--spares: spare vehicles are a campaign's (fly campaign.json)" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_sortie_short_of_its_last_timed_waypoint_fails_the_campaign(tmp_path):
+    """fly exited 0 for every sortie, but sortie 3 reached 64 of its 65 timed waypoints (none left its service): the
+    campaign's verdict is FAIL, the reason naming it; with every waypoint reached it is PASS."""
+    import json
+
+    from uavplan.app.campaign_fly import _report
+
+    doc = {"sorties": [{**s, "dir": f"sortie_{s['sortie']:02d}"} for s in DOC["sorties"]], "handovers": []}
+    for short in (True, False):
+        stage = tmp_path / ("short" if short else "whole")
+        for s in doc["sorties"]:
+            (stage / s["dir"]).mkdir(parents=True)
+            n = 61 if s["sortie"] == 1 else 65
+            got = _flown(n, n - 1 if short and s["sortie"] == 3 else n, 0.5, 640.0 if n == 65 else 600.0)
+            got["waypoints"] = [{**w, "error_s": 0.1} for w in got["waypoints"]]
+            (stage / s["dir"] / "fly.json").write_text(json.dumps(got), encoding="utf-8")
+        report = _report(doc, stage, {1: 0, 2: 0, 3: 0}, {})
+        said = [r for r in report["reasons"] if r.startswith("sortie 3: it reached 64 of its 65 timed waypoints")]
+        assert (report["verdict"], len(said)) == (("FAIL", 1) if short else ("PASS", 0)), report["reasons"]
