@@ -194,11 +194,12 @@ def plan_early(sortie: dict, root: Path, plan_dir: Path, earliest_on_station_utc
     own grid earlier; the same end, so the handover after it is unchanged), into ``plan_dir``: its campaign record with
     the new times and ``plan_dir`` — or why not (nothing to gain, the battery refuses the longer sortie, ...)."""
     start = utc_of(sortie["on_station_utc"])
-    dt = _slot_s(sortie, root)
-    shift = math.floor((start - earliest_on_station_utc) / dt + 1e-9)
-    if shift < 1:
-        return "it could not be on station a slot sooner"
-    return _replanned_window(sortie, root, plan_dir, shift)
+
+    def sooner(dt: float) -> int | str:
+        shift = math.floor((start - earliest_on_station_utc) / dt + 1e-9)
+        return shift if shift >= 1 else "it could not be on station a slot sooner"
+
+    return _replanned_window(sortie, root, plan_dir, sooner)
 
 
 def plan_rest(sortie: dict, root: Path, plan_dir: Path, earliest_on_station_utc: float) -> dict | str:
@@ -206,20 +207,13 @@ def plan_rest(sortie: dict, root: Path, plan_dir: Path, earliest_on_station_utc:
     after ``earliest_on_station_utc``, to the same end (the handover after it unchanged), into ``plan_dir`` — its
     campaign record, or why not (too little of the window left, the battery refuses, ...)."""
     start = utc_of(sortie["on_station_utc"])
-    dt = _slot_s(sortie, root)
-    later = max(math.ceil((earliest_on_station_utc - start) / dt - 1e-9), 0)
-    return _replanned_window(sortie, root, plan_dir, -later)
+    return _replanned_window(sortie, root, plan_dir,
+                             lambda dt: -max(math.ceil((earliest_on_station_utc - start) / dt - 1e-9), 0))
 
 
-def _slot_s(sortie: dict, root: Path) -> float:
-    from uavplan.optimise.result import read_result
-
-    return read_result(root / sortie["dir"] / "result.json").scenario.time.slot_s
-
-
-def _replanned_window(sortie: dict, root: Path, plan_dir: Path, shift: int) -> dict | str:
-    """Sortie ``sortie`` planned again on its own slot grid with its start ``shift`` slots earlier (negative: later)
-    and the same end."""
+def _replanned_window(sortie: dict, root: Path, plan_dir: Path, shift_of) -> dict | str:
+    """Sortie ``sortie`` planned again on its own slot grid with its start ``shift_of(slot_s)`` slots earlier
+    (negative: later; a text: why not) and the same end."""
     from uavplan.app.pipeline import BatteryRefusal, run_pipeline
     from uavplan.errors import InfeasibleError, ScenarioError
     from uavplan.optimise.result import read_result
@@ -229,6 +223,9 @@ def _replanned_window(sortie: dict, root: Path, plan_dir: Path, shift: int) -> d
         read_result(Path(sortie["plan_dir"]) / "result.json")
     sc = result.scenario
     dt, n = sc.time.slot_s, sc.time.slots
+    shift = shift_of(dt)
+    if isinstance(shift, str):
+        return shift
     if n + shift < 2:
         return f"only {max(n + shift, 0)} slot(s) of its window are left"
     start = utc_of(sortie["on_station_utc"])
