@@ -447,12 +447,17 @@ def _remainder(ship: "LiveShip", live, ps: np.ndarray, k: int):
         ship.envelope = flight_envelope(ship.plan_scenario, m.params)
     rp = replan_remainder(ship.plan_scenario, live, m.params, ps, k, ship._energy_left_j(k), envelope=ship.envelope,
                           old_model=ship.plan_model)
-    alt_mode = "amsl" if all(it.frame == 0 for it in m.mission.items if it.command == 16) else "relative"
-    exp = make_export(read_result(rp.doc), flavour=m.mission.flavour, altitude_mode=alt_mode, speed_policy="clamp",
-                      params=m.params, launch_heading_deg=m.options.launch_heading_deg)
+    exp = _export_as_flown(m, read_result(rp.doc))
     old_seq = m.timed[k]
     joined, schedule = join_remainder(m.mission, m.schedule, old_seq, exp, k * ship.plan_model.slot_s)
     return rp, exp, old_seq, joined, schedule
+
+
+def _export_as_flown(m, result):
+    """A re-plan exported as the mission on the vehicle is: its autopilot, its altitude frame, its launch heading."""
+    alt_mode = "amsl" if all(it.frame == 0 for it in m.mission.items if it.command == 16) else "relative"
+    return make_export(result, flavour=m.mission.flavour, altitude_mode=alt_mode, speed_policy="clamp",
+                       params=m.params, launch_heading_deg=m.options.launch_heading_deg)
 
 
 def _said(entry: dict, rp, *, whole: bool) -> str:
@@ -493,17 +498,15 @@ def whole_on_the_ground(ship: "LiveShip", live, remainder, entry: dict):
     remainder_bps_hz = remainder.guarantee_bps_hz
     entry["remainder_bps_hz"] = round(remainder_bps_hz, 4)
     try:
-        plan = plan_scenario(live, params=m.params)
-        alt_mode = "amsl" if all(it.frame == 0 for it in m.mission.items if it.command == 16) else "relative"
-        exp = make_export(read_result(plan.doc), flavour=m.mission.flavour, altitude_mode=alt_mode,
-                          speed_policy="clamp", params=m.params, launch_heading_deg=m.options.launch_heading_deg)
+        result = read_result(plan_scenario(live, params=m.params).doc)
+        exp = _export_as_flown(m, result)
     except (UavplanError, ValueError) as exc:
         entry["whole"] = f"not planned: {exc}"
         return None
     timing = timing_of(m.scenario, m.params, m.options, m.air, exp.mission, exp.schedule)
     tm, watch = timing
     launch_s = m.t_launch_s + m.lead_s - tm.lead_s
-    guarantee = float(plan.doc["min_rate_bps_hz"])
+    guarantee = float(result.min_rate_bps_hz)
     entry.update(whole_bps_hz=round(guarantee, 4), launch_moved_s=round(m.lead_s - tm.lead_s, 3))   # + later
     if launch_s < m._now_precise() + WHOLE_MARGIN_S:
         entry["whole"] = f"not used: its launch would be {m._now_precise() + WHOLE_MARGIN_S - launch_s:.0f} s too soon"
@@ -514,8 +517,7 @@ def whole_on_the_ground(ship: "LiveShip", live, remainder, entry: dict):
         entry["whole"] = "not used: no better than the re-plan from the second timed waypoint"
     else:
         entry["whole"] = "used"
-        waypoints_m = np.asarray(read_result(plan.doc).waypoints_m, dtype=float)
-        rp = _Whole(guarantee, remainder.old_guarantee_bps_hz, waypoints_m)
+        rp = _Whole(guarantee, remainder.old_guarantee_bps_hz, np.asarray(result.waypoints_m, dtype=float))
         return exp.mission, exp.schedule, timing, rp, exp
     return None
 
